@@ -1,0 +1,1 @@
+"""des_lgcnn_grasp package."""

@@ -1,0 +1,1 @@
+"""jtp_planner package."""

@@ -1,0 +1,1 @@
+"""leg_joint_controller package."""

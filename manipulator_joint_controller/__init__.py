@@ -1,0 +1,1 @@
+"""manipulator_joint_controller package."""

@@ -1,0 +1,35 @@
+<?xml version="1.0"?>
+<?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
+<package format="3">
+  <name>quadruped_grasp</name>
+  <version>0.1.0</version>
+  <description>
+    Grasp detection (YOLOv5 + DES-LGCNN) and visibility-aware joint trajectory planning for a
+    quadruped robot with a 5-DoF manipulator and wrist RGB-D camera, with PID joint controllers
+    and a MuJoCo stand-in for the hardware.
+  </description>
+  <maintainer email="maintainers@quadruped-grasp.invalid">quadruped_grasp maintainers</maintainer>
+  <license>Apache-2.0</license>
+
+  <exec_depend>rclpy</exec_depend>
+  <exec_depend>std_msgs</exec_depend>
+  <exec_depend>std_srvs</exec_depend>
+  <exec_depend>sensor_msgs</exec_depend>
+  <exec_depend>geometry_msgs</exec_depend>
+  <exec_depend>trajectory_msgs</exec_depend>
+  <exec_depend>rosgraph_msgs</exec_depend>
+  <exec_depend>builtin_interfaces</exec_depend>
+  <exec_depend>ament_index_python</exec_depend>
+  <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>python3-scipy</exec_depend>
+  <exec_depend>python3-yaml</exec_depend>
+  <exec_depend>python3-opencv</exec_depend>
+  <exec_depend>pinocchio</exec_depend>
+  <!-- Not in rosdep's default keys; installed from PyPI (requirements.lock): mujoco, torch, onnxruntime -->
+
+  <test_depend>python3-pytest</test_depend>
+
+  <export>
+    <build_type>ament_python</build_type>
+  </export>
+</package>

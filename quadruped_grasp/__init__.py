@@ -1,0 +1,1 @@
+"""quadruped_grasp: shared contract (names, frames, image conversion, robot description)."""

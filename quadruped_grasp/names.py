@@ -1,0 +1,58 @@
+"""One source of truth for node, topic, joint and frame names (docs/ARCHITECTURE.md)."""
+
+from __future__ import annotations
+
+# Node names (executable -> node name is in setup.py / the README).
+SIM_BRIDGE_NODE = "sim_bridge"
+LEG_CONTROLLER_NODE = "leg_controller"
+ARM_CONTROLLER_NODE = "arm_controller"
+GDC_NODE = "gdc"
+JTP_NODE = "jtp"
+
+# Topics.
+COLOR_IMAGE = "/camera/color/image_raw"
+COLOR_CAMERA_INFO = "/camera/color/camera_info"
+DEPTH_IMAGE = "/camera/aligned_depth_to_color/image_raw"
+DEPTH_CAMERA_INFO = "/camera/aligned_depth_to_color/camera_info"
+JOINT_STATES = "/joint_states"
+CLOCK = "/clock"
+GDC_TARGET_TYPE = "/gdc/target_type"
+GDC_DETECTION = "/gdc/detection"
+GDC_GRASP_POSE = "/gdc/grasp_pose"
+GDC_GRASP_RECT = "/gdc/grasp_rect"
+GDC_DEBUG_IMAGE = "/gdc/debug_image"
+ARM_TRAJECTORY = "/arm_controller/joint_trajectory"
+LEG_TRAJECTORY = "/leg_controller/joint_trajectory"
+GRIPPER_COMMAND = "/gripper/command"
+ARM_COMMANDS = "/arm_controller/commands"
+LEG_COMMANDS = "/leg_controller/commands"
+JTP_VISIBILITY = "/jtp/visibility"
+JTP_PHASE = "/jtp/phase"
+SIM_TARGET_POSE = "/sim/target_pose"
+SIM_BASE_POSE = "/sim/base_pose"
+SIM_RESET = "/sim/reset"
+ESTOP = "/estop"
+
+# Joints, in the order every controller uses for its command vector.
+LEGS = ("lf", "rf", "lh", "rh")
+LEG_JOINT_SUFFIXES = ("haa", "hfe", "kfe")
+LEG_JOINTS = tuple(f"{leg}_{j}" for leg in LEGS for j in LEG_JOINT_SUFFIXES)
+ARM_JOINTS = tuple(f"arm_joint_{i}" for i in range(1, 6))
+GRIPPER_JOINT = "gripper_joint"
+# The arm controller's command vector: the five arm joints, then the gripper.
+ARM_CONTROLLER_JOINTS = (*ARM_JOINTS, GRIPPER_JOINT)
+# Joints the simulator reports in /joint_states (actuated joints only; the mimic finger is
+# constrained to follow gripper_joint and is not reported).
+ALL_JOINTS = (*LEG_JOINTS, *ARM_CONTROLLER_JOINTS)
+
+# Frames.
+WORLD_FRAME = "world"
+BASE_FRAME = "base_link"
+ARM_BASE_FRAME = "arm_base_link"
+EE_FRAME = "ee_link"
+CAMERA_FRAME = "camera_link"
+CAMERA_OPTICAL_FRAME = "camera_color_optical_frame"
+FOOT_FRAMES = tuple(f"{leg}_foot" for leg in LEGS)
+
+# Gripper: the opening is twice the gripper_joint travel (two symmetric fingers).
+GRIPPER_MAX_OPENING_M = 0.30

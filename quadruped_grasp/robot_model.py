@@ -1,0 +1,150 @@
+"""The robot description (one MJCF) loaded into pinocchio, with name-based helpers.
+
+MuJoCo simulates ``models/robot/sdu150_arm.xml``; every node computes the kinematics it needs
+from the same file through this class, so geometry, limits and the camera pose have one source.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from functools import lru_cache
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+
+from quadruped_grasp import names
+
+PACKAGE = "quadruped_grasp"
+ROBOT_MJCF_NAME = "sdu150_arm.xml"
+WORLD_MJCF_NAME = "world.xml"
+GRIPPER_MIMIC_JOINT = "gripper_mimic_joint"
+
+
+def models_dir() -> Path:
+    """The ``models/`` folder: $QUADRUPED_GRASP_MODELS, the source tree, or the installed share."""
+    env = os.environ.get("QUADRUPED_GRASP_MODELS")
+    if env:
+        return Path(env)
+    source = Path(__file__).resolve().parents[1] / "models"
+    if (source / "robot" / ROBOT_MJCF_NAME).is_file():
+        return source
+    try:
+        from ament_index_python.packages import get_package_share_directory
+
+        return Path(get_package_share_directory(PACKAGE)) / "models"
+    except Exception as exc:  # PackageNotFoundError or ament_index missing
+        raise FileNotFoundError(
+            "cannot find models/: set QUADRUPED_GRASP_MODELS or install the package"
+        ) from exc
+
+
+def robot_mjcf_path() -> Path:
+    return models_dir() / "robot" / ROBOT_MJCF_NAME
+
+
+def world_mjcf_path() -> Path:
+    return models_dir() / "robot" / WORLD_MJCF_NAME
+
+
+@dataclass(frozen=True)
+class JointLimits:
+    """Position and effort limits for a list of joints, in that order."""
+
+    names: tuple[str, ...]
+    lower: np.ndarray
+    upper: np.ndarray
+    effort: np.ndarray
+    velocity: np.ndarray
+
+    def clamp_position(self, q: np.ndarray) -> np.ndarray:
+        return np.clip(q, self.lower, self.upper)
+
+    def clamp_effort(self, tau: np.ndarray) -> np.ndarray:
+        return np.clip(tau, -self.effort, self.effort)
+
+
+@lru_cache(maxsize=4)
+def _load(path: str) -> pin.Model:
+    return pin.buildModelFromMJCF(path)
+
+
+class RobotModel:
+    """Pinocchio model of the whole robot (floating base + 12 leg + 5 arm + gripper joints)."""
+
+    def __init__(self, mjcf_path: str | Path | None = None):
+        path = str(mjcf_path or robot_mjcf_path())
+        self.model: pin.Model = _load(path)
+        self.data: pin.Data = self.model.createData()
+        self._idx_q = {}
+        self._idx_v = {}
+        for jid in range(1, self.model.njoints):
+            jname = self.model.names[jid]
+            self._idx_q[jname] = self.model.joints[jid].idx_q
+            self._idx_v[jname] = self.model.joints[jid].idx_v
+        self._frame_ids = {f.name: i for i, f in enumerate(self.model.frames)}
+
+    # --- configuration -------------------------------------------------------------------
+    def neutral(self) -> np.ndarray:
+        q = pin.neutral(self.model)
+        return q
+
+    def q_from_joints(
+        self,
+        joint_positions: Mapping[str, float],
+        base_position: Sequence[float] = (0.0, 0.0, 0.0),
+        base_quat_xyzw: Sequence[float] = (0.0, 0.0, 0.0, 1.0),
+    ) -> np.ndarray:
+        """Pinocchio configuration from joint positions by name (missing joints: 0)."""
+        q = self.neutral()
+        q[0:3] = base_position
+        q[3:7] = base_quat_xyzw
+        for name, value in joint_positions.items():
+            idx = self._idx_q.get(name)
+            if idx is not None:
+                q[idx] = value
+        if names.GRIPPER_JOINT in joint_positions:
+            q[self._idx_q[GRIPPER_MIMIC_JOINT]] = joint_positions[names.GRIPPER_JOINT]
+        return q
+
+    def joint_q_index(self, joint: str) -> int:
+        return self._idx_q[joint]
+
+    def joint_v_index(self, joint: str) -> int:
+        return self._idx_v[joint]
+
+    def frame_id(self, frame: str) -> int:
+        try:
+            return self._frame_ids[frame]
+        except KeyError:
+            raise KeyError(f"frame '{frame}' is not in the robot description") from None
+
+    # --- kinematics ----------------------------------------------------------------------
+    def frame_pose(self, q: np.ndarray, frame: str) -> pin.SE3:
+        """Pose of ``frame`` in the world for configuration ``q``."""
+        pin.framesForwardKinematics(self.model, self.data, q)
+        return self.data.oMf[self.frame_id(frame)].copy()
+
+    def relative_pose(self, q: np.ndarray, parent: str, child: str) -> pin.SE3:
+        """Pose of ``child`` expressed in ``parent``."""
+        pin.framesForwardKinematics(self.model, self.data, q)
+        return self.data.oMf[self.frame_id(parent)].actInv(self.data.oMf[self.frame_id(child)])
+
+    def gravity_torques(self, q: np.ndarray, joints: Sequence[str]) -> np.ndarray:
+        """Generalised gravity torques g(q) for ``joints`` (fixed, level base assumed by q)."""
+        g = pin.computeGeneralizedGravity(self.model, self.data, q)
+        return np.array([g[self._idx_v[j]] for j in joints])
+
+    def limits(self, joints: Sequence[str]) -> JointLimits:
+        lower, upper, effort, velocity = [], [], [], []
+        for j in joints:
+            iq, iv = self._idx_q[j], self._idx_v[j]
+            lower.append(self.model.lowerPositionLimit[iq])
+            upper.append(self.model.upperPositionLimit[iq])
+            effort.append(self.model.effortLimit[iv])
+            velocity.append(self.model.velocityLimit[iv])
+        return JointLimits(
+            tuple(joints), np.array(lower), np.array(upper), np.array(effort), np.array(velocity)
+        )

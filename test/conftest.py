@@ -1,0 +1,62 @@
+"""Shared test fixtures: an isolated DDS domain per test, the robot model, subprocess helpers."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[1]
+_DOMAIN_BASE = 1 + (os.getpid() % 20) * 10  # ROS_DOMAIN_ID must stay <= 101 on Linux
+_domain_counter = iter(range(10_000))
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
+
+
+def _next_domain_id() -> int:
+    return _DOMAIN_BASE + next(_domain_counter) % 10
+
+
+@pytest.fixture
+def ros_domain(monkeypatch) -> int:
+    """A fresh ROS_DOMAIN_ID with localhost-only discovery, for this test and its children."""
+    domain = _next_domain_id()
+    monkeypatch.setenv("ROS_DOMAIN_ID", str(domain))
+    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    monkeypatch.setenv("ROS_LOCALHOST_ONLY", "1")  # honoured by older distros, ignored by Jazzy
+    monkeypatch.setenv("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp")
+    return domain
+
+
+@pytest.fixture
+def rclpy_context(ros_domain):
+    """An initialised rclpy Context on the test's own domain; shut down afterwards."""
+    import rclpy
+    from rclpy.context import Context
+
+    context = Context()
+    rclpy.init(context=context, domain_id=ros_domain)
+    yield context
+    context.try_shutdown()
+
+
+def python_module_cmd(module: str, *args: str) -> list[str]:
+    """Command line that runs ``python -m module args`` with this interpreter."""
+    return [sys.executable, "-m", module, *args]
+
+
+@pytest.fixture
+def child_env(ros_domain) -> dict[str, str]:
+    """Environment for child processes: same domain, repo on PYTHONPATH."""
+    env = dict(os.environ)
+    env["PYTHONPATH"] = str(REPO) + os.pathsep + env.get("PYTHONPATH", "")
+    env["PYTHONUNBUFFERED"] = "1"
+    return env
+
+
+def run_quiet(cmd: list[str], **kwargs) -> subprocess.CompletedProcess:
+    return subprocess.run(cmd, capture_output=True, text=True, **kwargs)
