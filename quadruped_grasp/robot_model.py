@@ -148,3 +148,40 @@ class RobotModel:
         return JointLimits(
             tuple(joints), np.array(lower), np.array(upper), np.array(effort), np.array(velocity)
         )
+
+
+# --- nominal poses ---------------------------------------------------------------------------
+THIGH_LENGTH = 0.35  # l1 (models/robot/sdu150_arm.xml)
+SHANK_LENGTH = 0.35  # l2
+FOOT_RADIUS = 0.035
+NOMINAL_TORSO_HEIGHT = 0.62  # base_link (= hip joint) height above the ground when standing
+# Arm home: camera looks forward and down over the workspace in front of the robot.
+ARM_HOME = {"arm_joint_1": 0.0, "arm_joint_2": 1.2, "arm_joint_3": -1.9, "arm_joint_4": -0.5,
+            "arm_joint_5": 0.0}
+GRIPPER_OPEN = 0.15  # gripper_joint travel when fully open (opening 0.30 m)
+
+
+def leg_joints_for_hip_height(hip_height: float) -> tuple[float, float]:
+    """(HFE, KFE) putting the foot straight below the hip at ``hip_height`` above the ground.
+
+    Planar two-link IK with equal links: the knee bends by 2a where cos a = h / (l1 + l2).
+    """
+    h = hip_height - FOOT_RADIUS
+    reach = THIGH_LENGTH + SHANK_LENGTH
+    if not 0.05 < h < reach:
+        raise ValueError(f"hip height {hip_height:.3f} m is outside the leg's range")
+    a = float(np.arccos(h / reach))
+    return a, 2.0 * a
+
+
+def standing_joint_positions(hip_height: float = NOMINAL_TORSO_HEIGHT) -> dict[str, float]:
+    """All actuated joints for the robot standing at ``hip_height`` with the arm at home."""
+    hfe, kfe = leg_joints_for_hip_height(hip_height)
+    pose = {}
+    for leg in names.LEGS:
+        pose[f"{leg}_haa"] = 0.0
+        pose[f"{leg}_hfe"] = hfe
+        pose[f"{leg}_kfe"] = kfe
+    pose.update(ARM_HOME)
+    pose[names.GRIPPER_JOINT] = GRIPPER_OPEN
+    return pose

@@ -64,7 +64,7 @@
             <joint name="lf_kfe" class="kfe" axis="0 -1 0"/>
             <geom class="shank"/>
             <geom name="lf_foot" class="foot"/>
-            <site name="lf_foot" pos="0 0 -0.385"/>
+            <site name="lf_foot" pos="0 0 -0.35"/>
           </body>
         </body>
       </body>
@@ -80,7 +80,7 @@
             <joint name="rf_kfe" class="kfe" axis="0 -1 0"/>
             <geom class="shank"/>
             <geom name="rf_foot" class="foot"/>
-            <site name="rf_foot" pos="0 0 -0.385"/>
+            <site name="rf_foot" pos="0 0 -0.35"/>
           </body>
         </body>
       </body>
@@ -96,7 +96,7 @@
             <joint name="lh_kfe" class="kfe" axis="0 -1 0"/>
             <geom class="shank"/>
             <geom name="lh_foot" class="foot"/>
-            <site name="lh_foot" pos="0 0 -0.385"/>
+            <site name="lh_foot" pos="0 0 -0.35"/>
           </body>
         </body>
       </body>
@@ -112,7 +112,7 @@
             <joint name="rh_kfe" class="kfe" axis="0 -1 0"/>
             <geom class="shank"/>
             <geom name="rh_foot" class="foot"/>
-            <site name="rh_foot" pos="0 0 -0.385"/>
+            <site name="rh_foot" pos="0 0 -0.35"/>
           </body>
         </body>
       </body>
