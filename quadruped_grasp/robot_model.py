@@ -156,7 +156,7 @@ SHANK_LENGTH = 0.35  # l2
 FOOT_RADIUS = 0.035
 NOMINAL_TORSO_HEIGHT = 0.62  # base_link (= hip joint) height above the ground when standing
 # Arm home: camera looks forward and down over the workspace in front of the robot.
-ARM_HOME = {"arm_joint_1": 0.0, "arm_joint_2": 1.2, "arm_joint_3": -1.9, "arm_joint_4": -0.5,
+ARM_HOME = {"arm_joint_1": 0.0, "arm_joint_2": 1.9, "arm_joint_3": -2.35, "arm_joint_4": -0.8,
             "arm_joint_5": 0.0}
 GRIPPER_OPEN = 0.15  # gripper_joint travel when fully open (opening 0.30 m)
 

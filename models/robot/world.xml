@@ -7,14 +7,14 @@
   <include file="sdu150_arm.xml"/>
 
   <visual>
-    <headlight ambient="0.35 0.35 0.35" diffuse="0.5 0.5 0.5" specular="0.1 0.1 0.1"/>
+    <headlight ambient="0.4 0.4 0.4" diffuse="0.6 0.6 0.6" specular="0.1 0.1 0.1"/>
     <global offwidth="1280" offheight="960"/>
     <quality shadowsize="2048"/>
   </visual>
 
   <asset>
     <texture name="ground" type="2d" builtin="checker" rgb1="0.42 0.40 0.36" rgb2="0.36 0.34 0.31" width="512" height="512"/>
-    <material name="ground" texture="ground" texrepeat="8 8" reflectance="0"/>
+    <material name="ground" texture="ground" texrepeat="60 60" reflectance="0"/>
     <texture name="camo" type="2d" file="textures/camo.png"/>
     <material name="camo" texture="camo" texrepeat="1 1" texuniform="false" specular="0.05"/>
     <material name="sorting_box" rgba="0.15 0.35 0.65 1"/>
@@ -38,10 +38,10 @@
       <inertial pos="0 0 0" mass="12" diaginertia="0.4 0.6 0.8"/>
       <geom name="sorting_box" type="box" size="0.3 0.22 0.12" pos="0 0 0.03" material="sorting_box"/>
       <!-- casters: low-friction spheres stand in for wheels -->
-      <geom type="sphere" size="0.04" pos="0.25 0.17 -0.12" friction="0.02 0.001 0.0001" rgba="0.1 0.1 0.1 1"/>
-      <geom type="sphere" size="0.04" pos="0.25 -0.17 -0.12" friction="0.02 0.001 0.0001" rgba="0.1 0.1 0.1 1"/>
-      <geom type="sphere" size="0.04" pos="-0.25 0.17 -0.12" friction="0.02 0.001 0.0001" rgba="0.1 0.1 0.1 1"/>
-      <geom type="sphere" size="0.04" pos="-0.25 -0.17 -0.12" friction="0.02 0.001 0.0001" rgba="0.1 0.1 0.1 1"/>
+      <geom type="sphere" size="0.04" pos="0.25 0.17 -0.12" friction="0.02 0.001 0.0001" priority="1" rgba="0.1 0.1 0.1 1"/>
+      <geom type="sphere" size="0.04" pos="0.25 -0.17 -0.12" friction="0.02 0.001 0.0001" priority="1" rgba="0.1 0.1 0.1 1"/>
+      <geom type="sphere" size="0.04" pos="-0.25 0.17 -0.12" friction="0.02 0.001 0.0001" priority="1" rgba="0.1 0.1 0.1 1"/>
+      <geom type="sphere" size="0.04" pos="-0.25 -0.17 -0.12" friction="0.02 0.001 0.0001" priority="1" rgba="0.1 0.1 0.1 1"/>
     </body>
   </worldbody>
 </mujoco>

@@ -1,0 +1,120 @@
+"""Scenario layouts of the paper's experiments (section 4.4) for the simulated world.
+
+- ``static``: the bag on the (still) sorting box in front of the robot.
+- ``dts``:  dynamic target scenario — the bag rides on the wheeled sorting box, which a scripted
+  force drags sideways across the arm's workspace; the robot's base stays still.
+- ``dbs``:  dynamic base scenario — the bag lies on the ground below the arm's dexterous
+  workspace, so the body has to squat.
+- ``dtbs``: both — the bag lies on the ground and is dragged by a scripted force (a person
+  pulling it), so the body squats while the arm follows a moving target.
+- ``idle``: nothing in reach (the bag is parked far away); used by controller tests.
+
+Per seed: target start, drag direction, speed and start time.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from sim_bridge.simulation import (
+    SORTING_BOX_BODY,
+    SORTING_BOX_TOP,
+    TARGET_BODY,
+    Simulation,
+    WorldLayout,
+)
+
+SCENARIOS = ("static", "dts", "dbs", "dtbs", "idle")
+BAG_HALF_HEIGHT = 0.06
+
+
+@dataclass(frozen=True)
+class DragScript:
+    """Velocity-tracking horizontal force: F = gain * (v_ref(t) - v) + friction feed-forward."""
+
+    body: str
+    direction_xy: tuple[float, float]
+    speed: float  # m/s
+    start_s: float
+    duration_s: float
+    gain: float  # N / (m/s)
+    friction_feedforward: float = 0.0  # N along the motion, to break static friction
+
+    def reference_velocity(self, t: float) -> np.ndarray:
+        if not self.start_s <= t < self.start_s + self.duration_s:
+            return np.zeros(2)
+        # smooth start and stop over 0.5 s each
+        ramp = min(1.0, (t - self.start_s) / 0.5, (self.start_s + self.duration_s - t) / 0.5)
+        return self.speed * ramp * np.asarray(self.direction_xy)
+
+
+@dataclass(frozen=True)
+class Scenario:
+    name: str
+    seed: int
+    layout: WorldLayout
+    drag: DragScript | None = None
+
+    def apply(self, sim: Simulation) -> None:
+        """Per-control-step hook: the scripted drag force (and nothing else)."""
+        if self.drag is None:
+            return
+        drag = self.drag
+        force = np.zeros(3)
+        # Drag, then brake for a second (the person stops the box), then let go.
+        if drag.start_s <= sim.time < drag.start_s + drag.duration_s + 1.0:
+            bid = sim.model.body(drag.body).id
+            dof = int(sim.model.jnt_dofadr[sim.model.body_jntadr[bid]])
+            v_xy = sim.data.qvel[dof : dof + 2]  # free joint: world-frame linear velocity
+            v_ref = drag.reference_velocity(sim.time)
+            force[:2] = drag.gain * (v_ref - v_xy)
+            if np.any(v_ref):
+                force[:2] += drag.friction_feedforward * np.asarray(drag.direction_xy)
+        sim.apply_body_force(drag.body, force)
+
+
+def make_scenario(name: str, seed: int = 0) -> Scenario:
+    """The layout (and drag script) of scenario ``name`` for ``seed``."""
+    if name not in SCENARIOS:
+        raise ValueError(f"unknown scenario '{name}' (one of {', '.join(SCENARIOS)})")
+    rng = np.random.default_rng(seed)
+    yaw = float(rng.uniform(-0.6, 0.6))
+    if name == "idle":
+        return Scenario(name, seed, WorldLayout(target_xyz_yaw=(0.0, -6.0, BAG_HALF_HEIGHT, 0.0)))
+    if name in ("static", "dts"):
+        bx, by = float(rng.uniform(1.15, 1.35)), float(rng.uniform(-0.15, 0.15))
+        target_z = SORTING_BOX_TOP + BAG_HALF_HEIGHT + 0.002
+        drag = None
+        if name == "dts":
+            by = float(rng.uniform(-0.35, -0.2)) * rng.choice([-1.0, 1.0])
+            direction = (0.0, -math.copysign(1.0, by))
+            drag = DragScript(
+                SORTING_BOX_BODY,
+                direction,
+                speed=float(rng.uniform(0.05, 0.1)),
+                start_s=float(rng.uniform(0.5, 1.5)),
+                duration_s=float(rng.uniform(3.0, 5.0)),
+                gain=80.0,
+            )
+        layout = WorldLayout(
+            target_xyz_yaw=(bx, by, target_z, yaw), sorting_box_xy_yaw=(bx, by, 0.0)
+        )
+        return Scenario(name, seed, layout, drag)
+    # dbs / dtbs: the bag on the ground
+    x, y = float(rng.uniform(1.15, 1.35)), float(rng.uniform(-0.15, 0.15))
+    drag = None
+    if name == "dtbs":
+        y = float(rng.uniform(-0.3, -0.15)) * rng.choice([-1.0, 1.0])
+        drag = DragScript(
+            TARGET_BODY,
+            (0.0, -math.copysign(1.0, y)),
+            speed=float(rng.uniform(0.04, 0.08)),
+            start_s=float(rng.uniform(0.5, 1.5)),
+            duration_s=float(rng.uniform(3.0, 5.0)),
+            gain=150.0,
+            friction_feedforward=11.0,  # ~ mu * m * g of the 1 kg bag on the ground
+        )
+    return Scenario(name, seed, WorldLayout(target_xyz_yaw=(x, y, BAG_HALF_HEIGHT, yaw)), drag)

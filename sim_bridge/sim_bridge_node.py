@@ -1,0 +1,269 @@
+"""sim_bridge_node: the MuJoCo stand-in for the SDU-150 hardware.
+
+Wiring only; the physics, rendering and command checks live in `sim_bridge.simulation`.
+Publishes /clock, /joint_states (every control period), the wrist camera (colour, aligned
+16UC1 depth in mm, CameraInfo) at ``camera_rate_hz`` and ground-truth poses; applies the
+controllers' effort commands. Modes:
+
+- ``lockstep``: after publishing the state of step k the bridge waits until every controller in
+  ``lockstep_controllers`` has answered with one command, then advances one control period.
+  Deterministic for tests and benchmarks. A controller that does not answer within
+  ``lockstep_timeout`` (wall seconds) gets the state again and a throttled warning.
+- ``realtime``: free running, paced to wall-clock time (falls behind if the machine is slow;
+  `make bench` measures the real-time factor).
+"""
+
+from __future__ import annotations
+
+import time
+
+import rclpy
+from builtin_interfaces.msg import Time as TimeMsg
+from geometry_msgs.msg import PoseStamped
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import CameraInfo, Image, JointState
+from std_msgs.msg import Float64MultiArray
+from std_srvs.srv import Trigger
+
+from quadruped_grasp import names
+from quadruped_grasp.image_conversion import numpy_to_image
+from sim_bridge.scenarios import SCENARIOS, make_scenario
+from sim_bridge.simulation import COMMAND_GROUPS, CommandRejected, SimConfig, Simulation
+
+COMMAND_TOPICS = {
+    names.LEG_CONTROLLER_NODE: names.LEG_COMMANDS,
+    names.ARM_CONTROLLER_NODE: names.ARM_COMMANDS,
+}
+RELIABLE = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+
+
+def stamp_from_seconds(t: float) -> TimeMsg:
+    ns = int(round(t * 1e9))
+    return TimeMsg(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+
+
+class SimBridgeNode(Node):
+    def __init__(self, **kwargs) -> None:
+        super().__init__(names.SIM_BRIDGE_NODE, **kwargs)
+        p = self.declare_parameter
+        self.mode = p("mode", "realtime").value
+        if self.mode not in ("realtime", "lockstep"):
+            raise ValueError(f"mode must be 'realtime' or 'lockstep', got '{self.mode}'")
+        config = SimConfig(
+            physics_dt=p("physics_dt", 0.001).value,
+            control_dt=p("control_dt", 0.005).value,
+            camera_width=p("camera_width", 640).value,
+            camera_height=p("camera_height", 480).value,
+            camera_fov_deg=p("camera_fov_deg", 67.0).value,
+            shadows=p("shadows", False).value,
+            antialias=p("antialias", False).value,
+            command_timeout=p("command_timeout", 0.05).value,
+        )
+        self.camera_enabled = p("camera_enabled", True).value
+        self.camera_period = 1.0 / p("camera_rate_hz", 15.0).value
+        self.ground_truth_period = 1.0 / p("ground_truth_rate_hz", 50.0).value
+        # [''] (a ROS string array cannot be empty on the command line) means "none"
+        self.lockstep_controllers = [
+            c
+            for c in p(
+                "lockstep_controllers", [names.LEG_CONTROLLER_NODE, names.ARM_CONTROLLER_NODE]
+            ).value
+            if c
+        ]
+        unknown = set(self.lockstep_controllers) - set(COMMAND_GROUPS)
+        if unknown:
+            raise ValueError(f"lockstep_controllers names unknown controllers: {sorted(unknown)}")
+        self.lockstep_timeout = p("lockstep_timeout", 2.0).value
+        scenario_name = p("scenario", "static").value
+        if scenario_name not in SCENARIOS:
+            raise ValueError(f"scenario must be one of {SCENARIOS}, got '{scenario_name}'")
+        self.scenario = make_scenario(scenario_name, p("seed", 0).value)
+
+        self.sim = Simulation(config)
+        self.sim.reset(self.scenario.layout)
+        self.rejected_commands = dict.fromkeys(COMMAND_GROUPS, 0)
+        self.steps = 0
+        self._answered: set[str] = set()
+        self._next_camera = 0.0
+        self._next_ground_truth = 0.0
+
+        self.clock_pub = self.create_publisher(Clock, names.CLOCK, RELIABLE)
+        self.joint_pub = self.create_publisher(JointState, names.JOINT_STATES, RELIABLE)
+        self.color_pub = self.create_publisher(Image, names.COLOR_IMAGE, qos_profile_sensor_data)
+        self.depth_pub = self.create_publisher(Image, names.DEPTH_IMAGE, qos_profile_sensor_data)
+        self.color_info_pub = self.create_publisher(
+            CameraInfo, names.COLOR_CAMERA_INFO, qos_profile_sensor_data
+        )
+        self.depth_info_pub = self.create_publisher(
+            CameraInfo, names.DEPTH_CAMERA_INFO, qos_profile_sensor_data
+        )
+        self.target_pub = self.create_publisher(PoseStamped, names.SIM_TARGET_POSE, RELIABLE)
+        self.base_pub = self.create_publisher(PoseStamped, names.SIM_BASE_POSE, RELIABLE)
+        for group, topic in COMMAND_TOPICS.items():
+            self.create_subscription(
+                Float64MultiArray, topic, lambda msg, g=group: self._on_command(g, msg), RELIABLE
+            )
+        self.create_service(Trigger, names.SIM_RESET, self._on_reset)
+        self.get_logger().info(
+            f"sim_bridge up: mode={self.mode}, scenario={scenario_name}, "
+            f"physics {1 / config.physics_dt:.0f} Hz, control {1 / config.control_dt:.0f} Hz, "
+            f"camera {'%.1f Hz' % (1 / self.camera_period) if self.camera_enabled else 'off'}"
+        )
+
+    # --- callbacks -----------------------------------------------------------------------
+    def _on_command(self, group: str, msg: Float64MultiArray) -> None:
+        try:
+            self.sim.set_command(group, msg.data)
+        except CommandRejected as exc:
+            self.rejected_commands[group] += 1
+            self.get_logger().warning(
+                f"rejected command ({self.rejected_commands[group]} so far): {exc}",
+                throttle_duration_sec=1.0,
+            )
+            return
+        self._answered.add(group)
+
+    def _on_reset(self, request: Trigger.Request, response: Trigger.Response):
+        self.sim.reset()
+        self._answered.clear()
+        self._next_camera = self._next_ground_truth = 0.0
+        self.publish_state()
+        response.success = True
+        response.message = f"reset to scenario '{self.scenario.name}' (seed {self.scenario.seed})"
+        self.get_logger().info(response.message)
+        return response
+
+    # --- stepping and publishing ---------------------------------------------------------
+    def advance(self) -> None:
+        """One control period of physics, then publish what is due."""
+        self.scenario.apply(self.sim)
+        self.sim.step_control()
+        self.steps += 1
+        self.publish_state()
+
+    def publish_state(self) -> None:
+        t = self.sim.time
+        stamp = stamp_from_seconds(t)
+        self.clock_pub.publish(Clock(clock=stamp))
+        js = self.sim.joint_state()
+        msg = JointState()
+        msg.header.stamp = stamp
+        msg.name = list(js.names)
+        msg.position = js.position.tolist()
+        msg.velocity = js.velocity.tolist()
+        msg.effort = js.effort.tolist()
+        self._answered.clear()
+        self.joint_pub.publish(msg)
+        if self.camera_enabled and t + 1e-9 >= self._next_camera:
+            self._next_camera = t + self.camera_period
+            self.publish_camera(stamp)
+        if t + 1e-9 >= self._next_ground_truth:
+            self._next_ground_truth = t + self.ground_truth_period
+            self.target_pub.publish(_pose_msg(stamp, *self.sim.target_pose()))
+            self.base_pub.publish(_pose_msg(stamp, *self.sim.base_pose()))
+
+    def publish_camera(self, stamp: TimeMsg) -> None:
+        frame = self.sim.render_camera()
+        optical = names.CAMERA_OPTICAL_FRAME
+        self.color_pub.publish(numpy_to_image(frame.rgb, "rgb8", frame_id=optical, stamp=stamp))
+        self.depth_pub.publish(
+            numpy_to_image(frame.depth_mm(), "16UC1", frame_id=optical, stamp=stamp)
+        )
+        info = camera_info(
+            frame.fx,
+            frame.fy,
+            frame.cx,
+            frame.cy,
+            self.sim.config.camera_width,
+            self.sim.config.camera_height,
+        )
+        info.header.stamp = stamp
+        info.header.frame_id = optical
+        self.color_info_pub.publish(info)
+        self.depth_info_pub.publish(info)
+
+    def lockstep_ready(self) -> bool:
+        return all(c in self._answered for c in self.lockstep_controllers)
+
+    def run(self, executor: SingleThreadedExecutor) -> None:
+        """Main loop: lockstep or real-time pacing; callbacks are served in between."""
+        dt = self.sim.config.control_dt
+        self.publish_state()
+        waiting_since = time.monotonic()
+        next_wall = time.monotonic() + dt
+        while rclpy.ok(context=self.context):
+            if self.mode == "lockstep":
+                if self.lockstep_ready():
+                    self.advance()
+                    waiting_since = time.monotonic()
+                    executor.spin_once(timeout_sec=0.0)  # serve requests between steps
+                    continue
+                executor.spin_once(timeout_sec=0.05)
+                if self.lockstep_ready():
+                    continue
+                elif time.monotonic() - waiting_since > self.lockstep_timeout:
+                    missing = sorted(set(self.lockstep_controllers) - self._answered)
+                    self.get_logger().warning(
+                        f"lockstep: no answer from {missing}; publishing the state again",
+                        throttle_duration_sec=5.0,
+                    )
+                    self.publish_state()
+                    waiting_since = time.monotonic()
+            else:
+                now = time.monotonic()
+                if now < next_wall:
+                    executor.spin_once(timeout_sec=next_wall - now)
+                    continue
+                self.advance()
+                next_wall += dt
+                if now - next_wall > 0.25:  # far behind: don't try to catch up in a burst
+                    next_wall = now + dt
+
+
+def camera_info(fx: float, fy: float, cx: float, cy: float, width: int, height: int) -> CameraInfo:
+    """CameraInfo of an undistorted pinhole camera (eq. 11's intrinsics)."""
+    info = CameraInfo()
+    info.width, info.height = int(width), int(height)
+    info.distortion_model = "plumb_bob"
+    info.d = [0.0] * 5
+    info.k = [fx, 0.0, cx, 0.0, fy, cy, 0.0, 0.0, 1.0]
+    info.r = [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0]
+    info.p = [fx, 0.0, cx, 0.0, 0.0, fy, cy, 0.0, 0.0, 0.0, 1.0, 0.0]
+    return info
+
+
+def _pose_msg(stamp: TimeMsg, position, quat_xyzw) -> PoseStamped:
+    msg = PoseStamped()
+    msg.header.stamp = stamp
+    msg.header.frame_id = names.WORLD_FRAME
+    msg.pose.position.x, msg.pose.position.y, msg.pose.position.z = (float(v) for v in position)
+    o = msg.pose.orientation
+    o.x, o.y, o.z, o.w = (float(v) for v in quat_xyzw)
+    return msg
+
+
+def main(args=None) -> None:
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = SimBridgeNode()
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        node.run(executor)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except ValueError as exc:  # bad parameters: say which, exit non-zero, no traceback
+        rclpy.logging.get_logger(names.SIM_BRIDGE_NODE).fatal(str(exc))
+        raise SystemExit(2) from None
+    finally:
+        if node is not None:
+            node.sim.close()
+            node.destroy_node()
+        rclpy.try_shutdown()
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,137 @@
+"""The MuJoCo simulation core (no ROS): commands, staleness, camera geometry, scenarios."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from quadruped_grasp import names
+from quadruped_grasp.frames import CAMERA_LINK_R_OPTICAL
+from sim_bridge.scenarios import SCENARIOS, make_scenario
+from sim_bridge.simulation import CommandRejected, SimConfig, Simulation
+
+
+@pytest.fixture(scope="module")
+def sim():
+    s = Simulation(SimConfig(camera_width=320, camera_height=240))
+    yield s
+    s.close()
+
+
+def test_config_rejects_slow_physics_and_fractional_control():
+    with pytest.raises(ValueError, match="500 Hz"):
+        SimConfig(physics_dt=0.004)
+    with pytest.raises(ValueError, match="multiple"):
+        SimConfig(physics_dt=0.001, control_dt=0.0025)
+
+
+def test_joint_state_reports_all_actuated_joints_at_the_standing_pose(sim):
+    sim.reset(make_scenario("idle").layout)
+    js = sim.joint_state()
+    assert js.names == names.ALL_JOINTS
+    pose = dict(zip(js.names, js.position, strict=True))
+    assert pose["lf_kfe"] == pytest.approx(2 * pose["lf_hfe"])
+    assert sim.base_pose()[0][2] == pytest.approx(0.62)
+
+
+@pytest.mark.parametrize(
+    "values, match",
+    [([0.0] * 11, "11 values, expected 12"), ([0.0] * 11 + [math.nan], "non-finite")],
+)
+def test_bad_commands_are_rejected_and_the_last_good_one_kept(sim, values, match):
+    sim.reset()
+    good = np.linspace(-5, 5, 12)
+    sim.set_command(names.LEG_CONTROLLER_NODE, good)
+    with pytest.raises(CommandRejected, match=match):
+        sim.set_command(names.LEG_CONTROLLER_NODE, values)
+    sim.step_control()
+    ctrl = [sim.data.ctrl[sim.model.actuator(j).id] for j in names.LEG_JOINTS]
+    np.testing.assert_allclose(ctrl, good)
+
+
+def test_unknown_group_is_rejected(sim):
+    with pytest.raises(CommandRejected, match="unknown command group"):
+        sim.set_command("gripper", [0.0])
+
+
+def test_stale_commands_are_zeroed(sim):
+    sim.reset()
+    sim.set_command(names.ARM_CONTROLLER_NODE, [10.0] * 6)
+    sim.step_control()
+    arm_ids = [sim.model.actuator(j).id for j in names.ARM_CONTROLLER_JOINTS]
+    assert np.all(sim.data.ctrl[arm_ids] == 10.0)
+    steps = int(sim.config.command_timeout / sim.config.control_dt) + 2
+    for _ in range(steps):
+        sim.step_control()
+    assert np.all(sim.data.ctrl[arm_ids] == 0.0)
+    assert sim.stale_zeroed[names.ARM_CONTROLLER_NODE] >= 1
+
+
+def test_physics_substeps_per_control_period(sim):
+    sim.reset()
+    t0 = sim.time
+    sim.step_control()
+    assert sim.time - t0 == pytest.approx(sim.config.control_dt)
+    assert sim.config.substeps == 5
+
+
+def test_camera_projects_the_target_where_depth_says_it_is(sim):
+    """Pinhole model (eq. 11) with the published intrinsics matches the rendered depth."""
+    sim.reset(make_scenario("static", seed=3).layout)
+    frame = sim.render_camera()
+    assert frame.rgb.shape == (240, 320, 3) and frame.rgb.dtype == np.uint8
+    cam_pos, cam_rot = sim.camera_pose()
+    target, _ = sim.target_pose()
+    bag_rot = sim.data.xmat[sim.model.body("target_bag").id].reshape(3, 3)
+    top = target + bag_rot @ np.array([0.0, 0.04, 0.06])  # on the top face, beside the seam
+    p_optical = (cam_rot @ CAMERA_LINK_R_OPTICAL).T @ (top - cam_pos)
+    assert p_optical[2] > 0.2, "target must be in front of the camera at the home pose"
+    u = frame.fx * p_optical[0] / p_optical[2] + frame.cx
+    v = frame.fy * p_optical[1] / p_optical[2] + frame.cy
+    assert 0 <= u < 320 and 0 <= v < 240, "target must be in view at the home pose"
+    measured = frame.depth_m[int(round(v)), int(round(u))]
+    assert measured == pytest.approx(p_optical[2], abs=0.01)
+    assert frame.depth_mm()[int(round(v)), int(round(u))] == pytest.approx(
+        1000 * p_optical[2], abs=10
+    )
+
+
+def test_depth_beyond_range_is_invalid():
+    sim = Simulation(SimConfig(camera_width=64, camera_height=48, depth_max_m=0.5))
+    frame = sim.render_camera()
+    assert np.isnan(frame.depth_m).all()
+    assert (frame.depth_mm() == 0).all()
+    sim.close()
+
+
+def _hold_pose(sim: Simulation, q0: np.ndarray) -> None:
+    """Stiff joint PD so the robot stands still while the props move (no controller nodes)."""
+    js = sim.joint_state()
+    effort = 3000.0 * (q0 - js.position) - 100.0 * js.velocity
+    sim.set_command(names.LEG_CONTROLLER_NODE, effort[: len(names.LEG_JOINTS)])
+    sim.set_command(names.ARM_CONTROLLER_NODE, effort[len(names.LEG_JOINTS) :])
+
+
+@pytest.mark.parametrize("name", ["dts", "dtbs"])
+def test_dragged_scenarios_move_the_target_and_static_ones_do_not(sim, name):
+    moving = make_scenario(name, seed=2)
+    still = make_scenario("static" if name == "dts" else "dbs", seed=2)
+    steps = int((moving.drag.start_s + 2.5) / sim.config.control_dt)
+    for scenario, expect_motion in ((moving, True), (still, False)):
+        sim.reset(scenario.layout)
+        q0 = sim.joint_state().position
+        start = sim.target_pose()[0]
+        for _ in range(steps):
+            _hold_pose(sim, q0)
+            scenario.apply(sim)
+            sim.step_control()
+        moved = np.linalg.norm(sim.target_pose()[0][:2] - start[:2])
+        assert (moved > 0.05) == expect_motion, (scenario.name, moved)
+
+
+def test_unknown_scenario_is_a_clear_error():
+    with pytest.raises(ValueError, match="unknown scenario"):
+        make_scenario("flying")
+    assert set(SCENARIOS) >= {"static", "dts", "dbs", "dtbs"}
