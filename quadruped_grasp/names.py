@@ -32,6 +32,7 @@ SIM_TARGET_POSE = "/sim/target_pose"
 SIM_BASE_POSE = "/sim/base_pose"
 SIM_RESET = "/sim/reset"
 ESTOP = "/estop"
+DIAGNOSTICS = "/diagnostics"  # diagnostic_msgs/DiagnosticArray: per-node counters, 1 Hz
 
 # Joints, in the order every controller uses for its command vector.
 LEGS = ("lf", "rf", "lh", "rh")

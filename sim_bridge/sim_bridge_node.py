@@ -19,6 +19,7 @@ import time
 
 import rclpy
 from builtin_interfaces.msg import Time as TimeMsg
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseStamped
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
@@ -107,6 +108,10 @@ class SimBridgeNode(Node):
                 Float64MultiArray, topic, lambda msg, g=group: self._on_command(g, msg), RELIABLE
             )
         self.create_service(Trigger, names.SIM_RESET, self._on_reset)
+        self.diagnostics_pub = self.create_publisher(DiagnosticArray, names.DIAGNOSTICS, RELIABLE)
+        self.create_timer(1.0, self.publish_diagnostics)
+        self._diag_wall = time.monotonic()
+        self._diag_sim = 0.0
         self.get_logger().info(
             f"sim_bridge up: mode={self.mode}, scenario={scenario_name}, "
             f"physics {1 / config.physics_dt:.0f} Hz, control {1 / config.control_dt:.0f} Hz, "
@@ -184,6 +189,33 @@ class SimBridgeNode(Node):
         info.header.frame_id = optical
         self.color_info_pub.publish(info)
         self.depth_info_pub.publish(info)
+
+    def publish_diagnostics(self) -> None:
+        """Counters and the real-time factor since the last report, on /diagnostics."""
+        now = time.monotonic()
+        rtf = (self.sim.time - self._diag_sim) / max(now - self._diag_wall, 1e-9)
+        self._diag_wall, self._diag_sim = now, self.sim.time
+        values = {
+            "sim_time": f"{self.sim.time:.3f}",
+            "steps": str(self.steps),
+            "real_time_factor": f"{rtf:.3f}",
+            "mode": self.mode,
+        }
+        for group in COMMAND_GROUPS:
+            values[f"{group}_rejected_commands"] = str(self.rejected_commands[group])
+            values[f"{group}_stale_zeroed"] = str(self.sim.stale_zeroed[group])
+        status = DiagnosticStatus(
+            level=DiagnosticStatus.OK
+            if not any(self.rejected_commands.values())
+            else DiagnosticStatus.WARN,
+            name=f"{names.SIM_BRIDGE_NODE}: simulation",
+            hardware_id="mujoco",
+            message=f"t={self.sim.time:.2f}s rtf={rtf:.2f}",
+            values=[KeyValue(key=k, value=v) for k, v in values.items()],
+        )
+        msg = DiagnosticArray(status=[status])
+        msg.header.stamp = stamp_from_seconds(self.sim.time)
+        self.diagnostics_pub.publish(msg)
 
     def lockstep_ready(self) -> bool:
         return all(c in self._answered for c in self.lockstep_controllers)

@@ -1,0 +1,150 @@
+"""sim_bridge_node over DDS: topics and their types, bad commands, lockstep, reset."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from diagnostic_msgs.msg import DiagnosticArray
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.qos import qos_profile_sensor_data
+from ros_helpers import NodeProcess, spin_until, stamp_seconds
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import CameraInfo, Image, JointState
+from std_msgs.msg import Float64MultiArray
+from std_srvs.srv import Trigger
+
+from quadruped_grasp import names
+from quadruped_grasp.image_conversion import depth_to_metres, image_to_numpy
+
+pytestmark = pytest.mark.ros
+
+SMALL_CAMERA = ["-p", "camera_width:=160", "-p", "camera_height:=120"]
+
+
+@pytest.fixture
+def probe(rclpy_context):
+    node = Node("probe", context=rclpy_context)
+    executor = SingleThreadedExecutor(context=rclpy_context)
+    executor.add_node(node)
+    yield node, executor
+    executor.shutdown()
+    node.destroy_node()
+
+
+def start_sim(child_env, tmp_path, *extra: str) -> NodeProcess:
+    return NodeProcess(
+        "sim_bridge.sim_bridge_node",
+        ["-p", "mode:=lockstep", *SMALL_CAMERA, *extra],
+        child_env,
+        tmp_path / "sim.log",
+    )
+
+
+def test_publishes_state_clock_camera_and_ground_truth(probe, child_env, tmp_path):
+    node, executor = probe
+    got: dict[str, list] = {k: [] for k in ("js", "clock", "color", "depth", "info")}
+    node.create_subscription(JointState, names.JOINT_STATES, got["js"].append, 10)
+    node.create_subscription(Clock, names.CLOCK, got["clock"].append, 10)
+    node.create_subscription(Image, names.COLOR_IMAGE, got["color"].append, qos_profile_sensor_data)
+    node.create_subscription(Image, names.DEPTH_IMAGE, got["depth"].append, qos_profile_sensor_data)
+    node.create_subscription(
+        CameraInfo, names.COLOR_CAMERA_INFO, got["info"].append, qos_profile_sensor_data
+    )
+    sim = start_sim(child_env, tmp_path, "-p", "lockstep_controllers:=['']")
+    try:
+        assert spin_until(node, executor, lambda: all(len(v) >= 3 for v in got.values()), 30), {
+            k: len(v) for k, v in got.items()
+        }
+    finally:
+        assert sim.stop() == 0, sim.output()
+    js = got["js"][-1]
+    assert tuple(js.name) == names.ALL_JOINTS
+    assert len(js.position) == len(js.velocity) == len(js.effort) == len(names.ALL_JOINTS)
+    assert stamp_seconds(got["clock"][-1].clock) > 0.0
+    # the first frame: without controllers the robot sinks to the ground afterwards
+    color, depth, info = got["color"][0], got["depth"][0], got["info"][0]
+    assert color.encoding == "rgb8" and depth.encoding == "16UC1"
+    assert image_to_numpy(color).shape == (120, 160, 3)
+    assert np.nanmax(depth_to_metres(depth)) > 0.3
+    assert color.header.frame_id == depth.header.frame_id == names.CAMERA_OPTICAL_FRAME
+    stamps = {stamp_seconds(m.header.stamp) for m in got["info"]}
+    assert stamp_seconds(got["color"][-1].header.stamp) in stamps
+    assert (info.width, info.height) == (160, 120) and info.k[0] > 0 and info.k[2] == 79.5
+
+
+def test_rejects_and_counts_bad_commands_without_crashing(probe, child_env, tmp_path):
+    node, executor = probe
+    pub = node.create_publisher(Float64MultiArray, names.LEG_COMMANDS, 10)
+    states: list = []
+    node.create_subscription(JointState, names.JOINT_STATES, states.append, 10)
+    rejected: dict[str, int] = {}
+
+    def on_diagnostics(msg: DiagnosticArray) -> None:
+        for status in msg.status:
+            for kv in status.values:
+                if kv.key.endswith("_rejected_commands"):
+                    rejected[kv.key.removesuffix("_rejected_commands")] = int(kv.value)
+
+    node.create_subscription(DiagnosticArray, names.DIAGNOSTICS, on_diagnostics, 10)
+    sim = start_sim(child_env, tmp_path, "-p", "lockstep_controllers:=['']")
+    try:
+        assert spin_until(node, executor, lambda: pub.get_subscription_count() > 0, 20)
+        assert spin_until(node, executor, lambda: len(states) > 0, 20)
+        pub.publish(Float64MultiArray(data=[0.0] * 5))
+        pub.publish(Float64MultiArray(data=[float("nan")] * 12))
+        assert spin_until(node, executor, lambda: rejected.get("leg_controller") == 2, 10), rejected
+        n = len(states)
+        assert spin_until(node, executor, lambda: len(states) > n + 10, 10), "sim stopped"
+    finally:
+        assert sim.stop() == 0
+    assert "5 values, expected 12" in sim.output()
+    assert rejected == {"leg_controller": 2, "arm_controller": 0}
+
+
+def test_lockstep_advances_only_when_the_controllers_answer(probe, child_env, tmp_path):
+    node, executor = probe
+    pub = node.create_publisher(Float64MultiArray, names.LEG_COMMANDS, 10)
+    stamps: list[float] = []
+    answers = {"left": 10}
+
+    def on_state(msg: JointState) -> None:
+        stamps.append(stamp_seconds(msg.header.stamp))
+        if answers["left"] > 0:
+            answers["left"] -= 1
+            pub.publish(Float64MultiArray(data=[0.0] * 12))
+
+    node.create_subscription(JointState, names.JOINT_STATES, on_state, 10)
+    sim = start_sim(
+        child_env, tmp_path, "-p", "lockstep_controllers:=['leg_controller']",
+        "-p", "lockstep_timeout:=0.3", "-p", "camera_enabled:=false",
+    )  # fmt: skip
+    try:
+        assert spin_until(node, executor, lambda: answers["left"] == 0, 20)
+        spin_until(node, executor, lambda: False, 1.5)  # no more answers: time must stand still
+    finally:
+        assert sim.stop() == 0
+    assert max(stamps) == pytest.approx(10 * 0.005)
+    assert stamps.count(max(stamps)) >= 2, "the unanswered state is published again"
+    assert "no answer from ['leg_controller']" in sim.output()
+
+
+def test_reset_service_restarts_time_and_pose(probe, child_env, tmp_path):
+    node, executor = probe
+    stamps: list[float] = []
+    node.create_subscription(
+        JointState, names.JOINT_STATES, lambda m: stamps.append(stamp_seconds(m.header.stamp)), 10
+    )
+    client = node.create_client(Trigger, names.SIM_RESET)
+    sim = start_sim(child_env, tmp_path, "-p", "lockstep_controllers:=['']")
+    try:
+        assert spin_until(node, executor, lambda: stamps and stamps[-1] > 0.5, 30)
+        assert client.wait_for_service(timeout_sec=10)
+        future = client.call_async(Trigger.Request())
+        assert spin_until(node, executor, future.done, 10)
+        assert future.result().success
+        n = len(stamps)
+        assert spin_until(node, executor, lambda: len(stamps) > n + 2, 10)
+    finally:
+        assert sim.stop() == 0
+    assert min(stamps[n - 1 :]) < 0.1, "time restarts after /sim/reset"
