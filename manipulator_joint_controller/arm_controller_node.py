@@ -1,0 +1,71 @@
+"""Manipulator Joint Controller node: PID + gravity feed-forward for the arm, and the gripper.
+
+``/gripper/command`` (std_msgs/Float64) is the target opening in metres, 0 (closed) to
+names.GRIPPER_MAX_OPENING_M; it is clamped, NaN is rejected, and gripper_joint (one finger's
+travel) tracks half of it. ``gripper_max_effort`` caps the finger force: closing on an object
+squeezes it with at most that force.
+"""
+
+from __future__ import annotations
+
+import rclpy
+from rclpy.executors import ExternalShutdownException
+from std_msgs.msg import Float64
+
+from manipulator_joint_controller.feedforward import ArmGravityFeedForward
+from manipulator_joint_controller.gripper import (
+    DEFAULT_GRIPPER_MAX_EFFORT,
+    gripper_travel_for_opening,
+    with_gripper_effort,
+)
+from quadruped_grasp import names
+from quadruped_grasp.joint_control import own_group
+from quadruped_grasp.joint_controller_node import RELIABLE_10, JointControllerNode
+from quadruped_grasp.robot_model import JointLimits
+
+
+class ArmControllerNode(JointControllerNode):
+    def __init__(self, **node_kwargs):
+        super().__init__(
+            names.ARM_CONTROLLER_NODE,
+            names.ARM_CONTROLLER_JOINTS,
+            own_group,
+            names.ARM_COMMANDS,
+            names.ARM_TRAJECTORY,
+            ArmGravityFeedForward,
+            **node_kwargs,
+        )
+        self.create_subscription(Float64, names.GRIPPER_COMMAND, self._on_gripper, RELIABLE_10)
+
+    def effort_limits(self, limits: JointLimits) -> JointLimits:
+        grip = self.declare_parameter("gripper_max_effort", DEFAULT_GRIPPER_MAX_EFFORT).value
+        return with_gripper_effort(limits, float(grip))
+
+    def _on_gripper(self, msg: Float64) -> None:
+        # NaN stays NaN through the clamp and is rejected (and counted) by the controller.
+        reason = self.controller.set_joint_reference(
+            names.GRIPPER_JOINT, gripper_travel_for_opening(msg.data)
+        )
+        if reason is not None:
+            self.get_logger().warning(
+                f"gripper command {msg.data} rejected "
+                f"({self.counters.rejected_gripper_commands} so far): {reason}"
+            )
+
+
+def main(args: list[str] | None = None) -> None:
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = ArmControllerNode()
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,593 @@
+"""Joint-space PID control and trajectory sampling shared by the leg and arm controllers.
+
+Plain Python (no ROS) so that unit tests and the MuJoCo closed-loop test run the same control law
+as the nodes. The paper's LJC and MJC "utilize a PID algorithm" (Section 3.1); this module is
+that PID, per joint and vectorised:
+
+    tau = clamp(kp * (q_ref - q) + kd * (qd_ref - qd) + i_term + tau_ff, -effort, effort)
+    i_term <- clamp(i_term + dt * ki * (q_ref - q) [+ back-calculation], -i_clamp, i_clamp)
+
+* The D term acts on the measured joint velocity against the reference velocity (the slope of
+  the active trajectory segment), so a step in the reference gives no derivative kick.
+* Anti-windup follows ros-controls control_toolbox: ``conditional_integration`` freezes the
+  integral of a joint whose output is saturated while its error would push it further into
+  saturation; ``back_calculation`` bleeds the integral by (tau_sat - tau) / tracking_time_constant;
+  ``none`` only applies ``i_clamp``. Saturation is judged on the total effort (PID + feed-forward),
+  which is what the actuator receives.
+* References are clamped to the joint position limits; efforts to the effort limits.
+
+Safety behaviour of :class:`JointController` (the node adds the watchdog and the e-stop service):
+
+* Until the first joint state arrives nothing is commanded. The first state sets the reference
+  to the measured position ("hold").
+* Stale states (``on_stale``): the active trajectory is aborted, the integral is reset and the
+  reference is frozen at the last measured position with zero reference velocity. When states
+  resume the controller holds that position until a new trajectory arrives.
+* E-stop engaged: reference := measured position at engagement, trajectory aborted, integral
+  reset, feed-forward zero (the PID keeps holding), new trajectories and gripper commands
+  rejected until released. On release the controller keeps holding that position, with the
+  feed-forward back on and the integral reset again.
+* Time going backwards (a simulator reset) is treated like a fresh start: hold the measured
+  position, integral reset.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from enum import StrEnum
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+
+from quadruped_grasp.robot_model import JointLimits
+
+
+class AntiWindup(StrEnum):
+    """Anti-windup strategies, named as in control_toolbox's ``AntiWindupStrategy``."""
+
+    NONE = "none"
+    CONDITIONAL_INTEGRATION = "conditional_integration"
+    BACK_CALCULATION = "back_calculation"
+
+
+@dataclass(frozen=True)
+class PidGains:
+    """Gains of one joint (or one joint group). ``i_clamp`` bounds the integral term, in N*m or N."""
+
+    p: float
+    i: float = 0.0
+    d: float = 0.0
+    i_clamp: float = 0.0
+
+    def __post_init__(self) -> None:
+        values = (self.p, self.i, self.d, self.i_clamp)
+        if not all(np.isfinite(v) and v >= 0.0 for v in values):
+            raise ValueError(f"PID gains must be finite and >= 0, got {self}")
+
+
+@dataclass(frozen=True)
+class PidConfig:
+    """Per-joint gains, effort limits and the anti-windup strategy, as arrays in joint order."""
+
+    kp: np.ndarray
+    ki: np.ndarray
+    kd: np.ndarray
+    i_clamp: np.ndarray
+    effort_limit: np.ndarray
+    antiwindup: AntiWindup = AntiWindup.CONDITIONAL_INTEGRATION
+    # Back-calculation only; 0 picks control_toolbox's default: sqrt(kd/ki), or kp/ki if kd = 0.
+    tracking_time_constant: float = 0.0
+
+    @classmethod
+    def from_gains(
+        cls,
+        gains: Sequence[PidGains],
+        effort_limit: Sequence[float],
+        antiwindup: AntiWindup | str = AntiWindup.CONDITIONAL_INTEGRATION,
+        tracking_time_constant: float = 0.0,
+    ) -> PidConfig:
+        effort = np.asarray(effort_limit, dtype=float)
+        if effort.shape != (len(gains),) or np.any(~(effort > 0.0)):
+            raise ValueError("need one positive effort limit per joint")
+        if not (np.isfinite(tracking_time_constant) and tracking_time_constant >= 0.0):
+            raise ValueError("tracking_time_constant must be >= 0")
+        return cls(
+            kp=np.array([g.p for g in gains]),
+            ki=np.array([g.i for g in gains]),
+            kd=np.array([g.d for g in gains]),
+            i_clamp=np.array([g.i_clamp for g in gains]),
+            effort_limit=effort,
+            antiwindup=AntiWindup(antiwindup),
+            tracking_time_constant=float(tracking_time_constant),
+        )
+
+    @property
+    def size(self) -> int:
+        return len(self.kp)
+
+
+class Pid:
+    """Vectorised PID with integral clamp, anti-windup and output saturation."""
+
+    def __init__(self, config: PidConfig):
+        self.config = config
+        self.i_term = np.zeros(config.size)
+        self._trk_tc = self._tracking_time_constants(config)
+
+    @staticmethod
+    def _tracking_time_constants(config: PidConfig) -> np.ndarray:
+        if config.tracking_time_constant > 0.0:
+            return np.full(config.size, config.tracking_time_constant)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            default = np.where(
+                config.kd > 0.0, np.sqrt(config.kd / config.ki), config.kp / config.ki
+            )
+        # ki = 0: nothing integrates, the value is never used; keep it finite.
+        return np.where(config.ki > 0.0, default, 1.0)
+
+    def reset(self) -> None:
+        self.i_term[:] = 0.0
+
+    def compute(
+        self,
+        error: np.ndarray,
+        error_dot: np.ndarray,
+        dt: float,
+        feedforward: np.ndarray | None = None,
+    ) -> np.ndarray:
+        """Saturated effort for position error ``q_ref - q`` and velocity error ``qd_ref - qd``.
+
+        ``dt <= 0`` (a repeated time stamp) computes the output without integrating.
+        """
+        cfg = self.config
+        ff = np.zeros(cfg.size) if feedforward is None else np.asarray(feedforward, dtype=float)
+        pd = cfg.kp * error + cfg.kd * error_dot + ff
+        unsaturated = pd + self.i_term
+        saturated = np.clip(unsaturated, -cfg.effort_limit, cfg.effort_limit)
+        if dt > 0.0:
+            increment = dt * cfg.ki * error
+            if cfg.antiwindup is AntiWindup.CONDITIONAL_INTEGRATION:
+                # control_toolbox: integrate when unsaturated or when the error points back.
+                integrate = (unsaturated == saturated) | (error * unsaturated <= 0.0)
+                increment = np.where(integrate, increment, 0.0)
+            elif cfg.antiwindup is AntiWindup.BACK_CALCULATION:
+                increment = increment + dt * (saturated - unsaturated) / self._trk_tc
+                increment = np.where(cfg.ki > 0.0, increment, 0.0)
+            self.i_term = np.clip(self.i_term + increment, -cfg.i_clamp, cfg.i_clamp)
+        return saturated
+
+
+# --- trajectories ------------------------------------------------------------------------------
+
+
+def validate_trajectory(
+    joint_names: Sequence[str],
+    times_from_start: Sequence[float],
+    positions: Sequence[Sequence[float]],
+    controller_joints: Sequence[str],
+    velocities: Sequence[Sequence[float]] | None = None,
+) -> str | None:
+    """Why a trajectory cannot be executed, or None when it can.
+
+    ``velocities`` (per point, may be empty) are checked for size only: the controller derives
+    reference velocities from the interpolated positions.
+    """
+    if len(joint_names) == 0:
+        return "no joint names"
+    unknown = sorted(set(joint_names) - set(controller_joints))
+    if unknown:
+        return f"unknown joint names {unknown} (this controller has {list(controller_joints)})"
+    if len(set(joint_names)) != len(joint_names):
+        return f"duplicated joint names in {list(joint_names)}"
+    if len(positions) == 0:
+        return "no points"
+    if len(times_from_start) != len(positions):
+        return f"{len(times_from_start)} times for {len(positions)} points"
+    times = np.asarray(times_from_start, dtype=float)
+    if not np.all(np.isfinite(times)):
+        return "non-finite time_from_start"
+    if times[0] < 0.0:
+        return f"negative time_from_start {times[0]:.6f} s"
+    if np.any(np.diff(times) <= 0.0):
+        k = int(np.argmax(np.diff(times) <= 0.0)) + 1
+        return (
+            f"time_from_start not strictly increasing at point {k} "
+            f"({times[k - 1]:.6f} s then {times[k]:.6f} s)"
+        )
+    n = len(joint_names)
+    for k, point in enumerate(positions):
+        if len(point) != n:
+            return f"point {k} has {len(point)} positions for {n} joints"
+        if not np.all(np.isfinite(np.asarray(point, dtype=float))):
+            return f"point {k} has non-finite positions"
+    for k, point in enumerate(velocities or ()):
+        if len(point) not in (0, n):
+            return f"point {k} has {len(point)} velocities for {n} joints"
+    return None
+
+
+@dataclass(frozen=True)
+class TrajectorySample:
+    positions: np.ndarray
+    velocities: np.ndarray
+    finished: bool
+
+
+class TrajectorySampler:
+    """Piecewise-linear position reference through validated points, in absolute time.
+
+    Before the first point the reference moves linearly from ``start_positions`` (the reference
+    held when the trajectory arrived) at ``start_time``; after the last point it holds the last
+    point. Velocities are the segment slopes (zero while holding).
+    """
+
+    def __init__(
+        self,
+        start_time: float,
+        start_positions: np.ndarray,
+        times_from_start: Sequence[float],
+        positions: np.ndarray,
+    ):
+        self.start_time = float(start_time)
+        points = np.asarray(positions, dtype=float)
+        tfs = np.asarray(times_from_start, dtype=float)
+        start = np.asarray(start_positions, dtype=float)[None, :]
+        if tfs[0] > 0.0:
+            tfs = np.concatenate(([0.0], tfs))
+            points = np.concatenate((start, points))
+        self.times = self.start_time + tfs
+        self.points = points
+        self.end_time = float(self.times[-1])
+
+    def sample(self, t: float) -> TrajectorySample:
+        zero = np.zeros(self.points.shape[1])
+        if t >= self.end_time:
+            return TrajectorySample(self.points[-1].copy(), zero, True)
+        if t < self.times[0]:
+            return TrajectorySample(self.points[0].copy(), zero, False)
+        k = int(np.searchsorted(self.times, t, side="right")) - 1
+        t0, t1 = self.times[k], self.times[k + 1]
+        slope = (self.points[k + 1] - self.points[k]) / (t1 - t0)
+        return TrajectorySample(self.points[k] + slope * (t - t0), slope, False)
+
+
+# --- the controller core -----------------------------------------------------------------------
+
+FeedForward = Callable[[Mapping[str, float]], np.ndarray]
+"""Feed-forward efforts in controller joint order from all measured joint positions by name."""
+
+
+@dataclass
+class ControllerCounters:
+    """What the controller refused or survived; the node logs and exposes these."""
+
+    rejected_states: int = 0
+    rejected_trajectories: int = 0
+    rejected_gripper_commands: int = 0
+    stale_events: int = 0
+    time_resets: int = 0
+    clamped_trajectory_points: int = 0
+
+
+@dataclass
+class _ActiveTrajectory:
+    sampler: TrajectorySampler
+    indices: np.ndarray  # controller joint index of each trajectory column
+    owned: np.ndarray = field(init=False)  # columns still driven (others were overridden)
+
+    def __post_init__(self) -> None:
+        self.owned = np.ones(len(self.indices), dtype=bool)
+
+
+class JointController:
+    """References, trajectory, PID, feed-forward and the safety states of one joint controller."""
+
+    def __init__(
+        self,
+        joints: Sequence[str],
+        limits: JointLimits,
+        pid_config: PidConfig,
+        feedforward: FeedForward | None = None,
+    ):
+        if tuple(limits.names) != tuple(joints) or pid_config.size != len(joints):
+            raise ValueError("limits and gains must be given in the controller's joint order")
+        self.joints = tuple(joints)
+        self.index = {name: i for i, name in enumerate(self.joints)}
+        self.limits = limits
+        self.pid = Pid(pid_config)
+        self.feedforward = feedforward
+        self.feedforward_enabled = feedforward is not None
+        self.counters = ControllerCounters()
+        self.estop_engaged = False
+        self.q_ref: np.ndarray | None = None
+        self.qd_ref = np.zeros(len(self.joints))
+        self.last_time: float | None = None
+        self.last_positions: np.ndarray | None = None
+        self._trajectory: _ActiveTrajectory | None = None
+
+    # --- state ----------------------------------------------------------------------------
+    @property
+    def has_state(self) -> bool:
+        return self.last_positions is not None
+
+    @property
+    def trajectory_active(self) -> bool:
+        return self._trajectory is not None
+
+    def update(
+        self,
+        t: float,
+        positions: np.ndarray,
+        velocities: np.ndarray | None,
+        all_positions: Mapping[str, float] | None = None,
+    ) -> np.ndarray:
+        """Effort command for a measured state at time ``t`` (s); inputs validated by the caller.
+
+        ``velocities`` None (a position-only state) is estimated by a backward difference.
+        ``all_positions`` (every joint in the state, by name) feeds the feed-forward model.
+        """
+        q = np.asarray(positions, dtype=float)
+        if self.last_time is not None and t < self.last_time:
+            self.counters.time_resets += 1
+            self.last_time = None
+            self._hold(q)
+        if self.q_ref is None:
+            self._hold(q)
+        dt = 0.0 if self.last_time is None else max(t - self.last_time, 0.0)
+        if velocities is not None:
+            qd = np.asarray(velocities, dtype=float)
+        elif dt > 0.0 and self.last_positions is not None:
+            qd = (q - self.last_positions) / dt
+        else:
+            qd = np.zeros(len(self.joints))
+        self.last_time = t
+        self.last_positions = q.copy()
+        self._sample_trajectory(t)
+        tau_ff = None
+        if self.feedforward_enabled and not self.estop_engaged and self.feedforward is not None:
+            tau_ff = self.feedforward(all_positions or dict(zip(self.joints, q, strict=True)))
+        return self.pid.compute(self.q_ref - q, self.qd_ref - qd, dt, tau_ff)
+
+    def _sample_trajectory(self, t: float) -> None:
+        active = self._trajectory
+        if active is None:
+            return
+        sample = active.sampler.sample(t)
+        idx = active.indices[active.owned]
+        self.q_ref[idx] = sample.positions[active.owned]
+        self.qd_ref[idx] = sample.velocities[active.owned]
+        if sample.finished:
+            self._trajectory = None
+
+    def _hold(self, q: np.ndarray) -> None:
+        self._trajectory = None
+        self.q_ref = self.limits.clamp_position(np.asarray(q, dtype=float).copy())
+        self.qd_ref = np.zeros(len(self.joints))
+        self.pid.reset()
+
+    # --- commands -------------------------------------------------------------------------
+    def set_trajectory(
+        self,
+        joint_names: Sequence[str],
+        times_from_start: Sequence[float],
+        positions: Sequence[Sequence[float]],
+        start_time: float | None = None,
+        velocities: Sequence[Sequence[float]] | None = None,
+    ) -> str | None:
+        """Start a trajectory (``start_time`` None: now). Returns the rejection reason or None.
+
+        Joints the trajectory does not name keep their current reference.
+        """
+        reason = validate_trajectory(
+            joint_names, times_from_start, positions, self.joints, velocities
+        )
+        if reason is None and self.estop_engaged:
+            reason = "e-stop engaged"
+        if reason is None and not self.has_state:
+            reason = "no joint state received yet"
+        if reason is not None:
+            self.counters.rejected_trajectories += 1
+            return reason
+        indices = np.array([self.index[n] for n in joint_names])
+        points = np.asarray(positions, dtype=float)
+        lower, upper = self.limits.lower[indices], self.limits.upper[indices]
+        clamped = np.clip(points, lower, upper)
+        self.counters.clamped_trajectory_points += int(np.any(clamped != points, axis=1).sum())
+        # Joints that the new trajectory does not name freeze at their current reference.
+        self.qd_ref = np.zeros(len(self.joints))
+        t0 = self.last_time if start_time is None else float(start_time)
+        sampler = TrajectorySampler(t0, self.q_ref[indices], times_from_start, clamped)
+        self._trajectory = _ActiveTrajectory(sampler, indices)
+        return None
+
+    def set_joint_reference(self, joint: str, position: float) -> str | None:
+        """Set one joint's reference directly (the gripper); it leaves trajectory control."""
+        reason = None
+        if self.estop_engaged:
+            reason = "e-stop engaged"
+        elif not np.isfinite(position):
+            reason = f"non-finite reference {position}"
+        elif not self.has_state:
+            reason = "no joint state received yet"
+        if reason is not None:
+            self.counters.rejected_gripper_commands += 1
+            return reason
+        i = self.index[joint]
+        active = self._trajectory
+        if active is not None:
+            active.owned &= active.indices != i
+        self.q_ref[i] = np.clip(position, self.limits.lower[i], self.limits.upper[i])
+        self.qd_ref[i] = 0.0
+        return None
+
+    def on_stale(self) -> None:
+        """Joint states stopped: abort, reset the integral, freeze at the last measured position."""
+        self.counters.stale_events += 1
+        if self.last_positions is not None:
+            self._hold(self.last_positions)
+
+    def engage_estop(self) -> None:
+        self.estop_engaged = True
+        if self.last_positions is not None:
+            self._hold(self.last_positions)
+        else:
+            self.pid.reset()
+
+    def release_estop(self) -> None:
+        """Back to normal; the integral restarts so it does not add to the returning feed-forward."""
+        self.estop_engaged = False
+        self.pid.reset()
+
+
+def joint_type_group(joint: str) -> str:
+    """Gains shared per joint type: ``lf_kfe`` -> ``kfe`` (the legs)."""
+    return joint.rsplit("_", 1)[1]
+
+
+def own_group(joint: str) -> str:
+    """Every joint its own gains (the arm)."""
+    return joint
+
+
+def gains_for_joints(
+    joints: Sequence[str], groups: Mapping[str, PidGains], group_of: Callable[[str], str]
+) -> list[PidGains]:
+    """Per-joint gains from per-group gains (e.g. all ``*_kfe`` joints share ``kfe``)."""
+    missing = sorted({group_of(j) for j in joints} - set(groups))
+    if missing:
+        raise ValueError(f"no gains for joint groups {missing}")
+    return [groups[group_of(j)] for j in joints]
+
+
+# --- joint states ------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class MeasuredState:
+    """One joint state reduced to a controller's joints (and every robot joint for feed-forward)."""
+
+    positions: np.ndarray
+    velocities: np.ndarray | None  # None: the message carried no velocities
+    all_positions: dict[str, float]
+
+
+def select_joint_state(
+    state_names: Sequence[str],
+    positions: Sequence[float],
+    velocities: Sequence[float],
+    joints: Sequence[str],
+    context_joints: Sequence[str] = (),
+) -> MeasuredState | str:
+    """The controller's joints from a JointState's arrays, or why the state is unusable.
+
+    ``context_joints`` (e.g. every robot joint, for the feed-forward model) must be finite too
+    when present; they need not be.
+    """
+    if len(positions) != len(state_names):
+        return f"{len(positions)} positions for {len(state_names)} names"
+    if len(velocities) not in (0, len(state_names)):
+        return f"{len(velocities)} velocities for {len(state_names)} names"
+    index = {name: i for i, name in enumerate(state_names)}
+    missing = [j for j in joints if j not in index]
+    if missing:
+        return f"state lacks joints {missing}"
+    checked = list(dict.fromkeys([*joints, *(j for j in context_joints if j in index)]))
+    rows = np.array([index[j] for j in checked])
+    pos = np.asarray(positions, dtype=float)[rows]
+    vel = np.asarray(velocities, dtype=float)[rows] if len(velocities) else None
+    if not np.all(np.isfinite(pos)) or (vel is not None and not np.all(np.isfinite(vel))):
+        bad = [j for k, j in enumerate(checked) if not np.isfinite(pos[k])]
+        if vel is not None:
+            bad += [j for k, j in enumerate(checked) if not np.isfinite(vel[k])]
+        return f"non-finite position or velocity for {sorted(set(bad))}"
+    n = len(joints)
+    return MeasuredState(
+        positions=pos[:n],
+        velocities=None if vel is None else vel[:n],
+        all_positions={j: float(v) for j, v in zip(checked, pos, strict=True)},
+    )
+
+
+# --- parameters --------------------------------------------------------------------------------
+
+GAIN_FIELDS = ("p", "i", "d", "i_clamp")
+INITIAL_POSES = ("hold", "stand")
+
+
+@dataclass(frozen=True)
+class ControllerParams:
+    """Parameters common to both controllers (ROS parameter names in the field comments)."""
+
+    gains: dict[str, PidGains]  # gains.<group>.{p,i,d,i_clamp}
+    antiwindup: AntiWindup = AntiWindup.CONDITIONAL_INTEGRATION  # antiwindup
+    tracking_time_constant: float = 0.0  # tracking_time_constant (s)
+    gravity_feedforward: bool = True  # gravity_feedforward
+    state_timeout: float = 0.1  # state_timeout (s, steady clock)
+    initial_pose: str = "hold"  # initial_pose: hold | stand
+    initial_pose_duration: float = 2.0  # initial_pose_duration (s)
+
+    @classmethod
+    def from_flat(cls, flat: Mapping[str, Any], groups: Sequence[str]) -> ControllerParams:
+        """From ROS-style flat names (``gains.kfe.p``); raises ValueError naming what is wrong."""
+        gains = {}
+        for group in groups:
+            keys = [f"gains.{group}.{f}" for f in GAIN_FIELDS]
+            if flat.get(keys[0]) is None:
+                raise ValueError(f"missing parameter {keys[0]} (start with the config/*.yaml)")
+            values = [float(flat.get(k) or 0.0) for k in keys]
+            gains[group] = PidGains(*values)
+        defaults = cls(gains={})
+        params = cls(
+            gains=gains,
+            antiwindup=AntiWindup(flat.get("antiwindup", defaults.antiwindup)),
+            tracking_time_constant=float(
+                flat.get("tracking_time_constant", defaults.tracking_time_constant)
+            ),
+            gravity_feedforward=bool(flat.get("gravity_feedforward", defaults.gravity_feedforward)),
+            state_timeout=float(flat.get("state_timeout", defaults.state_timeout)),
+            initial_pose=str(flat.get("initial_pose", defaults.initial_pose)),
+            initial_pose_duration=float(
+                flat.get("initial_pose_duration", defaults.initial_pose_duration)
+            ),
+        )
+        if not params.state_timeout > 0.0:
+            raise ValueError("state_timeout must be > 0")
+        if params.initial_pose not in INITIAL_POSES:
+            raise ValueError(f"initial_pose must be one of {INITIAL_POSES}")
+        if not params.initial_pose_duration > 0.0:
+            raise ValueError("initial_pose_duration must be > 0")
+        return params
+
+    def pid_config(
+        self, joints: Sequence[str], group_of: Callable[[str], str], effort_limit: np.ndarray
+    ) -> PidConfig:
+        return PidConfig.from_gains(
+            gains_for_joints(joints, self.gains, group_of),
+            effort_limit,
+            self.antiwindup,
+            self.tracking_time_constant,
+        )
+
+
+def flatten_parameters(tree: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
+    """Nested YAML parameters to ROS 2's dotted names, as rcl does for --params-file."""
+    flat: dict[str, Any] = {}
+    for key, value in tree.items():
+        name = f"{prefix}{key}"
+        if isinstance(value, Mapping):
+            flat.update(flatten_parameters(value, name + "."))
+        else:
+            flat[name] = value
+    return flat
+
+
+def load_parameters_file(path: str | Path, node_name: str) -> dict[str, Any]:
+    """``node_name: ros__parameters: ...`` of a ROS 2 parameter file, flattened."""
+    tree = yaml.safe_load(Path(path).read_text())
+    try:
+        return flatten_parameters(tree[node_name]["ros__parameters"])
+    except (KeyError, TypeError):
+        raise ValueError(f"{path} has no '{node_name}: ros__parameters:' section") from None

@@ -1,0 +1,200 @@
+"""The rclpy wiring shared by the leg and arm controllers (logic: quadruped_grasp.joint_control).
+
+One command per state: every usable ``/joint_states`` message produces exactly one
+``Float64MultiArray`` of efforts in the controller's joint order (the simulator's lockstep mode
+waits for it). The controller's clock is the joint-state header stamp. Unusable states (a
+missing joint, NaN, wrong sizes) are logged (throttled), counted and answered with nothing.
+
+Hold safely, precisely: a steady-clock watchdog declares ``/joint_states`` stale after
+``state_timeout`` seconds without a usable state; the active trajectory is then aborted, the
+integral reset and the reference frozen at the last measured position. When states resume the
+controller holds that position until a new trajectory arrives (the simulator separately zeroes
+commands older than its own timeout). ``/estop`` (std_srvs/SetBool, served by every controller
+under the same name) engages hold-at-measured-position with zero feed-forward; trajectories are
+rejected until it is released.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Sequence
+
+from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+from std_srvs.srv import SetBool
+from trajectory_msgs.msg import JointTrajectory
+
+from quadruped_grasp import names
+from quadruped_grasp.joint_control import (
+    GAIN_FIELDS,
+    ControllerCounters,
+    ControllerParams,
+    FeedForward,
+    JointController,
+    MeasuredState,
+    select_joint_state,
+)
+from quadruped_grasp.robot_model import JointLimits, RobotModel, standing_joint_positions
+
+RELIABLE_10 = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+LOG_THROTTLE_S = 1.0
+
+
+def stamp_seconds(stamp) -> float:
+    return stamp.sec + stamp.nanosec * 1e-9
+
+
+class JointControllerNode(Node):
+    """Subscriptions, publisher, e-stop service, watchdog and parameters of one controller."""
+
+    def __init__(
+        self,
+        node_name: str,
+        joints: Sequence[str],
+        group_of: Callable[[str], str],
+        commands_topic: str,
+        trajectory_topic: str,
+        make_feedforward: Callable[[RobotModel], FeedForward],
+        **node_kwargs,
+    ):
+        super().__init__(node_name, **node_kwargs)
+        self.joints = tuple(joints)
+        self.params = self._declare_parameters(sorted({group_of(j) for j in self.joints}))
+        self.robot = RobotModel()
+        limits = self.effort_limits(self.robot.limits(self.joints))
+        feedforward = make_feedforward(self.robot) if self.params.gravity_feedforward else None
+        self.controller = JointController(
+            self.joints,
+            limits,
+            self.params.pid_config(self.joints, group_of, limits.effort),
+            feedforward,
+        )
+        self.published_commands = 0
+        self.stale = False
+        self._last_state_steady: float | None = None
+
+        self._command_pub = self.create_publisher(Float64MultiArray, commands_topic, RELIABLE_10)
+        self.create_subscription(JointState, names.JOINT_STATES, self._on_joint_state, RELIABLE_10)
+        self.create_subscription(
+            JointTrajectory, trajectory_topic, self._on_trajectory, RELIABLE_10
+        )
+        self.create_service(SetBool, names.ESTOP, self._on_estop)
+        period = min(self.params.state_timeout / 2.0, 0.05)
+        self._watchdog = self.create_timer(
+            period, self._check_stale, clock=Clock(clock_type=ClockType.STEADY_TIME)
+        )
+        self.get_logger().info(
+            f"{len(self.joints)} joints, feed-forward "
+            f"{'on' if feedforward else 'off'}, anti-windup {self.params.antiwindup.value}, "
+            f"state timeout {self.params.state_timeout:.3f} s"
+        )
+
+    # --- hooks for the subclasses ------------------------------------------------------------
+    def effort_limits(self, limits: JointLimits) -> JointLimits:
+        """The effort limits to clamp to (default: the robot description's)."""
+        return limits
+
+    @property
+    def counters(self) -> ControllerCounters:
+        return self.controller.counters
+
+    # --- parameters ---------------------------------------------------------------------------
+    def _declare_parameters(self, groups: Sequence[str]) -> ControllerParams:
+        defaults = ControllerParams(gains={})
+        any_number = ParameterDescriptor(dynamic_typing=True)
+        flat = {
+            "antiwindup": self.declare_parameter("antiwindup", defaults.antiwindup.value).value,
+            "gravity_feedforward": self.declare_parameter(
+                "gravity_feedforward", defaults.gravity_feedforward
+            ).value,
+            "initial_pose": self.declare_parameter("initial_pose", defaults.initial_pose).value,
+        }
+        for name in ("tracking_time_constant", "state_timeout", "initial_pose_duration"):
+            flat[name] = self.declare_parameter(name, getattr(defaults, name), any_number).value
+        for group in groups:
+            for field in GAIN_FIELDS:
+                name = f"gains.{group}.{field}"
+                # No default: gains come from config/*.yaml, their one source.
+                flat[name] = self.declare_parameter(name, None, any_number).value
+        return ControllerParams.from_flat(flat, groups)
+
+    # --- callbacks ----------------------------------------------------------------------------
+    def _on_joint_state(self, msg: JointState) -> None:
+        state = select_joint_state(
+            msg.name, msg.position, msg.velocity, self.joints, names.ALL_JOINTS
+        )
+        if isinstance(state, str):
+            self.controller.counters.rejected_states += 1
+            self.get_logger().warning(
+                f"joint state rejected ({self.counters.rejected_states} so far): {state}",
+                throttle_duration_sec=LOG_THROTTLE_S,
+            )
+            return
+        self._last_state_steady = time.monotonic()
+        if self.stale:
+            self.stale = False
+            self.get_logger().info("joint states resumed: holding the last measured position")
+        t = stamp_seconds(msg.header.stamp) or self.get_clock().now().nanoseconds * 1e-9
+        first = not self.controller.has_state
+        efforts = self.controller.update(t, state.positions, state.velocities, state.all_positions)
+        if first:
+            self._on_first_state(state)
+        self._command_pub.publish(Float64MultiArray(data=efforts.tolist()))
+        self.published_commands += 1
+
+    def _on_first_state(self, state: MeasuredState) -> None:
+        if self.params.initial_pose != "stand":
+            return
+        pose = standing_joint_positions()
+        target = [pose[j] for j in self.joints]
+        self.controller.set_trajectory(self.joints, [self.params.initial_pose_duration], [target])
+        self.get_logger().info(
+            f"ramping to the standing pose over {self.params.initial_pose_duration:.1f} s"
+        )
+
+    def _on_trajectory(self, msg: JointTrajectory) -> None:
+        start = stamp_seconds(msg.header.stamp)
+        reason = self.controller.set_trajectory(
+            list(msg.joint_names),
+            [stamp_seconds(p.time_from_start) for p in msg.points],
+            [list(p.positions) for p in msg.points],
+            start_time=start if start > 0.0 else None,
+            velocities=[list(p.velocities) for p in msg.points],
+        )
+        if reason is not None:
+            self.get_logger().warning(
+                f"trajectory rejected ({self.counters.rejected_trajectories} so far): {reason}"
+            )
+            return
+        self.get_logger().info(
+            f"trajectory accepted: {len(msg.points)} points for {len(msg.joint_names)} joints, "
+            f"{stamp_seconds(msg.points[-1].time_from_start):.2f} s"
+        )
+
+    def _on_estop(self, request: SetBool.Request, response: SetBool.Response) -> SetBool.Response:
+        if request.data:
+            self.controller.engage_estop()
+            self.get_logger().warning("e-stop engaged: holding position, feed-forward off")
+        else:
+            self.controller.release_estop()
+            self.get_logger().info("e-stop released: holding position")
+        response.success = True
+        response.message = f"{self.get_name()}: e-stop {'engaged' if request.data else 'released'}"
+        return response
+
+    def _check_stale(self) -> None:
+        last = self._last_state_steady
+        if self.stale or last is None:
+            return
+        if time.monotonic() - last > self.params.state_timeout:
+            self.stale = True
+            self.controller.on_stale()
+            self.get_logger().warning(
+                f"no usable /joint_states for {self.params.state_timeout:.3f} s "
+                f"(stale event {self.counters.stale_events}): trajectory aborted, holding the "
+                "last measured position"
+            )

@@ -1,0 +1,299 @@
+"""leg_controller / arm_controller nodes over DDS, in-process: I/O, rejections, stale, e-stop."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+from builtin_interfaces.msg import Duration, Time
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from ros_helpers import spin_until
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64, Float64MultiArray
+from std_srvs.srv import SetBool
+from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+
+from leg_joint_controller.leg_controller_node import LegControllerNode
+from manipulator_joint_controller.arm_controller_node import ArmControllerNode
+from quadruped_grasp import names
+from quadruped_grasp.joint_control import load_parameters_file
+from quadruped_grasp.robot_model import standing_joint_positions
+
+pytestmark = pytest.mark.ros
+
+REPO = Path(__file__).resolve().parents[1]
+RELIABLE_10 = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+WAIT_S = 10.0
+
+
+def overrides(node: str, **changes) -> list[Parameter]:
+    flat = load_parameters_file(REPO / "config" / f"{node}.yaml", node)
+    flat.pop("use_sim_time")  # no /clock here; the controllers run on joint-state stamps anyway
+    flat.update(changes)
+    return [Parameter(name, value=value) for name, value in flat.items()]
+
+
+class Rig:
+    """Probe node (publishers, command subscribers) + controllers in one executor."""
+
+    def __init__(self, context, *controllers: Node):
+        self.node = Node("controller_probe", context=context)
+        self.executor = SingleThreadedExecutor(context=context)
+        self.controllers = controllers
+        for n in (self.node, *controllers):
+            self.executor.add_node(n)
+        self.states = self.node.create_publisher(JointState, names.JOINT_STATES, RELIABLE_10)
+        self.leg_traj = self.node.create_publisher(JointTrajectory, names.LEG_TRAJECTORY, 10)
+        self.arm_traj = self.node.create_publisher(JointTrajectory, names.ARM_TRAJECTORY, 10)
+        self.gripper = self.node.create_publisher(Float64, names.GRIPPER_COMMAND, 10)
+        self.commands: dict[str, list[list[float]]] = {
+            names.LEG_COMMANDS: [],
+            names.ARM_COMMANDS: [],
+        }
+        self._command_subs = {
+            topic: self.node.create_subscription(
+                Float64MultiArray, topic, lambda m, s=store: s.append(list(m.data)), RELIABLE_10
+            )
+            for topic, store in self.commands.items()
+        }
+        self.pose = standing_joint_positions()
+
+    def until(self, condition, timeout: float = WAIT_S) -> bool:
+        return spin_until(self.node, self.executor, condition, timeout)
+
+    def connected(self) -> bool:
+        """Every controller matched our publishers and we matched its command publisher."""
+        n = len(self.controllers)
+        has_leg = any(isinstance(c, LegControllerNode) for c in self.controllers)
+        has_arm = any(isinstance(c, ArmControllerNode) for c in self.controllers)
+        return (
+            self.states.get_subscription_count() == n
+            and (not has_leg or self.leg_traj.get_subscription_count() == 1)
+            and (not has_leg or self._command_subs[names.LEG_COMMANDS].get_publisher_count() == 1)
+            and (not has_arm or self.arm_traj.get_subscription_count() == 1)
+            and (not has_arm or self.gripper.get_subscription_count() == 1)
+            and (not has_arm or self._command_subs[names.ARM_COMMANDS].get_publisher_count() == 1)
+        )
+
+    def state(self, t: float, **changes: float) -> JointState:
+        pose = dict(self.pose, **changes)
+        msg = JointState()
+        msg.header.stamp = Time(sec=int(t), nanosec=int(round((t % 1.0) * 1e9)))
+        msg.name = list(names.ALL_JOINTS)
+        msg.position = [pose[j] for j in names.ALL_JOINTS]
+        msg.velocity = [0.0] * len(names.ALL_JOINTS)
+        return msg
+
+    def close(self) -> None:
+        self.executor.shutdown()
+        for n in (*self.controllers, self.node):
+            n.destroy_node()
+
+
+def trajectory(joints, times, positions) -> JointTrajectory:
+    msg = JointTrajectory(joint_names=list(joints))
+    for t, p in zip(times, positions, strict=True):
+        sec = int(t)
+        msg.points.append(
+            JointTrajectoryPoint(
+                positions=list(p), time_from_start=Duration(sec=sec, nanosec=int((t - sec) * 1e9))
+            )
+        )
+    return msg
+
+
+@pytest.fixture
+def leg(rclpy_context):
+    node = LegControllerNode(
+        context=rclpy_context, parameter_overrides=overrides(names.LEG_CONTROLLER_NODE)
+    )
+    rig = Rig(rclpy_context, node)
+    assert rig.until(rig.connected)
+    yield rig, node
+    rig.close()
+
+
+def test_one_command_of_12_efforts_per_state(leg):
+    rig, node = leg
+    for k in range(5):
+        rig.states.publish(rig.state(1.0 + 0.005 * k))
+        assert rig.until(lambda k=k: len(rig.commands[names.LEG_COMMANDS]) == k + 1)
+    commands = np.array(rig.commands[names.LEG_COMMANDS])
+    assert commands.shape == (5, 12) and np.all(np.isfinite(commands))
+    assert node.published_commands == 5
+    # Standing at the measured pose: the efforts are the stance feed-forward (knees carry load).
+    kfe = [names.LEG_JOINTS.index(f"{leg}_kfe") for leg in names.LEGS]
+    assert np.all(np.abs(commands[-1, kfe]) > 50.0)
+
+
+def test_bad_states_are_rejected_counted_and_answered_with_nothing(leg):
+    rig, node = leg
+    rig.states.publish(rig.state(1.0, lf_kfe=math.nan))
+    missing = rig.state(1.005)
+    missing.name, missing.position = missing.name[1:], missing.position[1:]
+    missing.velocity = missing.velocity[1:]
+    rig.states.publish(missing)
+    assert rig.until(lambda: node.counters.rejected_states == 2)
+    rig.states.publish(rig.state(1.01))
+    assert rig.until(lambda: len(rig.commands[names.LEG_COMMANDS]) == 1)
+    assert node.counters.rejected_states == 2
+
+
+def test_malformed_trajectories_are_rejected_with_a_reason_and_counted(leg):
+    rig, node = leg
+    rig.states.publish(rig.state(1.0))
+    assert rig.until(lambda: node.controller.has_state)
+    target = [rig.pose[j] for j in names.LEG_JOINTS]
+    bad = [
+        trajectory(["lf_haa", "no_such_joint"], [1.0], [[0.0, 0.0]]),
+        trajectory(names.LEG_JOINTS, [1.0, 1.0], [target, target]),
+        trajectory(names.LEG_JOINTS, [1.0], [target[:5]]),
+    ]
+    for msg in bad:
+        rig.leg_traj.publish(msg)
+    assert rig.until(lambda: node.counters.rejected_trajectories == 3)
+    assert not node.controller.trajectory_active
+    rig.leg_traj.publish(trajectory(["lf_hfe"], [0.5], [[0.5]]))
+    assert rig.until(lambda: node.controller.trajectory_active)
+    rig.states.publish(rig.state(1.25))
+    assert rig.until(lambda: len(rig.commands[names.LEG_COMMANDS]) == 2)
+    i = names.LEG_JOINTS.index("lf_hfe")
+    assert node.controller.q_ref[i] == pytest.approx(0.5 * (rig.pose["lf_hfe"] + 0.5), abs=1e-6)
+
+
+def test_stale_joint_states_abort_the_trajectory_and_hold(rclpy_context):
+    node = LegControllerNode(
+        context=rclpy_context,
+        parameter_overrides=overrides(names.LEG_CONTROLLER_NODE, state_timeout=0.2),
+    )
+    rig = Rig(rclpy_context, node)
+    try:
+        assert rig.until(rig.connected)
+        rig.states.publish(rig.state(1.0))
+        assert rig.until(lambda: node.controller.has_state)
+        rig.leg_traj.publish(trajectory(["lf_hfe"], [5.0], [[1.0]]))
+        assert rig.until(lambda: node.controller.trajectory_active)
+        rig.states.publish(rig.state(1.5, lf_hfe=0.7))
+        assert rig.until(lambda: node.stale, timeout=WAIT_S)
+        assert node.counters.stale_events == 1 and not node.controller.trajectory_active
+        i = names.LEG_JOINTS.index("lf_hfe")
+        assert node.controller.q_ref[i] == pytest.approx(0.7)
+        # States resume: a command again, and the last measured position is still the reference.
+        rig.states.publish(rig.state(3.0))
+        assert rig.until(lambda: len(rig.commands[names.LEG_COMMANDS]) == 3)
+        assert not node.stale and node.controller.q_ref[i] == pytest.approx(0.7)
+    finally:
+        rig.close()
+
+
+def test_arm_commands_gripper_and_one_estop_call_engages_both(rclpy_context):
+    leg = LegControllerNode(
+        context=rclpy_context, parameter_overrides=overrides(names.LEG_CONTROLLER_NODE)
+    )
+    arm = ArmControllerNode(
+        context=rclpy_context, parameter_overrides=overrides(names.ARM_CONTROLLER_NODE)
+    )
+    rig = Rig(rclpy_context, leg, arm)
+    try:
+        assert rig.until(rig.connected)
+        rig.states.publish(rig.state(1.0))
+        assert rig.until(lambda: all(len(c) == 1 for c in rig.commands.values()))
+        assert len(rig.commands[names.ARM_COMMANDS][0]) == 6
+
+        g = names.ARM_CONTROLLER_JOINTS.index(names.GRIPPER_JOINT)
+        for opening in (0.1, math.nan, 1.0):
+            rig.gripper.publish(Float64(data=opening))
+        assert rig.until(lambda: arm.counters.rejected_gripper_commands == 1)
+        assert rig.until(lambda: arm.controller.q_ref[g] == pytest.approx(0.15))
+
+        client = rig.node.create_client(SetBool, names.ESTOP)
+        assert rig.until(lambda: client.service_is_ready())
+        future = client.call_async(SetBool.Request(data=True))
+        assert rig.until(lambda: future.done())
+        assert future.result().success
+        assert rig.until(lambda: leg.controller.estop_engaged and arm.controller.estop_engaged)
+        rig.arm_traj.publish(trajectory(["arm_joint_1"], [1.0], [[0.3]]))
+        assert rig.until(lambda: arm.counters.rejected_trajectories == 1)
+        rig.states.publish(rig.state(1.005))
+        assert rig.until(lambda: all(len(c) == 2 for c in rig.commands.values()))
+        # Holding the measured pose with zero feed-forward: (almost) no effort.
+        assert np.allclose(rig.commands[names.LEG_COMMANDS][-1], 0.0, atol=1e-6)
+
+        future = client.call_async(SetBool.Request(data=False))
+        assert rig.until(lambda: future.done())
+        assert rig.until(lambda: not (leg.controller.estop_engaged or arm.controller.estop_engaged))
+        rig.arm_traj.publish(trajectory(["arm_joint_1"], [1.0], [[0.3]]))
+        assert rig.until(lambda: arm.controller.trajectory_active)
+    finally:
+        rig.close()
+
+
+def test_initial_pose_stand_ramps_to_the_standing_pose(rclpy_context):
+    node = LegControllerNode(
+        context=rclpy_context,
+        parameter_overrides=overrides(
+            names.LEG_CONTROLLER_NODE, initial_pose="stand", initial_pose_duration=1.0
+        ),
+    )
+    rig = Rig(rclpy_context, node)
+    try:
+        assert rig.until(rig.connected)
+        crouch = standing_joint_positions(0.45)
+        rig.pose = dict(rig.pose, **{j: crouch[j] for j in names.LEG_JOINTS})
+        rig.states.publish(rig.state(2.0))
+        assert rig.until(lambda: node.controller.trajectory_active)
+        rig.states.publish(rig.state(3.5))
+        assert rig.until(lambda: not node.controller.trajectory_active)
+        stand = standing_joint_positions()
+        np.testing.assert_allclose(node.controller.q_ref, [stand[j] for j in names.LEG_JOINTS])
+    finally:
+        rig.close()
+
+
+def test_one_estop_call_reaches_both_controller_processes(rclpy_context, child_env, tmp_path):
+    """Two servers of /estop in two processes: one request is delivered to each."""
+    from ros_helpers import NodeProcess
+
+    processes = [
+        NodeProcess(
+            module,
+            ["--params-file", str(REPO / "config" / f"{node}.yaml"), "-p", "use_sim_time:=false"],
+            child_env,
+            tmp_path / f"{node}.log",
+        )
+        for module, node in (
+            ("leg_joint_controller.leg_controller_node", names.LEG_CONTROLLER_NODE),
+            ("manipulator_joint_controller.arm_controller_node", names.ARM_CONTROLLER_NODE),
+        )
+    ]
+    probe = Node("estop_probe", context=rclpy_context)
+    executor = SingleThreadedExecutor(context=rclpy_context)
+    executor.add_node(probe)
+    try:
+        client = probe.create_client(SetBool, names.ESTOP)
+
+        def both_serving() -> bool:
+            nodes = {name for name, _ in probe.get_node_names_and_namespaces()}
+            return all(
+                n in nodes
+                and (names.ESTOP, ["std_srvs/srv/SetBool"])
+                in probe.get_service_names_and_types_by_node(n, "/")
+                for n in (names.LEG_CONTROLLER_NODE, names.ARM_CONTROLLER_NODE)
+            )
+
+        assert spin_until(probe, executor, both_serving, 60.0), [p.output() for p in processes]
+        future = client.call_async(SetBool.Request(data=True))
+        assert spin_until(probe, executor, future.done, WAIT_S)
+        assert spin_until(
+            probe, executor, lambda: all("e-stop engaged" in p.output() for p in processes), WAIT_S
+        ), [p.output() for p in processes]
+    finally:
+        executor.shutdown()
+        probe.destroy_node()
+        codes = [p.stop() for p in processes]
+    assert codes == [0, 0], [p.output() for p in processes]
