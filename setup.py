@@ -1,11 +1,13 @@
 """ament_python packaging: console scripts land in lib/quadruped_grasp so `ros2 run` finds them."""
 
+import sys
 from pathlib import Path
 
 from setuptools import find_packages, setup
 
-PACKAGE = "quadruped_grasp"
 HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE))
+from quadruped_grasp.nodes import PACKAGE, console_scripts  # noqa: E402  (stdlib-only module)
 
 
 def tree(folder: str) -> list[tuple[str, list[str]]]:
@@ -35,12 +37,5 @@ setup(
     description="Grasp detection and visibility-aware grasping for a quadruped with a manipulator",
     license="Apache-2.0",
     tests_require=["pytest"],
-    entry_points={
-        "console_scripts": [
-            "sim_bridge_node = sim_bridge.sim_bridge_node:main",
-            "leg_controller_node = leg_joint_controller.leg_controller_node:main",
-            "arm_controller_node = manipulator_joint_controller.arm_controller_node:main",
-            "grasp_launch = quadruped_grasp.launch:main",
-        ],
-    },
+    entry_points={"console_scripts": console_scripts()},
 )

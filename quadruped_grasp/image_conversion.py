@@ -96,8 +96,12 @@ def numpy_to_image(
             f"array of shape {arr.shape} does not fit encoding '{encoding}' "
             f"({enc.channels} channel{'s' if enc.channels > 1 else ''})"
         )
-    if arr.dtype != enc.dtype:
-        raise ImageConversionError(f"array dtype {arr.dtype} does not match '{encoding}' ({enc.dtype})")
+    if arr.dtype.newbyteorder("=") != enc.dtype:  # either byte order: we write the one asked
+        raise ImageConversionError(
+            f"array dtype {arr.dtype} does not match '{encoding}' ({enc.dtype})"
+        )
+    if height == 0 or width == 0:
+        raise ImageConversionError(f"image has no pixels ({width}x{height})")
     row_bytes = width * enc.channels * enc.dtype.itemsize
     step = row_bytes if step is None else int(step)
     if step < row_bytes:

@@ -1,0 +1,88 @@
+"""The node registry: ROS node name -> executable -> Python entry point -> config file.
+
+Written once, here, with the standard library only, so that ``setup.py`` (console scripts),
+``grasp_launch`` (which processes to start) and the tests all read the same table.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+from quadruped_grasp import names
+
+PACKAGE = "quadruped_grasp"
+_SOURCE_ROOT = Path(__file__).resolve().parents[1]
+
+
+@dataclass(frozen=True)
+class NodeSpec:
+    """One node of the graph and how to start it."""
+
+    name: str  # ROS node name; also the top-level key of its config file
+    executable: str  # console script in lib/quadruped_grasp
+    entry_point: str  # "module:function", the console script's target
+    publishes_clock: bool = False  # the clock source never runs on sim time itself
+
+    @property
+    def module(self) -> str:
+        return self.entry_point.partition(":")[0]
+
+    @property
+    def function(self) -> str:
+        return self.entry_point.partition(":")[2] or "main"
+
+    @property
+    def config_file(self) -> str:
+        """File name of the node's parameter file in config/."""
+        return f"{self.name}.yaml"
+
+
+# In start order: the simulator (clock and state) first, the controllers, then GDC and JTP.
+NODES: tuple[NodeSpec, ...] = (
+    NodeSpec(
+        names.SIM_BRIDGE_NODE,
+        "sim_bridge_node",
+        "sim_bridge.sim_bridge_node:main",
+        publishes_clock=True,
+    ),
+    NodeSpec(
+        names.LEG_CONTROLLER_NODE,
+        "leg_controller_node",
+        "leg_joint_controller.leg_controller_node:main",
+    ),
+    NodeSpec(
+        names.ARM_CONTROLLER_NODE,
+        "arm_controller_node",
+        "manipulator_joint_controller.arm_controller_node:main",
+    ),
+    NodeSpec(names.GDC_NODE, "gdc_node", "des_lgcnn_grasp.gdc_node:main"),
+    NodeSpec(names.JTP_NODE, "jtp_node", "jtp_planner.jtp_node:main"),
+)
+
+NODES_BY_NAME: dict[str, NodeSpec] = {spec.name: spec for spec in NODES}
+
+# Executables that are not nodes.
+TOOLS: dict[str, str] = {"grasp_launch": "quadruped_grasp.launch:main"}
+
+
+def implemented(spec: NodeSpec, root: Path = _SOURCE_ROOT) -> bool:
+    """Whether the node's module exists in the source tree (nodes land when they work)."""
+    return (root / Path(*spec.module.split("."))).with_suffix(".py").is_file()
+
+
+def console_scripts() -> list[str]:
+    """``entry_points["console_scripts"]`` for setup.py: every implemented node, then the tools."""
+    scripts = [f"{spec.executable} = {spec.entry_point}" for spec in NODES if implemented(spec)]
+    scripts += [f"{exe} = {target}" for exe, target in TOOLS.items()]
+    return scripts
+
+
+def node_spec(name: str) -> NodeSpec:
+    """The spec of node ``name``; ValueError naming the known nodes otherwise."""
+    try:
+        return NODES_BY_NAME[name]
+    except KeyError:
+        raise ValueError(
+            f"unknown node '{name}' (known nodes: {', '.join(NODES_BY_NAME)})"
+        ) from None

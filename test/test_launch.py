@@ -1,0 +1,513 @@
+"""grasp_launch: output prefixes, duration, a dying child, signal forwarding, clear errors.
+
+The children are small ``python -c`` scripts (print, sleep, exit 3, ignore SIGINT ...) or fake
+executables on PATH, so these tests exercise process management without any ROS node.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import os
+import queue
+import signal
+import subprocess
+import sys
+import textwrap
+import threading
+import time
+from pathlib import Path
+
+import pytest
+
+from quadruped_grasp import launch
+from quadruped_grasp.launch import ChildSpec, Launcher, LaunchError, ParamOverride
+from quadruped_grasp.nodes import NODES, console_scripts, node_spec
+
+REPO = Path(__file__).resolve().parents[1]
+
+# A well-behaved node stand-in: says it is ready, exits 0 on SIGINT (as rclpy nodes do).
+POLITE = textwrap.dedent(
+    """
+    import os, signal, sys, time
+    def stop(signum, frame):
+        print("got", signal.Signals(signum).name, flush=True)
+        sys.exit(0)
+    signal.signal(signal.SIGINT, stop)
+    print("ready", os.getpid(), flush=True)
+    time.sleep(60)
+    """
+)
+
+
+def py(code: str) -> tuple[str, ...]:
+    return (sys.executable, "-c", code)
+
+
+def run_launcher(children, duration_s=None, **kwargs):
+    out, err = io.StringIO(), io.StringIO()
+    launcher = Launcher(children, stdout=out, stderr=err, **kwargs)
+    result = launcher.run(duration_s)
+    return result, out.getvalue(), err.getvalue()
+
+
+def assert_gone(pid: int) -> None:
+    with pytest.raises(ProcessLookupError):
+        os.kill(pid, 0)
+
+
+# --- Launcher, in process ---------------------------------------------------------------------
+
+
+def test_output_is_prefixed_line_by_line_and_duration_exits_0():
+    talker = "import sys\nprint('hello\\nworld', flush=True)\nprint('oops', file=sys.stderr, flush=True)\n"
+    children = [
+        ChildSpec("alpha", py(talker + POLITE)),
+        ChildSpec("beta", py(POLITE)),
+    ]
+    result, out, err = run_launcher(children, duration_s=3.0, grace_s=5.0)
+    assert result.exit_code == 0
+    assert "duration" in result.reason
+    lines = out.splitlines()
+    assert "[alpha] hello" in lines and "[alpha] world" in lines
+    assert "[alpha] oops" in err.splitlines()  # stderr stays on stderr
+    assert any(line.startswith("[beta] ready ") for line in lines)
+    for name in ("alpha", "beta"):
+        child = result.children[name]
+        assert f"[{name}] got SIGINT" in lines
+        assert child.stopped_with == "SIGINT" and child.returncode == 0
+        assert_gone(child.pid)
+    assert "[grasp_launch] shutting down: duration" in err
+
+
+def test_log_dir_gets_each_childs_output(tmp_path):
+    children = [ChildSpec("alpha", py("print('to the log', flush=True)\n" + POLITE))]
+    result, _, _ = run_launcher(children, duration_s=3.0, log_dir=tmp_path / "logs")
+    assert result.exit_code == 0
+    log = (tmp_path / "logs" / "alpha.log").read_text()
+    assert "to the log\n" in log and "got SIGINT" in log
+
+
+def test_a_dying_child_stops_the_others_and_sets_the_exit_code():
+    children = [
+        ChildSpec("steady", py(POLITE)),
+        ChildSpec("crasher", py("import sys, time\ntime.sleep(2.0)\nsys.exit(3)")),
+    ]
+    result, _, err = run_launcher(children, duration_s=30.0)
+    assert result.exit_code == 3
+    assert "crasher exited on its own with code 3" in result.reason
+    assert result.children["crasher"].stopped_with is None
+    steady = result.children["steady"]
+    assert steady.stopped_with == "SIGINT" and steady.returncode == 0
+    assert_gone(steady.pid)
+    assert "crasher ended with code 3 (on its own)" in err
+
+
+@pytest.mark.parametrize(
+    ("code", "expected"),
+    [
+        ("import sys; sys.exit(0)", 1),
+        ("import os, signal; os.kill(os.getpid(), signal.SIGKILL)", 137),
+    ],
+)
+def test_a_child_ending_without_an_error_code_still_fails_the_launch(code, expected):
+    result, _, _ = run_launcher(
+        [ChildSpec("steady", py(POLITE)), ChildSpec("quitter", py(code))], duration_s=30.0
+    )
+    assert result.exit_code == expected
+
+
+def test_sigint_ignored_escalates_to_sigterm_then_sigkill():
+    ignores_int = "import signal\nsignal.signal(signal.SIGINT, signal.SIG_IGN)\n" + POLITE.replace(
+        "signal.signal(signal.SIGINT, stop)", ""
+    )
+    ignores_all = (
+        "import signal\nfor s in (signal.SIGINT, signal.SIGTERM):\n"
+        "    signal.signal(s, signal.SIG_IGN)\nprint('ready', flush=True)\n"
+        "import time\ntime.sleep(60)\n"
+    )
+    result, _, err = run_launcher(
+        [ChildSpec("stubborn", py(ignores_int)), ChildSpec("deaf", py(ignores_all))],
+        duration_s=3.0,
+        grace_s=0.5,
+        term_grace_s=0.5,
+    )
+    assert result.exit_code == 0  # a requested stop, even if it needed force
+    assert result.children["stubborn"].returncode == -signal.SIGTERM
+    assert result.children["deaf"].returncode == -signal.SIGKILL
+    assert result.children["deaf"].stopped_with == "SIGKILL"
+    assert "sending SIGKILL to deaf" in err
+
+
+def test_stop_request_from_another_thread():
+    out, err = io.StringIO(), io.StringIO()
+    launcher = Launcher([ChildSpec("alpha", py(POLITE))], stdout=out, stderr=err)
+    threading.Timer(1.0, launcher.request_stop, args=("test says stop",)).start()
+    result = launcher.run()
+    assert result.exit_code == 0 and result.reason == "test says stop"
+    assert result.children["alpha"].returncode == 0
+
+
+def test_unstartable_child_is_a_clear_error_and_stops_the_started_ones():
+    launcher = Launcher(
+        [ChildSpec("alpha", py(POLITE)), ChildSpec("ghost", ("/nonexistent/ghost_node",))],
+        stdout=io.StringIO(),
+        stderr=io.StringIO(),
+    )
+    with pytest.raises(LaunchError, match="cannot start ghost"):
+        launcher.run(5.0)
+    assert launcher._children[0].process.poll() is not None
+
+
+@pytest.mark.parametrize("bad", [0.0, -1.0, float("nan"), float("inf")])
+def test_bad_duration_is_rejected(bad):
+    with pytest.raises(LaunchError, match="duration"):
+        Launcher([ChildSpec("alpha", py(POLITE))]).run(bad)
+
+
+def test_children_need_unique_names():
+    with pytest.raises(LaunchError, match="unique"):
+        Launcher([ChildSpec("a", py(POLITE)), ChildSpec("a", py(POLITE))])
+
+
+# --- signals sent to a launcher process ---------------------------------------------------------
+
+
+class LineReader:
+    """Collects a process's output lines in a thread so the test can wait for one with a timeout."""
+
+    def __init__(self, stream):
+        self.lines: list[str] = []
+        self._queue: queue.Queue[str] = queue.Queue()
+        threading.Thread(target=self._read, args=(stream,), daemon=True).start()
+
+    def _read(self, stream):
+        for line in stream:
+            self._queue.put(line.rstrip("\n"))
+
+    def wait_for(self, predicate, timeout_s: float = 20.0) -> str:
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            try:
+                line = self._queue.get(timeout=0.1)
+            except queue.Empty:
+                continue
+            self.lines.append(line)
+            if predicate(line):
+                return line
+        raise AssertionError(f"no matching line within {timeout_s} s; got {self.lines}")
+
+    def drain(self) -> list[str]:
+        while True:
+            try:
+                self.lines.append(self._queue.get(timeout=0.5))
+            except queue.Empty:
+                return self.lines
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_signal_to_the_launcher_is_forwarded_as_sigint_and_exits_0(sig):
+    script = textwrap.dedent(
+        f"""
+        import sys
+        from quadruped_grasp.launch import ChildSpec, Launcher
+        code = {POLITE!r}
+        launcher = Launcher([ChildSpec(n, (sys.executable, "-c", code)) for n in ("a", "b")])
+        with launcher.signal_handlers():
+            sys.exit(launcher.run().exit_code)
+        """
+    )
+    env = dict(os.environ, PYTHONPATH=str(REPO), PYTHONUNBUFFERED="1")
+    proc = subprocess.Popen(
+        [sys.executable, "-c", script],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+        env=env,
+    )
+    try:
+        reader = LineReader(proc.stdout)
+        pids = {}
+        for _ in range(2):
+            line = reader.wait_for(lambda s: " ready " in s)
+            name, _, pid = line.partition(" ready ")
+            pids[name] = int(pid)
+        assert set(pids) == {"[a]", "[b]"}
+        proc.send_signal(sig)
+        assert proc.wait(timeout=20) == 0
+        lines = reader.drain()
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert "[a] got SIGINT" in lines and "[b] got SIGINT" in lines
+    assert f"[grasp_launch] shutting down: received {sig.name}" in lines
+    for pid in pids.values():
+        assert_gone(pid)
+
+
+# --- the grasp_launch command line ------------------------------------------------------------
+
+FAKE_NODE = textwrap.dedent(
+    """\
+    #!{python}
+    import json, os, signal, sys, time
+    signal.signal(signal.SIGINT, lambda *a: sys.exit(0))
+    print("ARGV " + json.dumps(sys.argv[1:]), flush=True)
+    exit_after = os.environ.get("FAKE_EXIT_" + os.path.basename(sys.argv[0]))
+    if exit_after:
+        time.sleep(float(exit_after.split(":")[0]))
+        sys.exit(int(exit_after.split(":")[1]))
+    time.sleep(60)
+    """
+)
+
+
+@pytest.fixture
+def fake_install(tmp_path):
+    """A PATH folder with a fake executable per node, and a config folder with one YAML each."""
+    bin_dir, config_dir = tmp_path / "bin", tmp_path / "config"
+    bin_dir.mkdir()
+    config_dir.mkdir()
+    for spec in NODES:
+        exe = bin_dir / spec.executable
+        exe.write_text(FAKE_NODE.format(python=sys.executable))
+        exe.chmod(0o755)
+        (config_dir / spec.config_file).write_text(f"{spec.name}:\n  ros__parameters: {{}}\n")
+    env = dict(os.environ)
+    env.update(
+        PATH=f"{bin_dir}{os.pathsep}{env.get('PATH', '')}",
+        PYTHONPATH=str(REPO),
+        PYTHONUNBUFFERED="1",
+        AMENT_PREFIX_PATH="",  # no installed quadruped_grasp may shadow the fakes
+    )
+    return bin_dir, config_dir, env
+
+
+def grasp_launch(args, env, timeout=60) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [sys.executable, "-m", "quadruped_grasp.launch", *args],
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=timeout,
+    )
+
+
+def argv_of(node: str, stdout: str) -> list[str]:
+    for line in stdout.splitlines():
+        if line.startswith(f"[{node}] ARGV "):
+            return json.loads(line.split(" ARGV ", 1)[1])
+    raise AssertionError(f"{node} printed no ARGV line:\n{stdout}")
+
+
+def test_cli_starts_selected_nodes_with_config_and_overrides(fake_install, tmp_path):
+    _, config_dir, env = fake_install
+    proc = grasp_launch(
+        [
+            "--nodes", "gdc,sim_bridge",
+            "--config-dir", str(config_dir),
+            "--sim-time",
+            "--param", "gdc:device:=cpu",
+            "--duration", "3",
+            "--log-dir", str(tmp_path / "logs"),
+        ],
+        env,
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    sim = argv_of("sim_bridge", proc.stdout)
+    assert sim == ["--ros-args", "--params-file", str(config_dir / "sim_bridge.yaml")]
+    gdc = argv_of("gdc", proc.stdout)
+    assert gdc == [
+        "--ros-args", "--params-file", str(config_dir / "gdc.yaml"),
+        "-p", "use_sim_time:=true", "-p", "device:=cpu",
+    ]  # fmt: skip
+    assert "[jtp]" not in proc.stdout
+    # Start order is the registry's (the simulator first), not the command line's.
+    assert proc.stderr.index("started sim_bridge") < proc.stderr.index("started gdc")
+    assert (tmp_path / "logs" / "gdc.log").read_text().startswith("ARGV ")
+
+
+def test_cli_default_starts_every_node_found(fake_install):
+    _, config_dir, env = fake_install
+    proc = grasp_launch(["--config-dir", str(config_dir), "--duration", "3"], env)
+    assert proc.returncode == 0, proc.stderr
+    for spec in NODES:
+        assert argv_of(spec.name, proc.stdout)[:2] == ["--ros-args", "--params-file"]
+
+
+def test_cli_child_death_gives_its_exit_code(fake_install):
+    _, config_dir, env = fake_install
+    env["FAKE_EXIT_jtp_node"] = "2.0:3"
+    proc = grasp_launch(["--nodes", "jtp,gdc", "--config-dir", str(config_dir)], env)
+    assert proc.returncode == 3
+    assert "jtp exited on its own with code 3" in proc.stderr
+    assert "gdc ended with code 0 (after SIGINT)" in proc.stderr
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (["--nodes", "sim_bridge,gpd"], "unknown node(s) gpd (known nodes: sim_bridge,"),
+        (["--nodes", "gdc,gdc"], "listed twice"),
+        (["--nodes", ","], "at least one node"),
+        (["--nodes", "gdc", "--param", "gdc:device=cpu"], "NODE:NAME:=VALUE"),
+        (["--nodes", "gdc", "--param", "jtp:rate:=5"], "'jtp', which is not being started"),
+        (["--nodes", "gdc", "--param", "gpd:rate:=5"], "--param for unknown node 'gpd'"),
+    ],
+)
+def test_cli_bad_arguments_are_clear_errors(fake_install, args, message):
+    _, config_dir, env = fake_install
+    proc = grasp_launch([*args, "--config-dir", str(config_dir), "--duration", "1"], env)
+    assert proc.returncode == 2
+    assert message in proc.stderr
+    assert "ARGV" not in proc.stdout  # nothing was started
+
+
+def test_cli_missing_or_broken_config_is_a_clear_error(fake_install, tmp_path):
+    _, config_dir, env = fake_install
+    (config_dir / "gdc.yaml").unlink()
+    proc = grasp_launch(["--nodes", "gdc", "--config-dir", str(config_dir)], env)
+    assert proc.returncode == 2
+    assert f"config file for node 'gdc' not found: {config_dir / 'gdc.yaml'}" in proc.stderr
+    (config_dir / "jtp.yaml").write_text("jtp: [unclosed\n")
+    proc = grasp_launch(["--nodes", "jtp", "--config-dir", str(config_dir)], env)
+    assert proc.returncode == 2 and "is not valid YAML" in proc.stderr
+    missing = tmp_path / "nowhere"
+    proc = grasp_launch(["--nodes", "jtp", "--config-dir", str(missing)], env)
+    assert proc.returncode == 2 and f"config directory not found: {missing}" in proc.stderr
+
+
+@pytest.mark.parametrize("bad", ["0", "-2", "soon", "nan"])
+def test_cli_bad_duration(fake_install, bad):
+    _, config_dir, env = fake_install
+    proc = grasp_launch(["--duration", bad, "--config-dir", str(config_dir)], env)
+    assert proc.returncode == 2 and "--duration" in proc.stderr
+
+
+# --- planning and resolution (no processes) ---------------------------------------------------
+
+
+def write_configs(folder: Path) -> Path:
+    folder.mkdir(exist_ok=True)
+    for spec in NODES:
+        (folder / spec.config_file).write_text(f"{spec.name}:\n  ros__parameters: {{}}\n")
+    return folder
+
+
+def test_default_selection_skips_nodes_that_are_not_installed(tmp_path):
+    config_dir = write_configs(tmp_path / "config")
+    present = {"sim_bridge", "jtp"}
+    skipped = []
+
+    def resolve(spec):
+        if spec.name in present:
+            return launch.ResolvedCommand((f"/opt/{spec.executable}",), "PATH")
+        return None
+
+    children = launch.plan_children(
+        None, config_dir=config_dir, resolve=resolve, report=skipped.append
+    )
+    assert [c.name for c in children] == ["sim_bridge", "jtp"]
+    assert children[1].command[0] == "/opt/jtp_node"
+    assert len(skipped) == 3 and all("is not installed" in s for s in skipped)
+    with pytest.raises(LaunchError, match="executable gdc_node not found"):
+        launch.plan_children(["gdc"], config_dir=config_dir, resolve=resolve)
+    with pytest.raises(LaunchError, match="no node executable found"):
+        launch.plan_children(None, config_dir=config_dir, resolve=lambda spec: None)
+
+
+def test_no_sim_time_and_module_fallback_environment(tmp_path, monkeypatch):
+    config_dir = write_configs(tmp_path / "config")
+    monkeypatch.setenv("PYTHONPATH", "/somewhere")
+
+    def resolve(spec):
+        return launch.ResolvedCommand((sys.executable, "-c", "pass"), "module", "/src")
+
+    children = launch.plan_children(
+        ["sim_bridge", "leg_controller"], config_dir=config_dir, sim_time=False, resolve=resolve
+    )
+    assert "use_sim_time:=false" not in children[0].command  # the clock source keeps its own
+    assert children[1].command[-2:] == ("-p", "use_sim_time:=false")
+    assert children[1].env["PYTHONPATH"] == f"/src{os.pathsep}/somewhere"
+
+
+def make_exe(path: Path) -> Path:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text("#!/bin/sh\n")
+    path.chmod(0o755)
+    return path
+
+
+def test_resolution_order_ament_index_then_launcher_folder_then_path(tmp_path, monkeypatch):
+    spec = node_spec("gdc")
+    prefix = tmp_path / "install"
+    (prefix / "share/ament_index/resource_index/packages").mkdir(parents=True)
+    (prefix / "share/ament_index/resource_index/packages/quadruped_grasp").write_text("")
+    in_prefix = make_exe(prefix / "lib/quadruped_grasp/gdc_node")
+    beside = make_exe(tmp_path / "other/lib/quadruped_grasp/gdc_node")
+    on_path = make_exe(tmp_path / "bin/gdc_node")
+    monkeypatch.setenv("PATH", str(on_path.parent))
+    monkeypatch.setenv("AMENT_PREFIX_PATH", str(prefix))
+    argv0 = str(beside.parent / "grasp_launch")
+    never = lambda module: False  # noqa: E731
+
+    found = launch.resolve_executable(spec, argv0=argv0, module_available=never)
+    assert found == launch.ResolvedCommand((str(in_prefix),), "ament index")
+    in_prefix.unlink()
+    found = launch.resolve_executable(spec, argv0=argv0, module_available=never)
+    assert found == launch.ResolvedCommand((str(beside),), "launcher folder")
+    found = launch.resolve_executable(spec, argv0="/x/launch.py", module_available=never)
+    assert found == launch.ResolvedCommand((str(on_path),), "PATH")
+    on_path.chmod(0o644)  # not executable: not a candidate
+    monkeypatch.setenv("AMENT_PREFIX_PATH", "")
+    assert launch.resolve_executable(spec, argv0="", module_available=never) is None
+    found = launch.resolve_executable(spec, argv0="", module_available=lambda m: True)
+    assert found.found_in == "module" and found.command[:2] == (sys.executable, "-c")
+    assert "from des_lgcnn_grasp.gdc_node import main" in found.command[2]
+
+
+def test_module_fallback_command_runs_the_entry_point(tmp_path):
+    """The ``python -c`` fallback really calls main() and passes ROS arguments through."""
+    (tmp_path / "fake_pkg").mkdir()
+    (tmp_path / "fake_pkg/__init__.py").write_text("")
+    (tmp_path / "fake_pkg/node.py").write_text(
+        "import sys\ndef main():\n    print('main', sys.argv[1:])\n    return 4\n"
+    )
+    spec = launch.NodeSpec("fake", "fake_node", "fake_pkg.node:main")
+    found = launch.resolve_executable(spec, argv0="", module_available=lambda m: True)
+    env = dict(os.environ, PYTHONPATH=str(tmp_path))
+    proc = subprocess.run([*found.command, "--ros-args"], capture_output=True, text=True, env=env)
+    assert proc.returncode == 4 and "main ['--ros-args']" in proc.stdout
+
+
+def test_param_override_parsing():
+    assert ParamOverride.parse("gdc:model_path:=/a:b.onnx") == ParamOverride(
+        "gdc", "model_path", "/a:b.onnx"
+    )
+    assert ParamOverride.parse("jtp:name:=") == ParamOverride("jtp", "name", "")
+    for bad in ("gdc", "gdc:x", ":x:=1", "gdc::=1", "gdc:x=1"):
+        with pytest.raises(LaunchError):
+            ParamOverride.parse(bad)
+
+
+def setup_py_console_scripts() -> dict[str, str]:
+    """setup.py's console_scripts as {executable: "module:function"}, by running setup.py."""
+    import runpy
+
+    import setuptools
+
+    captured = {}
+    original = setuptools.setup
+    setuptools.setup = lambda **kwargs: captured.update(kwargs)
+    try:
+        runpy.run_path(str(REPO / "setup.py"), run_name="__main__")
+    finally:
+        setuptools.setup = original
+    scripts = captured["entry_points"]["console_scripts"]
+    return dict((part.strip() for part in line.split("=", 1)) for line in scripts)
+
+
+def test_registry_matches_setup_py_console_scripts():
+    """setup.py installs exactly the registry's executables, with the same entry points."""
+    registry = dict((part.strip() for part in line.split("=", 1)) for line in console_scripts())
+    assert setup_py_console_scripts() == registry
