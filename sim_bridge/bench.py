@@ -90,7 +90,9 @@ def main(argv=None) -> int:
         if case not in CASES:
             parser.error(f"unknown case '{case}' (one of {', '.join(CASES)})")
         mode, camera = CASES[case]
-        m = measure(mode, camera, args.warmup, args.window, domain=60 + i)
+        m = measure(
+            mode, camera, args.warmup, args.window, domain=91 + i
+        )  # 91..99: outside the tests' domains
         result["rtf"][case] = round(m["rtf"], 3)
         result["details"][case] = m
         print(f"{case:20s} rtf {m['rtf']:.3f}  ({m['sim_s']:.1f} s sim in {m['wall_s']:.1f} s)")

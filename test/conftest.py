@@ -8,23 +8,18 @@ import sys
 from pathlib import Path
 
 import pytest
+from ros_helpers import next_domain_id
 
 REPO = Path(__file__).resolve().parents[1]
-_DOMAIN_BASE = 1 + (os.getpid() % 20) * 10  # ROS_DOMAIN_ID must stay <= 101 on Linux
-_domain_counter = iter(range(10_000))
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
 
 
-def _next_domain_id() -> int:
-    return _DOMAIN_BASE + next(_domain_counter) % 10
-
-
 @pytest.fixture
 def ros_domain(monkeypatch) -> int:
     """A fresh ROS_DOMAIN_ID with localhost-only discovery, for this test and its children."""
-    domain = _next_domain_id()
+    domain = next_domain_id()
     monkeypatch.setenv("ROS_DOMAIN_ID", str(domain))
     monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     monkeypatch.setenv("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp")

@@ -12,6 +12,15 @@ from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
 
+# ROS_DOMAIN_IDs for tests: 1..90, ten per pytest process (by pid), so parallel runs do not
+# cross-talk (ROS_DOMAIN_ID must stay <= 101 on Linux; the benchmarks use 91..99).
+_DOMAIN_BASE = 1 + (os.getpid() % 9) * 10
+_domain_counter = iter(range(1_000_000))
+
+
+def next_domain_id() -> int:
+    return _DOMAIN_BASE + next(_domain_counter) % 10
+
 
 class NodeProcess:
     """A node started as ``python -m module --ros-args ...`` with its output captured to a file."""

@@ -13,7 +13,7 @@ import rclpy
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import QoSCompatibility, qos_check_compatible
-from ros_helpers import spin_until
+from ros_helpers import next_domain_id, spin_until
 
 from quadruped_grasp import names
 from sim_bridge.demo import GraphProbe, exercise, launch_graph, stop_graph, wait_for_subscribers
@@ -34,7 +34,7 @@ EXPECTED = {
 
 @pytest.fixture(scope="module")
 def graph(tmp_path_factory):
-    domain = 90 + os.getpid() % 10
+    domain = next_domain_id()
     env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
     logs = tmp_path_factory.mktemp("graph_logs")
     proc = launch_graph(
