@@ -2,13 +2,11 @@
 
 from __future__ import annotations
 
-import rclpy
-from rclpy.executors import ExternalShutdownException
-
 from leg_joint_controller.feedforward import StanceFeedForward
 from quadruped_grasp import names
 from quadruped_grasp.joint_control import joint_type_group
 from quadruped_grasp.joint_controller_node import JointControllerNode
+from quadruped_grasp.ros_entry import spin_node
 
 
 class LegControllerNode(JointControllerNode):
@@ -25,17 +23,7 @@ class LegControllerNode(JointControllerNode):
 
 
 def main(args: list[str] | None = None) -> None:
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = LegControllerNode()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+    spin_node(LegControllerNode, args)
 
 
 if __name__ == "__main__":

@@ -8,8 +8,6 @@ squeezes it with at most that force.
 
 from __future__ import annotations
 
-import rclpy
-from rclpy.executors import ExternalShutdownException
 from std_msgs.msg import Float64
 
 from manipulator_joint_controller.feedforward import ArmGravityFeedForward
@@ -22,6 +20,7 @@ from quadruped_grasp import names
 from quadruped_grasp.joint_control import own_group
 from quadruped_grasp.joint_controller_node import RELIABLE_10, JointControllerNode
 from quadruped_grasp.robot_model import JointLimits
+from quadruped_grasp.ros_entry import spin_node
 
 
 class ArmControllerNode(JointControllerNode):
@@ -54,17 +53,7 @@ class ArmControllerNode(JointControllerNode):
 
 
 def main(args: list[str] | None = None) -> None:
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = ArmControllerNode()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+    spin_node(ArmControllerNode, args)
 
 
 if __name__ == "__main__":

@@ -1,0 +1,33 @@
+"""The one `main()` idiom for nodes (STYLE.md): init, spin, clean shutdown on Ctrl-C."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import rclpy
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+
+
+def spin_node(factory: Callable[[], Node], args: list[str] | None = None) -> None:
+    """Create the node with ``factory`` and spin it until SIGINT or an external shutdown.
+
+    A ValueError raised while the node is built (a bad parameter) is logged as fatal and ends
+    the process with exit code 2 instead of a traceback.
+    """
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = factory()
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except ValueError as exc:
+        if node is not None:
+            raise
+        rclpy.logging.get_logger("quadruped_grasp").fatal(f"cannot start: {exc}")
+        raise SystemExit(2) from None
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
