@@ -49,6 +49,10 @@ test-all: install
 bench: install
 	@mkdir -p results
 	$(PY) -m sim_bridge.bench --json results/sim_rtf.json
+	$(PY) -m des_lgcnn_grasp.cli bench --threads 2 --runs 100 --weights-dir models/nets --json results/grasp_nets.json
+	$(PY) -m jtp_planner.bench timing --json results/jtp_timing.json
+	$(PY) -m jtp_planner.bench sweep --json results/jtp_sweep.json
+	$(PY) -m jtp_planner.bench visibility --json results/jtp_visibility.json
 
 lint: install
 	$(VENV)/bin/ruff check .

@@ -63,7 +63,11 @@ NODES: tuple[NodeSpec, ...] = (
 NODES_BY_NAME: dict[str, NodeSpec] = {spec.name: spec for spec in NODES}
 
 # Executables that are not nodes.
-TOOLS: dict[str, str] = {"grasp_launch": "quadruped_grasp.launch:main"}
+TOOLS: dict[str, str] = {
+    "grasp_launch": "quadruped_grasp.launch:main",
+    "des_lgcnn": "des_lgcnn_grasp.cli:main",
+    "jtp_bench": "jtp_planner.bench:main",
+}
 
 
 def implemented(spec: NodeSpec, root: Path = _SOURCE_ROOT) -> bool:

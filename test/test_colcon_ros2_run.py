@@ -173,6 +173,20 @@ def test_grasp_launch_runs_from_the_install_and_finds_the_nodes_there(installed_
             assert f"ament index: {ros2_run_path(spec.executable)}" in line, line
 
 
+@pytest.mark.parametrize("tool", sorted(TOOLS))
+def test_every_tool_runs_from_the_install(tool, installed_env):
+    """Each non-node executable resolves as `ros2 run` would and answers --help."""
+    proc = subprocess.run(
+        [str(ros2_run_path(tool)), "--help"],
+        env=installed_env,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert proc.returncode == 0, proc.stderr
+    assert "usage:" in proc.stdout
+
+
 def wait_for_node(probe, name: str, process: subprocess.Popen, timeout_s: float) -> bool:
     """True once ``name`` is on the graph; False on timeout or when the process ended."""
     deadline = time.monotonic() + timeout_s

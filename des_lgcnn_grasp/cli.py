@@ -1,0 +1,237 @@
+"""``des_lgcnn``: dataset generation, training, evaluation, benchmark and ONNX export.
+
+Every subcommand prints its result as JSON and, with ``--json PATH``, writes it there.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+from pathlib import Path
+
+from .networks import MODALITY_CHANNELS, REGISTRY
+
+
+def _write_json(result: dict, path: str | None) -> None:
+    text = json.dumps(result, indent=1)
+    if path:
+        Path(path).parent.mkdir(parents=True, exist_ok=True)
+        Path(path).write_text(text + "\n")
+    print(text)
+
+
+def _cmd_dataset(args) -> dict:
+    from .datasets.synthetic import SyntheticConfig, generate
+
+    cfg = SyntheticConfig(n=args.n, seed=args.seed, image_size=args.image_size)
+    summary = generate(cfg, args.out, workers=args.workers, progress=not args.quiet)
+    summary.pop("families")
+    summary["heldout_objects"] = len(summary["heldout_objects"])
+    summary["out"] = str(args.out)
+    return summary
+
+
+def _cmd_train(args) -> dict:
+    from .train import TrainConfig, train
+
+    cfg = TrainConfig(
+        model=args.model,
+        modality=args.modality,
+        input_size=args.input_size,
+        schedule_scale=args.schedule_scale,
+        lr=args.lr,
+        optimizer=args.optimizer,
+        batch_size=args.batch_size,
+        seed=args.seed,
+        split_seed=args.split_seed,
+        val_images=args.val_images,
+        threads=args.threads,
+        workers=args.workers,
+        bf16=args.bf16,
+        max_train_images=args.max_train_images,
+        max_steps=args.max_steps,
+    )
+    summary = train(cfg, args.data, args.out, resume=args.resume, progress=not args.quiet)
+    summary.pop("history")
+    return summary
+
+
+def _cmd_eval(args) -> dict:
+    import torch
+
+    from .datasets import open_dataset
+    from .evaluate import evaluate
+    from .networks import load_checkpoint
+
+    torch.set_num_threads(args.threads)
+    model, _ = load_checkpoint(args.weights)
+    dataset = open_dataset(args.data, model.config.input_size)
+    splits = dataset.splits(args.split_seed)
+    if args.fresh and args.split == "iw":
+        # A set never used in training: every image of a non-held-out object is unseen.
+        indices = sorted(splits.train + splits.iw_val)
+    else:
+        indices = splits.get(args.split)
+    if args.max_images:
+        indices = indices[: args.max_images]
+    result = evaluate(model, dataset, indices, args.split, progress=not args.quiet).to_dict()
+    result.update(
+        weights=str(args.weights),
+        data=str(args.data),
+        input_size=model.config.input_size,
+        fresh=args.fresh,
+    )
+    return result
+
+
+def _cmd_bench(args) -> dict:
+    from .bench import BenchConfig, benchmark
+    from .networks import load_checkpoint
+
+    cfg = BenchConfig(
+        networks=tuple(args.networks),
+        modalities=tuple(args.modalities),
+        input_size=args.input_size,
+        threads=args.threads,
+        warmup=args.warmup,
+        runs=args.runs,
+        rounds=args.rounds,
+    )
+    weights = {}
+    if args.weights_dir:
+        for path in sorted(Path(args.weights_dir).glob("*.pt")):
+            model, _ = load_checkpoint(path)
+            if model.config.input_size == cfg.input_size:
+                weights[(model.config.name, model.config.modality)] = model
+    result = benchmark(cfg, weights, progress=not args.quiet)
+    result["trained_weights"] = sorted(f"{n}/{m}" for n, m in weights)
+    return result
+
+
+def _cmd_export(args) -> dict:
+    from .export import export_onnx
+    from .networks import load_checkpoint
+
+    model, _ = load_checkpoint(args.weights)
+    out = args.out or str(Path(args.weights).with_suffix(".onnx"))
+    return export_onnx(model, out)
+
+
+def _cmd_table(args) -> dict:
+    from .report import collect, markdown
+
+    rows = collect(args.evals, args.bench)
+    text = markdown(rows)
+    if args.out:
+        Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.out).write_text(text)
+    return {"rows": rows, "markdown": text}
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="des_lgcnn", description=__doc__)
+    sub = p.add_subparsers(dest="command", required=True)
+
+    def common(sp):
+        sp.add_argument("--json", metavar="PATH", help="also write the result here")
+        sp.add_argument("--quiet", action="store_true", help="no progress bars")
+        return sp
+
+    d = common(
+        sub.add_parser("dataset", help="generate a synthetic grasp dataset (Jacquard format)")
+    )
+    d.add_argument("--out", required=True, type=Path)
+    d.add_argument("--n", type=int, required=True, help="number of images")
+    d.add_argument("--seed", type=int, required=True)
+    d.add_argument("--image-size", type=int, default=192)
+    d.add_argument("--workers", type=int, default=1)
+    d.set_defaults(func=_cmd_dataset)
+
+    t = common(sub.add_parser("train", help="train a network on a dataset's training split"))
+    t.add_argument("--data", required=True, type=Path)
+    t.add_argument(
+        "--out", required=True, type=Path, help="run folder (model.pt, last.pt, train.json)"
+    )
+    t.add_argument("--model", choices=sorted(REGISTRY), default="des_lgcnn")
+    t.add_argument("--modality", choices=sorted(MODALITY_CHANNELS), default="rgbd")
+    t.add_argument("--input-size", type=int, default=128)
+    t.add_argument(
+        "--schedule-scale", type=float, default=1.0, help="x 400 epochs, x 100-epoch lr steps"
+    )
+    t.add_argument("--lr", type=float, default=0.01)
+    t.add_argument("--optimizer", choices=["sgd", "adam"], default="sgd")
+    t.add_argument("--batch-size", type=int, default=16)
+    t.add_argument("--seed", type=int, default=0)
+    t.add_argument("--split-seed", type=int, default=0)
+    t.add_argument(
+        "--val-images", type=int, default=200, help="IW validation images scored per epoch"
+    )
+    t.add_argument("--threads", type=int, default=1)
+    t.add_argument("--workers", type=int, default=0, help="data loader processes")
+    t.add_argument("--bf16", choices=["auto", "on", "off"], default="auto")
+    t.add_argument("--max-train-images", type=int, default=0)
+    t.add_argument(
+        "--max-steps", type=int, default=0, help="stop after this many steps (0: no limit)"
+    )
+    t.add_argument("--resume", action="store_true", help="continue from OUT/last.pt")
+    t.set_defaults(func=_cmd_train)
+
+    e = common(sub.add_parser("eval", help="top-1 rectangle-metric accuracy on a split"))
+    e.add_argument("--weights", required=True, type=Path)
+    e.add_argument("--data", required=True, type=Path)
+    e.add_argument("--split", choices=["iw", "ow"], required=True)
+    e.add_argument("--split-seed", type=int, default=0)
+    e.add_argument("--max-images", type=int, default=0)
+    e.add_argument(
+        "--fresh",
+        action="store_true",
+        help="DATA was never used in training: iw scores all images of non-held-out objects",
+    )
+    e.add_argument("--threads", type=int, default=2)
+    e.set_defaults(func=_cmd_eval)
+
+    b = common(sub.add_parser("bench", help="params, FLOPs, torch and ONNX Runtime latency"))
+    b.add_argument("--networks", nargs="+", choices=sorted(REGISTRY), default=list(REGISTRY))
+    b.add_argument(
+        "--modalities",
+        nargs="+",
+        choices=sorted(MODALITY_CHANNELS),
+        default=list(MODALITY_CHANNELS),
+    )
+    b.add_argument("--input-size", type=int, default=128)
+    b.add_argument("--threads", type=int, default=2)
+    b.add_argument("--warmup", type=int, default=10)
+    b.add_argument("--runs", type=int, default=60)
+    b.add_argument("--rounds", type=int, default=5)
+    b.add_argument("--weights-dir", type=Path, help="use the trained *.pt found here")
+    b.set_defaults(func=_cmd_bench)
+
+    x = common(sub.add_parser("export", help="export a checkpoint to ONNX (checked against torch)"))
+    x.add_argument("--weights", required=True, type=Path)
+    x.add_argument("--out", help="default: the checkpoint path with .onnx")
+    x.set_defaults(func=_cmd_export)
+
+    r = common(sub.add_parser("table", help="Markdown results table from eval/bench JSON files"))
+    r.add_argument("--evals", required=True, type=Path, help="folder of eval_*.json")
+    r.add_argument("--bench", type=Path, help="bench JSON")
+    r.add_argument("--out", type=Path, help="write the Markdown table here")
+    r.set_defaults(func=_cmd_table)
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    os.environ.setdefault("MUJOCO_GL", "egl")
+    args = build_parser().parse_args(argv)
+    try:
+        result = args.func(args)
+    except (FileNotFoundError, FileExistsError, ValueError, RuntimeError) as exc:
+        print(f"des_lgcnn {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    _write_json(result, args.json)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

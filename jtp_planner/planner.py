@@ -1,0 +1,422 @@
+"""Algorithm 1 (high-visibility motion planning) as a stateful, ROS-free planner.
+
+The ``jtp_node`` wires it to ROS; everything it decides is here so that tests and the
+kinematic benchmark run the same code.
+
+API (all times in seconds of the node's clock, sim time in simulation)::
+
+    planner = JointTrajectoryPlanner(PlannerConfig())
+    planner.on_joint_state(names, positions, stamp)            # /joint_states
+    out = planner.on_grasp_pose(position, quat_xyzw, stamp, frame_id)   # /gdc/grasp_pose
+    out = planner.update(now)                                  # timer, e.g. 50 Hz
+
+Every call that can change something returns a ``PlannerOutput``: the phase (publish it on
+/jtp/phase when it changes), optionally a new arm and/or leg ``JointTrajectory`` (publish on
+/arm_controller/joint_trajectory and /leg_controller/joint_trajectory, header.stamp =
+``start_time``), optionally a gripper opening in metres (/gripper/command), the eq. 16 view
+angle at the current state (/jtp/visibility) and a human-readable ``reason`` to log.
+
+Phases (quadruped_grasp/names has the topics; the phase strings are ``Phase`` values):
+idle -> approach (replanning) -> blind_approach (within d_min: follow the last plan) ->
+closing (jaw closes at the end of the plan) -> done; failed on a malformed, non-finite, wrong
+frame or unreachable grasp pose (no trajectory is sent for a rejected first pose; during an
+approach the arm is told to hold where it is). A new valid pose after failed starts over;
+``reset()`` returns to idle.
+
+Algorithm 1 mapping: step 1 IK (kinematics.solve_ik), step 2 eq. 15 (interpolation), step 3
+the tool-to-target distance d, steps 5-12 per waypoint (visibility.VisibilityOptimizer) while
+d >= d_min, steps 14-19 follow the plan and close the jaw at k = n. Replanning: after
+``ReplanPolicy.waypoints_before_replan`` waypoints of the current plan have been passed, a new
+plan with the same number of waypoints is made from the measured joints and the latest grasp.
+Squat (squat.py): a target below the dexterous workspace also gets a leg trajectory on the
+arm's time stamps, and the arm plans for the target as it will be seen after the squat.
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from jtp_planner.interpolation import (
+    ReplanPolicy,
+    TimingConfig,
+    interpolate_joints,
+    segment_times,
+)
+from jtp_planner.kinematics import ArmKinematics, GraspPose, IKResult
+from jtp_planner.leg_ik import LegGeometry, LegIKError, current_hip_height
+from jtp_planner.squat import SquatConfig, SquatPlan, plan_squat, required_drop
+from jtp_planner.visibility import (
+    OptStatus,
+    VisibilityConfig,
+    VisibilityOptimizer,
+    VisibilityStats,
+    view_angle,
+)
+from quadruped_grasp import names
+
+ARM_JOINTS = names.ARM_JOINTS
+LEG_JOINTS = names.LEG_JOINTS
+
+
+class Phase(enum.StrEnum):
+    IDLE = "idle"
+    APPROACH = "approach"
+    BLIND_APPROACH = "blind_approach"
+    CLOSING = "closing"
+    DONE = "done"
+    FAILED = "failed"
+
+
+@dataclass(frozen=True)
+class PlannerConfig:
+    policy: ReplanPolicy = ReplanPolicy()
+    timing: TimingConfig = TimingConfig()
+    visibility: VisibilityConfig = VisibilityConfig()
+    squat: SquatConfig = SquatConfig()
+    optimise_visibility: bool = True  # False: plain eq. 15 (for comparisons)
+    d_min: float = 0.20  # m, tool-to-target distance below which replanning stops
+    gripper_open: float = names.GRIPPER_MAX_OPENING_M  # m, /gripper/command
+    gripper_closed: float = 0.0
+    close_duration: float = 1.0  # s the jaw gets before the grasp counts as done
+    arrival_tolerance: float = 0.02  # rad, largest joint error accepted as "at the goal"
+    arrival_timeout: float = 3.0  # s after the plan's end before closing anyway
+    max_pose_age: float = 2.0  # s: grasp poses older than the joint state are ignored
+
+
+@dataclass(frozen=True)
+class JointTrajectory:
+    """A trajectory_msgs/JointTrajectory without ROS: start_time + times_from_start."""
+
+    joint_names: tuple[str, ...]
+    start_time: float
+    times_from_start: np.ndarray  # (K,), > 0, increasing
+    positions: np.ndarray  # (K, len(joint_names))
+
+    @property
+    def duration(self) -> float:
+        return float(self.times_from_start[-1])
+
+
+@dataclass(frozen=True)
+class PlannerOutput:
+    phase: Phase
+    arm_trajectory: JointTrajectory | None = None
+    leg_trajectory: JointTrajectory | None = None
+    gripper_command: float | None = None
+    visibility: float | None = None  # eq. 16 angle at the measured joints (rad)
+    reason: str = ""
+
+
+@dataclass(frozen=True)
+class Plan:
+    """One Algorithm-1 plan: waypoints (eq. 15 + eq. 22 replacements) and their times."""
+
+    start_time: float
+    start: np.ndarray  # theta_real the plan starts from
+    waypoints: np.ndarray  # (alpha, 5)
+    times: np.ndarray  # (alpha,) seconds from start_time
+    targets: np.ndarray  # (alpha, 3) target in {O_0} at each waypoint's time
+    distances: np.ndarray  # (alpha,) tool-to-target distance at each waypoint
+    goal: np.ndarray
+    grasp: GraspPose
+    squat: SquatPlan | None
+    statuses: tuple[OptStatus | None, ...]  # None: not checked (d < d_min)
+
+    @property
+    def end_time(self) -> float:
+        return self.start_time + float(self.times[-1])
+
+
+@dataclass
+class PlannerStats:
+    plans: int = 0
+    visibility: VisibilityStats = field(default_factory=VisibilityStats)
+    rejected_poses: int = 0
+
+
+class PlanningError(Exception):
+    """A grasp the planner cannot execute; the message is the logged reason."""
+
+
+class JointTrajectoryPlanner:
+    """Algorithm 1 with replanning, the blind final approach and the squat."""
+
+    def __init__(
+        self,
+        config: PlannerConfig | None = None,
+        kinematics: ArmKinematics | None = None,
+        legs: LegGeometry | None = None,
+    ):
+        self.config = config or PlannerConfig()
+        self.kin = kinematics or ArmKinematics()
+        self.legs = legs or LegGeometry.from_robot_model(self.kin.robot)
+        self.optimizer = VisibilityOptimizer(self.kin, self.config.visibility)
+        self.stats = PlannerStats()
+        self.reset()
+
+    # --- state ------------------------------------------------------------------------------
+    def reset(self) -> None:
+        self.phase = Phase.IDLE
+        self.plan: Plan | None = None
+        self.grasp: GraspPose | None = None
+        self.grasp_stamp = -math.inf
+        self._grasp_hip_height: float | None = None  # hip height when G_r was measured
+        self._close_start: float | None = None
+        self._joints: dict[str, float] = {}
+        self._state_stamp = -math.inf
+
+    @property
+    def theta_real(self) -> np.ndarray | None:
+        if not all(j in self._joints for j in ARM_JOINTS):
+            return None
+        return np.array([self._joints[j] for j in ARM_JOINTS])
+
+    @property
+    def leg_joints(self) -> dict[str, float] | None:
+        if not all(j in self._joints for j in LEG_JOINTS):
+            return None
+        return {j: self._joints[j] for j in LEG_JOINTS}
+
+    def on_joint_state(
+        self, joint_names: Sequence[str], positions: Sequence[float], stamp: float
+    ) -> None:
+        """Store measured joint positions (finite values only; unknown names ignored)."""
+        for name, value in zip(joint_names, positions, strict=False):
+            v = float(value)
+            if math.isfinite(v):
+                self._joints[name] = v
+        self._state_stamp = max(self._state_stamp, float(stamp))
+
+    def hip_height(self) -> float | None:
+        legs = self.leg_joints
+        return None if legs is None else current_hip_height(self.legs, legs)
+
+    def current_grasp(self) -> GraspPose | None:
+        """The latest G_r in the current {O_0}: a squat since it was measured lifts it."""
+        if self.grasp is None:
+            return None
+        now, then = self.hip_height(), self._grasp_hip_height
+        if now is None or then is None:
+            return self.grasp
+        return self.grasp.translated(dz=then - now)
+
+    def visibility_angle(self) -> float | None:
+        theta, grasp = self.theta_real, self.current_grasp()
+        if theta is None or grasp is None:
+            return None
+        return float(view_angle(self.kin, theta, grasp.position))
+
+    def _out(self, **kw) -> PlannerOutput:
+        return PlannerOutput(self.phase, visibility=self.visibility_angle(), **kw)
+
+    # --- grasp poses ------------------------------------------------------------------------
+    def on_grasp_pose(
+        self,
+        position: Sequence[float],
+        quat_xyzw: Sequence[float],
+        stamp: float,
+        frame_id: str = names.ARM_BASE_FRAME,
+    ) -> PlannerOutput:
+        """A /gdc/grasp_pose (G_r in arm_base_link). Validates, then plans (Algorithm 1)."""
+        if frame_id != names.ARM_BASE_FRAME:
+            return self._reject(
+                f"grasp pose in frame '{frame_id}', expected '{names.ARM_BASE_FRAME}'"
+            )
+        try:
+            grasp = GraspPose.from_position_quaternion(position, quat_xyzw)
+        except (ValueError, TypeError) as exc:
+            return self._reject(f"malformed grasp pose: {exc}")
+        return self.on_grasp(grasp, stamp)
+
+    def on_grasp(self, grasp: GraspPose, stamp: float) -> PlannerOutput:
+        """Same as ``on_grasp_pose`` for an already decoded G_r."""
+        if not grasp.is_finite() or not math.isfinite(stamp):
+            return self._reject("grasp pose is not finite")
+        if self.phase in (Phase.BLIND_APPROACH, Phase.CLOSING, Phase.DONE):
+            return self._out(reason=f"grasp pose ignored in phase {self.phase}")
+        if stamp < self.grasp_stamp:
+            return self._out(reason="grasp pose older than the last one ignored")
+        if stamp < self._state_stamp - self.config.max_pose_age:
+            return self._out(reason="stale grasp pose ignored")
+        theta = self.theta_real
+        if theta is None:
+            return self._out(reason="no arm joint state yet: grasp pose ignored")
+        previous = (self.grasp, self.grasp_stamp, self._grasp_hip_height)
+        self.grasp, self.grasp_stamp = grasp, float(stamp)
+        self._grasp_hip_height = self.hip_height()
+        if self.phase is Phase.APPROACH and self.plan is not None:
+            return self._out(reason="grasp pose updated")  # used at the next replanning
+        try:
+            plan = self._make_plan(theta, grasp, max(self._state_stamp, float(stamp)))
+        except PlanningError as exc:
+            self.grasp, self.grasp_stamp, self._grasp_hip_height = previous
+            return self._reject(str(exc))
+        self.phase = Phase.APPROACH
+        return self._publish(plan, gripper=self.config.gripper_open, reason="planned")
+
+    def _reject(self, reason: str) -> PlannerOutput:
+        self.stats.rejected_poses += 1
+        hold = legs = None
+        if self.phase is Phase.APPROACH and self.theta_real is not None:
+            # Stop where we are: one-point trajectories at the measured joints.
+            hold = JointTrajectory(
+                ARM_JOINTS, self._state_stamp, np.array([0.1]), self.theta_real[None, :]
+            )
+            leg_now = self.leg_joints
+            if self.plan is not None and self.plan.squat is not None and leg_now is not None:
+                legs = JointTrajectory(
+                    LEG_JOINTS,
+                    self._state_stamp,
+                    np.array([0.1]),
+                    np.array([[leg_now[j] for j in LEG_JOINTS]]),
+                )
+        self.phase = Phase.FAILED
+        self.plan = None
+        return self._out(arm_trajectory=hold, leg_trajectory=legs, reason=reason)
+
+    # --- the timer --------------------------------------------------------------------------
+    def update(self, now: float) -> PlannerOutput:
+        """Advance Algorithm 1: replan, switch to the blind approach, close the jaw."""
+        theta = self.theta_real
+        if self.phase is Phase.CLOSING:
+            if self._close_start is not None and now - self._close_start >= (
+                self.config.close_duration
+            ):
+                self.phase = Phase.DONE
+                return self._out(reason="grasp closed")
+            return self._out()
+        if self.phase not in (Phase.APPROACH, Phase.BLIND_APPROACH) or self.plan is None:
+            return self._out()
+        if theta is None:
+            return self._out()
+        plan = self.plan
+        target = self.current_grasp().position
+        d = float(np.linalg.norm(self.kin.tool_point(theta) - target))
+        if self.phase is Phase.APPROACH and d < self.config.d_min:
+            self.phase = Phase.BLIND_APPROACH  # steps 13-19: follow the last plan
+            return self._out(reason=f"within d_min ({d:.3f} m): following the last plan")
+        if self.phase is Phase.BLIND_APPROACH:
+            at_goal = np.abs(theta - plan.goal).max() <= self.config.arrival_tolerance
+            if now >= plan.end_time and (
+                at_goal or now >= plan.end_time + self.config.arrival_timeout
+            ):
+                self.phase = Phase.CLOSING  # step 15: close jaw
+                self._close_start = now
+                return self._out(
+                    gripper_command=self.config.gripper_closed,
+                    reason="end of the plan: closing the jaw",
+                )
+            return self._out()
+        passed = int(np.searchsorted(plan.times, now - plan.start_time, side="right"))
+        if passed >= self.config.policy.waypoints_before_replan or now >= plan.end_time:
+            try:
+                new = self._make_plan(theta, self.current_grasp(), now)
+            except PlanningError as exc:
+                return self._reject(str(exc))
+            return self._publish(new, reason="replanned")
+        return self._out()
+
+    def _publish(self, plan: Plan, gripper: float | None = None, reason: str = "") -> PlannerOutput:
+        self.plan = plan
+        arm = JointTrajectory(ARM_JOINTS, plan.start_time, plan.times.copy(), plan.waypoints)
+        legs = None
+        if plan.squat is not None and self.leg_joints is not None:
+            legs = JointTrajectory(
+                LEG_JOINTS,
+                plan.start_time,
+                plan.times.copy(),
+                plan.squat.leg_waypoints(self.leg_joints),
+            )
+        return self._out(
+            arm_trajectory=arm, leg_trajectory=legs, gripper_command=gripper, reason=reason
+        )
+
+    # --- Algorithm 1 ------------------------------------------------------------------------
+    def solve_goal(self, grasp: GraspPose, seed: np.ndarray) -> tuple[IKResult, SquatPlan | None]:
+        """Step 1 (eq. 14), with the squat when Z_r is below the dexterous workspace."""
+        squat = None
+        target = grasp
+        legs = self.leg_joints
+        if required_drop(grasp.z, self.config.squat) > 0.0:
+            if legs is None:
+                raise PlanningError("target below the arm's workspace and no leg joint state")
+            try:
+                squat = plan_squat(grasp.z, legs, self.legs, self.config.squat)
+            except LegIKError as exc:
+                raise PlanningError(f"squat impossible: {exc}") from None
+            target = grasp.translated(dz=squat.delta_z)
+        ik = self.kin.solve_ik(target, seed=seed)
+        if not ik.ok:
+            raise PlanningError(f"grasp pose unreachable ({ik.status.value}): {ik.reason}")
+        return ik, squat
+
+    def _make_plan(self, theta_real: np.ndarray, grasp: GraspPose, now: float) -> Plan:
+        cfg = self.config
+        ik, squat = self.solve_goal(grasp, theta_real)
+        goal = ik.theta
+        wps = interpolate_joints(theta_real, goal, cfg.policy.alpha)  # step 2, eq. 15
+        # During a squat the target rises in {O_0} as the hips go down at v_h = h / t, i.e. in
+        # proportion to time: estimate the waypoint times first, then place the targets.
+        drop = 0.0 if squat is None else squat.delta_z
+        frac = np.arange(1, len(wps) + 1) / len(wps)
+        for _ in range(2):
+            targets = grasp.position[None, :] + np.outer(frac, [0.0, 0.0, drop])
+            distances = np.linalg.norm(self.kin.tool_point(wps) - targets, axis=1)  # step 3
+            times = segment_times(theta_real, wps, distances, cfg.timing)
+            frac = times / times[-1]
+        targets = grasp.position[None, :] + np.outer(frac, [0.0, 0.0, drop])
+        statuses: list[OptStatus | None] = [None] * len(wps)
+        if cfg.optimise_visibility:
+            correction = np.zeros(5)
+            for k in range(len(wps)):
+                if distances[k] < cfg.d_min:  # steps 14-19: no optimisation near the target
+                    continue
+                res = self.optimizer.process(wps[k], targets[k], x0=wps[k] + correction)
+                self.stats.visibility.add(res)
+                statuses[k] = res.status
+                if res.status in (OptStatus.OPTIMISED, OptStatus.IMPROVED):
+                    correction = res.theta - wps[k]
+                    wps[k] = res.theta
+                else:
+                    correction = np.zeros(5)
+            distances = np.linalg.norm(self.kin.tool_point(wps) - targets, axis=1)
+        times = segment_times(theta_real, wps, distances, cfg.timing)
+        if squat is not None:
+            # The legs follow eq. 15 at the fractions the targets were placed with, on the
+            # arm's time stamps: base and arm arrive together, v_h = h / t on average.
+            squat = SquatPlan(
+                squat.delta_z,
+                squat.hip_height_now,
+                squat.hip_height_ref,
+                squat.leg_goal,
+                float(times[-1]),
+                squat.delta_z / float(times[-1]),
+                frac.copy(),
+            )
+        self.stats.plans += 1
+        return Plan(
+            now,
+            theta_real.copy(),
+            wps,
+            times,
+            targets,
+            distances,
+            goal,
+            grasp,
+            squat,
+            tuple(statuses),
+        )
+
+    def plan_from(self, theta_real: np.ndarray, grasp: GraspPose, now: float = 0.0) -> Plan:
+        """One Algorithm-1 plan without changing the planner's phase (tests, benchmarks).
+
+        Raises PlanningError with the reason when the grasp cannot be planned.
+        """
+        if not grasp.is_finite():
+            raise PlanningError("grasp pose is not finite")
+        return self._make_plan(np.asarray(theta_real, dtype=float), grasp, now)

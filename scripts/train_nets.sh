@@ -1,0 +1,73 @@
+#!/usr/bin/env bash
+# Reproduce the shipped grasp networks (models/nets/) and their results table.
+#
+#   scripts/train_nets.sh            # everything; re-running resumes where it stopped
+#   STAGES="eval table" scripts/train_nets.sh
+#
+# Stages: data, train, eval, bench, table. Seeds: training set 1, evaluation set 2 (never used in
+# training), network initialisation / shuffling / augmentation 0, split 0.
+# Schedule: the paper's (lr 0.01, /10 every 100 epochs, 400 epochs) scaled by SCALE (0.1: 40
+# epochs, lr /10 at 10, 20, 30). See docs/des_lgcnn.md for the measured CPU cost.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+
+PY=${PY:-.venv/bin/python}
+export MUJOCO_GL=${MUJOCO_GL:-egl}
+export PYTHONPATH="$PWD${PYTHONPATH:+:$PYTHONPATH}"
+DL=("$PY" -m des_lgcnn_grasp.cli)
+
+DATA=${DATA:-data/grasp_synthetic_train}   # data/ and runs/ are git-ignored
+EVAL_DATA=${EVAL_DATA:-data/grasp_synthetic_eval}
+RUNS=${RUNS:-runs/grasp_nets}
+NETS=${NETS:-models/nets}
+N_TRAIN=${N_TRAIN:-6250}   # train split = 64 % (80 % of the objects, 80 % of their images) = 4000
+N_EVAL=${N_EVAL:-1500}
+TRAIN_SEED=${TRAIN_SEED:-1}
+EVAL_SEED=${EVAL_SEED:-2}
+SCALE=${SCALE:-0.1}
+SIZE=${SIZE:-128}
+THREADS=${THREADS:-2}
+WORKERS=${WORKERS:-2}
+STAGES=${STAGES:-"data train eval bench table"}
+MODELS=${MODELS:-"des_lgcnn:rgbd des_lgcnn:d des_lgcnn:rgb ggcnn2:rgbd grconvnet:rgbd"}
+
+has_stage() { [[ " $STAGES " == *" $1 "* ]]; }
+mkdir -p "$RUNS" "$NETS"
+
+if has_stage data; then
+  [[ -f "$DATA/dataset.json" ]] || "${DL[@]}" dataset --out "$DATA" --n "$N_TRAIN" --seed "$TRAIN_SEED" \
+    --workers "$WORKERS" --json "$RUNS/dataset_train.json"
+  [[ -f "$EVAL_DATA/dataset.json" ]] || "${DL[@]}" dataset --out "$EVAL_DATA" --n "$N_EVAL" --seed "$EVAL_SEED" \
+    --workers "$WORKERS" --json "$RUNS/dataset_eval.json"
+fi
+
+for spec in $MODELS; do
+  name=${spec%%:*}; modality=${spec##*:}; run="$RUNS/${name}_${modality}"
+  if has_stage train && [[ ! -f "$run/train.json" ]]; then
+    resume=(); [[ -f "$run/last.pt" ]] && resume=(--resume)
+    "${DL[@]}" train --data "$DATA" --out "$run" --model "$name" --modality "$modality" \
+      --input-size "$SIZE" --schedule-scale "$SCALE" --seed 0 --split-seed 0 --threads "$THREADS" \
+      "${resume[@]}" --json "$run/train.json"
+    cp "$run/model.pt" "$NETS/${name}_${modality}.pt"
+    "${DL[@]}" export --weights "$NETS/${name}_${modality}.pt" --json "$run/export.json"
+  fi
+  if has_stage eval; then
+    for split in iw ow; do
+      # On the training set's own validation splits, and on the fresh evaluation set.
+      "${DL[@]}" eval --weights "$NETS/${name}_${modality}.pt" --data "$DATA" --split "$split" \
+        --split-seed 0 --quiet --json "$RUNS/val/eval_${name}_${modality}_${split}.json"
+      "${DL[@]}" eval --weights "$NETS/${name}_${modality}.pt" --data "$EVAL_DATA" --split "$split" \
+        --fresh --quiet --json "$RUNS/fresh/eval_${name}_${modality}_${split}.json"
+    done
+  fi
+done
+
+if has_stage bench; then
+  "${DL[@]}" bench --input-size "$SIZE" --threads 2 --runs 100 --weights-dir "$NETS" --json results/grasp_nets.json
+fi
+
+if has_stage table; then
+  "${DL[@]}" table --evals "$RUNS/fresh" --bench results/grasp_nets.json --out "$NETS/RESULTS.md" --quiet > /dev/null
+  "${DL[@]}" table --evals "$RUNS/val" --bench results/grasp_nets.json --out "$RUNS/RESULTS_val.md" --quiet > /dev/null
+  cat "$NETS/RESULTS.md"
+fi

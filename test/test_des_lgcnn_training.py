@@ -1,0 +1,212 @@
+"""Training lowers the loss, resumes exactly; evaluation, inference API and CLI end to end."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from des_lgcnn_grasp.datasets import JacquardDataset
+from des_lgcnn_grasp.datasets.synthetic import SyntheticConfig, generate
+from des_lgcnn_grasp.evaluate import evaluate
+from des_lgcnn_grasp.inference import GraspPredictor, crop_for_network
+from des_lgcnn_grasp.networks import load_checkpoint
+from des_lgcnn_grasp.train import TrainConfig, train
+
+SIZE = 64
+
+
+@pytest.fixture(scope="module")
+def data(tmp_path_factory):
+    out = tmp_path_factory.mktemp("grasp_data")
+    generate(SyntheticConfig(n=12, seed=21, image_size=SIZE), out, progress=False)
+    return out
+
+
+def _cfg(**kw):
+    base = dict(
+        input_size=SIZE,
+        schedule_scale=0.02,
+        batch_size=4,
+        val_images=4,
+        threads=1,
+        max_train_images=4,
+    )
+    base.update(kw)
+    return TrainConfig(**base)
+
+
+def test_tiny_training_run_lowers_the_loss(data, tmp_path):
+    # Four images, no augmentation, Adam: the loss must fall well below its start.
+    summary = train(
+        _cfg(optimizer="adam", lr=3e-3, augment=False, schedule_scale=0.04),
+        data,
+        tmp_path,
+        progress=False,
+    )
+    losses = [h["loss"] for h in summary["history"]]
+    assert len(losses) == 16
+    assert losses[-1] < 0.6 * losses[0]
+    model, payload = load_checkpoint(tmp_path / "model.pt")
+    assert model.config.input_size == SIZE and "train_config" in payload
+
+
+def test_resume_reproduces_the_uninterrupted_run(data, tmp_path):
+    cfg = _cfg(schedule_scale=0.01)  # 4 epochs of one step each
+    ref = train(cfg, data, tmp_path / "ref", progress=False)
+    assert len(ref["history"]) == 4
+    stopped = train(_cfg(schedule_scale=0.01, max_steps=2), data, tmp_path / "run", progress=False)
+    assert len(stopped["history"]) == 2
+    resumed = train(cfg, data, tmp_path / "run", resume=True, progress=False)
+    np.testing.assert_allclose(
+        [h["loss"] for h in resumed["history"]], [h["loss"] for h in ref["history"]], rtol=1e-5
+    )
+    with pytest.raises(ValueError, match="different training configuration"):
+        train(
+            _cfg(schedule_scale=0.01, lr=0.5), data, tmp_path / "run", resume=True, progress=False
+        )
+    with pytest.raises(FileNotFoundError):
+        train(cfg, data, tmp_path / "none", resume=True, progress=False)
+
+
+def test_evaluate_and_predictor_backends_agree(data, tmp_path):
+    train(_cfg(max_steps=3), data, tmp_path, progress=False)
+    model, _ = load_checkpoint(tmp_path / "model.pt")
+    ds = JacquardDataset(data, SIZE)
+    splits = ds.splits()
+    res = evaluate(model, ds, splits.train, "iw")
+    assert res.n == len(splits.train) and 0 <= res.accuracy <= 1
+    s = ds.sample(0, "rgbd")
+    onnx = GraspPredictor(tmp_path / "model.pt", backend="onnx")
+    pt = GraspPredictor(tmp_path / "model.pt", backend="torch")
+    assert onnx.backend == "onnx" and pt.backend == "torch"
+    a = onnx.predict(s.rgb, s.depth, s.fx, s.fy, k=3)
+    b = pt.predict(s.rgb, s.depth, s.fx, s.fy, k=3)
+    np.testing.assert_allclose(a.maps.quality, b.maps.quality, atol=1e-4)
+    ga, gb = a.grasps[0], b.grasps[0]
+    assert (ga.grasp.u, ga.grasp.v) == (gb.grasp.u, gb.grasp.v)
+    assert ga.width_m == pytest.approx(gb.width_m, rel=1e-3) and ga.width_m > 0
+    assert ga.depth_m == pytest.approx(float(np.median(s.depth)), rel=0.5)
+    with pytest.raises(ValueError, match="network input size"):
+        pt.predict(np.zeros((32, 32, 3), np.uint8), np.ones((32, 32), np.float32))
+    # Missing depth zeroes the quality there.
+    hole = s.depth.copy()
+    hole[:, : SIZE // 2] = np.nan
+    q = pt.predict(s.rgb, hole).maps.quality
+    assert (q[:, : SIZE // 2] == 0).all()
+
+
+def test_crop_for_network_round_trip():
+    rgb = np.zeros((120, 160, 3), np.uint8)
+    depth = np.full((120, 160), 0.8, np.float32)
+    crop = crop_for_network(rgb, depth, (70, 40, 100, 60), fx=200.0, fy=200.0, size=64, fill=0.5)
+    assert crop.rgb.shape == (64, 64, 3) and crop.depth.shape == (64, 64)
+    s = 64 / 60.0
+    assert crop.fx == pytest.approx(200 * s)
+    from des_lgcnn_grasp.grasp import Grasp
+
+    g = crop.to_image(Grasp(31.5, 31.5, 0.3, 10.0, 5.0))
+    assert (g.u, g.v) == pytest.approx((85.0, 50.0))
+    assert g.w == pytest.approx(10.0 / s) and g.theta == 0.3
+    with pytest.raises(ValueError):
+        crop_for_network(rgb, depth, (10, 10, 10, 20), 1.0, 1.0, 64)
+
+
+def _cli(*args):
+    return subprocess.run(
+        [sys.executable, "-m", "des_lgcnn_grasp.cli", *args],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+
+
+def test_cli_eval_bench_and_errors(data, tmp_path):
+    train(_cfg(max_steps=2), data, tmp_path / "run", progress=False)
+    out = tmp_path / "eval.json"
+    r = _cli(
+        "eval",
+        "--weights",
+        str(tmp_path / "run" / "model.pt"),
+        "--data",
+        str(data),
+        "--split",
+        "ow",
+        "--json",
+        str(out),
+        "--quiet",
+    )
+    assert r.returncode == 0, r.stderr
+    result = json.loads(out.read_text())
+    assert {"model", "modality", "split", "n", "accuracy"} <= set(result)
+    assert result["split"] == "ow" and result["n"] > 0
+    bench = tmp_path / "bench.json"
+    r = _cli(
+        "bench",
+        "--networks",
+        "des_lgcnn",
+        "ggcnn2",
+        "--modalities",
+        "d",
+        "--input-size",
+        "64",
+        "--runs",
+        "4",
+        "--rounds",
+        "2",
+        "--warmup",
+        "1",
+        "--json",
+        str(bench),
+        "--quiet",
+    )
+    assert r.returncode == 0, r.stderr
+    rows = json.loads(bench.read_text())["networks"]
+    assert [row["name"] for row in rows] == ["des_lgcnn", "ggcnn2"]
+    for row in rows:
+        assert {
+            "name",
+            "modality",
+            "input_size",
+            "params",
+            "gflops",
+            "torch_ms_median",
+            "onnx_ms_median",
+        } <= set(row)
+        assert row["onnx_matches_torch"] and row["runs"] == 4
+    r = _cli(
+        "eval", "--weights", str(tmp_path / "missing.pt"), "--data", str(data), "--split", "iw"
+    )
+    assert r.returncode == 2 and "no checkpoint" in r.stderr
+
+
+def test_results_table_from_json(tmp_path):
+    from des_lgcnn_grasp.report import collect, markdown
+
+    for split, acc in (("iw", 0.95), ("ow", 0.9)):
+        e = {"model": "des_lgcnn", "modality": "rgbd", "split": split, "n": 100, "accuracy": acc}
+        (tmp_path / f"eval_des_lgcnn_rgbd_{split}.json").write_text(json.dumps(e))
+    bench = {
+        "networks": [
+            {
+                "name": "des_lgcnn",
+                "modality": "rgbd",
+                "input_size": 128,
+                "params": 5,
+                "gflops": 0.8,
+                "onnx_ms_median": 4.0,
+                "torch_ms_median": 9.0,
+            }
+        ]
+    }
+    (tmp_path / "bench.json").write_text(json.dumps(bench))
+    text = markdown(collect(tmp_path, tmp_path / "bench.json"))
+    assert (
+        "| DES-LGCNN RGBD | 128 | 95.00 (n=100) | 90.00 (n=100) | 5 | 0.800 | 4.00 | 9.00 |" in text
+    )
+    (tmp_path / "eval_bad.json").write_text("{}")
+    with pytest.raises(ValueError, match="missing"):
+        collect(tmp_path, None)

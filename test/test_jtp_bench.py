@@ -1,0 +1,37 @@
+"""jtp_bench subcommands at toy sizes: they run and write the documented JSON."""
+
+from __future__ import annotations
+
+import json
+
+from jtp_planner import bench
+
+
+def test_sweep_json_and_png(tmp_path):
+    out, png = tmp_path / "sweep.json", tmp_path / "sweep.png"
+    assert bench.main(["sweep", "--limit", "40", "--json", str(out), "--png", str(png)]) == 0
+    data = json.loads(out.read_text())
+    assert data["points"] == 40 and data["fov_deg"] == 67.0
+    assert data["ratio"] == data["in_fov"] / data["points"]
+    assert data["complete"] is False and data["grid_points_total"] > 30000
+    assert png.stat().st_size > 1000
+
+
+def test_visibility_json_schema(tmp_path):
+    out = tmp_path / "vis.json"
+    args = ["visibility", "--positions", "1", "--grasps", "1", "--fovs", "120", "60"]
+    assert bench.main([*args, "--camera", "offset", "--json", str(out)]) == 0
+    data = json.loads(out.read_text())
+    assert data["fov_deg"] == [120.0, 60.0]
+    assert set(data["ratio"]) == {"ours", "astar", "rrt", "rrtstar"}
+    for values in [*data["ratio"].values(), data["ratio_variants"]["ours_centred"]]:
+        assert len(values) == 2 and all(0.0 <= v <= 100.0 for v in values)
+
+
+def test_timing_json_keys(tmp_path):
+    out = tmp_path / "timing.json"
+    assert bench.main(["timing", "--waypoints", "10", "--plans", "2", "--json", str(out)]) == 0
+    data = json.loads(out.read_text())
+    for key in ("slsqp_analytic_ms_median", "slsqp_numeric_ms_median", "plan_ms_median"):
+        assert data[key] > 0.0
+    assert data["slsqp_analytic_in_fov"] == data["waypoints_timed"]

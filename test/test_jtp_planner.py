@@ -1,0 +1,226 @@
+"""Algorithm 1 as a planner: phases, replanning, blind approach, squat, bad grasp poses."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from jtp_planner.interpolation import sample_trajectory
+from jtp_planner.kinematics import ArmKinematics, GraspPose
+from jtp_planner.leg_ik import current_hip_height
+from jtp_planner.planner import JointTrajectoryPlanner, Phase, PlannerConfig, PlanningError
+from quadruped_grasp import names
+from quadruped_grasp.robot_model import ARM_HOME, standing_joint_positions
+
+DT = 0.02
+
+
+@pytest.fixture(scope="module")
+def kin() -> ArmKinematics:
+    return ArmKinematics()
+
+
+def standing_state():
+    pose = standing_joint_positions()
+    return list(names.ALL_JOINTS), [pose[j] for j in names.ALL_JOINTS]
+
+
+def home():
+    return np.array([ARM_HOME[j] for j in names.ARM_JOINTS])
+
+
+def quat_xyzw(rotation):
+    from quadruped_grasp.frames import quaternion_xyzw_from_matrix
+
+    return quaternion_xyzw_from_matrix(rotation)
+
+
+def run(planner: JointTrajectoryPlanner, grasp: GraspPose, seconds: float = 30.0):
+    """Kinematic loop: perfect tracking of every trajectory; returns the event log.
+
+    ``grasp`` is the static target in {O_0} of the standing robot; like the GDC, the loop
+    reports it in the current {O_0}, which comes down with the hips during a squat.
+    """
+    jn, jp = standing_state()
+    state = dict(zip(jn, jp, strict=True))
+    hip0 = current_hip_height(planner.legs, state)
+    arm = home()
+    arm_traj = leg_traj = None
+    log = {"phases": [], "gripper": [], "arm_plans": [], "leg_plans": []}
+    t = 0.0
+    while t < seconds:
+        for j, v in zip(names.ARM_JOINTS, arm, strict=True):
+            state[j] = float(v)
+        planner.on_joint_state(list(state), list(state.values()), t)
+        seen = grasp.translated(dz=hip0 - current_hip_height(planner.legs, state))
+        outs = [planner.on_grasp(seen, t)] if round(t / DT) % 5 == 0 else []
+        outs.append(planner.update(t))
+        for out in outs:
+            if not log["phases"] or log["phases"][-1] != out.phase:
+                log["phases"].append(out.phase)
+            if out.gripper_command is not None:
+                log["gripper"].append(out.gripper_command)
+            if out.arm_trajectory is not None:
+                arm_traj = out.arm_trajectory
+                log["arm_plans"].append((t, arm.copy(), out.arm_trajectory))
+            if out.leg_trajectory is not None:
+                leg_traj = out.leg_trajectory
+                leg_start = np.array([state[j] for j in names.LEG_JOINTS])
+                log["leg_plans"].append(out.leg_trajectory)
+        if planner.phase in (Phase.DONE, Phase.FAILED):
+            log["reason"] = outs[-1].reason
+            break
+        t += DT
+        if arm_traj is not None:
+            start = log["arm_plans"][-1][1]
+            arm = sample_trajectory(
+                arm_traj.times_from_start, start, arm_traj.positions, t - arm_traj.start_time
+            )
+        if leg_traj is not None:
+            legs = sample_trajectory(
+                leg_traj.times_from_start, leg_start, leg_traj.positions, t - leg_traj.start_time
+            )
+            state.update(zip(names.LEG_JOINTS, legs.tolist(), strict=True))
+    log["arm"] = arm
+    log["state"] = state
+    return log
+
+
+def test_phases_from_idle_to_done_and_the_jaw(kin):
+    planner = JointTrajectoryPlanner(PlannerConfig(), kinematics=kin)
+    assert planner.phase is Phase.IDLE
+    grasp = GraspPose.top_down(0.75, 0.15, -0.35, roll=0.3)
+    log = run(planner, grasp)
+    assert log["phases"] == [
+        Phase.APPROACH,
+        Phase.BLIND_APPROACH,
+        Phase.CLOSING,
+        Phase.DONE,
+    ]
+    cfg = planner.config
+    assert log["gripper"] == [cfg.gripper_open, cfg.gripper_closed]
+    assert np.linalg.norm(kin.tool_point(log["arm"]) - grasp.position) < 1e-3
+    assert len(log["arm_plans"]) > 3  # replanned on the way
+
+
+def test_replanning_cadence_and_fixed_waypoint_count(kin):
+    cfg = PlannerConfig()
+    planner = JointTrajectoryPlanner(cfg, kinematics=kin)
+    log = run(planner, GraspPose.top_down(0.8, -0.2, -0.35))
+    plans = log["arm_plans"]
+    for _, _, traj in plans:
+        assert traj.positions.shape == (cfg.policy.alpha, 5)
+    # Each replanning happened once the tenth of the previous plan had been passed.
+    k = cfg.policy.waypoints_before_replan
+    for (t0, _, prev), (t1, _, _) in zip(plans, plans[1:], strict=False):
+        elapsed = t1 - prev.start_time
+        assert elapsed >= prev.times_from_start[k - 1] - 1e-9
+        assert elapsed <= prev.times_from_start[k - 1] + 2 * DT + 1e-9
+        assert t0 < t1
+    # Waypoints get denser as the remaining motion shrinks.
+    first = np.abs(np.diff(plans[0][2].positions, axis=0)).max()
+    last = np.abs(np.diff(plans[-1][2].positions, axis=0)).max()
+    assert last < first
+
+
+def test_within_d_min_the_plan_is_kept_and_poses_ignored(kin):
+    planner = JointTrajectoryPlanner(PlannerConfig(), kinematics=kin)
+    grasp = GraspPose.top_down(0.7, 0.0, -0.35)
+    jn, jp = standing_state()
+    planner.on_joint_state(jn, jp, 0.0)
+    out = planner.on_grasp(grasp, 0.0)
+    plan = planner.plan
+    goal = plan.goal
+    near = goal.copy()
+    planner.on_joint_state(names.ARM_JOINTS, near, 0.5)
+    out = planner.update(0.5)
+    assert out.phase is Phase.BLIND_APPROACH and out.arm_trajectory is None
+    moved = planner.on_grasp(GraspPose.top_down(0.6, 0.1, -0.3), 0.6)
+    assert moved.arm_trajectory is None and "ignored" in moved.reason
+    assert planner.plan is plan
+
+
+BAD_POSES = [
+    ([float("nan"), 0.0, -0.3], [0, 0, 0, 1], names.ARM_BASE_FRAME, "malformed"),
+    ([0.7, 0.0, float("inf")], [0, 0, 0, 1], names.ARM_BASE_FRAME, "malformed"),
+    ([0.7, 0.0, -0.3], [0, 0, 0, 0], names.ARM_BASE_FRAME, "malformed"),
+    ([0.7, 0.0, -0.3], [0, 0, 0, 1], "camera_link", "frame"),
+    ([3.0, 0.0, -0.3], [0.0, 0.7071068, 0.0, 0.7071068], names.ARM_BASE_FRAME, "unreachable"),
+    ([0.8, 0.0, -0.3], [0.0, 0.0, 0.7071068, 0.7071068], names.ARM_BASE_FRAME, "unreachable"),
+]
+
+
+@pytest.mark.parametrize(("position", "quat", "frame", "why"), BAD_POSES)
+def test_bad_grasp_poses_fail_with_a_reason_and_no_motion(kin, position, quat, frame, why):
+    planner = JointTrajectoryPlanner(PlannerConfig(), kinematics=kin)
+    planner.on_joint_state(*standing_state(), 0.0)
+    out = planner.on_grasp_pose(position, quat, 0.0, frame)
+    assert out.phase is Phase.FAILED
+    assert why in out.reason
+    assert out.arm_trajectory is None and out.leg_trajectory is None
+    assert out.gripper_command is None
+    assert planner.update(0.1).arm_trajectory is None  # and nothing later either
+
+
+def test_bad_pose_during_an_approach_holds_the_arm(kin):
+    planner = JointTrajectoryPlanner(PlannerConfig(), kinematics=kin)
+    planner.on_joint_state(*standing_state(), 0.0)
+    good = GraspPose.top_down(0.75, 0.0, -0.35)
+    assert planner.on_grasp_pose(good.position, quat_xyzw(good.rotation()), 0.0).arm_trajectory
+    out = planner.on_grasp_pose([0.7, float("nan"), -0.3], [0, 0, 0, 1], 0.1)
+    assert out.phase is Phase.FAILED
+    hold = out.arm_trajectory
+    assert hold is not None and hold.positions.shape == (1, 5)
+    assert hold.positions[0] == pytest.approx(home())
+    # a valid pose afterwards starts over
+    assert planner.on_grasp(good, 0.2).phase is Phase.APPROACH
+
+
+def test_squat_for_a_target_on_the_ground(kin):
+    planner = JointTrajectoryPlanner(PlannerConfig(), kinematics=kin)
+    ground = GraspPose.top_down(0.75, 0.05, 0.06 - 0.72)
+    planner.on_joint_state(*standing_state(), 0.0)
+    out = planner.on_grasp(ground, 0.0)
+    assert out.phase is Phase.APPROACH
+    arm, legs = out.arm_trajectory, out.leg_trajectory
+    assert legs is not None
+    assert np.array_equal(arm.times_from_start, legs.times_from_start)  # arrive together
+    squat = planner.plan.squat
+    final_legs = dict(zip(names.LEG_JOINTS, legs.positions[-1], strict=True))
+    assert current_hip_height(planner.legs, final_legs) == pytest.approx(
+        squat.hip_height_ref, abs=1e-9
+    )
+    assert squat.hip_speed == pytest.approx(squat.delta_z / arm.duration)
+    # the arm's goal is the grasp as seen from the lowered base
+    lifted = ground.translated(dz=squat.delta_z)
+    assert kin.tool_point(arm.positions[-1]) == pytest.approx(lifted.position, abs=1e-9)
+    # and the whole grasp completes in the kinematic loop
+    planner = JointTrajectoryPlanner(PlannerConfig(), kinematics=kin)
+    log = run(planner, ground)
+    assert log["phases"][-1] is Phase.DONE, log.get("reason")
+    hip = current_hip_height(planner.legs, log["state"])
+    assert hip == pytest.approx(squat.hip_height_ref, abs=5e-3)
+
+
+def test_bad_pose_during_a_squat_holds_arm_and_legs(kin):
+    planner = JointTrajectoryPlanner(PlannerConfig(), kinematics=kin)
+    jn, jp = standing_state()
+    planner.on_joint_state(jn, jp, 0.0)
+    assert planner.on_grasp(GraspPose.top_down(0.75, 0.0, -0.66), 0.0).leg_trajectory
+    out = planner.on_grasp_pose([0.7, 0.0, -0.6], [0, 0, 0, 0], 0.1)
+    assert out.phase is Phase.FAILED and "malformed" in out.reason
+    standing = dict(zip(jn, jp, strict=True))
+    assert out.leg_trajectory.positions[0] == pytest.approx([standing[j] for j in names.LEG_JOINTS])
+    assert out.arm_trajectory.positions[0] == pytest.approx(home())
+
+
+def test_plan_from_reports_unreachable_grasps(kin):
+    planner = JointTrajectoryPlanner(PlannerConfig(), kinematics=kin)
+    with pytest.raises(PlanningError, match="unreachable"):
+        planner.plan_from(home(), GraspPose.top_down(0.2, 0.0, 0.9))
+    plan = planner.plan_from(home(), GraspPose.top_down(0.7, 0.1, -0.35))
+    assert plan.waypoints.shape == (planner.config.policy.alpha, 5)
+    assert np.all(np.diff(plan.times) > 0)
+    assert math.isfinite(plan.end_time)
