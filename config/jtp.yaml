@@ -1,0 +1,19 @@
+# jtp_node parameters (Joint Trajectory Planner, docs/jtp.md).
+jtp:
+  ros__parameters:
+    use_sim_time: true
+    update_rate_hz: 50.0        # Algorithm 1 timer (node clock)
+    d_min: 0.20                 # m: tool-to-target distance below which replanning stops
+    waypoints: 30               # alpha, waypoints per plan (fixed on every replanning)
+    replan_fraction: 0.1        # replan after this fraction of the waypoints
+    max_joint_speed: 0.6        # rad/s
+    slow_distance: 0.40         # m: joints slow down below this tool-to-target distance
+    min_speed_scale: 0.3
+    optimise_visibility: true   # eq. 22 on waypoints that lose the target
+    fov_deg: 0.0                # full cone angle; 0 = the robot description's camera FOV (67 deg)
+    fov_kind: vertical          # vertical | horizontal | diagonal (when fov_deg is 0)
+    trigger_fraction: 1.0       # optimise when theta > trigger * FOV/2 (1: out of view only)
+    close_duration: 1.0         # s for the jaw to close
+    arrival_tolerance: 0.02     # rad
+    arrival_timeout: 3.0        # s
+    max_pose_age: 2.0           # s

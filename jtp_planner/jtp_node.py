@@ -1,0 +1,186 @@
+"""jtp_node: the Joint Trajectory Planner (paper section 3.3, Algorithm 1) on ROS topics.
+
+Wiring only: `jtp_planner.planner.JointTrajectoryPlanner` decides everything. Subscribes
+/gdc/grasp_pose (G_r in arm_base_link) and /joint_states; a timer at ``update_rate_hz`` (node
+clock: sim time in simulation) advances the plan; publishes the arm and leg trajectories, the
+gripper command, /jtp/visibility (eq. 16 angle, rad) and /jtp/phase (on change; transient local
+so late subscribers get the current phase).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from builtin_interfaces.msg import Duration, Time
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import PoseStamped
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64, String
+from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+
+from jtp_planner import planner as core
+from jtp_planner.interpolation import ReplanPolicy, TimingConfig
+from jtp_planner.visibility import FovKind, VisibilityConfig
+from quadruped_grasp import names
+from quadruped_grasp.ros_entry import spin_node
+
+RELIABLE = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+LATCHED = QoSProfile(
+    depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL
+)
+
+
+def _seconds(stamp) -> float:
+    return stamp.sec + stamp.nanosec * 1e-9
+
+
+def _time_msg(t: float) -> Time:
+    ns = max(0, int(round(t * 1e9)))
+    return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+
+
+def _duration_msg(t: float) -> Duration:
+    ns = max(0, int(round(t * 1e9)))
+    return Duration(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+
+
+def trajectory_msg(traj: core.JointTrajectory) -> JointTrajectory:
+    """trajectory_msgs/JointTrajectory with header.stamp = the plan's start time."""
+    msg = JointTrajectory()
+    msg.header.stamp = _time_msg(traj.start_time)
+    msg.joint_names = list(traj.joint_names)
+    for t, q in zip(traj.times_from_start, traj.positions, strict=True):
+        msg.points.append(
+            JointTrajectoryPoint(
+                positions=[float(v) for v in q], time_from_start=_duration_msg(float(t))
+            )
+        )
+    return msg
+
+
+class JtpNode(Node):
+    def __init__(self, **kwargs) -> None:
+        super().__init__(names.JTP_NODE, **kwargs)
+        p = self.declare_parameter
+        fov = p("fov_deg", 0.0).value  # 0: the robot description's camera (vertical) FOV
+        config = core.PlannerConfig(
+            policy=ReplanPolicy(
+                alpha=p("waypoints", 30).value, fraction=p("replan_fraction", 0.1).value
+            ),
+            timing=TimingConfig(
+                max_joint_speed=p("max_joint_speed", 0.6).value,
+                slow_distance=p("slow_distance", 0.40).value,
+                min_speed_scale=p("min_speed_scale", 0.3).value,
+            ),
+            visibility=VisibilityConfig(
+                fov_deg=fov if fov > 0.0 else None,
+                fov_kind=FovKind(p("fov_kind", "vertical").value),
+                trigger_fraction=p("trigger_fraction", 1.0).value,
+            ),
+            optimise_visibility=p("optimise_visibility", True).value,
+            d_min=p("d_min", 0.20).value,
+            close_duration=p("close_duration", 1.0).value,
+            arrival_tolerance=p("arrival_tolerance", 0.02).value,
+            arrival_timeout=p("arrival_timeout", 3.0).value,
+            max_pose_age=p("max_pose_age", 2.0).value,
+        )
+        self.planner = core.JointTrajectoryPlanner(config)
+        rate = p("update_rate_hz", 50.0).value
+        if not (math.isfinite(rate) and rate > 0):
+            raise ValueError(f"update_rate_hz must be positive, got {rate}")
+
+        self.arm_pub = self.create_publisher(JointTrajectory, names.ARM_TRAJECTORY, RELIABLE)
+        self.leg_pub = self.create_publisher(JointTrajectory, names.LEG_TRAJECTORY, RELIABLE)
+        self.gripper_pub = self.create_publisher(Float64, names.GRIPPER_COMMAND, RELIABLE)
+        self.visibility_pub = self.create_publisher(Float64, names.JTP_VISIBILITY, RELIABLE)
+        self.phase_pub = self.create_publisher(String, names.JTP_PHASE, LATCHED)
+        self.diagnostics_pub = self.create_publisher(DiagnosticArray, names.DIAGNOSTICS, RELIABLE)
+        self.create_subscription(JointState, names.JOINT_STATES, self._on_joint_state, RELIABLE)
+        self.create_subscription(PoseStamped, names.GDC_GRASP_POSE, self._on_grasp_pose, RELIABLE)
+        self.create_timer(1.0 / rate, self._on_timer)
+        self.create_timer(1.0, self._publish_diagnostics)
+        self._last_phase: str | None = None
+        self.last_rejection = ""  # the reason of the last rejected grasp pose (also logged)
+        self._publish_phase(self.planner.phase)
+        self.get_logger().info(
+            f"jtp up: FOV {config.visibility.resolved_fov_deg:.1f} deg "
+            f"({config.visibility.fov_kind.value}), d_min {config.d_min:.2f} m, "
+            f"{config.policy.alpha} waypoints, replan every "
+            f"{config.policy.waypoints_before_replan}"
+        )
+
+    # --- callbacks -----------------------------------------------------------------------
+    def _on_joint_state(self, msg: JointState) -> None:
+        if len(msg.position) != len(msg.name):
+            self.get_logger().warning(
+                "joint state with mismatched name/position sizes ignored",
+                throttle_duration_sec=5.0,
+            )
+            return
+        self.planner.on_joint_state(msg.name, msg.position, _seconds(msg.header.stamp))
+
+    def _on_grasp_pose(self, msg: PoseStamped) -> None:
+        p, o = msg.pose.position, msg.pose.orientation
+        stamp = _seconds(msg.header.stamp) or self._now()
+        out = self.planner.on_grasp_pose(
+            (p.x, p.y, p.z), (o.x, o.y, o.z, o.w), stamp, msg.header.frame_id
+        )
+        self._emit(out)
+
+    def _on_timer(self) -> None:
+        self._emit(self.planner.update(self._now()))
+
+    def _now(self) -> float:
+        return self.get_clock().now().nanoseconds * 1e-9
+
+    # --- outputs -------------------------------------------------------------------------
+    def _emit(self, out: core.PlannerOutput) -> None:
+        if out.arm_trajectory is not None:
+            self.arm_pub.publish(trajectory_msg(out.arm_trajectory))
+        if out.leg_trajectory is not None:
+            self.leg_pub.publish(trajectory_msg(out.leg_trajectory))
+        if out.gripper_command is not None:
+            self.gripper_pub.publish(Float64(data=float(out.gripper_command)))
+        if out.visibility is not None and np.isfinite(out.visibility):
+            self.visibility_pub.publish(Float64(data=float(out.visibility)))
+        if out.reason:
+            if out.phase is core.Phase.FAILED:
+                self.last_rejection = out.reason
+                self.get_logger().error(f"grasp rejected: {out.reason}")
+            else:
+                self.get_logger().info(out.reason, throttle_duration_sec=1.0)
+        self._publish_phase(out.phase)
+
+    def _publish_phase(self, phase: core.Phase) -> None:
+        if phase.value != self._last_phase:
+            self._last_phase = phase.value
+            self.phase_pub.publish(String(data=phase.value))
+
+    def _publish_diagnostics(self) -> None:
+        stats = self.planner.stats
+        values = {
+            "phase": self.planner.phase.value,
+            "plans": str(stats.plans),
+            "rejected_poses": str(stats.rejected_poses),
+        }
+        values.update({f"visibility_{k}": str(v) for k, v in vars(stats.visibility).items()})
+        status = DiagnosticStatus(
+            level=DiagnosticStatus.OK,
+            name=f"{names.JTP_NODE}: planner",
+            message=self.planner.phase.value,
+            values=[KeyValue(key=k, value=v) for k, v in values.items()],
+        )
+        msg = DiagnosticArray(status=[status])
+        msg.header.stamp = self.get_clock().now().to_msg()
+        self.diagnostics_pub.publish(msg)
+
+
+def main(args: list[str] | None = None) -> None:
+    spin_node(JtpNode, args)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,114 @@
+"""jtp_node over DDS: a valid grasp pose gives trajectories; bad ones give phase `failed`."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+from geometry_msgs.msg import PoseStamped
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from ros_helpers import spin_until
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64, String
+from trajectory_msgs.msg import JointTrajectory
+
+from jtp_planner.jtp_node import JtpNode
+from quadruped_grasp import names
+from quadruped_grasp.robot_model import standing_joint_positions
+
+pytestmark = pytest.mark.ros
+
+LATCHED = QoSProfile(
+    depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL
+)
+
+
+@pytest.fixture
+def graph(rclpy_context):
+    jtp = JtpNode(context=rclpy_context)
+    probe = Node("probe", context=rclpy_context)
+    executor = SingleThreadedExecutor(context=rclpy_context)
+    executor.add_node(jtp)
+    executor.add_node(probe)
+    got: dict[str, list] = {"arm": [], "leg": [], "gripper": [], "phase": [], "vis": []}
+    probe.create_subscription(JointTrajectory, names.ARM_TRAJECTORY, got["arm"].append, 10)
+    probe.create_subscription(JointTrajectory, names.LEG_TRAJECTORY, got["leg"].append, 10)
+    probe.create_subscription(Float64, names.GRIPPER_COMMAND, got["gripper"].append, 10)
+    probe.create_subscription(String, names.JTP_PHASE, got["phase"].append, LATCHED)
+    probe.create_subscription(Float64, names.JTP_VISIBILITY, got["vis"].append, 10)
+    pose_pub = probe.create_publisher(PoseStamped, names.GDC_GRASP_POSE, 10)
+    state_pub = probe.create_publisher(JointState, names.JOINT_STATES, 10)
+    yield jtp, probe, executor, got, pose_pub, state_pub
+    executor.shutdown()
+    jtp.destroy_node()
+    probe.destroy_node()
+
+
+def publish_state(state_pub, t: float = 1.0) -> None:
+    pose = standing_joint_positions()
+    msg = JointState()
+    msg.header.stamp.sec = int(t)
+    msg.name = list(names.ALL_JOINTS)
+    msg.position = [pose[j] for j in names.ALL_JOINTS]
+    state_pub.publish(msg)
+
+
+def grasp_msg(x, y, z, frame=names.ARM_BASE_FRAME, quat=(0.0, 0.7071068, 0.0, 0.7071068)):
+    """A top-down grasp (pitch -pi/2: R = Ry(pi/2)) at (x, y, z) in arm_base_link."""
+    msg = PoseStamped()
+    msg.header.frame_id = frame
+    msg.header.stamp.sec = 1
+    msg.pose.position.x, msg.pose.position.y, msg.pose.position.z = x, y, z
+    o = msg.pose.orientation
+    o.x, o.y, o.z, o.w = quat
+    return msg
+
+
+def connect(probe, executor, pose_pub, state_pub, got) -> None:
+    assert spin_until(
+        probe,
+        executor,
+        lambda: pose_pub.get_subscription_count() > 0 and state_pub.get_subscription_count() > 0,
+        10,
+    )
+    assert spin_until(probe, executor, lambda: got["phase"] and got["phase"][-1].data == "idle", 10)
+    publish_state(state_pub)
+    spin_until(probe, executor, lambda: False, 0.3)
+
+
+def test_reachable_grasp_pose_gives_an_arm_trajectory_and_opens_the_gripper(graph):
+    jtp, probe, executor, got, pose_pub, state_pub = graph
+    connect(probe, executor, pose_pub, state_pub, got)
+    pose_pub.publish(grasp_msg(0.75, 0.05, -0.35))
+    assert spin_until(probe, executor, lambda: len(got["arm"]) > 0, 10)
+    traj = got["arm"][0]
+    assert tuple(traj.joint_names) == names.ARM_JOINTS
+    times = [p.time_from_start.sec + p.time_from_start.nanosec * 1e-9 for p in traj.points]
+    assert len(times) == 30 and all(b > a for a, b in zip(times, times[1:], strict=False))
+    assert all(len(p.positions) == 5 and all(map(math.isfinite, p.positions)) for p in traj.points)
+    assert spin_until(probe, executor, lambda: got["phase"][-1].data == "approach", 5)
+    assert got["gripper"] and got["gripper"][-1].data == pytest.approx(names.GRIPPER_MAX_OPENING_M)
+    assert spin_until(probe, executor, lambda: len(got["vis"]) > 0, 5)
+
+
+@pytest.mark.parametrize(
+    "msg, reason",
+    [
+        (grasp_msg(float("nan"), 0.0, -0.3), "not finite"),
+        (grasp_msg(0.7, 0.0, -0.3, quat=(0.0, 0.0, 0.0, 0.0)), "malformed"),
+        (grasp_msg(0.7, 0.0, -0.3, frame="camera_link"), "frame"),
+        (grasp_msg(3.0, 0.0, 0.5), "unreachable"),  # far beyond the arm's reach
+    ],
+    ids=["nan", "zero-quaternion", "wrong-frame", "unreachable"],
+)
+def test_bad_grasp_pose_fails_with_a_reason_and_no_motion(graph, msg, reason):
+    jtp, probe, executor, got, pose_pub, state_pub = graph
+    connect(probe, executor, pose_pub, state_pub, got)
+    pose_pub.publish(msg)
+    assert spin_until(probe, executor, lambda: got["phase"][-1].data == "failed", 10)
+    spin_until(probe, executor, lambda: False, 0.3)
+    assert got["arm"] == [] and got["leg"] == [], "no motion for a rejected grasp"
+    assert jtp.planner.stats.rejected_poses == 1
+    assert reason in jtp.last_rejection
