@@ -25,96 +25,11 @@ import numpy as np
 import pinocchio as pin
 
 from quadruped_grasp import names
+from quadruped_grasp.grasp_pose import GraspPose, rot_x, rot_y, rot_z, wrap_angle  # noqa: F401
 from quadruped_grasp.robot_model import RobotModel
 
 ARM_JOINTS = names.ARM_JOINTS
 _AXIS_CHECK_TOL = 1e-9
-
-
-def wrap_angle(a):
-    """Angle(s) wrapped into [-pi, pi]."""
-    return np.arctan2(np.sin(a), np.cos(a))
-
-
-def rot_x(a: float) -> np.ndarray:
-    c, s = math.cos(a), math.sin(a)
-    return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
-
-
-def rot_y(a: float) -> np.ndarray:
-    c, s = math.cos(a), math.sin(a)
-    return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
-
-
-def rot_z(a: float) -> np.ndarray:
-    c, s = math.cos(a), math.sin(a)
-    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-
-
-# --- grasp pose -------------------------------------------------------------------------------
-@dataclass(frozen=True)
-class GraspPose:
-    """G_r = [X, Y, Z, roll, yaw, pitch] in {O_0} (metres, radians); see the module docstring."""
-
-    x: float
-    y: float
-    z: float
-    roll: float
-    yaw: float
-    pitch: float
-
-    @property
-    def position(self) -> np.ndarray:
-        return np.array([self.x, self.y, self.z])
-
-    def is_finite(self) -> bool:
-        return bool(np.all(np.isfinite([self.x, self.y, self.z, self.roll, self.yaw, self.pitch])))
-
-    def rotation(self) -> np.ndarray:
-        return rot_z(self.yaw) @ rot_y(-self.pitch) @ rot_x(self.roll)
-
-    def translated(self, dx: float = 0.0, dy: float = 0.0, dz: float = 0.0) -> GraspPose:
-        """The same grasp seen from a base moved by (-dx, -dy, -dz) (e.g. after a squat)."""
-        return GraspPose(self.x + dx, self.y + dy, self.z + dz, self.roll, self.yaw, self.pitch)
-
-    @classmethod
-    def top_down(cls, x: float, y: float, z: float, roll: float = 0.0) -> GraspPose:
-        """A grasp from above with yaw from eq. 13."""
-        return cls(x, y, z, roll, math.atan2(y, x), -math.pi / 2)
-
-    @classmethod
-    def from_position_rotation(cls, position, rotation) -> GraspPose:
-        """G_r from a position and a rotation matrix (the gripper frame, +X = approach).
-
-        Raises ValueError for non-finite input or a matrix that is not a rotation.
-        """
-        p = np.asarray(position, dtype=float).reshape(3)
-        r = np.asarray(rotation, dtype=float).reshape(3, 3)
-        if not (np.all(np.isfinite(p)) and np.all(np.isfinite(r))):
-            raise ValueError("grasp pose is not finite")
-        if np.abs(r.T @ r - np.eye(3)).max() > 1e-6 or np.linalg.det(r) < 0.0:
-            raise ValueError("grasp orientation is not a rotation matrix")
-        approach = r[:, 0]
-        pitch = math.atan2(approach[2], math.hypot(approach[0], approach[1]))
-        if math.hypot(approach[0], approach[1]) > 1e-9:
-            yaw = math.atan2(approach[1], approach[0])
-        else:  # vertical approach: the yaw is free, take eq. 13 (or 0 on the base axis)
-            yaw = math.atan2(p[1], p[0]) if math.hypot(p[0], p[1]) > 1e-9 else 0.0
-        local = (rot_z(yaw) @ rot_y(-pitch)).T @ r  # = Rx(roll)
-        roll = math.atan2(local[2, 1], local[1, 1])
-        return cls(float(p[0]), float(p[1]), float(p[2]), roll, yaw, pitch)
-
-    @classmethod
-    def from_position_quaternion(cls, position, quat_xyzw) -> GraspPose:
-        """G_r from a geometry_msgs-style position and [x, y, z, w] quaternion."""
-        q = np.asarray(quat_xyzw, dtype=float).reshape(4)
-        norm = float(np.linalg.norm(q))
-        if not np.isfinite(norm) or norm < 1e-9:
-            raise ValueError(f"quaternion {q.tolist()} is not a rotation")
-        q = q / norm
-        return cls.from_position_rotation(
-            position, pin.Quaternion(q[3], q[0], q[1], q[2]).toRotationMatrix()
-        )
 
 
 # --- IK results -------------------------------------------------------------------------------
