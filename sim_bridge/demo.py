@@ -230,16 +230,23 @@ def exercise(
     )
 
 
+GRAPH_NODES = ("sim_bridge", "leg_controller", "arm_controller")
+
+
 def launch_graph(
-    mode: str, extra_params: list[str] = (), log_dir: Path | None = None, env: dict | None = None
+    mode: str,
+    extra_params: list[str] = (),
+    log_dir: Path | None = None,
+    env: dict | None = None,
+    nodes: tuple[str, ...] = GRAPH_NODES,
 ) -> subprocess.Popen:
-    """Start sim_bridge + both controllers through grasp_launch (its own process group)."""
+    """Start ``nodes`` (default sim_bridge + both controllers) through grasp_launch."""
     cmd = [
         sys.executable,
         "-m",
         "quadruped_grasp.launch",
         "--nodes",
-        "sim_bridge,leg_controller,arm_controller",
+        ",".join(nodes),
         "--param",
         f"sim_bridge:mode:={mode}",
     ]
