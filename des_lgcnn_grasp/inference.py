@@ -128,9 +128,18 @@ class GraspPredictor:
         zeroed where depth is missing. ``fx``/``fy`` are the crop's focal lengths in pixels;
         with depth they give metric widths and the jaw size in pixels.
         """
-        maps = process_maps(
-            *self.raw_maps(rgb, depth), width_scale_px=self.config.width_scale_px, config=self.post
-        )
+        return self.decode(self.raw_maps(rgb, depth), depth, fx, fy, k)
+
+    def decode(
+        self,
+        raw: tuple[np.ndarray, ...],
+        depth: np.ndarray | None = None,
+        fx: float | None = None,
+        fy: float | None = None,
+        k: int = 1,
+    ) -> Prediction:
+        """Eq. 8-10 on the network outputs of :meth:`raw_maps` (see :meth:`predict`)."""
+        maps = process_maps(*raw, width_scale_px=self.config.width_scale_px, config=self.post)
         if depth is not None:
             valid = np.isfinite(depth) & (np.asarray(depth) > 0)
             if not valid.all():

@@ -1,0 +1,228 @@
+"""The Grasp Detection Controller pipeline (paper section 3.2, Fig. 3b), without ROS.
+
+image in -> YOLOv5 box of the requested target type -> square crop of RGB and depth ->
+DES-LGCNN maps (depth inpainted, quality zeroed where depth was missing) -> best grasp (eq. 8-10)
+-> pixel back in the full image -> pinhole back-projection (eq. 11) -> camera to arm_base_link
+from FK of the measured joints (eq. 12) -> G_r = [X, Y, Z, roll, yaw = atan2(Y, X) (eq. 13),
+pitch = a parameter] and the grasp rectangle's corners in arm_base_link.
+
+Every way this can fail raises :class:`GdcRejected` with a ``reason`` code (the node counts them)
+and a message; nothing here returns a silently wrong grasp.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from des_lgcnn_grasp.grasp import Grasp
+from des_lgcnn_grasp.inference import Crop, GraspPredictor, crop_for_network
+from des_lgcnn_grasp.yolo.infer import Detection, Detector
+from quadruped_grasp import names
+from quadruped_grasp.frames import CAMERA_LINK_T_OPTICAL
+from quadruped_grasp.grasp_pose import GraspPose, rot_y, rot_z
+from quadruped_grasp.robot_model import RobotModel
+
+STAGES = ("detect", "crop", "cnn", "decode", "transform")
+
+
+class GdcRejected(RuntimeError):
+    """A frame that gives no grasp; ``reason`` is a short code for counters."""
+
+    def __init__(self, reason: str, message: str):
+        super().__init__(message)
+        self.reason = reason
+
+
+@dataclass(frozen=True)
+class PinholeIntrinsics:
+    """fx, fy, cx, cy of the (undistorted, aligned) colour/depth image (eq. 11)."""
+
+    fx: float
+    fy: float
+    cx: float
+    cy: float
+    width: int
+    height: int
+
+    def __post_init__(self) -> None:
+        values = (self.fx, self.fy, self.cx, self.cy)
+        if not all(math.isfinite(v) for v in values) or self.fx <= 0 or self.fy <= 0:
+            raise ValueError(
+                f"invalid intrinsics fx={self.fx} fy={self.fy} cx={self.cx} cy={self.cy}"
+            )
+        if self.width <= 0 or self.height <= 0:
+            raise ValueError(f"invalid image size {self.width}x{self.height}")
+
+    @classmethod
+    def from_k(cls, k: Sequence[float], width: int, height: int) -> PinholeIntrinsics:
+        """From CameraInfo.k (row-major 3x3)."""
+        if len(k) != 9:
+            raise ValueError(f"K must have 9 elements, got {len(k)}")
+        return cls(float(k[0]), float(k[4]), float(k[2]), float(k[5]), int(width), int(height))
+
+    def backproject(self, u, v, z) -> np.ndarray:
+        """Eq. 11: p_gz [u, v, 1]^T = K p_g  ->  p_g in the optical frame (metres)."""
+        u, v, z = np.broadcast_arrays(*(np.asarray(a, dtype=float) for a in (u, v, z)))
+        return np.stack([(u - self.cx) * z / self.fx, (v - self.cy) * z / self.fy, z], axis=-1)
+
+
+@dataclass(frozen=True)
+class GdcConfig:
+    target_type: str = "supply_bag"
+    min_detection_score: float = 0.4
+    crop_fill: float = 0.55  # object share of the crop side (as in the training images)
+    grasp_pitch: float = -math.pi / 2  # theta_gp, "can be set to a fixed value" (grasp from above)
+    min_depth_m: float = 0.1
+    max_depth_m: float = 4.0
+
+
+@dataclass
+class GdcResult:
+    detection: Detection
+    crop: Crop
+    grasp_crop: Grasp  # in crop pixels
+    grasp_image: Grasp  # in full-image pixels
+    depth_m: float
+    quality_map: np.ndarray  # (S, S) filtered quality in the crop
+    point_optical: np.ndarray  # eq. 11
+    point_arm_base: np.ndarray  # eq. 12
+    grasp_pose: GraspPose  # eq. 13 (G_r without W)
+    width_m: float  # measured opening of the grasp (the gripper opens fully: W = 0.30 m)
+    rect_arm_base: np.ndarray  # (4, 3) grasp rectangle corners in arm_base_link
+    stage_ms: dict[str, float] = field(default_factory=dict)
+
+
+def roll_for_jaw(jaw_dir: np.ndarray, yaw: float, pitch: float) -> float:
+    """Wrist roll that puts the jaw-closing axis (ee +Y) along ``jaw_dir`` (arm_base_link).
+
+    With R = Rz(yaw) Ry(-pitch) Rx(roll), ee +Y = cos(roll) y0 + sin(roll) z0 where y0, z0 are
+    the columns of Rz(yaw) Ry(-pitch); a parallel jaw is symmetric, so roll is in [-pi/2, pi/2).
+    """
+    r0 = rot_z(yaw) @ rot_y(-pitch)
+    roll = math.atan2(float(jaw_dir @ r0[:, 2]), float(jaw_dir @ r0[:, 1]))
+    return (roll + math.pi / 2) % math.pi - math.pi / 2
+
+
+class GdcPipeline:
+    """Detector + grasp network + camera geometry; one call per RGB-D frame."""
+
+    def __init__(
+        self,
+        detector: Detector,
+        predictor: GraspPredictor,
+        robot: RobotModel | None = None,
+        config: GdcConfig | None = None,
+    ):
+        self.detector = detector
+        self.predictor = predictor
+        self.robot = robot or RobotModel()
+        self.config = config or GdcConfig()
+
+    def arm_T_optical(self, joint_positions: Mapping[str, float]):
+        """Eq. 12's 0T5 * 5Tc (and camera_link -> optical) from FK of the measured joints."""
+        missing = [j for j in names.ARM_JOINTS if j not in joint_positions]
+        if missing:
+            raise GdcRejected("no_joint_state", f"joint states lack {', '.join(missing)}")
+        q = self.robot.q_from_joints(joint_positions)
+        return self.robot.relative_pose(q, names.ARM_BASE_FRAME, names.CAMERA_FRAME) * (
+            CAMERA_LINK_T_OPTICAL
+        )
+
+    def select(self, detections: Sequence[Detection], target_type: str) -> Detection:
+        """The highest-scoring box of ``target_type`` above the score threshold."""
+        boxes = [
+            d
+            for d in detections
+            if d.class_name == target_type and d.score >= self.config.min_detection_score
+        ]
+        if not boxes:
+            raise GdcRejected("no_target", f"no '{target_type}' in view")
+        return max(boxes, key=lambda d: d.score)
+
+    def process(
+        self,
+        rgb: np.ndarray,
+        depth_m: np.ndarray,
+        intrinsics: PinholeIntrinsics,
+        joint_positions: Mapping[str, float],
+        target_type: str | None = None,
+    ) -> GdcResult:
+        cfg = self.config
+        target_type = target_type or cfg.target_type
+        h, w = intrinsics.height, intrinsics.width
+        if rgb.shape != (h, w, 3) or rgb.dtype != np.uint8:
+            raise GdcRejected(
+                "bad_image", f"colour image {rgb.shape} {rgb.dtype}, expected ({h}, {w}, 3) uint8"
+            )
+        if depth_m.shape != (h, w):
+            raise GdcRejected("bad_image", f"depth image {depth_m.shape}, expected ({h}, {w})")
+        valid = np.isfinite(depth_m) & (depth_m > cfg.min_depth_m) & (depth_m < cfg.max_depth_m)
+        if not valid.any():
+            raise GdcRejected("no_depth", "no valid depth pixel in the frame")
+        depth = np.where(valid, depth_m, np.nan).astype(np.float32)
+        arm_T_opt = self.arm_T_optical(joint_positions)  # fail early, before any inference
+        ms: dict[str, float] = {}
+
+        t0 = time.perf_counter()
+        det = self.select(self.detector.detect(rgb), target_type)
+        t1 = time.perf_counter()
+        ms["detect"] = 1e3 * (t1 - t0)
+
+        crop = crop_for_network(
+            rgb, depth, det.box_xyxy, intrinsics.fx, intrinsics.fy, self.predictor.input_size,
+            fill=cfg.crop_fill,
+        )  # fmt: skip
+        if not np.isfinite(crop.depth).any():
+            raise GdcRejected("no_depth", "no valid depth inside the detection")
+        t2 = time.perf_counter()
+        ms["crop"] = 1e3 * (t2 - t1)
+
+        raw = self.predictor.raw_maps(crop.rgb, crop.depth)
+        t3 = time.perf_counter()
+        ms["cnn"] = 1e3 * (t3 - t2)
+
+        pred = self.predictor.decode(raw, crop.depth, crop.fx, crop.fy)
+        best = pred.grasps[0]
+        if best.depth_m is None or best.width_m is None:
+            raise GdcRejected("no_depth", "no valid depth at the best grasp pixel")
+        if best.grasp.quality <= 0.0:
+            raise GdcRejected("no_grasp", "the grasp quality map is empty")
+        g_img = crop.to_image(best.grasp)
+        t4 = time.perf_counter()
+        ms["decode"] = 1e3 * (t4 - t3)
+
+        z = best.depth_m
+        p_opt = intrinsics.backproject(g_img.u, g_img.v, z)  # eq. 11
+        p_arm = arm_T_opt.act(p_opt)  # eq. 12
+        yaw = math.atan2(p_arm[1], p_arm[0])  # eq. 13
+        jaw_img = np.array([math.cos(g_img.theta), math.sin(g_img.theta)])  # closing direction
+        p2 = intrinsics.backproject(g_img.u + 10 * jaw_img[0], g_img.v + 10 * jaw_img[1], z)
+        jaw_arm = arm_T_opt.rotation @ (p2 - p_opt)
+        jaw_arm /= np.linalg.norm(jaw_arm)
+        roll = roll_for_jaw(jaw_arm, yaw, cfg.grasp_pitch)  # theta_gr from theta_g
+        pose = GraspPose(
+            float(p_arm[0]), float(p_arm[1]), float(p_arm[2]), roll, yaw, cfg.grasp_pitch
+        )
+        corners = g_img.corners()
+        rect = arm_T_opt.act(intrinsics.backproject(corners[:, 0], corners[:, 1], z).T).T
+        t5 = time.perf_counter()
+        ms["transform"] = 1e3 * (t5 - t4)
+        return GdcResult(
+            detection=det,
+            crop=crop,
+            grasp_crop=best.grasp,
+            grasp_image=g_img,
+            depth_m=z,
+            quality_map=pred.maps.quality,
+            point_optical=p_opt,
+            point_arm_base=np.asarray(p_arm),
+            grasp_pose=pose,
+            width_m=float(best.width_m),
+            rect_arm_base=rect,
+            stage_ms=ms,
+        )
