@@ -17,3 +17,5 @@ jtp:
     arrival_tolerance: 0.02     # rad
     arrival_timeout: 3.0        # s
     max_pose_age: 2.0           # s
+    lift_height: 0.15           # m the closed gripper rises after the grasp (0: no lift)
+    lift_duration: 2.0          # s

@@ -77,6 +77,9 @@ class GdcConfig:
     min_detection_score: float = 0.4
     crop_fill: float = 0.55  # object share of the crop side (as in the training images)
     grasp_pitch: float = -math.pi / 2  # theta_gp, "can be set to a fixed value" (grasp from above)
+    # The grasp point goes this far past the seen surface along the approach axis, so the
+    # fingers close around the object rather than on its top face.
+    grasp_depth_offset: float = 0.03
     min_depth_m: float = 0.1
     max_depth_m: float = 4.0
 
@@ -90,7 +93,7 @@ class GdcResult:
     depth_m: float
     quality_map: np.ndarray  # (S, S) filtered quality in the crop
     point_optical: np.ndarray  # eq. 11
-    point_arm_base: np.ndarray  # eq. 12
+    point_arm_base: np.ndarray  # eq. 12, then grasp_depth_offset along the approach
     grasp_pose: GraspPose  # eq. 13 (G_r without W)
     width_m: float  # measured opening of the grasp (the gripper opens fully: W = 0.30 m)
     rect_arm_base: np.ndarray  # (4, 3) grasp rectangle corners in arm_base_link
@@ -205,9 +208,9 @@ class GdcPipeline:
         jaw_arm = arm_T_opt.rotation @ (p2 - p_opt)
         jaw_arm /= np.linalg.norm(jaw_arm)
         roll = roll_for_jaw(jaw_arm, yaw, cfg.grasp_pitch)  # theta_gr from theta_g
-        pose = GraspPose(
-            float(p_arm[0]), float(p_arm[1]), float(p_arm[2]), roll, yaw, cfg.grasp_pitch
-        )
+        approach = GraspPose(0.0, 0.0, 0.0, roll, yaw, cfg.grasp_pitch).rotation()[:, 0]
+        p_grasp = np.asarray(p_arm) + cfg.grasp_depth_offset * approach
+        pose = GraspPose(*(float(v) for v in p_grasp), roll, yaw, cfg.grasp_pitch)
         corners = g_img.corners()
         rect = arm_T_opt.act(intrinsics.backproject(corners[:, 0], corners[:, 1], z).T).T
         t5 = time.perf_counter()
@@ -220,7 +223,7 @@ class GdcPipeline:
             depth_m=z,
             quality_map=pred.maps.quality,
             point_optical=p_opt,
-            point_arm_base=np.asarray(p_arm),
+            point_arm_base=p_grasp,
             grasp_pose=pose,
             width_m=float(best.width_m),
             rect_arm_base=rect,

@@ -86,6 +86,8 @@ class JtpNode(Node):
             arrival_tolerance=p("arrival_tolerance", 0.02).value,
             arrival_timeout=p("arrival_timeout", 3.0).value,
             max_pose_age=p("max_pose_age", 2.0).value,
+            lift_height=p("lift_height", 0.15).value,
+            lift_duration=p("lift_duration", 2.0).value,
         )
         self.planner = core.JointTrajectoryPlanner(config)
         rate = p("update_rate_hz", 50.0).value

@@ -18,7 +18,7 @@ angle at the current state (/jtp/visibility) and a human-readable ``reason`` to 
 
 Phases (quadruped_grasp/names has the topics; the phase strings are ``Phase`` values):
 idle -> approach (replanning) -> blind_approach (within d_min: follow the last plan) ->
-closing (jaw closes at the end of the plan) -> done; failed on a malformed, non-finite, wrong
+closing (jaw closes at the end of the plan) -> lifting (the tool rises ``lift_height``) -> done; failed on a malformed, non-finite, wrong
 frame or unreachable grasp pose (no trajectory is sent for a rejected first pose; during an
 approach the arm is told to hold where it is). A new valid pose after failed starts over;
 ``reset()`` returns to idle.
@@ -68,6 +68,7 @@ class Phase(enum.StrEnum):
     APPROACH = "approach"
     BLIND_APPROACH = "blind_approach"
     CLOSING = "closing"
+    LIFTING = "lifting"
     DONE = "done"
     FAILED = "failed"
 
@@ -86,6 +87,8 @@ class PlannerConfig:
     arrival_tolerance: float = 0.02  # rad, largest joint error accepted as "at the goal"
     arrival_timeout: float = 3.0  # s after the plan's end before closing anyway
     max_pose_age: float = 2.0  # s: grasp poses older than the joint state are ignored
+    lift_height: float = 0.15  # m the closed gripper rises after the grasp (0: no lift)
+    lift_duration: float = 2.0  # s for the lift
 
 
 @dataclass(frozen=True)
@@ -167,6 +170,7 @@ class JointTrajectoryPlanner:
         self.grasp_stamp = -math.inf
         self._grasp_hip_height: float | None = None  # hip height when G_r was measured
         self._close_start: float | None = None
+        self._lift_end: float | None = None
         self._joints: dict[str, float] = {}
         self._state_stamp = -math.inf
 
@@ -237,7 +241,7 @@ class JointTrajectoryPlanner:
         """Same as ``on_grasp_pose`` for an already decoded G_r."""
         if not grasp.is_finite() or not math.isfinite(stamp):
             return self._reject("grasp pose is not finite")
-        if self.phase in (Phase.BLIND_APPROACH, Phase.CLOSING, Phase.DONE):
+        if self.phase in (Phase.BLIND_APPROACH, Phase.CLOSING, Phase.LIFTING, Phase.DONE):
             return self._out(reason=f"grasp pose ignored in phase {self.phase}")
         if stamp < self.grasp_stamp:
             return self._out(reason="grasp pose older than the last one ignored")
@@ -287,8 +291,12 @@ class JointTrajectoryPlanner:
             if self._close_start is not None and now - self._close_start >= (
                 self.config.close_duration
             ):
+                return self._start_lift(now)
+            return self._out()
+        if self.phase is Phase.LIFTING:
+            if self._lift_end is not None and now >= self._lift_end:
                 self.phase = Phase.DONE
-                return self._out(reason="grasp closed")
+                return self._out(reason="lifted")
             return self._out()
         if self.phase not in (Phase.APPROACH, Phase.BLIND_APPROACH) or self.plan is None:
             return self._out()
@@ -320,6 +328,28 @@ class JointTrajectoryPlanner:
                 return self._reject(str(exc))
             return self._publish(new, reason="replanned")
         return self._out()
+
+    def _start_lift(self, now: float) -> PlannerOutput:
+        """After the jaw closed: raise the tool by ``lift_height`` keeping its orientation."""
+        cfg = self.config
+        theta = self.theta_real
+        if cfg.lift_height <= 0.0 or theta is None:
+            self.phase = Phase.DONE
+            return self._out(reason="grasp closed")
+        here = GraspPose.from_position_rotation(
+            self.kin.tool_point(theta), self.kin.tool_rotation(theta)
+        )
+        ik = self.kin.solve_ik(here.translated(dz=cfg.lift_height), seed=theta)
+        if not ik.ok:
+            self.phase = Phase.DONE
+            return self._out(reason=f"grasp closed; lift unreachable ({ik.reason})")
+        steps = 10
+        wps = interpolate_joints(theta, ik.theta, steps)  # eq. 15 for the lift as well
+        times = cfg.lift_duration * np.arange(1, steps + 1) / steps
+        self.phase = Phase.LIFTING
+        self._lift_end = now + cfg.lift_duration
+        arm = JointTrajectory(ARM_JOINTS, now, times, wps)
+        return self._out(arm_trajectory=arm, reason=f"grasp closed: lifting {cfg.lift_height} m")
 
     def _publish(self, plan: Plan, gripper: float | None = None, reason: str = "") -> PlannerOutput:
         self.plan = plan

@@ -88,8 +88,20 @@ def run(planner: JointTrajectoryPlanner, grasp: GraspPose, seconds: float = 30.0
     return log
 
 
-def test_phases_from_idle_to_done_and_the_jaw(kin):
+def test_after_closing_the_tool_lifts_by_lift_height_keeping_its_orientation(kin):
     planner = JointTrajectoryPlanner(PlannerConfig(), kinematics=kin)
+    grasp = GraspPose.top_down(0.7, -0.1, -0.4, roll=-0.4)
+    log = run(planner, grasp, seconds=60.0)
+    assert log["phases"][-3:] == [Phase.CLOSING, Phase.LIFTING, Phase.DONE]
+    lifted = grasp.translated(dz=planner.config.lift_height)
+    assert np.linalg.norm(kin.tool_point(log["arm"]) - lifted.position) < 1e-3
+    rotation = kin.tool_rotation(log["arm"])
+    assert np.abs(rotation - grasp.rotation()).max() < 1e-3
+    assert log["gripper"][-1] == planner.config.gripper_closed  # the jaw stays closed
+
+
+def test_phases_from_idle_to_done_and_the_jaw(kin):
+    planner = JointTrajectoryPlanner(PlannerConfig(lift_height=0.0), kinematics=kin)
     assert planner.phase is Phase.IDLE
     grasp = GraspPose.top_down(0.75, 0.15, -0.35, roll=0.3)
     log = run(planner, grasp)
@@ -106,7 +118,7 @@ def test_phases_from_idle_to_done_and_the_jaw(kin):
 
 
 def test_replanning_cadence_and_fixed_waypoint_count(kin):
-    cfg = PlannerConfig()
+    cfg = PlannerConfig(lift_height=0.0)  # only the approach plans (the lift has its own test)
     planner = JointTrajectoryPlanner(cfg, kinematics=kin)
     log = run(planner, GraspPose.top_down(0.8, -0.2, -0.35))
     plans = log["arm_plans"]

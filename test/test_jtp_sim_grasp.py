@@ -3,7 +3,8 @@
 sim_bridge (lockstep, static scenario) + both controllers + jtp_node via grasp_launch; the test
 publishes the bag's true grasp pose on /gdc/grasp_pose, as GDC would, until JTP stops
 replanning. Passing means Algorithm 1 runs end to end on the real topics: approach, blind
-approach within d_min, the jaw closes on the bag (opening ~ the bag's 0.15 m width).
+approach within d_min, the jaw closes on the bag (opening ~ the bag's 0.15 m width), and the bag
+is lifted >= 10 cm and held for 2 s.
 """
 
 from __future__ import annotations
@@ -66,8 +67,14 @@ def test_jtp_grasps_the_bag_in_simulation(tmp_path):
                 continue
             t = stamp_seconds(st["js"].header.stamp)
             phase = st["phases"][-1] if st["phases"] else "idle"
+            z = st["target"].pose.position.z
+            st.setdefault("z0", z)
             if phase == "done":
-                break
+                st.setdefault("done_t", t)
+                st.setdefault("held_z", []).append(z)
+                if t > st["done_t"] + 2.0:  # held for 2 s after the lift
+                    break
+                continue
             if phase in ("idle", "approach") and t > 1.0 and t - last_sent >= 0.2:
                 tgt, base = st["target"].pose, st["base"].pose
                 g = oracle.grasp(
@@ -101,8 +108,10 @@ def test_jtp_grasps_the_bag_in_simulation(tmp_path):
         assert stop_graph(graph) == 0
     phases = st["phases"]
     assert phases[-1] == "done", (phases, (tmp_path / "jtp.log").read_text()[-2000:])
-    for expected in ("approach", "blind_approach", "closing"):
+    for expected in ("approach", "blind_approach", "closing", "lifting"):
         assert expected in phases
+    lifted = np.asarray(st["held_z"]) - st["z0"]
+    assert lifted.min() >= 0.10, f"bag lifted only {lifted.min():.3f} m while held"
     opening = 2.0 * js.position[list(js.name).index(names.GRIPPER_JOINT)]
     assert opening == pytest.approx(0.15, abs=0.03), "the jaws must stop on the bag's sides"
     assert np.isfinite(opening)
