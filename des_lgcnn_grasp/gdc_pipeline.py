@@ -74,8 +74,12 @@ class PinholeIntrinsics:
 @dataclass(frozen=True)
 class GdcConfig:
     target_type: str = "supply_bag"
-    min_detection_score: float = 0.4
+    min_detection_score: float = 0.25
     crop_fill: float = 0.55  # object share of the crop side (as in the training images)
+    box_margin: float = 0.05  # grasps may lie this fraction of the box size outside it
+    # Prefer grasps near the box centre (a lift holds best near the centre of mass): the
+    # quality map is weighted by a Gaussian of this std (fraction of the box size); 0 = off.
+    centre_prior: float = 0.35
     grasp_pitch: float = -math.pi / 2  # theta_gp, "can be set to a fixed value" (grasp from above)
     # The grasp point goes this far past the seen surface along the approach axis, so the
     # fingers close around the object rather than on its top face.
@@ -147,6 +151,29 @@ class GdcPipeline:
             raise GdcRejected("no_target", f"no '{target_type}' in view")
         return max(boxes, key=lambda d: d.score)
 
+    def _inside_box(self, crop: Crop, det: Detection) -> np.ndarray:
+        """The crop's depth with NaN outside the detection box grown by ``box_margin``."""
+        x0, y0, x1, y1 = det.box_xyxy
+        m = self.config.box_margin * max(x1 - x0, y1 - y0)
+        a = crop.affine
+        size = crop.depth.shape[0]
+        u0, u1 = a[0, 0] * (x0 - m) + a[0, 2], a[0, 0] * (x1 + m) + a[0, 2]
+        v0, v1 = a[1, 1] * (y0 - m) + a[1, 2], a[1, 1] * (y1 + m) + a[1, 2]
+        uu, vv = np.meshgrid(np.arange(size), np.arange(size))
+        inside = (uu >= u0) & (uu <= u1) & (vv >= v0) & (vv <= v1)
+        return np.where(inside, crop.depth, np.nan).astype(np.float32)
+
+    def _centre_weight(self, crop: Crop, det: Detection) -> np.ndarray | None:
+        if self.config.centre_prior <= 0.0:
+            return None
+        x0, y0, x1, y1 = det.box_xyxy
+        a = crop.affine
+        cu, cv_ = a[0, 0] * (x0 + x1) / 2 + a[0, 2], a[1, 1] * (y0 + y1) / 2 + a[1, 2]
+        sigma = self.config.centre_prior * a[0, 0] * max(x1 - x0, y1 - y0)
+        size = crop.depth.shape[0]
+        uu, vv = np.meshgrid(np.arange(size), np.arange(size))
+        return np.exp(-((uu - cu) ** 2 + (vv - cv_) ** 2) / (2.0 * sigma**2))
+
     def process(
         self,
         rgb: np.ndarray,
@@ -189,7 +216,15 @@ class GdcPipeline:
         t3 = time.perf_counter()
         ms["cnn"] = 1e3 * (t3 - t2)
 
-        pred = self.predictor.decode(raw, crop.depth, crop.fx, crop.fy)
+        # Grasps only on the detected object: quality outside its box (plus a margin) is
+        # zeroed the way missing depth zeroes it.
+        pred = self.predictor.decode(
+            raw,
+            self._inside_box(crop, det),
+            crop.fx,
+            crop.fy,
+            weight=self._centre_weight(crop, det),
+        )
         best = pred.grasps[0]
         if best.depth_m is None or best.width_m is None:
             raise GdcRejected("no_depth", "no valid depth at the best grasp pixel")
@@ -203,16 +238,30 @@ class GdcPipeline:
         p_opt = intrinsics.backproject(g_img.u, g_img.v, z)  # eq. 11
         p_arm = arm_T_opt.act(p_opt)  # eq. 12
         yaw = math.atan2(p_arm[1], p_arm[0])  # eq. 13
-        jaw_img = np.array([math.cos(g_img.theta), math.sin(g_img.theta)])  # closing direction
-        p2 = intrinsics.backproject(g_img.u + 10 * jaw_img[0], g_img.v + 10 * jaw_img[1], z)
-        jaw_arm = arm_T_opt.rotation @ (p2 - p_opt)
+        # theta_g -> theta_gr: the image closing direction is a line on the surface the jaws
+        # close on (the plane through the grasp point normal to the approach axis): intersect
+        # the ray through a pixel 10 px along it with that plane, in arm_base_link.
+        approach = GraspPose(0.0, 0.0, 0.0, 0.0, yaw, cfg.grasp_pitch).rotation()[:, 0]
+        jaw_img = np.array([math.cos(g_img.theta), math.sin(g_img.theta)])
+        ray = arm_T_opt.rotation @ intrinsics.backproject(
+            g_img.u + 10 * jaw_img[0], g_img.v + 10 * jaw_img[1], 1.0
+        )
+        origin = arm_T_opt.translation
+        denom = float(approach @ ray)
+        if abs(denom) < 1e-6:  # the surface is seen edge-on: fall back to the image plane
+            p2 = arm_T_opt.act(
+                intrinsics.backproject(g_img.u + 10 * jaw_img[0], g_img.v + 10 * jaw_img[1], z)
+            )
+        else:
+            p2 = origin + ray * float(approach @ (np.asarray(p_arm) - origin)) / denom
+        jaw_arm = p2 - np.asarray(p_arm)
         jaw_arm /= np.linalg.norm(jaw_arm)
-        roll = roll_for_jaw(jaw_arm, yaw, cfg.grasp_pitch)  # theta_gr from theta_g
-        approach = GraspPose(0.0, 0.0, 0.0, roll, yaw, cfg.grasp_pitch).rotation()[:, 0]
+        roll = roll_for_jaw(jaw_arm, yaw, cfg.grasp_pitch)
         p_grasp = np.asarray(p_arm) + cfg.grasp_depth_offset * approach
         pose = GraspPose(*(float(v) for v in p_grasp), roll, yaw, cfg.grasp_pitch)
         corners = g_img.corners()
-        rect = arm_T_opt.act(intrinsics.backproject(corners[:, 0], corners[:, 1], z).T).T
+        corners_opt = intrinsics.backproject(corners[:, 0], corners[:, 1], np.full(4, z))
+        rect = corners_opt @ arm_T_opt.rotation.T + arm_T_opt.translation
         t5 = time.perf_counter()
         ms["transform"] = 1e3 * (t5 - t4)
         return GdcResult(

@@ -137,9 +137,19 @@ class GraspPredictor:
         fx: float | None = None,
         fy: float | None = None,
         k: int = 1,
+        weight: np.ndarray | None = None,
     ) -> Prediction:
-        """Eq. 8-10 on the network outputs of :meth:`raw_maps` (see :meth:`predict`)."""
+        """Eq. 8-10 on the network outputs of :meth:`raw_maps` (see :meth:`predict`).
+
+        ``weight`` (S, S), optional, multiplies the filtered quality map before the best pixel
+        is taken (a task prior, e.g. preferring grasps near the object's centre)."""
         maps = process_maps(*raw, width_scale_px=self.config.width_scale_px, config=self.post)
+        if weight is not None:
+            if np.shape(weight) != maps.quality.shape:
+                raise ValueError(f"weight must be {maps.quality.shape}, got {np.shape(weight)}")
+            maps = GraspMaps(
+                (maps.quality * np.asarray(weight)).astype(np.float32), maps.angle, maps.width_px
+            )
         if depth is not None:
             valid = np.isfinite(depth) & (np.asarray(depth) > 0)
             if not valid.all():

@@ -41,6 +41,12 @@ def models_dir() -> Path:
         ) from exc
 
 
+def resolve_model_path(path: str | Path) -> Path:
+    """Absolute paths as given; relative ones under models/ (source tree or installed share)."""
+    p = Path(path)
+    return p if p.is_absolute() else models_dir() / p
+
+
 def robot_mjcf_path() -> Path:
     return models_dir() / "robot" / ROBOT_MJCF_NAME
 
@@ -156,8 +162,13 @@ SHANK_LENGTH = 0.35  # l2
 FOOT_RADIUS = 0.035
 NOMINAL_TORSO_HEIGHT = 0.62  # base_link (= hip joint) height above the ground when standing
 # Arm home: camera looks forward and down over the workspace in front of the robot.
-ARM_HOME = {"arm_joint_1": 0.0, "arm_joint_2": 1.9, "arm_joint_3": -2.35, "arm_joint_4": -0.8,
-            "arm_joint_5": 0.0}
+ARM_HOME = {
+    "arm_joint_1": 0.0,
+    "arm_joint_2": 1.9,
+    "arm_joint_3": -2.35,
+    "arm_joint_4": -0.8,
+    "arm_joint_5": 0.0,
+}
 GRIPPER_OPEN = 0.15  # gripper_joint travel when fully open (opening 0.30 m)
 
 

@@ -1,0 +1,159 @@
+"""GDC accuracy and latency on rendered sim frames with ground truth (issue: GDC node, section 5).
+
+For randomised target placements (scenario layouts, seeds) and arm poses near home, the wrist
+camera frame is rendered and the full pipeline runs on it. The grasp is scored against the bag's
+true grasp region in arm_base_link: the segment of its long axis (within ``REGION_HALF_LENGTH``
+of the centre) ``grasp depth`` below the top face; roll error = angle between the predicted jaw
+axis and the bag's short side, modulo pi. ``python -m des_lgcnn_grasp.gdc_eval --json PATH``
+writes results/gdc_latency.json-style output (`make bench`).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from dataclasses import asdict, dataclass, field, replace
+from pathlib import Path
+
+import numpy as np
+
+from des_lgcnn_grasp.gdc_pipeline import STAGES, GdcPipeline, GdcRejected, PinholeIntrinsics
+from quadruped_grasp.robot_model import ARM_HOME, resolve_model_path
+from sim_bridge.ground_truth import BAG_HALF_HEIGHT, GroundTruthGrasp, pose_se3
+from sim_bridge.scenarios import make_scenario
+from sim_bridge.simulation import SimConfig, Simulation
+
+REGION_HALF_LENGTH = 0.09  # m along the bag's 0.25 m long axis where a top grasp holds it
+
+
+@dataclass
+class GdcSample:
+    scenario: str
+    seed: int
+    detected: bool
+    reason: str = ""
+    position_error_m: float = math.nan
+    roll_error_deg: float = math.nan
+    stage_ms: dict[str, float] = field(default_factory=dict)
+
+
+@dataclass
+class GdcSummary:
+    n: int
+    recall: float
+    position_error_median_m: float
+    roll_error_median_deg: float
+    stages_ms: dict[str, float]
+    total_ms_median: float
+    total_ms_p90: float
+    samples: list[GdcSample]
+
+
+def score(pipeline_result, arm_T_target, grasp_depth: float) -> tuple[float, float]:
+    """(position error to the true grasp region, roll error in degrees modulo 180)."""
+    p = arm_T_target.actInv(pipeline_result.grasp_pose.position)  # in the bag's frame
+    dx = max(0.0, abs(p[0]) - REGION_HALF_LENGTH)
+    dz = p[2] - (BAG_HALF_HEIGHT - grasp_depth)
+    pos_err = math.sqrt(dx * dx + p[1] ** 2 + dz * dz)
+    jaw = arm_T_target.rotation.T @ pipeline_result.grasp_pose.rotation()[:, 1]  # bag frame
+    ang = math.degrees(math.atan2(jaw[0], jaw[1]))  # 0 when the jaw closes along the bag's Y
+    roll_err = abs((ang + 90.0) % 180.0 - 90.0)
+    return pos_err, roll_err
+
+
+def evaluate(
+    pipeline: GdcPipeline,
+    n: int = 60,
+    seed: int = 1000,
+    scenarios: tuple[str, ...] = ("static", "dbs", "dts"),
+    arm_jitter: float = 0.08,
+    image_size: tuple[int, int] = (640, 480),
+) -> GdcSummary:
+    sim = Simulation(SimConfig(camera_width=image_size[0], camera_height=image_size[1]))
+    truth = GroundTruthGrasp(pipeline.robot, grasp_depth=pipeline.config.grasp_depth_offset)
+    rng = np.random.default_rng(seed)
+    samples: list[GdcSample] = []
+    try:
+        for i in range(n):
+            name = scenarios[i % len(scenarios)]
+            scenario = make_scenario(name, seed + i)
+            joints = dict(scenario.layout.joint_positions)
+            for j in list(ARM_HOME)[:4]:
+                joints[j] = ARM_HOME[j] + float(rng.uniform(-arm_jitter, arm_jitter))
+            sim.reset(replace(scenario.layout, joint_positions=joints))
+            frame = sim.render_camera()
+            k = PinholeIntrinsics(frame.fx, frame.fy, frame.cx, frame.cy, *image_size)
+            js = sim.joint_state()
+            joint_map = dict(zip(js.names, js.position, strict=True))
+            try:
+                result = pipeline.process(frame.rgb, frame.depth_m, k, joint_map)
+            except GdcRejected as exc:
+                samples.append(GdcSample(name, seed + i, False, exc.reason))
+                continue
+            arm_T_target = truth.arm_T_target(
+                pose_se3(*sim.base_pose()), pose_se3(*sim.target_pose())
+            )
+            pos_err, roll_err = score(result, arm_T_target, pipeline.config.grasp_depth_offset)
+            samples.append(GdcSample(name, seed + i, True, "", pos_err, roll_err, result.stage_ms))
+    finally:
+        sim.close()
+    hits = [s for s in samples if s.detected]
+    totals = [sum(s.stage_ms.values()) for s in hits]
+
+    def med(values) -> float:
+        return float(np.median(values)) if values else math.nan
+
+    return GdcSummary(
+        n=len(samples),
+        recall=len(hits) / max(len(samples), 1),
+        position_error_median_m=med([s.position_error_m for s in hits]),
+        roll_error_median_deg=med([s.roll_error_deg for s in hits]),
+        stages_ms={st: med([s.stage_ms[st] for s in hits]) for st in STAGES},
+        total_ms_median=med(totals),
+        total_ms_p90=float(np.percentile(totals, 90)) if totals else math.nan,
+        samples=samples,
+    )
+
+
+def main(argv=None) -> int:
+    from des_lgcnn_grasp.inference import GraspPredictor
+    from des_lgcnn_grasp.yolo.infer import Detector, DetectorConfig
+
+    parser = argparse.ArgumentParser(description="GDC accuracy and latency on sim frames")
+    parser.add_argument("--n", type=int, default=60)
+    parser.add_argument("--seed", type=int, default=1000)
+    parser.add_argument("--detector", default="nets/yolo_supply.onnx")
+    parser.add_argument("--classes", default="nets/yolo_classes.txt")
+    parser.add_argument("--grasp-model", default="nets/des_lgcnn_rgbd.pt")
+    parser.add_argument("--threads", type=int, default=2)
+    parser.add_argument("--json", type=Path)
+    args = parser.parse_args(argv)
+    detector = Detector.from_files(
+        resolve_model_path(args.detector), resolve_model_path(args.classes),
+        DetectorConfig(num_threads=args.threads),
+    )  # fmt: skip
+    predictor = GraspPredictor(resolve_model_path(args.grasp_model), threads=args.threads)
+    summary = evaluate(GdcPipeline(detector, predictor), n=args.n, seed=args.seed)
+    out = {
+        "stages_ms": summary.stages_ms,
+        "total_ms_median": summary.total_ms_median,
+        "total_ms_p90": summary.total_ms_p90,
+        "n": summary.n,
+        "recall": summary.recall,
+        "position_error_median_m": summary.position_error_median_m,
+        "roll_error_median_deg": summary.roll_error_median_deg,
+        "threads": args.threads,
+        "image": "640x480",
+        "samples": [asdict(s) for s in summary.samples],
+    }
+    print(json.dumps({k: v for k, v in out.items() if k != "samples"}, indent=2))
+    if args.json:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps(out, indent=2))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

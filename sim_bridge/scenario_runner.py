@@ -1,0 +1,332 @@
+"""`grasp_scenario`: one grasp episode (or a batch) of the paper's scenarios in MuJoCo.
+
+``grasp_scenario run --scenario dts --seed 3`` starts the whole graph through grasp_launch
+(sim_bridge, gdc, jtp, both controllers), asks GDC for the supply bag and records the episode
+from the simulator's ground truth: success (the bag lifted >= 10 cm and held for 2 s), time to
+grasp, the visibility ratio theta = t_in / t (eq. 26, real camera pose from FK of the measured
+joints and the true base pose), replans, the final grasp error, the EE reference vs actual and
+the hip heights over time. ``batch`` runs N seeds and writes the statistics as JSON.
+Ground truth is read here for evaluation only; no control node sees it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import sys
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+import rclpy
+from geometry_msgs.msg import PoseStamped
+from rclpy.context import Context
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import JointState
+from std_msgs.msg import String
+from trajectory_msgs.msg import JointTrajectory
+
+from quadruped_grasp import names
+from quadruped_grasp.robot_model import RobotModel
+from sim_bridge.demo import launch_graph, stop_graph
+from sim_bridge.ground_truth import GroundTruthGrasp, pose_se3
+from sim_bridge.scenarios import SCENARIOS
+
+RELIABLE = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE)
+LATCHED = QoSProfile(
+    depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL
+)
+ALL_NODES = ("sim_bridge", "leg_controller", "arm_controller", "gdc", "jtp")
+LIFT_SUCCESS_M = 0.10
+HOLD_S = 2.0
+
+
+def _seconds(stamp) -> float:
+    return stamp.sec + stamp.nanosec * 1e-9
+
+
+def _pose(msg: PoseStamped):
+    p, o = msg.pose.position, msg.pose.orientation
+    return pose_se3((p.x, p.y, p.z), (o.x, o.y, o.z, o.w))
+
+
+@dataclass
+class EpisodeResult:
+    scenario: str
+    seed: int
+    success: bool
+    outcome: str  # lifted | failed: <phase/reason> | timeout
+    time_to_grasp_s: float  # first detection -> jaw closing
+    visibility: float  # eq. 26 over [first detection, closing]
+    replans: int
+    grasp_poses: int
+    final_grasp_error_m: float  # TCP to the bag's true grasp point when the jaw closed
+    detection_error_median_m: float  # GDC's G_r to the true grasp point, over the episode
+    lift_m: float
+    sim_time_s: float
+    wall_time_s: float
+    phases: list[str] = field(default_factory=list)
+    trace: dict = field(default_factory=dict)  # t, ee actual, ee reference, hip heights
+
+
+class EpisodeRecorder(Node):
+    """Subscribes to what the graph does and to the simulator's ground truth."""
+
+    def __init__(self, fov_deg: float, **kwargs) -> None:
+        super().__init__("scenario_recorder", **kwargs)
+        self.robot = RobotModel()
+        self.truth = GroundTruthGrasp(self.robot)
+        self.half_fov = math.radians(fov_deg) / 2.0
+        self.phases: list[tuple[float, str]] = []
+        self.first_detection: float | None = None
+        self.grasp_poses = 0
+        self.pose_errors: list[tuple[float, float]] = []  # (t, |GDC G_r - true grasp point|)
+        self.arm_trajectories = 0
+        self.t: list[float] = []
+        self.ee: list[np.ndarray] = []
+        self.hips: list[np.ndarray] = []
+        self.in_view: list[bool] = []
+        self.target_z: list[float] = []
+        self.grasp_error: list[float] = []
+        self.ref_t: list[float] = []
+        self.ref_ee: list[np.ndarray] = []
+        self.base = self.target = None
+        self.now = 0.0
+        self._state_every = 4  # record every 4th state (50 Hz)
+        self._n = 0
+        self.create_subscription(JointState, names.JOINT_STATES, self._on_state, RELIABLE)
+        self.create_subscription(PoseStamped, names.SIM_BASE_POSE, self._on_base, RELIABLE)
+        self.create_subscription(PoseStamped, names.SIM_TARGET_POSE, self._on_target, RELIABLE)
+        self.create_subscription(PoseStamped, names.GDC_GRASP_POSE, self._on_grasp, RELIABLE)
+        self.create_subscription(JointTrajectory, names.ARM_TRAJECTORY, self._on_traj, RELIABLE)
+        self.create_subscription(String, names.JTP_PHASE, self._on_phase, LATCHED)
+        self.target_pub = self.create_publisher(String, names.GDC_TARGET_TYPE, LATCHED)
+
+    @property
+    def phase(self) -> str:
+        return self.phases[-1][1] if self.phases else "idle"
+
+    def _on_base(self, msg: PoseStamped) -> None:
+        self.base = _pose(msg)
+
+    def _on_target(self, msg: PoseStamped) -> None:
+        self.target = _pose(msg)
+        self.target_z.append(msg.pose.position.z)
+
+    def _on_grasp(self, msg: PoseStamped) -> None:
+        self.grasp_poses += 1
+        if self.first_detection is None:
+            self.first_detection = self.now
+        if self.base is not None and self.target is not None:
+            p = msg.pose.position
+            g = self.truth.grasp(self.base, self.target)
+            err = float(np.linalg.norm(np.array([p.x, p.y, p.z]) - g.position))
+            self.pose_errors.append((self.now, err))
+
+    def _on_traj(self, msg: JointTrajectory) -> None:
+        self.arm_trajectories += 1
+        if tuple(msg.joint_names) != names.ARM_JOINTS or not msg.points:
+            return
+        q = self.robot.q_from_joints(
+            dict(zip(names.ARM_JOINTS, msg.points[-1].positions, strict=True))
+        )
+        self.ref_t.append(_seconds(msg.header.stamp))
+        self.ref_ee.append(
+            self.robot.relative_pose(q, names.ARM_BASE_FRAME, names.EE_FRAME).translation
+        )
+
+    def _on_phase(self, msg: String) -> None:
+        self.phases.append((self.now, msg.data))
+
+    def _on_state(self, msg: JointState) -> None:
+        self.now = _seconds(msg.header.stamp)
+        self._n += 1
+        if self._n % self._state_every or self.base is None or self.target is None:
+            return
+        joints = dict(zip(msg.name, msg.position, strict=False))
+        q = self.robot.q_from_joints(joints)
+        world_T_arm = self.base * self.truth.base_T_arm
+        arm_T_ee = self.robot.relative_pose(q, names.ARM_BASE_FRAME, names.EE_FRAME)
+        arm_T_cam = self.robot.relative_pose(q, names.ARM_BASE_FRAME, names.CAMERA_FRAME)
+        arm_T_tgt = world_T_arm.actInv(self.target)
+        # eq. 16 with the real camera: angle between camera -Z and the camera-to-target vector
+        to_target = arm_T_tgt.translation - arm_T_cam.translation
+        axis = -arm_T_cam.rotation[:, 2]
+        cos = float(axis @ to_target / max(np.linalg.norm(to_target), 1e-9))
+        self.in_view.append(math.acos(max(-1.0, min(1.0, cos))) <= self.half_fov)
+        self.t.append(self.now)
+        self.ee.append(arm_T_ee.translation)
+        g = self.truth.grasp(self.base, self.target)
+        self.grasp_error.append(float(np.linalg.norm(arm_T_ee.translation - g.position)))
+        hips = [
+            (self.base * self.robot.relative_pose(q, names.BASE_FRAME, f"{leg}_hip")).translation[2]
+            for leg in names.LEGS
+        ]
+        self.hips.append(np.asarray(hips))
+
+
+def run_episode(
+    scenario: str,
+    seed: int,
+    timeout_sim_s: float = 45.0,
+    wall_timeout_s: float = 600.0,
+    mode: str = "lockstep",
+    fov_deg: float = 67.0,
+    log_dir: Path | None = None,
+    domain: int | None = None,
+    extra_params: tuple[str, ...] = (),
+) -> EpisodeResult:
+    """One episode: launch, record until success, failure or timeout, shut down."""
+    if scenario not in SCENARIOS:
+        raise ValueError(f"unknown scenario '{scenario}' (one of {', '.join(SCENARIOS)})")
+    domain = domain if domain is not None else 80 + os.getpid() % 10
+    env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    params = [
+        f"sim_bridge:scenario:={scenario}",
+        f"sim_bridge:seed:={seed}",
+        f"sim_bridge:camera_fov_deg:={fov_deg}",
+        *extra_params,
+    ]
+    wall0 = time.monotonic()
+    graph = launch_graph(mode, params, log_dir=log_dir, env=env, nodes=ALL_NODES)
+    context = Context()
+    rclpy.init(context=context, domain_id=domain)
+    rec = EpisodeRecorder(fov_deg, context=context)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(rec)
+    rec.target_pub.publish(String(data="supply_bag"))
+    outcome = "timeout"
+    z0 = closing_t = done_t = None
+    try:
+        while time.monotonic() - wall0 < wall_timeout_s:
+            executor.spin_once(timeout_sec=0.05)
+            if z0 is None and rec.target_z:
+                z0 = rec.target_z[0]
+            if rec.phase == "closing" and closing_t is None:
+                closing_t = rec.now
+            if rec.phase == "failed" and rec.now > 5.0:
+                outcome = "failed: jtp phase failed"
+                break
+            if rec.phase == "done" and done_t is None:
+                done_t = rec.now
+            if done_t is not None and rec.now >= done_t + HOLD_S:
+                held = np.asarray(rec.target_z[-int(HOLD_S * 50) :]) - (z0 or 0.0)
+                outcome = "lifted" if held.size and held.min() >= LIFT_SUCCESS_M else "dropped"
+                break
+            if rec.now > timeout_sim_s:
+                break
+    finally:
+        executor.shutdown()
+        rec.destroy_node()
+        context.try_shutdown()
+        stop_graph(graph)
+    t = np.asarray(rec.t)
+    start = rec.first_detection
+    end = closing_t if closing_t is not None else (t[-1] if t.size else 0.0)
+    if start is not None and t.size and end > start:
+        window = (t >= start) & (t <= end)
+        visibility = float(np.mean(np.asarray(rec.in_view)[window])) if window.any() else math.nan
+    else:
+        visibility = math.nan
+    grasp_err = math.nan
+    if closing_t is not None and t.size:
+        grasp_err = float(np.asarray(rec.grasp_error)[np.argmin(abs(t - closing_t))])
+    lift = float(max(rec.target_z) - z0) if z0 is not None and rec.target_z else math.nan
+    replans = max(0, rec.arm_trajectories - 2)  # first plan and the lift are not replans
+    return EpisodeResult(
+        scenario=scenario,
+        seed=seed,
+        success=outcome == "lifted",
+        outcome=outcome,
+        time_to_grasp_s=(closing_t - start)
+        if closing_t is not None and start is not None
+        else math.nan,
+        visibility=visibility,
+        replans=replans,
+        grasp_poses=rec.grasp_poses,
+        final_grasp_error_m=grasp_err,
+        detection_error_median_m=(
+            float(np.median([e for _, e in rec.pose_errors])) if rec.pose_errors else math.nan
+        ),
+        lift_m=lift,
+        sim_time_s=rec.now,
+        wall_time_s=time.monotonic() - wall0,
+        phases=[p for _, p in rec.phases],
+        trace={
+            "t": t.tolist(),
+            "ee": np.asarray(rec.ee).tolist(),
+            "hip_z": np.asarray(rec.hips).tolist(),
+            "ref_t": rec.ref_t,
+            "ref_ee": np.asarray(rec.ref_ee).tolist(),
+            "detection_errors": rec.pose_errors,
+        },
+    )
+
+
+def summarise(results: list[EpisodeResult]) -> dict:
+    ok = [r for r in results if r.success]
+    vis = [r.visibility for r in results if math.isfinite(r.visibility)]
+    ttg = [r.time_to_grasp_s for r in ok if math.isfinite(r.time_to_grasp_s)]
+    return {
+        "scenario": results[0].scenario if results else None,
+        "episodes": len(results),
+        "success_rate": len(ok) / max(len(results), 1),
+        "visibility_mean": float(np.mean(vis)) if vis else math.nan,
+        "time_to_grasp_median_s": float(np.median(ttg)) if ttg else math.nan,
+        "outcomes": [r.outcome for r in results],
+    }
+
+
+def _print(r: EpisodeResult) -> None:
+    print(
+        f"{r.scenario} seed {r.seed}: {'SUCCESS' if r.success else 'FAILURE'} ({r.outcome}); "
+        f"time to grasp {r.time_to_grasp_s:.2f} s, visibility {r.visibility:.3f}, "
+        f"replans {r.replans}, grasp poses {r.grasp_poses} (median error "
+        f"{100 * r.detection_error_median_m:.1f} cm), grasp error "
+        f"{100 * r.final_grasp_error_m:.1f} cm, lift {100 * r.lift_m:.1f} cm, "
+        f"sim {r.sim_time_s:.1f} s in {r.wall_time_s:.0f} s wall"
+    )
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(prog="grasp_scenario", description=__doc__.split("\n\n")[0])
+    sub = parser.add_subparsers(dest="command", required=True)
+    run = sub.add_parser("run", help="one episode")
+    batch = sub.add_parser("batch", help="N episodes, statistics as JSON")
+    for p in (run, batch):
+        p.add_argument("--scenario", choices=SCENARIOS[:4], default="dts")
+        p.add_argument("--seed", type=int, default=0)
+        p.add_argument("--mode", choices=("lockstep", "realtime"), default="lockstep")
+        p.add_argument("--timeout", type=float, default=45.0, help="sim seconds per episode")
+        p.add_argument("--json", type=Path)
+    run.add_argument("--log-dir", type=Path)
+    batch.add_argument("--episodes", type=int, default=20)
+    args = parser.parse_args(argv)
+    if args.command == "run":
+        r = run_episode(
+            args.scenario, args.seed, args.timeout, mode=args.mode, log_dir=args.log_dir
+        )
+        _print(r)
+        if args.json:
+            args.json.write_text(json.dumps(asdict(r), indent=2))
+        return 0 if r.success else 1
+    results = []
+    for i in range(args.episodes):
+        r = run_episode(args.scenario, args.seed + i, args.timeout, mode=args.mode)
+        _print(r)
+        results.append(r)
+    summary = summarise(results)
+    print(json.dumps(summary, indent=2))
+    if args.json:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps(summary, indent=2))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
