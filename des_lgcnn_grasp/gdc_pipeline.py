@@ -115,6 +115,36 @@ def roll_for_jaw(jaw_dir: np.ndarray, yaw: float, pitch: float) -> float:
     return (roll + math.pi / 2) % math.pi - math.pi / 2
 
 
+def roll_from_image_angle(
+    u: float,
+    v: float,
+    theta: float,
+    z: float,
+    intrinsics: PinholeIntrinsics,
+    arm_T_optical,
+    yaw: float,
+    pitch: float,
+) -> float:
+    """theta_g (image closing direction at pixel (u, v), depth z) -> theta_gr (wrist roll).
+
+    The image direction is a line on the surface the jaws close on: the plane through the grasp
+    point normal to the approach axis. The ray through a pixel 10 px along it is intersected
+    with that plane (in arm_base_link), which undoes the camera's perspective and tilt.
+    """
+    p = arm_T_optical.act(intrinsics.backproject(u, v, z))
+    approach = GraspPose(0.0, 0.0, 0.0, 0.0, yaw, pitch).rotation()[:, 0]
+    du, dv = 10.0 * math.cos(theta), 10.0 * math.sin(theta)
+    ray = arm_T_optical.rotation @ intrinsics.backproject(u + du, v + dv, 1.0)
+    origin = arm_T_optical.translation
+    denom = float(approach @ ray)
+    if abs(denom) < 1e-6:  # the surface is seen edge-on: stay in the image plane
+        p2 = arm_T_optical.act(intrinsics.backproject(u + du, v + dv, z))
+    else:
+        p2 = origin + ray * float(approach @ (p - origin)) / denom
+    jaw = (p2 - p) / np.linalg.norm(p2 - p)
+    return roll_for_jaw(jaw, yaw, pitch)
+
+
 class GdcPipeline:
     """Detector + grasp network + camera geometry; one call per RGB-D frame."""
 
@@ -238,25 +268,10 @@ class GdcPipeline:
         p_opt = intrinsics.backproject(g_img.u, g_img.v, z)  # eq. 11
         p_arm = arm_T_opt.act(p_opt)  # eq. 12
         yaw = math.atan2(p_arm[1], p_arm[0])  # eq. 13
-        # theta_g -> theta_gr: the image closing direction is a line on the surface the jaws
-        # close on (the plane through the grasp point normal to the approach axis): intersect
-        # the ray through a pixel 10 px along it with that plane, in arm_base_link.
-        approach = GraspPose(0.0, 0.0, 0.0, 0.0, yaw, cfg.grasp_pitch).rotation()[:, 0]
-        jaw_img = np.array([math.cos(g_img.theta), math.sin(g_img.theta)])
-        ray = arm_T_opt.rotation @ intrinsics.backproject(
-            g_img.u + 10 * jaw_img[0], g_img.v + 10 * jaw_img[1], 1.0
+        roll = roll_from_image_angle(
+            g_img.u, g_img.v, g_img.theta, z, intrinsics, arm_T_opt, yaw, cfg.grasp_pitch
         )
-        origin = arm_T_opt.translation
-        denom = float(approach @ ray)
-        if abs(denom) < 1e-6:  # the surface is seen edge-on: fall back to the image plane
-            p2 = arm_T_opt.act(
-                intrinsics.backproject(g_img.u + 10 * jaw_img[0], g_img.v + 10 * jaw_img[1], z)
-            )
-        else:
-            p2 = origin + ray * float(approach @ (np.asarray(p_arm) - origin)) / denom
-        jaw_arm = p2 - np.asarray(p_arm)
-        jaw_arm /= np.linalg.norm(jaw_arm)
-        roll = roll_for_jaw(jaw_arm, yaw, cfg.grasp_pitch)
+        approach = GraspPose(0.0, 0.0, 0.0, roll, yaw, cfg.grasp_pitch).rotation()[:, 0]
         p_grasp = np.asarray(p_arm) + cfg.grasp_depth_offset * approach
         pose = GraspPose(*(float(v) for v in p_grasp), roll, yaw, cfg.grasp_pitch)
         corners = g_img.corners()

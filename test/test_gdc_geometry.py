@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from des_lgcnn_grasp.gdc_pipeline import PinholeIntrinsics, roll_for_jaw
+from des_lgcnn_grasp.gdc_pipeline import PinholeIntrinsics, roll_for_jaw, roll_from_image_angle
 from quadruped_grasp import names
 from quadruped_grasp.frames import CAMERA_LINK_R_OPTICAL, CAMERA_LINK_T_OPTICAL
 from quadruped_grasp.grasp_pose import GraspPose
@@ -70,4 +70,43 @@ def test_pixel_and_depth_map_to_the_true_point_in_arm_base_link(seed):
     base = pose_se3(*sim.base_pose())
     truth = gt.arm_T_target(base, pose_se3(target, quat)).act(np.array([0.03, 0.04, 0.06]))
     assert np.linalg.norm(p_arm - truth) < 0.01
+    sim.close()
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2, 3, 4, 5])
+def test_the_image_angle_of_the_bags_short_side_gives_the_true_wrist_roll(seed):
+    """theta_g -> theta_gr through perspective: project the bag's short axis, convert back."""
+    sim = Simulation(SimConfig(camera_width=320, camera_height=240))
+    sim.reset(make_scenario("static" if seed % 2 else "dbs", seed).layout)
+    frame = sim.render_camera()
+    cam_pos, cam_rot = sim.camera_pose()
+    target, quat = sim.target_pose()
+    bag_rot = sim.data.xmat[sim.model.body("target_bag").id].reshape(3, 3)
+    centre = target + bag_rot @ np.array([0.0, 0.03, 0.06])
+    across = centre + bag_rot @ np.array([0.0, 0.05, 0.0])  # along the short side (jaw axis)
+    w_R_opt = cam_rot @ CAMERA_LINK_R_OPTICAL
+
+    def pixel(p):
+        q = w_R_opt.T @ (p - cam_pos)
+        return frame.fx * q[0] / q[2] + frame.cx, frame.fy * q[1] / q[2] + frame.cy, q[2]
+
+    (u, v, z), (u2, v2, _) = pixel(centre), pixel(across)
+    theta = math.atan2(v2 - v, u2 - u)
+    k = PinholeIntrinsics(frame.fx, frame.fy, frame.cx, frame.cy, 320, 240)
+    robot = RobotModel()
+    js = sim.joint_state()
+    q = robot.q_from_joints(dict(zip(js.names, js.position, strict=True)))
+    arm_T_opt = robot.relative_pose(q, names.ARM_BASE_FRAME, names.CAMERA_FRAME) * (
+        CAMERA_LINK_T_OPTICAL
+    )
+    p_arm = arm_T_opt.act(k.backproject(u, v, z))
+    yaw = math.atan2(p_arm[1], p_arm[0])
+    roll = roll_from_image_angle(u, v, theta, z, k, arm_T_opt, yaw, -math.pi / 2)
+    arm_T_bag = GroundTruthGrasp(robot).arm_T_target(
+        pose_se3(*sim.base_pose()), pose_se3(target, quat)
+    )
+    jaw = GraspPose(*p_arm, roll, yaw, -math.pi / 2).rotation()[:, 1]
+    bag_y = arm_T_bag.rotation[:, 1]
+    err = math.acos(min(1.0, abs(float(jaw @ bag_y))))  # jaw axis vs the short side, mod pi
+    assert abs(math.degrees(err)) < 1.0
     sim.close()
