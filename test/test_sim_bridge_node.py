@@ -69,7 +69,9 @@ def test_publishes_state_clock_camera_and_ground_truth(probe, child_env, tmp_pat
     assert np.nanmax(depth_to_metres(depth)) > 0.3
     assert color.header.frame_id == depth.header.frame_id == names.CAMERA_OPTICAL_FRAME
     stamps = {stamp_seconds(m.header.stamp) for m in got["info"]}
-    assert stamp_seconds(got["color"][-1].header.stamp) in stamps
+    color_stamps = [stamp_seconds(m.header.stamp) for m in got["color"]]
+    # every image has its CameraInfo with the same stamp (the newest may still be in flight)
+    assert sum(t in stamps for t in color_stamps) >= len(color_stamps) - 1
     assert (info.width, info.height) == (160, 120) and info.k[0] > 0 and info.k[2] == 79.5
 
 
