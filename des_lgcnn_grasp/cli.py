@@ -101,7 +101,13 @@ def _cmd_bench(args) -> dict:
     )
     weights = {}
     if args.weights_dir:
-        for path in sorted(Path(args.weights_dir).glob("*.pt")):
+        # <network>_<modality>.pt only: models/nets also holds other checkpoints (the detector)
+        candidates = [
+            Path(args.weights_dir) / f"{name}_{modality}.pt"
+            for name in REGISTRY
+            for modality in MODALITY_CHANNELS
+        ]
+        for path in (c for c in candidates if c.is_file()):
             model, _ = load_checkpoint(path)
             if model.config.input_size == cfg.input_size:
                 weights[(model.config.name, model.config.modality)] = model

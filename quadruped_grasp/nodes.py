@@ -67,6 +67,7 @@ TOOLS: dict[str, str] = {
     "grasp_launch": "quadruped_grasp.launch:main",
     "des_lgcnn": "des_lgcnn_grasp.cli:main",
     "jtp_bench": "jtp_planner.bench:main",
+    "grasp_scenario": "sim_bridge.scenario_runner:main",
 }
 
 

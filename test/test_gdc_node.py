@@ -1,0 +1,139 @@
+"""gdc_node over DDS: sim frames in, grasp poses out (JTP's type); bad input is counted."""
+
+from __future__ import annotations
+
+import os
+
+import numpy as np
+import pytest
+import rclpy
+from geometry_msgs.msg import PolygonStamped, PoseStamped
+from rclpy.context import Context
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.qos import qos_profile_sensor_data
+from ros_helpers import next_domain_id, spin_until, stamp_seconds
+from sensor_msgs.msg import CameraInfo, Image, JointState, RegionOfInterest
+
+from des_lgcnn_grasp.gdc_node import GdcNode
+from quadruped_grasp import names
+from quadruped_grasp.image_conversion import numpy_to_image
+from quadruped_grasp.robot_model import standing_joint_positions
+from sim_bridge.demo import launch_graph, stop_graph
+from sim_bridge.sim_bridge_node import camera_info
+
+pytestmark = pytest.mark.ros
+
+
+def test_sim_frames_give_grasp_poses_that_a_jtp_subscriber_receives(tmp_path):
+    domain = next_domain_id()
+    env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    graph = launch_graph(
+        "lockstep",
+        ["sim_bridge:scenario:=static", "sim_bridge:seed:=2"],
+        nodes=("sim_bridge", "leg_controller", "arm_controller", "gdc"),
+        log_dir=tmp_path,
+        env=env,
+    )
+    context = Context()
+    rclpy.init(context=context, domain_id=domain)
+    node = Node("jtp_stand_in", context=context)
+    got: dict[str, list] = {"pose": [], "rect": [], "roi": [], "image_stamps": []}
+    node.create_subscription(PoseStamped, names.GDC_GRASP_POSE, got["pose"].append, 10)
+    node.create_subscription(PolygonStamped, names.GDC_GRASP_RECT, got["rect"].append, 10)
+    node.create_subscription(RegionOfInterest, names.GDC_DETECTION, got["roi"].append, 10)
+    node.create_subscription(
+        Image,
+        names.COLOR_IMAGE,
+        lambda m: got["image_stamps"].append(stamp_seconds(m.header.stamp)),
+        qos_profile_sensor_data,
+    )
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(node)
+    try:
+        ok = spin_until(node, executor, lambda: len(got["pose"]) >= 3, 120)
+    finally:
+        executor.shutdown()
+        node.destroy_node()
+        context.try_shutdown()
+        assert stop_graph(graph) == 0
+    assert ok, (tmp_path / "gdc.log").read_text()[-3000:]
+    pose = got["pose"][-1]
+    assert pose.header.frame_id == names.ARM_BASE_FRAME
+    assert stamp_seconds(pose.header.stamp) in got["image_stamps"], "stamp = the source image's"
+    p = pose.pose.position
+    assert 0.4 < p.x < 1.2 and abs(p.y) < 0.5 and -0.6 < p.z < 0.0, "in front of and below the arm"
+    assert len(got["rect"][-1].polygon.points) == 4 and got["roi"][-1].width > 0
+
+
+@pytest.fixture
+def gdc(rclpy_context):
+    node = GdcNode(context=rclpy_context)
+    probe = Node("probe", context=rclpy_context)
+    executor = SingleThreadedExecutor(context=rclpy_context)
+    executor.add_node(node)
+    executor.add_node(probe)
+    pubs = {
+        "color": probe.create_publisher(Image, names.COLOR_IMAGE, qos_profile_sensor_data),
+        "depth": probe.create_publisher(Image, names.DEPTH_IMAGE, qos_profile_sensor_data),
+        "info": probe.create_publisher(
+            CameraInfo, names.COLOR_CAMERA_INFO, qos_profile_sensor_data
+        ),
+        "js": probe.create_publisher(JointState, names.JOINT_STATES, 10),
+    }
+    poses: list = []
+    probe.create_subscription(PoseStamped, names.GDC_GRASP_POSE, poses.append, 10)
+    assert spin_until(probe, executor, lambda: pubs["color"].get_subscription_count() > 0, 10)
+    yield node, probe, executor, pubs, poses
+    executor.shutdown()
+    node.destroy_node()
+    probe.destroy_node()
+
+
+def _frame(gdc, rgb, depth, info_size=(64, 48), color_encoding="rgb8", joints=True, t=1.0):
+    node, probe, executor, pubs, _ = gdc
+    stamp = rclpy.time.Time(seconds=t).to_msg()
+    if joints:
+        js = JointState()
+        js.header.stamp = stamp
+        pose = standing_joint_positions()
+        js.name, js.position = list(pose), list(pose.values())
+        pubs["js"].publish(js)
+        assert spin_until(probe, executor, lambda: bool(node._joints), 10)
+    color = numpy_to_image(rgb, color_encoding, frame_id=names.CAMERA_OPTICAL_FRAME, stamp=stamp)
+    enc = "32FC1" if depth.dtype == np.float32 else "16UC1"
+    pubs["depth"].publish(numpy_to_image(depth, enc, stamp=stamp))
+    info = camera_info(50.0, 50.0, 31.5, 23.5, *info_size)
+    info.header.stamp = stamp
+    pubs["info"].publish(info)
+    pubs["color"].publish(color)
+
+
+@pytest.mark.parametrize(
+    "case, reason",
+    [
+        ("no_joint_state", "no_joint_state"),
+        ("size_mismatch", "size_mismatch"),
+        ("bad_encoding", "bad_image"),
+        ("no_depth", "no_depth"),
+        ("no_target", "no_target"),
+    ],
+)
+def test_bad_frames_are_counted_by_reason_and_nothing_is_published(gdc, case, reason):
+    node, probe, executor, pubs, poses = gdc
+    rgb = np.full((48, 64, 3), 90, np.uint8)
+    depth = np.full((48, 64), 0.8, np.float32)
+    kwargs = {}
+    if case == "no_joint_state":
+        kwargs["joints"] = False
+    elif case == "size_mismatch":
+        kwargs["info_size"] = (80, 60)
+    elif case == "bad_encoding":
+        rgb = rgb[:, :, 0].astype(np.uint16)
+        kwargs["color_encoding"] = "mono16"
+    elif case == "no_depth":
+        depth = np.full((48, 64), np.nan, np.float32)
+    _frame(gdc, rgb, depth, **kwargs)
+    assert spin_until(probe, executor, lambda: node.counters.get(reason, 0) == 1, 10), node.counters
+    assert poses == []
+    assert node.counters["frames"] == 1
