@@ -104,7 +104,8 @@ def make_scenario(name: str, seed: int = 0) -> Scenario:
         )
         return Scenario(name, seed, layout, drag)
     # dbs / dtbs: the bag on the ground
-    x, y = float(rng.uniform(1.15, 1.35)), float(rng.uniform(-0.15, 0.15))
+    # on the ground the arm reaches less far (top-down grasp after the squat): keep it closer
+    x, y = float(rng.uniform(1.10, 1.25)), float(rng.uniform(-0.15, 0.15))
     drag = None
     if name == "dtbs":
         y = float(rng.uniform(-0.3, -0.15)) * rng.choice([-1.0, 1.0])
