@@ -10,6 +10,7 @@ gdc:
     crop_fill: 0.55                  # object share of the square crop (as in training)
     box_margin: 0.05                 # grasps may lie this fraction of the box size outside it
     centre_prior: 0.35               # Gaussian weight around the box centre (std / box size); 0 = off
+    border_margin_px: 4.0            # a box this close to the image border is truncated: rejected
     grasp_pitch: -1.5707963267948966 # theta_gp: grasp from above
     grasp_depth_offset: 0.03         # m past the seen surface along the approach axis
     d_min: 0.20                      # m: stop detecting once the EE is this close to the grasp

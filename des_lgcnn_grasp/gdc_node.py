@@ -60,6 +60,7 @@ class GdcNode(Node):
             box_margin=p("box_margin", 0.05).value,
             centre_prior=p("centre_prior", 0.35).value,
             grasp_depth_offset=p("grasp_depth_offset", 0.03).value,
+            border_margin_px=p("border_margin_px", 4.0).value,
             grasp_pitch=p("grasp_pitch", -math.pi / 2).value,
         )
         self.stamp_tolerance = p("stamp_tolerance", 0.005).value
@@ -114,6 +115,10 @@ class GdcNode(Node):
             f"({len(detector.names)} classes), grasp net {predictor.backend} "
             f"{predictor.modality} {predictor.input_size}px, d_min {self.d_min:.2f} m"
         )
+
+    @property
+    def has_joint_state(self) -> bool:
+        return bool(self._joints)
 
     # --- inputs ---------------------------------------------------------------------------
     def _count(self, reason: str) -> None:

@@ -84,6 +84,9 @@ class GdcConfig:
     # The grasp point goes this far past the seen surface along the approach axis, so the
     # fingers close around the object rather than on its top face.
     grasp_depth_offset: float = 0.03
+    # A box this close (px) to the image border is a truncated view of the target: its centre
+    # and grasp would drift towards the visible part, so the frame is rejected.
+    border_margin_px: float = 4.0
     min_depth_m: float = 0.1
     max_depth_m: float = 4.0
 
@@ -230,6 +233,10 @@ class GdcPipeline:
 
         t0 = time.perf_counter()
         det = self.select(self.detector.detect(rgb), target_type)
+        x0, y0, x1, y1 = det.box_xyxy
+        m = cfg.border_margin_px
+        if x0 < m or y0 < m or x1 > w - m or y1 > h - m:
+            raise GdcRejected("truncated", f"'{target_type}' touches the image border")
         t1 = time.perf_counter()
         ms["detect"] = 1e3 * (t1 - t0)
 

@@ -129,7 +129,8 @@ class EpisodeRecorder(Node):
             self.pose_errors.append((self.now, err))
 
     def _on_traj(self, msg: JointTrajectory) -> None:
-        self.arm_trajectories += 1
+        if self.phase in ("idle", "approach"):  # plans of the approach (not the lift or a hold)
+            self.arm_trajectories += 1
         if tuple(msg.joint_names) != names.ARM_JOINTS or not msg.points:
             return
         q = self.robot.q_from_joints(
@@ -237,7 +238,7 @@ def run_episode(
     if closing_t is not None and t.size:
         grasp_err = float(np.asarray(rec.grasp_error)[np.argmin(abs(t - closing_t))])
     lift = float(max(rec.target_z) - z0) if z0 is not None and rec.target_z else math.nan
-    replans = max(0, rec.arm_trajectories - 2)  # first plan and the lift are not replans
+    replans = max(0, rec.arm_trajectories - 1)  # the first plan is not a replan
     return EpisodeResult(
         scenario=scenario,
         seed=seed,

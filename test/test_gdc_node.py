@@ -99,7 +99,7 @@ def _frame(gdc, rgb, depth, info_size=(64, 48), color_encoding="rgb8", joints=Tr
         pose = standing_joint_positions()
         js.name, js.position = list(pose), list(pose.values())
         pubs["js"].publish(js)
-        assert spin_until(probe, executor, lambda: bool(node._joints), 10)
+        assert spin_until(probe, executor, lambda: node.has_joint_state, 10)
     color = numpy_to_image(rgb, color_encoding, frame_id=names.CAMERA_OPTICAL_FRAME, stamp=stamp)
     enc = "32FC1" if depth.dtype == np.float32 else "16UC1"
     pubs["depth"].publish(numpy_to_image(depth, enc, stamp=stamp))

@@ -1,0 +1,82 @@
+"""The GDC pipeline with the shipped models on rendered sim frames (ground truth from MuJoCo)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from des_lgcnn_grasp.gdc_eval import evaluate
+from des_lgcnn_grasp.gdc_pipeline import GdcPipeline, GdcRejected, PinholeIntrinsics
+from des_lgcnn_grasp.inference import GraspPredictor
+from des_lgcnn_grasp.yolo.infer import Detector, DetectorConfig
+from quadruped_grasp.robot_model import resolve_model_path
+from sim_bridge.scenarios import make_scenario
+from sim_bridge.simulation import SimConfig, Simulation
+
+
+@pytest.fixture(scope="module")
+def pipeline() -> GdcPipeline:
+    detector = Detector.from_files(
+        resolve_model_path("nets/yolo_supply.onnx"),
+        resolve_model_path("nets/yolo_classes.txt"),
+        DetectorConfig(num_threads=1),
+    )
+    return GdcPipeline(
+        detector, GraspPredictor(resolve_model_path("nets/des_lgcnn_rgbd.pt"), threads=1)
+    )
+
+
+def test_the_bag_is_found_and_located_on_50_randomised_sim_frames(pipeline):
+    """Issue targets: detection recall >= 95 %, median position error to the grasp region < 2 cm."""
+    summary = evaluate(pipeline, n=51, seed=5000)
+    assert summary.n == 51
+    assert summary.recall >= 0.95, [s.reason for s in summary.samples if not s.detected]
+    assert summary.position_error_median_m < 0.02
+
+
+@pytest.fixture(scope="module")
+def frame():
+    sim = Simulation(SimConfig())
+    sim.reset(make_scenario("static", 7).layout)
+    f = sim.render_camera()
+    js = sim.joint_state()
+    yield f, dict(zip(js.names, js.position, strict=True))
+    sim.close()
+
+
+def test_a_bag_cut_by_the_image_border_is_rejected_not_guessed(pipeline, frame):
+    f, joints = frame
+    k = PinholeIntrinsics(f.fx, f.fy, f.cx, f.cy, 640, 480)
+    box = pipeline.select(pipeline.detector.detect(f.rgb), "supply_bag").box_xyxy
+    shift = int(box[0] + (box[2] - box[0]) / 2)  # move the bag half out of the left edge
+    rgb = np.roll(f.rgb, -shift, axis=1)
+    rgb[:, -shift:] = 0
+    depth = np.roll(f.depth_m, -shift, axis=1)
+    depth[:, -shift:] = np.nan
+    with pytest.raises(GdcRejected) as err:
+        pipeline.process(rgb, depth, k, joints)
+    assert err.value.reason in ("truncated", "no_target")
+
+
+def test_no_target_no_depth_and_bad_images_are_rejected_with_reasons(pipeline, frame):
+    f, joints = frame
+    k = PinholeIntrinsics(f.fx, f.fy, f.cx, f.cy, 640, 480)
+    blank = np.full_like(f.rgb, 80)
+    cases = {
+        "no_target": (blank, f.depth_m, joints),
+        "no_depth": (f.rgb, np.full_like(f.depth_m, np.nan), joints),
+        "bad_image": (f.rgb[:, :, 0], f.depth_m, joints),
+        "no_joint_state": (f.rgb, f.depth_m, {}),
+    }
+    for reason, (rgb, depth, js) in cases.items():
+        with pytest.raises(GdcRejected) as err:
+            pipeline.process(rgb, depth, k, js)
+        assert err.value.reason == reason, (reason, str(err.value))
+    result = pipeline.process(f.rgb, f.depth_m, k, joints)  # and the good frame works
+    assert result.grasp_pose.is_finite() and set(result.stage_ms) == {
+        "detect",
+        "crop",
+        "cnn",
+        "decode",
+        "transform",
+    }
