@@ -1,0 +1,30 @@
+"""One short `static` grasp episode with the whole graph in lockstep (the issue's main-job test).
+
+sim_bridge + both controllers + gdc (shipped YOLOv5 and DES-LGCNN) + jtp, started through
+grasp_launch by `grasp_scenario`'s runner: success = the bag lifted >= 10 cm and held for 2 s.
+"""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+from ros_helpers import next_domain_id
+
+from sim_bridge.scenario_runner import run_episode
+
+# Not yet reliable enough for `make test`: with the shipped grasp network the bag is dropped in
+# about half of the repeated runs of this seed (GDC's frame timing is not deterministic and its
+# roll error is 25 deg median). `make test-all` runs it; the issue tracks the gap.
+pytestmark = [pytest.mark.ros, pytest.mark.slow]
+
+
+def test_static_episode_grasps_and_lifts_the_bag(tmp_path):
+    result = run_episode(
+        "static", 101, timeout_sim_s=40.0, log_dir=tmp_path, domain=next_domain_id()
+    )
+    logs = {p.name: p.read_text()[-1500:] for p in tmp_path.glob("*.log")}
+    assert result.success, (result.outcome, result.phases, logs.get("jtp.log"), logs.get("gdc.log"))
+    assert result.lift_m >= 0.10
+    assert result.grasp_poses > 0 and math.isfinite(result.time_to_grasp_s)
+    assert result.phases[-1] == "done"
