@@ -53,6 +53,7 @@ bench: install
 	$(PY) -m jtp_planner.bench timing --json results/jtp_timing.json
 	$(PY) -m jtp_planner.bench sweep --json results/jtp_sweep.json
 	$(PY) -m jtp_planner.bench visibility --json results/jtp_visibility.json
+	$(PY) -m des_lgcnn_grasp.gdc_eval --n 60 --threads 1 --json results/gdc_latency.json
 
 lint: install
 	$(VENV)/bin/ruff check .
