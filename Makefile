@@ -3,7 +3,7 @@ SHELL := /bin/bash
 PYTHON ?= python3
 VENV := .venv
 PY := $(VENV)/bin/python
-STAMP := $(VENV)/.installed-$(shell cat requirements.lock setup.py 2>/dev/null | sha1sum | cut -c1-12)
+STAMP := $(VENV)/.installed-$(shell cat requirements.lock setup.py quadruped_grasp/nodes.py 2>/dev/null | sha1sum | cut -c1-12)
 GL_PACKAGES := libegl1 libgl1-mesa-dri libopengl0
 export MUJOCO_GL ?= egl
 export PYOPENGL_PLATFORM ?= egl
@@ -27,7 +27,7 @@ sysdeps:
 	  fi; \
 	fi
 
-$(STAMP): requirements.lock setup.py | sysdeps
+$(STAMP): requirements.lock setup.py quadruped_grasp/nodes.py | sysdeps
 	@$(PYTHON) -c 'import sys; sys.exit(0 if sys.version_info >= (3, 11) else "Python >= 3.11 required")'
 	@[ -x $(PY) ] || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install -q --upgrade pip

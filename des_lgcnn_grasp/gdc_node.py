@@ -41,12 +41,9 @@ from quadruped_grasp.image_conversion import (
 )
 from quadruped_grasp.robot_model import RobotModel, resolve_model_path
 from quadruped_grasp.ros_entry import spin_node
+from quadruped_grasp.ros_time import stamp_seconds
 
 RELIABLE = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
-
-
-def _seconds(stamp) -> float:
-    return stamp.sec + stamp.nanosec * 1e-9
 
 
 class GdcNode(Node):
@@ -137,7 +134,7 @@ class GdcNode(Node):
         for n, v in zip(msg.name, msg.position, strict=True):
             if math.isfinite(v):
                 self._joints[n] = float(v)
-        self._joint_stamp = _seconds(msg.header.stamp)
+        self._joint_stamp = stamp_seconds(msg.header.stamp)
 
     def _on_frame(self, queue: deque, msg) -> None:
         queue.append(msg)
@@ -146,12 +143,12 @@ class GdcNode(Node):
     def _try_match(self) -> None:
         """Process the newest colour frame that has depth and CameraInfo of the same stamp."""
         for color in reversed(self._color):
-            t = _seconds(color.header.stamp)
+            t = stamp_seconds(color.header.stamp)
             depth = next(
                 (
                     d
                     for d in self._depth
-                    if abs(_seconds(d.header.stamp) - t) <= self.stamp_tolerance
+                    if abs(stamp_seconds(d.header.stamp) - t) <= self.stamp_tolerance
                 ),
                 None,
             )
@@ -159,7 +156,7 @@ class GdcNode(Node):
                 (
                     i
                     for i in self._info
-                    if abs(_seconds(i.header.stamp) - t) <= self.stamp_tolerance
+                    if abs(stamp_seconds(i.header.stamp) - t) <= self.stamp_tolerance
                 ),
                 None,
             )
@@ -187,7 +184,7 @@ class GdcNode(Node):
 
     def _process(self, color: Image, depth: Image, info: CameraInfo) -> None:
         self.counters["frames"] += 1
-        stamp = _seconds(color.header.stamp)
+        stamp = stamp_seconds(color.header.stamp)
         try:
             if not self._joints or stamp - self._joint_stamp > self.joint_state_timeout:
                 raise GdcRejected(

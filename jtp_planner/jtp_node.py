@@ -12,7 +12,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from builtin_interfaces.msg import Duration, Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseStamped
 from rclpy.node import Node
@@ -26,6 +25,7 @@ from jtp_planner.interpolation import ReplanPolicy, TimingConfig
 from jtp_planner.visibility import FovKind, VisibilityConfig
 from quadruped_grasp import names
 from quadruped_grasp.ros_entry import spin_node
+from quadruped_grasp.ros_time import duration_msg, stamp_seconds, time_msg
 
 RELIABLE = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
 LATCHED = QoSProfile(
@@ -33,29 +33,15 @@ LATCHED = QoSProfile(
 )
 
 
-def _seconds(stamp) -> float:
-    return stamp.sec + stamp.nanosec * 1e-9
-
-
-def _time_msg(t: float) -> Time:
-    ns = max(0, int(round(t * 1e9)))
-    return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
-
-
-def _duration_msg(t: float) -> Duration:
-    ns = max(0, int(round(t * 1e9)))
-    return Duration(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
-
-
 def trajectory_msg(traj: core.JointTrajectory) -> JointTrajectory:
     """trajectory_msgs/JointTrajectory with header.stamp = the plan's start time."""
     msg = JointTrajectory()
-    msg.header.stamp = _time_msg(traj.start_time)
+    msg.header.stamp = time_msg(traj.start_time)
     msg.joint_names = list(traj.joint_names)
     for t, q in zip(traj.times_from_start, traj.positions, strict=True):
         msg.points.append(
             JointTrajectoryPoint(
-                positions=[float(v) for v in q], time_from_start=_duration_msg(float(t))
+                positions=[float(v) for v in q], time_from_start=duration_msg(float(t))
             )
         )
     return msg
@@ -122,11 +108,11 @@ class JtpNode(Node):
                 throttle_duration_sec=5.0,
             )
             return
-        self.planner.on_joint_state(msg.name, msg.position, _seconds(msg.header.stamp))
+        self.planner.on_joint_state(msg.name, msg.position, stamp_seconds(msg.header.stamp))
 
     def _on_grasp_pose(self, msg: PoseStamped) -> None:
         p, o = msg.pose.position, msg.pose.orientation
-        stamp = _seconds(msg.header.stamp) or self._now()
+        stamp = stamp_seconds(msg.header.stamp) or self._now()
         out = self.planner.on_grasp_pose(
             (p.x, p.y, p.z), (o.x, o.y, o.z, o.w), stamp, msg.header.frame_id
         )

@@ -39,13 +39,10 @@ from quadruped_grasp.joint_control import (
     select_joint_state,
 )
 from quadruped_grasp.robot_model import JointLimits, RobotModel, standing_joint_positions
+from quadruped_grasp.ros_time import stamp_seconds
 
 RELIABLE_10 = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
 LOG_THROTTLE_S = 1.0
-
-
-def stamp_seconds(stamp) -> float:
-    return stamp.sec + stamp.nanosec * 1e-9
 
 
 class JointControllerNode(Node):

@@ -20,7 +20,6 @@ from pathlib import Path
 
 import numpy as np
 import rclpy
-from builtin_interfaces.msg import Duration, Time
 from geometry_msgs.msg import PoseStamped
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
@@ -36,23 +35,10 @@ from quadruped_grasp.robot_model import (
     RobotModel,
     leg_joints_for_hip_height,
 )
+from quadruped_grasp.ros_time import duration_msg, stamp_seconds, time_msg
 
 RELIABLE = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
 REPO = Path(__file__).resolve().parents[1]
-
-
-def _seconds(stamp) -> float:
-    return stamp.sec + stamp.nanosec * 1e-9
-
-
-def _time_msg(t: float) -> Time:
-    ns = int(round(t * 1e9))
-    return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
-
-
-def _duration_msg(t: float) -> Duration:
-    ns = int(round(t * 1e9))
-    return Duration(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
 
 
 @dataclass
@@ -87,11 +73,11 @@ class GraphProbe(Node):
     def _on_state(self, msg: JointState) -> None:
         if tuple(msg.name) != names.ALL_JOINTS:
             return
-        self.rec.t.append(_seconds(msg.header.stamp))
+        self.rec.t.append(stamp_seconds(msg.header.stamp))
         self.rec.q.append(np.asarray(msg.position))
 
     def _on_base(self, msg: PoseStamped) -> None:
-        self.rec.base_t.append(_seconds(msg.header.stamp))
+        self.rec.base_t.append(stamp_seconds(msg.header.stamp))
         self.rec.base_z.append(msg.pose.position.z)
 
     @property
@@ -104,12 +90,12 @@ class GraphProbe(Node):
     def send(self, pub, joints, times, positions, start: float) -> None:
         """A trajectory starting at sim time ``start`` (explicit stamp, no receipt-time race)."""
         msg = JointTrajectory()
-        msg.header.stamp = _time_msg(start)
+        msg.header.stamp = time_msg(start)
         msg.joint_names = list(joints)
         for t, q in zip(times, positions, strict=True):
             msg.points.append(
                 JointTrajectoryPoint(
-                    positions=[float(v) for v in q], time_from_start=_duration_msg(t)
+                    positions=[float(v) for v in q], time_from_start=duration_msg(t)
                 )
             )
         pub.publish(msg)

@@ -33,6 +33,7 @@ from trajectory_msgs.msg import JointTrajectory
 
 from quadruped_grasp import names
 from quadruped_grasp.robot_model import RobotModel
+from quadruped_grasp.ros_time import stamp_seconds
 from sim_bridge.demo import launch_graph, stop_graph
 from sim_bridge.ground_truth import GroundTruthGrasp, pose_se3
 from sim_bridge.scenarios import SCENARIOS
@@ -44,10 +45,6 @@ LATCHED = QoSProfile(
 ALL_NODES = ("sim_bridge", "leg_controller", "arm_controller", "gdc", "jtp")
 LIFT_SUCCESS_M = 0.10
 HOLD_S = 2.0
-
-
-def _seconds(stamp) -> float:
-    return stamp.sec + stamp.nanosec * 1e-9
 
 
 def _pose(msg: PoseStamped):
@@ -136,7 +133,7 @@ class EpisodeRecorder(Node):
         q = self.robot.q_from_joints(
             dict(zip(names.ARM_JOINTS, msg.points[-1].positions, strict=True))
         )
-        self.ref_t.append(_seconds(msg.header.stamp))
+        self.ref_t.append(stamp_seconds(msg.header.stamp))
         self.ref_ee.append(
             self.robot.relative_pose(q, names.ARM_BASE_FRAME, names.EE_FRAME).translation
         )
@@ -145,7 +142,7 @@ class EpisodeRecorder(Node):
         self.phases.append((self.now, msg.data))
 
     def _on_state(self, msg: JointState) -> None:
-        self.now = _seconds(msg.header.stamp)
+        self.now = stamp_seconds(msg.header.stamp)
         self._n += 1
         if self._n % self._state_every or self.base is None or self.target is None:
             return

@@ -31,6 +31,7 @@ from std_srvs.srv import Trigger
 
 from quadruped_grasp import names
 from quadruped_grasp.image_conversion import numpy_to_image
+from quadruped_grasp.ros_time import time_msg
 from sim_bridge.scenarios import SCENARIOS, make_scenario
 from sim_bridge.simulation import COMMAND_GROUPS, CommandRejected, SimConfig, Simulation
 
@@ -39,11 +40,6 @@ COMMAND_TOPICS = {
     names.ARM_CONTROLLER_NODE: names.ARM_COMMANDS,
 }
 RELIABLE = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
-
-
-def stamp_from_seconds(t: float) -> TimeMsg:
-    ns = int(round(t * 1e9))
-    return TimeMsg(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
 
 
 class SimBridgeNode(Node):
@@ -151,7 +147,7 @@ class SimBridgeNode(Node):
 
     def publish_state(self) -> None:
         t = self.sim.time
-        stamp = stamp_from_seconds(t)
+        stamp = time_msg(t)
         self.clock_pub.publish(Clock(clock=stamp))
         js = self.sim.joint_state()
         msg = JointState()
@@ -214,7 +210,7 @@ class SimBridgeNode(Node):
             values=[KeyValue(key=k, value=v) for k, v in values.items()],
         )
         msg = DiagnosticArray(status=[status])
-        msg.header.stamp = stamp_from_seconds(self.sim.time)
+        msg.header.stamp = time_msg(self.sim.time)
         self.diagnostics_pub.publish(msg)
 
     def lockstep_ready(self) -> bool:

@@ -10,6 +10,8 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
+from quadruped_grasp.ros_time import stamp_seconds  # noqa: E402,F401  (re-exported for tests)
+
 REPO = Path(__file__).resolve().parents[1]
 
 # ROS_DOMAIN_IDs for tests: 1..90, ten per pytest process (by pid), so parallel runs do not
@@ -61,10 +63,6 @@ def spin_until(node, executor, condition: Callable[[], bool], timeout: float) ->
             return True
         executor.spin_once(timeout_sec=0.02)
     return condition()
-
-
-def stamp_seconds(stamp) -> float:
-    return stamp.sec + stamp.nanosec * 1e-9
 
 
 def params_file(tmp_path: Path, node: str, params: dict) -> Path:

@@ -42,12 +42,14 @@ def test_sim_frames_give_grasp_poses_that_a_jtp_subscriber_receives(tmp_path):
     node.create_subscription(PoseStamped, names.GDC_GRASP_POSE, got["pose"].append, 10)
     node.create_subscription(PolygonStamped, names.GDC_GRASP_RECT, got["rect"].append, 10)
     node.create_subscription(RegionOfInterest, names.GDC_DETECTION, got["roi"].append, 10)
-    node.create_subscription(
-        Image,
-        names.COLOR_IMAGE,
-        lambda m: got["image_stamps"].append(stamp_seconds(m.header.stamp)),
-        qos_profile_sensor_data,
-    )
+    for msg_type, topic in ((Image, names.COLOR_IMAGE), (CameraInfo, names.COLOR_CAMERA_INFO)):
+        # best effort: under load a 1 MB image may be dropped here, its small CameraInfo rarely
+        node.create_subscription(
+            msg_type,
+            topic,
+            lambda m: got["image_stamps"].append(stamp_seconds(m.header.stamp)),
+            qos_profile_sensor_data,
+        )
     executor = SingleThreadedExecutor(context=context)
     executor.add_node(node)
     try:

@@ -6,6 +6,7 @@ executables on PATH, so these tests exercise process management without any ROS 
 
 from __future__ import annotations
 
+import dataclasses
 import io
 import json
 import os
@@ -439,13 +440,14 @@ def make_exe(path: Path) -> Path:
 
 
 def test_resolution_order_ament_index_then_launcher_folder_then_path(tmp_path, monkeypatch):
-    spec = node_spec("gdc")
+    # gdc's entry point under an executable name installed nowhere (not in the venv's bin)
+    spec = dataclasses.replace(node_spec("gdc"), executable="qg_test_only_node")
     prefix = tmp_path / "install"
     (prefix / "share/ament_index/resource_index/packages").mkdir(parents=True)
     (prefix / "share/ament_index/resource_index/packages/quadruped_grasp").write_text("")
-    in_prefix = make_exe(prefix / "lib/quadruped_grasp/gdc_node")
-    beside = make_exe(tmp_path / "other/lib/quadruped_grasp/gdc_node")
-    on_path = make_exe(tmp_path / "bin/gdc_node")
+    in_prefix = make_exe(prefix / "lib/quadruped_grasp/qg_test_only_node")
+    beside = make_exe(tmp_path / "other/lib/quadruped_grasp/qg_test_only_node")
+    on_path = make_exe(tmp_path / "bin/qg_test_only_node")
     monkeypatch.setenv("PATH", str(on_path.parent))
     monkeypatch.setenv("AMENT_PREFIX_PATH", str(prefix))
     argv0 = str(beside.parent / "grasp_launch")
