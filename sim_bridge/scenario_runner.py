@@ -182,7 +182,7 @@ def run_episode(
     """One episode: launch, record until success, failure or timeout, shut down."""
     if scenario not in SCENARIOS:
         raise ValueError(f"unknown scenario '{scenario}' (one of {', '.join(SCENARIOS)})")
-    domain = domain if domain is not None else 80 + os.getpid() % 10
+    domain = domain if domain is not None else 91 + os.getpid() % 9  # tools: 91..99
     env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
     params = [
         f"sim_bridge:scenario:={scenario}",
