@@ -16,10 +16,10 @@ from collections import deque
 
 import cv2
 import numpy as np
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import Point32, PolygonStamped, PoseStamped
 from rclpy.node import Node
-from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
+from rclpy.qos import qos_profile_sensor_data
 from sensor_msgs.msg import CameraInfo, Image, JointState, RegionOfInterest
 from std_msgs.msg import String
 
@@ -33,17 +33,17 @@ from des_lgcnn_grasp.gdc_pipeline import (
 from des_lgcnn_grasp.inference import GraspPredictor
 from des_lgcnn_grasp.yolo.infer import Detector, DetectorConfig
 from quadruped_grasp import names
+from quadruped_grasp.diagnostics import diagnostic_array
 from quadruped_grasp.image_conversion import (
     ImageConversionError,
     color_to_rgb,
     depth_to_metres,
     numpy_to_image,
 )
+from quadruped_grasp.qos import RELIABLE
 from quadruped_grasp.robot_model import RobotModel, resolve_model_path
 from quadruped_grasp.ros_entry import spin_node
 from quadruped_grasp.ros_time import stamp_seconds
-
-RELIABLE = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
 
 
 class GdcNode(Node):
@@ -259,15 +259,14 @@ class GdcNode(Node):
         values.update({f"{k}_ms": f"{v:.2f}" for k, v in self.last_stage_ms.items()})
         values["target_type"] = self.target_type
         values["detection_stopped"] = str(self._stopped)
-        status = DiagnosticStatus(
-            level=DiagnosticStatus.OK,
-            name=f"{names.GDC_NODE}: grasp detection",
-            message=f"{self.counters['grasps']} grasps from {self.counters['frames']} frames",
-            values=[KeyValue(key=k, value=v) for k, v in values.items()],
+        self.diagnostics_pub.publish(
+            diagnostic_array(
+                f"{names.GDC_NODE}: grasp detection",
+                f"{self.counters['grasps']} grasps from {self.counters['frames']} frames",
+                values,
+                self.get_clock().now().to_msg(),
+            )
         )
-        msg = DiagnosticArray(status=[status])
-        msg.header.stamp = self.get_clock().now().to_msg()
-        self.diagnostics_pub.publish(msg)
 
 
 def debug_overlay(rgb: np.ndarray, r: GdcResult) -> np.ndarray:

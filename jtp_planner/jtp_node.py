@@ -12,10 +12,9 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, String
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
@@ -24,13 +23,10 @@ from jtp_planner import planner as core
 from jtp_planner.interpolation import ReplanPolicy, TimingConfig
 from jtp_planner.visibility import FovKind, VisibilityConfig
 from quadruped_grasp import names
+from quadruped_grasp.diagnostics import diagnostic_array
+from quadruped_grasp.qos import LATCHED, RELIABLE
 from quadruped_grasp.ros_entry import spin_node
 from quadruped_grasp.ros_time import duration_msg, stamp_seconds, time_msg
-
-RELIABLE = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
-LATCHED = QoSProfile(
-    depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL
-)
 
 
 def trajectory_msg(traj: core.JointTrajectory) -> JointTrajectory:
@@ -155,15 +151,14 @@ class JtpNode(Node):
             "rejected_poses": str(stats.rejected_poses),
         }
         values.update({f"visibility_{k}": str(v) for k, v in vars(stats.visibility).items()})
-        status = DiagnosticStatus(
-            level=DiagnosticStatus.OK,
-            name=f"{names.JTP_NODE}: planner",
-            message=self.planner.phase.value,
-            values=[KeyValue(key=k, value=v) for k, v in values.items()],
+        self.diagnostics_pub.publish(
+            diagnostic_array(
+                f"{names.JTP_NODE}: planner",
+                self.planner.phase.value,
+                values,
+                self.get_clock().now().to_msg(),
+            )
         )
-        msg = DiagnosticArray(status=[status])
-        msg.header.stamp = self.get_clock().now().to_msg()
-        self.diagnostics_pub.publish(msg)
 
 
 def main(args: list[str] | None = None) -> None:

@@ -18,7 +18,8 @@ from manipulator_joint_controller.gripper import (
 )
 from quadruped_grasp import names
 from quadruped_grasp.joint_control import own_group
-from quadruped_grasp.joint_controller_node import RELIABLE_10, JointControllerNode
+from quadruped_grasp.joint_controller_node import JointControllerNode
+from quadruped_grasp.qos import RELIABLE
 from quadruped_grasp.robot_model import JointLimits
 from quadruped_grasp.ros_entry import spin_node
 
@@ -34,7 +35,7 @@ class ArmControllerNode(JointControllerNode):
             ArmGravityFeedForward,
             **node_kwargs,
         )
-        self.create_subscription(Float64, names.GRIPPER_COMMAND, self._on_gripper, RELIABLE_10)
+        self.create_subscription(Float64, names.GRIPPER_COMMAND, self._on_gripper, RELIABLE)
 
     def effort_limits(self, limits: JointLimits) -> JointLimits:
         grip = self.declare_parameter("gripper_max_effort", DEFAULT_GRIPPER_MAX_EFFORT).value

@@ -22,7 +22,6 @@ from collections.abc import Callable, Sequence
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
-from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import SetBool
@@ -38,10 +37,10 @@ from quadruped_grasp.joint_control import (
     MeasuredState,
     select_joint_state,
 )
+from quadruped_grasp.qos import RELIABLE
 from quadruped_grasp.robot_model import JointLimits, RobotModel, standing_joint_positions
 from quadruped_grasp.ros_time import stamp_seconds
 
-RELIABLE_10 = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
 LOG_THROTTLE_S = 1.0
 
 
@@ -74,11 +73,9 @@ class JointControllerNode(Node):
         self.stale = False
         self._last_state_steady: float | None = None
 
-        self._command_pub = self.create_publisher(Float64MultiArray, commands_topic, RELIABLE_10)
-        self.create_subscription(JointState, names.JOINT_STATES, self._on_joint_state, RELIABLE_10)
-        self.create_subscription(
-            JointTrajectory, trajectory_topic, self._on_trajectory, RELIABLE_10
-        )
+        self._command_pub = self.create_publisher(Float64MultiArray, commands_topic, RELIABLE)
+        self.create_subscription(JointState, names.JOINT_STATES, self._on_joint_state, RELIABLE)
+        self.create_subscription(JointTrajectory, trajectory_topic, self._on_trajectory, RELIABLE)
         self.create_service(SetBool, names.ESTOP, self._on_estop)
         period = min(self.params.state_timeout / 2.0, 0.05)
         self._watchdog = self.create_timer(

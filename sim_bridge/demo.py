@@ -23,12 +23,12 @@ import rclpy
 from geometry_msgs.msg import PoseStamped
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
-from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from quadruped_grasp import names
+from quadruped_grasp.qos import RELIABLE
 from quadruped_grasp.robot_model import (
     ARM_HOME,
     NOMINAL_TORSO_HEIGHT,
@@ -37,7 +37,6 @@ from quadruped_grasp.robot_model import (
 )
 from quadruped_grasp.ros_time import duration_msg, stamp_seconds, time_msg
 
-RELIABLE = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
 REPO = Path(__file__).resolve().parents[1]
 
 

@@ -26,22 +26,20 @@ from geometry_msgs.msg import PoseStamped
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 from trajectory_msgs.msg import JointTrajectory
 
 from quadruped_grasp import names
+from quadruped_grasp.qos import LATCHED
 from quadruped_grasp.robot_model import RobotModel
 from quadruped_grasp.ros_time import stamp_seconds
 from sim_bridge.demo import launch_graph, stop_graph
 from sim_bridge.ground_truth import GroundTruthGrasp, pose_se3
 from sim_bridge.scenarios import SCENARIOS
 
-RELIABLE = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE)
-LATCHED = QoSProfile(
-    depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL
-)
+RELIABLE = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE)  # the recorder lags
 ALL_NODES = ("sim_bridge", "leg_controller", "arm_controller", "gdc", "jtp")
 LIFT_SUCCESS_M = 0.10
 HOLD_S = 2.0

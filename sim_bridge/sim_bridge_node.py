@@ -19,18 +19,20 @@ import time
 
 import rclpy
 from builtin_interfaces.msg import Time as TimeMsg
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import PoseStamped
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
-from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
+from rclpy.qos import qos_profile_sensor_data
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import CameraInfo, Image, JointState
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 
 from quadruped_grasp import names
+from quadruped_grasp.diagnostics import diagnostic_array
 from quadruped_grasp.image_conversion import numpy_to_image
+from quadruped_grasp.qos import RELIABLE
 from quadruped_grasp.ros_time import time_msg
 from sim_bridge.scenarios import SCENARIOS, make_scenario
 from sim_bridge.simulation import COMMAND_GROUPS, CommandRejected, SimConfig, Simulation
@@ -39,7 +41,6 @@ COMMAND_TOPICS = {
     names.LEG_CONTROLLER_NODE: names.LEG_COMMANDS,
     names.ARM_CONTROLLER_NODE: names.ARM_COMMANDS,
 }
-RELIABLE = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
 
 
 class SimBridgeNode(Node):
@@ -200,18 +201,19 @@ class SimBridgeNode(Node):
         for group in COMMAND_GROUPS:
             values[f"{group}_rejected_commands"] = str(self.rejected_commands[group])
             values[f"{group}_stale_zeroed"] = str(self.sim.stale_zeroed[group])
-        status = DiagnosticStatus(
-            level=DiagnosticStatus.OK
-            if not any(self.rejected_commands.values())
-            else DiagnosticStatus.WARN,
-            name=f"{names.SIM_BRIDGE_NODE}: simulation",
-            hardware_id="mujoco",
-            message=f"t={self.sim.time:.2f}s rtf={rtf:.2f}",
-            values=[KeyValue(key=k, value=v) for k, v in values.items()],
+        level = (
+            DiagnosticStatus.WARN if any(self.rejected_commands.values()) else DiagnosticStatus.OK
         )
-        msg = DiagnosticArray(status=[status])
-        msg.header.stamp = time_msg(self.sim.time)
-        self.diagnostics_pub.publish(msg)
+        self.diagnostics_pub.publish(
+            diagnostic_array(
+                f"{names.SIM_BRIDGE_NODE}: simulation",
+                f"t={self.sim.time:.2f}s rtf={rtf:.2f}",
+                values,
+                time_msg(self.sim.time),
+                level=level,
+                hardware_id="mujoco",
+            )
+        )
 
     def lockstep_ready(self) -> bool:
         return all(c in self._answered for c in self.lockstep_controllers)

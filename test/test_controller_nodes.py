@@ -11,7 +11,6 @@ from builtin_interfaces.msg import Duration, Time
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.qos import QoSProfile, ReliabilityPolicy
 from ros_helpers import spin_until
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray
@@ -22,12 +21,12 @@ from leg_joint_controller.leg_controller_node import LegControllerNode
 from manipulator_joint_controller.arm_controller_node import ArmControllerNode
 from quadruped_grasp import names
 from quadruped_grasp.joint_control import load_parameters_file
+from quadruped_grasp.qos import RELIABLE
 from quadruped_grasp.robot_model import standing_joint_positions
 
 pytestmark = pytest.mark.ros
 
 REPO = Path(__file__).resolve().parents[1]
-RELIABLE_10 = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
 WAIT_S = 10.0
 
 
@@ -47,7 +46,7 @@ class Rig:
         self.controllers = controllers
         for n in (self.node, *controllers):
             self.executor.add_node(n)
-        self.states = self.node.create_publisher(JointState, names.JOINT_STATES, RELIABLE_10)
+        self.states = self.node.create_publisher(JointState, names.JOINT_STATES, RELIABLE)
         self.leg_traj = self.node.create_publisher(JointTrajectory, names.LEG_TRAJECTORY, 10)
         self.arm_traj = self.node.create_publisher(JointTrajectory, names.ARM_TRAJECTORY, 10)
         self.gripper = self.node.create_publisher(Float64, names.GRIPPER_COMMAND, 10)
@@ -57,7 +56,7 @@ class Rig:
         }
         self._command_subs = {
             topic: self.node.create_subscription(
-                Float64MultiArray, topic, lambda m, s=store: s.append(list(m.data)), RELIABLE_10
+                Float64MultiArray, topic, lambda m, s=store: s.append(list(m.data)), RELIABLE
             )
             for topic, store in self.commands.items()
         }

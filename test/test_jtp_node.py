@@ -8,7 +8,6 @@ import pytest
 from geometry_msgs.msg import PoseStamped
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from ros_helpers import spin_until
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, String
@@ -16,13 +15,10 @@ from trajectory_msgs.msg import JointTrajectory
 
 from jtp_planner.jtp_node import JtpNode
 from quadruped_grasp import names
+from quadruped_grasp.qos import LATCHED
 from quadruped_grasp.robot_model import standing_joint_positions
 
 pytestmark = pytest.mark.ros
-
-LATCHED = QoSProfile(
-    depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL
-)
 
 
 @pytest.fixture

@@ -19,19 +19,16 @@ from geometry_msgs.msg import PoseStamped
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from ros_helpers import next_domain_id, stamp_seconds
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
 from quadruped_grasp import names
+from quadruped_grasp.qos import LATCHED
 from sim_bridge.demo import launch_graph, stop_graph
 from sim_bridge.ground_truth import GroundTruthGrasp, pose_se3
 
 pytestmark = pytest.mark.ros
-LATCHED = QoSProfile(
-    depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL
-)
 
 
 def test_jtp_grasps_the_bag_in_simulation(tmp_path):

@@ -1,0 +1,13 @@
+"""QoS profiles of the topic contract (README "Topics"), written once.
+
+Cameras use rclpy's ``qos_profile_sensor_data`` (best effort); everything else is reliable.
+"""
+
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+
+# Joint states, commands, trajectories, grasp poses, ground truth, diagnostics.
+RELIABLE = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+# State a late subscriber must still get (/jtp/phase): the last sample is kept.
+LATCHED = QoSProfile(
+    depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL
+)
