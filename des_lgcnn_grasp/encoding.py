@@ -82,14 +82,18 @@ def draw_grasp_maps(
     """Training targets (quality, cos 2θ, sin 2θ, width / width_scale_px) from rectangles.
 
     Each rectangle marks its centre third along the opening, over the full jaw size (as GG-CNN
-    does): quality 1, its angle and its opening there. Later rectangles overwrite earlier ones.
-    The width map is clipped to [0, 1].
+    does): quality 1, its angle and its opening there. Where rectangles overlap, the one with
+    the smallest opening wins (they are drawn widest first): a box that fits the gripper both ways
+    is labelled across its short side, the more robust grasp, whatever the order of the labels.
+    (Drawing in label order made the angle at such pixels depend on the labels' angle order,
+    i.e. on the object's image orientation.) The width map is clipped to [0, 1].
     """
     quality = np.zeros(shape, np.float32)
     angle = np.zeros(shape, np.float32)
     width = np.zeros(shape, np.float32)
     rects = np.asarray(rects, dtype=float).reshape(-1, 5)
     if len(rects):
+        rects = rects[np.argsort(-rects[:, 3], kind="stable")]  # widest first: narrowest wins
         compact = rects.copy()
         compact[:, 3] /= 3.0
         corners = rectangle_corners(compact)

@@ -63,6 +63,17 @@ def test_targets_mark_centre_third_only():
     assert q[0, 0] == 0 and c[0, 0] == 0 and w[0, 0] == 0
 
 
+def test_overlapping_targets_keep_the_narrowest_grasp_in_any_label_order():
+    # A box graspable both ways: across its short side (angle 0, 20 px) and its long side
+    # (angle pi/2, 34 px). The centre must carry the short-side grasp whichever comes first.
+    narrow = [32.0, 32.0, 0.0, 20.0, 12.0]
+    wide = [32.0, 32.0, np.pi / 2, 34.0, 12.0]
+    for rects in (np.array([narrow, wide]), np.array([wide, narrow])):
+        q, c, s, w = draw_grasp_maps(rects, (64, 64), SCALE)
+        assert c[32, 32] == pytest.approx(1.0) and s[32, 32] == pytest.approx(0.0, abs=1e-6)
+        assert w[32, 32] == pytest.approx(20.0 / SCALE)
+
+
 def test_metric_width_conversion_round_trip():
     w_m = pixels_to_metres(100.0, 0.0, 0.5, 500.0, 400.0)
     assert w_m == pytest.approx(0.1)

@@ -3,7 +3,7 @@
 Each image shows one catalogue object (:mod:`.shapes`) resting on a table, seen from above by a
 pinhole camera: random yaw, colours, textures (flat, checker, dots, noise, stripes, the supply
 bag's camouflage), table appearance, 1-3 directional lights, camera height (0.35-0.8 m above the
-table), tilt (0-20 deg), roll, aim offset and field of view (the object spans 35-75 % of the
+table), tilt (0-35 deg, the wrist camera sees the target 8-32 deg off vertical), roll, aim offset and field of view (the object spans 35-75 % of the
 image, like a detection crop). Outputs per image, in ``DIR/<object>/``: ``<i>_<object>_RGB.png``,
 ``_perfect_depth.tiff`` (float32 metres along the optical axis), ``_mask.png``, ``_grasps.txt``
 (labels from :func:`.labels.antipodal_grasps` on the rendered silhouette, jaw and opening sizes
@@ -33,7 +33,7 @@ from .shapes import CATALOGUE_SEED, ObjectSpec, build_catalogue
 OBJECT_TEXTURES = ("flat", "checker", "dots", "camo", "noise", "stripes")
 TABLE_TEXTURES = ("flat", "checker", "wood", "noise")
 CAMO_PNG = Path(__file__).resolve().parents[2] / "models" / "robot" / "textures" / "camo.png"
-GENERATOR_VERSION = 1
+GENERATOR_VERSION = 2  # 2: tilt 0-35 deg (1: 0-20 deg)
 
 
 @dataclass(frozen=True)
@@ -45,7 +45,7 @@ class SyntheticConfig:
     image_size: int = 192
     camera_height_m: tuple[float, float] = (0.35, 0.8)
     min_clearance_m: float = 0.2
-    tilt_deg: tuple[float, float] = (0.0, 20.0)
+    tilt_deg: tuple[float, float] = (0.0, 35.0)
     fill_fraction: tuple[float, float] = (0.35, 0.75)
     catalogue_seed: int = CATALOGUE_SEED
     gripper: GripperSpec = field(default_factory=GripperSpec)
