@@ -10,7 +10,7 @@ export PYOPENGL_PLATFORM ?= egl
 export PYTHONPATH := $(CURDIR)$(if $(PYTHONPATH),:$(PYTHONPATH))
 PYTEST_ARGS ?=
 
-.PHONY: all install sysdeps demo test test-all bench lint format clean
+.PHONY: all install sysdeps demo demo-controllers test test-all bench lint format clean
 
 all: test
 
@@ -37,7 +37,16 @@ $(STAMP): requirements.lock setup.py quadruped_grasp/nodes.py | sysdeps
 
 install: sysdeps $(STAMP)
 
+DEMO_DIR ?= results/demo
+SCENARIO_EPISODES ?= 20
+DEMO_SEED ?= 0
+
+# The main job: one dts grasp episode (whole graph, lockstep, shipped models), recorded.
 demo: install
+	$(PY) -m sim_bridge.scenario_runner run --scenario dts --seed $(DEMO_SEED) --record $(DEMO_DIR)
+
+# The controllers alone: stand, squat, arm waypoints, gripper (PID tracking figures).
+demo-controllers: install
 	$(PY) -m sim_bridge.demo
 
 test: install
@@ -54,6 +63,7 @@ bench: install
 	$(PY) -m jtp_planner.bench sweep --json results/jtp_sweep.json
 	$(PY) -m jtp_planner.bench visibility --json results/jtp_visibility.json
 	$(PY) -m des_lgcnn_grasp.gdc_eval --n 60 --threads 1 --json results/gdc_latency.json
+	$(PY) -m sim_bridge.scenario_runner bench --episodes $(SCENARIO_EPISODES) --seed 100 --json results/scenarios.json
 
 lint: install
 	$(VENV)/bin/ruff check .

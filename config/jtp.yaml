@@ -7,8 +7,8 @@ jtp:
     waypoints: 30               # alpha, waypoints per plan (fixed on every replanning)
     replan_fraction: 0.1        # replan after this fraction of the waypoints
     max_joint_speed: 0.6        # rad/s
-    slow_distance: 0.40         # m: joints slow down below this tool-to-target distance
-    min_speed_scale: 0.3
+    slow_distance: 0.25         # m: joints slow down below this tool-to-target distance
+    min_speed_scale: 0.5
     optimise_visibility: true   # eq. 22 on waypoints that lose the target
     fov_deg: 0.0                # full cone angle; 0 = the robot description's camera FOV (67 deg)
     fov_kind: vertical          # vertical | horizontal | diagonal (when fov_deg is 0)
@@ -17,5 +17,9 @@ jtp:
     arrival_tolerance: 0.02     # rad
     arrival_timeout: 3.0        # s
     max_pose_age: 2.0           # s
+    max_pose_jump: 0.04         # m: outlier gate, G_r farther than this + speed * dt is ignored
+    max_target_speed: 0.3       # m/s the gate allows the target to move
+    outlier_patience: 3         # this many outliers in a row are taken as a real move (0: no gate)
+    pose_timeout: 1.0           # s without a grasp pose during the approach: hold, resume on the next
     lift_height: 0.15           # m the closed gripper rises after the grasp (0: no lift)
     lift_duration: 2.0          # s

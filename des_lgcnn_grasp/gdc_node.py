@@ -21,7 +21,7 @@ from geometry_msgs.msg import Point32, PolygonStamped, PoseStamped
 from rclpy.node import Node
 from rclpy.qos import qos_profile_sensor_data
 from sensor_msgs.msg import CameraInfo, Image, JointState, RegionOfInterest
-from std_msgs.msg import String
+from std_msgs.msg import Header, String
 
 from des_lgcnn_grasp.gdc_pipeline import (
     GdcConfig,
@@ -40,7 +40,7 @@ from quadruped_grasp.image_conversion import (
     depth_to_metres,
     numpy_to_image,
 )
-from quadruped_grasp.qos import RELIABLE
+from quadruped_grasp.qos import CAMERA_RELIABLE, RELIABLE
 from quadruped_grasp.robot_model import RobotModel, resolve_model_path
 from quadruped_grasp.ros_entry import spin_node
 from quadruped_grasp.ros_time import stamp_seconds
@@ -94,7 +94,17 @@ class GdcNode(Node):
             Image, names.GDC_DEBUG_IMAGE, qos_profile_sensor_data
         )
         self.diagnostics_pub = self.create_publisher(DiagnosticArray, names.DIAGNOSTICS, RELIABLE)
-        sensor = qos_profile_sensor_data
+        # One Header per colour frame handled (grasp, rejection or skip): lets a lockstep
+        # simulator wait for perception (sim_bridge's lockstep_perception).
+        self.frame_done_pub = self.create_publisher(Header, names.GDC_FRAME_DONE, RELIABLE)
+        # best_effort (a camera driver's sensor-data QoS) or reliable (the lockstep simulator
+        # with perception in the loop, where a lost frame would stall the simulation).
+        reliability = p("image_reliability", "best_effort").value
+        if reliability not in ("best_effort", "reliable"):
+            raise ValueError(
+                f"image_reliability must be best_effort or reliable, got '{reliability}'"
+            )
+        sensor = CAMERA_RELIABLE if reliability == "reliable" else qos_profile_sensor_data
         self.create_subscription(
             Image, names.COLOR_IMAGE, lambda m: self._on_frame(self._color, m), sensor
         )
@@ -164,7 +174,12 @@ class GdcNode(Node):
                 self._color.clear()
                 self._depth.clear()
                 self._info.clear()
-                self._process(color, depth, info)
+                try:
+                    self._process(color, depth, info)
+                finally:
+                    self.frame_done_pub.publish(
+                        Header(stamp=color.header.stamp, frame_id=color.header.frame_id)
+                    )
                 return
 
     # --- processing -----------------------------------------------------------------------

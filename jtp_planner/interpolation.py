@@ -37,8 +37,8 @@ class TimingConfig:
     """Time law shared by our planner and the baselines (so Table 4 compares paths, not speeds)."""
 
     max_joint_speed: float = 0.6  # rad/s, every arm joint (hydraulic arm, slow)
-    slow_distance: float = 0.40  # m: below this tool-to-target distance the speed scales down
-    min_speed_scale: float = 0.3  # s(d) never below this
+    slow_distance: float = 0.25  # m: below this tool-to-target distance the speed scales down
+    min_speed_scale: float = 0.5  # s(d) never below this
     min_segment_time: float = 0.02  # s
 
     def __post_init__(self):

@@ -54,8 +54,8 @@ class JtpNode(Node):
             ),
             timing=TimingConfig(
                 max_joint_speed=p("max_joint_speed", 0.6).value,
-                slow_distance=p("slow_distance", 0.40).value,
-                min_speed_scale=p("min_speed_scale", 0.3).value,
+                slow_distance=p("slow_distance", 0.25).value,
+                min_speed_scale=p("min_speed_scale", 0.5).value,
             ),
             visibility=VisibilityConfig(
                 fov_deg=fov if fov > 0.0 else None,
@@ -68,6 +68,10 @@ class JtpNode(Node):
             arrival_tolerance=p("arrival_tolerance", 0.02).value,
             arrival_timeout=p("arrival_timeout", 3.0).value,
             max_pose_age=p("max_pose_age", 2.0).value,
+            max_pose_jump=p("max_pose_jump", 0.04).value,
+            max_target_speed=p("max_target_speed", 0.3).value,
+            outlier_patience=p("outlier_patience", 3).value,
+            pose_timeout=p("pose_timeout", 1.0).value,
             lift_height=p("lift_height", 0.15).value,
             lift_duration=p("lift_duration", 2.0).value,
         )
@@ -87,6 +91,7 @@ class JtpNode(Node):
         self.create_timer(1.0 / rate, self._on_timer)
         self.create_timer(1.0, self._publish_diagnostics)
         self._last_phase: str | None = None
+        self._last_reason = ""
         self.last_rejection = ""  # the reason of the last rejected grasp pose (also logged)
         self._publish_phase(self.planner.phase)
         self.get_logger().info(
@@ -134,8 +139,11 @@ class JtpNode(Node):
             if out.phase is core.Phase.FAILED:
                 self.last_rejection = out.reason
                 self.get_logger().error(f"grasp rejected: {out.reason}")
-            else:
-                self.get_logger().info(out.reason, throttle_duration_sec=1.0)
+            elif out.reason.split(":")[0] != self._last_reason:  # a new kind of event: always
+                self._last_reason = out.reason.split(":")[0]
+                self.get_logger().info(out.reason)
+            else:  # the same again (pose updates, replans): throttled
+                self.get_logger().info(out.reason, throttle_duration_sec=2.0)
         self._publish_phase(out.phase)
 
     def _publish_phase(self, phase: core.Phase) -> None:
@@ -149,6 +157,7 @@ class JtpNode(Node):
             "phase": self.planner.phase.value,
             "plans": str(stats.plans),
             "rejected_poses": str(stats.rejected_poses),
+            "outlier_poses": str(stats.outlier_poses),
         }
         values.update({f"visibility_{k}": str(v) for k, v in vars(stats.visibility).items()})
         self.diagnostics_pub.publish(

@@ -87,6 +87,15 @@ class PlannerConfig:
     arrival_tolerance: float = 0.02  # rad, largest joint error accepted as "at the goal"
     arrival_timeout: float = 3.0  # s after the plan's end before closing anyway
     max_pose_age: float = 2.0  # s: grasp poses older than the joint state are ignored
+    # Outlier gate: a G_r farther than max_pose_jump + max_target_speed * dt from the last
+    # accepted one is ignored, unless outlier_patience such poses come in a row (then the target
+    # really moved and the newest is taken). 0 patience: no gate.
+    max_pose_jump: float = 0.04  # m
+    # No fresh G_r for this long during the approach (GDC down, target out of view): hold the
+    # measured joints and replan as soon as a pose arrives. 0: keep following the last plan.
+    pose_timeout: float = 1.0  # s
+    max_target_speed: float = 0.3  # m/s
+    outlier_patience: int = 3
     lift_height: float = 0.15  # m the closed gripper rises after the grasp (0: no lift)
     lift_duration: float = 2.0  # s for the lift
 
@@ -140,6 +149,7 @@ class PlannerStats:
     plans: int = 0
     visibility: VisibilityStats = field(default_factory=VisibilityStats)
     rejected_poses: int = 0
+    outlier_poses: int = 0  # G_r ignored by the outlier gate
 
 
 class PlanningError(Exception):
@@ -173,6 +183,8 @@ class JointTrajectoryPlanner:
         self._lift_end: float | None = None
         self._joints: dict[str, float] = {}
         self._state_stamp = -math.inf
+        self._outliers_in_row = 0
+        self.holding = False  # approach paused for want of fresh grasp poses
 
     @property
     def theta_real(self) -> np.ndarray | None:
@@ -250,24 +262,45 @@ class JointTrajectoryPlanner:
         theta = self.theta_real
         if theta is None:
             return self._out(reason="no arm joint state yet: grasp pose ignored")
+        jump = self._outlier_jump(grasp, float(stamp))
+        if jump is not None:
+            return self._out(reason=f"grasp pose {jump:.3f} m from the last one: outlier ignored")
         previous = (self.grasp, self.grasp_stamp, self._grasp_hip_height)
         self.grasp, self.grasp_stamp = grasp, float(stamp)
         self._grasp_hip_height = self.hip_height()
-        if self.phase is Phase.APPROACH and self.plan is not None:
+        if self.phase is Phase.APPROACH and self.plan is not None and not self.holding:
             return self._out(reason="grasp pose updated")  # used at the next replanning
         try:
             plan = self._make_plan(theta, grasp, max(self._state_stamp, float(stamp)))
         except PlanningError as exc:
             self.grasp, self.grasp_stamp, self._grasp_hip_height = previous
             return self._reject(str(exc))
-        self.phase = Phase.APPROACH
+        resumed = self.holding
+        self.phase, self.holding = Phase.APPROACH, False
+        if resumed:
+            return self._publish(plan, reason="fresh grasp pose: approach resumed")
         return self._publish(plan, gripper=self.config.gripper_open, reason="planned")
 
-    def _reject(self, reason: str) -> PlannerOutput:
-        self.stats.rejected_poses += 1
+    def _outlier_jump(self, grasp: GraspPose, stamp: float) -> float | None:
+        """The jump (m) when ``grasp`` is an outlier to ignore, else None (and the gate resets)."""
+        cfg = self.config
+        last = self.current_grasp()
+        if cfg.outlier_patience <= 0 or last is None or self.phase is not Phase.APPROACH:
+            return None
+        jump = float(np.linalg.norm(grasp.position - last.position))
+        allowed = cfg.max_pose_jump + cfg.max_target_speed * max(0.0, stamp - self.grasp_stamp)
+        if jump <= allowed or self._outliers_in_row >= cfg.outlier_patience:
+            self._outliers_in_row = 0
+            return None
+        self._outliers_in_row += 1
+        self.stats.outlier_poses += 1
+        return jump
+
+    def _hold_trajectories(self) -> tuple[JointTrajectory | None, JointTrajectory | None]:
+        """Stop where we are: one-point trajectories at the measured joints (legs only while a
+        squat is under way)."""
         hold = legs = None
-        if self.phase is Phase.APPROACH and self.theta_real is not None:
-            # Stop where we are: one-point trajectories at the measured joints.
+        if self.theta_real is not None:
             hold = JointTrajectory(
                 ARM_JOINTS, self._state_stamp, np.array([0.1]), self.theta_real[None, :]
             )
@@ -279,6 +312,13 @@ class JointTrajectoryPlanner:
                     np.array([0.1]),
                     np.array([[leg_now[j] for j in LEG_JOINTS]]),
                 )
+        return hold, legs
+
+    def _reject(self, reason: str) -> PlannerOutput:
+        self.stats.rejected_poses += 1
+        hold = legs = None
+        if self.phase is Phase.APPROACH:
+            hold, legs = self._hold_trajectories()
         self.phase = Phase.FAILED
         self.plan = None
         return self._out(arm_trajectory=hold, leg_trajectory=legs, reason=reason)
@@ -320,6 +360,16 @@ class JointTrajectoryPlanner:
                     reason="end of the plan: closing the jaw",
                 )
             return self._out()
+        if self.holding:
+            return self._out()
+        if self.config.pose_timeout > 0 and now - self.grasp_stamp > self.config.pose_timeout:
+            self.holding = True
+            arm, legs = self._hold_trajectories()
+            return self._out(
+                arm_trajectory=arm,
+                leg_trajectory=legs,
+                reason=f"no grasp pose for {now - self.grasp_stamp:.1f} s: holding",
+            )
         passed = int(np.searchsorted(plan.times, now - plan.start_time, side="right"))
         if passed >= self.config.policy.waypoints_before_replan or now >= plan.end_time:
             try:

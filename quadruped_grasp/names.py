@@ -21,6 +21,7 @@ GDC_DETECTION = "/gdc/detection"
 GDC_GRASP_POSE = "/gdc/grasp_pose"
 GDC_GRASP_RECT = "/gdc/grasp_rect"
 GDC_DEBUG_IMAGE = "/gdc/debug_image"
+GDC_FRAME_DONE = "/gdc/frame_done"  # std_msgs/Header: stamp of each colour frame gdc finished
 ARM_TRAJECTORY = "/arm_controller/joint_trajectory"
 LEG_TRAJECTORY = "/leg_controller/joint_trajectory"
 GRIPPER_COMMAND = "/gripper/command"

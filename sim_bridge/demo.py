@@ -28,6 +28,7 @@ from std_msgs.msg import Float64
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from quadruped_grasp import names
+from quadruped_grasp.nodes import NODES_BY_NAME
 from quadruped_grasp.qos import RELIABLE
 from quadruped_grasp.robot_model import (
     ARM_HOME,
@@ -219,24 +220,22 @@ GRAPH_NODES = ("sim_bridge", "leg_controller", "arm_controller")
 
 
 def launch_graph(
-    mode: str,
+    mode: str | None,
     extra_params: list[str] = (),
     log_dir: Path | None = None,
     env: dict | None = None,
     nodes: tuple[str, ...] = GRAPH_NODES,
 ) -> subprocess.Popen:
-    """Start ``nodes`` (default sim_bridge + both controllers) through grasp_launch."""
-    cmd = [
-        sys.executable,
-        "-m",
-        "quadruped_grasp.launch",
-        "--nodes",
-        ",".join(nodes),
-        "--param",
-        f"sim_bridge:mode:={mode}",
-    ]
+    """Start ``nodes`` (default sim_bridge + both controllers) through grasp_launch. ``mode``
+    is sim_bridge's (None when sim_bridge is not among ``nodes``); ``extra_params`` for nodes
+    that are not started are left out."""
+    cmd = [sys.executable, "-m", "quadruped_grasp.launch", "--nodes", ",".join(nodes)]
+    if mode is not None:
+        cmd += ["--param", f"sim_bridge:mode:={mode}"]
     for p in extra_params:
-        cmd += ["--param", p]
+        node = p.split(":", 1)[0]
+        if node in nodes or node not in NODES_BY_NAME:  # unknown names: grasp_launch says so
+            cmd += ["--param", p]
     if log_dir is not None:
         cmd += ["--log-dir", str(log_dir)]
     return subprocess.Popen(cmd, cwd=REPO, env=env, start_new_session=True)

@@ -22,20 +22,23 @@ from pathlib import Path
 
 import numpy as np
 import rclpy
+from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
-from rclpy.qos import QoSProfile, ReliabilityPolicy
-from sensor_msgs.msg import JointState
+from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
+from sensor_msgs.msg import Image, JointState
 from std_msgs.msg import String
 from trajectory_msgs.msg import JointTrajectory
 
 from quadruped_grasp import names
+from quadruped_grasp.image_conversion import color_to_rgb
 from quadruped_grasp.qos import LATCHED
 from quadruped_grasp.robot_model import RobotModel
 from quadruped_grasp.ros_time import stamp_seconds
 from sim_bridge.demo import launch_graph, stop_graph
+from sim_bridge.episode_record import FrameSink, write_episode
 from sim_bridge.ground_truth import GroundTruthGrasp, pose_se3
 from sim_bridge.scenarios import SCENARIOS
 
@@ -43,6 +46,31 @@ RELIABLE = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE)  # the r
 ALL_NODES = ("sim_bridge", "leg_controller", "arm_controller", "gdc", "jtp")
 LIFT_SUCCESS_M = 0.10
 HOLD_S = 2.0
+
+
+@dataclass(frozen=True)
+class Faults:
+    """Faults injected into an episode (section 5 of the scenario issue).
+
+    ``gdc_stop_at``: sim seconds after the first grasp pose at which gdc is stopped (SIGINT,
+    its process ends, mid-approach); it is started again ``gdc_down_s`` sim seconds later. ``camera_drop_rate``: share of camera frames the
+    simulator never publishes. ``hide_target``: [start, end] sim seconds during which the
+    target is not rendered (out of the camera's sight).
+    """
+
+    gdc_stop_at: float | None = None
+    gdc_down_s: float = 2.0
+    camera_drop_rate: float = 0.0
+    hide_target: tuple[float, float] | None = None
+
+    def sim_params(self) -> list[str]:
+        out = []
+        if self.camera_drop_rate > 0.0:
+            out.append(f"sim_bridge:camera_drop_rate:={self.camera_drop_rate}")
+        if self.hide_target is not None:
+            t0, t1 = self.hide_target
+            out.append(f"sim_bridge:hide_target_interval:=[{float(t0)},{float(t1)}]")
+        return out
 
 
 def _pose(msg: PoseStamped):
@@ -58,6 +86,7 @@ class EpisodeResult:
     outcome: str  # lifted | failed: <phase/reason> | timeout
     time_to_grasp_s: float  # first detection -> jaw closing
     visibility: float  # eq. 26 over [first detection, closing]
+    visibility_tracking: float  # eq. 26 over [first detection, d_min] (before the blind part)
     replans: int
     grasp_poses: int
     final_grasp_error_m: float  # TCP to the bag's true grasp point when the jaw closed
@@ -66,13 +95,15 @@ class EpisodeResult:
     sim_time_s: float
     wall_time_s: float
     phases: list[str] = field(default_factory=list)
+    faults: list[str] = field(default_factory=list)  # what was injected, when (sim s)
+    diagnostics: dict = field(default_factory=dict)  # each node's last /diagnostics values
     trace: dict = field(default_factory=dict)  # t, ee actual, ee reference, hip heights
 
 
 class EpisodeRecorder(Node):
     """Subscribes to what the graph does and to the simulator's ground truth."""
 
-    def __init__(self, fov_deg: float, **kwargs) -> None:
+    def __init__(self, fov_deg: float, record_dir: Path | None = None, **kwargs) -> None:
         super().__init__("scenario_recorder", **kwargs)
         self.robot = RobotModel()
         self.truth = GroundTruthGrasp(self.robot)
@@ -90,6 +121,20 @@ class EpisodeRecorder(Node):
         self.grasp_error: list[float] = []
         self.ref_t: list[float] = []
         self.ref_ee: list[np.ndarray] = []
+        self.plans: list[dict] = []  # each arm trajectory: waypoint times and EE positions
+        self.target_arm: list[np.ndarray] = []  # the true grasp point in arm_base_link
+        self.sinks: dict[str, FrameSink] = {}
+        if record_dir is not None:
+            record_dir.mkdir(parents=True, exist_ok=True)
+            for topic, stem in (
+                (names.COLOR_IMAGE, "wrist_camera"),
+                (names.GDC_DEBUG_IMAGE, "gdc_debug"),
+            ):
+                sink = self.sinks[stem] = FrameSink(record_dir / f"{stem}.mp4", fps=15.0)
+                self.create_subscription(
+                    Image, topic, lambda msg, sink=sink: self._on_image(sink, msg),
+                    qos_profile_sensor_data,
+                )  # fmt: skip
         self.base = self.target = None
         self.now = 0.0
         self._state_every = 4  # record every 4th state (50 Hz)
@@ -100,6 +145,8 @@ class EpisodeRecorder(Node):
         self.create_subscription(PoseStamped, names.GDC_GRASP_POSE, self._on_grasp, RELIABLE)
         self.create_subscription(JointTrajectory, names.ARM_TRAJECTORY, self._on_traj, RELIABLE)
         self.create_subscription(String, names.JTP_PHASE, self._on_phase, LATCHED)
+        self.diagnostics: dict[str, dict[str, str]] = {}  # last /diagnostics values per status
+        self.create_subscription(DiagnosticArray, names.DIAGNOSTICS, self._on_diagnostics, RELIABLE)
         self.target_pub = self.create_publisher(String, names.GDC_TARGET_TYPE, LATCHED)
 
     @property
@@ -123,18 +170,34 @@ class EpisodeRecorder(Node):
             err = float(np.linalg.norm(np.array([p.x, p.y, p.z]) - g.position))
             self.pose_errors.append((self.now, err))
 
+    def _on_diagnostics(self, msg: DiagnosticArray) -> None:
+        for status in msg.status:
+            self.diagnostics[status.name] = {kv.key: kv.value for kv in status.values}
+
+    def _on_image(self, sink: FrameSink, msg: Image) -> None:
+        try:
+            sink.add(color_to_rgb(msg))
+        except ValueError as exc:  # a frame the recorder cannot read is skipped, not fatal
+            self.get_logger().warning(
+                f"recording: skipped a frame: {exc}", throttle_duration_sec=5.0
+            )
+
     def _on_traj(self, msg: JointTrajectory) -> None:
         if self.phase in ("idle", "approach"):  # plans of the approach (not the lift or a hold)
             self.arm_trajectories += 1
         if tuple(msg.joint_names) != names.ARM_JOINTS or not msg.points:
             return
-        q = self.robot.q_from_joints(
-            dict(zip(names.ARM_JOINTS, msg.points[-1].positions, strict=True))
-        )
-        self.ref_t.append(stamp_seconds(msg.header.stamp))
-        self.ref_ee.append(
-            self.robot.relative_pose(q, names.ARM_BASE_FRAME, names.EE_FRAME).translation
-        )
+        t0 = stamp_seconds(msg.header.stamp)
+        path = []
+        for point in msg.points:
+            q = self.robot.q_from_joints(dict(zip(names.ARM_JOINTS, point.positions, strict=True)))
+            path.append(
+                self.robot.relative_pose(q, names.ARM_BASE_FRAME, names.EE_FRAME).translation
+            )
+        times = [t0 + stamp_seconds(p.time_from_start) for p in msg.points]
+        self.plans.append({"t": times, "ee": np.asarray(path).tolist()})
+        self.ref_t.append(t0)
+        self.ref_ee.append(path[-1])
 
     def _on_phase(self, msg: String) -> None:
         self.phases.append((self.now, msg.data))
@@ -158,6 +221,7 @@ class EpisodeRecorder(Node):
         self.t.append(self.now)
         self.ee.append(arm_T_ee.translation)
         g = self.truth.grasp(self.base, self.target)
+        self.target_arm.append(np.asarray(g.position))
         self.grasp_error.append(float(np.linalg.norm(arm_T_ee.translation - g.position)))
         hips = [
             (self.base * self.robot.relative_pose(q, names.BASE_FRAME, f"{leg}_hip")).translation[2]
@@ -176,8 +240,11 @@ def run_episode(
     log_dir: Path | None = None,
     domain: int | None = None,
     extra_params: tuple[str, ...] = (),
+    record_dir: Path | None = None,
+    faults: Faults | None = None,
 ) -> EpisodeResult:
-    """One episode: launch, record until success, failure or timeout, shut down."""
+    """One episode: launch, record until success, failure or timeout, shut down. With
+    ``record_dir``: the wrist-camera video and the trajectory plot go there too."""
     if scenario not in SCENARIOS:
         raise ValueError(f"unknown scenario '{scenario}' (one of {', '.join(SCENARIOS)})")
     domain = domain if domain is not None else 91 + os.getpid() % 9  # tools: 91..99
@@ -186,13 +253,35 @@ def run_episode(
         f"sim_bridge:scenario:={scenario}",
         f"sim_bridge:seed:={seed}",
         f"sim_bridge:camera_fov_deg:={fov_deg}",
+        # lockstep: perception in the loop, so results do not depend on the machine's load
+        f"sim_bridge:lockstep_perception:={'true' if mode == 'lockstep' else 'false'}",
+        f"gdc:image_reliability:={'reliable' if mode == 'lockstep' else 'best_effort'}",
+        *(
+            # the lockstep simulator pauses while gdc works on a frame (up to the bridge's
+            # perception_timeout of wall time): the steady-clock watchdogs must allow for it
+            [f"{c}:state_timeout:=3.0" for c in ("leg_controller", "arm_controller")]
+            if mode == "lockstep"
+            else []
+        ),
         *extra_params,
     ]
+    faults = faults or Faults()
+    params += faults.sim_params()
+    restart_gdc = faults.gdc_stop_at is not None
+    nodes = tuple(n for n in ALL_NODES if not (restart_gdc and n == "gdc"))
+
+    def start_gdc(tag: str):  # gdc in a launcher of its own, so it can stop alone
+        sub = None if log_dir is None else Path(log_dir) / tag
+        return launch_graph(None, params, log_dir=sub, env=env, nodes=("gdc",))
+
     wall0 = time.monotonic()
-    graph = launch_graph(mode, params, log_dir=log_dir, env=env, nodes=ALL_NODES)
+    graph = launch_graph(mode, params, log_dir=log_dir, env=env, nodes=nodes)
+    gdc_graph = start_gdc("gdc_first") if restart_gdc else None
+    gdc_stopped_at: float | None = None
+    fault_log: list[str] = []
     context = Context()
     rclpy.init(context=context, domain_id=domain)
-    rec = EpisodeRecorder(fov_deg, context=context)
+    rec = EpisodeRecorder(fov_deg, record_dir=record_dir, context=context)
     executor = SingleThreadedExecutor(context=context)
     executor.add_node(rec)
     rec.target_pub.publish(String(data="supply_bag"))
@@ -201,6 +290,9 @@ def run_episode(
     try:
         while time.monotonic() - wall0 < wall_timeout_s:
             executor.spin_once(timeout_sec=0.05)
+            if graph.poll() is not None:  # a node died and grasp_launch stopped the graph
+                outcome = f"failed: graph exited with code {graph.returncode}"
+                break
             if z0 is None and rec.target_z:
                 z0 = rec.target_z[0]
             if rec.phase == "closing" and closing_t is None:
@@ -216,11 +308,39 @@ def run_episode(
                 break
             if rec.now > timeout_sim_s:
                 break
+            if (
+                restart_gdc
+                and gdc_stopped_at is None
+                and rec.first_detection is not None
+                and rec.now >= rec.first_detection + faults.gdc_stop_at
+            ):
+                stop_graph(gdc_graph)
+                gdc_stopped_at = rec.now
+                fault_log.append(f"gdc stopped at {rec.now:.2f} s")
+            elif (
+                restart_gdc
+                and gdc_stopped_at is not None
+                and gdc_graph is not None
+                and gdc_graph.poll() is not None
+                and rec.now >= gdc_stopped_at + faults.gdc_down_s
+                and not any("restarted" in f for f in fault_log)
+            ):
+                gdc_graph = start_gdc("gdc_restarted")
+                fault_log.append(f"gdc restarted at {rec.now:.2f} s")
     finally:
+        for sink in rec.sinks.values():
+            sink.close()
         executor.shutdown()
         rec.destroy_node()
         context.try_shutdown()
         stop_graph(graph)
+        if gdc_graph is not None and gdc_graph.poll() is None:
+            stop_graph(gdc_graph)
+    if faults.camera_drop_rate > 0.0:
+        fault_log.append(f"camera frames dropped at rate {faults.camera_drop_rate}")
+    if faults.hide_target is not None:
+        t0, t1 = faults.hide_target
+        fault_log.append(f"target hidden from the camera {t0:.1f}-{t1:.1f} s")
     t = np.asarray(rec.t)
     start = rec.first_detection
     end = closing_t if closing_t is not None else (t[-1] if t.size else 0.0)
@@ -229,6 +349,12 @@ def run_episode(
         visibility = float(np.mean(np.asarray(rec.in_view)[window])) if window.any() else math.nan
     else:
         visibility = math.nan
+    blind_t = next((ts for ts, p in rec.phases if p == "blind_approach"), None)
+    visibility_tracking = math.nan
+    if start is not None and blind_t is not None and t.size and blind_t > start:
+        window = (t >= start) & (t <= blind_t)
+        if window.any():
+            visibility_tracking = float(np.mean(np.asarray(rec.in_view)[window]))
     grasp_err = math.nan
     if closing_t is not None and t.size:
         grasp_err = float(np.asarray(rec.grasp_error)[np.argmin(abs(t - closing_t))])
@@ -243,6 +369,7 @@ def run_episode(
         if closing_t is not None and start is not None
         else math.nan,
         visibility=visibility,
+        visibility_tracking=visibility_tracking,
         replans=replans,
         grasp_poses=rec.grasp_poses,
         final_grasp_error_m=grasp_err,
@@ -253,10 +380,17 @@ def run_episode(
         sim_time_s=rec.now,
         wall_time_s=time.monotonic() - wall0,
         phases=[p for _, p in rec.phases],
+        faults=fault_log,
+        diagnostics=rec.diagnostics,
         trace={
             "t": t.tolist(),
             "ee": np.asarray(rec.ee).tolist(),
             "hip_z": np.asarray(rec.hips).tolist(),
+            "target": np.asarray(rec.target_arm).tolist(),
+            "in_view": [bool(v) for v in rec.in_view],
+            "grasp_error": rec.grasp_error,
+            "phase_times": [[p, ts] for ts, p in rec.phases],
+            "plans": rec.plans,
             "ref_t": rec.ref_t,
             "ref_ee": np.asarray(rec.ref_ee).tolist(),
             "detection_errors": rec.pose_errors,
@@ -267,12 +401,14 @@ def run_episode(
 def summarise(results: list[EpisodeResult]) -> dict:
     ok = [r for r in results if r.success]
     vis = [r.visibility for r in results if math.isfinite(r.visibility)]
+    vis_tr = [r.visibility_tracking for r in results if math.isfinite(r.visibility_tracking)]
     ttg = [r.time_to_grasp_s for r in ok if math.isfinite(r.time_to_grasp_s)]
     return {
         "scenario": results[0].scenario if results else None,
         "episodes": len(results),
         "success_rate": len(ok) / max(len(results), 1),
         "visibility_mean": float(np.mean(vis)) if vis else math.nan,
+        "visibility_tracking_mean": float(np.mean(vis_tr)) if vis_tr else math.nan,
         "time_to_grasp_median_s": float(np.median(ttg)) if ttg else math.nan,
         "outcomes": [r.outcome for r in results],
     }
@@ -281,11 +417,13 @@ def summarise(results: list[EpisodeResult]) -> dict:
 def _print(r: EpisodeResult) -> None:
     print(
         f"{r.scenario} seed {r.seed}: {'SUCCESS' if r.success else 'FAILURE'} ({r.outcome}); "
-        f"time to grasp {r.time_to_grasp_s:.2f} s, visibility {r.visibility:.3f}, "
+        f"time to grasp {r.time_to_grasp_s:.2f} s, visibility {r.visibility:.3f} "
+        f"({r.visibility_tracking:.3f} before d_min), "
         f"replans {r.replans}, grasp poses {r.grasp_poses} (median error "
         f"{100 * r.detection_error_median_m:.1f} cm), grasp error "
         f"{100 * r.final_grasp_error_m:.1f} cm, lift {100 * r.lift_m:.1f} cm, "
         f"sim {r.sim_time_s:.1f} s in {r.wall_time_s:.0f} s wall"
+        + (f"; faults: {', '.join(r.faults)}" if r.faults else "")
     )
 
 
@@ -294,33 +432,74 @@ def main(argv=None) -> int:
     sub = parser.add_subparsers(dest="command", required=True)
     run = sub.add_parser("run", help="one episode")
     batch = sub.add_parser("batch", help="N episodes, statistics as JSON")
-    for p in (run, batch):
+    bench = sub.add_parser("bench", help="batch of each of static, dts, dbs, dtbs (make bench)")
+    for p in (run, batch, bench):
         p.add_argument("--scenario", choices=SCENARIOS[:4], default="dts")
         p.add_argument("--seed", type=int, default=0)
         p.add_argument("--mode", choices=("lockstep", "realtime"), default="lockstep")
         p.add_argument("--timeout", type=float, default=45.0, help="sim seconds per episode")
         p.add_argument("--json", type=Path)
+        p.add_argument("--gdc-restart", type=float, metavar="T",
+                       help="fault: stop gdc T sim s after its first grasp pose, start it again "
+                       "2 s later")  # fmt: skip
+        p.add_argument("--drop-frames", type=float, default=0.0, metavar="RATE",
+                       help="fault: share of camera frames never published")  # fmt: skip
+        p.add_argument("--hide-target", type=float, nargs=2, metavar=("T0", "T1"),
+                       help="fault: the target is invisible to the camera from T0 to T1")  # fmt: skip
     run.add_argument("--log-dir", type=Path)
+    run.add_argument(
+        "--record", type=Path, metavar="DIR",
+        help="write the wrist-camera video (MP4, PNG strip without an encoder), the Fig. 11 "
+        "plot of EE reference vs actual and hip heights, and episode.json to DIR",
+    )  # fmt: skip
     batch.add_argument("--episodes", type=int, default=20)
+    bench.add_argument("--episodes", type=int, default=20, help="per scenario")
     args = parser.parse_args(argv)
+    faults = Faults(
+        gdc_stop_at=args.gdc_restart,
+        camera_drop_rate=args.drop_frames,
+        hide_target=tuple(args.hide_target) if args.hide_target else None,
+    )
     if args.command == "run":
         r = run_episode(
-            args.scenario, args.seed, args.timeout, mode=args.mode, log_dir=args.log_dir
-        )
+            args.scenario, args.seed, args.timeout, mode=args.mode, log_dir=args.log_dir,
+            record_dir=args.record, faults=faults,
+        )  # fmt: skip
         _print(r)
+        if args.record:
+            written = write_episode(r, args.record)
+            videos = sorted(str(p) for p in args.record.glob("*.mp4")) + sorted(
+                str(p) for p in args.record.glob("*_strip.png")
+            )
+            print("recorded: " + ", ".join([*videos, *(str(p) for p in written)]))
         if args.json:
             args.json.write_text(json.dumps(asdict(r), indent=2))
         return 0 if r.success else 1
-    results = []
-    for i in range(args.episodes):
-        r = run_episode(args.scenario, args.seed + i, args.timeout, mode=args.mode)
-        _print(r)
-        results.append(r)
-    summary = summarise(results)
-    print(json.dumps(summary, indent=2))
+
+    def run_batch(scenario: str) -> dict:
+        results = []
+        for i in range(args.episodes):
+            r = run_episode(scenario, args.seed + i, args.timeout, mode=args.mode, faults=faults)
+            _print(r)
+            results.append(r)
+        return summarise(results)
+
+    if args.command == "batch":
+        out = run_batch(args.scenario)
+    else:
+        wall0 = time.monotonic()
+        out = {
+            "command": f"grasp_scenario bench --episodes {args.episodes} --seed {args.seed} "
+            f"--mode {args.mode}",
+            "episodes_per_scenario": args.episodes,
+            "seeds": [args.seed, args.seed + args.episodes - 1],
+            "scenarios": {name: run_batch(name) for name in SCENARIOS[:4]},
+        }
+        out["wall_time_s"] = time.monotonic() - wall0
+    print(json.dumps(out, indent=2))
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(json.dumps(summary, indent=2))
+        args.json.write_text(json.dumps(out, indent=2))
     return 0
 
 

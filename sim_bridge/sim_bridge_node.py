@@ -8,7 +8,10 @@ controllers' effort commands. Modes:
 - ``lockstep``: after publishing the state of step k the bridge waits until every controller in
   ``lockstep_controllers`` has answered with one command, then advances one control period.
   Deterministic for tests and benchmarks. A controller that does not answer within
-  ``lockstep_timeout`` (wall seconds) gets the state again and a throttled warning.
+  ``lockstep_timeout`` (wall seconds) gets the state again and a throttled warning. With
+  ``lockstep_perception`` the bridge also waits after each camera frame until gdc has processed
+  it (/gdc/frame_done), so perception runs at the camera rate in sim time on any machine;
+  a gdc that stays silent for ``perception_timeout`` is not waited for until it answers again.
 - ``realtime``: free running, paced to wall-clock time (falls behind if the machine is slow;
   `make bench` measures the real-time factor).
 """
@@ -17,6 +20,7 @@ from __future__ import annotations
 
 import time
 
+import numpy as np
 import rclpy
 from builtin_interfaces.msg import Time as TimeMsg
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
@@ -26,14 +30,14 @@ from rclpy.node import Node
 from rclpy.qos import qos_profile_sensor_data
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import CameraInfo, Image, JointState
-from std_msgs.msg import Float64MultiArray
+from std_msgs.msg import Float64MultiArray, Header
 from std_srvs.srv import Trigger
 
 from quadruped_grasp import names
 from quadruped_grasp.diagnostics import diagnostic_array
 from quadruped_grasp.image_conversion import numpy_to_image
-from quadruped_grasp.qos import RELIABLE
-from quadruped_grasp.ros_time import time_msg
+from quadruped_grasp.qos import CAMERA_RELIABLE, RELIABLE
+from quadruped_grasp.ros_time import stamp_seconds, time_msg
 from sim_bridge.scenarios import SCENARIOS, make_scenario
 from sim_bridge.simulation import COMMAND_GROUPS, CommandRejected, SimConfig, Simulation
 
@@ -62,6 +66,16 @@ class SimBridgeNode(Node):
         )
         self.camera_enabled = p("camera_enabled", True).value
         self.camera_period = 1.0 / p("camera_rate_hz", 15.0).value
+        # Fault injection: drop this share of camera frames (seeded), and hide the target from
+        # the camera during [start, end] sim seconds (end <= start: never).
+        self.camera_drop_rate = float(p("camera_drop_rate", 0.0).value)
+        if not 0.0 <= self.camera_drop_rate < 1.0:
+            raise ValueError(f"camera_drop_rate must be in [0, 1), got {self.camera_drop_rate}")
+        hide = list(p("hide_target_interval", [0.0, 0.0]).value)
+        if len(hide) != 2:
+            raise ValueError(f"hide_target_interval must be [start, end], got {hide}")
+        self.hide_target_interval = (float(hide[0]), float(hide[1]))
+        self.dropped_frames = 0
         self.ground_truth_period = 1.0 / p("ground_truth_rate_hz", 50.0).value
         # [''] (a ROS string array cannot be empty on the command line) means "none"
         self.lockstep_controllers = [
@@ -75,10 +89,18 @@ class SimBridgeNode(Node):
         if unknown:
             raise ValueError(f"lockstep_controllers names unknown controllers: {sorted(unknown)}")
         self.lockstep_timeout = p("lockstep_timeout", 2.0).value
+        # Perception in the loop (lockstep only): after a camera frame, wait until gdc reports
+        # it processed that frame (/gdc/frame_done), so the closed loop sees every frame at the
+        # camera rate in sim time whatever the machine's load. A perception node that does not
+        # answer within perception_timeout (wall s) is waited for no more until it answers again.
+        self.lockstep_perception = bool(p("lockstep_perception", False).value)
+        self.perception_timeout = p("perception_timeout", 1.0).value
         scenario_name = p("scenario", "static").value
         if scenario_name not in SCENARIOS:
             raise ValueError(f"scenario must be one of {SCENARIOS}, got '{scenario_name}'")
-        self.scenario = make_scenario(scenario_name, p("seed", 0).value)
+        seed = int(p("seed", 0).value)
+        self.scenario = make_scenario(scenario_name, seed)
+        self._drop_rng = np.random.default_rng((seed, 17))
 
         self.sim = Simulation(config)
         self.sim.reset(self.scenario.layout)
@@ -87,17 +109,25 @@ class SimBridgeNode(Node):
         self._answered: set[str] = set()
         self._next_camera = 0.0
         self._next_ground_truth = 0.0
+        self._awaiting_frame: float | None = None  # stamp of the frame perception still owes
+        self._awaiting_since = 0.0
+        self._perception_present = True
+        self.perception_timeouts = 0
 
         self.clock_pub = self.create_publisher(Clock, names.CLOCK, RELIABLE)
         self.joint_pub = self.create_publisher(JointState, names.JOINT_STATES, RELIABLE)
-        self.color_pub = self.create_publisher(Image, names.COLOR_IMAGE, qos_profile_sensor_data)
-        self.depth_pub = self.create_publisher(Image, names.DEPTH_IMAGE, qos_profile_sensor_data)
-        self.color_info_pub = self.create_publisher(
-            CameraInfo, names.COLOR_CAMERA_INFO, qos_profile_sensor_data
+        # Camera: best effort like a camera driver; reliable when perception is in the loop
+        # (a lost frame would stall lockstep). A reliable publisher serves best-effort
+        # subscribers too.
+        camera_qos = (
+            CAMERA_RELIABLE
+            if self.lockstep_perception and self.mode == "lockstep"
+            else qos_profile_sensor_data
         )
-        self.depth_info_pub = self.create_publisher(
-            CameraInfo, names.DEPTH_CAMERA_INFO, qos_profile_sensor_data
-        )
+        self.color_pub = self.create_publisher(Image, names.COLOR_IMAGE, camera_qos)
+        self.depth_pub = self.create_publisher(Image, names.DEPTH_IMAGE, camera_qos)
+        self.color_info_pub = self.create_publisher(CameraInfo, names.COLOR_CAMERA_INFO, camera_qos)
+        self.depth_info_pub = self.create_publisher(CameraInfo, names.DEPTH_CAMERA_INFO, camera_qos)
         self.target_pub = self.create_publisher(PoseStamped, names.SIM_TARGET_POSE, RELIABLE)
         self.base_pub = self.create_publisher(PoseStamped, names.SIM_BASE_POSE, RELIABLE)
         for group, topic in COMMAND_TOPICS.items():
@@ -105,6 +135,8 @@ class SimBridgeNode(Node):
                 Float64MultiArray, topic, lambda msg, g=group: self._on_command(g, msg), RELIABLE
             )
         self.create_service(Trigger, names.SIM_RESET, self._on_reset)
+        if self.lockstep_perception:
+            self.create_subscription(Header, names.GDC_FRAME_DONE, self._on_frame_done, RELIABLE)
         self.diagnostics_pub = self.create_publisher(DiagnosticArray, names.DIAGNOSTICS, RELIABLE)
         self.create_timer(1.0, self.publish_diagnostics)
         self._diag_wall = time.monotonic()
@@ -127,6 +159,16 @@ class SimBridgeNode(Node):
             )
             return
         self._answered.add(group)
+
+    def _on_frame_done(self, msg: Header) -> None:
+        if not self._perception_present:
+            self._perception_present = True
+            self.get_logger().info("lockstep: perception answers again; waiting for it per frame")
+        if (
+            self._awaiting_frame is not None
+            and abs(stamp_seconds(msg.stamp) - self._awaiting_frame) < 1e-6
+        ):
+            self._awaiting_frame = None
 
     def _on_reset(self, request: Trigger.Request, response: Trigger.Response):
         self.sim.reset()
@@ -168,7 +210,14 @@ class SimBridgeNode(Node):
             self.base_pub.publish(_pose_msg(stamp, *self.sim.base_pose()))
 
     def publish_camera(self, stamp: TimeMsg) -> None:
-        frame = self.sim.render_camera()
+        if self.camera_drop_rate > 0.0 and self._drop_rng.random() < self.camera_drop_rate:
+            self.dropped_frames += 1  # fault injection: this frame never leaves the camera
+            return
+        t0, t1 = self.hide_target_interval
+        frame = self.sim.render_camera(hide_target=t0 <= self.sim.time <= t1)
+        if self.mode == "lockstep" and self.lockstep_perception and self._perception_present:
+            self._awaiting_frame = stamp_seconds(stamp)
+            self._awaiting_since = time.monotonic()
         optical = names.CAMERA_OPTICAL_FRAME
         self.color_pub.publish(numpy_to_image(frame.rgb, "rgb8", frame_id=optical, stamp=stamp))
         self.depth_pub.publish(
@@ -201,6 +250,10 @@ class SimBridgeNode(Node):
         for group in COMMAND_GROUPS:
             values[f"{group}_rejected_commands"] = str(self.rejected_commands[group])
             values[f"{group}_stale_zeroed"] = str(self.sim.stale_zeroed[group])
+        if self.lockstep_perception:
+            values["perception_timeouts"] = str(self.perception_timeouts)
+        if self.camera_drop_rate > 0.0:
+            values["dropped_frames"] = str(self.dropped_frames)
         level = (
             DiagnosticStatus.WARN if any(self.rejected_commands.values()) else DiagnosticStatus.OK
         )
@@ -216,6 +269,18 @@ class SimBridgeNode(Node):
         )
 
     def lockstep_ready(self) -> bool:
+        """Every lockstep controller answered and perception (when waited for) is done."""
+        if self._awaiting_frame is not None:
+            if time.monotonic() - self._awaiting_since <= self.perception_timeout:
+                return False
+            self.perception_timeouts += 1
+            self._perception_present = False
+            self._awaiting_frame = None
+            self.get_logger().warning(
+                f"lockstep: no /gdc/frame_done within {self.perception_timeout:.1f} s; "
+                "not waiting for perception until it answers again",
+                throttle_duration_sec=5.0,
+            )
         return all(c in self._answered for c in self.lockstep_controllers)
 
     def run(self, executor: SingleThreadedExecutor) -> None:
@@ -234,8 +299,8 @@ class SimBridgeNode(Node):
                 executor.spin_once(timeout_sec=0.05)
                 if self.lockstep_ready():
                     continue
-                elif time.monotonic() - waiting_since > self.lockstep_timeout:
-                    missing = sorted(set(self.lockstep_controllers) - self._answered)
+                missing = sorted(set(self.lockstep_controllers) - self._answered)
+                if missing and time.monotonic() - waiting_since > self.lockstep_timeout:
                     self.get_logger().warning(
                         f"lockstep: no answer from {missing}; publishing the state again",
                         throttle_duration_sec=5.0,

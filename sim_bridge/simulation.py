@@ -269,8 +269,9 @@ class Simulation:
         fy = 0.5 * h / math.tan(math.radians(self.config.camera_fov_deg) / 2.0)
         return fy, fy, (w - 1) / 2.0, (h - 1) / 2.0
 
-    def render_camera(self) -> CameraFrame:
-        """RGB and aligned depth (the same camera, so alignment is exact)."""
+    def render_camera(self, hide_target: bool = False) -> CameraFrame:
+        """RGB and aligned depth (the same camera, so alignment is exact). ``hide_target``
+        renders the scene without the target (a fault injection: the target out of sight)."""
         if self._renderer is None:
             self._renderer = mujoco.Renderer(
                 self.model, self.config.camera_height, self.config.camera_width
@@ -281,6 +282,12 @@ class Simulation:
             flags[mujoco.mjtRndFlag.mjRND_SKYBOX] = False
         r = self._renderer
         r.update_scene(self.data, camera=self._camera_id)
+        if hide_target:
+            target_geoms = self._target_geoms()
+            for i in range(r.scene.ngeom):
+                g = r.scene.geoms[i]
+                if g.objtype == mujoco.mjtObj.mjOBJ_GEOM and g.objid in target_geoms:
+                    g.pos[:] = (0.0, 0.0, -100.0)  # far below the floor: not seen
         rgb = r.render().copy()
         r.enable_depth_rendering()
         depth = r.render().astype(np.float32)
@@ -288,6 +295,10 @@ class Simulation:
         depth[(depth <= 0.0) | (depth > self.config.depth_max_m)] = np.nan
         fx, fy, cx, cy = self.intrinsics()
         return CameraFrame(self.time, rgb, depth, fx, fy, cx, cy)
+
+    def _target_geoms(self) -> set[int]:
+        body = self._id(mujoco.mjtObj.mjOBJ_BODY, TARGET_BODY)
+        return {g for g in range(self.model.ngeom) if self.model.geom_bodyid[g] == body}
 
     def close(self) -> None:
         if self._renderer is not None:

@@ -25,7 +25,8 @@ def test_geometry_read_from_the_description(kin):
     g = kin.geometry
     assert (g.d1, g.a2, g.a3, g.d5) == pytest.approx((0.25, 0.55, 0.50, 0.30))
     assert g.camera_offset == pytest.approx([0.0, 0.0, 0.15])
-    assert g.camera_view_dir == pytest.approx([1.0, 0.0, 0.0])  # camera -Z = ee +X
+    toe_in = np.deg2rad(25.0)  # camera -Z = ee +X turned 25 deg towards the tool axis
+    assert g.camera_view_dir == pytest.approx([np.cos(toe_in), 0.0, -np.sin(toe_in)], abs=1e-5)
 
 
 def test_eq19_21_tool_point_against_pinocchio(kin):
@@ -86,7 +87,10 @@ def test_top_down_grasp_uses_eq13_yaw(kin):
     res = kin.solve_ik(grasp)
     assert res.ok and res.method == "analytic"
     assert res.theta[0] == pytest.approx(math.atan2(-0.25, 0.7))
-    assert kin.view_axis(res.theta) == pytest.approx([0.0, 0.0, -1.0], abs=1e-12)
+    approach = kin.tool_rotation(res.theta)[:, 0]
+    assert approach == pytest.approx([0.0, 0.0, -1.0], abs=1e-12)  # top down
+    # the toed-in camera looks 25 deg off the (vertical) approach axis
+    assert math.degrees(math.acos(-kin.view_axis(res.theta)[2])) == pytest.approx(25.0, abs=1e-3)
 
 
 def test_vertical_grasp_with_any_yaw_moves_the_difference_into_the_roll(kin):

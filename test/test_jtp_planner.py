@@ -236,3 +236,43 @@ def test_plan_from_reports_unreachable_grasps(kin):
     assert plan.waypoints.shape == (planner.config.policy.alpha, 5)
     assert np.all(np.diff(plan.times) > 0)
     assert math.isfinite(plan.end_time)
+
+
+def test_outlier_grasp_poses_are_gated_until_they_persist():
+    planner = JointTrajectoryPlanner(PlannerConfig(max_pose_jump=0.04, outlier_patience=3))
+    jn, jp = standing_state()
+    planner.on_joint_state(jn, jp, 0.0)
+    good = GraspPose.top_down(0.75, 0.0, -0.3, roll=0.0)
+    assert planner.on_grasp(good, 0.0).reason == "planned"
+    # 15 cm away 0.1 and 0.2 s later (allowed: 4 cm + 0.3 m/s * dt <= 10 cm): ignored, twice
+    far = good.translated(dx=0.15)
+    for t in (0.1, 0.2):
+        out = planner.on_grasp(far, t)
+        assert "outlier" in out.reason and planner.grasp.position[0] == pytest.approx(0.75)
+    # a small move is accepted and resets the gate
+    near = good.translated(dx=0.02)
+    assert planner.on_grasp(near, 0.3).reason == "grasp pose updated"
+    assert planner.stats.outlier_poses == 2
+    # a target that really moved: after 3 outliers in a row the 4th is taken
+    moved = good.translated(dy=0.2)
+    reasons = [planner.on_grasp(moved, 0.3 + 0.05 * k).reason for k in range(1, 5)]
+    assert all("outlier" in r for r in reasons[:3]) and reasons[3] == "grasp pose updated"
+    assert planner.grasp.position[1] == pytest.approx(0.2)
+
+
+def test_approach_holds_without_fresh_poses_and_resumes_on_the_next():
+    planner = JointTrajectoryPlanner(PlannerConfig(pose_timeout=1.0))
+    jn, jp = standing_state()
+    planner.on_joint_state(jn, jp, 0.0)
+    grasp = GraspPose.top_down(0.75, 0.0, -0.3, roll=0.0)
+    assert planner.on_grasp(grasp, 0.0).reason == "planned"
+    assert planner.update(0.5).arm_trajectory is None or not planner.holding
+    planner.on_joint_state(jn, jp, 1.2)
+    out = planner.update(1.2)  # GDC silent for 1.2 s
+    assert planner.holding and out.phase is Phase.APPROACH and "holding" in out.reason
+    assert out.arm_trajectory is not None and len(out.arm_trajectory.positions) == 1
+    assert out.arm_trajectory.positions[0] == pytest.approx(planner.theta_real)
+    assert planner.update(1.5).arm_trajectory is None  # holds quietly
+    out = planner.on_grasp(grasp, 2.0)
+    assert not planner.holding and out.reason == "fresh grasp pose: approach resumed"
+    assert out.arm_trajectory is not None and len(out.arm_trajectory.positions) == 30

@@ -33,8 +33,9 @@ def opt(kin) -> VisibilityOptimizer:
     return VisibilityOptimizer(kin, VisibilityConfig(fov_deg=67.0))
 
 
-def hover_cases(kin, n, seed=0, h=(0.02, 0.2)):
-    """Waypoints with the tool straight above a table target: out of view for small h."""
+def hover_cases(kin, n, seed=0, h=(0.0, 0.08)):
+    """Waypoints with the tool straight above a table target: out of view for h < ~9 cm (the
+    camera is 0.15 m off the tool axis, toed in by 25 deg: atan(0.15 / h) > 25 + 33.5 deg)."""
     rng = np.random.default_rng(seed)
     out = []
     while len(out) < n:

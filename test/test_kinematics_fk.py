@@ -156,14 +156,23 @@ def test_mujoco_wrist_camera_is_pinocchio_camera_link(robot, mj):
         assert rotation_error(camera.rotation, link.rotation) < ROTATION_TOL_RAD
 
 
-def test_camera_looks_along_ee_x_from_15_cm_off_the_axis(robot):
-    """The mounting the docs describe: camera axis (camera_link -Z) = ee +X, offset ee +Z."""
+def test_camera_looks_along_ee_x_toed_in_from_15_cm_off_the_axis(robot):
+    """The mounting the docs describe: offset 0.15 m along ee +Z; the axis (camera_link -Z) is
+    ee +X turned 25 deg towards the tool axis, which it crosses 0.15 / tan 25 = 0.32 m ahead."""
     q = robot.q_from_joints(standing_joint_positions())
     ee_t_camera = robot.relative_pose(q, names.EE_FRAME, names.CAMERA_FRAME)
     np.testing.assert_allclose(ee_t_camera.translation, [0.0, 0.0, 0.15], atol=1e-9)
-    np.testing.assert_allclose(ee_t_camera.rotation @ [0, 0, -1], [1, 0, 0], atol=1e-9)
+    a = np.deg2rad(25.0)
+    axis = [np.cos(a), 0.0, -np.sin(a)]
+    np.testing.assert_allclose(ee_t_camera.rotation @ [0, 0, -1], axis, atol=1e-5)
+    np.testing.assert_allclose(ee_t_camera.rotation @ [1, 0, 0], [0, -1, 0], atol=1e-9)
     ee_t_optical = ee_t_camera * CAMERA_LINK_T_OPTICAL
-    np.testing.assert_allclose(ee_t_optical.rotation @ [0, 0, 1], [1, 0, 0], atol=1e-9)
+    np.testing.assert_allclose(ee_t_optical.rotation @ [0, 0, 1], axis, atol=1e-5)
+    crossing = 0.15 / np.tan(a)  # where the line of sight meets the tool axis
+    np.testing.assert_allclose(
+        ee_t_camera.translation + crossing / np.cos(a) * np.asarray(axis), [crossing, 0, 0],
+        atol=1e-4,
+    )  # fmt: skip
 
 
 def test_optical_frame_rotation_conventions():

@@ -150,3 +150,73 @@ def test_reset_service_restarts_time_and_pose(probe, child_env, tmp_path):
     finally:
         assert sim.stop() == 0
     assert min(stamps[n - 1 :]) < 0.1, "time restarts after /sim/reset"
+
+
+def test_lockstep_perception_waits_for_each_frame_to_be_processed(probe, child_env, tmp_path):
+    """With lockstep_perception the bridge does not step past a camera frame until
+    /gdc/frame_done reports that frame's stamp; a silent perception node is waited for only
+    perception_timeout (then counted on /diagnostics and no longer waited for)."""
+    from std_msgs.msg import Header
+
+    from quadruped_grasp.qos import CAMERA_RELIABLE, RELIABLE
+
+    node, executor = probe
+    frames: list[Image] = []
+    clocks: list[float] = []
+    diags: list[DiagnosticArray] = []
+    node.create_subscription(Image, names.COLOR_IMAGE, frames.append, CAMERA_RELIABLE)
+    node.create_subscription(
+        Clock, names.CLOCK, lambda m: clocks.append(stamp_seconds(m.clock)), 50
+    )
+    node.create_subscription(DiagnosticArray, names.DIAGNOSTICS, diags.append, 10)
+    done = node.create_publisher(Header, names.GDC_FRAME_DONE, RELIABLE)
+    sim = start_sim(
+        child_env, tmp_path, "-p", "lockstep_controllers:=['']", "-p", "lockstep_perception:=true",
+        "-p", "perception_timeout:=4.0", "-p", "camera_rate_hz:=10.0",
+    )  # fmt: skip
+    try:
+        assert spin_until(node, executor, lambda: len(frames) >= 1, 30), sim.output()
+        first = stamp_seconds(frames[0].header.stamp)
+        # no answer: the simulation stays at the first frame (wall time passes, sim time not)
+        spin_until(node, executor, lambda: False, 1.5)
+        assert len(frames) == 1 and max(clocks, default=first) <= first + 1e-9, len(frames)
+        for k in range(3):  # each answer releases exactly one camera period (0.1 s)
+            done.publish(Header(stamp=frames[-1].header.stamp))
+            assert spin_until(node, executor, lambda k=k: len(frames) >= k + 2, 10)
+            spin_until(node, executor, lambda: False, 0.5)
+            assert len(frames) == k + 2
+            assert stamp_seconds(frames[-1].header.stamp) == pytest.approx(first + 0.1 * (k + 1))
+        # silence: after perception_timeout the bridge runs on and says so
+        assert spin_until(node, executor, lambda: len(frames) >= 10, 30)
+
+        def timeouts() -> int:  # the latest report
+            values = [
+                int(kv.value)
+                for d in diags
+                for st in d.status
+                for kv in st.values
+                if kv.key == "perception_timeouts"
+            ]
+            return values[-1] if values else 0
+
+        assert spin_until(node, executor, lambda: timeouts() >= 1, 10)
+    finally:
+        assert sim.stop() == 0, sim.output()
+
+
+def test_fault_injection_drops_frames_and_hides_the_target(probe, child_env, tmp_path):
+    node, executor = probe
+    frames: list[Image] = []
+    node.create_subscription(Image, names.DEPTH_IMAGE, frames.append, qos_profile_sensor_data)
+    sim = start_sim(
+        child_env, tmp_path, "-p", "lockstep_controllers:=['']", "-p", "camera_drop_rate:=0.5",
+        "-p", "camera_rate_hz:=20.0", "-p", "hide_target_interval:=[0.3, 100.0]",  # parses
+    )  # fmt: skip
+    try:
+        assert spin_until(node, executor, lambda: len(frames) >= 12, 60), sim.output()
+    finally:
+        assert sim.stop() == 0, sim.output()
+    stamps = np.array([stamp_seconds(f.header.stamp) for f in frames])
+    periods = np.round(np.diff(stamps) / 0.05).astype(int)
+    assert periods.min() >= 1 and (periods > 1).sum() >= 2  # gaps where frames were dropped
+    assert len(frames) < 0.8 * (stamps[-1] - stamps[0]) / 0.05

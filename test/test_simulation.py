@@ -135,3 +135,14 @@ def test_unknown_scenario_is_a_clear_error():
     with pytest.raises(ValueError, match="unknown scenario"):
         make_scenario("flying")
     assert set(SCENARIOS) >= {"static", "dts", "dbs", "dtbs"}
+
+
+def test_hidden_target_is_absent_from_colour_and_depth(sim):
+    sim.reset(make_scenario("static", 3).layout)
+    seen, hidden = sim.render_camera(), sim.render_camera(hide_target=True)
+    closer = np.nan_to_num(hidden.depth_m, nan=99.0) - np.nan_to_num(seen.depth_m, nan=99.0)
+    bag = closer > 0.05  # the bag's top lies >= 5 cm above the box it rests on
+    assert bag.sum() > 500
+    assert np.abs(seen.rgb[bag].astype(int) - hidden.rgb[bag].astype(int)).mean() > 10
+    again = sim.render_camera()  # hiding is per frame: the next plain frame shows it again
+    np.testing.assert_array_equal(np.nan_to_num(again.depth_m), np.nan_to_num(seen.depth_m))
