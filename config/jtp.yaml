@@ -17,9 +17,13 @@ jtp:
     arrival_tolerance: 0.02     # rad
     arrival_timeout: 3.0        # s
     max_pose_age: 2.0           # s
-    max_pose_jump: 0.04         # m: outlier gate, G_r farther than this + speed * dt is ignored
-    max_target_speed: 0.3       # m/s the gate allows the target to move
+    max_pose_jump: 0.03         # m: outlier gate, G_r farther than this + speed * dt is ignored
+    max_target_speed: 0.2       # m/s the gate allows the target to move
     outlier_patience: 3         # this many outliers in a row are taken as a real move (0: no gate)
     pose_timeout: 1.0           # s without a grasp pose during the approach: hold, resume on the next
+    hold_min_distance: 0.30     # m: closer than this the approach goes on without fresh poses
+    velocity_window: 0.6        # s of grasp poses for the target's velocity (0: no lead)
+    min_target_speed: 0.03      # m/s: slower counts as still
+    max_lead: 0.10              # m: most the plan leads a moving target by
     lift_height: 0.15           # m the closed gripper rises after the grasp (0: no lift)
     lift_duration: 2.0          # s

@@ -94,6 +94,13 @@ class PlannerConfig:
     # No fresh G_r for this long during the approach (GDC down, target out of view): hold the
     # measured joints and replan as soon as a pose arrives. 0: keep following the last plan.
     pose_timeout: float = 1.0  # s
+    hold_min_distance: float = 0.30  # m: closer than this the approach goes on without poses
+    # Moving targets: plan for where the target will be when the plan ends, from the horizontal
+    # velocity of the recent grasp poses (least squares over velocity_window); the lead is
+    # capped at max_lead. 0 window: plan for the last pose, as the paper does.
+    velocity_window: float = 0.6  # s
+    min_target_speed: float = 0.03  # m/s below which the target counts as still
+    max_lead: float = 0.10  # m
     max_target_speed: float = 0.3  # m/s
     outlier_patience: int = 3
     lift_height: float = 0.15  # m the closed gripper rises after the grasp (0: no lift)
@@ -185,6 +192,7 @@ class JointTrajectoryPlanner:
         self._state_stamp = -math.inf
         self._outliers_in_row = 0
         self.holding = False  # approach paused for want of fresh grasp poses
+        self._pose_history: list[tuple[float, np.ndarray]] = []  # (stamp, xy) accepted poses
 
     @property
     def theta_real(self) -> np.ndarray | None:
@@ -266,6 +274,7 @@ class JointTrajectoryPlanner:
         if jump is not None:
             return self._out(reason=f"grasp pose {jump:.3f} m from the last one: outlier ignored")
         previous = (self.grasp, self.grasp_stamp, self._grasp_hip_height)
+        self._remember(grasp, float(stamp))
         self.grasp, self.grasp_stamp = grasp, float(stamp)
         self._grasp_hip_height = self.hip_height()
         if self.phase is Phase.APPROACH and self.plan is not None and not self.holding:
@@ -362,7 +371,11 @@ class JointTrajectoryPlanner:
             return self._out()
         if self.holding:
             return self._out()
-        if self.config.pose_timeout > 0 and now - self.grasp_stamp > self.config.pose_timeout:
+        if (
+            self.config.pose_timeout > 0
+            and now - self.grasp_stamp > self.config.pose_timeout
+            and d > self.config.hold_min_distance
+        ):
             self.holding = True
             arm, legs = self._hold_trajectories()
             return self._out(
@@ -435,7 +448,42 @@ class JointTrajectoryPlanner:
             raise PlanningError(f"grasp pose unreachable ({ik.status.value}): {ik.reason}")
         return ik, squat
 
+    def _remember(self, grasp: GraspPose, stamp: float) -> None:
+        window = self.config.velocity_window
+        self._pose_history.append((stamp, np.asarray(grasp.position[:2], dtype=float)))
+        self._pose_history = [(t, p) for t, p in self._pose_history if t >= stamp - window]
+
+    def target_velocity(self) -> np.ndarray:
+        """Horizontal velocity (m/s) of the target from the recent grasp poses: the median of
+        the newest third minus the median of the oldest third, over the time between them, so
+        one bad pose cannot fake a motion. Zero when still, or when fewer than 6 poses span at
+        least half the window."""
+        hist = self._pose_history
+        if self.config.velocity_window <= 0 or len(hist) < 6:
+            return np.zeros(2)
+        t = np.array([h[0] for h in hist])
+        if t[-1] - t[0] < 0.5 * self.config.velocity_window:
+            return np.zeros(2)
+        xy = np.array([h[1] for h in hist])
+        k = max(3, len(hist) // 3)
+        dt = float(np.median(t[-k:]) - np.median(t[:k]))
+        if dt <= 0.0:
+            return np.zeros(2)
+        v = (np.median(xy[-k:], axis=0) - np.median(xy[:k], axis=0)) / dt
+        return v if np.linalg.norm(v) >= self.config.min_target_speed else np.zeros(2)
+
     def _make_plan(self, theta_real: np.ndarray, grasp: GraspPose, now: float) -> Plan:
+        """Algorithm 1's plan for ``grasp``, led by the target's motion when it moves."""
+        plan = self._plan_for(theta_real, grasp, now)
+        v = self.target_velocity()
+        speed = float(np.linalg.norm(v))
+        if speed == 0.0:
+            return plan
+        horizon = max(0.0, now - self.grasp_stamp) + float(plan.times[-1])
+        lead = min(speed * horizon, self.config.max_lead) * v / speed
+        return self._plan_for(theta_real, grasp.translated(dx=lead[0], dy=lead[1]), now)
+
+    def _plan_for(self, theta_real: np.ndarray, grasp: GraspPose, now: float) -> Plan:
         cfg = self.config
         ik, squat = self.solve_goal(grasp, theta_real)
         goal = ik.theta

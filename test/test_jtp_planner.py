@@ -239,7 +239,9 @@ def test_plan_from_reports_unreachable_grasps(kin):
 
 
 def test_outlier_grasp_poses_are_gated_until_they_persist():
-    planner = JointTrajectoryPlanner(PlannerConfig(max_pose_jump=0.04, outlier_patience=3))
+    planner = JointTrajectoryPlanner(
+        PlannerConfig(max_pose_jump=0.04, max_target_speed=0.3, outlier_patience=3)
+    )
     jn, jp = standing_state()
     planner.on_joint_state(jn, jp, 0.0)
     good = GraspPose.top_down(0.75, 0.0, -0.3, roll=0.0)
@@ -276,3 +278,45 @@ def test_approach_holds_without_fresh_poses_and_resumes_on_the_next():
     out = planner.on_grasp(grasp, 2.0)
     assert not planner.holding and out.reason == "fresh grasp pose: approach resumed"
     assert out.arm_trajectory is not None and len(out.arm_trajectory.positions) == 30
+
+
+def test_plans_lead_a_moving_target_and_not_a_still_one():
+    def planned_goal(planner, poses):
+        jn, jp = standing_state()
+        out = None
+        for t, grasp in poses:
+            planner.on_joint_state(jn, jp, t)
+            out = planner.on_grasp(grasp, t)
+        return planner.kin.tool_point(planner.plan.goal), out
+
+    base = GraspPose.top_down(0.75, -0.1, -0.3, roll=0.0)
+    moving = [(0.1 * k, base.translated(dy=0.01 * k)) for k in range(8)]  # 0.1 m/s along +y
+    still = [(0.1 * k, base) for k in range(8)]
+    planner = JointTrajectoryPlanner(PlannerConfig(velocity_window=0.6, max_lead=0.10))
+    planner.plan = None  # every pose plans afresh (as after a replan)
+    goal_still, _ = planned_goal(planner, still)
+    assert planner.target_velocity() == pytest.approx([0.0, 0.0])
+    assert goal_still[:2] == pytest.approx([0.75, -0.1], abs=1e-6)
+    planner = JointTrajectoryPlanner(PlannerConfig(velocity_window=0.6, max_lead=0.10))
+    for t, grasp in moving[:-1]:
+        planner.on_joint_state(*standing_state(), t)
+        planner.on_grasp(grasp, t)
+    assert planner.target_velocity() == pytest.approx([0.0, 0.1], abs=1e-6)
+    plan = planner._make_plan(planner.theta_real, moving[-1][1], moving[-1][0])
+    lead = planner.kin.tool_point(plan.goal)[1] - moving[-1][1].y
+    assert 0.0 < lead <= 0.10 + 1e-9  # ahead along the motion, capped
+    assert lead == pytest.approx(min(0.1 * plan.times[-1], 0.10), abs=0.02)
+    no_lead = JointTrajectoryPlanner(PlannerConfig(velocity_window=0.0))
+    for t, grasp in moving:
+        no_lead.on_joint_state(*standing_state(), t)
+        no_lead.on_grasp(grasp, t)
+    assert no_lead.target_velocity() == pytest.approx([0.0, 0.0])
+
+
+def test_one_bad_pose_does_not_fake_a_motion():
+    planner = JointTrajectoryPlanner(PlannerConfig(velocity_window=0.6, max_pose_jump=0.2))
+    base = GraspPose.top_down(0.75, -0.1, -0.3, roll=0.0)
+    for k in range(8):
+        planner.on_joint_state(*standing_state(), 0.1 * k)
+        planner.on_grasp(base.translated(dx=0.06 if k == 7 else 0.0), 0.1 * k)
+    assert planner.target_velocity() == pytest.approx([0.0, 0.0])

@@ -1,0 +1,33 @@
+"""The graph survives faults mid-episode (scenario issue, section 5): gdc stopped and restarted
+during the approach (jtp holds without fresh grasp poses, then continues), with the whole graph in
+lockstep through `grasp_scenario`'s runner."""
+
+from __future__ import annotations
+
+import pytest
+from ros_helpers import next_domain_id
+
+from sim_bridge.scenario_runner import Faults, run_episode
+
+pytestmark = pytest.mark.ros
+
+
+def test_gdc_restart_mid_approach_jtp_holds_then_continues(tmp_path):
+    result = run_episode(
+        "static",
+        2,
+        timeout_sim_s=40.0,
+        log_dir=tmp_path,
+        domain=next_domain_id(),
+        faults=Faults(gdc_stop_at=0.3, gdc_down_s=2.0),
+    )
+    jtp_log = (tmp_path / "jtp.log").read_text()
+    assert any(f.startswith("gdc stopped") for f in result.faults), result.faults
+    assert any(f.startswith("gdc restarted") for f in result.faults), result.faults
+    assert (tmp_path / "gdc_restarted" / "gdc.log").is_file()
+    # the planner noticed the silence and held, then a pose from the new gdc resumed it
+    assert "holding" in jtp_log, jtp_log[-2000:]
+    assert "approach resumed" in jtp_log, jtp_log[-2000:]
+    assert "graph exited" not in result.outcome  # no node of the main graph died
+    assert result.phases[-1] == "done", (result.outcome, result.phases)
+    assert result.success, (result.outcome, result.final_grasp_error_m)
