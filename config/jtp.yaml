@@ -23,7 +23,8 @@ jtp:
     pose_timeout: 1.0           # s without a grasp pose during the approach: hold, resume on the next
     hold_min_distance: 0.30     # m: closer than this the approach goes on without fresh poses
     velocity_window: 0.6        # s of grasp poses for the target's velocity (0: no lead)
-    min_target_speed: 0.03      # m/s: slower counts as still
-    max_lead: 0.10              # m: most the plan leads a moving target by
-    lift_height: 0.15           # m the closed gripper rises after the grasp (0: no lift)
+    min_target_speed: 0.04      # m/s: slower counts as still
+    max_lead: 0.08              # m: most the plan leads a moving target by
+    max_lead_horizon: 1.0       # s the lead looks ahead at most
+    lift_height: 0.20           # m the closed gripper rises after the grasp (0: no lift)
     lift_duration: 2.0          # s

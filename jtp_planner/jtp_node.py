@@ -74,9 +74,10 @@ class JtpNode(Node):
             pose_timeout=p("pose_timeout", 1.0).value,
             hold_min_distance=p("hold_min_distance", 0.30).value,
             velocity_window=p("velocity_window", 0.6).value,
-            min_target_speed=p("min_target_speed", 0.03).value,
-            max_lead=p("max_lead", 0.10).value,
-            lift_height=p("lift_height", 0.15).value,
+            min_target_speed=p("min_target_speed", 0.04).value,
+            max_lead=p("max_lead", 0.08).value,
+            max_lead_horizon=p("max_lead_horizon", 1.0).value,
+            lift_height=p("lift_height", 0.20).value,
             lift_duration=p("lift_duration", 2.0).value,
         )
         self.planner = core.JointTrajectoryPlanner(config)

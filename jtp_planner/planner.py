@@ -99,11 +99,12 @@ class PlannerConfig:
     # velocity of the recent grasp poses (least squares over velocity_window); the lead is
     # capped at max_lead. 0 window: plan for the last pose, as the paper does.
     velocity_window: float = 0.6  # s
-    min_target_speed: float = 0.03  # m/s below which the target counts as still
-    max_lead: float = 0.10  # m
+    min_target_speed: float = 0.04  # m/s below which the target counts as still
+    max_lead: float = 0.08  # m
+    max_lead_horizon: float = 1.0  # s the lead looks ahead at most
     max_target_speed: float = 0.3  # m/s
     outlier_patience: int = 3
-    lift_height: float = 0.15  # m the closed gripper rises after the grasp (0: no lift)
+    lift_height: float = 0.20  # m the closed gripper rises after the grasp (0: no lift)
     lift_duration: float = 2.0  # s for the lift
 
 
@@ -479,7 +480,9 @@ class JointTrajectoryPlanner:
         speed = float(np.linalg.norm(v))
         if speed == 0.0:
             return plan
-        horizon = max(0.0, now - self.grasp_stamp) + float(plan.times[-1])
+        horizon = min(
+            max(0.0, now - self.grasp_stamp) + float(plan.times[-1]), self.config.max_lead_horizon
+        )
         lead = min(speed * horizon, self.config.max_lead) * v / speed
         return self._plan_for(theta_real, grasp.translated(dx=lead[0], dy=lead[1]), now)
 

@@ -13,10 +13,9 @@ from ros_helpers import next_domain_id
 
 from sim_bridge.scenario_runner import run_episode
 
-# Not yet reliable enough for `make test`: with the shipped grasp network the bag is dropped in
-# about half of the repeated runs of this seed (GDC's frame timing is not deterministic and its
-# roll error is 25 deg median). `make test-all` runs it; the issue tracks the gap.
-pytestmark = [pytest.mark.ros, pytest.mark.slow]
+# In `make test`: lockstep with perception in the loop makes the episode independent of the
+# machine's load (about 25 s of wall time on 2 cores).
+pytestmark = pytest.mark.ros
 
 
 def test_static_episode_grasps_and_lifts_the_bag(tmp_path):
