@@ -155,51 +155,57 @@ def test_reset_service_restarts_time_and_pose(probe, child_env, tmp_path):
 def test_lockstep_perception_waits_for_each_frame_to_be_processed(probe, child_env, tmp_path):
     """With lockstep_perception the bridge does not step past a camera frame until
     /gdc/frame_done reports that frame's stamp; a silent perception node is waited for only
-    perception_timeout (then counted on /diagnostics and no longer waited for)."""
+    perception_timeout (then counted on /diagnostics and not waited for until it answers)."""
     from std_msgs.msg import Header
 
     from quadruped_grasp.qos import CAMERA_RELIABLE, RELIABLE
 
     node, executor = probe
     frames: list[Image] = []
-    clocks: list[float] = []
     diags: list[DiagnosticArray] = []
     node.create_subscription(Image, names.COLOR_IMAGE, frames.append, CAMERA_RELIABLE)
-    node.create_subscription(
-        Clock, names.CLOCK, lambda m: clocks.append(stamp_seconds(m.clock)), 50
-    )
     node.create_subscription(DiagnosticArray, names.DIAGNOSTICS, diags.append, 10)
     done = node.create_publisher(Header, names.GDC_FRAME_DONE, RELIABLE)
     sim = start_sim(
         child_env, tmp_path, "-p", "lockstep_controllers:=['']", "-p", "lockstep_perception:=true",
-        "-p", "perception_timeout:=4.0", "-p", "camera_rate_hz:=10.0",
+        "-p", "perception_timeout:=3.0", "-p", "camera_rate_hz:=10.0",
     )  # fmt: skip
+
+    def stalled() -> bool:  # no new frame for 0.7 s
+        n = len(frames)
+        spin_until(node, executor, lambda: False, 0.7)
+        return len(frames) == n
+
+    def timeouts() -> int:  # the latest report
+        values = [
+            int(kv.value)
+            for d in diags
+            for st in d.status
+            for kv in st.values
+            if kv.key == "perception_timeouts"
+        ]
+        return values[-1] if values else 0
+
     try:
-        assert spin_until(node, executor, lambda: len(frames) >= 1, 30), sim.output()
-        first = stamp_seconds(frames[0].header.stamp)
-        # no answer: the simulation stays at the first frame (wall time passes, sim time not)
-        spin_until(node, executor, lambda: False, 1.5)
-        assert len(frames) == 1 and max(clocks, default=first) <= first + 1e-9, len(frames)
-        for k in range(3):  # each answer releases exactly one camera period (0.1 s)
-            done.publish(Header(stamp=frames[-1].header.stamp))
-            assert spin_until(node, executor, lambda k=k: len(frames) >= k + 2, 10)
-            spin_until(node, executor, lambda: False, 0.5)
-            assert len(frames) == k + 2
-            assert stamp_seconds(frames[-1].header.stamp) == pytest.approx(first + 0.1 * (k + 1))
-        # silence: after perception_timeout the bridge runs on and says so
-        assert spin_until(node, executor, lambda: len(frames) >= 10, 30)
-
-        def timeouts() -> int:  # the latest report
-            values = [
-                int(kv.value)
-                for d in diags
-                for st in d.status
-                for kv in st.values
-                if kv.key == "perception_timeouts"
-            ]
-            return values[-1] if values else 0
-
+        # nobody answered the first frame (this probe may even have missed it): after
+        # perception_timeout the bridge runs on without waiting, and counts it
+        assert spin_until(node, executor, lambda: len(frames) >= 3, 60), sim.output()
         assert spin_until(node, executor, lambda: timeouts() >= 1, 10)
+        # an answer makes the bridge wait again, from its next frame on
+        done.publish(Header(stamp=frames[-1].header.stamp))
+        spin_until(node, executor, lambda: False, 0.7)
+        assert stalled(), "the bridge must wait at the frame after the answer"
+        for _ in range(3):  # each answer releases exactly one camera period (0.1 s)
+            n, last = len(frames), stamp_seconds(frames[-1].header.stamp)
+            done.publish(Header(stamp=frames[-1].header.stamp))
+            assert spin_until(node, executor, lambda n=n: len(frames) > n, 10)
+            assert stalled() and len(frames) == n + 1
+            assert stamp_seconds(frames[-1].header.stamp) == pytest.approx(last + 0.1)
+        # silence again: after perception_timeout the bridge runs on and counts a timeout
+        before = timeouts()
+        assert spin_until(node, executor, lambda: timeouts() > before, 15)
+        n = len(frames)
+        assert spin_until(node, executor, lambda: len(frames) >= n + 5, 30)
     finally:
         assert sim.stop() == 0, sim.output()
 
