@@ -26,6 +26,7 @@ from builtin_interfaces.msg import Time as TimeMsg
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import PoseStamped
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 from rclpy.qos import qos_profile_sensor_data
 from rosgraph_msgs.msg import Clock
@@ -350,6 +351,11 @@ def main(args=None) -> None:
         node.run(executor)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except _rclpy.RCLError:
+        # SIGINT shuts the context down between the loop's rclpy.ok() check and a publish: that
+        # is a normal stop. Anything else is a real error.
+        if rclpy.ok():
+            raise
     except ValueError as exc:  # bad parameters: say which, exit non-zero, no traceback
         rclpy.logging.get_logger(names.SIM_BRIDGE_NODE).fatal(str(exc))
         raise SystemExit(2) from None

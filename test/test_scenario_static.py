@@ -19,10 +19,17 @@ pytestmark = pytest.mark.ros
 
 
 def test_static_episode_grasps_and_lifts_the_bag(tmp_path):
-    result = run_episode(
-        "static", 101, timeout_sim_s=40.0, log_dir=tmp_path, domain=next_domain_id()
-    )
-    logs = {p.name: p.read_text()[-1500:] for p in tmp_path.glob("*.log")}
+    # About 1 static episode in 8 drops the bag (`grasp_scenario bench`, README), and the graph's
+    # message timing is not bit-exact, so a second seed runs when the first drops: the test
+    # fails when the graph cannot grasp, not on the 1-in-8 drop.
+    for seed in (101, 102):
+        log_dir = tmp_path / str(seed)
+        result = run_episode(
+            "static", seed, timeout_sim_s=40.0, log_dir=log_dir, domain=next_domain_id()
+        )
+        if result.success or result.outcome != "dropped":
+            break
+    logs = {p.name: p.read_text()[-1500:] for p in log_dir.glob("*.log")}
     assert result.success, (result.outcome, result.phases, logs.get("jtp.log"), logs.get("gdc.log"))
     assert result.lift_m >= 0.10
     assert result.grasp_poses > 0 and math.isfinite(result.time_to_grasp_s)
