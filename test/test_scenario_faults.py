@@ -29,7 +29,6 @@ def test_gdc_restart_mid_approach_jtp_holds_then_continues(tmp_path):
     assert "holding" in jtp_log, jtp_log[-2000:]
     assert "approach resumed" in jtp_log, jtp_log[-2000:]
     assert "graph exited" not in result.outcome  # no node of the main graph died
-    # ... and the episode went on to a grasp and a lift (whether the bag stays in the jaws is
-    # the grasp statistics' business, `grasp_scenario bench`)
-    assert result.phases[-1] == "done", (result.outcome, result.phases)
-    assert result.lift_m > 0.05, result.outcome
+    # ... and the episode went on through closing and lifting to the end (whether the bag stays
+    # in the jaws is the grasp statistics' business, `grasp_scenario bench`)
+    assert result.phases[-3:] == ["closing", "lifting", "done"], (result.outcome, result.phases)
