@@ -48,37 +48,44 @@ class JtpNode(Node):
         super().__init__(names.JTP_NODE, **kwargs)
         p = self.declare_parameter
         fov = p("fov_deg", 0.0).value  # 0: the robot description's camera (vertical) FOV
+        d = core.PlannerConfig()  # the defaults: one source, the planner's config
         config = core.PlannerConfig(
             policy=ReplanPolicy(
-                alpha=p("waypoints", 30).value, fraction=p("replan_fraction", 0.1).value
+                alpha=p("waypoints", d.policy.alpha).value,
+                fraction=p("replan_fraction", d.policy.fraction).value,
             ),
             timing=TimingConfig(
-                max_joint_speed=p("max_joint_speed", 0.6).value,
-                slow_distance=p("slow_distance", 0.25).value,
-                min_speed_scale=p("min_speed_scale", 0.5).value,
+                max_joint_speed=p("max_joint_speed", d.timing.max_joint_speed).value,
+                slow_distance=p("slow_distance", d.timing.slow_distance).value,
+                min_speed_scale=p("min_speed_scale", d.timing.min_speed_scale).value,
             ),
             visibility=VisibilityConfig(
                 fov_deg=fov if fov > 0.0 else None,
-                fov_kind=FovKind(p("fov_kind", "vertical").value),
-                trigger_fraction=p("trigger_fraction", 1.0).value,
+                fov_kind=FovKind(p("fov_kind", d.visibility.fov_kind.value).value),
+                trigger_fraction=p("trigger_fraction", d.visibility.trigger_fraction).value,
             ),
-            optimise_visibility=p("optimise_visibility", True).value,
-            d_min=p("d_min", 0.20).value,
-            close_duration=p("close_duration", 1.0).value,
-            arrival_tolerance=p("arrival_tolerance", 0.02).value,
-            arrival_timeout=p("arrival_timeout", 3.0).value,
-            max_pose_age=p("max_pose_age", 2.0).value,
-            max_pose_jump=p("max_pose_jump", 0.03).value,
-            max_target_speed=p("max_target_speed", 0.2).value,
-            outlier_patience=p("outlier_patience", 3).value,
-            pose_timeout=p("pose_timeout", 1.0).value,
-            hold_min_distance=p("hold_min_distance", 0.30).value,
-            velocity_window=p("velocity_window", 0.6).value,
-            min_target_speed=p("min_target_speed", 0.04).value,
-            max_lead=p("max_lead", 0.08).value,
-            max_lead_horizon=p("max_lead_horizon", 1.0).value,
-            lift_height=p("lift_height", 0.20).value,
-            lift_duration=p("lift_duration", 2.0).value,
+            **{
+                name: p(name, getattr(d, name)).value
+                for name in (
+                    "optimise_visibility",
+                    "d_min",
+                    "close_duration",
+                    "arrival_tolerance",
+                    "arrival_timeout",
+                    "max_pose_age",
+                    "max_pose_jump",
+                    "max_target_speed",
+                    "outlier_patience",
+                    "pose_timeout",
+                    "hold_min_distance",
+                    "velocity_window",
+                    "min_target_speed",
+                    "max_lead",
+                    "max_lead_horizon",
+                    "lift_height",
+                    "lift_duration",
+                )
+            },  # fmt: skip
         )
         self.planner = core.JointTrajectoryPlanner(config)
         rate = p("update_rate_hz", 50.0).value

@@ -90,20 +90,21 @@ class PlannerConfig:
     # Outlier gate: a G_r farther than max_pose_jump + max_target_speed * dt from the last
     # accepted one is ignored, unless outlier_patience such poses come in a row (then the target
     # really moved and the newest is taken). 0 patience: no gate.
-    max_pose_jump: float = 0.04  # m
+    max_pose_jump: float = 0.03  # m
+    max_target_speed: float = 0.2  # m/s
+    outlier_patience: int = 3
     # No fresh G_r for this long during the approach (GDC down, target out of view): hold the
     # measured joints and replan as soon as a pose arrives. 0: keep following the last plan.
     pose_timeout: float = 1.0  # s
     hold_min_distance: float = 0.30  # m: closer than this the approach goes on without poses
     # Moving targets: plan for where the target will be when the plan ends, from the horizontal
-    # velocity of the recent grasp poses (least squares over velocity_window); the lead is
-    # capped at max_lead. 0 window: plan for the last pose, as the paper does.
+    # velocity of the grasp poses of the last velocity_window (``target_velocity``); the lead
+    # looks ahead at most max_lead_horizon and is capped at max_lead. 0 window: plan for the
+    # last pose, as the paper does.
     velocity_window: float = 0.6  # s
     min_target_speed: float = 0.04  # m/s below which the target counts as still
     max_lead: float = 0.08  # m
-    max_lead_horizon: float = 1.0  # s the lead looks ahead at most
-    max_target_speed: float = 0.3  # m/s
-    outlier_patience: int = 3
+    max_lead_horizon: float = 1.0  # s
     lift_height: float = 0.20  # m the closed gripper rises after the grasp (0: no lift)
     lift_duration: float = 2.0  # s for the lift
 
