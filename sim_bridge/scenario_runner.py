@@ -53,9 +53,10 @@ class Faults:
     """Faults injected into an episode (section 5 of the scenario issue).
 
     ``gdc_stop_at``: sim seconds after the first grasp pose at which gdc is stopped (SIGINT,
-    its process ends, mid-approach); it is started again ``gdc_down_s`` sim seconds later. ``camera_drop_rate``: share of camera frames the
-    simulator never publishes. ``hide_target``: [start, end] sim seconds during which the
-    target is not rendered (out of the camera's sight).
+    its process ends, mid-approach); it is started again ``gdc_down_s`` sim seconds later.
+    ``camera_drop_rate``: share of camera frames the simulator never publishes.
+    ``hide_target``: [start, end] sim seconds during which the target is not rendered (out of
+    the camera's sight).
     """
 
     gdc_stop_at: float | None = None
@@ -71,6 +72,14 @@ class Faults:
             t0, t1 = self.hide_target
             out.append(f"sim_bridge:hide_target_interval:=[{float(t0)},{float(t1)}]")
         return out
+
+
+def _in_view_ratio(t: np.ndarray, in_view: list[bool], start, end) -> float:
+    """Eq. 26 over [start, end]: the share of recorded samples with the target in view."""
+    if start is None or end is None or not t.size or end <= start:
+        return math.nan
+    window = (t >= start) & (t <= end)
+    return float(np.mean(np.asarray(in_view)[window])) if window.any() else math.nan
 
 
 def _pose(msg: PoseStamped):
@@ -278,6 +287,7 @@ def run_episode(
     graph = launch_graph(mode, params, log_dir=log_dir, env=env, nodes=nodes)
     gdc_graph = start_gdc("gdc_first") if restart_gdc else None
     gdc_stopped_at: float | None = None
+    gdc_restarted = False
     fault_log: list[str] = []
     context = Context()
     rclpy.init(context=context, domain_id=domain)
@@ -318,14 +328,12 @@ def run_episode(
                 gdc_stopped_at = rec.now
                 fault_log.append(f"gdc stopped at {rec.now:.2f} s")
             elif (
-                restart_gdc
-                and gdc_stopped_at is not None
-                and gdc_graph is not None
-                and gdc_graph.poll() is not None
+                gdc_stopped_at is not None
+                and not gdc_restarted
                 and rec.now >= gdc_stopped_at + faults.gdc_down_s
-                and not any("restarted" in f for f in fault_log)
             ):
                 gdc_graph = start_gdc("gdc_restarted")
+                gdc_restarted = True
                 fault_log.append(f"gdc restarted at {rec.now:.2f} s")
     finally:
         for sink in rec.sinks.values():
@@ -344,17 +352,9 @@ def run_episode(
     t = np.asarray(rec.t)
     start = rec.first_detection
     end = closing_t if closing_t is not None else (t[-1] if t.size else 0.0)
-    if start is not None and t.size and end > start:
-        window = (t >= start) & (t <= end)
-        visibility = float(np.mean(np.asarray(rec.in_view)[window])) if window.any() else math.nan
-    else:
-        visibility = math.nan
+    visibility = _in_view_ratio(t, rec.in_view, start, end)
     blind_t = next((ts for ts, p in rec.phases if p == "blind_approach"), None)
-    visibility_tracking = math.nan
-    if start is not None and blind_t is not None and t.size and blind_t > start:
-        window = (t >= start) & (t <= blind_t)
-        if window.any():
-            visibility_tracking = float(np.mean(np.asarray(rec.in_view)[window]))
+    visibility_tracking = _in_view_ratio(t, rec.in_view, start, blind_t)
     grasp_err = math.nan
     if closing_t is not None and t.size:
         grasp_err = float(np.asarray(rec.grasp_error)[np.argmin(abs(t - closing_t))])
@@ -433,8 +433,9 @@ def main(argv=None) -> int:
     run = sub.add_parser("run", help="one episode")
     batch = sub.add_parser("batch", help="N episodes, statistics as JSON")
     bench = sub.add_parser("bench", help="batch of each of static, dts, dbs, dtbs (make bench)")
-    for p in (run, batch, bench):
+    for p in (run, batch):
         p.add_argument("--scenario", choices=SCENARIOS[:4], default="dts")
+    for p in (run, batch, bench):
         p.add_argument("--seed", type=int, default=0)
         p.add_argument("--mode", choices=("lockstep", "realtime"), default="lockstep")
         p.add_argument("--timeout", type=float, default=45.0, help="sim seconds per episode")

@@ -94,7 +94,9 @@ class SimBridgeNode(Node):
         # it processed that frame (/gdc/frame_done), so the closed loop sees every frame at the
         # camera rate in sim time whatever the machine's load. A perception node that does not
         # answer within perception_timeout (wall s) is waited for no more until it answers again.
-        self.lockstep_perception = bool(p("lockstep_perception", False).value)
+        self.lockstep_perception = (
+            bool(p("lockstep_perception", False).value) and self.mode == "lockstep"
+        )
         self.perception_timeout = p("perception_timeout", 1.0).value
         scenario_name = p("scenario", "static").value
         if scenario_name not in SCENARIOS:
@@ -120,11 +122,7 @@ class SimBridgeNode(Node):
         # Camera: best effort like a camera driver; reliable when perception is in the loop
         # (a lost frame would stall lockstep). A reliable publisher serves best-effort
         # subscribers too.
-        camera_qos = (
-            CAMERA_RELIABLE
-            if self.lockstep_perception and self.mode == "lockstep"
-            else qos_profile_sensor_data
-        )
+        camera_qos = CAMERA_RELIABLE if self.lockstep_perception else qos_profile_sensor_data
         self.color_pub = self.create_publisher(Image, names.COLOR_IMAGE, camera_qos)
         self.depth_pub = self.create_publisher(Image, names.DEPTH_IMAGE, camera_qos)
         self.color_info_pub = self.create_publisher(CameraInfo, names.COLOR_CAMERA_INFO, camera_qos)
@@ -216,7 +214,7 @@ class SimBridgeNode(Node):
             return
         t0, t1 = self.hide_target_interval
         frame = self.sim.render_camera(hide_target=t0 <= self.sim.time <= t1)
-        if self.mode == "lockstep" and self.lockstep_perception and self._perception_present:
+        if self.lockstep_perception and self._perception_present:
             self._awaiting_frame = stamp_seconds(stamp)
             self._awaiting_since = time.monotonic()
         optical = names.CAMERA_OPTICAL_FRAME
