@@ -53,7 +53,17 @@ def test_sim_frames_give_grasp_poses_that_a_jtp_subscriber_receives(tmp_path):
     executor = SingleThreadedExecutor(context=context)
     executor.add_node(node)
     try:
-        ok = spin_until(node, executor, lambda: len(got["pose"]) >= 3, 120)
+
+        def enough() -> bool:
+            # 3 poses, the newest from a frame this probe could see: the first poses can come
+            # before the probe's (best-effort) image subscriptions are matched
+            return (
+                len(got["pose"]) >= 3
+                and bool(got["image_stamps"])
+                and stamp_seconds(got["pose"][-1].header.stamp) >= min(got["image_stamps"])
+            )
+
+        ok = spin_until(node, executor, enough, 120)
     finally:
         executor.shutdown()
         node.destroy_node()
