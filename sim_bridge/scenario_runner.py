@@ -52,8 +52,10 @@ HOLD_S = 2.0
 class Faults:
     """Faults injected into an episode (section 5 of the scenario issue).
 
-    ``gdc_stop_at``: sim seconds after the first grasp pose at which gdc is stopped (SIGINT,
-    its process ends, mid-approach); it is started again ``gdc_down_s`` sim seconds later.
+    ``gdc_stop_at``: sim seconds after jtp's first plan (phase ``approach``) at which gdc is
+    stopped (SIGINT, its process ends, mid-approach); it is started again ``gdc_down_s`` sim
+    seconds later. Counting from the first plan, not the first grasp pose, keeps the fault inside
+    the approach on a slow machine, where gdc can publish before jtp has a joint state.
     ``camera_drop_rate``: share of camera frames the simulator never publishes.
     ``hide_target``: [start, end] sim seconds during which the target is not rendered (out of
     the camera's sight).
@@ -119,6 +121,7 @@ class EpisodeRecorder(Node):
         self.half_fov = math.radians(fov_deg) / 2.0
         self.phases: list[tuple[float, str]] = []
         self.first_detection: float | None = None
+        self.approach_t: float | None = None  # sim time of jtp's first plan
         self.grasp_poses = 0
         self.pose_errors: list[tuple[float, float]] = []  # (t, |GDC G_r - true grasp point|)
         self.arm_trajectories = 0
@@ -210,6 +213,8 @@ class EpisodeRecorder(Node):
 
     def _on_phase(self, msg: String) -> None:
         self.phases.append((self.now, msg.data))
+        if msg.data == "approach" and self.approach_t is None:
+            self.approach_t = self.now
 
     def _on_state(self, msg: JointState) -> None:
         self.now = stamp_seconds(msg.header.stamp)
@@ -321,8 +326,8 @@ def run_episode(
             if (
                 restart_gdc
                 and gdc_stopped_at is None
-                and rec.first_detection is not None
-                and rec.now >= rec.first_detection + faults.gdc_stop_at
+                and rec.approach_t is not None
+                and rec.now >= rec.approach_t + faults.gdc_stop_at
             ):
                 stop_graph(gdc_graph)
                 gdc_stopped_at = rec.now
@@ -441,7 +446,7 @@ def main(argv=None) -> int:
         p.add_argument("--timeout", type=float, default=45.0, help="sim seconds per episode")
         p.add_argument("--json", type=Path)
         p.add_argument("--gdc-restart", type=float, metavar="T",
-                       help="fault: stop gdc T sim s after its first grasp pose, start it again "
+                       help="fault: stop gdc T sim s after jtp's first plan, start it again "
                        "2 s later")  # fmt: skip
         p.add_argument("--drop-frames", type=float, default=0.0, metavar="RATE",
                        help="fault: share of camera frames never published")  # fmt: skip
