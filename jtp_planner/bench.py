@@ -273,9 +273,32 @@ def cmd_visibility(args) -> int:
             for name, rows in results[m].items()
         }
 
+    def loss_split(m: str, attr: str) -> dict[str, list[float]]:
+        """Mean share (%) of each episode spent out of view within / beyond d_min, per FOV:
+        with ``table``'s ratio the two add up to 100 %."""
+        return {
+            name: [
+                round(
+                    100.0
+                    * float(
+                        np.mean([getattr(r, attr) / r.duration for r in rows if r.fov_deg == f])
+                    ),
+                    2,
+                )
+                if any(r.fov_deg == f for r in rows)
+                else None
+                for f in fovs
+            ]
+            for name, rows in results[m].items()
+        }
+
     data = {
         "fov_deg": fovs,
         "ratio": table(models[0]),
+        # where ϑ is lost: out of view with the tool within d_min (the final approach that
+        # Algorithm 1 does not optimise) or beyond it
+        "out_of_view_within_d_min": loss_split(models[0], "out_of_view_near"),
+        "out_of_view_beyond_d_min": loss_split(models[0], "out_of_view_far"),
         "unit": "percent",
         "camera_model": models[0],
         "episodes": c + 1,

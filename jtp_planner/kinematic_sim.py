@@ -35,6 +35,7 @@ class EpisodeConfig:
     detection_period: float = 0.1  # s, the simulated GDC's rate
     max_duration: float = 60.0  # s, an episode that has not closed the jaw by then fails
     densify_step: float = 0.02  # rad, baseline paths are resampled this finely
+    near_distance: float = 0.20  # m: out-of-view time with the tool closer is counted apart
 
 
 @dataclass(frozen=True)
@@ -47,10 +48,18 @@ class EpisodeResult:
     final_error: float  # m, tool point to target at the end
     invalid_time: float  # s spent in states the ArmValidity model rejects
     fallbacks: int = 0  # eq. 22 solves that fell back to the unoptimised waypoint
+    # Out-of-view time with the tool within ``EpisodeConfig.near_distance`` (d_min) of the
+    # target: the final approach, which Algorithm 1 does not optimise (steps 14-19).
+    out_of_view_near: float = 0.0
 
     @property
     def ratio(self) -> float:
         return self.time_in_view / self.duration if self.duration > 0 else 0.0
+
+    @property
+    def out_of_view_far(self) -> float:
+        """Out-of-view time with the tool beyond d_min (where eq. 22 acts)."""
+        return max(self.duration - self.time_in_view - self.out_of_view_near, 0.0)
 
 
 def in_view(kin: ArmKinematics, thetas: np.ndarray, target: np.ndarray, fov_deg: float):
@@ -75,7 +84,7 @@ def run_ours(
     theta = np.asarray(start, dtype=float).copy()
     traj = None
     target = grasp.position
-    t, t_in, t_bad = 0.0, 0.0, 0.0
+    t, t_in, t_bad, t_out_near = 0.0, 0.0, 0.0, 0.0
     next_detection = 0.0
     steps = int(config.max_duration / config.dt)
     closed = False
@@ -96,6 +105,8 @@ def run_ours(
             break
         # account this step, then move
         t_in += config.dt if visible else 0.0
+        if not visible and np.linalg.norm(kin.tool_point(theta) - target) < config.near_distance:
+            t_out_near += config.dt
         t_bad += 0.0 if validity.valid(kin, theta)[0] else config.dt
         t += config.dt
         if traj is not None:
@@ -107,7 +118,7 @@ def run_ours(
             )
     err = float(np.linalg.norm(kin.tool_point(theta) - target))
     return EpisodeResult(
-        "ours", fov_deg, t, t_in, closed, err, t_bad, planner.stats.visibility.fallbacks
+        "ours", fov_deg, t, t_in, closed, err, t_bad, planner.stats.visibility.fallbacks, t_out_near
     )
 
 
@@ -140,8 +151,13 @@ def evaluate_path(
     thetas = np.array([sample_trajectory(times, start, wps, t) for t in ts])
     bad = float((~validity.valid(kin, thetas)).sum() * config.dt)
     err = float(np.linalg.norm(kin.tool_point(wps[-1]) - target))
+    near = np.linalg.norm(kin.tool_point(thetas) - target, axis=1) < config.near_distance
     out = []
     for fov in fovs_deg:
-        t_in = float(in_view(kin, thetas, target, fov).sum() * config.dt)
-        out.append(EpisodeResult(name, float(fov), len(ts) * config.dt, t_in, True, err, bad))
+        seen = in_view(kin, thetas, target, fov)
+        t_in = float(seen.sum() * config.dt)
+        t_near = float((~seen & near).sum() * config.dt)
+        out.append(
+            EpisodeResult(name, float(fov), len(ts) * config.dt, t_in, True, err, bad, 0, t_near)
+        )
     return out

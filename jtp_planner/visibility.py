@@ -32,6 +32,7 @@ from functools import lru_cache
 
 import numpy as np
 from scipy.optimize import minimize
+from scipy.stats import qmc
 
 from jtp_planner.kinematics import ArmGeometry, ArmKinematics
 from quadruped_grasp.robot_model import robot_mjcf_path
@@ -90,12 +91,19 @@ class VisibilityConfig:
     ftol: float = 1e-7
     z_tol: float = 1e-6  # m: tolerance on eq. 18 when accepting a solution
     gradient: str = "analytic"  # "analytic" (closed form) or "numeric" (SLSQP finite diff.)
+    # Multi-start: when the first SLSQP run (from the warm start) fails or leaves the target
+    # out of view, SLSQP runs again from the ``restarts`` best of ``start_samples`` fixed
+    # quasi-random joint vectors (those that satisfy eq. 18, ranked by eq. 16). 0 = one run.
+    restarts: int = 3
+    start_samples: int = 256
 
     def __post_init__(self):
         if self.fov_deg is not None and not 0.0 < self.fov_deg < 180.0:
             raise ValueError(f"fov_deg must be in (0, 180), got {self.fov_deg}")
         if self.gradient not in ("analytic", "numeric"):
             raise ValueError(f"gradient must be 'analytic' or 'numeric', not {self.gradient!r}")
+        if self.restarts < 0 or self.start_samples < 1:
+            raise ValueError("restarts must be >= 0 and start_samples >= 1")
 
     @property
     def resolved_fov_deg(self) -> float:
@@ -276,6 +284,9 @@ class VisibilityOptimizer:
         self.half_angle = self.config.half_angle
         g = kin.geometry
         self._bounds = list(zip(g.lower[:4].tolist(), g.upper[:4].tolist(), strict=True))
+        # Fixed (seeded) Halton starts in the eq. 23 box: the same run gives the same result.
+        unit = qmc.Halton(d=4, scramble=True, seed=0).random(self.config.start_samples)
+        self._starts = g.lower[:4] + unit * (g.upper[:4] - g.lower[:4])
 
     def angle(self, theta: np.ndarray, target: np.ndarray) -> float:
         return float(view_angle(self.kin, theta, target))
@@ -317,11 +328,37 @@ class VisibilityOptimizer:
         return self._solve(prob, theta_ref, x0, prob.angle(theta_ref[:4].copy()))
 
     def _solve(self, prob: _Problem, theta_ref, x0, before: float) -> WaypointResult:
-        cfg, g = self.config, self.kin.geometry
+        g = self.kin.geometry
         start = theta_ref[:4] if x0 is None else np.asarray(x0, dtype=float)[:4]
         start = np.clip(start, g.lower[:4], g.upper[:4])
         if prob.cons(start) < 0.0:  # a warm start above z_c(t): restart from the reference
             start = np.clip(theta_ref[:4], g.lower[:4], g.upper[:4])
+        best = self._run(prob, theta_ref, start, before)
+        if best.in_view or self.config.restarts == 0:
+            return best
+        for x in self._restart_points(prob, theta_ref):
+            res = self._run(prob, theta_ref, x, before)
+            if res.status is OptStatus.FALLBACK:
+                continue
+            if best.status is OptStatus.FALLBACK or res.angle_after < best.angle_after:
+                best = res
+            if best.in_view:
+                break
+        return best
+
+    def _restart_points(self, prob: _Problem, theta_ref) -> np.ndarray:
+        """The ``restarts`` sampled starts that satisfy eq. 18 with the smallest eq. 16 angle."""
+        thetas = np.column_stack([self._starts, np.full(len(self._starts), theta_ref[4])])
+        feasible = self.kin.camera_position(thetas)[:, 2] <= prob.z_max
+        if not feasible.any():
+            return self._starts[:0]
+        cand = thetas[feasible]
+        angles = view_angle(self.kin, cand, np.asarray(prob.target))
+        return cand[np.argsort(angles)[: self.config.restarts], :4]
+
+    def _run(self, prob: _Problem, theta_ref, start, before: float) -> WaypointResult:
+        """One SLSQP run of eq. 22 from ``start``; the checks that decide its status."""
+        cfg, g = self.config, self.kin.geometry
         analytic = cfg.gradient == "analytic"
         cons = {"type": "ineq", "fun": prob.cons}
         if analytic:

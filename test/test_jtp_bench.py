@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import json
 
+import pytest
+
 from jtp_planner import bench
 
 
@@ -26,6 +28,14 @@ def test_visibility_json_schema(tmp_path):
     assert set(data["ratio"]) == {"ours", "astar", "rrt", "rrtstar"}
     for values in [*data["ratio"].values(), data["ratio_variants"]["ours_centred"]]:
         assert len(values) == 2 and all(0.0 <= v <= 100.0 for v in values)
+    # the out-of-view time splits into within / beyond d_min and completes eq. 26's ratio
+    for name, ratio in data["ratio"].items():
+        near = data["out_of_view_within_d_min"][name]
+        far = data["out_of_view_beyond_d_min"][name]
+        for r, n, f in zip(ratio, near, far, strict=True):
+            assert n >= 0.0 and f >= 0.0
+            assert r + n + f == pytest.approx(100.0, abs=0.05)
+    assert data["out_of_view_within_d_min"]["ours"][1] > 0.0  # 60 deg: the last cm are blind
 
 
 def test_timing_json_keys(tmp_path):

@@ -143,3 +143,34 @@ def test_fov_from_the_description_and_conversions():
     assert VisibilityConfig(fov_kind=FovKind.HORIZONTAL).resolved_fov_deg == pytest.approx(h)
     with pytest.raises(ValueError):
         VisibilityConfig(fov_deg=0.0)
+
+
+def test_multistart_rescues_a_waypoint_where_one_slsqp_run_fails(kin):
+    # A 2 cm hover at the workspace's inner edge (from the Fig. 9 sweep): SLSQP from the
+    # waypoint stops at its iteration limit outside eq. 18's feasible set, yet configurations
+    # with the target in view exist; the restarts from sampled starts find one.
+    from jtp_planner.bench import hover_waypoints
+
+    target = np.array([0.26, -0.44, -0.55])
+    thetas, ok = hover_waypoints(kin, target[None, :], np.array([0.02]))
+    assert ok[0]
+    theta = thetas[0]
+    single = VisibilityOptimizer(kin, VisibilityConfig(fov_deg=67.0, restarts=0))
+    assert single.process(theta, target, force=True).status is OptStatus.FALLBACK
+    multi = VisibilityOptimizer(kin, VisibilityConfig(fov_deg=67.0))
+    res = multi.process(theta, target, force=True)
+    assert res.status is OptStatus.OPTIMISED, res.message
+    assert float(view_angle(kin, res.theta, target)) <= multi.config.half_angle + 1e-9
+    assert kin.within_limits(res.theta) and res.theta[4] == theta[4]
+    assert kin.camera_position(res.theta)[2] <= kin.camera_position(theta)[2] + 1e-6  # eq. 18
+    again = VisibilityOptimizer(kin, VisibilityConfig(fov_deg=67.0)).process(
+        theta, target, force=True
+    )
+    assert np.array_equal(again.theta, res.theta)  # seeded starts: reproducible
+
+
+def test_multistart_config_is_validated():
+    with pytest.raises(ValueError):
+        VisibilityConfig(restarts=-1)
+    with pytest.raises(ValueError):
+        VisibilityConfig(start_samples=0)
