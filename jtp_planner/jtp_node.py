@@ -80,6 +80,8 @@ class JtpNode(Node):
                     "hold_min_distance",
                     "velocity_window",
                     "min_target_speed",
+                    "velocity_significance",
+                    "smooth_target",
                     "max_lead",
                     "max_lead_horizon",
                     "lift_height",

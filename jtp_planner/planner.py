@@ -98,11 +98,14 @@ class PlannerConfig:
     pose_timeout: float = 1.0  # s
     hold_min_distance: float = 0.30  # m: closer than this the approach goes on without poses
     # Moving targets: plan for where the target will be when the plan ends, from the horizontal
-    # velocity of the grasp poses of the last velocity_window (``target_velocity``); the lead
-    # looks ahead at most max_lead_horizon and is capped at max_lead. 0 window: plan for the
-    # last pose, as the paper does.
-    velocity_window: float = 0.6  # s
+    # velocity of the grasp poses of the last velocity_window (``target_velocity``: a robust
+    # line fit, kept when significant); the lead looks ahead at most max_lead_horizon and is
+    # capped at max_lead. 0 window: plan for the last pose, as the paper does.
+    velocity_window: float = 1.0  # s
     min_target_speed: float = 0.04  # m/s below which the target counts as still
+    velocity_significance: float = 3.0  # standard errors a speed must exceed to count
+    # Plan for the fit's position (see ``target_fit``) rather than the newest pose's.
+    smooth_target: bool = True
     max_lead: float = 0.08  # m
     max_lead_horizon: float = 1.0  # s
     lift_height: float = 0.20  # m the closed gripper rises after the grasp (0: no lift)
@@ -456,28 +459,55 @@ class JointTrajectoryPlanner:
         self._pose_history = [(t, p) for t, p in self._pose_history if t >= stamp - window]
 
     def target_velocity(self) -> np.ndarray:
-        """Horizontal velocity (m/s) of the target from the recent grasp poses: the median of
-        the newest third minus the median of the oldest third, over the time between them, so
-        one bad pose cannot fake a motion. Zero when still, or when fewer than 6 poses span at
-        least half the window."""
+        """Horizontal velocity (m/s) of the target from the recent grasp poses (``target_fit``)."""
+        return self.target_fit()[1]
+
+    def target_fit(self) -> tuple[np.ndarray | None, np.ndarray]:
+        """Robust fit of the grasp poses of the last ``velocity_window``: the target's
+        horizontal position at the newest pose and its velocity (m/s).
+
+        A Theil-Sen line per axis (the median of all pairwise slopes, so a few bad poses cannot
+        fake a motion). The velocity is kept only when significant: at least
+        ``min_target_speed`` and more than ``velocity_significance`` standard errors (from the
+        residuals' MAD) from zero; otherwise it is zero and the position is the median of the
+        window. GDC's best grasp can flip between two spots on the bag and its last poses before
+        d_min, from close up, can be several cm off: the fit, not the newest pose, is what a
+        plan should aim at. (None, 0) with fewer than 6 poses or when they span less than half
+        the window."""
+        cfg = self.config
         hist = self._pose_history
-        if self.config.velocity_window <= 0 or len(hist) < 6:
-            return np.zeros(2)
+        none = (None, np.zeros(2))
+        if cfg.velocity_window <= 0 or len(hist) < 6:
+            return none
         t = np.array([h[0] for h in hist])
-        if t[-1] - t[0] < 0.5 * self.config.velocity_window:
-            return np.zeros(2)
+        if t[-1] - t[0] < 0.5 * cfg.velocity_window:
+            return none
         xy = np.array([h[1] for h in hist])
-        k = max(3, len(hist) // 3)
-        dt = float(np.median(t[-k:]) - np.median(t[:k]))
-        if dt <= 0.0:
-            return np.zeros(2)
-        v = (np.median(xy[-k:], axis=0) - np.median(xy[:k], axis=0)) / dt
-        return v if np.linalg.norm(v) >= self.config.min_target_speed else np.zeros(2)
+        i, j = np.triu_indices(len(t), 1)
+        dt = t[j] - t[i]
+        ok = dt > 1e-6
+        if not ok.any():
+            return none
+        v = np.median((xy[j] - xy[i])[ok] / dt[ok, None], axis=0)
+        resid = xy - v * t[:, None]
+        intercept = np.median(resid, axis=0)
+        sigma = 1.4826 * np.median(np.abs(resid - intercept), axis=0)  # robust scatter (m)
+        se = sigma / math.sqrt(float(np.sum((t - t.mean()) ** 2)))  # slope standard errors
+        speed = float(np.linalg.norm(v))
+        if speed >= cfg.min_target_speed and speed > cfg.velocity_significance * float(
+            np.linalg.norm(se * v / speed)  # the error along the motion
+        ):
+            return intercept + v * t[-1], v
+        return np.median(xy, axis=0), np.zeros(2)
 
     def _make_plan(self, theta_real: np.ndarray, grasp: GraspPose, now: float) -> Plan:
-        """Algorithm 1's plan for ``grasp``, led by the target's motion when it moves."""
+        """Algorithm 1's plan for ``grasp``: at the robust fit's position when
+        ``smooth_target`` (orientation and height from the newest pose), led by the target's
+        motion when it moves."""
+        fitted, v = self.target_fit()
+        if self.config.smooth_target and fitted is not None:
+            grasp = grasp.translated(dx=fitted[0] - grasp.x, dy=fitted[1] - grasp.y)
         plan = self._plan_for(theta_real, grasp, now)
-        v = self.target_velocity()
         speed = float(np.linalg.norm(v))
         if speed == 0.0:
             return plan

@@ -416,7 +416,25 @@ def summarise(results: list[EpisodeResult]) -> dict:
         "visibility_tracking_mean": float(np.mean(vis_tr)) if vis_tr else math.nan,
         "time_to_grasp_median_s": float(np.median(ttg)) if ttg else math.nan,
         "outcomes": [r.outcome for r in results],
+        # one row per episode, to tell a drop from a miss (grasp error) or a slow detector
+        "per_episode": [
+            {
+                "seed": r.seed,
+                "outcome": r.outcome,
+                "time_to_grasp_s": _finite(r.time_to_grasp_s),
+                "visibility": _finite(r.visibility),
+                "final_grasp_error_m": _finite(r.final_grasp_error_m),
+                "detection_error_median_m": _finite(r.detection_error_median_m),
+                "lift_m": _finite(r.lift_m),
+            }
+            for r in results
+        ],
     }
+
+
+def _finite(x: float) -> float | None:
+    """JSON has no NaN: a missing figure is null."""
+    return round(float(x), 4) if math.isfinite(x) else None
 
 
 def _print(r: EpisodeResult) -> None:

@@ -320,3 +320,55 @@ def test_one_bad_pose_does_not_fake_a_motion():
         planner.on_joint_state(*standing_state(), 0.1 * k)
         planner.on_grasp(base.translated(dx=0.06 if k == 7 else 0.0), 0.1 * k)
     assert planner.target_velocity() == pytest.approx([0.0, 0.0])
+
+
+def _feed(planner, poses):
+    for t, grasp in poses:
+        planner.on_joint_state(*standing_state(), t)
+        planner.on_grasp(grasp, t)
+
+
+def test_scatter_of_a_still_target_is_not_read_as_motion():
+    # GDC-like scatter: 1.5 cm per axis at 10 Hz over 1 s. The significance test keeps the
+    # velocity at zero (the old two-thirds difference read such scatter as several cm/s).
+    base = GraspPose.top_down(0.75, -0.1, -0.3, roll=0.0)
+    rng = np.random.default_rng(0)
+    moving = 0
+    for _ in range(100):
+        planner = JointTrajectoryPlanner(PlannerConfig(max_pose_jump=0.5))
+        noise = rng.normal(0.0, 0.015, (11, 2))
+        _feed(planner, [(0.1 * k, base.translated(*noise[k])) for k in range(11)])
+        moving += bool(np.any(planner.target_velocity()))
+    assert moving <= 3
+
+
+def test_noisy_moving_target_velocity_is_found():
+    base = GraspPose.top_down(0.75, -0.1, -0.3, roll=0.0)
+    rng = np.random.default_rng(1)
+    for _ in range(20):
+        planner = JointTrajectoryPlanner(PlannerConfig(max_pose_jump=0.5))
+        noise = rng.normal(0.0, 0.005, (11, 2))
+        _feed(
+            planner,
+            [(0.1 * k, base.translated(noise[k, 0], 0.01 * k + noise[k, 1])) for k in range(11)],
+        )
+        assert planner.target_velocity() == pytest.approx([0.0, 0.1], abs=0.03)
+
+
+def test_plan_aims_at_the_fit_not_at_a_last_bad_pose():
+    # Ten poses that flip between two spots 5 cm apart, then two close-up poses 6 cm off in x
+    # (as GDC gives just before d_min): the plan aims at the fit of the window, within 2.5 cm
+    # of the true point, where the newest pose is 6 cm off.
+    truth = np.array([0.75, -0.10])
+    base = GraspPose.top_down(*truth, -0.3, roll=0.0)
+    poses = [(0.1 * k, base.translated(dy=0.025 if k % 2 else -0.025)) for k in range(10)]
+    poses += [(1.0, base.translated(dx=0.06)), (1.1, base.translated(dx=0.06))]
+    planner = JointTrajectoryPlanner(PlannerConfig(max_pose_jump=0.5))
+    _feed(planner, poses)
+    plan = planner._make_plan(planner.theta_real, planner.current_grasp(), 1.1)
+    goal = planner.kin.tool_point(plan.goal)[:2]
+    assert np.linalg.norm(goal - truth) < 0.025
+    raw = JointTrajectoryPlanner(PlannerConfig(max_pose_jump=0.5, smooth_target=False))
+    _feed(raw, poses)
+    plan = raw._make_plan(raw.theta_real, raw.current_grasp(), 1.1)
+    assert np.linalg.norm(raw.kin.tool_point(plan.goal)[:2] - truth) > 0.05

@@ -1,0 +1,46 @@
+"""grasp_scenario's statistics without running the graph: summarise() and eq. 26's window."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from sim_bridge.scenario_runner import EpisodeResult, _in_view_ratio, summarise
+
+
+def _result(seed, success, ttg, vis, err):
+    return EpisodeResult(
+        scenario="dts", seed=seed, success=success, outcome="lifted" if success else "dropped",
+        time_to_grasp_s=ttg, visibility=vis, visibility_tracking=1.0, replans=10, grasp_poses=30,
+        final_grasp_error_m=err, detection_error_median_m=0.02, lift_m=0.19 if success else 0.0,
+        sim_time_s=9.0, wall_time_s=25.0,
+    )  # fmt: skip
+
+
+def test_summary_statistics_and_per_episode_rows():
+    results = [
+        _result(100, True, 3.0, 0.8, 0.02),
+        _result(101, False, 5.0, 0.6, 0.15),
+        _result(102, True, 4.0, math.nan, math.nan),
+    ]
+    out = summarise(results)
+    assert out["episodes"] == 3 and out["success_rate"] == pytest.approx(2 / 3)
+    assert out["visibility_mean"] == pytest.approx(0.7)  # NaN episodes are left out
+    assert out["time_to_grasp_median_s"] == pytest.approx(3.5)  # successes only
+    rows = out["per_episode"]
+    assert [r["seed"] for r in rows] == [100, 101, 102]
+    assert rows[1]["outcome"] == "dropped" and rows[1]["final_grasp_error_m"] == 0.15
+    assert rows[2]["visibility"] is None  # NaN -> null: the JSON stays standard
+    json.loads(json.dumps(out, allow_nan=False))
+
+
+def test_eq26_window():
+    t = np.arange(10) * 0.1
+    seen = [True] * 6 + [False] * 4
+    assert _in_view_ratio(t, seen, 0.0, 0.9) == pytest.approx(0.6)
+    assert _in_view_ratio(t, seen, 0.0, 0.5) == 1.0
+    assert math.isnan(_in_view_ratio(t, seen, None, 0.5))
+    assert math.isnan(_in_view_ratio(t, seen, 0.5, 0.5))
