@@ -470,6 +470,9 @@ def main(argv=None) -> int:
                        help="fault: share of camera frames never published")  # fmt: skip
         p.add_argument("--hide-target", type=float, nargs=2, metavar=("T0", "T1"),
                        help="fault: the target is invisible to the camera from T0 to T1")  # fmt: skip
+        p.add_argument("--param", action="append", default=[], metavar="NODE:NAME:=VALUE",
+                       help="override a node parameter for the episodes (repeatable), e.g. "
+                       "gdc:d_min:=0.25")  # fmt: skip
     run.add_argument("--log-dir", type=Path)
     run.add_argument(
         "--record", type=Path, metavar="DIR",
@@ -484,10 +487,15 @@ def main(argv=None) -> int:
         camera_drop_rate=args.drop_frames,
         hide_target=tuple(args.hide_target) if args.hide_target else None,
     )
+    params = tuple(args.param)
+    for item in params:
+        node, sep, rest = item.partition(":")
+        if not sep or ":=" not in rest or node not in ALL_NODES:
+            parser.error(f"--param {item!r}: expected NODE:NAME:=VALUE, NODE one of {ALL_NODES}")
     if args.command == "run":
         r = run_episode(
             args.scenario, args.seed, args.timeout, mode=args.mode, log_dir=args.log_dir,
-            record_dir=args.record, faults=faults,
+            record_dir=args.record, faults=faults, extra_params=params,
         )  # fmt: skip
         _print(r)
         if args.record:
@@ -503,18 +511,22 @@ def main(argv=None) -> int:
     def run_batch(scenario: str) -> dict:
         results = []
         for i in range(args.episodes):
-            r = run_episode(scenario, args.seed + i, args.timeout, mode=args.mode, faults=faults)
+            r = run_episode(
+                scenario, args.seed + i, args.timeout, mode=args.mode, faults=faults,
+                extra_params=params,
+            )  # fmt: skip
             _print(r)
             results.append(r)
         return summarise(results)
 
     if args.command == "batch":
         out = run_batch(args.scenario)
+        out["params"] = list(params)
     else:
         wall0 = time.monotonic()
         out = {
             "command": f"grasp_scenario bench --episodes {args.episodes} --seed {args.seed} "
-            f"--mode {args.mode}",
+            f"--mode {args.mode}" + "".join(f" --param {p}" for p in params),
             "episodes_per_scenario": args.episodes,
             "seeds": [args.seed, args.seed + args.episodes - 1],
             "scenarios": {name: run_batch(name) for name in SCENARIOS[:4]},

@@ -44,3 +44,13 @@ def test_eq26_window():
     assert _in_view_ratio(t, seen, 0.0, 0.5) == 1.0
     assert math.isnan(_in_view_ratio(t, seen, None, 0.5))
     assert math.isnan(_in_view_ratio(t, seen, 0.5, 0.5))
+
+
+@pytest.mark.parametrize("bad", ["foo", "gdc:d_min=0.25", "camera:d_min:=0.25"])
+def test_param_overrides_are_validated(bad, capsys):
+    from sim_bridge.scenario_runner import main
+
+    with pytest.raises(SystemExit) as exc:
+        main(["batch", "--episodes", "1", "--param", bad])
+    assert exc.value.code == 2
+    assert "NODE:NAME:=VALUE" in capsys.readouterr().err
