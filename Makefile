@@ -63,6 +63,7 @@ bench: install
 	$(PY) -m jtp_planner.bench sweep --json results/jtp_sweep.json
 	$(PY) -m jtp_planner.bench visibility --json results/jtp_visibility.json
 	$(PY) -m des_lgcnn_grasp.gdc_eval --n 60 --threads 1 --json results/gdc_latency.json
+	$(PY) -m des_lgcnn_grasp.gdc_eval --approach --n 12 --seed 500 --threads 1 --json results/gdc_approach.json
 	$(PY) -m sim_bridge.scenario_runner bench --episodes $(SCENARIO_EPISODES) --seed 100 --json results/scenarios.json
 
 lint: install

@@ -13,7 +13,8 @@ gdc:
     border_margin_px: 4.0            # a box this close to the image border is truncated: rejected
     grasp_pitch: -1.5707963267948966 # theta_gp: grasp from above
     grasp_depth_offset: 0.03         # m past the seen surface along the approach axis
-    d_min: 0.20                      # m: stop detecting once the EE is this close to the grasp
+    d_min: 0.25                      # m: stop detecting once the EE is this close to the grasp
+                                     # (closer, poses are ~7 cm off: gdc_eval --approach)
     stamp_tolerance: 0.005           # s: colour / depth / CameraInfo stamps must agree
     joint_state_timeout: 0.5         # s: older joint states cannot place a grasp
     threads: 1                       # per network; 2 only helps on an idle machine

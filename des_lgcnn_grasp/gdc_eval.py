@@ -6,6 +6,10 @@ true grasp region in arm_base_link: the segment of its long axis (within ``REGIO
 of the centre) ``grasp depth`` below the top face; roll error = angle between the predicted jaw
 axis and the bag's short side, modulo pi. ``python -m des_lgcnn_grasp.gdc_eval --json PATH``
 writes results/gdc_latency.json-style output (`make bench`).
+
+``--approach``: the same pipeline on frames taken along the JTP's own plans from home to the bag
+(static layouts), binned by the tool-to-target distance d: how close GDC still gives good poses,
+which sets gdc's ``d_min`` (JSON ``results/gdc_approach.json``).
 """
 
 from __future__ import annotations
@@ -117,6 +121,73 @@ def evaluate(
     )
 
 
+APPROACH_BINS = ((0.12, 0.20), (0.20, 0.25), (0.25, 0.30), (0.30, 0.40), (0.40, 0.60), (0.60, 2.0))
+
+
+def evaluate_approach(
+    pipeline: GdcPipeline, n: int = 8, seed: int = 500, image_size: tuple[int, int] = (640, 480)
+) -> list[dict]:
+    """GDC on frames along the JTP's plans from home to the bag of ``n`` static layouts; per
+    bin of tool-to-target distance: frames, detections, rejection reasons and the position
+    error to the bag's centre grasp point (median, and its mean along the bag's long axis)."""
+    from jtp_planner.planner import JointTrajectoryPlanner
+    from quadruped_grasp import names
+
+    sim = Simulation(SimConfig(camera_width=image_size[0], camera_height=image_size[1]))
+    depth = pipeline.config.grasp_depth_offset
+    truth = GroundTruthGrasp(pipeline.robot, grasp_depth=depth)
+    planner = JointTrajectoryPlanner()
+    home = np.array([ARM_HOME[j] for j in names.ARM_JOINTS])
+    rows: list[tuple[float, np.ndarray | None, str]] = []
+    try:
+        for i in range(n):
+            layout = make_scenario("static", seed + i).layout
+            sim.reset(layout)
+            base, target = pose_se3(*sim.base_pose()), pose_se3(*sim.target_pose())
+            arm_T_target = truth.arm_T_target(base, target)
+            plan = planner.plan_from(home, truth.grasp(base, target))
+            for k in range(0, len(plan.waypoints), 2):
+                joints = dict(layout.joint_positions)
+                joints.update(zip(names.ARM_JOINTS, plan.waypoints[k].tolist(), strict=True))
+                sim.reset(replace(layout, joint_positions=joints))
+                frame = sim.render_camera()
+                intr = PinholeIntrinsics(frame.fx, frame.fy, frame.cx, frame.cy, *image_size)
+                js = sim.joint_state()
+                try:
+                    result = pipeline.process(
+                        frame.rgb,
+                        frame.depth_m,
+                        intr,
+                        dict(zip(js.names, js.position, strict=True)),
+                    )
+                except GdcRejected as exc:
+                    rows.append((float(plan.distances[k]), None, exc.reason))
+                    continue
+                p = arm_T_target.actInv(result.grasp_pose.position)  # bag frame, x = long axis
+                rows.append((float(plan.distances[k]), p - [0.0, 0.0, BAG_HALF_HEIGHT - depth], ""))
+    finally:
+        sim.close()
+    out = []
+    for lo, hi in APPROACH_BINS:
+        sel = [r for r in rows if lo <= r[0] < hi]
+        errs = np.array([r[1] for r in sel if r[1] is not None]).reshape(-1, 3)
+        reasons: dict[str, int] = {}
+        for r in sel:
+            if r[1] is None:
+                reasons[r[2]] = reasons.get(r[2], 0) + 1
+        norms = np.linalg.norm(errs, axis=1)
+        out.append({
+            "d_m": [lo, hi],
+            "frames": len(sel),
+            "detected": int(len(errs)),
+            "rejected": reasons,
+            "error_median_m": float(np.median(norms)) if len(errs) else None,
+            "error_max_m": float(norms.max()) if len(errs) else None,
+            "long_axis_error_mean_m": float(errs[:, 0].mean()) if len(errs) else None,
+        })  # fmt: skip
+    return out
+
+
 def main(argv=None) -> int:
     from des_lgcnn_grasp.inference import GraspPredictor
     from des_lgcnn_grasp.yolo.infer import Detector, DetectorConfig
@@ -129,12 +200,22 @@ def main(argv=None) -> int:
     parser.add_argument("--grasp-model", default="nets/des_lgcnn_rgbd.pt")
     parser.add_argument("--threads", type=int, default=2)
     parser.add_argument("--json", type=Path)
+    parser.add_argument("--approach", action="store_true",
+                        help="error vs tool-to-target distance along JTP plans (--n layouts)")  # fmt: skip
     args = parser.parse_args(argv)
     detector = Detector.from_files(
         resolve_model_path(args.detector), resolve_model_path(args.classes),
         DetectorConfig(num_threads=args.threads),
     )  # fmt: skip
     predictor = GraspPredictor(resolve_model_path(args.grasp_model), threads=args.threads)
+    if args.approach:
+        bins = evaluate_approach(GdcPipeline(detector, predictor), n=args.n, seed=args.seed)
+        out = {"layouts": args.n, "seed": args.seed, "scenario": "static", "bins": bins}
+        print(json.dumps(out, indent=2))
+        if args.json:
+            args.json.parent.mkdir(parents=True, exist_ok=True)
+            args.json.write_text(json.dumps(out, indent=2))
+        return 0
     summary = evaluate(GdcPipeline(detector, predictor), n=args.n, seed=args.seed)
     out = {
         "stages_ms": summary.stages_ms,

@@ -62,7 +62,7 @@ class GdcNode(Node):
         )
         self.stamp_tolerance = p("stamp_tolerance", 0.005).value
         self.joint_state_timeout = p("joint_state_timeout", 0.5).value  # s of node-clock time
-        self.d_min = p("d_min", 0.20).value
+        self.d_min = p("d_min", 0.25).value
         self.publish_debug = p("publish_debug_image", True).value
         threads = p("threads", 1).value
         detector = Detector.from_files(

@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import re
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -80,3 +83,20 @@ def test_no_target_no_depth_and_bad_images_are_rejected_with_reasons(pipeline, f
         "decode",
         "transform",
     }
+
+
+def test_gdc_poses_are_good_wherever_gdc_publishes(pipeline):
+    """Along the JTP's approach, the poses GDC publishes (beyond its configured d_min) have a
+    median error < 3.5 cm in every distance bin; closer than d_min they would not (the reason for
+    the value)."""
+    from des_lgcnn_grasp.gdc_eval import evaluate_approach
+
+    text = (Path(__file__).parents[1] / "config" / "gdc.yaml").read_text()
+    d_min = float(re.search(r"^\s*d_min:\s*([0-9.]+)", text, re.M).group(1))
+    bins = evaluate_approach(pipeline, n=12, seed=500)  # as results/gdc_approach.json
+    published = [b for b in bins if b["d_m"][0] >= d_min and b["detected"]]
+    assert published and sum(b["detected"] for b in published) >= 40
+    for b in published:
+        assert b["error_median_m"] < 0.035, b
+    inside = [b for b in bins if b["d_m"][1] <= d_min and b["detected"]]
+    assert inside and max(b["error_median_m"] for b in inside) > 0.05
