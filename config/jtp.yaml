@@ -22,9 +22,9 @@ jtp:
     outlier_patience: 3         # this many outliers in a row are taken as a real move (0: no gate)
     pose_timeout: 1.0           # s without a grasp pose during the approach: hold, resume on the next
     hold_min_distance: 0.30     # m: closer than this the approach goes on without fresh poses
-    velocity_window: 1.0        # s of grasp poses for the target fit (0: no lead, no fit)
+    velocity_window: 1.5        # s of grasp poses for the target fit (0: no lead, no fit)
     min_target_speed: 0.04      # m/s: slower counts as still
-    velocity_significance: 3.0  # standard errors a fitted speed must exceed to count
+    velocity_significance: 2.5  # standard errors a fitted speed must exceed to count
     smooth_target: true         # plan for the fit's position, not the newest pose's
     max_lead: 0.08              # m: most the plan leads a moving target by
     max_lead_horizon: 1.0       # s the lead looks ahead at most

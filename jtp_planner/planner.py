@@ -101,9 +101,9 @@ class PlannerConfig:
     # velocity of the grasp poses of the last velocity_window (``target_velocity``: a robust
     # line fit, kept when significant); the lead looks ahead at most max_lead_horizon and is
     # capped at max_lead. 0 window: plan for the last pose, as the paper does.
-    velocity_window: float = 1.0  # s
+    velocity_window: float = 1.5  # s
     min_target_speed: float = 0.04  # m/s below which the target counts as still
-    velocity_significance: float = 3.0  # standard errors a speed must exceed to count
+    velocity_significance: float = 2.5  # standard errors a speed must exceed to count
     # Plan for the fit's position (see ``target_fit``) rather than the newest pose's.
     smooth_target: bool = True
     max_lead: float = 0.08  # m

@@ -372,3 +372,28 @@ def test_plan_aims_at_the_fit_not_at_a_last_bad_pose():
     _feed(raw, poses)
     plan = raw._make_plan(raw.theta_real, raw.current_grasp(), 1.1)
     assert np.linalg.norm(raw.kin.tool_point(plan.goal)[:2] - truth) > 0.05
+
+
+def test_motion_is_found_through_a_flipping_grasp_spot():
+    # GDC's best grasp on the bag flips between two spots 5 cm apart along its long axis (here
+    # y) from frame to frame; over the default 1.5 s window a 0.08 m/s drag is still found, and
+    # a still bag is not read as moving.
+    base = GraspPose.top_down(0.75, -0.1, -0.3, roll=0.0)
+    rng = np.random.default_rng(2)
+
+    def fitted_speed(v):
+        planner = JointTrajectoryPlanner(PlannerConfig(max_pose_jump=0.5))
+        for k in range(20):  # 8 Hz for 2.5 s
+            t = k / 8.0
+            flip = 0.025 if rng.random() < 0.5 else -0.025
+            dx, dy = rng.normal(0.0, 0.008, 2)
+            planner.on_joint_state(*standing_state(), t)
+            planner.on_grasp(base.translated(dx, v * t + flip + dy), t)
+        return planner.target_velocity()
+
+    still = [fitted_speed(0.0) for _ in range(50)]
+    assert sum(bool(np.any(v)) for v in still) <= 1
+    moving = [fitted_speed(0.08) for _ in range(50)]
+    found = [v for v in moving if np.any(v)]
+    assert len(found) >= 45
+    assert np.median([v[1] for v in found]) == pytest.approx(0.08, abs=0.015)
