@@ -15,7 +15,7 @@ jtp:
     trigger_fraction: 1.0       # optimise when theta > trigger * FOV/2 (1: out of view only)
     close_duration: 1.0         # s for the jaw to close
     arrival_tolerance: 0.02     # rad
-    arrival_timeout: 3.0        # s
+    arrival_timeout: 1.0        # s after the plan before closing anyway (the arm is blocked)
     max_pose_age: 2.0           # s
     max_pose_jump: 0.03         # m: outlier gate, G_r farther than this + speed * dt is ignored
     max_target_speed: 0.2       # m/s the gate allows the target to move

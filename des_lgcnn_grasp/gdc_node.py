@@ -40,6 +40,7 @@ from quadruped_grasp.image_conversion import (
     depth_to_metres,
     numpy_to_image,
 )
+from quadruped_grasp.joint_history import JointHistory
 from quadruped_grasp.qos import CAMERA_RELIABLE, RELIABLE
 from quadruped_grasp.robot_model import RobotModel, resolve_model_path
 from quadruped_grasp.ros_entry import spin_node
@@ -82,8 +83,11 @@ class GdcNode(Node):
         self._color: deque = deque(maxlen=5)
         self._depth: deque = deque(maxlen=5)
         self._info: deque = deque(maxlen=5)
-        self._joints: dict[str, float] = {}
+        self._joints: dict[str, float] = {}  # the newest (d_min test: where the EE is now)
         self._joint_stamp = -math.inf
+        # Each frame is mapped with the arm pose at its own stamp, not the newest one: a frame
+        # handled late would otherwise get a camera pose from after the picture was taken.
+        self._history = JointHistory(horizon_s=2.0)
         self._last_grasp_point: np.ndarray | None = None
         self._stopped = False
 
@@ -145,6 +149,7 @@ class GdcNode(Node):
             if math.isfinite(v):
                 self._joints[n] = float(v)
         self._joint_stamp = stamp_seconds(msg.header.stamp)
+        self._history.add(self._joint_stamp, msg.name, msg.position)
 
     def _on_frame(self, queue: deque, msg) -> None:
         queue.append(msg)
@@ -201,10 +206,14 @@ class GdcNode(Node):
         self.counters["frames"] += 1
         stamp = stamp_seconds(color.header.stamp)
         try:
-            if not self._joints or stamp - self._joint_stamp > self.joint_state_timeout:
+            at_frame = self._history.at(stamp)
+            if at_frame is None or at_frame[1] > self.joint_state_timeout:
                 raise GdcRejected(
-                    "no_joint_state", "no recent /joint_states: cannot place the grasp"
+                    "no_joint_state",
+                    f"no /joint_states within {self.joint_state_timeout:.2f} s of the frame: "
+                    "cannot place the grasp",
                 )
+            joints_at_frame = at_frame[0]
             if self._within_d_min():
                 self.counters["skipped_within_d_min"] += 1
                 return
@@ -222,7 +231,9 @@ class GdcNode(Node):
                 intrinsics = PinholeIntrinsics.from_k(info.k, info.width, info.height)
             except (ImageConversionError, ValueError) as exc:
                 raise GdcRejected("bad_image", str(exc)) from None
-            result = self.pipeline.process(rgb, depth_m, intrinsics, self._joints, self.target_type)
+            result = self.pipeline.process(
+                rgb, depth_m, intrinsics, joints_at_frame, self.target_type
+            )
         except GdcRejected as exc:
             self._count(exc.reason)
             self.get_logger().warning(

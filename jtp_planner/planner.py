@@ -85,7 +85,7 @@ class PlannerConfig:
     gripper_closed: float = 0.0
     close_duration: float = 1.0  # s the jaw gets before the grasp counts as done
     arrival_tolerance: float = 0.02  # rad, largest joint error accepted as "at the goal"
-    arrival_timeout: float = 3.0  # s after the plan's end before closing anyway
+    arrival_timeout: float = 1.0  # s after the plan's end before closing anyway (arm blocked)
     max_pose_age: float = 2.0  # s: grasp poses older than the joint state are ignored
     # Outlier gate: a G_r farther than max_pose_jump + max_target_speed * dt from the last
     # accepted one is ignored, unless outlier_patience such poses come in a row (then the target
@@ -469,10 +469,10 @@ class JointTrajectoryPlanner:
         A Theil-Sen line per axis (the median of all pairwise slopes, so a few bad poses cannot
         fake a motion). The velocity is kept only when significant: at least
         ``min_target_speed`` and more than ``velocity_significance`` standard errors (from the
-        residuals' MAD) from zero; otherwise it is zero and the position is the median of the
-        window. GDC's best grasp can flip between two spots on the bag and its last poses before
-        d_min, from close up, can be several cm off: the fit, not the newest pose, is what a
-        plan should aim at. (None, 0) with fewer than 6 poses or when they span less than half
+        residuals' MAD) from zero; otherwise it is zero (no lead), the position still the
+        line's at the newest pose. GDC's best grasp can flip between two spots on the bag and
+        its last poses before d_min, from close up, can be several cm off: the fit, not the
+        newest pose, is what a plan should aim at. (None, 0) with fewer than 6 poses or when they span less than half
         the window."""
         cfg = self.config
         hist = self._pose_history
@@ -498,7 +498,9 @@ class JointTrajectoryPlanner:
             np.linalg.norm(se * v / speed)  # the error along the motion
         ):
             return intercept + v * t[-1], v
-        return np.median(xy, axis=0), np.zeros(2)
+        # Not significantly moving: the line still gives the position at the newest pose (a
+        # window median would lag a slow drag by half the window), without a lead.
+        return intercept + v * t[-1], np.zeros(2)
 
     def _make_plan(self, theta_real: np.ndarray, grasp: GraspPose, now: float) -> Plan:
         """Algorithm 1's plan for ``grasp``: at the robust fit's position when

@@ -16,6 +16,7 @@ from ros_helpers import next_domain_id, spin_until, stamp_seconds
 from sensor_msgs.msg import CameraInfo, Image, JointState, RegionOfInterest
 
 from des_lgcnn_grasp.gdc_node import GdcNode
+from des_lgcnn_grasp.gdc_pipeline import GdcRejected
 from quadruped_grasp import names
 from quadruped_grasp.image_conversion import numpy_to_image
 from quadruped_grasp.robot_model import standing_joint_positions
@@ -149,3 +150,32 @@ def test_bad_frames_are_counted_by_reason_and_nothing_is_published(gdc, case, re
     assert spin_until(probe, executor, lambda: node.counters.get(reason, 0) == 1, 10), node.counters
     assert poses == []
     assert node.counters["frames"] == 1
+
+
+def test_a_late_frame_is_placed_with_the_arm_pose_of_its_own_stamp(gdc):
+    """The arm moved after the picture was taken (a late frame): the pipeline gets the joints
+    at the frame's stamp, not the newest ones; a frame far from any joint state is rejected."""
+    node, probe, executor, pubs, _ = gdc
+    seen: list[dict] = []
+
+    def capture(rgb, depth, intrinsics, joints, target_type):
+        seen.append(dict(joints))
+        raise GdcRejected("no_target", "captured")
+
+    node.pipeline.process = capture
+    pose = standing_joint_positions()
+    for t, j1 in ((1.0, 0.0), (1.2, 0.4)):  # joint1 moves 0.4 rad between 1.0 and 1.2 s
+        js = JointState()
+        js.header.stamp = rclpy.time.Time(seconds=t).to_msg()
+        js.name = list(pose)
+        js.position = [j1 if n == names.ARM_JOINTS[0] else v for n, v in pose.items()]
+        pubs["js"].publish(js)
+    assert spin_until(probe, executor, lambda: len(node._history) == 2, 10)
+    rgb = np.full((48, 64, 3), 90, np.uint8)
+    depth = np.full((48, 64), 0.8, np.float32)
+    _frame(gdc, rgb, depth, joints=False, t=1.05)
+    assert spin_until(probe, executor, lambda: len(seen) == 1, 10), node.counters
+    assert seen[0][names.ARM_JOINTS[0]] == pytest.approx(0.1)  # at 1.05 s, not 0.4 (newest)
+    _frame(gdc, rgb, depth, joints=False, t=3.0)  # 1.8 s after the newest joint state
+    assert spin_until(probe, executor, lambda: node.counters.get("no_joint_state", 0) == 1, 10)
+    assert len(seen) == 1
