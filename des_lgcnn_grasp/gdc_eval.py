@@ -55,12 +55,27 @@ class GdcSummary:
     samples: list[GdcSample]
 
 
+def grasp_offset(pipeline_result, arm_T_target, grasp_depth: float) -> np.ndarray:
+    """The predicted grasp point minus the bag's centre grasp point (``grasp_depth`` below its
+    top face), in the bag's frame: x along its long axis."""
+    p = arm_T_target.actInv(pipeline_result.grasp_pose.position)
+    return p - np.array([0.0, 0.0, BAG_HALF_HEIGHT - grasp_depth])
+
+
+def process_frame(pipeline: GdcPipeline, sim: Simulation, image_size: tuple[int, int]):
+    """Render the wrist camera and run the pipeline on it (raises ``GdcRejected``)."""
+    frame = sim.render_camera()
+    k = PinholeIntrinsics(frame.fx, frame.fy, frame.cx, frame.cy, *image_size)
+    js = sim.joint_state()
+    joint_map = dict(zip(js.names, js.position, strict=True))
+    return pipeline.process(frame.rgb, frame.depth_m, k, joint_map)
+
+
 def score(pipeline_result, arm_T_target, grasp_depth: float) -> tuple[float, float]:
     """(position error to the true grasp region, roll error in degrees modulo 180)."""
-    p = arm_T_target.actInv(pipeline_result.grasp_pose.position)  # in the bag's frame
-    dx = max(0.0, abs(p[0]) - REGION_HALF_LENGTH)
-    dz = p[2] - (BAG_HALF_HEIGHT - grasp_depth)
-    pos_err = math.sqrt(dx * dx + p[1] ** 2 + dz * dz)
+    off = grasp_offset(pipeline_result, arm_T_target, grasp_depth)
+    dx = max(0.0, abs(off[0]) - REGION_HALF_LENGTH)
+    pos_err = math.sqrt(dx * dx + off[1] ** 2 + off[2] ** 2)
     jaw = arm_T_target.rotation.T @ pipeline_result.grasp_pose.rotation()[:, 1]  # bag frame
     ang = math.degrees(math.atan2(jaw[0], jaw[1]))  # 0 when the jaw closes along the bag's Y
     roll_err = abs((ang + 90.0) % 180.0 - 90.0)
@@ -87,12 +102,8 @@ def evaluate(
             for j in list(ARM_HOME)[:4]:
                 joints[j] = ARM_HOME[j] + float(rng.uniform(-arm_jitter, arm_jitter))
             sim.reset(replace(scenario.layout, joint_positions=joints))
-            frame = sim.render_camera()
-            k = PinholeIntrinsics(frame.fx, frame.fy, frame.cx, frame.cy, *image_size)
-            js = sim.joint_state()
-            joint_map = dict(zip(js.names, js.position, strict=True))
             try:
-                result = pipeline.process(frame.rgb, frame.depth_m, k, joint_map)
+                result = process_frame(pipeline, sim, image_size)
             except GdcRejected as exc:
                 samples.append(GdcSample(name, seed + i, False, exc.reason))
                 continue
@@ -150,21 +161,13 @@ def evaluate_approach(
                 joints = dict(layout.joint_positions)
                 joints.update(zip(names.ARM_JOINTS, plan.waypoints[k].tolist(), strict=True))
                 sim.reset(replace(layout, joint_positions=joints))
-                frame = sim.render_camera()
-                intr = PinholeIntrinsics(frame.fx, frame.fy, frame.cx, frame.cy, *image_size)
-                js = sim.joint_state()
+                d = float(plan.distances[k])
                 try:
-                    result = pipeline.process(
-                        frame.rgb,
-                        frame.depth_m,
-                        intr,
-                        dict(zip(js.names, js.position, strict=True)),
-                    )
+                    result = process_frame(pipeline, sim, image_size)
                 except GdcRejected as exc:
-                    rows.append((float(plan.distances[k]), None, exc.reason))
+                    rows.append((d, None, exc.reason))
                     continue
-                p = arm_T_target.actInv(result.grasp_pose.position)  # bag frame, x = long axis
-                rows.append((float(plan.distances[k]), p - [0.0, 0.0, BAG_HALF_HEIGHT - depth], ""))
+                rows.append((d, grasp_offset(result, arm_T_target, depth), ""))
     finally:
         sim.close()
     out = []
@@ -208,27 +211,24 @@ def main(argv=None) -> int:
         DetectorConfig(num_threads=args.threads),
     )  # fmt: skip
     predictor = GraspPredictor(resolve_model_path(args.grasp_model), threads=args.threads)
+    pipeline = GdcPipeline(detector, predictor)
     if args.approach:
-        bins = evaluate_approach(GdcPipeline(detector, predictor), n=args.n, seed=args.seed)
+        bins = evaluate_approach(pipeline, n=args.n, seed=args.seed)
         out = {"layouts": args.n, "seed": args.seed, "scenario": "static", "bins": bins}
-        print(json.dumps(out, indent=2))
-        if args.json:
-            args.json.parent.mkdir(parents=True, exist_ok=True)
-            args.json.write_text(json.dumps(out, indent=2))
-        return 0
-    summary = evaluate(GdcPipeline(detector, predictor), n=args.n, seed=args.seed)
-    out = {
-        "stages_ms": summary.stages_ms,
-        "total_ms_median": summary.total_ms_median,
-        "total_ms_p90": summary.total_ms_p90,
-        "n": summary.n,
-        "recall": summary.recall,
-        "position_error_median_m": summary.position_error_median_m,
-        "roll_error_median_deg": summary.roll_error_median_deg,
-        "threads": args.threads,
-        "image": "640x480",
-        "samples": [asdict(s) for s in summary.samples],
-    }
+    else:
+        summary = evaluate(pipeline, n=args.n, seed=args.seed)
+        out = {
+            "stages_ms": summary.stages_ms,
+            "total_ms_median": summary.total_ms_median,
+            "total_ms_p90": summary.total_ms_p90,
+            "n": summary.n,
+            "recall": summary.recall,
+            "position_error_median_m": summary.position_error_median_m,
+            "roll_error_median_deg": summary.roll_error_median_deg,
+            "threads": args.threads,
+            "image": "640x480",
+            "samples": [asdict(s) for s in summary.samples],
+        }
     print(json.dumps({k: v for k, v in out.items() if k != "samples"}, indent=2))
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)

@@ -83,10 +83,9 @@ class GdcNode(Node):
         self._color: deque = deque(maxlen=5)
         self._depth: deque = deque(maxlen=5)
         self._info: deque = deque(maxlen=5)
-        self._joints: dict[str, float] = {}  # the newest (d_min test: where the EE is now)
-        self._joint_stamp = -math.inf
         # Each frame is mapped with the arm pose at its own stamp, not the newest one: a frame
-        # handled late would otherwise get a camera pose from after the picture was taken.
+        # handled late would otherwise get a camera pose from after the picture was taken. The
+        # newest sample says where the EE is now (the d_min test).
         self._history = JointHistory(horizon_s=2.0)
         self._last_grasp_point: np.ndarray | None = None
         self._stopped = False
@@ -129,7 +128,7 @@ class GdcNode(Node):
 
     @property
     def has_joint_state(self) -> bool:
-        return bool(self._joints)
+        return self._history.latest is not None
 
     # --- inputs ---------------------------------------------------------------------------
     def _count(self, reason: str) -> None:
@@ -145,11 +144,7 @@ class GdcNode(Node):
         if len(msg.position) != len(msg.name):
             self._count("bad_joint_state")
             return
-        for n, v in zip(msg.name, msg.position, strict=True):
-            if math.isfinite(v):
-                self._joints[n] = float(v)
-        self._joint_stamp = stamp_seconds(msg.header.stamp)
-        self._history.add(self._joint_stamp, msg.name, msg.position)
+        self._history.add(stamp_seconds(msg.header.stamp), msg.name, msg.position)
 
     def _on_frame(self, queue: deque, msg) -> None:
         queue.append(msg)
@@ -189,9 +184,10 @@ class GdcNode(Node):
 
     # --- processing -----------------------------------------------------------------------
     def _within_d_min(self) -> bool:
-        if self._last_grasp_point is None:
+        latest = self._history.latest
+        if self._last_grasp_point is None or latest is None:
             return False
-        q = self.robot.q_from_joints(self._joints)
+        q = self.robot.q_from_joints(latest[1])
         ee = self.robot.relative_pose(q, names.ARM_BASE_FRAME, names.EE_FRAME).translation
         distance = float(np.linalg.norm(ee - self._last_grasp_point))
         if not self._stopped and distance < self.d_min:

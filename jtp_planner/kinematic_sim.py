@@ -35,7 +35,8 @@ class EpisodeConfig:
     detection_period: float = 0.1  # s, the simulated GDC's rate
     max_duration: float = 60.0  # s, an episode that has not closed the jaw by then fails
     densify_step: float = 0.02  # rad, baseline paths are resampled this finely
-    near_distance: float = 0.20  # m: out-of-view time with the tool closer is counted apart
+    # m: out-of-view time with the tool closer is counted apart (the planner's d_min)
+    near_distance: float = PlannerConfig.d_min
 
 
 @dataclass(frozen=True)

@@ -472,8 +472,8 @@ class JointTrajectoryPlanner:
         residuals' MAD) from zero; otherwise it is zero (no lead), the position still the
         line's at the newest pose. GDC's best grasp can flip between two spots on the bag and
         its last poses before d_min, from close up, can be several cm off: the fit, not the
-        newest pose, is what a plan should aim at. (None, 0) with fewer than 6 poses or when they span less than half
-        the window."""
+        newest pose, is what a plan should aim at. (None, 0) with fewer than 6 poses or when
+        they span less than half the window."""
         cfg = self.config
         hist = self._pose_history
         none = (None, np.zeros(2))
@@ -494,13 +494,12 @@ class JointTrajectoryPlanner:
         sigma = 1.4826 * np.median(np.abs(resid - intercept), axis=0)  # robust scatter (m)
         se = sigma / math.sqrt(float(np.sum((t - t.mean()) ** 2)))  # slope standard errors
         speed = float(np.linalg.norm(v))
-        if speed >= cfg.min_target_speed and speed > cfg.velocity_significance * float(
+        moving = speed >= cfg.min_target_speed and speed > cfg.velocity_significance * float(
             np.linalg.norm(se * v / speed)  # the error along the motion
-        ):
-            return intercept + v * t[-1], v
-        # Not significantly moving: the line still gives the position at the newest pose (a
-        # window median would lag a slow drag by half the window), without a lead.
-        return intercept + v * t[-1], np.zeros(2)
+        )
+        # Not significantly moving: still the line's position at the newest pose (a window
+        # median would lag a slow drag by half the window), but no lead.
+        return intercept + v * t[-1], v if moving else np.zeros(2)
 
     def _make_plan(self, theta_real: np.ndarray, grasp: GraspPose, now: float) -> Plan:
         """Algorithm 1's plan for ``grasp``: at the robust fit's position when

@@ -34,6 +34,7 @@ from trajectory_msgs.msg import JointTrajectory
 
 from quadruped_grasp import names
 from quadruped_grasp.image_conversion import color_to_rgb
+from quadruped_grasp.launch import LaunchError, ParamOverride
 from quadruped_grasp.qos import LATCHED
 from quadruped_grasp.robot_model import RobotModel
 from quadruped_grasp.ros_time import stamp_seconds
@@ -121,7 +122,6 @@ class EpisodeRecorder(Node):
         self.half_fov = math.radians(fov_deg) / 2.0
         self.phases: list[tuple[float, str]] = []
         self.first_detection: float | None = None
-        self.approach_t: float | None = None  # sim time of jtp's first plan
         self.grasp_poses = 0
         self.pose_errors: list[tuple[float, float]] = []  # (t, |GDC G_r - true grasp point|)
         self.arm_trajectories = 0
@@ -164,6 +164,10 @@ class EpisodeRecorder(Node):
     @property
     def phase(self) -> str:
         return self.phases[-1][1] if self.phases else "idle"
+
+    def entered(self, phase: str) -> float | None:
+        """Sim time at which jtp first reported ``phase`` (None: not yet)."""
+        return next((ts for ts, p in self.phases if p == phase), None)
 
     def _on_base(self, msg: PoseStamped) -> None:
         self.base = _pose(msg)
@@ -213,8 +217,6 @@ class EpisodeRecorder(Node):
 
     def _on_phase(self, msg: String) -> None:
         self.phases.append((self.now, msg.data))
-        if msg.data == "approach" and self.approach_t is None:
-            self.approach_t = self.now
 
     def _on_state(self, msg: JointState) -> None:
         self.now = stamp_seconds(msg.header.stamp)
@@ -326,8 +328,8 @@ def run_episode(
             if (
                 restart_gdc
                 and gdc_stopped_at is None
-                and rec.approach_t is not None
-                and rec.now >= rec.approach_t + faults.gdc_stop_at
+                and (approach_t := rec.entered("approach")) is not None
+                and rec.now >= approach_t + faults.gdc_stop_at
             ):
                 stop_graph(gdc_graph)
                 gdc_stopped_at = rec.now
@@ -358,7 +360,7 @@ def run_episode(
     start = rec.first_detection
     end = closing_t if closing_t is not None else (t[-1] if t.size else 0.0)
     visibility = _in_view_ratio(t, rec.in_view, start, end)
-    blind_t = next((ts for ts, p in rec.phases if p == "blind_approach"), None)
+    blind_t = rec.entered("blind_approach")
     visibility_tracking = _in_view_ratio(t, rec.in_view, start, blind_t)
     grasp_err = math.nan
     if closing_t is not None and t.size:
@@ -489,9 +491,12 @@ def main(argv=None) -> int:
     )
     params = tuple(args.param)
     for item in params:
-        node, sep, rest = item.partition(":")
-        if not sep or ":=" not in rest or node not in ALL_NODES:
-            parser.error(f"--param {item!r}: expected NODE:NAME:=VALUE, NODE one of {ALL_NODES}")
+        try:
+            node = ParamOverride.parse(item).node
+        except LaunchError as exc:
+            parser.error(str(exc))
+        if node not in ALL_NODES:
+            parser.error(f"--param {item!r}: NODE:NAME:=VALUE with NODE one of {ALL_NODES}")
     if args.command == "run":
         r = run_episode(
             args.scenario, args.seed, args.timeout, mode=args.mode, log_dir=args.log_dir,

@@ -31,6 +31,13 @@ def home():
     return np.array([ARM_HOME[j] for j in names.ARM_JOINTS])
 
 
+def _feed(planner, poses):
+    """(stamp, GraspPose) pairs, each after a standing joint state of the same stamp."""
+    for t, grasp in poses:
+        planner.on_joint_state(*standing_state(), t)
+        planner.on_grasp(grasp, t)
+
+
 def quat_xyzw(rotation):
     from quadruped_grasp.frames import quaternion_xyzw_from_matrix
 
@@ -298,18 +305,14 @@ def test_plans_lead_a_moving_target_and_not_a_still_one():
     assert planner.target_velocity() == pytest.approx([0.0, 0.0])
     assert goal_still[:2] == pytest.approx([0.75, -0.1], abs=1e-6)
     planner = JointTrajectoryPlanner(PlannerConfig(velocity_window=0.6, max_lead=0.10))
-    for t, grasp in moving[:-1]:
-        planner.on_joint_state(*standing_state(), t)
-        planner.on_grasp(grasp, t)
+    _feed(planner, moving[:-1])
     assert planner.target_velocity() == pytest.approx([0.0, 0.1], abs=1e-6)
     plan = planner._make_plan(planner.theta_real, moving[-1][1], moving[-1][0])
     lead = planner.kin.tool_point(plan.goal)[1] - moving[-1][1].y
     assert 0.0 < lead <= 0.10 + 1e-9  # ahead along the motion, capped
     assert lead == pytest.approx(min(0.1 * plan.times[-1], 0.10), abs=0.02)
     no_lead = JointTrajectoryPlanner(PlannerConfig(velocity_window=0.0))
-    for t, grasp in moving:
-        no_lead.on_joint_state(*standing_state(), t)
-        no_lead.on_grasp(grasp, t)
+    _feed(no_lead, moving)
     assert no_lead.target_velocity() == pytest.approx([0.0, 0.0])
 
 
@@ -320,12 +323,6 @@ def test_one_bad_pose_does_not_fake_a_motion():
         planner.on_joint_state(*standing_state(), 0.1 * k)
         planner.on_grasp(base.translated(dx=0.06 if k == 7 else 0.0), 0.1 * k)
     assert planner.target_velocity() == pytest.approx([0.0, 0.0])
-
-
-def _feed(planner, poses):
-    for t, grasp in poses:
-        planner.on_joint_state(*standing_state(), t)
-        planner.on_grasp(grasp, t)
 
 
 def test_scatter_of_a_still_target_is_not_read_as_motion():
@@ -383,12 +380,13 @@ def test_motion_is_found_through_a_flipping_grasp_spot():
 
     def fitted_speed(v):
         planner = JointTrajectoryPlanner(PlannerConfig(max_pose_jump=0.5))
+        poses = []
         for k in range(20):  # 8 Hz for 2.5 s
             t = k / 8.0
             flip = 0.025 if rng.random() < 0.5 else -0.025
             dx, dy = rng.normal(0.0, 0.008, 2)
-            planner.on_joint_state(*standing_state(), t)
-            planner.on_grasp(base.translated(dx, v * t + flip + dy), t)
+            poses.append((t, base.translated(dx, v * t + flip + dy)))
+        _feed(planner, poses)
         return planner.target_velocity()
 
     still = [fitted_speed(0.0) for _ in range(50)]
