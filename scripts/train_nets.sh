@@ -45,9 +45,12 @@ for spec in $MODELS; do
   name=${spec%%:*}; modality=${spec##*:}; run="$RUNS/${name}_${modality}"
   if has_stage train && [[ ! -f "$run/train.json" ]]; then
     resume=(); [[ -f "$run/last.pt" ]] && resume=(--resume)
+    # GR-ConvNet diverges under the paper's SGD lr 0.01 (loss 4.3 -> 120 -> NaN in 20 steps); it
+    # trains with its own paper's optimiser, Adam lr 1e-3, on the same epochs and lr steps.
+    recipe=(); [[ $name == grconvnet ]] && recipe=(--optimizer adam --lr 0.001)
     "${DL[@]}" train --data "$DATA" --out "$run" --model "$name" --modality "$modality" \
       --input-size "$SIZE" --schedule-scale "$SCALE" --seed 0 --split-seed 0 --threads "$THREADS" \
-      "${resume[@]}" --json "$run/train.json"
+      "${recipe[@]}" "${resume[@]}" --json "$run/train.json"
     cp "$run/model.pt" "$NETS/${name}_${modality}.pt"
     "${DL[@]}" export --weights "$NETS/${name}_${modality}.pt" --json "$run/export.json"
   fi
