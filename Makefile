@@ -35,7 +35,11 @@ $(STAMP): requirements.lock setup.py quadruped_grasp/nodes.py | sysdeps
 	$(PY) -m pip install -q --no-deps --no-build-isolation -e .
 	@rm -f $(VENV)/.installed-*; touch $@
 
+# The node executables import the package through its editable install: re-point it here when
+# the checkout moved or another clone's install took over .venv (nodes would run that code).
 install: sysdeps $(STAMP)
+	@(cd / && env -u PYTHONPATH $(CURDIR)/$(PY) -c 'import os, quadruped_grasp as q; raise SystemExit(os.path.dirname(os.path.dirname(q.__file__)) != "$(CURDIR)")') \
+	  || { echo "re-installing the editable package for $(CURDIR)"; $(PY) -m pip install -q --no-deps --no-build-isolation -e .; }
 
 DEMO_DIR ?= results/demo
 SCENARIO_EPISODES ?= 20
