@@ -15,6 +15,9 @@ gdc:
     grasp_depth_offset: 0.03         # m past the seen surface along the approach axis
     d_min: 0.25                      # m: stop detecting once the EE is this close to the grasp
                                      # (closer, poses are ~7 cm off: gdc_eval --approach)
+    track_candidates: 5              # quality peaks considered to keep the previous grasp (1 = off)
+    track_quality_ratio: 0.7         # a peak nearer the previous grasp wins if this good vs the best
+    track_max_age: 0.5               # s: older previous grasps do not steer the next one
     stamp_tolerance: 0.005           # s: colour / depth / CameraInfo stamps must agree
     joint_state_timeout: 0.5         # s: older joint states cannot place a grasp
     threads: 1                       # per network; 2 only helps on an idle machine

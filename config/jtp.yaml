@@ -7,8 +7,8 @@ jtp:
     waypoints: 30               # alpha, waypoints per plan (fixed on every replanning)
     replan_fraction: 0.1        # replan after this fraction of the waypoints
     max_joint_speed: 0.6        # rad/s
-    slow_distance: 0.25         # m: joints slow down below this tool-to-target distance
-    min_speed_scale: 0.5
+    slow_distance: 0.10         # m: joints slow down below this tool-to-target distance
+    min_speed_scale: 0.8        # (was 0.25 m / 0.5: more blind time, target drift in dts)
     optimise_visibility: true   # eq. 22 on waypoints that lose the target
     fov_deg: 0.0                # full cone angle; 0 = the robot description's camera FOV (67 deg)
     fov_kind: vertical          # vertical | horizontal | diagonal (when fov_deg is 0)
@@ -30,3 +30,7 @@ jtp:
     max_lead_horizon: 1.0       # s the lead looks ahead at most
     lift_height: 0.20           # m the closed gripper rises after the grasp (0: no lift)
     lift_duration: 2.0          # s
+    max_attempts: 3             # grasps per target: an empty jaw retreats and tries again (1: no retry)
+    empty_opening: 0.03         # m: a jaw closed further than this holds nothing
+    retreat_height: 0.35        # m the open jaw rises before the next attempt
+    retreat_duration: 1.5       # s

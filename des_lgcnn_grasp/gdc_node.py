@@ -60,7 +60,12 @@ class GdcNode(Node):
             grasp_depth_offset=p("grasp_depth_offset", 0.03).value,
             border_margin_px=p("border_margin_px", 4.0).value,
             grasp_pitch=p("grasp_pitch", -math.pi / 2).value,
+            track_candidates=p("track_candidates", 5).value,
+            track_quality_ratio=p("track_quality_ratio", 0.7).value,
         )
+        # The previous grasp steers the next one (GdcConfig's tracking) while it is this recent
+        # (s between the frames' stamps).
+        self.track_max_age = p("track_max_age", 0.5).value
         self.stamp_tolerance = p("stamp_tolerance", 0.005).value
         self.joint_state_timeout = p("joint_state_timeout", 0.5).value  # s of node-clock time
         self.d_min = p("d_min", 0.25).value
@@ -88,6 +93,7 @@ class GdcNode(Node):
         # newest sample says where the EE is now (the d_min test).
         self._history = JointHistory(horizon_s=2.0)
         self._last_grasp_point: np.ndarray | None = None
+        self._last_grasp_stamp = -math.inf
         self._stopped = False
 
         self.det_pub = self.create_publisher(RegionOfInterest, names.GDC_DETECTION, RELIABLE)
@@ -139,6 +145,7 @@ class GdcNode(Node):
             self.get_logger().info(f"target type: '{msg.data}'")
             self.target_type = msg.data
             self._last_grasp_point, self._stopped = None, False
+            self._last_grasp_stamp = -math.inf
 
     def _on_joint_state(self, msg: JointState) -> None:
         if len(msg.position) != len(msg.name):
@@ -227,9 +234,11 @@ class GdcNode(Node):
                 intrinsics = PinholeIntrinsics.from_k(info.k, info.width, info.height)
             except (ImageConversionError, ValueError) as exc:
                 raise GdcRejected("bad_image", str(exc)) from None
+            recent = 0.0 <= stamp - self._last_grasp_stamp <= self.track_max_age
             result = self.pipeline.process(
-                rgb, depth_m, intrinsics, joints_at_frame, self.target_type
-            )
+                rgb, depth_m, intrinsics, joints_at_frame, self.target_type,
+                previous_point=self._last_grasp_point if recent else None,
+            )  # fmt: skip
         except GdcRejected as exc:
             self._count(exc.reason)
             self.get_logger().warning(
@@ -239,6 +248,7 @@ class GdcNode(Node):
         self._publish(result, color.header)
         self.counters["grasps"] += 1
         self._last_grasp_point = result.point_arm_base
+        self._last_grasp_stamp = stamp
         self.last_stage_ms = result.stage_ms
         self.get_logger().debug(
             "latency " + ", ".join(f"{k} {v:.1f} ms" for k, v in result.stage_ms.items())

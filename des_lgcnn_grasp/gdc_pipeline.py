@@ -89,6 +89,19 @@ class GdcConfig:
     border_margin_px: float = 4.0
     min_depth_m: float = 0.1
     max_depth_m: float = 4.0
+    # Grasp tracking (closed loop): given the previous grasp point, the best of the top
+    # ``track_candidates`` quality peaks is kept only when no peak with at least
+    # ``track_quality_ratio`` of its quality lies nearer the previous point. A bag has several
+    # near-equal grasp spots along its long axis; flipping between them each frame reads as
+    # several cm of target motion downstream. 1 = off (always eq. 8's best pixel).
+    track_candidates: int = 5
+    track_quality_ratio: float = 0.7
+
+    def __post_init__(self) -> None:
+        if self.track_candidates < 1:
+            raise ValueError("track_candidates must be >= 1")
+        if not 0.0 < self.track_quality_ratio <= 1.0:
+            raise ValueError("track_quality_ratio must be in (0, 1]")
 
 
 @dataclass
@@ -207,6 +220,23 @@ class GdcPipeline:
         uu, vv = np.meshgrid(np.arange(size), np.arange(size))
         return np.exp(-((uu - cu) ** 2 + (vv - cv_) ** 2) / (2.0 * sigma**2))
 
+    def _track(self, grasps, crop: Crop, intrinsics, arm_T_opt, previous_point, best):
+        """The candidate nearest ``previous_point`` among the peaks good enough to keep.
+        Distances are horizontal: the grasp point lies ``grasp_depth_offset`` below the seen
+        surface along a vertical approach, the same for every candidate."""
+        floor = self.config.track_quality_ratio * best[0].grasp.quality
+        prev = np.asarray(previous_point, dtype=float)[:2]
+        chosen, nearest = best, float(np.linalg.norm(arm_T_opt.act(best[2])[:2] - prev))
+        for cand in grasps[1:]:
+            if cand.depth_m is None or cand.width_m is None or cand.grasp.quality < floor:
+                continue
+            g_img = crop.to_image(cand.grasp)
+            p_opt = intrinsics.backproject(g_img.u, g_img.v, cand.depth_m)  # eq. 11
+            dist = float(np.linalg.norm(arm_T_opt.act(p_opt)[:2] - prev))
+            if dist < nearest:
+                chosen, nearest = (cand, g_img, p_opt), dist
+        return chosen
+
     def process(
         self,
         rgb: np.ndarray,
@@ -214,7 +244,10 @@ class GdcPipeline:
         intrinsics: PinholeIntrinsics,
         joint_positions: Mapping[str, float],
         target_type: str | None = None,
+        previous_point: np.ndarray | None = None,
     ) -> GdcResult:
+        """One frame -> one grasp (eq. 8-13). ``previous_point`` (arm_base_link, m), the grasp
+        point of the previous frame, turns on grasp tracking (see :class:`GdcConfig`)."""
         cfg = self.config
         target_type = target_type or cfg.target_type
         h, w = intrinsics.height, intrinsics.width
@@ -260,6 +293,7 @@ class GdcPipeline:
             self._inside_box(crop, det),
             crop.fx,
             crop.fy,
+            k=cfg.track_candidates if previous_point is not None else 1,
             weight=self._centre_weight(crop, det),
         )
         best = pred.grasps[0]
@@ -268,11 +302,14 @@ class GdcPipeline:
         if best.grasp.quality <= 0.0:
             raise GdcRejected("no_grasp", "the grasp quality map is empty")
         g_img = crop.to_image(best.grasp)
+        p_opt = intrinsics.backproject(g_img.u, g_img.v, best.depth_m)  # eq. 11
+        if previous_point is not None:
+            best, g_img, p_opt = self._track(pred.grasps, crop, intrinsics, arm_T_opt,
+                                             previous_point, (best, g_img, p_opt))  # fmt: skip
         t4 = time.perf_counter()
         ms["decode"] = 1e3 * (t4 - t3)
 
         z = best.depth_m
-        p_opt = intrinsics.backproject(g_img.u, g_img.v, z)  # eq. 11
         p_arm = arm_T_opt.act(p_opt)  # eq. 12
         yaw = math.atan2(p_arm[1], p_arm[0])  # eq. 13
         roll = roll_from_image_angle(

@@ -37,8 +37,11 @@ class TimingConfig:
     """Time law shared by our planner and the baselines (so Table 4 compares paths, not speeds)."""
 
     max_joint_speed: float = 0.6  # rad/s, every arm joint (hydraulic arm, slow)
-    slow_distance: float = 0.25  # m: below this tool-to-target distance the speed scales down
-    min_speed_scale: float = 0.5  # s(d) never below this
+    # Below slow_distance (tool-to-target) the speed scales down, to min_speed_scale at most.
+    # Gentle (0.10 m, 0.8): the camera is blind for the last ~10 cm (Table 4 within d_min), and a
+    # slow final approach spends that blind time while a dragged target moves on (was 0.25, 0.5).
+    slow_distance: float = 0.10  # m
+    min_speed_scale: float = 0.8  # s(d) never below this
     min_segment_time: float = 0.02  # s
 
     def __post_init__(self):

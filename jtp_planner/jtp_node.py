@@ -86,6 +86,10 @@ class JtpNode(Node):
                     "max_lead_horizon",
                     "lift_height",
                     "lift_duration",
+                    "max_attempts",
+                    "empty_opening",
+                    "retreat_height",
+                    "retreat_duration",
                 )
             },  # fmt: skip
         )

@@ -18,7 +18,10 @@ angle at the current state (/jtp/visibility) and a human-readable ``reason`` to 
 
 Phases (quadruped_grasp/names has the topics; the phase strings are ``Phase`` values):
 idle -> approach (replanning) -> blind_approach (within d_min: follow the last plan) ->
-closing (jaw closes at the end of the plan) -> lifting (the tool rises ``lift_height``) -> done; failed on a malformed, non-finite, wrong
+closing (jaw closes at the end of the plan) -> lifting (the tool rises ``lift_height``) -> done.
+Grasp check: when the jaw has closed (or during the lift) further than ``empty_opening``, it holds
+nothing (the target moved while the camera was blind, a finger landed on it): retreat (jaw
+open, tool up ``retreat_height``) -> approach again, up to ``max_attempts`` grasps. Failed on a malformed, non-finite, wrong
 frame or unreachable grasp pose (no trajectory is sent for a rejected first pose; during an
 approach the arm is told to hold where it is). A new valid pose after failed starts over;
 ``reset()`` returns to idle.
@@ -69,6 +72,7 @@ class Phase(enum.StrEnum):
     BLIND_APPROACH = "blind_approach"
     CLOSING = "closing"
     LIFTING = "lifting"
+    RETREAT = "retreat"
     DONE = "done"
     FAILED = "failed"
 
@@ -110,6 +114,20 @@ class PlannerConfig:
     max_lead_horizon: float = 1.0  # s
     lift_height: float = 0.20  # m the closed gripper rises after the grasp (0: no lift)
     lift_duration: float = 2.0  # s for the lift
+    # Grasp check and retry: a jaw closed to less than empty_opening (from the measured
+    # gripper_joint) holds nothing; the tool then rises retreat_height with the jaw open (above
+    # GDC's d_min + 0.05 hysteresis, so detection resumes) and approaches again, at most
+    # max_attempts grasps in all (1: no retry).
+    max_attempts: int = 3
+    empty_opening: float = 0.03  # m
+    retreat_height: float = 0.35  # m
+    retreat_duration: float = 1.5  # s
+
+    def __post_init__(self) -> None:
+        if self.max_attempts < 1:
+            raise ValueError("max_attempts must be >= 1")
+        if self.empty_opening < 0.0 or self.retreat_height < 0.0 or self.retreat_duration <= 0.0:
+            raise ValueError("empty_opening, retreat_height >= 0 and retreat_duration > 0 required")
 
 
 @dataclass(frozen=True)
@@ -193,6 +211,8 @@ class JointTrajectoryPlanner:
         self._grasp_hip_height: float | None = None  # hip height when G_r was measured
         self._close_start: float | None = None
         self._lift_end: float | None = None
+        self._retreat_end: float | None = None
+        self.attempt = 1  # grasp attempt under way (see max_attempts)
         self._joints: dict[str, float] = {}
         self._state_stamp = -math.inf
         self._outliers_in_row = 0
@@ -220,6 +240,11 @@ class JointTrajectoryPlanner:
             if math.isfinite(v):
                 self._joints[name] = v
         self._state_stamp = max(self._state_stamp, float(stamp))
+
+    def gripper_opening(self) -> float | None:
+        """Measured jaw opening (m): twice gripper_joint, one finger's travel."""
+        travel = self._joints.get(names.GRIPPER_JOINT)
+        return None if travel is None else 2.0 * travel
 
     def hip_height(self) -> float | None:
         legs = self.leg_joints
@@ -266,7 +291,9 @@ class JointTrajectoryPlanner:
         """Same as ``on_grasp_pose`` for an already decoded G_r."""
         if not grasp.is_finite() or not math.isfinite(stamp):
             return self._reject("grasp pose is not finite")
-        if self.phase in (Phase.BLIND_APPROACH, Phase.CLOSING, Phase.LIFTING, Phase.DONE):
+        if self.phase in (
+            Phase.BLIND_APPROACH, Phase.CLOSING, Phase.LIFTING, Phase.RETREAT, Phase.DONE
+        ):  # fmt: skip
             return self._out(reason=f"grasp pose ignored in phase {self.phase}")
         if stamp < self.grasp_stamp:
             return self._out(reason="grasp pose older than the last one ignored")
@@ -345,9 +372,18 @@ class JointTrajectoryPlanner:
             if self._close_start is not None and now - self._close_start >= (
                 self.config.close_duration
             ):
+                if self._jaw_empty():
+                    return self._start_retreat(now, "the jaw closed on nothing")
                 return self._start_lift(now)
             return self._out()
+        if self.phase is Phase.RETREAT:
+            if self._retreat_end is not None and now >= self._retreat_end:
+                self.phase, self.plan, self.holding = Phase.APPROACH, None, False
+                return self._out(reason=f"attempt {self.attempt}: waiting for a grasp pose")
+            return self._out()
         if self.phase is Phase.LIFTING:
+            if self._jaw_empty():
+                return self._start_retreat(now, "the target slipped out of the jaw")
             if self._lift_end is not None and now >= self._lift_end:
                 self.phase = Phase.DONE
                 return self._out(reason="lifted")
@@ -397,26 +433,63 @@ class JointTrajectoryPlanner:
             return self._publish(new, reason="replanned")
         return self._out()
 
-    def _start_lift(self, now: float) -> PlannerOutput:
-        """After the jaw closed: raise the tool by ``lift_height`` keeping its orientation."""
-        cfg = self.config
+    def _jaw_empty(self) -> bool:
+        """The closed jaw holds nothing and another attempt is allowed."""
+        opening = self.gripper_opening()
+        return (
+            opening is not None
+            and opening < self.config.empty_opening
+            and self.attempt < self.config.max_attempts
+        )
+
+    def _rise(
+        self, height: float, duration: float, now: float
+    ) -> tuple[JointTrajectory | None, str]:
+        """Raise the tool by ``height`` from ``now``, keeping its orientation (eq. 15 in joint
+        space); None and the reason when the raised pose is unreachable."""
         theta = self.theta_real
-        if cfg.lift_height <= 0.0 or theta is None:
-            self.phase = Phase.DONE
-            return self._out(reason="grasp closed")
+        if theta is None:
+            return None, "no arm joint state"
         here = GraspPose.from_position_rotation(
             self.kin.tool_point(theta), self.kin.tool_rotation(theta)
         )
-        ik = self.kin.solve_ik(here.translated(dz=cfg.lift_height), seed=theta)
+        ik = self.kin.solve_ik(here.translated(dz=height), seed=theta)
         if not ik.ok:
-            self.phase = Phase.DONE
-            return self._out(reason=f"grasp closed; lift unreachable ({ik.reason})")
+            return None, ik.reason
         steps = 10
-        wps = interpolate_joints(theta, ik.theta, steps)  # eq. 15 for the lift as well
-        times = cfg.lift_duration * np.arange(1, steps + 1) / steps
+        wps = interpolate_joints(theta, ik.theta, steps)
+        times = duration * np.arange(1, steps + 1) / steps
+        return JointTrajectory(ARM_JOINTS, now, times, wps), ""
+
+    def _start_retreat(self, now: float, why: str) -> PlannerOutput:
+        """Empty grasp: open the jaw, raise the tool and approach again (next attempt)."""
+        cfg = self.config
+        arm, failure = self._rise(cfg.retreat_height, cfg.retreat_duration, now)
+        if arm is None:  # cannot rise: open where we are and let the next pose replan
+            arm, _ = self._hold_trajectories()
+        self.attempt += 1
+        self.phase, self.plan = Phase.RETREAT, None
+        self._retreat_end = now + cfg.retreat_duration
+        self._pose_history.clear()  # the target may have been pushed: fit it afresh
+        return self._out(
+            arm_trajectory=arm,
+            gripper_command=cfg.gripper_open,
+            reason=f"{why}: retreating for attempt {self.attempt} of {cfg.max_attempts}"
+            + (f" (cannot rise: {failure})" if failure else ""),
+        )
+
+    def _start_lift(self, now: float) -> PlannerOutput:
+        """After the jaw closed: raise the tool by ``lift_height`` keeping its orientation."""
+        cfg = self.config
+        if cfg.lift_height <= 0.0 or self.theta_real is None:
+            self.phase = Phase.DONE
+            return self._out(reason="grasp closed")
+        arm, failure = self._rise(cfg.lift_height, cfg.lift_duration, now)  # eq. 15 here too
+        if arm is None:
+            self.phase = Phase.DONE
+            return self._out(reason=f"grasp closed; lift unreachable ({failure})")
         self.phase = Phase.LIFTING
         self._lift_end = now + cfg.lift_duration
-        arm = JointTrajectory(ARM_JOINTS, now, times, wps)
         return self._out(arm_trajectory=arm, reason=f"grasp closed: lifting {cfg.lift_height} m")
 
     def _publish(self, plan: Plan, gripper: float | None = None, reason: str = "") -> PlannerOutput:

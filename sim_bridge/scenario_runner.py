@@ -96,10 +96,11 @@ class EpisodeResult:
     seed: int
     success: bool
     outcome: str  # lifted | failed: <phase/reason> | timeout
-    time_to_grasp_s: float  # first detection -> jaw closing
+    time_to_grasp_s: float  # first detection -> jaw closing (the last one, after retries)
     visibility: float  # eq. 26 over [first detection, closing]
     visibility_tracking: float  # eq. 26 over [first detection, d_min] (before the blind part)
     replans: int
+    attempts: int  # jaw closings (a grasp found empty is retried)
     grasp_poses: int
     final_grasp_error_m: float  # TCP to the bag's true grasp point when the jaw closed
     detection_error_median_m: float  # GDC's G_r to the true grasp point, over the episode
@@ -124,6 +125,7 @@ class EpisodeRecorder(Node):
         self.first_detection: float | None = None
         self.grasp_poses = 0
         self.pose_errors: list[tuple[float, float]] = []  # (t, |GDC G_r - true grasp point|)
+        self.pose_log: list[list[float]] = []  # (t received, frame stamp, x, y, z) per G_r
         self.arm_trajectories = 0
         self.t: list[float] = []
         self.ee: list[np.ndarray] = []
@@ -180,8 +182,9 @@ class EpisodeRecorder(Node):
         self.grasp_poses += 1
         if self.first_detection is None:
             self.first_detection = self.now
+        p = msg.pose.position
+        self.pose_log.append([self.now, stamp_seconds(msg.header.stamp), p.x, p.y, p.z])
         if self.base is not None and self.target is not None:
-            p = msg.pose.position
             g = self.truth.grasp(self.base, self.target)
             err = float(np.linalg.norm(np.array([p.x, p.y, p.z]) - g.position))
             self.pose_errors.append((self.now, err))
@@ -275,7 +278,7 @@ def run_episode(
         *(
             # the lockstep simulator pauses while gdc works on a frame (up to the bridge's
             # perception_timeout of wall time): the steady-clock watchdogs must allow for it
-            [f"{c}:state_timeout:=3.0" for c in ("leg_controller", "arm_controller")]
+            [f"{c}:state_timeout:=5.0" for c in ("leg_controller", "arm_controller")]
             if mode == "lockstep"
             else []
         ),
@@ -303,7 +306,7 @@ def run_episode(
     executor.add_node(rec)
     rec.target_pub.publish(String(data="supply_bag"))
     outcome = "timeout"
-    z0 = closing_t = done_t = None
+    z0 = done_t = None
     try:
         while time.monotonic() - wall0 < wall_timeout_s:
             executor.spin_once(timeout_sec=0.05)
@@ -312,8 +315,6 @@ def run_episode(
                 break
             if z0 is None and rec.target_z:
                 z0 = rec.target_z[0]
-            if rec.phase == "closing" and closing_t is None:
-                closing_t = rec.now
             if rec.phase == "failed" and rec.now > 5.0:
                 outcome = "failed: jtp phase failed"
                 break
@@ -357,6 +358,9 @@ def run_episode(
         t0, t1 = faults.hide_target
         fault_log.append(f"target hidden from the camera {t0:.1f}-{t1:.1f} s")
     t = np.asarray(rec.t)
+    # A grasp the jtp found empty is retried: the episode's grasp is the last closing.
+    closings = [ts for ts, p in rec.phases if p == "closing"]
+    closing_t = closings[-1] if closings else None
     start = rec.first_detection
     end = closing_t if closing_t is not None else (t[-1] if t.size else 0.0)
     visibility = _in_view_ratio(t, rec.in_view, start, end)
@@ -378,6 +382,7 @@ def run_episode(
         visibility=visibility,
         visibility_tracking=visibility_tracking,
         replans=replans,
+        attempts=len(closings),
         grasp_poses=rec.grasp_poses,
         final_grasp_error_m=grasp_err,
         detection_error_median_m=(
@@ -401,6 +406,7 @@ def run_episode(
             "ref_t": rec.ref_t,
             "ref_ee": np.asarray(rec.ref_ee).tolist(),
             "detection_errors": rec.pose_errors,
+            "grasp_poses": rec.pose_log,
         },
     )
 
@@ -417,6 +423,7 @@ def summarise(results: list[EpisodeResult]) -> dict:
         "visibility_mean": float(np.mean(vis)) if vis else math.nan,
         "visibility_tracking_mean": float(np.mean(vis_tr)) if vis_tr else math.nan,
         "time_to_grasp_median_s": float(np.median(ttg)) if ttg else math.nan,
+        "retried": sum(r.attempts > 1 for r in results),  # episodes with a second grasp
         "outcomes": [r.outcome for r in results],
         # one row per episode, to tell a drop from a miss (grasp error) or a slow detector
         "per_episode": [
@@ -425,6 +432,7 @@ def summarise(results: list[EpisodeResult]) -> dict:
                 "outcome": r.outcome,
                 "time_to_grasp_s": _finite(r.time_to_grasp_s),
                 "visibility": _finite(r.visibility),
+                "attempts": r.attempts,
                 "final_grasp_error_m": _finite(r.final_grasp_error_m),
                 "detection_error_median_m": _finite(r.detection_error_median_m),
                 "lift_m": _finite(r.lift_m),
@@ -444,7 +452,7 @@ def _print(r: EpisodeResult) -> None:
         f"{r.scenario} seed {r.seed}: {'SUCCESS' if r.success else 'FAILURE'} ({r.outcome}); "
         f"time to grasp {r.time_to_grasp_s:.2f} s, visibility {r.visibility:.3f} "
         f"({r.visibility_tracking:.3f} before d_min), "
-        f"replans {r.replans}, grasp poses {r.grasp_poses} (median error "
+        f"replans {r.replans}, attempts {r.attempts}, grasp poses {r.grasp_poses} (median error "
         f"{100 * r.detection_error_median_m:.1f} cm), grasp error "
         f"{100 * r.final_grasp_error_m:.1f} cm, lift {100 * r.lift_m:.1f} cm, "
         f"sim {r.sim_time_s:.1f} s in {r.wall_time_s:.0f} s wall"

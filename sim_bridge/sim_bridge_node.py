@@ -94,10 +94,13 @@ class SimBridgeNode(Node):
         # it processed that frame (/gdc/frame_done), so the closed loop sees every frame at the
         # camera rate in sim time whatever the machine's load. A perception node that does not
         # answer within perception_timeout (wall s) is waited for no more until it answers again.
+        # 3 s: on a loaded 2-core machine gdc has missed 1 s a few times an episode (the
+        # simulation then ran on without perception for ~0.5 s of sim time and the next poses
+        # arrived in a burst, up to 0.9 s old).
         self.lockstep_perception = (
             bool(p("lockstep_perception", False).value) and self.mode == "lockstep"
         )
-        self.perception_timeout = p("perception_timeout", 1.0).value
+        self.perception_timeout = p("perception_timeout", 3.0).value
         scenario_name = p("scenario", "static").value
         if scenario_name not in SCENARIOS:
             raise ValueError(f"scenario must be one of {SCENARIOS}, got '{scenario_name}'")

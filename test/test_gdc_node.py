@@ -158,7 +158,8 @@ def test_a_late_frame_is_placed_with_the_arm_pose_of_its_own_stamp(gdc):
     node, probe, executor, pubs, _ = gdc
     seen: list[dict] = []
 
-    def capture(rgb, depth, intrinsics, joints, target_type):
+    def capture(rgb, depth, intrinsics, joints, target_type, previous_point=None):
+        assert previous_point is None  # no grasp published yet: nothing to track
         seen.append(dict(joints))
         raise GdcRejected("no_target", "captured")
 

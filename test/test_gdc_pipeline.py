@@ -100,3 +100,55 @@ def test_gdc_poses_are_good_wherever_gdc_publishes(pipeline):
         assert b["error_median_m"] < 0.035, b
     inside = [b for b in bins if b["d_m"][1] <= d_min and b["detected"]]
     assert inside and max(b["error_median_m"] for b in inside) > 0.05
+
+
+def test_tracking_keeps_the_previous_grasp_spot_while_it_stays_nearly_as_good(pipeline, frame):
+    """A second quality peak 20 px away: without a previous grasp (or when the second peak is
+    too weak) eq. 8's best pixel wins; with the previous grasp at the second spot, that spot is
+    kept. Flipping between such spots reads downstream as target motion."""
+    import dataclasses
+
+    from des_lgcnn_grasp.inference import Prediction
+
+    f, joints = frame
+    k = PinholeIntrinsics(f.fx, f.fy, f.cx, f.cy, 640, 480)
+    decode = pipeline.predictor.decode
+
+    def with_second_peak(ratio, only_second=False):
+        def fake(raw, depth=None, fx=None, fy=None, k=1, weight=None):
+            pred = decode(raw, depth, fx, fy, k=1, weight=weight)
+            best = pred.grasps[0]
+            u = best.grasp.u + (20 if best.grasp.u < 64 else -20)
+            g = dataclasses.replace(best.grasp, u=u, quality=ratio * best.grasp.quality)
+            second = dataclasses.replace(best, grasp=g)
+            return Prediction(pred.maps, [second] if only_second else [best, second][:k])
+
+        return fake
+
+    try:
+        pipeline.predictor.decode = with_second_peak(0.9)
+        free = pipeline.process(f.rgb, f.depth_m, k, joints)
+        pipeline.config = dataclasses.replace(pipeline.config, track_candidates=1)
+        other = pipeline.process(
+            f.rgb, f.depth_m, k, joints, previous_point=free.point_arm_base + [0.0, 0.3, 0.0]
+        )
+        assert np.allclose(other.point_arm_base, free.point_arm_base)  # tracking off: best
+        pipeline.config = dataclasses.replace(pipeline.config, track_candidates=5)
+        pipeline.predictor.decode = with_second_peak(0.9, only_second=True)
+        second = pipeline.process(f.rgb, f.depth_m, k, joints)  # where that spot lands
+        assert np.linalg.norm(second.point_arm_base - free.point_arm_base) > 0.02
+        pipeline.predictor.decode = with_second_peak(0.9)
+        kept = pipeline.process(
+            f.rgb, f.depth_m, k, joints, previous_point=second.point_arm_base
+        )
+        assert np.allclose(kept.point_arm_base, second.point_arm_base)
+        back = pipeline.process(f.rgb, f.depth_m, k, joints, previous_point=free.point_arm_base)
+        assert np.allclose(back.point_arm_base, free.point_arm_base)
+        pipeline.predictor.decode = with_second_peak(0.5)  # below track_quality_ratio 0.7
+        weak = pipeline.process(
+            f.rgb, f.depth_m, k, joints, previous_point=second.point_arm_base
+        )
+        assert np.allclose(weak.point_arm_base, free.point_arm_base)
+    finally:
+        pipeline.predictor.decode = decode
+        pipeline.config = dataclasses.replace(pipeline.config, track_candidates=5)

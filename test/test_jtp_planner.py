@@ -44,14 +44,24 @@ def quat_xyzw(rotation):
     return quaternion_xyzw_from_matrix(rotation)
 
 
-def run(planner: JointTrajectoryPlanner, grasp: GraspPose, seconds: float = 30.0):
+def run(
+    planner: JointTrajectoryPlanner,
+    grasp: GraspPose,
+    seconds: float = 30.0,
+    jaw: list[float] | None = None,
+):
     """Kinematic loop: perfect tracking of every trajectory; returns the event log.
 
     ``grasp`` is the static target in {O_0} of the standing robot; like the GDC, the loop
-    reports it in the current {O_0}, which comes down with the hips during a squat.
+    reports it in the current {O_0}, which comes down with the hips during a squat. ``jaw``:
+    the measured opening each close command ends at, in turn (0: nothing in the jaw); without
+    it no gripper_joint is reported.
     """
     jn, jp = standing_state()
     state = dict(zip(jn, jp, strict=True))
+    if jaw is not None:
+        jaw = list(jaw)
+        state[names.GRIPPER_JOINT] = planner.config.gripper_open / 2
     hip0 = current_hip_height(planner.legs, state)
     arm = home()
     arm_traj = leg_traj = None
@@ -69,6 +79,10 @@ def run(planner: JointTrajectoryPlanner, grasp: GraspPose, seconds: float = 30.0
                 log["phases"].append(out.phase)
             if out.gripper_command is not None:
                 log["gripper"].append(out.gripper_command)
+                if jaw is not None:
+                    closing = out.gripper_command <= planner.config.gripper_closed
+                    opening = jaw.pop(0) if closing else out.gripper_command
+                    state[names.GRIPPER_JOINT] = opening / 2
             if out.arm_trajectory is not None:
                 arm_traj = out.arm_trajectory
                 log["arm_plans"].append((t, arm.copy(), out.arm_trajectory))
@@ -105,6 +119,39 @@ def test_after_closing_the_tool_lifts_by_lift_height_keeping_its_orientation(kin
     rotation = kin.tool_rotation(log["arm"])
     assert np.abs(rotation - grasp.rotation()).max() < 1e-3
     assert log["gripper"][-1] == planner.config.gripper_closed  # the jaw stays closed
+
+
+def test_an_empty_jaw_retreats_and_grasps_again(kin):
+    """The jaw closes on nothing (opening 0): the tool rises retreat_height with the jaw open,
+    approaches again and the second grasp (opening 0.15 m: the bag) is lifted."""
+    planner = JointTrajectoryPlanner(PlannerConfig(), kinematics=kin)
+    grasp = GraspPose.top_down(0.7, -0.1, -0.4, roll=-0.4)
+    log = run(planner, grasp, seconds=60.0, jaw=[0.0, 0.15])
+    assert log["phases"][-7:] == [
+        Phase.CLOSING, Phase.RETREAT, Phase.APPROACH, Phase.BLIND_APPROACH,
+        Phase.CLOSING, Phase.LIFTING, Phase.DONE,
+    ]  # fmt: skip
+    assert planner.attempt == 2
+    closed, open_ = planner.config.gripper_closed, planner.config.gripper_open
+    assert log["gripper"] == [open_, closed, open_, open_, closed]  # reopened for the retreat
+    retreat = next(plan for _, _, plan in log["arm_plans"] if plan.duration == 1.5)
+    top = kin.tool_point(retreat.positions[-1])
+    assert np.linalg.norm(top - grasp.translated(dz=planner.config.retreat_height).position) < 2e-3
+
+
+def test_retries_stop_at_max_attempts_and_a_held_object_is_not_retried(kin):
+    grasp = GraspPose.top_down(0.7, -0.1, -0.4, roll=-0.4)
+    once = JointTrajectoryPlanner(PlannerConfig(max_attempts=1), kinematics=kin)
+    log = run(once, grasp, seconds=60.0, jaw=[0.0])
+    assert Phase.RETREAT not in log["phases"] and log["phases"][-1] is Phase.DONE
+    twice = JointTrajectoryPlanner(PlannerConfig(max_attempts=2), kinematics=kin)
+    log = run(twice, grasp, seconds=90.0, jaw=[0.0, 0.0])
+    assert log["phases"].count(Phase.RETREAT) == 1 and log["phases"][-1] is Phase.DONE
+    held = JointTrajectoryPlanner(PlannerConfig(), kinematics=kin)
+    log = run(held, grasp, seconds=60.0, jaw=[0.15])
+    assert Phase.RETREAT not in log["phases"] and held.attempt == 1
+    with pytest.raises(ValueError):
+        PlannerConfig(max_attempts=0)
 
 
 def test_phases_from_idle_to_done_and_the_jaw(kin):

@@ -39,7 +39,7 @@ def test_interpolation_rejects_bad_input(real, goal, alpha):
 
 
 def test_joint_speed_decreases_near_the_target():
-    cfg = TimingConfig()
+    cfg = TimingConfig(slow_distance=0.25, min_speed_scale=0.5)
     real, goal = np.zeros(5), np.full(5, 1.0)
     wps = interpolate_joints(real, goal, 40)
     distances = np.linspace(0.8, 0.0, 40)  # the tool closes in on the target

@@ -11,10 +11,11 @@ import pytest
 from sim_bridge.scenario_runner import EpisodeResult, _in_view_ratio, summarise
 
 
-def _result(seed, success, ttg, vis, err):
+def _result(seed, success, ttg, vis, err, attempts=1):
     return EpisodeResult(
         scenario="dts", seed=seed, success=success, outcome="lifted" if success else "dropped",
-        time_to_grasp_s=ttg, visibility=vis, visibility_tracking=1.0, replans=10, grasp_poses=30,
+        time_to_grasp_s=ttg, visibility=vis, visibility_tracking=1.0, replans=10,
+        attempts=attempts, grasp_poses=30,
         final_grasp_error_m=err, detection_error_median_m=0.02, lift_m=0.19 if success else 0.0,
         sim_time_s=9.0, wall_time_s=25.0,
     )  # fmt: skip
@@ -24,7 +25,7 @@ def test_summary_statistics_and_per_episode_rows():
     results = [
         _result(100, True, 3.0, 0.8, 0.02),
         _result(101, False, 5.0, 0.6, 0.15),
-        _result(102, True, 4.0, math.nan, math.nan),
+        _result(102, True, 4.0, math.nan, math.nan, attempts=2),
     ]
     out = summarise(results)
     assert out["episodes"] == 3 and out["success_rate"] == pytest.approx(2 / 3)
@@ -34,6 +35,7 @@ def test_summary_statistics_and_per_episode_rows():
     assert [r["seed"] for r in rows] == [100, 101, 102]
     assert rows[1]["outcome"] == "dropped" and rows[1]["final_grasp_error_m"] == 0.15
     assert rows[2]["visibility"] is None  # NaN -> null: the JSON stays standard
+    assert [r["attempts"] for r in rows] == [1, 1, 2] and out["retried"] == 1
     json.loads(json.dumps(out, allow_nan=False))
 
 
