@@ -16,6 +16,8 @@ jtp:
     close_duration: 1.0         # s for the jaw to close
     arrival_tolerance: 0.02     # rad
     arrival_timeout: 1.0        # s after the plan before closing anyway (the arm is blocked)
+    stall_window: 0.2           # s: after the plan, joints that moved less than
+    stall_tolerance: 0.005      # rad over this window have stopped short: close now (0: wait)
     max_pose_age: 2.0           # s
     max_pose_jump: 0.03         # m: outlier gate, G_r farther than this + speed * dt is ignored
     max_target_speed: 0.2       # m/s the gate allows the target to move

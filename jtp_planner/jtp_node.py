@@ -72,6 +72,8 @@ class JtpNode(Node):
                     "close_duration",
                     "arrival_tolerance",
                     "arrival_timeout",
+                    "stall_window",
+                    "stall_tolerance",
                     "max_pose_age",
                     "max_pose_jump",
                     "max_target_speed",

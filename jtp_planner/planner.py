@@ -39,6 +39,7 @@ from __future__ import annotations
 
 import enum
 import math
+from collections import deque
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
@@ -90,6 +91,11 @@ class PlannerConfig:
     close_duration: float = 1.0  # s the jaw gets before the grasp counts as done
     arrival_tolerance: float = 0.02  # rad, largest joint error accepted as "at the goal"
     arrival_timeout: float = 1.0  # s after the plan's end before closing anyway (arm blocked)
+    # After the plan's end, an arm whose joints moved less than stall_tolerance (rad) over the
+    # last stall_window (s) has stopped short of the goal (a finger on the target): close now
+    # rather than wait for arrival_timeout, blind. 0 tolerance: wait.
+    stall_window: float = 0.2
+    stall_tolerance: float = 0.005
     max_pose_age: float = 2.0  # s: grasp poses older than the joint state are ignored
     # Outlier gate: a G_r farther than max_pose_jump + max_target_speed * dt from the last
     # accepted one is ignored, unless outlier_patience such poses come in a row (then the target
@@ -124,6 +130,8 @@ class PlannerConfig:
     retreat_duration: float = 1.5  # s
 
     def __post_init__(self) -> None:
+        if self.stall_window <= 0.0 or self.stall_tolerance < 0.0:
+            raise ValueError("stall_window > 0 and stall_tolerance >= 0 required")
         if self.max_attempts < 1:
             raise ValueError("max_attempts must be >= 1")
         if self.empty_opening < 0.0 or self.retreat_height < 0.0 or self.retreat_duration <= 0.0:
@@ -215,6 +223,7 @@ class JointTrajectoryPlanner:
         self.attempt = 1  # grasp attempt under way (see max_attempts)
         self._joints: dict[str, float] = {}
         self._state_stamp = -math.inf
+        self._arm_log: deque[tuple[float, np.ndarray]] = deque()  # (stamp, theta), stall_window
         self._outliers_in_row = 0
         self.holding = False  # approach paused for want of fresh grasp poses
         self._pose_history: list[tuple[float, np.ndarray]] = []  # (stamp, xy) accepted poses
@@ -240,6 +249,23 @@ class JointTrajectoryPlanner:
             if math.isfinite(v):
                 self._joints[name] = v
         self._state_stamp = max(self._state_stamp, float(stamp))
+        theta = self.theta_real
+        if theta is not None and math.isfinite(stamp):
+            log = self._arm_log
+            log.append((float(stamp), theta))
+            while log and log[0][0] < self._state_stamp - 1.5 * self.config.stall_window:
+                log.popleft()
+
+    def arm_stalled(self) -> bool:
+        """The arm joints moved less than ``stall_tolerance`` over the last ``stall_window``."""
+        cfg, log = self.config, self._arm_log
+        if cfg.stall_tolerance <= 0.0 or not log:
+            return False
+        recent = [q for t, q in log if t >= self._state_stamp - cfg.stall_window]
+        if log[0][0] > self._state_stamp - cfg.stall_window or len(recent) < 2:
+            return False  # not watched for a whole window yet
+        q = np.array(recent)
+        return float((q.max(axis=0) - q.min(axis=0)).max()) < cfg.stall_tolerance
 
     def gripper_opening(self) -> float | None:
         """Measured jaw opening (m): twice gripper_joint, one finger's travel."""
@@ -401,7 +427,9 @@ class JointTrajectoryPlanner:
         if self.phase is Phase.BLIND_APPROACH:
             at_goal = np.abs(theta - plan.goal).max() <= self.config.arrival_tolerance
             if now >= plan.end_time and (
-                at_goal or now >= plan.end_time + self.config.arrival_timeout
+                at_goal
+                or self.arm_stalled()
+                or now >= plan.end_time + self.config.arrival_timeout
             ):
                 self.phase = Phase.CLOSING  # step 15: close jaw
                 self._close_start = now

@@ -208,6 +208,43 @@ def test_within_d_min_the_plan_is_kept_and_poses_ignored(kin):
     assert planner.plan is plan
 
 
+def _closing_time(planner, theta_at, until):
+    """Feed joint states theta_at(t) at 200 Hz from 0.5 s; the time the jaw starts closing."""
+    for k in range(int((until - 0.5) * 200)):
+        t = 0.5 + k / 200
+        planner.on_joint_state(names.ARM_JOINTS, theta_at(t), t)
+        if planner.update(t).phase is Phase.CLOSING:
+            return t
+    return None
+
+
+@pytest.mark.parametrize("tolerance", [0.005, 0.0])
+def test_an_arm_stopped_short_of_the_goal_closes_without_waiting(kin, tolerance):
+    """Blind approach, the arm stuck a few waypoints before the goal (a finger on the bag): with
+    the stall check the jaw closes at the plan's end; without it (tolerance 0) only after
+    arrival_timeout. An arm still moving is not taken as stalled."""
+    cfg = PlannerConfig(stall_tolerance=tolerance)
+    planner = JointTrajectoryPlanner(cfg, kinematics=kin)
+    planner.on_joint_state(*standing_state(), 0.0)
+    planner.on_grasp(GraspPose.top_down(0.7, 0.0, -0.35), 0.0)
+    plan = planner.plan
+    stuck = plan.waypoints[-4]
+    assert np.abs(stuck - plan.goal).max() > 2 * cfg.arrival_tolerance
+    assert np.linalg.norm(kin.tool_point(stuck) - plan.grasp.position) < cfg.d_min
+    t_close = _closing_time(planner, lambda t: stuck, plan.end_time + 2.0)
+    if tolerance > 0:
+        assert plan.end_time <= t_close < plan.end_time + 0.05
+    else:
+        assert t_close == pytest.approx(plan.end_time + cfg.arrival_timeout, abs=0.01)
+    creeping = JointTrajectoryPlanner(cfg, kinematics=kin)  # 0.1 rad/s on joint 2: moving
+    creeping.on_joint_state(*standing_state(), 0.0)
+    creeping.on_grasp(GraspPose.top_down(0.7, 0.0, -0.35), 0.0)
+    t_close = _closing_time(
+        creeping, lambda t: stuck + np.array([0.0, 0.1 * t, 0.0, 0.0, 0.0]), plan.end_time + 2.0
+    )
+    assert t_close == pytest.approx(creeping.plan.end_time + cfg.arrival_timeout, abs=0.01)
+
+
 BAD_POSES = [
     ([float("nan"), 0.0, -0.3], [0, 0, 0, 1], names.ARM_BASE_FRAME, "malformed"),
     ([0.7, 0.0, float("inf")], [0, 0, 0, 1], names.ARM_BASE_FRAME, "malformed"),
