@@ -36,3 +36,4 @@ jtp:
     empty_opening: 0.03         # m: a jaw closed further than this holds nothing
     retreat_height: 0.35        # m the open jaw rises before the next attempt
     retreat_duration: 1.5       # s
+    search_timeout: 3.0         # s without a pose after a retreat: back to the start pose, then failed

@@ -92,6 +92,7 @@ class JtpNode(Node):
                     "empty_opening",
                     "retreat_height",
                     "retreat_duration",
+                    "search_timeout",
                 )
             },  # fmt: skip
         )

@@ -128,12 +128,18 @@ class PlannerConfig:
     empty_opening: float = 0.03  # m
     retreat_height: float = 0.35  # m
     retreat_duration: float = 1.5  # s
+    # After a retreat with no grasp pose for search_timeout, the arm goes back to where the
+    # first approach started (the target was seen from there) and waits as long again; then the
+    # target counts as lost (failed).
+    search_timeout: float = 3.0  # s
 
     def __post_init__(self) -> None:
         if self.stall_window <= 0.0 or self.stall_tolerance < 0.0:
             raise ValueError("stall_window > 0 and stall_tolerance >= 0 required")
         if self.max_attempts < 1:
             raise ValueError("max_attempts must be >= 1")
+        if self.search_timeout <= 0.0:
+            raise ValueError("search_timeout must be positive")
         if self.empty_opening < 0.0 or self.retreat_height < 0.0 or self.retreat_duration <= 0.0:
             raise ValueError("empty_opening, retreat_height >= 0 and retreat_duration > 0 required")
 
@@ -221,6 +227,9 @@ class JointTrajectoryPlanner:
         self._lift_end: float | None = None
         self._retreat_end: float | None = None
         self.attempt = 1  # grasp attempt under way (see max_attempts)
+        self._observe: np.ndarray | None = None  # joints the first approach started from
+        self._waiting_since: float | None = None  # after a retreat, no plan yet since then
+        self._searched = False  # went back to _observe already
         self._joints: dict[str, float] = {}
         self._state_stamp = -math.inf
         self._arm_log: deque[tuple[float, np.ndarray]] = deque()  # (stamp, theta), stall_window
@@ -343,6 +352,9 @@ class JointTrajectoryPlanner:
             self.grasp, self.grasp_stamp, self._grasp_hip_height = previous
             return self._reject(str(exc))
         resumed = self.holding
+        if self._observe is None:
+            self._observe = theta.copy()
+        self._waiting_since = None
         self.phase, self.holding = Phase.APPROACH, False
         if resumed:
             return self._publish(plan, reason="fresh grasp pose: approach resumed")
@@ -405,8 +417,11 @@ class JointTrajectoryPlanner:
         if self.phase is Phase.RETREAT:
             if self._retreat_end is not None and now >= self._retreat_end:
                 self.phase, self.plan, self.holding = Phase.APPROACH, None, False
+                self._waiting_since, self._searched = now, False
                 return self._out(reason=f"attempt {self.attempt}: waiting for a grasp pose")
             return self._out()
+        if self.phase is Phase.APPROACH and self.plan is None and self._waiting_since is not None:
+            return self._search(now)
         if self.phase is Phase.LIFTING:
             if self._jaw_empty():
                 return self._start_retreat(now, "the target slipped out of the jaw")
@@ -460,6 +475,23 @@ class JointTrajectoryPlanner:
                 return self._reject(str(exc))
             return self._publish(new, reason="replanned")
         return self._out()
+
+    def _search(self, now: float) -> PlannerOutput:
+        """No grasp pose since the retreat: back to where the first approach started, then
+        failed (target lost)."""
+        cfg, theta = self.config, self.theta_real
+        if self._waiting_since is None or now - self._waiting_since < cfg.search_timeout:
+            return self._out()
+        if self._searched or self._observe is None or theta is None:
+            self.phase, self._waiting_since = Phase.FAILED, None
+            return self._out(reason="target lost: no grasp pose after the retreat and the search")
+        self._searched, self._waiting_since = True, now
+        wps = interpolate_joints(theta, self._observe, 10)  # eq. 15, at full speed
+        times = segment_times(theta, wps, np.full(len(wps), np.inf), cfg.timing)
+        return self._out(
+            arm_trajectory=JointTrajectory(ARM_JOINTS, now, times, wps),
+            reason=f"no grasp pose for {cfg.search_timeout:.1f} s: back to the first approach's start",
+        )
 
     def _jaw_empty(self) -> bool:
         """The closed jaw holds nothing and another attempt is allowed."""

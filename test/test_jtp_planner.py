@@ -49,13 +49,14 @@ def run(
     grasp: GraspPose,
     seconds: float = 30.0,
     jaw: list[float] | None = None,
+    see=lambda planner: True,
 ):
     """Kinematic loop: perfect tracking of every trajectory; returns the event log.
 
     ``grasp`` is the static target in {O_0} of the standing robot; like the GDC, the loop
     reports it in the current {O_0}, which comes down with the hips during a squat. ``jaw``:
     the measured opening each close command ends at, in turn (0: nothing in the jaw); without
-    it no gripper_joint is reported.
+    it no gripper_joint is reported. ``see(planner)`` False: no grasp pose this step.
     """
     jn, jp = standing_state()
     state = dict(zip(jn, jp, strict=True))
@@ -72,7 +73,8 @@ def run(
             state[j] = float(v)
         planner.on_joint_state(list(state), list(state.values()), t)
         seen = grasp.translated(dz=hip0 - current_hip_height(planner.legs, state))
-        outs = [planner.on_grasp(seen, t)] if round(t / DT) % 5 == 0 else []
+        pose_due = round(t / DT) % 5 == 0 and see(planner)
+        outs = [planner.on_grasp(seen, t)] if pose_due else []
         outs.append(planner.update(t))
         for out in outs:
             if not log["phases"] or log["phases"][-1] != out.phase:
@@ -137,6 +139,19 @@ def test_an_empty_jaw_retreats_and_grasps_again(kin):
     retreat = next(plan for _, _, plan in log["arm_plans"] if plan.duration == 1.5)
     top = kin.tool_point(retreat.positions[-1])
     assert np.linalg.norm(top - grasp.translated(dz=planner.config.retreat_height).position) < 2e-3
+
+
+def test_a_target_lost_after_the_retreat_is_searched_for_then_failed(kin):
+    """No grasp pose after the retreat: after search_timeout the arm goes back to where the
+    first approach started, and after as long again the planner fails with the reason."""
+    planner = JointTrajectoryPlanner(PlannerConfig(), kinematics=kin)
+    grasp = GraspPose.top_down(0.7, -0.1, -0.4, roll=-0.4)
+    log = run(planner, grasp, seconds=60.0, jaw=[0.0], see=lambda p: p.attempt == 1)
+    assert log["phases"][-4:] == [Phase.CLOSING, Phase.RETREAT, Phase.APPROACH, Phase.FAILED]
+    assert "target lost" in log["reason"]
+    back = log["arm_plans"][-1][2]
+    assert np.abs(back.positions[-1] - home()).max() < 1e-9  # the first approach's start
+    assert np.allclose(log["arm"], home())
 
 
 def test_retries_stop_at_max_attempts_and_a_held_object_is_not_retried(kin):
