@@ -442,9 +442,7 @@ class JointTrajectoryPlanner:
         if self.phase is Phase.BLIND_APPROACH:
             at_goal = np.abs(theta - plan.goal).max() <= self.config.arrival_tolerance
             if now >= plan.end_time and (
-                at_goal
-                or self.arm_stalled()
-                or now >= plan.end_time + self.config.arrival_timeout
+                at_goal or self.arm_stalled() or now >= plan.end_time + self.config.arrival_timeout
             ):
                 self.phase = Phase.CLOSING  # step 15: close jaw
                 self._close_start = now

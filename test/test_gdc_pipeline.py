@@ -138,16 +138,12 @@ def test_tracking_keeps_the_previous_grasp_spot_while_it_stays_nearly_as_good(pi
         second = pipeline.process(f.rgb, f.depth_m, k, joints)  # where that spot lands
         assert np.linalg.norm(second.point_arm_base - free.point_arm_base) > 0.02
         pipeline.predictor.decode = with_second_peak(0.9)
-        kept = pipeline.process(
-            f.rgb, f.depth_m, k, joints, previous_point=second.point_arm_base
-        )
+        kept = pipeline.process(f.rgb, f.depth_m, k, joints, previous_point=second.point_arm_base)
         assert np.allclose(kept.point_arm_base, second.point_arm_base)
         back = pipeline.process(f.rgb, f.depth_m, k, joints, previous_point=free.point_arm_base)
         assert np.allclose(back.point_arm_base, free.point_arm_base)
         pipeline.predictor.decode = with_second_peak(0.5)  # below track_quality_ratio 0.7
-        weak = pipeline.process(
-            f.rgb, f.depth_m, k, joints, previous_point=second.point_arm_base
-        )
+        weak = pipeline.process(f.rgb, f.depth_m, k, joints, previous_point=second.point_arm_base)
         assert np.allclose(weak.point_arm_base, free.point_arm_base)
     finally:
         pipeline.predictor.decode = decode
