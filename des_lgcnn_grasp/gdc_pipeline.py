@@ -220,18 +220,24 @@ class GdcPipeline:
         uu, vv = np.meshgrid(np.arange(size), np.arange(size))
         return np.exp(-((uu - cu) ** 2 + (vv - cv_) ** 2) / (2.0 * sigma**2))
 
-    def _track(self, grasps, crop: Crop, intrinsics, arm_T_opt, previous_point, best):
-        """The candidate nearest ``previous_point`` among the peaks good enough to keep.
-        Distances are horizontal: the grasp point lies ``grasp_depth_offset`` below the seen
-        surface along a vertical approach, the same for every candidate."""
-        floor = self.config.track_quality_ratio * best[0].grasp.quality
+    @staticmethod
+    def _locate(cand, crop: Crop, intrinsics) -> tuple:
+        """A crop grasp in full-image pixels and its point in the optical frame (eq. 11)."""
+        g_img = crop.to_image(cand.grasp)
+        return g_img, intrinsics.backproject(g_img.u, g_img.v, cand.depth_m)
+
+    def _track(self, grasps, crop: Crop, intrinsics, arm_T_opt, previous_point) -> tuple:
+        """(grasp, image grasp, optical point) of the candidate nearest ``previous_point`` among
+        the peaks with at least ``track_quality_ratio`` of the best's quality (the best first, so
+        it wins ties). Distances are horizontal: the grasp point lies ``grasp_depth_offset``
+        below the seen surface along a vertical approach, the same for every candidate."""
+        floor = self.config.track_quality_ratio * grasps[0].grasp.quality
         prev = np.asarray(previous_point, dtype=float)[:2]
-        chosen, nearest = best, float(np.linalg.norm(arm_T_opt.act(best[2])[:2] - prev))
-        for cand in grasps[1:]:
+        chosen, nearest = None, math.inf
+        for cand in grasps:
             if cand.depth_m is None or cand.width_m is None or cand.grasp.quality < floor:
                 continue
-            g_img = crop.to_image(cand.grasp)
-            p_opt = intrinsics.backproject(g_img.u, g_img.v, cand.depth_m)  # eq. 11
+            g_img, p_opt = self._locate(cand, crop, intrinsics)
             dist = float(np.linalg.norm(arm_T_opt.act(p_opt)[:2] - prev))
             if dist < nearest:
                 chosen, nearest = (cand, g_img, p_opt), dist
@@ -301,11 +307,12 @@ class GdcPipeline:
             raise GdcRejected("no_depth", "no valid depth at the best grasp pixel")
         if best.grasp.quality <= 0.0:
             raise GdcRejected("no_grasp", "the grasp quality map is empty")
-        g_img = crop.to_image(best.grasp)
-        p_opt = intrinsics.backproject(g_img.u, g_img.v, best.depth_m)  # eq. 11
-        if previous_point is not None:
-            best, g_img, p_opt = self._track(pred.grasps, crop, intrinsics, arm_T_opt,
-                                             previous_point, (best, g_img, p_opt))  # fmt: skip
+        if previous_point is None:
+            g_img, p_opt = self._locate(best, crop, intrinsics)  # eq. 11
+        else:
+            best, g_img, p_opt = self._track(
+                pred.grasps, crop, intrinsics, arm_T_opt, previous_point
+            )
         t4 = time.perf_counter()
         ms["decode"] = 1e3 * (t4 - t3)
 
