@@ -478,7 +478,7 @@ class JointTrajectoryPlanner:
         """No grasp pose since the retreat: back to where the first approach started, then
         failed (target lost)."""
         cfg, theta = self.config, self.theta_real
-        if self._waiting_since is None or now - self._waiting_since < cfg.search_timeout:
+        if now - self._waiting_since < cfg.search_timeout:  # update() calls it while waiting
             return self._out()
         if self._searched or self._observe is None or theta is None:
             self.phase, self._waiting_since = Phase.FAILED, None
