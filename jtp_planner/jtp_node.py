@@ -179,6 +179,7 @@ class JtpNode(Node):
             "plans": str(stats.plans),
             "rejected_poses": str(stats.rejected_poses),
             "outlier_poses": str(stats.outlier_poses),
+            "last_rejection": self.last_rejection,
         }
         values.update({f"visibility_{k}": str(v) for k, v in vars(stats.visibility).items()})
         self.diagnostics_pub.publish(

@@ -166,7 +166,7 @@ ARM_HOME = {
     "arm_joint_1": 0.0,
     "arm_joint_2": 1.9,
     "arm_joint_3": -2.35,
-    "arm_joint_4": -0.36,  # -0.8 + the camera's 25 deg toe-in: the view stays where it was
+    "arm_joint_4": -0.19,  # -0.8 + the camera's 35 deg toe-in: the view stays where it was
     "arm_joint_5": 0.0,
 }
 GRIPPER_OPEN = 0.15  # gripper_joint travel when fully open (opening 0.30 m)

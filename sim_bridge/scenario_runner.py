@@ -47,6 +47,9 @@ RELIABLE = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE)  # the r
 ALL_NODES = ("sim_bridge", "leg_controller", "arm_controller", "gdc", "jtp")
 LIFT_SUCCESS_M = 0.10
 HOLD_S = 2.0
+# jtp's `failed` is not final: it rejected a pose and holds, and a valid pose starts over
+# (docs/jtp.md). The episode fails when jtp stays `failed` this long (sim s).
+FAILED_FOR_S = 3.0
 
 
 @dataclass(frozen=True)
@@ -75,6 +78,18 @@ class Faults:
             t0, t1 = self.hide_target
             out.append(f"sim_bridge:hide_target_interval:=[{float(t0)},{float(t1)}]")
         return out
+
+
+def jtp_failed(
+    phases: list[tuple[float, str]], now: float, diagnostics: dict[str, dict[str, str]]
+) -> str | None:
+    """The episode's outcome when jtp has stayed ``failed`` for FAILED_FOR_S (with its last
+    rejection reason from /diagnostics), else None: a failed jtp that gets a valid pose again
+    starts over."""
+    if not phases or phases[-1][1] != "failed" or now < phases[-1][0] + FAILED_FOR_S:
+        return None
+    why = diagnostics.get(f"{names.JTP_NODE}: planner", {}).get("last_rejection")
+    return "failed: jtp phase failed" + (f" ({why})" if why else "")
 
 
 def _in_view_ratio(t: np.ndarray, in_view: list[bool], start, end) -> float:
@@ -315,8 +330,8 @@ def run_episode(
                 break
             if z0 is None and rec.target_z:
                 z0 = rec.target_z[0]
-            if rec.phase == "failed" and rec.now > 5.0:
-                outcome = "failed: jtp phase failed"
+            if (failed := jtp_failed(rec.phases, rec.now, rec.diagnostics)) is not None:
+                outcome = failed
                 break
             if rec.phase == "done" and done_t is None:
                 done_t = rec.now

@@ -25,7 +25,7 @@ def test_geometry_read_from_the_description(kin):
     g = kin.geometry
     assert (g.d1, g.a2, g.a3, g.d5) == pytest.approx((0.25, 0.55, 0.50, 0.30))
     assert g.camera_offset == pytest.approx([0.0, 0.0, 0.15])
-    toe_in = np.deg2rad(25.0)  # camera -Z = ee +X turned 25 deg towards the tool axis
+    toe_in = np.deg2rad(35.0)  # camera -Z = ee +X turned 35 deg towards the tool axis
     assert g.camera_view_dir == pytest.approx([np.cos(toe_in), 0.0, -np.sin(toe_in)], abs=1e-5)
 
 
@@ -89,8 +89,8 @@ def test_top_down_grasp_uses_eq13_yaw(kin):
     assert res.theta[0] == pytest.approx(math.atan2(-0.25, 0.7))
     approach = kin.tool_rotation(res.theta)[:, 0]
     assert approach == pytest.approx([0.0, 0.0, -1.0], abs=1e-12)  # top down
-    # the toed-in camera looks 25 deg off the (vertical) approach axis
-    assert math.degrees(math.acos(-kin.view_axis(res.theta)[2])) == pytest.approx(25.0, abs=1e-3)
+    # the toed-in camera looks 35 deg off the (vertical) approach axis
+    assert math.degrees(math.acos(-kin.view_axis(res.theta)[2])) == pytest.approx(35.0, abs=1e-3)
 
 
 def test_vertical_grasp_with_any_yaw_moves_the_difference_into_the_roll(kin):

@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 
 import pytest
+from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
@@ -28,12 +29,13 @@ def graph(rclpy_context):
     executor = SingleThreadedExecutor(context=rclpy_context)
     executor.add_node(jtp)
     executor.add_node(probe)
-    got: dict[str, list] = {"arm": [], "leg": [], "gripper": [], "phase": [], "vis": []}
+    got: dict[str, list] = {"arm": [], "leg": [], "gripper": [], "phase": [], "vis": [], "diag": []}
     probe.create_subscription(JointTrajectory, names.ARM_TRAJECTORY, got["arm"].append, 10)
     probe.create_subscription(JointTrajectory, names.LEG_TRAJECTORY, got["leg"].append, 10)
     probe.create_subscription(Float64, names.GRIPPER_COMMAND, got["gripper"].append, 10)
     probe.create_subscription(String, names.JTP_PHASE, got["phase"].append, LATCHED)
     probe.create_subscription(Float64, names.JTP_VISIBILITY, got["vis"].append, 10)
+    probe.create_subscription(DiagnosticArray, names.DIAGNOSTICS, got["diag"].append, 10)
     pose_pub = probe.create_publisher(PoseStamped, names.GDC_GRASP_POSE, 10)
     state_pub = probe.create_publisher(JointState, names.JOINT_STATES, 10)
     yield jtp, probe, executor, got, pose_pub, state_pub
@@ -108,3 +110,9 @@ def test_bad_grasp_pose_fails_with_a_reason_and_no_motion(graph, msg, reason):
     assert got["arm"] == [] and got["leg"] == [], "no motion for a rejected grasp"
     assert jtp.planner.stats.rejected_poses == 1
     assert reason in jtp.last_rejection
+
+    def diagnosed() -> bool:  # /diagnostics carries it too (grasp_scenario reports it)
+        values = [{kv.key: kv.value for kv in st.values} for m in got["diag"] for st in m.status]
+        return any(reason in v.get("last_rejection", "") for v in values)
+
+    assert spin_until(probe, executor, diagnosed, 3)

@@ -33,9 +33,9 @@ def opt(kin) -> VisibilityOptimizer:
     return VisibilityOptimizer(kin, VisibilityConfig(fov_deg=67.0))
 
 
-def hover_cases(kin, n, seed=0, h=(0.0, 0.08)):
-    """Waypoints with the tool straight above a table target: out of view for h < ~9 cm (the
-    camera is 0.15 m off the tool axis, toed in by 25 deg: atan(0.15 / h) > 25 + 33.5 deg)."""
+def hover_cases(kin, n, seed=0, h=(0.0, 0.06)):
+    """Waypoints with the tool straight above a table target: out of view for h < ~6 cm (the
+    camera is 0.15 m off the tool axis, toed in by 35 deg: atan(0.15 / h) > 35 + 33.5 deg)."""
     rng = np.random.default_rng(seed)
     out = []
     while len(out) < n:
@@ -146,13 +146,13 @@ def test_fov_from_the_description_and_conversions():
 
 
 def test_multistart_rescues_a_waypoint_where_one_slsqp_run_fails(kin):
-    # A 2 cm hover at the workspace's inner edge (from the Fig. 9 sweep): SLSQP from the
+    # The tool at the target at the workspace's inner edge (from the Fig. 9 sweep): SLSQP from the
     # waypoint stops at its iteration limit outside eq. 18's feasible set, yet configurations
     # with the target in view exist; the restarts from sampled starts find one.
     from jtp_planner.bench import hover_waypoints
 
     target = np.array([0.26, -0.44, -0.55])
-    thetas, ok = hover_waypoints(kin, target[None, :], np.array([0.02]))
+    thetas, ok = hover_waypoints(kin, target[None, :], np.array([0.0]))
     assert ok[0]
     theta = thetas[0]
     single = VisibilityOptimizer(kin, VisibilityConfig(fov_deg=67.0, restarts=0))

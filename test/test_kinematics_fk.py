@@ -158,11 +158,11 @@ def test_mujoco_wrist_camera_is_pinocchio_camera_link(robot, mj):
 
 def test_camera_looks_along_ee_x_toed_in_from_15_cm_off_the_axis(robot):
     """The mounting the docs describe: offset 0.15 m along ee +Z; the axis (camera_link -Z) is
-    ee +X turned 25 deg towards the tool axis, which it crosses 0.15 / tan 25 = 0.32 m ahead."""
+    ee +X turned 35 deg towards the tool axis, which it crosses 0.15 / tan 35 = 0.21 m ahead."""
     q = robot.q_from_joints(standing_joint_positions())
     ee_t_camera = robot.relative_pose(q, names.EE_FRAME, names.CAMERA_FRAME)
     np.testing.assert_allclose(ee_t_camera.translation, [0.0, 0.0, 0.15], atol=1e-9)
-    a = np.deg2rad(25.0)
+    a = np.deg2rad(35.0)
     axis = [np.cos(a), 0.0, -np.sin(a)]
     np.testing.assert_allclose(ee_t_camera.rotation @ [0, 0, -1], axis, atol=1e-5)
     np.testing.assert_allclose(ee_t_camera.rotation @ [1, 0, 0], [0, -1, 0], atol=1e-9)

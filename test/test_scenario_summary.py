@@ -8,7 +8,13 @@ import math
 import numpy as np
 import pytest
 
-from sim_bridge.scenario_runner import EpisodeResult, _in_view_ratio, summarise
+from sim_bridge.scenario_runner import (
+    FAILED_FOR_S,
+    EpisodeResult,
+    _in_view_ratio,
+    jtp_failed,
+    summarise,
+)
 
 
 def _result(seed, success, ttg, vis, err, attempts=1):
@@ -56,3 +62,17 @@ def test_param_overrides_are_validated(bad, capsys):
         main(["batch", "--episodes", "1", "--param", bad])
     assert exc.value.code == 2
     assert "NODE:NAME:=VALUE" in capsys.readouterr().err
+
+
+def test_a_failed_jtp_ends_the_episode_only_when_it_stays_failed():
+    """jtp's `failed` after a rejected pose is recoverable (a valid pose starts over): the
+    episode fails only after FAILED_FOR_S in `failed`, with jtp's last rejection reason."""
+    diag = {"jtp: planner": {"phase": "failed", "last_rejection": "grasp pose unreachable"}}
+    phases = [(0.0, "idle"), (0.2, "approach"), (6.2, "failed")]
+    assert jtp_failed(phases, 6.2 + FAILED_FOR_S - 0.01, diag) is None
+    out = jtp_failed(phases, 6.2 + FAILED_FOR_S, diag)
+    assert out == "failed: jtp phase failed (grasp pose unreachable)"
+    assert jtp_failed(phases, 6.2 + FAILED_FOR_S, {}) == "failed: jtp phase failed"
+    recovered = [*phases, (7.0, "approach")]
+    assert jtp_failed(recovered, 20.0, diag) is None
+    assert jtp_failed([], 20.0, diag) is None

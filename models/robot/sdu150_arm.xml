@@ -8,8 +8,8 @@
   (upper arm), a3 = 0.50 (forearm), d5 = 0.30 (wrist pitch axis to the tool centre point
   ee_link, between the finger pads). Pitch joints turn about -Y so positive angles lift the link.
   ee_link: +X is the approach direction. The camera sits 0.15 m off that axis along ee +Z (paper
-  section 4.1.2) and looks along ee +X toed in by 25 deg towards the axis, which its line of sight
-  crosses 0.32 m ahead of the tool centre point (MuJoCo cameras look along their own -Z).
+  section 4.1.2) and looks along ee +X toed in by 35 deg towards the axis, which its line of sight
+  crosses 0.21 m ahead of the tool centre point (MuJoCo cameras look along their own -Z).
 -->
 <mujoco model="sdu150_arm">
   <compiler angle="radian" autolimits="true"/>
@@ -145,9 +145,9 @@
                   <!-- Tool centre point {O_5}: between the finger pads, d5 = 0.30 from the wrist axis -->
                   <site name="ee_link" pos="0.18 0 0"/>
                   <!-- Wrist camera: 0.15 m off the ee x-axis along ee +Z, looking along ee +X
-                       toed in by 25 deg: -Z_cam = (cos 25, 0, -sin 25) in this frame -->
-                  <site name="camera_link" pos="0.18 0 0.15" xyaxes="0 -1 0 0.42262 0 0.90631"/>
-                  <camera name="wrist_camera" pos="0.18 0 0.15" xyaxes="0 -1 0 0.42262 0 0.90631" fovy="67"/>
+                       toed in by 35 deg: -Z_cam = (cos 35, 0, -sin 35) in this frame -->
+                  <site name="camera_link" pos="0.18 0 0.15" xyaxes="0 -1 0 0.57358 0 0.81915"/>
+                  <camera name="wrist_camera" pos="0.18 0 0.15" xyaxes="0 -1 0 0.57358 0 0.81915" fovy="67"/>
                   <geom class="arm" type="box" size="0.03 0.05 0.02" pos="0.16 0 0.15" rgba="0.1 0.1 0.1 1"/>
                   <body name="finger_left" pos="0.14 0 0">
                     <inertial pos="0.04 0 0" mass="0.3" diaginertia="0.0005 0.0005 0.0005"/>
