@@ -140,7 +140,8 @@ def evaluate_approach(
 ) -> list[dict]:
     """GDC on frames along the JTP's plans from home to the bag of ``n`` static layouts; per
     bin of tool-to-target distance: frames, detections, rejection reasons and the position
-    error to the bag's centre grasp point (median, and its mean along the bag's long axis)."""
+    error to the bag's centre grasp point (median; its mean along the bag's long axis; the
+    median of its size along the long axis, across it and in height)."""
     from jtp_planner.planner import JointTrajectoryPlanner
     from quadruped_grasp import names
 
@@ -187,6 +188,8 @@ def evaluate_approach(
             "error_median_m": float(np.median(norms)) if len(errs) else None,
             "error_max_m": float(norms.max()) if len(errs) else None,
             "long_axis_error_mean_m": float(errs[:, 0].mean()) if len(errs) else None,
+            # |error| along the bag's long axis, across it (the jaw's closing direction), height
+            "axis_error_median_m": np.median(abs(errs), axis=0).tolist() if len(errs) else None,
         })  # fmt: skip
     return out
 

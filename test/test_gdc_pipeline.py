@@ -87,8 +87,9 @@ def test_no_target_no_depth_and_bad_images_are_rejected_with_reasons(pipeline, f
 
 def test_gdc_poses_are_good_wherever_gdc_publishes(pipeline):
     """Along the JTP's approach, the poses GDC publishes (beyond its configured d_min) have a
-    median error < 3.5 cm in every distance bin; closer than d_min they would not (the reason for
-    the value)."""
+    median error < 4 cm in every distance bin, < 2 cm across the bag (the jaw's closing
+    direction); closer than d_min the grasp slides > 5 cm along the bag (the reason for the
+    value)."""
     from des_lgcnn_grasp.gdc_eval import evaluate_approach
 
     text = (Path(__file__).parents[1] / "config" / "gdc.yaml").read_text()
@@ -97,9 +98,10 @@ def test_gdc_poses_are_good_wherever_gdc_publishes(pipeline):
     published = [b for b in bins if b["d_m"][0] >= d_min and b["detected"]]
     assert published and sum(b["detected"] for b in published) >= 40
     for b in published:
-        assert b["error_median_m"] < 0.035, b
+        assert b["error_median_m"] < 0.04, b
+        assert b["axis_error_median_m"][1] < 0.02, b
     inside = [b for b in bins if b["d_m"][1] <= d_min and b["detected"]]
-    assert inside and max(b["error_median_m"] for b in inside) > 0.05
+    assert inside and max(b["axis_error_median_m"][0] for b in inside) > 0.05
 
 
 def test_tracking_keeps_the_previous_grasp_spot_while_it_stays_nearly_as_good(pipeline, frame):
