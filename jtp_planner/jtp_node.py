@@ -158,8 +158,14 @@ class JtpNode(Node):
             self.visibility_pub.publish(Float64(data=float(out.visibility)))
         if out.reason:
             if out.phase is core.Phase.FAILED:
+                repeated = out.reason.split(":")[0] == self.last_rejection.split(":")[0]
                 self.last_rejection = out.reason
-                self.get_logger().error(f"grasp rejected: {out.reason}")
+                if repeated:  # the same kind of rejection again (one per frame): throttled
+                    self.get_logger().error(
+                        f"grasp rejected: {out.reason}", throttle_duration_sec=2.0
+                    )
+                else:  # one call site per filter setting (rclpy refuses to change them)
+                    self.get_logger().error(f"grasp rejected: {out.reason}")
             elif out.reason.split(":")[0] != self._last_reason:  # a new kind of event: always
                 self._last_reason = out.reason.split(":")[0]
                 self.get_logger().info(out.reason)

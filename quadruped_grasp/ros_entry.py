@@ -13,7 +13,8 @@ def spin_node(factory: Callable[[], Node], args: list[str] | None = None) -> Non
     """Create the node with ``factory`` and spin it until SIGINT or an external shutdown.
 
     A ValueError raised while the node is built (a bad parameter) is logged as fatal and ends
-    the process with exit code 2 instead of a traceback.
+    the process with exit code 2 instead of a traceback. A RuntimeError from the executor after
+    the context was shut down (SIGINT landing while a message is taken) is a clean stop too.
     """
     rclpy.init(args=args)
     node = None
@@ -22,6 +23,9 @@ def spin_node(factory: Callable[[], Node], args: list[str] | None = None) -> Non
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except RuntimeError:
+        if rclpy.ok():
+            raise
     except ValueError as exc:
         if node is not None:
             raise

@@ -118,6 +118,8 @@ class EpisodeResult:
     attempts: int  # jaw closings (a grasp found empty is retried)
     grasp_poses: int
     final_grasp_error_m: float  # TCP to the bag's true grasp point when the jaw closed
+    # the same in the bag's frame, absolute: along its long axis, across it (the jaw), height
+    final_grasp_offset_m: tuple[float, float, float]
     detection_error_median_m: float  # GDC's G_r to the true grasp point, over the episode
     lift_m: float
     sim_time_s: float
@@ -148,6 +150,7 @@ class EpisodeRecorder(Node):
         self.in_view: list[bool] = []
         self.target_z: list[float] = []
         self.grasp_error: list[float] = []
+        self.grasp_offset: list[np.ndarray] = []  # TCP - grasp point in the bag's frame
         self.ref_t: list[float] = []
         self.ref_ee: list[np.ndarray] = []
         self.plans: list[dict] = []  # each arm trajectory: waypoint times and EE positions
@@ -257,6 +260,7 @@ class EpisodeRecorder(Node):
         g = self.truth.grasp(self.base, self.target)
         self.target_arm.append(np.asarray(g.position))
         self.grasp_error.append(float(np.linalg.norm(arm_T_ee.translation - g.position)))
+        self.grasp_offset.append(arm_T_tgt.rotation.T @ (arm_T_ee.translation - g.position))
         hips = [
             (self.base * self.robot.relative_pose(q, names.BASE_FRAME, f"{leg}_hip")).translation[2]
             for leg in names.LEGS
@@ -381,9 +385,11 @@ def run_episode(
     visibility = _in_view_ratio(t, rec.in_view, start, end)
     blind_t = rec.entered("blind_approach")
     visibility_tracking = _in_view_ratio(t, rec.in_view, start, blind_t)
-    grasp_err = math.nan
+    grasp_err, grasp_offset = math.nan, (math.nan,) * 3
     if closing_t is not None and t.size:
-        grasp_err = float(np.asarray(rec.grasp_error)[np.argmin(abs(t - closing_t))])
+        k = int(np.argmin(abs(t - closing_t)))
+        grasp_err = float(rec.grasp_error[k])
+        grasp_offset = tuple(float(v) for v in np.abs(rec.grasp_offset[k]))
     lift = float(max(rec.target_z) - z0) if z0 is not None and rec.target_z else math.nan
     replans = max(0, rec.arm_trajectories - 1)  # the first plan is not a replan
     return EpisodeResult(
@@ -400,6 +406,7 @@ def run_episode(
         attempts=len(closings),
         grasp_poses=rec.grasp_poses,
         final_grasp_error_m=grasp_err,
+        final_grasp_offset_m=grasp_offset,
         detection_error_median_m=(
             float(np.median([e for _, e in rec.pose_errors])) if rec.pose_errors else math.nan
         ),
@@ -431,6 +438,9 @@ def summarise(results: list[EpisodeResult]) -> dict:
     vis = [r.visibility for r in results if math.isfinite(r.visibility)]
     vis_tr = [r.visibility_tracking for r in results if math.isfinite(r.visibility_tracking)]
     ttg = [r.time_to_grasp_s for r in ok if math.isfinite(r.time_to_grasp_s)]
+    offsets = [
+        r.final_grasp_offset_m for r in results if all(map(math.isfinite, r.final_grasp_offset_m))
+    ]
     return {
         "scenario": results[0].scenario if results else None,
         "episodes": len(results),
@@ -439,6 +449,10 @@ def summarise(results: list[EpisodeResult]) -> dict:
         "visibility_tracking_mean": float(np.mean(vis_tr)) if vis_tr else math.nan,
         "time_to_grasp_median_s": float(np.median(ttg)) if ttg else math.nan,
         "retried": sum(r.attempts > 1 for r in results),  # episodes with a second grasp
+        # median |TCP - grasp point| at the closing: along the bag, across it (the jaw), height
+        "final_grasp_offset_median_m": np.median(offsets, axis=0).round(4).tolist()
+        if offsets
+        else None,
         "outcomes": [r.outcome for r in results],
         # one row per episode, to tell a drop from a miss (grasp error) or a slow detector
         "per_episode": [
@@ -449,6 +463,7 @@ def summarise(results: list[EpisodeResult]) -> dict:
                 "visibility": _finite(r.visibility),
                 "attempts": r.attempts,
                 "final_grasp_error_m": _finite(r.final_grasp_error_m),
+                "final_grasp_offset_m": [_finite(v) for v in r.final_grasp_offset_m],
                 "detection_error_median_m": _finite(r.detection_error_median_m),
                 "lift_m": _finite(r.lift_m),
             }
@@ -469,7 +484,8 @@ def _print(r: EpisodeResult) -> None:
         f"({r.visibility_tracking:.3f} before d_min), "
         f"replans {r.replans}, attempts {r.attempts}, grasp poses {r.grasp_poses} (median error "
         f"{100 * r.detection_error_median_m:.1f} cm), grasp error "
-        f"{100 * r.final_grasp_error_m:.1f} cm, lift {100 * r.lift_m:.1f} cm, "
+        f"{100 * r.final_grasp_error_m:.1f} cm ({100 * r.final_grasp_offset_m[1]:.1f} across the "
+        f"bag), lift {100 * r.lift_m:.1f} cm, "
         f"sim {r.sim_time_s:.1f} s in {r.wall_time_s:.0f} s wall"
         + (f"; faults: {', '.join(r.faults)}" if r.faults else "")
     )

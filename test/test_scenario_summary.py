@@ -17,12 +17,12 @@ from sim_bridge.scenario_runner import (
 )
 
 
-def _result(seed, success, ttg, vis, err, attempts=1):
+def _result(seed, success, ttg, vis, err, attempts=1, offset=(0.01, 0.005, 0.002)):
     return EpisodeResult(
         scenario="dts", seed=seed, success=success, outcome="lifted" if success else "dropped",
         time_to_grasp_s=ttg, visibility=vis, visibility_tracking=1.0, replans=10,
         attempts=attempts, grasp_poses=30,
-        final_grasp_error_m=err, detection_error_median_m=0.02, lift_m=0.19 if success else 0.0,
+        final_grasp_error_m=err, final_grasp_offset_m=offset, detection_error_median_m=0.02, lift_m=0.19 if success else 0.0,
         sim_time_s=9.0, wall_time_s=25.0,
     )  # fmt: skip
 
@@ -31,17 +31,22 @@ def test_summary_statistics_and_per_episode_rows():
     results = [
         _result(100, True, 3.0, 0.8, 0.02),
         _result(101, False, 5.0, 0.6, 0.15),
-        _result(102, True, 4.0, math.nan, math.nan, attempts=2),
+        _result(102, True, 4.0, math.nan, math.nan, attempts=2, offset=(math.nan,) * 3),
+        _result(103, True, 3.2, 0.9, 0.04, offset=(0.03, 0.015, 0.004)),
     ]
     out = summarise(results)
-    assert out["episodes"] == 3 and out["success_rate"] == pytest.approx(2 / 3)
-    assert out["visibility_mean"] == pytest.approx(0.7)  # NaN episodes are left out
-    assert out["time_to_grasp_median_s"] == pytest.approx(3.5)  # successes only
+    assert out["episodes"] == 4 and out["success_rate"] == pytest.approx(3 / 4)
+    assert out["visibility_mean"] == pytest.approx(0.7667, abs=1e-4)  # NaN episodes left out
+    assert out["time_to_grasp_median_s"] == pytest.approx(3.2)  # successes only
+    # per axis (along the bag, across it, height) over the episodes with a closing
+    assert out["final_grasp_offset_median_m"] == pytest.approx([0.01, 0.005, 0.002])
     rows = out["per_episode"]
-    assert [r["seed"] for r in rows] == [100, 101, 102]
+    assert [r["seed"] for r in rows] == [100, 101, 102, 103]
     assert rows[1]["outcome"] == "dropped" and rows[1]["final_grasp_error_m"] == 0.15
     assert rows[2]["visibility"] is None  # NaN -> null: the JSON stays standard
-    assert [r["attempts"] for r in rows] == [1, 1, 2] and out["retried"] == 1
+    assert rows[2]["final_grasp_offset_m"] == [None, None, None]
+    assert rows[3]["final_grasp_offset_m"] == [0.03, 0.015, 0.004]
+    assert [r["attempts"] for r in rows] == [1, 1, 2, 1] and out["retried"] == 1
     json.loads(json.dumps(out, allow_nan=False))
 
 
