@@ -157,8 +157,9 @@ class JtpNode(Node):
         if out.visibility is not None and np.isfinite(out.visibility):
             self.visibility_pub.publish(Float64(data=float(out.visibility)))
         if out.reason:
+            kind = out.reason.split(":")[0]  # "grasp pose unreachable", "replanned", ...
             if out.phase is core.Phase.FAILED:
-                repeated = out.reason.split(":")[0] == self.last_rejection.split(":")[0]
+                repeated = kind == self.last_rejection.split(":")[0]
                 self.last_rejection = out.reason
                 if repeated:  # the same kind of rejection again (one per frame): throttled
                     self.get_logger().error(
@@ -166,8 +167,8 @@ class JtpNode(Node):
                     )
                 else:  # one call site per filter setting (rclpy refuses to change them)
                     self.get_logger().error(f"grasp rejected: {out.reason}")
-            elif out.reason.split(":")[0] != self._last_reason:  # a new kind of event: always
-                self._last_reason = out.reason.split(":")[0]
+            elif kind != self._last_reason:  # a new kind of event: always
+                self._last_reason = kind
                 self.get_logger().info(out.reason)
             else:  # the same again (pose updates, replans): throttled
                 self.get_logger().info(out.reason, throttle_duration_sec=2.0)
@@ -190,7 +191,7 @@ class JtpNode(Node):
         values.update({f"visibility_{k}": str(v) for k, v in vars(stats.visibility).items()})
         self.diagnostics_pub.publish(
             diagnostic_array(
-                f"{names.JTP_NODE}: planner",
+                names.JTP_DIAGNOSTIC_STATUS,
                 self.planner.phase.value,
                 values,
                 self.get_clock().now().to_msg(),

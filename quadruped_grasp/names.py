@@ -34,6 +34,7 @@ SIM_BASE_POSE = "/sim/base_pose"
 SIM_RESET = "/sim/reset"
 ESTOP = "/estop"
 DIAGNOSTICS = "/diagnostics"  # diagnostic_msgs/DiagnosticArray: per-node counters, 1 Hz
+JTP_DIAGNOSTIC_STATUS = f"{JTP_NODE}: planner"  # jtp's DiagnosticStatus name on DIAGNOSTICS
 
 # Joints, in the order every controller uses for its command vector.
 LEGS = ("lf", "rf", "lh", "rh")

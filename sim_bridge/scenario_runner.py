@@ -88,7 +88,7 @@ def jtp_failed(
     starts over."""
     if not phases or phases[-1][1] != "failed" or now < phases[-1][0] + FAILED_FOR_S:
         return None
-    why = diagnostics.get(f"{names.JTP_NODE}: planner", {}).get("last_rejection")
+    why = diagnostics.get(names.JTP_DIAGNOSTIC_STATUS, {}).get("last_rejection")
     return "failed: jtp phase failed" + (f" ({why})" if why else "")
 
 
@@ -149,8 +149,7 @@ class EpisodeRecorder(Node):
         self.hips: list[np.ndarray] = []
         self.in_view: list[bool] = []
         self.target_z: list[float] = []
-        self.grasp_error: list[float] = []
-        self.grasp_offset: list[np.ndarray] = []  # TCP - grasp point in the bag's frame
+        self.grasp_offset: list[np.ndarray] = []  # TCP - true grasp point, in the bag's frame
         self.ref_t: list[float] = []
         self.ref_ee: list[np.ndarray] = []
         self.plans: list[dict] = []  # each arm trajectory: waypoint times and EE positions
@@ -259,7 +258,6 @@ class EpisodeRecorder(Node):
         self.ee.append(arm_T_ee.translation)
         g = self.truth.grasp(self.base, self.target)
         self.target_arm.append(np.asarray(g.position))
-        self.grasp_error.append(float(np.linalg.norm(arm_T_ee.translation - g.position)))
         self.grasp_offset.append(arm_T_tgt.rotation.T @ (arm_T_ee.translation - g.position))
         hips = [
             (self.base * self.robot.relative_pose(q, names.BASE_FRAME, f"{leg}_hip")).translation[2]
@@ -388,7 +386,7 @@ def run_episode(
     grasp_err, grasp_offset = math.nan, (math.nan,) * 3
     if closing_t is not None and t.size:
         k = int(np.argmin(abs(t - closing_t)))
-        grasp_err = float(rec.grasp_error[k])
+        grasp_err = float(np.linalg.norm(rec.grasp_offset[k]))  # a rotation keeps the norm
         grasp_offset = tuple(float(v) for v in np.abs(rec.grasp_offset[k]))
     lift = float(max(rec.target_z) - z0) if z0 is not None and rec.target_z else math.nan
     replans = max(0, rec.arm_trajectories - 1)  # the first plan is not a replan
@@ -422,7 +420,7 @@ def run_episode(
             "hip_z": np.asarray(rec.hips).tolist(),
             "target": np.asarray(rec.target_arm).tolist(),
             "in_view": [bool(v) for v in rec.in_view],
-            "grasp_error": rec.grasp_error,
+            "grasp_error": [float(np.linalg.norm(o)) for o in rec.grasp_offset],
             "phase_times": [[p, ts] for ts, p in rec.phases],
             "plans": rec.plans,
             "ref_t": rec.ref_t,
