@@ -47,11 +47,11 @@ DEMO_SEED ?= 0
 
 # The main job: one dts grasp episode (whole graph, lockstep, shipped models), recorded.
 demo: install
-	$(PY) -m sim_bridge.scenario_runner run --scenario dts --seed $(DEMO_SEED) --record $(DEMO_DIR)
+	$(PY) -m grasp_eval.scenario_runner run --scenario dts --seed $(DEMO_SEED) --record $(DEMO_DIR)
 
 # The controllers alone: stand, squat, arm waypoints, gripper (PID tracking figures).
 demo-controllers: install
-	$(PY) -m sim_bridge.demo
+	$(PY) -m grasp_eval.controllers_demo
 
 test: install
 	$(PY) -m pytest -m "not slow" $(PYTEST_ARGS)
@@ -61,14 +61,14 @@ test-all: install
 
 bench: install
 	@mkdir -p results
-	$(PY) -m sim_bridge.bench --json results/sim_rtf.json
+	$(PY) -m grasp_eval.sim_bench --json results/sim_rtf.json
 	$(PY) -m des_lgcnn_grasp.cli bench --threads 2 --runs 100 --weights-dir models/nets --json results/grasp_nets.json
-	$(PY) -m jtp_planner.bench timing --json results/jtp_timing.json
-	$(PY) -m jtp_planner.bench sweep --json results/jtp_sweep.json
-	$(PY) -m jtp_planner.bench visibility --json results/jtp_visibility.json
-	$(PY) -m des_lgcnn_grasp.gdc_eval --n 60 --threads 1 --json results/gdc_latency.json
-	$(PY) -m des_lgcnn_grasp.gdc_eval --approach --n 12 --seed 500 --threads 1 --json results/gdc_approach.json
-	$(PY) -m sim_bridge.scenario_runner bench --episodes $(SCENARIO_EPISODES) --seed 100 --json results/scenarios.json
+	$(PY) -m grasp_eval.jtp_bench timing --json results/jtp_timing.json
+	$(PY) -m grasp_eval.jtp_bench sweep --json results/jtp_sweep.json
+	$(PY) -m grasp_eval.jtp_bench visibility --json results/jtp_visibility.json
+	$(PY) -m grasp_eval.gdc_eval --n 60 --threads 1 --json results/gdc_latency.json
+	$(PY) -m grasp_eval.gdc_eval --approach --n 12 --seed 500 --threads 1 --json results/gdc_approach.json
+	$(PY) -m grasp_eval.scenario_runner bench --episodes $(SCENARIO_EPISODES) --seed 100 --json results/scenarios.json
 
 lint: install
 	$(VENV)/bin/ruff check .

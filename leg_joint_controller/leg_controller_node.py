@@ -2,10 +2,10 @@
 
 from __future__ import annotations
 
+from joint_control.controller import joint_type_group
+from joint_control.node import JointControllerNode
 from leg_joint_controller.feedforward import StanceFeedForward
 from quadruped_grasp import names
-from quadruped_grasp.joint_control import joint_type_group
-from quadruped_grasp.joint_controller_node import JointControllerNode
 from quadruped_grasp.ros_entry import spin_node
 
 

@@ -10,6 +10,8 @@ from __future__ import annotations
 
 from std_msgs.msg import Float64
 
+from joint_control.controller import own_group
+from joint_control.node import JointControllerNode
 from manipulator_joint_controller.feedforward import ArmGravityFeedForward
 from manipulator_joint_controller.gripper import (
     DEFAULT_GRIPPER_MAX_EFFORT,
@@ -17,8 +19,6 @@ from manipulator_joint_controller.gripper import (
     with_gripper_effort,
 )
 from quadruped_grasp import names
-from quadruped_grasp.joint_control import own_group
-from quadruped_grasp.joint_controller_node import JointControllerNode
 from quadruped_grasp.qos import RELIABLE
 from quadruped_grasp.robot_model import JointLimits
 from quadruped_grasp.ros_entry import spin_node

@@ -64,10 +64,11 @@ NODES_BY_NAME: dict[str, NodeSpec] = {spec.name: spec for spec in NODES}
 
 # Executables that are not nodes.
 TOOLS: dict[str, str] = {
-    "grasp_launch": "quadruped_grasp.launch:main",
+    "grasp_launch": "grasp_launch.launch:main",
     "des_lgcnn": "des_lgcnn_grasp.cli:main",
-    "jtp_bench": "jtp_planner.bench:main",
-    "grasp_scenario": "sim_bridge.scenario_runner:main",
+    "jtp_bench": "grasp_eval.jtp_bench:main",
+    "grasp_scenario": "grasp_eval.scenario_runner:main",
+    "gdc_eval": "grasp_eval.gdc_eval:main",
 }
 
 

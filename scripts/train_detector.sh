@@ -32,7 +32,7 @@ esac
 
 "${CLI[@]}" dataset --out "$WORK/train_$MODE" --n "$N_TRAIN" --seed 0 --quiet
 "${CLI[@]}" dataset --out "$WORK/val" --n 150 --seed 1000 --quiet
-"${CLI[@]}" dataset --out "$WORK/world" --n 100 --seed 2000 --world --quiet
+nice -n 10 "$PY" -m grasp_eval.world_views --out "$WORK/world" --n 100 --seed 2000 --quiet
 
 "${CLI[@]}" train --data "$WORK/train_$MODE" --val "$WORK/val" --out "$WORK/run_$MODE" \
   --variant n --imgsz 320 --epochs "$EPOCHS" --batch 16 --optimizer adamw --lr 2e-3 \

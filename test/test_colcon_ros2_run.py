@@ -140,7 +140,7 @@ def test_install_has_the_ament_index_marker_config_and_models(install, installed
     # Run from the install, the code finds its data in share/, not in the source tree.
     out = run_in_install(
         installed_env,
-        "import quadruped_grasp, quadruped_grasp.robot_model as m, quadruped_grasp.launch as l\n"
+        "import quadruped_grasp, quadruped_grasp.robot_model as m, grasp_launch.launch as l\n"
         "print(quadruped_grasp.__file__); print(m.models_dir()); print(l.default_config_dir())",
     )
     module_file, models, config = out.splitlines()

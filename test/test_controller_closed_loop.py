@@ -12,11 +12,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from leg_joint_controller.feedforward import StanceFeedForward
-from manipulator_joint_controller.feedforward import ArmGravityFeedForward
-from manipulator_joint_controller.gripper import gripper_travel_for_opening, with_gripper_effort
-from quadruped_grasp import names
-from quadruped_grasp.joint_control import (
+from joint_control.controller import (
     ControllerParams,
     JointController,
     Pid,
@@ -26,6 +22,10 @@ from quadruped_grasp.joint_control import (
     own_group,
     select_joint_state,
 )
+from leg_joint_controller.feedforward import StanceFeedForward
+from manipulator_joint_controller.feedforward import ArmGravityFeedForward
+from manipulator_joint_controller.gripper import gripper_travel_for_opening, with_gripper_effort
+from quadruped_grasp import names
 from quadruped_grasp.robot_model import (
     ARM_HOME,
     GRIPPER_MIMIC_JOINT,

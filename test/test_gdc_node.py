@@ -17,10 +17,10 @@ from sensor_msgs.msg import CameraInfo, Image, JointState, RegionOfInterest
 
 from des_lgcnn_grasp.gdc_node import GdcNode
 from des_lgcnn_grasp.gdc_pipeline import GdcRejected
+from grasp_eval.graph import launch_graph, stop_graph
 from quadruped_grasp import names
 from quadruped_grasp.image_conversion import numpy_to_image
 from quadruped_grasp.robot_model import standing_joint_positions
-from sim_bridge.demo import launch_graph, stop_graph
 from sim_bridge.sim_bridge_node import camera_info
 
 pytestmark = pytest.mark.ros

@@ -8,10 +8,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from des_lgcnn_grasp.gdc_eval import evaluate
 from des_lgcnn_grasp.gdc_pipeline import GdcPipeline, GdcRejected, PinholeIntrinsics
 from des_lgcnn_grasp.inference import GraspPredictor
 from des_lgcnn_grasp.yolo.infer import Detector, DetectorConfig
+from grasp_eval.gdc_eval import evaluate
 from quadruped_grasp.robot_model import resolve_model_path
 from sim_bridge.scenarios import make_scenario
 from sim_bridge.simulation import SimConfig, Simulation
@@ -90,7 +90,7 @@ def test_gdc_poses_are_good_wherever_gdc_publishes(pipeline):
     median error < 4 cm in every distance bin, < 2 cm across the bag (the jaw's closing
     direction); closer than d_min the grasp slides > 5 cm along the bag (the reason for the
     value)."""
-    from des_lgcnn_grasp.gdc_eval import evaluate_approach
+    from grasp_eval.gdc_eval import evaluate_approach
 
     text = (Path(__file__).parents[1] / "config" / "gdc.yaml").read_text()
     d_min = float(re.search(r"^\s*d_min:\s*([0-9.]+)", text, re.M).group(1))

@@ -15,8 +15,9 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import QoSCompatibility, qos_check_compatible
 from ros_helpers import next_domain_id, spin_until
 
+from grasp_eval.controllers_demo import exercise
+from grasp_eval.graph import GraphProbe, launch_graph, stop_graph, wait_for_subscribers
 from quadruped_grasp import names
-from sim_bridge.demo import GraphProbe, exercise, launch_graph, stop_graph, wait_for_subscribers
 
 pytestmark = pytest.mark.ros
 

@@ -8,8 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from quadruped_grasp import names
-from quadruped_grasp.joint_control import (
+from joint_control.controller import (
     AntiWindup,
     ControllerParams,
     JointController,
@@ -21,6 +20,7 @@ from quadruped_grasp.joint_control import (
     select_joint_state,
     validate_trajectory,
 )
+from quadruped_grasp import names
 from quadruped_grasp.robot_model import JointLimits
 
 REPO = Path(__file__).resolve().parents[1]

@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from jtp_planner.baselines import ArmValidity, densify, grid_distance, plan_baseline
-from jtp_planner.kinematic_sim import evaluate_path, in_view, run_ours
+from grasp_eval.baselines import ArmValidity, densify, grid_distance, plan_baseline
+from grasp_eval.kinematic_sim import evaluate_path, in_view, run_ours
 from jtp_planner.kinematics import ArmKinematics, GraspPose
 from quadruped_grasp import names
 from quadruped_grasp.robot_model import ARM_HOME

@@ -6,7 +6,7 @@ import json
 
 import pytest
 
-from jtp_planner import bench
+from grasp_eval import jtp_bench as bench
 
 
 def test_sweep_json_and_png(tmp_path):

@@ -23,10 +23,10 @@ from ros_helpers import next_domain_id, stamp_seconds
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
+from grasp_eval.graph import launch_graph, stop_graph
+from grasp_eval.ground_truth import GroundTruthGrasp, pose_se3
 from quadruped_grasp import names
 from quadruped_grasp.qos import LATCHED
-from sim_bridge.demo import launch_graph, stop_graph
-from sim_bridge.ground_truth import GroundTruthGrasp, pose_se3
 
 pytestmark = pytest.mark.ros
 

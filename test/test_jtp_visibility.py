@@ -149,7 +149,7 @@ def test_multistart_rescues_a_waypoint_where_one_slsqp_run_fails(kin):
     # The tool at the target at the workspace's inner edge (from the Fig. 9 sweep): SLSQP from the
     # waypoint stops at its iteration limit outside eq. 18's feasible set, yet configurations
     # with the target in view exist; the restarts from sampled starts find one.
-    from jtp_planner.bench import hover_waypoints
+    from grasp_eval.jtp_bench import hover_waypoints
 
     target = np.array([0.26, -0.44, -0.55])
     thetas, ok = hover_waypoints(kin, target[None, :], np.array([0.0]))

@@ -21,8 +21,8 @@ from pathlib import Path
 
 import pytest
 
-from quadruped_grasp import launch
-from quadruped_grasp.launch import ChildSpec, Launcher, LaunchError, ParamOverride
+from grasp_launch import launch
+from grasp_launch.launch import ChildSpec, Launcher, LaunchError, ParamOverride
 from quadruped_grasp.nodes import NODES, console_scripts, node_spec
 
 REPO = Path(__file__).resolve().parents[1]
@@ -211,7 +211,7 @@ def test_signal_to_the_launcher_is_forwarded_as_sigint_and_exits_0(sig):
     script = textwrap.dedent(
         f"""
         import sys
-        from quadruped_grasp.launch import ChildSpec, Launcher
+        from grasp_launch.launch import ChildSpec, Launcher
         code = {POLITE!r}
         launcher = Launcher([ChildSpec(n, (sys.executable, "-c", code)) for n in ("a", "b")])
         with launcher.signal_handlers():
@@ -286,7 +286,7 @@ def fake_install(tmp_path):
 
 def grasp_launch(args, env, timeout=60) -> subprocess.CompletedProcess:
     return subprocess.run(
-        [sys.executable, "-m", "quadruped_grasp.launch", *args],
+        [sys.executable, "-m", "grasp_launch.launch", *args],
         capture_output=True,
         text=True,
         env=env,

@@ -7,7 +7,7 @@ from __future__ import annotations
 import pytest
 from ros_helpers import next_domain_id
 
-from sim_bridge.scenario_runner import Faults, run_episode
+from grasp_eval.scenario_runner import Faults, run_episode
 
 pytestmark = pytest.mark.ros
 

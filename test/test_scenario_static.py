@@ -11,7 +11,7 @@ import math
 import pytest
 from ros_helpers import next_domain_id
 
-from sim_bridge.scenario_runner import run_episode
+from grasp_eval.scenario_runner import run_episode
 
 # In `make test`: lockstep with perception in the loop makes the episode independent of the
 # machine's load (about 25 s of wall time on 2 cores).

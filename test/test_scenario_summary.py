@@ -8,7 +8,7 @@ import math
 import numpy as np
 import pytest
 
-from sim_bridge.scenario_runner import (
+from grasp_eval.scenario_runner import (
     FAILED_FOR_S,
     EpisodeResult,
     _in_view_ratio,
@@ -61,7 +61,7 @@ def test_eq26_window():
 
 @pytest.mark.parametrize("bad", ["foo", "gdc:d_min=0.25", "camera:d_min:=0.25"])
 def test_param_overrides_are_validated(bad, capsys):
-    from sim_bridge.scenario_runner import main
+    from grasp_eval.scenario_runner import main
 
     with pytest.raises(SystemExit) as exc:
         main(["batch", "--episodes", "1", "--param", bad])

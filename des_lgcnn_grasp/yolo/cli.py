@@ -28,9 +28,7 @@ def _cmd_dataset(args: argparse.Namespace) -> int:
     from des_lgcnn_grasp.yolo.data import SceneConfig, write_dataset
 
     config = SceneConfig(width=args.width, height=args.height)
-    summary = write_dataset(
-        args.out, args.n, args.seed, config, progress=not args.quiet, world=args.world
-    )
+    summary = write_dataset(args.out, args.n, args.seed, config, progress=not args.quiet)
     print(json.dumps({k: v for k, v in summary.items() if k != "config"}, indent=2))
     return 0
 
@@ -167,9 +165,6 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--width", type=int, default=640)
     d.add_argument("--height", type=int, default=480)
     d.add_argument("--quiet", action="store_true")
-    d.add_argument(
-        "--world", action="store_true", help="views of models/robot/world.xml (held-out check)"
-    )
     d.set_defaults(func=_cmd_dataset)
 
     t = sub.add_parser("train", help="train on a rendered dataset")

@@ -23,7 +23,7 @@ import json
 import math
 import os
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
@@ -780,30 +780,39 @@ def read_yolo_labels(path: str | Path, width: int, height: int) -> tuple[np.ndar
     return rows[:, 0].astype(int), boxes
 
 
+SceneSource = Callable[[int, int, SceneConfig], Iterator[Scene]]
+"""``(n_images, seed, config) -> scenes``: where a dataset's images come from."""
+
+
+def randomised_scenes(n_images: int, seed: int, config: SceneConfig) -> Iterator[Scene]:
+    """The training distribution: :class:`SceneGenerator`'s randomised scenes."""
+    gen = SceneGenerator(config, seed)
+    try:
+        for _ in range(n_images):
+            yield gen.next_scene()
+    finally:
+        gen.close()
+
+
 def write_dataset(
     out_dir: str | Path,
     n_images: int,
     seed: int,
     config: SceneConfig | None = None,
     progress: bool = True,
-    world: bool = False,
+    scenes: SceneSource = randomised_scenes,
+    source: str = "randomised scenes",
 ) -> dict:
-    """Render ``n_images`` scenes into ``out_dir`` (images/, labels/); returns the summary.
-
-    ``world=True`` renders views of the simulation's own world instead (evaluation only).
-    """
+    """Render ``n_images`` scenes from ``scenes`` into ``out_dir`` (images/, labels/); returns the
+    summary, which names the ``source``. The harness passes views of the simulation's own world
+    (``grasp_eval.world_views``) for the held-out check."""
     if n_images < 1:
         raise ValueError("n_images must be >= 1")
     out = Path(out_dir)
     (out / "images").mkdir(parents=True, exist_ok=True)
     (out / "labels").mkdir(parents=True, exist_ok=True)
     config = config or SceneConfig()
-    gen = None
-    if world:
-        scenes: Iterator[Scene] = render_world_views(n_images, seed, config)
-    else:
-        gen = SceneGenerator(config, seed)
-        scenes = (gen.next_scene() for _ in range(n_images))
+    rendered = scenes(n_images, seed, config)
     counts = np.zeros(len(CLASS_NAMES), dtype=int)
     t0 = time.perf_counter()
     bar = None
@@ -812,7 +821,7 @@ def write_dataset(
 
         bar = tqdm(total=n_images, desc="render", unit="img")
     try:
-        for i, scene in enumerate(scenes):
+        for i, scene in enumerate(rendered):
             cv2.imwrite(
                 str(out / "images" / f"{i:06d}.png"),
                 cv2.cvtColor(scene.rgb, cv2.COLOR_RGB2BGR),
@@ -825,8 +834,7 @@ def write_dataset(
             if bar is not None:
                 bar.update(1)
     finally:
-        if gen is not None:
-            gen.close()
+        rendered.close()
         if bar is not None:
             bar.close()
     elapsed = time.perf_counter() - t0
@@ -834,7 +842,7 @@ def write_dataset(
     summary = {
         "n_images": n_images,
         "seed": seed,
-        "source": "world.xml scenarios" if world else "randomised scenes",
+        "source": source,
         "classes": list(CLASS_NAMES),
         "instances_per_class": dict(zip(CLASS_NAMES, counts.tolist(), strict=True)),
         "seconds_per_image": elapsed / n_images,
@@ -851,71 +859,3 @@ def list_dataset(root: str | Path) -> list[tuple[Path, Path]]:
     if not images:
         raise FileNotFoundError(f"no images under {root / 'images'}")
     return [(p, root / "labels" / (p.stem + ".txt")) for p in images]
-
-
-# --- held-out views of the project's own world (models/robot/world.xml) --------------------
-WORLD_SCENARIOS = ("static", "dts", "dbs", "dtbs")
-
-
-def render_world_views(n_images: int, seed: int, config: SceneConfig | None = None):
-    """Scenes of the simulation itself: the robot, the bag and the sorting box as placed by the
-    scenarios (static/dts/dbs/dtbs), seen from a free camera where the wrist camera would be
-    while approaching (on the robot's side, 0.4-1.2 m above the bag, 40-90 degrees down).
-
-    Yields :class:`Scene` with ``supply_bag`` and ``sorting_box`` labels from segmentation.
-    A domain check: the detector never trains on this world.
-    """
-    from sim_bridge.scenarios import make_scenario
-    from sim_bridge.simulation import SORTING_BOX_BODY, TARGET_BODY, Simulation
-
-    cfg = config or SceneConfig()
-    rng = np.random.default_rng(seed)
-    sim = Simulation()
-    m = sim.model
-    m.vis.global_.fovy = cfg.fovy_deg
-    geom_label = np.full(m.ngeom, -1, dtype=np.int64)
-    for cls, body in ((0, TARGET_BODY), (1, SORTING_BOX_BODY)):
-        geom_label[m.geom_bodyid == m.body(body).id] = cls
-    renderer = mujoco.Renderer(m, cfg.height, cfg.width)
-    flags = renderer.scene.flags  # as Simulation.render_camera renders the wrist camera
-    flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = False
-    flags[mujoco.mjtRndFlag.mjRND_SKYBOX] = False
-    camera = mujoco.MjvCamera()
-    camera.type = mujoco.mjtCamera.mjCAMERA_FREE
-    try:
-        for _ in range(n_images):
-            name = WORLD_SCENARIOS[rng.integers(len(WORLD_SCENARIOS))]
-            sim.reset(make_scenario(name, int(rng.integers(1 << 30))).layout)
-            target, _ = sim.target_pose()
-            height = rng.uniform(*cfg.camera_height_m)
-            pitch = rng.uniform(*cfg.pitch_deg)
-            camera.lookat[:] = target + [*rng.normal(0, 0.06, 2), 0]
-            camera.distance = height / math.sin(math.radians(pitch))
-            camera.azimuth = rng.uniform(-50, 50)  # looking away from the robot (+x)
-            camera.elevation = -pitch
-            flags[mujoco.mjtRndFlag.mjRND_SHADOW] = rng.random() < cfg.shadow_prob
-            renderer.update_scene(sim.data, camera=camera)
-            rgb = renderer.render().copy()
-            renderer.enable_segmentation_rendering()
-            renderer.update_scene(sim.data, camera=camera)
-            seg = renderer.render()
-            renderer.disable_segmentation_rendering()
-            geom_ids = np.where(seg[..., 1] == int(mujoco.mjtObj.mjOBJ_GEOM), seg[..., 0], -1)
-            boxes, counts = boxes_from_segmentation(geom_ids, geom_label, 2)
-            keep = counts >= cfg.min_visible_px
-            f = 0.5 * cfg.height / math.tan(math.radians(cfg.fovy_deg) / 2)
-            yield Scene(
-                rgb=rgb,
-                boxes_xyxy=boxes[keep],
-                class_ids=np.arange(2)[keep],
-                visible_px=counts[keep],
-                instance_names=tuple(
-                    n for n, k in zip((TARGET_BODY, SORTING_BOX_BODY), keep, strict=True) if k
-                ),
-                camera_pos=np.array(camera.lookat),
-                camera_mat=np.eye(3),
-                intrinsics=(f, f, (cfg.width - 1) / 2, (cfg.height - 1) / 2),
-            )
-    finally:
-        renderer.close()
-        sim.close()

@@ -1,4 +1,4 @@
-"""The rclpy wiring shared by the leg and arm controllers (logic: quadruped_grasp.joint_control).
+"""The rclpy wiring shared by the leg and arm controllers (logic: joint_control.controller).
 
 One command per state: every usable ``/joint_states`` message produces exactly one
 ``Float64MultiArray`` of efforts in the controller's joint order (the simulator's lockstep mode
@@ -27,8 +27,7 @@ from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import SetBool
 from trajectory_msgs.msg import JointTrajectory
 
-from quadruped_grasp import names
-from quadruped_grasp.joint_control import (
+from joint_control.controller import (
     GAIN_FIELDS,
     ControllerCounters,
     ControllerParams,
@@ -37,6 +36,7 @@ from quadruped_grasp.joint_control import (
     MeasuredState,
     select_joint_state,
 )
+from quadruped_grasp import names
 from quadruped_grasp.qos import RELIABLE
 from quadruped_grasp.robot_model import JointLimits, RobotModel, standing_joint_positions
 from quadruped_grasp.ros_time import stamp_seconds

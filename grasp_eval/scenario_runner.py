@@ -32,15 +32,15 @@ from sensor_msgs.msg import Image, JointState
 from std_msgs.msg import String
 from trajectory_msgs.msg import JointTrajectory
 
+from grasp_eval.episode_record import FrameSink, write_episode
+from grasp_eval.graph import launch_graph, stop_graph
+from grasp_eval.ground_truth import GroundTruthGrasp, pose_se3
+from grasp_launch.launch import LaunchError, ParamOverride
 from quadruped_grasp import names
 from quadruped_grasp.image_conversion import color_to_rgb
-from quadruped_grasp.launch import LaunchError, ParamOverride
 from quadruped_grasp.qos import LATCHED
 from quadruped_grasp.robot_model import RobotModel
 from quadruped_grasp.ros_time import stamp_seconds
-from sim_bridge.demo import launch_graph, stop_graph
-from sim_bridge.episode_record import FrameSink, write_episode
-from sim_bridge.ground_truth import GroundTruthGrasp, pose_se3
 from sim_bridge.scenarios import SCENARIOS
 
 RELIABLE = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE)  # the recorder lags

@@ -1,121 +1,35 @@
-"""`make demo` (until the full grasp scenario lands): the robot stands in MuJoCo under both PID
-controllers, squats and rises, moves the arm through a 5-waypoint trajectory, closes and opens
-the gripper, and prints the tracking figures.
-
-The same `GraphProbe` drives the lockstep integration tests (test/test_graph_lockstep.py).
-Ground truth (/sim/base_pose) is read here for evaluation only, never by a controller.
+"""`make demo-controllers`: the robot stands in MuJoCo under both PID controllers, squats and
+rises, moves the arm through a 5-waypoint trajectory, closes and opens the gripper, and prints the
+tracking figures. The same ``exercise`` drives test/test_graph_lockstep.py.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
-import os
-import signal
-import subprocess
 import sys
-import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
 import rclpy
-from geometry_msgs.msg import PoseStamped
 from rclpy.executors import SingleThreadedExecutor
-from rclpy.node import Node
-from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
-from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
+from grasp_eval.graph import (
+    GraphProbe,
+    launch_graph,
+    spin_until_sim_time,
+    stop_graph,
+    wait_for_subscribers,
+)
 from quadruped_grasp import names
-from quadruped_grasp.nodes import NODES_BY_NAME
-from quadruped_grasp.qos import RELIABLE
 from quadruped_grasp.robot_model import (
     ARM_HOME,
     NOMINAL_TORSO_HEIGHT,
     RobotModel,
     leg_joints_for_hip_height,
 )
-from quadruped_grasp.ros_time import duration_msg, stamp_seconds, time_msg
-
-REPO = Path(__file__).resolve().parents[1]
-
-
-@dataclass
-class Recording:
-    """Joint states and torso heights over sim time."""
-
-    t: list[float] = field(default_factory=list)
-    q: list[np.ndarray] = field(default_factory=list)
-    base_t: list[float] = field(default_factory=list)
-    base_z: list[float] = field(default_factory=list)
-
-    def joint_array(self) -> tuple[np.ndarray, np.ndarray]:
-        return np.asarray(self.t), np.asarray(self.q)
-
-    def base_array(self) -> tuple[np.ndarray, np.ndarray]:
-        return np.asarray(self.base_t), np.asarray(self.base_z)
-
-
-class GraphProbe(Node):
-    """Sends references to the controllers and records what the simulated robot does."""
-
-    def __init__(self, **kwargs) -> None:
-        super().__init__("graph_probe", **kwargs)
-        self.rec = Recording()
-        self.joint_index = {n: i for i, n in enumerate(names.ALL_JOINTS)}
-        self.create_subscription(JointState, names.JOINT_STATES, self._on_state, RELIABLE)
-        self.create_subscription(PoseStamped, names.SIM_BASE_POSE, self._on_base, RELIABLE)
-        self.leg_pub = self.create_publisher(JointTrajectory, names.LEG_TRAJECTORY, RELIABLE)
-        self.arm_pub = self.create_publisher(JointTrajectory, names.ARM_TRAJECTORY, RELIABLE)
-        self.gripper_pub = self.create_publisher(Float64, names.GRIPPER_COMMAND, RELIABLE)
-
-    def _on_state(self, msg: JointState) -> None:
-        if tuple(msg.name) != names.ALL_JOINTS:
-            return
-        self.rec.t.append(stamp_seconds(msg.header.stamp))
-        self.rec.q.append(np.asarray(msg.position))
-
-    def _on_base(self, msg: PoseStamped) -> None:
-        self.rec.base_t.append(stamp_seconds(msg.header.stamp))
-        self.rec.base_z.append(msg.pose.position.z)
-
-    @property
-    def now(self) -> float:
-        return self.rec.t[-1] if self.rec.t else -1.0
-
-    def position(self, joint: str) -> float:
-        return float(self.rec.q[-1][self.joint_index[joint]])
-
-    def send(self, pub, joints, times, positions, start: float) -> None:
-        """A trajectory starting at sim time ``start`` (explicit stamp, no receipt-time race)."""
-        msg = JointTrajectory()
-        msg.header.stamp = time_msg(start)
-        msg.joint_names = list(joints)
-        for t, q in zip(times, positions, strict=True):
-            msg.points.append(
-                JointTrajectoryPoint(
-                    positions=[float(v) for v in q], time_from_start=duration_msg(t)
-                )
-            )
-        pub.publish(msg)
-
-
-def spin_until_sim_time(probe: GraphProbe, executor, t_end: float, wall_timeout: float) -> None:
-    deadline = time.monotonic() + wall_timeout
-    while probe.now < t_end:
-        if time.monotonic() > deadline:
-            raise TimeoutError(f"sim time stuck at {probe.now:.3f} s (waiting for {t_end:.3f} s)")
-        executor.spin_once(timeout_sec=0.05)
-
-
-def wait_for_subscribers(probe: GraphProbe, executor, wall_timeout: float = 60.0) -> None:
-    deadline = time.monotonic() + wall_timeout
-    pubs = (probe.leg_pub, probe.arm_pub, probe.gripper_pub)
-    while not (probe.rec.t and all(p.get_subscription_count() > 0 for p in pubs)):
-        if time.monotonic() > deadline:
-            raise TimeoutError("the controllers did not come up (no subscribers / no states)")
-        executor.spin_once(timeout_sec=0.05)
 
 
 def reference(times: np.ndarray, points_t: np.ndarray, points_q: np.ndarray) -> np.ndarray:
@@ -214,42 +128,6 @@ def exercise(
         gripper_closed_opening_m=closed,
         gripper_open_opening_m=opened,
     )
-
-
-GRAPH_NODES = ("sim_bridge", "leg_controller", "arm_controller")
-
-
-def launch_graph(
-    mode: str | None,
-    extra_params: list[str] = (),
-    log_dir: Path | None = None,
-    env: dict | None = None,
-    nodes: tuple[str, ...] = GRAPH_NODES,
-) -> subprocess.Popen:
-    """Start ``nodes`` (default sim_bridge + both controllers) through grasp_launch. ``mode``
-    is sim_bridge's (None when sim_bridge is not among ``nodes``); ``extra_params`` for nodes
-    that are not started are left out."""
-    cmd = [sys.executable, "-m", "quadruped_grasp.launch", "--nodes", ",".join(nodes)]
-    if mode is not None:
-        cmd += ["--param", f"sim_bridge:mode:={mode}"]
-    for p in extra_params:
-        node = p.split(":", 1)[0]
-        if node in nodes or node not in NODES_BY_NAME:  # unknown names: grasp_launch says so
-            cmd += ["--param", p]
-    if log_dir is not None:
-        cmd += ["--log-dir", str(log_dir)]
-    return subprocess.Popen(cmd, cwd=REPO, env=env, start_new_session=True)
-
-
-def stop_graph(proc: subprocess.Popen, timeout: float = 30.0) -> int:
-    if proc.poll() is None:
-        proc.send_signal(signal.SIGINT)
-        try:
-            proc.wait(timeout)
-        except subprocess.TimeoutExpired:
-            os.killpg(proc.pid, signal.SIGKILL)
-            proc.wait()
-    return proc.returncode
 
 
 def main(argv=None) -> int:

@@ -1,8 +1,8 @@
 """``jtp_bench``: the paper's JTP experiments (Fig. 9, Table 4) and the solver timings.
 
-    python -m jtp_planner.bench sweep      --json results/jtp_sweep.json      (Fig. 9)
-    python -m jtp_planner.bench visibility --json results/jtp_visibility.json (Table 4)
-    python -m jtp_planner.bench timing     --json results/jtp_timing.json
+    python -m grasp_eval.jtp_bench sweep      --json results/jtp_sweep.json      (Fig. 9)
+    python -m grasp_eval.jtp_bench visibility --json results/jtp_visibility.json (Table 4)
+    python -m grasp_eval.jtp_bench timing     --json results/jtp_timing.json
 
 Progress goes to stderr; the JSON is written at the end (and on a time limit, marked
 ``"complete": false``). See docs/jtp.md for the protocols.
@@ -19,8 +19,8 @@ from pathlib import Path
 
 import numpy as np
 
-from jtp_planner.baselines import ArmValidity, PlannerFailure, plan_baseline
-from jtp_planner.kinematic_sim import EpisodeResult, evaluate_path, in_view, run_ours
+from grasp_eval.baselines import ArmValidity, PlannerFailure, plan_baseline
+from grasp_eval.kinematic_sim import EpisodeResult, evaluate_path, in_view, run_ours
 from jtp_planner.kinematics import ArmKinematics, GraspPose
 from jtp_planner.planner import JointTrajectoryPlanner, PlannerConfig
 from jtp_planner.squat import DexterousWorkspace

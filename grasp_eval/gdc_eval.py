@@ -4,7 +4,7 @@ For randomised target placements (scenario layouts, seeds) and arm poses near ho
 camera frame is rendered and the full pipeline runs on it. The grasp is scored against the bag's
 true grasp region in arm_base_link: the segment of its long axis (within ``REGION_HALF_LENGTH``
 of the centre) ``grasp depth`` below the top face; roll error = angle between the predicted jaw
-axis and the bag's short side, modulo pi. ``python -m des_lgcnn_grasp.gdc_eval --json PATH``
+axis and the bag's short side, modulo pi. ``python -m grasp_eval.gdc_eval --json PATH``
 writes results/gdc_latency.json-style output (`make bench`).
 
 ``--approach``: the same pipeline on frames taken along the JTP's own plans from home to the bag
@@ -24,8 +24,8 @@ from pathlib import Path
 import numpy as np
 
 from des_lgcnn_grasp.gdc_pipeline import STAGES, GdcPipeline, GdcRejected, PinholeIntrinsics
+from grasp_eval.ground_truth import BAG_HALF_HEIGHT, GroundTruthGrasp, pose_se3
 from quadruped_grasp.robot_model import ARM_HOME, resolve_model_path
-from sim_bridge.ground_truth import BAG_HALF_HEIGHT, GroundTruthGrasp, pose_se3
 from sim_bridge.scenarios import make_scenario
 from sim_bridge.simulation import SimConfig, Simulation
 

@@ -20,7 +20,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from jtp_planner.baselines import ArmValidity, densify
+from grasp_eval.baselines import ArmValidity, densify
 from jtp_planner.interpolation import TimingConfig, sample_trajectory, segment_times
 from jtp_planner.kinematics import ArmKinematics, GraspPose
 from jtp_planner.planner import JointTrajectoryPlanner, Phase, PlannerConfig

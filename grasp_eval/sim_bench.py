@@ -23,8 +23,8 @@ from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 
+from grasp_eval.graph import launch_graph, stop_graph
 from quadruped_grasp import names
-from sim_bridge.demo import launch_graph, stop_graph
 
 CASES = {
     "free_camera": ("realtime", True),

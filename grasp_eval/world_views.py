@@ -1,0 +1,107 @@
+"""Held-out views of the project's own world (models/robot/world.xml) for the detector.
+
+The detector trains on randomised scenes (``des_lgcnn_grasp.yolo.data``); this renders the
+simulation itself, as the scenarios lay it out, to check that it transfers. It lives in the
+harness because it drives the simulator; perception never imports it.
+
+    python -m grasp_eval.world_views --out DIR --n 100 --seed 2000
+    python -m des_lgcnn_grasp.yolo.cli eval --model models/nets/yolo_supply.onnx --data DIR
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+
+import mujoco
+import numpy as np
+
+from des_lgcnn_grasp.yolo.data import Scene, SceneConfig, boxes_from_segmentation, write_dataset
+from sim_bridge.scenarios import make_scenario
+from sim_bridge.simulation import SORTING_BOX_BODY, TARGET_BODY, Simulation
+
+WORLD_SCENARIOS = ("static", "dts", "dbs", "dtbs")
+
+
+def render_world_views(n_images: int, seed: int, config: SceneConfig | None = None):
+    """Scenes of the simulation itself: the robot, the bag and the sorting box as placed by the
+    scenarios (static/dts/dbs/dtbs), seen from a free camera where the wrist camera would be
+    while approaching (on the robot's side, 0.4-1.2 m above the bag, 40-90 degrees down).
+
+    Yields :class:`Scene` with ``supply_bag`` and ``sorting_box`` labels from segmentation.
+    A domain check: the detector never trains on this world.
+    """
+    cfg = config or SceneConfig()
+    rng = np.random.default_rng(seed)
+    sim = Simulation()
+    m = sim.model
+    m.vis.global_.fovy = cfg.fovy_deg
+    geom_label = np.full(m.ngeom, -1, dtype=np.int64)
+    for cls, body in ((0, TARGET_BODY), (1, SORTING_BOX_BODY)):
+        geom_label[m.geom_bodyid == m.body(body).id] = cls
+    renderer = mujoco.Renderer(m, cfg.height, cfg.width)
+    flags = renderer.scene.flags  # as Simulation.render_camera renders the wrist camera
+    flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = False
+    flags[mujoco.mjtRndFlag.mjRND_SKYBOX] = False
+    camera = mujoco.MjvCamera()
+    camera.type = mujoco.mjtCamera.mjCAMERA_FREE
+    try:
+        for _ in range(n_images):
+            name = WORLD_SCENARIOS[rng.integers(len(WORLD_SCENARIOS))]
+            sim.reset(make_scenario(name, int(rng.integers(1 << 30))).layout)
+            target, _ = sim.target_pose()
+            height = rng.uniform(*cfg.camera_height_m)
+            pitch = rng.uniform(*cfg.pitch_deg)
+            camera.lookat[:] = target + [*rng.normal(0, 0.06, 2), 0]
+            camera.distance = height / math.sin(math.radians(pitch))
+            camera.azimuth = rng.uniform(-50, 50)  # looking away from the robot (+x)
+            camera.elevation = -pitch
+            flags[mujoco.mjtRndFlag.mjRND_SHADOW] = rng.random() < cfg.shadow_prob
+            renderer.update_scene(sim.data, camera=camera)
+            rgb = renderer.render().copy()
+            renderer.enable_segmentation_rendering()
+            renderer.update_scene(sim.data, camera=camera)
+            seg = renderer.render()
+            renderer.disable_segmentation_rendering()
+            geom_ids = np.where(seg[..., 1] == int(mujoco.mjtObj.mjOBJ_GEOM), seg[..., 0], -1)
+            boxes, counts = boxes_from_segmentation(geom_ids, geom_label, 2)
+            keep = counts >= cfg.min_visible_px
+            f = 0.5 * cfg.height / math.tan(math.radians(cfg.fovy_deg) / 2)
+            yield Scene(
+                rgb=rgb,
+                boxes_xyxy=boxes[keep],
+                class_ids=np.arange(2)[keep],
+                visible_px=counts[keep],
+                instance_names=tuple(
+                    n for n, k in zip((TARGET_BODY, SORTING_BOX_BODY), keep, strict=True) if k
+                ),
+                camera_pos=np.array(camera.lookat),
+                camera_mat=np.eye(3),
+                intrinsics=(f, f, (cfg.width - 1) / 2, (cfg.height - 1) / 2),
+            )
+    finally:
+        renderer.close()
+        sim.close()
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--out", required=True)
+    parser.add_argument("--n", type=int, required=True)
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--width", type=int, default=640)
+    parser.add_argument("--height", type=int, default=480)
+    parser.add_argument("--quiet", action="store_true")
+    args = parser.parse_args(argv)
+    summary = write_dataset(
+        args.out, args.n, args.seed, SceneConfig(width=args.width, height=args.height),
+        progress=not args.quiet, scenes=render_world_views, source="world.xml scenarios",
+    )  # fmt: skip
+    print(json.dumps({k: v for k, v in summary.items() if k != "config"}, indent=2))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
