@@ -1,18 +1,13 @@
 # Manipulator Joint Controller (arm_controller_node): PID + gravity feed-forward g(q) for the
 # five arm joints, position PID with a force limit for the gripper (gripper_joint, metres).
 # Tuned in MuJoCo (physics 1 ms, control 5 ms): test/test_controller_closed_loop.py; see
-# docs/controllers.md.
+# docs/controllers.md. Other parameters keep their defaults (joint_control.controller.ControllerParams;
+# docs/parameters.md lists them): this file holds only what differs, and the gains.
 arm_controller:
   ros__parameters:
     use_sim_time: true
-    gravity_feedforward: true   # g(q), level torso (manipulator_joint_controller/feedforward.py)
     state_timeout: 0.5          # s (steady clock) without a usable /joint_states -> hold;
                                 # hardware: 0.05-0.1 (docs/controllers.md)
-    antiwindup: conditional_integration   # or back_calculation, none
-    tracking_time_constant: 0.0 # back_calculation only; 0 = control_toolbox default
-    initial_pose: hold          # hold (measured position) or stand (ramp to ARM_HOME, gripper open)
-    initial_pose_duration: 2.0  # s
-    gripper_max_effort: 200.0   # N per finger: the grip force (model limit 400 N)
     gains:
       arm_joint_1: {p: 1500.0, i: 500.0, d: 80.0, i_clamp: 50.0}
       arm_joint_2: {p: 3000.0, i: 1000.0, d: 120.0, i_clamp: 100.0}

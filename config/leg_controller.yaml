@@ -1,17 +1,13 @@
 # Leg Joint Controller (leg_controller_node): PID + static stance feed-forward for the 12 legs.
 # Gains per joint group (all four legs share them); i_clamp bounds the integral term (N*m).
 # Tuned in MuJoCo (physics 1 ms, control 5 ms): test/test_controller_closed_loop.py; see
-# docs/controllers.md.
+# docs/controllers.md. Other parameters keep their defaults (joint_control.controller.ControllerParams;
+# docs/parameters.md lists them): this file holds only what differs, and the gains.
 leg_controller:
   ros__parameters:
     use_sim_time: true
-    gravity_feedforward: true   # J_foot^T * weight share per leg (leg_joint_controller/feedforward.py)
     state_timeout: 0.5          # s (steady clock) without a usable /joint_states -> hold;
                                 # hardware: 0.05-0.1 (docs/controllers.md)
-    antiwindup: conditional_integration   # or back_calculation, none
-    tracking_time_constant: 0.0 # back_calculation only; 0 = control_toolbox default
-    initial_pose: hold          # hold (measured position) or stand (ramp to the standing pose)
-    initial_pose_duration: 2.0  # s, ramp duration for initial_pose: stand
     gains:
       haa: {p: 3000.0, i: 2000.0, d: 60.0, i_clamp: 100.0}
       hfe: {p: 4000.0, i: 3000.0, d: 60.0, i_clamp: 150.0}

@@ -23,8 +23,17 @@ from des_lgcnn_grasp.grasp import Grasp
 from des_lgcnn_grasp.inference import Crop, GraspPredictor, crop_for_network
 from des_lgcnn_grasp.yolo.infer import Detection, Detector
 from quadruped_grasp import names
+from quadruped_grasp.camera import PinholeIntrinsics
 from quadruped_grasp.frames import CAMERA_LINK_T_OPTICAL
-from quadruped_grasp.grasp_pose import GraspPose, rot_y, rot_z
+from quadruped_grasp.grasp_pose import (
+    D_MIN_M,
+    GraspPose,
+    approach_yaw,
+    rot_y,
+    rot_z,
+    wrap_jaw_angle,
+)
+from quadruped_grasp.params import param
 from quadruped_grasp.robot_model import RobotModel
 
 STAGES = ("detect", "crop", "cnn", "decode", "transform")
@@ -39,54 +48,44 @@ class GdcRejected(RuntimeError):
 
 
 @dataclass(frozen=True)
-class PinholeIntrinsics:
-    """fx, fy, cx, cy of the (undistorted, aligned) colour/depth image (eq. 11)."""
-
-    fx: float
-    fy: float
-    cx: float
-    cy: float
-    width: int
-    height: int
-
-    def __post_init__(self) -> None:
-        values = (self.fx, self.fy, self.cx, self.cy)
-        if not all(math.isfinite(v) for v in values) or self.fx <= 0 or self.fy <= 0:
-            raise ValueError(
-                f"invalid intrinsics fx={self.fx} fy={self.fy} cx={self.cx} cy={self.cy}"
-            )
-        if self.width <= 0 or self.height <= 0:
-            raise ValueError(f"invalid image size {self.width}x{self.height}")
-
-    @classmethod
-    def from_k(cls, k: Sequence[float], width: int, height: int) -> PinholeIntrinsics:
-        """From CameraInfo.k (row-major 3x3)."""
-        if len(k) != 9:
-            raise ValueError(f"K must have 9 elements, got {len(k)}")
-        return cls(float(k[0]), float(k[4]), float(k[2]), float(k[5]), int(width), int(height))
-
-    def backproject(self, u, v, z) -> np.ndarray:
-        """Eq. 11: p_gz [u, v, 1]^T = K p_g  ->  p_g in the optical frame (metres)."""
-        u, v, z = np.broadcast_arrays(*(np.asarray(a, dtype=float) for a in (u, v, z)))
-        return np.stack([(u - self.cx) * z / self.fx, (v - self.cy) * z / self.fy, z], axis=-1)
-
-
-@dataclass(frozen=True)
 class GdcConfig:
-    target_type: str = "supply_bag"
-    min_detection_score: float = 0.25
-    crop_fill: float = 0.55  # object share of the crop side (as in the training images)
-    box_margin: float = 0.05  # grasps may lie this fraction of the box size outside it
+    target_type: str = field(
+        default="supply_bag", metadata=param("class to grasp; /gdc/target_type changes it")
+    )
+    min_detection_score: float = field(
+        default=0.25,
+        metadata=param("YOLOv5 score (objectness x class) to accept a box", min=0.0, max=1.0),
+    )
+    crop_fill: float = field(  # as in the training images
+        default=0.55, metadata=param("object share of the square crop's side", min=0.05, max=1.0)
+    )
+    box_margin: float = field(
+        default=0.05,
+        metadata=param("grasps may lie this fraction of the box size outside it", min=0.0),
+    )
     # Prefer grasps near the box centre (a lift holds best near the centre of mass): the
     # quality map is weighted by a Gaussian of this std (fraction of the box size); 0 = off.
-    centre_prior: float = 0.35
-    grasp_pitch: float = -math.pi / 2  # theta_gp, "can be set to a fixed value" (grasp from above)
+    centre_prior: float = field(
+        default=0.35,
+        metadata=param("Gaussian weight around the box centre (std / box size); 0 = off", min=0.0),
+    )
+    grasp_pitch: float = field(  # theta_gp, "can be set to a fixed value"
+        default=-math.pi / 2,
+        metadata=param(
+            "rad, the approach's elevation (-pi/2: from above)", min=-math.pi, max=math.pi
+        ),
+    )
     # The grasp point goes this far past the seen surface along the approach axis, so the
     # fingers close around the object rather than on its top face.
-    grasp_depth_offset: float = 0.03
+    grasp_depth_offset: float = field(
+        default=0.03, metadata=param("m past the seen surface along the approach axis")
+    )
     # A box this close (px) to the image border is a truncated view of the target: its centre
     # and grasp would drift towards the visible part, so the frame is rejected.
-    border_margin_px: float = 4.0
+    border_margin_px: float = field(
+        default=4.0,
+        metadata=param("px: a box this close to the image border is truncated", min=0.0),
+    )
     min_depth_m: float = 0.1
     max_depth_m: float = 4.0
     # Grasp tracking (closed loop): given the previous grasp point, the best of the top
@@ -94,14 +93,81 @@ class GdcConfig:
     # ``track_quality_ratio`` of its quality lies nearer the previous point. A bag has several
     # near-equal grasp spots along its long axis; flipping between them each frame reads as
     # several cm of target motion downstream. 1 = off (always eq. 8's best pixel).
-    track_candidates: int = 5
-    track_quality_ratio: float = 0.7
+    track_candidates: int = field(
+        default=5,
+        metadata=param("quality peaks considered to keep the previous grasp (1 = off)", min=1),
+    )
+    track_quality_ratio: float = field(
+        default=0.7,
+        metadata=param(
+            "a peak nearer the previous grasp wins if this good vs the best", min=1e-6, max=1.0
+        ),
+    )
 
     def __post_init__(self) -> None:
         if self.track_candidates < 1:
             raise ValueError("track_candidates must be >= 1")
         if not 0.0 < self.track_quality_ratio <= 1.0:
             raise ValueError("track_quality_ratio must be in (0, 1]")
+
+
+@dataclass(frozen=True)
+class GdcNodeConfig:
+    """gdc_node's parameters: the pipeline's, the models, stamps and the d_min stop."""
+
+    pipeline: GdcConfig = GdcConfig()
+    detector_model: str = field(
+        default="nets/yolo_supply.onnx",
+        metadata=param("YOLOv5 ONNX or .pt (relative: under models/)"),
+    )
+    detector_classes: str = field(
+        default="nets/yolo_classes.txt", metadata=param("class names, one per line (under models/)")
+    )
+    grasp_model: str = field(
+        default="nets/des_lgcnn_rgbd.pt",
+        metadata=param("grasp network checkpoint; the .onnx beside it is used when it matches"),
+    )
+    track_max_age: float = field(
+        default=0.5, metadata=param("s: older previous grasps do not steer the next one", min=0.0)
+    )
+    stamp_tolerance: float = field(
+        default=0.005, metadata=param("s: colour / depth / CameraInfo stamps must agree", min=0.0)
+    )
+    joint_state_timeout: float = field(
+        default=0.5, metadata=param("s: older joint states cannot place a grasp", min=0.0)
+    )
+    d_min: float = field(
+        default=D_MIN_M,
+        metadata=param("m: the JTP's d_min (the same value as jtp's d_min)", min=0.0),
+    )
+    d_min_margin: float = field(
+        default=0.05,
+        metadata=param("m: detection stops at d_min + this (poses degrade closer in)", min=0.0),
+    )
+    resume_hysteresis: float = field(
+        default=0.05,
+        metadata=param("m: detection resumes beyond the stop distance + this", min=0.0),
+    )
+    threads: int = field(default=1, metadata=param("threads per network", min=1))
+    publish_debug_image: bool = field(
+        default=True, metadata=param("publish /gdc/debug_image (only when subscribed)")
+    )
+    image_reliability: str = field(
+        default="best_effort",
+        metadata=param(
+            "camera subscriptions' QoS (reliable with the lockstep simulator's lockstep_perception)",
+            choices=("best_effort", "reliable"),
+        ),
+    )
+
+    @property
+    def stop_distance(self) -> float:
+        """EE-to-grasp distance (m) below which GDC stops detecting."""
+        return self.d_min + self.d_min_margin
+
+    @property
+    def resume_distance(self) -> float:
+        return self.stop_distance + self.resume_hysteresis
 
 
 @dataclass
@@ -128,7 +194,7 @@ def roll_for_jaw(jaw_dir: np.ndarray, yaw: float, pitch: float) -> float:
     """
     r0 = rot_z(yaw) @ rot_y(-pitch)
     roll = math.atan2(float(jaw_dir @ r0[:, 2]), float(jaw_dir @ r0[:, 1]))
-    return (roll + math.pi / 2) % math.pi - math.pi / 2
+    return float(wrap_jaw_angle(roll))
 
 
 def roll_from_image_angle(
@@ -318,7 +384,7 @@ class GdcPipeline:
 
         z = best.depth_m
         p_arm = arm_T_opt.act(p_opt)  # eq. 12
-        yaw = math.atan2(p_arm[1], p_arm[0])  # eq. 13
+        yaw = float(approach_yaw(p_arm[0], p_arm[1]))  # eq. 13
         roll = roll_from_image_angle(
             g_img.u, g_img.v, g_img.theta, z, intrinsics, arm_T_opt, yaw, cfg.grasp_pitch
         )

@@ -19,18 +19,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from quadruped_grasp.grasp_pose import wrap_jaw_angle
+
 ANGLE_THRESHOLD_RAD = np.deg2rad(30.0)
 IOU_THRESHOLD = 0.25
 
 
-def wrap_angle(theta):
-    """Wrap to [-pi/2, pi/2): a parallel-jaw grasp is symmetric under a half turn."""
-    return (np.asarray(theta, dtype=float) + np.pi / 2) % np.pi - np.pi / 2
-
-
 def angle_difference(a, b):
     """Absolute difference of two grasp angles modulo pi, in [0, pi/2]."""
-    return np.abs(wrap_angle(np.asarray(a, dtype=float) - np.asarray(b, dtype=float)))
+    return np.abs(wrap_jaw_angle(np.asarray(a, dtype=float) - np.asarray(b, dtype=float)))
 
 
 @dataclass(frozen=True)
@@ -77,7 +74,7 @@ def rectangles_from_corners(corners: np.ndarray) -> np.ndarray:
     e1 = corners[:, 1] - corners[:, 0]
     e2 = corners[:, 2] - corners[:, 1]
     centre = corners.mean(axis=1)
-    theta = wrap_angle(np.arctan2(e1[:, 1], e1[:, 0]))
+    theta = wrap_jaw_angle(np.arctan2(e1[:, 1], e1[:, 0]))
     return np.column_stack([centre, theta, np.linalg.norm(e1, axis=1), np.linalg.norm(e2, axis=1)])
 
 
@@ -172,7 +169,7 @@ def parse_jacquard_grasps(text: str, source: str = "<string>") -> np.ndarray:
             raise ValueError(f"{source}:{lineno}: non-numeric value in {line!r}") from None
         if not np.all(np.isfinite([x, y, theta_deg, w, h])) or w <= 0 or h <= 0:
             raise ValueError(f"{source}:{lineno}: invalid grasp {line!r}")
-        rows.append([x, y, float(wrap_angle(np.deg2rad(theta_deg))), w, h])
+        rows.append([x, y, float(wrap_jaw_angle(np.deg2rad(theta_deg))), w, h])
     return np.array(rows, dtype=float).reshape(-1, 5)
 
 

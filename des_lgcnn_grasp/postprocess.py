@@ -16,7 +16,9 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from .grasp import Grasp, wrap_angle
+from quadruped_grasp.grasp_pose import wrap_jaw_angle
+
+from .grasp import Grasp
 
 
 @dataclass(frozen=True)
@@ -68,7 +70,7 @@ def process_maps(
         _blur(maps[2], cfg.angle_sigma), _blur(maps[1], cfg.angle_sigma)
     )  # eq. 9
     width_px = np.clip(_blur(maps[3], cfg.width_sigma), 0.0, None) * float(width_scale_px)
-    return GraspMaps(quality=q, angle=wrap_angle(angle).astype(np.float32), width_px=width_px)
+    return GraspMaps(quality=q, angle=wrap_jaw_angle(angle).astype(np.float32), width_px=width_px)
 
 
 def _grasp_at(maps: GraspMaps, v: int, u: int, jaw_ratio: float) -> Grasp:

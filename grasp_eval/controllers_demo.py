@@ -28,7 +28,7 @@ from quadruped_grasp.robot_model import (
     ARM_HOME,
     NOMINAL_TORSO_HEIGHT,
     RobotModel,
-    leg_joints_for_hip_height,
+    standing_joint_positions,
 )
 
 
@@ -66,14 +66,12 @@ def exercise(
     bt, bz = probe.rec.base_array()
     stand_err = float(np.max(np.abs(bz[bt >= t0] - NOMINAL_TORSO_HEIGHT)))
 
-    # 2. squat: lower the torso 15 cm over 2 s, hold 1.5 s (eq. 24-25 style leg IK)
+    # 2. squat: lower the torso 15 cm over 2 s, hold 1.5 s (the leg IK of eq. 24-25)
     target_h = NOMINAL_TORSO_HEIGHT - 0.15
-    hfe, kfe = leg_joints_for_hip_height(target_h)
+    legs = standing_joint_positions(target_h)
     start = probe.now + 0.5
     current = [probe.position(j) for j in names.LEG_JOINTS]
-    low = [
-        0.0 if j.endswith("haa") else hfe if j.endswith("hfe") else kfe for j in names.LEG_JOINTS
-    ]
+    low = [legs[j] for j in names.LEG_JOINTS]
     probe.send(probe.leg_pub, names.LEG_JOINTS, [0.0, 2.0], [current, low], start)
     spin_until_sim_time(probe, executor, start + 3.5, wall_timeout)
     bt, bz = probe.rec.base_array()

@@ -23,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
-from des_lgcnn_grasp.gdc_pipeline import STAGES, GdcPipeline, GdcRejected, PinholeIntrinsics
+from des_lgcnn_grasp.gdc_pipeline import STAGES, GdcPipeline, GdcRejected
 from grasp_eval.ground_truth import BAG_HALF_HEIGHT, GroundTruthGrasp, pose_se3
 from quadruped_grasp.robot_model import ARM_HOME, resolve_model_path
 from sim_bridge.scenarios import make_scenario
@@ -65,7 +65,7 @@ def grasp_offset(pipeline_result, arm_T_target, grasp_depth: float) -> np.ndarra
 def process_frame(pipeline: GdcPipeline, sim: Simulation, image_size: tuple[int, int]):
     """Render the wrist camera and run the pipeline on it (raises ``GdcRejected``)."""
     frame = sim.render_camera()
-    k = PinholeIntrinsics(frame.fx, frame.fy, frame.cx, frame.cy, *image_size)
+    k = frame.intrinsics
     js = sim.joint_state()
     joint_map = dict(zip(js.names, js.position, strict=True))
     return pipeline.process(frame.rgb, frame.depth_m, k, joint_map)

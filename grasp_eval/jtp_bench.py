@@ -24,12 +24,15 @@ from grasp_eval.kinematic_sim import EpisodeResult, evaluate_path, in_view, run_
 from jtp_planner.kinematics import ArmKinematics, GraspPose
 from jtp_planner.planner import JointTrajectoryPlanner, PlannerConfig
 from jtp_planner.squat import DexterousWorkspace
-from jtp_planner.visibility import VisibilityConfig, VisibilityOptimizer, camera_fovy_deg
+from jtp_planner.visibility import VisibilityConfig, VisibilityOptimizer
 from quadruped_grasp import names
+from quadruped_grasp.camera import camera_fovy_deg
+from quadruped_grasp.grasp_pose import approach_yaw
 from quadruped_grasp.robot_model import ARM_HOME
+from quadruped_grasp.world_model import target_half_height
 
 TABLE_Z = -0.35  # the sorting box's bag centre in {O_0} with the robot standing (sim_bridge)
-OBJECT_HALF_HEIGHT = 0.06
+OBJECT_HALF_HEIGHT = target_half_height()
 BASELINES = ("astar", "rrt", "rrtstar")
 
 
@@ -65,7 +68,7 @@ def hover_waypoints(kin: ArmKinematics, targets: np.ndarray, heights: np.ndarray
     """Unoptimised waypoints: the tool straight above each target, pointing down, roll 0."""
     tool = targets.copy()
     tool[:, 2] += heights
-    thetas, reach = kin.ik_candidates(tool, -math.pi / 2, 0.0, np.arctan2(tool[:, 1], tool[:, 0]))
+    thetas, reach = kin.ik_candidates(tool, -math.pi / 2, 0.0, approach_yaw(tool[:, 0], tool[:, 1]))
     ok = reach & kin.within_limits(thetas)
     branch = np.argmax(ok, axis=1)  # the first valid branch: base yaw = eq. 13, elbow up
     return thetas[np.arange(len(tool)), branch], ok.any(axis=1)
@@ -225,7 +228,7 @@ def cmd_visibility(args) -> int:
     results: dict[str, dict[str, list[EpisodeResult]]] = {m: {} for m in models}
     # Variant: centre the target at every waypoint with d >= d_min (eq. 17's aim), not only
     # when it has left the view (Algorithm 1 step 7, the default).
-    centred = PlannerConfig(visibility=VisibilityConfig(trigger_fraction=0.0))
+    centred = PlannerConfig.flat(trigger_fraction=0.0)
     failures: dict[str, int] = {}
     t0 = time.perf_counter()
     for c, (start, grasp) in enumerate(cases):
@@ -340,7 +343,7 @@ def cmd_timing(args) -> int:
         out[f"slsqp_{grad}_ms_p90"] = round(1e3 * float(np.percentile(times, 90)), 4)
         out[f"slsqp_{grad}_in_fov"] = int(in_fov)
         _log(f"{grad}: median {out[f'slsqp_{grad}_ms_median']:.3f} ms")
-    planner = JointTrajectoryPlanner(PlannerConfig(visibility=VisibilityConfig(fov_deg=fov)), kin)
+    planner = JointTrajectoryPlanner(PlannerConfig.flat(fov_deg=fov), kin)
     home = home_theta()
     plan_times, optimised = [], []
     for _ in range(args.plans):
@@ -359,7 +362,7 @@ def cmd_timing(args) -> int:
         {
             "plan_ms_median": round(1e3 * float(np.median(plan_times)), 3),
             "plan_ms_p90": round(1e3 * float(np.percentile(plan_times, 90)), 3),
-            "plan_waypoints": planner.config.policy.alpha,
+            "plan_waypoints": planner.config.plan.policy.alpha,
             "plan_optimised_waypoints_mean": round(float(np.mean(optimised)), 2),
             "waypoints_timed": len(cases),
             "plans_timed": args.plans,

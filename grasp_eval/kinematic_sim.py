@@ -26,6 +26,7 @@ from jtp_planner.kinematics import ArmKinematics, GraspPose
 from jtp_planner.planner import JointTrajectoryPlanner, Phase, PlannerConfig
 from jtp_planner.visibility import view_angle
 from quadruped_grasp import names
+from quadruped_grasp.grasp_pose import D_MIN_M
 from quadruped_grasp.robot_model import standing_joint_positions
 
 
@@ -36,7 +37,7 @@ class EpisodeConfig:
     max_duration: float = 60.0  # s, an episode that has not closed the jaw by then fails
     densify_step: float = 0.02  # rad, baseline paths are resampled this finely
     # m: out-of-view time with the tool closer is counted apart (the planner's d_min)
-    near_distance: float = PlannerConfig.d_min
+    near_distance: float = D_MIN_M
 
 
 @dataclass(frozen=True)
@@ -79,7 +80,8 @@ def run_ours(
 ) -> EpisodeResult:
     """One closed-loop episode of our planner with a camera of ``fov_deg``."""
     base = planner_config or PlannerConfig()
-    pcfg = replace(base, visibility=replace(base.visibility, fov_deg=fov_deg))
+    visibility = replace(base.plan.visibility, fov_deg=fov_deg)
+    pcfg = replace(base, plan=replace(base.plan, visibility=visibility))
     planner = JointTrajectoryPlanner(pcfg, kinematics=kin)
     legs = {j: v for j, v in standing_joint_positions().items() if j in names.LEG_JOINTS}
     theta = np.asarray(start, dtype=float).copy()

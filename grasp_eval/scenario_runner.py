@@ -37,6 +37,7 @@ from grasp_eval.graph import launch_graph, stop_graph
 from grasp_eval.ground_truth import GroundTruthGrasp, pose_se3
 from grasp_launch.launch import LaunchError, ParamOverride
 from quadruped_grasp import names
+from quadruped_grasp.camera import camera_fovy_deg
 from quadruped_grasp.image_conversion import color_to_rgb
 from quadruped_grasp.qos import LATCHED
 from quadruped_grasp.robot_model import RobotModel
@@ -272,7 +273,7 @@ def run_episode(
     timeout_sim_s: float = 45.0,
     wall_timeout_s: float = 600.0,
     mode: str = "lockstep",
-    fov_deg: float = 67.0,
+    fov_deg: float | None = None,
     log_dir: Path | None = None,
     domain: int | None = None,
     extra_params: tuple[str, ...] = (),
@@ -288,7 +289,7 @@ def run_episode(
     params = [
         f"sim_bridge:scenario:={scenario}",
         f"sim_bridge:seed:={seed}",
-        f"sim_bridge:camera_fov_deg:={fov_deg}",
+        *([] if fov_deg is None else [f"sim_bridge:camera_fov_deg:={fov_deg}"]),
         # lockstep: perception in the loop, so results do not depend on the machine's load
         f"sim_bridge:lockstep_perception:={'true' if mode == 'lockstep' else 'false'}",
         f"gdc:image_reliability:={'reliable' if mode == 'lockstep' else 'best_effort'}",
@@ -318,7 +319,7 @@ def run_episode(
     fault_log: list[str] = []
     context = Context()
     rclpy.init(context=context, domain_id=domain)
-    rec = EpisodeRecorder(fov_deg, record_dir=record_dir, context=context)
+    rec = EpisodeRecorder(fov_deg or camera_fovy_deg(), record_dir=record_dir, context=context)
     executor = SingleThreadedExecutor(context=context)
     executor.add_node(rec)
     rec.target_pub.publish(String(data="supply_bag"))

@@ -19,8 +19,10 @@ import mujoco
 import numpy as np
 
 from des_lgcnn_grasp.yolo.data import Scene, SceneConfig, boxes_from_segmentation, write_dataset
+from quadruped_grasp.camera import PinholeIntrinsics
+from quadruped_grasp.world_model import SORTING_BOX_BODY, TARGET_BODY
 from sim_bridge.scenarios import make_scenario
-from sim_bridge.simulation import SORTING_BOX_BODY, TARGET_BODY, Simulation
+from sim_bridge.simulation import Simulation
 
 WORLD_SCENARIOS = ("static", "dts", "dbs", "dtbs")
 
@@ -68,7 +70,7 @@ def render_world_views(n_images: int, seed: int, config: SceneConfig | None = No
             geom_ids = np.where(seg[..., 1] == int(mujoco.mjtObj.mjOBJ_GEOM), seg[..., 0], -1)
             boxes, counts = boxes_from_segmentation(geom_ids, geom_label, 2)
             keep = counts >= cfg.min_visible_px
-            f = 0.5 * cfg.height / math.tan(math.radians(cfg.fovy_deg) / 2)
+            k = PinholeIntrinsics.from_vertical_fov(cfg.fovy_deg, cfg.width, cfg.height)
             yield Scene(
                 rgb=rgb,
                 boxes_xyxy=boxes[keep],
@@ -79,7 +81,7 @@ def render_world_views(n_images: int, seed: int, config: SceneConfig | None = No
                 ),
                 camera_pos=np.array(camera.lookat),
                 camera_mat=np.eye(3),
-                intrinsics=(f, f, (cfg.width - 1) / 2, (cfg.height - 1) / 2),
+                intrinsics=(k.fx, k.fy, k.cx, k.cy),
             )
     finally:
         renderer.close()

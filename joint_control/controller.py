@@ -33,15 +33,15 @@ Safety behaviour of :class:`JointController` (the node adds the watchdog and the
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from enum import StrEnum
-from pathlib import Path
 from typing import Any
 
 import numpy as np
-import yaml
 
+from quadruped_grasp.params import build_config, param, parameter_fields
 from quadruped_grasp.robot_model import JointLimits
 
 
@@ -452,6 +452,18 @@ def own_group(joint: str) -> str:
     return joint
 
 
+def gains_from_flat(flat: Mapping[str, Any], groups: Sequence[str]) -> dict[str, PidGains]:
+    """Per-group gains from ``gains.<group>.<p|i|d|i_clamp>``; p is required (no default: the
+    gains' one source is config/*.yaml)."""
+    gains = {}
+    for group in groups:
+        keys = [f"gains.{group}.{f}" for f in GAIN_FIELDS]
+        if flat.get(keys[0]) is None:
+            raise ValueError(f"missing parameter {keys[0]} (start with the config/*.yaml)")
+        gains[group] = PidGains(*[float(flat.get(k) or 0.0) for k in keys])
+    return gains
+
+
 def gains_for_joints(
     joints: Sequence[str], groups: Mapping[str, PidGains], group_of: Callable[[str], str]
 ) -> list[PidGains]:
@@ -519,47 +531,58 @@ INITIAL_POSES = ("hold", "stand")
 
 @dataclass(frozen=True)
 class ControllerParams:
-    """Parameters common to both controllers (ROS parameter names in the field comments)."""
+    """Parameters common to both controllers (ROS names: the fields', gains.<group>.<p|i|d|i_clamp>)."""
 
-    gains: dict[str, PidGains]  # gains.<group>.{p,i,d,i_clamp}
-    antiwindup: AntiWindup = AntiWindup.CONDITIONAL_INTEGRATION  # antiwindup
-    tracking_time_constant: float = 0.0  # tracking_time_constant (s)
-    gravity_feedforward: bool = True  # gravity_feedforward
-    state_timeout: float = 0.1  # state_timeout (s, steady clock)
-    initial_pose: str = "hold"  # initial_pose: hold | stand
-    initial_pose_duration: float = 2.0  # initial_pose_duration (s)
+    gains: dict[str, PidGains] = field(default_factory=dict)  # gains.<group>.{p,i,d,i_clamp}
+    antiwindup: AntiWindup = field(
+        default=AntiWindup.CONDITIONAL_INTEGRATION,
+        metadata=param(
+            "conditional_integration | back_calculation | none",
+            choices=tuple(a.value for a in AntiWindup),
+            read_only=True,
+        ),
+    )
+    tracking_time_constant: float = field(
+        default=0.0,
+        metadata=param(
+            "s, back_calculation only; 0 = control_toolbox's default", min=0.0, read_only=True
+        ),
+    )
+    gravity_feedforward: bool = field(
+        default=True, metadata=param("gravity / stance feed-forward on", read_only=True)
+    )
+    state_timeout: float = field(
+        default=0.1,
+        metadata=param("s (steady clock) without a usable /joint_states -> hold", min=1e-6),
+    )
+    initial_pose: str = field(
+        default="hold",
+        metadata=param(
+            "hold (measured position) or stand (ramp to the standing pose)",
+            choices=INITIAL_POSES,
+            read_only=True,
+        ),
+    )
+    initial_pose_duration: float = field(
+        default=2.0,
+        metadata=param("s, ramp duration for initial_pose: stand", min=1e-6, read_only=True),
+    )
+
+    def __post_init__(self) -> None:
+        if not self.state_timeout > 0.0:
+            raise ValueError("state_timeout must be > 0")
+        if self.initial_pose not in INITIAL_POSES:
+            raise ValueError(f"initial_pose must be one of {INITIAL_POSES}")
+        if not self.initial_pose_duration > 0.0:
+            raise ValueError("initial_pose_duration must be > 0")
 
     @classmethod
     def from_flat(cls, flat: Mapping[str, Any], groups: Sequence[str]) -> ControllerParams:
-        """From ROS-style flat names (``gains.kfe.p``); raises ValueError naming what is wrong."""
-        gains = {}
-        for group in groups:
-            keys = [f"gains.{group}.{f}" for f in GAIN_FIELDS]
-            if flat.get(keys[0]) is None:
-                raise ValueError(f"missing parameter {keys[0]} (start with the config/*.yaml)")
-            values = [float(flat.get(k) or 0.0) for k in keys]
-            gains[group] = PidGains(*values)
-        defaults = cls(gains={})
-        params = cls(
-            gains=gains,
-            antiwindup=AntiWindup(flat.get("antiwindup", defaults.antiwindup)),
-            tracking_time_constant=float(
-                flat.get("tracking_time_constant", defaults.tracking_time_constant)
-            ),
-            gravity_feedforward=bool(flat.get("gravity_feedforward", defaults.gravity_feedforward)),
-            state_timeout=float(flat.get("state_timeout", defaults.state_timeout)),
-            initial_pose=str(flat.get("initial_pose", defaults.initial_pose)),
-            initial_pose_duration=float(
-                flat.get("initial_pose_duration", defaults.initial_pose_duration)
-            ),
-        )
-        if not params.state_timeout > 0.0:
-            raise ValueError("state_timeout must be > 0")
-        if params.initial_pose not in INITIAL_POSES:
-            raise ValueError(f"initial_pose must be one of {INITIAL_POSES}")
-        if not params.initial_pose_duration > 0.0:
-            raise ValueError("initial_pose_duration must be > 0")
-        return params
+        """From ROS-style flat names (``gains.kfe.p``; other keys ignored); raises ValueError
+        naming what is wrong."""
+        scalars = {f.name for f in parameter_fields(cls)}
+        params = build_config(cls, {k: v for k, v in flat.items() if k in scalars})
+        return dataclasses.replace(params, gains=gains_from_flat(flat, groups))
 
     def pid_config(
         self, joints: Sequence[str], group_of: Callable[[str], str], effort_limit: np.ndarray
@@ -570,24 +593,3 @@ class ControllerParams:
             self.antiwindup,
             self.tracking_time_constant,
         )
-
-
-def flatten_parameters(tree: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
-    """Nested YAML parameters to ROS 2's dotted names, as rcl does for --params-file."""
-    flat: dict[str, Any] = {}
-    for key, value in tree.items():
-        name = f"{prefix}{key}"
-        if isinstance(value, Mapping):
-            flat.update(flatten_parameters(value, name + "."))
-        else:
-            flat[name] = value
-    return flat
-
-
-def load_parameters_file(path: str | Path, node_name: str) -> dict[str, Any]:
-    """``node_name: ros__parameters: ...`` of a ROS 2 parameter file, flattened."""
-    tree = yaml.safe_load(Path(path).read_text())
-    try:
-        return flatten_parameters(tree[node_name]["ros__parameters"])
-    except (KeyError, TypeError):
-        raise ValueError(f"{path} has no '{node_name}: ros__parameters:' section") from None

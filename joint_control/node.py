@@ -16,6 +16,7 @@ rejected until it is released.
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from collections.abc import Callable, Sequence
 
@@ -34,9 +35,11 @@ from joint_control.controller import (
     FeedForward,
     JointController,
     MeasuredState,
+    gains_from_flat,
     select_joint_state,
 )
 from quadruped_grasp import names
+from quadruped_grasp.params import declare_config
 from quadruped_grasp.qos import RELIABLE
 from quadruped_grasp.robot_model import JointLimits, RobotModel, standing_joint_positions
 from quadruped_grasp.ros_time import stamp_seconds
@@ -98,23 +101,15 @@ class JointControllerNode(Node):
 
     # --- parameters ---------------------------------------------------------------------------
     def _declare_parameters(self, groups: Sequence[str]) -> ControllerParams:
-        defaults = ControllerParams(gains={})
+        params = declare_config(self, ControllerParams)
         any_number = ParameterDescriptor(dynamic_typing=True)
-        flat = {
-            "antiwindup": self.declare_parameter("antiwindup", defaults.antiwindup.value).value,
-            "gravity_feedforward": self.declare_parameter(
-                "gravity_feedforward", defaults.gravity_feedforward
-            ).value,
-            "initial_pose": self.declare_parameter("initial_pose", defaults.initial_pose).value,
-        }
-        for name in ("tracking_time_constant", "state_timeout", "initial_pose_duration"):
-            flat[name] = self.declare_parameter(name, getattr(defaults, name), any_number).value
+        flat = {}
         for group in groups:
             for field in GAIN_FIELDS:
                 name = f"gains.{group}.{field}"
                 # No default: gains come from config/*.yaml, their one source.
                 flat[name] = self.declare_parameter(name, None, any_number).value
-        return ControllerParams.from_flat(flat, groups)
+        return dataclasses.replace(params, gains=gains_from_flat(flat, groups))
 
     # --- callbacks ----------------------------------------------------------------------------
     def _on_joint_state(self, msg: JointState) -> None:

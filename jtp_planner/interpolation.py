@@ -15,9 +15,11 @@ being the tool-to-target distance at the waypoint.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
+
+from quadruped_grasp.params import param
 
 
 def interpolate_joints(theta_real, theta_goal, alpha: int) -> np.ndarray:
@@ -36,12 +38,19 @@ def interpolate_joints(theta_real, theta_goal, alpha: int) -> np.ndarray:
 class TimingConfig:
     """Time law shared by our planner and the baselines (so Table 4 compares paths, not speeds)."""
 
-    max_joint_speed: float = 0.6  # rad/s, every arm joint (hydraulic arm, slow)
+    max_joint_speed: float = field(
+        default=0.6, metadata=param("rad/s, every arm joint (hydraulic arm, slow)", min=1e-3)
+    )
     # Below slow_distance (tool-to-target) the speed scales down, to min_speed_scale at most.
     # Gentle (0.10 m, 0.8): the camera is blind for the last ~10 cm (Table 4 within d_min), and a
     # slow final approach spends that blind time while a dragged target moves on (was 0.25, 0.5).
-    slow_distance: float = 0.10  # m
-    min_speed_scale: float = 0.8  # s(d) never below this
+    slow_distance: float = field(
+        default=0.10,
+        metadata=param("m: joints slow down below this tool-to-target distance", min=1e-3),
+    )
+    min_speed_scale: float = field(
+        default=0.8, metadata=param("s(d) never below this (0, 1]", min=1e-3, max=1.0)
+    )
     min_segment_time: float = 0.02  # s
 
     def __post_init__(self):
@@ -72,8 +81,18 @@ def segment_times(
 class ReplanPolicy:
     """Replan after ``fraction`` of the current plan's waypoints (Algorithm 1, Sec. 3.3)."""
 
-    alpha: int = 30  # waypoints per plan (fixed on every replanning)
-    fraction: float = 0.1
+    alpha: int = field(
+        default=30,
+        metadata=param(
+            "alpha: waypoints per plan (fixed on every replanning)", name="waypoints", min=1
+        ),
+    )
+    fraction: float = field(
+        default=0.1,
+        metadata=param(
+            "replan after this fraction of the waypoints", name="replan_fraction", min=1e-3, max=1.0
+        ),
+    )
 
     def __post_init__(self):
         if self.alpha < 1 or not 0.0 < self.fraction <= 1.0:

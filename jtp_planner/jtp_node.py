@@ -9,8 +9,6 @@ so late subscribers get the current phase).
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped
@@ -20,13 +18,14 @@ from std_msgs.msg import Float64, String
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from jtp_planner import planner as core
-from jtp_planner.interpolation import ReplanPolicy, TimingConfig
-from jtp_planner.visibility import FovKind, VisibilityConfig
+from jtp_planner.planner import JtpNodeConfig
 from quadruped_grasp import names
 from quadruped_grasp.diagnostics import diagnostic_array
+from quadruped_grasp.params import declare_config
 from quadruped_grasp.qos import LATCHED, RELIABLE
 from quadruped_grasp.ros_entry import spin_node
 from quadruped_grasp.ros_time import duration_msg, stamp_seconds, time_msg
+from quadruped_grasp.wire import PlannerEvent, RejectionKind
 
 
 def trajectory_msg(traj: core.JointTrajectory) -> JointTrajectory:
@@ -46,60 +45,10 @@ def trajectory_msg(traj: core.JointTrajectory) -> JointTrajectory:
 class JtpNode(Node):
     def __init__(self, **kwargs) -> None:
         super().__init__(names.JTP_NODE, **kwargs)
-        p = self.declare_parameter
-        fov = p("fov_deg", 0.0).value  # 0: the robot description's camera (vertical) FOV
-        d = core.PlannerConfig()  # the defaults: one source, the planner's config
-        config = core.PlannerConfig(
-            policy=ReplanPolicy(
-                alpha=p("waypoints", d.policy.alpha).value,
-                fraction=p("replan_fraction", d.policy.fraction).value,
-            ),
-            timing=TimingConfig(
-                max_joint_speed=p("max_joint_speed", d.timing.max_joint_speed).value,
-                slow_distance=p("slow_distance", d.timing.slow_distance).value,
-                min_speed_scale=p("min_speed_scale", d.timing.min_speed_scale).value,
-            ),
-            visibility=VisibilityConfig(
-                fov_deg=fov if fov > 0.0 else None,
-                fov_kind=FovKind(p("fov_kind", d.visibility.fov_kind.value).value),
-                trigger_fraction=p("trigger_fraction", d.visibility.trigger_fraction).value,
-            ),
-            **{
-                name: p(name, getattr(d, name)).value
-                for name in (
-                    "optimise_visibility",
-                    "d_min",
-                    "close_duration",
-                    "arrival_tolerance",
-                    "arrival_timeout",
-                    "stall_window",
-                    "stall_tolerance",
-                    "max_pose_age",
-                    "max_pose_jump",
-                    "max_target_speed",
-                    "outlier_patience",
-                    "pose_timeout",
-                    "hold_min_distance",
-                    "velocity_window",
-                    "min_target_speed",
-                    "velocity_significance",
-                    "smooth_target",
-                    "max_lead",
-                    "max_lead_horizon",
-                    "lift_height",
-                    "lift_duration",
-                    "max_attempts",
-                    "empty_opening",
-                    "retreat_height",
-                    "retreat_duration",
-                    "search_timeout",
-                )
-            },  # fmt: skip
-        )
+        node_config = declare_config(self, JtpNodeConfig)
+        config = node_config.planner
         self.planner = core.JointTrajectoryPlanner(config)
-        rate = p("update_rate_hz", 50.0).value
-        if not (math.isfinite(rate) and rate > 0):
-            raise ValueError(f"update_rate_hz must be positive, got {rate}")
+        rate = node_config.update_rate_hz
 
         self.arm_pub = self.create_publisher(JointTrajectory, names.ARM_TRAJECTORY, RELIABLE)
         self.leg_pub = self.create_publisher(JointTrajectory, names.LEG_TRAJECTORY, RELIABLE)
@@ -112,14 +61,15 @@ class JtpNode(Node):
         self.create_timer(1.0 / rate, self._on_timer)
         self.create_timer(1.0, self._publish_diagnostics)
         self._last_phase: str | None = None
-        self._last_reason = ""
+        self._last_event: PlannerEvent | None = None
+        self._last_failure: PlannerEvent | RejectionKind | None = None
         self.last_rejection = ""  # the reason of the last rejected grasp pose (also logged)
         self._publish_phase(self.planner.phase)
         self.get_logger().info(
-            f"jtp up: FOV {config.visibility.resolved_fov_deg:.1f} deg "
-            f"({config.visibility.fov_kind.value}), d_min {config.d_min:.2f} m, "
-            f"{config.policy.alpha} waypoints, replan every "
-            f"{config.policy.waypoints_before_replan}"
+            f"jtp up: FOV {config.plan.visibility.resolved_fov_deg:.1f} deg "
+            f"({config.plan.visibility.fov_kind.value}), d_min {config.plan.d_min:.2f} m, "
+            f"{config.plan.policy.alpha} waypoints, replan every "
+            f"{config.plan.policy.waypoints_before_replan}"
         )
 
     # --- callbacks -----------------------------------------------------------------------
@@ -157,18 +107,18 @@ class JtpNode(Node):
         if out.visibility is not None and np.isfinite(out.visibility):
             self.visibility_pub.publish(Float64(data=float(out.visibility)))
         if out.reason:
-            kind = out.reason.split(":")[0]  # "grasp pose unreachable", "replanned", ...
+            kind = out.rejection or out.event  # what happened, never parsed from the prose
             if out.phase is core.Phase.FAILED:
-                repeated = kind == self.last_rejection.split(":")[0]
-                self.last_rejection = out.reason
+                repeated = kind == self._last_failure
+                self.last_rejection, self._last_failure = out.reason, kind
                 if repeated:  # the same kind of rejection again (one per frame): throttled
                     self.get_logger().error(
                         f"grasp rejected: {out.reason}", throttle_duration_sec=2.0
                     )
                 else:  # one call site per filter setting (rclpy refuses to change them)
                     self.get_logger().error(f"grasp rejected: {out.reason}")
-            elif kind != self._last_reason:  # a new kind of event: always
-                self._last_reason = kind
+            elif out.event != self._last_event:  # a new kind of event: always
+                self._last_event = out.event
                 self.get_logger().info(out.reason)
             else:  # the same again (pose updates, replans): throttled
                 self.get_logger().info(out.reason, throttle_duration_sec=2.0)

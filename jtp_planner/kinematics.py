@@ -25,7 +25,14 @@ import numpy as np
 import pinocchio as pin
 
 from quadruped_grasp import names
-from quadruped_grasp.grasp_pose import GraspPose, rot_x, rot_y, rot_z, wrap_angle  # noqa: F401
+from quadruped_grasp.grasp_pose import (  # noqa: F401  (GraspPose, rot_*: re-exported)
+    GraspPose,
+    approach_yaw,
+    rot_x,
+    rot_y,
+    rot_z,
+    wrap_to_pi,
+)
 from quadruped_grasp.robot_model import RobotModel
 
 ARM_JOINTS = names.ARM_JOINTS
@@ -251,7 +258,7 @@ class ArmKinematics:
         roll = np.broadcast_to(np.asarray(roll, dtype=float), (n,))
         yaw = np.broadcast_to(np.asarray(yaw, dtype=float), (n,))
         radial = np.hypot(p[:, 0], p[:, 1])
-        azimuth = np.where(radial > 1e-9, np.arctan2(p[:, 1], p[:, 0]), yaw)  # eq. 13
+        azimuth = np.where(radial > 1e-9, approach_yaw(p[:, 0], p[:, 1]), yaw)  # eq. 13
         out = np.zeros((n, 4, 5))
         mask = np.zeros((n, 4), dtype=bool)
         for b, over in enumerate((False, True)):
@@ -273,7 +280,7 @@ class ArmKinematics:
                 t2 = np.arctan2(zw, rw) - np.arctan2(g.a3 * np.sin(t3), g.a2 + g.a3 * np.cos(t3))
                 t4 = phi - t2 - t3
                 theta = np.stack([t1, t2, t3, t4, t5], axis=-1)
-                theta = self._fold_into_limits(wrap_angle(theta))
+                theta = self._fold_into_limits(wrap_to_pi(theta))
                 out[:, 2 * b + e] = theta
                 mask[:, 2 * b + e] = reach
         return out, mask
@@ -294,12 +301,13 @@ class ArmKinematics:
         if vertical and radial > 1e-9:
             # Straight down/up: yaw and roll turn about the same axis; move the difference
             # into the roll so that yaw = atan2(Y, X) (eq. 13). Rz(d) Ry(+-pi/2) = Ry Rx(-+d).
-            d = math.atan2(grasp.y, grasp.x) - grasp.yaw
+            d = float(approach_yaw(grasp.x, grasp.y)) - grasp.yaw
             roll = grasp.roll + (d if grasp.pitch < 0 else -d)
-        yaw_err = abs(wrap_angle(grasp.yaw - math.atan2(grasp.y, grasp.x))) if radial > 1e-9 else 0
-        yaw_err = min(yaw_err, abs(wrap_angle(yaw_err - math.pi)))  # the reach-over branch
+        eq13 = float(approach_yaw(grasp.x, grasp.y))
+        yaw_err = abs(wrap_to_pi(grasp.yaw - eq13)) if radial > 1e-9 else 0
+        yaw_err = min(yaw_err, abs(wrap_to_pi(yaw_err - math.pi)))  # the reach-over branch
         if vertical or yaw_err <= cfg.yaw_tol:
-            yaw = math.atan2(grasp.y, grasp.x) if vertical and radial > 1e-9 else grasp.yaw
+            yaw = eq13 if vertical and radial > 1e-9 else grasp.yaw
             thetas, reach = self.ik_candidates(grasp.position, grasp.pitch, roll, yaw)
             thetas, reach = thetas[0], reach[0]
             if not reach.any():
@@ -318,7 +326,7 @@ class ArmKinematics:
                     reason="every IK branch violates the joint limits",
                 )
             candidates = thetas[ok]
-            best = candidates[np.argmin(np.abs(wrap_angle(candidates - seed)).sum(axis=1))]
+            best = candidates[np.argmin(np.abs(wrap_to_pi(candidates - seed)).sum(axis=1))]
             pos_err, ori_err = self.pose_error(best, grasp)
             return IKResult(IKStatus.OK, best, "analytic", pos_err, ori_err)
         return self.solve_ik_dls(grasp, seed)

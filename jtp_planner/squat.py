@@ -11,7 +11,7 @@ of the dexterous workspace in the vertical direction").
 
 Squat: when Z_r < z_min the body lowers by Delta Z = Z_max - Z_r (+ a small margin) so that
 the target enters D: Z_ref = Z_lt(t) - Delta Z is the new hip height, each leg's joints come
-from eq. 24-25 (leg_ik), and the hips move at v_h = h / t, t being the arm trajectory's
+from eq. 24-25 (quadruped_grasp.leg_kinematics), and the hips move at v_h = h / t, t being the arm trajectory's
 duration, so base and arm arrive together. The legs follow eq. 15 on the same time stamps.
 """
 
@@ -24,8 +24,14 @@ from dataclasses import dataclass
 import numpy as np
 
 from jtp_planner.kinematics import ArmKinematics
-from jtp_planner.leg_ik import LegGeometry, LegIKError, current_hip_height, legs_for_hip_height
 from quadruped_grasp import names
+from quadruped_grasp.grasp_pose import approach_yaw
+from quadruped_grasp.leg_kinematics import (
+    LegGeometry,
+    LegIKError,
+    current_hip_height,
+    legs_for_hip_height,
+)
 
 
 @dataclass(frozen=True)
@@ -70,7 +76,7 @@ def check_workspace(kin: ArmKinematics, ws: DexterousWorkspace, step: float = 0.
     p = ws.grid(step)
     ok = np.ones(len(p), dtype=bool)
     for pitch in np.linspace(ws.pitch_range[0], ws.pitch_range[1], 4):
-        thetas, reach = kin.ik_candidates(p, pitch, 0.0, np.arctan2(p[:, 1], p[:, 0]))
+        thetas, reach = kin.ik_candidates(p, pitch, 0.0, approach_yaw(p[:, 0], p[:, 1]))
         ok &= (reach & kin.within_limits(thetas, ws.joint_margin)).any(axis=1)
     return p[~ok]
 

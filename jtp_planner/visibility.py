@@ -17,7 +17,7 @@ waypoint so that consecutive optimised waypoints do not jump between distant sol
 is the paper's eq. 17 exactly.
 
 FOV: ``fov_deg`` is the full apex angle of a visibility cone around the line of sight; the
-target is in view when theta <= fov/2. The simulated camera's fovy (67 deg) is its VERTICAL FOV;
+target is in view when theta <= fov/2. The simulated camera's fovy is its VERTICAL FOV;
 a cone of half-angle fovy/2 lies inside the image rectangle (height is the smaller side), so it
 is the conservative in-image test. ``FovKind`` converts to the horizontal or diagonal FOV.
 """
@@ -26,48 +26,15 @@ from __future__ import annotations
 
 import enum
 import math
-import xml.etree.ElementTree as ET
 from dataclasses import dataclass, field
-from functools import lru_cache
 
 import numpy as np
 from scipy.optimize import minimize
 from scipy.stats import qmc
 
 from jtp_planner.kinematics import ArmGeometry, ArmKinematics
-from quadruped_grasp.robot_model import robot_mjcf_path
-
-WRIST_CAMERA_NAME = "wrist_camera"
-
-
-class FovKind(enum.Enum):
-    VERTICAL = "vertical"
-    HORIZONTAL = "horizontal"
-    DIAGONAL = "diagonal"
-
-
-def camera_fovy_deg(mjcf_path=None, camera: str = WRIST_CAMERA_NAME) -> float:
-    """The wrist camera's vertical FOV from the robot description (MuJoCo ``fovy``)."""
-    return _fovy(str(mjcf_path or robot_mjcf_path()), camera)
-
-
-@lru_cache(maxsize=4)
-def _fovy(path: str, camera: str) -> float:
-    root = ET.parse(path).getroot()
-    for cam in root.iter("camera"):
-        if cam.get("name") == camera:
-            return float(cam.get("fovy", "45"))
-    raise ValueError(f"camera '{camera}' is not in the robot description")
-
-
-def fov_from_vertical(fovy_deg: float, kind: FovKind, aspect: float) -> float:
-    """Full FOV (deg) of ``kind`` for a pinhole camera with vertical FOV ``fovy_deg``."""
-    t = math.tan(math.radians(fovy_deg) / 2.0)
-    if kind is FovKind.VERTICAL:
-        return fovy_deg
-    if kind is FovKind.HORIZONTAL:
-        return math.degrees(2.0 * math.atan(aspect * t))
-    return math.degrees(2.0 * math.atan(math.sqrt(1.0 + aspect * aspect) * t))
+from quadruped_grasp.camera import FovKind, camera_fovy_deg, fov_of_kind
+from quadruped_grasp.params import param
 
 
 def view_angle(kin: ArmKinematics, theta: np.ndarray, target: np.ndarray) -> np.ndarray:
@@ -81,12 +48,26 @@ def view_angle(kin: ArmKinematics, theta: np.ndarray, target: np.ndarray) -> np.
 @dataclass(frozen=True)
 class VisibilityConfig:
     # Full cone angle in degrees; None: the description's camera fovy converted to fov_kind.
-    fov_deg: float | None = None
-    fov_kind: FovKind = FovKind.VERTICAL  # which image FOV the cone uses (vertical: inscribed)
+    fov_deg: float | None = field(
+        default=None,
+        metadata=param(
+            "full cone angle (deg); 0 = the robot description's camera FOV", none_value=0.0
+        ),
+    )
+    fov_kind: FovKind = field(  # which image FOV the cone uses (vertical: inscribed)
+        default=FovKind.VERTICAL,
+        metadata=param(
+            "vertical | horizontal | diagonal (when fov_deg is 0)",
+            choices=("vertical", "horizontal", "diagonal"),
+        ),
+    )
     image_aspect: float = 640.0 / 480.0  # width / height, for the horizontal/diagonal FOV
     proximity_weight: float = 1e-3  # w above; 0 = eq. 17 exactly
     # Optimise when theta > trigger * FOV/2 (1.0: Algorithm 1 step 7, out of view only).
-    trigger_fraction: float = 1.0
+    trigger_fraction: float = field(
+        default=1.0,
+        metadata=param("optimise when theta > trigger * FOV/2 (1: out of view only)", min=0.0),
+    )
     max_iter: int = 60
     ftol: float = 1e-7
     z_tol: float = 1e-6  # m: tolerance on eq. 18 when accepting a solution
@@ -109,7 +90,7 @@ class VisibilityConfig:
     def resolved_fov_deg(self) -> float:
         if self.fov_deg is not None:
             return float(self.fov_deg)
-        return fov_from_vertical(camera_fovy_deg(), self.fov_kind, self.image_aspect)
+        return fov_of_kind(camera_fovy_deg(), self.fov_kind, self.image_aspect)
 
     @property
     def half_angle(self) -> float:

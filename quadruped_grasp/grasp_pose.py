@@ -14,10 +14,26 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
+D_MIN_M = 0.20
+"""d_min of Algorithm 1 (m): the tool-to-target distance below which the JTP stops replanning and
+follows its last plan blind (steps 13-19). GDC stops detecting at d_min plus its ``d_min_margin``
+(its poses degrade closer in), so both nodes default to this one value."""
 
-def wrap_angle(a):
-    """Angle(s) wrapped into [-pi, pi]."""
+
+def wrap_to_pi(a):
+    """Angle(s) modulo 2 pi, in [-pi, pi] (a joint or a heading)."""
     return np.arctan2(np.sin(a), np.cos(a))
+
+
+def wrap_jaw_angle(a):
+    """Angle(s) modulo pi, in [-pi/2, pi/2): a parallel-jaw grasp is the same after a half
+    turn (an image grasp angle, a wrist roll)."""
+    return (np.asarray(a, dtype=float) + np.pi / 2) % np.pi - np.pi / 2
+
+
+def approach_yaw(x, y):
+    """Eq. 13: the grasp's yaw, atan2(Y, X), the azimuth of the target in {O_0} (vectorised)."""
+    return np.arctan2(y, x)
 
 
 def rot_x(a: float) -> np.ndarray:
@@ -63,7 +79,7 @@ class GraspPose:
     @classmethod
     def top_down(cls, x: float, y: float, z: float, roll: float = 0.0) -> GraspPose:
         """A grasp from above with yaw from eq. 13."""
-        return cls(x, y, z, roll, math.atan2(y, x), -math.pi / 2)
+        return cls(x, y, z, roll, float(approach_yaw(x, y)), -math.pi / 2)
 
     @classmethod
     def from_position_rotation(cls, position, rotation) -> GraspPose:
@@ -82,7 +98,7 @@ class GraspPose:
         if math.hypot(approach[0], approach[1]) > 1e-9:
             yaw = math.atan2(approach[1], approach[0])
         else:  # vertical approach: the yaw is free, take eq. 13 (or 0 on the base axis)
-            yaw = math.atan2(p[1], p[0]) if math.hypot(p[0], p[1]) > 1e-9 else 0.0
+            yaw = float(approach_yaw(p[0], p[1])) if math.hypot(p[0], p[1]) > 1e-9 else 0.0
         local = (rot_z(yaw) @ rot_y(-pitch)).T @ r  # = Rx(roll)
         roll = math.atan2(local[2, 1], local[1, 1])
         return cls(float(p[0]), float(p[1]), float(p[2]), roll, yaw, pitch)

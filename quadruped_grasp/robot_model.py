@@ -156,10 +156,38 @@ class RobotModel:
         )
 
 
+# --- the description's geometry (XML), for what pinocchio's model does not keep ---------------
+
+
+@lru_cache(maxsize=16)
+def mjcf_geom(path: str, geom_name: str) -> dict[str, str]:
+    """The attributes of geom ``geom_name`` in an MJCF file, with its ``<default class>``
+    attributes filled in (the class's geom defaults, then the geom's own)."""
+    import xml.etree.ElementTree as ET
+
+    root = ET.parse(path).getroot()
+    defaults = {}
+    for d in root.iter("default"):
+        geom = d.find("geom")
+        if d.get("class") and geom is not None:
+            defaults[d.get("class")] = dict(geom.attrib)
+    for g in root.iter("geom"):
+        if g.get("name") == geom_name:
+            return {**defaults.get(g.get("class", ""), {}), **g.attrib}
+    raise KeyError(f"geom '{geom_name}' is not in {path}")
+
+
+def mjcf_vector(attrs: Mapping[str, str], key: str) -> tuple[float, ...]:
+    """A numeric attribute of :func:`mjcf_geom` as floats (rounded to the nm the XML holds)."""
+    return tuple(round(float(v), 9) for v in attrs[key].split())
+
+
+def foot_radius() -> float:
+    """Radius of the foot spheres (the legs stand on their lowest point)."""
+    return mjcf_vector(mjcf_geom(str(robot_mjcf_path()), f"{names.LEGS[0]}_foot"), "size")[0]
+
+
 # --- nominal poses ---------------------------------------------------------------------------
-THIGH_LENGTH = 0.35  # l1 (models/robot/sdu150_arm.xml)
-SHANK_LENGTH = 0.35  # l2
-FOOT_RADIUS = 0.035
 NOMINAL_TORSO_HEIGHT = 0.62  # base_link (= hip joint) height above the ground when standing
 # Arm home: camera looks forward and down over the workspace in front of the robot.
 ARM_HOME = {
@@ -172,25 +200,16 @@ ARM_HOME = {
 GRIPPER_OPEN = 0.15  # gripper_joint travel when fully open (opening 0.30 m)
 
 
-def leg_joints_for_hip_height(hip_height: float) -> tuple[float, float]:
-    """(HFE, KFE) putting the foot straight below the hip at ``hip_height`` above the ground.
-
-    Planar two-link IK with equal links: the knee bends by 2a where cos a = h / (l1 + l2).
-    """
-    h = hip_height - FOOT_RADIUS
-    reach = THIGH_LENGTH + SHANK_LENGTH
-    if not 0.05 < h < reach:
-        raise ValueError(f"hip height {hip_height:.3f} m is outside the leg's range")
-    a = float(np.arccos(h / reach))
-    return a, 2.0 * a
-
-
 def standing_joint_positions(hip_height: float = NOMINAL_TORSO_HEIGHT) -> dict[str, float]:
-    """All actuated joints for the robot standing at ``hip_height`` with the arm at home."""
-    hfe, kfe = leg_joints_for_hip_height(hip_height)
+    """All actuated joints for the robot standing at ``hip_height`` with the arm at home: each
+    foot straight below its hip (the leg IK of eq. 24-25, ``leg_kinematics``)."""
+    from quadruped_grasp.leg_kinematics import default_leg_geometry, leg_joints_for_height
+
+    geom = default_leg_geometry()
     pose = {}
     for leg in names.LEGS:
-        pose[f"{leg}_haa"] = 0.0
+        haa, hfe, kfe = leg_joints_for_height(geom, leg, hip_height)
+        pose[f"{leg}_haa"] = haa
         pose[f"{leg}_hfe"] = hfe
         pose[f"{leg}_kfe"] = kfe
     pose.update(ARM_HOME)

@@ -1,4 +1,4 @@
-"""The one `main()` idiom for nodes (STYLE.md): init, spin, clean shutdown on Ctrl-C."""
+"""The one `main()` idiom for every node (ros2/demos' talker): init, spin, clean shutdown on Ctrl-C."""
 
 from __future__ import annotations
 
@@ -9,8 +9,13 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 
 
-def spin_node(factory: Callable[[], Node], args: list[str] | None = None) -> None:
-    """Create the node with ``factory`` and spin it until SIGINT or an external shutdown.
+def spin_node(
+    factory: Callable[[], Node],
+    args: list[str] | None = None,
+    run: Callable[[Node], None] | None = None,
+) -> None:
+    """Create the node with ``factory`` and spin it (or ``run(node)``, a node's own loop, e.g.
+    the simulator's stepping) until SIGINT or an external shutdown.
 
     A ValueError raised while the node is built (a bad parameter) is logged as fatal and ends
     the process with exit code 2 instead of a traceback. A RuntimeError from the executor after
@@ -20,7 +25,7 @@ def spin_node(factory: Callable[[], Node], args: list[str] | None = None) -> Non
     node = None
     try:
         node = factory()
-        rclpy.spin(node)
+        (run or rclpy.spin)(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except RuntimeError:

@@ -19,16 +19,16 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from sim_bridge.simulation import (
+from quadruped_grasp.world_model import (
     SORTING_BOX_BODY,
-    SORTING_BOX_TOP,
     TARGET_BODY,
-    Simulation,
-    WorldLayout,
+    sorting_box_top,
+    target_half_height,
 )
+from sim_bridge.simulation import Simulation, WorldLayout
 
 SCENARIOS = ("static", "dts", "dbs", "dtbs", "idle")
-BAG_HALF_HEIGHT = 0.06
+BAG_HALF_HEIGHT = target_half_height()
 
 
 @dataclass(frozen=True)
@@ -86,7 +86,7 @@ def make_scenario(name: str, seed: int = 0) -> Scenario:
         return Scenario(name, seed, WorldLayout(target_xyz_yaw=(0.0, -6.0, BAG_HALF_HEIGHT, 0.0)))
     if name in ("static", "dts"):
         bx, by = float(rng.uniform(1.15, 1.35)), float(rng.uniform(-0.15, 0.15))
-        target_z = SORTING_BOX_TOP + BAG_HALF_HEIGHT + 0.002
+        target_z = sorting_box_top() + BAG_HALF_HEIGHT + 0.002
         drag = None
         if name == "dts":
             by = float(rng.uniform(-0.35, -0.2)) * rng.choice([-1.0, 1.0])

@@ -21,15 +21,24 @@ import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 
 from quadruped_grasp import names  # noqa: E402
+from quadruped_grasp.camera import (  # noqa: E402
+    WRIST_CAMERA_NAME,
+    PinholeIntrinsics,
+    camera_fovy_deg,
+)
+from quadruped_grasp.params import param  # noqa: E402
 from quadruped_grasp.robot_model import (  # noqa: E402
     NOMINAL_TORSO_HEIGHT,
     standing_joint_positions,
     world_mjcf_path,
 )
+from quadruped_grasp.world_model import (  # noqa: E402
+    SORTING_BOX_BODY,
+    TARGET_BODY,
+    sorting_box_rest_height,
+)
 
-CAMERA_NAME = "wrist_camera"
-TARGET_BODY = "target_bag"
-SORTING_BOX_BODY = "sorting_box"
+CAMERA_NAME = WRIST_CAMERA_NAME
 
 # Command groups: topic owner -> joint order of its effort vector.
 COMMAND_GROUPS: dict[str, tuple[str, ...]] = {
@@ -44,17 +53,31 @@ class CommandRejected(ValueError):
 
 @dataclass
 class SimConfig:
-    physics_dt: float = 0.001  # s; >= 500 Hz physics as the issue requires
-    control_dt: float = 0.005  # s; one joint state out, one command in per period (200 Hz)
-    camera_width: int = 640
-    camera_height: int = 480
-    camera_fov_deg: float = 67.0  # vertical field of view (MuJoCo fovy)
-    shadows: bool = False
-    antialias: bool = False
+    physics_dt: float = field(
+        default=0.001, metadata=param("s, the physics step (>= 500 Hz)", read_only=True)
+    )
+    control_dt: float = field(  # one joint state out, one command in per period (200 Hz)
+        default=0.005,
+        metadata=param("s, the control period: one joint state per period", read_only=True),
+    )
+    camera_width: int = field(default=640, metadata=param("px", read_only=True, min=16))
+    camera_height: int = field(default=480, metadata=param("px", read_only=True, min=16))
+    camera_fov_deg: float = field(  # MuJoCo fovy
+        default=0.0,
+        metadata=param(
+            "vertical FOV (deg); 0 = the robot description's wrist camera", read_only=True
+        ),
+    )
+    shadows: bool = field(default=False, metadata=param("render shadows", read_only=True))
+    antialias: bool = field(default=False, metadata=param("render with 4x MSAA", read_only=True))
     depth_max_m: float = 6.0  # farther pixels are reported as invalid (0 in 16UC1)
-    command_timeout: float = 0.05  # s of sim time; older commands are zeroed
+    command_timeout: float = field(
+        default=0.05, metadata=param("s of sim time; older effort commands are zeroed", min=0.0)
+    )
 
     def __post_init__(self) -> None:
+        if self.camera_fov_deg == 0.0:
+            self.camera_fov_deg = camera_fovy_deg()
         ratio = self.control_dt / self.physics_dt
         if self.physics_dt <= 0 or self.physics_dt > 0.002:
             raise ValueError("physics_dt must be in (0, 0.002] s (>= 500 Hz)")
@@ -89,6 +112,11 @@ class CameraFrame:
     cx: float
     cy: float
 
+    @property
+    def intrinsics(self) -> PinholeIntrinsics:
+        h, w = self.depth_m.shape
+        return PinholeIntrinsics(self.fx, self.fy, self.cx, self.cy, w, h)
+
     def depth_mm(self) -> np.ndarray:
         """16UC1 depth in millimetres (0 = invalid), as a RealSense publishes it."""
         mm = np.nan_to_num(self.depth_m * 1000.0, nan=0.0)
@@ -111,7 +139,6 @@ class WorldLayout:
     joint_positions: dict[str, float] = field(default_factory=standing_joint_positions)
 
 
-SORTING_BOX_TOP = 0.31  # height of the sorting box's lid above the ground (world.xml)
 PARK_XY = (0.0, 6.0)
 
 
@@ -179,10 +206,10 @@ class Simulation:
                 self.data.qpos[self._joint_qpos("gripper_mimic_joint")] = value
         x, y, z, yaw = lay.target_xyz_yaw
         if lay.sorting_box_xy_yaw is None:
-            self._place_free(self._box_body, (*PARK_XY, 0.16), 0.0)
+            self._place_free(self._box_body, (*PARK_XY, sorting_box_rest_height()), 0.0)
         else:
             bx, by, byaw = lay.sorting_box_xy_yaw
-            self._place_free(self._box_body, (bx, by, 0.16), byaw)
+            self._place_free(self._box_body, (bx, by, sorting_box_rest_height()), byaw)
         self._place_free(self._target_body, (x, y, z), yaw)
         self.data.xfrc_applied[:] = 0.0
         for cmd in self._commands.values():
@@ -263,11 +290,12 @@ class Simulation:
         cid = self._camera_id
         return self.data.cam_xpos[cid].copy(), self.data.cam_xmat[cid].reshape(3, 3).copy()
 
-    def intrinsics(self) -> tuple[float, float, float, float]:
-        """Pinhole (fx, fy, cx, cy) of the rendered image; square pixels, centre at (W-1)/2."""
-        w, h = self.config.camera_width, self.config.camera_height
-        fy = 0.5 * h / math.tan(math.radians(self.config.camera_fov_deg) / 2.0)
-        return fy, fy, (w - 1) / 2.0, (h - 1) / 2.0
+    def intrinsics(self) -> PinholeIntrinsics:
+        """The rendered image's pinhole model (square pixels, centre at (W-1)/2)."""
+        c = self.config
+        return PinholeIntrinsics.from_vertical_fov(
+            c.camera_fov_deg, c.camera_width, c.camera_height
+        )
 
     def render_camera(self, hide_target: bool = False) -> CameraFrame:
         """RGB and aligned depth (the same camera, so alignment is exact). ``hide_target``
@@ -293,8 +321,8 @@ class Simulation:
         depth = r.render().astype(np.float32)
         r.disable_depth_rendering()
         depth[(depth <= 0.0) | (depth > self.config.depth_max_m)] = np.nan
-        fx, fy, cx, cy = self.intrinsics()
-        return CameraFrame(self.time, rgb, depth, fx, fy, cx, cy)
+        k = self.intrinsics()
+        return CameraFrame(self.time, rgb, depth, k.fx, k.fy, k.cx, k.cy)
 
     def _target_geoms(self) -> set[int]:
         body = self._id(mujoco.mjtObj.mjOBJ_BODY, TARGET_BODY)

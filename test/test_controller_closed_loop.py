@@ -18,14 +18,18 @@ from joint_control.controller import (
     Pid,
     PidConfig,
     joint_type_group,
-    load_parameters_file,
     own_group,
     select_joint_state,
 )
 from leg_joint_controller.feedforward import StanceFeedForward
 from manipulator_joint_controller.feedforward import ArmGravityFeedForward
-from manipulator_joint_controller.gripper import gripper_travel_for_opening, with_gripper_effort
+from manipulator_joint_controller.gripper import (
+    DEFAULT_GRIPPER_MAX_EFFORT,
+    gripper_travel_for_opening,
+    with_gripper_effort,
+)
 from quadruped_grasp import names
+from quadruped_grasp.params import load_parameters_file
 from quadruped_grasp.robot_model import (
     ARM_HOME,
     GRIPPER_MIMIC_JOINT,
@@ -46,7 +50,8 @@ def make_controller(node: str, joints, group_of, feedforward, robot: RobotModel)
     params = ControllerParams.from_flat(flat, sorted({group_of(j) for j in joints}))
     limits = robot.limits(joints)
     if names.GRIPPER_JOINT in joints:
-        limits = with_gripper_effort(limits, float(flat["gripper_max_effort"]))
+        grip = flat.get("gripper_max_effort", DEFAULT_GRIPPER_MAX_EFFORT)  # as the node reads it
+        limits = with_gripper_effort(limits, float(grip))
     ff = feedforward(robot) if params.gravity_feedforward else None
     return JointController(joints, limits, params.pid_config(joints, group_of, limits.effort), ff)
 

@@ -17,10 +17,10 @@ from std_msgs.msg import Float64, Float64MultiArray
 from std_srvs.srv import SetBool
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
-from joint_control.controller import load_parameters_file
 from leg_joint_controller.leg_controller_node import LegControllerNode
 from manipulator_joint_controller.arm_controller_node import ArmControllerNode
 from quadruped_grasp import names
+from quadruped_grasp.params import load_parameters_file
 from quadruped_grasp.qos import RELIABLE
 from quadruped_grasp.robot_model import standing_joint_positions
 

@@ -7,9 +7,10 @@ import math
 import numpy as np
 import pytest
 
-from des_lgcnn_grasp.gdc_pipeline import PinholeIntrinsics, roll_for_jaw, roll_from_image_angle
+from des_lgcnn_grasp.gdc_pipeline import roll_for_jaw, roll_from_image_angle
 from grasp_eval.ground_truth import GroundTruthGrasp, pose_se3
 from quadruped_grasp import names
+from quadruped_grasp.camera import PinholeIntrinsics
 from quadruped_grasp.frames import CAMERA_LINK_R_OPTICAL, CAMERA_LINK_T_OPTICAL
 from quadruped_grasp.grasp_pose import GraspPose
 from quadruped_grasp.robot_model import RobotModel

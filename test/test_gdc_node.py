@@ -19,9 +19,9 @@ from des_lgcnn_grasp.gdc_node import GdcNode
 from des_lgcnn_grasp.gdc_pipeline import GdcRejected
 from grasp_eval.graph import launch_graph, stop_graph
 from quadruped_grasp import names
+from quadruped_grasp.camera import PinholeIntrinsics
 from quadruped_grasp.image_conversion import numpy_to_image
 from quadruped_grasp.robot_model import standing_joint_positions
-from sim_bridge.sim_bridge_node import camera_info
 
 pytestmark = pytest.mark.ros
 
@@ -116,7 +116,7 @@ def _frame(gdc, rgb, depth, info_size=(64, 48), color_encoding="rgb8", joints=Tr
     color = numpy_to_image(rgb, color_encoding, frame_id=names.CAMERA_OPTICAL_FRAME, stamp=stamp)
     enc = "32FC1" if depth.dtype == np.float32 else "16UC1"
     pubs["depth"].publish(numpy_to_image(depth, enc, stamp=stamp))
-    info = camera_info(50.0, 50.0, 31.5, 23.5, *info_size)
+    info = PinholeIntrinsics(50.0, 50.0, 31.5, 23.5, *info_size).to_camera_info()
     info.header.stamp = stamp
     pubs["info"].publish(info)
     pubs["color"].publish(color)

@@ -2,16 +2,17 @@
 
 from __future__ import annotations
 
-import re
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-from des_lgcnn_grasp.gdc_pipeline import GdcPipeline, GdcRejected, PinholeIntrinsics
+from des_lgcnn_grasp.gdc_pipeline import GdcNodeConfig, GdcPipeline, GdcRejected
 from des_lgcnn_grasp.inference import GraspPredictor
 from des_lgcnn_grasp.yolo.infer import Detector, DetectorConfig
 from grasp_eval.gdc_eval import evaluate
+from quadruped_grasp.camera import PinholeIntrinsics
+from quadruped_grasp.params import build_config, load_parameters_file
 from quadruped_grasp.robot_model import resolve_model_path
 from sim_bridge.scenarios import make_scenario
 from sim_bridge.simulation import SimConfig, Simulation
@@ -92,8 +93,9 @@ def test_gdc_poses_are_good_wherever_gdc_publishes(pipeline):
     value)."""
     from grasp_eval.gdc_eval import evaluate_approach
 
-    text = (Path(__file__).parents[1] / "config" / "gdc.yaml").read_text()
-    d_min = float(re.search(r"^\s*d_min:\s*([0-9.]+)", text, re.M).group(1))
+    flat = load_parameters_file(Path(__file__).parents[1] / "config" / "gdc.yaml", "gdc")
+    flat.pop("use_sim_time", None)
+    d_min = build_config(GdcNodeConfig, flat).stop_distance  # where gdc stops detecting
     bins = evaluate_approach(pipeline, n=12, seed=500)  # as results/gdc_approach.json
     published = [b for b in bins if b["d_m"][0] >= d_min and b["detected"]]
     assert published and sum(b["detected"] for b in published) >= 40

@@ -16,11 +16,11 @@ from joint_control.controller import (
     PidConfig,
     PidGains,
     TrajectorySampler,
-    load_parameters_file,
     select_joint_state,
     validate_trajectory,
 )
 from quadruped_grasp import names
+from quadruped_grasp.params import load_parameters_file
 from quadruped_grasp.robot_model import JointLimits
 
 REPO = Path(__file__).resolve().parents[1]

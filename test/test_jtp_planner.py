@@ -9,9 +9,9 @@ import pytest
 
 from jtp_planner.interpolation import sample_trajectory
 from jtp_planner.kinematics import ArmKinematics, GraspPose
-from jtp_planner.leg_ik import current_hip_height
 from jtp_planner.planner import JointTrajectoryPlanner, Phase, PlannerConfig, PlanningError
 from quadruped_grasp import names
+from quadruped_grasp.leg_kinematics import current_hip_height
 from quadruped_grasp.robot_model import ARM_HOME, standing_joint_positions
 
 DT = 0.02
@@ -62,7 +62,7 @@ def run(
     state = dict(zip(jn, jp, strict=True))
     if jaw is not None:
         jaw = list(jaw)
-        state[names.GRIPPER_JOINT] = planner.config.gripper_open / 2
+        state[names.GRIPPER_JOINT] = planner.config.grasp.gripper_open / 2
     hip0 = current_hip_height(planner.legs, state)
     arm = home()
     arm_traj = leg_traj = None
@@ -82,7 +82,7 @@ def run(
             if out.gripper_command is not None:
                 log["gripper"].append(out.gripper_command)
                 if jaw is not None:
-                    closing = out.gripper_command <= planner.config.gripper_closed
+                    closing = out.gripper_command <= planner.config.grasp.gripper_closed
                     opening = jaw.pop(0) if closing else out.gripper_command
                     state[names.GRIPPER_JOINT] = opening / 2
             if out.arm_trajectory is not None:
@@ -116,11 +116,11 @@ def test_after_closing_the_tool_lifts_by_lift_height_keeping_its_orientation(kin
     grasp = GraspPose.top_down(0.7, -0.1, -0.4, roll=-0.4)
     log = run(planner, grasp, seconds=60.0)
     assert log["phases"][-3:] == [Phase.CLOSING, Phase.LIFTING, Phase.DONE]
-    lifted = grasp.translated(dz=planner.config.lift_height)
+    lifted = grasp.translated(dz=planner.config.grasp.lift_height)
     assert np.linalg.norm(kin.tool_point(log["arm"]) - lifted.position) < 1e-3
     rotation = kin.tool_rotation(log["arm"])
     assert np.abs(rotation - grasp.rotation()).max() < 1e-3
-    assert log["gripper"][-1] == planner.config.gripper_closed  # the jaw stays closed
+    assert log["gripper"][-1] == planner.config.grasp.gripper_closed  # the jaw stays closed
 
 
 def test_an_empty_jaw_retreats_and_grasps_again(kin):
@@ -134,11 +134,14 @@ def test_an_empty_jaw_retreats_and_grasps_again(kin):
         Phase.CLOSING, Phase.LIFTING, Phase.DONE,
     ]  # fmt: skip
     assert planner.attempt == 2
-    closed, open_ = planner.config.gripper_closed, planner.config.gripper_open
+    closed, open_ = planner.config.grasp.gripper_closed, planner.config.grasp.gripper_open
     assert log["gripper"] == [open_, closed, open_, open_, closed]  # reopened for the retreat
     retreat = next(plan for _, _, plan in log["arm_plans"] if plan.duration == 1.5)
     top = kin.tool_point(retreat.positions[-1])
-    assert np.linalg.norm(top - grasp.translated(dz=planner.config.retreat_height).position) < 2e-3
+    assert (
+        np.linalg.norm(top - grasp.translated(dz=planner.config.grasp.retreat_height).position)
+        < 2e-3
+    )
 
 
 def test_a_target_lost_after_the_retreat_is_searched_for_then_failed(kin):
@@ -156,21 +159,21 @@ def test_a_target_lost_after_the_retreat_is_searched_for_then_failed(kin):
 
 def test_retries_stop_at_max_attempts_and_a_held_object_is_not_retried(kin):
     grasp = GraspPose.top_down(0.7, -0.1, -0.4, roll=-0.4)
-    once = JointTrajectoryPlanner(PlannerConfig(max_attempts=1), kinematics=kin)
+    once = JointTrajectoryPlanner(PlannerConfig.flat(max_attempts=1), kinematics=kin)
     log = run(once, grasp, seconds=60.0, jaw=[0.0])
     assert Phase.RETREAT not in log["phases"] and log["phases"][-1] is Phase.DONE
-    twice = JointTrajectoryPlanner(PlannerConfig(max_attempts=2), kinematics=kin)
+    twice = JointTrajectoryPlanner(PlannerConfig.flat(max_attempts=2), kinematics=kin)
     log = run(twice, grasp, seconds=90.0, jaw=[0.0, 0.0])
     assert log["phases"].count(Phase.RETREAT) == 1 and log["phases"][-1] is Phase.DONE
     held = JointTrajectoryPlanner(PlannerConfig(), kinematics=kin)
     log = run(held, grasp, seconds=60.0, jaw=[0.15])
     assert Phase.RETREAT not in log["phases"] and held.attempt == 1
     with pytest.raises(ValueError):
-        PlannerConfig(max_attempts=0)
+        PlannerConfig.flat(max_attempts=0)
 
 
 def test_phases_from_idle_to_done_and_the_jaw(kin):
-    planner = JointTrajectoryPlanner(PlannerConfig(lift_height=0.0), kinematics=kin)
+    planner = JointTrajectoryPlanner(PlannerConfig.flat(lift_height=0.0), kinematics=kin)
     assert planner.phase is Phase.IDLE
     grasp = GraspPose.top_down(0.75, 0.15, -0.35, roll=0.3)
     log = run(planner, grasp)
@@ -181,20 +184,20 @@ def test_phases_from_idle_to_done_and_the_jaw(kin):
         Phase.DONE,
     ]
     cfg = planner.config
-    assert log["gripper"] == [cfg.gripper_open, cfg.gripper_closed]
+    assert log["gripper"] == [cfg.grasp.gripper_open, cfg.grasp.gripper_closed]
     assert np.linalg.norm(kin.tool_point(log["arm"]) - grasp.position) < 1e-3
     assert len(log["arm_plans"]) > 3  # replanned on the way
 
 
 def test_replanning_cadence_and_fixed_waypoint_count(kin):
-    cfg = PlannerConfig(lift_height=0.0)  # only the approach plans (the lift has its own test)
+    cfg = PlannerConfig.flat(lift_height=0.0)  # only the approach plans (the lift has its own test)
     planner = JointTrajectoryPlanner(cfg, kinematics=kin)
     log = run(planner, GraspPose.top_down(0.8, -0.2, -0.35))
     plans = log["arm_plans"]
     for _, _, traj in plans:
-        assert traj.positions.shape == (cfg.policy.alpha, 5)
+        assert traj.positions.shape == (cfg.plan.policy.alpha, 5)
     # Each replanning happened once the tenth of the previous plan had been passed.
-    k = cfg.policy.waypoints_before_replan
+    k = cfg.plan.policy.waypoints_before_replan
     for (t0, _, prev), (t1, _, _) in zip(plans, plans[1:], strict=False):
         elapsed = t1 - prev.start_time
         assert elapsed >= prev.times_from_start[k - 1] - 1e-9
@@ -238,26 +241,26 @@ def test_an_arm_stopped_short_of_the_goal_closes_without_waiting(kin, tolerance)
     """Blind approach, the arm stuck a few waypoints before the goal (a finger on the bag): with
     the stall check the jaw closes at the plan's end; without it (tolerance 0) only after
     arrival_timeout. An arm still moving is not taken as stalled."""
-    cfg = PlannerConfig(stall_tolerance=tolerance)
+    cfg = PlannerConfig.flat(stall_tolerance=tolerance)
     planner = JointTrajectoryPlanner(cfg, kinematics=kin)
     planner.on_joint_state(*standing_state(), 0.0)
     planner.on_grasp(GraspPose.top_down(0.7, 0.0, -0.35), 0.0)
     plan = planner.plan
     stuck = plan.waypoints[-4]
-    assert np.abs(stuck - plan.goal).max() > 2 * cfg.arrival_tolerance
-    assert np.linalg.norm(kin.tool_point(stuck) - plan.grasp.position) < cfg.d_min
+    assert np.abs(stuck - plan.goal).max() > 2 * cfg.grasp.arrival_tolerance
+    assert np.linalg.norm(kin.tool_point(stuck) - plan.grasp.position) < cfg.plan.d_min
     t_close = _closing_time(planner, lambda t: stuck, plan.end_time + 2.0)
     if tolerance > 0:
         assert plan.end_time <= t_close < plan.end_time + 0.05
     else:
-        assert t_close == pytest.approx(plan.end_time + cfg.arrival_timeout, abs=0.01)
+        assert t_close == pytest.approx(plan.end_time + cfg.grasp.arrival_timeout, abs=0.01)
     creeping = JointTrajectoryPlanner(cfg, kinematics=kin)  # 0.1 rad/s on joint 2: moving
     creeping.on_joint_state(*standing_state(), 0.0)
     creeping.on_grasp(GraspPose.top_down(0.7, 0.0, -0.35), 0.0)
     t_close = _closing_time(
         creeping, lambda t: stuck + np.array([0.0, 0.1 * t, 0.0, 0.0, 0.0]), plan.end_time + 2.0
     )
-    assert t_close == pytest.approx(creeping.plan.end_time + cfg.arrival_timeout, abs=0.01)
+    assert t_close == pytest.approx(creeping.plan.end_time + cfg.grasp.arrival_timeout, abs=0.01)
 
 
 BAD_POSES = [
@@ -339,14 +342,14 @@ def test_plan_from_reports_unreachable_grasps(kin):
     with pytest.raises(PlanningError, match="unreachable"):
         planner.plan_from(home(), GraspPose.top_down(0.2, 0.0, 0.9))
     plan = planner.plan_from(home(), GraspPose.top_down(0.7, 0.1, -0.35))
-    assert plan.waypoints.shape == (planner.config.policy.alpha, 5)
+    assert plan.waypoints.shape == (planner.config.plan.policy.alpha, 5)
     assert np.all(np.diff(plan.times) > 0)
     assert math.isfinite(plan.end_time)
 
 
 def test_outlier_grasp_poses_are_gated_until_they_persist():
     planner = JointTrajectoryPlanner(
-        PlannerConfig(max_pose_jump=0.04, max_target_speed=0.3, outlier_patience=3)
+        PlannerConfig.flat(max_pose_jump=0.04, max_target_speed=0.3, outlier_patience=3)
     )
     jn, jp = standing_state()
     planner.on_joint_state(jn, jp, 0.0)
@@ -369,7 +372,7 @@ def test_outlier_grasp_poses_are_gated_until_they_persist():
 
 
 def test_approach_holds_without_fresh_poses_and_resumes_on_the_next():
-    planner = JointTrajectoryPlanner(PlannerConfig(pose_timeout=1.0))
+    planner = JointTrajectoryPlanner(PlannerConfig.flat(pose_timeout=1.0))
     jn, jp = standing_state()
     planner.on_joint_state(jn, jp, 0.0)
     grasp = GraspPose.top_down(0.75, 0.0, -0.3, roll=0.0)
@@ -398,25 +401,25 @@ def test_plans_lead_a_moving_target_and_not_a_still_one():
     base = GraspPose.top_down(0.75, -0.1, -0.3, roll=0.0)
     moving = [(0.1 * k, base.translated(dy=0.01 * k)) for k in range(8)]  # 0.1 m/s along +y
     still = [(0.1 * k, base) for k in range(8)]
-    planner = JointTrajectoryPlanner(PlannerConfig(velocity_window=0.6, max_lead=0.10))
+    planner = JointTrajectoryPlanner(PlannerConfig.flat(velocity_window=0.6, max_lead=0.10))
     planner.plan = None  # every pose plans afresh (as after a replan)
     goal_still, _ = planned_goal(planner, still)
     assert planner.target_velocity() == pytest.approx([0.0, 0.0])
     assert goal_still[:2] == pytest.approx([0.75, -0.1], abs=1e-6)
-    planner = JointTrajectoryPlanner(PlannerConfig(velocity_window=0.6, max_lead=0.10))
+    planner = JointTrajectoryPlanner(PlannerConfig.flat(velocity_window=0.6, max_lead=0.10))
     _feed(planner, moving[:-1])
     assert planner.target_velocity() == pytest.approx([0.0, 0.1], abs=1e-6)
-    plan = planner._make_plan(planner.theta_real, moving[-1][1], moving[-1][0])
+    plan = planner.make_plan(planner.theta_real, moving[-1][1], moving[-1][0])
     lead = planner.kin.tool_point(plan.goal)[1] - moving[-1][1].y
     assert 0.0 < lead <= 0.10 + 1e-9  # ahead along the motion, capped
     assert lead == pytest.approx(min(0.1 * plan.times[-1], 0.10), abs=0.02)
-    no_lead = JointTrajectoryPlanner(PlannerConfig(velocity_window=0.0))
+    no_lead = JointTrajectoryPlanner(PlannerConfig.flat(velocity_window=0.0))
     _feed(no_lead, moving)
     assert no_lead.target_velocity() == pytest.approx([0.0, 0.0])
 
 
 def test_one_bad_pose_does_not_fake_a_motion():
-    planner = JointTrajectoryPlanner(PlannerConfig(velocity_window=0.6, max_pose_jump=0.2))
+    planner = JointTrajectoryPlanner(PlannerConfig.flat(velocity_window=0.6, max_pose_jump=0.2))
     base = GraspPose.top_down(0.75, -0.1, -0.3, roll=0.0)
     for k in range(8):
         planner.on_joint_state(*standing_state(), 0.1 * k)
@@ -431,7 +434,7 @@ def test_scatter_of_a_still_target_is_not_read_as_motion():
     rng = np.random.default_rng(0)
     moving = 0
     for _ in range(100):
-        planner = JointTrajectoryPlanner(PlannerConfig(max_pose_jump=0.5))
+        planner = JointTrajectoryPlanner(PlannerConfig.flat(max_pose_jump=0.5))
         noise = rng.normal(0.0, 0.015, (11, 2))
         _feed(planner, [(0.1 * k, base.translated(*noise[k])) for k in range(11)])
         moving += bool(np.any(planner.target_velocity()))
@@ -442,7 +445,7 @@ def test_noisy_moving_target_velocity_is_found():
     base = GraspPose.top_down(0.75, -0.1, -0.3, roll=0.0)
     rng = np.random.default_rng(1)
     for _ in range(20):
-        planner = JointTrajectoryPlanner(PlannerConfig(max_pose_jump=0.5))
+        planner = JointTrajectoryPlanner(PlannerConfig.flat(max_pose_jump=0.5))
         noise = rng.normal(0.0, 0.005, (11, 2))
         _feed(
             planner,
@@ -459,14 +462,14 @@ def test_plan_aims_at_the_fit_not_at_a_last_bad_pose():
     base = GraspPose.top_down(*truth, -0.3, roll=0.0)
     poses = [(0.1 * k, base.translated(dy=0.025 if k % 2 else -0.025)) for k in range(10)]
     poses += [(1.0, base.translated(dx=0.06)), (1.1, base.translated(dx=0.06))]
-    planner = JointTrajectoryPlanner(PlannerConfig(max_pose_jump=0.5))
+    planner = JointTrajectoryPlanner(PlannerConfig.flat(max_pose_jump=0.5))
     _feed(planner, poses)
-    plan = planner._make_plan(planner.theta_real, planner.current_grasp(), 1.1)
+    plan = planner.make_plan(planner.theta_real, planner.current_grasp(), 1.1)
     goal = planner.kin.tool_point(plan.goal)[:2]
     assert np.linalg.norm(goal - truth) < 0.025
-    raw = JointTrajectoryPlanner(PlannerConfig(max_pose_jump=0.5, smooth_target=False))
+    raw = JointTrajectoryPlanner(PlannerConfig.flat(max_pose_jump=0.5, smooth_target=False))
     _feed(raw, poses)
-    plan = raw._make_plan(raw.theta_real, raw.current_grasp(), 1.1)
+    plan = raw.make_plan(raw.theta_real, raw.current_grasp(), 1.1)
     assert np.linalg.norm(raw.kin.tool_point(plan.goal)[:2] - truth) > 0.05
 
 
@@ -478,7 +481,7 @@ def test_motion_is_found_through_a_flipping_grasp_spot():
     rng = np.random.default_rng(2)
 
     def fitted_speed(v):
-        planner = JointTrajectoryPlanner(PlannerConfig(max_pose_jump=0.5))
+        planner = JointTrajectoryPlanner(PlannerConfig.flat(max_pose_jump=0.5))
         poses = []
         for k in range(20):  # 8 Hz for 2.5 s
             t = k / 8.0

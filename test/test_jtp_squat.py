@@ -8,14 +8,6 @@ import numpy as np
 import pytest
 
 from jtp_planner.kinematics import ArmKinematics
-from jtp_planner.leg_ik import (
-    LegGeometry,
-    LegIKError,
-    current_hip_height,
-    hip_height_from_joints,
-    leg_joints_for_height,
-    legs_for_hip_height,
-)
 from jtp_planner.squat import (
     DexterousWorkspace,
     SquatConfig,
@@ -24,12 +16,27 @@ from jtp_planner.squat import (
     required_drop,
 )
 from quadruped_grasp import names
+from quadruped_grasp.leg_kinematics import (
+    LegGeometry,
+    LegIKError,
+    current_hip_height,
+    hip_height_from_joints,
+    leg_joints_for_height,
+    legs_for_hip_height,
+)
 from quadruped_grasp.robot_model import (
     NOMINAL_TORSO_HEIGHT,
     RobotModel,
-    leg_joints_for_hip_height,
     standing_joint_positions,
 )
+
+
+def leg_joints_for_hip_height(height: float, legs: LegGeometry):
+    """The closed form for the foot straight below and equal links: the knee bends by 2a where
+    cos a = h / (l1 + l2)."""
+    assert legs.l1 == pytest.approx(legs.l2)
+    a = math.acos((height - legs.foot_radius) / (legs.l1 + legs.l2))
+    return a, 2.0 * a
 
 
 @pytest.fixture(scope="module")
@@ -50,7 +57,7 @@ def standing_legs(height=NOMINAL_TORSO_HEIGHT):
 def test_leg_ik_agrees_with_the_robot_model(legs, height):
     haa, hfe, kfe = leg_joints_for_height(legs, "lf", height)
     assert haa == 0.0
-    assert (hfe, kfe) == pytest.approx(leg_joints_for_hip_height(height), abs=1e-12)
+    assert (hfe, kfe) == pytest.approx(leg_joints_for_hip_height(height, legs), abs=1e-12)
 
 
 @pytest.mark.parametrize(

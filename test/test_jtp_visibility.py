@@ -10,17 +10,15 @@ from scipy.optimize import approx_fprime
 
 from jtp_planner.kinematics import ArmKinematics, GraspPose
 from jtp_planner.visibility import (
-    FovKind,
     OptStatus,
     VisibilityConfig,
     VisibilityOptimizer,
     VisibilityStats,
     _Problem,
-    camera_fovy_deg,
-    fov_from_vertical,
     view_angle,
 )
 from quadruped_grasp import names
+from quadruped_grasp.camera import FovKind, camera_fovy_deg, fov_of_kind
 
 
 @pytest.fixture(scope="module")
@@ -133,9 +131,9 @@ def test_numeric_gradient_mode_reaches_the_same_visibility(kin):
 
 def test_fov_from_the_description_and_conversions():
     assert camera_fovy_deg() == pytest.approx(67.0)
-    assert fov_from_vertical(67.0, FovKind.VERTICAL, 4 / 3) == 67.0
-    h = fov_from_vertical(67.0, FovKind.HORIZONTAL, 4 / 3)
-    d = fov_from_vertical(67.0, FovKind.DIAGONAL, 4 / 3)
+    assert fov_of_kind(67.0, FovKind.VERTICAL, 4 / 3) == 67.0
+    h = fov_of_kind(67.0, FovKind.HORIZONTAL, 4 / 3)
+    d = fov_of_kind(67.0, FovKind.DIAGONAL, 4 / 3)
     assert math.tan(math.radians(h) / 2) == pytest.approx(4 / 3 * math.tan(math.radians(33.5)))
     assert 67.0 < h < d
     # The planner's default: the description's (vertical) fovy, or a stated other kind.

@@ -22,6 +22,8 @@ import numpy as np
 import torch
 from torch.utils.data import Dataset
 
+from quadruped_grasp.grasp_pose import wrap_jaw_angle
+
 from ..encoding import draw_grasp_maps, inpaint_depth, network_input
 from ..networks import input_channels
 
@@ -136,7 +138,7 @@ def transform_grasps(rects: np.ndarray, m: np.ndarray) -> np.ndarray:
     scale = float(np.hypot(m[0, 0], m[1, 0]))
     rot = float(np.arctan2(m[1, 0], m[0, 0]))
     rects[:, :2] = rects[:, :2] @ m[:, :2].T + m[:, 2]
-    rects[:, 2] = (rects[:, 2] + rot + np.pi / 2) % np.pi - np.pi / 2
+    rects[:, 2] = wrap_jaw_angle(rects[:, 2] + rot)
     rects[:, 3:5] *= scale
     return rects
 

@@ -26,6 +26,8 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from quadruped_grasp.camera import focal_length_px
+
 from ..grasp import format_jacquard_grasps
 from .labels import GripperSpec, LabelConfig, antipodal_grasps
 from .shapes import CATALOGUE_SEED, ObjectSpec, build_catalogue
@@ -305,7 +307,7 @@ class _ObjectRenderer:
             )
             if border.any():
                 continue
-            f = (s / 2) / np.tan(np.deg2rad(params["fovy_deg"]) / 2)
+            f = focal_length_px(params["fovy_deg"], s)
             z_obj = float(np.median(depth[mask]))
             grasps = antipodal_grasps(mask, f / z_obj, cfg.gripper, cfg.labels, rng)
             if len(grasps) == 0:

@@ -5,7 +5,7 @@ Each scene holds the camouflage supply bag (the world's ``target_bag``: 0.25 x 0
 unlabelled clutter (random primitives, some in the same camouflage, so texture alone is not
 enough). Placement, sizes, colours, ground, lighting, shadows and the camera are randomised;
 the camera is 0.4-1.2 m above its look-at point and looks down at 40-90 degrees, like the wrist
-camera (640x480, vertical fovy 67 degrees) while the arm approaches.
+camera (640x480, the robot description's vertical fovy) while the arm approaches.
 
 Boxes come from MuJoCo's segmentation render: every pixel carries the id of the geom it shows,
 so a box is the extent of an object's *visible* pixels (occlusion and image-border truncation
@@ -34,9 +34,16 @@ import cv2  # noqa: E402
 import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 
+from quadruped_grasp.camera import PinholeIntrinsics, camera_fovy_deg  # noqa: E402
+from quadruped_grasp.world_model import (  # noqa: E402
+    sorting_box_rest_height,
+    sorting_box_top,
+    target_half_size,
+)
+
 CLASS_NAMES: tuple[str, ...] = ("supply_bag", "sorting_box", "toolbox", "bottle", "ball", "crate")
-BAG_HALF_SIZE = (0.125, 0.075, 0.06)  # world.xml target_bag
-SORTING_BOX_TOP = 0.31  # world.xml: lid height above the ground
+BAG_HALF_SIZE = target_half_size()  # world.xml target_bag
+SORTING_BOX_TOP = sorting_box_top()  # world.xml: lid height above the ground
 CLUTTER = -1
 PARK = np.array([0.0, 0.0, -50.0])  # below the ground plane: never visible
 # world.xml's bag and sorting box inherit sdu150_arm.xml's default geom rgba, which overrides
@@ -58,7 +65,7 @@ class SceneConfig:
 
     width: int = 640
     height: int = 480
-    fovy_deg: float = 67.0
+    fovy_deg: float = field(default_factory=camera_fovy_deg)  # the wrist camera's
     camera_height_m: tuple[float, float] = (0.4, 1.2)  # above the look-at point
     pitch_deg: tuple[float, float] = (40.0, 90.0)  # below the horizon
     roll_deg: float = 15.0  # +- about the optical axis
@@ -191,8 +198,8 @@ class _ModelBuilder:
             geoms,
             class_id=1,
             radius=math.hypot(0.3, 0.22),
-            rest_z=0.16,
-            top_z=SORTING_BOX_TOP - 0.16,
+            rest_z=sorting_box_rest_height(),
+            top_z=SORTING_BOX_TOP - sorting_box_rest_height(),
             colour="sorting_box",
             accents=tuple(f"wheel{i}" for i in range(4)),
         )
@@ -519,8 +526,8 @@ class SceneGenerator:
     def intrinsics(self) -> tuple[float, float, float, float]:
         """fx, fy, cx, cy of the render (square pixels), as Simulation.intrinsics()."""
         c = self.config
-        f = 0.5 * c.height / math.tan(math.radians(c.fovy_deg) / 2)
-        return f, f, (c.width - 1) / 2, (c.height - 1) / 2
+        k = PinholeIntrinsics.from_vertical_fov(c.fovy_deg, c.width, c.height)
+        return k.fx, k.fy, k.cx, k.cy
 
     # --- randomisation -----------------------------------------------------------------
     def _random_colour(self, scheme: str) -> np.ndarray:
@@ -623,7 +630,11 @@ class SceneGenerator:
                     lx, ly = rng.uniform(-0.12, 0.12), rng.uniform(-0.1, 0.1)
                     c, s = math.cos(box_yaw), math.sin(box_yaw)
                     pos = np.array(
-                        [xy[0] + c * lx - s * ly, xy[1] + s * lx + c * ly, SORTING_BOX_TOP + 0.06]
+                        [
+                            xy[0] + c * lx - s * ly,
+                            xy[1] + s * lx + c * ly,
+                            SORTING_BOX_TOP + BAG_HALF_SIZE[2],
+                        ]
                     )
                     put(kb, pos, box_yaw + rng.uniform(-0.6, 0.6))
                     look_points.append(pos)

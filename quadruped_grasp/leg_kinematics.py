@@ -1,4 +1,5 @@
-"""Leg IK for a commanded hip height (paper eq. 24-25), per leg, from the shared description.
+"""Leg IK for a commanded hip height (paper eq. 24-25), per leg, from the shared description:
+the one leg IK of the project (the squat, the standing pose, the controllers' stand).
 
 Each leg is HAA (about +X), HFE (about +Y) and KFE (about -Y, so a positive knee angle bends
 the knee forward), thigh l1 and shank l2 to the foot-sphere centre. In the leg's sagittal
@@ -10,9 +11,8 @@ plane, with the foot centre at (f_x, f_z) from the HFE axis (f_z < 0) and D^2 = 
 Eq. 24-25 as printed mix X and Z (``l0 - X_ref`` should be the vertical ``Z_ref`` and the lone
 ``x`` is X_lt) and write the knee as arccos(...) - pi: that is the same knee angle with the
 opposite sign convention (our KFE axis is -Y). l0, the hip-to-HFE vertical offset, is 0 here.
-With the foot straight below (f_x = 0) this reduces to ``leg_joints_for_hip_height`` in
-quadruped_grasp.robot_model (hfe = a, kfe = 2a, cos a = h / (l1 + l2)); a test holds the two
-together. The hip height is the base_link (HAA axis) height above the ground; the foot centre
+With the foot straight below (f_x = 0) and equal links this reduces to hfe = a, kfe = 2a with
+cos a = h / (l1 + l2), which a test checks. The hip height is the base_link (HAA axis) height above the ground; the foot centre
 is ``foot_radius`` above the ground.
 """
 
@@ -21,11 +21,12 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 
 from quadruped_grasp import names
-from quadruped_grasp.robot_model import FOOT_RADIUS, RobotModel
+from quadruped_grasp.robot_model import RobotModel, foot_radius
 
 
 class LegIKError(ValueError):
@@ -56,11 +57,17 @@ class LegGeometry:
         lim = robot.limits(names.LEG_JOINTS)
         for j, lo, hi in zip(lim.names, lim.lower, lim.upper, strict=True):
             lower[j], upper[j] = float(lo), float(hi)
-        return cls(l1, l2, FOOT_RADIUS, lateral, lower, upper)
+        return cls(l1, l2, foot_radius(), lateral, lower, upper)
 
     def foot_x(self, hfe: float, kfe: float) -> float:
         """Sagittal foot offset from the HFE axis (forward positive) for the given angles."""
         return -self.l1 * math.sin(hfe) - self.l2 * math.sin(hfe - kfe)
+
+
+@lru_cache(maxsize=1)
+def default_leg_geometry() -> LegGeometry:
+    """The legs of the shared robot description (loaded once)."""
+    return LegGeometry.from_robot_model(RobotModel())
 
 
 def leg_joints_for_height(

@@ -1,0 +1,245 @@
+"""ROS parameters declared from a node's config dataclass: one source of defaults.
+
+A config field becomes a ROS parameter when its ``dataclasses.field`` carries :func:`param`
+metadata (a description, optionally another ROS name, a range, a choice list, read-only).
+Nested config dataclasses are walked, so ``PlannerConfig.timing.max_joint_speed`` is the flat
+ROS parameter ``max_joint_speed``: YAML files and ``-p`` keep flat names, and a flat name must be
+unique within a node. The YAML files only override these defaults.
+
+:func:`declare_config` declares every parameter with its default, a ``ParameterDescriptor``
+(description, range, read-only), reads the values (launch overrides included) and builds the
+config. Whatever is wrong (a type, a range, a choice, the config's own ``__post_init__`` check)
+is a ``ValueError`` naming the parameter, which ``ros_entry.spin_node`` turns into a clean exit 2.
+
+Conventions for the values: a float parameter also takes an integer (``-p d_min:=1``); an enum
+field is declared as its string value; a tuple as a list; ``None`` is not a ROS value, so a field
+whose default is None names the ROS value that stands for it (``none_value``, e.g. 0.0 = "the
+robot description's camera FOV").
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import enum
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+PARAM_KEY = "ros_param"
+
+
+@dataclass(frozen=True)
+class ParamSpec:
+    """What the ``param`` metadata of a config field says."""
+
+    description: str
+    name: str | None = None  # the ROS name, when it differs from the field's
+    min: float | None = None
+    max: float | None = None
+    choices: tuple[str, ...] | None = None
+    read_only: bool = False  # fixed at start-up (a set-callback rejects runtime changes)
+    none_value: Any = None  # the ROS value that means None
+
+
+def param(description: str, **kwargs) -> dict:
+    """``dataclasses.field(metadata=param(...))``: make the field a ROS parameter."""
+    return {PARAM_KEY: ParamSpec(description, **kwargs)}
+
+
+@dataclass(frozen=True)
+class ParamField:
+    """One leaf ROS parameter of a (nested) config dataclass."""
+
+    name: str  # ROS name
+    path: tuple[str, ...]  # attribute path from the top config
+    default: Any  # the config's default, as a Python value
+    spec: ParamSpec
+
+    @property
+    def ros_default(self) -> Any:
+        """The default as a ROS parameter value."""
+        return to_ros(self.default, self.spec)
+
+
+def to_ros(value: Any, spec: ParamSpec) -> Any:
+    if value is None:
+        if spec.none_value is None:
+            raise TypeError("a None default needs param(none_value=...)")
+        return spec.none_value
+    if isinstance(value, enum.Enum):
+        return value.value
+    if isinstance(value, tuple):
+        return list(value)
+    return value
+
+
+def parameter_fields(config_cls_or_obj, prefix: tuple[str, ...] = ()) -> list[ParamField]:
+    """Every ROS parameter of a config dataclass (nested dataclasses walked), in field order."""
+    obj = config_cls_or_obj() if isinstance(config_cls_or_obj, type) else config_cls_or_obj
+    out: list[ParamField] = []
+    for f in dataclasses.fields(obj):
+        value = getattr(obj, f.name)
+        spec = f.metadata.get(PARAM_KEY)
+        if spec is not None:
+            out.append(ParamField(spec.name or f.name, (*prefix, f.name), value, spec))
+        elif dataclasses.is_dataclass(value) and not isinstance(value, type):
+            out.extend(parameter_fields(value, (*prefix, f.name)))
+    names = [p.name for p in out]
+    duplicated = sorted({n for n in names if names.count(n) > 1})
+    if duplicated:
+        raise TypeError(f"parameter names used twice in {type(obj).__name__}: {duplicated}")
+    return out
+
+
+def descriptor(field: ParamField):
+    """The rcl_interfaces ParameterDescriptor of one parameter."""
+    from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+
+    spec = field.spec
+    text = spec.description
+    d = ParameterDescriptor(
+        name=field.name,
+        description=text,
+        read_only=False,  # the set-callback enforces spec.read_only with a reason
+        dynamic_typing=isinstance(field.ros_default, float),  # a float also takes an int
+    )
+    if spec.min is not None or spec.max is not None:
+        lo = -math.inf if spec.min is None else spec.min
+        hi = math.inf if spec.max is None else spec.max
+        if isinstance(field.ros_default, bool):
+            pass
+        elif isinstance(field.ros_default, int):
+            big = 2**62
+            d.integer_range = [
+                IntegerRange(from_value=int(max(lo, -big)), to_value=int(min(hi, big)), step=0)
+            ]
+        elif isinstance(field.ros_default, float) and math.isfinite(lo) and math.isfinite(hi):
+            d.floating_point_range = [FloatingPointRange(from_value=lo, to_value=hi, step=0.0)]
+    return d
+
+
+def convert(field: ParamField, value: Any) -> Any:
+    """A ROS value back to the config field's Python type; ValueError naming what is wrong."""
+    spec, default = field.spec, field.default
+    name = field.name
+    if spec.none_value is not None and value == spec.none_value:
+        return None
+    kind = default if default is not None else spec.none_value
+    try:
+        if isinstance(kind, bool):
+            if not isinstance(value, bool):
+                raise TypeError
+            out = value
+        elif isinstance(kind, enum.Enum):
+            out = type(kind)(value)
+        elif isinstance(kind, int):
+            if isinstance(value, bool) or not isinstance(value, int):
+                raise TypeError
+            out = int(value)
+        elif isinstance(kind, float):
+            if isinstance(value, bool) or not isinstance(value, int | float):
+                raise TypeError
+            out = float(value)
+        elif isinstance(kind, str):
+            if not isinstance(value, str):
+                raise TypeError
+            out = value
+        elif isinstance(kind, tuple | list):
+            if not isinstance(value, Sequence) or isinstance(value, str):
+                raise TypeError
+            items = list(value)
+            if kind and isinstance(kind[0], float):
+                items = [float(v) for v in items]
+            out = tuple(items) if isinstance(kind, tuple) else items
+        else:
+            out = value
+    except (TypeError, ValueError):
+        expected = type(kind).__name__
+        if isinstance(kind, enum.Enum):
+            expected = f"one of {[m.value for m in type(kind)]}"
+        raise ValueError(f"parameter '{name}': {value!r} is not a valid {expected}") from None
+    if spec.choices and value not in spec.choices:
+        raise ValueError(f"parameter '{name}': {value!r} is not one of {list(spec.choices)}")
+    if isinstance(out, int | float) and not isinstance(out, bool):
+        if not math.isfinite(out):
+            raise ValueError(f"parameter '{name}' must be finite, got {out}")
+        if spec.min is not None and out < spec.min:
+            raise ValueError(f"parameter '{name}' must be >= {spec.min}, got {out}")
+        if spec.max is not None and out > spec.max:
+            raise ValueError(f"parameter '{name}' must be <= {spec.max}, got {out}")
+    return out
+
+
+def build_config(config_cls_or_obj, values: Mapping[str, Any]):
+    """The config with the given ROS values (by ROS name; missing: defaults); ValueError when a
+    value or the config's own checks fail."""
+    obj = config_cls_or_obj() if isinstance(config_cls_or_obj, type) else config_cls_or_obj
+    fields = parameter_fields(obj)
+    unknown = sorted(set(values) - {f.name for f in fields})
+    if unknown:
+        raise ValueError(f"unknown parameters {unknown}")
+    updates: dict[tuple[str, ...], Any] = {}
+    for f in fields:
+        if f.name in values:
+            updates[f.path] = convert(f, values[f.name])
+    try:
+        return _replace_paths(obj, updates)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(str(exc)) from None
+
+
+def _replace_paths(obj, updates: Mapping[tuple[str, ...], Any]):
+    own = {path[0]: v for path, v in updates.items() if len(path) == 1}
+    nested: dict[str, dict[tuple[str, ...], Any]] = {}
+    for path, v in updates.items():
+        if len(path) > 1:
+            nested.setdefault(path[0], {})[path[1:]] = v
+    for name, sub in nested.items():
+        own[name] = _replace_paths(getattr(obj, name), sub)
+    return dataclasses.replace(obj, **own) if own else obj
+
+
+def declare_config(node, config_cls_or_obj, skip: Sequence[str] = ()):
+    """Declare every parameter of the config on ``node`` and return the config built from the
+    node's values. ``skip``: ROS names the node declares itself."""
+    from rclpy.exceptions import ParameterException
+
+    obj = config_cls_or_obj() if isinstance(config_cls_or_obj, type) else config_cls_or_obj
+    values = {}
+    for f in parameter_fields(obj):
+        if f.name in skip:
+            continue
+        try:
+            p = node.declare_parameter(f.name, f.ros_default, descriptor(f))
+        except ParameterException as exc:
+            raise ValueError(f"parameter '{f.name}': {exc}") from None
+        values[f.name] = p.value
+    return build_config(obj, values)
+
+
+# --- parameter files ---------------------------------------------------------------------------
+
+
+def flatten_parameters(tree: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
+    """Nested YAML parameters to ROS 2's dotted names, as rcl does for --params-file."""
+    flat: dict[str, Any] = {}
+    for key, value in tree.items():
+        name = f"{prefix}{key}"
+        if isinstance(value, Mapping):
+            flat.update(flatten_parameters(value, name + "."))
+        else:
+            flat[name] = value
+    return flat
+
+
+def load_parameters_file(path: str | Path, node_name: str) -> dict[str, Any]:
+    """``node_name: ros__parameters: ...`` of a ROS 2 parameter file, flattened."""
+    tree = yaml.safe_load(Path(path).read_text())
+    try:
+        return flatten_parameters(tree[node_name]["ros__parameters"])
+    except (KeyError, TypeError):
+        raise ValueError(f"{path} has no '{node_name}: ros__parameters:' section") from None

@@ -1,0 +1,84 @@
+"""The strings the graph puts on the wire and in results, as enums: written once, never parsed.
+
+Each value is the exact string on the topic or in the JSON (a ``StrEnum`` compares equal to it),
+so ``/jtp/phase`` carries ``Phase.APPROACH.value`` and a subscriber turns it back with
+``Phase(msg.data)``. Code decides on the enum member, never on a message's prose.
+"""
+
+from __future__ import annotations
+
+from enum import StrEnum
+
+
+class Phase(StrEnum):
+    """The JTP's phase (``/jtp/phase``, transient local): Algorithm 1 and the grasp around it."""
+
+    IDLE = "idle"
+    APPROACH = "approach"  # replanning towards the grasp (steps 1-12)
+    BLIND_APPROACH = "blind_approach"  # within d_min: the last plan is followed (steps 13-19)
+    CLOSING = "closing"
+    LIFTING = "lifting"
+    RETREAT = "retreat"  # an empty jaw: up and open, then approach again
+    DONE = "done"
+    FAILED = "failed"  # a planner-level failure (unreachable grasp, target lost)
+
+
+class PlannerEvent(StrEnum):
+    """What one call of the planner did; the node logs and throttles by it."""
+
+    NONE = "none"
+    PLANNED = "planned"
+    REPLANNED = "replanned"
+    POSE_UPDATED = "pose_updated"  # a new G_r, used at the next replanning
+    POSE_IGNORED = "pose_ignored"  # valid but not used (phase, stamp, no joint state yet)
+    POSE_REJECTED = "pose_rejected"  # malformed / non-finite / wrong frame: counted, ignored
+    OUTLIER = "outlier"
+    HOLDING = "holding"  # no fresh pose: the arm holds where it is
+    RESUMED = "resumed"
+    BLIND = "blind"  # entered the blind final approach
+    CLOSING = "closing"
+    GRASP_CLOSED = "grasp_closed"
+    LIFTING = "lifting"
+    LIFTED = "lifted"
+    RETREAT = "retreat"
+    WAITING = "waiting"  # after a retreat, for a grasp pose
+    SEARCHING = "searching"  # back to where the first approach started
+    FAILED = "failed"  # the planner cannot go on (see RejectionKind)
+
+
+class RejectionKind(StrEnum):
+    """Why a grasp pose or a plan was refused."""
+
+    WRONG_FRAME = "wrong_frame"
+    MALFORMED = "malformed"
+    NON_FINITE = "non_finite"
+    UNREACHABLE = "unreachable"  # no IK solution (the reason names the IK status)
+    SQUAT_IMPOSSIBLE = "squat_impossible"
+    NO_LEG_STATE = "no_leg_state"
+    TARGET_LOST = "target_lost"
+
+
+class FrameRejection(StrEnum):
+    """Why GDC published no grasp for a camera frame (its /diagnostics counter keys)."""
+
+    NO_JOINT_STATE = "no_joint_state"
+    SIZE_MISMATCH = "size_mismatch"
+    BAD_IMAGE = "bad_image"
+    NO_DEPTH = "no_depth"
+    NO_TARGET = "no_target"
+    TRUNCATED = "truncated"
+    NO_GRASP = "no_grasp"
+
+
+class EpisodeOutcome(StrEnum):
+    """How a ``grasp_scenario`` episode ended (``outcome`` in the JSON: the value, then
+    ``: <detail>`` for a failure)."""
+
+    LIFTED = "lifted"  # the only success: lifted >= 10 cm and held 2 s
+    DROPPED = "dropped"
+    TIMEOUT = "timeout"
+    FAILED = "failed"
+
+    def text(self, detail: str = "") -> str:
+        """The outcome string of the JSON: ``failed: jtp phase failed (...)``."""
+        return f"{self.value}: {detail}" if detail else self.value

@@ -1,0 +1,55 @@
+"""The props of the simulated world (``models/robot/world.xml``), read once from the description.
+
+The target bag's size and the sorting box's lid height are properties of the world the simulator
+loads; the ground truth, the scenarios and the detector's training scenes all read them here.
+"""
+
+from __future__ import annotations
+
+from functools import lru_cache
+
+from quadruped_grasp.robot_model import mjcf_geom, mjcf_vector, world_mjcf_path
+
+TARGET_BODY = "target_bag"
+SORTING_BOX_BODY = "sorting_box"
+_SORTING_BOX_WHEELS = 4
+
+
+@lru_cache(maxsize=1)
+def target_half_size() -> tuple[float, float, float]:
+    """Half extents (x along the bag's long axis, y across it, z) of the target bag's box."""
+    x, y, z = mjcf_vector(mjcf_geom(str(world_mjcf_path()), TARGET_BODY), "size")
+    return x, y, z
+
+
+def target_half_height() -> float:
+    return target_half_size()[2]
+
+
+@lru_cache(maxsize=1)
+def sorting_box_geometry() -> tuple[float, float]:
+    """(height of the box body's origin when it stands on its wheels, height of its lid)."""
+    import xml.etree.ElementTree as ET
+
+    root = ET.parse(world_mjcf_path()).getroot()
+    body = next(b for b in root.iter("body") if b.get("name") == SORTING_BOX_BODY)
+    lowest = []
+    for g in body.findall("geom"):
+        if g.get("type") == "sphere":  # the wheels
+            z, r = float(g.get("pos").split()[2]), float(g.get("size").split()[0])
+            lowest.append(z - r)
+    if len(lowest) != _SORTING_BOX_WHEELS:
+        raise ValueError(f"{SORTING_BOX_BODY} should stand on {_SORTING_BOX_WHEELS} wheels")
+    rest = -min(lowest)
+    box = mjcf_geom(str(world_mjcf_path()), SORTING_BOX_BODY)
+    lid = rest + mjcf_vector(box, "pos")[2] + mjcf_vector(box, "size")[2]
+    return round(rest, 9), round(lid, 9)
+
+
+def sorting_box_rest_height() -> float:
+    return sorting_box_geometry()[0]
+
+
+def sorting_box_top() -> float:
+    """Height of the sorting box's lid above the ground (where the bag lies in static / dts)."""
+    return sorting_box_geometry()[1]

@@ -1,0 +1,117 @@
+"""When the simulator may step: the lockstep barrier, or real-time pacing (no ROS here).
+
+Lockstep: after publishing the state of step k the bridge waits until every controller in
+``controllers`` has answered with one command (``answered``), and, with perception in the loop,
+until gdc has handled the last camera frame (``frame_done`` with its stamp); then it advances
+one control period. A controller that does not answer within ``resend_after`` gets the state
+again (``due_for_resend``). A perception node that stays silent for ``perception_timeout`` is
+not waited for until it answers again (``ready`` reports that once as a ``PerceptionLost``).
+Wall time is read through ``clock`` (``time.monotonic``; a test passes a fake one).
+
+Real time: ``RealtimePacer`` steps every ``dt`` of wall time and, far behind, starts afresh
+rather than catching up in a burst.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass
+
+FRAME_STAMP_TOLERANCE = 1e-6  # s: /gdc/frame_done names the frame by its stamp
+
+
+@dataclass(frozen=True)
+class PerceptionLost:
+    """Perception missed its frame by ``timeout`` wall seconds: no longer waited for."""
+
+    timeout: float
+
+
+class LockstepBarrier:
+    def __init__(
+        self,
+        controllers: Iterable[str],
+        perception: bool,
+        perception_timeout: float,
+        resend_after: float,
+        clock: Callable[[], float] = time.monotonic,
+    ):
+        self.controllers = tuple(controllers)
+        self.perception = bool(perception)
+        self.perception_timeout = float(perception_timeout)
+        self.resend_after = float(resend_after)
+        self.clock = clock
+        self.perception_timeouts = 0
+        self._answered: set[str] = set()
+        self._awaiting_frame: float | None = None  # stamp of the frame perception still owes
+        self._awaiting_since = 0.0
+        self._perception_present = True
+        self._state_sent = clock()
+
+    # --- what happened ---------------------------------------------------------------------
+    def state_published(self) -> None:
+        """A new (or repeated) state went out: every controller owes an answer again."""
+        self._answered.clear()
+        self._state_sent = self.clock()
+
+    def answered(self, controller: str) -> None:
+        self._answered.add(controller)
+
+    def frame_published(self, stamp: float) -> None:
+        """A camera frame went out; with perception in the loop (and present) it is awaited."""
+        if self.perception and self._perception_present:
+            self._awaiting_frame = float(stamp)
+            self._awaiting_since = self.clock()
+
+    def frame_done(self, stamp: float) -> bool:
+        """Perception handled the frame of ``stamp``; True when it was absent until now."""
+        returned = not self._perception_present
+        self._perception_present = True
+        if (
+            self._awaiting_frame is not None
+            and abs(stamp - self._awaiting_frame) < FRAME_STAMP_TOLERANCE
+        ):
+            self._awaiting_frame = None
+        return returned
+
+    # --- decisions -------------------------------------------------------------------------
+    @property
+    def missing(self) -> list[str]:
+        return sorted(set(self.controllers) - self._answered)
+
+    def ready(self) -> tuple[bool, PerceptionLost | None]:
+        """(may advance, the perception loss to report when it just happened)."""
+        lost = None
+        if self._awaiting_frame is not None:
+            if self.clock() - self._awaiting_since <= self.perception_timeout:
+                return False, None
+            self.perception_timeouts += 1
+            self._perception_present = False
+            self._awaiting_frame = None
+            lost = PerceptionLost(self.perception_timeout)
+        return all(c in self._answered for c in self.controllers), lost
+
+    def due_for_resend(self) -> bool:
+        """A controller has not answered the state for ``resend_after`` wall seconds."""
+        return bool(self.missing) and self.clock() - self._state_sent > self.resend_after
+
+
+class RealtimePacer:
+    """Steps every ``dt`` wall seconds; more than ``max_lag`` behind, it starts afresh."""
+
+    def __init__(self, dt: float, start: float, max_lag: float = 0.25):
+        self.dt = float(dt)
+        self.max_lag = float(max_lag)
+        self._next = float(start) + self.dt
+
+    def wait_time(self, now: float) -> float:
+        """Wall seconds from ``now`` until the next step is due (<= 0: due)."""
+        return self._next - now
+
+    def stepped(self, now: float) -> None:
+        """The step due at ``now`` was taken: schedule the next (no catch-up burst when far
+        behind)."""
+        self._next += self.dt
+        if now - self._next > self.max_lag:
+            self._next = now + self.dt
