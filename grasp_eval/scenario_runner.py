@@ -36,12 +36,15 @@ from grasp_eval.episode_record import FrameSink, write_episode
 from grasp_eval.graph import launch_graph, stop_graph
 from grasp_eval.ground_truth import GroundTruthGrasp, pose_se3
 from grasp_launch.launch import LaunchError, ParamOverride
+from jtp_planner.kinematics import ArmKinematics
+from jtp_planner.visibility import view_angle
 from quadruped_grasp import names
 from quadruped_grasp.camera import camera_fovy_deg
 from quadruped_grasp.image_conversion import color_to_rgb
 from quadruped_grasp.qos import LATCHED
 from quadruped_grasp.robot_model import RobotModel
 from quadruped_grasp.ros_time import stamp_seconds
+from quadruped_grasp.wire import EpisodeOutcome, Phase
 from sim_bridge.scenarios import SCENARIOS
 
 RELIABLE = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE)  # the recorder lags
@@ -82,15 +85,27 @@ class Faults:
 
 
 def jtp_failed(
-    phases: list[tuple[float, str]], now: float, diagnostics: dict[str, dict[str, str]]
+    phases: list[tuple[float, Phase | str]], now: float, diagnostics: dict[str, dict[str, str]]
 ) -> str | None:
     """The episode's outcome when jtp has stayed ``failed`` for FAILED_FOR_S (with its last
     rejection reason from /diagnostics), else None: a failed jtp that gets a valid pose again
     starts over."""
-    if not phases or phases[-1][1] != "failed" or now < phases[-1][0] + FAILED_FOR_S:
+    if not phases or phases[-1][1] != Phase.FAILED or now < phases[-1][0] + FAILED_FOR_S:
         return None
     why = diagnostics.get(names.JTP_DIAGNOSTIC_STATUS, {}).get("last_rejection")
-    return "failed: jtp phase failed" + (f" ({why})" if why else "")
+    return EpisodeOutcome.FAILED.text("jtp phase failed" + (f" ({why})" if why else ""))
+
+
+def with_shared_d_min(params: tuple[str, ...] | list[str]) -> list[str]:
+    """``params`` with jtp's d_min given to gdc too, unless gdc's is set: the two nodes share
+    one d_min (gdc stops at d_min + its d_min_margin)."""
+    parsed = [ParamOverride.parse(p) for p in params]
+    jtp = [p for p in parsed if p.node == names.JTP_NODE and p.name == "d_min"]
+    gdc_set = any(p.node == names.GDC_NODE and p.name == "d_min" for p in parsed)
+    out = list(params)
+    if jtp and not gdc_set:
+        out.append(f"{names.GDC_NODE}:d_min:={jtp[-1].value}")
+    return out
 
 
 def _in_view_ratio(t: np.ndarray, in_view: list[bool], start, end) -> float:
@@ -137,9 +152,10 @@ class EpisodeRecorder(Node):
     def __init__(self, fov_deg: float, record_dir: Path | None = None, **kwargs) -> None:
         super().__init__("scenario_recorder", **kwargs)
         self.robot = RobotModel()
+        self.kin = ArmKinematics(self.robot)
         self.truth = GroundTruthGrasp(self.robot)
         self.half_fov = math.radians(fov_deg) / 2.0
-        self.phases: list[tuple[float, str]] = []
+        self.phases: list[tuple[float, Phase]] = []
         self.first_detection: float | None = None
         self.grasp_poses = 0
         self.pose_errors: list[tuple[float, float]] = []  # (t, |GDC G_r - true grasp point|)
@@ -182,10 +198,10 @@ class EpisodeRecorder(Node):
         self.target_pub = self.create_publisher(String, names.GDC_TARGET_TYPE, LATCHED)
 
     @property
-    def phase(self) -> str:
-        return self.phases[-1][1] if self.phases else "idle"
+    def phase(self) -> Phase:
+        return self.phases[-1][1] if self.phases else Phase.IDLE
 
-    def entered(self, phase: str) -> float | None:
+    def entered(self, phase: Phase) -> float | None:
         """Sim time at which jtp first reported ``phase`` (None: not yet)."""
         return next((ts for ts, p in self.phases if p == phase), None)
 
@@ -220,7 +236,7 @@ class EpisodeRecorder(Node):
             )
 
     def _on_traj(self, msg: JointTrajectory) -> None:
-        if self.phase in ("idle", "approach"):  # plans of the approach (not the lift or a hold)
+        if self.phase in (Phase.IDLE, Phase.APPROACH):  # the approach's plans (not lift, hold)
             self.arm_trajectories += 1
         if tuple(msg.joint_names) != names.ARM_JOINTS or not msg.points:
             return
@@ -237,7 +253,12 @@ class EpisodeRecorder(Node):
         self.ref_ee.append(path[-1])
 
     def _on_phase(self, msg: String) -> None:
-        self.phases.append((self.now, msg.data))
+        try:
+            phase = Phase(msg.data)
+        except ValueError:
+            self.get_logger().warning(f"unknown phase {msg.data!r} on {names.JTP_PHASE} ignored")
+            return
+        self.phases.append((self.now, phase))
 
     def _on_state(self, msg: JointState) -> None:
         self.now = stamp_seconds(msg.header.stamp)
@@ -248,13 +269,12 @@ class EpisodeRecorder(Node):
         q = self.robot.q_from_joints(joints)
         world_T_arm = self.base * self.truth.base_T_arm
         arm_T_ee = self.robot.relative_pose(q, names.ARM_BASE_FRAME, names.EE_FRAME)
-        arm_T_cam = self.robot.relative_pose(q, names.ARM_BASE_FRAME, names.CAMERA_FRAME)
         arm_T_tgt = world_T_arm.actInv(self.target)
-        # eq. 16 with the real camera: angle between camera -Z and the camera-to-target vector
-        to_target = arm_T_tgt.translation - arm_T_cam.translation
-        axis = -arm_T_cam.rotation[:, 2]
-        cos = float(axis @ to_target / max(np.linalg.norm(to_target), 1e-9))
-        self.in_view.append(math.acos(max(-1.0, min(1.0, cos))) <= self.half_fov)
+        # eq. 16 with the real camera (the planner's own function): camera -Z vs the target
+        theta = np.array([joints[j] for j in names.ARM_JOINTS])
+        self.in_view.append(
+            float(view_angle(self.kin, theta, arm_T_tgt.translation)) <= self.half_fov
+        )
         self.t.append(self.now)
         self.ee.append(arm_T_ee.translation)
         g = self.truth.grasp(self.base, self.target)
@@ -300,7 +320,7 @@ def run_episode(
             if mode == "lockstep"
             else []
         ),
-        *extra_params,
+        *with_shared_d_min(extra_params),
     ]
     faults = faults or Faults()
     params += faults.sim_params()
@@ -323,31 +343,32 @@ def run_episode(
     executor = SingleThreadedExecutor(context=context)
     executor.add_node(rec)
     rec.target_pub.publish(String(data="supply_bag"))
-    outcome = "timeout"
+    outcome = EpisodeOutcome.TIMEOUT.text()
     z0 = done_t = None
     try:
         while time.monotonic() - wall0 < wall_timeout_s:
             executor.spin_once(timeout_sec=0.05)
             if graph.poll() is not None:  # a node died and grasp_launch stopped the graph
-                outcome = f"failed: graph exited with code {graph.returncode}"
+                outcome = EpisodeOutcome.FAILED.text(f"graph exited with code {graph.returncode}")
                 break
             if z0 is None and rec.target_z:
                 z0 = rec.target_z[0]
             if (failed := jtp_failed(rec.phases, rec.now, rec.diagnostics)) is not None:
                 outcome = failed
                 break
-            if rec.phase == "done" and done_t is None:
+            if rec.phase is Phase.DONE and done_t is None:
                 done_t = rec.now
             if done_t is not None and rec.now >= done_t + HOLD_S:
                 held = np.asarray(rec.target_z[-int(HOLD_S * 50) :]) - (z0 or 0.0)
-                outcome = "lifted" if held.size and held.min() >= LIFT_SUCCESS_M else "dropped"
+                lifted = held.size and held.min() >= LIFT_SUCCESS_M
+                outcome = (EpisodeOutcome.LIFTED if lifted else EpisodeOutcome.DROPPED).text()
                 break
             if rec.now > timeout_sim_s:
                 break
             if (
                 restart_gdc
                 and gdc_stopped_at is None
-                and (approach_t := rec.entered("approach")) is not None
+                and (approach_t := rec.entered(Phase.APPROACH)) is not None
                 and rec.now >= approach_t + faults.gdc_stop_at
             ):
                 stop_graph(gdc_graph)
@@ -377,12 +398,12 @@ def run_episode(
         fault_log.append(f"target hidden from the camera {t0:.1f}-{t1:.1f} s")
     t = np.asarray(rec.t)
     # A grasp the jtp found empty is retried: the episode's grasp is the last closing.
-    closings = [ts for ts, p in rec.phases if p == "closing"]
+    closings = [ts for ts, p in rec.phases if p is Phase.CLOSING]
     closing_t = closings[-1] if closings else None
     start = rec.first_detection
     end = closing_t if closing_t is not None else (t[-1] if t.size else 0.0)
     visibility = _in_view_ratio(t, rec.in_view, start, end)
-    blind_t = rec.entered("blind_approach")
+    blind_t = rec.entered(Phase.BLIND_APPROACH)
     visibility_tracking = _in_view_ratio(t, rec.in_view, start, blind_t)
     grasp_err, grasp_offset = math.nan, (math.nan,) * 3
     if closing_t is not None and t.size:
@@ -394,7 +415,7 @@ def run_episode(
     return EpisodeResult(
         scenario=scenario,
         seed=seed,
-        success=outcome == "lifted",
+        success=outcome == EpisodeOutcome.LIFTED.text(),
         outcome=outcome,
         time_to_grasp_s=(closing_t - start)
         if closing_t is not None and start is not None

@@ -1,4 +1,4 @@
-"""One source of truth for node, topic, joint and frame names (docs/ARCHITECTURE.md)."""
+"""One source of truth for node, topic, joint and frame names (README "Topics and services", docs/architecture.md)."""
 
 from __future__ import annotations
 

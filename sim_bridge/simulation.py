@@ -76,8 +76,6 @@ class SimConfig:
     )
 
     def __post_init__(self) -> None:
-        if self.camera_fov_deg == 0.0:
-            self.camera_fov_deg = camera_fovy_deg()
         ratio = self.control_dt / self.physics_dt
         if self.physics_dt <= 0 or self.physics_dt > 0.002:
             raise ValueError("physics_dt must be in (0, 0.002] s (>= 500 Hz)")
@@ -85,8 +83,13 @@ class SimConfig:
             raise ValueError("control_dt must be a whole multiple of physics_dt")
         if self.camera_width < 16 or self.camera_height < 16:
             raise ValueError("camera image must be at least 16x16")
-        if not 10.0 <= self.camera_fov_deg <= 170.0:
-            raise ValueError("camera_fov_deg must be within [10, 170]")
+        if not 10.0 <= self.fovy_deg <= 170.0:
+            raise ValueError("camera_fov_deg must be 0 (the description's) or within [10, 170]")
+
+    @property
+    def fovy_deg(self) -> float:
+        """The camera's vertical FOV: ``camera_fov_deg``, or the description's when it is 0."""
+        return self.camera_fov_deg if self.camera_fov_deg != 0.0 else camera_fovy_deg()
 
     @property
     def substeps(self) -> int:
@@ -163,7 +166,7 @@ class Simulation:
         self.rejected_commands = {g: 0 for g in COMMAND_GROUPS}
         self.stale_zeroed = {g: 0 for g in COMMAND_GROUPS}
         self._camera_id = self._id(mujoco.mjtObj.mjOBJ_CAMERA, CAMERA_NAME)
-        self.model.cam_fovy[self._camera_id] = self.config.camera_fov_deg
+        self.model.cam_fovy[self._camera_id] = self.config.fovy_deg
         self.model.vis.quality.offsamples = 4 if self.config.antialias else 0
         self._renderer: mujoco.Renderer | None = None
         self._target_body = self._id(mujoco.mjtObj.mjOBJ_BODY, TARGET_BODY)
@@ -293,9 +296,7 @@ class Simulation:
     def intrinsics(self) -> PinholeIntrinsics:
         """The rendered image's pinhole model (square pixels, centre at (W-1)/2)."""
         c = self.config
-        return PinholeIntrinsics.from_vertical_fov(
-            c.camera_fov_deg, c.camera_width, c.camera_height
-        )
+        return PinholeIntrinsics.from_vertical_fov(c.fovy_deg, c.camera_width, c.camera_height)
 
     def render_camera(self, hide_target: bool = False) -> CameraFrame:
         """RGB and aligned depth (the same camera, so alignment is exact). ``hide_target``

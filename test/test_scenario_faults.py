@@ -9,7 +9,8 @@ from ros_helpers import next_domain_id
 
 from grasp_eval.scenario_runner import Faults, run_episode
 
-pytestmark = pytest.mark.ros
+# A minute of wall time (a whole episode with gdc stopped and restarted): `make test-all`.
+pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
 
 def test_gdc_restart_mid_approach_jtp_holds_then_continues(tmp_path):

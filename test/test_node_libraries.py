@@ -1,0 +1,144 @@
+"""The logic the nodes wire, without ROS: GDC's frame matcher and d_min gate, the lockstep
+barrier and the real-time pacer, the harness's shared d_min."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from des_lgcnn_grasp.detection_gate import DetectionGate
+from des_lgcnn_grasp.frame_sync import FrameMatcher, Stream
+from des_lgcnn_grasp.gdc_pipeline import GdcNodeConfig
+from grasp_eval.scenario_runner import with_shared_d_min
+from jtp_planner.planner import JtpNodeConfig
+from quadruped_grasp import names
+from quadruped_grasp.robot_model import RobotModel, standing_joint_positions
+from sim_bridge.lockstep import LockstepBarrier, RealtimePacer
+
+
+# --- FrameMatcher -----------------------------------------------------------------------------
+def test_frames_match_by_stamp_in_any_arrival_order():
+    m = FrameMatcher(stamp_tolerance=0.005)
+    assert m.add(Stream.DEPTH, 1.0, "d1") is None
+    assert m.add(Stream.COLOR, 1.002, "c1") is None  # no CameraInfo yet
+    frame = m.add(Stream.INFO, 0.999, "i1")
+    assert (frame.stamp, frame.color, frame.depth, frame.info) == (1.002, "c1", "d1", "i1")
+    assert len(m) == 0  # a match empties the queues
+
+
+def test_the_newest_complete_frame_wins_and_far_stamps_do_not_match():
+    m = FrameMatcher(stamp_tolerance=0.005)
+    for t in (1.0, 2.0):
+        m.add(Stream.COLOR, t, f"c{t}")
+        m.add(Stream.DEPTH, t, f"d{t}")
+    assert m.add(Stream.INFO, 1.5, "i-between") is None  # 0.5 s from either frame
+    frame = m.add(Stream.INFO, 2.0, "i2")
+    assert frame.color == "c2.0" and frame.depth == "d2.0"
+
+
+def test_queues_are_bounded():
+    m = FrameMatcher(stamp_tolerance=0.0, depth=3)
+    for k in range(10):
+        m.add(Stream.COLOR, float(k), k)
+    assert len(m) == 3
+    with pytest.raises(ValueError):
+        FrameMatcher(stamp_tolerance=-1.0)
+
+
+# --- DetectionGate ----------------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def robot() -> RobotModel:
+    return RobotModel()
+
+
+def _ee(robot, joints):
+    q = robot.q_from_joints(joints)
+    return robot.relative_pose(q, names.ARM_BASE_FRAME, names.EE_FRAME).translation
+
+
+def test_the_gate_stops_within_the_stop_distance_and_resumes_beyond_the_hysteresis(robot):
+    cfg = GdcNodeConfig()
+    assert cfg.stop_distance == pytest.approx(cfg.d_min + cfg.d_min_margin)
+    assert cfg.d_min == JtpNodeConfig().planner.plan.d_min  # one d_min
+    gate = DetectionGate(robot, cfg.stop_distance, cfg.resume_distance)
+    joints = standing_joint_positions()
+    ee = _ee(robot, joints)
+    down = np.array([0.0, 0.0, -1.0])
+    assert gate.update(joints, None) == (False, None)  # no grasp yet
+    assert gate.update(None, ee) == (False, None)  # no joint state yet
+    skip, change = gate.update(joints, ee + down * (cfg.stop_distance + 0.01))
+    assert not skip and change is None
+    skip, change = gate.update(joints, ee + down * (cfg.stop_distance - 0.01))
+    assert skip and change.stopped and change.distance == pytest.approx(cfg.stop_distance - 0.01)
+    # between the two distances: still stopped (hysteresis)
+    skip, change = gate.update(joints, ee + down * (cfg.stop_distance + 0.02))
+    assert skip and change is None
+    skip, change = gate.update(joints, ee + down * (cfg.resume_distance + 0.01))
+    assert not skip and change is not None and not change.stopped
+    with pytest.raises(ValueError):
+        DetectionGate(robot, 0.3, 0.2)
+
+
+# --- LockstepBarrier --------------------------------------------------------------------------
+class FakeClock:
+    def __init__(self) -> None:
+        self.t = 100.0
+
+    def __call__(self) -> float:
+        return self.t
+
+
+def test_lockstep_waits_for_every_controller_of_the_last_state():
+    clock = FakeClock()
+    b = LockstepBarrier(("leg", "arm"), perception=False, perception_timeout=3.0,
+                        resend_after=2.0, clock=clock)  # fmt: skip
+    b.state_published()
+    assert b.ready() == (False, None) and b.missing == ["arm", "leg"]
+    b.answered("leg")
+    assert not b.ready()[0] and b.missing == ["arm"]
+    assert not b.due_for_resend()
+    clock.t += 2.5
+    assert b.due_for_resend()
+    b.answered("arm")
+    assert b.ready() == (True, None)
+    b.state_published()  # the next state: owed again
+    assert not b.ready()[0]
+
+
+def test_lockstep_with_perception_waits_for_the_frame_then_gives_up_and_resumes():
+    clock = FakeClock()
+    b = LockstepBarrier(("leg",), perception=True, perception_timeout=3.0, resend_after=2.0,
+                        clock=clock)  # fmt: skip
+    b.state_published()
+    b.answered("leg")
+    b.frame_published(0.4)
+    assert b.ready() == (False, None)
+    assert b.frame_done(0.3) is False and not b.ready()[0]  # another frame's stamp
+    assert b.frame_done(0.4) is False and b.ready() == (True, None)
+    b.frame_published(0.5)
+    clock.t += 3.5  # perception silent too long
+    ready, lost = b.ready()
+    assert ready and lost is not None and lost.timeout == 3.0 and b.perception_timeouts == 1
+    b.frame_published(0.6)  # not waited for while absent
+    assert b.ready() == (True, None)
+    assert b.frame_done(0.55) is True  # it answers again
+    b.frame_published(0.7)
+    assert b.ready() == (False, None)
+
+
+def test_the_realtime_pacer_steps_every_dt_and_does_not_burst_when_far_behind():
+    p = RealtimePacer(0.005, start=10.0)
+    assert p.wait_time(10.0) == pytest.approx(0.005)
+    assert p.wait_time(10.006) < 0.0
+    p.stepped(10.006)
+    assert p.wait_time(10.006) == pytest.approx(0.004)
+    p.stepped(11.0)  # a second late
+    assert p.wait_time(11.0) == pytest.approx(0.005)
+
+
+# --- the harness's shared d_min ---------------------------------------------------------------
+def test_jtps_d_min_is_given_to_gdc_unless_gdc_has_its_own():
+    assert with_shared_d_min(["jtp:d_min:=0.3"]) == ["jtp:d_min:=0.3", "gdc:d_min:=0.3"]
+    both = ["jtp:d_min:=0.3", "gdc:d_min:=0.22"]
+    assert with_shared_d_min(both) == both
+    assert with_shared_d_min(["gdc:threads:=2"]) == ["gdc:threads:=2"]
