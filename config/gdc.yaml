@@ -3,5 +3,4 @@
 # only what differs. gdc's d_min is the JTP's (0.20 m by default, both from one constant); it stops
 # detecting at d_min + d_min_margin.
 gdc:
-  ros__parameters:
-    use_sim_time: true
+  ros__parameters: {}  # nothing differs from the defaults

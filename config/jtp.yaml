@@ -3,5 +3,4 @@
 # them); this file holds only what differs from those defaults. Keys are flat (d_min, not
 # plan.d_min).
 jtp:
-  ros__parameters:
-    use_sim_time: true
+  ros__parameters: {}  # nothing differs from the defaults

@@ -3,4 +3,5 @@
 # file holds only what differs.
 sim_bridge:
   ros__parameters:
-    use_sim_time: false        # the bridge publishes /clock; it runs on its own time
+    use_sim_time: false   # the bridge is the clock: sim time (it publishes /clock) in lockstep, the
+                          # system clock in real time

@@ -16,10 +16,11 @@ import numpy as np
 import onnx
 import torch
 
-from .networks import MAP_NAMES, GraspNet, ModelConfig
+from .export_runtime import ort_session
+from .model_config import MAP_NAMES, METADATA_KEY, ModelConfig
+from .networks import GraspNet
 
 OPSET = 17
-METADATA_KEY = "des_lgcnn_config"
 TOLERANCE = 1e-4
 
 
@@ -57,18 +58,6 @@ def config_from_onnx(data: bytes) -> ModelConfig:
         if entry.key == METADATA_KEY:
             return ModelConfig.from_dict(json.loads(entry.value))
     raise ValueError(f"ONNX model has no '{METADATA_KEY}' metadata")
-
-
-def ort_session(data: bytes, threads: int = 2):
-    """An ONNX Runtime CPU session with ``threads`` intra-op threads (one inter-op)."""
-    import onnxruntime as ort
-
-    opts = ort.SessionOptions()
-    opts.intra_op_num_threads = threads
-    opts.inter_op_num_threads = 1
-    opts.execution_mode = ort.ExecutionMode.ORT_SEQUENTIAL
-    opts.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
-    return ort.InferenceSession(data, opts, providers=["CPUExecutionProvider"])
 
 
 @torch.no_grad()

@@ -17,6 +17,8 @@ import math
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import Point32, PolygonStamped, PoseStamped
+from rclpy.clock import Clock as RosClock
+from rclpy.clock import ClockType
 from rclpy.node import Node
 from rclpy.qos import qos_profile_sensor_data
 from sensor_msgs.msg import CameraInfo, Image, JointState, RegionOfInterest
@@ -99,7 +101,9 @@ class GdcNode(Node):
             )
         self.create_subscription(JointState, names.JOINT_STATES, self._on_joint_state, RELIABLE)
         self.create_subscription(String, names.GDC_TARGET_TYPE, self._on_target_type, RELIABLE)
-        self.create_timer(1.0, self._publish_diagnostics)
+        self.create_timer(
+            1.0, self._publish_diagnostics, clock=RosClock(clock_type=ClockType.STEADY_TIME)
+        )
         self.get_logger().info(
             f"gdc up: target '{self.target_type}', detector {detector.backend} "
             f"({len(detector.names)} classes), grasp net {predictor.backend} "

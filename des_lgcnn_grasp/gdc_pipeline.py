@@ -124,8 +124,11 @@ class GdcNodeConfig:
         default="nets/yolo_classes.txt", metadata=param("class names, one per line (under models/)")
     )
     grasp_model: str = field(
-        default="nets/des_lgcnn_rgbd.pt",
-        metadata=param("grasp network checkpoint; the .onnx beside it is used when it matches"),
+        default="nets/des_lgcnn_rgbd.onnx",
+        metadata=param(
+            "grasp network: an ONNX export (ONNX Runtime, no torch) or a .pt checkpoint "
+            "(its matching .onnx beside it is used, else torch)"
+        ),
     )
     track_max_age: float = field(
         default=0.5, metadata=param("s: older previous grasps do not steer the next one", min=0.0)

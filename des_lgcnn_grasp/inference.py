@@ -10,17 +10,17 @@ and returns the crop's intrinsics and the transform back to the full image.
 
 from __future__ import annotations
 
+import json
 from dataclasses import dataclass
 from pathlib import Path
 
 import cv2
 import numpy as np
-import torch
 
 from .datasets.labels import GripperSpec
 from .encoding import network_input
 from .grasp import Grasp
-from .networks import MAP_NAMES, load_checkpoint
+from .model_config import MAP_NAMES, METADATA_KEY, ModelConfig
 from .postprocess import (
     GraspMaps,
     PostprocessConfig,
@@ -64,12 +64,30 @@ class GraspPredictor:
     ) -> None:
         if backend not in ("auto", "onnx", "torch"):
             raise ValueError("backend must be auto, onnx or torch")
-        self.model, _ = load_checkpoint(weights)
-        self.config = self.model.config
         self.post = post or PostprocessConfig()
         self.gripper = gripper or GripperSpec()
         self.threads = int(threads)
         self._session = None
+        self.model = None
+        weights = Path(weights)
+        if weights.suffix == ".onnx":  # an export alone: ONNX Runtime, no torch
+            if backend == "torch":
+                raise ValueError(f"{weights} is an ONNX model: backend must be auto or onnx")
+            from .export_runtime import ort_session
+
+            if not weights.is_file():
+                raise FileNotFoundError(f"no ONNX model at {weights}")
+            self._session = ort_session(weights.read_bytes(), self.threads)
+            meta = self._session.get_modelmeta().custom_metadata_map
+            if METADATA_KEY not in meta:
+                raise ValueError(f"{weights} has no '{METADATA_KEY}' metadata (not an export)")
+            self.config = ModelConfig.from_dict(json.loads(meta[METADATA_KEY]))
+            self.backend = "onnx"
+            return
+        from .networks import load_checkpoint
+
+        self.model, _ = load_checkpoint(weights)
+        self.config = self.model.config
         self.backend = "torch"
         if backend in ("auto", "onnx"):
             try:
@@ -79,6 +97,8 @@ class GraspPredictor:
                 if backend == "onnx":
                     raise RuntimeError(f"ONNX Runtime backend unavailable: {exc}") from exc
         if self.backend == "torch":
+            import torch
+
             torch.set_num_threads(self.threads)
 
     def _onnx_session(self, weights: Path):
@@ -110,6 +130,8 @@ class GraspPredictor:
         if self._session is not None:
             outs = self._session.run(list(MAP_NAMES), {"input": x})
         else:
+            import torch
+
             with torch.inference_mode():
                 outs = [t.numpy() for t in self.model(torch.from_numpy(x))]
         return tuple(o[0, 0] for o in outs)

@@ -10,9 +10,7 @@ Checkpoints hold a ``state_dict`` plus the :class:`ModelConfig` as plain data, s
 
 from __future__ import annotations
 
-import dataclasses
 from collections.abc import Callable
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -20,49 +18,13 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-MODALITY_CHANNELS: dict[str, int] = {"d": 1, "rgb": 3, "rgbd": 4}
-MAP_NAMES = ("quality", "cos2theta", "sin2theta", "width")
-CHECKPOINT_FORMAT = "des_lgcnn_grasp/1"
-
-
-def input_channels(modality: str) -> int:
-    """Channel count of a modality name ('d', 'rgb', 'rgbd')."""
-    try:
-        return MODALITY_CHANNELS[modality]
-    except KeyError:
-        raise ValueError(
-            f"unknown modality '{modality}' (expected one of {', '.join(MODALITY_CHANNELS)})"
-        ) from None
-
-
-@dataclass(frozen=True)
-class ModelConfig:
-    """Everything needed to rebuild a network and to read its outputs.
-
-    ``width_scale_px`` is the one constant that maps the width map to pixels (width_px =
-    map * width_scale_px); the dataset targets and the post-processing both read it from here.
-    """
-
-    name: str = "des_lgcnn"
-    modality: str = "rgbd"
-    input_size: int = 128
-    width_scale_px: float = 128.0
-    options: dict[str, Any] = field(default_factory=dict)
-
-    @property
-    def in_channels(self) -> int:
-        return input_channels(self.modality)
-
-    def to_dict(self) -> dict[str, Any]:
-        return dataclasses.asdict(self)
-
-    @classmethod
-    def from_dict(cls, data: dict[str, Any]) -> ModelConfig:
-        known = {f.name for f in dataclasses.fields(cls)}
-        unknown = set(data) - known
-        if unknown:
-            raise ValueError(f"unknown ModelConfig fields: {sorted(unknown)}")
-        return cls(**data)
+from .model_config import (  # noqa: F401  (re-exported: the networks' contract)
+    CHECKPOINT_FORMAT,
+    MAP_NAMES,
+    MODALITY_CHANNELS,
+    ModelConfig,
+    input_channels,
+)
 
 
 class GraspNet(nn.Module):

@@ -13,7 +13,6 @@ from pathlib import Path
 
 import numpy as np
 import rclpy
-from rclpy.executors import SingleThreadedExecutor
 from std_msgs.msg import Float64
 
 from grasp_eval.graph import (
@@ -30,6 +29,7 @@ from quadruped_grasp.robot_model import (
     RobotModel,
     standing_joint_positions,
 )
+from quadruped_grasp.ros_entry import make_executor
 
 
 def reference(times: np.ndarray, points_t: np.ndarray, points_q: np.ndarray) -> np.ndarray:
@@ -136,7 +136,7 @@ def main(argv=None) -> int:
     graph = launch_graph(args.mode, ["sim_bridge:scenario:=idle"])
     rclpy.init()
     probe = GraphProbe()
-    executor = SingleThreadedExecutor()
+    executor = make_executor()
     executor.add_node(probe)
     try:
         figures = exercise(probe, executor)

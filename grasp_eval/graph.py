@@ -117,13 +117,20 @@ def launch_graph(
     log_dir: Path | None = None,
     env: dict | None = None,
     nodes: tuple[str, ...] = GRAPH_NODES,
+    sim_time: bool | None = None,
 ) -> subprocess.Popen:
     """Start ``nodes`` (default sim_bridge + both controllers) through grasp_launch. ``mode``
-    is sim_bridge's (None when sim_bridge is not among ``nodes``); ``extra_params`` for nodes
-    that are not started are left out."""
+    is sim_bridge's (None when sim_bridge is not among ``nodes``); the nodes run on the
+    simulator's time in lockstep, on the system clock in real time (``sim_time`` overrides,
+    e.g. for nodes started beside a running graph); ``extra_params`` for nodes that are not
+    started are left out."""
     cmd = [sys.executable, "-m", "grasp_launch.launch", "--nodes", ",".join(nodes)]
     if mode is not None:
         cmd += ["--param", f"sim_bridge:mode:={mode}"]
+    if sim_time is None and mode is not None:
+        sim_time = mode == "lockstep"
+    if sim_time is not None:
+        cmd += ["--sim-time" if sim_time else "--no-sim-time"]
     for p in extra_params:
         node = p.split(":", 1)[0]
         if node in nodes or node not in NODES_BY_NAME:  # unknown names: grasp_launch says so

@@ -25,7 +25,6 @@ import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped
 from rclpy.context import Context
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from sensor_msgs.msg import Image, JointState
@@ -43,6 +42,7 @@ from quadruped_grasp.camera import camera_fovy_deg
 from quadruped_grasp.image_conversion import color_to_rgb
 from quadruped_grasp.qos import LATCHED
 from quadruped_grasp.robot_model import RobotModel
+from quadruped_grasp.ros_entry import make_executor
 from quadruped_grasp.ros_time import stamp_seconds
 from quadruped_grasp.wire import EpisodeOutcome, Phase
 from sim_bridge.scenarios import SCENARIOS
@@ -149,10 +149,19 @@ class EpisodeResult:
 class EpisodeRecorder(Node):
     """Subscribes to what the graph does and to the simulator's ground truth."""
 
-    def __init__(self, fov_deg: float, record_dir: Path | None = None, **kwargs) -> None:
+    def __init__(
+        self,
+        fov_deg: float,
+        record_dir: Path | None = None,
+        relative_time: bool = False,
+        **kwargs,
+    ) -> None:
         super().__init__("scenario_recorder", **kwargs)
+        self._relative = relative_time
+        self._t0: float | None = None
         self.robot = RobotModel()
         self.kin = ArmKinematics(self.robot)
+        self._frames = (names.EE_FRAME, *(f"{leg}_hip" for leg in names.LEGS))
         self.truth = GroundTruthGrasp(self.robot)
         self.half_fov = math.radians(fov_deg) / 2.0
         self.phases: list[tuple[float, Phase]] = []
@@ -197,6 +206,16 @@ class EpisodeRecorder(Node):
         self.create_subscription(DiagnosticArray, names.DIAGNOSTICS, self._on_diagnostics, RELIABLE)
         self.target_pub = self.create_publisher(String, names.GDC_TARGET_TYPE, LATCHED)
 
+    def _time(self, stamp) -> float:
+        """Episode time of a stamp: sim time in lockstep; in real time the stamps are the
+        system clock's, counted from the first state seen."""
+        t = stamp_seconds(stamp)
+        if not self._relative:
+            return t
+        if self._t0 is None:
+            self._t0 = t
+        return t - self._t0
+
     @property
     def phase(self) -> Phase:
         return self.phases[-1][1] if self.phases else Phase.IDLE
@@ -217,7 +236,7 @@ class EpisodeRecorder(Node):
         if self.first_detection is None:
             self.first_detection = self.now
         p = msg.pose.position
-        self.pose_log.append([self.now, stamp_seconds(msg.header.stamp), p.x, p.y, p.z])
+        self.pose_log.append([self.now, self._time(msg.header.stamp), p.x, p.y, p.z])
         if self.base is not None and self.target is not None:
             g = self.truth.grasp(self.base, self.target)
             err = float(np.linalg.norm(np.array([p.x, p.y, p.z]) - g.position))
@@ -240,7 +259,7 @@ class EpisodeRecorder(Node):
             self.arm_trajectories += 1
         if tuple(msg.joint_names) != names.ARM_JOINTS or not msg.points:
             return
-        t0 = stamp_seconds(msg.header.stamp)
+        t0 = self._time(msg.header.stamp)
         path = []
         for point in msg.points:
             q = self.robot.q_from_joints(dict(zip(names.ARM_JOINTS, point.positions, strict=True)))
@@ -261,14 +280,14 @@ class EpisodeRecorder(Node):
         self.phases.append((self.now, phase))
 
     def _on_state(self, msg: JointState) -> None:
-        self.now = stamp_seconds(msg.header.stamp)
+        self.now = self._time(msg.header.stamp)
         self._n += 1
         if self._n % self._state_every or self.base is None or self.target is None:
             return
         joints = dict(zip(msg.name, msg.position, strict=False))
         q = self.robot.q_from_joints(joints)
         world_T_arm = self.base * self.truth.base_T_arm
-        arm_T_ee = self.robot.relative_pose(q, names.ARM_BASE_FRAME, names.EE_FRAME)
+        arm_T_ee, *arm_T_hips = self.robot.relative_poses(q, names.ARM_BASE_FRAME, self._frames)
         arm_T_tgt = world_T_arm.actInv(self.target)
         # eq. 16 with the real camera (the planner's own function): camera -Z vs the target
         theta = np.array([joints[j] for j in names.ARM_JOINTS])
@@ -280,11 +299,8 @@ class EpisodeRecorder(Node):
         g = self.truth.grasp(self.base, self.target)
         self.target_arm.append(np.asarray(g.position))
         self.grasp_offset.append(arm_T_tgt.rotation.T @ (arm_T_ee.translation - g.position))
-        hips = [
-            (self.base * self.robot.relative_pose(q, names.BASE_FRAME, f"{leg}_hip")).translation[2]
-            for leg in names.LEGS
-        ]
-        self.hips.append(np.asarray(hips))
+        # hip heights in the world: base * (base <- arm base) * (arm base <- hip)
+        self.hips.append(np.array([(world_T_arm * h).translation[2] for h in arm_T_hips]))
 
 
 def run_episode(
@@ -329,7 +345,9 @@ def run_episode(
 
     def start_gdc(tag: str):  # gdc in a launcher of its own, so it can stop alone
         sub = None if log_dir is None else Path(log_dir) / tag
-        return launch_graph(None, params, log_dir=sub, env=env, nodes=("gdc",))
+        return launch_graph(
+            None, params, log_dir=sub, env=env, nodes=("gdc",), sim_time=mode == "lockstep"
+        )
 
     wall0 = time.monotonic()
     graph = launch_graph(mode, params, log_dir=log_dir, env=env, nodes=nodes)
@@ -339,8 +357,13 @@ def run_episode(
     fault_log: list[str] = []
     context = Context()
     rclpy.init(context=context, domain_id=domain)
-    rec = EpisodeRecorder(fov_deg or camera_fovy_deg(), record_dir=record_dir, context=context)
-    executor = SingleThreadedExecutor(context=context)
+    rec = EpisodeRecorder(
+        fov_deg or camera_fovy_deg(),
+        record_dir=record_dir,
+        relative_time=mode != "lockstep",
+        context=context,
+    )
+    executor = make_executor(context)
     executor.add_node(rec)
     rec.target_pub.publish(String(data="supply_bag"))
     outcome = EpisodeOutcome.TIMEOUT.text()

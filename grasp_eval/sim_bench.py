@@ -20,11 +20,11 @@ from pathlib import Path
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.context import Context
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 
 from grasp_eval.graph import launch_graph, stop_graph
 from quadruped_grasp import names
+from quadruped_grasp.ros_entry import make_executor
 
 CASES = {
     "free_camera": ("realtime", True),
@@ -52,7 +52,7 @@ def measure(mode: str, camera: bool, warmup_s: float, window_s: float, domain: i
                 samples.append((time.monotonic(), float(values["sim_time"])))
 
     node.create_subscription(DiagnosticArray, names.DIAGNOSTICS, on_diag, 10)
-    executor = SingleThreadedExecutor(context=context)
+    executor = make_executor(context)
     executor.add_node(node)
     try:
         start = time.monotonic()

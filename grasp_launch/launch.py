@@ -33,6 +33,8 @@ from typing import IO
 
 from quadruped_grasp.nodes import NODES, NODES_BY_NAME, PACKAGE, NodeSpec
 
+SIM_BRIDGE = next(spec.name for spec in NODES if spec.publishes_clock)  # the clock source
+
 LAUNCHER_NAME = "grasp_launch"
 EXIT_BAD_ARGUMENTS = 2
 
@@ -425,6 +427,16 @@ def parse_node_list(text: str) -> list[str]:
     return [spec.name for spec in NODES if spec.name in requested]
 
 
+def sim_time_for_mode(params: Sequence[ParamOverride]) -> bool | None:
+    """The nodes' use_sim_time for a simulator mode given on the command line: lockstep runs on
+    the simulator's /clock, real time on the system clock (the simulator then stamps with it, as
+    a robot's driver does). None when no mode is given: the config files decide."""
+    modes = [p.value for p in params if p.node == SIM_BRIDGE and p.name == "mode"]
+    if not modes:
+        return None
+    return modes[-1] == "lockstep"
+
+
 def plan_children(
     node_names: Sequence[str] | None,
     *,
@@ -471,6 +483,8 @@ def plan_children(
             )
         if override.node not in selected:
             raise LaunchError(f"--param for node '{override.node}', which is not being started")
+    if sim_time is None:
+        sim_time = sim_time_for_mode(params)
     config_dir = default_config_dir() if config_dir is None else Path(config_dir)
     if not config_dir.is_dir():
         raise LaunchError(f"config directory not found: {config_dir}")
@@ -527,8 +541,9 @@ def build_parser() -> argparse.ArgumentParser:
         "--sim-time",
         action=argparse.BooleanOptionalAction,
         default=None,
-        help="set use_sim_time on every node but the clock source (default: "
-        "as in the config files)",
+        help="set use_sim_time on every node but the clock source (default: true with "
+        "--param sim_bridge:mode:=lockstep, false with mode realtime, else as in the config "
+        "files)",
     )
     parser.add_argument(
         "--param",

@@ -34,6 +34,7 @@ Safety behaviour of :class:`JointController` (the node adds the watchdog and the
 from __future__ import annotations
 
 import dataclasses
+import math
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from enum import StrEnum
@@ -41,6 +42,7 @@ from typing import Any
 
 import numpy as np
 
+from quadruped_grasp.diagnostics import RollingStats
 from quadruped_grasp.params import build_config, param, parameter_fields
 from quadruped_grasp.robot_model import JointLimits
 
@@ -137,18 +139,22 @@ class Pid:
         error_dot: np.ndarray,
         dt: float,
         feedforward: np.ndarray | None = None,
+        scale: tuple[float, float, float] = (1.0, 1.0, 1.0),
     ) -> np.ndarray:
         """Saturated effort for position error ``q_ref - q`` and velocity error ``qd_ref - qd``.
 
-        ``dt <= 0`` (a repeated time stamp) computes the output without integrating.
+        ``dt <= 0`` (a repeated time stamp) computes the output without integrating. ``scale``
+        multiplies kp, ki and kd (the delay schedule, :class:`DelaySchedule`).
         """
         cfg = self.config
+        sp, si, sd = scale
         ff = np.zeros(cfg.size) if feedforward is None else np.asarray(feedforward, dtype=float)
-        pd = cfg.kp * error + cfg.kd * error_dot + ff
+        kp, kd = (cfg.kp, cfg.kd) if sp == sd == 1.0 else (cfg.kp * sp, cfg.kd * sd)
+        pd = kp * error + kd * error_dot + ff
         unsaturated = pd + self.i_term
         saturated = np.clip(unsaturated, -cfg.effort_limit, cfg.effort_limit)
         if dt > 0.0:
-            increment = dt * cfg.ki * error
+            increment = dt * (cfg.ki if si == 1.0 else cfg.ki * si) * error
             if cfg.antiwindup is AntiWindup.CONDITIONAL_INTEGRATION:
                 # control_toolbox: integrate when unsaturated or when the error points back.
                 integrate = (unsaturated == saturated) | (error * unsaturated <= 0.0)
@@ -256,6 +262,56 @@ class TrajectorySampler:
 
 # --- the controller core -----------------------------------------------------------------------
 
+
+@dataclass(frozen=True)
+class DelaySchedule:
+    """Gains for a delayed loop, from the delay the state stamps show.
+
+    The PID is tuned for the lockstep loop, where a command acts one control period after its
+    state. Over a network, or on a loaded machine, the command acts later, and a loop tuned
+    that tight oscillates: at 5-50 ms the legs sink and bounce. The controller measures the lag
+    of each state (its clock at the callback minus the state's stamp, the sensor time), keeps a
+    conservative estimate of the whole loop's delay (twice that lag, the way back unseen; a
+    peak that decays with ``decay_time``) and scales kp, ki and kd towards ``p``, ``i``, ``d``
+    as that estimate reaches ``full_delay``. With no lag (lockstep) the gains are the tuned
+    ones. ``test_controller_closed_loop`` holds the figures with 5-50 ms of jittered delay.
+    """
+
+    full_delay: float = field(
+        default=0.02,
+        metadata=param(
+            "s of estimated loop delay at which the delay gains apply fully",
+            name="delay_full",
+            min=1e-4,
+        ),
+    )
+    p: float = field(
+        default=1.0, metadata=param("kp scale at full delay", name="delay_gain_p", min=0.0, max=1.0)
+    )
+    i: float = field(
+        default=1.0, metadata=param("ki scale at full delay", name="delay_gain_i", min=0.0, max=1.0)
+    )
+    d: float = field(
+        default=1.0, metadata=param("kd scale at full delay", name="delay_gain_d", min=0.0, max=1.0)
+    )
+    decay_time: float = field(
+        default=1.0,
+        metadata=param(
+            "s for the delay estimate's peak to decay by e", name="delay_decay_time", min=1e-3
+        ),
+    )
+
+    def factors(self, delay: float) -> tuple[float, float, float]:
+        u = min(max(delay / self.full_delay, 0.0), 1.0)
+        if u == 0.0:
+            return 1.0, 1.0, 1.0
+        return 1.0 + u * (self.p - 1.0), 1.0 + u * (self.i - 1.0), 1.0 + u * (self.d - 1.0)
+
+
+# A state that follows the previous one after more than this is a gap (a stalled process, a lost
+# message): the integral does not take the whole gap in one step.
+MAX_INTEGRATION_DT = 0.02
+
 FeedForward = Callable[[Mapping[str, float]], np.ndarray]
 """Feed-forward efforts in controller joint order from all measured joint positions by name."""
 
@@ -291,9 +347,12 @@ class JointController:
         limits: JointLimits,
         pid_config: PidConfig,
         feedforward: FeedForward | None = None,
+        delay_schedule: DelaySchedule | None = None,
     ):
         if tuple(limits.names) != tuple(joints) or pid_config.size != len(joints):
             raise ValueError("limits and gains must be given in the controller's joint order")
+        self.delay_schedule = delay_schedule or DelaySchedule()
+        self.delay_estimate = 0.0  # s, the loop delay the gains are scheduled for
         self.joints = tuple(joints)
         self.index = {name: i for i, name in enumerate(self.joints)}
         self.limits = limits
@@ -323,11 +382,14 @@ class JointController:
         positions: np.ndarray,
         velocities: np.ndarray | None,
         all_positions: Mapping[str, float] | None = None,
+        now: float | None = None,
     ) -> np.ndarray:
         """Effort command for a measured state at time ``t`` (s); inputs validated by the caller.
 
         ``velocities`` None (a position-only state) is estimated by a backward difference.
         ``all_positions`` (every joint in the state, by name) feeds the feed-forward model.
+        ``now`` is the controller's clock when the state is handled (same time base as ``t``):
+        ``now - t`` is the state's lag, which schedules the gains (:class:`DelaySchedule`).
         """
         q = np.asarray(positions, dtype=float)
         if self.last_time is not None and t < self.last_time:
@@ -349,7 +411,21 @@ class JointController:
         tau_ff = None
         if self.feedforward_enabled and not self.estop_engaged and self.feedforward is not None:
             tau_ff = self.feedforward(all_positions or dict(zip(self.joints, q, strict=True)))
-        return self.pid.compute(self.q_ref - q, self.qd_ref - qd, dt, tau_ff)
+        scale = self._schedule(t, now, dt)
+        dt_i = min(dt, MAX_INTEGRATION_DT)
+        return self.pid.compute(self.q_ref - q, self.qd_ref - qd, dt_i, tau_ff, scale)
+
+    def _schedule(self, t: float, now: float | None, dt: float) -> tuple[float, float, float]:
+        """Update the loop-delay estimate from this state's lag; the gain scale for it."""
+        sched = self.delay_schedule
+        lag = 0.0 if now is None or not math.isfinite(now) else max(now - t, 0.0)
+        decayed = (
+            self.delay_estimate * math.exp(-dt / sched.decay_time)
+            if dt > 0
+            else (self.delay_estimate)
+        )
+        self.delay_estimate = max(2.0 * lag, decayed)
+        return sched.factors(self.delay_estimate)
 
     def _sample_trajectory(self, t: float) -> None:
         active = self._trajectory
@@ -474,6 +550,45 @@ def gains_for_joints(
     return [groups[group_of(j)] for j in joints]
 
 
+# --- deadline accounting -------------------------------------------------------------------------
+
+
+class LoopTiming:
+    """A controller's timing for /diagnostics: the lag of the states it answered (its clock at
+    the callback minus the stamp), its compute time, and the control periods it missed (a gap
+    between the stamps of consecutive answered states longer than 1.5 periods; the period is
+    the median gap of the last 200, refreshed every 200 states: the state rate)."""
+
+    def __init__(self, window: int = 1000) -> None:
+        self.lag = RollingStats(window)
+        self.compute = RollingStats(window)
+        self.missed_periods = 0
+        self._gaps = RollingStats(200)
+        self._period = math.nan
+        self._last_stamp: float | None = None
+
+    def add(self, stamp: float, lag: float | None, compute_s: float) -> None:
+        if lag is not None:
+            self.lag.add(lag)
+        self.compute.add(compute_s)
+        last = self._last_stamp
+        if last is not None and stamp > last:
+            gap = stamp - last
+            self._gaps.add(gap)
+            if self._gaps.count % 200 == 1 or not self._period > 0.0:
+                self._period = self._gaps.percentile(50)
+            if gap > 1.5 * self._period:
+                self.missed_periods += int(round(gap / self._period)) - 1
+        self._last_stamp = stamp
+
+    def values(self) -> dict[str, str]:
+        return {
+            "missed_periods": str(self.missed_periods),
+            **self.lag.summary_ms("state_lag"),
+            **self.compute.summary_ms("compute"),
+        }
+
+
 # --- joint states ------------------------------------------------------------------------------
 
 
@@ -486,6 +601,12 @@ class MeasuredState:
     all_positions: dict[str, float]
 
 
+def duplicated_names(state_names: Sequence[str]) -> list[str]:
+    """Names given more than once (a state naming a joint twice is ambiguous: rejected whole)."""
+    seen: set[str] = set()
+    return sorted({n for n in state_names if n in seen or seen.add(n)})
+
+
 def select_joint_state(
     state_names: Sequence[str],
     positions: Sequence[float],
@@ -496,18 +617,61 @@ def select_joint_state(
     """The controller's joints from a JointState's arrays, or why the state is unusable.
 
     ``context_joints`` (e.g. every robot joint, for the feed-forward model) must be finite too
-    when present; they need not be.
+    when present; they need not be. A state with no names, or a name twice, is refused whole.
     """
-    if len(positions) != len(state_names):
-        return f"{len(positions)} positions for {len(state_names)} names"
-    if len(velocities) not in (0, len(state_names)):
-        return f"{len(velocities)} velocities for {len(state_names)} names"
-    index = {name: i for i, name in enumerate(state_names)}
-    missing = [j for j in joints if j not in index]
-    if missing:
-        return f"state lacks joints {missing}"
-    checked = list(dict.fromkeys([*joints, *(j for j in context_joints if j in index)]))
-    rows = np.array([index[j] for j in checked])
+    return JointStateSelector(joints, context_joints)(state_names, positions, velocities)
+
+
+class JointStateSelector:
+    """``select_joint_state`` for one controller, with the name lookup of the last name list
+    kept: a driver sends the same names every time, so only a changed list is looked up."""
+
+    def __init__(self, joints: Sequence[str], context_joints: Sequence[str] = ()):
+        self.joints = tuple(joints)
+        self.context_joints = tuple(context_joints)
+        self._names: tuple[str, ...] | None = None
+        self._rows = np.zeros(0, dtype=int)
+        self._checked: list[str] = []
+
+    def _lookup(self, state_names: tuple[str, ...]) -> str | None:
+        if not state_names:
+            return "no joint names"
+        twice = duplicated_names(state_names)
+        if twice:
+            return f"joint names {twice} given more than once"
+        index = {name: i for i, name in enumerate(state_names)}
+        missing = [j for j in self.joints if j not in index]
+        if missing:
+            return f"state lacks joints {missing}"
+        checked = list(
+            dict.fromkeys([*self.joints, *(j for j in self.context_joints if j in index)])
+        )
+        self._names, self._checked = state_names, checked
+        self._rows = np.array([index[j] for j in checked])
+        return None
+
+    def __call__(
+        self, state_names: Sequence[str], positions: Sequence[float], velocities: Sequence[float]
+    ) -> MeasuredState | str:
+        if len(positions) != len(state_names):
+            return f"{len(positions)} positions for {len(state_names)} names"
+        if len(velocities) not in (0, len(state_names)):
+            return f"{len(velocities)} velocities for {len(state_names)} names"
+        key = tuple(state_names)
+        if key != self._names:
+            reason = self._lookup(key)
+            if reason is not None:
+                return reason
+        return _select_rows(self._rows, self._checked, positions, velocities, len(self.joints))
+
+
+def _select_rows(
+    rows: np.ndarray,
+    checked: list[str],
+    positions: Sequence[float],
+    velocities: Sequence[float],
+    n: int,
+) -> MeasuredState | str:
     pos = np.asarray(positions, dtype=float)[rows]
     vel = np.asarray(velocities, dtype=float)[rows] if len(velocities) else None
     if not np.all(np.isfinite(pos)) or (vel is not None and not np.all(np.isfinite(vel))):
@@ -515,7 +679,6 @@ def select_joint_state(
         if vel is not None:
             bad += [j for k, j in enumerate(checked) if not np.isfinite(vel[k])]
         return f"non-finite position or velocity for {sorted(set(bad))}"
-    n = len(joints)
     return MeasuredState(
         positions=pos[:n],
         velocities=None if vel is None else vel[:n],
@@ -567,6 +730,7 @@ class ControllerParams:
         default=2.0,
         metadata=param("s, ramp duration for initial_pose: stand", min=1e-6, read_only=True),
     )
+    delay: DelaySchedule = DelaySchedule()
 
     def __post_init__(self) -> None:
         if not self.state_timeout > 0.0:

@@ -1,15 +1,20 @@
 """The rclpy wiring shared by the leg and arm controllers (logic: joint_control.controller).
 
-One command per state: every usable ``/joint_states`` message produces exactly one
-``Float64MultiArray`` of efforts in the controller's joint order (the simulator's lockstep mode
-waits for it). The controller's clock is the joint-state header stamp. Unusable states (a
+One command per state: every usable ``/joint_states`` message produces exactly one effort
+command (sensor_msgs/JointState: the controller's joints by name, their efforts, header.stamp =
+the stamp of the state it answers; the simulator's lockstep mode waits for it). The controller's
+clock is the joint-state header stamp; its node clock against that stamp is the state's lag,
+which schedules the gains for a delayed loop (``DelaySchedule``). The subscription keeps only
+the newest state, so a controller that fell behind answers the present. Unusable states (a
 missing joint, NaN, wrong sizes) are logged (throttled), counted and answered with nothing.
+``/diagnostics`` (1 Hz, steady clock): the counters, the lag and compute-time percentiles, the
+missed control periods and the delay estimate.
 
 Hold safely, precisely: a steady-clock watchdog declares ``/joint_states`` stale after
 ``state_timeout`` seconds without a usable state; the active trajectory is then aborted, the
 integral reset and the reference frozen at the last measured position. When states resume the
-controller holds that position until a new trajectory arrives (the simulator separately zeroes
-commands older than its own timeout). ``/estop`` (std_srvs/SetBool, served by every controller
+controller holds that position until a new trajectory arrives (the drives separately hold on
+their own when commands stop, sim_bridge's ``command_loss``). ``/estop`` (std_srvs/SetBool, served by every controller
 under the same name) engages hold-at-measured-position with zero feed-forward; trajectories are
 rejected until it is released.
 """
@@ -20,11 +25,11 @@ import dataclasses
 import time
 from collections.abc import Callable, Sequence
 
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import SetBool
 from trajectory_msgs.msg import JointTrajectory
 
@@ -34,17 +39,20 @@ from joint_control.controller import (
     ControllerParams,
     FeedForward,
     JointController,
+    JointStateSelector,
+    LoopTiming,
     MeasuredState,
     gains_from_flat,
-    select_joint_state,
 )
 from quadruped_grasp import names
+from quadruped_grasp.diagnostics import diagnostic_array
 from quadruped_grasp.params import declare_config
-from quadruped_grasp.qos import RELIABLE
+from quadruped_grasp.qos import LATEST, RELIABLE
 from quadruped_grasp.robot_model import JointLimits, RobotModel, standing_joint_positions
 from quadruped_grasp.ros_time import stamp_seconds
 
 LOG_THROTTLE_S = 1.0
+CLOCKS_AGREE_S = 1.0  # a state's stamp further than this from the node's clock: another clock
 
 
 class JointControllerNode(Node):
@@ -71,19 +79,25 @@ class JointControllerNode(Node):
             limits,
             self.params.pid_config(self.joints, group_of, limits.effort),
             feedforward,
+            self.params.delay,
         )
         self.published_commands = 0
         self.stale = False
         self._last_state_steady: float | None = None
+        self.timing = LoopTiming()
+        self._select = JointStateSelector(self.joints, names.ALL_JOINTS)
+        self._clock_mismatch_warned = False
 
-        self._command_pub = self.create_publisher(Float64MultiArray, commands_topic, RELIABLE)
-        self.create_subscription(JointState, names.JOINT_STATES, self._on_joint_state, RELIABLE)
+        self._command_pub = self.create_publisher(JointState, commands_topic, RELIABLE)
+        # The newest state only: a controller that fell behind answers the present.
+        self.create_subscription(JointState, names.JOINT_STATES, self._on_joint_state, LATEST)
         self.create_subscription(JointTrajectory, trajectory_topic, self._on_trajectory, RELIABLE)
         self.create_service(SetBool, names.ESTOP, self._on_estop)
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
         period = min(self.params.state_timeout / 2.0, 0.05)
-        self._watchdog = self.create_timer(
-            period, self._check_stale, clock=Clock(clock_type=ClockType.STEADY_TIME)
-        )
+        self._watchdog = self.create_timer(period, self._check_stale, clock=steady)
+        self.diagnostics_pub = self.create_publisher(DiagnosticArray, names.DIAGNOSTICS, RELIABLE)
+        self.create_timer(1.0, self._publish_diagnostics, clock=steady)
         self.get_logger().info(
             f"{len(self.joints)} joints, feed-forward "
             f"{'on' if feedforward else 'off'}, anti-windup {self.params.antiwindup.value}, "
@@ -113,9 +127,7 @@ class JointControllerNode(Node):
 
     # --- callbacks ----------------------------------------------------------------------------
     def _on_joint_state(self, msg: JointState) -> None:
-        state = select_joint_state(
-            msg.name, msg.position, msg.velocity, self.joints, names.ALL_JOINTS
-        )
+        state = self._select(msg.name, msg.position, msg.velocity)
         if isinstance(state, str):
             self.controller.counters.rejected_states += 1
             self.get_logger().warning(
@@ -127,13 +139,37 @@ class JointControllerNode(Node):
         if self.stale:
             self.stale = False
             self.get_logger().info("joint states resumed: holding the last measured position")
-        t = stamp_seconds(msg.header.stamp) or self.get_clock().now().nanoseconds * 1e-9
+        started = time.perf_counter()
+        now = self.get_clock().now().nanoseconds * 1e-9
+        t = stamp_seconds(msg.header.stamp) or now
         first = not self.controller.has_state
-        efforts = self.controller.update(t, state.positions, state.velocities, state.all_positions)
+        lag = self._lag(now, t)
+        efforts = self.controller.update(
+            t, state.positions, state.velocities, state.all_positions,
+            now=None if lag is None else t + lag,
+        )  # fmt: skip
         if first:
             self._on_first_state(state)
-        self._command_pub.publish(Float64MultiArray(data=efforts.tolist()))
+        command = JointState(name=list(self.joints), effort=efforts.tolist())
+        command.header.stamp = msg.header.stamp  # the state this answers
+        self._command_pub.publish(command)
         self.published_commands += 1
+        self.timing.add(t, lag, time.perf_counter() - started)
+
+    def _lag(self, now: float, stamp: float) -> float | None:
+        """How old the state is by this node's clock; None when the two clocks do not share a
+        time base (a simulator on sim time, this node on system time, or the reverse)."""
+        lag = now - stamp
+        if abs(lag) <= CLOCKS_AGREE_S:
+            return max(lag, 0.0)
+        if not self._clock_mismatch_warned:
+            self._clock_mismatch_warned = True
+            self.get_logger().warning(
+                f"joint-state stamps are {lag:.1f} s from this node's clock: the loop delay "
+                "cannot be measured (run every node on the simulator's time, use_sim_time, or "
+                "none); the gains stay the tuned ones"
+            )
+        return None
 
     def _on_first_state(self, state: MeasuredState) -> None:
         if self.params.initial_pose != "stand":
@@ -174,6 +210,40 @@ class JointControllerNode(Node):
         response.success = True
         response.message = f"{self.get_name()}: e-stop {'engaged' if request.data else 'released'}"
         return response
+
+    def _publish_diagnostics(self) -> None:
+        c, ctl = self.counters, self.controller
+        values = {
+            "published_commands": self.published_commands,
+            "rejected_states": c.rejected_states,
+            "rejected_trajectories": c.rejected_trajectories,
+            "rejected_gripper_commands": c.rejected_gripper_commands,
+            "stale_events": c.stale_events,
+            "time_resets": c.time_resets,
+            "clamped_trajectory_points": c.clamped_trajectory_points,
+            "estop": ctl.estop_engaged,
+            "trajectory_active": ctl.trajectory_active,
+            "delay_estimate_ms": f"{1e3 * ctl.delay_estimate:.1f}",
+            "gain_scale_p": f"{ctl.delay_schedule.factors(ctl.delay_estimate)[0]:.2f}",
+            **self.timing.values(),
+        }
+        level, message = DiagnosticStatus.OK, f"{self.published_commands} commands"
+        if self.stale:
+            level, message = DiagnosticStatus.WARN, "no usable /joint_states: holding"
+        elif ctl.estop_engaged:
+            level, message = DiagnosticStatus.WARN, "e-stop engaged: holding"
+        elif not ctl.has_state:
+            level, message = DiagnosticStatus.WARN, "waiting for /joint_states"
+        self.diagnostics_pub.publish(
+            diagnostic_array(
+                f"{self.get_name()}: joint controller",
+                message,
+                values,
+                self.get_clock().now().to_msg(),
+                level=level,
+                hardware_id=names.ROBOT_HARDWARE_ID,
+            )
+        )
 
     def _check_stale(self) -> None:
         last = self._last_state_steady

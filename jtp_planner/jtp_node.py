@@ -1,8 +1,9 @@
 """jtp_node: the Joint Trajectory Planner (paper section 3.3, Algorithm 1) on ROS topics.
 
 Wiring only: `jtp_planner.planner.JointTrajectoryPlanner` decides everything. Subscribes
-/gdc/grasp_pose (G_r in arm_base_link) and /joint_states; a timer at ``update_rate_hz`` (node
-clock: sim time in simulation) advances the plan; publishes the arm and leg trajectories, the
+/gdc/grasp_pose (G_r in arm_base_link) and /joint_states; every ``1 / update_rate_hz`` of
+joint-state time (their stamps: sim time in simulation) advances the plan; publishes the arm and
+leg trajectories, the
 gripper command, /jtp/visibility (eq. 16 angle, rad) and /jtp/phase (on change; transient local
 so late subscribers get the current phase).
 """
@@ -12,13 +13,15 @@ from __future__ import annotations
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped
+from rclpy.clock import Clock as RosClock
+from rclpy.clock import ClockType
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, String
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from jtp_planner import planner as core
-from jtp_planner.planner import JtpNodeConfig
+from jtp_planner.planner import JtpNodeConfig, TickClock
 from quadruped_grasp import names
 from quadruped_grasp.diagnostics import diagnostic_array
 from quadruped_grasp.params import declare_config
@@ -58,8 +61,13 @@ class JtpNode(Node):
         self.diagnostics_pub = self.create_publisher(DiagnosticArray, names.DIAGNOSTICS, RELIABLE)
         self.create_subscription(JointState, names.JOINT_STATES, self._on_joint_state, RELIABLE)
         self.create_subscription(PoseStamped, names.GDC_GRASP_POSE, self._on_grasp_pose, RELIABLE)
-        self.create_timer(1.0 / rate, self._on_timer)
-        self.create_timer(1.0, self._publish_diagnostics)
+        # Algorithm 1's ticks follow the joint-state stamps (sim time in simulation, the
+        # robot's clock on hardware): no timer, so the plan depends on the states it saw, not on
+        # when a timer happened to fire.
+        self.ticks = TickClock(1.0 / rate)
+        self.create_timer(
+            1.0, self._publish_diagnostics, clock=RosClock(clock_type=ClockType.STEADY_TIME)
+        )
         self._last_phase: str | None = None
         self._last_event: PlannerEvent | None = None
         self._last_failure: PlannerEvent | RejectionKind | None = None
@@ -80,7 +88,10 @@ class JtpNode(Node):
                 throttle_duration_sec=5.0,
             )
             return
-        self.planner.on_joint_state(msg.name, msg.position, stamp_seconds(msg.header.stamp))
+        stamp = stamp_seconds(msg.header.stamp)
+        self.planner.on_joint_state(msg.name, msg.position, stamp)
+        if self.ticks.due(stamp):
+            self._emit(self.planner.update(stamp))
 
     def _on_grasp_pose(self, msg: PoseStamped) -> None:
         p, o = msg.pose.position, msg.pose.orientation
@@ -89,9 +100,6 @@ class JtpNode(Node):
             (p.x, p.y, p.z), (o.x, o.y, o.z, o.w), stamp, msg.header.frame_id
         )
         self._emit(out)
-
-    def _on_timer(self) -> None:
-        self._emit(self.planner.update(self._now()))
 
     def _now(self) -> float:
         return self.get_clock().now().nanoseconds * 1e-9

@@ -28,6 +28,8 @@ import pinocchio as pin
 from quadruped_grasp import names
 from quadruped_grasp.robot_model import RobotModel
 
+_LEVEL_STANCE_ROWS = [2, 3, 4]  # free-flyer rows: linear z, angular x, angular y
+
 
 class StanceFeedForward:
     """tau for ``joints`` (default names.LEG_JOINTS) that balances gravity in a level stance."""
@@ -52,7 +54,14 @@ class StanceFeedForward:
             ]
         )  # (feet, nv): vertical velocity of each foot
         # Base rows (free-flyer: 6 first dofs): g_base = jz[:, :6]^T f, solved with min norm.
-        forces = np.linalg.pinv(jz[:, :6].T) @ g[:6]
+        # Level torso: only the vertical force and the moments about x and y are not zero
+        # rows (z row: 1 per foot; x, y rows: the foot's y and -x), so the min-norm solution is
+        # B^T (B B^T)^-1 c on those three rows; it equals the 6-row pseudo-inverse's (a test
+        # holds them together) at half its cost.
+        base = jz[:, :6].T
+        rows = _LEVEL_STANCE_ROWS
+        b = base[rows]
+        forces = b.T @ np.linalg.solve(b @ b.T, g[:6][rows])
         tau = g[self._v_idx] - jz[:, self._v_idx].T @ forces
         return forces, tau
 

@@ -25,8 +25,10 @@ GDC_FRAME_DONE = "/gdc/frame_done"  # std_msgs/Header: stamp of each colour fram
 ARM_TRAJECTORY = "/arm_controller/joint_trajectory"
 LEG_TRAJECTORY = "/leg_controller/joint_trajectory"
 GRIPPER_COMMAND = "/gripper/command"
-ARM_COMMANDS = "/arm_controller/commands"
-LEG_COMMANDS = "/leg_controller/commands"
+# Effort commands (sensor_msgs/JointState: name, effort; header.stamp = the stamp of the
+# /joint_states message they answer): the controllers' output, the drives' input.
+ARM_COMMANDS = "/arm_controller/effort_command"
+LEG_COMMANDS = "/leg_controller/effort_command"
 JTP_VISIBILITY = "/jtp/visibility"
 JTP_PHASE = "/jtp/phase"
 SIM_TARGET_POSE = "/sim/target_pose"
@@ -56,6 +58,9 @@ EE_FRAME = "ee_link"
 CAMERA_FRAME = "camera_link"
 CAMERA_OPTICAL_FRAME = "camera_color_optical_frame"
 FOOT_FRAMES = tuple(f"{leg}_foot" for leg in LEGS)
+
+# hardware_id of every /diagnostics status about the robot (the drives, the controllers).
+ROBOT_HARDWARE_ID = "sdu150"
 
 # Gripper: the opening is twice the gripper_joint travel (two symmetric fingers).
 GRIPPER_MAX_OPENING_M = 0.30

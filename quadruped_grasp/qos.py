@@ -7,6 +7,10 @@ from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
 # Joint states, commands, trajectories, grasp poses, ground truth, diagnostics.
 RELIABLE = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+# The newest sample only, for a 200 Hz control input: a reader that fell behind (a loaded
+# machine) acts on the present state, not on a queue of old ones. Reliable, so lockstep (one
+# state at a time) loses nothing; matches the RELIABLE publishers.
+LATEST = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE)
 # State a late subscriber must still get (/jtp/phase): the last sample is kept.
 LATCHED = QoSProfile(
     depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL

@@ -138,6 +138,12 @@ class RobotModel:
         pin.framesForwardKinematics(self.model, self.data, q)
         return self.data.oMf[self.frame_id(parent)].actInv(self.data.oMf[self.frame_id(child)])
 
+    def relative_poses(self, q: np.ndarray, parent: str, children: Sequence[str]) -> list[pin.SE3]:
+        """Poses of several ``children`` in ``parent``, from one forward-kinematics pass."""
+        pin.framesForwardKinematics(self.model, self.data, q)
+        base = self.data.oMf[self.frame_id(parent)]
+        return [base.actInv(self.data.oMf[self.frame_id(c)]) for c in children]
+
     def gravity_torques(self, q: np.ndarray, joints: Sequence[str]) -> np.ndarray:
         """Generalised gravity torques g(q) for ``joints`` (fixed, level base assumed by q)."""
         g = pin.computeGeneralizedGravity(self.model, self.data, q)

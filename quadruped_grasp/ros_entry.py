@@ -1,12 +1,50 @@
-"""The one `main()` idiom for every node (ros2/demos' talker): init, spin, clean shutdown on Ctrl-C."""
+"""The one `main()` idiom for every node (ros2/demos' talker): init, spin, clean shutdown on Ctrl-C.
+
+Nodes spin on rclpy's ``EventsExecutor`` (C++): the Python ``SingleThreadedExecutor`` rebuilds
+its wait set for every callback, which at 200 Hz of joint states cost a controller about a third
+of its CPU. ``QUADRUPED_GRASP_EXECUTOR=single`` selects the Python one (to compare, or where the
+events executor misbehaves). The events executor does not run timers on ROS time under
+``use_sim_time`` correctly, so no node keeps one: planning ticks follow the joint-state stamps
+and the periodic reports use the steady clock.
+"""
 
 from __future__ import annotations
 
+import os
 from collections.abc import Callable
 
 import rclpy
-from rclpy.executors import ExternalShutdownException
+from rclpy.context import Context
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
+
+EXECUTOR_ENV = "QUADRUPED_GRASP_EXECUTOR"
+
+
+def make_executor(context: Context | None = None):
+    """The executor every node spins on (see the module docstring)."""
+    kind = os.environ.get(EXECUTOR_ENV, "events")
+    if kind == "single":
+        return SingleThreadedExecutor(context=context)
+    if kind != "events":
+        raise ValueError(f"{EXECUTOR_ENV} must be 'events' or 'single', got {kind!r}")
+    from rclpy.experimental import EventsExecutor
+
+    return EventsExecutor(context=context)
+
+
+def spin(node: Node) -> None:
+    """Spin ``node`` on :func:`make_executor`'s executor until the context shuts down.
+
+    ``spin_once`` in a loop, not ``spin()``: rclpy 7.1's EventsExecutor.spin() never serves a
+    service request (the e-stop), while spin_once does."""
+    executor = make_executor(node.context)
+    executor.add_node(node)
+    try:
+        while rclpy.ok(context=node.context):
+            executor.spin_once(timeout_sec=0.1)
+    finally:
+        executor.shutdown()
 
 
 def spin_node(
@@ -25,7 +63,7 @@ def spin_node(
     node = None
     try:
         node = factory()
-        (run or rclpy.spin)(node)
+        (run or spin)(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except RuntimeError:

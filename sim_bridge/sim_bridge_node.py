@@ -25,12 +25,13 @@ import rclpy
 from builtin_interfaces.msg import Time as TimeMsg
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import PoseStamped
-from rclpy.executors import SingleThreadedExecutor
+from rclpy.clock import Clock as RosClock
+from rclpy.clock import ClockType
 from rclpy.node import Node
 from rclpy.qos import qos_profile_sensor_data
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import CameraInfo, Image, JointState
-from std_msgs.msg import Float64MultiArray, Header
+from std_msgs.msg import Header
 from std_srvs.srv import Trigger
 
 from quadruped_grasp import names
@@ -38,10 +39,12 @@ from quadruped_grasp.diagnostics import diagnostic_array
 from quadruped_grasp.image_conversion import numpy_to_image
 from quadruped_grasp.params import declare_config
 from quadruped_grasp.qos import CAMERA_RELIABLE, RELIABLE
-from quadruped_grasp.ros_entry import spin_node
+from quadruped_grasp.ros_entry import make_executor, spin_node
 from quadruped_grasp.ros_time import stamp_seconds, time_msg
+from sim_bridge.accounting import DriveAccounting
 from sim_bridge.bridge_config import SimBridgeConfig
 from sim_bridge.lockstep import LockstepBarrier, RealtimePacer
+from sim_bridge.rgbd_camera import CameraWorker, RenderJob
 from sim_bridge.scenarios import make_scenario
 from sim_bridge.simulation import COMMAND_GROUPS, CommandRejected, Simulation
 
@@ -71,7 +74,7 @@ class SimBridgeNode(Node):
 
         self.sim = Simulation(config)
         self.sim.reset(self.scenario.layout)
-        self.rejected_commands = dict.fromkeys(COMMAND_GROUPS, 0)
+        self.camera = CameraWorker(self.sim.make_camera, self.sim.model, self._deliver_frame)
         self.steps = 0
         self.barrier = LockstepBarrier(
             cfg.lockstep_controllers,
@@ -79,6 +82,7 @@ class SimBridgeNode(Node):
             perception_timeout=cfg.perception_timeout,
             resend_after=cfg.lockstep_timeout,
         )
+        self.accounting = DriveAccounting(COMMAND_GROUPS)
         self._next_camera = 0.0
         self._next_ground_truth = 0.0
 
@@ -96,13 +100,15 @@ class SimBridgeNode(Node):
         self.base_pub = self.create_publisher(PoseStamped, names.SIM_BASE_POSE, RELIABLE)
         for group, topic in COMMAND_TOPICS.items():
             self.create_subscription(
-                Float64MultiArray, topic, lambda msg, g=group: self._on_command(g, msg), RELIABLE
+                JointState, topic, lambda msg, g=group: self._on_command(g, msg), RELIABLE
             )
         self.create_service(Trigger, names.SIM_RESET, self._on_reset)
         if self.lockstep_perception:
             self.create_subscription(Header, names.GDC_FRAME_DONE, self._on_frame_done, RELIABLE)
         self.diagnostics_pub = self.create_publisher(DiagnosticArray, names.DIAGNOSTICS, RELIABLE)
-        self.create_timer(1.0, self.publish_diagnostics)
+        self.create_timer(
+            1.0, self.publish_diagnostics, clock=RosClock(clock_type=ClockType.STEADY_TIME)
+        )
         self._diag_wall = time.monotonic()
         self._diag_sim = 0.0
         self.get_logger().info(
@@ -116,21 +122,29 @@ class SimBridgeNode(Node):
         return self.barrier.perception_timeouts
 
     def destroy_node(self) -> None:
+        self.camera.close()
         self.sim.close()
         super().destroy_node()
 
     # --- callbacks -----------------------------------------------------------------------
-    def _on_command(self, group: str, msg: Float64MultiArray) -> None:
+    def _on_command(self, group: str, msg: JointState) -> None:
+        stamp = stamp_seconds(msg.header.stamp) or None  # unstamped: answers the present
         try:
-            self.sim.set_command(group, msg.data)
+            saturated = self.sim.set_command(group, msg.effort, msg.name, stamp)
         except CommandRejected as exc:
-            self.rejected_commands[group] += 1
             self.get_logger().warning(
-                f"rejected command ({self.rejected_commands[group]} so far): {exc}",
+                f"rejected command ({self.sim.drives[group].rejected} so far): {exc}",
                 throttle_duration_sec=1.0,
             )
             return
-        self.barrier.answered(group)
+        self.accounting.command(group, stamp, saturated)
+        if saturated and self.accounting.saturation_burst_started(group):
+            self.get_logger().warning(
+                f"{group}: efforts beyond the actuator limits saturated "
+                f"({self.sim.drives[group].saturated} commands so far)"
+            )
+        if stamp is None or self.accounting.answers_latest(stamp):
+            self.barrier.answered(group)
 
     def _on_frame_done(self, msg: Header) -> None:
         if self.barrier.frame_done(stamp_seconds(msg.stamp)):
@@ -153,10 +167,19 @@ class SimBridgeNode(Node):
         self.steps += 1
         self.publish_state()
 
+    def _stamp(self) -> TimeMsg:
+        """Lockstep: sim time (and /clock). Real time: the system clock when the state is read,
+        as a robot's driver stamps it, so a controller's clock measures the state's lag."""
+        if self.mode == "lockstep":
+            return time_msg(self.sim.time)
+        return self.get_clock().now().to_msg()
+
     def publish_state(self) -> None:
         t = self.sim.time
-        stamp = time_msg(t)
-        self.clock_pub.publish(Clock(clock=stamp))
+        stamp = self._stamp()
+        if self.mode == "lockstep":
+            self.clock_pub.publish(Clock(clock=stamp))
+        self.accounting.state_published(stamp_seconds(stamp))
         js = self.sim.joint_state()
         msg = JointState()
         msg.header.stamp = stamp
@@ -175,12 +198,24 @@ class SimBridgeNode(Node):
             self.base_pub.publish(_pose_msg(stamp, *self.sim.base_pose()))
 
     def publish_camera(self, stamp: TimeMsg) -> None:
+        """Hand this step's state to the camera thread (it renders and publishes the frame);
+        lockstep waits for a busy camera, real time skips the frame (counted)."""
         if self.camera_drop_rate > 0.0 and self._drop_rng.random() < self.camera_drop_rate:
             self.dropped_frames += 1  # fault injection: this frame never leaves the camera
             return
         t0, t1 = self.hide_target_interval
-        frame = self.sim.render_camera(hide_target=t0 <= self.sim.time <= t1)
+        job = RenderJob(self.sim.camera_state(), self.sim.time, t0 <= self.sim.time <= t1, stamp)
+        lockstep = self.mode == "lockstep"
+        if not lockstep and not self.camera.wait_idle(0.0):
+            self.camera.submit(job, wait=False)  # busy: counted as skipped
+            return
         self.barrier.frame_published(stamp_seconds(stamp))
+        self.camera.submit(job, wait=lockstep)
+
+    def _deliver_frame(self, job: RenderJob, rgb, depth) -> None:
+        """The camera thread: one rendered frame onto the camera topics."""
+        frame = self.sim.frame(job.time, rgb, depth)
+        stamp = job.payload
         optical = names.CAMERA_OPTICAL_FRAME
         self.color_pub.publish(numpy_to_image(frame.rgb, "rgb8", frame_id=optical, stamp=stamp))
         self.depth_pub.publish(
@@ -202,25 +237,40 @@ class SimBridgeNode(Node):
             "steps": str(self.steps),
             "real_time_factor": f"{rtf:.3f}",
             "mode": self.mode,
+            "command_loss": self.sim.config.command_loss,
+            **self.accounting.values(),
         }
-        for group in COMMAND_GROUPS:
-            values[f"{group}_rejected_commands"] = str(self.rejected_commands[group])
-            values[f"{group}_stale_zeroed"] = str(self.sim.stale_zeroed[group])
+        problems = []
+        for group, drive in self.sim.drives.items():
+            values[f"{group}_rejected_commands"] = str(drive.rejected)
+            values[f"{group}_saturated_commands"] = str(drive.saturated)
+            values[f"{group}_out_of_order_commands"] = str(drive.out_of_order)
+            values[f"{group}_command_fallbacks"] = str(drive.fallbacks)
+            values[f"{group}_fallback_periods"] = str(drive.fallback_periods)
+            values[f"{group}_holding"] = str(self.sim.holding(group))
+            values[f"{group}_stale_zeroed"] = str(drive.stale_zeroed)
+            if self.sim.holding(group):
+                problems.append(f"{group} commands lost: drives holding")
+        new = self.accounting.new_problems(self.sim.drives)
+        problems += new
         if self.lockstep_perception:
             values["perception_timeouts"] = str(self.perception_timeouts)
         if self.camera_drop_rate > 0.0:
             values["dropped_frames"] = str(self.dropped_frames)
-        level = (
-            DiagnosticStatus.WARN if any(self.rejected_commands.values()) else DiagnosticStatus.OK
-        )
+        values["camera_skipped_frames"] = str(self.camera.skipped)
+        values["camera_errors"] = str(len(self.camera.errors))
+        if self.camera.errors:
+            problems.append(f"camera: {self.camera.errors[-1]}")
+        level = DiagnosticStatus.WARN if problems else DiagnosticStatus.OK
+        message = "; ".join(problems) or f"t={self.sim.time:.2f}s rtf={rtf:.2f}"
         self.diagnostics_pub.publish(
             diagnostic_array(
                 f"{names.SIM_BRIDGE_NODE}: simulation",
-                f"t={self.sim.time:.2f}s rtf={rtf:.2f}",
+                message,
                 values,
-                time_msg(self.sim.time),
+                self._stamp(),
                 level=level,
-                hardware_id="mujoco",
+                hardware_id=f"{names.ROBOT_HARDWARE_ID} (mujoco)",
             )
         )
 
@@ -237,7 +287,7 @@ class SimBridgeNode(Node):
 
     def run(self) -> None:
         """Main loop: lockstep or real-time pacing; callbacks are served in between."""
-        executor = SingleThreadedExecutor(context=self.context)
+        executor = make_executor(self.context)
         executor.add_node(self)
         try:
             self.publish_state()
@@ -248,7 +298,7 @@ class SimBridgeNode(Node):
         finally:
             executor.shutdown()
 
-    def _run_lockstep(self, executor: SingleThreadedExecutor) -> None:
+    def _run_lockstep(self, executor) -> None:
         while rclpy.ok(context=self.context):
             if self.lockstep_ready():
                 self.advance()
@@ -264,16 +314,19 @@ class SimBridgeNode(Node):
                 )
                 self.publish_state()
 
-    def _run_realtime(self, executor: SingleThreadedExecutor) -> None:
-        pacer = RealtimePacer(self.sim.config.control_dt, start=time.monotonic())
+    def _run_realtime(self, executor) -> None:
+        dt = self.sim.config.control_dt
+        pacer = RealtimePacer(dt, start=time.monotonic())
         while rclpy.ok(context=self.context):
             now = time.monotonic()
             wait = pacer.wait_time(now)
             if wait > 0.0:
                 executor.spin_once(timeout_sec=wait)
                 continue
+            self.accounting.step_lateness(-wait, dt)
             self.advance()
             pacer.stepped(now)
+            executor.spin_once(timeout_sec=0.0)  # commands that came meanwhile, even when behind
 
 
 def _pose_msg(stamp: TimeMsg, position, quat_xyzw) -> PoseStamped:

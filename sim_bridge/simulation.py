@@ -9,34 +9,30 @@ states, renders the wrist RGB-D camera and gives ground-truth poses. The ROS nod
 from __future__ import annotations
 
 import math
-import os
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
-# Headless rendering by default (EGL); must be set before mujoco is imported.
-os.environ.setdefault("MUJOCO_GL", "egl")
-os.environ.setdefault("PYOPENGL_PLATFORM", os.environ["MUJOCO_GL"])
+import mujoco
+import numpy as np
 
-import mujoco  # noqa: E402
-import numpy as np  # noqa: E402
-
-from quadruped_grasp import names  # noqa: E402
-from quadruped_grasp.camera import (  # noqa: E402
+from quadruped_grasp import names
+from quadruped_grasp.camera import (
     WRIST_CAMERA_NAME,
     PinholeIntrinsics,
     camera_fovy_deg,
 )
-from quadruped_grasp.params import param  # noqa: E402
-from quadruped_grasp.robot_model import (  # noqa: E402
+from quadruped_grasp.params import param
+from quadruped_grasp.robot_model import (
     NOMINAL_TORSO_HEIGHT,
     standing_joint_positions,
     world_mjcf_path,
 )
-from quadruped_grasp.world_model import (  # noqa: E402
+from quadruped_grasp.world_model import (
     SORTING_BOX_BODY,
     TARGET_BODY,
     sorting_box_rest_height,
 )
+from sim_bridge.rgbd_camera import RgbdCamera
 
 CAMERA_NAME = WRIST_CAMERA_NAME
 
@@ -72,7 +68,42 @@ class SimConfig:
     antialias: bool = field(default=False, metadata=param("render with 4x MSAA", read_only=True))
     depth_max_m: float = 6.0  # farther pixels are reported as invalid (0 in 16UC1)
     command_timeout: float = field(
-        default=0.05, metadata=param("s of sim time; older effort commands are zeroed", min=0.0)
+        default=0.05,
+        metadata=param(
+            "s of sim time without a command before the drives fall back (command_loss)", min=0.0
+        ),
+    )
+    # A lost command stream (command_timeout without one) never means zero effort: the drives
+    # hold, the way a hydraulic valve that closes keeps its cylinder's pressure (the force it was
+    # carrying) and locks the piston. Modelled at the physics rate as the last effort plus a
+    # stiff, damped servo on the position where the stream was lost ("hold"). "zero" (no effort)
+    # is there for experiments only.
+    command_loss: str = field(
+        default="hold",
+        metadata=param(
+            "hold (last effort + damped position hold) | zero", choices=("hold", "zero")
+        ),
+    )
+    leg_hold_stiffness: float = field(
+        default=6000.0, metadata=param("N*m/rad of the legs' drive hold", min=0.0)
+    )
+    leg_hold_damping: float = field(
+        default=150.0, metadata=param("N*m*s/rad of the legs' drive hold", min=0.0)
+    )
+    arm_hold_stiffness: float = field(
+        default=2000.0,
+        metadata=param("N*m/rad of the arm's drive hold (the gripper keeps its force)", min=0.0),
+    )
+    arm_hold_damping: float = field(
+        default=60.0, metadata=param("N*m*s/rad of the arm's drive hold", min=0.0)
+    )
+    # An effort beyond a joint's actuator limit (the description's actuatorfrcrange) is
+    # saturated to it and counted, as a drive's current limiter does; one beyond
+    # implausible_effort_factor x the limit is not a control law's output (a unit error, an
+    # attack): the whole command is rejected and counted, the previous one stays.
+    implausible_effort_factor: float = field(
+        default=10.0,
+        metadata=param("efforts beyond this x the actuator limit are rejected", min=1.0),
     )
 
     def __post_init__(self) -> None:
@@ -128,8 +159,24 @@ class CameraFrame:
 
 @dataclass
 class _Command:
+    """One controller's command as its drives see it."""
+
     efforts: np.ndarray
-    stamp: float = -math.inf
+    received: float = -math.inf  # sim time it arrived; never: the drives are not enabled yet
+    stamp: float = -math.inf  # the stamp of the state it answers (ordering, latency)
+    hold_q: np.ndarray | None = None  # the position held since the stream was lost
+
+
+@dataclass
+class DriveCounters:
+    """What the drives of one command group did (the bridge's /diagnostics)."""
+
+    rejected: int = 0  # commands refused (size, names, non-finite, implausible)
+    saturated: int = 0  # commands with an effort clipped to the actuator limit
+    out_of_order: int = 0  # commands older than the one in force (ignored)
+    fallbacks: int = 0  # times the stream was lost and the drives fell back
+    fallback_periods: int = 0  # control periods spent in the fallback
+    stale_zeroed: int = 0  # the same with command_loss zero
 
 
 @dataclass
@@ -163,12 +210,39 @@ class Simulation:
         self._ctrl_idx = {
             g: np.array([self._actuator[j] for j in joints]) for g, joints in COMMAND_GROUPS.items()
         }
-        self.rejected_commands = {g: 0 for g in COMMAND_GROUPS}
-        self.stale_zeroed = {g: 0 for g in COMMAND_GROUPS}
+        self.drives = {g: DriveCounters() for g in COMMAND_GROUPS}
+        self._orders: dict[str, tuple[tuple[str, ...], np.ndarray]] = {}
+        self._qpos_of = {
+            g: np.array([self._joint_qpos(j) for j in joints])
+            for g, joints in COMMAND_GROUPS.items()
+        }
+        self._qvel_of = {
+            g: np.array([self._joint_dof(j) for j in joints])
+            for g, joints in COMMAND_GROUPS.items()
+        }
+        frc = {
+            j: self.model.jnt_actfrcrange[self._id(mujoco.mjtObj.mjOBJ_JOINT, j)]
+            for j in self._joint_names
+        }
+        self.effort_limits = {
+            g: np.array([min(-frc[j][0], frc[j][1]) for j in joints])
+            for g, joints in COMMAND_GROUPS.items()
+        }
+        cfg = self.config
+        self._hold_gains = {
+            names.LEG_CONTROLLER_NODE: (
+                np.full(len(names.LEG_JOINTS), cfg.leg_hold_stiffness),
+                np.full(len(names.LEG_JOINTS), cfg.leg_hold_damping),
+            ),
+            names.ARM_CONTROLLER_NODE: (  # the gripper keeps its last force, undamped
+                np.array([cfg.arm_hold_stiffness] * len(names.ARM_JOINTS) + [0.0]),
+                np.array([cfg.arm_hold_damping] * len(names.ARM_JOINTS) + [0.0]),
+            ),
+        }
         self._camera_id = self._id(mujoco.mjtObj.mjOBJ_CAMERA, CAMERA_NAME)
         self.model.cam_fovy[self._camera_id] = self.config.fovy_deg
         self.model.vis.quality.offsamples = 4 if self.config.antialias else 0
-        self._renderer: mujoco.Renderer | None = None
+        self._renderer: RgbdCamera | None = None
         self._target_body = self._id(mujoco.mjtObj.mjOBJ_BODY, TARGET_BODY)
         self._box_body = self._id(mujoco.mjtObj.mjOBJ_BODY, SORTING_BOX_BODY)
         self._base_body = self._id(mujoco.mjtObj.mjOBJ_BODY, names.BASE_FRAME)
@@ -217,27 +291,97 @@ class Simulation:
         self.data.xfrc_applied[:] = 0.0
         for cmd in self._commands.values():
             cmd.efforts[:] = 0.0
-            cmd.stamp = -math.inf
+            cmd.received = cmd.stamp = -math.inf
+            cmd.hold_q = None
         self.data.ctrl[:] = 0.0
         mujoco.mj_forward(self.model, self.data)
 
     # --- commands ----------------------------------------------------------------------
-    def set_command(self, group: str, efforts: Sequence[float]) -> None:
-        """Store a controller's effort vector (its joint order); raises CommandRejected."""
+    @property
+    def rejected_commands(self) -> dict[str, int]:
+        return {g: d.rejected for g, d in self.drives.items()}
+
+    @property
+    def stale_zeroed(self) -> dict[str, int]:
+        return {g: d.stale_zeroed for g, d in self.drives.items()}
+
+    def holding(self, group: str) -> bool:
+        """The group's drives are in the fallback hold now."""
+        return self._commands[group].hold_q is not None
+
+    def set_command(
+        self,
+        group: str,
+        efforts: Sequence[float],
+        joint_names: Sequence[str] | None = None,
+        stamp: float | None = None,
+    ) -> bool:
+        """Store a controller's efforts (in the group's joint order, or named by
+        ``joint_names``), answering the state of ``stamp``. Raises CommandRejected (counted)
+        with the reason; returns True when an effort was saturated to its actuator limit."""
+        try:
+            values = self._check_command(group, efforts, joint_names)
+        except CommandRejected:
+            if group in self.drives:
+                self.drives[group].rejected += 1
+            raise
+        cmd = self._commands[group]
+        drive = self.drives[group]
+        stamp = self.time if stamp is None else float(stamp)
+        if stamp < cmd.stamp:  # an older state's answer overtook by a newer one: not applied
+            drive.out_of_order += 1
+            return False
+        limit = self.effort_limits[group]
+        clipped = np.clip(values, -limit, limit)
+        saturated = bool(np.any(clipped != values))
+        drive.saturated += saturated
+        cmd.efforts[:] = clipped
+        cmd.received = self.time
+        cmd.stamp = stamp
+        return saturated
+
+    def _check_command(
+        self, group: str, efforts: Sequence[float], joint_names: Sequence[str] | None
+    ) -> np.ndarray:
         if group not in self._commands:
             raise CommandRejected(f"unknown command group '{group}'")
+        joints = COMMAND_GROUPS[group]
         values = np.asarray(efforts, dtype=float)
-        expected = len(COMMAND_GROUPS[group])
+        expected = len(joints)
         if values.shape != (expected,):
             raise CommandRejected(
                 f"{group} command has {values.size} values, expected {expected} "
-                f"({', '.join(COMMAND_GROUPS[group])})"
+                f"({', '.join(joints)})"
             )
+        if joint_names is not None and len(joint_names):
+            values = values[self._command_order(group, tuple(joint_names))]
         if not np.all(np.isfinite(values)):
             raise CommandRejected(f"{group} command contains non-finite values")
-        cmd = self._commands[group]
-        cmd.efforts[:] = values
-        cmd.stamp = self.time
+        bound = self.config.implausible_effort_factor * self.effort_limits[group]
+        if np.any(np.abs(values) > bound):
+            k = int(np.argmax(np.abs(values) / bound))
+            raise CommandRejected(
+                f"{group} command asks {values[k]:.3g} for {joints[k]}, more than "
+                f"{self.config.implausible_effort_factor:g} x its actuator limit "
+                f"({self.effort_limits[group][k]:g}): not applied"
+            )
+        return values
+
+    def _command_order(self, group: str, joint_names: tuple[str, ...]) -> np.ndarray:
+        """Indices that put a command's named efforts in the group's joint order (the last
+        name list is remembered: controllers send the same one every time)."""
+        cached = self._orders.get(group)
+        if cached is not None and cached[0] == joint_names:
+            return cached[1]
+        joints = COMMAND_GROUPS[group]
+        if len(joint_names) != len(joints) or sorted(joint_names) != sorted(joints):
+            raise CommandRejected(
+                f"{group} command names {list(joint_names)}, expected each of {list(joints)} once"
+            )
+        order = {n: i for i, n in enumerate(joint_names)}
+        rows = np.array([order[j] for j in joints])
+        self._orders[group] = (joint_names, rows)
+        return rows
 
     def apply_body_force(self, body: str, force_xyz: Sequence[float]) -> None:
         """External force at a body's centre of mass (e.g. the scripted drag of the box)."""
@@ -245,12 +389,37 @@ class Simulation:
         self.data.xfrc_applied[bid, :3] = force_xyz
 
     def _apply_commands(self) -> None:
+        """Fresh commands drive the actuators; a group whose stream was lost falls back."""
+        cfg = self.config
         for group, cmd in self._commands.items():
-            fresh = self.time - cmd.stamp <= self.config.command_timeout
-            if not fresh and np.any(cmd.efforts):
-                cmd.efforts[:] = 0.0
-                self.stale_zeroed[group] += 1
-            self.data.ctrl[self._ctrl_idx[group]] = cmd.efforts
+            drive = self.drives[group]
+            fresh = self.time - cmd.received <= cfg.command_timeout
+            if fresh or cmd.received == -math.inf:  # (never enabled: no effort)
+                cmd.hold_q = None
+                self.data.ctrl[self._ctrl_idx[group]] = cmd.efforts
+            elif cfg.command_loss == "zero":
+                if np.any(cmd.efforts):
+                    cmd.efforts[:] = 0.0
+                    drive.stale_zeroed += 1
+                self.data.ctrl[self._ctrl_idx[group]] = cmd.efforts
+            else:
+                if cmd.hold_q is None:
+                    cmd.hold_q = self.data.qpos[self._qpos_of[group]].copy()
+                    drive.fallbacks += 1
+                drive.fallback_periods += 1
+
+    def _apply_holds(self) -> None:
+        """The drive hold of every falling-back group, at the physics rate: the last effort
+        plus a damped servo on the held position, within the actuator limits."""
+        for group, cmd in self._commands.items():
+            if cmd.hold_q is None:
+                continue
+            kp, kd = self._hold_gains[group]
+            q = self.data.qpos[self._qpos_of[group]]
+            qd = self.data.qvel[self._qvel_of[group]]
+            tau = cmd.efforts + kp * (cmd.hold_q - q) - kd * qd
+            limit = self.effort_limits[group]
+            self.data.ctrl[self._ctrl_idx[group]] = np.clip(tau, -limit, limit)
 
     # --- stepping ----------------------------------------------------------------------
     @property
@@ -260,7 +429,10 @@ class Simulation:
     def step_control(self) -> None:
         """Advance one control period (``substeps`` physics steps with constant efforts)."""
         self._apply_commands()
+        holding = any(cmd.hold_q is not None for cmd in self._commands.values())
         for _ in range(self.config.substeps):
+            if holding:
+                self._apply_holds()
             mujoco.mj_step(self.model, self.data)
 
     # --- outputs -----------------------------------------------------------------------
@@ -298,32 +470,31 @@ class Simulation:
         c = self.config
         return PinholeIntrinsics.from_vertical_fov(c.fovy_deg, c.camera_width, c.camera_height)
 
+    def make_camera(self) -> RgbdCamera:
+        """A renderer of the wrist camera (create and use it in one thread)."""
+        c = self.config
+        return RgbdCamera(
+            self.model, self._camera_id, c.camera_width, c.camera_height,
+            shadows=c.shadows, hidden_geoms=self._target_geoms(),
+        )  # fmt: skip
+
+    def frame(self, time: float, rgb: np.ndarray, depth: np.ndarray) -> CameraFrame:
+        """A CameraFrame of a render: depth beyond the sensor's range (or none) is invalid."""
+        depth[(depth <= 0.0) | (depth > self.config.depth_max_m)] = np.nan
+        k = self.intrinsics()
+        return CameraFrame(time, rgb, depth, k.fx, k.fy, k.cx, k.cy)
+
+    def camera_state(self) -> np.ndarray:
+        """What a render of this instant needs (the positions), for a camera in another thread."""
+        return self.data.qpos.copy()
+
     def render_camera(self, hide_target: bool = False) -> CameraFrame:
         """RGB and aligned depth (the same camera, so alignment is exact). ``hide_target``
         renders the scene without the target (a fault injection: the target out of sight)."""
         if self._renderer is None:
-            self._renderer = mujoco.Renderer(
-                self.model, self.config.camera_height, self.config.camera_width
-            )
-            flags = self._renderer.scene.flags
-            flags[mujoco.mjtRndFlag.mjRND_SHADOW] = self.config.shadows
-            flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = False
-            flags[mujoco.mjtRndFlag.mjRND_SKYBOX] = False
-        r = self._renderer
-        r.update_scene(self.data, camera=self._camera_id)
-        if hide_target:
-            target_geoms = self._target_geoms()
-            for i in range(r.scene.ngeom):
-                g = r.scene.geoms[i]
-                if g.objtype == mujoco.mjtObj.mjOBJ_GEOM and g.objid in target_geoms:
-                    g.pos[:] = (0.0, 0.0, -100.0)  # far below the floor: not seen
-        rgb = r.render().copy()
-        r.enable_depth_rendering()
-        depth = r.render().astype(np.float32)
-        r.disable_depth_rendering()
-        depth[(depth <= 0.0) | (depth > self.config.depth_max_m)] = np.nan
-        k = self.intrinsics()
-        return CameraFrame(self.time, rgb, depth, k.fx, k.fy, k.cx, k.cy)
+            self._renderer = self.make_camera()
+        rgb, depth = self._renderer.render(self.data, hide_target)
+        return self.frame(self.time, rgb, depth)
 
     def _target_geoms(self) -> set[int]:
         body = self._id(mujoco.mjtObj.mjOBJ_BODY, TARGET_BODY)

@@ -53,13 +53,37 @@ def make_controller(node: str, joints, group_of, feedforward, robot: RobotModel)
         grip = flat.get("gripper_max_effort", DEFAULT_GRIPPER_MAX_EFFORT)  # as the node reads it
         limits = with_gripper_effort(limits, float(grip))
     ff = feedforward(robot) if params.gravity_feedforward else None
-    return JointController(joints, limits, params.pid_config(joints, group_of, limits.effort), ff)
+    pid = params.pid_config(joints, group_of, limits.effort)
+    return JointController(joints, limits, pid, ff, params.delay)
+
+
+class Delays:
+    """Jittered loop delays: each state reaches the controllers ``d1`` after its stamp and their
+    command reaches the drives ``d2`` later, each uniform in [lo, hi] / 2 (so the loop delay is
+    in [lo, hi]); seeded. The controllers see ``d1`` (their clock minus the stamp), not ``d2``."""
+
+    def __init__(self, lo: float, hi: float, seed: int = 0):
+        self.lo, self.hi = lo, hi
+        self.rng = np.random.default_rng(seed)
+
+    def __call__(self) -> tuple[float, float]:
+        d1, d2 = self.rng.uniform(self.lo / 2, self.hi / 2, size=2)
+        return float(d1), float(d2)
 
 
 class ClosedLoop:
-    """MuJoCo world + both controllers; ``step()`` is one control period."""
+    """MuJoCo world + both controllers; ``step()`` is one control period.
 
-    def __init__(self, latency_periods: int = 0, gravity_feedforward: bool = True):
+    Commands act on the physics as a real loop's would: ``latency_periods`` control periods
+    after their state (0: lockstep, the next physics step), or after a random delay from
+    ``delays`` (a :class:`Delays`); the newest command that is due drives the actuators."""
+
+    def __init__(
+        self,
+        latency_periods: int = 0,
+        gravity_feedforward: bool = True,
+        delays: Delays | None = None,
+    ):
         self.model = mujoco.MjModel.from_xml_path(str(world_mjcf_path()))
         assert self.model.opt.timestep == PHYSICS_DT
         self.data = mujoco.MjData(self.model)
@@ -92,9 +116,11 @@ class ClosedLoop:
         self.controllers = [self.leg, self.arm]
         for controller in self.controllers:
             controller.feedforward_enabled = gravity_feedforward
-        # Commands computed but not yet applied: a free-running bridge answers a period late.
-        self._in_flight: list[dict[str, float]] = []
+        # Commands computed but not yet applied: (time they act, their state's stamp, efforts).
+        self._in_flight: list[tuple[float, float, dict[str, float]]] = []
+        self._applied_stamp = -np.inf
         self.latency_periods = latency_periods
+        self.delays = delays
 
     @property
     def time(self) -> float:
@@ -110,19 +136,37 @@ class ClosedLoop:
 
     def step(self) -> None:
         """Joint state -> one command per controller -> 5 physics steps."""
-        q, qd = self.data.qpos[self.qadr], self.data.qvel[self.vadr]
+        q, qd = self.data.qpos[self.qadr].copy(), self.data.qvel[self.vadr].copy()
+        stamp = self.time
+        d1, d2 = self.delays() if self.delays is not None else (0.0, 0.0)
         all_positions = dict(zip(names.ALL_JOINTS, q, strict=True))
         command: dict[str, float] = {}
         for controller in self.controllers:
             state = select_joint_state(names.ALL_JOINTS, q, qd, controller.joints)
             assert not isinstance(state, str), state
-            tau = controller.update(self.time, state.positions, state.velocities, all_positions)
+            tau = controller.update(
+                stamp, state.positions, state.velocities, all_positions, now=stamp + d1
+            )
             command.update(zip(controller.joints, tau, strict=True))
-        self._in_flight.append(command)
-        if len(self._in_flight) > self.latency_periods:
-            for joint, effort in self._in_flight.pop(0).items():
+        acts = stamp + d1 + d2 + self.latency_periods * CONTROL_DT
+        self._in_flight.append((acts, stamp, command))
+        for _ in range(SUBSTEPS):
+            self._apply_due()
+            mujoco.mj_step(self.model, self.data)
+
+    def _apply_due(self) -> None:
+        """The newest command whose time has come drives the actuators (older ones are dropped,
+        as a drive keeps only the newest)."""
+        now = self.time + 1e-9
+        due = [c for c in self._in_flight if c[0] <= now]
+        if not due:
+            return
+        self._in_flight = [c for c in self._in_flight if c[0] > now]
+        acts, stamp, command = max(due, key=lambda c: c[1])
+        if stamp > self._applied_stamp:
+            self._applied_stamp = stamp
+            for joint, effort in command.items():
                 self.data.ctrl[self.act[joint]] = effort
-        mujoco.mj_step(self.model, self.data, nstep=SUBSTEPS)
 
     def run(self, seconds: float, each=None) -> None:
         for _ in range(round(seconds / CONTROL_DT)):
@@ -132,13 +176,18 @@ class ClosedLoop:
 
 
 @pytest.fixture(
-    params=[(0, True), (1, True), (0, False)],
-    ids=["lockstep", "one-period-late", "no-feedforward"],
+    params=[(0, True, None), (1, True, None), (0, False, None), (0, True, (0.005, 0.05))],
+    ids=["lockstep", "one-period-late", "no-feedforward", "delayed-5-50ms"],
 )
 def loop(request) -> ClosedLoop:
-    """As the lockstep bridge runs; a period late (free-running bridge); feed-forward off."""
-    latency, feedforward = request.param
-    return ClosedLoop(latency_periods=latency, gravity_feedforward=feedforward)
+    """As the lockstep bridge runs; a period late; feed-forward off; a real-time loop whose
+    state-to-command delay jitters between 5 and 50 ms."""
+    latency, feedforward, delays = request.param
+    return ClosedLoop(
+        latency_periods=latency,
+        gravity_feedforward=feedforward,
+        delays=None if delays is None else Delays(*delays, seed=1),
+    )
 
 
 def test_stands_for_10_s_within_3_cm_and_joint_limits(loop: ClosedLoop):

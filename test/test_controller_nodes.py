@@ -13,7 +13,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from ros_helpers import spin_until
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64, Float64MultiArray
+from std_msgs.msg import Float64
 from std_srvs.srv import SetBool
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
@@ -32,7 +32,7 @@ WAIT_S = 10.0
 
 def overrides(node: str, **changes) -> list[Parameter]:
     flat = load_parameters_file(REPO / "config" / f"{node}.yaml", node)
-    flat.pop("use_sim_time")  # no /clock here; the controllers run on joint-state stamps anyway
+    flat.pop("use_sim_time", None)  # no /clock here; the controllers run on joint-state stamps
     flat.update(changes)
     return [Parameter(name, value=value) for name, value in flat.items()]
 
@@ -56,7 +56,7 @@ class Rig:
         }
         self._command_subs = {
             topic: self.node.create_subscription(
-                Float64MultiArray, topic, lambda m, s=store: s.append(list(m.data)), RELIABLE
+                JointState, topic, lambda m, s=store: s.append(list(m.effort)), RELIABLE
             )
             for topic, store in self.commands.items()
         }
@@ -133,6 +133,8 @@ def test_one_command_of_12_efforts_per_state(leg):
 def test_bad_states_are_rejected_counted_and_answered_with_nothing(leg):
     rig, node = leg
     rig.states.publish(rig.state(1.0, lf_kfe=math.nan))
+    # the controller keeps only the newest state (a burst collapses to it): one at a time
+    assert rig.until(lambda: node.counters.rejected_states == 1)
     missing = rig.state(1.005)
     missing.name, missing.position = missing.name[1:], missing.position[1:]
     missing.velocity = missing.velocity[1:]

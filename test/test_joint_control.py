@@ -304,7 +304,8 @@ def test_config_files_parse(node, groups):
     flat = load_parameters_file(REPO / "config" / f"{node}.yaml", node)
     params = ControllerParams.from_flat(flat, groups)
     assert set(params.gains) == set(groups)
-    assert flat["use_sim_time"] is True and params.gravity_feedforward
+    # the clock follows the simulator's mode (grasp_launch sets use_sim_time), not the file
+    assert "use_sim_time" not in flat and params.gravity_feedforward
 
 
 def test_params_missing_gains_rejected():

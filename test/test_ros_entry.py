@@ -24,7 +24,7 @@ def test_an_executor_error_after_shutdown_is_a_clean_stop(monkeypatch):
         rclpy.shutdown()  # what the SIGINT handler does
         raise RuntimeError("Unable to convert call argument '0' to Python object")
 
-    monkeypatch.setattr(ros_entry.rclpy, "spin", spin)
+    monkeypatch.setattr(ros_entry, "spin", spin)
     ros_entry.spin_node(_Probe, [])
     assert not rclpy.ok()
 
@@ -33,7 +33,7 @@ def test_an_executor_error_while_running_is_raised(monkeypatch):
     def spin(node):
         raise RuntimeError("a real failure")
 
-    monkeypatch.setattr(ros_entry.rclpy, "spin", spin)
+    monkeypatch.setattr(ros_entry, "spin", spin)
     with pytest.raises(RuntimeError, match="a real failure"):
         ros_entry.spin_node(_Probe, [])
     assert not rclpy.ok()  # shut down on the way out all the same

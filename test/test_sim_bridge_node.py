@@ -11,7 +11,6 @@ from rclpy.qos import qos_profile_sensor_data
 from ros_helpers import NodeProcess, spin_until, stamp_seconds
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import CameraInfo, Image, JointState
-from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 
 from quadruped_grasp import names
@@ -42,28 +41,49 @@ def start_sim(child_env, tmp_path, *extra: str) -> NodeProcess:
 
 
 def test_publishes_state_clock_camera_and_ground_truth(probe, child_env, tmp_path):
+    """The probe stands in for the leg controller in lockstep and answers the states only once
+    every subscription has matched, so the simulation waits for it: the frames it checks are
+    the first ones, taken before the uncontrolled robot sinks (not whatever discovery left)."""
     node, executor = probe
     got: dict[str, list] = {k: [] for k in ("js", "clock", "color", "depth", "info")}
-    node.create_subscription(JointState, names.JOINT_STATES, got["js"].append, 10)
-    node.create_subscription(Clock, names.CLOCK, got["clock"].append, 10)
-    node.create_subscription(Image, names.COLOR_IMAGE, got["color"].append, qos_profile_sensor_data)
-    node.create_subscription(Image, names.DEPTH_IMAGE, got["depth"].append, qos_profile_sensor_data)
-    node.create_subscription(
-        CameraInfo, names.COLOR_CAMERA_INFO, got["info"].append, qos_profile_sensor_data
-    )
-    sim = start_sim(child_env, tmp_path, "-p", "lockstep_controllers:=['']")
+    subs = [
+        node.create_subscription(JointState, names.JOINT_STATES, got["js"].append, 10),
+        node.create_subscription(Clock, names.CLOCK, got["clock"].append, 10),
+        node.create_subscription(Image, names.COLOR_IMAGE, got["color"].append, qos_profile_sensor_data),
+        node.create_subscription(Image, names.DEPTH_IMAGE, got["depth"].append, qos_profile_sensor_data),
+        node.create_subscription(
+            CameraInfo, names.COLOR_CAMERA_INFO, got["info"].append, qos_profile_sensor_data
+        ),
+    ]  # fmt: skip
+    answer = node.create_publisher(JointState, names.LEG_COMMANDS, 10)
+    answered: set[float] = set()
+
+    def answer_the_newest_state() -> None:
+        if not got["js"] or not all(s.get_publisher_count() for s in subs):
+            return
+        state = got["js"][-1]
+        if stamp_seconds(state.header.stamp) not in answered:
+            answered.add(stamp_seconds(state.header.stamp))
+            command = JointState(name=list(names.LEG_JOINTS), effort=[0.0] * 12)
+            command.header.stamp = state.header.stamp
+            answer.publish(command)
+
+    def enough() -> bool:
+        answer_the_newest_state()
+        return all(len(v) >= 3 for v in got.values())
+
+    sim = start_sim(child_env, tmp_path, "-p", "lockstep_controllers:=['leg_controller']")
     try:
-        assert spin_until(node, executor, lambda: all(len(v) >= 3 for v in got.values()), 30), {
-            k: len(v) for k, v in got.items()
-        }
+        assert spin_until(node, executor, enough, 30), {k: len(v) for k, v in got.items()}
     finally:
         assert sim.stop() == 0, sim.output()
     js = got["js"][-1]
     assert tuple(js.name) == names.ALL_JOINTS
     assert len(js.position) == len(js.velocity) == len(js.effort) == len(names.ALL_JOINTS)
     assert stamp_seconds(got["clock"][-1].clock) > 0.0
-    # the first frame: without controllers the robot sinks to the ground afterwards
+    # an early frame: without controllers the robot sinks to the ground afterwards
     color, depth, info = got["color"][0], got["depth"][0], got["info"][0]
+    assert stamp_seconds(color.header.stamp) <= 0.2, "the simulation ran on without the probe"
     assert color.encoding == "rgb8" and depth.encoding == "16UC1"
     assert image_to_numpy(color).shape == (120, 160, 3)
     assert np.nanmax(depth_to_metres(depth)) > 0.3
@@ -77,7 +97,7 @@ def test_publishes_state_clock_camera_and_ground_truth(probe, child_env, tmp_pat
 
 def test_rejects_and_counts_bad_commands_without_crashing(probe, child_env, tmp_path):
     node, executor = probe
-    pub = node.create_publisher(Float64MultiArray, names.LEG_COMMANDS, 10)
+    pub = node.create_publisher(JointState, names.LEG_COMMANDS, 10)
     states: list = []
     node.create_subscription(JointState, names.JOINT_STATES, states.append, 10)
     rejected: dict[str, int] = {}
@@ -93,8 +113,8 @@ def test_rejects_and_counts_bad_commands_without_crashing(probe, child_env, tmp_
     try:
         assert spin_until(node, executor, lambda: pub.get_subscription_count() > 0, 20)
         assert spin_until(node, executor, lambda: len(states) > 0, 20)
-        pub.publish(Float64MultiArray(data=[0.0] * 5))
-        pub.publish(Float64MultiArray(data=[float("nan")] * 12))
+        pub.publish(JointState(effort=[0.0] * 5))
+        pub.publish(JointState(effort=[float("nan")] * 12))
         assert spin_until(node, executor, lambda: rejected.get("leg_controller") == 2, 10), rejected
         n = len(states)
         assert spin_until(node, executor, lambda: len(states) > n + 10, 10), "sim stopped"
@@ -106,7 +126,7 @@ def test_rejects_and_counts_bad_commands_without_crashing(probe, child_env, tmp_
 
 def test_lockstep_advances_only_when_the_controllers_answer(probe, child_env, tmp_path):
     node, executor = probe
-    pub = node.create_publisher(Float64MultiArray, names.LEG_COMMANDS, 10)
+    pub = node.create_publisher(JointState, names.LEG_COMMANDS, 10)
     stamps: list[float] = []
     answers = {"left": 10}
 
@@ -114,7 +134,9 @@ def test_lockstep_advances_only_when_the_controllers_answer(probe, child_env, tm
         stamps.append(stamp_seconds(msg.header.stamp))
         if answers["left"] > 0:
             answers["left"] -= 1
-            pub.publish(Float64MultiArray(data=[0.0] * 12))
+            command = JointState(name=list(names.LEG_JOINTS), effort=[0.0] * 12)
+            command.header.stamp = msg.header.stamp  # answers this state
+            pub.publish(command)
 
     node.create_subscription(JointState, names.JOINT_STATES, on_state, 10)
     sim = start_sim(

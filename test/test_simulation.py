@@ -56,17 +56,87 @@ def test_unknown_group_is_rejected(sim):
         sim.set_command("gripper", [0.0])
 
 
-def test_stale_commands_are_zeroed(sim):
+def test_stale_commands_are_zeroed_when_asked_to(sim):
+    """command_loss zero, the old behaviour, only as an explicit choice."""
+    zeroing = Simulation(SimConfig(command_loss="zero"))
+    try:
+        zeroing.reset()
+        zeroing.set_command(names.ARM_CONTROLLER_NODE, [10.0] * 6)
+        zeroing.step_control()
+        arm_ids = [zeroing.model.actuator(j).id for j in names.ARM_CONTROLLER_JOINTS]
+        assert np.all(zeroing.data.ctrl[arm_ids] == 10.0)
+        steps = int(zeroing.config.command_timeout / zeroing.config.control_dt) + 2
+        for _ in range(steps):
+            zeroing.step_control()
+        assert np.all(zeroing.data.ctrl[arm_ids] == 0.0)
+        assert zeroing.stale_zeroed[names.ARM_CONTROLLER_NODE] >= 1
+    finally:
+        zeroing.close()
+
+
+def test_a_lost_command_stream_makes_the_drives_hold_not_let_go(sim):
+    """The default: after command_timeout without a command the drives keep the last effort
+    and servo the position where the stream was lost, counted as one fallback."""
+    sim.reset(make_scenario("idle").layout)
+    legs = [sim.model.actuator(j).id for j in names.LEG_JOINTS]
+    q = sim._qpos_of[names.LEG_CONTROLLER_NODE]
+    drive = sim.drives[names.LEG_CONTROLLER_NODE]
+    fallbacks, periods = drive.fallbacks, drive.fallback_periods
+    sim.set_command(names.LEG_CONTROLLER_NODE, np.zeros(12))  # enabled, then silent
+    for _ in range(int(sim.config.command_timeout / sim.config.control_dt) + 2):
+        sim.step_control()
+    assert sim.holding(names.LEG_CONTROLLER_NODE)
+    held = sim._commands[names.LEG_CONTROLLER_NODE].hold_q.copy()
+    for _ in range(200):  # 1 s
+        sim.step_control()
+    assert drive.fallbacks == fallbacks + 1 and drive.fallback_periods > periods + 200
+    assert np.abs(sim.data.qpos[q] - held).max() < 0.05  # the stiff hold keeps the joints
+    assert sim.base_pose()[0][2] > 0.5  # the robot is still up (zero effort: it sinks, below)
+    assert np.any(sim.data.ctrl[legs] != 0.0)
+    sim.set_command(names.LEG_CONTROLLER_NODE, np.zeros(12))  # the stream is back
+    sim.step_control()
+    assert not sim.holding(names.LEG_CONTROLLER_NODE)
+
+
+def test_efforts_beyond_the_actuator_limits_are_saturated_or_refused(sim):
     sim.reset()
-    sim.set_command(names.ARM_CONTROLLER_NODE, [10.0] * 6)
+    drive = sim.drives[names.LEG_CONTROLLER_NODE]
+    saturated, rejected = drive.saturated, drive.rejected  # (counted over the sim's life)
+    limit = sim.effort_limits[names.LEG_CONTROLLER_NODE]
+    over = limit * 1.5
+    assert sim.set_command(names.LEG_CONTROLLER_NODE, over) is True  # saturated
+    sim.step_control()
+    legs = [sim.model.actuator(j).id for j in names.LEG_JOINTS]
+    np.testing.assert_allclose(sim.data.ctrl[legs], limit)
+    assert drive.saturated == saturated + 1
+    with pytest.raises(CommandRejected, match="actuator limit"):
+        sim.set_command(names.LEG_CONTROLLER_NODE, np.full(12, 1e12))
+    sim.step_control()
+    np.testing.assert_allclose(sim.data.ctrl[legs], limit)  # the last good one stays
+    assert drive.rejected == rejected + 1
+
+
+def test_commands_by_name_are_reordered_and_wrong_names_refused(sim):
+    sim.reset()
+    order = list(reversed(names.LEG_JOINTS))
+    efforts = np.arange(12.0)
+    sim.set_command(names.LEG_CONTROLLER_NODE, efforts, order)
+    sim.step_control()
+    ctrl = {j: sim.data.ctrl[sim.model.actuator(j).id] for j in names.LEG_JOINTS}
+    assert [ctrl[j] for j in order] == list(efforts)
+    for bad in ([*order[:-1], order[0]], [*order[:-1], "arm_joint_1"]):
+        with pytest.raises(CommandRejected, match="names"):
+            sim.set_command(names.LEG_CONTROLLER_NODE, efforts, bad)
+
+
+def test_an_answer_to_an_older_state_does_not_replace_a_newer_one(sim):
+    sim.reset()
+    sim.set_command(names.ARM_CONTROLLER_NODE, [5.0] * 6, stamp=2.0)
+    sim.set_command(names.ARM_CONTROLLER_NODE, [9.0] * 6, stamp=1.0)
     sim.step_control()
     arm_ids = [sim.model.actuator(j).id for j in names.ARM_CONTROLLER_JOINTS]
-    assert np.all(sim.data.ctrl[arm_ids] == 10.0)
-    steps = int(sim.config.command_timeout / sim.config.control_dt) + 2
-    for _ in range(steps):
-        sim.step_control()
-    assert np.all(sim.data.ctrl[arm_ids] == 0.0)
-    assert sim.stale_zeroed[names.ARM_CONTROLLER_NODE] >= 1
+    assert np.all(sim.data.ctrl[arm_ids] == 5.0)
+    assert sim.drives[names.ARM_CONTROLLER_NODE].out_of_order >= 1
 
 
 def test_physics_substeps_per_control_period(sim):

@@ -1,28 +1,46 @@
-"""Grasp datasets: Cornell and Jacquard loaders, and the synthetic Jacquard-format generator."""
+"""Grasp datasets: Cornell and Jacquard loaders, and the synthetic Jacquard-format generator.
+
+The loaders need torch; they are imported on first use (PEP 562), so code that only needs the
+gripper model or the label maker (``labels``), such as the GDC node, does not import torch.
+"""
 
 from __future__ import annotations
 
+import importlib
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
-from .base import AugmentConfig, GraspDataset, GraspView, Sample, Splits, make_splits
-from .cornell import CornellDataset
-from .jacquard import JacquardDataset
+if TYPE_CHECKING:
+    from .base import GraspDataset
 
-__all__ = [
-    "AugmentConfig",
-    "CornellDataset",
-    "GraspDataset",
-    "GraspView",
-    "JacquardDataset",
-    "Sample",
-    "Splits",
-    "make_splits",
-    "open_dataset",
-]
+_LAZY = {
+    "AugmentConfig": ".base",
+    "GraspDataset": ".base",
+    "GraspView": ".base",
+    "Sample": ".base",
+    "Splits": ".base",
+    "make_splits": ".base",
+    "CornellDataset": ".cornell",
+    "JacquardDataset": ".jacquard",
+}
+
+__all__ = [*_LAZY, "open_dataset"]
+
+
+def __getattr__(name: str) -> Any:
+    module = _LAZY.get(name)
+    if module is None:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    value = getattr(importlib.import_module(module, __name__), name)
+    globals()[name] = value
+    return value
 
 
 def open_dataset(root: str | Path, output_size: int, kind: str = "auto", **kwargs) -> GraspDataset:
     """Open ``root`` as a 'cornell' or 'jacquard' dataset; 'auto' looks at the file names."""
+    from .cornell import CornellDataset
+    from .jacquard import JacquardDataset
+
     root = Path(root)
     if not root.is_dir():
         raise FileNotFoundError(f"dataset folder {root} does not exist")
