@@ -15,6 +15,7 @@ import argparse
 import json
 import math
 import os
+import signal
 import sys
 import time
 from dataclasses import asdict, dataclass, field
@@ -34,7 +35,7 @@ from trajectory_msgs.msg import JointTrajectory
 from grasp_eval.episode_record import FrameSink, write_episode
 from grasp_eval.graph import launch_graph, stop_graph
 from grasp_eval.ground_truth import GroundTruthGrasp, pose_se3
-from grasp_launch.launch import LaunchError, ParamOverride
+from grasp_launch.launch import LaunchError, ParamOverride, with_dds_profile
 from jtp_planner.kinematics import ArmKinematics
 from jtp_planner.visibility import view_angle
 from quadruped_grasp import names
@@ -140,6 +141,9 @@ class EpisodeResult:
     lift_m: float
     sim_time_s: float
     wall_time_s: float
+    # wall s from the first joint state to the end: sim_time_s over it is the episode's
+    # real-time factor (lockstep: how fast the graph runs; real time: 1 when it keeps up)
+    wall_running_s: float = math.nan
     phases: list[str] = field(default_factory=list)
     faults: list[str] = field(default_factory=list)  # what was injected, when (sim s)
     diagnostics: dict = field(default_factory=dict)  # each node's last /diagnostics values
@@ -159,6 +163,7 @@ class EpisodeRecorder(Node):
         super().__init__("scenario_recorder", **kwargs)
         self._relative = relative_time
         self._t0: float | None = None
+        self.first_state_wall: float | None = None
         self.robot = RobotModel()
         self.kin = ArmKinematics(self.robot)
         self._frames = (names.EE_FRAME, *(f"{leg}_hip" for leg in names.LEGS))
@@ -281,6 +286,8 @@ class EpisodeRecorder(Node):
 
     def _on_state(self, msg: JointState) -> None:
         self.now = self._time(msg.header.stamp)
+        if self.first_state_wall is None:
+            self.first_state_wall = time.monotonic()
         self._n += 1
         if self._n % self._state_every or self.base is None or self.target is None:
             return
@@ -322,6 +329,7 @@ def run_episode(
         raise ValueError(f"unknown scenario '{scenario}' (one of {', '.join(SCENARIOS)})")
     domain = domain if domain is not None else 91 + os.getpid() % 9  # tools: 91..99
     env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    with_dds_profile(os.environ)  # the recorder (this process) too
     params = [
         f"sim_bridge:scenario:={scenario}",
         f"sim_bridge:seed:={seed}",
@@ -406,6 +414,7 @@ def run_episode(
                 gdc_restarted = True
                 fault_log.append(f"gdc restarted at {rec.now:.2f} s")
     finally:
+        end_wall = time.monotonic()
         for sink in rec.sinks.values():
             sink.close()
         executor.shutdown()
@@ -456,6 +465,9 @@ def run_episode(
         lift_m=lift,
         sim_time_s=rec.now,
         wall_time_s=time.monotonic() - wall0,
+        wall_running_s=(
+            end_wall - rec.first_state_wall if rec.first_state_wall is not None else math.nan
+        ),
         phases=[p for _, p in rec.phases],
         faults=fault_log,
         diagnostics=rec.diagnostics,
@@ -529,12 +541,24 @@ def _print(r: EpisodeResult) -> None:
         f"{100 * r.detection_error_median_m:.1f} cm), grasp error "
         f"{100 * r.final_grasp_error_m:.1f} cm ({100 * r.final_grasp_offset_m[1]:.1f} across the "
         f"bag), lift {100 * r.lift_m:.1f} cm, "
-        f"sim {r.sim_time_s:.1f} s in {r.wall_time_s:.0f} s wall"
+        f"sim {r.sim_time_s:.1f} s in {r.wall_time_s:.0f} s wall "
+        f"(real-time factor {r.sim_time_s / r.wall_running_s:.2f} from the first state)"
         + (f"; faults: {', '.join(r.faults)}" if r.faults else "")
     )
 
 
+def _stop_on_sigterm() -> None:
+    """SIGTERM (a timeout, a CI runner) stops like Ctrl-C: the episode's graph is shut down in
+    run_episode's ``finally`` instead of outliving this process."""
+
+    def handler(signum, _frame):
+        raise KeyboardInterrupt(f"signal {signum}")
+
+    signal.signal(signal.SIGTERM, handler)
+
+
 def main(argv=None) -> int:
+    _stop_on_sigterm()
     parser = argparse.ArgumentParser(prog="grasp_scenario", description=__doc__.split("\n\n")[0])
     sub = parser.add_subparsers(dest="command", required=True)
     run = sub.add_parser("run", help="one episode")

@@ -498,14 +498,27 @@ def plan_children(
         for override in params:
             if override.node == spec.name:
                 ros_args += ["-p", f"{override.name}:={override.value}"]
-        env = None
+        env = with_dds_profile(dict(os.environ), config_dir)
         if command.pythonpath:
-            env = dict(os.environ)
             env["PYTHONPATH"] = os.pathsep.join(
                 p for p in (command.pythonpath, env.get("PYTHONPATH", "")) if p
             )
         children.append(ChildSpec(spec.name, (*command.command, *ros_args), env))
     return children
+
+
+DDS_PROFILE_FILE = "fastdds.xml"
+DDS_PROFILE_ENV = "FASTRTPS_DEFAULT_PROFILES_FILE"
+
+
+def with_dds_profile(env: dict[str, str], config_dir: Path | None = None) -> dict[str, str]:
+    """``env`` with the graph's Fast DDS profile (config/fastdds.xml: fast reliable repairs of
+    fragmented images, large socket buffers), unless the user chose one already."""
+    if DDS_PROFILE_ENV not in env:
+        path = (default_config_dir() if config_dir is None else Path(config_dir)) / DDS_PROFILE_FILE
+        if path.is_file():
+            env[DDS_PROFILE_ENV] = str(path.absolute())
+    return env
 
 
 def _positive_seconds(text: str) -> float:

@@ -65,6 +65,10 @@ class SimBridgeConfig:
     perception_timeout: float = field(
         default=3.0, metadata=param("wall s after which a silent gdc is not waited for", min=1e-3)
     )
+    perception_startup_timeout: float = field(
+        default=60.0,
+        metadata=param("wall s lockstep_perception waits at t=0 for a perception node", min=0.0),
+    )
 
     def __post_init__(self) -> None:
         # [''] (a ROS string array cannot be empty on the command line) means "none"

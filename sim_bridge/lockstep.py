@@ -18,6 +18,8 @@ import time
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 
+from quadruped_grasp.diagnostics import RollingStats
+
 FRAME_STAMP_TOLERANCE = 1e-6  # s: /gdc/frame_done names the frame by its stamp
 
 
@@ -43,6 +45,7 @@ class LockstepBarrier:
         self.resend_after = float(resend_after)
         self.clock = clock
         self.perception_timeouts = 0
+        self.perception_wait = RollingStats(200)  # wall s from a frame to its frame_done
         self._answered: set[str] = set()
         self._awaiting_frame: float | None = None  # stamp of the frame perception still owes
         self._awaiting_since = 0.0
@@ -73,6 +76,7 @@ class LockstepBarrier:
             and abs(stamp - self._awaiting_frame) < FRAME_STAMP_TOLERANCE
         ):
             self._awaiting_frame = None
+            self.perception_wait.add(self.clock() - self._awaiting_since)
         return returned
 
     # --- decisions -------------------------------------------------------------------------

@@ -255,6 +255,7 @@ class SimBridgeNode(Node):
         problems += new
         if self.lockstep_perception:
             values["perception_timeouts"] = str(self.perception_timeouts)
+            values.update(self.barrier.perception_wait.summary_ms("perception_wait"))
         if self.camera_drop_rate > 0.0:
             values["dropped_frames"] = str(self.dropped_frames)
         values["camera_skipped_frames"] = str(self.camera.skipped)
@@ -290,6 +291,8 @@ class SimBridgeNode(Node):
         executor = make_executor(self.context)
         executor.add_node(self)
         try:
+            if self.lockstep_perception:
+                self._wait_for_perception(executor)
             self.publish_state()
             if self.mode == "lockstep":
                 self._run_lockstep(executor)
@@ -297,6 +300,26 @@ class SimBridgeNode(Node):
                 self._run_realtime(executor)
         finally:
             executor.shutdown()
+
+    def _wait_for_perception(self, executor) -> None:
+        """Lockstep with perception in the loop starts once a perception node is listening to
+        the camera and answers /gdc/frame_done: time does not run while gdc loads its networks
+        (it would otherwise run ``perception_timeout`` without perception). After
+        ``perception_startup_timeout`` it starts without (warned)."""
+        deadline = time.monotonic() + self.params.perception_startup_timeout
+        while rclpy.ok(context=self.context):
+            if self.color_pub.get_subscription_count() > 0 and self.count_publishers(
+                names.GDC_FRAME_DONE
+            ):
+                self.get_logger().info("lockstep: perception is up; starting")
+                return
+            if time.monotonic() > deadline:
+                self.get_logger().warning(
+                    f"lockstep: no perception node after "
+                    f"{self.params.perception_startup_timeout:.0f} s; starting without"
+                )
+                return
+            executor.spin_once(timeout_sec=0.05)
 
     def _run_lockstep(self, executor) -> None:
         while rclpy.ok(context=self.context):

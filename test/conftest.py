@@ -14,6 +14,8 @@ REPO = Path(__file__).resolve().parents[1]
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
+# The graph's Fast DDS profile (fast repairs of fragmented images), as grasp_launch sets it.
+os.environ.setdefault("FASTRTPS_DEFAULT_PROFILES_FILE", str(REPO / "config" / "fastdds.xml"))
 
 
 @pytest.fixture
