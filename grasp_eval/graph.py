@@ -149,3 +149,32 @@ def stop_graph(proc: subprocess.Popen, timeout: float = 30.0) -> int:
             os.killpg(proc.pid, signal.SIGKILL)
             proc.wait()
     return proc.returncode
+
+
+def _node_of(pid: int) -> str | None:
+    try:
+        cmd = Path(f"/proc/{pid}/cmdline").read_bytes().split(b"\0")
+    except OSError:
+        return None
+    text = " ".join(c.decode(errors="replace") for c in cmd)
+    for node in NODES_BY_NAME:
+        if f"{node}_node" in text or f"/{node}_node" in text:
+            return node
+    return None
+
+
+def graph_processes(launcher_pid: int) -> dict[str, int]:
+    """The node processes the grasp_launch process started (its children, by node)."""
+    out = {}
+    for entry in Path("/proc").iterdir():
+        if not entry.name.isdigit():
+            continue
+        try:
+            ppid = int((entry / "stat").read_text().rsplit(")", 1)[1].split()[1])
+        except (OSError, ValueError, IndexError):
+            continue
+        if ppid == launcher_pid:
+            node = _node_of(int(entry.name))
+            if node is not None:
+                out[node] = int(entry.name)
+    return out

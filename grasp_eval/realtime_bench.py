@@ -31,7 +31,7 @@ from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.context import Context
 from std_msgs.msg import String
 
-from grasp_eval.graph import launch_graph, stop_graph
+from grasp_eval.graph import graph_processes, launch_graph, stop_graph
 from grasp_eval.scenario_runner import ALL_NODES, EpisodeRecorder, run_episode
 from grasp_launch.launch import with_dds_profile
 from quadruped_grasp import names
@@ -63,35 +63,6 @@ def _rss_mb(pid: int) -> float:
     except OSError:
         pass
     return math.nan
-
-
-def _node_of(pid: int) -> str | None:
-    try:
-        cmd = Path(f"/proc/{pid}/cmdline").read_bytes().split(b"\0")
-    except OSError:
-        return None
-    text = " ".join(c.decode(errors="replace") for c in cmd)
-    for node in ALL_NODES:
-        if f"{node}_node" in text or f"/{node}_node" in text:
-            return node
-    return None
-
-
-def graph_processes(launcher_pid: int) -> dict[str, int]:
-    """The node processes the grasp_launch process started (its children, by node)."""
-    out = {}
-    for entry in Path("/proc").iterdir():
-        if not entry.name.isdigit():
-            continue
-        try:
-            ppid = int((entry / "stat").read_text().rsplit(")", 1)[1].split()[1])
-        except (OSError, ValueError, IndexError):
-            continue
-        if ppid == launcher_pid:
-            node = _node_of(int(entry.name))
-            if node is not None:
-                out[node] = int(entry.name)
-    return out
 
 
 def measure_realtime(

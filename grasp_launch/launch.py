@@ -427,14 +427,29 @@ def parse_node_list(text: str) -> list[str]:
     return [spec.name for spec in NODES if spec.name in requested]
 
 
-def sim_time_for_mode(params: Sequence[ParamOverride]) -> bool | None:
-    """The nodes' use_sim_time for a simulator mode given on the command line: lockstep runs on
-    the simulator's /clock, real time on the system clock (the simulator then stamps with it, as
-    a robot's driver does). None when no mode is given: the config files decide."""
+def sim_time_for_mode(
+    params: Sequence[ParamOverride], sim_bridge_config: Path | None = None
+) -> bool | None:
+    """The nodes' use_sim_time for the simulator's mode: lockstep runs on the simulator's /clock,
+    real time on the system clock (the simulator then stamps with it, as a robot's driver does).
+    The mode comes from ``--param sim_bridge:mode:=...``, else from the sim_bridge config file,
+    else the bridge's default (realtime). None when the simulator is not part of the run: the
+    config files decide."""
     modes = [p.value for p in params if p.node == SIM_BRIDGE and p.name == "mode"]
-    if not modes:
+    if modes:
+        return modes[-1] == "lockstep"
+    if sim_bridge_config is None:
         return None
-    return modes[-1] == "lockstep"
+    import yaml
+
+    try:
+        content = yaml.safe_load(sim_bridge_config.read_text(encoding="utf-8")) or {}
+    except (OSError, yaml.YAMLError):
+        return None  # check_config_file reports it
+    node = content.get(SIM_BRIDGE, {}) if isinstance(content, dict) else {}
+    ros_params = node.get("ros__parameters", {}) if isinstance(node, dict) else {}
+    mode = ros_params.get("mode", "realtime") if isinstance(ros_params, dict) else "realtime"
+    return mode == "lockstep"
 
 
 def plan_children(
@@ -483,11 +498,14 @@ def plan_children(
             )
         if override.node not in selected:
             raise LaunchError(f"--param for node '{override.node}', which is not being started")
-    if sim_time is None:
-        sim_time = sim_time_for_mode(params)
     config_dir = default_config_dir() if config_dir is None else Path(config_dir)
     if not config_dir.is_dir():
         raise LaunchError(f"config directory not found: {config_dir}")
+    if sim_time is None:
+        bridge = NODES_BY_NAME[SIM_BRIDGE]
+        sim_time = sim_time_for_mode(
+            params, config_dir / bridge.config_file if bridge.name in selected else None
+        )
     children = []
     for spec, command in resolved:
         config_file = (config_dir / spec.config_file).absolute()
@@ -554,9 +572,9 @@ def build_parser() -> argparse.ArgumentParser:
         "--sim-time",
         action=argparse.BooleanOptionalAction,
         default=None,
-        help="set use_sim_time on every node but the clock source (default: true with "
-        "--param sim_bridge:mode:=lockstep, false with mode realtime, else as in the config "
-        "files)",
+        help="set use_sim_time on every node but the clock source (default: true when "
+        "sim_bridge runs in lockstep, false when it runs in real time, both read from --param "
+        "sim_bridge:mode:=... or its config file; without sim_bridge, as in the config files)",
     )
     parser.add_argument(
         "--param",

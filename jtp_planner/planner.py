@@ -333,6 +333,7 @@ class JointTrajectoryPlanner:
     # --- state ------------------------------------------------------------------------------
     def reset(self) -> None:
         self.phase = Phase.IDLE
+        self._pending: tuple[GraspPose, float] | None = None  # a pose that came before the arm
         self._ep = _Episode()
         self.joints = MeasuredJoints(self.config.grasp.stall_window)
         self.estimator.reset()
@@ -447,8 +448,9 @@ class JointTrajectoryPlanner:
         if stamp < self.joints.stamp - cfg.target.max_pose_age:
             return self._out(ignored, reason="stale grasp pose ignored")
         theta = self.theta_real
-        if theta is None:
-            return self._out(ignored, reason="no arm joint state yet: grasp pose ignored")
+        if theta is None:  # planned by the first tick with the arm's state, if still fresh
+            self._pending = (grasp, float(stamp))
+            return self._out(ignored, reason="no arm joint state yet: grasp pose kept for later")
         gated = self.current_grasp() if self.phase is Phase.APPROACH else None
         jump = self.estimator.outlier_jump(grasp, float(stamp), gated, ep.grasp_stamp)
         if jump is not None:
@@ -518,6 +520,10 @@ class JointTrajectoryPlanner:
         """Advance Algorithm 1: replan, switch to the blind approach, close the jaw."""
         ep, cfg = self._ep, self.config
         theta = self.theta_real
+        if self._pending is not None and theta is not None:
+            grasp, stamp = self._pending
+            self._pending = None
+            return self.on_grasp(grasp, stamp)
         if self.phase is Phase.CLOSING:
             if ep.close_start is not None and now - ep.close_start >= cfg.grasp.close_duration:
                 if self._jaw_empty():

@@ -249,8 +249,13 @@ class SimBridgeNode(Node):
             values[f"{group}_fallback_periods"] = str(drive.fallback_periods)
             values[f"{group}_holding"] = str(self.sim.holding(group))
             values[f"{group}_stale_zeroed"] = str(drive.stale_zeroed)
+            values[f"{group}_startup_hold_periods"] = str(drive.startup_hold_periods)
             if self.sim.holding(group):
-                problems.append(f"{group} commands lost: drives holding")
+                problems.append(
+                    f"{group} commands lost: drives holding"
+                    if self.sim.commanded(group)
+                    else f"{group}: no command yet: drives holding"
+                )
         new = self.accounting.new_problems(self.sim.drives)
         problems += new
         if self.lockstep_perception:

@@ -76,8 +76,9 @@ class SimConfig:
     # A lost command stream (command_timeout without one) never means zero effort: the drives
     # hold, the way a hydraulic valve that closes keeps its cylinder's pressure (the force it was
     # carrying) and locks the piston. Modelled at the physics rate as the last effort plus a
-    # stiff, damped servo on the position where the stream was lost ("hold"). "zero" (no effort)
-    # is there for experiments only.
+    # stiff, damped servo on the position where the stream was lost ("hold"); before the first
+    # command, the same servo on the starting position. "zero" (no effort) is there for
+    # experiments only.
     command_loss: str = field(
         default="hold",
         metadata=param(
@@ -177,6 +178,7 @@ class DriveCounters:
     fallbacks: int = 0  # times the stream was lost and the drives fell back
     fallback_periods: int = 0  # control periods spent in the fallback
     stale_zeroed: int = 0  # the same with command_loss zero
+    startup_hold_periods: int = 0  # control periods held before the first command
 
 
 @dataclass
@@ -309,6 +311,10 @@ class Simulation:
         """The group's drives are in the fallback hold now."""
         return self._commands[group].hold_q is not None
 
+    def commanded(self, group: str) -> bool:
+        """The group has had a command since the last reset (else it holds its start)."""
+        return self._commands[group].received != -math.inf
+
     def set_command(
         self,
         group: str,
@@ -393,8 +399,8 @@ class Simulation:
         cfg = self.config
         for group, cmd in self._commands.items():
             drive = self.drives[group]
-            fresh = self.time - cmd.received <= cfg.command_timeout
-            if fresh or cmd.received == -math.inf:  # (never enabled: no effort)
+            never = cmd.received == -math.inf
+            if not never and self.time - cmd.received <= cfg.command_timeout:
                 cmd.hold_q = None
                 self.data.ctrl[self._ctrl_idx[group]] = cmd.efforts
             elif cfg.command_loss == "zero":
@@ -403,10 +409,17 @@ class Simulation:
                     drive.stale_zeroed += 1
                 self.data.ctrl[self._ctrl_idx[group]] = cmd.efforts
             else:
+                # Before the first command the valves are closed too: the drives hold the
+                # position they started in (power-on), with no effort to carry but the servo's.
+                # Only a stream that was there and got lost counts as a fallback.
                 if cmd.hold_q is None:
                     cmd.hold_q = self.data.qpos[self._qpos_of[group]].copy()
-                    drive.fallbacks += 1
-                drive.fallback_periods += 1
+                    if not never:
+                        drive.fallbacks += 1
+                if never:
+                    drive.startup_hold_periods += 1
+                else:
+                    drive.fallback_periods += 1
 
     def _apply_holds(self) -> None:
         """The drive hold of every falling-back group, at the physics rate: the last effort

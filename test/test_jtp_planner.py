@@ -497,3 +497,21 @@ def test_motion_is_found_through_a_flipping_grasp_spot():
     found = [v for v in moving if np.any(v)]
     assert len(found) >= 45
     assert np.median([v[1] for v in found]) == pytest.approx(0.08, abs=0.015)
+
+
+def test_a_pose_before_the_first_arm_state_is_planned_once_the_state_comes(kin):
+    """In real time gdc can answer the first frame before jtp has heard /joint_states: the pose
+    is kept and planned by the first tick with the arm's state, unless it is stale by then."""
+    planner = JointTrajectoryPlanner(PlannerConfig(), kinematics=kin)
+    grasp = GraspPose.top_down(0.75, 0.15, -0.35, roll=0.3)
+    out = planner.on_grasp(grasp, 1.0)
+    assert out.phase is Phase.IDLE and "kept" in out.reason
+    planner.on_joint_state(*standing_state(), 1.05)
+    out = planner.update(1.05)
+    assert out.phase is Phase.APPROACH and out.arm_trajectory is not None
+
+    late = JointTrajectoryPlanner(PlannerConfig(), kinematics=kin)
+    late.on_grasp(grasp, 1.0)
+    late.on_joint_state(*standing_state(), 1.0 + late.config.target.max_pose_age + 0.5)
+    out = late.update(1.0 + late.config.target.max_pose_age + 0.5)
+    assert out.phase is Phase.IDLE and out.arm_trajectory is None

@@ -216,3 +216,19 @@ def test_hidden_target_is_absent_from_colour_and_depth(sim):
     assert np.abs(seen.rgb[bag].astype(int) - hidden.rgb[bag].astype(int)).mean() > 10
     again = sim.render_camera()  # hiding is per frame: the next plain frame shows it again
     np.testing.assert_array_equal(np.nan_to_num(again.depth_m), np.nan_to_num(seen.depth_m))
+
+
+def test_before_the_first_command_the_drives_hold_their_start(sim):
+    """Power-on: with no command yet the robot does not collapse (the valves are closed); the
+    first command takes over, and this is not counted as a lost stream."""
+    sim.reset()
+    drive = sim.drives[names.LEG_CONTROLLER_NODE]
+    fallbacks, start = drive.fallbacks, sim.base_pose()[0][2]
+    for _ in range(200):  # 1 s without any command
+        sim.step_control()
+    assert sim.holding(names.LEG_CONTROLLER_NODE) and not sim.commanded(names.LEG_CONTROLLER_NODE)
+    assert abs(sim.base_pose()[0][2] - start) < 0.05
+    assert drive.fallbacks == fallbacks and drive.startup_hold_periods >= 200
+    sim.set_command(names.LEG_CONTROLLER_NODE, np.zeros(12))
+    sim.step_control()
+    assert not sim.holding(names.LEG_CONTROLLER_NODE) and sim.commanded(names.LEG_CONTROLLER_NODE)
