@@ -43,6 +43,12 @@ from typing import Any
 import numpy as np
 
 from quadruped_grasp.diagnostics import RollingStats
+from quadruped_grasp.joint_states import (  # noqa: F401 (re-exported: the controllers' API)
+    JointStateSelector,
+    MeasuredState,
+    duplicated_names,
+    select_joint_state,
+)
 from quadruped_grasp.params import build_config, param, parameter_fields
 from quadruped_grasp.robot_model import JointLimits
 
@@ -587,103 +593,6 @@ class LoopTiming:
             **self.lag.summary_ms("state_lag"),
             **self.compute.summary_ms("compute"),
         }
-
-
-# --- joint states ------------------------------------------------------------------------------
-
-
-@dataclass(frozen=True)
-class MeasuredState:
-    """One joint state reduced to a controller's joints (and every robot joint for feed-forward)."""
-
-    positions: np.ndarray
-    velocities: np.ndarray | None  # None: the message carried no velocities
-    all_positions: dict[str, float]
-
-
-def duplicated_names(state_names: Sequence[str]) -> list[str]:
-    """Names given more than once (a state naming a joint twice is ambiguous: rejected whole)."""
-    seen: set[str] = set()
-    return sorted({n for n in state_names if n in seen or seen.add(n)})
-
-
-def select_joint_state(
-    state_names: Sequence[str],
-    positions: Sequence[float],
-    velocities: Sequence[float],
-    joints: Sequence[str],
-    context_joints: Sequence[str] = (),
-) -> MeasuredState | str:
-    """The controller's joints from a JointState's arrays, or why the state is unusable.
-
-    ``context_joints`` (e.g. every robot joint, for the feed-forward model) must be finite too
-    when present; they need not be. A state with no names, or a name twice, is refused whole.
-    """
-    return JointStateSelector(joints, context_joints)(state_names, positions, velocities)
-
-
-class JointStateSelector:
-    """``select_joint_state`` for one controller, with the name lookup of the last name list
-    kept: a driver sends the same names every time, so only a changed list is looked up."""
-
-    def __init__(self, joints: Sequence[str], context_joints: Sequence[str] = ()):
-        self.joints = tuple(joints)
-        self.context_joints = tuple(context_joints)
-        self._names: tuple[str, ...] | None = None
-        self._rows = np.zeros(0, dtype=int)
-        self._checked: list[str] = []
-
-    def _lookup(self, state_names: tuple[str, ...]) -> str | None:
-        if not state_names:
-            return "no joint names"
-        twice = duplicated_names(state_names)
-        if twice:
-            return f"joint names {twice} given more than once"
-        index = {name: i for i, name in enumerate(state_names)}
-        missing = [j for j in self.joints if j not in index]
-        if missing:
-            return f"state lacks joints {missing}"
-        checked = list(
-            dict.fromkeys([*self.joints, *(j for j in self.context_joints if j in index)])
-        )
-        self._names, self._checked = state_names, checked
-        self._rows = np.array([index[j] for j in checked])
-        return None
-
-    def __call__(
-        self, state_names: Sequence[str], positions: Sequence[float], velocities: Sequence[float]
-    ) -> MeasuredState | str:
-        if len(positions) != len(state_names):
-            return f"{len(positions)} positions for {len(state_names)} names"
-        if len(velocities) not in (0, len(state_names)):
-            return f"{len(velocities)} velocities for {len(state_names)} names"
-        key = tuple(state_names)
-        if key != self._names:
-            reason = self._lookup(key)
-            if reason is not None:
-                return reason
-        return _select_rows(self._rows, self._checked, positions, velocities, len(self.joints))
-
-
-def _select_rows(
-    rows: np.ndarray,
-    checked: list[str],
-    positions: Sequence[float],
-    velocities: Sequence[float],
-    n: int,
-) -> MeasuredState | str:
-    pos = np.asarray(positions, dtype=float)[rows]
-    vel = np.asarray(velocities, dtype=float)[rows] if len(velocities) else None
-    if not np.all(np.isfinite(pos)) or (vel is not None and not np.all(np.isfinite(vel))):
-        bad = [j for k, j in enumerate(checked) if not np.isfinite(pos[k])]
-        if vel is not None:
-            bad += [j for k, j in enumerate(checked) if not np.isfinite(vel[k])]
-        return f"non-finite position or velocity for {sorted(set(bad))}"
-    return MeasuredState(
-        positions=pos[:n],
-        velocities=None if vel is None else vel[:n],
-        all_positions={j: float(v) for j, v in zip(checked, pos, strict=True)},
-    )
 
 
 # --- parameters --------------------------------------------------------------------------------
