@@ -6,8 +6,12 @@ Wiring only: `frame_sync.FrameMatcher` matches colour, aligned depth and CameraI
 /gdc/detection (RegionOfInterest), /gdc/grasp_pose (G_r in arm_base_link, stamp = the image's),
 /gdc/grasp_rect (corners in arm_base_link) and /gdc/debug_image. Once the EE is within
 ``d_min + d_min_margin`` of the last grasp point the node stops detecting, as the paper does (the
-JTP follows its last plan). Rejected frames (no target, no depth, bad encoding or size, no joint states) are logged
-(throttled) and counted per reason on /diagnostics; nothing crashes the node.
+JTP follows its last plan). Rejected frames (no target, no depth, bad encoding or size, no joint
+states, implausible intrinsics or grasp point) are logged (throttled) and counted per reason on
+/diagnostics; nothing crashes the node. Joint states naming a joint twice or none, or with a NaN,
+are rejected whole before the history; one stamped in the past is ignored, while time going back
+for good (``/sim/reset``) clears the history, the frame queues, the d_min gate and the track. A
+/gdc/target_type must be one of the detector's classes.
 """
 
 from __future__ import annotations
@@ -40,11 +44,13 @@ from quadruped_grasp.image_conversion import (
     numpy_to_image,
 )
 from quadruped_grasp.joint_history import JointHistory
+from quadruped_grasp.joint_states import JointStateSelector
 from quadruped_grasp.params import declare_config
 from quadruped_grasp.qos import CAMERA_RELIABLE, RELIABLE
 from quadruped_grasp.robot_model import RobotModel, resolve_model_path
 from quadruped_grasp.ros_entry import spin_node
 from quadruped_grasp.ros_time import stamp_seconds
+from quadruped_grasp.timeline import Stamp
 from quadruped_grasp.wire import FrameRejection
 
 
@@ -62,9 +68,23 @@ class GdcNode(Node):
         predictor = GraspPredictor(resolve_model_path(self.params.grasp_model), threads=threads)
         self.robot = RobotModel()
         self.pipeline = GdcPipeline(detector, predictor, self.robot, self.config)
+        self.classes = tuple(detector.names)
+        if self.config.target_type not in self.classes:
+            raise ValueError(
+                f"target_type '{self.config.target_type}' is not a detector class {self.classes}"
+            )
         self.target_type = self.config.target_type
+        self._select = JointStateSelector(names.ARM_JOINTS, names.ALL_JOINTS)
 
-        self.counters: dict[str, int] = {"frames": 0, "grasps": 0, "skipped_within_d_min": 0}
+        self.counters: dict[str, int] = {
+            "frames": 0,
+            "grasps": 0,
+            "skipped_within_d_min": 0,
+            "rejected_joint_states": 0,
+            "old_joint_states": 0,
+            "time_resets": 0,
+            "rejected_target_types": 0,
+        }
         self.last_stage_ms: dict[str, float] = {}
         self._frames = FrameMatcher(self.params.stamp_tolerance)
         # Each frame is mapped with the arm pose at its own stamp, not the newest one: a frame
@@ -125,18 +145,51 @@ class GdcNode(Node):
         self.counters[reason] = self.counters.get(reason, 0) + 1
 
     def _on_target_type(self, msg: String) -> None:
-        if msg.data != self.target_type:
-            self.get_logger().info(f"target type: '{msg.data}'")
-            self.target_type = msg.data
-            self._last_grasp_point = None
-            self._gate.reset()
-            self._last_grasp_stamp = -math.inf
+        if msg.data == self.target_type:
+            return
+        if msg.data not in self.classes:
+            self._count("rejected_target_types")
+            shown = (
+                msg.data if len(msg.data) <= 64 else f"{msg.data[:64]}... ({len(msg.data)} chars)"
+            )
+            self.get_logger().warning(
+                f"target type {shown!r} rejected: not one of the detector's classes "
+                f"{list(self.classes)}; still '{self.target_type}'",
+                throttle_duration_sec=2.0,
+            )
+            return
+        self.get_logger().info(f"target type: '{msg.data}'")
+        self.target_type = msg.data
+        self._forget_target()
+
+    def _forget_target(self) -> None:
+        self._last_grasp_point = None
+        self._gate.reset()
+        self._last_grasp_stamp = -math.inf
 
     def _on_joint_state(self, msg: JointState) -> None:
-        if len(msg.position) != len(msg.name):
-            self._count("bad_joint_state")
+        state = self._select(msg.name, msg.position, msg.velocity)
+        if isinstance(state, str):
+            self._count("rejected_joint_states")
+            self.get_logger().warning(
+                f"joint state rejected ({self.counters['rejected_joint_states']} so far): {state}",
+                throttle_duration_sec=2.0,
+            )
             return
-        self._history.add(stamp_seconds(msg.header.stamp), msg.name, msg.position)
+        stamp = stamp_seconds(msg.header.stamp)
+        verdict = self._history.add(
+            stamp, list(state.all_positions), list(state.all_positions.values())
+        )
+        if verdict is Stamp.OLD or verdict is Stamp.INVALID:
+            self._count("old_joint_states")
+        elif verdict is Stamp.RESET:
+            self._count("time_resets")
+            self._frames.clear()
+            self._forget_target()
+            self.get_logger().warning(
+                f"time went back to {stamp:.3f} s (a reset): joint history, frame queues and "
+                "the d_min gate cleared"
+            )
 
     def _on_frame(self, stream: Stream, msg) -> None:
         frame = self._frames.add(stream, stamp_seconds(msg.header.stamp), msg)
@@ -244,6 +297,7 @@ class GdcNode(Node):
 
     def _publish_diagnostics(self) -> None:
         values = {k: str(v) for k, v in self.counters.items()}
+        values["unmatched_frame_messages"] = str(self._frames.dropped)
         values.update({f"{k}_ms": f"{v:.2f}" for k, v in self.last_stage_ms.items()})
         values["target_type"] = self.target_type
         values["detection_stopped"] = str(self._gate.stopped)

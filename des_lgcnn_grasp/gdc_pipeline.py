@@ -35,6 +35,7 @@ from quadruped_grasp.grasp_pose import (
 )
 from quadruped_grasp.params import param
 from quadruped_grasp.robot_model import RobotModel
+from quadruped_grasp.wire import FrameRejection
 
 STAGES = ("detect", "crop", "cnn", "decode", "transform")
 
@@ -86,8 +87,26 @@ class GdcConfig:
         default=4.0,
         metadata=param("px: a box this close to the image border is truncated", min=0.0),
     )
-    min_depth_m: float = 0.1
-    max_depth_m: float = 4.0
+    min_depth_m: float = field(
+        default=0.1, metadata=param("m: nearer depth pixels are invalid", min=0.0)
+    )
+    max_depth_m: float = field(
+        default=4.0, metadata=param("m: farther depth pixels are invalid", min=0.0)
+    )
+    # A depth image with valid depth on less than this share of the detection box is not a
+    # picture of the object: a 16UC1 image with its bytes in the wrong order leaves ~5 % of
+    # the box in range, with random values (a real sensor's holes are far smaller).
+    min_box_depth_fraction: float = field(
+        default=0.5,
+        metadata=param("share of the detection box that must have valid depth", min=0.0, max=1.0),
+    )
+    # A grasp is published only inside the camera's frustum and depth range and within the
+    # arm's reach (the sum of its link offsets) plus this margin (the squat brings the base
+    # nearer a low target): a byte-swapped depth image gave a pose 2.9 m below the arm base.
+    reach_margin: float = field(
+        default=0.3,
+        metadata=param("m beyond the arm's longest reach a grasp pose is still plausible", min=0.0),
+    )
     # Grasp tracking (closed loop): given the previous grasp point, the best of the top
     # ``track_candidates`` quality peaks is kept only when no peak with at least
     # ``track_quality_ratio`` of its quality lies nearer the previous point. A bag has several
@@ -244,12 +263,46 @@ class GdcPipeline:
         self.predictor = predictor
         self.robot = robot or RobotModel()
         self.config = config or GdcConfig()
+        self.max_grasp_distance = (
+            self.robot.reach_bound(names.ARM_BASE_FRAME, names.EE_FRAME) + self.config.reach_margin
+        )
+
+    def check_plausible(
+        self, point_optical: np.ndarray, grasp_point: np.ndarray, intrinsics: PinholeIntrinsics
+    ) -> None:
+        """Raise GdcRejected(implausible_pose) unless the seen point lies in the camera's frustum
+        and depth range and the grasp point within the arm's reach (plus ``reach_margin``)."""
+        cfg = self.config
+        x, y, z = (float(v) for v in point_optical)
+        if not (np.all(np.isfinite(point_optical)) and np.all(np.isfinite(grasp_point))):
+            raise GdcRejected(FrameRejection.IMPLAUSIBLE_POSE, "the grasp point is not finite")
+        if not cfg.min_depth_m <= z <= cfg.max_depth_m:
+            raise GdcRejected(
+                FrameRejection.IMPLAUSIBLE_POSE,
+                f"grasp point at depth {z:.3f} m, outside [{cfg.min_depth_m}, {cfg.max_depth_m}] m",
+            )
+        u, v = intrinsics.fx * x / z + intrinsics.cx, intrinsics.fy * y / z + intrinsics.cy
+        if not (-0.5 <= u <= intrinsics.width - 0.5 and -0.5 <= v <= intrinsics.height - 0.5):
+            raise GdcRejected(
+                FrameRejection.IMPLAUSIBLE_POSE,
+                f"grasp point projects to pixel ({u:.1f}, {v:.1f}), outside the "
+                f"{intrinsics.width}x{intrinsics.height} image",
+            )
+        distance = float(np.linalg.norm(grasp_point))
+        if distance > self.max_grasp_distance:
+            raise GdcRejected(
+                FrameRejection.IMPLAUSIBLE_POSE,
+                f"grasp point {np.round(grasp_point, 3).tolist()} is {distance:.3f} m from the "
+                f"arm base, beyond its reach ({self.max_grasp_distance:.2f} m)",
+            )
 
     def arm_T_optical(self, joint_positions: Mapping[str, float]):
         """Eq. 12's 0T5 * 5Tc (and camera_link -> optical) from FK of the measured joints."""
         missing = [j for j in names.ARM_JOINTS if j not in joint_positions]
         if missing:
-            raise GdcRejected("no_joint_state", f"joint states lack {', '.join(missing)}")
+            raise GdcRejected(
+                FrameRejection.NO_JOINT_STATE, f"joint states lack {', '.join(missing)}"
+            )
         q = self.robot.q_from_joints(joint_positions)
         return self.robot.relative_pose(q, names.ARM_BASE_FRAME, names.CAMERA_FRAME) * (
             CAMERA_LINK_T_OPTICAL
@@ -263,7 +316,7 @@ class GdcPipeline:
             if d.class_name == target_type and d.score >= self.config.min_detection_score
         ]
         if not boxes:
-            raise GdcRejected("no_target", f"no '{target_type}' in view")
+            raise GdcRejected(FrameRejection.NO_TARGET, f"no '{target_type}' in view")
         return max(boxes, key=lambda d: d.score)
 
     def _inside_box(self, crop: Crop, det: Detection) -> np.ndarray:
@@ -328,13 +381,16 @@ class GdcPipeline:
         h, w = intrinsics.height, intrinsics.width
         if rgb.shape != (h, w, 3) or rgb.dtype != np.uint8:
             raise GdcRejected(
-                "bad_image", f"colour image {rgb.shape} {rgb.dtype}, expected ({h}, {w}, 3) uint8"
+                FrameRejection.BAD_IMAGE,
+                f"colour image {rgb.shape} {rgb.dtype}, expected ({h}, {w}, 3) uint8",
             )
         if depth_m.shape != (h, w):
-            raise GdcRejected("bad_image", f"depth image {depth_m.shape}, expected ({h}, {w})")
+            raise GdcRejected(
+                FrameRejection.BAD_IMAGE, f"depth image {depth_m.shape}, expected ({h}, {w})"
+            )
         valid = np.isfinite(depth_m) & (depth_m > cfg.min_depth_m) & (depth_m < cfg.max_depth_m)
         if not valid.any():
-            raise GdcRejected("no_depth", "no valid depth pixel in the frame")
+            raise GdcRejected(FrameRejection.NO_DEPTH, "no valid depth pixel in the frame")
         depth = np.where(valid, depth_m, np.nan).astype(np.float32)
         arm_T_opt = self.arm_T_optical(joint_positions)  # fail early, before any inference
         ms: dict[str, float] = {}
@@ -344,7 +400,15 @@ class GdcPipeline:
         x0, y0, x1, y1 = det.box_xyxy
         m = cfg.border_margin_px
         if x0 < m or y0 < m or x1 > w - m or y1 > h - m:
-            raise GdcRejected("truncated", f"'{target_type}' touches the image border")
+            raise GdcRejected(FrameRejection.TRUNCATED, f"'{target_type}' touches the image border")
+        box = valid[max(int(y0), 0) : int(math.ceil(y1)), max(int(x0), 0) : int(math.ceil(x1))]
+        share = float(box.mean()) if box.size else 0.0
+        if share < cfg.min_box_depth_fraction:
+            raise GdcRejected(
+                FrameRejection.NO_DEPTH,
+                f"valid depth on {100 * share:.0f} % of the '{target_type}' box "
+                f"(min_box_depth_fraction {cfg.min_box_depth_fraction:g})",
+            )
         t1 = time.perf_counter()
         ms["detect"] = 1e3 * (t1 - t0)
 
@@ -353,7 +417,7 @@ class GdcPipeline:
             fill=cfg.crop_fill,
         )  # fmt: skip
         if not np.isfinite(crop.depth).any():
-            raise GdcRejected("no_depth", "no valid depth inside the detection")
+            raise GdcRejected(FrameRejection.NO_DEPTH, "no valid depth inside the detection")
         t2 = time.perf_counter()
         ms["crop"] = 1e3 * (t2 - t1)
 
@@ -373,9 +437,9 @@ class GdcPipeline:
         )
         best = pred.grasps[0]
         if best.depth_m is None or best.width_m is None:
-            raise GdcRejected("no_depth", "no valid depth at the best grasp pixel")
+            raise GdcRejected(FrameRejection.NO_DEPTH, "no valid depth at the best grasp pixel")
         if best.grasp.quality <= 0.0:
-            raise GdcRejected("no_grasp", "the grasp quality map is empty")
+            raise GdcRejected(FrameRejection.NO_GRASP, "the grasp quality map is empty")
         if previous_point is None:
             g_img, p_opt = self._locate(best, crop, intrinsics)  # eq. 11
         else:
@@ -393,6 +457,7 @@ class GdcPipeline:
         )
         approach = GraspPose(0.0, 0.0, 0.0, roll, yaw, cfg.grasp_pitch).rotation()[:, 0]
         p_grasp = np.asarray(p_arm) + cfg.grasp_depth_offset * approach
+        self.check_plausible(p_opt, p_grasp, intrinsics)
         pose = GraspPose(*(float(v) for v in p_grasp), roll, yaw, cfg.grasp_pitch)
         corners = g_img.corners()
         corners_opt = intrinsics.backproject(corners[:, 0], corners[:, 1], np.full(4, z))

@@ -35,12 +35,14 @@ from trajectory_msgs.msg import JointTrajectory
 from grasp_eval.episode_record import FrameSink, write_episode
 from grasp_eval.graph import launch_graph, stop_graph
 from grasp_eval.ground_truth import GroundTruthGrasp, pose_se3
+from grasp_eval.stats import bootstrap_interval, wilson_interval
 from grasp_launch.launch import LaunchError, ParamOverride, with_dds_profile
 from jtp_planner.kinematics import ArmKinematics
 from jtp_planner.visibility import view_angle
 from quadruped_grasp import names
 from quadruped_grasp.camera import camera_fovy_deg
 from quadruped_grasp.image_conversion import color_to_rgb
+from quadruped_grasp.joint_states import JointStateSelector
 from quadruped_grasp.qos import LATCHED
 from quadruped_grasp.robot_model import RobotModel
 from quadruped_grasp.ros_entry import make_executor
@@ -199,6 +201,10 @@ class EpisodeRecorder(Node):
                 )  # fmt: skip
         self.base = self.target = None
         self.now = 0.0
+        # Messages the recorder could not use (malformed, injected), by topic: counted and
+        # logged, never fatal (a recorder that crashes ends the episode it records).
+        self.malformed: dict[str, int] = {}
+        self._select = JointStateSelector(names.ARM_JOINTS, names.ALL_JOINTS)
         self._state_every = 4  # record every 4th state (50 Hz)
         self._n = 0
         self.create_subscription(JointState, names.JOINT_STATES, self._on_state, RELIABLE)
@@ -236,11 +242,21 @@ class EpisodeRecorder(Node):
         self.target = _pose(msg)
         self.target_z.append(msg.pose.position.z)
 
+    def _malformed(self, topic: str, why: str) -> None:
+        self.malformed[topic] = self.malformed.get(topic, 0) + 1
+        self.get_logger().warning(
+            f"recorder: a message on {topic} ignored ({self.malformed[topic]} so far): {why}",
+            throttle_duration_sec=2.0,
+        )
+
     def _on_grasp(self, msg: PoseStamped) -> None:
+        p = msg.pose.position
+        if not all(math.isfinite(v) for v in (p.x, p.y, p.z)):
+            self._malformed(names.GDC_GRASP_POSE, "non-finite position")
+            return
         self.grasp_poses += 1
         if self.first_detection is None:
             self.first_detection = self.now
-        p = msg.pose.position
         self.pose_log.append([self.now, self._time(msg.header.stamp), p.x, p.y, p.z])
         if self.base is not None and self.target is not None:
             g = self.truth.grasp(self.base, self.target)
@@ -264,6 +280,22 @@ class EpisodeRecorder(Node):
             self.arm_trajectories += 1
         if tuple(msg.joint_names) != names.ARM_JOINTS or not msg.points:
             return
+        n = len(names.ARM_JOINTS)
+        bad = next(
+            (
+                k
+                for k, point in enumerate(msg.points)
+                if len(point.positions) != n or not all(map(math.isfinite, point.positions))
+            ),
+            None,
+        )
+        if bad is not None:
+            self._malformed(
+                names.ARM_TRAJECTORY,
+                f"point {bad} has {len(msg.points[bad].positions)} positions for {n} joints "
+                "or a non-finite one",
+            )
+            return
         t0 = self._time(msg.header.stamp)
         path = []
         for point in msg.points:
@@ -285,13 +317,17 @@ class EpisodeRecorder(Node):
         self.phases.append((self.now, phase))
 
     def _on_state(self, msg: JointState) -> None:
+        state = self._select(msg.name, msg.position, msg.velocity)
+        if isinstance(state, str):
+            self._malformed(names.JOINT_STATES, state)
+            return
         self.now = self._time(msg.header.stamp)
         if self.first_state_wall is None:
             self.first_state_wall = time.monotonic()
         self._n += 1
         if self._n % self._state_every or self.base is None or self.target is None:
             return
-        joints = dict(zip(msg.name, msg.position, strict=False))
+        joints = state.all_positions
         q = self.robot.q_from_joints(joints)
         world_T_arm = self.base * self.truth.base_T_arm
         arm_T_ee, *arm_T_hips = self.robot.relative_poses(q, names.ARM_BASE_FRAME, self._frames)
@@ -308,6 +344,45 @@ class EpisodeRecorder(Node):
         self.grasp_offset.append(arm_T_tgt.rotation.T @ (arm_T_ee.translation - g.position))
         # hip heights in the world: base * (base <- arm base) * (arm base <- hip)
         self.hips.append(np.array([(world_T_arm * h).translation[2] for h in arm_T_hips]))
+
+
+def episode_params(
+    scenario: str,
+    seed: int,
+    mode: str = "lockstep",
+    fov_deg: float | None = None,
+    extra_params: tuple[str, ...] = (),
+    faults: Faults | None = None,
+) -> list[str]:
+    """The node parameters of an episode's graph (``NODE:NAME:=VALUE``)."""
+    return [
+        f"sim_bridge:scenario:={scenario}",
+        f"sim_bridge:seed:={seed}",
+        *([] if fov_deg is None else [f"sim_bridge:camera_fov_deg:={fov_deg}"]),
+        # lockstep: perception in the loop, so results do not depend on the machine's load
+        f"sim_bridge:lockstep_perception:={'true' if mode == 'lockstep' else 'false'}",
+        f"gdc:image_reliability:={'reliable' if mode == 'lockstep' else 'best_effort'}",
+        *(
+            # the lockstep simulator pauses while gdc works on a frame (up to the bridge's
+            # perception_timeout of wall time): the steady-clock watchdogs must allow for it
+            [f"{c}:state_timeout:=5.0" for c in ("leg_controller", "arm_controller")]
+            if mode == "lockstep"
+            else []
+        ),
+        *with_shared_d_min(extra_params),
+        *(faults or Faults()).sim_params(),
+    ]
+
+
+def default_domain() -> int:
+    return 91 + os.getpid() % 9  # tools: 91..99
+
+
+def graph_env(domain: int) -> dict:
+    """The environment of a graph on ``domain`` (localhost only; this process joins it with the
+    same Fast DDS profile)."""
+    with_dds_profile(os.environ)  # the recorder (this process) too
+    return dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
 
 
 def run_episode(
@@ -327,27 +402,10 @@ def run_episode(
     ``record_dir``: the wrist-camera video and the trajectory plot go there too."""
     if scenario not in SCENARIOS:
         raise ValueError(f"unknown scenario '{scenario}' (one of {', '.join(SCENARIOS)})")
-    domain = domain if domain is not None else 91 + os.getpid() % 9  # tools: 91..99
-    env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
-    with_dds_profile(os.environ)  # the recorder (this process) too
-    params = [
-        f"sim_bridge:scenario:={scenario}",
-        f"sim_bridge:seed:={seed}",
-        *([] if fov_deg is None else [f"sim_bridge:camera_fov_deg:={fov_deg}"]),
-        # lockstep: perception in the loop, so results do not depend on the machine's load
-        f"sim_bridge:lockstep_perception:={'true' if mode == 'lockstep' else 'false'}",
-        f"gdc:image_reliability:={'reliable' if mode == 'lockstep' else 'best_effort'}",
-        *(
-            # the lockstep simulator pauses while gdc works on a frame (up to the bridge's
-            # perception_timeout of wall time): the steady-clock watchdogs must allow for it
-            [f"{c}:state_timeout:=5.0" for c in ("leg_controller", "arm_controller")]
-            if mode == "lockstep"
-            else []
-        ),
-        *with_shared_d_min(extra_params),
-    ]
+    domain = domain if domain is not None else default_domain()
+    env = graph_env(domain)
     faults = faults or Faults()
-    params += faults.sim_params()
+    params = episode_params(scenario, seed, mode, fov_deg, extra_params, faults)
     restart_gdc = faults.gdc_stop_at is not None
     nodes = tuple(n for n in ALL_NODES if not (restart_gdc and n == "gdc"))
 
@@ -500,9 +558,12 @@ def summarise(results: list[EpisodeResult]) -> dict:
         "scenario": results[0].scenario if results else None,
         "episodes": len(results),
         "success_rate": len(ok) / max(len(results), 1),
+        "success_rate_ci95": _rounded(wilson_interval(len(ok), len(results))),
         "visibility_mean": float(np.mean(vis)) if vis else math.nan,
+        "visibility_mean_ci95": _rounded(bootstrap_interval(vis)),
         "visibility_tracking_mean": float(np.mean(vis_tr)) if vis_tr else math.nan,
         "time_to_grasp_median_s": float(np.median(ttg)) if ttg else math.nan,
+        "time_to_grasp_median_ci95_s": _rounded(bootstrap_interval(ttg, np.median)),
         "retried": sum(r.attempts > 1 for r in results),  # episodes with a second grasp
         # median |TCP - grasp point| at the closing: along the bag, across it (the jaw), height
         "final_grasp_offset_median_m": np.median(offsets, axis=0).round(4).tolist()
@@ -525,6 +586,10 @@ def summarise(results: list[EpisodeResult]) -> dict:
             for r in results
         ],
     }
+
+
+def _rounded(interval: tuple[float, float]) -> list[float | None]:
+    return [None if not math.isfinite(v) else round(v, 4) for v in interval]
 
 
 def _finite(x: float) -> float | None:
@@ -571,6 +636,9 @@ def main(argv=None) -> int:
         p.add_argument("--mode", choices=("lockstep", "realtime"), default="lockstep")
         p.add_argument("--timeout", type=float, default=45.0, help="sim seconds per episode")
         p.add_argument("--json", type=Path)
+        p.add_argument("--domain", type=int, metavar="ID",
+                       help="ROS_DOMAIN_ID of the episode's graph (default: 91 + pid %% 9; give "
+                       "distinct ones to runs side by side)")  # fmt: skip
         p.add_argument("--gdc-restart", type=float, metavar="T",
                        help="fault: stop gdc T sim s after jtp's first plan, start it again "
                        "2 s later")  # fmt: skip
@@ -596,6 +664,8 @@ def main(argv=None) -> int:
         hide_target=tuple(args.hide_target) if args.hide_target else None,
     )
     params = tuple(args.param)
+    if args.domain is not None and not 0 <= args.domain <= 232:
+        parser.error(f"--domain {args.domain}: a ROS domain id is 0..232")
     for item in params:
         try:
             node = ParamOverride.parse(item).node
@@ -606,7 +676,7 @@ def main(argv=None) -> int:
     if args.command == "run":
         r = run_episode(
             args.scenario, args.seed, args.timeout, mode=args.mode, log_dir=args.log_dir,
-            record_dir=args.record, faults=faults, extra_params=params,
+            record_dir=args.record, faults=faults, extra_params=params, domain=args.domain,
         )  # fmt: skip
         _print(r)
         if args.record:
@@ -624,7 +694,7 @@ def main(argv=None) -> int:
         for i in range(args.episodes):
             r = run_episode(
                 scenario, args.seed + i, args.timeout, mode=args.mode, faults=faults,
-                extra_params=params,
+                extra_params=params, domain=args.domain,
             )  # fmt: skip
             _print(r)
             results.append(r)

@@ -14,7 +14,9 @@ that PID, per joint and vectorised:
   saturation; ``back_calculation`` bleeds the integral by (tau_sat - tau) / tracking_time_constant;
   ``none`` only applies ``i_clamp``. Saturation is judged on the total effort (PID + feed-forward),
   which is what the actuator receives.
-* References are clamped to the joint position limits; efforts to the effort limits.
+* Trajectories beyond the position limits (more than a tolerance) or faster than the velocity
+  limits are refused (:class:`TrajectoryLimits`); points within the tolerance, and references,
+  are clamped to the position limits; efforts to the effort limits.
 
 Safety behaviour of :class:`JointController` (the node adds the watchdog and the e-stop service):
 
@@ -172,6 +174,10 @@ class Pid:
         return saturated
 
 
+# A directly set reference (the gripper) moves at this fraction of the joint's velocity limit:
+# the joint lags its moving reference and catches up a little faster at the end.
+REFERENCE_SPEED_FRACTION = 0.8
+
 # --- trajectories ------------------------------------------------------------------------------
 
 
@@ -218,6 +224,80 @@ def validate_trajectory(
     for k, point in enumerate(velocities or ()):
         if len(point) not in (0, n):
             return f"point {k} has {len(point)} velocities for {n} joints"
+    return None
+
+
+@dataclass(frozen=True)
+class TrajectoryLimits:
+    """What a trajectory may ask of the drives (MoveIt and ros2_control's joint limits refuse
+    the same): every point within the position limits plus ``position_tolerance`` (a point inside
+    that band is clamped onto the limit and counted), and no segment faster than the joint's
+    velocity limit (the robot description's) times ``1 + speed_margin``."""
+
+    position_tolerance: float = field(
+        default=0.01,
+        metadata=param(
+            "rad (m for the gripper) a trajectory point may lie beyond a joint limit "
+            "(clamped); further: the trajectory is rejected",
+            name="trajectory_position_tolerance",
+            min=0.0,
+        ),
+    )
+    speed_margin: float = field(
+        default=0.1,
+        metadata=param(
+            "fraction above a joint's velocity limit a trajectory segment may ask for; "
+            "faster: rejected",
+            name="trajectory_speed_margin",
+            min=0.0,
+        ),
+    )
+
+
+def trajectory_limit_violation(
+    joint_names: Sequence[str],
+    times_from_start: np.ndarray,
+    points: np.ndarray,
+    start_positions: np.ndarray,
+    limits: JointLimits,
+    indices: np.ndarray,
+    config: TrajectoryLimits,
+) -> str | None:
+    """Why a (validated) trajectory asks more than the drives allow, or None.
+
+    The first segment runs from ``start_positions`` (the reference when it arrives) to the first
+    point over its ``time_from_start``; a first point within ``position_tolerance`` of the
+    reference passes at any time (a first point at 0 s further away is a jump).
+    """
+    lower, upper = limits.lower[indices], limits.upper[indices]
+    tol = config.position_tolerance
+    outside = (points < lower - tol) | (points > upper + tol)
+    if np.any(outside):
+        k, j = (int(v[0]) for v in np.nonzero(outside))
+        return (
+            f"point {k}: {joint_names[j]} = {points[k, j]:.4g} is beyond its limits "
+            f"[{lower[j]:.4g}, {upper[j]:.4g}] (tolerance {tol:g})"
+        )
+    path = np.vstack((start_positions[None, :], points))
+    steps = np.abs(np.diff(path, axis=0))
+    durations = np.diff(np.concatenate(([0.0], times_from_start)))
+    allowed = limits.velocity[indices] * (1.0 + config.speed_margin)
+    # A client starts its trajectory from the measured joints, which differ from the reference
+    # by the tracking error: a first point within position_tolerance of it is fine at any time.
+    moves = steps > 1e-9
+    moves[0] &= steps[0] > tol
+    with np.errstate(divide="ignore", invalid="ignore"):
+        speed = np.where(moves, steps / durations[:, None], 0.0)
+    too_fast = speed > allowed
+    if np.any(too_fast):
+        k, j = (int(v[0]) for v in np.nonzero(too_fast))
+        asked = "a jump" if durations[k] <= 0.0 else f"{speed[k, j]:.3g}/s"
+        frm = "the current reference" if k == 0 else f"point {k - 1}"
+        return (
+            f"point {k}: {joint_names[j]} from {frm} asks {asked} "
+            f"({steps[k, j]:.3g} in {durations[k]:.3g} s), beyond its velocity limit "
+            f"{limits.velocity[indices][j]:g}/s (margin {config.speed_margin:g})"
+        )
     return None
 
 
@@ -331,7 +411,7 @@ class ControllerCounters:
     rejected_gripper_commands: int = 0
     stale_events: int = 0
     time_resets: int = 0
-    clamped_trajectory_points: int = 0
+    clamped_trajectory_points: int = 0  # within the position tolerance of a limit
 
 
 @dataclass
@@ -354,10 +434,12 @@ class JointController:
         pid_config: PidConfig,
         feedforward: FeedForward | None = None,
         delay_schedule: DelaySchedule | None = None,
+        trajectory_limits: TrajectoryLimits | None = None,
     ):
         if tuple(limits.names) != tuple(joints) or pid_config.size != len(joints):
             raise ValueError("limits and gains must be given in the controller's joint order")
         self.delay_schedule = delay_schedule or DelaySchedule()
+        self.trajectory_limits = trajectory_limits or TrajectoryLimits()
         self.delay_estimate = 0.0  # s, the loop delay the gains are scheduled for
         self.joints = tuple(joints)
         self.index = {name: i for i, name in enumerate(self.joints)}
@@ -372,6 +454,7 @@ class JointController:
         self.last_time: float | None = None
         self.last_positions: np.ndarray | None = None
         self._trajectory: _ActiveTrajectory | None = None
+        self._ramps: dict[int, float] = {}  # joint index -> reference target (set_joint_reference)
 
     # --- state ----------------------------------------------------------------------------
     @property
@@ -414,6 +497,7 @@ class JointController:
         self.last_time = t
         self.last_positions = q.copy()
         self._sample_trajectory(t)
+        self._advance_ramps(dt)
         tau_ff = None
         if self.feedforward_enabled and not self.estop_engaged and self.feedforward is not None:
             tau_ff = self.feedforward(all_positions or dict(zip(self.joints, q, strict=True)))
@@ -444,8 +528,21 @@ class JointController:
         if sample.finished:
             self._trajectory = None
 
+    def _advance_ramps(self, dt: float) -> None:
+        """Move each directly set reference towards its target at the joint's velocity limit."""
+        for i, target in list(self._ramps.items()):
+            v = REFERENCE_SPEED_FRACTION * float(self.limits.velocity[i])
+            gap = target - self.q_ref[i]
+            step = gap if not math.isfinite(v) else float(np.clip(gap, -v * dt, v * dt))
+            self.q_ref[i] += step
+            self.qd_ref[i] = step / dt if dt > 0.0 else 0.0
+            if abs(target - self.q_ref[i]) <= 1e-12:
+                self.q_ref[i], self.qd_ref[i] = target, 0.0
+                del self._ramps[i]
+
     def _hold(self, q: np.ndarray) -> None:
         self._trajectory = None
+        self._ramps.clear()
         self.q_ref = self.limits.clamp_position(np.asarray(q, dtype=float).copy())
         self.qd_ref = np.zeros(len(self.joints))
         self.pid.reset()
@@ -470,11 +567,24 @@ class JointController:
             reason = "e-stop engaged"
         if reason is None and not self.has_state:
             reason = "no joint state received yet"
+        indices = points = None
+        if reason is None:
+            for n in joint_names:  # a trajectory takes a directly set joint back
+                self._ramps.pop(self.index[n], None)
+            indices = np.array([self.index[n] for n in joint_names])
+            points = np.asarray(positions, dtype=float)
+            reason = trajectory_limit_violation(
+                joint_names,
+                np.asarray(times_from_start, dtype=float),
+                points,
+                self.q_ref[indices],
+                self.limits,
+                indices,
+                self.trajectory_limits,
+            )
         if reason is not None:
             self.counters.rejected_trajectories += 1
             return reason
-        indices = np.array([self.index[n] for n in joint_names])
-        points = np.asarray(positions, dtype=float)
         lower, upper = self.limits.lower[indices], self.limits.upper[indices]
         clamped = np.clip(points, lower, upper)
         self.counters.clamped_trajectory_points += int(np.any(clamped != points, axis=1).sum())
@@ -486,7 +596,8 @@ class JointController:
         return None
 
     def set_joint_reference(self, joint: str, position: float) -> str | None:
-        """Set one joint's reference directly (the gripper); it leaves trajectory control."""
+        """Send one joint's reference to ``position`` (the gripper) at the joint's velocity
+        limit; it leaves trajectory control."""
         reason = None
         if self.estop_engaged:
             reason = "e-stop engaged"
@@ -501,8 +612,9 @@ class JointController:
         active = self._trajectory
         if active is not None:
             active.owned &= active.indices != i
-        self.q_ref[i] = np.clip(position, self.limits.lower[i], self.limits.upper[i])
-        self.qd_ref[i] = 0.0
+        # The reference moves there at the joint's velocity limit (a step would drive the joint
+        # as fast as the effort limit allows: the gripper closed at ~2.7 m/s, limit 0.3).
+        self._ramps[i] = float(np.clip(position, self.limits.lower[i], self.limits.upper[i]))
         return None
 
     def on_stale(self) -> None:
@@ -640,6 +752,7 @@ class ControllerParams:
         metadata=param("s, ramp duration for initial_pose: stand", min=1e-6, read_only=True),
     )
     delay: DelaySchedule = DelaySchedule()
+    trajectory_limits: TrajectoryLimits = TrajectoryLimits()
 
     def __post_init__(self) -> None:
         if not self.state_timeout > 0.0:

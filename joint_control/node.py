@@ -80,6 +80,7 @@ class JointControllerNode(Node):
             self.params.pid_config(self.joints, group_of, limits.effort),
             feedforward,
             self.params.delay,
+            self.params.trajectory_limits,
         )
         self.published_commands = 0
         self.stale = False

@@ -82,14 +82,14 @@ class JtpNode(Node):
 
     # --- callbacks -----------------------------------------------------------------------
     def _on_joint_state(self, msg: JointState) -> None:
-        if len(msg.position) != len(msg.name):
-            self.get_logger().warning(
-                "joint state with mismatched name/position sizes ignored",
-                throttle_duration_sec=5.0,
-            )
-            return
         stamp = stamp_seconds(msg.header.stamp)
-        self.planner.on_joint_state(msg.name, msg.position, stamp)
+        out = self.planner.on_joint_state(msg.name, msg.position, stamp, msg.velocity)
+        if out is not None:
+            self._emit(out)
+            if out.event is PlannerEvent.STATE_REJECTED:
+                return
+            if out.event is PlannerEvent.RESET:
+                self.ticks = TickClock(self.ticks.period)
         if self.ticks.due(stamp):
             self._emit(self.planner.update(stamp))
 
@@ -115,22 +115,45 @@ class JtpNode(Node):
         if out.visibility is not None and np.isfinite(out.visibility):
             self.visibility_pub.publish(Float64(data=float(out.visibility)))
         if out.reason:
-            kind = out.rejection or out.event  # what happened, never parsed from the prose
-            if out.phase is core.Phase.FAILED:
-                repeated = kind == self._last_failure
-                self.last_rejection, self._last_failure = out.reason, kind
-                if repeated:  # the same kind of rejection again (one per frame): throttled
-                    self.get_logger().error(
-                        f"grasp rejected: {out.reason}", throttle_duration_sec=2.0
-                    )
-                else:  # one call site per filter setting (rclpy refuses to change them)
-                    self.get_logger().error(f"grasp rejected: {out.reason}")
-            elif out.event != self._last_event:  # a new kind of event: always
-                self._last_event = out.event
-                self.get_logger().info(out.reason)
-            else:  # the same again (pose updates, replans): throttled
-                self.get_logger().info(out.reason, throttle_duration_sec=2.0)
+            self._log(out)
         self._publish_phase(out.phase)
+
+    def _log(self, out: core.PlannerOutput) -> None:
+        """One line per new kind of event, repeats throttled (one call site per filter setting:
+        rclpy refuses to change them); the kind comes from the event, never from the prose."""
+        log = self.get_logger()
+        kind = out.rejection or out.event
+        if out.event in (PlannerEvent.FAILED, PlannerEvent.POSE_REJECTED):
+            repeated = kind == self._last_failure
+            self.last_rejection, self._last_failure = out.reason, kind
+            if out.event is PlannerEvent.FAILED:
+                if repeated:
+                    log.error(f"grasp failed: {out.reason}", throttle_duration_sec=2.0)
+                else:
+                    log.error(f"grasp failed: {out.reason}")
+            elif repeated:
+                log.warning(
+                    f"grasp pose rejected ({self.planner.stats.rejected_poses} so far): "
+                    f"{out.reason}",
+                    throttle_duration_sec=2.0,
+                )
+            else:
+                log.warning(f"grasp pose rejected: {out.reason}")
+        elif out.event is PlannerEvent.STATE_REJECTED:
+            stats = self.planner.stats
+            log.warning(
+                f"{out.reason} ({stats.rejected_joint_states} rejected, "
+                f"{stats.old_joint_states} old so far)",
+                throttle_duration_sec=2.0,
+            )
+        elif out.event is PlannerEvent.RESET:
+            self._last_event = out.event
+            log.warning(out.reason)
+        elif out.event != self._last_event:  # a new kind of event: always
+            self._last_event = out.event
+            log.info(out.reason)
+        else:  # the same again (pose updates, replans): throttled
+            log.info(out.reason, throttle_duration_sec=2.0)
 
     def _publish_phase(self, phase: core.Phase) -> None:
         if phase.value != self._last_phase:
@@ -143,7 +166,12 @@ class JtpNode(Node):
             "phase": self.planner.phase.value,
             "plans": str(stats.plans),
             "rejected_poses": str(stats.rejected_poses),
+            "ignored_poses": str(stats.ignored_poses),
             "outlier_poses": str(stats.outlier_poses),
+            "failures": str(stats.failures),
+            "rejected_joint_states": str(stats.rejected_joint_states),
+            "old_joint_states": str(stats.old_joint_states),
+            "time_resets": str(stats.time_resets),
             "last_rejection": self.last_rejection,
         }
         values.update({f"visibility_{k}": str(v) for k, v in vars(stats.visibility).items()})

@@ -29,9 +29,17 @@ d_min: follow the last plan) -> closing (jaw closes at the end of the plan) -> l
 rises ``lift_height``) -> done. Grasp check: when the jaw has closed (or during the lift) further
 than ``empty_opening``, it holds nothing (the target moved while the camera was blind, a finger
 landed on it): retreat (jaw open, tool up ``retreat_height``) -> approach again, up to
-``max_attempts`` grasps. Failed on a malformed, non-finite, wrong frame or unreachable grasp pose
-(no trajectory is sent for a rejected first pose; during an approach the arm is told to hold
-where it is). A new valid pose after failed starts over; ``reset()`` returns to idle.
+``max_attempts`` grasps.
+
+Bad input is counted and ignored, never acted on: a grasp pose that is malformed, non-finite, in
+the wrong frame, stamped in the future (beyond the joint state + ``stamp_tolerance``) or stale
+(older than ``max_pose_age``) is rejected (``POSE_REJECTED``, ``stats.rejected_poses``) and the
+phase stays; poses are not even looked at in blind_approach, closing, lifting, retreat and done. A
+joint state that names a joint twice, names none or carries a NaN is rejected whole
+(``STATE_REJECTED``). Failed is for the planner itself: an unreachable grasp, an impossible squat,
+a lost target (during an approach the arm is told to hold where it is); a new valid pose after
+failed starts over. Time going back (``quadruped_grasp.timeline``: a simulator reset) resets the
+planner to idle (``RESET``); ``reset()`` does the same on request.
 
 Algorithm 1 mapping: step 1 IK (kinematics.solve_ik), step 2 eq. 15 (interpolation), step 3
 the tool-to-target distance d, steps 5-12 per waypoint (visibility.VisibilityOptimizer) while
@@ -61,8 +69,10 @@ from jtp_planner.kinematics import ArmKinematics, GraspPose
 from jtp_planner.target_estimator import TargetConfig, TargetEstimator
 from jtp_planner.visibility import VisibilityOptimizer, VisibilityStats, view_angle
 from quadruped_grasp import names
+from quadruped_grasp.joint_states import JointStateSelector
 from quadruped_grasp.leg_kinematics import LegGeometry, current_hip_height
 from quadruped_grasp.params import build_config, param
+from quadruped_grasp.timeline import Stamp, Timeline
 from quadruped_grasp.wire import Phase, PlannerEvent, RejectionKind
 
 __all__ = [
@@ -81,6 +91,8 @@ __all__ = [
 
 ARM_JOINTS = names.ARM_JOINTS
 LEG_JOINTS = names.LEG_JOINTS
+# Phases in which grasp poses are not used: they are not even validated.
+_POSES_UNUSED = (Phase.BLIND_APPROACH, Phase.CLOSING, Phase.LIFTING, Phase.RETREAT, Phase.DONE)
 
 
 @dataclass(frozen=True)
@@ -243,7 +255,12 @@ class PlannerStats:
     plans: int = 0
     visibility: VisibilityStats = field(default_factory=VisibilityStats)
     rejected_poses: int = 0
+    ignored_poses: int = 0  # valid or not, not used: the phase, an older stamp, no arm state
     outlier_poses: int = 0  # G_r ignored by the outlier gate
+    rejected_joint_states: int = 0
+    old_joint_states: int = 0  # stamped before the newest by more than the timeline's jump
+    time_resets: int = 0
+    failures: int = 0  # planner-level: unreachable, impossible squat, target lost
 
 
 class MeasuredJoints:
@@ -328,6 +345,8 @@ class JointTrajectoryPlanner:
         self._ctx = PlanContext(self.config.plan, self.kin, self.optimizer, self.legs)
         self.stats = PlannerStats()
         self.estimator = TargetEstimator(self.config.target)
+        self.timeline = Timeline()
+        self._select = JointStateSelector((), names.ALL_JOINTS)
         self.reset()
 
     # --- state ------------------------------------------------------------------------------
@@ -372,10 +391,41 @@ class JointTrajectoryPlanner:
         return self.joints.legs
 
     def on_joint_state(
-        self, joint_names: Sequence[str], positions: Sequence[float], stamp: float
-    ) -> None:
-        """Store measured joint positions (finite values only; unknown names ignored)."""
-        self.joints.add(joint_names, positions, stamp)
+        self,
+        joint_names: Sequence[str],
+        positions: Sequence[float],
+        stamp: float,
+        velocities: Sequence[float] = (),
+    ) -> PlannerOutput | None:
+        """Store measured joint positions (unknown names ignored). A state naming a joint twice
+        or none, with a NaN in a robot joint or a bad stamp, is rejected whole; a stamp far
+        older than the newest is ignored, unless time went back for good (then reset).
+        Returns an output to log (and publish: a reset changes the phase) or None."""
+        state = self._select(joint_names, positions, velocities)
+        verdict = Stamp.INVALID if isinstance(state, str) else self.timeline.observe(stamp)
+        if isinstance(state, str) or verdict is Stamp.INVALID:
+            self.stats.rejected_joint_states += 1
+            why = state if isinstance(state, str) else f"stamp {stamp}"
+            return self._out(PlannerEvent.STATE_REJECTED, reason=f"joint state rejected: {why}")
+        if verdict is Stamp.OLD:
+            self.stats.old_joint_states += 1
+            return self._out(
+                PlannerEvent.STATE_REJECTED,
+                reason=f"joint state stamped {self.timeline.newest - stamp:.3f} s before the "
+                "newest ignored",
+            )
+        out = None
+        if verdict is Stamp.RESET:
+            was = self.phase
+            self.reset()
+            self.stats.time_resets += 1
+            out = self._out(
+                PlannerEvent.RESET,
+                reason=f"time went back to {stamp:.3f} s (a reset): {was} -> {self.phase}, "
+                "everything forgotten",
+            )
+        self.joints.add(list(state.all_positions), list(state.all_positions.values()), stamp)
+        return out
 
     def arm_stalled(self) -> bool:
         """The arm joints moved less than ``stall_tolerance`` over the last ``stall_window``."""
@@ -411,6 +461,8 @@ class JointTrajectoryPlanner:
         return self.estimator.velocity()
 
     def _out(self, event: PlannerEvent = PlannerEvent.NONE, **kw) -> PlannerOutput:
+        if event is PlannerEvent.POSE_IGNORED:
+            self.stats.ignored_poses += 1
         return PlannerOutput(self.phase, visibility=self.visibility_angle(), event=event, **kw)
 
     # --- grasp poses ------------------------------------------------------------------------
@@ -422,6 +474,10 @@ class JointTrajectoryPlanner:
         frame_id: str = names.ARM_BASE_FRAME,
     ) -> PlannerOutput:
         """A /gdc/grasp_pose (G_r in arm_base_link). Validates, then plans (Algorithm 1)."""
+        if self.phase in _POSES_UNUSED:
+            return self._out(
+                PlannerEvent.POSE_IGNORED, reason=f"grasp pose ignored in phase {self.phase}"
+            )
         if frame_id != names.ARM_BASE_FRAME:
             return self._reject(
                 RejectionKind.WRONG_FRAME,
@@ -437,16 +493,25 @@ class JointTrajectoryPlanner:
         """Same as ``on_grasp_pose`` for an already decoded G_r."""
         ep, cfg = self._ep, self.config
         ignored = PlannerEvent.POSE_IGNORED
+        if self.phase in _POSES_UNUSED:
+            return self._out(ignored, reason=f"grasp pose ignored in phase {self.phase}")
         if not grasp.is_finite() or not math.isfinite(stamp):
             return self._reject(RejectionKind.NON_FINITE, "grasp pose is not finite")
-        if self.phase in (
-            Phase.BLIND_APPROACH, Phase.CLOSING, Phase.LIFTING, Phase.RETREAT, Phase.DONE
-        ):  # fmt: skip
-            return self._out(ignored, reason=f"grasp pose ignored in phase {self.phase}")
+        known = self.joints.stamp  # -inf before the first joint state: checked when replayed
+        if math.isfinite(known) and stamp > known + cfg.target.stamp_tolerance:
+            return self._reject(
+                RejectionKind.FUTURE_STAMP,
+                f"grasp pose stamped {stamp - known:.3f} s after the joint state "
+                f"(stamp_tolerance {cfg.target.stamp_tolerance:g} s)",
+            )
+        if math.isfinite(known) and stamp < known - cfg.target.max_pose_age:
+            return self._reject(
+                RejectionKind.STALE,
+                f"grasp pose {known - stamp:.3f} s older than the joint state "
+                f"(max_pose_age {cfg.target.max_pose_age:g} s)",
+            )
         if stamp < ep.grasp_stamp:
             return self._out(ignored, reason="grasp pose older than the last one ignored")
-        if stamp < self.joints.stamp - cfg.target.max_pose_age:
-            return self._out(ignored, reason="stale grasp pose ignored")
         theta = self.theta_real
         if theta is None:  # planned by the first tick with the arm's state, if still fresh
             self._pending = (grasp, float(stamp))
@@ -469,7 +534,7 @@ class JointTrajectoryPlanner:
             plan = self.make_plan(theta, grasp, max(self.joints.stamp, float(stamp)))
         except PlanningError as exc:
             ep.grasp, ep.grasp_stamp, ep.grasp_hip_height = previous
-            return self._reject(exc.kind, str(exc))
+            return self._fail(exc.kind, str(exc))
         resumed = ep.holding
         if ep.observe is None:
             ep.observe = theta.copy()
@@ -501,7 +566,13 @@ class JointTrajectoryPlanner:
         return hold, legs
 
     def _reject(self, kind: RejectionKind, reason: str) -> PlannerOutput:
+        """A bad grasp pose: counted and ignored (the phase and the motion stay)."""
         self.stats.rejected_poses += 1
+        return self._out(PlannerEvent.POSE_REJECTED, rejection=kind, reason=reason)
+
+    def _fail(self, kind: RejectionKind, reason: str) -> PlannerOutput:
+        """The planner cannot go on (no plan for the grasp): hold and fail."""
+        self.stats.failures += 1
         hold = legs = None
         if self.phase is Phase.APPROACH:
             hold, legs = self._hold_trajectories()
@@ -581,7 +652,7 @@ class JointTrajectoryPlanner:
             try:
                 new = self.make_plan(theta, self.current_grasp(), now)
             except PlanningError as exc:
-                return self._reject(exc.kind, str(exc))
+                return self._fail(exc.kind, str(exc))
             return self._publish(new, event=PlannerEvent.REPLANNED, reason="replanned")
         return self._out()
 
@@ -609,6 +680,7 @@ class JointTrajectoryPlanner:
             return self._out()
         if ep.searched or ep.observe is None or theta is None:
             self.phase, ep.waiting_since = Phase.FAILED, None
+            self.stats.failures += 1
             return self._out(
                 PlannerEvent.FAILED,
                 rejection=RejectionKind.TARGET_LOST,

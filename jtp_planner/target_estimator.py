@@ -29,7 +29,18 @@ from quadruped_grasp.params import param
 class TargetConfig:
     max_pose_age: float = field(
         default=2.0,
-        metadata=param("s: grasp poses older than the joint state are ignored", min=0.0),
+        metadata=param(
+            "s: grasp poses older than this before the joint state are rejected (stale)",
+            min=0.0,
+        ),
+    )
+    stamp_tolerance: float = field(
+        default=0.5,
+        metadata=param(
+            "s: grasp poses stamped further than this after the joint state are rejected "
+            "(a future stamp)",
+            min=0.0,
+        ),
     )
     # Outlier gate (0 patience: no gate).
     max_pose_jump: float = field(

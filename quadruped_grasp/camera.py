@@ -65,6 +65,11 @@ def fov_of_kind(fovy_deg: float, kind: FovKind, aspect: float) -> float:
     return math.degrees(2.0 * math.atan(math.sqrt(1.0 + aspect * aspect) * t))
 
 
+# What a real camera's CameraInfo can say: a telephoto lens to a fisheye's undistorted centre.
+MIN_PLAUSIBLE_FOV_DEG = 1.0
+MAX_PLAUSIBLE_FOV_DEG = 170.0
+
+
 @dataclass(frozen=True)
 class PinholeIntrinsics:
     """fx, fy, cx, cy of the (undistorted, aligned) colour/depth image (eq. 11)."""
@@ -100,8 +105,33 @@ class PinholeIntrinsics:
 
     @classmethod
     def from_camera_info(cls, info) -> PinholeIntrinsics:
-        """From a sensor_msgs/CameraInfo (its K and size)."""
-        return cls.from_k(info.k, info.width, info.height)
+        """From a sensor_msgs/CameraInfo (its K and size), checked against the image size
+        (:meth:`check_plausible`): raises ValueError with the reason."""
+        intrinsics = cls.from_k(info.k, info.width, info.height)
+        intrinsics.check_plausible()
+        return intrinsics
+
+    def check_plausible(
+        self, min_fov_deg: float = MIN_PLAUSIBLE_FOV_DEG, max_fov_deg: float = MAX_PLAUSIBLE_FOV_DEG
+    ) -> None:
+        """Raise ValueError unless the principal point lies in the image and each field of view
+        is between ``min_fov_deg`` and ``max_fov_deg`` (fx = fy = 1e-9 would put every pixel
+        at a right angle to the axis and a grasp 1e10 m away)."""
+        if not (0.0 <= self.cx <= self.width and 0.0 <= self.cy <= self.height):
+            raise ValueError(
+                f"principal point ({self.cx:.4g}, {self.cy:.4g}) outside the "
+                f"{self.width}x{self.height} image"
+            )
+        for axis, f, size in (
+            ("horizontal", self.fx, self.width),
+            ("vertical", self.fy, self.height),
+        ):
+            fov = math.degrees(2.0 * math.atan(0.5 * size / f))
+            if not min_fov_deg <= fov <= max_fov_deg:
+                raise ValueError(
+                    f"{axis} field of view {fov:.4g} deg (f = {f:.4g} px for {size} px) is "
+                    f"outside [{min_fov_deg:g}, {max_fov_deg:g}] deg"
+                )
 
     @property
     def k(self) -> list[float]:

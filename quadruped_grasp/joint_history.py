@@ -12,6 +12,8 @@ import bisect
 import math
 from collections.abc import Iterable
 
+from quadruped_grasp.timeline import Stamp, Timeline
+
 
 class JointHistory:
     """Joint positions over the last ``horizon_s`` seconds of stamps (the newest sample's)."""
@@ -22,6 +24,7 @@ class JointHistory:
         self.horizon_s = float(horizon_s)
         self._stamps: list[float] = []
         self._states: list[dict[str, float]] = []
+        self.timeline = Timeline()
 
     def __len__(self) -> int:
         return len(self._stamps)
@@ -29,14 +32,21 @@ class JointHistory:
     def clear(self) -> None:
         self._stamps.clear()
         self._states.clear()
+        self.timeline.clear()
 
-    def add(self, stamp: float, names: Iterable[str], positions: Iterable[float]) -> None:
+    def add(self, stamp: float, names: Iterable[str], positions: Iterable[float]) -> Stamp:
         """One /joint_states message. Joints it leaves out (or gives as NaN) keep their last
-        value; a stamp older than the newest (clock reset, a new episode) restarts the history."""
-        if not math.isfinite(stamp):
-            return
-        if self._stamps and stamp < self._stamps[-1]:
-            self.clear()
+        value. A stamp before the newest is ignored (``Stamp.OLD``: late or injected), unless
+        time went back for good (``Stamp.RESET``, see ``quadruped_grasp.timeline``: a simulator
+        reset, a new episode), which restarts the history."""
+        verdict = self.timeline.observe(stamp)
+        if verdict in (Stamp.INVALID, Stamp.OLD):
+            return verdict
+        if verdict is Stamp.RESET:
+            self._stamps.clear()
+            self._states.clear()
+        elif self._stamps and stamp < self._stamps[-1]:
+            return Stamp.OLD  # reordered: the newest sample stays the newest
         state = dict(self._states[-1]) if self._states else {}
         for n, v in zip(names, positions, strict=True):
             if math.isfinite(v):
@@ -49,6 +59,7 @@ class JointHistory:
         cut = bisect.bisect_left(self._stamps, stamp - self.horizon_s)
         if cut:
             del self._stamps[:cut], self._states[:cut]
+        return verdict
 
     @property
     def latest(self) -> tuple[float, dict[str, float]] | None:

@@ -69,6 +69,7 @@ TOOLS: dict[str, str] = {
     "jtp_bench": "grasp_eval.jtp_bench:main",
     "grasp_scenario": "grasp_eval.scenario_runner:main",
     "gdc_eval": "grasp_eval.gdc_eval:main",
+    "grasp_attack": "grasp_eval.attack:main",
 }
 
 

@@ -91,6 +91,7 @@ class RobotModel:
             self._idx_q[jname] = self.model.joints[jid].idx_q
             self._idx_v[jname] = self.model.joints[jid].idx_v
         self._frame_ids = {f.name: i for i, f in enumerate(self.model.frames)}
+        self.velocity_limits = mjcf_velocity_limits(path)
 
     # --- configuration -------------------------------------------------------------------
     def neutral(self) -> np.ndarray:
@@ -144,6 +145,24 @@ class RobotModel:
         base = self.data.oMf[self.frame_id(parent)]
         return [base.actInv(self.data.oMf[self.frame_id(c)]) for c in children]
 
+    def reach_bound(self, parent: str, child: str, past: float = 0.0) -> float:
+        """An upper bound (m) on the distance from frame ``parent`` to frame ``child`` (plus
+        ``past`` metres beyond it) in any configuration: the sum of the link offsets between
+        them (the triangle inequality). ``child`` must be below ``parent`` in the tree."""
+        m = self.model
+        fp, fc = m.frames[self.frame_id(parent)], m.frames[self.frame_id(child)]
+        total = float(np.linalg.norm(fc.placement.translation)) + abs(past)
+        j = fc.parentJoint
+        while m.parents[j] != fp.parentJoint:
+            if j == 0:
+                raise ValueError(f"frame '{child}' is not below frame '{parent}'")
+            total += float(np.linalg.norm(m.jointPlacements[j].translation))
+            j = m.parents[j]
+        if j == fp.parentJoint:  # both on one body
+            return float(np.linalg.norm(fc.placement.translation - fp.placement.translation))
+        first = m.jointPlacements[j].translation - fp.placement.translation
+        return total + float(np.linalg.norm(first))
+
     def gravity_torques(self, q: np.ndarray, joints: Sequence[str]) -> np.ndarray:
         """Generalised gravity torques g(q) for ``joints`` (fixed, level base assumed by q)."""
         g = pin.computeGeneralizedGravity(self.model, self.data, q)
@@ -156,7 +175,7 @@ class RobotModel:
             lower.append(self.model.lowerPositionLimit[iq])
             upper.append(self.model.upperPositionLimit[iq])
             effort.append(self.model.effortLimit[iv])
-            velocity.append(self.model.velocityLimit[iv])
+            velocity.append(self.velocity_limits.get(j, self.model.velocityLimit[iv]))
         return JointLimits(
             tuple(joints), np.array(lower), np.array(upper), np.array(effort), np.array(velocity)
         )
@@ -181,6 +200,24 @@ def mjcf_geom(path: str, geom_name: str) -> dict[str, str]:
         if g.get("name") == geom_name:
             return {**defaults.get(g.get("class", ""), {}), **g.attrib}
     raise KeyError(f"geom '{geom_name}' is not in {path}")
+
+
+@lru_cache(maxsize=4)
+def mjcf_velocity_limits(path: str) -> dict[str, float]:
+    """The drives' velocity limits by joint, from the description's ``<custom><numeric
+    name="velocity_limit/JOINT" data="..."/>`` (MJCF joints have no velocity limit attribute)."""
+    import xml.etree.ElementTree as ET
+
+    prefix = "velocity_limit/"
+    limits = {}
+    for n in ET.parse(path).getroot().iter("numeric"):
+        name = n.get("name", "")
+        if name.startswith(prefix):
+            value = float(n.get("data", "nan"))
+            if not value > 0.0:
+                raise ValueError(f"{path}: {name} must be a positive number, got {n.get('data')}")
+            limits[name[len(prefix) :]] = value
+    return limits
 
 
 def mjcf_vector(attrs: Mapping[str, str], key: str) -> tuple[float, ...]:

@@ -31,7 +31,9 @@ class PlannerEvent(StrEnum):
     REPLANNED = "replanned"
     POSE_UPDATED = "pose_updated"  # a new G_r, used at the next replanning
     POSE_IGNORED = "pose_ignored"  # valid but not used (phase, stamp, no joint state yet)
-    POSE_REJECTED = "pose_rejected"  # malformed / non-finite / wrong frame: counted, ignored
+    POSE_REJECTED = "pose_rejected"  # malformed / non-finite / wrong frame / stamp: counted
+    STATE_REJECTED = "state_rejected"  # a malformed /joint_states: counted, ignored
+    RESET = "reset"  # time went back (a simulator reset): idle, everything forgotten
     OUTLIER = "outlier"
     HOLDING = "holding"  # no fresh pose: the arm holds where it is
     RESUMED = "resumed"
@@ -52,6 +54,8 @@ class RejectionKind(StrEnum):
     WRONG_FRAME = "wrong_frame"
     MALFORMED = "malformed"
     NON_FINITE = "non_finite"
+    FUTURE_STAMP = "future_stamp"  # stamped beyond the joint state + stamp_tolerance
+    STALE = "stale"  # older than the joint state - max_pose_age
     UNREACHABLE = "unreachable"  # no IK solution (the reason names the IK status)
     SQUAT_IMPOSSIBLE = "squat_impossible"
     NO_LEG_STATE = "no_leg_state"
@@ -68,6 +72,7 @@ class FrameRejection(StrEnum):
     NO_TARGET = "no_target"
     TRUNCATED = "truncated"
     NO_GRASP = "no_grasp"
+    IMPLAUSIBLE_POSE = "implausible_pose"  # outside the frustum, the depth range or the reach
 
 
 class EpisodeOutcome(StrEnum):

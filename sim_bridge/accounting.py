@@ -44,6 +44,11 @@ class DriveAccounting:
         while len(self._published) > _REMEMBERED_STATES:
             self._published.popitem(last=False)
 
+    def from_the_future(self, stamp: float) -> bool:
+        """The command answers a state newer than the newest one published: it was sent before
+        a reset of time (``/sim/reset``) and belongs to the old timeline."""
+        return self._latest is not None and stamp > self._latest + 1e-9
+
     def answers_latest(self, stamp: float) -> bool:
         """The command answers the newest state (lockstep counts only those)."""
         return self._latest is not None and abs(stamp - self._latest) < 1e-9

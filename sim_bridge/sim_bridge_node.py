@@ -129,6 +129,14 @@ class SimBridgeNode(Node):
     # --- callbacks -----------------------------------------------------------------------
     def _on_command(self, group: str, msg: JointState) -> None:
         stamp = stamp_seconds(msg.header.stamp) or None  # unstamped: answers the present
+        if (
+            stamp is not None
+            and self.accounting.from_the_future(stamp)
+            and group in self.sim.drives
+        ):
+            # sent before /sim/reset: applied, it would block every newer command as "older"
+            self.sim.drives[group].stale_timeline += 1
+            return
         try:
             saturated = self.sim.set_command(group, msg.effort, msg.name, stamp)
         except CommandRejected as exc:
@@ -240,11 +248,14 @@ class SimBridgeNode(Node):
             "command_loss": self.sim.config.command_loss,
             **self.accounting.values(),
         }
+        warnings = self.sim.mujoco_warnings()
+        values["mujoco_warnings"] = ", ".join(f"{k} {v}" for k, v in warnings.items()) or "none"
         problems = []
         for group, drive in self.sim.drives.items():
             values[f"{group}_rejected_commands"] = str(drive.rejected)
             values[f"{group}_saturated_commands"] = str(drive.saturated)
             values[f"{group}_out_of_order_commands"] = str(drive.out_of_order)
+            values[f"{group}_stale_timeline_commands"] = str(drive.stale_timeline)
             values[f"{group}_command_fallbacks"] = str(drive.fallbacks)
             values[f"{group}_fallback_periods"] = str(drive.fallback_periods)
             values[f"{group}_holding"] = str(self.sim.holding(group))

@@ -175,6 +175,7 @@ class DriveCounters:
     rejected: int = 0  # commands refused (size, names, non-finite, implausible)
     saturated: int = 0  # commands with an effort clipped to the actuator limit
     out_of_order: int = 0  # commands older than the one in force (ignored)
+    stale_timeline: int = 0  # commands answering a state from before a reset (ignored)
     fallbacks: int = 0  # times the stream was lost and the drives fell back
     fallback_periods: int = 0  # control periods spent in the fallback
     stale_zeroed: int = 0  # the same with command_loss zero
@@ -271,6 +272,18 @@ class Simulation:
         adr = self._free_qpos(body)
         self.data.qpos[adr : adr + 3] = xyz
         self.data.qpos[adr + 3 : adr + 7] = [math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2)]
+
+    def mujoco_warnings(self) -> dict[str, int]:
+        """MuJoCo's own warnings since the last reset (``mjData.warning``: a bad control, an
+        unstable simulation, ...), by name, those that happened only. Every control reaches
+        MuJoCo within the actuator limits, so ``badctrl`` stays absent."""
+        out = {}
+        for name in dir(mujoco.mjtWarning):
+            if name.startswith("mjWARN_"):
+                n = int(self.data.warning[int(getattr(mujoco.mjtWarning, name))].number)
+                if n:
+                    out[name.removeprefix("mjWARN_").lower()] = n
+        return out
 
     def reset(self, layout: WorldLayout | None = None) -> None:
         """Robot standing at the layout's torso height, props placed, time 0, commands zeroed."""

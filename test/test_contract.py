@@ -62,6 +62,21 @@ def test_intrinsics_from_a_vertical_fov_round_trip_through_camera_info():
     assert PinholeIntrinsics.from_camera_info(info) == k
 
 
+@pytest.mark.parametrize(
+    ("k", "fragment"),
+    [
+        ((1e-9, 1e-9, 319.5, 239.5), "field of view"),  # the attack's fx = fy = 1e-9
+        ((1e6, 1e6, 319.5, 239.5), "field of view"),  # 0.04 deg: no real lens
+        ((500.0, 500.0, 5000.0, 239.5), "principal point"),
+        ((500.0, 500.0, 319.5, -3.0), "principal point"),
+    ],
+)
+def test_camera_info_is_checked_against_the_image_size(k, fragment):
+    info = PinholeIntrinsics(*k, 640, 480).to_camera_info()
+    with pytest.raises(ValueError, match=fragment):
+        PinholeIntrinsics.from_camera_info(info)
+
+
 def test_backproject_inverts_project():
     k = PinholeIntrinsics(500.0, 510.0, 320.0, 240.0, 640, 480)
     p = np.array([[0.1, -0.2, 0.8], [-0.3, 0.05, 1.7]])

@@ -14,6 +14,7 @@ from rclpy.node import Node
 from rclpy.qos import qos_profile_sensor_data
 from ros_helpers import next_domain_id, spin_until, stamp_seconds
 from sensor_msgs.msg import CameraInfo, Image, JointState, RegionOfInterest
+from std_msgs.msg import String
 
 from des_lgcnn_grasp.gdc_node import GdcNode
 from des_lgcnn_grasp.gdc_pipeline import GdcRejected
@@ -180,3 +181,50 @@ def test_a_late_frame_is_placed_with_the_arm_pose_of_its_own_stamp(gdc):
     _frame(gdc, rgb, depth, joints=False, t=3.0)  # 1.8 s after the newest joint state
     assert spin_until(probe, executor, lambda: node.counters.get("no_joint_state", 0) == 1, 10)
     assert len(seen) == 1
+
+
+def _state(node_pubs, t, names_, positions):
+    js = JointState()
+    js.header.stamp = rclpy.time.Time(seconds=t).to_msg()
+    js.name, js.position = list(names_), list(positions)
+    node_pubs["js"].publish(js)
+
+
+def test_bad_joint_states_are_rejected_before_the_history_and_a_reset_clears_it(gdc):
+    """Attack cases 1, 5 and 8: a duplicated name, an empty state or a NaN never reaches the
+    joint history; an old stamp is ignored; time going back for good clears it."""
+    node, probe, executor, pubs, _ = gdc
+    pose = standing_joint_positions()
+    jn, jp = list(pose), list(pose.values())
+    _state(pubs, 5.0, jn, jp)
+    assert spin_until(probe, executor, lambda: len(node._history) == 1, 10)
+    nan = list(jp)
+    nan[jn.index("arm_joint_2")] = float("nan")
+    _state(pubs, 5.1, [*jn, "arm_joint_2"], [*jp, 1.5])
+    _state(pubs, 5.1, [], [])
+    _state(pubs, 5.1, jn, nan)
+    assert spin_until(probe, executor, lambda: node.counters["rejected_joint_states"] == 3, 10)
+    assert len(node._history) == 1 and node._history.latest[1]["arm_joint_2"] == pytest.approx(
+        pose["arm_joint_2"]
+    )
+    _state(pubs, 1.0, jn, jp)  # one old stamp: ignored
+    assert spin_until(probe, executor, lambda: node.counters["old_joint_states"] == 1, 10)
+    assert node._history.latest[0] == pytest.approx(5.0)
+    node._last_grasp_point = np.zeros(3)
+    for t in (1.01, 1.02):  # the second and third old stamps in a row: a reset
+        _state(pubs, t, jn, jp)
+    assert spin_until(probe, executor, lambda: node.counters["time_resets"] == 1, 10)
+    assert node._history.latest[0] == pytest.approx(1.02) and node._last_grasp_point is None
+
+
+def test_target_types_are_bounded_to_the_detector_classes(gdc):
+    node, probe, executor, _, _ = gdc
+    pub = probe.create_publisher(String, names.GDC_TARGET_TYPE, 10)
+    assert spin_until(probe, executor, lambda: pub.get_subscription_count() > 0, 10)
+    pub.publish(String(data="x" * 1_000_000))  # the attack's 1 MB string
+    pub.publish(String(data="banana"))
+    assert spin_until(probe, executor, lambda: node.counters["rejected_target_types"] == 2, 10)
+    assert node.target_type == "supply_bag"
+    other = next(c for c in node.classes if c != "supply_bag")
+    pub.publish(String(data=other))
+    assert spin_until(probe, executor, lambda: node.target_type == other, 10)

@@ -152,3 +152,42 @@ def test_tracking_keeps_the_previous_grasp_spot_while_it_stays_nearly_as_good(pi
     finally:
         pipeline.predictor.decode = decode
         pipeline.config = dataclasses.replace(pipeline.config, track_candidates=5)
+
+
+def test_a_byteswapped_depth_image_or_absurd_intrinsics_never_give_a_pose(pipeline, frame):
+    """Attack case 6: a 16UC1 depth flagged big-endian with its bytes not swapped gave a pose
+    2.9 m below the arm base; CameraInfo with fx = fy = 1e-9 one ~1e10 m away."""
+    from quadruped_grasp.image_conversion import depth_to_metres, numpy_to_image
+
+    f, joints = frame
+    k = PinholeIntrinsics(f.fx, f.fy, f.cx, f.cy, 640, 480)
+    mm = np.nan_to_num(np.round(f.depth_m * 1000.0), nan=0.0).astype(np.uint16)
+    good = pipeline.process(f.rgb, depth_to_metres(numpy_to_image(mm, "16UC1")), k, joints)
+    swapped = numpy_to_image(mm, "16UC1", is_bigendian=True)  # honest big-endian bytes
+    same = pipeline.process(f.rgb, depth_to_metres(swapped), k, joints)
+    np.testing.assert_allclose(same.point_arm_base, good.point_arm_base, atol=1e-9)
+    lying = numpy_to_image(mm, "16UC1")
+    lying.is_bigendian = 1  # little-endian bytes flagged big-endian: every value misread
+    with pytest.raises(GdcRejected) as err:
+        pipeline.process(f.rgb, depth_to_metres(lying), k, joints)
+    assert err.value.reason == "no_depth" and "valid depth on" in str(err.value)
+    # and were the box's depth plausible, the reach check is the last guard (below)
+    info = k.to_camera_info()
+    info.k[0] = info.k[4] = 1e-9
+    with pytest.raises(ValueError, match="field of view"):
+        PinholeIntrinsics.from_camera_info(info)
+
+
+def test_a_grasp_point_outside_the_frustum_depth_range_or_reach_is_refused(pipeline):
+    k = PinholeIntrinsics(500.0, 500.0, 319.5, 239.5, 640, 480)
+    pipeline.check_plausible(np.array([0.0, 0.0, 0.8]), np.array([0.7, 0.0, -0.3]), k)  # fine
+    for p_opt, p_arm, fragment in (
+        ([0.0, 0.0, 0.8], [0.0, 0.0, -2.9], "beyond its reach"),
+        ([0.0, 0.0, 9.0], [0.7, 0.0, -0.3], "depth"),
+        ([5.0, 0.0, 0.8], [0.7, 0.0, -0.3], "outside the 640x480 image"),
+        ([0.0, np.nan, 0.8], [0.7, 0.0, -0.3], "not finite"),
+    ):
+        with pytest.raises(GdcRejected, match=fragment) as err:
+            pipeline.check_plausible(np.array(p_opt), np.array(p_arm), k)
+        assert err.value.reason == "implausible_pose"
+    assert 1.5 < pipeline.max_grasp_distance < 2.5  # the arm's 1.6 m links + the margin

@@ -21,15 +21,17 @@ from joint_control.controller import (
 )
 from quadruped_grasp import names
 from quadruped_grasp.params import load_parameters_file
-from quadruped_grasp.robot_model import JointLimits
+from quadruped_grasp.robot_model import JointLimits, RobotModel
 
 REPO = Path(__file__).resolve().parents[1]
 JOINTS = ("a", "b")
 
 
-def limits(lower=(-1.0, -2.0), upper=(1.0, 2.0), effort=(10.0, 20.0)) -> JointLimits:
+def limits(
+    lower=(-1.0, -2.0), upper=(1.0, 2.0), effort=(10.0, 20.0), velocity=(np.inf, np.inf)
+) -> JointLimits:
     return JointLimits(
-        JOINTS, np.array(lower), np.array(upper), np.array(effort), np.full(2, np.inf)
+        JOINTS, np.array(lower), np.array(upper), np.array(effort), np.array(velocity)
     )
 
 
@@ -169,9 +171,9 @@ def test_sampler_first_point_at_time_zero_jumps():
 # --- the controller core ---------------------------------------------------------------------
 
 
-def controller(feedforward=None) -> JointController:
+def controller(feedforward=None, **limit_kw) -> JointController:
     cfg = PidConfig.from_gains([PidGains(100.0, 10.0, 1.0, 5.0)] * 2, [10.0, 20.0])
-    return JointController(JOINTS, limits(), cfg, feedforward)
+    return JointController(JOINTS, limits(**limit_kw), cfg, feedforward)
 
 
 def test_first_state_holds_measured_position():
@@ -181,16 +183,53 @@ def test_first_state_holds_measured_position():
     np.testing.assert_allclose(out, 0.0)
 
 
-def test_trajectory_reference_is_clamped_to_joint_limits_and_subset_keeps_others():
+def test_trajectory_within_the_tolerance_is_clamped_to_joint_limits_and_subset_keeps_others():
     c = controller()
     c.update(0.0, np.array([0.0, 0.5]), np.zeros(2))
-    assert c.set_trajectory(["a"], [1.0], [[5.0]]) is None
+    assert c.set_trajectory(["a"], [1.0], [[1.005]]) is None  # 5 mrad over: within 10 mrad
     assert c.counters.clamped_trajectory_points == 1
     c.update(0.5, np.array([0.0, 0.5]), np.zeros(2))
     np.testing.assert_allclose(c.q_ref, [0.5, 0.5])  # halfway to the clamped 1.0
     c.update(2.0, np.array([0.0, 0.5]), np.zeros(2))
     np.testing.assert_allclose(c.q_ref, [1.0, 0.5])
     assert not c.trajectory_active
+
+
+@pytest.mark.parametrize(
+    ("times", "points", "fragment"),
+    [
+        ([1.0], [[50.0, 0.0]], "a = 50 is beyond its limits [-1, 1]"),  # the attack's +-50 rad
+        ([1.0], [[0.0, -50.0]], "b = -50 is beyond its limits [-2, 2]"),
+        ([1.0, 2.0], [[0.5, 0.0], [1.02, 0.0]], "point 1: a = 1.02 is beyond"),
+        ([0.1], [[0.5, 0.0]], "a from the current reference asks 5/s"),  # limit 2 rad/s
+        ([1.0, 1.1], [[0.5, 0.0], [0.5, 1.0]], "point 1: b from point 0 asks 10/s"),
+        ([0.0], [[0.5, 0.0]], "asks a jump"),
+    ],
+)
+def test_trajectory_beyond_the_limits_or_too_fast_is_rejected_not_clamped(times, points, fragment):
+    c = controller(velocity=(2.0, 4.0))
+    c.update(0.0, np.zeros(2), np.zeros(2))
+    reason = c.set_trajectory(["a", "b"], times, points)
+    assert reason is not None and fragment in reason
+    assert c.counters.rejected_trajectories == 1 and c.counters.clamped_trajectory_points == 0
+    assert not c.trajectory_active
+    c.update(0.5, np.zeros(2), np.zeros(2))
+    np.testing.assert_allclose(c.q_ref, 0.0)  # still holding
+
+
+def test_trajectory_at_the_velocity_limit_with_its_margin_is_accepted():
+    c = controller(velocity=(2.0, 4.0))
+    c.update(0.0, np.zeros(2), np.zeros(2))
+    assert c.set_trajectory(["a", "b"], [0.25, 0.5], [[0.5, 0.0], [0.5, 1.05]]) is None
+    assert c.set_trajectory(["a", "b"], [0.0], [[0.0, 0.0]]) is None  # at 0 s, where it is
+    assert c.set_trajectory(["a", "b"], [0.0, 1.0], [[0.005, 0.0], [0.5, 0.0]]) is None  # ~there
+
+
+def test_robot_description_gives_every_drive_a_velocity_limit():
+    lim = RobotModel().limits(names.ALL_JOINTS)
+    assert np.all(np.isfinite(lim.velocity)) and np.all(lim.velocity > 0.0)
+    # the planner's arm speed is well inside the arm drives' limit
+    assert np.all(lim.velocity[12:17] >= 2.0 * 0.6)
 
 
 def test_trajectory_with_future_start_time_waits():
@@ -321,7 +360,6 @@ def test_gripper_opening_maps_to_half_travel_clamped_and_grip_force_limit():
         gripper_travel_for_opening,
         with_gripper_effort,
     )
-    from quadruped_grasp.robot_model import RobotModel
 
     assert gripper_travel_for_opening(0.1) == pytest.approx(0.05)
     assert gripper_travel_for_opening(-0.2) == 0.0
@@ -332,3 +370,20 @@ def test_gripper_opening_maps_to_half_travel_clamped_and_grip_force_limit():
     assert grip.effort[-1] == 150.0 and np.array_equal(grip.effort[:-1], limits.effort[:-1])
     with pytest.raises(ValueError):
         with_gripper_effort(limits, limits.effort[-1] + 1.0)
+
+
+def test_a_directly_set_reference_moves_at_the_joints_velocity_limit():
+    """The gripper command used to step the reference: the fingers closed at ~2.7 m/s."""
+    c = controller(velocity=(2.0, 0.5))
+    c.update(0.0, np.zeros(2), np.zeros(2))
+    assert c.set_joint_reference("b", 1.0) is None
+    c.update(0.1, np.zeros(2), np.zeros(2))
+    assert c.q_ref[1] == pytest.approx(0.04) and c.qd_ref[1] == pytest.approx(0.4)  # 0.8 x 0.5
+    for k in range(2, 30):
+        c.update(0.1 * k, np.zeros(2), np.zeros(2))
+    assert c.q_ref[1] == pytest.approx(1.0) and c.qd_ref[1] == 0.0
+    c.set_joint_reference("b", 0.0)
+    c.update(3.0, np.zeros(2), np.zeros(2))
+    c.on_stale()  # a hold ends the ramp where the joint is
+    c.update(3.1, np.zeros(2), np.zeros(2))
+    assert c.q_ref[1] == pytest.approx(0.0) and c.qd_ref[1] == 0.0

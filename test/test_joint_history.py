@@ -7,6 +7,7 @@ import math
 import pytest
 
 from quadruped_grasp.joint_history import JointHistory
+from quadruped_grasp.timeline import Stamp
 
 
 def test_interpolates_between_the_samples_around_a_stamp():
@@ -42,7 +43,12 @@ def test_old_samples_leave_and_a_clock_reset_restarts():
     for k in range(20):
         h.add(0.1 * k, ["a"], [float(k)])
     assert len(h) == 6 and h.at(0.0)[1] == pytest.approx(1.4)  # only the last 0.5 s kept
-    h.add(0.05, ["a"], [7.0])  # a new episode: the clock went back
-    assert len(h) == 1 and h.latest == (0.05, {"a": 7.0})
+    assert h.add(1.85, ["a"], [7.0]) is Stamp.OLD  # reordered: the newest stays
+    assert h.add(0.05, ["a"], [7.0]) is Stamp.OLD  # one late or injected sample: ignored
+    assert len(h) == 6 and h.latest[0] == pytest.approx(1.9)
+    assert h.add(0.06, ["a"], [7.0]) is Stamp.OLD
+    assert h.add(0.07, ["a"], [7.0]) is Stamp.RESET  # a new episode: the clock went back
+    assert len(h) == 1 and h.latest == (0.07, {"a": 7.0})
+    assert h.add(0.08, ["a"], [8.0]) is Stamp.ON_TIME and len(h) == 2
     with pytest.raises(ValueError):
         JointHistory(horizon_s=0.0)

@@ -1,4 +1,5 @@
-"""jtp_node over DDS: a valid grasp pose gives trajectories; bad ones give phase `failed`."""
+"""jtp_node over DDS: a valid grasp pose gives trajectories; bad ones are counted and ignored;
+an unreachable one gives phase `failed`."""
 
 from __future__ import annotations
 
@@ -44,20 +45,22 @@ def graph(rclpy_context):
     probe.destroy_node()
 
 
-def publish_state(state_pub, t: float = 1.0) -> None:
+def publish_state(state_pub, t: float = 1.0, nanosec: int = 0) -> None:
     pose = standing_joint_positions()
     msg = JointState()
     msg.header.stamp.sec = int(t)
+    msg.header.stamp.nanosec = nanosec
     msg.name = list(names.ALL_JOINTS)
     msg.position = [pose[j] for j in names.ALL_JOINTS]
     state_pub.publish(msg)
 
 
-def grasp_msg(x, y, z, frame=names.ARM_BASE_FRAME, quat=(0.0, 0.7071068, 0.0, 0.7071068)):
+def grasp_msg(x, y, z, frame=names.ARM_BASE_FRAME, quat=(0.0, 0.7071068, 0.0, 0.7071068), stamp=1):
     """A top-down grasp (pitch -pi/2: R = Ry(pi/2)) at (x, y, z) in arm_base_link."""
     msg = PoseStamped()
     msg.header.frame_id = frame
-    msg.header.stamp.sec = 1
+    msg.header.stamp.sec = int(stamp)
+    msg.header.stamp.nanosec = int(round((stamp - int(stamp)) * 1e9))
     msg.pose.position.x, msg.pose.position.y, msg.pose.position.z = x, y, z
     o = msg.pose.orientation
     o.x, o.y, o.z, o.w = quat
@@ -97,18 +100,18 @@ def test_reachable_grasp_pose_gives_an_arm_trajectory_and_opens_the_gripper(grap
         (grasp_msg(float("nan"), 0.0, -0.3), "not finite"),
         (grasp_msg(0.7, 0.0, -0.3, quat=(0.0, 0.0, 0.0, 0.0)), "malformed"),
         (grasp_msg(0.7, 0.0, -0.3, frame="camera_link"), "frame"),
-        (grasp_msg(3.0, 0.0, 0.5), "unreachable"),  # far beyond the arm's reach
+        (grasp_msg(0.7, 0.0, -0.3, stamp=1001), "after the joint state"),  # a future stamp
     ],
-    ids=["nan", "zero-quaternion", "wrong-frame", "unreachable"],
+    ids=["nan", "zero-quaternion", "wrong-frame", "future-stamp"],
 )
-def test_bad_grasp_pose_fails_with_a_reason_and_no_motion(graph, msg, reason):
+def test_bad_grasp_pose_is_rejected_counted_and_ignored(graph, msg, reason):
     jtp, probe, executor, got, pose_pub, state_pub = graph
     connect(probe, executor, pose_pub, state_pub, got)
     pose_pub.publish(msg)
-    assert spin_until(probe, executor, lambda: got["phase"][-1].data == "failed", 10)
+    assert spin_until(probe, executor, lambda: jtp.planner.stats.rejected_poses == 1, 10)
     spin_until(probe, executor, lambda: False, 0.3)
     assert got["arm"] == [] and got["leg"] == [], "no motion for a rejected grasp"
-    assert jtp.planner.stats.rejected_poses == 1
+    assert got["phase"][-1].data == "idle"
     assert reason in jtp.last_rejection
 
     def diagnosed() -> bool:  # /diagnostics carries it too (grasp_scenario reports it)
@@ -116,3 +119,41 @@ def test_bad_grasp_pose_fails_with_a_reason_and_no_motion(graph, msg, reason):
         return any(reason in v.get("last_rejection", "") for v in values)
 
     assert spin_until(probe, executor, diagnosed, 3)
+    pose_pub.publish(grasp_msg(0.75, 0.05, -0.35))  # a good pose after it is planned
+    assert spin_until(probe, executor, lambda: len(got["arm"]) > 0, 10)
+
+
+def test_an_unreachable_grasp_pose_fails_with_a_reason_and_no_motion(graph):
+    jtp, probe, executor, got, pose_pub, state_pub = graph
+    connect(probe, executor, pose_pub, state_pub, got)
+    pose_pub.publish(grasp_msg(3.0, 0.0, 0.5))  # far beyond the arm's reach
+    assert spin_until(probe, executor, lambda: got["phase"][-1].data == "failed", 10)
+    spin_until(probe, executor, lambda: False, 0.3)
+    assert got["arm"] == [] and got["leg"] == []
+    assert jtp.planner.stats.failures == 1 and "unreachable" in jtp.last_rejection
+
+
+def test_duplicate_joint_names_are_rejected_and_a_reset_returns_to_idle(graph):
+    """Attack cases 1 and 5 over DDS: a state naming arm_joint_2 twice is counted, not used;
+    after a simulator reset (time 87 -> 0 s) jtp is idle and plans the next pose."""
+    jtp, probe, executor, got, pose_pub, state_pub = graph
+    connect(probe, executor, pose_pub, state_pub, got)
+    pose = standing_joint_positions()
+    dup = JointState()
+    dup.header.stamp.sec = 1
+    dup.name = [*names.ALL_JOINTS, "arm_joint_2"]
+    dup.position = [*(pose[j] for j in names.ALL_JOINTS), 1.5]
+    state_pub.publish(dup)
+    assert spin_until(probe, executor, lambda: jtp.planner.stats.rejected_joint_states == 1, 10)
+    assert jtp.planner.theta_real[1] == pytest.approx(pose["arm_joint_2"])
+    publish_state(state_pub, 87.0)
+    pose_pub.publish(grasp_msg(0.75, 0.05, -0.35, stamp=87))
+    assert spin_until(probe, executor, lambda: got["phase"][-1].data == "approach", 10)
+    for k in range(3):
+        publish_state(state_pub, 0.0, nanosec=5_000_000 * k)
+    assert spin_until(probe, executor, lambda: got["phase"][-1].data == "idle", 10)
+    assert jtp.planner.stats.time_resets == 1
+    n = len(got["arm"])
+    pose_pub.publish(grasp_msg(0.75, 0.05, -0.35, stamp=0.01))
+    assert spin_until(probe, executor, lambda: len(got["arm"]) > n, 10)
+    assert spin_until(probe, executor, lambda: got["phase"][-1].data == "approach", 10)

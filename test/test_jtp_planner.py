@@ -13,6 +13,7 @@ from jtp_planner.planner import JointTrajectoryPlanner, Phase, PlannerConfig, Pl
 from quadruped_grasp import names
 from quadruped_grasp.leg_kinematics import current_hip_height
 from quadruped_grasp.robot_model import ARM_HOME, standing_joint_positions
+from quadruped_grasp.wire import PlannerEvent, RejectionKind
 
 DT = 0.02
 
@@ -263,40 +264,130 @@ def test_an_arm_stopped_short_of_the_goal_closes_without_waiting(kin, tolerance)
     assert t_close == pytest.approx(creeping.plan.end_time + cfg.grasp.arrival_timeout, abs=0.01)
 
 
-BAD_POSES = [
+BAD_POSES = [  # rejected, counted and ignored: the phase stays
     ([float("nan"), 0.0, -0.3], [0, 0, 0, 1], names.ARM_BASE_FRAME, "malformed"),
     ([0.7, 0.0, float("inf")], [0, 0, 0, 1], names.ARM_BASE_FRAME, "malformed"),
     ([0.7, 0.0, -0.3], [0, 0, 0, 0], names.ARM_BASE_FRAME, "malformed"),
     ([0.7, 0.0, -0.3], [0, 0, 0, 1], "camera_link", "frame"),
-    ([3.0, 0.0, -0.3], [0.0, 0.7071068, 0.0, 0.7071068], names.ARM_BASE_FRAME, "unreachable"),
-    ([0.8, 0.0, -0.3], [0.0, 0.0, 0.7071068, 0.7071068], names.ARM_BASE_FRAME, "unreachable"),
+]
+UNREACHABLE = [  # planner-level: failed
+    ([3.0, 0.0, -0.3], [0.0, 0.7071068, 0.0, 0.7071068]),
+    ([0.8, 0.0, -0.3], [0.0, 0.0, 0.7071068, 0.7071068]),
 ]
 
 
+def _no_motion(out) -> bool:
+    return out.arm_trajectory is None and out.leg_trajectory is None and out.gripper_command is None
+
+
 @pytest.mark.parametrize(("position", "quat", "frame", "why"), BAD_POSES)
-def test_bad_grasp_poses_fail_with_a_reason_and_no_motion(kin, position, quat, frame, why):
+def test_bad_grasp_poses_are_rejected_counted_and_ignored(kin, position, quat, frame, why):
     planner = JointTrajectoryPlanner(PlannerConfig(), kinematics=kin)
     planner.on_joint_state(*standing_state(), 0.0)
     out = planner.on_grasp_pose(position, quat, 0.0, frame)
-    assert out.phase is Phase.FAILED
-    assert why in out.reason
-    assert out.arm_trajectory is None and out.leg_trajectory is None
-    assert out.gripper_command is None
+    assert out.phase is Phase.IDLE and out.event is PlannerEvent.POSE_REJECTED
+    assert why in out.reason and out.rejection is not None
+    assert _no_motion(out) and planner.stats.rejected_poses == 1
     assert planner.update(0.1).arm_trajectory is None  # and nothing later either
+    good = GraspPose.top_down(0.75, 0.0, -0.35)  # the next good pose is planned
+    assert planner.on_grasp(good, 0.2).phase is Phase.APPROACH
 
 
-def test_bad_pose_during_an_approach_holds_the_arm(kin):
+@pytest.mark.parametrize(("position", "quat"), UNREACHABLE)
+def test_unreachable_grasp_poses_fail_with_a_reason_and_no_motion(kin, position, quat):
+    planner = JointTrajectoryPlanner(PlannerConfig(), kinematics=kin)
+    planner.on_joint_state(*standing_state(), 0.0)
+    out = planner.on_grasp_pose(position, quat, 0.0)
+    assert out.phase is Phase.FAILED and out.event is PlannerEvent.FAILED
+    assert "unreachable" in out.reason and _no_motion(out)
+    assert planner.stats.failures == 1 and planner.stats.rejected_poses == 0
+    assert planner.update(0.1).arm_trajectory is None
+
+
+def test_bad_pose_during_an_approach_is_ignored_and_the_approach_goes_on(kin):
+    """Attack case 3: a NaN pose during the approach used to put jtp in failed."""
     planner = JointTrajectoryPlanner(PlannerConfig(), kinematics=kin)
     planner.on_joint_state(*standing_state(), 0.0)
     good = GraspPose.top_down(0.75, 0.0, -0.35)
     assert planner.on_grasp_pose(good.position, quat_xyzw(good.rotation()), 0.0).arm_trajectory
+    plan = planner.plan
     out = planner.on_grasp_pose([0.7, float("nan"), -0.3], [0, 0, 0, 1], 0.1)
-    assert out.phase is Phase.FAILED
-    hold = out.arm_trajectory
-    assert hold is not None and hold.positions.shape == (1, 5)
-    assert hold.positions[0] == pytest.approx(home())
-    # a valid pose afterwards starts over
-    assert planner.on_grasp(good, 0.2).phase is Phase.APPROACH
+    assert out.phase is Phase.APPROACH and out.event is PlannerEvent.POSE_REJECTED
+    assert _no_motion(out) and planner.plan is plan
+    assert planner.on_grasp(good, 0.2).event is PlannerEvent.POSE_UPDATED
+
+
+@pytest.mark.parametrize("phase", [Phase.DONE, Phase.LIFTING, Phase.CLOSING, Phase.BLIND_APPROACH])
+def test_poses_after_the_approach_are_ignored_before_validation(kin, phase):
+    """Attack case 3: a wrong-frame pose once the bag was lifted turned done into failed."""
+    planner = JointTrajectoryPlanner(PlannerConfig(), kinematics=kin)
+    planner.on_joint_state(*standing_state(), 0.0)
+    planner.phase = phase
+    for args in (([0.7, 0.0, -0.3], [0, 0, 0, 1], 0.1, "camera_link"),
+                 ([float("nan"), 0.0, -0.3], [0, 0, 0, 1], 0.1)):  # fmt: skip
+        out = planner.on_grasp_pose(*args)
+        assert out.phase is phase and out.event is PlannerEvent.POSE_IGNORED and _no_motion(out)
+    assert planner.stats.rejected_poses == 0
+
+
+def test_a_future_stamped_pose_is_rejected_and_does_not_block_later_ones(kin):
+    """Attack case 4: a pose stamped now + 1000 s was planned and then blocked every pose."""
+    planner = JointTrajectoryPlanner(PlannerConfig(), kinematics=kin)
+    planner.on_joint_state(*standing_state(), 10.0)
+    good = GraspPose.top_down(0.75, 0.0, -0.35)
+    out = planner.on_grasp(good, 1010.0)
+    assert out.event is PlannerEvent.POSE_REJECTED and out.rejection is RejectionKind.FUTURE_STAMP
+    assert out.phase is Phase.IDLE and _no_motion(out)
+    tol = planner.config.target.stamp_tolerance
+    assert planner.on_grasp(good, 10.0 + 2 * tol).rejection is RejectionKind.FUTURE_STAMP
+    out = planner.on_grasp(good, 10.0 + 0.5 * tol)  # within the tolerance: fine
+    assert out.phase is Phase.APPROACH and out.arm_trajectory is not None
+
+
+def test_a_stale_pose_is_rejected(kin):
+    planner = JointTrajectoryPlanner(PlannerConfig(), kinematics=kin)
+    planner.on_joint_state(*standing_state(), 10.0)
+    out = planner.on_grasp(GraspPose.top_down(0.75, 0.0, -0.35), 10.0 - 3.0)
+    assert out.rejection is RejectionKind.STALE and out.phase is Phase.IDLE and _no_motion(out)
+
+
+def test_joint_states_naming_a_joint_twice_or_none_or_nan_are_rejected_whole(kin):
+    """Attack case 1: ``arm_joint_2: 1.5`` appended to a real state won (the last copy)."""
+    planner = JointTrajectoryPlanner(PlannerConfig(), kinematics=kin)
+    jn, jp = standing_state()
+    assert planner.on_joint_state(jn, jp, 0.0) is None
+    before = planner.theta_real.copy()
+    nan = list(jp)
+    nan[jn.index("arm_joint_3")] = float("nan")
+    for bad_names, bad_positions, fragment in (
+        ([*jn, "arm_joint_2"], [*jp, 1.5], "more than once"),
+        ([], [], "no joint names"),
+        (jn, nan, "non-finite"),
+        (jn, jp[:-1], "positions for"),
+    ):
+        out = planner.on_joint_state(bad_names, bad_positions, 0.01)
+        assert out.event is PlannerEvent.STATE_REJECTED and fragment in out.reason
+        np.testing.assert_array_equal(planner.theta_real, before)
+    assert planner.stats.rejected_joint_states == 4
+    assert planner.on_joint_state(jn, jp, 0.02, [0.0] * len(jn)) is None
+
+
+def test_time_going_back_resets_the_planner_and_a_second_episode_plans(kin):
+    """Attack case 5: after /sim/reset (time 87 -> 0 s) jtp ignored every pose as old."""
+    planner = JointTrajectoryPlanner(PlannerConfig(), kinematics=kin)
+    jn, jp = standing_state()
+    good = GraspPose.top_down(0.75, 0.0, -0.35)
+    planner.on_joint_state(jn, jp, 87.0)
+    assert planner.on_grasp(good, 87.0).phase is Phase.APPROACH
+    # one late state is ignored, not a reset
+    assert planner.on_joint_state(jn, jp, 3.0).event is PlannerEvent.STATE_REJECTED
+    assert planner.phase is Phase.APPROACH and planner.stats.old_joint_states == 1
+    outs = [planner.on_joint_state(jn, jp, t) for t in (0.0, 0.005, 0.01)]
+    assert outs[-1] is not None and outs[-1].event is PlannerEvent.RESET
+    assert planner.phase is Phase.IDLE and planner.plan is None
+    assert planner.stats.time_resets == 1
+    out = planner.on_grasp(good, 0.01)
+    assert out.phase is Phase.APPROACH and out.arm_trajectory is not None
 
 
 def test_squat_for_a_target_on_the_ground(kin):
@@ -325,13 +416,22 @@ def test_squat_for_a_target_on_the_ground(kin):
     assert hip == pytest.approx(squat.hip_height_ref, abs=5e-3)
 
 
-def test_bad_pose_during_a_squat_holds_arm_and_legs(kin):
+def test_bad_pose_during_a_squat_is_ignored_and_the_squat_goes_on(kin):
     planner = JointTrajectoryPlanner(PlannerConfig(), kinematics=kin)
     jn, jp = standing_state()
     planner.on_joint_state(jn, jp, 0.0)
     assert planner.on_grasp(GraspPose.top_down(0.75, 0.0, -0.66), 0.0).leg_trajectory
     out = planner.on_grasp_pose([0.7, 0.0, -0.6], [0, 0, 0, 0], 0.1)
-    assert out.phase is Phase.FAILED and "malformed" in out.reason
+    assert out.phase is Phase.APPROACH and "malformed" in out.reason and _no_motion(out)
+
+
+def test_a_failure_during_a_squat_holds_arm_and_legs(kin):
+    planner = JointTrajectoryPlanner(PlannerConfig(), kinematics=kin)
+    jn, jp = standing_state()
+    planner.on_joint_state(jn, jp, 0.0)
+    assert planner.on_grasp(GraspPose.top_down(0.75, 0.0, -0.66), 0.0).leg_trajectory
+    out = planner._fail(RejectionKind.UNREACHABLE, "unreachable: test")
+    assert out.phase is Phase.FAILED
     standing = dict(zip(jn, jp, strict=True))
     assert out.leg_trajectory.positions[0] == pytest.approx([standing[j] for j in names.LEG_JOINTS])
     assert out.arm_trajectory.positions[0] == pytest.approx(home())
@@ -384,6 +484,7 @@ def test_approach_holds_without_fresh_poses_and_resumes_on_the_next():
     assert out.arm_trajectory is not None and len(out.arm_trajectory.positions) == 1
     assert out.arm_trajectory.positions[0] == pytest.approx(planner.theta_real)
     assert planner.update(1.5).arm_trajectory is None  # holds quietly
+    planner.on_joint_state(jn, jp, 2.0)
     out = planner.on_grasp(grasp, 2.0)
     assert not planner.holding and out.reason == "fresh grasp pose: approach resumed"
     assert out.arm_trajectory is not None and len(out.arm_trajectory.positions) == 30

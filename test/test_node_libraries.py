@@ -36,13 +36,41 @@ def test_the_newest_complete_frame_wins_and_far_stamps_do_not_match():
     assert frame.color == "c2.0" and frame.depth == "d2.0"
 
 
-def test_queues_are_bounded():
-    m = FrameMatcher(stamp_tolerance=0.0, depth=3)
+def test_queues_are_bounded_in_length_and_age():
+    m = FrameMatcher(stamp_tolerance=0.0, depth=3, max_age=100.0)
     for k in range(10):
         m.add(Stream.COLOR, float(k), k)
     assert len(m) == 3
+    aged = FrameMatcher(stamp_tolerance=0.0, depth=5, max_age=1.0)
+    aged.add(Stream.DEPTH, 0.0, "d0")
+    for k in range(4):
+        aged.add(Stream.COLOR, 0.5 * k, k)
+    assert len(aged) == 3  # 0.5, 1.0, 1.5: d0 and c0 are over 1 s older than the newest
+    assert aged.add(Stream.INFO, float("nan"), "bad") is None and len(aged) == 3
     with pytest.raises(ValueError):
         FrameMatcher(stamp_tolerance=-1.0)
+
+
+def test_a_frame_waiting_for_its_depth_survives_another_frames_match():
+    """Attack case 8: a match emptied every queue, dropping a real frame still waiting for its
+    depth (an injected frame then cost a 3 s lockstep perception timeout)."""
+    m = FrameMatcher(stamp_tolerance=0.005)
+    m.add(Stream.COLOR, 2.0, "c2")  # the real frame: its depth is on the way
+    m.add(Stream.INFO, 2.0, "i2")
+    m.add(Stream.COLOR, 1.0, "injected")
+    m.add(Stream.INFO, 1.0, "i-injected")
+    frame = m.add(Stream.DEPTH, 1.0, "d-injected")
+    assert frame is not None and frame.color == "injected"
+    frame = m.add(Stream.DEPTH, 2.0, "d2")
+    assert frame is not None and (frame.color, frame.info, frame.depth) == ("c2", "i2", "d2")
+    # and the match took older leftovers with it
+    m.add(Stream.COLOR, 2.5, "c2.5")
+    m.add(Stream.DEPTH, 2.5, "d2.5")
+    m.add(Stream.COLOR, 3.0, "c3")
+    assert m.add(Stream.INFO, 3.0, "i3") is None  # c3 lacks its depth
+    m.add(Stream.DEPTH, 3.0, "d3")
+    assert len(m) == 0  # c2.5 / d2.5 (older, never completed) went with the match
+    assert m.dropped == 2
 
 
 # --- DetectionGate ----------------------------------------------------------------------------
@@ -142,3 +170,20 @@ def test_jtps_d_min_is_given_to_gdc_unless_gdc_has_its_own():
     both = ["jtp:d_min:=0.3", "gdc:d_min:=0.22"]
     assert with_shared_d_min(both) == both
     assert with_shared_d_min(["gdc:threads:=2"]) == ["gdc:threads:=2"]
+
+
+# --- Timeline ---------------------------------------------------------------------------------
+def test_timeline_ignores_one_old_stamp_and_follows_a_reset():
+    from quadruped_grasp.timeline import Stamp, Timeline
+
+    tl = Timeline(jump=0.5, confirm=3)
+    assert [tl.observe(t) for t in (10.0, 10.1, 9.8)] == [Stamp.ON_TIME] * 3  # small reorder
+    assert tl.observe(1.0) is Stamp.OLD and tl.newest == pytest.approx(10.1)
+    assert tl.observe(10.2) is Stamp.ON_TIME  # the old one was a stray
+    assert [tl.observe(t) for t in (0.0, 0.005, 0.01)] == [Stamp.OLD, Stamp.OLD, Stamp.RESET]
+    assert tl.newest == pytest.approx(0.01) and tl.resets == 1
+    assert [tl.observe(t) for t in (3.0, 2.0, 3.5)] == [Stamp.ON_TIME, Stamp.OLD, Stamp.ON_TIME]
+    assert [tl.observe(t) for t in (1.0, 0.5, 1.1)] == [Stamp.OLD] * 3  # not in order: no reset
+    assert tl.observe(float("nan")) is Stamp.INVALID
+    with pytest.raises(ValueError):
+        Timeline(jump=0.0)

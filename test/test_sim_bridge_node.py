@@ -248,3 +248,46 @@ def test_fault_injection_drops_frames_and_hides_the_target(probe, child_env, tmp
     periods = np.round(np.diff(stamps) / 0.05).astype(int)
     assert periods.min() >= 1 and (periods > 1).sum() >= 2  # gaps where frames were dropped
     assert len(frames) < 0.8 * (stamps[-1] - stamps[0]) / 0.05
+
+
+def test_a_command_from_before_a_reset_is_not_applied(probe, child_env, tmp_path):
+    """Attack case 5: a command answering a pre-reset state (stamp 40 s, time now 0) was applied
+    and then every newer command was ignored as older than it: the drives held for 40 s."""
+    node, executor = probe
+    pub = node.create_publisher(JointState, names.LEG_COMMANDS, 10)
+    stamps: list[float] = []
+    diag: dict[str, str] = {}
+
+    def on_state(msg: JointState) -> None:
+        stamps.append(stamp_seconds(msg.header.stamp))
+        command = JointState(name=list(names.LEG_JOINTS), effort=[0.0] * 12)
+        command.header.stamp = msg.header.stamp
+        pub.publish(command)
+
+    def on_diag(msg: DiagnosticArray) -> None:
+        for st in msg.status:
+            if st.name.startswith("sim_bridge"):
+                diag.update({kv.key: kv.value for kv in st.values})
+
+    node.create_subscription(JointState, names.JOINT_STATES, on_state, 10)
+    node.create_subscription(DiagnosticArray, names.DIAGNOSTICS, on_diag, 10)
+    client = node.create_client(Trigger, names.SIM_RESET)
+    sim = start_sim(
+        child_env, tmp_path, "-p", "lockstep_controllers:=['leg_controller']",
+        "-p", "camera_enabled:=false",
+    )  # fmt: skip
+    try:
+        assert spin_until(node, executor, lambda: stamps and stamps[-1] > 0.5, 30)
+        assert client.wait_for_service(timeout_sec=10)
+        future = client.call_async(Trigger.Request())
+        assert spin_until(node, executor, future.done, 10)
+        old = JointState(name=list(names.LEG_JOINTS), effort=[1.0] * 12)
+        old.header.stamp.sec = 40  # answers a state of the old timeline
+        pub.publish(old)
+        assert spin_until(
+            node, executor, lambda: int(diag.get("leg_controller_stale_timeline_commands", 0)), 10
+        )
+        assert spin_until(node, executor, lambda: stamps[-1] > 0.3 and stamps[-1] < 5.0, 10)
+    finally:
+        assert sim.stop() == 0
+    assert diag["leg_controller_out_of_order_commands"] == "0"

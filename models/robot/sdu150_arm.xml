@@ -168,6 +168,31 @@
     </body>
   </worldbody>
 
+  <custom>
+    <!-- Drive velocity limits (rad/s; m/s for the gripper), which MJCF joints cannot carry: the
+         controllers refuse trajectories faster than these (quadruped_grasp.robot_model reads
+         them into JointLimits.velocity). The arm is hydraulic and slow (jtp plans at 0.6 rad/s); its wrist is faster. -->
+    <numeric name="velocity_limit/lf_haa" data="5"/>
+    <numeric name="velocity_limit/lf_hfe" data="8"/>
+    <numeric name="velocity_limit/lf_kfe" data="8"/>
+    <numeric name="velocity_limit/rf_haa" data="5"/>
+    <numeric name="velocity_limit/rf_hfe" data="8"/>
+    <numeric name="velocity_limit/rf_kfe" data="8"/>
+    <numeric name="velocity_limit/lh_haa" data="5"/>
+    <numeric name="velocity_limit/lh_hfe" data="8"/>
+    <numeric name="velocity_limit/lh_kfe" data="8"/>
+    <numeric name="velocity_limit/rh_haa" data="5"/>
+    <numeric name="velocity_limit/rh_hfe" data="8"/>
+    <numeric name="velocity_limit/rh_kfe" data="8"/>
+    <numeric name="velocity_limit/arm_joint_1" data="1.5"/>
+    <numeric name="velocity_limit/arm_joint_2" data="1.5"/>
+    <numeric name="velocity_limit/arm_joint_3" data="1.5"/>
+    <numeric name="velocity_limit/arm_joint_4" data="2.5"/>
+    <numeric name="velocity_limit/arm_joint_5" data="2.5"/>
+    <numeric name="velocity_limit/gripper_joint" data="0.3"/>
+    <numeric name="velocity_limit/gripper_mimic_joint" data="0.3"/>
+  </custom>
+
   <equality>
     <!-- The two fingers move symmetrically: one gripper DOF, opening = 2 * gripper_joint -->
     <joint joint1="gripper_mimic_joint" joint2="gripper_joint" polycoef="0 1 0 0 0" solref="0.005 1"/>

@@ -1,0 +1,54 @@
+"""The episode recorder (grasp_scenario) never crashes on a malformed message: it counts it."""
+
+from __future__ import annotations
+
+import pytest
+from geometry_msgs.msg import PoseStamped
+from sensor_msgs.msg import JointState
+from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+
+from grasp_eval.scenario_runner import EpisodeRecorder
+from quadruped_grasp import names
+from quadruped_grasp.camera import camera_fovy_deg
+from quadruped_grasp.robot_model import standing_joint_positions
+
+pytestmark = pytest.mark.ros
+
+
+@pytest.fixture
+def recorder(rclpy_context):
+    rec = EpisodeRecorder(camera_fovy_deg(), context=rclpy_context)
+    yield rec
+    rec.destroy_node()
+
+
+def test_a_short_trajectory_is_counted_not_fatal(recorder):
+    """Attack case 7: 3 positions for the 5 arm joints raised ValueError (zip strict)."""
+    msg = JointTrajectory(joint_names=list(names.ARM_JOINTS))
+    msg.points.append(JointTrajectoryPoint(positions=[0.0, 0.1, 0.2]))
+    recorder._on_traj(msg)
+    nan = JointTrajectory(joint_names=list(names.ARM_JOINTS))
+    nan.points.append(JointTrajectoryPoint(positions=[0.0, float("nan"), 0.0, 0.0, 0.0]))
+    recorder._on_traj(nan)
+    assert recorder.malformed[names.ARM_TRAJECTORY] == 2 and recorder.plans == []
+    good = JointTrajectory(joint_names=list(names.ARM_JOINTS))
+    good.points.append(JointTrajectoryPoint(positions=[0.0] * 5))
+    recorder._on_traj(good)
+    assert len(recorder.plans) == 1
+
+
+def test_malformed_states_and_poses_are_counted_not_recorded(recorder):
+    pose = standing_joint_positions()
+    for bad_names, bad_positions in (
+        ([*pose, "arm_joint_2"], [*pose.values(), 1.5]),
+        ([], []),
+        (list(pose)[:3], [0.0]),
+    ):
+        msg = JointState(name=bad_names, position=bad_positions)
+        msg.header.stamp.sec = 3
+        recorder._on_state(msg)
+    assert recorder.malformed[names.JOINT_STATES] == 3 and recorder.now == 0.0
+    p = PoseStamped()
+    p.pose.position.x = float("nan")
+    recorder._on_grasp(p)
+    assert recorder.malformed[names.GDC_GRASP_POSE] == 1 and recorder.grasp_poses == 0
