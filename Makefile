@@ -10,7 +10,7 @@ export PYOPENGL_PLATFORM ?= egl
 export PYTHONPATH := $(CURDIR)$(if $(PYTHONPATH),:$(PYTHONPATH))
 PYTEST_ARGS ?=
 
-.PHONY: all install sysdeps demo demo-controllers test test-all bench lint format clean
+.PHONY: all install sysdeps demo demo-controllers test test-all flake-check bench lint format clean
 
 all: test
 
@@ -58,6 +58,9 @@ test: install
 
 test-all: install
 	$(PY) -m pytest $(PYTEST_ARGS)
+
+flake-check: install
+	bash scripts/flake_check.sh $(or $(RUNS),5)
 
 bench: install
 	@mkdir -p results

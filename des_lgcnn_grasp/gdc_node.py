@@ -96,6 +96,7 @@ class GdcNode(Node):
         )
         self._last_grasp_point: np.ndarray | None = None
         self._last_grasp_stamp = -math.inf
+        self._waiting = None  # a matched frame waiting for the joint state of its stamp
 
         self.det_pub = self.create_publisher(RegionOfInterest, names.GDC_DETECTION, RELIABLE)
         self.pose_pub = self.create_publisher(PoseStamped, names.GDC_GRASP_POSE, RELIABLE)
@@ -185,29 +186,59 @@ class GdcNode(Node):
         elif verdict is Stamp.RESET:
             self._count("time_resets")
             self._frames.clear()
+            self._waiting = None
             self._forget_target()
             self.get_logger().warning(
                 f"time went back to {stamp:.3f} s (a reset): joint history, frame queues and "
                 "the d_min gate cleared"
             )
+        if verdict is not Stamp.OLD and verdict is not Stamp.INVALID:
+            self._handle_if_placed()
 
     def _on_frame(self, stream: Stream, msg) -> None:
         frame = self._frames.add(stream, stamp_seconds(msg.header.stamp), msg)
         if frame is None:
             return
+        if self._waiting is not None:  # a newer frame: the one waiting goes with what there is
+            self._handle(self._waiting)
+        self._waiting = frame
+        self._handle_if_placed()
+
+    def _handle_if_placed(self) -> None:
+        """A frame is handled once a joint state at or after its stamp is in: the arm pose at
+        the frame is then interpolated, never extrapolated from an older state, whatever the
+        order the state and the images arrived in."""
+        frame, latest = self._waiting, self._history.latest
+        if frame is None:
+            return
+        if (
+            latest is None  # no state at all: rejected now, as before
+            or latest[0] >= frame.stamp - 1e-9
+            or frame.stamp - latest[0] > self.params.joint_state_timeout  # states stopped
+        ):
+            self._handle(frame)
+
+    def _handle(self, frame) -> None:
+        self._waiting = None
+        grasps = self.counters["grasps"]
         try:
             self._process(frame.color, frame.depth, frame.info)
         finally:
+            # frame_id says whether a grasp pose went out for it (a lockstep bridge then also
+            # waits for the planner to have handled that pose)
+            posed = self.counters["grasps"] > grasps
             self.frame_done_pub.publish(
-                Header(stamp=frame.color.header.stamp, frame_id=frame.color.header.frame_id)
+                Header(
+                    stamp=frame.color.header.stamp,
+                    frame_id=names.FRAME_DONE_WITH_POSE if posed else "",
+                )
             )
 
     # --- processing -----------------------------------------------------------------------
-    def _within_d_min(self) -> bool:
-        latest = self._history.latest
-        skip, change = self._gate.update(
-            None if latest is None else latest[1], self._last_grasp_point
-        )
+    def _within_d_min(self, joints_at_frame) -> bool:
+        """The d_min gate with the arm pose at the frame's stamp (not the newest state's: the
+        same frame gives the same decision however late it is handled)."""
+        skip, change = self._gate.update(joints_at_frame, self._last_grasp_point)
         if change is not None and change.stopped:
             self.get_logger().info(f"EE within d_min ({change.distance:.3f} m): detection stopped")
         elif change is not None:
@@ -226,7 +257,7 @@ class GdcNode(Node):
                     "frame: cannot place the grasp",
                 )
             joints_at_frame = at_frame[0]
-            if self._within_d_min():
+            if self._within_d_min(joints_at_frame):
                 self.counters["skipped_within_d_min"] += 1
                 return
             if (info.width, info.height) != (color.width, color.height) or (

@@ -680,7 +680,7 @@ def launch_and_attack(
 
     domain = default_domain() if domain is None else domain
     env = graph_env(domain)
-    proc = launch_graph("lockstep", episode_params("static", seed), log_dir=log_dir, env=env,
+    proc = launch_graph("lockstep", episode_params("static", seed, recorder_ack=False), log_dir=log_dir, env=env,
                         nodes=GRAPH)  # fmt: skip
     try:
         results = run_against(domain, cases, episode)

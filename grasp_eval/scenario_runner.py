@@ -29,7 +29,7 @@ from rclpy.context import Context
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from sensor_msgs.msg import Image, JointState
-from std_msgs.msg import String
+from std_msgs.msg import Header, String
 from trajectory_msgs.msg import JointTrajectory
 
 from grasp_eval.episode_record import FrameSink, write_episode
@@ -152,6 +152,23 @@ class EpisodeResult:
     trace: dict = field(default_factory=dict)  # t, ee actual, ee reference, hip heights
 
 
+RECORDER_NODE = "scenario_recorder"
+WIRED_SETTLE_S = 0.5
+# topic -> (publishing nodes, subscribing nodes) of the closed loop, all present before time runs
+LOOP_ENDPOINTS = {
+    names.JOINT_STATES: ({"sim_bridge"}, {"leg_controller", "arm_controller", "gdc", "jtp"}),
+    names.GDC_GRASP_POSE: ({"gdc"}, {"jtp", RECORDER_NODE}),
+    names.ARM_TRAJECTORY: ({"jtp"}, {"arm_controller", RECORDER_NODE}),
+    names.LEG_TRAJECTORY: ({"jtp"}, {"leg_controller"}),
+    names.GRIPPER_TRAJECTORY: ({"jtp"}, {"arm_controller"}),
+    names.JTP_PHASE: ({"jtp"}, {RECORDER_NODE}),
+    names.JTP_PHASE_EVENT: ({"jtp"}, {RECORDER_NODE}),
+    names.LEG_COMMANDS: ({"leg_controller"}, {"sim_bridge"}),
+    names.ARM_COMMANDS: ({"arm_controller"}, {"sim_bridge"}),
+}
+CONTROL_DT = 0.005  # s, sim_bridge's control period (states are stamped on it)
+
+
 class EpisodeRecorder(Node):
     """Subscribes to what the graph does and to the simulator's ground truth."""
 
@@ -160,9 +177,10 @@ class EpisodeRecorder(Node):
         fov_deg: float,
         record_dir: Path | None = None,
         relative_time: bool = False,
+        lockstep_ack: bool = False,
         **kwargs,
     ) -> None:
-        super().__init__("scenario_recorder", **kwargs)
+        super().__init__(RECORDER_NODE, **kwargs)
         self._relative = relative_time
         self._t0: float | None = None
         self.first_state_wall: float | None = None
@@ -205,14 +223,28 @@ class EpisodeRecorder(Node):
         # logged, never fatal (a recorder that crashes ends the episode it records).
         self.malformed: dict[str, int] = {}
         self._select = JointStateSelector(names.ARM_JOINTS, names.ALL_JOINTS)
-        self._state_every = 4  # record every 4th state (50 Hz)
-        self._n = 0
-        self.create_subscription(JointState, names.JOINT_STATES, self._on_state, RELIABLE)
-        self.create_subscription(PoseStamped, names.SIM_BASE_POSE, self._on_base, RELIABLE)
-        self.create_subscription(PoseStamped, names.SIM_TARGET_POSE, self._on_target, RELIABLE)
-        self.create_subscription(PoseStamped, names.GDC_GRASP_POSE, self._on_grasp, RELIABLE)
-        self.create_subscription(JointTrajectory, names.ARM_TRAJECTORY, self._on_traj, RELIABLE)
-        self.create_subscription(String, names.JTP_PHASE, self._on_phase, LATCHED)
+        self._state_every = 4  # record every 4th control period (50 Hz)
+        self._last_stamp: float | None = None
+        # In lockstep the bridge waits for this ack too: the recorder sees every state
+        self.ack_pub = (
+            self.create_publisher(Header, names.LOCKSTEP_ACK, RELIABLE) if lockstep_ack else None
+        )
+        self._wired_since: float | None = None
+        self._gt: list = []  # (stamp, base, target), oldest first
+        self._gt_pending: dict[float, dict] = {}
+        self._pending_samples: list = []  # (stamp, episode time, joints) awaiting ground truth
+        self._pending_poses: list = []  # (stamp, episode time, position)
+        self._loop_subs = [
+            self.create_subscription(JointState, names.JOINT_STATES, self._on_state, RELIABLE),
+            self.create_subscription(PoseStamped, names.SIM_BASE_POSE, self._on_base, RELIABLE),
+            self.create_subscription(PoseStamped, names.SIM_TARGET_POSE, self._on_target, RELIABLE),
+            self.create_subscription(PoseStamped, names.GDC_GRASP_POSE, self._on_grasp, RELIABLE),
+            self.create_subscription(
+                JointTrajectory, names.ARM_TRAJECTORY, self._on_traj, RELIABLE
+            ),
+            self.create_subscription(String, names.JTP_PHASE, self._on_phase, LATCHED),
+        ]
+        self.create_subscription(Header, names.JTP_PHASE_EVENT, self._on_phase_event, LATCHED)
         self.diagnostics: dict[str, dict[str, str]] = {}  # last /diagnostics values per status
         self.create_subscription(DiagnosticArray, names.DIAGNOSTICS, self._on_diagnostics, RELIABLE)
         self.target_pub = self.create_publisher(String, names.GDC_TARGET_TYPE, LATCHED)
@@ -235,12 +267,53 @@ class EpisodeRecorder(Node):
         """Sim time at which jtp first reported ``phase`` (None: not yet)."""
         return next((ts for ts, p in self.phases if p == phase), None)
 
+    # Ground truth comes at 50 Hz, on its own topics: a joint state or a grasp pose is scored
+    # with the ground truth of its own stamp (the newest at or before it), once that is in,
+    # never with whatever arrived last. Each topic has one writer, so its stamps come in order.
     def _on_base(self, msg: PoseStamped) -> None:
-        self.base = _pose(msg)
+        self._gt_pending.setdefault(stamp_seconds(msg.header.stamp), {})["base"] = _pose(msg)
+        self._gt_complete()
 
     def _on_target(self, msg: PoseStamped) -> None:
-        self.target = _pose(msg)
+        self._gt_pending.setdefault(stamp_seconds(msg.header.stamp), {})["target"] = _pose(msg)
         self.target_z.append(msg.pose.position.z)
+        self._gt_complete()
+
+    def _gt_complete(self) -> None:
+        for stamp in sorted(self._gt_pending):
+            both = self._gt_pending[stamp]
+            if "base" not in both or "target" not in both:
+                continue
+            del self._gt_pending[stamp]
+            if self._gt and stamp < self._gt[-1][0]:  # time went back: a reset
+                self._gt.clear()
+            self._gt.append((stamp, both["base"], both["target"]))
+            self.base, self.target = both["base"], both["target"]
+        del self._gt[:-400]
+        self._flush()
+
+    def _gt_at(self, stamp: float):
+        """(base, target) at the newest ground truth at or before ``stamp``; None if none."""
+        for s, base, target in reversed(self._gt):
+            if s <= stamp + 1e-9:
+                return base, target
+        return None
+
+    def _flush(self) -> None:
+        if not self._gt:
+            return
+        newest = self._gt[-1][0]
+        while self._pending_samples and self._pending_samples[0][0] <= newest + 1e-9:
+            stamp, now, joints = self._pending_samples.pop(0)
+            gt = self._gt_at(stamp)
+            if gt is not None:
+                self._sample(now, joints, *gt)
+        while self._pending_poses and self._pending_poses[0][0] <= newest + 1e-9:
+            stamp, t, p = self._pending_poses.pop(0)
+            gt = self._gt_at(stamp)
+            if gt is not None:
+                g = self.truth.grasp(*gt)
+                self.pose_errors.append((t, float(np.linalg.norm(p - g.position))))
 
     def _malformed(self, topic: str, why: str) -> None:
         self.malformed[topic] = self.malformed.get(topic, 0) + 1
@@ -255,13 +328,14 @@ class EpisodeRecorder(Node):
             self._malformed(names.GDC_GRASP_POSE, "non-finite position")
             return
         self.grasp_poses += 1
+        t = self._time(msg.header.stamp)  # the frame's time: the same however late it came
         if self.first_detection is None:
-            self.first_detection = self.now
-        self.pose_log.append([self.now, self._time(msg.header.stamp), p.x, p.y, p.z])
-        if self.base is not None and self.target is not None:
-            g = self.truth.grasp(self.base, self.target)
-            err = float(np.linalg.norm(np.array([p.x, p.y, p.z]) - g.position))
-            self.pose_errors.append((self.now, err))
+            self.first_detection = t
+        # receive time: in lockstep the bridge waits for the pose, so it is the frame's time
+        received = t if self.ack_pub is not None else self.now
+        self.pose_log.append([received, t, p.x, p.y, p.z])
+        self._pending_poses.append((stamp_seconds(msg.header.stamp), t, np.array([p.x, p.y, p.z])))
+        self._flush()
 
     def _on_diagnostics(self, msg: DiagnosticArray) -> None:
         for status in msg.status:
@@ -309,6 +383,8 @@ class EpisodeRecorder(Node):
         self.ref_ee.append(path[-1])
 
     def _on_phase(self, msg: String) -> None:
+        if self.ack_pub is not None:
+            return  # lockstep: the stamped /jtp/phase_event says when
         try:
             phase = Phase(msg.data)
         except ValueError:
@@ -316,30 +392,75 @@ class EpisodeRecorder(Node):
             return
         self.phases.append((self.now, phase))
 
+    def _on_phase_event(self, msg: Header) -> None:
+        """Lockstep: a phase change at the time of the state or pose jtp was handling."""
+        if self.ack_pub is None:
+            return
+        try:
+            phase = Phase(msg.frame_id)
+        except ValueError:
+            self._malformed(names.JTP_PHASE_EVENT, f"unknown phase {msg.frame_id[:64]!r}")
+            return
+        t = self._time(msg.stamp)
+        if self.phases and self.phases[-1][1] == phase:
+            return
+        self.phases.append((t, phase))
+
     def _on_state(self, msg: JointState) -> None:
+        self._record_state(msg)
+        if self.ack_pub is not None and self._wired():
+            self.ack_pub.publish(Header(stamp=msg.header.stamp, frame_id=RECORDER_NODE))
+
+    def _wired(self) -> bool:
+        """Lockstep time starts with the recorder's first ack: only once every endpoint of the
+        graph's loop is seen and has been for WIRED_SETTLE_S (discovery matches endpoint pairs
+        one by one; a grasp pose or plan sent to a reader not yet matched is lost)."""
+        if self._wired_since is not None and time.monotonic() - self._wired_since >= WIRED_SETTLE_S:
+            return True
+        seen = all(
+            pubs <= {i.node_name for i in self.get_publishers_info_by_topic(topic)}
+            and subs <= {i.node_name for i in self.get_subscriptions_info_by_topic(topic)}
+            for topic, (pubs, subs) in LOOP_ENDPOINTS.items()
+        ) and all(s.get_publisher_count() > 0 for s in self._loop_subs)
+        if not seen:
+            self._wired_since = None
+        elif self._wired_since is None:
+            self._wired_since = time.monotonic()
+        return False
+
+    def _record_state(self, msg: JointState) -> None:
         state = self._select(msg.name, msg.position, msg.velocity)
         if isinstance(state, str):
             self._malformed(names.JOINT_STATES, state)
             return
+        stamp = stamp_seconds(msg.header.stamp)
+        if stamp == self._last_stamp:  # the same state again (a resend, the start probe)
+            return
+        self._last_stamp = stamp
         self.now = self._time(msg.header.stamp)
         if self.first_state_wall is None:
             self.first_state_wall = time.monotonic()
-        self._n += 1
-        if self._n % self._state_every or self.base is None or self.target is None:
+        # every 4th control period by the stamp, not by count: the same samples however late
+        # the recorder joined
+        period = round(self.now / CONTROL_DT)
+        if period % self._state_every:
             return
-        joints = state.all_positions
+        self._pending_samples.append((stamp, self.now, state.all_positions))
+        self._flush()
+
+    def _sample(self, now: float, joints: dict, base, target) -> None:
         q = self.robot.q_from_joints(joints)
-        world_T_arm = self.base * self.truth.base_T_arm
+        world_T_arm = base * self.truth.base_T_arm
         arm_T_ee, *arm_T_hips = self.robot.relative_poses(q, names.ARM_BASE_FRAME, self._frames)
-        arm_T_tgt = world_T_arm.actInv(self.target)
+        arm_T_tgt = world_T_arm.actInv(target)
         # eq. 16 with the real camera (the planner's own function): camera -Z vs the target
         theta = np.array([joints[j] for j in names.ARM_JOINTS])
         self.in_view.append(
             float(view_angle(self.kin, theta, arm_T_tgt.translation)) <= self.half_fov
         )
-        self.t.append(self.now)
+        self.t.append(now)
         self.ee.append(arm_T_ee.translation)
-        g = self.truth.grasp(self.base, self.target)
+        g = self.truth.grasp(base, target)
         self.target_arm.append(np.asarray(g.position))
         self.grasp_offset.append(arm_T_tgt.rotation.T @ (arm_T_ee.translation - g.position))
         # hip heights in the world: base * (base <- arm base) * (arm base <- hip)
@@ -353,8 +474,11 @@ def episode_params(
     fov_deg: float | None = None,
     extra_params: tuple[str, ...] = (),
     faults: Faults | None = None,
+    recorder_ack: bool = True,
 ) -> list[str]:
-    """The node parameters of an episode's graph (``NODE:NAME:=VALUE``)."""
+    """The node parameters of an episode's graph (``NODE:NAME:=VALUE``); ``recorder_ack``:
+    in lockstep the bridge also waits for the episode recorder's acks (run_episode's)."""
+    acks = ["jtp", *([RECORDER_NODE] if recorder_ack else [])]
     return [
         f"sim_bridge:scenario:={scenario}",
         f"sim_bridge:seed:={seed}",
@@ -362,6 +486,12 @@ def episode_params(
         # lockstep: perception in the loop, so results do not depend on the machine's load
         f"sim_bridge:lockstep_perception:={'true' if mode == 'lockstep' else 'false'}",
         f"gdc:image_reliability:={'reliable' if mode == 'lockstep' else 'best_effort'}",
+        # lockstep: jtp and the recorder acknowledge each state; the bridge waits for them
+        *(
+            [f"sim_bridge:lockstep_acks:={acks!r}".replace(" ", ""), "jtp:lockstep_ack:=true"]
+            if mode == "lockstep"
+            else []
+        ),
         *(
             # the lockstep simulator pauses while gdc works on a frame (up to the bridge's
             # perception_timeout of wall time): the steady-clock watchdogs must allow for it
@@ -427,6 +557,7 @@ def run_episode(
         fov_deg or camera_fovy_deg(),
         record_dir=record_dir,
         relative_time=mode != "lockstep",
+        lockstep_ack=mode == "lockstep",
         context=context,
     )
     executor = make_executor(context)
@@ -546,6 +677,69 @@ def run_episode(
     )
 
 
+def _worker_command(
+    scenario: str, seed: int, args: argparse.Namespace, domain: int, out: Path
+) -> list[str]:
+    cmd = [sys.executable, "-m", "grasp_eval.scenario_runner", "run", "--scenario", scenario,
+           "--seed", str(seed), "--mode", args.mode, "--timeout", str(args.timeout),
+           "--domain", str(domain), "--json", str(out)]  # fmt: skip
+    if args.gdc_restart is not None:
+        cmd += ["--gdc-restart", str(args.gdc_restart)]
+    if args.drop_frames:
+        cmd += ["--drop-frames", str(args.drop_frames)]
+    if args.hide_target:
+        cmd += ["--hide-target", *(str(v) for v in args.hide_target)]
+    for p in args.param:
+        cmd += ["--param", p]
+    return cmd
+
+
+def _failed_result(scenario: str, seed: int, why: str) -> EpisodeResult:
+    nan = math.nan
+    return EpisodeResult(
+        scenario, seed, False, EpisodeOutcome.FAILED.text(why), nan, nan, nan, 0, 0, 0, nan,
+        (nan, nan, nan), nan, nan, nan, nan,
+    )  # fmt: skip
+
+
+def run_parallel(
+    episodes: list[tuple[str, int]], args: argparse.Namespace, workers: int
+) -> list[EpisodeResult]:
+    """Episodes in ``workers`` local processes, each graph on a ROS domain of its own (Fast DDS
+    gives every domain its own port range); results in the order of ``episodes``. A worker that
+    dies or writes no result is reported as that episode's failure, never dropped."""
+    import subprocess
+    import tempfile
+
+    base = args.domain if args.domain is not None else 100
+    results: dict[int, EpisodeResult] = {}
+    with tempfile.TemporaryDirectory(prefix="grasp_scenario_") as tmp:
+        pending = list(enumerate(episodes))
+        running: dict[int, tuple[subprocess.Popen, int, Path]] = {}  # slot -> (proc, index, out)
+        while pending or running:
+            for slot in range(workers):
+                if slot not in running and pending:
+                    index, (scenario, seed) = pending.pop(0)
+                    out = Path(tmp) / f"{index}.json"
+                    cmd = _worker_command(scenario, seed, args, (base + slot) % 233, out)
+                    running[slot] = (subprocess.Popen(cmd, stdout=subprocess.DEVNULL), index, out)
+            time.sleep(0.2)
+            for slot, (proc, index, out) in list(running.items()):
+                if proc.poll() is None:
+                    continue
+                del running[slot]
+                scenario, seed = episodes[index]
+                try:
+                    data = json.loads(out.read_text())
+                    data["final_grasp_offset_m"] = tuple(data["final_grasp_offset_m"])
+                    results[index] = EpisodeResult(**data)
+                except (OSError, ValueError, TypeError) as exc:
+                    why = f"worker exited with code {proc.returncode} without a result ({exc})"
+                    results[index] = _failed_result(scenario, seed, why)
+                _print(results[index])
+    return [results[i] for i in range(len(episodes))]
+
+
 def summarise(results: list[EpisodeResult]) -> dict:
     ok = [r for r in results if r.success]
     vis = [r.visibility for r in results if math.isfinite(r.visibility)]
@@ -636,6 +830,9 @@ def main(argv=None) -> int:
         p.add_argument("--mode", choices=("lockstep", "realtime"), default="lockstep")
         p.add_argument("--timeout", type=float, default=45.0, help="sim seconds per episode")
         p.add_argument("--json", type=Path)
+        p.add_argument("--workers", type=int, default=1, metavar="N",
+                       help="batch/bench: episodes in N local processes, each graph on a ROS "
+                       "domain of its own (--domain + slot, default 100 + slot)")  # fmt: skip
         p.add_argument("--domain", type=int, metavar="ID",
                        help="ROS_DOMAIN_ID of the episode's graph (default: 91 + pid %% 9; give "
                        "distinct ones to runs side by side)")  # fmt: skip
@@ -689,7 +886,13 @@ def main(argv=None) -> int:
             args.json.write_text(json.dumps(asdict(r), indent=2))
         return 0 if r.success else 1
 
+    if args.workers < 1:
+        parser.error("--workers must be >= 1")
+
     def run_batch(scenario: str) -> dict:
+        if args.workers > 1:
+            seeds = [(scenario, args.seed + i) for i in range(args.episodes)]
+            return summarise(run_parallel(seeds, args, args.workers))
         results = []
         for i in range(args.episodes):
             r = run_episode(
@@ -707,7 +910,9 @@ def main(argv=None) -> int:
         wall0 = time.monotonic()
         out = {
             "command": f"grasp_scenario bench --episodes {args.episodes} --seed {args.seed} "
-            f"--mode {args.mode}" + "".join(f" --param {p}" for p in params),
+            f"--mode {args.mode}"
+            + (f" --workers {args.workers}" if args.workers > 1 else "")
+            + "".join(f" --param {p}" for p in params),
             "episodes_per_scenario": args.episodes,
             "seeds": [args.seed, args.seed + args.episodes - 1],
             "scenarios": {name: run_batch(name) for name in SCENARIOS[:4]},

@@ -455,6 +455,8 @@ class JointController:
         self.last_positions: np.ndarray | None = None
         self._trajectory: _ActiveTrajectory | None = None
         self._ramps: dict[int, float] = {}  # joint index -> reference target (set_joint_reference)
+        self._pending: tuple | None = None  # a validated trajectory waiting for its start
+        self._pending_refs: list[tuple[str, float, float | None]] = []  # stamped references
 
     # --- state ----------------------------------------------------------------------------
     @property
@@ -463,7 +465,8 @@ class JointController:
 
     @property
     def trajectory_active(self) -> bool:
-        return self._trajectory is not None
+        """A trajectory is in force or waits for its start time."""
+        return self._trajectory is not None or self._pending is not None
 
     def update(
         self,
@@ -496,6 +499,8 @@ class JointController:
             qd = np.zeros(len(self.joints))
         self.last_time = t
         self.last_positions = q.copy()
+        self._activate_pending(t)
+        self._activate_pending_refs(t)
         self._sample_trajectory(t)
         self._advance_ramps(dt)
         tau_ff = None
@@ -542,6 +547,8 @@ class JointController:
 
     def _hold(self, q: np.ndarray) -> None:
         self._trajectory = None
+        self._pending = None
+        self._pending_refs = []
         self._ramps.clear()
         self.q_ref = self.limits.clamp_position(np.asarray(q, dtype=float).copy())
         self.qd_ref = np.zeros(len(self.joints))
@@ -588,12 +595,56 @@ class JointController:
         lower, upper = self.limits.lower[indices], self.limits.upper[indices]
         clamped = np.clip(points, lower, upper)
         self.counters.clamped_trajectory_points += int(np.any(clamped != points, axis=1).sum())
+        # It takes over at the first state after its start time (ros2_control's JTC queues a
+        # trajectory until its start time too): which state that is depends on the stamps
+        # only, not on whether it arrived just before or just after a state was handled.
+        stamped = start_time is not None
+        t0 = float(start_time) if stamped else self.last_time
+        self._pending = (indices, np.asarray(times_from_start, dtype=float), clamped, t0, stamped)
+        return None
+
+    def _activate_pending(self, t: float) -> None:
+        pending = self._pending
+        if pending is None:
+            return
+        indices, times_from_start, points, t0, stamped = pending
+        if stamped and not t > t0:
+            return  # not yet: the trajectory in force goes on
+        self._pending = None
         # Joints that the new trajectory does not name freeze at their current reference.
         self.qd_ref = np.zeros(len(self.joints))
-        t0 = self.last_time if start_time is None else float(start_time)
-        sampler = TrajectorySampler(t0, self.q_ref[indices], times_from_start, clamped)
+        sampler = TrajectorySampler(t0, self.q_ref[indices], times_from_start, points)
         self._trajectory = _ActiveTrajectory(sampler, indices)
+
+    def set_joint_reference_at(
+        self, joint: str, position: float, start_time: float | None
+    ) -> str | None:
+        """``set_joint_reference`` from the first state after ``start_time`` (None: the next
+        state): a stamped command takes effect at a state its stamp fixes, not at whichever
+        state happened to be handled when it arrived."""
+        reason = self._reference_refusal(position)
+        if reason is not None:
+            self.counters.rejected_gripper_commands += 1
+            return reason
+        self._pending_refs.append((joint, float(position), start_time))
         return None
+
+    def _reference_refusal(self, position: float) -> str | None:
+        if self.estop_engaged:
+            return "e-stop engaged"
+        if not np.isfinite(position):
+            return f"non-finite reference {position}"
+        if not self.has_state:
+            return "no joint state received yet"
+        return None
+
+    def _activate_pending_refs(self, t: float) -> None:
+        if not self._pending_refs:
+            return
+        due = [p for p in self._pending_refs if p[2] is None or t > p[2]]
+        self._pending_refs = [p for p in self._pending_refs if not (p[2] is None or t > p[2])]
+        for joint, position, _ in due:
+            self.set_joint_reference(joint, position)
 
     def set_joint_reference(self, joint: str, position: float) -> str | None:
         """Send one joint's reference to ``position`` (the gripper) at the joint's velocity

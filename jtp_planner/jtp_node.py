@@ -17,7 +17,7 @@ from rclpy.clock import Clock as RosClock
 from rclpy.clock import ClockType
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64, String
+from std_msgs.msg import Float64, Header, String
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from jtp_planner import planner as core
@@ -55,16 +55,32 @@ class JtpNode(Node):
 
         self.arm_pub = self.create_publisher(JointTrajectory, names.ARM_TRAJECTORY, RELIABLE)
         self.leg_pub = self.create_publisher(JointTrajectory, names.LEG_TRAJECTORY, RELIABLE)
-        self.gripper_pub = self.create_publisher(Float64, names.GRIPPER_COMMAND, RELIABLE)
+        # The jaw as a stamped gripper trajectory (not /gripper/command): it takes effect at the
+        # state after the one it answers, however fast it reaches the arm controller.
+        self.gripper_pub = self.create_publisher(
+            JointTrajectory, names.GRIPPER_TRAJECTORY, RELIABLE
+        )
         self.visibility_pub = self.create_publisher(Float64, names.JTP_VISIBILITY, RELIABLE)
         self.phase_pub = self.create_publisher(String, names.JTP_PHASE, LATCHED)
+        self.phase_event_pub = self.create_publisher(Header, names.JTP_PHASE_EVENT, LATCHED)
+        self._handling = time_msg(0.0)  # the stamp of the message being handled
         self.diagnostics_pub = self.create_publisher(DiagnosticArray, names.DIAGNOSTICS, RELIABLE)
-        self.create_subscription(JointState, names.JOINT_STATES, self._on_joint_state, RELIABLE)
-        self.create_subscription(PoseStamped, names.GDC_GRASP_POSE, self._on_grasp_pose, RELIABLE)
+        self._state_sub = self.create_subscription(
+            JointState, names.JOINT_STATES, self._on_joint_state, RELIABLE
+        )
+        self._pose_sub = self.create_subscription(
+            PoseStamped, names.GDC_GRASP_POSE, self._on_grasp_pose, RELIABLE
+        )
+        self._connected = False
         # Algorithm 1's ticks follow the joint-state stamps (sim time in simulation, the
         # robot's clock on hardware): no timer, so the plan depends on the states it saw, not on
         # when a timer happened to fire.
         self.ticks = TickClock(1.0 / rate)
+        self.ack_pub = (
+            self.create_publisher(Header, names.LOCKSTEP_ACK, RELIABLE)
+            if node_config.lockstep_ack
+            else None
+        )
         self.create_timer(
             1.0, self._publish_diagnostics, clock=RosClock(clock_type=ClockType.STEADY_TIME)
         )
@@ -82,6 +98,24 @@ class JtpNode(Node):
 
     # --- callbacks -----------------------------------------------------------------------
     def _on_joint_state(self, msg: JointState) -> None:
+        self._handle_state(msg)
+        if self.ack_pub is not None and self._wired():  # after all this state led to is out
+            self.ack_pub.publish(Header(stamp=msg.header.stamp, frame_id=self.get_name()))
+
+    def _wired(self) -> bool:
+        """In lockstep time starts with jtp's first ack: not before gdc's poses reach it and its
+        trajectories reach both controllers (a plan sent before would be lost)."""
+        if not self._connected:
+            self._connected = (
+                self._pose_sub.get_publisher_count() > 0
+                and self.arm_pub.get_subscription_count() > 0
+                and self.leg_pub.get_subscription_count() > 0
+                and self.gripper_pub.get_subscription_count() > 0
+            )
+        return self._connected
+
+    def _handle_state(self, msg: JointState) -> None:
+        self._handling = msg.header.stamp
         stamp = stamp_seconds(msg.header.stamp)
         out = self.planner.on_joint_state(msg.name, msg.position, stamp, msg.velocity)
         if out is not None:
@@ -95,11 +129,16 @@ class JtpNode(Node):
 
     def _on_grasp_pose(self, msg: PoseStamped) -> None:
         p, o = msg.pose.position, msg.pose.orientation
+        self._handling = msg.header.stamp
         stamp = stamp_seconds(msg.header.stamp) or self._now()
         out = self.planner.on_grasp_pose(
             (p.x, p.y, p.z), (o.x, o.y, o.z, o.w), stamp, msg.header.frame_id
         )
         self._emit(out)
+        if self.ack_pub is not None:  # the plan it led to is out
+            self.ack_pub.publish(
+                Header(stamp=msg.header.stamp, frame_id=self.get_name() + names.POSE_ACK_SUFFIX)
+            )
 
     def _now(self) -> float:
         return self.get_clock().now().nanoseconds * 1e-9
@@ -111,12 +150,23 @@ class JtpNode(Node):
         if out.leg_trajectory is not None:
             self.leg_pub.publish(trajectory_msg(out.leg_trajectory))
         if out.gripper_command is not None:
-            self.gripper_pub.publish(Float64(data=float(out.gripper_command)))
+            self.gripper_pub.publish(self._gripper_msg(float(out.gripper_command)))
         if out.visibility is not None and np.isfinite(out.visibility):
             self.visibility_pub.publish(Float64(data=float(out.visibility)))
         if out.reason:
             self._log(out)
         self._publish_phase(out.phase)
+
+    def _gripper_msg(self, opening: float) -> JointTrajectory:
+        """The jaw opening (m) as a one-point trajectory of gripper_joint (one finger's
+        travel, half the opening), stamped with the newest joint state's time."""
+        msg = JointTrajectory(joint_names=[names.GRIPPER_JOINT])
+        stamp = self.planner.joints.stamp
+        msg.header.stamp = time_msg(stamp if np.isfinite(stamp) else 0.0)
+        msg.points.append(
+            JointTrajectoryPoint(positions=[opening / 2.0], time_from_start=duration_msg(0.0))
+        )
+        return msg
 
     def _log(self, out: core.PlannerOutput) -> None:
         """One line per new kind of event, repeats throttled (one call site per filter setting:
@@ -159,6 +209,7 @@ class JtpNode(Node):
         if phase.value != self._last_phase:
             self._last_phase = phase.value
             self.phase_pub.publish(String(data=phase.value))
+            self.phase_event_pub.publish(Header(stamp=self._handling, frame_id=phase.value))
 
     def _publish_diagnostics(self) -> None:
         stats = self.planner.stats

@@ -198,6 +198,14 @@ class JtpNodeConfig:
     update_rate_hz: float = field(
         default=50.0, metadata=param("Algorithm 1 timer (node clock)", min=1e-3)
     )
+    lockstep_ack: bool = field(
+        default=False,
+        metadata=param(
+            "acknowledge each joint state on /lockstep/ack once handled (lockstep: the bridge "
+            "waits for it, sim_bridge lockstep_acks)",
+            read_only=True,
+        ),
+    )
 
 
 class TickClock:

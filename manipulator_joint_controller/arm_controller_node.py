@@ -8,7 +8,10 @@ squeezes it with at most that force.
 
 from __future__ import annotations
 
+import math
+
 from std_msgs.msg import Float64
+from trajectory_msgs.msg import JointTrajectory
 
 from joint_control.controller import own_group
 from joint_control.node import JointControllerNode
@@ -22,6 +25,7 @@ from quadruped_grasp import names
 from quadruped_grasp.qos import RELIABLE
 from quadruped_grasp.robot_model import JointLimits
 from quadruped_grasp.ros_entry import spin_node
+from quadruped_grasp.ros_time import stamp_seconds
 
 
 class ArmControllerNode(JointControllerNode):
@@ -36,10 +40,36 @@ class ArmControllerNode(JointControllerNode):
             **node_kwargs,
         )
         self.create_subscription(Float64, names.GRIPPER_COMMAND, self._on_gripper, RELIABLE)
+        self.create_subscription(
+            JointTrajectory, names.GRIPPER_TRAJECTORY, self._on_gripper_trajectory, RELIABLE
+        )
 
     def effort_limits(self, limits: JointLimits) -> JointLimits:
         grip = self.declare_parameter("gripper_max_effort", DEFAULT_GRIPPER_MAX_EFFORT).value
         return with_gripper_effort(limits, float(grip))
+
+    def _on_gripper_trajectory(self, msg: JointTrajectory) -> None:
+        """A gripper trajectory (gripper_joint only): its last point is the travel, reached at
+        the finger's speed limit from the first state after header.stamp (zero: the next)."""
+        reason = None
+        if list(msg.joint_names) != [names.GRIPPER_JOINT]:
+            reason = f"names {list(msg.joint_names)}, expected ['{names.GRIPPER_JOINT}']"
+        elif not msg.points or len(msg.points[-1].positions) != 1:
+            reason = "needs a last point with one position"
+        if reason is None:
+            travel = float(msg.points[-1].positions[0])
+            travel = gripper_travel_for_opening(2.0 * travel) if math.isfinite(travel) else travel
+            start = stamp_seconds(msg.header.stamp)
+            reason = self.controller.set_joint_reference_at(
+                names.GRIPPER_JOINT, travel, start if start > 0.0 else None
+            )
+        else:
+            self.counters.rejected_gripper_commands += 1
+        if reason is not None:
+            self.get_logger().warning(
+                f"gripper trajectory rejected ({self.counters.rejected_gripper_commands} so "
+                f"far): {reason}"
+            )
 
     def _on_gripper(self, msg: Float64) -> None:
         # NaN stays NaN through the clamp and is rejected (and counted) by the controller.

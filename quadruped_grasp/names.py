@@ -21,16 +21,25 @@ GDC_DETECTION = "/gdc/detection"
 GDC_GRASP_POSE = "/gdc/grasp_pose"
 GDC_GRASP_RECT = "/gdc/grasp_rect"
 GDC_DEBUG_IMAGE = "/gdc/debug_image"
+LOCKSTEP_ACK = "/lockstep/ack"  # std_msgs/Header: stamp = the state handled, frame_id = the node
+POSE_ACK_SUFFIX = ":pose"  # frame_id "<node>:pose": the grasp pose of that stamp was handled
+FRAME_DONE_WITH_POSE = "grasp_pose"  # /gdc/frame_done frame_id when a pose was published
 GDC_FRAME_DONE = "/gdc/frame_done"  # std_msgs/Header: stamp of each colour frame gdc finished
 ARM_TRAJECTORY = "/arm_controller/joint_trajectory"
 LEG_TRAJECTORY = "/leg_controller/joint_trajectory"
 GRIPPER_COMMAND = "/gripper/command"
+# trajectory_msgs/JointTrajectory naming gripper_joint (one finger's travel, m): the gripper's
+# own trajectory controller, as in ros2_control; stamped, so it takes effect at a known state
+GRIPPER_TRAJECTORY = "/gripper/joint_trajectory"
 # Effort commands (sensor_msgs/JointState: name, effort; header.stamp = the stamp of the
 # /joint_states message they answer): the controllers' output, the drives' input.
 ARM_COMMANDS = "/arm_controller/effort_command"
 LEG_COMMANDS = "/leg_controller/effort_command"
 JTP_VISIBILITY = "/jtp/visibility"
 JTP_PHASE = "/jtp/phase"
+# std_msgs/Header: each phase change, frame_id = the phase, stamp = the state (or grasp pose)
+# jtp was handling: when it happened in the robot's time, whenever it is received
+JTP_PHASE_EVENT = "/jtp/phase_event"
 SIM_TARGET_POSE = "/sim/target_pose"
 SIM_BASE_POSE = "/sim/base_pose"
 SIM_RESET = "/sim/reset"

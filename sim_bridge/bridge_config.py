@@ -46,6 +46,16 @@ class SimBridgeConfig:
             "controllers that must answer each state in lockstep ([''] = none)", read_only=True
         ),
     )
+    # Nodes whose outputs change the world but are no controllers (jtp; the harness's recorder)
+    # acknowledge each state on /lockstep/ack once they have handled it (and published what it
+    # led to); in lockstep the next step waits for them, and time starts once all are there.
+    lockstep_acks: list[str] = field(
+        default_factory=lambda: [""],
+        metadata=param(
+            "nodes that acknowledge each state on /lockstep/ack in lockstep ([''] = none)",
+            read_only=True,
+        ),
+    )
     lockstep_timeout: float = field(
         default=2.0, metadata=param("wall s before the state is published again", min=1e-3)
     )
@@ -75,6 +85,7 @@ class SimBridgeConfig:
         object.__setattr__(
             self, "lockstep_controllers", [c for c in self.lockstep_controllers if c]
         )
+        # (lockstep_acks keeps its [''] here: an empty list would declare as a byte array)
         unknown = set(self.lockstep_controllers) - set(COMMAND_GROUPS)
         if unknown:
             raise ValueError(f"lockstep_controllers names unknown controllers: {sorted(unknown)}")
@@ -82,6 +93,10 @@ class SimBridgeConfig:
             raise ValueError(
                 f"hide_target_interval must be [start, end], got {list(self.hide_target_interval)}"
             )
+
+    @property
+    def ack_nodes(self) -> list[str]:
+        return [a for a in self.lockstep_acks if a]
 
     @property
     def perception_in_the_loop(self) -> bool:

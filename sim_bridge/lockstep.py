@@ -38,8 +38,11 @@ class LockstepBarrier:
         perception_timeout: float,
         resend_after: float,
         clock: Callable[[], float] = time.monotonic,
+        acks: Iterable[str] = (),
     ):
-        self.controllers = tuple(controllers)
+        # Controllers answer a state with a command; the ``acks`` nodes (jtp, a recorder) with
+        # a /lockstep/ack: for the barrier both are an answer to the state.
+        self.controllers = tuple(controllers) + tuple(a for a in acks if a not in controllers)
         self.perception = bool(perception)
         self.perception_timeout = float(perception_timeout)
         self.resend_after = float(resend_after)
@@ -47,6 +50,9 @@ class LockstepBarrier:
         self.perception_timeouts = 0
         self.perception_wait = RollingStats(200)  # wall s from a frame to its frame_done
         self._answered: set[str] = set()
+        # after a frame that gave a grasp pose: the nodes still to handle it (stamp, names)
+        self._pose_owed: tuple[float, set[str]] | None = None
+        self._pose_acked: dict[str, float] = {}
         self._awaiting_frame: float | None = None  # stamp of the frame perception still owes
         self._awaiting_since = 0.0
         self._perception_present = True
@@ -67,8 +73,10 @@ class LockstepBarrier:
             self._awaiting_frame = float(stamp)
             self._awaiting_since = self.clock()
 
-    def frame_done(self, stamp: float) -> bool:
-        """Perception handled the frame of ``stamp``; True when it was absent until now."""
+    def frame_done(self, stamp: float, pose_acks: Iterable[str] = ()) -> bool:
+        """Perception handled the frame of ``stamp``; ``pose_acks``: the nodes that must also
+        handle the grasp pose it gave (their ``pose_acked``) before time goes on. True when
+        perception was absent until now."""
         returned = not self._perception_present
         self._perception_present = True
         if (
@@ -77,7 +85,24 @@ class LockstepBarrier:
         ):
             self._awaiting_frame = None
             self.perception_wait.add(self.clock() - self._awaiting_since)
+            owed = {
+                n
+                for n in pose_acks
+                if n not in self._pose_acked
+                or abs(self._pose_acked[n] - stamp) >= FRAME_STAMP_TOLERANCE
+            }
+            self._pose_owed = (float(stamp), owed) if owed else None
+            if owed:
+                self._awaiting_since = self.clock()
         return returned
+
+    def pose_acked(self, node: str, stamp: float) -> None:
+        """``node`` handled the grasp pose of ``stamp`` (and published what it led to)."""
+        self._pose_acked[node] = float(stamp)
+        if self._pose_owed is not None and abs(self._pose_owed[0] - stamp) < FRAME_STAMP_TOLERANCE:
+            self._pose_owed[1].discard(node)
+            if not self._pose_owed[1]:
+                self._pose_owed = None
 
     # --- decisions -------------------------------------------------------------------------
     @property
@@ -87,6 +112,10 @@ class LockstepBarrier:
     def ready(self) -> tuple[bool, PerceptionLost | None]:
         """(may advance, the perception loss to report when it just happened)."""
         lost = None
+        if self._pose_owed is not None:
+            if self.clock() - self._awaiting_since <= self.perception_timeout:
+                return False, None
+            self._pose_owed = None  # the planner is gone: perception_timeout, as for gdc
         if self._awaiting_frame is not None:
             if self.clock() - self._awaiting_since <= self.perception_timeout:
                 return False, None

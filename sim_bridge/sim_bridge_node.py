@@ -81,7 +81,9 @@ class SimBridgeNode(Node):
             perception=self.lockstep_perception,
             perception_timeout=cfg.perception_timeout,
             resend_after=cfg.lockstep_timeout,
+            acks=cfg.ack_nodes if self.mode == "lockstep" else (),
         )
+        self.lockstep_acks = tuple(cfg.ack_nodes) if self.mode == "lockstep" else ()
         self.accounting = DriveAccounting(COMMAND_GROUPS)
         self._next_camera = 0.0
         self._next_ground_truth = 0.0
@@ -105,6 +107,9 @@ class SimBridgeNode(Node):
         self.create_service(Trigger, names.SIM_RESET, self._on_reset)
         if self.lockstep_perception:
             self.create_subscription(Header, names.GDC_FRAME_DONE, self._on_frame_done, RELIABLE)
+        if self.lockstep_acks:
+            self._acks_seen: set[str] = set()
+            self.create_subscription(Header, names.LOCKSTEP_ACK, self._on_ack, RELIABLE)
         self.diagnostics_pub = self.create_publisher(DiagnosticArray, names.DIAGNOSTICS, RELIABLE)
         self.create_timer(
             1.0, self.publish_diagnostics, clock=RosClock(clock_type=ClockType.STEADY_TIME)
@@ -154,8 +159,22 @@ class SimBridgeNode(Node):
         if stamp is None or self.accounting.answers_latest(stamp):
             self.barrier.answered(group)
 
+    def _on_ack(self, msg: Header) -> None:
+        if msg.frame_id.endswith(names.POSE_ACK_SUFFIX):
+            self.barrier.pose_acked(
+                msg.frame_id.removesuffix(names.POSE_ACK_SUFFIX), stamp_seconds(msg.stamp)
+            )
+            return
+        self._acks_seen.add(msg.frame_id)
+        if msg.frame_id in self.lockstep_acks and self.accounting.answers_latest(
+            stamp_seconds(msg.stamp)
+        ):
+            self.barrier.answered(msg.frame_id)
+
     def _on_frame_done(self, msg: Header) -> None:
-        if self.barrier.frame_done(stamp_seconds(msg.stamp)):
+        posed = msg.frame_id == names.FRAME_DONE_WITH_POSE
+        pose_acks = [a for a in self.lockstep_acks if a == names.JTP_NODE] if posed else []
+        if self.barrier.frame_done(stamp_seconds(msg.stamp), pose_acks):
             self.get_logger().info("lockstep: perception answers again; waiting for it per frame")
 
     def _on_reset(self, request: Trigger.Request, response: Trigger.Response):
@@ -182,7 +201,9 @@ class SimBridgeNode(Node):
             return time_msg(self.sim.time)
         return self.get_clock().now().to_msg()
 
-    def publish_state(self) -> None:
+    def publish_state(self, probe: bool = False) -> None:
+        """The joint state (and /clock), then what is due: camera, ground truth. ``probe``:
+        the joint state only (the start, while waiting for the lockstep acks)."""
         t = self.sim.time
         stamp = self._stamp()
         if self.mode == "lockstep":
@@ -197,6 +218,8 @@ class SimBridgeNode(Node):
         msg.effort = js.effort.tolist()
         self.barrier.state_published()
         self.joint_pub.publish(msg)
+        if probe:
+            return
         if self.camera_enabled and t + 1e-9 >= self._next_camera:
             self._next_camera = t + self.camera_period
             self.publish_camera(stamp)
@@ -309,6 +332,8 @@ class SimBridgeNode(Node):
         try:
             if self.lockstep_perception:
                 self._wait_for_perception(executor)
+            if self.lockstep_acks:
+                self._wait_for_acks(executor)
             self.publish_state()
             if self.mode == "lockstep":
                 self._run_lockstep(executor)
@@ -335,6 +360,26 @@ class SimBridgeNode(Node):
                     f"{self.params.perception_startup_timeout:.0f} s; starting without"
                 )
                 return
+            executor.spin_once(timeout_sec=0.05)
+
+    def _wait_for_acks(self, executor) -> None:
+        """Time starts once every ``lockstep_acks`` node listens to /joint_states and has
+        acknowledged a state (the bridge publishes the initial state, unstepped, until then),
+        so none of them misses the start; after ``perception_startup_timeout`` it starts
+        anyway (warned)."""
+        deadline = time.monotonic() + self.params.perception_startup_timeout
+        next_probe = 0.0
+        while rclpy.ok(context=self.context):
+            if set(self.lockstep_acks) <= self._acks_seen:
+                self.get_logger().info(f"lockstep: {list(self.lockstep_acks)} up; starting")
+                return
+            if time.monotonic() > deadline:
+                missing = sorted(set(self.lockstep_acks) - self._acks_seen)
+                self.get_logger().warning(f"lockstep: no ack from {missing}; starting without")
+                return
+            if time.monotonic() >= next_probe:  # the t = 0 state, for the nodes to ack
+                next_probe = time.monotonic() + 0.2
+                self.publish_state(probe=True)
             executor.spin_once(timeout_sec=0.05)
 
     def _run_lockstep(self, executor) -> None:

@@ -33,7 +33,7 @@ def graph(rclpy_context):
     got: dict[str, list] = {"arm": [], "leg": [], "gripper": [], "phase": [], "vis": [], "diag": []}
     probe.create_subscription(JointTrajectory, names.ARM_TRAJECTORY, got["arm"].append, 10)
     probe.create_subscription(JointTrajectory, names.LEG_TRAJECTORY, got["leg"].append, 10)
-    probe.create_subscription(Float64, names.GRIPPER_COMMAND, got["gripper"].append, 10)
+    probe.create_subscription(JointTrajectory, names.GRIPPER_TRAJECTORY, got["gripper"].append, 10)
     probe.create_subscription(String, names.JTP_PHASE, got["phase"].append, LATCHED)
     probe.create_subscription(Float64, names.JTP_VISIBILITY, got["vis"].append, 10)
     probe.create_subscription(DiagnosticArray, names.DIAGNOSTICS, got["diag"].append, 10)
@@ -90,7 +90,10 @@ def test_reachable_grasp_pose_gives_an_arm_trajectory_and_opens_the_gripper(grap
     assert len(times) == 30 and all(b > a for a, b in zip(times, times[1:], strict=False))
     assert all(len(p.positions) == 5 and all(map(math.isfinite, p.positions)) for p in traj.points)
     assert spin_until(probe, executor, lambda: got["phase"][-1].data == "approach", 5)
-    assert got["gripper"] and got["gripper"][-1].data == pytest.approx(names.GRIPPER_MAX_OPENING_M)
+    grip = got["gripper"]  # the jaw opened: one finger's travel, half the opening, stamped
+    assert grip and list(grip[-1].joint_names) == [names.GRIPPER_JOINT]
+    assert grip[-1].points[-1].positions[0] == pytest.approx(names.GRIPPER_MAX_OPENING_M / 2)
+    assert grip[-1].header.stamp.sec == 1
     assert spin_until(probe, executor, lambda: len(got["vis"]) > 0, 5)
 
 

@@ -187,3 +187,30 @@ def test_timeline_ignores_one_old_stamp_and_follows_a_reset():
     assert tl.observe(float("nan")) is Stamp.INVALID
     with pytest.raises(ValueError):
         Timeline(jump=0.0)
+
+
+def test_the_barrier_waits_for_acks_and_for_the_planner_to_handle_a_frames_pose():
+    now = [0.0]
+    b = LockstepBarrier(
+        ["leg_controller"], perception=True, perception_timeout=3.0, resend_after=2.0,
+        clock=lambda: now[0], acks=["jtp"],
+    )  # fmt: skip
+    b.state_published()
+    b.answered("leg_controller")
+    assert b.ready() == (False, None) and b.missing == ["jtp"]  # jtp has not acked the state
+    b.answered("jtp")
+    assert b.ready()[0]
+    b.frame_published(0.07)
+    assert not b.ready()[0]  # gdc owes the frame
+    b.frame_done(0.07, pose_acks=["jtp"])  # it gave a grasp pose: jtp must handle it first
+    assert not b.ready()[0]
+    b.pose_acked("jtp", 0.07)
+    assert b.ready()[0]
+    b.pose_acked("jtp", 0.14)  # the ack can come before gdc's frame_done
+    b.frame_published(0.14)
+    b.frame_done(0.14, pose_acks=["jtp"])
+    assert b.ready()[0]
+    b.frame_published(0.21)
+    b.frame_done(0.21, pose_acks=["jtp"])
+    now[0] = 3.5  # a planner that never answers is waited for perception_timeout, no longer
+    assert b.ready()[0]

@@ -1,0 +1,67 @@
+"""grasp_scenario batch|bench --workers N: episodes in local processes, merged in seed order, a
+dead worker reported as that episode's failure."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from dataclasses import asdict
+
+import pytest
+
+from grasp_eval import scenario_runner as sr
+
+
+def _args(**kw) -> argparse.Namespace:
+    base = dict(mode="lockstep", timeout=45.0, domain=None, gdc_restart=None, drop_frames=0.0,
+                hide_target=None, param=[])  # fmt: skip
+    return argparse.Namespace(**{**base, **kw})
+
+
+def test_workers_merge_in_episode_order_and_report_a_dead_worker(monkeypatch, tmp_path):
+    domains = []
+
+    def fake_worker(scenario, seed, args, domain, out):
+        domains.append(domain)
+        if seed == 2:  # this worker dies without a result
+            return [sys.executable, "-c", "import sys; sys.exit(3)"]
+        r = sr._failed_result(scenario, seed, "stand-in")
+        r = sr.EpisodeResult(**{**asdict(r), "success": True, "outcome": "lifted"})
+        delay = 0.5 if seed == 0 else 0.0  # the first finishes last
+        text = json.dumps(asdict(r))
+        code = f"import time; time.sleep({delay}); open({str(out)!r}, 'w').write({text!r})"
+        return [sys.executable, "-c", code]
+
+    monkeypatch.setattr(sr, "_worker_command", fake_worker)
+    episodes = [("static", s) for s in range(4)]
+    results = sr.run_parallel(episodes, _args(domain=40), workers=2)
+    assert [r.seed for r in results] == [0, 1, 2, 3]
+    assert [r.success for r in results] == [True, True, False, True]
+    assert "worker exited with code 3" in results[2].outcome
+    assert set(domains) == {40, 41}  # one domain per slot
+    assert math.isnan(results[2].time_to_grasp_s)
+
+
+def test_worker_command_carries_the_episode_and_its_faults(tmp_path):
+    args = _args(
+        gdc_restart=0.5, drop_frames=0.2, hide_target=[1.0, 2.0], param=["gdc:d_min:=0.25"]
+    )
+    cmd = sr._worker_command("dts", 7, args, 101, tmp_path / "r.json")
+    text = " ".join(cmd)
+    for part in ("run --scenario dts --seed 7", "--domain 101", "--gdc-restart 0.5",
+                 "--drop-frames 0.2", "--hide-target 1.0 2.0", "--param gdc:d_min:=0.25"):  # fmt: skip
+        assert part in text
+
+
+@pytest.mark.slow
+@pytest.mark.ros
+def test_two_workers_run_two_real_episodes(tmp_path):
+    out = tmp_path / "batch.json"
+    code = sr.main(["batch", "--scenario", "static", "--episodes", "2", "--seed", "3",
+                    "--workers", "2", "--timeout", "25", "--json", str(out)])  # fmt: skip
+    assert code == 0
+    data = json.loads(out.read_text())
+    assert [e["seed"] for e in data["per_episode"]] == [3, 4]
+    assert all(e["outcome"] for e in data["per_episode"])
