@@ -177,8 +177,8 @@ class AttackProbe(Node):
             return
         frames = self.frames[key]
         frames[stamp_seconds(msg.header.stamp)] = msg
-        while len(frames) > 30:  # 2 s at 15 Hz
-            del frames[min(frames)]
+        while len(frames) > 30:  # 2 s at 15 Hz; the first in (after a reset stamps restart)
+            del frames[next(iter(frames))]
 
     def detected_frame(self) -> tuple[float, Image, Image, CameraInfo] | None:
         """The newest real frame gdc answered with a grasp pose (the bag is in it)."""
@@ -539,7 +539,27 @@ CASES = {c.name: c for c in _cases()}
 
 
 # --- running -----------------------------------------------------------------------------------
+def _detecting(probe: AttackProbe) -> bool:
+    """gdc looks at frames (it stops within d_min of the grasp; an injected frame would then
+    be skipped, not checked): if it does not, reset the simulator and wait for a fresh pose."""
+    probe.fresh_diagnostics({"gdc"})
+    status = probe.diagnostics.get("gdc: grasp detection", {})
+    if status.get("detection_stopped") != "True":
+        return True
+    if not probe.reset_client.wait_for_service(timeout_sec=10.0):
+        return False
+    future = probe.reset_client.call_async(Trigger.Request())
+    probe.spin_until(future.done, 10.0)
+    n = len(probe.watch_all_poses)
+    newest = probe.watch_all_poses[-1][0] if n else math.inf
+    return probe.spin_until(
+        lambda: len(probe.watch_all_poses) > n and probe.watch_all_poses[-1][0] < newest, 60.0
+    )
+
+
 def run_case(probe: AttackProbe, case: Case) -> CaseResult:
+    if case.needs_camera and not _detecting(probe):
+        return CaseResult(case.name, case.defect, False, False, False, "gdc does not detect")
     if case.needs_camera and not probe.spin_until(lambda: probe.detected_frame() is not None, 10.0):
         return CaseResult(
             case.name, case.defect, False, False, False, "no frame with a detection to copy"

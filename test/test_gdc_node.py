@@ -57,12 +57,12 @@ def test_sim_frames_give_grasp_poses_that_a_jtp_subscriber_receives(tmp_path):
     try:
 
         def enough() -> bool:
-            # 3 poses, the newest from a frame this probe could see: the first poses can come
-            # before the probe's (best-effort) image subscriptions are matched
-            return (
-                len(got["pose"]) >= 3
-                and bool(got["image_stamps"])
-                and stamp_seconds(got["pose"][-1].header.stamp) >= min(got["image_stamps"])
+            # 3 poses, the newest from a frame this probe saw: the first poses can come before
+            # the probe's (best-effort) image subscriptions are matched, and under load a
+            # best-effort message can be lost, so wait for one whose frame is here
+            return len(got["pose"]) >= 3 and any(
+                abs(stamp_seconds(got["pose"][-1].header.stamp) - t) < 1e-9
+                for t in got["image_stamps"]
             )
 
         ok = spin_until(node, executor, enough, 120)

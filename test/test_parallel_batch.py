@@ -57,11 +57,18 @@ def test_worker_command_carries_the_episode_and_its_faults(tmp_path):
 
 @pytest.mark.slow
 @pytest.mark.ros
-def test_two_workers_run_two_real_episodes(tmp_path):
-    out = tmp_path / "batch.json"
-    code = sr.main(["batch", "--scenario", "static", "--episodes", "2", "--seed", "3",
-                    "--workers", "2", "--timeout", "25", "--json", str(out)])  # fmt: skip
-    assert code == 0
-    data = json.loads(out.read_text())
-    assert [e["seed"] for e in data["per_episode"]] == [3, 4]
-    assert all(e["outcome"] for e in data["per_episode"])
+def test_two_workers_give_the_serial_batch(tmp_path):
+    """Deterministic lockstep episodes are independent: 2 workers merge to the serial JSON."""
+
+    def batch(workers: int) -> dict:
+        out = tmp_path / f"batch_{workers}.json"
+        code = sr.main(["batch", "--scenario", "static", "--episodes", "2", "--seed", "3",
+                        "--workers", str(workers), "--timeout", "20", "--json", str(out)])  # fmt: skip
+        assert code == 0
+        return json.loads(out.read_text())
+
+    serial, parallel = batch(1), batch(2)
+    assert [e["seed"] for e in parallel["per_episode"]] == [3, 4]
+    assert parallel["per_episode"] == serial["per_episode"]
+    for key in ("success_rate", "visibility_mean", "time_to_grasp_median_s", "outcomes"):
+        assert parallel[key] == serial[key], key
