@@ -99,7 +99,12 @@ class FrameMatcher:
         tolerance: a partner of a newer frame stays)."""
         horizon = t - self.stamp_tolerance
         for q in self._queues.values():
-            kept = [e for e in q if e[0] > horizon and not any(e[1] is m for m in matched)]
-            self.dropped += len(q) - len(kept) - sum(any(e[1] is m for m in matched) for e in q)
+            kept, taken = [], 0
+            for e in q:
+                if any(e[1] is m for m in matched):
+                    taken += 1
+                elif e[0] > horizon:
+                    kept.append(e)
+            self.dropped += len(q) - len(kept) - taken
             q.clear()
             q.extend(kept)

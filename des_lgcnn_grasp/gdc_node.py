@@ -183,7 +183,8 @@ class GdcNode(Node):
         )
         if verdict is Stamp.OLD or verdict is Stamp.INVALID:
             self._count("old_joint_states")
-        elif verdict is Stamp.RESET:
+            return
+        if verdict is Stamp.RESET:
             self._count("time_resets")
             self._frames.clear()
             self._waiting = None
@@ -192,8 +193,7 @@ class GdcNode(Node):
                 f"time went back to {stamp:.3f} s (a reset): joint history, frame queues and "
                 "the d_min gate cleared"
             )
-        if verdict is not Stamp.OLD and verdict is not Stamp.INVALID:
-            self._handle_if_placed()
+        self._handle_if_placed()
 
     def _on_frame(self, stream: Stream, msg) -> None:
         frame = self._frames.add(stream, stamp_seconds(msg.header.stamp), msg)

@@ -49,6 +49,7 @@ from quadruped_grasp.ros_entry import make_executor
 from quadruped_grasp.ros_time import stamp_seconds
 from quadruped_grasp.wire import EpisodeOutcome, Phase
 from sim_bridge.scenarios import SCENARIOS
+from sim_bridge.simulation import SimConfig
 
 RELIABLE = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE)  # the recorder lags
 ALL_NODES = ("sim_bridge", "leg_controller", "arm_controller", "gdc", "jtp")
@@ -166,7 +167,7 @@ LOOP_ENDPOINTS = {
     names.LEG_COMMANDS: ({"leg_controller"}, {"sim_bridge"}),
     names.ARM_COMMANDS: ({"arm_controller"}, {"sim_bridge"}),
 }
-CONTROL_DT = 0.005  # s, sim_bridge's control period (states are stamped on it)
+CONTROL_DT = SimConfig().control_dt  # s, sim_bridge's control period (states are stamped on it)
 
 
 class EpisodeRecorder(Node):
@@ -217,7 +218,6 @@ class EpisodeRecorder(Node):
                     Image, topic, lambda msg, sink=sink: self._on_image(sink, msg),
                     qos_profile_sensor_data,
                 )  # fmt: skip
-        self.base = self.target = None
         self.now = 0.0
         # Messages the recorder could not use (malformed, injected), by topic: counted and
         # logged, never fatal (a recorder that crashes ends the episode it records).
@@ -288,7 +288,6 @@ class EpisodeRecorder(Node):
             if self._gt and stamp < self._gt[-1][0]:  # time went back: a reset
                 self._gt.clear()
             self._gt.append((stamp, both["base"], both["target"]))
-            self.base, self.target = both["base"], both["target"]
         del self._gt[:-400]
         self._flush()
 

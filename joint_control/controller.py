@@ -639,23 +639,19 @@ class JointController:
         return None
 
     def _activate_pending_refs(self, t: float) -> None:
-        if not self._pending_refs:
-            return
-        due = [p for p in self._pending_refs if p[2] is None or t > p[2]]
-        self._pending_refs = [p for p in self._pending_refs if not (p[2] is None or t > p[2])]
-        for joint, position, _ in due:
-            self.set_joint_reference(joint, position)
+        waiting = []
+        for ref in self._pending_refs:
+            joint, position, start = ref
+            if start is None or t > start:
+                self.set_joint_reference(joint, position)
+            else:
+                waiting.append(ref)
+        self._pending_refs = waiting
 
     def set_joint_reference(self, joint: str, position: float) -> str | None:
         """Send one joint's reference to ``position`` (the gripper) at the joint's velocity
         limit; it leaves trajectory control."""
-        reason = None
-        if self.estop_engaged:
-            reason = "e-stop engaged"
-        elif not np.isfinite(position):
-            reason = f"non-finite reference {position}"
-        elif not self.has_state:
-            reason = "no joint state received yet"
+        reason = self._reference_refusal(position)
         if reason is not None:
             self.counters.rejected_gripper_commands += 1
             return reason
