@@ -26,6 +26,7 @@ from quadruped_grasp import names
 from quadruped_grasp.diagnostics import diagnostic_array
 from quadruped_grasp.params import declare_config
 from quadruped_grasp.qos import LATCHED, RELIABLE
+from quadruped_grasp.robot_model import gripper_travel_for_opening
 from quadruped_grasp.ros_entry import spin_node
 from quadruped_grasp.ros_time import duration_msg, stamp_seconds, time_msg
 from quadruped_grasp.wire import PlannerEvent, RejectionKind
@@ -164,7 +165,9 @@ class JtpNode(Node):
         stamp = self.planner.joints.stamp
         msg.header.stamp = time_msg(stamp if np.isfinite(stamp) else 0.0)
         msg.points.append(
-            JointTrajectoryPoint(positions=[opening / 2.0], time_from_start=duration_msg(0.0))
+            JointTrajectoryPoint(
+                positions=[gripper_travel_for_opening(opening)], time_from_start=duration_msg(0.0)
+            )
         )
         return msg
 

@@ -8,8 +8,6 @@ squeezes it with at most that force.
 
 from __future__ import annotations
 
-import math
-
 from std_msgs.msg import Float64
 from trajectory_msgs.msg import JointTrajectory
 
@@ -57,8 +55,8 @@ class ArmControllerNode(JointControllerNode):
         elif not msg.points or len(msg.points[-1].positions) != 1:
             reason = "needs a last point with one position"
         if reason is None:
-            travel = float(msg.points[-1].positions[0])
-            travel = gripper_travel_for_opening(2.0 * travel) if math.isfinite(travel) else travel
+            # the travel, clamped to the finger's range (NaN stays NaN: refused below)
+            travel = gripper_travel_for_opening(2.0 * float(msg.points[-1].positions[0]))
             start = stamp_seconds(msg.header.stamp)
             reason = self.controller.set_joint_reference_at(
                 names.GRIPPER_JOINT, travel, start if start > 0.0 else None

@@ -8,17 +8,13 @@ from __future__ import annotations
 
 import dataclasses
 
-import numpy as np
-
 from quadruped_grasp import names
-from quadruped_grasp.robot_model import JointLimits
+from quadruped_grasp.robot_model import (  # noqa: F401 (re-exported: the gripper's API)
+    JointLimits,
+    gripper_travel_for_opening,
+)
 
 DEFAULT_GRIPPER_MAX_EFFORT = 200.0  # N per finger
-
-
-def gripper_travel_for_opening(opening: float) -> float:
-    """gripper_joint reference for an opening in metres, clamped to [0, GRIPPER_MAX_OPENING_M]."""
-    return float(np.clip(opening, 0.0, names.GRIPPER_MAX_OPENING_M)) / 2.0
 
 
 def with_gripper_effort(limits: JointLimits, max_effort: float) -> JointLimits:

@@ -240,6 +240,14 @@ ARM_HOME = {
     "arm_joint_4": -0.19,  # -0.8 + the camera's 35 deg toe-in: the view stays where it was
     "arm_joint_5": 0.0,
 }
+
+
+def gripper_travel_for_opening(opening: float) -> float:
+    """gripper_joint reference (one finger's travel) for a jaw opening in metres, clamped to
+    [0, GRIPPER_MAX_OPENING_M]: two symmetric fingers, the opening is twice the travel."""
+    return float(np.clip(opening, 0.0, names.GRIPPER_MAX_OPENING_M)) / 2.0
+
+
 GRIPPER_OPEN = 0.15  # gripper_joint travel when fully open (opening 0.30 m)
 
 
