@@ -3,7 +3,7 @@
 # Tuned in MuJoCo (physics 1 ms, control 5 ms): test/test_controller_closed_loop.py; see
 # docs/controllers.md. Other parameters keep their defaults (joint_control.controller.ControllerParams;
 # docs/parameters.md lists them): this file holds only what differs, and the gains.
-arm_controller:
+/**/arm_controller:
   ros__parameters:
     state_timeout: 0.5          # s (steady clock) without a usable /joint_states -> hold;
                                 # hardware: 0.05-0.1 (docs/controllers.md)

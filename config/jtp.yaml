@@ -2,5 +2,5 @@
 # from the node's config dataclass (jtp_planner.planner.JtpNodeConfig; docs/parameters.md lists
 # them); this file holds only what differs from those defaults. Keys are flat (d_min, not
 # plan.d_min).
-jtp:
+/**/jtp:
   ros__parameters: {}  # nothing differs from the defaults

@@ -1,7 +1,7 @@
 # sim_bridge_node (the MuJoCo stand-in for the SDU-150). Every parameter and its default is
 # declared from sim_bridge.bridge_config.SimBridgeConfig (docs/parameters.md lists them); this
 # file holds only what differs.
-sim_bridge:
+/**/sim_bridge:
   ros__parameters:
     use_sim_time: false   # the bridge is the clock: sim time (it publishes /clock) in lockstep, the
                           # system clock in real time

@@ -118,12 +118,13 @@ def launch_graph(
     env: dict | None = None,
     nodes: tuple[str, ...] = GRAPH_NODES,
     sim_time: bool | None = None,
+    namespace: str | None = None,
 ) -> subprocess.Popen:
     """Start ``nodes`` (default sim_bridge + both controllers) through grasp_launch. ``mode``
     is sim_bridge's (None when sim_bridge is not among ``nodes``); the nodes run on the
     simulator's time in lockstep, on the system clock in real time (``sim_time`` overrides,
     e.g. for nodes started beside a running graph); ``extra_params`` for nodes that are not
-    started are left out."""
+    started are left out; ``namespace``: every node in it."""
     cmd = [sys.executable, "-m", "grasp_launch.launch", "--nodes", ",".join(nodes)]
     if mode is not None:
         cmd += ["--param", f"sim_bridge:mode:={mode}"]
@@ -137,6 +138,8 @@ def launch_graph(
             cmd += ["--param", p]
     if log_dir is not None:
         cmd += ["--log-dir", str(log_dir)]
+    if namespace:
+        cmd += ["--namespace", namespace]
     return subprocess.Popen(cmd, cwd=REPO, env=env, start_new_session=True)
 
 

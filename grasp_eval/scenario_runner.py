@@ -32,6 +32,7 @@ from sensor_msgs.msg import Image, JointState
 from std_msgs.msg import Header, String
 from trajectory_msgs.msg import JointTrajectory
 
+from grasp_eval.distributed import episode_command, run_on_ray
 from grasp_eval.episode_record import FrameSink, write_episode
 from grasp_eval.graph import launch_graph, stop_graph
 from grasp_eval.ground_truth import GroundTruthGrasp, pose_se3
@@ -48,6 +49,7 @@ from quadruped_grasp.robot_model import RobotModel
 from quadruped_grasp.ros_entry import make_executor
 from quadruped_grasp.ros_time import stamp_seconds
 from quadruped_grasp.wire import EpisodeOutcome, Phase
+from sim_bridge.bridge_config import SimBridgeConfig
 from sim_bridge.scenarios import SCENARIOS
 from sim_bridge.simulation import SimConfig
 
@@ -168,6 +170,7 @@ LOOP_ENDPOINTS = {
     names.ARM_COMMANDS: ({"arm_controller"}, {"sim_bridge"}),
 }
 CONTROL_DT = SimConfig().control_dt  # s, sim_bridge's control period (states are stamped on it)
+GROUND_TRUTH_PERIOD = 1.0 / SimBridgeConfig().ground_truth_rate_hz  # s, of /sim/*_pose
 
 
 class EpisodeRecorder(Node):
@@ -179,9 +182,11 @@ class EpisodeRecorder(Node):
         record_dir: Path | None = None,
         relative_time: bool = False,
         lockstep_ack: bool = False,
+        ground_truth_period: float = GROUND_TRUTH_PERIOD,
         **kwargs,
     ) -> None:
         super().__init__(RECORDER_NODE, **kwargs)
+        self._gt_period = float(ground_truth_period)
         self._relative = relative_time
         self._t0: float | None = None
         self.first_state_wall: float | None = None
@@ -230,6 +235,7 @@ class EpisodeRecorder(Node):
             self.create_publisher(Header, names.LOCKSTEP_ACK, RELIABLE) if lockstep_ack else None
         )
         self._wired_since: float | None = None
+        self._ack_owed: Header | None = None  # the state acknowledged once its ground truth is in
         self._gt: list = []  # (stamp, base, target), oldest first
         self._gt_pending: dict[float, dict] = {}
         self._pending_samples: list = []  # (stamp, episode time, joints) awaiting ground truth
@@ -290,6 +296,7 @@ class EpisodeRecorder(Node):
             self._gt.append((stamp, both["base"], both["target"]))
         del self._gt[:-400]
         self._flush()
+        self._try_ack()
 
     def _gt_at(self, stamp: float):
         """(base, target) at the newest ground truth at or before ``stamp``; None if none."""
@@ -408,7 +415,25 @@ class EpisodeRecorder(Node):
     def _on_state(self, msg: JointState) -> None:
         self._record_state(msg)
         if self.ack_pub is not None and self._wired():
-            self.ack_pub.publish(Header(stamp=msg.header.stamp, frame_id=RECORDER_NODE))
+            self._ack_owed = Header(stamp=msg.header.stamp, frame_id=RECORDER_NODE)
+            self._try_ack()
+
+    def _try_ack(self) -> None:
+        """Lockstep: a state is acknowledged once the recorder holds everything published with
+        it, the ground truth of its time included (the newest is at most one ground-truth
+        period older). Time then cannot run on while a ground-truth sample is still in flight
+        or being repaired by DDS; a sample lost for good would give a state the ground truth of
+        the one before (in 1 of 5 loaded suite runs the traces differed so)."""
+        owed = self._ack_owed
+        if owed is None:
+            return
+        stamp = stamp_seconds(owed.stamp)
+        due = stamp - self._gt_period + CONTROL_DT / 2  # no ground truth is due before 0
+        newest = self._gt[-1][0] if self._gt else -math.inf
+        if due > 0.0 and newest < due and not (self._gt and newest > stamp):
+            return  # its ground truth is still to come (newest > stamp: time was reset)
+        self._ack_owed = None
+        self.ack_pub.publish(owed)
 
     def _wired(self) -> bool:
         """Lockstep time starts with the recorder's first ack: only once every endpoint of the
@@ -503,6 +528,19 @@ def episode_params(
     ]
 
 
+def _ground_truth_period(extra_params) -> float:
+    """1 / sim_bridge's ground_truth_rate_hz, an override in ``extra_params`` included."""
+    rate = SimBridgeConfig().ground_truth_rate_hz
+    for item in extra_params:
+        o = ParamOverride.parse(item)
+        if (o.node, o.name) == ("sim_bridge", "ground_truth_rate_hz"):
+            try:
+                rate = float(o.value)
+            except ValueError:
+                pass  # sim_bridge refuses it and the episode fails with its exit
+    return 1.0 / rate if rate > 0 else GROUND_TRUTH_PERIOD
+
+
 def default_domain() -> int:
     return 91 + os.getpid() % 9  # tools: 91..99
 
@@ -526,9 +564,11 @@ def run_episode(
     extra_params: tuple[str, ...] = (),
     record_dir: Path | None = None,
     faults: Faults | None = None,
+    namespace: str | None = None,
 ) -> EpisodeResult:
     """One episode: launch, record until success, failure or timeout, shut down. With
-    ``record_dir``: the wrist-camera video and the trajectory plot go there too."""
+    ``record_dir``: the wrist-camera video and the trajectory plot go there too; with
+    ``namespace``: the graph and the recorder in that namespace (-r __ns:=)."""
     if scenario not in SCENARIOS:
         raise ValueError(f"unknown scenario '{scenario}' (one of {', '.join(SCENARIOS)})")
     domain = domain if domain is not None else default_domain()
@@ -541,11 +581,12 @@ def run_episode(
     def start_gdc(tag: str):  # gdc in a launcher of its own, so it can stop alone
         sub = None if log_dir is None else Path(log_dir) / tag
         return launch_graph(
-            None, params, log_dir=sub, env=env, nodes=("gdc",), sim_time=mode == "lockstep"
-        )
+            None, params, log_dir=sub, env=env, nodes=("gdc",), sim_time=mode == "lockstep",
+            namespace=namespace,
+        )  # fmt: skip
 
     wall0 = time.monotonic()
-    graph = launch_graph(mode, params, log_dir=log_dir, env=env, nodes=nodes)
+    graph = launch_graph(mode, params, log_dir=log_dir, env=env, nodes=nodes, namespace=namespace)
     gdc_graph = start_gdc("gdc_first") if restart_gdc else None
     gdc_stopped_at: float | None = None
     gdc_restarted = False
@@ -557,7 +598,9 @@ def run_episode(
         record_dir=record_dir,
         relative_time=mode != "lockstep",
         lockstep_ack=mode == "lockstep",
+        ground_truth_period=_ground_truth_period(extra_params),
         context=context,
+        namespace=namespace or "",
     )
     executor = make_executor(context)
     executor.add_node(rec)
@@ -676,12 +719,10 @@ def run_episode(
     )
 
 
-def _worker_command(
-    scenario: str, seed: int, args: argparse.Namespace, domain: int, out: Path
-) -> list[str]:
-    cmd = [sys.executable, "-m", "grasp_eval.scenario_runner", "run", "--scenario", scenario,
-           "--seed", str(seed), "--mode", args.mode, "--timeout", str(args.timeout),
-           "--domain", str(domain), "--json", str(out)]  # fmt: skip
+def _run_args(scenario: str, seed: int, args: argparse.Namespace) -> list[str]:
+    """``grasp_scenario run`` arguments of one episode of a batch (domain and output aside)."""
+    cmd = ["--scenario", scenario, "--seed", str(seed), "--mode", args.mode,
+           "--timeout", str(args.timeout)]  # fmt: skip
     if args.gdc_restart is not None:
         cmd += ["--gdc-restart", str(args.gdc_restart)]
     if args.drop_frames:
@@ -691,6 +732,17 @@ def _worker_command(
     for p in args.param:
         cmd += ["--param", p]
     return cmd
+
+
+def _worker_command(
+    scenario: str, seed: int, args: argparse.Namespace, domain: int, out: Path
+) -> list[str]:
+    return episode_command(_run_args(scenario, seed, args), domain, out)
+
+
+def _result_from_dict(data: dict) -> EpisodeResult:
+    data = dict(data, final_grasp_offset_m=tuple(data["final_grasp_offset_m"]))
+    return EpisodeResult(**data)
 
 
 def _failed_result(scenario: str, seed: int, why: str) -> EpisodeResult:
@@ -729,14 +781,37 @@ def run_parallel(
                 del running[slot]
                 scenario, seed = episodes[index]
                 try:
-                    data = json.loads(out.read_text())
-                    data["final_grasp_offset_m"] = tuple(data["final_grasp_offset_m"])
-                    results[index] = EpisodeResult(**data)
+                    results[index] = _result_from_dict(json.loads(out.read_text()))
                 except (OSError, ValueError, TypeError) as exc:
                     why = f"worker exited with code {proc.returncode} without a result ({exc})"
                     results[index] = _failed_result(scenario, seed, why)
                 _print(results[index])
     return [results[i] for i in range(len(episodes))]
+
+
+def run_ray(episodes: list[tuple[str, int]], args: argparse.Namespace) -> list[EpisodeResult]:
+    """Episodes as Ray tasks (``--ray ADDRESS``), results in the order of ``episodes``; an
+    episode whose task fails or whose worker is lost is reported as its failure."""
+
+    def result(k: int, data: dict | None, why: str | None) -> EpisodeResult:
+        scenario, seed = episodes[k]
+        try:
+            return (
+                _result_from_dict(data)
+                if data is not None
+                else _failed_result(scenario, seed, why or "no result")
+            )
+        except (TypeError, KeyError) as exc:
+            return _failed_result(scenario, seed, f"unreadable result ({exc})")
+
+    outcomes = run_on_ray(
+        [_run_args(scenario, seed, args) for scenario, seed in episodes],
+        args.ray,
+        cpus_per_episode=args.ray_cpus,
+        base_domain=args.domain if args.domain is not None else 100,
+        on_result=lambda k, data, why: _print(result(k, data, why)),
+    )
+    return [result(k, data, why) for k, (data, why) in enumerate(outcomes)]
 
 
 def summarise(results: list[EpisodeResult]) -> dict:
@@ -832,6 +907,12 @@ def main(argv=None) -> int:
         p.add_argument("--workers", type=int, default=1, metavar="N",
                        help="batch/bench: episodes in N local processes, each graph on a ROS "
                        "domain of its own (--domain + slot, default 100 + slot)")  # fmt: skip
+        p.add_argument("--ray", metavar="ADDRESS",
+                       help="batch/bench: episodes as tasks on a Ray cluster: auto (the one "
+                       "`ray start` made here), local (a private one), HOST:PORT or "
+                       "ray://HOST:10001")  # fmt: skip
+        p.add_argument("--ray-cpus", type=float, default=1.0, metavar="C",
+                       help="CPUs Ray reserves per episode (default 1; 2 for real time)")  # fmt: skip
         p.add_argument("--domain", type=int, metavar="ID",
                        help="ROS_DOMAIN_ID of the episode's graph (default: 91 + pid %% 9; give "
                        "distinct ones to runs side by side)")  # fmt: skip
@@ -846,6 +927,8 @@ def main(argv=None) -> int:
                        help="override a node parameter for the episodes (repeatable), e.g. "
                        "gdc:d_min:=0.25")  # fmt: skip
     run.add_argument("--log-dir", type=Path)
+    run.add_argument("--namespace", metavar="NS",
+                     help="run the graph (and the recorder) in namespace NS, e.g. /robot1")  # fmt: skip
     run.add_argument(
         "--record", type=Path, metavar="DIR",
         help="write the wrist-camera video (MP4, PNG strip without an encoder), the Fig. 11 "
@@ -873,6 +956,7 @@ def main(argv=None) -> int:
         r = run_episode(
             args.scenario, args.seed, args.timeout, mode=args.mode, log_dir=args.log_dir,
             record_dir=args.record, faults=faults, extra_params=params, domain=args.domain,
+            namespace=args.namespace,
         )  # fmt: skip
         _print(r)
         if args.record:
@@ -888,7 +972,16 @@ def main(argv=None) -> int:
     if args.workers < 1:
         parser.error("--workers must be >= 1")
 
+    if args.ray and args.workers > 1:
+        parser.error("--ray and --workers: Ray schedules the episodes (give --ray-cpus)")
+    if args.ray_cpus <= 0:
+        parser.error("--ray-cpus must be > 0")
+
     def run_batch(scenario: str) -> dict:
+        if args.ray:
+            return summarise(
+                run_ray([(scenario, args.seed + i) for i in range(args.episodes)], args)
+            )
         if args.workers > 1:
             seeds = [(scenario, args.seed + i) for i in range(args.episodes)]
             return summarise(run_parallel(seeds, args, args.workers))
@@ -911,6 +1004,7 @@ def main(argv=None) -> int:
             "command": f"grasp_scenario bench --episodes {args.episodes} --seed {args.seed} "
             f"--mode {args.mode}"
             + (f" --workers {args.workers}" if args.workers > 1 else "")
+            + (f" --ray {args.ray}" if args.ray else "")
             + "".join(f" --param {p}" for p in params),
             "episodes_per_scenario": args.episodes,
             "seeds": [args.seed, args.seed + args.episodes - 1],

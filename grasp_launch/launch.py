@@ -32,6 +32,7 @@ from pathlib import Path
 from typing import IO
 
 from quadruped_grasp.nodes import NODES, NODES_BY_NAME, PACKAGE, NodeSpec
+from quadruped_grasp.params import node_section
 
 SIM_BRIDGE = next(spec.name for spec in NODES if spec.publishes_clock)  # the clock source
 
@@ -393,6 +394,11 @@ def check_config_file(path: Path, node: str) -> None:
         raise LaunchError(
             f"config file for node '{node}' must map node names to ros__parameters: {path}"
         )
+    if node_section(content, node) is None:
+        raise LaunchError(
+            f"config file for node '{node}' has no '/**/{node}: ros__parameters:' section "
+            f"(a bare '{node}:' key would not apply under a namespace): {path}"
+        )
 
 
 @dataclass(frozen=True)
@@ -446,10 +452,8 @@ def sim_time_for_mode(
         content = yaml.safe_load(sim_bridge_config.read_text(encoding="utf-8")) or {}
     except (OSError, yaml.YAMLError):
         return None  # check_config_file reports it
-    node = content.get(SIM_BRIDGE, {}) if isinstance(content, dict) else {}
-    ros_params = node.get("ros__parameters", {}) if isinstance(node, dict) else {}
-    mode = ros_params.get("mode", "realtime") if isinstance(ros_params, dict) else "realtime"
-    return mode == "lockstep"
+    ros_params = node_section(content, SIM_BRIDGE) or {}
+    return ros_params.get("mode", "realtime") == "lockstep"
 
 
 def plan_children(
@@ -458,6 +462,7 @@ def plan_children(
     config_dir: Path | None = None,
     sim_time: bool | None = None,
     params: Sequence[ParamOverride] = (),
+    namespace: str | None = None,
     resolve: Callable[[NodeSpec], ResolvedCommand | None] = resolve_executable,
     report: Callable[[str], None] = lambda _msg: None,
 ) -> list[ChildSpec]:
@@ -511,6 +516,8 @@ def plan_children(
         config_file = (config_dir / spec.config_file).absolute()
         check_config_file(config_file, spec.name)
         ros_args = ["--ros-args", "--params-file", str(config_file)]
+        if namespace:
+            ros_args += ["-r", f"__ns:={namespace}"]
         if sim_time is not None and not spec.publishes_clock:
             ros_args += ["-p", f"use_sim_time:={'true' if sim_time else 'false'}"]
         for override in params:
@@ -537,6 +544,19 @@ def with_dds_profile(env: dict[str, str], config_dir: Path | None = None) -> dic
         if path.is_file():
             env[DDS_PROFILE_ENV] = str(path.absolute())
     return env
+
+
+def check_namespace(text: str) -> str:
+    """A ROS namespace for ``-r __ns:=``: absolute, tokens of letters, digits and _, not
+    starting with a digit (rcl's rules); a missing leading / is added."""
+    ns = text if text.startswith("/") else f"/{text}"
+    tokens = ns[1:].split("/")
+    if ns != "/" and not all(
+        t and (t[0].isalpha() or t[0] == "_") and all(c.isalnum() or c == "_" for c in t)
+        for t in tokens
+    ):
+        raise LaunchError(f"--namespace {text!r} is not a valid ROS namespace (e.g. /robot1)")
+    return ns
 
 
 def _positive_seconds(text: str) -> float:
@@ -583,6 +603,12 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="NODE:NAME:=VALUE",
         help="parameter override for one node (repeatable)",
     )
+    parser.add_argument(
+        "--namespace",
+        metavar="NS",
+        help="start every node in namespace NS (-r __ns:=NS): all topics and services move "
+        "under it but /clock and /diagnostics; the config files apply in any namespace",
+    )
     parser.add_argument("--log-dir", type=Path, help="also write each node's output to <node>.log")
     parser.add_argument(
         "--grace",
@@ -624,6 +650,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             config_dir=args.config_dir,
             sim_time=args.sim_time,
             params=params,
+            namespace=check_namespace(args.namespace) if args.namespace else None,
             report=lambda msg: print(f"[{LAUNCHER_NAME}] {msg}", file=sys.stderr),
         )
         launcher = Launcher(children, grace_s=args.grace, log_dir=args.log_dir)

@@ -9,41 +9,43 @@ ARM_CONTROLLER_NODE = "arm_controller"
 GDC_NODE = "gdc"
 JTP_NODE = "jtp"
 
-# Topics.
-COLOR_IMAGE = "/camera/color/image_raw"
-COLOR_CAMERA_INFO = "/camera/color/camera_info"
-DEPTH_IMAGE = "/camera/aligned_depth_to_color/image_raw"
-DEPTH_CAMERA_INFO = "/camera/aligned_depth_to_color/camera_info"
-JOINT_STATES = "/joint_states"
+# Topics and services: relative, so ``-r __ns:=/robot1`` (grasp_launch --namespace) moves the
+# whole graph, as in ros2_control and nav2; a node's own outputs under its name
+# (gdc/grasp_pose). Only /clock and /diagnostics are absolute, by ROS convention.
+COLOR_IMAGE = "camera/color/image_raw"
+COLOR_CAMERA_INFO = "camera/color/camera_info"
+DEPTH_IMAGE = "camera/aligned_depth_to_color/image_raw"
+DEPTH_CAMERA_INFO = "camera/aligned_depth_to_color/camera_info"
+JOINT_STATES = "joint_states"
 CLOCK = "/clock"
-GDC_TARGET_TYPE = "/gdc/target_type"
-GDC_DETECTION = "/gdc/detection"
-GDC_GRASP_POSE = "/gdc/grasp_pose"
-GDC_GRASP_RECT = "/gdc/grasp_rect"
-GDC_DEBUG_IMAGE = "/gdc/debug_image"
-LOCKSTEP_ACK = "/lockstep/ack"  # std_msgs/Header: stamp = the state handled, frame_id = the node
+GDC_TARGET_TYPE = "gdc/target_type"
+GDC_DETECTION = "gdc/detection"
+GDC_GRASP_POSE = "gdc/grasp_pose"
+GDC_GRASP_RECT = "gdc/grasp_rect"
+GDC_DEBUG_IMAGE = "gdc/debug_image"
+LOCKSTEP_ACK = "lockstep/ack"  # std_msgs/Header: stamp = the state handled, frame_id = the node
 POSE_ACK_SUFFIX = ":pose"  # frame_id "<node>:pose": the grasp pose of that stamp was handled
 FRAME_DONE_WITH_POSE = "grasp_pose"  # /gdc/frame_done frame_id when a pose was published
-GDC_FRAME_DONE = "/gdc/frame_done"  # std_msgs/Header: stamp of each colour frame gdc finished
-ARM_TRAJECTORY = "/arm_controller/joint_trajectory"
-LEG_TRAJECTORY = "/leg_controller/joint_trajectory"
-GRIPPER_COMMAND = "/gripper/command"
+GDC_FRAME_DONE = "gdc/frame_done"  # std_msgs/Header: stamp of each colour frame gdc finished
+ARM_TRAJECTORY = "arm_controller/joint_trajectory"
+LEG_TRAJECTORY = "leg_controller/joint_trajectory"
+GRIPPER_COMMAND = "gripper/command"
 # trajectory_msgs/JointTrajectory naming gripper_joint (one finger's travel, m): the gripper's
 # own trajectory controller, as in ros2_control; stamped, so it takes effect at a known state
-GRIPPER_TRAJECTORY = "/gripper/joint_trajectory"
+GRIPPER_TRAJECTORY = "gripper/joint_trajectory"
 # Effort commands (sensor_msgs/JointState: name, effort; header.stamp = the stamp of the
 # /joint_states message they answer): the controllers' output, the drives' input.
-ARM_COMMANDS = "/arm_controller/effort_command"
-LEG_COMMANDS = "/leg_controller/effort_command"
-JTP_VISIBILITY = "/jtp/visibility"
-JTP_PHASE = "/jtp/phase"
+ARM_COMMANDS = "arm_controller/effort_command"
+LEG_COMMANDS = "leg_controller/effort_command"
+JTP_VISIBILITY = "jtp/visibility"
+JTP_PHASE = "jtp/phase"
 # std_msgs/Header: each phase change, frame_id = the phase, stamp = the state (or grasp pose)
 # jtp was handling: when it happened in the robot's time, whenever it is received
-JTP_PHASE_EVENT = "/jtp/phase_event"
-SIM_TARGET_POSE = "/sim/target_pose"
-SIM_BASE_POSE = "/sim/base_pose"
-SIM_RESET = "/sim/reset"
-ESTOP = "/estop"
+JTP_PHASE_EVENT = "jtp/phase_event"
+SIM_TARGET_POSE = "sim/target_pose"
+SIM_BASE_POSE = "sim/base_pose"
+SIM_RESET = "sim/reset"
+ESTOP = "estop"
 DIAGNOSTICS = "/diagnostics"  # diagnostic_msgs/DiagnosticArray: per-node counters, 1 Hz
 JTP_DIAGNOSTIC_STATUS = f"{JTP_NODE}: planner"  # jtp's DiagnosticStatus name on DIAGNOSTICS
 

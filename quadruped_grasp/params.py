@@ -236,10 +236,26 @@ def flatten_parameters(tree: Mapping[str, Any], prefix: str = "") -> dict[str, A
     return flat
 
 
+def node_section_keys(node_name: str) -> tuple[str, ...]:
+    """The keys of a parameter file under which rcl applies a section to ``node_name`` in any
+    namespace (the shipped files use ``/**/<node>``, which namespaces do not break)."""
+    return (f"/**/{node_name}", node_name, f"/{node_name}", "/**")
+
+
+def node_section(tree: Any, node_name: str) -> Mapping[str, Any] | None:
+    """The ``ros__parameters`` mapping of ``node_name`` in a loaded parameter file, or None."""
+    if not isinstance(tree, Mapping):
+        return None
+    for key in node_section_keys(node_name):
+        section = tree.get(key)
+        if isinstance(section, Mapping) and isinstance(section.get("ros__parameters"), Mapping):
+            return section["ros__parameters"]
+    return None
+
+
 def load_parameters_file(path: str | Path, node_name: str) -> dict[str, Any]:
-    """``node_name: ros__parameters: ...`` of a ROS 2 parameter file, flattened."""
-    tree = yaml.safe_load(Path(path).read_text())
-    try:
-        return flatten_parameters(tree[node_name]["ros__parameters"])
-    except (KeyError, TypeError):
-        raise ValueError(f"{path} has no '{node_name}: ros__parameters:' section") from None
+    """``/**/node_name: ros__parameters: ...`` of a ROS 2 parameter file, flattened."""
+    section = node_section(yaml.safe_load(Path(path).read_text()), node_name)
+    if section is None:
+        raise ValueError(f"{path} has no '/**/{node_name}: ros__parameters:' section")
+    return flatten_parameters(section)

@@ -12,6 +12,7 @@ from dataclasses import asdict
 import pytest
 
 from grasp_eval import scenario_runner as sr
+from grasp_eval.distributed import ray_available
 
 
 def _args(**kw) -> argparse.Namespace:
@@ -58,17 +59,22 @@ def test_worker_command_carries_the_episode_and_its_faults(tmp_path):
 @pytest.mark.slow
 @pytest.mark.ros
 def test_two_workers_give_the_serial_batch(tmp_path):
-    """Deterministic lockstep episodes are independent: 2 workers merge to the serial JSON."""
+    """Deterministic lockstep episodes are independent: 2 local workers, and Ray, merge to the
+    serial JSON."""
 
-    def batch(workers: int) -> dict:
-        out = tmp_path / f"batch_{workers}.json"
+    def batch(*how: str) -> dict:
+        out = tmp_path / f"batch_{'_'.join(how)}.json"
         code = sr.main(["batch", "--scenario", "static", "--episodes", "2", "--seed", "3",
-                        "--workers", str(workers), "--timeout", "20", "--json", str(out)])  # fmt: skip
+                        *how, "--timeout", "20", "--json", str(out)])  # fmt: skip
         assert code == 0
         return json.loads(out.read_text())
 
-    serial, parallel = batch(1), batch(2)
-    assert [e["seed"] for e in parallel["per_episode"]] == [3, 4]
-    assert parallel["per_episode"] == serial["per_episode"]
-    for key in ("success_rate", "visibility_mean", "time_to_grasp_median_s", "outcomes"):
-        assert parallel[key] == serial[key], key
+    serial = batch("--workers", "1")
+    fanned = [batch("--workers", "2")]
+    if ray_available():  # Ray's own local cluster, 2 episodes at once
+        fanned.append(batch("--ray", "local", "--ray-cpus", "1"))
+    for parallel in fanned:
+        assert [e["seed"] for e in parallel["per_episode"]] == [3, 4]
+        assert parallel["per_episode"] == serial["per_episode"]
+        for key in ("success_rate", "visibility_mean", "time_to_grasp_median_s", "outcomes"):
+            assert parallel[key] == serial[key], key

@@ -52,3 +52,48 @@ def test_malformed_states_and_poses_are_counted_not_recorded(recorder):
     p.pose.position.x = float("nan")
     recorder._on_grasp(p)
     assert recorder.malformed[names.GDC_GRASP_POSE] == 1 and recorder.grasp_poses == 0
+
+
+class _Acks:
+    def __init__(self):
+        self.sent: list[float] = []
+
+    def publish(self, msg):
+        self.sent.append(msg.stamp.sec + msg.stamp.nanosec * 1e-9)
+
+
+def _state(t: float) -> JointState:
+    pose = standing_joint_positions()
+    msg = JointState(name=list(pose), position=list(pose.values()))
+    msg.header.stamp.sec, msg.header.stamp.nanosec = int(t), round((t - int(t)) * 1e9)
+    return msg
+
+
+def _truth(t: float) -> PoseStamped:
+    msg = PoseStamped()
+    msg.header.stamp.sec, msg.header.stamp.nanosec = int(t), round((t - int(t)) * 1e9)
+    msg.pose.orientation.w = 1.0
+    return msg
+
+
+def test_lockstep_ack_waits_for_the_ground_truth_of_the_state(rclpy_context, monkeypatch):
+    """A state is acknowledged once the recorder holds its time's ground truth: time cannot run
+    on while a ground-truth sample is late, so none is ever scored with the one before."""
+    rec = EpisodeRecorder(camera_fovy_deg(), lockstep_ack=True, context=rclpy_context)
+    try:
+        monkeypatch.setattr(rec, "_wired", lambda: True)
+        rec.ack_pub = acks = _Acks()
+        rec._on_base(_truth(0.0))
+        rec._on_target(_truth(0.0))
+        for k in range(1, 4):  # 5-15 ms: the ground truth of 0 is theirs
+            rec._on_state(_state(0.005 * k))
+        assert acks.sent == pytest.approx([0.005, 0.01, 0.015])
+        rec._on_state(_state(0.02))  # its ground truth (20 ms) is due with it: not yet acked
+        rec._on_base(_truth(0.02))
+        assert len(acks.sent) == 3  # half of it is no ground truth
+        rec._on_target(_truth(0.02))
+        assert acks.sent[-1] == pytest.approx(0.02)
+        rec._on_state(_state(0.04))  # 20 ms sample lost for good would hang here, not mis-score
+        assert len(acks.sent) == 4
+    finally:
+        rec.destroy_node()
