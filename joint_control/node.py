@@ -14,9 +14,10 @@ Hold safely, precisely: a steady-clock watchdog declares ``/joint_states`` stale
 ``state_timeout`` seconds without a usable state; the active trajectory is then aborted, the
 integral reset and the reference frozen at the last measured position. When states resume the
 controller holds that position until a new trajectory arrives (the drives separately hold on
-their own when commands stop, sim_bridge's ``command_loss``). ``/estop`` (std_srvs/SetBool, served by every controller
-under the same name) engages hold-at-measured-position with zero feed-forward; trajectories are
-rejected until it is released.
+their own when commands stop, sim_bridge's ``command_loss``). ``<controller>/estop`` (std_srvs/SetBool, one
+server per controller; the graph's ``estop``, served by jtp, calls both) engages
+hold-at-measured-position with zero feed-forward; trajectories are rejected until it is
+released.
 """
 
 from __future__ import annotations
@@ -93,7 +94,7 @@ class JointControllerNode(Node):
         # The newest state only: a controller that fell behind answers the present.
         self.create_subscription(JointState, names.JOINT_STATES, self._on_joint_state, LATEST)
         self.create_subscription(JointTrajectory, trajectory_topic, self._on_trajectory, RELIABLE)
-        self.create_service(SetBool, names.ESTOP, self._on_estop)
+        self.create_service(SetBool, names.controller_estop(node_name), self._on_estop)
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         period = min(self.params.state_timeout / 2.0, 0.05)
         self._watchdog = self.create_timer(period, self._check_stale, clock=steady)

@@ -11,25 +11,39 @@ so late subscribers get the current phase).
 from __future__ import annotations
 
 import numpy as np
-from diagnostic_msgs.msg import DiagnosticArray
-from geometry_msgs.msg import PoseStamped
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from geometry_msgs.msg import Point, PoseStamped
+from nav_msgs.msg import Path
 from rclpy.clock import Clock as RosClock
 from rclpy.clock import ClockType
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Header, String
+from std_srvs.srv import SetBool
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+from visualization_msgs.msg import Marker, MarkerArray
 
 from jtp_planner import planner as core
 from jtp_planner.planner import JtpNodeConfig, TickClock
+from jtp_planner.visuals import PlanVisuals
 from quadruped_grasp import names
+from quadruped_grasp.camera import camera_fovy_deg
 from quadruped_grasp.diagnostics import diagnostic_array
 from quadruped_grasp.params import declare_config
-from quadruped_grasp.qos import LATCHED, RELIABLE
+from quadruped_grasp.qos import LATCHED, MARKERS, RELIABLE
 from quadruped_grasp.robot_model import gripper_travel_for_opening
 from quadruped_grasp.ros_entry import spin_node
 from quadruped_grasp.ros_time import duration_msg, stamp_seconds, time_msg
 from quadruped_grasp.wire import PlannerEvent, RejectionKind
+
+
+def _arm_positions(msg: JointState) -> np.ndarray | None:
+    """The five arm joints of a joint state, or None when one is missing or not finite."""
+    index = {n: i for i, n in enumerate(msg.name)}
+    if not all(j in index and index[j] < len(msg.position) for j in names.ARM_JOINTS):
+        return None
+    theta = np.array([msg.position[index[j]] for j in names.ARM_JOINTS], dtype=float)
+    return theta if np.all(np.isfinite(theta)) else None
 
 
 def trajectory_msg(traj: core.JointTrajectory) -> JointTrajectory:
@@ -64,6 +78,21 @@ class JtpNode(Node):
         self.visibility_pub = self.create_publisher(Float64, names.JTP_VISIBILITY, RELIABLE)
         self.phase_pub = self.create_publisher(String, names.JTP_PHASE, LATCHED)
         self.phase_event_pub = self.create_publisher(Header, names.JTP_PHASE_EVENT, LATCHED)
+        # RViz (in base_link): the planned EE path, the target, d_min and the camera frustum
+        self.visuals = PlanVisuals(
+            self.planner.kin, camera_fovy_deg(), config.plan.visibility.image_aspect
+        )
+        self.path_pub = self.create_publisher(Path, names.JTP_PLANNED_PATH, MARKERS)
+        self.markers_pub = self.create_publisher(MarkerArray, names.JTP_MARKERS, MARKERS)
+        self._target_arm: np.ndarray | None = None
+        self._d_min = config.plan.d_min
+        # The graph's e-stop: jtp stops planning and calls each controller's own e-stop
+        self.estop_engaged = False
+        self.estop_confirmed: dict[str, bool | None] = {}  # controller -> its answer (None: due)
+        self._estop_clients = {
+            c: self.create_client(SetBool, names.controller_estop(c)) for c in names.CONTROLLERS
+        }
+        self.create_service(SetBool, names.ESTOP, self._on_estop)
         self._handling = time_msg(0.0)  # the stamp of the message being handled
         self.diagnostics_pub = self.create_publisher(DiagnosticArray, names.DIAGNOSTICS, RELIABLE)
         self._state_sub = self.create_subscription(
@@ -125,17 +154,26 @@ class JtpNode(Node):
                 return
             if out.event is PlannerEvent.RESET:
                 self.ticks = TickClock(self.ticks.period)
-        if self.ticks.due(stamp):
+        if self.ticks.due(stamp) and not self.estop_engaged:
             self._emit(self.planner.update(stamp))
+            if self.markers_pub.get_subscription_count() > 0:
+                theta = _arm_positions(msg)
+                if theta is not None:
+                    self.markers_pub.publish(self._markers(theta, msg.header.stamp))
 
     def _on_grasp_pose(self, msg: PoseStamped) -> None:
         p, o = msg.pose.position, msg.pose.orientation
         self._handling = msg.header.stamp
         stamp = stamp_seconds(msg.header.stamp) or self._now()
-        out = self.planner.on_grasp_pose(
-            (p.x, p.y, p.z), (o.x, o.y, o.z, o.w), stamp, msg.header.frame_id
-        )
-        self._emit(out)
+        if self.estop_engaged:
+            out = None  # e-stop: poses are not planned on until it is released
+        else:
+            out = self.planner.on_grasp_pose(
+                (p.x, p.y, p.z), (o.x, o.y, o.z, o.w), stamp, msg.header.frame_id
+            )
+            self._emit(out)
+        if all(np.isfinite(v) for v in (p.x, p.y, p.z)):
+            self._target_arm = np.array([p.x, p.y, p.z])
         if self.ack_pub is not None:  # the plan it led to is out
             self.ack_pub.publish(
                 Header(stamp=msg.header.stamp, frame_id=self.get_name() + names.POSE_ACK_SUFFIX)
@@ -144,10 +182,49 @@ class JtpNode(Node):
     def _now(self) -> float:
         return self.get_clock().now().nanoseconds * 1e-9
 
+    def _on_estop(self, request: SetBool.Request, response: SetBool.Response) -> SetBool.Response:
+        """Engage: no more trajectories from jtp, the planner back to idle, and each
+        controller's ``<controller>/estop`` called (their answers arrive later: diagnostics
+        show them). Release: the controllers' released, jtp waits for a new grasp pose."""
+        engage = bool(request.data)
+        self.estop_engaged = engage
+        self.planner.reset()
+        self._publish_phase(self.planner.phase)
+        missing = [c for c, cl in self._estop_clients.items() if not cl.service_is_ready()]
+        self.estop_confirmed = {}
+        for controller, client in self._estop_clients.items():
+            if controller in missing:
+                continue
+            self.estop_confirmed[controller] = None
+            future = client.call_async(SetBool.Request(data=engage))
+            future.add_done_callback(lambda f, c=controller: self._estop_answered(c, f))
+        verb = "engaged" if engage else "released"
+        (self.get_logger().warning if engage else self.get_logger().info)(
+            f"graph e-stop {verb}: planner idle, requested from {sorted(self.estop_confirmed)}"
+            + (f"; NOT reachable: {missing}" if missing else "")
+        )
+        response.success = not missing
+        response.message = (
+            f"e-stop {verb}: jtp idle; requested from "
+            + ", ".join(sorted(self.estop_confirmed))
+            + (f"; not reachable: {', '.join(missing)}" if missing else "")
+        )
+        return response
+
+    def _estop_answered(self, controller: str, future) -> None:
+        ok = future.exception() is None and future.result() is not None and future.result().success
+        self.estop_confirmed[controller] = bool(ok)
+        if not ok:
+            self.get_logger().error(f"{names.controller_estop(controller)} did not confirm")
+
     # --- outputs -------------------------------------------------------------------------
     def _emit(self, out: core.PlannerOutput) -> None:
+        if self.estop_engaged:
+            return  # e-stop: nothing leaves the planner (it is held idle)
         if out.arm_trajectory is not None:
             self.arm_pub.publish(trajectory_msg(out.arm_trajectory))
+            if self.path_pub.get_subscription_count() > 0:
+                self.path_pub.publish(self._path(out.arm_trajectory))
         if out.leg_trajectory is not None:
             self.leg_pub.publish(trajectory_msg(out.leg_trajectory))
         if out.gripper_command is not None:
@@ -157,6 +234,44 @@ class JtpNode(Node):
         if out.reason:
             self._log(out)
         self._publish_phase(out.phase)
+
+    def _path(self, traj: core.JointTrajectory) -> Path:
+        msg = Path()
+        msg.header.stamp = time_msg(traj.start_time)
+        msg.header.frame_id = names.BASE_FRAME
+        for t, p in zip(traj.times_from_start, self.visuals.ee_path(traj.positions), strict=True):
+            pose = PoseStamped()
+            pose.header.stamp = time_msg(traj.start_time + float(t))
+            pose.header.frame_id = names.BASE_FRAME
+            pose.pose.position.x, pose.pose.position.y, pose.pose.position.z = map(float, p)
+            pose.pose.orientation.w = 1.0
+            msg.poses.append(pose)
+        return msg
+
+    def _markers(self, theta: np.ndarray, stamp) -> MarkerArray:
+        """Frustum (line list); target and d_min sphere once a grasp pose came."""
+        out = MarkerArray()
+
+        def marker(mid: int, kind: int, rgba) -> Marker:
+            m = Marker(ns="jtp", id=mid, type=kind, action=Marker.ADD)
+            m.header.stamp, m.header.frame_id = stamp, names.BASE_FRAME
+            m.pose.orientation.w = 1.0
+            m.color.r, m.color.g, m.color.b, m.color.a = rgba
+            out.markers.append(m)
+            return m
+
+        frustum = marker(0, Marker.LINE_LIST, (0.2, 0.6, 1.0, 1.0))
+        frustum.scale.x = 0.005
+        frustum.points = [Point(x=float(a), y=float(b), z=float(c))
+                          for a, b, c in self.visuals.frustum_segments(theta)]  # fmt: skip
+        if self._target_arm is not None:
+            x, y, z = map(float, self.visuals.to_base(self._target_arm))
+            for mid, diameter, rgba in ((1, 0.03, (1.0, 0.2, 0.2, 1.0)),
+                                        (2, 2 * self._d_min, (1.0, 0.6, 0.0, 0.2))):  # fmt: skip
+                m = marker(mid, Marker.SPHERE, rgba)
+                m.pose.position.x, m.pose.position.y, m.pose.position.z = x, y, z
+                m.scale.x = m.scale.y = m.scale.z = diameter
+        return out
 
     def _gripper_msg(self, opening: float) -> JointTrajectory:
         """The jaw opening (m) as a one-point trajectory of gripper_joint (one finger's
@@ -227,14 +342,26 @@ class JtpNode(Node):
             "old_joint_states": str(stats.old_joint_states),
             "time_resets": str(stats.time_resets),
             "last_rejection": self.last_rejection,
+            "estop": str(self.estop_engaged),
+            **{f"estop_{c}": str(v) for c, v in self.estop_confirmed.items()},
         }
         values.update({f"visibility_{k}": str(v) for k, v in vars(stats.visibility).items()})
+        # diagnostic_updater's levels: OK working, WARN degraded or holding, ERROR not working
+        level, message = DiagnosticStatus.OK, self.planner.phase.value
+        if self.estop_engaged:
+            level, message = DiagnosticStatus.WARN, "e-stop engaged: planner idle"
+            if any(v is False for v in self.estop_confirmed.values()):
+                level, message = DiagnosticStatus.ERROR, "e-stop engaged, a controller refused"
+        elif self.planner.phase is core.Phase.FAILED:
+            level, message = DiagnosticStatus.WARN, f"failed: {self.last_rejection or 'see log'}"
         self.diagnostics_pub.publish(
             diagnostic_array(
                 names.JTP_DIAGNOSTIC_STATUS,
-                self.planner.phase.value,
+                message,
                 values,
                 self.get_clock().now().to_msg(),
+                level=level,
+                hardware_id=names.ROBOT_HARDWARE_ID,
             )
         )
 

@@ -45,7 +45,21 @@ JTP_PHASE_EVENT = "jtp/phase_event"
 SIM_TARGET_POSE = "sim/target_pose"
 SIM_BASE_POSE = "sim/base_pose"
 SIM_RESET = "sim/reset"
+SIM_MARKERS = "sim/markers"  # visualization_msgs/MarkerArray: the scene's geoms in base_link
+ROBOT_DESCRIPTION = "robot_description"  # std_msgs/String, transient local: the URDF
+JTP_PLANNED_PATH = "jtp/planned_path"  # nav_msgs/Path: the EE path of the newest plan
+JTP_MARKERS = "jtp/markers"  # MarkerArray: grasp target, d_min sphere, camera frustum
+# std_srvs/SetBool e-stops: one per controller, and the graph's (served by jtp), which stops
+# the planner and calls both controllers' own.
 ESTOP = "estop"
+
+
+def controller_estop(controller: str) -> str:
+    """A controller's own e-stop service, ``<controller>/estop``."""
+    return f"{controller}/estop"
+
+
+CONTROLLERS = (LEG_CONTROLLER_NODE, ARM_CONTROLLER_NODE)
 DIAGNOSTICS = "/diagnostics"  # diagnostic_msgs/DiagnosticArray: per-node counters, 1 Hz
 JTP_DIAGNOSTIC_STATUS = f"{JTP_NODE}: planner"  # jtp's DiagnosticStatus name on DIAGNOSTICS
 

@@ -18,3 +18,5 @@ LATCHED = QoSProfile(
 # Camera topics when a lost frame matters (lockstep with perception in the loop): reliable,
 # shallow. Matches best-effort subscribers as well as reliable ones.
 CAMERA_RELIABLE = QoSProfile(depth=2, reliability=ReliabilityPolicy.RELIABLE)
+# RViz markers: reliable (RViz's default), the newest only.
+MARKERS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE)

@@ -40,6 +40,12 @@ class SimBridgeConfig:
     ground_truth_rate_hz: float = field(
         default=50.0, metadata=param("Hz of /sim/target_pose and /sim/base_pose", min=0.1)
     )
+    markers_rate_hz: float = field(
+        default=10.0,
+        metadata=param(
+            "Hz (sim time) of the scene's RViz markers on sim/markers; 0 = off", min=0.0
+        ),
+    )
     lockstep_controllers: list[str] = field(
         default_factory=lambda: [names.LEG_CONTROLLER_NODE, names.ARM_CONTROLLER_NODE],
         metadata=param(

@@ -31,22 +31,25 @@ from rclpy.node import Node
 from rclpy.qos import qos_profile_sensor_data
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import CameraInfo, Image, JointState
-from std_msgs.msg import Header
+from std_msgs.msg import Header, String
 from std_srvs.srv import Trigger
+from visualization_msgs.msg import MarkerArray
 
 from quadruped_grasp import names
 from quadruped_grasp.diagnostics import diagnostic_array
 from quadruped_grasp.image_conversion import numpy_to_image
 from quadruped_grasp.params import declare_config
-from quadruped_grasp.qos import CAMERA_RELIABLE, RELIABLE
+from quadruped_grasp.qos import CAMERA_RELIABLE, LATCHED, MARKERS, RELIABLE
 from quadruped_grasp.ros_entry import make_executor, spin_node
 from quadruped_grasp.ros_time import stamp_seconds, time_msg
 from sim_bridge.accounting import DriveAccounting
 from sim_bridge.bridge_config import SimBridgeConfig
 from sim_bridge.lockstep import LockstepBarrier, RealtimePacer
+from sim_bridge.markers import SceneMarkers, marker_array
 from sim_bridge.rgbd_camera import CameraWorker, RenderJob
 from sim_bridge.scenarios import make_scenario
 from sim_bridge.simulation import COMMAND_GROUPS, CommandRejected, Simulation
+from sim_bridge.urdf_export import mjcf_to_urdf
 
 COMMAND_TOPICS = {
     names.LEG_CONTROLLER_NODE: names.LEG_COMMANDS,
@@ -87,6 +90,9 @@ class SimBridgeNode(Node):
         self.accounting = DriveAccounting(COMMAND_GROUPS)
         self._next_camera = 0.0
         self._next_ground_truth = 0.0
+        self.markers_period = 1.0 / cfg.markers_rate_hz if cfg.markers_rate_hz > 0 else None
+        self._next_markers = 0.0
+        self.scene_markers = SceneMarkers(self.sim.model)
 
         self.clock_pub = self.create_publisher(Clock, names.CLOCK, RELIABLE)
         self.joint_pub = self.create_publisher(JointState, names.JOINT_STATES, RELIABLE)
@@ -100,6 +106,10 @@ class SimBridgeNode(Node):
         self.depth_info_pub = self.create_publisher(CameraInfo, names.DEPTH_CAMERA_INFO, camera_qos)
         self.target_pub = self.create_publisher(PoseStamped, names.SIM_TARGET_POSE, RELIABLE)
         self.base_pub = self.create_publisher(PoseStamped, names.SIM_BASE_POSE, RELIABLE)
+        self.markers_pub = self.create_publisher(MarkerArray, names.SIM_MARKERS, MARKERS)
+        # the URDF of the robot simulated, for robot_state_publisher / RViz's RobotModel
+        self.description_pub = self.create_publisher(String, names.ROBOT_DESCRIPTION, LATCHED)
+        self.description_pub.publish(String(data=mjcf_to_urdf()))
         for group, topic in COMMAND_TOPICS.items():
             self.create_subscription(
                 JointState, topic, lambda msg, g=group: self._on_command(g, msg), RELIABLE
@@ -179,7 +189,7 @@ class SimBridgeNode(Node):
 
     def _on_reset(self, request: Trigger.Request, response: Trigger.Response):
         self.sim.reset()
-        self._next_camera = self._next_ground_truth = 0.0
+        self._next_camera = self._next_ground_truth = self._next_markers = 0.0
         self.publish_state()
         response.success = True
         response.message = f"reset to scenario '{self.scenario.name}' (seed {self.scenario.seed})"
@@ -227,6 +237,11 @@ class SimBridgeNode(Node):
             self._next_ground_truth = t + self.ground_truth_period
             self.target_pub.publish(_pose_msg(stamp, *self.sim.target_pose()))
             self.base_pub.publish(_pose_msg(stamp, *self.sim.base_pose()))
+        if self.markers_period is not None and t + 1e-9 >= self._next_markers:
+            self._next_markers = t + self.markers_period
+            if self.markers_pub.get_subscription_count() > 0:  # RViz or a recorder listens
+                shapes = self.scene_markers.shapes(self.sim.data)
+                self.markers_pub.publish(marker_array(shapes, stamp))
 
     def publish_camera(self, stamp: TimeMsg) -> None:
         """Hand this step's state to the camera thread (it renders and publishes the frame);

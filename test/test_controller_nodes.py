@@ -212,11 +212,16 @@ def test_arm_commands_gripper_and_one_estop_call_engages_both(rclpy_context):
         assert rig.until(lambda: arm.counters.rejected_gripper_commands == 1)
         assert rig.until(lambda: arm.controller.q_ref[g] == pytest.approx(0.15))
 
-        client = rig.node.create_client(SetBool, names.ESTOP)
-        assert rig.until(lambda: client.service_is_ready())
-        future = client.call_async(SetBool.Request(data=True))
-        assert rig.until(lambda: future.done())
-        assert future.result().success
+        clients = [rig.node.create_client(SetBool, names.controller_estop(c))
+                   for c in names.CONTROLLERS]  # fmt: skip
+        assert rig.until(lambda: all(c.service_is_ready() for c in clients))
+
+        def call_all(data: bool) -> None:
+            futures = [c.call_async(SetBool.Request(data=data)) for c in clients]
+            assert rig.until(lambda: all(f.done() for f in futures))
+            assert all(f.result().success for f in futures)
+
+        call_all(True)
         assert rig.until(lambda: leg.controller.estop_engaged and arm.controller.estop_engaged)
         rig.arm_traj.publish(trajectory(["arm_joint_1"], [1.0], [[0.3]]))
         assert rig.until(lambda: arm.counters.rejected_trajectories == 1)
@@ -225,8 +230,7 @@ def test_arm_commands_gripper_and_one_estop_call_engages_both(rclpy_context):
         # Holding the measured pose with zero feed-forward: (almost) no effort.
         assert np.allclose(rig.commands[names.LEG_COMMANDS][-1], 0.0, atol=1e-6)
 
-        future = client.call_async(SetBool.Request(data=False))
-        assert rig.until(lambda: future.done())
+        call_all(False)
         assert rig.until(lambda: not (leg.controller.estop_engaged or arm.controller.estop_engaged))
         rig.arm_traj.publish(trajectory(["arm_joint_1"], [1.0], [[0.3]]))
         assert rig.until(lambda: arm.controller.trajectory_active)
@@ -256,9 +260,12 @@ def test_initial_pose_stand_ramps_to_the_standing_pose(rclpy_context):
         rig.close()
 
 
-def test_one_estop_call_reaches_both_controller_processes(rclpy_context, child_env, tmp_path):
-    """Two servers of /estop in two processes: one request is delivered to each."""
+def test_the_graph_estop_reaches_both_controller_processes(rclpy_context, child_env, tmp_path):
+    """One server per name: each controller its own <controller>/estop, jtp the graph's
+    estop, which calls both (two servers of one name, as before, is undefined in ROS 2)."""
     from ros_helpers import NodeProcess
+
+    from jtp_planner.jtp_node import JtpNode
 
     processes = [
         NodeProcess(
@@ -273,28 +280,34 @@ def test_one_estop_call_reaches_both_controller_processes(rclpy_context, child_e
         )
     ]
     probe = Node("estop_probe", context=rclpy_context)
+    jtp = JtpNode(context=rclpy_context)
     executor = SingleThreadedExecutor(context=rclpy_context)
     executor.add_node(probe)
+    executor.add_node(jtp)
     try:
         client = probe.create_client(SetBool, names.ESTOP)
 
-        def both_serving() -> bool:
-            nodes = {name for name, _ in probe.get_node_names_and_namespaces()}
-            return all(
-                n in nodes
-                and (names.ESTOP, ["std_srvs/srv/SetBool"])
-                in probe.get_service_names_and_types_by_node(n, "/")
-                for n in (names.LEG_CONTROLLER_NODE, names.ARM_CONTROLLER_NODE)
+        def all_serving() -> bool:
+            services = {s for s, _ in probe.get_service_names_and_types()}
+            wanted = {"/" + names.controller_estop(c) for c in names.CONTROLLERS} | {"/estop"}
+            return wanted <= services and all(
+                c.service_is_ready() for c in jtp._estop_clients.values()
             )
 
-        assert spin_until(probe, executor, both_serving, 60.0), [p.output() for p in processes]
+        assert spin_until(probe, executor, all_serving, 60.0), [p.output() for p in processes]
         future = client.call_async(SetBool.Request(data=True))
         assert spin_until(probe, executor, future.done, WAIT_S)
+        assert future.result().success, future.result().message
         assert spin_until(
             probe, executor, lambda: all("e-stop engaged" in p.output() for p in processes), WAIT_S
         ), [p.output() for p in processes]
+        assert spin_until(
+            probe, executor, lambda: set(jtp.estop_confirmed.values()) == {True}, WAIT_S
+        )
+        assert jtp.estop_engaged and jtp.planner.phase.value == "idle"
     finally:
         executor.shutdown()
+        jtp.destroy_node()
         probe.destroy_node()
         codes = [p.stop() for p in processes]
     assert codes == [0, 0], [p.output() for p in processes]

@@ -160,3 +160,39 @@ def test_duplicate_joint_names_are_rejected_and_a_reset_returns_to_idle(graph):
     pose_pub.publish(grasp_msg(0.75, 0.05, -0.35, stamp=0.01))
     assert spin_until(probe, executor, lambda: len(got["arm"]) > n, 10)
     assert spin_until(probe, executor, lambda: got["phase"][-1].data == "approach", 10)
+
+
+def test_rviz_gets_the_planned_path_target_d_min_and_frustum_in_base_link(graph):
+    """jtp/planned_path is the plan's EE path (FK of its waypoints) in base_link, and
+    jtp/markers the grasp target, the d_min sphere round it and the camera's frustum."""
+    import numpy as np
+    from nav_msgs.msg import Path
+    from visualization_msgs.msg import MarkerArray
+
+    from quadruped_grasp.qos import MARKERS
+
+    jtp, probe, executor, got, pose_pub, state_pub = graph
+    paths, markers = [], []
+    probe.create_subscription(Path, names.JTP_PLANNED_PATH, paths.append, MARKERS)
+    probe.create_subscription(MarkerArray, names.JTP_MARKERS, markers.append, MARKERS)
+    assert spin_until(probe, executor, lambda: jtp.path_pub.get_subscription_count() > 0, 10)
+    connect(probe, executor, pose_pub, state_pub, got)
+    pose_pub.publish(grasp_msg(0.75, 0.05, -0.35))
+    assert spin_until(probe, executor, lambda: paths and got["arm"], 10)
+    for k in range(2, 40):  # ticks of jtp's update rate, each with the frustum
+        publish_state(state_pub, 1.0, k * 25_000_000)
+        if spin_until(probe, executor, lambda: any(len(m.markers) == 3 for m in markers), 0.05):
+            break
+    path = paths[0]
+    assert path.header.frame_id == names.BASE_FRAME and len(path.poses) == 30
+    q_last = np.array(got["arm"][0].points[-1].positions)
+    expected = jtp.visuals.to_base(jtp.planner.kin.frame_pose(q_last).translation)
+    p = path.poses[-1].pose.position
+    assert np.allclose([p.x, p.y, p.z], expected)
+    full = next(m for m in markers if len(m.markers) == 3).markers
+    frustum, target, d_min = full
+    assert frustum.type == frustum.LINE_LIST and len(frustum.points) == 16
+    assert all(m.header.frame_id == names.BASE_FRAME for m in full)
+    t = jtp.visuals.to_base([0.75, 0.05, -0.35])
+    assert np.allclose([target.pose.position.x, target.pose.position.y, target.pose.position.z], t)
+    assert d_min.scale.x == pytest.approx(2 * jtp.planner.config.plan.d_min)

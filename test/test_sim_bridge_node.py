@@ -11,10 +11,14 @@ from rclpy.qos import qos_profile_sensor_data
 from ros_helpers import NodeProcess, spin_until, stamp_seconds
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import CameraInfo, Image, JointState
+from std_msgs.msg import String
 from std_srvs.srv import Trigger
+from visualization_msgs.msg import MarkerArray
 
 from quadruped_grasp import names
 from quadruped_grasp.image_conversion import depth_to_metres, image_to_numpy
+from quadruped_grasp.qos import LATCHED, MARKERS
+from sim_bridge.urdf_export import DEFAULT_URDF
 
 pytestmark = pytest.mark.ros
 
@@ -45,7 +49,9 @@ def test_publishes_state_clock_camera_and_ground_truth(probe, child_env, tmp_pat
     every subscription has matched, so the simulation waits for it: the frames it checks are
     the first ones, taken before the uncontrolled robot sinks (not whatever discovery left)."""
     node, executor = probe
-    got: dict[str, list] = {k: [] for k in ("js", "clock", "color", "depth", "info")}
+    got: dict[str, list] = {
+        k: [] for k in ("js", "clock", "color", "depth", "info", "markers", "urdf")
+    }
     subs = [
         node.create_subscription(JointState, names.JOINT_STATES, got["js"].append, 10),
         node.create_subscription(Clock, names.CLOCK, got["clock"].append, 10),
@@ -54,6 +60,8 @@ def test_publishes_state_clock_camera_and_ground_truth(probe, child_env, tmp_pat
         node.create_subscription(
             CameraInfo, names.COLOR_CAMERA_INFO, got["info"].append, qos_profile_sensor_data
         ),
+        node.create_subscription(MarkerArray, names.SIM_MARKERS, got["markers"].append, MARKERS),
+        node.create_subscription(String, names.ROBOT_DESCRIPTION, got["urdf"].append, LATCHED),
     ]  # fmt: skip
     answer = node.create_publisher(JointState, names.LEG_COMMANDS, 10)
     answered: set[float] = set()
@@ -70,7 +78,7 @@ def test_publishes_state_clock_camera_and_ground_truth(probe, child_env, tmp_pat
 
     def enough() -> bool:
         answer_the_newest_state()
-        return all(len(v) >= 3 for v in got.values())
+        return all(len(v) >= (1 if k == "urdf" else 3) for k, v in got.items())
 
     sim = start_sim(child_env, tmp_path, "-p", "lockstep_controllers:=['leg_controller']")
     try:
@@ -93,6 +101,11 @@ def test_publishes_state_clock_camera_and_ground_truth(probe, child_env, tmp_pat
     # every image has its CameraInfo with the same stamp (the newest may still be in flight)
     assert sum(t in stamps for t in color_stamps) >= len(color_stamps) - 1
     assert (info.width, info.height) == (160, 120) and info.k[0] > 0 and info.k[2] == 79.5
+    # RViz: the URDF (transient local, so a late RViz gets it) and the scene's markers
+    assert got["urdf"][0].data == DEFAULT_URDF.read_text()
+    markers = got["markers"][-1].markers
+    assert {m.ns for m in markers} == {"robot", "world"}
+    assert all(m.header.frame_id == names.BASE_FRAME for m in markers)
 
 
 def test_rejects_and_counts_bad_commands_without_crashing(probe, child_env, tmp_path):
