@@ -29,6 +29,7 @@ setup(
         (f"share/{PACKAGE}", ["package.xml"]),
         *tree("config"),
         *tree("models"),
+        *tree("launch"),
     ],
     install_requires=["setuptools"],
     zip_safe=False,

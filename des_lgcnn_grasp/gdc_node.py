@@ -19,7 +19,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from diagnostic_msgs.msg import DiagnosticArray
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import Point32, PolygonStamped, PoseStamped
 from rclpy.clock import Clock as RosClock
 from rclpy.clock import ClockType
@@ -86,6 +86,7 @@ class GdcNode(Node):
             "rejected_target_types": 0,
         }
         self.last_stage_ms: dict[str, float] = {}
+        self._diag_counters: dict[str, int] = dict(self.counters)  # at the last report
         self._frames = FrameMatcher(self.params.stamp_tolerance)
         # Each frame is mapped with the arm pose at its own stamp, not the newest one: a frame
         # handled late would otherwise get a camera pose from after the picture was taken. The
@@ -332,14 +333,39 @@ class GdcNode(Node):
         values.update({f"{k}_ms": f"{v:.2f}" for k, v in self.last_stage_ms.items()})
         values["target_type"] = self.target_type
         values["detection_stopped"] = str(self._gate.stopped)
+        level, message = gdc_health(self._diag_counters, self.counters, self._gate.stopped)
+        self._diag_counters = dict(self.counters)
         self.diagnostics_pub.publish(
             diagnostic_array(
                 f"{names.GDC_NODE}: grasp detection",
-                f"{self.counters['grasps']} grasps from {self.counters['frames']} frames",
+                message
+                or f"{self.counters['grasps']} grasps from {self.counters['frames']} frames",
                 values,
                 self.get_clock().now().to_msg(),
+                level=level,
+                hardware_id=f"{names.ROBOT_HARDWARE_ID} wrist camera",
             )
         )
+
+
+def gdc_health(before: dict[str, int], now: dict[str, int], stopped: bool) -> tuple[bytes, str]:
+    """diagnostic_updater's level for gdc since the last report: WARN when no frame came (the
+    camera is silent) or frames were malformed or mismatched, else OK (a frame without the
+    target is normal). The message says why (empty: OK)."""
+    delta = {k: now.get(k, 0) - before.get(k, 0) for k in now}
+    broken = {k: v for k, v in delta.items() if v > 0 and k in MALFORMED_FRAMES}
+    if broken:
+        return DiagnosticStatus.WARN, "malformed frames: " + ", ".join(
+            f"{k} +{v}" for k, v in sorted(broken.items())
+        )
+    if delta.get("frames", 0) == 0 and not stopped:
+        return DiagnosticStatus.WARN, "no camera frames since the last report"
+    return DiagnosticStatus.OK, ""
+
+
+MALFORMED_FRAMES = frozenset(
+    {FrameRejection.BAD_IMAGE.value, FrameRejection.SIZE_MISMATCH.value, "rejected_joint_states"}
+)
 
 
 def main(args: list[str] | None = None) -> None:

@@ -25,6 +25,7 @@ Ground truth (/sim/base_pose, /sim/target_pose) is read for the verdicts only.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import math
 import re
@@ -43,7 +44,7 @@ from rclpy.context import Context
 from rclpy.node import Node
 from rclpy.qos import qos_profile_sensor_data
 from sensor_msgs.msg import CameraInfo, Image, JointState
-from std_msgs.msg import String
+from std_msgs.msg import Header, String
 from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
@@ -128,6 +129,13 @@ class AttackProbe(Node):
         self.create_subscription(DiagnosticArray, names.DIAGNOSTICS, self._on_diag, RELIABLE)
         self.create_subscription(Log, "/rosout", self._on_log, 100)
         self.create_subscription(PoseStamped, names.GDC_GRASP_POSE, self._on_pose, RELIABLE)
+        # which frames gdc handled (rejected, skipped or posed): was an injected one looked at?
+        self.injected_stamps: list[float] = []
+        self.frames_done: list[float] = []
+        self.create_subscription(
+            Header, names.GDC_FRAME_DONE, lambda m: self.frames_done.append(stamp_seconds(m.stamp)),
+            RELIABLE,
+        )  # fmt: skip
         if camera:
             for key, msg_type, topic in (
                 ("color", Image, names.COLOR_IMAGE),
@@ -179,6 +187,13 @@ class AttackProbe(Node):
         frames[stamp_seconds(msg.header.stamp)] = msg
         while len(frames) > 30:  # 2 s at 15 Hz; the first in (after a reset stamps restart)
             del frames[next(iter(frames))]
+
+    def injected_handled(self) -> bool:
+        """gdc answered every frame injected in this try with a frame_done."""
+        done = self.frames_done[-200:]
+        return bool(self.injected_stamps) and all(
+            any(abs(d - s) < 1e-6 for d in done) for s in self.injected_stamps
+        )
 
     def detected_frame(self) -> tuple[float, Image, Image, CameraInfo] | None:
         """The newest real frame gdc answered with a grasp pose (the bag is in it)."""
@@ -358,6 +373,7 @@ def _frame(probe: AttackProbe, edit_depth=None, edit_info=None) -> float | None:
         msg.header.stamp = time_msg(stamp)
         msg.header.frame_id = INJECTED
         probe.pub[key].publish(msg)
+    probe.injected_stamps.append(stamp)
     return stamp
 
 
@@ -558,6 +574,23 @@ def _detecting(probe: AttackProbe) -> bool:
 
 
 def run_case(probe: AttackProbe, case: Case) -> CaseResult:
+    # A camera case can miss its target without any defect: gdc reaching d_min (it then skips
+    # frames unchecked) between the check and the injection, on a loaded machine. Such a try
+    # is repeated (after a reset) when gdc never handled the injected frame or had stopped.
+    for attempt in range(3 if case.needs_camera else 1):
+        result = _run_case_once(probe, case)
+        if attempt:
+            result = dataclasses.replace(result, evidence=f"{result.evidence} (try {attempt + 1})")
+        if result.counted or not case.needs_camera or result.evidence.startswith("gdc does"):
+            return result
+        probe.fresh_diagnostics({"gdc"})
+        stopped = probe.diagnostics.get("gdc: grasp detection", {}).get("detection_stopped")
+        if stopped != "True" and probe.injected_handled():
+            return result  # gdc looked at the injected frame and counted nothing: a defect
+    return result
+
+
+def _run_case_once(probe: AttackProbe, case: Case) -> CaseResult:
     if case.needs_camera and not _detecting(probe):
         return CaseResult(case.name, case.defect, False, False, False, "gdc does not detect")
     if case.needs_camera and not probe.spin_until(lambda: probe.detected_frame() is not None, 10.0):
@@ -568,6 +601,7 @@ def run_case(probe: AttackProbe, case: Case) -> CaseResult:
     before = {k: probe.counter(*k) for k in case.counters}
     probe.watch = Watch(torso_ref=probe.torso)
     probe.phase_before = probe.phase
+    probe.injected_stamps.clear()
     wall0 = time.monotonic()
     case.inject(probe)
     probe.spin_for(case.settle_s)

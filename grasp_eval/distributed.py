@@ -26,6 +26,8 @@ import tempfile
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
+from quadruped_grasp.signals import unblock_stop_signals
+
 MAX_DOMAIN = 232  # the highest ROS_DOMAIN_ID Fast DDS maps to valid ports on Linux
 
 
@@ -77,6 +79,7 @@ def run_episode_process(run_args: Sequence[str], base_domain: int = 100) -> dict
         out = Path(tmp) / "result.json"
         proc = subprocess.run(
             episode_command(run_args, claim.domain, out),
+            preexec_fn=unblock_stop_signals,  # Ray workers block SIGINT; children inherit it
             stdout=subprocess.DEVNULL,
             stderr=subprocess.PIPE,
             text=True,

@@ -545,11 +545,18 @@ def default_domain() -> int:
     return 91 + os.getpid() % 9  # tools: 91..99
 
 
-def graph_env(domain: int) -> dict:
-    """The environment of a graph on ``domain`` (localhost only; this process joins it with the
-    same Fast DDS profile)."""
+DISCOVERY_RANGES = ("localhost", "subnet")
+
+
+def graph_env(domain: int, discovery: str = "localhost") -> dict:
+    """The environment of a graph on ``domain``: localhost only, or the subnet for a graph
+    split over hosts (``--nodes``); this process joins it with the same Fast DDS profile and
+    discovery range."""
+    if discovery not in DISCOVERY_RANGES:
+        raise ValueError(f"discovery must be one of {DISCOVERY_RANGES}, got {discovery!r}")
     with_dds_profile(os.environ)  # the recorder (this process) too
-    return dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = discovery.upper()
+    return dict(os.environ, ROS_DOMAIN_ID=str(domain))
 
 
 def run_episode(
@@ -565,18 +572,30 @@ def run_episode(
     record_dir: Path | None = None,
     faults: Faults | None = None,
     namespace: str | None = None,
+    nodes: tuple[str, ...] = ALL_NODES,
+    discovery: str = "localhost",
 ) -> EpisodeResult:
     """One episode: launch, record until success, failure or timeout, shut down. With
     ``record_dir``: the wrist-camera video and the trajectory plot go there too; with
-    ``namespace``: the graph and the recorder in that namespace (-r __ns:=)."""
+    ``namespace``: the graph and the recorder in that namespace (-r __ns:=). ``nodes``: the
+    share of the graph this process starts; the others run elsewhere (``grasp_scenario share``
+    on another host, ``discovery="subnet"``) and the recorder waits for them, judging the
+    episode from the simulator's ground truth as always."""
     if scenario not in SCENARIOS:
         raise ValueError(f"unknown scenario '{scenario}' (one of {', '.join(SCENARIOS)})")
     domain = domain if domain is not None else default_domain()
-    env = graph_env(domain)
+    env = graph_env(domain, discovery)
     faults = faults or Faults()
     params = episode_params(scenario, seed, mode, fov_deg, extra_params, faults)
+    unknown = sorted(set(nodes) - set(ALL_NODES))
+    if unknown or not nodes:
+        raise ValueError(f"nodes {unknown or '(none)'}: choose from {ALL_NODES}")
     restart_gdc = faults.gdc_stop_at is not None
-    nodes = tuple(n for n in ALL_NODES if not (restart_gdc and n == "gdc"))
+    if restart_gdc and "gdc" not in nodes:
+        raise ValueError("the gdc restart fault needs gdc started here")
+    if "sim_bridge" not in nodes:
+        raise ValueError("the recorder runs beside sim_bridge: start it here (--nodes)")
+    nodes = tuple(n for n in ALL_NODES if n in nodes and not (restart_gdc and n == "gdc"))
 
     def start_gdc(tag: str):  # gdc in a launcher of its own, so it can stop alone
         sub = None if log_dir is None else Path(log_dir) / tag
@@ -732,6 +751,43 @@ def _run_args(scenario: str, seed: int, args: argparse.Namespace) -> list[str]:
     for p in args.param:
         cmd += ["--param", p]
     return cmd
+
+
+def run_share(
+    nodes: tuple[str, ...],
+    mode: str,
+    domain: int,
+    discovery: str,
+    extra_params: tuple[str, ...] = (),
+    namespace: str | None = None,
+    duration_s: float | None = None,
+    log_dir: Path | None = None,
+) -> int:
+    """The other share of a graph split over hosts (``grasp_scenario share --nodes gdc,jtp``):
+    those nodes with the episode's parameters for ``mode``, until SIGINT/SIGTERM or
+    ``duration_s``; the host with sim_bridge runs ``grasp_scenario run --nodes ...``."""
+    unknown = sorted(set(nodes) - set(ALL_NODES))
+    if unknown or not nodes:
+        raise ValueError(f"nodes {unknown or '(none)'}: choose from {ALL_NODES}")
+    env = graph_env(domain, discovery)
+    # scenario and seed are sim_bridge's; the share's nodes get only the mode's parameters
+    params = episode_params("static", 0, mode, None, extra_params, Faults())
+    sim_time = mode == "lockstep"
+    graph = launch_graph(
+        mode if "sim_bridge" in nodes else None, params, log_dir=log_dir, env=env, nodes=nodes,
+        sim_time=sim_time, namespace=namespace,
+    )  # fmt: skip
+    wall0 = time.monotonic()
+    try:
+        while graph.poll() is None:
+            if duration_s is not None and time.monotonic() - wall0 >= duration_s:
+                break
+            time.sleep(0.2)
+    except KeyboardInterrupt:
+        pass
+    finally:
+        code = stop_graph(graph)
+    return code
 
 
 def _worker_command(
@@ -927,8 +983,24 @@ def main(argv=None) -> int:
                        help="override a node parameter for the episodes (repeatable), e.g. "
                        "gdc:d_min:=0.25")  # fmt: skip
     run.add_argument("--log-dir", type=Path)
-    run.add_argument("--namespace", metavar="NS",
-                     help="run the graph (and the recorder) in namespace NS, e.g. /robot1")  # fmt: skip
+    share = sub.add_parser(
+        "share", help="the other share of a graph split over hosts (run --nodes on the host "
+        "with sim_bridge)")  # fmt: skip
+    share.add_argument("--mode", choices=("lockstep", "realtime"), default="lockstep")
+    share.add_argument("--duration", type=float, metavar="S", help="stop after S wall seconds")
+    share.add_argument("--log-dir", type=Path)
+    for p in (run, share):
+        p.add_argument("--namespace", metavar="NS",
+                       help="the graph (and the recorder) in namespace NS, e.g. /robot1")  # fmt: skip
+        p.add_argument("--discovery", choices=DISCOVERY_RANGES, default=None,
+                       help="ROS_AUTOMATIC_DISCOVERY_RANGE (default localhost; subnet with "
+                       "--nodes)")  # fmt: skip
+    run.add_argument("--nodes", default=",".join(ALL_NODES), metavar="A,B",
+                     help="the nodes this host starts (sim_bridge among them); the others run "
+                     "elsewhere (grasp_scenario share)")  # fmt: skip
+    share.add_argument("--nodes", required=True, metavar="A,B", help="e.g. gdc,jtp")
+    share.add_argument("--domain", type=int, metavar="ID", required=True)
+    share.add_argument("--param", action="append", default=[], metavar="NODE:NAME:=VALUE")
     run.add_argument(
         "--record", type=Path, metavar="DIR",
         help="write the wrist-camera video (MP4, PNG strip without an encoder), the Fig. 11 "
@@ -937,6 +1009,15 @@ def main(argv=None) -> int:
     batch.add_argument("--episodes", type=int, default=20)
     bench.add_argument("--episodes", type=int, default=20, help="per scenario")
     args = parser.parse_args(argv)
+    if args.command == "share":
+        nodes = tuple(n.strip() for n in args.nodes.split(",") if n.strip())
+        try:
+            return run_share(
+                nodes, args.mode, args.domain, args.discovery or "subnet", tuple(args.param),
+                namespace=args.namespace, duration_s=args.duration, log_dir=args.log_dir,
+            )  # fmt: skip
+        except ValueError as exc:
+            parser.error(str(exc))
     faults = Faults(
         gdc_stop_at=args.gdc_restart,
         camera_drop_rate=args.drop_frames,
@@ -953,11 +1034,17 @@ def main(argv=None) -> int:
         if node not in ALL_NODES:
             parser.error(f"--param {item!r}: NODE:NAME:=VALUE with NODE one of {ALL_NODES}")
     if args.command == "run":
-        r = run_episode(
-            args.scenario, args.seed, args.timeout, mode=args.mode, log_dir=args.log_dir,
-            record_dir=args.record, faults=faults, extra_params=params, domain=args.domain,
-            namespace=args.namespace,
-        )  # fmt: skip
+        nodes = tuple(n.strip() for n in args.nodes.split(",") if n.strip())
+        split = set(nodes) != set(ALL_NODES)
+        try:
+            r = run_episode(
+                args.scenario, args.seed, args.timeout, mode=args.mode, log_dir=args.log_dir,
+                record_dir=args.record, faults=faults, extra_params=params, domain=args.domain,
+                namespace=args.namespace, nodes=nodes,
+                discovery=args.discovery or ("subnet" if split else "localhost"),
+            )  # fmt: skip
+        except ValueError as exc:
+            parser.error(str(exc))
         _print(r)
         if args.record:
             written = write_episode(r, args.record)

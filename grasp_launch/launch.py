@@ -33,6 +33,7 @@ from typing import IO
 
 from quadruped_grasp.nodes import NODES, NODES_BY_NAME, PACKAGE, NodeSpec
 from quadruped_grasp.params import node_section
+from quadruped_grasp.signals import unblock_stop_signals
 
 SIM_BRIDGE = next(spec.name for spec in NODES if spec.publishes_clock)  # the clock source
 
@@ -409,7 +410,7 @@ class ParamOverride:
 
     @classmethod
     def parse(cls, text: str) -> ParamOverride:
-        """``NODE:NAME:=VALUE``, e.g. ``gdc:device:=cpu``."""
+        """``NODE:NAME:=VALUE``, e.g. ``gdc:d_min:=0.25``."""
         node, sep, assignment = text.partition(":")
         name, sep2, value = assignment.partition(":=")
         if not (sep and sep2 and node and name):
@@ -626,6 +627,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    unblock_stop_signals()  # and the nodes it starts inherit the unblocked mask
     args = build_parser().parse_args(argv)
     try:
         node_names = None if args.nodes is None else parse_node_list(args.nodes)

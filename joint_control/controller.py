@@ -141,6 +141,17 @@ class Pid:
     def reset(self) -> None:
         self.i_term[:] = 0.0
 
+    def set_config(self, config: PidConfig) -> None:
+        """New gains from the next update on (a runtime parameter change); the integral term is
+        kept, within the new clamp, so a gain change does not kick the joint."""
+        if config.size != self.config.size:
+            raise ValueError(
+                f"PID config for {config.size} joints, the controller has {self.config.size}"
+            )
+        self.config = config
+        self._trk_tc = self._tracking_time_constants(config)
+        self.i_term = np.clip(self.i_term, -config.i_clamp, config.i_clamp)
+
     def compute(
         self,
         error: np.ndarray,
@@ -190,8 +201,9 @@ def validate_trajectory(
 ) -> str | None:
     """Why a trajectory cannot be executed, or None when it can.
 
-    ``velocities`` (per point, may be empty) are checked for size only: the controller derives
-    reference velocities from the interpolated positions.
+    ``velocities`` (per point, may be empty) are checked for size here; when every point has
+    them the controller interpolates a cubic spline through positions and velocities (checked
+    against the velocity limits), else linearly through the positions.
     """
     if len(joint_names) == 0:
         return "no joint names"
@@ -309,11 +321,13 @@ class TrajectorySample:
 
 
 class TrajectorySampler:
-    """Piecewise-linear position reference through validated points, in absolute time.
+    """The position reference through validated points, in absolute time, interpolated as
+    ros2_control's joint_trajectory_controller does: piecewise linear through positions only,
+    a cubic (Hermite) spline when every point also carries velocities.
 
-    Before the first point the reference moves linearly from ``start_positions`` (the reference
-    held when the trajectory arrived) at ``start_time``; after the last point it holds the last
-    point. Velocities are the segment slopes (zero while holding).
+    Before the first point the reference moves from ``start_positions`` (the reference held
+    when the trajectory arrived, with ``start_velocities``) at ``start_time``; after the last
+    point it holds the last point (velocity zero).
     """
 
     def __init__(
@@ -322,16 +336,23 @@ class TrajectorySampler:
         start_positions: np.ndarray,
         times_from_start: Sequence[float],
         positions: np.ndarray,
+        velocities: np.ndarray | None = None,
+        start_velocities: np.ndarray | None = None,
     ):
         self.start_time = float(start_time)
         points = np.asarray(positions, dtype=float)
         tfs = np.asarray(times_from_start, dtype=float)
         start = np.asarray(start_positions, dtype=float)[None, :]
+        vel = None if velocities is None else np.asarray(velocities, dtype=float)
         if tfs[0] > 0.0:
             tfs = np.concatenate(([0.0], tfs))
             points = np.concatenate((start, points))
+            if vel is not None:
+                v0 = np.zeros(points.shape[1]) if start_velocities is None else start_velocities
+                vel = np.concatenate((np.asarray(v0, dtype=float)[None, :], vel))
         self.times = self.start_time + tfs
         self.points = points
+        self.velocities = vel  # None: linear
         self.end_time = float(self.times[-1])
 
     def sample(self, t: float) -> TrajectorySample:
@@ -342,8 +363,17 @@ class TrajectorySampler:
             return TrajectorySample(self.points[0].copy(), zero, False)
         k = int(np.searchsorted(self.times, t, side="right")) - 1
         t0, t1 = self.times[k], self.times[k + 1]
-        slope = (self.points[k + 1] - self.points[k]) / (t1 - t0)
-        return TrajectorySample(self.points[k] + slope * (t - t0), slope, False)
+        p0, p1 = self.points[k], self.points[k + 1]
+        if self.velocities is None:
+            slope = (p1 - p0) / (t1 - t0)
+            return TrajectorySample(p0 + slope * (t - t0), slope, False)
+        h, s = t1 - t0, (t - t0) / (t1 - t0)
+        m0, m1 = self.velocities[k] * h, self.velocities[k + 1] * h
+        pos = ((2 * s**3 - 3 * s**2 + 1) * p0 + (s**3 - 2 * s**2 + s) * m0
+               + (-2 * s**3 + 3 * s**2) * p1 + (s**3 - s**2) * m1)  # fmt: skip
+        vel = ((6 * s**2 - 6 * s) * p0 + (3 * s**2 - 4 * s + 1) * m0
+               + (-6 * s**2 + 6 * s) * p1 + (3 * s**2 - 2 * s) * m1) / h  # fmt: skip
+        return TrajectorySample(pos, vel, False)
 
 
 # --- the controller core -----------------------------------------------------------------------
@@ -589,6 +619,17 @@ class JointController:
                 indices,
                 self.trajectory_limits,
             )
+        point_velocities = None
+        if reason is None and velocities and all(len(v) for v in velocities):
+            point_velocities = np.asarray(velocities, dtype=float)  # sizes validated above
+            limit = self.limits.velocity[indices] * (1.0 + self.trajectory_limits.speed_margin)
+            over = np.abs(point_velocities) > limit
+            if np.any(~np.isfinite(point_velocities)) or np.any(over):
+                k, j = (int(v[0]) for v in np.nonzero(over | ~np.isfinite(point_velocities)))
+                reason = (
+                    f"point {k}: {joint_names[j]} velocity {point_velocities[k, j]:.3g}/s beyond "
+                    f"its limit {self.limits.velocity[indices][j]:g}/s"
+                )
         if reason is not None:
             self.counters.rejected_trajectories += 1
             return reason
@@ -600,20 +641,26 @@ class JointController:
         # only, not on whether it arrived just before or just after a state was handled.
         stamped = start_time is not None
         t0 = float(start_time) if stamped else self.last_time
-        self._pending = (indices, np.asarray(times_from_start, dtype=float), clamped, t0, stamped)
+        self._pending = (
+            indices, np.asarray(times_from_start, dtype=float), clamped, t0, stamped,
+            point_velocities,
+        )  # fmt: skip
         return None
 
     def _activate_pending(self, t: float) -> None:
         pending = self._pending
         if pending is None:
             return
-        indices, times_from_start, points, t0, stamped = pending
+        indices, times_from_start, points, t0, stamped, velocities = pending
         if stamped and not t > t0:
             return  # not yet: the trajectory in force goes on
         self._pending = None
+        start_velocities = self.qd_ref[indices].copy()
         # Joints that the new trajectory does not name freeze at their current reference.
         self.qd_ref = np.zeros(len(self.joints))
-        sampler = TrajectorySampler(t0, self.q_ref[indices], times_from_start, points)
+        sampler = TrajectorySampler(
+            t0, self.q_ref[indices], times_from_start, points, velocities, start_velocities
+        )
         self._trajectory = _ActiveTrajectory(sampler, indices)
 
     def set_joint_reference_at(
@@ -797,6 +844,15 @@ class ControllerParams:
     initial_pose_duration: float = field(
         default=2.0,
         metadata=param("s, ramp duration for initial_pose: stand", min=1e-6, read_only=True),
+    )
+    state_publish_rate: float = field(
+        default=50.0,
+        metadata=param(
+            "Hz (state stamps) of <controller>/controller_state/{reference,feedback,error}, "
+            "as joint_trajectory_controller's state_publish_rate; 0 = off",
+            min=0.0,
+            read_only=True,
+        ),
     )
     delay: DelaySchedule = DelaySchedule()
     trajectory_limits: TrajectoryLimits = TrajectoryLimits()

@@ -26,8 +26,9 @@ import dataclasses
 import time
 from collections.abc import Callable, Sequence
 
+import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
-from rcl_interfaces.msg import ParameterDescriptor
+from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
@@ -43,6 +44,7 @@ from joint_control.controller import (
     JointStateSelector,
     LoopTiming,
     MeasuredState,
+    PidGains,
     gains_from_flat,
 )
 from quadruped_grasp import names
@@ -71,6 +73,7 @@ class JointControllerNode(Node):
     ):
         super().__init__(node_name, **node_kwargs)
         self.joints = tuple(joints)
+        self.group_of = group_of
         self.params = self._declare_parameters(sorted({group_of(j) for j in self.joints}))
         self.robot = RobotModel()
         limits = self.effort_limits(self.robot.limits(self.joints))
@@ -91,6 +94,15 @@ class JointControllerNode(Node):
         self._clock_mismatch_warned = False
 
         self._command_pub = self.create_publisher(JointState, commands_topic, RELIABLE)
+        # reference, feedback and error, as joint_trajectory_controller's controller_state
+        # (control_msgs is not on PyPI: three JointStates under one name)
+        self._state_pubs = {
+            part: self.create_publisher(
+                JointState, f"{node_name}/{names.CONTROLLER_STATE}/{part}", RELIABLE
+            )
+            for part in ("reference", "feedback", "error")
+        }
+        self._next_state_publish = -float("inf")
         # The newest state only: a controller that fell behind answers the present.
         self.create_subscription(JointState, names.JOINT_STATES, self._on_joint_state, LATEST)
         self.create_subscription(JointTrajectory, trajectory_topic, self._on_trajectory, RELIABLE)
@@ -125,7 +137,47 @@ class JointControllerNode(Node):
                 name = f"gains.{group}.{field}"
                 # No default: gains come from config/*.yaml, their one source.
                 flat[name] = self.declare_parameter(name, None, any_number).value
-        return dataclasses.replace(params, gains=gains_from_flat(flat, groups))
+        params = dataclasses.replace(params, gains=gains_from_flat(flat, groups))
+        # The gains are the parameters that change at runtime (a PID tuned live, as with
+        # ros2_control's pid_controller): validated here, applied once every callback accepted.
+        self._gain_names = set(flat)
+        self.add_on_set_parameters_callback(self._validate_gains)
+        self.add_post_set_parameters_callback(self._apply_gains)
+        return params
+
+    def _changed_gains(self, params) -> dict[str, PidGains]:
+        """The groups' gains with ``params`` applied; ValueError when one is not valid."""
+        flat = {
+            f"gains.{group}.{f}": getattr(g, f)
+            for group, g in self.params.gains.items()
+            for f in GAIN_FIELDS
+        }
+        for p in params:
+            if p.name in self._gain_names:
+                if not isinstance(p.value, int | float) or isinstance(p.value, bool):
+                    raise ValueError(f"'{p.name}' must be a number, got {p.value!r}")
+                flat[p.name] = p.value
+        return gains_from_flat(flat, sorted(self.params.gains))
+
+    def _validate_gains(self, params) -> SetParametersResult:
+        if not any(p.name in self._gain_names for p in params):
+            return SetParametersResult(successful=True)
+        try:
+            self._changed_gains(params)
+        except ValueError as exc:
+            return SetParametersResult(successful=False, reason=str(exc))
+        return SetParametersResult(successful=True)
+
+    def _apply_gains(self, params) -> None:
+        if not any(p.name in self._gain_names for p in params):
+            return
+        self.params = dataclasses.replace(self.params, gains=self._changed_gains(params))
+        self.controller.pid.set_config(
+            self.params.pid_config(
+                self.joints, self.group_of, self.controller.pid.config.effort_limit
+            )
+        )
+        self.get_logger().info("gains changed: " + ", ".join(f"{p.name}={p.value}" for p in params))
 
     # --- callbacks ----------------------------------------------------------------------------
     def _on_joint_state(self, msg: JointState) -> None:
@@ -156,6 +208,7 @@ class JointControllerNode(Node):
         command.header.stamp = msg.header.stamp  # the state this answers
         self._command_pub.publish(command)
         self.published_commands += 1
+        self._publish_controller_state(msg.header.stamp, t, state)
         self.timing.add(t, lag, time.perf_counter() - started)
 
     def _lag(self, now: float, stamp: float) -> float | None:
@@ -201,6 +254,29 @@ class JointControllerNode(Node):
             f"trajectory accepted: {len(msg.points)} points for {len(msg.joint_names)} joints, "
             f"{stamp_seconds(msg.points[-1].time_from_start):.2f} s"
         )
+
+    def _publish_controller_state(self, stamp, t: float, state) -> None:
+        rate = self.params.state_publish_rate
+        ctl = self.controller
+        if rate <= 0.0 or ctl.q_ref is None:
+            return
+        period = 1.0 / rate
+        went_back = self._next_state_publish - t > period + 1e-9  # a reset of time
+        if t + 1e-9 < self._next_state_publish and not went_back:
+            return
+        # on the period's grid from the first state (t + period if behind or time went back)
+        grid = self._next_state_publish + period
+        self._next_state_publish = grid if t < grid <= t + period + 1e-9 else t + period
+        q, qd = np.asarray(state.positions), np.asarray(state.velocities)
+        for part, (pos, vel) in {
+            "reference": (ctl.q_ref, ctl.qd_ref),
+            "feedback": (q, qd),
+            "error": (ctl.q_ref - q, ctl.qd_ref - qd),
+        }.items():
+            m = JointState(name=list(self.joints), position=[float(v) for v in pos],
+                           velocity=[float(v) for v in vel])  # fmt: skip
+            m.header.stamp = stamp
+            self._state_pubs[part].publish(m)
 
     def _on_estop(self, request: SetBool.Request, response: SetBool.Response) -> SetBool.Response:
         if request.data:

@@ -8,13 +8,12 @@ Plain geometry here; jtp_node only converts to messages.
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 import pinocchio as pin
 
 from jtp_planner.kinematics import ArmKinematics
 from quadruped_grasp import names
+from quadruped_grasp.camera import focal_length_px
 from quadruped_grasp.frames import CAMERA_LINK_R_OPTICAL
 
 FRUSTUM_DEPTH_M = 0.6  # how far the drawn pyramid reaches
@@ -27,7 +26,8 @@ class PlanVisuals:
         self.base_T_arm: pin.SE3 = robot.relative_pose(
             robot.q_from_joints({}), names.BASE_FRAME, names.ARM_BASE_FRAME
         )
-        self.tan_y = math.tan(math.radians(fovy_deg) / 2.0)
+        # the image's half extents at unit depth, from the one camera model (eq. 11)
+        self.tan_y = 0.5 / focal_length_px(fovy_deg, 1.0)
         self.tan_x = self.tan_y * aspect
 
     def to_base(self, p_arm) -> np.ndarray:

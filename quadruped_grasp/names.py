@@ -48,6 +48,7 @@ SIM_RESET = "sim/reset"
 SIM_MARKERS = "sim/markers"  # visualization_msgs/MarkerArray: the scene's geoms in base_link
 ROBOT_DESCRIPTION = "robot_description"  # std_msgs/String, transient local: the URDF
 JTP_PLANNED_PATH = "jtp/planned_path"  # nav_msgs/Path: the EE path of the newest plan
+CONTROLLER_STATE = "controller_state"  # <controller>/controller_state/{reference,feedback,error}
 JTP_MARKERS = "jtp/markers"  # MarkerArray: grasp target, d_min sphere, camera frustum
 # std_srvs/SetBool e-stops: one per controller, and the graph's (served by jtp), which stops
 # the planner and calls both controllers' own.

@@ -205,11 +205,19 @@ def _replace_paths(obj, updates: Mapping[tuple[str, ...], Any]):
 
 def declare_config(node, config_cls_or_obj, skip: Sequence[str] = ()):
     """Declare every parameter of the config on ``node`` and return the config built from the
-    node's values. ``skip``: ROS names the node declares itself."""
+    node's values. ``skip``: ROS names the node declares itself.
+
+    A set-callback then guards them at runtime: a change is validated like a start-up value
+    (type, range, choices) and refused with the reason when it fails, when the parameter is
+    read-only, or when the node does not apply it while running (none of the config
+    parameters does: they are fixed at start-up; ``ros2 param set`` says so instead of
+    succeeding and changing nothing). Parameters outside the config (the controllers' gains)
+    are left to the node's own callbacks."""
     from rclpy.exceptions import ParameterException
 
     obj = config_cls_or_obj() if isinstance(config_cls_or_obj, type) else config_cls_or_obj
     values = {}
+    fields = {}
     for f in parameter_fields(obj):
         if f.name in skip:
             continue
@@ -218,7 +226,51 @@ def declare_config(node, config_cls_or_obj, skip: Sequence[str] = ()):
         except ParameterException as exc:
             raise ValueError(f"parameter '{f.name}': {exc}") from None
         values[f.name] = p.value
-    return build_config(obj, values)
+        fields[f.name] = f
+    config = build_config(obj, values)
+    node.add_on_set_parameters_callback(lambda params: _refuse_runtime_changes(fields, params))
+    return config
+
+
+def runtime_refusal(field: ParamField, value: Any) -> str | None:
+    """Why a runtime change of a config parameter to ``value`` is refused (None: never, as
+    no config parameter changes at runtime; kept separate for the reason's wording)."""
+    if field.spec.read_only:
+        return f"'{field.name}' is read-only"
+    try:
+        convert(field, value)
+    except ValueError as exc:
+        return str(exc)
+    return (
+        f"'{field.name}' is read at start-up only: restart the node with "
+        f"-p {field.name}:=<value> (or change its config file)"
+    )
+
+
+def _refuse_runtime_changes(fields: Mapping[str, ParamField], params):
+    from rcl_interfaces.msg import SetParametersResult
+
+    for p in params:
+        if p.name in fields:
+            reason = runtime_refusal(fields[p.name], p.value)
+            if reason is not None:
+                return SetParametersResult(successful=False, reason=reason)
+    return SetParametersResult(successful=True)
+
+
+# Parameters every rclpy node has, or that rclpy itself reads.
+ROS_OWN_PARAMETERS = frozenset({"use_sim_time", "start_type_description_service"})
+
+
+def unknown_overrides(node) -> list[str]:
+    """Parameter overrides given to ``node`` (``-p``, ``--params-file``) that it never
+    declared: a misspelled name would otherwise be ignored without a word."""
+    overrides = getattr(node, "_parameter_overrides", {}) or {}
+    return sorted(
+        name
+        for name in overrides
+        if name not in ROS_OWN_PARAMETERS and not node.has_parameter(name)
+    )
 
 
 # --- parameter files ---------------------------------------------------------------------------

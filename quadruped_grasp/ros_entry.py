@@ -18,6 +18,9 @@ from rclpy.context import Context
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 
+from quadruped_grasp.params import unknown_overrides
+from quadruped_grasp.signals import unblock_stop_signals
+
 EXECUTOR_ENV = "QUADRUPED_GRASP_EXECUTOR"
 
 
@@ -55,14 +58,25 @@ def spin_node(
     """Create the node with ``factory`` and spin it (or ``run(node)``, a node's own loop, e.g.
     the simulator's stepping) until SIGINT or an external shutdown.
 
-    A ValueError raised while the node is built (a bad parameter) is logged as fatal and ends
-    the process with exit code 2 instead of a traceback. A RuntimeError from the executor after
+    A ValueError raised while the node is built (a bad parameter), or a parameter override the
+    node does not declare (a misspelled ``-p`` name), is logged as fatal and ends the process
+    with exit code 2 instead of a traceback or silence. A RuntimeError from the executor after
     the context was shut down (SIGINT landing while a message is taken) is a clean stop too.
     """
+    unblock_stop_signals()  # a node must stop on SIGINT whatever mask its parent had
     rclpy.init(args=args)
     node = None
     try:
-        node = factory()
+        built = factory()
+        unknown = unknown_overrides(built)
+        if unknown:
+            name = built.get_name()
+            built.destroy_node()
+            raise ValueError(
+                f"unknown parameter(s) {unknown} for node '{name}' "
+                "(docs/parameters.md lists each node's)"
+            )
+        node = built
         (run or spin)(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass

@@ -126,6 +126,7 @@ class SimBridgeNode(Node):
         )
         self._diag_wall = time.monotonic()
         self._diag_sim = 0.0
+        self._diag_camera_errors = 0
         self.get_logger().info(
             f"sim_bridge up: mode={self.mode}, scenario={cfg.scenario}, "
             f"physics {1 / config.physics_dt:.0f} Hz, control {1 / config.control_dt:.0f} Hz, "
@@ -314,8 +315,9 @@ class SimBridgeNode(Node):
             values["dropped_frames"] = str(self.dropped_frames)
         values["camera_skipped_frames"] = str(self.camera.skipped)
         values["camera_errors"] = str(len(self.camera.errors))
-        if self.camera.errors:
+        if len(self.camera.errors) > self._diag_camera_errors:  # new since the last report
             problems.append(f"camera: {self.camera.errors[-1]}")
+        self._diag_camera_errors = len(self.camera.errors)
         level = DiagnosticStatus.WARN if problems else DiagnosticStatus.OK
         message = "; ".join(problems) or f"t={self.sim.time:.2f}s rtf={rtf:.2f}"
         self.diagnostics_pub.publish(

@@ -25,7 +25,7 @@ from quadruped_grasp.nodes import NODES, PACKAGE, TOOLS
 
 REPO = Path(__file__).resolve().parents[1]
 COLCON = Path(sys.executable).parent / "colcon"
-PACKAGE_FILES = ("package.xml", "setup.py", "setup.cfg", "resource", "config", "models")
+PACKAGE_FILES = ("package.xml", "setup.py", "setup.cfg", "resource", "config", "models", "launch")
 NODE_BY_EXECUTABLE = {spec.executable: spec for spec in NODES}
 
 

@@ -311,3 +311,32 @@ def test_the_graph_estop_reaches_both_controller_processes(rclpy_context, child_
         probe.destroy_node()
         codes = [p.stop() for p in processes]
     assert codes == [0, 0], [p.output() for p in processes]
+
+
+def test_controller_state_publishes_reference_feedback_and_error(rclpy_context):
+    """<controller>/controller_state/{reference,feedback,error}, as joint_trajectory_controller's
+    controller_state, at state_publish_rate of the state stamps."""
+    node = ArmControllerNode(
+        context=rclpy_context,
+        parameter_overrides=overrides(names.ARM_CONTROLLER_NODE, state_publish_rate=50.0),
+    )
+    rig = Rig(rclpy_context, node)
+    got = {p: [] for p in ("reference", "feedback", "error")}
+    for part, store in got.items():
+        rig.node.create_subscription(
+            JointState, f"{names.ARM_CONTROLLER_NODE}/{names.CONTROLLER_STATE}/{part}",
+            store.append, RELIABLE,
+        )  # fmt: skip
+    try:
+        assert rig.until(rig.connected)
+        assert rig.until(lambda: node._state_pubs["error"].get_subscription_count() > 0)
+        for k in range(9):  # 9 states 5 ms apart: 45 ms, so 3 at 50 Hz (0, 20, 40 ms)
+            rig.states.publish(rig.state(1.0 + 0.005 * k))
+            rig.until(lambda k=k: len(rig.commands[names.ARM_COMMANDS]) > k, 5.0)
+        assert rig.until(lambda: all(len(v) == 3 for v in got.values()))
+        ref, fb, err = (got[p][-1] for p in ("reference", "feedback", "error"))
+        assert list(ref.name) == list(names.ARM_CONTROLLER_JOINTS)
+        assert np.allclose(np.subtract(ref.position, fb.position), err.position)
+        assert [m.header.stamp.nanosec for m in got["feedback"]] == [0, 20_000_000, 40_000_000]
+    finally:
+        rig.close()

@@ -387,3 +387,36 @@ def test_a_directly_set_reference_moves_at_the_joints_velocity_limit():
     c.on_stale()  # a hold ends the ramp where the joint is
     c.update(3.1, np.zeros(2), np.zeros(2))
     assert c.q_ref[1] == pytest.approx(0.0) and c.qd_ref[1] == 0.0
+
+
+def test_trajectory_with_velocities_is_a_cubic_spline_through_them():
+    """As joint_trajectory_controller: positions + velocities -> cubic Hermite; at every point
+    the reference is the point's position and velocity, in between the C1 spline."""
+    from joint_control.controller import TrajectorySampler
+
+    pts = np.array([[0.0], [1.0], [1.5]])
+    vel = np.array([[0.5], [1.0], [0.0]])
+    s = TrajectorySampler(10.0, np.array([0.0]), [0.0, 1.0, 2.0], pts, vel)
+    for t, p, v in ((10.0, 0.0, 0.5), (11.0, 1.0, 1.0)):
+        sample = s.sample(t)
+        assert sample.positions[0] == pytest.approx(p) and sample.velocities[0] == pytest.approx(v)
+    mid = s.sample(10.5)  # Hermite: (p0 + p1) / 2 + (v0 - v1) h / 8
+    assert mid.positions[0] == pytest.approx(0.5 + (0.5 - 1.0) / 8)
+    eps = 1e-6  # its velocity is the derivative of its position
+    d = (s.sample(10.5 + eps).positions[0] - s.sample(10.5 - eps).positions[0]) / (2 * eps)
+    assert mid.velocities[0] == pytest.approx(d, rel=1e-5)
+    end = s.sample(12.5)
+    assert end.finished and end.positions[0] == pytest.approx(1.5) and end.velocities[0] == 0.0
+    linear = TrajectorySampler(10.0, np.array([0.0]), [0.0, 1.0, 2.0], pts).sample(10.5)
+    assert linear.positions[0] == pytest.approx(0.5) and linear.velocities[0] == pytest.approx(1.0)
+
+
+def test_a_spline_trajectory_follows_its_velocities_and_refuses_too_fast_ones():
+    c = controller(velocity=(2.0, 4.0))
+    c.update(0.0, np.zeros(2), np.zeros(2))
+    too_fast = c.set_trajectory(["a"], [1.0], [[0.5]], velocities=[[3.0]])
+    assert too_fast is not None and "velocity 3/s beyond its limit 2/s" in too_fast
+    assert c.set_trajectory(["a"], [1.0, 2.0], [[0.4], [0.8]], velocities=[[0.6], [0.0]]) is None
+    c.update(0.005, np.zeros(2), np.zeros(2))  # takes over at the next state
+    c.update(1.0, np.zeros(2), np.zeros(2))
+    assert c.q_ref[0] == pytest.approx(0.4) and c.qd_ref[0] == pytest.approx(0.6)  # the knot's

@@ -541,3 +541,28 @@ def test_registry_matches_setup_py_console_scripts():
     """setup.py installs exactly the registry's executables, with the same entry points."""
     registry = dict((part.strip() for part in line.split("=", 1)) for line in console_scripts())
     assert setup_py_console_scripts() == registry
+
+
+@pytest.mark.ros
+def test_a_launcher_started_with_sigint_blocked_still_stops_its_nodes(child_env):
+    """A Ray worker runs tasks with SIGINT blocked and children inherit the mask: the nodes
+    of a --ray batch never saw the SIGINT and outlived their episode. grasp_launch and every
+    node unblock the stop signals."""
+    env = dict(child_env, PYTHONUNBUFFERED="1")
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "grasp_launch.launch", "--nodes", "arm_controller",
+         "--no-sim-time"],
+        stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env, cwd=REPO,
+        preexec_fn=lambda: signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT}),
+    )  # fmt: skip
+    try:
+        reader = LineReader(proc.stdout)
+        line = reader.wait_for(lambda s: "started arm_controller (pid" in s)
+        pid = int(line.split("(pid ")[1].split(")")[0])
+        reader.wait_for(lambda s: "6 joints" in s)  # the node is up
+        proc.send_signal(signal.SIGINT)
+        assert proc.wait(timeout=30) == 0, reader.drain()
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert_gone(pid)

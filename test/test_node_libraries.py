@@ -214,3 +214,22 @@ def test_the_barrier_waits_for_acks_and_for_the_planner_to_handle_a_frames_pose(
     b.frame_done(0.21, pose_acks=["jtp"])
     now[0] = 3.5  # a planner that never answers is waited for perception_timeout, no longer
     assert b.ready()[0]
+
+
+def test_gdc_health_reflects_the_last_report_period_only():
+    from diagnostic_msgs.msg import DiagnosticStatus
+
+    from des_lgcnn_grasp.gdc_node import gdc_health
+
+    base = {"frames": 10, "grasps": 4, "bad_image": 1}
+    ok = gdc_health(base, {**base, "frames": 25, "grasps": 9}, stopped=False)
+    assert ok == (DiagnosticStatus.OK, "")
+    silent = gdc_health(base, dict(base), stopped=False)
+    assert silent[0] == DiagnosticStatus.WARN and "no camera frames" in silent[1]
+    assert gdc_health(base, dict(base), stopped=True)[0] == DiagnosticStatus.OK  # within d_min
+    bad = gdc_health(base, {**base, "frames": 12, "bad_image": 3}, stopped=False)
+    assert bad[0] == DiagnosticStatus.WARN and "bad_image +2" in bad[1]
+    # an old malformed frame does not keep it WARN (the level is the present's)
+    assert gdc_health({**base, "bad_image": 3}, {**base, "frames": 14, "bad_image": 3}, False)[
+        0
+    ] == (DiagnosticStatus.OK)
