@@ -19,7 +19,7 @@ from rclpy.clock import ClockType
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Header, String
-from std_srvs.srv import SetBool
+from std_srvs.srv import SetBool, Trigger
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 from visualization_msgs.msg import Marker, MarkerArray
 
@@ -93,6 +93,14 @@ class JtpNode(Node):
             c: self.create_client(SetBool, names.controller_estop(c)) for c in names.CONTROLLERS
         }
         self.create_service(SetBool, names.ESTOP, self._on_estop)
+        # A grasp as a request: start, cancel, reset (std_srvs/Trigger; no custom actions on
+        # the PyPI graph) and its result, latched: succeeded, failed: why, canceled
+        self.auto_start = node_config.auto_start
+        self.armed = node_config.auto_start  # poses are planned on only while armed
+        self.result_pub = self.create_publisher(String, names.JTP_RESULT, LATCHED)
+        self.create_service(Trigger, names.JTP_START, self._on_start)
+        self.create_service(Trigger, names.JTP_CANCEL, self._on_cancel)
+        self.create_service(Trigger, names.JTP_RESET, self._on_reset)
         self._handling = time_msg(0.0)  # the stamp of the message being handled
         self.diagnostics_pub = self.create_publisher(DiagnosticArray, names.DIAGNOSTICS, RELIABLE)
         self._state_sub = self.create_subscription(
@@ -115,6 +123,7 @@ class JtpNode(Node):
             1.0, self._publish_diagnostics, clock=RosClock(clock_type=ClockType.STEADY_TIME)
         )
         self._last_phase: str | None = None
+        self._result_sent = False
         self._last_event: PlannerEvent | None = None
         self._last_failure: PlannerEvent | RejectionKind | None = None
         self.last_rejection = ""  # the reason of the last rejected grasp pose (also logged)
@@ -165,8 +174,8 @@ class JtpNode(Node):
         p, o = msg.pose.position, msg.pose.orientation
         self._handling = msg.header.stamp
         stamp = stamp_seconds(msg.header.stamp) or self._now()
-        if self.estop_engaged:
-            out = None  # e-stop: poses are not planned on until it is released
+        if self.estop_engaged or not self.armed:
+            out = None  # e-stop, or no grasp requested: the pose is not planned on
         else:
             out = self.planner.on_grasp_pose(
                 (p.x, p.y, p.z), (o.x, o.y, o.z, o.w), stamp, msg.header.frame_id
@@ -210,6 +219,65 @@ class JtpNode(Node):
             + (f"; not reachable: {', '.join(missing)}" if missing else "")
         )
         return response
+
+    def _on_start(self, request: Trigger.Request, response: Trigger.Response):
+        """A grasp of the target gdc reports: from idle, done or failed (a new grasp); refused
+        during one or under e-stop."""
+        if self.estop_engaged:
+            response.success, response.message = False, "e-stop engaged"
+            return response
+        phase = self.planner.phase
+        if self.armed and phase not in (core.Phase.IDLE, core.Phase.DONE, core.Phase.FAILED):
+            response.success, response.message = False, f"a grasp is running ({phase.value})"
+            return response
+        if phase is not core.Phase.IDLE:
+            self.planner.reset()
+            self._publish_phase(self.planner.phase)
+        self.armed = True
+        self._result_sent = False
+        response.success, response.message = True, "grasp started: planning on the next pose"
+        return response
+
+    def _on_cancel(self, request: Trigger.Request, response: Trigger.Response):
+        """Stop the grasp where the arm is: a hold trajectory to the measured arm joints, the
+        planner idle, result ``canceled``."""
+        phase = self.planner.phase
+        if phase in (core.Phase.IDLE, core.Phase.DONE, core.Phase.FAILED):
+            response.success, response.message = False, f"no grasp running ({phase.value})"
+            return response
+        theta, stamp = self.planner.joints.arm, self.planner.joints.stamp
+        self.planner.reset()
+        self.armed = self.auto_start
+        if theta is not None and np.isfinite(stamp) and not self.estop_engaged:
+            hold = core.JointTrajectory(
+                names.ARM_JOINTS, float(stamp), np.array([0.05]),
+                np.asarray(theta, dtype=float)[None, :],
+            )  # fmt: skip
+            self.arm_pub.publish(trajectory_msg(hold))
+        self._publish_phase(self.planner.phase)
+        self._publish_result("canceled")
+        response.success, response.message = True, f"canceled in {phase.value}: holding"
+        return response
+
+    def _on_reset(self, request: Trigger.Request, response: Trigger.Response):
+        """Back to idle after a grasp (done or failed), ready for the next start."""
+        phase = self.planner.phase
+        if phase not in (core.Phase.IDLE, core.Phase.DONE, core.Phase.FAILED):
+            response.success, response.message = (
+                False,
+                f"a grasp is running ({phase.value}): cancel it",
+            )
+            return response
+        self.planner.reset()
+        self.armed = self.auto_start
+        self._result_sent = False
+        self._publish_phase(self.planner.phase)
+        response.success, response.message = True, "idle"
+        return response
+
+    def _publish_result(self, text: str) -> None:
+        self.result_pub.publish(String(data=text))
+        self._result_sent = True
 
     def _estop_answered(self, controller: str, future) -> None:
         ok = future.exception() is None and future.result() is not None and future.result().success
@@ -328,6 +396,13 @@ class JtpNode(Node):
             self._last_phase = phase.value
             self.phase_pub.publish(String(data=phase.value))
             self.phase_event_pub.publish(Header(stamp=self._handling, frame_id=phase.value))
+            if phase is core.Phase.DONE and not self._result_sent:
+                self._publish_result("succeeded")
+                self.armed = self.auto_start  # one grasp per request
+            elif phase is core.Phase.FAILED and not self._result_sent:
+                self._publish_result(f"failed: {self.last_rejection or 'see the log'}")
+            elif phase is core.Phase.APPROACH:
+                self._result_sent = False  # a new grasp (auto_start: a new detection)
 
     def _publish_diagnostics(self) -> None:
         stats = self.planner.stats

@@ -206,6 +206,14 @@ class JtpNodeConfig:
             read_only=True,
         ),
     )
+    auto_start: bool = field(
+        default=True,
+        metadata=param(
+            "grasp on the first valid grasp pose (the paper's behaviour); false: only after a "
+            "jtp/start request, one grasp per request",
+            read_only=True,
+        ),
+    )
 
 
 class TickClock:

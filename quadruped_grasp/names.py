@@ -49,7 +49,13 @@ SIM_MARKERS = "sim/markers"  # visualization_msgs/MarkerArray: the scene's geoms
 ROBOT_DESCRIPTION = "robot_description"  # std_msgs/String, transient local: the URDF
 JTP_PLANNED_PATH = "jtp/planned_path"  # nav_msgs/Path: the EE path of the newest plan
 CONTROLLER_STATE = "controller_state"  # <controller>/controller_state/{reference,feedback,error}
-JTP_MARKERS = "jtp/markers"  # MarkerArray: grasp target, d_min sphere, camera frustum
+JTP_MARKERS = "jtp/markers"
+# A grasp request (std_srvs/Trigger services) and its result (std_msgs/String, latched):
+# succeeded, failed: <why>, canceled
+JTP_START = "jtp/start"
+JTP_CANCEL = "jtp/cancel"
+JTP_RESET = "jtp/reset"
+JTP_RESULT = "jtp/result"  # MarkerArray: grasp target, d_min sphere, camera frustum
 # std_srvs/SetBool e-stops: one per controller, and the graph's (served by jtp), which stops
 # the planner and calls both controllers' own.
 ESTOP = "estop"

@@ -196,3 +196,58 @@ def test_rviz_gets_the_planned_path_target_d_min_and_frustum_in_base_link(graph)
     t = jtp.visuals.to_base([0.75, 0.05, -0.35])
     assert np.allclose([target.pose.position.x, target.pose.position.y, target.pose.position.z], t)
     assert d_min.scale.x == pytest.approx(2 * jtp.planner.config.plan.d_min)
+
+
+def test_a_grasp_request_starts_cancels_and_reports_its_result(rclpy_context):
+    """auto_start false: poses are ignored until jtp/start; jtp/cancel holds the arm where it
+    is (a one-point trajectory to the measured joints) and reports ``canceled`` on jtp/result;
+    jtp/reset is refused while a grasp runs."""
+    from rclpy.parameter import Parameter
+    from std_srvs.srv import Trigger
+
+    jtp = JtpNode(context=rclpy_context, parameter_overrides=[Parameter("auto_start", value=False)])
+    probe = Node("probe", context=rclpy_context)
+    executor = SingleThreadedExecutor(context=rclpy_context)
+    for n in (jtp, probe):
+        executor.add_node(n)
+    got = {"arm": [], "phase": [], "result": []}
+    probe.create_subscription(JointTrajectory, names.ARM_TRAJECTORY, got["arm"].append, 10)
+    probe.create_subscription(String, names.JTP_PHASE, got["phase"].append, LATCHED)
+    probe.create_subscription(String, names.JTP_RESULT, got["result"].append, LATCHED)
+    pose_pub = probe.create_publisher(PoseStamped, names.GDC_GRASP_POSE, 10)
+    state_pub = probe.create_publisher(JointState, names.JOINT_STATES, 10)
+    clients = {k: probe.create_client(Trigger, f"jtp/{k}") for k in ("start", "cancel", "reset")}
+
+    def call(kind: str) -> Trigger.Response:
+        assert spin_until(probe, executor, clients[kind].service_is_ready, 10)
+        future = clients[kind].call_async(Trigger.Request())
+        assert spin_until(probe, executor, future.done, 10)
+        return future.result()
+
+    try:
+        connect(probe, executor, pose_pub, state_pub, got)
+        pose_pub.publish(grasp_msg(0.75, 0.05, -0.35))
+        spin_until(probe, executor, lambda: False, 0.5)
+        assert got["arm"] == [] and got["phase"][-1].data == "idle"  # not requested: ignored
+        assert call("start").success
+        pose_pub.publish(grasp_msg(0.75, 0.05, -0.35, stamp=1))
+        assert spin_until(probe, executor, lambda: len(got["arm"]) == 1, 10)
+        assert not call("start").success  # one grasp at a time
+        assert not call("reset").success  # running: cancel it first
+        r = call("cancel")
+        assert r.success, r.message
+        assert spin_until(probe, executor, lambda: len(got["arm"]) == 2, 10)
+        hold = got["arm"][-1]
+        assert len(hold.points) == 1  # the measured joints, where the arm is
+        assert spin_until(
+            probe, executor, lambda: got["result"] and got["result"][-1].data == "canceled", 5
+        )
+        assert got["phase"][-1].data == "idle"
+        pose_pub.publish(grasp_msg(0.75, 0.05, -0.35, stamp=1))
+        spin_until(probe, executor, lambda: False, 0.5)
+        assert len(got["arm"]) == 2  # canceled: no new grasp without a start
+        assert call("reset").success
+    finally:
+        executor.shutdown()
+        jtp.destroy_node()
+        probe.destroy_node()
