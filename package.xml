@@ -25,6 +25,7 @@
   <exec_depend>nav_msgs</exec_depend>
   <exec_depend>launch</exec_depend>
   <exec_depend>launch_ros</exec_depend>
+  <exec_depend>control_msgs</exec_depend>
   <exec_depend>ament_index_python</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
@@ -36,8 +37,8 @@
   <exec_depend>python3-torch</exec_depend>
   <exec_depend>python3-mujoco-pip</exec_depend>
   <exec_depend>python3-onnxruntime-pip</exec_depend>
-  <!-- Optional, no rosdep key: ray (grasp_scenario with a Ray cluster; pip install ray). The control_msgs
-       action servers load only where control_msgs is installed. -->
+  <!-- Optional, no rosdep key: ray (grasp_scenario with a Ray cluster; pip install ray). The
+       control_msgs action servers are created only where control_msgs is installed (not on PyPI). -->
 
   <test_depend>python3-pytest</test_depend>
   <test_depend>python3-pytest-timeout</test_depend>

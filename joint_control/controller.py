@@ -487,6 +487,11 @@ class JointController:
         self._ramps: dict[int, float] = {}  # joint index -> reference target (set_joint_reference)
         self._pending: tuple | None = None  # a validated trajectory waiting for its start
         self._pending_refs: list[tuple[str, float, float | None]] = []  # stamped references
+        # Accepted trajectories are numbered: an action goal follows its own (TrajectoryGoal)
+        self.trajectory_serial = 0  # the newest accepted
+        self.finished_serial = 0  # the newest that ran to its end
+        self.aborted_serial = 0  # the newest stopped by a hold (stale states, e-stop)
+        self._running_serial = 0  # the one in force or pending
 
     # --- state ----------------------------------------------------------------------------
     @property
@@ -562,6 +567,8 @@ class JointController:
         self.qd_ref[idx] = sample.velocities[active.owned]
         if sample.finished:
             self._trajectory = None
+            if self._pending is None:
+                self.finished_serial = self._running_serial
 
     def _advance_ramps(self, dt: float) -> None:
         """Move each directly set reference towards its target at the joint's velocity limit."""
@@ -576,6 +583,8 @@ class JointController:
                 del self._ramps[i]
 
     def _hold(self, q: np.ndarray) -> None:
+        if self.trajectory_active:
+            self.aborted_serial = self._running_serial
         self._trajectory = None
         self._pending = None
         self._pending_refs = []
@@ -645,6 +654,8 @@ class JointController:
             indices, np.asarray(times_from_start, dtype=float), clamped, t0, stamped,
             point_velocities,
         )  # fmt: skip
+        self.trajectory_serial += 1
+        self._running_serial = self.trajectory_serial
         return None
 
     def _activate_pending(self, t: float) -> None:
@@ -728,6 +739,27 @@ class JointController:
         """Back to normal; the integral restarts so it does not add to the returning feed-forward."""
         self.estop_engaged = False
         self.pid.reset()
+
+
+class TrajectoryGoal:
+    """One trajectory followed to its end, as FollowJointTrajectory's goal: ``status()`` is
+    ``running``, ``succeeded`` (it ran to its last point), ``preempted`` (a newer trajectory
+    replaced it) or ``aborted`` (a hold: e-stop, stale joint states). Plain, so the action
+    server (joint_control.actions, where control_msgs exists) is a thin wrapper of it."""
+
+    def __init__(self, controller: JointController, serial: int):
+        self.controller = controller
+        self.serial = serial
+
+    def status(self) -> str:
+        c = self.controller
+        if c.finished_serial == self.serial:
+            return "succeeded"
+        if c.aborted_serial == self.serial:
+            return "aborted"
+        if c.trajectory_serial > self.serial:
+            return "preempted"
+        return "running"
 
 
 def joint_type_group(joint: str) -> str:

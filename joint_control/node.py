@@ -35,6 +35,7 @@ from sensor_msgs.msg import JointState
 from std_srvs.srv import SetBool
 from trajectory_msgs.msg import JointTrajectory
 
+from joint_control.actions import follow_joint_trajectory_server
 from joint_control.controller import (
     GAIN_FIELDS,
     ControllerCounters,
@@ -106,6 +107,8 @@ class JointControllerNode(Node):
         # The newest state only: a controller that fell behind answers the present.
         self.create_subscription(JointState, names.JOINT_STATES, self._on_joint_state, LATEST)
         self.create_subscription(JointTrajectory, trajectory_topic, self._on_trajectory, RELIABLE)
+        # where control_msgs is installed (a real ROS install): <controller>/follow_joint_trajectory
+        self.action_servers = follow_joint_trajectory_server(self)
         self.create_service(SetBool, names.controller_estop(node_name), self._on_estop)
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         period = min(self.params.state_timeout / 2.0, 0.05)
@@ -237,6 +240,11 @@ class JointControllerNode(Node):
         )
 
     def _on_trajectory(self, msg: JointTrajectory) -> None:
+        self.apply_trajectory(msg)
+
+    def apply_trajectory(self, msg: JointTrajectory) -> str | None:
+        """A trajectory from the topic or a FollowJointTrajectory goal: the rejection reason
+        (logged) or None."""
         start = stamp_seconds(msg.header.stamp)
         reason = self.controller.set_trajectory(
             list(msg.joint_names),
@@ -249,11 +257,12 @@ class JointControllerNode(Node):
             self.get_logger().warning(
                 f"trajectory rejected ({self.counters.rejected_trajectories} so far): {reason}"
             )
-            return
+            return reason
         self.get_logger().info(
             f"trajectory accepted: {len(msg.points)} points for {len(msg.joint_names)} joints, "
             f"{stamp_seconds(msg.points[-1].time_from_start):.2f} s"
         )
+        return None
 
     def _publish_controller_state(self, stamp, t: float, state) -> None:
         rate = self.params.state_publish_rate

@@ -420,3 +420,24 @@ def test_a_spline_trajectory_follows_its_velocities_and_refuses_too_fast_ones():
     c.update(0.005, np.zeros(2), np.zeros(2))  # takes over at the next state
     c.update(1.0, np.zeros(2), np.zeros(2))
     assert c.q_ref[0] == pytest.approx(0.4) and c.qd_ref[0] == pytest.approx(0.6)  # the knot's
+
+
+def test_a_trajectory_goal_succeeds_is_preempted_or_aborted():
+    from joint_control.controller import TrajectoryGoal
+
+    c = controller(velocity=(2.0, 4.0))
+    c.update(0.0, np.zeros(2), np.zeros(2))
+    assert c.set_trajectory(["a"], [0.5], [[0.2]]) is None
+    goal = TrajectoryGoal(c, c.trajectory_serial)
+    c.update(0.25, np.zeros(2), np.zeros(2))
+    assert goal.status() == "running"
+    c.update(1.0, np.zeros(2), np.zeros(2))
+    assert goal.status() == "succeeded"
+    assert c.set_trajectory(["a"], [1.0], [[0.0]]) is None
+    first = TrajectoryGoal(c, c.trajectory_serial)
+    assert c.set_trajectory(["a"], [1.0], [[0.1]]) is None
+    assert first.status() == "preempted"
+    second = TrajectoryGoal(c, c.trajectory_serial)
+    c.update(1.1, np.zeros(2), np.zeros(2))
+    c.engage_estop()
+    assert second.status() == "aborted"
