@@ -41,13 +41,16 @@ class LegGeometry:
     hfe_lateral: dict[str, float]  # y of the HFE axis from the HAA axis, per leg
     lower: dict[str, float]  # joint limits by joint name
     upper: dict[str, float]
+    hip_position: dict[str, tuple[float, float, float]] = None  # HAA axis origin in base_link
 
     @classmethod
     def from_robot_model(cls, robot: RobotModel) -> LegGeometry:
         model = robot.model
-        lateral, lower, upper = {}, {}, {}
+        lateral, lower, upper, hips = {}, {}, {}, {}
         l1 = l2 = None
         for leg in names.LEGS:
+            haa = model.getJointId(f"{leg}_haa")
+            hips[leg] = tuple(float(v) for v in model.jointPlacements[haa].translation)
             hfe = model.getJointId(f"{leg}_hfe")
             kfe = model.getJointId(f"{leg}_kfe")
             lateral[leg] = float(model.jointPlacements[hfe].translation[1])
@@ -57,7 +60,7 @@ class LegGeometry:
         lim = robot.limits(names.LEG_JOINTS)
         for j, lo, hi in zip(lim.names, lim.lower, lim.upper, strict=True):
             lower[j], upper[j] = float(lo), float(hi)
-        return cls(l1, l2, foot_radius(), lateral, lower, upper)
+        return cls(l1, l2, foot_radius(), lateral, lower, upper, hips)
 
     def foot_x(self, hfe: float, kfe: float) -> float:
         """Sagittal foot offset from the HFE axis (forward positive) for the given angles."""
@@ -84,21 +87,65 @@ def leg_joints_for_height(
         raise LegIKError("hip height, foot offset and HAA must be finite")
     # Vertical: hip height = -(y_hfe sin(haa) + f_z cos(haa)) + foot radius.
     f_z = -(hip_height - geom.foot_radius + geom.hfe_lateral[leg] * math.sin(haa)) / math.cos(haa)
-    f_x = foot_x
+    what = f"hip height {hip_height:.3f} m"
+    hfe, kfe = _sagittal_ik(geom, leg, foot_x, f_z, what)
+    _check_limits(geom, leg, (haa, hfe, kfe), what)
+    return haa, hfe, kfe
+
+
+def _sagittal_ik(geom: LegGeometry, leg: str, f_x: float, f_z: float, what: str):
+    """(hfe, kfe) putting the foot centre at (f_x, f_z) from the HFE axis in the leg's plane
+    (eq. 24-25, knee forward): the one two-link solve of the project."""
     d = math.hypot(f_x, f_z)
     if f_z >= 0.0 or d >= geom.l1 + geom.l2 or d <= abs(geom.l1 - geom.l2) + 1e-6:
         raise LegIKError(
-            f"hip height {hip_height:.3f} m is outside leg {leg}'s reach "
+            f"{what} is outside leg {leg}'s reach "
             f"(foot {d:.3f} m from the hip, legs {geom.l1 + geom.l2:.3f} m)"
         )
     kfe = math.pi - math.acos((geom.l1**2 + geom.l2**2 - d * d) / (2.0 * geom.l1 * geom.l2))
     hfe = math.atan2(-f_x, -f_z) + math.acos((geom.l1**2 + d * d - geom.l2**2) / (2 * geom.l1 * d))
-    for joint, value in ((f"{leg}_hfe", hfe), (f"{leg}_kfe", kfe), (f"{leg}_haa", haa)):
+    return hfe, kfe
+
+
+def _check_limits(geom: LegGeometry, leg: str, angles, what: str) -> None:
+    for suffix, value in zip(names.LEG_JOINT_SUFFIXES, angles, strict=True):
+        joint = f"{leg}_{suffix}"
         if not geom.lower[joint] - 1e-9 <= value <= geom.upper[joint] + 1e-9:
             raise LegIKError(
-                f"hip height {hip_height:.3f} m needs {joint} = {value:.3f} rad, outside "
+                f"{what} needs {joint} = {value:.3f} rad, outside "
                 f"[{geom.lower[joint]:.2f}, {geom.upper[joint]:.2f}]"
             )
+
+
+def foot_in_hip(geom: LegGeometry, leg: str, haa: float, hfe: float, kfe: float) -> np.ndarray:
+    """Forward kinematics: the foot-sphere centre in the hip frame (HAA axis origin, base_link's
+    axes): Rx(haa) [f_x, y_hfe, f_z]."""
+    f_x = geom.foot_x(hfe, kfe)
+    f_z = -geom.l1 * math.cos(hfe) - geom.l2 * math.cos(hfe - kfe)
+    y = geom.hfe_lateral[leg]
+    c, s_ = math.cos(haa), math.sin(haa)
+    return np.array([f_x, y * c - f_z * s_, y * s_ + f_z * c])
+
+
+def leg_joints_for_foot(geom: LegGeometry, leg: str, foot) -> tuple[float, float, float]:
+    """(haa, hfe, kfe) putting leg ``leg``'s foot-sphere centre at ``foot`` (hip frame): HAA
+    turns the leg's plane through the foot (|(p_y, p_z)|^2 = y_hfe^2 + f_z^2), then the
+    sagittal solve of eq. 24-25. Raises LegIKError out of reach or limits."""
+    if leg not in geom.hfe_lateral:
+        raise LegIKError(f"unknown leg '{leg}'")
+    p = np.asarray(foot, dtype=float)
+    if p.shape != (3,) or not np.all(np.isfinite(p)):
+        raise LegIKError("the foot position must be 3 finite numbers")
+    y = geom.hfe_lateral[leg]
+    r2 = p[1] ** 2 + p[2] ** 2 - y * y
+    what = f"foot at {np.round(p, 3).tolist()}"
+    if r2 <= 0.0:
+        raise LegIKError(f"{what} is inside leg {leg}'s hip offset")
+    f_z = -math.sqrt(r2)
+    haa = math.atan2(p[2], p[1]) - math.atan2(f_z, y)
+    haa = math.atan2(math.sin(haa), math.cos(haa))
+    hfe, kfe = _sagittal_ik(geom, leg, float(p[0]), f_z, what)
+    _check_limits(geom, leg, (haa, hfe, kfe), what)
     return haa, hfe, kfe
 
 
@@ -136,3 +183,104 @@ def current_hip_height(geom: LegGeometry, joint_positions: Mapping[str, float]) 
         for leg in names.LEGS
     ]
     return float(np.mean(heights))
+
+
+# --- the torso's pose with the feet planted (issue 18, item 1) --------------------------------
+
+
+def rotation_rpy(roll: float, pitch: float, yaw: float) -> np.ndarray:
+    """Rz(yaw) Ry(pitch) Rx(roll), REP-103's roll-pitch-yaw."""
+    cr, sr, cp, sp = math.cos(roll), math.sin(roll), math.cos(pitch), math.sin(pitch)
+    cy, sy = math.cos(yaw), math.sin(yaw)
+    rx = np.array([[1, 0, 0], [0, cr, -sr], [0, sr, cr]])
+    ry = np.array([[cp, 0, sp], [0, 1, 0], [-sp, 0, cp]])
+    rz = np.array([[cy, -sy, 0], [sy, cy, 0], [0, 0, 1]])
+    return rz @ ry @ rx
+
+
+@dataclass(frozen=True)
+class TorsoPose:
+    """A torso pose relative to the present one, feet planted: a shift (m, in the present
+    base_link) and roll, pitch, yaw (rad) about the present base_link's origin."""
+
+    x: float = 0.0
+    y: float = 0.0
+    z: float = 0.0
+    roll: float = 0.0
+    pitch: float = 0.0
+    yaw: float = 0.0
+
+    def transform(self) -> tuple[np.ndarray, np.ndarray]:
+        """(R, t): the new base_link in the present one."""
+        return rotation_rpy(self.roll, self.pitch, self.yaw), np.array([self.x, self.y, self.z])
+
+
+def feet_in_base(geom: LegGeometry, joint_positions: Mapping[str, float]) -> dict[str, np.ndarray]:
+    """Each foot-sphere centre in base_link, from the leg joints."""
+    return {
+        leg: np.asarray(geom.hip_position[leg])
+        + foot_in_hip(
+            geom,
+            leg,
+            float(joint_positions.get(f"{leg}_haa", 0.0)),
+            float(joint_positions[f"{leg}_hfe"]),
+            float(joint_positions[f"{leg}_kfe"]),
+        )
+        for leg in names.LEGS
+    }
+
+
+def legs_for_torso_pose(
+    geom: LegGeometry, joint_positions: Mapping[str, float], pose: TorsoPose
+) -> dict[str, float]:
+    """All 12 leg joints that move the torso by ``pose`` with every foot where it is: each foot,
+    fixed in the world, expressed in the new base_link, then the leg IK. Raises LegIKError
+    (naming the leg) when a foot leaves its leg's reach or limits."""
+    rotation, shift = pose.transform()
+    out = {}
+    for leg, foot in feet_in_base(geom, joint_positions).items():
+        in_new_base = rotation.T @ (foot - shift)
+        hip = in_new_base - np.asarray(geom.hip_position[leg])
+        out[f"{leg}_haa"], out[f"{leg}_hfe"], out[f"{leg}_kfe"] = leg_joints_for_foot(
+            geom, leg, hip
+        )
+    return out
+
+
+def support_margin(feet_xy: np.ndarray, point_xy) -> float:
+    """Signed distance (m) from ``point_xy`` to the edges of the convex support polygon of the
+    feet (N, 2): positive inside, negative outside. Static stability asks the centre of mass's
+    ground projection to be inside with a margin."""
+    pts = np.asarray(feet_xy, dtype=float)
+    c = pts.mean(axis=0)
+    order = np.argsort(np.arctan2(pts[:, 1] - c[1], pts[:, 0] - c[0]))
+    hull = pts[order]  # four feet round the body: convex, counter-clockwise
+    p = np.asarray(point_xy, dtype=float)
+    margins = []
+    for a, b in zip(hull, np.roll(hull, -1, axis=0), strict=True):
+        edge = b - a
+        normal = np.array([-edge[1], edge[0]]) / np.linalg.norm(edge)  # inward for CCW
+        margins.append(float(normal @ (p - a)))
+    return min(margins)
+
+
+def static_margin(
+    robot: RobotModel,
+    geom: LegGeometry,
+    joint_positions: Mapping[str, float],
+    pose: TorsoPose = TorsoPose(),
+    arm_positions: Mapping[str, float] | None = None,
+) -> float:
+    """Static stability of a torso pose, feet planted and the present base_link level: the
+    signed distance (m) of the whole robot's centre of mass, projected along gravity, to the
+    edges of the feet's support polygon (positive inside). ``arm_positions``: the arm's joints
+    in that pose (default: as in ``joint_positions``)."""
+    import pinocchio as pin
+
+    legs = legs_for_torso_pose(geom, joint_positions, pose)
+    q = robot.q_from_joints({**joint_positions, **(arm_positions or {}), **legs})
+    com = pin.centerOfMass(robot.model, robot.model.createData(), q)  # in the new base_link
+    rotation, shift = pose.transform()
+    com_now = rotation @ com + shift
+    feet = feet_in_base(geom, joint_positions)
+    return support_margin(np.array([f[:2] for f in feet.values()]), com_now[:2])
