@@ -45,6 +45,7 @@ JTP_PHASE_EVENT = "jtp/phase_event"
 SIM_TARGET_POSE = "sim/target_pose"
 SIM_BASE_POSE = "sim/base_pose"
 SIM_RESET = "sim/reset"
+IMU = "imu/data"  # sensor_msgs/Imu at base_link, with every joint state (sim_bridge; a robot's IMU)
 SIM_MARKERS = "sim/markers"  # visualization_msgs/MarkerArray: the scene's geoms in base_link
 ROBOT_DESCRIPTION = "robot_description"  # std_msgs/String, transient local: the URDF
 JTP_PLANNED_PATH = "jtp/planned_path"  # nav_msgs/Path: the EE path of the newest plan

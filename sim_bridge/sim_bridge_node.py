@@ -30,7 +30,7 @@ from rclpy.clock import ClockType
 from rclpy.node import Node
 from rclpy.qos import qos_profile_sensor_data
 from rosgraph_msgs.msg import Clock
-from sensor_msgs.msg import CameraInfo, Image, JointState
+from sensor_msgs.msg import CameraInfo, Image, Imu, JointState
 from std_msgs.msg import Header, String
 from std_srvs.srv import Trigger
 from visualization_msgs.msg import MarkerArray
@@ -107,6 +107,8 @@ class SimBridgeNode(Node):
         self.target_pub = self.create_publisher(PoseStamped, names.SIM_TARGET_POSE, RELIABLE)
         self.base_pub = self.create_publisher(PoseStamped, names.SIM_BASE_POSE, RELIABLE)
         self.markers_pub = self.create_publisher(MarkerArray, names.SIM_MARKERS, MARKERS)
+        # the IMU a real robot's driver publishes, with every joint state (sensor-data QoS)
+        self.imu_pub = self.create_publisher(Imu, names.IMU, qos_profile_sensor_data)
         # the URDF of the robot simulated, for robot_state_publisher / RViz's RobotModel
         self.description_pub = self.create_publisher(String, names.ROBOT_DESCRIPTION, LATCHED)
         self.description_pub.publish(String(data=mjcf_to_urdf()))
@@ -229,6 +231,7 @@ class SimBridgeNode(Node):
         msg.effort = js.effort.tolist()
         self.barrier.state_published()
         self.joint_pub.publish(msg)
+        self.imu_pub.publish(imu_msg(self.sim.imu(), stamp))
         if probe:
             return
         if self.camera_enabled and t + 1e-9 >= self._next_camera:
@@ -437,6 +440,21 @@ def _pose_msg(stamp: TimeMsg, position, quat_xyzw) -> PoseStamped:
     msg.pose.position.x, msg.pose.position.y, msg.pose.position.z = (float(v) for v in position)
     o = msg.pose.orientation
     o.x, o.y, o.z, o.w = (float(v) for v in quat_xyzw)
+    return msg
+
+
+def imu_msg(sample, stamp) -> Imu:
+    """sensor_msgs/Imu in base_link; covariances unknown (-1 in element 0 would mean "no
+    estimate": here the simulated values are exact, so they are zero)."""
+    msg = Imu()
+    msg.header.stamp = stamp
+    msg.header.frame_id = names.BASE_FRAME
+    o = msg.orientation
+    o.x, o.y, o.z, o.w = (float(v) for v in sample.orientation)
+    w = msg.angular_velocity
+    w.x, w.y, w.z = (float(v) for v in sample.angular_velocity)
+    a = msg.linear_acceleration
+    a.x, a.y, a.z = (float(v) for v in sample.linear_acceleration)
     return msg
 
 

@@ -43,6 +43,13 @@ COMMAND_GROUPS: dict[str, tuple[str, ...]] = {
 }
 
 
+@dataclass(frozen=True)
+class ImuSample:
+    orientation: np.ndarray  # quaternion x, y, z, w (world)
+    angular_velocity: np.ndarray  # rad/s, base_link
+    linear_acceleration: np.ndarray  # m/s^2, base_link, specific force (gravity included)
+
+
 class CommandRejected(ValueError):
     """An effort command that the simulator refuses (the previous good command stays)."""
 
@@ -481,6 +488,23 @@ class Simulation:
 
     def base_pose(self) -> tuple[np.ndarray, np.ndarray]:
         return self.body_pose(names.BASE_FRAME)
+
+    def imu(self) -> ImuSample:
+        """What an IMU at base_link's origin measures: orientation (x, y, z, w) in the world
+        (a real IMU's is in its own world-fixed frame: yaw drifts; here it does not), angular
+        velocity and specific force (linear acceleration minus gravity: +9.81 m/s^2 up at rest)
+        in base_link. The free joint's qvel[3:6] is already in the body frame."""
+        bid = self._id(mujoco.mjtObj.mjOBJ_BODY, names.BASE_FRAME)
+        jnt = int(self.model.body_jntadr[bid])
+        v = int(self.model.jnt_dofadr[jnt])
+        rotation = self.data.xmat[bid].reshape(3, 3)
+        accel_world = self.data.qacc[v : v + 3] - self.model.opt.gravity
+        w, x, y, z = self.data.xquat[bid]
+        return ImuSample(
+            orientation=np.array([x, y, z, w]),
+            angular_velocity=self.data.qvel[v + 3 : v + 6].copy(),
+            linear_acceleration=rotation.T @ accel_world,
+        )
 
     def target_pose(self) -> tuple[np.ndarray, np.ndarray]:
         return self.body_pose(TARGET_BODY)

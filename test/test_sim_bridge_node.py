@@ -10,7 +10,7 @@ from rclpy.node import Node
 from rclpy.qos import qos_profile_sensor_data
 from ros_helpers import NodeProcess, spin_until, stamp_seconds
 from rosgraph_msgs.msg import Clock
-from sensor_msgs.msg import CameraInfo, Image, JointState
+from sensor_msgs.msg import CameraInfo, Image, Imu, JointState
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
 from visualization_msgs.msg import MarkerArray
@@ -50,7 +50,7 @@ def test_publishes_state_clock_camera_and_ground_truth(probe, child_env, tmp_pat
     the first ones, taken before the uncontrolled robot sinks (not whatever discovery left)."""
     node, executor = probe
     got: dict[str, list] = {
-        k: [] for k in ("js", "clock", "color", "depth", "info", "markers", "urdf")
+        k: [] for k in ("js", "clock", "color", "depth", "info", "markers", "urdf", "imu")
     }
     subs = [
         node.create_subscription(JointState, names.JOINT_STATES, got["js"].append, 10),
@@ -62,6 +62,7 @@ def test_publishes_state_clock_camera_and_ground_truth(probe, child_env, tmp_pat
         ),
         node.create_subscription(MarkerArray, names.SIM_MARKERS, got["markers"].append, MARKERS),
         node.create_subscription(String, names.ROBOT_DESCRIPTION, got["urdf"].append, LATCHED),
+        node.create_subscription(Imu, names.IMU, got["imu"].append, qos_profile_sensor_data),
     ]  # fmt: skip
     answer = node.create_publisher(JointState, names.LEG_COMMANDS, 10)
     answered: set[float] = set()
@@ -106,6 +107,10 @@ def test_publishes_state_clock_camera_and_ground_truth(probe, child_env, tmp_pat
     markers = got["markers"][-1].markers
     assert {m.ns for m in markers} == {"robot", "world"}
     assert all(m.header.frame_id == names.BASE_FRAME for m in markers)
+    # with every joint state, at base_link; at t = 0 the robot is placed, touching: free fall
+    # for that instant (0), then the contacts push up (the specific force points up)
+    assert all(m.header.frame_id == names.BASE_FRAME for m in got["imu"])
+    assert got["imu"][-1].linear_acceleration.z > 5.0
 
 
 def test_rejects_and_counts_bad_commands_without_crashing(probe, child_env, tmp_path):

@@ -241,3 +241,19 @@ def test_before_the_first_command_the_drives_hold_their_start(sim):
     sim.set_command(names.LEG_CONTROLLER_NODE, np.zeros(12))
     sim.step_control()
     assert not sim.holding(names.LEG_CONTROLLER_NODE) and sim.commanded(names.LEG_CONTROLLER_NODE)
+
+
+def test_the_imu_reads_gravity_at_rest_and_the_base_turn_rate():
+    """sim_bridge's /imu/data: specific force +9.81 m/s^2 up when the base is still, the
+    base's orientation, and angular velocity in base_link."""
+    from sim_bridge.simulation import SimConfig, Simulation
+
+    sim = Simulation(SimConfig())
+    for _ in range(400):  # 2 s: settled on its legs under the default stand hold
+        sim.step_control()
+    imu = sim.imu()
+    assert np.linalg.norm(imu.orientation) == pytest.approx(1.0)
+    assert np.allclose(imu.linear_acceleration, [0.0, 0.0, 9.81], atol=0.3)
+    assert np.linalg.norm(imu.angular_velocity) < 0.05
+    _, quat = sim.base_pose()
+    assert np.allclose(imu.orientation, quat)
