@@ -103,3 +103,24 @@ def test_static_margin_shrinks_as_the_torso_leans_out(geom):
     # the legs move less than the torso: an 8 cm shift moves the COM by 6-8 cm
     assert 0.06 < level - sideways < 0.08
     assert static_margin(robot, geom, stand, TorsoPose(x=0.08)) <= level + 1e-9
+
+
+def test_leg_odometry_recovers_a_torso_shift_from_the_legs_and_the_imu(geom):
+    """The torso moves over planted feet (legs_for_torso_pose); the odometry, from the joints
+    and the IMU orientation only, recovers the motion."""
+    from quadruped_grasp.frames import quaternion_xyzw_from_matrix
+    from quadruped_grasp.leg_odometry import LegOdometry
+
+    stand = standing_joint_positions()
+    odom = LegOdometry(geom)
+    odom.update(0.0, stand, [0.0, 0.0, 0.0, 1.0])
+    target = TorsoPose(x=0.05, y=-0.03, z=-0.02, yaw=0.1)
+    for k in range(1, 11):  # ten steps to it
+        f = k / 10
+        pose = TorsoPose(target.x * f, target.y * f, target.z * f, yaw=target.yaw * f)
+        joints = {**stand, **legs_for_torso_pose(geom, stand, pose)}
+        rotation, _ = pose.transform()
+        s = odom.update(0.01 * k, joints, quaternion_xyzw_from_matrix(rotation))
+    assert np.allclose(s.position, [0.05, -0.03, -0.02], atol=1e-9)
+    assert s.yaw == pytest.approx(0.1)
+    assert s.path_length == pytest.approx(np.hypot(0.05, 0.03), rel=1e-6)
