@@ -66,8 +66,10 @@ def _cmd_eval(args) -> dict:
     from .networks import load_checkpoint
 
     torch.set_num_threads(args.threads)
-    model, _ = load_checkpoint(args.weights)
-    dataset = open_dataset(args.data, model.config.input_size)
+    if (args.weights is None) == (args.baseline is None):
+        raise SystemExit("des_lgcnn eval: give --weights or --baseline depth-rule (one)")
+    model = None if args.weights is None else load_checkpoint(args.weights)[0]
+    dataset = open_dataset(args.data, model.config.input_size if model else args.input_size)
     splits = dataset.splits(args.split_seed)
     if args.fresh and args.split == "iw":
         # A set never used in training: every image of a non-held-out object is unseen.
@@ -76,11 +78,19 @@ def _cmd_eval(args) -> dict:
         indices = splits.get(args.split)
     if args.max_images:
         indices = indices[: args.max_images]
-    result = evaluate(model, dataset, indices, args.split, progress=not args.quiet).to_dict()
+    if model is None:
+        from .evaluate import evaluate_depth_rule
+
+        result = evaluate_depth_rule(dataset, indices, args.split, args.protocol).to_dict()
+    else:
+        result = evaluate(
+            model, dataset, indices, args.split, progress=not args.quiet, protocol=args.protocol
+        ).to_dict()
     result.update(
-        weights=str(args.weights),
+        weights=str(args.weights) if args.weights else None,
+        baseline=args.baseline,
         data=str(args.data),
-        input_size=model.config.input_size,
+        input_size=model.config.input_size if model else args.input_size,
         fresh=args.fresh,
     )
     return result
@@ -185,7 +195,13 @@ def build_parser() -> argparse.ArgumentParser:
     t.set_defaults(func=_cmd_train)
 
     e = common(sub.add_parser("eval", help="top-1 rectangle-metric accuracy on a split"))
-    e.add_argument("--weights", required=True, type=Path)
+    e.add_argument("--weights", type=Path, help="a trained checkpoint (or --baseline)")
+    e.add_argument("--baseline", choices=["depth-rule"],
+                   help="the non-learned rule (plane fit, blob, minor axis) instead of a net")  # fmt: skip
+    e.add_argument("--protocol", choices=["project", "ggcnn"], default="project",
+                   help="jaw size: the gripper's 70 mm at the grasp's depth (project) or half "
+                   "the opening (ggcnn, GG-CNN's convention)")  # fmt: skip
+    e.add_argument("--input-size", type=int, default=128, help="with --baseline")
     e.add_argument("--data", required=True, type=Path)
     e.add_argument("--split", choices=["iw", "ow"], required=True)
     e.add_argument("--split-seed", type=int, default=0)

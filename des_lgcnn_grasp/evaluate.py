@@ -14,12 +14,17 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
+from quadruped_grasp.stats import wilson_interval
+
 from .datasets.base import GraspDataset
 from .datasets.labels import GripperSpec
 from .encoding import network_input
 from .grasp import Grasp, is_correct
 from .networks import GraspNet
 from .postprocess import PostprocessConfig, best_grasp, depth_at, metres_to_pixels, process_maps
+
+PROTOCOLS = ("project", "ggcnn")
+STRICT_IOU, STRICT_ANGLE_RAD = 0.5, np.deg2rad(15.0)
 
 
 @dataclass(frozen=True)
@@ -29,21 +34,42 @@ class EvalResult:
     split: str
     n: int
     correct: int
+    protocol: str = "project"
+    outcomes: tuple[bool, ...] = ()  # per image, in index order: the standard criterion
+    outcomes_strict: tuple[bool, ...] = ()  # IoU > 0.5 and < 15 deg
+    indices: tuple[int, ...] = ()
 
     @property
     def accuracy(self) -> float:
         return self.correct / self.n if self.n else 0.0
 
     def to_dict(self) -> dict:
+        strict = sum(self.outcomes_strict)
+        lo, hi = wilson_interval(self.correct, self.n)
+        slo, shi = wilson_interval(strict, self.n)
         return {
             "model": self.model,
             "modality": self.modality,
             "split": self.split,
+            "protocol": self.protocol,
             "n": self.n,
             "correct": self.correct,
             "accuracy": self.accuracy,
+            "accuracy_ci95": [lo, hi],
+            "correct_strict": strict,
+            "accuracy_strict": strict / self.n if self.n else 0.0,
+            "accuracy_strict_ci95": [slo, shi],
             "iou": "exact polygon intersection (not rasterised)",
             "criterion": "IoU > 0.25 and |angle difference mod pi| < 30 deg, top-1 (eq. 8)",
+            "criterion_strict": "IoU > 0.5 and < 15 deg",
+            "jaw": (
+                "the gripper's 70 mm at the grasp's depth"
+                if self.protocol == "project"
+                else "half the opening (GG-CNN's convention)"
+            ),
+            "indices": list(self.indices),
+            "per_sample": [int(v) for v in self.outcomes],
+            "per_sample_strict": [int(v) for v in self.outcomes_strict],
         }
 
 
@@ -56,13 +82,56 @@ def predicted_grasp(
     gripper: GripperSpec,
 ) -> Grasp:
     """The eq. 8 grasp, with the jaw size from the gripper when intrinsics and depth exist."""
-    g = best_grasp(maps, post)
+    return with_gripper_jaw(best_grasp(maps, post), depth, fx, fy, gripper)
+
+
+def with_gripper_jaw(g: Grasp, depth, fx, fy, gripper: GripperSpec) -> Grasp:
+    """``g`` with the jaw size of the gripper at the grasp's depth (the project's protocol);
+    unchanged (half the opening) without intrinsics or depth."""
     if depth is not None and fx and fy:
         z = depth_at(depth, g.u, g.v)
         if np.isfinite(z) and z > 0:
             h = metres_to_pixels(gripper.jaw_size_m, g.theta + np.pi / 2, z, fx, fy)
             return Grasp(g.u, g.v, g.theta, g.w, h, g.quality)
     return g
+
+
+def _score(g: Grasp | None, s, dataset, protocol: str, gripper) -> tuple[bool, bool]:
+    """(standard, strict) outcome of a predicted grasp under ``protocol``."""
+    if g is None:
+        return False, False
+    if protocol == "project":
+        depth = s.depth if s.depth is not None else _depth_or_none(dataset, s)
+        g = with_gripper_jaw(g, depth, s.fx, s.fy, gripper)
+    else:
+        g = Grasp(g.u, g.v, g.theta, g.w, g.w / 2.0, g.quality)  # GG-CNN: jaw = opening / 2
+    rect = g.as_array()
+    return bool(is_correct(rect, s.grasps)), bool(
+        is_correct(rect, s.grasps, STRICT_IOU, STRICT_ANGLE_RAD)
+    )
+
+
+def evaluate_depth_rule(
+    dataset: GraspDataset,
+    indices: list[int],
+    split: str = "",
+    protocol: str = "project",
+    gripper: GripperSpec | None = None,
+) -> EvalResult:
+    """The non-learned baseline (des_lgcnn_grasp.depth_rule) by the same evaluator."""
+    from .depth_rule import depth_rule_grasp
+
+    if protocol not in PROTOCOLS:
+        raise ValueError(f"protocol must be one of {PROTOCOLS}")
+    gripper = gripper or GripperSpec()
+    outcomes, strict = [], []
+    for i in indices:
+        s = dataset.sample(i, "d")
+        ok, ok_strict = _score(depth_rule_grasp(s.depth), s, dataset, protocol, gripper)
+        outcomes.append(ok)
+        strict.append(ok_strict)
+    return EvalResult("depth_rule", "d", split, len(indices), sum(outcomes), protocol,
+                      tuple(outcomes), tuple(strict), tuple(indices))  # fmt: skip
 
 
 @torch.no_grad()
@@ -75,8 +144,13 @@ def evaluate(
     gripper: GripperSpec | None = None,
     batch_size: int = 16,
     progress: bool = False,
+    protocol: str = "project",
 ) -> EvalResult:
-    """Top-1 accuracy of ``model`` over ``indices`` of ``dataset``."""
+    """Top-1 accuracy of ``model`` over ``indices`` of ``dataset`` under ``protocol``
+    (``project``: the gripper's jaw at the grasp's depth; ``ggcnn``: half the opening), with
+    the strict criterion and the per-image outcomes (for paired tests between rows)."""
+    if protocol not in PROTOCOLS:
+        raise ValueError(f"protocol must be one of {PROTOCOLS}")
     post = post or PostprocessConfig()
     gripper = gripper or GripperSpec()
     cfg = model.config
@@ -88,7 +162,7 @@ def evaluate(
         raise ValueError(f"split '{split}' has no images")
     was_training = model.training
     model.eval()
-    correct = 0
+    outcomes, strict = [], []
     from tqdm import tqdm
 
     bar = tqdm(total=len(indices), desc=f"eval {split}", unit="img", disable=not progress)
@@ -102,13 +176,14 @@ def evaluate(
             maps = process_maps(
                 *(o[j, 0] for o in outputs), width_scale_px=cfg.width_scale_px, config=post
             )
-            depth = s.depth if s.depth is not None else _depth_or_none(dataset, s)
-            g = predicted_grasp(maps, depth, s.fx, s.fy, post, gripper)
-            correct += bool(is_correct(g.as_array(), s.grasps))
+            ok, ok_strict = _score(best_grasp(maps, post), s, dataset, protocol, gripper)
+            outcomes.append(ok)
+            strict.append(ok_strict)
         bar.update(len(samples))
     bar.close()
     model.train(was_training)
-    return EvalResult(cfg.name, cfg.modality, split, len(indices), correct)
+    return EvalResult(cfg.name, cfg.modality, split, len(indices), sum(outcomes), protocol,
+                      tuple(outcomes), tuple(strict), tuple(indices))  # fmt: skip
 
 
 def _depth_or_none(dataset: GraspDataset, sample) -> np.ndarray | None:

@@ -10,7 +10,8 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-_LABELS = {"des_lgcnn": "DES-LGCNN", "ggcnn2": "GG-CNN2", "grconvnet": "GR-ConvNet"}
+_LABELS = {"des_lgcnn": "DES-LGCNN", "ggcnn2": "GG-CNN2", "grconvnet": "GR-ConvNet",
+           "depth_rule": "non-learned depth rule"}  # fmt: skip
 
 
 def collect(evals_dir: str | Path, bench_json: str | Path | None) -> list[dict]:
@@ -24,16 +25,22 @@ def collect(evals_dir: str | Path, bench_json: str | Path | None) -> list[dict]:
         for key in ("model", "modality", "split", "n", "accuracy"):
             if key not in e:
                 raise ValueError(f"{f}: missing '{key}' (not a des_lgcnn eval result)")
+        protocol = e.get("protocol", "project")
         row = rows.setdefault(
-            (e["model"], e["modality"]), {"name": e["model"], "modality": e["modality"]}
+            (e["model"], e["modality"], protocol),
+            {"name": e["model"], "modality": e["modality"], "protocol": protocol},
         )
-        row[e["split"]] = e["accuracy"]
-        row[f"{e['split']}_n"] = e["n"]
+        split = e["split"]
+        row[split] = e["accuracy"]
+        row[f"{split}_n"] = e["n"]
+        if "accuracy_ci95" in e:
+            row[f"{split}_ci"] = e["accuracy_ci95"]
+            row[f"{split}_strict"] = e["accuracy_strict"]
+            row[f"{split}_outcomes"] = dict(zip(e["indices"], e["per_sample"], strict=True))
     if bench_json is not None:
         bench = json.loads(Path(bench_json).read_text())
         for b in bench["networks"]:
-            row = rows.get((b["name"], b["modality"]))
-            if row is not None:
+            for row in [r for k, r in rows.items() if k[:2] == (b["name"], b["modality"])]:
                 row.update(
                     params=b["params"],
                     gflops=b["gflops"],
@@ -41,25 +48,73 @@ def collect(evals_dir: str | Path, bench_json: str | Path | None) -> list[dict]:
                     torch_ms=b["torch_ms_median"],
                     input_size=b["input_size"],
                 )
-    return sorted(rows.values(), key=lambda r: (r["name"] != "des_lgcnn", r["name"], r["modality"]))
+    return sorted(
+        rows.values(),
+        key=lambda r: (r["protocol"], r["name"] != "des_lgcnn", r["name"], r["modality"]),
+    )
+
+
+def paired_tests(rows: list[dict]) -> list[dict]:
+    """McNemar p-values of every row against the first DES-LGCNN row of its protocol, per split,
+    over the images both were scored on."""
+    from quadruped_grasp.stats import mcnemar_p
+
+    out = []
+    for protocol in sorted({r["protocol"] for r in rows}):
+        group = [r for r in rows if r["protocol"] == protocol]
+        ref = next((r for r in group if r["name"] == "des_lgcnn"), None)
+        for r in group:
+            if r is ref or ref is None:
+                continue
+            for split in ("iw", "ow"):
+                a, b = ref.get(f"{split}_outcomes"), r.get(f"{split}_outcomes")
+                if not a or not b:
+                    continue
+                shared = sorted(set(a) & set(b))
+                if shared:
+                    p = mcnemar_p([bool(a[i]) for i in shared], [bool(b[i]) for i in shared])
+                    out.append({"protocol": protocol, "split": split, "n": len(shared), "p": p,
+                                "a": _label(ref), "b": _label(r)})  # fmt: skip
+    return out
+
+
+def _label(r: dict) -> str:
+    return f"{_LABELS.get(r['name'], r['name'])} {r['modality'].upper()}"
 
 
 def markdown(rows: list[dict]) -> str:
     def pct(r, k):
-        return f"{100 * r[k]:.2f} (n={r[k + '_n']})" if k in r else "-"
+        if k not in r:
+            return "-"
+        ci = r.get(f"{k}_ci")
+        text = f"{100 * r[k]:.1f}"
+        if ci is not None:
+            text += f" [{100 * ci[0]:.1f}, {100 * ci[1]:.1f}]"
+        if f"{k}_strict" in r:
+            text += f"; strict {100 * r[k + '_strict']:.1f}"
+        return f"{text} (n={r[k + '_n']})"
 
     def num(r, k, fmt):
         return format(r[k], fmt) if k in r else "-"
 
     lines = [
-        "| network | input | IW (%) | OW (%) | params | GFLOPs | ONNX ms | torch ms |",
-        "|---|---|---|---|---|---|---|---|",
+        "| network | protocol | input | IW % [95 % CI]; strict | OW % [95 % CI]; strict | params "
+        "| GFLOPs | ONNX ms | torch ms |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
-        name = f"{_LABELS.get(r['name'], r['name'])} {r['modality'].upper()}"
         lines.append(
-            f"| {name} | {num(r, 'input_size', 'd')} | {pct(r, 'iw')} | {pct(r, 'ow')} | "
-            f"{num(r, 'params', ',d')} | {num(r, 'gflops', '.3f')} | {num(r, 'onnx_ms', '.2f')} | "
-            f"{num(r, 'torch_ms', '.2f')} |"
+            f"| {_label(r)} | {r['protocol']} | {num(r, 'input_size', 'd')} | {pct(r, 'iw')} | "
+            f"{pct(r, 'ow')} | {num(r, 'params', ',d')} | {num(r, 'gflops', '.3f')} | "
+            f"{num(r, 'onnx_ms', '.2f')} | {num(r, 'torch_ms', '.2f')} |"
         )
+    tests = paired_tests(rows)
+    if tests:
+        lines += ["", "Paired McNemar tests against DES-LGCNN (same images):", "",
+                  "| protocol | split | rows | images | p |", "|---|---|---|---|---|"]  # fmt: skip
+        lines += [f"| {t['protocol']} | {t['split'].upper()} | {t['a']} vs {t['b']} | {t['n']} | "
+                  f"{t['p']:.3g} |" for t in tests]  # fmt: skip
+    lines.append("")
+    lines.append("Strict: IoU > 0.5 and < 15 deg. project: the gripper's 70 mm jaw at the grasp's "
+                 "depth; ggcnn: jaw = opening / 2.")  # fmt: skip
     return "\n".join(lines) + "\n"

@@ -1,51 +1,14 @@
-"""Confidence intervals for the benchmarks (no SciPy needed): every rate and mean a benchmark
-reports comes with its 95 % interval, so two figures can be told apart or not.
-
-- ``wilson_interval(k, n)``: a success rate k / n (Wilson score interval; sound at 0 and n,
-  where the normal approximation collapses to a point);
-- ``bootstrap_interval(values, statistic)``: a mean or median (percentile bootstrap, a fixed
-  seed, so the same values always give the same interval).
-"""
+"""``python -m grasp_eval.stats results/scenarios*.json``: the scenario tables with 95 %
+intervals. The intervals and tests themselves are the contract's (quadruped_grasp.stats), so
+perception's evaluator uses the same ones."""
 
 from __future__ import annotations
 
-import math
-from collections.abc import Callable, Sequence
-
 import numpy as np
 
-Z95 = 1.959963984540054
+from quadruped_grasp.stats import Z95, bootstrap_interval, mcnemar_p, wilson_interval
 
-
-def wilson_interval(k: int, n: int, z: float = Z95) -> tuple[float, float]:
-    if n <= 0:
-        return (math.nan, math.nan)
-    if not 0 <= k <= n:
-        raise ValueError(f"k = {k} successes out of n = {n}")
-    p = k / n
-    denom = 1.0 + z * z / n
-    centre = (p + z * z / (2 * n)) / denom
-    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / denom
-    return (max(0.0, centre - half), min(1.0, centre + half))
-
-
-def bootstrap_interval(
-    values: Sequence[float],
-    statistic: Callable[[np.ndarray], float] = np.mean,
-    level: float = 0.95,
-    resamples: int = 4000,
-    seed: int = 0,
-) -> tuple[float, float]:
-    x = np.asarray([v for v in values if v is not None and math.isfinite(v)], dtype=float)
-    if x.size == 0:
-        return (math.nan, math.nan)
-    if x.size == 1:
-        return (float(x[0]), float(x[0]))
-    rng = np.random.default_rng(seed)
-    idx = rng.integers(0, x.size, size=(resamples, x.size))
-    stats = np.apply_along_axis(statistic, 1, x[idx])
-    a = (1.0 - level) / 2.0
-    return (float(np.quantile(stats, a)), float(np.quantile(stats, 1.0 - a)))
+__all__ = ["Z95", "bootstrap_interval", "mcnemar_p", "wilson_interval", "scenario_table", "main"]
 
 
 def scenario_table(bench: dict) -> str:

@@ -205,8 +205,19 @@ def test_results_table_from_json(tmp_path):
     (tmp_path / "bench.json").write_text(json.dumps(bench))
     text = markdown(collect(tmp_path, tmp_path / "bench.json"))
     assert (
-        "| DES-LGCNN RGBD | 128 | 95.00 (n=100) | 90.00 (n=100) | 5 | 0.800 | 4.00 | 9.00 |" in text
+        "| DES-LGCNN RGBD | project | 128 | 95.0 (n=100) | 90.0 (n=100) | 5 | 0.800 | 4.00 | 9.00 |"
+        in text
     )
+    # a current eval file: intervals, the strict row and a paired test against DES-LGCNN
+    for name, hits in (("des_lgcnn", [1] * 9 + [0]), ("depth_rule", [1] * 3 + [0] * 7)):
+        e = {"model": name, "modality": "rgbd" if name == "des_lgcnn" else "d", "split": "iw",
+             "n": 10, "accuracy": sum(hits) / 10, "accuracy_ci95": [0.1, 0.9],
+             "accuracy_strict": 0.1, "protocol": "ggcnn", "indices": list(range(10)),
+             "per_sample": hits}  # fmt: skip
+        (tmp_path / f"eval_{name}_ggcnn_iw.json").write_text(json.dumps(e))
+    text = markdown(collect(tmp_path, None))
+    assert "| non-learned depth rule D | ggcnn |" in text and "[10.0, 90.0]; strict 10.0" in text
+    assert "| ggcnn | IW | DES-LGCNN RGBD vs non-learned depth rule D | 10 | 0.0312 |" in text
     (tmp_path / "eval_bad.json").write_text("{}")
     with pytest.raises(ValueError, match="missing"):
         collect(tmp_path, None)
