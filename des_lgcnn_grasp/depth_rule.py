@@ -1,8 +1,8 @@
 """The strongest simple rule for a top-down grasp: no learning (issue 16's baseline row).
 
-Fit the table plane to the depth of the image border (least squares z = a u + b v + c, the
-border being table where the object sits inside), keep the pixels standing more than 4 mm
-above it, take the largest connected blob, and grasp across its minor axis at its centroid,
+Fit the table plane to the depth of the image border (the border being table where the object
+sits inside; for a pinhole camera a plane's inverse depth is linear in the pixel, 1/z = a u + b v
++ c, which holds at any camera tilt), keep the pixels standing more than 4 mm above it, take the largest connected blob, and grasp across its minor axis at its centroid,
 the jaw opening the blob's extent along that axis plus a margin. A learned grasp detector
 earns its place only by beating this on the same evaluator (``des_lgcnn eval --baseline
 depth-rule``).
@@ -15,13 +15,16 @@ import numpy as np
 
 from .grasp import Grasp, wrap_jaw_angle
 
+# Tuned on a set of its own (des_lgcnn dataset --n 120 --seed 7), never on an evaluation set:
+# 4 mm and 1.3 gave 97.5 % (GG-CNN protocol) and 100 % (project) there; wider openings trade
+# the strict criterion for the standard one.
 HEIGHT_THRESHOLD_M = 0.004
 BORDER_PX = 4
-WIDTH_MARGIN = 1.2  # the opening: the blob's extent across the grasp times this
+WIDTH_MARGIN = 1.3  # the opening: the blob's extent across the grasp times this
 
 
 def table_plane(depth: np.ndarray, border: int = BORDER_PX) -> np.ndarray | None:
-    """(a, b, c) of z = a u + b v + c from the border's valid depth; None without enough."""
+    """(a, b, c) of 1/z = a u + b v + c from the border's valid depth; None without enough."""
     h, w = depth.shape
     mask = np.zeros_like(depth, dtype=bool)
     mask[:border], mask[-border:], mask[:, :border], mask[:, -border:] = True, True, True, True
@@ -30,7 +33,7 @@ def table_plane(depth: np.ndarray, border: int = BORDER_PX) -> np.ndarray | None
         return None
     v, u = np.nonzero(mask)
     a = np.stack([u, v, np.ones_like(u)], axis=1).astype(float)
-    coef, *_ = np.linalg.lstsq(a, depth[mask].astype(float), rcond=None)
+    coef, *_ = np.linalg.lstsq(a, 1.0 / depth[mask].astype(float), rcond=None)
     return coef
 
 
@@ -41,7 +44,9 @@ def depth_rule_grasp(depth: np.ndarray) -> Grasp | None:
         return None
     h, w = depth.shape
     vv, uu = np.mgrid[0:h, 0:w]
-    table = plane[0] * uu + plane[1] * vv + plane[2]
+    inverse = plane[0] * uu + plane[1] * vv + plane[2]
+    with np.errstate(divide="ignore"):
+        table = np.where(inverse > 0, 1.0 / inverse, np.inf)
     valid = np.isfinite(depth) & (depth > 0)
     above = valid & (table - depth > HEIGHT_THRESHOLD_M)
     count, labels, stats, _ = cv2.connectedComponentsWithStats(above.astype(np.uint8), 8)

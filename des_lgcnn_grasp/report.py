@@ -50,19 +50,28 @@ def collect(evals_dir: str | Path, bench_json: str | Path | None) -> list[dict]:
                 )
     return sorted(
         rows.values(),
-        key=lambda r: (r["protocol"], r["name"] != "des_lgcnn", r["name"], r["modality"]),
+        key=lambda r: (
+            r["protocol"],
+            r["name"] != "des_lgcnn",
+            r["name"],
+            r["modality"] != "rgbd",
+            r["modality"],
+        ),  # fmt: skip
     )
 
 
 def paired_tests(rows: list[dict]) -> list[dict]:
-    """McNemar p-values of every row against the first DES-LGCNN row of its protocol, per split,
-    over the images both were scored on."""
+    """McNemar p-values of every row against DES-LGCNN RGB-D (else the first DES-LGCNN row) of
+    its protocol, per split, over the images both were scored on."""
     from quadruped_grasp.stats import mcnemar_p
 
     out = []
     for protocol in sorted({r["protocol"] for r in rows}):
         group = [r for r in rows if r["protocol"] == protocol]
-        ref = next((r for r in group if r["name"] == "des_lgcnn"), None)
+        ref = next(
+            (r for r in group if (r["name"], r["modality"]) == ("des_lgcnn", "rgbd")),
+            next((r for r in group if r["name"] == "des_lgcnn"), None),
+        )
         for r in group:
             if r is ref or ref is None:
                 continue

@@ -19,9 +19,9 @@ SIZE = 64
 
 def test_the_rule_grasps_a_bar_across_its_short_side_on_a_tilted_table():
     v, u = np.mgrid[0:96, 0:96].astype(float)
-    depth = 0.60 + 0.0004 * u - 0.0002 * v  # a tilted table
+    depth = 1.0 / (1.6 + 0.002 * u - 0.001 * v)  # a tilted table: inverse depth linear
     a, b, c = table_plane(depth)
-    assert (a, b, c) == pytest.approx((0.0004, -0.0002, 0.60), abs=1e-9)
+    assert (a, b, c) == pytest.approx((0.002, -0.001, 1.6), abs=1e-9)
     # a bar 40 x 10 px, 3 cm high, its long side along a 30 deg line
     t = np.deg2rad(30.0)
     along = (u - 50) * np.cos(t) + (v - 40) * np.sin(t)
@@ -32,7 +32,8 @@ def test_the_rule_grasps_a_bar_across_its_short_side_on_a_tilted_table():
     assert (g.u, g.v) == pytest.approx((50, 40), abs=1.0)
     assert angle_difference(g.theta, t + np.pi / 2) < np.deg2rad(3)  # across the bar
     assert 10 <= g.w <= 15  # its 10 px width and the margin
-    flat = 0.60 + 0.0 * u
+    flat = depth.copy()
+    flat[bar] += 0.03
     assert depth_rule_grasp(flat) is None  # nothing stands out
 
 
