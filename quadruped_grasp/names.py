@@ -45,6 +45,7 @@ JTP_PHASE_EVENT = "jtp/phase_event"
 SIM_TARGET_POSE = "sim/target_pose"
 SIM_BASE_POSE = "sim/base_pose"
 SIM_RESET = "sim/reset"
+ODOM = "odom"  # nav_msgs/Odometry, odom -> base_link: the legs' odometry (leg_controller)
 IMU = "imu/data"  # sensor_msgs/Imu at base_link, with every joint state (sim_bridge; a robot's IMU)
 SIM_MARKERS = "sim/markers"  # visualization_msgs/MarkerArray: the scene's geoms in base_link
 ROBOT_DESCRIPTION = "robot_description"  # std_msgs/String, transient local: the URDF
@@ -85,6 +86,7 @@ ALL_JOINTS = (*LEG_JOINTS, *ARM_CONTROLLER_JOINTS)
 
 # Frames.
 WORLD_FRAME = "world"
+ODOM_FRAME = "odom"  # where the legs' odometry starts (REP-105)
 BASE_FRAME = "base_link"
 ARM_BASE_FRAME = "arm_base_link"
 EE_FRAME = "ee_link"

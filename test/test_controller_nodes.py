@@ -71,7 +71,7 @@ class Rig:
         has_leg = any(isinstance(c, LegControllerNode) for c in self.controllers)
         has_arm = any(isinstance(c, ArmControllerNode) for c in self.controllers)
         return (
-            self.states.get_subscription_count() == n
+            self.states.get_subscription_count() >= n  # the leg controller: 2 (odometry)
             and (not has_leg or self.leg_traj.get_subscription_count() == 1)
             and (not has_leg or self._command_subs[names.LEG_COMMANDS].get_publisher_count() == 1)
             and (not has_arm or self.arm_traj.get_subscription_count() == 1)
@@ -338,5 +338,48 @@ def test_controller_state_publishes_reference_feedback_and_error(rclpy_context):
         assert list(ref.name) == list(names.ARM_CONTROLLER_JOINTS)
         assert np.allclose(np.subtract(ref.position, fb.position), err.position)
         assert [m.header.stamp.nanosec for m in got["feedback"]] == [0, 20_000_000, 40_000_000]
+    finally:
+        rig.close()
+
+
+def test_the_leg_controller_publishes_leg_odometry_from_joints_and_imu(rclpy_context):
+    """odom (nav_msgs/Odometry, odom -> base_link) from the leg joints and the IMU only: a
+    torso shift over planted feet, given as joint states, comes out as the shift."""
+    from nav_msgs.msg import Odometry
+    from rclpy.qos import qos_profile_sensor_data
+    from sensor_msgs.msg import Imu
+
+    from quadruped_grasp.leg_kinematics import (
+        TorsoPose,
+        default_leg_geometry,
+        legs_for_torso_pose,
+    )
+
+    node = LegControllerNode(
+        context=rclpy_context, parameter_overrides=overrides(names.LEG_CONTROLLER_NODE)
+    )
+    rig = Rig(rclpy_context, node)
+    imu = rig.node.create_publisher(Imu, names.IMU, qos_profile_sensor_data)
+    got = []
+    rig.node.create_subscription(Odometry, names.ODOM, got.append, RELIABLE)
+    try:
+        assert rig.until(rig.connected)
+        assert rig.until(lambda: node.odom_pub.get_subscription_count() > 0)
+        assert rig.until(lambda: imu.get_subscription_count() > 0)
+        level = Imu()
+        level.orientation.w = 1.0
+        imu.publish(level)
+        assert rig.until(lambda: node._imu_orientation is not None)
+        geom, stand = default_leg_geometry(), dict(rig.pose)
+        for k in range(11):  # 0 .. 4 cm forward, 2 cm down, every 20 ms of state time
+            pose = TorsoPose(x=0.004 * k, z=-0.002 * k)
+            rig.pose = {**stand, **legs_for_torso_pose(geom, stand, pose)}
+            rig.states.publish(rig.state(1.0 + 0.02 * k))
+            assert rig.until(lambda k=k: len(got) == k + 1, 5.0)
+        last = got[-1]
+        assert (last.header.frame_id, last.child_frame_id) == ("odom", "base_link")
+        p = last.pose.pose.position
+        assert (p.x, p.y, p.z) == pytest.approx((0.04, 0.0, -0.02), abs=1e-6)
+        assert last.twist.twist.linear.x == pytest.approx(0.004 / 0.02, rel=1e-3)
     finally:
         rig.close()
