@@ -284,3 +284,14 @@ def static_margin(
     com_now = rotation @ com + shift
     feet = feet_in_base(geom, joint_positions)
     return support_margin(np.array([f[:2] for f in feet.values()]), com_now[:2])
+
+
+def legs_for_feet(geom: LegGeometry, feet: Mapping[str, np.ndarray]) -> dict[str, float]:
+    """The 12 leg joints putting each foot at ``feet[leg]`` (base_link): the one leg IK."""
+    out = {}
+    for leg, foot in feet.items():
+        hip = np.asarray(foot, dtype=float) - np.asarray(geom.hip_position[leg])
+        out[f"{leg}_haa"], out[f"{leg}_hfe"], out[f"{leg}_kfe"] = leg_joints_for_foot(
+            geom, leg, hip
+        )
+    return out

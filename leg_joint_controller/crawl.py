@@ -1,0 +1,154 @@
+"""A statically stable crawl (issue 18, item 2, its planner): foot positions from a base
+velocity command, one leg in the air at a time, the body swaying away from the lifting leg first
+so that the centre of mass stays inside the three feet on the ground.
+
+The cycle has four slots, one per leg in the crawl order (LH, LF, RH, RF). Each slot starts
+with all four feet down while the body moves to that leg's sway offset (``shift_fraction`` of
+the slot), then the leg swings: lifted ``step_height`` on a sine arc to its touch-down point,
+the neutral point of the coming stance ahead by half a stride (Raibert's rule, v * T_stance / 2).
+The body moves at the commanded (vx, vy, yaw rate) all the time; feet on the ground stay where
+they are in the world. ``step`` returns the feet in base_link (the leg IK turns them into joint
+references for the leg PID controller), the stance set (for the odometry) and the planned
+body pose. A zero command does not step: the robot stands still.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from quadruped_grasp import names
+from quadruped_grasp.leg_kinematics import LegGeometry, legs_for_feet
+
+CRAWL_ORDER = ("lh", "lf", "rh", "rf")
+
+
+@dataclass(frozen=True)
+class CrawlConfig:
+    period: float = 2.4  # s, one cycle: each leg steps once
+    step_height: float = 0.06  # m
+    sway: float = 0.11  # m, the body's offset away from the lifting leg (>= 3.9 cm margin)
+    shift_fraction: float = 0.3  # of a slot: four feet down while the body sways
+    # strides (speed x period) the legs reach: 0.29 m along, 0.12 m across (the HAA range),
+    # 0.24 rad of turn a cycle
+    max_speed: float = 0.12  # m/s, forward and back
+    max_lateral_speed: float = 0.05  # m/s
+    max_yaw_rate: float = 0.1  # rad/s
+
+
+@dataclass
+class CrawlState:
+    t: float = 0.0
+    body: np.ndarray = field(default_factory=lambda: np.zeros(3))  # x, y, yaw (gait's world)
+    feet: dict[str, np.ndarray] = field(default_factory=dict)  # world, each foot (x, y, z)
+    swing: str | None = None
+    lift_off: np.ndarray | None = None
+    touch_down: np.ndarray | None = None
+    slot: int = -1
+    sway: np.ndarray = field(default_factory=lambda: np.zeros(2))  # base frame offset now
+    sway_from: np.ndarray = field(default_factory=lambda: np.zeros(2))  # at the slot's start
+
+
+def _rot(yaw: float) -> np.ndarray:
+    c, s = math.cos(yaw), math.sin(yaw)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+class CrawlGait:
+    def __init__(self, geom: LegGeometry, nominal_feet: dict[str, np.ndarray],
+                 config: CrawlConfig | None = None, com_xy=(0.0, 0.0)):  # fmt: skip
+        """``com_xy``: the robot's centre of mass in base_link (the sway moves it, not the
+        base's origin, away from the lifting leg)."""
+        self.geom = geom
+        self.com_xy = np.asarray(com_xy, dtype=float)
+        self.config = config or CrawlConfig()
+        self.nominal = {leg: np.asarray(p, dtype=float) for leg, p in nominal_feet.items()}
+        self.centre = np.mean([p for p in self.nominal.values()], axis=0)
+        self.state = CrawlState(feet={leg: p.copy() for leg, p in self.nominal.items()})
+        self.cmd = np.zeros(3)
+
+    # --- the command ---------------------------------------------------------------------------
+    def command(self, vx: float, vy: float, yaw_rate: float) -> None:
+        """/cmd_vel's linear.x, linear.y, angular.z, clamped to the crawl's limits."""
+        c = self.config
+        if not all(math.isfinite(v) for v in (vx, vy, yaw_rate)):
+            raise ValueError("a velocity command must be finite")
+        self.cmd = np.array([
+            float(np.clip(vx, -c.max_speed, c.max_speed)),
+            float(np.clip(vy, -c.max_lateral_speed, c.max_lateral_speed)),
+            float(np.clip(yaw_rate, -c.max_yaw_rate, c.max_yaw_rate)),
+        ])  # fmt: skip
+
+    @property
+    def walking(self) -> bool:
+        return bool(np.any(self.cmd != 0.0)) or self.state.swing is not None
+
+    # --- the cycle -----------------------------------------------------------------------------
+    def sway_target(self, leg: str) -> np.ndarray:
+        """The body's offset (base frame, x, y) while ``leg`` swings: the centre of mass
+        ``sway`` from the feet's centre, away from that leg."""
+        d = self.centre[:2] - self.nominal[leg][:2]
+        return self.centre[:2] + self.config.sway * d / np.linalg.norm(d) - self.com_xy
+
+    def _slot(self, t: float) -> tuple[int, float]:
+        slot_time = self.config.period / 4.0
+        k = int(t // slot_time) % 4
+        return k, (t % slot_time) / slot_time
+
+    def step(self, dt: float) -> tuple[dict[str, np.ndarray], set[str], np.ndarray]:
+        """Advance ``dt`` s: (feet in base_link, legs on the ground, body pose x, y, yaw)."""
+        s, c = self.state, self.config
+        if not self.walking:
+            return self._feet_in_base(s.sway), set(names.LEGS), s.body.copy()
+        s.t += dt
+        # the body moves at the command (in its own frame), feet on the ground stay
+        yaw = s.body[2]
+        s.body[:2] += (_rot(yaw)[:2, :2] @ self.cmd[:2]) * dt
+        s.body[2] += self.cmd[2] * dt
+        k, phase = self._slot(s.t)
+        leg = CRAWL_ORDER[k]
+        if k != s.slot:  # a new slot: sway from wherever the body is
+            s.slot, s.sway_from = k, s.sway.copy()
+        # the sway: towards this slot's offset during the shift, held while the leg swings
+        now = self.sway_target(leg)
+        a = min(1.0, phase / c.shift_fraction)
+        s.sway = s.sway_from + (now - s.sway_from) * 0.5 * (1 - math.cos(math.pi * a))
+        sway = s.sway
+        if phase >= c.shift_fraction:
+            if s.swing != leg:  # lift-off: aim at the neutral point of the coming stance
+                s.swing = leg
+                s.lift_off = s.feet[leg].copy()
+                swing_time = (1 - c.shift_fraction) * c.period / 4.0
+                stance_time = c.period - swing_time
+                ahead = swing_time + stance_time / 2.0  # body travel until mid-stance
+                future_yaw = s.body[2] + self.cmd[2] * ahead
+                future_xy = s.body[:2] + (_rot(s.body[2])[:2, :2] @ self.cmd[:2]) * ahead
+                nominal = _rot(future_yaw) @ self.nominal[leg]
+                s.touch_down = np.array([future_xy[0], future_xy[1], 0.0]) + nominal
+                s.touch_down[2] = self.nominal[leg][2]
+            u = (phase - c.shift_fraction) / (1 - c.shift_fraction)
+            w = 0.5 * (1 - math.cos(math.pi * u))  # horizontal: smooth start and stop
+            foot = s.lift_off + (s.touch_down - s.lift_off) * w
+            foot[2] = s.lift_off[2] + (s.touch_down[2] - s.lift_off[2]) * w
+            foot[2] += c.step_height * math.sin(math.pi * u)
+            s.feet[leg] = foot
+        elif s.swing is not None:  # the slot turned over: the last swing foot is down
+            s.feet[s.swing] = s.touch_down.copy()
+            s.swing = None
+            if not np.any(self.cmd != 0.0):  # stopped: finish here, four feet down
+                s.t, s.slot = 0.0, -1
+        stance = set(names.LEGS) - ({s.swing} if s.swing else set())
+        return self._feet_in_base(sway), stance, s.body.copy()
+
+    def _feet_in_base(self, sway: np.ndarray) -> dict[str, np.ndarray]:
+        s = self.state
+        origin = np.array([s.body[0], s.body[1], 0.0]) + _rot(s.body[2]) @ np.array(
+            [sway[0], sway[1], 0.0]
+        )
+        r = _rot(s.body[2])
+        return {leg: r.T @ (p - origin) for leg, p in s.feet.items()}
+
+    def joints(self, feet_in_base: dict[str, np.ndarray]) -> dict[str, float]:
+        return legs_for_feet(self.geom, feet_in_base)

@@ -1,0 +1,76 @@
+"""The crawl's plan (issue 18, item 2): statically stable all along the cycle, the body goes
+where the command says, every foot reachable by the leg IK, and a zero command stands still.
+(The closed loop in MuJoCo through the leg PID controllers is not built yet.)"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from leg_joint_controller.crawl import CrawlGait
+from quadruped_grasp import names
+from quadruped_grasp.leg_kinematics import default_leg_geometry, feet_in_base, support_margin
+from quadruped_grasp.robot_model import standing_joint_positions
+
+DT = 0.005
+MARGIN_M = 0.03  # the stated static-stability margin
+
+
+def _com_xy() -> np.ndarray:
+    """The whole robot's centre of mass in base_link, standing, arm at home (3.6 cm forward;
+    the legs' own motion moves it by millimetres)."""
+    import pinocchio as pin
+
+    from quadruped_grasp.robot_model import RobotModel
+
+    robot = RobotModel()
+    q = robot.q_from_joints(standing_joint_positions())
+    return pin.centerOfMass(robot.model, robot.model.createData(), q)[:2]
+
+
+COM_XY = _com_xy()
+
+
+@pytest.fixture
+def gait():
+    geom = default_leg_geometry()
+    return CrawlGait(geom, feet_in_base(geom, standing_joint_positions()), com_xy=COM_XY)
+
+
+def _walk(gait, seconds, cmd):
+    gait.command(*cmd)
+    worst, body = np.inf, None
+    for _ in range(round(seconds / DT)):
+        feet, stance, body = gait.step(DT)
+        gait.joints(feet)  # every foot reachable: the IK raises otherwise
+        # the COM's margin to the polygon of the feet on the ground
+        pts = np.array([feet[leg][:2] for leg in names.LEGS if leg in stance])
+        worst = min(worst, support_margin(pts, COM_XY))
+    return worst, body
+
+
+@pytest.mark.parametrize("cmd", [(0.12, 0.0, 0.0), (-0.1, 0.0, 0.0), (0.0, 0.05, 0.0),
+                                 (0.0, 0.0, 0.1), (0.08, 0.0, 0.08)])  # fmt: skip
+def test_the_crawl_is_statically_stable_all_along_and_goes_where_told(gait, cmd):
+    worst, body = _walk(gait, 2 * gait.config.period, cmd)
+    assert worst >= MARGIN_M, f"COM {worst * 100:.1f} cm from the support polygon's edge"
+    t = 2 * gait.config.period
+    if cmd[2] == 0.0:
+        assert body[:2] == pytest.approx(np.array(cmd[:2]) * t, abs=1e-9)
+    assert body[2] == pytest.approx(cmd[2] * t, abs=1e-9)
+
+
+def test_a_zero_command_stands_still(gait):
+    feet0 = gait.step(DT)[0]
+    _, body = _walk(gait, 3.0, (0.0, 0.0, 0.0))
+    feet, stance, _ = gait.step(DT)
+    assert stance == set(names.LEGS) and np.allclose(body, 0.0)
+    assert all(np.allclose(feet[leg], feet0[leg]) for leg in names.LEGS)
+
+
+def test_commands_are_clamped_and_checked(gait):
+    gait.command(5.0, 0.0, 9.0)
+    assert gait.cmd[0] == pytest.approx(gait.config.max_speed)
+    assert gait.cmd[2] == pytest.approx(gait.config.max_yaw_rate)
+    with pytest.raises(ValueError):
+        gait.command(float("nan"), 0.0, 0.0)
