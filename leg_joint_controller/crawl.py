@@ -27,15 +27,15 @@ CRAWL_ORDER = ("lh", "lf", "rh", "rf")
 
 @dataclass(frozen=True)
 class CrawlConfig:
-    period: float = 2.4  # s, one cycle: each leg steps once
+    period: float = 4.8  # s, one cycle: each leg steps once
     step_height: float = 0.06  # m
-    sway: float = 0.11  # m, the body's offset away from the lifting leg (>= 3.9 cm margin)
-    shift_fraction: float = 0.3  # of a slot: four feet down while the body sways
-    # strides (speed x period) the legs reach: 0.29 m along, 0.12 m across (the HAA range),
+    sway: float = 0.11  # m, the COM's lateral offset away from the lifting leg's side
+    shift_fraction: float = 0.5  # of a slot: four feet down while the body sways
+    # strides (speed x period) the legs reach: 0.26 m along, 0.12 m across (the HAA range),
     # 0.24 rad of turn a cycle
-    max_speed: float = 0.12  # m/s, forward and back
-    max_lateral_speed: float = 0.05  # m/s
-    max_yaw_rate: float = 0.1  # rad/s
+    max_speed: float = 0.055  # m/s, forward and back
+    max_lateral_speed: float = 0.025  # m/s
+    max_yaw_rate: float = 0.05  # rad/s
 
 
 @dataclass
@@ -88,9 +88,10 @@ class CrawlGait:
     # --- the cycle -----------------------------------------------------------------------------
     def sway_target(self, leg: str) -> np.ndarray:
         """The body's offset (base frame, x, y) while ``leg`` swings: the centre of mass
-        ``sway`` from the feet's centre, away from that leg."""
-        d = self.centre[:2] - self.nominal[leg][:2]
-        return self.centre[:2] + self.config.sway * d / np.linalg.norm(d) - self.com_xy
+        ``sway`` to the side away from that leg's (both legs of a side step in a row in the
+        crawl order, so the body crosses over only twice a cycle)."""
+        side = math.copysign(1.0, self.nominal[leg][1] - self.centre[1])
+        return self.centre[:2] + np.array([0.0, -side * self.config.sway]) - self.com_xy
 
     def _slot(self, t: float) -> tuple[int, float]:
         slot_time = self.config.period / 4.0
