@@ -54,6 +54,7 @@ from quadruped_grasp.params import declare_config
 from quadruped_grasp.qos import LATEST, RELIABLE
 from quadruped_grasp.robot_model import JointLimits, RobotModel, standing_joint_positions
 from quadruped_grasp.ros_time import stamp_seconds
+from quadruped_grasp.timeline import TickClock
 
 LOG_THROTTLE_S = 1.0
 CLOCKS_AGREE_S = 1.0  # a state's stamp further than this from the node's clock: another clock
@@ -103,7 +104,8 @@ class JointControllerNode(Node):
             )
             for part in ("reference", "feedback", "error")
         }
-        self._next_state_publish = -float("inf")
+        rate = self.params.state_publish_rate
+        self._state_ticks = TickClock(1.0 / rate) if rate > 0.0 else None
         # The newest state only: a controller that fell behind answers the present.
         self.create_subscription(JointState, names.JOINT_STATES, self._on_joint_state, LATEST)
         self.create_subscription(JointTrajectory, trajectory_topic, self._on_trajectory, RELIABLE)
@@ -265,17 +267,9 @@ class JointControllerNode(Node):
         return None
 
     def _publish_controller_state(self, stamp, t: float, state) -> None:
-        rate = self.params.state_publish_rate
         ctl = self.controller
-        if rate <= 0.0 or ctl.q_ref is None:
+        if self._state_ticks is None or ctl.q_ref is None or not self._state_ticks.due(t):
             return
-        period = 1.0 / rate
-        went_back = self._next_state_publish - t > period + 1e-9  # a reset of time
-        if t + 1e-9 < self._next_state_publish and not went_back:
-            return
-        # on the period's grid from the first state (t + period if behind or time went back)
-        grid = self._next_state_publish + period
-        self._next_state_publish = grid if t < grid <= t + period + 1e-9 else t + period
         q, qd = np.asarray(state.positions), np.asarray(state.velocities)
         for part, (pos, vel) in {
             "reference": (ctl.q_ref, ctl.qd_ref),

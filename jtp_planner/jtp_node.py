@@ -24,7 +24,7 @@ from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 from visualization_msgs.msg import Marker, MarkerArray
 
 from jtp_planner import planner as core
-from jtp_planner.planner import JtpNodeConfig, TickClock
+from jtp_planner.planner import JtpNodeConfig
 from jtp_planner.visuals import PlanVisuals
 from quadruped_grasp import names
 from quadruped_grasp.camera import camera_fovy_deg
@@ -34,6 +34,7 @@ from quadruped_grasp.qos import LATCHED, MARKERS, RELIABLE
 from quadruped_grasp.robot_model import gripper_travel_for_opening
 from quadruped_grasp.ros_entry import spin_node
 from quadruped_grasp.ros_time import duration_msg, stamp_seconds, time_msg
+from quadruped_grasp.timeline import TickClock
 from quadruped_grasp.wire import PlannerEvent, RejectionKind
 
 

@@ -22,6 +22,7 @@ from quadruped_grasp.leg_odometry import LegOdometry
 from quadruped_grasp.qos import LATEST, RELIABLE
 from quadruped_grasp.ros_entry import spin_node
 from quadruped_grasp.ros_time import stamp_seconds
+from quadruped_grasp.timeline import TickClock
 
 
 class LegControllerNode(JointControllerNode):
@@ -45,12 +46,11 @@ class LegControllerNode(JointControllerNode):
         ).value
         if not (isinstance(rate, int | float) and rate >= 0.0):
             raise ValueError(f"parameter 'odom_rate_hz' must be >= 0, got {rate!r}")
-        self.odom_period = 1.0 / rate if rate > 0 else None
+        self.odom_ticks = TickClock(1.0 / rate) if rate > 0 else None
         self.odometry = LegOdometry(default_leg_geometry())
         self._imu_orientation = None
-        self._next_odom = -float("inf")
         self._odom_select = JointStateSelector(names.LEG_JOINTS, names.ALL_JOINTS)
-        if self.odom_period is not None:
+        if self.odom_ticks is not None:
             self.odom_pub = self.create_publisher(Odometry, names.ODOM, RELIABLE)
             self.create_subscription(Imu, names.IMU, self._on_imu, qos_profile_sensor_data)
             self.create_subscription(JointState, names.JOINT_STATES, self._on_odom_state, LATEST)
@@ -65,13 +65,11 @@ class LegControllerNode(JointControllerNode):
         if self._imu_orientation is None:
             return  # no orientation yet: the odometry needs the IMU
         t = stamp_seconds(msg.header.stamp)
-        went_back = t < self._next_odom - 2 * self.odom_period
-        if t + 1e-9 < self._next_odom and not went_back:
-            return
+        if not self.odom_ticks.due(t):
+            return  # 3 states of 4 at 50 Hz: nothing to parse
         state = self._odom_select(msg.name, msg.position, msg.velocity)
         if isinstance(state, str):
             return  # the controller's own subscription counts and logs it
-        self._next_odom = t + self.odom_period
         s = self.odometry.update(t, state.all_positions, self._imu_orientation)
         out = Odometry()
         out.header.stamp = msg.header.stamp

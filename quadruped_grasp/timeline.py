@@ -58,3 +58,28 @@ class Timeline:
     def clear(self) -> None:
         self.newest = None
         self._old.clear()
+
+
+class TickClock:
+    """A rate on the joint states' stamps (jtp's Algorithm-1 ticks, the controllers' state and
+    odometry topics): ``due(stamp)`` is True for the first state at or after each multiple of
+    ``period``. Far behind (a gap in the states) it
+    ticks once and starts afresh, without a burst; time going back (a reset) restarts it."""
+
+    def __init__(self, period: float):
+        if not period > 0.0:
+            raise ValueError(f"tick period must be positive, got {period}")
+        self.period = float(period)
+        self._next: float | None = None
+
+    def due(self, stamp: float) -> bool:
+        if not math.isfinite(stamp):
+            return False
+        if self._next is None or stamp < self._next - 2.0 * self.period:
+            self._next = stamp
+        if stamp < self._next - 1e-9:
+            return False
+        self._next += self.period
+        if stamp >= self._next:
+            self._next = stamp + self.period
+        return True
