@@ -20,7 +20,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from quadruped_grasp import names
-from quadruped_grasp.leg_kinematics import LegGeometry, legs_for_feet
+from quadruped_grasp.leg_kinematics import LegGeometry, legs_for_feet, rotation_rpy
 
 CRAWL_ORDER = ("lh", "lf", "rh", "rf")
 
@@ -52,8 +52,7 @@ class CrawlState:
 
 
 def _rot(yaw: float) -> np.ndarray:
-    c, s = math.cos(yaw), math.sin(yaw)
-    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    return rotation_rpy(0.0, 0.0, yaw)
 
 
 class CrawlGait:

@@ -149,6 +149,15 @@ def leg_joints_for_foot(geom: LegGeometry, leg: str, foot) -> tuple[float, float
     return haa, hfe, kfe
 
 
+def leg_angles(joint_positions: Mapping[str, float], leg: str) -> tuple[float, float, float]:
+    """(haa, hfe, kfe) of ``leg`` from joint positions by name (a missing HAA: 0)."""
+    return (
+        float(joint_positions.get(f"{leg}_haa", 0.0)),
+        float(joint_positions[f"{leg}_hfe"]),
+        float(joint_positions[f"{leg}_kfe"]),
+    )
+
+
 def hip_height_from_joints(geom: LegGeometry, leg: str, haa: float, hfe: float, kfe: float):
     """Forward kinematics of eq. 24-25: the hip height above the ground for one leg."""
     f_z = -geom.l1 * math.cos(hfe) - geom.l2 * math.cos(hfe - kfe)
@@ -161,9 +170,7 @@ def legs_for_hip_height(
     """All 12 leg joints for ``hip_height``, each foot kept where it is (X_lt(t), HAA held)."""
     out = {}
     for leg in names.LEGS:
-        haa = float(joint_positions.get(f"{leg}_haa", 0.0))
-        hfe = float(joint_positions[f"{leg}_hfe"])
-        kfe = float(joint_positions[f"{leg}_kfe"])
+        haa, hfe, kfe = leg_angles(joint_positions, leg)
         out[f"{leg}_haa"], out[f"{leg}_hfe"], out[f"{leg}_kfe"] = leg_joints_for_height(
             geom, leg, hip_height, geom.foot_x(hfe, kfe), haa
         )
@@ -173,14 +180,7 @@ def legs_for_hip_height(
 def current_hip_height(geom: LegGeometry, joint_positions: Mapping[str, float]) -> float:
     """Mean hip height over the four legs from their joint angles (feet on flat ground)."""
     heights = [
-        hip_height_from_joints(
-            geom,
-            leg,
-            float(joint_positions.get(f"{leg}_haa", 0.0)),
-            float(joint_positions[f"{leg}_hfe"]),
-            float(joint_positions[f"{leg}_kfe"]),
-        )
-        for leg in names.LEGS
+        hip_height_from_joints(geom, leg, *leg_angles(joint_positions, leg)) for leg in names.LEGS
     ]
     return float(np.mean(heights))
 
@@ -189,13 +189,10 @@ def current_hip_height(geom: LegGeometry, joint_positions: Mapping[str, float]) 
 
 
 def rotation_rpy(roll: float, pitch: float, yaw: float) -> np.ndarray:
-    """Rz(yaw) Ry(pitch) Rx(roll), REP-103's roll-pitch-yaw."""
-    cr, sr, cp, sp = math.cos(roll), math.sin(roll), math.cos(pitch), math.sin(pitch)
-    cy, sy = math.cos(yaw), math.sin(yaw)
-    rx = np.array([[1, 0, 0], [0, cr, -sr], [0, sr, cr]])
-    ry = np.array([[cp, 0, sp], [0, 1, 0], [-sp, 0, cp]])
-    rz = np.array([[cy, -sy, 0], [sy, cy, 0], [0, 0, 1]])
-    return rz @ ry @ rx
+    """Rz(yaw) Ry(pitch) Rx(roll), REP-103's roll-pitch-yaw (pinocchio's)."""
+    import pinocchio as pin
+
+    return pin.rpy.rpyToMatrix(float(roll), float(pitch), float(yaw))
 
 
 @dataclass(frozen=True)
@@ -219,13 +216,7 @@ def feet_in_base(geom: LegGeometry, joint_positions: Mapping[str, float]) -> dic
     """Each foot-sphere centre in base_link, from the leg joints."""
     return {
         leg: np.asarray(geom.hip_position[leg])
-        + foot_in_hip(
-            geom,
-            leg,
-            float(joint_positions.get(f"{leg}_haa", 0.0)),
-            float(joint_positions[f"{leg}_hfe"]),
-            float(joint_positions[f"{leg}_kfe"]),
-        )
+        + foot_in_hip(geom, leg, *leg_angles(joint_positions, leg))
         for leg in names.LEGS
     }
 
@@ -237,14 +228,8 @@ def legs_for_torso_pose(
     fixed in the world, expressed in the new base_link, then the leg IK. Raises LegIKError
     (naming the leg) when a foot leaves its leg's reach or limits."""
     rotation, shift = pose.transform()
-    out = {}
-    for leg, foot in feet_in_base(geom, joint_positions).items():
-        in_new_base = rotation.T @ (foot - shift)
-        hip = in_new_base - np.asarray(geom.hip_position[leg])
-        out[f"{leg}_haa"], out[f"{leg}_hfe"], out[f"{leg}_kfe"] = leg_joints_for_foot(
-            geom, leg, hip
-        )
-    return out
+    feet = feet_in_base(geom, joint_positions)
+    return legs_for_feet(geom, {leg: rotation.T @ (foot - shift) for leg, foot in feet.items()})
 
 
 def support_margin(feet_xy: np.ndarray, point_xy) -> float:

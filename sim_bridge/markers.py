@@ -16,7 +16,7 @@ import numpy as np
 
 from quadruped_grasp import names
 from quadruped_grasp.frames import quaternion_xyzw_from_matrix
-from sim_bridge.urdf_export import _rgba, geom_shapes
+from sim_bridge.urdf_export import geom_rgba, geom_shapes
 
 MARKER_NAMESPACES = ("robot", "world")
 
@@ -74,7 +74,7 @@ class SceneMarkers:
                     extents=np.asarray(extents, dtype=float),
                     position=base_r.T @ (world_p - base_p),
                     rotation=base_r.T @ world_r,
-                    rgba=np.asarray(_rgba(m, g), dtype=float),
+                    rgba=np.asarray(geom_rgba(m, g), dtype=float),
                 )
             )
         return out

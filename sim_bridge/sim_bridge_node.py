@@ -49,7 +49,7 @@ from sim_bridge.markers import SceneMarkers, marker_array
 from sim_bridge.rgbd_camera import CameraWorker, RenderJob
 from sim_bridge.scenarios import make_scenario
 from sim_bridge.simulation import COMMAND_GROUPS, CommandRejected, Simulation
-from sim_bridge.urdf_export import mjcf_to_urdf
+from sim_bridge.urdf_export import DEFAULT_URDF
 
 COMMAND_TOPICS = {
     names.LEG_CONTROLLER_NODE: names.LEG_COMMANDS,
@@ -111,7 +111,7 @@ class SimBridgeNode(Node):
         self.imu_pub = self.create_publisher(Imu, names.IMU, qos_profile_sensor_data)
         # the URDF of the robot simulated, for robot_state_publisher / RViz's RobotModel
         self.description_pub = self.create_publisher(String, names.ROBOT_DESCRIPTION, LATCHED)
-        self.description_pub.publish(String(data=mjcf_to_urdf()))
+        self.description_pub.publish(String(data=DEFAULT_URDF.read_text()))
         for group, topic in COMMAND_TOPICS.items():
             self.create_subscription(
                 JointState, topic, lambda msg, g=group: self._on_command(g, msg), RELIABLE

@@ -3,7 +3,7 @@
 ``python -m sim_bridge.urdf_export [-o models/robot/sdu150.urdf]`` writes it; the shipped file is
 checked against a fresh export and its forward kinematics against MuJoCo's
 (test/test_urdf.py), so a real-ROS user can run robot_state_publisher on ``/joint_states`` with
-it. sim_bridge also publishes it as ``robot_description`` (transient local).
+it. sim_bridge publishes that file as ``robot_description`` (transient local).
 
 What the export does: every body under ``base_link`` becomes a link, joined to its parent by its
 MJCF joint (hinge -> revolute, slide -> prismatic, with axis, range, the actuator's force range
@@ -23,27 +23,24 @@ from xml.sax.saxutils import quoteattr
 
 import mujoco
 import numpy as np
+import pinocchio as pin
 
 from quadruped_grasp import names
 from quadruped_grasp.frames import CAMERA_LINK_R_OPTICAL
-from quadruped_grasp.robot_model import mjcf_velocity_limits, robot_mjcf_path
+from quadruped_grasp.robot_model import mjcf_velocity_limits, models_dir, robot_mjcf_path
 
 ROBOT_NAME = "sdu150"
-DEFAULT_URDF = Path(__file__).resolve().parents[1] / "models" / "robot" / "sdu150.urdf"
+DEFAULT_URDF = models_dir() / "robot" / "sdu150.urdf"  # the shipped export (source or share)
 MIMIC = {"gripper_mimic_joint": "gripper_joint"}  # the MJCF's equality constraint
 
 
 def _rpy(rotation: np.ndarray) -> tuple[float, float, float]:
-    """URDF roll-pitch-yaw (fixed X, Y, Z) of a rotation matrix."""
-    r = rotation
-    pitch = float(np.arctan2(-r[2, 0], np.hypot(r[0, 0], r[1, 0])))
-    if abs(np.cos(pitch)) < 1e-9:  # gimbal lock: put the whole turn in yaw
-        return 0.0, pitch, float(np.arctan2(-r[0, 1], r[1, 1]))
-    return float(np.arctan2(r[2, 1], r[2, 2])), pitch, float(np.arctan2(r[1, 0], r[0, 0]))
+    """URDF roll-pitch-yaw (fixed X, Y, Z) of a rotation matrix (pinocchio's)."""
+    return tuple(float(v) for v in pin.rpy.matrixToRpy(np.asarray(rotation, dtype=float)))
 
 
 def _num(x: float) -> str:
-    return f"{float(x):.9g}".replace("-0", "-0") if abs(x) > 1e-12 else "0"
+    return f"{float(x):.9g}" if abs(x) > 1e-12 else "0"
 
 
 def _origin(position, rotation) -> str:
@@ -58,7 +55,7 @@ def _quat_matrix(wxyz) -> np.ndarray:
     return m.reshape(3, 3)
 
 
-def _rgba(model: mujoco.MjModel, g: int) -> np.ndarray:
+def geom_rgba(model: mujoco.MjModel, g: int) -> np.ndarray:
     rgba = model.geom_rgba[g]
     if model.geom_matid[g] >= 0 and np.allclose(rgba, [0.5, 0.5, 0.5, 1.0]):
         rgba = model.mat_rgba[model.geom_matid[g]]
@@ -131,7 +128,7 @@ def mjcf_to_urdf(mjcf_path: str | Path | None = None) -> str:
             for g in range(model.ngeom):
                 if model.geom_bodyid[g] != body:
                     continue
-                rgba = tuple(round(float(c), 4) for c in _rgba(model, g))
+                rgba = tuple(round(float(c), 4) for c in geom_rgba(model, g))
                 mat = materials.setdefault(rgba, f"mat_{len(materials)}")
                 if int(model.geom_type[g]) == mujoco.mjtGeom.mjGEOM_PLANE:
                     continue  # the robot has none; a plane is the world's

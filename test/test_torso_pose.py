@@ -4,7 +4,6 @@ round trips, and the feet stay put in the world when the torso shifts, tilts and
 from __future__ import annotations
 
 import numpy as np
-import pinocchio as pin
 import pytest
 
 from quadruped_grasp import names
@@ -88,8 +87,10 @@ def test_support_margin_is_signed_distance_to_the_polygon():
 
 def test_rotation_rpy_is_rep103():
     r = rotation_rpy(0.1, -0.2, 0.3)
-    expected = pin.utils.rpyToMatrix(0.1, -0.2, 0.3)
-    assert np.allclose(r, expected)
+    rx = np.array([[1, 0, 0], [0, np.cos(0.1), -np.sin(0.1)], [0, np.sin(0.1), np.cos(0.1)]])
+    ry = np.array([[np.cos(-0.2), 0, np.sin(-0.2)], [0, 1, 0], [-np.sin(-0.2), 0, np.cos(-0.2)]])
+    rz = np.array([[np.cos(0.3), -np.sin(0.3), 0], [np.sin(0.3), np.cos(0.3), 0], [0, 0, 1]])
+    assert np.allclose(r, rz @ ry @ rx)  # fixed X, then Y, then Z
 
 
 def test_static_margin_shrinks_as_the_torso_leans_out(geom):
