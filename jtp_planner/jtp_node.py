@@ -38,15 +38,6 @@ from quadruped_grasp.timeline import TickClock
 from quadruped_grasp.wire import PlannerEvent, RejectionKind
 
 
-def _arm_positions(msg: JointState) -> np.ndarray | None:
-    """The five arm joints of a joint state, or None when one is missing or not finite."""
-    index = {n: i for i, n in enumerate(msg.name)}
-    if not all(j in index and index[j] < len(msg.position) for j in names.ARM_JOINTS):
-        return None
-    theta = np.array([msg.position[index[j]] for j in names.ARM_JOINTS], dtype=float)
-    return theta if np.all(np.isfinite(theta)) else None
-
-
 def trajectory_msg(traj: core.JointTrajectory) -> JointTrajectory:
     """trajectory_msgs/JointTrajectory with header.stamp = the plan's start time."""
     msg = JointTrajectory()
@@ -85,8 +76,7 @@ class JtpNode(Node):
         )
         self.path_pub = self.create_publisher(Path, names.JTP_PLANNED_PATH, MARKERS)
         self.markers_pub = self.create_publisher(MarkerArray, names.JTP_MARKERS, MARKERS)
-        self._target_arm: np.ndarray | None = None
-        self._d_min = config.plan.d_min
+        self._target_arm: np.ndarray | None = None  # the newest finite G_r received
         # The graph's e-stop: jtp stops planning and calls each controller's own e-stop
         self.estop_engaged = False
         self.estop_confirmed: dict[str, bool | None] = {}  # controller -> its answer (None: due)
@@ -166,10 +156,9 @@ class JtpNode(Node):
                 self.ticks = TickClock(self.ticks.period)
         if self.ticks.due(stamp) and not self.estop_engaged:
             self._emit(self.planner.update(stamp))
-            if self.markers_pub.get_subscription_count() > 0:
-                theta = _arm_positions(msg)
-                if theta is not None:
-                    self.markers_pub.publish(self._markers(theta, msg.header.stamp))
+            theta = self.planner.joints.arm  # this state's, validated by the planner
+            if self.markers_pub.get_subscription_count() > 0 and theta is not None:
+                self.markers_pub.publish(self._markers(theta, msg.header.stamp))
 
     def _on_grasp_pose(self, msg: PoseStamped) -> None:
         p, o = msg.pose.position, msg.pose.orientation
@@ -198,8 +187,7 @@ class JtpNode(Node):
         show them). Release: the controllers' released, jtp waits for a new grasp pose."""
         engage = bool(request.data)
         self.estop_engaged = engage
-        self.planner.reset()
-        self._publish_phase(self.planner.phase)
+        self._to_idle()
         missing = [c for c, cl in self._estop_clients.items() if not cl.service_is_ready()]
         self.estop_confirmed = {}
         for controller, client in self._estop_clients.items():
@@ -228,12 +216,11 @@ class JtpNode(Node):
             response.success, response.message = False, "e-stop engaged"
             return response
         phase = self.planner.phase
-        if self.armed and phase not in (core.Phase.IDLE, core.Phase.DONE, core.Phase.FAILED):
+        if self.armed and self._grasp_running():
             response.success, response.message = False, f"a grasp is running ({phase.value})"
             return response
         if phase is not core.Phase.IDLE:
-            self.planner.reset()
-            self._publish_phase(self.planner.phase)
+            self._to_idle()
         self.armed = True
         self._result_sent = False
         response.success, response.message = True, "grasp started: planning on the next pose"
@@ -243,19 +230,18 @@ class JtpNode(Node):
         """Stop the grasp where the arm is: a hold trajectory to the measured arm joints, the
         planner idle, result ``canceled``."""
         phase = self.planner.phase
-        if phase in (core.Phase.IDLE, core.Phase.DONE, core.Phase.FAILED):
+        if not self._grasp_running():
             response.success, response.message = False, f"no grasp running ({phase.value})"
             return response
         theta, stamp = self.planner.joints.arm, self.planner.joints.stamp
-        self.planner.reset()
-        self.armed = self.auto_start
         if theta is not None and np.isfinite(stamp) and not self.estop_engaged:
             hold = core.JointTrajectory(
                 names.ARM_JOINTS, float(stamp), np.array([0.05]),
                 np.asarray(theta, dtype=float)[None, :],
             )  # fmt: skip
             self.arm_pub.publish(trajectory_msg(hold))
-        self._publish_phase(self.planner.phase)
+        self.armed = self.auto_start
+        self._to_idle()
         self._publish_result("canceled")
         response.success, response.message = True, f"canceled in {phase.value}: holding"
         return response
@@ -263,18 +249,25 @@ class JtpNode(Node):
     def _on_reset(self, request: Trigger.Request, response: Trigger.Response):
         """Back to idle after a grasp (done or failed), ready for the next start."""
         phase = self.planner.phase
-        if phase not in (core.Phase.IDLE, core.Phase.DONE, core.Phase.FAILED):
+        if self._grasp_running():
             response.success, response.message = (
                 False,
                 f"a grasp is running ({phase.value}): cancel it",
             )
             return response
-        self.planner.reset()
         self.armed = self.auto_start
         self._result_sent = False
-        self._publish_phase(self.planner.phase)
+        self._to_idle()
         response.success, response.message = True, "idle"
         return response
+
+    def _grasp_running(self) -> bool:
+        return self.planner.phase not in (core.Phase.IDLE, core.Phase.DONE, core.Phase.FAILED)
+
+    def _to_idle(self) -> None:
+        """The planner back to idle (its plan and episode dropped), the phase published."""
+        self.planner.reset()
+        self._publish_phase(self.planner.phase)
 
     def _publish_result(self, text: str) -> None:
         self.result_pub.publish(String(data=text))
@@ -336,7 +329,7 @@ class JtpNode(Node):
         if self._target_arm is not None:
             x, y, z = map(float, self.visuals.to_base(self._target_arm))
             for mid, diameter, rgba in ((1, 0.03, (1.0, 0.2, 0.2, 1.0)),
-                                        (2, 2 * self._d_min, (1.0, 0.6, 0.0, 0.2))):  # fmt: skip
+                                        (2, 2 * self.planner.config.plan.d_min, (1.0, 0.6, 0.0, 0.2))):  # fmt: skip
                 m = marker(mid, Marker.SPHERE, rgba)
                 m.pose.position.x, m.pose.position.y, m.pose.position.z = x, y, z
                 m.scale.x = m.scale.y = m.scale.z = diameter
