@@ -37,7 +37,7 @@ from grasp_eval.episode_record import FrameSink, write_episode
 from grasp_eval.graph import launch_graph, stop_graph
 from grasp_eval.ground_truth import GroundTruthGrasp, pose_se3
 from grasp_eval.stats import bootstrap_interval, wilson_interval
-from grasp_launch.launch import LaunchError, ParamOverride, with_dds_profile
+from grasp_launch.launch import LaunchError, ParamOverride, parse_node_list, with_dds_profile
 from jtp_planner.kinematics import ArmKinematics
 from jtp_planner.visibility import view_angle
 from quadruped_grasp import names
@@ -587,9 +587,7 @@ def run_episode(
     env = graph_env(domain, discovery)
     faults = faults or Faults()
     params = episode_params(scenario, seed, mode, fov_deg, extra_params, faults)
-    unknown = sorted(set(nodes) - set(ALL_NODES))
-    if unknown or not nodes:
-        raise ValueError(f"nodes {unknown or '(none)'}: choose from {ALL_NODES}")
+    _check_nodes(nodes)
     restart_gdc = faults.gdc_stop_at is not None
     if restart_gdc and "gdc" not in nodes:
         raise ValueError("the gdc restart fault needs gdc started here")
@@ -753,6 +751,12 @@ def _run_args(scenario: str, seed: int, args: argparse.Namespace) -> list[str]:
     return cmd
 
 
+def _check_nodes(nodes) -> None:
+    unknown = sorted(set(nodes) - set(ALL_NODES))
+    if unknown or not nodes:
+        raise ValueError(f"nodes {unknown or '(none)'}: choose from {ALL_NODES}")
+
+
 def run_share(
     nodes: tuple[str, ...],
     mode: str,
@@ -766,9 +770,7 @@ def run_share(
     """The other share of a graph split over hosts (``grasp_scenario share --nodes gdc,jtp``):
     those nodes with the episode's parameters for ``mode``, until SIGINT/SIGTERM or
     ``duration_s``; the host with sim_bridge runs ``grasp_scenario run --nodes ...``."""
-    unknown = sorted(set(nodes) - set(ALL_NODES))
-    if unknown or not nodes:
-        raise ValueError(f"nodes {unknown or '(none)'}: choose from {ALL_NODES}")
+    _check_nodes(nodes)
     env = graph_env(domain, discovery)
     # scenario and seed are sim_bridge's; the share's nodes get only the mode's parameters
     params = episode_params("static", 0, mode, None, extra_params, Faults())
@@ -1009,8 +1011,11 @@ def main(argv=None) -> int:
     batch.add_argument("--episodes", type=int, default=20)
     bench.add_argument("--episodes", type=int, default=20, help="per scenario")
     args = parser.parse_args(argv)
+    try:
+        nodes = tuple(parse_node_list(args.nodes)) if args.command in ("run", "share") else ()
+    except LaunchError as exc:
+        parser.error(f"--nodes: {exc}")
     if args.command == "share":
-        nodes = tuple(n.strip() for n in args.nodes.split(",") if n.strip())
         try:
             return run_share(
                 nodes, args.mode, args.domain, args.discovery or "subnet", tuple(args.param),
@@ -1034,7 +1039,6 @@ def main(argv=None) -> int:
         if node not in ALL_NODES:
             parser.error(f"--param {item!r}: NODE:NAME:=VALUE with NODE one of {ALL_NODES}")
     if args.command == "run":
-        nodes = tuple(n.strip() for n in args.nodes.split(",") if n.strip())
         split = set(nodes) != set(ALL_NODES)
         try:
             r = run_episode(

@@ -232,9 +232,9 @@ def declare_config(node, config_cls_or_obj, skip: Sequence[str] = ()):
     return config
 
 
-def runtime_refusal(field: ParamField, value: Any) -> str | None:
-    """Why a runtime change of a config parameter to ``value`` is refused (None: never, as
-    no config parameter changes at runtime; kept separate for the reason's wording)."""
+def runtime_refusal(field: ParamField, value: Any) -> str:
+    """Why a runtime change of a config parameter to ``value`` is refused (no config
+    parameter changes at runtime): read-only, an invalid value, or read at start-up only."""
     if field.spec.read_only:
         return f"'{field.name}' is read-only"
     try:
@@ -252,9 +252,9 @@ def _refuse_runtime_changes(fields: Mapping[str, ParamField], params):
 
     for p in params:
         if p.name in fields:
-            reason = runtime_refusal(fields[p.name], p.value)
-            if reason is not None:
-                return SetParametersResult(successful=False, reason=reason)
+            return SetParametersResult(
+                successful=False, reason=runtime_refusal(fields[p.name], p.value)
+            )
     return SetParametersResult(successful=True)
 
 
