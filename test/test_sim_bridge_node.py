@@ -299,13 +299,25 @@ def test_a_command_from_before_a_reset_is_not_applied(probe, child_env, tmp_path
         assert client.wait_for_service(timeout_sec=10)
         future = client.call_async(Trigger.Request())
         assert spin_until(node, executor, future.done, 10)
+        before_reset = len(stamps)
         old = JointState(name=list(names.LEG_JOINTS), effort=[1.0] * 12)
         old.header.stamp.sec = 40  # answers a state of the old timeline
         pub.publish(old)
+
+        def new_timeline() -> list[float]:
+            """The states published since the reset (the first below 0.3 s starts them)."""
+            after = stamps[before_reset:]
+            start = next((i for i, s in enumerate(after) if s < 0.3), len(after))
+            return after[start:]
+
         assert spin_until(
             node, executor, lambda: int(diag.get("leg_controller_stale_timeline_commands", 0)), 10
         )
-        assert spin_until(node, executor, lambda: stamps[-1] > 0.3 and stamps[-1] < 5.0, 10)
+        # time goes on after the stale command: newer commands are still applied (diagnostics come
+        # once a wall second, so the sim may be far along by then; the states say how it got there)
+        assert spin_until(node, executor, lambda: any(s > 0.3 for s in new_timeline()), 10)
     finally:
         assert sim.stop() == 0
+    steps = np.diff(new_timeline())
+    assert steps.min() > 0 and steps.max() < 0.5, steps  # one timeline, no jump towards 40 s
     assert diag["leg_controller_out_of_order_commands"] == "0"
