@@ -19,9 +19,14 @@ from .model_config import input_channels
 
 
 def inpaint_depth(depth: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(filled depth, valid mask): NaN / non-positive pixels filled by Navier-Stokes inpainting.
+    """(filled depth, valid mask): NaN / non-positive pixels filled from their farthest valid
+    neighbours (a background fill, realsense's "farthest from around" hole filling).
 
-    Raises ValueError when no pixel is valid (nothing to inpaint from).
+    A stereo camera's largest holes are occlusion shadows beside near edges: the surface behind
+    them is the far one, so averaging across the edge (Navier-Stokes inpainting) would widen the
+    near object into the shadow. Each pass fills the holes that touch a valid pixel with the
+    largest depth among their 8 neighbours, until none is left. Raises ValueError when no pixel
+    is valid (nothing to fill from).
     """
     depth = np.asarray(depth, dtype=np.float32)
     if depth.ndim != 2:
@@ -31,13 +36,15 @@ def inpaint_depth(depth: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         return depth.copy(), valid
     if not valid.any():
         raise ValueError("depth image has no valid pixel")
-    scale = float(np.abs(depth[valid]).max())
-    filled = np.where(valid, depth / scale, 0.0).astype(np.float32)
-    # cv2 inpainting handles the border badly; pad by one pixel first.
-    padded = cv2.copyMakeBorder(filled, 1, 1, 1, 1, cv2.BORDER_REPLICATE)
-    mask = cv2.copyMakeBorder((~valid).astype(np.uint8), 1, 1, 1, 1, cv2.BORDER_REPLICATE)
-    out = cv2.inpaint(padded, mask, 1, cv2.INPAINT_NS)[1:-1, 1:-1] * scale
-    return out.astype(np.float32), valid
+    filled = np.where(valid, depth, 0.0).astype(np.float32)
+    known = valid.copy()
+    kernel = np.ones((3, 3), np.uint8)
+    while not known.all():
+        grown = cv2.dilate(filled, kernel)  # max over the 3 x 3 neighbourhood
+        new = ~known & (grown > 0)
+        filled[new] = grown[new]
+        known |= new
+    return filled, valid
 
 
 def normalise_depth(depth: np.ndarray) -> np.ndarray:

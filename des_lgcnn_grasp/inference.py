@@ -26,6 +26,7 @@ from .postprocess import (
     PostprocessConfig,
     best_grasp,
     depth_at,
+    measurable,
     metres_to_pixels,
     pixels_to_metres,
     process_maps,
@@ -173,7 +174,7 @@ class GraspPredictor:
                 (maps.quality * np.asarray(weight)).astype(np.float32), maps.angle, maps.width_px
             )
         if depth is not None:
-            valid = np.isfinite(depth) & (np.asarray(depth) > 0)
+            valid = measurable(depth)
             if not valid.all():
                 maps = GraspMaps(
                     np.where(valid, maps.quality, 0.0).astype(np.float32), maps.angle, maps.width_px

@@ -119,7 +119,10 @@ def top_k_grasps(maps: GraspMaps, k: int, config: PostprocessConfig | None = Non
     return [_grasp_at(maps, v, u, cfg.jaw_ratio) for v, u in chosen]
 
 
-def depth_at(depth: np.ndarray, u: float, v: float, radius: int = 2) -> float:
+DEPTH_WINDOW_RADIUS = 2  # px: a grasp's depth is the median of a (2r+1)^2 window
+
+
+def depth_at(depth: np.ndarray, u: float, v: float, radius: int = DEPTH_WINDOW_RADIUS) -> float:
     """Median of the valid depth values in a (2r+1)^2 window; NaN when none is valid."""
     depth = np.asarray(depth, dtype=np.float32)
     h, w = depth.shape
@@ -129,6 +132,14 @@ def depth_at(depth: np.ndarray, u: float, v: float, radius: int = 2) -> float:
     ]
     patch = patch[np.isfinite(patch) & (patch > 0)]
     return float(np.median(patch)) if patch.size else float("nan")
+
+
+def measurable(depth: np.ndarray, radius: int = DEPTH_WINDOW_RADIUS) -> np.ndarray:
+    """Pixels whose :func:`depth_at` window holds a valid depth: a grasp there can be placed
+    (a stereo camera's small holes and speckle do not rule a grasp out; a hole larger than
+    the window does)."""
+    valid = (np.isfinite(depth) & (np.asarray(depth) > 0)).astype(np.uint8)
+    return cv2.dilate(valid, np.ones((2 * radius + 1, 2 * radius + 1), np.uint8)) > 0
 
 
 def pixels_to_metres(length_px: float, theta: float, depth_m: float, fx: float, fy: float) -> float:

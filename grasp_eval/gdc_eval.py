@@ -10,6 +10,9 @@ writes results/gdc_latency.json-style output (`make bench`).
 ``--approach``: the same pipeline on frames taken along the JTP's own plans from home to the bag
 (static layouts), binned by the tool-to-target distance d: how close GDC still gives good poses,
 which sets gdc's ``d_min`` (JSON ``results/gdc_approach.json``).
+
+``--depth-noise d435|off``: the camera's depth model (sim_bridge's ``depth_noise``; d435, the
+default, is what the closed loop sees; off gives the perfect rendered depth, for comparison).
 """
 
 from __future__ import annotations
@@ -25,6 +28,7 @@ import numpy as np
 
 from des_lgcnn_grasp.gdc_pipeline import STAGES, GdcPipeline, GdcRejected
 from grasp_eval.ground_truth import BAG_HALF_HEIGHT, GroundTruthGrasp, pose_se3
+from quadruped_grasp.depth_sensor import DEPTH_NOISE_MODELS
 from quadruped_grasp.robot_model import ARM_HOME, resolve_model_path
 from sim_bridge.scenarios import make_scenario
 from sim_bridge.simulation import SimConfig, Simulation
@@ -82,6 +86,12 @@ def score(pipeline_result, arm_T_target, grasp_depth: float) -> tuple[float, flo
     return pos_err, roll_err
 
 
+def _camera_config(image_size: tuple[int, int], depth_noise: str) -> SimConfig:
+    return SimConfig(
+        camera_width=image_size[0], camera_height=image_size[1], depth_noise=depth_noise
+    )
+
+
 def evaluate(
     pipeline: GdcPipeline,
     n: int = 60,
@@ -89,8 +99,9 @@ def evaluate(
     scenarios: tuple[str, ...] = ("static", "dbs", "dts"),
     arm_jitter: float = 0.08,
     image_size: tuple[int, int] = (640, 480),
+    depth_noise: str = "d435",
 ) -> GdcSummary:
-    sim = Simulation(SimConfig(camera_width=image_size[0], camera_height=image_size[1]))
+    sim = Simulation(_camera_config(image_size, depth_noise), seed=seed)
     truth = GroundTruthGrasp(pipeline.robot, grasp_depth=pipeline.config.grasp_depth_offset)
     rng = np.random.default_rng(seed)
     samples: list[GdcSample] = []
@@ -136,7 +147,11 @@ APPROACH_BINS = ((0.12, 0.20), (0.20, 0.25), (0.25, 0.30), (0.30, 0.40), (0.40, 
 
 
 def evaluate_approach(
-    pipeline: GdcPipeline, n: int = 8, seed: int = 500, image_size: tuple[int, int] = (640, 480)
+    pipeline: GdcPipeline,
+    n: int = 8,
+    seed: int = 500,
+    image_size: tuple[int, int] = (640, 480),
+    depth_noise: str = "d435",
 ) -> list[dict]:
     """GDC on frames along the JTP's plans from home to the bag of ``n`` static layouts; per
     bin of tool-to-target distance: frames, detections, rejection reasons and the position
@@ -145,7 +160,7 @@ def evaluate_approach(
     from jtp_planner.planner import JointTrajectoryPlanner
     from quadruped_grasp import names
 
-    sim = Simulation(SimConfig(camera_width=image_size[0], camera_height=image_size[1]))
+    sim = Simulation(_camera_config(image_size, depth_noise), seed=seed)
     depth = pipeline.config.grasp_depth_offset
     truth = GroundTruthGrasp(pipeline.robot, grasp_depth=depth)
     planner = JointTrajectoryPlanner()
@@ -208,6 +223,8 @@ def main(argv=None) -> int:
     parser.add_argument("--json", type=Path)
     parser.add_argument("--approach", action="store_true",
                         help="error vs tool-to-target distance along JTP plans (--n layouts)")  # fmt: skip
+    parser.add_argument("--depth-noise", choices=DEPTH_NOISE_MODELS, default="d435",
+                        help="the camera's depth model (sim_bridge's depth_noise)")  # fmt: skip
     args = parser.parse_args(argv)
     detector = Detector.from_files(
         resolve_model_path(args.detector), resolve_model_path(args.classes),
@@ -216,10 +233,10 @@ def main(argv=None) -> int:
     predictor = GraspPredictor(resolve_model_path(args.grasp_model), threads=args.threads)
     pipeline = GdcPipeline(detector, predictor)
     if args.approach:
-        bins = evaluate_approach(pipeline, n=args.n, seed=args.seed)
+        bins = evaluate_approach(pipeline, n=args.n, seed=args.seed, depth_noise=args.depth_noise)
         out = {"layouts": args.n, "seed": args.seed, "scenario": "static", "bins": bins}
     else:
-        summary = evaluate(pipeline, n=args.n, seed=args.seed)
+        summary = evaluate(pipeline, n=args.n, seed=args.seed, depth_noise=args.depth_noise)
         out = {
             "stages_ms": summary.stages_ms,
             "total_ms_median": summary.total_ms_median,
@@ -232,6 +249,7 @@ def main(argv=None) -> int:
             "image": "640x480",
             "samples": [asdict(s) for s in summary.samples],
         }
+    out["depth_noise"] = args.depth_noise
     print(json.dumps({k: v for k, v in out.items() if k != "samples"}, indent=2))
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)

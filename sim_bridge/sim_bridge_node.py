@@ -75,7 +75,7 @@ class SimBridgeNode(Node):
         self.scenario = make_scenario(cfg.scenario, cfg.seed)
         self._drop_rng = np.random.default_rng((cfg.seed, 17))
 
-        self.sim = Simulation(config)
+        self.sim = Simulation(config, seed=cfg.seed)
         self.sim.reset(self.scenario.layout)
         self.camera = CameraWorker(self.sim.make_camera, self.sim.model, self._deliver_frame)
         self.steps = 0

@@ -21,6 +21,12 @@ from quadruped_grasp.camera import (
     PinholeIntrinsics,
     camera_fovy_deg,
 )
+from quadruped_grasp.depth_sensor import (
+    DEPTH_NOISE_MODELS,
+    StereoDepthModel,
+    draw_misregistration,
+    simulate_stereo_depth,
+)
 from quadruped_grasp.params import param
 from quadruped_grasp.robot_model import (
     NOMINAL_TORSO_HEIGHT,
@@ -74,6 +80,18 @@ class SimConfig:
     shadows: bool = field(default=False, metadata=param("render shadows", read_only=True))
     antialias: bool = field(default=False, metadata=param("render with 4x MSAA", read_only=True))
     depth_max_m: float = 6.0  # farther pixels are reported as invalid (0 in 16UC1)
+    # What the depth camera makes of the rendered depth: a RealSense D435's stereo shadows,
+    # range-dependent noise, edge dropout, holes on dark and saturated surfaces, minimum range,
+    # a 1-3 px depth-to-colour misregistration and 1 mm steps (quadruped_grasp.depth_sensor),
+    # seeded by the scenario seed and each frame's sim time; "off" gives the perfect depth.
+    depth_noise: str = field(
+        default="d435",
+        metadata=param(
+            "depth camera model: d435 (stereo noise and holes, seeded) | off (perfect depth)",
+            choices=DEPTH_NOISE_MODELS,
+            read_only=True,
+        ),
+    )
     command_timeout: float = field(
         default=0.05,
         metadata=param(
@@ -122,6 +140,8 @@ class SimConfig:
             raise ValueError("control_dt must be a whole multiple of physics_dt")
         if self.camera_width < 16 or self.camera_height < 16:
             raise ValueError("camera image must be at least 16x16")
+        if self.depth_noise not in DEPTH_NOISE_MODELS:
+            raise ValueError(f"depth_noise must be one of {list(DEPTH_NOISE_MODELS)}")
         if not 10.0 <= self.fovy_deg <= 170.0:
             raise ValueError("camera_fov_deg must be 0 (the description's) or within [10, 170]")
 
@@ -205,8 +225,14 @@ PARK_XY = (0.0, 6.0)
 class Simulation:
     """The world, stepped one control period at a time."""
 
-    def __init__(self, config: SimConfig | None = None, world_path: str | None = None):
+    def __init__(
+        self, config: SimConfig | None = None, world_path: str | None = None, seed: int = 0
+    ):
+        """``seed`` seeds the depth camera's noise (with each frame's sim time)."""
         self.config = config or SimConfig()
+        self.seed = int(seed)
+        self.depth_model = StereoDepthModel(max_range_m=self.config.depth_max_m)
+        self.depth_misregistration = draw_misregistration(np.random.default_rng((self.seed, 31)))
         self.model = mujoco.MjModel.from_xml_path(str(world_path or world_mjcf_path()))
         self.model.opt.timestep = self.config.physics_dt
         self.data = mujoco.MjData(self.model)
@@ -529,9 +555,15 @@ class Simulation:
         )  # fmt: skip
 
     def frame(self, time: float, rgb: np.ndarray, depth: np.ndarray) -> CameraFrame:
-        """A CameraFrame of a render: depth beyond the sensor's range (or none) is invalid."""
+        """A CameraFrame of a render: depth beyond the sensor's range (or none) is invalid;
+        with ``depth_noise`` d435, what the stereo camera makes of it (seeded by sim time)."""
         depth[(depth <= 0.0) | (depth > self.config.depth_max_m)] = np.nan
         k = self.intrinsics()
+        if self.config.depth_noise == "d435":
+            rng = np.random.default_rng((self.seed, 37, round(time * 1e6)))
+            depth = simulate_stereo_depth(
+                depth, k.fx, rng, rgb, self.depth_model, self.depth_misregistration
+            )
         return CameraFrame(time, rgb, depth, k.fx, k.fy, k.cx, k.cy)
 
     def camera_state(self) -> np.ndarray:

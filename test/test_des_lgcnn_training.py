@@ -92,11 +92,19 @@ def test_evaluate_and_predictor_backends_agree(data, tmp_path):
     assert ga.depth_m == pytest.approx(float(np.median(s.depth)), rel=0.5)
     with pytest.raises(ValueError, match="network input size"):
         pt.predict(np.zeros((32, 32, 3), np.uint8), np.ones((32, 32), np.float32))
-    # Missing depth zeroes the quality there.
+    # Missing depth zeroes the quality where a grasp's depth window holds no valid pixel; a
+    # stereo camera's speckle (isolated missing pixels) does not.
+    from des_lgcnn_grasp.postprocess import DEPTH_WINDOW_RADIUS as r
+
     hole = s.depth.copy()
     hole[:, : SIZE // 2] = np.nan
+    hole[::4, SIZE // 2 + r + 1 :: 4] = np.nan
     q = pt.predict(s.rgb, hole).maps.quality
-    assert (q[:, : SIZE // 2] == 0).all()
+    full = pt.predict(s.rgb, s.depth).maps.quality
+    assert (q[:, : SIZE // 2 - r] == 0).all()
+    assert (q[:, SIZE // 2 - r :] > 0).mean() == pytest.approx(
+        (full[:, SIZE // 2 - r :] > 0).mean()
+    )
 
 
 def test_crop_for_network_round_trip():
