@@ -50,13 +50,14 @@ from quadruped_grasp.ros_entry import make_executor
 from quadruped_grasp.ros_time import stamp_seconds
 from quadruped_grasp.wire import EpisodeOutcome, Phase
 from sim_bridge.bridge_config import SimBridgeConfig
-from sim_bridge.scenarios import SCENARIOS
+from sim_bridge.scenarios import MAX_DISTRACTORS, SCENARIOS
 from sim_bridge.simulation import SimConfig
 
 RELIABLE = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE)  # the recorder lags
 ALL_NODES = ("sim_bridge", "leg_controller", "arm_controller", "gdc", "jtp")
 LIFT_SUCCESS_M = 0.10
 HOLD_S = 2.0
+BENCH_DISTRACTORS = 2  # issue 16: the bench grasps among objects of the other classes
 # jtp's `failed` is not final: it rejected a pose and holds, and a valid pose starts over
 # (docs/jtp.md). The episode fails when jtp stays `failed` this long (sim s).
 FAILED_FOR_S = 3.0
@@ -984,6 +985,9 @@ def main(argv=None) -> int:
         p.add_argument("--param", action="append", default=[], metavar="NODE:NAME:=VALUE",
                        help="override a node parameter for the episodes (repeatable), e.g. "
                        "gdc:d_min:=0.25")  # fmt: skip
+        p.add_argument("--distractors", type=int, default=None, metavar="N",
+                       help="objects of the detector's other classes behind the target, 0-4 "
+                       f"(default {BENCH_DISTRACTORS} for bench, 0 otherwise)")  # fmt: skip
     run.add_argument("--log-dir", type=Path)
     share = sub.add_parser(
         "share", help="the other share of a graph split over hosts (run --nodes on the host "
@@ -1028,7 +1032,14 @@ def main(argv=None) -> int:
         camera_drop_rate=args.drop_frames,
         hide_target=tuple(args.hide_target) if args.hide_target else None,
     )
+    if args.command != "share":
+        if args.distractors is None:
+            args.distractors = BENCH_DISTRACTORS if args.command == "bench" else 0
+        if not 0 <= args.distractors <= MAX_DISTRACTORS:
+            parser.error(f"--distractors {args.distractors}: 0..{MAX_DISTRACTORS}")
     params = tuple(args.param)
+    if args.command != "share" and args.distractors:
+        params += (f"sim_bridge:distractors:={args.distractors}",)
     if args.domain is not None and not 0 <= args.domain <= 232:
         parser.error(f"--domain {args.domain}: a ROS domain id is 0..232")
     for item in params:
@@ -1096,7 +1107,9 @@ def main(argv=None) -> int:
             f"--mode {args.mode}"
             + (f" --workers {args.workers}" if args.workers > 1 else "")
             + (f" --ray {args.ray}" if args.ray else "")
-            + "".join(f" --param {p}" for p in params),
+            + f" --distractors {args.distractors}"
+            + "".join(f" --param {p}" for p in args.param),
+            "distractors": args.distractors,
             "episodes_per_scenario": args.episodes,
             "seeds": [args.seed, args.seed + args.episodes - 1],
             "scenarios": {name: run_batch(name) for name in SCENARIOS[:4]},

@@ -8,10 +8,13 @@ from __future__ import annotations
 
 from functools import lru_cache
 
+import numpy as np
+
 from quadruped_grasp.robot_model import mjcf_geom, mjcf_vector, world_mjcf_path
 
 TARGET_BODY = "target_bag"
 SORTING_BOX_BODY = "sorting_box"
+DISTRACTOR_PREFIX = "distractor_"
 _SORTING_BOX_WHEELS = 4
 
 
@@ -53,3 +56,37 @@ def sorting_box_rest_height() -> float:
 def sorting_box_top() -> float:
     """Height of the sorting box's lid above the ground (where the bag lies in static / dts)."""
     return sorting_box_geometry()[1]
+
+
+@lru_cache(maxsize=1)
+def distractor_geometry() -> dict[str, tuple[float, float]]:
+    """Per distractor body (``distractor_*``, in the world's order): (height of its origin when
+    it rests on the ground, radius of a vertical cylinder round its origin that holds it)."""
+    import xml.etree.ElementTree as ET
+
+    root = ET.parse(world_mjcf_path()).getroot()
+    out: dict[str, tuple[float, float]] = {}
+    for body in root.iter("body"):
+        name = body.get("name", "")
+        if not name.startswith(DISTRACTOR_PREFIX):
+            continue
+        lowest, radius = [], []
+        for g in body.findall("geom"):
+            kind, size = g.get("type", "sphere"), [float(v) for v in g.get("size").split()]
+            if g.get("fromto"):  # a capsule between two points
+                f = [float(v) for v in g.get("fromto").split()]
+                lowest.append(min(f[2], f[5]) - size[0])
+                radius.append(max(np.hypot(f[0], f[1]), np.hypot(f[3], f[4])) + size[0])
+                continue
+            x, y, z = (float(v) for v in g.get("pos", "0 0 0").split())
+            if kind in ("box", "ellipsoid"):
+                hx, hy, hz = size
+            elif kind in ("cylinder", "capsule"):
+                hx = hy = size[0]
+                hz = size[1] + (size[0] if kind == "capsule" else 0.0)
+            else:  # sphere
+                hx = hy = hz = size[0]
+            lowest.append(z - hz)
+            radius.append(float(np.hypot(abs(x) + hx, abs(y) + hy)))
+        out[name] = (round(-min(lowest), 9), round(max(radius), 9))
+    return out

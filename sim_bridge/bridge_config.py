@@ -25,6 +25,15 @@ class SimBridgeConfig:
         default="static", metadata=param("the world's layout", choices=SCENARIOS, read_only=True)
     )
     seed: int = field(default=0, metadata=param("scenario seed", read_only=True))
+    distractors: int = field(
+        default=0,
+        metadata=param(
+            "objects of the detector's other classes placed behind the target (0-4)",
+            read_only=True,
+            min=0,
+            max=4,
+        ),
+    )
     camera_enabled: bool = field(default=True, metadata=param("render the wrist camera"))
     camera_rate_hz: float = field(default=15.0, metadata=param("Hz of sim time", min=0.1))
     # Fault injection: drop this share of camera frames (seeded), and hide the target from

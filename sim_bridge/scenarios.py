@@ -9,21 +9,27 @@
   pulling it), so the body squats while the arm follows a moving target.
 - ``idle``: nothing in reach (the bag is parked far away); used by controller tests.
 
-Per seed: target start, drag direction, speed and start time.
+Per seed: target start, drag direction, speed and start time. ``distractors`` (0-4) puts that
+many objects of the detector's other classes (toolbox, bottle, ball, crate; which ones and where
+from the seed) on the ground behind the target, out of the robot's way and of the drag's path,
+each clear of the others; without them the layouts are those of before (their draws come from a
+stream of their own).
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
 from quadruped_grasp.world_model import (
     SORTING_BOX_BODY,
     TARGET_BODY,
+    distractor_geometry,
     sorting_box_top,
     target_half_height,
+    target_half_size,
 )
 from sim_bridge.simulation import Simulation, WorldLayout
 
@@ -76,8 +82,62 @@ class Scenario:
         sim.apply_body_force(drag.body, force)
 
 
-def make_scenario(name: str, seed: int = 0) -> Scenario:
-    """The layout (and drag script) of scenario ``name`` for ``seed``."""
+MAX_DISTRACTORS = 4
+DISTRACTOR_GAP_M = 0.06  # clearance between a distractor and anything else on the ground
+SORTING_BOX_HALF_XY = (0.3, 0.22)
+
+
+def make_scenario(name: str, seed: int = 0, distractors: int = 0) -> Scenario:
+    """The layout (and drag script) of scenario ``name`` for ``seed``, with ``distractors``
+    objects of other classes behind the target."""
+    scenario = _make_scenario(name, seed)
+    if not 0 <= distractors <= MAX_DISTRACTORS:
+        raise ValueError(f"distractors must be 0..{MAX_DISTRACTORS}, got {distractors}")
+    if distractors == 0 or name == "idle":
+        return scenario
+    layout = scenario.layout
+    x, y = layout.target_xyz_yaw[:2]
+    if layout.sorting_box_xy_yaw is not None:  # the bag on the box: clear the box
+        x, y = layout.sorting_box_xy_yaw[:2]
+        back = SORTING_BOX_HALF_XY[0]
+    else:
+        back = float(np.hypot(*target_half_size()[:2]))
+    placed = _place_distractors(
+        np.random.default_rng((seed, 101)), distractors, float(x + back), float(y)
+    )
+    return Scenario(scenario.name, seed, replace(layout, distractors=tuple(placed)), scenario.drag)
+
+
+def _place_distractors(
+    rng: np.random.Generator, n: int, behind_x: float, centre_y: float
+) -> list[tuple[str, float, float, float]]:
+    """``n`` distractors on the ground beyond ``behind_x`` (the far edge of what the target
+    rests on, seen from the robot at the origin; up to 0.45 m further), within +-0.6 m of
+    ``centre_y``, clear of each other by DISTRACTOR_GAP_M (the largest placed first; a crowded
+    draw widens the area by half every 100 tries)."""
+    geometry = distractor_geometry()
+    chosen = [list(geometry)[i] for i in rng.permutation(len(geometry))[:n]]
+    bodies = sorted(chosen, key=lambda b: -geometry[b][1])  # the largest first: they fit
+    placed: list[tuple[str, float, float, float]] = []
+    for body in bodies:
+        r = geometry[body][1]
+        for attempt in range(400):
+            widen = 1.0 + 0.5 * (attempt // 100)  # a crowded draw spreads further out
+            px = behind_x + DISTRACTOR_GAP_M + r + float(rng.uniform(0.0, 0.45 * widen))
+            py = centre_y + float(rng.uniform(-0.6, 0.6) * widen)
+            clear = all(
+                np.hypot(px - qx, py - qy) >= r + geometry[other][1] + DISTRACTOR_GAP_M
+                for other, qx, qy, _ in placed
+            )
+            if clear:
+                placed.append((body, px, py, float(rng.uniform(-np.pi, np.pi))))
+                break
+        else:
+            raise RuntimeError(f"no free spot for {body} behind the target")
+    return placed
+
+
+def _make_scenario(name: str, seed: int) -> Scenario:
     if name not in SCENARIOS:
         raise ValueError(f"unknown scenario '{name}' (one of {', '.join(SCENARIOS)})")
     rng = np.random.default_rng(seed)

@@ -72,7 +72,7 @@ class SimBridgeNode(Node):
         self.dropped_frames = 0
         self.ground_truth_period = 1.0 / cfg.ground_truth_rate_hz
         self.lockstep_perception = cfg.perception_in_the_loop
-        self.scenario = make_scenario(cfg.scenario, cfg.seed)
+        self.scenario = make_scenario(cfg.scenario, cfg.seed, cfg.distractors)
         self._drop_rng = np.random.default_rng((cfg.seed, 17))
 
         self.sim = Simulation(config, seed=cfg.seed)

@@ -36,6 +36,7 @@ from quadruped_grasp.robot_model import (
 from quadruped_grasp.world_model import (
     SORTING_BOX_BODY,
     TARGET_BODY,
+    distractor_geometry,
     sorting_box_rest_height,
 )
 from sim_bridge.rgbd_camera import RgbdCamera
@@ -211,10 +212,12 @@ class DriveCounters:
 
 @dataclass
 class WorldLayout:
-    """Where the free bodies start: the target bag and the sorting box (None = parked)."""
+    """Where the free bodies start: the target bag, the sorting box (None = parked) and the
+    distractors placed on the ground as (body, x, y, yaw) (the others stay parked)."""
 
     target_xyz_yaw: tuple[float, float, float, float] = (1.55, 0.0, 0.06, 0.0)
     sorting_box_xy_yaw: tuple[float, float, float] | None = None
+    distractors: tuple[tuple[str, float, float, float], ...] = ()
     torso_height: float = NOMINAL_TORSO_HEIGHT
     joint_positions: dict[str, float] = field(default_factory=standing_joint_positions)
 
@@ -336,6 +339,13 @@ class Simulation:
             bx, by, byaw = lay.sorting_box_xy_yaw
             self._place_free(self._box_body, (bx, by, sorting_box_rest_height()), byaw)
         self._place_free(self._target_body, (x, y, z), yaw)
+        rest = distractor_geometry()
+        for body, dx, dy, dyaw in lay.distractors:  # mj_resetData parked the others
+            if body not in rest:
+                raise ValueError(f"unknown distractor '{body}' (one of {sorted(rest)})")
+            self._place_free(
+                self._id(mujoco.mjtObj.mjOBJ_BODY, body), (dx, dy, rest[body][0]), dyaw
+            )
         self.data.xfrc_applied[:] = 0.0
         for cmd in self._commands.values():
             cmd.efforts[:] = 0.0
