@@ -25,7 +25,13 @@ def _write_json(result: dict, path: str | None) -> None:
 def _cmd_dataset(args) -> dict:
     from .datasets.synthetic import SyntheticConfig, generate
 
-    cfg = SyntheticConfig(n=args.n, seed=args.seed, image_size=args.image_size)
+    cfg = SyntheticConfig(
+        n=args.n,
+        seed=args.seed,
+        image_size=args.image_size,
+        preset=args.preset,
+        catalogue_seed=args.catalogue_seed,
+    )
     summary = generate(cfg, args.out, workers=args.workers, progress=not args.quiet)
     summary.pop("families")
     summary["heldout_objects"] = len(summary["heldout_objects"])
@@ -52,6 +58,7 @@ def _cmd_train(args) -> dict:
         bf16=args.bf16,
         max_train_images=args.max_train_images,
         max_steps=args.max_steps,
+        depth=args.depth,
     )
     summary = train(cfg, args.data, args.out, resume=args.resume, progress=not args.quiet)
     summary.pop("history")
@@ -69,7 +76,9 @@ def _cmd_eval(args) -> dict:
     if (args.weights is None) == (args.baseline is None):
         raise SystemExit("des_lgcnn eval: give --weights or --baseline depth-rule (one)")
     model = None if args.weights is None else load_checkpoint(args.weights)[0]
-    dataset = open_dataset(args.data, model.config.input_size if model else args.input_size)
+    dataset = open_dataset(
+        args.data, model.config.input_size if model else args.input_size, depth=args.depth
+    )
     splits = dataset.splits(args.split_seed)
     if args.fresh and args.split == "iw":
         # A set never used in training: every image of a non-held-out object is unseen.
@@ -92,6 +101,7 @@ def _cmd_eval(args) -> dict:
         data=str(args.data),
         input_size=model.config.input_size if model else args.input_size,
         fresh=args.fresh,
+        depth=getattr(dataset, "depth_source", "native"),
     )
     return result
 
@@ -163,7 +173,17 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--seed", type=int, required=True)
     d.add_argument("--image-size", type=int, default=192)
     d.add_argument("--workers", type=int, default=1)
+    d.add_argument("--preset", choices=["v2", "hard"], default="hard",
+                   help="hard: cluttered scenes, whole held-out families, stereo depth "
+                   "(generator 3); v2: one object per image (generator 2)")  # fmt: skip
+    d.add_argument("--catalogue-seed", type=int, default=None,
+                   help="object catalogue seed (default: v2's fixed seed; hard: from --seed)")  # fmt: skip
     d.set_defaults(func=_cmd_dataset)
+
+    def depth_option(sp):
+        sp.add_argument("--depth", choices=["auto", "stereo", "perfect"], default="auto",
+                        help="Jacquard depth images: stereo (_stereo_depth.tiff), perfect, or "
+                        "auto (stereo when the set has it)")  # fmt: skip
 
     t = common(sub.add_parser("train", help="train a network on a dataset's training split"))
     t.add_argument("--data", required=True, type=Path)
@@ -192,6 +212,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--max-steps", type=int, default=0, help="stop after this many steps (0: no limit)"
     )
     t.add_argument("--resume", action="store_true", help="continue from OUT/last.pt")
+    depth_option(t)
     t.set_defaults(func=_cmd_train)
 
     e = common(sub.add_parser("eval", help="top-1 rectangle-metric accuracy on a split"))
@@ -212,6 +233,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="DATA was never used in training: iw scores all images of non-held-out objects",
     )
     e.add_argument("--threads", type=int, default=2)
+    depth_option(e)
     e.set_defaults(func=_cmd_eval)
 
     b = common(sub.add_parser("bench", help="params, FLOPs, torch and ONNX Runtime latency"))

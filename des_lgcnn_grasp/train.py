@@ -53,6 +53,7 @@ class TrainConfig:
     max_train_images: int = 0
     max_steps: int = 0
     augment: bool = True
+    depth: str = "auto"  # Jacquard depth images: auto, stereo or perfect
 
     @property
     def epochs(self) -> int:
@@ -89,6 +90,7 @@ def _optimizer(cfg: TrainConfig, params) -> torch.optim.Optimizer:
 
 def _identity(cfg: dict) -> dict:
     """The settings that define a run; stop conditions and threading may change on resume."""
+    cfg = {"depth": "auto", **cfg}  # checkpoints from before the depth option read depth=auto
     return {k: v for k, v in cfg.items() if k not in ("max_steps", "threads", "workers")}
 
 
@@ -103,7 +105,7 @@ def train(
     torch.set_num_threads(max(1, cfg.threads))
     torch.manual_seed(cfg.seed)
 
-    dataset = open_dataset(data, cfg.input_size)
+    dataset = open_dataset(data, cfg.input_size, depth=cfg.depth)
     splits = dataset.splits(cfg.split_seed, cfg.val_fraction)
     train_idx = splits.train[: cfg.max_train_images] if cfg.max_train_images else splits.train
     if not train_idx:
@@ -213,6 +215,7 @@ def train(
         "model": cfg.model,
         "modality": cfg.modality,
         "data": str(data),
+        "depth": getattr(dataset, "depth_source", "native"),
         "train_images": len(train_idx),
         "iw_val_images": len(splits.iw_val),
         "ow_val_images": len(splits.ow_val),

@@ -29,15 +29,21 @@ SIZE=${SIZE:-128}
 THREADS=${THREADS:-2}
 WORKERS=${WORKERS:-2}
 STAGES=${STAGES:-"data train eval bench table"}
+PRESET=${PRESET:-v2}        # the shipped nets were trained on v2; hard = the v3 clutter set
+DEPTH=${DEPTH:-auto}        # auto: stereo depth where the set has it (v3), else perfect
+# The training and evaluation sets share one catalogue, so the held-out families of the
+# object-wise split are the same in both (hard sets derive it from --seed otherwise).
+CATALOGUE_SEED=${CATALOGUE_SEED:-$([[ $PRESET == hard ]] && echo 3001)}
+cat_args=(); [[ -n "$CATALOGUE_SEED" ]] && cat_args=(--catalogue-seed "$CATALOGUE_SEED")
 MODELS=${MODELS:-"des_lgcnn:rgbd des_lgcnn:d des_lgcnn:rgb ggcnn2:rgbd grconvnet:rgbd"}
 
 has_stage() { [[ " $STAGES " == *" $1 "* ]]; }
 mkdir -p "$RUNS" "$NETS"
 
 if has_stage data; then
-  [[ -f "$DATA/dataset.json" ]] || "${DL[@]}" dataset --out "$DATA" --n "$N_TRAIN" --seed "$TRAIN_SEED" \
+  [[ -f "$DATA/dataset.json" ]] || "${DL[@]}" dataset --preset "$PRESET" --out "$DATA" --n "$N_TRAIN" --seed "$TRAIN_SEED" "${cat_args[@]}" \
     --workers "$WORKERS" --json "$RUNS/dataset_train.json"
-  [[ -f "$EVAL_DATA/dataset.json" ]] || "${DL[@]}" dataset --out "$EVAL_DATA" --n "$N_EVAL" --seed "$EVAL_SEED" \
+  [[ -f "$EVAL_DATA/dataset.json" ]] || "${DL[@]}" dataset --preset "$PRESET" --out "$EVAL_DATA" --n "$N_EVAL" --seed "$EVAL_SEED" "${cat_args[@]}" \
     --workers "$WORKERS" --json "$RUNS/dataset_eval.json"
 fi
 
@@ -49,7 +55,7 @@ for spec in $MODELS; do
     # trains with its own paper's optimiser, Adam lr 1e-3, on the same epochs and lr steps.
     recipe=(); [[ $name == grconvnet ]] && recipe=(--optimizer adam --lr 0.001)
     "${DL[@]}" train --data "$DATA" --out "$run" --model "$name" --modality "$modality" \
-      --input-size "$SIZE" --schedule-scale "$SCALE" --seed 0 --split-seed 0 --threads "$THREADS" \
+      --input-size "$SIZE" --schedule-scale "$SCALE" --seed 0 --split-seed 0 --threads "$THREADS" --depth "$DEPTH" \
       "${recipe[@]}" "${resume[@]}" --json "$run/train.json"
     cp "$run/model.pt" "$NETS/${name}_${modality}.pt"
     "${DL[@]}" export --weights "$NETS/${name}_${modality}.pt" --json "$run/export.json"
@@ -58,9 +64,9 @@ for spec in $MODELS; do
     for split in iw ow; do
       # On the training set's own validation splits, and on the fresh evaluation set.
       "${DL[@]}" eval --weights "$NETS/${name}_${modality}.pt" --data "$DATA" --split "$split" \
-        --split-seed 0 --quiet --json "$RUNS/val/eval_${name}_${modality}_${split}.json"
+        --split-seed 0 --depth "$DEPTH" --quiet --json "$RUNS/val/eval_${name}_${modality}_${split}.json"
       "${DL[@]}" eval --weights "$NETS/${name}_${modality}.pt" --data "$EVAL_DATA" --split "$split" \
-        --fresh --quiet --json "$RUNS/fresh/eval_${name}_${modality}_${split}.json"
+        --fresh --depth "$DEPTH" --quiet --json "$RUNS/fresh/eval_${name}_${modality}_${split}.json"
     done
   fi
 done

@@ -36,8 +36,14 @@ def __getattr__(name: str) -> Any:
     return value
 
 
-def open_dataset(root: str | Path, output_size: int, kind: str = "auto", **kwargs) -> GraspDataset:
-    """Open ``root`` as a 'cornell' or 'jacquard' dataset; 'auto' looks at the file names."""
+def open_dataset(
+    root: str | Path, output_size: int, kind: str = "auto", depth: str = "auto", **kwargs
+) -> GraspDataset:
+    """Open ``root`` as a 'cornell' or 'jacquard' dataset; 'auto' looks at the file names.
+
+    ``depth`` (auto, stereo, perfect) picks a Jacquard set's depth images; Cornell has one
+    depth per image: ``auto`` and ``perfect`` read it, ``stereo`` is refused.
+    """
     from .cornell import CornellDataset
     from .jacquard import JacquardDataset
 
@@ -52,7 +58,12 @@ def open_dataset(root: str | Path, output_size: int, kind: str = "auto", **kwarg
         else:
             raise FileNotFoundError(f"{root} holds neither Jacquard nor Cornell files")
     if kind == "jacquard":
-        return JacquardDataset(root, output_size, **kwargs)
+        return JacquardDataset(root, output_size, depth=depth, **kwargs)
     if kind == "cornell":
+        if depth not in ("auto", "perfect"):
+            raise ValueError(
+                f"depth '{depth}' is not available for the Cornell dataset (it has one depth "
+                "image per view; use auto)"
+            )
         return CornellDataset(root, output_size, **kwargs)
     raise ValueError(f"unknown dataset kind '{kind}' (expected auto, cornell or jacquard)")

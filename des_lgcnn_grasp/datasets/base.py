@@ -269,12 +269,18 @@ class GraspView(Dataset):
 
 
 def read_depth_tiff(path: Path) -> np.ndarray:
-    """A float depth TIFF (metres) as float32; clear error when missing or not 2-D."""
+    """A depth TIFF as float32 metres; clear error when missing or not 2-D.
+
+    Float TIFFs hold metres; uint16 TIFFs (a depth camera's 16UC1, the synthetic sets'
+    ``_stereo_depth.tiff``) hold millimetres with 0 = no depth, returned as NaN.
+    """
     img = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
     if img is None:
         raise FileNotFoundError(f"cannot read depth image {path}")
     if img.ndim != 2:
         raise ValueError(f"{path}: depth must be single-channel, got shape {img.shape}")
+    if img.dtype == np.uint16:
+        return np.where(img == 0, np.nan, img.astype(np.float32) / 1000.0).astype(np.float32)
     return img.astype(np.float32)
 
 

@@ -179,3 +179,120 @@ def antipodal_grasps(
             sel = np.linspace(0, len(rects) - 1, cfg.max_grasps).round().astype(int)
         rects = rects[sel]
     return rects
+
+
+@dataclass(frozen=True)
+class SurfaceCheckConfig:
+    """Checks of silhouette grasps against the rendered scene (:func:`check_grasps_on_surface`).
+
+    ``finger_depth_m``: the finger footprint's extent outside each contact, along the closing
+    direction (the jaw covers ``jaw_size`` across it). ``depth_margin_m``: how much nearer to
+    the camera than the grasp's contact depth a pixel must be to block a finger. ``friction``:
+    the friction coefficient; a contact normal more than atan(friction) off the closing
+    direction slips. ``normal_sigma_px``: smoothing of the mask before its gradient is taken.
+    """
+
+    finger_depth_m: float = 0.015
+    depth_margin_m: float = 0.005
+    friction: float = 0.4
+    normal_sigma_px: float = 1.5
+    contact_tol_px: float = 1.5
+
+
+def outline_normals(mask: np.ndarray, sigma_px: float = 1.5) -> tuple[np.ndarray, np.ndarray]:
+    """Boundary pixels (K, 2) [u, v] of ``mask`` and their outward unit normals (K, 2), from
+    the gradient of the Gaussian-smoothed mask."""
+    m8 = np.asarray(mask).astype(np.uint8)
+    inner = cv2.erode(m8, np.ones((3, 3), np.uint8), borderType=cv2.BORDER_CONSTANT, borderValue=0)
+    vs, us = np.nonzero(m8 & (1 - inner))
+    smooth = cv2.GaussianBlur(m8.astype(np.float32), (0, 0), max(sigma_px, 0.3))
+    gy, gx = np.gradient(smooth)
+    n = -np.column_stack([gx[vs, us], gy[vs, us]])
+    n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-9)
+    return np.column_stack([us, vs]).astype(np.float64), n
+
+
+def check_grasps_on_surface(
+    rects: np.ndarray,
+    object_mask: np.ndarray,
+    depth: np.ndarray,
+    px_per_m: float,
+    gripper: GripperSpec | None = None,
+    config: SurfaceCheckConfig | None = None,
+) -> np.ndarray:
+    """Which grasps (N, 5) of the object ``object_mask`` survive the scene (bool (N,)).
+
+    A grasp is dropped when (a) a finger's footprint (jaw size x ``finger_depth_m``, just
+    outside each contact along the closing direction) holds a pixel of anything else that is
+    nearer to the camera than the grasp's contact depth (the median depth of the object inside
+    the rectangle) minus ``depth_margin_m`` (no free space for the jaw: it would hit a
+    neighbour), or leaves the image (the space cannot be checked); (b) the outline normal at a
+    contact (the mean outward normal of the boundary pixels the jaw touches) is more than
+    atan(``friction``) off the closing direction (outside the friction cone).
+    """
+    g = gripper or GripperSpec()
+    cfg = config or SurfaceCheckConfig()
+    rects = np.asarray(rects, dtype=float).reshape(-1, 5)
+    mask = np.asarray(object_mask).astype(bool)
+    depth = np.asarray(depth, dtype=np.float32)
+    n_g = len(rects)
+    if n_g == 0 or not mask.any():
+        return np.zeros(n_g, bool)
+    h_img, w_img = mask.shape
+    c = rects[:, :2]
+    d = np.column_stack([np.cos(rects[:, 2]), np.sin(rects[:, 2])])
+    nrm = np.column_stack([-d[:, 1], d[:, 0]])
+    half_w = np.maximum(rects[:, 3] / 2 - g.clearance_m * px_per_m, 0.5)
+    half_h = rects[:, 4] / 2
+    ns = max(2, int(np.ceil(half_h.max() * 2)) + 1)
+    across = np.linspace(-1.0, 1.0, ns)[None, :] * half_h[:, None]  # (N, ns)
+    z_all = depth[mask]
+    z_fallback = float(np.median(z_all[np.isfinite(z_all)])) if np.isfinite(z_all).any() else 0.0
+
+    def sample(along: np.ndarray):  # along (N, na) -> pixel coords (N, na, ns) and inside flag
+        p = (
+            c[:, None, None, :]
+            + along[:, :, None, None] * d[:, None, None, :]
+            + across[:, None, :, None] * nrm[:, None, None, :]
+        )
+        ui, vi = np.rint(p[..., 0]).astype(int), np.rint(p[..., 1]).astype(int)
+        inside = (ui >= 0) & (ui < w_img) & (vi >= 0) & (vi < h_img)
+        return np.clip(ui, 0, w_img - 1), np.clip(vi, 0, h_img - 1), inside
+
+    # Contact depth: the object's median depth inside the rectangle.
+    na = max(3, int(np.ceil(half_w.max() * 2)) + 1)
+    ui, vi, inside = sample(np.linspace(-1.0, 1.0, na)[None, :] * half_w[:, None])
+    own = mask[vi, ui] & inside
+    z_in = np.where(own, depth[vi, ui], np.nan).reshape(n_g, -1)
+    with np.errstate(all="ignore"):
+        z_contact = np.nanmedian(np.where(np.isfinite(z_in), z_in, np.nan), axis=1)
+    z_contact = np.where(np.isfinite(z_contact), z_contact, z_fallback)
+
+    # (a) free space for both fingers.
+    finger_px = max(1.0, cfg.finger_depth_m * px_per_m)
+    steps = np.linspace(0.5, finger_px, max(2, int(np.ceil(finger_px)) + 1))
+    keep = np.ones(n_g, bool)
+    for side in (1.0, -1.0):
+        ui, vi, inside = sample(side * (half_w[:, None] + steps[None, :]))
+        zz = depth[vi, ui]
+        blocked = ~mask[vi, ui] & (zz < (z_contact - cfg.depth_margin_m)[:, None, None])
+        keep &= inside.all(axis=(1, 2)) & ~blocked.any(axis=(1, 2))
+
+    # (b) friction cone at both contacts.
+    pts, normals = outline_normals(mask, cfg.normal_sigma_px)
+    if len(pts) == 0:
+        return np.zeros(n_g, bool)
+    rel = pts[None, :, :] - c[:, None, :]  # (N, K, 2)
+    a = np.einsum("nkj,nj->nk", rel, d)
+    b = np.einsum("nkj,nj->nk", rel, nrm)
+    band = np.abs(b) <= half_h[:, None] + 0.5
+    cos_cone = np.cos(np.arctan(cfg.friction))
+    for side in (1.0, -1.0):
+        sa = side * a
+        ext = np.where(band, sa, -np.inf).max(axis=1)
+        touch = band & (sa >= ext[:, None] - cfg.contact_tol_px)
+        mean_n = np.einsum("nk,kj->nj", touch.astype(float), normals)
+        norm = np.linalg.norm(mean_n, axis=1)
+        cosang = np.einsum("nj,nj->n", mean_n, side * d) / np.maximum(norm, 1e-9)
+        keep &= np.isfinite(ext) & (norm > 1e-9) & (cosang >= cos_cone)
+    return keep

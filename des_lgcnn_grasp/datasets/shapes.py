@@ -255,3 +255,153 @@ def build_catalogue(
             oid = f"{family}-{i:03d}"
             catalogue[oid] = ObjectSpec(oid, family, _centred(make(rng)), heldout=(i % 5 == 4))
     return catalogue
+
+
+# --- The hard ("v3") catalogue ------------------------------------------------------------------
+# Extra families used only by the hard preset (:func:`build_hard_catalogue`); :data:`FAMILIES`
+# and :func:`build_catalogue` (the v2 catalogue) do not change.
+
+
+def _thin(rng):
+    kind = int(rng.integers(3))
+    if kind == 0:  # pen
+        r, hl = _u(rng, 0.004, 0.008), _u(rng, 0.06, 0.09)
+        return [Part("cylinder", (r, hl), (0, 0, r), LYING_X)]
+    if kind == 1:  # ruler
+        a, b, c = _u(rng, 0.08, 0.15), _u(rng, 0.01, 0.02), _u(rng, 0.0015, 0.003)
+        return [Part("box", (a, b, c), (0, 0, c))]
+    a, b, c = _u(rng, 0.04, 0.09), _u(rng, 0.03, 0.06), _u(rng, 0.002, 0.004)  # thin plate
+    return [Part("box", (a, b, c), (0, 0, c))]
+
+
+def _concave(rng):
+    if rng.random() < 0.5:  # bowl: a base disc and a ring of wall segments
+        r, t = _u(rng, 0.04, 0.08), _u(rng, 0.003, 0.006)
+        hh, n = _u(rng, 0.015, 0.04), int(rng.integers(10, 15))
+        half_len = r * np.tan(np.pi / n) + t
+        parts = [Part("cylinder", (r, t), (0, 0, t))]
+        for k in range(n):
+            a = 2 * np.pi * k / n
+            parts.append(
+                Part(
+                    "box",
+                    (t, half_len, hh),
+                    (float(r * np.cos(a)), float(r * np.sin(a)), hh),
+                    (0.0, 0.0, float(a)),
+                    group=1,
+                )
+            )
+        return parts
+    a, b = _u(rng, 0.05, 0.12), _u(rng, 0.025, 0.06)  # U channel
+    t, hh = _u(rng, 0.003, 0.008), _u(rng, 0.015, 0.045)
+    return [
+        Part("box", (a, b, t), (0, 0, t)),
+        Part("box", (a, t, hh), (0, b - t, hh), group=1),
+        Part("box", (a, t, hh), (0, -(b - t), hh), group=1),
+    ]
+
+
+def _handled(rng):
+    if rng.random() < 0.5:  # pan: a wide short body and a long raised handle
+        r, hh = _u(rng, 0.05, 0.09), _u(rng, 0.015, 0.03)
+        hl, hw, ht = _u(rng, 0.06, 0.11), _u(rng, 0.008, 0.014), _u(rng, 0.005, 0.009)
+        return [
+            Part("cylinder", (r, hh), (0, 0, hh)),
+            Part("box", (hl, hw, ht), (r + hl - 0.005, 0, 2 * hh - ht), group=1),
+        ]
+    rb = _u(rng, 0.025, 0.045)  # ladle: a cup and a long thin handle
+    hl, hr = _u(rng, 0.07, 0.12), _u(rng, 0.004, 0.008)
+    return [
+        Part("ellipsoid", (rb, rb, 0.7 * rb), (0, 0, 0.7 * rb)),
+        Part("capsule", (hr, hl), (rb + hl, 0, 1.2 * rb), LYING_X, group=1),
+    ]
+
+
+def _flat(rng):
+    if rng.random() < 0.5:  # disc
+        r, hh = _u(rng, 0.04, 0.11), _u(rng, 0.004, 0.01)
+        return [Part("cylinder", (r, hh), (0, 0, hh))]
+    a, b, c = _u(rng, 0.05, 0.12), _u(rng, 0.04, 0.1), _u(rng, 0.004, 0.01)  # plate
+    return [Part("box", (a, b, c), (0, 0, c))]
+
+
+def _tall(rng):
+    hh = _u(rng, 0.08, 0.15)
+    if rng.random() < 0.5:
+        r = _u(rng, 0.02, 0.045)
+        return [Part("cylinder", (r, hh), (0, 0, hh))]
+    a, b = _u(rng, 0.02, 0.05), _u(rng, 0.015, 0.04)
+    return [Part("box", (a, b, hh), (0, 0, hh))]
+
+
+def _sack(rng):
+    """A lumpy, deformable-looking sack: several overlapping ellipsoids and spheres."""
+    n = int(rng.integers(4, 8))
+    spread = _u(rng, 0.02, 0.05)
+    parts = []
+    for k in range(n):
+        a, b, c = _u(rng, 0.025, 0.055), _u(rng, 0.02, 0.05), _u(rng, 0.015, 0.04)
+        x, y = (float(v) for v in rng.normal(0, spread, 2))
+        if rng.random() < 0.3:
+            parts.append(Part("sphere", (c,), (x, y, 0.9 * c), group=k % 2))
+        else:
+            parts.append(Part("ellipsoid", (a, b, c), (x, y, 0.9 * c), group=k % 2))
+    return parts
+
+
+HARD_FAMILIES: dict[str, Callable[[np.random.Generator], list[Part]]] = {
+    "thin": _thin,
+    "concave": _concave,
+    "handled": _handled,
+    "flat": _flat,
+    "tall": _tall,
+    "sack": _sack,
+}
+HELDOUT_FAMILY_FRACTION = 0.2
+MIN_HELDOUT_FAMILIES = 3
+
+
+def hard_catalogue_seed(seed: int) -> int:
+    """The hard preset's default catalogue seed for a set generated with ``--seed seed``."""
+    return int((CATALOGUE_SEED + 1_000_003 * (int(seed) + 1)) % (2**31 - 1))
+
+
+def heldout_families(seed: int, families: list[str] | None = None) -> list[str]:
+    """A seeded ~20 % (at least 3) of the families, held out whole by the hard preset."""
+    names = sorted(families if families is not None else [*FAMILIES, *HARD_FAMILIES])
+    n = max(MIN_HELDOUT_FAMILIES, int(round(HELDOUT_FAMILY_FRACTION * len(names))))
+    rng = np.random.default_rng((seed, 424_242))
+    return sorted(names[j] for j in rng.permutation(len(names))[:n])
+
+
+def build_hard_catalogue(
+    seed: int, per_family: int = INSTANCES_PER_FAMILY
+) -> dict[str, ObjectSpec]:
+    """The v2 families plus :data:`HARD_FAMILIES`; whole families held out
+    (:func:`heldout_families`). Deterministic for a seed."""
+    held = set(heldout_families(seed))
+    catalogue: dict[str, ObjectSpec] = {}
+    for f_idx, (family, make) in enumerate({**FAMILIES, **HARD_FAMILIES}.items()):
+        rng = np.random.default_rng((seed, f_idx))
+        for i in range(per_family):
+            oid = f"{family}-{i:03d}"
+            catalogue[oid] = ObjectSpec(oid, family, _centred(make(rng)), heldout=family in held)
+    return catalogue
+
+
+def footprint_polygons(spec: ObjectSpec) -> list[np.ndarray]:
+    """The xy footprint of each part in the object frame, as (K, 2) polygons (metres)."""
+    polys = []
+    for p in spec.parts:
+        x, y = p.pos[0], p.pos[1]
+        if p.kind in ("box",) or (p.kind in ("cylinder", "capsule") and _lying(p)):
+            hx, hy = (p.size[0], p.size[1]) if p.kind == "box" else _footprint(p)
+            yaw = p.euler[2] if p.kind == "box" else 0.0
+            c, s = np.cos(yaw), np.sin(yaw)
+            corners = np.array([[-hx, -hy], [hx, -hy], [hx, hy], [-hx, hy]])
+            polys.append(corners @ np.array([[c, s], [-s, c]]) + [x, y])
+        else:
+            hx, hy = _footprint(p)
+            a = np.linspace(0, 2 * np.pi, 16, endpoint=False)
+            polys.append(np.column_stack([x + hx * np.cos(a), y + hy * np.sin(a)]))
+    return polys

@@ -12,6 +12,10 @@ converted at the object's median depth) and ``_camera.json`` (intrinsics and pos
 
 Image ``i`` depends only on (seed, i): its object comes from a seeded balanced permutation of the
 catalogue and all its random choices from ``default_rng((seed, i))``.
+
+This is the ``v2`` preset. ``preset="hard"`` (:mod:`.synthetic_hard`, generator version 3)
+renders cluttered scenes from the hard catalogue with whole families held out, per-object labels
+checked against the rendered surface, and D435-like stereo depth beside the perfect depth.
 """
 
 from __future__ import annotations
@@ -20,7 +24,7 @@ import json
 import multiprocessing as mp
 import os
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
 import cv2
@@ -30,12 +34,22 @@ from quadruped_grasp.camera import focal_length_px
 
 from ..grasp import format_jacquard_grasps
 from .labels import GripperSpec, LabelConfig, antipodal_grasps
-from .shapes import CATALOGUE_SEED, ObjectSpec, build_catalogue
+from .shapes import (
+    CATALOGUE_SEED,
+    ObjectSpec,
+    build_catalogue,
+    build_hard_catalogue,
+    hard_catalogue_seed,
+    heldout_families,
+)
+from .synthetic_hard import GENERATOR_VERSION_HARD, HardSceneConfig, render_hard_image, write_hard
 
 OBJECT_TEXTURES = ("flat", "checker", "dots", "camo", "noise", "stripes")
 TABLE_TEXTURES = ("flat", "checker", "wood", "noise")
 CAMO_PNG = Path(__file__).resolve().parents[2] / "models" / "robot" / "textures" / "camo.png"
-GENERATOR_VERSION = 2  # 2: tilt 0-35 deg (1: 0-20 deg)
+GENERATOR_VERSION = 2  # 2: tilt 0-35 deg (1: 0-20 deg); the hard preset is version 3
+PRESETS = ("v2", "hard")
+HARD_CHUNK = 8  # images per worker task in the hard preset
 
 
 @dataclass(frozen=True)
@@ -49,10 +63,18 @@ class SyntheticConfig:
     min_clearance_m: float = 0.2
     tilt_deg: tuple[float, float] = (0.0, 35.0)
     fill_fraction: tuple[float, float] = (0.35, 0.75)
-    catalogue_seed: int = CATALOGUE_SEED
+    catalogue_seed: int | None = None  # None: CATALOGUE_SEED (v2) or from seed (hard)
     gripper: GripperSpec = field(default_factory=GripperSpec)
     labels: LabelConfig = field(default_factory=LabelConfig)
     max_attempts: int = 10
+    preset: str = "v2"
+    hard: HardSceneConfig = field(default_factory=HardSceneConfig)  # the hard preset only
+
+
+def resolve_catalogue_seed(cfg: SyntheticConfig) -> int:
+    if cfg.catalogue_seed is not None:
+        return int(cfg.catalogue_seed)
+    return CATALOGUE_SEED if cfg.preset == "v2" else hard_catalogue_seed(cfg.seed)
 
 
 def _png(img_rgb: np.ndarray) -> bytes:
@@ -380,8 +402,13 @@ def generate(
     out = Path(out)
     if out.exists() and any(out.glob("*/*_grasps.txt")):
         raise FileExistsError(f"{out} already holds a dataset; choose an empty folder")
+    if cfg.preset not in PRESETS:
+        raise ValueError(f"unknown preset '{cfg.preset}' (expected one of {', '.join(PRESETS)})")
     out.mkdir(parents=True, exist_ok=True)
     os.environ.setdefault("MUJOCO_GL", "egl")
+    cfg = replace(cfg, catalogue_seed=resolve_catalogue_seed(cfg))
+    if cfg.preset == "hard":
+        return _generate_hard(cfg, out, workers, progress)
     from tqdm import tqdm
 
     catalogue = build_catalogue(cfg.catalogue_seed)
@@ -409,10 +436,80 @@ def generate(
         "format": "jacquard",
         "generator": "des_lgcnn_grasp.datasets.synthetic",
         "generator_version": GENERATOR_VERSION,
-        "config": asdict(cfg),
+        "config": {k: v for k, v in asdict(cfg).items() if k != "hard"},
         "images": cfg.n,
         "objects_used": len(groups),
         "grasps": total_grasps,
+        "heldout_objects": sorted(o for o, s in catalogue.items() if s.heldout),
+        "families": {o: s.family for o, s in catalogue.items()},
+        "seconds": elapsed,
+        "seconds_per_image": elapsed / cfg.n,
+        "workers": workers,
+        "preset": cfg.preset,
+        "catalogue_seed": cfg.catalogue_seed,
+    }
+    (out / "dataset.json").write_text(json.dumps(summary, indent=1))
+    return summary
+
+
+def _render_hard_chunk(args: tuple[SyntheticConfig, str, list[tuple[int, str]]]) -> tuple[int, int]:
+    """Render some images of the hard preset (a worker task); returns (count, grasps)."""
+    cfg, out, jobs = args
+    os.environ.setdefault("MUJOCO_GL", "egl")
+    catalogue = build_hard_catalogue(cfg.catalogue_seed)
+    pools = {
+        flag: [catalogue[o] for o in sorted(catalogue) if catalogue[o].heldout == flag]
+        for flag in (False, True)
+    }
+    n_grasps = 0
+    for i, oid in jobs:
+        spec = catalogue[oid]
+        result = render_hard_image(
+            cfg,
+            spec,
+            pools[spec.heldout],
+            np.random.default_rng((cfg.seed, i)),
+            np.random.default_rng((cfg.seed, i, 2)),
+        )
+        write_hard(Path(out), i, spec, result)
+        n_grasps += len(result["grasps"])
+    return len(jobs), n_grasps
+
+
+def _generate_hard(cfg: SyntheticConfig, out: Path, workers: int, progress: bool) -> dict:
+    from tqdm import tqdm
+
+    catalogue = build_hard_catalogue(cfg.catalogue_seed)
+    objects = image_objects(cfg, catalogue)
+    jobs = list(enumerate(objects))
+    tasks = [(cfg, str(out), jobs[k : k + HARD_CHUNK]) for k in range(0, len(jobs), HARD_CHUNK)]
+    t0 = time.perf_counter()
+    total_grasps = 0
+    bar = tqdm(total=cfg.n, desc="dataset", unit="img", disable=not progress)
+    if workers <= 1:
+        for task in tasks:
+            count, g = _render_hard_chunk(task)
+            total_grasps += g
+            bar.update(count)
+    else:
+        with mp.get_context("spawn").Pool(workers) as pool:
+            for count, g in pool.imap_unordered(_render_hard_chunk, tasks):
+                total_grasps += g
+                bar.update(count)
+    bar.close()
+    elapsed = time.perf_counter() - t0
+    summary = {
+        "format": "jacquard",
+        "generator": "des_lgcnn_grasp.datasets.synthetic",
+        "generator_version": GENERATOR_VERSION_HARD,
+        "preset": cfg.preset,
+        "catalogue_seed": cfg.catalogue_seed,
+        "config": asdict(cfg),
+        "images": cfg.n,
+        "objects_used": len(set(objects)),
+        "grasps": total_grasps,
+        "depth": ["perfect", "stereo"],
+        "heldout_families": heldout_families(cfg.catalogue_seed),
         "heldout_objects": sorted(o for o, s in catalogue.items() if s.heldout),
         "families": {o: s.family for o, s in catalogue.items()},
         "seconds": elapsed,
