@@ -102,6 +102,7 @@ def _cmd_eval(args) -> dict:
         input_size=model.config.input_size if model else args.input_size,
         fresh=args.fresh,
         depth=getattr(dataset, "depth_source", "native"),
+        label=args.label,
     )
     return result
 
@@ -149,7 +150,7 @@ def _cmd_table(args) -> dict:
     from .report import collect, markdown
 
     rows = collect(args.evals, args.bench)
-    text = markdown(rows)
+    text = markdown(rows, args.reference_label)
     if args.out:
         Path(args.out).parent.mkdir(parents=True, exist_ok=True)
         Path(args.out).write_text(text)
@@ -234,6 +235,8 @@ def build_parser() -> argparse.ArgumentParser:
     )
     e.add_argument("--threads", type=int, default=2)
     depth_option(e)
+    e.add_argument("--label", default="",
+                   help="a row label for des_lgcnn table, e.g. the set the net was trained on")  # fmt: skip
     e.set_defaults(func=_cmd_eval)
 
     b = common(sub.add_parser("bench", help="params, FLOPs, torch and ONNX Runtime latency"))
@@ -261,6 +264,8 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--evals", required=True, type=Path, help="folder of eval_*.json")
     r.add_argument("--bench", type=Path, help="bench JSON")
     r.add_argument("--out", type=Path, help="write the Markdown table here")
+    r.add_argument("--reference-label", default="",
+                   help="McNemar tests against the DES-LGCNN RGB-D row of this --label")  # fmt: skip
     r.set_defaults(func=_cmd_table)
     return p
 

@@ -26,9 +26,10 @@ def collect(evals_dir: str | Path, bench_json: str | Path | None) -> list[dict]:
             if key not in e:
                 raise ValueError(f"{f}: missing '{key}' (not a des_lgcnn eval result)")
         protocol = e.get("protocol", "project")
+        tag = e.get("label") or ""  # e.g. which set a net was trained on
         row = rows.setdefault(
-            (e["model"], e["modality"], protocol),
-            {"name": e["model"], "modality": e["modality"], "protocol": protocol},
+            (e["model"], e["modality"], protocol, tag),
+            {"name": e["model"], "modality": e["modality"], "protocol": protocol, "label": tag},
         )
         split = e["split"]
         row[split] = e["accuracy"]
@@ -56,21 +57,24 @@ def collect(evals_dir: str | Path, bench_json: str | Path | None) -> list[dict]:
             r["name"],
             r["modality"] != "rgbd",
             r["modality"],
+            r["label"],
         ),  # fmt: skip
     )
 
 
-def paired_tests(rows: list[dict]) -> list[dict]:
-    """McNemar p-values of every row against DES-LGCNN RGB-D (else the first DES-LGCNN row) of
-    its protocol, per split, over the images both were scored on."""
+def paired_tests(rows: list[dict], reference_label: str = "") -> list[dict]:
+    """McNemar p-values of every row against DES-LGCNN RGB-D labelled ``reference_label``
+    (else the first DES-LGCNN RGB-D, else the first DES-LGCNN row) of its protocol, per split,
+    over the images both were scored on."""
     from quadruped_grasp.stats import mcnemar_p
 
     out = []
     for protocol in sorted({r["protocol"] for r in rows}):
         group = [r for r in rows if r["protocol"] == protocol]
+        rgbd = [r for r in group if (r["name"], r["modality"]) == ("des_lgcnn", "rgbd")]
         ref = next(
-            (r for r in group if (r["name"], r["modality"]) == ("des_lgcnn", "rgbd")),
-            next((r for r in group if r["name"] == "des_lgcnn"), None),
+            (r for r in rgbd if r.get("label", "") == reference_label),
+            next(iter(rgbd), next((r for r in group if r["name"] == "des_lgcnn"), None)),
         )
         for r in group:
             if r is ref or ref is None:
@@ -88,10 +92,11 @@ def paired_tests(rows: list[dict]) -> list[dict]:
 
 
 def _label(r: dict) -> str:
-    return f"{_LABELS.get(r['name'], r['name'])} {r['modality'].upper()}"
+    text = f"{_LABELS.get(r['name'], r['name'])} {r['modality'].upper()}"
+    return f"{text} ({r['label']})" if r.get("label") else text
 
 
-def markdown(rows: list[dict]) -> str:
+def markdown(rows: list[dict], reference_label: str = "") -> str:
     def pct(r, k):
         if k not in r:
             return "-"
@@ -117,7 +122,7 @@ def markdown(rows: list[dict]) -> str:
             f"{pct(r, 'ow')} | {num(r, 'params', ',d')} | {num(r, 'gflops', '.3f')} | "
             f"{num(r, 'onnx_ms', '.2f')} | {num(r, 'torch_ms', '.2f')} |"
         )
-    tests = paired_tests(rows)
+    tests = paired_tests(rows, reference_label)
     if tests:
         lines += ["", "Paired McNemar tests against DES-LGCNN (same images):", "",
                   "| protocol | split | rows | images | p |", "|---|---|---|---|---|"]  # fmt: skip

@@ -226,6 +226,16 @@ def test_results_table_from_json(tmp_path):
     text = markdown(collect(tmp_path, None))
     assert "| non-learned depth rule D | ggcnn |" in text and "[10.0, 90.0]; strict 10.0" in text
     assert "| ggcnn | IW | DES-LGCNN RGBD vs non-learned depth rule D | 10 | 0.0312 |" in text
+    # a second DES-LGCNN RGB-D, labelled (trained on another set): its own row, the reference
+    e = {"model": "des_lgcnn", "modality": "rgbd", "split": "iw", "n": 10, "accuracy": 0.3,
+         "accuracy_ci95": [0.1, 0.6], "accuracy_strict": 0.1, "protocol": "ggcnn",
+         "indices": list(range(10)), "per_sample": [1] * 3 + [0] * 7, "label": "v3"}  # fmt: skip
+    (tmp_path / "eval_des_lgcnn_v3_ggcnn_iw.json").write_text(json.dumps(e))
+    rows = collect(tmp_path, None)
+    text = markdown(rows, reference_label="v3")
+    assert "| DES-LGCNN RGBD (v3) | ggcnn |" in text and "| DES-LGCNN RGBD | ggcnn |" in text
+    assert "| ggcnn | IW | DES-LGCNN RGBD (v3) vs non-learned depth rule D | 10 | 1 |" in text
+    assert "| ggcnn | IW | DES-LGCNN RGBD (v3) vs DES-LGCNN RGBD | 10 | 0.0312 |" in text
     (tmp_path / "eval_bad.json").write_text("{}")
     with pytest.raises(ValueError, match="missing"):
         collect(tmp_path, None)
