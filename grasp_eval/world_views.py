@@ -4,7 +4,7 @@ The detector trains on randomised scenes (``des_lgcnn_grasp.yolo.data``); this r
 simulation itself, as the scenarios lay it out, to check that it transfers. It lives in the
 harness because it drives the simulator; perception never imports it.
 
-    python -m grasp_eval.world_views --out DIR --n 100 --seed 2000
+    python -m grasp_eval.world_views --out DIR --n 100 --seed 2000 [--distractors 3]
     python -m des_lgcnn_grasp.yolo.cli eval --model models/nets/yolo_supply.onnx --data DIR
 """
 
@@ -27,22 +27,34 @@ from sim_bridge.simulation import Simulation
 WORLD_SCENARIOS = ("static", "dts", "dbs", "dtbs")
 
 
-def render_world_views(n_images: int, seed: int, config: SceneConfig | None = None):
-    """Scenes of the simulation itself: the robot, the bag and the sorting box as placed by the
-    scenarios (static/dts/dbs/dtbs), seen from a free camera where the wrist camera would be
-    while approaching (on the robot's side, 0.4-1.2 m above the bag, 40-90 degrees down).
+# The world's bodies with a detector class, in instance order, and their class ids.
+DISTRACTOR_CLASSES = {"distractor_toolbox": 2, "distractor_bottle": 3, "distractor_ball": 4,
+                      "distractor_crate": 5}  # fmt: skip
+LABELLED_BODIES = ((TARGET_BODY, 0), (SORTING_BOX_BODY, 1), *DISTRACTOR_CLASSES.items())
 
-    Yields :class:`Scene` with ``supply_bag`` and ``sorting_box`` labels from segmentation.
-    A domain check: the detector never trains on this world.
+
+def render_world_views(
+    n_images: int, seed: int, config: SceneConfig | None = None, distractors: int = 0
+):
+    """Scenes of the simulation itself: the robot, the bag and the sorting box as placed by the
+    scenarios (static/dts/dbs/dtbs), with ``distractors`` of the world's distractors behind the
+    bag, seen from a free camera where the wrist camera would be while approaching (on the
+    robot's side, 0.4-1.2 m above the bag, 40-90 degrees down).
+
+    Yields :class:`Scene` with the labels of every visible labelled body (``supply_bag``,
+    ``sorting_box`` and the distractors' toolbox, bottle, ball, crate) from segmentation. A
+    domain check: the detector never trains on this world.
     """
     cfg = config or SceneConfig()
     rng = np.random.default_rng(seed)
     sim = Simulation()
     m = sim.model
     m.vis.global_.fovy = cfg.fovy_deg
-    geom_label = np.full(m.ngeom, -1, dtype=np.int64)
-    for cls, body in ((0, TARGET_BODY), (1, SORTING_BOX_BODY)):
-        geom_label[m.geom_bodyid == m.body(body).id] = cls
+    geom_label = np.full(m.ngeom, -1, dtype=np.int64)  # instance index per geom
+    for k, (body, _) in enumerate(LABELLED_BODIES):
+        geom_label[m.geom_bodyid == m.body(body).id] = k
+    bodies = np.array([b for b, _ in LABELLED_BODIES])
+    classes = np.array([c for _, c in LABELLED_BODIES])
     renderer = mujoco.Renderer(m, cfg.height, cfg.width)
     flags = renderer.scene.flags  # as Simulation.render_camera renders the wrist camera
     flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = False
@@ -52,7 +64,7 @@ def render_world_views(n_images: int, seed: int, config: SceneConfig | None = No
     try:
         for _ in range(n_images):
             name = WORLD_SCENARIOS[rng.integers(len(WORLD_SCENARIOS))]
-            sim.reset(make_scenario(name, int(rng.integers(1 << 30))).layout)
+            sim.reset(make_scenario(name, int(rng.integers(1 << 30)), distractors).layout)
             target, _ = sim.target_pose()
             height = rng.uniform(*cfg.camera_height_m)
             pitch = rng.uniform(*cfg.pitch_deg)
@@ -68,17 +80,15 @@ def render_world_views(n_images: int, seed: int, config: SceneConfig | None = No
             seg = renderer.render()
             renderer.disable_segmentation_rendering()
             geom_ids = np.where(seg[..., 1] == int(mujoco.mjtObj.mjOBJ_GEOM), seg[..., 0], -1)
-            boxes, counts = boxes_from_segmentation(geom_ids, geom_label, 2)
+            boxes, counts = boxes_from_segmentation(geom_ids, geom_label, len(bodies))
             keep = counts >= cfg.min_visible_px
             k = PinholeIntrinsics.from_vertical_fov(cfg.fovy_deg, cfg.width, cfg.height)
             yield Scene(
                 rgb=rgb,
                 boxes_xyxy=boxes[keep],
-                class_ids=np.arange(2)[keep],
+                class_ids=classes[keep],
                 visible_px=counts[keep],
-                instance_names=tuple(
-                    n for n, k in zip((TARGET_BODY, SORTING_BOX_BODY), keep, strict=True) if k
-                ),
+                instance_names=tuple(bodies[keep]),
                 camera_pos=np.array(camera.lookat),
                 camera_mat=np.eye(3),
                 intrinsics=(k.fx, k.fy, k.cx, k.cy),
@@ -95,11 +105,18 @@ def main(argv=None) -> int:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--width", type=int, default=640)
     parser.add_argument("--height", type=int, default=480)
+    parser.add_argument("--distractors", type=int, default=0, metavar="N",
+                        help="place N of the world's distractors behind the bag (0-4)")  # fmt: skip
     parser.add_argument("--quiet", action="store_true")
     args = parser.parse_args(argv)
+
+    def scenes(n, seed, config):
+        return render_world_views(n, seed, config, args.distractors)
+
     summary = write_dataset(
         args.out, args.n, args.seed, SceneConfig(width=args.width, height=args.height),
-        progress=not args.quiet, scenes=render_world_views, source="world.xml scenarios",
+        progress=not args.quiet, scenes=scenes,
+        source=f"world.xml scenarios, {args.distractors} distractors",
     )  # fmt: skip
     print(json.dumps({k: v for k, v in summary.items() if k != "config"}, indent=2))
     return 0
