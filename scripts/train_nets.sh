@@ -35,6 +35,7 @@ DEPTH=${DEPTH:-auto}        # auto: stereo depth where the set has it (v3), else
 # object-wise split are the same in both (hard sets derive it from --seed otherwise).
 CATALOGUE_SEED=${CATALOGUE_SEED:-$([[ $PRESET == hard ]] && echo 3001)}
 cat_args=(); [[ -n "$CATALOGUE_SEED" ]] && cat_args=(--catalogue-seed "$CATALOGUE_SEED")
+ADAM_NETS=${ADAM_NETS:-grconvnet}
 MODELS=${MODELS:-"des_lgcnn:rgbd des_lgcnn:d des_lgcnn:rgb ggcnn2:rgbd grconvnet:rgbd"}
 
 has_stage() { [[ " $STAGES " == *" $1 "* ]]; }
@@ -52,8 +53,10 @@ for spec in $MODELS; do
   if has_stage train && [[ ! -f "$run/train.json" ]]; then
     resume=(); [[ -f "$run/last.pt" ]] && resume=(--resume)
     # GR-ConvNet diverges under the paper's SGD lr 0.01 (loss 4.3 -> 120 -> NaN in 20 steps); it
-    # trains with its own paper's optimiser, Adam lr 1e-3, on the same epochs and lr steps.
-    recipe=(); [[ $name == grconvnet ]] && recipe=(--optimizer adam --lr 0.001)
+    # trains with its own paper's optimiser, Adam lr 1e-3, on the same epochs and lr steps. On
+    # the hard set GG-CNN2 does not learn under SGD either (loss flat at 0.25, IW 0-3 % for 9
+    # epochs): ADAM_NETS="grconvnet ggcnn2" gives it GG-CNN's own optimiser, Adam lr 1e-3.
+    recipe=(); [[ " $ADAM_NETS " == *" $name "* ]] && recipe=(--optimizer adam --lr 0.001)
     "${DL[@]}" train --data "$DATA" --out "$run" --model "$name" --modality "$modality" \
       --input-size "$SIZE" --schedule-scale "$SCALE" --seed 0 --split-seed 0 --threads "$THREADS" --depth "$DEPTH" \
       "${recipe[@]}" "${resume[@]}" --json "$run/train.json"
