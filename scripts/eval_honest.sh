@@ -7,7 +7,8 @@
 #     EXTRA="runs/v3/des_lgcnn_rgbd/model.pt:v3" REFERENCE=v3 scripts/eval_honest.sh
 #
 # EXTRA: space-separated WEIGHTS:LABEL pairs; the shipped nets get SHIPPED_LABEL (v2: the set
-# they were trained on). DEPTH: auto (stereo where the set has it), stereo or perfect.
+# they were trained on). DEPTH: auto (stereo where the set has it), stereo or perfect. An eval
+# whose JSON is already in OUT is not run again (delete it to redo it).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -35,13 +36,15 @@ for protocol in project ggcnn; do
     for pair in "${runs[@]}"; do
       weights=${pair%%:*}; label=${pair##*:}; stem=$(basename "$weights" .pt)
       [[ $stem == model ]] && stem=$(basename "$(dirname "$weights")")
-      "${DL[@]}" eval --weights "$weights" --data "$EVAL_DATA" --split "$split" "${fresh[@]}" \
-        --protocol "$protocol" --depth "$DEPTH" --label "$label" --threads "$THREADS" --quiet \
-        --json "$OUT/eval_${stem}_${label}_${protocol}_${split}.json" > /dev/null
+      json="$OUT/eval_${stem}_${label}_${protocol}_${split}.json"
+      [[ -f $json ]] || "${DL[@]}" eval --weights "$weights" --data "$EVAL_DATA" --split "$split" \
+        "${fresh[@]}" --protocol "$protocol" --depth "$DEPTH" --label "$label" \
+        --threads "$THREADS" --quiet --json "$json" > /dev/null
     done
-    "${DL[@]}" eval --baseline depth-rule --input-size 128 --data "$EVAL_DATA" --split "$split" \
-      "${fresh[@]}" --protocol "$protocol" --depth "$DEPTH" --quiet \
-      --json "$OUT/eval_depth_rule_${protocol}_${split}.json" > /dev/null
+    json="$OUT/eval_depth_rule_${protocol}_${split}.json"
+    [[ -f $json ]] || "${DL[@]}" eval --baseline depth-rule --input-size 128 --data "$EVAL_DATA" \
+      --split "$split" "${fresh[@]}" --protocol "$protocol" --depth "$DEPTH" --quiet \
+      --json "$json" > /dev/null
   done
 done
 "${DL[@]}" table --evals "$OUT" --out "$OUT/TABLE.md" --reference-label "$REFERENCE" > /dev/null
