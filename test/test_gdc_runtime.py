@@ -15,6 +15,8 @@ from des_lgcnn_grasp.networks import load_checkpoint
 from quadruped_grasp.robot_model import resolve_model_path
 
 NETS = ("des_lgcnn_rgbd", "des_lgcnn_d", "des_lgcnn_rgb", "ggcnn2_rgbd", "grconvnet_rgbd")
+# retrained on the hard set (README "Grasp networks"); GDC still loads the ones above
+V3_NETS = ("des_lgcnn_rgbd", "des_lgcnn_rgbd_sgd", "des_lgcnn_d", "ggcnn2_rgbd", "grconvnet_rgbd")
 
 
 def test_the_gdc_node_loads_its_networks_without_torch():
@@ -36,7 +38,7 @@ def test_the_gdc_node_loads_its_networks_without_torch():
     assert out.stdout.strip() == "[]", out.stdout
 
 
-@pytest.mark.parametrize("net", NETS)
+@pytest.mark.parametrize("net", [*NETS, *(f"v3/{n}" for n in V3_NETS)])
 def test_each_shipped_export_is_its_checkpoint(net):
     onnx_path = resolve_model_path(f"nets/{net}.onnx")
     model, _ = load_checkpoint(resolve_model_path(f"nets/{net}.pt"))
