@@ -8,14 +8,15 @@ checkpoint that the evaluator scores on the split the loader made."""
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
+import tempfile
 from pathlib import Path
 
 import cv2
 import numpy as np
 import pytest
+import torch
 
+from des_lgcnn_grasp.cli import main
 from des_lgcnn_grasp.grasp import format_jacquard_grasps, rectangle_corners
 
 H, W = 96, 128
@@ -70,14 +71,15 @@ def write_jacquard(root: Path, n: int) -> None:
 
 
 def run(*args: str) -> dict:
-    r = subprocess.run(
-        [sys.executable, "-m", "des_lgcnn_grasp.cli", *args, "--quiet"],
-        capture_output=True,
-        text=True,
-        timeout=240,
-    )
-    assert r.returncode == 0, r.stderr
-    return json.loads(r.stdout)
+    """``des_lgcnn ARGS --quiet`` in this process (the CLI's own entry point, its JSON back)."""
+    threads = torch.get_num_threads()  # eval sets torch's threads: leave the process as it was
+    try:
+        with tempfile.TemporaryDirectory() as tmp:
+            out = Path(tmp) / "out.json"
+            assert main([*args, "--quiet", "--json", str(out)]) == 0
+            return json.loads(out.read_text())
+    finally:
+        torch.set_num_threads(threads)
 
 
 @pytest.mark.parametrize("fmt", ["cornell", "jacquard"])
