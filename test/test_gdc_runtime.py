@@ -16,7 +16,8 @@ from quadruped_grasp.robot_model import resolve_model_path
 
 NETS = ("des_lgcnn_rgbd", "des_lgcnn_d", "des_lgcnn_rgb", "ggcnn2_rgbd", "grconvnet_rgbd")
 # retrained on the hard set (README "Grasp networks"); GDC still loads the ones above
-V3_NETS = ("des_lgcnn_rgbd", "des_lgcnn_rgbd_sgd", "des_lgcnn_d", "ggcnn2_rgbd", "grconvnet_rgbd")
+V3_NETS = ("des_lgcnn_rgbd", "des_lgcnn_rgbd_sgd", "des_lgcnn_d", "des_lgcnn_rgb", "ggcnn2_rgbd",
+           "grconvnet_rgbd")  # fmt: skip
 
 
 def test_the_gdc_node_loads_its_networks_without_torch():
