@@ -15,7 +15,7 @@ import numpy as np
 
 from .grasp import Grasp, wrap_jaw_angle
 
-# Tuned on a set of its own (des_lgcnn dataset --n 120 --seed 7), never on an evaluation set:
+# Tuned on a set of its own (des_lgcnn dataset --preset v2 --n 120 --seed 7), never on an evaluation set:
 # 4 mm and 1.3 gave 97.5 % (GG-CNN protocol) and 100 % (project) there; wider openings trade
 # the strict criterion for the standard one.
 HEIGHT_THRESHOLD_M = 0.004
