@@ -573,16 +573,24 @@ def _detecting(probe: AttackProbe) -> bool:
     )
 
 
+CAMERA_TRIES = 5
+
+
 def run_case(probe: AttackProbe, case: Case) -> CaseResult:
     # A camera case can miss its target without any defect: gdc reaching d_min (it then skips
     # frames unchecked) between the check and the injection, on a loaded machine. Such a try
     # is repeated (after a reset) when gdc never handled the injected frame or had stopped.
-    for attempt in range(3 if case.needs_camera else 1):
+    # Three tries were not always enough (bigendian_depth missed three in a row once in six
+    # runs of the fast cases, on an idle machine, the third with no fresh pose within 60 s of a
+    # reset): five, and a try without a fresh pose is one of them, not the end.
+    for attempt in range(CAMERA_TRIES if case.needs_camera else 1):
         result = _run_case_once(probe, case)
         if attempt:
             result = dataclasses.replace(result, evidence=f"{result.evidence} (try {attempt + 1})")
-        if result.counted or not case.needs_camera or result.evidence.startswith("gdc does"):
+        if result.counted or not case.needs_camera:
             return result
+        if result.evidence.startswith("gdc does"):
+            continue  # no fresh pose after the reset yet: the next try resets again
         probe.fresh_diagnostics({"gdc"})
         stopped = probe.diagnostics.get("gdc: grasp detection", {}).get("detection_stopped")
         if stopped != "True" and probe.injected_handled():
