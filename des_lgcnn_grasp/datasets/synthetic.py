@@ -391,6 +391,28 @@ def _render_group(args: tuple[SyntheticConfig, str, str, list[int]]) -> tuple[in
     return len(indices), n_grasps
 
 
+def _run_tasks(render, tasks: list, n: int, workers: int, progress: bool) -> tuple[int, float]:
+    """Run the render tasks (each returns (images, grasps)) here or in ``workers`` processes;
+    (grasps written, wall seconds)."""
+    from tqdm import tqdm
+
+    t0 = time.perf_counter()
+    total_grasps = 0
+    bar = tqdm(total=n, desc="dataset", unit="img", disable=not progress)
+    if workers <= 1:
+        for task in tasks:
+            count, g = render(task)
+            total_grasps += g
+            bar.update(count)
+    else:
+        with mp.get_context("spawn").Pool(workers) as pool:
+            for count, g in pool.imap_unordered(render, tasks):
+                total_grasps += g
+                bar.update(count)
+    bar.close()
+    return total_grasps, time.perf_counter() - t0
+
+
 def generate(
     cfg: SyntheticConfig, out: str | Path, workers: int = 1, progress: bool = True
 ) -> dict:
@@ -409,7 +431,6 @@ def generate(
     cfg = replace(cfg, catalogue_seed=resolve_catalogue_seed(cfg))
     if cfg.preset == "hard":
         return _generate_hard(cfg, out, workers, progress)
-    from tqdm import tqdm
 
     catalogue = build_catalogue(cfg.catalogue_seed)
     objects = image_objects(cfg, catalogue)
@@ -417,21 +438,7 @@ def generate(
     for i, oid in enumerate(objects):
         groups.setdefault(oid, []).append(i)
     tasks = [(cfg, str(out), oid, idx) for oid, idx in sorted(groups.items())]
-    t0 = time.perf_counter()
-    total_grasps = 0
-    bar = tqdm(total=cfg.n, desc="dataset", unit="img", disable=not progress)
-    if workers <= 1:
-        for task in tasks:
-            count, g = _render_group(task)
-            total_grasps += g
-            bar.update(count)
-    else:
-        with mp.get_context("spawn").Pool(workers) as pool:
-            for count, g in pool.imap_unordered(_render_group, tasks):
-                total_grasps += g
-                bar.update(count)
-    bar.close()
-    elapsed = time.perf_counter() - t0
+    total_grasps, elapsed = _run_tasks(_render_group, tasks, cfg.n, workers, progress)
     summary = {
         "format": "jacquard",
         "generator": "des_lgcnn_grasp.datasets.synthetic",
@@ -477,27 +484,12 @@ def _render_hard_chunk(args: tuple[SyntheticConfig, str, list[tuple[int, str]]])
 
 
 def _generate_hard(cfg: SyntheticConfig, out: Path, workers: int, progress: bool) -> dict:
-    from tqdm import tqdm
 
     catalogue = build_hard_catalogue(cfg.catalogue_seed)
     objects = image_objects(cfg, catalogue)
     jobs = list(enumerate(objects))
     tasks = [(cfg, str(out), jobs[k : k + HARD_CHUNK]) for k in range(0, len(jobs), HARD_CHUNK)]
-    t0 = time.perf_counter()
-    total_grasps = 0
-    bar = tqdm(total=cfg.n, desc="dataset", unit="img", disable=not progress)
-    if workers <= 1:
-        for task in tasks:
-            count, g = _render_hard_chunk(task)
-            total_grasps += g
-            bar.update(count)
-    else:
-        with mp.get_context("spawn").Pool(workers) as pool:
-            for count, g in pool.imap_unordered(_render_hard_chunk, tasks):
-                total_grasps += g
-                bar.update(count)
-    bar.close()
-    elapsed = time.perf_counter() - t0
+    total_grasps, elapsed = _run_tasks(_render_hard_chunk, tasks, cfg.n, workers, progress)
     summary = {
         "format": "jacquard",
         "generator": "des_lgcnn_grasp.datasets.synthetic",
