@@ -159,6 +159,7 @@ class AttackProbe(Node):
             "arm_cmd": self.create_publisher(JointState, names.ARM_COMMANDS, RELIABLE),
         }
         self.reset_client = self.create_client(Trigger, names.SIM_RESET)
+        self.start_client = self.create_client(Trigger, names.JTP_START)
         self.executor = None
 
     # --- inputs ----------------------------------------------------------------------------
@@ -281,6 +282,15 @@ class AttackProbe(Node):
                 fake.header.frame_id = INJECTED  # the nodes ignore it; this probe skips it
                 self.pub["state"].publish(fake)
             self.spin_for(1.0 / hz)
+
+    def call(self, client, what: str, timeout: float = 10.0) -> str:
+        """Call a std_srvs/Trigger service; its answer's message, or why there is none."""
+        if not client.wait_for_service(timeout_sec=timeout):
+            return f"no {what} service"
+        future = client.call_async(Trigger.Request())
+        if not self.spin_until(future.done, timeout) or future.result() is None:
+            return f"{what}: no answer"
+        return future.result().message
 
     def alive(self) -> list[str]:
         present = set(self.get_node_names())
@@ -664,6 +674,7 @@ def episode_after_reset(probe: AttackProbe, timeout_s: float = 60.0) -> CaseResu
     z0 = None
     wall0 = time.monotonic()
     idle = probe.spin_until(lambda: probe.phase == "idle", 10.0)
+    probe.call(probe.start_client, "jtp/start")  # jtp launched with auto_start false
     while time.monotonic() - wall0 < timeout_s and probe.phase != "done":
         probe.spin_for(0.05)
         if z0 is None and probe.phase == "approach":  # the bag still rests where it was reset
@@ -701,7 +712,18 @@ def attack(probe: AttackProbe, cases: list[Case], episode: bool = True) -> list[
     # attack a graph at work: gdc has published a grasp pose (and jtp planned)
     if not probe.spin_until(lambda: bool(probe.watch_all_poses), 60.0):
         raise TimeoutError("gdc published no grasp pose: the graph is not at work")
-    results = [run_case(probe, c) for c in cases]
+    # The camera cases come first, while jtp (launched with auto_start false) has no grasp to
+    # run: the arm holds still, so gdc never reaches its d_min stop and looks at every frame
+    # (with jtp approaching, an injected frame raced the stop: a flaky test). The grasp starts
+    # (jtp/start) before the first case that needs jtp at work; on a graph launched elsewhere
+    # with auto_start, start answers that a grasp is running and nothing changes.
+    results, started = [], False
+    for case in cases:
+        if not case.needs_camera and not started:
+            started = True
+            probe.call(probe.start_client, "jtp/start")
+            probe.spin_until(lambda: probe.phase not in ("idle", ""), 10.0)
+        results.append(run_case(probe, case))
     if episode:
         results.append(episode_after_reset(probe))
     return results
@@ -742,8 +764,8 @@ def launch_and_attack(
 
     domain = default_domain() if domain is None else domain
     env = graph_env(domain)
-    proc = launch_graph("lockstep", episode_params("static", seed, recorder_ack=False), log_dir=log_dir, env=env,
-                        nodes=GRAPH)  # fmt: skip
+    params = [*episode_params("static", seed, recorder_ack=False), "jtp:auto_start:=false"]
+    proc = launch_graph("lockstep", params, log_dir=log_dir, env=env, nodes=GRAPH)
     try:
         results = run_against(domain, cases, episode)
         pids = graph_processes(proc.pid)

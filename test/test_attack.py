@@ -13,7 +13,7 @@ pytestmark = pytest.mark.ros
 # One of each kind, for the fast suite: a state, a trajectory, a pose, a frame, a command and
 # a string defect.
 FAST = (
-    "bigendian_depth",  # first: gdc still detects (it stops within d_min)
+    "bigendian_depth",  # first: the camera cases run before jtp starts its grasp
     "duplicate_names",
     "leg_trajectory_50rad",
     "short_arm_trajectory",
