@@ -128,6 +128,17 @@ class JointControllerNode(Node):
         """The effort limits to clamp to (default: the robot description's)."""
         return limits
 
+    def before_update(self, t: float, state: MeasuredState) -> None:
+        """Called with each usable joint state before the controller computes its command
+        (the leg controller's gait streams its references here)."""
+
+    def on_hold(self, why: str) -> None:
+        """The controller now holds (``why``: 'stale', 'estop'): whatever drives it stops."""
+
+    def extra_diagnostics(self) -> dict:
+        """More key/values for this controller's /diagnostics status."""
+        return {}
+
     @property
     def counters(self) -> ControllerCounters:
         return self.controller.counters
@@ -203,6 +214,8 @@ class JointControllerNode(Node):
         t = stamp_seconds(msg.header.stamp) or now
         first = not self.controller.has_state
         lag = self._lag(now, t)
+        if not first:
+            self.before_update(t, state)
         efforts = self.controller.update(
             t, state.positions, state.velocities, state.all_positions,
             now=None if lag is None else t + lag,
@@ -284,6 +297,7 @@ class JointControllerNode(Node):
     def _on_estop(self, request: SetBool.Request, response: SetBool.Response) -> SetBool.Response:
         if request.data:
             self.controller.engage_estop()
+            self.on_hold("estop")
             self.get_logger().warning("e-stop engaged: holding position, feed-forward off")
         else:
             self.controller.release_estop()
@@ -307,6 +321,7 @@ class JointControllerNode(Node):
             "delay_estimate_ms": f"{1e3 * ctl.delay_estimate:.1f}",
             "gain_scale_p": f"{ctl.delay_schedule.factors(ctl.delay_estimate)[0]:.2f}",
             **self.timing.values(),
+            **self.extra_diagnostics(),
         }
         level, message = DiagnosticStatus.OK, f"{self.published_commands} commands"
         if self.stale:
@@ -333,6 +348,7 @@ class JointControllerNode(Node):
         if time.monotonic() - last > self.params.state_timeout:
             self.stale = True
             self.controller.on_stale()
+            self.on_hold("stale")
             self.get_logger().warning(
                 f"no usable /joint_states for {self.params.state_timeout:.3f} s "
                 f"(stale event {self.counters.stale_events}): trajectory aborted, holding the "

@@ -9,7 +9,10 @@ the neutral point of the coming stance ahead by half a stride (Raibert's rule, v
 The body moves at the commanded (vx, vy, yaw rate) all the time; feet on the ground stay where
 they are in the world. ``step`` returns the feet in base_link (the leg IK turns them into joint
 references for the leg PID controller), the stance set (for the odometry) and the planned
-body pose. A zero command does not step: the robot stands still.
+body pose. A zero command does not step: the robot stands still. When the command goes to zero
+the gait finishes the swing in progress, then steps every foot that is off its nominal place
+under the body (a zero-speed step lands on it), then moves the body back from its sway, so a
+stop leaves the nominal stance a squat or the arm's planner expects (``stopped``).
 """
 
 from __future__ import annotations
@@ -27,15 +30,17 @@ CRAWL_ORDER = ("lh", "lf", "rh", "rf")
 
 @dataclass(frozen=True)
 class CrawlConfig:
-    period: float = 4.8  # s, one cycle: each leg steps once
+    period: float = 6.0  # s, one cycle: each leg steps once
     step_height: float = 0.06  # m
     sway: float = 0.11  # m, the COM's lateral offset away from the lifting leg's side
     shift_fraction: float = 0.5  # of a slot: four feet down while the body sways
-    # strides (speed x period) the legs reach: 0.26 m along, 0.12 m across (the HAA range),
-    # 0.24 rad of turn a cycle
+    # strides (speed x period) the legs reach with the COM >= 3 cm inside the support polygon:
+    # 0.33 m along, 0.15 m across (the HAA range), 0.27 rad of turn a cycle. A 4.8 s cycle
+    # swayed the body at 3 m/s^2: the feet slipped (0.12 m short on 1 m, 6.7 deg of roll in
+    # MuJoCo); at 6 s, 1 cm short, 1.7 deg (scripts/crawl_mujoco_try.py).
     max_speed: float = 0.055  # m/s, forward and back
     max_lateral_speed: float = 0.025  # m/s
-    max_yaw_rate: float = 0.05  # rad/s
+    max_yaw_rate: float = 0.045  # rad/s
 
 
 @dataclass
@@ -49,6 +54,8 @@ class CrawlState:
     slot: int = -1
     sway: np.ndarray = field(default_factory=lambda: np.zeros(2))  # base frame offset now
     sway_from: np.ndarray = field(default_factory=lambda: np.zeros(2))  # at the slot's start
+    centring: float | None = None  # s into the final move back from the sway
+    steps: int = 0  # touch-downs so far
 
 
 def _rot(yaw: float) -> np.ndarray:
@@ -70,19 +77,42 @@ class CrawlGait:
 
     # --- the command ---------------------------------------------------------------------------
     def command(self, vx: float, vy: float, yaw_rate: float) -> None:
-        """/cmd_vel's linear.x, linear.y, angular.z, clamped to the crawl's limits."""
+        """/cmd_vel's linear.x, linear.y, angular.z, scaled into the crawl's limits: each axis
+        alone up to its own, together inside the ellipsoid they span (its direction kept), so
+        a combined command's strides stay within the legs' reach."""
         c = self.config
         if not all(math.isfinite(v) for v in (vx, vy, yaw_rate)):
             raise ValueError("a velocity command must be finite")
-        self.cmd = np.array([
-            float(np.clip(vx, -c.max_speed, c.max_speed)),
-            float(np.clip(vy, -c.max_lateral_speed, c.max_lateral_speed)),
-            float(np.clip(yaw_rate, -c.max_yaw_rate, c.max_yaw_rate)),
-        ])  # fmt: skip
+        cmd = np.array([vx, vy, yaw_rate], dtype=float)
+        size = float(np.linalg.norm(cmd / [c.max_speed, c.max_lateral_speed, c.max_yaw_rate]))
+        self.cmd = cmd / size if size > 1.0 else cmd
+
+    SQUARE_TOLERANCE_M = 0.01  # a foot this close to its nominal place needs no step
 
     @property
+    def moving(self) -> bool:
+        return bool(np.any(self.cmd != 0.0))
+
+    def off_nominal(self, leg: str) -> bool:
+        s = self.state
+        home = np.array([s.body[0], s.body[1], 0.0]) + _rot(s.body[2]) @ self.nominal[leg]
+        return bool(np.linalg.norm((s.feet[leg] - home)[:2]) > self.SQUARE_TOLERANCE_M)
+
+    @property
+    def stopped(self) -> bool:
+        """Four feet on their nominal places, the body centred, no command: standing."""
+        s = self.state
+        return (
+            not self.moving
+            and s.swing is None
+            and not any(self.off_nominal(leg) for leg in names.LEGS)
+            and not np.any(s.sway)
+        )
+
+    # kept for the callers that ask whether the gait still drives the legs
+    @property
     def walking(self) -> bool:
-        return bool(np.any(self.cmd != 0.0)) or self.state.swing is not None
+        return not self.stopped
 
     # --- the cycle -----------------------------------------------------------------------------
     def sway_target(self, leg: str) -> np.ndarray:
@@ -100,8 +130,12 @@ class CrawlGait:
     def step(self, dt: float) -> tuple[dict[str, np.ndarray], set[str], np.ndarray]:
         """Advance ``dt`` s: (feet in base_link, legs on the ground, body pose x, y, yaw)."""
         s, c = self.state, self.config
-        if not self.walking:
+        if self.stopped:
             return self._feet_in_base(s.sway), set(names.LEGS), s.body.copy()
+        if (not self.moving and s.swing is None
+                and not any(self.off_nominal(leg) for leg in names.LEGS)):  # fmt: skip
+            return self._centre(dt)
+        s.centring = None
         s.t += dt
         # the body moves at the command (in its own frame), feet on the ground stay
         yaw = s.body[2]
@@ -109,6 +143,12 @@ class CrawlGait:
         s.body[2] += self.cmd[2] * dt
         k, phase = self._slot(s.t)
         leg = CRAWL_ORDER[k]
+        if k != s.slot and s.swing is None and not self.moving and not self.off_nominal(leg):
+            # squaring up: this foot is already home, on to the next slot
+            slot_time = c.period / 4.0
+            s.t = (s.t // slot_time + 1) * slot_time
+            s.slot = k
+            return self._feet_in_base(s.sway), set(names.LEGS), s.body.copy()
         if k != s.slot:  # a new slot: sway from wherever the body is
             s.slot, s.sway_from = k, s.sway.copy()
         # the sway: towards this slot's offset during the shift, held while the leg swings
@@ -137,10 +177,24 @@ class CrawlGait:
         elif s.swing is not None:  # the slot turned over: the last swing foot is down
             s.feet[s.swing] = s.touch_down.copy()
             s.swing = None
-            if not np.any(self.cmd != 0.0):  # stopped: finish here, four feet down
-                s.t, s.slot = 0.0, -1
+            s.steps += 1
         stance = set(names.LEGS) - ({s.swing} if s.swing else set())
         return self._feet_in_base(sway), stance, s.body.copy()
+
+    def _centre(self, dt: float):
+        """Four feet home: the body moves back from its sway (the shift's duration), then the
+        cycle starts afresh at the next command."""
+        s, c = self.state, self.config
+        duration = c.shift_fraction * c.period / 4.0
+        if s.centring is None:
+            s.centring, s.sway_from = 0.0, s.sway.copy()
+        s.centring = min(duration, s.centring + dt)
+        a = s.centring / duration
+        s.sway = s.sway_from * (1.0 - 0.5 * (1 - math.cos(math.pi * a)))
+        if a >= 1.0:
+            s.sway = np.zeros(2)
+            s.centring, s.t, s.slot = None, 0.0, -1
+        return self._feet_in_base(s.sway), set(names.LEGS), s.body.copy()
 
     def _feet_in_base(self, sway: np.ndarray) -> dict[str, np.ndarray]:
         s = self.state

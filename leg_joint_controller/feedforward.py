@@ -15,7 +15,11 @@ which is what equally stiff legs under a rigid torso share. The leg rows then gi
 
 The arm's pose moves the centre of mass and so the shares. The base orientation is not measured
 by the controllers (no IMU topic): the torso is assumed level; on slopes the PID's integral
-absorbs the difference. Swing legs and dynamic gaits are out of scope.
+absorbs the difference.
+
+A gait names the feet on the ground (``stance``, issue 18's crawl): only those carry the weight.
+With three feet the three equations fix the forces exactly; the swing foot carries none, so its
+leg holds only its own weight. Dynamic gaits (two feet down) are out of scope.
 """
 
 from __future__ import annotations
@@ -40,6 +44,21 @@ class StanceFeedForward:
         self._v_idx = np.array([self.robot.joint_v_index(j) for j in self.joints])
         self._foot_ids = [self.robot.frame_id(f) for f in names.FOOT_FRAMES]
         self.last_foot_forces = np.zeros(len(self._foot_ids))
+        self._stance = np.ones(len(names.LEGS), dtype=bool)
+
+    @property
+    def stance(self) -> frozenset[str]:
+        return frozenset(leg for leg, on in zip(names.LEGS, self._stance, strict=True) if on)
+
+    @stance.setter
+    def stance(self, legs) -> None:
+        """The legs whose feet are on the ground (at least three: a statically stable gait)."""
+        legs = set(legs)
+        if unknown := legs - set(names.LEGS):
+            raise ValueError(f"unknown legs {sorted(unknown)}; legs are {names.LEGS}")
+        if len(legs) < 3:
+            raise ValueError(f"the stance feed-forward needs three feet down, got {sorted(legs)}")
+        self._stance = np.array([leg in legs for leg in names.LEGS])
 
     def foot_forces_and_torques(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(vertical foot forces in N, tau for ``joints``) at pinocchio configuration ``q``."""
@@ -60,8 +79,9 @@ class StanceFeedForward:
         # holds them together) at half its cost.
         base = jz[:, :6].T
         rows = _LEVEL_STANCE_ROWS
-        b = base[rows]
-        forces = b.T @ np.linalg.solve(b @ b.T, g[:6][rows])
+        b = base[rows][:, self._stance]
+        forces = np.zeros(len(self._foot_ids))
+        forces[self._stance] = b.T @ np.linalg.solve(b @ b.T, g[:6][rows])
         tau = g[self._v_idx] - jz[:, self._v_idx].T @ forces
         return forces, tau
 

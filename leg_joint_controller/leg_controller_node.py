@@ -1,11 +1,17 @@
-"""Leg Joint Controller node: PID + stance feed-forward for the 12 leg joints, and the legs'
-odometry on ``odom`` (nav_msgs/Odometry, odom -> base_link) from the joint states and the IMU
-(``quadruped_grasp.leg_odometry``: never ground truth), as a legged robot's state estimator
-publishes it. All four feet are taken as in stance until a gait says otherwise (issue 18)."""
+"""Leg Joint Controller node: PID + stance feed-forward for the 12 leg joints; walking from
+``cmd_vel`` (geometry_msgs/Twist: the crawl, ``leg_joint_controller.walking``; a command older
+than ``cmd_vel_timeout`` of joint-state time stops it); and the legs' odometry on ``odom``
+(nav_msgs/Odometry, odom -> base_link) from the joint states, the IMU and the gait's stance
+set (``quadruped_grasp.leg_odometry``: never ground truth), as a legged robot's state
+estimator publishes it.
+
+While the gait walks, leg trajectories (jtp's squat) are rejected with that reason; while a
+trajectory runs, under e-stop or a hold, velocity commands are rejected (counted, logged)."""
 
 from __future__ import annotations
 
 import numpy as np
+from geometry_msgs.msg import Twist
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.qos import qos_profile_sensor_data
@@ -14,12 +20,14 @@ from sensor_msgs.msg import Imu, JointState
 from joint_control.controller import joint_type_group
 from joint_control.node import JointControllerNode
 from leg_joint_controller.feedforward import StanceFeedForward
+from leg_joint_controller.walking import WalkConfig, Walker
 from quadruped_grasp import names
 from quadruped_grasp.frames import matrix_from_quaternion_xyzw
 from quadruped_grasp.joint_states import JointStateSelector
 from quadruped_grasp.leg_kinematics import default_leg_geometry
 from quadruped_grasp.leg_odometry import LegOdometry
 from quadruped_grasp.qos import LATEST, RELIABLE
+from quadruped_grasp.robot_model import standing_com_xy
 from quadruped_grasp.ros_entry import spin_node
 from quadruped_grasp.ros_time import stamp_seconds
 from quadruped_grasp.timeline import TickClock
@@ -47,6 +55,21 @@ class LegControllerNode(JointControllerNode):
         if not (isinstance(rate, int | float) and rate >= 0.0):
             raise ValueError(f"parameter 'odom_rate_hz' must be >= 0, got {rate!r}")
         self.odom_ticks = TickClock(1.0 / rate) if rate > 0 else None
+        timeout = self.declare_parameter(
+            "cmd_vel_timeout",
+            WalkConfig.cmd_timeout,
+            ParameterDescriptor(
+                description="s (joint-state time) a cmd_vel stays in force; then the gait stops",
+                read_only=True,
+            ),
+        ).value
+        if not (isinstance(timeout, int | float) and 0.0 < timeout <= 10.0):
+            raise ValueError(f"parameter 'cmd_vel_timeout' must be in (0, 10] s, got {timeout!r}")
+        self.walker = Walker(
+            default_leg_geometry(), standing_com_xy(self.robot), WalkConfig(cmd_timeout=timeout)
+        )
+        self._last_state_time: float | None = None
+        self.create_subscription(Twist, names.CMD_VEL, self._on_cmd_vel, RELIABLE)
         self.odometry = LegOdometry(default_leg_geometry())
         self._imu_orientation = None
         self._odom_select = JointStateSelector(names.LEG_JOINTS, names.ALL_JOINTS)
@@ -54,6 +77,86 @@ class LegControllerNode(JointControllerNode):
             self.odom_pub = self.create_publisher(Odometry, names.ODOM, RELIABLE)
             self.create_subscription(Imu, names.IMU, self._on_imu, qos_profile_sensor_data)
             self.create_subscription(JointState, names.JOINT_STATES, self._on_odom_state, LATEST)
+
+    # --- walking ----------------------------------------------------------------------------
+    def _on_cmd_vel(self, msg: Twist) -> None:
+        values = (msg.linear.x, msg.linear.y, msg.angular.z)
+        ctl = self.controller
+        reason = None
+        if ctl.estop_engaged:
+            reason = "e-stop engaged"
+        elif self.stale:
+            reason = "holding: no usable /joint_states"
+        elif not ctl.has_state:
+            reason = "no joint state received yet"
+        elif ctl.trajectory_active and not self.walker.walking and any(values):
+            reason = "a leg trajectory is running"
+        if reason is not None:
+            self.walker.counters.rejected_commands += 1
+        else:
+            reason = self.walker.command(*values, now=self._last_state_time)
+        if reason is not None:
+            self.get_logger().warning(
+                f"cmd_vel rejected ({self.walker.counters.rejected_commands} so far): {reason}",
+                throttle_duration_sec=1.0,
+            )
+
+    def before_update(self, t: float, state) -> None:
+        self._last_state_time = t
+        ctl = self.controller
+        if self.walker.wants_to_walk() and not ctl.trajectory_active and not ctl.estop_engaged:
+            refs = dict(zip(self.joints, ctl.q_ref, strict=True))
+            self.walker.start(refs)
+            self.get_logger().info(f"walking: cmd_vel {self.walker.cmd.round(3).tolist()}")
+        was_walking = self.walker.walking
+        out = self.walker.update(t)
+        if out is None:
+            if was_walking:
+                self.get_logger().warning("walking aborted: holding")
+            return
+        joints, stance = out
+        if ctl.feedforward is not None:
+            ctl.feedforward.stance = stance
+        period = t - ctl.last_time if ctl.last_time is not None and t > ctl.last_time else 0.005
+        names_ = list(joints)
+        reason = ctl.set_trajectory(names_, [period], [[joints[j] for j in names_]])
+        if reason is not None:
+            self.walker.abort()
+            self.get_logger().error(f"walking stopped: the gait's reference was refused: {reason}")
+        elif not self.walker.walking:
+            self.get_logger().info("walking done: standing")
+
+    def apply_trajectory(self, msg):
+        if self.walker.walking:
+            self.counters.rejected_trajectories += 1
+            reason = "walking: the gait drives the legs (send a zero cmd_vel and wait)"
+            self.get_logger().warning(
+                f"trajectory rejected ({self.counters.rejected_trajectories} so far): {reason}"
+            )
+            return reason
+        return super().apply_trajectory(msg)
+
+    def on_hold(self, why: str) -> None:
+        if self.walker.walking:
+            self.walker.abort()
+            self.get_logger().warning(f"walking aborted ({why})")
+        if self.controller.feedforward is not None:
+            self.controller.feedforward.stance = names.LEGS
+
+    def extra_diagnostics(self) -> dict:
+        w = self.walker
+        c = w.counters
+        return {
+            "walking": w.walking,
+            "cmd_vel": " ".join(f"{v:.3f}" for v in w.cmd),
+            "cmd_vel_commands": c.commands,
+            "cmd_vel_rejected": c.rejected_commands,
+            "cmd_vel_timeouts": c.command_timeouts,
+            "walks": c.walks,
+            "steps": c.steps,
+            "walks_aborted": c.aborted,
+            "stance": ",".join(sorted(w.stance)),
+        }
 
     def _on_imu(self, msg: Imu) -> None:
         o = msg.orientation
@@ -70,7 +173,7 @@ class LegControllerNode(JointControllerNode):
         state = self._odom_select(msg.name, msg.position, msg.velocity)
         if isinstance(state, str):
             return  # the controller's own subscription counts and logs it
-        s = self.odometry.update(t, state.all_positions, self._imu_orientation)
+        s = self.odometry.update(t, state.all_positions, self._imu_orientation, self.walker.stance)
         out = Odometry()
         out.header.stamp = msg.header.stamp
         out.header.frame_id = names.ODOM_FRAME

@@ -45,6 +45,7 @@ JTP_PHASE_EVENT = "jtp/phase_event"
 SIM_TARGET_POSE = "sim/target_pose"
 SIM_BASE_POSE = "sim/base_pose"
 SIM_RESET = "sim/reset"
+CMD_VEL = "cmd_vel"  # geometry_msgs/Twist, base_link: the walking command (leg_controller)
 ODOM = "odom"  # nav_msgs/Odometry, odom -> base_link: the legs' odometry (leg_controller)
 IMU = "imu/data"  # sensor_msgs/Imu at base_link, with every joint state (sim_bridge; a robot's IMU)
 SIM_MARKERS = "sim/markers"  # visualization_msgs/MarkerArray: the scene's geoms in base_link

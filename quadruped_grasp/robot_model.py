@@ -266,3 +266,12 @@ def standing_joint_positions(hip_height: float = NOMINAL_TORSO_HEIGHT) -> dict[s
     pose.update(ARM_HOME)
     pose[names.GRIPPER_JOINT] = GRIPPER_OPEN
     return pose
+
+
+def standing_com_xy(robot: RobotModel | None = None) -> np.ndarray:
+    """The whole robot's centre of mass (x, y) in base_link, standing with the arm at home: the
+    point a statically stable gait keeps inside its support polygon (3.6 cm ahead of the base;
+    the legs' and the arm's own motion move it by millimetres to a centimetre)."""
+    robot = robot or RobotModel()
+    q = robot.q_from_joints(standing_joint_positions())
+    return np.array(pin.centerOfMass(robot.model, robot.model.createData(), q)[:2])

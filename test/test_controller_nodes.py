@@ -383,3 +383,53 @@ def test_the_leg_controller_publishes_leg_odometry_from_joints_and_imu(rclpy_con
         assert last.twist.twist.linear.x == pytest.approx(0.004 / 0.02, rel=1e-3)
     finally:
         rig.close()
+
+
+def test_cmd_vel_walks_the_legs_rejects_squats_meanwhile_and_times_out(leg):
+    """cmd_vel (geometry_msgs/Twist) starts the crawl: the leg references follow the gait
+    (the states here stand still: no physics, only the wiring); a leg trajectory is rejected
+    while it walks; a command older than cmd_vel_timeout (0.5 s of state time) stops it; a
+    non-finite command and one under e-stop are rejected and counted."""
+    from geometry_msgs.msg import Twist
+
+    rig, node = leg
+    cmd = rig.node.create_publisher(Twist, names.CMD_VEL, RELIABLE)
+    assert rig.until(lambda: cmd.get_subscription_count() > 0)
+    t = [1.0]
+
+    def states(n):
+        for _ in range(n):
+            t[0] += 0.005
+            count = len(rig.commands[names.LEG_COMMANDS])
+            rig.states.publish(rig.state(t[0]))
+            assert rig.until(lambda c=count: len(rig.commands[names.LEG_COMMANDS]) == c + 1)
+
+    states(2)
+    standing = node.controller.q_ref.copy()
+    forward = Twist()
+    forward.linear.x = 0.05
+    cmd.publish(forward)
+    assert rig.until(lambda: node.walker.counters.commands == 1)
+    states(90)  # 0.45 s: the first slot sways the body
+    assert node.walker.walking and node.walker.counters.walks == 1
+    assert np.max(np.abs(node.controller.q_ref - standing)) > 0.01
+    rejected = node.counters.rejected_trajectories
+    rig.leg_traj.publish(trajectory(names.LEG_JOINTS, [1.0], [list(standing)]))
+    assert rig.until(lambda: node.counters.rejected_trajectories == rejected + 1)
+    bad = Twist()
+    bad.angular.z = math.nan
+    cmd.publish(bad)
+    assert rig.until(lambda: node.walker.counters.rejected_commands == 1)
+    assert node.walker.counters.command_timeouts == 0
+    states(12)  # the forward command is 0.51 s old now: it lapses
+    assert rig.until(lambda: node.walker.counters.command_timeouts == 1)
+    assert not node.walker.gait.moving  # finishing its step, then standing
+    client = rig.node.create_client(SetBool, names.controller_estop(names.LEG_CONTROLLER_NODE))
+    assert client.wait_for_service(timeout_sec=WAIT_S)
+    future = client.call_async(SetBool.Request(data=True))
+    assert rig.until(future.done)
+    assert not node.walker.walking and node.walker.counters.aborted == 1
+    cmd.publish(forward)
+    assert rig.until(lambda: node.walker.counters.rejected_commands == 2)
+    states(5)
+    assert not node.walker.walking

@@ -55,6 +55,7 @@ def test_the_crawl_is_statically_stable_all_along_and_goes_where_told(gait, cmd)
     worst, body = _walk(gait, 2 * gait.config.period, cmd)
     assert worst >= MARGIN_M, f"COM {worst * 100:.1f} cm from the support polygon's edge"
     t = 2 * gait.config.period
+    cmd = gait.cmd  # as clamped to the crawl's limits
     if cmd[2] == 0.0:
         assert body[:2] == pytest.approx(np.array(cmd[:2]) * t, abs=1e-9)
     assert body[2] == pytest.approx(cmd[2] * t, abs=1e-9)
@@ -69,8 +70,16 @@ def test_a_zero_command_stands_still(gait):
 
 
 def test_commands_are_clamped_and_checked(gait):
-    gait.command(5.0, 0.0, 9.0)
-    assert gait.cmd[0] == pytest.approx(gait.config.max_speed)
-    assert gait.cmd[2] == pytest.approx(gait.config.max_yaw_rate)
+    c = gait.config
+    gait.command(5.0, 0.0, 0.0)  # one axis: its own limit
+    assert gait.cmd == pytest.approx([c.max_speed, 0.0, 0.0])
+    gait.command(0.0, 0.0, -9.0)
+    assert gait.cmd == pytest.approx([0.0, 0.0, -c.max_yaw_rate])
+    gait.command(5.0, 1.0, 9.0)  # together: on the limits' ellipsoid, direction kept
+    scaled = gait.cmd / [c.max_speed, c.max_lateral_speed, c.max_yaw_rate]
+    assert np.linalg.norm(scaled) == pytest.approx(1.0)
+    assert np.cross(gait.cmd, [5.0, 1.0, 9.0]) == pytest.approx(np.zeros(3), abs=1e-12)
+    gait.command(0.01, 0.0, 0.01)  # inside: unchanged
+    assert gait.cmd == pytest.approx([0.01, 0.0, 0.01])
     with pytest.raises(ValueError):
         gait.command(float("nan"), 0.0, 0.0)

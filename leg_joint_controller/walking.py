@@ -1,0 +1,131 @@
+"""Walking from ``cmd_vel`` (issue 18, item 2): the crawl's foot plan turned into the leg
+controller's joint references, one per joint state, on the joint-state clock.
+
+ROS's convention for a base velocity command is geometry_msgs/Twist on ``cmd_vel`` (nav2,
+teleop_twist_keyboard, diff_drive_controller): linear.x forward, linear.y left, angular.z
+counter-clockwise, in base_link. As diff_drive_controller does, a command older than
+``cmd_timeout`` (joint-state time) is replaced by zero, so a lost or late publisher makes the
+robot stop, never walk on. A zero command finishes the step in progress, squares the feet up
+under the body and centres it (``CrawlGait``): the legs end in the stance they started from.
+
+:class:`Walker` owns no ROS: the leg controller's node feeds it commands and joint-state
+times and streams what it returns into its ``JointController``; tests drive it in MuJoCo.
+Walking starts only from a standing controller: not while a leg trajectory (a squat) runs,
+not under e-stop or a hold; the squat and the arm's planner see the legs again once it stopped.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from leg_joint_controller.crawl import CrawlConfig, CrawlGait
+from quadruped_grasp import names
+from quadruped_grasp.leg_kinematics import LegGeometry, LegIKError, feet_in_base
+
+
+@dataclass(frozen=True)
+class WalkConfig:
+    cmd_timeout: float = 0.5  # s (joint-state time) without a new command -> zero
+    crawl: CrawlConfig = field(default_factory=CrawlConfig)
+
+
+@dataclass
+class WalkCounters:
+    commands: int = 0
+    rejected_commands: int = 0
+    command_timeouts: int = 0
+    walks: int = 0  # starts from standing
+    steps: int = 0  # touch-downs
+    aborted: int = 0  # stopped by a hold, an e-stop, a reset or an unreachable foot
+
+
+class Walker:
+    def __init__(self, geom: LegGeometry, com_xy=(0.0, 0.0), config: WalkConfig | None = None):
+        self.geom = geom
+        self.com_xy = np.asarray(com_xy, dtype=float)
+        self.config = config or WalkConfig()
+        self.gait: CrawlGait | None = None
+        self.counters = WalkCounters()
+        self.cmd = np.zeros(3)
+        self._cmd_time: float | None = None  # joint-state time the command arrived at
+        self._last_t: float | None = None
+        self.stance: frozenset[str] = frozenset(names.LEGS)
+
+    @property
+    def walking(self) -> bool:
+        return self.gait is not None
+
+    # --- the command ----------------------------------------------------------------------
+    def command(self, vx: float, vy: float, yaw_rate: float, now: float | None) -> str | None:
+        """A /cmd_vel; ``now``: the newest joint-state time (None: none yet). Returns why it
+        was rejected, or None."""
+        values = (vx, vy, yaw_rate)
+        if not all(isinstance(v, int | float) and math.isfinite(v) for v in values):
+            self.counters.rejected_commands += 1
+            return f"a velocity command must be finite, got {values}"
+        self.counters.commands += 1
+        self.cmd = np.array(values, dtype=float)
+        self._cmd_time = now if now is not None else self._last_t
+        if self.gait is not None:
+            self.gait.command(*self.cmd)
+        return None
+
+    def wants_to_walk(self) -> bool:
+        return bool(np.any(self.cmd != 0.0)) and self.gait is None
+
+    # --- one joint state ------------------------------------------------------------------
+    def start(self, leg_references: Mapping[str, float]) -> None:
+        """Start from the legs' present references (a standing controller)."""
+        feet = feet_in_base(self.geom, leg_references)
+        self.gait = CrawlGait(self.geom, feet, self.config.crawl, com_xy=self.com_xy)
+        self.gait.command(*self.cmd)
+        self.counters.walks += 1
+
+    def update(self, t: float) -> tuple[dict[str, float], frozenset[str]] | None:
+        """The leg joint references and the feet on the ground at joint-state time ``t``;
+        None when not walking (the controller keeps its own references)."""
+        last, self._last_t = self._last_t, t
+        if last is not None and t < last:  # time went back (a reset): stand where we are
+            self.abort()
+            self._cmd_time = None
+            self.cmd = np.zeros(3)
+            return None
+        if self._cmd_time is not None and t - self._cmd_time > self.config.cmd_timeout:
+            if np.any(self.cmd != 0.0):
+                self.counters.command_timeouts += 1
+            self.cmd, self._cmd_time = np.zeros(3), None
+            if self.gait is not None:
+                self.gait.command(0.0, 0.0, 0.0)
+        if self.gait is None:
+            return None
+        dt = 0.0 if last is None else t - last
+        steps_before = self.gait.state.steps
+        feet, stance, _ = self.gait.step(dt)
+        self.counters.steps += self.gait.state.steps - steps_before
+        try:
+            joints = self.gait.joints(feet)
+        except LegIKError:
+            self.abort()
+            return None
+        self.stance = frozenset(stance)
+        if self.gait.stopped:
+            self.gait = None  # standing again: the references stay where the gait left them
+            self.stance = frozenset(names.LEGS)
+        return joints, self.stance
+
+    def abort(self) -> None:
+        """Stop driving the legs now (the controller holds): a hold, an e-stop or a reset."""
+        if self.gait is not None:
+            self.counters.aborted += 1
+        self.gait = None
+        self.stance = frozenset(names.LEGS)
+        self.cmd = np.zeros(3)
+        self._cmd_time = None
+
+    def planned_body(self) -> np.ndarray | None:
+        """x, y, yaw the gait has moved the body since it started (None: standing)."""
+        return None if self.gait is None else self.gait.state.body.copy()
