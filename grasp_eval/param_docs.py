@@ -35,6 +35,8 @@ def node_configs() -> list[tuple[str, type, str]]:
 EXTRA = {
     names.LEG_CONTROLLER_NODE: [
         ("gains.<haa|hfe|kfe>.<p|i|d|i_clamp>", "(config file)", "", "PID gains per joint group; no default"),
+        ("odom_rate_hz", "50.0", ">= 0, read-only", "Hz (joint-state stamps) of the leg odometry on odom; 0 = off"),
+        ("cmd_vel_timeout", "0.5", "(0, 10], read-only", "s (joint-state time) a cmd_vel stays in force; then the gait stops"),
     ],
     names.ARM_CONTROLLER_NODE: [
         ("gains.<joint>.<p|i|d|i_clamp>", "(config file)", "", "PID gains per arm joint and gripper_joint; no default"),
