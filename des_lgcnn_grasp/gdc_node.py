@@ -20,7 +20,7 @@ import math
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
-from geometry_msgs.msg import Point32, PolygonStamped, PoseStamped
+from geometry_msgs.msg import Point32, PointStamped, PolygonStamped, PoseStamped
 from rclpy.clock import Clock as RosClock
 from rclpy.clock import ClockType
 from rclpy.node import Node
@@ -79,6 +79,7 @@ class GdcNode(Node):
         self.counters: dict[str, int] = {
             "frames": 0,
             "grasps": 0,
+            "target_points": 0,
             "skipped_within_d_min": 0,
             "rejected_joint_states": 0,
             "old_joint_states": 0,
@@ -101,6 +102,7 @@ class GdcNode(Node):
 
         self.det_pub = self.create_publisher(RegionOfInterest, names.GDC_DETECTION, RELIABLE)
         self.pose_pub = self.create_publisher(PoseStamped, names.GDC_GRASP_POSE, RELIABLE)
+        self.target_pub = self.create_publisher(PointStamped, names.GDC_TARGET_POINT, RELIABLE)
         self.rect_pub = self.create_publisher(PolygonStamped, names.GDC_GRASP_RECT, RELIABLE)
         self.debug_pub = self.create_publisher(
             Image, names.GDC_DEBUG_IMAGE, qos_profile_sensor_data
@@ -221,18 +223,19 @@ class GdcNode(Node):
 
     def _handle(self, frame) -> None:
         self._waiting = None
-        grasps = self.counters["grasps"]
+        grasps, targets = self.counters["grasps"], self.counters["target_points"]
         try:
             self._process(frame.color, frame.depth, frame.info)
         finally:
-            # frame_id says whether a grasp pose went out for it (a lockstep bridge then also
-            # waits for the planner to have handled that pose)
-            posed = self.counters["grasps"] > grasps
+            # frame_id says whether a grasp pose and/or a target point went out for it (a
+            # lockstep bridge then also waits for the planner to have handled them)
+            parts = []
+            if self.counters["grasps"] > grasps:
+                parts.append(names.FRAME_DONE_WITH_POSE)
+            if self.counters["target_points"] > targets:
+                parts.append(names.FRAME_DONE_WITH_TARGET)
             self.frame_done_pub.publish(
-                Header(
-                    stamp=frame.color.header.stamp,
-                    frame_id=names.FRAME_DONE_WITH_POSE if posed else "",
-                )
+                Header(stamp=frame.color.header.stamp, frame_id=",".join(parts))
             )
 
     # --- processing -----------------------------------------------------------------------
@@ -281,11 +284,13 @@ class GdcNode(Node):
                 previous_point=self._last_grasp_point if recent else None,
             )  # fmt: skip
         except GdcRejected as exc:
+            self._publish_target_point(exc.target_point, color.header)
             self._count(exc.reason)
             self.get_logger().warning(
                 f"frame rejected ({exc.reason}): {exc}", throttle_duration_sec=2.0
             )
             return
+        self._publish_target_point(result.target_point_arm, color.header)
         self._publish(result, color.header)
         self.counters["grasps"] += 1
         self._last_grasp_point = result.point_arm_base
@@ -303,6 +308,16 @@ class GdcNode(Node):
                     stamp=color.header.stamp,
                 )
             )
+
+    def _publish_target_point(self, point, header) -> None:
+        if point is None or not np.all(np.isfinite(point)):
+            return
+        msg = PointStamped()
+        msg.header.stamp = header.stamp
+        msg.header.frame_id = names.ARM_BASE_FRAME
+        msg.point.x, msg.point.y, msg.point.z = (float(v) for v in point)
+        self.target_pub.publish(msg)
+        self.counters["target_points"] += 1
 
     def _publish(self, r: GdcResult, header) -> None:
         x0, y0, x1, y1 = r.detection.box_xyxy

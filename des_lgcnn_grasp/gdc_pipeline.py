@@ -15,7 +15,7 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -46,6 +46,8 @@ class GdcRejected(RuntimeError):
     def __init__(self, reason: str, message: str):
         super().__init__(message)
         self.reason = reason
+        # where the target was seen (arm_base_link), when it was found before the rejection
+        self.target_point: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
@@ -57,6 +59,14 @@ class GdcConfig:
         default=0.25,
         metadata=param("YOLOv5 score (objectness x class) to accept a box", min=0.0, max=1.0),
     )
+    # A target 2.5-3 m away is ~40 px wide: the detector's score falls to 0.1-0.3 (issue 18's
+    # far scenario). When the whole frame shows none, the central 1/far_zoom of it is searched
+    # again, enlarged (the gaze puts a far target there), as tiled detectors do.
+    far_zoom: float = field(
+        default=2.0,
+        metadata=param("zoom of the central crop searched when the frame shows no target (1: off)",
+                       min=1.0, max=4.0),
+    )  # fmt: skip
     crop_fill: float = field(  # as in the training images
         default=0.55, metadata=param("object share of the square crop's side", min=0.05, max=1.0)
     )
@@ -206,6 +216,7 @@ class GdcResult:
     width_m: float  # measured opening of the grasp (the gripper opens fully: W = 0.30 m)
     rect_arm_base: np.ndarray  # (4, 3) grasp rectangle corners in arm_base_link
     stage_ms: dict[str, float] = field(default_factory=dict)
+    target_point_arm: np.ndarray | None = None  # GdcPipeline.target_point
 
 
 def roll_for_jaw(jaw_dir: np.ndarray, yaw: float, pitch: float) -> float:
@@ -319,6 +330,37 @@ class GdcPipeline:
             raise GdcRejected(FrameRejection.NO_TARGET, f"no '{target_type}' in view")
         return max(boxes, key=lambda d: d.score)
 
+    def find_target(self, rgb: np.ndarray, target_type: str) -> Detection:
+        """``select`` on the whole frame, then (``far_zoom`` > 1) on its enlarged centre; boxes
+        in full-image pixels."""
+        try:
+            return self.select(self.detector.detect(rgb), target_type)
+        except GdcRejected:
+            zoom = self.config.far_zoom
+            if zoom <= 1.0:
+                raise
+        h, w = rgb.shape[:2]
+        cw, ch = int(round(w / zoom)), int(round(h / zoom))
+        x0, y0 = (w - cw) // 2, (h - ch) // 2
+        centre = np.ascontiguousarray(rgb[y0 : y0 + ch, x0 : x0 + cw])
+        det = self.select(self.detector.detect(centre), target_type)
+        bx0, by0, bx1, by1 = det.box_xyxy
+        return replace(det, box_xyxy=(bx0 + x0, by0 + y0, bx1 + x0, by1 + y0))
+
+    @staticmethod
+    def target_point(depth: np.ndarray, det: Detection, intrinsics, arm_T_opt) -> np.ndarray:
+        """Where the detected object is (arm_base_link): the box centre's ray at the median
+        valid depth of the box's central half (the seen surface; for walking to it, not for
+        grasping)."""
+        x0, y0, x1, y1 = det.box_xyxy
+        cx, cy, hw, hh = (x0 + x1) / 2, (y0 + y1) / 2, (x1 - x0) / 4, (y1 - y0) / 4
+        patch = depth[max(int(cy - hh), 0) : int(math.ceil(cy + hh)) + 1,
+                      max(int(cx - hw), 0) : int(math.ceil(cx + hw)) + 1]  # fmt: skip
+        z = float(np.nanmedian(patch)) if np.isfinite(patch).any() else math.nan
+        if not math.isfinite(z):
+            raise GdcRejected(FrameRejection.NO_DEPTH, "no valid depth inside the detection")
+        return np.asarray(arm_T_opt.act(intrinsics.backproject(cx, cy, z)), dtype=float)
+
     def _inside_box(self, crop: Crop, det: Detection) -> np.ndarray:
         """The crop's depth with NaN outside the detection box grown by ``box_margin``."""
         x0, y0, x1, y1 = det.box_xyxy
@@ -396,7 +438,24 @@ class GdcPipeline:
         ms: dict[str, float] = {}
 
         t0 = time.perf_counter()
-        det = self.select(self.detector.detect(rgb), target_type)
+        det = self.find_target(rgb, target_type)
+        try:
+            target_point = self.target_point(depth, det, intrinsics, arm_T_opt)
+        except GdcRejected:
+            target_point = None
+        try:
+            result = self._grasp(rgb, depth, valid, intrinsics, arm_T_opt, det, target_type,
+                                 previous_point, ms, t0)  # fmt: skip
+        except GdcRejected as exc:
+            exc.target_point = target_point
+            raise
+        return replace(result, target_point_arm=target_point)
+
+    def _grasp(self, rgb, depth, valid, intrinsics, arm_T_opt, det, target_type, previous_point,
+               ms, t0) -> GdcResult:  # fmt: skip
+        """Eq. 8-13 for a detected target (``process`` after the detection)."""
+        cfg = self.config
+        h, w = intrinsics.height, intrinsics.width
         x0, y0, x1, y1 = det.box_xyxy
         m = cfg.border_margin_px
         if x0 < m or y0 < m or x1 > w - m or y1 > h - m:

@@ -25,6 +25,7 @@ import numpy as np
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped
+from nav_msgs.msg import Odometry
 from rclpy.context import Context
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
@@ -50,7 +51,7 @@ from quadruped_grasp.ros_entry import make_executor
 from quadruped_grasp.ros_time import stamp_seconds
 from quadruped_grasp.wire import EpisodeOutcome, Phase
 from sim_bridge.bridge_config import SimBridgeConfig
-from sim_bridge.scenarios import MAX_DISTRACTORS, SCENARIOS
+from sim_bridge.scenarios import FAR_SCENARIOS, MAX_DISTRACTORS, SCENARIOS
 from sim_bridge.simulation import SimConfig
 
 RELIABLE = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE)  # the recorder lags
@@ -150,6 +151,11 @@ class EpisodeResult:
     # wall s from the first joint state to the end: sim_time_s over it is the episode's
     # real-time factor (lockstep: how fast the graph runs; real time: 1 when it keeps up)
     wall_running_s: float = math.nan
+    # walking (issue 18): the base's horizontal path (ground truth), whether the torso fell
+    # (below FALL_HEIGHT_M or tilted past FALL_TILT_RAD), the leg odometry's end error
+    base_path_m: float = math.nan
+    fell: bool = False
+    odometry_error_m: float = math.nan
     phases: list[str] = field(default_factory=list)
     faults: list[str] = field(default_factory=list)  # what was injected, when (sim s)
     diagnostics: dict = field(default_factory=dict)  # each node's last /diagnostics values
@@ -157,6 +163,32 @@ class EpisodeResult:
 
 
 RECORDER_NODE = "scenario_recorder"
+FALL_HEIGHT_M = 0.35  # torso height (nominal 0.62 m) below which the robot has fallen
+FALL_TILT_RAD = math.radians(30.0)  # roll or pitch beyond which it has fallen
+ODOMETRY_MARGIN_S = 0.5
+DEFAULT_TIMEOUT_S = 45.0
+FAR_TIMEOUT_S = 180.0  # 3 m at the crawl's 0.055 m/s, turning, stopping, looking, grasping
+
+
+def base_path_length(xy: np.ndarray, rate_hz: float, window_s: float = 6.0) -> float:
+    """The base's horizontal path (m) with the crawl's sway averaged out: positions smoothed
+    over one gait cycle (``window_s``), then summed (the sway alone adds ~0.15 m a cycle)."""
+    xy = np.asarray(xy, dtype=float).reshape(-1, 2)
+    if len(xy) < 2:
+        return 0.0 if len(xy) else math.nan
+    n = max(1, min(len(xy), int(round(window_s * rate_hz))))
+    kernel = np.ones(n) / n
+    pad = np.pad(xy, ((n // 2, n - 1 - n // 2), (0, 0)), mode="edge")
+    smooth = np.stack([np.convolve(pad[:, i], kernel, mode="valid") for i in range(2)], axis=1)
+    return float(np.linalg.norm(np.diff(smooth, axis=0), axis=1).sum())
+
+
+def episode_timeout(scenario: str, timeout: float | None) -> float:
+    if timeout is not None:
+        return timeout
+    return FAR_TIMEOUT_S if scenario in FAR_SCENARIOS else DEFAULT_TIMEOUT_S
+
+
 WIRED_SETTLE_S = 0.5
 # topic -> (publishing nodes, subscribing nodes) of the closed loop, all present before time runs
 LOOP_ENDPOINTS = {
@@ -167,6 +199,8 @@ LOOP_ENDPOINTS = {
     names.GRIPPER_TRAJECTORY: ({"jtp"}, {"arm_controller"}),
     names.JTP_PHASE: ({"jtp"}, {RECORDER_NODE}),
     names.JTP_PHASE_EVENT: ({"jtp"}, {RECORDER_NODE}),
+    names.GDC_TARGET_POINT: ({"gdc"}, {"jtp"}),
+    names.CMD_VEL: ({"jtp"}, {"leg_controller"}),
     names.LEG_COMMANDS: ({"leg_controller"}, {"sim_bridge"}),
     names.ARM_COMMANDS: ({"arm_controller"}, {"sim_bridge"}),
 }
@@ -212,6 +246,8 @@ class EpisodeRecorder(Node):
         self.ref_ee: list[np.ndarray] = []
         self.plans: list[dict] = []  # each arm trajectory: waypoint times and EE positions
         self.target_arm: list[np.ndarray] = []  # the true grasp point in arm_base_link
+        self.base: list[np.ndarray] = []  # ground truth: x, y, z, roll, pitch, yaw (world)
+        self.odometry: list[tuple[float, float, float]] = []  # /odom (stamp, x, y), 10 Hz
         self.sinks: dict[str, FrameSink] = {}
         if record_dir is not None:
             record_dir.mkdir(parents=True, exist_ok=True)
@@ -252,6 +288,7 @@ class EpisodeRecorder(Node):
             self.create_subscription(String, names.JTP_PHASE, self._on_phase, LATCHED),
         ]
         self.create_subscription(Header, names.JTP_PHASE_EVENT, self._on_phase_event, LATCHED)
+        self.create_subscription(Odometry, names.ODOM, self._on_odometry, RELIABLE)
         self.diagnostics: dict[str, dict[str, str]] = {}  # last /diagnostics values per status
         self.create_subscription(DiagnosticArray, names.DIAGNOSTICS, self._on_diagnostics, RELIABLE)
         self.target_pub = self.create_publisher(String, names.GDC_TARGET_TYPE, LATCHED)
@@ -321,6 +358,36 @@ class EpisodeRecorder(Node):
             if gt is not None:
                 g = self.truth.grasp(*gt)
                 self.pose_errors.append((t, float(np.linalg.norm(p - g.position))))
+
+    def _on_odometry(self, msg: Odometry) -> None:
+        p, t = msg.pose.pose.position, self._time(msg.header.stamp)
+        if not all(math.isfinite(v) for v in (p.x, p.y)):
+            return
+        if self.odometry and t < self.odometry[-1][0]:  # a reset
+            self.odometry.clear()
+        if not self.odometry or t >= self.odometry[-1][0] + 0.1 - 1e-6:
+            self.odometry.append((t, float(p.x), float(p.y)))
+
+    def odometry_error(self) -> float:
+        """|leg odometry - ground truth| of the base's displacement since the start, at the
+        newest odometry sample at least ODOMETRY_MARGIN_S old (one that has surely arrived,
+        so the figure does not depend on delivery times)."""
+        t = np.asarray(self.t)
+        odo = [o for o in self.odometry if o[0] <= self.now - ODOMETRY_MARGIN_S]
+        if not odo or not len(t):
+            return math.nan
+        stamp, x, y = odo[-1]
+        k = int(np.searchsorted(t, stamp + 1e-9, side="right")) - 1
+        if k < 0:
+            return math.nan
+        moved = self.base[k][:2] - self.base[0][:2]
+        return float(np.hypot(x - moved[0], y - moved[1]))
+
+    def fallen(self) -> bool:
+        if not self.base:
+            return False
+        _, _, z, roll, pitch, _ = self.base[-1]
+        return bool(z < FALL_HEIGHT_M or abs(roll) > FALL_TILT_RAD or abs(pitch) > FALL_TILT_RAD)
 
     def _malformed(self, topic: str, why: str) -> None:
         self.malformed[topic] = self.malformed.get(topic, 0) + 1
@@ -490,6 +557,11 @@ class EpisodeRecorder(Node):
         self.grasp_offset.append(arm_T_tgt.rotation.T @ (arm_T_ee.translation - g.position))
         # hip heights in the world: base * (base <- arm base) * (arm base <- hip)
         self.hips.append(np.array([(world_T_arm * h).translation[2] for h in arm_T_hips]))
+        r = base.rotation
+        self.base.append(np.array([
+            *base.translation, math.atan2(r[2, 1], r[2, 2]),
+            math.asin(max(-1.0, min(1.0, -r[2, 0]))), math.atan2(r[1, 0], r[0, 0]),
+        ]))  # fmt: skip
 
 
 def episode_params(
@@ -507,6 +579,8 @@ def episode_params(
     return [
         f"sim_bridge:scenario:={scenario}",
         f"sim_bridge:seed:={seed}",
+        # far targets may start out of view: jtp looks for one after 2 s of seeing none
+        *(["jtp:scan_after:=2.0"] if scenario in FAR_SCENARIOS else []),
         *([] if fov_deg is None else [f"sim_bridge:camera_fov_deg:={fov_deg}"]),
         # lockstep: perception in the loop, so results do not depend on the machine's load
         f"sim_bridge:lockstep_perception:={'true' if mode == 'lockstep' else 'false'}",
@@ -636,6 +710,9 @@ def run_episode(
             if (failed := jtp_failed(rec.phases, rec.now, rec.diagnostics)) is not None:
                 outcome = failed
                 break
+            if rec.fallen():
+                outcome = EpisodeOutcome.FAILED.text("the robot fell")
+                break
             if rec.phase is Phase.DONE and done_t is None:
                 done_t = rec.now
             if done_t is not None and rec.now >= done_t + HOLD_S:
@@ -693,6 +770,11 @@ def run_episode(
         grasp_offset = tuple(float(v) for v in np.abs(rec.grasp_offset[k]))
     lift = float(max(rec.target_z) - z0) if z0 is not None and rec.target_z else math.nan
     replans = max(0, rec.arm_trajectories - 1)  # the first plan is not a replan
+    base = np.asarray(rec.base) if rec.base else np.zeros((0, 6))
+    path = (
+        float(np.linalg.norm(np.diff(base[:, :2], axis=0), axis=1).sum()) if len(base) else math.nan
+    )
+    odometry_error = rec.odometry_error()
     return EpisodeResult(
         scenario=scenario,
         seed=seed,
@@ -717,6 +799,12 @@ def run_episode(
         wall_running_s=(
             end_wall - rec.first_state_wall if rec.first_state_wall is not None else math.nan
         ),
+        base_path_m=path,
+        fell=bool(len(base))
+        and bool(
+            (base[:, 2] < FALL_HEIGHT_M).any() or (np.abs(base[:, 3:5]) > FALL_TILT_RAD).any()
+        ),
+        odometry_error_m=odometry_error,
         phases=[p for _, p in rec.phases],
         faults=fault_log,
         diagnostics=rec.diagnostics,
@@ -733,6 +821,7 @@ def run_episode(
             "ref_ee": np.asarray(rec.ref_ee).tolist(),
             "detection_errors": rec.pose_errors,
             "grasp_poses": rec.pose_log,
+            "base": base[:, [0, 1, 5]].round(4).tolist(),
         },
     )
 
@@ -740,7 +829,7 @@ def run_episode(
 def _run_args(scenario: str, seed: int, args: argparse.Namespace) -> list[str]:
     """``grasp_scenario run`` arguments of one episode of a batch (domain and output aside)."""
     cmd = ["--scenario", scenario, "--seed", str(seed), "--mode", args.mode,
-           "--timeout", str(args.timeout)]  # fmt: skip
+           "--timeout", str(episode_timeout(scenario, args.timeout))]  # fmt: skip
     if args.gdc_restart is not None:
         cmd += ["--gdc-restart", str(args.gdc_restart)]
     if args.drop_frames:
@@ -896,6 +985,15 @@ def summarise(results: list[EpisodeResult]) -> dict:
         "final_grasp_offset_median_m": np.median(offsets, axis=0).round(4).tolist()
         if offsets
         else None,
+        "falls": sum(r.fell for r in results),
+        "base_path_median_m": _finite(float(np.median([r.base_path_m for r in results])))
+        if results
+        else None,
+        "odometry_error_median_m": _finite(
+            float(np.nanmedian([r.odometry_error_m for r in results]))
+        )
+        if any(math.isfinite(r.odometry_error_m) for r in results)
+        else None,
         "outcomes": [r.outcome for r in results],
         # one row per episode, to tell a drop from a miss (grasp error) or a slow detector
         "per_episode": [
@@ -909,6 +1007,9 @@ def summarise(results: list[EpisodeResult]) -> dict:
                 "final_grasp_offset_m": [_finite(v) for v in r.final_grasp_offset_m],
                 "detection_error_median_m": _finite(r.detection_error_median_m),
                 "lift_m": _finite(r.lift_m),
+                "base_path_m": _finite(r.base_path_m),
+                "fell": r.fell,
+                "odometry_error_m": _finite(r.odometry_error_m),
             }
             for r in results
         ],
@@ -935,6 +1036,12 @@ def _print(r: EpisodeResult) -> None:
         f"bag), lift {100 * r.lift_m:.1f} cm, "
         f"sim {r.sim_time_s:.1f} s in {r.wall_time_s:.0f} s wall "
         f"(real-time factor {r.sim_time_s / r.wall_running_s:.2f} from the first state)"
+        + (
+            f"; walked {r.base_path_m:.2f} m, odometry off by {100 * r.odometry_error_m:.1f} cm"
+            if r.base_path_m > 0.05
+            else ""
+        )
+        + ("; FELL" if r.fell else "")
         + (f"; faults: {', '.join(r.faults)}" if r.faults else "")
     )
 
@@ -956,12 +1063,17 @@ def main(argv=None) -> int:
     run = sub.add_parser("run", help="one episode")
     batch = sub.add_parser("batch", help="N episodes, statistics as JSON")
     bench = sub.add_parser("bench", help="batch of each of static, dts, dbs, dtbs (make bench)")
+    episodes = tuple(s for s in SCENARIOS if s != "idle")
     for p in (run, batch):
-        p.add_argument("--scenario", choices=SCENARIOS[:4], default="dts")
+        p.add_argument("--scenario", choices=episodes, default="dts")
+    bench.add_argument("--scenarios", default="static,dts,dbs,dtbs",
+                       help="comma-separated (the paper's four; far,far-dtbs: walking)")  # fmt: skip
     for p in (run, batch, bench):
         p.add_argument("--seed", type=int, default=0)
         p.add_argument("--mode", choices=("lockstep", "realtime"), default="lockstep")
-        p.add_argument("--timeout", type=float, default=45.0, help="sim seconds per episode")
+        p.add_argument("--timeout", type=float, default=None,
+                       help=f"sim seconds per episode (default {DEFAULT_TIMEOUT_S:g}; far "
+                            f"scenarios {FAR_TIMEOUT_S:g})")  # fmt: skip
         p.add_argument("--json", type=Path)
         p.add_argument("--workers", type=int, default=1, metavar="N",
                        help="batch/bench: episodes in N local processes, each graph on a ROS "
@@ -1053,7 +1165,8 @@ def main(argv=None) -> int:
         split = set(nodes) != set(ALL_NODES)
         try:
             r = run_episode(
-                args.scenario, args.seed, args.timeout, mode=args.mode, log_dir=args.log_dir,
+                args.scenario, args.seed, episode_timeout(args.scenario, args.timeout),
+                mode=args.mode, log_dir=args.log_dir,
                 record_dir=args.record, faults=faults, extra_params=params, domain=args.domain,
                 namespace=args.namespace, nodes=nodes,
                 discovery=args.discovery or ("subnet" if split else "localhost"),
@@ -1090,7 +1203,8 @@ def main(argv=None) -> int:
         results = []
         for i in range(args.episodes):
             r = run_episode(
-                scenario, args.seed + i, args.timeout, mode=args.mode, faults=faults,
+                scenario, args.seed + i, episode_timeout(scenario, args.timeout), mode=args.mode,
+                faults=faults,
                 extra_params=params, domain=args.domain,
             )  # fmt: skip
             _print(r)
@@ -1101,10 +1215,13 @@ def main(argv=None) -> int:
         out = run_batch(args.scenario)
         out["params"] = list(params)
     else:
+        bench_scenarios = [n for n in args.scenarios.split(",") if n]
+        if not bench_scenarios or set(bench_scenarios) - set(episodes):
+            parser.error(f"--scenarios {args.scenarios!r}: a comma-separated list of {episodes}")
         wall0 = time.monotonic()
         out = {
             "command": f"grasp_scenario bench --episodes {args.episodes} --seed {args.seed} "
-            f"--mode {args.mode}"
+            f"--mode {args.mode} --scenarios {','.join(bench_scenarios)}"
             + (f" --workers {args.workers}" if args.workers > 1 else "")
             + (f" --ray {args.ray}" if args.ray else "")
             + f" --distractors {args.distractors}"
@@ -1112,7 +1229,7 @@ def main(argv=None) -> int:
             "distractors": args.distractors,
             "episodes_per_scenario": args.episodes,
             "seeds": [args.seed, args.seed + args.episodes - 1],
-            "scenarios": {name: run_batch(name) for name in SCENARIOS[:4]},
+            "scenarios": {name: run_batch(name) for name in bench_scenarios},
         }
         out["wall_time_s"] = time.monotonic() - wall0
     print(json.dumps(out, indent=2))

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
-from geometry_msgs.msg import Point, PoseStamped
+from geometry_msgs.msg import Point, PointStamped, PoseStamped, Twist
 from nav_msgs.msg import Path
 from rclpy.clock import Clock as RosClock
 from rclpy.clock import ClockType
@@ -100,6 +100,13 @@ class JtpNode(Node):
         self._pose_sub = self.create_subscription(
             PoseStamped, names.GDC_GRASP_POSE, self._on_grasp_pose, RELIABLE
         )
+        # walking to a far target (issue 18): gdc's target points in, base velocity out
+        self.create_subscription(
+            PointStamped, names.GDC_TARGET_POINT, self._on_target_point, RELIABLE
+        )
+        self.cmd_vel_pub = self.create_publisher(Twist, names.CMD_VEL, RELIABLE)
+        self.planner.expect_target_points = True
+        self._walk_commanded = False
         self._connected = False
         # Algorithm 1's ticks follow the joint-state stamps (sim time in simulation, the
         # robot's clock on hardware): no timer, so the plan depends on the states it saw, not on
@@ -176,6 +183,20 @@ class JtpNode(Node):
         if self.ack_pub is not None:  # the plan it led to is out
             self.ack_pub.publish(
                 Header(stamp=msg.header.stamp, frame_id=self.get_name() + names.POSE_ACK_SUFFIX)
+            )
+
+    def _on_target_point(self, msg: PointStamped) -> None:
+        self._handling = msg.header.stamp
+        stamp = stamp_seconds(msg.header.stamp) or self._now()
+        self.planner.scan_allowed = self.armed
+        if not self.estop_engaged and self.armed:
+            p = msg.point
+            out = self.planner.on_target_point((p.x, p.y, p.z), stamp, msg.header.frame_id)
+            if out is not None:
+                self._emit(out)
+        if self.ack_pub is not None:  # what it led to is out
+            self.ack_pub.publish(
+                Header(stamp=msg.header.stamp, frame_id=self.get_name() + names.TARGET_ACK_SUFFIX)
             )
 
     def _now(self) -> float:
@@ -293,9 +314,19 @@ class JtpNode(Node):
             self.gripper_pub.publish(self._gripper_msg(float(out.gripper_command)))
         if out.visibility is not None and np.isfinite(out.visibility):
             self.visibility_pub.publish(Float64(data=float(out.visibility)))
+        if out.base_velocity is not None:
+            self._publish_cmd_vel(out.base_velocity)
+        elif self._walk_commanded and out.phase not in core.WALKING_PHASES:
+            self._publish_cmd_vel(np.zeros(3))  # walking ended (a reset, a cancel): stop
         if out.reason:
             self._log(out)
         self._publish_phase(out.phase)
+
+    def _publish_cmd_vel(self, v) -> None:
+        msg = Twist()
+        msg.linear.x, msg.linear.y, msg.angular.z = (float(c) for c in v)
+        self.cmd_vel_pub.publish(msg)
+        self._walk_commanded = bool(np.any(np.asarray(v) != 0.0))
 
     def _path(self, traj: core.JointTrajectory) -> Path:
         msg = Path()
@@ -407,6 +438,11 @@ class JtpNode(Node):
             "ignored_poses": str(stats.ignored_poses),
             "outlier_poses": str(stats.outlier_poses),
             "failures": str(stats.failures),
+            "walks": str(stats.walks),
+            "walks_arrived": str(stats.walks_arrived),
+            "scans": str(stats.scans),
+            "target_points": str(stats.target_points),
+            "rejected_target_points": str(stats.rejected_target_points),
             "rejected_joint_states": str(stats.rejected_joint_states),
             "old_joint_states": str(stats.old_joint_states),
             "time_resets": str(stats.time_resets),

@@ -59,19 +59,22 @@ from __future__ import annotations
 import math
 from collections import deque
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
 from jtp_planner.algorithm1 import Plan, PlanConfig, PlanContext, PlanningError, make_plan
+from jtp_planner.gaze import gaze_joints
 from jtp_planner.interpolation import interpolate_joints, segment_times
 from jtp_planner.kinematics import ArmKinematics, GraspPose
 from jtp_planner.target_estimator import TargetConfig, TargetEstimator
 from jtp_planner.visibility import VisibilityOptimizer, VisibilityStats, view_angle
+from jtp_planner.walk_to import SCAN_POINTS, StandWatch, WalkToConfig, should_walk, walk_command
 from quadruped_grasp import names
 from quadruped_grasp.joint_states import JointStateSelector
-from quadruped_grasp.leg_kinematics import LegGeometry, current_hip_height
+from quadruped_grasp.leg_kinematics import LegGeometry, current_hip_height, feet_in_base
 from quadruped_grasp.params import build_config, param
+from quadruped_grasp.robot_model import ARM_HOME, standing_joint_positions
 from quadruped_grasp.timeline import Stamp, Timeline
 from quadruped_grasp.wire import Phase, PlannerEvent, RejectionKind
 
@@ -92,7 +95,12 @@ __all__ = [
 ARM_JOINTS = names.ARM_JOINTS
 LEG_JOINTS = names.LEG_JOINTS
 # Phases in which grasp poses are not used: they are not even validated.
-_POSES_UNUSED = (Phase.BLIND_APPROACH, Phase.CLOSING, Phase.LIFTING, Phase.RETREAT, Phase.DONE)
+_POSES_UNUSED = (
+    Phase.BLIND_APPROACH, Phase.CLOSING, Phase.LIFTING, Phase.RETREAT, Phase.DONE, Phase.WALK,
+    Phase.WALK_STOP,
+)  # fmt: skip
+WALKING_PHASES = _WALKING = (Phase.SCAN, Phase.WALK, Phase.WALK_STOP)
+HOME = np.array([ARM_HOME[j] for j in names.ARM_JOINTS])
 
 
 @dataclass(frozen=True)
@@ -182,6 +190,7 @@ class PlannerConfig:
     target: TargetConfig = TargetConfig()
     grasp: GraspConfig = GraspConfig()
     hold: HoldConfig = HoldConfig()
+    walk: WalkToConfig = WalkToConfig()
 
     @classmethod
     def flat(cls, **values) -> PlannerConfig:
@@ -237,6 +246,7 @@ class PlannerOutput:
     leg_trajectory: JointTrajectory | None = None
     gripper_command: float | None = None
     visibility: float | None = None  # eq. 16 angle at the measured joints (rad)
+    base_velocity: np.ndarray | None = None  # (vx, vy, yaw rate) for cmd_vel while walking
     event: PlannerEvent = PlannerEvent.NONE
     rejection: RejectionKind | None = None  # with event POSE_REJECTED / FAILED
     reason: str = ""
@@ -253,6 +263,11 @@ class PlannerStats:
     old_joint_states: int = 0  # stamped before the newest by more than the timeline's jump
     time_resets: int = 0
     failures: int = 0  # planner-level: unreachable, impossible squat, target lost
+    walks: int = 0  # walks to a far target started
+    walks_arrived: int = 0  # ... that reached the standoff and stood
+    scans: int = 0
+    target_points: int = 0  # gdc target points used
+    rejected_target_points: int = 0
 
 
 class MeasuredJoints:
@@ -321,6 +336,20 @@ class _Episode:
     holding: bool = False  # approach paused for want of fresh grasp poses
 
 
+@dataclass
+class _Walk:
+    """The walk-to-target phases' memory (walk_to.py)."""
+
+    target: np.ndarray | None = None  # newest target point, base_link
+    target_stamp: float = -math.inf
+    last_gaze: float = -math.inf
+    stand: StandWatch | None = None
+    home_end: float | None = None  # the arm's move home after the walk ends then
+    scan_index: int = 0
+    scan_next: float = -math.inf
+    idle_since: float | None = None
+
+
 class JointTrajectoryPlanner:
     """Algorithm 1 with replanning, the blind final approach and the squat."""
 
@@ -339,6 +368,16 @@ class JointTrajectoryPlanner:
         self.estimator = TargetEstimator(self.config.target)
         self.timeline = Timeline()
         self._select = JointStateSelector((), names.ALL_JOINTS)
+        # arm_base_link in base_link (fixed): target points arrive in the first
+        stand = self.kin.robot.q_from_joints(standing_joint_positions())
+        self._base_T_arm = self.kin.robot.relative_pose(stand, names.BASE_FRAME,
+                                                        names.ARM_BASE_FRAME)  # fmt: skip
+        self.scan_allowed = True  # the node clears it while no grasp is requested
+        # The node receives gdc's target points: before a grasp, a pose then waits for its
+        # frame's target point (or the next tick) to decide walk or grasp, whichever of the
+        # two messages comes first (deterministic in lockstep). Without them (False, the
+        # default for direct callers) a pose is planned at once, as before walking existed.
+        self.expect_target_points = False
         self.reset()
 
     # --- state ------------------------------------------------------------------------------
@@ -346,6 +385,8 @@ class JointTrajectoryPlanner:
         self.phase = Phase.IDLE
         self._pending: tuple[GraspPose, float] | None = None  # a pose that came before the arm
         self._ep = _Episode()
+        self._walk = _Walk()
+        self._walk_deferred: tuple[GraspPose, float] | None = None
         self.joints = MeasuredJoints(self.config.grasp.stall_window)
         self.estimator.reset()
 
@@ -504,6 +545,13 @@ class JointTrajectoryPlanner:
             )
         if stamp < ep.grasp_stamp:
             return self._out(ignored, reason="grasp pose older than the last one ignored")
+        if self._walk_decides(float(stamp)):
+            # before a grasp: the target point of this frame decides whether to walk first
+            # (it may come before or after the pose; the next tick settles it without one)
+            self._walk_deferred = (grasp, float(stamp))
+            return self._out(
+                ignored, reason="grasp pose kept: walk or grasp decided by the target point"
+            )
         theta = self.theta_real
         if theta is None:  # planned by the first tick with the arm's state, if still fresh
             self._pending = (grasp, float(stamp))
@@ -539,6 +587,164 @@ class JointTrajectoryPlanner:
         return self._publish(
             plan, gripper=cfg.grasp.gripper_open, event=PlannerEvent.PLANNED, reason="planned"
         )
+
+    # --- walking to a far target (walk_to.py) ------------------------------------------------
+    def _walk_decides(self, stamp: float) -> bool:
+        """A pose in idle/scan/failed waits for its frame's target point, unless that came
+        already (then it said: grasp)."""
+        if self.config.walk.walk_trigger_distance <= 0.0 or not self.expect_target_points:
+            return False
+        if self.phase not in (Phase.IDLE, Phase.SCAN, Phase.FAILED):
+            return False
+        return abs(self._walk.target_stamp - stamp) > 1e-6
+
+    def _target_in_arm(self) -> np.ndarray:
+        return np.asarray(self._base_T_arm.actInv(self._walk.target), dtype=float)
+
+    def on_target_point(
+        self, position: Sequence[float], stamp: float, frame_id: str = names.ARM_BASE_FRAME
+    ) -> PlannerOutput | None:
+        """A gdc target point (where the target is, arm_base_link, any distance). Before a
+        grasp (idle, scan, failed) a far one starts the walk; while walking it steers."""
+        w, cfg = self._walk, self.config.walk
+        p = np.asarray(position, dtype=float)
+        reason = None
+        if frame_id != names.ARM_BASE_FRAME:
+            reason = f"target point in frame '{frame_id}', expected '{names.ARM_BASE_FRAME}'"
+        elif p.shape != (3,) or not np.all(np.isfinite(p)) or not math.isfinite(stamp):
+            reason = "target point is not finite"
+        else:
+            base = np.asarray(self._base_T_arm.act(p), dtype=float)
+            hip = self.hip_height()
+            floor = -(hip if hip is not None else 0.62)
+            if base[2] < floor - 0.3 or np.hypot(base[0], base[1]) > 8.0:
+                reason = f"target point {np.round(base, 2).tolist()} (base_link) is implausible"
+            elif stamp > self.joints.stamp + self.config.target.stamp_tolerance:
+                reason = "target point stamped in the future"
+        if reason is not None:
+            self.stats.rejected_target_points += 1
+            return self._out(PlannerEvent.POSE_REJECTED, reason=reason)
+        if stamp < w.target_stamp:
+            return None
+        self.stats.target_points += 1
+        w.target, w.target_stamp = base, float(stamp)
+        deferred, self._walk_deferred = self._walk_deferred, None
+        if self.phase in (Phase.IDLE, Phase.SCAN, Phase.FAILED):
+            if should_walk(cfg, base[:2]):
+                self.phase = Phase.WALK
+                self._ep = _Episode()
+                self.estimator.reset()
+                self.stats.walks += 1
+                b, r = math.degrees(math.atan2(base[1], base[0])), math.hypot(base[0], base[1])
+                return self._out(PlannerEvent.WALKING,
+                                 reason=f"target {r:.2f} m away at {b:.0f} deg: walking to it")  # fmt: skip
+            if self.phase is Phase.SCAN:
+                self.phase = Phase.IDLE
+                w.idle_since = None
+            if deferred is not None and abs(deferred[1] - stamp) < 1e-6:
+                return self.on_grasp(*deferred)
+        return None
+
+    def _gaze(self, now: float, target_arm: np.ndarray) -> JointTrajectory | None:
+        w, theta = self._walk, self.theta_real
+        if theta is None or now - w.last_gaze < self.config.walk.gaze_period:
+            return None
+        w.last_gaze = now
+        goal, _ = gaze_joints(self.kin, target_arm, start=theta)
+        # slow enough for the arm's speed limits: 0.6 rad/s on the largest joint change
+        duration = max(0.3, float(np.abs(goal - theta).max()) / 0.6)
+        return JointTrajectory(ARM_JOINTS, now, np.array([duration]), goal[None, :])
+
+    def _walk_update(self, now: float) -> PlannerOutput:
+        w, cfg = self._walk, self.config.walk
+        theta = self.theta_real
+        if self.phase is Phase.SCAN:
+            if w.target is not None and now - w.target_stamp < cfg.target_timeout:
+                self.phase = Phase.IDLE  # seen, near: the grasp poses take it from here
+                return self._out()
+            arm = None
+            if now >= w.scan_next and theta is not None:
+                x, y = SCAN_POINTS[w.scan_index % len(SCAN_POINTS)]
+                w.scan_index += 1
+                w.scan_next = now + cfg.scan_dwell
+                hip = self.hip_height() or 0.62
+                ground = np.asarray(self._base_T_arm.actInv(np.array([x, y, -hip + 0.06])))
+                w.last_gaze = -math.inf
+                arm = self._gaze(now, ground)
+            return self._out(arm_trajectory=arm)
+        if w.target is None:
+            return self._out(base_velocity=np.zeros(3))
+        age = now - w.target_stamp
+        if self.phase is Phase.WALK:
+            if age > cfg.lost_timeout:
+                return self._walk_lost(now)
+            arm = self._gaze(now, self._target_in_arm())
+            if age > cfg.target_timeout:  # not seen for a while: stand and look
+                return self._out(arm_trajectory=arm, base_velocity=np.zeros(3))
+            cmd, arrived = walk_command(cfg, w.target[:2])
+            if arrived:
+                self.phase = Phase.WALK_STOP
+                legs = self.leg_joints
+                nominal = feet_in_base(self.legs, standing_joint_positions(self._stand_height()))
+                w.stand, w.home_end = StandWatch(nominal, cfg.stand_tolerance), None
+                if legs is not None:
+                    w.stand.add(
+                        self.joints.stamp, self._leg_vector(legs), feet_in_base(self.legs, legs)
+                    )
+                return self._out(PlannerEvent.WALK_ARRIVED, arm_trajectory=arm,
+                                 base_velocity=np.zeros(3), reason="at the standoff: stopping")  # fmt: skip
+            return self._out(arm_trajectory=arm, base_velocity=cmd)
+        # WALK_STOP: the gait finishes its step and squares up; then the arm goes home
+        if should_walk(cfg, w.target[:2]) and age < cfg.target_timeout:
+            _, arrived = walk_command(replace(cfg, stop_distance=3 * cfg.stop_distance,
+                                              stop_bearing=3 * cfg.stop_bearing), w.target[:2])  # fmt: skip
+            if not arrived:  # it moved away again (far-dtbs): walk on
+                self.phase, w.home_end = Phase.WALK, None
+                return self._out(PlannerEvent.WALKING, base_velocity=np.zeros(3),
+                                 reason="the target moved away: walking again")  # fmt: skip
+        if w.home_end is None:
+            legs = self.leg_joints
+            standing = legs is not None and w.stand.add(
+                self.joints.stamp, self._leg_vector(legs), feet_in_base(self.legs, legs)
+            )
+            if not standing or theta is None:
+                return self._out(base_velocity=np.zeros(3))
+            duration = max(1.0, float(np.abs(HOME - theta).max()) / 0.6)
+            w.home_end = now + duration
+            home = JointTrajectory(ARM_JOINTS, now, np.array([duration]), HOME[None, :])
+            return self._out(arm_trajectory=home, base_velocity=np.zeros(3))
+        if now < w.home_end:
+            return self._out(base_velocity=np.zeros(3))
+        self.phase = Phase.IDLE
+        self.stats.walks_arrived += 1
+        w.idle_since = now
+        self.estimator.reset()
+        self._ep = _Episode()
+        return self._out(PlannerEvent.WALK_ARRIVED, base_velocity=np.zeros(3),
+                         reason="standing at the standoff, arm home: grasping")  # fmt: skip
+
+    def _walk_lost(self, now: float) -> PlannerOutput:
+        w = self._walk
+        w.target = None
+        if self.config.walk.scan_after > 0.0 and self.scan_allowed:
+            self.phase = Phase.SCAN
+            self.stats.scans += 1
+            w.scan_next = now
+            return self._out(PlannerEvent.SCANNING, base_velocity=np.zeros(3),
+                             reason="target lost while walking: scanning")  # fmt: skip
+        self.phase = Phase.FAILED
+        self.stats.failures += 1
+        return self._out(PlannerEvent.FAILED, rejection=RejectionKind.TARGET_LOST,
+                         base_velocity=np.zeros(3), reason="target lost while walking")  # fmt: skip
+
+    def _stand_height(self) -> float:
+        from quadruped_grasp.robot_model import NOMINAL_TORSO_HEIGHT
+
+        return NOMINAL_TORSO_HEIGHT
+
+    @staticmethod
+    def _leg_vector(legs: dict[str, float]) -> np.ndarray:
+        return np.array([legs[j] for j in LEG_JOINTS])
 
     def _hold_trajectories(self) -> tuple[JointTrajectory | None, JointTrajectory | None]:
         """Stop where we are: one-point trajectories at the measured joints (legs only while a
@@ -587,6 +793,22 @@ class JointTrajectoryPlanner:
             grasp, stamp = self._pending
             self._pending = None
             return self.on_grasp(grasp, stamp)
+        if self._walk_deferred is not None:  # its frame brought no target point: grasp
+            (grasp, stamp), self._walk_deferred = self._walk_deferred, None
+            self._walk.target_stamp = max(self._walk.target_stamp, stamp)
+            return self.on_grasp(grasp, stamp)
+        if self.phase in _WALKING:
+            return self._walk_update(now)
+        if self.phase is Phase.IDLE and self.config.walk.scan_after > 0.0 and self.scan_allowed:
+            w = self._walk
+            seen = max(w.target_stamp, ep.grasp_stamp)
+            if w.idle_since is None:
+                w.idle_since = now
+            if now - max(seen, w.idle_since) > self.config.walk.scan_after:
+                self.phase = Phase.SCAN
+                self.stats.scans += 1
+                w.scan_next = now
+                return self._out(PlannerEvent.SCANNING, reason="nothing in view: scanning")
         if self.phase is Phase.CLOSING:
             if ep.close_start is not None and now - ep.close_start >= cfg.grasp.close_duration:
                 if self._jaw_empty():

@@ -135,7 +135,8 @@ class CrawlGait:
         if (not self.moving and s.swing is None
                 and not any(self.off_nominal(leg) for leg in names.LEGS)):  # fmt: skip
             return self._centre(dt)
-        s.centring = None
+        if s.centring is not None:  # moving again while centring: a new cycle from here
+            s.centring, s.t, s.slot = None, 0.0, -1
         s.t += dt
         # the body moves at the command (in its own frame), feet on the ground stay
         yaw = s.body[2]

@@ -21,11 +21,17 @@ CLOCK = "/clock"
 GDC_TARGET_TYPE = "gdc/target_type"
 GDC_DETECTION = "gdc/detection"
 GDC_GRASP_POSE = "gdc/grasp_pose"
+# geometry_msgs/PointStamped (arm_base_link): where the target is, for every frame it was seen
+# in with depth, also beyond the arm's reach (what jtp walks to; issue 18)
+GDC_TARGET_POINT = "gdc/target_point"
 GDC_GRASP_RECT = "gdc/grasp_rect"
 GDC_DEBUG_IMAGE = "gdc/debug_image"
 LOCKSTEP_ACK = "lockstep/ack"  # std_msgs/Header: stamp = the state handled, frame_id = the node
 POSE_ACK_SUFFIX = ":pose"  # frame_id "<node>:pose": the grasp pose of that stamp was handled
 FRAME_DONE_WITH_POSE = "grasp_pose"  # /gdc/frame_done frame_id when a pose was published
+# ... and a target point (frame_id: the parts joined by ","): its "<node>:target" ack is awaited
+FRAME_DONE_WITH_TARGET = "target_point"
+TARGET_ACK_SUFFIX = ":target"  # frame_id "<node>:target": the target point of that stamp
 GDC_FRAME_DONE = "gdc/frame_done"  # std_msgs/Header: stamp of each colour frame gdc finished
 ARM_TRAJECTORY = "arm_controller/joint_trajectory"
 LEG_TRAJECTORY = "leg_controller/joint_trajectory"

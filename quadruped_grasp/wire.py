@@ -14,6 +14,9 @@ class Phase(StrEnum):
     """The JTP's phase (``/jtp/phase``, transient local): Algorithm 1 and the grasp around it."""
 
     IDLE = "idle"
+    SCAN = "scan"  # nothing seen: the camera looks over the ground around the robot
+    WALK = "walk"  # the target is beyond reach: the base walks to it, the camera on it
+    WALK_STOP = "walk_stop"  # at the standoff: the gait squares up, then the arm goes home
     APPROACH = "approach"  # replanning towards the grasp (steps 1-12)
     BLIND_APPROACH = "blind_approach"  # within d_min: the last plan is followed (steps 13-19)
     CLOSING = "closing"
@@ -43,6 +46,9 @@ class PlannerEvent(StrEnum):
     LIFTING = "lifting"
     LIFTED = "lifted"
     RETREAT = "retreat"
+    WALKING = "walking"  # started walking to a far target
+    WALK_ARRIVED = "walk_arrived"  # at the standoff, standing: Algorithm 1 takes over
+    SCANNING = "scanning"
     WAITING = "waiting"  # after a retreat, for a grasp pose
     SEARCHING = "searching"  # back to where the first approach started
     FAILED = "failed"  # the planner cannot go on (see RejectionKind)

@@ -7,6 +7,10 @@
   workspace, so the body has to squat.
 - ``dtbs``: both — the bag lies on the ground and is dragged by a scripted force (a person
   pulling it), so the body squats while the arm follows a moving target.
+- ``far``: (issue 18) the bag on the ground 1.2-3 m from the robot, up to 40 deg to the side,
+  any yaw: the robot walks to it (and, when it is out of view, first looks for it).
+- ``far-dtbs``: ``far``, and the bag is dragged away from the robot (within 45 deg of straight
+  away, 0.02-0.04 m/s, slower than the crawl) while the robot walks to it.
 - ``idle``: nothing in reach (the bag is parked far away); used by controller tests.
 
 Per seed: target start, drag direction, speed and start time. ``distractors`` (0-4) puts that
@@ -33,7 +37,8 @@ from quadruped_grasp.world_model import (
 )
 from sim_bridge.simulation import Simulation, WorldLayout
 
-SCENARIOS = ("static", "dts", "dbs", "dtbs", "idle")
+SCENARIOS = ("static", "dts", "dbs", "dtbs", "far", "far-dtbs", "idle")
+FAR_SCENARIOS = ("far", "far-dtbs")  # the robot walks: jtp scans when it sees nothing
 BAG_HALF_HEIGHT = target_half_height()
 
 
@@ -162,6 +167,23 @@ def _make_scenario(name: str, seed: int) -> Scenario:
         layout = WorldLayout(
             target_xyz_yaw=(bx, by, target_z, yaw), sorting_box_xy_yaw=(bx, by, 0.0)
         )
+        return Scenario(name, seed, layout, drag)
+    if name in FAR_SCENARIOS:
+        r, b = float(rng.uniform(1.2, 3.0)), math.radians(float(rng.uniform(-40.0, 40.0)))
+        x, y, yaw = r * math.cos(b), r * math.sin(b), float(rng.uniform(-math.pi, math.pi))
+        drag = None
+        if name == "far-dtbs":
+            away = b + math.radians(float(rng.uniform(-45.0, 45.0)))
+            drag = DragScript(
+                TARGET_BODY,
+                (math.cos(away), math.sin(away)),
+                speed=float(rng.uniform(0.02, 0.04)),
+                start_s=float(rng.uniform(3.0, 8.0)),
+                duration_s=float(rng.uniform(4.0, 8.0)),
+                gain=150.0,
+                friction_feedforward=11.0,
+            )
+        layout = WorldLayout(target_xyz_yaw=(x, y, BAG_HALF_HEIGHT, yaw))
         return Scenario(name, seed, layout, drag)
     # dbs / dtbs: the bag on the ground
     # on the ground the arm reaches less far (top-down grasp after the squat): keep it closer

@@ -178,6 +178,9 @@ class SimBridgeNode(Node):
                 msg.frame_id.removesuffix(names.POSE_ACK_SUFFIX), stamp_seconds(msg.stamp)
             )
             return
+        if msg.frame_id.endswith(names.TARGET_ACK_SUFFIX):  # keyed "<node>:target"
+            self.barrier.pose_acked(msg.frame_id, stamp_seconds(msg.stamp))
+            return
         self._acks_seen.add(msg.frame_id)
         if msg.frame_id in self.lockstep_acks and self.accounting.answers_latest(
             stamp_seconds(msg.stamp)
@@ -185,8 +188,11 @@ class SimBridgeNode(Node):
             self.barrier.answered(msg.frame_id)
 
     def _on_frame_done(self, msg: Header) -> None:
-        posed = msg.frame_id == names.FRAME_DONE_WITH_POSE
-        pose_acks = [a for a in self.lockstep_acks if a == names.JTP_NODE] if posed else []
+        parts = msg.frame_id.split(",")
+        jtp = names.JTP_NODE in self.lockstep_acks
+        pose_acks = [names.JTP_NODE] if jtp and names.FRAME_DONE_WITH_POSE in parts else []
+        if jtp and names.FRAME_DONE_WITH_TARGET in parts:
+            pose_acks.append(names.JTP_NODE + names.TARGET_ACK_SUFFIX)
         if self.barrier.frame_done(stamp_seconds(msg.stamp), pose_acks):
             self.get_logger().info("lockstep: perception answers again; waiting for it per frame")
 

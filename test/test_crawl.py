@@ -83,3 +83,20 @@ def test_commands_are_clamped_and_checked(gait):
     assert gait.cmd == pytest.approx([0.01, 0.0, 0.01])
     with pytest.raises(ValueError):
         gait.command(float("nan"), 0.0, 0.0)
+
+
+def test_stop_and_go_keeps_the_feet_and_body_continuous(gait):
+    """Commands that stop and start again (a planner pausing while it looks) never make the
+    plan jump: the body's sway and every foot move at most a few mm per 5 ms step."""
+    prev = None
+    worst = 0.0
+    for k in range(round(20.0 / DT)):
+        # 0.5 s of a slow turn (the body sways, the feet stay within the square-up tolerance),
+        # 0.3 s off (the body centres), ...: before the fix the resumed sway jumped 5 cm
+        on = k % 160 < 100
+        gait.command(0.0, 0.0, -0.01 if on else 0.0)
+        feet, _, _ = gait.step(DT)
+        if prev is not None:
+            worst = max(worst, max(np.linalg.norm(feet[leg] - prev[leg]) for leg in names.LEGS))
+        prev = feet
+    assert worst < 0.006, f"a foot jumped {worst * 1000:.1f} mm in one step"
