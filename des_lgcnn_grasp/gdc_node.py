@@ -227,8 +227,9 @@ class GdcNode(Node):
         try:
             self._process(frame.color, frame.depth, frame.info)
         finally:
-            # frame_id says whether a grasp pose and/or a target point went out for it (a
-            # lockstep bridge then also waits for the planner to have handled them)
+            # frame_id says whether a grasp pose or a target point went out for it (one or the
+            # other, never both; a lockstep bridge then also waits for the planner to have
+            # handled it)
             parts = []
             if self.counters["grasps"] > grasps:
                 parts.append(names.FRAME_DONE_WITH_POSE)
@@ -290,8 +291,7 @@ class GdcNode(Node):
                 f"frame rejected ({exc.reason}): {exc}", throttle_duration_sec=2.0
             )
             return
-        self._publish_target_point(result.target_point_arm, color.header)
-        self._publish(result, color.header)
+        self._publish(result, color.header)  # a grasp pose says where the target is too
         self.counters["grasps"] += 1
         self._last_grasp_point = result.point_arm_base
         self._last_grasp_stamp = stamp

@@ -105,7 +105,6 @@ class JtpNode(Node):
             PointStamped, names.GDC_TARGET_POINT, self._on_target_point, RELIABLE
         )
         self.cmd_vel_pub = self.create_publisher(Twist, names.CMD_VEL, RELIABLE)
-        self.planner.expect_target_points = True
         self._walk_commanded = False
         self._connected = False
         # Algorithm 1's ticks follow the joint-state stamps (sim time in simulation, the

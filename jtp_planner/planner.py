@@ -95,10 +95,7 @@ __all__ = [
 ARM_JOINTS = names.ARM_JOINTS
 LEG_JOINTS = names.LEG_JOINTS
 # Phases in which grasp poses are not used: they are not even validated.
-_POSES_UNUSED = (
-    Phase.BLIND_APPROACH, Phase.CLOSING, Phase.LIFTING, Phase.RETREAT, Phase.DONE, Phase.WALK,
-    Phase.WALK_STOP,
-)  # fmt: skip
+_POSES_UNUSED = (Phase.BLIND_APPROACH, Phase.CLOSING, Phase.LIFTING, Phase.RETREAT, Phase.DONE)
 WALKING_PHASES = _WALKING = (Phase.SCAN, Phase.WALK, Phase.WALK_STOP)
 HOME = np.array([ARM_HOME[j] for j in names.ARM_JOINTS])
 
@@ -373,11 +370,6 @@ class JointTrajectoryPlanner:
         self._base_T_arm = self.kin.robot.relative_pose(stand, names.BASE_FRAME,
                                                         names.ARM_BASE_FRAME)  # fmt: skip
         self.scan_allowed = True  # the node clears it while no grasp is requested
-        # The node receives gdc's target points: before a grasp, a pose then waits for its
-        # frame's target point (or the next tick) to decide walk or grasp, whichever of the
-        # two messages comes first (deterministic in lockstep). Without them (False, the
-        # default for direct callers) a pose is planned at once, as before walking existed.
-        self.expect_target_points = False
         self.reset()
 
     # --- state ------------------------------------------------------------------------------
@@ -386,7 +378,6 @@ class JointTrajectoryPlanner:
         self._pending: tuple[GraspPose, float] | None = None  # a pose that came before the arm
         self._ep = _Episode()
         self._walk = _Walk()
-        self._walk_deferred: tuple[GraspPose, float] | None = None
         self.joints = MeasuredJoints(self.config.grasp.stall_window)
         self.estimator.reset()
 
@@ -545,13 +536,10 @@ class JointTrajectoryPlanner:
             )
         if stamp < ep.grasp_stamp:
             return self._out(ignored, reason="grasp pose older than the last one ignored")
-        if self._walk_decides(float(stamp)):
-            # before a grasp: the target point of this frame decides whether to walk first
-            # (it may come before or after the pose; the next tick settles it without one)
-            self._walk_deferred = (grasp, float(stamp))
-            return self._out(
-                ignored, reason="grasp pose kept: walk or grasp decided by the target point"
-            )
+        if self.phase in _WALKING or (
+            self.phase in (Phase.IDLE, Phase.FAILED) and self._far(grasp.position)
+        ):  # a far target, or walking: the pose is where to walk to
+            return self._walk_target(np.asarray(grasp.position, dtype=float), float(stamp))
         theta = self.theta_real
         if theta is None:  # planned by the first tick with the arm's state, if still fresh
             self._pending = (grasp, float(stamp))
@@ -589,14 +577,9 @@ class JointTrajectoryPlanner:
         )
 
     # --- walking to a far target (walk_to.py) ------------------------------------------------
-    def _walk_decides(self, stamp: float) -> bool:
-        """A pose in idle/scan/failed waits for its frame's target point, unless that came
-        already (then it said: grasp)."""
-        if self.config.walk.walk_trigger_distance <= 0.0 or not self.expect_target_points:
-            return False
-        if self.phase not in (Phase.IDLE, Phase.SCAN, Phase.FAILED):
-            return False
-        return abs(self._walk.target_stamp - stamp) > 1e-6
+    def _far(self, position_arm) -> bool:
+        base = np.asarray(self._base_T_arm.act(np.asarray(position_arm, dtype=float)))
+        return should_walk(self.config.walk, base[:2])
 
     def _target_in_arm(self) -> np.ndarray:
         return np.asarray(self._base_T_arm.actInv(self._walk.target), dtype=float)
@@ -604,9 +587,10 @@ class JointTrajectoryPlanner:
     def on_target_point(
         self, position: Sequence[float], stamp: float, frame_id: str = names.ARM_BASE_FRAME
     ) -> PlannerOutput | None:
-        """A gdc target point (where the target is, arm_base_link, any distance). Before a
-        grasp (idle, scan, failed) a far one starts the walk; while walking it steers."""
-        w, cfg = self._walk, self.config.walk
+        """A gdc target point: where the target is (arm_base_link, any distance) in a frame
+        that gave no grasp pose (gdc sends one or the other per frame, so their order never
+        matters). Before a grasp (idle, scan, failed) a far one starts the walk; while walking
+        it steers, as grasp poses do."""
         p = np.asarray(position, dtype=float)
         reason = None
         if frame_id != names.ARM_BASE_FRAME:
@@ -624,26 +608,31 @@ class JointTrajectoryPlanner:
         if reason is not None:
             self.stats.rejected_target_points += 1
             return self._out(PlannerEvent.POSE_REJECTED, reason=reason)
+        if self.phase in _WALKING or self.phase in (Phase.IDLE, Phase.FAILED):
+            return self._walk_target(p, float(stamp))
+        return None
+
+    def _walk_target(self, position_arm: np.ndarray, stamp: float) -> PlannerOutput | None:
+        """Where the target is now (from a target point or a grasp pose): steers the walk;
+        before a grasp, a far one starts it (a near one in a scan ends the scan)."""
+        w, cfg = self._walk, self.config.walk
         if stamp < w.target_stamp:
             return None
+        base = np.asarray(self._base_T_arm.act(position_arm), dtype=float)
         self.stats.target_points += 1
-        w.target, w.target_stamp = base, float(stamp)
-        deferred, self._walk_deferred = self._walk_deferred, None
-        if self.phase in (Phase.IDLE, Phase.SCAN, Phase.FAILED):
-            if should_walk(cfg, base[:2]):
-                self.phase = Phase.WALK
-                self._ep = _Episode()
-                self.estimator.reset()
-                self.stats.walks += 1
-                b, r = math.degrees(math.atan2(base[1], base[0])), math.hypot(base[0], base[1])
-                return self._out(PlannerEvent.WALKING,
-                                 reason=f"target {r:.2f} m away at {b:.0f} deg: walking to it")  # fmt: skip
-            if self.phase is Phase.SCAN:
-                self.phase = Phase.IDLE
-                w.idle_since = None
-            if deferred is not None and abs(deferred[1] - stamp) < 1e-6:
-                return self.on_grasp(*deferred)
-        return None
+        w.target, w.target_stamp = base, stamp
+        if self.phase in (Phase.IDLE, Phase.SCAN, Phase.FAILED) and should_walk(cfg, base[:2]):
+            self.phase = Phase.WALK
+            self._ep = _Episode()
+            self.estimator.reset()
+            self.stats.walks += 1
+            b, r = math.degrees(math.atan2(base[1], base[0])), math.hypot(base[0], base[1])
+            return self._out(PlannerEvent.WALKING,
+                             reason=f"target {r:.2f} m away at {b:.0f} deg: walking to it")  # fmt: skip
+        if self.phase is Phase.SCAN:
+            self.phase = Phase.IDLE  # near: its grasp poses start Algorithm 1
+            w.idle_since = None
+        return self._out(PlannerEvent.POSE_UPDATED, reason="walk target updated")
 
     def _gaze(self, now: float, target_arm: np.ndarray) -> JointTrajectory | None:
         w, theta = self._walk, self.theta_real
@@ -792,10 +781,6 @@ class JointTrajectoryPlanner:
         if self._pending is not None and theta is not None:
             grasp, stamp = self._pending
             self._pending = None
-            return self.on_grasp(grasp, stamp)
-        if self._walk_deferred is not None:  # its frame brought no target point: grasp
-            (grasp, stamp), self._walk_deferred = self._walk_deferred, None
-            self._walk.target_stamp = max(self._walk.target_stamp, stamp)
             return self.on_grasp(grasp, stamp)
         if self.phase in _WALKING:
             return self._walk_update(now)

@@ -193,3 +193,51 @@ def test_a_grasp_point_outside_the_frustum_depth_range_or_reach_is_refused(pipel
             pipeline.check_plausible(np.array(p_opt), np.array(p_arm), k)
         assert err.value.reason == "implausible_pose"
     assert 1.5 < pipeline.max_grasp_distance < 2.5  # the arm's 1.6 m links + the margin
+
+
+def test_a_far_bag_gives_a_target_point_and_the_zoomed_centre_finds_it(pipeline):
+    """Issue 18: the bag on the ground 2.0-3.0 m from the robot, the camera gazing at it. Beyond
+    the arm's reach no grasp pose, but a target point within 12 cm of the bag's top centre
+    (nearer, with the pose); at 2.75-3 m only the enlarged centre crop (far_zoom) finds it."""
+    import dataclasses
+    import math
+
+    from grasp_eval.ground_truth import pose_se3
+    from jtp_planner.gaze import gaze_joints
+    from jtp_planner.kinematics import ArmKinematics
+    from quadruped_grasp import names
+    from quadruped_grasp.robot_model import standing_joint_positions
+    from sim_bridge.simulation import WorldLayout
+
+    kin = ArmKinematics(pipeline.robot)
+    no_zoom = GdcPipeline(pipeline.detector, pipeline.predictor, pipeline.robot,
+                          dataclasses.replace(pipeline.config, far_zoom=1.0))  # fmt: skip
+    sim = Simulation(SimConfig(), seed=3)
+    found_far_only_zoomed = 0
+    try:
+        for d, b in ((2.0, 0.0), (2.5, 30.0), (2.75, 0.0), (3.0, -20.0)):
+            x, y = d * math.cos(math.radians(b)), d * math.sin(math.radians(b))
+            theta, _ = gaze_joints(kin, (x - 0.5, y, 0.06 - 0.72))
+            joints = standing_joint_positions()
+            joints.update(dict(zip(names.ARM_JOINTS, theta, strict=True)))
+            sim.reset(WorldLayout(target_xyz_yaw=(x, y, 0.06, 0.4), joint_positions=joints))
+            f = sim.render_camera()
+            js = dict(zip(sim.joint_state().names, sim.joint_state().position, strict=True))
+            base, target = (pose_se3(*p) for p in (sim.base_pose(), sim.target_pose()))
+            top = (base * pipeline.robot.relative_pose(
+                pipeline.robot.q_from_joints(js), names.BASE_FRAME, names.ARM_BASE_FRAME
+            )).actInv(target.translation + np.array([0.0, 0.0, 0.06]))  # fmt: skip
+            try:  # within the arm's reach + margin (2 m) a grasp pose, beyond it a rejection
+                point = pipeline.process(f.rgb, f.depth_m, f.intrinsics, js).target_point_arm
+                assert d < 2.5
+            except GdcRejected as exc:
+                point = exc.target_point
+                assert d >= 2.5 and exc.reason == "implausible_pose", (d, exc.reason)
+            assert point is not None and np.linalg.norm(point - top) < 0.12, (d, point, top)
+            try:
+                no_zoom.process(f.rgb, f.depth_m, f.intrinsics, js)
+            except GdcRejected as exc:
+                found_far_only_zoomed += d >= 2.75 and exc.target_point is None
+    finally:
+        sim.close()
+    assert found_far_only_zoomed >= 1

@@ -129,7 +129,7 @@ def test_bad_grasp_pose_is_rejected_counted_and_ignored(graph, msg, reason):
 def test_an_unreachable_grasp_pose_fails_with_a_reason_and_no_motion(graph):
     jtp, probe, executor, got, pose_pub, state_pub = graph
     connect(probe, executor, pose_pub, state_pub, got)
-    pose_pub.publish(grasp_msg(3.0, 0.0, 0.5))  # far beyond the arm's reach
+    pose_pub.publish(grasp_msg(0.0, 0.0, 1.8))  # above the arm, beyond its reach (not walkable)
     assert spin_until(probe, executor, lambda: got["phase"][-1].data == "failed", 10)
     spin_until(probe, executor, lambda: False, 0.3)
     assert got["arm"] == [] and got["leg"] == []
@@ -251,3 +251,31 @@ def test_a_grasp_request_starts_cancels_and_reports_its_result(rclpy_context):
         executor.shutdown()
         jtp.destroy_node()
         probe.destroy_node()
+
+
+def test_a_far_target_point_walks_the_base_with_the_camera_on_it(graph):
+    """gdc/target_point 2.5 m ahead: phase walk, cmd_vel forward at each tick, a gaze
+    trajectory for the arm; a zero cmd_vel once jtp stops walking (a reset)."""
+    from geometry_msgs.msg import PointStamped, Twist
+
+    jtp, probe, executor, got, pose_pub, state_pub = graph
+    cmds = []
+    probe.create_subscription(Twist, names.CMD_VEL, cmds.append, 10)
+    point_pub = probe.create_publisher(PointStamped, names.GDC_TARGET_POINT, 10)
+    connect(probe, executor, pose_pub, state_pub, got)
+    assert spin_until(probe, executor, lambda: point_pub.get_subscription_count() > 0, 10)
+    msg = PointStamped()
+    msg.header.frame_id = names.ARM_BASE_FRAME
+    msg.header.stamp.sec = 1
+    msg.point.x, msg.point.y, msg.point.z = 2.0, 0.0, -0.66  # 2.5 m from the base origin
+    point_pub.publish(msg)
+    assert spin_until(probe, executor, lambda: got["phase"][-1].data == "walk", 10)
+    for k in range(1, 6):
+        publish_state(state_pub, 1, nanosec=k * 20_000_000)
+        spin_until(probe, executor, lambda k=k: len(cmds) >= k, 5)
+    assert len(cmds) >= 5 and all(c.linear.x > 0.0 for c in cmds)
+    assert spin_until(probe, executor, lambda: len(got["arm"]) >= 1, 5)  # the gaze
+    for k in range(3):  # time goes back (a reset): idle, the base stopped
+        publish_state(state_pub, 0, nanosec=5_000_000 * k)
+    assert spin_until(probe, executor, lambda: got["phase"][-1].data == "idle", 10)
+    assert spin_until(probe, executor, lambda: cmds[-1].linear.x == 0.0, 5)

@@ -295,7 +295,8 @@ def test_bad_grasp_poses_are_rejected_counted_and_ignored(kin, position, quat, f
 
 @pytest.mark.parametrize(("position", "quat"), UNREACHABLE)
 def test_unreachable_grasp_poses_fail_with_a_reason_and_no_motion(kin, position, quat):
-    planner = JointTrajectoryPlanner(PlannerConfig(), kinematics=kin)
+    # walking off: a pose 3 m away is walked to otherwise (test_jtp_walk_to.py)
+    planner = JointTrajectoryPlanner(PlannerConfig.flat(walk_trigger_distance=0.0), kinematics=kin)
     planner.on_joint_state(*standing_state(), 0.0)
     out = planner.on_grasp_pose(position, quat, 0.0)
     assert out.phase is Phase.FAILED and out.event is PlannerEvent.FAILED
