@@ -10,7 +10,7 @@ export PYOPENGL_PLATFORM ?= egl
 export PYTHONPATH := $(CURDIR)$(if $(PYTHONPATH),:$(PYTHONPATH))
 PYTEST_ARGS ?=
 
-.PHONY: all install sysdeps demo demo-controllers test test-all flake-check bench lint format clean
+.PHONY: all install sysdeps demo demo-far demo-controllers test test-all flake-check bench lint format clean
 
 all: test
 
@@ -49,6 +49,12 @@ DEMO_SEED ?= 0
 demo: install
 	$(PY) -m grasp_eval.scenario_runner run --scenario dts --seed $(DEMO_SEED) --record $(DEMO_DIR)
 
+# Issue 18: one far episode (the bag 1.2-3 m away: the robot looks, walks, stops, grasps), recorded.
+DEMO_FAR_DIR ?= results/demo_far
+DEMO_FAR_SEED ?= 2
+demo-far: install
+	$(PY) -m grasp_eval.scenario_runner run --scenario far --seed $(DEMO_FAR_SEED) --record $(DEMO_FAR_DIR)
+
 # The controllers alone: stand, squat, arm waypoints, gripper (PID tracking figures).
 demo-controllers: install
 	$(PY) -m grasp_eval.controllers_demo
@@ -75,6 +81,7 @@ bench: install
 	$(PY) -m grasp_eval.gdc_eval --approach --n 12 --seed 500 --threads 1 --json results/gdc_approach.json
 	$(PY) -m grasp_eval.gdc_eval --approach --n 12 --seed 500 --threads 1 --depth-noise off --json results/gdc_approach_perfect_depth.json
 	$(PY) -m grasp_eval.scenario_runner bench --episodes $(SCENARIO_EPISODES) --seed 100 --json results/scenarios.json
+	$(PY) -m grasp_eval.scenario_runner bench --scenarios far,far-dtbs --episodes $(SCENARIO_EPISODES) --seed 100 --json results/scenarios_far.json
 	$(PY) -m grasp_eval.realtime_bench --json results/realtime.json
 	$(PY) -m grasp_eval.scenario_runner bench --mode realtime --episodes $(SCENARIO_EPISODES) --seed 100 --json results/scenarios_realtime.json
 

@@ -78,7 +78,16 @@ def plot_episode(result, path: Path) -> Path:
     ee = np.asarray(tr.get("ee", [])).reshape(-1, 3)
     target = np.asarray(tr.get("target", [])).reshape(-1, 3)
     hips = np.asarray(tr.get("hip_z", [])).reshape(len(t), -1) if len(t) else np.zeros((0, 4))
-    fig, axes = plt.subplots(4, 1, figsize=(9, 11), sharex=True)
+    base = np.asarray(tr.get("base", [])).reshape(-1, 3)  # x, y, yaw (world, ground truth)
+    walked = len(base) > 1 and float(np.ptp(base[:, :2], axis=0).max()) > 0.05
+    if walked:  # issue 18: the base's path beside the Fig. 11 panels
+        fig = plt.figure(figsize=(15, 11))
+        grid = fig.add_gridspec(4, 2, width_ratios=(3, 2))
+        axes = [fig.add_subplot(grid[0, 0])]
+        axes += [fig.add_subplot(grid[k, 0], sharex=axes[0]) for k in range(1, 4)]
+        _plot_base(fig.add_subplot(grid[:, 1]), base, t, tr)
+    else:
+        fig, axes = plt.subplots(4, 1, figsize=(9, 11), sharex=True)
     colours = plt.cm.viridis(np.linspace(0, 1, max(len(tr.get("plans", [])), 1)))
     for i, ax in enumerate(axes[:3]):
         for j, plan in enumerate(tr.get("plans", [])):
@@ -118,6 +127,29 @@ def plot_episode(result, path: Path) -> Path:
     fig.savefig(path, dpi=90)
     plt.close(fig)
     return Path(path)
+
+
+def _plot_base(ax, base: np.ndarray, t: np.ndarray, tr: dict) -> None:
+    """Top view of the base's path (world, ground truth), the crawl's sway included, the
+    heading every 3 s, and where the target was when each phase began."""
+    ax.plot(base[:, 0], base[:, 1], color="tab:blue", lw=1.0, label="base origin (ground truth)")
+    step = max(1, int(round(3.0 / max(float(np.median(np.diff(t))), 1e-3)))) if len(t) > 1 else 1
+    for x, y, yaw in base[::step]:
+        ax.arrow(x, y, 0.12 * np.cos(yaw), 0.12 * np.sin(yaw), width=0.004, color="tab:blue",
+                 alpha=0.6, length_includes_head=True)  # fmt: skip
+    ax.plot(*base[0, :2], "ko", label="start")
+    ax.plot(*base[-1, :2], "ks", label="end")
+    target = tr.get("target_world")
+    if target:
+        tw = np.asarray(target).reshape(-1, 3)
+        ax.plot(tw[:, 0], tw[:, 1], color="tab:green", lw=1.4, label="bag (ground truth)")
+        ax.plot(*tw[0, :2], "o", color="tab:green")
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.set_xlabel("world x (m)")
+    ax.set_ylabel("world y (m)")
+    ax.set_title("base trajectory", fontsize=10)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8, loc="best")
 
 
 def write_episode(result, out_dir: Path) -> list[Path]:

@@ -247,6 +247,7 @@ class EpisodeRecorder(Node):
         self.plans: list[dict] = []  # each arm trajectory: waypoint times and EE positions
         self.target_arm: list[np.ndarray] = []  # the true grasp point in arm_base_link
         self.base: list[np.ndarray] = []  # ground truth: x, y, z, roll, pitch, yaw (world)
+        self.target_world: list[np.ndarray] = []  # ground truth: the bag's centre (world)
         self.odometry: list[tuple[float, float, float]] = []  # /odom (stamp, x, y), 10 Hz
         self.sinks: dict[str, FrameSink] = {}
         if record_dir is not None:
@@ -557,6 +558,7 @@ class EpisodeRecorder(Node):
         self.grasp_offset.append(arm_T_tgt.rotation.T @ (arm_T_ee.translation - g.position))
         # hip heights in the world: base * (base <- arm base) * (arm base <- hip)
         self.hips.append(np.array([(world_T_arm * h).translation[2] for h in arm_T_hips]))
+        self.target_world.append(np.asarray(target.translation, dtype=float).copy())
         r = base.rotation
         self.base.append(np.array([
             *base.translation, math.atan2(r[2, 1], r[2, 2]),
@@ -822,6 +824,7 @@ def run_episode(
             "detection_errors": rec.pose_errors,
             "grasp_poses": rec.pose_log,
             "base": base[:, [0, 1, 5]].round(4).tolist(),
+            "target_world": np.round(rec.target_world, 4).tolist(),
         },
     )
 
