@@ -46,7 +46,7 @@ from quadruped_grasp.camera import camera_fovy_deg
 from quadruped_grasp.image_conversion import color_to_rgb
 from quadruped_grasp.joint_states import JointStateSelector
 from quadruped_grasp.qos import LATCHED
-from quadruped_grasp.robot_model import RobotModel
+from quadruped_grasp.robot_model import ARM_HOME, RobotModel
 from quadruped_grasp.ros_entry import make_executor
 from quadruped_grasp.ros_time import stamp_seconds
 from quadruped_grasp.wire import EpisodeOutcome, Phase
@@ -151,6 +151,10 @@ class EpisodeResult:
     # wall s from the first joint state to the end: sim_time_s over it is the episode's
     # real-time factor (lockstep: how fast the graph runs; real time: 1 when it keeps up)
     wall_running_s: float = math.nan
+    # eq. 26 while walking (first detection -> the first approach), with the gaze and, the
+    # simple baseline, with the arm held at home as the base moved (no aiming of the camera)
+    visibility_walking: float = math.nan
+    visibility_walking_home_arm: float = math.nan
     # walking (issue 18): the base's horizontal path (ground truth), whether the torso fell
     # (below FALL_HEIGHT_M or tilted past FALL_TILT_RAD), the leg odometry's end error
     base_path_m: float = math.nan
@@ -240,6 +244,9 @@ class EpisodeRecorder(Node):
         self.ee: list[np.ndarray] = []
         self.hips: list[np.ndarray] = []
         self.in_view: list[bool] = []
+        # the no-gaze baseline: would the target be in view with the arm at home (same base)?
+        self.in_view_home: list[bool] = []
+        self._home = np.array([ARM_HOME[j] for j in names.ARM_JOINTS])
         self.target_z: list[float] = []
         self.grasp_offset: list[np.ndarray] = []  # TCP - true grasp point, in the bag's frame
         self.ref_t: list[float] = []
@@ -551,6 +558,9 @@ class EpisodeRecorder(Node):
         self.in_view.append(
             float(view_angle(self.kin, theta, arm_T_tgt.translation)) <= self.half_fov
         )
+        self.in_view_home.append(
+            float(view_angle(self.kin, self._home, arm_T_tgt.translation)) <= self.half_fov
+        )
         self.t.append(now)
         self.ee.append(arm_T_ee.translation)
         g = self.truth.grasp(base, target)
@@ -773,9 +783,8 @@ def run_episode(
     lift = float(max(rec.target_z) - z0) if z0 is not None and rec.target_z else math.nan
     replans = max(0, rec.arm_trajectories - 1)  # the first plan is not a replan
     base = np.asarray(rec.base) if rec.base else np.zeros((0, 6))
-    path = (
-        float(np.linalg.norm(np.diff(base[:, :2], axis=0), axis=1).sum()) if len(base) else math.nan
-    )
+    walk_end = rec.entered(Phase.APPROACH) if rec.entered(Phase.WALK) is not None else None
+    path = base_path_length(base[:, :2], 1.0 / (CONTROL_DT * rec._state_every))
     odometry_error = rec.odometry_error()
     return EpisodeResult(
         scenario=scenario,
@@ -801,6 +810,8 @@ def run_episode(
         wall_running_s=(
             end_wall - rec.first_state_wall if rec.first_state_wall is not None else math.nan
         ),
+        visibility_walking=_in_view_ratio(t, rec.in_view, start, walk_end),
+        visibility_walking_home_arm=_in_view_ratio(t, rec.in_view_home, start, walk_end),
         base_path_m=path,
         fell=bool(len(base))
         and bool(
@@ -965,6 +976,23 @@ def run_ray(episodes: list[tuple[str, int]], args: argparse.Namespace) -> list[E
     return [result(k, data, why) for k, (data, why) in enumerate(outcomes)]
 
 
+def _walking_visibility(results: list[EpisodeResult]) -> dict:
+    """Mean eq. 26 while walking with the gaze and with the arm at home (the baseline), over
+    the episodes that walked, with bootstrap intervals."""
+    pairs = [(r.visibility_walking, r.visibility_walking_home_arm) for r in results
+             if math.isfinite(r.visibility_walking) and math.isfinite(r.visibility_walking_home_arm)]  # fmt: skip
+    if not pairs:
+        return {}
+    gaze, home = (list(v) for v in zip(*pairs, strict=True))
+    return {
+        "walked": len(pairs),
+        "visibility_walking_mean": float(np.mean(gaze)),
+        "visibility_walking_mean_ci95": _rounded(bootstrap_interval(gaze)),
+        "visibility_walking_home_arm_mean": float(np.mean(home)),
+        "visibility_walking_home_arm_mean_ci95": _rounded(bootstrap_interval(home)),
+    }
+
+
 def summarise(results: list[EpisodeResult]) -> dict:
     ok = [r for r in results if r.success]
     vis = [r.visibility for r in results if math.isfinite(r.visibility)]
@@ -988,6 +1016,7 @@ def summarise(results: list[EpisodeResult]) -> dict:
         "final_grasp_offset_median_m": np.median(offsets, axis=0).round(4).tolist()
         if offsets
         else None,
+        **_walking_visibility(results),
         "falls": sum(r.fell for r in results),
         "base_path_median_m": _finite(float(np.median([r.base_path_m for r in results])))
         if results
@@ -1010,6 +1039,8 @@ def summarise(results: list[EpisodeResult]) -> dict:
                 "final_grasp_offset_m": [_finite(v) for v in r.final_grasp_offset_m],
                 "detection_error_median_m": _finite(r.detection_error_median_m),
                 "lift_m": _finite(r.lift_m),
+                "visibility_walking": _finite(r.visibility_walking),
+                "visibility_walking_home_arm": _finite(r.visibility_walking_home_arm),
                 "base_path_m": _finite(r.base_path_m),
                 "fell": r.fell,
                 "odometry_error_m": _finite(r.odometry_error_m),
@@ -1040,7 +1071,9 @@ def _print(r: EpisodeResult) -> None:
         f"sim {r.sim_time_s:.1f} s in {r.wall_time_s:.0f} s wall "
         f"(real-time factor {r.sim_time_s / r.wall_running_s:.2f} from the first state)"
         + (
-            f"; walked {r.base_path_m:.2f} m, odometry off by {100 * r.odometry_error_m:.1f} cm"
+            f"; walked {r.base_path_m:.2f} m, odometry off by {100 * r.odometry_error_m:.1f} cm, "
+            f"visibility while walking {r.visibility_walking:.3f} (arm held at home: "
+            f"{r.visibility_walking_home_arm:.3f})"
             if r.base_path_m > 0.05
             else ""
         )
