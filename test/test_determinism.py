@@ -29,20 +29,22 @@ def same(a, b) -> bool:
     return a == b
 
 
-def record(**kw) -> dict:
-    r = asdict(run_episode("static", 3, timeout_sim_s=20.0, domain=next_domain_id(), **kw))
+def record(scenario: str, seed: int, timeout: float) -> dict:
+    r = asdict(run_episode(scenario, seed, timeout_sim_s=timeout, domain=next_domain_id()))
     return {k: v for k, v in r.items() if k not in WALL_FIELDS}
 
 
-# slow: in 1 of 5 loaded fast-suite runs the two records differed in the trace's ground-truth
-# fields (hip_z, target, grasp_error), the joints' trace equal: a residual source not found
-# yet (issue 15 stays open); a test that can fail at random must not gate CI
+# slow (two whole episodes; make test-all). Once, in 1 of 5 loaded fast-suite runs, the static
+# records differed in the trace's ground-truth fields: the recorder acknowledged a state before
+# it held that time's ground truth (fixed in df14fa0). The far episode walks: cmd_vel from jtp
+# to the leg controller and gdc's target points are in the barrier too.
 @pytest.mark.slow
-def test_the_same_seed_gives_the_same_record_beside_a_busy_process():
-    first = record()
+@pytest.mark.parametrize(("scenario", "seed", "timeout"), [("static", 3, 20.0), ("far", 2, 60.0)])
+def test_the_same_seed_gives_the_same_record_beside_a_busy_process(scenario, seed, timeout):
+    first = record(scenario, seed, timeout)
     busy = subprocess.Popen([sys.executable, "-c", "while True: pass"])
     try:
-        second = record()
+        second = record(scenario, seed, timeout)
     finally:
         busy.kill()
         busy.wait()

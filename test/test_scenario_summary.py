@@ -81,3 +81,20 @@ def test_a_failed_jtp_ends_the_episode_only_when_it_stays_failed():
     recovered = [*phases, (7.0, "approach")]
     assert jtp_failed(recovered, 20.0, diag) is None
     assert jtp_failed([], 20.0, diag) is None
+
+
+def test_the_base_path_averages_the_crawls_sway_out():
+    """1.5 m straight with the body swaying +-11 cm every 6 s (the crawl): the path counts the
+    1.5 m, not the 2.75 m of the raw path; standing still is no path."""
+    import math
+
+    import numpy as np
+
+    from grasp_eval.scenario_runner import base_path_length
+
+    t = np.arange(0.0, 30.0, 0.02)
+    xy = np.c_[0.05 * t, 0.11 * np.sin(2 * math.pi * t / 6.0)]
+    raw = float(np.linalg.norm(np.diff(xy, axis=0), axis=1).sum())
+    assert raw > 2.5
+    assert abs(base_path_length(xy, 50.0) - 1.5) < 0.1
+    assert base_path_length(np.zeros((100, 2)), 50.0) == 0.0
