@@ -562,6 +562,9 @@ class JointTrajectoryPlanner:
             plan = self.make_plan(theta, grasp, max(self.joints.stamp, float(stamp)))
         except PlanningError as exc:
             ep.grasp, ep.grasp_stamp, ep.grasp_hip_height = previous
+            if self._walk_closer(exc, grasp):  # out of reach before a grasp: walk up to it
+                return self._walk_target(np.asarray(grasp.position, dtype=float), float(stamp),
+                                         force=True)  # fmt: skip
             return self._fail(exc.kind, str(exc))
         resumed = ep.holding
         if ep.observe is None:
@@ -612,16 +615,35 @@ class JointTrajectoryPlanner:
             return self._walk_target(p, float(stamp))
         return None
 
-    def _walk_target(self, position_arm: np.ndarray, stamp: float) -> PlannerOutput | None:
+    def _walk_closer(self, exc: PlanningError, grasp: GraspPose) -> bool:
+        """A grasp that cannot be planned from here, before a grasp started, on a target the
+        walk can bring to the standoff (farther than it, on the floor): walk instead of
+        failing (a bag 1.43 m away was out of reach yet not beyond walk_trigger_distance)."""
+        if self.config.walk.walk_trigger_distance <= 0.0:
+            return False
+        if exc.kind not in (RejectionKind.UNREACHABLE, RejectionKind.SQUAT_IMPOSSIBLE):
+            return False
+        if self.phase not in (Phase.IDLE, Phase.FAILED):
+            return False
+        base = np.asarray(self._base_T_arm.act(np.asarray(grasp.position, dtype=float)))
+        _, arrived = walk_command(self.config.walk, base[:2])
+        return not arrived and float(np.hypot(base[0], base[1])) > self.config.walk.standoff
+
+    def _walk_target(
+        self, position_arm: np.ndarray, stamp: float, force: bool = False
+    ) -> PlannerOutput | None:
         """Where the target is now (from a target point or a grasp pose): steers the walk;
-        before a grasp, a far one starts it (a near one in a scan ends the scan)."""
+        before a grasp, a far one starts it (a near one in a scan ends the scan); ``force``:
+        walk to it however near (its grasp could not be planned)."""
         w, cfg = self._walk, self.config.walk
         if stamp < w.target_stamp:
             return None
         base = np.asarray(self._base_T_arm.act(position_arm), dtype=float)
         self.stats.target_points += 1
         w.target, w.target_stamp = base, stamp
-        if self.phase in (Phase.IDLE, Phase.SCAN, Phase.FAILED) and should_walk(cfg, base[:2]):
+        if self.phase in (Phase.IDLE, Phase.SCAN, Phase.FAILED) and (
+            force or should_walk(cfg, base[:2])
+        ):
             self.phase = Phase.WALK
             self._ep = _Episode()
             self.estimator.reset()
