@@ -151,7 +151,7 @@ class EpisodeResult:
     # wall s from the first joint state to the end: sim_time_s over it is the episode's
     # real-time factor (lockstep: how fast the graph runs; real time: 1 when it keeps up)
     wall_running_s: float = math.nan
-    # eq. 26 while walking (first detection -> the first approach), with the gaze and, the
+    # eq. 26 while walking (the first walk -> the approach after it), with the gaze and, the
     # simple baseline, with the arm held at home as the base moved (no aiming of the camera)
     visibility_walking: float = math.nan
     visibility_walking_home_arm: float = math.nan
@@ -783,7 +783,11 @@ def run_episode(
     lift = float(max(rec.target_z) - z0) if z0 is not None and rec.target_z else math.nan
     replans = max(0, rec.arm_trajectories - 1)  # the first plan is not a replan
     base = np.asarray(rec.base) if rec.base else np.zeros((0, 6))
-    walk_end = rec.entered(Phase.APPROACH) if rec.entered(Phase.WALK) is not None else None
+    walk_start = rec.entered(Phase.WALK)  # walking: from the first walk to the approach after it
+    walk_end = next(
+        (ts for ts, p in rec.phases if p is Phase.APPROACH and walk_start is not None
+         and ts > walk_start), None,
+    )  # fmt: skip
     path = base_path_length(base[:, :2], 1.0 / (CONTROL_DT * rec._state_every))
     odometry_error = rec.odometry_error()
     return EpisodeResult(
@@ -810,8 +814,8 @@ def run_episode(
         wall_running_s=(
             end_wall - rec.first_state_wall if rec.first_state_wall is not None else math.nan
         ),
-        visibility_walking=_in_view_ratio(t, rec.in_view, start, walk_end),
-        visibility_walking_home_arm=_in_view_ratio(t, rec.in_view_home, start, walk_end),
+        visibility_walking=_in_view_ratio(t, rec.in_view, walk_start, walk_end),
+        visibility_walking_home_arm=_in_view_ratio(t, rec.in_view_home, walk_start, walk_end),
         base_path_m=path,
         fell=bool(len(base))
         and bool(
