@@ -45,7 +45,7 @@ from quadruped_grasp import names
 from quadruped_grasp.camera import camera_fovy_deg
 from quadruped_grasp.image_conversion import color_to_rgb
 from quadruped_grasp.joint_states import JointStateSelector
-from quadruped_grasp.qos import LATCHED
+from quadruped_grasp.qos import LATCHED, STREAM
 from quadruped_grasp.robot_model import ARM_HOME, RobotModel
 from quadruped_grasp.ros_entry import make_executor
 from quadruped_grasp.ros_time import stamp_seconds
@@ -296,7 +296,7 @@ class EpisodeRecorder(Node):
             self.create_subscription(String, names.JTP_PHASE, self._on_phase, LATCHED),
         ]
         self.create_subscription(Header, names.JTP_PHASE_EVENT, self._on_phase_event, LATCHED)
-        self.create_subscription(Odometry, names.ODOM, self._on_odometry, RELIABLE)
+        self.create_subscription(Odometry, names.ODOM, self._on_odometry, STREAM)
         self.diagnostics: dict[str, dict[str, str]] = {}  # last /diagnostics values per status
         self.create_subscription(DiagnosticArray, names.DIAGNOSTICS, self._on_diagnostics, RELIABLE)
         self.target_pub = self.create_publisher(String, names.GDC_TARGET_TYPE, LATCHED)

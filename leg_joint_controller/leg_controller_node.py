@@ -26,7 +26,7 @@ from quadruped_grasp.frames import matrix_from_quaternion_xyzw
 from quadruped_grasp.joint_states import JointStateSelector
 from quadruped_grasp.leg_kinematics import default_leg_geometry
 from quadruped_grasp.leg_odometry import LegOdometry
-from quadruped_grasp.qos import LATEST, RELIABLE
+from quadruped_grasp.qos import LATEST, RELIABLE, STREAM
 from quadruped_grasp.robot_model import standing_com_xy
 from quadruped_grasp.ros_entry import spin_node
 from quadruped_grasp.ros_time import stamp_seconds
@@ -74,7 +74,7 @@ class LegControllerNode(JointControllerNode):
         self._imu_orientation = None
         self._odom_select = JointStateSelector(names.LEG_JOINTS, names.ALL_JOINTS)
         if self.odom_ticks is not None:
-            self.odom_pub = self.create_publisher(Odometry, names.ODOM, RELIABLE)
+            self.odom_pub = self.create_publisher(Odometry, names.ODOM, STREAM)
             self.create_subscription(Imu, names.IMU, self._on_imu, qos_profile_sensor_data)
             self.create_subscription(JointState, names.JOINT_STATES, self._on_odom_state, LATEST)
 

@@ -18,5 +18,8 @@ LATCHED = QoSProfile(
 # Camera topics when a lost frame matters (lockstep with perception in the loop): reliable,
 # shallow. Matches best-effort subscribers as well as reliable ones.
 CAMERA_RELIABLE = QoSProfile(depth=2, reliability=ReliabilityPolicy.RELIABLE)
+# A stream read whole at 50 Hz (the legs' odometry): 2 s of history, so a reader that pauses
+# (a lockstep harness, whose barrier lets time run at most a few states ahead of it) loses none.
+STREAM = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
 # RViz markers: reliable (RViz's default), the newest only.
 MARKERS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE)

@@ -39,7 +39,9 @@ def record(scenario: str, seed: int, timeout: float) -> dict:
 # it held that time's ground truth (fixed in df14fa0). The far episode walks: cmd_vel from jtp
 # to the leg controller and gdc's target points are in the barrier too.
 @pytest.mark.slow
-@pytest.mark.parametrize(("scenario", "seed", "timeout"), [("static", 3, 20.0), ("far", 2, 60.0)])
+# static seed 3 needs three grasps since the D435 depth model (lifted at 16.1 s, held at 18.1 s;
+# a 20 s timeout ended it before the hold was judged)
+@pytest.mark.parametrize(("scenario", "seed", "timeout"), [("static", 3, 30.0), ("far", 2, 60.0)])
 def test_the_same_seed_gives_the_same_record_beside_a_busy_process(scenario, seed, timeout):
     first = record(scenario, seed, timeout)
     busy = subprocess.Popen([sys.executable, "-c", "while True: pass"])
