@@ -20,7 +20,7 @@ from sensor_msgs.msg import Imu, JointState
 from joint_control.controller import joint_type_group
 from joint_control.node import JointControllerNode
 from leg_joint_controller.feedforward import StanceFeedForward
-from leg_joint_controller.walking import WalkConfig, Walker
+from leg_joint_controller.walking import WalkConfig, Walker, drive
 from quadruped_grasp import names
 from quadruped_grasp.frames import matrix_from_quaternion_xyzw
 from quadruped_grasp.joint_states import JointStateSelector
@@ -103,28 +103,16 @@ class LegControllerNode(JointControllerNode):
 
     def before_update(self, t: float, state) -> None:
         self._last_state_time = t
-        ctl = self.controller
-        if self.walker.wants_to_walk() and not ctl.trajectory_active and not ctl.estop_engaged:
-            refs = dict(zip(self.joints, ctl.q_ref, strict=True))
-            self.walker.start(refs)
-            self.get_logger().info(f"walking: cmd_vel {self.walker.cmd.round(3).tolist()}")
-        was_walking = self.walker.walking
-        out = self.walker.update(t)
-        if out is None:
-            if was_walking:
-                self.get_logger().warning("walking aborted: holding")
-            return
-        joints, stance = out
-        if ctl.feedforward is not None:
-            ctl.feedforward.stance = stance
-        period = t - ctl.last_time if ctl.last_time is not None and t > ctl.last_time else 0.005
-        names_ = list(joints)
-        reason = ctl.set_trajectory(names_, [period], [[joints[j] for j in names_]])
-        if reason is not None:
-            self.walker.abort()
-            self.get_logger().error(f"walking stopped: the gait's reference was refused: {reason}")
-        elif not self.walker.walking:
-            self.get_logger().info("walking done: standing")
+        step = drive(self.walker, self.controller, t)
+        log = self.get_logger()
+        if step.started:
+            log.info(f"walking: cmd_vel {self.walker.cmd.round(3).tolist()}")
+        if step.ended == "aborted":
+            log.warning("walking aborted: holding")
+        elif step.ended == "refused":
+            log.error(f"walking stopped: the gait's reference was refused: {step.reason}")
+        elif step.ended == "done":
+            log.info("walking done: standing")
 
     def apply_trajectory(self, msg):
         if self.walker.walking:

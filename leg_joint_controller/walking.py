@@ -129,3 +129,46 @@ class Walker:
     def planned_body(self) -> np.ndarray | None:
         """x, y, yaw the gait has moved the body since it started (None: standing)."""
         return None if self.gait is None else self.gait.state.body.copy()
+
+
+FIRST_PERIOD_S = 0.005  # the reference's duration at a first state (the simulator's period)
+
+
+@dataclass
+class DriveStep:
+    """What ``drive`` did at one joint state (for the caller to log)."""
+
+    started: bool = False  # the gait began here
+    ended: str = ""  # "done" (standing again), "aborted" (a reset, an unreachable foot) or
+    # "refused" (the controller refused the gait's reference: ``reason``)
+    reason: str = ""
+
+
+def drive(walker: Walker, controller, t: float) -> DriveStep:
+    """One joint state at time ``t`` of walking, as the leg controller runs it: start the gait
+    when a command waits and no trajectory or e-stop holds the legs, then stream the gait's
+    joint references into ``controller`` (a ``JointController``) as a one-point trajectory
+    ending at this state, and tell its stance feed-forward which feet are down."""
+    step = DriveStep()
+    held = controller.trajectory_active or controller.estop_engaged
+    if walker.wants_to_walk() and not held:
+        walker.start(dict(zip(controller.joints, controller.q_ref, strict=True)))
+        step.started = True
+    was_walking = walker.walking
+    out = walker.update(t)
+    if out is None:
+        step.ended = "aborted" if was_walking else ""
+        return step
+    joints, stance = out
+    if controller.feedforward is not None:
+        controller.feedforward.stance = stance
+    last = controller.last_time
+    period = t - last if last is not None and t > last else FIRST_PERIOD_S
+    order = list(joints)
+    reason = controller.set_trajectory(order, [period], [[joints[j] for j in order]])
+    if reason is not None:
+        walker.abort()
+        step.ended, step.reason = "refused", reason
+    elif not walker.walking:
+        step.ended = "done"
+    return step

@@ -10,7 +10,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from test_controller_closed_loop import CONTROL_DT, ClosedLoop
 
-from leg_joint_controller.walking import WalkConfig, Walker
+from leg_joint_controller.walking import WalkConfig, Walker, drive
 from quadruped_grasp import names
 from quadruped_grasp.leg_kinematics import default_leg_geometry
 from quadruped_grasp.leg_odometry import LegOdometry
@@ -56,19 +56,11 @@ class WalkLoop:
         self.odometry.update(self.loop.time, q, (x, y, z, w), self.walker.stance)
 
     def step(self) -> str | None:
-        """One control period: the walker's references into the leg controller, then physics."""
-        leg = self.loop.leg
-        if self.walker.wants_to_walk() and not leg.trajectory_active:
-            self.walker.start(dict(zip(names.LEG_JOINTS, leg.q_ref, strict=True)))
-        out = self.walker.update(self.loop.time)
-        if out is not None:
-            joints, stance = out
-            leg.feedforward.stance = stance
-            order = list(joints)
-            reason = leg.set_trajectory(order, [CONTROL_DT], [[joints[j] for j in order]])
-            if reason:
-                self.walker.abort()
-                return reason
+        """One control period: the walker's references into the leg controller (``drive``, as
+        the node does), then physics; the controller's refusal, if any (no physics then)."""
+        step = drive(self.walker, self.loop.leg, self.loop.time)
+        if step.ended == "refused":
+            return step.reason
         self.loop.step()
         self._odometry_update()
         return None
