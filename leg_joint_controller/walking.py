@@ -157,7 +157,10 @@ def drive(walker: Walker, controller, t: float) -> DriveStep:
     was_walking = walker.walking
     out = walker.update(t)
     if out is None:
-        step.ended = "aborted" if was_walking else ""
+        if was_walking:  # aborted with a foot maybe in the air: all four carry the weight again
+            step.ended = "aborted"
+            if controller.feedforward is not None:
+                controller.feedforward.stance = walker.stance
         return step
     joints, stance = out
     if controller.feedforward is not None:

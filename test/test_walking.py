@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 from walk_helpers import WalkLoop
 
-from leg_joint_controller.walking import WalkConfig, Walker
+from leg_joint_controller.walking import WalkConfig, Walker, drive
 from quadruped_grasp import names
 from quadruped_grasp.leg_kinematics import default_leg_geometry, feet_in_base, legs_for_feet
 from quadruped_grasp.robot_model import standing_com_xy, standing_joint_positions
@@ -129,3 +129,16 @@ def test_the_gait_ends_in_the_stance_it_started_from(walker):
     start, end = feet_in_base(geom, pose), feet_in_base(geom, joints)
     assert all(np.linalg.norm(end[leg] - start[leg]) < 0.012 for leg in names.LEGS)
     legs_for_feet(geom, end)  # reachable
+
+
+def test_an_aborted_walk_gives_the_weight_back_to_all_four_feet():
+    """Time going back mid-swing aborts the gait: the stance feed-forward must not stay on the
+    three feet of that moment (before this, it did, until the next walk)."""
+    w = WalkLoop()
+    w.walker.command(0.05, 0.0, 0.0, now=w.loop.time)
+    for _ in range(round(1.2 / 0.005)):  # into the first swing
+        w.walker.command(0.05, 0.0, 0.0, now=w.loop.time)
+        w.step()
+    assert len(w.loop.leg.feedforward.stance) == 3
+    step = drive(w.walker, w.loop.leg, 0.0)  # a reset
+    assert step.ended == "aborted" and w.loop.leg.feedforward.stance == frozenset(names.LEGS)
