@@ -74,7 +74,7 @@ from quadruped_grasp import names
 from quadruped_grasp.joint_states import JointStateSelector
 from quadruped_grasp.leg_kinematics import LegGeometry, current_hip_height, feet_in_base
 from quadruped_grasp.params import build_config, param
-from quadruped_grasp.robot_model import ARM_HOME, standing_joint_positions
+from quadruped_grasp.robot_model import ARM_HOME, NOMINAL_TORSO_HEIGHT, standing_joint_positions
 from quadruped_grasp.timeline import Stamp, Timeline
 from quadruped_grasp.wire import Phase, PlannerEvent, RejectionKind
 
@@ -96,7 +96,9 @@ ARM_JOINTS = names.ARM_JOINTS
 LEG_JOINTS = names.LEG_JOINTS
 # Phases in which grasp poses are not used: they are not even validated.
 _POSES_UNUSED = (Phase.BLIND_APPROACH, Phase.CLOSING, Phase.LIFTING, Phase.RETREAT, Phase.DONE)
-WALKING_PHASES = _WALKING = (Phase.SCAN, Phase.WALK, Phase.WALK_STOP)
+WALKING_PHASES = (Phase.SCAN, Phase.WALK, Phase.WALK_STOP)
+# arm moves of the walk (gaze, home): slow enough for every joint's speed limit
+ARM_MOVE_SPEED = 0.6  # rad/s on the joint that moves most
 HOME = np.array([ARM_HOME[j] for j in names.ARM_JOINTS])
 
 
@@ -366,9 +368,12 @@ class JointTrajectoryPlanner:
         self.timeline = Timeline()
         self._select = JointStateSelector((), names.ALL_JOINTS)
         # arm_base_link in base_link (fixed): target points arrive in the first
-        stand = self.kin.robot.q_from_joints(standing_joint_positions())
+        standing = standing_joint_positions()
+        stand = self.kin.robot.q_from_joints(standing)
         self._base_T_arm = self.kin.robot.relative_pose(stand, names.BASE_FRAME,
                                                         names.ARM_BASE_FRAME)  # fmt: skip
+        # the feet standing (a walk squares up to them): where the stand check expects them
+        self._stand_feet = feet_in_base(self.legs, standing)
         self.scan_allowed = True  # the node clears it while no grasp is requested
         self.reset()
 
@@ -536,7 +541,7 @@ class JointTrajectoryPlanner:
             )
         if stamp < ep.grasp_stamp:
             return self._out(ignored, reason="grasp pose older than the last one ignored")
-        if self.phase in _WALKING or (
+        if self.phase in WALKING_PHASES or (
             self.phase in (Phase.IDLE, Phase.FAILED) and self._far(grasp.position)
         ):  # a far target, or walking: the pose is where to walk to
             return self._walk_target(np.asarray(grasp.position, dtype=float), float(stamp))
@@ -603,7 +608,7 @@ class JointTrajectoryPlanner:
         else:
             base = np.asarray(self._base_T_arm.act(p), dtype=float)
             hip = self.hip_height()
-            floor = -(hip if hip is not None else 0.62)
+            floor = -(hip if hip is not None else NOMINAL_TORSO_HEIGHT)
             if base[2] < floor - 0.3 or np.hypot(base[0], base[1]) > 8.0:
                 reason = f"target point {np.round(base, 2).tolist()} (base_link) is implausible"
             elif stamp > self.joints.stamp + self.config.target.stamp_tolerance:
@@ -611,7 +616,7 @@ class JointTrajectoryPlanner:
         if reason is not None:
             self.stats.rejected_target_points += 1
             return self._out(PlannerEvent.POSE_REJECTED, reason=reason)
-        if self.phase in _WALKING or self.phase in (Phase.IDLE, Phase.FAILED):
+        if self.phase in WALKING_PHASES or self.phase in (Phase.IDLE, Phase.FAILED):
             return self._walk_target(p, float(stamp))
         return None
 
@@ -662,8 +667,7 @@ class JointTrajectoryPlanner:
             return None
         w.last_gaze = now
         goal, _ = gaze_joints(self.kin, target_arm, start=theta)
-        # slow enough for the arm's speed limits: 0.6 rad/s on the largest joint change
-        duration = max(0.3, float(np.abs(goal - theta).max()) / 0.6)
+        duration = max(0.3, float(np.abs(goal - theta).max()) / ARM_MOVE_SPEED)
         return JointTrajectory(ARM_JOINTS, now, np.array([duration]), goal[None, :])
 
     def _walk_update(self, now: float) -> PlannerOutput:
@@ -678,7 +682,7 @@ class JointTrajectoryPlanner:
                 x, y = SCAN_POINTS[w.scan_index % len(SCAN_POINTS)]
                 w.scan_index += 1
                 w.scan_next = now + cfg.scan_dwell
-                hip = self.hip_height() or 0.62
+                hip = self.hip_height() or NOMINAL_TORSO_HEIGHT
                 ground = np.asarray(self._base_T_arm.actInv(np.array([x, y, -hip + 0.06])))
                 w.last_gaze = -math.inf
                 arm = self._gaze(now, ground)
@@ -695,13 +699,8 @@ class JointTrajectoryPlanner:
             cmd, arrived = walk_command(cfg, w.target[:2])
             if arrived:
                 self.phase = Phase.WALK_STOP
-                legs = self.leg_joints
-                nominal = feet_in_base(self.legs, standing_joint_positions(self._stand_height()))
-                w.stand, w.home_end = StandWatch(nominal, cfg.stand_tolerance), None
-                if legs is not None:
-                    w.stand.add(
-                        self.joints.stamp, self._leg_vector(legs), feet_in_base(self.legs, legs)
-                    )
+                w.stand, w.home_end = StandWatch(self._stand_feet, cfg.stand_tolerance), None
+                self._standing()
                 return self._out(PlannerEvent.WALK_ARRIVED, arm_trajectory=arm,
                                  base_velocity=np.zeros(3), reason="at the standoff: stopping")  # fmt: skip
             return self._out(arm_trajectory=arm, base_velocity=cmd)
@@ -714,13 +713,9 @@ class JointTrajectoryPlanner:
                 return self._out(PlannerEvent.WALKING, base_velocity=np.zeros(3),
                                  reason="the target moved away: walking again")  # fmt: skip
         if w.home_end is None:
-            legs = self.leg_joints
-            standing = legs is not None and w.stand.add(
-                self.joints.stamp, self._leg_vector(legs), feet_in_base(self.legs, legs)
-            )
-            if not standing or theta is None:
+            if not self._standing() or theta is None:
                 return self._out(base_velocity=np.zeros(3))
-            duration = max(1.0, float(np.abs(HOME - theta).max()) / 0.6)
+            duration = max(1.0, float(np.abs(HOME - theta).max()) / ARM_MOVE_SPEED)
             w.home_end = now + duration
             home = JointTrajectory(ARM_JOINTS, now, np.array([duration]), HOME[None, :])
             return self._out(arm_trajectory=home, base_velocity=np.zeros(3))
@@ -734,28 +729,33 @@ class JointTrajectoryPlanner:
         return self._out(PlannerEvent.WALK_ARRIVED, base_velocity=np.zeros(3),
                          reason="standing at the standoff, arm home: grasping")  # fmt: skip
 
+    def _start_scan(self, now: float, reason: str, stop_base: bool = False) -> PlannerOutput:
+        """Into the scan; ``stop_base``: the base was walking (a zero velocity goes out)."""
+        self.phase = Phase.SCAN
+        self.stats.scans += 1
+        self._walk.scan_next = now
+        return self._out(
+            PlannerEvent.SCANNING, base_velocity=np.zeros(3) if stop_base else None, reason=reason
+        )
+
     def _walk_lost(self, now: float) -> PlannerOutput:
         w = self._walk
         w.target = None
         if self.config.walk.scan_after > 0.0 and self.scan_allowed:
-            self.phase = Phase.SCAN
-            self.stats.scans += 1
-            w.scan_next = now
-            return self._out(PlannerEvent.SCANNING, base_velocity=np.zeros(3),
-                             reason="target lost while walking: scanning")  # fmt: skip
+            return self._start_scan(now, "target lost while walking: scanning", stop_base=True)
+
         self.phase = Phase.FAILED
         self.stats.failures += 1
         return self._out(PlannerEvent.FAILED, rejection=RejectionKind.TARGET_LOST,
                          base_velocity=np.zeros(3), reason="target lost while walking")  # fmt: skip
 
-    def _stand_height(self) -> float:
-        from quadruped_grasp.robot_model import NOMINAL_TORSO_HEIGHT
-
-        return NOMINAL_TORSO_HEIGHT
-
-    @staticmethod
-    def _leg_vector(legs: dict[str, float]) -> np.ndarray:
-        return np.array([legs[j] for j in LEG_JOINTS])
+    def _standing(self) -> bool:
+        """The newest leg state into the stand watch: do the legs stand still on their places?"""
+        legs = self.leg_joints
+        if legs is None:
+            return False
+        vector = np.array([legs[j] for j in LEG_JOINTS])
+        return self._walk.stand.add(self.joints.stamp, vector, feet_in_base(self.legs, legs))
 
     def _hold_trajectories(self) -> tuple[JointTrajectory | None, JointTrajectory | None]:
         """Stop where we are: one-point trajectories at the measured joints (legs only while a
@@ -804,7 +804,7 @@ class JointTrajectoryPlanner:
             grasp, stamp = self._pending
             self._pending = None
             return self.on_grasp(grasp, stamp)
-        if self.phase in _WALKING:
+        if self.phase in WALKING_PHASES:
             return self._walk_update(now)
         if self.phase is Phase.IDLE and self.config.walk.scan_after > 0.0 and self.scan_allowed:
             w = self._walk
@@ -812,10 +812,7 @@ class JointTrajectoryPlanner:
             if w.idle_since is None:
                 w.idle_since = now
             if now - max(seen, w.idle_since) > self.config.walk.scan_after:
-                self.phase = Phase.SCAN
-                self.stats.scans += 1
-                w.scan_next = now
-                return self._out(PlannerEvent.SCANNING, reason="nothing in view: scanning")
+                return self._start_scan(now, "nothing in view: scanning")
         if self.phase is Phase.CLOSING:
             if ep.close_start is not None and now - ep.close_start >= cfg.grasp.close_duration:
                 if self._jaw_empty():
