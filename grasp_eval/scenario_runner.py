@@ -45,6 +45,7 @@ from quadruped_grasp import names
 from quadruped_grasp.camera import camera_fovy_deg
 from quadruped_grasp.image_conversion import color_to_rgb
 from quadruped_grasp.joint_states import JointStateSelector
+from quadruped_grasp.leg_kinematics import rpy_from_rotation
 from quadruped_grasp.qos import LATCHED, STREAM
 from quadruped_grasp.robot_model import ARM_HOME, RobotModel
 from quadruped_grasp.ros_entry import make_executor
@@ -172,6 +173,13 @@ FALL_TILT_RAD = math.radians(30.0)  # roll or pitch beyond which it has fallen
 ODOMETRY_MARGIN_S = 0.5
 DEFAULT_TIMEOUT_S = 45.0
 FAR_TIMEOUT_S = 180.0  # 3 m at the crawl's 0.055 m/s, turning, stopping, looking, grasping
+
+
+def base_fell(base: np.ndarray) -> bool:
+    """Any of the base samples (rows x, y, z, roll, pitch, yaw) below FALL_HEIGHT_M or tilted
+    beyond FALL_TILT_RAD."""
+    base = np.asarray(base, dtype=float).reshape(-1, 6)
+    return bool((base[:, 2] < FALL_HEIGHT_M).any() or (np.abs(base[:, 3:5]) > FALL_TILT_RAD).any())
 
 
 def base_path_length(xy: np.ndarray, rate_hz: float, window_s: float = 6.0) -> float:
@@ -392,10 +400,8 @@ class EpisodeRecorder(Node):
         return float(np.hypot(x - moved[0], y - moved[1]))
 
     def fallen(self) -> bool:
-        if not self.base:
-            return False
-        _, _, z, roll, pitch, _ = self.base[-1]
-        return bool(z < FALL_HEIGHT_M or abs(roll) > FALL_TILT_RAD or abs(pitch) > FALL_TILT_RAD)
+        """The newest base sample is a fall."""
+        return bool(self.base) and base_fell(np.asarray(self.base[-1:]))
 
     def _malformed(self, topic: str, why: str) -> None:
         self.malformed[topic] = self.malformed.get(topic, 0) + 1
@@ -569,11 +575,7 @@ class EpisodeRecorder(Node):
         # hip heights in the world: base * (base <- arm base) * (arm base <- hip)
         self.hips.append(np.array([(world_T_arm * h).translation[2] for h in arm_T_hips]))
         self.target_world.append(np.asarray(target.translation, dtype=float).copy())
-        r = base.rotation
-        self.base.append(np.array([
-            *base.translation, math.atan2(r[2, 1], r[2, 2]),
-            math.asin(max(-1.0, min(1.0, -r[2, 0]))), math.atan2(r[1, 0], r[0, 0]),
-        ]))  # fmt: skip
+        self.base.append(np.array([*base.translation, *rpy_from_rotation(base.rotation)]))
 
 
 def episode_params(
@@ -817,10 +819,7 @@ def run_episode(
         visibility_walking=_in_view_ratio(t, rec.in_view, walk_start, walk_end),
         visibility_walking_home_arm=_in_view_ratio(t, rec.in_view_home, walk_start, walk_end),
         base_path_m=path,
-        fell=bool(len(base))
-        and bool(
-            (base[:, 2] < FALL_HEIGHT_M).any() or (np.abs(base[:, 3:5]) > FALL_TILT_RAD).any()
-        ),
+        fell=base_fell(base),
         odometry_error_m=odometry_error,
         phases=[p for _, p in rec.phases],
         faults=fault_log,

@@ -195,6 +195,13 @@ def rotation_rpy(roll: float, pitch: float, yaw: float) -> np.ndarray:
     return pin.rpy.rpyToMatrix(float(roll), float(pitch), float(yaw))
 
 
+def rpy_from_rotation(rotation) -> tuple[float, float, float]:
+    """(roll, pitch, yaw) of a rotation matrix: ``rotation_rpy`` inverted (pinocchio's)."""
+    import pinocchio as pin
+
+    return tuple(float(v) for v in pin.rpy.matrixToRpy(np.asarray(rotation, dtype=float)))
+
+
 @dataclass(frozen=True)
 class TorsoPose:
     """A torso pose relative to the present one, feet planted: a shift (m, in the present

@@ -23,20 +23,15 @@ from xml.sax.saxutils import quoteattr
 
 import mujoco
 import numpy as np
-import pinocchio as pin
 
 from quadruped_grasp import names
 from quadruped_grasp.frames import CAMERA_LINK_R_OPTICAL
+from quadruped_grasp.leg_kinematics import rpy_from_rotation
 from quadruped_grasp.robot_model import mjcf_velocity_limits, models_dir, robot_mjcf_path
 
 ROBOT_NAME = "sdu150"
 DEFAULT_URDF = models_dir() / "robot" / "sdu150.urdf"  # the shipped export (source or share)
 MIMIC = {"gripper_mimic_joint": "gripper_joint"}  # the MJCF's equality constraint
-
-
-def _rpy(rotation: np.ndarray) -> tuple[float, float, float]:
-    """URDF roll-pitch-yaw (fixed X, Y, Z) of a rotation matrix (pinocchio's)."""
-    return tuple(float(v) for v in pin.rpy.matrixToRpy(np.asarray(rotation, dtype=float)))
 
 
 def _num(x: float) -> str:
@@ -45,7 +40,7 @@ def _num(x: float) -> str:
 
 def _origin(position, rotation) -> str:
     xyz = " ".join(_num(v) for v in position)
-    rpy = " ".join(_num(v) for v in _rpy(np.asarray(rotation)))
+    rpy = " ".join(_num(v) for v in rpy_from_rotation(rotation))
     return f'<origin xyz="{xyz}" rpy="{rpy}"/>'
 
 

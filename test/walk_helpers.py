@@ -12,7 +12,7 @@ from test_controller_closed_loop import CONTROL_DT, ClosedLoop
 
 from leg_joint_controller.walking import WalkConfig, Walker, drive
 from quadruped_grasp import names
-from quadruped_grasp.leg_kinematics import default_leg_geometry
+from quadruped_grasp.leg_kinematics import default_leg_geometry, rpy_from_rotation
 from quadruped_grasp.leg_odometry import LegOdometry
 from quadruped_grasp.robot_model import standing_com_xy
 
@@ -78,8 +78,9 @@ class WalkLoop:
             p, r = self._base()
             rec.min_height = min(rec.min_height, float(p[2]))
             rec.max_height = max(rec.max_height, float(p[2]))
-            rec.worst_roll = max(rec.worst_roll, abs(math.atan2(r[2, 1], r[2, 2])))
-            rec.worst_pitch = max(rec.worst_pitch, abs(math.asin(max(-1.0, min(1.0, -r[2, 0])))))
+            roll, pitch, _ = rpy_from_rotation(r)
+            rec.worst_roll = max(rec.worst_roll, abs(roll))
+            rec.worst_pitch = max(rec.worst_pitch, abs(pitch))
 
         segments = [(s, c, False) for s, c in schedule] + [(settle_s, (0.0, 0.0, 0.0), True)]
         for seconds, cmd, settling in segments:
