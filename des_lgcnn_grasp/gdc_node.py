@@ -230,14 +230,12 @@ class GdcNode(Node):
             # frame_id says whether a grasp pose or a target point went out for it (one or the
             # other, never both; a lockstep bridge then also waits for the planner to have
             # handled it)
-            parts = []
+            sent = ""
             if self.counters["grasps"] > grasps:
-                parts.append(names.FRAME_DONE_WITH_POSE)
-            if self.counters["target_points"] > targets:
-                parts.append(names.FRAME_DONE_WITH_TARGET)
-            self.frame_done_pub.publish(
-                Header(stamp=frame.color.header.stamp, frame_id=",".join(parts))
-            )
+                sent = names.FRAME_DONE_WITH_POSE
+            elif self.counters["target_points"] > targets:
+                sent = names.FRAME_DONE_WITH_TARGET
+            self.frame_done_pub.publish(Header(stamp=frame.color.header.stamp, frame_id=sent))
 
     # --- processing -----------------------------------------------------------------------
     def _within_d_min(self, joints_at_frame) -> bool:

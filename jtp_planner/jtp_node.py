@@ -135,8 +135,14 @@ class JtpNode(Node):
     # --- callbacks -----------------------------------------------------------------------
     def _on_joint_state(self, msg: JointState) -> None:
         self._handle_state(msg)
-        if self.ack_pub is not None and self._wired():  # after all this state led to is out
-            self.ack_pub.publish(Header(stamp=msg.header.stamp, frame_id=self.get_name()))
+        if self._wired():  # after all this state led to is out
+            self._ack(msg.header.stamp)
+
+    def _ack(self, stamp, suffix: str = "") -> None:
+        """Lockstep: this node handled the state (or, with a suffix, the pose or target
+        point) of ``stamp`` and published what it led to."""
+        if self.ack_pub is not None:
+            self.ack_pub.publish(Header(stamp=stamp, frame_id=self.get_name() + suffix))
 
     def _wired(self) -> bool:
         """In lockstep time starts with jtp's first ack: not before gdc's poses reach it and its
@@ -179,10 +185,7 @@ class JtpNode(Node):
             self._emit(out)
         if all(np.isfinite(v) for v in (p.x, p.y, p.z)):
             self._target_arm = np.array([p.x, p.y, p.z])
-        if self.ack_pub is not None:  # the plan it led to is out
-            self.ack_pub.publish(
-                Header(stamp=msg.header.stamp, frame_id=self.get_name() + names.POSE_ACK_SUFFIX)
-            )
+        self._ack(msg.header.stamp, names.POSE_ACK_SUFFIX)  # the plan it led to is out
 
     def _on_target_point(self, msg: PointStamped) -> None:
         self._handling = msg.header.stamp
@@ -193,10 +196,7 @@ class JtpNode(Node):
             out = self.planner.on_target_point((p.x, p.y, p.z), stamp, msg.header.frame_id)
             if out is not None:
                 self._emit(out)
-        if self.ack_pub is not None:  # what it led to is out
-            self.ack_pub.publish(
-                Header(stamp=msg.header.stamp, frame_id=self.get_name() + names.TARGET_ACK_SUFFIX)
-            )
+        self._ack(msg.header.stamp, names.TARGET_ACK_SUFFIX)  # what it led to is out
 
     def _now(self) -> float:
         return self.get_clock().now().nanoseconds * 1e-9

@@ -29,7 +29,7 @@ GDC_DEBUG_IMAGE = "gdc/debug_image"
 LOCKSTEP_ACK = "lockstep/ack"  # std_msgs/Header: stamp = the state handled, frame_id = the node
 POSE_ACK_SUFFIX = ":pose"  # frame_id "<node>:pose": the grasp pose of that stamp was handled
 FRAME_DONE_WITH_POSE = "grasp_pose"  # /gdc/frame_done frame_id when a pose was published
-# ... and a target point (frame_id: the parts joined by ","): its "<node>:target" ack is awaited
+# ... when a target point was (gdc sends one or the other per frame): its "<node>:target" ack
 FRAME_DONE_WITH_TARGET = "target_point"
 TARGET_ACK_SUFFIX = ":target"  # frame_id "<node>:target": the target point of that stamp
 GDC_FRAME_DONE = "gdc/frame_done"  # std_msgs/Header: stamp of each colour frame gdc finished

@@ -188,11 +188,12 @@ class SimBridgeNode(Node):
             self.barrier.answered(msg.frame_id)
 
     def _on_frame_done(self, msg: Header) -> None:
-        parts = msg.frame_id.split(",")
+        owed = {  # what gdc sent for the frame -> the ack jtp owes for it
+            names.FRAME_DONE_WITH_POSE: names.JTP_NODE,
+            names.FRAME_DONE_WITH_TARGET: names.JTP_NODE + names.TARGET_ACK_SUFFIX,
+        }.get(msg.frame_id)
         jtp = names.JTP_NODE in self.lockstep_acks
-        pose_acks = [names.JTP_NODE] if jtp and names.FRAME_DONE_WITH_POSE in parts else []
-        if jtp and names.FRAME_DONE_WITH_TARGET in parts:
-            pose_acks.append(names.JTP_NODE + names.TARGET_ACK_SUFFIX)
+        pose_acks = [owed] if jtp and owed is not None else []
         if self.barrier.frame_done(stamp_seconds(msg.stamp), pose_acks):
             self.get_logger().info("lockstep: perception answers again; waiting for it per frame")
 
