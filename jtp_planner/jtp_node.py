@@ -158,6 +158,7 @@ class JtpNode(Node):
 
     def _handle_state(self, msg: JointState) -> None:
         self._handling = msg.header.stamp
+        self.planner.scan_allowed = self.armed  # no scan while no grasp is requested
         stamp = stamp_seconds(msg.header.stamp)
         out = self.planner.on_joint_state(msg.name, msg.position, stamp, msg.velocity)
         if out is not None:
@@ -190,7 +191,6 @@ class JtpNode(Node):
     def _on_target_point(self, msg: PointStamped) -> None:
         self._handling = msg.header.stamp
         stamp = stamp_seconds(msg.header.stamp) or self._now()
-        self.planner.scan_allowed = self.armed
         if not self.estop_engaged and self.armed:
             p = msg.point
             out = self.planner.on_target_point((p.x, p.y, p.z), stamp, msg.header.frame_id)

@@ -279,3 +279,30 @@ def test_a_far_target_point_walks_the_base_with_the_camera_on_it(graph):
         publish_state(state_pub, 0, nanosec=5_000_000 * k)
     assert spin_until(probe, executor, lambda: got["phase"][-1].data == "idle", 10)
     assert spin_until(probe, executor, lambda: cmds[-1].linear.x == 0.0, 5)
+
+
+def test_no_scan_while_no_grasp_is_requested(rclpy_context):
+    """auto_start false and scan_after set: with nothing in view jtp stays idle (it scanned,
+    moving the arm, before: the scan's guard was only refreshed by target points)."""
+    from rclpy.parameter import Parameter
+
+    jtp = JtpNode(
+        context=rclpy_context,
+        parameter_overrides=[Parameter("auto_start", value=False),
+                             Parameter("scan_after", value=0.5)],
+    )  # fmt: skip
+    probe = Node("probe", context=rclpy_context)
+    executor = SingleThreadedExecutor(context=rclpy_context)
+    for n in (jtp, probe):
+        executor.add_node(n)
+    state_pub = probe.create_publisher(JointState, names.JOINT_STATES, 10)
+    try:
+        assert spin_until(probe, executor, lambda: state_pub.get_subscription_count() > 0, 10)
+        for k in range(60):  # 1.2 s of states, nothing seen
+            publish_state(state_pub, 1 + k // 50, nanosec=(k % 50) * 20_000_000)
+            spin_until(probe, executor, lambda k=k: jtp.planner.joints.stamp > 0.9 + 0.02 * k, 2)
+        assert jtp.planner.phase.value == "idle" and jtp.planner.stats.scans == 0
+    finally:
+        executor.shutdown()
+        jtp.destroy_node()
+        probe.destroy_node()
