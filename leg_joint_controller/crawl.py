@@ -37,7 +37,7 @@ class CrawlConfig:
     # strides (speed x period) the legs reach with the COM >= 3 cm inside the support polygon:
     # 0.33 m along, 0.15 m across (the HAA range), 0.27 rad of turn a cycle. A 4.8 s cycle
     # swayed the body at 3 m/s^2: the feet slipped (0.12 m short on 1 m, 6.7 deg of roll in
-    # MuJoCo); at 6 s, 1 cm short, 1.7 deg (scripts/crawl_mujoco_try.py).
+    # MuJoCo); at 6 s, 0.2 cm short, 1.9 deg (scripts/crawl_mujoco_try.py).
     max_speed: float = 0.055  # m/s, forward and back
     max_lateral_speed: float = 0.025  # m/s
     max_yaw_rate: float = 0.045  # rad/s

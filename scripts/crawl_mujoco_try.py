@@ -8,7 +8,7 @@ the worst roll and pitch and the torso's height range. History: with a 4.8 s cyc
 stance feed-forward sharing the weight over four feet the robot fell 3.4 s in; with the
 feed-forward on the three stance feet it walked but the feet slipped (0.92 m for 1.05 m
 planned, 6.7 deg of roll: the sway accelerated the body at 3 m/s^2); with the 6 s cycle
-(0.055 m/s) 1.00 m for 1 m, 0.4 deg of yaw, 1.7 deg of roll.
+(0.055 m/s) 0.998 m for 1 m, 0.8 deg of yaw, 1.9 deg of roll.
 """
 
 import math
