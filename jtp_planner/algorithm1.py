@@ -3,7 +3,10 @@
     plan = make_plan(PlanContext(...), theta_real, grasp, leg_joints, now)
 
 Step 1 IK (eq. 13-14, ``kinematics.solve_ik``), with the squat when Z_r is below the dexterous
-workspace (eq. 24-25, ``squat.plan_squat``); step 2 eq. 15 (``interpolation``); step 3 the
+workspace (eq. 24-25, ``squat.plan_squat``), and when the arm with the squat cannot reach, the
+whole body's lean over planted feet (``whole_body``; the lean moves on the arm's waypoints and
+its waypoints that lose the target get eq. 22 with the torso's yaw and pitch too); step 2
+eq. 15 (``interpolation``); step 3 the
 tool-to-target distance d; steps 5-12 per waypoint while d >= d_min (``visibility``, eq. 16-23);
 within d_min (steps 13-19) the waypoints stay as eq. 15 made them. Nothing here has state: the
 phase machine (``planner``) decides when to plan and what to aim at (``target_estimator``).
@@ -11,7 +14,7 @@ phase machine (``planner``) decides when to plan and what to aim at (``target_es
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -21,10 +24,13 @@ from jtp_planner.kinematics import ArmKinematics, IKResult
 from jtp_planner.squat import SquatConfig, SquatPlan, plan_squat, required_drop
 from jtp_planner.visibility import (
     OptStatus,
+    TorsoFreedom,
     VisibilityConfig,
     VisibilityOptimizer,
     WaypointResult,
 )
+from jtp_planner.whole_body import Stance, TorsoGoal, WholeBody, WholeBodyConfig, WholeBodyError
+from quadruped_grasp import names
 from quadruped_grasp.grasp_pose import D_MIN_M, GraspPose
 from quadruped_grasp.leg_kinematics import LegGeometry, LegIKError
 from quadruped_grasp.params import param
@@ -39,6 +45,7 @@ class PlanConfig:
     timing: TimingConfig = TimingConfig()
     visibility: VisibilityConfig = VisibilityConfig()
     squat: SquatConfig = SquatConfig()
+    whole_body: WholeBodyConfig = WholeBodyConfig()
     optimise_visibility: bool = field(
         default=True, metadata=param("eq. 22 on waypoints that lose the target (false: eq. 15)")
     )
@@ -63,6 +70,7 @@ class Plan:
     squat: SquatPlan | None
     statuses: tuple[OptStatus | None, ...]  # None: not checked (d < d_min)
     optimised: tuple[WaypointResult, ...] = ()  # eq. 22's result at every checked waypoint
+    torso: TorsoPlan | None = None  # a whole-body plan's lean (then ``squat`` is None)
 
     @property
     def end_time(self) -> float:
@@ -71,6 +79,23 @@ class Plan:
     @property
     def duration(self) -> float:
         return float(self.times[-1])
+
+
+@dataclass(frozen=True)
+class TorsoPlan:
+    """A whole-body plan's torso: its pose in the stance frame N at each arm waypoint (eq. 15 in
+    pose coordinates from ``start`` to ``goal.pose``, plus eq. 22's torso variables where they
+    were used), the 12 leg joints there (per-leg IK) and the static stability margins."""
+
+    goal: TorsoGoal
+    start: np.ndarray  # (6,) the torso pose the plan starts from
+    poses: np.ndarray  # (alpha, 6)
+    legs: np.ndarray  # (alpha, 12), names.LEG_JOINTS order
+    margins: np.ndarray  # (alpha,) m
+    gazed: int = 0  # waypoints where eq. 22 turned the torso
+
+    def leg_waypoints(self) -> np.ndarray:
+        return self.legs
 
 
 class PlanningError(Exception):
@@ -89,6 +114,7 @@ class PlanContext:
     kin: ArmKinematics
     optimizer: VisibilityOptimizer
     legs: LegGeometry
+    whole_body: WholeBody | None = None  # None: the paper's squat only
 
 
 def solve_goal(
@@ -119,17 +145,92 @@ def solve_goal(
     return ik, squat
 
 
+def solve_lean(
+    ctx: PlanContext,
+    grasp: GraspPose,
+    seed: np.ndarray,
+    leg_joints: Mapping[str, float],
+    warm: np.ndarray | None,
+    why: PlanningError | None,
+) -> tuple[Stance, TorsoGoal]:
+    """Step 1 for the whole body: the torso's goal pose (``whole_body.WholeBody.solve``);
+    ``why``: the arm's own failure, named in the error when leaning fails too."""
+    wb = ctx.whole_body
+    stance = wb.stance(leg_joints)
+    try:
+        return stance, wb.solve(stance, grasp, seed, warm)
+    except WholeBodyError as exc:
+        kind = RejectionKind.UNREACHABLE if why is None else why.kind
+        prefix = "" if why is None else f"{why}; "
+        raise PlanningError(kind, f"{prefix}leaning: {exc}") from None
+
+
+def _lean_waypoints(
+    ctx: PlanContext,
+    stance: Stance,
+    goal: TorsoGoal,
+    theta_real: np.ndarray,
+    grasp: GraspPose,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Eq. 15 for arm and torso together: (arm waypoints, torso poses, targets in each
+    waypoint's {O_0}). The torso reaches its k-th pose with the arm's k-th waypoint."""
+    wb = ctx.whole_body
+    wps = interpolate_joints(theta_real, goal.ik.theta, ctx.config.policy.alpha)
+    frac = np.arange(1, len(wps) + 1) / len(wps)
+    poses = wb.waypoint_poses(stance.pose, goal.pose, frac)
+    target_n = wb.to_stance(stance, grasp.position)
+    targets = np.array([wb.point_in_arm(p, target_n) for p in poses])
+    return wps, poses, targets
+
+
+def _torso_freedom(ctx: PlanContext, pose: np.ndarray, target_n: np.ndarray) -> TorsoFreedom:
+    """Eq. 22's torso variables at a waypoint whose torso stands at ``pose``."""
+    wb, cfg = ctx.whole_body, ctx.config.whole_body
+
+    def leaned(delta) -> np.ndarray:
+        p = pose.copy()
+        p[5] += delta[0]
+        p[4] += delta[1]
+        return p
+
+    def target(delta):
+        return wb.point_in_arm(leaned(delta), target_n)
+
+    def camera_row(delta):
+        rotation, origin = wb.arm_frame(leaned(delta))
+        return rotation[2].copy(), float(origin[2])
+
+    yaw = (
+        max(-cfg.gaze_torso_yaw, wb.lower[5] - pose[5]),
+        min(cfg.gaze_torso_yaw, wb.upper[5] - pose[5]),
+    )
+    pitch = (max(-cfg.gaze_torso_pitch, wb.lower[4] - pose[4]),
+             min(cfg.gaze_torso_pitch, wb.upper[4] - pose[4]))  # fmt: skip
+    return TorsoFreedom(target, camera_row, (yaw, pitch), cfg.gaze_torso_weight)
+
+
 def make_plan(
     ctx: PlanContext,
     theta_real: np.ndarray,
     grasp: GraspPose,
     leg_joints: Mapping[str, float] | None,
     now: float,
+    lean: np.ndarray | None = None,
 ) -> Plan:
     """Algorithm 1's plan from ``theta_real`` for ``grasp`` starting at ``now``; raises
-    PlanningError (with its kind) when the grasp cannot be planned."""
+    PlanningError (with its kind) when the grasp cannot be planned. ``lean``: the torso goal
+    of the approach's earlier plan (an approach that leans goes on leaning, warm-started)."""
     cfg = ctx.config
-    ik, squat = solve_goal(ctx, grasp, theta_real, leg_joints)
+    leaning = ctx.whole_body is not None and cfg.whole_body.whole_body
+    if lean is not None and leaning and leg_joints is not None:
+        return _lean_plan(ctx, theta_real, grasp, leg_joints, now, lean, None)
+    try:
+        ik, squat = solve_goal(ctx, grasp, theta_real, leg_joints)
+    except PlanningError as exc:
+        lean_may_help = exc.kind in (RejectionKind.UNREACHABLE, RejectionKind.SQUAT_IMPOSSIBLE)
+        if not (leaning and lean_may_help and leg_joints is not None):
+            raise
+        return _lean_plan(ctx, theta_real, grasp, leg_joints, now, None, exc)
     goal = ik.theta
     wps = interpolate_joints(theta_real, goal, cfg.policy.alpha)  # step 2, eq. 15
     # During a squat the target rises in {O_0} as the hips go down at v_h = h / t, i.e. in
@@ -142,22 +243,7 @@ def make_plan(
         times = segment_times(theta_real, wps, distances, cfg.timing)
         frac = times / times[-1]
     targets = grasp.position[None, :] + np.outer(frac, [0.0, 0.0, drop])
-    statuses: list[OptStatus | None] = [None] * len(wps)
-    optimised: list[WaypointResult] = []
-    if cfg.optimise_visibility:
-        correction = np.zeros(5)
-        for k in range(len(wps)):
-            if distances[k] < cfg.d_min:  # steps 14-19: no optimisation near the target
-                continue
-            res = ctx.optimizer.process(wps[k], targets[k], x0=wps[k] + correction)
-            optimised.append(res)
-            statuses[k] = res.status
-            if res.status in (OptStatus.OPTIMISED, OptStatus.IMPROVED):
-                correction = res.theta - wps[k]
-                wps[k] = res.theta
-            else:
-                correction = np.zeros(5)
-        distances = np.linalg.norm(ctx.kin.tool_point(wps) - targets, axis=1)
+    statuses, optimised, distances = _optimise_waypoints(ctx, wps, targets, distances)
     times = segment_times(theta_real, wps, distances, cfg.timing)
     if squat is not None:
         # The legs follow eq. 15 at the fractions the targets were placed with, on the
@@ -183,4 +269,117 @@ def make_plan(
         squat,
         tuple(statuses),
         tuple(optimised),
+    )
+
+
+def _optimise_waypoints(
+    ctx: PlanContext,
+    wps: np.ndarray,
+    targets: np.ndarray,
+    distances: np.ndarray,
+    torso: Callable[[int, WaypointResult], WaypointResult] | None = None,
+) -> tuple[list[OptStatus | None], list[WaypointResult], np.ndarray]:
+    """Steps 5-12 on every waypoint with d >= d_min (``wps`` and, through ``torso``, the
+    targets change in place): eq. 16, eq. 22 when out of view, warm-started by the previous
+    waypoint's correction. ``torso(k, result)``: a whole-body plan's second try with the
+    torso's variables. Returns (statuses, results, distances after)."""
+    cfg = ctx.config
+    statuses: list[OptStatus | None] = [None] * len(wps)
+    optimised: list[WaypointResult] = []
+    if not cfg.optimise_visibility:
+        return statuses, optimised, distances
+    correction = np.zeros(5)
+    for k in range(len(wps)):
+        if distances[k] < cfg.d_min:  # steps 14-19: no optimisation near the target
+            continue
+        res = ctx.optimizer.process(wps[k], targets[k], x0=wps[k] + correction)
+        if torso is not None and not res.in_view:
+            res = torso(k, res)
+        optimised.append(res)
+        statuses[k] = res.status
+        if res.status in (OptStatus.OPTIMISED, OptStatus.IMPROVED):
+            correction = res.theta - wps[k]
+            wps[k] = res.theta
+        else:
+            correction = np.zeros(5)
+    return statuses, optimised, np.linalg.norm(ctx.kin.tool_point(wps) - targets, axis=1)
+
+
+def _lean_plan(
+    ctx: PlanContext,
+    theta_real: np.ndarray,
+    grasp: GraspPose,
+    leg_joints: Mapping[str, float],
+    now: float,
+    warm: np.ndarray | None,
+    why: PlanningError | None,
+) -> Plan:
+    """A whole-body plan: the torso's goal, eq. 15 for arm and torso, steps 5-12 with the
+    torso's yaw and pitch where the arm alone loses the target, per-leg IK and the stability
+    check at every waypoint, times under the joint speed limit for arm and legs."""
+    cfg, wb = ctx.config, ctx.whole_body
+    margin_needed = cfg.whole_body.stability_margin - 1e-3
+    stance, goal = solve_lean(ctx, grasp, theta_real, leg_joints, warm, why)
+    wps, poses, targets = _lean_waypoints(ctx, stance, goal, theta_real, grasp)
+    target_n = wb.to_stance(stance, grasp.position)
+    distances = np.linalg.norm(ctx.kin.tool_point(wps) - targets, axis=1)
+    gazed = 0
+
+    def torso(k: int, res: WaypointResult) -> WaypointResult:
+        nonlocal gazed
+        leaned, delta = ctx.optimizer.process_with_torso(
+            wps[k], _torso_freedom(ctx, poses[k], target_n), x0=res.theta
+        )
+        if leaned.status is OptStatus.FALLBACK or leaned.angle_after >= res.angle_after:
+            return res
+        pose = poses[k].copy()
+        pose[5] += delta[0]
+        pose[4] += delta[1]
+        try:
+            stable = wb.margin(stance, pose, leaned.theta) >= margin_needed
+        except LegIKError:
+            stable = False
+        if not stable:
+            return res
+        poses[k], targets[k] = pose, wb.point_in_arm(pose, target_n)
+        gazed += 1
+        return leaned
+
+    statuses, optimised, distances = _optimise_waypoints(ctx, wps, targets, distances, torso)
+    legs, margins = [], []
+    for k, pose in enumerate(poses):
+        try:
+            joints = wb.legs_at(stance, pose)
+        except LegIKError as exc:
+            raise PlanningError(
+                RejectionKind.UNREACHABLE, f"leaning: waypoint {k + 1}'s torso pose: {exc}"
+            ) from None
+        margin = wb.margin(stance, pose, wps[k], joints)
+        if margin < margin_needed:
+            raise PlanningError(
+                RejectionKind.UNREACHABLE,
+                f"leaning: waypoint {k + 1} statically unstable ({margin * 100:.1f} cm)",
+            )
+        legs.append([joints[j] for j in names.LEG_JOINTS])
+        margins.append(margin)
+    legs = np.array(legs)
+    legs_now = np.array([leg_joints[j] for j in names.LEG_JOINTS])
+    # the legs under the same joint speed law as the arm: base and arm arrive together
+    times = segment_times(
+        np.concatenate([theta_real, legs_now]), np.hstack([wps, legs]), distances, cfg.timing
+    )
+    torso_plan = TorsoPlan(goal, stance.pose, poses, legs, np.array(margins), gazed)
+    return Plan(
+        now,
+        np.asarray(theta_real, dtype=float).copy(),
+        wps,
+        times,
+        targets,
+        distances,
+        goal.ik.theta,
+        grasp,
+        None,
+        tuple(statuses),
+        tuple(optimised),
+        torso_plan,
     )

@@ -440,6 +440,8 @@ class JtpNode(Node):
             "walks": str(stats.walks),
             "walks_arrived": str(stats.walks_arrived),
             "scans": str(stats.scans),
+            "leans": str(stats.leans),
+            "torso_gazes": str(stats.torso_gazes),
             "target_points": str(stats.target_points),
             "rejected_target_points": str(stats.rejected_target_points),
             "rejected_joint_states": str(stats.rejected_joint_states),

@@ -69,10 +69,24 @@ from jtp_planner.interpolation import interpolate_joints, segment_times
 from jtp_planner.kinematics import ArmKinematics, GraspPose
 from jtp_planner.target_estimator import TargetConfig, TargetEstimator
 from jtp_planner.visibility import VisibilityOptimizer, VisibilityStats, view_angle
-from jtp_planner.walk_to import SCAN_POINTS, StandWatch, WalkToConfig, should_walk, walk_command
+from jtp_planner.walk_to import (
+    SCAN_POINTS,
+    StandWatch,
+    WalkToConfig,
+    bearing_and_range,
+    should_walk,
+    walk_command,
+)
+from jtp_planner.whole_body import WholeBody, feasible_grasp
 from quadruped_grasp import names
 from quadruped_grasp.joint_states import JointStateSelector
-from quadruped_grasp.leg_kinematics import LegGeometry, current_hip_height, feet_in_base
+from quadruped_grasp.leg_kinematics import (
+    LegGeometry,
+    LegIKError,
+    base_motion_from_feet,
+    current_hip_height,
+    feet_in_base,
+)
 from quadruped_grasp.params import build_config, param
 from quadruped_grasp.robot_model import ARM_HOME, NOMINAL_TORSO_HEIGHT, standing_joint_positions
 from quadruped_grasp.timeline import Stamp, Timeline
@@ -267,6 +281,8 @@ class PlannerStats:
     scans: int = 0
     target_points: int = 0  # gdc target points used
     rejected_target_points: int = 0
+    leans: int = 0  # approaches that lean the torso (whole-body reach)
+    torso_gazes: int = 0  # waypoints where eq. 22 turned the torso too
 
 
 class MeasuredJoints:
@@ -324,7 +340,8 @@ class _Episode:
     plan: Plan | None = None
     grasp: GraspPose | None = None  # the last accepted G_r
     grasp_stamp: float = -math.inf
-    grasp_hip_height: float | None = None  # hip height when G_r was measured
+    grasp_feet: dict[str, np.ndarray] | None = None  # feet in base_link when G_r was measured
+    lean: np.ndarray | None = None  # the approach's torso goal (stance frame) once it leans
     close_start: float | None = None
     lift_end: float | None = None
     retreat_end: float | None = None
@@ -362,7 +379,12 @@ class JointTrajectoryPlanner:
         self.kin = kinematics or ArmKinematics()
         self.legs = legs or LegGeometry.from_robot_model(self.kin.robot)
         self.optimizer = VisibilityOptimizer(self.kin, self.config.plan.visibility)
-        self._ctx = PlanContext(self.config.plan, self.kin, self.optimizer, self.legs)
+        self.whole_body = WholeBody(
+            self.kin, self.legs, self.config.plan.whole_body, self.config.plan.squat
+        )
+        self._ctx = PlanContext(
+            self.config.plan, self.kin, self.optimizer, self.legs, self.whole_body
+        )
         self.stats = PlannerStats()
         self.estimator = TargetEstimator(self.config.target)
         self.timeline = Timeline()
@@ -469,15 +491,28 @@ class JointTrajectoryPlanner:
         legs = self.leg_joints
         return None if legs is None else current_hip_height(self.legs, legs)
 
+    def _feet(self) -> dict[str, np.ndarray] | None:
+        legs = self.leg_joints
+        return None if legs is None else feet_in_base(self.legs, legs)
+
     def current_grasp(self) -> GraspPose | None:
-        """The latest G_r in the current {O_0}: a squat since it was measured lifts it."""
+        """The latest G_r in the current {O_0}: the torso's motion since it was measured (a
+        squat lifts it, a lean shifts and turns it), from the planted feet."""
         ep = self._ep
         if ep.grasp is None:
             return None
-        now, then = self.hip_height(), ep.grasp_hip_height
+        now, then = self._feet(), ep.grasp_feet
         if now is None or then is None:
             return ep.grasp
-        return ep.grasp.translated(dz=then - now)
+        rotation, shift = base_motion_from_feet(then, now)  # the present base in the earlier
+        rot_ba, p_ba = self._base_T_arm.rotation, self._base_T_arm.translation
+        r_arm = rot_ba.T @ rotation @ rot_ba  # the present {O_0} in the earlier one
+        t_arm = rot_ba.T @ (rotation @ p_ba + shift - p_ba)
+        position = r_arm.T @ (ep.grasp.position - t_arm)
+        if np.abs(r_arm - np.eye(3)).max() < 1e-9:  # a squat: only the height changed
+            return ep.grasp.translated(*(position - ep.grasp.position))
+        # turned: the same approach in the world, as the 5-DoF arm can take it (eq. 13)
+        return feasible_grasp(position, r_arm.T @ ep.grasp.rotation())[0]
 
     def visibility_angle(self) -> float | None:
         theta, grasp = self.theta_real, self.current_grasp()
@@ -542,8 +577,11 @@ class JointTrajectoryPlanner:
         if stamp < ep.grasp_stamp:
             return self._out(ignored, reason="grasp pose older than the last one ignored")
         if self.phase in WALKING_PHASES or (
-            self.phase in (Phase.IDLE, Phase.FAILED) and self._far(grasp.position)
-        ):  # a far target, or walking: the pose is where to walk to
+            self.phase in (Phase.IDLE, Phase.FAILED)
+            and self._far(grasp.position)
+            and not self._lean_may_reach(grasp)
+        ):  # a far target, or walking: the pose is where to walk to (a grasp that leaning may
+            # reach is planned first; unplannable, it walks: _walk_closer)
             return self._walk_target(np.asarray(grasp.position, dtype=float), float(stamp))
         theta = self.theta_real
         if theta is None:  # planned by the first tick with the arm's state, if still fresh
@@ -557,16 +595,16 @@ class JointTrajectoryPlanner:
                 PlannerEvent.OUTLIER,
                 reason=f"grasp pose {jump:.3f} m from the last one: outlier ignored",
             )
-        previous = (ep.grasp, ep.grasp_stamp, ep.grasp_hip_height)
-        self.estimator.remember(grasp, float(stamp))
+        previous = (ep.grasp, ep.grasp_stamp, ep.grasp_feet)
+        self.estimator.remember(self._in_stance(grasp, self._stance()), float(stamp))
         ep.grasp, ep.grasp_stamp = grasp, float(stamp)
-        ep.grasp_hip_height = self.hip_height()
+        ep.grasp_feet = self._feet()
         if self.phase is Phase.APPROACH and ep.plan is not None and not ep.holding:
             return self._out(PlannerEvent.POSE_UPDATED, reason="grasp pose updated")
         try:
             plan = self.make_plan(theta, grasp, max(self.joints.stamp, float(stamp)))
         except PlanningError as exc:
-            ep.grasp, ep.grasp_stamp, ep.grasp_hip_height = previous
+            ep.grasp, ep.grasp_stamp, ep.grasp_feet = previous
             if self._walk_closer(exc, grasp):  # out of reach before a grasp: walk up to it
                 return self._walk_target(np.asarray(grasp.position, dtype=float), float(stamp),
                                          force=True)  # fmt: skip
@@ -588,6 +626,16 @@ class JointTrajectoryPlanner:
     def _far(self, position_arm) -> bool:
         base = np.asarray(self._base_T_arm.act(np.asarray(position_arm, dtype=float)))
         return should_walk(self.config.walk, base[:2])
+
+    def _lean_may_reach(self, grasp: GraspPose) -> bool:
+        """A grasp beyond the walk trigger's distance (not its bearing: a target to the side is
+        turned to) that the torso's lean might still bring into reach (``whole_body``)."""
+        wb = self.config.plan.whole_body
+        if not wb.whole_body or self.leg_joints is None or not self.whole_body.may_reach(grasp):
+            return False
+        base = np.asarray(self._base_T_arm.act(np.asarray(grasp.position, dtype=float)))
+        bearing, _ = bearing_and_range(base[:2])
+        return abs(bearing) <= self.config.walk.walk_trigger_bearing
 
     def _target_in_arm(self) -> np.ndarray:
         return np.asarray(self._base_T_arm.actInv(self._walk.target), dtype=float)
@@ -654,12 +702,27 @@ class JointTrajectoryPlanner:
             self.estimator.reset()
             self.stats.walks += 1
             b, r = math.degrees(math.atan2(base[1], base[0])), math.hypot(base[0], base[1])
-            return self._out(PlannerEvent.WALKING,
+            return self._out(PlannerEvent.WALKING, leg_trajectory=self._stand_up(self.joints.stamp),
                              reason=f"target {r:.2f} m away at {b:.0f} deg: walking to it")  # fmt: skip
         if self.phase is Phase.SCAN:
             self.phase = Phase.IDLE  # near: its grasp poses start Algorithm 1
             w.idle_since = None
         return self._out(PlannerEvent.POSE_UPDATED, reason="walk target updated")
+
+    def _stand_up(self, now: float) -> JointTrajectory | None:
+        """A leaning torso back to the stand over its planted feet before a walk (the leg
+        controller refuses cmd_vel until it is done); None when it stands already."""
+        stance = self._stance()
+        if stance is None or np.abs(stance.pose).max() < 0.01:
+            return None
+        try:
+            legs = self.whole_body.legs_at(stance, np.zeros(6))
+        except LegIKError:
+            return None
+        start = np.array([self.leg_joints[j] for j in LEG_JOINTS])
+        goal = np.array([legs[j] for j in LEG_JOINTS])
+        duration = max(0.5, float(np.abs(goal - start).max()) / ARM_MOVE_SPEED)
+        return JointTrajectory(LEG_JOINTS, now, np.array([duration]), goal[None, :])
 
     def _gaze(self, now: float, target_arm: np.ndarray) -> JointTrajectory | None:
         w, theta = self._walk, self.theta_real
@@ -765,7 +828,8 @@ class JointTrajectoryPlanner:
         if theta is not None:
             hold = JointTrajectory(ARM_JOINTS, stamp, np.array([0.1]), theta[None, :])
             leg_now = self.leg_joints
-            if plan is not None and plan.squat is not None and leg_now is not None:
+            moves_legs = plan is not None and (plan.squat is not None or plan.torso is not None)
+            if moves_legs and leg_now is not None:
                 legs = JointTrajectory(
                     LEG_JOINTS,
                     stamp,
@@ -988,7 +1052,15 @@ class JointTrajectoryPlanner:
         self._ep.plan = plan
         arm = JointTrajectory(ARM_JOINTS, plan.start_time, plan.times.copy(), plan.waypoints)
         legs = None
-        if plan.squat is not None and self.leg_joints is not None:
+        if plan.torso is not None:  # a lean: per-leg IK at every waypoint's torso pose
+            if self._ep.lean is None:
+                self.stats.leans += 1
+            self._ep.lean = plan.torso.goal.pose
+            self.stats.torso_gazes += plan.torso.gazed
+            legs = JointTrajectory(
+                LEG_JOINTS, plan.start_time, plan.times.copy(), plan.torso.leg_waypoints()
+            )
+        elif plan.squat is not None and self.leg_joints is not None:
             legs = JointTrajectory(
                 LEG_JOINTS,
                 plan.start_time,
@@ -1001,7 +1073,7 @@ class JointTrajectoryPlanner:
 
     # --- Algorithm 1 ------------------------------------------------------------------------
     def _plan_for(self, theta_real: np.ndarray, grasp: GraspPose, now: float) -> Plan:
-        plan = make_plan(self._ctx, theta_real, grasp, self.leg_joints, now)
+        plan = make_plan(self._ctx, theta_real, grasp, self.leg_joints, now, self._ep.lean)
         for res in plan.optimised:
             self.stats.visibility.add(res)
         self.stats.plans += 1
@@ -1011,12 +1083,36 @@ class JointTrajectoryPlanner:
         """Algorithm 1's plan for ``grasp`` as the estimator aims it: at the robust fit's
         position when ``smooth_target`` (orientation and height from the newest pose), led by
         the target's motion when it moves."""
-        aimed, v = self.estimator.aim(grasp)
+        stance = self._stance()
+        aimed, v = self.estimator.aim(self._in_stance(grasp, stance))
+        aimed = self._from_stance(aimed, grasp, stance)
         plan = self._plan_for(theta_real, aimed, now)
         lead = self.estimator.lead(v, now - self._ep.grasp_stamp, plan.duration)
         if lead is None:  # not moving
             return plan
-        return self._plan_for(theta_real, aimed.translated(dx=lead[0], dy=lead[1]), now)
+        offset = np.array([lead[0], lead[1], 0.0])
+        if stance is not None:  # the lead is in the stance frame: turn it into {O_0}
+            offset = self.whole_body.arm_frame(stance.pose)[0].T @ offset
+        return self._plan_for(theta_real, aimed.translated(*offset), now)
+
+    # The estimator fits the target's motion in the stance frame (fixed in the world while the
+    # feet stand): in {O_0} a leaning torso would read as a moving target.
+    def _stance(self):
+        legs = self.leg_joints
+        return None if legs is None else self.whole_body.stance(legs)
+
+    def _in_stance(self, grasp: GraspPose, stance) -> GraspPose:
+        if stance is None:
+            return grasp
+        p = self.whole_body.to_stance(stance, grasp.position)
+        return GraspPose(*(float(v) for v in p), grasp.roll, grasp.yaw, grasp.pitch)
+
+    def _from_stance(self, aimed: GraspPose, grasp: GraspPose, stance) -> GraspPose:
+        """The estimator's aim (stance frame) back in {O_0}, with ``grasp``'s orientation."""
+        if stance is None:
+            return aimed
+        p = self.whole_body.point_in_arm(stance.pose, aimed.position)
+        return GraspPose(*(float(v) for v in p), grasp.roll, grasp.yaw, grasp.pitch)
 
     def plan_from(self, theta_real: np.ndarray, grasp: GraspPose, now: float = 0.0) -> Plan:
         """One Algorithm-1 plan without changing the planner's phase (tests, benchmarks).

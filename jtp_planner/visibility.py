@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import enum
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -219,6 +220,8 @@ class _Problem:
             grad[i] = -((dve - vdc) / ne + ve * edc / (ne * ne * ne))
         dx = x - self.x_ref
         self._f = 1.0 - cos + 0.5 * self.w * float(dx @ dx)  # eq. 17 (+ proximity)
+        self._c, self._dc = c, dc  # for the torso variables (_TorsoProblem)
+        self._df_target = tuple(-(v[i] / ne - ve * e[i] / (ne * ne * ne)) for i in range(3))
         self._df = grad + self.w * dx
         self._g = self.z_max - c[2]  # eq. 18 as g >= 0
         self._dg = -np.array([dc[0][2], dc[1][2], dc[2][2], dc[3][2]])
@@ -254,6 +257,74 @@ class _Problem:
     def camera_z(self, x) -> float:
         self._eval(np.asarray(x, dtype=float))
         return self._cz
+
+
+@dataclass(frozen=True)
+class TorsoFreedom:
+    """Eq. 22's torso variables at one waypoint of a whole-body plan (``whole_body``): delta =
+    (yaw, pitch) added to the waypoint's torso pose. ``target(delta)``: the target in {O_0}
+    after the torso turns by delta; ``camera_row(delta)``: (row 2 of R_NA, t_NA z), the camera's
+    height in the stance frame N being row . P_c + t_z (eq. 18 is kept in N: a leaning arm base
+    is not level)."""
+
+    target: Callable[[np.ndarray], np.ndarray]
+    camera_row: Callable[[np.ndarray], tuple[np.ndarray, float]]
+    bounds: tuple[tuple[float, float], tuple[float, float]]
+    weight: float  # proximity weight on delta (per rad^2)
+
+
+class _TorsoProblem:
+    """Eq. 22 over (theta_1..4, delta yaw, delta pitch): the arm part from ``_Problem`` (its
+    closed-form gradients), the torso part by central differences of the target and of N's
+    height row (both cheap 3-vectors)."""
+
+    def __init__(self, prob: _Problem, freedom: TorsoFreedom, z_max: float, step: float = 1e-6):
+        self.prob, self.freedom, self.z_max, self.h = prob, freedom, float(z_max), step
+        self._key: bytes | None = None
+
+    def _eval(self, x: np.ndarray) -> None:
+        key = np.asarray(x, dtype=float).tobytes()
+        if key == self._key:
+            return
+        prob, fr, h = self.prob, self.freedom, self.h
+        delta = np.asarray(x[4:6], dtype=float)
+        prob.target = tuple(float(v) for v in fr.target(delta))
+        prob._key = None
+        prob._eval(np.ascontiguousarray(x[:4], dtype=float))
+        row, tz = fr.camera_row(delta)
+        c, dc = np.asarray(prob._c), np.asarray(prob._dc)
+        df = np.empty(6)
+        dg = np.empty(6)
+        df[:4] = prob._df
+        dg[:4] = -(dc @ row)
+        dft = np.asarray(prob._df_target)
+        for i in range(2):
+            e = np.zeros(2)
+            e[i] = h
+            dt = (fr.target(delta + e) - fr.target(delta - e)) / (2 * h)
+            (rp, zp), (rm, zm) = fr.camera_row(delta + e), fr.camera_row(delta - e)
+            df[4 + i] = float(dft @ dt) + fr.weight * delta[i]
+            dg[4 + i] = -(float((rp - rm) @ c) + zp - zm) / (2 * h)
+        self._f = prob._f + 0.5 * fr.weight * float(delta @ delta)
+        self._df, self._dg = df, dg
+        self._g = self.z_max - (float(row @ c) + tz)
+        self._key = key
+
+    def fun_and_grad(self, x):
+        self._eval(x)
+        return self._f, self._df
+
+    def cons(self, x):
+        self._eval(x)
+        return self._g
+
+    def cons_jac(self, x):
+        self._eval(x)
+        return self._dg
+
+    def angle(self, x) -> float:
+        self._eval(np.asarray(x, dtype=float))
+        return math.acos(max(-1.0, min(1.0, self.prob._cos)))
 
 
 class VisibilityOptimizer:
@@ -326,6 +397,59 @@ class VisibilityOptimizer:
             if best.in_view:
                 break
         return best
+
+    def process_with_torso(
+        self, theta_ref: np.ndarray, freedom: TorsoFreedom, x0: np.ndarray | None = None
+    ) -> tuple[WaypointResult, np.ndarray]:
+        """Eq. 22 with the torso's yaw and pitch as two variables more (a whole-body plan's
+        waypoint that the arm alone could not bring into view): (result, delta). Eq. 18 bounds
+        the camera's height in N by its height at ``theta_ref`` with delta = 0. A failed or
+        worse solve returns the waypoint unchanged with delta = 0 (FALLBACK)."""
+        cfg, g = self.config, self.kin.geometry
+        theta_ref = np.asarray(theta_ref, dtype=float)
+        zero = np.zeros(2)
+        prob = _Problem(g, float(theta_ref[4]), freedom.target(zero), theta_ref[:4], 0.0,
+                        cfg.proximity_weight)  # fmt: skip
+        ref = np.ascontiguousarray(theta_ref[:4])
+        before = prob.angle(ref)
+        row, tz = freedom.camera_row(zero)
+        z_max = float(row @ np.asarray(prob._c)) + tz
+        torso = _TorsoProblem(prob, freedom, z_max)
+        start = np.concatenate([ref if x0 is None else np.asarray(x0, float)[:4], zero])
+        bounds = self._bounds + [tuple(b) for b in freedom.bounds]
+        lo, hi = np.array([b[0] for b in bounds]), np.array([b[1] for b in bounds])
+        start = np.clip(start, lo, hi)
+        if torso.cons(start) < 0.0:
+            start = np.clip(np.concatenate([ref, zero]), lo, hi)
+        unchanged = (WaypointResult(theta_ref.copy(), OptStatus.FALLBACK, before, before), zero)
+        try:
+            res = minimize(
+                torso.fun_and_grad,
+                start,
+                jac=True,
+                method="SLSQP",
+                bounds=bounds,
+                constraints=({"type": "ineq", "fun": torso.cons, "jac": torso.cons_jac},),
+                options={"maxiter": cfg.max_iter, "ftol": cfg.ftol},
+            )
+        except (ValueError, ArithmeticError):
+            return unchanged
+        x = np.asarray(res.x, dtype=float)
+        if not (
+            np.all(np.isfinite(x))
+            and np.all(x >= lo - 1e-9)
+            and np.all(x <= hi + 1e-9)
+            and torso.cons(x) >= -cfg.z_tol
+        ):
+            return unchanged
+        after = torso.angle(x)
+        if after >= before:
+            return unchanged
+        theta = theta_ref.copy()
+        theta[:4] = np.clip(x[:4], lo[:4], hi[:4])
+        status = OptStatus.OPTIMISED if after <= self.half_angle else OptStatus.IMPROVED
+        result = WaypointResult(theta, status, before, after, int(res.nit), str(res.message))
+        return result, np.clip(x[4:], lo[4:], hi[4:])
 
     def _restart_points(self, prob: _Problem, theta_ref) -> np.ndarray:
         """The ``restarts`` sampled starts that satisfy eq. 18 with the smallest eq. 16 angle."""

@@ -127,10 +127,12 @@ def foot_in_hip(geom: LegGeometry, leg: str, haa: float, hfe: float, kfe: float)
     return np.array([f_x, y * c - f_z * s_, y * s_ + f_z * c])
 
 
-def leg_joints_for_foot(geom: LegGeometry, leg: str, foot) -> tuple[float, float, float]:
+def leg_joints_for_foot(
+    geom: LegGeometry, leg: str, foot, check_limits: bool = True
+) -> tuple[float, float, float]:
     """(haa, hfe, kfe) putting leg ``leg``'s foot-sphere centre at ``foot`` (hip frame): HAA
     turns the leg's plane through the foot (|(p_y, p_z)|^2 = y_hfe^2 + f_z^2), then the
-    sagittal solve of eq. 24-25. Raises LegIKError out of reach or limits."""
+    sagittal solve of eq. 24-25. Raises LegIKError out of reach or (``check_limits``) limits."""
     if leg not in geom.hfe_lateral:
         raise LegIKError(f"unknown leg '{leg}'")
     p = np.asarray(foot, dtype=float)
@@ -145,7 +147,8 @@ def leg_joints_for_foot(geom: LegGeometry, leg: str, foot) -> tuple[float, float
     haa = math.atan2(p[2], p[1]) - math.atan2(f_z, y)
     haa = math.atan2(math.sin(haa), math.cos(haa))
     hfe, kfe = _sagittal_ik(geom, leg, float(p[0]), f_z, what)
-    _check_limits(geom, leg, (haa, hfe, kfe), what)
+    if check_limits:
+        _check_limits(geom, leg, (haa, hfe, kfe), what)
     return haa, hfe, kfe
 
 
@@ -239,6 +242,20 @@ def legs_for_torso_pose(
     return legs_for_feet(geom, {leg: rotation.T @ (foot - shift) for leg, foot in feet.items()})
 
 
+def base_motion_from_feet(feet_then: Mapping[str, np.ndarray], feet_now: Mapping[str, np.ndarray]):
+    """(R, t): the present base_link in an earlier one, from the feet (planted, so fixed in the
+    world) seen in both: ``feet_then[leg] = R feet_now[leg] + t`` in the least-squares sense
+    (Kabsch over the feet). A squat by h gives R = I, t = (0, 0, -h)."""
+    legs = sorted(feet_then)
+    a = np.array([np.asarray(feet_now[leg], dtype=float) for leg in legs])
+    b = np.array([np.asarray(feet_then[leg], dtype=float) for leg in legs])
+    ca, cb = a.mean(axis=0), b.mean(axis=0)
+    u, _, vt = np.linalg.svd((a - ca).T @ (b - cb))
+    d = np.sign(np.linalg.det(vt.T @ u.T)) or 1.0
+    rotation = vt.T @ np.diag([1.0, 1.0, d]) @ u.T
+    return rotation, cb - rotation @ ca
+
+
 def support_margin(feet_xy: np.ndarray, point_xy) -> float:
     """Signed distance (m) from ``point_xy`` to the edges of the convex support polygon of the
     feet (N, 2): positive inside, negative outside. Static stability asks the centre of mass's
@@ -278,12 +295,14 @@ def static_margin(
     return support_margin(np.array([f[:2] for f in feet.values()]), com_now[:2])
 
 
-def legs_for_feet(geom: LegGeometry, feet: Mapping[str, np.ndarray]) -> dict[str, float]:
+def legs_for_feet(
+    geom: LegGeometry, feet: Mapping[str, np.ndarray], check_limits: bool = True
+) -> dict[str, float]:
     """The 12 leg joints putting each foot at ``feet[leg]`` (base_link): the one leg IK."""
     out = {}
     for leg, foot in feet.items():
         hip = np.asarray(foot, dtype=float) - np.asarray(geom.hip_position[leg])
         out[f"{leg}_haa"], out[f"{leg}_hfe"], out[f"{leg}_kfe"] = leg_joints_for_foot(
-            geom, leg, hip
+            geom, leg, hip, check_limits
         )
     return out

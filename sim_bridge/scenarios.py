@@ -11,6 +11,10 @@
   any yaw: the robot walks to it (and, when it is out of view, first looks for it).
 - ``far-dtbs``: ``far``, and the bag is dragged away from the robot (within 45 deg of straight
   away, 0.02-0.04 m/s, slower than the crawl) while the robot walks to it.
+- ``reach``: (issue 18, item 1) the bag on the ground straight ahead 15-25 cm beyond what the
+  arm reaches with the squat (1.58-1.68 m from the base origin; the arm with the squat reaches
+  a bag 1.43 m away): the torso leans over its planted feet to grasp it
+  (``jtp_planner.whole_body``).
 - ``idle``: nothing in reach (the bag is parked far away); used by controller tests.
 
 Per seed: target start, drag direction, speed and start time. ``distractors`` (0-4) puts that
@@ -37,9 +41,13 @@ from quadruped_grasp.world_model import (
 )
 from sim_bridge.simulation import Simulation, WorldLayout
 
-SCENARIOS = ("static", "dts", "dbs", "dtbs", "far", "far-dtbs", "idle")
+SCENARIOS = ("static", "dts", "dbs", "dtbs", "far", "far-dtbs", "reach", "idle")
 FAR_SCENARIOS = ("far", "far-dtbs")  # the robot walks: jtp scans when it sees nothing
 BAG_HALF_HEIGHT = target_half_height()
+# the arm with the squat reaches a bag on the ground 1.43 m ahead of the base origin
+# (test_whole_body checks it); ``reach`` puts it 15-25 cm further
+SQUAT_REACH_M = 1.43
+REACH_RANGE_M = (SQUAT_REACH_M + 0.15, SQUAT_REACH_M + 0.25)
 
 
 @dataclass(frozen=True)
@@ -185,6 +193,9 @@ def _make_scenario(name: str, seed: int) -> Scenario:
             )
         layout = WorldLayout(target_xyz_yaw=(x, y, BAG_HALF_HEIGHT, yaw))
         return Scenario(name, seed, layout, drag)
+    if name == "reach":
+        x, y = float(rng.uniform(*REACH_RANGE_M)), float(rng.uniform(-0.1, 0.1))
+        return Scenario(name, seed, WorldLayout(target_xyz_yaw=(x, y, BAG_HALF_HEIGHT, yaw)))
     # dbs / dtbs: the bag on the ground
     # on the ground the arm reaches less far (top-down grasp after the squat): keep it closer
     x, y = float(rng.uniform(1.10, 1.25)), float(rng.uniform(-0.15, 0.15))

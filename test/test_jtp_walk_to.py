@@ -172,13 +172,18 @@ def test_nothing_in_view_scans_and_a_far_sighting_walks():
 
 def test_a_grasp_out_of_reach_but_not_far_walks_closer_instead_of_failing():
     """far seed 114 of the first bench: the bag 1.43 m from the base (inside the walk trigger)
-    and out of the arm's reach: jtp failed. Now it walks the 0.3 m to the standoff; with
-    walking off it still fails."""
+    and out of the arm's reach: jtp failed. Now the torso leans to it (whole-body reach); with
+    the lean off it walks the 0.3 m to the standoff; with walking off too it still fails."""
     grasp = GraspPose.top_down(0.933, -0.13, -0.52)
-    p = JointTrajectoryPlanner()
+    lean = JointTrajectoryPlanner()
+    _state(lean, 1.0)
+    out = lean.on_grasp(grasp, 1.0)
+    assert lean.phase is Phase.APPROACH and out.leg_trajectory is not None
+    assert lean.plan.torso is not None and lean.stats.leans == 1
+    p = _planner(whole_body=False)
     _state(p, 1.0)
     out = p.on_grasp(grasp, 1.0)
     assert p.phase is Phase.WALK and out.event is PlannerEvent.WALKING
-    off = JointTrajectoryPlanner(PlannerConfig.flat(walk_trigger_distance=0.0))
+    off = _planner(whole_body=False, walk_trigger_distance=0.0)
     _state(off, 1.0)
     assert off.on_grasp(grasp, 1.0).phase is Phase.FAILED
