@@ -996,6 +996,17 @@ def _walking_visibility(results: list[EpisodeResult]) -> dict:
     }
 
 
+def _leans(r: EpisodeResult) -> int:
+    """jtp's count of approaches that leaned the torso, from its last diagnostics."""
+    for values in r.diagnostics.values():
+        if "leans" in values:
+            try:
+                return int(values["leans"])
+            except ValueError:
+                return 0
+    return 0
+
+
 def summarise(results: list[EpisodeResult]) -> dict:
     ok = [r for r in results if r.success]
     vis = [r.visibility for r in results if math.isfinite(r.visibility)]
@@ -1020,6 +1031,7 @@ def summarise(results: list[EpisodeResult]) -> dict:
         if offsets
         else None,
         **_walking_visibility(results),
+        "leaned": sum(_leans(r) > 0 for r in results),  # episodes whose grasp leaned the torso
         "falls": sum(r.fell for r in results),
         "base_path_median_m": _finite(float(np.median([r.base_path_m for r in results])))
         if results
@@ -1047,9 +1059,30 @@ def summarise(results: list[EpisodeResult]) -> dict:
                 "base_path_m": _finite(r.base_path_m),
                 "fell": r.fell,
                 "odometry_error_m": _finite(r.odometry_error_m),
+                "leans": _leans(r),
             }
             for r in results
         ],
+    }
+
+
+def compare_batches(method: dict, baseline: dict) -> dict:
+    """Paired differences over the seeds both batches ran: success (method - baseline, a
+    bootstrap CI over the seeds) and time to grasp (over the seeds both lifted)."""
+    a = {e["seed"]: e for e in method["per_episode"]}
+    b = {e["seed"]: e for e in baseline["per_episode"]}
+    seeds = sorted(set(a) & set(b))
+    lifted = [s for s in seeds if a[s]["outcome"] == "lifted" and b[s]["outcome"] == "lifted"]
+    ok = [float(a[s]["outcome"] == "lifted") - float(b[s]["outcome"] == "lifted") for s in seeds]
+    dt = [a[s]["time_to_grasp_s"] - b[s]["time_to_grasp_s"] for s in lifted
+          if a[s]["time_to_grasp_s"] is not None and b[s]["time_to_grasp_s"] is not None]  # fmt: skip
+    return {
+        "seeds": len(seeds),
+        "success_diff": float(np.mean(ok)) if ok else math.nan,
+        "success_diff_ci95": _rounded(bootstrap_interval(ok)),
+        "both_lifted": len(dt),
+        "time_to_grasp_diff_median_s": float(np.median(dt)) if dt else math.nan,
+        "time_to_grasp_diff_median_ci95_s": _rounded(bootstrap_interval(dt, np.median)),
     }
 
 
@@ -1163,6 +1196,10 @@ def main(argv=None) -> int:
         help="write the wrist-camera video (MP4, PNG strip without an encoder), the Fig. 11 "
         "plot of EE reference vs actual and hip heights, and episode.json to DIR",
     )  # fmt: skip
+    bench.add_argument("--baseline-param", action="append", default=[],
+                       metavar="NODE:NAME:=VALUE",
+                       help="run each scenario's seeds again with these overrides too (the "
+                       "baseline, repeatable), e.g. jtp:whole_body:=false")  # fmt: skip
     batch.add_argument("--episodes", type=int, default=20)
     bench.add_argument("--episodes", type=int, default=20, help="per scenario")
     args = parser.parse_args(argv)
@@ -1193,7 +1230,7 @@ def main(argv=None) -> int:
         params += (f"sim_bridge:distractors:={args.distractors}",)
     if args.domain is not None and not 0 <= args.domain <= 232:
         parser.error(f"--domain {args.domain}: a ROS domain id is 0..232")
-    for item in params:
+    for item in params + tuple(getattr(args, "baseline_param", ())):
         try:
             node = ParamOverride.parse(item).node
         except LaunchError as exc:
@@ -1231,24 +1268,35 @@ def main(argv=None) -> int:
     if args.ray_cpus <= 0:
         parser.error("--ray-cpus must be > 0")
 
-    def run_batch(scenario: str) -> dict:
+    def run_one_batch(scenario: str, extra: tuple[str, ...] = ()) -> dict:
+        batch_args = argparse.Namespace(**{**vars(args), "param": [*args.param, *extra]})
         if args.ray:
             return summarise(
-                run_ray([(scenario, args.seed + i) for i in range(args.episodes)], args)
+                run_ray([(scenario, args.seed + i) for i in range(args.episodes)], batch_args)
             )
         if args.workers > 1:
             seeds = [(scenario, args.seed + i) for i in range(args.episodes)]
-            return summarise(run_parallel(seeds, args, args.workers))
+            return summarise(run_parallel(seeds, batch_args, args.workers))
         results = []
         for i in range(args.episodes):
             r = run_episode(
                 scenario, args.seed + i, episode_timeout(scenario, args.timeout), mode=args.mode,
                 faults=faults,
-                extra_params=params, domain=args.domain,
+                extra_params=params + tuple(extra), domain=args.domain,
             )  # fmt: skip
             _print(r)
             results.append(r)
         return summarise(results)
+
+    def run_batch(scenario: str) -> dict:
+        """The batch, and with ``--baseline-param`` the same seeds under the baseline's
+        parameters beside it (``baseline``: its summary; the differences with their CIs)."""
+        out = run_one_batch(scenario)
+        if args.command == "bench" and args.baseline_param:
+            base = run_one_batch(scenario, tuple(args.baseline_param))
+            out["baseline"] = {"params": list(args.baseline_param), **base}
+            out["versus_baseline"] = compare_batches(out, base)
+        return out
 
     if args.command == "batch":
         out = run_batch(args.scenario)
@@ -1264,7 +1312,8 @@ def main(argv=None) -> int:
             + (f" --workers {args.workers}" if args.workers > 1 else "")
             + (f" --ray {args.ray}" if args.ray else "")
             + f" --distractors {args.distractors}"
-            + "".join(f" --param {p}" for p in args.param),
+            + "".join(f" --param {p}" for p in args.param)
+            + "".join(f" --baseline-param {p}" for p in args.baseline_param),
             "distractors": args.distractors,
             "episodes_per_scenario": args.episodes,
             "seeds": [args.seed, args.seed + args.episodes - 1],
