@@ -18,9 +18,12 @@ import time
 from pathlib import Path
 
 import numpy as np
+import pinocchio as pin
 
 from grasp_eval.baselines import ArmValidity, PlannerFailure, plan_baseline
+from grasp_eval.ground_truth import GroundTruthGrasp
 from grasp_eval.kinematic_sim import EpisodeResult, evaluate_path, in_view, run_ours
+from jtp_planner.algorithm1 import PlanningError
 from jtp_planner.kinematics import ArmKinematics, GraspPose
 from jtp_planner.planner import JointTrajectoryPlanner, PlannerConfig
 from jtp_planner.squat import DexterousWorkspace
@@ -28,7 +31,7 @@ from jtp_planner.visibility import VisibilityConfig, VisibilityOptimizer
 from quadruped_grasp import names
 from quadruped_grasp.camera import camera_fovy_deg
 from quadruped_grasp.grasp_pose import approach_yaw
-from quadruped_grasp.robot_model import ARM_HOME
+from quadruped_grasp.robot_model import ARM_HOME, NOMINAL_TORSO_HEIGHT, standing_joint_positions
 from quadruped_grasp.world_model import target_half_height
 
 TABLE_Z = -0.35  # the sorting box's bag centre in {O_0} with the robot standing (sim_bridge)
@@ -369,8 +372,59 @@ def cmd_timing(args) -> int:
             "fov_deg": fov,
         }
     )
+    out.update(lean_timing(kin, fov, rng, args.plans))
     _write(args.json, out)
     return 0
+
+
+def lean_timing(kin: ArmKinematics, fov: float, rng: np.random.Generator, plans: int) -> dict:
+    """Whole-body plans (issue 18, item 1): a bag on the ground 1.0-1.2 m from the arm base
+    (beyond the squat's reach, the ``reach`` scenario's range and a little either side),
+    planned cold (the lean's SLSQP from the stand) and again warm (a replan: from the goal
+    before), against the baseline measured beside them: the squat plan of a dbs bag."""
+    planner = JointTrajectoryPlanner(PlannerConfig.flat(fov_deg=fov), kin)
+    joints = {**standing_joint_positions(), **ARM_HOME}
+    planner.on_joint_state(list(joints), list(joints.values()), 0.0)
+    truth, home = GroundTruthGrasp(kin.robot), home_theta()
+    base = pin.SE3(np.eye(3), np.array([0.0, 0.0, NOMINAL_TORSO_HEIGHT]))
+
+    def bag(x: float, y: float) -> GraspPose:
+        return truth.grasp(base, pin.SE3(np.eye(3), np.array([x, y, OBJECT_HALF_HEIGHT])))
+
+    def timed(grasp: GraspPose, lean=None):
+        planner._ep.lean = lean
+        t = time.perf_counter()
+        plan = planner.plan_from(home, grasp)
+        return time.perf_counter() - t, plan
+
+    cold, warm, squat, failed = [], [], [], 0
+    for _ in range(plans):
+        y = float(rng.uniform(-0.1, 0.1))
+        try:
+            dt, plan = timed(bag(float(rng.uniform(1.5, 1.7)), y))
+        except PlanningError:
+            failed += 1
+            continue
+        cold.append(dt)
+        warm.append(timed(plan.grasp.translated(dx=0.005), plan.torso.goal.pose)[0])
+        squat.append(timed(bag(float(rng.uniform(1.10, 1.25)), y))[0])
+    planner._ep.lean = None
+
+    def ms(values, q):
+        return round(1e3 * float(np.percentile(values, q)), 3) if values else None
+
+    return {
+        "lean_plan_cold_ms_median": ms(cold, 50),
+        "lean_plan_cold_ms_p90": ms(cold, 90),
+        "lean_plan_warm_ms_median": ms(warm, 50),
+        "lean_plan_warm_ms_p90": ms(warm, 90),
+        "squat_plan_ms_median": ms(squat, 50),
+        "lean_cold_over_squat": round(float(np.median(cold) / np.median(squat)), 2)
+        if cold
+        else None,
+        "lean_plans_timed": len(cold),
+        "lean_plans_failed": failed,
+    }
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -54,6 +54,7 @@ from quadruped_grasp.robot_model import NOMINAL_TORSO_HEIGHT, standing_joint_pos
 
 LEG_JOINT_MARGIN = 0.05  # rad: every leg joint this far inside its limits at a planned pose
 POSE_NAMES = ("x", "y", "z", "roll", "pitch", "yaw")
+REACH_RELIEF = 0.01  # m of reach_slack a replan's earlier goal may use before it is re-solved
 
 
 @dataclass(frozen=True)
@@ -259,7 +260,9 @@ class WholeBody:
         return min(min(v - g.lower[j], g.upper[j] - v) for j, v in legs.items())
 
     # --- the goal ----------------------------------------------------------------------------------
-    def _constraints(self, stance: Stance, grasp: GraspPose, pose, arm) -> np.ndarray:
+    def _constraints(
+        self, stance: Stance, grasp: GraspPose, pose, arm, relief: float = 0.0
+    ) -> np.ndarray:
         """The goal's inequality constraints at ``pose`` (all >= 0 when feasible); the centre of
         mass with the arm at ``arm`` (fixed during a solve: the IK inside the loop cost 5x)."""
         cfg, ws, g = self.config, self.workspace, self.kin.geometry
@@ -270,7 +273,7 @@ class WholeBody:
         reach = math.hypot(math.hypot(wrist[0], wrist[1]), wrist[2] - g.d1)
         az = math.atan2(p[1], p[0])
         values = [
-            self._reach - cfg.reach_slack - reach,
+            self._reach - cfg.reach_slack + relief - reach,
             math.hypot(p[0], p[1]) - ws.r_min,
             ws.azimuth_max - az,
             ws.azimuth_max + az,
@@ -309,6 +312,12 @@ class WholeBody:
         cfg = self.config
         scales = np.asarray(cfg.scales, dtype=float)
         now = stance.pose
+        if warm is not None:  # a replan: the goal chosen before stays while it still works
+            # (hysteresis: its reach may use REACH_RELIEF of the slack, so a target that moves
+            # by millimetres does not move the torso's goal)
+            warm = np.clip(np.asarray(warm, dtype=float), self.lower, self.upper)
+            if self._constraints(stance, grasp, warm, arm, REACH_RELIEF).min() >= -1e-4:
+                return self.goal(stance, grasp, warm, seed, raise_unstable=retry)
         starts = [np.clip(now if warm is None else warm, self.lower, self.upper)]
         # a second start leaning towards the target: SLSQP from the stand can stall at its
         # (infeasible) minimum-norm point when the reach constraint is far from active

@@ -93,7 +93,7 @@ def leg_joints_for_height(
     return haa, hfe, kfe
 
 
-def _sagittal_ik(geom: LegGeometry, leg: str, f_x: float, f_z: float, what: str):
+def _sagittal_ik(geom: LegGeometry, leg: str, f_x: float, f_z: float, what):
     """(hfe, kfe) putting the foot centre at (f_x, f_z) from the HFE axis in the leg's plane
     (eq. 24-25, knee forward): the one two-link solve of the project."""
     d = math.hypot(f_x, f_z)
@@ -107,7 +107,7 @@ def _sagittal_ik(geom: LegGeometry, leg: str, f_x: float, f_z: float, what: str)
     return hfe, kfe
 
 
-def _check_limits(geom: LegGeometry, leg: str, angles, what: str) -> None:
+def _check_limits(geom: LegGeometry, leg: str, angles, what) -> None:
     for suffix, value in zip(names.LEG_JOINT_SUFFIXES, angles, strict=True):
         joint = f"{leg}_{suffix}"
         if not geom.lower[joint] - 1e-9 <= value <= geom.upper[joint] + 1e-9:
@@ -140,7 +140,7 @@ def leg_joints_for_foot(
         raise LegIKError("the foot position must be 3 finite numbers")
     y = geom.hfe_lateral[leg]
     r2 = p[1] ** 2 + p[2] ** 2 - y * y
-    what = f"foot at {np.round(p, 3).tolist()}"
+    what = _FootText(p)  # formatted only for an error (the solve runs thousands of times)
     if r2 <= 0.0:
         raise LegIKError(f"{what} is inside leg {leg}'s hip offset")
     f_z = -math.sqrt(r2)
@@ -150,6 +150,14 @@ def leg_joints_for_foot(
     if check_limits:
         _check_limits(geom, leg, (haa, hfe, kfe), what)
     return haa, hfe, kfe
+
+
+class _FootText:
+    def __init__(self, foot: np.ndarray):
+        self.foot = foot
+
+    def __str__(self) -> str:
+        return f"foot at {np.round(self.foot, 3).tolist()}"
 
 
 def leg_angles(joint_positions: Mapping[str, float], leg: str) -> tuple[float, float, float]:

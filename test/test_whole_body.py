@@ -282,3 +282,18 @@ def test_a_still_target_seen_from_a_leaning_torso_does_not_move_for_the_estimato
     # in the stance frame it did not: the fit is the bag's place there, still
     assert np.allclose(p.estimator.fit()[0], target_n[:2], atol=1e-3)
     assert np.linalg.norm(p.target_velocity()) < 1e-6
+
+
+def test_a_replans_goal_stays_until_the_target_moves_beyond_the_hysteresis(wb):
+    """The torso's goal from the first plan is kept while the grasp stays within REACH_RELIEF
+    of reach (a target that jitters by millimetres does not move the torso), and solved
+    afresh when it moved further out."""
+    from jtp_planner.whole_body import REACH_RELIEF
+
+    stance = wb.stance(STAND)
+    grasp = bag_grasp(np.mean(REACH_RANGE_M))
+    first = wb.solve(stance, grasp, HOME)
+    kept = wb.solve(stance, grasp.translated(dx=0.005), HOME, warm=first.pose)
+    assert np.array_equal(kept.pose, first.pose)
+    moved = wb.solve(stance, grasp.translated(dx=REACH_RELIEF + 0.02), HOME, warm=first.pose)
+    assert moved.pose[0] > first.pose[0] + 0.005 or moved.pose[4] > first.pose[4] + 0.01
