@@ -162,7 +162,8 @@ def solve_lean(
     except WholeBodyError as exc:
         kind = RejectionKind.UNREACHABLE if why is None else why.kind
         prefix = "" if why is None else f"{why}; "
-        raise PlanningError(kind, f"{prefix}leaning: {exc}") from None
+        now = ", ".join(f"{v:.3f}" for v in stance.pose)
+        raise PlanningError(kind, f"{prefix}leaning: {exc}; torso now at ({now})") from None
 
 
 def _lean_waypoints(

@@ -167,6 +167,14 @@ def feasible_grasp(position, rotation) -> tuple[GraspPose, float]:
     return GraspPose(float(p[0]), float(p[1]), float(p[2]), roll, yaw, pitch), error
 
 
+def level_approach(rotation, pitch: float) -> np.ndarray:
+    """The grasp orientation ``rotation`` (stance frame) with its approach's elevation set to
+    ``pitch`` and its heading and jaw kept: gdc's grasp pitch ("from above") is measured from
+    the arm base, which a pitched torso tilts; the grasp it means is the world's."""
+    g = GraspPose.from_position_rotation(np.zeros(3), rotation)
+    return GraspPose(0.0, 0.0, 0.0, g.roll, g.yaw, float(pitch)).rotation()
+
+
 class WholeBody:
     """The torso's pose over planted feet: the frames, the legs, stability, the goal solve."""
 
@@ -229,7 +237,7 @@ class WholeBody:
         approach error (``feasible_grasp``)."""
         rotation, origin = self.arm_frame(pose)
         position_n = self.to_stance(stance, grasp.position)
-        rotation_n = stance.rotation @ self._r_ba @ grasp.rotation()
+        rotation_n = level_approach(stance.rotation @ self._r_ba @ grasp.rotation(), grasp.pitch)
         return feasible_grasp(rotation.T @ (position_n - origin), rotation.T @ rotation_n)
 
     # --- legs, stability ------------------------------------------------------------------------

@@ -297,3 +297,20 @@ def test_a_replans_goal_stays_until_the_target_moves_beyond_the_hysteresis(wb):
     assert np.array_equal(kept.pose, first.pose)
     moved = wb.solve(stance, grasp.translated(dx=REACH_RELIEF + 0.02), HOME, warm=first.pose)
     assert moved.pose[0] > first.pose[0] + 0.005 or moved.pose[4] > first.pose[4] + 0.01
+
+
+def test_a_top_down_grasp_seen_from_a_pitched_torso_means_the_worlds_vertical(wb):
+    """gdc's grasp pitch ("from above") is measured from the arm base, which a leaning torso
+    tilts; the lean reads it in the stance frame: the same goal from the stand and from 0.13 rad
+    of pitch (reach seed 100 failed mid-lean before this)."""
+    stance = wb.stance(STAND)
+    grasp = bag_grasp(1.64, -0.04)
+    first = wb.solve(stance, grasp, HOME)
+    part = np.array([0.109, -0.005, -0.120, 0.0, 0.135, -0.010])
+    leaned = wb.stance({**STAND, **wb.legs_at(stance, part)})
+    target_n = wb.to_stance(stance, grasp.position)
+    seen = GraspPose.top_down(*wb.point_in_arm(part, target_n), roll=grasp.roll)
+    again = wb.solve(leaned, seen, HOME, warm=first.pose)
+    assert np.allclose(again.pose, first.pose, atol=1e-3)
+    a_first = wb.arm_frame(first.pose)[0] @ first.grasp.rotation()[:, 0]
+    assert a_first[2] < -0.999  # vertical in the stance frame
