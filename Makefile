@@ -82,6 +82,7 @@ bench: install
 	$(PY) -m grasp_eval.gdc_eval --approach --n 12 --seed 500 --threads 1 --depth-noise off --json results/gdc_approach_perfect_depth.json
 	$(PY) -m grasp_eval.scenario_runner bench --episodes $(SCENARIO_EPISODES) --seed 100 --json results/scenarios.json
 	$(PY) -m grasp_eval.scenario_runner bench --scenarios far,far-dtbs --episodes $(SCENARIO_EPISODES) --seed 100 --json results/scenarios_far.json
+	$(PY) -m grasp_eval.scenario_runner bench --scenarios reach --episodes $(SCENARIO_EPISODES) --seed 100 --timeout 90 --baseline-param jtp:whole_body:=false --json results/scenarios_reach.json
 	$(PY) -m grasp_eval.realtime_bench --json results/realtime.json
 	$(PY) -m grasp_eval.scenario_runner bench --mode realtime --episodes $(SCENARIO_EPISODES) --seed 100 --json results/scenarios_realtime.json
 

@@ -441,6 +441,7 @@ class JtpNode(Node):
             "walks_arrived": str(stats.walks_arrived),
             "scans": str(stats.scans),
             "leans": str(stats.leans),
+            "replan_failures": str(stats.replan_failures),
             "torso_gazes": str(stats.torso_gazes),
             "target_points": str(stats.target_points),
             "rejected_target_points": str(stats.rejected_target_points),

@@ -281,6 +281,7 @@ class PlannerStats:
     scans: int = 0
     target_points: int = 0  # gdc target points used
     rejected_target_points: int = 0
+    replan_failures: int = 0  # replans that failed while the plan under way went on
     leans: int = 0  # approaches that lean the torso (whole-body reach)
     torso_gazes: int = 0  # waypoints where eq. 22 turned the torso too
 
@@ -342,6 +343,7 @@ class _Episode:
     grasp_stamp: float = -math.inf
     grasp_feet: dict[str, np.ndarray] | None = None  # feet in base_link when G_r was measured
     lean: np.ndarray | None = None  # the approach's torso goal (stance frame) once it leans
+    replan_retry_at: float = -math.inf  # after a failed replan, the next try
     close_start: float | None = None
     lift_end: float | None = None
     retreat_end: float | None = None
@@ -364,6 +366,9 @@ class _Walk:
     scan_index: int = 0
     scan_next: float = -math.inf
     idle_since: float | None = None
+
+
+REPLAN_RETRY_S = 0.1  # s after a failed replan before the next try (the plan under way goes on)
 
 
 class JointTrajectoryPlanner:
@@ -509,7 +514,8 @@ class JointTrajectoryPlanner:
         r_arm = rot_ba.T @ rotation @ rot_ba  # the present {O_0} in the earlier one
         t_arm = rot_ba.T @ (rotation @ p_ba + shift - p_ba)
         position = r_arm.T @ (ep.grasp.position - t_arm)
-        if np.abs(r_arm - np.eye(3)).max() < 1e-9:  # a squat: only the height changed
+        turned = math.acos(max(-1.0, min(1.0, (float(np.trace(r_arm)) - 1.0) / 2.0)))
+        if turned < 2e-3:  # a squat (its legs' tracking errors tilt the body by a mrad or so)
             return ep.grasp.translated(*(position - ep.grasp.position))
         # turned: the same approach in the world, as the 5-DoF arm can take it (eq. 13)
         return feasible_grasp(position, r_arm.T @ ep.grasp.rotation())[0]
@@ -930,11 +936,18 @@ class JointTrajectoryPlanner:
                 reason=f"no grasp pose for {now - ep.grasp_stamp:.1f} s: holding",
             )
         passed = int(np.searchsorted(plan.times, now - plan.start_time, side="right"))
-        if passed >= cfg.plan.policy.waypoints_before_replan or now >= plan.end_time:
+        due = passed >= cfg.plan.policy.waypoints_before_replan or now >= plan.end_time
+        if due and now >= ep.replan_retry_at:
             try:
                 new = self.make_plan(theta, self.current_grasp(), now)
             except PlanningError as exc:
+                if now < plan.end_time:  # the plan under way still runs: follow it, retry soon
+                    self.stats.replan_failures += 1
+                    ep.replan_retry_at = now + REPLAN_RETRY_S
+                    return self._out(PlannerEvent.REPLAN_FAILED, rejection=exc.kind,
+                                     reason=f"replan failed, following the plan under way: {exc}")  # fmt: skip
                 return self._fail(exc.kind, str(exc))
+            ep.replan_retry_at = -math.inf
             return self._publish(new, event=PlannerEvent.REPLANNED, reason="replanned")
         return self._out()
 

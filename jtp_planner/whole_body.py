@@ -67,13 +67,13 @@ class WholeBodyConfig:
         ),
     )
     torso_shift_x: float = field(
-        default=0.12, metadata=param("m: the torso's shift forward/back in the stance", min=0.0)
+        default=0.15, metadata=param("m: the torso's shift forward/back in the stance", min=0.0)
     )
     torso_shift_y: float = field(
         default=0.08, metadata=param("m: the torso's shift sideways in the stance", min=0.0)
     )
     torso_roll: float = field(default=0.12, metadata=param("rad: the torso's roll", min=0.0))
-    torso_pitch: float = field(default=0.20, metadata=param("rad: the torso's pitch", min=0.0))
+    torso_pitch: float = field(default=0.25, metadata=param("rad: the torso's pitch", min=0.0))
     torso_yaw: float = field(default=0.35, metadata=param("rad: the torso's yaw", min=0.0))
     stability_margin: float = field(
         default=0.05,

@@ -32,6 +32,7 @@ class PlannerEvent(StrEnum):
     NONE = "none"
     PLANNED = "planned"
     REPLANNED = "replanned"
+    REPLAN_FAILED = "replan_failed"  # no new plan: the one under way goes on, retried soon
     POSE_UPDATED = "pose_updated"  # a new G_r, used at the next replanning
     POSE_IGNORED = "pose_ignored"  # valid but not used (phase, stamp, no joint state yet)
     POSE_REJECTED = "pose_rejected"  # malformed / non-finite / wrong frame / stamp: counted

@@ -120,10 +120,14 @@ def test_a_near_target_is_grasped_without_walking_and_a_far_pose_walks():
     assert p.phase is Phase.IDLE
     out = p.on_grasp(grasp, 1.02)
     assert p.phase is Phase.APPROACH and out.arm_trajectory is not None and p.stats.walks == 0
-    far = JointTrajectoryPlanner()  # a grasp pose 1.7 m from the base: walk, do not plan
+    far = JointTrajectoryPlanner()  # a grasp pose 2 m from the base: walk, no lean reaches
     _state(far, 1.0)
-    out = far.on_grasp(GraspPose.top_down(1.2, 0.0, -0.6), 1.0)
+    out = far.on_grasp(GraspPose.top_down(1.5, 0.0, -0.6), 1.0)
     assert far.phase is Phase.WALK and out.event is PlannerEvent.WALKING
+    lean = JointTrajectoryPlanner()  # 1.7 m: beyond the walk trigger, the lean reaches it
+    _state(lean, 1.0)
+    out = lean.on_grasp(GraspPose.top_down(1.2, 0.0, -0.6), 1.0)
+    assert lean.phase is Phase.APPROACH and lean.stats.leans == 1 and lean.stats.walks == 0
 
 
 def test_bad_target_points_are_rejected_and_counted():

@@ -27,7 +27,7 @@ from quadruped_grasp import names
 from quadruped_grasp.grasp_pose import GraspPose
 from quadruped_grasp.leg_kinematics import LegIKError, default_leg_geometry, feet_in_base
 from quadruped_grasp.robot_model import ARM_HOME, NOMINAL_TORSO_HEIGHT, standing_joint_positions
-from quadruped_grasp.wire import Phase
+from quadruped_grasp.wire import Phase, PlannerEvent
 from sim_bridge.scenarios import BAG_HALF_HEIGHT, REACH_RANGE_M, SQUAT_REACH_M
 
 STAND = standing_joint_positions()
@@ -314,3 +314,28 @@ def test_a_top_down_grasp_seen_from_a_pitched_torso_means_the_worlds_vertical(wb
     assert np.allclose(again.pose, first.pose, atol=1e-3)
     a_first = wb.arm_frame(first.pose)[0] @ first.grasp.rotation()[:, 0]
     assert a_first[2] < -0.999  # vertical in the stance frame
+
+
+def test_a_failed_replan_leaves_the_plan_under_way_running_until_its_end():
+    """reach seed 109: a replan mid-lean found no pose (the torso 8 mm past its bound) and jtp
+    failed with the plan still running. Now the plan under way goes on, the replan is tried
+    again 0.1 s later, and only a plan that ends without a successor fails."""
+    p = JointTrajectoryPlanner(PlannerConfig.flat(whole_body=False, walk_trigger_distance=0.0))
+    _state(p, {**STAND, **ARM_HOME}, 1.0)
+    p.on_grasp(GraspPose.top_down(0.7, 0.0, -0.35), 1.0)
+    plan = p.plan
+    far = GraspPose.top_down(1.3, 0.0, -0.35)  # out of the arm's reach
+    for k in range(4):  # the outlier gate takes the fourth in a row as a real move
+        p.on_grasp(far, 1.01 + 0.01 * k)
+    assert p.grasp.x == pytest.approx(1.3)
+    t = 1.0 + float(plan.times[p.config.plan.policy.waypoints_before_replan])
+    _state(p, {**STAND, **ARM_HOME}, t)
+    out = p.update(t)
+    assert out.event is PlannerEvent.REPLAN_FAILED and p.phase is Phase.APPROACH
+    assert p.plan is plan and p.stats.replan_failures == 1
+    assert p.update(t + 0.05).event is not PlannerEvent.REPLAN_FAILED  # not before 0.1 s
+    assert p.update(t + 0.11).event is PlannerEvent.REPLAN_FAILED
+    end = plan.end_time + 0.01
+    _state(p, {**STAND, **ARM_HOME}, end)
+    p.on_grasp(far, end)  # still seen (else the approach holds for want of poses)
+    assert p.update(end).phase is Phase.FAILED
