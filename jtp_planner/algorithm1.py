@@ -24,12 +24,18 @@ from jtp_planner.kinematics import ArmKinematics, IKResult
 from jtp_planner.squat import SquatConfig, SquatPlan, plan_squat, required_drop
 from jtp_planner.visibility import (
     OptStatus,
-    TorsoFreedom,
     VisibilityConfig,
     VisibilityOptimizer,
     WaypointResult,
 )
-from jtp_planner.whole_body import Stance, TorsoGoal, WholeBody, WholeBodyConfig, WholeBodyError
+from jtp_planner.whole_body import (
+    Stance,
+    TorsoGoal,
+    WholeBody,
+    WholeBodyConfig,
+    WholeBodyError,
+    with_gaze,
+)
 from quadruped_grasp import names
 from quadruped_grasp.grasp_pose import D_MIN_M, GraspPose
 from quadruped_grasp.leg_kinematics import LegGeometry, LegIKError
@@ -184,32 +190,6 @@ def _lean_waypoints(
     return wps, poses, targets
 
 
-def _torso_freedom(ctx: PlanContext, pose: np.ndarray, target_n: np.ndarray) -> TorsoFreedom:
-    """Eq. 22's torso variables at a waypoint whose torso stands at ``pose``."""
-    wb, cfg = ctx.whole_body, ctx.config.whole_body
-
-    def leaned(delta) -> np.ndarray:
-        p = pose.copy()
-        p[5] += delta[0]
-        p[4] += delta[1]
-        return p
-
-    def target(delta):
-        return wb.point_in_arm(leaned(delta), target_n)
-
-    def camera_row(delta):
-        rotation, origin = wb.arm_frame(leaned(delta))
-        return rotation[2].copy(), float(origin[2])
-
-    yaw = (
-        max(-cfg.gaze_torso_yaw, wb.lower[5] - pose[5]),
-        min(cfg.gaze_torso_yaw, wb.upper[5] - pose[5]),
-    )
-    pitch = (max(-cfg.gaze_torso_pitch, wb.lower[4] - pose[4]),
-             min(cfg.gaze_torso_pitch, wb.upper[4] - pose[4]))  # fmt: skip
-    return TorsoFreedom(target, camera_row, (yaw, pitch), cfg.gaze_torso_weight)
-
-
 def make_plan(
     ctx: PlanContext,
     theta_real: np.ndarray,
@@ -329,13 +309,11 @@ def _lean_plan(
     def torso(k: int, res: WaypointResult) -> WaypointResult:
         nonlocal gazed
         leaned, delta = ctx.optimizer.process_with_torso(
-            wps[k], _torso_freedom(ctx, poses[k], target_n), x0=res.theta
+            wps[k], wb.gaze_freedom(poses[k], target_n), x0=res.theta
         )
         if leaned.status is OptStatus.FALLBACK or leaned.angle_after >= res.angle_after:
             return res
-        pose = poses[k].copy()
-        pose[5] += delta[0]
-        pose[4] += delta[1]
+        pose = with_gaze(poses[k], delta)
         try:
             stable = wb.margin(stance, pose, leaned.theta) >= margin_needed
         except LegIKError:

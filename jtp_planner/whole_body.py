@@ -37,6 +37,7 @@ from scipy.optimize import minimize
 
 from jtp_planner.kinematics import ArmKinematics, IKResult
 from jtp_planner.squat import SquatConfig
+from jtp_planner.visibility import TorsoFreedom
 from quadruped_grasp import names
 from quadruped_grasp.grasp_pose import GraspPose, approach_yaw, rot_y, rot_z
 from quadruped_grasp.leg_kinematics import (
@@ -165,6 +166,14 @@ def feasible_grasp(position, rotation) -> tuple[GraspPose, float]:
     roll = math.atan2(local[2, 1], local[1, 1])
     error = math.acos(max(-1.0, min(1.0, float(frame[:, 0] @ a))))
     return GraspPose(float(p[0]), float(p[1]), float(p[2]), roll, yaw, pitch), error
+
+
+def with_gaze(pose, delta) -> np.ndarray:
+    """``pose`` turned by eq. 22's torso variables ``delta`` = (yaw, pitch)."""
+    p = np.array(pose, dtype=float)
+    p[5] += float(delta[0])
+    p[4] += float(delta[1])
+    return p
 
 
 def level_approach(rotation, pitch: float) -> np.ndarray:
@@ -399,6 +408,26 @@ class WholeBody:
         shift = math.hypot(self.upper[0], self.upper[1]) + abs(self.lower[2])
         extent = self._reach + self.kin.geometry.d5 + shift + 0.5 * self.upper[5]
         return float(np.linalg.norm(grasp.position)) < extent
+
+    def gaze_freedom(self, pose, target_n) -> TorsoFreedom:
+        """Eq. 22's torso variables at a waypoint whose torso stands at ``pose``: the target
+        (``target_n``, stance frame) as the arm sees it after the turn, N's height row, the
+        bounds (the config's, within the pose bounds)."""
+        cfg, pose = self.config, np.asarray(pose, dtype=float)
+        target_n = np.asarray(target_n, dtype=float)
+
+        def target(delta):
+            return self.point_in_arm(with_gaze(pose, delta), target_n)
+
+        def camera_row(delta):
+            rotation, origin = self.arm_frame(with_gaze(pose, delta))
+            return rotation[2].copy(), float(origin[2])
+
+        yaw = (max(-cfg.gaze_torso_yaw, self.lower[5] - pose[5]),
+               min(cfg.gaze_torso_yaw, self.upper[5] - pose[5]))  # fmt: skip
+        pitch = (max(-cfg.gaze_torso_pitch, self.lower[4] - pose[4]),
+                 min(cfg.gaze_torso_pitch, self.upper[4] - pose[4]))  # fmt: skip
+        return TorsoFreedom(target, camera_row, (yaw, pitch), cfg.gaze_torso_weight)
 
     def waypoint_poses(self, start, goal, fractions) -> np.ndarray:
         """Eq. 15 for the torso: the pose at each waypoint's time fraction (k, 6)."""

@@ -17,7 +17,6 @@ from jtp_planner.kinematics import ArmKinematics
 from jtp_planner.planner import JointTrajectoryPlanner, PlannerConfig
 from jtp_planner.visibility import (
     OptStatus,
-    TorsoFreedom,
     VisibilityOptimizer,
     _Problem,
     _TorsoProblem,
@@ -192,20 +191,8 @@ def test_a_leaning_robot_stands_up_before_it_walks():
 def test_eq22_torso_gradients_match_finite_differences(wb):
     kin = wb.kin
     pose = np.array([0.05, 0.0, -0.05, 0.0, 0.08, 0.05])
-    target_n = np.array([1.5, 0.2, 0.1])
-
-    def lean(d):
-        p = pose.copy()
-        p[5] += d[0]
-        p[4] += d[1]
-        return p
-
-    freedom = TorsoFreedom(
-        lambda d: wb.point_in_arm(lean(d), target_n),
-        lambda d: (wb.arm_frame(lean(d))[0][2].copy(), float(wb.arm_frame(lean(d))[1][2])),
-        ((-0.15, 0.15), (-0.1, 0.1)),
-        0.02,
-    )
+    freedom = wb.gaze_freedom(pose, [1.5, 0.2, 0.1])
+    assert freedom.bounds == ((-0.15, 0.15), (-0.1, 0.1))
     theta = np.array([0.2, 1.2, -1.8, -0.4, 0.1])
     prob = _Problem(kin.geometry, theta[4], freedom.target(np.zeros(2)), theta[:4], 0.0, 1e-3)
     torso = _TorsoProblem(prob, freedom, z_max=0.5)
@@ -238,16 +225,8 @@ def test_eq22_with_the_torso_brings_in_view_what_the_arm_alone_cannot(wb):
     opt = VisibilityOptimizer(kin)
     a = math.radians(70.0)
     target_n = wb.to_stance(wb.stance(STAND), [0.8 * math.cos(a), 0.8 * math.sin(a), -0.5])
-
-    def lean(d):
-        return np.array([0.0, 0.0, 0.0, 0.0, d[1], d[0]])
-
-    freedom = TorsoFreedom(
-        lambda d: wb.point_in_arm(lean(d), target_n),
-        lambda d: (wb.arm_frame(lean(d))[0][2].copy(), float(wb.arm_frame(lean(d))[1][2])),
-        ((-0.35, 0.35), (-0.1, 0.1)),
-        0.02,
-    )
+    turn = WholeBody(wb.kin, wb.legs, WholeBodyConfig(gaze_torso_yaw=0.35))
+    freedom = turn.gaze_freedom(np.zeros(6), target_n)
     arm = opt.process(HOME, freedom.target(np.zeros(2)))
     assert arm.status is OptStatus.IMPROVED and arm.angle_after > opt.half_angle
     result, delta = opt.process_with_torso(HOME, freedom, x0=arm.theta)
