@@ -1312,6 +1312,7 @@ def main(argv=None) -> int:
             + (f" --workers {args.workers}" if args.workers > 1 else "")
             + (f" --ray {args.ray}" if args.ray else "")
             + f" --distractors {args.distractors}"
+            + (f" --timeout {args.timeout:g}" if args.timeout is not None else "")
             + "".join(f" --param {p}" for p in args.param)
             + "".join(f" --baseline-param {p}" for p in args.baseline_param),
             "distractors": args.distractors,
