@@ -10,7 +10,7 @@ export PYOPENGL_PLATFORM ?= egl
 export PYTHONPATH := $(CURDIR)$(if $(PYTHONPATH),:$(PYTHONPATH))
 PYTEST_ARGS ?=
 
-.PHONY: all install sysdeps demo demo-far demo-controllers test test-all flake-check bench lint format clean
+.PHONY: all install sysdeps demo demo-far demo-reach demo-controllers test test-all flake-check bench lint format clean
 
 all: test
 
@@ -54,6 +54,10 @@ DEMO_FAR_DIR ?= results/demo_far
 DEMO_FAR_SEED ?= 2
 demo-far: install
 	$(PY) -m grasp_eval.scenario_runner run --scenario far --seed $(DEMO_FAR_SEED) --record $(DEMO_FAR_DIR)
+
+# One whole-body reach (issue 18, item 1): the bag 20 cm beyond the squat's reach, the torso leans.
+demo-reach: install
+	$(PY) -m grasp_eval.scenario_runner run --scenario reach --seed 0 --record results/demo_reach
 
 # The controllers alone: stand, squat, arm waypoints, gripper (PID tracking figures).
 demo-controllers: install
