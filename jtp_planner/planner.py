@@ -385,7 +385,11 @@ class JointTrajectoryPlanner:
         self.legs = legs or LegGeometry.from_robot_model(self.kin.robot)
         self.optimizer = VisibilityOptimizer(self.kin, self.config.plan.visibility)
         self.whole_body = WholeBody(
-            self.kin, self.legs, self.config.plan.whole_body, self.config.plan.squat
+            self.kin,
+            self.legs,
+            self.config.plan.whole_body,
+            self.config.plan.squat,
+            self.config.grasp.lift_height,
         )
         self._ctx = PlanContext(
             self.config.plan, self.kin, self.optimizer, self.legs, self.whole_body
@@ -715,9 +719,10 @@ class JointTrajectoryPlanner:
             w.idle_since = None
         return self._out(PlannerEvent.POSE_UPDATED, reason="walk target updated")
 
-    def _stand_up(self, now: float) -> JointTrajectory | None:
-        """A leaning torso back to the stand over its planted feet before a walk (the leg
-        controller refuses cmd_vel until it is done); None when it stands already."""
+    def _stand_up(self, now: float, min_duration: float = 0.5) -> JointTrajectory | None:
+        """A leaning torso back to the stand over its planted feet: before a walk (the leg
+        controller refuses cmd_vel until it is done), or to lift when the arm cannot; None when
+        it stands already."""
         stance = self._stance()
         if stance is None or np.abs(stance.pose).max() < 0.01:
             return None
@@ -727,7 +732,7 @@ class JointTrajectoryPlanner:
             return None
         start = np.array([self.leg_joints[j] for j in LEG_JOINTS])
         goal = np.array([legs[j] for j in LEG_JOINTS])
-        duration = max(0.5, float(np.abs(goal - start).max()) / ARM_MOVE_SPEED)
+        duration = max(min_duration, float(np.abs(goal - start).max()) / ARM_MOVE_SPEED)
         return JointTrajectory(LEG_JOINTS, now, np.array([duration]), goal[None, :])
 
     def _gaze(self, now: float, target_arm: np.ndarray) -> JointTrajectory | None:
@@ -1043,10 +1048,18 @@ class JointTrajectoryPlanner:
             return self._out(PlannerEvent.GRASP_CLOSED, reason="grasp closed")
         arm, failure = self._rise(g.lift_height, g.lift_duration, now)  # eq. 15 here too
         if arm is None:
-            self.phase = Phase.DONE
-            return self._out(
-                PlannerEvent.GRASP_CLOSED, reason=f"grasp closed; lift unreachable ({failure})"
-            )
+            legs = self._stand_up(now, min_duration=g.lift_duration)
+            if legs is None or self._ep.lean is None:
+                self.phase = Phase.DONE
+                return self._out(
+                    PlannerEvent.GRASP_CLOSED, reason=f"grasp closed; lift unreachable ({failure})"
+                )
+            # a lean at the edge of its reach: the torso stands up and lifts the bag with it
+            self.phase = Phase.LIFTING
+            self._ep.lift_end = now + legs.duration
+            return self._out(PlannerEvent.LIFTING, leg_trajectory=legs,
+                             reason=f"grasp closed; the arm cannot lift ({failure}): the torso "
+                             "stands up and lifts")  # fmt: skip
         self.phase = Phase.LIFTING
         self._ep.lift_end = now + g.lift_duration
         return self._out(

@@ -5,7 +5,8 @@ over planted feet -- a shift x, y, the hip height z, roll, pitch, yaw -- is chos
 the arm's IK when a grasp is out of the arm's reach even with the squat:
 
     min  sum_i (P_i / s_i)^2                         (the smallest lean, s: WholeBodyConfig)
-    s.t. the wrist within a2 + a3 - reach_slack of the shoulder   (eq. 14 has a solution)
+    s.t. the wrist within a2 + a3 - reach_slack of the shoulder   (eq. 14 has a solution),
+             at the grasp and lift_height above it (the lift after the grasp)
          r_min <= hypot(X', Y'),  |atan2(Y', X')| <= azimuth_max,  Z' <= z_max   (D, squat.py)
          the approach within max_approach_error of the requested one (a 5-DoF arm reaches
              only approaches in the vertical plane through the target, eq. 13)
@@ -193,8 +194,12 @@ class WholeBody:
         legs: LegGeometry,
         config: WholeBodyConfig | None = None,
         squat: SquatConfig | None = None,
+        lift_height: float = 0.0,
     ):
+        """``lift_height``: the planner's lift after the grasp (m), which the lean must leave
+        within reach too."""
         self.kin = kin
+        self.lift_height = float(lift_height)
         self.legs = legs
         self.config = config or WholeBodyConfig()
         squat = squat or SquatConfig()
@@ -288,9 +293,12 @@ class WholeBody:
         approach = leaned.rotation()[:, 0]
         wrist = p - g.d5 * approach
         reach = math.hypot(math.hypot(wrist[0], wrist[1]), wrist[2] - g.d1)
+        # the lift after the grasp (the tool up lift_height in {O_0}, the same orientation)
+        lifted = math.hypot(math.hypot(wrist[0], wrist[1]), wrist[2] + self.lift_height - g.d1)
         az = math.atan2(p[1], p[0])
         values = [
             self._reach - cfg.reach_slack + relief - reach,
+            self._reach - cfg.reach_slack + relief - lifted,
             math.hypot(p[0], p[1]) - ws.r_min,
             ws.azimuth_max - az,
             ws.azimuth_max + az,
@@ -388,6 +396,12 @@ class WholeBody:
         ik = self.kin.solve_ik(leaned, seed=seed)
         if not ik.ok:
             raise WholeBodyError(f"leaned grasp unreachable ({ik.status.value}): {ik.reason}")
+        if self.lift_height > 0.0:
+            lift = self.kin.solve_ik(leaned.translated(dz=self.lift_height), seed=ik.theta)
+            if not lift.ok:
+                raise WholeBodyError(
+                    f"the lift after the leaned grasp is unreachable: {lift.reason}"
+                )
         try:
             legs = self.legs_at(stance, pose)
         except LegIKError as exc:

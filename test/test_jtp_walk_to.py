@@ -124,9 +124,9 @@ def test_a_near_target_is_grasped_without_walking_and_a_far_pose_walks():
     _state(far, 1.0)
     out = far.on_grasp(GraspPose.top_down(1.5, 0.0, -0.6), 1.0)
     assert far.phase is Phase.WALK and out.event is PlannerEvent.WALKING
-    lean = JointTrajectoryPlanner()  # 1.7 m: beyond the walk trigger, the lean reaches it
+    lean = JointTrajectoryPlanner()  # 1.65 m: beyond the walk trigger, the lean reaches it
     _state(lean, 1.0)
-    out = lean.on_grasp(GraspPose.top_down(1.2, 0.0, -0.6), 1.0)
+    out = lean.on_grasp(GraspPose.top_down(1.15, 0.0, -0.6), 1.0)
     assert lean.phase is Phase.APPROACH and lean.stats.leans == 1 and lean.stats.walks == 0
 
 

@@ -31,11 +31,12 @@ from sim_bridge.scenarios import BAG_HALF_HEIGHT, REACH_RANGE_M, SQUAT_REACH_M
 
 STAND = standing_joint_positions()
 HOME = np.array([ARM_HOME[j] for j in names.ARM_JOINTS])
+LIFT = PlannerConfig().grasp.lift_height
 
 
 @pytest.fixture(scope="module")
 def wb():
-    return WholeBody(ArmKinematics(), default_leg_geometry())
+    return WholeBody(ArmKinematics(), default_leg_geometry(), lift_height=LIFT)
 
 
 def bag_grasp(distance: float, lateral: float = 0.0) -> GraspPose:
@@ -100,7 +101,7 @@ def test_a_lean_beyond_the_bounds_or_the_stability_margin_is_refused(wb):
     with pytest.raises(WholeBodyError):
         wb.solve(stance, bag_grasp(REACH_RANGE_M[1] + 0.25), HOME)
     # the support polygon is 0.40 m wide: no pose keeps the centre of mass 0.35 m inside it
-    strict = WholeBody(wb.kin, wb.legs, WholeBodyConfig(stability_margin=0.35))
+    strict = WholeBody(wb.kin, wb.legs, WholeBodyConfig(stability_margin=0.35), lift_height=LIFT)
     with pytest.raises(WholeBodyError):
         strict.solve(stance, bag_grasp(REACH_RANGE_M[0]), HOME)
 
@@ -112,7 +113,9 @@ def test_the_stability_margin_shapes_the_lean(wb):
     stance = wb.stance(STAND)
     loose = wb.solve(stance, grasp, HOME)
     assert abs(loose.pose[5]) > 0.1  # the yaw does the work
-    tight = WholeBody(wb.kin, wb.legs, WholeBodyConfig(stability_margin=loose.margin + 0.01))
+    tight = WholeBody(
+        wb.kin, wb.legs, WholeBodyConfig(stability_margin=loose.margin + 0.01), lift_height=LIFT
+    )
     goal = tight.solve(stance, grasp, HOME)
     assert goal.margin >= loose.margin + 0.01 - 1e-3
     assert goal.pose[1] < loose.pose[1] - 0.005  # shifted to the right, away from the arm
@@ -318,3 +321,44 @@ def test_a_failed_replan_leaves_the_plan_under_way_running_until_its_end():
     _state(p, {**STAND, **ARM_HOME}, end)
     p.on_grasp(far, end)  # still seen (else the approach holds for want of poses)
     assert p.update(end).phase is Phase.FAILED
+
+
+def test_a_lean_leaves_the_lift_after_the_grasp_within_reach(wb):
+    """far seed 2 (the bag 1.74 m away, 25 deg aside): a lean reached the bag, closed the jaw
+    and could not lift (the tool 0.2 m up was out of the stretched arm's reach). The lift is
+    now a constraint: every lean's lift is reachable, and a bag only the grasp could reach is
+    walked to instead."""
+    stance = wb.stance(STAND)
+    for distance in np.linspace(*REACH_RANGE_M, 3):
+        goal = wb.solve(stance, bag_grasp(distance), HOME)
+        assert wb.kin.solve_ik(goal.grasp.translated(dz=LIFT), goal.ik.theta).ok
+    beyond = bag_grasp(1.72)
+    WholeBody(wb.kin, wb.legs).solve(stance, beyond, HOME)  # the grasp alone: a lean reaches
+    with pytest.raises(WholeBodyError):  # the lift too, with the same 3 cm of slack: none
+        wb.solve(stance, beyond, HOME)
+    a = math.radians(25.0)
+    with pytest.raises(WholeBodyError):  # far seed 2: walked to
+        wb.solve(stance, bag_grasp(1.74 * math.cos(a), 1.74 * math.sin(a)), HOME)
+
+
+def test_when_the_arm_cannot_lift_a_leaning_torso_stands_up_and_lifts_the_bag():
+    """The arm's lift out of reach at the end of a lean (the bag farther than the plan was
+    made for): the torso stands up over its feet with the arm held, and the tool rises with
+    it -- more than the 10 cm a lift needs."""
+    p = JointTrajectoryPlanner()
+    _state(p, {**STAND, **ARM_HOME}, 1.0)
+    p.on_grasp(bag_grasp(REACH_RANGE_M[1]), 1.0)
+    plan, wb = p.plan, p.whole_body
+    legs = dict(zip(names.LEG_JOINTS, plan.torso.legs[-1], strict=True))
+    arm = dict(zip(names.ARM_JOINTS, plan.goal, strict=True))
+    _state(p, {**STAND, **legs, **arm}, 10.0)
+    p._rise = lambda *a: (None, "out of reach (forced)")
+    out = p._start_lift(10.0)
+    assert p.phase is Phase.LIFTING and out.leg_trajectory is not None
+    assert out.arm_trajectory is None  # the arm holds its joints
+    stood = dict(zip(names.LEG_JOINTS, out.leg_trajectory.positions[-1], strict=True))
+    stance = wb.stance({**STAND, **legs})
+    tool = p.kin.tool_point(plan.goal)
+    before = wb.to_stance(stance, tool)
+    after = wb.to_stance(wb.stance({**STAND, **stood}), tool)
+    assert after[2] - before[2] > 0.1
