@@ -846,7 +846,8 @@ def run_episode(
 def _run_args(scenario: str, seed: int, args: argparse.Namespace) -> list[str]:
     """``grasp_scenario run`` arguments of one episode of a batch (domain and output aside)."""
     cmd = ["--scenario", scenario, "--seed", str(seed), "--mode", args.mode,
-           "--timeout", str(episode_timeout(scenario, args.timeout))]  # fmt: skip
+           "--timeout", str(episode_timeout(scenario, args.timeout)),
+           "--distractors", str(args.distractors)]  # fmt: skip
     if args.gdc_restart is not None:
         cmd += ["--gdc-restart", str(args.gdc_restart)]
     if args.drop_frames:

@@ -17,7 +17,7 @@ from grasp_eval.distributed import ray_available
 
 def _args(**kw) -> argparse.Namespace:
     base = dict(mode="lockstep", timeout=45.0, domain=None, gdc_restart=None, drop_frames=0.0,
-                hide_target=None, param=[])  # fmt: skip
+                hide_target=None, param=[], distractors=0)  # fmt: skip
     return argparse.Namespace(**{**base, **kw})
 
 
@@ -47,12 +47,18 @@ def test_workers_merge_in_episode_order_and_report_a_dead_worker(monkeypatch, tm
 
 def test_worker_command_carries_the_episode_and_its_faults(tmp_path):
     args = _args(
-        gdc_restart=0.5, drop_frames=0.2, hide_target=[1.0, 2.0], param=["gdc:d_min:=0.25"]
+        gdc_restart=0.5,
+        drop_frames=0.2,
+        hide_target=[1.0, 2.0],
+        param=["gdc:d_min:=0.25"],
+        distractors=2,
     )
     cmd = sr._worker_command("dts", 7, args, 101, tmp_path / "r.json")
     text = " ".join(cmd)
+    # --distractors: without it a worker's `run` had none while the bench's JSON said 2
     for part in ("run --scenario dts --seed 7", "--domain 101", "--gdc-restart 0.5",
-                 "--drop-frames 0.2", "--hide-target 1.0 2.0", "--param gdc:d_min:=0.25"):  # fmt: skip
+                 "--drop-frames 0.2", "--hide-target 1.0 2.0", "--param gdc:d_min:=0.25",
+                 "--distractors 2"):  # fmt: skip
         assert part in text
 
 
@@ -65,7 +71,7 @@ def test_two_workers_give_the_serial_batch(tmp_path):
     def batch(*how: str) -> dict:
         out = tmp_path / f"batch_{'_'.join(how)}.json"
         code = sr.main(["batch", "--scenario", "static", "--episodes", "2", "--seed", "3",
-                        *how, "--timeout", "20", "--json", str(out)])  # fmt: skip
+                        *how, "--timeout", "20", "--distractors", "1", "--json", str(out)])  # fmt: skip
         assert code == 0
         return json.loads(out.read_text())
 
