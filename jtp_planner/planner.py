@@ -47,7 +47,12 @@ d >= d_min, steps 14-19 follow the plan and close the jaw at k = n. Replanning: 
 ``ReplanPolicy.waypoints_before_replan`` waypoints of the current plan have been passed, a new
 plan with the same number of waypoints is made from the measured joints and the latest grasp.
 Squat (squat.py): a target below the dexterous workspace also gets a leg trajectory on the
-arm's time stamps, and the arm plans for the target as it will be seen after the squat.
+arm's time stamps, and the arm plans for the target as it will be seen after the squat. Lean
+(whole_body.py, issue 18): a grasp the arm cannot reach even with the squat gets the torso's
+pose over planted feet and a leg trajectory with per-leg IK at every waypoint; the approach goes
+on leaning; a failed replan leaves the plan under way running (``replan_failed``) until its end;
+the estimator fits in the stance frame; a leaning torso stands up before a walk and, when the
+arm cannot lift, to lift.
 
 Config: ``PlannerConfig`` groups ``plan`` (Algorithm 1), ``target`` (the estimator), ``grasp``
 (closing to search) and ``hold``; the ROS parameters keep flat names (``max_attempts``, not
