@@ -143,7 +143,29 @@ class VisibilityStats:
             )
 
 
-class _Problem:
+class _Evaluated:
+    """What SLSQP asks of a problem whose ``_eval(x)`` fills ``_f, _df, _g, _dg, _cos`` at x
+    (one evaluation for all of them: SLSQP asks for each at the same x)."""
+
+    def fun_and_grad(self, x):
+        self._eval(x)
+        return self._f, self._df
+
+    def cons(self, x):
+        self._eval(x)
+        return self._g
+
+    def cons_jac(self, x):
+        self._eval(x)
+        return self._dg
+
+    def angle(self, x) -> float:
+        """Eq. 16 at x (rad)."""
+        self._eval(np.asarray(x, dtype=float))
+        return math.acos(max(-1.0, min(1.0, self._cos)))
+
+
+class _Problem(_Evaluated):
     """Eq. 22 for one waypoint: cost, constraint and their closed-form gradients (eq. 19-21).
 
     SLSQP asks for f, df, g and dg at the same x; one evaluation fills a cache for all four.
@@ -233,26 +255,13 @@ class _Problem:
         self.z_max = float(z_max)
         self._key = None
 
-    def fun_and_grad(self, x):
-        self._eval(x)
-        return self._f, self._df
+    def set_target(self, target) -> None:
+        self.target = (float(target[0]), float(target[1]), float(target[2]))
+        self._key = None
 
     def fun(self, x):
         self._eval(x)
         return self._f
-
-    def cons(self, x):
-        self._eval(x)
-        return self._g
-
-    def cons_jac(self, x):
-        self._eval(x)
-        return self._dg
-
-    def angle(self, x) -> float:
-        """Eq. 16 at x (rad)."""
-        self._eval(np.asarray(x, dtype=float))
-        return math.acos(max(-1.0, min(1.0, self._cos)))
 
     def camera_z(self, x) -> float:
         self._eval(np.asarray(x, dtype=float))
@@ -273,7 +282,7 @@ class TorsoFreedom:
     weight: float  # proximity weight on delta (per rad^2)
 
 
-class _TorsoProblem:
+class _TorsoProblem(_Evaluated):
     """Eq. 22 over (theta_1..4, delta yaw, delta pitch): the arm part from ``_Problem`` (its
     closed-form gradients), the torso part by central differences of the target and of N's
     height row (both cheap 3-vectors)."""
@@ -288,8 +297,7 @@ class _TorsoProblem:
             return
         prob, fr, h = self.prob, self.freedom, self.h
         delta = np.asarray(x[4:6], dtype=float)
-        prob.target = tuple(float(v) for v in fr.target(delta))
-        prob._key = None
+        prob.set_target(fr.target(delta))
         prob._eval(np.ascontiguousarray(x[:4], dtype=float))
         row, tz = fr.camera_row(delta)
         c, dc = np.asarray(prob._c), np.asarray(prob._dc)
@@ -308,23 +316,8 @@ class _TorsoProblem:
         self._f = prob._f + 0.5 * fr.weight * float(delta @ delta)
         self._df, self._dg = df, dg
         self._g = self.z_max - (float(row @ c) + tz)
+        self._cos = prob._cos
         self._key = key
-
-    def fun_and_grad(self, x):
-        self._eval(x)
-        return self._f, self._df
-
-    def cons(self, x):
-        self._eval(x)
-        return self._g
-
-    def cons_jac(self, x):
-        self._eval(x)
-        return self._dg
-
-    def angle(self, x) -> float:
-        self._eval(np.asarray(x, dtype=float))
-        return math.acos(max(-1.0, min(1.0, self.prob._cos)))
 
 
 class VisibilityOptimizer:
@@ -422,25 +415,8 @@ class VisibilityOptimizer:
         if torso.cons(start) < 0.0:
             start = np.clip(np.concatenate([ref, zero]), lo, hi)
         unchanged = (WaypointResult(theta_ref.copy(), OptStatus.FALLBACK, before, before), zero)
-        try:
-            res = minimize(
-                torso.fun_and_grad,
-                start,
-                jac=True,
-                method="SLSQP",
-                bounds=bounds,
-                constraints=({"type": "ineq", "fun": torso.cons, "jac": torso.cons_jac},),
-                options={"maxiter": cfg.max_iter, "ftol": cfg.ftol},
-            )
-        except (ValueError, ArithmeticError):
-            return unchanged
-        x = np.asarray(res.x, dtype=float)
-        if not (
-            np.all(np.isfinite(x))
-            and np.all(x >= lo - 1e-9)
-            and np.all(x <= hi + 1e-9)
-            and torso.cons(x) >= -cfg.z_tol
-        ):
+        x, nit, message = self._slsqp(torso, start, bounds)
+        if x is None:
             return unchanged
         after = torso.angle(x)
         if after >= before:
@@ -448,7 +424,7 @@ class VisibilityOptimizer:
         theta = theta_ref.copy()
         theta[:4] = np.clip(x[:4], lo[:4], hi[:4])
         status = OptStatus.OPTIMISED if after <= self.half_angle else OptStatus.IMPROVED
-        result = WaypointResult(theta, status, before, after, int(res.nit), str(res.message))
+        result = WaypointResult(theta, status, before, after, nit, message)
         return result, np.clip(x[4:], lo[4:], hi[4:])
 
     def _restart_points(self, prob: _Problem, theta_ref) -> np.ndarray:
@@ -461,10 +437,11 @@ class VisibilityOptimizer:
         angles = view_angle(self.kin, cand, np.asarray(prob.target))
         return cand[np.argsort(angles)[: self.config.restarts], :4]
 
-    def _run(self, prob: _Problem, theta_ref, start, before: float) -> WaypointResult:
-        """One SLSQP run of eq. 22 from ``start``; the checks that decide its status."""
-        cfg, g = self.config, self.kin.geometry
-        analytic = cfg.gradient == "analytic"
+    def _slsqp(self, prob, start, bounds, analytic: bool = True):
+        """One SLSQP run of eq. 22 on ``prob`` (the arm's problem or the one with the torso)
+        from ``start``: (x, iterations, message), x None when SLSQP raised or ended outside
+        ``bounds`` or eq. 18."""
+        cfg = self.config
         cons = {"type": "ineq", "fun": prob.cons}
         if analytic:
             cons["jac"] = prob.cons_jac
@@ -474,29 +451,31 @@ class VisibilityOptimizer:
                 start,
                 jac=True if analytic else None,
                 method="SLSQP",
-                bounds=self._bounds,
+                bounds=bounds,
                 constraints=(cons,),
                 options={"maxiter": cfg.max_iter, "ftol": cfg.ftol},
             )
         except (ValueError, ArithmeticError) as exc:  # scipy raises on a degenerate problem
-            return WaypointResult(
-                theta_ref.copy(), OptStatus.FALLBACK, before, before, 0, f"SLSQP error: {exc}"
-            )
+            return None, 0, f"SLSQP error: {exc}"
         x = np.asarray(res.x, dtype=float)
+        lo, hi = np.array([b[0] for b in bounds]), np.array([b[1] for b in bounds])
         feasible = (
             np.all(np.isfinite(x))
-            and np.all(x >= g.lower[:4] - 1e-9)
-            and np.all(x <= g.upper[:4] + 1e-9)
+            and np.all(x >= lo - 1e-9)
+            and np.all(x <= hi + 1e-9)
             and prob.cons(x) >= -cfg.z_tol
         )
         if not feasible:
+            return None, int(res.nit), "infeasible: " + str(res.message)
+        return x, int(res.nit), str(res.message)
+
+    def _run(self, prob: _Problem, theta_ref, start, before: float) -> WaypointResult:
+        """One SLSQP run of eq. 22 from ``start``; the checks that decide its status."""
+        g = self.kin.geometry
+        x, nit, message = self._slsqp(prob, start, self._bounds, self.config.gradient == "analytic")
+        if x is None:
             return WaypointResult(
-                theta_ref.copy(),
-                OptStatus.FALLBACK,
-                before,
-                before,
-                int(res.nit),
-                "infeasible: " + str(res.message),
+                theta_ref.copy(), OptStatus.FALLBACK, before, before, nit, message
             )
         after = prob.angle(x)
         if after >= before and before > self.half_angle:
@@ -505,10 +484,10 @@ class VisibilityOptimizer:
                 OptStatus.FALLBACK,
                 before,
                 before,
-                int(res.nit),
-                "no improvement: " + str(res.message),
+                nit,
+                "no improvement: " + message,
             )
         theta = theta_ref.copy()
         theta[:4] = np.clip(x, g.lower[:4], g.upper[:4])
         status = OptStatus.OPTIMISED if after <= self.half_angle else OptStatus.IMPROVED
-        return WaypointResult(theta, status, before, after, int(res.nit), str(res.message))
+        return WaypointResult(theta, status, before, after, nit, message)
