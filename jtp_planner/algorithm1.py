@@ -29,6 +29,7 @@ from jtp_planner.visibility import (
     WaypointResult,
 )
 from jtp_planner.whole_body import (
+    MARGIN_TOL,
     Stance,
     TorsoGoal,
     WholeBody,
@@ -99,9 +100,6 @@ class TorsoPlan:
     legs: np.ndarray  # (alpha, 12), names.LEG_JOINTS order
     margins: np.ndarray  # (alpha,) m
     gazed: int = 0  # waypoints where eq. 22 turned the torso
-
-    def leg_waypoints(self) -> np.ndarray:
-        return self.legs
 
 
 class PlanningError(Exception):
@@ -178,16 +176,17 @@ def _lean_waypoints(
     goal: TorsoGoal,
     theta_real: np.ndarray,
     grasp: GraspPose,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Eq. 15 for arm and torso together: (arm waypoints, torso poses, targets in each
-    waypoint's {O_0}). The torso reaches its k-th pose with the arm's k-th waypoint."""
+    waypoint's {O_0}, the target in the stance frame). The torso reaches its k-th pose with
+    the arm's k-th waypoint."""
     wb = ctx.whole_body
     wps = interpolate_joints(theta_real, goal.ik.theta, ctx.config.policy.alpha)
     frac = np.arange(1, len(wps) + 1) / len(wps)
     poses = wb.waypoint_poses(stance.pose, goal.pose, frac)
     target_n = wb.to_stance(stance, grasp.position)
     targets = np.array([wb.point_in_arm(p, target_n) for p in poses])
-    return wps, poses, targets
+    return wps, poses, targets, target_n
 
 
 def make_plan(
@@ -299,10 +298,9 @@ def _lean_plan(
     torso's yaw and pitch where the arm alone loses the target, per-leg IK and the stability
     check at every waypoint, times under the joint speed limit for arm and legs."""
     cfg, wb = ctx.config, ctx.whole_body
-    margin_needed = cfg.whole_body.stability_margin - 1e-3
+    margin_needed = cfg.whole_body.stability_margin - MARGIN_TOL
     stance, goal = solve_lean(ctx, grasp, theta_real, leg_joints, warm, why)
-    wps, poses, targets = _lean_waypoints(ctx, stance, goal, theta_real, grasp)
-    target_n = wb.to_stance(stance, grasp.position)
+    wps, poses, targets, target_n = _lean_waypoints(ctx, stance, goal, theta_real, grasp)
     distances = np.linalg.norm(ctx.kin.tool_point(wps) - targets, axis=1)
     gazed = 0
 

@@ -1088,9 +1088,7 @@ class JointTrajectoryPlanner:
                 self.stats.leans += 1
             self._ep.lean = plan.torso.goal.pose
             self.stats.torso_gazes += plan.torso.gazed
-            legs = JointTrajectory(
-                LEG_JOINTS, plan.start_time, plan.times.copy(), plan.torso.leg_waypoints()
-            )
+            legs = JointTrajectory(LEG_JOINTS, plan.start_time, plan.times.copy(), plan.torso.legs)
         elif plan.squat is not None and self.leg_joints is not None:
             legs = JointTrajectory(
                 LEG_JOINTS,

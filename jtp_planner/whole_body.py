@@ -55,7 +55,8 @@ from quadruped_grasp.params import param
 from quadruped_grasp.robot_model import NOMINAL_TORSO_HEIGHT, standing_joint_positions
 
 LEG_JOINT_MARGIN = 0.05  # rad: every leg joint this far inside its limits at a planned pose
-POSE_NAMES = ("x", "y", "z", "roll", "pitch", "yaw")
+FEASIBLE_TOL = 1e-4  # a lean's constraints may end this far below 0 (SLSQP's own tolerance)
+MARGIN_TOL = 1e-3  # m a planned pose's stability margin may fall short of stability_margin
 REACH_RELIEF = 0.01  # m of reach_slack a replan's earlier goal may use before it is re-solved
 
 
@@ -341,7 +342,7 @@ class WholeBody:
             # (hysteresis: its reach may use REACH_RELIEF of the slack, so a target that moves
             # by millimetres does not move the torso's goal)
             warm = np.clip(np.asarray(warm, dtype=float), self.lower, self.upper)
-            if self._constraints(stance, grasp, warm, arm, REACH_RELIEF).min() >= -1e-4:
+            if self._constraints(stance, grasp, warm, arm, REACH_RELIEF).min() >= -FEASIBLE_TOL:
                 return self.goal(stance, grasp, warm, seed, raise_unstable=retry)
         starts = [np.clip(now if warm is None else warm, self.lower, self.upper)]
         # a second start leaning towards the target: SLSQP from the stand can stall at its
@@ -363,8 +364,7 @@ class WholeBody:
                 cache[key] = self._constraints(stance, grasp, x, arm)
             return cache[key]
 
-        best: tuple[float, np.ndarray] | None = None
-        for x0 in starts:
+        for x0 in starts:  # the first start that succeeds (the warm one, when given)
             res = minimize(
                 lambda x: float(np.sum((x / scales) ** 2)),
                 x0,
@@ -375,17 +375,12 @@ class WholeBody:
                 options={"maxiter": max_iter, "ftol": 1e-6},
             )
             x = np.clip(np.asarray(res.x, dtype=float), self.lower, self.upper)
-            if np.all(np.isfinite(x)) and cons(x).min() >= -1e-4:
-                cost = float(np.sum((x / scales) ** 2))
-                if best is None or cost < best[0]:
-                    best = (cost, x)
-                break  # the first start that succeeds (the warm one, when given)
-        if best is None:
-            raise WholeBodyError(
-                "no torso pose within the bounds brings the grasp into the arm's reach with the "
-                f"robot stable (grasp at {np.round(grasp.position, 3).tolist()} in {{O_0}})"
-            )
-        return self.goal(stance, grasp, best[1], seed, raise_unstable=retry)
+            if np.all(np.isfinite(x)) and cons(x).min() >= -FEASIBLE_TOL:
+                return self.goal(stance, grasp, x, seed, raise_unstable=retry)
+        raise WholeBodyError(
+            "no torso pose within the bounds brings the grasp into the arm's reach with the "
+            f"robot stable (grasp at {np.round(grasp.position, 3).tolist()} in {{O_0}})"
+        )
 
     def goal(
         self, stance: Stance, grasp: GraspPose, pose, seed, raise_unstable: bool = False
@@ -407,7 +402,7 @@ class WholeBody:
         except LegIKError as exc:
             raise WholeBodyError(f"torso pose out of the legs' reach: {exc}") from None
         margin = self.margin(stance, pose, ik.theta, legs)
-        if margin < self.config.stability_margin - 1e-3:
+        if margin < self.config.stability_margin - MARGIN_TOL:
             if raise_unstable:
                 raise _Unstable(pose, ik.theta)
             raise WholeBodyError(
