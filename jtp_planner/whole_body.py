@@ -19,7 +19,8 @@ base_link pose in the *stance frame* N: the frame the robot stands in (level, at
 height, over the feet's standing places), found from the feet (``base_motion_from_feet``), so
 that a plan made after part of the lean (a replan) aims at the same goal. Each torso pose gets
 its own per-leg IK (``quadruped_grasp.leg_kinematics.legs_for_feet``, the one leg IK); static
-stability is the same ``support_margin`` the crawl keeps.
+stability is the same support-polygon margin the crawl keeps (``support_polygon``, made once
+per stance).
 
 Along a plan the torso moves from its present pose to the goal on the arm's time stamps (eq. 15
 in pose coordinates). Waypoints that lose the target get eq. 22 with two torso variables more
@@ -47,9 +48,10 @@ from quadruped_grasp.leg_kinematics import (
     base_motion_from_feet,
     feet_in_base,
     legs_for_feet,
+    polygon_margin,
     rotation_rpy,
     rpy_from_rotation,
-    support_margin,
+    support_polygon,
 )
 from quadruped_grasp.params import param
 from quadruped_grasp.robot_model import NOMINAL_TORSO_HEIGHT, standing_joint_positions
@@ -127,6 +129,7 @@ class Stance:
     rotation: np.ndarray  # R_NB
     translation: np.ndarray  # t_NB
     feet: dict[str, np.ndarray]  # foot centres in N
+    support: tuple = ()  # their support polygon (leg_kinematics.support_polygon), made once
 
     @property
     def pose(self) -> np.ndarray:
@@ -227,9 +230,9 @@ class WholeBody:
         """Where the present base stands in N, from the leg joints (feet planted)."""
         feet = feet_in_base(self.legs, leg_joints)
         rotation, translation = base_motion_from_feet(self._stand_feet, feet)
-        return Stance(
-            rotation, translation, {k: rotation @ f + translation for k, f in feet.items()}
-        )
+        planted = {k: rotation @ f + translation for k, f in feet.items()}
+        polygon = support_polygon(np.array([f[:2] for f in planted.values()]))
+        return Stance(rotation, translation, planted, polygon)
 
     def arm_frame(self, pose) -> tuple[np.ndarray, np.ndarray]:
         """(R_NA, t_NA): the arm base frame {O_0} in N at torso pose ``pose``."""
@@ -274,8 +277,7 @@ class WholeBody:
         com = pin.centerOfMass(robot.model, self._data, robot.q_from_joints({**legs, **arm}))
         rotation, shift = pose_transform(pose)
         com_n = rotation @ com + shift
-        feet = np.array([f[:2] for f in stance.feet.values()])
-        return support_margin(feet, com_n[:2])
+        return polygon_margin(stance.support, com_n[:2])  # the polygon of this stance's feet
 
     def check_leg_limits(self, legs: dict[str, float]) -> float:
         """The smallest distance (rad) of a leg joint inside its limits (negative: outside)."""

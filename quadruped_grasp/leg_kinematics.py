@@ -264,21 +264,31 @@ def base_motion_from_feet(feet_then: Mapping[str, np.ndarray], feet_now: Mapping
     return rotation, cb - rotation @ ca
 
 
-def support_margin(feet_xy: np.ndarray, point_xy) -> float:
-    """Signed distance (m) from ``point_xy`` to the edges of the convex support polygon of the
-    feet (N, 2): positive inside, negative outside. Static stability asks the centre of mass's
-    ground projection to be inside with a margin."""
+def support_polygon(feet_xy: np.ndarray) -> tuple[tuple[np.ndarray, np.ndarray], ...]:
+    """The convex support polygon of the feet (N, 2) as its edges: (a corner, the edge's
+    inward unit normal) each, counter-clockwise (for ``polygon_margin``)."""
     pts = np.asarray(feet_xy, dtype=float)
     c = pts.mean(axis=0)
     order = np.argsort(np.arctan2(pts[:, 1] - c[1], pts[:, 0] - c[0]))
     hull = pts[order]  # four feet round the body: convex, counter-clockwise
-    p = np.asarray(point_xy, dtype=float)
-    margins = []
+    edges = []
     for a, b in zip(hull, np.roll(hull, -1, axis=0), strict=True):
         edge = b - a
-        normal = np.array([-edge[1], edge[0]]) / np.linalg.norm(edge)  # inward for CCW
-        margins.append(float(normal @ (p - a)))
-    return min(margins)
+        edges.append((a, np.array([-edge[1], edge[0]]) / np.linalg.norm(edge)))  # inward: CCW
+    return tuple(edges)
+
+
+def polygon_margin(polygon, point_xy) -> float:
+    """Signed distance (m) from ``point_xy`` to the edges of a ``support_polygon``."""
+    p = np.asarray(point_xy, dtype=float)
+    return min(float(normal @ (p - a)) for a, normal in polygon)
+
+
+def support_margin(feet_xy: np.ndarray, point_xy) -> float:
+    """Signed distance (m) from ``point_xy`` to the edges of the convex support polygon of the
+    feet (N, 2): positive inside, negative outside. Static stability asks the centre of mass's
+    ground projection to be inside with a margin."""
+    return polygon_margin(support_polygon(feet_xy), point_xy)
 
 
 def static_margin(
