@@ -195,6 +195,16 @@ def base_path_length(xy: np.ndarray, rate_hz: float, window_s: float = 6.0) -> f
     return float(np.linalg.norm(np.diff(smooth, axis=0), axis=1).sum())
 
 
+# What one real-time graph uses on the development machine (README "Real time": 1.2-1.9 cores)
+REALTIME_CORES_PER_EPISODE = 2
+
+
+def realtime_workers_crowd(workers: int, cpus: int | None = None) -> bool:
+    """Would ``workers`` real-time episodes at once share cores (and so slow each other)?"""
+    cpus = os.cpu_count() if cpus is None else cpus
+    return workers * REALTIME_CORES_PER_EPISODE > (cpus or 1)
+
+
 def episode_timeout(scenario: str, timeout: float | None) -> float:
     if timeout is not None:
         return timeout
@@ -906,6 +916,17 @@ def _worker_command(
     return episode_command(_run_args(scenario, seed, args), domain, out)
 
 
+def keep_failed(results: list[EpisodeResult], out_dir: Path) -> list[Path]:
+    """Each failed episode's record under ``out_dir/<scenario>_<seed>/``: ``episode.json`` (its
+    trace, phases and every node's last diagnostics) and ``trajectory.png``. A real-time
+    failure cannot be replayed (the same seed runs differently), so a bench keeps its evidence."""
+    written: list[Path] = []
+    for r in results:
+        if not r.success:
+            written += write_episode(r, Path(out_dir) / f"{r.scenario}_{r.seed}")
+    return written
+
+
 def _result_from_dict(data: dict) -> EpisodeResult:
     data = dict(data, final_grasp_offset_m=tuple(data["final_grasp_offset_m"]))
     return EpisodeResult(**data)
@@ -1141,6 +1162,10 @@ def main(argv=None) -> int:
         p.add_argument("--scenario", choices=episodes, default="dts")
     bench.add_argument("--scenarios", default="static,dts,dbs,dtbs",
                        help="comma-separated (the paper's four; far,far-dtbs: walking)")  # fmt: skip
+    for p in (batch, bench):
+        p.add_argument("--keep-failed", type=Path, metavar="DIR",
+                       help="write each failed episode's record (episode.json: trace, phases, "
+                       "diagnostics; trajectory.png) to DIR/<scenario>_<seed>/")  # fmt: skip
     for p in (run, batch, bench):
         p.add_argument("--seed", type=int, default=0)
         p.add_argument("--mode", choices=("lockstep", "realtime"), default="lockstep")
@@ -1263,30 +1288,41 @@ def main(argv=None) -> int:
 
     if args.workers < 1:
         parser.error("--workers must be >= 1")
+    if args.mode == "realtime" and args.workers > 1 and realtime_workers_crowd(args.workers):
+        parser.error(
+            f"--mode realtime --workers {args.workers}: a real-time graph needs about "
+            f"{REALTIME_CORES_PER_EPISODE} cores and this machine has {os.cpu_count()}; episodes "
+            "side by side would measure each other (run them one at a time, or on Ray with "
+            "--ray-cpus 2)"
+        )
 
     if args.ray and args.workers > 1:
         parser.error("--ray and --workers: Ray schedules the episodes (give --ray-cpus)")
     if args.ray_cpus <= 0:
         parser.error("--ray-cpus must be > 0")
 
-    def run_one_batch(scenario: str, extra: tuple[str, ...] = ()) -> dict:
+    def run_one_batch(scenario: str, extra: tuple[str, ...] = (), label: str = "") -> dict:
         batch_args = argparse.Namespace(**{**vars(args), "param": [*args.param, *extra]})
+        seeds = [(scenario, args.seed + i) for i in range(args.episodes)]
         if args.ray:
-            return summarise(
-                run_ray([(scenario, args.seed + i) for i in range(args.episodes)], batch_args)
-            )
-        if args.workers > 1:
-            seeds = [(scenario, args.seed + i) for i in range(args.episodes)]
-            return summarise(run_parallel(seeds, batch_args, args.workers))
-        results = []
-        for i in range(args.episodes):
-            r = run_episode(
-                scenario, args.seed + i, episode_timeout(scenario, args.timeout), mode=args.mode,
-                faults=faults,
-                extra_params=params + tuple(extra), domain=args.domain,
-            )  # fmt: skip
-            _print(r)
-            results.append(r)
+            results = run_ray(seeds, batch_args)
+        elif args.workers > 1:
+            results = run_parallel(seeds, batch_args, args.workers)
+        else:
+            results = []
+            for name, seed in seeds:
+                r = run_episode(
+                    name, seed, episode_timeout(name, args.timeout), mode=args.mode,
+                    faults=faults,
+                    extra_params=params + tuple(extra), domain=args.domain,
+                )  # fmt: skip
+                _print(r)
+                results.append(r)
+        if args.keep_failed is not None:
+            for path in keep_failed(
+                results, args.keep_failed / label if label else args.keep_failed
+            ):
+                print(f"kept: {path}")
         return summarise(results)
 
     def run_batch(scenario: str) -> dict:
@@ -1294,7 +1330,7 @@ def main(argv=None) -> int:
         parameters beside it (``baseline``: its summary; the differences with their CIs)."""
         out = run_one_batch(scenario)
         if args.command == "bench" and args.baseline_param:
-            base = run_one_batch(scenario, tuple(args.baseline_param))
+            base = run_one_batch(scenario, tuple(args.baseline_param), label="baseline")
             out["baseline"] = {"params": list(args.baseline_param), **base}
             out["versus_baseline"] = compare_batches(out, base)
         return out

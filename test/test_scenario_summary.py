@@ -98,3 +98,40 @@ def test_the_base_path_averages_the_crawls_sway_out():
     assert raw > 2.5
     assert abs(base_path_length(xy, 50.0) - 1.5) < 0.1
     assert base_path_length(np.zeros((100, 2)), 50.0) == 0.0
+
+
+def test_realtime_bench_refuses_workers_that_would_share_cores(monkeypatch, capsys):
+    """Real-time episodes side by side on too few cores measure each other: refused up front,
+    before any graph starts; lockstep (load changes only its wall time) is not refused."""
+    from grasp_eval import scenario_runner
+
+    assert scenario_runner.realtime_workers_crowd(2, cpus=2)
+    assert not scenario_runner.realtime_workers_crowd(2, cpus=16)
+    assert not scenario_runner.realtime_workers_crowd(1, cpus=2)
+    monkeypatch.setattr(scenario_runner.os, "cpu_count", lambda: 2)
+    started = []
+    monkeypatch.setattr(scenario_runner, "run_parallel", lambda *a, **k: started.append(a) or [])
+    with pytest.raises(SystemExit) as exc:
+        scenario_runner.main(["bench", "--mode", "realtime", "--workers", "2", "--episodes", "1"])
+    assert exc.value.code == 2 and not started
+    assert "--mode realtime --workers 2" in capsys.readouterr().err
+
+
+def test_keep_failed_writes_the_records_of_failed_episodes_only(tmp_path):
+    from grasp_eval.scenario_runner import keep_failed
+
+    t = [0.0, 0.5, 1.0]
+    trace = {"t": t, "ee": [[0.5, 0.0, 0.4]] * 3, "target": [[0.7, 0.0, -0.5]] * 3,
+             "hip_z": [[0.62] * 4] * 3, "base": [[0.0, 0.0, 0.0], [0.1, 0.0, 0.0], [0.2, 0.0, 0.1]],
+             "target_world": [[2.0, 0.0, 0.06]] * 3}  # fmt: skip
+    ok, bad = _result(1, True, 3.0, 0.9, 0.02), _result(2, False, math.nan, 0.5, math.nan)
+    bad.trace, bad.diagnostics = (
+        trace,
+        {"leg_controller: joint controller": {"missed_periods": "7"}},
+    )
+    written = keep_failed([ok, bad], tmp_path / "failed")
+    assert sorted(p.name for p in written) == ["episode.json", "trajectory.png"]
+    assert not (tmp_path / "failed" / "dts_1").exists()
+    kept = json.loads((tmp_path / "failed" / "dts_2" / "episode.json").read_text())
+    assert kept["seed"] == 2 and kept["trace"]["t"] == t
+    assert kept["diagnostics"]["leg_controller: joint controller"]["missed_periods"] == "7"

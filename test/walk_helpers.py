@@ -8,7 +8,7 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
-from test_controller_closed_loop import CONTROL_DT, ClosedLoop
+from test_controller_closed_loop import CONTROL_DT, ClosedLoop, Delays
 
 from leg_joint_controller.walking import WalkConfig, Walker, drive
 from quadruped_grasp import names
@@ -35,10 +35,13 @@ class WalkRecord:
 
 
 class WalkLoop:
-    """A ClosedLoop (MuJoCo + both controllers) with a Walker driving the legs."""
+    """A ClosedLoop (MuJoCo + both controllers) with a Walker driving the legs; ``delays``
+    (a :class:`Delays`) puts a real-time loop's jittered state-to-command delay in it."""
 
-    def __init__(self, config: WalkConfig | None = None, settle_s: float = 1.0):
-        self.loop = ClosedLoop()
+    def __init__(
+        self, config: WalkConfig | None = None, settle_s: float = 1.0, delays: Delays | None = None
+    ):
+        self.loop = ClosedLoop(delays=delays)
         self.loop.run(settle_s)
         self.geom = default_leg_geometry()
         self.walker = Walker(self.geom, standing_com_xy(self.loop.robot), config)
