@@ -143,6 +143,8 @@ class LegControllerNode(JointControllerNode):
             "walks": c.walks,
             "steps": c.steps,
             "walks_aborted": c.aborted,
+            "walk_speed_scale": f"{w.speed_scale:.2f}",
+            "walk_slowed_periods": c.slowed,
             "stance": ",".join(sorted(w.stance)),
         }
 

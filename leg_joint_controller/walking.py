@@ -12,6 +12,13 @@ under the body and centres it (``CrawlGait``): the legs end in the stance they s
 times and streams what it returns into its ``JointController``; tests drive it in MuJoCo.
 Walking starts only from a standing controller: not while a leg trajectory (a squat) runs,
 not under e-stop or a hold; the squat and the arm's planner see the legs again once it stopped.
+
+A delayed loop slows the gait down (``WalkConfig.slow_*``), as ``DelaySchedule`` lowers the
+gains: the crawl's three-leg phases have a few centimetres of static margin, and a real-time
+loop's delay (the leg controller's estimate from the state stamps) lets the body roll towards
+the lifted leg: turning in place at the full rate in MuJoCo, 1.5 deg of roll in lockstep, 7.8
+deg with a 2-25 ms jittered delay, a fall with 5-50 ms; at half the rate 3.0 and 3.8 deg
+(test/test_walking.py). With no delay (lockstep) the speeds are the commanded ones.
 """
 
 from __future__ import annotations
@@ -31,6 +38,22 @@ from quadruped_grasp.leg_kinematics import LegGeometry, LegIKError, feet_in_base
 class WalkConfig:
     cmd_timeout: float = 0.5  # s (joint-state time) without a new command -> zero
     crawl: CrawlConfig = field(default_factory=CrawlConfig)
+    # the gait's speeds scale from 1 at slow_delay_start of estimated loop delay down to
+    # slow_scale at slow_delay_full and beyond (the delay schedule's 20 ms)
+    slow_delay_start: float = 0.005  # s
+    slow_delay_full: float = 0.02  # s
+    slow_scale: float = 0.5
+
+    def __post_init__(self):
+        if not 0.0 <= self.slow_delay_start < self.slow_delay_full:
+            raise ValueError("0 <= slow_delay_start < slow_delay_full required")
+        if not 0.0 < self.slow_scale <= 1.0:
+            raise ValueError(f"slow_scale must be in (0, 1], got {self.slow_scale}")
+
+    def speed_scale(self, delay: float) -> float:
+        """The factor on the commanded speeds at an estimated loop delay ``delay`` (s)."""
+        u = (delay - self.slow_delay_start) / (self.slow_delay_full - self.slow_delay_start)
+        return 1.0 - (1.0 - self.slow_scale) * min(max(u, 0.0), 1.0)
 
 
 @dataclass
@@ -41,6 +64,7 @@ class WalkCounters:
     walks: int = 0  # starts from standing
     steps: int = 0  # touch-downs
     aborted: int = 0  # stopped by a hold, an e-stop, a reset or an unreachable foot
+    slowed: int = 0  # joint states walked below the commanded speed (a delayed loop)
 
 
 class Walker:
@@ -54,6 +78,7 @@ class Walker:
         self._cmd_time: float | None = None  # joint-state time the command arrived at
         self._last_t: float | None = None
         self.stance: frozenset[str] = frozenset(names.LEGS)
+        self.speed_scale = 1.0  # on the command, from the loop's delay (set_loop_delay)
 
     @property
     def walking(self) -> bool:
@@ -71,8 +96,17 @@ class Walker:
         self.cmd = np.array(values, dtype=float)
         self._cmd_time = now if now is not None else self._last_t
         if self.gait is not None:
-            self.gait.command(*self.cmd)
+            self.gait.command(*(self.cmd * self.speed_scale))
         return None
+
+    def set_loop_delay(self, delay: float) -> None:
+        """The control loop's estimated delay (s, the controller's ``delay_estimate``): the
+        gait walks at ``config.speed_scale(delay)`` of the command (issue: a real-time fall)."""
+        scale = self.config.speed_scale(delay) if math.isfinite(delay) else self.config.slow_scale
+        if scale != self.speed_scale:
+            self.speed_scale = scale
+            if self.gait is not None:
+                self.gait.command(*(self.cmd * scale))
 
     def wants_to_walk(self) -> bool:
         return bool(np.any(self.cmd != 0.0)) and self.gait is None
@@ -82,7 +116,7 @@ class Walker:
         """Start from the legs' present references (a standing controller)."""
         feet = feet_in_base(self.geom, leg_references)
         self.gait = CrawlGait(self.geom, feet, self.config.crawl, com_xy=self.com_xy)
-        self.gait.command(*self.cmd)
+        self.gait.command(*(self.cmd * self.speed_scale))
         self.counters.walks += 1
 
     def update(self, t: float) -> tuple[dict[str, float], frozenset[str]] | None:
@@ -102,6 +136,8 @@ class Walker:
                 self.gait.command(0.0, 0.0, 0.0)
         if self.gait is None:
             return None
+        if self.speed_scale < 1.0 and np.any(self.cmd != 0.0):
+            self.counters.slowed += 1
         dt = 0.0 if last is None else t - last
         steps_before = self.gait.state.steps
         feet, stance, _ = self.gait.step(dt)
@@ -150,6 +186,7 @@ def drive(walker: Walker, controller, t: float) -> DriveStep:
     joint references into ``controller`` (a ``JointController``) as a one-point trajectory
     ending at this state, and tell its stance feed-forward which feet are down."""
     step = DriveStep()
+    walker.set_loop_delay(controller.delay_estimate)
     held = controller.trajectory_active or controller.estop_engaged
     if walker.wants_to_walk() and not held:
         walker.start(dict(zip(controller.joints, controller.q_ref, strict=True)))

@@ -12,6 +12,7 @@ import math
 
 import numpy as np
 import pytest
+from test_controller_closed_loop import Delays
 from walk_helpers import WalkLoop
 
 from leg_joint_controller.walking import WalkConfig, Walker, drive
@@ -59,6 +60,49 @@ def test_a_zero_command_stands_still():
     rec = w.run([(3.0, (0.0, 0.0, 0.0))])
     _never_fell(rec)
     assert rec.steps == 0 and np.linalg.norm(rec.moved) < 1e-3 and abs(rec.yaw) < 1e-3
+
+
+@pytest.mark.parametrize(
+    "cmd, seconds",
+    [((0.0, 0.0, 0.045), 25.0), ((0.055, 0.0, 0.0), 20.0)],
+    ids=["turn-in-place", "straight"],
+)
+def test_a_real_time_loop_delay_slows_the_gait_and_it_does_not_fall(cmd, seconds):
+    """Each command applied 5-50 ms (jittered) after its state, as in a real-time loop on a
+    loaded machine (test_controller_closed_loop's Delays): at the commanded speed the crawl
+    rolled over towards the lifted leg (roll 150 deg in both, before the delay slowed the gait;
+    a real-time far episode fell turning); slowed to half, it walks on upright."""
+    w = WalkLoop(delays=Delays(0.005, 0.05, seed=1))
+    rec = w.run([(seconds, cmd)])
+    _never_fell(rec)
+    assert w.walker.counters.slowed > 0 and w.walker.speed_scale < 1.0
+    print(f"delayed {cmd}: moved {rec.moved.round(3)} m, yaw {math.degrees(rec.yaw):.1f} deg, "
+          f"roll <= {math.degrees(rec.worst_roll):.1f} deg")  # fmt: skip
+    if cmd[2]:
+        assert math.radians(5.0) < rec.yaw  # it turned (slipping: 12 deg of the 32 planned)
+    else:
+        assert 0.3 < rec.moved[0]  # it walked (0.45 m of the 0.55 planned at half speed)
+
+
+def test_the_gait_speed_follows_the_loop_delay():
+    c = WalkConfig()
+    assert c.speed_scale(0.0) == 1.0 and c.speed_scale(c.slow_delay_start) == 1.0
+    assert c.speed_scale(0.0125) == pytest.approx(0.75) and c.speed_scale(0.2) == c.slow_scale
+    with pytest.raises(ValueError):
+        WalkConfig(slow_delay_start=0.03)
+    with pytest.raises(ValueError):
+        WalkConfig(slow_scale=0.0)
+    w = Walker(default_leg_geometry(), (0.0, 0.0))
+    w.command(0.05, 0.0, 0.04, now=0.0)
+    w.start(standing_joint_positions())
+    w.set_loop_delay(0.05)  # a delayed loop: the gait gets half the command
+    np.testing.assert_allclose(w.gait.cmd, [0.025, 0.0, 0.02])
+    w.command(0.04, 0.0, 0.0, now=0.1)
+    np.testing.assert_allclose(w.gait.cmd, [0.02, 0.0, 0.0])
+    w.set_loop_delay(0.0)  # lockstep: the command as sent
+    np.testing.assert_allclose(w.gait.cmd, [0.04, 0.0, 0.0])
+    w.set_loop_delay(float("nan"))  # no estimate to trust: the slow speed
+    assert w.speed_scale == c.slow_scale
 
 
 # --- the Walker without physics ---------------------------------------------------------------
