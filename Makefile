@@ -89,6 +89,7 @@ bench: install
 	$(PY) -m grasp_eval.scenario_runner bench --scenarios reach --episodes $(SCENARIO_EPISODES) --seed 100 --timeout 90 --baseline-param jtp:whole_body:=false --json results/scenarios_reach.json
 	$(PY) -m grasp_eval.realtime_bench --json results/realtime.json
 	$(PY) -m grasp_eval.scenario_runner bench --mode realtime --episodes $(SCENARIO_EPISODES) --seed 100 --json results/scenarios_realtime.json
+	$(PY) -m grasp_eval.scenario_runner bench --mode realtime --scenarios far,far-dtbs --episodes $(SCENARIO_EPISODES) --seed 100 --keep-failed results/failed_far_realtime --json results/scenarios_far_realtime.json
 
 lint: install
 	$(VENV)/bin/ruff check .

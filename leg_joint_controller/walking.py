@@ -17,7 +17,7 @@ A delayed loop slows the gait down (``WalkConfig.slow_*``), as ``DelaySchedule``
 gains: the crawl's three-leg phases have a few centimetres of static margin, and a real-time
 loop's delay (the leg controller's estimate from the state stamps) lets the body roll towards
 the lifted leg: turning in place at the full rate in MuJoCo, 1.5 deg of roll in lockstep, 7.8
-deg with a 2-25 ms jittered delay, a fall with 5-50 ms; at half the rate 3.0 and 3.8 deg
+deg with a 2-25 ms jittered delay, a fall with 5-50 ms; slowed to half, 3.8 deg with 5-50 ms
 (test/test_walking.py). With no delay (lockstep) the speeds are the commanded ones.
 """
 

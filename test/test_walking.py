@@ -1,5 +1,5 @@
 """Walking (issue 18, item 2): the crawl driven through the leg PID controller in MuJoCo, from a
-velocity command, as leg_controller_node does (the node's wiring: test_walking_node.py).
+velocity command, as leg_controller_node does (the node's wiring: test_controller_nodes.py).
 
 Bounds stated by the issue: 1 m straight within 10 cm and 5 deg, a 90 deg turn in place within
 10 deg, standing still on a zero command; never falling: the torso between 0.55 and 0.68 m and
