@@ -95,9 +95,13 @@ class Walker:
         self.counters.commands += 1
         self.cmd = np.array(values, dtype=float)
         self._cmd_time = now if now is not None else self._last_t
+        self._command_gait()
+        return None
+
+    def _command_gait(self) -> None:
+        """The command, scaled for the loop's delay, to the gait under way (if any)."""
         if self.gait is not None:
             self.gait.command(*(self.cmd * self.speed_scale))
-        return None
 
     def set_loop_delay(self, delay: float) -> None:
         """The control loop's estimated delay (s, the controller's ``delay_estimate``): the
@@ -105,8 +109,7 @@ class Walker:
         scale = self.config.speed_scale(delay) if math.isfinite(delay) else self.config.slow_scale
         if scale != self.speed_scale:
             self.speed_scale = scale
-            if self.gait is not None:
-                self.gait.command(*(self.cmd * scale))
+            self._command_gait()
 
     def wants_to_walk(self) -> bool:
         return bool(np.any(self.cmd != 0.0)) and self.gait is None
@@ -116,7 +119,7 @@ class Walker:
         """Start from the legs' present references (a standing controller)."""
         feet = feet_in_base(self.geom, leg_references)
         self.gait = CrawlGait(self.geom, feet, self.config.crawl, com_xy=self.com_xy)
-        self.gait.command(*(self.cmd * self.speed_scale))
+        self._command_gait()
         self.counters.walks += 1
 
     def update(self, t: float) -> tuple[dict[str, float], frozenset[str]] | None:
