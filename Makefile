@@ -10,7 +10,7 @@ export PYOPENGL_PLATFORM ?= egl
 export PYTHONPATH := $(CURDIR)$(if $(PYTHONPATH),:$(PYTHONPATH))
 PYTEST_ARGS ?=
 
-.PHONY: all install sysdeps demo demo-far demo-reach demo-controllers test test-all flake-check bench lint format clean
+.PHONY: all install sysdeps demo demo-far demo-reach demo-controllers test test-all fuzz flake-check bench lint format clean
 
 all: test
 
@@ -68,6 +68,12 @@ test: install
 
 test-all: install
 	$(PY) -m pytest $(PYTEST_ARGS)
+
+# Every node input with many random generated messages (issue 27): examples per input.
+FUZZ_EXAMPLES ?= 300
+fuzz: install
+	HYPOTHESIS_PROFILE=fuzz FUZZ_EXAMPLES=$(FUZZ_EXAMPLES) $(PY) -m pytest -q -p no:cacheprovider \
+	  test/test_fuzz_inputs.py $(PYTEST_ARGS)
 
 flake-check: install
 	bash scripts/flake_check.sh $(or $(RUNS),5)

@@ -19,11 +19,10 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from diagnostic_msgs.msg import DiagnosticStatus
 from geometry_msgs.msg import Point32, PointStamped, PolygonStamped, PoseStamped
 from rclpy.clock import Clock as RosClock
 from rclpy.clock import ClockType
-from rclpy.node import Node
 from rclpy.qos import qos_profile_sensor_data
 from sensor_msgs.msg import CameraInfo, Image, JointState, RegionOfInterest
 from std_msgs.msg import Header, String
@@ -36,7 +35,6 @@ from des_lgcnn_grasp.inference import GraspPredictor
 from des_lgcnn_grasp.yolo.infer import Detector, DetectorConfig
 from quadruped_grasp import names
 from quadruped_grasp.camera import PinholeIntrinsics
-from quadruped_grasp.diagnostics import diagnostic_array
 from quadruped_grasp.image_conversion import (
     ImageConversionError,
     color_to_rgb,
@@ -46,15 +44,16 @@ from quadruped_grasp.image_conversion import (
 from quadruped_grasp.joint_history import JointHistory
 from quadruped_grasp.joint_states import JointStateSelector
 from quadruped_grasp.params import declare_config
-from quadruped_grasp.qos import CAMERA_RELIABLE, RELIABLE
+from quadruped_grasp.qos import CAMERA_RELIABLE, LATCHED, RELIABLE
 from quadruped_grasp.robot_model import RobotModel, resolve_model_path
+from quadruped_grasp.ros.guarded_node import GuardedNode
 from quadruped_grasp.ros_entry import spin_node
 from quadruped_grasp.ros_time import stamp_seconds
 from quadruped_grasp.timeline import Stamp
-from quadruped_grasp.wire import FrameRejection
+from quadruped_grasp.wire import FrameRejection, Phase
 
 
-class GdcNode(Node):
+class GdcNode(GuardedNode):
     def __init__(self, **kwargs) -> None:
         super().__init__(names.GDC_NODE, **kwargs)
         self.params = declare_config(self, GdcNodeConfig)
@@ -85,6 +84,7 @@ class GdcNode(Node):
             "old_joint_states": 0,
             "time_resets": 0,
             "rejected_target_types": 0,
+            "planner_idle_resets": 0,
         }
         self.last_stage_ms: dict[str, float] = {}
         self._diag_counters: dict[str, int] = dict(self.counters)  # at the last report
@@ -99,6 +99,7 @@ class GdcNode(Node):
         self._last_grasp_point: np.ndarray | None = None
         self._last_grasp_stamp = -math.inf
         self._waiting = None  # a matched frame waiting for the joint state of its stamp
+        self._planner_phase: str | None = None  # jtp's, as last heard
 
         self.det_pub = self.create_publisher(RegionOfInterest, names.GDC_DETECTION, RELIABLE)
         self.pose_pub = self.create_publisher(PoseStamped, names.GDC_GRASP_POSE, RELIABLE)
@@ -107,7 +108,6 @@ class GdcNode(Node):
         self.debug_pub = self.create_publisher(
             Image, names.GDC_DEBUG_IMAGE, qos_profile_sensor_data
         )
-        self.diagnostics_pub = self.create_publisher(DiagnosticArray, names.DIAGNOSTICS, RELIABLE)
         # One Header per colour frame handled (grasp, rejection or skip): lets a lockstep
         # simulator wait for perception (sim_bridge's lockstep_perception).
         self.frame_done_pub = self.create_publisher(Header, names.GDC_FRAME_DONE, RELIABLE)
@@ -125,6 +125,9 @@ class GdcNode(Node):
             )
         self.create_subscription(JointState, names.JOINT_STATES, self._on_joint_state, RELIABLE)
         self.create_subscription(String, names.GDC_TARGET_TYPE, self._on_target_type, RELIABLE)
+        # the planner idle again (a reset, an e-stop released, a respawned jtp) needs poses: the
+        # d_min gate of the grasp it left opens
+        self.create_subscription(String, names.JTP_PHASE, self._on_planner_phase, LATCHED)
         self.create_timer(
             1.0, self._publish_diagnostics, clock=RosClock(clock_type=ClockType.STEADY_TIME)
         )
@@ -135,6 +138,11 @@ class GdcNode(Node):
             f"{self.params.stop_distance:.2f} m (d_min {self.params.d_min:.2f} + "
             f"{self.params.d_min_margin:.2f})"
         )
+
+    def enter_safe_state(self, where: str) -> None:
+        """After an unexpected error: the frame is dropped (its frame_done went out), nothing
+        else is published for it."""
+        self._waiting = None
 
     @property
     def has_joint_state(self) -> bool:
@@ -166,6 +174,18 @@ class GdcNode(Node):
         self.target_type = msg.data
         self._forget_target()
 
+    def _on_planner_phase(self, msg: String) -> None:
+        """A planner that went back to idle from a grasp (not its first idle) needs poses."""
+        before, self._planner_phase = self._planner_phase, msg.data
+        if (
+            msg.data == Phase.IDLE.value
+            and before not in (None, Phase.IDLE.value)
+            and self._last_grasp_point is not None
+        ):
+            self._count("planner_idle_resets")
+            self._forget_target()
+            self.get_logger().info("the planner is idle: the d_min gate opens, detecting again")
+
     def _forget_target(self) -> None:
         self._last_grasp_point = None
         self._gate.reset()
@@ -184,7 +204,7 @@ class GdcNode(Node):
         verdict = self._history.add(
             stamp, list(state.all_positions), list(state.all_positions.values())
         )
-        if verdict is Stamp.OLD or verdict is Stamp.INVALID:
+        if verdict.ignored:
             self._count("old_joint_states")
             return
         if verdict is Stamp.RESET:
@@ -348,16 +368,13 @@ class GdcNode(Node):
         values["detection_stopped"] = str(self._gate.stopped)
         level, message = gdc_health(self._diag_counters, self.counters, self._gate.stopped)
         self._diag_counters = dict(self.counters)
-        self.diagnostics_pub.publish(
-            diagnostic_array(
-                f"{names.GDC_NODE}: grasp detection",
-                message
-                or f"{self.counters['grasps']} grasps from {self.counters['frames']} frames",
-                values,
-                self.get_clock().now().to_msg(),
-                level=level,
-                hardware_id=f"{names.ROBOT_HARDWARE_ID} wrist camera",
-            )
+        self.report(
+            f"{names.GDC_NODE}: grasp detection",
+            message or f"{self.counters['grasps']} grasps from {self.counters['frames']} frames",
+            values,
+            self.get_clock().now().to_msg(),
+            level=level,
+            hardware_id=f"{names.ROBOT_HARDWARE_ID} wrist camera",
         )
 
 

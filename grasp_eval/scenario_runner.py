@@ -35,10 +35,11 @@ from trajectory_msgs.msg import JointTrajectory
 
 from grasp_eval.distributed import episode_command, run_on_ray
 from grasp_eval.episode_record import FrameSink, write_episode
-from grasp_eval.graph import launch_graph, stop_graph
+from grasp_eval.graph import graph_processes, launch_graph, stop_graph
 from grasp_eval.ground_truth import GroundTruthGrasp, pose_se3
 from grasp_eval.stats import bootstrap_interval, wilson_interval
 from grasp_launch.launch import LaunchError, ParamOverride, parse_node_list, with_dds_profile
+from grasp_launch.monitor import STATUS_NAME as LAUNCH_STATUS
 from jtp_planner.kinematics import ArmKinematics
 from jtp_planner.visibility import view_angle
 from quadruped_grasp import names
@@ -46,6 +47,7 @@ from quadruped_grasp.camera import camera_fovy_deg
 from quadruped_grasp.image_conversion import color_to_rgb
 from quadruped_grasp.joint_states import JointStateSelector
 from quadruped_grasp.leg_kinematics import rpy_from_rotation
+from quadruped_grasp.nodes import NODES_BY_NAME
 from quadruped_grasp.qos import LATCHED, STREAM
 from quadruped_grasp.robot_model import ARM_HOME, RobotModel
 from quadruped_grasp.ros_entry import make_executor
@@ -76,12 +78,15 @@ class Faults:
     ``camera_drop_rate``: share of camera frames the simulator never publishes.
     ``hide_target``: [start, end] sim seconds during which the target is not rendered (out of
     the camera's sight).
+    ``kill``: (node, T): SIGKILL that node of the graph T sim seconds after jtp's first plan
+    (its launcher respawns it: every node but sim_bridge does).
     """
 
     gdc_stop_at: float | None = None
     gdc_down_s: float = 2.0
     camera_drop_rate: float = 0.0
     hide_target: tuple[float, float] | None = None
+    kill: tuple[str, float] | None = None
 
     def sim_params(self) -> list[str]:
         out = []
@@ -103,6 +108,27 @@ def jtp_failed(
         return None
     why = diagnostics.get(names.JTP_DIAGNOSTIC_STATUS, {}).get("last_rejection")
     return EpisodeOutcome.FAILED.text("jtp phase failed" + (f" ({why})" if why else ""))
+
+
+def kill_node(launcher_pid: int, node: str, now: float) -> str:
+    """SIGKILL ``node`` of the graph that launcher started; what happened, for the fault log."""
+    pid = graph_processes(launcher_pid).get(node)
+    if pid is None:
+        return f"{node} not found to kill at {now:.2f} s"
+    os.kill(pid, signal.SIGKILL)
+    return f"{node} killed at {now:.2f} s"
+
+
+def launcher_respawns(diagnostics: dict[str, dict[str, str]]) -> dict[str, int]:
+    """Respawns per node from the launchers' last /diagnostics statuses (grasp_launch.monitor)."""
+    out: dict[str, int] = {}
+    for name, values in diagnostics.items():
+        if name.startswith(LAUNCH_STATUS):
+            for key, value in values.items():
+                if key.endswith("_respawns") and value.isdigit():
+                    node = key.removesuffix("_respawns")
+                    out[node] = out.get(node, 0) + int(value)
+    return out
 
 
 def with_shared_d_min(params: tuple[str, ...] | list[str]) -> list[str]:
@@ -161,6 +187,9 @@ class EpisodeResult:
     base_path_m: float = math.nan
     fell: bool = False
     odometry_error_m: float = math.nan
+    respawns: dict[str, int] = field(
+        default_factory=dict
+    )  # node -> times its launcher restarted it
     phases: list[str] = field(default_factory=list)
     faults: list[str] = field(default_factory=list)  # what was injected, when (sim s)
     diagnostics: dict = field(default_factory=dict)  # each node's last /diagnostics values
@@ -706,6 +735,7 @@ def run_episode(
     gdc_graph = start_gdc("gdc_first") if restart_gdc else None
     gdc_stopped_at: float | None = None
     gdc_restarted = False
+    killed = faults.kill is None
     fault_log: list[str] = []
     context = Context()
     rclpy.init(context=context, domain_id=domain)
@@ -763,6 +793,13 @@ def run_episode(
                 gdc_graph = start_gdc("gdc_restarted")
                 gdc_restarted = True
                 fault_log.append(f"gdc restarted at {rec.now:.2f} s")
+            if (
+                not killed
+                and (approach_t := rec.entered(Phase.APPROACH)) is not None
+                and rec.now >= approach_t + faults.kill[1]
+            ):
+                killed = True
+                fault_log.append(kill_node(graph.pid, faults.kill[0], rec.now))
     finally:
         end_wall = time.monotonic()
         for sink in rec.sinks.values():
@@ -802,6 +839,9 @@ def run_episode(
     )  # fmt: skip
     path = base_path_length(base[:, :2], 1.0 / (CONTROL_DT * rec._state_every))
     odometry_error = rec.odometry_error()
+    respawns = launcher_respawns(rec.diagnostics)
+    if faults.kill is not None:
+        fault_log.append(f"{faults.kill[0]} respawned {respawns.get(faults.kill[0], 0)} times")
     return EpisodeResult(
         scenario=scenario,
         seed=seed,
@@ -831,6 +871,7 @@ def run_episode(
         base_path_m=path,
         fell=base_fell(base),
         odometry_error_m=odometry_error,
+        respawns=respawns,
         phases=[p for _, p in rec.phases],
         faults=fault_log,
         diagnostics=rec.diagnostics,
@@ -860,6 +901,8 @@ def _run_args(scenario: str, seed: int, args: argparse.Namespace) -> list[str]:
            "--distractors", str(args.distractors)]  # fmt: skip
     if args.gdc_restart is not None:
         cmd += ["--gdc-restart", str(args.gdc_restart)]
+    if getattr(args, "kill", None):
+        cmd += ["--kill", args.kill]
     if args.drop_frames:
         cmd += ["--drop-frames", str(args.drop_frames)]
     if args.hide_target:
@@ -1188,6 +1231,9 @@ def main(argv=None) -> int:
         p.add_argument("--gdc-restart", type=float, metavar="T",
                        help="fault: stop gdc T sim s after jtp's first plan, start it again "
                        "2 s later")  # fmt: skip
+        p.add_argument("--kill", metavar="NODE:T",
+                       help="fault: SIGKILL NODE T sim s after jtp's first plan (its launcher "
+                       "respawns it)")  # fmt: skip
         p.add_argument("--drop-frames", type=float, default=0.0, metavar="RATE",
                        help="fault: share of camera frames never published")  # fmt: skip
         p.add_argument("--hide-target", type=float, nargs=2, metavar=("T0", "T1"),
@@ -1241,7 +1287,20 @@ def main(argv=None) -> int:
             )  # fmt: skip
         except ValueError as exc:
             parser.error(str(exc))
+    kill = None
+    if getattr(args, "kill", None):
+        node, _, when = args.kill.partition(":")
+        try:
+            kill = (node, float(when))
+        except ValueError:
+            parser.error(f"--kill {args.kill}: NODE:T, e.g. jtp:1.0")
+        if node not in NODES_BY_NAME or node == names.SIM_BRIDGE_NODE:
+            parser.error(
+                f"--kill {args.kill}: one of the respawning nodes "
+                f"({', '.join(n for n in NODES_BY_NAME if n != names.SIM_BRIDGE_NODE)})"
+            )
     faults = Faults(
+        kill=kill,
         gdc_stop_at=args.gdc_restart,
         camera_drop_rate=args.drop_frames,
         hide_target=tuple(args.hide_target) if args.hide_target else None,

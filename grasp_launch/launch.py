@@ -4,12 +4,22 @@ There is no ``launch``/``launch_ros`` in a pip-only install, and the paper's gra
 two computers anyway, so this is a small process supervisor: each selected node runs as
 ``<executable> --ros-args --params-file config/<node>.yaml [-p ...]`` in its own process group,
 its output is prefixed with the node name, SIGINT/SIGTERM/SIGHUP are forwarded (SIGINT first,
-then SIGTERM, then SIGKILL after grace periods), and when one node dies on its own the others are
-stopped and the launcher exits with that node's code. ``--duration S`` runs for S seconds and
-then shuts down cleanly (exit 0).
+then SIGTERM, then SIGKILL after grace periods). ``--duration S`` runs for S seconds and then
+shuts down cleanly (exit 0).
+
+Each node has an exit policy, as launch_ros's ``respawn`` and ``respawn_delay``: every node
+but the simulator (the clock source, which stands for the hardware) respawns when it exits on
+its own, after ``--respawn-delay`` seconds (doubled after each exit within
+``QUICK_EXIT_S`` of its start, up to ``MAX_RESPAWN_DELAY_S``). While jtp or gdc is down the
+controllers hold the robot; while a controller is down the simulator's drives hold it (they
+hold on command loss). Only the simulator's exit, a node that cannot start with its
+parameters (exit code 2, before it ever ran), or a stop request ends the graph; the others are
+then stopped and the launcher exits with that node's code. ``--no-respawn`` ends the graph at
+any node's exit. Every exit and respawn is printed and, with ``--monitor`` (the default for the
+CLI), published on /diagnostics (``grasp_launch.monitor``).
 
 Exit codes: 0 requested stop or end of ``--duration``; the dead child's code (or 1) when a node
-exits on its own; 2 bad arguments or a graph that cannot be started.
+that does not respawn exits on its own; 2 bad arguments or a graph that cannot be started.
 """
 
 from __future__ import annotations
@@ -48,13 +58,21 @@ class LaunchError(RuntimeError):
 # --- process supervision --------------------------------------------------------------------
 
 
+EXIT_CANNOT_START = 2  # a node's own code for "cannot start with these parameters" (spin_node)
+QUICK_EXIT_S = 10.0  # an exit this soon after the start doubles the next respawn delay
+MAX_RESPAWN_DELAY_S = 30.0
+
+
 @dataclass(frozen=True)
 class ChildSpec:
-    """One child process: its display name, command line and (optional) environment."""
+    """One child process: its display name, command line, (optional) environment and exit
+    policy: ``respawn`` starts it again ``respawn_delay_s`` after it exits on its own."""
 
     name: str
     command: tuple[str, ...]
     env: Mapping[str, str] | None = None
+    respawn: bool = False
+    respawn_delay_s: float = 1.0
 
 
 @dataclass
@@ -65,6 +83,9 @@ class ChildResult:
     pid: int
     returncode: int | None = None
     stopped_with: str | None = None  # the last signal the launcher sent, None if it exited alone
+    exits: int = 0  # exits on its own (each respawned, but perhaps the last)
+    respawns: int = 0
+    exit_codes: list[int] = field(default_factory=list)  # of those exits, in order
 
 
 @dataclass
@@ -82,6 +103,24 @@ class _Child:
     process: subprocess.Popen
     result: ChildResult
     pumps: list[threading.Thread] = field(default_factory=list)
+    started: float = 0.0  # time.monotonic() of this process's start
+    respawn_at: float | None = None  # exited, to be started again at this time
+    delay_s: float = 0.0  # the respawn delay in force (backed off after quick exits)
+    exit_handled: bool = False  # its exit was seen (and a respawn scheduled, or the graph ends)
+
+
+@dataclass(frozen=True)
+class ChildStatus:
+    """What the monitor reports of one child (``Launcher.status``)."""
+
+    name: str
+    running: bool
+    pid: int
+    exits: int
+    respawns: int
+    last_exit_code: int | None
+    respawn_in_s: float | None  # down, to be respawned in this many seconds
+    since_change_s: float  # seconds since its last start or exit
 
 
 def exit_code_for(returncode: int) -> int:
@@ -178,8 +217,9 @@ class Launcher:
         source.close()
 
     # -- lifecycle --
-    def _start(self, spec: ChildSpec) -> None:
-        if self.log_dir is not None:
+    def _start(self, spec: ChildSpec, previous: _Child | None = None) -> _Child:
+        """Start ``spec`` (again, in place of ``previous``, keeping its counts and its log)."""
+        if self.log_dir is not None and spec.name not in self._logs:
             log_path = self.log_dir / f"{spec.name}.log"
             try:
                 self.log_dir.mkdir(parents=True, exist_ok=True)
@@ -203,18 +243,52 @@ class Launcher:
             raise LaunchError(
                 f"cannot start {spec.name} ({shlex.join(spec.command)}): {exc}"
             ) from exc
-        child = _Child(spec, process, ChildResult(spec.name, process.pid))
+        result = ChildResult(spec.name, process.pid)
+        if previous is not None:
+            old = previous.result
+            result.exits, result.exit_codes = old.exits, old.exit_codes
+            result.respawns = old.respawns + 1
+        child = _Child(spec, process, result, started=time.monotonic())
+        child.delay_s = spec.respawn_delay_s if previous is None else previous.delay_s
         for source, stream in ((process.stdout, self._out), (process.stderr, self._err)):
             pump = threading.Thread(
                 target=self._pump, args=(spec.name, source, stream), daemon=True
             )
             pump.start()
             child.pumps.append(pump)
-        self._children.append(child)
-        self.message(f"started {spec.name} (pid {process.pid}): {shlex.join(spec.command)}")
+        if previous is None:
+            self._children.append(child)
+        else:
+            for pump in previous.pumps:
+                pump.join(timeout=2.0)  # the old process's last lines first
+            self._children[self._children.index(previous)] = child
+        if previous is None:
+            how = f"started {spec.name} (pid {process.pid})"
+        else:
+            how = f"respawned {spec.name} (pid {process.pid}, respawn {result.respawns})"
+        self.message(f"{how}: {shlex.join(spec.command)}")
+        return child
 
     def _running(self) -> list[_Child]:
         return [c for c in self._children if c.process.poll() is None]
+
+    def status(self) -> list[ChildStatus]:
+        """Each child's state now (the monitor's /diagnostics; safe from another thread)."""
+        now = time.monotonic()
+        out = []
+        for c in list(self._children):
+            r = c.result
+            running = not c.exit_handled  # an exit counts once run() has seen it (poll_s)
+            changed = c.started if running or c.respawn_at is None else c.respawn_at - c.delay_s
+            out.append(
+                ChildStatus(
+                    c.spec.name, running, r.pid, r.exits, r.respawns,
+                    r.exit_codes[-1] if r.exit_codes else None,
+                    None if c.respawn_at is None else max(c.respawn_at - now, 0.0),
+                    now - changed,
+                )
+            )  # fmt: skip
+        return out
 
     def _signal(self, child: _Child, sig: signal.Signals) -> None:
         try:
@@ -235,6 +309,8 @@ class Launcher:
         return True
 
     def _shutdown(self) -> None:
+        for child in self._children:
+            child.respawn_at = None  # nothing is started again
         stages: tuple[tuple[signal.Signals, float], ...] = (
             (signal.SIGINT, self.grace_s),
             (signal.SIGTERM, self.term_grace_s),
@@ -256,8 +332,34 @@ class Launcher:
         for log in self._logs.values():
             log.close()
 
+    def _exited(self, child: _Child, returncode: int) -> str | None:
+        """A child exited on its own: schedule its respawn (None), or the reason the graph
+        ends."""
+        r = child.result
+        r.exits += 1
+        r.exit_codes.append(returncode)
+        uptime = time.monotonic() - child.started
+        if not child.spec.respawn:
+            return f"{child.spec.name} exited on its own with code {returncode}"
+        if returncode == EXIT_CANNOT_START and r.respawns == 0:
+            return (
+                f"{child.spec.name} exited on its own with code {returncode} (it cannot start "
+                "with its parameters: not respawned)"
+            )
+        if uptime < QUICK_EXIT_S and r.exits > 1:
+            child.delay_s = min(2.0 * child.delay_s, MAX_RESPAWN_DELAY_S)
+        elif uptime >= QUICK_EXIT_S:
+            child.delay_s = child.spec.respawn_delay_s
+        child.respawn_at = time.monotonic() + child.delay_s
+        self.message(
+            f"{child.spec.name} exited on its own with code {returncode} after {uptime:.1f} s; "
+            f"respawning in {child.delay_s:.1f} s"
+        )
+        return None
+
     def run(self, duration_s: float | None = None) -> LaunchResult:
-        """Start every child, supervise until a stop request, the duration or a death; stop."""
+        """Start every child, supervise (respawning by each child's policy) until a stop
+        request, the duration, or an exit that ends the graph; stop them all."""
         if duration_s is not None and not (math.isfinite(duration_s) and duration_s > 0):
             raise LaunchError(f"duration must be a positive number of seconds, got {duration_s}")
         try:
@@ -272,12 +374,23 @@ class Launcher:
             if self._stop_reason is not None:
                 reason = self._stop_reason
                 break
-            for child in self._children:
+            for child in list(self._children):
+                if child.respawn_at is not None:
+                    if time.monotonic() >= child.respawn_at:
+                        try:
+                            self._start(child.spec, previous=child)
+                        except LaunchError as exc:  # cannot be started again: the graph ends
+                            exit_code, reason = EXIT_BAD_ARGUMENTS, str(exc)
+                            child.respawn_at = None
+                            break
+                    continue
                 returncode = child.process.poll()
-                if returncode is not None:
-                    exit_code = exit_code_for(returncode)
-                    reason = f"{child.spec.name} exited on its own with code {returncode}"
-                    break
+                if returncode is not None and not child.exit_handled:
+                    child.exit_handled = True
+                    ended = self._exited(child, returncode)
+                    if ended is not None:
+                        exit_code, reason = exit_code_for(returncode), ended
+                        break
             else:
                 if deadline is not None and time.monotonic() >= deadline:
                     reason = f"duration of {duration_s:g} s elapsed"
@@ -288,7 +401,8 @@ class Launcher:
         results = {c.spec.name: c.result for c in self._children}
         for result in results.values():
             how = "on its own" if result.stopped_with is None else f"after {result.stopped_with}"
-            self.message(f"{result.name} ended with code {result.returncode} ({how})")
+            again = f", respawned {result.respawns} times" if result.respawns else ""
+            self.message(f"{result.name} ended with code {result.returncode} ({how}{again})")
         return LaunchResult(exit_code, reason, results)
 
 
@@ -466,8 +580,11 @@ def plan_children(
     namespace: str | None = None,
     resolve: Callable[[NodeSpec], ResolvedCommand | None] = resolve_executable,
     report: Callable[[str], None] = lambda _msg: None,
+    respawn: bool = True,
+    respawn_delay_s: float = 1.0,
 ) -> list[ChildSpec]:
-    """The command line of every node to start: executable, params file, overrides.
+    """The command line of every node to start: executable, params file, overrides, and its
+    exit policy (``respawn``: the registry's, ``NodeSpec.respawns``; False: none respawns).
 
     ``node_names`` None means every node whose executable can be found (the rest are
     reported as skipped); a named node that cannot be found is an error.
@@ -529,7 +646,12 @@ def plan_children(
             env["PYTHONPATH"] = os.pathsep.join(
                 p for p in (command.pythonpath, env.get("PYTHONPATH", "")) if p
             )
-        children.append(ChildSpec(spec.name, (*command.command, *ros_args), env))
+        children.append(
+            ChildSpec(
+                spec.name, (*command.command, *ros_args), env,
+                respawn=respawn and spec.respawns, respawn_delay_s=respawn_delay_s,
+            )
+        )  # fmt: skip
     return children
 
 
@@ -619,11 +741,46 @@ def build_parser() -> argparse.ArgumentParser:
         help="seconds to wait after SIGINT before SIGTERM (default 10)",
     )
     parser.add_argument(
+        "--respawn",
+        action=argparse.BooleanOptionalAction,
+        default=True,
+        help="start a node again when it exits on its own, every node but sim_bridge (default); "
+        "--no-respawn: any node's exit ends the graph",
+    )
+    parser.add_argument(
+        "--respawn-delay",
+        type=_positive_seconds,
+        default=1.0,
+        metavar="S",
+        help="seconds before a node is started again (doubled after each quick exit; default 1)",
+    )
+    parser.add_argument(
+        "--monitor",
+        action=argparse.BooleanOptionalAction,
+        default=True,
+        help="publish each node's process state, exits and respawns on /diagnostics (default)",
+    )
+    parser.add_argument(
         "--list",
         action="store_true",
         help="print each node's executable and config file, then exit",
     )
     return parser
+
+
+@contextmanager
+def _monitor(launcher: Launcher, enabled: bool) -> Iterator[None]:
+    """The launcher's /diagnostics status while the block runs (``grasp_launch.monitor``)."""
+    if not enabled:
+        yield
+        return
+    from grasp_launch.monitor import LaunchMonitor
+
+    monitor = LaunchMonitor.start(launcher)
+    try:
+        yield
+    finally:
+        monitor.stop()
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -654,9 +811,11 @@ def main(argv: Sequence[str] | None = None) -> int:
             params=params,
             namespace=check_namespace(args.namespace) if args.namespace else None,
             report=lambda msg: print(f"[{LAUNCHER_NAME}] {msg}", file=sys.stderr),
+            respawn=args.respawn,
+            respawn_delay_s=args.respawn_delay,
         )
         launcher = Launcher(children, grace_s=args.grace, log_dir=args.log_dir)
-        with launcher.signal_handlers():
+        with launcher.signal_handlers(), _monitor(launcher, args.monitor):
             result = launcher.run(args.duration)
     except LaunchError as exc:
         print(f"{LAUNCHER_NAME}: error: {exc}", file=sys.stderr)

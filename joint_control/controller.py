@@ -442,6 +442,8 @@ class ControllerCounters:
     stale_events: int = 0
     time_resets: int = 0
     clamped_trajectory_points: int = 0  # within the position tolerance of a limit
+    old_states: int = 0  # stamped before the newest state (late, injected) or far ahead of it
+    fault_holds: int = 0  # holds after an unexpected error in the node
 
 
 @dataclass
@@ -483,6 +485,8 @@ class JointController:
         self.qd_ref = np.zeros(len(self.joints))
         self.last_time: float | None = None
         self.last_positions: np.ndarray | None = None
+        # the velocities the last update used: measured, or estimated for a position-only state
+        self.last_velocities: np.ndarray = np.zeros(len(self.joints))
         self._trajectory: _ActiveTrajectory | None = None
         self._ramps: dict[int, float] = {}  # joint index -> reference target (set_joint_reference)
         self._pending: tuple | None = None  # a validated trajectory waiting for its start
@@ -534,6 +538,7 @@ class JointController:
             qd = np.zeros(len(self.joints))
         self.last_time = t
         self.last_positions = q.copy()
+        self.last_velocities = qd
         self._activate_pending(t)
         self._activate_pending_refs(t)
         self._sample_trajectory(t)
@@ -722,18 +727,26 @@ class JointController:
         self._ramps[i] = float(np.clip(position, self.limits.lower[i], self.limits.upper[i]))
         return None
 
-    def on_stale(self) -> None:
-        """Joint states stopped: abort, reset the integral, freeze at the last measured position."""
-        self.counters.stale_events += 1
-        if self.last_positions is not None:
-            self._hold(self.last_positions)
-
-    def engage_estop(self) -> None:
-        self.estop_engaged = True
+    def hold_measured(self) -> None:
+        """Abort, reset the integral, freeze the reference at the last measured position."""
         if self.last_positions is not None:
             self._hold(self.last_positions)
         else:
             self.pid.reset()
+
+    def on_stale(self) -> None:
+        """Joint states stopped: hold where the joints were last measured."""
+        self.counters.stale_events += 1
+        self.hold_measured()
+
+    def on_fault(self) -> None:
+        """An unexpected error in the node: hold where the joints were last measured."""
+        self.counters.fault_holds += 1
+        self.hold_measured()
+
+    def engage_estop(self) -> None:
+        self.estop_engaged = True
+        self.hold_measured()
 
     def release_estop(self) -> None:
         """Back to normal; the integral restarts so it does not add to the returning feed-forward."""

@@ -27,10 +27,9 @@ import time
 from collections.abc import Callable, Sequence
 
 import numpy as np
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from diagnostic_msgs.msg import DiagnosticStatus
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.clock import Clock, ClockType
-from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_srvs.srv import SetBool
 from trajectory_msgs.msg import JointTrajectory
@@ -49,18 +48,18 @@ from joint_control.controller import (
     gains_from_flat,
 )
 from quadruped_grasp import names
-from quadruped_grasp.diagnostics import diagnostic_array
 from quadruped_grasp.params import declare_config
 from quadruped_grasp.qos import LATEST, RELIABLE
 from quadruped_grasp.robot_model import JointLimits, RobotModel, standing_joint_positions
+from quadruped_grasp.ros.guarded_node import GuardedNode
 from quadruped_grasp.ros_time import stamp_seconds
-from quadruped_grasp.timeline import TickClock
+from quadruped_grasp.timeline import TickClock, Timeline
 
 LOG_THROTTLE_S = 1.0
 CLOCKS_AGREE_S = 1.0  # a state's stamp further than this from the node's clock: another clock
 
 
-class JointControllerNode(Node):
+class JointControllerNode(GuardedNode):
     """Subscriptions, publisher, e-stop service, watchdog and parameters of one controller."""
 
     def __init__(
@@ -93,6 +92,8 @@ class JointControllerNode(Node):
         self._last_state_steady: float | None = None
         self.timing = LoopTiming()
         self._select = JointStateSelector(self.joints, names.ALL_JOINTS)
+        # the states' stamps: a late one, or one of another clock, is dropped (and counted)
+        self._timeline = Timeline()
         self._clock_mismatch_warned = False
 
         self._command_pub = self.create_publisher(JointState, commands_topic, RELIABLE)
@@ -115,7 +116,6 @@ class JointControllerNode(Node):
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         period = min(self.params.state_timeout / 2.0, 0.05)
         self._watchdog = self.create_timer(period, self._check_stale, clock=steady)
-        self.diagnostics_pub = self.create_publisher(DiagnosticArray, names.DIAGNOSTICS, RELIABLE)
         self.create_timer(1.0, self._publish_diagnostics, clock=steady)
         self.get_logger().info(
             f"{len(self.joints)} joints, feed-forward "
@@ -133,7 +133,13 @@ class JointControllerNode(Node):
         (the leg controller's gait streams its references here)."""
 
     def on_hold(self, why: str) -> None:
-        """The controller now holds (``why``: 'stale', 'estop'): whatever drives it stops."""
+        """The controller now holds (``why``: 'stale', 'estop', 'fault'): whatever drives it
+        stops."""
+
+    def enter_safe_state(self, where: str) -> None:
+        """After an unexpected error: hold the last measured position (until a new trajectory)."""
+        self.controller.on_fault()
+        self.on_hold("fault")
 
     def extra_diagnostics(self) -> dict:
         """More key/values for this controller's /diagnostics status."""
@@ -205,13 +211,22 @@ class JointControllerNode(Node):
                 throttle_duration_sec=LOG_THROTTLE_S,
             )
             return
+        now = self.get_clock().now().nanoseconds * 1e-9
+        t = stamp_seconds(msg.header.stamp) or now
+        verdict = self._timeline.observe(t)
+        if verdict.ignored:
+            self.controller.counters.old_states += 1
+            self.get_logger().warning(
+                f"joint state ignored ({self.counters.old_states} so far): stamped {t:.3f} s, "
+                f"the newest {self._timeline.newest:.3f} s (late, or another clock's)",
+                throttle_duration_sec=LOG_THROTTLE_S,
+            )
+            return
         self._last_state_steady = time.monotonic()
         if self.stale:
             self.stale = False
             self.get_logger().info("joint states resumed: holding the last measured position")
         started = time.perf_counter()
-        now = self.get_clock().now().nanoseconds * 1e-9
-        t = stamp_seconds(msg.header.stamp) or now
         first = not self.controller.has_state
         lag = self._lag(now, t)
         if not first:
@@ -283,7 +298,8 @@ class JointControllerNode(Node):
         ctl = self.controller
         if self._state_ticks is None or ctl.q_ref is None or not self._state_ticks.due(t):
             return
-        q, qd = np.asarray(state.positions), np.asarray(state.velocities)
+        # a position-only state's velocities are the controller's estimate
+        q, qd = np.asarray(state.positions), ctl.last_velocities
         for part, (pos, vel) in {
             "reference": (ctl.q_ref, ctl.qd_ref),
             "feedback": (q, qd),
@@ -315,6 +331,8 @@ class JointControllerNode(Node):
             "rejected_gripper_commands": c.rejected_gripper_commands,
             "stale_events": c.stale_events,
             "time_resets": c.time_resets,
+            "old_states": c.old_states,
+            "fault_holds": c.fault_holds,
             "clamped_trajectory_points": c.clamped_trajectory_points,
             "estop": ctl.estop_engaged,
             "trajectory_active": ctl.trajectory_active,
@@ -330,15 +348,12 @@ class JointControllerNode(Node):
             level, message = DiagnosticStatus.WARN, "e-stop engaged: holding"
         elif not ctl.has_state:
             level, message = DiagnosticStatus.WARN, "waiting for /joint_states"
-        self.diagnostics_pub.publish(
-            diagnostic_array(
-                f"{self.get_name()}: joint controller",
-                message,
-                values,
-                self.get_clock().now().to_msg(),
-                level=level,
-                hardware_id=names.ROBOT_HARDWARE_ID,
-            )
+        self.report(
+            f"{self.get_name()}: joint controller",
+            message,
+            values,
+            self.get_clock().now().to_msg(),
+            level=level,
         )
 
     def _check_stale(self) -> None:

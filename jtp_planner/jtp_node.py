@@ -11,12 +11,11 @@ so late subscribers get the current phase).
 from __future__ import annotations
 
 import numpy as np
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from diagnostic_msgs.msg import DiagnosticStatus
 from geometry_msgs.msg import Point, PointStamped, PoseStamped, Twist
 from nav_msgs.msg import Path
 from rclpy.clock import Clock as RosClock
 from rclpy.clock import ClockType
-from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Header, String
 from std_srvs.srv import SetBool, Trigger
@@ -28,10 +27,10 @@ from jtp_planner.planner import JtpNodeConfig
 from jtp_planner.visuals import PlanVisuals
 from quadruped_grasp import names
 from quadruped_grasp.camera import camera_fovy_deg
-from quadruped_grasp.diagnostics import diagnostic_array
 from quadruped_grasp.params import declare_config
 from quadruped_grasp.qos import LATCHED, MARKERS, RELIABLE
 from quadruped_grasp.robot_model import gripper_travel_for_opening
+from quadruped_grasp.ros.guarded_node import GuardedNode
 from quadruped_grasp.ros_entry import spin_node
 from quadruped_grasp.ros_time import duration_msg, stamp_seconds, time_msg
 from quadruped_grasp.timeline import TickClock
@@ -52,7 +51,7 @@ def trajectory_msg(traj: core.JointTrajectory) -> JointTrajectory:
     return msg
 
 
-class JtpNode(Node):
+class JtpNode(GuardedNode):
     def __init__(self, **kwargs) -> None:
         super().__init__(names.JTP_NODE, **kwargs)
         node_config = declare_config(self, JtpNodeConfig)
@@ -93,7 +92,6 @@ class JtpNode(Node):
         self.create_service(Trigger, names.JTP_CANCEL, self._on_cancel)
         self.create_service(Trigger, names.JTP_RESET, self._on_reset)
         self._handling = time_msg(0.0)  # the stamp of the message being handled
-        self.diagnostics_pub = self.create_publisher(DiagnosticArray, names.DIAGNOSTICS, RELIABLE)
         self._state_sub = self.create_subscription(
             JointState, names.JOINT_STATES, self._on_joint_state, RELIABLE
         )
@@ -177,8 +175,8 @@ class JtpNode(Node):
         p, o = msg.pose.position, msg.pose.orientation
         self._handling = msg.header.stamp
         stamp = stamp_seconds(msg.header.stamp) or self._now()
-        if self.estop_engaged or not self.armed:
-            out = None  # e-stop, or no grasp requested: the pose is not planned on
+        if self.estop_engaged or not self.armed:  # the pose is not planned on: counted, said
+            self._log(self.planner.ignore_input("grasp pose", self._not_planning()))
         else:
             out = self.planner.on_grasp_pose(
                 (p.x, p.y, p.z), (o.x, o.y, o.z, o.w), stamp, msg.header.frame_id
@@ -191,12 +189,17 @@ class JtpNode(Node):
     def _on_target_point(self, msg: PointStamped) -> None:
         self._handling = msg.header.stamp
         stamp = stamp_seconds(msg.header.stamp) or self._now()
-        if not self.estop_engaged and self.armed:
+        if self.estop_engaged or not self.armed:
+            self._log(self.planner.ignore_input("target point", self._not_planning()))
+        else:
             p = msg.point
             out = self.planner.on_target_point((p.x, p.y, p.z), stamp, msg.header.frame_id)
             if out is not None:
                 self._emit(out)
         self._ack(msg.header.stamp, names.TARGET_ACK_SUFFIX)  # what it led to is out
+
+    def _not_planning(self) -> str:
+        return "e-stop engaged" if self.estop_engaged else "no grasp requested (jtp/start)"
 
     def _now(self) -> float:
         return self.get_clock().now().nanoseconds * 1e-9
@@ -215,12 +218,19 @@ class JtpNode(Node):
                 continue
             self.estop_confirmed[controller] = None
             future = client.call_async(SetBool.Request(data=engage))
-            future.add_done_callback(lambda f, c=controller: self._estop_answered(c, f))
+            future.add_done_callback(
+                self.guard(
+                    f"{controller} e-stop answer",
+                    lambda f, c=controller: self._estop_answered(c, f),
+                )
+            )
         verb = "engaged" if engage else "released"
-        (self.get_logger().warning if engage else self.get_logger().info)(
-            f"graph e-stop {verb}: planner idle, requested from {sorted(self.estop_confirmed)}"
-            + (f"; NOT reachable: {missing}" if missing else "")
-        )
+        text = f"graph e-stop {verb}: planner idle, requested from {sorted(self.estop_confirmed)}"
+        text += f"; NOT reachable: {missing}" if missing else ""
+        if engage:  # one call site per severity: rclpy refuses a site that changes it
+            self.get_logger().warning(text)
+        else:
+            self.get_logger().info(text)
         response.success = not missing
         response.message = (
             f"e-stop {verb}: jtp idle; requested from "
@@ -253,13 +263,7 @@ class JtpNode(Node):
         if not self._grasp_running():
             response.success, response.message = False, f"no grasp running ({phase.value})"
             return response
-        theta, stamp = self.planner.joints.arm, self.planner.joints.stamp
-        if theta is not None and np.isfinite(stamp) and not self.estop_engaged:
-            hold = core.JointTrajectory(
-                names.ARM_JOINTS, float(stamp), np.array([0.05]),
-                np.asarray(theta, dtype=float)[None, :],
-            )  # fmt: skip
-            self.arm_pub.publish(trajectory_msg(hold))
+        self._hold_arm()
         self.armed = self.auto_start
         self._to_idle()
         self._publish_result("canceled")
@@ -280,6 +284,24 @@ class JtpNode(Node):
         self._to_idle()
         response.success, response.message = True, "idle"
         return response
+
+    def _hold_arm(self) -> None:
+        """A hold trajectory to the measured arm joints (the arm stops where it is)."""
+        theta, stamp = self.planner.joints.arm, self.planner.joints.stamp
+        if theta is not None and np.isfinite(stamp) and not self.estop_engaged:
+            hold = core.JointTrajectory(
+                names.ARM_JOINTS, float(stamp), np.array([0.05]),
+                np.asarray(theta, dtype=float)[None, :],
+            )  # fmt: skip
+            self.arm_pub.publish(trajectory_msg(hold))
+
+    def enter_safe_state(self, where: str) -> None:
+        """After an unexpected error: the arm held where it is, no walking, the planner idle
+        (a new grasp pose, or /jtp/start, begins again)."""
+        if self._walk_commanded:
+            self._publish_cmd_vel(np.zeros(3))
+        self._hold_arm()
+        self._to_idle()
 
     def _grasp_running(self) -> bool:
         return self.planner.phase not in (core.Phase.IDLE, core.Phase.DONE, core.Phase.FAILED)
@@ -461,15 +483,8 @@ class JtpNode(Node):
                 level, message = DiagnosticStatus.ERROR, "e-stop engaged, a controller refused"
         elif self.planner.phase is core.Phase.FAILED:
             level, message = DiagnosticStatus.WARN, f"failed: {self.last_rejection or 'see log'}"
-        self.diagnostics_pub.publish(
-            diagnostic_array(
-                names.JTP_DIAGNOSTIC_STATUS,
-                message,
-                values,
-                self.get_clock().now().to_msg(),
-                level=level,
-                hardware_id=names.ROBOT_HARDWARE_ID,
-            )
+        self.report(
+            names.JTP_DIAGNOSTIC_STATUS, message, values, self.get_clock().now().to_msg(), level
         )
 
 

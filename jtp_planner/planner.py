@@ -275,10 +275,12 @@ class PlannerStats:
     plans: int = 0
     visibility: VisibilityStats = field(default_factory=VisibilityStats)
     rejected_poses: int = 0
-    ignored_poses: int = 0  # valid or not, not used: the phase, an older stamp, no arm state
+    # valid or not, not used: the phase, an older stamp, no arm state, no grasp requested, e-stop
+    # (target points too)
+    ignored_poses: int = 0
     outlier_poses: int = 0  # G_r ignored by the outlier gate
     rejected_joint_states: int = 0
-    old_joint_states: int = 0  # stamped before the newest by more than the timeline's jump
+    old_joint_states: int = 0  # stamped too far before (or after: another clock) the newest
     time_resets: int = 0
     failures: int = 0  # planner-level: unreachable, impossible squat, target lost
     walks: int = 0  # walks to a far target started
@@ -472,12 +474,13 @@ class JointTrajectoryPlanner:
             self.stats.rejected_joint_states += 1
             why = state if isinstance(state, str) else f"stamp {stamp}"
             return self._out(PlannerEvent.STATE_REJECTED, reason=f"joint state rejected: {why}")
-        if verdict is Stamp.OLD:
+        if verdict.ignored:
             self.stats.old_joint_states += 1
+            gap = self.timeline.newest - stamp
+            when = f"{gap:.3f} s before" if gap > 0 else f"{-gap:.3f} s after"
             return self._out(
                 PlannerEvent.STATE_REJECTED,
-                reason=f"joint state stamped {self.timeline.newest - stamp:.3f} s before the "
-                "newest ignored",
+                reason=f"joint state stamped {when} the newest ignored (late, or another clock)",
             )
         out = None
         if verdict is Stamp.RESET:
@@ -543,6 +546,11 @@ class JointTrajectoryPlanner:
         if event is PlannerEvent.POSE_IGNORED:
             self.stats.ignored_poses += 1
         return PlannerOutput(self.phase, visibility=self.visibility_angle(), event=event, **kw)
+
+    def ignore_input(self, what: str, why: str) -> PlannerOutput:
+        """A grasp pose or target point the node does not plan on (``why``: no grasp requested,
+        e-stop): counted with the ignored poses, and said."""
+        return self._out(PlannerEvent.POSE_IGNORED, reason=f"{what} ignored: {why}")
 
     # --- grasp poses ------------------------------------------------------------------------
     def on_grasp_pose(

@@ -13,6 +13,9 @@ launch_ros on a pip-only install. Arguments:
 - ``nodes`` (default all): comma-separated node names to start, e.g. ``gdc,jtp`` on the
   perception computer of a two-host setup.
 - ``config_dir`` (default the package's share/quadruped_grasp/config).
+- ``respawn_delay`` (default 1.0): the exit policy is grasp_launch's, from the same registry
+  (``NodeSpec.respawns``): every node but sim_bridge respawns after this many seconds; the
+  simulator's exit shuts the launch down (``on_exit``).
 """
 
 from __future__ import annotations
@@ -31,6 +34,7 @@ def _config_dir() -> Path:
 
 def node_actions(context, *args, **kwargs):
     """The launch_ros Node actions for the arguments' values (an OpaqueFunction)."""
+    from launch.actions import Shutdown
     from launch.substitutions import LaunchConfiguration
     from launch_ros.actions import Node
 
@@ -45,6 +49,7 @@ def node_actions(context, *args, **kwargs):
         raise RuntimeError(f"nodes:= names unknown nodes {unknown}")
     sim_time = arg("use_sim_time").lower() in ("true", "1")
     config_dir = Path(arg("config_dir") or _config_dir())
+    respawn_delay = float(arg("respawn_delay"))
     actions = []
     for spec in NODES:
         if spec.name not in wanted or (
@@ -56,6 +61,11 @@ def node_actions(context, *args, **kwargs):
             params.append({"mode": arg("mode")})
         else:
             params.append({"use_sim_time": sim_time})
+        policy = (
+            {"respawn": True, "respawn_delay": respawn_delay}
+            if spec.respawns
+            else {"on_exit": Shutdown(reason=f"{spec.name} exited")}
+        )
         actions.append(
             Node(
                 package=PACKAGE,
@@ -64,6 +74,7 @@ def node_actions(context, *args, **kwargs):
                 namespace=arg("namespace"),
                 parameters=params,
                 output="screen",
+                **policy,
             )
         )
     return actions
@@ -88,6 +99,11 @@ def generate_launch_description():
             ),
             DeclareLaunchArgument(
                 "config_dir", default_value="", description="folder of <node>.yaml"
+            ),
+            DeclareLaunchArgument(
+                "respawn_delay",
+                default_value="1.0",
+                description="s before a node that exited is started again (all but sim_bridge)",
             ),
             OpaqueFunction(function=node_actions),
         ]

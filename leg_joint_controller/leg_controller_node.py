@@ -22,7 +22,7 @@ from joint_control.node import JointControllerNode
 from leg_joint_controller.feedforward import StanceFeedForward
 from leg_joint_controller.walking import WalkConfig, Walker, drive
 from quadruped_grasp import names
-from quadruped_grasp.frames import matrix_from_quaternion_xyzw
+from quadruped_grasp.frames import matrix_from_quaternion_xyzw, unit_quaternion_xyzw
 from quadruped_grasp.joint_states import JointStateSelector
 from quadruped_grasp.leg_kinematics import default_leg_geometry
 from quadruped_grasp.leg_odometry import LegOdometry
@@ -72,6 +72,7 @@ class LegControllerNode(JointControllerNode):
         self.create_subscription(Twist, names.CMD_VEL, self._on_cmd_vel, RELIABLE)
         self.odometry = LegOdometry(default_leg_geometry())
         self._imu_orientation = None
+        self.rejected_imu = 0
         self._odom_select = JointStateSelector(names.LEG_JOINTS, names.ALL_JOINTS)
         if self.odom_ticks is not None:
             self.odom_pub = self.create_publisher(Odometry, names.ODOM, STREAM)
@@ -146,13 +147,21 @@ class LegControllerNode(JointControllerNode):
             "walk_speed_scale": f"{w.speed_scale:.2f}",
             "walk_slowed_periods": c.slowed,
             "stance": ",".join(sorted(w.stance)),
+            "rejected_imu": self.rejected_imu,
         }
 
     def _on_imu(self, msg: Imu) -> None:
         o = msg.orientation
-        q = (o.x, o.y, o.z, o.w)
-        if all(np.isfinite(q)) and sum(v * v for v in q) > 0.5:  # finite, unit-ish
-            self._imu_orientation = q
+        q = unit_quaternion_xyzw((o.x, o.y, o.z, o.w))
+        if q is None:
+            self.rejected_imu += 1
+            self.get_logger().warning(
+                f"IMU orientation rejected ({self.rejected_imu} so far): "
+                f"({o.x}, {o.y}, {o.z}, {o.w}) is not a unit quaternion",
+                throttle_duration_sec=2.0,
+            )
+            return
+        self._imu_orientation = q
 
     def _on_odom_state(self, msg: JointState) -> None:
         if self._imu_orientation is None:

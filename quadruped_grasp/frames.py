@@ -7,6 +7,8 @@ The optical frame is ``camera_link`` turned by pi about its X axis.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pinocchio as pin
 
@@ -25,6 +27,18 @@ def quaternion_xyzw_from_matrix(rotation: np.ndarray) -> np.ndarray:
     q = pin.Quaternion(np.asarray(rotation, dtype=float))
     q.normalize()
     return np.array([q.x, q.y, q.z, q.w])
+
+
+def unit_quaternion_xyzw(xyzw, tolerance: float = 0.01) -> tuple[float, ...] | None:
+    """``xyzw`` normalised when it is a rotation as sent (finite, norm within ``tolerance``
+    of 1: what a driver sends, with rounding), else None."""
+    q = tuple(float(v) for v in xyzw)
+    if len(q) != 4 or not all(math.isfinite(v) for v in q):
+        return None
+    norm = math.sqrt(sum(v * v for v in q))
+    if not abs(norm - 1.0) <= tolerance:
+        return None
+    return tuple(v / norm for v in q)
 
 
 def matrix_from_quaternion_xyzw(xyzw) -> np.ndarray:

@@ -36,11 +36,12 @@ class JointHistory:
 
     def add(self, stamp: float, names: Iterable[str], positions: Iterable[float]) -> Stamp:
         """One /joint_states message. Joints it leaves out (or gives as NaN) keep their last
-        value. A stamp before the newest is ignored (``Stamp.OLD``: late or injected), unless
+        value. A stamp before the newest is ignored (``Stamp.OLD``: late or injected), as is one
+        far after it (``Stamp.AHEAD``: another clock), unless
         time went back for good (``Stamp.RESET``, see ``quadruped_grasp.timeline``: a simulator
         reset, a new episode), which restarts the history."""
         verdict = self.timeline.observe(stamp)
-        if verdict in (Stamp.INVALID, Stamp.OLD):
+        if verdict.ignored:
             return verdict
         if verdict is Stamp.RESET:
             self._stamps.clear()

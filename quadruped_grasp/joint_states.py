@@ -71,7 +71,7 @@ class JointStateSelector:
             dict.fromkeys([*self.joints, *(j for j in self.context_joints if j in index)])
         )
         self._names, self._checked = state_names, checked
-        self._rows = np.array([index[j] for j in checked])
+        self._rows = np.array([index[j] for j in checked], dtype=int)  # [] for no joint
         return None
 
     def __call__(

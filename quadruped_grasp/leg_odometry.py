@@ -18,6 +18,7 @@ import numpy as np
 from quadruped_grasp import names
 from quadruped_grasp.frames import matrix_from_quaternion_xyzw
 from quadruped_grasp.leg_kinematics import LegGeometry, feet_in_base
+from quadruped_grasp.timeline import Stamp, Timeline
 
 
 @dataclass
@@ -35,10 +36,12 @@ class LegOdometry:
         self.state = OdometryState()
         self._feet: dict[str, np.ndarray] | None = None  # the last feet in base_link
         self._rotation: np.ndarray | None = None  # the last base orientation (odom)
+        self.timeline = Timeline()  # a late state, or one of another clock, is ignored
 
     def reset(self) -> None:
         self.state = OdometryState()
         self._feet = self._rotation = None
+        self.timeline.clear()
 
     def update(
         self,
@@ -47,11 +50,21 @@ class LegOdometry:
         imu_orientation_xyzw,
         stance: Iterable[str] = names.LEGS,
     ) -> OdometryState:
-        """One joint state with the IMU's orientation at its time; returns the estimate."""
+        """One joint state with the IMU's orientation at its time; returns the estimate (the
+        last one, unchanged, for a state stamped late or by another clock; time going back for
+        good starts afresh)."""
+        verdict = self.timeline.observe(stamp)
+        if verdict.ignored:
+            return self.state
+        if verdict is Stamp.RESET:
+            self.reset()
+            self.timeline.observe(stamp)
+        elif self.state.stamp is not None and stamp <= self.state.stamp:
+            return self.state  # reordered (or repeated): the newest stays the reference
         rotation = matrix_from_quaternion_xyzw(imu_orientation_xyzw)
         feet = feet_in_base(self.geom, joint_positions)
         s = self.state
-        if self._feet is not None and s.stamp is not None and stamp > s.stamp:
+        if self._feet is not None and s.stamp is not None:
             legs = [leg for leg in stance if leg in feet]
             if legs:
                 # world displacement of the base = R_prev p_prev - R_now p_now for a planted foot
@@ -61,9 +74,6 @@ class LegOdometry:
                 s.position = s.position + step
                 s.velocity = step / dt
                 s.path_length += float(np.hypot(step[0], step[1]))
-        elif s.stamp is not None and stamp < s.stamp:  # time went back: start afresh
-            self.reset()
-            s = self.state
         s.stamp = stamp
         s.yaw = math.atan2(rotation[1, 0], rotation[0, 0])
         self._feet, self._rotation = feet, rotation

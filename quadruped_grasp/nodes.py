@@ -33,6 +33,13 @@ class NodeSpec:
         return self.entry_point.partition(":")[2] or "main"
 
     @property
+    def respawns(self) -> bool:
+        """The exit policy: every node but the clock source (the simulator, standing for the
+        hardware) is started again when it exits on its own; the clock source's exit ends the
+        graph (grasp_launch, and the launch file's respawn / OnProcessExit)."""
+        return not self.publishes_clock
+
+    @property
     def config_file(self) -> str:
         """File name of the node's parameter file in config/."""
         return f"{self.name}.yaml"

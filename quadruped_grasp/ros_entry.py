@@ -11,17 +11,39 @@ and the periodic reports use the steady clock.
 from __future__ import annotations
 
 import os
+import signal
+import threading
 from collections.abc import Callable
 
 import rclpy
 from rclpy.context import Context
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
+from rclpy.signals import SignalHandlerOptions
 
 from quadruped_grasp.params import unknown_overrides
 from quadruped_grasp.signals import unblock_stop_signals
 
 EXECUTOR_ENV = "QUADRUPED_GRASP_EXECUTOR"
+
+# A quiet stop: SIGINT and SIGTERM only set this; the spin loops see it between callbacks, then
+# the node is destroyed and the context shut down. (rclpy's own handlers let Python raise
+# KeyboardInterrupt wherever the main thread was, in the middle of a callback's publish, and
+# shut the context down under callbacks still running: "publisher's context is invalid".)
+_stop = threading.Event()
+
+
+def running(context: Context | None = None) -> bool:
+    """The process should go on: its context is valid and no stop signal came."""
+    return not _stop.is_set() and rclpy.ok(context=context)
+
+
+def _install_stop_handlers() -> None:
+    def request_stop(_signum, _frame) -> None:
+        _stop.set()
+
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, request_stop)
 
 
 def make_executor(context: Context | None = None):
@@ -44,7 +66,7 @@ def spin(node: Node) -> None:
     executor = make_executor(node.context)
     executor.add_node(node)
     try:
-        while rclpy.ok(context=node.context):
+        while running(node.context):
             executor.spin_once(timeout_sec=0.1)
     finally:
         executor.shutdown()
@@ -56,7 +78,9 @@ def spin_node(
     run: Callable[[Node], None] | None = None,
 ) -> None:
     """Create the node with ``factory`` and spin it (or ``run(node)``, a node's own loop, e.g.
-    the simulator's stepping) until SIGINT or an external shutdown.
+    the simulator's stepping, which checks :func:`running`) until SIGINT, SIGTERM or an
+    external shutdown; then destroy it and shut down, quietly (no callback runs on a context
+    that is going away).
 
     A ValueError raised while the node is built (a bad parameter), or a parameter override the
     node does not declare (a misspelled ``-p`` name), is logged as fatal and ends the process
@@ -64,7 +88,8 @@ def spin_node(
     the context was shut down (SIGINT landing while a message is taken) is a clean stop too.
     """
     unblock_stop_signals()  # a node must stop on SIGINT whatever mask its parent had
-    rclpy.init(args=args)
+    _install_stop_handlers()
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     node = None
     try:
         built = factory()

@@ -1,17 +1,28 @@
-"""Telling a reset of the clock from a late message (no ROS).
+"""Telling a reset of the clock from a late message, or one from another clock (no ROS).
 
 A simulator reset (``/sim/reset``), a bag played again or a robot's clock resynchronised sends
 time backwards; a message delayed on the network or injected with an old stamp does too, once.
-``Timeline`` keeps the newest stamp it saw and sorts each new one:
+A message stamped by another clock (the wall clock while the graph runs on sim time, or a
+driver's stamp a day ahead) jumps far forward, once. ``Timeline`` keeps the newest stamp it saw
+and sorts each new one:
 
-- ``ON_TIME``: at or after ``newest - jump`` (small reorderings are normal);
-- ``OLD``: older than that: the caller ignores the message;
+- ``ON_TIME``: within ``jump`` of the newest, before or after it (small reorderings are
+  normal; so is a stall of the publisher shorter than ``jump``);
+- ``OLD``: older than ``newest - jump``: the caller ignores the message;
+- ``AHEAD``: more than ``jump`` after the newest: the caller ignores it too. Only the
+  ``confirm``-th such stamp in a row, each at or after the one before and within ``jump`` of
+  it, moves the timeline there (``ON_TIME``: the clock really jumped forward, seen
+  consistently, ``leaps`` counts it; a subscriber that was stopped for a while drops
+  ``confirm - 1`` states);
 - ``RESET``: the ``confirm``-th old stamp in a row, each at or after the one before: time really
   went back. The caller starts afresh (an idle planner, empty histories), and the timeline
   continues from this stamp.
 
-Every node that keeps time-indexed state (jtp's planner, gdc's joint history and frame
-matcher) uses it, so one late message is dropped while a reset is followed everywhere.
+A single stamp of another clock is therefore dropped, and never moves the timeline (which
+would make every later message of the real clock look old, and end in a reset); one accepted
+stamp moves it by at most ``jump``, which leaves the real clock's next stamps on time. Every node that
+keeps time-indexed state (the controllers, jtp's planner, gdc's joint history and frame matcher,
+the leg odometry) uses it, so one stray message is dropped while a reset is followed everywhere.
 """
 
 from __future__ import annotations
@@ -23,8 +34,14 @@ from enum import StrEnum
 class Stamp(StrEnum):
     ON_TIME = "on_time"
     OLD = "old"
+    AHEAD = "ahead"  # far after the newest: another clock, until seen consistently
     RESET = "reset"
     INVALID = "invalid"  # NaN or infinite
+
+    @property
+    def ignored(self) -> bool:
+        """The message is not used (late, of another clock, or not a time)."""
+        return self in (Stamp.OLD, Stamp.AHEAD, Stamp.INVALID)
 
 
 class Timeline:
@@ -35,16 +52,25 @@ class Timeline:
         self.confirm = int(confirm)
         self.newest: float | None = None
         self.resets = 0
+        self.leaps = 0
         self._old: list[float] = []
+        self._ahead: list[float] = []
 
     def observe(self, stamp: float) -> Stamp:
         stamp = float(stamp)
         if not math.isfinite(stamp):
             return Stamp.INVALID
-        if self.newest is None or stamp >= self.newest - self.jump:
-            self._old.clear()
-            self.newest = stamp if self.newest is None else max(self.newest, stamp)
+        if self.newest is None:
+            self.newest = stamp
             return Stamp.ON_TIME
+        if stamp > self.newest + self.jump:
+            return self._observe_ahead(stamp)
+        if stamp >= self.newest - self.jump:
+            self._old.clear()
+            self._ahead.clear()
+            self.newest = max(self.newest, stamp)
+            return Stamp.ON_TIME
+        self._ahead.clear()
         if self._old and stamp < self._old[-1]:
             self._old.clear()  # old and out of order: not a clock that restarted
         self._old.append(stamp)
@@ -55,9 +81,22 @@ class Timeline:
         self.resets += 1
         return Stamp.RESET
 
+    def _observe_ahead(self, stamp: float) -> Stamp:
+        self._old.clear()
+        if self._ahead and not (self._ahead[-1] <= stamp <= self._ahead[-1] + self.jump):
+            self._ahead.clear()  # not one clock running on: start counting again
+        self._ahead.append(stamp)
+        if len(self._ahead) < self.confirm:
+            return Stamp.AHEAD
+        self._ahead.clear()
+        self.newest = stamp
+        self.leaps += 1
+        return Stamp.ON_TIME
+
     def clear(self) -> None:
         self.newest = None
         self._old.clear()
+        self._ahead.clear()
 
 
 class TickClock:

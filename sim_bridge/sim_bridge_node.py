@@ -21,13 +21,11 @@ from __future__ import annotations
 import time
 
 import numpy as np
-import rclpy
 from builtin_interfaces.msg import Time as TimeMsg
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from diagnostic_msgs.msg import DiagnosticStatus
 from geometry_msgs.msg import PoseStamped
 from rclpy.clock import Clock as RosClock
 from rclpy.clock import ClockType
-from rclpy.node import Node
 from rclpy.qos import qos_profile_sensor_data
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import CameraInfo, Image, Imu, JointState
@@ -36,11 +34,11 @@ from std_srvs.srv import Trigger
 from visualization_msgs.msg import MarkerArray
 
 from quadruped_grasp import names
-from quadruped_grasp.diagnostics import diagnostic_array
 from quadruped_grasp.image_conversion import numpy_to_image
 from quadruped_grasp.params import declare_config
 from quadruped_grasp.qos import CAMERA_RELIABLE, LATCHED, MARKERS, RELIABLE
-from quadruped_grasp.ros_entry import make_executor, spin_node
+from quadruped_grasp.ros.guarded_node import GuardedNode
+from quadruped_grasp.ros_entry import make_executor, running, spin_node
 from quadruped_grasp.ros_time import stamp_seconds, time_msg
 from sim_bridge.accounting import DriveAccounting
 from sim_bridge.bridge_config import SimBridgeConfig
@@ -57,7 +55,7 @@ COMMAND_TOPICS = {
 }
 
 
-class SimBridgeNode(Node):
+class SimBridgeNode(GuardedNode):
     def __init__(self, **kwargs) -> None:
         super().__init__(names.SIM_BRIDGE_NODE, **kwargs)
         self.params = cfg = declare_config(self, SimBridgeConfig)
@@ -122,7 +120,6 @@ class SimBridgeNode(Node):
         if self.lockstep_acks:
             self._acks_seen: set[str] = set()
             self.create_subscription(Header, names.LOCKSTEP_ACK, self._on_ack, RELIABLE)
-        self.diagnostics_pub = self.create_publisher(DiagnosticArray, names.DIAGNOSTICS, RELIABLE)
         self.create_timer(
             1.0, self.publish_diagnostics, clock=RosClock(clock_type=ClockType.STEADY_TIME)
         )
@@ -330,15 +327,13 @@ class SimBridgeNode(Node):
         self._diag_camera_errors = len(self.camera.errors)
         level = DiagnosticStatus.WARN if problems else DiagnosticStatus.OK
         message = "; ".join(problems) or f"t={self.sim.time:.2f}s rtf={rtf:.2f}"
-        self.diagnostics_pub.publish(
-            diagnostic_array(
-                f"{names.SIM_BRIDGE_NODE}: simulation",
-                message,
-                values,
-                self._stamp(),
-                level=level,
-                hardware_id=f"{names.ROBOT_HARDWARE_ID} (mujoco)",
-            )
+        self.report(
+            f"{names.SIM_BRIDGE_NODE}: simulation",
+            message,
+            values,
+            self._stamp(),
+            level=level,
+            hardware_id=f"{names.ROBOT_HARDWARE_ID} (mujoco)",
         )
 
     def lockstep_ready(self) -> bool:
@@ -375,7 +370,7 @@ class SimBridgeNode(Node):
         (it would otherwise run ``perception_timeout`` without perception). After
         ``perception_startup_timeout`` it starts without (warned)."""
         deadline = time.monotonic() + self.params.perception_startup_timeout
-        while rclpy.ok(context=self.context):
+        while running(self.context):
             if self.color_pub.get_subscription_count() > 0 and self.count_publishers(
                 names.GDC_FRAME_DONE
             ):
@@ -396,7 +391,7 @@ class SimBridgeNode(Node):
         anyway (warned)."""
         deadline = time.monotonic() + self.params.perception_startup_timeout
         next_probe = 0.0
-        while rclpy.ok(context=self.context):
+        while running(self.context):
             if set(self.lockstep_acks) <= self._acks_seen:
                 self.get_logger().info(f"lockstep: {list(self.lockstep_acks)} up; starting")
                 return
@@ -410,7 +405,7 @@ class SimBridgeNode(Node):
             executor.spin_once(timeout_sec=0.05)
 
     def _run_lockstep(self, executor) -> None:
-        while rclpy.ok(context=self.context):
+        while running(self.context):
             if self.lockstep_ready():
                 self.advance()
                 executor.spin_once(timeout_sec=0.0)  # serve requests between steps
@@ -428,7 +423,7 @@ class SimBridgeNode(Node):
     def _run_realtime(self, executor) -> None:
         dt = self.sim.config.control_dt
         pacer = RealtimePacer(dt, start=time.monotonic())
-        while rclpy.ok(context=self.context):
+        while running(self.context):
             now = time.monotonic()
             wait = pacer.wait_time(now)
             if wait > 0.0:

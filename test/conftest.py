@@ -8,6 +8,7 @@ import sys
 from pathlib import Path
 
 import pytest
+from hypothesis import HealthCheck, settings
 from ros_helpers import next_domain_id
 
 REPO = Path(__file__).resolve().parents[1]
@@ -16,6 +17,41 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
 # The graph's Fast DDS profile (fast repairs of fragmented images), as grasp_launch sets it.
 os.environ.setdefault("FASTRTPS_DEFAULT_PROFILES_FILE", str(REPO / "config" / "fastdds.xml"))
+
+
+# Hypothesis (issue 27): `make test` runs the derandomised "ci" profile (the same examples every
+# run, seconds); `make fuzz` the long random "fuzz" one (HYPOTHESIS_PROFILE=fuzz,
+# FUZZ_EXAMPLES=N per input).
+settings.register_profile(
+    "ci",
+    max_examples=int(os.environ.get("FUZZ_EXAMPLES", "12")),
+    derandomize=True,
+    database=None,
+    deadline=None,
+    print_blob=True,
+    suppress_health_check=list(HealthCheck),
+)
+settings.register_profile(
+    "fuzz",
+    max_examples=int(os.environ.get("FUZZ_EXAMPLES", "300")),
+    database=None,
+    deadline=None,
+    print_blob=True,
+    suppress_health_check=list(HealthCheck),
+)
+settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "ci"))
+
+
+def pytest_terminal_summary(terminalreporter):
+    """The examples each fuzzed input got (test/fuzz_harness.py), when any ran."""
+    from fuzz_harness import COUNTS
+
+    if not COUNTS:
+        return
+    terminalreporter.section("fuzzed inputs: examples run")
+    for (node, endpoint), n in sorted(COUNTS.items()):
+        terminalreporter.write_line(f"{n:7d}  {node:15s} {endpoint}")
+    terminalreporter.write_line(f"{sum(COUNTS.values()):7d}  in all, {len(COUNTS)} inputs")
 
 
 @pytest.fixture

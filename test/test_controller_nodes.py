@@ -184,9 +184,15 @@ def test_stale_joint_states_abort_the_trajectory_and_hold(rclpy_context):
         assert node.counters.stale_events == 1 and not node.controller.trajectory_active
         i = names.LEG_JOINTS.index("lf_hfe")
         assert node.controller.q_ref[i] == pytest.approx(0.7)
-        # States resume: a command again, and the last measured position is still the reference.
-        rig.states.publish(rig.state(3.0))
+        # States resume 1.5 s later (a forward jump: followed once seen 3 times in a row, so a
+        # stray stamp of another clock cannot move the controller's time): a command again, and
+        # the last measured position is still the reference.
+        for k in range(3):
+            rig.states.publish(rig.state(3.0 + 0.005 * k))
+            rig.until(lambda: node.counters.old_states + len(rig.commands[names.LEG_COMMANDS])
+                      >= 3 + k)  # fmt: skip
         assert rig.until(lambda: len(rig.commands[names.LEG_COMMANDS]) == 3)
+        assert node.counters.old_states == 2
         assert not node.stale and node.controller.q_ref[i] == pytest.approx(0.7)
     finally:
         rig.close()
@@ -252,7 +258,9 @@ def test_initial_pose_stand_ramps_to_the_standing_pose(rclpy_context):
         rig.pose = dict(rig.pose, **{j: crouch[j] for j in names.LEG_JOINTS})
         rig.states.publish(rig.state(2.0))
         assert rig.until(lambda: node.controller.trajectory_active)
-        rig.states.publish(rig.state(3.5))
+        for k in range(4):  # 0.5 s steps: each within the timeline's jump
+            rig.states.publish(rig.state(2.5 + 0.5 * k))
+            rig.until(lambda k=k: node.controller.last_time == 2.5 + 0.5 * k)
         assert rig.until(lambda: not node.controller.trajectory_active)
         stand = standing_joint_positions()
         np.testing.assert_allclose(node.controller.q_ref, [stand[j] for j in names.LEG_JOINTS])

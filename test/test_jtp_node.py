@@ -149,7 +149,9 @@ def test_duplicate_joint_names_are_rejected_and_a_reset_returns_to_idle(graph):
     state_pub.publish(dup)
     assert spin_until(probe, executor, lambda: jtp.planner.stats.rejected_joint_states == 1, 10)
     assert jtp.planner.theta_real[1] == pytest.approx(pose["arm_joint_2"])
-    publish_state(state_pub, 87.0)
+    for k in range(3):  # 86 s ahead: a clock that jumped, once it is seen 3 times in a row
+        publish_state(state_pub, 87.0, nanosec=k)
+    assert spin_until(probe, executor, lambda: jtp.planner.timeline.leaps == 1, 10)
     pose_pub.publish(grasp_msg(0.75, 0.05, -0.35, stamp=87))
     assert spin_until(probe, executor, lambda: got["phase"][-1].data == "approach", 10)
     for k in range(3):

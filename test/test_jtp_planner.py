@@ -479,12 +479,14 @@ def test_approach_holds_without_fresh_poses_and_resumes_on_the_next():
     grasp = GraspPose.top_down(0.75, 0.0, -0.3, roll=0.0)
     assert planner.on_grasp(grasp, 0.0).reason == "planned"
     assert planner.update(0.5).arm_trajectory is None or not planner.holding
-    planner.on_joint_state(jn, jp, 1.2)
+    for t in (1.19, 1.195, 1.2):  # a gap: the forward jump is followed once seen 3 times
+        planner.on_joint_state(jn, jp, t)
     out = planner.update(1.2)  # GDC silent for 1.2 s
     assert planner.holding and out.phase is Phase.APPROACH and "holding" in out.reason
     assert out.arm_trajectory is not None and len(out.arm_trajectory.positions) == 1
     assert out.arm_trajectory.positions[0] == pytest.approx(planner.theta_real)
     assert planner.update(1.5).arm_trajectory is None  # holds quietly
+    planner.on_joint_state(jn, jp, 1.6)
     planner.on_joint_state(jn, jp, 2.0)
     out = planner.on_grasp(grasp, 2.0)
     assert not planner.holding and out.reason == "fresh grasp pose: approach resumed"

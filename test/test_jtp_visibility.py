@@ -143,28 +143,48 @@ def test_fov_from_the_description_and_conversions():
         VisibilityConfig(fov_deg=0.0)
 
 
-def test_multistart_rescues_a_waypoint_where_one_slsqp_run_fails(kin):
-    # The tool at the target at the workspace's inner edge (from the Fig. 9 sweep): SLSQP from the
-    # waypoint stops at its iteration limit outside eq. 18's feasible set, yet configurations
-    # with the target in view exist; the restarts from sampled starts find one.
+def test_multistart_rescues_a_waypoint_where_one_slsqp_run_fails(kin, monkeypatch):
+    # The tool at the target at the workspace's inner edge (from the Fig. 9 sweep). The run
+    # from the warm start fails by construction (its result is replaced by SLSQP's iteration
+    # limit, whatever this CPU's floating point would have made of it: where an optimiser stops
+    # at its limit differs between machines); the restarts from the sampled starts must then
+    # find a configuration with the target in view.
     from grasp_eval.jtp_bench import hover_waypoints
+    from jtp_planner.visibility import WaypointResult
 
     target = np.array([0.26, -0.44, -0.55])
     thetas, ok = hover_waypoints(kin, target[None, :], np.array([0.0]))
     assert ok[0]
     theta = thetas[0]
+
+    def failing_warm_start(opt):
+        starts = []
+        run = opt._run
+
+        def first_fails(prob, theta_ref, start, before):
+            starts.append(np.array(start))
+            if len(starts) == 1:
+                return WaypointResult(theta_ref.copy(), OptStatus.FALLBACK, before, before, 60,
+                                      "Iteration limit reached")  # fmt: skip
+            return run(prob, theta_ref, start, before)
+
+        monkeypatch.setattr(opt, "_run", first_fails)
+        return starts
+
     single = VisibilityOptimizer(kin, VisibilityConfig(fov_deg=67.0, restarts=0))
+    failing_warm_start(single)
     assert single.process(theta, target, force=True).status is OptStatus.FALLBACK
     multi = VisibilityOptimizer(kin, VisibilityConfig(fov_deg=67.0))
+    starts = failing_warm_start(multi)
     res = multi.process(theta, target, force=True)
     assert res.status is OptStatus.OPTIMISED, res.message
+    assert np.array_equal(starts[0], theta[:4]) and 2 <= len(starts) <= 1 + 3  # rescued
     assert float(view_angle(kin, res.theta, target)) <= multi.config.half_angle + 1e-9
     assert kin.within_limits(res.theta) and res.theta[4] == theta[4]
     assert kin.camera_position(res.theta)[2] <= kin.camera_position(theta)[2] + 1e-6  # eq. 18
-    again = VisibilityOptimizer(kin, VisibilityConfig(fov_deg=67.0)).process(
-        theta, target, force=True
-    )
-    assert np.array_equal(again.theta, res.theta)  # seeded starts: reproducible
+    again = VisibilityOptimizer(kin, VisibilityConfig(fov_deg=67.0))
+    failing_warm_start(again)
+    assert np.array_equal(again.process(theta, target, force=True).theta, res.theta)  # seeded
 
 
 def test_multistart_config_is_validated():

@@ -118,6 +118,53 @@ def test_a_child_ending_without_an_error_code_still_fails_the_launch(code, expec
     assert result.exit_code == expected
 
 
+def test_a_respawning_child_comes_back_with_backoff_and_its_status_says_so():
+    """respawn: started again after its delay, doubled after each quick exit; status() gives
+    each child's exits, respawns and last code; the steady child is never touched."""
+    children = [
+        ChildSpec("steady", py(POLITE)),
+        ChildSpec("flaky", py("import sys, time\ntime.sleep(0.3)\nsys.exit(5)"),
+                  respawn=True, respawn_delay_s=0.2),
+    ]  # fmt: skip
+    out, err = io.StringIO(), io.StringIO()
+    launcher = Launcher(children, stdout=out, stderr=err)
+    seen = []
+    watcher = threading.Thread(
+        target=lambda: [seen.append(launcher.status()) or time.sleep(0.1) for _ in range(40)]
+    )
+    watcher.start()
+    result = launcher.run(4.0)
+    watcher.join()
+    assert result.exit_code == 0 and "duration" in result.reason
+    flaky = result.children["flaky"]
+    assert flaky.exits >= 3 and flaky.respawns >= 2 and set(flaky.exit_codes) == {5}
+    text = err.getvalue()
+    assert "respawning in 0.2 s" in text and "respawning in 0.4 s" in text  # backed off
+    assert result.children["steady"].respawns == 0
+    assert result.children["steady"].stopped_with == "SIGINT"
+    down = [c for snap in seen for c in snap if c.name == "flaky" and not c.running]
+    assert down and all(c.respawn_in_s is not None and c.last_exit_code == 5 for c in down)
+
+
+def test_launch_health_is_error_while_a_node_is_down_and_warn_after_a_respawn():
+    from grasp_launch.launch import ChildStatus
+    from grasp_launch.monitor import launch_health
+
+    up = ChildStatus("gdc", True, 11, 0, 0, None, None, 30.0)
+    level, message, values = launch_health([up])
+    assert level == b"\x00" and values["gdc"] == "running (pid 11)"
+    down = ChildStatus("jtp", False, 12, 1, 0, -9, 0.7, 0.3)
+    level, message, values = launch_health([up, down])
+    assert level == b"\x02" and message == "down: jtp"
+    assert values["jtp"] == "down: exited with code -9, respawn in 0.7 s"
+    assert values["jtp_exits"] == "1" and values["jtp_last_exit_code"] == "-9"
+    back = ChildStatus("jtp", True, 13, 1, 1, -9, None, 2.0)
+    level, message, values = launch_health([up, back])
+    assert level == b"\x01" and message == "respawned: jtp" and values["jtp_respawns"] == "1"
+    settled = dataclasses.replace(back, since_change_s=60.0)
+    assert launch_health([up, settled])[0] == b"\x00"
+
+
 def test_sigint_ignored_escalates_to_sigterm_then_sigkill():
     ignores_int = "import signal\nsignal.signal(signal.SIGINT, signal.SIG_IGN)\n" + POLITE.replace(
         "signal.signal(signal.SIGINT, stop)", ""
@@ -330,19 +377,56 @@ def test_cli_starts_selected_nodes_with_config_and_overrides(fake_install, tmp_p
 
 def test_cli_default_starts_every_node_found(fake_install):
     _, config_dir, env = fake_install
-    proc = grasp_launch(["--config-dir", str(config_dir), "--duration", "3"], env)
+    proc = grasp_launch(["--config-dir", str(config_dir), "--duration", "3", "--no-monitor"], env)
     assert proc.returncode == 0, proc.stderr
     for spec in NODES:
         assert argv_of(spec.name, proc.stdout)[:2] == ["--ros-args", "--params-file"]
 
 
-def test_cli_child_death_gives_its_exit_code(fake_install):
+def test_cli_child_death_gives_its_exit_code_without_respawn(fake_install):
     _, config_dir, env = fake_install
     env["FAKE_EXIT_jtp_node"] = "2.0:3"
-    proc = grasp_launch(["--nodes", "jtp,gdc", "--config-dir", str(config_dir)], env)
+    proc = grasp_launch(
+        ["--nodes", "jtp,gdc", "--config-dir", str(config_dir), "--no-respawn", "--no-monitor"],
+        env,
+    )
     assert proc.returncode == 3
     assert "jtp exited on its own with code 3" in proc.stderr
     assert "gdc ended with code 0 (after SIGINT)" in proc.stderr
+
+
+def test_cli_a_node_that_exits_respawns_and_only_the_simulator_ends_the_graph(fake_install):
+    """The exit policy (issue 27): jtp exits (code 3) and comes back, twice; the simulator's
+    exit (code 4) ends the graph with its code, and the others are stopped."""
+    _, config_dir, env = fake_install
+    env["FAKE_EXIT_jtp_node"] = "1.0:3"
+    env["FAKE_EXIT_sim_bridge_node"] = "5.0:4"
+    proc = grasp_launch(
+        ["--nodes", "sim_bridge,jtp,gdc", "--config-dir", str(config_dir),
+         "--respawn-delay", "0.5", "--no-monitor"],
+        env,
+    )  # fmt: skip
+    assert proc.returncode == 4, proc.stderr
+    assert "jtp exited on its own with code 3 after" in proc.stderr
+    assert "respawning in 0.5 s" in proc.stderr
+    assert "respawned jtp (pid" in proc.stderr and ", respawn 2)" in proc.stderr
+    assert "shutting down: sim_bridge exited on its own with code 4" in proc.stderr
+    assert "gdc ended with code 0 (after SIGINT)" in proc.stderr
+    assert proc.stdout.count("[jtp] ARGV ") >= 3  # started three times, same command line
+    assert len({line for line in proc.stdout.splitlines() if line.startswith("[jtp] ARGV")}) == 1
+
+
+def test_cli_a_node_that_cannot_start_is_not_respawned(fake_install):
+    """Exit code 2 before a node ever ran (a bad parameter): restarting it cannot help, the
+    graph ends with it."""
+    _, config_dir, env = fake_install
+    env["FAKE_EXIT_gdc_node"] = "0.2:2"
+    proc = grasp_launch(
+        ["--nodes", "gdc,jtp", "--config-dir", str(config_dir), "--no-monitor"], env
+    )
+    assert proc.returncode == 2
+    assert "gdc exited on its own with code 2 (it cannot start with its parameters" in proc.stderr
+    assert "respawned gdc" not in proc.stderr
 
 
 @pytest.mark.parametrize(

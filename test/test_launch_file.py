@@ -39,21 +39,27 @@ def fake_launch(monkeypatch):
         def __init__(self, **kwargs):
             made.append(kwargs)
 
+    class Shutdown:
+        def __init__(self, reason=""):
+            self.reason = reason
+
     launch = types.ModuleType("launch")
     subs = types.ModuleType("launch.substitutions")
     subs.LaunchConfiguration = LaunchConfiguration
+    launch_actions = types.ModuleType("launch.actions")
+    launch_actions.Shutdown = Shutdown
     launch_ros = types.ModuleType("launch_ros")
     actions = types.ModuleType("launch_ros.actions")
     actions.Node = Node
     for name, mod in {"launch": launch, "launch.substitutions": subs, "launch_ros": launch_ros,
-                      "launch_ros.actions": actions}.items():  # fmt: skip
+                      "launch_ros.actions": actions, "launch.actions": launch_actions}.items():  # fmt: skip
         monkeypatch.setitem(sys.modules, name, mod)
     return made
 
 
 def _context(**kw) -> dict:
     return {"namespace": "", "use_sim_time": "false", "sim": "true", "mode": "realtime",
-            "nodes": "", "config_dir": "/cfg", **kw}  # fmt: skip
+            "nodes": "", "config_dir": "/cfg", "respawn_delay": "1.0", **kw}  # fmt: skip
 
 
 def test_every_registry_node_with_its_config(fake_launch):
@@ -64,6 +70,19 @@ def test_every_registry_node_with_its_config(fake_launch):
         assert node["parameters"][0] == f"/cfg/{spec.config_file}"
         extra = node["parameters"][1]
         assert extra == ({"mode": "realtime"} if spec.publishes_clock else {"use_sim_time": False})
+
+
+def test_the_exit_policy_is_grasp_launchs(fake_launch):
+    """Every node but the simulator respawns (launch_ros's respawn, respawn_delay); the
+    simulator's exit shuts the launch down."""
+    _load().node_actions(_context(respawn_delay="2.5"))
+    for spec, node in zip(NODES, fake_launch, strict=True):
+        if spec.respawns:
+            assert node["respawn"] is True and node["respawn_delay"] == 2.5
+            assert "on_exit" not in node
+        else:
+            assert "respawn" not in node and "exited" in node["on_exit"].reason
+    assert [s.name for s in NODES if not s.respawns] == ["sim_bridge"]
 
 
 def test_namespace_sim_time_and_a_split_graph(fake_launch):

@@ -182,11 +182,34 @@ def test_timeline_ignores_one_old_stamp_and_follows_a_reset():
     assert tl.observe(10.2) is Stamp.ON_TIME  # the old one was a stray
     assert [tl.observe(t) for t in (0.0, 0.005, 0.01)] == [Stamp.OLD, Stamp.OLD, Stamp.RESET]
     assert tl.newest == pytest.approx(0.01) and tl.resets == 1
-    assert [tl.observe(t) for t in (3.0, 2.0, 3.5)] == [Stamp.ON_TIME, Stamp.OLD, Stamp.ON_TIME]
-    assert [tl.observe(t) for t in (1.0, 0.5, 1.1)] == [Stamp.OLD] * 3  # not in order: no reset
+    assert [tl.observe(t) for t in (0.3, -0.6, 0.5)] == [Stamp.ON_TIME, Stamp.OLD, Stamp.ON_TIME]
+    assert [tl.observe(t) for t in (-1.0, -1.5, -0.9)] == [Stamp.OLD] * 3  # not in order: no reset
     assert tl.observe(float("nan")) is Stamp.INVALID
     with pytest.raises(ValueError):
         Timeline(jump=0.0)
+
+
+def test_timeline_drops_another_clocks_stamp_and_follows_a_jump_seen_consistently():
+    """Issue 27: one wall-clock stamp among sim-time ones is dropped and never moves the
+    timeline (the next sim-time state is on time: no reset); a forward jump seen 3 times in a
+    row is followed; a stamp at most `jump` ahead is on time and leaves the clock on time."""
+    from quadruped_grasp.timeline import Stamp, Timeline
+
+    tl = Timeline(jump=0.5, confirm=3)
+    assert tl.observe(10.0) is Stamp.ON_TIME
+    assert tl.observe(1.8e9) is Stamp.AHEAD and tl.newest == 10.0
+    assert tl.observe(10.005) is Stamp.ON_TIME and tl.resets == 0
+    assert [tl.observe(t) for t in (1.8e9, 10.01, 1.8e9 + 1, 10.015)] == [
+        Stamp.AHEAD, Stamp.ON_TIME, Stamp.AHEAD, Stamp.ON_TIME]  # fmt: skip
+    assert tl.observe(10.5) is Stamp.ON_TIME  # within jump: on time
+    assert [tl.observe(t) for t in (10.1, 10.2)] == [Stamp.ON_TIME] * 2  # still within jump
+    assert [tl.observe(t) for t in (30.0, 30.005, 30.01)] == [Stamp.AHEAD, Stamp.AHEAD,
+                                                             Stamp.ON_TIME]  # fmt: skip
+    assert tl.newest == pytest.approx(30.01) and tl.leaps == 1 and tl.resets == 0
+    # ahead, but not one clock running on (out of order, or far apart): counted again
+    assert [tl.observe(t) for t in (90.0, 80.0, 95.0, 70.0)] == [Stamp.AHEAD] * 4
+    assert tl.leaps == 1 and tl.observe(30.02) is Stamp.ON_TIME
+    assert Stamp.AHEAD.ignored and Stamp.OLD.ignored and not Stamp.RESET.ignored
 
 
 def test_the_barrier_waits_for_acks_and_for_the_planner_to_handle_a_frames_pose():

@@ -52,7 +52,7 @@ class Stand:
             values = {kv.key: kv.value for kv in status.values}
             if status.name.startswith(names.SIM_BRIDGE_NODE):
                 self.bridge = values
-            elif "controller" in status.name:
+            elif status.name.endswith(": joint controller"):
                 self.controllers[status.name.split(":")[0]] = values
 
     def spin(self, seconds: float, until=None) -> bool:

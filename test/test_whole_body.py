@@ -47,7 +47,13 @@ def bag_grasp(distance: float, lateral: float = 0.0) -> GraspPose:
 
 
 def _state(planner, joints, t):
-    planner.on_joint_state(list(joints), list(joints.values()), t)
+    """A joint state at ``t``; after a gap longer than the timeline's jump, as the stream
+    continues (a forward jump counts once seen 3 times in a row: one stray stamp of another
+    clock cannot move the planner's time)."""
+    newest = planner.timeline.newest
+    gap = newest is not None and t - newest > planner.timeline.jump
+    for s in ((t - 0.002, t - 0.001, t) if gap else (t,)):
+        planner.on_joint_state(list(joints), list(joints.values()), s)
 
 
 def test_random_torso_poses_round_trip_through_the_per_leg_ik(wb):

@@ -1,0 +1,1 @@
+"""The ROS side of the contract: what every node shares that needs rclpy."""
