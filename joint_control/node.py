@@ -132,6 +132,11 @@ class JointControllerNode(GuardedNode):
         """Called with each usable joint state before the controller computes its command
         (the leg controller's gait streams its references here)."""
 
+    def after_command(self, t: float, state: MeasuredState, stamp) -> None:
+        """Called with each usable joint state once its command is out (``stamp``: the
+        state's header stamp): work that must see every state but not delay the command (the
+        leg odometry)."""
+
     def on_hold(self, why: str) -> None:
         """The controller now holds (``why``: 'stale', 'estop', 'fault'): whatever drives it
         stops."""
@@ -243,6 +248,7 @@ class JointControllerNode(GuardedNode):
         self.published_commands += 1
         self._publish_controller_state(msg.header.stamp, t, state)
         self.timing.add(t, lag, time.perf_counter() - started)
+        self.after_command(t, state, msg.header.stamp)
 
     def _lag(self, now: float, stamp: float) -> float | None:
         """How old the state is by this node's clock; None when the two clocks do not share a

@@ -15,7 +15,7 @@ from geometry_msgs.msg import Twist
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.qos import qos_profile_sensor_data
-from sensor_msgs.msg import Imu, JointState
+from sensor_msgs.msg import Imu
 
 from joint_control.controller import joint_type_group
 from joint_control.node import JointControllerNode
@@ -23,14 +23,13 @@ from leg_joint_controller.feedforward import StanceFeedForward
 from leg_joint_controller.walking import WalkConfig, Walker, drive
 from quadruped_grasp import names
 from quadruped_grasp.frames import matrix_from_quaternion_xyzw, unit_quaternion_xyzw
-from quadruped_grasp.joint_states import JointStateSelector
 from quadruped_grasp.leg_kinematics import default_leg_geometry
 from quadruped_grasp.leg_odometry import LegOdometry
-from quadruped_grasp.qos import LATEST, RELIABLE, STREAM
+from quadruped_grasp.qos import RELIABLE, STREAM
 from quadruped_grasp.robot_model import standing_com_xy
 from quadruped_grasp.ros_entry import spin_node
 from quadruped_grasp.ros_time import stamp_seconds
-from quadruped_grasp.timeline import TickClock
+from quadruped_grasp.timeline import StampPairs, TickClock
 
 
 class LegControllerNode(JointControllerNode):
@@ -71,13 +70,14 @@ class LegControllerNode(JointControllerNode):
         self._last_state_time: float | None = None
         self.create_subscription(Twist, names.CMD_VEL, self._on_cmd_vel, RELIABLE)
         self.odometry = LegOdometry(default_leg_geometry())
-        self._imu_orientation = None
         self.rejected_imu = 0
-        self._odom_select = JointStateSelector(names.LEG_JOINTS, names.ALL_JOINTS)
+        # Each odometry state (50 Hz of stamps, from the controller's own subscription: none is
+        # lost) with the IMU sample of its stamp, whichever arrives first: the estimate does not
+        # depend on how the two topics' deliveries interleave (lockstep stays deterministic).
+        self._odom_pairs = StampPairs()
         if self.odom_ticks is not None:
             self.odom_pub = self.create_publisher(Odometry, names.ODOM, STREAM)
             self.create_subscription(Imu, names.IMU, self._on_imu, qos_profile_sensor_data)
-            self.create_subscription(JointState, names.JOINT_STATES, self._on_odom_state, LATEST)
 
     # --- walking ----------------------------------------------------------------------------
     def _on_cmd_vel(self, msg: Twist) -> None:
@@ -161,28 +161,29 @@ class LegControllerNode(JointControllerNode):
                 throttle_duration_sec=2.0,
             )
             return
-        self._imu_orientation = q
+        for pair in self._odom_pairs.add(1, stamp_seconds(msg.header.stamp), q):
+            self._publish_odometry(*pair)
 
-    def _on_odom_state(self, msg: JointState) -> None:
-        if self._imu_orientation is None:
-            return  # no orientation yet: the odometry needs the IMU
-        t = stamp_seconds(msg.header.stamp)
-        if not self.odom_ticks.due(t):
-            return  # 3 states of 4 at 50 Hz: nothing to parse
-        state = self._odom_select(msg.name, msg.position, msg.velocity)
-        if isinstance(state, str):
-            return  # the controller's own subscription counts and logs it
-        s = self.odometry.update(t, state.all_positions, self._imu_orientation, self.walker.stance)
+    def after_command(self, t, state, stamp) -> None:
+        if self.odom_ticks is None or not self.odom_ticks.due(t):
+            return  # 3 states of 4 at 50 Hz
+        waiting = (stamp, dict(state.all_positions), frozenset(self.walker.stance))
+        for pair in self._odom_pairs.add(0, t, waiting):
+            self._publish_odometry(*pair)
+
+    def _publish_odometry(self, t: float, waiting, orientation) -> None:
+        stamp, positions, stance = waiting
+        s = self.odometry.update(t, positions, orientation, stance)
         out = Odometry()
-        out.header.stamp = msg.header.stamp
+        out.header.stamp = stamp
         out.header.frame_id = names.ODOM_FRAME
         out.child_frame_id = names.BASE_FRAME
         p = out.pose.pose.position
         p.x, p.y, p.z = (float(v) for v in s.position)
         o = out.pose.pose.orientation
-        o.x, o.y, o.z, o.w = (float(v) for v in self._imu_orientation)
+        o.x, o.y, o.z, o.w = (float(v) for v in orientation)
         v = out.twist.twist.linear  # REP-105: the twist in the child frame, base_link
-        body = matrix_from_quaternion_xyzw(self._imu_orientation).T @ np.asarray(s.velocity)
+        body = matrix_from_quaternion_xyzw(orientation).T @ np.asarray(s.velocity)
         v.x, v.y, v.z = (float(c) for c in body)
         self.odom_pub.publish(out)
 

@@ -122,3 +122,49 @@ class TickClock:
         if stamp >= self._next:
             self._next = stamp + self.period
         return True
+
+
+class StampPairs:
+    """Each message of a sparse stream (side 0: the odometry's joint states) paired with the
+    sample of a dense one (side 1: the IMU) nearest to its stamp, within ``tolerance``, as
+    message_filters' ApproximateTime pairs them, but decided only once it cannot change: at a
+    sample of exactly its stamp, or once the dense stream has passed its stamp. So the same
+    pairs come out however the two topics' deliveries interleave: lockstep's odometry does not
+    depend on whether the IMU of a stamp came before or after the joint state. ``add(side,
+    stamp, value)`` returns the pairs it completed, oldest first, as (stamp, a, b): ``a`` from
+    side 0, ``b`` from side 1. A side-0 message with no sample within ``tolerance`` is
+    dropped (``dropped``); each side keeps at most ``keep`` messages."""
+
+    EXACT = 1e-6
+
+    def __init__(self, tolerance: float = 0.0025, keep: int = 64):
+        self.tolerance = float(tolerance)
+        self.keep = int(keep)
+        self._states: list[tuple[float, object]] = []
+        self._samples: list[tuple[float, object]] = []
+        self.dropped = 0  # side-0 messages that found no sample
+
+    def add(self, side: int, stamp: float, value) -> list[tuple[float, object, object]]:
+        if not math.isfinite(stamp):
+            return []
+        queue = self._states if side == 0 else self._samples
+        queue.append((float(stamp), value))
+        if len(queue) > self.keep:
+            queue.pop(0)
+            self.dropped += side == 0
+        out = []
+        while self._states:
+            t, a = self._states[0]
+            exact = [s for s in self._samples if abs(s[0] - t) <= self.EXACT]
+            passed = self._samples and self._samples[-1][0] > t + self.EXACT
+            if not exact and not passed:
+                break  # the sample of this stamp may still come
+            self._states.pop(0)
+            near = exact or [s for s in self._samples if abs(s[0] - t) <= self.tolerance]
+            if not near:
+                self.dropped += 1
+                continue
+            best = min(near, key=lambda s: abs(s[0] - t))
+            out.append((t, a, best[1]))
+            self._samples = [s for s in self._samples if s[0] >= best[0]]  # older: not needed
+        return out

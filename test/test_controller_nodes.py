@@ -189,8 +189,8 @@ def test_stale_joint_states_abort_the_trajectory_and_hold(rclpy_context):
         # the last measured position is still the reference.
         for k in range(3):
             rig.states.publish(rig.state(3.0 + 0.005 * k))
-            rig.until(lambda: node.counters.old_states + len(rig.commands[names.LEG_COMMANDS])
-                      >= 3 + k)  # fmt: skip
+            rig.until(lambda k=k: node.counters.old_states
+                      + len(rig.commands[names.LEG_COMMANDS]) >= 3 + k)  # fmt: skip
         assert rig.until(lambda: len(rig.commands[names.LEG_COMMANDS]) == 3)
         assert node.counters.old_states == 2
         assert not node.stale and node.controller.q_ref[i] == pytest.approx(0.7)
@@ -374,15 +374,20 @@ def test_the_leg_controller_publishes_leg_odometry_from_joints_and_imu(rclpy_con
         assert rig.until(rig.connected)
         assert rig.until(lambda: node.odom_pub.get_subscription_count() > 0)
         assert rig.until(lambda: imu.get_subscription_count() > 0)
-        level = Imu()
-        level.orientation.w = 1.0
-        imu.publish(level)
-        assert rig.until(lambda: node._imu_orientation is not None)
         geom, stand = default_leg_geometry(), dict(rig.pose)
         for k in range(11):  # 0 .. 4 cm forward, 2 cm down, every 20 ms of state time
             pose = TorsoPose(x=0.004 * k, z=-0.002 * k)
             rig.pose = {**stand, **legs_for_torso_pose(geom, stand, pose)}
-            rig.states.publish(rig.state(1.0 + 0.02 * k))
+            state = rig.state(1.0 + 0.02 * k)
+            level = Imu()  # the IMU of the state's stamp, as the bridge (a driver) sends it
+            level.header.stamp = state.header.stamp
+            level.orientation.w = 1.0
+            if k % 2:  # either order: the odometry pairs them by stamp
+                imu.publish(level)
+                rig.states.publish(state)
+            else:
+                rig.states.publish(state)
+                imu.publish(level)
             assert rig.until(lambda k=k: len(got) == k + 1, 5.0)
         last = got[-1]
         assert (last.header.frame_id, last.child_frame_id) == ("odom", "base_link")

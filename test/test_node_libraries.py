@@ -256,3 +256,44 @@ def test_gdc_health_reflects_the_last_report_period_only():
     assert gdc_health({**base, "bad_image": 3}, {**base, "frames": 14, "bad_image": 3}, False)[
         0
     ] == (DiagnosticStatus.OK)
+
+
+def test_stamp_pairs_give_the_same_pairs_whatever_the_arrival_order():
+    """The leg odometry pairs each state with the IMU sample of its stamp (issue 28: the
+    odometry, and so odometry_error_m, differed between two lockstep runs of one seed when the
+    IMU came before or after the state)."""
+    from quadruped_grasp.timeline import StampPairs
+
+    states = [(0.005 * k, f"q{k}") for k in range(0, 40, 4)]  # 50 Hz of 200 Hz stamps
+    imus = [(0.005 * k, f"imu{k}") for k in range(40)]
+    rng = np.random.default_rng(1)
+    results = []
+    for _ in range(6):
+        pairs = StampPairs(tolerance=1e-6)
+        out = []
+        si = ii = 0
+        while si < len(states) or ii < len(imus):  # the two topics interleaved at random
+            if ii >= len(imus) or (si < len(states) and rng.random() < 0.3):
+                out += pairs.add(0, *states[si])
+                si += 1
+            else:
+                out += pairs.add(1, *imus[ii])
+                ii += 1
+        results.append(out)
+    assert all(r == results[0] for r in results)
+    assert [(round(t, 6), a, b) for t, a, b in results[0]] == [
+        (round(t, 6), q, f"imu{q[1:]}") for t, q in states
+    ]
+    # another driver's IMU (its own stamps, 400 Hz): the nearest sample within tolerance,
+    # decided once the IMU has passed the state's stamp, whatever the order of arrival
+    pairs = StampPairs(tolerance=0.0025)
+    assert pairs.add(1, 0.9990, "i0") == [] and pairs.add(0, 1.0, "q") == []
+    assert pairs.add(1, 1.0015, "i1") == [(1.0, "q", "i0")]  # 1 ms beats 1.5 ms
+    pairs = StampPairs(tolerance=0.0025)
+    assert pairs.add(0, 2.0, "q") == [] and pairs.add(1, 2.004, "far") == []
+    assert pairs.dropped == 1  # no sample within 2.5 ms
+    lonely = StampPairs(keep=3)
+    for k in range(5):
+        assert lonely.add(0, float(k), k) == []
+    assert lonely.dropped == 2  # the oldest two left the queue
+    assert lonely.add(1, 4.0, "x") == [(4.0, 4, "x")] and lonely.dropped == 4  # 2, 3: no sample

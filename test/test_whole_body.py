@@ -52,7 +52,7 @@ def _state(planner, joints, t):
     clock cannot move the planner's time)."""
     newest = planner.timeline.newest
     gap = newest is not None and t - newest > planner.timeline.jump
-    for s in ((t - 0.002, t - 0.001, t) if gap else (t,)):
+    for s in (t - 0.002, t - 0.001, t) if gap else (t,):
         planner.on_joint_state(list(joints), list(joints.values()), s)
 
 
