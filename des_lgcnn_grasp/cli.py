@@ -6,20 +6,18 @@ Every subcommand prints its result as JSON and, with ``--json PATH``, writes it 
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import sys
 from pathlib import Path
+
+from quadruped_grasp.machine import machine_info
+from quadruped_grasp.results import write_results
 
 from .networks import MODALITY_CHANNELS, REGISTRY
 
 
 def _write_json(result: dict, path: str | None) -> None:
-    text = json.dumps(result, indent=1)
-    if path:
-        Path(path).parent.mkdir(parents=True, exist_ok=True)
-        Path(path).write_text(text + "\n")
-    print(text)
+    write_results(result, path, indent=1)
 
 
 def _cmd_dataset(args) -> dict:
@@ -273,6 +271,7 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     os.environ.setdefault("MUJOCO_GL", "egl")
     args = build_parser().parse_args(argv)
+    machine_info()  # the calibration, measured before the work it is the context of
     try:
         result = args.func(args)
     except (FileNotFoundError, FileExistsError, ValueError, RuntimeError) as exc:

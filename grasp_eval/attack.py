@@ -26,7 +26,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import json
 import math
 import re
 import sys
@@ -51,6 +50,7 @@ from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 from grasp_eval.graph import graph_processes, launch_graph, stop_graph
 from quadruped_grasp import names
 from quadruped_grasp.qos import CAMERA_RELIABLE, LATCHED, RELIABLE
+from quadruped_grasp.results import write_results
 from quadruped_grasp.robot_model import RobotModel
 from quadruped_grasp.ros_entry import make_executor
 from quadruped_grasp.ros_time import duration_msg, stamp_seconds, time_msg
@@ -810,10 +810,7 @@ def main(argv=None) -> int:
     print(table(results))
     ok = all(not r.crash and r.counted and not r.unsafe for r in results)
     if args.json:
-        args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(
-            json.dumps({"passed": ok, "cases": [asdict(r) for r in results]}, indent=2)
-        )
+        write_results({"passed": ok, "cases": [asdict(r) for r in results]}, args.json, show=None)
     return 0 if ok else 1
 
 

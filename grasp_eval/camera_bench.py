@@ -10,14 +10,15 @@ camera rate. Writes results/camera_depth_model.json.
 from __future__ import annotations
 
 import argparse
-import json
 import os
-import platform
 import sys
 import time
 from pathlib import Path
 
 import numpy as np
+
+from quadruped_grasp.machine import machine_info
+from quadruped_grasp.results import write_results
 
 
 def measure(frames: int, width: int, height: int, rate_hz: float) -> dict:
@@ -65,7 +66,6 @@ def measure(frames: int, width: int, height: int, rate_hz: float) -> dict:
         "depth_model_core_share_at_rate": model_ms * 1e-3 * rate_hz,
         "camera_rate_hz": rate_hz,
         "clock": "wall (time.perf_counter), one thread",
-        "machine": f"{platform.node()} ({os.cpu_count()} CPUs)",
         "load_average_1min_at_end": os.getloadavg()[0],
     }
 
@@ -78,12 +78,11 @@ def main(argv=None) -> int:
     parser.add_argument("--rate", type=float, default=15.0, help="camera Hz, for the core share")
     parser.add_argument("--json", type=Path, default=Path("results/camera_depth_model.json"))
     args = parser.parse_args(argv)
+    machine_info()  # the calibration, measured before the work it is the context of
     if args.frames < 1:
         parser.error("--frames must be >= 1")
     out = measure(args.frames, args.width, args.height, args.rate)
-    print(json.dumps(out, indent=1))
-    args.json.parent.mkdir(parents=True, exist_ok=True)
-    args.json.write_text(json.dumps(out, indent=1) + "\n")
+    write_results(out, args.json, indent=1)
     return 0
 
 

@@ -6,7 +6,6 @@ tracking figures. The same ``exercise`` drives test/test_graph_lockstep.py.
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -23,6 +22,8 @@ from grasp_eval.graph import (
     wait_for_subscribers,
 )
 from quadruped_grasp import names
+from quadruped_grasp.machine import machine_line
+from quadruped_grasp.results import write_results
 from quadruped_grasp.robot_model import (
     ARM_HOME,
     NOMINAL_TORSO_HEIGHT,
@@ -163,8 +164,9 @@ def main(argv=None) -> int:
         f"{1000 * figures.gripper_open_opening_m:.1f} mm"
     )
     print(f"joint limit violations: {figures.joint_limit_violations}")
+    print(machine_line())
     if args.json:
-        args.json.write_text(json.dumps(asdict(figures), indent=2))
+        write_results(asdict(figures), args.json, show=None)
     return 0 if code == 0 else 1
 
 

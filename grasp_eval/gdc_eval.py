@@ -18,7 +18,6 @@ default, is what the closed loop sees; off gives the perfect rendered depth, for
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import sys
 from dataclasses import asdict, dataclass, field, replace
@@ -29,6 +28,8 @@ import numpy as np
 from des_lgcnn_grasp.gdc_pipeline import STAGES, GdcPipeline, GdcRejected
 from grasp_eval.ground_truth import BAG_HALF_HEIGHT, GroundTruthGrasp, pose_se3
 from quadruped_grasp.depth_sensor import DEPTH_NOISE_MODELS
+from quadruped_grasp.machine import machine_info
+from quadruped_grasp.results import write_results
 from quadruped_grasp.robot_model import ARM_HOME, resolve_model_path
 from sim_bridge.scenarios import make_scenario
 from sim_bridge.simulation import SimConfig, Simulation
@@ -226,6 +227,7 @@ def main(argv=None) -> int:
     parser.add_argument("--depth-noise", choices=DEPTH_NOISE_MODELS, default="d435",
                         help="the camera's depth model (sim_bridge's depth_noise)")  # fmt: skip
     args = parser.parse_args(argv)
+    machine_info()  # the calibration, measured before the work it is the context of
     detector = Detector.from_files(
         resolve_model_path(args.detector), resolve_model_path(args.classes),
         DetectorConfig(num_threads=args.threads),
@@ -250,10 +252,7 @@ def main(argv=None) -> int:
             "samples": [asdict(s) for s in summary.samples],
         }
     out["depth_noise"] = args.depth_noise
-    print(json.dumps({k: v for k, v in out.items() if k != "samples"}, indent=2))
-    if args.json:
-        args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(json.dumps(out, indent=2))
+    write_results(out, args.json, show=lambda r: {k: v for k, v in r.items() if k != "samples"})
     return 0
 
 

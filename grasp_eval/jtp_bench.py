@@ -11,7 +11,6 @@ Progress goes to stderr; the JSON is written at the end (and on a time limit, ma
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import sys
 import time
@@ -31,6 +30,8 @@ from jtp_planner.visibility import VisibilityConfig, VisibilityOptimizer
 from quadruped_grasp import names
 from quadruped_grasp.camera import camera_fovy_deg
 from quadruped_grasp.grasp_pose import approach_yaw
+from quadruped_grasp.machine import machine_info
+from quadruped_grasp.results import write_results
 from quadruped_grasp.robot_model import ARM_HOME, NOMINAL_TORSO_HEIGHT, standing_joint_positions
 from quadruped_grasp.world_model import target_half_height
 
@@ -44,11 +45,7 @@ def _log(msg: str) -> None:
 
 
 def _write(path: str | None, data: dict) -> None:
-    text = json.dumps(data, indent=2)
-    if path:
-        Path(path).parent.mkdir(parents=True, exist_ok=True)
-        Path(path).write_text(text + "\n")
-    print(text)
+    write_results(data, path)
 
 
 def home_theta() -> np.ndarray:
@@ -458,6 +455,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--seed", type=int, default=0)
     p.set_defaults(func=cmd_timing)
     args = parser.parse_args(argv)
+    machine_info()  # the calibration, measured before the work it is the context of
     return int(args.func(args))
 
 

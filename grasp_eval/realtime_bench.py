@@ -18,10 +18,8 @@ the sim time over the wall time from the first state to the end.
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import os
-import platform
 import sys
 import time
 from pathlib import Path
@@ -36,6 +34,8 @@ from grasp_eval.scenario_runner import ALL_NODES, EpisodeRecorder, run_episode
 from grasp_launch.launch import with_dds_profile
 from quadruped_grasp import names
 from quadruped_grasp.camera import camera_fovy_deg
+from quadruped_grasp.machine import machine_info
+from quadruped_grasp.results import write_results
 from quadruped_grasp.ros_entry import EXECUTOR_ENV, make_executor
 from quadruped_grasp.wire import Phase
 
@@ -200,6 +200,7 @@ def main(argv=None) -> int:
     parser.add_argument("--window", type=float, default=20.0, help="wall s measured")
     parser.add_argument("--no-baseline", action="store_true", help="skip the Python-executor run")
     args = parser.parse_args(argv)
+    machine_info()  # the calibration, measured before the work it is the context of
     s = (args.scenario, args.seed, args.window)
     # the episode as it runs: approach, grasp, lift, then gdc idles within its stop distance
     runs = {"events_executor": measure_realtime(*s, "events", 93)}
@@ -209,11 +210,7 @@ def main(argv=None) -> int:
         "command": " ".join(["python -m grasp_eval.realtime_bench", *(argv or sys.argv[1:])]),
         "realtime": runs,
         "lockstep": measure_lockstep(args.scenario, 0),
-        "machine": {
-            "cpus": os.cpu_count(),
-            "python": platform.python_version(),
-            "load_average_at_end": list(os.getloadavg()),
-        },
+        "load_average_at_end": list(os.getloadavg()),
     }
     if "python_executor" in runs:
         out["events_over_python_executor_cpu"] = round(
@@ -221,10 +218,7 @@ def main(argv=None) -> int:
             / max(runs["python_executor"]["graph_cores"], 1e-9),
             3,
         )
-    text = json.dumps(out, indent=2)
-    print(text)
-    args.json.parent.mkdir(parents=True, exist_ok=True)
-    args.json.write_text(text + "\n")
+    write_results(out, args.json)
     return 0
 
 

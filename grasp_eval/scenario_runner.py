@@ -47,8 +47,10 @@ from quadruped_grasp.camera import camera_fovy_deg
 from quadruped_grasp.image_conversion import color_to_rgb
 from quadruped_grasp.joint_states import JointStateSelector
 from quadruped_grasp.leg_kinematics import rpy_from_rotation
+from quadruped_grasp.machine import machine_info, machine_line
 from quadruped_grasp.nodes import NODES_BY_NAME
 from quadruped_grasp.qos import LATCHED, STREAM
+from quadruped_grasp.results import write_results
 from quadruped_grasp.robot_model import ARM_HOME, RobotModel
 from quadruped_grasp.ros_entry import make_executor
 from quadruped_grasp.ros_time import stamp_seconds
@@ -187,9 +189,8 @@ class EpisodeResult:
     base_path_m: float = math.nan
     fell: bool = False
     odometry_error_m: float = math.nan
-    respawns: dict[str, int] = field(
-        default_factory=dict
-    )  # node -> times its launcher restarted it
+    respawns: dict[str, int] = field(default_factory=dict)  # node -> its launcher's restarts
+    machine: dict = field(default_factory=dict)  # quadruped_grasp.machine: where it ran
     phases: list[str] = field(default_factory=list)
     faults: list[str] = field(default_factory=list)  # what was injected, when (sim s)
     diagnostics: dict = field(default_factory=dict)  # each node's last /diagnostics values
@@ -872,6 +873,7 @@ def run_episode(
         fell=base_fell(base),
         odometry_error_m=odometry_error,
         respawns=respawns,
+        machine=machine_info(),
         phases=[p for _, p in rec.phases],
         faults=fault_log,
         diagnostics=rec.diagnostics,
@@ -1180,6 +1182,7 @@ def _print(r: EpisodeResult) -> None:
         )
         + ("; FELL" if r.fell else "")
         + (f"; faults: {', '.join(r.faults)}" if r.faults else "")
+        + (f"; {machine_line(r.machine, short=True)}" if r.machine else "")
     )
 
 
@@ -1275,6 +1278,7 @@ def main(argv=None) -> int:
     batch.add_argument("--episodes", type=int, default=20)
     bench.add_argument("--episodes", type=int, default=20, help="per scenario")
     args = parser.parse_args(argv)
+    machine_info()  # the calibration, measured before the work it is the context of
     try:
         nodes = tuple(parse_node_list(args.nodes)) if args.command in ("run", "share") else ()
     except LaunchError as exc:
@@ -1342,7 +1346,7 @@ def main(argv=None) -> int:
             )
             print("recorded: " + ", ".join([*videos, *(str(p) for p in written)]))
         if args.json:
-            args.json.write_text(json.dumps(asdict(r), indent=2))
+            write_results(asdict(r), args.json, show=None)
         return 0 if r.success else 1
 
     if args.workers < 1:
@@ -1417,10 +1421,8 @@ def main(argv=None) -> int:
             "scenarios": {name: run_batch(name) for name in bench_scenarios},
         }
         out["wall_time_s"] = time.monotonic() - wall0
-    print(json.dumps(out, indent=2))
-    if args.json:
-        args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(json.dumps(out, indent=2))
+    write_results(out, args.json)
+    print(machine_line())
     return 0
 
 

@@ -10,9 +10,7 @@ In real-time mode the bridge is paced to the wall clock, so 1.0 means it keeps u
 from __future__ import annotations
 
 import argparse
-import json
 import os
-import platform
 import sys
 import time
 from pathlib import Path
@@ -24,6 +22,8 @@ from rclpy.node import Node
 
 from grasp_eval.graph import launch_graph, stop_graph
 from quadruped_grasp import names
+from quadruped_grasp.machine import machine_info, machine_line
+from quadruped_grasp.results import write_results
 from quadruped_grasp.ros_entry import make_executor
 
 CASES = {
@@ -85,6 +85,7 @@ def main(argv=None) -> int:
     parser.add_argument("--window", type=float, default=15.0, help="wall seconds measured")
     parser.add_argument("--cases", default=",".join(CASES), help="comma-separated subset")
     args = parser.parse_args(argv)
+    machine_info()  # the calibration, measured before the work it is the context of
     result: dict = {"rtf": {}, "details": {}}
     for i, case in enumerate(c for c in args.cases.split(",") if c):
         if case not in CASES:
@@ -96,11 +97,9 @@ def main(argv=None) -> int:
         result["rtf"][case] = round(m["rtf"], 3)
         result["details"][case] = m
         print(f"{case:20s} rtf {m['rtf']:.3f}  ({m['sim_s']:.1f} s sim in {m['wall_s']:.1f} s)")
-    result["machine"] = {"cpus": os.cpu_count(), "python": platform.python_version()}
     result["camera"] = {"rate_hz": 15.0, "width": 640, "height": 480}
-    args.json.parent.mkdir(parents=True, exist_ok=True)
-    args.json.write_text(json.dumps(result, indent=2))
-    print(f"wrote {args.json}")
+    write_results(result, args.json, show=None)
+    print(f"wrote {args.json}; {machine_line()}")
     return 0
 
 

@@ -31,6 +31,8 @@ from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
+from quadruped_grasp.results import write_results
+
 REPO = Path(__file__).resolve().parents[1]
 ADDRESSES = ("10.231.0.1", "10.231.0.2")
 ROBOT_NODES = "sim_bridge,leg_controller,arm_controller"
@@ -233,9 +235,7 @@ def main(argv=None) -> int:
     except NamespacesUnavailable as exc:
         print(f"two_hosts: {exc}", file=sys.stderr)
         return 2
-    print(json.dumps(out, indent=2))
-    if args.json:
-        args.json.write_text(json.dumps(out, indent=2))
+    write_results(out, args.json)
     return 0
 
 

@@ -6,8 +6,11 @@
 #
 # Stages: data, train, eval, bench, table. Seeds: training set 1, evaluation set 2 (never used in
 # training), network initialisation / shuffling / augmentation 0, split 0.
-# Schedule: the paper's (lr 0.01, /10 every 100 epochs, 400 epochs) scaled by SCALE (0.1: 40
-# epochs, lr /10 at 10, 20, 30). See docs/des_lgcnn.md for the measured CPU cost.
+# Schedule: the paper's (lr 0.01, /10 every 100 epochs, 400 epochs) scaled by SCALE (0.05: 20
+# epochs, lr /10 at 5, 10, 15). See docs/des_lgcnn.md for the measured CPU cost.
+# The defaults are the shipped weights' recorded configuration (test/test_train_script.py
+# checks it against each checkpoint): SCALE 0.05 and one training thread (two threads sum
+# in another order: the weights would differ in their last bits).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -24,9 +27,9 @@ N_TRAIN=${N_TRAIN:-6250}   # train split = 64 % (80 % of the objects, 80 % of th
 N_EVAL=${N_EVAL:-1500}
 TRAIN_SEED=${TRAIN_SEED:-1}
 EVAL_SEED=${EVAL_SEED:-2}
-SCALE=${SCALE:-0.1}
+SCALE=${SCALE:-0.05}
 SIZE=${SIZE:-128}
-THREADS=${THREADS:-2}
+THREADS=${THREADS:-1}
 WORKERS=${WORKERS:-2}
 STAGES=${STAGES:-"data train eval bench table"}
 PRESET=${PRESET:-v2}        # the shipped nets were trained on v2; hard = the v3 clutter set

@@ -15,6 +15,8 @@ REPO = Path(__file__).resolve().parents[1]
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
+# The machine calibration every results file carries (quadruped_grasp.machine): short here.
+os.environ.setdefault("QUADRUPED_GRASP_CALIBRATION_S", "0.05")
 # The graph's Fast DDS profile (fast repairs of fragmented images), as grasp_launch sets it.
 os.environ.setdefault("FASTRTPS_DEFAULT_PROFILES_FILE", str(REPO / "config" / "fastdds.xml"))
 

@@ -3,7 +3,6 @@ depth, the loader's depth option, and the v2 preset's images staying byte-identi
 
 from __future__ import annotations
 
-import hashlib
 import json
 from pathlib import Path
 
@@ -30,27 +29,43 @@ from des_lgcnn_grasp.train import _identity
 
 PX_PER_M = 400.0  # 1 px = 2.5 mm
 
-# sha256 over the v2 preset's grasps text, decoded RGB and depth of
-# generate(SyntheticConfig(n=2, seed=11, image_size=48)), computed with the generator as it was
-# before the hard preset was added.
-V2_DIGEST = "3cb0258ad82ece8c88dae7fabbc97993edf8499e01cc417cda3aa7423d15594a"
+# The v2 preset's two images of generate(SyntheticConfig(n=2, seed=11, image_size=48)), as the
+# generator made them before the hard preset was added, as a fingerprint that holds on any
+# machine of this kind: MuJoCo renders in software (llvmpipe), whose last bits may differ with
+# the CPU's vector units, so a hash of the pixels would test this CPU, not the generator. Per
+# image: grasp count, mean grasp (x, y, angle deg, w, h), mean B, G, R and depth min/mean/max.
+V2_FINGERPRINT = {
+    "00001_ball-000": (115, (25.727, 23.498, -3.913, 19.608, 11.41), (100.25, 143.36, 93.0),
+                       (0.33093, 0.43651, 0.48922)),
+    "00000_capsule-002": (65, (22.365, 23.277, -18.231, 12.119, 6.84), (57.93, 104.91, 75.69),
+                          (0.60072, 0.67725, 0.74053)),
+}  # fmt: skip
 
 
-def _digest(out: Path) -> str:
-    h = hashlib.sha256()
+def _fingerprint(out: Path) -> dict:
+    got = {}
     for f in sorted(out.glob("*/*_grasps.txt")):
         p = str(f)[: -len("grasps.txt")]
-        h.update(f.name.encode())
-        h.update(f.read_bytes())
-        h.update(np.ascontiguousarray(cv2.imread(p + "RGB.png", cv2.IMREAD_COLOR)).tobytes())
+        g = np.array([[float(v) for v in line.split(";")] for line in
+                      f.read_text().strip().splitlines()])  # fmt: skip
+        rgb = cv2.imread(p + "RGB.png", cv2.IMREAD_COLOR).reshape(-1, 3).mean(axis=0)
         depth = cv2.imread(p + "perfect_depth.tiff", cv2.IMREAD_UNCHANGED)
-        h.update(np.ascontiguousarray(depth).tobytes())
-    return h.hexdigest()
+        stem = f.name[: -len("_grasps.txt")]
+        got[stem] = (len(g), g.mean(axis=0), rgb, (depth.min(), depth.mean(), depth.max()))
+    return got
 
 
 def test_v2_preset_images_are_unchanged(tmp_path):
     summary = generate(SyntheticConfig(n=2, seed=11, image_size=48), tmp_path, progress=False)
-    assert _digest(tmp_path) == V2_DIGEST
+    got = _fingerprint(tmp_path)
+    assert got.keys() == V2_FINGERPRINT.keys()
+    for stem, (count, grasp, bgr, depth) in V2_FINGERPRINT.items():
+        n, g, c, d = got[stem]
+        assert abs(n - count) <= max(2, 0.05 * count), (stem, n)  # a pixel of silhouette
+        assert np.allclose(g[:2], grasp[:2], atol=0.5) and abs(g[2] - grasp[2]) <= 2.0, (stem, g)
+        assert np.allclose(g[3:], grasp[3:], atol=0.5), (stem, g)
+        assert np.allclose(c, bgr, atol=1.0), (stem, c)  # grey levels
+        assert np.allclose(d, depth, atol=1e-3), (stem, d)  # metres
     assert summary["generator_version"] == 2 and summary["preset"] == "v2"
     assert summary["catalogue_seed"] == CATALOGUE_SEED
     assert not list(tmp_path.glob("*/*_stereo_depth.tiff"))

@@ -12,13 +12,15 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import platform
 import shutil
 import sys
 import time
 from pathlib import Path
 
 import numpy as np
+
+from quadruped_grasp.machine import machine_info
+from quadruped_grasp.results import write_results
 
 DEFAULT_ONNX = "models/nets/yolo_supply.onnx"
 DEFAULT_NAMES = "models/nets/yolo_classes.txt"
@@ -137,9 +139,7 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     results: dict = {
         "image_shape": list(frame.shape),
         "warmup": args.warmup,
-        "cpu": platform.processor() or platform.machine(),
-        "cpu_count": os.cpu_count(),
-        "load_average_1min": os.getloadavg()[0],
+        "load_average_1min_at_start": os.getloadavg()[0],
     }
     for threads in args.threads:
         for backend in ("onnx", "torch"):
@@ -147,10 +147,7 @@ def _cmd_bench(args: argparse.Namespace) -> int:
             det = Detector.from_files(args.model, args.names, cfg, backend=backend)
             results[f"{det.backend}@{threads}"] = _bench_one(det, frame, args.warmup, args.runs)
             results["input_shape"] = list(det.input_shape)
-    if args.json:
-        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
-        Path(args.json).write_text(json.dumps(results, indent=2) + "\n")
-    print(json.dumps(results, indent=2))
+    write_results(results, args.json)
     return 0
 
 
@@ -219,6 +216,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    machine_info()  # the calibration, measured before the work it is the context of
     return int(args.func(args) or 0)
 
 
