@@ -3,5 +3,4 @@
 # file holds only what differs.
 /**/sim_bridge:
   ros__parameters:
-    use_sim_time: false   # the bridge is the clock: sim time (it publishes /clock) in lockstep, the
-                          # system clock in real time
+    use_sim_time: false   # the bridge is the clock: it publishes /clock (sim time) in both modes

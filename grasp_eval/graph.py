@@ -122,14 +122,14 @@ def launch_graph(
 ) -> subprocess.Popen:
     """Start ``nodes`` (default sim_bridge + both controllers) through grasp_launch. ``mode``
     is sim_bridge's (None when sim_bridge is not among ``nodes``); the nodes run on the
-    simulator's time in lockstep, on the system clock in real time (``sim_time`` overrides,
+    simulator's /clock in both modes (``sim_time`` overrides,
     e.g. for nodes started beside a running graph); ``extra_params`` for nodes that are not
     started are left out; ``namespace``: every node in it."""
     cmd = [sys.executable, "-m", "grasp_launch.launch", "--nodes", ",".join(nodes)]
     if mode is not None:
         cmd += ["--param", f"sim_bridge:mode:={mode}"]
     if sim_time is None and mode is not None:
-        sim_time = mode == "lockstep"
+        sim_time = True  # the simulator's /clock, in both modes
     if sim_time is not None:
         cmd += ["--sim-time" if sim_time else "--no-sim-time"]
     for p in extra_params:

@@ -85,7 +85,7 @@ def measure_realtime(
     os.environ[EXECUTOR_ENV] = executor  # the recorder in this process, like the nodes
     with_dds_profile(os.environ)
     rclpy.init(context=context, domain_id=domain)
-    rec = EpisodeRecorder(camera_fovy_deg(), relative_time=True, context=context)
+    rec = EpisodeRecorder(camera_fovy_deg(), context=context)
     diag: dict[str, dict[str, str]] = {}
 
     def on_diag(msg: DiagnosticArray) -> None:

@@ -51,7 +51,7 @@ from quadruped_grasp.machine import machine_info, machine_line
 from quadruped_grasp.nodes import NODES_BY_NAME
 from quadruped_grasp.qos import LATCHED, STREAM
 from quadruped_grasp.results import write_results
-from quadruped_grasp.robot_model import ARM_HOME, RobotModel
+from quadruped_grasp.robot_model import ARM_HOME, FALL_HEIGHT_M, FALL_TILT_RAD, RobotModel
 from quadruped_grasp.ros_entry import make_executor
 from quadruped_grasp.ros_time import stamp_seconds
 from quadruped_grasp.wire import EpisodeOutcome, Phase
@@ -177,9 +177,10 @@ class EpisodeResult:
     lift_m: float
     sim_time_s: float
     wall_time_s: float
-    # wall s from the first joint state to the end: sim_time_s over it is the episode's
-    # real-time factor (lockstep: how fast the graph runs; real time: 1 when it keeps up)
+    # wall s from the first joint state the recorder saw (at sim time first_state_s) to the end:
+    # real_time_factor (lockstep: how fast the graph runs; real time: 1 when it keeps up)
     wall_running_s: float = math.nan
+    first_state_s: float = 0.0
     # eq. 26 while walking (the first walk -> the approach after it), with the gaze and, the
     # simple baseline, with the arm held at home as the base moved (no aiming of the camera)
     visibility_walking: float = math.nan
@@ -196,10 +197,15 @@ class EpisodeResult:
     diagnostics: dict = field(default_factory=dict)  # each node's last /diagnostics values
     trace: dict = field(default_factory=dict)  # t, ee actual, ee reference, hip heights
 
+    @property
+    def real_time_factor(self) -> float:
+        """Sim time over wall time from the first state to the end, measured the way the
+        bridge measures its own (sim_bridge's real_time_factor_total)."""
+        running = self.sim_time_s - self.first_state_s
+        return running / self.wall_running_s if self.wall_running_s > 0 else math.nan
+
 
 RECORDER_NODE = "scenario_recorder"
-FALL_HEIGHT_M = 0.35  # torso height (nominal 0.62 m) below which the robot has fallen
-FALL_TILT_RAD = math.radians(30.0)  # roll or pitch beyond which it has fallen
 ODOMETRY_MARGIN_S = 0.5
 DEFAULT_TIMEOUT_S = 45.0
 FAR_TIMEOUT_S = 180.0  # 3 m at the crawl's 0.055 m/s, turning, stopping, looking, grasping
@@ -253,9 +259,13 @@ LOOP_ENDPOINTS = {
     names.JTP_PHASE_EVENT: ({"jtp"}, {RECORDER_NODE}),
     names.GDC_TARGET_POINT: ({"gdc"}, {"jtp"}),
     names.CMD_VEL: ({"jtp"}, {"leg_controller"}),
-    names.LEG_COMMANDS: ({"leg_controller"}, {"sim_bridge"}),
-    names.ARM_COMMANDS: ({"arm_controller"}, {"sim_bridge"}),
 }
+# Each controller's commands reach the bridge on one of its two interfaces (sim_bridge.drives).
+COMMAND_ENDPOINTS = {
+    c: (names.drive_command(c), {names.LEG_CONTROLLER_NODE: names.LEG_COMMANDS,
+                                 names.ARM_CONTROLLER_NODE: names.ARM_COMMANDS}[c])
+    for c in names.CONTROLLERS
+}  # fmt: skip
 CONTROL_DT = SimConfig().control_dt  # s, sim_bridge's control period (states are stamped on it)
 GROUND_TRUTH_PERIOD = 1.0 / SimBridgeConfig().ground_truth_rate_hz  # s, of /sim/*_pose
 
@@ -267,16 +277,14 @@ class EpisodeRecorder(Node):
         self,
         fov_deg: float,
         record_dir: Path | None = None,
-        relative_time: bool = False,
         lockstep_ack: bool = False,
         ground_truth_period: float = GROUND_TRUTH_PERIOD,
         **kwargs,
     ) -> None:
         super().__init__(RECORDER_NODE, **kwargs)
         self._gt_period = float(ground_truth_period)
-        self._relative = relative_time
-        self._t0: float | None = None
         self.first_state_wall: float | None = None
+        self.first_state_sim = 0.0  # the sim time of that state (real time: the bridge ran before)
         self.robot = RobotModel()
         self.kin = ArmKinematics(self.robot)
         self._frames = (names.EE_FRAME, *(f"{leg}_hip" for leg in names.LEGS))
@@ -350,14 +358,8 @@ class EpisodeRecorder(Node):
         self.target_pub = self.create_publisher(String, names.GDC_TARGET_TYPE, LATCHED)
 
     def _time(self, stamp) -> float:
-        """Episode time of a stamp: sim time in lockstep; in real time the stamps are the
-        system clock's, counted from the first state seen."""
-        t = stamp_seconds(stamp)
-        if not self._relative:
-            return t
-        if self._t0 is None:
-            self._t0 = t
-        return t - self._t0
+        """Episode time of a stamp: the simulator's time (its stamps, in both modes)."""
+        return stamp_seconds(stamp)
 
     @property
     def phase(self) -> Phase:
@@ -563,11 +565,20 @@ class EpisodeRecorder(Node):
         one by one; a grasp pose or plan sent to a reader not yet matched is lost)."""
         if self._wired_since is not None and time.monotonic() - self._wired_since >= WIRED_SETTLE_S:
             return True
-        seen = all(
-            pubs <= {i.node_name for i in self.get_publishers_info_by_topic(topic)}
-            and subs <= {i.node_name for i in self.get_subscriptions_info_by_topic(topic)}
-            for topic, (pubs, subs) in LOOP_ENDPOINTS.items()
-        ) and all(s.get_publisher_count() > 0 for s in self._loop_subs)
+
+        def matched(topic, pubs, subs) -> bool:
+            return pubs <= {i.node_name for i in self.get_publishers_info_by_topic(topic)} and (
+                subs <= {i.node_name for i in self.get_subscriptions_info_by_topic(topic)}
+            )
+
+        seen = (
+            all(matched(topic, *ends) for topic, ends in LOOP_ENDPOINTS.items())
+            and all(
+                any(matched(topic, {c}, {names.SIM_BRIDGE_NODE}) for topic in topics)
+                for c, topics in COMMAND_ENDPOINTS.items()
+            )
+            and all(s.get_publisher_count() > 0 for s in self._loop_subs)
+        )
         if not seen:
             self._wired_since = None
         elif self._wired_since is None:
@@ -586,6 +597,7 @@ class EpisodeRecorder(Node):
         self.now = self._time(msg.header.stamp)
         if self.first_state_wall is None:
             self.first_state_wall = time.monotonic()
+            self.first_state_sim = self._time(msg.header.stamp)
         # every 4th control period by the stamp, not by count: the same samples however late
         # the recorder joined
         period = round(self.now / CONTROL_DT)
@@ -727,7 +739,7 @@ def run_episode(
     def start_gdc(tag: str):  # gdc in a launcher of its own, so it can stop alone
         sub = None if log_dir is None else Path(log_dir) / tag
         return launch_graph(
-            None, params, log_dir=sub, env=env, nodes=("gdc",), sim_time=mode == "lockstep",
+            None, params, log_dir=sub, env=env, nodes=("gdc",), sim_time=True,
             namespace=namespace,
         )  # fmt: skip
 
@@ -743,7 +755,6 @@ def run_episode(
     rec = EpisodeRecorder(
         fov_deg or camera_fovy_deg(),
         record_dir=record_dir,
-        relative_time=mode != "lockstep",
         lockstep_ack=mode == "lockstep",
         ground_truth_period=_ground_truth_period(extra_params),
         context=context,
@@ -867,6 +878,7 @@ def run_episode(
         wall_running_s=(
             end_wall - rec.first_state_wall if rec.first_state_wall is not None else math.nan
         ),
+        first_state_s=rec.first_state_sim,
         visibility_walking=_in_view_ratio(t, rec.in_view, walk_start, walk_end),
         visibility_walking_home_arm=_in_view_ratio(t, rec.in_view_home, walk_start, walk_end),
         base_path_m=path,
@@ -937,7 +949,7 @@ def run_share(
     env = graph_env(domain, discovery)
     # scenario and seed are sim_bridge's; the share's nodes get only the mode's parameters
     params = episode_params("static", 0, mode, None, extra_params, Faults())
-    sim_time = mode == "lockstep"
+    sim_time = True  # the simulator's /clock, in both modes
     graph = launch_graph(
         mode if "sim_bridge" in nodes else None, params, log_dir=log_dir, env=env, nodes=nodes,
         sim_time=sim_time, namespace=namespace,
@@ -1100,6 +1112,14 @@ def summarise(results: list[EpisodeResult]) -> dict:
         **_walking_visibility(results),
         "leaned": sum(_leans(r) > 0 for r in results),  # episodes whose grasp leaned the torso
         "falls": sum(r.fell for r in results),
+        "real_time_factor_median": _finite(
+            float(np.nanmedian([r.real_time_factor for r in results]))
+        )
+        if any(math.isfinite(r.real_time_factor) for r in results)
+        else None,
+        "real_time_factor_min": _finite(float(np.nanmin([r.real_time_factor for r in results])))
+        if any(math.isfinite(r.real_time_factor) for r in results)
+        else None,
         "base_path_median_m": _finite(float(np.median([r.base_path_m for r in results])))
         if results
         else None,
@@ -1127,6 +1147,7 @@ def summarise(results: list[EpisodeResult]) -> dict:
                 "fell": r.fell,
                 "odometry_error_m": _finite(r.odometry_error_m),
                 "leans": _leans(r),
+                "real_time_factor": _finite(r.real_time_factor),
             }
             for r in results
         ],
@@ -1172,7 +1193,8 @@ def _print(r: EpisodeResult) -> None:
         f"{100 * r.final_grasp_error_m:.1f} cm ({100 * r.final_grasp_offset_m[1]:.1f} across the "
         f"bag), lift {100 * r.lift_m:.1f} cm, "
         f"sim {r.sim_time_s:.1f} s in {r.wall_time_s:.0f} s wall "
-        f"(real-time factor {r.sim_time_s / r.wall_running_s:.2f} from the first state)"
+        f"(real-time factor {r.real_time_factor:.2f}: sim time over wall time from the first "
+        "state, as the bridge's real_time_factor_total)"
         + (
             f"; walked {r.base_path_m:.2f} m, odometry off by {100 * r.odometry_error_m:.1f} cm, "
             f"visibility while walking {r.visibility_walking:.3f} (arm held at home: "

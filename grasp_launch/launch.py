@@ -548,29 +548,6 @@ def parse_node_list(text: str) -> list[str]:
     return [spec.name for spec in NODES if spec.name in requested]
 
 
-def sim_time_for_mode(
-    params: Sequence[ParamOverride], sim_bridge_config: Path | None = None
-) -> bool | None:
-    """The nodes' use_sim_time for the simulator's mode: lockstep runs on the simulator's /clock,
-    real time on the system clock (the simulator then stamps with it, as a robot's driver does).
-    The mode comes from ``--param sim_bridge:mode:=...``, else from the sim_bridge config file,
-    else the bridge's default (realtime). None when the simulator is not part of the run: the
-    config files decide."""
-    modes = [p.value for p in params if p.node == SIM_BRIDGE and p.name == "mode"]
-    if modes:
-        return modes[-1] == "lockstep"
-    if sim_bridge_config is None:
-        return None
-    import yaml
-
-    try:
-        content = yaml.safe_load(sim_bridge_config.read_text(encoding="utf-8")) or {}
-    except (OSError, yaml.YAMLError):
-        return None  # check_config_file reports it
-    ros_params = node_section(content, SIM_BRIDGE) or {}
-    return ros_params.get("mode", "realtime") == "lockstep"
-
-
 def plan_children(
     node_names: Sequence[str] | None,
     *,
@@ -624,11 +601,11 @@ def plan_children(
     config_dir = default_config_dir() if config_dir is None else Path(config_dir)
     if not config_dir.is_dir():
         raise LaunchError(f"config directory not found: {config_dir}")
-    if sim_time is None:
-        bridge = NODES_BY_NAME[SIM_BRIDGE]
-        sim_time = sim_time_for_mode(
-            params, config_dir / bridge.config_file if bridge.name in selected else None
-        )
+    if sim_time is None and SIM_BRIDGE in selected:
+        # With the simulator every node runs on its /clock, in lockstep and in real time (as
+        # under Gazebo): the simulator's time is the robot's. Without it, the config files
+        # decide (the real robot: the system clock).
+        sim_time = True
     children = []
     for spec, command in resolved:
         config_file = (config_dir / spec.config_file).absolute()
@@ -716,8 +693,8 @@ def build_parser() -> argparse.ArgumentParser:
         action=argparse.BooleanOptionalAction,
         default=None,
         help="set use_sim_time on every node but the clock source (default: true when "
-        "sim_bridge runs in lockstep, false when it runs in real time, both read from --param "
-        "sim_bridge:mode:=... or its config file; without sim_bridge, as in the config files)",
+        "sim_bridge is started, in either mode: the graph runs on its /clock; without "
+        "sim_bridge, as in the config files)",
     )
     parser.add_argument(
         "--param",

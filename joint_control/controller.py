@@ -184,6 +184,34 @@ class Pid:
             self.i_term = np.clip(self.i_term + increment, -cfg.i_clamp, cfg.i_clamp)
         return saturated
 
+    def drive_effort(
+        self,
+        error: np.ndarray,
+        error_dot: np.ndarray,
+        dt: float,
+        feedforward: np.ndarray | None = None,
+        scale_i: float = 1.0,
+    ) -> np.ndarray:
+        """The drive interface's feed-forward: ``feedforward`` + the integral term, the
+        integral updated as ``compute`` does (anti-windup judged on the effort the drive's
+        PD with these gains would give), within the effort limits. The drive closes the P and
+        D parts itself at the physics rate (``sim_bridge.drives``)."""
+        cfg = self.config
+        saturated = self.compute(error, error_dot, dt, feedforward, (1.0, scale_i, 1.0))
+        del saturated  # (the integral is what it updates)
+        ff = np.zeros(cfg.size) if feedforward is None else np.asarray(feedforward, dtype=float)
+        return np.clip(ff + self.i_term, -cfg.effort_limit, cfg.effort_limit)
+
+
+@dataclass(frozen=True)
+class DriveSetpoint:
+    """One drive-interface command (controller joint order): the drive tracks ``position``
+    and ``velocity`` with ``stiffness`` and ``damping`` and adds ``effort``."""
+
+    position: np.ndarray
+    velocity: np.ndarray
+    effort: np.ndarray
+
 
 # A directly set reference (the gripper) moves at this fraction of the joint's velocity limit:
 # the joint lags its moving reference and catches up a little faster at the end.
@@ -473,6 +501,7 @@ class JointController:
         self.delay_schedule = delay_schedule or DelaySchedule()
         self.trajectory_limits = trajectory_limits or TrajectoryLimits()
         self.delay_estimate = 0.0  # s, the loop delay the gains are scheduled for
+        self._min_gap = math.inf  # s, the shortest gap between two states: their period
         self.joints = tuple(joints)
         self.index = {name: i for i, name in enumerate(self.joints)}
         self.limits = limits
@@ -515,13 +544,44 @@ class JointController:
         all_positions: Mapping[str, float] | None = None,
         now: float | None = None,
     ) -> np.ndarray:
-        """Effort command for a measured state at time ``t`` (s); inputs validated by the caller.
+        """Effort command (the effort interface) for a measured state at time ``t`` (s);
+        inputs validated by the caller.
 
         ``velocities`` None (a position-only state) is estimated by a backward difference.
         ``all_positions`` (every joint in the state, by name) feeds the feed-forward model.
         ``now`` is the controller's clock when the state is handled (same time base as ``t``):
         ``now - t`` is the state's lag, which schedules the gains (:class:`DelaySchedule`).
         """
+        q, qd, dt, tau_ff, scale = self._advance(t, positions, velocities, all_positions, now)
+        dt_i = min(dt, MAX_INTEGRATION_DT)
+        return self.pid.compute(self.q_ref - q, self.qd_ref - qd, dt_i, tau_ff, scale)
+
+    def update_drive(
+        self,
+        t: float,
+        positions: np.ndarray,
+        velocities: np.ndarray | None,
+        all_positions: Mapping[str, float] | None = None,
+        now: float | None = None,
+    ) -> DriveSetpoint:
+        """The drive interface's set-points for a measured state at ``t``: the reference
+        (position and velocity) and the feed-forward with the integral term. The drive's
+        stiffness and damping are the PID's kp and kd (``drive_gains``): its P and D run in the
+        drive, beside the joint, so the loop's delay does not reach them and only the integral
+        is scheduled for it."""
+        q, qd, dt, tau_ff, scale = self._advance(t, positions, velocities, all_positions, now)
+        dt_i = min(dt, MAX_INTEGRATION_DT)
+        effort = self.pid.drive_effort(self.q_ref - q, self.qd_ref - qd, dt_i, tau_ff, scale[1])
+        return DriveSetpoint(self.q_ref.copy(), self.qd_ref.copy(), effort)
+
+    def drive_gains(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(stiffness, damping, effort limit) of the drive interface, per joint."""
+        cfg = self.pid.config
+        return cfg.kp.copy(), cfg.kd.copy(), cfg.effort_limit.copy()
+
+    def _advance(self, t, positions, velocities, all_positions, now):
+        """The state at ``t`` taken in: time, velocity estimate, trajectory and ramps sampled,
+        feed-forward and delay schedule; (q, qd, dt, tau_ff, gain scale)."""
         q = np.asarray(positions, dtype=float)
         if self.last_time is not None and t < self.last_time:
             self.counters.time_resets += 1
@@ -546,14 +606,19 @@ class JointController:
         tau_ff = None
         if self.feedforward_enabled and not self.estop_engaged and self.feedforward is not None:
             tau_ff = self.feedforward(all_positions or dict(zip(self.joints, q, strict=True)))
-        scale = self._schedule(t, now, dt)
-        dt_i = min(dt, MAX_INTEGRATION_DT)
-        return self.pid.compute(self.q_ref - q, self.qd_ref - qd, dt_i, tau_ff, scale)
+        return q, qd, dt, tau_ff, self._schedule(t, now, dt)
 
     def _schedule(self, t: float, now: float | None, dt: float) -> tuple[float, float, float]:
-        """Update the loop-delay estimate from this state's lag; the gain scale for it."""
+        """Update the loop-delay estimate from this state's lag and from the gap to the state
+        before beyond the shortest gap seen (the state period: a controller that could not
+        answer the states in between acts that much later than its states); the gain scale."""
         sched = self.delay_schedule
         lag = 0.0 if now is None or not math.isfinite(now) else max(now - t, 0.0)
+        if dt > 0.0:
+            self._min_gap = min(self._min_gap, dt)
+            excess = dt - self._min_gap  # (stamps' rounding makes equal gaps differ by ~1e-18)
+            if excess > 0.25 * self._min_gap:
+                lag = max(lag, excess)
         decayed = (
             self.delay_estimate * math.exp(-dt / sched.decay_time)
             if dt > 0
@@ -850,6 +915,7 @@ class LoopTiming:
 
 GAIN_FIELDS = ("p", "i", "d", "i_clamp")
 INITIAL_POSES = ("hold", "stand")
+COMMAND_INTERFACES = ("drive", "effort")
 
 
 @dataclass(frozen=True)
@@ -857,6 +923,15 @@ class ControllerParams:
     """Parameters common to both controllers (ROS names: the fields', gains.<group>.<p|i|d|i_clamp>)."""
 
     gains: dict[str, PidGains] = field(default_factory=dict)  # gains.<group>.{p,i,d,i_clamp}
+    command_interface: str = field(
+        default="drive",
+        metadata=param(
+            "drive (position and velocity set-points, feed-forward, the drive's stiffness and "
+            "damping: kp and kd run at the physics rate) | effort (the whole PID here)",
+            choices=COMMAND_INTERFACES,
+            read_only=True,
+        ),
+    )
     antiwindup: AntiWindup = field(
         default=AntiWindup.CONDITIONAL_INTEGRATION,
         metadata=param(
@@ -907,6 +982,8 @@ class ControllerParams:
             raise ValueError("state_timeout must be > 0")
         if self.initial_pose not in INITIAL_POSES:
             raise ValueError(f"initial_pose must be one of {INITIAL_POSES}")
+        if self.command_interface not in COMMAND_INTERFACES:
+            raise ValueError(f"command_interface must be one of {COMMAND_INTERFACES}")
         if not self.initial_pose_duration > 0.0:
             raise ValueError("initial_pose_duration must be > 0")
 

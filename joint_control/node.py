@@ -49,7 +49,7 @@ from joint_control.controller import (
 )
 from quadruped_grasp import names
 from quadruped_grasp.params import declare_config
-from quadruped_grasp.qos import LATEST, RELIABLE
+from quadruped_grasp.qos import LATCHED, LATEST, RELIABLE
 from quadruped_grasp.robot_model import JointLimits, RobotModel, standing_joint_positions
 from quadruped_grasp.ros.guarded_node import GuardedNode
 from quadruped_grasp.ros_time import stamp_seconds
@@ -96,7 +96,17 @@ class JointControllerNode(GuardedNode):
         self._timeline = Timeline()
         self._clock_mismatch_warned = False
 
-        self._command_pub = self.create_publisher(JointState, commands_topic, RELIABLE)
+        self.drive_interface = self.params.command_interface == "drive"
+        if self.drive_interface:  # set-points per state, the drive's loop when it changes
+            self._command_pub = self.create_publisher(
+                JointState, names.drive_command(node_name), RELIABLE
+            )
+            self._gains_pub = self.create_publisher(
+                JointState, names.drive_gains(node_name), LATCHED
+            )
+            self._publish_drive_gains()
+        else:
+            self._command_pub = self.create_publisher(JointState, commands_topic, RELIABLE)
         # reference, feedback and error, as joint_trajectory_controller's controller_state
         # (control_msgs is not on PyPI: three JointStates under one name)
         self._state_pubs = {
@@ -205,6 +215,17 @@ class JointControllerNode(GuardedNode):
             )
         )
         self.get_logger().info("gains changed: " + ", ".join(f"{p.name}={p.value}" for p in params))
+        if self.drive_interface:
+            self._publish_drive_gains()
+
+    def _publish_drive_gains(self) -> None:
+        """The drives' loop: stiffness = kp, damping = kd, the effort limits (transient local:
+        a drive that starts later gets it)."""
+        kp, kd, limit = self.controller.drive_gains()
+        msg = JointState(name=list(self.joints), position=kp.tolist(), velocity=kd.tolist(),
+                         effort=limit.tolist())  # fmt: skip
+        msg.header.stamp = self.get_clock().now().to_msg()
+        self._gains_pub.publish(msg)
 
     # --- callbacks ----------------------------------------------------------------------------
     def _on_joint_state(self, msg: JointState) -> None:
@@ -236,13 +257,20 @@ class JointControllerNode(GuardedNode):
         lag = self._lag(now, t)
         if not first:
             self.before_update(t, state)
-        efforts = self.controller.update(
-            t, state.positions, state.velocities, state.all_positions,
-            now=None if lag is None else t + lag,
-        )  # fmt: skip
+        now = None if lag is None else t + lag
+        if self.drive_interface:
+            sp = self.controller.update_drive(
+                t, state.positions, state.velocities, state.all_positions, now=now
+            )
+            command = JointState(name=list(self.joints), position=sp.position.tolist(),
+                                 velocity=sp.velocity.tolist(), effort=sp.effort.tolist())  # fmt: skip
+        else:
+            efforts = self.controller.update(
+                t, state.positions, state.velocities, state.all_positions, now=now
+            )
+            command = JointState(name=list(self.joints), effort=efforts.tolist())
         if first:
             self._on_first_state(state)
-        command = JointState(name=list(self.joints), effort=efforts.tolist())
         command.header.stamp = msg.header.stamp  # the state this answers
         self._command_pub.publish(command)
         self.published_commands += 1

@@ -5,8 +5,8 @@ config file), so this file cannot drift from grasp_launch, which does the same w
 launch_ros on a pip-only install. Arguments:
 
 - ``namespace`` (default empty): every node in it; topics are relative, configs ``/**/<node>``.
-- ``use_sim_time`` (default false): the nodes but sim_bridge run on /clock; true with
-  ``mode:=lockstep``.
+- ``use_sim_time`` (default auto): the nodes but sim_bridge run on /clock; auto is true when
+  sim_bridge is started (it publishes /clock in both modes), false otherwise (the robot).
 - ``sim`` (default true): start sim_bridge (false on the robot: the drivers publish
   /joint_states and the camera).
 - ``mode`` (default realtime): sim_bridge's mode, realtime or lockstep.
@@ -47,7 +47,9 @@ def node_actions(context, *args, **kwargs):
     unknown = sorted(set(wanted) - {s.name for s in NODES})
     if unknown:
         raise RuntimeError(f"nodes:= names unknown nodes {unknown}")
-    sim_time = arg("use_sim_time").lower() in ("true", "1")
+    sim_started = arg("sim").lower() in ("true", "1")
+    wanted_sim_time = arg("use_sim_time").lower()
+    sim_time = sim_started if wanted_sim_time == "auto" else wanted_sim_time in ("true", "1")
     config_dir = Path(arg("config_dir") or _config_dir())
     respawn_delay = float(arg("respawn_delay"))
     actions = []
@@ -90,7 +92,9 @@ def generate_launch_description():
                 "namespace", default_value="", description="namespace of every node"
             ),
             DeclareLaunchArgument(
-                "use_sim_time", default_value="false", description="nodes on /clock"
+                "use_sim_time",
+                default_value="auto",
+                description="nodes on /clock: true, false, or auto (true when sim_bridge runs)",
             ),
             DeclareLaunchArgument("sim", default_value="true", description="start sim_bridge"),
             DeclareLaunchArgument("mode", default_value="realtime", description="sim_bridge mode"),

@@ -43,6 +43,12 @@ GRIPPER_TRAJECTORY = "gripper/joint_trajectory"
 # /joint_states message they answer): the controllers' output, the drives' input.
 ARM_COMMANDS = "arm_controller/effort_command"
 LEG_COMMANDS = "leg_controller/effort_command"
+# The drive interface (sim_bridge.drives; the default): sensor_msgs/JointState per state with
+# position, velocity = the set-points and effort = the feed-forward (header.stamp = the state
+# they answer), and the drives' loop, transient local, sent when it changes: position =
+# stiffness (N*m/rad), velocity = damping (N*m*s/rad), effort = the effort limit.
+DRIVE_COMMAND_SUFFIX = "drive_command"
+DRIVE_GAINS_SUFFIX = "drive_gains"
 JTP_VISIBILITY = "jtp/visibility"
 JTP_PHASE = "jtp/phase"
 # std_msgs/Header: each phase change, frame_id = the phase, stamp = the state (or grasp pose)
@@ -73,6 +79,16 @@ ESTOP = "estop"
 def controller_estop(controller: str) -> str:
     """A controller's own e-stop service, ``<controller>/estop``."""
     return f"{controller}/estop"
+
+
+def drive_command(controller: str) -> str:
+    """A controller's drive-interface set-points, ``<controller>/drive_command``."""
+    return f"{controller}/{DRIVE_COMMAND_SUFFIX}"
+
+
+def drive_gains(controller: str) -> str:
+    """A controller's drive loop (stiffness, damping, effort limit), ``<controller>/drive_gains``."""
+    return f"{controller}/{DRIVE_GAINS_SUFFIX}"
 
 
 CONTROLLERS = (LEG_CONTROLLER_NODE, ARM_CONTROLLER_NODE)

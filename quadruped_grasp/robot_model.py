@@ -6,6 +6,7 @@ from the same file through this class, so geometry, limits and the camera pose h
 
 from __future__ import annotations
 
+import math
 import os
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
@@ -232,6 +233,16 @@ def foot_radius() -> float:
 
 # --- nominal poses ---------------------------------------------------------------------------
 NOMINAL_TORSO_HEIGHT = 0.62  # base_link (= hip joint) height above the ground when standing
+# The robot has fallen: the torso below FALL_HEIGHT_M (nominal 0.62 m) or tilted beyond
+# FALL_TILT_RAD in roll or pitch. One definition: the episode's verdict, the bridge's ERROR.
+FALL_HEIGHT_M = 0.35
+FALL_TILT_RAD = math.radians(30.0)
+
+
+def has_fallen(height: float, roll: float, pitch: float) -> bool:
+    return height < FALL_HEIGHT_M or abs(roll) > FALL_TILT_RAD or abs(pitch) > FALL_TILT_RAD
+
+
 # Arm home: camera looks forward and down over the workspace in front of the robot.
 ARM_HOME = {
     "arm_joint_1": 0.0,

@@ -28,6 +28,9 @@ class DriveAccounting:
         self.groups = tuple(groups)
         self.clock = clock
         self.latency = {g: RollingStats() for g in self.groups}
+        # sim s from a state to its command's arrival, the last 200 (about a second): what the
+        # physics sees, whatever the real-time factor (the health's latency)
+        self.sim_latency = {g: RollingStats(200) for g in self.groups}
         self.lateness = RollingStats()
         self.late_steps = 0
         self.unknown_stamps = {g: 0 for g in self.groups}
@@ -53,8 +56,13 @@ class DriveAccounting:
         """The command answers the newest state (lockstep counts only those)."""
         return self._latest is not None and abs(stamp - self._latest) < 1e-9
 
-    def command(self, group: str, stamp: float | None, saturated: bool) -> None:
-        """An accepted command of ``group`` answering the state of ``stamp`` arrived now."""
+    def command(
+        self, group: str, stamp: float | None, saturated: bool, sim_now: float | None = None
+    ) -> None:
+        """An accepted command of ``group`` answering the state of ``stamp`` arrived now (at
+        sim time ``sim_now``)."""
+        if stamp is not None and sim_now is not None:
+            self.sim_latency[group].add(max(sim_now - stamp, 0.0))
         if stamp is not None:
             sent = self._published.get(_key(stamp))
             if sent is None:
@@ -80,6 +88,7 @@ class DriveAccounting:
         out = {"missed_periods": str(self.late_steps), **self.lateness.summary_ms("step_late")}
         for g in self.groups:
             out.update(self.latency[g].summary_ms(f"{g}_latency"))
+            out.update(self.sim_latency[g].summary_ms(f"{g}_sim_latency"))
             out[f"{g}_unknown_stamps"] = str(self.unknown_stamps[g])
         return out
 

@@ -36,6 +36,14 @@ class SimBridgeConfig:
     )
     camera_enabled: bool = field(default=True, metadata=param("render the wrist camera"))
     camera_rate_hz: float = field(default=15.0, metadata=param("Hz of sim time", min=0.1))
+    frame_max_age: float = field(
+        default=0.2,
+        metadata=param(
+            "s of sim time: real time drops a frame that is ready later than this after its "
+            "capture (counted)",
+            min=0.0,
+        ),
+    )
     # Fault injection: drop this share of camera frames (seeded), and hide the target from
     # the camera during [start, end] sim seconds (end <= start: never).
     camera_drop_rate: float = field(

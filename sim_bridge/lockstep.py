@@ -8,8 +8,11 @@ again (``due_for_resend``). A perception node that stays silent for ``perception
 not waited for until it answers again (``ready`` reports that once as a ``PerceptionLost``).
 Wall time is read through ``clock`` (``time.monotonic``; a test passes a fake one).
 
-Real time: ``RealtimePacer`` steps every ``dt`` of wall time and, far behind, starts afresh
-rather than catching up in a burst.
+Real time (``RealtimePacer``), Gazebo's rule: one control period of physics per period of wall
+time, never faster. A step that comes late by up to ``max_lag`` (one period: the scheduler's
+jitter) is caught up; further behind, the backlog is dropped: the next step is one period from
+now, so the simulation runs slower than real time (and the real-time factor says so) instead of
+stepping a burst of periods back to back on commands that were all computed for its past.
 """
 
 from __future__ import annotations
@@ -131,20 +134,23 @@ class LockstepBarrier:
 
 
 class RealtimePacer:
-    """Steps every ``dt`` wall seconds; more than ``max_lag`` behind, it starts afresh."""
+    """Steps every ``dt`` wall seconds; more than ``max_lag`` behind, it drops the backlog."""
 
-    def __init__(self, dt: float, start: float, max_lag: float = 0.25):
+    def __init__(self, dt: float, start: float, max_lag: float | None = None):
         self.dt = float(dt)
-        self.max_lag = float(max_lag)
+        self.max_lag = self.dt if max_lag is None else float(max_lag)
         self._next = float(start) + self.dt
+        self.dropped_periods = 0  # periods of wall time the simulation did not step (behind)
 
     def wait_time(self, now: float) -> float:
         """Wall seconds from ``now`` until the next step is due (<= 0: due)."""
         return self._next - now
 
     def stepped(self, now: float) -> None:
-        """The step due at ``now`` was taken: schedule the next (no catch-up burst when far
-        behind)."""
+        """The step due at ``now`` was taken: schedule the next; far behind, one period from
+        ``now`` (the periods in between are dropped, not stepped in a burst)."""
         self._next += self.dt
-        if now - self._next > self.max_lag:
+        behind = now - self._next
+        if behind > self.max_lag:
+            self.dropped_periods += int(behind / self.dt)
             self._next = now + self.dt

@@ -1,4 +1,4 @@
-"""The wrist RGB-D camera: colour and aligned depth from one MuJoCo render, and a worker thread.
+"""The wrist RGB-D camera: colour and aligned depth from one MuJoCo render.
 
 ``RgbdCamera`` renders the scene once and reads both the colour and the depth buffer of that
 pass (``mujoco.Renderer`` renders twice, once more with segmentation colours for the depth): on
@@ -6,18 +6,12 @@ this machine's software OpenGL that halves a 640 x 480 frame, 16 -> 8 ms. Depth 
 from the reverse-Z buffer the way ``mujoco.Renderer`` does (float32, metres along the optical
 axis), so the images are those of ``mujoco.Renderer`` (``test_simulation`` compares them).
 
-``CameraWorker`` renders and publishes in a thread of its own, as a real camera runs beside the
-robot's control loop: the simulation thread hands it the state of a step (the joint positions,
-copied) and keeps stepping; mujoco releases the GIL while it renders. One frame at a time: a
-frame due while the previous is still being rendered waits (``wait=True``, lockstep) or is
-skipped and counted (real time, a camera that cannot keep up).
+``RenderJob`` is what the simulator hands its camera process (``sim_bridge.camera_process``)
+for one frame: the step's positions, its time and its stamp.
 """
 
 from __future__ import annotations
 
-import queue
-import threading
-from collections.abc import Callable
 from dataclasses import dataclass
 
 import mujoco
@@ -99,70 +93,3 @@ class RenderJob:
     time: float
     hide_target: bool
     payload: object  # what the publisher needs with the frame (its stamp)
-
-
-class CameraWorker:
-    """Renders frames of ``RenderJob``s in a thread and hands each to ``deliver``."""
-
-    def __init__(
-        self,
-        make_camera: Callable[[], RgbdCamera],
-        model: mujoco.MjModel,
-        deliver: Callable[[RenderJob, np.ndarray, np.ndarray], None],
-    ):
-        self._make_camera = make_camera
-        self._data = mujoco.MjData(model)
-        self._model = model
-        self._deliver = deliver
-        self._jobs: queue.Queue[RenderJob | None] = queue.Queue(maxsize=1)
-        self._idle = threading.Event()
-        self._idle.set()
-        self.skipped = 0  # frames dropped because the previous was still being rendered
-        self.errors: list[str] = []
-        self._thread = threading.Thread(target=self._run, name="camera", daemon=True)
-        self._thread.start()
-
-    def submit(self, job: RenderJob, wait: bool) -> bool:
-        """Queue a frame; ``wait``: until the previous is done (else skip it when busy)."""
-        if not wait and not self._idle.is_set():
-            self.skipped += 1
-            return False
-        self._idle.wait()
-        self._idle.clear()
-        self._jobs.put(job)
-        return True
-
-    def wait_idle(self, timeout: float | None = None) -> bool:
-        return self._idle.wait(timeout)
-
-    def _run(self) -> None:
-        camera = None
-        try:
-            camera = self._make_camera()
-            while True:
-                job = self._jobs.get()
-                if job is None:
-                    return
-                try:
-                    self._data.qpos[:] = job.qpos
-                    self._data.time = job.time
-                    mujoco.mj_kinematics(self._model, self._data)
-                    mujoco.mj_camlight(self._model, self._data)
-                    rgb, depth = camera.render(self._data, job.hide_target)
-                    self._deliver(job, rgb, depth)
-                except Exception as exc:  # a frame lost, the camera goes on (counted)
-                    self.errors.append(repr(exc))
-                finally:
-                    self._idle.set()
-        finally:
-            if camera is not None:
-                camera.close()
-
-    def close(self, timeout: float = 5.0) -> None:
-        if self._thread.is_alive():
-            self._idle.wait(timeout)
-            try:
-                self._jobs.put(None, timeout=timeout)
-            except queue.Full:
-                pass
-            self._thread.join(timeout)

@@ -18,6 +18,7 @@ controllers' effort commands. Modes:
 
 from __future__ import annotations
 
+import math
 import time
 
 import numpy as np
@@ -34,17 +35,22 @@ from std_srvs.srv import Trigger
 from visualization_msgs.msg import MarkerArray
 
 from quadruped_grasp import names
+from quadruped_grasp.frames import matrix_from_quaternion_xyzw
 from quadruped_grasp.image_conversion import numpy_to_image
+from quadruped_grasp.leg_kinematics import rpy_from_rotation
 from quadruped_grasp.params import declare_config
 from quadruped_grasp.qos import CAMERA_RELIABLE, LATCHED, MARKERS, RELIABLE
+from quadruped_grasp.robot_model import has_fallen
 from quadruped_grasp.ros.guarded_node import GuardedNode
 from quadruped_grasp.ros_entry import make_executor, running, spin_node
 from quadruped_grasp.ros_time import stamp_seconds, time_msg
 from sim_bridge.accounting import DriveAccounting
 from sim_bridge.bridge_config import SimBridgeConfig
+from sim_bridge.camera_process import CameraProcess, CameraSpec
+from sim_bridge.health import ERROR, OK, WARN, Fall, HealthInputs, health
 from sim_bridge.lockstep import LockstepBarrier, RealtimePacer
 from sim_bridge.markers import SceneMarkers, marker_array
-from sim_bridge.rgbd_camera import CameraWorker, RenderJob
+from sim_bridge.rgbd_camera import RenderJob
 from sim_bridge.scenarios import make_scenario
 from sim_bridge.simulation import COMMAND_GROUPS, CommandRejected, Simulation
 from sim_bridge.urdf_export import DEFAULT_URDF
@@ -75,7 +81,15 @@ class SimBridgeNode(GuardedNode):
 
         self.sim = Simulation(config, seed=cfg.seed)
         self.sim.reset(self.scenario.layout)
-        self.camera = CameraWorker(self.sim.make_camera, self.sim.model, self._deliver_frame)
+        # the camera renders and runs its depth model in a process of its own: never on the
+        # physics' core time or GIL (sim_bridge.camera_process)
+        self.camera = (
+            CameraProcess(CameraSpec(config, cfg.seed), self._deliver_frame)
+            if self.camera_enabled
+            else None
+        )
+        self.late_frames = 0  # real time: frames older than frame_max_age when ready (dropped)
+        self._intrinsics = self.sim.intrinsics()
         self.steps = 0
         self.barrier = LockstepBarrier(
             cfg.lockstep_controllers,
@@ -114,6 +128,14 @@ class SimBridgeNode(GuardedNode):
             self.create_subscription(
                 JointState, topic, lambda msg, g=group: self._on_command(g, msg), RELIABLE
             )
+            self.create_subscription(
+                JointState, names.drive_command(group),
+                lambda msg, g=group: self._on_command(g, msg, drive=True), RELIABLE,
+            )  # fmt: skip
+            self.create_subscription(
+                JointState, names.drive_gains(group),
+                lambda msg, g=group: self._on_drive_gains(g, msg), LATCHED,
+            )  # fmt: skip
         self.create_service(Trigger, names.SIM_RESET, self._on_reset)
         if self.lockstep_perception:
             self.create_subscription(Header, names.GDC_FRAME_DONE, self._on_frame_done, RELIABLE)
@@ -125,6 +147,10 @@ class SimBridgeNode(GuardedNode):
         )
         self._diag_wall = time.monotonic()
         self._diag_sim = 0.0
+        self._diag_missed = 0  # late steps + dropped periods at the last report
+        self.pacer: RealtimePacer | None = None  # real time: set when stepping starts
+        self._run_start: tuple[float, float] | None = None  # (wall, sim) when stepping started
+        self.fall: Fall | None = None
         self._diag_camera_errors = 0
         self.get_logger().info(
             f"sim_bridge up: mode={self.mode}, scenario={cfg.scenario}, "
@@ -137,12 +163,14 @@ class SimBridgeNode(GuardedNode):
         return self.barrier.perception_timeouts
 
     def destroy_node(self) -> None:
-        self.camera.close()
+        if self.camera is not None:
+            self.camera.close()
         self.sim.close()
         super().destroy_node()
 
     # --- callbacks -----------------------------------------------------------------------
-    def _on_command(self, group: str, msg: JointState) -> None:
+    def _on_command(self, group: str, msg: JointState, drive: bool = False) -> None:
+        """An effort command, or (``drive``) the drive interface's set-points."""
         stamp = stamp_seconds(msg.header.stamp) or None  # unstamped: answers the present
         if (
             stamp is not None
@@ -153,14 +181,19 @@ class SimBridgeNode(GuardedNode):
             self.sim.drives[group].stale_timeline += 1
             return
         try:
-            saturated = self.sim.set_command(group, msg.effort, msg.name, stamp)
+            if drive:
+                saturated = self.sim.set_drive_command(
+                    group, msg.position, msg.velocity, msg.effort, msg.name, stamp
+                )
+            else:
+                saturated = self.sim.set_command(group, msg.effort, msg.name, stamp)
         except CommandRejected as exc:
             self.get_logger().warning(
                 f"rejected command ({self.sim.drives[group].rejected} so far): {exc}",
                 throttle_duration_sec=1.0,
             )
             return
-        self.accounting.command(group, stamp, saturated)
+        self.accounting.command(group, stamp, saturated, self.sim.time)
         if saturated and self.accounting.saturation_burst_started(group):
             self.get_logger().warning(
                 f"{group}: efforts beyond the actuator limits saturated "
@@ -168,6 +201,18 @@ class SimBridgeNode(GuardedNode):
             )
         if stamp is None or self.accounting.answers_latest(stamp):
             self.barrier.answered(group)
+
+    def _on_drive_gains(self, group: str, msg: JointState) -> None:
+        try:
+            self.sim.set_drive_gains(group, msg.position, msg.velocity, msg.effort, msg.name)
+        except CommandRejected as exc:
+            self.get_logger().warning(
+                f"rejected drive gains ({self.sim.drives[group].rejected} commands rejected so "
+                f"far): {exc}",
+                throttle_duration_sec=1.0,
+            )
+            return
+        self.get_logger().info(f"{group}: drive gains set")
 
     def _on_ack(self, msg: Header) -> None:
         if msg.frame_id.endswith(names.POSE_ACK_SUFFIX):
@@ -196,6 +241,7 @@ class SimBridgeNode(GuardedNode):
 
     def _on_reset(self, request: Trigger.Request, response: Trigger.Response):
         self.sim.reset()
+        self.fall = None
         self._next_camera = self._next_ground_truth = self._next_markers = 0.0
         self.publish_state()
         response.success = True
@@ -206,25 +252,26 @@ class SimBridgeNode(GuardedNode):
     # --- stepping and publishing ---------------------------------------------------------
     def advance(self) -> None:
         """One control period of physics, then publish what is due."""
+        if self._run_start is None:
+            self._run_start = (time.monotonic(), self.sim.time)
         self.scenario.apply(self.sim)
         self.sim.step_control()
         self.steps += 1
         self.publish_state()
 
     def _stamp(self) -> TimeMsg:
-        """Lockstep: sim time (and /clock). Real time: the system clock when the state is read,
-        as a robot's driver stamps it, so a controller's clock measures the state's lag."""
-        if self.mode == "lockstep":
-            return time_msg(self.sim.time)
-        return self.get_clock().now().to_msg()
+        """Sim time, in both modes, with /clock: the graph runs on the simulator's time, as
+        under Gazebo. In real time the simulation is paced to the wall clock but never runs
+        ahead of it; behind, it runs slower (RealtimePacer), and the stamps keep the physics'
+        time, so a trajectory still takes the time it was planned for."""
+        return time_msg(self.sim.time)
 
     def publish_state(self, probe: bool = False) -> None:
         """The joint state (and /clock), then what is due: camera, ground truth. ``probe``:
         the joint state only (the start, while waiting for the lockstep acks)."""
         t = self.sim.time
         stamp = self._stamp()
-        if self.mode == "lockstep":
-            self.clock_pub.publish(Clock(clock=stamp))
+        self.clock_pub.publish(Clock(clock=stamp))
         self.accounting.state_published(stamp_seconds(stamp))
         js = self.sim.joint_state()
         msg = JointState()
@@ -244,12 +291,24 @@ class SimBridgeNode(GuardedNode):
         if t + 1e-9 >= self._next_ground_truth:
             self._next_ground_truth = t + self.ground_truth_period
             self.target_pub.publish(_pose_msg(stamp, *self.sim.target_pose()))
-            self.base_pub.publish(_pose_msg(stamp, *self.sim.base_pose()))
+            base = self.sim.base_pose()
+            self.base_pub.publish(_pose_msg(stamp, *base))
+            self._check_fall(t, base)
         if self.markers_period is not None and t + 1e-9 >= self._next_markers:
             self._next_markers = t + self.markers_period
             if self.markers_pub.get_subscription_count() > 0:  # RViz or a recorder listens
                 shapes = self.scene_markers.shapes(self.sim.data)
                 self.markers_pub.publish(marker_array(shapes, stamp))
+
+    def _check_fall(self, t: float, base) -> None:
+        """The robot has fallen (quadruped_grasp.robot_model.has_fallen): an ERROR on
+        /diagnostics from then on, until /sim/reset, and a log line saying when and how."""
+        if self.fall is not None:
+            return
+        roll, pitch, _ = rpy_from_rotation(matrix_from_quaternion_xyzw(base[1]))
+        if has_fallen(float(base[0][2]), roll, pitch):
+            self.fall = Fall(t, float(base[0][2]), roll, pitch)
+            self.get_logger().error(self.fall.text())
 
     def publish_camera(self, stamp: TimeMsg) -> None:
         """Hand this step's state to the camera thread (it renders and publishes the frame);
@@ -266,30 +325,48 @@ class SimBridgeNode(GuardedNode):
         self.barrier.frame_published(stamp_seconds(stamp))
         self.camera.submit(job, wait=lockstep)
 
-    def _deliver_frame(self, job: RenderJob, rgb, depth) -> None:
-        """The camera thread: one rendered frame onto the camera topics."""
-        frame = self.sim.frame(job.time, rgb, depth)
+    def _deliver_frame(self, job: RenderJob, rgb, depth_mm) -> None:
+        """The camera thread: one rendered frame (colour, 16UC1 depth) onto the camera topics,
+        stamped with its capture time; in real time a frame that comes more than
+        ``frame_max_age`` of sim time after its capture is dropped (counted): a consumer never
+        works on an old picture as if it were new."""
+        if self.mode == "realtime" and self.sim.time - job.time > self.params.frame_max_age:
+            self.late_frames += 1
+            return
         stamp = job.payload
         optical = names.CAMERA_OPTICAL_FRAME
-        self.color_pub.publish(numpy_to_image(frame.rgb, "rgb8", frame_id=optical, stamp=stamp))
-        self.depth_pub.publish(
-            numpy_to_image(frame.depth_mm(), "16UC1", frame_id=optical, stamp=stamp)
-        )
-        info = frame.intrinsics.to_camera_info()
+        if not self.context.ok():
+            return  # shutting down
+        self.color_pub.publish(numpy_to_image(rgb, "rgb8", frame_id=optical, stamp=stamp))
+        self.depth_pub.publish(numpy_to_image(depth_mm, "16UC1", frame_id=optical, stamp=stamp))
+        info = self._intrinsics.to_camera_info()
         info.header.stamp = stamp
         info.header.frame_id = optical
         self.color_info_pub.publish(info)
         self.depth_info_pub.publish(info)
 
     def publish_diagnostics(self) -> None:
-        """Counters and the real-time factor since the last report, on /diagnostics."""
+        """Counters, the real-time factor since the last report and since the start, and a
+        level from thresholds (sim_bridge.health), on /diagnostics."""
         now = time.monotonic()
-        rtf = (self.sim.time - self._diag_sim) / max(now - self._diag_wall, 1e-9)
+        interval = max(now - self._diag_wall, 1e-9)
+        rtf = (self.sim.time - self._diag_sim) / interval
         self._diag_wall, self._diag_sim = now, self.sim.time
+        dropped = self.pacer.dropped_periods if self.pacer is not None else 0
+        missed = self.accounting.late_steps + dropped
+        missed_now, self._diag_missed = missed - self._diag_missed, missed
+        total = (
+            (self.sim.time - self._run_start[1]) / max(now - self._run_start[0], 1e-9)
+            if self._run_start is not None
+            else math.nan
+        )
         values = {
             "sim_time": f"{self.sim.time:.3f}",
             "steps": str(self.steps),
             "real_time_factor": f"{rtf:.3f}",
+            "real_time_factor_total": f"{total:.3f}",
+            "dropped_periods": str(dropped),
+            "fell": "none" if self.fall is None else self.fall.text(),
             "mode": self.mode,
             "command_loss": self.sim.config.command_loss,
             **self.accounting.values(),
@@ -303,6 +380,9 @@ class SimBridgeNode(GuardedNode):
             values[f"{group}_out_of_order_commands"] = str(drive.out_of_order)
             values[f"{group}_stale_timeline_commands"] = str(drive.stale_timeline)
             values[f"{group}_command_fallbacks"] = str(drive.fallbacks)
+            values[f"{group}_command_interface"] = self.sim.actuation.interface(group)
+            values[f"{group}_drive_commands"] = str(drive.drive_commands)
+            values[f"{group}_saturated_periods"] = str(drive.saturated_periods)
             values[f"{group}_fallback_periods"] = str(drive.fallback_periods)
             values[f"{group}_holding"] = str(self.sim.holding(group))
             values[f"{group}_stale_zeroed"] = str(drive.stale_zeroed)
@@ -320,12 +400,39 @@ class SimBridgeNode(GuardedNode):
             values.update(self.barrier.perception_wait.summary_ms("perception_wait"))
         if self.camera_drop_rate > 0.0:
             values["dropped_frames"] = str(self.dropped_frames)
-        values["camera_skipped_frames"] = str(self.camera.skipped)
-        values["camera_errors"] = str(len(self.camera.errors))
-        if len(self.camera.errors) > self._diag_camera_errors:  # new since the last report
-            problems.append(f"camera: {self.camera.errors[-1]}")
-        self._diag_camera_errors = len(self.camera.errors)
-        level = DiagnosticStatus.WARN if problems else DiagnosticStatus.OK
+        if self.camera is not None:
+            errors = self.camera.errors
+            values["camera_skipped_frames"] = str(self.camera.skipped)
+            values["camera_late_frames"] = str(self.late_frames)
+            values["camera_restarts"] = str(self.camera.restarts)
+            values["camera_errors"] = str(len(errors))
+            if len(errors) > self._diag_camera_errors:  # new since the last report
+                problems.append(f"camera: {errors[-1]}")
+            self._diag_camera_errors = len(errors)
+        realtime = self.mode == "realtime"
+        cfg = self.sim.config
+        judged, found = health(
+            HealthInputs(
+                realtime=realtime and self._run_start is not None,
+                rtf=rtf,
+                control_dt=cfg.control_dt,
+                command_timeout={
+                    g: cfg.drive_command_timeout
+                    if self.sim.actuation.interface(g) == "drive"
+                    else cfg.command_timeout
+                    for g in self.sim.drives
+                },
+                latency_p99={g: s.percentile(99) for g, s in self.accounting.sim_latency.items()},
+                periods=int(round(interval / cfg.control_dt)) if realtime else 0,
+                missed=missed_now,
+                fall=self.fall,
+            )
+        )
+        problems = found + problems
+        level = {OK: DiagnosticStatus.OK, WARN: DiagnosticStatus.WARN,
+                 ERROR: DiagnosticStatus.ERROR}[judged]  # fmt: skip
+        if judged == OK and problems:
+            level = DiagnosticStatus.WARN
         message = "; ".join(problems) or f"t={self.sim.time:.2f}s rtf={rtf:.2f}"
         self.report(
             f"{names.SIM_BRIDGE_NODE}: simulation",
@@ -352,6 +459,8 @@ class SimBridgeNode(GuardedNode):
         executor = make_executor(self.context)
         executor.add_node(self)
         try:
+            if self.camera is not None and not self.camera.wait_ready():
+                self.get_logger().error("the camera process did not start: no camera frames")
             if self.lockstep_perception:
                 self._wait_for_perception(executor)
             if self.lockstep_acks:
@@ -422,7 +531,7 @@ class SimBridgeNode(GuardedNode):
 
     def _run_realtime(self, executor) -> None:
         dt = self.sim.config.control_dt
-        pacer = RealtimePacer(dt, start=time.monotonic())
+        self.pacer = pacer = RealtimePacer(dt, start=time.monotonic())
         while running(self.context):
             now = time.monotonic()
             wait = pacer.wait_time(now)

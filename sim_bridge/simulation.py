@@ -1,8 +1,9 @@
 """MuJoCo simulation of the robot and its world, without ROS.
 
-`Simulation` owns the MuJoCo model/data of ``models/robot/world.xml``: it applies effort
-commands per controller group, steps one control period of physics at a time, reports joint
-states, renders the wrist RGB-D camera and gives ground-truth poses. The ROS node
+`Simulation` owns the MuJoCo model/data of ``models/robot/world.xml``: its drives
+(``sim_bridge.drives``: the effort and the drive command interface, the hold on command loss)
+take each controller group's commands, it steps one control period of physics at a time,
+reports joint states, renders the wrist RGB-D camera and gives ground-truth poses. The ROS node
 (`sim_bridge_node`) only wires this to topics, so tests and benchmarks can drive it directly.
 """
 
@@ -30,6 +31,7 @@ from quadruped_grasp.depth_sensor import (
 from quadruped_grasp.params import param
 from quadruped_grasp.robot_model import (
     NOMINAL_TORSO_HEIGHT,
+    RobotModel,
     standing_joint_positions,
     world_mjcf_path,
 )
@@ -39,15 +41,17 @@ from quadruped_grasp.world_model import (
     distractor_geometry,
     sorting_box_rest_height,
 )
+from sim_bridge.drives import (  # noqa: F401 (COMMAND_GROUPS, CommandRejected: the bridge's API)
+    COMMAND_GROUPS,
+    CommandRejected,
+    DriveConfig,
+    DriveCounters,
+    Drives,
+    joint_velocity_limits,
+)
 from sim_bridge.rgbd_camera import RgbdCamera
 
 CAMERA_NAME = WRIST_CAMERA_NAME
-
-# Command groups: topic owner -> joint order of its effort vector.
-COMMAND_GROUPS: dict[str, tuple[str, ...]] = {
-    names.LEG_CONTROLLER_NODE: names.LEG_JOINTS,
-    names.ARM_CONTROLLER_NODE: names.ARM_CONTROLLER_JOINTS,
-}
 
 
 @dataclass(frozen=True)
@@ -55,10 +59,6 @@ class ImuSample:
     orientation: np.ndarray  # quaternion x, y, z, w (world)
     angular_velocity: np.ndarray  # rad/s, base_link
     linear_acceleration: np.ndarray  # m/s^2, base_link, specific force (gravity included)
-
-
-class CommandRejected(ValueError):
-    """An effort command that the simulator refuses (the previous good command stays)."""
 
 
 @dataclass
@@ -99,12 +99,7 @@ class SimConfig:
             "s of sim time without a command before the drives fall back (command_loss)", min=0.0
         ),
     )
-    # A lost command stream (command_timeout without one) never means zero effort: the drives
-    # hold, the way a hydraulic valve that closes keeps its cylinder's pressure (the force it was
-    # carrying) and locks the piston. Modelled at the physics rate as the last effort plus a
-    # stiff, damped servo on the position where the stream was lost ("hold"); before the first
-    # command, the same servo on the starting position. "zero" (no effort) is there for
-    # experiments only.
+    # A lost command stream: the drives hold (sim_bridge.drives); "zero" for experiments only.
     command_loss: str = field(
         default="hold",
         metadata=param(
@@ -124,13 +119,26 @@ class SimConfig:
     arm_hold_damping: float = field(
         default=60.0, metadata=param("N*m*s/rad of the arm's drive hold", min=0.0)
     )
-    # An effort beyond a joint's actuator limit (the description's actuatorfrcrange) is
-    # saturated to it and counted, as a drive's current limiter does; one beyond
-    # implausible_effort_factor x the limit is not a control law's output (a unit error, an
-    # attack): the whole command is rejected and counted, the previous one stays.
+    # Saturated to the actuator limit, counted; beyond this factor rejected (sim_bridge.drives).
     implausible_effort_factor: float = field(
         default=10.0,
         metadata=param("efforts beyond this x the actuator limit are rejected", min=1.0),
+    )
+    drive_extrapolation_horizon: float = field(
+        default=0.25,
+        metadata=param(
+            "s: the drive interface moves a set-point on along its velocity for at most this "
+            "long after the state it answers",
+            min=0.0,
+        ),
+    )
+    drive_command_timeout: float = field(
+        default=0.25,
+        metadata=param(
+            "s of sim time without a drive-interface command before the drives hold (its "
+            "set-points stay valid for longer than an effort)",
+            min=0.0,
+        ),
     )
 
     def __post_init__(self) -> None:
@@ -187,30 +195,6 @@ class CameraFrame:
 
 
 @dataclass
-class _Command:
-    """One controller's command as its drives see it."""
-
-    efforts: np.ndarray
-    received: float = -math.inf  # sim time it arrived; never: the drives are not enabled yet
-    stamp: float = -math.inf  # the stamp of the state it answers (ordering, latency)
-    hold_q: np.ndarray | None = None  # the position held since the stream was lost
-
-
-@dataclass
-class DriveCounters:
-    """What the drives of one command group did (the bridge's /diagnostics)."""
-
-    rejected: int = 0  # commands refused (size, names, non-finite, implausible)
-    saturated: int = 0  # commands with an effort clipped to the actuator limit
-    out_of_order: int = 0  # commands older than the one in force (ignored)
-    stale_timeline: int = 0  # commands answering a state from before a reset (ignored)
-    fallbacks: int = 0  # times the stream was lost and the drives fell back
-    fallback_periods: int = 0  # control periods spent in the fallback
-    stale_zeroed: int = 0  # the same with command_loss zero
-    startup_hold_periods: int = 0  # control periods held before the first command
-
-
-@dataclass
 class WorldLayout:
     """Where the free bodies start: the target bag, the sorting box (None = parked) and the
     distractors placed on the ground as (body, x, y, yaw) (the others stay parked)."""
@@ -243,32 +227,8 @@ class Simulation:
         self._qpos_idx = np.array([self._joint_qpos(j) for j in self._joint_names])
         self._qvel_idx = np.array([self._joint_dof(j) for j in self._joint_names])
         self._actuator = {j: self._id(mujoco.mjtObj.mjOBJ_ACTUATOR, j) for j in self._joint_names}
-        self._commands = {
-            g: _Command(np.zeros(len(joints))) for g, joints in COMMAND_GROUPS.items()
-        }
-        self._ctrl_idx = {
-            g: np.array([self._actuator[j] for j in joints]) for g, joints in COMMAND_GROUPS.items()
-        }
-        self.drives = {g: DriveCounters() for g in COMMAND_GROUPS}
-        self._orders: dict[str, tuple[tuple[str, ...], np.ndarray]] = {}
-        self._qpos_of = {
-            g: np.array([self._joint_qpos(j) for j in joints])
-            for g, joints in COMMAND_GROUPS.items()
-        }
-        self._qvel_of = {
-            g: np.array([self._joint_dof(j) for j in joints])
-            for g, joints in COMMAND_GROUPS.items()
-        }
-        frc = {
-            j: self.model.jnt_actfrcrange[self._id(mujoco.mjtObj.mjOBJ_JOINT, j)]
-            for j in self._joint_names
-        }
-        self.effort_limits = {
-            g: np.array([min(-frc[j][0], frc[j][1]) for j in joints])
-            for g, joints in COMMAND_GROUPS.items()
-        }
         cfg = self.config
-        self._hold_gains = {
+        hold_gains = {
             names.LEG_CONTROLLER_NODE: (
                 np.full(len(names.LEG_JOINTS), cfg.leg_hold_stiffness),
                 np.full(len(names.LEG_JOINTS), cfg.leg_hold_damping),
@@ -278,6 +238,16 @@ class Simulation:
                 np.array([cfg.arm_hold_damping] * len(names.ARM_JOINTS) + [0.0]),
             ),
         }
+        self.actuation = Drives(
+            self.model,
+            self.data,
+            DriveConfig(
+                cfg.command_timeout, cfg.command_loss, hold_gains, cfg.implausible_effort_factor,
+                cfg.drive_extrapolation_horizon, cfg.drive_command_timeout,
+            ),
+            joint_velocity_limits(RobotModel().limits(self._joint_names)),
+            clock=lambda: self.time,
+        )  # fmt: skip
         self._camera_id = self._id(mujoco.mjtObj.mjOBJ_CAMERA, CAMERA_NAME)
         self.model.cam_fovy[self._camera_id] = self.config.fovy_deg
         self.model.vis.quality.offsamples = 4 if self.config.antialias else 0
@@ -347,14 +317,19 @@ class Simulation:
                 self._id(mujoco.mjtObj.mjOBJ_BODY, body), (dx, dy, rest[body][0]), dyaw
             )
         self.data.xfrc_applied[:] = 0.0
-        for cmd in self._commands.values():
-            cmd.efforts[:] = 0.0
-            cmd.received = cmd.stamp = -math.inf
-            cmd.hold_q = None
-        self.data.ctrl[:] = 0.0
+        self.actuation.reset()
         mujoco.mj_forward(self.model, self.data)
 
-    # --- commands ----------------------------------------------------------------------
+    # --- commands (sim_bridge.drives) ---------------------------------------------------
+    @property
+    def drives(self) -> dict[str, DriveCounters]:
+        """What each group's drives did (counters)."""
+        return self.actuation.counters
+
+    @property
+    def effort_limits(self) -> dict[str, np.ndarray]:
+        return self.actuation.effort_limits
+
     @property
     def rejected_commands(self) -> dict[str, int]:
         return {g: d.rejected for g, d in self.drives.items()}
@@ -365,130 +340,31 @@ class Simulation:
 
     def holding(self, group: str) -> bool:
         """The group's drives are in the fallback hold now."""
-        return self._commands[group].hold_q is not None
+        return self.actuation.holding(group)
 
     def commanded(self, group: str) -> bool:
         """The group has had a command since the last reset (else it holds its start)."""
-        return self._commands[group].received != -math.inf
+        return self.actuation.commanded(group)
 
-    def set_command(
-        self,
-        group: str,
-        efforts: Sequence[float],
-        joint_names: Sequence[str] | None = None,
-        stamp: float | None = None,
-    ) -> bool:
-        """Store a controller's efforts (in the group's joint order, or named by
-        ``joint_names``), answering the state of ``stamp``. Raises CommandRejected (counted)
-        with the reason; returns True when an effort was saturated to its actuator limit."""
-        try:
-            values = self._check_command(group, efforts, joint_names)
-        except CommandRejected:
-            if group in self.drives:
-                self.drives[group].rejected += 1
-            raise
-        cmd = self._commands[group]
-        drive = self.drives[group]
-        stamp = self.time if stamp is None else float(stamp)
-        if stamp < cmd.stamp:  # an older state's answer overtook by a newer one: not applied
-            drive.out_of_order += 1
-            return False
-        limit = self.effort_limits[group]
-        clipped = np.clip(values, -limit, limit)
-        saturated = bool(np.any(clipped != values))
-        drive.saturated += saturated
-        cmd.efforts[:] = clipped
-        cmd.received = self.time
-        cmd.stamp = stamp
-        return saturated
+    def set_command(self, group, efforts, joint_names=None, stamp=None) -> bool:
+        """The effort interface (``Drives.set_command``)."""
+        return self.actuation.set_command(group, efforts, joint_names, stamp)
 
-    def _check_command(
-        self, group: str, efforts: Sequence[float], joint_names: Sequence[str] | None
-    ) -> np.ndarray:
-        if group not in self._commands:
-            raise CommandRejected(f"unknown command group '{group}'")
-        joints = COMMAND_GROUPS[group]
-        values = np.asarray(efforts, dtype=float)
-        expected = len(joints)
-        if values.shape != (expected,):
-            raise CommandRejected(
-                f"{group} command has {values.size} values, expected {expected} "
-                f"({', '.join(joints)})"
-            )
-        if joint_names is not None and len(joint_names):
-            values = values[self._command_order(group, tuple(joint_names))]
-        if not np.all(np.isfinite(values)):
-            raise CommandRejected(f"{group} command contains non-finite values")
-        bound = self.config.implausible_effort_factor * self.effort_limits[group]
-        if np.any(np.abs(values) > bound):
-            k = int(np.argmax(np.abs(values) / bound))
-            raise CommandRejected(
-                f"{group} command asks {values[k]:.3g} for {joints[k]}, more than "
-                f"{self.config.implausible_effort_factor:g} x its actuator limit "
-                f"({self.effort_limits[group][k]:g}): not applied"
-            )
-        return values
+    def set_drive_command(self, group, positions, velocities, efforts, joint_names=None,
+                          stamp=None) -> bool:  # fmt: skip
+        """The drive interface's set-points (``Drives.set_drive_command``)."""
+        return self.actuation.set_drive_command(
+            group, positions, velocities, efforts, joint_names, stamp
+        )
 
-    def _command_order(self, group: str, joint_names: tuple[str, ...]) -> np.ndarray:
-        """Indices that put a command's named efforts in the group's joint order (the last
-        name list is remembered: controllers send the same one every time)."""
-        cached = self._orders.get(group)
-        if cached is not None and cached[0] == joint_names:
-            return cached[1]
-        joints = COMMAND_GROUPS[group]
-        if len(joint_names) != len(joints) or sorted(joint_names) != sorted(joints):
-            raise CommandRejected(
-                f"{group} command names {list(joint_names)}, expected each of {list(joints)} once"
-            )
-        order = {n: i for i, n in enumerate(joint_names)}
-        rows = np.array([order[j] for j in joints])
-        self._orders[group] = (joint_names, rows)
-        return rows
+    def set_drive_gains(self, group, stiffness, damping, max_effort, joint_names=None) -> None:
+        """The drive interface's stiffness, damping and effort limit (``Drives``)."""
+        self.actuation.set_drive_gains(group, stiffness, damping, max_effort, joint_names)
 
     def apply_body_force(self, body: str, force_xyz: Sequence[float]) -> None:
         """External force at a body's centre of mass (e.g. the scripted drag of the box)."""
         bid = self._id(mujoco.mjtObj.mjOBJ_BODY, body)
         self.data.xfrc_applied[bid, :3] = force_xyz
-
-    def _apply_commands(self) -> None:
-        """Fresh commands drive the actuators; a group whose stream was lost falls back."""
-        cfg = self.config
-        for group, cmd in self._commands.items():
-            drive = self.drives[group]
-            never = cmd.received == -math.inf
-            if not never and self.time - cmd.received <= cfg.command_timeout:
-                cmd.hold_q = None
-                self.data.ctrl[self._ctrl_idx[group]] = cmd.efforts
-            elif cfg.command_loss == "zero":
-                if np.any(cmd.efforts):
-                    cmd.efforts[:] = 0.0
-                    drive.stale_zeroed += 1
-                self.data.ctrl[self._ctrl_idx[group]] = cmd.efforts
-            else:
-                # Before the first command the valves are closed too: the drives hold the
-                # position they started in (power-on), with no effort to carry but the servo's.
-                # Only a stream that was there and got lost counts as a fallback.
-                if cmd.hold_q is None:
-                    cmd.hold_q = self.data.qpos[self._qpos_of[group]].copy()
-                    if not never:
-                        drive.fallbacks += 1
-                if never:
-                    drive.startup_hold_periods += 1
-                else:
-                    drive.fallback_periods += 1
-
-    def _apply_holds(self) -> None:
-        """The drive hold of every falling-back group, at the physics rate: the last effort
-        plus a damped servo on the held position, within the actuator limits."""
-        for group, cmd in self._commands.items():
-            if cmd.hold_q is None:
-                continue
-            kp, kd = self._hold_gains[group]
-            q = self.data.qpos[self._qpos_of[group]]
-            qd = self.data.qvel[self._qvel_of[group]]
-            tau = cmd.efforts + kp * (cmd.hold_q - q) - kd * qd
-            limit = self.effort_limits[group]
-            self.data.ctrl[self._ctrl_idx[group]] = np.clip(tau, -limit, limit)
 
     # --- stepping ----------------------------------------------------------------------
     @property
@@ -497,12 +373,12 @@ class Simulation:
 
     def step_control(self) -> None:
         """Advance one control period (``substeps`` physics steps with constant efforts)."""
-        self._apply_commands()
-        holding = any(cmd.hold_q is not None for cmd in self._commands.values())
+        python_hold = self.actuation.before_control_period()
         for _ in range(self.config.substeps):
-            if holding:
-                self._apply_holds()
+            if python_hold:
+                self.actuation.before_physics_step()
             mujoco.mj_step(self.model, self.data)
+        self.actuation.after_control_period()
 
     # --- outputs -----------------------------------------------------------------------
     def joint_state(self) -> JointStateSample:

@@ -108,7 +108,7 @@ def check_outputs(outputs: Outputs, effort_limits: dict[str, float] | None = Non
     for topic, msg in outputs.sent:
         if isinstance(msg, JointState):
             assert _finite(msg.position) and _finite(msg.velocity) and _finite(msg.effort), topic
-            if topic.endswith("effort_command"):
+            if topic.endswith(("effort_command", "drive_command")):
                 for j, e in zip(msg.name, msg.effort, strict=True):
                     assert abs(e) <= limits[j] * (1 + 1e-9), f"{topic}: {j} effort {e}"
         elif isinstance(msg, JointTrajectory):

@@ -1,14 +1,16 @@
 """The controllers' law and the gains in config/*.yaml against the MuJoCo robot, without ROS.
 
-Same timing as the simulator's lockstep mode: physics dt 1 ms, one state -> one command every
-5 ms, the effort held constant over the 5 physics steps in between.
+The simulator's own drives (``sim_bridge.simulation.Simulation``, ``sim_bridge.drives``): physics
+dt 1 ms, one state -> one command every 5 ms, through either command interface: ``effort`` (the
+torque held over the control period) or ``drive`` (set-points, feed-forward, the drive's PD at
+the physics rate; the default). Commands act as a real loop's would: ``latency_periods`` after
+their state (0: lockstep), or after a jittered delay (:class:`Delays`).
 """
 
 from __future__ import annotations
 
 from pathlib import Path
 
-import mujoco
 import numpy as np
 import pytest
 
@@ -36,8 +38,9 @@ from quadruped_grasp.robot_model import (
     NOMINAL_TORSO_HEIGHT,
     RobotModel,
     standing_joint_positions,
-    world_mjcf_path,
 )
+from sim_bridge.scenarios import make_scenario
+from sim_bridge.simulation import Simulation
 
 REPO = Path(__file__).resolve().parents[1]
 PHYSICS_DT = 0.001
@@ -71,102 +74,85 @@ class Delays:
         return float(d1), float(d2)
 
 
-class ClosedLoop:
-    """MuJoCo world + both controllers; ``step()`` is one control period.
+GROUPS = (names.LEG_CONTROLLER_NODE, names.ARM_CONTROLLER_NODE)
 
-    Commands act on the physics as a real loop's would: ``latency_periods`` control periods
-    after their state (0: lockstep, the next physics step), or after a random delay from
-    ``delays`` (a :class:`Delays`); the newest command that is due drives the actuators."""
+
+class ClosedLoop:
+    """The simulator (its drives) + both controllers; ``step()`` is one control period.
+
+    Each state's commands reach the drives ``latency_periods`` control periods after it (0:
+    lockstep, the next period), or after a random delay from ``delays``; a command is applied
+    at the first control period at or after it arrives, and an older one that arrives after a
+    newer one is dropped by the drives (out of order), as in the bridge."""
 
     def __init__(
         self,
         latency_periods: int = 0,
         gravity_feedforward: bool = True,
         delays: Delays | None = None,
+        interface: str = "drive",
     ):
-        self.model = mujoco.MjModel.from_xml_path(str(world_mjcf_path()))
+        self.sim = Simulation()
+        self.sim.reset(make_scenario("idle").layout)
+        self.model, self.data = self.sim.model, self.sim.data
         assert self.model.opt.timestep == PHYSICS_DT
-        self.data = mujoco.MjData(self.model)
         self.robot = RobotModel()
-        joint = self.model.joint
-        self.qadr = np.array([self.model.jnt_qposadr[joint(j).id] for j in names.ALL_JOINTS])
-        self.vadr = np.array([self.model.jnt_dofadr[joint(j).id] for j in names.ALL_JOINTS])
-        self.act = {j: self.model.actuator(j).id for j in names.ALL_JOINTS}
-        pose = standing_joint_positions()
-        self.data.qpos[2] = NOMINAL_TORSO_HEIGHT
-        self.data.qpos[self.qadr] = [pose[j] for j in names.ALL_JOINTS]
-        mimic = self.model.jnt_qposadr[joint(GRIPPER_MIMIC_JOINT).id]
-        self.data.qpos[mimic] = pose[names.GRIPPER_JOINT]
-        self.data.qpos[self.model.jnt_qposadr[joint("target_bag_free").id] + 1] = 5.0  # park it
-        mujoco.mj_forward(self.model, self.data)
-        self.leg = make_controller(
-            names.LEG_CONTROLLER_NODE,
-            names.LEG_JOINTS,
-            joint_type_group,
-            StanceFeedForward,
-            self.robot,
-        )
-        self.arm = make_controller(
-            names.ARM_CONTROLLER_NODE,
-            names.ARM_CONTROLLER_JOINTS,
-            own_group,
-            ArmGravityFeedForward,
-            self.robot,
-        )
+        self.leg = make_controller(names.LEG_CONTROLLER_NODE, names.LEG_JOINTS,
+                                   joint_type_group, StanceFeedForward, self.robot)  # fmt: skip
+        self.arm = make_controller(names.ARM_CONTROLLER_NODE, names.ARM_CONTROLLER_JOINTS,
+                                   own_group, ArmGravityFeedForward, self.robot)  # fmt: skip
         self.controllers = [self.leg, self.arm]
         for controller in self.controllers:
             controller.feedforward_enabled = gravity_feedforward
-        # Commands computed but not yet applied: (time they act, their state's stamp, efforts).
-        self._in_flight: list[tuple[float, float, dict[str, float]]] = []
-        self._applied_stamp = -np.inf
+        self.interface = interface
+        if interface == "drive":
+            for group, controller in zip(GROUPS, self.controllers, strict=True):
+                self.sim.set_drive_gains(group, *controller.drive_gains())
+        # Commands computed but not yet applied: (time they arrive, group, stamp, command).
+        self._in_flight: list[tuple[float, str, float, object]] = []
         self.latency_periods = latency_periods
         self.delays = delays
 
     @property
     def time(self) -> float:
-        return float(self.data.time)
+        return self.sim.time
 
     @property
     def torso_height(self) -> float:
-        return float(self.data.qpos[2])
+        return float(self.sim.base_pose()[0][2])
 
     def positions(self, joints=names.ALL_JOINTS) -> np.ndarray:
-        by_name = dict(zip(names.ALL_JOINTS, self.data.qpos[self.qadr], strict=True))
+        js = self.sim.joint_state()
+        by_name = dict(zip(js.names, js.position, strict=True))
         return np.array([by_name[j] for j in joints])
 
     def step(self) -> None:
-        """Joint state -> one command per controller -> 5 physics steps."""
-        q, qd = self.data.qpos[self.qadr].copy(), self.data.qvel[self.vadr].copy()
+        """Joint state -> one command per controller -> the commands due -> one period."""
+        js = self.sim.joint_state()
         stamp = self.time
         d1, d2 = self.delays() if self.delays is not None else (0.0, 0.0)
-        all_positions = dict(zip(names.ALL_JOINTS, q, strict=True))
-        command: dict[str, float] = {}
-        for controller in self.controllers:
-            state = select_joint_state(names.ALL_JOINTS, q, qd, controller.joints)
+        all_positions = dict(zip(js.names, js.position, strict=True))
+        arrives = stamp + d1 + d2 + self.latency_periods * CONTROL_DT
+        for group, controller in zip(GROUPS, self.controllers, strict=True):
+            state = select_joint_state(js.names, js.position, js.velocity, controller.joints)
             assert not isinstance(state, str), state
-            tau = controller.update(
-                stamp, state.positions, state.velocities, all_positions, now=stamp + d1
-            )
-            command.update(zip(controller.joints, tau, strict=True))
-        acts = stamp + d1 + d2 + self.latency_periods * CONTROL_DT
-        self._in_flight.append((acts, stamp, command))
-        for _ in range(SUBSTEPS):
-            self._apply_due()
-            mujoco.mj_step(self.model, self.data)
+            args = (stamp, state.positions, state.velocities, all_positions, stamp + d1)
+            command = (controller.update_drive(*args) if self.interface == "drive"
+                       else controller.update(*args))  # fmt: skip
+            self._in_flight.append((arrives, group, stamp, command))
+        self._apply_due()
+        self.sim.step_control()
 
     def _apply_due(self) -> None:
-        """The newest command whose time has come drives the actuators (older ones are dropped,
-        as a drive keeps only the newest)."""
         now = self.time + 1e-9
-        due = [c for c in self._in_flight if c[0] <= now]
-        if not due:
-            return
+        due = sorted((c for c in self._in_flight if c[0] <= now), key=lambda c: c[0])
         self._in_flight = [c for c in self._in_flight if c[0] > now]
-        acts, stamp, command = max(due, key=lambda c: c[1])
-        if stamp > self._applied_stamp:
-            self._applied_stamp = stamp
-            for joint, effort in command.items():
-                self.data.ctrl[self.act[joint]] = effort
+        for _, group, stamp, command in due:  # in order of arrival, as the bridge gets them
+            if self.interface == "drive":
+                self.sim.set_drive_command(group, command.position, command.velocity,
+                                           command.effort, stamp=stamp)  # fmt: skip
+            else:
+                self.sim.set_command(group, command, stamp=stamp)
 
     def run(self, seconds: float, each=None) -> None:
         for _ in range(round(seconds / CONTROL_DT)):
@@ -176,17 +162,25 @@ class ClosedLoop:
 
 
 @pytest.fixture(
-    params=[(0, True, None), (1, True, None), (0, False, None), (0, True, (0.005, 0.05))],
-    ids=["lockstep", "one-period-late", "no-feedforward", "delayed-5-50ms"],
-)
+    params=[
+        (0, True, None, "drive"), (1, True, None, "drive"), (0, False, None, "drive"),
+        (0, True, (0.05, 0.25), "drive"),
+        (0, True, None, "effort"), (0, True, (0.005, 0.05), "effort"),
+    ],
+    ids=["lockstep", "one-period-late", "no-feedforward", "drive-delayed-50-250ms",
+         "effort-lockstep", "effort-delayed-5-50ms"],
+)  # fmt: skip
 def loop(request) -> ClosedLoop:
-    """As the lockstep bridge runs; a period late; feed-forward off; a real-time loop whose
-    state-to-command delay jitters between 5 and 50 ms."""
-    latency, feedforward, delays = request.param
+    """The drive interface (the default) as the lockstep bridge runs it, a period late, with
+    the feed-forward off, and in a real-time loop whose state-to-command delay jitters between
+    50 and 250 ms (issue 29: what a machine 3x slower measured); the effort interface in
+    lockstep and with 5-50 ms (the PID across the loop: it needs the delay schedule)."""
+    latency, feedforward, delays, interface = request.param
     return ClosedLoop(
         latency_periods=latency,
         gravity_feedforward=feedforward,
         delays=None if delays is None else Delays(*delays, seed=1),
+        interface=interface,
     )
 
 
@@ -292,7 +286,7 @@ def test_stance_feedforward_alone_holds_the_robot_up():
         controller.pid = Pid(PidConfig(zero, zero, zero, zero, controller.limits.effort))
 
     def drop(with_feedforward: bool) -> float:
-        sim = ClosedLoop()
+        sim = ClosedLoop(interface="effort")  # the PID's own output: zero here
         feedforward_only(sim.leg)
         if not with_feedforward:
             sim.leg.feedforward_enabled = False
@@ -305,7 +299,7 @@ def test_stance_feedforward_alone_holds_the_robot_up():
     )
     assert abs(held) < 0.005
     assert fallen > 0.03
-    loop = ClosedLoop()
+    loop = ClosedLoop(interface="effort")
     forces = loop.leg.feedforward.foot_forces_and_torques(
         loop.robot.q_from_joints(standing_joint_positions())
     )[0]

@@ -31,8 +31,11 @@ WAIT_S = 10.0
 
 
 def overrides(node: str, **changes) -> list[Parameter]:
+    """The node's config; these tests read the effort interface's commands (the drive
+    interface's: test_the_drive_interface_sends_set_points_and_its_gains_latched)."""
     flat = load_parameters_file(REPO / "config" / f"{node}.yaml", node)
     flat.pop("use_sim_time", None)  # no /clock here; the controllers run on joint-state stamps
+    flat.setdefault("command_interface", "effort")
     flat.update(changes)
     return [Parameter(name, value=value) for name, value in flat.items()]
 
@@ -446,3 +449,51 @@ def test_cmd_vel_walks_the_legs_rejects_squats_meanwhile_and_times_out(leg):
     assert rig.until(lambda: node.walker.counters.rejected_commands == 2)
     states(5)
     assert not node.walker.walking
+
+
+def test_the_drive_interface_sends_set_points_and_its_gains_latched(rclpy_context):
+    """command_interface drive (the default): each state gives one drive command (position and
+    velocity set-points, feed-forward effort, the state's stamp) and the drive's loop (stiffness
+    = kp, damping = kd, the effort limits) is on <controller>/drive_gains, transient local."""
+    from quadruped_grasp.qos import LATCHED
+
+    node = LegControllerNode(
+        context=rclpy_context,
+        parameter_overrides=overrides(names.LEG_CONTROLLER_NODE, command_interface="drive"),
+    )
+    probe = Node("drive_probe", context=rclpy_context)
+    executor = SingleThreadedExecutor(context=rclpy_context)
+    for n in (node, probe):
+        executor.add_node(n)
+    commands, gains = [], []
+    probe.create_subscription(JointState, names.drive_command(names.LEG_CONTROLLER_NODE),
+                              commands.append, RELIABLE)  # fmt: skip
+    probe.create_subscription(JointState, names.drive_gains(names.LEG_CONTROLLER_NODE),
+                              gains.append, LATCHED)  # fmt: skip
+    states = probe.create_publisher(JointState, names.JOINT_STATES, RELIABLE)
+    try:
+        assert spin_until(probe, executor, lambda: bool(gains), WAIT_S)  # latched: late is fine
+        g = gains[-1]
+        assert list(g.name) == list(names.LEG_JOINTS)
+        kfe = names.LEG_JOINTS.index("lf_kfe")
+        assert g.position[kfe] == 4000.0 and g.velocity[kfe] == 60.0 and g.effort[kfe] == 900.0
+        assert spin_until(probe, executor, lambda: states.get_subscription_count() > 0, WAIT_S)
+        pose = standing_joint_positions()
+        for k in range(3):
+            msg = JointState(name=list(names.ALL_JOINTS), position=[pose[j] for j in
+                             names.ALL_JOINTS], velocity=[0.0] * len(names.ALL_JOINTS))  # fmt: skip
+            msg.header.stamp = Time(sec=1, nanosec=5_000_000 * k)
+            states.publish(msg)
+            assert spin_until(probe, executor, lambda k=k: len(commands) == k + 1, WAIT_S)
+        c = commands[-1]
+        assert c.header.stamp.nanosec == 10_000_000 and list(c.name) == list(names.LEG_JOINTS)
+        assert c.position == pytest.approx([pose[j] for j in names.LEG_JOINTS])  # holding
+        assert c.velocity == pytest.approx([0.0] * 12)
+        assert np.all(np.abs(c.effort) <= 900.0) and np.any(np.abs(c.effort) > 1.0)  # stance ff
+        # a gain changed at runtime reaches the drives
+        node.set_parameters([Parameter("gains.kfe.p", value=3500.0)])
+        assert spin_until(probe, executor, lambda: gains[-1].position[kfe] == 3500.0, WAIT_S)
+    finally:
+        executor.shutdown()
+        node.destroy_node()
+        probe.destroy_node()

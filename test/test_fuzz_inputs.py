@@ -148,7 +148,7 @@ class BridgeAdapter(Adapter):
         cb(msg)
 
     def served(self, node, t):
-        cmd = node.sim._commands[names.LEG_CONTROLLER_NODE]
+        cmd = node.sim.actuation.groups[names.LEG_CONTROLLER_NODE].command
         return cmd.received == node.sim.time
 
     def after(self, node):

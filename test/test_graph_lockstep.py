@@ -24,8 +24,13 @@ pytestmark = pytest.mark.ros
 # topic -> (publishing nodes, subscribing nodes) that must exist when these three nodes run
 EXPECTED = {
     names.JOINT_STATES: ({"sim_bridge"}, {"leg_controller", "arm_controller"}),
-    names.LEG_COMMANDS: ({"leg_controller"}, {"sim_bridge"}),
-    names.ARM_COMMANDS: ({"arm_controller"}, {"sim_bridge"}),
+    # the drive interface (the default); the effort interface's topics have the bridge only
+    names.drive_command(names.LEG_CONTROLLER_NODE): ({"leg_controller"}, {"sim_bridge"}),
+    names.drive_command(names.ARM_CONTROLLER_NODE): ({"arm_controller"}, {"sim_bridge"}),
+    names.drive_gains(names.LEG_CONTROLLER_NODE): ({"leg_controller"}, {"sim_bridge"}),
+    names.drive_gains(names.ARM_CONTROLLER_NODE): ({"arm_controller"}, {"sim_bridge"}),
+    names.LEG_COMMANDS: (set(), {"sim_bridge"}),
+    names.ARM_COMMANDS: (set(), {"sim_bridge"}),
     names.CLOCK: ({"sim_bridge"}, {"leg_controller", "arm_controller"}),
     names.LEG_TRAJECTORY: ({"graph_probe"}, {"leg_controller"}),
     names.ARM_TRAJECTORY: ({"graph_probe"}, {"arm_controller"}),

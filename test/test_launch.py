@@ -516,32 +516,31 @@ def test_no_sim_time_and_module_fallback_environment(tmp_path, monkeypatch):
     assert children[1].env["PYTHONPATH"] == f"/src{os.pathsep}/somewhere"
 
 
-def test_sim_time_follows_the_simulator_mode(tmp_path):
-    """Lockstep nodes run on the bridge's /clock, real-time ones on the system clock: the mode
-    is read from --param, else from sim_bridge.yaml, else the bridge's default (realtime)."""
+def test_the_nodes_run_on_the_simulators_clock_whenever_it_is_started(tmp_path):
+    """With sim_bridge, every other node gets use_sim_time true, in lockstep and in real time
+    (the simulator publishes /clock in both, as under Gazebo); without it the config files
+    decide (the robot's system clock); --sim-time / --no-sim-time override."""
     config_dir = write_configs(tmp_path / "config")
 
     def resolve(spec):
         return launch.ResolvedCommand((f"/opt/{spec.executable}",), "PATH")
 
-    def sim_time_arg(nodes, params=()):
+    def sim_time_arg(nodes, params=(), sim_time=None):
         children = launch.plan_children(
-            nodes, config_dir=config_dir, params=params, resolve=resolve
+            nodes, config_dir=config_dir, params=params, resolve=resolve, sim_time=sim_time
         )
         command = children[-1].command
         return next((a for a in command if a.startswith("use_sim_time")), None)
 
     both = ["sim_bridge", "leg_controller"]
-    assert sim_time_arg(both) == "use_sim_time:=false"  # default mode realtime
-    lockstep = launch.ParamOverride.parse("sim_bridge:mode:=lockstep")
-    assert sim_time_arg(both, [lockstep]) == "use_sim_time:=true"
-    (config_dir / "sim_bridge.yaml").write_text(
-        "sim_bridge:\n  ros__parameters:\n    mode: lockstep\n"
-    )
-    assert sim_time_arg(both) == "use_sim_time:=true"
-    realtime = launch.ParamOverride.parse("sim_bridge:mode:=realtime")
-    assert sim_time_arg(both, [realtime]) == "use_sim_time:=false"  # the command line wins
+    assert sim_time_arg(both) == "use_sim_time:=true"  # default mode realtime
+    for mode in ("lockstep", "realtime"):
+        override = launch.ParamOverride.parse(f"sim_bridge:mode:={mode}")
+        assert sim_time_arg(both, [override]) == "use_sim_time:=true"
     assert sim_time_arg(["leg_controller"]) is None  # no simulator: the config files decide
+    assert sim_time_arg(both, sim_time=False) == "use_sim_time:=false"
+    bridge = launch.plan_children(["sim_bridge"], config_dir=config_dir, resolve=resolve)[0]
+    assert not any(a.startswith("use_sim_time") for a in bridge.command)  # the clock itself
 
 
 def make_exe(path: Path) -> Path:

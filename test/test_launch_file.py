@@ -85,6 +85,14 @@ def test_the_exit_policy_is_grasp_launchs(fake_launch):
     assert [s.name for s in NODES if not s.respawns] == ["sim_bridge"]
 
 
+def test_sim_time_auto_follows_the_simulator(fake_launch):
+    _load().node_actions(_context(use_sim_time="auto"))
+    assert all(n["parameters"][1] == {"use_sim_time": True} for n in fake_launch[1:])
+    fake_launch.clear()
+    _load().node_actions(_context(use_sim_time="auto", sim="false"))
+    assert all(n["parameters"][1] == {"use_sim_time": False} for n in fake_launch)
+
+
 def test_namespace_sim_time_and_a_split_graph(fake_launch):
     _load().node_actions(
         _context(namespace="/robot1", use_sim_time="true", sim="false", nodes="gdc,jtp")

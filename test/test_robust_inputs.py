@@ -218,7 +218,7 @@ def test_an_exception_in_a_callback_is_caught_logged_counted_as_error_and_the_no
         state(fh.valid_state(1.0))
         # the fault: deep inside what the joint-state callback calls
         if which in ("leg", "arm"):
-            target, attr = node.controller, "update"
+            target, attr = node.controller, "_advance"
         elif which == "jtp":
             target, attr = node.planner, "on_joint_state"
         else:

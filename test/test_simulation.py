@@ -80,14 +80,14 @@ def test_a_lost_command_stream_makes_the_drives_hold_not_let_go(sim):
     and servo the position where the stream was lost, counted as one fallback."""
     sim.reset(make_scenario("idle").layout)
     legs = [sim.model.actuator(j).id for j in names.LEG_JOINTS]
-    q = sim._qpos_of[names.LEG_CONTROLLER_NODE]
+    q = sim.actuation.groups[names.LEG_CONTROLLER_NODE].qpos
     drive = sim.drives[names.LEG_CONTROLLER_NODE]
     fallbacks, periods = drive.fallbacks, drive.fallback_periods
     sim.set_command(names.LEG_CONTROLLER_NODE, np.zeros(12))  # enabled, then silent
     for _ in range(int(sim.config.command_timeout / sim.config.control_dt) + 2):
         sim.step_control()
     assert sim.holding(names.LEG_CONTROLLER_NODE)
-    held = sim._commands[names.LEG_CONTROLLER_NODE].hold_q.copy()
+    held = sim.actuation.groups[names.LEG_CONTROLLER_NODE].command.hold_q.copy()
     for _ in range(200):  # 1 s
         sim.step_control()
     assert drive.fallbacks == fallbacks + 1 and drive.fallback_periods > periods + 200

@@ -84,6 +84,30 @@ def test_a_real_time_loop_delay_slows_the_gait_and_it_does_not_fall(cmd, seconds
         assert 0.3 < rec.moved[0]  # it walked (0.45 m of the 0.55 planned at half speed)
 
 
+@pytest.mark.parametrize(
+    "cmd, goal",
+    [((0.055, 0.0, 0.0), 1.0), ((0.0, 0.0, 0.045), math.pi / 2)],
+    ids=["1-m-straight", "90-deg-turn"],
+)
+def test_the_drive_interface_walks_upright_with_50_to_250_ms_of_loop_delay(cmd, goal):
+    """Issue 29: every command applied 50-250 ms (jittered) after its state, what a machine 3x
+    slower per core measured in real time. The drives close the joint loop themselves (the
+    drive interface), the gait slows to half for the delay: it walks the metre (and turns the
+    quarter turn) upright. (The effort interface rolls over at this delay: the drive bench,
+    grasp_eval.drive_bench, measures both.)"""
+    w = WalkLoop(delays=Delays(0.05, 0.25, seed=1))
+    speed = max(cmd) * w.walker.config.slow_scale  # the delay halves the gait
+    rec = w.run([(goal / speed, cmd)])
+    _never_fell(rec)
+    assert w.walker.speed_scale == w.walker.config.slow_scale
+    print(f"drive, 50-250 ms, {cmd}: moved {rec.moved.round(3)} m, yaw "
+          f"{math.degrees(rec.yaw):.1f} deg, roll <= {math.degrees(rec.worst_roll):.1f} deg")  # fmt: skip
+    if cmd[2]:
+        assert rec.yaw > 0.8 * goal and np.linalg.norm(rec.moved) < 0.4
+    else:
+        assert rec.moved[0] > 0.8 * goal and abs(rec.moved[1]) < 0.1
+
+
 def test_the_gait_speed_follows_the_loop_delay():
     c = WalkConfig()
     assert c.speed_scale(0.0) == 1.0 and c.speed_scale(c.slow_delay_start) == 1.0

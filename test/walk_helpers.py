@@ -39,9 +39,13 @@ class WalkLoop:
     (a :class:`Delays`) puts a real-time loop's jittered state-to-command delay in it."""
 
     def __init__(
-        self, config: WalkConfig | None = None, settle_s: float = 1.0, delays: Delays | None = None
+        self,
+        config: WalkConfig | None = None,
+        settle_s: float = 1.0,
+        delays: Delays | None = None,
+        interface: str = "drive",
     ):
-        self.loop = ClosedLoop(delays=delays)
+        self.loop = ClosedLoop(delays=delays, interface=interface)
         self.loop.run(settle_s)
         self.geom = default_leg_geometry()
         self.walker = Walker(self.geom, standing_com_xy(self.loop.robot), config)
