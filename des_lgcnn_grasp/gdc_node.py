@@ -44,7 +44,7 @@ from quadruped_grasp.image_conversion import (
 from quadruped_grasp.joint_history import JointHistory
 from quadruped_grasp.joint_states import JointStateSelector
 from quadruped_grasp.params import declare_config
-from quadruped_grasp.qos import CAMERA_RELIABLE, LATCHED, RELIABLE
+from quadruped_grasp.qos import CAMERA_NEWEST, CAMERA_NEWEST_BEST_EFFORT, LATCHED, RELIABLE
 from quadruped_grasp.robot_model import RobotModel, resolve_model_path
 from quadruped_grasp.ros.guarded_node import GuardedNode
 from quadruped_grasp.ros_entry import spin_node
@@ -100,6 +100,8 @@ class GdcNode(GuardedNode):
         self._last_grasp_stamp = -math.inf
         self._waiting = None  # a matched frame waiting for the joint state of its stamp
         self._planner_phase: str | None = None  # jtp's, as last heard
+        self._newest_frame: float | None = None  # the newest handled frame's stamp
+        self._diag_frame: float | None = None  # ... at the last report
 
         self.det_pub = self.create_publisher(RegionOfInterest, names.GDC_DETECTION, RELIABLE)
         self.pose_pub = self.create_publisher(PoseStamped, names.GDC_GRASP_POSE, RELIABLE)
@@ -113,8 +115,9 @@ class GdcNode(GuardedNode):
         self.frame_done_pub = self.create_publisher(Header, names.GDC_FRAME_DONE, RELIABLE)
         # best_effort (a camera driver's sensor-data QoS) or reliable (the lockstep simulator
         # with perception in the loop, where a lost frame would stall the simulation).
+        # the newest frame only (depth 1): a gdc that fell behind works on the present picture
         reliable = self.params.image_reliability == "reliable"
-        sensor = CAMERA_RELIABLE if reliable else qos_profile_sensor_data
+        sensor = CAMERA_NEWEST if reliable else CAMERA_NEWEST_BEST_EFFORT
         for stream, msg_type, topic in (
             (Stream.COLOR, Image, names.COLOR_IMAGE),
             (Stream.DEPTH, Image, names.DEPTH_IMAGE),
@@ -271,6 +274,8 @@ class GdcNode(GuardedNode):
     def _process(self, color: Image, depth: Image, info: CameraInfo) -> None:
         self.counters["frames"] += 1
         stamp = stamp_seconds(color.header.stamp)
+        if math.isfinite(stamp) and (self._newest_frame is None or stamp > self._newest_frame):
+            self._newest_frame = stamp
         try:
             at_frame = self._history.at(stamp)
             if at_frame is None or at_frame[1] > self.params.joint_state_timeout:
@@ -366,8 +371,18 @@ class GdcNode(GuardedNode):
         values.update({f"{k}_ms": f"{v:.2f}" for k, v in self.last_stage_ms.items()})
         values["target_type"] = self.target_type
         values["detection_stopped"] = str(self._gate.stopped)
-        level, message = gdc_health(self._diag_counters, self.counters, self._gate.stopped)
+        rate = None
+        if self._newest_frame is not None and self._diag_frame is not None:
+            span = self._newest_frame - self._diag_frame
+            if span > 0.0:
+                rate = (self.counters["frames"] - self._diag_counters["frames"]) / span
+        values["frame_rate_hz"] = "nan" if rate is None else f"{rate:.1f}"
+        level, message = gdc_health(
+            self._diag_counters, self.counters, self._gate.stopped, rate,
+            self.params.min_frame_rate_hz,
+        )  # fmt: skip
         self._diag_counters = dict(self.counters)
+        self._diag_frame = self._newest_frame
         self.report(
             f"{names.GDC_NODE}: grasp detection",
             message or f"{self.counters['grasps']} grasps from {self.counters['frames']} frames",
@@ -378,10 +393,18 @@ class GdcNode(GuardedNode):
         )
 
 
-def gdc_health(before: dict[str, int], now: dict[str, int], stopped: bool) -> tuple[bytes, str]:
+def gdc_health(
+    before: dict[str, int],
+    now: dict[str, int],
+    stopped: bool,
+    frame_rate_hz: float | None = None,
+    min_frame_rate_hz: float = 0.0,
+) -> tuple[bytes, str]:
     """diagnostic_updater's level for gdc since the last report: WARN when no frame came (the
-    camera is silent) or frames were malformed or mismatched, else OK (a frame without the
-    target is normal). The message says why (empty: OK)."""
+    camera is silent), frames were malformed or mismatched, or gdc handled fewer frames per
+    second of the camera's time than ``min_frame_rate_hz`` (the planner's need; not while the
+    d_min gate stops it), else OK (a frame without the target is normal). The message says why
+    (empty: OK)."""
     delta = {k: now.get(k, 0) - before.get(k, 0) for k in now}
     broken = {k: v for k, v in delta.items() if v > 0 and k in MALFORMED_FRAMES}
     if broken:
@@ -390,6 +413,11 @@ def gdc_health(before: dict[str, int], now: dict[str, int], stopped: bool) -> tu
         )
     if delta.get("frames", 0) == 0 and not stopped:
         return DiagnosticStatus.WARN, "no camera frames since the last report"
+    if not stopped and frame_rate_hz is not None and frame_rate_hz < min_frame_rate_hz:
+        return DiagnosticStatus.WARN, (
+            f"{frame_rate_hz:.1f} frames/s of camera time handled, below the planner's "
+            f"{min_frame_rate_hz:g} (a slow machine: the grasp replans on fewer poses)"
+        )
     return DiagnosticStatus.OK, ""
 
 

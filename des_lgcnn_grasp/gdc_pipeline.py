@@ -165,6 +165,14 @@ class GdcNodeConfig:
     stamp_tolerance: float = field(
         default=0.005, metadata=param("s: colour / depth / CameraInfo stamps must agree", min=0.0)
     )
+    min_frame_rate_hz: float = field(
+        default=5.0,
+        metadata=param(
+            "Hz of the camera's time: gdc handling fewer frames than this is a WARN on "
+            "/diagnostics (the planner replans on poses at about this rate)",
+            min=0.0,
+        ),
+    )
     joint_state_timeout: float = field(
         default=0.5, metadata=param("s: older joint states cannot place a grasp", min=0.0)
     )

@@ -119,13 +119,15 @@ def launch_graph(
     nodes: tuple[str, ...] = GRAPH_NODES,
     sim_time: bool | None = None,
     namespace: str | None = None,
+    prefix: tuple[str, ...] = (),
 ) -> subprocess.Popen:
     """Start ``nodes`` (default sim_bridge + both controllers) through grasp_launch. ``mode``
     is sim_bridge's (None when sim_bridge is not among ``nodes``); the nodes run on the
     simulator's /clock in both modes (``sim_time`` overrides,
     e.g. for nodes started beside a running graph); ``extra_params`` for nodes that are not
-    started are left out; ``namespace``: every node in it."""
-    cmd = [sys.executable, "-m", "grasp_launch.launch", "--nodes", ",".join(nodes)]
+    started are left out; ``namespace``: every node in it; ``prefix``: a command the launcher
+    runs under (``taskset -c 0``: the squeeze; the nodes inherit it)."""
+    cmd = [*prefix, sys.executable, "-m", "grasp_launch.launch", "--nodes", ",".join(nodes)]
     if mode is not None:
         cmd += ["--param", f"sim_bridge:mode:={mode}"]
     if sim_time is None and mode is not None:
@@ -166,9 +168,8 @@ def _node_of(pid: int) -> str | None:
     return None
 
 
-def graph_processes(launcher_pid: int) -> dict[str, int]:
-    """The node processes the grasp_launch process started (its children, by node)."""
-    out = {}
+def _children(pid: int) -> list[int]:
+    out = []
     for entry in Path("/proc").iterdir():
         if not entry.name.isdigit():
             continue
@@ -176,8 +177,28 @@ def graph_processes(launcher_pid: int) -> dict[str, int]:
             ppid = int((entry / "stat").read_text().rsplit(")", 1)[1].split()[1])
         except (OSError, ValueError, IndexError):
             continue
-        if ppid == launcher_pid:
-            node = _node_of(int(entry.name))
-            if node is not None:
-                out[node] = int(entry.name)
+        if ppid == pid:
+            out.append(int(entry.name))
+    return out
+
+
+CAMERA_PROCESS = "sim_camera"  # sim_bridge's camera child (sim_bridge.camera_process)
+
+
+def graph_processes(launcher_pid: int, camera: bool = False) -> dict[str, int]:
+    """The node processes the grasp_launch process started (its children, by node); with
+    ``camera``, sim_bridge's camera process too, as ``sim_camera``."""
+    out = {}
+    for pid in _children(launcher_pid):
+        node = _node_of(pid)
+        if node is not None:
+            out[node] = pid
+    if camera and "sim_bridge" in out:
+        for pid in _children(out["sim_bridge"]):
+            try:
+                cmd = Path(f"/proc/{pid}/cmdline").read_bytes()
+            except OSError:
+                continue
+            if b"sim_bridge.camera_process" in cmd:
+                out[CAMERA_PROCESS] = pid
     return out

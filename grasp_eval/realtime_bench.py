@@ -1,16 +1,25 @@
-"""``make bench`` real-time figures: what the whole graph costs and how late it runs, in real time
-and in lockstep (results/realtime.json).
+"""``make bench`` real-time figures (issue 29): what the whole graph costs and how it keeps time,
+idle and squeezed, with the drive interface and with the effort interface beside it, in one run
+(results/realtime.json).
 
-Real time: the graph (sim_bridge paced to the wall clock, both controllers, gdc, jtp) runs a dts
-episode with the episode recorder of ``grasp_scenario`` in this process; over a fixed window
-after the first joint state (20 s) the CPU of every process is read from /proc, and at its end
-each node's /diagnostics: missed control periods, the state lag at the controllers and the
-state-to-command latency at the drives (p50 / p99 / max), drive fallbacks. The same window is
-measured a second time with rclpy's Python SingleThreadedExecutor in every node (the baseline
-of the EventsExecutor change), so the saving is a ratio from one run.
+Each case runs the graph (sim_bridge paced to the wall clock on its own clock, both controllers,
+gdc, jtp; the camera at 15 Hz in its own process) through a dts episode with the episode
+recorder of ``grasp_scenario`` in this process. Over a fixed window after the first joint state
+(20 s of wall time) the CPU of every process is read from /proc and divided by the wall time
+(cores) and by the sim time that passed (CPU s per sim s: what real time costs, however fast
+the sim ran); at its end each node's /diagnostics: the real-time factor, missed and dropped
+periods, the state-to-command latency at the drives (wall and sim), the controllers' delay
+estimate, the camera's skipped frames, gdc's frame rate, and whether the robot fell (the
+recorder's ground truth). The cases:
 
-Lockstep: one perception-in-the-loop episode (``grasp_scenario run``); its real-time factor is
-the sim time over the wall time from the first state to the end.
+- ``drive`` (the default since issue 29) and ``effort`` (the PID across the middleware, what
+  the graph ran before), each idle and ``squeezed`` (grasp_eval.squeeze: the graph on one core
+  beside a busy process, about a machine 3x slower per core);
+- optionally (``--executors``) the same with rclpy's Python executor (the EventsExecutor's
+  baseline).
+
+Lockstep: one perception-in-the-loop episode; its real-time factor is the sim time over the
+wall time from the first state to the end.
 
     python -m grasp_eval.realtime_bench --json results/realtime.json
 """
@@ -18,6 +27,7 @@ the sim time over the wall time from the first state to the end.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import math
 import os
 import sys
@@ -29,8 +39,9 @@ from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.context import Context
 from std_msgs.msg import String
 
-from grasp_eval.graph import graph_processes, launch_graph, stop_graph
+from grasp_eval.graph import CAMERA_PROCESS, graph_processes, launch_graph, stop_graph
 from grasp_eval.scenario_runner import ALL_NODES, EpisodeRecorder, run_episode
+from grasp_eval.squeeze import Squeeze
 from grasp_launch.launch import with_dds_profile
 from quadruped_grasp import names
 from quadruped_grasp.camera import camera_fovy_deg
@@ -73,13 +84,25 @@ def measure_realtime(
     domain: int,
     extra_params: tuple[str, ...] = (),
     sample_s: float = 0.5,
+    squeeze: bool = False,
 ) -> dict:
     """One real-time episode's graph, ``window_s`` of it measured (see the module docstring)."""
+    with contextlib.ExitStack() as stack:
+        sq = stack.enter_context(Squeeze()) if squeeze else None
+        out = _measure_realtime(scenario, seed, window_s, executor, domain, extra_params,
+                                sample_s, tuple(sq.prefix()) if sq else ())  # fmt: skip
+        out["squeeze"] = sq.record() if sq else None
+        return out
+
+
+def _measure_realtime(scenario, seed, window_s, executor, domain, extra_params, sample_s,
+                      prefix) -> dict:  # fmt: skip
     env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
     env[EXECUTOR_ENV] = executor
     with_dds_profile(env)
-    params = [f"sim_bridge:scenario:={scenario}", f"sim_bridge:seed:={seed}", *extra_params]
-    graph = launch_graph("realtime", params, env=env, nodes=ALL_NODES)
+    params = [f"sim_bridge:scenario:={scenario}", f"sim_bridge:seed:={seed}",
+              "gdc:image_reliability:=reliable", *extra_params]  # fmt: skip
+    graph = launch_graph("realtime", params, env=env, nodes=ALL_NODES, prefix=prefix)
     context = Context()
     saved = os.environ.get(EXECUTOR_ENV)
     os.environ[EXECUTOR_ENV] = executor  # the recorder in this process, like the nodes
@@ -104,7 +127,12 @@ def measure_realtime(
             if time.monotonic() > deadline or graph.poll() is not None:
                 raise RuntimeError("the real-time graph did not come up")
             ex.spin_once(timeout_sec=0.05)
-        procs = graph_processes(graph.pid)
+        deadline = time.monotonic() + 30.0
+        while CAMERA_PROCESS not in graph_processes(graph.pid, camera=True):
+            if time.monotonic() > deadline:
+                break
+            ex.spin_once(timeout_sec=0.05)
+        procs = graph_processes(graph.pid, camera=True)
         # (wall, episode time, own CPU s, per-node CPU ticks) every sample_s
         samples = [(time.monotonic(), rec.now, time.process_time(), _ticks(procs))]
         while samples[-1][0] - samples[0][0] < window_s:
@@ -123,6 +151,7 @@ def measure_realtime(
         else:
             os.environ[EXECUTOR_ENV] = saved
     cpu, wall, recorder = _usage(samples[0], samples[-1])
+    sim_s = samples[-1][1] - samples[0][1]
     # the part with perception at work: from the first grasp pose to the last jaw closing
     closing = [t for t, p in rec.phases if p == Phase.CLOSING]
     active = None
@@ -137,11 +166,20 @@ def measure_realtime(
                 "recorder_cpu_percent": a_rec,
             }
     graph_total = sum(cpu.values())
+    per_sim = {n: round(v / 100.0 * wall / sim_s, 3) for n, v in cpu.items()} if sim_s > 0 else {}
     return {
         "executor": executor,
         "params": list(extra_params),
         "window_s": round(wall, 2),
+        "sim_s": round(sim_s, 2),
+        "real_time_factor": round(sim_s / wall, 3) if wall > 0 else None,
+        "fell": rec.fallen()
+        or any(
+            v.get("fell", "none") != "none" for k, v in diag.items() if k == names.SIM_BRIDGE_NODE
+        ),
         "cpu_percent": cpu,
+        "cpu_s_per_sim_s": per_sim,
+        "graph_cpu_s_per_sim_s": round(sum(per_sim.values()), 3),
         "graph_cores": round(graph_total / 100.0, 3),
         "recorder_cpu_percent": recorder,
         "graph_and_recorder_cores": round((graph_total + recorder) / 100.0, 3),
@@ -152,7 +190,12 @@ def measure_realtime(
             node: {
                 k: v
                 for k, v in values.items()
-                if k in DIAG_KEYS or "latency" in k or "fallback" in k or k == "_level"
+                if k in DIAG_KEYS
+                or "latency" in k
+                or "fallback" in k
+                or k == "_level"
+                or k.startswith("real_time")
+                or k in ("dropped_periods", "frame_rate_hz", "fell")
             }
             for node, values in diag.items()
         },  # fmt: skip
@@ -183,7 +226,7 @@ def measure_lockstep(scenario: str, seed: int) -> dict:
         "sim_s": round(r.sim_time_s, 2),
         "wall_running_s": round(r.wall_running_s, 2),
         "wall_total_s": round(r.wall_time_s, 2),
-        "real_time_factor": round(r.sim_time_s / r.wall_running_s, 3),
+        "real_time_factor": round(r.real_time_factor, 3),
         "perception_waits": {
             k: v
             for k, v in r.diagnostics.get(f"{names.SIM_BRIDGE_NODE}: simulation", {}).items()
@@ -192,32 +235,52 @@ def measure_lockstep(scenario: str, seed: int) -> dict:
     }
 
 
+INTERFACES = {
+    "drive": (),
+    "effort": ("leg_controller:command_interface:=effort", "arm_controller:command_interface:=effort"),
+}  # fmt: skip
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--json", type=Path, default=Path("results/realtime.json"))
     parser.add_argument("--scenario", default="dts")
     parser.add_argument("--seed", type=int, default=7)
     parser.add_argument("--window", type=float, default=20.0, help="wall s measured")
-    parser.add_argument("--no-baseline", action="store_true", help="skip the Python-executor run")
+    parser.add_argument("--no-effort", action="store_true", help="skip the effort interface")
+    parser.add_argument("--no-squeeze", action="store_true", help="skip the squeezed runs")
+    parser.add_argument("--executors", action="store_true",
+                        help="also rclpy's Python executor (the EventsExecutor's baseline)")  # fmt: skip
     args = parser.parse_args(argv)
     machine_info()  # the calibration, measured before the work it is the context of
     s = (args.scenario, args.seed, args.window)
-    # the episode as it runs: approach, grasp, lift, then gdc idles within its stop distance
-    runs = {"events_executor": measure_realtime(*s, "events", 93)}
-    if not args.no_baseline:
-        runs["python_executor"] = measure_realtime(*s, "single", 95)
+    cases = [("drive", "events", False)]
+    if not args.no_effort:
+        cases.append(("effort", "events", False))
+    if not args.no_squeeze:
+        cases += [(i, "events", True) for i, *_ in list(cases)]
+    if args.executors:
+        cases.append(("drive", "single", False))
+    runs = {}
+    for k, (interface, executor, squeeze) in enumerate(cases):
+        name = f"{interface}{'_squeezed' if squeeze else ''}{'_python_executor' if executor == 'single' else ''}"
+        runs[name] = measure_realtime(*s, executor, 91 + k, INTERFACES[interface], squeeze=squeeze)
+        r = runs[name]
+        print(f"{name:28s} rtf {r['real_time_factor']}  graph {r['graph_cpu_s_per_sim_s']} CPU s "
+              f"per sim s  fell {r['fell']}", flush=True)  # fmt: skip
     out = {
         "command": " ".join(["python -m grasp_eval.realtime_bench", *(argv or sys.argv[1:])]),
         "realtime": runs,
         "lockstep": measure_lockstep(args.scenario, 0),
         "load_average_at_end": list(os.getloadavg()),
     }
-    if "python_executor" in runs:
-        out["events_over_python_executor_cpu"] = round(
-            runs["events_executor"]["graph_cores"]
-            / max(runs["python_executor"]["graph_cores"], 1e-9),
-            3,
-        )
+    for base in ("effort", "effort_squeezed"):
+        now = base.replace("effort", "drive")
+        if base in runs and now in runs:
+            out[f"{now}_over_{base}_cpu"] = round(
+                runs[now]["graph_cpu_s_per_sim_s"] / max(runs[base]["graph_cpu_s_per_sim_s"], 1e-9),
+                3,
+            )
     write_results(out, args.json)
     return 0
 

@@ -12,6 +12,7 @@ Ground truth is read here for evaluation only; no control node sees it.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import math
 import os
@@ -37,6 +38,7 @@ from grasp_eval.distributed import episode_command, run_on_ray
 from grasp_eval.episode_record import FrameSink, write_episode
 from grasp_eval.graph import graph_processes, launch_graph, stop_graph
 from grasp_eval.ground_truth import GroundTruthGrasp, pose_se3
+from grasp_eval.squeeze import Squeeze
 from grasp_eval.stats import bootstrap_interval, wilson_interval
 from grasp_launch.launch import LaunchError, ParamOverride, parse_node_list, with_dds_profile
 from grasp_launch.monitor import STATUS_NAME as LAUNCH_STATUS
@@ -192,6 +194,7 @@ class EpisodeResult:
     odometry_error_m: float = math.nan
     respawns: dict[str, int] = field(default_factory=dict)  # node -> its launcher's restarts
     machine: dict = field(default_factory=dict)  # quadruped_grasp.machine: where it ran
+    squeeze: dict | None = None  # the graph on one core beside a busy process (grasp_eval.squeeze)
     phases: list[str] = field(default_factory=list)
     faults: list[str] = field(default_factory=list)  # what was injected, when (sim s)
     diagnostics: dict = field(default_factory=dict)  # each node's last /diagnostics values
@@ -650,7 +653,9 @@ def episode_params(
         *([] if fov_deg is None else [f"sim_bridge:camera_fov_deg:={fov_deg}"]),
         # lockstep: perception in the loop, so results do not depend on the machine's load
         f"sim_bridge:lockstep_perception:={'true' if mode == 'lockstep' else 'false'}",
-        f"gdc:image_reliability:={'reliable' if mode == 'lockstep' else 'best_effort'}",
+        # reliable in both modes: the simulator's frames arrive whole (a best-effort 1 MB image
+        # loses itself with one fragment; squeezed, most frames came unmatched)
+        "gdc:image_reliability:=reliable",
         # lockstep: jtp and the recorder acknowledge each state; the bridge waits for them
         *(
             [f"sim_bridge:lockstep_acks:={acks!r}".replace(" ", ""), "jtp:lockstep_ack:=true"]
@@ -715,13 +720,33 @@ def run_episode(
     namespace: str | None = None,
     nodes: tuple[str, ...] = ALL_NODES,
     discovery: str = "localhost",
+    squeeze: bool = False,
 ) -> EpisodeResult:
     """One episode: launch, record until success, failure or timeout, shut down. With
     ``record_dir``: the wrist-camera video and the trajectory plot go there too; with
     ``namespace``: the graph and the recorder in that namespace (-r __ns:=). ``nodes``: the
     share of the graph this process starts; the others run elsewhere (``grasp_scenario share``
     on another host, ``discovery="subnet"``) and the recorder waits for them, judging the
-    episode from the simulator's ground truth as always."""
+    episode from the simulator's ground truth as always. ``squeeze``: the graph pinned to one
+    core beside a busy process (grasp_eval.squeeze: about a machine 3x slower per core)."""
+    machine = machine_info()  # this machine, before a squeeze pins this process elsewhere
+    with contextlib.ExitStack() as stack:
+        pinned = stack.enter_context(Squeeze()) if squeeze else None
+        result = _run_episode(
+            scenario, seed, timeout_sim_s, wall_timeout_s, mode, fov_deg, log_dir, domain,
+            extra_params, record_dir, faults, namespace, nodes, discovery,
+            prefix=tuple(pinned.prefix()) if pinned is not None else (),
+        )  # fmt: skip
+        result.machine = machine
+        if pinned is not None:
+            result.squeeze = pinned.record()
+        return result
+
+
+def _run_episode(
+    scenario, seed, timeout_sim_s, wall_timeout_s, mode, fov_deg, log_dir, domain, extra_params,
+    record_dir, faults, namespace, nodes, discovery, prefix: tuple[str, ...] = (),
+) -> EpisodeResult:  # fmt: skip
     if scenario not in SCENARIOS:
         raise ValueError(f"unknown scenario '{scenario}' (one of {', '.join(SCENARIOS)})")
     domain = domain if domain is not None else default_domain()
@@ -740,11 +765,13 @@ def run_episode(
         sub = None if log_dir is None else Path(log_dir) / tag
         return launch_graph(
             None, params, log_dir=sub, env=env, nodes=("gdc",), sim_time=True,
-            namespace=namespace,
+            namespace=namespace, prefix=prefix,
         )  # fmt: skip
 
     wall0 = time.monotonic()
-    graph = launch_graph(mode, params, log_dir=log_dir, env=env, nodes=nodes, namespace=namespace)
+    graph = launch_graph(
+        mode, params, log_dir=log_dir, env=env, nodes=nodes, namespace=namespace, prefix=prefix
+    )
     gdc_graph = start_gdc("gdc_first") if restart_gdc else None
     gdc_stopped_at: float | None = None
     gdc_restarted = False
@@ -917,6 +944,8 @@ def _run_args(scenario: str, seed: int, args: argparse.Namespace) -> list[str]:
         cmd += ["--gdc-restart", str(args.gdc_restart)]
     if getattr(args, "kill", None):
         cmd += ["--kill", args.kill]
+    if getattr(args, "squeeze", False):
+        cmd += ["--squeeze"]
     if args.drop_frames:
         cmd += ["--drop-frames", str(args.drop_frames)]
     if args.hide_target:
@@ -1128,6 +1157,16 @@ def summarise(results: list[EpisodeResult]) -> dict:
         )
         if any(math.isfinite(r.odometry_error_m) for r in results)
         else None,
+        "squeezed": any(r.squeeze for r in results),
+        "squeeze_speed_index_median": _finite(float(np.median(indices)))
+        if (
+            indices := [
+                r.squeeze["calibration"]["speed_index"]
+                for r in results
+                if r.squeeze and r.squeeze.get("calibration")
+            ]
+        )  # fmt: skip
+        else None,
         "outcomes": [r.outcome for r in results],
         # one row per episode, to tell a drop from a miss (grasp error) or a slow detector
         "per_episode": [
@@ -1205,6 +1244,13 @@ def _print(r: EpisodeResult) -> None:
         + ("; FELL" if r.fell else "")
         + (f"; faults: {', '.join(r.faults)}" if r.faults else "")
         + (f"; {machine_line(r.machine, short=True)}" if r.machine else "")
+        + (
+            f"; squeezed: the graph on core {r.squeeze['core']} beside "
+            f"{r.squeeze['busy_processes']} busy process, speed index there "
+            f"{r.squeeze['calibration']['speed_index']:.2f}"
+            if r.squeeze and r.squeeze.get("calibration")
+            else ""
+        )
     )
 
 
@@ -1256,6 +1302,9 @@ def main(argv=None) -> int:
         p.add_argument("--gdc-restart", type=float, metavar="T",
                        help="fault: stop gdc T sim s after jtp's first plan, start it again "
                        "2 s later")  # fmt: skip
+        p.add_argument("--squeeze", action="store_true",
+                       help="the graph on one core beside a busy process (about a machine 3x "
+                       "slower per core; grasp_eval.squeeze)")  # fmt: skip
         p.add_argument("--kill", metavar="NODE:T",
                        help="fault: SIGKILL NODE T sim s after jtp's first plan (its launcher "
                        "respawns it)")  # fmt: skip
@@ -1357,6 +1406,7 @@ def main(argv=None) -> int:
                 record_dir=args.record, faults=faults, extra_params=params, domain=args.domain,
                 namespace=args.namespace, nodes=nodes,
                 discovery=args.discovery or ("subnet" if split else "localhost"),
+                squeeze=args.squeeze,
             )  # fmt: skip
         except ValueError as exc:
             parser.error(str(exc))
@@ -1373,6 +1423,9 @@ def main(argv=None) -> int:
 
     if args.workers < 1:
         parser.error("--workers must be >= 1")
+    if args.squeeze and (args.workers > 1 or args.ray):
+        parser.error("--squeeze runs one graph on one core: one episode at a time (no --workers, "
+                     "no --ray)")  # fmt: skip
     if args.mode == "realtime" and args.workers > 1 and realtime_workers_crowd(args.workers):
         parser.error(
             f"--mode realtime --workers {args.workers}: a real-time graph needs about "
@@ -1400,6 +1453,7 @@ def main(argv=None) -> int:
                     name, seed, episode_timeout(name, args.timeout), mode=args.mode,
                     faults=faults,
                     extra_params=params + tuple(extra), domain=args.domain,
+                    squeeze=args.squeeze,
                 )  # fmt: skip
                 _print(r)
                 results.append(r)
@@ -1433,6 +1487,7 @@ def main(argv=None) -> int:
             f"--mode {args.mode} --scenarios {','.join(bench_scenarios)}"
             + (f" --workers {args.workers}" if args.workers > 1 else "")
             + (f" --ray {args.ray}" if args.ray else "")
+            + (" --squeeze" if args.squeeze else "")
             + f" --distractors {args.distractors}"
             + (f" --timeout {args.timeout:g}" if args.timeout is not None else "")
             + "".join(f" --param {p}" for p in args.param)

@@ -23,6 +23,12 @@ closed loop sees. Depth in and out is float32 metres along the optical axis, NaN
 
 Deterministic for a generator state: the caller seeds ``rng`` (the simulator from its scenario
 seed and the frame's sim time, so lockstep episodes stay reproducible).
+
+Cost: the model runs beside every camera frame (15 Hz in the simulator; every image of the
+synthetic sets), so it is written for speed (``grasp_eval.camera_bench`` measures it): float32
+throughout, the white part of the noise cut at a random offset from one fixed field twice the
+image's size (drawing 300 k normals per frame was a third of the model's time), and each
+dropout drawn only for the pixels it can hit.
 """
 
 from __future__ import annotations
@@ -128,6 +134,20 @@ def _shift(img: np.ndarray, dx: int, dy: int) -> np.ndarray:
     return out
 
 
+_WHITE: dict[tuple[int, int], np.ndarray] = {}
+
+
+def _white_noise(h: int, w: int, rng: np.random.Generator) -> np.ndarray:
+    """(h, w) standard normal float32 noise: a window at a random offset of a fixed field of
+    twice the size (seeded once; the offset from ``rng``)."""
+    field = _WHITE.get((h, w))
+    if field is None:
+        field = np.random.default_rng(0x0D435).standard_normal((2 * h, 2 * w), dtype=np.float32)
+        _WHITE[(h, w)] = field
+    y, x = int(rng.integers(h)), int(rng.integers(w))
+    return field[y : y + h, x : x + w]
+
+
 def _drop(invalid: np.ndarray, where: np.ndarray, p: float, rng: np.random.Generator) -> None:
     """Mark each pixel of ``where`` invalid with probability ``p``."""
     idx = np.flatnonzero(where)
@@ -153,16 +173,21 @@ def simulate_stereo_depth(
     if not np.isfinite(fx) or fx <= 0:
         raise ValueError(f"fx must be positive, got {fx}")
     h, w = z.shape
-    z = np.where(np.isfinite(z) & (z > 0), z, np.nan).astype(np.float32)
+    valid = z > 0  # (NaN > 0 is False)
+    z = np.where(valid, z, np.float32(np.nan))
     invalid = stereo_shadow(z, fx, m.baseline_m)
     # noise: white + correlated over the matching window (a coarse field, upsampled)
-    sigma = m.sigma_m + m.sigma_z2_m * np.nan_to_num(z, nan=0.0) ** 2
-    noise = np.sqrt(1.0 - m.correlated_share) * rng.standard_normal((h, w), dtype=np.float32)
+    zero_filled = np.where(valid, z, np.float32(0.0))
+    sigma = np.float32(m.sigma_z2_m) * np.square(zero_filled)
+    sigma += np.float32(m.sigma_m)
+    noise = np.float32(np.sqrt(1.0 - m.correlated_share)) * _white_noise(h, w, rng)
     if m.correlated_share > 0:
         k = m.window_px
         coarse = rng.standard_normal((h // k + 2, w // k + 2), dtype=np.float32)
-        noise += np.sqrt(m.correlated_share) * cv2.resize(coarse, (w, h), cv2.INTER_LINEAR)
-    out = z + sigma * noise
+        coarse *= np.float32(np.sqrt(m.correlated_share))
+        noise += cv2.resize(coarse, (w, h), interpolation=cv2.INTER_LINEAR)
+    noise *= sigma
+    out = z + noise
     # each dropout draws only for the pixels it can hit
     if m.edge_dropout > 0:
         _drop(invalid, depth_edges(z, m.edge_step), m.edge_dropout, rng)
@@ -184,10 +209,11 @@ def simulate_stereo_depth(
             axes = tuple(int(round(rng.uniform(*m.hole_radius_px))) for _ in range(2))
             cv2.ellipse(blobs, centre, axes, float(rng.uniform(0, 180)), 0, 360, 1, -1)
         invalid |= blobs.astype(bool)
-    out[invalid] = np.nan
-    out[(out < m.min_range_m) | (out > m.max_range_m)] = np.nan
+    out[invalid | (out < m.min_range_m) | (out > m.max_range_m)] = np.nan
     if misregistration_px != (0, 0):
         out = _shift(out, *misregistration_px)
     if m.quantisation_m > 0:
-        out = np.round(out / m.quantisation_m) * m.quantisation_m
-    return out.astype(np.float32)
+        q = np.float32(m.quantisation_m)
+        np.round(out / q, out=out)
+        out *= q
+    return out

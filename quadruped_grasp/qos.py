@@ -18,6 +18,12 @@ LATCHED = QoSProfile(
 # Camera topics when a lost frame matters (lockstep with perception in the loop): reliable,
 # shallow. Matches best-effort subscribers as well as reliable ones.
 CAMERA_RELIABLE = QoSProfile(depth=2, reliability=ReliabilityPolicy.RELIABLE)
+# A camera reader that works on the newest frame only, never a queue of old ones (gdc): each of
+# colour, depth and info keeps one sample. Reliable: whole frames from the simulator (a lost
+# fragment of a best-effort 1 MB image loses the image; squeezed, most frames came unmatched);
+# best effort: a RealSense driver's sensor-data QoS.
+CAMERA_NEWEST = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE)
+CAMERA_NEWEST_BEST_EFFORT = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)
 # A stream read whole at 50 Hz (the legs' odometry): 2 s of history, so a reader that pauses
 # (a lockstep harness, whose barrier lets time run at most a few states ahead of it) loses none.
 STREAM = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)

@@ -108,10 +108,10 @@ class SimBridgeNode(GuardedNode):
 
         self.clock_pub = self.create_publisher(Clock, names.CLOCK, RELIABLE)
         self.joint_pub = self.create_publisher(JointState, names.JOINT_STATES, RELIABLE)
-        # Camera: best effort like a camera driver; reliable when perception is in the loop
-        # (a lost frame would stall lockstep). A reliable publisher serves best-effort
-        # subscribers too.
-        camera_qos = CAMERA_RELIABLE if self.lockstep_perception else qos_profile_sensor_data
+        # Camera: reliable and shallow, in both modes (a lost fragment of a best-effort 1 MB
+        # image loses the frame; in lockstep it would stall the simulation). A reliable
+        # publisher serves best-effort subscribers (a RealSense-style reader) too.
+        camera_qos = CAMERA_RELIABLE
         self.color_pub = self.create_publisher(Image, names.COLOR_IMAGE, camera_qos)
         self.depth_pub = self.create_publisher(Image, names.DEPTH_IMAGE, camera_qos)
         self.color_info_pub = self.create_publisher(CameraInfo, names.COLOR_CAMERA_INFO, camera_qos)

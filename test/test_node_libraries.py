@@ -256,6 +256,11 @@ def test_gdc_health_reflects_the_last_report_period_only():
     assert gdc_health({**base, "bad_image": 3}, {**base, "frames": 14, "bad_image": 3}, False)[
         0
     ] == (DiagnosticStatus.OK)
+    # issue 29: slower than the planner needs (a starved gdc), but not while d_min stops it
+    slow = gdc_health(base, {**base, "frames": 12}, False, frame_rate_hz=2.0, min_frame_rate_hz=5.0)
+    assert slow[0] == DiagnosticStatus.WARN and "2.0 frames/s" in slow[1]
+    assert gdc_health(base, {**base, "frames": 12}, True, 2.0, 5.0)[0] == DiagnosticStatus.OK
+    assert gdc_health(base, {**base, "frames": 30}, False, 9.5, 5.0)[0] == DiagnosticStatus.OK
 
 
 def test_stamp_pairs_give_the_same_pairs_whatever_the_arrival_order():

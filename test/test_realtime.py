@@ -32,11 +32,12 @@ STAND_PARAMS = ["sim_bridge:scenario:=idle"]  # the camera on at 15 Hz, as in an
 class Stand:
     """A real-time stand and a probe recording the torso height and the drives' diagnostics."""
 
-    def __init__(self, context, env):
-        self.graph = launch_graph("realtime", STAND_PARAMS, env=env)
+    def __init__(self, context, env, prefix: tuple[str, ...] = ()):
+        self.graph = launch_graph("realtime", STAND_PARAMS, env=env, prefix=prefix)
         self.node = Node("stand_probe", context=context)
         self.z: list[tuple[float, float]] = []
         self.bridge: dict[str, str] = {}
+        self.bridge_level: bytes | None = None
         self.controllers: dict[str, dict[str, str]] = {}
         self.node.create_subscription(PoseStamped, names.SIM_BASE_POSE, self._on_base, RELIABLE)
         self.node.create_subscription(DiagnosticArray, names.DIAGNOSTICS, self._on_diag, 10)
@@ -52,6 +53,7 @@ class Stand:
             values = {kv.key: kv.value for kv in status.values}
             if status.name.startswith(names.SIM_BRIDGE_NODE):
                 self.bridge = values
+                self.bridge_level, self.bridge_message = status.level, status.message
             elif status.name.endswith(": joint controller"):
                 self.controllers[status.name.split(":")[0]] = values
 
@@ -137,3 +139,86 @@ def test_a_stalled_leg_controller_leaves_the_robot_held_not_dropped_or_thrown(st
     assert stand.spin(
         3.0, lambda: int(stand.bridge.get("leg_controller_command_fallbacks", 0)) >= 1
     )
+
+
+# --- issue 29: the stand on a slow machine ---------------------------------------------------
+
+
+def _stand_up(s: Stand) -> None:
+    assert s.spin(90.0, lambda: len(s.z) > 50 and len(s.controllers) == 2), "no stand"
+
+
+def test_the_stand_holds_with_a_busy_process_started_before_the_launch(rclpy_context, child_env):
+    """The issue's case: the busy process is there while the graph starts (the project's own
+    test started it after the robot stood): the torso stays within 3 cm (it went 0.14..0.87 m
+    and was thrown at 71d8de4 on a slower machine)."""
+    busy = subprocess.Popen([sys.executable, "-c", "while True: pass"])
+    try:
+        s = Stand(rclpy_context, child_env)
+        try:
+            _stand_up(s)
+            t0 = time.monotonic()
+            s.spin(10.0)
+            z = s.heights(t0)
+            print(f"busy before the launch, 10 s: torso {z.min():.4f}..{z.max():.4f} m")
+            assert len(z) > 200 and np.abs(z - NOMINAL_TORSO_HEIGHT).max() < 0.03
+        finally:
+            s.close()
+    finally:
+        busy.kill()
+        busy.wait()
+
+
+class Throttle:
+    """The simulator process starved: stopped (SIGSTOP) ``off_s`` of every ``off_s + on_s``
+    (a machine too slow for it; CPU hogs cannot do this on Linux: the scheduler favours the
+    bridge, which sleeps between its steps)."""
+
+    def __init__(self, pid: int, on_s: float = 0.02, off_s: float = 0.04):
+        import threading
+
+        self.pid, self.on_s, self.off_s = pid, on_s, off_s
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, daemon=True)
+
+    def _run(self) -> None:
+        while not self._stop.is_set():
+            os.kill(self.pid, signal.SIGSTOP)
+            time.sleep(self.off_s)
+            os.kill(self.pid, signal.SIGCONT)
+            time.sleep(self.on_s)
+
+    def __enter__(self) -> Throttle:
+        self._thread.start()
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self._stop.set()
+        self._thread.join()
+        os.kill(self.pid, signal.SIGCONT)
+
+
+def test_a_starved_graph_slows_down_safely_and_says_so(stand):
+    """The simulator gets a third of the time it needs (Throttle): it runs slower than real
+    time instead of bursting (no catch-up: the backlog is dropped), the robot stands on, and the
+    bridge's /diagnostics says so: ERROR, the real-time factor below 0.5; a 0.5 s SIGSTOP of the
+    leg controller meanwhile does not drop it either."""
+    s = stand
+    pids = graph_processes(s.graph.pid)
+    t0 = time.monotonic()
+    with Throttle(pids["sim_bridge"]):
+        said = s.spin(15.0, lambda: s.bridge_level == b"\x02"
+                      and "real-time factor" in s.bridge_message)  # fmt: skip
+        assert said, (s.bridge_level, getattr(s, "bridge_message", ""))
+        assert float(s.bridge["real_time_factor"]) < 0.5
+        os.kill(pids["leg_controller"], signal.SIGSTOP)
+        try:
+            s.spin(0.5)
+        finally:
+            os.kill(pids["leg_controller"], signal.SIGCONT)
+        s.spin(3.0)
+    s.spin(3.0)
+    z = s.heights(t0)
+    print(f"starved: torso {z.min():.4f}..{z.max():.4f} m, {s.bridge_message}")
+    assert len(z) > 20 and np.abs(z - NOMINAL_TORSO_HEIGHT).max() < 0.03
+    assert s.bridge.get("fell") == "none" and int(s.bridge["dropped_periods"]) > 100
