@@ -97,6 +97,7 @@ class GdcNode(GuardedNode):
             self.robot, self.params.stop_distance, self.params.resume_distance
         )
         self._last_grasp_point: np.ndarray | None = None
+        self._last_grasp_feet: dict[str, np.ndarray] | None = None
         self._last_grasp_stamp = -math.inf
         self._waiting = None  # a matched frame waiting for the joint state of its stamp
         self._planner_phase: str | None = None  # jtp's, as last heard
@@ -264,11 +265,15 @@ class GdcNode(GuardedNode):
     def _within_d_min(self, joints_at_frame) -> bool:
         """The d_min gate with the arm pose at the frame's stamp (not the newest state's: the
         same frame gives the same decision however late it is handled)."""
-        skip, change = self._gate.update(joints_at_frame, self._last_grasp_point)
+        skip, change = self._gate.update(
+            joints_at_frame, self._last_grasp_point, self._last_grasp_feet
+        )
         if change is not None and change.stopped:
-            self.get_logger().info(f"EE within d_min ({change.distance:.3f} m): detection stopped")
+            self.get_logger().info(
+                f"tool within d_min + margin ({change.distance:.3f} m): detection stopped"
+            )
         elif change is not None:
-            self.get_logger().info(f"EE left d_min ({change.distance:.3f} m): detecting again")
+            self.get_logger().info(f"tool left d_min ({change.distance:.3f} m): detecting again")
         return skip
 
     def _process(self, color: Image, depth: Image, info: CameraInfo) -> None:
@@ -317,6 +322,7 @@ class GdcNode(GuardedNode):
         self._publish(result, color.header)  # a grasp pose says where the target is too
         self.counters["grasps"] += 1
         self._last_grasp_point = result.point_arm_base
+        self._last_grasp_feet = self._gate.feet(joints_at_frame)  # the torso then
         self._last_grasp_stamp = stamp
         self.last_stage_ms = result.stage_ms
         self.get_logger().debug(

@@ -23,10 +23,10 @@ from des_lgcnn_grasp.grasp import Grasp
 from des_lgcnn_grasp.inference import Crop, GraspPredictor, crop_for_network
 from des_lgcnn_grasp.yolo.infer import Detection, Detector
 from quadruped_grasp import names
+from quadruped_grasp.approach import D_MIN_M, D_MIN_MARGIN_M, RESUME_HYSTERESIS_M, ApproachDistances
 from quadruped_grasp.camera import PinholeIntrinsics
 from quadruped_grasp.frames import CAMERA_LINK_T_OPTICAL
 from quadruped_grasp.grasp_pose import (
-    D_MIN_M,
     GraspPose,
     approach_yaw,
     rot_y,
@@ -176,17 +176,24 @@ class GdcNodeConfig:
     joint_state_timeout: float = field(
         default=0.5, metadata=param("s: older joint states cannot place a grasp", min=0.0)
     )
+    # shared with jtp (quadruped_grasp.approach: one definition, one source: '*:d_min:=...')
     d_min: float = field(
         default=D_MIN_M,
-        metadata=param("m: the JTP's d_min (the same value as jtp's d_min)", min=0.0),
+        metadata=param("m: Algorithm 1's d_min (shared with jtp)", min=0.0),
     )
     d_min_margin: float = field(
-        default=0.05,
-        metadata=param("m: detection stops at d_min + this (poses degrade closer in)", min=0.0),
+        default=D_MIN_MARGIN_M,
+        metadata=param(
+            "m: detection stops at d_min + this (poses degrade closer in; shared with jtp)", min=0.0
+        ),
     )
     resume_hysteresis: float = field(
-        default=0.05,
-        metadata=param("m: detection resumes beyond the stop distance + this", min=0.0),
+        default=RESUME_HYSTERESIS_M,
+        metadata=param(
+            "m: detection resumes beyond the stop distance + this (jtp holds for want of poses "
+            "only beyond it; shared with jtp)",
+            min=0.0,
+        ),
     )
     threads: int = field(default=1, metadata=param("threads per network", min=1))
     publish_debug_image: bool = field(
@@ -201,13 +208,17 @@ class GdcNodeConfig:
     )
 
     @property
+    def approach(self) -> ApproachDistances:
+        return ApproachDistances(self.d_min, self.d_min_margin, self.resume_hysteresis)
+
+    @property
     def stop_distance(self) -> float:
-        """EE-to-grasp distance (m) below which GDC stops detecting."""
-        return self.d_min + self.d_min_margin
+        """Tool-to-grasp distance (m) below which GDC stops detecting."""
+        return self.approach.stop_detection
 
     @property
     def resume_distance(self) -> float:
-        return self.stop_distance + self.resume_hysteresis
+        return self.approach.resume_detection
 
 
 @dataclass

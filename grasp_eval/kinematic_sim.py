@@ -26,7 +26,7 @@ from jtp_planner.kinematics import ArmKinematics, GraspPose
 from jtp_planner.planner import JointTrajectoryPlanner, Phase, PlannerConfig
 from jtp_planner.visibility import view_angle
 from quadruped_grasp import names
-from quadruped_grasp.grasp_pose import D_MIN_M
+from quadruped_grasp.approach import D_MIN_M
 from quadruped_grasp.robot_model import standing_joint_positions
 
 

@@ -50,7 +50,7 @@ from quadruped_grasp.image_conversion import color_to_rgb
 from quadruped_grasp.joint_states import JointStateSelector
 from quadruped_grasp.leg_kinematics import rpy_from_rotation
 from quadruped_grasp.machine import machine_info, machine_line
-from quadruped_grasp.nodes import NODES_BY_NAME
+from quadruped_grasp.nodes import NODES_BY_NAME, SHARED_PARAMETERS
 from quadruped_grasp.qos import LATCHED, STREAM
 from quadruped_grasp.results import write_results
 from quadruped_grasp.robot_model import ARM_HOME, FALL_HEIGHT_M, FALL_TILT_RAD, RobotModel
@@ -135,16 +135,21 @@ def launcher_respawns(diagnostics: dict[str, dict[str, str]]) -> dict[str, int]:
     return out
 
 
-def with_shared_d_min(params: tuple[str, ...] | list[str]) -> list[str]:
-    """``params`` with jtp's d_min given to gdc too, unless gdc's is set: the two nodes share
-    one d_min (gdc stops at d_min + its d_min_margin)."""
-    parsed = [ParamOverride.parse(p) for p in params]
-    jtp = [p for p in parsed if p.node == names.JTP_NODE and p.name == "d_min"]
-    gdc_set = any(p.node == names.GDC_NODE and p.name == "d_min" for p in parsed)
-    out = list(params)
-    if jtp and not gdc_set:
-        out.append(f"{names.GDC_NODE}:d_min:={jtp[-1].value}")
-    return out
+def with_shared_parameters(params: tuple[str, ...] | list[str]) -> list[str]:
+    """``params`` with a shared parameter given to one of its nodes (``jtp:d_min:=0.3``, the
+    way earlier runs wrote it) given to all of them (``*:d_min:=0.3``: grasp_launch refuses a
+    shared parameter for one node; quadruped_grasp.approach). Two different values for one
+    shared parameter are an error."""
+    out, shared = [], {}
+    for text in params:
+        p = ParamOverride.parse(text)
+        if p.name in SHARED_PARAMETERS and (p.node == "*" or p.node in SHARED_PARAMETERS[p.name]):
+            if shared.setdefault(p.name, p.value) != p.value:
+                raise ValueError(f"{p.name} given two values ({shared[p.name]}, {p.value}): "
+                                 "it is shared by " + " and ".join(SHARED_PARAMETERS[p.name]))  # fmt: skip
+        else:
+            out.append(text)
+    return out + [f"*:{name}:={value}" for name, value in shared.items()]
 
 
 def _in_view_ratio(t: np.ndarray, in_view: list[bool], start, end) -> float:
@@ -669,7 +674,7 @@ def episode_params(
             if mode == "lockstep"
             else []
         ),
-        *with_shared_d_min(extra_params),
+        *with_shared_parameters(extra_params),
         *(faults or Faults()).sim_params(),
     ]
 

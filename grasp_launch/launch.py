@@ -41,7 +41,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO
 
-from quadruped_grasp.nodes import NODES, NODES_BY_NAME, PACKAGE, NodeSpec
+from quadruped_grasp.nodes import NODES, NODES_BY_NAME, PACKAGE, SHARED_PARAMETERS, NodeSpec
 from quadruped_grasp.params import node_section
 from quadruped_grasp.signals import unblock_stop_signals
 
@@ -524,12 +524,40 @@ class ParamOverride:
 
     @classmethod
     def parse(cls, text: str) -> ParamOverride:
-        """``NODE:NAME:=VALUE``, e.g. ``gdc:d_min:=0.25``."""
+        """``NODE:NAME:=VALUE``, e.g. ``gdc:threads:=2``; ``*:NAME:=VALUE`` for a shared
+        parameter (``SHARED_PARAMETERS``: every node that shares it)."""
         node, sep, assignment = text.partition(":")
         name, sep2, value = assignment.partition(":=")
         if not (sep and sep2 and node and name):
             raise LaunchError(f"--param must look like NODE:NAME:=VALUE, got '{text}'")
         return cls(node, name, value)
+
+
+SHARED = "*"  # the node part of a shared parameter's override
+
+
+def expand_shared(params: Sequence[ParamOverride], selected: set[str]) -> list[ParamOverride]:
+    """``*:NAME:=VALUE`` given to every started node that shares NAME (SHARED_PARAMETERS); a
+    shared parameter given to one node only is refused (the nodes would disagree)."""
+    out = []
+    for p in params:
+        sharing = SHARED_PARAMETERS.get(p.name)
+        if p.node == SHARED:
+            if sharing is None:
+                raise LaunchError(
+                    f"--param '*:{p.name}:=...': {p.name} is not shared (shared: "
+                    f"{', '.join(sorted(SHARED_PARAMETERS))}); give NODE:{p.name}:=..."
+                )
+            out += [ParamOverride(n, p.name, p.value) for n in sharing if n in selected]
+        elif sharing is not None and p.node in sharing:
+            raise LaunchError(
+                f"--param '{p.node}:{p.name}:={p.value}': {p.name} is shared by "
+                f"{' and '.join(sharing)} (one definition, quadruped_grasp.approach): give "
+                f"--param '*:{p.name}:={p.value}'"
+            )
+        else:
+            out.append(p)
+    return out
 
 
 def parse_node_list(text: str) -> list[str]:
@@ -590,6 +618,7 @@ def plan_children(
                 )
             resolved.append((spec, command))
     selected = {spec.name for spec, _ in resolved}
+    params = expand_shared(params, selected)
     for override in params:
         if override.node not in NODES_BY_NAME:
             raise LaunchError(

@@ -38,7 +38,8 @@ from jtp_planner.whole_body import (
     with_gaze,
 )
 from quadruped_grasp import names
-from quadruped_grasp.grasp_pose import D_MIN_M, GraspPose
+from quadruped_grasp.approach import D_MIN_M
+from quadruped_grasp.grasp_pose import GraspPose
 from quadruped_grasp.leg_kinematics import LegGeometry, LegIKError
 from quadruped_grasp.params import param
 from quadruped_grasp.wire import RejectionKind

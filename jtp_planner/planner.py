@@ -84,6 +84,13 @@ from jtp_planner.walk_to import (
 )
 from jtp_planner.whole_body import WholeBody, feasible_grasp
 from quadruped_grasp import names
+from quadruped_grasp.approach import (
+    D_MIN_MARGIN_M,
+    RESUME_HYSTERESIS_M,
+    ApproachDistances,
+    approach_distance,
+    point_now,
+)
 from quadruped_grasp.joint_states import JointStateSelector
 from quadruped_grasp.leg_kinematics import (
     LegGeometry,
@@ -196,9 +203,19 @@ class HoldConfig:
             "s without a grasp pose during the approach: hold, resume on the next", min=0.0
         ),
     )
-    hold_min_distance: float = field(
-        default=0.30,
-        metadata=param("m: closer than this the approach goes on without poses", min=0.0),
+    # Where gdc stops and starts detecting (shared with gdc: quadruped_grasp.approach). The
+    # approach holds for want of poses only beyond d_min + d_min_margin + resume_hysteresis
+    # (0.30 m), measured to the last pose gdc sent: where gdc has stopped, jtp goes on.
+    d_min_margin: float = field(
+        default=D_MIN_MARGIN_M,
+        metadata=param("m: gdc stops detecting at d_min + this (shared with gdc)", min=0.0),
+    )
+    resume_hysteresis: float = field(
+        default=RESUME_HYSTERESIS_M,
+        metadata=param(
+            "m: gdc detects again beyond its stop + this; jtp holds only beyond it (shared)",
+            min=0.0,
+        ),
     )
 
 
@@ -215,6 +232,12 @@ class PlannerConfig:
         """A config from flat parameter names (as in the YAML and ``-p``), e.g.
         ``PlannerConfig.flat(max_attempts=1, d_min=0.25)``."""
         return build_config(cls, values)
+
+    @property
+    def approach(self) -> ApproachDistances:
+        """d_min and where gdc stops and resumes, as gdc has them (one definition)."""
+        return ApproachDistances(self.plan.d_min, self.hold.d_min_margin,
+                                 self.hold.resume_hysteresis)  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -359,6 +382,9 @@ class _Episode:
     waiting_since: float | None = None  # after a retreat, no plan yet since then
     searched: bool = False  # went back to `observe` already
     holding: bool = False  # approach paused for want of fresh grasp poses
+    # the last pose gdc sent (accepted or not: gdc's d_min gate measures to it) and the feet
+    seen: np.ndarray | None = None
+    seen_feet: dict[str, np.ndarray] | None = None
 
 
 @dataclass
@@ -512,6 +538,16 @@ class JointTrajectoryPlanner:
         legs = self.leg_joints
         return None if legs is None else feet_in_base(self.legs, legs)
 
+    def _gdc_detects(self, tool: np.ndarray) -> bool:
+        """The tool beyond gdc's resume distance from the last pose gdc sent (``approach``):
+        there gdc publishes poses, so their absence means no target in view and the approach
+        may hold; nearer, gdc has stopped by design and the approach goes on."""
+        ep = self._ep
+        if ep.seen is None:
+            return True
+        seen = point_now(ep.seen, ep.seen_feet, self._feet(), self._base_T_arm)
+        return approach_distance(tool, seen) > self.config.approach.hold_beyond
+
     def current_grasp(self) -> GraspPose | None:
         """The latest G_r in the current {O_0}: the torso's motion since it was measured (a
         squat lifts it, a lean shifts and turns it), from the planted feet."""
@@ -522,10 +558,9 @@ class JointTrajectoryPlanner:
         if now is None or then is None:
             return ep.grasp
         rotation, shift = base_motion_from_feet(then, now)  # the present base in the earlier
-        rot_ba, p_ba = self._base_T_arm.rotation, self._base_T_arm.translation
+        rot_ba = self._base_T_arm.rotation
         r_arm = rot_ba.T @ rotation @ rot_ba  # the present {O_0} in the earlier one
-        t_arm = rot_ba.T @ (rotation @ p_ba + shift - p_ba)
-        position = r_arm.T @ (ep.grasp.position - t_arm)
+        position = point_now(ep.grasp.position, then, now, self._base_T_arm)
         turned = math.acos(max(-1.0, min(1.0, (float(np.trace(r_arm)) - 1.0) / 2.0)))
         if turned < 2e-3:  # a squat (its legs' tracking errors tilt the body by a mrad or so)
             return ep.grasp.translated(*(position - ep.grasp.position))
@@ -610,6 +645,7 @@ class JointTrajectoryPlanner:
         if theta is None:  # planned by the first tick with the arm's state, if still fresh
             self._pending = (grasp, float(stamp))
             return self._out(ignored, reason="no arm joint state yet: grasp pose kept for later")
+        ep.seen, ep.seen_feet = np.asarray(grasp.position, dtype=float), self._feet()
         gated = self.current_grasp() if self.phase is Phase.APPROACH else None
         jump = self.estimator.outlier_jump(grasp, float(stamp), gated, ep.grasp_stamp)
         if jump is not None:
@@ -929,8 +965,8 @@ class JointTrajectoryPlanner:
         if theta is None:
             return self._out()
         plan = ep.plan
-        target = self.current_grasp().position
-        d = float(np.linalg.norm(self.kin.tool_point(theta) - target))
+        tool = self.kin.tool_point(theta)
+        d = approach_distance(tool, self.current_grasp().position)  # to jtp's estimate
         if self.phase is Phase.APPROACH and d < cfg.plan.d_min:
             self.phase = Phase.BLIND_APPROACH  # steps 13-19: follow the last plan
             return self._out(
@@ -943,7 +979,7 @@ class JointTrajectoryPlanner:
         if (
             cfg.hold.pose_timeout > 0
             and now - ep.grasp_stamp > cfg.hold.pose_timeout
-            and d > cfg.hold.hold_min_distance
+            and self._gdc_detects(tool)
         ):
             ep.holding = True
             arm, legs = self._hold_trajectories()

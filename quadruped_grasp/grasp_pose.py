@@ -14,11 +14,6 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
-D_MIN_M = 0.20
-"""d_min of Algorithm 1 (m): the tool-to-target distance below which the JTP stops replanning and
-follows its last plan blind (steps 13-19). GDC stops detecting at d_min plus its ``d_min_margin``
-(its poses degrade closer in), so both nodes default to this one value."""
-
 
 def wrap_to_pi(a):
     """Angle(s) modulo 2 pi, in [-pi, pi] (a joint or a heading)."""

@@ -69,6 +69,14 @@ NODES: tuple[NodeSpec, ...] = (
 
 NODES_BY_NAME: dict[str, NodeSpec] = {spec.name: spec for spec in NODES}
 
+# Parameters several nodes must share, and which nodes (quadruped_grasp.approach: gdc's detection
+# stop and jtp's blind approach and hold are one definition). grasp_launch gives them to every
+# such node from one override, '*:d_min:=0.25', and refuses one for a single node.
+SHARED_PARAMETERS: dict[str, tuple[str, ...]] = {
+    name: (names.GDC_NODE, names.JTP_NODE)
+    for name in ("d_min", "d_min_margin", "resume_hysteresis")
+}
+
 # Executables that are not nodes.
 TOOLS: dict[str, str] = {
     "grasp_launch": "grasp_launch.launch:main",

@@ -619,3 +619,45 @@ def test_a_pose_before_the_first_arm_state_is_planned_once_the_state_comes(kin):
     late.on_joint_state(*standing_state(), 1.0 + late.config.target.max_pose_age + 0.5)
     out = late.update(1.0 + late.config.target.max_pose_age + 0.5)
     assert out.phase is Phase.IDLE and out.arm_trajectory is None
+
+
+def test_the_old_d_min_band_gdc_stopped_and_jtp_holding_no_longer_deadlocks():
+    """Issue 30, item 2: the last pose gdc sent was an outlier jtp ignored, 0.24 m from the tool
+    (gdc's detection has stopped: within d_min + margin), while jtp's accepted pose is 0.32 m
+    away. jtp used to measure its hold to its own pose: beyond 0.30 m it held the arm for want
+    of poses that gdc would never send again (the far-dtbs real-time timeout). Both now measure
+    to the last pose gdc sent (quadruped_grasp.approach): jtp goes on; with that pose 0.32 m
+    away too it holds, as it should (there gdc detects: no pose means no target)."""
+    from des_lgcnn_grasp.detection_gate import DetectionGate
+    from des_lgcnn_grasp.gdc_pipeline import GdcNodeConfig
+    from quadruped_grasp.robot_model import RobotModel
+
+    def run(outlier_distance: float):
+        planner = JointTrajectoryPlanner(PlannerConfig.flat(pose_timeout=1.0, max_pose_jump=0.03,
+                                                            max_target_speed=0.0))  # fmt: skip
+        jn, jp = standing_state()
+        planner.on_joint_state(jn, jp, 0.0)
+        tool = planner.kin.tool_point(planner.theta_real)
+        down = np.array([0.0, 0.0, -1.0])
+        accepted = GraspPose.top_down(*(tool + down * 0.32), roll=0.0)
+        assert planner.on_grasp(accepted, 0.0).reason == "planned"
+        last = GraspPose.top_down(*(tool + down * outlier_distance), roll=0.0)
+        out = planner.on_grasp(last, 0.1)
+        assert out.event is PlannerEvent.OUTLIER or outlier_distance == 0.32
+        t, outs = 0.1, []
+        while t < 2.0:  # the arm stays where it is (no physics), no more poses
+            t = round(t + 0.02, 3)
+            planner.on_joint_state(jn, jp, t)
+            outs.append(planner.update(t))
+        return planner, tool, last, outs
+
+    planner, tool, last, outs = run(0.24)
+    cfg = GdcNodeConfig()
+    robot = RobotModel()
+    gate = DetectionGate(robot, cfg.stop_distance, cfg.resume_distance)
+    stopped, _ = gate.update(standing_joint_positions(), last.position)
+    assert stopped  # gdc: within d_min + margin of its last pose, no more poses
+    assert not planner.holding and planner.phase is Phase.APPROACH  # jtp: goes on
+    assert sum(o.arm_trajectory is not None for o in outs) >= 3  # replanned: the graph moves
+    held, *_ = run(0.32)
+    assert held.holding  # no outlier: the pose 0.32 m away, gdc detects there: hold

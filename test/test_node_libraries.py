@@ -9,7 +9,7 @@ import pytest
 from des_lgcnn_grasp.detection_gate import DetectionGate
 from des_lgcnn_grasp.frame_sync import FrameMatcher, Stream
 from des_lgcnn_grasp.gdc_pipeline import GdcNodeConfig
-from grasp_eval.scenario_runner import with_shared_d_min
+from grasp_eval.scenario_runner import with_shared_parameters
 from jtp_planner.planner import JtpNodeConfig
 from quadruped_grasp import names
 from quadruped_grasp.robot_model import RobotModel, standing_joint_positions
@@ -164,12 +164,14 @@ def test_the_realtime_pacer_steps_every_dt_and_does_not_burst_when_far_behind():
     assert p.wait_time(11.0) == pytest.approx(0.005)
 
 
-# --- the harness's shared d_min ---------------------------------------------------------------
-def test_jtps_d_min_is_given_to_gdc_unless_gdc_has_its_own():
-    assert with_shared_d_min(["jtp:d_min:=0.3"]) == ["jtp:d_min:=0.3", "gdc:d_min:=0.3"]
+# --- the harness's shared parameters (quadruped_grasp.approach) -----------------------------
+def test_a_shared_parameter_given_to_one_node_goes_to_both():
+    assert with_shared_parameters(["jtp:d_min:=0.3"]) == ["*:d_min:=0.3"]
     both = ["jtp:d_min:=0.3", "gdc:d_min:=0.22"]
-    assert with_shared_d_min(both) == both
-    assert with_shared_d_min(["gdc:threads:=2"]) == ["gdc:threads:=2"]
+    with pytest.raises(ValueError, match="shared by gdc and jtp"):
+        with_shared_parameters(both)
+    assert with_shared_parameters(["gdc:d_min:=0.3", "jtp:d_min:=0.3", "gdc:threads:=2"]) == [
+        "gdc:threads:=2", "*:d_min:=0.3"]  # fmt: skip
 
 
 # --- Timeline ---------------------------------------------------------------------------------
