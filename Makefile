@@ -10,7 +10,7 @@ export PYOPENGL_PLATFORM ?= egl
 export PYTHONPATH := $(CURDIR)$(if $(PYTHONPATH),:$(PYTHONPATH))
 PYTEST_ARGS ?=
 
-.PHONY: all install sysdeps demo demo-far demo-reach demo-controllers test test-all fuzz flake-check bench lint format clean
+.PHONY: all install sysdeps demo demo-far demo-reach demo-controllers test test-squeezed test-all fuzz flake-check bench lint format clean
 
 all: test
 
@@ -43,6 +43,8 @@ install: sysdeps $(STAMP)
 
 DEMO_DIR ?= results/demo
 SCENARIO_EPISODES ?= 20
+# The real-time comparison (issue 29): these scenarios in lockstep, real time and squeezed real time
+RT_SCENARIOS ?= static,dts,dbs,dtbs,far
 DEMO_SEED ?= 0
 
 # The main job: one dts grasp episode (whole graph, lockstep, shipped models), recorded.
@@ -65,6 +67,11 @@ demo-controllers: install
 
 test: install
 	$(PY) -m pytest -m "not slow" $(PYTEST_ARGS)
+
+# The fast suite as a machine ~3x slower per core runs it (issue 28): one core, shared with a
+# busy process (grasp_eval.squeeze; ../shared/tools/squeeze -n 1 make test does the same).
+test-squeezed: install
+	$(PY) -m grasp_eval.squeeze -n 1 $(MAKE) --no-print-directory test
 
 test-all: install
 	$(PY) -m pytest $(PYTEST_ARGS)
@@ -93,8 +100,11 @@ bench: install
 	$(PY) -m grasp_eval.scenario_runner bench --episodes $(SCENARIO_EPISODES) --seed 100 --json results/scenarios.json
 	$(PY) -m grasp_eval.scenario_runner bench --scenarios far,far-dtbs --episodes $(SCENARIO_EPISODES) --seed 100 --json results/scenarios_far.json
 	$(PY) -m grasp_eval.scenario_runner bench --scenarios reach --episodes $(SCENARIO_EPISODES) --seed 100 --timeout 90 --baseline-param jtp:whole_body:=false --json results/scenarios_reach.json
+	$(PY) -m grasp_eval.drive_bench --json results/drive_interface.json
 	$(PY) -m grasp_eval.realtime_bench --json results/realtime.json
-	$(PY) -m grasp_eval.scenario_runner bench --mode realtime --episodes $(SCENARIO_EPISODES) --seed 100 --json results/scenarios_realtime.json
+	$(PY) -m grasp_eval.scenario_runner bench --scenarios $(RT_SCENARIOS) --episodes $(SCENARIO_EPISODES) --seed 300 --json results/scenarios_lockstep.json
+	$(PY) -m grasp_eval.scenario_runner bench --mode realtime --scenarios $(RT_SCENARIOS) --episodes $(SCENARIO_EPISODES) --seed 300 --keep-failed results/failed_realtime --json results/scenarios_realtime.json
+	$(PY) -m grasp_eval.scenario_runner bench --mode realtime --squeeze --scenarios $(RT_SCENARIOS) --episodes $(SCENARIO_EPISODES) --seed 300 --keep-failed results/failed_realtime_squeezed --json results/scenarios_realtime_squeezed.json
 	$(PY) -m grasp_eval.scenario_runner bench --mode realtime --scenarios far,far-dtbs --episodes $(SCENARIO_EPISODES) --seed 100 --keep-failed results/failed_far_realtime --json results/scenarios_far_realtime.json
 
 lint: install

@@ -41,7 +41,6 @@ from geometry_msgs.msg import PoseStamped
 from rcl_interfaces.msg import Log
 from rclpy.context import Context
 from rclpy.node import Node
-from rclpy.qos import qos_profile_sensor_data
 from sensor_msgs.msg import CameraInfo, Image, JointState
 from std_msgs.msg import Header, String
 from std_srvs.srv import Trigger
@@ -142,9 +141,10 @@ class AttackProbe(Node):
                 ("depth", Image, names.DEPTH_IMAGE),
                 ("info", CameraInfo, names.COLOR_CAMERA_INFO),
             ):
+                # reliable, as gdc reads them: best-effort 1 MB images lose fragments on a
+                # loaded machine, and a pose's frame then never arrives whole to be copied
                 self.create_subscription(
-                    msg_type, topic, lambda m, k=key: self._on_camera(k, m),
-                    qos_profile_sensor_data,
+                    msg_type, topic, lambda m, k=key: self._on_camera(k, m), RELIABLE,
                 )  # fmt: skip
         self.pub = {
             "state": self.create_publisher(JointState, names.JOINT_STATES, RELIABLE),
@@ -611,7 +611,7 @@ def run_case(probe: AttackProbe, case: Case) -> CaseResult:
 def _run_case_once(probe: AttackProbe, case: Case) -> CaseResult:
     if case.needs_camera and not _detecting(probe):
         return CaseResult(case.name, case.defect, False, False, False, "gdc does not detect")
-    if case.needs_camera and not probe.spin_until(lambda: probe.detected_frame() is not None, 10.0):
+    if case.needs_camera and not probe.spin_until(lambda: probe.detected_frame() is not None, 30.0):
         return CaseResult(
             case.name, case.defect, False, False, False, "no frame with a detection to copy"
         )

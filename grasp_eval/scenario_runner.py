@@ -293,6 +293,7 @@ class EpisodeRecorder(Node):
         self._gt_period = float(ground_truth_period)
         self.first_state_wall: float | None = None
         self.first_state_sim = 0.0  # the sim time of that state (real time: the bridge ran before)
+        self._anchor_states = 0
         self.robot = RobotModel()
         self.kin = ArmKinematics(self.robot)
         self._frames = (names.EE_FRAME, *(f"{leg}_hip" for leg in names.LEGS))
@@ -300,6 +301,10 @@ class EpisodeRecorder(Node):
         self.half_fov = math.radians(fov_deg) / 2.0
         self.phases: list[tuple[float, Phase]] = []
         self.first_detection: float | None = None
+        # real time: the grasp is requested (/jtp/start) once the recorder is wired; poses gdc
+        # sent before that are counted but do not start the episode's clock (None: no request)
+        self.requested_at: float | None = None
+        self.request_needed = False
         self.grasp_poses = 0
         self.pose_errors: list[tuple[float, float]] = []  # (t, |GDC G_r - true grasp point|)
         self.pose_log: list[list[float]] = []  # (t received, frame stamp, x, y, z) per G_r
@@ -467,7 +472,10 @@ class EpisodeRecorder(Node):
             return
         self.grasp_poses += 1
         t = self._time(msg.header.stamp)  # the frame's time: the same however late it came
-        if self.first_detection is None:
+        requested = not self.request_needed or (
+            self.requested_at is not None and t >= self.requested_at
+        )
+        if self.first_detection is None and requested:
             self.first_detection = t
         # receive time: in lockstep the bridge waits for the pose, so it is the frame's time
         received = t if self.ack_pub is not None else self.now
@@ -546,7 +554,7 @@ class EpisodeRecorder(Node):
 
     def _on_state(self, msg: JointState) -> None:
         self._record_state(msg)
-        if self.ack_pub is not None and self._wired():
+        if self.ack_pub is not None and self.wired():
             self._ack_owed = Header(stamp=msg.header.stamp, frame_id=RECORDER_NODE)
             self._try_ack()
 
@@ -567,10 +575,11 @@ class EpisodeRecorder(Node):
         self._ack_owed = None
         self.ack_pub.publish(owed)
 
-    def _wired(self) -> bool:
-        """Lockstep time starts with the recorder's first ack: only once every endpoint of the
-        graph's loop is seen and has been for WIRED_SETTLE_S (discovery matches endpoint pairs
-        one by one; a grasp pose or plan sent to a reader not yet matched is lost)."""
+    def wired(self) -> bool:
+        """Every endpoint of the graph's loop is seen and has been for WIRED_SETTLE_S
+        (discovery matches endpoint pairs one by one; a grasp pose or plan sent to a reader not
+        yet matched is lost). Lockstep time starts with the recorder's first ack after it; in
+        real time the grasp is requested after it."""
         if self._wired_since is not None and time.monotonic() - self._wired_since >= WIRED_SETTLE_S:
             return True
 
@@ -603,9 +612,12 @@ class EpisodeRecorder(Node):
             return
         self._last_stamp = stamp
         self.now = self._time(msg.header.stamp)
-        if self.first_state_wall is None:
+        if self._anchor_states < 2:
+            # the real-time factor's start: the second distinct state, the bridge's first step
+            # (the state before it may wait out the graph's start-up, as lockstep's t = 0 does)
+            self._anchor_states += 1
             self.first_state_wall = time.monotonic()
-            self.first_state_sim = self._time(msg.header.stamp)
+            self.first_state_sim = self.now
         # every 4th control period by the stamp, not by count: the same samples however late
         # the recorder joined
         period = round(self.now / CONTROL_DT)
@@ -638,6 +650,54 @@ class EpisodeRecorder(Node):
         self.base.append(np.array([*base.translation, *rpy_from_rotation(base.rotation)]))
 
 
+class GraspRequest:
+    """Real time: ask jtp for the grasp (/jtp/start, jtp runs with ``auto_start: false``)
+    once the recorder is wired and has a state, again until jtp accepts; the recorder's
+    ``requested_at`` is the sim time of the first acceptance. A jtp that comes back idle in
+    the middle of the grasp (respawned: the request died with it) is asked again, as an
+    action client resends a goal its server lost."""
+
+    RETRY_S = 0.5  # wall
+
+    def __init__(self, rec: EpisodeRecorder):
+        from std_srvs.srv import Trigger
+
+        self.rec = rec
+        self.trigger = Trigger
+        self.client = rec.create_client(Trigger, names.JTP_START)
+        self.future = None
+        self.last_try = -math.inf
+        rec.request_needed = True
+        self.accepted_at: float | None = None  # sim time of the request in force
+
+    def _lost(self) -> bool:
+        """jtp left idle for the request in force and is idle again: it was restarted."""
+        rec = self.rec
+        since = [p for t, p in rec.phases if t >= self.accepted_at]
+        return rec.phase is Phase.IDLE and any(p is not Phase.IDLE for p in since)
+
+    def poll(self) -> None:
+        rec = self.rec
+        if self.future is not None:
+            if not self.future.done():
+                return
+            response = self.future.result()
+            self.future = None
+            if response is not None and response.success:
+                self.accepted_at = rec.now
+                if rec.requested_at is None:
+                    rec.requested_at = rec.now
+                rec.get_logger().info(f"grasp requested at {rec.now:.2f} s: {response.message}")
+                return
+        if self.accepted_at is not None and not self._lost():
+            return
+        if rec.first_state_wall is None or time.monotonic() - self.last_try < self.RETRY_S:
+            return
+        if rec.wired() and self.client.service_is_ready():
+            self.last_try = time.monotonic()
+            self.future = self.client.call_async(self.trigger.Request())
+
+
 def episode_params(
     scenario: str,
     seed: int,
@@ -667,6 +727,9 @@ def episode_params(
             if mode == "lockstep"
             else []
         ),
+        # real time runs before the recorder has joined: the grasp is a request
+        # (/jtp/start) made once the recorder sees the whole loop, so it records all of it
+        *(["jtp:auto_start:=false"] if mode == "realtime" else []),
         *(
             # the lockstep simulator pauses while gdc works on a frame (up to the bridge's
             # perception_timeout of wall time): the steady-clock watchdogs must allow for it
@@ -795,11 +858,14 @@ def _run_episode(
     executor = make_executor(context)
     executor.add_node(rec)
     rec.target_pub.publish(String(data="supply_bag"))
+    request = GraspRequest(rec) if mode == "realtime" else None
     outcome = EpisodeOutcome.TIMEOUT.text()
     z0 = done_t = None
     try:
         while time.monotonic() - wall0 < wall_timeout_s:
             executor.spin_once(timeout_sec=0.05)
+            if request is not None:
+                request.poll()
             if graph.poll() is not None:  # a node died and grasp_launch stopped the graph
                 outcome = EpisodeOutcome.FAILED.text(f"graph exited with code {graph.returncode}")
                 break

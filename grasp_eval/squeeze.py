@@ -62,3 +62,28 @@ class Squeeze:
     def record(self) -> dict:
         """What a result says of the squeeze."""
         return {"core": self.core, "busy_processes": self.hogs, "calibration": self.calibration}
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m grasp_eval.squeeze [-c CORE] [-n HOGS] COMMAND...``: COMMAND and everything it
+    starts pinned to CORE beside HOGS busy processes (``make test-squeezed``); prints the
+    calibration it measured there and returns COMMAND's exit code."""
+    import argparse
+
+    parser = argparse.ArgumentParser(prog="python -m grasp_eval.squeeze", description=main.__doc__)
+    parser.add_argument("-c", "--core", type=int, default=0)
+    parser.add_argument("-n", "--hogs", type=int, default=1)
+    parser.add_argument("command", nargs=argparse.REMAINDER)
+    args = parser.parse_args(argv)
+    if not args.command:
+        parser.error("give the command to run squeezed")
+    with Squeeze(args.core, args.hogs) as squeeze:
+        cal = squeeze.calibration or {}
+        print(f"squeeze: core {args.core} shared with {args.hogs} busy process(es), speed index "
+              f"{cal.get('speed_index', float('nan')):.2f}: {' '.join(args.command)}",
+              file=sys.stderr, flush=True)  # fmt: skip
+        return subprocess.call([*squeeze.prefix(), *args.command])
+
+
+if __name__ == "__main__":
+    sys.exit(main())

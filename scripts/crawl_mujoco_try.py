@@ -1,10 +1,10 @@
 """The crawl driven from a velocity command through the leg PID controller in MuJoCo, no ROS
-(the Walker as leg_controller_node runs it; test/walk_helpers.py), for trying gait settings:
+(the Walker as leg_controller_node runs it; grasp_eval.closed_loop.WalkLoop), for trying gait settings:
 
     MUJOCO_GL=egl .venv/bin/python scripts/crawl_mujoco_try.py VX VY YAW_RATE SECONDS [LO HI]
 
 (LO HI: a real-time loop's state-to-command delay, jittered uniformly in [LO, HI] seconds, as
-test/test_controller_closed_loop.py's Delays; without them, lockstep)
+grasp_eval.closed_loop.Delays; without them, lockstep; the drive interface)
 
 prints where the base went (ground truth, in its start frame), the leg odometry's estimate,
 the worst roll and pitch and the torso's height range. History: with a 4.8 s cycle and the
@@ -16,11 +16,8 @@ planned, 6.7 deg of roll: the sway accelerated the body at 3 m/s^2); with the 6 
 
 import math
 import sys
-from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "test"))
-from test_controller_closed_loop import Delays  # noqa: E402
-from walk_helpers import WalkLoop  # noqa: E402
+from grasp_eval.closed_loop import Delays, WalkLoop
 
 cmd = tuple(float(v) for v in sys.argv[1:4]) if len(sys.argv) > 3 else (0.055, 0.0, 0.0)
 seconds = float(sys.argv[4]) if len(sys.argv) > 4 else 10.0

@@ -14,9 +14,20 @@ from quadruped_grasp.ros_time import stamp_seconds  # noqa: E402,F401  (re-expor
 
 REPO = Path(__file__).resolve().parents[1]
 
-# ROS_DOMAIN_IDs for tests: 1..90, ten per pytest process (by pid), so parallel runs do not
-# cross-talk (ROS_DOMAIN_ID must stay <= 101 on Linux; the benchmarks use 91..99).
-_DOMAIN_BASE = 1 + (os.getpid() % 9) * 10
+# ROS_DOMAIN_IDs for tests: 1..90, ten per pytest process, so parallel runs do not cross-talk
+# (ROS_DOMAIN_ID must stay <= 101 on Linux; the benchmarks use 91..99). A pytest-xdist worker
+# (PYTEST_XDIST_WORKER=gwN) takes its block by N from its run's controller process (its parent),
+# so the workers of one run never share a block; a plain run takes it by its pid.
+
+
+def _domain_block() -> int:
+    worker = os.environ.get("PYTEST_XDIST_WORKER", "")
+    if worker.startswith("gw") and worker[2:].isdigit():
+        return (os.getppid() + int(worker[2:])) % 9
+    return os.getpid() % 9
+
+
+_DOMAIN_BASE = 1 + _domain_block() * 10
 _domain_counter = iter(range(1_000_000))
 
 

@@ -9,156 +9,19 @@ their state (0: lockstep), or after a jittered delay (:class:`Delays`).
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import numpy as np
 import pytest
 
-from joint_control.controller import (
-    ControllerParams,
-    JointController,
-    Pid,
-    PidConfig,
-    joint_type_group,
-    own_group,
-    select_joint_state,
-)
-from leg_joint_controller.feedforward import StanceFeedForward
-from manipulator_joint_controller.feedforward import ArmGravityFeedForward
-from manipulator_joint_controller.gripper import (
-    DEFAULT_GRIPPER_MAX_EFFORT,
-    gripper_travel_for_opening,
-    with_gripper_effort,
-)
+from grasp_eval.closed_loop import ARM_WAYPOINT_TIMES, ClosedLoop, Delays, arm_waypoints
+from joint_control.controller import JointController, Pid, PidConfig
+from manipulator_joint_controller.gripper import gripper_travel_for_opening
 from quadruped_grasp import names
-from quadruped_grasp.params import load_parameters_file
 from quadruped_grasp.robot_model import (
     ARM_HOME,
     GRIPPER_MIMIC_JOINT,
     NOMINAL_TORSO_HEIGHT,
-    RobotModel,
     standing_joint_positions,
 )
-from sim_bridge.scenarios import make_scenario
-from sim_bridge.simulation import Simulation
-
-REPO = Path(__file__).resolve().parents[1]
-PHYSICS_DT = 0.001
-SUBSTEPS = 5
-CONTROL_DT = PHYSICS_DT * SUBSTEPS
-
-
-def make_controller(node: str, joints, group_of, feedforward, robot: RobotModel):
-    flat = load_parameters_file(REPO / "config" / f"{node}.yaml", node)
-    params = ControllerParams.from_flat(flat, sorted({group_of(j) for j in joints}))
-    limits = robot.limits(joints)
-    if names.GRIPPER_JOINT in joints:
-        grip = flat.get("gripper_max_effort", DEFAULT_GRIPPER_MAX_EFFORT)  # as the node reads it
-        limits = with_gripper_effort(limits, float(grip))
-    ff = feedforward(robot) if params.gravity_feedforward else None
-    pid = params.pid_config(joints, group_of, limits.effort)
-    return JointController(joints, limits, pid, ff, params.delay)
-
-
-class Delays:
-    """Jittered loop delays: each state reaches the controllers ``d1`` after its stamp and their
-    command reaches the drives ``d2`` later, each uniform in [lo, hi] / 2 (so the loop delay is
-    in [lo, hi]); seeded. The controllers see ``d1`` (their clock minus the stamp), not ``d2``."""
-
-    def __init__(self, lo: float, hi: float, seed: int = 0):
-        self.lo, self.hi = lo, hi
-        self.rng = np.random.default_rng(seed)
-
-    def __call__(self) -> tuple[float, float]:
-        d1, d2 = self.rng.uniform(self.lo / 2, self.hi / 2, size=2)
-        return float(d1), float(d2)
-
-
-GROUPS = (names.LEG_CONTROLLER_NODE, names.ARM_CONTROLLER_NODE)
-
-
-class ClosedLoop:
-    """The simulator (its drives) + both controllers; ``step()`` is one control period.
-
-    Each state's commands reach the drives ``latency_periods`` control periods after it (0:
-    lockstep, the next period), or after a random delay from ``delays``; a command is applied
-    at the first control period at or after it arrives, and an older one that arrives after a
-    newer one is dropped by the drives (out of order), as in the bridge."""
-
-    def __init__(
-        self,
-        latency_periods: int = 0,
-        gravity_feedforward: bool = True,
-        delays: Delays | None = None,
-        interface: str = "drive",
-    ):
-        self.sim = Simulation()
-        self.sim.reset(make_scenario("idle").layout)
-        self.model, self.data = self.sim.model, self.sim.data
-        assert self.model.opt.timestep == PHYSICS_DT
-        self.robot = RobotModel()
-        self.leg = make_controller(names.LEG_CONTROLLER_NODE, names.LEG_JOINTS,
-                                   joint_type_group, StanceFeedForward, self.robot)  # fmt: skip
-        self.arm = make_controller(names.ARM_CONTROLLER_NODE, names.ARM_CONTROLLER_JOINTS,
-                                   own_group, ArmGravityFeedForward, self.robot)  # fmt: skip
-        self.controllers = [self.leg, self.arm]
-        for controller in self.controllers:
-            controller.feedforward_enabled = gravity_feedforward
-        self.interface = interface
-        if interface == "drive":
-            for group, controller in zip(GROUPS, self.controllers, strict=True):
-                self.sim.set_drive_gains(group, *controller.drive_gains())
-        # Commands computed but not yet applied: (time they arrive, group, stamp, command).
-        self._in_flight: list[tuple[float, str, float, object]] = []
-        self.latency_periods = latency_periods
-        self.delays = delays
-
-    @property
-    def time(self) -> float:
-        return self.sim.time
-
-    @property
-    def torso_height(self) -> float:
-        return float(self.sim.base_pose()[0][2])
-
-    def positions(self, joints=names.ALL_JOINTS) -> np.ndarray:
-        js = self.sim.joint_state()
-        by_name = dict(zip(js.names, js.position, strict=True))
-        return np.array([by_name[j] for j in joints])
-
-    def step(self) -> None:
-        """Joint state -> one command per controller -> the commands due -> one period."""
-        js = self.sim.joint_state()
-        stamp = self.time
-        d1, d2 = self.delays() if self.delays is not None else (0.0, 0.0)
-        all_positions = dict(zip(js.names, js.position, strict=True))
-        arrives = stamp + d1 + d2 + self.latency_periods * CONTROL_DT
-        for group, controller in zip(GROUPS, self.controllers, strict=True):
-            state = select_joint_state(js.names, js.position, js.velocity, controller.joints)
-            assert not isinstance(state, str), state
-            args = (stamp, state.positions, state.velocities, all_positions, stamp + d1)
-            command = (controller.update_drive(*args) if self.interface == "drive"
-                       else controller.update(*args))  # fmt: skip
-            self._in_flight.append((arrives, group, stamp, command))
-        self._apply_due()
-        self.sim.step_control()
-
-    def _apply_due(self) -> None:
-        now = self.time + 1e-9
-        due = sorted((c for c in self._in_flight if c[0] <= now), key=lambda c: c[0])
-        self._in_flight = [c for c in self._in_flight if c[0] > now]
-        for _, group, stamp, command in due:  # in order of arrival, as the bridge gets them
-            if self.interface == "drive":
-                self.sim.set_drive_command(group, command.position, command.velocity,
-                                           command.effort, stamp=stamp)  # fmt: skip
-            else:
-                self.sim.set_command(group, command, stamp=stamp)
-
-    def run(self, seconds: float, each=None) -> None:
-        for _ in range(round(seconds / CONTROL_DT)):
-            self.step()
-            if each is not None:
-                each()
 
 
 @pytest.fixture(
@@ -219,19 +82,9 @@ def test_leg_trajectory_lowers_torso_15_cm_within_2_cm(loop: ClosedLoop):
 def test_arm_tracks_5_waypoints_over_3_s_rms_below_0_05_rad(loop: ClosedLoop):
     loop.run(0.5)
     home = np.array([ARM_HOME[j] for j in names.ARM_JOINTS])
-    # Out over the workspace in front of the robot and back home, wrist turning.
-    waypoints = np.array(
-        [
-            [0.3, 1.6, -2.0, -0.6, 0.4],
-            [0.6, 1.2, -1.6, -0.3, 0.8],
-            [0.2, 0.9, -1.2, -0.5, -0.4],
-            [-0.3, 1.3, -1.8, -0.7, 0.0],
-            home,
-        ]
-    )
+    waypoints, times = arm_waypoints(), ARM_WAYPOINT_TIMES
     limits = loop.robot.limits(names.ARM_JOINTS)
     assert np.all(waypoints > limits.lower + 0.05) and np.all(waypoints < limits.upper - 0.05)
-    times = np.array([0.6, 1.2, 1.8, 2.4, 3.0])
     t0 = loop.time
     assert loop.arm.set_trajectory(names.ARM_JOINTS, times, waypoints) is None
     errors, ee_heights = [], []

@@ -12,6 +12,7 @@ import pytest
 from ros_helpers import next_domain_id
 
 from grasp_eval.scenario_runner import run_episode
+from quadruped_grasp import names
 
 # In `make test`: lockstep with perception in the loop makes the episode independent of the
 # machine's load (about 25 s of wall time on 2 cores).
@@ -34,3 +35,9 @@ def test_static_episode_grasps_and_lifts_the_bag(tmp_path):
     assert result.lift_m >= 0.10
     assert result.grasp_poses > 0 and math.isfinite(result.time_to_grasp_s)
     assert result.phases[-1] == "done"
+    # the printed real-time factor is the bridge's: sim time over wall time (issue 28; it once
+    # printed 1.00 while the bridge said 0.88). The bridge's last report is up to 1 s before
+    # the end, so the two windows differ by that much.
+    bridge = next(v for k, v in result.diagnostics.items() if k.startswith(names.SIM_BRIDGE_NODE))
+    assert result.real_time_factor == pytest.approx(float(bridge["real_time_factor_total"]),
+                                                    abs=0.05), bridge  # fmt: skip

@@ -12,9 +12,8 @@ import math
 
 import numpy as np
 import pytest
-from test_controller_closed_loop import Delays
-from walk_helpers import WalkLoop
 
+from grasp_eval.closed_loop import Delays, WalkLoop
 from leg_joint_controller.walking import WalkConfig, Walker, drive
 from quadruped_grasp import names
 from quadruped_grasp.leg_kinematics import default_leg_geometry, feet_in_base, legs_for_feet
