@@ -81,7 +81,7 @@ def test_lockstep_ack_waits_for_the_ground_truth_of_the_state(rclpy_context, mon
     on while a ground-truth sample is late, so none is ever scored with the one before."""
     rec = EpisodeRecorder(camera_fovy_deg(), lockstep_ack=True, context=rclpy_context)
     try:
-        monkeypatch.setattr(rec, "_wired", lambda: True)
+        monkeypatch.setattr(rec, "wired", lambda: True)
         rec.ack_pub = acks = _Acks()
         rec._on_base(_truth(0.0))
         rec._on_target(_truth(0.0))
