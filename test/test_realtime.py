@@ -148,20 +148,25 @@ def _stand_up(s: Stand) -> None:
     assert s.spin(90.0, lambda: len(s.z) > 50 and len(s.controllers) == 2), "no stand"
 
 
-def test_the_stand_holds_with_a_busy_process_started_before_the_launch(rclpy_context, child_env):
+@pytest.mark.parametrize(
+    "seconds", [10.0, pytest.param(60.0, marks=pytest.mark.slow)], ids=["10s", "60s"]
+)
+def test_the_stand_holds_with_a_busy_process_started_before_the_launch(
+    rclpy_context, child_env, seconds
+):
     """The issue's case: the busy process is there while the graph starts (the project's own
     test started it after the robot stood): the torso stays within 3 cm (it went 0.14..0.87 m
-    and was thrown at 71d8de4 on a slower machine)."""
+    and was thrown at 71d8de4 on a slower machine). Issue 29 asks for 60 s (slow)."""
     busy = subprocess.Popen([sys.executable, "-c", "while True: pass"])
     try:
         s = Stand(rclpy_context, child_env)
         try:
             _stand_up(s)
             t0 = time.monotonic()
-            s.spin(10.0)
+            s.spin(seconds)
             z = s.heights(t0)
-            print(f"busy before the launch, 10 s: torso {z.min():.4f}..{z.max():.4f} m")
-            assert len(z) > 200 and np.abs(z - NOMINAL_TORSO_HEIGHT).max() < 0.03
+            print(f"busy before the launch, {seconds:.0f} s: torso {z.min():.4f}..{z.max():.4f} m")
+            assert len(z) > 20 * seconds and np.abs(z - NOMINAL_TORSO_HEIGHT).max() < 0.03
         finally:
             s.close()
     finally:
