@@ -84,7 +84,14 @@ class CrawlGait:
         if not all(math.isfinite(v) for v in (vx, vy, yaw_rate)):
             raise ValueError("a velocity command must be finite")
         cmd = np.array([vx, vy, yaw_rate], dtype=float)
-        size = float(np.linalg.norm(cmd / [c.max_speed, c.max_lateral_speed, c.max_yaw_rate]))
+        limits = np.array([c.max_speed, c.max_lateral_speed, c.max_yaw_rate])
+        with np.errstate(over="ignore"):
+            size = float(np.linalg.norm(cmd / limits))
+        if not math.isfinite(
+            size
+        ):  # finite but huge (1e308): the size overflows, not the direction
+            unit = cmd / np.max(np.abs(cmd))
+            cmd, size = unit / float(np.linalg.norm(unit / limits)), 1.0  # onto the ellipsoid
         self.cmd = cmd / size if size > 1.0 else cmd
 
     SQUARE_TOLERANCE_M = 0.01  # a foot this close to its nominal place needs no step

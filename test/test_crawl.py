@@ -85,6 +85,15 @@ def test_commands_are_clamped_and_checked(gait):
         gait.command(float("nan"), 0.0, 0.0)
 
 
+def test_a_huge_finite_command_keeps_its_direction_at_the_limit(gait):
+    """1e308 m/s is finite, but its norm overflows: scaled to the limit, not to a stop."""
+    c = gait.config
+    gait.command(1e308, 0.0, 1e308)
+    scaled = gait.cmd / [c.max_speed, c.max_lateral_speed, c.max_yaw_rate]
+    assert np.linalg.norm(scaled) == pytest.approx(1.0)
+    assert gait.cmd[0] > 0.0 and gait.cmd[0] == pytest.approx(gait.cmd[2]) and gait.cmd[1] == 0.0
+
+
 def test_stop_and_go_keeps_the_feet_and_body_continuous(gait):
     """Commands that stop and start again (a planner pausing while it looks) never make the
     plan jump: the body's sway and every foot move at most a few mm per 5 ms step."""
