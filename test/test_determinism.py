@@ -15,7 +15,8 @@ from grasp_eval.scenario_runner import run_episode
 
 pytestmark = pytest.mark.ros
 
-WALL_FIELDS = {"wall_time_s", "wall_running_s", "diagnostics"}  # wall clock, not sim time
+# wall clock, not sim time; the machine (its load and calibration) is where the record was made
+WALL_FIELDS = {"wall_time_s", "wall_running_s", "diagnostics", "machine"}
 
 
 def same(a, b) -> bool:
