@@ -38,6 +38,7 @@ class Stand:
         self.z: list[tuple[float, float]] = []
         self.bridge: dict[str, str] = {}
         self.bridge_level: bytes | None = None
+        self.sim_time = 0.0  # the newest ground truth's stamp (sim time)
         self.controllers: dict[str, dict[str, str]] = {}
         self.node.create_subscription(PoseStamped, names.SIM_BASE_POSE, self._on_base, RELIABLE)
         self.node.create_subscription(DiagnosticArray, names.DIAGNOSTICS, self._on_diag, 10)
@@ -47,6 +48,7 @@ class Stand:
 
     def _on_base(self, msg: PoseStamped) -> None:
         self.z.append((time.monotonic(), msg.pose.position.z))
+        self.sim_time = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
 
     def _on_diag(self, msg: DiagnosticArray) -> None:
         for status in msg.status:
@@ -120,14 +122,18 @@ def test_the_realtime_stand_holds_60_s_with_a_busy_process(stand):
 
 
 def test_a_stalled_leg_controller_leaves_the_robot_held_not_dropped_or_thrown(stand):
-    """SIGSTOP the leg controller for 0.5 s: the drives fall back to their hold (counted), the
-    robot sinks at most a few centimetres and is never thrown up; it stands on after SIGCONT."""
+    """SIGSTOP the leg controller for 0.5 s, of wall and of sim time (squeezed, the sim runs
+    slower than real time, and the drives judge a stall by sim time): the drives fall back to
+    their hold (counted), the robot sinks at most a few centimetres and is never thrown up; it
+    stands on after SIGCONT."""
     pid = graph_processes(stand.graph.pid)["leg_controller"]
     t0 = time.monotonic()
     stand.spin(1.0)
     os.kill(pid, signal.SIGSTOP)
     try:
+        stopped_at = stand.sim_time
         stand.spin(0.5)
+        stand.spin(10.0, lambda: stand.sim_time >= stopped_at + 0.5)
     finally:
         os.kill(pid, signal.SIGCONT)
     stand.spin(3.0)
