@@ -10,6 +10,8 @@ so late subscribers get the current phase).
 
 from __future__ import annotations
 
+import time
+
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticStatus
 from geometry_msgs.msg import Point, PointStamped, PoseStamped, Twist
@@ -35,6 +37,8 @@ from quadruped_grasp.ros_entry import spin_node
 from quadruped_grasp.ros_time import duration_msg, stamp_seconds, time_msg
 from quadruped_grasp.timeline import TickClock
 from quadruped_grasp.wire import PlannerEvent, RejectionKind
+
+ESTOP_ANSWER_TIMEOUT_S = 1.0  # steady s: a controller's e-stop answer this late is asked again
 
 
 def trajectory_msg(traj: core.JointTrajectory) -> JointTrajectory:
@@ -83,6 +87,14 @@ class JtpNode(GuardedNode):
             c: self.create_client(SetBool, names.controller_estop(c)) for c in names.CONTROLLERS
         }
         self.create_service(SetBool, names.ESTOP, self._on_estop)
+        # An answer that never comes (DDS can lose a service response, e.g. to a reply reader
+        # not matched yet) is asked for again: SetBool is idempotent
+        self._estop_sent: dict[str, float] = {}  # controller -> steady time of the last call
+        self.estop_resends = 0
+        self.create_timer(
+            ESTOP_ANSWER_TIMEOUT_S / 2, self._resend_estop,
+            clock=RosClock(clock_type=ClockType.STEADY_TIME),
+        )  # fmt: skip
         # A grasp as a request: start, cancel, reset (std_srvs/Trigger; no custom actions on
         # the PyPI graph) and its result, latched: succeeded, failed: why, canceled
         self.auto_start = node_config.auto_start
@@ -213,17 +225,9 @@ class JtpNode(GuardedNode):
         self._to_idle()
         missing = [c for c, cl in self._estop_clients.items() if not cl.service_is_ready()]
         self.estop_confirmed = {}
-        for controller, client in self._estop_clients.items():
-            if controller in missing:
-                continue
-            self.estop_confirmed[controller] = None
-            future = client.call_async(SetBool.Request(data=engage))
-            future.add_done_callback(
-                self.guard(
-                    f"{controller} e-stop answer",
-                    lambda f, c=controller: self._estop_answered(c, f),
-                )
-            )
+        for controller in self._estop_clients:
+            if controller not in missing:
+                self._call_estop(controller)
         verb = "engaged" if engage else "released"
         text = f"graph e-stop {verb}: planner idle, requested from {sorted(self.estop_confirmed)}"
         text += f"; NOT reachable: {missing}" if missing else ""
@@ -315,7 +319,34 @@ class JtpNode(GuardedNode):
         self.result_pub.publish(String(data=text))
         self._result_sent = True
 
-    def _estop_answered(self, controller: str, future) -> None:
+    def _call_estop(self, controller: str) -> None:
+        """Ask ``controller`` to engage or release (the graph's state); its answer is due."""
+        self.estop_confirmed[controller] = None
+        self._estop_sent[controller] = time.monotonic()
+        engage = self.estop_engaged
+        future = self._estop_clients[controller].call_async(SetBool.Request(data=engage))
+        future.add_done_callback(
+            self.guard(
+                f"{controller} e-stop answer",
+                lambda f, c=controller, e=engage: self._estop_answered(c, f, e),
+            )
+        )
+
+    def _resend_estop(self) -> None:
+        now = time.monotonic()
+        for controller, answer in list(self.estop_confirmed.items()):
+            if answer is None and now - self._estop_sent[controller] > ESTOP_ANSWER_TIMEOUT_S:
+                self.estop_resends += 1
+                self.get_logger().warning(
+                    f"no answer from {names.controller_estop(controller)} in "
+                    f"{ESTOP_ANSWER_TIMEOUT_S:g} s: asked again ({self.estop_resends} so far)",
+                    throttle_duration_sec=2.0,
+                )
+                self._call_estop(controller)
+
+    def _estop_answered(self, controller: str, future, engage: bool) -> None:
+        if engage != self.estop_engaged:
+            return  # the answer to a request the operator has since reversed
         ok = future.exception() is None and future.result() is not None and future.result().success
         self.estop_confirmed[controller] = bool(ok)
         if not ok:
@@ -473,6 +504,7 @@ class JtpNode(GuardedNode):
             "last_rejection": self.last_rejection,
             "estop": str(self.estop_engaged),
             **{f"estop_{c}": str(v) for c, v in self.estop_confirmed.items()},
+            "estop_resends": str(self.estop_resends),
         }
         values.update({f"visibility_{k}": str(v) for k, v in vars(stats.visibility).items()})
         # diagnostic_updater's levels: OK working, WARN degraded or holding, ERROR not working

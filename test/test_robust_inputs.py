@@ -324,3 +324,52 @@ def test_a_graph_stopped_mid_traffic_is_quiet(child_env):
         assert bad not in out, out[-3000:]
     for node in ("sim_bridge", "leg_controller", "arm_controller", "jtp"):
         assert f"{node} ended with code 0 (after SIGINT)" in out
+
+
+def test_an_estop_answer_that_never_comes_is_asked_for_again(rclpy_context):
+    """DDS can lose a service response: jtp asks a controller again after
+    ESTOP_ANSWER_TIMEOUT_S (steady time) until it confirms; a stale answer to a reversed
+    request is not taken for the new one."""
+    from rclpy.task import Future
+    from std_srvs.srv import SetBool
+
+    from jtp_planner import jtp_node
+    from jtp_planner.jtp_node import JtpNode
+
+    class Client:
+        def __init__(self):
+            self.calls: list[tuple[bool, Future]] = []
+
+        def service_is_ready(self) -> bool:
+            return True
+
+        def call_async(self, request) -> Future:
+            self.calls.append((request.data, Future()))
+            return self.calls[-1][1]
+
+    node = JtpNode(context=rclpy_context)
+    try:
+        clients = {c: Client() for c in node._estop_clients}
+        node._estop_clients = clients
+        node._on_estop(SetBool.Request(data=True), SetBool.Response())
+        assert set(node.estop_confirmed.values()) == {None}
+        node._resend_estop()  # not yet due
+        assert all(len(c.calls) == 1 for c in clients.values())
+        for c in node._estop_sent:
+            node._estop_sent[c] -= jtp_node.ESTOP_ANSWER_TIMEOUT_S + 0.1
+        node._resend_estop()  # the first answers never came: asked again
+        assert all(len(c.calls) == 2 for c in clients.values()) and node.estop_resends == 2
+        for c in clients.values():
+            c.calls[1][1].set_result(SetBool.Response(success=True))
+        assert set(node.estop_confirmed.values()) == {True}
+        # released, then the engage's late answer arrives: the release is still due
+        node._on_estop(SetBool.Request(data=False), SetBool.Response())
+        for c in clients.values():
+            c.calls[0][1].set_result(SetBool.Response(success=True))
+        assert set(node.estop_confirmed.values()) == {None}
+        for c in clients.values():
+            assert c.calls[-1][0] is False
+            c.calls[-1][1].set_result(SetBool.Response(success=True))
+        assert set(node.estop_confirmed.values()) == {True}
+    finally:
+        node.destroy_node()
