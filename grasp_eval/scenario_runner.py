@@ -32,6 +32,7 @@ from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from sensor_msgs.msg import Image, JointState
 from std_msgs.msg import Header, String
+from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory
 
 from grasp_eval.distributed import episode_command, run_on_ray
@@ -660,10 +661,7 @@ class GraspRequest:
     RETRY_S = 0.5  # wall
 
     def __init__(self, rec: EpisodeRecorder):
-        from std_srvs.srv import Trigger
-
         self.rec = rec
-        self.trigger = Trigger
         self.client = rec.create_client(Trigger, names.JTP_START)
         self.future = None
         self.last_try = -math.inf
@@ -695,7 +693,7 @@ class GraspRequest:
             return
         if rec.wired() and self.client.service_is_ready():
             self.last_try = time.monotonic()
-            self.future = self.client.call_async(self.trigger.Request())
+            self.future = self.client.call_async(Trigger.Request())
 
 
 def episode_params(
@@ -1191,6 +1189,7 @@ def summarise(results: list[EpisodeResult]) -> dict:
     vis = [r.visibility for r in results if math.isfinite(r.visibility)]
     vis_tr = [r.visibility_tracking for r in results if math.isfinite(r.visibility_tracking)]
     ttg = [r.time_to_grasp_s for r in ok if math.isfinite(r.time_to_grasp_s)]
+    rtfs = [r.real_time_factor for r in results if math.isfinite(r.real_time_factor)]
     offsets = [
         r.final_grasp_offset_m for r in results if all(map(math.isfinite, r.final_grasp_offset_m))
     ]
@@ -1212,14 +1211,8 @@ def summarise(results: list[EpisodeResult]) -> dict:
         **_walking_visibility(results),
         "leaned": sum(_leans(r) > 0 for r in results),  # episodes whose grasp leaned the torso
         "falls": sum(r.fell for r in results),
-        "real_time_factor_median": _finite(
-            float(np.nanmedian([r.real_time_factor for r in results]))
-        )
-        if any(math.isfinite(r.real_time_factor) for r in results)
-        else None,
-        "real_time_factor_min": _finite(float(np.nanmin([r.real_time_factor for r in results])))
-        if any(math.isfinite(r.real_time_factor) for r in results)
-        else None,
+        "real_time_factor_median": _finite(float(np.median(rtfs))) if rtfs else None,
+        "real_time_factor_min": _finite(float(np.min(rtfs))) if rtfs else None,
         "base_path_median_m": _finite(float(np.median([r.base_path_m for r in results])))
         if results
         else None,
