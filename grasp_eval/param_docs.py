@@ -37,6 +37,7 @@ EXTRA = {
         ("gains.<haa|hfe|kfe>.<p|i|d|i_clamp>", "(config file)", "", "PID gains per joint group; no default"),
         ("odom_rate_hz", "50.0", ">= 0, read-only", "Hz (joint-state stamps) of the leg odometry on odom; 0 = off"),
         ("cmd_vel_timeout", "0.5", "(0, 10], read-only", "s (joint-state time) a cmd_vel stays in force; then the gait stops"),
+        ("imu_reliability", "`best_effort`", "`best_effort` \\| `reliable`, read-only", "/imu/data subscription QoS: best_effort (a robot's IMU driver) or reliable (the simulator in lockstep: no sample lost)"),
     ],
     names.ARM_CONTROLLER_NODE: [
         ("gains.<joint>.<p|i|d|i_clamp>", "(config file)", "", "PID gains per arm joint and gripper_joint; no default"),

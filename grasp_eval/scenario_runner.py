@@ -325,7 +325,7 @@ class EpisodeRecorder(Node):
         self.target_arm: list[np.ndarray] = []  # the true grasp point in arm_base_link
         self.base: list[np.ndarray] = []  # ground truth: x, y, z, roll, pitch, yaw (world)
         self.target_world: list[np.ndarray] = []  # ground truth: the bag's centre (world)
-        self.odometry: list[tuple[float, float, float]] = []  # /odom (stamp, x, y), 10 Hz
+        self.odometry: list[tuple[float, float, float]] = []  # /odom (stamp, x, y), 50 Hz
         self.sinks: dict[str, FrameSink] = {}
         if record_dir is not None:
             record_dir.mkdir(parents=True, exist_ok=True)
@@ -437,8 +437,9 @@ class EpisodeRecorder(Node):
             return
         if self.odometry and t < self.odometry[-1][0]:  # a reset
             self.odometry.clear()
-        if not self.odometry or t >= self.odometry[-1][0] + 0.1 - 1e-6:
-            self.odometry.append((t, float(p.x), float(p.y)))
+        # every sample (50 Hz), so the one odometry_error reads does not depend on when this
+        # subscription matched the publisher (a 10 Hz thinning kept a different phase)
+        self.odometry.append((t, float(p.x), float(p.y)))
 
     def odometry_error(self) -> float:
         """|leg odometry - ground truth| of the base's displacement since the start, at the
@@ -719,9 +720,14 @@ def episode_params(
         # reliable in both modes: the simulator's frames arrive whole (a best-effort 1 MB image
         # loses itself with one fragment; squeezed, most frames came unmatched)
         "gdc:image_reliability:=reliable",
-        # lockstep: jtp and the recorder acknowledge each state; the bridge waits for them
+        # lockstep: jtp and the recorder acknowledge each state; the bridge waits for them; the
+        # legs' odometry reads the IMU reliably (a sample lost under load changed the record)
         *(
-            [f"sim_bridge:lockstep_acks:={acks!r}".replace(" ", ""), "jtp:lockstep_ack:=true"]
+            [
+                f"sim_bridge:lockstep_acks:={acks!r}".replace(" ", ""),
+                "jtp:lockstep_ack:=true",
+                "leg_controller:imu_reliability:=reliable",
+            ]
             if mode == "lockstep"
             else []
         ),

@@ -25,7 +25,7 @@ from quadruped_grasp import names
 from quadruped_grasp.frames import matrix_from_quaternion_xyzw, unit_quaternion_xyzw
 from quadruped_grasp.leg_kinematics import default_leg_geometry
 from quadruped_grasp.leg_odometry import LegOdometry
-from quadruped_grasp.qos import RELIABLE, STREAM
+from quadruped_grasp.qos import IMU_RELIABLE, RELIABLE, STREAM
 from quadruped_grasp.robot_model import standing_com_xy
 from quadruped_grasp.ros_entry import spin_node
 from quadruped_grasp.ros_time import stamp_seconds
@@ -67,6 +67,19 @@ class LegControllerNode(JointControllerNode):
         self.walker = Walker(
             default_leg_geometry(), standing_com_xy(self.robot), WalkConfig(cmd_timeout=timeout)
         )
+        reliability = self.declare_parameter(
+            "imu_reliability",
+            "best_effort",
+            ParameterDescriptor(
+                description="/imu/data subscription QoS: best_effort (a robot's IMU driver, "
+                "sensor-data QoS) | reliable (the simulator in lockstep: no sample lost)",
+                read_only=True,
+            ),
+        ).value
+        if reliability not in ("best_effort", "reliable"):
+            raise ValueError(
+                f"parameter 'imu_reliability' must be best_effort or reliable, got {reliability!r}"
+            )
         self._last_state_time: float | None = None
         self.create_subscription(Twist, names.CMD_VEL, self._on_cmd_vel, RELIABLE)
         self.odometry = LegOdometry(default_leg_geometry())
@@ -77,7 +90,8 @@ class LegControllerNode(JointControllerNode):
         self._odom_pairs = StampPairs()
         if self.odom_ticks is not None:
             self.odom_pub = self.create_publisher(Odometry, names.ODOM, STREAM)
-            self.create_subscription(Imu, names.IMU, self._on_imu, qos_profile_sensor_data)
+            imu_qos = IMU_RELIABLE if reliability == "reliable" else qos_profile_sensor_data
+            self.create_subscription(Imu, names.IMU, self._on_imu, imu_qos)
 
     # --- walking ----------------------------------------------------------------------------
     def _on_cmd_vel(self, msg: Twist) -> None:
@@ -148,6 +162,8 @@ class LegControllerNode(JointControllerNode):
             "walk_slowed_periods": c.slowed,
             "stance": ",".join(sorted(w.stance)),
             "rejected_imu": self.rejected_imu,
+            # odometry states with no IMU sample of their stamp (an update skipped)
+            "odometry_unpaired": self._odom_pairs.dropped,
         }
 
     def _on_imu(self, msg: Imu) -> None:

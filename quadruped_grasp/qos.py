@@ -27,5 +27,10 @@ CAMERA_NEWEST_BEST_EFFORT = QoSProfile(depth=1, reliability=ReliabilityPolicy.BE
 # A stream read whole at 50 Hz (the legs' odometry): 2 s of history, so a reader that pauses
 # (a lockstep harness, whose barrier lets time run at most a few states ahead of it) loses none.
 STREAM = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
+# The simulator's IMU (200 Hz, one sample with each joint state): reliable, 0.25 s deep, so the
+# legs' odometry, which pairs each state with the IMU sample of its stamp, loses none in lockstep
+# under load (a lost sample dropped that odometry update: the record changed with the load).
+# Matches the best-effort (sensor-data) readers a robot's IMU driver is read with, too.
+IMU_RELIABLE = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE)
 # RViz markers: reliable (RViz's default), the newest only.
 MARKERS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE)

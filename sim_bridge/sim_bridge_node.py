@@ -27,7 +27,6 @@ from diagnostic_msgs.msg import DiagnosticStatus
 from geometry_msgs.msg import PoseStamped
 from rclpy.clock import Clock as RosClock
 from rclpy.clock import ClockType
-from rclpy.qos import qos_profile_sensor_data
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import CameraInfo, Image, Imu, JointState
 from std_msgs.msg import Header, String
@@ -39,7 +38,7 @@ from quadruped_grasp.frames import matrix_from_quaternion_xyzw
 from quadruped_grasp.image_conversion import numpy_to_image
 from quadruped_grasp.leg_kinematics import rpy_from_rotation
 from quadruped_grasp.params import declare_config
-from quadruped_grasp.qos import CAMERA_RELIABLE, LATCHED, MARKERS, RELIABLE
+from quadruped_grasp.qos import CAMERA_RELIABLE, IMU_RELIABLE, LATCHED, MARKERS, RELIABLE
 from quadruped_grasp.robot_model import has_fallen
 from quadruped_grasp.ros.guarded_node import GuardedNode
 from quadruped_grasp.ros_entry import make_executor, running, spin_node
@@ -119,8 +118,9 @@ class SimBridgeNode(GuardedNode):
         self.target_pub = self.create_publisher(PoseStamped, names.SIM_TARGET_POSE, RELIABLE)
         self.base_pub = self.create_publisher(PoseStamped, names.SIM_BASE_POSE, RELIABLE)
         self.markers_pub = self.create_publisher(MarkerArray, names.SIM_MARKERS, MARKERS)
-        # the IMU a real robot's driver publishes, with every joint state (sensor-data QoS)
-        self.imu_pub = self.create_publisher(Imu, names.IMU, qos_profile_sensor_data)
+        # the IMU a real robot's driver publishes, with every joint state; reliable (a driver's
+        # is best effort, which this serves too), so lockstep's leg odometry loses no sample
+        self.imu_pub = self.create_publisher(Imu, names.IMU, IMU_RELIABLE)
         # the URDF of the robot simulated, for robot_state_publisher / RViz's RobotModel
         self.description_pub = self.create_publisher(String, names.ROBOT_DESCRIPTION, LATCHED)
         self.description_pub.publish(String(data=DEFAULT_URDF.read_text()))

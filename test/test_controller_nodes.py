@@ -401,6 +401,57 @@ def test_the_leg_controller_publishes_leg_odometry_from_joints_and_imu(rclpy_con
         rig.close()
 
 
+@pytest.mark.parametrize("reliability", ["best_effort", "reliable"])
+def test_the_imu_subscription_qos_is_chosen_and_unpaired_states_are_counted(
+    rclpy_context, reliability
+):
+    """imu_reliability: best_effort (a robot's IMU driver) or reliable (the lockstep simulator:
+    a sample lost under load changed the odometry, so the record); an odometry state whose
+    IMU sample of its stamp never comes is counted on /diagnostics (odometry_unpaired)."""
+    from rclpy.qos import ReliabilityPolicy
+    from sensor_msgs.msg import Imu
+
+    from quadruped_grasp.qos import IMU_RELIABLE
+
+    node = LegControllerNode(
+        context=rclpy_context,
+        parameter_overrides=overrides(names.LEG_CONTROLLER_NODE, imu_reliability=reliability),
+    )
+    rig = Rig(rclpy_context, node)
+    imu = rig.node.create_publisher(Imu, names.IMU, IMU_RELIABLE)  # the bridge's
+    try:
+        assert rig.until(rig.connected)
+        assert rig.until(lambda: imu.get_subscription_count() > 0)
+        (info,) = rig.node.get_subscriptions_info_by_topic(names.IMU)
+        want = (
+            ReliabilityPolicy.RELIABLE
+            if reliability == "reliable"
+            else ReliabilityPolicy.BEST_EFFORT
+        )
+        assert info.qos_profile.reliability == want
+        for k in range(3):  # odometry states 20 ms apart; the IMU of the second never comes
+            state = rig.state(1.0 + 0.02 * k)
+            rig.states.publish(state)
+            if k != 1:
+                sample = Imu()
+                sample.header.stamp = state.header.stamp
+                sample.orientation.w = 1.0
+                imu.publish(sample)
+            assert rig.until(lambda k=k: len(rig.commands[names.LEG_COMMANDS]) > k, 5.0)
+        assert rig.until(lambda: node._odom_pairs.dropped == 1, 5.0)
+        assert node.extra_diagnostics()["odometry_unpaired"] == 1
+    finally:
+        rig.close()
+
+
+def test_an_unknown_imu_reliability_is_refused(rclpy_context):
+    with pytest.raises(ValueError, match="imu_reliability"):
+        LegControllerNode(
+            context=rclpy_context,
+            parameter_overrides=overrides(names.LEG_CONTROLLER_NODE, imu_reliability="fast"),
+        )
+
+
 def test_cmd_vel_walks_the_legs_rejects_squats_meanwhile_and_times_out(leg):
     """cmd_vel (geometry_msgs/Twist) starts the crawl: the leg references follow the gait
     (the states here stand still: no physics, only the wiring); a leg trajectory is rejected

@@ -32,6 +32,10 @@ def same(a, b) -> bool:
 
 def record(scenario: str, seed: int, timeout: float) -> dict:
     r = asdict(run_episode(scenario, seed, timeout_sim_s=timeout, domain=next_domain_id()))
+    # every odometry state found its IMU sample (lockstep reads the IMU reliably: one lost
+    # beside the busy process once skipped an odometry update and changed odometry_error_m)
+    legs = next(v for k, v in r["diagnostics"].items() if k.startswith("leg_controller"))
+    assert legs["odometry_unpaired"] == "0", legs
     return {k: v for k, v in r.items() if k not in WALL_FIELDS}
 
 

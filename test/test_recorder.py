@@ -97,3 +97,34 @@ def test_lockstep_ack_waits_for_the_ground_truth_of_the_state(rclpy_context, mon
         assert len(acks.sent) == 4
     finally:
         rec.destroy_node()
+
+
+def _odom(t: float, x: float):
+    from nav_msgs.msg import Odometry
+
+    msg = Odometry()
+    msg.header.stamp.sec, msg.header.stamp.nanosec = int(t), round((t - int(t)) * 1e9)
+    msg.pose.pose.position.x = x
+    return msg
+
+
+def test_the_odometry_error_does_not_depend_on_when_odom_was_first_heard(rclpy_context):
+    """One recorder hears /odom from its first message (t = 0), the other from the second
+    (its subscription matched 20 ms late, as under load): the same odometry_error. A 10 Hz
+    thinning from the first sample heard gave them different samples to score."""
+    import numpy as np
+
+    errors = []
+    for first in (0, 1):
+        rec = EpisodeRecorder(camera_fovy_deg(), context=rclpy_context)
+        try:
+            rec.t = [0.02 * k for k in range(200)]  # 4 s of ground truth, the base at 1 cm/s
+            rec.base = [np.array([0.0002 * k, 0, 0.3, 0, 0, 0]) for k in range(200)]
+            rec.now = rec.t[-1]
+            for k in range(first, 200):  # odometry 10 % short of the truth
+                rec._on_odometry(_odom(0.02 * k, 0.9 * 0.0002 * k))
+            errors.append(rec.odometry_error())
+        finally:
+            rec.destroy_node()
+    assert errors[0] == errors[1]
+    assert errors[0] == pytest.approx(0.1 * 0.0002 * 174, rel=1e-6)  # at 3.48 s = 3.98 - 0.5
