@@ -1,5 +1,5 @@
 # gdc_node (Grasp Detection Controller, docs/gdc.md). Every parameter and its default is declared
-# from des_lgcnn_grasp.gdc_pipeline.GdcNodeConfig (docs/parameters.md lists them); this file holds
+# from des_lgcnn_grasp.runtime.config.GdcNodeConfig (docs/parameters.md lists them); this file holds
 # only what differs. d_min, d_min_margin and resume_hysteresis are shared with jtp (one
 # definition, quadruped_grasp.approach; grasp_launch --param '*:d_min:=V' sets both): gdc stops
 # detecting at d_min + d_min_margin and resumes beyond that + resume_hysteresis.

@@ -15,7 +15,7 @@ import cv2
 import numpy as np
 
 from .grasp import rectangle_corners
-from .model_config import input_channels
+from .runtime.model_config import input_channels
 
 
 def inpaint_depth(depth: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

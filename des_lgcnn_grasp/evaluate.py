@@ -17,11 +17,17 @@ import torch
 from quadruped_grasp.stats import wilson_interval
 
 from .datasets.base import GraspDataset
-from .datasets.labels import GripperSpec
 from .encoding import network_input
 from .grasp import Grasp, is_correct
 from .networks import GraspNet
-from .postprocess import PostprocessConfig, best_grasp, depth_at, metres_to_pixels, process_maps
+from .runtime.gripper import GripperSpec
+from .runtime.postprocess import (
+    PostprocessConfig,
+    best_grasp,
+    depth_at,
+    metres_to_pixels,
+    process_maps,
+)
 
 PROTOCOLS = ("project", "ggcnn")
 STRICT_IOU, STRICT_ANGLE_RAD = 0.5, np.deg2rad(15.0)
@@ -118,8 +124,8 @@ def evaluate_depth_rule(
     protocol: str = "project",
     gripper: GripperSpec | None = None,
 ) -> EvalResult:
-    """The non-learned baseline (des_lgcnn_grasp.depth_rule) by the same evaluator."""
-    from .depth_rule import depth_rule_grasp
+    """The non-learned baseline (des_lgcnn_grasp.runtime.depth_rule) by the same evaluator."""
+    from .runtime.depth_rule import depth_rule_grasp
 
     if protocol not in PROTOCOLS:
         raise ValueError(f"protocol must be one of {PROTOCOLS}")

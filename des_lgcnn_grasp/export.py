@@ -16,9 +16,9 @@ import numpy as np
 import onnx
 import torch
 
-from .export_runtime import ort_session
-from .model_config import MAP_NAMES, METADATA_KEY, ModelConfig
 from .networks import GraspNet
+from .runtime.model_config import MAP_NAMES, METADATA_KEY, ModelConfig
+from .runtime.onnx_session import ort_session
 
 OPSET = 17
 TOLERANCE = 1e-4

@@ -18,7 +18,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from .model_config import (  # noqa: F401  (re-exported: the networks' contract)
+from .runtime.model_config import (  # noqa: F401  (re-exported: the networks' contract)
     CHECKPOINT_FORMAT,
     MAP_NAMES,
     MODALITY_CHANNELS,

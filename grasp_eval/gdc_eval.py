@@ -25,7 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
-from des_lgcnn_grasp.gdc_pipeline import STAGES, GdcPipeline, GdcRejected
+from des_lgcnn_grasp.runtime.pipeline import STAGES, GdcPipeline, GdcRejected
 from grasp_eval.ground_truth import BAG_HALF_HEIGHT, GroundTruthGrasp, pose_se3
 from quadruped_grasp.depth_sensor import DEPTH_NOISE_MODELS
 from quadruped_grasp.machine import machine_info
@@ -211,8 +211,8 @@ def evaluate_approach(
 
 
 def main(argv=None) -> int:
-    from des_lgcnn_grasp.inference import GraspPredictor
-    from des_lgcnn_grasp.yolo.infer import Detector, DetectorConfig
+    from des_lgcnn_grasp.runtime.detector import Detector, DetectorConfig
+    from des_lgcnn_grasp.runtime.inference import GraspPredictor
 
     parser = argparse.ArgumentParser(description="GDC accuracy and latency on sim frames")
     parser.add_argument("--n", type=int, default=60)

@@ -18,7 +18,7 @@ DOC = Path(__file__).resolve().parents[1] / "docs" / "parameters.md"
 
 def node_configs() -> list[tuple[str, type, str]]:
     """(node, config class, where it is defined) in start order."""
-    from des_lgcnn_grasp.gdc_pipeline import GdcNodeConfig
+    from des_lgcnn_grasp.runtime.config import GdcNodeConfig
     from joint_control.controller import ControllerParams
     from jtp_planner.planner import JtpNodeConfig
     from sim_bridge.bridge_config import SimBridgeConfig
@@ -27,7 +27,7 @@ def node_configs() -> list[tuple[str, type, str]]:
         (names.SIM_BRIDGE_NODE, SimBridgeConfig, "sim_bridge/bridge_config.py"),
         (names.LEG_CONTROLLER_NODE, ControllerParams, "joint_control/controller.py"),
         (names.ARM_CONTROLLER_NODE, ControllerParams, "joint_control/controller.py"),
-        (names.GDC_NODE, GdcNodeConfig, "des_lgcnn_grasp/gdc_pipeline.py"),
+        (names.GDC_NODE, GdcNodeConfig, "des_lgcnn_grasp/runtime/config.py"),
         (names.JTP_NODE, JtpNodeConfig, "jtp_planner/planner.py"),
     ]
 

@@ -237,7 +237,7 @@ def test_build_config_converts_and_validates():
 
 
 def _node_configs():
-    from des_lgcnn_grasp.gdc_pipeline import GdcNodeConfig
+    from des_lgcnn_grasp.runtime.config import GdcNodeConfig
     from joint_control.controller import ControllerParams
     from jtp_planner.planner import JtpNodeConfig
     from sim_bridge.bridge_config import SimBridgeConfig

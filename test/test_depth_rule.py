@@ -9,9 +9,9 @@ import pytest
 
 from des_lgcnn_grasp.datasets import JacquardDataset
 from des_lgcnn_grasp.datasets.synthetic import SyntheticConfig, generate
-from des_lgcnn_grasp.depth_rule import depth_rule_grasp, table_plane
 from des_lgcnn_grasp.evaluate import evaluate_depth_rule
 from des_lgcnn_grasp.grasp import angle_difference
+from des_lgcnn_grasp.runtime.depth_rule import depth_rule_grasp, table_plane
 from quadruped_grasp.stats import mcnemar_p
 
 SIZE = 64

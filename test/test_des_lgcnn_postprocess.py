@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from des_lgcnn_grasp.encoding import draw_grasp_maps, inpaint_depth, network_input, normalise_depth
-from des_lgcnn_grasp.postprocess import (
+from des_lgcnn_grasp.runtime.postprocess import (
     GraspMaps,
     PostprocessConfig,
     best_grasp,

@@ -9,10 +9,11 @@ import numpy as np
 import pytest
 
 from des_lgcnn_grasp.datasets import JacquardDataset
-from des_lgcnn_grasp.datasets.labels import GripperSpec, antipodal_grasps
+from des_lgcnn_grasp.datasets.labels import antipodal_grasps
 from des_lgcnn_grasp.datasets.shapes import build_catalogue
 from des_lgcnn_grasp.datasets.synthetic import SyntheticConfig, generate, image_objects
 from des_lgcnn_grasp.grasp import angle_difference
+from des_lgcnn_grasp.runtime.gripper import GripperSpec
 
 PX_PER_M = 400.0  # 1 px = 2.5 mm
 

@@ -12,8 +12,8 @@ import pytest
 from des_lgcnn_grasp.datasets import JacquardDataset
 from des_lgcnn_grasp.datasets.synthetic import SyntheticConfig, generate
 from des_lgcnn_grasp.evaluate import evaluate
-from des_lgcnn_grasp.inference import GraspPredictor, crop_for_network
 from des_lgcnn_grasp.networks import load_checkpoint
+from des_lgcnn_grasp.runtime.inference import GraspPredictor, crop_for_network
 from des_lgcnn_grasp.train import TrainConfig, train
 
 SIZE = 64
@@ -94,7 +94,7 @@ def test_evaluate_and_predictor_backends_agree(data, tmp_path):
         pt.predict(np.zeros((32, 32, 3), np.uint8), np.ones((32, 32), np.float32))
     # Missing depth zeroes the quality where a grasp's depth window holds no valid pixel; a
     # stereo camera's speckle (isolated missing pixels) does not.
-    from des_lgcnn_grasp.postprocess import DEPTH_WINDOW_RADIUS as r
+    from des_lgcnn_grasp.runtime.postprocess import DEPTH_WINDOW_RADIUS as r
 
     hole = s.depth.copy()
     hole[:, : SIZE // 2] = np.nan

@@ -96,7 +96,7 @@ class GdcAdapter(Adapter):
         return GdcNode(context=context, parameter_overrides=config_overrides(self.name))
 
     def served(self, node, t):
-        latest = node._history.latest
+        latest = node.controller.history.latest
         return latest is not None and latest[0] == pytest.approx(t, abs=1e-9)
 
     def extra_endpoints(self, node):

@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from des_lgcnn_grasp.gdc_pipeline import roll_for_jaw, roll_from_image_angle
+from des_lgcnn_grasp.runtime.wrist_roll import roll_for_jaw, roll_from_image_angle
 from grasp_eval.ground_truth import GroundTruthGrasp, pose_se3
 from quadruped_grasp import names
 from quadruped_grasp.camera import PinholeIntrinsics

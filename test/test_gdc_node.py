@@ -17,7 +17,7 @@ from sensor_msgs.msg import CameraInfo, Image, JointState, RegionOfInterest
 from std_msgs.msg import String
 
 from des_lgcnn_grasp.gdc_node import GdcNode
-from des_lgcnn_grasp.gdc_pipeline import GdcRejected
+from des_lgcnn_grasp.runtime.pipeline import GdcRejected
 from grasp_eval.graph import launch_graph, stop_graph
 from quadruped_grasp import names
 from quadruped_grasp.camera import PinholeIntrinsics
@@ -113,7 +113,7 @@ def _frame(gdc, rgb, depth, info_size=(64, 48), color_encoding="rgb8", joints=Tr
         pose = standing_joint_positions()
         js.name, js.position = list(pose), list(pose.values())
         pubs["js"].publish(js)
-        assert spin_until(probe, executor, lambda: node.has_joint_state, 10)
+        assert spin_until(probe, executor, lambda: node.controller.has_joint_state, 10)
     color = numpy_to_image(rgb, color_encoding, frame_id=names.CAMERA_OPTICAL_FRAME, stamp=stamp)
     enc = "32FC1" if depth.dtype == np.float32 else "16UC1"
     pubs["depth"].publish(numpy_to_image(depth, enc, stamp=stamp))
@@ -148,9 +148,11 @@ def test_bad_frames_are_counted_by_reason_and_nothing_is_published(gdc, case, re
     elif case == "no_depth":
         depth = np.full((48, 64), np.nan, np.float32)
     _frame(gdc, rgb, depth, **kwargs)
-    assert spin_until(probe, executor, lambda: node.counters.get(reason, 0) == 1, 10), node.counters
+    assert spin_until(probe, executor, lambda: node.controller.counters.get(reason, 0) == 1, 10), (
+        node.controller.counters
+    )
     assert poses == []
-    assert node.counters["frames"] == 1
+    assert node.controller.counters["frames"] == 1
 
 
 def test_a_late_frame_is_placed_with_the_arm_pose_of_its_own_stamp(gdc):
@@ -159,12 +161,11 @@ def test_a_late_frame_is_placed_with_the_arm_pose_of_its_own_stamp(gdc):
     node, probe, executor, pubs, _ = gdc
     seen: list[dict] = []
 
-    def capture(rgb, depth, intrinsics, joints, target_type, previous_point=None):
-        assert previous_point is None  # no grasp published yet: nothing to track
+    def capture(rgb, depth, intrinsics, joints, target_type):
         seen.append(dict(joints))
         raise GdcRejected("no_target", "captured")
 
-    node.pipeline.process = capture
+    node.controller.pipeline.find = capture
     pose = standing_joint_positions()
     for t, j1 in ((1.0, 0.0), (1.2, 0.4)):  # joint1 moves 0.4 rad between 1.0 and 1.2 s
         js = JointState()
@@ -172,14 +173,16 @@ def test_a_late_frame_is_placed_with_the_arm_pose_of_its_own_stamp(gdc):
         js.name = list(pose)
         js.position = [j1 if n == names.ARM_JOINTS[0] else v for n, v in pose.items()]
         pubs["js"].publish(js)
-    assert spin_until(probe, executor, lambda: len(node._history) == 2, 10)
+    assert spin_until(probe, executor, lambda: len(node.controller.history) == 2, 10)
     rgb = np.full((48, 64, 3), 90, np.uint8)
     depth = np.full((48, 64), 0.8, np.float32)
     _frame(gdc, rgb, depth, joints=False, t=1.05)
-    assert spin_until(probe, executor, lambda: len(seen) == 1, 10), node.counters
+    assert spin_until(probe, executor, lambda: len(seen) == 1, 10), node.controller.counters
     assert seen[0][names.ARM_JOINTS[0]] == pytest.approx(0.1)  # at 1.05 s, not 0.4 (newest)
     _frame(gdc, rgb, depth, joints=False, t=3.0)  # 1.8 s after the newest joint state
-    assert spin_until(probe, executor, lambda: node.counters.get("no_joint_state", 0) == 1, 10)
+    assert spin_until(
+        probe, executor, lambda: node.controller.counters.get("no_joint_state", 0) == 1, 10
+    )
     assert len(seen) == 1
 
 
@@ -197,24 +200,31 @@ def test_bad_joint_states_are_rejected_before_the_history_and_a_reset_clears_it(
     pose = standing_joint_positions()
     jn, jp = list(pose), list(pose.values())
     _state(pubs, 5.0, jn, jp)
-    assert spin_until(probe, executor, lambda: len(node._history) == 1, 10)
+    assert spin_until(probe, executor, lambda: len(node.controller.history) == 1, 10)
     nan = list(jp)
     nan[jn.index("arm_joint_2")] = float("nan")
     _state(pubs, 5.1, [*jn, "arm_joint_2"], [*jp, 1.5])
     _state(pubs, 5.1, [], [])
     _state(pubs, 5.1, jn, nan)
-    assert spin_until(probe, executor, lambda: node.counters["rejected_joint_states"] == 3, 10)
-    assert len(node._history) == 1 and node._history.latest[1]["arm_joint_2"] == pytest.approx(
-        pose["arm_joint_2"]
+    assert spin_until(
+        probe, executor, lambda: node.controller.counters["rejected_joint_states"] == 3, 10
     )
+    assert len(node.controller.history) == 1 and node.controller.history.latest[1][
+        "arm_joint_2"
+    ] == pytest.approx(pose["arm_joint_2"])
     _state(pubs, 1.0, jn, jp)  # one old stamp: ignored
-    assert spin_until(probe, executor, lambda: node.counters["old_joint_states"] == 1, 10)
-    assert node._history.latest[0] == pytest.approx(5.0)
-    node._last_grasp_point = np.zeros(3)
+    assert spin_until(
+        probe, executor, lambda: node.controller.counters["old_joint_states"] == 1, 10
+    )
+    assert node.controller.history.latest[0] == pytest.approx(5.0)
+    node.controller.last_grasp_point = np.zeros(3)
     for t in (1.01, 1.02):  # the second and third old stamps in a row: a reset
         _state(pubs, t, jn, jp)
-    assert spin_until(probe, executor, lambda: node.counters["time_resets"] == 1, 10)
-    assert node._history.latest[0] == pytest.approx(1.02) and node._last_grasp_point is None
+    assert spin_until(probe, executor, lambda: node.controller.counters["time_resets"] == 1, 10)
+    assert (
+        node.controller.history.latest[0] == pytest.approx(1.02)
+        and node.controller.last_grasp_point is None
+    )
 
 
 def test_target_types_are_bounded_to_the_detector_classes(gdc):
@@ -223,8 +233,10 @@ def test_target_types_are_bounded_to_the_detector_classes(gdc):
     assert spin_until(probe, executor, lambda: pub.get_subscription_count() > 0, 10)
     pub.publish(String(data="x" * 1_000_000))  # the attack's 1 MB string
     pub.publish(String(data="banana"))
-    assert spin_until(probe, executor, lambda: node.counters["rejected_target_types"] == 2, 10)
-    assert node.target_type == "supply_bag"
-    other = next(c for c in node.classes if c != "supply_bag")
+    assert spin_until(
+        probe, executor, lambda: node.controller.counters["rejected_target_types"] == 2, 10
+    )
+    assert node.controller.target_type == "supply_bag"
+    other = next(c for c in node.controller.classes if c != "supply_bag")
     pub.publish(String(data=other))
-    assert spin_until(probe, executor, lambda: node.target_type == other, 10)
+    assert spin_until(probe, executor, lambda: node.controller.target_type == other, 10)

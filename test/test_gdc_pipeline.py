@@ -7,9 +7,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from des_lgcnn_grasp.gdc_pipeline import GdcNodeConfig, GdcPipeline, GdcRejected
-from des_lgcnn_grasp.inference import GraspPredictor
-from des_lgcnn_grasp.yolo.infer import Detector, DetectorConfig
+from des_lgcnn_grasp.runtime.config import GdcNodeConfig
+from des_lgcnn_grasp.runtime.detector import Detector, DetectorConfig
+from des_lgcnn_grasp.runtime.inference import GraspPredictor
+from des_lgcnn_grasp.runtime.pipeline import GdcPipeline, GdcRejected
 from grasp_eval.gdc_eval import evaluate
 from quadruped_grasp.camera import PinholeIntrinsics
 from quadruped_grasp.params import build_config, load_parameters_file
@@ -114,7 +115,7 @@ def test_tracking_keeps_the_previous_grasp_spot_while_it_stays_nearly_as_good(pi
     kept. Flipping between such spots reads downstream as target motion."""
     import dataclasses
 
-    from des_lgcnn_grasp.inference import Prediction
+    from des_lgcnn_grasp.runtime.inference import Prediction
 
     f, joints = frame
     k = PinholeIntrinsics(f.fx, f.fy, f.cx, f.cy, 640, 480)
@@ -227,17 +228,19 @@ def test_a_far_bag_gives_a_target_point_and_the_zoomed_centre_finds_it(pipeline)
             top = (base * pipeline.robot.relative_pose(
                 pipeline.robot.q_from_joints(js), names.BASE_FRAME, names.ARM_BASE_FRAME
             )).actInv(target.translation + np.array([0.0, 0.0, 0.06]))  # fmt: skip
+            seen = pipeline.find(f.rgb, f.depth_m, f.intrinsics, js)
+            point = seen.target_point
+            assert point is not None and np.linalg.norm(point - top) < 0.12, (d, point, top)
             try:  # within the arm's reach + margin (2 m) a grasp pose, beyond it a rejection
-                point = pipeline.process(f.rgb, f.depth_m, f.intrinsics, js).target_point_arm
+                assert pipeline.grasp(seen).target_point_arm is point
                 assert d < 2.5
             except GdcRejected as exc:
-                point = exc.target_point
                 assert d >= 2.5 and exc.reason == "implausible_pose", (d, exc.reason)
-            assert point is not None and np.linalg.norm(point - top) < 0.12, (d, point, top)
             try:
-                no_zoom.process(f.rgb, f.depth_m, f.intrinsics, js)
+                no_zoom.find(f.rgb, f.depth_m, f.intrinsics, js)
             except GdcRejected as exc:
-                found_far_only_zoomed += d >= 2.75 and exc.target_point is None
+                assert exc.reason == "no_target"
+                found_far_only_zoomed += d >= 2.75
     finally:
         sim.close()
     assert found_far_only_zoomed >= 1

@@ -628,8 +628,8 @@ def test_the_old_d_min_band_gdc_stopped_and_jtp_holding_no_longer_deadlocks():
     of poses that gdc would never send again (the far-dtbs real-time timeout). Both now measure
     to the last pose gdc sent (quadruped_grasp.approach): jtp goes on; with that pose 0.32 m
     away too it holds, as it should (there gdc detects: no pose means no target)."""
-    from des_lgcnn_grasp.detection_gate import DetectionGate
-    from des_lgcnn_grasp.gdc_pipeline import GdcNodeConfig
+    from des_lgcnn_grasp.runtime.config import GdcNodeConfig
+    from des_lgcnn_grasp.runtime.detection_gate import DetectionGate
     from quadruped_grasp.robot_model import RobotModel
 
     def run(outlier_distance: float):

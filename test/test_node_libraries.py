@@ -6,9 +6,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from des_lgcnn_grasp.detection_gate import DetectionGate
-from des_lgcnn_grasp.frame_sync import FrameMatcher, Stream
-from des_lgcnn_grasp.gdc_pipeline import GdcNodeConfig
+from des_lgcnn_grasp.runtime.config import GdcNodeConfig
+from des_lgcnn_grasp.runtime.detection_gate import DetectionGate
+from des_lgcnn_grasp.runtime.frame_sync import FrameMatcher, Stream
 from grasp_eval.scenario_runner import with_shared_parameters
 from jtp_planner.planner import JtpNodeConfig
 from quadruped_grasp import names

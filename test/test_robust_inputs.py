@@ -178,7 +178,10 @@ def test_another_clocks_stamp_is_dropped_and_resets_no_node(rclpy_context):
         jtp, gdc = nodes["jtp"], nodes["gdc"]
         assert jtp.planner.stats.time_resets == 0 and jtp.planner.stats.old_joint_states == 2
         assert jtp.planner.joints.stamp == pytest.approx(t)
-        assert gdc.counters["time_resets"] == 0 and gdc.counters["old_joint_states"] == 2
+        assert (
+            gdc.controller.counters["time_resets"] == 0
+            and gdc.controller.counters["old_joint_states"] == 2
+        )
         for c in (nodes["leg"], arm):
             assert c.counters.time_resets == 0 and c.counters.old_states == 2
         assert arm.controller.trajectory_active  # not aborted by a "reset"
@@ -222,7 +225,7 @@ def test_an_exception_in_a_callback_is_caught_logged_counted_as_error_and_the_no
         elif which == "jtp":
             target, attr = node.planner, "on_joint_state"
         else:
-            target, attr = node._select, "__call__"
+            target, attr = node.controller, "on_joint_state"
         if which in ("leg", "arm"):
             node.apply_trajectory(_arm_or_leg_trajectory(node))
             state(fh.valid_state(1.005))
@@ -232,10 +235,7 @@ def test_an_exception_in_a_callback_is_caught_logged_counted_as_error_and_the_no
         def broken(*args, **kwargs):
             raise Injected("injected by the test")
 
-        if attr == "__call__":
-            node._select = broken
-        else:
-            monkeypatch.setattr(target, attr, broken)
+        monkeypatch.setattr(target, attr, broken)
         state(fh.valid_state(1.01))  # must not raise
         assert node.faults.total == 1 and "Injected" in node.faults.last
         status = _diagnostic(node)
@@ -246,10 +246,7 @@ def test_an_exception_in_a_callback_is_caught_logged_counted_as_error_and_the_no
         if which in ("leg", "arm"):  # the safe state: a hold of the measured position
             assert not node.controller.trajectory_active
             assert node.controller.counters.fault_holds == 1
-        if attr == "__call__":
-            node._select = original
-        else:
-            monkeypatch.setattr(target, attr, original)
+        monkeypatch.setattr(target, attr, original)
         state(fh.valid_state(1.015))  # served again
         assert node.faults.total == 1
         if which in ("leg", "arm"):

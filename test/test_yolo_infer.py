@@ -11,8 +11,7 @@ import pytest
 import torch
 from torch import nn
 
-from des_lgcnn_grasp.yolo.export import compare_with_torch, export_model
-from des_lgcnn_grasp.yolo.infer import (
+from des_lgcnn_grasp.runtime.detector import (
     Detector,
     DetectorConfig,
     box_iou,
@@ -21,6 +20,7 @@ from des_lgcnn_grasp.yolo.infer import (
     postprocess,
     read_names,
 )
+from des_lgcnn_grasp.yolo.export import compare_with_torch, export_model
 from des_lgcnn_grasp.yolo.model import YoloConfig, YoloV5, save_checkpoint
 
 

@@ -30,18 +30,7 @@ import cv2
 import numpy as np
 from scipy.ndimage import maximum_filter1d, minimum_filter1d, uniform_filter1d
 
-from quadruped_grasp.names import GRIPPER_MAX_OPENING_M
-
-
-@dataclass(frozen=True)
-class GripperSpec:
-    """The SDU-150 arm's two-finger gripper (models/robot/sdu150_arm.xml): 300 mm stroke,
-    finger pads 70 mm across the closing direction."""
-
-    max_opening_m: float = GRIPPER_MAX_OPENING_M
-    jaw_size_m: float = 0.07
-    clearance_m: float = 0.01
-    min_width_m: float = 0.005
+from ..runtime.gripper import GripperSpec
 
 
 @dataclass(frozen=True)

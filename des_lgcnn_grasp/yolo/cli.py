@@ -74,8 +74,8 @@ def _cmd_export(args: argparse.Namespace) -> int:
 
 
 def _cmd_eval(args: argparse.Namespace) -> int:
+    from des_lgcnn_grasp.runtime.detector import Detector, DetectorConfig
     from des_lgcnn_grasp.yolo.evaluate import evaluate_folder, write_json
-    from des_lgcnn_grasp.yolo.infer import Detector, DetectorConfig
 
     det = Detector.from_files(
         args.model, args.names, DetectorConfig(num_threads=args.threads), backend=args.backend
@@ -124,7 +124,7 @@ def _bench_one(det, frame: np.ndarray, warmup: int, runs: int) -> dict:
 def _cmd_bench(args: argparse.Namespace) -> int:
     import cv2
 
-    from des_lgcnn_grasp.yolo.infer import Detector, DetectorConfig
+    from des_lgcnn_grasp.runtime.detector import Detector, DetectorConfig
 
     if args.runs < 50:
         raise SystemExit("--runs must be >= 50")

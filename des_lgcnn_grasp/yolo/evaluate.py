@@ -18,7 +18,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from des_lgcnn_grasp.yolo.infer import Detector, box_iou
+from des_lgcnn_grasp.runtime.detector import Detector, box_iou
 
 
 @dataclass(frozen=True)

@@ -22,8 +22,8 @@ import numpy as np
 import torch
 from torch import nn
 
+from des_lgcnn_grasp.runtime.detector import Detector, DetectorConfig, letterbox, read_names
 from des_lgcnn_grasp.yolo.data import list_dataset, read_yolo_labels
-from des_lgcnn_grasp.yolo.infer import Detector, DetectorConfig, letterbox, read_names
 from des_lgcnn_grasp.yolo.loss import YoloLoss
 from des_lgcnn_grasp.yolo.model import YoloConfig, YoloV5, save_checkpoint
 

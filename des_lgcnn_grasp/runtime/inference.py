@@ -17,9 +17,9 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from .datasets.labels import GripperSpec
-from .encoding import network_input
-from .grasp import Grasp
+from ..encoding import network_input
+from ..grasp import Grasp
+from .gripper import GripperSpec
 from .model_config import MAP_NAMES, METADATA_KEY, ModelConfig
 from .postprocess import (
     GraspMaps,
@@ -74,7 +74,7 @@ class GraspPredictor:
         if weights.suffix == ".onnx":  # an export alone: ONNX Runtime, no torch
             if backend == "torch":
                 raise ValueError(f"{weights} is an ONNX model: backend must be auto or onnx")
-            from .export_runtime import ort_session
+            from .onnx_session import ort_session
 
             if not weights.is_file():
                 raise FileNotFoundError(f"no ONNX model at {weights}")
@@ -85,7 +85,7 @@ class GraspPredictor:
             self.config = ModelConfig.from_dict(json.loads(meta[METADATA_KEY]))
             self.backend = "onnx"
             return
-        from .networks import load_checkpoint
+        from ..networks import load_checkpoint
 
         self.model, _ = load_checkpoint(weights)
         self.config = self.model.config
@@ -103,7 +103,8 @@ class GraspPredictor:
             torch.set_num_threads(self.threads)
 
     def _onnx_session(self, weights: Path):
-        from .export import config_from_onnx, onnx_bytes, ort_session
+        from ..export import config_from_onnx, onnx_bytes
+        from .onnx_session import ort_session
 
         path = weights.with_suffix(".onnx")
         data = path.read_bytes() if path.is_file() else None

@@ -13,7 +13,7 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-from .grasp import Grasp, wrap_jaw_angle
+from ..grasp import Grasp, wrap_jaw_angle
 
 # Tuned on a set of its own (des_lgcnn dataset --preset v2 --n 120 --seed 7), never on an evaluation set:
 # 4 mm and 1.3 gave 97.5 % (GG-CNN protocol) and 100 % (project) there; wider openings trade

@@ -5,7 +5,7 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-from des_lgcnn_grasp.gdc_pipeline import GdcResult
+from des_lgcnn_grasp.runtime.pipeline import GdcResult
 
 
 def debug_overlay(rgb: np.ndarray, r: GdcResult) -> np.ndarray:

@@ -18,7 +18,7 @@ import numpy as np
 
 from quadruped_grasp.grasp_pose import wrap_jaw_angle
 
-from .grasp import Grasp
+from ..grasp import Grasp
 
 
 @dataclass(frozen=True)

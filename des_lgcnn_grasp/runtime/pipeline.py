@@ -6,8 +6,11 @@ DES-LGCNN maps (depth inpainted, quality zeroed where depth was missing) -> best
 from FK of the measured joints (eq. 12) -> G_r = [X, Y, Z, roll, yaw = atan2(Y, X) (eq. 13),
 pitch = a parameter] and the grasp rectangle's corners in arm_base_link.
 
-Every way this can fail raises :class:`GdcRejected` with a ``reason`` code (the node counts them)
-and a message; nothing here returns a silently wrong grasp.
+Two stages: :meth:`GdcPipeline.find` checks the frame and finds the target (a
+:class:`Sighting`, with where the target is), :meth:`GdcPipeline.grasp` computes the grasp on
+it; :meth:`GdcPipeline.process` runs both. Every way a stage can fail raises
+:class:`GdcRejected` with a ``reason`` code (counted on /diagnostics) and a message; nothing
+here returns a silently wrong grasp.
 """
 
 from __future__ import annotations
@@ -18,22 +21,17 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, replace
 
 import numpy as np
+import pinocchio as pin
 
 from des_lgcnn_grasp.grasp import Grasp
-from des_lgcnn_grasp.inference import Crop, GraspPredictor, crop_for_network
-from des_lgcnn_grasp.yolo.infer import Detection, Detector
+from des_lgcnn_grasp.runtime.config import GdcConfig
+from des_lgcnn_grasp.runtime.detector import Detection, Detector
+from des_lgcnn_grasp.runtime.inference import Crop, GraspPredictor, crop_for_network
+from des_lgcnn_grasp.runtime.wrist_roll import roll_from_image_angle
 from quadruped_grasp import names
-from quadruped_grasp.approach import D_MIN_M, D_MIN_MARGIN_M, RESUME_HYSTERESIS_M, ApproachDistances
 from quadruped_grasp.camera import PinholeIntrinsics
 from quadruped_grasp.frames import CAMERA_LINK_T_OPTICAL
-from quadruped_grasp.grasp_pose import (
-    GraspPose,
-    approach_yaw,
-    rot_y,
-    rot_z,
-    wrap_jaw_angle,
-)
-from quadruped_grasp.params import param
+from quadruped_grasp.grasp_pose import GraspPose, approach_yaw
 from quadruped_grasp.robot_model import RobotModel
 from quadruped_grasp.wire import FrameRejection
 
@@ -46,179 +44,6 @@ class GdcRejected(RuntimeError):
     def __init__(self, reason: str, message: str):
         super().__init__(message)
         self.reason = reason
-        # where the target was seen (arm_base_link), when it was found before the rejection
-        self.target_point: np.ndarray | None = None
-
-
-@dataclass(frozen=True)
-class GdcConfig:
-    target_type: str = field(
-        default="supply_bag", metadata=param("class to grasp; /gdc/target_type changes it")
-    )
-    min_detection_score: float = field(
-        default=0.25,
-        metadata=param("YOLOv5 score (objectness x class) to accept a box", min=0.0, max=1.0),
-    )
-    # A target 2.5-3 m away is ~40 px wide: the detector's score falls to 0.1-0.3 (issue 18's
-    # far scenario). When the whole frame shows none, the central 1/far_zoom of it is searched
-    # again, enlarged (the gaze puts a far target there), as tiled detectors do.
-    far_zoom: float = field(
-        default=2.0,
-        metadata=param("zoom of the central crop searched when the frame shows no target (1: off)",
-                       min=1.0, max=4.0),
-    )  # fmt: skip
-    crop_fill: float = field(  # as in the training images
-        default=0.55, metadata=param("object share of the square crop's side", min=0.05, max=1.0)
-    )
-    box_margin: float = field(
-        default=0.05,
-        metadata=param("grasps may lie this fraction of the box size outside it", min=0.0),
-    )
-    # Prefer grasps near the box centre (a lift holds best near the centre of mass): the
-    # quality map is weighted by a Gaussian of this std (fraction of the box size); 0 = off.
-    centre_prior: float = field(
-        default=0.35,
-        metadata=param("Gaussian weight around the box centre (std / box size); 0 = off", min=0.0),
-    )
-    grasp_pitch: float = field(  # theta_gp, "can be set to a fixed value"
-        default=-math.pi / 2,
-        metadata=param(
-            "rad, the approach's elevation (-pi/2: from above)", min=-math.pi, max=math.pi
-        ),
-    )
-    # The grasp point goes this far past the seen surface along the approach axis, so the
-    # fingers close around the object rather than on its top face.
-    grasp_depth_offset: float = field(
-        default=0.03, metadata=param("m past the seen surface along the approach axis")
-    )
-    # A box this close (px) to the image border is a truncated view of the target: its centre
-    # and grasp would drift towards the visible part, so the frame is rejected.
-    border_margin_px: float = field(
-        default=4.0,
-        metadata=param("px: a box this close to the image border is truncated", min=0.0),
-    )
-    min_depth_m: float = field(
-        default=0.1, metadata=param("m: nearer depth pixels are invalid", min=0.0)
-    )
-    max_depth_m: float = field(
-        default=4.0, metadata=param("m: farther depth pixels are invalid", min=0.0)
-    )
-    # A depth image with valid depth on less than this share of the detection box is not a
-    # picture of the object: a 16UC1 image with its bytes in the wrong order leaves ~5 % of
-    # the box in range, with random values (a real sensor's holes are far smaller).
-    min_box_depth_fraction: float = field(
-        default=0.5,
-        metadata=param("share of the detection box that must have valid depth", min=0.0, max=1.0),
-    )
-    # A grasp is published only inside the camera's frustum and depth range and within the
-    # arm's reach (the sum of its link offsets) plus this margin (the squat brings the base
-    # nearer a low target): a byte-swapped depth image gave a pose 2.9 m below the arm base.
-    reach_margin: float = field(
-        default=0.3,
-        metadata=param("m beyond the arm's longest reach a grasp pose is still plausible", min=0.0),
-    )
-    # Grasp tracking (closed loop): given the previous grasp point, the best of the top
-    # ``track_candidates`` quality peaks is kept only when no peak with at least
-    # ``track_quality_ratio`` of its quality lies nearer the previous point. A bag has several
-    # near-equal grasp spots along its long axis; flipping between them each frame reads as
-    # several cm of target motion downstream. 1 = off (always eq. 8's best pixel).
-    track_candidates: int = field(
-        default=5,
-        metadata=param("quality peaks considered to keep the previous grasp (1 = off)", min=1),
-    )
-    track_quality_ratio: float = field(
-        default=0.7,
-        metadata=param(
-            "a peak nearer the previous grasp wins if this good vs the best", min=1e-6, max=1.0
-        ),
-    )
-
-    def __post_init__(self) -> None:
-        if self.track_candidates < 1:
-            raise ValueError("track_candidates must be >= 1")
-        if not 0.0 < self.track_quality_ratio <= 1.0:
-            raise ValueError("track_quality_ratio must be in (0, 1]")
-
-
-@dataclass(frozen=True)
-class GdcNodeConfig:
-    """gdc_node's parameters: the pipeline's, the models, stamps and the d_min stop."""
-
-    pipeline: GdcConfig = GdcConfig()
-    detector_model: str = field(
-        default="nets/yolo_supply.onnx",
-        metadata=param("YOLOv5 ONNX or .pt (relative: under models/)"),
-    )
-    detector_classes: str = field(
-        default="nets/yolo_classes.txt", metadata=param("class names, one per line (under models/)")
-    )
-    grasp_model: str = field(
-        default="nets/des_lgcnn_rgbd.onnx",
-        metadata=param(
-            "grasp network: an ONNX export (ONNX Runtime, no torch) or a .pt checkpoint "
-            "(its matching .onnx beside it is used, else torch)"
-        ),
-    )
-    track_max_age: float = field(
-        default=0.5, metadata=param("s: older previous grasps do not steer the next one", min=0.0)
-    )
-    stamp_tolerance: float = field(
-        default=0.005, metadata=param("s: colour / depth / CameraInfo stamps must agree", min=0.0)
-    )
-    min_frame_rate_hz: float = field(
-        default=5.0,
-        metadata=param(
-            "Hz of the camera's time: gdc handling fewer frames than this is a WARN on "
-            "/diagnostics (the planner replans on poses at about this rate)",
-            min=0.0,
-        ),
-    )
-    joint_state_timeout: float = field(
-        default=0.5, metadata=param("s: older joint states cannot place a grasp", min=0.0)
-    )
-    # shared with jtp (quadruped_grasp.approach: one definition, one source: '*:d_min:=...')
-    d_min: float = field(
-        default=D_MIN_M,
-        metadata=param("m: Algorithm 1's d_min (shared with jtp)", min=0.0),
-    )
-    d_min_margin: float = field(
-        default=D_MIN_MARGIN_M,
-        metadata=param(
-            "m: detection stops at d_min + this (poses degrade closer in; shared with jtp)", min=0.0
-        ),
-    )
-    resume_hysteresis: float = field(
-        default=RESUME_HYSTERESIS_M,
-        metadata=param(
-            "m: detection resumes beyond the stop distance + this (jtp holds for want of poses "
-            "only beyond it; shared with jtp)",
-            min=0.0,
-        ),
-    )
-    threads: int = field(default=1, metadata=param("threads per network", min=1))
-    publish_debug_image: bool = field(
-        default=True, metadata=param("publish /gdc/debug_image (only when subscribed)")
-    )
-    image_reliability: str = field(
-        default="best_effort",
-        metadata=param(
-            "camera subscriptions' QoS (reliable with the lockstep simulator's lockstep_perception)",
-            choices=("best_effort", "reliable"),
-        ),
-    )
-
-    @property
-    def approach(self) -> ApproachDistances:
-        return ApproachDistances(self.d_min, self.d_min_margin, self.resume_hysteresis)
-
-    @property
-    def stop_distance(self) -> float:
-        """Tool-to-grasp distance (m) below which GDC stops detecting."""
-        return self.approach.stop_detection
-
-    @property
-    def resume_distance(self) -> float:
-        return self.approach.resume_detection
 
 
 @dataclass
@@ -238,45 +63,20 @@ class GdcResult:
     target_point_arm: np.ndarray | None = None  # GdcPipeline.target_point
 
 
-def roll_for_jaw(jaw_dir: np.ndarray, yaw: float, pitch: float) -> float:
-    """Wrist roll that puts the jaw-closing axis (ee +Y) along ``jaw_dir`` (arm_base_link).
+@dataclass(frozen=True)
+class Sighting:
+    """The target found in a checked frame (:meth:`GdcPipeline.find`): the input of
+    :meth:`GdcPipeline.grasp`."""
 
-    With R = Rz(yaw) Ry(-pitch) Rx(roll), ee +Y = cos(roll) y0 + sin(roll) z0 where y0, z0 are
-    the columns of Rz(yaw) Ry(-pitch); a parallel jaw is symmetric, so roll is in [-pi/2, pi/2).
-    """
-    r0 = rot_z(yaw) @ rot_y(-pitch)
-    roll = math.atan2(float(jaw_dir @ r0[:, 2]), float(jaw_dir @ r0[:, 1]))
-    return float(wrap_jaw_angle(roll))
-
-
-def roll_from_image_angle(
-    u: float,
-    v: float,
-    theta: float,
-    z: float,
-    intrinsics: PinholeIntrinsics,
-    arm_T_optical,
-    yaw: float,
-    pitch: float,
-) -> float:
-    """theta_g (image closing direction at pixel (u, v), depth z) -> theta_gr (wrist roll).
-
-    The image direction is a line on the surface the jaws close on: the plane through the grasp
-    point normal to the approach axis. The ray through a pixel 10 px along it is intersected
-    with that plane (in arm_base_link), which undoes the camera's perspective and tilt.
-    """
-    p = arm_T_optical.act(intrinsics.backproject(u, v, z))
-    approach = GraspPose(0.0, 0.0, 0.0, 0.0, yaw, pitch).rotation()[:, 0]
-    du, dv = 10.0 * math.cos(theta), 10.0 * math.sin(theta)
-    ray = arm_T_optical.rotation @ intrinsics.backproject(u + du, v + dv, 1.0)
-    origin = arm_T_optical.translation
-    denom = float(approach @ ray)
-    if abs(denom) < 1e-6:  # the surface is seen edge-on: stay in the image plane
-        p2 = arm_T_optical.act(intrinsics.backproject(u + du, v + dv, z))
-    else:
-        p2 = origin + ray * float(approach @ (p - origin)) / denom
-    jaw = (p2 - p) / np.linalg.norm(p2 - p)
-    return roll_for_jaw(jaw, yaw, pitch)
+    rgb: np.ndarray
+    depth: np.ndarray  # float32 metres, NaN where invalid
+    valid: np.ndarray  # the depth pixels in [min_depth_m, max_depth_m]
+    intrinsics: PinholeIntrinsics
+    arm_T_optical: pin.SE3  # eq. 12 at the frame's joints
+    detection: Detection
+    target_type: str
+    target_point: np.ndarray | None  # GdcPipeline.target_point; None without depth in the box
+    started: float  # time.perf_counter() when find began (the detect stage's start)
 
 
 class GdcPipeline:
@@ -435,8 +235,19 @@ class GdcPipeline:
         target_type: str | None = None,
         previous_point: np.ndarray | None = None,
     ) -> GdcResult:
-        """One frame -> one grasp (eq. 8-13). ``previous_point`` (arm_base_link, m), the grasp
-        point of the previous frame, turns on grasp tracking (see :class:`GdcConfig`)."""
+        """One frame -> one grasp (eq. 8-13): :meth:`find`, then :meth:`grasp`."""
+        return self.grasp(self.find(rgb, depth_m, intrinsics, joint_positions, target_type),
+                          previous_point)  # fmt: skip
+
+    def find(
+        self,
+        rgb: np.ndarray,
+        depth_m: np.ndarray,
+        intrinsics: PinholeIntrinsics,
+        joint_positions: Mapping[str, float],
+        target_type: str | None = None,
+    ) -> Sighting:
+        """The frame checked, the camera placed (eq. 12), the target detected and located."""
         cfg = self.config
         target_type = target_type or cfg.target_type
         h, w = intrinsics.height, intrinsics.width
@@ -454,7 +265,6 @@ class GdcPipeline:
             raise GdcRejected(FrameRejection.NO_DEPTH, "no valid depth pixel in the frame")
         depth = np.where(valid, depth_m, np.nan).astype(np.float32)
         arm_T_opt = self.arm_T_optical(joint_positions)  # fail early, before any inference
-        ms: dict[str, float] = {}
 
         t0 = time.perf_counter()
         det = self.find_target(rgb, target_type)
@@ -462,18 +272,16 @@ class GdcPipeline:
             target_point = self.target_point(depth, det, intrinsics, arm_T_opt)
         except GdcRejected:
             target_point = None
-        try:
-            result = self._grasp(rgb, depth, valid, intrinsics, arm_T_opt, det, target_type,
-                                 previous_point, ms, t0)  # fmt: skip
-        except GdcRejected as exc:
-            exc.target_point = target_point
-            raise
-        return replace(result, target_point_arm=target_point)
+        return Sighting(rgb, depth, valid, intrinsics, arm_T_opt, det, target_type, target_point,
+                        t0)  # fmt: skip
 
-    def _grasp(self, rgb, depth, valid, intrinsics, arm_T_opt, det, target_type, previous_point,
-               ms, t0) -> GdcResult:  # fmt: skip
-        """Eq. 8-13 for a detected target (``process`` after the detection)."""
+    def grasp(self, seen: Sighting, previous_point: np.ndarray | None = None) -> GdcResult:
+        """Eq. 8-13 for a detected target. ``previous_point`` (arm_base_link, m), the grasp
+        point of the previous frame, turns on grasp tracking (see :class:`GdcConfig`)."""
         cfg = self.config
+        rgb, depth, valid, intrinsics = seen.rgb, seen.depth, seen.valid, seen.intrinsics
+        arm_T_opt, det, target_type = seen.arm_T_optical, seen.detection, seen.target_type
+        ms: dict[str, float] = {}
         h, w = intrinsics.height, intrinsics.width
         x0, y0, x1, y1 = det.box_xyxy
         m = cfg.border_margin_px
@@ -488,7 +296,7 @@ class GdcPipeline:
                 f"(min_box_depth_fraction {cfg.min_box_depth_fraction:g})",
             )
         t1 = time.perf_counter()
-        ms["detect"] = 1e3 * (t1 - t0)
+        ms["detect"] = 1e3 * (t1 - seen.started)
 
         crop = crop_for_network(
             rgb, depth, det.box_xyxy, intrinsics.fx, intrinsics.fy, self.predictor.input_size,
@@ -555,4 +363,5 @@ class GdcPipeline:
             width_m=float(best.width_m),
             rect_arm_base=rect,
             stage_ms=ms,
+            target_point_arm=seen.target_point,
         )
