@@ -35,20 +35,20 @@ from des_lgcnn_grasp.inference import GraspPredictor
 from des_lgcnn_grasp.yolo.infer import Detector, DetectorConfig
 from quadruped_grasp import names
 from quadruped_grasp.camera import PinholeIntrinsics
-from quadruped_grasp.image_conversion import (
+from quadruped_grasp.joint_history import JointHistory
+from quadruped_grasp.joint_states import JointStateSelector
+from quadruped_grasp.robot_model import RobotModel, resolve_model_path
+from quadruped_grasp.ros.entry import spin_node
+from quadruped_grasp.ros.guarded_node import GuardedNode
+from quadruped_grasp.ros.image_conversion import (
     ImageConversionError,
     color_to_rgb,
     depth_to_metres,
     numpy_to_image,
 )
-from quadruped_grasp.joint_history import JointHistory
-from quadruped_grasp.joint_states import JointStateSelector
-from quadruped_grasp.params import declare_config
-from quadruped_grasp.qos import CAMERA_NEWEST, CAMERA_NEWEST_BEST_EFFORT, LATCHED, RELIABLE
-from quadruped_grasp.robot_model import RobotModel, resolve_model_path
-from quadruped_grasp.ros.guarded_node import GuardedNode
-from quadruped_grasp.ros_entry import spin_node
-from quadruped_grasp.ros_time import stamp_seconds
+from quadruped_grasp.ros.params import declare_config
+from quadruped_grasp.ros.qos import CAMERA_NEWEST, CAMERA_NEWEST_BEST_EFFORT, LATCHED, RELIABLE
+from quadruped_grasp.ros.stamps import stamp_seconds
 from quadruped_grasp.timeline import Stamp
 from quadruped_grasp.wire import FrameRejection, Phase
 

@@ -48,11 +48,11 @@ from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from grasp_eval.graph import graph_processes, launch_graph, stop_graph
 from quadruped_grasp import names
-from quadruped_grasp.qos import CAMERA_RELIABLE, LATCHED, RELIABLE
 from quadruped_grasp.results import write_results
 from quadruped_grasp.robot_model import RobotModel
-from quadruped_grasp.ros_entry import make_executor
-from quadruped_grasp.ros_time import duration_msg, stamp_seconds, time_msg
+from quadruped_grasp.ros.entry import make_executor
+from quadruped_grasp.ros.qos import CAMERA_RELIABLE, LATCHED, RELIABLE
+from quadruped_grasp.ros.stamps import duration_msg, stamp_seconds, time_msg
 
 GRAPH = ("sim_bridge", "leg_controller", "arm_controller", "gdc", "jtp")
 TORSO_TOLERANCE_M = 0.03
@@ -389,7 +389,7 @@ def _frame(probe: AttackProbe, edit_depth=None, edit_info=None) -> float | None:
 
 def _byteswapped_depth(real: Image) -> Image:
     """The real depth as 16UC1 millimetres, little-endian bytes, but flagged big-endian."""
-    from quadruped_grasp.image_conversion import depth_to_metres, numpy_to_image
+    from quadruped_grasp.ros.image_conversion import depth_to_metres, numpy_to_image
 
     metres = np.nan_to_num(depth_to_metres(real), nan=0.0)
     mm = np.clip(np.round(metres * 1000.0), 0, 65535).astype(np.uint16)

@@ -35,7 +35,8 @@ from quadruped_grasp import names
 from quadruped_grasp.leg_kinematics import default_leg_geometry, rpy_from_rotation
 from quadruped_grasp.leg_odometry import LegOdometry
 from quadruped_grasp.params import load_parameters_file
-from quadruped_grasp.robot_model import RobotModel, standing_com_xy
+from quadruped_grasp.robot_model import RobotModel
+from quadruped_grasp.standing import standing_com_xy
 from sim_bridge.scenarios import make_scenario
 from sim_bridge.simulation import Simulation
 
@@ -284,7 +285,8 @@ def stand_error(loop: ClosedLoop, seconds: float = 10.0) -> float:
 
 def squat_error(loop: ClosedLoop, drop: float = 0.15) -> float:
     """|torso - target| (m) 1 s after a 2 s leg trajectory lowering the torso by ``drop``."""
-    from quadruped_grasp.robot_model import NOMINAL_TORSO_HEIGHT, standing_joint_positions
+    from quadruped_grasp.robot_model import NOMINAL_TORSO_HEIGHT
+    from quadruped_grasp.standing import standing_joint_positions
 
     loop.run(0.5)
     target = NOMINAL_TORSO_HEIGHT - drop

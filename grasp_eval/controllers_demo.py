@@ -24,13 +24,9 @@ from grasp_eval.graph import (
 from quadruped_grasp import names
 from quadruped_grasp.machine import machine_line
 from quadruped_grasp.results import write_results
-from quadruped_grasp.robot_model import (
-    ARM_HOME,
-    NOMINAL_TORSO_HEIGHT,
-    RobotModel,
-    standing_joint_positions,
-)
-from quadruped_grasp.ros_entry import make_executor
+from quadruped_grasp.robot_model import ARM_HOME, NOMINAL_TORSO_HEIGHT, RobotModel
+from quadruped_grasp.ros.entry import make_executor
+from quadruped_grasp.standing import standing_joint_positions
 
 
 def reference(times: np.ndarray, points_t: np.ndarray, points_q: np.ndarray) -> np.ndarray:

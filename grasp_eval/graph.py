@@ -25,8 +25,8 @@ from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from quadruped_grasp import names
 from quadruped_grasp.nodes import NODES_BY_NAME
-from quadruped_grasp.qos import RELIABLE
-from quadruped_grasp.ros_time import duration_msg, stamp_seconds, time_msg
+from quadruped_grasp.ros.qos import RELIABLE
+from quadruped_grasp.ros.stamps import duration_msg, stamp_seconds, time_msg
 
 REPO = Path(__file__).resolve().parents[1]
 

@@ -32,7 +32,8 @@ from quadruped_grasp.camera import camera_fovy_deg
 from quadruped_grasp.grasp_pose import approach_yaw
 from quadruped_grasp.machine import machine_info
 from quadruped_grasp.results import write_results
-from quadruped_grasp.robot_model import ARM_HOME, NOMINAL_TORSO_HEIGHT, standing_joint_positions
+from quadruped_grasp.robot_model import ARM_HOME, NOMINAL_TORSO_HEIGHT
+from quadruped_grasp.standing import standing_joint_positions
 from quadruped_grasp.world_model import target_half_height
 
 TABLE_Z = -0.35  # the sorting box's bag centre in {O_0} with the robot standing (sim_bridge)

@@ -27,7 +27,7 @@ from jtp_planner.planner import JointTrajectoryPlanner, Phase, PlannerConfig
 from jtp_planner.visibility import view_angle
 from quadruped_grasp import names
 from quadruped_grasp.approach import D_MIN_M
-from quadruped_grasp.robot_model import standing_joint_positions
+from quadruped_grasp.standing import standing_joint_positions
 
 
 @dataclass(frozen=True)

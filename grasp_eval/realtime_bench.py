@@ -47,7 +47,7 @@ from quadruped_grasp import names
 from quadruped_grasp.camera import camera_fovy_deg
 from quadruped_grasp.machine import machine_info
 from quadruped_grasp.results import write_results
-from quadruped_grasp.ros_entry import EXECUTOR_ENV, make_executor
+from quadruped_grasp.ros.entry import EXECUTOR_ENV, make_executor
 from quadruped_grasp.wire import Phase
 
 CLK_TCK = os.sysconf("SC_CLK_TCK")

@@ -47,16 +47,16 @@ from jtp_planner.kinematics import ArmKinematics
 from jtp_planner.visibility import view_angle
 from quadruped_grasp import names
 from quadruped_grasp.camera import camera_fovy_deg
-from quadruped_grasp.image_conversion import color_to_rgb
 from quadruped_grasp.joint_states import JointStateSelector
 from quadruped_grasp.leg_kinematics import rpy_from_rotation
 from quadruped_grasp.machine import machine_info, machine_line
 from quadruped_grasp.nodes import NODES_BY_NAME, SHARED_PARAMETERS
-from quadruped_grasp.qos import LATCHED, STREAM
 from quadruped_grasp.results import write_results
 from quadruped_grasp.robot_model import ARM_HOME, FALL_HEIGHT_M, FALL_TILT_RAD, RobotModel
-from quadruped_grasp.ros_entry import make_executor
-from quadruped_grasp.ros_time import stamp_seconds
+from quadruped_grasp.ros.entry import make_executor
+from quadruped_grasp.ros.image_conversion import color_to_rgb
+from quadruped_grasp.ros.qos import LATCHED, STREAM
+from quadruped_grasp.ros.stamps import stamp_seconds
 from quadruped_grasp.wire import EpisodeOutcome, Phase
 from sim_bridge.bridge_config import SimBridgeConfig
 from sim_bridge.scenarios import FAR_SCENARIOS, MAX_DISTRACTORS, SCENARIOS

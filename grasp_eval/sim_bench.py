@@ -24,7 +24,7 @@ from grasp_eval.graph import launch_graph, stop_graph
 from quadruped_grasp import names
 from quadruped_grasp.machine import machine_info, machine_line
 from quadruped_grasp.results import write_results
-from quadruped_grasp.ros_entry import make_executor
+from quadruped_grasp.ros.entry import make_executor
 
 CASES = {
     "free_camera": ("realtime", True),

@@ -44,7 +44,6 @@ from typing import Any
 
 import numpy as np
 
-from quadruped_grasp.diagnostics import RollingStats
 from quadruped_grasp.joint_states import (  # noqa: F401 (re-exported: the controllers' API)
     JointStateSelector,
     MeasuredState,
@@ -53,6 +52,7 @@ from quadruped_grasp.joint_states import (  # noqa: F401 (re-exported: the contr
 )
 from quadruped_grasp.params import build_config, param, parameter_fields
 from quadruped_grasp.robot_model import JointLimits
+from quadruped_grasp.rolling_stats import RollingStats
 
 
 class AntiWindup(StrEnum):

@@ -48,11 +48,12 @@ from joint_control.controller import (
     gains_from_flat,
 )
 from quadruped_grasp import names
-from quadruped_grasp.params import declare_config
-from quadruped_grasp.qos import LATCHED, LATEST, RELIABLE
-from quadruped_grasp.robot_model import JointLimits, RobotModel, standing_joint_positions
+from quadruped_grasp.robot_model import JointLimits, RobotModel
 from quadruped_grasp.ros.guarded_node import GuardedNode
-from quadruped_grasp.ros_time import stamp_seconds
+from quadruped_grasp.ros.params import declare_config
+from quadruped_grasp.ros.qos import LATCHED, LATEST, RELIABLE
+from quadruped_grasp.ros.stamps import stamp_seconds
+from quadruped_grasp.standing import standing_joint_positions
 from quadruped_grasp.timeline import TickClock, Timeline
 
 LOG_THROTTLE_S = 1.0

@@ -29,12 +29,12 @@ from jtp_planner.planner import JtpNodeConfig
 from jtp_planner.visuals import PlanVisuals
 from quadruped_grasp import names
 from quadruped_grasp.camera import camera_fovy_deg
-from quadruped_grasp.params import declare_config
-from quadruped_grasp.qos import LATCHED, MARKERS, RELIABLE
 from quadruped_grasp.robot_model import gripper_travel_for_opening
+from quadruped_grasp.ros.entry import spin_node
 from quadruped_grasp.ros.guarded_node import GuardedNode
-from quadruped_grasp.ros_entry import spin_node
-from quadruped_grasp.ros_time import duration_msg, stamp_seconds, time_msg
+from quadruped_grasp.ros.params import declare_config
+from quadruped_grasp.ros.qos import LATCHED, MARKERS, RELIABLE
+from quadruped_grasp.ros.stamps import duration_msg, stamp_seconds, time_msg
 from quadruped_grasp.timeline import TickClock
 from quadruped_grasp.wire import PlannerEvent, RejectionKind
 

@@ -100,7 +100,8 @@ from quadruped_grasp.leg_kinematics import (
     feet_in_base,
 )
 from quadruped_grasp.params import build_config, param
-from quadruped_grasp.robot_model import ARM_HOME, NOMINAL_TORSO_HEIGHT, standing_joint_positions
+from quadruped_grasp.robot_model import ARM_HOME, NOMINAL_TORSO_HEIGHT
+from quadruped_grasp.standing import standing_joint_positions
 from quadruped_grasp.timeline import Stamp, Timeline
 from quadruped_grasp.wire import Phase, PlannerEvent, RejectionKind
 

@@ -54,7 +54,8 @@ from quadruped_grasp.leg_kinematics import (
     support_polygon,
 )
 from quadruped_grasp.params import param
-from quadruped_grasp.robot_model import NOMINAL_TORSO_HEIGHT, standing_joint_positions
+from quadruped_grasp.robot_model import NOMINAL_TORSO_HEIGHT
+from quadruped_grasp.standing import standing_joint_positions
 
 LEG_JOINT_MARGIN = 0.05  # rad: every leg joint this far inside its limits at a planned pose
 FEASIBLE_TOL = 1e-4  # a lean's constraints may end this far below 0 (SLSQP's own tolerance)

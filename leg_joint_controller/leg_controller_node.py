@@ -25,10 +25,10 @@ from quadruped_grasp import names
 from quadruped_grasp.frames import matrix_from_quaternion_xyzw, unit_quaternion_xyzw
 from quadruped_grasp.leg_kinematics import default_leg_geometry
 from quadruped_grasp.leg_odometry import LegOdometry
-from quadruped_grasp.qos import IMU_RELIABLE, RELIABLE, STREAM
-from quadruped_grasp.robot_model import standing_com_xy
-from quadruped_grasp.ros_entry import spin_node
-from quadruped_grasp.ros_time import stamp_seconds
+from quadruped_grasp.ros.entry import spin_node
+from quadruped_grasp.ros.qos import IMU_RELIABLE, RELIABLE, STREAM
+from quadruped_grasp.ros.stamps import stamp_seconds
+from quadruped_grasp.standing import standing_com_xy
 from quadruped_grasp.timeline import StampPairs, TickClock
 
 

@@ -20,10 +20,10 @@ from manipulator_joint_controller.gripper import (
     with_gripper_effort,
 )
 from quadruped_grasp import names
-from quadruped_grasp.qos import RELIABLE
 from quadruped_grasp.robot_model import JointLimits
-from quadruped_grasp.ros_entry import spin_node
-from quadruped_grasp.ros_time import stamp_seconds
+from quadruped_grasp.ros.entry import spin_node
+from quadruped_grasp.ros.qos import RELIABLE
+from quadruped_grasp.ros.stamps import stamp_seconds
 
 
 class ArmControllerNode(JointControllerNode):

@@ -1,1 +1,1 @@
-"""quadruped_grasp: shared contract (names, frames, image conversion, robot description)."""
+"""quadruped_grasp: the shared contract (names, frames, robot description); ROS-free outside ros/."""

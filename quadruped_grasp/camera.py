@@ -1,5 +1,6 @@
-"""The wrist camera's pinhole model, written once: intrinsics (eq. 11's K) to and from CameraInfo,
-from a vertical field of view, and the FOV itself, read from the robot description.
+"""The wrist camera's pinhole model, written once: intrinsics (eq. 11's K) from CameraInfo's
+fields and from a vertical field of view, and the FOV itself, read from the robot description
+(no ROS: the CameraInfo message itself is ``quadruped_grasp.ros.camera_info``).
 
 The simulator renders with it, the dataset renderers and the detector's scenes use it, GDC reads
 it back from CameraInfo and the JTP's visibility cone converts it (``fov_of_kind``). The FOV is a
@@ -142,20 +143,6 @@ class PinholeIntrinsics:
     def fovy_deg(self) -> float:
         """The vertical FOV these intrinsics give."""
         return math.degrees(2.0 * math.atan(0.5 * self.height / self.fy))
-
-    def to_camera_info(self):
-        """sensor_msgs/CameraInfo of this undistorted pinhole camera (header left to the
-        caller)."""
-        from sensor_msgs.msg import CameraInfo
-
-        info = CameraInfo()
-        info.width, info.height = int(self.width), int(self.height)
-        info.distortion_model = "plumb_bob"
-        info.d = [0.0] * 5
-        info.k = self.k
-        info.r = [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0]
-        info.p = [self.fx, 0.0, self.cx, 0.0, 0.0, self.fy, self.cy, 0.0, 0.0, 0.0, 1.0, 0.0]
-        return info
 
     def backproject(self, u, v, z) -> np.ndarray:
         """Eq. 11: p_gz [u, v, 1]^T = K p_g  ->  p_g in the optical frame (metres)."""

@@ -6,10 +6,11 @@ Nested config dataclasses are walked, so ``PlannerConfig.timing.max_joint_speed`
 ROS parameter ``max_joint_speed``: YAML files and ``-p`` keep flat names, and a flat name must be
 unique within a node. The YAML files only override these defaults.
 
-:func:`declare_config` declares every parameter with its default, a ``ParameterDescriptor``
-(description, range, read-only), reads the values (launch overrides included) and builds the
-config. Whatever is wrong (a type, a range, a choice, the config's own ``__post_init__`` check)
-is a ``ValueError`` naming the parameter, which ``ros_entry.spin_node`` turns into a clean exit 2.
+This module has no ROS: the fields, their conversion and checks (:func:`build_config`), and
+the parameter files. ``quadruped_grasp.ros.params.declare_config`` declares them on a node.
+Whatever is wrong (a type, a range, a choice, the config's own ``__post_init__`` check) is a
+``ValueError`` naming the parameter, which ``quadruped_grasp.ros.entry.spin_node`` turns into a
+clean exit 2.
 
 Conventions for the values: a float parameter also takes an integer (``-p d_min:=1``); an enum
 field is declared as its string value; a tuple as a list; ``None`` is not a ROS value, so a field
@@ -95,33 +96,6 @@ def parameter_fields(config_cls_or_obj, prefix: tuple[str, ...] = ()) -> list[Pa
     return out
 
 
-def descriptor(field: ParamField):
-    """The rcl_interfaces ParameterDescriptor of one parameter."""
-    from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
-
-    spec = field.spec
-    text = spec.description
-    d = ParameterDescriptor(
-        name=field.name,
-        description=text,
-        read_only=False,  # the set-callback enforces spec.read_only with a reason
-        dynamic_typing=isinstance(field.ros_default, float),  # a float also takes an int
-    )
-    if spec.min is not None or spec.max is not None:
-        lo = -math.inf if spec.min is None else spec.min
-        hi = math.inf if spec.max is None else spec.max
-        if isinstance(field.ros_default, bool):
-            pass
-        elif isinstance(field.ros_default, int):
-            big = 2**62
-            d.integer_range = [
-                IntegerRange(from_value=int(max(lo, -big)), to_value=int(min(hi, big)), step=0)
-            ]
-        elif isinstance(field.ros_default, float) and math.isfinite(lo) and math.isfinite(hi):
-            d.floating_point_range = [FloatingPointRange(from_value=lo, to_value=hi, step=0.0)]
-    return d
-
-
 def convert(field: ParamField, value: Any) -> Any:
     """A ROS value back to the config field's Python type; ValueError naming what is wrong."""
     spec, default = field.spec, field.default
@@ -203,35 +177,6 @@ def _replace_paths(obj, updates: Mapping[tuple[str, ...], Any]):
     return dataclasses.replace(obj, **own) if own else obj
 
 
-def declare_config(node, config_cls_or_obj, skip: Sequence[str] = ()):
-    """Declare every parameter of the config on ``node`` and return the config built from the
-    node's values. ``skip``: ROS names the node declares itself.
-
-    A set-callback then guards them at runtime: a change is validated like a start-up value
-    (type, range, choices) and refused with the reason when it fails, when the parameter is
-    read-only, or when the node does not apply it while running (none of the config
-    parameters does: they are fixed at start-up; ``ros2 param set`` says so instead of
-    succeeding and changing nothing). Parameters outside the config (the controllers' gains)
-    are left to the node's own callbacks."""
-    from rclpy.exceptions import ParameterException
-
-    obj = config_cls_or_obj() if isinstance(config_cls_or_obj, type) else config_cls_or_obj
-    values = {}
-    fields = {}
-    for f in parameter_fields(obj):
-        if f.name in skip:
-            continue
-        try:
-            p = node.declare_parameter(f.name, f.ros_default, descriptor(f))
-        except ParameterException as exc:
-            raise ValueError(f"parameter '{f.name}': {exc}") from None
-        values[f.name] = p.value
-        fields[f.name] = f
-    config = build_config(obj, values)
-    node.add_on_set_parameters_callback(lambda params: _refuse_runtime_changes(fields, params))
-    return config
-
-
 def runtime_refusal(field: ParamField, value: Any) -> str:
     """Why a runtime change of a config parameter to ``value`` is refused (no config
     parameter changes at runtime): read-only, an invalid value, or read at start-up only."""
@@ -244,32 +189,6 @@ def runtime_refusal(field: ParamField, value: Any) -> str:
     return (
         f"'{field.name}' is read at start-up only: restart the node with "
         f"-p {field.name}:=<value> (or change its config file)"
-    )
-
-
-def _refuse_runtime_changes(fields: Mapping[str, ParamField], params):
-    from rcl_interfaces.msg import SetParametersResult
-
-    for p in params:
-        if p.name in fields:
-            return SetParametersResult(
-                successful=False, reason=runtime_refusal(fields[p.name], p.value)
-            )
-    return SetParametersResult(successful=True)
-
-
-# Parameters every rclpy node has, or that rclpy itself reads.
-ROS_OWN_PARAMETERS = frozenset({"use_sim_time", "start_type_description_service"})
-
-
-def unknown_overrides(node) -> list[str]:
-    """Parameter overrides given to ``node`` (``-p``, ``--params-file``) that it never
-    declared: a misspelled name would otherwise be ignored without a word."""
-    overrides = getattr(node, "_parameter_overrides", {}) or {}
-    return sorted(
-        name
-        for name in overrides
-        if name not in ROS_OWN_PARAMETERS and not node.has_parameter(name)
     )
 
 

@@ -260,29 +260,3 @@ def gripper_travel_for_opening(opening: float) -> float:
 
 
 GRIPPER_OPEN = 0.15  # gripper_joint travel when fully open (opening 0.30 m)
-
-
-def standing_joint_positions(hip_height: float = NOMINAL_TORSO_HEIGHT) -> dict[str, float]:
-    """All actuated joints for the robot standing at ``hip_height`` with the arm at home: each
-    foot straight below its hip (the leg IK of eq. 24-25, ``leg_kinematics``)."""
-    from quadruped_grasp.leg_kinematics import default_leg_geometry, leg_joints_for_height
-
-    geom = default_leg_geometry()
-    pose = {}
-    for leg in names.LEGS:
-        haa, hfe, kfe = leg_joints_for_height(geom, leg, hip_height)
-        pose[f"{leg}_haa"] = haa
-        pose[f"{leg}_hfe"] = hfe
-        pose[f"{leg}_kfe"] = kfe
-    pose.update(ARM_HOME)
-    pose[names.GRIPPER_JOINT] = GRIPPER_OPEN
-    return pose
-
-
-def standing_com_xy(robot: RobotModel | None = None) -> np.ndarray:
-    """The whole robot's centre of mass (x, y) in base_link, standing with the arm at home: the
-    point a statically stable gait keeps inside its support polygon (3.6 cm ahead of the base;
-    the legs' and the arm's own motion move it by millimetres to a centimetre)."""
-    robot = robot or RobotModel()
-    q = robot.q_from_joints(standing_joint_positions())
-    return np.array(pin.centerOfMass(robot.model, robot.model.createData(), q)[:2])

@@ -14,7 +14,7 @@ import time
 from collections import OrderedDict
 from collections.abc import Callable, Iterable, Mapping
 
-from quadruped_grasp.diagnostics import RollingStats
+from quadruped_grasp.rolling_stats import RollingStats
 
 _REMEMBERED_STATES = 400  # 2 s of states at 200 Hz
 

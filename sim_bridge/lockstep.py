@@ -21,7 +21,7 @@ import time
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 
-from quadruped_grasp.diagnostics import RollingStats
+from quadruped_grasp.rolling_stats import RollingStats
 
 FRAME_STAMP_TOLERANCE = 1e-6  # s: /gdc/frame_done names the frame by its stamp
 

@@ -35,14 +35,15 @@ from visualization_msgs.msg import MarkerArray
 
 from quadruped_grasp import names
 from quadruped_grasp.frames import matrix_from_quaternion_xyzw
-from quadruped_grasp.image_conversion import numpy_to_image
 from quadruped_grasp.leg_kinematics import rpy_from_rotation
-from quadruped_grasp.params import declare_config
-from quadruped_grasp.qos import CAMERA_RELIABLE, IMU_RELIABLE, LATCHED, MARKERS, RELIABLE
 from quadruped_grasp.robot_model import has_fallen
+from quadruped_grasp.ros.camera_info import camera_info_msg
+from quadruped_grasp.ros.entry import make_executor, running, spin_node
 from quadruped_grasp.ros.guarded_node import GuardedNode
-from quadruped_grasp.ros_entry import make_executor, running, spin_node
-from quadruped_grasp.ros_time import stamp_seconds, time_msg
+from quadruped_grasp.ros.image_conversion import numpy_to_image
+from quadruped_grasp.ros.params import declare_config
+from quadruped_grasp.ros.qos import CAMERA_RELIABLE, IMU_RELIABLE, LATCHED, MARKERS, RELIABLE
+from quadruped_grasp.ros.stamps import stamp_seconds, time_msg
 from sim_bridge.accounting import DriveAccounting
 from sim_bridge.bridge_config import SimBridgeConfig
 from sim_bridge.camera_process import CameraProcess, CameraSpec
@@ -339,7 +340,7 @@ class SimBridgeNode(GuardedNode):
             return  # shutting down
         self.color_pub.publish(numpy_to_image(rgb, "rgb8", frame_id=optical, stamp=stamp))
         self.depth_pub.publish(numpy_to_image(depth_mm, "16UC1", frame_id=optical, stamp=stamp))
-        info = self._intrinsics.to_camera_info()
+        info = camera_info_msg(self._intrinsics)
         info.header.stamp = stamp
         info.header.frame_id = optical
         self.color_info_pub.publish(info)

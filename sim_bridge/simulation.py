@@ -29,12 +29,8 @@ from quadruped_grasp.depth_sensor import (
     simulate_stereo_depth,
 )
 from quadruped_grasp.params import param
-from quadruped_grasp.robot_model import (
-    NOMINAL_TORSO_HEIGHT,
-    RobotModel,
-    standing_joint_positions,
-    world_mjcf_path,
-)
+from quadruped_grasp.robot_model import NOMINAL_TORSO_HEIGHT, RobotModel, world_mjcf_path
+from quadruped_grasp.standing import standing_joint_positions
 from quadruped_grasp.world_model import (
     SORTING_BOX_BODY,
     TARGET_BODY,

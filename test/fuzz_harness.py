@@ -140,7 +140,7 @@ def valid_state(t: float, joints=names.ALL_JOINTS, velocities: bool = True):
     from builtin_interfaces.msg import Time
     from sensor_msgs.msg import JointState
 
-    from quadruped_grasp.robot_model import standing_joint_positions
+    from quadruped_grasp.standing import standing_joint_positions
 
     pose = standing_joint_positions()
     msg = JointState(name=list(joints), position=[pose[j] for j in joints])

@@ -191,7 +191,7 @@ def joint_states() -> st.SearchStrategy:
     """Position-only, effort-only, any name list, values near a standing robot or anything."""
     from sensor_msgs.msg import JointState
 
-    from quadruped_grasp.robot_model import standing_joint_positions
+    from quadruped_grasp.standing import standing_joint_positions
 
     pose = standing_joint_positions()
 
@@ -220,7 +220,7 @@ def joint_trajectories() -> st.SearchStrategy:
     from builtin_interfaces.msg import Duration
     from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
-    from quadruped_grasp.robot_model import standing_joint_positions
+    from quadruped_grasp.standing import standing_joint_positions
 
     pose = standing_joint_positions()
     groups = st.sampled_from([names.ARM_JOINTS, names.LEG_JOINTS, (names.GRIPPER_JOINT,),
@@ -281,8 +281,9 @@ def camera_infos() -> st.SearchStrategy:
     from sensor_msgs.msg import CameraInfo
 
     from quadruped_grasp.camera import PinholeIntrinsics
+    from quadruped_grasp.ros.camera_info import camera_info_msg
 
-    good = list(PinholeIntrinsics.from_vertical_fov(42.5, 640, 480).to_camera_info().k)
+    good = list(camera_info_msg(PinholeIntrinsics.from_vertical_fov(42.5, 640, 480)).k)
 
     @st.composite
     def build(draw):

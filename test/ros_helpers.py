@@ -10,7 +10,7 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
-from quadruped_grasp.ros_time import stamp_seconds  # noqa: E402,F401  (re-exported for tests)
+from quadruped_grasp.ros.stamps import stamp_seconds  # noqa: E402,F401  (re-exported for tests)
 
 REPO = Path(__file__).resolve().parents[1]
 

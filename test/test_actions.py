@@ -45,8 +45,8 @@ def test_follow_joint_trajectory_goal_runs_to_success(rclpy_context):
     from sensor_msgs.msg import JointState
     from trajectory_msgs.msg import JointTrajectoryPoint
 
-    from quadruped_grasp.qos import RELIABLE
-    from quadruped_grasp.robot_model import standing_joint_positions
+    from quadruped_grasp.ros.qos import RELIABLE
+    from quadruped_grasp.standing import standing_joint_positions
 
     node = ArmControllerNode(context=rclpy_context, parameter_overrides=_overrides())
     probe = Node("action_probe", context=rclpy_context)

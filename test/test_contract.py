@@ -33,6 +33,7 @@ from quadruped_grasp.params import (
     parameter_fields,
 )
 from quadruped_grasp.robot_model import foot_radius
+from quadruped_grasp.ros.camera_info import camera_info_msg
 from quadruped_grasp.wire import EpisodeOutcome, Phase
 from quadruped_grasp.world_model import (
     sorting_box_rest_height,
@@ -56,7 +57,7 @@ def test_intrinsics_from_a_vertical_fov_round_trip_through_camera_info():
     assert k.fy == pytest.approx(240.0 / math.tan(math.radians(33.5)))
     assert (k.cx, k.cy) == (319.5, 239.5) and k.fx == k.fy
     assert k.fovy_deg == pytest.approx(67.0)
-    info = k.to_camera_info()
+    info = camera_info_msg(k)
     assert (info.width, info.height) == (640, 480) and info.distortion_model == "plumb_bob"
     assert list(info.p[:3]) == [k.fx, 0.0, k.cx]
     assert PinholeIntrinsics.from_camera_info(info) == k
@@ -72,7 +73,7 @@ def test_intrinsics_from_a_vertical_fov_round_trip_through_camera_info():
     ],
 )
 def test_camera_info_is_checked_against_the_image_size(k, fragment):
-    info = PinholeIntrinsics(*k, 640, 480).to_camera_info()
+    info = camera_info_msg(PinholeIntrinsics(*k, 640, 480))
     with pytest.raises(ValueError, match=fragment):
         PinholeIntrinsics.from_camera_info(info)
 

@@ -16,12 +16,8 @@ from grasp_eval.closed_loop import ARM_WAYPOINT_TIMES, ClosedLoop, Delays, arm_w
 from joint_control.controller import JointController, Pid, PidConfig
 from manipulator_joint_controller.gripper import gripper_travel_for_opening
 from quadruped_grasp import names
-from quadruped_grasp.robot_model import (
-    ARM_HOME,
-    GRIPPER_MIMIC_JOINT,
-    NOMINAL_TORSO_HEIGHT,
-    standing_joint_positions,
-)
+from quadruped_grasp.robot_model import ARM_HOME, GRIPPER_MIMIC_JOINT, NOMINAL_TORSO_HEIGHT
+from quadruped_grasp.standing import standing_joint_positions
 
 
 @pytest.fixture(

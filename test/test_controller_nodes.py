@@ -21,8 +21,8 @@ from leg_joint_controller.leg_controller_node import LegControllerNode
 from manipulator_joint_controller.arm_controller_node import ArmControllerNode
 from quadruped_grasp import names
 from quadruped_grasp.params import load_parameters_file
-from quadruped_grasp.qos import RELIABLE
-from quadruped_grasp.robot_model import standing_joint_positions
+from quadruped_grasp.ros.qos import RELIABLE
+from quadruped_grasp.standing import standing_joint_positions
 
 pytestmark = pytest.mark.ros
 
@@ -411,7 +411,7 @@ def test_the_imu_subscription_qos_is_chosen_and_unpaired_states_are_counted(
     from rclpy.qos import ReliabilityPolicy
     from sensor_msgs.msg import Imu
 
-    from quadruped_grasp.qos import IMU_RELIABLE
+    from quadruped_grasp.ros.qos import IMU_RELIABLE
 
     node = LegControllerNode(
         context=rclpy_context,
@@ -506,7 +506,7 @@ def test_the_drive_interface_sends_set_points_and_its_gains_latched(rclpy_contex
     """command_interface drive (the default): each state gives one drive command (position and
     velocity set-points, feed-forward effort, the state's stamp) and the drive's loop (stiffness
     = kp, damping = kd, the effort limits) is on <controller>/drive_gains, transient local."""
-    from quadruped_grasp.qos import LATCHED
+    from quadruped_grasp.ros.qos import LATCHED
 
     node = LegControllerNode(
         context=rclpy_context,

@@ -10,7 +10,7 @@ import pytest
 from leg_joint_controller.crawl import CrawlGait
 from quadruped_grasp import names
 from quadruped_grasp.leg_kinematics import default_leg_geometry, feet_in_base, support_margin
-from quadruped_grasp.robot_model import standing_joint_positions
+from quadruped_grasp.standing import standing_joint_positions
 
 DT = 0.005
 MARGIN_M = 0.03  # the stated static-stability margin

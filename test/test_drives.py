@@ -10,7 +10,8 @@ import numpy as np
 import pytest
 
 from quadruped_grasp import names
-from quadruped_grasp.robot_model import NOMINAL_TORSO_HEIGHT, standing_joint_positions
+from quadruped_grasp.robot_model import NOMINAL_TORSO_HEIGHT
+from quadruped_grasp.standing import standing_joint_positions
 from sim_bridge.drives import POSITION_MARGIN, CommandRejected
 from sim_bridge.simulation import SimConfig, Simulation
 

@@ -239,7 +239,7 @@ def test_stamps_strategy_reaches_every_verdict_of_the_timeline():
     """The generated stamps are not all on time: they cover late, ahead, and invalid."""
     from hypothesis import find
 
-    from quadruped_grasp.ros_time import stamp_seconds
+    from quadruped_grasp.ros.stamps import stamp_seconds
     from quadruped_grasp.timeline import Stamp, Timeline
 
     def verdict(stamp):

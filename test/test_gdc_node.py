@@ -21,8 +21,9 @@ from des_lgcnn_grasp.gdc_pipeline import GdcRejected
 from grasp_eval.graph import launch_graph, stop_graph
 from quadruped_grasp import names
 from quadruped_grasp.camera import PinholeIntrinsics
-from quadruped_grasp.image_conversion import numpy_to_image
-from quadruped_grasp.robot_model import standing_joint_positions
+from quadruped_grasp.ros.camera_info import camera_info_msg
+from quadruped_grasp.ros.image_conversion import numpy_to_image
+from quadruped_grasp.standing import standing_joint_positions
 
 pytestmark = pytest.mark.ros
 
@@ -117,7 +118,7 @@ def _frame(gdc, rgb, depth, info_size=(64, 48), color_encoding="rgb8", joints=Tr
     color = numpy_to_image(rgb, color_encoding, frame_id=names.CAMERA_OPTICAL_FRAME, stamp=stamp)
     enc = "32FC1" if depth.dtype == np.float32 else "16UC1"
     pubs["depth"].publish(numpy_to_image(depth, enc, stamp=stamp))
-    info = PinholeIntrinsics(50.0, 50.0, 31.5, 23.5, *info_size).to_camera_info()
+    info = camera_info_msg(PinholeIntrinsics(50.0, 50.0, 31.5, 23.5, *info_size))
     info.header.stamp = stamp
     pubs["info"].publish(info)
     pubs["color"].publish(color)

@@ -14,6 +14,7 @@ from grasp_eval.gdc_eval import evaluate
 from quadruped_grasp.camera import PinholeIntrinsics
 from quadruped_grasp.params import build_config, load_parameters_file
 from quadruped_grasp.robot_model import resolve_model_path
+from quadruped_grasp.ros.camera_info import camera_info_msg
 from sim_bridge.scenarios import make_scenario
 from sim_bridge.simulation import SimConfig, Simulation
 
@@ -159,7 +160,7 @@ def test_tracking_keeps_the_previous_grasp_spot_while_it_stays_nearly_as_good(pi
 def test_a_byteswapped_depth_image_or_absurd_intrinsics_never_give_a_pose(pipeline, frame):
     """Attack case 6: a 16UC1 depth flagged big-endian with its bytes not swapped gave a pose
     2.9 m below the arm base; CameraInfo with fx = fy = 1e-9 one ~1e10 m away."""
-    from quadruped_grasp.image_conversion import depth_to_metres, numpy_to_image
+    from quadruped_grasp.ros.image_conversion import depth_to_metres, numpy_to_image
 
     f, joints = frame
     k = PinholeIntrinsics(f.fx, f.fy, f.cx, f.cy, 640, 480)
@@ -174,7 +175,7 @@ def test_a_byteswapped_depth_image_or_absurd_intrinsics_never_give_a_pose(pipeli
         pipeline.process(f.rgb, depth_to_metres(lying), k, joints)
     assert err.value.reason == "no_depth" and "valid depth on" in str(err.value)
     # and were the box's depth plausible, the reach check is the last guard (below)
-    info = k.to_camera_info()
+    info = camera_info_msg(k)
     info.k[0] = info.k[4] = 1e-9
     with pytest.raises(ValueError, match="field of view"):
         PinholeIntrinsics.from_camera_info(info)
@@ -206,7 +207,7 @@ def test_a_far_bag_gives_a_target_point_and_the_zoomed_centre_finds_it(pipeline)
     from jtp_planner.gaze import gaze_joints
     from jtp_planner.kinematics import ArmKinematics
     from quadruped_grasp import names
-    from quadruped_grasp.robot_model import standing_joint_positions
+    from quadruped_grasp.standing import standing_joint_positions
     from sim_bridge.simulation import WorldLayout
 
     kin = ArmKinematics(pipeline.robot)

@@ -7,7 +7,7 @@ import pytest
 from builtin_interfaces.msg import Time
 from sensor_msgs.msg import Image
 
-from quadruped_grasp.image_conversion import (
+from quadruped_grasp.ros.image_conversion import (
     ImageConversionError,
     color_to_rgb,
     depth_to_metres,

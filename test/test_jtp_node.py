@@ -17,8 +17,8 @@ from trajectory_msgs.msg import JointTrajectory
 
 from jtp_planner.jtp_node import JtpNode
 from quadruped_grasp import names
-from quadruped_grasp.qos import LATCHED
-from quadruped_grasp.robot_model import standing_joint_positions
+from quadruped_grasp.ros.qos import LATCHED
+from quadruped_grasp.standing import standing_joint_positions
 
 pytestmark = pytest.mark.ros
 
@@ -171,7 +171,7 @@ def test_rviz_gets_the_planned_path_target_d_min_and_frustum_in_base_link(graph)
     from nav_msgs.msg import Path
     from visualization_msgs.msg import MarkerArray
 
-    from quadruped_grasp.qos import MARKERS
+    from quadruped_grasp.ros.qos import MARKERS
 
     jtp, probe, executor, got, pose_pub, state_pub = graph
     paths, markers = [], []

@@ -12,7 +12,8 @@ from jtp_planner.kinematics import ArmKinematics, GraspPose
 from jtp_planner.planner import JointTrajectoryPlanner, Phase, PlannerConfig, PlanningError
 from quadruped_grasp import names
 from quadruped_grasp.leg_kinematics import current_hip_height
-from quadruped_grasp.robot_model import ARM_HOME, standing_joint_positions
+from quadruped_grasp.robot_model import ARM_HOME
+from quadruped_grasp.standing import standing_joint_positions
 from quadruped_grasp.wire import PlannerEvent, RejectionKind
 
 DT = 0.02

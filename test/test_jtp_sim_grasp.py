@@ -26,7 +26,7 @@ from std_msgs.msg import String
 from grasp_eval.graph import launch_graph, stop_graph
 from grasp_eval.ground_truth import GroundTruthGrasp, pose_se3
 from quadruped_grasp import names
-from quadruped_grasp.qos import LATCHED
+from quadruped_grasp.ros.qos import LATCHED
 
 pytestmark = pytest.mark.ros
 

@@ -24,11 +24,8 @@ from quadruped_grasp.leg_kinematics import (
     leg_joints_for_height,
     legs_for_hip_height,
 )
-from quadruped_grasp.robot_model import (
-    NOMINAL_TORSO_HEIGHT,
-    RobotModel,
-    standing_joint_positions,
-)
+from quadruped_grasp.robot_model import NOMINAL_TORSO_HEIGHT, RobotModel
+from quadruped_grasp.standing import standing_joint_positions
 
 
 def leg_joints_for_hip_height(height: float, legs: LegGeometry):

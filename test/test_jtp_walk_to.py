@@ -18,7 +18,8 @@ from jtp_planner.kinematics import ArmKinematics, GraspPose
 from jtp_planner.planner import JointTrajectoryPlanner, Phase, PlannerConfig
 from jtp_planner.walk_to import WalkToConfig, should_walk, walk_command
 from quadruped_grasp import names
-from quadruped_grasp.robot_model import ARM_HOME, standing_joint_positions
+from quadruped_grasp.robot_model import ARM_HOME
+from quadruped_grasp.standing import standing_joint_positions
 from quadruped_grasp.wire import PlannerEvent
 
 ARM_BASE = np.array([0.5, 0.0, 0.1])  # arm_base_link in base_link

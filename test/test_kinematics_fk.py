@@ -20,13 +20,8 @@ from quadruped_grasp.frames import (
     CAMERA_LINK_T_OPTICAL,
     optical_from_camera_link,
 )
-from quadruped_grasp.robot_model import (
-    ARM_HOME,
-    GRIPPER_MIMIC_JOINT,
-    RobotModel,
-    standing_joint_positions,
-    world_mjcf_path,
-)
+from quadruped_grasp.robot_model import ARM_HOME, GRIPPER_MIMIC_JOINT, RobotModel, world_mjcf_path
+from quadruped_grasp.standing import standing_joint_positions
 
 N_CONFIGURATIONS = 60
 POSITION_TOL_M = 1e-3

@@ -12,7 +12,8 @@ from des_lgcnn_grasp.gdc_pipeline import GdcNodeConfig
 from grasp_eval.scenario_runner import with_shared_parameters
 from jtp_planner.planner import JtpNodeConfig
 from quadruped_grasp import names
-from quadruped_grasp.robot_model import RobotModel, standing_joint_positions
+from quadruped_grasp.robot_model import RobotModel
+from quadruped_grasp.standing import standing_joint_positions
 from sim_bridge.lockstep import LockstepBarrier, RealtimePacer
 
 

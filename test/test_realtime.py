@@ -20,9 +20,9 @@ from rclpy.node import Node
 
 from grasp_eval.graph import graph_processes, launch_graph, stop_graph
 from quadruped_grasp import names
-from quadruped_grasp.qos import RELIABLE
 from quadruped_grasp.robot_model import NOMINAL_TORSO_HEIGHT
-from quadruped_grasp.ros_entry import make_executor
+from quadruped_grasp.ros.entry import make_executor
+from quadruped_grasp.ros.qos import RELIABLE
 
 pytestmark = pytest.mark.ros
 

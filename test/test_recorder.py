@@ -10,7 +10,7 @@ from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 from grasp_eval.scenario_runner import EpisodeRecorder
 from quadruped_grasp import names
 from quadruped_grasp.camera import camera_fovy_deg
-from quadruped_grasp.robot_model import standing_joint_positions
+from quadruped_grasp.standing import standing_joint_positions
 
 pytestmark = pytest.mark.ros
 

@@ -19,7 +19,7 @@ from std_srvs.srv import SetBool
 
 from quadruped_grasp import names
 from quadruped_grasp.params import load_parameters_file
-from quadruped_grasp.qos import RELIABLE
+from quadruped_grasp.ros.qos import RELIABLE
 
 pytestmark = pytest.mark.ros
 
@@ -152,7 +152,7 @@ def test_another_clocks_stamp_is_dropped_and_resets_no_node(rclpy_context):
     controllers keep their trajectory, the odometry its estimate."""
     from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
-    from quadruped_grasp.ros_time import duration_msg
+    from quadruped_grasp.ros.stamps import duration_msg
 
     nodes = {"leg": leg_node(rclpy_context), "arm": arm_node(rclpy_context),
              "jtp": jtp_node(rclpy_context), "gdc": gdc_node(rclpy_context)}  # fmt: skip
@@ -261,8 +261,8 @@ def test_an_exception_in_a_callback_is_caught_logged_counted_as_error_and_the_no
 def _arm_or_leg_trajectory(node):
     from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
-    from quadruped_grasp.robot_model import standing_joint_positions
-    from quadruped_grasp.ros_time import duration_msg
+    from quadruped_grasp.ros.stamps import duration_msg
+    from quadruped_grasp.standing import standing_joint_positions
 
     pose = standing_joint_positions()
     joint = node.joints[0]

@@ -6,7 +6,7 @@ import pytest
 import rclpy
 from rclpy.node import Node
 
-from quadruped_grasp import ros_entry
+from quadruped_grasp.ros import entry as ros_entry
 
 pytestmark = pytest.mark.ros
 

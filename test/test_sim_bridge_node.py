@@ -16,8 +16,8 @@ from std_srvs.srv import Trigger
 from visualization_msgs.msg import MarkerArray
 
 from quadruped_grasp import names
-from quadruped_grasp.image_conversion import depth_to_metres, image_to_numpy
-from quadruped_grasp.qos import LATCHED, MARKERS
+from quadruped_grasp.ros.image_conversion import depth_to_metres, image_to_numpy
+from quadruped_grasp.ros.qos import LATCHED, MARKERS
 from sim_bridge.urdf_export import DEFAULT_URDF
 
 pytestmark = pytest.mark.ros
@@ -198,7 +198,7 @@ def test_lockstep_perception_waits_for_each_frame_to_be_processed(probe, child_e
     perception_timeout (then counted on /diagnostics and not waited for until it answers)."""
     from std_msgs.msg import Header
 
-    from quadruped_grasp.qos import CAMERA_RELIABLE, RELIABLE
+    from quadruped_grasp.ros.qos import CAMERA_RELIABLE, RELIABLE
 
     node, executor = probe
     frames: list[Image] = []

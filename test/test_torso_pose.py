@@ -20,7 +20,8 @@ from quadruped_grasp.leg_kinematics import (
     static_margin,
     support_margin,
 )
-from quadruped_grasp.robot_model import RobotModel, standing_joint_positions
+from quadruped_grasp.robot_model import RobotModel
+from quadruped_grasp.standing import standing_joint_positions
 
 
 @pytest.fixture(scope="module")

@@ -17,7 +17,7 @@ from grasp_eval.closed_loop import Delays, WalkLoop
 from leg_joint_controller.walking import WalkConfig, Walker, drive
 from quadruped_grasp import names
 from quadruped_grasp.leg_kinematics import default_leg_geometry, feet_in_base, legs_for_feet
-from quadruped_grasp.robot_model import standing_com_xy, standing_joint_positions
+from quadruped_grasp.standing import standing_com_xy, standing_joint_positions
 
 HEIGHT_BOUNDS = (0.55, 0.68)  # m, the torso (nominal 0.62)
 TILT_BOUND = math.radians(10.0)

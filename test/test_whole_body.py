@@ -25,7 +25,8 @@ from jtp_planner.whole_body import WholeBody, WholeBodyConfig, WholeBodyError, f
 from quadruped_grasp import names
 from quadruped_grasp.grasp_pose import GraspPose
 from quadruped_grasp.leg_kinematics import LegIKError, default_leg_geometry, feet_in_base
-from quadruped_grasp.robot_model import ARM_HOME, NOMINAL_TORSO_HEIGHT, standing_joint_positions
+from quadruped_grasp.robot_model import ARM_HOME, NOMINAL_TORSO_HEIGHT
+from quadruped_grasp.standing import standing_joint_positions
 from quadruped_grasp.wire import Phase, PlannerEvent
 from sim_bridge.scenarios import BAG_HALF_HEIGHT, REACH_RANGE_M, SQUAT_REACH_M
 

@@ -23,9 +23,9 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rclpy.node import Node
 
 from quadruped_grasp import names
-from quadruped_grasp.diagnostics import diagnostic_array
 from quadruped_grasp.faults import CallbackFaults
-from quadruped_grasp.qos import RELIABLE
+from quadruped_grasp.ros.diagnostics import diagnostic_array
+from quadruped_grasp.ros.qos import RELIABLE
 
 FAULT_LOG_THROTTLE_S = 5.0
 

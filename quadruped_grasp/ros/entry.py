@@ -21,7 +21,7 @@ from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
-from quadruped_grasp.params import unknown_overrides
+from quadruped_grasp.ros.params import unknown_overrides
 from quadruped_grasp.signals import unblock_stop_signals
 
 EXECUTOR_ENV = "QUADRUPED_GRASP_EXECUTOR"

@@ -1,34 +1,11 @@
-"""/diagnostics messages: one status per node with its counters as key/value pairs, and the rolling
-latency windows the nodes summarise in them."""
+"""The rolling latency windows every node summarises on /diagnostics (no ROS): the last samples
+of a figure and their percentiles."""
 
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
 
 import numpy as np
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-
-
-def diagnostic_array(
-    name: str,
-    message: str,
-    values: Mapping[str, object],
-    stamp,
-    level: bytes = DiagnosticStatus.OK,
-    hardware_id: str = "",
-) -> DiagnosticArray:
-    """A DiagnosticArray holding one DiagnosticStatus; values are stringified."""
-    status = DiagnosticStatus(
-        level=level,
-        name=name,
-        hardware_id=hardware_id,
-        message=message,
-        values=[KeyValue(key=str(k), value=str(v)) for k, v in values.items()],
-    )
-    msg = DiagnosticArray(status=[status])
-    msg.header.stamp = stamp
-    return msg
 
 
 class RollingStats:

@@ -1,0 +1,98 @@
+"""ROS parameters on a node from its config dataclass (``quadruped_grasp.params``: the fields).
+
+:func:`declare_config` declares every parameter with its default and a ``ParameterDescriptor``
+(description, range, read-only), reads the values (launch overrides included) and builds the
+config; a set-callback refuses runtime changes with the reason. :func:`unknown_overrides` finds
+the ``-p`` names a node never declared.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+
+from rcl_interfaces.msg import (
+    FloatingPointRange,
+    IntegerRange,
+    ParameterDescriptor,
+    SetParametersResult,
+)
+from rclpy.exceptions import ParameterException
+
+from quadruped_grasp.params import ParamField, build_config, parameter_fields, runtime_refusal
+
+
+def descriptor(field: ParamField):
+    """The rcl_interfaces ParameterDescriptor of one parameter."""
+    spec = field.spec
+    text = spec.description
+    d = ParameterDescriptor(
+        name=field.name,
+        description=text,
+        read_only=False,  # the set-callback enforces spec.read_only with a reason
+        dynamic_typing=isinstance(field.ros_default, float),  # a float also takes an int
+    )
+    if spec.min is not None or spec.max is not None:
+        lo = -math.inf if spec.min is None else spec.min
+        hi = math.inf if spec.max is None else spec.max
+        if isinstance(field.ros_default, bool):
+            pass
+        elif isinstance(field.ros_default, int):
+            big = 2**62
+            d.integer_range = [
+                IntegerRange(from_value=int(max(lo, -big)), to_value=int(min(hi, big)), step=0)
+            ]
+        elif isinstance(field.ros_default, float) and math.isfinite(lo) and math.isfinite(hi):
+            d.floating_point_range = [FloatingPointRange(from_value=lo, to_value=hi, step=0.0)]
+    return d
+
+
+def declare_config(node, config_cls_or_obj, skip: Sequence[str] = ()):
+    """Declare every parameter of the config on ``node`` and return the config built from the
+    node's values. ``skip``: ROS names the node declares itself.
+
+    A set-callback then guards them at runtime: a change is validated like a start-up value
+    (type, range, choices) and refused with the reason when it fails, when the parameter is
+    read-only, or when the node does not apply it while running (none of the config
+    parameters does: they are fixed at start-up; ``ros2 param set`` says so instead of
+    succeeding and changing nothing). Parameters outside the config (the controllers' gains)
+    are left to the node's own callbacks."""
+    obj = config_cls_or_obj() if isinstance(config_cls_or_obj, type) else config_cls_or_obj
+    values = {}
+    fields = {}
+    for f in parameter_fields(obj):
+        if f.name in skip:
+            continue
+        try:
+            p = node.declare_parameter(f.name, f.ros_default, descriptor(f))
+        except ParameterException as exc:
+            raise ValueError(f"parameter '{f.name}': {exc}") from None
+        values[f.name] = p.value
+        fields[f.name] = f
+    config = build_config(obj, values)
+    node.add_on_set_parameters_callback(lambda params: _refuse_runtime_changes(fields, params))
+    return config
+
+
+def _refuse_runtime_changes(fields: Mapping[str, ParamField], params):
+    for p in params:
+        if p.name in fields:
+            return SetParametersResult(
+                successful=False, reason=runtime_refusal(fields[p.name], p.value)
+            )
+    return SetParametersResult(successful=True)
+
+
+# Parameters every rclpy node has, or that rclpy itself reads.
+ROS_OWN_PARAMETERS = frozenset({"use_sim_time", "start_type_description_service"})
+
+
+def unknown_overrides(node) -> list[str]:
+    """Parameter overrides given to ``node`` (``-p``, ``--params-file``) that it never
+    declared: a misspelled name would otherwise be ignored without a word."""
+    overrides = getattr(node, "_parameter_overrides", {}) or {}
+    return sorted(
+        name
+        for name in overrides
+        if name not in ROS_OWN_PARAMETERS and not node.has_parameter(name)
+    )
