@@ -110,3 +110,129 @@ def test_nothing_imports_the_harness_or_the_launcher_from_below():
 )
 def test_the_check_catches_planted_imports(package, source, expected):
     assert len(violations(package, source, f"{package}.planted")) == expected
+
+
+# --- import circles between modules -------------------------------------------------------------
+
+# A circle left to the perception package's own split (issue 30): synthetic_hard imports
+# synthetic lazily, and synthetic imports synthetic_hard.
+KNOWN_CIRCLES = (
+    frozenset({"des_lgcnn_grasp.datasets.synthetic", "des_lgcnn_grasp.datasets.synthetic_hard"}),
+)
+
+
+def project_modules(root: Path = REPO) -> dict[str, tuple[Path, bool]]:
+    """Dotted name -> (file, is a package's __init__) of every module of the packages."""
+    out = {}
+    for package in PACKAGES:
+        for path in sorted((root / package).rglob("*.py")):
+            parts = path.relative_to(root).with_suffix("").parts
+            is_package = parts[-1] == "__init__"
+            out[".".join(parts[:-1] if is_package else parts)] = (path, is_package)
+    return out
+
+
+def imported_modules(source: str, module: str, is_package: bool, known) -> set[str]:
+    """The modules of ``known`` that ``source`` (module ``module``) imports, at any depth:
+    ``from pkg import sub`` is the module ``pkg.sub`` when there is one, else ``pkg``."""
+
+    def deepest(name: str) -> str | None:
+        while name and name not in known:
+            name = name.rpartition(".")[0]
+        return name or None
+
+    out = set()
+    for node in ast.walk(ast.parse(source)):
+        if isinstance(node, ast.Import):
+            names = [a.name for a in node.names]
+        elif isinstance(node, ast.ImportFrom):
+            base = node.module or ""
+            if node.level:
+                parts = module.split(".") if is_package else module.split(".")[:-1]
+                parts = parts[: len(parts) - (node.level - 1)]
+                base = ".".join([*parts, base] if base else parts)
+            names = [
+                f"{base}.{a.name}" if f"{base}.{a.name}" in known else base for a in node.names
+            ]
+        else:
+            continue
+        out |= {m for m in map(deepest, names) if m is not None and m != module}
+    return out
+
+
+def import_graph(root: Path = REPO) -> dict[str, set[str]]:
+    modules = project_modules(root)
+    return {
+        name: imported_modules(path.read_text(encoding="utf-8"), name, is_package, modules)
+        for name, (path, is_package) in modules.items()
+    }
+
+
+def import_circles(graph: dict[str, set[str]]) -> list[frozenset[str]]:
+    """The strongly connected components of more than one module (Tarjan's algorithm)."""
+    index: dict[str, int] = {}
+    low: dict[str, int] = {}
+    stack: list[str] = []
+    on_stack: set[str] = set()
+    circles = []
+
+    def visit(v: str) -> None:
+        index[v] = low[v] = len(index)
+        stack.append(v)
+        on_stack.add(v)
+        for w in sorted(graph.get(v, ())):
+            if w not in index:
+                visit(w)
+                low[v] = min(low[v], low[w])
+            elif w in on_stack:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            component = set()
+            while True:
+                w = stack.pop()
+                on_stack.discard(w)
+                component.add(w)
+                if w == v:
+                    break
+            if len(component) > 1:
+                circles.append(frozenset(component))
+
+    for v in sorted(graph):
+        if v not in index:
+            visit(v)
+    return circles
+
+
+def test_no_import_circle_between_modules():
+    circles = [c for c in import_circles(import_graph()) if c not in KNOWN_CIRCLES]
+    assert not circles, "modules importing each other (put the shared piece below both):\n" + (
+        "\n".join(" <-> ".join(sorted(c)) for c in circles)
+    )
+
+
+def test_each_known_circle_is_still_there():
+    """An entry of KNOWN_CIRCLES goes once its circle is broken."""
+    circles = import_circles(import_graph())
+    assert [c for c in KNOWN_CIRCLES if c not in circles] == []
+
+
+@pytest.mark.parametrize(
+    ("sources", "expected"),
+    [
+        # two modules, one importing the other lazily inside a function
+        ({"p.a": "import p.b\n", "p.b": "def f():\n    from p import a\n"}, [{"p.a", "p.b"}]),
+        # three in a ring, relative imports
+        (
+            {"p.a": "from . import b\n", "p.b": "from .c import X\n", "p.c": "from .a import Y\n"},
+            [{"p.a", "p.b", "p.c"}],
+        ),
+        # through a package's __init__ (from p import name: the package itself)
+        ({"p": "from p.a import X\n", "p.a": "from p import Y\n"}, [{"p", "p.a"}]),
+        # one way only: no circle
+        ({"p.a": "import p.b\nimport numpy\n", "p.b": "from p.c import X\n", "p.c": ""}, []),
+    ],
+)
+def test_the_circle_check_catches_planted_circles(sources, expected):
+    known = set(sources)
+    graph = {name: imported_modules(src, name, name == "p", known) for name, src in sources.items()}
+    assert sorted(map(sorted, import_circles(graph))) == sorted(map(sorted, expected))
