@@ -32,6 +32,7 @@ from multiprocessing.connection import Connection
 
 import numpy as np
 
+from sim_bridge import select_pyopengl_platform
 from sim_bridge.rgbd_camera import RenderJob
 
 READY_TIMEOUT_S = 60.0
@@ -113,6 +114,7 @@ class CameraProcess:
     def _start(self) -> None:
         """A fresh interpreter (no forked GL or DDS state) running this module, on one end of
         a socket pair."""
+        select_pyopengl_platform()  # the child renders, in this environment
         mine, theirs = socket.socketpair()
         self._proc = subprocess.Popen(
             [sys.executable, "-m", "sim_bridge.camera_process", "--fd", str(theirs.fileno()),

@@ -37,6 +37,7 @@ from quadruped_grasp.world_model import (
     distractor_geometry,
     sorting_box_rest_height,
 )
+from sim_bridge import select_pyopengl_platform
 from sim_bridge.drives import (  # noqa: F401 (COMMAND_GROUPS, CommandRejected: the bridge's API)
     COMMAND_GROUPS,
     CommandRejected,
@@ -430,6 +431,7 @@ class Simulation:
 
     def make_camera(self) -> RgbdCamera:
         """A renderer of the wrist camera (create and use it in one thread)."""
+        select_pyopengl_platform()
         c = self.config
         return RgbdCamera(
             self.model, self._camera_id, c.camera_width, c.camera_height,
