@@ -36,13 +36,13 @@ from des_lgcnn_grasp.runtime.inference import GraspPredictor
 from des_lgcnn_grasp.runtime.pipeline import GdcPipeline, GdcResult
 from quadruped_grasp import names
 from quadruped_grasp.camera import PinholeIntrinsics
-from quadruped_grasp.image_conversion import color_to_rgb, depth_to_metres, numpy_to_image
-from quadruped_grasp.params import declare_config
-from quadruped_grasp.qos import CAMERA_NEWEST, CAMERA_NEWEST_BEST_EFFORT, LATCHED, RELIABLE
 from quadruped_grasp.robot_model import RobotModel, resolve_model_path
+from quadruped_grasp.ros.entry import spin_node
 from quadruped_grasp.ros.guarded_node import GuardedNode
-from quadruped_grasp.ros_entry import spin_node
-from quadruped_grasp.ros_time import stamp_seconds
+from quadruped_grasp.ros.image_conversion import color_to_rgb, depth_to_metres, numpy_to_image
+from quadruped_grasp.ros.params import declare_config
+from quadruped_grasp.ros.qos import CAMERA_NEWEST, CAMERA_NEWEST_BEST_EFFORT, LATCHED, RELIABLE
+from quadruped_grasp.ros.stamps import stamp_seconds
 from quadruped_grasp.wire import FrameRejection
 
 

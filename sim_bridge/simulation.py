@@ -29,18 +29,15 @@ from quadruped_grasp.depth_sensor import (
     simulate_stereo_depth,
 )
 from quadruped_grasp.params import param
-from quadruped_grasp.robot_model import (
-    NOMINAL_TORSO_HEIGHT,
-    RobotModel,
-    standing_joint_positions,
-    world_mjcf_path,
-)
+from quadruped_grasp.robot_model import NOMINAL_TORSO_HEIGHT, RobotModel, world_mjcf_path
+from quadruped_grasp.standing import standing_joint_positions
 from quadruped_grasp.world_model import (
     SORTING_BOX_BODY,
     TARGET_BODY,
     distractor_geometry,
     sorting_box_rest_height,
 )
+from sim_bridge import select_pyopengl_platform
 from sim_bridge.drives import (  # noqa: F401 (COMMAND_GROUPS, CommandRejected: the bridge's API)
     COMMAND_GROUPS,
     CommandRejected,
@@ -434,6 +431,7 @@ class Simulation:
 
     def make_camera(self) -> RgbdCamera:
         """A renderer of the wrist camera (create and use it in one thread)."""
+        select_pyopengl_platform()
         c = self.config
         return RgbdCamera(
             self.model, self._camera_id, c.camera_width, c.camera_height,

@@ -22,8 +22,9 @@ from des_lgcnn_grasp.runtime.frame_sync import Stream
 from des_lgcnn_grasp.runtime.inference import GraspPredictor
 from des_lgcnn_grasp.runtime.pipeline import GdcPipeline
 from quadruped_grasp.camera import PinholeIntrinsics
-from quadruped_grasp.image_conversion import ImageConversionError
-from quadruped_grasp.robot_model import RobotModel, resolve_model_path, standing_joint_positions
+from quadruped_grasp.robot_model import RobotModel, resolve_model_path
+from quadruped_grasp.ros.image_conversion import ImageConversionError
+from quadruped_grasp.standing import standing_joint_positions
 from quadruped_grasp.wire import Phase
 from sim_bridge.scenarios import make_scenario
 from sim_bridge.simulation import SimConfig, Simulation

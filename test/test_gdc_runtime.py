@@ -95,7 +95,7 @@ def test_the_runtime_and_the_node_build_gdc_from_the_shipped_models_with_learnin
         "from des_lgcnn_grasp.runtime.pipeline import GdcPipeline\n"
         "from quadruped_grasp.camera import PinholeIntrinsics\n"
         "from quadruped_grasp.robot_model import resolve_model_path as r\n"
-        "from quadruped_grasp.robot_model import standing_joint_positions\n"
+        "from quadruped_grasp.standing import standing_joint_positions\n"
         "c = GdcNodeConfig()\n"
         "p = GraspPredictor(r(c.grasp_model), threads=1)\n"
         "assert p.backend == 'onnx', p.backend\n"

@@ -28,9 +28,9 @@ from des_lgcnn_grasp.runtime.frame_sync import FrameMatcher, MatchedFrame, Strea
 from des_lgcnn_grasp.runtime.pipeline import GdcPipeline, GdcRejected, GdcResult
 from quadruped_grasp import names
 from quadruped_grasp.camera import PinholeIntrinsics
-from quadruped_grasp.image_conversion import ImageConversionError
 from quadruped_grasp.joint_history import JointHistory
 from quadruped_grasp.joint_states import JointStateSelector
+from quadruped_grasp.ros.image_conversion import ImageConversionError
 from quadruped_grasp.timeline import Stamp
 from quadruped_grasp.wire import FrameRejection, Phase
 
