@@ -14,7 +14,12 @@ is a ``ValueError`` naming the parameter, which ``ros_entry.spin_node`` turns in
 Conventions for the values: a float parameter also takes an integer (``-p d_min:=1``); an enum
 field is declared as its string value; a tuple as a list; ``None`` is not a ROS value, so a field
 whose default is None names the ROS value that stands for it (``none_value``, e.g. 0.0 = "the
-robot description's camera FOV").
+robot description's camera FOV"); ``min_open`` leaves ``min`` itself out of the range.
+
+A family of parameters that the config cannot give defaults for (the controllers' gains,
+``gains.<group>.<p|i|d|i_clamp>``) is one field with :func:`param_map` metadata: its keys and
+leaves name the parameters, which are declared without a default (the config files give them)
+and which the node changes at runtime through its own callbacks.
 """
 
 from __future__ import annotations
@@ -22,7 +27,7 @@ from __future__ import annotations
 import dataclasses
 import enum
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -30,6 +35,7 @@ from typing import Any
 import yaml
 
 PARAM_KEY = "ros_param"
+MAP_KEY = "ros_param_map"
 
 
 @dataclass(frozen=True)
@@ -40,6 +46,7 @@ class ParamSpec:
     name: str | None = None  # the ROS name, when it differs from the field's
     min: float | None = None
     max: float | None = None
+    min_open: bool = False  # min itself is outside the range
     choices: tuple[str, ...] | None = None
     read_only: bool = False  # fixed at start-up (a set-callback rejects runtime changes)
     none_value: Any = None  # the ROS value that means None
@@ -48,6 +55,55 @@ class ParamSpec:
 def param(description: str, **kwargs) -> dict:
     """``dataclasses.field(metadata=param(...))``: make the field a ROS parameter."""
     return {PARAM_KEY: ParamSpec(description, **kwargs)}
+
+
+@dataclass(frozen=True)
+class MapSpec:
+    """What the ``param_map`` metadata of a config field says: one ROS parameter
+    ``<field>.<key>.<leaf>`` per key and leaf, and how the field's value is built from their
+    values (``build(values by ROS name, keys)``; a missing one is None)."""
+
+    description: str
+    keys: tuple[str, ...]
+    leaves: tuple[str, ...]
+    build: Callable[[Mapping[str, Any], Sequence[str]], Any]
+
+
+def param_map(description: str, **kwargs) -> dict:
+    """``dataclasses.field(metadata=param_map(...))``: make the field a family of ROS
+    parameters without defaults (:class:`MapSpec`)."""
+    return {MAP_KEY: MapSpec(description, **kwargs)}
+
+
+@dataclass(frozen=True)
+class ParamMap:
+    """One :func:`param_map` field of a (nested) config dataclass."""
+
+    name: str  # the ROS names' first part: the field's name
+    path: tuple[str, ...]  # attribute path from the top config
+    spec: MapSpec
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        return tuple(f"{self.name}.{k}.{leaf}" for k in self.spec.keys for leaf in self.spec.leaves)
+
+    def build(self, values: Mapping[str, Any]) -> Any:
+        """The field's value from ROS values by name (others ignored); ValueError when one is
+        missing or wrong."""
+        return self.spec.build({n: values.get(n) for n in self.names}, self.spec.keys)
+
+
+def parameter_maps(config_cls_or_obj, prefix: tuple[str, ...] = ()) -> list[ParamMap]:
+    """Every :func:`param_map` field of a config dataclass (nested dataclasses walked)."""
+    obj = config_cls_or_obj() if isinstance(config_cls_or_obj, type) else config_cls_or_obj
+    out: list[ParamMap] = []
+    for f in dataclasses.fields(obj):
+        value = getattr(obj, f.name)
+        if MAP_KEY in f.metadata:
+            out.append(ParamMap(f.name, (*prefix, f.name), f.metadata[MAP_KEY]))
+        elif dataclasses.is_dataclass(value) and not isinstance(value, type):
+            out.extend(parameter_maps(value, (*prefix, f.name)))
+    return out
 
 
 @dataclass(frozen=True)
@@ -167,25 +223,31 @@ def convert(field: ParamField, value: Any) -> Any:
     if isinstance(out, int | float) and not isinstance(out, bool):
         if not math.isfinite(out):
             raise ValueError(f"parameter '{name}' must be finite, got {out}")
-        if spec.min is not None and out < spec.min:
-            raise ValueError(f"parameter '{name}' must be >= {spec.min}, got {out}")
+        if spec.min is not None and (out <= spec.min if spec.min_open else out < spec.min):
+            above = ">" if spec.min_open else ">="
+            raise ValueError(f"parameter '{name}' must be {above} {spec.min}, got {out}")
         if spec.max is not None and out > spec.max:
             raise ValueError(f"parameter '{name}' must be <= {spec.max}, got {out}")
     return out
 
 
 def build_config(config_cls_or_obj, values: Mapping[str, Any]):
-    """The config with the given ROS values (by ROS name; missing: defaults); ValueError when a
-    value or the config's own checks fail."""
+    """The config with the given ROS values (by ROS name; missing: defaults, a
+    :func:`param_map` field built from its parameters); ValueError when a value or the
+    config's own checks fail."""
     obj = config_cls_or_obj() if isinstance(config_cls_or_obj, type) else config_cls_or_obj
     fields = parameter_fields(obj)
-    unknown = sorted(set(values) - {f.name for f in fields})
+    maps = parameter_maps(obj)
+    known = {f.name for f in fields}.union(*(m.names for m in maps))
+    unknown = sorted(set(values) - known)
     if unknown:
         raise ValueError(f"unknown parameters {unknown}")
     updates: dict[tuple[str, ...], Any] = {}
     for f in fields:
         if f.name in values:
             updates[f.path] = convert(f, values[f.name])
+    for m in maps:
+        updates[m.path] = m.build(values)
     try:
         return _replace_paths(obj, updates)
     except (TypeError, ValueError) as exc:
@@ -211,8 +273,9 @@ def declare_config(node, config_cls_or_obj, skip: Sequence[str] = ()):
     (type, range, choices) and refused with the reason when it fails, when the parameter is
     read-only, or when the node does not apply it while running (none of the config
     parameters does: they are fixed at start-up; ``ros2 param set`` says so instead of
-    succeeding and changing nothing). Parameters outside the config (the controllers' gains)
-    are left to the node's own callbacks."""
+    succeeding and changing nothing). A :func:`param_map` field's parameters (the
+    controllers' gains) are declared without a default and left to the node's own callbacks."""
+    from rcl_interfaces.msg import ParameterDescriptor
     from rclpy.exceptions import ParameterException
 
     obj = config_cls_or_obj() if isinstance(config_cls_or_obj, type) else config_cls_or_obj
@@ -227,6 +290,12 @@ def declare_config(node, config_cls_or_obj, skip: Sequence[str] = ()):
             raise ValueError(f"parameter '{f.name}': {exc}") from None
         values[f.name] = p.value
         fields[f.name] = f
+    for m in parameter_maps(obj):
+        for name in m.names:
+            any_value = ParameterDescriptor(
+                name=name, description=m.spec.description, dynamic_typing=True
+            )
+            values[name] = node.declare_parameter(name, None, any_value).value
     config = build_config(obj, values)
     node.add_on_set_parameters_callback(lambda params: _refuse_runtime_changes(fields, params))
     return config
