@@ -20,21 +20,19 @@ from pathlib import Path
 
 import numpy as np
 
-from joint_control.controller import (
-    ControllerParams,
-    JointController,
-    joint_type_group,
-    own_group,
-    select_joint_state,
-)
+from joint_control.controller import JointController
+from joint_control.params import joint_type_group, own_group
 from leg_joint_controller.feedforward import StanceFeedForward
+from leg_joint_controller.params import LegControllerParams
 from leg_joint_controller.walking import WalkConfig, Walker, drive
 from manipulator_joint_controller.feedforward import ArmGravityFeedForward
-from manipulator_joint_controller.gripper import DEFAULT_GRIPPER_MAX_EFFORT, with_gripper_effort
+from manipulator_joint_controller.gripper import with_gripper_effort
+from manipulator_joint_controller.params import ArmControllerParams
 from quadruped_grasp import names
+from quadruped_grasp.joint_states import select_joint_state
 from quadruped_grasp.leg_kinematics import default_leg_geometry, rpy_from_rotation
 from quadruped_grasp.leg_odometry import LegOdometry
-from quadruped_grasp.params import load_parameters_file
+from quadruped_grasp.params import build_config, load_parameters_file
 from quadruped_grasp.robot_model import RobotModel, standing_com_xy
 from sim_bridge.scenarios import make_scenario
 from sim_bridge.simulation import Simulation
@@ -45,13 +43,11 @@ SUBSTEPS = 5
 CONTROL_DT = PHYSICS_DT * SUBSTEPS
 
 
-def make_controller(node: str, joints, group_of, feedforward, robot: RobotModel):
-    flat = load_parameters_file(REPO / "config" / f"{node}.yaml", node)
-    params = ControllerParams.from_flat(flat, sorted({group_of(j) for j in joints}))
+def make_controller(node: str, joints, group_of, feedforward, params_cls, robot: RobotModel):
+    params = build_config(params_cls, load_parameters_file(REPO / "config" / f"{node}.yaml", node))
     limits = robot.limits(joints)
     if names.GRIPPER_JOINT in joints:
-        grip = flat.get("gripper_max_effort", DEFAULT_GRIPPER_MAX_EFFORT)  # as the node reads it
-        limits = with_gripper_effort(limits, float(grip))
+        limits = with_gripper_effort(limits, params.gripper_max_effort)  # as the node does
     ff = feedforward(robot) if params.gravity_feedforward else None
     pid = params.pid_config(joints, group_of, limits.effort)
     return JointController(joints, limits, pid, ff, params.delay)
@@ -94,17 +90,29 @@ class ClosedLoop:
         self.model, self.data = self.sim.model, self.sim.data
         assert self.model.opt.timestep == PHYSICS_DT
         self.robot = RobotModel()
-        self.leg = make_controller(names.LEG_CONTROLLER_NODE, names.LEG_JOINTS,
-                                   joint_type_group, StanceFeedForward, self.robot)  # fmt: skip
-        self.arm = make_controller(names.ARM_CONTROLLER_NODE, names.ARM_CONTROLLER_JOINTS,
-                                   own_group, ArmGravityFeedForward, self.robot)  # fmt: skip
+        self.leg = make_controller(
+            names.LEG_CONTROLLER_NODE,
+            names.LEG_JOINTS,
+            joint_type_group,
+            StanceFeedForward,
+            LegControllerParams,
+            self.robot,
+        )
+        self.arm = make_controller(
+            names.ARM_CONTROLLER_NODE,
+            names.ARM_CONTROLLER_JOINTS,
+            own_group,
+            ArmGravityFeedForward,
+            ArmControllerParams,
+            self.robot,
+        )
         self.controllers = [self.leg, self.arm]
         for controller in self.controllers:
             controller.feedforward_enabled = gravity_feedforward
         self.interface = interface
         if interface == "drive":
             for group, controller in zip(GROUPS, self.controllers, strict=True):
-                self.sim.set_drive_gains(group, *controller.drive_gains())
+                self.sim.set_drive_gains(group, *controller.pid.drive_gains())
         # Commands computed but not yet applied: (time they arrive, group, stamp, command).
         self._in_flight: list[tuple[float, str, float, object]] = []
         self.latency_periods = latency_periods

@@ -11,7 +11,7 @@ import sys
 from pathlib import Path
 
 from quadruped_grasp import names
-from quadruped_grasp.params import ParamField, parameter_fields
+from quadruped_grasp.params import ParamField, ParamMap, parameter_fields, parameter_maps
 
 DOC = Path(__file__).resolve().parents[1] / "docs" / "parameters.md"
 
@@ -19,31 +19,18 @@ DOC = Path(__file__).resolve().parents[1] / "docs" / "parameters.md"
 def node_configs() -> list[tuple[str, type, str]]:
     """(node, config class, where it is defined) in start order."""
     from des_lgcnn_grasp.gdc_pipeline import GdcNodeConfig
-    from joint_control.controller import ControllerParams
     from jtp_planner.planner import JtpNodeConfig
+    from leg_joint_controller.params import LegControllerParams
+    from manipulator_joint_controller.params import ArmControllerParams
     from sim_bridge.bridge_config import SimBridgeConfig
 
     return [
         (names.SIM_BRIDGE_NODE, SimBridgeConfig, "sim_bridge/bridge_config.py"),
-        (names.LEG_CONTROLLER_NODE, ControllerParams, "joint_control/controller.py"),
-        (names.ARM_CONTROLLER_NODE, ControllerParams, "joint_control/controller.py"),
+        (names.LEG_CONTROLLER_NODE, LegControllerParams, "leg_joint_controller/params.py"),
+        (names.ARM_CONTROLLER_NODE, ArmControllerParams, "manipulator_joint_controller/params.py"),
         (names.GDC_NODE, GdcNodeConfig, "des_lgcnn_grasp/gdc_pipeline.py"),
         (names.JTP_NODE, JtpNodeConfig, "jtp_planner/planner.py"),
     ]
-
-
-EXTRA = {
-    names.LEG_CONTROLLER_NODE: [
-        ("gains.<haa|hfe|kfe>.<p|i|d|i_clamp>", "(config file)", "", "PID gains per joint group; no default"),
-        ("odom_rate_hz", "50.0", ">= 0, read-only", "Hz (joint-state stamps) of the leg odometry on odom; 0 = off"),
-        ("cmd_vel_timeout", "0.5", "(0, 10], read-only", "s (joint-state time) a cmd_vel stays in force; then the gait stops"),
-        ("imu_reliability", "`best_effort`", "`best_effort` \\| `reliable`, read-only", "/imu/data subscription QoS: best_effort (a robot's IMU driver) or reliable (the simulator in lockstep: no sample lost)"),
-    ],
-    names.ARM_CONTROLLER_NODE: [
-        ("gains.<joint>.<p|i|d|i_clamp>", "(config file)", "", "PID gains per arm joint and gripper_joint; no default"),
-        ("gripper_max_effort", "200.0", "(0, 400]", "N per finger: the grip force"),
-    ],
-}  # fmt: skip
 
 
 def _default(f: ParamField) -> str:
@@ -67,7 +54,12 @@ def _range(f: ParamField) -> str:
         return ""
     lo = "" if s.min is None else f"{s.min:g}"
     hi = "" if s.max is None else f"{s.max:g}"
-    return f"[{lo}, {hi}]"
+    return f"{'(' if s.min_open else '['}{lo}, {hi}]"
+
+
+def _map_name(m: ParamMap) -> str:
+    """``gains.<haa|hfe|kfe>.<p|i|d|i_clamp>``: every key and leaf."""
+    return f"{m.name}.<{'|'.join(m.spec.keys)}>.<{'|'.join(m.spec.leaves)}>"
 
 
 def render() -> str:
@@ -89,8 +81,9 @@ def render() -> str:
             lines.append(
                 f"| `{f.name}` | {_default(f)} | {_range(f)} | {ro} | {_cell(f.spec.description)} |"
             )
-        for name, default, rng, text in EXTRA.get(node, []):
-            lines.append(f"| `{_cell(name)}` | {default} | {rng} | | {text} |")
+        for m in parameter_maps(cls):
+            text = _cell(m.spec.description)
+            lines.append(f"| `{_cell(_map_name(m))}` | (config file) |  |  | {text} |")
         lines.append("")
     return "\n".join(lines)
 

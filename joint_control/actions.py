@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import importlib.util
 
-from joint_control.controller import TrajectoryGoal
+from joint_control.references import TrajectoryGoal
 
 POLL_S = 0.02  # steady s between checks of a running goal
 STALL_S = 0.3  # the finger still this long short of its goal: stalled (an object in the jaw)
@@ -55,12 +55,12 @@ def follow_joint_trajectory_server(node) -> list:
             result.error_string = reason
             goal_handle.abort()
             return result
-        goal = TrajectoryGoal(node.controller, node.controller.trajectory_serial)
+        references = node.controller.reference
+        goal = TrajectoryGoal(references, references.trajectory_serial)
         while True:
             await _sleep(node, POLL_S)
             if goal_handle.is_cancel_requested:
-                if node.controller.last_positions is not None:
-                    node.controller._hold(node.controller.last_positions)
+                node.controller.safety.hold_measured()
                 goal_handle.canceled()
                 result.error_string = "canceled: holding the measured position"
                 return result

@@ -28,27 +28,21 @@ from collections.abc import Callable, Sequence
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticStatus
-from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
 from sensor_msgs.msg import JointState
 from std_srvs.srv import SetBool
 from trajectory_msgs.msg import JointTrajectory
 
 from joint_control.actions import follow_joint_trajectory_server
-from joint_control.controller import (
-    GAIN_FIELDS,
-    ControllerCounters,
-    ControllerParams,
-    FeedForward,
-    JointController,
-    JointStateSelector,
-    LoopTiming,
-    MeasuredState,
-    PidGains,
-    gains_from_flat,
-)
+from joint_control.controller import FeedForward, JointController
+from joint_control.params import GAIN_FIELDS, ControllerParams
+from joint_control.pid import PidGains
+from joint_control.safety import ControllerCounters
+from joint_control.timing import LoopTiming
 from quadruped_grasp import names
-from quadruped_grasp.params import declare_config
+from quadruped_grasp.joint_states import JointStateSelector, MeasuredState
+from quadruped_grasp.params import declare_config, parameter_maps
 from quadruped_grasp.qos import LATCHED, LATEST, RELIABLE
 from quadruped_grasp.robot_model import JointLimits, RobotModel, standing_joint_positions
 from quadruped_grasp.ros.guarded_node import GuardedNode
@@ -70,12 +64,13 @@ class JointControllerNode(GuardedNode):
         commands_topic: str,
         trajectory_topic: str,
         make_feedforward: Callable[[RobotModel], FeedForward],
+        params_cls: type[ControllerParams],
         **node_kwargs,
     ):
         super().__init__(node_name, **node_kwargs)
         self.joints = tuple(joints)
         self.group_of = group_of
-        self.params = self._declare_parameters(sorted({group_of(j) for j in self.joints}))
+        self.params = self._declare_parameters(params_cls)
         self.robot = RobotModel()
         limits = self.effort_limits(self.robot.limits(self.joints))
         feedforward = make_feedforward(self.robot) if self.params.gravity_feedforward else None
@@ -165,19 +160,12 @@ class JointControllerNode(GuardedNode):
         return self.controller.counters
 
     # --- parameters ---------------------------------------------------------------------------
-    def _declare_parameters(self, groups: Sequence[str]) -> ControllerParams:
-        params = declare_config(self, ControllerParams)
-        any_number = ParameterDescriptor(dynamic_typing=True)
-        flat = {}
-        for group in groups:
-            for field in GAIN_FIELDS:
-                name = f"gains.{group}.{field}"
-                # No default: gains come from config/*.yaml, their one source.
-                flat[name] = self.declare_parameter(name, None, any_number).value
-        params = dataclasses.replace(params, gains=gains_from_flat(flat, groups))
+    def _declare_parameters(self, params_cls: type[ControllerParams]) -> ControllerParams:
+        params = declare_config(self, params_cls)
         # The gains are the parameters that change at runtime (a PID tuned live, as with
         # ros2_control's pid_controller): validated here, applied once every callback accepted.
-        self._gain_names = set(flat)
+        (self._gains,) = (m for m in parameter_maps(params) if m.path == ("gains",))
+        self._gain_names = set(self._gains.names)
         self.add_on_set_parameters_callback(self._validate_gains)
         self.add_post_set_parameters_callback(self._apply_gains)
         return params
@@ -194,7 +182,7 @@ class JointControllerNode(GuardedNode):
                 if not isinstance(p.value, int | float) or isinstance(p.value, bool):
                     raise ValueError(f"'{p.name}' must be a number, got {p.value!r}")
                 flat[p.name] = p.value
-        return gains_from_flat(flat, sorted(self.params.gains))
+        return self._gains.build(flat)
 
     def _validate_gains(self, params) -> SetParametersResult:
         if not any(p.name in self._gain_names for p in params):
@@ -221,7 +209,7 @@ class JointControllerNode(GuardedNode):
     def _publish_drive_gains(self) -> None:
         """The drives' loop: stiffness = kp, damping = kd, the effort limits (transient local:
         a drive that starts later gets it)."""
-        kp, kd, limit = self.controller.drive_gains()
+        kp, kd, limit = self.controller.pid.drive_gains()
         msg = JointState(name=list(self.joints), position=kp.tolist(), velocity=kd.tolist(),
                          effort=limit.tolist())  # fmt: skip
         msg.header.stamp = self.get_clock().now().to_msg()
@@ -333,7 +321,7 @@ class JointControllerNode(GuardedNode):
         if self._state_ticks is None or ctl.q_ref is None or not self._state_ticks.due(t):
             return
         # a position-only state's velocities are the controller's estimate
-        q, qd = np.asarray(state.positions), ctl.last_velocities
+        q, qd = np.asarray(state.positions), ctl.clock.last_velocities
         for part, (pos, vel) in {
             "reference": (ctl.q_ref, ctl.qd_ref),
             "feedback": (q, qd),
@@ -370,8 +358,8 @@ class JointControllerNode(GuardedNode):
             "clamped_trajectory_points": c.clamped_trajectory_points,
             "estop": ctl.estop_engaged,
             "trajectory_active": ctl.trajectory_active,
-            "delay_estimate_ms": f"{1e3 * ctl.delay_estimate:.1f}",
-            "gain_scale_p": f"{ctl.delay_schedule.factors(ctl.delay_estimate)[0]:.2f}",
+            "delay_estimate_ms": f"{1e3 * ctl.delay.estimate:.1f}",
+            "gain_scale_p": f"{ctl.delay.factors()[0]:.2f}",
             **self.timing.values(),
             **self.extra_diagnostics(),
         }

@@ -13,13 +13,13 @@ from __future__ import annotations
 import numpy as np
 from geometry_msgs.msg import Twist
 from nav_msgs.msg import Odometry
-from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.qos import qos_profile_sensor_data
 from sensor_msgs.msg import Imu
 
-from joint_control.controller import joint_type_group
 from joint_control.node import JointControllerNode
+from joint_control.params import joint_type_group
 from leg_joint_controller.feedforward import StanceFeedForward
+from leg_joint_controller.params import LegControllerParams
 from leg_joint_controller.walking import WalkConfig, Walker, drive
 from quadruped_grasp import names
 from quadruped_grasp.frames import matrix_from_quaternion_xyzw, unit_quaternion_xyzw
@@ -41,45 +41,16 @@ class LegControllerNode(JointControllerNode):
             names.LEG_COMMANDS,
             names.LEG_TRAJECTORY,
             StanceFeedForward,
+            LegControllerParams,
             **node_kwargs,
         )
-        rate = self.declare_parameter(
-            "odom_rate_hz",
-            50.0,
-            ParameterDescriptor(
-                description="Hz (joint-state stamps) of the leg odometry on odom; 0 = off",
-                read_only=True,
-            ),
-        ).value
-        if not (isinstance(rate, int | float) and rate >= 0.0):
-            raise ValueError(f"parameter 'odom_rate_hz' must be >= 0, got {rate!r}")
+        rate = self.params.odom_rate_hz
         self.odom_ticks = TickClock(1.0 / rate) if rate > 0 else None
-        timeout = self.declare_parameter(
-            "cmd_vel_timeout",
-            WalkConfig.cmd_timeout,
-            ParameterDescriptor(
-                description="s (joint-state time) a cmd_vel stays in force; then the gait stops",
-                read_only=True,
-            ),
-        ).value
-        if not (isinstance(timeout, int | float) and 0.0 < timeout <= 10.0):
-            raise ValueError(f"parameter 'cmd_vel_timeout' must be in (0, 10] s, got {timeout!r}")
         self.walker = Walker(
-            default_leg_geometry(), standing_com_xy(self.robot), WalkConfig(cmd_timeout=timeout)
+            default_leg_geometry(),
+            standing_com_xy(self.robot),
+            WalkConfig(cmd_timeout=self.params.cmd_vel_timeout),
         )
-        reliability = self.declare_parameter(
-            "imu_reliability",
-            "best_effort",
-            ParameterDescriptor(
-                description="/imu/data subscription QoS: best_effort (a robot's IMU driver, "
-                "sensor-data QoS) | reliable (the simulator in lockstep: no sample lost)",
-                read_only=True,
-            ),
-        ).value
-        if reliability not in ("best_effort", "reliable"):
-            raise ValueError(
-                f"parameter 'imu_reliability' must be best_effort or reliable, got {reliability!r}"
-            )
         self._last_state_time: float | None = None
         self.create_subscription(Twist, names.CMD_VEL, self._on_cmd_vel, RELIABLE)
         self.odometry = LegOdometry(default_leg_geometry())
@@ -90,7 +61,8 @@ class LegControllerNode(JointControllerNode):
         self._odom_pairs = StampPairs()
         if self.odom_ticks is not None:
             self.odom_pub = self.create_publisher(Odometry, names.ODOM, STREAM)
-            imu_qos = IMU_RELIABLE if reliability == "reliable" else qos_profile_sensor_data
+            reliable = self.params.imu_reliability == "reliable"
+            imu_qos = IMU_RELIABLE if reliable else qos_profile_sensor_data
             self.create_subscription(Imu, names.IMU, self._on_imu, imu_qos)
 
     # --- walking ----------------------------------------------------------------------------

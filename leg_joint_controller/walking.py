@@ -104,7 +104,7 @@ class Walker:
             self.gait.command(*(self.cmd * self.speed_scale))
 
     def set_loop_delay(self, delay: float) -> None:
-        """The control loop's estimated delay (s, the controller's ``delay_estimate``): the
+        """The control loop's estimated delay (s, the controller's ``delay.estimate``): the
         gait walks at ``config.speed_scale(delay)`` of the command (issue: a real-time fall)."""
         scale = self.config.speed_scale(delay) if math.isfinite(delay) else self.config.slow_scale
         if scale != self.speed_scale:
@@ -189,7 +189,7 @@ def drive(walker: Walker, controller, t: float) -> DriveStep:
     joint references into ``controller`` (a ``JointController``) as a one-point trajectory
     ending at this state, and tell its stance feed-forward which feet are down."""
     step = DriveStep()
-    walker.set_loop_delay(controller.delay_estimate)
+    walker.set_loop_delay(controller.delay.estimate)
     held = controller.trajectory_active or controller.estop_engaged
     if walker.wants_to_walk() and not held:
         walker.start(dict(zip(controller.joints, controller.q_ref, strict=True)))

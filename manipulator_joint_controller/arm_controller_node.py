@@ -11,14 +11,11 @@ from __future__ import annotations
 from std_msgs.msg import Float64
 from trajectory_msgs.msg import JointTrajectory
 
-from joint_control.controller import own_group
 from joint_control.node import JointControllerNode
+from joint_control.params import own_group
 from manipulator_joint_controller.feedforward import ArmGravityFeedForward
-from manipulator_joint_controller.gripper import (
-    DEFAULT_GRIPPER_MAX_EFFORT,
-    gripper_travel_for_opening,
-    with_gripper_effort,
-)
+from manipulator_joint_controller.gripper import gripper_travel_for_opening, with_gripper_effort
+from manipulator_joint_controller.params import ArmControllerParams
 from quadruped_grasp import names
 from quadruped_grasp.qos import RELIABLE
 from quadruped_grasp.robot_model import JointLimits
@@ -35,6 +32,7 @@ class ArmControllerNode(JointControllerNode):
             names.ARM_COMMANDS,
             names.ARM_TRAJECTORY,
             ArmGravityFeedForward,
+            ArmControllerParams,
             **node_kwargs,
         )
         self.create_subscription(Float64, names.GRIPPER_COMMAND, self._on_gripper, RELIABLE)
@@ -43,8 +41,7 @@ class ArmControllerNode(JointControllerNode):
         )
 
     def effort_limits(self, limits: JointLimits) -> JointLimits:
-        grip = self.declare_parameter("gripper_max_effort", DEFAULT_GRIPPER_MAX_EFFORT).value
-        return with_gripper_effort(limits, float(grip))
+        return with_gripper_effort(limits, self.params.gripper_max_effort)
 
     def _on_gripper_trajectory(self, msg: JointTrajectory) -> None:
         """A gripper trajectory (gripper_joint only): its last point is the travel, reached at

@@ -31,6 +31,7 @@ from quadruped_grasp.params import (
     load_parameters_file,
     param,
     parameter_fields,
+    parameter_maps,
 )
 from quadruped_grasp.robot_model import foot_radius
 from quadruped_grasp.wire import EpisodeOutcome, Phase
@@ -238,16 +239,17 @@ def test_build_config_converts_and_validates():
 
 def _node_configs():
     from des_lgcnn_grasp.gdc_pipeline import GdcNodeConfig
-    from joint_control.controller import ControllerParams
     from jtp_planner.planner import JtpNodeConfig
+    from leg_joint_controller.params import LegControllerParams
+    from manipulator_joint_controller.params import ArmControllerParams
     from sim_bridge.bridge_config import SimBridgeConfig
 
     return {
         names.JTP_NODE: JtpNodeConfig,
         names.GDC_NODE: GdcNodeConfig,
         names.SIM_BRIDGE_NODE: SimBridgeConfig,
-        names.LEG_CONTROLLER_NODE: ControllerParams,
-        names.ARM_CONTROLLER_NODE: ControllerParams,
+        names.LEG_CONTROLLER_NODE: LegControllerParams,
+        names.ARM_CONTROLLER_NODE: ArmControllerParams,
     }
 
 
@@ -259,14 +261,13 @@ def test_config_files_only_override_declared_parameters(node):
     cls = _node_configs()[node]
     flat = load_parameters_file(REPO / "config" / f"{node}.yaml", node)
     declared = {f.name: f for f in parameter_fields(cls)}
-    extra = {"use_sim_time"}
-    if "controller" in node:
-        extra |= {k for k in flat if k.startswith("gains.")} | {"gripper_max_effort"}
-    unknown = sorted(set(flat) - set(declared) - extra)
+    families = {n for m in parameter_maps(cls) for n in m.names}  # no defaults: the gains
+    unknown = sorted(set(flat) - set(declared) - families - {"use_sim_time"})
     assert unknown == [], f"{node}.yaml sets parameters the node does not have"
     restated = sorted(k for k, v in flat.items() if k in declared and v == declared[k].ros_default)
     assert restated == [], f"{node}.yaml restates defaults"
-    build_config(cls, {k: v for k, v in flat.items() if k in declared})  # and they are valid
+    valid = {k: v for k, v in flat.items() if k in declared or k in families}
+    build_config(cls, valid)  # and they are valid
 
 
 def test_the_parameter_reference_is_written_from_the_configs():

@@ -13,7 +13,8 @@ import numpy as np
 import pytest
 
 from grasp_eval.closed_loop import ARM_WAYPOINT_TIMES, ClosedLoop, Delays, arm_waypoints
-from joint_control.controller import JointController, Pid, PidConfig
+from joint_control.controller import JointController
+from joint_control.pid import PidConfig
 from manipulator_joint_controller.gripper import gripper_travel_for_opening
 from quadruped_grasp import names
 from quadruped_grasp.robot_model import (
@@ -136,7 +137,7 @@ def test_stance_feedforward_alone_holds_the_robot_up():
 
     def feedforward_only(controller: JointController) -> None:
         zero = np.zeros(len(controller.joints))
-        controller.pid = Pid(PidConfig(zero, zero, zero, zero, controller.limits.effort))
+        controller.pid.set_config(PidConfig(zero, zero, zero, zero, controller.limits.effort))
 
     def drop(with_feedforward: bool) -> float:
         sim = ClosedLoop(interface="effort")  # the PID's own output: zero here

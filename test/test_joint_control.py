@@ -8,19 +8,15 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from joint_control.controller import (
-    AntiWindup,
-    ControllerParams,
-    JointController,
-    Pid,
-    PidConfig,
-    PidGains,
-    TrajectorySampler,
-    select_joint_state,
-    validate_trajectory,
-)
+from joint_control.controller import JointController
+from joint_control.pid import AntiWindup, Pid, PidConfig, PidGains
+from joint_control.references import TrajectoryGoal
+from joint_control.trajectory import TrajectorySampler, validate_trajectory
+from leg_joint_controller.params import LegControllerParams
+from manipulator_joint_controller.params import ArmControllerParams
 from quadruped_grasp import names
-from quadruped_grasp.params import load_parameters_file
+from quadruped_grasp.joint_states import select_joint_state
+from quadruped_grasp.params import build_config, load_parameters_file
 from quadruped_grasp.robot_model import JointLimits, RobotModel
 
 REPO = Path(__file__).resolve().parents[1]
@@ -333,26 +329,30 @@ def test_select_joint_state_reorders_and_rejects():
 
 
 @pytest.mark.parametrize(
-    ("node", "groups"),
+    ("node", "params_cls", "groups"),
     [
-        (names.LEG_CONTROLLER_NODE, ["haa", "hfe", "kfe"]),
-        (names.ARM_CONTROLLER_NODE, list(names.ARM_CONTROLLER_JOINTS)),
+        (names.LEG_CONTROLLER_NODE, LegControllerParams, ["haa", "hfe", "kfe"]),
+        (names.ARM_CONTROLLER_NODE, ArmControllerParams, list(names.ARM_CONTROLLER_JOINTS)),
     ],
 )
-def test_config_files_parse(node, groups):
+def test_config_files_parse(node, params_cls, groups):
     flat = load_parameters_file(REPO / "config" / f"{node}.yaml", node)
-    params = ControllerParams.from_flat(flat, groups)
+    params = build_config(params_cls, flat)
     assert set(params.gains) == set(groups)
     # the clock follows the simulator's mode (grasp_launch sets use_sim_time), not the file
     assert "use_sim_time" not in flat and params.gravity_feedforward
 
 
 def test_params_missing_gains_rejected():
-    with pytest.raises(ValueError, match=r"gains\.kfe\.p"):
-        ControllerParams.from_flat({}, ["kfe"])
-    flat = {"gains.kfe.p": 1.0, "initial_pose": "dance"}
+    with pytest.raises(ValueError, match=r"gains\.haa\.p"):
+        build_config(LegControllerParams, {})
+    flat = {f"gains.{g}.p": 1.0 for g in ("haa", "hfe", "kfe")}
     with pytest.raises(ValueError, match="initial_pose"):
-        ControllerParams.from_flat(flat, ["kfe"])
+        build_config(LegControllerParams, {**flat, "initial_pose": "dance"})
+    with pytest.raises(ValueError, match="unknown parameters"):
+        build_config(LegControllerParams, {**flat, "gains.arm_joint_1.p": 1.0})
+    gains = build_config(LegControllerParams, {**flat, "gains.kfe.d": 2.0}).gains
+    assert gains["kfe"] == PidGains(1.0, 0.0, 2.0, 0.0) and gains["haa"] == PidGains(1.0)
 
 
 def test_gripper_opening_maps_to_half_travel_clamped_and_grip_force_limit():
@@ -392,8 +392,6 @@ def test_a_directly_set_reference_moves_at_the_joints_velocity_limit():
 def test_trajectory_with_velocities_is_a_cubic_spline_through_them():
     """As joint_trajectory_controller: positions + velocities -> cubic Hermite; at every point
     the reference is the point's position and velocity, in between the C1 spline."""
-    from joint_control.controller import TrajectorySampler
-
     pts = np.array([[0.0], [1.0], [1.5]])
     vel = np.array([[0.5], [1.0], [0.0]])
     s = TrajectorySampler(10.0, np.array([0.0]), [0.0, 1.0, 2.0], pts, vel)
@@ -423,21 +421,19 @@ def test_a_spline_trajectory_follows_its_velocities_and_refuses_too_fast_ones():
 
 
 def test_a_trajectory_goal_succeeds_is_preempted_or_aborted():
-    from joint_control.controller import TrajectoryGoal
-
     c = controller(velocity=(2.0, 4.0))
     c.update(0.0, np.zeros(2), np.zeros(2))
     assert c.set_trajectory(["a"], [0.5], [[0.2]]) is None
-    goal = TrajectoryGoal(c, c.trajectory_serial)
+    goal = TrajectoryGoal(c.reference, c.reference.trajectory_serial)
     c.update(0.25, np.zeros(2), np.zeros(2))
     assert goal.status() == "running"
     c.update(1.0, np.zeros(2), np.zeros(2))
     assert goal.status() == "succeeded"
     assert c.set_trajectory(["a"], [1.0], [[0.0]]) is None
-    first = TrajectoryGoal(c, c.trajectory_serial)
+    first = TrajectoryGoal(c.reference, c.reference.trajectory_serial)
     assert c.set_trajectory(["a"], [1.0], [[0.1]]) is None
     assert first.status() == "preempted"
-    second = TrajectoryGoal(c, c.trajectory_serial)
+    second = TrajectoryGoal(c.reference, c.reference.trajectory_serial)
     c.update(1.1, np.zeros(2), np.zeros(2))
     c.engage_estop()
     assert second.status() == "aborted"
