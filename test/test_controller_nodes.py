@@ -452,6 +452,40 @@ def test_an_unknown_imu_reliability_is_refused(rclpy_context):
         )
 
 
+def test_the_controllers_declare_every_parameter_from_their_config(rclpy_context):
+    """Walking, odometry, the grip force and the gains come from the config dataclasses:
+    declared with their descriptions, refused out of range at start-up and, but for the
+    gains, at runtime."""
+    with pytest.raises(ValueError, match="cmd_vel_timeout"):
+        LegControllerNode(
+            context=rclpy_context,
+            parameter_overrides=overrides(names.LEG_CONTROLLER_NODE, cmd_vel_timeout=0.0),
+        )
+    leg = LegControllerNode(
+        context=rclpy_context,
+        parameter_overrides=overrides(names.LEG_CONTROLLER_NODE, cmd_vel_timeout=2),
+    )
+    arm = ArmControllerNode(
+        context=rclpy_context,
+        parameter_overrides=overrides(names.ARM_CONTROLLER_NODE, gripper_max_effort=150.0),
+    )
+    try:
+        assert leg.walker.config.cmd_timeout == 2.0
+        (described,) = leg.describe_parameters(["gains.kfe.p"])
+        assert "PID gains per joint group" in described.description
+        refused = leg.set_parameters([Parameter("odom_rate_hz", value=10.0)])[0]
+        assert not refused.successful and "read-only" in refused.reason
+        g = names.ARM_CONTROLLER_JOINTS.index(names.GRIPPER_JOINT)
+        assert arm.controller.pid.config.effort_limit[g] == 150.0
+        fixed = arm.set_parameters([Parameter("gripper_max_effort", value=100.0)])[0]
+        assert not fixed.successful and "start-up" in fixed.reason
+        assert arm.set_parameters([Parameter("gains.gripper_joint.d", value=30.0)])[0].successful
+        assert arm.controller.pid.config.kd[g] == 30.0
+    finally:
+        leg.destroy_node()
+        arm.destroy_node()
+
+
 def test_cmd_vel_walks_the_legs_rejects_squats_meanwhile_and_times_out(leg):
     """cmd_vel (geometry_msgs/Twist) starts the crawl: the leg references follow the gait
     (the states here stand still: no physics, only the wiring); a leg trajectory is rejected
