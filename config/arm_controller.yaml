@@ -1,8 +1,9 @@
 # Manipulator Joint Controller (arm_controller_node): PID + gravity feed-forward g(q) for the
 # five arm joints, position PID with a force limit for the gripper (gripper_joint, metres).
 # Tuned in MuJoCo (physics 1 ms, control 5 ms): test/test_controller_closed_loop.py; see
-# docs/controllers.md. Other parameters keep their defaults (joint_control.controller.ControllerParams;
-# docs/parameters.md lists them): this file holds only what differs, and the gains.
+# docs/controllers.md. Other parameters keep their defaults
+# (manipulator_joint_controller.params.ArmControllerParams; docs/parameters.md lists them):
+# this file holds only what differs, and the gains.
 /**/arm_controller:
   ros__parameters:
     state_timeout: 0.5          # s (steady clock) without a usable /joint_states -> hold;

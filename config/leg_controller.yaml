@@ -1,8 +1,9 @@
 # Leg Joint Controller (leg_controller_node): PID + static stance feed-forward for the 12 legs.
 # Gains per joint group (all four legs share them); i_clamp bounds the integral term (N*m).
 # Tuned in MuJoCo (physics 1 ms, control 5 ms): test/test_controller_closed_loop.py; see
-# docs/controllers.md. Other parameters keep their defaults (joint_control.controller.ControllerParams;
-# docs/parameters.md lists them): this file holds only what differs, and the gains.
+# docs/controllers.md. Other parameters keep their defaults
+# (leg_joint_controller.params.LegControllerParams; docs/parameters.md lists them): this file holds
+# only what differs, and the gains.
 /**/leg_controller:
   ros__parameters:
     state_timeout: 0.5          # s (steady clock) without a usable /joint_states -> hold;
