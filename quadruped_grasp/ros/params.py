@@ -19,7 +19,13 @@ from rcl_interfaces.msg import (
 )
 from rclpy.exceptions import ParameterException
 
-from quadruped_grasp.params import ParamField, build_config, parameter_fields, runtime_refusal
+from quadruped_grasp.params import (
+    ParamField,
+    build_config,
+    parameter_fields,
+    parameter_maps,
+    runtime_refusal,
+)
 
 
 def descriptor(field: ParamField):
@@ -55,8 +61,8 @@ def declare_config(node, config_cls_or_obj, skip: Sequence[str] = ()):
     (type, range, choices) and refused with the reason when it fails, when the parameter is
     read-only, or when the node does not apply it while running (none of the config
     parameters does: they are fixed at start-up; ``ros2 param set`` says so instead of
-    succeeding and changing nothing). Parameters outside the config (the controllers' gains)
-    are left to the node's own callbacks."""
+    succeeding and changing nothing). A :func:`param_map` field's parameters (the
+    controllers' gains) are declared without a default and left to the node's own callbacks."""
     obj = config_cls_or_obj() if isinstance(config_cls_or_obj, type) else config_cls_or_obj
     values = {}
     fields = {}
@@ -69,6 +75,12 @@ def declare_config(node, config_cls_or_obj, skip: Sequence[str] = ()):
             raise ValueError(f"parameter '{f.name}': {exc}") from None
         values[f.name] = p.value
         fields[f.name] = f
+    for m in parameter_maps(obj):
+        for name in m.names:
+            any_value = ParameterDescriptor(
+                name=name, description=m.spec.description, dynamic_typing=True
+            )
+            values[name] = node.declare_parameter(name, None, any_value).value
     config = build_config(obj, values)
     node.add_on_set_parameters_callback(lambda params: _refuse_runtime_changes(fields, params))
     return config
