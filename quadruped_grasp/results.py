@@ -1,5 +1,6 @@
-"""Writing a results JSON, the one way every CLI does it: the figures and the machine that
-made them (``quadruped_grasp.machine``), to a file and/or standard output."""
+"""Writing a results JSON, the one way every CLI ends: the figures and the machine that made
+them (``quadruped_grasp.machine``), to a file and/or standard output, and the line that says
+where they went and on which machine."""
 
 from __future__ import annotations
 
@@ -7,7 +8,7 @@ import json
 from collections.abc import Callable
 from pathlib import Path
 
-from quadruped_grasp.machine import machine_info
+from quadruped_grasp.machine import machine_info, machine_line
 
 
 def with_machine(result: dict) -> dict:
@@ -21,9 +22,11 @@ def write_results(
     *,
     show: Callable[[dict], dict] | None = lambda r: r,
     indent: int = 2,
+    summary_line: bool = False,
 ) -> dict:
     """Write ``result`` (with its machine) as JSON to ``path`` (when given) and print
-    ``show(result)`` (None: print nothing). Returns what was written."""
+    ``show(result)`` (None: print nothing); with ``summary_line``, then one line: the file
+    written (when one was) and the machine. Returns what was written."""
     out = with_machine(result)
     if path:
         path = Path(path)
@@ -31,4 +34,6 @@ def write_results(
         path.write_text(json.dumps(out, indent=indent) + "\n")
     if show is not None:
         print(json.dumps(show(out), indent=indent))
+    if summary_line:
+        print((f"wrote {path}; " if path else "") + machine_line())
     return out

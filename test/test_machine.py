@@ -37,6 +37,15 @@ def test_results_files_carry_the_machine(tmp_path, capsys):
     assert kept["machine"] == {"cpu_model": "elsewhere"}  # a result from another machine
 
 
+def test_the_summary_line_says_where_the_results_went(tmp_path, capsys):
+    write_results({"figure": 2}, tmp_path / "r.json", show=None, summary_line=True)
+    line = capsys.readouterr().out.strip()
+    assert line.startswith(f"wrote {tmp_path / 'r.json'}; machine: ") and "speed index" in line
+    write_results({"figure": 2}, None, show=lambda r: {"figure": r["figure"]}, summary_line=True)
+    printed, line = capsys.readouterr().out.rstrip("\n").rsplit("\n", 1)
+    assert json.loads(printed) == {"figure": 2} and line.startswith("machine: ")
+
+
 def test_a_benchmark_cli_writes_its_machine(tmp_path):
     path = tmp_path / "timing.json"
     proc = subprocess.run(
