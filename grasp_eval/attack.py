@@ -760,7 +760,7 @@ def launch_and_attack(
 ) -> tuple[list[CaseResult], dict[str, bool]]:  # fmt: skip
     """Start a lockstep static graph (seed 3, as in the issue), attack it, stop it. Returns
     the results and, per node, whether its process was still alive at the end."""
-    from grasp_eval.scenario_runner import default_domain, episode_params, graph_env
+    from grasp_eval.episode_graph import default_domain, episode_params, graph_env
 
     domain = default_domain() if domain is None else domain
     env = graph_env(domain)

@@ -39,8 +39,10 @@ from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.context import Context
 from std_msgs.msg import String
 
+from grasp_eval.episode_graph import ALL_NODES
+from grasp_eval.episode_recorder import EpisodeRecorder
+from grasp_eval.episode_runner import run_episode
 from grasp_eval.graph import CAMERA_PROCESS, graph_processes, launch_graph, stop_graph
-from grasp_eval.scenario_runner import ALL_NODES, EpisodeRecorder, run_episode
 from grasp_eval.squeeze import Squeeze
 from grasp_launch.launch import with_dds_profile
 from quadruped_grasp import names

@@ -11,7 +11,7 @@ from dataclasses import asdict
 import pytest
 from ros_helpers import next_domain_id
 
-from grasp_eval.scenario_runner import run_episode
+from grasp_eval.episode_runner import run_episode
 
 pytestmark = pytest.mark.ros
 

@@ -12,8 +12,10 @@ from dataclasses import asdict
 
 import pytest
 
+from grasp_eval import scenario_batch as batch
 from grasp_eval import scenario_runner as sr
 from grasp_eval.distributed import DomainClaim, episode_command, ray_available
+from grasp_eval.episode_result import failed_result
 
 
 def test_domain_claims_are_exclusive_and_go_with_their_process(tmp_path):
@@ -58,7 +60,7 @@ def _args(**kw) -> argparse.Namespace:
 def test_ray_tasks_merge_in_order_and_report_failures_per_episode(monkeypatch):
     from grasp_eval import distributed
 
-    template = asdict(sr._failed_result("static", 0, "stand-in"))
+    template = asdict(failed_result("static", 0, "stand-in"))
 
     def fake_episode(job, base_domain):  # runs in a Ray worker process
         import os as _os
@@ -73,8 +75,8 @@ def test_ray_tasks_merge_in_order_and_report_failures_per_episode(monkeypatch):
         return {**template, "seed": seed, "success": True, "outcome": "lifted"}
 
     real = distributed.run_on_ray
-    monkeypatch.setattr(sr, "run_on_ray", lambda *a, **k: real(*a, **k, episode=fake_episode))
-    results = sr.run_ray([("static", s) for s in range(4)], _args())
+    monkeypatch.setattr(batch, "run_on_ray", lambda *a, **k: real(*a, **k, episode=fake_episode))
+    results = batch.run_ray([("static", s) for s in range(4)], _args())
     assert [r.seed for r in results] == [0, 1, 2, 3]
     assert [r.success for r in results] == [True, False, False, True]
     assert "no result from the graph" in results[1].outcome

@@ -65,7 +65,7 @@ def test_config_files_apply_under_a_namespace(spec):
 @pytest.mark.ros
 @pytest.mark.slow
 def test_the_lockstep_graph_grasps_under_a_namespace():
-    from grasp_eval.scenario_runner import run_episode
+    from grasp_eval.episode_runner import run_episode
 
     r = run_episode("static", 3, timeout_sim_s=20.0, domain=next_domain_id(), namespace="/robot1")
     assert r.success, r.outcome

@@ -11,8 +11,10 @@ from dataclasses import asdict
 
 import pytest
 
+from grasp_eval import scenario_batch as batch
 from grasp_eval import scenario_runner as sr
 from grasp_eval.distributed import ray_available
+from grasp_eval.episode_result import EpisodeResult, failed_result
 
 
 def _args(**kw) -> argparse.Namespace:
@@ -28,16 +30,16 @@ def test_workers_merge_in_episode_order_and_report_a_dead_worker(monkeypatch, tm
         domains.append(domain)
         if seed == 2:  # this worker dies without a result
             return [sys.executable, "-c", "import sys; sys.exit(3)"]
-        r = sr._failed_result(scenario, seed, "stand-in")
-        r = sr.EpisodeResult(**{**asdict(r), "success": True, "outcome": "lifted"})
+        r = failed_result(scenario, seed, "stand-in")
+        r = EpisodeResult(**{**asdict(r), "success": True, "outcome": "lifted"})
         delay = 0.5 if seed == 0 else 0.0  # the first finishes last
         text = json.dumps(asdict(r))
         code = f"import time; time.sleep({delay}); open({str(out)!r}, 'w').write({text!r})"
         return [sys.executable, "-c", code]
 
-    monkeypatch.setattr(sr, "_worker_command", fake_worker)
+    monkeypatch.setattr(batch, "_worker_command", fake_worker)
     episodes = [("static", s) for s in range(4)]
-    results = sr.run_parallel(episodes, _args(domain=40), workers=2)
+    results = batch.run_parallel(episodes, _args(domain=40), workers=2)
     assert [r.seed for r in results] == [0, 1, 2, 3]
     assert [r.success for r in results] == [True, True, False, True]
     assert "worker exited with code 3" in results[2].outcome
@@ -53,7 +55,7 @@ def test_worker_command_carries_the_episode_and_its_faults(tmp_path):
         param=["gdc:d_min:=0.25"],
         distractors=2,
     )
-    cmd = sr._worker_command("dts", 7, args, 101, tmp_path / "r.json")
+    cmd = batch._worker_command("dts", 7, args, 101, tmp_path / "r.json")
     text = " ".join(cmd)
     # --distractors: without it a worker's `run` had none while the bench's JSON said 2
     for part in ("run --scenario dts --seed 7", "--domain 101", "--gdc-restart 0.5",

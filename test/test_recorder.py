@@ -7,7 +7,7 @@ from geometry_msgs.msg import PoseStamped
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
-from grasp_eval.scenario_runner import EpisodeRecorder
+from grasp_eval.episode_recorder import EpisodeRecorder
 from quadruped_grasp import names
 from quadruped_grasp.camera import camera_fovy_deg
 from quadruped_grasp.robot_model import standing_joint_positions

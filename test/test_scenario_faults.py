@@ -7,7 +7,8 @@ from __future__ import annotations
 import pytest
 from ros_helpers import next_domain_id
 
-from grasp_eval.scenario_runner import Faults, run_episode
+from grasp_eval.episode_graph import Faults
+from grasp_eval.episode_runner import run_episode
 
 # A minute of wall time (a whole episode with gdc stopped and restarted): `make test-all`.
 pytestmark = [pytest.mark.ros, pytest.mark.slow]

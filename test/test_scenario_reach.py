@@ -11,7 +11,7 @@ from __future__ import annotations
 import pytest
 from ros_helpers import next_domain_id
 
-from grasp_eval.scenario_runner import run_episode
+from grasp_eval.episode_runner import run_episode
 from sim_bridge.scenarios import REACH_RANGE_M, make_scenario
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]

@@ -11,7 +11,7 @@ import math
 import pytest
 from ros_helpers import next_domain_id
 
-from grasp_eval.scenario_runner import run_episode
+from grasp_eval.episode_runner import run_episode
 from quadruped_grasp import names
 
 # In `make test`: lockstep with perception in the loop makes the episode independent of the

@@ -5,16 +5,11 @@ from __future__ import annotations
 import json
 import math
 
-import numpy as np
 import pytest
 
-from grasp_eval.scenario_runner import (
-    FAILED_FOR_S,
-    EpisodeResult,
-    _in_view_ratio,
-    jtp_failed,
-    summarise,
-)
+from grasp_eval.episode_result import EpisodeResult
+from grasp_eval.episode_runner import FAILED_FOR_S, jtp_failed
+from grasp_eval.scenario_summary import compare_batches, episode_line, summarise
 
 
 def _result(seed, success, ttg, vis, err, attempts=1, offset=(0.01, 0.005, 0.002)):
@@ -50,15 +45,6 @@ def test_summary_statistics_and_per_episode_rows():
     json.loads(json.dumps(out, allow_nan=False))
 
 
-def test_eq26_window():
-    t = np.arange(10) * 0.1
-    seen = [True] * 6 + [False] * 4
-    assert _in_view_ratio(t, seen, 0.0, 0.9) == pytest.approx(0.6)
-    assert _in_view_ratio(t, seen, 0.0, 0.5) == 1.0
-    assert math.isnan(_in_view_ratio(t, seen, None, 0.5))
-    assert math.isnan(_in_view_ratio(t, seen, 0.5, 0.5))
-
-
 @pytest.mark.parametrize("bad", ["foo", "gdc:d_min=0.25", "camera:d_min:=0.25"])
 def test_param_overrides_are_validated(bad, capsys):
     from grasp_eval.scenario_runner import main
@@ -83,34 +69,17 @@ def test_a_failed_jtp_ends_the_episode_only_when_it_stays_failed():
     assert jtp_failed([], 20.0, diag) is None
 
 
-def test_the_base_path_averages_the_crawls_sway_out():
-    """1.5 m straight with the body swaying +-11 cm every 6 s (the crawl): the path counts the
-    1.5 m, not the 2.75 m of the raw path; standing still is no path."""
-    import math
-
-    import numpy as np
-
-    from grasp_eval.scenario_runner import base_path_length
-
-    t = np.arange(0.0, 30.0, 0.02)
-    xy = np.c_[0.05 * t, 0.11 * np.sin(2 * math.pi * t / 6.0)]
-    raw = float(np.linalg.norm(np.diff(xy, axis=0), axis=1).sum())
-    assert raw > 2.5
-    assert abs(base_path_length(xy, 50.0) - 1.5) < 0.1
-    assert base_path_length(np.zeros((100, 2)), 50.0) == 0.0
-
-
 def test_realtime_bench_refuses_workers_that_would_share_cores(monkeypatch, capsys):
     """Real-time episodes side by side on too few cores measure each other: refused up front,
     before any graph starts; lockstep (load changes only its wall time) is not refused."""
-    from grasp_eval import scenario_runner
+    from grasp_eval import scenario_batch, scenario_runner
 
-    assert scenario_runner.realtime_workers_crowd(2, cpus=2)
-    assert not scenario_runner.realtime_workers_crowd(2, cpus=16)
-    assert not scenario_runner.realtime_workers_crowd(1, cpus=2)
-    monkeypatch.setattr(scenario_runner.os, "cpu_count", lambda: 2)
+    assert scenario_batch.realtime_workers_crowd(2, cpus=2)
+    assert not scenario_batch.realtime_workers_crowd(2, cpus=16)
+    assert not scenario_batch.realtime_workers_crowd(1, cpus=2)
+    monkeypatch.setattr(scenario_batch.os, "cpu_count", lambda: 2)
     started = []
-    monkeypatch.setattr(scenario_runner, "run_parallel", lambda *a, **k: started.append(a) or [])
+    monkeypatch.setattr(scenario_batch, "run_parallel", lambda *a, **k: started.append(a) or [])
     with pytest.raises(SystemExit) as exc:
         scenario_runner.main(["bench", "--mode", "realtime", "--workers", "2", "--episodes", "1"])
     assert exc.value.code == 2 and not started
@@ -118,7 +87,7 @@ def test_realtime_bench_refuses_workers_that_would_share_cores(monkeypatch, caps
 
 
 def test_keep_failed_writes_the_records_of_failed_episodes_only(tmp_path):
-    from grasp_eval.scenario_runner import keep_failed
+    from grasp_eval.scenario_batch import keep_failed
 
     t = [0.0, 0.5, 1.0]
     trace = {"t": t, "ee": [[0.5, 0.0, 0.4]] * 3, "target": [[0.7, 0.0, -0.5]] * 3,
@@ -135,3 +104,103 @@ def test_keep_failed_writes_the_records_of_failed_episodes_only(tmp_path):
     kept = json.loads((tmp_path / "failed" / "dts_2" / "episode.json").read_text())
     assert kept["seed"] == 2 and kept["trace"]["t"] == t
     assert kept["diagnostics"]["leg_controller: joint controller"]["missed_periods"] == "7"
+
+
+def test_compare_batches_pairs_the_seeds_both_ran():
+    """Success and time to grasp differ seed by seed over the seeds of both batches only; the
+    time over the seeds both lifted."""
+
+    def batch(rows):
+        return {
+            "per_episode": [{"seed": s, "outcome": o, "time_to_grasp_s": t} for s, o, t in rows]
+        }
+
+    method = batch(
+        [(1, "lifted", 3.0), (2, "lifted", 4.0), (3, "dropped", None), (9, "lifted", 1.0)]
+    )
+    baseline = batch(
+        [(1, "lifted", 5.0), (2, "dropped", None), (3, "lifted", 6.0), (4, "lifted", 2.0)]
+    )
+    out = compare_batches(method, baseline)
+    assert out["seeds"] == 3  # 1, 2, 3: seed 9 and seed 4 ran in one batch only
+    assert out["success_diff"] == pytest.approx((0 + 1 - 1) / 3)
+    assert out["both_lifted"] == 1 and out["time_to_grasp_diff_median_s"] == pytest.approx(-2.0)
+
+
+def test_the_episode_line_names_what_happened():
+    plain = _result(5, True, 3.25, 0.8, 0.02)
+    line = episode_line(plain)
+    assert line.startswith("dts seed 5: SUCCESS (lifted); time to grasp 3.25 s, visibility 0.800")
+    assert "grasp error 2.0 cm (0.5 across the bag)" in line
+    assert "walked" not in line and "FELL" not in line and "faults" not in line
+    walked = _result(6, False, math.nan, 0.5, math.nan)
+    walked.base_path_m, walked.odometry_error_m, walked.fell = 1.234, 0.05, True
+    walked.faults = ["gdc stopped at 1.00 s"]
+    line = episode_line(walked)
+    assert line.startswith("dts seed 6: FAILURE (dropped)")
+    assert "walked 1.23 m, odometry off by 5.0 cm" in line
+    assert "; FELL" in line and "; faults: gdc stopped at 1.00 s" in line
+
+
+def _batch_args(**kw):
+    import argparse
+    from pathlib import Path
+
+    base = dict(mode="lockstep", timeout=None, domain=None, gdc_restart=None, drop_frames=0.0,
+                hide_target=None, param=["jtp:d_min:=0.3"], distractors=2, seed=10, episodes=2,
+                ray=None, workers=1, squeeze=False, keep_failed=None, baseline_param=[])  # fmt: skip
+    base.update(kw)
+    if isinstance(base["keep_failed"], str):
+        base["keep_failed"] = Path(base["keep_failed"])
+    return argparse.Namespace(**base)
+
+
+def test_a_batch_runs_its_seeds_and_its_baseline_beside_it(monkeypatch, tmp_path):
+    """The serial batch: args.episodes seeds from args.seed, the baseline's parameters on top
+    of the batch's, the baseline's failures kept under their own label."""
+    from grasp_eval import scenario_batch
+    from grasp_eval.episode_graph import Faults
+
+    ran = []
+
+    def fake_episode(scenario, seed, timeout, **kw):
+        ran.append((scenario, seed, timeout, kw["extra_params"]))
+        whole_body = "jtp:whole_body:=false" not in kw["extra_params"]
+        return _result(seed, whole_body, 3.0, 0.8, 0.02)
+
+    monkeypatch.setattr(scenario_batch, "run_episode", fake_episode)
+    args = _batch_args(keep_failed=str(tmp_path / "kept"))
+    params = ("jtp:d_min:=0.3", "sim_bridge:distractors:=2")
+    out = scenario_batch.run_batch("dts", args, Faults(), params, ("jtp:whole_body:=false",))
+    assert [(s, seed) for s, seed, *_ in ran] == [("dts", 10), ("dts", 11)] * 2
+    assert ran[0][2] == 45.0 and ran[0][3] == params
+    assert ran[2][3] == (*params, "jtp:whole_body:=false")
+    assert out["success_rate"] == 1.0 and out["baseline"]["success_rate"] == 0.0
+    assert out["baseline"]["params"] == ["jtp:whole_body:=false"]
+    assert out["versus_baseline"]["success_diff"] == 1.0
+    # the baseline's failures are kept under its label, the method's (none here) beside it
+    assert sorted(p.name for p in (tmp_path / "kept").iterdir()) == ["baseline"]
+    kept = json.loads((tmp_path / "kept" / "baseline" / "dts_11" / "episode.json").read_text())
+    assert kept["seed"] == 11 and kept["outcome"] == "dropped"
+
+
+def test_the_bench_records_its_command_line_and_each_scenario(monkeypatch):
+    from grasp_eval import scenario_batch
+    from grasp_eval.episode_graph import Faults
+
+    monkeypatch.setattr(
+        scenario_batch, "run_batch", lambda name, *a: {"scenario": name, "baseline": a[-1]}
+    )
+    args = _batch_args(workers=3, timeout=90.0, baseline_param=["jtp:whole_body:=false"])
+    out = scenario_batch.run_bench(["static", "reach"], args, Faults(), ())
+    assert out["command"] == (
+        "grasp_scenario bench --episodes 2 --seed 10 --mode lockstep --scenarios static,reach "
+        "--workers 3 --distractors 2 --timeout 90 --param jtp:d_min:=0.3 "
+        "--baseline-param jtp:whole_body:=false"
+    )
+    assert out["seeds"] == [10, 11] and out["episodes_per_scenario"] == 2
+    assert out["scenarios"]["reach"] == {
+        "scenario": "reach",
+        "baseline": ("jtp:whole_body:=false",),
+    }
+    assert out["wall_time_s"] >= 0.0
