@@ -10,14 +10,10 @@ import os
 import sys
 from pathlib import Path
 
-from quadruped_grasp.machine import machine_info
+from quadruped_grasp.cli_common import REQUIRED, add_options, parse_args
 from quadruped_grasp.results import write_results
 
 from .networks import MODALITY_CHANNELS, REGISTRY
-
-
-def _write_json(result: dict, path: str | None) -> None:
-    write_results(result, path, indent=1)
 
 
 def _cmd_dataset(args) -> dict:
@@ -160,16 +156,14 @@ def build_parser() -> argparse.ArgumentParser:
     sub = p.add_subparsers(dest="command", required=True)
 
     def common(sp):
-        sp.add_argument("--json", metavar="PATH", help="also write the result here")
-        sp.add_argument("--quiet", action="store_true", help="no progress bars")
-        return sp
+        return add_options(sp, json=None, quiet=False, help={"json": "also write the result here"})
 
     d = common(
         sub.add_parser("dataset", help="generate a synthetic grasp dataset (Jacquard format)")
     )
     d.add_argument("--out", required=True, type=Path)
     d.add_argument("--n", type=int, required=True, help="number of images")
-    d.add_argument("--seed", type=int, required=True)
+    add_options(d, seed=REQUIRED)
     d.add_argument("--image-size", type=int, default=192)
     d.add_argument("--workers", type=int, default=1)
     d.add_argument("--preset", choices=["v2", "hard"], default="hard",
@@ -198,12 +192,11 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--lr", type=float, default=0.01)
     t.add_argument("--optimizer", choices=["sgd", "adam"], default="sgd")
     t.add_argument("--batch-size", type=int, default=16)
-    t.add_argument("--seed", type=int, default=0)
+    add_options(t, seed=0, threads=1)
     t.add_argument("--split-seed", type=int, default=0)
     t.add_argument(
         "--val-images", type=int, default=200, help="IW validation images scored per epoch"
     )
-    t.add_argument("--threads", type=int, default=1)
     t.add_argument("--workers", type=int, default=0, help="data loader processes")
     t.add_argument("--bf16", choices=["auto", "on", "off"], default="auto")
     t.add_argument("--max-train-images", type=int, default=0)
@@ -231,7 +224,7 @@ def build_parser() -> argparse.ArgumentParser:
         action="store_true",
         help="DATA was never used in training: iw scores all images of non-held-out objects",
     )
-    e.add_argument("--threads", type=int, default=2)
+    add_options(e, threads=2)
     depth_option(e)
     e.add_argument("--label", default="",
                    help="a row label for des_lgcnn table, e.g. the set the net was trained on")  # fmt: skip
@@ -246,7 +239,7 @@ def build_parser() -> argparse.ArgumentParser:
         default=list(MODALITY_CHANNELS),
     )
     b.add_argument("--input-size", type=int, default=128)
-    b.add_argument("--threads", type=int, default=2)
+    add_options(b, threads=2)
     b.add_argument("--warmup", type=int, default=10)
     b.add_argument("--runs", type=int, default=60)
     b.add_argument("--rounds", type=int, default=5)
@@ -270,14 +263,13 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     os.environ.setdefault("MUJOCO_GL", "egl")
-    args = build_parser().parse_args(argv)
-    machine_info()  # the calibration, measured before the work it is the context of
+    args = parse_args(build_parser(), argv)
     try:
         result = args.func(args)
     except (FileNotFoundError, FileExistsError, ValueError, RuntimeError) as exc:
         print(f"des_lgcnn {args.command}: error: {exc}", file=sys.stderr)
         return 2
-    _write_json(result, args.json)
+    write_results(result, args.json, indent=1)
     return 0
 
 

@@ -48,6 +48,7 @@ from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from grasp_eval.graph import graph_processes, launch_graph, stop_graph
 from quadruped_grasp import names
+from quadruped_grasp.cli_common import add_options
 from quadruped_grasp.qos import CAMERA_RELIABLE, LATCHED, RELIABLE
 from quadruped_grasp.results import write_results
 from quadruped_grasp.robot_model import RobotModel
@@ -780,14 +781,16 @@ def launch_and_attack(
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(prog="grasp_attack", description=__doc__.split("\n\n")[0])
     parser.add_argument("--launch", action="store_true", help="start a lockstep static graph")
-    parser.add_argument(
-        "--domain", type=int, help="ROS_DOMAIN_ID of the graph to attack (or to launch)"
+    add_options(
+        parser,
+        domain=None,
+        log_dir=None,
+        json=None,
+        help={"domain": "ROS_DOMAIN_ID of the graph to attack (or to launch)"},
     )
     parser.add_argument("--list", action="store_true", help="list the cases")
     parser.add_argument("--cases", help="comma-separated subset (default: all)")
     parser.add_argument("--no-episode", action="store_true", help="skip the reset + episode")
-    parser.add_argument("--log-dir", type=Path)
-    parser.add_argument("--json", type=Path)
     args = parser.parse_args(argv)
     if not (args.list or args.launch or args.domain is not None):
         parser.error("give --launch, --domain ID (a running graph) or --list")
@@ -809,8 +812,7 @@ def main(argv=None) -> int:
         results = run_against(args.domain, chosen, not args.no_episode)
     print(table(results))
     ok = all(not r.crash and r.counted and not r.unsafe for r in results)
-    if args.json:
-        write_results({"passed": ok, "cases": [asdict(r) for r in results]}, args.json, show=None)
+    write_results({"passed": ok, "cases": [asdict(r) for r in results]}, args.json, show=None)
     return 0 if ok else 1
 
 

@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from quadruped_grasp.machine import machine_info
+from quadruped_grasp.cli_common import add_options, parse_args
 from quadruped_grasp.results import write_results
 
 
@@ -76,9 +76,8 @@ def main(argv=None) -> int:
     parser.add_argument("--width", type=int, default=640)
     parser.add_argument("--height", type=int, default=480)
     parser.add_argument("--rate", type=float, default=15.0, help="camera Hz, for the core share")
-    parser.add_argument("--json", type=Path, default=Path("results/camera_depth_model.json"))
-    args = parser.parse_args(argv)
-    machine_info()  # the calibration, measured before the work it is the context of
+    add_options(parser, json=Path("results/camera_depth_model.json"))
+    args = parse_args(parser, argv)
     if args.frames < 1:
         parser.error("--frames must be >= 1")
     out = measure(args.frames, args.width, args.height, args.rate)

@@ -8,7 +8,6 @@ from __future__ import annotations
 import argparse
 import sys
 from dataclasses import asdict, dataclass
-from pathlib import Path
 
 import numpy as np
 import rclpy
@@ -22,7 +21,7 @@ from grasp_eval.graph import (
     wait_for_subscribers,
 )
 from quadruped_grasp import names
-from quadruped_grasp.machine import machine_line
+from quadruped_grasp.cli_common import add_options
 from quadruped_grasp.results import write_results
 from quadruped_grasp.robot_model import (
     ARM_HOME,
@@ -131,8 +130,7 @@ def exercise(
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--mode", choices=("lockstep", "realtime"), default="lockstep")
-    parser.add_argument("--json", type=Path, help="write the figures as JSON")
+    add_options(parser, mode="lockstep", json=None, help={"json": "write the figures as JSON"})
     args = parser.parse_args(argv)
     graph = launch_graph(args.mode, ["sim_bridge:scenario:=idle"])
     rclpy.init()
@@ -164,9 +162,7 @@ def main(argv=None) -> int:
         f"{1000 * figures.gripper_open_opening_m:.1f} mm"
     )
     print(f"joint limit violations: {figures.joint_limit_violations}")
-    print(machine_line())
-    if args.json:
-        write_results(asdict(figures), args.json, show=None)
+    write_results(asdict(figures), args.json, show=None, summary_line=True)
     return 0 if code == 0 else 1
 
 

@@ -22,7 +22,7 @@ import time
 from pathlib import Path
 
 from grasp_eval.closed_loop import ClosedLoop, Delays, WalkLoop, arm_rms, squat_error, stand_error
-from quadruped_grasp.machine import machine_info
+from quadruped_grasp.cli_common import add_options, command_line, parse_args
 from quadruped_grasp.results import write_results
 from quadruped_grasp.robot_model import FALL_HEIGHT_M, FALL_TILT_RAD
 
@@ -63,9 +63,8 @@ def measure(interface: str, delay) -> dict:
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--json", type=Path, default=Path("results/drive_interface.json"))
-    args = parser.parse_args(argv)
-    machine_info()  # the calibration, measured before the work it is the context of
+    add_options(parser, json=Path("results/drive_interface.json"))
+    args = parse_args(parser, argv)
     cases = {}
     for interface in INTERFACES:
         for name, delay in DELAYS.items():
@@ -77,14 +76,14 @@ def main(argv=None) -> int:
                   flush=True)  # fmt: skip
     write_results(
         {
-            "command": " ".join(["python -m grasp_eval.drive_bench", *(argv or sys.argv[1:])]),
+            "command": command_line("python -m grasp_eval.drive_bench", argv),
             "delays_s": {k: v for k, v in DELAYS.items()},
             "cases": cases,
         },
         args.json,
         show=None,
+        summary_line=True,
     )
-    print(f"wrote {args.json}")
     return 0
 
 

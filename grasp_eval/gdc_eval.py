@@ -21,14 +21,13 @@ import argparse
 import math
 import sys
 from dataclasses import asdict, dataclass, field, replace
-from pathlib import Path
 
 import numpy as np
 
 from des_lgcnn_grasp.gdc_pipeline import STAGES, GdcPipeline, GdcRejected
 from grasp_eval.ground_truth import BAG_HALF_HEIGHT, GroundTruthGrasp, pose_se3
+from quadruped_grasp.cli_common import add_options, parse_args
 from quadruped_grasp.depth_sensor import DEPTH_NOISE_MODELS
-from quadruped_grasp.machine import machine_info
 from quadruped_grasp.results import write_results
 from quadruped_grasp.robot_model import ARM_HOME, resolve_model_path
 from sim_bridge.scenarios import make_scenario
@@ -216,18 +215,15 @@ def main(argv=None) -> int:
 
     parser = argparse.ArgumentParser(description="GDC accuracy and latency on sim frames")
     parser.add_argument("--n", type=int, default=60)
-    parser.add_argument("--seed", type=int, default=1000)
+    add_options(parser, seed=1000, threads=2, json=None)
     parser.add_argument("--detector", default="nets/yolo_supply.onnx")
     parser.add_argument("--classes", default="nets/yolo_classes.txt")
     parser.add_argument("--grasp-model", default="nets/des_lgcnn_rgbd.pt")
-    parser.add_argument("--threads", type=int, default=2)
-    parser.add_argument("--json", type=Path)
     parser.add_argument("--approach", action="store_true",
                         help="error vs tool-to-target distance along JTP plans (--n layouts)")  # fmt: skip
     parser.add_argument("--depth-noise", choices=DEPTH_NOISE_MODELS, default="d435",
                         help="the camera's depth model (sim_bridge's depth_noise)")  # fmt: skip
-    args = parser.parse_args(argv)
-    machine_info()  # the calibration, measured before the work it is the context of
+    args = parse_args(parser, argv)
     detector = Detector.from_files(
         resolve_model_path(args.detector), resolve_model_path(args.classes),
         DetectorConfig(num_threads=args.threads),

@@ -29,8 +29,8 @@ from jtp_planner.squat import DexterousWorkspace
 from jtp_planner.visibility import VisibilityConfig, VisibilityOptimizer
 from quadruped_grasp import names
 from quadruped_grasp.camera import camera_fovy_deg
+from quadruped_grasp.cli_common import add_options, parse_args
 from quadruped_grasp.grasp_pose import approach_yaw
-from quadruped_grasp.machine import machine_info
 from quadruped_grasp.results import write_results
 from quadruped_grasp.robot_model import ARM_HOME, NOMINAL_TORSO_HEIGHT, standing_joint_positions
 from quadruped_grasp.world_model import target_half_height
@@ -42,10 +42,6 @@ BASELINES = ("astar", "rrt", "rrtstar")
 
 def _log(msg: str) -> None:
     print(msg, file=sys.stderr, flush=True)
-
-
-def _write(path: str | None, data: dict) -> None:
-    write_results(data, path)
 
 
 def home_theta() -> np.ndarray:
@@ -146,7 +142,7 @@ def cmd_sweep(args) -> int:
     if args.png:
         _plot_sweep(args.png, targets[done], heights[done], fail[done], fov)
         data["png"] = args.png
-    _write(args.json, data)
+    write_results(data, args.json)
     return 0
 
 
@@ -316,7 +312,7 @@ def cmd_visibility(args) -> int:
         data["ratio_variants"] = table(models[0], ("ours_centred",))
     for m in models[1:]:
         data[f"ratio_{m}_camera"] = table(m)
-    _write(args.json, data)
+    write_results(data, args.json)
     return 0
 
 
@@ -370,7 +366,7 @@ def cmd_timing(args) -> int:
         }
     )
     out.update(lean_timing(kin, fov, rng, args.plans))
-    _write(args.json, out)
+    write_results(out, args.json)
     return 0
 
 
@@ -428,34 +424,30 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="jtp_bench", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True)
     p = sub.add_parser("sweep", help="Fig. 9: eq. 22 over the dexterous workspace")
-    p.add_argument("--json", default=None)
+    add_options(p, json=None, seed=0)
     p.add_argument("--png", default="results/jtp_sweep.png")
     p.add_argument("--fov", type=float, default=None, help="deg (default: the camera's fovy)")
     p.add_argument("--step", type=float, default=0.02)
     p.add_argument("--h-min", type=float, default=0.02)
     p.add_argument("--h-max", type=float, default=0.50)
     p.add_argument("--limit", type=int, default=0, help="random subset of this many points")
-    p.add_argument("--seed", type=int, default=0)
     p.add_argument("--max-seconds", type=float, default=1800.0)
     p.set_defaults(func=cmd_sweep)
     p = sub.add_parser("visibility", help="Table 4: theta = t_in / t for ours and baselines")
-    p.add_argument("--json", default=None)
+    add_options(p, json=None, seed=0)
     p.add_argument("--fovs", nargs="+", default=[150, 120, 90, 60])
     p.add_argument("--positions", type=int, default=20)
     p.add_argument("--grasps", type=int, default=5)
     p.add_argument("--camera", choices=("offset", "tool_axis", "both"), default="both")
     p.add_argument("--no-variants", action="store_true", help="skip the ours_centred row")
-    p.add_argument("--seed", type=int, default=0)
     p.add_argument("--max-seconds", type=float, default=3600.0)
     p.set_defaults(func=cmd_visibility)
     p = sub.add_parser("timing", help="SLSQP per waypoint (analytic vs numeric) and plan time")
-    p.add_argument("--json", default=None)
+    add_options(p, json=None, seed=0)
     p.add_argument("--waypoints", type=int, default=500)
     p.add_argument("--plans", type=int, default=50)
-    p.add_argument("--seed", type=int, default=0)
     p.set_defaults(func=cmd_timing)
-    args = parser.parse_args(argv)
-    machine_info()  # the calibration, measured before the work it is the context of
+    args = parse_args(parser, argv)
     return int(args.func(args))
 
 

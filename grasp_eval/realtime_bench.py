@@ -47,7 +47,7 @@ from grasp_eval.squeeze import Squeeze
 from grasp_launch.launch import with_dds_profile
 from quadruped_grasp import names
 from quadruped_grasp.camera import camera_fovy_deg
-from quadruped_grasp.machine import machine_info
+from quadruped_grasp.cli_common import add_options, command_line, parse_args
 from quadruped_grasp.results import write_results
 from quadruped_grasp.ros_entry import EXECUTOR_ENV, make_executor
 from quadruped_grasp.wire import Phase
@@ -245,16 +245,14 @@ INTERFACES = {
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--json", type=Path, default=Path("results/realtime.json"))
+    add_options(parser, json=Path("results/realtime.json"), seed=7)
     parser.add_argument("--scenario", default="dts")
-    parser.add_argument("--seed", type=int, default=7)
     parser.add_argument("--window", type=float, default=20.0, help="wall s measured")
     parser.add_argument("--no-effort", action="store_true", help="skip the effort interface")
     parser.add_argument("--no-squeeze", action="store_true", help="skip the squeezed runs")
     parser.add_argument("--executors", action="store_true",
                         help="also rclpy's Python executor (the EventsExecutor's baseline)")  # fmt: skip
-    args = parser.parse_args(argv)
-    machine_info()  # the calibration, measured before the work it is the context of
+    args = parse_args(parser, argv)
     s = (args.scenario, args.seed, args.window)
     cases = [("drive", "events", False)]
     if not args.no_effort:
@@ -271,7 +269,7 @@ def main(argv=None) -> int:
         print(f"{name:28s} rtf {r['real_time_factor']}  graph {r['graph_cpu_s_per_sim_s']} CPU s "
               f"per sim s  fell {r['fell']}", flush=True)  # fmt: skip
     out = {
-        "command": " ".join(["python -m grasp_eval.realtime_bench", *(argv or sys.argv[1:])]),
+        "command": command_line("python -m grasp_eval.realtime_bench", argv),
         "realtime": runs,
         "lockstep": measure_lockstep(args.scenario, 0),
         "load_average_at_end": list(os.getloadavg()),

@@ -22,7 +22,7 @@ from rclpy.node import Node
 
 from grasp_eval.graph import launch_graph, stop_graph
 from quadruped_grasp import names
-from quadruped_grasp.machine import machine_info, machine_line
+from quadruped_grasp.cli_common import add_options, parse_args
 from quadruped_grasp.results import write_results
 from quadruped_grasp.ros_entry import make_executor
 
@@ -80,12 +80,11 @@ def measure(mode: str, camera: bool, warmup_s: float, window_s: float, domain: i
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--json", type=Path, default=Path("results/sim_rtf.json"))
+    add_options(parser, json=Path("results/sim_rtf.json"))
     parser.add_argument("--warmup", type=float, default=5.0, help="wall seconds before measuring")
     parser.add_argument("--window", type=float, default=15.0, help="wall seconds measured")
     parser.add_argument("--cases", default=",".join(CASES), help="comma-separated subset")
-    args = parser.parse_args(argv)
-    machine_info()  # the calibration, measured before the work it is the context of
+    args = parse_args(parser, argv)
     result: dict = {"rtf": {}, "details": {}}
     for i, case in enumerate(c for c in args.cases.split(",") if c):
         if case not in CASES:
@@ -98,8 +97,7 @@ def main(argv=None) -> int:
         result["details"][case] = m
         print(f"{case:20s} rtf {m['rtf']:.3f}  ({m['sim_s']:.1f} s sim in {m['wall_s']:.1f} s)")
     result["camera"] = {"rate_hz": 15.0, "width": 640, "height": 480}
-    write_results(result, args.json, show=None)
-    print(f"wrote {args.json}; {machine_line()}")
+    write_results(result, args.json, show=None, summary_line=True)
     return 0
 
 

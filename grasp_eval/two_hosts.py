@@ -31,6 +31,7 @@ from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
+from quadruped_grasp.cli_common import add_options, command_line
 from quadruped_grasp.results import write_results
 
 REPO = Path(__file__).resolve().parents[1]
@@ -204,15 +205,22 @@ def _text(data) -> str:
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(prog="two_hosts", description=__doc__.split("\n\n")[0])
     parser.add_argument("--episodes", type=int, default=3, help="per transport setting")
-    parser.add_argument("--seed", type=int, default=3)
     parser.add_argument("--scenario", default="static")
     parser.add_argument("--transports", default=",".join(TRANSPORTS))
-    parser.add_argument("--json", type=Path)
-    parser.add_argument("--log-dir", type=Path, default=Path("/tmp/two_hosts_logs"),
-                        help="each episode's output (default /tmp/two_hosts_logs)")  # fmt: skip
+    add_options(
+        parser,
+        seed=3,
+        json=None,
+        log_dir=Path("/tmp/two_hosts_logs"),
+        help={"log_dir": "each episode's output (default /tmp/two_hosts_logs)"},
+    )
     args = parser.parse_args(argv)
-    out = {"command": "python -m grasp_eval.two_hosts " + " ".join(argv or sys.argv[1:]),
-           "mode": "lockstep", "scenario": args.scenario, "transports": {}}  # fmt: skip
+    out = {
+        "command": command_line("python -m grasp_eval.two_hosts", argv),
+        "mode": "lockstep",
+        "scenario": args.scenario,
+        "transports": {},
+    }
     try:
         with two_hosts() as hosts:
             for transport in args.transports.split(","):

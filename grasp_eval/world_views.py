@@ -20,6 +20,7 @@ import numpy as np
 
 from des_lgcnn_grasp.yolo.data import Scene, SceneConfig, boxes_from_segmentation, write_dataset
 from quadruped_grasp.camera import PinholeIntrinsics
+from quadruped_grasp.cli_common import add_options
 from quadruped_grasp.world_model import SORTING_BOX_BODY, TARGET_BODY
 from sim_bridge.scenarios import make_scenario
 from sim_bridge.simulation import Simulation
@@ -102,12 +103,11 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--out", required=True)
     parser.add_argument("--n", type=int, required=True)
-    parser.add_argument("--seed", type=int, default=0)
+    add_options(parser, seed=0, quiet=False)
     parser.add_argument("--width", type=int, default=640)
     parser.add_argument("--height", type=int, default=480)
     parser.add_argument("--distractors", type=int, default=0, metavar="N",
                         help="place N of the world's distractors behind the bag (0-4)")  # fmt: skip
-    parser.add_argument("--quiet", action="store_true")
     args = parser.parse_args(argv)
 
     def scenes(n, seed, config):

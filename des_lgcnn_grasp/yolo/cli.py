@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from quadruped_grasp.machine import machine_info
+from quadruped_grasp.cli_common import add_options, parse_args
 from quadruped_grasp.results import write_results
 
 DEFAULT_ONNX = "models/nets/yolo_supply.onnx"
@@ -158,10 +158,9 @@ def build_parser() -> argparse.ArgumentParser:
     d = sub.add_parser("dataset", help="render a labelled dataset (PNG + YOLO txt)")
     d.add_argument("--out", required=True)
     d.add_argument("--n", type=int, required=True)
-    d.add_argument("--seed", type=int, default=0)
+    add_options(d, seed=0, quiet=False)
     d.add_argument("--width", type=int, default=640)
     d.add_argument("--height", type=int, default=480)
-    d.add_argument("--quiet", action="store_true")
     d.set_defaults(func=_cmd_dataset)
 
     t = sub.add_parser("train", help="train on a rendered dataset")
@@ -176,10 +175,8 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--lr", type=float, default=2e-3)
     t.add_argument("--warmup-steps", type=int, default=60)
     t.add_argument("--val-every", type=int, default=5)
-    t.add_argument("--seed", type=int, default=0)
-    t.add_argument("--threads", type=int, default=1)
+    add_options(t, seed=0, threads=1, quiet=False)
     t.add_argument("--max-minutes", type=float, default=None)
-    t.add_argument("--quiet", action="store_true")
     t.set_defaults(func=_cmd_train)
 
     e = sub.add_parser("export", help="checkpoint -> ONNX (checked against torch)")
@@ -193,30 +190,27 @@ def build_parser() -> argparse.ArgumentParser:
     v.add_argument("--model", default=DEFAULT_ONNX)
     v.add_argument("--names", default=DEFAULT_NAMES)
     v.add_argument("--data", required=True)
-    v.add_argument("--json", default=None)
+    add_options(v, json=None, threads=1)
     v.add_argument("--conf", type=float, default=0.001)
     v.add_argument("--interpolation", default="all", choices=["all", "101"])
     v.add_argument("--backend", default="auto", choices=["auto", "onnx", "torch"])
-    v.add_argument("--threads", type=int, default=1)
     v.add_argument("--limit", type=int, default=None)
     v.set_defaults(func=_cmd_eval)
 
     b = sub.add_parser("bench", help="latency of detect(): ONNX Runtime vs torch")
     b.add_argument("--model", default=DEFAULT_ONNX, help=".onnx; its .pt sibling is the torch one")
     b.add_argument("--names", default=DEFAULT_NAMES)
-    b.add_argument("--json", default=None)
+    add_options(b, json=None, seed=12345)
     b.add_argument("--image", default=None, help="a 640x480 frame (default: one rendered scene)")
     b.add_argument("--threads", type=int, nargs="+", default=[2], help="one or more counts")
     b.add_argument("--runs", type=int, default=100)
     b.add_argument("--warmup", type=int, default=10)
-    b.add_argument("--seed", type=int, default=12345)
     b.set_defaults(func=_cmd_bench)
     return p
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
-    machine_info()  # the calibration, measured before the work it is the context of
+    args = parse_args(build_parser(), argv)
     return int(args.func(args) or 0)
 
 
