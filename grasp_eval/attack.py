@@ -76,7 +76,7 @@ class CaseResult:
 @dataclass
 class Case:
     name: str
-    defect: str  # what the attack did before the fix (issue 14 / 19)
+    defect: str  # what the attack does to an unguarded node (issues 14 and 19)
     inject: Callable[[AttackProbe], None]
     counters: tuple[tuple[str, str], ...] = ()  # (node, /diagnostics key) expected to grow
     log: str = ""  # a /rosout pattern that also counts
@@ -133,9 +133,11 @@ class AttackProbe(Node):
         self.injected_stamps: list[float] = []
         self.frames_done: list[float] = []
         self.create_subscription(
-            Header, names.GDC_FRAME_DONE, lambda m: self.frames_done.append(stamp_seconds(m.stamp)),
+            Header,
+            names.GDC_FRAME_DONE,
+            lambda m: self.frames_done.append(stamp_seconds(m.stamp)),
             RELIABLE,
-        )  # fmt: skip
+        )
         if camera:
             for key, msg_type, topic in (
                 ("color", Image, names.COLOR_IMAGE),
@@ -145,8 +147,11 @@ class AttackProbe(Node):
                 # reliable, as gdc reads them: best-effort 1 MB images lose fragments on a
                 # loaded machine, and a pose's frame then never arrives whole to be copied
                 self.create_subscription(
-                    msg_type, topic, lambda m, k=key: self._on_camera(k, m), RELIABLE,
-                )  # fmt: skip
+                    msg_type,
+                    topic,
+                    lambda m, k=key: self._on_camera(k, m),
+                    RELIABLE,
+                )
         self.pub = {
             "state": self.create_publisher(JointState, names.JOINT_STATES, RELIABLE),
             "leg_traj": self.create_publisher(JointTrajectory, names.LEG_TRAJECTORY, RELIABLE),
@@ -275,9 +280,11 @@ class AttackProbe(Node):
             if self.state is not None:
                 real = self.state
                 fake = JointState(
-                    name=list(real.name), position=list(real.position),
-                    velocity=list(real.velocity), effort=list(real.effort),
-                )  # fmt: skip
+                    name=list(real.name),
+                    position=list(real.position),
+                    velocity=list(real.velocity),
+                    effort=list(real.effort),
+                )
                 fake.header.stamp = real.header.stamp
                 fake = edit(fake)
                 fake.header.frame_id = INJECTED  # the nodes ignore it; this probe skips it
@@ -362,9 +369,13 @@ def _not_failed(probe: AttackProbe, t0: float) -> str:
 
 def _image_copy(msg: Image) -> Image:
     return Image(
-        height=msg.height, width=msg.width, encoding=msg.encoding,
-        is_bigendian=msg.is_bigendian, step=msg.step, data=msg.data,
-    )  # fmt: skip
+        height=msg.height,
+        width=msg.width,
+        encoding=msg.encoding,
+        is_bigendian=msg.is_bigendian,
+        step=msg.step,
+        data=msg.data,
+    )
 
 
 def _frame(probe: AttackProbe, edit_depth=None, edit_info=None) -> float | None:
@@ -378,8 +389,11 @@ def _frame(probe: AttackProbe, edit_depth=None, edit_info=None) -> float | None:
     stamp = t + 1.0 / 30.0
     color = _image_copy(color)
     depth = edit_depth(depth) if edit_depth else _image_copy(depth)
-    info = edit_info(info) if edit_info else CameraInfo(width=info.width, height=info.height,
-                                                        k=list(info.k))  # fmt: skip
+    info = (
+        edit_info(info)
+        if edit_info
+        else CameraInfo(width=info.width, height=info.height, k=list(info.k))
+    )
     for key, msg in (("color", color), ("depth", depth), ("info", info)):
         msg.header.stamp = time_msg(stamp)
         msg.header.frame_id = INJECTED
@@ -449,7 +463,7 @@ def _cases() -> list[Case]:
                     "bad_image",
                     "no_grasp",
                 )
-            ),  # fmt: skip
+            ),
             check=_no_pose_for(stamps_bigendian),
             needs_camera=True,
         ),
@@ -551,7 +565,7 @@ def _cases() -> list[Case]:
             (
                 ("sim_bridge", "leg_controller_rejected_commands"),
                 ("sim_bridge", "arm_controller_rejected_commands"),
-            ),  # fmt: skip
+            ),
             check=lambda p, t0: (
                 "MuJoCo saw a bad control"
                 if "badctrl"
@@ -591,9 +605,9 @@ def run_case(probe: AttackProbe, case: Case) -> CaseResult:
     # A camera case can miss its target without any defect: gdc reaching d_min (it then skips
     # frames unchecked) between the check and the injection, on a loaded machine. Such a try
     # is repeated (after a reset) when gdc never handled the injected frame or had stopped.
-    # Three tries were not always enough (bigendian_depth missed three in a row once in six
-    # runs of the fast cases, on an idle machine, the third with no fresh pose within 60 s of a
-    # reset): five, and a try without a fresh pose is one of them, not the end.
+    # An idle machine can miss several tries in a row too (gdc with no fresh pose within 60 s
+    # of a reset): up to CAMERA_TRIES, and a try without a fresh pose is one of them, not the
+    # end.
     for attempt in range(CAMERA_TRIES if case.needs_camera else 1):
         result = _run_case_once(probe, case)
         if attempt:
@@ -756,9 +770,12 @@ def run_against(domain: int, cases: list[Case], episode: bool = True) -> list[Ca
 
 
 def launch_and_attack(
-    cases: list[Case], episode: bool = True, seed: int = 3, log_dir: Path | None = None,
+    cases: list[Case],
+    episode: bool = True,
+    seed: int = 3,
+    log_dir: Path | None = None,
     domain: int | None = None,
-) -> tuple[list[CaseResult], dict[str, bool]]:  # fmt: skip
+) -> tuple[list[CaseResult], dict[str, bool]]:
     """Start a lockstep static graph (seed 3, as in the issue), attack it, stop it. Returns
     the results and, per node, whether its process was still alive at the end."""
     from grasp_eval.episode_graph import default_domain, episode_params, graph_env

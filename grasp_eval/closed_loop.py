@@ -94,10 +94,20 @@ class ClosedLoop:
         self.model, self.data = self.sim.model, self.sim.data
         assert self.model.opt.timestep == PHYSICS_DT
         self.robot = RobotModel()
-        self.leg = make_controller(names.LEG_CONTROLLER_NODE, names.LEG_JOINTS,
-                                   joint_type_group, StanceFeedForward, self.robot)  # fmt: skip
-        self.arm = make_controller(names.ARM_CONTROLLER_NODE, names.ARM_CONTROLLER_JOINTS,
-                                   own_group, ArmGravityFeedForward, self.robot)  # fmt: skip
+        self.leg = make_controller(
+            names.LEG_CONTROLLER_NODE,
+            names.LEG_JOINTS,
+            joint_type_group,
+            StanceFeedForward,
+            self.robot,
+        )
+        self.arm = make_controller(
+            names.ARM_CONTROLLER_NODE,
+            names.ARM_CONTROLLER_JOINTS,
+            own_group,
+            ArmGravityFeedForward,
+            self.robot,
+        )
         self.controllers = [self.leg, self.arm]
         for controller in self.controllers:
             controller.feedforward_enabled = gravity_feedforward
@@ -134,8 +144,11 @@ class ClosedLoop:
             state = select_joint_state(js.names, js.position, js.velocity, controller.joints)
             assert not isinstance(state, str), state
             args = (stamp, state.positions, state.velocities, all_positions, stamp + d1)
-            command = (controller.update_drive(*args) if self.interface == "drive"
-                       else controller.update(*args))  # fmt: skip
+            command = (
+                controller.update_drive(*args)
+                if self.interface == "drive"
+                else controller.update(*args)
+            )
             self._in_flight.append((arrives, group, stamp, command))
         self._apply_due()
         self.sim.step_control()
@@ -146,8 +159,9 @@ class ClosedLoop:
         self._in_flight = [c for c in self._in_flight if c[0] > now]
         for _, group, stamp, command in due:  # in order of arrival, as the bridge gets them
             if self.interface == "drive":
-                self.sim.set_drive_command(group, command.position, command.velocity,
-                                           command.effort, stamp=stamp)  # fmt: skip
+                self.sim.set_drive_command(
+                    group, command.position, command.velocity, command.effort, stamp=stamp
+                )
             else:
                 self.sim.set_command(group, command, stamp=stamp)
 
@@ -213,8 +227,9 @@ class WalkLoop:
         self._odometry_update()
         return None
 
-    def run(self, schedule: list[tuple[float, tuple[float, float, float]]],
-            settle_s: float = 12.0) -> WalkRecord:  # fmt: skip
+    def run(
+        self, schedule: list[tuple[float, tuple[float, float, float]]], settle_s: float = 12.0
+    ) -> WalkRecord:
         """``schedule``: (seconds, (vx, vy, yaw rate)) in turn, the command re-sent every
         control period; then a zero command for up to ``settle_s`` until the gait stands."""
         p0, r0 = self._base()
@@ -310,8 +325,10 @@ def arm_rms(loop: ClosedLoop) -> float:
     def record():
         t = loop.time - t0
         if t > 0.5:
-            wanted = [np.interp(t, [0.0, *ARM_WAYPOINT_TIMES], [home[k], *waypoints[:, k]])
-                      for k in range(5)]  # fmt: skip
+            wanted = [
+                np.interp(t, [0.0, *ARM_WAYPOINT_TIMES], [home[k], *waypoints[:, k]])
+                for k in range(5)
+            ]
             errors.append(loop.positions(names.ARM_JOINTS) - wanted)
 
     loop.run(3.0, record)

@@ -68,8 +68,8 @@ class DomainClaim:
 
 def episode_command(run_args: Sequence[str], domain: int, out: Path) -> list[str]:
     """The process of one episode: ``grasp_scenario run`` with this host's Python."""
-    return [sys.executable, "-m", "grasp_eval.scenario_runner", "run", *run_args,
-            "--domain", str(domain), "--json", str(out)]  # fmt: skip
+    run = [sys.executable, "-m", "grasp_eval.scenario_runner", "run", *run_args]
+    return [*run, "--domain", str(domain), "--json", str(out)]
 
 
 def run_episode_process(run_args: Sequence[str], base_domain: int = 100) -> dict:

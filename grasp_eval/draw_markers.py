@@ -51,7 +51,7 @@ def draw(ax, markers, limits: float = 1.6) -> int:
             ax.add_collection3d(
                 Poly3DCollection(
                     [pts[f] for f in faces], facecolor=colour, edgecolor="k", linewidth=0.2
-                )  # fmt: skip
+                )
             )
         elif m.type in (Marker.SPHERE, Marker.CYLINDER):
             if m.type == Marker.SPHERE:
@@ -96,8 +96,12 @@ def main(argv=None) -> int:
     sim.reset(make_scenario(args.scenario, args.seed).layout)
     mujoco.mj_kinematics(sim.model, sim.data)
     scene = marker_array(SceneMarkers(sim.model).shapes(sim.data), Time())
-    theta = np.array([sim.joint_state().position[list(sim.joint_state().names).index(j)]
-                      for j in names.ARM_JOINTS])  # fmt: skip
+    theta = np.array(
+        [
+            sim.joint_state().position[list(sim.joint_state().names).index(j)]
+            for j in names.ARM_JOINTS
+        ]
+    )
     visuals = PlanVisuals(ArmKinematics(), camera_fovy_deg(), 4.0 / 3.0)
     frustum = Marker(type=Marker.LINE_LIST)
     frustum.pose.orientation.w = 1.0

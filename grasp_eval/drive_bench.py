@@ -69,11 +69,13 @@ def main(argv=None) -> int:
     for interface in INTERFACES:
         for name, delay in DELAYS.items():
             r = cases[f"{interface}_{name}"] = measure(interface, delay)
-            print(f"{interface:7s} {name:9s} stand {1e3 * r['stand_max_error_m']:6.1f} mm  squat "
-                  f"{1e3 * r['squat_final_error_m']:6.2f} mm  arm {r['arm_rms_rad']:.4f} rad  "
-                  f"walk {r['walk_1m']['moved_m']} m (fell {r['walk_1m']['fell']})  turn "
-                  f"{r['turn_90deg']['yaw_deg']} deg (fell {r['turn_90deg']['fell']})",
-                  flush=True)  # fmt: skip
+            print(
+                f"{interface:7s} {name:9s} stand {1e3 * r['stand_max_error_m']:6.1f} mm  squat "
+                f"{1e3 * r['squat_final_error_m']:6.2f} mm  arm {r['arm_rms_rad']:.4f} rad  "
+                f"walk {r['walk_1m']['moved_m']} m (fell {r['walk_1m']['fell']})  turn "
+                f"{r['turn_90deg']['yaw_deg']} deg (fell {r['turn_90deg']['fell']})",
+                flush=True,
+            )
     write_results(
         {
             "command": command_line("python -m grasp_eval.drive_bench", argv),

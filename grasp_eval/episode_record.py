@@ -92,8 +92,14 @@ def plot_episode(result, path: Path) -> Path:
     for i, ax in enumerate(axes[:3]):
         for j, plan in enumerate(tr.get("plans", [])):
             pts = np.asarray(plan["ee"]).reshape(-1, 3)
-            ax.plot(plan["t"], pts[:, i], color=colours[j], lw=0.8, alpha=0.7,
-                    label="plans (reference)" if j == 0 else None)  # fmt: skip
+            ax.plot(
+                plan["t"],
+                pts[:, i],
+                color=colours[j],
+                lw=0.8,
+                alpha=0.7,
+                label="plans (reference)" if j == 0 else None,
+            )
         if len(t):
             ax.plot(t, ee[:, i], color="tab:blue", lw=1.6, label="EE actual")
             if len(target) == len(t):
@@ -105,8 +111,15 @@ def plot_episode(result, path: Path) -> Path:
     for name, ts in tr.get("phase_times", []):
         for ax in axes:
             ax.axvline(ts, color="grey", lw=0.6, ls=":")
-        axes[0].annotate(name, (ts, 1.0), xycoords=("data", "axes fraction"), fontsize=7,
-                         rotation=90, va="top", ha="right")  # fmt: skip
+        axes[0].annotate(
+            name,
+            (ts, 1.0),
+            xycoords=("data", "axes fraction"),
+            fontsize=7,
+            rotation=90,
+            va="top",
+            ha="right",
+        )
     axes[0].legend(loc="lower left", fontsize=8)
     for k in range(hips.shape[1]):
         axes[3].plot(t, hips[:, k], lw=1.2, label=f"hip {k}")
@@ -135,8 +148,16 @@ def _plot_base(ax, base: np.ndarray, t: np.ndarray, tr: dict) -> None:
     ax.plot(base[:, 0], base[:, 1], color="tab:blue", lw=1.0, label="base origin (ground truth)")
     step = max(1, int(round(3.0 / max(float(np.median(np.diff(t))), 1e-3)))) if len(t) > 1 else 1
     for x, y, yaw in base[::step]:
-        ax.arrow(x, y, 0.12 * np.cos(yaw), 0.12 * np.sin(yaw), width=0.004, color="tab:blue",
-                 alpha=0.6, length_includes_head=True)  # fmt: skip
+        ax.arrow(
+            x,
+            y,
+            0.12 * np.cos(yaw),
+            0.12 * np.sin(yaw),
+            width=0.004,
+            color="tab:blue",
+            alpha=0.6,
+            length_includes_head=True,
+        )
     ax.plot(*base[0, :2], "ko", label="start")
     ax.plot(*base[-1, :2], "ks", label="end")
     target = tr.get("target_world")

@@ -195,17 +195,19 @@ def evaluate_approach(
             if r[1] is None:
                 reasons[r[2]] = reasons.get(r[2], 0) + 1
         norms = np.linalg.norm(errs, axis=1)
-        out.append({
-            "d_m": [lo, hi],
-            "frames": len(sel),
-            "detected": int(len(errs)),
-            "rejected": reasons,
-            "error_median_m": float(np.median(norms)) if len(errs) else None,
-            "error_max_m": float(norms.max()) if len(errs) else None,
-            "long_axis_error_mean_m": float(errs[:, 0].mean()) if len(errs) else None,
-            # |error| along the bag's long axis, across it (the jaw's closing direction), height
-            "axis_error_median_m": np.median(abs(errs), axis=0).tolist() if len(errs) else None,
-        })  # fmt: skip
+        out.append(
+            {
+                "d_m": [lo, hi],
+                "frames": len(sel),
+                "detected": int(len(errs)),
+                "rejected": reasons,
+                "error_median_m": float(np.median(norms)) if len(errs) else None,
+                "error_max_m": float(norms.max()) if len(errs) else None,
+                "long_axis_error_mean_m": float(errs[:, 0].mean()) if len(errs) else None,
+                # |error| along the bag's long axis, across it (the jaw's closing direction), height
+                "axis_error_median_m": np.median(abs(errs), axis=0).tolist() if len(errs) else None,
+            }
+        )
     return out
 
 
@@ -219,15 +221,23 @@ def main(argv=None) -> int:
     parser.add_argument("--detector", default="nets/yolo_supply.onnx")
     parser.add_argument("--classes", default="nets/yolo_classes.txt")
     parser.add_argument("--grasp-model", default="nets/des_lgcnn_rgbd.pt")
-    parser.add_argument("--approach", action="store_true",
-                        help="error vs tool-to-target distance along JTP plans (--n layouts)")  # fmt: skip
-    parser.add_argument("--depth-noise", choices=DEPTH_NOISE_MODELS, default="d435",
-                        help="the camera's depth model (sim_bridge's depth_noise)")  # fmt: skip
+    parser.add_argument(
+        "--approach",
+        action="store_true",
+        help="error vs tool-to-target distance along JTP plans (--n layouts)",
+    )
+    parser.add_argument(
+        "--depth-noise",
+        choices=DEPTH_NOISE_MODELS,
+        default="d435",
+        help="the camera's depth model (sim_bridge's depth_noise)",
+    )
     args = parse_args(parser, argv)
     detector = Detector.from_files(
-        resolve_model_path(args.detector), resolve_model_path(args.classes),
+        resolve_model_path(args.detector),
+        resolve_model_path(args.classes),
         DetectorConfig(num_threads=args.threads),
-    )  # fmt: skip
+    )
     predictor = GraspPredictor(resolve_model_path(args.grasp_model), threads=args.threads)
     pipeline = GdcPipeline(detector, predictor)
     if args.approach:

@@ -115,8 +115,10 @@ def main(argv: list[str] | None = None) -> int:
                 value = f"<{e}>"
             ok = matches(value, fig.text)
             bad += not ok
-            print(f"{'ok ' if ok else 'OLD'} {fig.document}:{fig.line} {fig.file} {fig.key} "
-                  f"text {fig.text} file {value}")  # fmt: skip
+            print(
+                f"{'ok ' if ok else 'OLD'} {fig.document}:{fig.line} {fig.file} {fig.key} "
+                f"text {fig.text} file {value}"
+            )
         for problem in check(document):
             if "machine" in problem:
                 print(problem)

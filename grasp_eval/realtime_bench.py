@@ -91,19 +91,32 @@ def measure_realtime(
     """One real-time episode's graph, ``window_s`` of it measured (see the module docstring)."""
     with contextlib.ExitStack() as stack:
         sq = stack.enter_context(Squeeze()) if squeeze else None
-        out = _measure_realtime(scenario, seed, window_s, executor, domain, extra_params,
-                                sample_s, tuple(sq.prefix()) if sq else ())  # fmt: skip
+        out = _measure_realtime(
+            scenario,
+            seed,
+            window_s,
+            executor,
+            domain,
+            extra_params,
+            sample_s,
+            tuple(sq.prefix()) if sq else (),
+        )
         out["squeeze"] = sq.record() if sq else None
         return out
 
 
-def _measure_realtime(scenario, seed, window_s, executor, domain, extra_params, sample_s,
-                      prefix) -> dict:  # fmt: skip
+def _measure_realtime(
+    scenario, seed, window_s, executor, domain, extra_params, sample_s, prefix
+) -> dict:
     env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
     env[EXECUTOR_ENV] = executor
     with_dds_profile(env)
-    params = [f"sim_bridge:scenario:={scenario}", f"sim_bridge:seed:={seed}",
-              "gdc:image_reliability:=reliable", *extra_params]  # fmt: skip
+    params = [
+        f"sim_bridge:scenario:={scenario}",
+        f"sim_bridge:seed:={seed}",
+        "gdc:image_reliability:=reliable",
+        *extra_params,
+    ]
     graph = launch_graph("realtime", params, env=env, nodes=ALL_NODES, prefix=prefix)
     context = Context()
     saved = os.environ.get(EXECUTOR_ENV)
@@ -200,7 +213,7 @@ def _measure_realtime(scenario, seed, window_s, executor, domain, extra_params, 
                 or k in ("dropped_periods", "frame_rate_hz", "fell")
             }
             for node, values in diag.items()
-        },  # fmt: skip
+        },
     }
 
 
@@ -233,14 +246,17 @@ def measure_lockstep(scenario: str, seed: int) -> dict:
             k: v
             for k, v in r.diagnostics.get(f"{names.SIM_BRIDGE_NODE}: simulation", {}).items()
             if k.startswith("perception")
-        },  # fmt: skip
+        },
     }
 
 
 INTERFACES = {
     "drive": (),
-    "effort": ("leg_controller:command_interface:=effort", "arm_controller:command_interface:=effort"),
-}  # fmt: skip
+    "effort": (
+        "leg_controller:command_interface:=effort",
+        "arm_controller:command_interface:=effort",
+    ),
+}
 
 
 def main(argv=None) -> int:
@@ -250,8 +266,11 @@ def main(argv=None) -> int:
     parser.add_argument("--window", type=float, default=20.0, help="wall s measured")
     parser.add_argument("--no-effort", action="store_true", help="skip the effort interface")
     parser.add_argument("--no-squeeze", action="store_true", help="skip the squeezed runs")
-    parser.add_argument("--executors", action="store_true",
-                        help="also rclpy's Python executor (the EventsExecutor's baseline)")  # fmt: skip
+    parser.add_argument(
+        "--executors",
+        action="store_true",
+        help="also rclpy's Python executor (the EventsExecutor's baseline)",
+    )
     args = parse_args(parser, argv)
     s = (args.scenario, args.seed, args.window)
     cases = [("drive", "events", False)]
@@ -266,8 +285,11 @@ def main(argv=None) -> int:
         name = f"{interface}{'_squeezed' if squeeze else ''}{'_python_executor' if executor == 'single' else ''}"
         runs[name] = measure_realtime(*s, executor, 91 + k, INTERFACES[interface], squeeze=squeeze)
         r = runs[name]
-        print(f"{name:28s} rtf {r['real_time_factor']}  graph {r['graph_cpu_s_per_sim_s']} CPU s "
-              f"per sim s  fell {r['fell']}", flush=True)  # fmt: skip
+        print(
+            f"{name:28s} rtf {r['real_time_factor']}  graph {r['graph_cpu_s_per_sim_s']} CPU s "
+            f"per sim s  fell {r['fell']}",
+            flush=True,
+        )
     out = {
         "command": command_line("python -m grasp_eval.realtime_bench", argv),
         "realtime": runs,

@@ -37,9 +37,10 @@ CASES = {
 def measure(mode: str, camera: bool, warmup_s: float, window_s: float, domain: int) -> dict:
     env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
     graph = launch_graph(
-        mode, ["sim_bridge:scenario:=idle", f"sim_bridge:camera_enabled:={str(camera).lower()}"],
+        mode,
+        ["sim_bridge:scenario:=idle", f"sim_bridge:camera_enabled:={str(camera).lower()}"],
         env=env,
-    )  # fmt: skip
+    )
     context = Context()
     rclpy.init(context=context, domain_id=domain)
     node = Node("rtf_probe", context=context)

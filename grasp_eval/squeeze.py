@@ -43,10 +43,13 @@ class Squeeze:
             subprocess.Popen([*self.prefix(), sys.executable, "-c", BUSY]) for _ in range(self.hogs)
         ]
         time.sleep(0.2)  # the hogs running before the calibration
-        code = ("import json; from quadruped_grasp.machine import calibrate; "
-                f"print(json.dumps(calibrate({self.calibration_s})))")  # fmt: skip
-        out = subprocess.run([*self.prefix(), sys.executable, "-c", code], capture_output=True,
-                             text=True, timeout=60)  # fmt: skip
+        code = (
+            "import json; from quadruped_grasp.machine import calibrate; "
+            f"print(json.dumps(calibrate({self.calibration_s})))"
+        )
+        out = subprocess.run(
+            [*self.prefix(), sys.executable, "-c", code], capture_output=True, text=True, timeout=60
+        )
         if out.returncode == 0:
             self.calibration = json.loads(out.stdout.strip().splitlines()[-1])
         return self
@@ -79,9 +82,12 @@ def main(argv: list[str] | None = None) -> int:
         parser.error("give the command to run squeezed")
     with Squeeze(args.core, args.hogs) as squeeze:
         cal = squeeze.calibration or {}
-        print(f"squeeze: core {args.core} shared with {args.hogs} busy process(es), speed index "
-              f"{cal.get('speed_index', float('nan')):.2f}: {' '.join(args.command)}",
-              file=sys.stderr, flush=True)  # fmt: skip
+        print(
+            f"squeeze: core {args.core} shared with {args.hogs} busy process(es), speed index "
+            f"{cal.get('speed_index', float('nan')):.2f}: {' '.join(args.command)}",
+            file=sys.stderr,
+            flush=True,
+        )
         return subprocess.call([*squeeze.prefix(), *args.command])
 
 

@@ -13,7 +13,7 @@ __all__ = ["Z95", "bootstrap_interval", "mcnemar_p", "wilson_interval", "scenari
 
 def scenario_table(bench: dict) -> str:
     """A Markdown table of a ``grasp_scenario bench`` JSON with 95 % intervals, from its
-    per-episode rows (so files written before the intervals were added read the same)."""
+    per-episode rows (so a file that has no intervals gives them too)."""
     rows = [
         "| scenario | success [95 % CI] | mean ϑ [95 % CI] | median time to grasp [95 % CI] | retried |",
         "|---|---|---|---|---|",

@@ -38,6 +38,17 @@ REPO = Path(__file__).resolve().parents[1]
 ADDRESSES = ("10.231.0.1", "10.231.0.2")
 ROBOT_NODES = "sim_bridge,leg_controller,arm_controller"
 PERCEPTION_NODES = "gdc,jtp"
+SCENARIO_CLI = (sys.executable, "-m", "grasp_eval.scenario_runner")  # grasp_scenario, this Python
+# what each episode's row keeps of its result
+ROW_KEYS = (
+    "seed",
+    "success",
+    "outcome",
+    "wall_s",
+    "veth_bytes",
+    "udp_receive_errors",
+    "sim_time_s",
+)
 EMPTY_PROFILE = """<?xml version="1.0" encoding="UTF-8" ?>
 <profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles"/>
 """
@@ -65,8 +76,10 @@ class TwoHosts:
         stats = Path("/sys/class/net") / self.devices[0] / "statistics"
         out = subprocess.run(
             [*self.exec_prefix(0), "cat", str(stats / "rx_bytes"), str(stats / "tx_bytes")],
-            capture_output=True, text=True, check=True,
-        )  # fmt: skip
+            capture_output=True,
+            text=True,
+            check=True,
+        )
         return sum(int(v) for v in out.stdout.split())
 
     def kill_all(self) -> None:
@@ -83,8 +96,10 @@ class TwoHosts:
         for side in (0, 1):
             out = subprocess.run(
                 [*self.exec_prefix(side), "cat", "/proc/net/snmp"],
-                capture_output=True, text=True, check=True,
-            ).stdout.splitlines()  # fmt: skip
+                capture_output=True,
+                text=True,
+                check=True,
+            ).stdout.splitlines()
             rows = [line.split() for line in out if line.startswith("Udp:")]
             if len(rows) >= 2 and "RcvbufErrors" in rows[0]:
                 total += int(rows[1][rows[0].index("RcvbufErrors")])
@@ -153,24 +168,29 @@ def split_episode(
         env = transport_env(transport, work)
         bytes0, errors0, wall0 = hosts.veth_bytes(), hosts.udp_receive_errors(), time.monotonic()
         with open(logs / f"share_{seed}.log", "w") as share_log:
+            share_cmd = [*hosts.exec_prefix(1), *SCENARIO_CLI, "share", "--nodes", PERCEPTION_NODES]
+            share_cmd += ["--mode", "lockstep", "--domain", str(domain), "--duration", "600"]
             share = subprocess.Popen(
-                [*hosts.exec_prefix(1), sys.executable, "-m", "grasp_eval.scenario_runner",
-                 "share", "--nodes", PERCEPTION_NODES, "--mode", "lockstep",
-                 "--domain", str(domain), "--duration", "600"],
-                cwd=REPO, env=dict(env, ROS_STATIC_PEERS=ADDRESSES[0]),
-                stdout=share_log, stderr=subprocess.STDOUT,
-            )  # fmt: skip
+                share_cmd,
+                cwd=REPO,
+                env=dict(env, ROS_STATIC_PEERS=ADDRESSES[0]),
+                stdout=share_log,
+                stderr=subprocess.STDOUT,
+            )
             out = work / "episode.json"
             stalled = None
             try:
+                run_cmd = [*hosts.exec_prefix(0), *SCENARIO_CLI, "run", "--scenario", scenario]
+                run_cmd += ["--seed", str(seed), "--timeout", str(timeout_sim_s)]
+                run_cmd += ["--nodes", ROBOT_NODES, "--domain", str(domain), "--json", str(out)]
                 run = subprocess.run(
-                    [*hosts.exec_prefix(0), sys.executable, "-m", "grasp_eval.scenario_runner",
-                     "run", "--scenario", scenario, "--seed", str(seed),
-                     "--timeout", str(timeout_sim_s), "--nodes", ROBOT_NODES,
-                     "--domain", str(domain), "--json", str(out)],
-                    cwd=REPO, env=dict(env, ROS_STATIC_PEERS=ADDRESSES[1]),
-                    capture_output=True, text=True, timeout=wall_timeout_s,
-                )  # fmt: skip
+                    run_cmd,
+                    cwd=REPO,
+                    env=dict(env, ROS_STATIC_PEERS=ADDRESSES[1]),
+                    capture_output=True,
+                    text=True,
+                    timeout=wall_timeout_s,
+                )
             except subprocess.TimeoutExpired as exc:
                 stalled = f"failed: stalled, no result after {wall_timeout_s:.0f} s wall"
                 run = subprocess.CompletedProcess(exc.cmd, -9, _text(exc.stdout), _text(exc.stderr))
@@ -229,11 +249,13 @@ def main(argv=None) -> int:
                     logs = args.log_dir / transport
                     logs.mkdir(parents=True, exist_ok=True)
                     r = split_episode(hosts, args.seed + i, transport, args.scenario, log_dir=logs)
-                    print(f"{transport} seed {args.seed + i}: {r['outcome']}, {r['wall_s']:.0f} s "
-                          f"wall, {r['veth_bytes'] / 1e6:.0f} MB over the veth, "
-                          f"{r['udp_receive_errors']} UDP receive errors", flush=True)  # fmt: skip
-                    rows.append({k: r.get(k) for k in ("seed", "success", "outcome", "wall_s",
-                                 "veth_bytes", "udp_receive_errors", "sim_time_s")})  # fmt: skip
+                    print(
+                        f"{transport} seed {args.seed + i}: {r['outcome']}, {r['wall_s']:.0f} s "
+                        f"wall, {r['veth_bytes'] / 1e6:.0f} MB over the veth, "
+                        f"{r['udp_receive_errors']} UDP receive errors",
+                        flush=True,
+                    )
+                    rows.append({k: r.get(k) for k in ROW_KEYS})
                 out["transports"][transport] = {
                     "episodes": rows,
                     "lifted": sum(bool(r["success"]) for r in rows),

@@ -29,8 +29,12 @@ WORLD_SCENARIOS = ("static", "dts", "dbs", "dtbs")
 
 
 # The world's bodies with a detector class, in instance order, and their class ids.
-DISTRACTOR_CLASSES = {"distractor_toolbox": 2, "distractor_bottle": 3, "distractor_ball": 4,
-                      "distractor_crate": 5}  # fmt: skip
+DISTRACTOR_CLASSES = {
+    "distractor_toolbox": 2,
+    "distractor_bottle": 3,
+    "distractor_ball": 4,
+    "distractor_crate": 5,
+}
 LABELLED_BODIES = ((TARGET_BODY, 0), (SORTING_BOX_BODY, 1), *DISTRACTOR_CLASSES.items())
 
 
@@ -106,18 +110,27 @@ def main(argv=None) -> int:
     add_options(parser, seed=0, quiet=False)
     parser.add_argument("--width", type=int, default=640)
     parser.add_argument("--height", type=int, default=480)
-    parser.add_argument("--distractors", type=int, default=0, metavar="N",
-                        help="place N of the world's distractors behind the bag (0-4)")  # fmt: skip
+    parser.add_argument(
+        "--distractors",
+        type=int,
+        default=0,
+        metavar="N",
+        help="place N of the world's distractors behind the bag (0-4)",
+    )
     args = parser.parse_args(argv)
 
     def scenes(n, seed, config):
         return render_world_views(n, seed, config, args.distractors)
 
     summary = write_dataset(
-        args.out, args.n, args.seed, SceneConfig(width=args.width, height=args.height),
-        progress=not args.quiet, scenes=scenes,
+        args.out,
+        args.n,
+        args.seed,
+        SceneConfig(width=args.width, height=args.height),
+        progress=not args.quiet,
+        scenes=scenes,
         source=f"world.xml scenarios, {args.distractors} distractors",
-    )  # fmt: skip
+    )
     print(json.dumps({k: v for k, v in summary.items() if k != "config"}, indent=2))
     return 0
 
