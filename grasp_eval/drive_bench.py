@@ -22,7 +22,7 @@ import time
 from pathlib import Path
 
 from grasp_eval.closed_loop import ClosedLoop, Delays, WalkLoop, arm_rms, squat_error, stand_error
-from quadruped_grasp.machine import machine_info
+from quadruped_grasp.cli_common import add_options, command_line, parse_args
 from quadruped_grasp.results import write_results
 from quadruped_grasp.robot_model import FALL_HEIGHT_M, FALL_TILT_RAD
 
@@ -63,28 +63,29 @@ def measure(interface: str, delay) -> dict:
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--json", type=Path, default=Path("results/drive_interface.json"))
-    args = parser.parse_args(argv)
-    machine_info()  # the calibration, measured before the work it is the context of
+    add_options(parser, json=Path("results/drive_interface.json"))
+    args = parse_args(parser, argv)
     cases = {}
     for interface in INTERFACES:
         for name, delay in DELAYS.items():
             r = cases[f"{interface}_{name}"] = measure(interface, delay)
-            print(f"{interface:7s} {name:9s} stand {1e3 * r['stand_max_error_m']:6.1f} mm  squat "
-                  f"{1e3 * r['squat_final_error_m']:6.2f} mm  arm {r['arm_rms_rad']:.4f} rad  "
-                  f"walk {r['walk_1m']['moved_m']} m (fell {r['walk_1m']['fell']})  turn "
-                  f"{r['turn_90deg']['yaw_deg']} deg (fell {r['turn_90deg']['fell']})",
-                  flush=True)  # fmt: skip
+            print(
+                f"{interface:7s} {name:9s} stand {1e3 * r['stand_max_error_m']:6.1f} mm  squat "
+                f"{1e3 * r['squat_final_error_m']:6.2f} mm  arm {r['arm_rms_rad']:.4f} rad  "
+                f"walk {r['walk_1m']['moved_m']} m (fell {r['walk_1m']['fell']})  turn "
+                f"{r['turn_90deg']['yaw_deg']} deg (fell {r['turn_90deg']['fell']})",
+                flush=True,
+            )
     write_results(
         {
-            "command": " ".join(["python -m grasp_eval.drive_bench", *(argv or sys.argv[1:])]),
+            "command": command_line("python -m grasp_eval.drive_bench", argv),
             "delays_s": {k: v for k, v in DELAYS.items()},
             "cases": cases,
         },
         args.json,
         show=None,
+        summary_line=True,
     )
-    print(f"wrote {args.json}")
     return 0
 
 
