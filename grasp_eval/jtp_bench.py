@@ -24,7 +24,8 @@ from grasp_eval.ground_truth import GroundTruthGrasp
 from grasp_eval.kinematic_sim import EpisodeResult, evaluate_path, in_view, run_ours
 from jtp_planner.algorithm1 import PlanningError
 from jtp_planner.kinematics import ArmKinematics, GraspPose
-from jtp_planner.planner import JointTrajectoryPlanner, PlannerConfig
+from jtp_planner.planner import JointTrajectoryPlanner
+from jtp_planner.planner_config import PlannerConfig
 from jtp_planner.squat import DexterousWorkspace
 from jtp_planner.visibility import VisibilityConfig, VisibilityOptimizer
 from quadruped_grasp import names

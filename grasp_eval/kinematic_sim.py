@@ -23,11 +23,13 @@ import numpy as np
 from grasp_eval.baselines import ArmValidity, densify
 from jtp_planner.interpolation import TimingConfig, sample_trajectory, segment_times
 from jtp_planner.kinematics import ArmKinematics, GraspPose
-from jtp_planner.planner import JointTrajectoryPlanner, Phase, PlannerConfig
+from jtp_planner.planner import JointTrajectoryPlanner
+from jtp_planner.planner_config import PlannerConfig
 from jtp_planner.visibility import view_angle
 from quadruped_grasp import names
 from quadruped_grasp.approach import D_MIN_M
 from quadruped_grasp.robot_model import standing_joint_positions
+from quadruped_grasp.wire import Phase
 
 
 @dataclass(frozen=True)

@@ -20,7 +20,7 @@ def node_configs() -> list[tuple[str, type, str]]:
     """(node, config class, where it is defined) in start order."""
     from des_lgcnn_grasp.gdc_pipeline import GdcNodeConfig
     from joint_control.controller import ControllerParams
-    from jtp_planner.planner import JtpNodeConfig
+    from jtp_planner.planner_config import JtpNodeConfig
     from sim_bridge.bridge_config import SimBridgeConfig
 
     return [
@@ -28,7 +28,7 @@ def node_configs() -> list[tuple[str, type, str]]:
         (names.LEG_CONTROLLER_NODE, ControllerParams, "joint_control/controller.py"),
         (names.ARM_CONTROLLER_NODE, ControllerParams, "joint_control/controller.py"),
         (names.GDC_NODE, GdcNodeConfig, "des_lgcnn_grasp/gdc_pipeline.py"),
-        (names.JTP_NODE, JtpNodeConfig, "jtp_planner/planner.py"),
+        (names.JTP_NODE, JtpNodeConfig, "jtp_planner/planner_config.py"),
     ]
 
 

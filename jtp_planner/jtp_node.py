@@ -24,8 +24,10 @@ from std_srvs.srv import SetBool, Trigger
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 from visualization_msgs.msg import Marker, MarkerArray
 
-from jtp_planner import planner as core
-from jtp_planner.planner import JtpNodeConfig
+from jtp_planner.planner import WALKING_PHASES, JointTrajectoryPlanner
+from jtp_planner.planner_config import JtpNodeConfig
+from jtp_planner.planner_output import JointTrajectory as PlannedTrajectory
+from jtp_planner.planner_output import PlannerOutput
 from jtp_planner.visuals import PlanVisuals
 from quadruped_grasp import names
 from quadruped_grasp.camera import camera_fovy_deg
@@ -36,12 +38,12 @@ from quadruped_grasp.ros.guarded_node import GuardedNode
 from quadruped_grasp.ros_entry import spin_node
 from quadruped_grasp.ros_time import duration_msg, stamp_seconds, time_msg
 from quadruped_grasp.timeline import TickClock
-from quadruped_grasp.wire import PlannerEvent, RejectionKind
+from quadruped_grasp.wire import Phase, PlannerEvent, RejectionKind
 
 ESTOP_ANSWER_TIMEOUT_S = 1.0  # steady s: a controller's e-stop answer this late is asked again
 
 
-def trajectory_msg(traj: core.JointTrajectory) -> JointTrajectory:
+def trajectory_msg(traj: PlannedTrajectory) -> JointTrajectory:
     """trajectory_msgs/JointTrajectory with header.stamp = the plan's start time."""
     msg = JointTrajectory()
     msg.header.stamp = time_msg(traj.start_time)
@@ -60,7 +62,7 @@ class JtpNode(GuardedNode):
         super().__init__(names.JTP_NODE, **kwargs)
         node_config = declare_config(self, JtpNodeConfig)
         config = node_config.planner
-        self.planner = core.JointTrajectoryPlanner(config)
+        self.planner = JointTrajectoryPlanner(config)
         rate = node_config.update_rate_hz
 
         self.arm_pub = self.create_publisher(JointTrajectory, names.ARM_TRAJECTORY, RELIABLE)
@@ -253,7 +255,7 @@ class JtpNode(GuardedNode):
         if self.armed and self._grasp_running():
             response.success, response.message = False, f"a grasp is running ({phase.value})"
             return response
-        if phase is not core.Phase.IDLE:
+        if phase is not Phase.IDLE:
             self._to_idle()
         self.armed = True
         self._result_sent = False
@@ -293,7 +295,7 @@ class JtpNode(GuardedNode):
         """A hold trajectory to the measured arm joints (the arm stops where it is)."""
         theta, stamp = self.planner.joints.arm, self.planner.joints.stamp
         if theta is not None and np.isfinite(stamp) and not self.estop_engaged:
-            hold = core.JointTrajectory(
+            hold = PlannedTrajectory(
                 names.ARM_JOINTS, float(stamp), np.array([0.05]),
                 np.asarray(theta, dtype=float)[None, :],
             )  # fmt: skip
@@ -308,7 +310,7 @@ class JtpNode(GuardedNode):
         self._to_idle()
 
     def _grasp_running(self) -> bool:
-        return self.planner.phase not in (core.Phase.IDLE, core.Phase.DONE, core.Phase.FAILED)
+        return self.planner.phase not in (Phase.IDLE, Phase.DONE, Phase.FAILED)
 
     def _to_idle(self) -> None:
         """The planner back to idle (its plan and episode dropped), the phase published."""
@@ -353,7 +355,7 @@ class JtpNode(GuardedNode):
             self.get_logger().error(f"{names.controller_estop(controller)} did not confirm")
 
     # --- outputs -------------------------------------------------------------------------
-    def _emit(self, out: core.PlannerOutput) -> None:
+    def _emit(self, out: PlannerOutput) -> None:
         if self.estop_engaged:
             return  # e-stop: nothing leaves the planner (it is held idle)
         if out.arm_trajectory is not None:
@@ -368,7 +370,7 @@ class JtpNode(GuardedNode):
             self.visibility_pub.publish(Float64(data=float(out.visibility)))
         if out.base_velocity is not None:
             self._publish_cmd_vel(out.base_velocity)
-        elif self._walk_commanded and out.phase not in core.WALKING_PHASES:
+        elif self._walk_commanded and out.phase not in WALKING_PHASES:
             self._publish_cmd_vel(np.zeros(3))  # walking ended (a reset, a cancel): stop
         if out.reason:
             self._log(out)
@@ -380,7 +382,7 @@ class JtpNode(GuardedNode):
         self.cmd_vel_pub.publish(msg)
         self._walk_commanded = bool(np.any(np.asarray(v) != 0.0))
 
-    def _path(self, traj: core.JointTrajectory) -> Path:
+    def _path(self, traj: PlannedTrajectory) -> Path:
         msg = Path()
         msg.header.stamp = time_msg(traj.start_time)
         msg.header.frame_id = names.BASE_FRAME
@@ -431,7 +433,7 @@ class JtpNode(GuardedNode):
         )
         return msg
 
-    def _log(self, out: core.PlannerOutput) -> None:
+    def _log(self, out: PlannerOutput) -> None:
         """One line per new kind of event, repeats throttled (one call site per filter setting:
         rclpy refuses to change them); the kind comes from the event, never from the prose."""
         log = self.get_logger()
@@ -468,17 +470,17 @@ class JtpNode(GuardedNode):
         else:  # the same again (pose updates, replans): throttled
             log.info(out.reason, throttle_duration_sec=2.0)
 
-    def _publish_phase(self, phase: core.Phase) -> None:
+    def _publish_phase(self, phase: Phase) -> None:
         if phase.value != self._last_phase:
             self._last_phase = phase.value
             self.phase_pub.publish(String(data=phase.value))
             self.phase_event_pub.publish(Header(stamp=self._handling, frame_id=phase.value))
-            if phase is core.Phase.DONE and not self._result_sent:
+            if phase is Phase.DONE and not self._result_sent:
                 self._publish_result("succeeded")
                 self.armed = self.auto_start  # one grasp per request
-            elif phase is core.Phase.FAILED and not self._result_sent:
+            elif phase is Phase.FAILED and not self._result_sent:
                 self._publish_result(f"failed: {self.last_rejection or 'see the log'}")
-            elif phase is core.Phase.APPROACH:
+            elif phase is Phase.APPROACH:
                 self._result_sent = False  # a new grasp (auto_start: a new detection)
 
     def _publish_diagnostics(self) -> None:
@@ -513,7 +515,7 @@ class JtpNode(GuardedNode):
             level, message = DiagnosticStatus.WARN, "e-stop engaged: planner idle"
             if any(v is False for v in self.estop_confirmed.values()):
                 level, message = DiagnosticStatus.ERROR, "e-stop engaged, a controller refused"
-        elif self.planner.phase is core.Phase.FAILED:
+        elif self.planner.phase is Phase.FAILED:
             level, message = DiagnosticStatus.WARN, f"failed: {self.last_rejection or 'see log'}"
         self.report(
             names.JTP_DIAGNOSTIC_STATUS, message, values, self.get_clock().now().to_msg(), level

@@ -62,35 +62,31 @@ Config: ``PlannerConfig`` groups ``plan`` (Algorithm 1), ``target`` (the estimat
 from __future__ import annotations
 
 import math
-from collections import deque
 from collections.abc import Sequence
-from dataclasses import dataclass, field, replace
+from dataclasses import replace
 
 import numpy as np
 
-from jtp_planner.algorithm1 import Plan, PlanConfig, PlanContext, PlanningError, make_plan
+from jtp_planner.algorithm1 import Plan, PlanContext, PlanningError, make_plan
+from jtp_planner.episode import Episode, WalkMemory
 from jtp_planner.gaze import gaze_joints
 from jtp_planner.interpolation import interpolate_joints, segment_times
 from jtp_planner.kinematics import ArmKinematics, GraspPose
-from jtp_planner.target_estimator import TargetConfig, TargetEstimator
-from jtp_planner.visibility import VisibilityOptimizer, VisibilityStats, view_angle
+from jtp_planner.measured_joints import MeasuredJoints
+from jtp_planner.planner_config import PlannerConfig
+from jtp_planner.planner_output import JointTrajectory, PlannerOutput, PlannerStats
+from jtp_planner.target_estimator import TargetEstimator
+from jtp_planner.visibility import VisibilityOptimizer, view_angle
 from jtp_planner.walk_to import (
     SCAN_POINTS,
     StandWatch,
-    WalkToConfig,
     bearing_and_range,
     should_walk,
     walk_command,
 )
 from jtp_planner.whole_body import WholeBody, feasible_grasp
 from quadruped_grasp import names
-from quadruped_grasp.approach import (
-    D_MIN_MARGIN_M,
-    RESUME_HYSTERESIS_M,
-    ApproachDistances,
-    approach_distance,
-    point_now,
-)
+from quadruped_grasp.approach import approach_distance, point_now
 from quadruped_grasp.joint_states import JointStateSelector
 from quadruped_grasp.leg_kinematics import (
     LegGeometry,
@@ -99,24 +95,11 @@ from quadruped_grasp.leg_kinematics import (
     current_hip_height,
     feet_in_base,
 )
-from quadruped_grasp.params import build_config, param
 from quadruped_grasp.robot_model import ARM_HOME, NOMINAL_TORSO_HEIGHT, standing_joint_positions
 from quadruped_grasp.timeline import Stamp, Timeline
 from quadruped_grasp.wire import Phase, PlannerEvent, RejectionKind
 
-__all__ = [
-    "GraspConfig",
-    "HoldConfig",
-    "JointTrajectory",
-    "JointTrajectoryPlanner",
-    "Phase",
-    "Plan",
-    "PlanConfig",
-    "PlannerConfig",
-    "PlannerOutput",
-    "PlanningError",
-    "TargetConfig",
-]
+__all__ = ["JointTrajectoryPlanner"]
 
 ARM_JOINTS = names.ARM_JOINTS
 LEG_JOINTS = names.LEG_JOINTS
@@ -126,279 +109,6 @@ WALKING_PHASES = (Phase.SCAN, Phase.WALK, Phase.WALK_STOP)
 # arm moves of the walk (gaze, home): slow enough for every joint's speed limit
 ARM_MOVE_SPEED = 0.6  # rad/s on the joint that moves most
 HOME = np.array([ARM_HOME[j] for j in names.ARM_JOINTS])
-
-
-@dataclass(frozen=True)
-class GraspConfig:
-    """Closing the jaw, the grasp check, the lift, the retry and the search."""
-
-    gripper_open: float = names.GRIPPER_MAX_OPENING_M  # m, /gripper/command
-    gripper_closed: float = 0.0
-    close_duration: float = field(default=1.0, metadata=param("s for the jaw to close", min=0.0))
-    arrival_tolerance: float = field(
-        default=0.02, metadata=param("rad, largest joint error accepted as at the goal", min=0.0)
-    )
-    arrival_timeout: float = field(
-        default=1.0,
-        metadata=param("s after the plan before closing anyway (the arm is blocked)", min=0.0),
-    )
-    # After the plan's end, an arm whose joints moved less than stall_tolerance (rad) over the
-    # last stall_window (s) has stopped short of the goal (a finger on the target): close now
-    # rather than wait for arrival_timeout, blind. 0 tolerance: wait.
-    stall_window: float = field(
-        default=0.2, metadata=param("s: after the plan, joints that moved less than", min=1e-3)
-    )
-    stall_tolerance: float = field(
-        default=0.005,
-        metadata=param("rad over stall_window have stopped short: close now (0: wait)", min=0.0),
-    )
-    lift_height: float = field(
-        default=0.20,
-        metadata=param("m the closed gripper rises after the grasp (0: no lift)", min=0.0),
-    )
-    lift_duration: float = field(default=2.0, metadata=param("s for the lift", min=1e-3))
-    # Grasp check and retry: a jaw closed to less than empty_opening (from the measured
-    # gripper_joint) holds nothing; the tool then rises retreat_height with the jaw open (above
-    # GDC's stop distance plus its hysteresis, so detection resumes) and approaches again, at
-    # most max_attempts grasps in all (1: no retry).
-    max_attempts: int = field(
-        default=3, metadata=param("grasps per target: an empty jaw retreats and tries again", min=1)
-    )
-    empty_opening: float = field(
-        default=0.03, metadata=param("m: a jaw closed further than this holds nothing", min=0.0)
-    )
-    retreat_height: float = field(
-        default=0.35, metadata=param("m the open jaw rises before the next attempt", min=0.0)
-    )
-    retreat_duration: float = field(default=1.5, metadata=param("s for the retreat", min=1e-3))
-    # After a retreat with no grasp pose for search_timeout, the arm goes back to where the
-    # first approach started (the target was seen from there) and waits as long again; then the
-    # target counts as lost (failed).
-    search_timeout: float = field(
-        default=3.0,
-        metadata=param(
-            "s without a pose after a retreat: back to the start pose, then failed", min=1e-3
-        ),
-    )
-
-    def __post_init__(self) -> None:
-        if self.stall_window <= 0.0 or self.stall_tolerance < 0.0:
-            raise ValueError("stall_window > 0 and stall_tolerance >= 0 required")
-        if self.max_attempts < 1:
-            raise ValueError("max_attempts must be >= 1")
-        if self.search_timeout <= 0.0:
-            raise ValueError("search_timeout must be positive")
-        if self.empty_opening < 0.0 or self.retreat_height < 0.0 or self.retreat_duration <= 0.0:
-            raise ValueError("empty_opening, retreat_height >= 0 and retreat_duration > 0 required")
-
-
-@dataclass(frozen=True)
-class HoldConfig:
-    """No fresh G_r for ``pose_timeout`` during the approach (GDC down, target out of view): hold
-    the measured joints and replan as soon as a pose arrives. 0: keep following the last plan."""
-
-    pose_timeout: float = field(
-        default=1.0,
-        metadata=param(
-            "s without a grasp pose during the approach: hold, resume on the next", min=0.0
-        ),
-    )
-    # Where gdc stops and starts detecting (shared with gdc: quadruped_grasp.approach). The
-    # approach holds for want of poses only beyond d_min + d_min_margin + resume_hysteresis
-    # (0.30 m), measured to the last pose gdc sent: where gdc has stopped, jtp goes on.
-    d_min_margin: float = field(
-        default=D_MIN_MARGIN_M,
-        metadata=param("m: gdc stops detecting at d_min + this (shared with gdc)", min=0.0),
-    )
-    resume_hysteresis: float = field(
-        default=RESUME_HYSTERESIS_M,
-        metadata=param(
-            "m: gdc detects again beyond its stop + this; jtp holds only beyond it (shared)",
-            min=0.0,
-        ),
-    )
-
-
-@dataclass(frozen=True)
-class PlannerConfig:
-    plan: PlanConfig = PlanConfig()
-    target: TargetConfig = TargetConfig()
-    grasp: GraspConfig = GraspConfig()
-    hold: HoldConfig = HoldConfig()
-    walk: WalkToConfig = WalkToConfig()
-
-    @classmethod
-    def flat(cls, **values) -> PlannerConfig:
-        """A config from flat parameter names (as in the YAML and ``-p``), e.g.
-        ``PlannerConfig.flat(max_attempts=1, d_min=0.25)``."""
-        return build_config(cls, values)
-
-    @property
-    def approach(self) -> ApproachDistances:
-        """d_min and where gdc stops and resumes, as gdc has them (one definition)."""
-        return ApproachDistances(self.plan.d_min, self.hold.d_min_margin,
-                                 self.hold.resume_hysteresis)  # fmt: skip
-
-
-@dataclass(frozen=True)
-class JtpNodeConfig:
-    """jtp_node's parameters: the planner's, and the rate of the Algorithm-1 timer."""
-
-    planner: PlannerConfig = PlannerConfig()
-    update_rate_hz: float = field(
-        default=50.0, metadata=param("Algorithm 1 timer (node clock)", min=1e-3)
-    )
-    lockstep_ack: bool = field(
-        default=False,
-        metadata=param(
-            "acknowledge each joint state on /lockstep/ack once handled (lockstep: the bridge "
-            "waits for it, sim_bridge lockstep_acks)",
-            read_only=True,
-        ),
-    )
-    auto_start: bool = field(
-        default=True,
-        metadata=param(
-            "grasp on the first valid grasp pose (the paper's behaviour); false: only after a "
-            "jtp/start request, one grasp per request",
-            read_only=True,
-        ),
-    )
-
-
-@dataclass(frozen=True)
-class JointTrajectory:
-    """A trajectory_msgs/JointTrajectory without ROS: start_time + times_from_start."""
-
-    joint_names: tuple[str, ...]
-    start_time: float
-    times_from_start: np.ndarray  # (K,), > 0, increasing
-    positions: np.ndarray  # (K, len(joint_names))
-
-    @property
-    def duration(self) -> float:
-        return float(self.times_from_start[-1])
-
-
-@dataclass(frozen=True)
-class PlannerOutput:
-    phase: Phase
-    arm_trajectory: JointTrajectory | None = None
-    leg_trajectory: JointTrajectory | None = None
-    gripper_command: float | None = None
-    visibility: float | None = None  # eq. 16 angle at the measured joints (rad)
-    base_velocity: np.ndarray | None = None  # (vx, vy, yaw rate) for cmd_vel while walking
-    event: PlannerEvent = PlannerEvent.NONE
-    rejection: RejectionKind | None = None  # with event POSE_REJECTED / FAILED
-    reason: str = ""
-
-
-@dataclass
-class PlannerStats:
-    plans: int = 0
-    visibility: VisibilityStats = field(default_factory=VisibilityStats)
-    rejected_poses: int = 0
-    # valid or not, not used: the phase, an older stamp, no arm state, no grasp requested, e-stop
-    # (target points too)
-    ignored_poses: int = 0
-    outlier_poses: int = 0  # G_r ignored by the outlier gate
-    rejected_joint_states: int = 0
-    old_joint_states: int = 0  # stamped too far before (or after: another clock) the newest
-    time_resets: int = 0
-    failures: int = 0  # planner-level: unreachable, impossible squat, target lost
-    walks: int = 0  # walks to a far target started
-    walks_arrived: int = 0  # ... that reached the standoff and stood
-    scans: int = 0
-    target_points: int = 0  # gdc target points used
-    rejected_target_points: int = 0
-    replan_failures: int = 0  # replans that failed while the plan under way went on
-    leans: int = 0  # approaches that lean the torso (whole-body reach)
-    torso_gazes: int = 0  # waypoints where eq. 22 turned the torso too
-
-
-class MeasuredJoints:
-    """The newest joint positions by name and the arm's recent trajectory (stall detection)."""
-
-    def __init__(self, stall_window: float):
-        self.stall_window = stall_window
-        self.positions: dict[str, float] = {}
-        self.stamp = -math.inf
-        self._arm_log: deque[tuple[float, np.ndarray]] = deque()  # (stamp, theta)
-
-    def add(self, joint_names: Sequence[str], positions: Sequence[float], stamp: float) -> None:
-        """Store measured positions (finite values only; unknown names kept but unused)."""
-        for name, value in zip(joint_names, positions, strict=False):
-            v = float(value)
-            if math.isfinite(v):
-                self.positions[name] = v
-        self.stamp = max(self.stamp, float(stamp))
-        theta = self.arm
-        if theta is not None and math.isfinite(stamp):
-            log = self._arm_log
-            log.append((float(stamp), theta))
-            while log and log[0][0] < self.stamp - 1.5 * self.stall_window:
-                log.popleft()
-
-    @property
-    def arm(self) -> np.ndarray | None:
-        """theta_real: the five arm joints, None until all are known."""
-        if not all(j in self.positions for j in ARM_JOINTS):
-            return None
-        return np.array([self.positions[j] for j in ARM_JOINTS])
-
-    @property
-    def legs(self) -> dict[str, float] | None:
-        if not all(j in self.positions for j in LEG_JOINTS):
-            return None
-        return {j: self.positions[j] for j in LEG_JOINTS}
-
-    def stalled(self, tolerance: float) -> bool:
-        """The arm joints moved less than ``tolerance`` over the last ``stall_window``."""
-        log = self._arm_log
-        if tolerance <= 0.0 or not log:
-            return False
-        recent = [q for t, q in log if t >= self.stamp - self.stall_window]
-        if log[0][0] > self.stamp - self.stall_window or len(recent) < 2:
-            return False  # not watched for a whole window yet
-        q = np.array(recent)
-        return float((q.max(axis=0) - q.min(axis=0)).max()) < tolerance
-
-
-@dataclass
-class _Episode:
-    """What the phase machine remembers about the current target; ``reset`` starts afresh."""
-
-    plan: Plan | None = None
-    grasp: GraspPose | None = None  # the last accepted G_r
-    grasp_stamp: float = -math.inf
-    grasp_feet: dict[str, np.ndarray] | None = None  # feet in base_link when G_r was measured
-    lean: np.ndarray | None = None  # the approach's torso goal (stance frame) once it leans
-    replan_retry_at: float = -math.inf  # after a failed replan, the next try
-    close_start: float | None = None
-    lift_end: float | None = None
-    retreat_end: float | None = None
-    attempt: int = 1  # grasp attempt under way (see max_attempts)
-    observe: np.ndarray | None = None  # joints the first approach started from
-    waiting_since: float | None = None  # after a retreat, no plan yet since then
-    searched: bool = False  # went back to `observe` already
-    holding: bool = False  # approach paused for want of fresh grasp poses
-    # the last pose gdc sent (accepted or not: gdc's d_min gate measures to it) and the feet
-    seen: np.ndarray | None = None
-    seen_feet: dict[str, np.ndarray] | None = None
-
-
-@dataclass
-class _Walk:
-    """The walk-to-target phases' memory (walk_to.py)."""
-
-    target: np.ndarray | None = None  # newest target point, base_link
-    target_stamp: float = -math.inf
-    last_gaze: float = -math.inf
-    stand: StandWatch | None = None
-    home_end: float | None = None  # the arm's move home after the walk ends then
-    scan_index: int = 0
-    scan_next: float = -math.inf
-    idle_since: float | None = None
 
 
 REPLAN_RETRY_S = 0.1  # s after a failed replan before the next try (the plan under way goes on)
@@ -445,8 +155,8 @@ class JointTrajectoryPlanner:
     def reset(self) -> None:
         self.phase = Phase.IDLE
         self._pending: tuple[GraspPose, float] | None = None  # a pose that came before the arm
-        self._ep = _Episode()
-        self._walk = _Walk()
+        self._ep = Episode()
+        self._walk = WalkMemory()
         self.joints = MeasuredJoints(self.config.grasp.stall_window)
         self.estimator.reset()
 
@@ -757,7 +467,7 @@ class JointTrajectoryPlanner:
             force or should_walk(cfg, base[:2])
         ):
             self.phase = Phase.WALK
-            self._ep = _Episode()
+            self._ep = Episode()
             self.estimator.reset()
             self.stats.walks += 1
             b, r = math.degrees(math.atan2(base[1], base[0])), math.hypot(base[0], base[1])
@@ -848,7 +558,7 @@ class JointTrajectoryPlanner:
         self.stats.walks_arrived += 1
         w.idle_since = now
         self.estimator.reset()
-        self._ep = _Episode()
+        self._ep = Episode()
         return self._out(PlannerEvent.WALK_ARRIVED, base_velocity=np.zeros(3),
                          reason="standing at the standoff, arm home: grasping")  # fmt: skip
 

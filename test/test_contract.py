@@ -239,7 +239,7 @@ def test_build_config_converts_and_validates():
 def _node_configs():
     from des_lgcnn_grasp.gdc_pipeline import GdcNodeConfig
     from joint_control.controller import ControllerParams
-    from jtp_planner.planner import JtpNodeConfig
+    from jtp_planner.planner_config import JtpNodeConfig
     from sim_bridge.bridge_config import SimBridgeConfig
 
     return {

@@ -7,13 +7,15 @@ import math
 import numpy as np
 import pytest
 
+from jtp_planner.algorithm1 import PlanningError
 from jtp_planner.interpolation import sample_trajectory
 from jtp_planner.kinematics import ArmKinematics, GraspPose
-from jtp_planner.planner import JointTrajectoryPlanner, Phase, PlannerConfig, PlanningError
+from jtp_planner.planner import JointTrajectoryPlanner
+from jtp_planner.planner_config import PlannerConfig
 from quadruped_grasp import names
 from quadruped_grasp.leg_kinematics import current_hip_height
 from quadruped_grasp.robot_model import ARM_HOME, standing_joint_positions
-from quadruped_grasp.wire import PlannerEvent, RejectionKind
+from quadruped_grasp.wire import Phase, PlannerEvent, RejectionKind
 
 DT = 0.02
 

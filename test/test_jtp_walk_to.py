@@ -15,11 +15,12 @@ import pytest
 
 from jtp_planner.gaze import gaze_angle, gaze_joints
 from jtp_planner.kinematics import ArmKinematics, GraspPose
-from jtp_planner.planner import JointTrajectoryPlanner, Phase, PlannerConfig
+from jtp_planner.planner import JointTrajectoryPlanner
+from jtp_planner.planner_config import PlannerConfig
 from jtp_planner.walk_to import WalkToConfig, should_walk, walk_command
 from quadruped_grasp import names
 from quadruped_grasp.robot_model import ARM_HOME, standing_joint_positions
-from quadruped_grasp.wire import PlannerEvent
+from quadruped_grasp.wire import Phase, PlannerEvent
 
 ARM_BASE = np.array([0.5, 0.0, 0.1])  # arm_base_link in base_link
 GROUND_ARM_Z = -0.62 - 0.1 + 0.06  # the bag's top-ish height in arm_base_link, standing

@@ -10,7 +10,7 @@ from des_lgcnn_grasp.detection_gate import DetectionGate
 from des_lgcnn_grasp.frame_sync import FrameMatcher, Stream
 from des_lgcnn_grasp.gdc_pipeline import GdcNodeConfig
 from grasp_eval.scenario_runner import with_shared_parameters
-from jtp_planner.planner import JtpNodeConfig
+from jtp_planner.planner_config import JtpNodeConfig
 from quadruped_grasp import names
 from quadruped_grasp.robot_model import RobotModel, standing_joint_positions
 from sim_bridge.lockstep import LockstepBarrier, RealtimePacer

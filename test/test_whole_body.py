@@ -14,7 +14,8 @@ import pytest
 from grasp_eval.ground_truth import GroundTruthGrasp
 from jtp_planner.algorithm1 import PlanningError
 from jtp_planner.kinematics import ArmKinematics
-from jtp_planner.planner import JointTrajectoryPlanner, PlannerConfig
+from jtp_planner.planner import JointTrajectoryPlanner
+from jtp_planner.planner_config import PlannerConfig
 from jtp_planner.visibility import (
     OptStatus,
     VisibilityOptimizer,
