@@ -390,7 +390,7 @@ def lean_timing(kin: ArmKinematics, fov: float, rng: np.random.Generator, plans:
         return truth.grasp(base, pin.SE3(np.eye(3), np.array([x, y, OBJECT_HALF_HEIGHT])))
 
     def timed(grasp: GraspPose, lean=None):
-        planner._ep.lean = lean
+        planner.context.episode.lean = lean
         t = time.perf_counter()
         plan = planner.plan_from(home, grasp)
         return time.perf_counter() - t, plan
@@ -406,7 +406,7 @@ def lean_timing(kin: ArmKinematics, fov: float, rng: np.random.Generator, plans:
         cold.append(dt)
         warm.append(timed(plan.grasp.translated(dx=0.005), plan.torso.goal.pose)[0])
         squat.append(timed(bag(float(rng.uniform(1.10, 1.25)), y))[0])
-    planner._ep.lean = None
+    planner.context.episode.lean = None
 
     def ms(values, q):
         return round(1e3 * float(np.percentile(values, q)), 3) if values else None

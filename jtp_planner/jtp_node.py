@@ -24,7 +24,8 @@ from std_srvs.srv import SetBool, Trigger
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 from visualization_msgs.msg import Marker, MarkerArray
 
-from jtp_planner.planner import WALKING_PHASES, JointTrajectoryPlanner
+from jtp_planner.phases.walking import WALKING_PHASES
+from jtp_planner.planner import JointTrajectoryPlanner
 from jtp_planner.planner_config import JtpNodeConfig
 from jtp_planner.planner_output import JointTrajectory as PlannedTrajectory
 from jtp_planner.planner_output import PlannerOutput

@@ -433,7 +433,7 @@ def test_a_failure_during_a_squat_holds_arm_and_legs(kin):
     jn, jp = standing_state()
     planner.on_joint_state(jn, jp, 0.0)
     assert planner.on_grasp(GraspPose.top_down(0.75, 0.0, -0.66), 0.0).leg_trajectory
-    out = planner._fail(RejectionKind.UNREACHABLE, "unreachable: test")
+    out = planner.phases[Phase.FAILED].enter(0.0, RejectionKind.UNREACHABLE, "unreachable: test")
     assert out.phase is Phase.FAILED
     standing = dict(zip(jn, jp, strict=True))
     assert out.leg_trajectory.positions[0] == pytest.approx([standing[j] for j in names.LEG_JOINTS])

@@ -14,6 +14,7 @@ import pytest
 from grasp_eval.ground_truth import GroundTruthGrasp
 from jtp_planner.algorithm1 import PlanningError
 from jtp_planner.kinematics import ArmKinematics
+from jtp_planner.phases import grasping
 from jtp_planner.planner import JointTrajectoryPlanner
 from jtp_planner.planner_config import PlannerConfig
 from jtp_planner.visibility import (
@@ -85,7 +86,7 @@ def test_the_reach_scenario_lies_15_to_25_cm_beyond_the_squat(wb):
     further, where ``reach`` begins; the lean reaches the whole of ``reach``'s range."""
     squat_only = JointTrajectoryPlanner(PlannerConfig.flat(whole_body=False))
     _state(squat_only, STAND, 0.0)
-    base_x = squat_only._base_T_arm.translation[0]
+    base_x = squat_only.context.base_T_arm.translation[0]
     squat_only.plan_from(HOME, bag_grasp(SQUAT_REACH_M))
     for distance in (REACH_RANGE_M[0], REACH_RANGE_M[1]):
         with pytest.raises(PlanningError):
@@ -348,7 +349,7 @@ def test_a_lean_leaves_the_lift_after_the_grasp_within_reach(wb):
         wb.solve(stance, bag_grasp(1.74 * math.cos(a), 1.74 * math.sin(a)), HOME)
 
 
-def test_when_the_arm_cannot_lift_a_leaning_torso_stands_up_and_lifts_the_bag():
+def test_when_the_arm_cannot_lift_a_leaning_torso_stands_up_and_lifts_the_bag(monkeypatch):
     """The arm's lift out of reach at the end of a lean (the bag farther than the plan was
     made for): the torso stands up over its feet with the arm held, and the tool rises with
     it -- more than the 10 cm a lift needs."""
@@ -359,8 +360,8 @@ def test_when_the_arm_cannot_lift_a_leaning_torso_stands_up_and_lifts_the_bag():
     legs = dict(zip(names.LEG_JOINTS, plan.torso.legs[-1], strict=True))
     arm = dict(zip(names.ARM_JOINTS, plan.goal, strict=True))
     _state(p, {**STAND, **legs, **arm}, 10.0)
-    p._rise = lambda *a: (None, "out of reach (forced)")
-    out = p._start_lift(10.0)
+    monkeypatch.setattr(grasping, "rise", lambda *a: (None, "out of reach (forced)"))
+    out = p.phases[Phase.LIFTING].enter(10.0)
     assert p.phase is Phase.LIFTING and out.leg_trajectory is not None
     assert out.arm_trajectory is None  # the arm holds its joints
     stood = dict(zip(names.LEG_JOINTS, out.leg_trajectory.positions[-1], strict=True))

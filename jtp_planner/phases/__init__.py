@@ -1,0 +1,1 @@
+"""The planner's phases, one unit each over a shared context (``context.py``)."""
