@@ -19,7 +19,7 @@ DOC = Path(__file__).resolve().parents[1] / "docs" / "parameters.md"
 def node_configs() -> list[tuple[str, type, str]]:
     """(node, config class, where it is defined) in start order."""
     from des_lgcnn_grasp.runtime.config import GdcNodeConfig
-    from jtp_planner.planner import JtpNodeConfig
+    from jtp_planner.planner_config import JtpNodeConfig
     from leg_joint_controller.params import LegControllerParams
     from manipulator_joint_controller.params import ArmControllerParams
     from sim_bridge.bridge_config import SimBridgeConfig
@@ -29,7 +29,7 @@ def node_configs() -> list[tuple[str, type, str]]:
         (names.LEG_CONTROLLER_NODE, LegControllerParams, "leg_joint_controller/params.py"),
         (names.ARM_CONTROLLER_NODE, ArmControllerParams, "manipulator_joint_controller/params.py"),
         (names.GDC_NODE, GdcNodeConfig, "des_lgcnn_grasp/runtime/config.py"),
-        (names.JTP_NODE, JtpNodeConfig, "jtp_planner/planner.py"),
+        (names.JTP_NODE, JtpNodeConfig, "jtp_planner/planner_config.py"),
     ]
 
 

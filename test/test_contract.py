@@ -240,7 +240,7 @@ def test_build_config_converts_and_validates():
 
 def _node_configs():
     from des_lgcnn_grasp.runtime.config import GdcNodeConfig
-    from jtp_planner.planner import JtpNodeConfig
+    from jtp_planner.planner_config import JtpNodeConfig
     from leg_joint_controller.params import LegControllerParams
     from manipulator_joint_controller.params import ArmControllerParams
     from sim_bridge.bridge_config import SimBridgeConfig

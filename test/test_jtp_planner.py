@@ -7,14 +7,16 @@ import math
 import numpy as np
 import pytest
 
+from jtp_planner.algorithm1 import PlanningError
 from jtp_planner.interpolation import sample_trajectory
 from jtp_planner.kinematics import ArmKinematics, GraspPose
-from jtp_planner.planner import JointTrajectoryPlanner, Phase, PlannerConfig, PlanningError
+from jtp_planner.planner import JointTrajectoryPlanner
+from jtp_planner.planner_config import PlannerConfig
 from quadruped_grasp import names
 from quadruped_grasp.leg_kinematics import current_hip_height
 from quadruped_grasp.robot_model import ARM_HOME
 from quadruped_grasp.standing import standing_joint_positions
-from quadruped_grasp.wire import PlannerEvent, RejectionKind
+from quadruped_grasp.wire import Phase, PlannerEvent, RejectionKind
 
 DT = 0.02
 
@@ -432,7 +434,7 @@ def test_a_failure_during_a_squat_holds_arm_and_legs(kin):
     jn, jp = standing_state()
     planner.on_joint_state(jn, jp, 0.0)
     assert planner.on_grasp(GraspPose.top_down(0.75, 0.0, -0.66), 0.0).leg_trajectory
-    out = planner._fail(RejectionKind.UNREACHABLE, "unreachable: test")
+    out = planner.phases[Phase.FAILED].enter(0.0, RejectionKind.UNREACHABLE, "unreachable: test")
     assert out.phase is Phase.FAILED
     standing = dict(zip(jn, jp, strict=True))
     assert out.leg_trajectory.positions[0] == pytest.approx([standing[j] for j in names.LEG_JOINTS])

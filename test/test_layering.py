@@ -141,8 +141,19 @@ def imported_modules(source: str, module: str, is_package: bool, known) -> set[s
             name = name.rpartition(".")[0]
         return name or None
 
+    tree = ast.parse(source)
+    # imports for type annotations only (``if TYPE_CHECKING:``) never run: no circle
+    typing_only = {
+        id(n)
+        for block in ast.walk(tree)
+        if isinstance(block, ast.If) and ast.unparse(block.test).endswith("TYPE_CHECKING")
+        for stmt in block.body
+        for n in ast.walk(stmt)
+    }
     out = set()
-    for node in ast.walk(ast.parse(source)):
+    for node in ast.walk(tree):
+        if id(node) in typing_only:
+            continue
         if isinstance(node, ast.Import):
             names = [a.name for a in node.names]
         elif isinstance(node, ast.ImportFrom):
@@ -228,6 +239,14 @@ def test_each_known_circle_is_still_there():
         ),
         # through a package's __init__ (from p import name: the package itself)
         ({"p": "from p.a import X\n", "p.a": "from p import Y\n"}, [{"p", "p.a"}]),
+        # the way back for annotations only (if TYPE_CHECKING): no circle
+        (
+            {
+                "p.a": "import p.b\n",
+                "p.b": "from typing import TYPE_CHECKING\nif TYPE_CHECKING:\n    from p.a import A\n",
+            },
+            [],
+        ),
         # one way only: no circle
         ({"p.a": "import p.b\nimport numpy\n", "p.b": "from p.c import X\n", "p.c": ""}, []),
     ],
