@@ -37,9 +37,12 @@ $(STAMP): requirements.lock setup.py quadruped_grasp/nodes.py | sysdeps
 
 # The node executables import the package through its editable install: re-point it here when
 # the checkout moved or another clone's install took over .venv (nodes would run that code).
+# Then the interface packages not on PyPI (issue 32; skipped at once when built and up to date).
 install: sysdeps $(STAMP)
 	@(cd / && env -u PYTHONPATH $(CURDIR)/$(PY) -c 'import os, quadruped_grasp as q; raise SystemExit(os.path.dirname(os.path.dirname(q.__file__)) != "$(CURDIR)")') \
 	  || { echo "re-installing the editable package for $(CURDIR)"; $(PY) -m pip install -q --no-deps --no-build-isolation -e .; }
+	@# tf2_msgs, control_msgs: built into .venv from interfaces/ unless a real ROS install has them
+	@bash scripts/build_interfaces.sh $(VENV)
 
 DEMO_DIR ?= results/demo
 SCENARIO_EPISODES ?= 20
