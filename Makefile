@@ -5,6 +5,8 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed-$(shell cat requirements.lock setup.py quadruped_grasp/nodes.py 2>/dev/null | sha1sum | cut -c1-12)
 GL_PACKAGES := libegl1 libgl1-mesa-dri libopengl0
+# scripts/build_interfaces.sh compiles tf2_msgs and control_msgs (issue 32)
+BUILD_PACKAGES := cmake g++
 export MUJOCO_GL ?= egl
 export PYOPENGL_PLATFORM ?= egl
 export PYTHONPATH := $(CURDIR)$(if $(PYTHONPATH),:$(PYTHONPATH))
@@ -15,15 +17,15 @@ PYTEST_ARGS ?=
 all: test
 
 sysdeps:
-	@missing=""; for p in $(GL_PACKAGES); do dpkg -s $$p >/dev/null 2>&1 || missing="$$missing $$p"; done; \
+	@missing=""; for p in $(GL_PACKAGES) $(BUILD_PACKAGES); do dpkg -s $$p >/dev/null 2>&1 || missing="$$missing $$p"; done; \
 	if [ -n "$$missing" ]; then \
 	  if [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null; then \
-	    echo "installing headless GL libraries:$$missing"; \
+	    echo "installing headless GL libraries and build tools:$$missing"; \
 	    DEBIAN_FRONTEND=noninteractive apt-get update -qq && \
 	    DEBIAN_FRONTEND=noninteractive apt-get install -y -qq $$missing; \
 	  else \
-	    echo "MuJoCo headless rendering needs:$$missing"; \
-	    echo "run: sudo apt-get update && sudo apt-get install -y $(GL_PACKAGES)"; exit 1; \
+	    echo "MuJoCo headless rendering and the interface build need:$$missing"; \
+	    echo "run: sudo apt-get update && sudo apt-get install -y $(GL_PACKAGES) $(BUILD_PACKAGES)"; exit 1; \
 	  fi; \
 	fi
 
