@@ -15,14 +15,14 @@ catalogue and all its random choices from ``default_rng((seed, i))``.
 
 This is the ``v2`` preset. ``preset="hard"`` (:mod:`.synthetic_hard`, generator version 3)
 renders cluttered scenes from the hard catalogue with whole families held out, per-object labels
-checked against the rendered surface, and D435-like stereo depth beside the perfect depth.
+checked against the rendered surface, and D435-like stereo depth beside the perfect depth. Both
+build their scenes with :mod:`.scene`; :func:`generate` writes either preset's images.
 """
 
 from __future__ import annotations
 
 import json
 import multiprocessing as mp
-import os
 import time
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
@@ -34,6 +34,17 @@ from quadruped_grasp.camera import focal_length_px
 
 from ..grasp import format_jacquard_grasps
 from .labels import GripperSpec, LabelConfig, antipodal_grasps
+from .scene import (
+    OBJECT_TEXTURES,
+    TABLE_TEXTURES,
+    MjcfScene,
+    add_surface_textures,
+    camera_quat,
+    fmt,
+    headless_gl,
+    light_direction,
+    render_views,
+)
 from .shapes import (
     CATALOGUE_SEED,
     ObjectSpec,
@@ -42,11 +53,9 @@ from .shapes import (
     hard_catalogue_seed,
     heldout_families,
 )
-from .synthetic_hard import GENERATOR_VERSION_HARD, HardSceneConfig, render_hard_image, write_hard
+from .synthetic_hard import GENERATOR_VERSION_HARD, HardSceneConfig, render_hard_image
+from .textures import hsv_rgba
 
-OBJECT_TEXTURES = ("flat", "checker", "dots", "camo", "noise", "stripes")
-TABLE_TEXTURES = ("flat", "checker", "wood", "noise")
-CAMO_PNG = Path(__file__).resolve().parents[2] / "models" / "robot" / "textures" / "camo.png"
 GENERATOR_VERSION = 2  # 2: tilt 0-35 deg (1: 0-20 deg); the hard preset is version 3
 PRESETS = ("v2", "hard")
 HARD_CHUNK = 8  # images per worker task in the hard preset
@@ -77,144 +86,58 @@ def resolve_catalogue_seed(cfg: SyntheticConfig) -> int:
     return CATALOGUE_SEED if cfg.preset == "v2" else hard_catalogue_seed(cfg.seed)
 
 
-def _png(img_rgb: np.ndarray) -> bytes:
-    ok, buf = cv2.imencode(".png", cv2.cvtColor(img_rgb, cv2.COLOR_RGB2BGR))
-    if not ok:
-        raise RuntimeError("PNG encoding failed")
-    return buf.tobytes()
-
-
-def _smooth_noise(rng: np.random.Generator, size: int, scales=(4, 8, 16)) -> np.ndarray:
-    field_ = np.zeros((size, size), np.float32)
-    for i, s in enumerate(scales):
-        coarse = rng.normal(size=(s, s)).astype(np.float32)
-        field_ += cv2.resize(coarse, (size, size), interpolation=cv2.INTER_CUBIC) / (2**i)
-    field_ -= field_.min()
-    return field_ / max(float(field_.max()), 1e-6)
-
-
-def _two_tone(rng: np.random.Generator, t: np.ndarray) -> np.ndarray:
-    a, b = rng.uniform(0.15, 1.0, 3), rng.uniform(0.15, 1.0, 3)
-    img = (a[None, None] * (1 - t[..., None]) + b[None, None] * t[..., None]) * 255
-    return np.clip(img, 0, 255).astype(np.uint8)
-
-
-def _camo(rng: np.random.Generator, size: int = 128) -> np.ndarray:
-    if CAMO_PNG.is_file():
-        img = cv2.imread(str(CAMO_PNG), cv2.IMREAD_COLOR)
-        if img is not None:
-            return np.ascontiguousarray(img[:, :, ::-1])
-    palette = np.array([[74, 83, 51], [107, 112, 66], [56, 48, 36], [30, 36, 28]], np.uint8)
-    t = _smooth_noise(rng, size)
-    return palette[np.digitize(t, np.quantile(t, [0.35, 0.6, 0.82]))]
-
-
-def _stripes(rng: np.random.Generator, size: int = 128) -> np.ndarray:
-    y = np.linspace(0, 1, size, dtype=np.float32)[:, None]
-    t = 0.5 + 0.5 * np.sin(2 * np.pi * rng.uniform(3, 10) * y + 3 * _smooth_noise(rng, size))
-    return _two_tone(rng, t)
-
-
 def _scene_xml(
     spec: ObjectSpec, size: int, rng: np.random.Generator
 ) -> tuple[str, dict[str, bytes]]:
-    """MJCF of table + object + lights + camera, and the in-memory texture files it uses."""
-    assets = {
-        "camo.png": _png(_camo(rng)),
-        "o_noise.png": _png(_two_tone(rng, _smooth_noise(rng, 128))),
-        "o_stripes.png": _png(_stripes(rng)),
-        "t_wood.png": _png(_stripes(rng, 256)),
-        "t_noise.png": _png(_two_tone(rng, _smooth_noise(rng, 256, (8, 16, 32)))),
-    }
-
-    def rgb() -> str:
-        return " ".join(f"{v:.3f}" for v in rng.uniform(0.1, 1.0, 3))
-
-    tex = [
-        f'<texture name="o_checker" type="2d" builtin="checker" rgb1="{rgb()}" rgb2="{rgb()}" width="64" height="64"/>',
-        f'<texture name="o_dots" type="2d" builtin="flat" mark="random" random="0.1" rgb1="{rgb()}" markrgb="{rgb()}" width="128" height="128"/>',
-        '<texture name="o_camo" type="2d" file="camo.png"/>',
-        '<texture name="o_noise" type="2d" file="o_noise.png"/>',
-        '<texture name="o_stripes" type="2d" file="o_stripes.png"/>',
-        f'<texture name="t_checker" type="2d" builtin="checker" rgb1="{rgb()}" rgb2="{rgb()}" width="128" height="128"/>',
-        '<texture name="t_wood" type="2d" file="t_wood.png"/>',
-        '<texture name="t_noise" type="2d" file="t_noise.png"/>',
-    ]
-    mats = []
+    """MJCF of table + object + lights + camera, and the in-memory texture files it uses; the
+    materials, lights and camera are randomised per image in the compiled model."""
+    scene = MjcfScene(
+        "synthetic_grasp_scene", size, size, shadow_size=1024, zfar="20", radians=True
+    )
+    assets = add_surface_textures(scene, rng)
     for g in (0, 1):
         for t in OBJECT_TEXTURES:
-            texattr = "" if t == "flat" else f' texture="o_{t}" texuniform="true" texrepeat="8 8"'
-            mats.append(f'<material name="g{g}_{t}"{texattr}/>')
+            tex = (
+                {}
+                if t == "flat"
+                else {"texture": f"o_{t}", "texuniform": "true", "texrepeat": "8 8"}
+            )
+            scene.material(f"g{g}_{t}", **tex)
     for t in TABLE_TEXTURES:
-        texattr = "" if t == "flat" else f' texture="t_{t}" texrepeat="6 6"'
-        mats.append(f'<material name="t_{t}"{texattr}/>')
-    geoms = []
-    for i, p in enumerate(spec.parts):
-        size_s = " ".join(f"{v:.5f}" for v in p.size)
-        pos_s = " ".join(f"{v:.5f}" for v in p.pos)
-        eul_s = " ".join(f"{v:.5f}" for v in p.euler)
-        geoms.append(
-            f'<geom name="part{i}" type="{p.kind}" size="{size_s}" pos="{pos_s}" euler="{eul_s}" '
-            f'material="g{p.group}_flat"/>'
+        scene.material(
+            f"t_{t}", **({} if t == "flat" else {"texture": f"t_{t}", "texrepeat": "6 6"})
         )
-    xml = f"""<mujoco model="synthetic_grasp_scene">
-  <compiler angle="radian"/>
-  <statistic extent="1" center="0 0 0"/>
-  <visual>
-    <global offwidth="{size}" offheight="{size}"/>
-    <quality shadowsize="1024"/>
-    <map znear="0.01" zfar="20"/>
-  </visual>
-  <asset>
-    {"".join(tex)}
-    {"".join(mats)}
-  </asset>
-  <worldbody>
-    <light name="l0" directional="true" castshadow="true" pos="0 0 3" dir="0 0 -1"/>
-    <light name="l1" directional="true" castshadow="false" pos="0 0 3" dir="0 0 -1"/>
-    <light name="l2" directional="true" castshadow="false" pos="0 0 3" dir="0 0 -1"/>
-    <geom name="table" type="plane" size="4 4 0.1" material="t_flat"/>
-    <body name="object">
-      {"".join(geoms)}
-    </body>
-    <camera name="cam" pos="0 0 1" fovy="45"/>
-  </worldbody>
-</mujoco>"""
-    return xml, assets
-
-
-def _hsv_rgba(rng: np.random.Generator, s=(0.15, 1.0), v=(0.2, 1.0)) -> np.ndarray:
-    hsv = np.array(
-        [[[rng.uniform(0, 180), rng.uniform(*s) * 255, rng.uniform(*v) * 255]]], np.uint8
-    )
-    rgb = cv2.cvtColor(hsv, cv2.COLOR_HSV2RGB)[0, 0].astype(float) / 255
-    return np.array([*rgb, 1.0])
-
-
-def _camera_quat(forward: np.ndarray, roll: float) -> np.ndarray:
-    """MuJoCo camera quaternion (w, x, y, z) looking along ``forward`` (camera -Z)."""
-    import mujoco
-
-    z = -forward / np.linalg.norm(forward)
-    x0 = np.cross([0.0, 0.0, 1.0], z)
-    if np.linalg.norm(x0) < 1e-6:
-        x0 = np.array([1.0, 0.0, 0.0])
-    x0 /= np.linalg.norm(x0)
-    y0 = np.cross(z, x0)
-    x = np.cos(roll) * x0 + np.sin(roll) * y0
-    y = np.cross(z, x)
-    quat = np.zeros(4)
-    mujoco.mju_mat2Quat(quat, np.column_stack([x, y, z]).reshape(-1))
-    return quat
+    for i in range(3):
+        scene.light(
+            f"l{i}",
+            directional="true",
+            castshadow="true" if i == 0 else "false",
+            pos="0 0 3",
+            dir="0 0 -1",
+        )
+    scene.geom("table", type="plane", size="4 4 0.1", material="t_flat")
+    body = scene.body("object")
+    for i, p in enumerate(spec.parts):
+        scene.geom(
+            f"part{i}",
+            body,
+            type=p.kind,
+            size=fmt(p.size, ".5f"),
+            pos=fmt(p.pos, ".5f"),
+            euler=fmt(p.euler, ".5f"),
+            material=f"g{p.group}_flat",
+        )
+    scene.camera("cam", pos="0 0 1", fovy="45")
+    return scene.xml(), assets
 
 
 class _ObjectRenderer:
     """One MuJoCo model and renderer per object, re-randomised for each of its images."""
 
     def __init__(self, spec: ObjectSpec, cfg: SyntheticConfig, rng: np.random.Generator) -> None:
+        headless_gl()
         import mujoco
 
-        self.mj = mujoco
         self.spec = spec
         self.cfg = cfg
         xml, assets = _scene_xml(spec, cfg.image_size, rng)
@@ -245,7 +168,7 @@ class _ObjectRenderer:
         tex1 = tex0 if rng.random() < 0.6 else OBJECT_TEXTURES[rng.integers(len(OBJECT_TEXTURES))]
         for g, t in ((0, tex0), (1, tex1)):
             mat = self.mat[f"g{g}_{t}"]
-            m.mat_rgba[mat] = _hsv_rgba(rng, v=(0.75, 1.0)) if t == "camo" else _hsv_rgba(rng)
+            m.mat_rgba[mat] = hsv_rgba(rng, v=(0.75, 1.0)) if t == "camo" else hsv_rgba(rng)
             m.mat_specular[mat] = rng.uniform(0.0, 0.5)
             m.mat_shininess[mat] = rng.uniform(0.0, 0.8)
             m.mat_texrepeat[mat] = rng.uniform(2, 12, 2)
@@ -253,15 +176,13 @@ class _ObjectRenderer:
             m.geom_matid[geom] = self.mat[f"g{part.group}_{tex0 if part.group == 0 else tex1}"]
         ttex = TABLE_TEXTURES[rng.integers(len(TABLE_TEXTURES))]
         m.geom_matid[self.table] = self.mat[f"t_{ttex}"]
-        m.mat_rgba[self.mat[f"t_{ttex}"]] = _hsv_rgba(rng, s=(0.0, 0.6), v=(0.3, 0.95))
+        m.mat_rgba[self.mat[f"t_{ttex}"]] = hsv_rgba(rng, s=(0.0, 0.6), v=(0.3, 0.95))
         m.mat_texrepeat[self.mat[f"t_{ttex}"]] = rng.uniform(2, 10, 2)
         # Lighting.
         n_lights = int(rng.integers(1, 4))
         for i in range(3):
             elev, azim = rng.uniform(np.deg2rad(35), np.pi / 2), rng.uniform(-np.pi, np.pi)
-            m.light_dir[i] = -np.array(
-                [np.cos(elev) * np.cos(azim), np.cos(elev) * np.sin(azim), np.sin(elev)]
-            )
+            m.light_dir[i] = light_direction(elev, azim)
             m.light_diffuse[i] = rng.uniform(0.25, 0.8) * np.ones(3) * rng.uniform(0.85, 1.0, 3)
             m.light_active[i] = i < n_lights
         m.vis.headlight.ambient = rng.uniform(0.1, 0.4) * np.ones(3)
@@ -285,7 +206,7 @@ class _ObjectRenderer:
             )
         )
         m.cam_pos[self.cam] = pos
-        m.cam_quat[self.cam] = _camera_quat(aim - pos, rng.uniform(-np.pi, np.pi))
+        m.cam_quat[self.cam] = camera_quat(aim - pos, rng.uniform(-np.pi, np.pi))
         m.cam_fovy[self.cam] = np.rad2deg(fovy)
         return {
             "object_yaw_rad": float(yaw),
@@ -300,20 +221,8 @@ class _ObjectRenderer:
         }
 
     def _render(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        mj, r = self.mj, self.renderer
-        mj.mj_forward(self.model, self.data)
-        r.update_scene(self.data, camera="cam")
-        rgb = r.render().copy()
-        r.enable_depth_rendering()
-        r.update_scene(self.data, camera="cam")
-        depth = r.render().astype(np.float32)
-        r.disable_depth_rendering()
-        r.enable_segmentation_rendering()
-        r.update_scene(self.data, camera="cam")
-        seg = r.render()
-        r.disable_segmentation_rendering()
-        mask = (seg[..., 1] == int(mj.mjtObj.mjOBJ_GEOM)) & np.isin(seg[..., 0], self.parts)
-        return rgb, depth, mask
+        rgb, depth, geom_ids = render_views(self.renderer, self.model, self.data, "cam")
+        return rgb, depth, np.isin(geom_ids, self.parts)
 
     def render_image(self, rng: np.random.Generator) -> dict:
         """Render until the object is fully in view and has at least one grasp."""
@@ -360,13 +269,19 @@ def image_objects(cfg: SyntheticConfig, catalogue: dict[str, ObjectSpec]) -> lis
     return out[: cfg.n]
 
 
-def _write(out: Path, index: int, spec: ObjectSpec, result: dict) -> None:
+def write_sample(out: Path, index: int, spec: ObjectSpec, result: dict) -> None:
+    """Image ``index``'s files in ``out/<object>/``; the hard preset's ``result`` adds the
+    stereo depth (``stereo_mm``) and the instance map (``instances``)."""
     folder = out / spec.object_id
     folder.mkdir(parents=True, exist_ok=True)
     prefix = folder / f"{index:05d}_{spec.object_id}_"
     cv2.imwrite(f"{prefix}RGB.png", cv2.cvtColor(result["rgb"], cv2.COLOR_RGB2BGR))
     cv2.imwrite(f"{prefix}perfect_depth.tiff", result["depth"])
+    if "stereo_mm" in result:
+        cv2.imwrite(f"{prefix}stereo_depth.tiff", result["stereo_mm"])
     cv2.imwrite(f"{prefix}mask.png", result["mask"].astype(np.uint8) * 255)
+    if "instances" in result:
+        cv2.imwrite(f"{prefix}instances.png", result["instances"])
     Path(f"{prefix}grasps.txt").write_text(format_jacquard_grasps(result["grasps"]))
     camera = dict(result["camera"], object=spec.object_id, family=spec.family, heldout=spec.heldout)
     Path(f"{prefix}camera.json").write_text(json.dumps(camera, indent=1))
@@ -375,7 +290,6 @@ def _write(out: Path, index: int, spec: ObjectSpec, result: dict) -> None:
 def _render_group(args: tuple[SyntheticConfig, str, str, list[int]]) -> tuple[int, int]:
     """Render all images of one object (a worker task); returns (count, grasps written)."""
     cfg, out, object_id, indices = args
-    os.environ.setdefault("MUJOCO_GL", "egl")
     catalogue = build_catalogue(cfg.catalogue_seed)
     spec = catalogue[object_id]
     obj_index = sorted(catalogue).index(object_id)
@@ -384,7 +298,7 @@ def _render_group(args: tuple[SyntheticConfig, str, str, list[int]]) -> tuple[in
     try:
         for i in indices:
             result = renderer.render_image(np.random.default_rng((cfg.seed, i)))
-            _write(Path(out), i, spec, result)
+            write_sample(Path(out), i, spec, result)
             n_grasps += len(result["grasps"])
     finally:
         renderer.close()
@@ -427,7 +341,6 @@ def generate(
     if cfg.preset not in PRESETS:
         raise ValueError(f"unknown preset '{cfg.preset}' (expected one of {', '.join(PRESETS)})")
     out.mkdir(parents=True, exist_ok=True)
-    os.environ.setdefault("MUJOCO_GL", "egl")
     cfg = replace(cfg, catalogue_seed=resolve_catalogue_seed(cfg))
     if cfg.preset == "hard":
         return _generate_hard(cfg, out, workers, progress)
@@ -462,7 +375,6 @@ def generate(
 def _render_hard_chunk(args: tuple[SyntheticConfig, str, list[tuple[int, str]]]) -> tuple[int, int]:
     """Render some images of the hard preset (a worker task); returns (count, grasps)."""
     cfg, out, jobs = args
-    os.environ.setdefault("MUJOCO_GL", "egl")
     catalogue = build_hard_catalogue(cfg.catalogue_seed)
     pools = {
         flag: [catalogue[o] for o in sorted(catalogue) if catalogue[o].heldout == flag]
@@ -478,13 +390,12 @@ def _render_hard_chunk(args: tuple[SyntheticConfig, str, list[tuple[int, str]]])
             np.random.default_rng((cfg.seed, i)),
             np.random.default_rng((cfg.seed, i, 2)),
         )
-        write_hard(Path(out), i, spec, result)
+        write_sample(Path(out), i, spec, result)
         n_grasps += len(result["grasps"])
     return len(jobs), n_grasps
 
 
 def _generate_hard(cfg: SyntheticConfig, out: Path, workers: int, progress: bool) -> dict:
-
     catalogue = build_hard_catalogue(cfg.catalogue_seed)
     objects = image_objects(cfg, catalogue)
     jobs = list(enumerate(objects))

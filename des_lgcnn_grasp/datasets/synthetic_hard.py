@@ -27,9 +27,7 @@ Image ``i`` depends only on (seed, i): scene from ``default_rng((seed, i))``, st
 
 from __future__ import annotations
 
-import os
 from dataclasses import dataclass, field
-from pathlib import Path
 
 import cv2
 import numpy as np
@@ -38,7 +36,20 @@ from quadruped_grasp.camera import focal_length_px
 from quadruped_grasp.depth_sensor import draw_misregistration, simulate_stereo_depth
 
 from .labels import SurfaceCheckConfig, antipodal_grasps, check_grasps_on_surface
+from .scene import (
+    OBJECT_TEXTURES,
+    TABLE_TEXTURES,
+    MjcfScene,
+    add_surface_textures,
+    camera_quat,
+    fmt,
+    headless_gl,
+    instance_map,
+    light_direction,
+    render_views,
+)
 from .shapes import ObjectSpec, Part, footprint_polygons
+from .textures import hsv_rgba
 
 GENERATOR_VERSION_HARD = 3
 GRID_M = 0.002  # placement grid cell
@@ -163,75 +174,52 @@ def _layout(specs: list[ObjectSpec], cfg: HardSceneConfig, rng: np.random.Genera
     return placed
 
 
-def _rgb_str(v) -> str:
-    return " ".join(f"{x:.3f}" for x in v)
-
-
 def _scene(
     placed: list, size: int, rng: np.random.Generator, cfg: HardSceneConfig
 ) -> tuple[str, dict[str, bytes], dict]:
     """MJCF of the scene, its texture assets and the scene parameters."""
-    from .synthetic import (
-        OBJECT_TEXTURES,
-        TABLE_TEXTURES,
-        _camo,
-        _hsv_rgba,
-        _png,
-        _smooth_noise,
-        _stripes,
-        _two_tone,
+    scene = MjcfScene(
+        "synthetic_grasp_clutter", size, size, shadow_size=1024, zfar="20", radians=True
     )
+    assets = add_surface_textures(scene, rng)
 
-    assets = {
-        "camo.png": _png(_camo(rng)),
-        "o_noise.png": _png(_two_tone(rng, _smooth_noise(rng, 128))),
-        "o_stripes.png": _png(_stripes(rng)),
-        "t_wood.png": _png(_stripes(rng, 256)),
-        "t_noise.png": _png(_two_tone(rng, _smooth_noise(rng, 256, (8, 16, 32)))),
-    }
-    rgb = lambda: _rgb_str(rng.uniform(0.1, 1.0, 3))  # noqa: E731
-    tex = [
-        f'<texture name="o_checker" type="2d" builtin="checker" rgb1="{rgb()}" rgb2="{rgb()}" width="64" height="64"/>',
-        f'<texture name="o_dots" type="2d" builtin="flat" mark="random" random="0.1" rgb1="{rgb()}" markrgb="{rgb()}" width="128" height="128"/>',
-        '<texture name="o_camo" type="2d" file="camo.png"/>',
-        '<texture name="o_noise" type="2d" file="o_noise.png"/>',
-        '<texture name="o_stripes" type="2d" file="o_stripes.png"/>',
-        f'<texture name="t_checker" type="2d" builtin="checker" rgb1="{rgb()}" rgb2="{rgb()}" width="128" height="128"/>',
-        '<texture name="t_wood" type="2d" file="t_wood.png"/>',
-        '<texture name="t_noise" type="2d" file="t_noise.png"/>',
-    ]
-
-    def material(name: str, textures, prefix: str, repeat) -> tuple[str, str]:
+    def material(name: str, textures, prefix: str, repeat) -> str:
         t = textures[int(rng.integers(len(textures)))]
-        rgba = _hsv_rgba(rng, v=(0.75, 1.0)) if t == "camo" else _hsv_rgba(rng)
-        texattr = "" if t == "flat" else f' texture="{prefix}{t}" texrepeat="{repeat}"'
+        rgba = hsv_rgba(rng, v=(0.75, 1.0)) if t == "camo" else hsv_rgba(rng)
+        tex = {} if t == "flat" else {"texture": f"{prefix}{t}", "texrepeat": repeat}
         if prefix == "o_" and t != "flat":
-            texattr += ' texuniform="true"'
-        return (
-            f'<material name="{name}" rgba="{_rgb_str(rgba)}" specular="{rng.uniform(0, 0.5):.3f}" '
-            f'shininess="{rng.uniform(0, 0.8):.3f}"{texattr}/>',
-            t,
+            tex["texuniform"] = "true"
+        specular, shininess = rng.uniform(0, 0.5), rng.uniform(0, 0.8)
+        scene.material(
+            name,
+            rgba=fmt(rgba, ".3f"),
+            specular=f"{specular:.3f}",
+            shininess=f"{shininess:.3f}",
+            **tex,
         )
+        return t
 
-    mats, geoms, info_objects = [], [], []
+    scene.geom("floor", type="plane", size="6 6 0.1", pos="0 0 -0.75", material="floor")
+    frame = scene.body("table_frame")  # the table's tilt, drawn below, is its pose
+    info_objects = []
     for k, (spec, yaw, xy) in enumerate(placed):
         tex_names = []
         for g in (0, 1):
             rep = f"{rng.uniform(2, 12):.2f} {rng.uniform(2, 12):.2f}"
-            xml, t = material(f"o{k}_g{g}", OBJECT_TEXTURES, "o_", rep)
-            mats.append(xml)
-            tex_names.append(t)
-        parts = []
-        for j, p in enumerate(spec.parts):
-            parts.append(
-                f'<geom name="o{k}_p{j}" type="{p.kind}" size="{" ".join(f"{v:.5f}" for v in p.size)}" '
-                f'pos="{" ".join(f"{v:.5f}" for v in p.pos)}" '
-                f'euler="{" ".join(f"{v:.5f}" for v in p.euler)}" material="o{k}_g{p.group}"/>'
-            )
-        geoms.append(
-            f'<body name="obj{k}" pos="{xy[0]:.5f} {xy[1]:.5f} 0" '
-            f'euler="0 0 {yaw:.5f}">{"".join(parts)}</body>'
+            tex_names.append(material(f"o{k}_g{g}", OBJECT_TEXTURES, "o_", rep))
+        body = scene.body(
+            f"obj{k}", frame, pos=f"{xy[0]:.5f} {xy[1]:.5f} 0", euler=f"0 0 {yaw:.5f}"
         )
+        for j, p in enumerate(spec.parts):
+            scene.geom(
+                f"o{k}_p{j}",
+                body,
+                type=p.kind,
+                size=fmt(p.size, ".5f"),
+                pos=fmt(p.pos, ".5f"),
+                euler=fmt(p.euler, ".5f"),
+                material=f"o{k}_g{p.group}",
+            )
         info_objects.append(
             {
                 "object": spec.object_id,
@@ -243,11 +231,10 @@ def _scene(
                 "textures": tex_names,
             }
         )
-    table_mat, ttex = material(
+    ttex = material(
         "table", TABLE_TEXTURES, "t_", f"{rng.uniform(2, 10):.2f} {rng.uniform(2, 10):.2f}"
     )
-    floor_mat, _ = material("floor", TABLE_TEXTURES, "t_", "8 8")
-    mats += [table_mat, floor_mat]
+    material("floor", TABLE_TEXTURES, "t_", "8 8")
 
     # Footprint bounds (for the bin and the table edge).
     pts = np.concatenate([np.concatenate(_polys_world(s, y, xy)) for s, y, xy in placed])
@@ -260,18 +247,13 @@ def _scene(
         blo, bhi = lo - margin - wt, hi + margin + wt
         cx, cy = (blo + bhi) / 2
         hx, hy = (bhi - blo) / 2
-        xml, _ = material("bin", OBJECT_TEXTURES, "o_", "4 4")
-        mats.append(xml)
-        for name, pos, size_ in (
+        material("bin", OBJECT_TEXTURES, "o_", "4 4")
+        walls = [
             ("w0", (cx, blo[1] + wt, wh), (hx, wt, wh)),
             ("w1", (cx, bhi[1] - wt, wh), (hx, wt, wh)),
             ("w2", (blo[0] + wt, cy, wh), (wt, hy, wh)),
             ("w3", (bhi[0] - wt, cy, wh), (wt, hy, wh)),
-        ):
-            walls.append(
-                f'<geom name="bin_{name}" type="box" size="{_rgb_str(size_)}" '
-                f'pos="{_rgb_str(pos)}" material="bin"/>'
-            )
+        ]
         top = max(top, 2 * wh)
         bin_info = {"wall_height_m": float(2 * wh), "margin_m": float(margin)}
     edge_info = None
@@ -285,6 +267,18 @@ def _scene(
         edge_info = {"axis": "xy"[axis], "sign": sign, "distance_m": float(edge)}
     else:
         t_pos, t_half = (0.0, 0.0, -0.02), (1.5, 1.5, 0.02)
+    scene.geom(
+        "table", frame, type="box", size=fmt(t_half, ".3f"), pos=fmt(t_pos, ".3f"), material="table"
+    )
+    for name, pos, size_ in walls:
+        scene.geom(
+            f"bin_{name}",
+            frame,
+            type="box",
+            size=fmt(size_, ".3f"),
+            pos=fmt(pos, ".3f"),
+            material="bin",
+        )
     tilt_info = 0.0
     quat = np.array([1.0, 0.0, 0.0, 0.0])
     if rng.random() < cfg.table_tilt_p:
@@ -294,41 +288,22 @@ def _scene(
         quat = np.array(
             [np.cos(half_a), np.sin(half_a) * np.cos(ax), np.sin(half_a) * np.sin(ax), 0.0]
         )
+    frame.set("quat", fmt(quat, ".3f"))
     n_lights = int(rng.integers(1, 4))
-    lights = []
     for i in range(n_lights):
         elev, azim = rng.uniform(np.deg2rad(35), np.pi / 2), rng.uniform(-np.pi, np.pi)
-        dir_ = -np.array([np.cos(elev) * np.cos(azim), np.cos(elev) * np.sin(azim), np.sin(elev)])
         diff = rng.uniform(0.25, 0.8) * rng.uniform(0.85, 1.0, 3)
-        lights.append(
-            f'<light name="l{i}" directional="true" castshadow="{"true" if i == 0 else "false"}" '
-            f'pos="0 0 3" dir="{_rgb_str(dir_)}" diffuse="{_rgb_str(diff)}"/>'
+        scene.light(
+            f"l{i}",
+            directional="true",
+            castshadow="true" if i == 0 else "false",
+            pos="0 0 3",
+            dir=fmt(light_direction(elev, azim), ".3f"),
+            diffuse=fmt(diff, ".3f"),
         )
     amb, hdif = rng.uniform(0.1, 0.4), rng.uniform(0.1, 0.4)
-    xml = f"""<mujoco model="synthetic_grasp_clutter">
-  <compiler angle="radian"/>
-  <statistic extent="1" center="0 0 0"/>
-  <visual>
-    <global offwidth="{size}" offheight="{size}"/>
-    <quality shadowsize="1024"/>
-    <map znear="0.01" zfar="20"/>
-    <headlight ambient="{amb:.3f} {amb:.3f} {amb:.3f}" diffuse="{hdif:.3f} {hdif:.3f} {hdif:.3f}"/>
-  </visual>
-  <asset>
-    {"".join(tex)}
-    {"".join(mats)}
-  </asset>
-  <worldbody>
-    {"".join(lights)}
-    <geom name="floor" type="plane" size="6 6 0.1" pos="0 0 -0.75" material="floor"/>
-    <body name="table_frame" quat="{_rgb_str(quat)}">
-      <geom name="table" type="box" size="{_rgb_str(t_half)}" pos="{_rgb_str(t_pos)}" material="table"/>
-      {"".join(walls)}
-      {"".join(geoms)}
-    </body>
-    <camera name="cam" pos="0 0 1" fovy="45"/>
-  </worldbody>
-</mujoco>"""
+    scene.headlight(ambient=fmt([amb] * 3, ".3f"), diffuse=fmt([hdif] * 3, ".3f"))
+    scene.camera("cam", pos="0 0 1", fovy="45")
     info = {
         "objects": info_objects,
         "table_texture": ttex,
@@ -339,7 +314,7 @@ def _scene(
         "table_quat_wxyz": quat.tolist(),
         "scene_top_m": float(top),
     }
-    return xml, assets, info
+    return scene.xml(), assets, info
 
 
 def _post_rgb(rgb: np.ndarray, cfg: HardSceneConfig, rng: np.random.Generator):
@@ -374,10 +349,11 @@ def render_hard_image(
     rng: np.random.Generator,
     stereo_rng: np.random.Generator,
 ) -> dict:
-    """One cluttered view around ``target`` (neighbours from ``pool``); see the module docs."""
+    """One cluttered view around ``target`` (neighbours from ``pool``); see the module docs.
+    ``cfg`` is the :class:`.synthetic.SyntheticConfig`."""
+    headless_gl()
     import mujoco
 
-    os.environ.setdefault("MUJOCO_GL", "egl")
     hc: HardSceneConfig = cfg.hard
     s = cfg.image_size
     min_px = max(40, int(hc.min_visible_fraction * s * s))
@@ -421,14 +397,12 @@ def render_hard_image(
         rot = np.zeros(9)
         mujoco.mju_quat2Mat(rot, np.asarray(info["table_quat_wxyz"], float))
         rot = rot.reshape(3, 3)
-        from .synthetic import _camera_quat
-
         cam = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, "cam")
         pos_w = rot @ pos_t
         model.cam_pos[cam] = pos_w
-        model.cam_quat[cam] = _camera_quat(rot @ (aim - pos_t), rng.uniform(-np.pi, np.pi))
+        model.cam_quat[cam] = camera_quat(rot @ (aim - pos_t), rng.uniform(-np.pi, np.pi))
         model.cam_fovy[cam] = np.rad2deg(fovy)
-        geom_obj = np.full(model.ngeom + 1, -1, np.int32)
+        geom_obj = np.full(model.ngeom, -1, np.int32)
         for k, (spec, _, _) in enumerate(placed):
             for j in range(len(spec.parts)):
                 geom_obj[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, f"o{k}_p{j}")] = k
@@ -438,20 +412,10 @@ def render_hard_image(
                 geom_obj[gid] = 254
         renderer = mujoco.Renderer(model, s, s)
         try:
-            mujoco.mj_forward(model, data)
-            renderer.update_scene(data, camera="cam")
-            rgb = renderer.render().copy()
-            renderer.enable_depth_rendering()
-            renderer.update_scene(data, camera="cam")
-            depth = renderer.render().astype(np.float32)
-            renderer.disable_depth_rendering()
-            renderer.enable_segmentation_rendering()
-            renderer.update_scene(data, camera="cam")
-            seg = renderer.render()
+            rgb, depth, geom_ids = render_views(renderer, model, data, "cam")
         finally:
             renderer.close()
-        is_geom = seg[..., 1] == int(mujoco.mjtObj.mjOBJ_GEOM)
-        inst = np.where(is_geom, geom_obj[np.clip(seg[..., 0], 0, model.ngeom)], -1)
+        inst = instance_map(geom_ids, geom_obj)
         target_mask = inst == 0
         if target_mask.sum() < min_px:
             continue
@@ -511,21 +475,3 @@ def render_hard_image(
     raise RuntimeError(
         f"{target.object_id}: no valid cluttered view with a grasp in {cfg.max_attempts} attempts"
     )
-
-
-def write_hard(out: Path, index: int, spec: ObjectSpec, result: dict) -> None:
-    import json
-
-    from ..grasp import format_jacquard_grasps
-
-    folder = out / spec.object_id
-    folder.mkdir(parents=True, exist_ok=True)
-    prefix = folder / f"{index:05d}_{spec.object_id}_"
-    cv2.imwrite(f"{prefix}RGB.png", cv2.cvtColor(result["rgb"], cv2.COLOR_RGB2BGR))
-    cv2.imwrite(f"{prefix}perfect_depth.tiff", result["depth"])
-    cv2.imwrite(f"{prefix}stereo_depth.tiff", result["stereo_mm"])
-    cv2.imwrite(f"{prefix}mask.png", result["mask"].astype(np.uint8) * 255)
-    cv2.imwrite(f"{prefix}instances.png", result["instances"])
-    Path(f"{prefix}grasps.txt").write_text(format_jacquard_grasps(result["grasps"]))
-    camera = dict(result["camera"], object=spec.object_id, family=spec.family, heldout=spec.heldout)
-    Path(f"{prefix}camera.json").write_text(json.dumps(camera, indent=1))
