@@ -1,24 +1,41 @@
-"""Sim-rendered detection data: segmentation boxes, projection cross-check, occlusion, files."""
+"""Sim-rendered detection data: segmentation boxes, projection cross-check, occlusion, files,
+the props' slots, and the images staying as they were made."""
 
 from __future__ import annotations
 
 import math
+import re
 
+import cv2
+import mujoco
 import numpy as np
 import pytest
 
+from des_lgcnn_grasp.datasets.scene import MjcfScene, look_rotation
 from des_lgcnn_grasp.yolo.data import (
-    BAG_HALF_SIZE,
     CLASS_NAMES,
     SceneConfig,
     SceneGenerator,
     boxes_from_segmentation,
-    look_rotation,
     read_yolo_labels,
     write_dataset,
 )
+from des_lgcnn_grasp.yolo.props import BAG_HALF_SIZE, CLUTTER, PARK, PropBuilder
 
 SMALL = SceneConfig(width=160, height=120)
+
+# write_dataset(n=3, seed=5, config=SMALL)'s labels (class, box x1 y1 x2 y2 in pixels) and mean
+# B, G, R per image, as the generator made them before its scenes were built with
+# datasets/scene.py. Software rendering's last bits differ between CPUs: a box edge may move by a
+# pixel, and a box near the 80-pixel visibility limit may come or go.
+YOLO_FINGERPRINT = [
+    ([(2, 0, 0, 42, 31), (4, 0, 15, 24, 53), (5, 111, 5, 160, 80)], (78.59, 91.87, 101.25)),
+    ([(0, 124, 31, 139, 45), (1, 103, 37, 151, 68), (2, 58, 41, 83, 59), (4, 91, 71, 108, 88),
+      (4, 38, 32, 51, 44), (5, 43, 65, 88, 113)], (80.61, 81.35, 82.74)),
+    ([(0, 79, 45, 94, 67), (3, 21, 40, 36, 56), (3, 68, 1, 74, 22), (3, 76, 97, 85, 108),
+      (4, 113, 34, 130, 51), (4, 142, 29, 160, 44), (4, 40, 58, 60, 77), (5, 127, 69, 160, 117)],
+     (85.65, 96.67, 102.59)),
+]  # fmt: skip
 
 
 def test_boxes_from_segmentation_hand_case():
@@ -118,3 +135,47 @@ def test_bad_scene_config_is_rejected():
         SceneConfig(bag_counts=(0.5, 0.2, 0.2))
     with pytest.raises(ValueError, match="unknown slot kind"):
         SceneGenerator(SceneConfig(slots={"chair": 1}), seed=0)
+
+
+def test_dataset_images_are_unchanged(tmp_path):
+    write_dataset(tmp_path, 3, seed=5, config=SMALL, progress=False)
+    for i, (labels, bgr) in enumerate(YOLO_FINGERPRINT):
+        cls, boxes = read_yolo_labels(tmp_path / "labels" / f"{i:06d}.txt", 160, 120)
+        assert abs(len(cls) - len(labels)) <= 1, i
+        for c, *box in labels:
+            x1, y1, x2, y2 = box
+            if (x2 - x1) * (y2 - y1) < 300:  # may fall under the visibility limit
+                continue
+            same = (cls == c) & np.all(np.abs(boxes - box) <= 2.0, axis=1)
+            assert same.any(), (i, c, box)
+        img = cv2.imread(str(tmp_path / "images" / f"{i:06d}.png"))
+        assert np.allclose(img.reshape(-1, 3).mean(0), bgr, atol=1.0), i
+
+
+def test_props_fill_their_slots_with_parked_bodies():
+    scene = MjcfScene("t", 32, 32, shadow_size=64, zfar="10")
+    for name in ("camo", "plastic", "matte"):
+        scene.material(name)
+    slots = {"toolbox": 1, "bottle": 2, "ball": 2, "crate": 1, "clutter": 3}
+    instances = PropBuilder(scene, np.random.default_rng(4)).add_all(2, slots)
+    kinds = [re.sub(r"\d+$", "", inst.name) for inst in instances]
+    assert kinds == ["supply_bag"] * 2 + ["sorting_box"] + [
+        k for k, n in slots.items() for _ in range(n)
+    ]
+    for kind, inst in zip(kinds, instances, strict=True):
+        assert inst.class_id == (CLUTTER if kind == "clutter" else CLASS_NAMES.index(kind))
+        assert inst.rest_z > 0 and inst.top_z > 0 and inst.radius > 0
+        assert set(inst.accent_geoms) <= set(inst.geoms)
+    m = mujoco.MjModel.from_xml_string(scene.xml())
+    assert m.nmocap == len(instances)
+    for inst in instances:
+        body = m.body(inst.name)
+        assert body.mocapid[0] >= 0 and np.allclose(body.pos, PARK)
+        assert {m.geom(g).bodyid[0] for g in inst.geoms} == {body.id}
+        assert all(m.geom(g).contype[0] == 0 and m.geom(g).conaffinity[0] == 0 for g in inst.geoms)
+    # the same rng gives the same sizes
+    again = MjcfScene("t", 32, 32, shadow_size=64, zfar="10")
+    for name in ("camo", "plastic", "matte"):
+        again.material(name)
+    assert PropBuilder(again, np.random.default_rng(4)).add_all(2, slots) == instances
+    assert again.xml() == scene.xml()

@@ -1,9 +1,8 @@
 """Sim-rendered detection data: randomised MuJoCo scenes seen from a wrist-camera-like pose.
 
-Each scene holds the camouflage supply bag (the world's ``target_bag``: 0.25 x 0.15 x 0.12 m,
-``camo.png``), the wheeled sorting box, labelled distractors (toolbox, bottle, ball, crate) and
-unlabelled clutter (random primitives, some in the same camouflage, so texture alone is not
-enough). Placement, sizes, colours, ground, lighting, shadows and the camera are randomised;
+Each scene holds the camouflage supply bag, the wheeled sorting box, labelled distractors
+(toolbox, bottle, ball, crate) and unlabelled clutter (:mod:`.props`) on a ground, built with
+:class:`des_lgcnn_grasp.datasets.scene.MjcfScene`. Placement, sizes, colours, ground, lighting, shadows and the camera are randomised;
 the camera is 0.4-1.2 m above its look-at point and looks down at 40-90 degrees, like the wrist
 camera (640x480, the robot description's vertical fovy) while the arm approaches.
 
@@ -21,42 +20,37 @@ from __future__ import annotations
 
 import json
 import math
-import os
 import time
 from collections.abc import Callable, Iterator
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-os.environ.setdefault("MUJOCO_GL", "egl")
-os.environ.setdefault("PYOPENGL_PLATFORM", os.environ["MUJOCO_GL"])
+import cv2
+import numpy as np
 
-import cv2  # noqa: E402
-import mujoco  # noqa: E402
-import numpy as np  # noqa: E402
+from quadruped_grasp.camera import PinholeIntrinsics, camera_fovy_deg
 
-from quadruped_grasp.camera import PinholeIntrinsics, camera_fovy_deg  # noqa: E402
-from quadruped_grasp.world_model import (  # noqa: E402
-    sorting_box_rest_height,
-    sorting_box_top,
-    target_half_size,
+from ..datasets.scene import (
+    MjcfScene,
+    headless_gl,
+    instance_map,
+    look_rotation,
+    project_points,
+    quat_from_rotation,
+    render_views,
 )
+from ..datasets.textures import camo_texture_path
+from .props import BAG_HALF_SIZE, COLOURS, PARK, SORTING_BOX_TOP, Instance, PropBuilder
+
+if TYPE_CHECKING:
+    import mujoco
 
 CLASS_NAMES: tuple[str, ...] = ("supply_bag", "sorting_box", "toolbox", "bottle", "ball", "crate")
-BAG_HALF_SIZE = target_half_size()  # world.xml target_bag
-SORTING_BOX_TOP = sorting_box_top()  # world.xml: lid height above the ground
-CLUTTER = -1
-PARK = np.array([0.0, 0.0, -50.0])  # below the ground plane: never visible
 # world.xml's bag and sorting box inherit sdu150_arm.xml's default geom rgba, which overrides
 # the box's blue material and tints the camo texture: reproduced in the "world look" scenes.
 WORLD_PROP_RGBA = np.array([0.35, 0.38, 0.33, 1.0])
 GREY = np.array([0.5, 0.5, 0.5, 1.0])  # MuJoCo's default rgba: use the material's colour
-
-
-def camo_texture_path() -> Path:
-    """models/robot/textures/camo.png, found the same way the robot description is."""
-    from quadruped_grasp.robot_model import models_dir
-
-    return models_dir() / "robot" / "textures" / "camo.png"
 
 
 @dataclass(frozen=True)
@@ -94,21 +88,6 @@ class SceneConfig:
             raise ValueError("image must be at least 32x32")
 
 
-@dataclass(frozen=True)
-class Instance:
-    """One object slot of the model: a mocap body and the geoms that draw it."""
-
-    name: str
-    class_id: int  # index into CLASS_NAMES, CLUTTER for unlabelled
-    radius: float  # footprint circle for non-overlapping placement
-    rest_z: float  # body origin height when standing on the ground
-    top_z: float  # highest point above the body origin (standing)
-    lying_z: float | None = None  # origin height when lying on its side (bottles)
-    colour: str = "random"  # colour scheme name, see _COLOURS
-    accent_geoms: tuple[str, ...] = ()  # coloured separately (handles, caps)
-    geoms: tuple[str, ...] = ()
-
-
 @dataclass
 class Scene:
     """One rendered image with its labels and the camera that took it."""
@@ -123,324 +102,6 @@ class Scene:
     intrinsics: tuple[float, float, float, float]  # fx, fy, cx, cy
 
 
-_COLOURS: dict[str, np.ndarray] = {
-    "toolbox": np.array(
-        [[0.75, 0.1, 0.1], [0.1, 0.25, 0.7], [0.15, 0.15, 0.17], [0.85, 0.62, 0.05]]
-        + [[0.5, 0.5, 0.53], [0.1, 0.45, 0.15], [0.9, 0.35, 0.05]]
-    ),
-    "bottle": np.array(
-        [[0.15, 0.5, 0.2], [0.2, 0.4, 0.85], [0.8, 0.85, 0.9], [0.45, 0.25, 0.1], [0.9, 0.9, 0.9]]
-    ),
-    "crate": np.array(
-        [[0.55, 0.38, 0.2], [0.62, 0.45, 0.26], [0.45, 0.3, 0.15], [0.1, 0.3, 0.6]]
-        + [[0.2, 0.2, 0.2], [0.15, 0.45, 0.2], [0.7, 0.15, 0.1]]
-    ),
-    "sorting_box": np.array(
-        [[0.15, 0.35, 0.65]] * 4 + [[0.35, 0.38, 0.33]] * 2 + [[0.2, 0.5, 0.3], [0.6, 0.2, 0.2]]
-    ),
-}
-
-
-def _fmt(values) -> str:
-    return " ".join(f"{float(v):.5g}" for v in np.atleast_1d(values))
-
-
-class _ModelBuilder:
-    """Writes the MJCF of one chunk: ground materials, lights, camera and object slots."""
-
-    def __init__(self, config: SceneConfig, rng: np.random.Generator):
-        self.config = config
-        self.rng = rng
-        self.bodies: list[str] = []
-        self.instances: list[Instance] = []
-
-    def u(self, lo: float, hi: float) -> float:
-        return float(self.rng.uniform(lo, hi))
-
-    def _body(self, name: str, geoms: list[tuple[str, str]], **inst) -> None:
-        """geoms: (geom name suffix, attribute string)."""
-        lines = [f'<body name="{name}" mocap="true" pos="{_fmt(PARK)}">']
-        names = []
-        for suffix, attrs in geoms:
-            gname = f"{name}/{suffix}"
-            names.append(gname)
-            lines.append(f'  <geom name="{gname}" contype="0" conaffinity="0" {attrs}/>')
-        lines.append("</body>")
-        self.bodies.append("\n".join(lines))
-        accents = tuple(f"{name}/{s}" for s in inst.pop("accents", ()))
-        self.instances.append(Instance(name, geoms=tuple(names), accent_geoms=accents, **inst))
-
-    def supply_bag(self, k: int) -> None:
-        hx, hy, hz = BAG_HALF_SIZE
-        self._body(
-            f"supply_bag{k}",
-            [
-                ("box", f'type="box" size="{_fmt(BAG_HALF_SIZE)}" material="camo"'),
-                (
-                    "ridge",
-                    f'type="capsule" size="0.012" fromto="{-hx + 0.01} 0 {hz + 0.002} '
-                    f'{hx - 0.01} 0 {hz + 0.002}" material="camo"',
-                ),
-            ],
-            class_id=0,
-            radius=math.hypot(hx, hy),
-            rest_z=hz,
-            top_z=hz + 0.014,
-            colour="camo",
-        )
-
-    def sorting_box(self) -> None:
-        geoms = [("body", 'type="box" size="0.3 0.22 0.12" pos="0 0 0.03" material="plastic"')]
-        for i, (x, y) in enumerate([(0.25, 0.17), (0.25, -0.17), (-0.25, 0.17), (-0.25, -0.17)]):
-            geoms.append((f"wheel{i}", f'type="sphere" size="0.04" pos="{x} {y} -0.12"'))
-        self._body(
-            "sorting_box",
-            geoms,
-            class_id=1,
-            radius=math.hypot(0.3, 0.22),
-            rest_z=sorting_box_rest_height(),
-            top_z=SORTING_BOX_TOP - sorting_box_rest_height(),
-            colour="sorting_box",
-            accents=tuple(f"wheel{i}" for i in range(4)),
-        )
-
-    def toolbox(self, k: int) -> None:
-        lx, ly, lz = self.u(0.15, 0.25), self.u(0.08, 0.13), self.u(0.06, 0.11)
-        hh = self.u(0.03, 0.06)  # handle height above the lid
-        mat = 'material="plastic"' if self.rng.random() < 0.5 else 'material="matte"'
-        geoms = [
-            ("body", f'type="box" size="{_fmt([lx, ly, lz * 0.8])}" pos="0 0 {-lz * 0.2}" {mat}'),
-            (
-                "lid",
-                f'type="box" size="{_fmt([lx * 1.02, ly * 1.02, lz * 0.2])}" '
-                f'pos="0 0 {lz * 0.8}" {mat}',
-            ),
-            ("post0", f'type="cylinder" size="0.008 {hh / 2}" pos="{lx * 0.5} 0 {lz + hh / 2}"'),
-            ("post1", f'type="cylinder" size="0.008 {hh / 2}" pos="{-lx * 0.5} 0 {lz + hh / 2}"'),
-            (
-                "handle",
-                f'type="capsule" size="0.012" fromto="{-lx * 0.5} 0 {lz + hh} '
-                f'{lx * 0.5} 0 {lz + hh}"',
-            ),
-            (
-                "latch0",
-                f'type="box" size="0.015 0.004 0.02" pos="{lx * 0.5} {ly * 1.03} {lz * 0.6}"',
-            ),
-            (
-                "latch1",
-                f'type="box" size="0.015 0.004 0.02" pos="{-lx * 0.5} {ly * 1.03} {lz * 0.6}"',
-            ),
-        ]
-        self._body(
-            f"toolbox{k}",
-            geoms,
-            class_id=2,
-            radius=math.hypot(lx, ly),
-            rest_z=lz,
-            top_z=lz + hh + 0.012,
-            colour="toolbox",
-            accents=("post0", "post1", "handle", "latch0", "latch1"),
-        )
-
-    def bottle(self, k: int) -> None:
-        r, h = self.u(0.028, 0.05), self.u(0.07, 0.13)  # body radius, half-length
-        nr, nh = r * self.u(0.35, 0.5), self.u(0.015, 0.03)
-        mat = 'material="plastic"'
-        geoms = [
-            ("body", f'type="cylinder" size="{r} {h}" {mat}'),
-            ("shoulder", f'type="ellipsoid" size="{r} {r} {r * 0.6}" pos="0 0 {h}" {mat}'),
-            ("neck", f'type="cylinder" size="{nr} {nh}" pos="0 0 {h + r * 0.5 + nh}" {mat}'),
-            ("cap", f'type="cylinder" size="{nr * 1.15} 0.01" pos="0 0 {h + r * 0.5 + 2 * nh}"'),
-        ]
-        top = h + r * 0.5 + 2 * nh + 0.01
-        self._body(
-            f"bottle{k}",
-            geoms,
-            class_id=3,
-            radius=top,
-            rest_z=h,
-            top_z=top,
-            lying_z=r,
-            colour="bottle",
-            accents=("cap",),
-        )
-
-    def ball(self, k: int) -> None:
-        r = self.u(0.035, 0.12)
-        mat = 'material="plastic"' if self.rng.random() < 0.6 else 'material="matte"'
-        geoms = [("ball", f'type="sphere" size="{r}" {mat}')]
-        if self.rng.random() < 0.5:  # a stripe, like a sports ball
-            geoms.append(("stripe", f'type="cylinder" size="{r * 1.003} {r * 0.12}" {mat}'))
-        accents = ("stripe",) if len(geoms) == 2 else ()
-        self._body(
-            f"ball{k}",
-            geoms,
-            class_id=4,
-            radius=r,
-            rest_z=r,
-            top_z=r,
-            colour="random",
-            accents=accents,
-        )
-
-    def crate(self, k: int) -> None:
-        lx, ly, lz = self.u(0.17, 0.28), self.u(0.12, 0.2), self.u(0.09, 0.15)
-        t, mat = 0.01, 'material="matte"'
-        geoms = [("floor", f'type="box" size="{lx} {ly} {t}" pos="0 0 {-lz + t}" {mat}')]
-        nslat = int(self.rng.integers(2, 4))
-        gap = 2 * lz / nslat
-        for i in range(nslat):  # horizontal slats with gaps on all four walls
-            z = -lz + gap * (i + 0.5)
-            sh = gap * 0.32
-            geoms += [
-                (f"sx{i}a", f'type="box" size="{lx} {t} {sh}" pos="0 {ly - t} {z}" {mat}'),
-                (f"sx{i}b", f'type="box" size="{lx} {t} {sh}" pos="0 {-ly + t} {z}" {mat}'),
-                (f"sy{i}a", f'type="box" size="{t} {ly} {sh}" pos="{lx - t} 0 {z}" {mat}'),
-                (f"sy{i}b", f'type="box" size="{t} {ly} {sh}" pos="{-lx + t} 0 {z}" {mat}'),
-            ]
-        for i, (sx, sy) in enumerate([(1, 1), (1, -1), (-1, 1), (-1, -1)]):  # corner posts
-            geoms.append(
-                (
-                    f"post{i}",
-                    f'type="box" size="0.015 0.015 {lz}" '
-                    f'pos="{sx * (lx - 0.015)} {sy * (ly - 0.015)} 0" {mat}',
-                )
-            )
-        self._body(
-            f"crate{k}",
-            geoms,
-            class_id=5,
-            radius=math.hypot(lx, ly),
-            rest_z=lz,
-            top_z=lz,
-            colour="crate",
-        )
-
-    def clutter(self, k: int) -> None:
-        kind = self.rng.choice(["box", "cylinder", "capsule", "ellipsoid", "sheet", "sphere"])
-        # Camouflage only on shapes unlike the bag: a camo box would be an unlabelled bag.
-        camo = kind != "box" and self.rng.random() < 0.25
-        mat = 'material="camo"' if camo else 'material="matte"'
-        a, b, c = self.u(0.02, 0.15), self.u(0.02, 0.15), self.u(0.015, 0.1)
-        if kind == "box":
-            attrs, rz, rad = f'type="box" size="{a} {b} {c}"', c, math.hypot(a, b)
-        elif kind == "sheet":  # a flat mat or tarp on the ground
-            a, b = self.u(0.1, 0.35), self.u(0.1, 0.35)
-            attrs, rz, rad = f'type="box" size="{a} {b} 0.004"', 0.004, math.hypot(a, b)
-        elif kind == "cylinder":
-            attrs, rz, rad = f'type="cylinder" size="{a * 0.7} {c}"', c, a * 0.7
-        elif kind == "capsule":  # lying along x
-            attrs = f'type="capsule" size="{c * 0.6}" fromto="{-a} 0 0 {a} 0 0"'
-            rz, rad = c * 0.6, a + c * 0.6
-        elif kind == "ellipsoid":
-            attrs, rz, rad = f'type="ellipsoid" size="{a} {b} {c}"', c, max(a, b)
-        else:
-            attrs, rz, rad = f'type="sphere" size="{c}"', c, c
-        self._body(
-            f"clutter{k}",
-            [("geom", f"{attrs} {mat}")],
-            class_id=CLUTTER,
-            radius=rad,
-            rest_z=rz,
-            top_z=rz,
-            colour="camo" if camo else "random",
-        )
-
-    def build(self, camo_path: Path) -> str:
-        cfg = self.config
-        bag_slots = len(cfg.bag_counts) - 1
-        for k in range(bag_slots):
-            self.supply_bag(k)
-        self.sorting_box()
-        makers = {
-            "toolbox": self.toolbox,
-            "bottle": self.bottle,
-            "ball": self.ball,
-            "crate": self.crate,
-            "clutter": self.clutter,
-        }
-        for kind, n in cfg.slots.items():
-            maker = makers.get(kind)
-            if maker is None:
-                raise ValueError(f"unknown slot kind '{kind}' (expected {', '.join(makers)})")
-            for k in range(n):
-                maker(k)
-        bodies = "\n".join(self.bodies)
-        return f"""
-<mujoco model="yolo_scene">
-  <!-- fixed extent: parked bodies must not inflate it (the near plane is znear * extent) -->
-  <statistic extent="2" center="0 0 0.3"/>
-  <visual>
-    <map znear="0.01" zfar="50"/>
-    <headlight ambient="0.4 0.4 0.4" diffuse="0.6 0.6 0.6" specular="0.1 0.1 0.1"/>
-    <global offwidth="{cfg.width}" offheight="{cfg.height}"/>
-    <quality shadowsize="2048"/>
-  </visual>
-  <asset>
-    <texture name="camo" type="2d" file="{camo_path}"/>
-    <material name="camo" texture="camo" texrepeat="1 1" texuniform="false" specular="0.05"/>
-    <material name="plastic" specular="0.5" shininess="0.5"/>
-    <material name="matte" specular="0.05" shininess="0.1"/>
-    <texture name="checker" type="2d" builtin="checker" rgb1="0.42 0.40 0.36"
-             rgb2="0.36 0.34 0.31" width="512" height="512"/>
-    <texture name="gravel" type="2d" builtin="flat" mark="random" random="0.3"
-             rgb1="0.5 0.5 0.48" markrgb="0.25 0.25 0.22" width="512" height="512"/>
-    <texture name="grass" type="2d" builtin="flat" mark="random" random="0.5"
-             rgb1="0.3 0.42 0.2" markrgb="0.45 0.4 0.25" width="512" height="512"/>
-    <texture name="tiles" type="2d" builtin="checker" mark="edge" rgb1="0.6 0.6 0.6"
-             rgb2="0.6 0.6 0.6" markrgb="0.3 0.3 0.3" width="256" height="256"/>
-    <texture name="gradient" type="2d" builtin="gradient" rgb1="0.5 0.45 0.4"
-             rgb2="0.3 0.3 0.3" width="256" height="256"/>
-    <material name="ground_checker" texture="checker" texrepeat="60 60" reflectance="0"/>
-    <material name="ground_gravel" texture="gravel" texrepeat="20 20" reflectance="0"/>
-    <material name="ground_grass" texture="grass" texrepeat="25 25" reflectance="0"/>
-    <material name="ground_tiles" texture="tiles" texrepeat="40 40" reflectance="0"/>
-    <material name="ground_gradient" texture="gradient" texrepeat="8 8" reflectance="0"/>
-    <material name="ground_plain" reflectance="0"/>
-  </asset>
-  <worldbody>
-    <light name="sun" pos="0 0 6" dir="0.2 0.1 -1" directional="true" castshadow="true"
-           diffuse="0.7 0.7 0.7"/>
-    <light name="lamp" pos="1 1 3" dir="-0.3 -0.3 -1" castshadow="false" diffuse="0.3 0.3 0.3"
-           cutoff="60"/>
-    <geom name="ground" type="plane" size="30 30 0.1" material="ground_checker"/>
-    <camera name="cam" pos="0 0 1" fovy="{cfg.fovy_deg}"/>
-{bodies}
-  </worldbody>
-</mujoco>
-"""
-
-
-def look_rotation(forward: np.ndarray, azimuth: float, roll: float) -> np.ndarray:
-    """Camera rotation (columns x right, y up, z backwards) looking along ``forward``.
-
-    The right vector comes from the azimuth, so looking straight down is well defined.
-    """
-    f = forward / np.linalg.norm(forward)
-    right = np.array([math.sin(azimuth), -math.cos(azimuth), 0.0])
-    right -= f * (right @ f)
-    right /= np.linalg.norm(right)
-    up = np.cross(right, f)
-    c, s = math.cos(roll), math.sin(roll)
-    right, up = c * right + s * up, -s * right + c * up
-    return np.stack((right, up, -f), axis=1)
-
-
-def project_points(
-    points_world: np.ndarray,
-    camera_pos: np.ndarray,
-    camera_mat: np.ndarray,
-    intrinsics: tuple[float, float, float, float],
-) -> np.ndarray:
-    """Pinhole projection (MuJoCo camera: looks along -z, y up) to (N, 2) pixel u, v."""
-    fx, fy, cx, cy = intrinsics
-    p = (np.asarray(points_world) - camera_pos) @ camera_mat  # camera-frame coordinates
-    depth = -p[:, 2]
-    if np.any(depth <= 1e-6):
-        raise ValueError("a point lies behind the camera")
-    return np.stack((cx + fx * p[:, 0] / depth, cy - fy * p[:, 1] / depth), axis=1)
-
-
 def boxes_from_segmentation(
     geom_ids: np.ndarray, geom_instance: np.ndarray, n_instances: int
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -450,7 +111,7 @@ def boxes_from_segmentation(
     (-1 = not an object). Boxes of instances with no visible pixel are NaN.
     """
     h, w = geom_ids.shape
-    inst = np.where(geom_ids >= 0, geom_instance[np.clip(geom_ids, 0, None)], -1)
+    inst = instance_map(geom_ids, geom_instance)
     yy, xx = np.nonzero(inst >= 0)
     owner = inst[yy, xx]
     counts = np.bincount(owner, minlength=n_instances)[:n_instances]
@@ -469,10 +130,79 @@ def boxes_from_segmentation(
     return boxes, counts
 
 
+_GROUND_TEXTURES = {  # MuJoCo's builtin textures of the grounds but the plain one
+    "checker": {"builtin": "checker", "rgb1": "0.42 0.40 0.36", "rgb2": "0.36 0.34 0.31",
+                "width": "512", "height": "512"},
+    "gravel": {"builtin": "flat", "mark": "random", "random": "0.3", "rgb1": "0.5 0.5 0.48",
+               "markrgb": "0.25 0.25 0.22", "width": "512", "height": "512"},
+    "grass": {"builtin": "flat", "mark": "random", "random": "0.5", "rgb1": "0.3 0.42 0.2",
+              "markrgb": "0.45 0.4 0.25", "width": "512", "height": "512"},
+    "tiles": {"builtin": "checker", "mark": "edge", "rgb1": "0.6 0.6 0.6", "rgb2": "0.6 0.6 0.6",
+              "markrgb": "0.3 0.3 0.3", "width": "256", "height": "256"},
+    "gradient": {"builtin": "gradient", "rgb1": "0.5 0.45 0.4", "rgb2": "0.3 0.3 0.3",
+                 "width": "256", "height": "256"},
+}  # fmt: skip
+_GROUND_REPEATS = {"checker": "60 60", "gravel": "20 20", "grass": "25 25", "tiles": "40 40",
+                   "gradient": "8 8"}  # fmt: skip
+_GROUNDS = (*_GROUND_TEXTURES, "plain")
+
+
+def scene_model(
+    config: SceneConfig, rng: np.random.Generator, camo_path: Path
+) -> tuple[str, list[Instance]]:
+    """MJCF of one chunk (ground materials, lights, camera and the object slots, sized from
+    ``rng``) and its object slots."""
+    # A fixed extent: parked bodies must not inflate it (the near plane is znear * extent).
+    scene = MjcfScene(
+        "yolo_scene",
+        config.width,
+        config.height,
+        shadow_size=2048,
+        zfar="50",
+        extent="2",
+        center="0 0 0.3",
+    )
+    scene.headlight(ambient="0.4 0.4 0.4", diffuse="0.6 0.6 0.6", specular="0.1 0.1 0.1")
+    scene.texture("camo", type="2d", file=camo_path)
+    scene.material("camo", texture="camo", texrepeat="1 1", texuniform="false", specular="0.05")
+    scene.material("plastic", specular="0.5", shininess="0.5")
+    scene.material("matte", specular="0.05", shininess="0.1")
+    for name, attrs in _GROUND_TEXTURES.items():
+        scene.texture(name, type="2d", **attrs)
+    for name in _GROUNDS:
+        tex = {"texture": name, "texrepeat": _GROUND_REPEATS[name]} if name != "plain" else {}
+        scene.material(f"ground_{name}", **tex, reflectance="0")
+    scene.light(
+        "sun",
+        pos="0 0 6",
+        dir="0.2 0.1 -1",
+        directional="true",
+        castshadow="true",
+        diffuse="0.7 0.7 0.7",
+    )
+    scene.light(
+        "lamp",
+        pos="1 1 3",
+        dir="-0.3 -0.3 -1",
+        castshadow="false",
+        diffuse="0.3 0.3 0.3",
+        cutoff="60",
+    )
+    scene.geom("ground", type="plane", size="30 30 0.1", material="ground_checker")
+    scene.camera("cam", pos="0 0 1", fovy=config.fovy_deg)
+    instances = PropBuilder(scene, rng).add_all(len(config.bag_counts) - 1, config.slots)
+    return scene.xml(), instances
+
+
 class SceneGenerator:
-    """Iterates over randomised scenes; deterministic for a given seed and config."""
+    """Iterates over randomised scenes; deterministic for a given seed and config.
+
+    It renders headless (:func:`des_lgcnn_grasp.datasets.scene.headless_gl`) unless the
+    environment chose another OpenGL backend before mujoco was first imported.
+    """
 
     def __init__(self, config: SceneConfig | None = None, seed: int = 0):
+        headless_gl()
         self.config = config or SceneConfig()
         self.rng = np.random.default_rng(seed)
         self._camo = camo_texture_path()
@@ -484,10 +214,10 @@ class SceneGenerator:
     # --- model -------------------------------------------------------------------------
     def build_model(self) -> None:
         """A new chunk: new object sizes, one compiled model and renderer."""
+        import mujoco
+
         self.close()
-        builder = _ModelBuilder(self.config, self.rng)
-        self.xml = builder.build(self._camo)
-        self.instances = builder.instances
+        self.xml, self.instances = scene_model(self.config, self.rng, self._camo)
         m = mujoco.MjModel.from_xml_string(self.xml)
         self._model, self._data = m, mujoco.MjData(m)
         self._geom_instance = np.full(m.ngeom, -1, dtype=np.int64)
@@ -532,8 +262,8 @@ class SceneGenerator:
     # --- randomisation -----------------------------------------------------------------
     def _random_colour(self, scheme: str) -> np.ndarray:
         rng = self.rng
-        if scheme in _COLOURS:
-            base = _COLOURS[scheme][rng.integers(len(_COLOURS[scheme]))]
+        if scheme in COLOURS:
+            base = COLOURS[scheme][rng.integers(len(COLOURS[scheme]))]
             rgb = np.clip(base + rng.normal(0, 0.05, 3), 0.02, 1)
         else:
             hsv = np.array([[[rng.uniform(0, 180), rng.uniform(0, 255), rng.uniform(40, 255)]]])
@@ -541,6 +271,8 @@ class SceneGenerator:
         return np.append(np.clip(rgb, 0.02, 0.99), 1.0)
 
     def _randomise_appearance(self) -> None:
+        import mujoco
+
         m, rng = self.model, self.rng
         world_look = rng.random() < self.config.world_lighting_prob
         ground = 0 if world_look else int(rng.integers(len(self._ground_mats)))
@@ -588,6 +320,8 @@ class SceneGenerator:
 
     def _place_objects(self) -> np.ndarray:
         """Mocap poses for this scene; returns the camera's look-at point."""
+        import mujoco
+
         cfg, rng, d = self.config, self.rng, self.data
         self.park_all()
         placed: list[tuple[np.ndarray, float]] = []  # (xy, radius) on the ground
@@ -679,15 +413,8 @@ class SceneGenerator:
     # --- rendering ---------------------------------------------------------------------
     def render(self) -> Scene:
         """Render the current placement: RGB plus visible-pixel boxes of labelled objects."""
-        m, d, r = self.model, self.data, self._renderer
-        mujoco.mj_forward(m, d)
-        r.update_scene(d, camera=self._cam)
-        rgb = r.render().copy()
-        r.enable_segmentation_rendering()
-        r.update_scene(d, camera=self._cam)
-        seg = r.render()
-        r.disable_segmentation_rendering()
-        geom_ids = np.where(seg[..., 1] == int(mujoco.mjtObj.mjOBJ_GEOM), seg[..., 0], -1)
+        d = self.data
+        rgb, _, geom_ids = render_views(self._renderer, self.model, d, self._cam, depth=False)
         boxes, counts = boxes_from_segmentation(geom_ids, self._geom_instance, len(self.instances))
         cls = np.array([i.class_id for i in self.instances])
         keep = (cls >= 0) & (counts >= self.config.min_visible_px)
@@ -713,6 +440,8 @@ class SceneGenerator:
         Exact for boxes seen whole, a slight over-estimate for curved geoms; in the same
         pixel-edge convention as the segmentation boxes (hence the +0.5). A cross-check.
         """
+        import mujoco
+
         m, d = self.model, self.data
         mujoco.mj_forward(m, d)
         signs = np.array(np.meshgrid([-1, 1], [-1, 1], [-1, 1], indexing="ij")).reshape(3, -1).T
@@ -734,10 +463,8 @@ class SceneGenerator:
 
     def set_camera(self, position: np.ndarray, rotation: np.ndarray) -> None:
         """Put the render camera at ``position`` with ``rotation`` (see :func:`look_rotation`)."""
-        quat = np.zeros(4)
-        mujoco.mju_mat2Quat(quat, np.asarray(rotation, dtype=np.float64).reshape(-1))
         self.model.cam_pos[self._cam] = position
-        self.model.cam_quat[self._cam] = quat
+        self.model.cam_quat[self._cam] = quat_from_rotation(rotation)
 
     def place(self, k: int, position, quat_wxyz=(1.0, 0.0, 0.0, 0.0)) -> None:
         """Put instance ``k`` at a pose (world); PARK hides it."""
@@ -760,9 +487,6 @@ class SceneGenerator:
     def __iter__(self) -> Iterator[Scene]:
         while True:
             yield self.next_scene()
-
-
-_GROUNDS = ("checker", "gravel", "grass", "tiles", "gradient", "plain")
 
 
 def yolo_label_lines(scene: Scene) -> list[str]:
