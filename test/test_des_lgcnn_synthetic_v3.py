@@ -1,5 +1,5 @@
 """The hard synthetic preset ("v3"): catalogue, clutter labels and their surface checks, stereo
-depth, the loader's depth option, and the v2 preset's images staying byte-identical."""
+depth, the loader's depth option, and both presets' images staying as they were made."""
 
 from __future__ import annotations
 
@@ -42,6 +42,29 @@ V2_FINGERPRINT = {
 }  # fmt: skip
 
 
+# The hard preset's two images of generate(SyntheticConfig(n=2, seed=11, image_size=48,
+# preset="hard")) as the generator made them before its scenes were built with
+# datasets/scene.py, in the same fingerprint, plus the stereo depth's valid fraction and the
+# number of objects in the scene.
+HARD_FINGERPRINT = {
+    "00001_cross-011": (131, (31.245, 28.088, -15.038, 17.519, 8.14), (54.01, 59.23, 78.84),
+                        (0.52938, 0.6458, 0.83136), 0.911, 2),
+    "00000_dumbbell-008": (72, (23.154, 30.753, 21.736, 13.43, 7.883), (126.63, 45.2, 120.26),
+                           (0.50478, 0.66248, 0.84344), 0.907, 4),
+}  # fmt: skip
+
+
+def _assert_close(stem, got, expected) -> None:
+    """One image's fingerprint against the recorded one, within a pixel of silhouette."""
+    count, grasp, bgr, depth = expected
+    n, g, c, d = got
+    assert abs(n - count) <= max(2, 0.05 * count), (stem, n)
+    assert np.allclose(g[:2], grasp[:2], atol=0.5) and abs(g[2] - grasp[2]) <= 2.0, (stem, g)
+    assert np.allclose(g[3:], grasp[3:], atol=0.5), (stem, g)
+    assert np.allclose(c, bgr, atol=1.0), (stem, c)  # grey levels
+    assert np.allclose(d, depth, atol=1e-3), (stem, d)  # metres
+
+
 def _fingerprint(out: Path) -> dict:
     got = {}
     for f in sorted(out.glob("*/*_grasps.txt")):
@@ -59,16 +82,27 @@ def test_v2_preset_images_are_unchanged(tmp_path):
     summary = generate(SyntheticConfig(n=2, seed=11, image_size=48), tmp_path, progress=False)
     got = _fingerprint(tmp_path)
     assert got.keys() == V2_FINGERPRINT.keys()
-    for stem, (count, grasp, bgr, depth) in V2_FINGERPRINT.items():
-        n, g, c, d = got[stem]
-        assert abs(n - count) <= max(2, 0.05 * count), (stem, n)  # a pixel of silhouette
-        assert np.allclose(g[:2], grasp[:2], atol=0.5) and abs(g[2] - grasp[2]) <= 2.0, (stem, g)
-        assert np.allclose(g[3:], grasp[3:], atol=0.5), (stem, g)
-        assert np.allclose(c, bgr, atol=1.0), (stem, c)  # grey levels
-        assert np.allclose(d, depth, atol=1e-3), (stem, d)  # metres
+    for stem, expected in V2_FINGERPRINT.items():
+        _assert_close(stem, got[stem], expected)
     assert summary["generator_version"] == 2 and summary["preset"] == "v2"
     assert summary["catalogue_seed"] == CATALOGUE_SEED
     assert not list(tmp_path.glob("*/*_stereo_depth.tiff"))
+
+
+def test_hard_preset_images_are_unchanged(tmp_path):
+    cfg = SyntheticConfig(n=2, seed=11, image_size=48, preset="hard")
+    generate(cfg, tmp_path, progress=False)
+    got = _fingerprint(tmp_path)
+    assert got.keys() == HARD_FINGERPRINT.keys()
+    for stem, (*expected, valid, n_objects) in HARD_FINGERPRINT.items():
+        _assert_close(stem, got[stem], expected)
+        stereo = cv2.imread(
+            str(tmp_path / stem.split("_", 1)[1] / f"{stem}_stereo_depth.tiff"),
+            cv2.IMREAD_UNCHANGED,
+        )
+        assert abs((stereo > 0).mean() - valid) <= 0.01, stem
+        camera = json.loads((tmp_path / stem.split("_", 1)[1] / f"{stem}_camera.json").read_text())
+        assert len(camera["objects"]) == n_objects
 
 
 def test_hard_catalogue_adds_families_and_holds_out_whole_ones():
