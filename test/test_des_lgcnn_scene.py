@@ -19,6 +19,7 @@ from des_lgcnn_grasp.datasets.scene import (
     OBJECT_TEXTURES,
     TABLE_TEXTURES,
     MjcfScene,
+    add_parts,
     add_surface_textures,
     camera_quat,
     fmt,
@@ -29,6 +30,7 @@ from des_lgcnn_grasp.datasets.scene import (
     quat_from_rotation,
     render_views,
 )
+from des_lgcnn_grasp.datasets.shapes import Part
 from des_lgcnn_grasp.datasets.textures import (
     camo,
     camo_texture_path,
@@ -83,6 +85,26 @@ def test_scene_keeps_the_order_and_the_settings_it_was_given():
     degrees.body("thing", euler="0 0 90")
     m = mujoco.MjModel.from_xml_string(degrees.xml())
     np.testing.assert_allclose(m.body("thing").quat, [math.sqrt(0.5), 0, 0, math.sqrt(0.5)])
+
+
+def test_add_parts_writes_a_catalogue_objects_geoms():
+    scene = MjcfScene("t", 8, 8, shadow_size=64, zfar="5", radians=True)
+    for name in ("m0", "m1"):
+        scene.material(name)
+    parts = (
+        Part("box", (0.05, 0.02, 0.01), (0.0, 0.0, 0.01)),
+        Part("cylinder", (0.01, 0.04), (0.03, 0.0, 0.02), (0.0, math.pi / 2, 0.0), group=1),
+    )
+    add_parts(scene, scene.body("obj"), parts, "obj_p{j}", "m{group}")
+    m = mujoco.MjModel.from_xml_string(scene.xml())
+    assert [m.geom(i).name for i in range(m.ngeom)] == ["obj_p0", "obj_p1"]
+    assert [m.geom(i).matid[0] for i in range(2)] == [m.material("m0").id, m.material("m1").id]
+    assert m.geom_type.tolist() == [mujoco.mjtGeom.mjGEOM_BOX, mujoco.mjtGeom.mjGEOM_CYLINDER]
+    np.testing.assert_allclose(m.geom_size[0], [0.05, 0.02, 0.01])
+    np.testing.assert_allclose(m.geom_pos[1], [0.03, 0.0, 0.02])
+    # lying along x: the cylinder's axis (its z) is turned onto the body's x
+    rot = _rotation(m.geom_quat[1])
+    np.testing.assert_allclose(np.abs(rot[:, 2]), [1, 0, 0], atol=1e-5)
 
 
 def test_surface_textures_are_seeded_and_compile():

@@ -16,6 +16,7 @@ from __future__ import annotations
 import math
 import os
 import xml.etree.ElementTree as ET
+from collections.abc import Iterable
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -24,6 +25,8 @@ from .textures import camo, png, smooth_noise, stripes, two_tone
 
 if TYPE_CHECKING:
     import mujoco
+
+    from .shapes import Part
 
 OBJECT_TEXTURES = ("flat", "checker", "dots", "camo", "noise", "stripes")
 TABLE_TEXTURES = ("flat", "checker", "wood", "noise")
@@ -104,6 +107,23 @@ class MjcfScene:
 
     def xml(self) -> str:
         return ET.tostring(self.root, encoding="unicode")
+
+
+def add_parts(
+    scene: MjcfScene, body: ET.Element, parts: Iterable[Part], name: str, material: str
+) -> None:
+    """A catalogue object's parts as geoms of ``body``; ``name`` and ``material`` are format
+    strings of the part's index ``j`` and colour group ``group``."""
+    for j, p in enumerate(parts):
+        scene.geom(
+            name.format(j=j),
+            body,
+            type=p.kind,
+            size=fmt(p.size, ".5f"),
+            pos=fmt(p.pos, ".5f"),
+            euler=fmt(p.euler, ".5f"),
+            material=material.format(group=p.group),
+        )
 
 
 def add_surface_textures(scene: MjcfScene, rng: np.random.Generator) -> dict[str, bytes]:

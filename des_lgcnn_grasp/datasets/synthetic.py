@@ -38,9 +38,9 @@ from .scene import (
     OBJECT_TEXTURES,
     TABLE_TEXTURES,
     MjcfScene,
+    add_parts,
     add_surface_textures,
     camera_quat,
-    fmt,
     headless_gl,
     light_direction,
     render_views,
@@ -116,17 +116,7 @@ def _scene_xml(
             dir="0 0 -1",
         )
     scene.geom("table", type="plane", size="4 4 0.1", material="t_flat")
-    body = scene.body("object")
-    for i, p in enumerate(spec.parts):
-        scene.geom(
-            f"part{i}",
-            body,
-            type=p.kind,
-            size=fmt(p.size, ".5f"),
-            pos=fmt(p.pos, ".5f"),
-            euler=fmt(p.euler, ".5f"),
-            material=f"g{p.group}_flat",
-        )
+    add_parts(scene, scene.body("object"), spec.parts, "part{j}", "g{group}_flat")
     scene.camera("cam", pos="0 0 1", fovy="45")
     return scene.xml(), assets
 

@@ -40,6 +40,7 @@ from .scene import (
     OBJECT_TEXTURES,
     TABLE_TEXTURES,
     MjcfScene,
+    add_parts,
     add_surface_textures,
     camera_quat,
     fmt,
@@ -210,16 +211,7 @@ def _scene(
         body = scene.body(
             f"obj{k}", frame, pos=f"{xy[0]:.5f} {xy[1]:.5f} 0", euler=f"0 0 {yaw:.5f}"
         )
-        for j, p in enumerate(spec.parts):
-            scene.geom(
-                f"o{k}_p{j}",
-                body,
-                type=p.kind,
-                size=fmt(p.size, ".5f"),
-                pos=fmt(p.pos, ".5f"),
-                euler=fmt(p.euler, ".5f"),
-                material=f"o{k}_g{p.group}",
-            )
+        add_parts(scene, body, spec.parts, f"o{k}_p{{j}}", f"o{k}_g{{group}}")
         info_objects.append(
             {
                 "object": spec.object_id,
