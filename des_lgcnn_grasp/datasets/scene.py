@@ -3,9 +3,9 @@
 :class:`MjcfScene` writes a MuJoCo model from code: the header (off-screen size, shadow map,
 clip planes, headlight), assets (textures, materials), lights, the table or ground, the objects
 and the camera, each element in the order it is added (the order fixes the model's ids). The
-grasp datasets' presets (:mod:`.synthetic_v2`, :mod:`.synthetic_hard`) and the detector's data
-(:mod:`des_lgcnn_grasp.yolo.data`) build their scenes with it, pose the camera with
-:func:`camera_quat` or :func:`look_rotation` and render with :func:`render_views`.
+grasp datasets' presets (v2 in :mod:`.synthetic`, hard in :mod:`.synthetic_hard`) and the
+detector's data (:mod:`des_lgcnn_grasp.yolo.data`) build their scenes with it, pose the camera
+with :func:`camera_quat` or :func:`look_rotation` and render with :func:`render_views`.
 
 mujoco is imported inside the functions that need it, after :func:`headless_gl`: MuJoCo picks
 its OpenGL backend when it is first imported.
