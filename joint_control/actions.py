@@ -1,5 +1,5 @@
-"""control_msgs actions on the controllers, where control_msgs is installed (a real ROS install;
-it is not on PyPI, so here the servers are simply not created and the tests that need them skip).
+"""control_msgs actions on the controllers, where control_msgs is importable (a real ROS install,
+or the one `make install` builds from its definitions: scripts/build_interfaces.sh).
 
 - ``<controller>/follow_joint_trajectory`` (control_msgs/FollowJointTrajectory), as
   ros2_control's joint_trajectory_controller serves it, so MoveIt can execute on these
@@ -79,22 +79,24 @@ def follow_joint_trajectory_server(node) -> list:
                 )
                 return result
 
+    action_names = [f"{node.get_name()}/follow_joint_trajectory"]
     servers = [
         ActionServer(
             node,
             FollowJointTrajectory,
-            f"{node.get_name()}/follow_joint_trajectory",
+            action_names[0],
             execute_callback=execute,
             cancel_callback=lambda _goal: CancelResponse.ACCEPT,
-        )  # fmt: skip
+        )
     ]
     if "gripper_joint" in node.joints:
-        servers.append(_gripper_server(node))
-    node.get_logger().info(f"control_msgs actions: {[s._action_name for s in servers]}")
+        action_names.append(f"{node.get_name()}/gripper_cmd")
+        servers.append(_gripper_server(node, action_names[-1]))
+    node.get_logger().info(f"control_msgs actions: {action_names}")
     return servers
 
 
-def _gripper_server(node):
+def _gripper_server(node, action_name: str):
     import time
 
     from control_msgs.action import GripperCommand
@@ -135,6 +137,6 @@ def _gripper_server(node):
             goal_handle.publish_feedback(fb)
 
     return ActionServer(
-        node, GripperCommand, f"{node.get_name()}/gripper_cmd", execute_callback=execute,
+        node, GripperCommand, action_name, execute_callback=execute,
         cancel_callback=lambda _goal: CancelResponse.ACCEPT,
     )  # fmt: skip

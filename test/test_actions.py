@@ -1,7 +1,7 @@
-"""control_msgs actions on the controllers: created only where control_msgs is importable (a
-real ROS install), and there driven like joint_trajectory_controller's. Here control_msgs is
-not installed: the servers are absent (checked) and the action round trip skips cleanly. The
-goal logic itself (succeeded / preempted / aborted) is tested in test_joint_control."""
+"""control_msgs actions on the controllers: created where control_msgs is importable (a real ROS
+install, or the package `make install` builds from its definitions), and driven like
+joint_trajectory_controller's through a real ActionClient. The goal logic itself (succeeded /
+preempted / aborted) is tested in test_joint_control."""
 
 from __future__ import annotations
 

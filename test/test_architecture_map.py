@@ -12,17 +12,18 @@ PACKAGES = (
     "quadruped_grasp", "des_lgcnn_grasp", "jtp_planner", "joint_control", "leg_joint_controller",
     "manipulator_joint_controller", "sim_bridge", "grasp_launch", "grasp_eval",
 )  # fmt: skip
+ANY_PACKAGE = "|".join(PACKAGES)
 
 
 def named_paths(text: str) -> list[str]:
     """`package/.../file.py` and `package/dir/` in backticks."""
-    return re.findall(r"`((?:%s)/[\w/]*(?:\.py|/))`" % "|".join(PACKAGES), text)
+    return re.findall(rf"`((?:{ANY_PACKAGE})/[\w/]*(?:\.py|/))`", text)
 
 
 def named_modules(text: str) -> list[str]:
     """`package.module[.attribute...]` in backticks: the longest importable module prefix must
     exist, and the rest must be attributes of it."""
-    return re.findall(r"`((?:%s)(?:\.\w+)+)`" % "|".join(PACKAGES), text)
+    return re.findall(rf"`((?:{ANY_PACKAGE})(?:\.\w+)+)`", text)
 
 
 def resolves(dotted: str) -> bool:

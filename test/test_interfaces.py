@@ -258,7 +258,7 @@ def test_tf_message_over_dds_with_jazzys_type_hash(rclpy_context):
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.node import Node
 
-    from quadruped_grasp.qos import RELIABLE
+    from quadruped_grasp.ros.qos import RELIABLE
 
     node = Node("tf_probe", context=rclpy_context)
     executor = SingleThreadedExecutor(context=rclpy_context)

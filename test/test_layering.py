@@ -114,12 +114,6 @@ def test_the_check_catches_planted_imports(package, source, expected):
 
 # --- import circles between modules -------------------------------------------------------------
 
-# A circle left to the perception package's own split (issue 30): synthetic_hard imports
-# synthetic lazily, and synthetic imports synthetic_hard.
-KNOWN_CIRCLES = (
-    frozenset({"des_lgcnn_grasp.datasets.synthetic", "des_lgcnn_grasp.datasets.synthetic_hard"}),
-)
-
 
 def project_modules(root: Path = REPO) -> dict[str, tuple[Path, bool]]:
     """Dotted name -> (file, is a package's __init__) of every module of the packages."""
@@ -215,16 +209,10 @@ def import_circles(graph: dict[str, set[str]]) -> list[frozenset[str]]:
 
 
 def test_no_import_circle_between_modules():
-    circles = [c for c in import_circles(import_graph()) if c not in KNOWN_CIRCLES]
+    circles = import_circles(import_graph())
     assert not circles, "modules importing each other (put the shared piece below both):\n" + (
         "\n".join(" <-> ".join(sorted(c)) for c in circles)
     )
-
-
-def test_each_known_circle_is_still_there():
-    """An entry of KNOWN_CIRCLES goes once its circle is broken."""
-    circles = import_circles(import_graph())
-    assert [c for c in KNOWN_CIRCLES if c not in circles] == []
 
 
 @pytest.mark.parametrize(
