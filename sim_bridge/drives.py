@@ -183,15 +183,23 @@ class Drives:
     def holding(self, group: str) -> bool:
         return self.groups[group].command.hold_q is not None
 
+    def has_gains(self, group: str) -> bool:
+        """The drive interface's gains are in (a drive command can run)."""
+        return group in self.groups and self.groups[group].gains is not None
+
     def commanded(self, group: str) -> bool:
         return self.groups[group].command.received != -math.inf
 
     def reset(self) -> None:
-        for grp in self.groups.values():
-            grp.command = _Command(np.zeros(len(grp.joints)))
-            grp.gains = None
+        """Commands cleared; the drive gains kept (a drive keeps its configuration when the world
+        is reset, and the controllers send their latched gains once)."""
         self.model.actuator_biasprm[:] = 0.0
         self.model.jnt_actfrcrange[:] = self._frcrange
+        for grp in self.groups.values():
+            grp.command = _Command(np.zeros(len(grp.joints)))
+            if grp.gains is not None:
+                cap = grp.gains.max_effort
+                self.model.jnt_actfrcrange[grp.jnt] = np.column_stack([-cap, cap])
         self.data.ctrl[:] = 0.0
 
     # --- commands --------------------------------------------------------------------------

@@ -100,6 +100,7 @@ class SimBridgeNode(GuardedNode):
         )
         self.lockstep_acks = tuple(cfg.ack_nodes) if self.mode == "lockstep" else ()
         self.accounting = DriveAccounting(COMMAND_GROUPS)
+        self._before_gains: dict[str, JointState] = {}  # a drive command waiting for its gains
         self._next_camera = 0.0
         self._next_ground_truth = 0.0
         self.markers_period = 1.0 / cfg.markers_rate_hz if cfg.markers_rate_hz > 0 else None
@@ -181,6 +182,13 @@ class SimBridgeNode(GuardedNode):
             # sent before /sim/reset: applied, it would block every newer command as "older"
             self.sim.drives[group].stale_timeline += 1
             return
+        if drive and not self.sim.has_drive_gains(group):
+            # The gains (a latched topic) and the first set-points travel on two topics, which
+            # DDS does not order: the newest command waits for the gains and is applied when
+            # they come, so the first step does not depend on which arrived first (lockstep's
+            # barrier waits for it as for any answer).
+            self._before_gains[group] = msg
+            return
         try:
             if drive:
                 saturated = self.sim.set_drive_command(
@@ -214,6 +222,9 @@ class SimBridgeNode(GuardedNode):
             )
             return
         self.get_logger().info(f"{group}: drive gains set")
+        waiting = self._before_gains.pop(group, None)
+        if waiting is not None:
+            self._on_command(group, waiting, drive=True)
 
     def _on_ack(self, msg: Header) -> None:
         if msg.frame_id.endswith(names.POSE_ACK_SUFFIX):

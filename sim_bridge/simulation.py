@@ -354,6 +354,9 @@ class Simulation:
             group, positions, velocities, efforts, joint_names, stamp
         )
 
+    def has_drive_gains(self, group: str) -> bool:
+        return self.actuation.has_gains(group)
+
     def set_drive_gains(self, group, stiffness, damping, max_effort, joint_names=None) -> None:
         """The drive interface's stiffness, damping and effort limit (``Drives``)."""
         self.actuation.set_drive_gains(group, stiffness, damping, max_effort, joint_names)

@@ -179,3 +179,50 @@ def test_switching_back_to_efforts_restores_the_description_limits(sim):
     sim.step_control()
     _, kp, kd = leg_ctrl(sim)
     assert np.all(kp == 0.0) and np.all(kd == 0.0)
+
+
+def test_a_world_reset_keeps_the_drive_gains(sim):
+    """/sim/reset resets the world, not the drives' configuration: the controllers send their
+    latched gains once, so a reset that dropped them refused every drive command after it."""
+    leg_gains(sim, cap=150.0)
+    sim.set_drive_command(LEG, standing_legs(), np.zeros(N_LEG), np.zeros(N_LEG), stamp=sim.time)
+    sim.reset()
+    assert sim.has_drive_gains(LEG) and not sim.has_drive_gains(ARM)
+    joint = sim.model.joint(names.LEG_JOINTS[0]).id
+    np.testing.assert_allclose(sim.model.jnt_actfrcrange[joint], [-150.0, 150.0])
+    sim.set_drive_command(LEG, standing_legs(), np.zeros(N_LEG), np.zeros(N_LEG), stamp=sim.time)
+    assert sim.drives[LEG].rejected == 0
+
+
+@pytest.mark.ros
+def test_the_bridge_applies_a_drive_command_that_came_before_its_gains(rclpy_context):
+    """The gains (latched) and the first set-points come on two topics in either order: a
+    command before the gains waits for them and is applied then, never refused (lockstep's
+    first step then does not depend on which came first)."""
+    from rclpy.parameter import Parameter
+    from sensor_msgs.msg import JointState
+
+    from sim_bridge.sim_bridge_node import SimBridgeNode
+
+    node = SimBridgeNode(
+        context=rclpy_context,
+        parameter_overrides=[
+            Parameter("mode", value="realtime"),
+            Parameter("camera_enabled", value=False),
+        ],
+    )
+    try:
+        legs = list(names.LEG_JOINTS)
+        command = JointState(
+            name=legs, position=list(standing_legs()), velocity=[0.0] * N_LEG, effort=[0.0] * N_LEG
+        )
+        gains = JointState(
+            name=legs, position=[KP] * N_LEG, velocity=[KD] * N_LEG, effort=[200.0] * N_LEG
+        )
+        node._on_command(LEG, command, drive=True)
+        assert not node.sim.actuation.commanded(LEG)
+        node._on_drive_gains(LEG, gains)
+        assert node.sim.actuation.commanded(LEG) and node.sim.drives[LEG].rejected == 0
+        assert node.sim.actuation.interface(LEG) == "drive"
+    finally:
+        node.destroy_node()
