@@ -166,17 +166,29 @@ def build_parser() -> argparse.ArgumentParser:
     add_options(d, seed=REQUIRED)
     d.add_argument("--image-size", type=int, default=192)
     d.add_argument("--workers", type=int, default=1)
-    d.add_argument("--preset", choices=["v2", "hard"], default="hard",
-                   help="hard: cluttered scenes, whole held-out families, stereo depth "
-                   "(generator 3); v2: one object per image (generator 2)")  # fmt: skip
-    d.add_argument("--catalogue-seed", type=int, default=None,
-                   help="object catalogue seed (default: v2's fixed seed; hard: from --seed)")  # fmt: skip
+    d.add_argument(
+        "--preset",
+        choices=["v2", "hard"],
+        default="hard",
+        help="hard: cluttered scenes, whole held-out families, stereo depth "
+        "(generator 3); v2: one object per image (generator 2)",
+    )
+    d.add_argument(
+        "--catalogue-seed",
+        type=int,
+        default=None,
+        help="object catalogue seed (default: v2's fixed seed; hard: from --seed)",
+    )
     d.set_defaults(func=_cmd_dataset)
 
     def depth_option(sp):
-        sp.add_argument("--depth", choices=["auto", "stereo", "perfect"], default="auto",
-                        help="Jacquard depth images: stereo (_stereo_depth.tiff), perfect, or "
-                        "auto (stereo when the set has it)")  # fmt: skip
+        sp.add_argument(
+            "--depth",
+            choices=["auto", "stereo", "perfect"],
+            default="auto",
+            help="Jacquard depth images: stereo (_stereo_depth.tiff), perfect, or "
+            "auto (stereo when the set has it)",
+        )
 
     t = common(sub.add_parser("train", help="train a network on a dataset's training split"))
     t.add_argument("--data", required=True, type=Path)
@@ -209,11 +221,18 @@ def build_parser() -> argparse.ArgumentParser:
 
     e = common(sub.add_parser("eval", help="top-1 rectangle-metric accuracy on a split"))
     e.add_argument("--weights", type=Path, help="a trained checkpoint (or --baseline)")
-    e.add_argument("--baseline", choices=["depth-rule"],
-                   help="the non-learned rule (plane fit, blob, minor axis) instead of a net")  # fmt: skip
-    e.add_argument("--protocol", choices=["project", "ggcnn"], default="project",
-                   help="jaw size: the gripper's 70 mm at the grasp's depth (project) or half "
-                   "the opening (ggcnn, GG-CNN's convention)")  # fmt: skip
+    e.add_argument(
+        "--baseline",
+        choices=["depth-rule"],
+        help="the non-learned rule (plane fit, blob, minor axis) instead of a net",
+    )
+    e.add_argument(
+        "--protocol",
+        choices=["project", "ggcnn"],
+        default="project",
+        help="jaw size: the gripper's 70 mm at the grasp's depth (project) or half "
+        "the opening (ggcnn, GG-CNN's convention)",
+    )
     e.add_argument("--input-size", type=int, default=128, help="with --baseline")
     e.add_argument("--data", required=True, type=Path)
     e.add_argument("--split", choices=["iw", "ow"], required=True)
@@ -226,8 +245,11 @@ def build_parser() -> argparse.ArgumentParser:
     )
     add_options(e, threads=2)
     depth_option(e)
-    e.add_argument("--label", default="",
-                   help="a row label for des_lgcnn table, e.g. the set the net was trained on")  # fmt: skip
+    e.add_argument(
+        "--label",
+        default="",
+        help="a row label for des_lgcnn table, e.g. the set the net was trained on",
+    )
     e.set_defaults(func=_cmd_eval)
 
     b = common(sub.add_parser("bench", help="params, FLOPs, torch and ONNX Runtime latency"))
@@ -255,8 +277,11 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--evals", required=True, type=Path, help="folder of eval_*.json")
     r.add_argument("--bench", type=Path, help="bench JSON")
     r.add_argument("--out", type=Path, help="write the Markdown table here")
-    r.add_argument("--reference-label", default="",
-                   help="McNemar tests against the DES-LGCNN RGB-D row of this --label")  # fmt: skip
+    r.add_argument(
+        "--reference-label",
+        default="",
+        help="McNemar tests against the DES-LGCNN RGB-D row of this --label",
+    )
     r.set_defaults(func=_cmd_table)
     return p
 

@@ -136,8 +136,17 @@ def evaluate_depth_rule(
         ok, ok_strict = _score(depth_rule_grasp(s.depth), s, dataset, protocol, gripper)
         outcomes.append(ok)
         strict.append(ok_strict)
-    return EvalResult("depth_rule", "d", split, len(indices), sum(outcomes), protocol,
-                      tuple(outcomes), tuple(strict), tuple(indices))  # fmt: skip
+    return EvalResult(
+        "depth_rule",
+        "d",
+        split,
+        len(indices),
+        sum(outcomes),
+        protocol,
+        tuple(outcomes),
+        tuple(strict),
+        tuple(indices),
+    )
 
 
 @torch.no_grad()
@@ -188,8 +197,17 @@ def evaluate(
         bar.update(len(samples))
     bar.close()
     model.train(was_training)
-    return EvalResult(cfg.name, cfg.modality, split, len(indices), sum(outcomes), protocol,
-                      tuple(outcomes), tuple(strict), tuple(indices))  # fmt: skip
+    return EvalResult(
+        cfg.name,
+        cfg.modality,
+        split,
+        len(indices),
+        sum(outcomes),
+        protocol,
+        tuple(outcomes),
+        tuple(strict),
+        tuple(indices),
+    )
 
 
 def _depth_or_none(dataset: GraspDataset, sample) -> np.ndarray | None:

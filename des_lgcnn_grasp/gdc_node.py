@@ -54,9 +54,12 @@ def camera_frame(frame: MatchedFrame) -> CameraFrame:
         (color.width, color.height),
         (depth.width, depth.height),
         (info.width, info.height),
-        lambda: (color_to_rgb(color), depth_to_metres(depth),
-                 PinholeIntrinsics.from_camera_info(info)),
-    )  # fmt: skip
+        lambda: (
+            color_to_rgb(color),
+            depth_to_metres(depth),
+            PinholeIntrinsics.from_camera_info(info),
+        ),
+    )
 
 
 class GdcNode(GuardedNode):
@@ -250,9 +253,12 @@ class GdcNode(GuardedNode):
         rate = report.frame_rate_hz
         values["frame_rate_hz"] = "nan" if rate is None else f"{rate:.1f}"
         level, message = gdc_health(
-            report.before, report.counters, c.detection_stopped, rate,
+            report.before,
+            report.counters,
+            c.detection_stopped,
+            rate,
             self.params.min_frame_rate_hz,
-        )  # fmt: skip
+        )
         frames, grasps = report.counters["frames"], report.counters["grasps"]
         self.report(
             f"{names.GDC_NODE}: grasp detection",

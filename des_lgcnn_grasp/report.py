@@ -10,8 +10,12 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-_LABELS = {"des_lgcnn": "DES-LGCNN", "ggcnn2": "GG-CNN2", "grconvnet": "GR-ConvNet",
-           "depth_rule": "non-learned depth rule"}  # fmt: skip
+_LABELS = {
+    "des_lgcnn": "DES-LGCNN",
+    "ggcnn2": "GG-CNN2",
+    "grconvnet": "GR-ConvNet",
+    "depth_rule": "non-learned depth rule",
+}
 
 
 def collect(evals_dir: str | Path, bench_json: str | Path | None) -> list[dict]:
@@ -58,7 +62,7 @@ def collect(evals_dir: str | Path, bench_json: str | Path | None) -> list[dict]:
             r["modality"] != "rgbd",
             r["modality"],
             r["label"],
-        ),  # fmt: skip
+        ),
     )
 
 
@@ -86,8 +90,16 @@ def paired_tests(rows: list[dict], reference_label: str = "") -> list[dict]:
                 shared = sorted(set(a) & set(b))
                 if shared:
                     p = mcnemar_p([bool(a[i]) for i in shared], [bool(b[i]) for i in shared])
-                    out.append({"protocol": protocol, "split": split, "n": len(shared), "p": p,
-                                "a": _label(ref), "b": _label(r)})  # fmt: skip
+                    out.append(
+                        {
+                            "protocol": protocol,
+                            "split": split,
+                            "n": len(shared),
+                            "p": p,
+                            "a": _label(ref),
+                            "b": _label(r),
+                        }
+                    )
     return out
 
 
@@ -124,11 +136,21 @@ def markdown(rows: list[dict], reference_label: str = "") -> str:
         )
     tests = paired_tests(rows, reference_label)
     if tests:
-        lines += ["", "Paired McNemar tests against DES-LGCNN (same images):", "",
-                  "| protocol | split | rows | images | p |", "|---|---|---|---|---|"]  # fmt: skip
-        lines += [f"| {t['protocol']} | {t['split'].upper()} | {t['a']} vs {t['b']} | {t['n']} | "
-                  f"{t['p']:.3g} |" for t in tests]  # fmt: skip
+        lines += [
+            "",
+            "Paired McNemar tests against DES-LGCNN (same images):",
+            "",
+            "| protocol | split | rows | images | p |",
+            "|---|---|---|---|---|",
+        ]
+        lines += [
+            f"| {t['protocol']} | {t['split'].upper()} | {t['a']} vs {t['b']} | {t['n']} | "
+            f"{t['p']:.3g} |"
+            for t in tests
+        ]
     lines.append("")
-    lines.append("Strict: IoU > 0.5 and < 15 deg. project: the gripper's 70 mm jaw at the grasp's "
-                 "depth; ggcnn: jaw = opening / 2.")  # fmt: skip
+    lines.append(
+        "Strict: IoU > 0.5 and < 15 deg. project: the gripper's 70 mm jaw at the grasp's "
+        "depth; ggcnn: jaw = opening / 2."
+    )
     return "\n".join(lines) + "\n"

@@ -46,8 +46,14 @@ def draw(ax, markers, limits: float = 1.6) -> int:
                 * scale
             )
             pts = pos + corners @ rot.T
-            faces = [[0, 1, 3, 2], [4, 5, 7, 6], [0, 1, 5, 4], [2, 3, 7, 6], [0, 2, 6, 4],
-                     [1, 3, 7, 5]]  # fmt: skip
+            faces = [
+                [0, 1, 3, 2],
+                [4, 5, 7, 6],
+                [0, 1, 5, 4],
+                [2, 3, 7, 6],
+                [0, 2, 6, 4],
+                [1, 3, 7, 5],
+            ]
             ax.add_collection3d(
                 Poly3DCollection(
                     [pts[f] for f in faces], facecolor=colour, edgecolor="k", linewidth=0.2

@@ -54,10 +54,17 @@ from quadruped_grasp.wire import Phase
 
 CLK_TCK = os.sysconf("SC_CLK_TCK")
 DIAG_KEYS = (
-    "missed_periods", "state_lag_p50_ms", "state_lag_p99_ms", "state_lag_max_ms",
-    "compute_p50_ms", "compute_p99_ms", "delay_estimate_ms", "real_time_factor",
-    "step_late_p99_ms", "camera_skipped_frames",
-)  # fmt: skip
+    "missed_periods",
+    "state_lag_p50_ms",
+    "state_lag_p99_ms",
+    "state_lag_max_ms",
+    "compute_p50_ms",
+    "compute_p99_ms",
+    "delay_estimate_ms",
+    "real_time_factor",
+    "step_late_p99_ms",
+    "camera_skipped_frames",
+)
 
 
 def _cpu_ticks(pid: int) -> int | None:

@@ -282,12 +282,16 @@ class Launcher:
             changed = c.started if running or c.respawn_at is None else c.respawn_at - c.delay_s
             out.append(
                 ChildStatus(
-                    c.spec.name, running, r.pid, r.exits, r.respawns,
+                    c.spec.name,
+                    running,
+                    r.pid,
+                    r.exits,
+                    r.respawns,
                     r.exit_codes[-1] if r.exit_codes else None,
                     None if c.respawn_at is None else max(c.respawn_at - now, 0.0),
                     now - changed,
                 )
-            )  # fmt: skip
+            )
         return out
 
     def _signal(self, child: _Child, sig: signal.Signals) -> None:
@@ -654,10 +658,13 @@ def plan_children(
             )
         children.append(
             ChildSpec(
-                spec.name, (*command.command, *ros_args), env,
-                respawn=respawn and spec.respawns, respawn_delay_s=respawn_delay_s,
+                spec.name,
+                (*command.command, *ros_args),
+                env,
+                respawn=respawn and spec.respawns,
+                respawn_delay_s=respawn_delay_s,
             )
-        )  # fmt: skip
+        )
     return children
 
 

@@ -85,9 +85,13 @@ class LaunchMonitor:
     def publish(self) -> None:
         level, message, values = launch_health(self.launcher.status())
         self.node.report(
-            self.status_name, message, values, self.node.get_clock().now().to_msg(), level,
+            self.status_name,
+            message,
+            values,
+            self.node.get_clock().now().to_msg(),
+            level,
             hardware_id=names.ROBOT_HARDWARE_ID,
-        )  # fmt: skip
+        )
 
     def stop(self) -> None:
         """One last status (every node stopped, so a listener sees the end), then down."""

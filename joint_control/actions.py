@@ -31,9 +31,10 @@ async def _sleep(node, seconds: float) -> None:
 
     done = Future()
     timer = node.create_timer(
-        seconds, lambda: done.done() or done.set_result(None),
+        seconds,
+        lambda: done.done() or done.set_result(None),
         clock=Clock(clock_type=ClockType.STEADY_TIME),
-    )  # fmt: skip
+    )
     try:
         await done
     finally:
@@ -86,7 +87,7 @@ def follow_joint_trajectory_server(node) -> list:
             f"{node.get_name()}/follow_joint_trajectory",
             execute_callback=execute,
             cancel_callback=lambda _goal: CancelResponse.ACCEPT,
-        )  # fmt: skip
+        )
     ]
     if "gripper_joint" in node.joints:
         servers.append(_gripper_server(node))
@@ -135,6 +136,9 @@ def _gripper_server(node):
             goal_handle.publish_feedback(fb)
 
     return ActionServer(
-        node, GripperCommand, f"{node.get_name()}/gripper_cmd", execute_callback=execute,
+        node,
+        GripperCommand,
+        f"{node.get_name()}/gripper_cmd",
+        execute_callback=execute,
         cancel_callback=lambda _goal: CancelResponse.ACCEPT,
-    )  # fmt: skip
+    )

@@ -212,8 +212,12 @@ class JointControllerNode(GuardedNode):
         """The drives' loop: stiffness = kp, damping = kd, the effort limits (transient local:
         a drive that starts later gets it)."""
         kp, kd, limit = self.controller.pid.drive_gains()
-        msg = JointState(name=list(self.joints), position=kp.tolist(), velocity=kd.tolist(),
-                         effort=limit.tolist())  # fmt: skip
+        msg = JointState(
+            name=list(self.joints),
+            position=kp.tolist(),
+            velocity=kd.tolist(),
+            effort=limit.tolist(),
+        )
         msg.header.stamp = self.get_clock().now().to_msg()
         self._gains_pub.publish(msg)
 
@@ -252,8 +256,12 @@ class JointControllerNode(GuardedNode):
             sp = self.controller.update_drive(
                 t, state.positions, state.velocities, state.all_positions, now=now
             )
-            command = JointState(name=list(self.joints), position=sp.position.tolist(),
-                                 velocity=sp.velocity.tolist(), effort=sp.effort.tolist())  # fmt: skip
+            command = JointState(
+                name=list(self.joints),
+                position=sp.position.tolist(),
+                velocity=sp.velocity.tolist(),
+                effort=sp.effort.tolist(),
+            )
         else:
             efforts = self.controller.update(
                 t, state.positions, state.velocities, state.all_positions, now=now
@@ -329,8 +337,11 @@ class JointControllerNode(GuardedNode):
             "feedback": (q, qd),
             "error": (ctl.q_ref - q, ctl.qd_ref - qd),
         }.items():
-            m = JointState(name=list(self.joints), position=[float(v) for v in pos],
-                           velocity=[float(v) for v in vel])  # fmt: skip
+            m = JointState(
+                name=list(self.joints),
+                position=[float(v) for v in pos],
+                velocity=[float(v) for v in vel],
+            )
             m.header.stamp = stamp
             self._state_pubs[part].publish(m)
 

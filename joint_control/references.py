@@ -128,9 +128,13 @@ class References:
         stamped = start_time is not None
         t0 = float(start_time) if stamped else last_time
         self._pending = (
-            indices, np.asarray(times_from_start, dtype=float), clamped, t0, stamped,
+            indices,
+            np.asarray(times_from_start, dtype=float),
+            clamped,
+            t0,
+            stamped,
             point_velocities,
-        )  # fmt: skip
+        )
         self.trajectory_serial += 1
         self._running_serial = self.trajectory_serial
         return None, int(np.any(clamped != points, axis=1).sum())

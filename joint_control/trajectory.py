@@ -214,8 +214,16 @@ class TrajectorySampler:
             return TrajectorySample(p0 + slope * (t - t0), slope, False)
         h, s = t1 - t0, (t - t0) / (t1 - t0)
         m0, m1 = self.velocities[k] * h, self.velocities[k + 1] * h
-        pos = ((2 * s**3 - 3 * s**2 + 1) * p0 + (s**3 - 2 * s**2 + s) * m0
-               + (-2 * s**3 + 3 * s**2) * p1 + (s**3 - s**2) * m1)  # fmt: skip
-        vel = ((6 * s**2 - 6 * s) * p0 + (3 * s**2 - 4 * s + 1) * m0
-               + (-6 * s**2 + 6 * s) * p1 + (3 * s**2 - 2 * s) * m1) / h  # fmt: skip
+        pos = (
+            (2 * s**3 - 3 * s**2 + 1) * p0
+            + (s**3 - 2 * s**2 + s) * m0
+            + (-2 * s**3 + 3 * s**2) * p1
+            + (s**3 - s**2) * m1
+        )
+        vel = (
+            (6 * s**2 - 6 * s) * p0
+            + (3 * s**2 - 4 * s + 1) * m0
+            + (-6 * s**2 + 6 * s) * p1
+            + (3 * s**2 - 2 * s) * m1
+        ) / h
         return TrajectorySample(pos, vel, False)

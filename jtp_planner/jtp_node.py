@@ -95,9 +95,10 @@ class JtpNode(GuardedNode):
         self._estop_sent: dict[str, float] = {}  # controller -> steady time of the last call
         self.estop_resends = 0
         self.create_timer(
-            ESTOP_ANSWER_TIMEOUT_S / 2, self._resend_estop,
+            ESTOP_ANSWER_TIMEOUT_S / 2,
+            self._resend_estop,
             clock=RosClock(clock_type=ClockType.STEADY_TIME),
-        )  # fmt: skip
+        )
         # A grasp as a request: start, cancel, reset (std_srvs/Trigger; no custom actions on
         # the PyPI graph) and its result, latched: succeeded, failed: why, canceled
         self.auto_start = node_config.auto_start
@@ -297,9 +298,11 @@ class JtpNode(GuardedNode):
         theta, stamp = self.planner.joints.arm, self.planner.joints.stamp
         if theta is not None and np.isfinite(stamp) and not self.estop_engaged:
             hold = PlannedTrajectory(
-                names.ARM_JOINTS, float(stamp), np.array([0.05]),
+                names.ARM_JOINTS,
+                float(stamp),
+                np.array([0.05]),
                 np.asarray(theta, dtype=float)[None, :],
-            )  # fmt: skip
+            )
             self.arm_pub.publish(trajectory_msg(hold))
 
     def enter_safe_state(self, where: str) -> None:
@@ -410,12 +413,16 @@ class JtpNode(GuardedNode):
 
         frustum = marker(0, Marker.LINE_LIST, (0.2, 0.6, 1.0, 1.0))
         frustum.scale.x = 0.005
-        frustum.points = [Point(x=float(a), y=float(b), z=float(c))
-                          for a, b, c in self.visuals.frustum_segments(theta)]  # fmt: skip
+        frustum.points = [
+            Point(x=float(a), y=float(b), z=float(c))
+            for a, b, c in self.visuals.frustum_segments(theta)
+        ]
         if self._target_arm is not None:
             x, y, z = map(float, self.visuals.to_base(self._target_arm))
-            for mid, diameter, rgba in ((1, 0.03, (1.0, 0.2, 0.2, 1.0)),
-                                        (2, 2 * self.planner.config.plan.d_min, (1.0, 0.6, 0.0, 0.2))):  # fmt: skip
+            for mid, diameter, rgba in (
+                (1, 0.03, (1.0, 0.2, 0.2, 1.0)),
+                (2, 2 * self.planner.config.plan.d_min, (1.0, 0.6, 0.0, 0.2)),
+            ):
                 m = marker(mid, Marker.SPHERE, rgba)
                 m.pose.position.x, m.pose.position.y, m.pose.position.z = x, y, z
                 m.scale.x = m.scale.y = m.scale.z = diameter

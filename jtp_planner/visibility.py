@@ -401,8 +401,9 @@ class VisibilityOptimizer:
         cfg, g = self.config, self.kin.geometry
         theta_ref = np.asarray(theta_ref, dtype=float)
         zero = np.zeros(2)
-        prob = _Problem(g, float(theta_ref[4]), freedom.target(zero), theta_ref[:4], 0.0,
-                        cfg.proximity_weight)  # fmt: skip
+        prob = _Problem(
+            g, float(theta_ref[4]), freedom.target(zero), theta_ref[:4], 0.0, cfg.proximity_weight
+        )
         ref = np.ascontiguousarray(theta_ref[:4])
         before = prob.angle(ref)
         row, tz = freedom.camera_row(zero)

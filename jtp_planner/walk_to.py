@@ -68,9 +68,10 @@ class WalkToConfig:
     )
     stand_tolerance: float = field(
         default=0.015,
-        metadata=param("m: feet this close to the stance the walk began from count as standing",
-                       min=0.001),
-    )  # fmt: skip
+        metadata=param(
+            "m: feet this close to the stance the walk began from count as standing", min=0.001
+        ),
+    )
     scan_after: float = field(
         default=0.0,
         metadata=param(

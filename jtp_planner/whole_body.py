@@ -435,10 +435,14 @@ class WholeBody:
             rotation, origin = self.arm_frame(with_gaze(pose, delta))
             return rotation[2].copy(), float(origin[2])
 
-        yaw = (max(-cfg.gaze_torso_yaw, self.lower[5] - pose[5]),
-               min(cfg.gaze_torso_yaw, self.upper[5] - pose[5]))  # fmt: skip
-        pitch = (max(-cfg.gaze_torso_pitch, self.lower[4] - pose[4]),
-                 min(cfg.gaze_torso_pitch, self.upper[4] - pose[4]))  # fmt: skip
+        yaw = (
+            max(-cfg.gaze_torso_yaw, self.lower[5] - pose[5]),
+            min(cfg.gaze_torso_yaw, self.upper[5] - pose[5]),
+        )
+        pitch = (
+            max(-cfg.gaze_torso_pitch, self.lower[4] - pose[4]),
+            min(cfg.gaze_torso_pitch, self.upper[4] - pose[4]),
+        )
         return TorsoFreedom(target, camera_row, (yaw, pitch), cfg.gaze_torso_weight)
 
     def waypoint_poses(self, start, goal, fractions) -> np.ndarray:

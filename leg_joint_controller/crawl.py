@@ -63,8 +63,13 @@ def _rot(yaw: float) -> np.ndarray:
 
 
 class CrawlGait:
-    def __init__(self, geom: LegGeometry, nominal_feet: dict[str, np.ndarray],
-                 config: CrawlConfig | None = None, com_xy=(0.0, 0.0)):  # fmt: skip
+    def __init__(
+        self,
+        geom: LegGeometry,
+        nominal_feet: dict[str, np.ndarray],
+        config: CrawlConfig | None = None,
+        com_xy=(0.0, 0.0),
+    ):
         """``com_xy``: the robot's centre of mass in base_link (the sway moves it, not the
         base's origin, away from the lifting leg)."""
         self.geom = geom
@@ -139,8 +144,11 @@ class CrawlGait:
         s, c = self.state, self.config
         if self.stopped:
             return self._feet_in_base(s.sway), set(names.LEGS), s.body.copy()
-        if (not self.moving and s.swing is None
-                and not any(self.off_nominal(leg) for leg in names.LEGS)):  # fmt: skip
+        if (
+            not self.moving
+            and s.swing is None
+            and not any(self.off_nominal(leg) for leg in names.LEGS)
+        ):
             return self._centre(dt)
         if s.centring is not None:  # moving again while centring: a new cycle from here
             s.centring, s.t, s.slot = None, 0.0, -1

@@ -88,16 +88,18 @@ def cpu_model() -> str:
     return platform.processor() or platform.machine()
 
 
+def _git(root: Path, *args: str) -> subprocess.CompletedProcess:
+    return subprocess.run(["git", *args], cwd=root, capture_output=True, text=True, timeout=5)
+
+
 def git_commit(root: Path | None = None) -> str | None:
     """The checkout's commit, with "+dirty" when it has uncommitted changes; None outside one."""
     root = root or Path(__file__).resolve().parents[1]
     try:
-        head = subprocess.run(["git", "rev-parse", "--short=12", "HEAD"], cwd=root,
-                              capture_output=True, text=True, timeout=5)  # fmt: skip
+        head = _git(root, "rev-parse", "--short=12", "HEAD")
         if head.returncode != 0:
             return None
-        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=root,
-                               capture_output=True, text=True, timeout=5).stdout.strip()  # fmt: skip
+        dirty = _git(root, "status", "--porcelain", "--untracked-files=no").stdout.strip()
     except (OSError, subprocess.SubprocessError):
         return None
     return head.stdout.strip() + ("+dirty" if dirty else "")
@@ -138,8 +140,11 @@ def machine_line(info: dict | None = None, short: bool = False) -> str:
             f"machine {m['cpu_model']} x{m['usable_cores']}, speed index "
             f"{c['speed_index']:.2f}, load {m['load_average'][0]:.2f}"
         )
-    cores = f"{m['usable_cores']} of {m['cores']} cores" if m["usable_cores"] != m["cores"] else (
-        f"{m['cores']} cores")  # fmt: skip
+    cores = (
+        f"{m['usable_cores']} of {m['cores']} cores"
+        if m["usable_cores"] != m["cores"]
+        else f"{m['cores']} cores"
+    )
     return (
         f"machine: {m['cpu_model']}, {cores}, load {m['load_average'][0]:.2f}, speed index "
         f"{c['speed_index']:.2f} ({c['python_ops_per_s'] / 1e6:.2f} M Python ops/s), "

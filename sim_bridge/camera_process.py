@@ -116,11 +116,12 @@ class CameraProcess:
         a socket pair."""
         select_pyopengl_platform()  # the child renders, in this environment
         mine, theirs = socket.socketpair()
+        child = ["--fd", str(theirs.fileno()), "--shm", self._shm.name]
         self._proc = subprocess.Popen(
-            [sys.executable, "-m", "sim_bridge.camera_process", "--fd", str(theirs.fileno()),
-             "--shm", self._shm.name],
-            pass_fds=(theirs.fileno(),), stdin=subprocess.DEVNULL,
-        )  # fmt: skip
+            [sys.executable, "-m", "sim_bridge.camera_process", *child],
+            pass_fds=(theirs.fileno(),),
+            stdin=subprocess.DEVNULL,
+        )
         theirs.close()
         self._sock = mine
         self._conn = Connection(os.dup(mine.fileno()))

@@ -211,8 +211,11 @@ class Drives:
         grp = self._group(group)
         v = np.asarray(values, dtype=float)
         if v.shape != (len(grp.joints),):
-            raise self._reject(group, f"{group} {what} has {v.size} values, expected "
-                                      f"{len(grp.joints)} ({', '.join(grp.joints)})")  # fmt: skip
+            raise self._reject(
+                group,
+                f"{group} {what} has {v.size} values, expected "
+                f"{len(grp.joints)} ({', '.join(grp.joints)})",
+            )
         if joint_names is not None and len(joint_names):
             v = v[self._order(group, tuple(joint_names))]
         if not np.all(np.isfinite(v)):
@@ -226,8 +229,11 @@ class Drives:
         if grp.order is not None and grp.order[0] == joint_names:
             return grp.order[1]
         if len(joint_names) != len(grp.joints) or sorted(joint_names) != sorted(grp.joints):
-            raise self._reject(group, f"{group} command names {list(joint_names)}, expected each "
-                                      f"of {list(grp.joints)} once")  # fmt: skip
+            raise self._reject(
+                group,
+                f"{group} command names {list(joint_names)}, expected each "
+                f"of {list(grp.joints)} once",
+            )
         index = {n: i for i, n in enumerate(joint_names)}
         rows = np.array([index[j] for j in grp.joints])
         grp.order = (joint_names, rows)
@@ -293,8 +299,9 @@ class Drives:
         grp.gains = DriveGains(kp, kd, cap)
         self.model.jnt_actfrcrange[grp.jnt] = np.column_stack([-cap, cap])
 
-    def set_drive_command(self, group, positions, velocities, efforts, joint_names=None,
-                          stamp=None) -> bool:  # fmt: skip
+    def set_drive_command(
+        self, group, positions, velocities, efforts, joint_names=None, stamp=None
+    ) -> bool:
         """The drive interface: position and velocity set-points and feed-forward efforts
         answering the state of ``stamp``, run with the group's drive gains. Raises
         CommandRejected (counted); returns True when a feed-forward effort was saturated."""
@@ -308,11 +315,16 @@ class Drives:
         outside = (q < grp.lower - POSITION_MARGIN) | (q > grp.upper + POSITION_MARGIN)
         if np.any(outside):
             k = int(np.argmax(outside))
-            raise self._reject(group, f"{group} set-point {q[k]:.3g} for {grp.joints[k]} is far "
-                                      f"outside its range [{grp.lower[k]:g}, {grp.upper[k]:g}]")  # fmt: skip
+            raise self._reject(
+                group,
+                f"{group} set-point {q[k]:.3g} for {grp.joints[k]} is far "
+                f"outside its range [{grp.lower[k]:g}, {grp.upper[k]:g}]",
+            )
         if np.any(np.abs(qd) > VELOCITY_FACTOR * grp.velocity_limit):
-            raise self._reject(group, f"{group} velocity set-points beyond {VELOCITY_FACTOR:g} x "
-                                      "the joints' limits")  # fmt: skip
+            raise self._reject(
+                group,
+                f"{group} velocity set-points beyond {VELOCITY_FACTOR:g} x the joints' limits",
+            )
         cmd = self._accept(group, stamp)
         if cmd is None:
             return False
@@ -349,8 +361,12 @@ class Drives:
                     g = grp.gains
                     age = min(max(now - cmd.stamp, 0.0), cfg.extrapolation_horizon)
                     q = np.clip(cmd.position + cmd.velocity * age, grp.lower, grp.upper)
-                    self._affine(grp, g.stiffness, g.damping,
-                                 g.stiffness * q + g.damping * cmd.velocity + cmd.efforts)  # fmt: skip
+                    self._affine(
+                        grp,
+                        g.stiffness,
+                        g.damping,
+                        g.stiffness * q + g.damping * cmd.velocity + cmd.efforts,
+                    )
                 else:
                     self._affine(grp, 0.0, 0.0, cmd.efforts)
                 continue

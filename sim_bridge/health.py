@@ -70,8 +70,11 @@ def health(i: HealthInputs, th: HealthThresholds = HealthThresholds()) -> tuple[
         say(ERROR, i.fall.text())
     if i.realtime and math.isfinite(i.rtf):
         if i.rtf < th.rtf_error:
-            say(ERROR, f"real-time factor {i.rtf:.2f} (< {th.rtf_error:g}): the machine cannot run "
-                       "this graph in real time")  # fmt: skip
+            say(
+                ERROR,
+                f"real-time factor {i.rtf:.2f} (< {th.rtf_error:g}): the machine cannot run "
+                "this graph in real time",
+            )
         elif i.rtf < th.rtf_warn:
             say(WARN, f"real-time factor {i.rtf:.2f} (< {th.rtf_warn:g}): slower than real time")
     for group, p99 in sorted(i.latency_p99.items()):
@@ -79,11 +82,17 @@ def health(i: HealthInputs, th: HealthThresholds = HealthThresholds()) -> tuple[
             continue
         timeout = i.command_timeout.get(group, math.inf)
         if p99 > timeout:
-            say(ERROR, f"{group} command latency p99 {1e3 * p99:.0f} ms > its timeout "
-                       f"{1e3 * timeout:.0f} ms: the drives hold")  # fmt: skip
+            say(
+                ERROR,
+                f"{group} command latency p99 {1e3 * p99:.0f} ms > its timeout "
+                f"{1e3 * timeout:.0f} ms: the drives hold",
+            )
         elif p99 > th.latency_warn_periods * i.control_dt:
-            say(WARN, f"{group} command latency p99 {1e3 * p99:.0f} ms > "
-                      f"{th.latency_warn_periods:g} control periods")  # fmt: skip
+            say(
+                WARN,
+                f"{group} command latency p99 {1e3 * p99:.0f} ms > "
+                f"{th.latency_warn_periods:g} control periods",
+            )
     if i.realtime and i.periods > 0 and i.missed / i.periods > th.missed_warn:
         say(WARN, f"{i.missed} of {i.periods} control periods missed")
     return level, problems

@@ -65,9 +65,14 @@ class RgbdCamera:
         ``hide_target`` leaves the ``hidden_geoms`` out (a fault injection)."""
         self._gl.make_current()
         mujoco.mjv_updateScene(
-            self.model, data, self._option, None, self._camera,
-            mujoco.mjtCatBit.mjCAT_ALL.value, self._scene,
-        )  # fmt: skip
+            self.model,
+            data,
+            self._option,
+            None,
+            self._camera,
+            mujoco.mjtCatBit.mjCAT_ALL.value,
+            self._scene,
+        )
         if hide_target and self.hidden_geoms:
             for i in range(self._scene.ngeom):
                 g = self._scene.geoms[i]

@@ -130,13 +130,17 @@ class SimBridgeNode(GuardedNode):
                 JointState, topic, lambda msg, g=group: self._on_command(g, msg), RELIABLE
             )
             self.create_subscription(
-                JointState, names.drive_command(group),
-                lambda msg, g=group: self._on_command(g, msg, drive=True), RELIABLE,
-            )  # fmt: skip
+                JointState,
+                names.drive_command(group),
+                lambda msg, g=group: self._on_command(g, msg, drive=True),
+                RELIABLE,
+            )
             self.create_subscription(
-                JointState, names.drive_gains(group),
-                lambda msg, g=group: self._on_drive_gains(g, msg), LATCHED,
-            )  # fmt: skip
+                JointState,
+                names.drive_gains(group),
+                lambda msg, g=group: self._on_drive_gains(g, msg),
+                LATCHED,
+            )
         self.create_service(Trigger, names.SIM_RESET, self._on_reset)
         if self.lockstep_perception:
             self.create_subscription(Header, names.GDC_FRAME_DONE, self._on_frame_done, RELIABLE)
@@ -430,8 +434,11 @@ class SimBridgeNode(GuardedNode):
             )
         )
         problems = found + problems
-        level = {OK: DiagnosticStatus.OK, WARN: DiagnosticStatus.WARN,
-                 ERROR: DiagnosticStatus.ERROR}[judged]  # fmt: skip
+        level = {
+            OK: DiagnosticStatus.OK,
+            WARN: DiagnosticStatus.WARN,
+            ERROR: DiagnosticStatus.ERROR,
+        }[judged]
         if judged == OK and problems:
             level = DiagnosticStatus.WARN
         message = "; ".join(problems) or f"t={self.sim.time:.2f}s rtf={rtf:.2f}"

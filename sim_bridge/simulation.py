@@ -239,12 +239,16 @@ class Simulation:
             self.model,
             self.data,
             DriveConfig(
-                cfg.command_timeout, cfg.command_loss, hold_gains, cfg.implausible_effort_factor,
-                cfg.drive_extrapolation_horizon, cfg.drive_command_timeout,
+                cfg.command_timeout,
+                cfg.command_loss,
+                hold_gains,
+                cfg.implausible_effort_factor,
+                cfg.drive_extrapolation_horizon,
+                cfg.drive_command_timeout,
             ),
             joint_velocity_limits(RobotModel().limits(self._joint_names)),
             clock=lambda: self.time,
-        )  # fmt: skip
+        )
         self._camera_id = self._id(mujoco.mjtObj.mjOBJ_CAMERA, CAMERA_NAME)
         self.model.cam_fovy[self._camera_id] = self.config.fovy_deg
         self.model.vis.quality.offsamples = 4 if self.config.antialias else 0
@@ -347,8 +351,9 @@ class Simulation:
         """The effort interface (``Drives.set_command``)."""
         return self.actuation.set_command(group, efforts, joint_names, stamp)
 
-    def set_drive_command(self, group, positions, velocities, efforts, joint_names=None,
-                          stamp=None) -> bool:  # fmt: skip
+    def set_drive_command(
+        self, group, positions, velocities, efforts, joint_names=None, stamp=None
+    ) -> bool:
         """The drive interface's set-points (``Drives.set_drive_command``)."""
         return self.actuation.set_drive_command(
             group, positions, velocities, efforts, joint_names, stamp
@@ -434,9 +439,13 @@ class Simulation:
         select_pyopengl_platform()
         c = self.config
         return RgbdCamera(
-            self.model, self._camera_id, c.camera_width, c.camera_height,
-            shadows=c.shadows, hidden_geoms=self._target_geoms(),
-        )  # fmt: skip
+            self.model,
+            self._camera_id,
+            c.camera_width,
+            c.camera_height,
+            shadows=c.shadows,
+            hidden_geoms=self._target_geoms(),
+        )
 
     def frame(self, time: float, rgb: np.ndarray, depth: np.ndarray) -> CameraFrame:
         """A CameraFrame of a render: depth beyond the sensor's range (or none) is invalid;

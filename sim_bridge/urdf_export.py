@@ -201,8 +201,10 @@ def mjcf_to_urdf(mjcf_path: str | Path | None = None) -> str:
         else:
             j = joints[0]
             jname = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_JOINT, j)
-            kinds = {int(mujoco.mjtJoint.mjJNT_HINGE): "revolute",
-                     int(mujoco.mjtJoint.mjJNT_SLIDE): "prismatic"}  # fmt: skip
+            kinds = {
+                int(mujoco.mjtJoint.mjJNT_HINGE): "revolute",
+                int(mujoco.mjtJoint.mjJNT_SLIDE): "prismatic",
+            }
             kind = kinds.get(int(model.jnt_type[j]))
             if kind is None:
                 raise ValueError(f"{path}: joint {jname} is neither a hinge nor a slide")

@@ -121,8 +121,14 @@ def check_outputs(outputs: Outputs, effort_limits: dict[str, float] | None = Non
                         continue  # the gripper's travel is clamped by its controller
                     assert _LOWER[j] - 1e-6 <= q <= _UPPER[j] + 1e-6, f"{topic}: {j} = {q}"
         elif isinstance(msg, Twist):
-            v = (msg.linear.x, msg.linear.y, msg.linear.z, msg.angular.x, msg.angular.y,
-                 msg.angular.z)  # fmt: skip
+            v = (
+                msg.linear.x,
+                msg.linear.y,
+                msg.linear.z,
+                msg.angular.x,
+                msg.angular.y,
+                msg.angular.z,
+            )
             assert _finite(v) and max(abs(c) for c in v) <= 1.0, f"{topic}: {v}"
         elif isinstance(msg, PoseStamped):
             p, o = msg.pose.position, msg.pose.orientation
@@ -169,8 +175,9 @@ class Clock:
         return self.t
 
 
-def stays_served(served: Callable[[float], bool], feed: Callable[[float], None], clock: Clock,
-                 tries: int = 5) -> bool:  # fmt: skip
+def stays_served(
+    served: Callable[[float], bool], feed: Callable[[float], None], clock: Clock, tries: int = 5
+) -> bool:
     """A valid input is served within ``tries`` of them (a confirmed reset of time needs 3)."""
     for _ in range(tries):
         t = clock.next()

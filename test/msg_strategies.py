@@ -42,8 +42,21 @@ NAME_WORDS = (
     "x" * 5000, "\u00e9\u4e2d\U0001f600", "\x00",
 )  # fmt: skip
 
-SPECIAL_FLOATS = (0.0, -0.0, 1.0, -1.0, 1e-300, 1e300, -1e300, 5e-324, math.nan, math.inf,
-                  -math.inf, 1e9, 3.0e38)  # fmt: skip
+SPECIAL_FLOATS = (
+    0.0,
+    -0.0,
+    1.0,
+    -1.0,
+    1e-300,
+    1e300,
+    -1e300,
+    5e-324,
+    math.nan,
+    math.inf,
+    -math.inf,
+    1e9,
+    3.0e38,
+)
 
 INT_BOUNDS = {
     "int8": (-(2**7), 2**7 - 1), "uint8": (0, 2**8 - 1), "char": (0, 2**8 - 1),
@@ -151,8 +164,9 @@ def stamps() -> st.SearchStrategy:
     epoch, in the wall clock's era, or anything; nanosec may exceed a second."""
     from builtin_interfaces.msg import Time
 
-    offsets = st.sampled_from([0.0, 0.004, 0.005, -0.005, 0.3, -0.3, 0.6, -0.6, 4.9, 5.1, -10.0,
-                               -99.0, 60.0, 1e6])  # fmt: skip
+    offsets = st.sampled_from(
+        [0.0, 0.004, 0.005, -0.005, 0.3, -0.3, 0.6, -0.6, 4.9, 5.1, -10.0, -99.0, 60.0, 1e6]
+    )
     near = offsets.map(lambda o: VALID_T + o)
     era = st.sampled_from([0.0, 1.0, 1.7e9, 1.8e9, 2.0**31 - 1])
     seconds = st.one_of(near, era, st.floats(0.0, 2.0**31 - 1))
@@ -175,8 +189,9 @@ def _names_like(joints: tuple[str, ...]) -> st.SearchStrategy[list[str]]:
     unknown = full.flatmap(lambda p: text().map(lambda s: [*p, s]))
     strangers = ["x", "arm_joint_6", "wheel", "", *(f"joint_{k}" for k in range(18))]
     only_unknown = st.lists(st.sampled_from(strangers), min_size=1, max_size=18, unique=True)
-    return st.one_of(st.just(list(joints)), full, dropped, doubled, unknown, only_unknown,
-                     st.just([]))  # fmt: skip
+    return st.one_of(
+        st.just(list(joints)), full, dropped, doubled, unknown, only_unknown, st.just([])
+    )
 
 
 def _values_for(n: int, nominal: float = 0.0) -> st.SearchStrategy[list[float]]:
@@ -200,16 +215,24 @@ def joint_states() -> st.SearchStrategy:
         joint_names = draw(_names_like(names.ALL_JOINTS))
         n = len(joint_names)
         base = [pose.get(j, 0.0) for j in joint_names]
-        positions = draw(st.one_of(
-            st.just(base),
-            st.lists(st.floats(-0.05, 0.05), min_size=n, max_size=n).map(
-                lambda d: [b + e for b, e in zip(base, d, strict=True)]),
-            _values_for(n),
-        ))  # fmt: skip
+        positions = draw(
+            st.one_of(
+                st.just(base),
+                st.lists(st.floats(-0.05, 0.05), min_size=n, max_size=n).map(
+                    lambda d: [b + e for b, e in zip(base, d, strict=True)]
+                ),
+                _values_for(n),
+            )
+        )
         velocities = draw(st.one_of(st.just([]), st.just([0.0] * n), _values_for(n)))
         efforts = draw(st.one_of(st.just([]), _values_for(n)))
-        return JointState(header=draw(headers()), name=joint_names, position=positions,
-                          velocity=velocities, effort=efforts)  # fmt: skip
+        return JointState(
+            header=draw(headers()),
+            name=joint_names,
+            position=positions,
+            velocity=velocities,
+            effort=efforts,
+        )
 
     return build()
 
@@ -223,8 +246,15 @@ def joint_trajectories() -> st.SearchStrategy:
     from quadruped_grasp.standing import standing_joint_positions
 
     pose = standing_joint_positions()
-    groups = st.sampled_from([names.ARM_JOINTS, names.LEG_JOINTS, (names.GRIPPER_JOINT,),
-                              names.ARM_CONTROLLER_JOINTS, names.ALL_JOINTS])  # fmt: skip
+    groups = st.sampled_from(
+        [
+            names.ARM_JOINTS,
+            names.LEG_JOINTS,
+            (names.GRIPPER_JOINT,),
+            names.ARM_CONTROLLER_JOINTS,
+            names.ALL_JOINTS,
+        ]
+    )
     times = st.one_of(st.floats(0.0, 5.0), st.sampled_from([0.0, -1.0, 1e6, math.nan]))
 
     @st.composite
@@ -237,26 +267,55 @@ def joint_trajectories() -> st.SearchStrategy:
             t = draw(times)
             sec = int(t) if math.isfinite(t) and abs(t) < 2**31 else 0
             frac = t % 1.0 if math.isfinite(t) else 0.0
-            points.append(JointTrajectoryPoint(
-                positions=draw(st.one_of(st.just(base), _values_for(n, 0.0))),
-                velocities=draw(st.one_of(st.just([]), _values_for(n))),
-                time_from_start=Duration(sec=sec, nanosec=int(frac * 1e9) % 10**9),
-            ))  # fmt: skip
+            points.append(
+                JointTrajectoryPoint(
+                    positions=draw(st.one_of(st.just(base), _values_for(n, 0.0))),
+                    velocities=draw(st.one_of(st.just([]), _values_for(n))),
+                    time_from_start=Duration(sec=sec, nanosec=int(frac * 1e9) % 10**9),
+                )
+            )
         return JointTrajectory(header=draw(headers()), joint_names=joint_names, points=points)
 
     return build()
 
 
-ENCODINGS = ("rgb8", "bgr8", "rgba8", "bgra8", "mono8", "mono16", "16UC1", "32FC1", "16SC1",
-             "8UC3", "yuv422", "bayer_rggb8", "", "RGB8", "rgb16")  # fmt: skip
+ENCODINGS = (
+    "rgb8",
+    "bgr8",
+    "rgba8",
+    "bgra8",
+    "mono8",
+    "mono16",
+    "16UC1",
+    "32FC1",
+    "16SC1",
+    "8UC3",
+    "yuv422",
+    "bayer_rggb8",
+    "",
+    "RGB8",
+    "rgb16",
+)
 
 
 def images() -> st.SearchStrategy:
     """Images of any encoding, size and step; data of the size they claim, or not."""
     from sensor_msgs.msg import Image
 
-    bpp = {"rgb8": 3, "bgr8": 3, "8UC3": 3, "rgba8": 4, "bgra8": 4, "mono8": 1, "mono16": 2,
-           "16UC1": 2, "16SC1": 2, "32FC1": 4, "yuv422": 2, "bayer_rggb8": 1}  # fmt: skip
+    bpp = {
+        "rgb8": 3,
+        "bgr8": 3,
+        "8UC3": 3,
+        "rgba8": 4,
+        "bgra8": 4,
+        "mono8": 1,
+        "mono16": 2,
+        "16UC1": 2,
+        "16SC1": 2,
+        "32FC1": 4,
+        "yuv422": 2,
+        "bayer_rggb8": 1,
+    }
 
     @st.composite
     def build(draw):
@@ -264,15 +323,28 @@ def images() -> st.SearchStrategy:
         w = draw(st.sampled_from([0, 1, 2, 3, 17, 64, 640, 2**31 - 1, 2**32 - 1]))
         h = draw(st.sampled_from([0, 1, 2, 3, 13, 48, 480, 2**32 - 1]))
         row = w * bpp.get(encoding, 1)
-        step = draw(st.sampled_from([row, row + 1, max(row - 1, 0), 0, 2**32 - 1]) .filter(
-            lambda s: 0 <= s < 2**32))  # fmt: skip
+        step = draw(
+            st.sampled_from([row, row + 1, max(row - 1, 0), 0, 2**32 - 1]).filter(
+                lambda s: 0 <= s < 2**32
+            )
+        )
         want = step * h
-        size = draw(st.sampled_from([want, want - 1, want + 1, 0, 1]).filter(
-            lambda n: 0 <= n <= 640 * 480 * 4 + 1))  # fmt: skip
+        size = draw(
+            st.sampled_from([want, want - 1, want + 1, 0, 1]).filter(
+                lambda n: 0 <= n <= 640 * 480 * 4 + 1
+            )
+        )
         fill = draw(st.sampled_from([b"\x00", b"\xff", b"\x10\x27", b"\x80"]))
         data = (fill * (size // len(fill) + 1))[:size]
-        return Image(header=draw(headers()), height=h, width=w, encoding=encoding,
-                     is_bigendian=draw(integers(0, 255)), step=step, data=data)  # fmt: skip
+        return Image(
+            header=draw(headers()),
+            height=h,
+            width=w,
+            encoding=encoding,
+            is_bigendian=draw(integers(0, 255)),
+            step=step,
+            data=data,
+        )
 
     return build()
 
@@ -292,8 +364,10 @@ def camera_infos() -> st.SearchStrategy:
             header=draw(headers()),
             width=draw(st.sampled_from([640, 0, 1, 64, 2**32 - 1])),
             height=draw(st.sampled_from([480, 0, 1, 48, 2**32 - 1])),
-            distortion_model=draw(text()), d=draw(_values_for(5)), k=k,
-        )  # fmt: skip
+            distortion_model=draw(text()),
+            d=draw(_values_for(5)),
+            k=k,
+        )
 
     return build()
 
@@ -332,8 +406,9 @@ def point_stampeds() -> st.SearchStrategy:
 def twists() -> st.SearchStrategy:
     from geometry_msgs.msg import Twist, Vector3
 
-    small = st.builds(Vector3, x=st.floats(-0.1, 0.1), y=st.floats(-0.1, 0.1),
-                      z=st.floats(-0.1, 0.1))  # fmt: skip
+    small = st.builds(
+        Vector3, x=st.floats(-0.1, 0.1), y=st.floats(-0.1, 0.1), z=st.floats(-0.1, 0.1)
+    )
     wild = st.builds(Vector3, x=floats(), y=floats(), z=floats())
     return st.builds(Twist, linear=st.one_of(small, wild), angular=st.one_of(small, wild))
 

@@ -121,7 +121,7 @@ def test_the_bridge_drops_a_frame_delivered_too_late_after_its_capture(rclpy_con
         parameter_overrides=[
             Parameter("mode", value="realtime"),
             Parameter("camera_enabled", value=False),
-        ],  # fmt: skip
+        ],
     )
     try:
         published = []

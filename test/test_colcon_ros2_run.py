@@ -132,9 +132,10 @@ def test_install_has_the_ament_index_marker_config_and_models(install, installed
     assert (share / "package.xml").is_file()
     for folder in ("config", "models"):
         source = sorted(
-            p.relative_to(REPO) for p in (REPO / folder).rglob("*")
+            p.relative_to(REPO)
+            for p in (REPO / folder).rglob("*")
             if p.is_file() and "__pycache__" not in p.parts
-        )  # fmt: skip
+        )
         installed = sorted(p.relative_to(share) for p in (share / folder).rglob("*") if p.is_file())
         assert installed == source, f"share/{PACKAGE}/{folder} differs from {folder}/"
     # Run from the install, the code finds its data in share/, not in the source tree.

@@ -43,8 +43,17 @@ from quadruped_grasp.world_model import (
 )
 
 REPO = Path(__file__).resolve().parents[1]
-SOURCES = ("quadruped_grasp", "des_lgcnn_grasp", "jtp_planner", "sim_bridge", "grasp_eval",
-           "grasp_launch", "joint_control", "leg_joint_controller", "manipulator_joint_controller")  # fmt: skip
+SOURCES = (
+    "quadruped_grasp",
+    "des_lgcnn_grasp",
+    "jtp_planner",
+    "sim_bridge",
+    "grasp_eval",
+    "grasp_launch",
+    "joint_control",
+    "leg_joint_controller",
+    "manipulator_joint_controller",
+)
 
 
 def _project_sources():
@@ -254,8 +263,16 @@ def _node_configs():
     }
 
 
-@pytest.mark.parametrize("node", list(names.__dict__[n] for n in (
-    "JTP_NODE", "GDC_NODE", "SIM_BRIDGE_NODE", "LEG_CONTROLLER_NODE", "ARM_CONTROLLER_NODE")))  # fmt: skip
+CONFIGURED_NODES = (
+    names.JTP_NODE,
+    names.GDC_NODE,
+    names.SIM_BRIDGE_NODE,
+    names.LEG_CONTROLLER_NODE,
+    names.ARM_CONTROLLER_NODE,
+)
+
+
+@pytest.mark.parametrize("node", CONFIGURED_NODES)
 def test_config_files_only_override_declared_parameters(node):
     """Every key of config/<node>.yaml is one of the node's parameters, and none restates its
     default (the dataclass is the one source of defaults)."""

@@ -23,13 +23,22 @@ from quadruped_grasp.standing import standing_joint_positions
 
 @pytest.fixture(
     params=[
-        (0, True, None, "drive"), (1, True, None, "drive"), (0, False, None, "drive"),
+        (0, True, None, "drive"),
+        (1, True, None, "drive"),
+        (0, False, None, "drive"),
         (0, True, (0.05, 0.25), "drive"),
-        (0, True, None, "effort"), (0, True, (0.005, 0.05), "effort"),
+        (0, True, None, "effort"),
+        (0, True, (0.005, 0.05), "effort"),
     ],
-    ids=["lockstep", "one-period-late", "no-feedforward", "drive-delayed-50-250ms",
-         "effort-lockstep", "effort-delayed-5-50ms"],
-)  # fmt: skip
+    ids=[
+        "lockstep",
+        "one-period-late",
+        "no-feedforward",
+        "drive-delayed-50-250ms",
+        "effort-lockstep",
+        "effort-delayed-5-50ms",
+    ],
+)
 def loop(request) -> ClosedLoop:
     """The drive interface (the default) as the lockstep bridge runs it, a period late, with
     the feed-forward off, and in a real-time loop whose state-to-command delay jitters between

@@ -192,8 +192,11 @@ def test_stale_joint_states_abort_the_trajectory_and_hold(rclpy_context):
         # the last measured position is still the reference.
         for k in range(3):
             rig.states.publish(rig.state(3.0 + 0.005 * k))
-            rig.until(lambda k=k: node.counters.old_states
-                      + len(rig.commands[names.LEG_COMMANDS]) >= 3 + k)  # fmt: skip
+            rig.until(
+                lambda k=k: (
+                    node.counters.old_states + len(rig.commands[names.LEG_COMMANDS]) >= 3 + k
+                )
+            )
         assert rig.until(lambda: len(rig.commands[names.LEG_COMMANDS]) == 3)
         assert node.counters.old_states == 2
         assert not node.stale and node.controller.q_ref[i] == pytest.approx(0.7)
@@ -221,8 +224,9 @@ def test_arm_commands_gripper_and_one_estop_call_engages_both(rclpy_context):
         assert rig.until(lambda: arm.counters.rejected_gripper_commands == 1)
         assert rig.until(lambda: arm.controller.q_ref[g] == pytest.approx(0.15))
 
-        clients = [rig.node.create_client(SetBool, names.controller_estop(c))
-                   for c in names.CONTROLLERS]  # fmt: skip
+        clients = [
+            rig.node.create_client(SetBool, names.controller_estop(c)) for c in names.CONTROLLERS
+        ]
         assert rig.until(lambda: all(c.service_is_ready() for c in clients))
 
         def call_all(data: bool) -> None:
@@ -335,9 +339,11 @@ def test_controller_state_publishes_reference_feedback_and_error(rclpy_context):
     got = {p: [] for p in ("reference", "feedback", "error")}
     for part, store in got.items():
         rig.node.create_subscription(
-            JointState, f"{names.ARM_CONTROLLER_NODE}/{names.CONTROLLER_STATE}/{part}",
-            store.append, RELIABLE,
-        )  # fmt: skip
+            JointState,
+            f"{names.ARM_CONTROLLER_NODE}/{names.CONTROLLER_STATE}/{part}",
+            store.append,
+            RELIABLE,
+        )
     try:
         assert rig.until(rig.connected)
         assert rig.until(lambda: node._state_pubs["error"].get_subscription_count() > 0)
@@ -551,10 +557,12 @@ def test_the_drive_interface_sends_set_points_and_its_gains_latched(rclpy_contex
     for n in (node, probe):
         executor.add_node(n)
     commands, gains = [], []
-    probe.create_subscription(JointState, names.drive_command(names.LEG_CONTROLLER_NODE),
-                              commands.append, RELIABLE)  # fmt: skip
-    probe.create_subscription(JointState, names.drive_gains(names.LEG_CONTROLLER_NODE),
-                              gains.append, LATCHED)  # fmt: skip
+    probe.create_subscription(
+        JointState, names.drive_command(names.LEG_CONTROLLER_NODE), commands.append, RELIABLE
+    )
+    probe.create_subscription(
+        JointState, names.drive_gains(names.LEG_CONTROLLER_NODE), gains.append, LATCHED
+    )
     states = probe.create_publisher(JointState, names.JOINT_STATES, RELIABLE)
     try:
         assert spin_until(probe, executor, lambda: bool(gains), WAIT_S)  # latched: late is fine
@@ -565,8 +573,11 @@ def test_the_drive_interface_sends_set_points_and_its_gains_latched(rclpy_contex
         assert spin_until(probe, executor, lambda: states.get_subscription_count() > 0, WAIT_S)
         pose = standing_joint_positions()
         for k in range(3):
-            msg = JointState(name=list(names.ALL_JOINTS), position=[pose[j] for j in
-                             names.ALL_JOINTS], velocity=[0.0] * len(names.ALL_JOINTS))  # fmt: skip
+            msg = JointState(
+                name=list(names.ALL_JOINTS),
+                position=[pose[j] for j in names.ALL_JOINTS],
+                velocity=[0.0] * len(names.ALL_JOINTS),
+            )
             msg.header.stamp = Time(sec=1, nanosec=5_000_000 * k)
             states.publish(msg)
             assert spin_until(probe, executor, lambda k=k: len(commands) == k + 1, WAIT_S)

@@ -32,9 +32,12 @@ JOINTS = ("a", "b")
 
 def limits(velocity=(2.0, 4.0)) -> JointLimits:
     return JointLimits(
-        JOINTS, np.array([-1.0, -2.0]), np.array([1.0, 2.0]), np.array([10.0, 20.0]),
+        JOINTS,
+        np.array([-1.0, -2.0]),
+        np.array([1.0, 2.0]),
+        np.array([10.0, 20.0]),
         np.array(velocity),
-    )  # fmt: skip
+    )
 
 
 # --- pid ---------------------------------------------------------------------------------------

@@ -49,8 +49,10 @@ def _walk(gait, seconds, cmd):
     return worst, body
 
 
-@pytest.mark.parametrize("cmd", [(0.055, 0.0, 0.0), (-0.055, 0.0, 0.0), (0.0, 0.025, 0.0),
-                                 (0.0, 0.0, 0.05), (0.04, 0.0, 0.03)])  # fmt: skip
+@pytest.mark.parametrize(
+    "cmd",
+    [(0.055, 0.0, 0.0), (-0.055, 0.0, 0.0), (0.0, 0.025, 0.0), (0.0, 0.0, 0.05), (0.04, 0.0, 0.03)],
+)
 def test_the_crawl_is_statically_stable_all_along_and_goes_where_told(gait, cmd):
     worst, body = _walk(gait, 2 * gait.config.period, cmd)
     assert worst >= MARGIN_M, f"COM {worst * 100:.1f} cm from the support polygon's edge"

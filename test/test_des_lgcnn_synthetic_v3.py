@@ -46,8 +46,9 @@ def _fingerprint(out: Path) -> dict:
     got = {}
     for f in sorted(out.glob("*/*_grasps.txt")):
         p = str(f)[: -len("grasps.txt")]
-        g = np.array([[float(v) for v in line.split(";")] for line in
-                      f.read_text().strip().splitlines()])  # fmt: skip
+        g = np.array(
+            [[float(v) for v in line.split(";")] for line in f.read_text().strip().splitlines()]
+        )
         rgb = cv2.imread(p + "RGB.png", cv2.IMREAD_COLOR).reshape(-1, 3).mean(axis=0)
         depth = cv2.imread(p + "perfect_depth.tiff", cv2.IMREAD_UNCHANGED)
         stem = f.name[: -len("_grasps.txt")]

@@ -218,18 +218,36 @@ def test_results_table_from_json(tmp_path):
     )
     # a current eval file: intervals, the strict row and a paired test against DES-LGCNN
     for name, hits in (("des_lgcnn", [1] * 9 + [0]), ("depth_rule", [1] * 3 + [0] * 7)):
-        e = {"model": name, "modality": "rgbd" if name == "des_lgcnn" else "d", "split": "iw",
-             "n": 10, "accuracy": sum(hits) / 10, "accuracy_ci95": [0.1, 0.9],
-             "accuracy_strict": 0.1, "protocol": "ggcnn", "indices": list(range(10)),
-             "per_sample": hits}  # fmt: skip
+        e = {
+            "model": name,
+            "modality": "rgbd" if name == "des_lgcnn" else "d",
+            "split": "iw",
+            "n": 10,
+            "accuracy": sum(hits) / 10,
+            "accuracy_ci95": [0.1, 0.9],
+            "accuracy_strict": 0.1,
+            "protocol": "ggcnn",
+            "indices": list(range(10)),
+            "per_sample": hits,
+        }
         (tmp_path / f"eval_{name}_ggcnn_iw.json").write_text(json.dumps(e))
     text = markdown(collect(tmp_path, None))
     assert "| non-learned depth rule D | ggcnn |" in text and "[10.0, 90.0]; strict 10.0" in text
     assert "| ggcnn | IW | DES-LGCNN RGBD vs non-learned depth rule D | 10 | 0.0312 |" in text
     # a second DES-LGCNN RGB-D, labelled (trained on another set): its own row, the reference
-    e = {"model": "des_lgcnn", "modality": "rgbd", "split": "iw", "n": 10, "accuracy": 0.3,
-         "accuracy_ci95": [0.1, 0.6], "accuracy_strict": 0.1, "protocol": "ggcnn",
-         "indices": list(range(10)), "per_sample": [1] * 3 + [0] * 7, "label": "v3"}  # fmt: skip
+    e = {
+        "model": "des_lgcnn",
+        "modality": "rgbd",
+        "split": "iw",
+        "n": 10,
+        "accuracy": 0.3,
+        "accuracy_ci95": [0.1, 0.6],
+        "accuracy_strict": 0.1,
+        "protocol": "ggcnn",
+        "indices": list(range(10)),
+        "per_sample": [1] * 3 + [0] * 7,
+        "label": "v3",
+    }
     (tmp_path / "eval_des_lgcnn_v3_ggcnn_iw.json").write_text(json.dumps(e))
     rows = collect(tmp_path, None)
     text = markdown(rows, reference_label="v3")

@@ -50,9 +50,18 @@ def test_episode_command_is_grasp_scenario_run_with_the_claimed_domain(tmp_path)
 
 
 def _args(**kw) -> argparse.Namespace:
-    base = dict(mode="lockstep", timeout=45.0, domain=None, gdc_restart=None, drop_frames=0.0,
-                hide_target=None, param=[], ray="local", ray_cpus=0.5,
-                distractors=0)  # fmt: skip
+    base = dict(
+        mode="lockstep",
+        timeout=45.0,
+        domain=None,
+        gdc_restart=None,
+        drop_frames=0.0,
+        hide_target=None,
+        param=[],
+        ray="local",
+        ray_cpus=0.5,
+        distractors=0,
+    )
     return argparse.Namespace(**{**base, **kw})
 
 

@@ -81,8 +81,14 @@ def test_the_result_is_scored_from_what_the_recorder_holds(rclpy_context):
         rec.target_arm = [np.zeros(3)] * n
         rec.target_world = [np.zeros(3)] * n
         rec.target_z = [0.06, 0.06, 0.20, 0.25]
-        rec.phases = [(0.0, Phase.IDLE), (0.1, Phase.APPROACH), (0.5, Phase.BLIND_APPROACH),
-                      (0.6, Phase.CLOSING), (0.7, Phase.APPROACH), (0.8, Phase.CLOSING)]  # fmt: skip
+        rec.phases = [
+            (0.0, Phase.IDLE),
+            (0.1, Phase.APPROACH),
+            (0.5, Phase.BLIND_APPROACH),
+            (0.6, Phase.CLOSING),
+            (0.7, Phase.APPROACH),
+            (0.8, Phase.CLOSING),
+        ]
         rec.first_detection = 0.2
         rec.arm_trajectories = 4
         rec.grasp_poses = 7
@@ -90,9 +96,16 @@ def test_the_result_is_scored_from_what_the_recorder_holds(rclpy_context):
         rec.now = 0.98
         rec.first_state_wall, rec.first_state_sim = 100.0, 0.0
         r = score_episode(
-            rec, "dts", 3, "lifted", lift_from=0.06, wall_time_s=12.0, end_wall=102.0,
-            respawns={"gdc": 1}, faults=["gdc killed at 0.50 s"],
-        )  # fmt: skip
+            rec,
+            "dts",
+            3,
+            "lifted",
+            lift_from=0.06,
+            wall_time_s=12.0,
+            end_wall=102.0,
+            respawns={"gdc": 1},
+            faults=["gdc killed at 0.50 s"],
+        )
     finally:
         rec.destroy_node()
     assert r.success and r.attempts == 2 and r.replans == 3 and r.grasp_poses == 7

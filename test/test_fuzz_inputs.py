@@ -140,9 +140,10 @@ class BridgeAdapter(Adapter):
         from sensor_msgs.msg import JointState
 
         cb = next(
-            s.callback for s in node.subscriptions
+            s.callback
+            for s in node.subscriptions
             if s.topic_name.endswith("/" + names.LEG_COMMANDS)
-        )  # fmt: skip
+        )
         msg = JointState(name=list(names.LEG_JOINTS), effort=[0.0] * len(names.LEG_JOINTS))
         msg.header.stamp = self._stamp
         cb(msg)
@@ -160,14 +161,17 @@ ADAPTERS = {
     a.name: a
     for a in (
         BridgeAdapter(),
-        ControllerAdapter(names.LEG_CONTROLLER_NODE,
-                          "leg_joint_controller.leg_controller_node.LegControllerNode"),
-        ControllerAdapter(names.ARM_CONTROLLER_NODE,
-                          "manipulator_joint_controller.arm_controller_node.ArmControllerNode"),
+        ControllerAdapter(
+            names.LEG_CONTROLLER_NODE, "leg_joint_controller.leg_controller_node.LegControllerNode"
+        ),
+        ControllerAdapter(
+            names.ARM_CONTROLLER_NODE,
+            "manipulator_joint_controller.arm_controller_node.ArmControllerNode",
+        ),
         GdcAdapter(),
         JtpAdapter(),
     )
-}  # fmt: skip
+}
 
 
 @pytest.fixture

@@ -67,9 +67,12 @@ def sim_frame():
 def frame(rgb, depth, k: PinholeIntrinsics, t: float, info_size=None) -> CameraFrame:
     h, w = depth.shape
     return CameraFrame(
-        t, (rgb.shape[1], rgb.shape[0]), (w, h), info_size or (k.width, k.height),
+        t,
+        (rgb.shape[1], rgb.shape[0]),
+        (w, h),
+        info_size or (k.width, k.height),
         lambda: (rgb, depth, k),
-    )  # fmt: skip
+    )
 
 
 def sim_camera_frame(sim_frame, t: float) -> CameraFrame:
@@ -164,7 +167,10 @@ def test_bad_frames_are_rejected_with_their_reason(nets):
     assert c.process(no_depth).reason == "no_depth"
     assert c.process(blank(1.0)).reason == "no_target"
     assert {k: c.counters[k] for k in ("no_joint_state", "size_mismatch", "bad_image")} == {
-        "no_joint_state": 1, "size_mismatch": 1, "bad_image": 1}  # fmt: skip
+        "no_joint_state": 1,
+        "size_mismatch": 1,
+        "bad_image": 1,
+    }
     assert c.counters["frames"] == 5 and c.counters["grasps"] == 0
 
 

@@ -212,8 +212,12 @@ def test_a_far_bag_gives_a_target_point_and_the_zoomed_centre_finds_it(pipeline)
     from sim_bridge.simulation import WorldLayout
 
     kin = ArmKinematics(pipeline.robot)
-    no_zoom = GdcPipeline(pipeline.detector, pipeline.predictor, pipeline.robot,
-                          dataclasses.replace(pipeline.config, far_zoom=1.0))  # fmt: skip
+    no_zoom = GdcPipeline(
+        pipeline.detector,
+        pipeline.predictor,
+        pipeline.robot,
+        dataclasses.replace(pipeline.config, far_zoom=1.0),
+    )
     sim = Simulation(SimConfig(), seed=3)
     found_far_only_zoomed = 0
     try:
@@ -226,9 +230,11 @@ def test_a_far_bag_gives_a_target_point_and_the_zoomed_centre_finds_it(pipeline)
             f = sim.render_camera()
             js = dict(zip(sim.joint_state().names, sim.joint_state().position, strict=True))
             base, target = (pose_se3(*p) for p in (sim.base_pose(), sim.target_pose()))
-            top = (base * pipeline.robot.relative_pose(
-                pipeline.robot.q_from_joints(js), names.BASE_FRAME, names.ARM_BASE_FRAME
-            )).actInv(target.translation + np.array([0.0, 0.0, 0.06]))  # fmt: skip
+            q = pipeline.robot.q_from_joints(js)
+            arm_base = base * pipeline.robot.relative_pose(
+                q, names.BASE_FRAME, names.ARM_BASE_FRAME
+            )
+            top = arm_base.actInv(target.translation + np.array([0.0, 0.0, 0.06]))
             seen = pipeline.find(f.rgb, f.depth_m, f.intrinsics, js)
             point = seen.target_point
             assert point is not None and np.linalg.norm(point - top) < 0.12, (d, point, top)

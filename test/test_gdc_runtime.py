@@ -21,20 +21,44 @@ REPO = Path(__file__).resolve().parents[1]
 
 NETS = ("des_lgcnn_rgbd", "des_lgcnn_d", "des_lgcnn_rgb", "ggcnn2_rgbd", "grconvnet_rgbd")
 # retrained on the hard set (README "Grasp networks"); GDC still loads the ones above
-V3_NETS = ("des_lgcnn_rgbd", "des_lgcnn_rgbd_sgd", "des_lgcnn_d", "des_lgcnn_rgb", "ggcnn2_rgbd",
-           "grconvnet_rgbd")  # fmt: skip
+V3_NETS = (
+    "des_lgcnn_rgbd",
+    "des_lgcnn_rgbd_sgd",
+    "des_lgcnn_d",
+    "des_lgcnn_rgb",
+    "ggcnn2_rgbd",
+    "grconvnet_rgbd",
+)
 
 
 # What gdc must run without: the learning side of des_lgcnn_grasp, torch and the onnx package
 # (the shipped exports run on ONNX Runtime alone).
-LEARNING = ("datasets", "train", "evaluate", "bench", "export", "cli", "report", "networks",
-            "yolo.data", "yolo.train", "yolo.evaluate", "yolo.export", "yolo.cli", "yolo.loss",
-            "yolo.model")  # fmt: skip
+LEARNING = (
+    "datasets",
+    "train",
+    "evaluate",
+    "bench",
+    "export",
+    "cli",
+    "report",
+    "networks",
+    "yolo.data",
+    "yolo.train",
+    "yolo.evaluate",
+    "yolo.export",
+    "yolo.cli",
+    "yolo.loss",
+    "yolo.model",
+)
 BLOCKED = (*(f"des_lgcnn_grasp.{m}" for m in LEARNING), "torch", "torchvision", "onnx")
 # The checkpoint fallbacks (a .pt instead of an export) need torch and the network
 # definitions: imported only inside the function that loads a checkpoint.
-CHECKPOINT_ONLY = {"des_lgcnn_grasp.networks", "des_lgcnn_grasp.export",
-                   "des_lgcnn_grasp.yolo.model", "torch"}  # fmt: skip
+CHECKPOINT_ONLY = {
+    "des_lgcnn_grasp.networks",
+    "des_lgcnn_grasp.export",
+    "des_lgcnn_grasp.yolo.model",
+    "torch",
+}
 RUNTIME = REPO / "des_lgcnn_grasp" / "runtime"
 
 
@@ -127,8 +151,9 @@ def test_each_shipped_export_is_its_checkpoint(net):
     s = runtime.input_size
     rgb = np.zeros((s, s, 3), np.uint8)
     depth = np.full((s, s), 0.8, np.float32)
-    maps = runtime.raw_maps(rgb if "rgb" in runtime.modality else None,
-                            depth if "d" in runtime.modality else None)  # fmt: skip
+    maps = runtime.raw_maps(
+        rgb if "rgb" in runtime.modality else None, depth if "d" in runtime.modality else None
+    )
     assert len(maps) == 4 and all(m.shape == (s, s) for m in maps)
 
 

@@ -45,11 +45,14 @@ def graph(tmp_path_factory):
     logs = tmp_path_factory.mktemp("graph_logs")
     proc = launch_graph(
         "lockstep",
-        ["sim_bridge:scenario:=idle", "sim_bridge:camera_width:=160",
-         "sim_bridge:camera_height:=120"],
+        [
+            "sim_bridge:scenario:=idle",
+            "sim_bridge:camera_width:=160",
+            "sim_bridge:camera_height:=120",
+        ],
         log_dir=logs,
         env=env,
-    )  # fmt: skip
+    )
     context = Context()
     rclpy.init(context=context, domain_id=domain)
     probe = GraphProbe(context=context)

@@ -290,9 +290,11 @@ def test_no_scan_while_no_grasp_is_requested(rclpy_context):
 
     jtp = JtpNode(
         context=rclpy_context,
-        parameter_overrides=[Parameter("auto_start", value=False),
-                             Parameter("scan_after", value=0.5)],
-    )  # fmt: skip
+        parameter_overrides=[
+            Parameter("auto_start", value=False),
+            Parameter("scan_after", value=0.5),
+        ],
+    )
     probe = Node("probe", context=rclpy_context)
     executor = SingleThreadedExecutor(context=rclpy_context)
     for n in (jtp, probe):

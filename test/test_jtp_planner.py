@@ -134,9 +134,14 @@ def test_an_empty_jaw_retreats_and_grasps_again(kin):
     grasp = GraspPose.top_down(0.7, -0.1, -0.4, roll=-0.4)
     log = run(planner, grasp, seconds=60.0, jaw=[0.0, 0.15])
     assert log["phases"][-7:] == [
-        Phase.CLOSING, Phase.RETREAT, Phase.APPROACH, Phase.BLIND_APPROACH,
-        Phase.CLOSING, Phase.LIFTING, Phase.DONE,
-    ]  # fmt: skip
+        Phase.CLOSING,
+        Phase.RETREAT,
+        Phase.APPROACH,
+        Phase.BLIND_APPROACH,
+        Phase.CLOSING,
+        Phase.LIFTING,
+        Phase.DONE,
+    ]
     assert planner.attempt == 2
     closed, open_ = planner.config.grasp.gripper_closed, planner.config.grasp.gripper_open
     assert log["gripper"] == [open_, closed, open_, open_, closed]  # reopened for the retreat
@@ -327,8 +332,10 @@ def test_poses_after_the_approach_are_ignored_before_validation(kin, phase):
     planner = JointTrajectoryPlanner(PlannerConfig(), kinematics=kin)
     planner.on_joint_state(*standing_state(), 0.0)
     planner.phase = phase
-    for args in (([0.7, 0.0, -0.3], [0, 0, 0, 1], 0.1, "camera_link"),
-                 ([float("nan"), 0.0, -0.3], [0, 0, 0, 1], 0.1)):  # fmt: skip
+    for args in (
+        ([0.7, 0.0, -0.3], [0, 0, 0, 1], 0.1, "camera_link"),
+        ([float("nan"), 0.0, -0.3], [0, 0, 0, 1], 0.1),
+    ):
         out = planner.on_grasp_pose(*args)
         assert out.phase is phase and out.event is PlannerEvent.POSE_IGNORED and _no_motion(out)
     assert planner.stats.rejected_poses == 0
@@ -636,8 +643,9 @@ def test_the_old_d_min_band_gdc_stopped_and_jtp_holding_no_longer_deadlocks():
     from quadruped_grasp.robot_model import RobotModel
 
     def run(outlier_distance: float):
-        planner = JointTrajectoryPlanner(PlannerConfig.flat(pose_timeout=1.0, max_pose_jump=0.03,
-                                                            max_target_speed=0.0))  # fmt: skip
+        planner = JointTrajectoryPlanner(
+            PlannerConfig.flat(pose_timeout=1.0, max_pose_jump=0.03, max_target_speed=0.0)
+        )
         jn, jp = standing_state()
         planner.on_joint_state(jn, jp, 0.0)
         tool = planner.kin.tool_point(planner.theta_real)

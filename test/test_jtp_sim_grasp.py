@@ -77,15 +77,23 @@ def test_jtp_grasps_the_bag_in_simulation(tmp_path):
                 g = oracle.grasp(
                     pose_se3(
                         (base.position.x, base.position.y, base.position.z),
-                        (base.orientation.x, base.orientation.y, base.orientation.z,
-                         base.orientation.w),
+                        (
+                            base.orientation.x,
+                            base.orientation.y,
+                            base.orientation.z,
+                            base.orientation.w,
+                        ),
                     ),
                     pose_se3(
                         (tgt.position.x, tgt.position.y, tgt.position.z),
-                        (tgt.orientation.x, tgt.orientation.y, tgt.orientation.z,
-                         tgt.orientation.w),
+                        (
+                            tgt.orientation.x,
+                            tgt.orientation.y,
+                            tgt.orientation.z,
+                            tgt.orientation.w,
+                        ),
                     ),
-                )  # fmt: skip
+                )
                 msg = PoseStamped()
                 msg.header.frame_id = names.ARM_BASE_FRAME
                 msg.header.stamp = st["js"].header.stamp

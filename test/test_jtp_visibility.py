@@ -168,8 +168,14 @@ def test_multistart_rescues_a_waypoint_where_one_slsqp_run_fails(kin, monkeypatc
         def first_fails(prob, theta_ref, start, before):
             starts.append(np.array(start))
             if len(starts) == 1:
-                return WaypointResult(theta_ref.copy(), OptStatus.FALLBACK, before, before, 60,
-                                      "Iteration limit reached")  # fmt: skip
+                return WaypointResult(
+                    theta_ref.copy(),
+                    OptStatus.FALLBACK,
+                    before,
+                    before,
+                    60,
+                    "Iteration limit reached",
+                )
             return run(prob, theta_ref, start, before)
 
         monkeypatch.setattr(opt, "_run", first_fails)

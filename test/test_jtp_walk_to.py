@@ -135,10 +135,12 @@ def test_a_near_target_is_grasped_without_walking_and_a_far_pose_walks():
 def test_bad_target_points_are_rejected_and_counted():
     p = _planner()
     _state(p, 1.0)
-    for point, frame in [((math.nan, 0.0, 0.0), names.ARM_BASE_FRAME),
-                         ((2.0, 0.0, -0.6), "camera_link"),
-                         ((0.5, 0.0, -2.9), names.ARM_BASE_FRAME),  # 2.9 m below: byte-swapped
-                         ((30.0, 0.0, -0.6), names.ARM_BASE_FRAME)]:  # fmt: skip
+    for point, frame in [
+        ((math.nan, 0.0, 0.0), names.ARM_BASE_FRAME),
+        ((2.0, 0.0, -0.6), "camera_link"),
+        ((0.5, 0.0, -2.9), names.ARM_BASE_FRAME),  # 2.9 m below: byte-swapped
+        ((30.0, 0.0, -0.6), names.ARM_BASE_FRAME),
+    ]:
         out = p.on_target_point(point, 1.0, frame)
         assert out.event is PlannerEvent.POSE_REJECTED
     assert p.stats.rejected_target_points == 4 and p.phase is Phase.IDLE

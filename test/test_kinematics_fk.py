@@ -165,9 +165,10 @@ def test_camera_looks_along_ee_x_toed_in_from_15_cm_off_the_axis(robot):
     np.testing.assert_allclose(ee_t_optical.rotation @ [0, 0, 1], axis, atol=1e-5)
     crossing = 0.15 / np.tan(a)  # where the line of sight meets the tool axis
     np.testing.assert_allclose(
-        ee_t_camera.translation + crossing / np.cos(a) * np.asarray(axis), [crossing, 0, 0],
+        ee_t_camera.translation + crossing / np.cos(a) * np.asarray(axis),
+        [crossing, 0, 0],
         atol=1e-4,
-    )  # fmt: skip
+    )
 
 
 def test_optical_frame_rotation_conventions():

@@ -123,9 +123,13 @@ def test_a_respawning_child_comes_back_with_backoff_and_its_status_says_so():
     each child's exits, respawns and last code; the steady child is never touched."""
     children = [
         ChildSpec("steady", py(POLITE)),
-        ChildSpec("flaky", py("import sys, time\ntime.sleep(0.3)\nsys.exit(5)"),
-                  respawn=True, respawn_delay_s=0.2),
-    ]  # fmt: skip
+        ChildSpec(
+            "flaky",
+            py("import sys, time\ntime.sleep(0.3)\nsys.exit(5)"),
+            respawn=True,
+            respawn_delay_s=0.2,
+        ),
+    ]
     out, err = io.StringIO(), io.StringIO()
     launcher = Launcher(children, stdout=out, stderr=err)
     seen = []
@@ -366,8 +370,10 @@ def test_cli_starts_selected_nodes_with_config_and_overrides(fake_install, tmp_p
     assert sim == ["--ros-args", "--params-file", str(config_dir / "sim_bridge.yaml")]
     gdc = argv_of("gdc", proc.stdout)
     assert gdc == [
-        "--ros-args", "--params-file", str(config_dir / "gdc.yaml"),
-        "-p", "use_sim_time:=true", "-p", "device:=cpu",
+        "--ros-args",
+        "--params-file", str(config_dir / "gdc.yaml"),
+        "-p", "use_sim_time:=true",
+        "-p", "device:=cpu",
     ]  # fmt: skip
     assert "[jtp]" not in proc.stdout
     # Start order is the registry's (the simulator first), not the command line's.
@@ -401,11 +407,8 @@ def test_cli_a_node_that_exits_respawns_and_only_the_simulator_ends_the_graph(fa
     _, config_dir, env = fake_install
     env["FAKE_EXIT_jtp_node"] = "1.0:3"
     env["FAKE_EXIT_sim_bridge_node"] = "5.0:4"
-    proc = grasp_launch(
-        ["--nodes", "sim_bridge,jtp,gdc", "--config-dir", str(config_dir),
-         "--respawn-delay", "0.5", "--no-monitor"],
-        env,
-    )  # fmt: skip
+    graph = ["--nodes", "sim_bridge,jtp,gdc", "--config-dir", str(config_dir)]
+    proc = grasp_launch([*graph, "--respawn-delay", "0.5", "--no-monitor"], env)
     assert proc.returncode == 4, proc.stderr
     assert "jtp exited on its own with code 3 after" in proc.stderr
     assert "respawning in 0.5 s" in proc.stderr
@@ -633,11 +636,14 @@ def test_a_launcher_started_with_sigint_blocked_still_stops_its_nodes(child_env)
     node unblock the stop signals."""
     env = dict(child_env, PYTHONUNBUFFERED="1")
     proc = subprocess.Popen(
-        [sys.executable, "-m", "grasp_launch.launch", "--nodes", "arm_controller",
-         "--no-sim-time"],
-        stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env, cwd=REPO,
+        [sys.executable, "-m", "grasp_launch.launch", "--nodes", "arm_controller", "--no-sim-time"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+        env=env,
+        cwd=REPO,
         preexec_fn=lambda: signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT}),
-    )  # fmt: skip
+    )
     try:
         reader = LineReader(proc.stdout)
         line = reader.wait_for(lambda s: "started arm_controller (pid" in s)

@@ -51,15 +51,28 @@ def fake_launch(monkeypatch):
     launch_ros = types.ModuleType("launch_ros")
     actions = types.ModuleType("launch_ros.actions")
     actions.Node = Node
-    for name, mod in {"launch": launch, "launch.substitutions": subs, "launch_ros": launch_ros,
-                      "launch_ros.actions": actions, "launch.actions": launch_actions}.items():  # fmt: skip
+    for name, mod in {
+        "launch": launch,
+        "launch.substitutions": subs,
+        "launch_ros": launch_ros,
+        "launch_ros.actions": actions,
+        "launch.actions": launch_actions,
+    }.items():
         monkeypatch.setitem(sys.modules, name, mod)
     return made
 
 
 def _context(**kw) -> dict:
-    return {"namespace": "", "use_sim_time": "false", "sim": "true", "mode": "realtime",
-            "nodes": "", "config_dir": "/cfg", "respawn_delay": "1.0", **kw}  # fmt: skip
+    return {
+        "namespace": "",
+        "use_sim_time": "false",
+        "sim": "true",
+        "mode": "realtime",
+        "nodes": "",
+        "config_dir": "/cfg",
+        "respawn_delay": "1.0",
+        **kw,
+    }
 
 
 def test_every_registry_node_with_its_config(fake_launch):

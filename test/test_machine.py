@@ -31,8 +31,10 @@ def test_results_files_carry_the_machine(tmp_path, capsys):
     out = write_results({"figure": 1.5}, tmp_path / "r.json")
     written = json.loads((tmp_path / "r.json").read_text())
     assert written == out and written["figure"] == 1.5 and "calibration" in written["machine"]
-    assert json.loads(capsys.readouterr().out)["machine"]["cpu_model"] == written["machine"][
-        "cpu_model"]  # fmt: skip
+    assert (
+        json.loads(capsys.readouterr().out)["machine"]["cpu_model"]
+        == written["machine"]["cpu_model"]
+    )
     kept = write_results({"machine": {"cpu_model": "elsewhere"}}, None, show=None)
     assert kept["machine"] == {"cpu_model": "elsewhere"}  # a result from another machine
 
@@ -48,11 +50,13 @@ def test_the_summary_line_says_where_the_results_went(tmp_path, capsys):
 
 def test_a_benchmark_cli_writes_its_machine(tmp_path):
     path = tmp_path / "timing.json"
+    timing = ["timing", "--plans", "2", "--waypoints", "3", "--json", str(path)]
     proc = subprocess.run(
-        [sys.executable, "-m", "grasp_eval.jtp_bench", "timing", "--plans", "2", "--waypoints", "3",
-         "--json", str(path)],
-        capture_output=True, text=True, timeout=300,
-    )  # fmt: skip
+        [sys.executable, "-m", "grasp_eval.jtp_bench", *timing],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert proc.returncode == 0, proc.stderr[-2000:]
     data = json.loads(path.read_text())
     assert data["machine"]["usable_cores"] >= 1 and data["machine"]["calibration"]["seconds"] > 0

@@ -14,8 +14,13 @@ from sim_bridge.markers import SceneMarkers, marker_array, surface_points
 from sim_bridge.simulation import SimConfig, Simulation
 
 # an arm pose whose wrist camera looks back at the robot (half the image is its own links)
-LOOKING_BACK = {"arm_joint_1": -1.5, "arm_joint_2": 1.71, "arm_joint_3": -2.02,
-                "arm_joint_4": -1.65, "arm_joint_5": -1.31}  # fmt: skip
+LOOKING_BACK = {
+    "arm_joint_1": -1.5,
+    "arm_joint_2": 1.71,
+    "arm_joint_3": -2.02,
+    "arm_joint_4": -1.65,
+    "arm_joint_5": -1.31,
+}
 
 
 @pytest.fixture(scope="module")
@@ -140,5 +145,10 @@ def test_the_shipped_rviz_config_shows_the_graph_topics():
     topics |= {
         d["Description Topic"]["Value"] for d in manager["Displays"] if "Description Topic" in d
     }
-    assert {names.SIM_MARKERS, names.JTP_MARKERS, names.JTP_PLANNED_PATH, names.COLOR_IMAGE,
-            names.ROBOT_DESCRIPTION} <= topics  # fmt: skip
+    assert {
+        names.SIM_MARKERS,
+        names.JTP_MARKERS,
+        names.JTP_PLANNED_PATH,
+        names.COLOR_IMAGE,
+        names.ROBOT_DESCRIPTION,
+    } <= topics

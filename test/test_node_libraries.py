@@ -119,8 +119,9 @@ class FakeClock:
 
 def test_lockstep_waits_for_every_controller_of_the_last_state():
     clock = FakeClock()
-    b = LockstepBarrier(("leg", "arm"), perception=False, perception_timeout=3.0,
-                        resend_after=2.0, clock=clock)  # fmt: skip
+    b = LockstepBarrier(
+        ("leg", "arm"), perception=False, perception_timeout=3.0, resend_after=2.0, clock=clock
+    )
     b.state_published()
     assert b.ready() == (False, None) and b.missing == ["arm", "leg"]
     b.answered("leg")
@@ -136,8 +137,9 @@ def test_lockstep_waits_for_every_controller_of_the_last_state():
 
 def test_lockstep_with_perception_waits_for_the_frame_then_gives_up_and_resumes():
     clock = FakeClock()
-    b = LockstepBarrier(("leg",), perception=True, perception_timeout=3.0, resend_after=2.0,
-                        clock=clock)  # fmt: skip
+    b = LockstepBarrier(
+        ("leg",), perception=True, perception_timeout=3.0, resend_after=2.0, clock=clock
+    )
     b.state_published()
     b.answered("leg")
     b.frame_published(0.4)
@@ -172,7 +174,9 @@ def test_a_shared_parameter_given_to_one_node_goes_to_both():
     with pytest.raises(ValueError, match="shared by gdc and jtp"):
         with_shared_parameters(both)
     assert with_shared_parameters(["gdc:d_min:=0.3", "jtp:d_min:=0.3", "gdc:threads:=2"]) == [
-        "gdc:threads:=2", "*:d_min:=0.3"]  # fmt: skip
+        "gdc:threads:=2",
+        "*:d_min:=0.3",
+    ]
 
 
 # --- Timeline ---------------------------------------------------------------------------------
@@ -203,11 +207,18 @@ def test_timeline_drops_another_clocks_stamp_and_follows_a_jump_seen_consistentl
     assert tl.observe(1.8e9) is Stamp.AHEAD and tl.newest == 10.0
     assert tl.observe(10.005) is Stamp.ON_TIME and tl.resets == 0
     assert [tl.observe(t) for t in (1.8e9, 10.01, 1.8e9 + 1, 10.015)] == [
-        Stamp.AHEAD, Stamp.ON_TIME, Stamp.AHEAD, Stamp.ON_TIME]  # fmt: skip
+        Stamp.AHEAD,
+        Stamp.ON_TIME,
+        Stamp.AHEAD,
+        Stamp.ON_TIME,
+    ]
     assert tl.observe(10.5) is Stamp.ON_TIME  # within jump: on time
     assert [tl.observe(t) for t in (10.1, 10.2)] == [Stamp.ON_TIME] * 2  # still within jump
-    assert [tl.observe(t) for t in (30.0, 30.005, 30.01)] == [Stamp.AHEAD, Stamp.AHEAD,
-                                                             Stamp.ON_TIME]  # fmt: skip
+    assert [tl.observe(t) for t in (30.0, 30.005, 30.01)] == [
+        Stamp.AHEAD,
+        Stamp.AHEAD,
+        Stamp.ON_TIME,
+    ]
     assert tl.newest == pytest.approx(30.01) and tl.leaps == 1 and tl.resets == 0
     # ahead, but not one clock running on (out of order, or far apart): counted again
     assert [tl.observe(t) for t in (90.0, 80.0, 95.0, 70.0)] == [Stamp.AHEAD] * 4
@@ -218,9 +229,13 @@ def test_timeline_drops_another_clocks_stamp_and_follows_a_jump_seen_consistentl
 def test_the_barrier_waits_for_acks_and_for_the_planner_to_handle_a_frames_pose():
     now = [0.0]
     b = LockstepBarrier(
-        ["leg_controller"], perception=True, perception_timeout=3.0, resend_after=2.0,
-        clock=lambda: now[0], acks=["jtp"],
-    )  # fmt: skip
+        ["leg_controller"],
+        perception=True,
+        perception_timeout=3.0,
+        resend_after=2.0,
+        clock=lambda: now[0],
+        acks=["jtp"],
+    )
     b.state_published()
     b.answered("leg_controller")
     assert b.ready() == (False, None) and b.missing == ["jtp"]  # jtp has not acked the state

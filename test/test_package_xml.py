@@ -8,14 +8,31 @@ import xml.etree.ElementTree as ET
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
-SOURCES = [p for d in ("quadruped_grasp", "sim_bridge", "des_lgcnn_grasp", "jtp_planner",
-                       "joint_control", "leg_joint_controller", "manipulator_joint_controller",
-                       "grasp_launch", "grasp_eval") for p in (REPO / d).rglob("*.py")]  # fmt: skip
+PACKAGES = (
+    "quadruped_grasp",
+    "sim_bridge",
+    "des_lgcnn_grasp",
+    "jtp_planner",
+    "joint_control",
+    "leg_joint_controller",
+    "manipulator_joint_controller",
+    "grasp_launch",
+    "grasp_eval",
+)
+SOURCES = [p for d in PACKAGES for p in (REPO / d).rglob("*.py")]
 # import name -> rosdep key, for the Python libraries the nodes and tools need
-PYTHON_KEYS = {"numpy": "python3-numpy", "scipy": "python3-scipy", "yaml": "python3-yaml",
-               "cv2": "python3-opencv", "pinocchio": "pinocchio", "torch": "python3-torch",
-               "mujoco": "python3-mujoco-pip", "onnxruntime": "python3-onnxruntime-pip",
-               "matplotlib": "python3-matplotlib", "tqdm": "python3-tqdm"}  # fmt: skip
+PYTHON_KEYS = {
+    "numpy": "python3-numpy",
+    "scipy": "python3-scipy",
+    "yaml": "python3-yaml",
+    "cv2": "python3-opencv",
+    "pinocchio": "pinocchio",
+    "torch": "python3-torch",
+    "mujoco": "python3-mujoco-pip",
+    "onnxruntime": "python3-onnxruntime-pip",
+    "matplotlib": "python3-matplotlib",
+    "tqdm": "python3-tqdm",
+}
 
 
 def _imported_tops() -> set[str]:

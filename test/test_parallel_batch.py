@@ -18,8 +18,16 @@ from grasp_eval.episode_result import EpisodeResult, failed_result
 
 
 def _args(**kw) -> argparse.Namespace:
-    base = dict(mode="lockstep", timeout=45.0, domain=None, gdc_restart=None, drop_frames=0.0,
-                hide_target=None, param=[], distractors=0)  # fmt: skip
+    base = dict(
+        mode="lockstep",
+        timeout=45.0,
+        domain=None,
+        gdc_restart=None,
+        drop_frames=0.0,
+        hide_target=None,
+        param=[],
+        distractors=0,
+    )
     return argparse.Namespace(**{**base, **kw})
 
 
@@ -72,8 +80,9 @@ def test_two_workers_give_the_serial_batch(tmp_path):
 
     def batch(*how: str) -> dict:
         out = tmp_path / f"batch_{'_'.join(how)}.json"
-        code = sr.main(["batch", "--scenario", "static", "--episodes", "2", "--seed", "3",
-                        *how, "--timeout", "20", "--distractors", "1", "--json", str(out)])  # fmt: skip
+        episodes = ["--scenario", "static", "--episodes", "2", "--seed", "3"]
+        rest = ["--timeout", "20", "--distractors", "1", "--json", str(out)]
+        code = sr.main(["batch", *episodes, *how, *rest])
         assert code == 0
         return json.loads(out.read_text())
 

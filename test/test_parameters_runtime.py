@@ -60,7 +60,10 @@ def test_config_parameters_say_why_they_do_not_change_at_runtime(rclpy_context):
 def test_a_misspelled_override_stops_the_node_with_exit_2(child_env):
     proc = subprocess.run(
         [sys.executable, "-m", "jtp_planner.jtp_node", "--ros-args", "-p", "d_mni:=0.3"],
-        env=child_env, capture_output=True, text=True, timeout=60,
-    )  # fmt: skip
+        env=child_env,
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     assert proc.returncode == 2, proc.stderr[-2000:]
     assert "unknown parameter(s) ['d_mni']" in proc.stderr + proc.stdout

@@ -15,8 +15,12 @@ def test_the_readme_and_realtime_doc_figures_match_their_results_files():
 def test_the_real_time_figures_are_tied_to_files():
     """The check is not vacuous: the real-time, CPU and scenario figures carry markers."""
     files = {f.file for d in DOCUMENTS for f in rf.figures(d)}
-    for needed in ("results/realtime.json", "results/scenarios_realtime.json",
-                   "results/scenarios_realtime_squeezed.json", "results/scenarios_lockstep.json"):  # fmt: skip
+    for needed in (
+        "results/realtime.json",
+        "results/scenarios_realtime.json",
+        "results/scenarios_realtime_squeezed.json",
+        "results/scenarios_lockstep.json",
+    ):
         assert needed in files
     assert sum(len(rf.figures(d)) for d in DOCUMENTS) >= 20
 

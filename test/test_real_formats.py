@@ -86,17 +86,18 @@ def run(*args: str) -> dict:
 def test_train_and_eval_end_to_end_on_the_real_layouts(fmt, tmp_path):
     data = tmp_path / fmt
     (write_cornell if fmt == "cornell" else write_jacquard)(data, 10)
-    rule = run("eval", "--baseline", "depth-rule", "--data", str(data), "--split", "iw",
-               "--input-size", "64")  # fmt: skip
+    depth_rule = ("--baseline", "depth-rule", "--data", str(data), "--input-size", "64")
+    rule = run("eval", *depth_rule, "--split", "iw")
     assert rule["n"] == 2 and rule["correct"] == 2, rule  # 20 % of 10 images
-    train = run("train", "--data", str(data), "--out", str(tmp_path / "run"), "--input-size",
-                "64", "--max-steps", "3", "--batch-size", "2", "--val-images", "2")  # fmt: skip
+    steps = ("--max-steps", "3", "--batch-size", "2", "--val-images", "2")
+    train = run(
+        "train", "--data", str(data), "--out", str(tmp_path / "run"), "--input-size", "64", *steps
+    )
     assert (tmp_path / "run" / "model.pt").is_file(), train
     assert train["train_images"] + train["iw_val_images"] + train["ow_val_images"] == 10
-    net = run("eval", "--weights", str(tmp_path / "run" / "model.pt"), "--data", str(data),
-              "--split", "iw")  # fmt: skip
+    weights = str(tmp_path / "run" / "model.pt")
+    net = run("eval", "--weights", weights, "--data", str(data), "--split", "iw")
     assert net["n"] == 2 and net["model"] == "des_lgcnn"
     if fmt == "jacquard":  # object ids from the file names: an object-wise split exists
-        ow = run("eval", "--baseline", "depth-rule", "--data", str(data), "--split", "ow",
-                 "--input-size", "64")  # fmt: skip
+        ow = run("eval", *depth_rule, "--split", "ow")
         assert ow["n"] == 2 and ow["correct"] == 2  # one of the 5 objects, 2 images

@@ -218,8 +218,9 @@ def test_a_starved_graph_slows_down_safely_and_says_so(stand):
     pids = graph_processes(s.graph.pid)
     t0 = time.monotonic()
     with Throttle(pids["sim_bridge"]):
-        said = s.spin(15.0, lambda: s.bridge_level == b"\x02"
-                      and "real-time factor" in s.bridge_message)  # fmt: skip
+        said = s.spin(
+            15.0, lambda: s.bridge_level == b"\x02" and "real-time factor" in s.bridge_message
+        )
         assert said, (s.bridge_level, getattr(s, "bridge_message", ""))
         assert float(s.bridge["real_time_factor"]) < 0.5
         os.kill(pids["leg_controller"], signal.SIGSTOP)

@@ -71,16 +71,28 @@ def test_the_estop_engages_and_releases_many_times_through_the_running_nodes(rcl
         executor.add_node(n)
     client = probe.create_client(SetBool, names.ESTOP)
     try:
-        assert spin_until(probe, executor, lambda: client.service_is_ready()
-                          and all(c.service_is_ready() for c in jtp._estop_clients.values()),
-                          10)  # fmt: skip
+        assert spin_until(
+            probe,
+            executor,
+            lambda: (
+                client.service_is_ready()
+                and all(c.service_is_ready() for c in jtp._estop_clients.values())
+            ),
+            10,
+        )
         for k in range(6):
             engage = k % 2 == 0
             future = client.call_async(SetBool.Request(data=engage))
             assert spin_until(probe, executor, future.done, 10), f"call {k} not answered"
             assert future.result().success, future.result().message
-            assert spin_until(probe, executor, lambda e=engage: leg.controller.estop_engaged is e
-                              and arm.controller.estop_engaged is e, 10)  # fmt: skip
+            assert spin_until(
+                probe,
+                executor,
+                lambda e=engage: (
+                    leg.controller.estop_engaged is e and arm.controller.estop_engaged is e
+                ),
+                10,
+            )
             assert jtp.estop_engaged is engage
             assert spin_until(probe, executor, lambda: all(jtp.estop_confirmed.values()), 10)
         assert [n.faults.total for n in (leg, arm, jtp)] == [0, 0, 0]
@@ -96,8 +108,12 @@ def test_position_only_joint_states_are_served_by_both_controllers(rclpy_context
     leg = leg_node(rclpy_context, state_publish_rate=50.0)
     arm = arm_node(rclpy_context, state_publish_rate=50.0)
     feedback = []
-    arm.create_subscription(JointState, f"{names.ARM_CONTROLLER_NODE}/"
-                            f"{names.CONTROLLER_STATE}/feedback", feedback.append, RELIABLE)  # fmt: skip
+    arm.create_subscription(
+        JointState,
+        f"{names.ARM_CONTROLLER_NODE}/{names.CONTROLLER_STATE}/feedback",
+        feedback.append,
+        RELIABLE,
+    )
     executor = SingleThreadedExecutor(context=rclpy_context)
     for n in (leg, arm):
         executor.add_node(n)
@@ -154,8 +170,12 @@ def test_another_clocks_stamp_is_dropped_and_resets_no_node(rclpy_context):
 
     from quadruped_grasp.ros.stamps import duration_msg
 
-    nodes = {"leg": leg_node(rclpy_context), "arm": arm_node(rclpy_context),
-             "jtp": jtp_node(rclpy_context), "gdc": gdc_node(rclpy_context)}  # fmt: skip
+    nodes = {
+        "leg": leg_node(rclpy_context),
+        "arm": arm_node(rclpy_context),
+        "jtp": jtp_node(rclpy_context),
+        "gdc": gdc_node(rclpy_context),
+    }
     try:
         t = 10.0
         for _ in range(5):
@@ -241,8 +261,10 @@ def test_an_exception_in_a_callback_is_caught_logged_counted_as_error_and_the_no
         status = _diagnostic(node)
         assert status.level == b"\x02", status.message  # ERROR
         values = {kv.key: kv.value for kv in status.values}
-        assert values["callback_errors"] == "1" and "injected by the test" in values[
-            "last_callback_error"]  # fmt: skip
+        assert (
+            values["callback_errors"] == "1"
+            and "injected by the test" in values["last_callback_error"]
+        )
         if which in ("leg", "arm"):  # the safe state: a hold of the measured position
             assert not node.controller.trajectory_active
             assert node.controller.counters.fault_holds == 1
@@ -310,11 +332,15 @@ def test_a_graph_stopped_mid_traffic_is_quiet(child_env):
     import subprocess
     import sys
 
+    graph = ["--nodes", "sim_bridge,leg_controller,arm_controller,jtp", "--duration", "6"]
     proc = subprocess.run(
-        [sys.executable, "-m", "grasp_launch.launch", "--nodes",
-         "sim_bridge,leg_controller,arm_controller,jtp", "--duration", "6", "--no-monitor"],
-        capture_output=True, text=True, env=child_env, timeout=120, cwd=REPO,
-    )  # fmt: skip
+        [sys.executable, "-m", "grasp_launch.launch", *graph, "--no-monitor"],
+        capture_output=True,
+        text=True,
+        env=child_env,
+        timeout=120,
+        cwd=REPO,
+    )
     out = proc.stdout + proc.stderr
     assert proc.returncode == 0, out[-3000:]
     for bad in ("context is invalid", "Traceback", "FATAL", "Exception in"):

@@ -39,5 +39,6 @@ def test_static_episode_grasps_and_lifts_the_bag(tmp_path):
     # printed 1.00 while the bridge said 0.88). The bridge's last report is up to 1 s before
     # the end, so the two windows differ by that much.
     bridge = next(v for k, v in result.diagnostics.items() if k.startswith(names.SIM_BRIDGE_NODE))
-    assert result.real_time_factor == pytest.approx(float(bridge["real_time_factor_total"]),
-                                                    abs=0.05), bridge  # fmt: skip
+    assert result.real_time_factor == pytest.approx(
+        float(bridge["real_time_factor_total"]), abs=0.05
+    ), bridge

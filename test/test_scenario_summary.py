@@ -14,12 +14,23 @@ from grasp_eval.scenario_summary import compare_batches, episode_line, summarise
 
 def _result(seed, success, ttg, vis, err, attempts=1, offset=(0.01, 0.005, 0.002)):
     return EpisodeResult(
-        scenario="dts", seed=seed, success=success, outcome="lifted" if success else "dropped",
-        time_to_grasp_s=ttg, visibility=vis, visibility_tracking=1.0, replans=10,
-        attempts=attempts, grasp_poses=30,
-        final_grasp_error_m=err, final_grasp_offset_m=offset, detection_error_median_m=0.02, lift_m=0.19 if success else 0.0,
-        sim_time_s=9.0, wall_time_s=25.0,
-    )  # fmt: skip
+        scenario="dts",
+        seed=seed,
+        success=success,
+        outcome="lifted" if success else "dropped",
+        time_to_grasp_s=ttg,
+        visibility=vis,
+        visibility_tracking=1.0,
+        replans=10,
+        attempts=attempts,
+        grasp_poses=30,
+        final_grasp_error_m=err,
+        final_grasp_offset_m=offset,
+        detection_error_median_m=0.02,
+        lift_m=0.19 if success else 0.0,
+        sim_time_s=9.0,
+        wall_time_s=25.0,
+    )
 
 
 def test_summary_statistics_and_per_episode_rows():
@@ -90,9 +101,14 @@ def test_keep_failed_writes_the_records_of_failed_episodes_only(tmp_path):
     from grasp_eval.scenario_batch import keep_failed
 
     t = [0.0, 0.5, 1.0]
-    trace = {"t": t, "ee": [[0.5, 0.0, 0.4]] * 3, "target": [[0.7, 0.0, -0.5]] * 3,
-             "hip_z": [[0.62] * 4] * 3, "base": [[0.0, 0.0, 0.0], [0.1, 0.0, 0.0], [0.2, 0.0, 0.1]],
-             "target_world": [[2.0, 0.0, 0.06]] * 3}  # fmt: skip
+    trace = {
+        "t": t,
+        "ee": [[0.5, 0.0, 0.4]] * 3,
+        "target": [[0.7, 0.0, -0.5]] * 3,
+        "hip_z": [[0.62] * 4] * 3,
+        "base": [[0.0, 0.0, 0.0], [0.1, 0.0, 0.0], [0.2, 0.0, 0.1]],
+        "target_world": [[2.0, 0.0, 0.06]] * 3,
+    }
     ok, bad = _result(1, True, 3.0, 0.9, 0.02), _result(2, False, math.nan, 0.5, math.nan)
     bad.trace, bad.diagnostics = (
         trace,
@@ -146,9 +162,23 @@ def _batch_args(**kw):
     import argparse
     from pathlib import Path
 
-    base = dict(mode="lockstep", timeout=None, domain=None, gdc_restart=None, drop_frames=0.0,
-                hide_target=None, param=["jtp:d_min:=0.3"], distractors=2, seed=10, episodes=2,
-                ray=None, workers=1, squeeze=False, keep_failed=None, baseline_param=[])  # fmt: skip
+    base = dict(
+        mode="lockstep",
+        timeout=None,
+        domain=None,
+        gdc_restart=None,
+        drop_frames=0.0,
+        hide_target=None,
+        param=["jtp:d_min:=0.3"],
+        distractors=2,
+        seed=10,
+        episodes=2,
+        ray=None,
+        workers=1,
+        squeeze=False,
+        keep_failed=None,
+        baseline_param=[],
+    )
     base.update(kw)
     if isinstance(base["keep_failed"], str):
         base["keep_failed"] = Path(base["keep_failed"])

@@ -35,7 +35,9 @@ def probe(rclpy_context):
     node.destroy_node()
 
 
-def start_sim(child_env, tmp_path, *extra: str) -> NodeProcess:
+def start_sim(child_env, tmp_path, *params: str) -> NodeProcess:
+    """The bridge in lockstep with a small camera and ``params`` ("name:=value") on top."""
+    extra = [arg for assignment in params for arg in ("-p", assignment)]
     return NodeProcess(
         "sim_bridge.sim_bridge_node",
         ["-p", "mode:=lockstep", *SMALL_CAMERA, *extra],
@@ -55,15 +57,19 @@ def test_publishes_state_clock_camera_and_ground_truth(probe, child_env, tmp_pat
     subs = [
         node.create_subscription(JointState, names.JOINT_STATES, got["js"].append, 10),
         node.create_subscription(Clock, names.CLOCK, got["clock"].append, 10),
-        node.create_subscription(Image, names.COLOR_IMAGE, got["color"].append, qos_profile_sensor_data),
-        node.create_subscription(Image, names.DEPTH_IMAGE, got["depth"].append, qos_profile_sensor_data),
+        node.create_subscription(
+            Image, names.COLOR_IMAGE, got["color"].append, qos_profile_sensor_data
+        ),
+        node.create_subscription(
+            Image, names.DEPTH_IMAGE, got["depth"].append, qos_profile_sensor_data
+        ),
         node.create_subscription(
             CameraInfo, names.COLOR_CAMERA_INFO, got["info"].append, qos_profile_sensor_data
         ),
         node.create_subscription(MarkerArray, names.SIM_MARKERS, got["markers"].append, MARKERS),
         node.create_subscription(String, names.ROBOT_DESCRIPTION, got["urdf"].append, LATCHED),
         node.create_subscription(Imu, names.IMU, got["imu"].append, qos_profile_sensor_data),
-    ]  # fmt: skip
+    ]
     answer = node.create_publisher(JointState, names.LEG_COMMANDS, 10)
     answered: set[float] = set()
 
@@ -81,7 +87,7 @@ def test_publishes_state_clock_camera_and_ground_truth(probe, child_env, tmp_pat
         answer_the_newest_state()
         return all(len(v) >= (1 if k == "urdf" else 3) for k, v in got.items())
 
-    sim = start_sim(child_env, tmp_path, "-p", "lockstep_controllers:=['leg_controller']")
+    sim = start_sim(child_env, tmp_path, "lockstep_controllers:=['leg_controller']")
     try:
         assert spin_until(node, executor, enough, 30), {k: len(v) for k, v in got.items()}
     finally:
@@ -127,7 +133,7 @@ def test_rejects_and_counts_bad_commands_without_crashing(probe, child_env, tmp_
                     rejected[kv.key.removesuffix("_rejected_commands")] = int(kv.value)
 
     node.create_subscription(DiagnosticArray, names.DIAGNOSTICS, on_diagnostics, 10)
-    sim = start_sim(child_env, tmp_path, "-p", "lockstep_controllers:=['']")
+    sim = start_sim(child_env, tmp_path, "lockstep_controllers:=['']")
     try:
         assert spin_until(node, executor, lambda: pub.get_subscription_count() > 0, 20)
         assert spin_until(node, executor, lambda: len(states) > 0, 20)
@@ -158,9 +164,12 @@ def test_lockstep_advances_only_when_the_controllers_answer(probe, child_env, tm
 
     node.create_subscription(JointState, names.JOINT_STATES, on_state, 10)
     sim = start_sim(
-        child_env, tmp_path, "-p", "lockstep_controllers:=['leg_controller']",
-        "-p", "lockstep_timeout:=0.3", "-p", "camera_enabled:=false",
-    )  # fmt: skip
+        child_env,
+        tmp_path,
+        "lockstep_controllers:=['leg_controller']",
+        "lockstep_timeout:=0.3",
+        "camera_enabled:=false",
+    )
     try:
         assert spin_until(node, executor, lambda: answers["left"] == 0, 20)
         spin_until(node, executor, lambda: False, 1.5)  # no more answers: time must stand still
@@ -178,7 +187,7 @@ def test_reset_service_restarts_time_and_pose(probe, child_env, tmp_path):
         JointState, names.JOINT_STATES, lambda m: stamps.append(stamp_seconds(m.header.stamp)), 10
     )
     client = node.create_client(Trigger, names.SIM_RESET)
-    sim = start_sim(child_env, tmp_path, "-p", "lockstep_controllers:=['']")
+    sim = start_sim(child_env, tmp_path, "lockstep_controllers:=['']")
     try:
         assert spin_until(node, executor, lambda: stamps and stamps[-1] > 0.5, 30)
         assert client.wait_for_service(timeout_sec=10)
@@ -207,9 +216,13 @@ def test_lockstep_perception_waits_for_each_frame_to_be_processed(probe, child_e
     node.create_subscription(DiagnosticArray, names.DIAGNOSTICS, diags.append, 10)
     done = node.create_publisher(Header, names.GDC_FRAME_DONE, RELIABLE)
     sim = start_sim(
-        child_env, tmp_path, "-p", "lockstep_controllers:=['']", "-p", "lockstep_perception:=true",
-        "-p", "perception_timeout:=3.0", "-p", "camera_rate_hz:=10.0",
-    )  # fmt: skip
+        child_env,
+        tmp_path,
+        "lockstep_controllers:=['']",
+        "lockstep_perception:=true",
+        "perception_timeout:=3.0",
+        "camera_rate_hz:=10.0",
+    )
 
     def stalled() -> bool:  # no new frame for 0.7 s
         n = len(frames)
@@ -255,9 +268,13 @@ def test_fault_injection_drops_frames_and_hides_the_target(probe, child_env, tmp
     frames: list[Image] = []
     node.create_subscription(Image, names.DEPTH_IMAGE, frames.append, qos_profile_sensor_data)
     sim = start_sim(
-        child_env, tmp_path, "-p", "lockstep_controllers:=['']", "-p", "camera_drop_rate:=0.5",
-        "-p", "camera_rate_hz:=20.0", "-p", "hide_target_interval:=[0.3, 100.0]",  # parses
-    )  # fmt: skip
+        child_env,
+        tmp_path,
+        "lockstep_controllers:=['']",
+        "camera_drop_rate:=0.5",
+        "camera_rate_hz:=20.0",
+        "hide_target_interval:=[0.3, 100.0]",  # parses
+    )
     try:
         assert spin_until(node, executor, lambda: len(frames) >= 12, 60), sim.output()
     finally:
@@ -291,9 +308,11 @@ def test_a_command_from_before_a_reset_is_not_applied(probe, child_env, tmp_path
     node.create_subscription(DiagnosticArray, names.DIAGNOSTICS, on_diag, 10)
     client = node.create_client(Trigger, names.SIM_RESET)
     sim = start_sim(
-        child_env, tmp_path, "-p", "lockstep_controllers:=['leg_controller']",
-        "-p", "camera_enabled:=false",
-    )  # fmt: skip
+        child_env,
+        tmp_path,
+        "lockstep_controllers:=['leg_controller']",
+        "camera_enabled:=false",
+    )
     try:
         assert spin_until(node, executor, lambda: stamps and stamps[-1] > 0.5, 30)
         assert client.wait_for_service(timeout_sec=10)

@@ -15,9 +15,15 @@ TIMEOUTS = {"leg_controller": 0.25, "arm_controller": 0.25}
 
 
 def inputs(**kw) -> HealthInputs:
-    base = dict(realtime=True, rtf=1.0, control_dt=DT, command_timeout=TIMEOUTS,
-                latency_p99={"leg_controller": 0.004, "arm_controller": 0.005},
-                periods=200, missed=0)  # fmt: skip
+    base = dict(
+        realtime=True,
+        rtf=1.0,
+        control_dt=DT,
+        command_timeout=TIMEOUTS,
+        latency_p99={"leg_controller": 0.004, "arm_controller": 0.005},
+        periods=200,
+        missed=0,
+    )
     base.update(kw)
     return HealthInputs(**base)
 

@@ -65,8 +65,11 @@ def test_the_scripts_defaults_train_the_shipped_checkpoint(spec):
     fields = {f.name for f in dataclasses.fields(TrainConfig)}
     built = {k: getattr(args, k) for k in fields if hasattr(args, k)}
     recorded = shipped(name, modality)
-    differ = {k: (built[k], recorded[k]) for k in built.keys() & recorded.keys()
-              if built[k] != recorded[k]}  # fmt: skip
+    differ = {
+        k: (built[k], recorded[k])
+        for k in built.keys() & recorded.keys()
+        if built[k] != recorded[k]
+    }
     assert not differ, f"{spec}: script default vs checkpoint: {differ}"
     assert {
         "schedule_scale",

@@ -36,8 +36,10 @@ def test_one_metre_straight_within_10_cm_and_5_deg():
     _never_fell(rec)
     err = float(np.linalg.norm(rec.moved - [1.0, 0.0]))
     odo = float(np.linalg.norm(rec.odometry - rec.moved))
-    print(f"1 m: moved {rec.moved.round(3)}, error {err * 100:.1f} cm, yaw "
-          f"{math.degrees(rec.yaw):.1f} deg; odometry off by {odo * 100:.1f} cm")  # fmt: skip
+    print(
+        f"1 m: moved {rec.moved.round(3)}, error {err * 100:.1f} cm, yaw "
+        f"{math.degrees(rec.yaw):.1f} deg; odometry off by {odo * 100:.1f} cm"
+    )
     assert err < 0.10 and abs(rec.yaw) < math.radians(5.0)
     assert rec.steps >= 12  # it walked: about 4 steps a 6 s cycle
     assert odo < 0.05  # the legs' odometry within 5 cm of the ground truth over 1 m
@@ -48,8 +50,10 @@ def test_a_90_degree_turn_in_place_within_10_deg():
     rate = w.walker.config.crawl.max_yaw_rate
     rec = w.run([(math.pi / 2 / rate, (0.0, 0.0, rate))])
     _never_fell(rec)
-    print(f"turn: {math.degrees(rec.yaw):.1f} deg, base moved {rec.moved.round(3)} m, odometry "
-          f"yaw {math.degrees(rec.odometry_yaw):.1f} deg, position {rec.odometry.round(3)}")  # fmt: skip
+    print(
+        f"turn: {math.degrees(rec.yaw):.1f} deg, base moved {rec.moved.round(3)} m, odometry "
+        f"yaw {math.degrees(rec.odometry_yaw):.1f} deg, position {rec.odometry.round(3)}"
+    )
     assert abs(rec.yaw - math.pi / 2) < math.radians(10.0)
     assert np.linalg.norm(rec.moved) < 0.15  # in place: the base origin stays within 15 cm
 
@@ -75,8 +79,10 @@ def test_a_real_time_loop_delay_slows_the_gait_and_it_does_not_fall(cmd, seconds
     rec = w.run([(seconds, cmd)])
     _never_fell(rec)
     assert w.walker.counters.slowed > 0 and w.walker.speed_scale < 1.0
-    print(f"delayed {cmd}: moved {rec.moved.round(3)} m, yaw {math.degrees(rec.yaw):.1f} deg, "
-          f"roll <= {math.degrees(rec.worst_roll):.1f} deg")  # fmt: skip
+    print(
+        f"delayed {cmd}: moved {rec.moved.round(3)} m, yaw {math.degrees(rec.yaw):.1f} deg, "
+        f"roll <= {math.degrees(rec.worst_roll):.1f} deg"
+    )
     if cmd[2]:
         assert math.radians(5.0) < rec.yaw  # it turned (slipping: 12 deg of the 32 planned)
     else:
@@ -99,8 +105,10 @@ def test_the_drive_interface_walks_upright_with_50_to_250_ms_of_loop_delay(cmd, 
     rec = w.run([(goal / speed, cmd)])
     _never_fell(rec)
     assert w.walker.speed_scale == w.walker.config.slow_scale
-    print(f"drive, 50-250 ms, {cmd}: moved {rec.moved.round(3)} m, yaw "
-          f"{math.degrees(rec.yaw):.1f} deg, roll <= {math.degrees(rec.worst_roll):.1f} deg")  # fmt: skip
+    print(
+        f"drive, 50-250 ms, {cmd}: moved {rec.moved.round(3)} m, yaw "
+        f"{math.degrees(rec.yaw):.1f} deg, roll <= {math.degrees(rec.worst_roll):.1f} deg"
+    )
     if cmd[2]:
         assert rec.yaw > 0.8 * goal and np.linalg.norm(rec.moved) < 0.4
     else:

@@ -156,8 +156,9 @@ def test_a_grasp_beyond_the_squat_gets_a_whole_body_plan():
     assert np.allclose(torso.poses[-1], torso.goal.pose, atol=1e-9)
     assert out.leg_trajectory is not None and p.stats.leans == 1
     assert np.allclose(out.leg_trajectory.positions, torso.legs)
-    path = np.vstack([np.r_[HOME, [STAND[j] for j in names.LEG_JOINTS]],
-                      np.hstack([plan.waypoints, torso.legs])])  # fmt: skip
+    path = np.vstack(
+        [np.r_[HOME, [STAND[j] for j in names.LEG_JOINTS]], np.hstack([plan.waypoints, torso.legs])]
+    )
     speeds = np.abs(np.diff(path, axis=0)).max(axis=1) / np.diff(np.r_[0.0, plan.times])
     assert speeds.max() <= p.config.plan.timing.max_joint_speed + 1e-9
     assert np.linalg.norm(p.kin.tool_point(plan.goal) - plan.targets[-1]) < 1e-3

@@ -120,9 +120,14 @@ def _export_fake(path, module: nn.Module, size=(64, 64)):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         torch.onnx.export(
-            module, (torch.zeros(1, 3, *size),), str(path), dynamo=False, opset_version=17,
-            input_names=["images"], output_names=["output0"],
-        )  # fmt: skip
+            module,
+            (torch.zeros(1, 3, *size),),
+            str(path),
+            dynamo=False,
+            opset_version=17,
+            input_names=["images"],
+            output_names=["output0"],
+        )
 
 
 def test_foreign_yolov5_layout_onnx_loads_with_a_names_file(tmp_path):

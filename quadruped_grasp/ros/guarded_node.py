@@ -98,8 +98,9 @@ class GuardedNode(Node):
 
     def create_timer(self, timer_period_sec, callback, *args, **kwargs):
         name = getattr(callback, "__name__", "timer")
-        return super().create_timer(timer_period_sec, self.guard(f"timer {name}", callback),
-                                    *args, **kwargs)  # fmt: skip
+        return super().create_timer(
+            timer_period_sec, self.guard(f"timer {name}", callback), *args, **kwargs
+        )
 
     # --- outputs ---------------------------------------------------------------------------
     def publish_if_ok(self, publisher, msg) -> bool:
