@@ -729,7 +729,7 @@ def attack(probe: AttackProbe, cases: list[Case], episode: bool = True) -> list[
         raise TimeoutError("gdc published no grasp pose: the graph is not at work")
     # The camera cases come first, while jtp (launched with auto_start false) has no grasp to
     # run: the arm holds still, so gdc never reaches its d_min stop and looks at every frame
-    # (with jtp approaching, an injected frame raced the stop: a flaky test). The grasp starts
+    # (with jtp approaching, an injected frame would race the stop). The grasp starts
     # (jtp/start) before the first case that needs jtp at work; on a graph launched elsewhere
     # with auto_start, start answers that a grasp is running and nothing changes.
     results, started = [], False

@@ -12,9 +12,9 @@ periods, the state-to-command latency at the drives (wall and sim), the controll
 estimate, the camera's skipped frames, gdc's frame rate, and whether the robot fell (the
 recorder's ground truth). The cases:
 
-- ``drive`` (the default since issue 29) and ``effort`` (the PID across the middleware, what
-  the graph ran before), each idle and ``squeezed`` (grasp_eval.squeeze: the graph on one core
-  beside a busy process, about a machine 3x slower per core);
+- ``drive`` (the default) and ``effort`` (the PID across the middleware), each idle and
+  ``squeezed`` (grasp_eval.squeeze: the graph on one core beside a busy process, about a
+  machine 3x slower per core);
 - optionally (``--executors``) the same with rclpy's Python executor (the EventsExecutor's
   baseline).
 

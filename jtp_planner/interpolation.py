@@ -43,7 +43,7 @@ class TimingConfig:
     )
     # Below slow_distance (tool-to-target) the speed scales down, to min_speed_scale at most.
     # Gentle (0.10 m, 0.8): the camera is blind for the last ~10 cm (Table 4 within d_min), and a
-    # slow final approach spends that blind time while a dragged target moves on (was 0.25, 0.5).
+    # slow final approach spends that blind time while a dragged target moves on.
     slow_distance: float = field(
         default=0.10,
         metadata=param("m: joints slow down below this tool-to-target distance", min=1e-3),

@@ -42,7 +42,7 @@ from quadruped_grasp.standing import standing_joint_positions
 def loop(request) -> ClosedLoop:
     """The drive interface (the default) as the lockstep bridge runs it, a period late, with
     the feed-forward off, and in a real-time loop whose state-to-command delay jitters between
-    50 and 250 ms (issue 29: what a machine 3x slower measured); the effort interface in
+    50 and 250 ms (what a machine 3x slower measured); the effort interface in
     lockstep and with 5-50 ms (the PID across the loop: it needs the delay schedule)."""
     latency, feedforward, delays, interface = request.param
     return ClosedLoop(

@@ -103,7 +103,7 @@ def test_stop_and_go_keeps_the_feet_and_body_continuous(gait):
     worst = 0.0
     for k in range(round(20.0 / DT)):
         # 0.5 s of a slow turn (the body sways, the feet stay within the square-up tolerance),
-        # 0.3 s off (the body centres), ...: before the fix the resumed sway jumped 5 cm
+        # 0.3 s off (the body centres), ...: the sway resumes from where the body is, no jump
         on = k % 160 < 100
         gait.command(0.0, 0.0, -0.01 if on else 0.0)
         feet, _, _ = gait.step(DT)

@@ -32,20 +32,20 @@ def same(a, b) -> bool:
 
 def record(scenario: str, seed: int, timeout: float) -> dict:
     r = asdict(run_episode(scenario, seed, timeout_sim_s=timeout, domain=next_domain_id()))
-    # every odometry state found its IMU sample (lockstep reads the IMU reliably: one lost
-    # beside the busy process once skipped an odometry update and changed odometry_error_m)
+    # every odometry state found its IMU sample (lockstep reads the IMU reliably: a lost one
+    # would skip an odometry update and change odometry_error_m)
     legs = next(v for k, v in r["diagnostics"].items() if k.startswith("leg_controller"))
     assert legs["odometry_unpaired"] == "0", legs
     return {k: v for k, v in r.items() if k not in WALL_FIELDS}
 
 
-# slow (two whole episodes; make test-all). Once, in 1 of 5 loaded fast-suite runs, the static
-# records differed in the trace's ground-truth fields: the recorder acknowledged a state before
-# it held that time's ground truth (fixed in df14fa0). The far episode walks: cmd_vel from jtp
-# to the leg controller and gdc's target points are in the barrier too.
+# slow (two whole episodes; make test-all). The trace's ground-truth fields are compared too:
+# the recorder acknowledges a state only once it holds that time's ground truth. The far
+# episode walks: cmd_vel from jtp to the leg controller and gdc's target points are in the
+# barrier too.
 @pytest.mark.slow
-# static seed 3 needs three grasps since the D435 depth model (lifted at 16.1 s, held at 18.1 s;
-# a 20 s timeout ended it before the hold was judged)
+# static seed 3 needs three grasps with the D435 depth model (lifted at 16.1 s, held at 18.1 s):
+# its timeout leaves time for the hold to be judged
 @pytest.mark.parametrize(("scenario", "seed", "timeout"), [("static", 3, 30.0), ("far", 2, 60.0)])
 def test_the_same_seed_gives_the_same_record_beside_a_busy_process(scenario, seed, timeout):
     first = record(scenario, seed, timeout)

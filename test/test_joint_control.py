@@ -373,7 +373,8 @@ def test_gripper_opening_maps_to_half_travel_clamped_and_grip_force_limit():
 
 
 def test_a_directly_set_reference_moves_at_the_joints_velocity_limit():
-    """The gripper command used to step the reference: the fingers closed at ~2.7 m/s."""
+    """A directly set reference (the gripper command) ramps at the joint's velocity limit: a
+    step would close the fingers at ~2.7 m/s."""
     c = controller(velocity=(2.0, 0.5))
     c.update(0.0, np.zeros(2), np.zeros(2))
     assert c.set_joint_reference("b", 1.0) is None

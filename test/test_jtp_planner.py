@@ -314,7 +314,7 @@ def test_unreachable_grasp_poses_fail_with_a_reason_and_no_motion(kin, position,
 
 
 def test_bad_pose_during_an_approach_is_ignored_and_the_approach_goes_on(kin):
-    """Attack case 3: a NaN pose during the approach used to put jtp in failed."""
+    """Attack case 3: a NaN pose during the approach is ignored; it does not put jtp in failed."""
     planner = JointTrajectoryPlanner(PlannerConfig(), kinematics=kin)
     planner.on_joint_state(*standing_state(), 0.0)
     good = GraspPose.top_down(0.75, 0.0, -0.35)
@@ -543,7 +543,7 @@ def test_one_bad_pose_does_not_fake_a_motion():
 
 def test_scatter_of_a_still_target_is_not_read_as_motion():
     # GDC-like scatter: 1.5 cm per axis at 10 Hz over 1 s. The significance test keeps the
-    # velocity at zero (the old two-thirds difference read such scatter as several cm/s).
+    # velocity at zero (a plain difference of the poses reads such scatter as several cm/s).
     base = GraspPose.top_down(0.75, -0.1, -0.3, roll=0.0)
     rng = np.random.default_rng(0)
     moving = 0
@@ -631,13 +631,12 @@ def test_a_pose_before_the_first_arm_state_is_planned_once_the_state_comes(kin):
     assert out.phase is Phase.IDLE and out.arm_trajectory is None
 
 
-def test_the_old_d_min_band_gdc_stopped_and_jtp_holding_no_longer_deadlocks():
-    """Issue 30, item 2: the last pose gdc sent was an outlier jtp ignored, 0.24 m from the tool
-    (gdc's detection has stopped: within d_min + margin), while jtp's accepted pose is 0.32 m
-    away. jtp used to measure its hold to its own pose: beyond 0.30 m it held the arm for want
-    of poses that gdc would never send again (the far-dtbs real-time timeout). Both now measure
-    to the last pose gdc sent (quadruped_grasp.approach): jtp goes on; with that pose 0.32 m
-    away too it holds, as it should (there gdc detects: no pose means no target)."""
+def test_gdc_stopped_within_the_d_min_band_and_jtp_holding_never_deadlock():
+    """The last pose gdc sent was an outlier jtp ignored, 0.24 m from the tool (gdc's detection
+    has stopped: within d_min + margin), while jtp's accepted pose is 0.32 m away. Measured to
+    its own pose, jtp would hold the arm (beyond 0.30 m) for poses gdc never sends again; both
+    measure to the last pose gdc sent (quadruped_grasp.approach), so jtp goes on; with that
+    pose 0.32 m away too it holds, as it should (there gdc detects: no pose means no target)."""
     from des_lgcnn_grasp.runtime.config import GdcNodeConfig
     from des_lgcnn_grasp.runtime.detection_gate import DetectionGate
     from quadruped_grasp.robot_model import RobotModel

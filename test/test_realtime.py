@@ -147,7 +147,7 @@ def test_a_stalled_leg_controller_leaves_the_robot_held_not_dropped_or_thrown(st
     )
 
 
-# --- issue 29: the stand on a slow machine ---------------------------------------------------
+# --- the stand on a slow machine ------------------------------------------------------------
 
 
 def _stand_up(s: Stand) -> None:
@@ -160,9 +160,8 @@ def _stand_up(s: Stand) -> None:
 def test_the_stand_holds_with_a_busy_process_started_before_the_launch(
     rclpy_context, child_env, seconds
 ):
-    """The issue's case: the busy process is there while the graph starts (the project's own
-    test started it after the robot stood): the torso stays within 3 cm (it went 0.14..0.87 m
-    and was thrown at 71d8de4 on a slower machine). Issue 29 asks for 60 s (slow)."""
+    """The busy process is there while the graph starts (not only after the robot stood): the
+    torso stays within 3 cm, for 10 s and (slow) for 60 s."""
     busy = subprocess.Popen([sys.executable, "-c", "while True: pass"])
     try:
         s = Stand(rclpy_context, child_env)

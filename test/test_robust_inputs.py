@@ -328,7 +328,7 @@ def test_faults_count_and_hold_error_for_a_while():
 def test_a_graph_stopped_mid_traffic_is_quiet(child_env):
     """Ctrl-C (the launcher's SIGINT to each node) while states flow at 200 Hz in real time:
     every node exits 0 and none logs a publish on an invalid context, a traceback or a fatal
-    executor error (each of the first three such stops at 71d8de4 did)."""
+    executor error."""
     import subprocess
     import sys
 

@@ -35,9 +35,8 @@ def test_static_episode_grasps_and_lifts_the_bag(tmp_path):
     assert result.lift_m >= 0.10
     assert result.grasp_poses > 0 and math.isfinite(result.time_to_grasp_s)
     assert result.phases[-1] == "done"
-    # the printed real-time factor is the bridge's: sim time over wall time (issue 28; it once
-    # printed 1.00 while the bridge said 0.88). The bridge's last report is up to 1 s before
-    # the end, so the two windows differ by that much.
+    # the printed real-time factor is the bridge's: sim time over wall time. The bridge's last
+    # report is up to 1 s before the end, so the two windows differ by that much.
     bridge = next(v for k, v in result.diagnostics.items() if k.startswith(names.SIM_BRIDGE_NODE))
     assert result.real_time_factor == pytest.approx(
         float(bridge["real_time_factor_total"]), abs=0.05

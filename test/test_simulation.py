@@ -115,7 +115,7 @@ def test_efforts_beyond_the_actuator_limits_are_saturated_or_refused(sim):
     sim.step_control()
     np.testing.assert_allclose(sim.data.ctrl[legs], limit)  # the last good one stays
     assert drive.rejected == rejected + 1
-    # issue 19: MuJoCo never saw the 1e12 ("Nan, Inf or huge value in CTRL")
+    # MuJoCo never sees the 1e12 ("Nan, Inf or huge value in CTRL")
     assert "badctrl" not in sim.mujoco_warnings()
     # the counter is MuJoCo's own (set here by hand: a real bad control would also write
     # MUJOCO_LOG.TXT into the working directory)

@@ -208,7 +208,7 @@ def test_the_gait_ends_in_the_stance_it_started_from(walker):
 
 def test_an_aborted_walk_gives_the_weight_back_to_all_four_feet():
     """Time going back mid-swing aborts the gait: the stance feed-forward must not stay on the
-    three feet of that moment (before this, it did, until the next walk)."""
+    three feet of that moment until the next walk."""
     w = WalkLoop()
     w.walker.command(0.05, 0.0, 0.0, now=w.loop.time)
     for _ in range(round(1.2 / 0.005)):  # into the first swing

@@ -294,7 +294,7 @@ def test_a_replans_goal_stays_until_the_target_moves_beyond_the_hysteresis(wb):
 def test_a_top_down_grasp_seen_from_a_pitched_torso_means_the_worlds_vertical(wb):
     """gdc's grasp pitch ("from above") is measured from the arm base, which a leaning torso
     tilts; the lean reads it in the stance frame: the same goal from the stand and from 0.13 rad
-    of pitch (reach seed 100 failed mid-lean before this)."""
+    of pitch (as mid-lean in reach seed 100)."""
     stance = wb.stance(STAND)
     grasp = bag_grasp(1.64, -0.04)
     first = wb.solve(stance, grasp, HOME)
