@@ -45,6 +45,21 @@ class EvalResult:
     outcomes_strict: tuple[bool, ...] = ()  # IoU > 0.5 and < 15 deg
     indices: tuple[int, ...] = ()
 
+    @classmethod
+    def scored(cls, model, modality, split, protocol, indices, outcomes, strict) -> EvalResult:
+        """The result of per-image ``outcomes`` (and ``strict`` ones) over ``indices``."""
+        return cls(
+            model=model,
+            modality=modality,
+            split=split,
+            n=len(indices),
+            correct=sum(outcomes),
+            protocol=protocol,
+            outcomes=tuple(outcomes),
+            outcomes_strict=tuple(strict),
+            indices=tuple(indices),
+        )
+
     @property
     def accuracy(self) -> float:
         return self.correct / self.n if self.n else 0.0
@@ -136,17 +151,7 @@ def evaluate_depth_rule(
         ok, ok_strict = _score(depth_rule_grasp(s.depth), s, dataset, protocol, gripper)
         outcomes.append(ok)
         strict.append(ok_strict)
-    return EvalResult(
-        "depth_rule",
-        "d",
-        split,
-        len(indices),
-        sum(outcomes),
-        protocol,
-        tuple(outcomes),
-        tuple(strict),
-        tuple(indices),
-    )
+    return EvalResult.scored("depth_rule", "d", split, protocol, indices, outcomes, strict)
 
 
 @torch.no_grad()
@@ -197,17 +202,7 @@ def evaluate(
         bar.update(len(samples))
     bar.close()
     model.train(was_training)
-    return EvalResult(
-        cfg.name,
-        cfg.modality,
-        split,
-        len(indices),
-        sum(outcomes),
-        protocol,
-        tuple(outcomes),
-        tuple(strict),
-        tuple(indices),
-    )
+    return EvalResult.scored(cfg.name, cfg.modality, split, protocol, indices, outcomes, strict)
 
 
 def _depth_or_none(dataset: GraspDataset, sample) -> np.ndarray | None:

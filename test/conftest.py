@@ -24,22 +24,14 @@ os.environ.setdefault("FASTRTPS_DEFAULT_PROFILES_FILE", str(REPO / "config" / "f
 # Hypothesis (issue 27): `make test` runs the derandomised "ci" profile (the same examples every
 # run, seconds); `make fuzz` the long random "fuzz" one (HYPOTHESIS_PROFILE=fuzz,
 # FUZZ_EXAMPLES=N per input).
-settings.register_profile(
-    "ci",
-    max_examples=int(os.environ.get("FUZZ_EXAMPLES", "12")),
-    derandomize=True,
-    database=None,
-    deadline=None,
-    print_blob=True,
-    suppress_health_check=list(HealthCheck),
+_PROFILE = dict(
+    database=None, deadline=None, print_blob=True, suppress_health_check=list(HealthCheck)
 )
 settings.register_profile(
-    "fuzz",
-    max_examples=int(os.environ.get("FUZZ_EXAMPLES", "300")),
-    database=None,
-    deadline=None,
-    print_blob=True,
-    suppress_health_check=list(HealthCheck),
+    "ci", max_examples=int(os.environ.get("FUZZ_EXAMPLES", "12")), derandomize=True, **_PROFILE
+)
+settings.register_profile(
+    "fuzz", max_examples=int(os.environ.get("FUZZ_EXAMPLES", "300")), **_PROFILE
 )
 settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "ci"))
 
@@ -94,3 +86,17 @@ def child_env(ros_domain) -> dict[str, str]:
 
 def run_quiet(cmd: list[str], **kwargs) -> subprocess.CompletedProcess:
     return subprocess.run(cmd, capture_output=True, text=True, **kwargs)
+
+
+@pytest.fixture(scope="module")
+def static_scene_frame():
+    """A rendered wrist-camera frame of the static scenario (seed 7: the bag in view) and the
+    joint state it was taken at."""
+    from sim_bridge.scenarios import make_scenario
+    from sim_bridge.simulation import SimConfig, Simulation
+
+    sim = Simulation(SimConfig())
+    sim.reset(make_scenario("static", 7).layout)
+    frame = sim.render_camera()
+    yield frame, sim.joint_state()
+    sim.close()

@@ -85,6 +85,23 @@ def params_file(tmp_path: Path, node: str, params: dict) -> Path:
     return path
 
 
+def lockstep_graph_on_own_domain(params: list[str], log_dir: Path, **launch):
+    """A lockstep graph (``grasp_eval.graph.launch_graph``: ``params``, ``launch``'s options)
+    on a fresh ROS domain with localhost-only discovery, and an rclpy Context initialised on
+    that domain: (the graph's process, the context)."""
+    import rclpy
+    from rclpy.context import Context
+
+    from grasp_eval.graph import launch_graph
+
+    domain = next_domain_id()
+    env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    graph = launch_graph("lockstep", params, log_dir=log_dir, env=env, **launch)
+    context = Context()
+    rclpy.init(context=context, domain_id=domain)
+    return graph, context
+
+
 def ros_env(base: dict[str, str]) -> dict[str, str]:
     env = dict(base)
     env["PYTHONPATH"] = str(REPO) + os.pathsep + env.get("PYTHONPATH", "")

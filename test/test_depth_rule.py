@@ -9,7 +9,7 @@ import pytest
 
 from des_lgcnn_grasp.datasets import JacquardDataset
 from des_lgcnn_grasp.datasets.synthetic import SyntheticConfig, generate
-from des_lgcnn_grasp.evaluate import evaluate_depth_rule
+from des_lgcnn_grasp.evaluate import EvalResult, evaluate_depth_rule
 from des_lgcnn_grasp.grasp import angle_difference
 from des_lgcnn_grasp.runtime.depth_rule import depth_rule_grasp, table_plane
 from quadruped_grasp.stats import mcnemar_p
@@ -56,6 +56,16 @@ def test_the_rule_runs_on_the_evaluator_with_both_protocols(data):
     # one object per image, perfect depth: the rule finds most of them (the set is easy)
     assert project["accuracy"] >= 0.5
     assert ggcnn["jaw"].startswith("half the opening")
+
+
+def test_a_scored_result_counts_its_outcomes_over_its_images():
+    r = EvalResult.scored(
+        "m", "d", "iw", "ggcnn", [4, 7, 9], [True, False, True], [True] + [False] * 2
+    )
+    assert (r.model, r.modality, r.split, r.protocol) == ("m", "d", "iw", "ggcnn")
+    assert (r.n, r.correct, r.indices) == (3, 2, (4, 7, 9))
+    assert r.outcomes == (True, False, True) and r.outcomes_strict == (True, False, False)
+    assert r.accuracy == pytest.approx(2 / 3)
 
 
 def test_mcnemar_is_exact_and_paired():

@@ -11,6 +11,7 @@ import sys
 from dataclasses import asdict
 
 import pytest
+from batch_args import batch_args
 
 from grasp_eval import scenario_batch as batch
 from grasp_eval import scenario_runner as sr
@@ -50,19 +51,7 @@ def test_episode_command_is_grasp_scenario_run_with_the_claimed_domain(tmp_path)
 
 
 def _args(**kw) -> argparse.Namespace:
-    base = dict(
-        mode="lockstep",
-        timeout=45.0,
-        domain=None,
-        gdc_restart=None,
-        drop_frames=0.0,
-        hide_target=None,
-        param=[],
-        ray="local",
-        ray_cpus=0.5,
-        distractors=0,
-    )
-    return argparse.Namespace(**{**base, **kw})
+    return batch_args(**{"ray": "local", "ray_cpus": 0.5, **kw})
 
 
 @pytest.mark.skipif(not ray_available(), reason="ray is not installed")

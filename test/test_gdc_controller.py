@@ -26,8 +26,6 @@ from quadruped_grasp.robot_model import RobotModel, resolve_model_path
 from quadruped_grasp.ros.image_conversion import ImageConversionError
 from quadruped_grasp.standing import standing_joint_positions
 from quadruped_grasp.wire import Phase
-from sim_bridge.scenarios import make_scenario
-from sim_bridge.simulation import SimConfig, Simulation
 
 
 @pytest.fixture(scope="module")
@@ -54,14 +52,10 @@ def controller(nets, **params) -> GraspDetectionController:
 
 
 @pytest.fixture(scope="module")
-def sim_frame():
+def sim_frame(static_scene_frame):
     """A rendered wrist-camera frame with the bag in view and the joints it was taken at."""
-    sim = Simulation(SimConfig())
-    sim.reset(make_scenario("static", 7).layout)
-    f = sim.render_camera()
-    js = sim.joint_state()
-    yield f, list(js.names), list(js.position)
-    sim.close()
+    f, js = static_scene_frame
+    return f, list(js.names), list(js.position)
 
 
 def frame(rgb, depth, k: PinholeIntrinsics, t: float, info_size=None) -> CameraFrame:

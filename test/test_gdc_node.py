@@ -2,23 +2,20 @@
 
 from __future__ import annotations
 
-import os
-
 import numpy as np
 import pytest
 import rclpy
 from geometry_msgs.msg import PolygonStamped, PoseStamped
-from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import qos_profile_sensor_data
-from ros_helpers import next_domain_id, spin_until, stamp_seconds
+from ros_helpers import lockstep_graph_on_own_domain, spin_until, stamp_seconds
 from sensor_msgs.msg import CameraInfo, Image, JointState, RegionOfInterest
 from std_msgs.msg import String
 
 from des_lgcnn_grasp.gdc_node import GdcNode
 from des_lgcnn_grasp.runtime.pipeline import GdcRejected
-from grasp_eval.graph import launch_graph, stop_graph
+from grasp_eval.graph import stop_graph
 from quadruped_grasp import names
 from quadruped_grasp.camera import PinholeIntrinsics
 from quadruped_grasp.ros.camera_info import camera_info_msg
@@ -29,17 +26,11 @@ pytestmark = pytest.mark.ros
 
 
 def test_sim_frames_give_grasp_poses_that_a_jtp_subscriber_receives(tmp_path):
-    domain = next_domain_id()
-    env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
-    graph = launch_graph(
-        "lockstep",
+    graph, context = lockstep_graph_on_own_domain(
         ["sim_bridge:scenario:=static", "sim_bridge:seed:=2"],
+        tmp_path,
         nodes=("sim_bridge", "leg_controller", "arm_controller", "gdc"),
-        log_dir=tmp_path,
-        env=env,
     )
-    context = Context()
-    rclpy.init(context=context, domain_id=domain)
     node = Node("jtp_stand_in", context=context)
     got: dict[str, list] = {"pose": [], "rect": [], "roi": [], "image_stamps": []}
     node.create_subscription(PoseStamped, names.GDC_GRASP_POSE, got["pose"].append, 10)

@@ -16,7 +16,6 @@ from quadruped_grasp.camera import PinholeIntrinsics
 from quadruped_grasp.params import build_config, load_parameters_file
 from quadruped_grasp.robot_model import resolve_model_path
 from quadruped_grasp.ros.camera_info import camera_info_msg
-from sim_bridge.scenarios import make_scenario
 from sim_bridge.simulation import SimConfig, Simulation
 
 
@@ -41,13 +40,9 @@ def test_the_bag_is_found_and_located_on_50_randomised_sim_frames(pipeline):
 
 
 @pytest.fixture(scope="module")
-def frame():
-    sim = Simulation(SimConfig())
-    sim.reset(make_scenario("static", 7).layout)
-    f = sim.render_camera()
-    js = sim.joint_state()
-    yield f, dict(zip(js.names, js.position, strict=True))
-    sim.close()
+def frame(static_scene_frame):
+    f, js = static_scene_frame
+    return f, dict(zip(js.names, js.position, strict=True))
 
 
 def test_a_bag_cut_by_the_image_border_is_rejected_not_guessed(pipeline, frame):

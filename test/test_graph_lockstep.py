@@ -6,17 +6,13 @@ publisher/subscriber pair that exists in the graph matches in type and QoS.
 
 from __future__ import annotations
 
-import os
-
 import pytest
-import rclpy
-from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import QoSCompatibility, qos_check_compatible
-from ros_helpers import next_domain_id, spin_until
+from ros_helpers import lockstep_graph_on_own_domain, spin_until
 
 from grasp_eval.controllers_demo import exercise
-from grasp_eval.graph import GraphProbe, launch_graph, stop_graph, wait_for_subscribers
+from grasp_eval.graph import GraphProbe, stop_graph, wait_for_subscribers
 from quadruped_grasp import names
 
 pytestmark = pytest.mark.ros
@@ -40,21 +36,9 @@ EXPECTED = {
 
 @pytest.fixture(scope="module")
 def graph(tmp_path_factory):
-    domain = next_domain_id()
-    env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
     logs = tmp_path_factory.mktemp("graph_logs")
-    proc = launch_graph(
-        "lockstep",
-        [
-            "sim_bridge:scenario:=idle",
-            "sim_bridge:camera_width:=160",
-            "sim_bridge:camera_height:=120",
-        ],
-        log_dir=logs,
-        env=env,
-    )
-    context = Context()
-    rclpy.init(context=context, domain_id=domain)
+    small_camera = ["sim_bridge:camera_width:=160", "sim_bridge:camera_height:=120"]
+    proc, context = lockstep_graph_on_own_domain(["sim_bridge:scenario:=idle", *small_camera], logs)
     probe = GraphProbe(context=context)
     executor = SingleThreadedExecutor(context=context)
     executor.add_node(probe)

@@ -9,21 +9,18 @@ is lifted >= 10 cm and held for 2 s.
 
 from __future__ import annotations
 
-import os
 import time
 
 import numpy as np
 import pytest
-import rclpy
 from geometry_msgs.msg import PoseStamped
-from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
-from ros_helpers import next_domain_id, stamp_seconds
+from ros_helpers import lockstep_graph_on_own_domain, stamp_seconds
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
-from grasp_eval.graph import launch_graph, stop_graph
+from grasp_eval.graph import stop_graph
 from grasp_eval.ground_truth import GroundTruthGrasp, pose_se3
 from quadruped_grasp import names
 from quadruped_grasp.ros.qos import LATCHED
@@ -32,17 +29,11 @@ pytestmark = pytest.mark.ros
 
 
 def test_jtp_grasps_the_bag_in_simulation(tmp_path):
-    domain = next_domain_id()
-    env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
-    graph = launch_graph(
-        "lockstep",
+    graph, context = lockstep_graph_on_own_domain(
         ["sim_bridge:scenario:=static", "sim_bridge:seed:=1", "sim_bridge:camera_enabled:=false"],
+        tmp_path,
         nodes=("sim_bridge", "leg_controller", "arm_controller", "jtp"),
-        log_dir=tmp_path,
-        env=env,
     )
-    context = Context()
-    rclpy.init(context=context, domain_id=domain)
     node = Node("oracle", context=context)
     st: dict = {"phases": []}
     node.create_subscription(PoseStamped, names.SIM_TARGET_POSE, lambda m: st.update(target=m), 10)

@@ -3,32 +3,18 @@ dead worker reported as that episode's failure."""
 
 from __future__ import annotations
 
-import argparse
 import json
 import math
 import sys
 from dataclasses import asdict
 
 import pytest
+from batch_args import batch_args
 
 from grasp_eval import scenario_batch as batch
 from grasp_eval import scenario_runner as sr
 from grasp_eval.distributed import ray_available
 from grasp_eval.episode_result import EpisodeResult, failed_result
-
-
-def _args(**kw) -> argparse.Namespace:
-    base = dict(
-        mode="lockstep",
-        timeout=45.0,
-        domain=None,
-        gdc_restart=None,
-        drop_frames=0.0,
-        hide_target=None,
-        param=[],
-        distractors=0,
-    )
-    return argparse.Namespace(**{**base, **kw})
 
 
 def test_workers_merge_in_episode_order_and_report_a_dead_worker(monkeypatch, tmp_path):
@@ -47,7 +33,7 @@ def test_workers_merge_in_episode_order_and_report_a_dead_worker(monkeypatch, tm
 
     monkeypatch.setattr(batch, "_worker_command", fake_worker)
     episodes = [("static", s) for s in range(4)]
-    results = batch.run_parallel(episodes, _args(domain=40), workers=2)
+    results = batch.run_parallel(episodes, batch_args(domain=40), workers=2)
     assert [r.seed for r in results] == [0, 1, 2, 3]
     assert [r.success for r in results] == [True, True, False, True]
     assert "worker exited with code 3" in results[2].outcome
@@ -56,7 +42,7 @@ def test_workers_merge_in_episode_order_and_report_a_dead_worker(monkeypatch, tm
 
 
 def test_worker_command_carries_the_episode_and_its_faults(tmp_path):
-    args = _args(
+    args = batch_args(
         gdc_restart=0.5,
         drop_frames=0.2,
         hide_target=[1.0, 2.0],
@@ -65,10 +51,16 @@ def test_worker_command_carries_the_episode_and_its_faults(tmp_path):
     )
     cmd = batch._worker_command("dts", 7, args, 101, tmp_path / "r.json")
     text = " ".join(cmd)
-    # --distractors: without it a worker's `run` had none while the bench's JSON said 2
-    for part in ("run --scenario dts --seed 7", "--domain 101", "--gdc-restart 0.5",
-                 "--drop-frames 0.2", "--hide-target 1.0 2.0", "--param gdc:d_min:=0.25",
-                 "--distractors 2"):  # fmt: skip
+    # --distractors too: without it a worker's `run` would have none while the JSON says 2
+    for part in (
+        "run --scenario dts --seed 7",
+        "--domain 101",
+        "--gdc-restart 0.5",
+        "--drop-frames 0.2",
+        "--hide-target 1.0 2.0",
+        "--param gdc:d_min:=0.25",
+        "--distractors 2",
+    ):
         assert part in text
 
 
