@@ -12,9 +12,9 @@ periods, the state-to-command latency at the drives (wall and sim), the controll
 estimate, the camera's skipped frames, gdc's frame rate, and whether the robot fell (the
 recorder's ground truth). The cases:
 
-- ``drive`` (the default since issue 29) and ``effort`` (the PID across the middleware, what
-  the graph ran before), each idle and ``squeezed`` (grasp_eval.squeeze: the graph on one core
-  beside a busy process, about a machine 3x slower per core);
+- ``drive`` (the default) and ``effort`` (the PID across the middleware), each idle and
+  ``squeezed`` (grasp_eval.squeeze: the graph on one core beside a busy process, about a
+  machine 3x slower per core);
 - optionally (``--executors``) the same with rclpy's Python executor (the EventsExecutor's
   baseline).
 
@@ -54,10 +54,17 @@ from quadruped_grasp.wire import Phase
 
 CLK_TCK = os.sysconf("SC_CLK_TCK")
 DIAG_KEYS = (
-    "missed_periods", "state_lag_p50_ms", "state_lag_p99_ms", "state_lag_max_ms",
-    "compute_p50_ms", "compute_p99_ms", "delay_estimate_ms", "real_time_factor",
-    "step_late_p99_ms", "camera_skipped_frames",
-)  # fmt: skip
+    "missed_periods",
+    "state_lag_p50_ms",
+    "state_lag_p99_ms",
+    "state_lag_max_ms",
+    "compute_p50_ms",
+    "compute_p99_ms",
+    "delay_estimate_ms",
+    "real_time_factor",
+    "step_late_p99_ms",
+    "camera_skipped_frames",
+)
 
 
 def _cpu_ticks(pid: int) -> int | None:

@@ -31,9 +31,10 @@ async def _sleep(node, seconds: float) -> None:
 
     done = Future()
     timer = node.create_timer(
-        seconds, lambda: done.done() or done.set_result(None),
+        seconds,
+        lambda: done.done() or done.set_result(None),
         clock=Clock(clock_type=ClockType.STEADY_TIME),
-    )  # fmt: skip
+    )
     try:
         await done
     finally:
@@ -137,6 +138,9 @@ def _gripper_server(node, action_name: str):
             goal_handle.publish_feedback(fb)
 
     return ActionServer(
-        node, GripperCommand, action_name, execute_callback=execute,
+        node,
+        GripperCommand,
+        action_name,
+        execute_callback=execute,
         cancel_callback=lambda _goal: CancelResponse.ACCEPT,
-    )  # fmt: skip
+    )

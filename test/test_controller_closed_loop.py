@@ -23,17 +23,26 @@ from quadruped_grasp.standing import standing_joint_positions
 
 @pytest.fixture(
     params=[
-        (0, True, None, "drive"), (1, True, None, "drive"), (0, False, None, "drive"),
+        (0, True, None, "drive"),
+        (1, True, None, "drive"),
+        (0, False, None, "drive"),
         (0, True, (0.05, 0.25), "drive"),
-        (0, True, None, "effort"), (0, True, (0.005, 0.05), "effort"),
+        (0, True, None, "effort"),
+        (0, True, (0.005, 0.05), "effort"),
     ],
-    ids=["lockstep", "one-period-late", "no-feedforward", "drive-delayed-50-250ms",
-         "effort-lockstep", "effort-delayed-5-50ms"],
-)  # fmt: skip
+    ids=[
+        "lockstep",
+        "one-period-late",
+        "no-feedforward",
+        "drive-delayed-50-250ms",
+        "effort-lockstep",
+        "effort-delayed-5-50ms",
+    ],
+)
 def loop(request) -> ClosedLoop:
     """The drive interface (the default) as the lockstep bridge runs it, a period late, with
     the feed-forward off, and in a real-time loop whose state-to-command delay jitters between
-    50 and 250 ms (issue 29: what a machine 3x slower measured); the effort interface in
+    50 and 250 ms (what a machine 3x slower measured); the effort interface in
     lockstep and with 5-50 ms (the PID across the loop: it needs the delay schedule)."""
     latency, feedforward, delays, interface = request.param
     return ClosedLoop(

@@ -49,8 +49,10 @@ def _walk(gait, seconds, cmd):
     return worst, body
 
 
-@pytest.mark.parametrize("cmd", [(0.055, 0.0, 0.0), (-0.055, 0.0, 0.0), (0.0, 0.025, 0.0),
-                                 (0.0, 0.0, 0.05), (0.04, 0.0, 0.03)])  # fmt: skip
+@pytest.mark.parametrize(
+    "cmd",
+    [(0.055, 0.0, 0.0), (-0.055, 0.0, 0.0), (0.0, 0.025, 0.0), (0.0, 0.0, 0.05), (0.04, 0.0, 0.03)],
+)
 def test_the_crawl_is_statically_stable_all_along_and_goes_where_told(gait, cmd):
     worst, body = _walk(gait, 2 * gait.config.period, cmd)
     assert worst >= MARGIN_M, f"COM {worst * 100:.1f} cm from the support polygon's edge"
@@ -101,7 +103,7 @@ def test_stop_and_go_keeps_the_feet_and_body_continuous(gait):
     worst = 0.0
     for k in range(round(20.0 / DT)):
         # 0.5 s of a slow turn (the body sways, the feet stay within the square-up tolerance),
-        # 0.3 s off (the body centres), ...: before the fix the resumed sway jumped 5 cm
+        # 0.3 s off (the body centres), ...: the sway resumes from where the body is, no jump
         on = k % 160 < 100
         gait.command(0.0, 0.0, -0.01 if on else 0.0)
         feet, _, _ = gait.step(DT)

@@ -26,8 +26,6 @@ from quadruped_grasp.robot_model import RobotModel, resolve_model_path
 from quadruped_grasp.ros.image_conversion import ImageConversionError
 from quadruped_grasp.standing import standing_joint_positions
 from quadruped_grasp.wire import Phase
-from sim_bridge.scenarios import make_scenario
-from sim_bridge.simulation import SimConfig, Simulation
 
 
 @pytest.fixture(scope="module")
@@ -54,22 +52,21 @@ def controller(nets, **params) -> GraspDetectionController:
 
 
 @pytest.fixture(scope="module")
-def sim_frame():
+def sim_frame(static_scene_frame):
     """A rendered wrist-camera frame with the bag in view and the joints it was taken at."""
-    sim = Simulation(SimConfig())
-    sim.reset(make_scenario("static", 7).layout)
-    f = sim.render_camera()
-    js = sim.joint_state()
-    yield f, list(js.names), list(js.position)
-    sim.close()
+    f, js = static_scene_frame
+    return f, list(js.names), list(js.position)
 
 
 def frame(rgb, depth, k: PinholeIntrinsics, t: float, info_size=None) -> CameraFrame:
     h, w = depth.shape
     return CameraFrame(
-        t, (rgb.shape[1], rgb.shape[0]), (w, h), info_size or (k.width, k.height),
+        t,
+        (rgb.shape[1], rgb.shape[0]),
+        (w, h),
+        info_size or (k.width, k.height),
         lambda: (rgb, depth, k),
-    )  # fmt: skip
+    )
 
 
 def sim_camera_frame(sim_frame, t: float) -> CameraFrame:
@@ -164,7 +161,10 @@ def test_bad_frames_are_rejected_with_their_reason(nets):
     assert c.process(no_depth).reason == "no_depth"
     assert c.process(blank(1.0)).reason == "no_target"
     assert {k: c.counters[k] for k in ("no_joint_state", "size_mismatch", "bad_image")} == {
-        "no_joint_state": 1, "size_mismatch": 1, "bad_image": 1}  # fmt: skip
+        "no_joint_state": 1,
+        "size_mismatch": 1,
+        "bad_image": 1,
+    }
     assert c.counters["frames"] == 5 and c.counters["grasps"] == 0
 
 

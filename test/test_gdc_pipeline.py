@@ -16,7 +16,6 @@ from quadruped_grasp.camera import PinholeIntrinsics
 from quadruped_grasp.params import build_config, load_parameters_file
 from quadruped_grasp.robot_model import resolve_model_path
 from quadruped_grasp.ros.camera_info import camera_info_msg
-from sim_bridge.scenarios import make_scenario
 from sim_bridge.simulation import SimConfig, Simulation
 
 
@@ -41,13 +40,9 @@ def test_the_bag_is_found_and_located_on_50_randomised_sim_frames(pipeline):
 
 
 @pytest.fixture(scope="module")
-def frame():
-    sim = Simulation(SimConfig())
-    sim.reset(make_scenario("static", 7).layout)
-    f = sim.render_camera()
-    js = sim.joint_state()
-    yield f, dict(zip(js.names, js.position, strict=True))
-    sim.close()
+def frame(static_scene_frame):
+    f, js = static_scene_frame
+    return f, dict(zip(js.names, js.position, strict=True))
 
 
 def test_a_bag_cut_by_the_image_border_is_rejected_not_guessed(pipeline, frame):
@@ -212,8 +207,12 @@ def test_a_far_bag_gives_a_target_point_and_the_zoomed_centre_finds_it(pipeline)
     from sim_bridge.simulation import WorldLayout
 
     kin = ArmKinematics(pipeline.robot)
-    no_zoom = GdcPipeline(pipeline.detector, pipeline.predictor, pipeline.robot,
-                          dataclasses.replace(pipeline.config, far_zoom=1.0))  # fmt: skip
+    no_zoom = GdcPipeline(
+        pipeline.detector,
+        pipeline.predictor,
+        pipeline.robot,
+        dataclasses.replace(pipeline.config, far_zoom=1.0),
+    )
     sim = Simulation(SimConfig(), seed=3)
     found_far_only_zoomed = 0
     try:
@@ -226,9 +225,11 @@ def test_a_far_bag_gives_a_target_point_and_the_zoomed_centre_finds_it(pipeline)
             f = sim.render_camera()
             js = dict(zip(sim.joint_state().names, sim.joint_state().position, strict=True))
             base, target = (pose_se3(*p) for p in (sim.base_pose(), sim.target_pose()))
-            top = (base * pipeline.robot.relative_pose(
-                pipeline.robot.q_from_joints(js), names.BASE_FRAME, names.ARM_BASE_FRAME
-            )).actInv(target.translation + np.array([0.0, 0.0, 0.06]))  # fmt: skip
+            q = pipeline.robot.q_from_joints(js)
+            arm_base = base * pipeline.robot.relative_pose(
+                q, names.BASE_FRAME, names.ARM_BASE_FRAME
+            )
+            top = arm_base.actInv(target.translation + np.array([0.0, 0.0, 0.06]))
             seen = pipeline.find(f.rgb, f.depth_m, f.intrinsics, js)
             point = seen.target_point
             assert point is not None and np.linalg.norm(point - top) < 0.12, (d, point, top)
