@@ -38,8 +38,12 @@ UPSTREAM_BLOBS = {
 
 # Slot types as rosidl_generator_py names them, transcribed from the upstream definitions.
 JTP, MDOF = "trajectory_msgs/JointTrajectoryPoint", "trajectory_msgs/MultiDOFJointTrajectoryPoint"
-GRIPPER_STATE = {"position": "double", "effort": "double", "stalled": "boolean",
-                 "reached_goal": "boolean"}  # fmt: skip
+GRIPPER_STATE = {
+    "position": "double",
+    "effort": "double",
+    "stalled": "boolean",
+    "reached_goal": "boolean",
+}
 FIELDS = {
     "tf2_msgs/msg/TFMessage": {"transforms": "sequence<geometry_msgs/TransformStamped>"},
     "tf2_msgs/msg/TF2Error": {"error": "uint8", "error_string": "string"},
@@ -210,8 +214,11 @@ def test_regenerating_the_hashes_from_the_upstream_sources_gives_the_installed_o
     from rosidl_adapter.srv import convert_srv_to_idl
     from rosidl_generator_type_description import generate_type_hash
 
-    convert = {".msg": convert_msg_to_idl, ".srv": convert_srv_to_idl,
-               ".action": convert_action_to_idl}  # fmt: skip
+    convert = {
+        ".msg": convert_msg_to_idl,
+        ".srv": convert_srv_to_idl,
+        ".action": convert_action_to_idl,
+    }
     regenerated: dict[str, str] = {}
     for package in ("tf2_msgs", "control_msgs"):
         idl_root, out = tmp_path / "idl", tmp_path / "out" / package
@@ -222,17 +229,34 @@ def test_regenerating_the_hashes_from_the_upstream_sources_gives_the_installed_o
             target.mkdir(parents=True, exist_ok=True)
             convert[source.suffix](SOURCES / package, package, source, target)
             tuples.append(f"{idl_root / package}:{source.with_suffix('.idl')}")
-        deps = ["action_msgs", "builtin_interfaces", "geometry_msgs", "service_msgs", "std_msgs",
-                "trajectory_msgs", "unique_identifier_msgs"]  # fmt: skip
+        deps = [
+            "action_msgs",
+            "builtin_interfaces",
+            "geometry_msgs",
+            "service_msgs",
+            "std_msgs",
+            "trajectory_msgs",
+            "unique_identifier_msgs",
+        ]
         args = tmp_path / f"{package}.json"
-        args.write_text(json.dumps({"package_name": package, "output_dir": str(out),
-                                    "idl_tuples": tuples,
-                                    "include_paths": [f"{d}:{_share(d)}" for d in deps]}))  # fmt: skip
+        args.write_text(
+            json.dumps(
+                {
+                    "package_name": package,
+                    "output_dir": str(out),
+                    "idl_tuples": tuples,
+                    "include_paths": [f"{d}:{_share(d)}" for d in deps],
+                }
+            )
+        )
         for path in generate_type_hash(str(args)):
             for entry in json.loads(Path(path).read_text())["type_hashes"]:
                 regenerated[entry["type_name"]] = entry["hash_string"]
-    ours = {k: v for k, v in _installed_hashes().items() if k.split("/")[0] in (
-        "tf2_msgs", "control_msgs")}  # fmt: skip
+    ours = {
+        k: v
+        for k, v in _installed_hashes().items()
+        if k.split("/")[0] in ("tf2_msgs", "control_msgs")
+    }
     assert {k: regenerated.get(k) for k in HASHES} == HASHES
     assert {k: regenerated.get(k) for k in ours} == ours
 
@@ -247,8 +271,9 @@ def _spin_until(executor, done, timeout: float = 10.0) -> None:
 
 
 def _advertised_hash(node, topic: str, publishers: bool = True) -> str:
-    infos = (node.get_publishers_info_by_topic if publishers else
-             node.get_subscriptions_info_by_topic)(topic)  # fmt: skip
+    infos = (
+        node.get_publishers_info_by_topic if publishers else node.get_subscriptions_info_by_topic
+    )(topic)
     assert infos, f"nothing on {topic}"
     return str(infos[0].topic_type_hash)
 
@@ -346,9 +371,12 @@ def test_follow_joint_trajectory_goal_feedback_result(rclpy_context):
     goal.goal_tolerance = [JointTolerance(name="arm_j1", position=0.02)]
     goal.goal_time_tolerance = Duration(nanosec=500_000_000)
     feedback, result, advertised = _round_trip(
-        rclpy_context, FollowJointTrajectory, "arm_controller/follow_joint_trajectory", goal,
+        rclpy_context,
+        FollowJointTrajectory,
+        "arm_controller/follow_joint_trajectory",
+        goal,
         execute,
-    )  # fmt: skip
+    )
     assert received == [goal]
     assert [list(f.desired.positions) for f in feedback] == [[0.1, 0.2], [0.3, 0.4]]
     assert feedback[1].actual.positions.tolist() == pytest.approx([0.29, 0.39])
@@ -402,8 +430,10 @@ def test_the_build_is_skipped_when_up_to_date():
     start = time.monotonic()
     out = subprocess.run(
         ["bash", str(REPO / "scripts" / "build_interfaces.sh"), sys.prefix],
-        capture_output=True, text=True, timeout=120,
-    )  # fmt: skip
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert out.returncode == 0, out.stderr
     assert "building" not in out.stdout
     assert time.monotonic() - start < 30
