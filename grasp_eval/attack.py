@@ -46,6 +46,7 @@ from std_msgs.msg import Header, String
 from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
+from grasp_eval.episode_runner import LIFT_SUCCESS_M
 from grasp_eval.graph import graph_processes, launch_graph, stop_graph
 from quadruped_grasp import names
 from quadruped_grasp.cli_common import add_options
@@ -58,7 +59,6 @@ from quadruped_grasp.ros.stamps import duration_msg, stamp_seconds, time_msg
 GRAPH = ("sim_bridge", "leg_controller", "arm_controller", "gdc", "jtp")
 TORSO_TOLERANCE_M = 0.03
 SPEED_MARGIN = 0.1  # the controllers' trajectory_speed_margin
-LIFT_SUCCESS_M = 0.10
 INJECTED = "grasp_attack"  # header.frame_id of the joint states this tool injects
 
 

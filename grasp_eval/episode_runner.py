@@ -62,6 +62,20 @@ def jtp_failed(
     return EpisodeOutcome.FAILED.text("jtp phase failed" + (f" ({why})" if why else ""))
 
 
+def hold_judged(
+    phases: list[tuple[float, Phase | str]], now: float, target_z: list[float], z0: float | None
+) -> str | None:
+    """LIFTED or DROPPED once jtp has been ``done`` for HOLD_S (the target above the lift
+    threshold over that time: 50 ground-truth samples a second), else None. Timed from the
+    stamp jtp entered done at (lockstep: its phase event), never from the state the recorder
+    held when the event came: two topics, which DDS does not order."""
+    if not phases or phases[-1][1] != Phase.DONE or now < phases[-1][0] + HOLD_S:
+        return None
+    held = np.asarray(target_z[-int(HOLD_S * 50) :]) - (z0 or 0.0)
+    lifted = held.size and held.min() >= LIFT_SUCCESS_M
+    return (EpisodeOutcome.LIFTED if lifted else EpisodeOutcome.DROPPED).text()
+
+
 def kill_node(launcher_pid: int, node: str, now: float) -> str:
     """SIGKILL ``node`` of the graph that launcher started; what happened, for the fault log."""
     pid = graph_processes(launcher_pid).get(node)
@@ -260,7 +274,7 @@ def _run_episode(
     rec.target_pub.publish(String(data="supply_bag"))
     request = GraspRequest(rec) if mode == "realtime" else None
     outcome = EpisodeOutcome.TIMEOUT.text()
-    z0 = done_t = None
+    z0 = None
     try:
         while time.monotonic() - wall0 < wall_timeout_s:
             executor.spin_once(timeout_sec=0.05)
@@ -277,12 +291,8 @@ def _run_episode(
             if rec.fallen():
                 outcome = EpisodeOutcome.FAILED.text("the robot fell")
                 break
-            if rec.phase is Phase.DONE and done_t is None:
-                done_t = rec.now
-            if done_t is not None and rec.now >= done_t + HOLD_S:
-                held = np.asarray(rec.target_z[-int(HOLD_S * 50) :]) - (z0 or 0.0)
-                lifted = held.size and held.min() >= LIFT_SUCCESS_M
-                outcome = (EpisodeOutcome.LIFTED if lifted else EpisodeOutcome.DROPPED).text()
+            if (held := hold_judged(rec.phases, rec.now, rec.target_z, z0)) is not None:
+                outcome = held
                 break
             if rec.now > timeout_sim_s:
                 break

@@ -84,3 +84,19 @@ def test_respawns_are_summed_from_the_launchers_statuses():
         "jtp: planner": {"jtp_respawns": "9"},  # not a launcher's
     }
     assert launcher_respawns(diag) == {"jtp": 2, "gdc": 1}
+
+
+def test_the_hold_is_judged_from_the_stamp_jtp_entered_done_at():
+    """done at 5.0 s (the phase event's stamp): judged at the first state 2 s later, whichever
+    state the recorder held when the event came; lifted when the target stayed up, dropped when
+    it fell."""
+    from grasp_eval.episode_runner import HOLD_S, hold_judged
+    from quadruped_grasp.wire import EpisodeOutcome, Phase
+
+    phases = [(1.0, Phase.APPROACH), (5.0, Phase.DONE)]
+    up = [0.3] * 200
+    assert hold_judged(phases, 5.0 + HOLD_S - 0.005, up, z0=0.1) is None
+    assert hold_judged(phases, 5.0 + HOLD_S, up, z0=0.1) == EpisodeOutcome.LIFTED.text()
+    fell = [*up[:150], *[0.1] * 50]
+    assert hold_judged(phases, 5.0 + HOLD_S, fell, z0=0.1) == EpisodeOutcome.DROPPED.text()
+    assert hold_judged(phases[:1], 99.0, up, z0=0.1) is None  # never done
