@@ -168,16 +168,9 @@ class _OnnxBackend:
     """ONNX Runtime session; validates YOLOv5's ``[1, N, 5 + C]`` output layout."""
 
     def __init__(self, path: Path, num_threads: int, input_size: int | None):
-        import onnxruntime as ort
+        from des_lgcnn_grasp.runtime.onnx_session import ort_session
 
-        opts = ort.SessionOptions()
-        opts.intra_op_num_threads = num_threads
-        opts.inter_op_num_threads = 1
-        opts.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
-        opts.log_severity_level = 3
-        self.session = ort.InferenceSession(
-            str(path), sess_options=opts, providers=["CPUExecutionProvider"]
-        )
+        self.session = ort_session(str(path), num_threads)
         self.name = "onnxruntime"
         inp = self.session.get_inputs()[0]
         out = self.session.get_outputs()[0]
