@@ -27,6 +27,13 @@ class GdcConfig:
         metadata=param("zoom of the central crop searched when the frame shows no target (1: off)",
                        min=1.0, max=4.0),
     )  # fmt: skip
+    # With a region detector (gdc's detector_region_model), a tracked target is searched in a
+    # window around its last box; the whole frame again every this many frames.
+    redetect_every: int = field(
+        default=10,
+        metadata=param("frames: the whole frame is searched at least this often (1: always)",
+                       min=1),
+    )  # fmt: skip
     crop_fill: float = field(  # as in the training images
         default=0.55, metadata=param("object share of the square crop's side", min=0.05, max=1.0)
     )
@@ -94,6 +101,8 @@ class GdcConfig:
     )
 
     def __post_init__(self) -> None:
+        if self.redetect_every < 1:
+            raise ValueError("redetect_every must be >= 1")
         if self.track_candidates < 1:
             raise ValueError("track_candidates must be >= 1")
         if not 0.0 < self.track_quality_ratio <= 1.0:

@@ -177,6 +177,7 @@ class GraspDetectionController:
         return False
 
     def forget_target(self) -> None:
+        self.pipeline.forget_target()
         self.last_grasp_point = None
         self.gate.reset()
         self._last_grasp_stamp = -math.inf

@@ -27,6 +27,7 @@ from des_lgcnn_grasp.grasp import Grasp
 from des_lgcnn_grasp.runtime.config import GdcConfig
 from des_lgcnn_grasp.runtime.detector import Detection, Detector
 from des_lgcnn_grasp.runtime.inference import Crop, GraspPredictor, crop_for_network
+from des_lgcnn_grasp.runtime.region_tracker import RegionTracker
 from des_lgcnn_grasp.runtime.wrist_roll import roll_from_image_angle
 from quadruped_grasp import names
 from quadruped_grasp.camera import PinholeIntrinsics
@@ -88,14 +89,28 @@ class GdcPipeline:
         predictor: GraspPredictor,
         robot: RobotModel | None = None,
         config: GdcConfig | None = None,
+        region_detector: Detector | None = None,
     ):
+        """``region_detector`` (a smaller input than ``detector``'s) turns on the search around
+        the last box (:class:`RegionTracker`, re-detecting the whole frame every
+        ``config.redetect_every`` frames)."""
         self.detector = detector
         self.predictor = predictor
         self.robot = robot or RobotModel()
         self.config = config or GdcConfig()
+        self.region = (
+            None
+            if region_detector is None
+            else RegionTracker(region_detector, detector.input_shape, self.config.redetect_every)
+        )
         self.max_grasp_distance = (
             self.robot.reach_bound(names.ARM_BASE_FRAME, names.EE_FRAME) + self.config.reach_margin
         )
+
+    def forget_target(self) -> None:
+        """The next frame is searched whole (a new target, a reset)."""
+        if self.region is not None:
+            self.region.lost()
 
     def check_plausible(
         self, point_optical: np.ndarray, grasp_point: np.ndarray, intrinsics: PinholeIntrinsics
@@ -138,18 +153,39 @@ class GdcPipeline:
             CAMERA_LINK_T_OPTICAL
         )
 
-    def select(self, detections: Sequence[Detection], target_type: str) -> Detection:
-        """The highest-scoring box of ``target_type`` above the score threshold."""
+    def best(self, detections: Sequence[Detection], target_type: str) -> Detection | None:
+        """The highest-scoring box of ``target_type`` above the score threshold, or None."""
         boxes = [
             d
             for d in detections
             if d.class_name == target_type and d.score >= self.config.min_detection_score
         ]
-        if not boxes:
+        return max(boxes, key=lambda d: d.score) if boxes else None
+
+    def select(self, detections: Sequence[Detection], target_type: str) -> Detection:
+        """:meth:`best`, raising GdcRejected(no_target) when there is none."""
+        det = self.best(detections, target_type)
+        if det is None:
             raise GdcRejected(FrameRejection.NO_TARGET, f"no '{target_type}' in view")
-        return max(boxes, key=lambda d: d.score)
+        return det
 
     def find_target(self, rgb: np.ndarray, target_type: str) -> Detection:
+        """The target's box in full-image pixels: from the window around the last box when the
+        region tracker has one (:mod:`.region_tracker`), else :meth:`search_frame`."""
+        if self.region is None:
+            return self.search_frame(rgb, target_type)
+        det = self.region.detect(rgb, target_type, self.best)
+        if det is not None:
+            return det
+        try:
+            det = self.search_frame(rgb, target_type)
+        except GdcRejected:
+            self.region.lost()
+            raise
+        self.region.found(det, target_type)
+        return det
+
+    def search_frame(self, rgb: np.ndarray, target_type: str) -> Detection:
         """``select`` on the whole frame, then (``far_zoom`` > 1) on its enlarged centre; boxes
         in full-image pixels."""
         try:
@@ -260,10 +296,12 @@ class GdcPipeline:
             raise GdcRejected(
                 FrameRejection.BAD_IMAGE, f"depth image {depth_m.shape}, expected ({h}, {w})"
             )
-        valid = np.isfinite(depth_m) & (depth_m > cfg.min_depth_m) & (depth_m < cfg.max_depth_m)
+        # NaN and +-inf fail both comparisons: no isfinite pass needed
+        with np.errstate(invalid="ignore"):
+            valid = (depth_m > cfg.min_depth_m) & (depth_m < cfg.max_depth_m)
         if not valid.any():
             raise GdcRejected(FrameRejection.NO_DEPTH, "no valid depth pixel in the frame")
-        depth = np.where(valid, depth_m, np.nan).astype(np.float32)
+        depth = np.where(valid, depth_m, np.float32(np.nan)).astype(np.float32, copy=False)
         arm_T_opt = self.arm_T_optical(joint_positions)  # fail early, before any inference
 
         t0 = time.perf_counter()
