@@ -30,13 +30,11 @@ from des_lgcnn_grasp.runtime.controller import (
     TargetTypeChange,
 )
 from des_lgcnn_grasp.runtime.debug_overlay import debug_overlay
-from des_lgcnn_grasp.runtime.detector import Detector, DetectorConfig
 from des_lgcnn_grasp.runtime.frame_sync import MatchedFrame, Stream
-from des_lgcnn_grasp.runtime.inference import GraspPredictor
-from des_lgcnn_grasp.runtime.pipeline import GdcPipeline, GdcResult
+from des_lgcnn_grasp.runtime.models import build_pipeline
+from des_lgcnn_grasp.runtime.pipeline import GdcResult
 from quadruped_grasp import names
 from quadruped_grasp.camera import PinholeIntrinsics
-from quadruped_grasp.robot_model import RobotModel, resolve_model_path
 from quadruped_grasp.ros.entry import spin_node
 from quadruped_grasp.ros.guarded_node import GuardedNode
 from quadruped_grasp.ros.image_conversion import color_to_rgb, depth_to_metres, numpy_to_image
@@ -63,14 +61,8 @@ class GdcNode(GuardedNode):
     def __init__(self, **kwargs) -> None:
         super().__init__(names.GDC_NODE, **kwargs)
         self.params = declare_config(self, GdcNodeConfig)
-        config, threads = self.params.pipeline, self.params.threads
-        detector = Detector.from_files(
-            resolve_model_path(self.params.detector_model),
-            resolve_model_path(self.params.detector_classes),
-            DetectorConfig(conf_threshold=config.min_detection_score, num_threads=threads),
-        )
-        predictor = GraspPredictor(resolve_model_path(self.params.grasp_model), threads=threads)
-        pipeline = GdcPipeline(detector, predictor, RobotModel(), config)
+        pipeline, self.models = build_pipeline(self.params)
+        detector, predictor = pipeline.detector, pipeline.predictor
         self.controller = GraspDetectionController(pipeline, self.params, detector.names)
 
         self.det_pub = self.create_publisher(RegionOfInterest, names.GDC_DETECTION, RELIABLE)
@@ -109,7 +101,7 @@ class GdcNode(GuardedNode):
             f"({len(detector.names)} classes), grasp net {predictor.backend} "
             f"{predictor.modality} {predictor.input_size}px, stops within "
             f"{self.params.stop_distance:.2f} m (d_min {self.params.d_min:.2f} + "
-            f"{self.params.d_min_margin:.2f})"
+            f"{self.params.d_min_margin:.2f}); models: " + ", ".join(m.line() for m in self.models)
         )
 
     def enter_safe_state(self, where: str) -> None:
@@ -246,6 +238,7 @@ class GdcNode(GuardedNode):
         values["unmatched_frame_messages"] = str(c.unmatched_frame_messages)
         values.update({f"{k}_ms": f"{v:.2f}" for k, v in c.last_stage_ms.items()})
         values["target_type"] = c.target_type
+        values.update({m.role: m.line() for m in self.models})
         values["detection_stopped"] = str(c.detection_stopped)
         rate = report.frame_rate_hz
         values["frame_rate_hz"] = "nan" if rate is None else f"{rate:.1f}"

@@ -20,6 +20,7 @@ from __future__ import annotations
 import argparse
 import math
 import sys
+from collections.abc import Iterator
 from dataclasses import asdict, dataclass, field, replace
 
 import numpy as np
@@ -29,9 +30,9 @@ from grasp_eval.ground_truth import BAG_HALF_HEIGHT, GroundTruthGrasp, pose_se3
 from quadruped_grasp.cli_common import add_options, parse_args
 from quadruped_grasp.depth_sensor import DEPTH_NOISE_MODELS
 from quadruped_grasp.results import write_results
-from quadruped_grasp.robot_model import ARM_HOME, resolve_model_path
+from quadruped_grasp.robot_model import ARM_HOME
 from sim_bridge.scenarios import make_scenario
-from sim_bridge.simulation import SimConfig, Simulation
+from sim_bridge.simulation import SimConfig, Simulation, WorldLayout
 
 REGION_HALF_LENGTH = 0.09  # m along the bag's 0.25 m long axis where a top grasp holds it
 
@@ -92,6 +93,33 @@ def _camera_config(image_size: tuple[int, int], depth_noise: str) -> SimConfig:
     )
 
 
+def placements(
+    n: int,
+    seed: int,
+    scenarios: tuple[str, ...] = ("static", "dbs", "dts"),
+    arm_jitter: float = 0.08,
+    image_size: tuple[int, int] = (640, 480),
+    depth_noise: str = "d435",
+) -> Iterator[tuple[str, int, Simulation, WorldLayout]]:
+    """``n`` randomised target placements: (scenario, index, the simulation reset to it, its
+    layout: the scenario's of seed ``seed + index``, the first four arm joints ``arm_jitter``
+    rad around home)."""
+    sim = Simulation(_camera_config(image_size, depth_noise), seed=seed)
+    rng = np.random.default_rng(seed)
+    try:
+        for i in range(n):
+            name = scenarios[i % len(scenarios)]
+            scenario = make_scenario(name, seed + i)
+            joints = dict(scenario.layout.joint_positions)
+            for j in list(ARM_HOME)[:4]:
+                joints[j] = ARM_HOME[j] + float(rng.uniform(-arm_jitter, arm_jitter))
+            layout = replace(scenario.layout, joint_positions=joints)
+            sim.reset(layout)
+            yield name, i, sim, layout
+    finally:
+        sim.close()
+
+
 def evaluate(
     pipeline: GdcPipeline,
     n: int = 60,
@@ -101,30 +129,18 @@ def evaluate(
     image_size: tuple[int, int] = (640, 480),
     depth_noise: str = "d435",
 ) -> GdcSummary:
-    sim = Simulation(_camera_config(image_size, depth_noise), seed=seed)
     truth = GroundTruthGrasp(pipeline.robot, grasp_depth=pipeline.config.grasp_depth_offset)
-    rng = np.random.default_rng(seed)
     samples: list[GdcSample] = []
-    try:
-        for i in range(n):
-            name = scenarios[i % len(scenarios)]
-            scenario = make_scenario(name, seed + i)
-            joints = dict(scenario.layout.joint_positions)
-            for j in list(ARM_HOME)[:4]:
-                joints[j] = ARM_HOME[j] + float(rng.uniform(-arm_jitter, arm_jitter))
-            sim.reset(replace(scenario.layout, joint_positions=joints))
-            try:
-                result = process_frame(pipeline, sim, image_size)
-            except GdcRejected as exc:
-                samples.append(GdcSample(name, seed + i, False, exc.reason))
-                continue
-            arm_T_target = truth.arm_T_target(
-                pose_se3(*sim.base_pose()), pose_se3(*sim.target_pose())
-            )
-            pos_err, roll_err = score(result, arm_T_target, pipeline.config.grasp_depth_offset)
-            samples.append(GdcSample(name, seed + i, True, "", pos_err, roll_err, result.stage_ms))
-    finally:
-        sim.close()
+    for name, i, sim, _ in placements(n, seed, scenarios, arm_jitter, image_size, depth_noise):
+        pipeline.forget_target()  # a new scene
+        try:
+            result = process_frame(pipeline, sim, image_size)
+        except GdcRejected as exc:
+            samples.append(GdcSample(name, seed + i, False, exc.reason))
+            continue
+        arm_T_target = truth.arm_T_target(pose_se3(*sim.base_pose()), pose_se3(*sim.target_pose()))
+        pos_err, roll_err = score(result, arm_T_target, pipeline.config.grasp_depth_offset)
+        samples.append(GdcSample(name, seed + i, True, "", pos_err, roll_err, result.stage_ms))
     hits = [s for s in samples if s.detected]
     totals = [sum(s.stage_ms.values()) for s in hits]
 
@@ -170,6 +186,7 @@ def evaluate_approach(
         for i in range(n):
             layout = make_scenario("static", seed + i).layout
             sim.reset(layout)
+            pipeline.forget_target()  # a new scene
             base, target = pose_se3(*sim.base_pose()), pose_se3(*sim.target_pose())
             arm_T_target = truth.arm_T_target(base, target)
             plan = planner.plan_from(home, truth.grasp(base, target))
@@ -212,15 +229,21 @@ def evaluate_approach(
 
 
 def main(argv=None) -> int:
-    from des_lgcnn_grasp.runtime.detector import Detector, DetectorConfig
-    from des_lgcnn_grasp.runtime.inference import GraspPredictor
+    from des_lgcnn_grasp.runtime.config import GdcNodeConfig
+    from des_lgcnn_grasp.runtime.models import build_pipeline
 
+    shipped = GdcNodeConfig()
     parser = argparse.ArgumentParser(description="GDC accuracy and latency on sim frames")
     parser.add_argument("--n", type=int, default=60)
     add_options(parser, seed=1000, threads=2, json=None)
-    parser.add_argument("--detector", default="nets/yolo_supply.onnx")
-    parser.add_argument("--classes", default="nets/yolo_classes.txt")
-    parser.add_argument("--grasp-model", default="nets/des_lgcnn_rgbd.pt")
+    parser.add_argument("--detector", default=shipped.detector_model)
+    parser.add_argument(
+        "--region-detector",
+        default=shipped.detector_region_model,
+        help="the detector of the window around the last box ('': whole frames only)",
+    )
+    parser.add_argument("--classes", default=shipped.detector_classes)
+    parser.add_argument("--grasp-model", default=shipped.grasp_model)
     parser.add_argument(
         "--approach",
         action="store_true",
@@ -233,16 +256,19 @@ def main(argv=None) -> int:
         help="the camera's depth model (sim_bridge's depth_noise)",
     )
     args = parse_args(parser, argv)
-    detector = Detector.from_files(
-        resolve_model_path(args.detector),
-        resolve_model_path(args.classes),
-        DetectorConfig(num_threads=args.threads),
+    params = replace(
+        shipped,
+        detector_model=args.detector,
+        detector_region_model=args.region_detector,
+        detector_classes=args.classes,
+        grasp_model=args.grasp_model,
+        threads=args.threads,
     )
-    predictor = GraspPredictor(resolve_model_path(args.grasp_model), threads=args.threads)
-    pipeline = GdcPipeline(detector, predictor)
+    pipeline, models = build_pipeline(params)
     if args.approach:
         bins = evaluate_approach(pipeline, n=args.n, seed=args.seed, depth_noise=args.depth_noise)
-        out = {"layouts": args.n, "seed": args.seed, "scenario": "static", "bins": bins}
+        out = {"layouts": args.n, "seed": args.seed, "scenario": "static", "bins": bins,
+               "models": {m.role: m.line() for m in models}}  # fmt: skip
     else:
         summary = evaluate(pipeline, n=args.n, seed=args.seed, depth_noise=args.depth_noise)
         out = {
@@ -255,6 +281,7 @@ def main(argv=None) -> int:
             "roll_error_median_deg": summary.roll_error_median_deg,
             "threads": args.threads,
             "image": "640x480",
+            "models": {m.role: m.line() for m in models},
             "samples": [asdict(s) for s in summary.samples],
         }
     out["depth_noise"] = args.depth_noise

@@ -114,15 +114,23 @@ class GdcNodeConfig:
     """gdc_node's parameters: the pipeline's, the models, stamps and the d_min stop."""
 
     pipeline: GdcConfig = GdcConfig()
+    # The shipped models are int8 (grasp_eval.gdc_models makes them; grasp_eval.gdc_speed
+    # measures them against the float ones: nets/yolo_supply.onnx, nets/des_lgcnn_rgbd.onnx).
     detector_model: str = field(
-        default="nets/yolo_supply.onnx",
+        default="nets/yolo_supply_int8.onnx",
         metadata=param("YOLOv5 ONNX or .pt (relative: under models/)"),
+    )
+    # A detector with a smaller input that searches a window around the tracked target's last
+    # box (des_lgcnn_grasp.runtime.region_tracker); "" searches every whole frame.
+    detector_region_model: str = field(
+        default="nets/yolo_supply_160_int8.onnx",
+        metadata=param("YOLOv5 ONNX for the window around the last box (under models/; '': off)"),
     )
     detector_classes: str = field(
         default="nets/yolo_classes.txt", metadata=param("class names, one per line (under models/)")
     )
     grasp_model: str = field(
-        default="nets/des_lgcnn_rgbd.onnx",
+        default="nets/des_lgcnn_rgbd_int8.onnx",
         metadata=param(
             "grasp network: an ONNX export (ONNX Runtime, no torch) or a .pt checkpoint "
             "(its matching .onnx beside it is used, else torch)"
