@@ -27,6 +27,13 @@ class GdcConfig:
         metadata=param("zoom of the central crop searched when the frame shows no target (1: off)",
                        min=1.0, max=4.0),
     )  # fmt: skip
+    # With a region detector (gdc's detector_region_model), a tracked target is searched in a
+    # window around its last box; the whole frame again every this many frames.
+    redetect_every: int = field(
+        default=10,
+        metadata=param("frames: the whole frame is searched at least this often (1: always)",
+                       min=1),
+    )  # fmt: skip
     crop_fill: float = field(  # as in the training images
         default=0.55, metadata=param("object share of the square crop's side", min=0.05, max=1.0)
     )
@@ -94,6 +101,8 @@ class GdcConfig:
     )
 
     def __post_init__(self) -> None:
+        if self.redetect_every < 1:
+            raise ValueError("redetect_every must be >= 1")
         if self.track_candidates < 1:
             raise ValueError("track_candidates must be >= 1")
         if not 0.0 < self.track_quality_ratio <= 1.0:
@@ -105,15 +114,23 @@ class GdcNodeConfig:
     """gdc_node's parameters: the pipeline's, the models, stamps and the d_min stop."""
 
     pipeline: GdcConfig = GdcConfig()
+    # The shipped models are int8 (grasp_eval.gdc_models makes them; grasp_eval.gdc_speed
+    # measures them against the float ones: nets/yolo_supply.onnx, nets/des_lgcnn_rgbd.onnx).
     detector_model: str = field(
-        default="nets/yolo_supply.onnx",
+        default="nets/yolo_supply_int8.onnx",
         metadata=param("YOLOv5 ONNX or .pt (relative: under models/)"),
+    )
+    # A detector with a smaller input that searches a window around the tracked target's last
+    # box (des_lgcnn_grasp.runtime.region_tracker); "" searches every whole frame.
+    detector_region_model: str = field(
+        default="nets/yolo_supply_160_int8.onnx",
+        metadata=param("YOLOv5 ONNX for the window around the last box (under models/; '': off)"),
     )
     detector_classes: str = field(
         default="nets/yolo_classes.txt", metadata=param("class names, one per line (under models/)")
     )
     grasp_model: str = field(
-        default="nets/des_lgcnn_rgbd.onnx",
+        default="nets/des_lgcnn_rgbd_int8.onnx",
         metadata=param(
             "grasp network: an ONNX export (ONNX Runtime, no torch) or a .pt checkpoint "
             "(its matching .onnx beside it is used, else torch)"
