@@ -8,6 +8,8 @@ LEG_CONTROLLER_NODE = "leg_controller"
 ARM_CONTROLLER_NODE = "arm_controller"
 GDC_NODE = "gdc"
 JTP_NODE = "jtp"
+# The URDF's frames on tf / tf_static (state_publisher; robot_state_publisher's name and role)
+ROBOT_STATE_PUBLISHER_NODE = "robot_state_publisher"
 
 # Topics and services: relative, so ``-r __ns:=/robot1`` (grasp_launch --namespace) moves the
 # whole graph, as in ros2_control and nav2; a node's own outputs under its name
@@ -62,6 +64,11 @@ ODOM = "odom"  # nav_msgs/Odometry, odom -> base_link: the legs' odometry (leg_c
 IMU = "imu/data"  # sensor_msgs/Imu at base_link, with every joint state (sim_bridge; a robot's IMU)
 SIM_MARKERS = "sim/markers"  # visualization_msgs/MarkerArray: the scene's geoms in base_link
 ROBOT_DESCRIPTION = "robot_description"  # std_msgs/String, transient local: the URDF
+# tf2_msgs/TFMessage, as tf2 reads them: the moving frames (robot_state_publisher from the joint
+# states; odom -> base_link from leg_controller) and the fixed ones (transient local). Relative
+# like every topic here: /tf without a namespace, <ns>/tf under one (Nav2's namespaced robots).
+TF = "tf"
+TF_STATIC = "tf_static"
 JTP_PLANNED_PATH = "jtp/planned_path"  # nav_msgs/Path: the EE path of the newest plan
 CONTROLLER_STATE = "controller_state"  # <controller>/controller_state/{reference,feedback,error}
 JTP_MARKERS = "jtp/markers"

@@ -21,6 +21,7 @@ from quadruped_grasp import names
 PACKAGE = "quadruped_grasp"
 ROBOT_MJCF_NAME = "sdu150_arm.xml"
 WORLD_MJCF_NAME = "world.xml"
+ROBOT_URDF_NAME = "sdu150.urdf"  # sim_bridge.urdf_export writes it from the MJCF
 GRIPPER_MIMIC_JOINT = "gripper_mimic_joint"
 
 
@@ -54,6 +55,11 @@ def robot_mjcf_path() -> Path:
 
 def world_mjcf_path() -> Path:
     return models_dir() / "robot" / WORLD_MJCF_NAME
+
+
+def robot_urdf_path() -> Path:
+    """The URDF exported from the MJCF: what sim_bridge publishes as robot_description."""
+    return models_dir() / "robot" / ROBOT_URDF_NAME
 
 
 @dataclass(frozen=True)

@@ -27,10 +27,10 @@ import numpy as np
 from quadruped_grasp import names
 from quadruped_grasp.frames import CAMERA_LINK_R_OPTICAL
 from quadruped_grasp.leg_kinematics import rpy_from_rotation
-from quadruped_grasp.robot_model import mjcf_velocity_limits, models_dir, robot_mjcf_path
+from quadruped_grasp.robot_model import mjcf_velocity_limits, robot_mjcf_path, robot_urdf_path
 
 ROBOT_NAME = "sdu150"
-DEFAULT_URDF = models_dir() / "robot" / "sdu150.urdf"  # the shipped export (source or share)
+DEFAULT_URDF = robot_urdf_path()  # the shipped export (source or share)
 MIMIC = {"gripper_mimic_joint": "gripper_joint"}  # the MJCF's equality constraint
 
 

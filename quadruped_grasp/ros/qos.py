@@ -34,3 +34,7 @@ STREAM = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
 IMU_RELIABLE = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE)
 # RViz markers: reliable (RViz's default), the newest only.
 MARKERS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE)
+# tf2's broadcasters: /tf reliable and 100 deep; /tf_static reliable and transient local, one
+# message holding every fixed transform (a late listener still gets it).
+TF_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
+TF_STATIC_QOS = LATCHED
