@@ -3,7 +3,8 @@
 than ``cmd_vel_timeout`` of joint-state time stops it); and the legs' odometry on ``odom``
 (nav_msgs/Odometry, odom -> base_link) from the joint states, the IMU and the gait's stance
 set (``quadruped_grasp.leg_odometry``: never ground truth), as a legged robot's state
-estimator publishes it.
+estimator publishes it: with the IMU's angular velocity, covariances from ``OdometryNoise``, and
+(``enable_odom_tf``) the same pose as ``odom -> base_link`` on ``tf``.
 
 While the gait walks, leg trajectories (jtp's squat) are rejected with that reason; while a
 trajectory runs, under e-stop or a hold, velocity commands are rejected (counted, logged)."""
@@ -11,10 +12,12 @@ trajectory runs, under e-stop or a hold, velocity commands are rejected (counted
 from __future__ import annotations
 
 import numpy as np
+import pinocchio as pin
 from geometry_msgs.msg import Twist
 from nav_msgs.msg import Odometry
 from rclpy.qos import qos_profile_sensor_data
 from sensor_msgs.msg import Imu
+from tf2_msgs.msg import TFMessage
 
 from joint_control.node import JointControllerNode
 from joint_control.params import joint_type_group
@@ -24,10 +27,11 @@ from leg_joint_controller.walking import WalkConfig, Walker, drive
 from quadruped_grasp import names
 from quadruped_grasp.frames import matrix_from_quaternion_xyzw, unit_quaternion_xyzw
 from quadruped_grasp.leg_kinematics import default_leg_geometry
-from quadruped_grasp.leg_odometry import LegOdometry
+from quadruped_grasp.leg_odometry import LegOdometry, OdometryNoise
 from quadruped_grasp.ros.entry import spin_node
-from quadruped_grasp.ros.qos import IMU_RELIABLE, RELIABLE, STREAM
+from quadruped_grasp.ros.qos import IMU_RELIABLE, RELIABLE, STREAM, TF_QOS
 from quadruped_grasp.ros.stamps import stamp_seconds
+from quadruped_grasp.ros.tf import transform_stamped
 from quadruped_grasp.standing import standing_com_xy
 from quadruped_grasp.timeline import StampPairs, TickClock
 
@@ -54,6 +58,7 @@ class LegControllerNode(JointControllerNode):
         self._last_state_time: float | None = None
         self.create_subscription(Twist, names.CMD_VEL, self._on_cmd_vel, RELIABLE)
         self.odometry = LegOdometry(default_leg_geometry())
+        self.odometry_noise = OdometryNoise()
         self.rejected_imu = 0
         # Each odometry state (50 Hz of stamps, from the controller's own subscription: none is
         # lost) with the IMU sample of its stamp, whichever arrives first: the estimate does not
@@ -61,6 +66,9 @@ class LegControllerNode(JointControllerNode):
         self._odom_pairs = StampPairs()
         if self.odom_ticks is not None:
             self.odom_pub = self.create_publisher(Odometry, names.ODOM, STREAM)
+            self.tf_pub = None
+            if self.params.enable_odom_tf:
+                self.tf_pub = self.create_publisher(TFMessage, names.TF, TF_QOS)
             reliable = self.params.imu_reliability == "reliable"
             imu_qos = IMU_RELIABLE if reliable else qos_profile_sensor_data
             self.create_subscription(Imu, names.IMU, self._on_imu, imu_qos)
@@ -149,7 +157,9 @@ class LegControllerNode(JointControllerNode):
                 throttle_duration_sec=2.0,
             )
             return
-        for pair in self._odom_pairs.add(1, stamp_seconds(msg.header.stamp), q):
+        w = msg.angular_velocity
+        imu = (q, (w.x, w.y, w.z))
+        for pair in self._odom_pairs.add(1, stamp_seconds(msg.header.stamp), imu):
             self._publish_odometry(*pair)
 
     def after_command(self, t, state, stamp) -> None:
@@ -159,9 +169,10 @@ class LegControllerNode(JointControllerNode):
         for pair in self._odom_pairs.add(0, t, waiting):
             self._publish_odometry(*pair)
 
-    def _publish_odometry(self, t: float, waiting, orientation) -> None:
+    def _publish_odometry(self, t: float, waiting, imu) -> None:
         stamp, positions, stance = waiting
-        s = self.odometry.update(t, positions, orientation, stance)
+        orientation, gyro = imu
+        s = self.odometry.update(t, positions, orientation, stance, gyro)
         out = Odometry()
         out.header.stamp = stamp
         out.header.frame_id = names.ODOM_FRAME
@@ -173,7 +184,15 @@ class LegControllerNode(JointControllerNode):
         v = out.twist.twist.linear  # REP-105: the twist in the child frame, base_link
         body = matrix_from_quaternion_xyzw(orientation).T @ np.asarray(s.velocity)
         v.x, v.y, v.z = (float(c) for c in body)
+        w = out.twist.twist.angular
+        w.x, w.y, w.z = (float(c) for c in s.angular_velocity)
+        out.pose.covariance = self.odometry_noise.pose_covariance(s).ravel().tolist()
+        out.twist.covariance = self.odometry_noise.twist_covariance(s).ravel().tolist()
         self.odom_pub.publish(out)
+        if self.tf_pub is not None:
+            pose = pin.SE3(matrix_from_quaternion_xyzw(orientation), np.asarray(s.position))
+            tf = transform_stamped(names.ODOM_FRAME, names.BASE_FRAME, pose, stamp)
+            self.tf_pub.publish(TFMessage(transforms=[tf]))
 
 
 def main(args: list[str] | None = None) -> None:

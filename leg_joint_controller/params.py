@@ -32,6 +32,13 @@ class LegControllerParams(ControllerParams):
             read_only=True,
         ),
     )
+    enable_odom_tf: bool = field(
+        default=True,
+        metadata=param(
+            "also the odometry's pose as odom -> base_link on tf (diff_drive_controller's name)",
+            read_only=True,
+        ),
+    )
     cmd_vel_timeout: float = field(
         default=WalkConfig.cmd_timeout,
         metadata=param(

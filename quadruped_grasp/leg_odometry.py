@@ -5,6 +5,11 @@ A foot in stance stays where it is in the world, so between two joint states the
 minus the mean displacement of the stance feet seen from the base (``feet_in_base``, the one
 leg FK), turned into the world by the IMU's orientation; the yaw is the IMU's. Flat ground is
 assumed for the height. ``update`` takes the stance set: all four standing, three in a crawl.
+The angular velocity is the IMU's gyro (base_link), or, without one, the turn between two IMU
+orientations over their time.
+
+``OdometryNoise`` says how far to trust it (nav_msgs/Odometry's covariances): a stated model,
+its constants from the measured drift (``OdometryNoise``'s docstring).
 """
 
 from __future__ import annotations
@@ -14,6 +19,7 @@ from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 
 import numpy as np
+import pinocchio as pin
 
 from quadruped_grasp import names
 from quadruped_grasp.frames import matrix_from_quaternion_xyzw
@@ -27,7 +33,42 @@ class OdometryState:
     position: np.ndarray = field(default_factory=lambda: np.zeros(3))  # odom frame
     yaw: float = 0.0
     velocity: np.ndarray = field(default_factory=lambda: np.zeros(3))  # odom frame, m/s
+    angular_velocity: np.ndarray = field(default_factory=lambda: np.zeros(3))  # base_link, rad/s
     path_length: float = 0.0  # horizontal distance travelled (m)
+
+
+@dataclass(frozen=True)
+class OdometryNoise:
+    """Standard deviations of the leg odometry's errors, for nav_msgs/Odometry's covariances
+    (diagonal: the axes' errors are not modelled as correlated).
+
+    Position (odom frame): the estimate drifts with the distance walked (stance feet slip; the
+    odometry assumes them still), so x and y have ``position_floor + drift_per_metre * path``.
+    ``drift_per_metre`` 0.05 per axis makes the horizontal error's RMS 7 % of the path: the far
+    benches measured 1.8 % (RMS of error / path, lockstep, results/scenarios_far.json) and 7.5 %
+    (real time, results/scenarios_far_realtime.json), README "Walking and walk to grasp". The
+    height rests on the flat-ground assumption: ``height`` (the torso stays within 0.612-0.624
+    m while walking). Orientation: the IMU's, ``orientation`` (the simulated IMU is exact; on
+    a robot, its datasheet's). Linear velocity (base_link): the position's difference over one
+    odometry period, ``velocity_floor`` (0.1 mm of foot position over 20 ms) plus the same
+    relative drift of the speed. Angular velocity: the gyro's, ``angular_velocity``."""
+
+    position_floor: float = 0.001  # m
+    drift_per_metre: float = 0.05  # m of x and of y per m walked
+    height: float = 0.01  # m
+    orientation: float = 0.001  # rad, each of roll, pitch, yaw
+    velocity_floor: float = 0.005  # m/s
+    angular_velocity: float = 0.001  # rad/s
+
+    def pose_covariance(self, state: OdometryState) -> np.ndarray:
+        """6x6 (x, y, z, rotation about x, y, z) in odom, row-major as in the message."""
+        xy = self.position_floor + self.drift_per_metre * state.path_length
+        return np.diag(np.square([xy, xy, self.height, *[self.orientation] * 3]))
+
+    def twist_covariance(self, state: OdometryState) -> np.ndarray:
+        """6x6 (vx, vy, vz, wx, wy, wz) in base_link."""
+        v = self.velocity_floor + self.drift_per_metre * float(np.linalg.norm(state.velocity))
+        return np.diag(np.square([v, v, v, *[self.angular_velocity] * 3]))
 
 
 class LegOdometry:
@@ -49,10 +90,11 @@ class LegOdometry:
         joint_positions: Mapping[str, float],
         imu_orientation_xyzw,
         stance: Iterable[str] = names.LEGS,
+        imu_angular_velocity=None,
     ) -> OdometryState:
-        """One joint state with the IMU's orientation at its time; returns the estimate (the
-        last one, unchanged, for a state stamped late or by another clock; time going back for
-        good starts afresh)."""
+        """One joint state with the IMU's orientation (and gyro, base_link, when it has one) at
+        its time; returns the estimate (the last one, unchanged, for a state stamped late or by
+        another clock; time going back for good starts afresh)."""
         verdict = self.timeline.observe(stamp)
         if verdict.ignored:
             return self.state
@@ -70,10 +112,14 @@ class LegOdometry:
                 # world displacement of the base = R_prev p_prev - R_now p_now for a planted foot
                 moves = [self._rotation @ self._feet[leg] - rotation @ feet[leg] for leg in legs]
                 step = np.mean(moves, axis=0)
-                dt = stamp - s.stamp
                 s.position = s.position + step
-                s.velocity = step / dt
+                s.velocity = step / (stamp - s.stamp)
                 s.path_length += float(np.hypot(step[0], step[1]))
+        gyro = None if imu_angular_velocity is None else np.asarray(imu_angular_velocity, float)
+        if gyro is not None and gyro.shape == (3,) and np.all(np.isfinite(gyro)):
+            s.angular_velocity = gyro.copy()
+        elif self._rotation is not None and s.stamp is not None:
+            s.angular_velocity = pin.log3(self._rotation.T @ rotation) / (stamp - s.stamp)
         s.stamp = stamp
         s.yaw = math.atan2(rotation[1, 0], rotation[0, 0])
         self._feet, self._rotation = feet, rotation

@@ -101,7 +101,9 @@ def _finite(values) -> bool:
 def check_outputs(outputs: Outputs, effort_limits: dict[str, float] | None = None) -> None:
     """Assert that nothing unsafe left the node."""
     from geometry_msgs.msg import PointStamped, PoseStamped, Twist
+    from nav_msgs.msg import Odometry
     from sensor_msgs.msg import JointState
+    from tf2_msgs.msg import TFMessage
     from trajectory_msgs.msg import JointTrajectory
 
     limits = effort_limits or _EFFORT
@@ -130,6 +132,15 @@ def check_outputs(outputs: Outputs, effort_limits: dict[str, float] | None = Non
             assert abs(math.hypot(o.x, o.y, o.z, o.w) - 1.0) < 1e-6, f"{topic}: quaternion {o}"
         elif isinstance(msg, PointStamped):
             assert _finite((msg.point.x, msg.point.y, msg.point.z)), topic
+        elif isinstance(msg, TFMessage):
+            for tf in msg.transforms:
+                p, o = tf.transform.translation, tf.transform.rotation
+                assert _finite((p.x, p.y, p.z, o.x, o.y, o.z, o.w)), topic
+                assert abs(math.hypot(o.x, o.y, o.z, o.w) - 1.0) < 1e-6, f"{topic}: {o}"
+        elif isinstance(msg, Odometry):
+            o = msg.pose.pose.orientation
+            assert _finite((*msg.pose.covariance, *msg.twist.covariance)), topic
+            assert abs(math.hypot(o.x, o.y, o.z, o.w) - 1.0) < 1e-6, f"{topic}: {o}"
 
 
 # --- valid inputs ----------------------------------------------------------------------------

@@ -1,0 +1,62 @@
+"""The leg odometry's twist and covariances (quadruped_grasp.leg_odometry; its position:
+test/test_torso_pose.py): the angular velocity is the gyro's, or the turn between two IMU
+orientations without one; the covariances follow OdometryNoise's model."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from quadruped_grasp.frames import quaternion_xyzw_from_matrix
+from quadruped_grasp.leg_kinematics import (
+    TorsoPose,
+    default_leg_geometry,
+    legs_for_torso_pose,
+    rotation_rpy,
+)
+from quadruped_grasp.leg_odometry import LegOdometry, OdometryNoise
+from quadruped_grasp.standing import standing_joint_positions
+
+
+def turn(odom: LegOdometry, steps: int, yaw_rate: float, gyro=None):
+    """The torso turning in place over planted feet at ``yaw_rate``, one state per 20 ms."""
+    geom, stand = default_leg_geometry(), standing_joint_positions()
+    for k in range(steps):
+        pose = TorsoPose(yaw=yaw_rate * 0.02 * k)
+        joints = {**stand, **legs_for_torso_pose(geom, stand, pose)}
+        q = quaternion_xyzw_from_matrix(rotation_rpy(0.0, 0.0, pose.yaw))
+        s = odom.update(1.0 + 0.02 * k, joints, q, imu_angular_velocity=gyro)
+    return s
+
+
+def test_the_yaw_rate_comes_from_the_imu_orientations_without_a_gyro():
+    s = turn(LegOdometry(default_leg_geometry()), 5, yaw_rate=0.3)
+    np.testing.assert_allclose(s.angular_velocity, [0.0, 0.0, 0.3], atol=1e-9)
+
+
+def test_the_gyro_is_the_angular_velocity_when_the_imu_has_one():
+    s = turn(LegOdometry(default_leg_geometry()), 5, yaw_rate=0.3, gyro=(0.01, -0.02, 0.29))
+    np.testing.assert_allclose(s.angular_velocity, [0.01, -0.02, 0.29])
+    nan = turn(LegOdometry(default_leg_geometry()), 5, 0.3, gyro=(float("nan"), 0.0, 0.0))
+    np.testing.assert_allclose(nan.angular_velocity, [0.0, 0.0, 0.3], atol=1e-9)  # not a reading
+
+
+def test_the_position_covariance_grows_with_the_path_and_the_twist_with_the_speed():
+    noise = OdometryNoise()
+    odom = LegOdometry(default_leg_geometry())
+    geom, stand = default_leg_geometry(), standing_joint_positions()
+    covariances = []
+    for k in range(11):  # 5 cm ahead over 0.2 s: 0.25 m/s
+        joints = {**stand, **legs_for_torso_pose(geom, stand, TorsoPose(x=0.005 * k))}
+        s = odom.update(0.02 * k, joints, (0.0, 0.0, 0.0, 1.0))
+        covariances.append(noise.pose_covariance(s))
+    first, last = covariances[0], covariances[-1]
+    assert first[0, 0] == pytest.approx(noise.position_floor**2)
+    xy = noise.position_floor + noise.drift_per_metre * 0.05
+    assert np.diag(last)[:3] == pytest.approx([xy**2, xy**2, noise.height**2])
+    assert np.diag(last)[3:] == pytest.approx([noise.orientation**2] * 3)
+    assert np.count_nonzero(last - np.diag(np.diag(last))) == 0  # diagonal
+    twist = noise.twist_covariance(s)
+    v = noise.velocity_floor + noise.drift_per_metre * 0.25
+    assert np.diag(twist) == pytest.approx([v**2] * 3 + [noise.angular_velocity**2] * 3)
+    assert all(np.all(np.linalg.eigvalsh(c) > 0) for c in (first, last, twist))
