@@ -23,6 +23,7 @@ def node_configs() -> list[tuple[str, type, str]]:
     from leg_joint_controller.params import LegControllerParams
     from manipulator_joint_controller.params import ArmControllerParams
     from sim_bridge.bridge_config import SimBridgeConfig
+    from state_publisher.params import StatePublisherConfig
 
     return [
         (names.SIM_BRIDGE_NODE, SimBridgeConfig, "sim_bridge/bridge_config.py"),
@@ -30,6 +31,7 @@ def node_configs() -> list[tuple[str, type, str]]:
         (names.ARM_CONTROLLER_NODE, ArmControllerParams, "manipulator_joint_controller/params.py"),
         (names.GDC_NODE, GdcNodeConfig, "des_lgcnn_grasp/runtime/config.py"),
         (names.JTP_NODE, JtpNodeConfig, "jtp_planner/planner_config.py"),
+        (names.ROBOT_STATE_PUBLISHER_NODE, StatePublisherConfig, "state_publisher/params.py"),
     ]
 
 

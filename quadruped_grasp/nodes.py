@@ -45,7 +45,8 @@ class NodeSpec:
         return f"{self.name}.yaml"
 
 
-# In start order: the simulator (clock and state) first, the controllers, then GDC and JTP.
+# In start order: the simulator (clock and state) first, the controllers, then GDC and JTP, then
+# the frames on tf (which nothing in the loop waits for: episodes leave it out).
 NODES: tuple[NodeSpec, ...] = (
     NodeSpec(
         names.SIM_BRIDGE_NODE,
@@ -65,6 +66,11 @@ NODES: tuple[NodeSpec, ...] = (
     ),
     NodeSpec(names.GDC_NODE, "gdc_node", "des_lgcnn_grasp.gdc_node:main"),
     NodeSpec(names.JTP_NODE, "jtp_node", "jtp_planner.jtp_node:main"),
+    NodeSpec(
+        names.ROBOT_STATE_PUBLISHER_NODE,
+        "robot_state_publisher_node",
+        "state_publisher.robot_state_publisher_node:main",
+    ),
 )
 
 NODES_BY_NAME: dict[str, NodeSpec] = {spec.name: spec for spec in NODES}

@@ -90,10 +90,9 @@ def _joint(element: ET.Element) -> UrdfJoint:
             float(mimic_element.get("multiplier", 1.0)),
             float(mimic_element.get("offset", 0.0)),
         )
-    return UrdfJoint(
-        name, kind, parent.get("link", ""), child.get("link", ""),
-        pin.SE3(rotation_rpy(*rpy), xyz), axis / np.linalg.norm(axis), mimic,
-    )  # fmt: skip
+    origin_pose = pin.SE3(rotation_rpy(*rpy), xyz)
+    links = parent.get("link", ""), child.get("link", "")
+    return UrdfJoint(name, kind, *links, origin_pose, axis / np.linalg.norm(axis), mimic)
 
 
 class UrdfTree:

@@ -244,6 +244,7 @@ def _node_configs():
     from leg_joint_controller.params import LegControllerParams
     from manipulator_joint_controller.params import ArmControllerParams
     from sim_bridge.bridge_config import SimBridgeConfig
+    from state_publisher.params import StatePublisherConfig
 
     return {
         names.JTP_NODE: JtpNodeConfig,
@@ -251,11 +252,13 @@ def _node_configs():
         names.SIM_BRIDGE_NODE: SimBridgeConfig,
         names.LEG_CONTROLLER_NODE: LegControllerParams,
         names.ARM_CONTROLLER_NODE: ArmControllerParams,
+        names.ROBOT_STATE_PUBLISHER_NODE: StatePublisherConfig,
     }
 
 
 @pytest.mark.parametrize("node", list(names.__dict__[n] for n in (
-    "JTP_NODE", "GDC_NODE", "SIM_BRIDGE_NODE", "LEG_CONTROLLER_NODE", "ARM_CONTROLLER_NODE")))  # fmt: skip
+    "JTP_NODE", "GDC_NODE", "SIM_BRIDGE_NODE", "LEG_CONTROLLER_NODE", "ARM_CONTROLLER_NODE",
+    "ROBOT_STATE_PUBLISHER_NODE")))  # fmt: skip
 def test_config_files_only_override_declared_parameters(node):
     """Every key of config/<node>.yaml is one of the node's parameters, and none restates its
     default (the dataclass is the one source of defaults)."""

@@ -156,6 +156,19 @@ class BridgeAdapter(Adapter):
         assert fh.finite_array(node.sim.data.qpos) and fh.finite_array(node.sim.data.qvel)
 
 
+class StatePublisherAdapter(Adapter):
+    name = names.ROBOT_STATE_PUBLISHER_NODE
+
+    def make(self, context):  # the ground truth's inputs too (off by default)
+        from state_publisher.robot_state_publisher_node import RobotStatePublisherNode
+
+        overrides = config_overrides(self.name, publish_ground_truth=True)
+        return RobotStatePublisherNode(context=context, parameter_overrides=overrides)
+
+    def served(self, node, t):
+        return node.frames.last_stamp == pytest.approx(t, abs=1e-9)
+
+
 ADAPTERS = {
     a.name: a
     for a in (
@@ -166,6 +179,7 @@ ADAPTERS = {
                           "manipulator_joint_controller.arm_controller_node.ArmControllerNode"),
         GdcAdapter(),
         JtpAdapter(),
+        StatePublisherAdapter(),
     )
 }  # fmt: skip
 

@@ -494,7 +494,8 @@ def test_default_selection_skips_nodes_that_are_not_installed(tmp_path):
     )
     assert [c.name for c in children] == ["sim_bridge", "jtp"]
     assert children[1].command[0] == "/opt/jtp_node"
-    assert len(skipped) == 3 and all("is not installed" in s for s in skipped)
+    assert len(skipped) == len(NODES) - len(present)
+    assert all("is not installed" in s for s in skipped)
     with pytest.raises(LaunchError, match="executable gdc_node not found"):
         launch.plan_children(["gdc"], config_dir=config_dir, resolve=resolve)
     with pytest.raises(LaunchError, match="no node executable found"):

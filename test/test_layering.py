@@ -26,6 +26,8 @@ ALLOWED: dict[str, frozenset[str]] = {
     "joint_control": frozenset({CONTRACT}),
     "leg_joint_controller": frozenset({CONTRACT, "joint_control"}),
     "manipulator_joint_controller": frozenset({CONTRACT, "joint_control"}),
+    # The URDF's frames on tf (robot_state_publisher's role), over the contract only.
+    "state_publisher": frozenset({CONTRACT}),
     # The process supervisor starts nodes by their registry entry, never by importing them.
     "grasp_launch": frozenset({CONTRACT}),
 }
