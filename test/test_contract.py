@@ -253,6 +253,7 @@ def _node_configs():
     from leg_joint_controller.params import LegControllerParams
     from manipulator_joint_controller.params import ArmControllerParams
     from sim_bridge.bridge_config import SimBridgeConfig
+    from state_publisher.params import StatePublisherConfig
 
     return {
         names.JTP_NODE: JtpNodeConfig,
@@ -260,6 +261,7 @@ def _node_configs():
         names.SIM_BRIDGE_NODE: SimBridgeConfig,
         names.LEG_CONTROLLER_NODE: LegControllerParams,
         names.ARM_CONTROLLER_NODE: ArmControllerParams,
+        names.ROBOT_STATE_PUBLISHER_NODE: StatePublisherConfig,
     }
 
 
@@ -269,6 +271,7 @@ CONFIGURED_NODES = (
     names.SIM_BRIDGE_NODE,
     names.LEG_CONTROLLER_NODE,
     names.ARM_CONTROLLER_NODE,
+    names.ROBOT_STATE_PUBLISHER_NODE,
 )
 
 
