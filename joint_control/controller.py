@@ -12,6 +12,7 @@ run the same control law as the nodes. It composes:
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable, Mapping, Sequence
 
 import numpy as np
@@ -51,6 +52,9 @@ class JointController:
         self.safety = Safety(self.reference, self.pid, self.clock, self.counters)
         self.feedforward = feedforward
         self.feedforward_enabled = feedforward is not None
+        # the effort each joint gets for the newest state: the effort interface's command, or
+        # the drive's law at the measured state (what a gripper's result reports)
+        self.last_effort = np.zeros(len(self.joints))
 
     # --- state ----------------------------------------------------------------------------
     @property
@@ -100,7 +104,9 @@ class JointController:
         """
         q, qd, dt, tau_ff, scale = self._advance(t, positions, velocities, all_positions, now)
         dt_i = min(dt, MAX_INTEGRATION_DT)
-        return self.pid.compute(self.q_ref - q, self.qd_ref - qd, dt_i, tau_ff, scale)
+        effort = self.pid.compute(self.q_ref - q, self.qd_ref - qd, dt_i, tau_ff, scale)
+        self.last_effort = effort
+        return effort
 
     def update_drive(
         self,
@@ -118,7 +124,22 @@ class JointController:
         q, qd, dt, tau_ff, scale = self._advance(t, positions, velocities, all_positions, now)
         dt_i = min(dt, MAX_INTEGRATION_DT)
         effort = self.pid.drive_effort(self.q_ref - q, self.qd_ref - qd, dt_i, tau_ff, scale[1])
+        kp, kd, limit = self.pid.drive_gains()
+        drive = kp * (self.q_ref - q) + kd * (self.qd_ref - qd) + effort
+        self.last_effort = np.clip(drive, -limit, limit)
         return DriveSetpoint(self.q_ref.copy(), self.qd_ref.copy(), effort)
+
+    def set_effort_limit(self, joint: str, limit: float) -> bool:
+        """One joint's effort limit (the gripper's grip force of a command); True when it
+        changed (the drive interface then sends the drives' loop again)."""
+        i = self.joints.index(joint)
+        config = self.pid.config
+        if config.effort_limit[i] == limit:
+            return False
+        effort = config.effort_limit.copy()
+        effort[i] = limit
+        self.pid.set_config(dataclasses.replace(config, effort_limit=effort))
+        return True
 
     def _advance(self, t, positions, velocities, all_positions, now):
         """The state at ``t`` taken in: time, velocity estimate, trajectory and ramps sampled,
@@ -192,6 +213,12 @@ class JointController:
         if reason is not None:
             self.counters.rejected_gripper_commands += 1
         return reason
+
+    def hold_joints(self, indices) -> None:
+        """Freeze the joints ``indices`` where they were last measured (an action goal's end:
+        cancel, a tolerance violated); the others keep their references."""
+        if self.last_positions is not None:
+            self.reference.hold_joints(indices, self.last_positions)
 
     # --- safety states (joint_control.safety) ---------------------------------------------
     def on_stale(self) -> None:

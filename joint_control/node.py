@@ -34,8 +34,9 @@ from sensor_msgs.msg import JointState
 from std_srvs.srv import SetBool
 from trajectory_msgs.msg import JointTrajectory
 
-from joint_control.actions import follow_joint_trajectory_server
+from joint_control.actions import control_msgs_available, follow_joint_trajectory_server
 from joint_control.controller import FeedForward, JointController
+from joint_control.goals import FollowGoal
 from joint_control.params import GAIN_FIELDS, ControllerParams
 from joint_control.pid import PidGains
 from joint_control.safety import ControllerCounters
@@ -101,11 +102,19 @@ class JointControllerNode(GuardedNode):
             self._gains_pub = self.create_publisher(
                 JointState, names.drive_gains(node_name), LATCHED
             )
-            self._publish_drive_gains()
+            self.publish_drive_gains()
         else:
             self._command_pub = self.create_publisher(JointState, commands_topic, RELIABLE)
-        # reference, feedback and error, as joint_trajectory_controller's controller_state
-        # (control_msgs is not on PyPI: three JointStates under one name)
+        # joint_trajectory_controller's controller_state, where control_msgs is importable,
+        # and the same reference, feedback and error as three JointStates (documented aliases,
+        # kept for a release: where control_msgs is missing they are the only ones)
+        self._jtc_state_pub = None
+        if control_msgs_available():
+            from control_msgs.msg import JointTrajectoryControllerState
+
+            self._jtc_state_pub = self.create_publisher(
+                JointTrajectoryControllerState, f"{node_name}/{names.CONTROLLER_STATE}", RELIABLE
+            )
         self._state_pubs = {
             part: self.create_publisher(
                 JointState, f"{node_name}/{names.CONTROLLER_STATE}/{part}", RELIABLE
@@ -117,8 +126,12 @@ class JointControllerNode(GuardedNode):
         # The newest state only: a controller that fell behind answers the present.
         self.create_subscription(JointState, names.JOINT_STATES, self._on_joint_state, LATEST)
         self.create_subscription(JointTrajectory, trajectory_topic, self._on_trajectory, RELIABLE)
-        # where control_msgs is installed (a real ROS install): <controller>/follow_joint_trajectory
-        self.action_servers = follow_joint_trajectory_server(self)
+        # where control_msgs is importable: <controller>/follow_joint_trajectory (and the
+        # subclasses' own, the arm's gripper_cmd), joint_control.actions
+        self.goal: FollowGoal | None = None  # the newest FollowJointTrajectory goal
+        self.action_servers = []
+        if control_msgs_available():
+            self.action_servers.append(follow_joint_trajectory_server(self))
         self.create_service(SetBool, names.controller_estop(node_name), self._on_estop)
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         period = min(self.params.state_timeout / 2.0, 0.05)
@@ -206,9 +219,9 @@ class JointControllerNode(GuardedNode):
         )
         self.get_logger().info("gains changed: " + ", ".join(f"{p.name}={p.value}" for p in params))
         if self.drive_interface:
-            self._publish_drive_gains()
+            self.publish_drive_gains()
 
-    def _publish_drive_gains(self) -> None:
+    def publish_drive_gains(self) -> None:
         """The drives' loop: stiffness = kp, damping = kd, the effort limits (transient local:
         a drive that starts later gets it)."""
         kp, kd, limit = self.controller.pid.drive_gains()
@@ -264,7 +277,8 @@ class JointControllerNode(GuardedNode):
         command.header.stamp = msg.header.stamp  # the state this answers
         self._command_pub.publish(command)
         self.published_commands += 1
-        self._publish_controller_state(msg.header.stamp, t, state)
+        self._track_goal(t, state)
+        self._publish_controller_state(msg.header.stamp, t, state, command)
         self.timing.add(t, lag, time.perf_counter() - started)
         self.after_command(t, state, msg.header.stamp)
 
@@ -318,21 +332,52 @@ class JointControllerNode(GuardedNode):
         )
         return None
 
-    def _publish_controller_state(self, stamp, t: float, state) -> None:
+    def _track_goal(self, t: float, state) -> None:
+        """The newest FollowJointTrajectory goal at this state (joint_control.goals): its
+        tolerances checked; one that ended on a violation holds its joints."""
+        goal = self.goal
+        if goal is None:
+            return
+        ctl = self.controller
+        outcome = goal.update(t, ctl.reference, state.positions, ctl.clock.last_velocities)
+        if outcome is None:
+            return
+        self.goal = None
+        if outcome.hold:
+            self.controller.hold_joints(goal.plan.indices)
+            self.get_logger().warning(
+                f"FollowJointTrajectory goal aborted ({outcome.code.name}): {outcome.text}; "
+                "holding its joints where they were measured"
+            )
+
+    def _publish_controller_state(self, stamp, t: float, state, command: JointState) -> None:
         ctl = self.controller
         if self._state_ticks is None or ctl.q_ref is None or not self._state_ticks.due(t):
             return
         # a position-only state's velocities are the controller's estimate
         q, qd = np.asarray(state.positions), ctl.clock.last_velocities
-        for part, (pos, vel) in {
+        parts = {
             "reference": (ctl.q_ref, ctl.qd_ref),
             "feedback": (q, qd),
             "error": (ctl.q_ref - q, ctl.qd_ref - qd),
-        }.items():
+        }
+        for part, (pos, vel) in parts.items():
             m = JointState(name=list(self.joints), position=[float(v) for v in pos],
                            velocity=[float(v) for v in vel])  # fmt: skip
             m.header.stamp = stamp
             self._state_pubs[part].publish(m)
+        if self._jtc_state_pub is None:
+            return
+        msg = self._jtc_state_pub.msg_type(joint_names=list(self.joints))
+        msg.header.stamp = stamp
+        points = (msg.reference, msg.feedback, msg.error)
+        for point, (pos, vel) in zip(points, parts.values(), strict=True):
+            point.positions, point.velocities = pos.tolist(), vel.tolist()
+        # the command: the drive's set-points and feed-forward, or the efforts
+        msg.output.positions, msg.output.velocities = command.position, command.velocity
+        msg.output.effort = command.effort
+        msg.speed_scaling_factor = 1.0
+        self._jtc_state_pub.publish(msg)
 
     def _on_estop(self, request: SetBool.Request, response: SetBool.Response) -> SetBool.Response:
         if request.data:

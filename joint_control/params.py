@@ -10,6 +10,7 @@ from typing import Any
 
 import numpy as np
 
+from joint_control.goals import GoalConstraints
 from joint_control.pid import AntiWindup, PidConfig, PidGains
 from joint_control.timing import DelaySchedule
 from joint_control.trajectory import TrajectoryLimits
@@ -114,14 +115,17 @@ class ControllerParams:
     state_publish_rate: float = field(
         default=50.0,
         metadata=param(
-            "Hz (state stamps) of <controller>/controller_state/{reference,feedback,error}, "
-            "as joint_trajectory_controller's state_publish_rate; 0 = off",
+            "Hz (state stamps) of <controller>/controller_state (control_msgs/"
+            "JointTrajectoryControllerState) and its aliases <controller>/controller_state/"
+            "{reference,feedback,error} (JointState), as joint_trajectory_controller's "
+            "state_publish_rate; 0 = off",
             min=0.0,
             read_only=True,
         ),
     )
     delay: DelaySchedule = DelaySchedule()
     trajectory_limits: TrajectoryLimits = TrajectoryLimits()
+    constraints: GoalConstraints = GoalConstraints()
 
     def __post_init__(self) -> None:
         if not self.state_timeout > 0.0:

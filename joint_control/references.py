@@ -3,7 +3,7 @@ time), a directly set reference ramping to its target (the gripper), or a held p
 
 Points within the position tolerance of a limit, and references, are clamped to the position
 limits. Accepted trajectories are numbered, so an action goal follows its own
-(:class:`TrajectoryGoal`).
+(``joint_control.goals``).
 """
 
 from __future__ import annotations
@@ -58,6 +58,7 @@ class References:
         self.finished_serial = 0  # the newest that ran to its end
         self.aborted_serial = 0  # the newest stopped by a hold (stale states, e-stop)
         self._running_serial = 0  # the one in force or pending
+        self._running_end: float | None = None  # its end time, once in force
 
     @property
     def trajectory_active(self) -> bool:
@@ -74,6 +75,27 @@ class References:
         self._ramps.clear()
         self.q_ref = self.limits.clamp_position(np.asarray(q, dtype=float).copy())
         self.qd_ref = np.zeros(len(self.joints))
+
+    def hold_joints(self, indices: np.ndarray, q: np.ndarray) -> None:
+        """Freeze the joints ``indices`` at ``q`` (their measured positions, clamped), still; a
+        trajectory driving any of them is aborted, the other joints keep their references."""
+        indices = np.asarray(indices, dtype=int)
+        active = self._trajectory
+        if self._pending is not None or (
+            active is not None and np.any(np.isin(active.indices[active.owned], indices))
+        ):
+            self.aborted_serial = self._running_serial
+            if active is not None:  # the joints it drove stop where their reference is
+                self.qd_ref[active.indices[active.owned]] = 0.0
+            self._trajectory = None
+            self._pending = None
+        for i in indices:
+            self._ramps.pop(int(i), None)
+        self._pending_refs = [r for r in self._pending_refs if self.index[r[0]] not in indices]
+        q = np.asarray(q, dtype=float)
+        lower, upper = self.limits.lower[indices], self.limits.upper[indices]
+        self.q_ref[indices] = np.clip(q[indices], lower, upper)
+        self.qd_ref[indices] = 0.0
 
     def advance(self, t: float, dt: float) -> None:
         """The references at the state at ``t``, ``dt`` after the one before: what waited for
@@ -133,6 +155,7 @@ class References:
         )  # fmt: skip
         self.trajectory_serial += 1
         self._running_serial = self.trajectory_serial
+        self._running_end = None
         return None, int(np.any(clamped != points, axis=1).sum())
 
     def _activate_pending(self, t: float) -> None:
@@ -150,6 +173,12 @@ class References:
             t0, self.q_ref[indices], times_from_start, points, velocities, start_velocities
         )
         self._trajectory = _ActiveTrajectory(sampler, indices)
+        self._running_end = sampler.end_time
+
+    def end_time_of(self, serial: int) -> float | None:
+        """When trajectory ``serial`` ends (state time), once it is in force; None before, or
+        when another one replaced it."""
+        return self._running_end if serial == self._running_serial else None
 
     def _sample_trajectory(self, t: float) -> None:
         active = self._trajectory
@@ -201,24 +230,3 @@ class References:
             if abs(target - self.q_ref[i]) <= 1e-12:
                 self.q_ref[i], self.qd_ref[i] = target, 0.0
                 del self._ramps[i]
-
-
-class TrajectoryGoal:
-    """One trajectory followed to its end, as FollowJointTrajectory's goal: ``status()`` is
-    ``running``, ``succeeded`` (it ran to its last point), ``preempted`` (a newer trajectory
-    replaced it) or ``aborted`` (a hold: e-stop, stale joint states). Plain, so the action
-    server (joint_control.actions, where control_msgs exists) is a thin wrapper of it."""
-
-    def __init__(self, references: References, serial: int):
-        self.references = references
-        self.serial = serial
-
-    def status(self) -> str:
-        r = self.references
-        if r.finished_serial == self.serial:
-            return "succeeded"
-        if r.aborted_serial == self.serial:
-            return "aborted"
-        if r.trajectory_serial > self.serial:
-            return "preempted"
-        return "running"

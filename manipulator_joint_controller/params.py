@@ -6,7 +6,7 @@ from dataclasses import dataclass, field
 
 from joint_control.params import ControllerParams, gains_map
 from joint_control.pid import PidGains
-from manipulator_joint_controller.gripper import DEFAULT_GRIPPER_MAX_EFFORT
+from manipulator_joint_controller.gripper import DEFAULT_GRIPPER_MAX_EFFORT, GripperActionParams
 from quadruped_grasp import names
 from quadruped_grasp.params import param
 
@@ -30,3 +30,4 @@ class ArmControllerParams(ControllerParams):
             min_open=True,
         ),
     )
+    gripper_action: GripperActionParams = GripperActionParams()

@@ -1,9 +1,9 @@
 """Driving a node's every input with generated messages, in-process (issue 27).
 
-``endpoints(node)`` lists every subscription and service the node created (its own and rclpy's
-parameter services): the fuzz covers what the node serves, not a list someone wrote. Each
-generated message goes to the node's callback as the executor would call it (through the
-node's guard). After each one:
+``endpoints(node)`` lists every subscription, service and action server the node created (its
+own and rclpy's parameter services): the fuzz covers what the node serves, not a list someone
+wrote. Each generated message goes to the node's callback as the executor would call it
+(through the node's guard; an action goal to the goal entry its execute callback calls). After each one:
 
 - no exception reached the guard (``node.faults`` unchanged: the guard is the last line of
   defence, the fuzz proves it is never needed);
@@ -34,7 +34,7 @@ VALID_STEP = 0.005  # s between the valid states the harness feeds (the control 
 @dataclass(frozen=True)
 class Endpoint:
     node: str
-    kind: str  # "topic" | "service" | "frame" (gdc's matched colour, depth and info)
+    kind: str  # "topic" | "service" | "action" | "frame" (gdc's matched colour, depth and info)
     name: str
     msg_type: type  # the message, or the service's request type
     call: Callable
@@ -57,6 +57,16 @@ def endpoints(node) -> list[Endpoint]:
             return response
 
         out.append(Endpoint(node.get_name(), "service", srv.srv_name, srv.srv_type.Request, call))
+    for action in getattr(node, "action_servers", ()):
+        # a goal as its execute callback takes it in (the goal's tolerances then run at each
+        # valid state the harness feeds), and the session's first report
+        def start(goal, action=action):
+            session = action.start(goal)
+            if session is not None:  # None: it failed (the guard counted it)
+                session.ending()
+                session.feedback()
+
+        out.append(Endpoint(node.get_name(), "action", action.name, action.action_type.Goal, start))
     return out
 
 
@@ -120,6 +130,10 @@ def check_outputs(outputs: Outputs, effort_limits: dict[str, float] | None = Non
                     if j == names.GRIPPER_JOINT:
                         continue  # the gripper's travel is clamped by its controller
                     assert _LOWER[j] - 1e-6 <= q <= _UPPER[j] + 1e-6, f"{topic}: {j} = {q}"
+        elif hasattr(msg, "reference") and hasattr(msg, "feedback"):  # controller_state
+            for point in (msg.reference, msg.feedback, msg.error, msg.output):
+                assert _finite(point.positions) and _finite(point.velocities), topic
+                assert _finite(point.effort), topic
         elif isinstance(msg, Twist):
             v = (msg.linear.x, msg.linear.y, msg.linear.z, msg.angular.x, msg.angular.y,
                  msg.angular.z)  # fmt: skip

@@ -11,7 +11,7 @@ import pytest
 
 from joint_control.params import ControllerParams, gains_from_flat
 from joint_control.pid import Pid, PidConfig, PidGains
-from joint_control.references import References, TrajectoryGoal
+from joint_control.references import References
 from joint_control.safety import ControllerCounters, Safety
 from joint_control.timing import DelayEstimator, DelaySchedule, StateClock
 from joint_control.trajectory import TrajectoryLimits, point_velocity_violation
@@ -81,21 +81,6 @@ def test_references_count_clamped_points_and_a_refused_trajectory_starts_nothing
     assert "asks" in reason and clamped == 0 and r.trajectory_serial == 1
     r.advance(0.5, 0.5)  # the accepted one runs: halfway to the clamped 1.0
     np.testing.assert_allclose(r.q_ref, [0.5, 2.0])
-
-
-def test_a_goal_is_aborted_by_a_hold_and_succeeds_at_its_end():
-    r = References(JOINTS, limits(), TrajectoryLimits())
-    r.hold(np.zeros(2))
-    r.set_trajectory(["a"], [1.0], [[0.5]], None, None, 0.0)
-    goal = TrajectoryGoal(r, r.trajectory_serial)
-    r.advance(0.5, 0.5)
-    r.hold(np.zeros(2))
-    assert goal.status() == "aborted" and not r.trajectory_active
-    r.set_trajectory(["a"], [1.0], [[0.5]], None, None, 0.5)
-    goal = TrajectoryGoal(r, r.trajectory_serial)
-    r.advance(0.6, 0.1)
-    r.advance(1.6, 1.0)
-    assert goal.status() == "succeeded"
 
 
 def test_a_stamped_reference_waits_for_a_state_after_its_stamp_then_ramps():

@@ -10,7 +10,6 @@ import pytest
 
 from joint_control.controller import JointController
 from joint_control.pid import AntiWindup, Pid, PidConfig, PidGains
-from joint_control.references import TrajectoryGoal
 from joint_control.trajectory import TrajectorySampler, validate_trajectory
 from leg_joint_controller.params import LegControllerParams
 from manipulator_joint_controller.params import ArmControllerParams
@@ -418,22 +417,3 @@ def test_a_spline_trajectory_follows_its_velocities_and_refuses_too_fast_ones():
     c.update(0.005, np.zeros(2), np.zeros(2))  # takes over at the next state
     c.update(1.0, np.zeros(2), np.zeros(2))
     assert c.q_ref[0] == pytest.approx(0.4) and c.qd_ref[0] == pytest.approx(0.6)  # the knot's
-
-
-def test_a_trajectory_goal_succeeds_is_preempted_or_aborted():
-    c = controller(velocity=(2.0, 4.0))
-    c.update(0.0, np.zeros(2), np.zeros(2))
-    assert c.set_trajectory(["a"], [0.5], [[0.2]]) is None
-    goal = TrajectoryGoal(c.reference, c.reference.trajectory_serial)
-    c.update(0.25, np.zeros(2), np.zeros(2))
-    assert goal.status() == "running"
-    c.update(1.0, np.zeros(2), np.zeros(2))
-    assert goal.status() == "succeeded"
-    assert c.set_trajectory(["a"], [1.0], [[0.0]]) is None
-    first = TrajectoryGoal(c.reference, c.reference.trajectory_serial)
-    assert c.set_trajectory(["a"], [1.0], [[0.1]]) is None
-    assert first.status() == "preempted"
-    second = TrajectoryGoal(c.reference, c.reference.trajectory_serial)
-    c.update(1.1, np.zeros(2), np.zeros(2))
-    c.engage_estop()
-    assert second.status() == "aborted"
