@@ -189,7 +189,8 @@ def follow_joint_trajectory_server(node) -> ActionEndpoint:
     from control_msgs.action import FollowJointTrajectory
 
     def start(goal_msg) -> FollowSession:
-        goal = start_goal(node.controller, goal_request(goal_msg), node.params.constraints)
+        request = goal_request(goal_msg)
+        goal = start_goal(node.controller, request, node.params.constraints, node.reserved_joints)
         outcome = goal.outcome
         if outcome is None:
             node.goal = goal

@@ -15,7 +15,8 @@ joint state, once the goal's trajectory is in force:
 A goal's tolerance of 0 takes the controller's default (:class:`GoalConstraints`), -1 erases it
 (not checked), another negative value is refused (``INVALID_GOAL``; JTC logs it and falls back
 to its defaults). Joints unknown to the controller, in the trajectory or a tolerance, are
-``INVALID_JOINTS``; a trajectory stamped to end before the newest joint state,
+``INVALID_JOINTS``, and so are joints with an interface of their own (the arm controller's
+gripper_joint: GripperCommand); a trajectory stamped to end before the newest joint state,
 ``OLD_HEADER_TIMESTAMP``. A newer trajectory (another goal's, or the topic's) preempts the goal:
 aborted with ``INVALID_GOAL``, as JTC's ``preempt_active_goal``. A hold of the whole controller
 (e-stop, stale joint states) aborts it too. Accelerations are not measured, so acceleration
@@ -26,7 +27,7 @@ from __future__ import annotations
 
 import enum
 import math
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -215,10 +216,18 @@ class Sample:
 
 
 def refusal(
-    request: GoalRequest, controller_joints: Sequence[str], newest_state: float | None
+    request: GoalRequest,
+    controller_joints: Sequence[str],
+    newest_state: float | None,
+    reserved: Mapping[str, str] | None = None,
 ) -> Outcome | None:
-    """Why the goal is refused before the trajectory's own checks, or None."""
+    """Why the goal is refused before the trajectory's own checks, or None. ``reserved``:
+    joints of the controller that trajectories may not name, with the interface to use."""
     names = list(request.joint_names)
+    elsewhere = sorted(set(names) & set(reserved or {}))
+    if elsewhere:
+        where = ", ".join(f"{j}: {reserved[j]}" for j in elsewhere)
+        return aborted(ErrorCode.INVALID_JOINTS, f"commanded through their own interface ({where})")
     unknown = sorted(set(names) - set(controller_joints))
     tolerance_names = {t.name for t in request.path_tolerance + request.goal_tolerance}
     if not names or unknown or len(set(names)) != len(names):
@@ -366,11 +375,14 @@ class FollowGoal:
 
 
 def start_goal(
-    controller: JointController, request: GoalRequest, defaults: GoalConstraints
+    controller: JointController,
+    request: GoalRequest,
+    defaults: GoalConstraints,
+    reserved: Mapping[str, str] | None = None,
 ) -> FollowGoal:
     """Check the goal, start its trajectory (the topic's checks: limits, sizes, e-stop) and
     return it to follow; a refused goal comes back with its outcome set."""
-    outcome = refusal(request, controller.joints, controller.last_time)
+    outcome = refusal(request, controller.joints, controller.last_time, reserved)
     plan = outcome or plan_goal(request, controller.joints, defaults)
     if isinstance(plan, Outcome):
         return FollowGoal(None, -1, plan)

@@ -72,6 +72,8 @@ class JointControllerNode(GuardedNode):
     ):
         super().__init__(node_name, **node_kwargs)
         self.joints = tuple(joints)
+        # joints trajectories may not name: their own interface (the arm's gripper_joint)
+        self.reserved_joints: dict[str, str] = {}
         self.group_of = group_of
         self.params = self._declare_parameters(params_cls)
         self.robot = RobotModel()
@@ -314,6 +316,16 @@ class JointControllerNode(GuardedNode):
         """A trajectory from the topic or a FollowJointTrajectory goal: the rejection reason
         (logged) or None."""
         start = stamp_seconds(msg.header.stamp)
+        elsewhere = sorted(set(msg.joint_names) & set(self.reserved_joints))
+        if elsewhere:
+            self.counters.rejected_trajectories += 1
+            reason = ", ".join(
+                f"{j} is commanded through {self.reserved_joints[j]}" for j in elsewhere
+            )
+            self.get_logger().warning(
+                f"trajectory rejected ({self.counters.rejected_trajectories} so far): {reason}"
+            )
+            return reason
         reason = self.controller.set_trajectory(
             list(msg.joint_names),
             [stamp_seconds(p.time_from_start) for p in msg.points],

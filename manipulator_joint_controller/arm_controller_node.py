@@ -6,7 +6,8 @@ same ``Gripper.command``: ``/gripper/command`` (std_msgs/Float64, the opening in
 (closed) to names.GRIPPER_MAX_OPENING_M, clamped; gripper_joint, one finger's travel, tracks
 half of it) and ``/gripper/joint_trajectory`` (a trajectory of gripper_joint whose last point
 is the travel, stamped: jtp's, so that it takes effect at a state its stamp fixes). NaN is
-refused. ``gripper_max_effort`` caps the finger force: closing on an object squeezes it with at
+refused, and so are arm trajectories (the topic's, FollowJointTrajectory's) naming gripper_joint.
+``gripper_max_effort`` caps the finger force: closing on an object squeezes it with at
 most that force (a goal's ``max_effort`` may ask for less).
 """
 
@@ -47,6 +48,10 @@ class ArmControllerNode(JointControllerNode):
             **node_kwargs,
         )
         self.gripper = Gripper(self.controller, self.params.gripper_max_effort)
+        self.reserved_joints[names.GRIPPER_JOINT] = (
+            f"{names.ARM_CONTROLLER_NODE}/gripper_cmd (GripperCommand) or its aliases "
+            f"/{names.GRIPPER_COMMAND}, /{names.GRIPPER_TRAJECTORY}"
+        )
         self.gripper_goal: GripperGoal | None = None  # the newest GripperCommand goal
         self.create_subscription(Float64, names.GRIPPER_COMMAND, self._on_gripper, RELIABLE)
         self.create_subscription(

@@ -63,7 +63,9 @@ IMU = "imu/data"  # sensor_msgs/Imu at base_link, with every joint state (sim_br
 SIM_MARKERS = "sim/markers"  # visualization_msgs/MarkerArray: the scene's geoms in base_link
 ROBOT_DESCRIPTION = "robot_description"  # std_msgs/String, transient local: the URDF
 JTP_PLANNED_PATH = "jtp/planned_path"  # nav_msgs/Path: the EE path of the newest plan
-CONTROLLER_STATE = "controller_state"  # <controller>/controller_state/{reference,feedback,error}
+# <controller>/controller_state (JointTrajectoryControllerState) and its aliases
+# <controller>/controller_state/{reference,feedback,error} (JointState)
+CONTROLLER_STATE = "controller_state"
 JTP_MARKERS = "jtp/markers"
 # A grasp request (std_srvs/Trigger services) and its result (std_msgs/String, latched):
 # succeeded, failed: <why>, canceled

@@ -88,6 +88,8 @@ def test_goals_are_refused_with_joint_trajectory_controllers_codes():
     assert code(request(goal_time_tolerance=-1.0)) == ErrorCode.INVALID_GOAL
     assert code(request(start_time=5.0), newest=6.5) == ErrorCode.OLD_HEADER_TIMESTAMP
     assert code(request(start_time=5.0), newest=5.5) is None  # ends at 6 s: still to come
+    reserved = refusal(request(joint="b"), JOINTS, 1.0, {"b": "b's own action"})
+    assert reserved.code == ErrorCode.INVALID_JOINTS and "b: b's own action" in reserved.text
 
 
 def test_a_refused_goal_starts_nothing():

@@ -248,7 +248,10 @@ def test_refused_goals_end_with_their_error_codes(rig):
     old = arm_goal(0.05, 0.5)
     old.trajectory.header.stamp = time_msg(rig.t - 2.0)
     too_far = arm_goal(10.0, 0.5)
+    gripper = arm_goal(0.05, 0.5)
+    gripper.trajectory.joint_names = [names.GRIPPER_JOINT]
     for goal, code in (
+        (gripper, CODE.INVALID_JOINTS),
         (unknown, CODE.INVALID_JOINTS),
         (tolerance_elsewhere, CODE.INVALID_JOINTS),
         (illegal, CODE.INVALID_GOAL),
@@ -259,6 +262,11 @@ def test_refused_goals_end_with_their_error_codes(rig):
         assert (res.status, res.result.error_code) == (ABORTED, code), res.result.error_string
         assert res.result.error_string
     assert not rig.node.controller.trajectory_active
+    from trajectory_msgs.msg import JointTrajectory  # the topic refuses the gripper too
+
+    topic = JointTrajectory(joint_names=["arm_joint_1", names.GRIPPER_JOINT])
+    topic.points = [JointTrajectoryPoint(positions=[0.0, 0.1], time_from_start=duration_msg(1))]
+    assert "gripper_cmd (GripperCommand)" in rig.node.apply_trajectory(topic)
 
 
 def test_controller_state_is_joint_trajectory_controller_state(rig):
