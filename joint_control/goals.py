@@ -20,7 +20,9 @@ gripper_joint: GripperCommand); a trajectory stamped to end before the newest jo
 ``OLD_HEADER_TIMESTAMP``. A newer trajectory (another goal's, or the topic's) preempts the goal:
 aborted with ``INVALID_GOAL``, as JTC's ``preempt_active_goal``. A hold of the whole controller
 (e-stop, stale joint states) aborts it too. Accelerations are not measured, so acceleration
-tolerances are accepted and not checked (JTC: without an acceleration state interface).
+tolerances are accepted and not checked (JTC: without an acceleration state interface). The
+topic's trajectories have no goal and are not checked (JTC checks them against its defaults):
+with the defaults, 0, the two agree.
 """
 
 from __future__ import annotations

@@ -168,9 +168,10 @@ def test_a_goal_runs_to_success_with_feedback(rclpy_context, executor_kind):
         rig.plant = follow
         feedback = []
         handle = rig.send(
-            rig.follow, arm_goal(0.05, 0.5, path_position=0.05, goal_position=0.01),
+            rig.follow,
+            arm_goal(0.05, 0.5, path_position=0.05, goal_position=0.01),
             lambda m: feedback.append(m.feedback),
-        )  # fmt: skip
+        )
         res = rig.until(handle.get_result_async())
         assert res.status == SUCCEEDED
         assert res.result.error_code == CODE.SUCCESSFUL, res.result.error_string
