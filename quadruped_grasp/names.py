@@ -70,7 +70,9 @@ ROBOT_DESCRIPTION = "robot_description"  # std_msgs/String, transient local: the
 TF = "tf"
 TF_STATIC = "tf_static"
 JTP_PLANNED_PATH = "jtp/planned_path"  # nav_msgs/Path: the EE path of the newest plan
-CONTROLLER_STATE = "controller_state"  # <controller>/controller_state/{reference,feedback,error}
+# <controller>/controller_state (JointTrajectoryControllerState) and its aliases
+# <controller>/controller_state/{reference,feedback,error} (JointState)
+CONTROLLER_STATE = "controller_state"
 JTP_MARKERS = "jtp/markers"
 # A grasp request (std_srvs/Trigger services) and its result (std_msgs/String, latched):
 # succeeded, failed: <why>, canceled
