@@ -124,12 +124,17 @@ def compare_batches(method: dict, baseline: dict) -> dict:
     seeds = sorted(set(a) & set(b))
     lifted = [s for s in seeds if a[s]["outcome"] == "lifted" and b[s]["outcome"] == "lifted"]
     ok = [float(a[s]["outcome"] == "lifted") - float(b[s]["outcome"] == "lifted") for s in seeds]
-    dt = [
-        a[s]["time_to_grasp_s"] - b[s]["time_to_grasp_s"]
-        for s in lifted
-        if a[s]["time_to_grasp_s"] is not None and b[s]["time_to_grasp_s"] is not None
-    ]
-    return {
+
+    def paired(key: str) -> list[float]:
+        """method - baseline of ``key`` over the seeds both lifted (where both have it)."""
+        return [
+            a[s][key] - b[s][key]
+            for s in lifted
+            if a[s].get(key) is not None and b[s].get(key) is not None
+        ]
+
+    dt = paired("time_to_grasp_s")
+    out = {
         "seeds": len(seeds),
         "success_diff": float(np.mean(ok)) if ok else math.nan,
         "success_diff_ci95": _rounded(bootstrap_interval(ok)),
@@ -137,6 +142,11 @@ def compare_batches(method: dict, baseline: dict) -> dict:
         "time_to_grasp_diff_median_s": float(np.median(dt)) if dt else math.nan,
         "time_to_grasp_diff_median_ci95_s": _rounded(bootstrap_interval(dt, np.median)),
     }
+    for key, name in (("visibility", "visibility"), ("final_grasp_error_m", "grasp_error_m")):
+        d = paired(key)
+        out[f"{name}_diff_median"] = float(np.median(d)) if d else math.nan
+        out[f"{name}_diff_median_ci95"] = _rounded(bootstrap_interval(d, np.median))
+    return out
 
 
 def _rounded(interval: tuple[float, float]) -> list[float | None]:

@@ -127,20 +127,24 @@ def test_compare_batches_pairs_the_seeds_both_ran():
     time over the seeds both lifted."""
 
     def batch(rows):
-        return {
-            "per_episode": [{"seed": s, "outcome": o, "time_to_grasp_s": t} for s, o, t in rows]
-        }
+        keys = ("seed", "outcome", "time_to_grasp_s", "visibility", "final_grasp_error_m")
+        return {"per_episode": [dict(zip(keys, row, strict=True)) for row in rows]}
 
     method = batch(
-        [(1, "lifted", 3.0), (2, "lifted", 4.0), (3, "dropped", None), (9, "lifted", 1.0)]
-    )
+        [(1, "lifted", 3.0, 0.9, 0.02), (2, "lifted", 4.0, 0.8, 0.03),
+         (3, "dropped", None, 0.5, None), (9, "lifted", 1.0, 1.0, 0.01)]
+    )  # fmt: skip
     baseline = batch(
-        [(1, "lifted", 5.0), (2, "dropped", None), (3, "lifted", 6.0), (4, "lifted", 2.0)]
-    )
+        [(1, "lifted", 5.0, 0.7, 0.05), (2, "dropped", None, 0.6, None),
+         (3, "lifted", 6.0, 0.9, 0.02), (4, "lifted", 2.0, 0.9, 0.02)]
+    )  # fmt: skip
     out = compare_batches(method, baseline)
     assert out["seeds"] == 3  # 1, 2, 3: seed 9 and seed 4 ran in one batch only
     assert out["success_diff"] == pytest.approx((0 + 1 - 1) / 3)
     assert out["both_lifted"] == 1 and out["time_to_grasp_diff_median_s"] == pytest.approx(-2.0)
+    # visibility and grasp error over the seeds both lifted (seed 1 only)
+    assert out["visibility_diff_median"] == pytest.approx(0.2)
+    assert out["grasp_error_m_diff_median"] == pytest.approx(-0.03)
 
 
 def test_the_episode_line_names_what_happened():
