@@ -267,8 +267,13 @@ def main(argv=None) -> int:
     pipeline, models = build_pipeline(params)
     if args.approach:
         bins = evaluate_approach(pipeline, n=args.n, seed=args.seed, depth_noise=args.depth_noise)
-        out = {"layouts": args.n, "seed": args.seed, "scenario": "static", "bins": bins,
-               "models": {m.role: m.line() for m in models}}  # fmt: skip
+        out = {
+            "layouts": args.n,
+            "seed": args.seed,
+            "scenario": "static",
+            "bins": bins,
+            "models": {m.role: m.line() for m in models},
+        }
     else:
         summary = evaluate(pipeline, n=args.n, seed=args.seed, depth_noise=args.depth_noise)
         out = {

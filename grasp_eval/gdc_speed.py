@@ -110,8 +110,12 @@ def measure(n_placements: int, frames: int, rounds: int, seed: int, threads: int
     base = GdcNodeConfig(threads=threads)
     built = []
     for v in VARIANTS:
-        params = replace(base, detector_model=v.detector_model, grasp_model=v.grasp_model,
-                         detector_region_model=v.detector_region_model)  # fmt: skip
+        params = replace(
+            base,
+            detector_model=v.detector_model,
+            grasp_model=v.grasp_model,
+            detector_region_model=v.detector_region_model,
+        )
         built.append(build_pipeline(params)[0])
     n_frames = sum(len(s) for s in sequences)
     ms = np.full((len(VARIANTS), rounds, n_frames), np.nan)
@@ -201,8 +205,16 @@ def _squeezed(argv: list[str]) -> dict:
 
 def summary(result: dict) -> dict:
     """The lines to print: per run and variant, latency, ratio and accuracy."""
-    keys = ("ms_median", "ms_median_ci95", "ratio_to_today_median", "ratio_to_today_ci95",
-            "recall", "recall_ci95", "position_error_median_m", "roll_error_median_deg")  # fmt: skip
+    keys = (
+        "ms_median",
+        "ms_median_ci95",
+        "ratio_to_today_median",
+        "ratio_to_today_ci95",
+        "recall",
+        "recall_ci95",
+        "position_error_median_m",
+        "roll_error_median_deg",
+    )
     return {
         run: {name: {k: row[k] for k in keys} for name, row in result[run]["variants"].items()}
         for run in ("idle", "squeezed")
@@ -228,8 +240,10 @@ def main(argv=None) -> int:
         return 0
     result = {"idle": measure(*run)}
     if args.squeeze:
-        child = [f"--{k}={v}" for k, v in zip(
-            ("placements", "frames", "rounds", "seed", "threads"), run, strict=True)]  # fmt: skip
+        child = [
+            f"--{k}={v}"
+            for k, v in zip(("placements", "frames", "rounds", "seed", "threads"), run, strict=True)
+        ]
         result["squeezed"] = _squeezed(child)
     write_results(result, args.json, show=summary, summary_line=True)
     return 0

@@ -9,9 +9,16 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parents[1]
 MAP = REPO / "docs" / "architecture.md"
 PACKAGES = (
-    "quadruped_grasp", "des_lgcnn_grasp", "jtp_planner", "joint_control", "leg_joint_controller",
-    "manipulator_joint_controller", "sim_bridge", "grasp_launch", "grasp_eval",
-)  # fmt: skip
+    "quadruped_grasp",
+    "des_lgcnn_grasp",
+    "jtp_planner",
+    "joint_control",
+    "leg_joint_controller",
+    "manipulator_joint_controller",
+    "sim_bridge",
+    "grasp_launch",
+    "grasp_eval",
+)
 ANY_PACKAGE = "|".join(PACKAGES)
 
 
