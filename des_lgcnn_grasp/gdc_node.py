@@ -57,6 +57,7 @@ def camera_frame(frame: MatchedFrame) -> CameraFrame:
             depth_to_metres(depth),
             PinholeIntrinsics.from_camera_info(info),
         ),
+        (color.header.frame_id, depth.header.frame_id, info.header.frame_id),
     )
 
 
@@ -292,7 +293,13 @@ def gdc_health(
 
 
 MALFORMED_FRAMES = frozenset(
-    {FrameRejection.BAD_IMAGE.value, FrameRejection.SIZE_MISMATCH.value, "rejected_joint_states"}
+    {
+        FrameRejection.BAD_IMAGE.value,
+        FrameRejection.SIZE_MISMATCH.value,
+        FrameRejection.UNKNOWN_FRAME.value,
+        FrameRejection.FRAME_MISMATCH.value,
+        "rejected_joint_states",
+    }
 )
 
 

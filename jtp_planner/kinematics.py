@@ -86,7 +86,7 @@ class ArmGeometry:
     d5: float
     camera_offset: np.ndarray  # camera origin in {O_5} (ee_link), metres
     camera_view_dir: np.ndarray  # the camera's -Z axis in {O_5} (line of sight, eq. 16)
-    camera_rotation: np.ndarray  # R_5c: camera_link axes in {O_5}
+    camera_rotation: np.ndarray  # R_5c: wrist_camera's axes in {O_5}
     lower: np.ndarray  # eq. 23 b_min, five joints
     upper: np.ndarray  # eq. 23 b_max
     joint_names: tuple[str, ...] = field(default=ARM_JOINTS)
@@ -103,7 +103,7 @@ class ArmGeometry:
         for p in (j2, j3, j4, ee):
             if abs(p[1]) > _AXIS_CHECK_TOL:
                 raise ValueError("arm description is not planar at zero joint angles")
-        cam = robot.relative_pose(q0, names.EE_FRAME, names.CAMERA_FRAME)
+        cam = robot.relative_pose(q0, names.EE_FRAME, names.WRIST_CAMERA_FRAME)
         limits = robot.limits(ARM_JOINTS)
         return cls(
             d1=float(j2[2]),
@@ -130,7 +130,7 @@ class ArmKinematics:
     ):
         """``camera_on_tool_axis``: the paper's camera model (P_c = eq. 19-21 exactly, line of
         sight = tool axis) instead of the described camera 0.15 m off the axis. Only the closed
-        forms change; pinocchio's ``camera_link`` frame stays the real camera."""
+        forms change; pinocchio's ``wrist_camera`` frame stays the real camera."""
         self.robot = robot or RobotModel()
         self.geometry = ArmGeometry.from_robot_model(self.robot)
         self.ik_config = ik or IKConfig()
@@ -211,7 +211,7 @@ class ArmKinematics:
         g = self.geometry
         for theta in rng.uniform(g.lower, g.upper, size=(4, 5)):
             ee = self.frame_pose(theta, names.EE_FRAME)
-            cam = self.frame_pose(theta, names.CAMERA_FRAME)
+            cam = self.frame_pose(theta, names.WRIST_CAMERA_FRAME)
             err = max(
                 np.abs(ee.translation - self.tool_point(theta)).max(),
                 np.abs(ee.rotation - self.tool_rotation(theta)).max(),

@@ -14,7 +14,7 @@ import pinocchio as pin
 from jtp_planner.kinematics import ArmKinematics
 from quadruped_grasp import names
 from quadruped_grasp.camera import focal_length_px
-from quadruped_grasp.frames import CAMERA_LINK_R_OPTICAL
+from quadruped_grasp.frames import WRIST_CAMERA_R_OPTICAL
 
 FRUSTUM_DEPTH_M = 0.6  # how far the drawn pyramid reaches
 
@@ -40,8 +40,8 @@ class PlanVisuals:
     def frustum_segments(self, theta: np.ndarray) -> np.ndarray:
         """(16, 3) end points of the 8 line segments of the camera's view pyramid in base_link:
         apex to the 4 far corners, and the far rectangle."""
-        cam = self.kin.frame_pose(theta, names.CAMERA_FRAME)
-        optical = cam.rotation @ CAMERA_LINK_R_OPTICAL  # +Z forward, +X right, +Y down
+        cam = self.kin.frame_pose(theta, names.WRIST_CAMERA_FRAME)
+        optical = cam.rotation @ WRIST_CAMERA_R_OPTICAL  # +Z forward, +X right, +Y down
         d = FRUSTUM_DEPTH_M
         corners = [
             cam.translation + optical @ np.array([sx * self.tan_x * d, sy * self.tan_y * d, d])

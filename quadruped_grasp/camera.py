@@ -22,9 +22,10 @@ from functools import lru_cache
 
 import numpy as np
 
+from quadruped_grasp import names
 from quadruped_grasp.robot_model import robot_mjcf_path
 
-WRIST_CAMERA_NAME = "wrist_camera"
+WRIST_CAMERA_NAME = names.WRIST_CAMERA_FRAME  # the MJCF's camera (its site has the name too)
 
 
 def camera_fovy_deg(mjcf_path=None, camera: str = WRIST_CAMERA_NAME) -> float:

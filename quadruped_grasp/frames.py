@@ -1,8 +1,11 @@
 """Fixed frame conventions, written once.
 
-``camera_link`` follows the paper (eq. 16) and MuJoCo: the camera looks along its -Z, +X right,
-+Y up. ``camera_color_optical_frame`` follows ROS (REP-103/104): +Z forward, +X right, +Y down.
-The optical frame is ``camera_link`` turned by pi about its X axis.
+``wrist_camera`` (the MJCF's camera and its site) follows the paper (eq. 16) and MuJoCo: the
+camera looks along its -Z, +X right, +Y up. The ROS frames below it follow realsense-ros and
+REP-103: ``camera_link`` is a body frame (+X forward, +Y left, +Z up), the optical frames
+(``camera_color_optical_frame``, ``camera_depth_optical_frame``) are +Z forward, +X right, +Y
+down. The optical frame is ``wrist_camera`` turned by pi about its X axis. Every rotation here
+is a signed permutation, so composing them is exact in floating point.
 """
 
 from __future__ import annotations
@@ -12,14 +15,19 @@ import math
 import numpy as np
 import pinocchio as pin
 
-# Columns: the optical frame's axes expressed in camera_link.
-CAMERA_LINK_R_OPTICAL = np.array([[1.0, 0.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, -1.0]])
-CAMERA_LINK_T_OPTICAL = pin.SE3(CAMERA_LINK_R_OPTICAL, np.zeros(3))
+# Columns: the optical frame's axes expressed in wrist_camera.
+WRIST_CAMERA_R_OPTICAL = np.array([[1.0, 0.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, -1.0]])
+WRIST_CAMERA_T_OPTICAL = pin.SE3(WRIST_CAMERA_R_OPTICAL, np.zeros(3))
+# Columns: camera_link's axes in wrist_camera (forward = -Z, left = -X, up = +Y).
+WRIST_CAMERA_R_CAMERA_LINK = np.array([[0.0, -1.0, 0.0], [0.0, 0.0, 1.0], [-1.0, 0.0, 0.0]])
+# Columns: an optical frame's axes in its REP-103 body frame (realsense-ros's camera_link ->
+# camera_*_optical_frame, roll -pi/2 and yaw -pi/2).
+BODY_R_OPTICAL = np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])
 
 
-def optical_from_camera_link(pose_camera_link: pin.SE3) -> pin.SE3:
-    """Pose of the optical frame given the pose of camera_link (both in the same parent)."""
-    return pose_camera_link * CAMERA_LINK_T_OPTICAL
+def optical_from_wrist_camera(pose_wrist_camera: pin.SE3) -> pin.SE3:
+    """Pose of the optical frame given the pose of wrist_camera (both in the same parent)."""
+    return pose_wrist_camera * WRIST_CAMERA_T_OPTICAL
 
 
 def quaternion_xyzw_from_matrix(rotation: np.ndarray) -> np.ndarray:

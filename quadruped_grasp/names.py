@@ -120,8 +120,16 @@ ODOM_FRAME = "odom"  # where the legs' odometry starts (REP-105)
 BASE_FRAME = "base_link"
 ARM_BASE_FRAME = "arm_base_link"
 EE_FRAME = "ee_link"
+# The wrist camera's frames as realsense-ros names them. camera_link is REP-103's body frame
+# (+X forward, +Y left, +Z up); the optical frames are REP-103's "_optical" ones (+Z forward,
+# +X right, +Y down): colour, and the depth sensor's (the colour's too in the sim, which renders
+# both from one camera). The colour and the aligned depth images carry the colour's.
 CAMERA_FRAME = "camera_link"
 CAMERA_OPTICAL_FRAME = "camera_color_optical_frame"
+DEPTH_OPTICAL_FRAME = "camera_depth_optical_frame"
+# The MJCF's camera and its site: MuJoCo's camera convention (looks along -Z, +X right, +Y up),
+# the paper's camera frame of eq. 16; camera_link and the optical frames hang below it.
+WRIST_CAMERA_FRAME = "wrist_camera"
 FOOT_FRAMES = tuple(f"{leg}_foot" for leg in LEGS)
 
 # hardware_id of every /diagnostics status about the robot (the drives, the controllers).

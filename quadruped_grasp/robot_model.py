@@ -129,6 +129,10 @@ class RobotModel:
     def joint_v_index(self, joint: str) -> int:
         return self._idx_v[joint]
 
+    def has_frame(self, frame: str) -> bool:
+        """Whether the description names ``frame`` (a body, joint or site of the MJCF)."""
+        return frame in self._frame_ids
+
     def frame_id(self, frame: str) -> int:
         try:
             return self._frame_ids[frame]

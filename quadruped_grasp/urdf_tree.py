@@ -6,11 +6,15 @@ revolute, continuous or prismatic one moves with its joint (``moving_transforms`
 state), a mimic joint with the joint it follows (``multiplier * q + offset``). A joint the state
 does not name is left out, as robot_state_publisher leaves it out. The URDF joint's transform is
 its ``<origin>`` (xyz, then roll-pitch-yaw about the fixed X, Y, Z axes) followed by the motion:
-a rotation by q about ``<axis>`` or a translation by q along it.
+a rotation by q about ``<axis>`` or a translation by q along it. An ``<origin>`` angle within
+``QUARTER_TURN_TOLERANCE`` of a quarter turn (1.57079633, as a URDF writes pi/2) is that quarter
+turn exactly: the camera's frames, which differ by signed permutations, then compose bit for bit
+(gdc places an image by its frame_id through them: ``quadruped_grasp.camera_frames``).
 """
 
 from __future__ import annotations
 
+import math
 import xml.etree.ElementTree as ET
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
@@ -19,10 +23,27 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
-from quadruped_grasp.leg_kinematics import rotation_rpy
-
 FIXED = "fixed"
 MOVING_KINDS = ("revolute", "continuous", "prismatic")
+# 9 significant digits (how the export writes an angle) leave pi/2 within 5e-9 rad
+QUARTER_TURN_TOLERANCE = 1e-8
+_QUARTER_TURN_COS_SIN = ((1.0, 0.0), (0.0, 1.0), (-1.0, 0.0), (0.0, -1.0))
+
+
+def _cos_sin(angle: float) -> tuple[float, float]:
+    turns = round(angle / (math.pi / 2))
+    if abs(angle - turns * math.pi / 2) <= QUARTER_TURN_TOLERANCE:
+        return _QUARTER_TURN_COS_SIN[turns % 4]
+    return math.cos(angle), math.sin(angle)
+
+
+def origin_rotation(roll: float, pitch: float, yaw: float) -> np.ndarray:
+    """Rz(yaw) Ry(pitch) Rx(roll) of a URDF ``<origin rpy>``, quarter turns exact."""
+    (cr, sr), (cp, sp), (cy, sy) = _cos_sin(roll), _cos_sin(pitch), _cos_sin(yaw)
+    rx = np.array([[1.0, 0.0, 0.0], [0.0, cr, -sr], [0.0, sr, cr]])
+    ry = np.array([[cp, 0.0, sp], [0.0, 1.0, 0.0], [-sp, 0.0, cp]])
+    rz = np.array([[cy, -sy, 0.0], [sy, cy, 0.0], [0.0, 0.0, 1.0]])
+    return rz @ ry @ rx
 
 
 @dataclass(frozen=True)
@@ -90,7 +111,7 @@ def _joint(element: ET.Element) -> UrdfJoint:
             float(mimic_element.get("multiplier", 1.0)),
             float(mimic_element.get("offset", 0.0)),
         )
-    origin_pose = pin.SE3(rotation_rpy(*rpy), xyz)
+    origin_pose = pin.SE3(origin_rotation(*rpy), xyz)
     links = parent.get("link", ""), child.get("link", "")
     return UrdfJoint(name, kind, *links, origin_pose, axis / np.linalg.norm(axis), mimic)
 

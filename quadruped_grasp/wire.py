@@ -80,6 +80,10 @@ class FrameRejection(StrEnum):
     TRUNCATED = "truncated"
     NO_GRASP = "no_grasp"
     IMPLAUSIBLE_POSE = "implausible_pose"  # outside the frustum, the depth range or the reach
+    # the images' frame_id is no optical frame of the robot description (camera_frames)
+    UNKNOWN_FRAME = "unknown_frame"
+    # colour, depth and CameraInfo name different frames: the depth is not aligned to colour
+    FRAME_MISMATCH = "frame_mismatch"
 
 
 class EpisodeOutcome(StrEnum):

@@ -9,7 +9,10 @@ What the export does: every body under ``base_link`` becomes a link, joined to i
 MJCF joint (hinge -> revolute, slide -> prismatic, with axis, range, the actuator's force range
 as effort and the ``velocity_limit/JOINT`` numeric as velocity) or by a fixed joint; the
 free joint of ``base_link`` is the URDF root (not a joint). Sites become fixed links (ee_link,
-camera_link, the feet) and ``camera_color_optical_frame`` hangs under camera_link (REP-103/104).
+wrist_camera, the feet); below wrist_camera hang the camera's frames as realsense-ros names
+them: ``camera_link`` (REP-103 body frame, +X forward) and under it
+``camera_color_optical_frame`` and ``camera_depth_optical_frame`` (REP-103 optical), one pose
+in the sim, whose depth is rendered with the colour.
 The mirrored finger mimics ``gripper_joint``. Geoms become visuals: box, sphere, cylinder, and
 a capsule as its cylinder plus two end spheres (URDF has no capsule).
 """
@@ -25,7 +28,7 @@ import mujoco
 import numpy as np
 
 from quadruped_grasp import names
-from quadruped_grasp.frames import CAMERA_LINK_R_OPTICAL
+from quadruped_grasp.frames import BODY_R_OPTICAL, WRIST_CAMERA_R_CAMERA_LINK
 from quadruped_grasp.leg_kinematics import rpy_from_rotation
 from quadruped_grasp.robot_model import mjcf_velocity_limits, robot_mjcf_path, robot_urdf_path
 
@@ -176,9 +179,12 @@ def mjcf_to_urdf(mjcf_path: str | Path | None = None) -> str:
             link(name, None, np.zeros(3))
             rot = _quat_matrix(model.site_quat[s])
             fixed(body_name(body), name, model.site_pos[s] - offsets[body], rot)
-            if name == names.CAMERA_FRAME:
-                link(names.CAMERA_OPTICAL_FRAME, None, np.zeros(3))
-                fixed(name, names.CAMERA_OPTICAL_FRAME, np.zeros(3), CAMERA_LINK_R_OPTICAL)
+            if name == names.WRIST_CAMERA_FRAME:
+                link(names.CAMERA_FRAME, None, np.zeros(3))
+                fixed(name, names.CAMERA_FRAME, np.zeros(3), WRIST_CAMERA_R_CAMERA_LINK)
+                for optical in (names.CAMERA_OPTICAL_FRAME, names.DEPTH_OPTICAL_FRAME):
+                    link(optical, None, np.zeros(3))
+                    fixed(names.CAMERA_FRAME, optical, np.zeros(3), BODY_R_OPTICAL)
 
     link(names.BASE_FRAME, root, offsets[root])
     sites(root)

@@ -21,11 +21,12 @@ from des_lgcnn_grasp.runtime.detector import Detector, DetectorConfig
 from des_lgcnn_grasp.runtime.frame_sync import Stream
 from des_lgcnn_grasp.runtime.inference import GraspPredictor
 from des_lgcnn_grasp.runtime.pipeline import GdcPipeline
+from quadruped_grasp import names
 from quadruped_grasp.camera import PinholeIntrinsics
 from quadruped_grasp.robot_model import RobotModel, resolve_model_path
 from quadruped_grasp.ros.image_conversion import ImageConversionError
 from quadruped_grasp.standing import standing_joint_positions
-from quadruped_grasp.wire import Phase
+from quadruped_grasp.wire import FrameRejection, Phase
 
 
 @pytest.fixture(scope="module")
@@ -107,6 +108,44 @@ def test_a_seen_bag_gives_a_grasp_and_the_next_frame_tracks_it(nets, sim_frame):
     assert len(seen) == 2 and np.array_equal(seen[0], first.grasp.point_arm_base)
     assert seen[1] is None  # the last grasp older than track_max_age: not steered
     assert c.counters["frames"] == 3 and c.counters["grasps"] == 3
+
+
+def test_the_images_frame_id_places_the_grasp_and_an_unknown_or_unaligned_one_is_refused(
+    nets, sim_frame
+):
+    """The colour frame's pose comes from its frame_id: realsense-ros's depth optical frame
+    (the colour's pose in the sim) gives the same grasp; a frame_id the robot description does
+    not give as an optical frame, or a depth in another frame than the colour, is a counted
+    rejection before any inference."""
+    _, jn, jp = sim_frame
+    poses = []
+    for optical in (names.CAMERA_OPTICAL_FRAME, names.DEPTH_OPTICAL_FRAME):
+        c = controller(nets)
+        c.on_joint_state(1.0, jn, jp, [])
+        f = dataclasses.replace(sim_camera_frame(sim_frame, 1.0), frame_ids=(optical,) * 3)
+        r = c.process(f)
+        assert r.outcome is Outcome.GRASP, (r.reason, r.message)
+        poses.append(r.grasp.grasp_pose)
+    assert poses[0] == poses[1]
+    c = controller(nets)
+    c.on_joint_state(1.0, jn, jp, [])
+    c.pipeline.detector = None  # any inference would raise: the checks come first
+    cases = {
+        ("map",) * 3: FrameRejection.UNKNOWN_FRAME,
+        (names.CAMERA_FRAME,) * 3: FrameRejection.UNKNOWN_FRAME,  # REP-103 body frame
+        (names.CAMERA_OPTICAL_FRAME, names.DEPTH_OPTICAL_FRAME, names.CAMERA_OPTICAL_FRAME): (
+            FrameRejection.FRAME_MISMATCH
+        ),
+        (names.CAMERA_OPTICAL_FRAME, names.CAMERA_OPTICAL_FRAME, ""): (
+            FrameRejection.FRAME_MISMATCH
+        ),
+    }
+    for frame_ids, reason in cases.items():
+        f = dataclasses.replace(sim_camera_frame(sim_frame, 1.0), frame_ids=frame_ids)
+        r = c.process(f)
+        assert r.outcome is Outcome.REJECTED and r.reason == reason, (frame_ids, r.message)
+    assert c.counters[FrameRejection.UNKNOWN_FRAME] == 2
+    assert c.counters[FrameRejection.FRAME_MISMATCH] == 2 and c.counters["grasps"] == 0
 
 
 def test_a_target_seen_without_a_grasp_gives_its_point_not_an_exception(nets, sim_frame):

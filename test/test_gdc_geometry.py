@@ -11,7 +11,7 @@ from des_lgcnn_grasp.runtime.wrist_roll import roll_for_jaw, roll_from_image_ang
 from grasp_eval.ground_truth import GroundTruthGrasp, pose_se3
 from quadruped_grasp import names
 from quadruped_grasp.camera import PinholeIntrinsics
-from quadruped_grasp.frames import CAMERA_LINK_R_OPTICAL, CAMERA_LINK_T_OPTICAL
+from quadruped_grasp.frames import WRIST_CAMERA_R_OPTICAL, WRIST_CAMERA_T_OPTICAL
 from quadruped_grasp.grasp_pose import GraspPose
 from quadruped_grasp.robot_model import RobotModel
 from sim_bridge.scenarios import make_scenario
@@ -53,7 +53,7 @@ def test_pixel_and_depth_map_to_the_true_point_in_arm_base_link(seed):
     target, quat = sim.target_pose()
     bag_rot = sim.data.xmat[sim.model.body("target_bag").id].reshape(3, 3)
     world_point = target + bag_rot @ np.array([0.03, 0.04, 0.06])  # on the top face
-    p_opt_true = (cam_rot @ CAMERA_LINK_R_OPTICAL).T @ (world_point - cam_pos)
+    p_opt_true = (cam_rot @ WRIST_CAMERA_R_OPTICAL).T @ (world_point - cam_pos)
     u = frame.fx * p_opt_true[0] / p_opt_true[2] + frame.cx
     v = frame.fy * p_opt_true[1] / p_opt_true[2] + frame.cy
     z = float(frame.depth_m[int(round(v)), int(round(u))])
@@ -63,8 +63,8 @@ def test_pixel_and_depth_map_to_the_true_point_in_arm_base_link(seed):
     robot = RobotModel()
     js = sim.joint_state()
     q = robot.q_from_joints(dict(zip(js.names, js.position, strict=True)))
-    arm_T_opt = robot.relative_pose(q, names.ARM_BASE_FRAME, names.CAMERA_FRAME) * (
-        CAMERA_LINK_T_OPTICAL
+    arm_T_opt = robot.relative_pose(q, names.ARM_BASE_FRAME, names.WRIST_CAMERA_FRAME) * (
+        WRIST_CAMERA_T_OPTICAL
     )
     p_arm = arm_T_opt.act(p_opt)  # eq. 12
     gt = GroundTruthGrasp(robot)
@@ -85,7 +85,7 @@ def test_the_image_angle_of_the_bags_short_side_gives_the_true_wrist_roll(seed):
     bag_rot = sim.data.xmat[sim.model.body("target_bag").id].reshape(3, 3)
     centre = target + bag_rot @ np.array([0.0, 0.03, 0.06])
     across = centre + bag_rot @ np.array([0.0, 0.05, 0.0])  # along the short side (jaw axis)
-    w_R_opt = cam_rot @ CAMERA_LINK_R_OPTICAL
+    w_R_opt = cam_rot @ WRIST_CAMERA_R_OPTICAL
 
     def pixel(p):
         q = w_R_opt.T @ (p - cam_pos)
@@ -97,8 +97,8 @@ def test_the_image_angle_of_the_bags_short_side_gives_the_true_wrist_roll(seed):
     robot = RobotModel()
     js = sim.joint_state()
     q = robot.q_from_joints(dict(zip(js.names, js.position, strict=True)))
-    arm_T_opt = robot.relative_pose(q, names.ARM_BASE_FRAME, names.CAMERA_FRAME) * (
-        CAMERA_LINK_T_OPTICAL
+    arm_T_opt = robot.relative_pose(q, names.ARM_BASE_FRAME, names.WRIST_CAMERA_FRAME) * (
+        WRIST_CAMERA_T_OPTICAL
     )
     p_arm = arm_T_opt.act(k.backproject(u, v, z))
     yaw = math.atan2(p_arm[1], p_arm[0])

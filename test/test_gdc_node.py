@@ -96,7 +96,16 @@ def gdc(rclpy_context):
     probe.destroy_node()
 
 
-def _frame(gdc, rgb, depth, info_size=(64, 48), color_encoding="rgb8", joints=True, t=1.0):
+def _frame(
+    gdc,
+    rgb,
+    depth,
+    info_size=(64, 48),
+    color_encoding="rgb8",
+    joints=True,
+    t=1.0,
+    frame_ids=(names.CAMERA_OPTICAL_FRAME,) * 3,
+):
     node, probe, executor, pubs, _ = gdc
     stamp = rclpy.time.Time(seconds=t).to_msg()
     if joints:
@@ -106,11 +115,13 @@ def _frame(gdc, rgb, depth, info_size=(64, 48), color_encoding="rgb8", joints=Tr
         js.name, js.position = list(pose), list(pose.values())
         pubs["js"].publish(js)
         assert spin_until(probe, executor, lambda: node.controller.has_joint_state, 10)
-    color = numpy_to_image(rgb, color_encoding, frame_id=names.CAMERA_OPTICAL_FRAME, stamp=stamp)
+    color_frame, depth_frame, info_frame = frame_ids
+    color = numpy_to_image(rgb, color_encoding, frame_id=color_frame, stamp=stamp)
     enc = "32FC1" if depth.dtype == np.float32 else "16UC1"
-    pubs["depth"].publish(numpy_to_image(depth, enc, stamp=stamp))
+    pubs["depth"].publish(numpy_to_image(depth, enc, frame_id=depth_frame, stamp=stamp))
     info = camera_info_msg(PinholeIntrinsics(50.0, 50.0, 31.5, 23.5, *info_size))
     info.header.stamp = stamp
+    info.header.frame_id = info_frame
     pubs["info"].publish(info)
     pubs["color"].publish(color)
 
@@ -123,6 +134,8 @@ def _frame(gdc, rgb, depth, info_size=(64, 48), color_encoding="rgb8", joints=Tr
         ("bad_encoding", "bad_image"),
         ("no_depth", "no_depth"),
         ("no_target", "no_target"),
+        ("unknown_frame", "unknown_frame"),
+        ("frame_mismatch", "frame_mismatch"),
     ],
 )
 def test_bad_frames_are_counted_by_reason_and_nothing_is_published(gdc, case, reason):
@@ -139,6 +152,11 @@ def test_bad_frames_are_counted_by_reason_and_nothing_is_published(gdc, case, re
         kwargs["color_encoding"] = "mono16"
     elif case == "no_depth":
         depth = np.full((48, 64), np.nan, np.float32)
+    elif case == "unknown_frame":
+        kwargs["frame_ids"] = ("camera_link",) * 3  # a body frame, not an optical one
+    elif case == "frame_mismatch":  # unaligned depth (depth/image_rect_raw) given as aligned
+        colour = names.CAMERA_OPTICAL_FRAME
+        kwargs["frame_ids"] = (colour, names.DEPTH_OPTICAL_FRAME, colour)
     _frame(gdc, rgb, depth, **kwargs)
     assert spin_until(probe, executor, lambda: node.controller.counters.get(reason, 0) == 1, 10), (
         node.controller.counters
@@ -153,7 +171,7 @@ def test_a_late_frame_is_placed_with_the_arm_pose_of_its_own_stamp(gdc):
     node, probe, executor, pubs, _ = gdc
     seen: list[dict] = []
 
-    def capture(rgb, depth, intrinsics, joints, target_type):
+    def capture(rgb, depth, intrinsics, joints, target_type, frame_id):
         seen.append(dict(joints))
         raise GdcRejected("no_target", "captured")
 

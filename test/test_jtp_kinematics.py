@@ -48,7 +48,7 @@ def test_camera_position_is_eq19_21_plus_offset_against_pinocchio(kin):
     thetas = random_thetas(kin, 50, seed=1)
     cams = kin.camera_position(thetas)  # vectorised
     for theta, cam in zip(thetas, cams, strict=True):
-        ref = kin.frame_pose(theta, names.CAMERA_FRAME)
+        ref = kin.frame_pose(theta, names.WRIST_CAMERA_FRAME)
         assert cam == pytest.approx(ref.translation, abs=1e-12)
         offset = kin.tool_rotation(theta) @ np.array([0.0, 0.0, 0.15])
         assert cam - kin.tool_point(theta) == pytest.approx(offset, abs=1e-12)

@@ -49,7 +49,7 @@ def test_eq16_angle_against_pinocchio_camera_frame(kin):
     g = kin.geometry
     for theta in rng.uniform(g.lower, g.upper, size=(20, 5)):
         target = rng.uniform(-1, 1, 3)
-        cam = kin.frame_pose(theta, names.CAMERA_FRAME)
+        cam = kin.frame_pose(theta, names.WRIST_CAMERA_FRAME)
         n_zc = -cam.rotation[:, 2]  # the camera looks along its -Z (eq. 16)
         n_co = target - cam.translation
         ref = math.acos(np.clip(n_zc @ n_co / np.linalg.norm(n_co), -1, 1))

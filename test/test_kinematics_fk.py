@@ -16,17 +16,20 @@ import pytest
 
 from quadruped_grasp import names
 from quadruped_grasp.frames import (
-    CAMERA_LINK_R_OPTICAL,
-    CAMERA_LINK_T_OPTICAL,
-    optical_from_camera_link,
+    BODY_R_OPTICAL,
+    WRIST_CAMERA_R_CAMERA_LINK,
+    WRIST_CAMERA_R_OPTICAL,
+    WRIST_CAMERA_T_OPTICAL,
+    optical_from_wrist_camera,
 )
+from quadruped_grasp.leg_kinematics import rotation_rpy
 from quadruped_grasp.robot_model import ARM_HOME, GRIPPER_MIMIC_JOINT, RobotModel, world_mjcf_path
 from quadruped_grasp.standing import standing_joint_positions
 
 N_CONFIGURATIONS = 60
 POSITION_TOL_M = 1e-3
 ROTATION_TOL_RAD = 1e-3
-CAMERA = "wrist_camera"
+CAMERA = names.WRIST_CAMERA_FRAME  # the MJCF camera and its site share the name
 
 
 @pytest.fixture(scope="module")
@@ -99,7 +102,7 @@ def robot_bodies(model: mujoco.MjModel) -> list[str]:
 def test_fk_of_ee_camera_feet_and_every_body_matches_mujoco(robot, mj):
     model, data = mj
     rng = np.random.default_rng(2024)
-    frames = [("site", names.EE_FRAME), ("site", names.CAMERA_FRAME)]
+    frames = [("site", names.EE_FRAME), ("site", names.WRIST_CAMERA_FRAME)]
     frames += [("site", foot) for foot in names.FOOT_FRAMES]
     frames += [("body", body) for body in robot_bodies(model)]
     assert ("body", names.ARM_BASE_FRAME) in frames and len(frames) > 20
@@ -129,15 +132,15 @@ def test_pose_relative_to_the_arm_base_does_not_depend_on_the_base_pose(robot, m
     for _ in range(3):
         _, base_position, base_xyzw = random_configuration(rng, model)
         q = robot.q_from_joints(joints, base_position, base_xyzw)
-        poses.append(robot.relative_pose(q, names.ARM_BASE_FRAME, names.CAMERA_FRAME))
+        poses.append(robot.relative_pose(q, names.ARM_BASE_FRAME, names.WRIST_CAMERA_FRAME))
         set_mujoco(model, data, joints, base_position, base_xyzw)
         arm_base = mujoco_pose(model, data, "body", names.ARM_BASE_FRAME)
-        camera = mujoco_pose(model, data, "site", names.CAMERA_FRAME)
+        camera = mujoco_pose(model, data, "site", names.WRIST_CAMERA_FRAME)
         assert poses[-1].isApprox(arm_base.actInv(camera), 1e-9)
     assert poses[0].isApprox(poses[1], 1e-9) and poses[0].isApprox(poses[2], 1e-9)
 
 
-def test_mujoco_wrist_camera_is_pinocchio_camera_link(robot, mj):
+def test_mujoco_wrist_camera_is_pinocchio_wrist_camera_site(robot, mj):
     model, data = mj
     rng = np.random.default_rng(11)
     for _ in range(20):
@@ -145,23 +148,23 @@ def test_mujoco_wrist_camera_is_pinocchio_camera_link(robot, mj):
         set_mujoco(model, data, joints, base_position, base_xyzw)
         camera = mujoco_pose(model, data, "camera", CAMERA)
         link = robot.frame_pose(
-            robot.q_from_joints(joints, base_position, base_xyzw), "camera_link"
+            robot.q_from_joints(joints, base_position, base_xyzw), names.WRIST_CAMERA_FRAME
         )
         assert np.linalg.norm(camera.translation - link.translation) < POSITION_TOL_M
         assert rotation_error(camera.rotation, link.rotation) < ROTATION_TOL_RAD
 
 
 def test_camera_looks_along_ee_x_toed_in_from_15_cm_off_the_axis(robot):
-    """The mounting the docs describe: offset 0.15 m along ee +Z; the axis (camera_link -Z) is
+    """The mounting the docs describe: offset 0.15 m along ee +Z; the axis (wrist_camera -Z) is
     ee +X turned 35 deg towards the tool axis, which it crosses 0.15 / tan 35 = 0.21 m ahead."""
     q = robot.q_from_joints(standing_joint_positions())
-    ee_t_camera = robot.relative_pose(q, names.EE_FRAME, names.CAMERA_FRAME)
+    ee_t_camera = robot.relative_pose(q, names.EE_FRAME, names.WRIST_CAMERA_FRAME)
     np.testing.assert_allclose(ee_t_camera.translation, [0.0, 0.0, 0.15], atol=1e-9)
     a = np.deg2rad(35.0)
     axis = [np.cos(a), 0.0, -np.sin(a)]
     np.testing.assert_allclose(ee_t_camera.rotation @ [0, 0, -1], axis, atol=1e-5)
     np.testing.assert_allclose(ee_t_camera.rotation @ [1, 0, 0], [0, -1, 0], atol=1e-9)
-    ee_t_optical = ee_t_camera * CAMERA_LINK_T_OPTICAL
+    ee_t_optical = ee_t_camera * WRIST_CAMERA_T_OPTICAL
     np.testing.assert_allclose(ee_t_optical.rotation @ [0, 0, 1], axis, atol=1e-5)
     crossing = 0.15 / np.tan(a)  # where the line of sight meets the tool axis
     np.testing.assert_allclose(
@@ -172,22 +175,38 @@ def test_camera_looks_along_ee_x_toed_in_from_15_cm_off_the_axis(robot):
 
 
 def test_optical_frame_rotation_conventions():
-    r = CAMERA_LINK_R_OPTICAL
+    r = WRIST_CAMERA_R_OPTICAL
     np.testing.assert_allclose(r.T @ r, np.eye(3), atol=1e-12)
     assert np.linalg.det(r) == pytest.approx(1.0)
-    # Points given in camera_link, read in the optical frame (p_optical = R^T p_camera_link).
+    # Points given in wrist_camera, read in the optical frame (p_optical = R^T p_wrist_camera).
     ahead, right, up = np.array([0, 0, -2.0]), np.array([0.5, 0, 0]), np.array([0, 0.3, 0])
     np.testing.assert_allclose(r.T @ ahead, [0, 0, 2.0])  # straight ahead: optical +Z
     np.testing.assert_allclose(r.T @ right, [0.5, 0, 0])  # right is +X in both
-    np.testing.assert_allclose(r.T @ up, [0, -0.3, 0])  # up in camera_link: optical -Y
-    # optical_from_camera_link composes on the right (a child frame of camera_link).
+    np.testing.assert_allclose(r.T @ up, [0, -0.3, 0])  # up in wrist_camera: optical -Y
+    # optical_from_wrist_camera composes on the right (a child frame of wrist_camera).
     rng = np.random.default_rng(3)
     pose = pin.SE3(pin.exp3(rng.normal(size=3)), rng.normal(size=3))
-    optical = optical_from_camera_link(pose)
+    optical = optical_from_wrist_camera(pose)
     np.testing.assert_allclose(optical.translation, pose.translation)
     np.testing.assert_allclose(optical.rotation, pose.rotation @ r)
     point_optical = np.array([0.1, -0.2, 1.5])
     np.testing.assert_allclose(optical.act(point_optical), pose.act(r @ point_optical))
+
+
+def test_camera_link_is_rep103_and_composes_exactly_to_the_optical_frame():
+    """realsense-ros's frames: camera_link looks along +X (wrist_camera's -Z), left = +Y, up =
+    +Z; camera_link -> optical is REP-103's (+Z = forward, +X = -Y, +Y = -Z); the two compose
+    to wrist_camera -> optical bit for bit (signed permutations)."""
+    link = WRIST_CAMERA_R_CAMERA_LINK
+    np.testing.assert_array_equal(link[:, 0], [0, 0, -1])  # forward: the line of sight
+    np.testing.assert_array_equal(link[:, 2], [0, 1, 0])  # up: wrist_camera's up
+    assert np.linalg.det(link) == pytest.approx(1.0)
+    body = BODY_R_OPTICAL
+    np.testing.assert_array_equal(body[:, 2], [1, 0, 0])  # optical forward = body forward
+    np.testing.assert_array_equal(body[:, 0], [0, -1, 0])  # right = -left
+    np.testing.assert_array_equal(body[:, 1], [0, 0, -1])  # down = -up
+    np.testing.assert_allclose(body, rotation_rpy(-np.pi / 2, 0.0, -np.pi / 2), atol=1e-15)
+    np.testing.assert_array_equal(link @ body, WRIST_CAMERA_R_OPTICAL)
 
 
 @pytest.fixture(scope="module")
@@ -216,7 +235,7 @@ def test_pinhole_projection_in_the_optical_frame_lands_where_mujoco_renders(robo
     base_xyzw = base_xyzw / np.linalg.norm(base_xyzw)  # lifted and turned: ground stays far
     set_mujoco(model, data, joints, base_position, base_xyzw)
     q = robot.q_from_joints(joints, base_position, base_xyzw)
-    world_t_optical = optical_from_camera_link(robot.frame_pose(q, names.CAMERA_FRAME))
+    world_t_optical = optical_from_wrist_camera(robot.frame_pose(q, names.WRIST_CAMERA_FRAME))
     fovy = np.deg2rad(model.cam_fovy[model.camera(CAMERA).id])
     f = (height / 2.0) / np.tan(fovy / 2.0)
     cx, cy = (width - 1) / 2.0, (height - 1) / 2.0
@@ -250,6 +269,6 @@ def test_pinhole_projection_in_the_optical_frame_lands_where_mujoco_renders(robo
 def test_home_arm_pose_keeps_the_camera_looking_down_at_the_workspace(robot):
     """ARM_HOME is the pose the docs call 'camera looks forward and down'."""
     q = robot.q_from_joints({**standing_joint_positions(), **ARM_HOME})
-    camera = robot.relative_pose(q, names.BASE_FRAME, names.CAMERA_FRAME)
+    camera = robot.relative_pose(q, names.BASE_FRAME, names.WRIST_CAMERA_FRAME)
     axis = camera.rotation @ np.array([0.0, 0.0, -1.0])
     assert axis[0] > 0.2 and axis[2] < -0.2, axis

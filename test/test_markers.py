@@ -9,7 +9,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from quadruped_grasp.frames import CAMERA_LINK_R_OPTICAL
+from quadruped_grasp.frames import WRIST_CAMERA_R_OPTICAL
 from sim_bridge.markers import SceneMarkers, marker_array, surface_points
 from sim_bridge.simulation import SimConfig, Simulation
 
@@ -50,7 +50,7 @@ def _visible_hits(sim: Simulation, rng) -> dict[tuple[str, int], tuple[int, int]
     # the camera in base_link, from the simulator's camera pose: the markers' frame
     base_p, base_r = d.xpos[markers.base], d.xmat[markers.base].reshape(3, 3)
     cam_p, cam_r = sim.camera_pose()
-    optical_r = base_r.T @ cam_r @ CAMERA_LINK_R_OPTICAL
+    optical_r = base_r.T @ cam_r @ WRIST_CAMERA_R_OPTICAL
     optical_p = base_r.T @ (cam_p - base_p)
     k = sim.intrinsics()
     hits: dict[tuple[str, int], list[int]] = {}

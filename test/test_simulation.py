@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from quadruped_grasp import names
-from quadruped_grasp.frames import CAMERA_LINK_R_OPTICAL
+from quadruped_grasp.frames import WRIST_CAMERA_R_OPTICAL
 from sim_bridge.scenarios import SCENARIOS, make_scenario
 from sim_bridge.simulation import CommandRejected, SimConfig, Simulation
 
@@ -165,7 +165,7 @@ def test_camera_projects_the_target_where_depth_says_it_is(sim):
     target, _ = sim.target_pose()
     bag_rot = sim.data.xmat[sim.model.body("target_bag").id].reshape(3, 3)
     top = target + bag_rot @ np.array([0.0, 0.04, 0.06])  # on the top face, beside the seam
-    p_optical = (cam_rot @ CAMERA_LINK_R_OPTICAL).T @ (top - cam_pos)
+    p_optical = (cam_rot @ WRIST_CAMERA_R_OPTICAL).T @ (top - cam_pos)
     assert p_optical[2] > 0.2, "target must be in front of the camera at the home pose"
     u = frame.fx * p_optical[0] / p_optical[2] + frame.cx
     v = frame.fy * p_optical[1] / p_optical[2] + frame.cy

@@ -9,7 +9,11 @@ import pinocchio as pin
 import pytest
 
 from quadruped_grasp import names
-from quadruped_grasp.frames import CAMERA_LINK_R_OPTICAL
+from quadruped_grasp.frames import (
+    BODY_R_OPTICAL,
+    WRIST_CAMERA_R_CAMERA_LINK,
+    WRIST_CAMERA_R_OPTICAL,
+)
 from quadruped_grasp.robot_model import robot_mjcf_path
 from sim_bridge.urdf_export import DEFAULT_URDF, MIMIC, mjcf_to_urdf
 
@@ -41,7 +45,7 @@ def test_forward_kinematics_match_mujoco(both):
     rng = np.random.default_rng(7)
     bodies = [mujoco.mj_id2name(mj, mujoco.mjtObj.mjOBJ_BODY, b) for b in range(2, mj.nbody)]
     sites = [mujoco.mj_id2name(mj, mujoco.mjtObj.mjOBJ_SITE, s) for s in range(mj.nsite)]
-    assert {"ee_link", "camera_link", *names.FOOT_FRAMES} <= set(sites)
+    assert {names.EE_FRAME, names.WRIST_CAMERA_FRAME, *names.FOOT_FRAMES} <= set(sites)
     for _ in range(20):
         mujoco.mj_resetData(mj, d)
         d.qpos[:3] = rng.uniform(-1, 1, 3)  # a free base anywhere, any orientation
@@ -66,9 +70,17 @@ def test_forward_kinematics_match_mujoco(both):
                 got = data.oMf[model.getFrameId(name)]
                 assert np.allclose(got.translation, expected.translation, atol=1e-6), name
                 assert np.allclose(got.rotation, expected.rotation, atol=1e-6), name
-        optical = data.oMf[model.getFrameId(names.CAMERA_OPTICAL_FRAME)]
-        camera = data.oMf[model.getFrameId(names.CAMERA_FRAME)]
-        assert np.allclose(camera.rotation.T @ optical.rotation, CAMERA_LINK_R_OPTICAL)
+        # realsense-ros's frames below the MuJoCo camera: camera_link looks along its +X, the
+        # optical frames along their +Z, both where MuJoCo's camera looks (its -Z)
+        wrist = data.oMf[model.getFrameId(names.WRIST_CAMERA_FRAME)]
+        link = data.oMf[model.getFrameId(names.CAMERA_FRAME)]
+        assert np.allclose(wrist.rotation.T @ link.rotation, WRIST_CAMERA_R_CAMERA_LINK)
+        assert np.allclose(link.rotation[:, 0], -wrist.rotation[:, 2])
+        for name in (names.CAMERA_OPTICAL_FRAME, names.DEPTH_OPTICAL_FRAME):
+            optical = data.oMf[model.getFrameId(name)]
+            assert np.allclose(link.rotation.T @ optical.rotation, BODY_R_OPTICAL)
+            assert np.allclose(wrist.rotation.T @ optical.rotation, WRIST_CAMERA_R_OPTICAL)
+            assert np.allclose(optical.translation, wrist.translation)
 
 
 def test_joint_limits_and_mimic_are_exported():

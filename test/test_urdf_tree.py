@@ -13,10 +13,15 @@ import pytest
 from test_kinematics_fk import mujoco_pose, random_configuration, robot_bodies, set_mujoco
 
 from quadruped_grasp import names
-from quadruped_grasp.frames import CAMERA_LINK_T_OPTICAL
+from quadruped_grasp.frames import (
+    BODY_R_OPTICAL,
+    WRIST_CAMERA_R_CAMERA_LINK,
+    WRIST_CAMERA_T_OPTICAL,
+)
+from quadruped_grasp.leg_kinematics import rotation_rpy
 from quadruped_grasp.robot_model import ARM_HOME, robot_urdf_path, world_mjcf_path
 from quadruped_grasp.standing import standing_joint_positions
-from quadruped_grasp.urdf_tree import Transform, UrdfTree, lookup
+from quadruped_grasp.urdf_tree import Transform, UrdfTree, lookup, origin_rotation
 
 
 @pytest.fixture(scope="module")
@@ -27,14 +32,20 @@ def tree() -> UrdfTree:
 def test_the_robot_tree_has_its_fixed_frames_static_and_every_joint_moving(tree):
     assert tree.root == names.BASE_FRAME
     static = {t.child for t in tree.static_transforms()}
-    frames = {names.EE_FRAME, names.CAMERA_FRAME, names.CAMERA_OPTICAL_FRAME, names.ARM_BASE_FRAME}
-    assert static == frames | set(names.FOOT_FRAMES)
+    camera = {names.WRIST_CAMERA_FRAME, names.CAMERA_FRAME}
+    camera |= {names.CAMERA_OPTICAL_FRAME, names.DEPTH_OPTICAL_FRAME}
+    assert static == {names.EE_FRAME, names.ARM_BASE_FRAME, *camera, *names.FOOT_FRAMES}
     moving = {j.name for j in tree.moving}
     assert moving == {*names.ALL_JOINTS, "gripper_mimic_joint"}
-    optical = next(t for t in tree.static_transforms() if t.child == names.CAMERA_OPTICAL_FRAME)
-    assert optical.parent == names.CAMERA_FRAME and optical.pose.isApprox(
-        CAMERA_LINK_T_OPTICAL, 1e-8
-    )
+    by_child = {t.child: t for t in tree.static_transforms()}
+    # realsense-ros's tree below the MuJoCo camera, its rotations exact (quarter turns)
+    link = by_child[names.CAMERA_FRAME]
+    assert link.parent == names.WRIST_CAMERA_FRAME
+    np.testing.assert_array_equal(link.pose.rotation, WRIST_CAMERA_R_CAMERA_LINK)
+    for optical in (names.CAMERA_OPTICAL_FRAME, names.DEPTH_OPTICAL_FRAME):
+        assert by_child[optical].parent == names.CAMERA_FRAME
+        np.testing.assert_array_equal(by_child[optical].pose.rotation, BODY_R_OPTICAL)
+        assert not by_child[optical].pose.translation.any()
 
 
 def test_tf_from_base_link_matches_the_simulated_robot_within_a_micrometre(tree):
@@ -44,7 +55,7 @@ def test_tf_from_base_link_matches_the_simulated_robot_within_a_micrometre(tree)
     model = mujoco.MjModel.from_xml_path(str(world_mjcf_path()))
     data = mujoco.MjData(model)
     rng = np.random.default_rng(32)
-    frames = [("site", names.EE_FRAME), ("site", names.CAMERA_FRAME)]
+    frames = [("site", names.EE_FRAME), ("site", names.WRIST_CAMERA_FRAME)]
     frames += [("site", foot) for foot in names.FOOT_FRAMES]
     frames += [("body", b) for b in robot_bodies(model) if b != names.BASE_FRAME]
     configurations = [random_configuration(rng, model) for _ in range(6)]
@@ -59,9 +70,10 @@ def test_tf_from_base_link_matches_the_simulated_robot_within_a_micrometre(tree)
             got = lookup(edges, names.BASE_FRAME, name)
             assert np.abs(got.translation - expected.translation).max() < 1e-6, name
             assert np.abs(got.rotation - expected.rotation).max() < 1e-6, name
-        camera = base.actInv(mujoco_pose(model, data, "site", names.CAMERA_FRAME))
-        optical = lookup(edges, names.BASE_FRAME, names.CAMERA_OPTICAL_FRAME)
-        assert optical.isApprox(camera * CAMERA_LINK_T_OPTICAL, 1e-6)
+        camera = base.actInv(mujoco_pose(model, data, "site", names.WRIST_CAMERA_FRAME))
+        for frame in (names.CAMERA_OPTICAL_FRAME, names.DEPTH_OPTICAL_FRAME):
+            optical = lookup(edges, names.BASE_FRAME, frame)
+            assert optical.isApprox(camera * WRIST_CAMERA_T_OPTICAL, 1e-6)
         assert tree.pose(names.EE_FRAME, joints).isApprox(
             lookup(edges, names.BASE_FRAME, names.EE_FRAME), 1e-12
         )
@@ -125,6 +137,22 @@ def test_origin_axis_prismatic_and_mimic_give_the_transforms_urdf_defines():
 def test_a_urdf_that_is_not_a_tree_of_supported_joints_is_refused(change, message):
     with pytest.raises(ValueError, match=message):
         UrdfTree.from_urdf(TOY.replace(*change))
+
+
+def test_quarter_turns_as_a_urdf_writes_them_are_exact_and_other_angles_are_rpy():
+    quarter = float(f"{math.pi / 2:.9g}")  # 1.57079633: 3.2e-9 off pi/2
+    exact = origin_rotation(-quarter, 0.0, -quarter)
+    np.testing.assert_array_equal(exact, BODY_R_OPTICAL)
+    np.testing.assert_array_equal(
+        origin_rotation(float(f"{math.pi:.9g}"), 0, 0), np.diag([1, -1, -1])
+    )
+    np.testing.assert_array_equal(origin_rotation(0.0, 0.0, -2 * quarter), np.diag([-1, -1, 1]))
+    rng = np.random.default_rng(4)
+    for rpy in rng.uniform(-3, 3, size=(20, 3)):
+        np.testing.assert_allclose(origin_rotation(*rpy), rotation_rpy(*rpy), atol=1e-15)
+    # 1e-6 rad off a quarter turn is an angle, not a quarter turn
+    cos = origin_rotation(quarter + 1e-6, 0, 0)[1, 1]
+    assert cos == pytest.approx(math.cos(quarter + 1e-6), rel=1e-9) and cos < -1e-6
 
 
 def test_lookup_refuses_frames_that_are_not_connected():

@@ -59,14 +59,16 @@ class FrameResult:
 @dataclass(frozen=True)
 class CameraFrame:
     """A matched frame as :meth:`GraspDetectionController.process` needs it: the three images'
-    sizes, (width, height), and how to read them (called only once the frame passed the d_min
-    gate and the size check; raises ImageConversionError or ValueError on a bad image)."""
+    sizes, (width, height), how to read them (called only once the frame passed the d_min
+    gate and the size and frame checks; raises ImageConversionError or ValueError on a bad
+    image) and the frame_ids of colour, depth and CameraInfo (one optical frame: aligned)."""
 
     stamp: float  # the colour image's
     color_size: tuple[int, int]
     depth_size: tuple[int, int]
     info_size: tuple[int, int]
     read: Callable[[], tuple[np.ndarray, np.ndarray, PinholeIntrinsics]]  # rgb, depth (m), K
+    frame_ids: tuple[str, str, str] = (names.CAMERA_OPTICAL_FRAME,) * 3
 
 
 class JointStateVerdict(Enum):
@@ -268,13 +270,22 @@ class GraspDetectionController:
                 f"colour {cw}x{ch}, depth {dw}x{dh}, CameraInfo {iw}x{ih} disagree",
                 change,
             )
+        optical = frame.frame_ids[0]
+        if any(f != optical for f in frame.frame_ids[1:]):
+            c, d, i = (f[:64] for f in frame.frame_ids)
+            return self._rejected(
+                FrameRejection.FRAME_MISMATCH,
+                f"colour, depth and CameraInfo in frames {c!r}, {d!r}, {i!r}: the depth is "
+                "not aligned to the colour image",
+                change,
+            )
         try:
             rgb, depth_m, intrinsics = frame.read()
         except (ImageConversionError, ValueError) as exc:
             return self._rejected(FrameRejection.BAD_IMAGE, str(exc), change)
         recent = 0.0 <= stamp - self._last_grasp_stamp <= self.params.track_max_age
         try:
-            seen = self.pipeline.find(rgb, depth_m, intrinsics, joints, self.target_type)
+            seen = self.pipeline.find(rgb, depth_m, intrinsics, joints, self.target_type, optical)
         except GdcRejected as exc:
             return self._rejected(exc.reason, str(exc), change)
         try:

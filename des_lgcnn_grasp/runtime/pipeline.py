@@ -31,7 +31,7 @@ from des_lgcnn_grasp.runtime.region_tracker import RegionTracker
 from des_lgcnn_grasp.runtime.wrist_roll import roll_from_image_angle
 from quadruped_grasp import names
 from quadruped_grasp.camera import PinholeIntrinsics
-from quadruped_grasp.frames import CAMERA_LINK_T_OPTICAL
+from quadruped_grasp.camera_frames import ImageFrames, UnknownFrame
 from quadruped_grasp.grasp_pose import GraspPose, approach_yaw
 from quadruped_grasp.robot_model import RobotModel
 from quadruped_grasp.wire import FrameRejection
@@ -90,13 +90,16 @@ class GdcPipeline:
         robot: RobotModel | None = None,
         config: GdcConfig | None = None,
         region_detector: Detector | None = None,
+        image_frames: ImageFrames | None = None,
     ):
         """``region_detector`` (a smaller input than ``detector``'s) turns on the search around
         the last box (:class:`RegionTracker`, re-detecting the whole frame every
-        ``config.redetect_every`` frames)."""
+        ``config.redetect_every`` frames). ``image_frames`` places the images' frame_ids
+        (default: the shipped URDF over ``robot``)."""
         self.detector = detector
         self.predictor = predictor
         self.robot = robot or RobotModel()
+        self.image_frames = image_frames or ImageFrames.for_robot(self.robot)
         self.config = config or GdcConfig()
         self.region = (
             None
@@ -141,17 +144,23 @@ class GdcPipeline:
                 f"arm base, beyond its reach ({self.max_grasp_distance:.2f} m)",
             )
 
-    def arm_T_optical(self, joint_positions: Mapping[str, float]):
-        """Eq. 12's 0T5 * 5Tc (and camera_link -> optical) from FK of the measured joints."""
+    def arm_T_optical(
+        self, joint_positions: Mapping[str, float], frame_id: str = names.CAMERA_OPTICAL_FRAME
+    ):
+        """Eq. 12's 0T5 * 5Tc for the image's optical frame ``frame_id``: FK of the measured
+        joints to the frame it hangs from, then the URDF's fixed joints down to it."""
         missing = [j for j in names.ARM_JOINTS if j not in joint_positions]
         if missing:
             raise GdcRejected(
                 FrameRejection.NO_JOINT_STATE, f"joint states lack {', '.join(missing)}"
             )
+        try:
+            mount = self.image_frames.mount(frame_id)
+        except UnknownFrame as exc:
+            raise GdcRejected(FrameRejection.UNKNOWN_FRAME, str(exc)) from None
         q = self.robot.q_from_joints(joint_positions)
-        return self.robot.relative_pose(q, names.ARM_BASE_FRAME, names.CAMERA_FRAME) * (
-            CAMERA_LINK_T_OPTICAL
-        )
+        pose = self.robot.relative_pose(q, names.ARM_BASE_FRAME, mount.parent)
+        return pose * mount.parent_T_frame
 
     def best(self, detections: Sequence[Detection], target_type: str) -> Detection | None:
         """The highest-scoring box of ``target_type`` above the score threshold, or None."""
@@ -282,8 +291,10 @@ class GdcPipeline:
         intrinsics: PinholeIntrinsics,
         joint_positions: Mapping[str, float],
         target_type: str | None = None,
+        frame_id: str = names.CAMERA_OPTICAL_FRAME,
     ) -> Sighting:
-        """The frame checked, the camera placed (eq. 12), the target detected and located."""
+        """The frame checked, the camera placed (eq. 12, the images in ``frame_id``), the
+        target detected and located."""
         cfg = self.config
         target_type = target_type or cfg.target_type
         h, w = intrinsics.height, intrinsics.width
@@ -302,7 +313,7 @@ class GdcPipeline:
         if not valid.any():
             raise GdcRejected(FrameRejection.NO_DEPTH, "no valid depth pixel in the frame")
         depth = np.where(valid, depth_m, np.float32(np.nan)).astype(np.float32, copy=False)
-        arm_T_opt = self.arm_T_optical(joint_positions)  # fail early, before any inference
+        arm_T_opt = self.arm_T_optical(joint_positions, frame_id)  # fail early: no inference
 
         t0 = time.perf_counter()
         det = self.find_target(rgb, target_type)

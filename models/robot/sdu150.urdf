@@ -490,17 +490,29 @@
     <parent link="arm_link_5"/><child link="ee_link"/>
     <origin xyz="0.18 0 0" rpy="0 0 0"/>
   </joint>
+  <link name="wrist_camera">
+  </link>
+  <joint name="wrist_camera_fixed" type="fixed">
+    <parent link="arm_link_5"/><child link="wrist_camera"/>
+    <origin xyz="0.18 0 0.15" rpy="0.959926997 0 -1.57079633"/>
+  </joint>
   <link name="camera_link">
   </link>
   <joint name="camera_link_fixed" type="fixed">
-    <parent link="arm_link_5"/><child link="camera_link"/>
-    <origin xyz="0.18 0 0.15" rpy="0.959926997 0 -1.57079633"/>
+    <parent link="wrist_camera"/><child link="camera_link"/>
+    <origin xyz="0 0 0" rpy="-1.57079633 1.57079633 0"/>
   </joint>
   <link name="camera_color_optical_frame">
   </link>
   <joint name="camera_color_optical_frame_fixed" type="fixed">
     <parent link="camera_link"/><child link="camera_color_optical_frame"/>
-    <origin xyz="0 0 0" rpy="3.14159265 0 0"/>
+    <origin xyz="0 0 0" rpy="-1.57079633 0 -1.57079633"/>
+  </joint>
+  <link name="camera_depth_optical_frame">
+  </link>
+  <joint name="camera_depth_optical_frame_fixed" type="fixed">
+    <parent link="camera_link"/><child link="camera_depth_optical_frame"/>
+    <origin xyz="0 0 0" rpy="-1.57079633 0 -1.57079633"/>
   </joint>
   <link name="finger_left">
     <visual>

@@ -146,7 +146,7 @@
                   <site name="ee_link" pos="0.18 0 0"/>
                   <!-- Wrist camera: 0.15 m off the ee x-axis along ee +Z, looking along ee +X
                        toed in by 35 deg: -Z_cam = (cos 35, 0, -sin 35) in this frame -->
-                  <site name="camera_link" pos="0.18 0 0.15" xyaxes="0 -1 0 0.57358 0 0.81915"/>
+                  <site name="wrist_camera" pos="0.18 0 0.15" xyaxes="0 -1 0 0.57358 0 0.81915"/>
                   <camera name="wrist_camera" pos="0.18 0 0.15" xyaxes="0 -1 0 0.57358 0 0.81915" fovy="67"/>
                   <geom class="arm" type="box" size="0.03 0.05 0.02" pos="0.16 0 0.15" rgba="0.1 0.1 0.1 1"/>
                   <body name="finger_left" pos="0.14 0 0">
