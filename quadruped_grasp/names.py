@@ -14,10 +14,17 @@ ROBOT_STATE_PUBLISHER_NODE = "robot_state_publisher"
 # Topics and services: relative, so ``-r __ns:=/robot1`` (grasp_launch --namespace) moves the
 # whole graph, as in ros2_control and nav2; a node's own outputs under its name
 # (gdc/grasp_pose). Only /clock and /diagnostics are absolute, by ROS convention.
-COLOR_IMAGE = "camera/color/image_raw"
-COLOR_CAMERA_INFO = "camera/color/camera_info"
-DEPTH_IMAGE = "camera/aligned_depth_to_color/image_raw"
-DEPTH_CAMERA_INFO = "camera/aligned_depth_to_color/camera_info"
+# The wrist camera's topics as realsense-ros 4.x names them with its defaults (camera_namespace
+# "camera", camera_name "camera", align_depth.enable): a D435's driver and sim_bridge alike.
+CAMERA_PREFIX = "camera/camera"
+COLOR_IMAGE = f"{CAMERA_PREFIX}/color/image_raw"
+COLOR_CAMERA_INFO = f"{CAMERA_PREFIX}/color/camera_info"
+DEPTH_IMAGE = f"{CAMERA_PREFIX}/aligned_depth_to_color/image_raw"
+DEPTH_CAMERA_INFO = f"{CAMERA_PREFIX}/aligned_depth_to_color/camera_info"
+CAMERA_TOPICS = (COLOR_IMAGE, COLOR_CAMERA_INFO, DEPTH_IMAGE, DEPTH_CAMERA_INFO)
+# The names before realsense-ros 4.x (its ROS 1 and 3.x drivers, and this project's sim before
+# issue 32): one ``camera/`` less. A remap gives them back (``legacy_camera_remaps``).
+LEGACY_CAMERA_PREFIX = "camera"
 JOINT_STATES = "joint_states"
 CLOCK = "/clock"
 GDC_TARGET_TYPE = "gdc/target_type"
@@ -81,6 +88,16 @@ JTP_RESULT = "jtp/result"  # MarkerArray: grasp target, d_min sphere, camera fru
 # std_srvs/SetBool e-stops: one per controller, and the graph's (served by jtp), which stops
 # the planner and calls both controllers' own.
 ESTOP = "estop"
+
+
+def legacy_camera_remaps() -> list[str]:
+    """ROS arguments that move a node's camera topics to the pre-4.x names
+    (``-r camera/camera/color/image_raw:=camera/color/image_raw`` and so on): for sim_bridge
+    they rename what it publishes, for gdc what it reads (docs/running.md "Attach a real D435")."""
+    args = []
+    for topic in CAMERA_TOPICS:
+        args += ["-r", f"{topic}:={LEGACY_CAMERA_PREFIX}{topic[len(CAMERA_PREFIX) :]}"]
+    return args
 
 
 def controller_estop(controller: str) -> str:

@@ -102,7 +102,9 @@ def test_publishes_state_clock_camera_and_ground_truth(probe, child_env, tmp_pat
     assert color.encoding == "rgb8" and depth.encoding == "16UC1"
     assert image_to_numpy(color).shape == (120, 160, 3)
     assert np.nanmax(depth_to_metres(depth)) > 0.3
+    # realsense-ros's: the aligned depth and both CameraInfos in the colour's optical frame
     assert color.header.frame_id == depth.header.frame_id == names.CAMERA_OPTICAL_FRAME
+    assert info.header.frame_id == names.CAMERA_OPTICAL_FRAME
     stamps = {stamp_seconds(m.header.stamp) for m in got["info"]}
     color_stamps = [stamp_seconds(m.header.stamp) for m in got["color"]]
     # every image has its CameraInfo with the same stamp (the newest may still be in flight)
@@ -199,6 +201,36 @@ def test_reset_service_restarts_time_and_pose(probe, child_env, tmp_path):
     finally:
         assert sim.stop() == 0
     assert min(stamps[n - 1 :]) < 0.1, "time restarts after /sim/reset"
+
+
+def test_the_camera_publishes_the_pre_4x_names_through_the_documented_remap(
+    probe, child_env, tmp_path
+):
+    """realsense-ros 4.x's names by default; ``names.legacy_camera_remaps()`` (the block in
+    docs/running.md, test_gdc_realsense) moves all four camera topics to the old names."""
+    node, executor = probe
+    legacy = [rule.split(":=")[1] for rule in names.legacy_camera_remaps()[1::2]]
+    got: dict[str, list] = {topic: [] for topic in legacy}
+    for topic in legacy:
+        msg_type = CameraInfo if topic.endswith("camera_info") else Image
+        node.create_subscription(msg_type, topic, got[topic].append, qos_profile_sensor_data)
+    new_names = [
+        node.create_subscription(Image, topic, lambda m: None, qos_profile_sensor_data)
+        for topic in (names.COLOR_IMAGE, names.DEPTH_IMAGE)
+    ]
+    sim = NodeProcess(
+        "sim_bridge.sim_bridge_node",
+        ["-p", "mode:=lockstep", *SMALL_CAMERA, "-p", "lockstep_controllers:=['']"]
+        + names.legacy_camera_remaps(),
+        child_env,
+        tmp_path / "sim.log",
+    )
+    try:
+        assert spin_until(node, executor, lambda: all(got.values()), 60), sim.output()
+        assert all(s.get_publisher_count() == 0 for s in new_names)
+    finally:
+        assert sim.stop() == 0, sim.output()
+    assert {m.header.frame_id for v in got.values() for m in v} == {names.CAMERA_OPTICAL_FRAME}
 
 
 def test_lockstep_perception_waits_for_each_frame_to_be_processed(probe, child_env, tmp_path):
