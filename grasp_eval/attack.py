@@ -119,7 +119,7 @@ class AttackProbe(Node):
         self.logs: list[tuple[float, str, str]] = []  # (wall, node, text)
         self.watch = Watch()
         self.watch_all_poses: list[tuple[float, np.ndarray]] = []
-        # recent real camera messages by stream and stamp (ours carry frame_id INJECTED)
+        # recent real camera messages by stream and stamp (ours: the stamps in injected_stamps)
         self.frames: dict[str, dict[float, object]] = {"color": {}, "depth": {}, "info": {}}
         self.target_z: float | None = None
         self.create_subscription(JointState, names.JOINT_STATES, self._on_state, RELIABLE)
@@ -188,10 +188,11 @@ class AttackProbe(Node):
             w.nan = True
 
     def _on_camera(self, key: str, msg) -> None:
-        if msg.header.frame_id == INJECTED:
+        stamp = stamp_seconds(msg.header.stamp)
+        if any(abs(stamp - s) < 1e-6 for s in self.injected_stamps):  # our own
             return
         frames = self.frames[key]
-        frames[stamp_seconds(msg.header.stamp)] = msg
+        frames[stamp] = msg
         while len(frames) > 30:  # 2 s at 15 Hz; the first in (after a reset stamps restart)
             del frames[next(iter(frames))]
 
@@ -381,12 +382,14 @@ def _image_copy(msg: Image) -> Image:
 def _frame(probe: AttackProbe, edit_depth=None, edit_info=None) -> float | None:
     """Publish copies of the newest real frame gdc answered with a pose, depth and CameraInfo
     edited, stamped half a camera period later (no real message lies within gdc's stamp
-    tolerance of it); returns its stamp (None: no such frame yet)."""
+    tolerance of it) in the real frame's frame_id (gdc places it where the camera is); returns
+    its stamp (None: no such frame yet)."""
     found = probe.detected_frame()
     if found is None:
         return None
     t, color, depth, info = found
-    stamp = t + 1.0 / 30.0
+    stamp, frame_id = t + 1.0 / 30.0, color.header.frame_id
+    probe.injected_stamps.append(stamp)  # before its echo comes back to _on_camera
     color = _image_copy(color)
     depth = edit_depth(depth) if edit_depth else _image_copy(depth)
     info = (
@@ -396,9 +399,8 @@ def _frame(probe: AttackProbe, edit_depth=None, edit_info=None) -> float | None:
     )
     for key, msg in (("color", color), ("depth", depth), ("info", info)):
         msg.header.stamp = time_msg(stamp)
-        msg.header.frame_id = INJECTED
+        msg.header.frame_id = frame_id
         probe.pub[key].publish(msg)
-    probe.injected_stamps.append(stamp)
     return stamp
 
 
