@@ -22,8 +22,8 @@ COLOR_CAMERA_INFO = f"{CAMERA_PREFIX}/color/camera_info"
 DEPTH_IMAGE = f"{CAMERA_PREFIX}/aligned_depth_to_color/image_raw"
 DEPTH_CAMERA_INFO = f"{CAMERA_PREFIX}/aligned_depth_to_color/camera_info"
 CAMERA_TOPICS = (COLOR_IMAGE, COLOR_CAMERA_INFO, DEPTH_IMAGE, DEPTH_CAMERA_INFO)
-# The names before realsense-ros 4.x (its ROS 1 and 3.x drivers, and this project's sim before
-# issue 32): one ``camera/`` less. A remap gives them back (``legacy_camera_remaps``).
+# The names before realsense-ros 4.x (its 3.x and ROS 1 drivers, and bags recorded with them):
+# one ``camera/`` less. A remap gives them back (``legacy_camera_remaps``).
 LEGACY_CAMERA_PREFIX = "camera"
 JOINT_STATES = "joint_states"
 CLOCK = "/clock"
