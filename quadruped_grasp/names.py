@@ -14,10 +14,17 @@ ROBOT_STATE_PUBLISHER_NODE = "robot_state_publisher"
 # Topics and services: relative, so ``-r __ns:=/robot1`` (grasp_launch --namespace) moves the
 # whole graph, as in ros2_control and nav2; a node's own outputs under its name
 # (gdc/grasp_pose). Only /clock and /diagnostics are absolute, by ROS convention.
-COLOR_IMAGE = "camera/color/image_raw"
-COLOR_CAMERA_INFO = "camera/color/camera_info"
-DEPTH_IMAGE = "camera/aligned_depth_to_color/image_raw"
-DEPTH_CAMERA_INFO = "camera/aligned_depth_to_color/camera_info"
+# The wrist camera's topics as realsense-ros 4.x names them with its defaults (camera_namespace
+# "camera", camera_name "camera", align_depth.enable): a D435's driver and sim_bridge alike.
+CAMERA_PREFIX = "camera/camera"
+COLOR_IMAGE = f"{CAMERA_PREFIX}/color/image_raw"
+COLOR_CAMERA_INFO = f"{CAMERA_PREFIX}/color/camera_info"
+DEPTH_IMAGE = f"{CAMERA_PREFIX}/aligned_depth_to_color/image_raw"
+DEPTH_CAMERA_INFO = f"{CAMERA_PREFIX}/aligned_depth_to_color/camera_info"
+CAMERA_TOPICS = (COLOR_IMAGE, COLOR_CAMERA_INFO, DEPTH_IMAGE, DEPTH_CAMERA_INFO)
+# The names before realsense-ros 4.x (its 3.x and ROS 1 drivers, and bags recorded with them):
+# one ``camera/`` less. A remap gives them back (``legacy_camera_remaps``).
+LEGACY_CAMERA_PREFIX = "camera"
 JOINT_STATES = "joint_states"
 CLOCK = "/clock"
 GDC_TARGET_TYPE = "gdc/target_type"
@@ -85,6 +92,16 @@ JTP_RESULT = "jtp/result"  # MarkerArray: grasp target, d_min sphere, camera fru
 ESTOP = "estop"
 
 
+def legacy_camera_remaps() -> list[str]:
+    """ROS arguments that move a node's camera topics to the pre-4.x names
+    (``-r camera/camera/color/image_raw:=camera/color/image_raw`` and so on): for sim_bridge
+    they rename what it publishes, for gdc what it reads (docs/running.md "Attach a real D435")."""
+    args = []
+    for topic in CAMERA_TOPICS:
+        args += ["-r", f"{topic}:={LEGACY_CAMERA_PREFIX}{topic[len(CAMERA_PREFIX) :]}"]
+    return args
+
+
 def controller_estop(controller: str) -> str:
     """A controller's own e-stop service, ``<controller>/estop``."""
     return f"{controller}/estop"
@@ -122,8 +139,16 @@ ODOM_FRAME = "odom"  # where the legs' odometry starts (REP-105)
 BASE_FRAME = "base_link"
 ARM_BASE_FRAME = "arm_base_link"
 EE_FRAME = "ee_link"
+# The wrist camera's frames as realsense-ros names them. camera_link is REP-103's body frame
+# (+X forward, +Y left, +Z up); the optical frames are REP-103's "_optical" ones (+Z forward,
+# +X right, +Y down): colour, and the depth sensor's (the colour's too in the sim, which renders
+# both from one camera). The colour and the aligned depth images carry the colour's.
 CAMERA_FRAME = "camera_link"
 CAMERA_OPTICAL_FRAME = "camera_color_optical_frame"
+DEPTH_OPTICAL_FRAME = "camera_depth_optical_frame"
+# The MJCF's camera and its site: MuJoCo's camera convention (looks along -Z, +X right, +Y up),
+# the paper's camera frame of eq. 16; camera_link and the optical frames hang below it.
+WRIST_CAMERA_FRAME = "wrist_camera"
 FOOT_FRAMES = tuple(f"{leg}_foot" for leg in LEGS)
 
 # hardware_id of every /diagnostics status about the robot (the drives, the controllers).
