@@ -24,16 +24,20 @@ class GdcConfig:
     # again, enlarged (the gaze puts a far target there), as tiled detectors do.
     far_zoom: float = field(
         default=2.0,
-        metadata=param("zoom of the central crop searched when the frame shows no target (1: off)",
-                       min=1.0, max=4.0),
-    )  # fmt: skip
+        metadata=param(
+            "zoom of the central crop searched when the frame shows no target (1: off)",
+            min=1.0,
+            max=4.0,
+        ),
+    )
     # With a region detector (gdc's detector_region_model), a tracked target is searched in a
     # window around its last box; the whole frame again every this many frames.
     redetect_every: int = field(
         default=10,
-        metadata=param("frames: the whole frame is searched at least this often (1: always)",
-                       min=1),
-    )  # fmt: skip
+        metadata=param(
+            "frames: the whole frame is searched at least this often (1: always)", min=1
+        ),
+    )
     crop_fill: float = field(  # as in the training images
         default=0.55, metadata=param("object share of the square crop's side", min=0.05, max=1.0)
     )

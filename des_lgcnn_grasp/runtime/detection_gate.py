@@ -64,8 +64,9 @@ class DetectionGate:
         """Tool point to ``point`` (measured when the feet were ``feet_then``), now."""
         q = self.robot.q_from_joints(joints)
         tool = self.robot.relative_pose(q, names.ARM_BASE_FRAME, names.EE_FRAME).translation
-        return approach_distance(tool, point_now(point, feet_then, self.feet(joints),
-                                                 self._base_T_arm))  # fmt: skip
+        return approach_distance(
+            tool, point_now(point, feet_then, self.feet(joints), self._base_T_arm)
+        )
 
     def update(
         self,

@@ -218,8 +218,10 @@ class GdcPipeline:
         grasping)."""
         x0, y0, x1, y1 = det.box_xyxy
         cx, cy, hw, hh = (x0 + x1) / 2, (y0 + y1) / 2, (x1 - x0) / 4, (y1 - y0) / 4
-        patch = depth[max(int(cy - hh), 0) : int(math.ceil(cy + hh)) + 1,
-                      max(int(cx - hw), 0) : int(math.ceil(cx + hw)) + 1]  # fmt: skip
+        patch = depth[
+            max(int(cy - hh), 0) : int(math.ceil(cy + hh)) + 1,
+            max(int(cx - hw), 0) : int(math.ceil(cx + hw)) + 1,
+        ]
         z = float(np.nanmedian(patch)) if np.isfinite(patch).any() else math.nan
         if not math.isfinite(z):
             raise GdcRejected(FrameRejection.NO_DEPTH, "no valid depth inside the detection")
@@ -281,8 +283,9 @@ class GdcPipeline:
         previous_point: np.ndarray | None = None,
     ) -> GdcResult:
         """One frame -> one grasp (eq. 8-13): :meth:`find`, then :meth:`grasp`."""
-        return self.grasp(self.find(rgb, depth_m, intrinsics, joint_positions, target_type),
-                          previous_point)  # fmt: skip
+        return self.grasp(
+            self.find(rgb, depth_m, intrinsics, joint_positions, target_type), previous_point
+        )
 
     def find(
         self,
@@ -321,8 +324,9 @@ class GdcPipeline:
             target_point = self.target_point(depth, det, intrinsics, arm_T_opt)
         except GdcRejected:
             target_point = None
-        return Sighting(rgb, depth, valid, intrinsics, arm_T_opt, det, target_type, target_point,
-                        t0)  # fmt: skip
+        return Sighting(
+            rgb, depth, valid, intrinsics, arm_T_opt, det, target_type, target_point, t0
+        )
 
     def grasp(self, seen: Sighting, previous_point: np.ndarray | None = None) -> GdcResult:
         """Eq. 8-13 for a detected target. ``previous_point`` (arm_base_link, m), the grasp
@@ -348,9 +352,14 @@ class GdcPipeline:
         ms["detect"] = 1e3 * (t1 - seen.started)
 
         crop = crop_for_network(
-            rgb, depth, det.box_xyxy, intrinsics.fx, intrinsics.fy, self.predictor.input_size,
+            rgb,
+            depth,
+            det.box_xyxy,
+            intrinsics.fx,
+            intrinsics.fy,
+            self.predictor.input_size,
             fill=cfg.crop_fill,
-        )  # fmt: skip
+        )
         if not np.isfinite(crop.depth).any():
             raise GdcRejected(FrameRejection.NO_DEPTH, "no valid depth inside the detection")
         t2 = time.perf_counter()
