@@ -7,7 +7,8 @@ gives at most one /gdc/detection (RegionOfInterest), /gdc/grasp_pose (G_r in arm
 stamp = the image's), /gdc/grasp_rect (corners in arm_base_link) and /gdc/debug_image, or a
 /gdc/target_point when the target is seen but gives no grasp, and always a /gdc/frame_done.
 Rejected frames are logged (throttled) and counted per reason on /diagnostics; nothing crashes
-the node.
+the node. A managed node: it detects only while active (``ManagedNode``; grasp_launch or the
+launch file configures and activates it).
 """
 
 from __future__ import annotations
@@ -36,8 +37,8 @@ from des_lgcnn_grasp.runtime.pipeline import GdcResult
 from quadruped_grasp import names
 from quadruped_grasp.camera import PinholeIntrinsics
 from quadruped_grasp.ros.entry import spin_node
-from quadruped_grasp.ros.guarded_node import GuardedNode
 from quadruped_grasp.ros.image_conversion import color_to_rgb, depth_to_metres, numpy_to_image
+from quadruped_grasp.ros.managed_node import ManagedNode
 from quadruped_grasp.ros.params import declare_config
 from quadruped_grasp.ros.qos import CAMERA_NEWEST, CAMERA_NEWEST_BEST_EFFORT, LATCHED, RELIABLE
 from quadruped_grasp.ros.stamps import stamp_seconds
@@ -60,24 +61,48 @@ def camera_frame(frame: MatchedFrame) -> CameraFrame:
     )
 
 
-class GdcNode(GuardedNode):
+class GdcNode(ManagedNode):
+    """A managed node (``quadruped_grasp.ros.managed_node``): configure loads the ONNX
+    sessions and creates the outputs, activate subscribes to the camera and the joint states,
+    deactivate drops the frames waiting for partners (nothing more is published)."""
+
     def __init__(self, **kwargs) -> None:
         super().__init__(names.GDC_NODE, **kwargs)
         self.params = declare_config(self, GdcNodeConfig)
-        pipeline, self.models = build_pipeline(self.params)
+        self.controller: GraspDetectionController | None = None  # configured
+        self.models: list = []
+        self.create_timer(
+            1.0, self._publish_diagnostics, clock=RosClock(clock_type=ClockType.STEADY_TIME)
+        )
+        self.get_logger().info("gdc unconfigured: waiting for configure (lifecycle)")
+
+    # --- lifecycle -------------------------------------------------------------------------
+    def load(self) -> str | None:
+        try:
+            pipeline, self.models = build_pipeline(self.params)
+        except (OSError, ValueError) as exc:  # a model file missing or unreadable
+            return f"cannot load the models: {exc}"
         detector, predictor = pipeline.detector, pipeline.predictor
         self.controller = GraspDetectionController(pipeline, self.params, detector.names)
-
-        self.det_pub = self.create_publisher(RegionOfInterest, names.GDC_DETECTION, RELIABLE)
-        self.pose_pub = self.create_publisher(PoseStamped, names.GDC_GRASP_POSE, RELIABLE)
-        self.target_pub = self.create_publisher(PointStamped, names.GDC_TARGET_POINT, RELIABLE)
-        self.rect_pub = self.create_publisher(PolygonStamped, names.GDC_GRASP_RECT, RELIABLE)
-        self.debug_pub = self.create_publisher(
-            Image, names.GDC_DEBUG_IMAGE, qos_profile_sensor_data
-        )
+        pub = self.create_lifecycle_publisher
+        self.det_pub = pub(RegionOfInterest, names.GDC_DETECTION, RELIABLE)
+        self.pose_pub = pub(PoseStamped, names.GDC_GRASP_POSE, RELIABLE)
+        self.target_pub = pub(PointStamped, names.GDC_TARGET_POINT, RELIABLE)
+        self.rect_pub = pub(PolygonStamped, names.GDC_GRASP_RECT, RELIABLE)
+        self.debug_pub = pub(Image, names.GDC_DEBUG_IMAGE, qos_profile_sensor_data)
         # One Header per colour frame handled (grasp, rejection or skip): lets a lockstep
         # simulator wait for perception (sim_bridge's lockstep_perception).
-        self.frame_done_pub = self.create_publisher(Header, names.GDC_FRAME_DONE, RELIABLE)
+        self.frame_done_pub = pub(Header, names.GDC_FRAME_DONE, RELIABLE)
+        self.get_logger().info(
+            f"gdc configured: target '{self.controller.target_type}', detector "
+            f"{detector.backend} ({len(detector.names)} classes), grasp net {predictor.backend} "
+            f"{predictor.modality} {predictor.input_size}px, stops within "
+            f"{self.params.stop_distance:.2f} m (d_min {self.params.d_min:.2f} + "
+            f"{self.params.d_min_margin:.2f}); models: " + ", ".join(m.line() for m in self.models)
+        )
+        return None
+
+    def start(self) -> None:
         # best_effort (a camera driver's sensor-data QoS) or reliable (the lockstep simulator
         # with perception in the loop, where a lost frame would stall the simulation).
         # the newest frame only (depth 1): a gdc that fell behind works on the present picture
@@ -88,29 +113,26 @@ class GdcNode(GuardedNode):
             (Stream.DEPTH, Image, names.DEPTH_IMAGE),
             (Stream.INFO, CameraInfo, names.COLOR_CAMERA_INFO),
         ):
-            self.create_subscription(
-                msg_type, topic, lambda m, s=stream: self._on_frame(s, m), sensor
-            )
-        self.create_subscription(JointState, names.JOINT_STATES, self._on_joint_state, RELIABLE)
-        self.create_subscription(String, names.GDC_TARGET_TYPE, self._on_target_type, RELIABLE)
+            self.subscribe(msg_type, topic, lambda m, s=stream: self._on_frame(s, m), sensor)
+        self.subscribe(JointState, names.JOINT_STATES, self._on_joint_state, RELIABLE)
+        self.subscribe(String, names.GDC_TARGET_TYPE, self._on_target_type, RELIABLE)
         # the planner idle again (a reset, an e-stop released, a respawned jtp) needs poses: the
         # d_min gate of the grasp it left opens
-        self.create_subscription(String, names.JTP_PHASE, self._on_planner_phase, LATCHED)
-        self.create_timer(
-            1.0, self._publish_diagnostics, clock=RosClock(clock_type=ClockType.STEADY_TIME)
-        )
-        self.get_logger().info(
-            f"gdc up: target '{self.controller.target_type}', detector {detector.backend} "
-            f"({len(detector.names)} classes), grasp net {predictor.backend} "
-            f"{predictor.modality} {predictor.input_size}px, stops within "
-            f"{self.params.stop_distance:.2f} m (d_min {self.params.d_min:.2f} + "
-            f"{self.params.d_min_margin:.2f}); models: " + ", ".join(m.line() for m in self.models)
-        )
+        self.subscribe(String, names.JTP_PHASE, self._on_planner_phase, LATCHED)
+        self.get_logger().info("gdc active: detecting")
+
+    def stop(self) -> None:
+        self.controller.drop_waiting()
+        self.get_logger().info("gdc inactive: not detecting")
+
+    def release(self) -> None:
+        self.controller, self.models = None, []
 
     def enter_safe_state(self, where: str) -> None:
         """After an unexpected error: the frame is dropped (its frame_done went out), nothing
         else is published for it."""
-        self.controller.drop_waiting()
+        if self.controller is not None:
+            self.controller.drop_waiting()
 
     # --- inputs ---------------------------------------------------------------------------
     def _on_target_type(self, msg: String) -> None:
@@ -235,7 +257,20 @@ class GdcNode(GuardedNode):
         self.rect_pub.publish(rect)
 
     def _publish_diagnostics(self) -> None:
+        level, message, values = self._health()
+        self.report(
+            f"{names.GDC_NODE}: grasp detection",
+            message,
+            {**values, "lifecycle_state": self.lifecycle_state},
+            self.get_clock().now().to_msg(),
+            level=level,
+            hardware_id=f"{names.ROBOT_HARDWARE_ID} wrist camera",
+        )
+
+    def _health(self) -> tuple[bytes, str, dict[str, str]]:
         c = self.controller
+        if c is None:
+            return DiagnosticStatus.WARN, "unconfigured (lifecycle): no models loaded", {}
         report = c.report()
         values = {k: str(v) for k, v in report.counters.items()}
         values["unmatched_frame_messages"] = str(c.unmatched_frame_messages)
@@ -245,6 +280,8 @@ class GdcNode(GuardedNode):
         values["detection_stopped"] = str(c.detection_stopped)
         rate = report.frame_rate_hz
         values["frame_rate_hz"] = "nan" if rate is None else f"{rate:.1f}"
+        if not self.is_active:
+            return DiagnosticStatus.WARN, "inactive (lifecycle): not detecting", values
         level, message = gdc_health(
             report.before,
             report.counters,
@@ -253,14 +290,7 @@ class GdcNode(GuardedNode):
             self.params.min_frame_rate_hz,
         )
         frames, grasps = report.counters["frames"], report.counters["grasps"]
-        self.report(
-            f"{names.GDC_NODE}: grasp detection",
-            message or f"{grasps} grasps from {frames} frames",
-            values,
-            self.get_clock().now().to_msg(),
-            level=level,
-            hardware_id=f"{names.ROBOT_HARDWARE_ID} wrist camera",
-        )
+        return level, message or f"{grasps} grasps from {frames} frames", values
 
 
 def gdc_health(

@@ -16,10 +16,13 @@ hold on command loss). Only the simulator's exit, a node that cannot start with 
 parameters (exit code 2, before it ever ran), or a stop request ends the graph; the others are
 then stopped and the launcher exits with that node's code. ``--no-respawn`` ends the graph at
 any node's exit. Every exit and respawn is printed and, with ``--monitor`` (the default for the
-CLI), published on /diagnostics (``grasp_launch.monitor``).
+CLI), published on /diagnostics (``grasp_launch.monitor``). The managed nodes (gdc, jtp) are
+configured and activated after each start and respawn (``grasp_launch.lifecycle``;
+``--no-autostart`` leaves them unconfigured).
 
 Exit codes: 0 requested stop or end of ``--duration``; the dead child's code (or 1) when a node
-that does not respawn exits on its own; 2 bad arguments or a graph that cannot be started.
+that does not respawn exits on its own; 2 bad arguments, a graph that cannot be started, or a
+managed node that refuses to configure or activate.
 """
 
 from __future__ import annotations
@@ -166,13 +169,15 @@ class Launcher:
         self._logs: dict[str, IO[str]] = {}
         self._children: list[_Child] = []
         self._stop_reason: str | None = None
+        self._stop_code = 0
         self._stop_requests = 0
 
     # -- stop requests (signal handlers call this) --
-    def request_stop(self, reason: str = "stop requested") -> None:
-        """Ask ``run()`` to shut down; a second request skips the remaining grace period."""
+    def request_stop(self, reason: str = "stop requested", exit_code: int = 0) -> None:
+        """Ask ``run()`` to shut down (and exit with ``exit_code``); a second request skips the
+        remaining grace period."""
         if self._stop_reason is None:
-            self._stop_reason = reason
+            self._stop_reason, self._stop_code = reason, exit_code
         self._stop_requests += 1
 
     @contextmanager
@@ -376,7 +381,7 @@ class Launcher:
         exit_code, reason = 0, ""
         while not reason:
             if self._stop_reason is not None:
-                reason = self._stop_reason
+                exit_code, reason = self._stop_code, self._stop_reason
                 break
             for child in list(self._children):
                 if child.respawn_at is not None:
@@ -774,6 +779,14 @@ def build_parser() -> argparse.ArgumentParser:
         help="publish each node's process state, exits and respawns on /diagnostics (default)",
     )
     parser.add_argument(
+        "--autostart",
+        action=argparse.BooleanOptionalAction,
+        default=True,
+        help="configure and activate the managed nodes (gdc, jtp) through their lifecycle "
+        "services after each start and respawn, as nav2's lifecycle_manager does (default); "
+        "--no-autostart: they wait unconfigured (ros2 lifecycle set NODE configure)",
+    )
+    parser.add_argument(
         "--list",
         action="store_true",
         help="print each node's executable and config file, then exit",
@@ -794,6 +807,25 @@ def _monitor(launcher: Launcher, enabled: bool) -> Iterator[None]:
         yield
     finally:
         monitor.stop()
+
+
+@contextmanager
+def _lifecycle(
+    launcher: Launcher, children: Sequence[ChildSpec], namespace: str | None, enabled: bool
+) -> Iterator[None]:
+    """The managed nodes among ``children`` brought up while the block runs
+    (``grasp_launch.lifecycle``)."""
+    managed = [c.name for c in children if NODES_BY_NAME[c.name].managed]
+    if not (enabled and managed):
+        yield
+        return
+    from grasp_launch.lifecycle import LifecycleManager
+
+    manager = LifecycleManager.start(launcher, managed, namespace)
+    try:
+        yield
+    finally:
+        manager.stop()
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -817,18 +849,23 @@ def main(argv: Sequence[str] | None = None) -> int:
                     f"[{config_dir / spec.config_file}]"
                 )
             return 0
+        namespace = check_namespace(args.namespace) if args.namespace else None
         children = plan_children(
             node_names,
             config_dir=args.config_dir,
             sim_time=args.sim_time,
             params=params,
-            namespace=check_namespace(args.namespace) if args.namespace else None,
+            namespace=namespace,
             report=lambda msg: print(f"[{LAUNCHER_NAME}] {msg}", file=sys.stderr),
             respawn=args.respawn,
             respawn_delay_s=args.respawn_delay,
         )
         launcher = Launcher(children, grace_s=args.grace, log_dir=args.log_dir)
-        with launcher.signal_handlers(), _monitor(launcher, args.monitor):
+        with (
+            launcher.signal_handlers(),
+            _monitor(launcher, args.monitor),
+            _lifecycle(launcher, children, namespace, args.autostart),
+        ):
             result = launcher.run(args.duration)
     except LaunchError as exc:
         print(f"{LAUNCHER_NAME}: error: {exc}", file=sys.stderr)

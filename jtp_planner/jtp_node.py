@@ -5,7 +5,8 @@ Wiring only: `jtp_planner.planner.JointTrajectoryPlanner` decides everything. Su
 joint-state time (their stamps: sim time in simulation) advances the plan; publishes the arm and
 leg trajectories, the
 gripper command, /jtp/visibility (eq. 16 angle, rad) and /jtp/phase (on change; transient local
-so late subscribers get the current phase).
+so late subscribers get the current phase). A managed node: it plans only while active
+(``ManagedNode``; grasp_launch or the launch file configures and activates it).
 """
 
 from __future__ import annotations
@@ -34,7 +35,7 @@ from quadruped_grasp import names
 from quadruped_grasp.camera import camera_fovy_deg
 from quadruped_grasp.robot_model import gripper_travel_for_opening
 from quadruped_grasp.ros.entry import spin_node
-from quadruped_grasp.ros.guarded_node import GuardedNode
+from quadruped_grasp.ros.managed_node import ManagedNode
 from quadruped_grasp.ros.params import declare_config
 from quadruped_grasp.ros.qos import LATCHED, MARKERS, RELIABLE
 from quadruped_grasp.ros.stamps import duration_msg, stamp_seconds, time_msg
@@ -58,32 +59,17 @@ def trajectory_msg(traj: PlannedTrajectory) -> JointTrajectory:
     return msg
 
 
-class JtpNode(GuardedNode):
+class JtpNode(ManagedNode):
+    """A managed node (``quadruped_grasp.ros.managed_node``): the graph's e-stop and
+    /diagnostics in every state; configure builds the planner (kinematics, robot model) and
+    the outputs; activate subscribes to the inputs; deactivate holds the arm where it is."""
+
     def __init__(self, **kwargs) -> None:
         super().__init__(names.JTP_NODE, **kwargs)
-        node_config = declare_config(self, JtpNodeConfig)
-        config = node_config.planner
-        self.planner = JointTrajectoryPlanner(config)
-        rate = node_config.update_rate_hz
-
-        self.arm_pub = self.create_publisher(JointTrajectory, names.ARM_TRAJECTORY, RELIABLE)
-        self.leg_pub = self.create_publisher(JointTrajectory, names.LEG_TRAJECTORY, RELIABLE)
-        # The jaw as a stamped gripper trajectory (not /gripper/command): it takes effect at the
-        # state after the one it answers, however fast it reaches the arm controller.
-        self.gripper_pub = self.create_publisher(
-            JointTrajectory, names.GRIPPER_TRAJECTORY, RELIABLE
-        )
-        self.visibility_pub = self.create_publisher(Float64, names.JTP_VISIBILITY, RELIABLE)
-        self.phase_pub = self.create_publisher(String, names.JTP_PHASE, LATCHED)
-        self.phase_event_pub = self.create_publisher(Header, names.JTP_PHASE_EVENT, LATCHED)
-        # RViz (in base_link): the planned EE path, the target, d_min and the camera frustum
-        self.visuals = PlanVisuals(
-            self.planner.kin, camera_fovy_deg(), config.plan.visibility.image_aspect
-        )
-        self.path_pub = self.create_publisher(Path, names.JTP_PLANNED_PATH, MARKERS)
-        self.markers_pub = self.create_publisher(MarkerArray, names.JTP_MARKERS, MARKERS)
-        self._target_arm: np.ndarray | None = None  # the newest finite G_r received
-        # The graph's e-stop: jtp stops planning and calls each controller's own e-stop
+        self.node_config = declare_config(self, JtpNodeConfig)
+        self.planner: JointTrajectoryPlanner | None = None  # configured
+        # The graph's e-stop, in every state: jtp stops planning and calls each controller's
+        # own e-stop
         self.estop_engaged = False
         self.estop_confirmed: dict[str, bool | None] = {}  # controller -> its answer (None: due)
         self._estop_clients = {
@@ -99,53 +85,92 @@ class JtpNode(GuardedNode):
             self._resend_estop,
             clock=RosClock(clock_type=ClockType.STEADY_TIME),
         )
+        self.create_timer(
+            1.0, self._publish_diagnostics, clock=RosClock(clock_type=ClockType.STEADY_TIME)
+        )
+        self.auto_start = self.node_config.auto_start
+        self.get_logger().info("jtp unconfigured: waiting for configure (lifecycle)")
+
+    # --- lifecycle -------------------------------------------------------------------------
+    def load(self) -> str | None:
+        config = self.node_config.planner
+        self.planner = JointTrajectoryPlanner(config)
+        pub = self.create_lifecycle_publisher
+        self.arm_pub = pub(JointTrajectory, names.ARM_TRAJECTORY, RELIABLE)
+        self.leg_pub = pub(JointTrajectory, names.LEG_TRAJECTORY, RELIABLE)
+        # The jaw as a stamped gripper trajectory (not /gripper/command): it takes effect at the
+        # state after the one it answers, however fast it reaches the arm controller.
+        self.gripper_pub = pub(JointTrajectory, names.GRIPPER_TRAJECTORY, RELIABLE)
+        self.visibility_pub = pub(Float64, names.JTP_VISIBILITY, RELIABLE)
+        self.phase_pub = pub(String, names.JTP_PHASE, LATCHED)
+        self.phase_event_pub = pub(Header, names.JTP_PHASE_EVENT, LATCHED)
+        # RViz (in base_link): the planned EE path, the target, d_min and the camera frustum
+        self.visuals = PlanVisuals(
+            self.planner.kin, camera_fovy_deg(), config.plan.visibility.image_aspect
+        )
+        self.path_pub = pub(Path, names.JTP_PLANNED_PATH, MARKERS)
+        self.markers_pub = pub(MarkerArray, names.JTP_MARKERS, MARKERS)
+        self._target_arm: np.ndarray | None = None  # the newest finite G_r received
         # A grasp as a request: start, cancel, reset (std_srvs/Trigger; no custom actions on
         # the PyPI graph) and its result, latched: succeeded, failed: why, canceled
-        self.auto_start = node_config.auto_start
-        self.armed = node_config.auto_start  # poses are planned on only while armed
-        self.result_pub = self.create_publisher(String, names.JTP_RESULT, LATCHED)
-        self.create_service(Trigger, names.JTP_START, self._on_start)
-        self.create_service(Trigger, names.JTP_CANCEL, self._on_cancel)
-        self.create_service(Trigger, names.JTP_RESET, self._on_reset)
+        self.armed = False  # poses are planned on only while armed (auto_start: once active)
+        self.result_pub = pub(String, names.JTP_RESULT, LATCHED)
+        self.create_configured_service(Trigger, names.JTP_START, self._on_start)
+        self.create_configured_service(Trigger, names.JTP_CANCEL, self._on_cancel)
+        self.create_configured_service(Trigger, names.JTP_RESET, self._on_reset)
         self._handling = time_msg(0.0)  # the stamp of the message being handled
-        self._state_sub = self.create_subscription(
-            JointState, names.JOINT_STATES, self._on_joint_state, RELIABLE
-        )
-        self._pose_sub = self.create_subscription(
-            PoseStamped, names.GDC_GRASP_POSE, self._on_grasp_pose, RELIABLE
-        )
-        # walking to a far target (issue 18): gdc's target points in, base velocity out
-        self.create_subscription(
-            PointStamped, names.GDC_TARGET_POINT, self._on_target_point, RELIABLE
-        )
-        self.cmd_vel_pub = self.create_publisher(Twist, names.CMD_VEL, RELIABLE)
+        self.cmd_vel_pub = pub(Twist, names.CMD_VEL, RELIABLE)
         self._walk_commanded = False
-        self._connected = False
         # Algorithm 1's ticks follow the joint-state stamps (sim time in simulation, the
         # robot's clock on hardware): no timer, so the plan depends on the states it saw, not on
         # when a timer happened to fire.
-        self.ticks = TickClock(1.0 / rate)
+        self.ticks = TickClock(1.0 / self.node_config.update_rate_hz)
         self.ack_pub = (
-            self.create_publisher(Header, names.LOCKSTEP_ACK, RELIABLE)
-            if node_config.lockstep_ack
-            else None
-        )
-        self.create_timer(
-            1.0, self._publish_diagnostics, clock=RosClock(clock_type=ClockType.STEADY_TIME)
+            pub(Header, names.LOCKSTEP_ACK, RELIABLE) if self.node_config.lockstep_ack else None
         )
         self._last_phase: str | None = None
         self._result_sent = False
         self._last_event: PlannerEvent | None = None
         self._last_failure: PlannerEvent | RejectionKind | None = None
         self.last_rejection = ""  # the reason of the last rejected grasp pose (also logged)
-        self._publish_phase(self.planner.phase)
         self.get_logger().info(
-            f"jtp up: FOV {config.plan.visibility.resolved_fov_deg:.1f} deg "
+            f"jtp configured: FOV {config.plan.visibility.resolved_fov_deg:.1f} deg "
             f"({config.plan.visibility.fov_kind.value}), d_min {config.plan.d_min:.2f} m, "
             f"{config.plan.policy.alpha} waypoints, replan every "
             f"{config.plan.policy.waypoints_before_replan}"
         )
+        return None
 
+    def start(self) -> None:
+        self.armed = self.auto_start
+        self._connected = False
+        self._state_sub = self.subscribe(
+            JointState, names.JOINT_STATES, self._on_joint_state, RELIABLE
+        )
+        self._pose_sub = self.subscribe(
+            PoseStamped, names.GDC_GRASP_POSE, self._on_grasp_pose, RELIABLE
+        )
+        # walking to a far target (issue 18): gdc's target points in, base velocity out
+        self.subscribe(PointStamped, names.GDC_TARGET_POINT, self._on_target_point, RELIABLE)
+        self._last_phase = None  # the phase once more, for who joined while jtp was inactive
+        self._publish_phase(self.planner.phase)
+        self.get_logger().info("jtp active: planning on grasp poses")
+
+    def stop(self) -> None:
+        """Deactivate: the arm held where it is, no walking, a running grasp canceled, the
+        planner idle. Callbacks and transitions run one at a time on the node's executor, so
+        a plan (arm, legs, jaw) is always out whole before this."""
+        running = self._grasp_running()
+        self._stop_motion()
+        if running:
+            self._publish_result("canceled")
+        self.armed = False
+        self.get_logger().info("jtp inactive: the arm holds, no planning")
+
+    def release(self) -> None:
+        self.planner = None
+
+    # --- callbacks -----------------------------------------------------------------------
     # --- callbacks -----------------------------------------------------------------------
     def _on_joint_state(self, msg: JointState) -> None:
         self._handle_state(msg)
@@ -226,7 +251,8 @@ class JtpNode(GuardedNode):
         show them). Release: the controllers' released, jtp waits for a new grasp pose."""
         engage = bool(request.data)
         self.estop_engaged = engage
-        self._to_idle()
+        if self.planner is not None:
+            self._to_idle()
         missing = [c for c, cl in self._estop_clients.items() if not cl.service_is_ready()]
         self.estop_confirmed = {}
         for controller in self._estop_clients:
@@ -249,7 +275,9 @@ class JtpNode(GuardedNode):
 
     def _on_start(self, request: Trigger.Request, response: Trigger.Response):
         """A grasp of the target gdc reports: from idle, done or failed (a new grasp); refused
-        during one or under e-stop."""
+        during one, under e-stop or while inactive."""
+        if self._refused_inactive(response):
+            return response
         if self.estop_engaged:
             response.success, response.message = False, "e-stop engaged"
             return response
@@ -267,6 +295,8 @@ class JtpNode(GuardedNode):
     def _on_cancel(self, request: Trigger.Request, response: Trigger.Response):
         """Stop the grasp where the arm is: a hold trajectory to the measured arm joints, the
         planner idle, result ``canceled``."""
+        if self._refused_inactive(response):
+            return response
         phase = self.planner.phase
         if not self._grasp_running():
             response.success, response.message = False, f"no grasp running ({phase.value})"
@@ -280,6 +310,8 @@ class JtpNode(GuardedNode):
 
     def _on_reset(self, request: Trigger.Request, response: Trigger.Response):
         """Back to idle after a grasp (done or failed), ready for the next start."""
+        if self._refused_inactive(response):
+            return response
         phase = self.planner.phase
         if self._grasp_running():
             response.success, response.message = (
@@ -292,6 +324,15 @@ class JtpNode(GuardedNode):
         self._to_idle()
         response.success, response.message = True, "idle"
         return response
+
+    def _refused_inactive(self, response: Trigger.Response) -> bool:
+        """A grasp request while inactive is refused, as nav2's inactive action servers refuse
+        goals."""
+        if self.is_active:
+            return False
+        response.success = False
+        response.message = f"jtp is {self.lifecycle_state}: activate it first (lifecycle)"
+        return True
 
     def _hold_arm(self) -> None:
         """A hold trajectory to the measured arm joints (the arm stops where it is)."""
@@ -308,6 +349,11 @@ class JtpNode(GuardedNode):
     def enter_safe_state(self, where: str) -> None:
         """After an unexpected error: the arm held where it is, no walking, the planner idle
         (a new grasp pose, or /jtp/start, begins again)."""
+        if self.planner is not None:
+            self._stop_motion()
+
+    def _stop_motion(self) -> None:
+        """The arm held where it is, no walking, the planner idle."""
         if self._walk_commanded:
             self._publish_cmd_vel(np.zeros(3))
         self._hold_arm()
@@ -492,8 +538,22 @@ class JtpNode(GuardedNode):
                 self._result_sent = False  # a new grasp (auto_start: a new detection)
 
     def _publish_diagnostics(self) -> None:
+        estop = {
+            "estop": str(self.estop_engaged),
+            **{f"estop_{c}": str(v) for c, v in self.estop_confirmed.items()},
+            "estop_resends": str(self.estop_resends),
+        }
+        refused = self.estop_engaged and any(v is False for v in self.estop_confirmed.values())
+        if self.planner is None:  # unconfigured: the e-stop only
+            level = DiagnosticStatus.ERROR if refused else DiagnosticStatus.WARN
+            message = f"{self.lifecycle_state} (lifecycle): not planning"
+            values = {"lifecycle_state": self.lifecycle_state, **estop}
+            stamp = self.get_clock().now().to_msg()
+            self.report(names.JTP_DIAGNOSTIC_STATUS, message, values, stamp, level)
+            return
         stats = self.planner.stats
         values = {
+            "lifecycle_state": self.lifecycle_state,
             "phase": self.planner.phase.value,
             "plans": str(stats.plans),
             "rejected_poses": str(stats.rejected_poses),
@@ -512,17 +572,17 @@ class JtpNode(GuardedNode):
             "old_joint_states": str(stats.old_joint_states),
             "time_resets": str(stats.time_resets),
             "last_rejection": self.last_rejection,
-            "estop": str(self.estop_engaged),
-            **{f"estop_{c}": str(v) for c, v in self.estop_confirmed.items()},
-            "estop_resends": str(self.estop_resends),
+            **estop,
         }
         values.update({f"visibility_{k}": str(v) for k, v in vars(stats.visibility).items()})
         # diagnostic_updater's levels: OK working, WARN degraded or holding, ERROR not working
         level, message = DiagnosticStatus.OK, self.planner.phase.value
         if self.estop_engaged:
             level, message = DiagnosticStatus.WARN, "e-stop engaged: planner idle"
-            if any(v is False for v in self.estop_confirmed.values()):
+            if refused:
                 level, message = DiagnosticStatus.ERROR, "e-stop engaged, a controller refused"
+        elif not self.is_active:
+            level, message = DiagnosticStatus.WARN, "inactive (lifecycle): not planning, arm held"
         elif self.planner.phase is Phase.FAILED:
             level, message = DiagnosticStatus.WARN, f"failed: {self.last_rejection or 'see log'}"
         self.report(

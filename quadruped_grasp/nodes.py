@@ -23,6 +23,9 @@ class NodeSpec:
     executable: str  # console script in lib/quadruped_grasp
     entry_point: str  # "module:function", the console script's target
     publishes_clock: bool = False  # the clock source never runs on sim time itself
+    # a lifecycle node: it starts unconfigured, its launcher configures and activates it
+    # (quadruped_grasp.ros.managed_node; docs/running.md "Managed nodes")
+    managed: bool = False
 
     @property
     def module(self) -> str:
@@ -64,8 +67,8 @@ NODES: tuple[NodeSpec, ...] = (
         "arm_controller_node",
         "manipulator_joint_controller.arm_controller_node:main",
     ),
-    NodeSpec(names.GDC_NODE, "gdc_node", "des_lgcnn_grasp.gdc_node:main"),
-    NodeSpec(names.JTP_NODE, "jtp_node", "jtp_planner.jtp_node:main"),
+    NodeSpec(names.GDC_NODE, "gdc_node", "des_lgcnn_grasp.gdc_node:main", managed=True),
+    NodeSpec(names.JTP_NODE, "jtp_node", "jtp_planner.jtp_node:main", managed=True),
     NodeSpec(
         names.ROBOT_STATE_PUBLISHER_NODE,
         "robot_state_publisher_node",

@@ -106,3 +106,12 @@ def ros_env(base: dict[str, str]) -> dict[str, str]:
     env = dict(base)
     env["PYTHONPATH"] = str(REPO) + os.pathsep + env.get("PYTHONPATH", "")
     return env
+
+
+def active(node):
+    """A managed node (gdc, jtp) configured and activated, as its launcher brings it up."""
+    from rclpy.lifecycle import TransitionCallbackReturn
+
+    assert node.trigger_configure() == TransitionCallbackReturn.SUCCESS, node.lifecycle_state
+    assert node.trigger_activate() == TransitionCallbackReturn.SUCCESS, node.lifecycle_state
+    return node

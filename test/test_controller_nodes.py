@@ -11,7 +11,7 @@ from builtin_interfaces.msg import Duration, Time
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from ros_helpers import spin_until
+from ros_helpers import active, spin_until
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 from std_srvs.srv import SetBool
@@ -295,7 +295,7 @@ def test_the_graph_estop_reaches_both_controller_processes(rclpy_context, child_
         )
     ]
     probe = Node("estop_probe", context=rclpy_context)
-    jtp = JtpNode(context=rclpy_context)
+    jtp = active(JtpNode(context=rclpy_context))
     executor = SingleThreadedExecutor(context=rclpy_context)
     executor.add_node(probe)
     executor.add_node(jtp)

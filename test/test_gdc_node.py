@@ -9,7 +9,7 @@ from geometry_msgs.msg import PolygonStamped, PoseStamped
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import qos_profile_sensor_data
-from ros_helpers import lockstep_graph_on_own_domain, spin_until, stamp_seconds
+from ros_helpers import active, lockstep_graph_on_own_domain, spin_until, stamp_seconds
 from sensor_msgs.msg import CameraInfo, Image, JointState, RegionOfInterest
 from std_msgs.msg import String
 
@@ -74,7 +74,7 @@ def test_sim_frames_give_grasp_poses_that_a_jtp_subscriber_receives(tmp_path):
 
 @pytest.fixture
 def gdc(rclpy_context):
-    node = GdcNode(context=rclpy_context)
+    node = active(GdcNode(context=rclpy_context))
     probe = Node("probe", context=rclpy_context)
     executor = SingleThreadedExecutor(context=rclpy_context)
     executor.add_node(node)
@@ -232,3 +232,60 @@ def test_target_types_are_bounded_to_the_detector_classes(gdc):
     other = next(c for c in node.controller.classes if c != "supply_bag")
     pub.publish(String(data=other))
     assert spin_until(probe, executor, lambda: node.controller.target_type == other, 10)
+
+
+def test_the_lifecycle_loads_the_models_on_configure_and_reads_the_camera_only_while_active(
+    rclpy_context,
+):
+    """Unconfigured: no models, no outputs, no inputs; configure: the ONNX sessions and the
+    outputs (frame_done is offered), still no camera input, so a lockstep simulator waiting for
+    perception does not start; activate: the camera read; deactivate: no input again; cleanup:
+    the models released. A model that cannot be read fails configure with the reason, and the
+    node stays unconfigured."""
+    from rclpy.lifecycle import TransitionCallbackReturn
+    from rclpy.parameter import Parameter
+
+    gdc = GdcNode(context=rclpy_context)
+    probe = Node("probe", context=rclpy_context)
+    executor = SingleThreadedExecutor(context=rclpy_context)
+    for n in (gdc, probe):
+        executor.add_node(n)
+    color = probe.create_publisher(Image, names.COLOR_IMAGE, qos_profile_sensor_data)
+
+    def wiring(subs: int, done: int) -> bool:
+        return spin_until(
+            probe,
+            executor,
+            lambda: (
+                color.get_subscription_count() == subs
+                and probe.count_publishers(names.GDC_FRAME_DONE) == done
+            ),
+            5,
+        )
+
+    broken = GdcNode(
+        context=rclpy_context,
+        parameter_overrides=[Parameter("grasp_model", value="/nonexistent/grasp.onnx")],
+    )
+    try:
+        assert gdc.lifecycle_state == "unconfigured" and gdc.controller is None
+        assert wiring(0, 0)
+        assert gdc.trigger_configure() == TransitionCallbackReturn.SUCCESS
+        assert gdc.controller is not None and gdc.models
+        assert wiring(0, 1), "configured, not reading the camera"
+        assert gdc.trigger_activate() == TransitionCallbackReturn.SUCCESS
+        assert wiring(1, 1)
+        assert gdc.trigger_deactivate() == TransitionCallbackReturn.SUCCESS
+        assert wiring(0, 1)
+        assert gdc.trigger_cleanup() == TransitionCallbackReturn.SUCCESS
+        assert gdc.controller is None and wiring(0, 0)
+        assert gdc.faults.total == 0
+
+        assert broken.trigger_configure() == TransitionCallbackReturn.FAILURE
+        assert broken.lifecycle_state == "unconfigured" and broken.controller is None
+        assert broken.faults.total == 0  # a refusal with its reason, not a fault
+    finally:
+        executor.shutdown()
+        broken.destroy_node()
+        gdc.destroy_node()
+        probe.destroy_node()

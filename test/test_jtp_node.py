@@ -10,7 +10,7 @@ from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
-from ros_helpers import spin_until
+from ros_helpers import active, spin_until
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, String
 from trajectory_msgs.msg import JointTrajectory
@@ -25,7 +25,7 @@ pytestmark = pytest.mark.ros
 
 @pytest.fixture
 def graph(rclpy_context):
-    jtp = JtpNode(context=rclpy_context)
+    jtp = active(JtpNode(context=rclpy_context))
     probe = Node("probe", context=rclpy_context)
     executor = SingleThreadedExecutor(context=rclpy_context)
     executor.add_node(jtp)
@@ -207,7 +207,9 @@ def test_a_grasp_request_starts_cancels_and_reports_its_result(rclpy_context):
     from rclpy.parameter import Parameter
     from std_srvs.srv import Trigger
 
-    jtp = JtpNode(context=rclpy_context, parameter_overrides=[Parameter("auto_start", value=False)])
+    jtp = active(
+        JtpNode(context=rclpy_context, parameter_overrides=[Parameter("auto_start", value=False)])
+    )
     probe = Node("probe", context=rclpy_context)
     executor = SingleThreadedExecutor(context=rclpy_context)
     for n in (jtp, probe):
@@ -288,12 +290,14 @@ def test_no_scan_while_no_grasp_is_requested(rclpy_context):
     moving the arm, before: the scan's guard was only refreshed by target points)."""
     from rclpy.parameter import Parameter
 
-    jtp = JtpNode(
-        context=rclpy_context,
-        parameter_overrides=[
-            Parameter("auto_start", value=False),
-            Parameter("scan_after", value=0.5),
-        ],
+    jtp = active(
+        JtpNode(
+            context=rclpy_context,
+            parameter_overrides=[
+                Parameter("auto_start", value=False),
+                Parameter("scan_after", value=0.5),
+            ],
+        )
     )
     probe = Node("probe", context=rclpy_context)
     executor = SingleThreadedExecutor(context=rclpy_context)
@@ -306,6 +310,101 @@ def test_no_scan_while_no_grasp_is_requested(rclpy_context):
             publish_state(state_pub, 1 + k // 50, nanosec=(k % 50) * 20_000_000)
             spin_until(probe, executor, lambda k=k: jtp.planner.joints.stamp > 0.9 + 0.02 * k, 2)
         assert jtp.planner.phase.value == "idle" and jtp.planner.stats.scans == 0
+    finally:
+        executor.shutdown()
+        jtp.destroy_node()
+        probe.destroy_node()
+
+
+def test_every_transition_through_the_live_node_and_deactivate_holds_the_arm(rclpy_context):
+    """jtp's lifecycle over its change_state service: unconfigured it plans nothing and reads
+    no input; configure builds it (outputs exist, still no input); activate plans; deactivate
+    while a plan runs holds the arm at the measured joints, cancels the grasp and unsubscribes;
+    activate plans again; cleanup removes its outputs; shutdown finalizes it. A transition the
+    state does not have is refused, and nothing reaches the guard."""
+    from lifecycle_msgs.msg import Transition
+    from lifecycle_msgs.srv import ChangeState, GetState
+
+    jtp = JtpNode(context=rclpy_context)
+    probe = Node("probe", context=rclpy_context)
+    executor = SingleThreadedExecutor(context=rclpy_context)
+    for n in (jtp, probe):
+        executor.add_node(n)
+    got = {"arm": [], "phase": [], "result": []}
+    probe.create_subscription(JointTrajectory, names.ARM_TRAJECTORY, got["arm"].append, 10)
+    probe.create_subscription(String, names.JTP_PHASE, got["phase"].append, LATCHED)
+    probe.create_subscription(String, names.JTP_RESULT, got["result"].append, LATCHED)
+    pose_pub = probe.create_publisher(PoseStamped, names.GDC_GRASP_POSE, 10)
+    state_pub = probe.create_publisher(JointState, names.JOINT_STATES, 10)
+    change = probe.create_client(ChangeState, "jtp/change_state")
+    get_state = probe.create_client(GetState, "jtp/get_state")
+
+    def call(client, request):
+        assert spin_until(probe, executor, client.service_is_ready, 10)
+        future = client.call_async(request)
+        assert spin_until(probe, executor, future.done, 10)
+        return future.result()
+
+    def transition(tid: int) -> bool:
+        return call(change, ChangeState.Request(transition=Transition(id=tid))).success
+
+    def state() -> str:
+        return call(get_state, GetState.Request()).current_state.label
+
+    def settle(s: float = 0.5) -> None:
+        spin_until(probe, executor, lambda: False, s)
+
+    try:
+        assert state() == "unconfigured" and jtp.planner is None
+        assert not transition(Transition.TRANSITION_ACTIVATE)  # not from unconfigured
+        settle()
+        assert state() == "unconfigured" and state_pub.get_subscription_count() == 0
+        assert probe.count_publishers(names.ARM_TRAJECTORY) == 0
+
+        assert transition(Transition.TRANSITION_CONFIGURE) and state() == "inactive"
+        assert spin_until(
+            probe, executor, lambda: probe.count_publishers(names.ARM_TRAJECTORY) == 1, 5
+        )
+        settle()
+        assert state_pub.get_subscription_count() == 0 and got["phase"] == []  # no input yet
+
+        assert transition(Transition.TRANSITION_ACTIVATE) and state() == "active"
+        connect(probe, executor, pose_pub, state_pub, got)
+        pose_pub.publish(grasp_msg(0.75, 0.05, -0.35))
+        assert spin_until(probe, executor, lambda: len(got["arm"]) == 1, 10)
+        assert spin_until(probe, executor, lambda: got["phase"][-1].data == "approach", 5)
+
+        assert transition(Transition.TRANSITION_DEACTIVATE) and state() == "inactive"
+        assert spin_until(probe, executor, lambda: len(got["arm"]) == 2, 5)
+        hold = got["arm"][-1]  # one point: the measured arm joints, where the arm is
+        standing = standing_joint_positions()
+        assert len(hold.points) == 1 and list(hold.joint_names) == list(names.ARM_JOINTS)
+        assert list(hold.points[0].positions) == pytest.approx(
+            [standing[j] for j in names.ARM_JOINTS]
+        )
+        assert spin_until(probe, executor, lambda: got["phase"][-1].data == "idle", 5)
+        assert spin_until(
+            probe, executor, lambda: got["result"] and got["result"][-1].data == "canceled", 5
+        )
+        assert spin_until(probe, executor, lambda: pose_pub.get_subscription_count() == 0, 5)
+        pose_pub.publish(grasp_msg(0.75, 0.05, -0.35))
+        settle()
+        assert len(got["arm"]) == 2, "inactive: no plan"
+
+        assert transition(Transition.TRANSITION_ACTIVATE) and state() == "active"
+        connect(probe, executor, pose_pub, state_pub, got)
+        pose_pub.publish(grasp_msg(0.75, 0.05, -0.35))
+        assert spin_until(probe, executor, lambda: len(got["arm"]) == 3, 10), "plans again"
+
+        assert transition(Transition.TRANSITION_DEACTIVATE)
+        assert transition(Transition.TRANSITION_CLEANUP) and state() == "unconfigured"
+        assert jtp.planner is None
+        assert spin_until(
+            probe, executor, lambda: probe.count_publishers(names.ARM_TRAJECTORY) == 0, 5
+        )
+        assert transition(Transition.TRANSITION_UNCONFIGURED_SHUTDOWN)
+        assert state() == "finalized"
+        assert jtp.faults.total == 0, jtp.faults.last_traceback
     finally:
         executor.shutdown()
         jtp.destroy_node()

@@ -13,7 +13,7 @@ import pytest
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from ros_helpers import spin_until
+from ros_helpers import active, spin_until
 from sensor_msgs.msg import JointState
 from std_srvs.srv import SetBool
 
@@ -52,13 +52,13 @@ def arm_node(context, **changes):
 def jtp_node(context):
     from jtp_planner.jtp_node import JtpNode
 
-    return JtpNode(context=context, parameter_overrides=overrides(names.JTP_NODE))
+    return active(JtpNode(context=context, parameter_overrides=overrides(names.JTP_NODE)))
 
 
 def gdc_node(context):
     from des_lgcnn_grasp.gdc_node import GdcNode
 
-    return GdcNode(context=context, parameter_overrides=overrides(names.GDC_NODE))
+    return active(GdcNode(context=context, parameter_overrides=overrides(names.GDC_NODE)))
 
 
 def test_the_estop_engages_and_releases_many_times_through_the_running_nodes(rclpy_context):
@@ -370,7 +370,7 @@ def test_an_estop_answer_that_never_comes_is_asked_for_again(rclpy_context):
             self.calls.append((request.data, Future()))
             return self.calls[-1][1]
 
-    node = JtpNode(context=rclpy_context)
+    node = active(JtpNode(context=rclpy_context))
     try:
         clients = {c: Client() for c in node._estop_clients}
         node._estop_clients = clients

@@ -21,6 +21,7 @@ from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
+from quadruped_grasp.ros.managed_node import ManagedNode
 from quadruped_grasp.ros.params import unknown_overrides
 from quadruped_grasp.signals import unblock_stop_signals
 
@@ -82,7 +83,8 @@ def spin_node(
     external shutdown; then destroy it and shut down, quietly (no callback runs on a context
     that is going away).
 
-    A ValueError raised while the node is built (a bad parameter), or a parameter override the
+    A managed node (``ManagedNode``) goes through its shutdown transition before it is
+    destroyed. A ValueError raised while the node is built (a bad parameter), or a parameter override the
     node does not declare (a misspelled ``-p`` name), is logged as fatal and ends the process
     with exit code 2 instead of a traceback or silence. A RuntimeError from the executor after
     the context was shut down (SIGINT landing while a message is taken) is a clean stop too.
@@ -115,5 +117,7 @@ def spin_node(
         raise SystemExit(2) from None
     finally:
         if node is not None:
+            if isinstance(node, ManagedNode) and node.context.ok():
+                node.shutdown_transition()  # a managed node leaves the robot as deactivate does
             node.destroy_node()
         rclpy.try_shutdown()

@@ -90,11 +90,12 @@ class GuardedNode(Node):
     def create_service(self, srv_type, srv_name, callback, **kwargs):
         callback = _PARAMETER_CHECKS.get(srv_type, lambda cb: cb)(callback)
         return super().create_service(
-            srv_type,
-            srv_name,
-            self.guard(f"service {srv_name}", callback, default=_failed_response),
-            **kwargs,
+            srv_type, srv_name, self.guard_service(srv_name, callback), **kwargs
         )
+
+    def guard_service(self, srv_name: str, callback: Callable) -> Callable:
+        """A service callback behind the guard: after a fault it answers ``success = False``."""
+        return self.guard(f"service {srv_name}", callback, default=_failed_response)
 
     def create_timer(self, timer_period_sec, callback, *args, **kwargs):
         name = getattr(callback, "__name__", "timer")
