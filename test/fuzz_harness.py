@@ -44,8 +44,29 @@ class Endpoint:
         return f"{self.kind} {self.name}"
 
 
+# A managed node's lifecycle services, fuzzed after its other inputs (a change_state may leave
+# it finalized, where it serves nothing) and in this order.
+LIFECYCLE_SERVICES = (
+    "get_state",
+    "get_available_states",
+    "get_available_transitions",
+    "get_transition_graph",
+    "change_state",
+)
+
+
+def _lifecycle_rank(ep: Endpoint) -> int:
+    last = ep.name.rsplit("/", 1)[-1]
+    return (
+        1 + LIFECYCLE_SERVICES.index(last)
+        if ep.kind == "service" and last in LIFECYCLE_SERVICES
+        else 0
+    )
+
+
 def endpoints(node) -> list[Endpoint]:
-    """Every subscription and service of ``node``, with how to call it."""
+    """Every subscription and service of ``node``, with how to call it; a managed node's
+    lifecycle services last."""
     out = []
     for sub in node.subscriptions:
         out.append(Endpoint(node.get_name(), "topic", sub.topic_name, sub.msg_type, sub.callback))
@@ -57,7 +78,22 @@ def endpoints(node) -> list[Endpoint]:
             return response
 
         out.append(Endpoint(node.get_name(), "service", srv.srv_name, srv.srv_type.Request, call))
-    return out
+    return lifecycle_last(out)
+
+
+def lifecycle_last(eps: list[Endpoint]) -> list[Endpoint]:
+    """``eps`` with the lifecycle services last, in ``LIFECYCLE_SERVICES``' order."""
+    return sorted(eps, key=_lifecycle_rank)
+
+
+def back_to_active(node) -> bool:
+    """A managed node brought back to active from the state a lifecycle request left it in, as
+    its manager would (configure, activate); False once finalized (it cannot come back)."""
+    if node.lifecycle_state == "unconfigured":
+        node.trigger_configure()
+    if node.lifecycle_state == "inactive":
+        node.trigger_activate()
+    return node.lifecycle_state == "active"
 
 
 # --- what a node may send ------------------------------------------------------------------
@@ -73,10 +109,14 @@ class Outputs:
         self.sent.clear()
 
 
-def capture(node) -> Outputs:
-    """Record every message ``node`` publishes (they still go out)."""
-    out = Outputs()
+def capture(node, out: Outputs | None = None) -> Outputs:
+    """Record every message ``node`` publishes (they still go out); again for a node that
+    made new publishers (a managed node configured again), into the same ``out``."""
+    out = Outputs() if out is None else out
     for pub in node.publishers:
+        if getattr(pub, "_fuzz_captured", False):
+            continue
+        pub._fuzz_captured = True
         publish = pub.publish
 
         def recorded(msg, topic=pub.topic_name, publish=publish):

@@ -413,7 +413,20 @@ def twists() -> st.SearchStrategy:
     return st.builds(Twist, linear=st.one_of(small, wild), angular=st.one_of(small, wild))
 
 
+def change_state_requests() -> st.SearchStrategy:
+    """A lifecycle request naming a real transition (by id or by label), the state's or not."""
+    from lifecycle_msgs.msg import Transition
+    from lifecycle_msgs.srv import ChangeState
+
+    ids = [v for k, v in vars(Transition).items() if k.startswith("TRANSITION_")]
+    labels = ["configure", "activate", "deactivate", "cleanup", "shutdown", "create", "destroy"]
+    by_id = st.builds(Transition, id=st.sampled_from(ids), label=st.just(""))
+    by_label = st.builds(Transition, id=st.just(0), label=st.sampled_from(labels))
+    return st.builds(ChangeState.Request, transition=st.one_of(by_id, by_label))
+
+
 DOMAIN = {
+    "lifecycle_msgs/srv/ChangeState_Request": change_state_requests,
     "sensor_msgs/msg/JointState": joint_states,
     "trajectory_msgs/msg/JointTrajectory": joint_trajectories,
     "sensor_msgs/msg/Image": images,

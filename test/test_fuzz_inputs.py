@@ -18,6 +18,7 @@ from hypothesis import strategies as st
 from msg_strategies import camera_infos, images, message, stamps
 from rclpy.context import Context
 from rclpy.parameter import Parameter
+from ros_helpers import active
 
 from quadruped_grasp import names
 from quadruped_grasp.params import load_parameters_file
@@ -48,8 +49,10 @@ class Adapter:
     def served(self, node, t: float) -> bool:
         raise NotImplementedError
 
-    def after(self, node) -> None:
-        """After each generated message (the bridge steps its physics)."""
+    def after(self, node) -> bool:
+        """After each generated message (the bridge steps its physics; a managed node is
+        brought back to active); False when the node can no longer serve (finalized)."""
+        return True
 
     def effort_limits(self, node) -> dict[str, float] | None:
         return None
@@ -75,25 +78,35 @@ class ControllerAdapter(Adapter):
         return dict(zip(node.joints, node.controller.limits.effort, strict=True))
 
 
-class JtpAdapter(Adapter):
+class ManagedAdapter(Adapter):
+    """gdc and jtp: brought up as their launcher does; after a lifecycle request that left
+    them elsewhere, brought back to active (and their new publishers watched too)."""
+
+    def after(self, node) -> bool:
+        up = fh.back_to_active(node)
+        fh.capture(node, node._fuzz_outputs)
+        return up
+
+
+class JtpAdapter(ManagedAdapter):
     name = names.JTP_NODE
 
     def make(self, context):
         from jtp_planner.jtp_node import JtpNode
 
-        return JtpNode(context=context, parameter_overrides=config_overrides(self.name))
+        return active(JtpNode(context=context, parameter_overrides=config_overrides(self.name)))
 
     def served(self, node, t):
         return node.planner.joints.stamp == pytest.approx(t, abs=1e-9)
 
 
-class GdcAdapter(Adapter):
+class GdcAdapter(ManagedAdapter):
     name = names.GDC_NODE
 
     def make(self, context):
         from des_lgcnn_grasp.gdc_node import GdcNode
 
-        return GdcNode(context=context, parameter_overrides=config_overrides(self.name))
+        return active(GdcNode(context=context, parameter_overrides=config_overrides(self.name)))
 
     def served(self, node, t):
         latest = node.controller.history.latest
@@ -155,6 +168,7 @@ class BridgeAdapter(Adapter):
     def after(self, node):
         node.advance()
         assert fh.finite_array(node.sim.data.qpos) and fh.finite_array(node.sim.data.qvel)
+        return True
 
 
 class StatePublisherAdapter(Adapter):
@@ -220,10 +234,12 @@ def fuzz(adapter: Adapter, node, ep: fh.Endpoint, clock: fh.Clock) -> None:
         before = node.faults.total
         outputs.clear()
         ep.call(msg)
-        adapter.after(node)
+        serving = adapter.after(node)
         assert node.faults.total == before, node.faults.last_traceback
         fh.check_outputs(outputs, limits)
         outputs.clear()
+        if not serving:
+            return  # finalized by a lifecycle request: it serves nothing, by design
         assert fh.stays_served(
             lambda t: adapter.served(node, t), lambda t: adapter.feed(node, t), clock
         ), f"{adapter.name} no longer serves a valid input after {ep.key}"
@@ -239,7 +255,7 @@ def test_every_input_of_the_node_survives_generated_messages(node_under_fuzz):
     assert fh.stays_served(
         lambda t: adapter.served(node, t), lambda t: adapter.feed(node, t), clock
     )
-    eps = fh.endpoints(node) + adapter.extra_endpoints(node)
+    eps = fh.lifecycle_last(fh.endpoints(node) + adapter.extra_endpoints(node))
     assert {e.kind for e in eps} >= {"topic", "service"}
     failed = {}
     for ep in eps:  # each input on its own: one that fails does not hide the next

@@ -656,3 +656,106 @@ def test_a_launcher_started_with_sigint_blocked_still_stops_its_nodes(child_env)
         if proc.poll() is None:
             proc.kill()
     assert_gone(pid)
+
+
+# --- the managed nodes (grasp_launch.lifecycle) ------------------------------------------------
+
+
+def _lifecycle_states(context, nodes, namespace=""):
+    """A probe that asks each node for its lifecycle state (None: no answer yet)."""
+    from lifecycle_msgs.srv import GetState
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.node import Node
+
+    probe = Node("lifecycle_probe", context=context)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(probe)
+    clients = {n: probe.create_client(GetState, f"{namespace}/{n}/get_state") for n in nodes}
+
+    def states() -> dict[str, str | None]:
+        out = {}
+        for name, client in clients.items():
+            out[name] = None
+            if client.service_is_ready():
+                future = client.call_async(GetState.Request())
+                deadline = time.monotonic() + 2.0
+                while not future.done() and time.monotonic() < deadline:
+                    executor.spin_once(timeout_sec=0.05)
+                if future.done() and future.result() is not None:
+                    out[name] = future.result().current_state.label
+                else:
+                    client.remove_pending_request(future)
+            executor.spin_once(timeout_sec=0.05)
+        return out
+
+    return probe, executor, states
+
+
+def _wait(condition, timeout_s: float) -> bool:
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if condition():
+            return True
+    return condition()
+
+
+@pytest.mark.ros
+def test_the_launcher_configures_and_activates_the_managed_nodes_again_after_a_respawn(
+    rclpy_context, child_env, tmp_path
+):
+    """gdc and jtp start unconfigured; grasp_launch brings both to active through their
+    change_state services, and jtp, killed, respawns and is brought up again; /robot1 too."""
+    from grasp_eval.graph import graph_processes
+
+    cmd = [sys.executable, "-m", "grasp_launch.launch", "--nodes", "gdc,jtp", "--no-monitor"]
+    cmd += ["--respawn-delay", "0.5", "--namespace", "/robot1"]
+    log = open(tmp_path / "launch.log", "w")  # noqa: SIM115 - closed below
+    proc = subprocess.Popen(cmd, env=child_env, stdout=log, stderr=subprocess.STDOUT, cwd=REPO)
+    probe, executor, states = _lifecycle_states(rclpy_context, ("gdc", "jtp"), "/robot1")
+    try:
+        up = {"gdc": "active", "jtp": "active"}
+        assert _wait(lambda: states() == up, 90), (tmp_path / "launch.log").read_text()
+        first = graph_processes(proc.pid)["jtp"]
+        os.kill(first, signal.SIGKILL)
+        assert _wait(
+            lambda: graph_processes(proc.pid).get("jtp", first) != first and states() == up, 90
+        ), (tmp_path / "launch.log").read_text()
+    finally:
+        executor.shutdown()
+        probe.destroy_node()
+        proc.send_signal(signal.SIGINT)
+        proc.wait(30)
+        log.close()
+    text = (tmp_path / "launch.log").read_text()
+    assert text.count("configured and active") == 3 and "respawned jtp" in text, text
+    assert proc.returncode == 0, text
+
+
+@pytest.mark.ros
+def test_without_autostart_the_managed_nodes_wait_unconfigured(rclpy_context, child_env):
+    cmd = [sys.executable, "-m", "grasp_launch.launch", "--nodes", "jtp", "--no-monitor"]
+    proc = subprocess.Popen(
+        [*cmd, "--no-autostart"], env=child_env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT
+    )
+    probe, executor, states = _lifecycle_states(rclpy_context, ("jtp",))
+    try:
+        assert _wait(lambda: states()["jtp"] is not None, 60)
+        time.sleep(2.0)
+        assert states() == {"jtp": "unconfigured"}
+    finally:
+        executor.shutdown()
+        probe.destroy_node()
+        proc.send_signal(signal.SIGINT)
+        out = proc.communicate(timeout=30)[0].decode()
+    assert "configured and active" not in out and proc.returncode == 0, out
+
+
+@pytest.mark.ros
+def test_a_managed_node_that_cannot_configure_ends_the_graph_with_code_2(child_env):
+    """gdc cannot read its grasp net: configure fails, and the graph ends as for a node that
+    cannot start with its parameters."""
+    args = ["--nodes", "gdc", "--no-monitor", "--param", "gdc:grasp_model:=/nonexistent.onnx"]
+    proc = grasp_launch([*args, "--duration", "60"], child_env, timeout=120)
+    assert proc.returncode == 2, proc.stderr[-3000:]
+    assert "gdc refused to configure" in proc.stderr
+    assert "cannot load the models" in proc.stderr + proc.stdout

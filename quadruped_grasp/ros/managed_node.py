@@ -95,8 +95,14 @@ class ManagedNode(LifecycleNodeMixin, GuardedNode):
 
     # --- what exists only in some states ----------------------------------------------------
     def subscribe(self, msg_type, topic: str, callback: Callable, qos_profile):
-        """A subscription that exists while the node is active (created in ``start``)."""
-        sub = self.create_subscription(msg_type, topic, callback, qos_profile)
+        """A subscription that exists while the node is active (created in ``start``); a
+        message the executor took before a deactivate is dropped, not read."""
+
+        def while_active(msg) -> None:
+            if self._started:
+                callback(msg)
+
+        sub = self.create_subscription(msg_type, topic, while_active, qos_profile)
         self._active_subscriptions.append(sub)
         return sub
 
