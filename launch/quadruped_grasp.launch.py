@@ -16,6 +16,15 @@ launch_ros on a pip-only install. Arguments:
 - ``respawn_delay`` (default 1.0): the exit policy is grasp_launch's, from the same registry
   (``NodeSpec.respawns``): every node but sim_bridge respawns after this many seconds; the
   simulator's exit shuts the launch down (``on_exit``).
+- ``remappings`` (default empty): ``FROM:=TO`` pairs, separated by spaces or commas, given to
+  every node (as ``-r FROM:=TO``), e.g. a camera driver's topic names.
+- ``autostart`` (default true): the managed nodes (gdc, jtp: ``NodeSpec.managed``) run as
+  launch_ros ``LifecycleNode`` s and are configured when their process starts (again after a
+  respawn) and activated once configured, as grasp_launch does; false leaves them
+  unconfigured (``ros2 lifecycle set /jtp configure``).
+
+Every node gets grasp_launch's Fast DDS profile (config/fastdds.xml) in
+``FASTRTPS_DEFAULT_PROFILES_FILE`` unless the environment names one already.
 """
 
 from __future__ import annotations
@@ -32,12 +41,59 @@ def _config_dir() -> Path:
         return Path(__file__).resolve().parents[1] / "config"
 
 
+def parse_remappings(text: str) -> list[tuple[str, str]]:
+    """``a:=b c:=d`` (or comma-separated) -> [(a, b), (c, d)]; an item without ``:=`` is an
+    error."""
+    pairs = []
+    for item in text.replace(",", " ").split():
+        source, sep, target = item.partition(":=")
+        if not (sep and source and target):
+            raise RuntimeError(f"remappings:= needs FROM:=TO pairs, got {item!r}")
+        pairs.append((source, target))
+    return pairs
+
+
+def autostart_actions(node) -> list:
+    """configure when the process starts (each respawn too), activate once configured: the
+    event handlers launch_ros's lifecycle examples use (nav2's lifecycle_manager does the same
+    over the services). Only configuring -> inactive activates: a deactivate by the user is
+    left alone."""
+    from launch.actions import EmitEvent, RegisterEventHandler
+    from launch.event_handlers import OnProcessStart
+    from launch.events import matches_action
+    from launch_ros.event_handlers import OnStateTransition
+    from launch_ros.events.lifecycle import ChangeState
+    from lifecycle_msgs.msg import Transition
+
+    def change(transition_id: int):
+        return EmitEvent(
+            event=ChangeState(
+                lifecycle_node_matcher=matches_action(node), transition_id=transition_id
+            )
+        )
+
+    return [
+        RegisterEventHandler(
+            OnProcessStart(target_action=node, on_start=[change(Transition.TRANSITION_CONFIGURE)])
+        ),
+        RegisterEventHandler(
+            OnStateTransition(
+                target_lifecycle_node=node,
+                start_state="configuring",
+                goal_state="inactive",
+                entities=[change(Transition.TRANSITION_ACTIVATE)],
+            )
+        ),
+    ]
+
+
 def node_actions(context, *args, **kwargs):
     """The launch_ros Node actions for the arguments' values (an OpaqueFunction)."""
     from launch.actions import Shutdown
     from launch.substitutions import LaunchConfiguration
-    from launch_ros.actions import Node
+    from launch_ros.actions import LifecycleNode, Node
 
+    from grasp_launch.launch import DDS_PROFILE_ENV, with_dds_profile
     from quadruped_grasp.nodes import NODES, PACKAGE
 
     def arg(name: str) -> str:
@@ -52,6 +108,10 @@ def node_actions(context, *args, **kwargs):
     sim_time = sim_started if wanted_sim_time == "auto" else wanted_sim_time in ("true", "1")
     config_dir = Path(arg("config_dir") or _config_dir())
     respawn_delay = float(arg("respawn_delay"))
+    remappings = parse_remappings(arg("remappings"))
+    autostart = arg("autostart").lower() in ("true", "1")
+    dds = with_dds_profile(dict(context.environment), config_dir)
+    env = {DDS_PROFILE_ENV: dds[DDS_PROFILE_ENV]} if DDS_PROFILE_ENV in dds else {}
     actions = []
     for spec in NODES:
         if spec.name not in wanted or (
@@ -68,17 +128,20 @@ def node_actions(context, *args, **kwargs):
             if spec.respawns
             else {"on_exit": Shutdown(reason=f"{spec.name} exited")}
         )
-        actions.append(
-            Node(
-                package=PACKAGE,
-                executable=spec.executable,
-                name=spec.name,
-                namespace=arg("namespace"),
-                parameters=params,
-                output="screen",
-                **policy,
-            )
+        node = (LifecycleNode if spec.managed else Node)(
+            package=PACKAGE,
+            executable=spec.executable,
+            name=spec.name,
+            namespace=arg("namespace"),
+            parameters=params,
+            remappings=remappings,
+            additional_env=env,
+            output="screen",
+            **policy,
         )
+        actions.append(node)
+        if spec.managed and autostart:
+            actions += autostart_actions(node)
     return actions
 
 
@@ -108,6 +171,16 @@ def generate_launch_description():
                 "respawn_delay",
                 default_value="1.0",
                 description="s before a node that exited is started again (all but sim_bridge)",
+            ),
+            DeclareLaunchArgument(
+                "remappings",
+                default_value="",
+                description="FROM:=TO pairs (spaces or commas) given to every node",
+            ),
+            DeclareLaunchArgument(
+                "autostart",
+                default_value="true",
+                description="configure and activate gdc and jtp (lifecycle nodes) at each start",
             ),
             OpaqueFunction(function=node_actions),
         ]

@@ -24,8 +24,17 @@ def _load():
     return module
 
 
+class Recorded:
+    """A stand-in action or event: its class name and the keyword arguments it was made with."""
+
+    def __init__(self, *args, **kwargs):
+        self.args, self.kwargs = args, kwargs
+
+
 @pytest.fixture
 def fake_launch(monkeypatch):
+    """Stand-ins for launch and launch_ros; returns the nodes made (their kwargs, and
+    ``lifecycle`` for a LifecycleNode) and every other action the file returns."""
     made = []
 
     class LaunchConfiguration:
@@ -36,34 +45,51 @@ def fake_launch(monkeypatch):
             return context[self.name]
 
     class Node:
+        lifecycle = False
+
         def __init__(self, **kwargs):
-            made.append(kwargs)
+            made.append({**kwargs, "lifecycle": self.lifecycle})
+
+    class LifecycleNode(Node):
+        lifecycle = True
 
     class Shutdown:
         def __init__(self, reason=""):
             self.reason = reason
 
-    launch = types.ModuleType("launch")
-    subs = types.ModuleType("launch.substitutions")
-    subs.LaunchConfiguration = LaunchConfiguration
-    launch_actions = types.ModuleType("launch.actions")
-    launch_actions.Shutdown = Shutdown
-    launch_ros = types.ModuleType("launch_ros")
-    actions = types.ModuleType("launch_ros.actions")
-    actions.Node = Node
-    for name, mod in {
-        "launch": launch,
-        "launch.substitutions": subs,
-        "launch_ros": launch_ros,
-        "launch_ros.actions": actions,
-        "launch.actions": launch_actions,
-    }.items():
+    def kinds(*names):
+        return {n: type(n, (Recorded,), {}) for n in names}
+
+    modules = {
+        "launch": {},
+        "launch.substitutions": {"LaunchConfiguration": LaunchConfiguration},
+        "launch.actions": {"Shutdown": Shutdown, **kinds("EmitEvent", "RegisterEventHandler")},
+        "launch.event_handlers": kinds("OnProcessStart"),
+        "launch.events": {"matches_action": lambda action: ("matches", action)},
+        "launch_ros": {},
+        "launch_ros.actions": {"Node": Node, "LifecycleNode": LifecycleNode},
+        "launch_ros.event_handlers": kinds("OnStateTransition"),
+        "launch_ros.events": {},
+        "launch_ros.events.lifecycle": kinds("ChangeState"),
+    }
+    for name, members in modules.items():
+        mod = types.ModuleType(name)
+        for member, value in members.items():
+            setattr(mod, member, value)
         monkeypatch.setitem(sys.modules, name, mod)
     return made
 
 
-def _context(**kw) -> dict:
-    return {
+class Context(dict):
+    """The launch context: argument values, and the environment the nodes start in."""
+
+    def __init__(self, values, environment):
+        super().__init__(values)
+        self.environment = environment
+
+
+def _context(environment=None, **kw) -> Context:
+    values = {
         "namespace": "",
         "use_sim_time": "false",
         "sim": "true",
@@ -71,8 +97,11 @@ def _context(**kw) -> dict:
         "nodes": "",
         "config_dir": "/cfg",
         "respawn_delay": "1.0",
+        "remappings": "",
+        "autostart": "true",
         **kw,
     }
+    return Context(values, {} if environment is None else environment)
 
 
 def test_every_registry_node_with_its_config(fake_launch):
@@ -127,3 +156,58 @@ def test_the_launch_file_loads_as_ros2_launch_loads_it():
     from launch import LaunchDescription
 
     assert isinstance(_load().generate_launch_description(), LaunchDescription)
+
+
+def test_the_managed_nodes_are_lifecycle_nodes_configured_at_each_start_then_activated(
+    fake_launch,
+):
+    """gdc and jtp (NodeSpec.managed) are LifecycleNodes with two handlers each: configure on
+    every process start (a respawn too), activate on configuring -> inactive only (a user's
+    deactivate is obeyed); autostart:=false leaves them to the user; the others are Nodes."""
+    from lifecycle_msgs.msg import Transition
+
+    actions = _load().node_actions(_context())
+    assert (
+        {n["name"] for n in fake_launch if n["lifecycle"]}
+        == {s.name for s in NODES if s.managed}
+        == {"gdc", "jtp"}
+    )
+    handlers = [a for a in actions if type(a).__name__ == "RegisterEventHandler"]
+    assert len(handlers) == 4
+    for on_start, on_configured in zip(handlers[::2], handlers[1::2], strict=True):
+        start = on_start.args[0]
+        assert type(start).__name__ == "OnProcessStart"
+        (emit,) = start.kwargs["on_start"]
+        change = emit.kwargs["event"]
+        assert change.kwargs["transition_id"] == Transition.TRANSITION_CONFIGURE
+        node = start.kwargs["target_action"]
+        assert change.kwargs["lifecycle_node_matcher"] == ("matches", node)
+        then = on_configured.args[0]
+        assert type(then).__name__ == "OnStateTransition"
+        assert then.kwargs["target_lifecycle_node"] is node
+        assert (then.kwargs["start_state"], then.kwargs["goal_state"]) == (
+            "configuring",
+            "inactive",
+        )
+        (emit,) = then.kwargs["entities"]
+        assert emit.kwargs["event"].kwargs["transition_id"] == Transition.TRANSITION_ACTIVATE
+    fake_launch.clear()
+    actions = _load().node_actions(_context(autostart="false"))
+    assert not [a for a in actions if type(a).__name__ == "RegisterEventHandler"]
+    assert sum(n["lifecycle"] for n in fake_launch) == 2
+
+
+def test_remappings_and_the_dds_profile_reach_every_node(fake_launch, tmp_path):
+    (tmp_path / "fastdds.xml").write_text("<profiles/>")
+    _load().node_actions(_context(config_dir=str(tmp_path), remappings="a:=b, camera/x:=/cam/x"))
+    for node in fake_launch:
+        assert node["remappings"] == [("a", "b"), ("camera/x", "/cam/x")]
+        assert node["additional_env"] == {
+            "FASTRTPS_DEFAULT_PROFILES_FILE": str(tmp_path / "fastdds.xml")
+        }
+    fake_launch.clear()
+    mine = {"FASTRTPS_DEFAULT_PROFILES_FILE": "/mine.xml"}
+    _load().node_actions(_context(environment=mine, config_dir=str(tmp_path)))
+    assert all(n["additional_env"] == mine for n in fake_launch), "the user's profile stays"
+    with pytest.raises(RuntimeError, match="FROM:=TO"):
+        _load().node_actions(_context(remappings="a=b"))
