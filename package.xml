@@ -27,6 +27,7 @@
   <exec_depend>launch_ros</exec_depend>
   <exec_depend>control_msgs</exec_depend>
   <exec_depend>tf2_msgs</exec_depend>
+  <exec_depend>lifecycle_msgs</exec_depend>
   <exec_depend>ament_index_python</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
@@ -38,8 +39,14 @@
   <exec_depend>python3-torch</exec_depend>
   <exec_depend>python3-mujoco-pip</exec_depend>
   <exec_depend>python3-onnxruntime-pip</exec_depend>
-  <!-- Optional, no rosdep key: ray (grasp_scenario with a Ray cluster; pip install ray). The
-       control_msgs action servers are created only where control_msgs is installed (not on PyPI). -->
+  <!-- No rosdep key in the rosdistro index for these (rosdep/python.yaml, rosdep/base.yaml);
+       pip installs them (requirements.in, docs/running.md "Dependencies without a rosdep key"):
+       onnx (exporting the nets: des_lgcnn export, the int8 models; pip install onnx),
+       ompl (the planning baselines of grasp_eval: its Python bindings, pip install ompl; the
+       ROS package ompl is the C++ library without them),
+       ray (optional: grasp_scenario with a Ray cluster; pip install ray).
+       mpl_toolkits comes with python3-matplotlib. The control_msgs action servers are created
+       only where control_msgs is installed (not on PyPI). -->
 
   <test_depend>python3-pytest</test_depend>
   <test_depend>python3-pytest-timeout</test_depend>

@@ -49,7 +49,9 @@ class ParamSpec:
     max: float | None = None
     min_open: bool = False  # min itself is outside the range
     choices: tuple[str, ...] | None = None
-    read_only: bool = False  # fixed at start-up (a set-callback rejects runtime changes)
+    # fixed by the robot or the scene (docs/parameters.md marks it); every config parameter is
+    # read at start-up only and read_only in its ROS descriptor either way
+    read_only: bool = False
     none_value: Any = None  # the ROS value that means None
 
 
@@ -239,18 +241,12 @@ def _replace_paths(obj, updates: Mapping[tuple[str, ...], Any]):
     return dataclasses.replace(obj, **own) if own else obj
 
 
-def runtime_refusal(field: ParamField, value: Any) -> str:
-    """Why a runtime change of a config parameter to ``value`` is refused (no config
-    parameter changes at runtime): read-only, an invalid value, or read at start-up only."""
-    if field.spec.read_only:
-        return f"'{field.name}' is read-only"
-    try:
-        convert(field, value)
-    except ValueError as exc:
-        return str(exc)
+def start_up_only(field: ParamField) -> str:
+    """What a config parameter's descriptor says of it (``additional_constraints``), and a
+    refused runtime set with it: no config parameter changes at runtime."""
     return (
-        f"'{field.name}' is read at start-up only: restart the node with "
-        f"-p {field.name}:=<value> (or change its config file)"
+        f"read at start-up only: restart the node with -p {field.name}:=<value> (or change "
+        "its config file)"
     )
 
 

@@ -103,6 +103,28 @@ class GuardedNode(Node):
             timer_period_sec, self.guard(f"timer {name}", callback), *args, **kwargs
         )
 
+    # --- parameters ------------------------------------------------------------------------
+    def set_parameters(self, parameter_list):
+        results = super().set_parameters(parameter_list)
+        return [self._why_refused(p, r) for p, r in zip(parameter_list, results, strict=False)]
+
+    def set_parameters_atomically(self, parameter_list):
+        result = super().set_parameters_atomically(parameter_list)
+        read_only = [p for p in parameter_list if self._read_only(p.name)]
+        return self._why_refused(read_only[0], result) if read_only else result
+
+    def _read_only(self, name: str) -> bool:
+        return self.has_parameter(name) and self.describe_parameter(name).read_only
+
+    def _why_refused(self, parameter, result):
+        """rclpy's refusal of a read-only parameter, with what its descriptor says of it (how
+        to change it: ``additional_constraints``), as ``ros2 param set`` shows it."""
+        if not result.successful and self._read_only(parameter.name):
+            constraints = self.describe_parameter(parameter.name).additional_constraints
+            if constraints:
+                result.reason = f"{result.reason} {constraints}"
+        return result
+
     # --- outputs ---------------------------------------------------------------------------
     def publish_if_ok(self, publisher, msg) -> bool:
         """Publish unless the context is shut down (then quietly nothing)."""

@@ -1,22 +1,17 @@
 """ROS parameters on a node from its config dataclass (``quadruped_grasp.params``: the fields).
 
 :func:`declare_config` declares every parameter with its default and a ``ParameterDescriptor``
-(description, range, read-only), reads the values (launch overrides included) and builds the
-config; a set-callback refuses runtime changes with the reason. :func:`unknown_overrides` finds
-the ``-p`` names a node never declared.
+(description, range, read-only: the config is read at start-up only, so rclpy refuses a runtime
+set), reads the values (launch overrides included) and builds the config.
+:func:`unknown_overrides` finds the ``-p`` names a node never declared.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Sequence
 
-from rcl_interfaces.msg import (
-    FloatingPointRange,
-    IntegerRange,
-    ParameterDescriptor,
-    SetParametersResult,
-)
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.exceptions import ParameterException
 
 from quadruped_grasp.params import (
@@ -24,18 +19,19 @@ from quadruped_grasp.params import (
     build_config,
     parameter_fields,
     parameter_maps,
-    runtime_refusal,
+    start_up_only,
 )
 
 
 def descriptor(field: ParamField):
-    """The rcl_interfaces ParameterDescriptor of one parameter."""
+    """The rcl_interfaces ParameterDescriptor of one config parameter: read-only (the node
+    reads it at start-up only), with how to change it in ``additional_constraints``."""
     spec = field.spec
-    text = spec.description
     d = ParameterDescriptor(
         name=field.name,
-        description=text,
-        read_only=False,  # the set-callback enforces spec.read_only with a reason
+        description=spec.description,
+        additional_constraints=start_up_only(field),
+        read_only=True,
         dynamic_typing=isinstance(field.ros_default, float),  # a float also takes an int
     )
     if spec.min is not None or spec.max is not None:
@@ -57,15 +53,12 @@ def declare_config(node, config_cls_or_obj, skip: Sequence[str] = ()):
     """Declare every parameter of the config on ``node`` and return the config built from the
     node's values. ``skip``: ROS names the node declares itself.
 
-    A set-callback then guards them at runtime: a change is validated like a start-up value
-    (type, range, choices) and refused with the reason when it fails, when the parameter is
-    read-only, or when the node does not apply it while running (none of the config
-    parameters does: they are fixed at start-up; ``ros2 param set`` says so instead of
-    succeeding and changing nothing). A :func:`param_map` field's parameters (the
-    controllers' gains) are declared without a default and left to the node's own callbacks."""
+    Every config parameter is read-only in its descriptor (the node reads it at start-up
+    only): ``ros2 param set`` is refused, saying so, instead of succeeding and changing
+    nothing. A :func:`param_map` field's parameters (the controllers' gains) are declared
+    without a default, writable, and left to the node's own callbacks."""
     obj = config_cls_or_obj() if isinstance(config_cls_or_obj, type) else config_cls_or_obj
     values = {}
-    fields = {}
     for f in parameter_fields(obj):
         if f.name in skip:
             continue
@@ -74,25 +67,13 @@ def declare_config(node, config_cls_or_obj, skip: Sequence[str] = ()):
         except ParameterException as exc:
             raise ValueError(f"parameter '{f.name}': {exc}") from None
         values[f.name] = p.value
-        fields[f.name] = f
     for m in parameter_maps(obj):
         for name in m.names:
             any_value = ParameterDescriptor(
                 name=name, description=m.spec.description, dynamic_typing=True
             )
             values[name] = node.declare_parameter(name, None, any_value).value
-    config = build_config(obj, values)
-    node.add_on_set_parameters_callback(lambda params: _refuse_runtime_changes(fields, params))
-    return config
-
-
-def _refuse_runtime_changes(fields: Mapping[str, ParamField], params):
-    for p in params:
-        if p.name in fields:
-            return SetParametersResult(
-                successful=False, reason=runtime_refusal(fields[p.name], p.value)
-            )
-    return SetParametersResult(successful=True)
+    return build_config(obj, values)
 
 
 # Parameters every rclpy node has, or that rclpy itself reads.
