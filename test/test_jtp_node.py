@@ -200,6 +200,29 @@ def test_rviz_gets_the_planned_path_target_d_min_and_frustum_in_base_link(graph)
     assert d_min.scale.x == pytest.approx(2 * jtp.planner.config.plan.d_min)
 
 
+def request_rig(jtp, context):
+    """A probe beside ``jtp`` on one executor: it records jtp's arm trajectories, phases and
+    results, and publishes grasp poses and joint states."""
+    probe = Node("probe", context=context)
+    executor = SingleThreadedExecutor(context=context)
+    for n in (jtp, probe):
+        executor.add_node(n)
+    got = {"arm": [], "phase": [], "result": []}
+    probe.create_subscription(JointTrajectory, names.ARM_TRAJECTORY, got["arm"].append, 10)
+    probe.create_subscription(String, names.JTP_PHASE, got["phase"].append, LATCHED)
+    probe.create_subscription(String, names.JTP_RESULT, got["result"].append, LATCHED)
+    pose_pub = probe.create_publisher(PoseStamped, names.GDC_GRASP_POSE, 10)
+    state_pub = probe.create_publisher(JointState, names.JOINT_STATES, 10)
+    return probe, executor, got, pose_pub, state_pub
+
+
+def call_service(probe, executor, client, request):
+    assert spin_until(probe, executor, client.service_is_ready, 10)
+    future = client.call_async(request)
+    assert spin_until(probe, executor, future.done, 10)
+    return future.result()
+
+
 def test_a_grasp_request_starts_cancels_and_reports_its_result(rclpy_context):
     """auto_start false: poses are ignored until jtp/start; jtp/cancel holds the arm where it
     is (a one-point trajectory to the measured joints) and reports ``canceled`` on jtp/result;
@@ -210,23 +233,11 @@ def test_a_grasp_request_starts_cancels_and_reports_its_result(rclpy_context):
     jtp = active(
         JtpNode(context=rclpy_context, parameter_overrides=[Parameter("auto_start", value=False)])
     )
-    probe = Node("probe", context=rclpy_context)
-    executor = SingleThreadedExecutor(context=rclpy_context)
-    for n in (jtp, probe):
-        executor.add_node(n)
-    got = {"arm": [], "phase": [], "result": []}
-    probe.create_subscription(JointTrajectory, names.ARM_TRAJECTORY, got["arm"].append, 10)
-    probe.create_subscription(String, names.JTP_PHASE, got["phase"].append, LATCHED)
-    probe.create_subscription(String, names.JTP_RESULT, got["result"].append, LATCHED)
-    pose_pub = probe.create_publisher(PoseStamped, names.GDC_GRASP_POSE, 10)
-    state_pub = probe.create_publisher(JointState, names.JOINT_STATES, 10)
+    probe, executor, got, pose_pub, state_pub = request_rig(jtp, rclpy_context)
     clients = {k: probe.create_client(Trigger, f"jtp/{k}") for k in ("start", "cancel", "reset")}
 
     def call(kind: str) -> Trigger.Response:
-        assert spin_until(probe, executor, clients[kind].service_is_ready, 10)
-        future = clients[kind].call_async(Trigger.Request())
-        assert spin_until(probe, executor, future.done, 10)
-        return future.result()
+        return call_service(probe, executor, clients[kind], Trigger.Request())
 
     try:
         connect(probe, executor, pose_pub, state_pub, got)
@@ -326,30 +337,16 @@ def test_every_transition_through_the_live_node_and_deactivate_holds_the_arm(rcl
     from lifecycle_msgs.srv import ChangeState, GetState
 
     jtp = JtpNode(context=rclpy_context)
-    probe = Node("probe", context=rclpy_context)
-    executor = SingleThreadedExecutor(context=rclpy_context)
-    for n in (jtp, probe):
-        executor.add_node(n)
-    got = {"arm": [], "phase": [], "result": []}
-    probe.create_subscription(JointTrajectory, names.ARM_TRAJECTORY, got["arm"].append, 10)
-    probe.create_subscription(String, names.JTP_PHASE, got["phase"].append, LATCHED)
-    probe.create_subscription(String, names.JTP_RESULT, got["result"].append, LATCHED)
-    pose_pub = probe.create_publisher(PoseStamped, names.GDC_GRASP_POSE, 10)
-    state_pub = probe.create_publisher(JointState, names.JOINT_STATES, 10)
+    probe, executor, got, pose_pub, state_pub = request_rig(jtp, rclpy_context)
     change = probe.create_client(ChangeState, "jtp/change_state")
     get_state = probe.create_client(GetState, "jtp/get_state")
 
-    def call(client, request):
-        assert spin_until(probe, executor, client.service_is_ready, 10)
-        future = client.call_async(request)
-        assert spin_until(probe, executor, future.done, 10)
-        return future.result()
-
     def transition(tid: int) -> bool:
-        return call(change, ChangeState.Request(transition=Transition(id=tid))).success
+        request = ChangeState.Request(transition=Transition(id=tid))
+        return call_service(probe, executor, change, request).success
 
     def state() -> str:
-        return call(get_state, GetState.Request()).current_state.label
+        return call_service(probe, executor, get_state, GetState.Request()).current_state.label
 
     def settle(s: float = 0.5) -> None:
         spin_until(probe, executor, lambda: False, s)
