@@ -15,7 +15,7 @@ import rclpy
 from geometry_msgs.msg import PoseStamped
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
-from ros_helpers import spin_until
+from ros_helpers import active, spin_until
 from sensor_msgs.msg import CameraInfo, Image, JointState
 from std_msgs.msg import Header
 
@@ -122,9 +122,11 @@ def documented_remaps() -> list[str]:
 
 def grasp_pose(context, view, messages, ros_args=()) -> PoseStamped:
     """The pose gdc (started with ``ros_args``) publishes for one frame of ``messages``."""
-    node = GdcNode(
-        context=context,
-        cli_args=["--ros-args", "-p", "image_reliability:=reliable", *ros_args],
+    node = active(
+        GdcNode(
+            context=context,
+            cli_args=["--ros-args", "-p", "image_reliability:=reliable", *ros_args],
+        )
     )
     probe = Node("camera_driver", context=context)
     executor = SingleThreadedExecutor(context=context)
