@@ -72,12 +72,14 @@ def render() -> str:
         "source of the defaults (a test fails when this file is out of date). `config/<node>.yaml`",
         "holds only what differs from them. Names are flat, as in the YAML and `-p name:=value`.",
         "A float parameter also takes an integer; values outside a range are refused at start-up",
-        "(exit 2). Read-only parameters are fixed once the node runs.",
+        "(exit 2). Every parameter is read at start-up only: a set on a running node is refused",
+        "with the reason, and every descriptor says `read_only`; the column \"fixed\" marks those",
+        "the robot or the scene fixes (another value means another robot or world).",
         "",
     ]
     for node, cls, where in node_configs():
         lines += [f"## `{node}`", "", f"From `{cls.__name__}` (`{where}`).", ""]
-        lines += ["| parameter | default | range | read-only | |", "|---|---|---|---|---|"]
+        lines += ["| parameter | default | range | fixed | |", "|---|---|---|---|---|"]
         for f in parameter_fields(cls):
             ro = "yes" if f.spec.read_only else ""
             lines.append(
