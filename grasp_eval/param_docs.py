@@ -72,9 +72,10 @@ def render() -> str:
         "source of the defaults (a test fails when this file is out of date). `config/<node>.yaml`",
         "holds only what differs from them. Names are flat, as in the YAML and `-p name:=value`.",
         "A float parameter also takes an integer; values outside a range are refused at start-up",
-        "(exit 2). Every parameter is read at start-up only: a set on a running node is refused",
-        "with the reason, and every descriptor says `read_only`; the column \"fixed\" marks those",
-        "the robot or the scene fixes (another value means another robot or world).",
+        "(exit 2). Every parameter but the controllers' gains is read at start-up only: a set on",
+        "a running node is refused with the reason, and its descriptor says `read_only`; the",
+        "column \"fixed\" marks those the robot or the scene fixes (another value: another robot",
+        "or world). The gains change at runtime.",
         "",
     ]
     for node, cls, where in node_configs():
