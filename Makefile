@@ -12,7 +12,7 @@ export PYOPENGL_PLATFORM ?= egl
 export PYTHONPATH := $(CURDIR)$(if $(PYTHONPATH),:$(PYTHONPATH))
 PYTEST_ARGS ?=
 
-.PHONY: all install sysdeps demo demo-far demo-reach demo-controllers test test-squeezed test-all fuzz flake-check bench lint format clean
+.PHONY: all install sysdeps demo demo-far demo-reach demo-controllers test test-squeezed test-all fuzz flake-check bench bench-gdc-nets lint format clean
 
 all: test
 
@@ -112,6 +112,14 @@ bench: install
 	$(PY) -m grasp_eval.scenario_runner bench --mode realtime --scenarios $(RT_SCENARIOS) --episodes $(SCENARIO_EPISODES) --seed 300 --keep-failed results/failed_realtime --json results/scenarios_realtime.json
 	$(PY) -m grasp_eval.scenario_runner bench --mode realtime --squeeze --scenarios $(RT_SCENARIOS) --episodes $(SCENARIO_EPISODES) --seed 300 --keep-failed results/failed_realtime_squeezed --json results/scenarios_realtime_squeezed.json
 	$(PY) -m grasp_eval.scenario_runner bench --mode realtime --scenarios far,far-dtbs --episodes $(SCENARIO_EPISODES) --seed 100 --keep-failed results/failed_far_realtime --json results/scenarios_far_realtime.json
+
+# Issue 31, item 2: the grasp nets compared in gdc, in the loop (lockstep, paired seeds): the v3
+# net against the shipped one. NETS_EPISODES per scenario (20 for the issue's table).
+NETS_EPISODES ?= 10
+bench-gdc-nets: install
+	@mkdir -p results
+	$(PY) -m grasp_eval.scenario_runner bench --scenarios static,dts,dbs,dtbs --episodes $(NETS_EPISODES) --seed 100 --distractors 2 --domain 95 \
+	  --param gdc:grasp_model:=nets/v3/des_lgcnn_rgbd.onnx --baseline-param gdc:grasp_model:=nets/des_lgcnn_rgbd_int8.onnx --json results/gdc_nets_in_loop.json
 
 lint: install
 	$(VENV)/bin/ruff check .
