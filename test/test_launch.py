@@ -700,6 +700,7 @@ def _wait(condition, timeout_s: float) -> bool:
 
 
 @pytest.mark.ros
+@pytest.mark.slow  # a respawn's bring-up (~10 s); the bring-up itself: the no-autostart test
 def test_the_launcher_configures_and_activates_the_managed_nodes_again_after_a_respawn(
     rclpy_context, child_env, tmp_path
 ):

@@ -91,7 +91,11 @@ def test_a_real_time_loop_delay_slows_the_gait_and_it_does_not_fall(cmd, seconds
 
 @pytest.mark.parametrize(
     "cmd, goal",
-    [((0.055, 0.0, 0.0), 1.0), ((0.0, 0.0, 0.045), math.pi / 2)],
+    [
+        ((0.055, 0.0, 0.0), 1.0),
+        # the turn with the delay: slow (make test-all); the turn itself is in the fast suite
+        pytest.param((0.0, 0.0, 0.045), math.pi / 2, marks=pytest.mark.slow),
+    ],
     ids=["1-m-straight", "90-deg-turn"],
 )
 def test_the_drive_interface_walks_upright_with_50_to_250_ms_of_loop_delay(cmd, goal):
