@@ -115,3 +115,13 @@ def active(node):
     assert node.trigger_configure() == TransitionCallbackReturn.SUCCESS, node.lifecycle_state
     assert node.trigger_activate() == TransitionCallbackReturn.SUCCESS, node.lifecycle_state
     return node
+
+
+def realtime_bridge_without_camera(context):
+    """sim_bridge in this process (its callbacks called directly): real time, no camera."""
+    from rclpy.parameter import Parameter
+
+    from sim_bridge.sim_bridge_node import SimBridgeNode
+
+    overrides = [Parameter("mode", value="realtime"), Parameter("camera_enabled", value=False)]
+    return SimBridgeNode(context=context, parameter_overrides=overrides)

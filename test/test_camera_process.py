@@ -12,7 +12,6 @@ import time
 import mujoco
 import numpy as np
 import pytest
-from rclpy.parameter import Parameter
 
 from sim_bridge.camera_process import CameraProcess, CameraSpec
 from sim_bridge.rgbd_camera import RenderJob
@@ -114,15 +113,9 @@ def test_a_camera_process_that_dies_is_started_again(scene):
 
 @pytest.mark.ros
 def test_the_bridge_drops_a_frame_delivered_too_late_after_its_capture(rclpy_context):
-    from sim_bridge.sim_bridge_node import SimBridgeNode
+    from ros_helpers import realtime_bridge_without_camera
 
-    node = SimBridgeNode(
-        context=rclpy_context,
-        parameter_overrides=[
-            Parameter("mode", value="realtime"),
-            Parameter("camera_enabled", value=False),
-        ],
-    )
+    node = realtime_bridge_without_camera(rclpy_context)
     try:
         published = []
         node.color_pub.publish = published.append

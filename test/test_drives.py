@@ -199,18 +199,10 @@ def test_the_bridge_applies_a_drive_command_that_came_before_its_gains(rclpy_con
     """The gains (latched) and the first set-points come on two topics in either order: a
     command before the gains waits for them and is applied then, never refused (lockstep's
     first step then does not depend on which came first)."""
-    from rclpy.parameter import Parameter
+    from ros_helpers import realtime_bridge_without_camera
     from sensor_msgs.msg import JointState
 
-    from sim_bridge.sim_bridge_node import SimBridgeNode
-
-    node = SimBridgeNode(
-        context=rclpy_context,
-        parameter_overrides=[
-            Parameter("mode", value="realtime"),
-            Parameter("camera_enabled", value=False),
-        ],
-    )
+    node = realtime_bridge_without_camera(rclpy_context)
     try:
         legs = list(names.LEG_JOINTS)
         command = JointState(
