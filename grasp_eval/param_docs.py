@@ -74,7 +74,7 @@ def render() -> str:
         "A float parameter also takes an integer; values outside a range are refused at start-up",
         "(exit 2). Every parameter but the controllers' gains is read at start-up only: a set on",
         "a running node is refused with the reason, and its descriptor says `read_only`; the",
-        "column \"fixed\" marks those the robot or the scene fixes (another value: another robot",
+        'column "fixed" marks those the robot or the scene fixes (another value: another robot',
         "or world). The gains change at runtime.",
         "",
     ]
