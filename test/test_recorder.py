@@ -10,6 +10,7 @@ from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 from grasp_eval.episode_recorder import EpisodeRecorder
 from quadruped_grasp import names
 from quadruped_grasp.camera import camera_fovy_deg
+from quadruped_grasp.ros.stamps import time_msg
 from quadruped_grasp.standing import standing_joint_positions
 
 pytestmark = pytest.mark.ros
@@ -65,13 +66,13 @@ class _Acks:
 def _state(t: float) -> JointState:
     pose = standing_joint_positions()
     msg = JointState(name=list(pose), position=list(pose.values()))
-    msg.header.stamp.sec, msg.header.stamp.nanosec = int(t), round((t - int(t)) * 1e9)
+    msg.header.stamp = time_msg(t)
     return msg
 
 
 def _truth(t: float) -> PoseStamped:
     msg = PoseStamped()
-    msg.header.stamp.sec, msg.header.stamp.nanosec = int(t), round((t - int(t)) * 1e9)
+    msg.header.stamp = time_msg(t)
     msg.pose.orientation.w = 1.0
     return msg
 
@@ -103,7 +104,7 @@ def _odom(t: float, x: float):
     from nav_msgs.msg import Odometry
 
     msg = Odometry()
-    msg.header.stamp.sec, msg.header.stamp.nanosec = int(t), round((t - int(t)) * 1e9)
+    msg.header.stamp = time_msg(t)
     msg.pose.pose.position.x = x
     return msg
 
