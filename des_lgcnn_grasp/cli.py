@@ -53,6 +53,10 @@ def _cmd_train(args) -> dict:
         max_train_images=args.max_train_images,
         max_steps=args.max_steps,
         depth=args.depth,
+        max_epochs=args.epochs,
+        schedule=args.schedule,
+        keep=args.keep,
+        patience=args.patience,
     )
     summary = train(cfg, args.data, args.out, resume=args.resume, progress=not args.quiet)
     summary.pop("history")
@@ -214,6 +218,24 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--max-train-images", type=int, default=0)
     t.add_argument(
         "--max-steps", type=int, default=0, help="stop after this many steps (0: no limit)"
+    )
+    t.add_argument(
+        "--epochs", type=int, default=0, help="epochs (0: 400 x --schedule-scale, the paper's)"
+    )
+    t.add_argument(
+        "--schedule",
+        choices=["step", "cosine"],
+        default="step",
+        help="step: the paper's lr / 10 steps; cosine: lr -> lr/1000 over the epochs",
+    )
+    t.add_argument(
+        "--keep",
+        choices=["last", "best"],
+        default="last",
+        help="model.pt: the last epoch, or the best on the never-augmented IW validation split",
+    )
+    t.add_argument(
+        "--patience", type=int, default=0, help="stop after N epochs without a better val score"
     )
     t.add_argument("--resume", action="store_true", help="continue from OUT/last.pt")
     depth_option(t)

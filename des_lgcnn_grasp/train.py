@@ -7,6 +7,13 @@ the schedule (four equal plateaus, 0.01 -> 1e-5). Seeds fix initialisation, shuf
 augmentation. Every epoch writes ``last.pt`` (model, optimiser, scheduler, history: resumable)
 and ``model.pt`` (state dict + config only, what ships).
 
+Longer runs (issue 31): ``epochs`` overrides the paper's count, ``schedule="cosine"`` anneals
+the lr from ``lr`` to ``lr * 1e-3`` over them instead of the steps, and every epoch scores the
+image-wise validation split (never augmented: ``evaluate`` reads the dataset itself). The best
+epoch so far is kept in ``best.pt``; ``keep="best"`` makes ``model.pt`` that epoch rather than
+the last, and ``patience`` stops a run after that many epochs without a better one. All of this
+is derived from the history, so a resumed run selects and stops as the uninterrupted one does.
+
 On CPUs with native bf16 (AVX512-BF16 / AMX) the forward pass runs under bf16 autocast with
 channels-last tensors, about 2-4x faster here; parameters, gradients and the loss stay float32.
 """
@@ -54,9 +61,25 @@ class TrainConfig:
     max_steps: int = 0
     augment: bool = True
     depth: str = "auto"  # Jacquard depth images: auto, stereo or perfect
+    max_epochs: int = 0  # 0: the paper's 400 x schedule_scale
+    schedule: str = "step"  # step (the paper's) or cosine
+    keep: str = "last"  # model.pt: the last epoch, or the best on the validation split
+    patience: int = 0  # stop after this many epochs without a better validation score (0: never)
+
+    def __post_init__(self) -> None:
+        if self.schedule not in ("step", "cosine"):
+            raise ValueError(f"schedule must be step or cosine, not {self.schedule!r}")
+        if self.keep not in ("last", "best"):
+            raise ValueError(f"keep must be last or best, not {self.keep!r}")
+        if self.keep == "best" and self.val_images <= 0:
+            raise ValueError("keep=best needs validation images (val_images > 0)")
+        if self.max_epochs < 0 or self.patience < 0:
+            raise ValueError("max_epochs and patience must be >= 0")
 
     @property
     def epochs(self) -> int:
+        if self.max_epochs:
+            return self.max_epochs
         return max(1, int(round(PAPER_EPOCHS * self.schedule_scale)))
 
     @property
@@ -88,10 +111,30 @@ def _optimizer(cfg: TrainConfig, params) -> torch.optim.Optimizer:
     raise ValueError(f"unknown optimizer '{cfg.optimizer}' (sgd or adam)")
 
 
+def _scheduler(cfg: TrainConfig, opt: torch.optim.Optimizer):
+    if cfg.schedule == "cosine":
+        return torch.optim.lr_scheduler.CosineAnnealingLR(
+            opt, T_max=cfg.epochs, eta_min=cfg.lr * 1e-3
+        )
+    return torch.optim.lr_scheduler.StepLR(opt, step_size=cfg.lr_step_epochs, gamma=cfg.lr_gamma)
+
+
 def _identity(cfg: dict) -> dict:
     """The settings that define a run; stop conditions and threading may change on resume."""
-    cfg = {"depth": "auto", **cfg}  # checkpoints from before the depth option read depth=auto
+    # Checkpoints from before an option was added read its default.
+    cfg = {**dataclasses.asdict(TrainConfig()), **cfg}
     return {k: v for k, v in cfg.items() if k not in ("max_steps", "threads", "workers")}
+
+
+def best_epoch(history: list[dict]) -> dict | None:
+    """The history entry with the highest validation accuracy (the earliest of equals)."""
+    scored = [h for h in history if "iw_val_accuracy" in h]
+    return max(scored, key=lambda h: (h["iw_val_accuracy"], -h["epoch"])) if scored else None
+
+
+def _patience_spent(cfg: TrainConfig, history: list[dict]) -> bool:
+    best = best_epoch(history)
+    return bool(cfg.patience and best and history[-1]["epoch"] - best["epoch"] >= cfg.patience)
 
 
 def train(
@@ -114,7 +157,7 @@ def train(
     model_cfg = ModelConfig(cfg.model, cfg.modality, cfg.input_size, float(cfg.input_size))
     model = build_model(model_cfg)
     opt = _optimizer(cfg, model.parameters())
-    sched = torch.optim.lr_scheduler.StepLR(opt, step_size=cfg.lr_step_epochs, gamma=cfg.lr_gamma)
+    sched = _scheduler(cfg, opt)
     history: list[dict] = []
     start_epoch = 0
     last = out / "last.pt"
@@ -139,6 +182,8 @@ def train(
     t_start = time.perf_counter()
     for epoch in range(start_epoch, cfg.epochs):
         if cfg.max_steps and steps_done >= cfg.max_steps:
+            break
+        if history and _patience_spent(cfg, history):
             break
         view.set_epoch(epoch)
         gen = torch.Generator().manual_seed(cfg.seed * 100_003 + epoch)
@@ -196,11 +241,12 @@ def train(
             "history": json.dumps(history),
             "epoch": epoch,
         }
-        save_checkpoint(
-            out / "model.pt",
-            model,
-            {"train_config": dataclasses.asdict(cfg), "history": json.dumps(history)},
-        )
+        shipped = {"train_config": dataclasses.asdict(cfg), "history": json.dumps(history)}
+        is_best = best_epoch(history) is entry
+        if is_best:
+            save_checkpoint(out / "best.pt", model, dict(shipped, epoch=epoch))
+        if cfg.keep == "last" or is_best:
+            save_checkpoint(out / "model.pt", model, dict(shipped, epoch=epoch))
         save_checkpoint(
             last,
             model,
@@ -225,6 +271,11 @@ def train(
         "config": dataclasses.asdict(cfg),
         "history": history,
         "final_loss": history[-1]["loss"] if history else None,
+        "schedule": cfg.schedule,
+        "best_epoch": (best_epoch(history) or {}).get("epoch"),
+        "best_iw_val_accuracy": (best_epoch(history) or {}).get("iw_val_accuracy"),
+        "kept": cfg.keep,
+        "stopped_early": bool(history and len(history) < cfg.epochs and _patience_spent(cfg, history)),
         "wall_seconds": time.perf_counter() - t_start,
         "weights": str(out / "model.pt"),
     }

@@ -257,3 +257,45 @@ def test_results_table_from_json(tmp_path):
     (tmp_path / "eval_bad.json").write_text("{}")
     with pytest.raises(ValueError, match="missing"):
         collect(tmp_path, None)
+
+
+def test_cosine_schedule_best_checkpoint_and_patience(data, tmp_path):
+    # Six epochs of one step: the lr anneals; the kept model is the best-scored epoch.
+    cfg = _cfg(max_epochs=6, schedule="cosine", keep="best", lr=3e-3, optimizer="adam")
+    summary = train(cfg, data, tmp_path / "run", progress=False)
+    hist = summary["history"]
+    lrs = [h["lr"] for h in hist]
+    assert len(hist) == 6 and lrs[0] == pytest.approx(3e-3)
+    assert all(b < a for a, b in zip(lrs, lrs[1:]))
+    best = max(hist, key=lambda h: (h["iw_val_accuracy"], -h["epoch"]))
+    assert summary["best_epoch"] == best["epoch"]
+    _, payload = load_checkpoint(tmp_path / "run" / "model.pt")
+    assert payload["epoch"] + 1 == best["epoch"]
+    _, payload = load_checkpoint(tmp_path / "run" / "best.pt")
+    assert payload["epoch"] + 1 == best["epoch"]
+
+
+def test_patience_stops_the_run_and_a_resumed_run_stops_alike(data, tmp_path, monkeypatch):
+    import des_lgcnn_grasp.train as train_mod
+
+    # A validation score that never improves after epoch 1: patience 2 stops after epoch 3.
+    class Flat:
+        accuracy = 0.5
+
+    monkeypatch.setattr(train_mod, "evaluate", lambda *a, **k: Flat())
+    cfg = _cfg(max_epochs=8, patience=2, keep="best")
+    full = train(cfg, data, tmp_path / "full", progress=False)
+    assert [h["epoch"] for h in full["history"]] == [1, 2, 3]
+    assert full["stopped_early"] and full["best_epoch"] == 1
+    train(_cfg(max_epochs=8, patience=2, keep="best", max_steps=2), data, tmp_path / "r")
+    resumed = train(cfg, data, tmp_path / "r", resume=True, progress=False)
+    assert [h["epoch"] for h in resumed["history"]] == [1, 2, 3]
+
+
+def test_bad_schedule_options_are_refused():
+    with pytest.raises(ValueError, match="schedule"):
+        TrainConfig(schedule="linear")
+    with pytest.raises(ValueError, match="keep"):
+        TrainConfig(keep="first")
+    with pytest.raises(ValueError, match="validation"):
+        TrainConfig(keep="best", val_images=0)
