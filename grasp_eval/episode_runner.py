@@ -50,13 +50,21 @@ HOLD_S = 2.0
 FAILED_FOR_S = 3.0
 
 
+def stayed_in(
+    phases: list[tuple[float, Phase | str]], phase: Phase, now: float, for_s: float
+) -> bool:
+    """Whether jtp's newest phase is ``phase`` and ``now`` is ``for_s`` past the stamp it was
+    entered at: ``phases`` are (stamp, phase) in arrival order."""
+    return bool(phases) and phases[-1][1] == phase and now >= phases[-1][0] + for_s
+
+
 def jtp_failed(
     phases: list[tuple[float, Phase | str]], now: float, diagnostics: dict[str, dict[str, str]]
 ) -> str | None:
     """The episode's outcome when jtp has stayed ``failed`` for FAILED_FOR_S (with its last
     rejection reason from /diagnostics), else None: a failed jtp that gets a valid pose again
     starts over."""
-    if not phases or phases[-1][1] != Phase.FAILED or now < phases[-1][0] + FAILED_FOR_S:
+    if not stayed_in(phases, Phase.FAILED, now, FAILED_FOR_S):
         return None
     why = diagnostics.get(names.JTP_DIAGNOSTIC_STATUS, {}).get("last_rejection")
     return EpisodeOutcome.FAILED.text("jtp phase failed" + (f" ({why})" if why else ""))
@@ -69,7 +77,7 @@ def hold_judged(
     threshold over that time: 50 ground-truth samples a second), else None. Timed from the
     stamp jtp entered done at (lockstep: its phase event), never from the state the recorder
     held when the event came: two topics, which DDS does not order."""
-    if not phases or phases[-1][1] != Phase.DONE or now < phases[-1][0] + HOLD_S:
+    if not stayed_in(phases, Phase.DONE, now, HOLD_S):
         return None
     held = np.asarray(target_z[-int(HOLD_S * 50) :]) - (z0 or 0.0)
     lifted = held.size and held.min() >= LIFT_SUCCESS_M

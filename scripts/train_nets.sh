@@ -30,6 +30,11 @@ EVAL_SEED=${EVAL_SEED:-2}
 SCALE=${SCALE:-0.05}
 SIZE=${SIZE:-128}
 THREADS=${THREADS:-1}
+EPOCHS=${EPOCHS:-0}         # 0: 400 x SCALE (the paper's count); else this many epochs
+SCHEDULE=${SCHEDULE:-step}  # step: the paper's lr / 10 steps; cosine: lr -> lr / 1000 over EPOCHS
+KEEP=${KEEP:-last}          # best: ship the epoch best on the never-augmented IW validation split
+PATIENCE=${PATIENCE:-0}     # stop after this many epochs without a better validation score
+VAL_IMAGES=${VAL_IMAGES:-200}
 WORKERS=${WORKERS:-2}
 STAGES=${STAGES:-"data train eval bench table"}
 PRESET=${PRESET:-v2}        # the shipped nets were trained on v2; hard = the v3 clutter set
@@ -62,6 +67,7 @@ for spec in $MODELS; do
     recipe=(); [[ " $ADAM_NETS " == *" $name "* ]] && recipe=(--optimizer adam --lr 0.001)
     "${DL[@]}" train --data "$DATA" --out "$run" --model "$name" --modality "$modality" \
       --input-size "$SIZE" --schedule-scale "$SCALE" --seed 0 --split-seed 0 --threads "$THREADS" --depth "$DEPTH" \
+      --epochs "$EPOCHS" --schedule "$SCHEDULE" --keep "$KEEP" --patience "$PATIENCE" --val-images "$VAL_IMAGES" \
       "${recipe[@]}" "${resume[@]}" --json "$run/train.json"
     cp "$run/model.pt" "$NETS/${name}_${modality}.pt"
     "${DL[@]}" export --weights "$NETS/${name}_${modality}.pt" --json "$run/export.json"

@@ -100,3 +100,18 @@ def test_the_hold_is_judged_from_the_stamp_jtp_entered_done_at():
     fell = [*up[:150], *[0.1] * 50]
     assert hold_judged(phases, 5.0 + HOLD_S, fell, z0=0.1) == EpisodeOutcome.DROPPED.text()
     assert hold_judged(phases[:1], 99.0, up, z0=0.1) is None  # never done
+
+
+def test_a_failed_jtp_ends_the_episode_only_after_staying_failed():
+    """failed at 3.0 s: no outcome before FAILED_FOR_S of stamps, then FAILED with jtp's last
+    rejection; a later phase (a valid pose again) starts over."""
+    from grasp_eval.episode_runner import FAILED_FOR_S, jtp_failed
+    from quadruped_grasp import names
+    from quadruped_grasp.wire import Phase
+
+    phases = [(1.0, Phase.APPROACH), (3.0, Phase.FAILED)]
+    diag = {names.JTP_DIAGNOSTIC_STATUS: {"last_rejection": "unreachable"}}
+    assert jtp_failed(phases, 3.0 + FAILED_FOR_S - 0.01, diag) is None
+    out = jtp_failed(phases, 3.0 + FAILED_FOR_S, diag)
+    assert out is not None and "unreachable" in out
+    assert jtp_failed([*phases, (3.5, Phase.APPROACH)], 99.0, diag) is None
