@@ -266,7 +266,7 @@ def test_cosine_schedule_best_checkpoint_and_patience(data, tmp_path):
     hist = summary["history"]
     lrs = [h["lr"] for h in hist]
     assert len(hist) == 6 and lrs[0] == pytest.approx(3e-3)
-    assert all(b < a for a, b in zip(lrs, lrs[1:]))
+    assert all(b < a for a, b in zip(lrs, lrs[1:], strict=False))
     best = max(hist, key=lambda h: (h["iw_val_accuracy"], -h["epoch"]))
     assert summary["best_epoch"] == best["epoch"]
     _, payload = load_checkpoint(tmp_path / "run" / "model.pt")
