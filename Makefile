@@ -5,7 +5,7 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed-$(shell cat requirements.lock setup.py quadruped_grasp/nodes.py 2>/dev/null | sha1sum | cut -c1-12)
 GL_PACKAGES := libegl1 libgl1-mesa-dri libopengl0
-# scripts/build_interfaces.sh compiles tf2_msgs and control_msgs (issue 32)
+# scripts/build_interfaces.sh compiles tf2_msgs, control_msgs and vision_msgs (issues 32, 33)
 BUILD_PACKAGES := cmake g++
 export MUJOCO_GL ?= egl
 export PYOPENGL_PLATFORM ?= egl
@@ -43,7 +43,7 @@ $(STAMP): requirements.lock setup.py quadruped_grasp/nodes.py | sysdeps
 install: sysdeps $(STAMP)
 	@(cd / && env -u PYTHONPATH $(CURDIR)/$(PY) -c 'import os, quadruped_grasp as q; raise SystemExit(os.path.dirname(os.path.dirname(q.__file__)) != "$(CURDIR)")') \
 	  || { echo "re-installing the editable package for $(CURDIR)"; $(PY) -m pip install -q --no-deps --no-build-isolation -e .; }
-	@# tf2_msgs, control_msgs: built into .venv from interfaces/ unless a real ROS install has them
+	@# tf2_msgs, control_msgs, vision_msgs: built into .venv from interfaces/ unless a real ROS install has them
 	@bash scripts/build_interfaces.sh $(VENV)
 
 DEMO_DIR ?= results/demo

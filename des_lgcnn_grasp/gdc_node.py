@@ -5,7 +5,9 @@ Wiring only: parameters (`GdcNodeConfig`), topics, diagnostics and a timer aroun
 matching, the arm pose at the frame's stamp, the d_min gate, the pipeline). Each matched frame
 gives at most one /gdc/detection (RegionOfInterest), /gdc/grasp_pose (G_r in arm_base_link,
 stamp = the image's), /gdc/grasp_rect (corners in arm_base_link) and /gdc/debug_image, or a
-/gdc/target_point when the target is seen but gives no grasp, and always a /gdc/frame_done.
+/gdc/target_point when the target is seen but gives no grasp, and always a /gdc/frame_done; a
+frame searched whole gives /gdc/detections too (every bag in it, vision_msgs/Detection3DArray).
+/gdc/selection (the planner's chosen bag) picks which detection is the target.
 Rejected frames are logged (throttled) and counted per reason on /diagnostics; nothing crashes
 the node. A managed node: it detects only while active (``ManagedNode``; grasp_launch or the
 launch file configures and activates it).
@@ -20,6 +22,7 @@ from rclpy.clock import ClockType
 from rclpy.qos import qos_profile_sensor_data
 from sensor_msgs.msg import CameraInfo, Image, JointState, RegionOfInterest
 from std_msgs.msg import Header, String
+from vision_msgs.msg import Detection3D, Detection3DArray, ObjectHypothesisWithPose
 
 from des_lgcnn_grasp.runtime.config import GdcNodeConfig
 from des_lgcnn_grasp.runtime.controller import (
@@ -33,7 +36,7 @@ from des_lgcnn_grasp.runtime.controller import (
 from des_lgcnn_grasp.runtime.debug_overlay import debug_overlay
 from des_lgcnn_grasp.runtime.frame_sync import MatchedFrame, Stream
 from des_lgcnn_grasp.runtime.models import build_pipeline
-from des_lgcnn_grasp.runtime.pipeline import GdcResult
+from des_lgcnn_grasp.runtime.pipeline import GdcResult, SeenObject
 from quadruped_grasp import names
 from quadruped_grasp.camera import PinholeIntrinsics
 from quadruped_grasp.ros.entry import spin_node
@@ -89,6 +92,7 @@ class GdcNode(ManagedNode):
         self.det_pub = pub(RegionOfInterest, names.GDC_DETECTION, RELIABLE)
         self.pose_pub = pub(PoseStamped, names.GDC_GRASP_POSE, RELIABLE)
         self.target_pub = pub(PointStamped, names.GDC_TARGET_POINT, RELIABLE)
+        self.detections_pub = pub(Detection3DArray, names.GDC_DETECTIONS, RELIABLE)
         self.rect_pub = pub(PolygonStamped, names.GDC_GRASP_RECT, RELIABLE)
         self.debug_pub = pub(Image, names.GDC_DEBUG_IMAGE, qos_profile_sensor_data)
         # One Header per colour frame handled (grasp, rejection or skip): lets a lockstep
@@ -117,6 +121,7 @@ class GdcNode(ManagedNode):
             self.subscribe(msg_type, topic, lambda m, s=stream: self._on_frame(s, m), sensor)
         self.subscribe(JointState, names.JOINT_STATES, self._on_joint_state, RELIABLE)
         self.subscribe(String, names.GDC_TARGET_TYPE, self._on_target_type, RELIABLE)
+        self.subscribe(PointStamped, names.GDC_SELECTION, self._on_selection, RELIABLE)
         # the planner idle again (a reset, an e-stop released, a respawned jtp) needs poses: the
         # d_min gate of the grasp it left opens
         self.subscribe(String, names.JTP_PHASE, self._on_planner_phase, LATCHED)
@@ -150,6 +155,23 @@ class GdcNode(ManagedNode):
         elif change is TargetTypeChange.CHANGED:
             self.get_logger().info(f"target type: '{msg.data}'")
 
+    def _on_selection(self, msg: PointStamped) -> None:
+        p = msg.point
+        if msg.header.frame_id not in ("", names.ARM_BASE_FRAME):
+            self.get_logger().warning(
+                f"selection in frame {msg.header.frame_id[:64]!r} ignored: expected "
+                f"{names.ARM_BASE_FRAME}",
+                throttle_duration_sec=2.0,
+            )
+            return
+        if self.controller.on_selection((p.x, p.y, p.z)):
+            chosen = self.controller.selection
+            self.get_logger().info(
+                "target: the best-scoring detection"
+                if chosen is None
+                else f"target: the detection nearest ({chosen[0]:.2f}, {chosen[1]:.2f}) m"
+            )
+
     def _on_planner_phase(self, msg: String) -> None:
         if self.controller.on_planner_phase(msg.data):
             self.get_logger().info("the planner is idle: the d_min gate opens, detecting again")
@@ -179,6 +201,8 @@ class GdcNode(ManagedNode):
         sent = ""
         try:
             result = self.controller.process(camera_frame(frame))
+            if result.seen is not None:
+                self.detections_pub.publish(detections_msg(result.seen, frame.color.header))
             sent = self._publish(result, frame.color.header)
             if result.outcome is Outcome.GRASP:
                 self._publish_debug_image(result, frame.color.header)
@@ -292,6 +316,30 @@ class GdcNode(ManagedNode):
         )
         frames, grasps = report.counters["frames"], report.counters["grasps"]
         return level, message or f"{grasps} grasps from {frames} frames", values
+
+
+def detections_msg(seen: tuple[SeenObject, ...], header) -> Detection3DArray:
+    """vision_msgs/Detection3DArray in the image's frame and stamp: per object its class name
+    (class_id) and score, its seen point as the hypothesis's pose and the box's centre, and
+    the box's width and height at that depth as the box's size (x, y; z, the depth extent,
+    unknown: 0). No id: gdc does not track objects across frames (the planner's bag memory
+    does)."""
+    msg = Detection3DArray()
+    msg.header.stamp, msg.header.frame_id = header.stamp, header.frame_id
+    for obj in seen:
+        det = Detection3D()
+        det.header = msg.header
+        hypothesis = ObjectHypothesisWithPose()
+        hypothesis.hypothesis.class_id = obj.detection.class_name
+        hypothesis.hypothesis.score = float(obj.detection.score)
+        position = hypothesis.pose.pose.position
+        position.x, position.y, position.z = (float(v) for v in obj.point_optical)
+        hypothesis.pose.pose.orientation.w = 1.0
+        det.results.append(hypothesis)
+        det.bbox.center = hypothesis.pose.pose
+        det.bbox.size.x, det.bbox.size.y = obj.size_m
+        msg.detections.append(det)
+    return msg
 
 
 def gdc_health(

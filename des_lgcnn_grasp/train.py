@@ -275,7 +275,9 @@ def train(
         "best_epoch": (best_epoch(history) or {}).get("epoch"),
         "best_iw_val_accuracy": (best_epoch(history) or {}).get("iw_val_accuracy"),
         "kept": cfg.keep,
-        "stopped_early": bool(history and len(history) < cfg.epochs and _patience_spent(cfg, history)),
+        "stopped_early": bool(
+            history and len(history) < cfg.epochs and _patience_spent(cfg, history)
+        ),
         "wall_seconds": time.perf_counter() - t_start,
         "weights": str(out / "model.pt"),
     }

@@ -33,6 +33,14 @@ GDC_GRASP_POSE = "gdc/grasp_pose"
 # geometry_msgs/PointStamped (arm_base_link): where the target is, for every frame it was seen
 # in with depth, also beyond the arm's reach (what jtp walks to; issue 18)
 GDC_TARGET_POINT = "gdc/target_point"
+# vision_msgs/Detection3DArray (the image's optical frame and stamp): every object of the target
+# type a whole-frame search showed, each with its class, score and 3-D position from the depth
+# (issue 33); not sent for frames where gdc searched only the window around the tracked target
+GDC_DETECTIONS = "gdc/detections"
+# geometry_msgs/PointStamped (arm_base_link, as the robot stands at its stamp): the bag the
+# planner chose; gdc takes the detection nearest it as the target (a non-finite point: the
+# best-scoring detection again). jtp sends it while it follows its bag memory's choice.
+GDC_SELECTION = "gdc/selection"
 GDC_GRASP_RECT = "gdc/grasp_rect"
 GDC_DEBUG_IMAGE = "gdc/debug_image"
 LOCKSTEP_ACK = "lockstep/ack"  # std_msgs/Header: stamp = the state handled, frame_id = the node

@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
-# Build the interface packages of interfaces/ (tf2_msgs, control_msgs: upstream's Jazzy
-# definitions, not on PyPI) into a venv whose ROS 2 comes from PyPI wheels (issue 32).
+# Build the interface packages of interfaces/ (tf2_msgs, control_msgs, vision_msgs: upstream's
+# Jazzy definitions, not on PyPI) into a venv whose ROS 2 comes from PyPI wheels (issue 32).
 #
 #   scripts/build_interfaces.sh [--force] [VENV]     (VENV: default .venv of this checkout)
 #
@@ -28,7 +28,7 @@ REPO="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 VENV="$(cd "${1:-$REPO/.venv}" && pwd)"
 PY="$VENV/bin/python"
 SRC="$REPO/interfaces"
-PACKAGES=(tf2_msgs control_msgs)
+PACKAGES=(tf2_msgs control_msgs vision_msgs)
 RECORDS="$VENV/share/quadruped_grasp_interfaces"  # what this script installed, per package
 BUILD="$VENV/build-interfaces"                   # colcon's build and log folders
 

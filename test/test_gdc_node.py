@@ -171,7 +171,7 @@ def test_a_late_frame_is_placed_with_the_arm_pose_of_its_own_stamp(gdc):
     node, probe, executor, pubs, _ = gdc
     seen: list[dict] = []
 
-    def capture(rgb, depth, intrinsics, joints, target_type, frame_id):
+    def capture(rgb, depth, intrinsics, joints, target_type, frame_id, selection=None):
         seen.append(dict(joints))
         raise GdcRejected("no_target", "captured")
 

@@ -1,5 +1,5 @@
-"""The interface packages not on PyPI (issue 32): tf2_msgs and the controllers' part of
-control_msgs, built from upstream's Jazzy definitions (interfaces/, scripts/build_interfaces.sh)
+"""The interface packages not on PyPI (issue 32): tf2_msgs, the controllers' part of
+control_msgs and gdc's part of vision_msgs (issue 33: Detection3DArray), built from upstream's Jazzy definitions (interfaces/, scripts/build_interfaces.sh)
 or taken from a real ROS install. Checked: the sources are upstream's files byte for byte, every
 field name and type, the type hashes (RIHS01) against Jazzy's, regenerated from the sources, as
 the DDS graph advertises them; a TFMessage over DDS and both actions round trip in-process."""
@@ -20,9 +20,11 @@ pytestmark = pytest.mark.ros
 
 REPO = Path(__file__).resolve().parents[1]
 SOURCES = REPO / "interfaces"
+INTERFACE_PACKAGES = ("tf2_msgs", "control_msgs", "vision_msgs")
 
 # Upstream's files: git blob ids at ros2/geometry2 tag 0.36.4 (tf2_msgs) and
-# ros-controls/control_msgs tag 5.8.0 (control_msgs), i.e. `git rev-parse TAG:PATH`.
+# ros-controls/control_msgs tag 5.8.0 (control_msgs), ros-perception/vision_msgs tag 4.1.1
+# (vision_msgs, Jazzy's), i.e. `git rev-parse TAG:PATH`.
 UPSTREAM_BLOBS = {
     "tf2_msgs/msg/TFMessage.msg": "fda1e4d0985406667d26b7b36cbbedc9bb497074",
     "tf2_msgs/msg/TF2Error.msg": "e737b64698facba33e32f9cb934d336c207b20bc",
@@ -34,6 +36,11 @@ UPSTREAM_BLOBS = {
     "control_msgs/msg/JointTolerance.msg": "43767db5478710016304148f50e27f54be965cba",
     "control_msgs/msg/JointComponentTolerance.msg": "9c4541ab51f8589cd3808a0cc5a392eb0db1f5e0",
     "control_msgs/msg/GripperCommand.msg": "bf137a3071fd67c2f52e65a90613f4fed2c148bf",
+    "vision_msgs/msg/Detection3DArray.msg": "b3d3011a82e1a2fe7567fc3d21239f86fc92fa0c",
+    "vision_msgs/msg/Detection3D.msg": "bed3f72691d260216581c917e5abb8b4c8c0b15c",
+    "vision_msgs/msg/ObjectHypothesisWithPose.msg": "bc6c6e8b0ce7c81fb46ca5b990d9bd2d3423859f",
+    "vision_msgs/msg/ObjectHypothesis.msg": "e6716e83bfee213144f3fb5846e63e9ea08963d2",
+    "vision_msgs/msg/BoundingBox3D.msg": "cb8f49da3c8f2c108a7a11818f57d8c6226c9874",
 }
 
 # Slot types as rosidl_generator_py names them, transcribed from the upstream definitions.
@@ -102,6 +109,22 @@ FIELDS = {
         "multi_dof_output": MDOF,
         "speed_scaling_factor": "double",
     },
+    "vision_msgs/msg/Detection3DArray": {
+        "header": "std_msgs/Header",
+        "detections": "sequence<vision_msgs/Detection3D>",
+    },
+    "vision_msgs/msg/Detection3D": {
+        "header": "std_msgs/Header",
+        "results": "sequence<vision_msgs/ObjectHypothesisWithPose>",
+        "bbox": "vision_msgs/BoundingBox3D",
+        "id": "string",
+    },
+    "vision_msgs/msg/ObjectHypothesisWithPose": {
+        "hypothesis": "vision_msgs/ObjectHypothesis",
+        "pose": "geometry_msgs/PoseWithCovariance",
+    },
+    "vision_msgs/msg/ObjectHypothesis": {"class_id": "string", "score": "double"},
+    "vision_msgs/msg/BoundingBox3D": {"center": "geometry_msgs/Pose", "size": "geometry_msgs/Vector3"},
 }
 CONSTANTS = {
     "tf2_msgs/msg/TF2Error": {"NO_ERROR": 0, "LOOKUP_ERROR": 1, "CONNECTIVITY_ERROR": 2,
@@ -115,8 +138,9 @@ CONSTANTS = {
 }  # fmt: skip
 
 # The type hashes (RIHS01). Seen on real Jazzy systems (their `ros2 topic info --verbose`, or
-# other ROS 2 clients' golden values): TFMessage, TF2Error, control_msgs/msg/GripperCommand and
-# JointTrajectoryControllerState (control_msgs >= 5.3.0, with speed_scaling_factor). The others:
+# other ROS 2 clients' golden values): TFMessage, TF2Error, control_msgs/msg/GripperCommand,
+# JointTrajectoryControllerState (control_msgs >= 5.3.0, with speed_scaling_factor) and
+# vision_msgs/msg/Detection3DArray. The others:
 # as rosidl generates them from upstream's unchanged files against Jazzy's wheels (so equal to a
 # real install's wherever the definitions and dependencies are the same; regenerated below).
 HASHES = {
@@ -142,6 +166,11 @@ HASHES = {
     "control_msgs/action/GripperCommand_FeedbackMessage": "RIHS01_392ff03fcd872f9dc2405cbeb2897fcf011ad9998458b6aa85c603b8a49e431d",
     "control_msgs/action/GripperCommand_SendGoal": "RIHS01_6bf8cc4ce80cd499e7dd3258c03c50c3fa6672b469ff8355339ef1df77fcd212",
     "control_msgs/action/GripperCommand_GetResult": "RIHS01_7e60a7606063d4a2728d21badac099e68b734a196ac3ab42d1d4c668eb0bb3cd",
+    "vision_msgs/msg/Detection3DArray": "RIHS01_793f5eab9595ac1c0da07873cc859db42eae51f0ee76056db8562515d830e018",
+    "vision_msgs/msg/Detection3D": "RIHS01_ddd703be132ab0b69d33121f1bb034132bfbb3b0ac5f9fb1516005ba1c8a265b",
+    "vision_msgs/msg/ObjectHypothesisWithPose": "RIHS01_41c12344c0396c48b81df12467c192d99b2a0eb1463c5c37194e4223251c80bc",
+    "vision_msgs/msg/ObjectHypothesis": "RIHS01_51da43cec11c01957a64d1e05a24acd18aae7745ec30b74348ad5f6d634f7f90",
+    "vision_msgs/msg/BoundingBox3D": "RIHS01_bbb73a65c163d7f9bb29009c7bde9f7faa576bd2d23299c4511d19230dab4698",
 }  # fmt: skip
 
 
@@ -163,7 +192,7 @@ def _share(package: str) -> Path:
 
 def _installed_hashes() -> dict[str, str]:
     found: dict[str, str] = {}
-    for package in ("tf2_msgs", "control_msgs"):
+    for package in INTERFACE_PACKAGES:
         for path in sorted(_share(package).glob("*/*.json")):
             for entry in json.loads(path.read_text())["type_hashes"]:
                 found[entry["type_name"]] = entry["hash_string"]
@@ -184,11 +213,8 @@ def test_the_sources_are_upstreams_files_unchanged():
 
 
 def test_the_imported_packages_are_these_or_a_real_install():
-    import control_msgs
-    import tf2_msgs
-
-    for module in (tf2_msgs, control_msgs):
-        assert (_share(module.__name__) / "package.xml").is_file()
+    for package in INTERFACE_PACKAGES:
+        assert (_share(package) / "package.xml").is_file()
 
 
 @pytest.mark.parametrize("type_name", sorted(FIELDS))
@@ -220,7 +246,7 @@ def test_regenerating_the_hashes_from_the_upstream_sources_gives_the_installed_o
         ".action": convert_action_to_idl,
     }
     regenerated: dict[str, str] = {}
-    for package in ("tf2_msgs", "control_msgs"):
+    for package in INTERFACE_PACKAGES:
         idl_root, out = tmp_path / "idl", tmp_path / "out" / package
         tuples = []
         for rel in sorted(r for r in UPSTREAM_BLOBS if r.startswith(package + "/")):
@@ -255,7 +281,7 @@ def test_regenerating_the_hashes_from_the_upstream_sources_gives_the_installed_o
     ours = {
         k: v
         for k, v in _installed_hashes().items()
-        if k.split("/")[0] in ("tf2_msgs", "control_msgs")
+        if k.split("/")[0] in INTERFACE_PACKAGES
     }
     assert {k: regenerated.get(k) for k in HASHES} == HASHES
     assert {k: regenerated.get(k) for k in ours} == ours

@@ -38,6 +38,16 @@ class GdcConfig:
             "frames: the whole frame is searched at least this often (1: always)", min=1
         ),
     )
+    # A bag chosen by the planner (gdc/selection, issue 33) is the detection whose seen point
+    # lies nearest the selected point, horizontally, within this distance; farther ones are
+    # other bags.
+    selection_radius: float = field(
+        default=0.3,
+        metadata=param(
+            "m: with a selected point, the target is the detection nearest it within this",
+            min=0.0,
+        ),
+    )
     crop_fill: float = field(  # as in the training images
         default=0.55, metadata=param("object share of the square crop's side", min=0.05, max=1.0)
     )

@@ -7,7 +7,9 @@ interpolated (:class:`JointHistory`), never extrapolated. :meth:`process` then r
 gate (:class:`DetectionGate`: the tool near the last grasp stops detection, paper sec. 3.3),
 the frame checks and the pipeline (YOLOv5 crop + DES-LGCNN, eq. 8-13) and returns a
 :class:`FrameResult`: a grasp, only the target point (the target seen, no grasp), a rejection
-with its reason, or gated. The controller keeps the last grasp (it steers the next one:
+with its reason, or gated; a frame searched whole also gives every bag it showed
+(``FrameResult.seen``). A selected point (``on_selection``: the bag the planner chose, issue 33)
+makes the detection nearest it the target. The controller keeps the last grasp (it steers the next one:
 tracking), the counters /diagnostics reports, and forgets the target on a new target type, a
 planner back to idle or time going back for good (``/sim/reset``).
 """
@@ -25,7 +27,7 @@ import numpy as np
 from des_lgcnn_grasp.runtime.config import GdcNodeConfig
 from des_lgcnn_grasp.runtime.detection_gate import DetectionGate, GateChange
 from des_lgcnn_grasp.runtime.frame_sync import FrameMatcher, MatchedFrame, Stream
-from des_lgcnn_grasp.runtime.pipeline import GdcPipeline, GdcRejected, GdcResult
+from des_lgcnn_grasp.runtime.pipeline import GdcPipeline, GdcRejected, GdcResult, SeenObject
 from quadruped_grasp import names
 from quadruped_grasp.camera import PinholeIntrinsics
 from quadruped_grasp.joint_history import JointHistory
@@ -54,6 +56,10 @@ class FrameResult:
     target_point: np.ndarray | None = None  # TARGET_POINT, arm_base_link
     rgb: np.ndarray | None = None  # GRASP: the colour image (for the debug overlay)
     gate_change: GateChange | None = None  # the d_min gate stopped or resumed at this frame
+    # every object of the target type a whole-frame search showed, in the optical frame (None:
+    # the frame was gated, rejected before detection, or only the window around the target
+    # was searched)
+    seen: tuple[SeenObject, ...] | None = None
 
 
 @dataclass(frozen=True)
@@ -124,6 +130,7 @@ class GraspDetectionController:
             "time_resets": 0,
             "rejected_target_types": 0,
             "planner_idle_resets": 0,
+            "selections": 0,
         }
         self.last_stage_ms: dict[str, float] = {}
         self.frames = FrameMatcher(params.stamp_tolerance)
@@ -140,6 +147,7 @@ class GraspDetectionController:
         self._planner_phase: str | None = None  # jtp's, as last heard
         self._newest_frame: float | None = None  # the newest processed frame's stamp
         self._reported: tuple[dict[str, int], float | None] = (dict(self.counters), None)
+        self.selection: np.ndarray | None = None  # arm_base_link: the bag the planner chose
 
     @property
     def has_joint_state(self) -> bool:
@@ -177,6 +185,26 @@ class GraspDetectionController:
             self.forget_target()
             return True
         return False
+
+    def on_selection(self, point: Sequence[float] | None) -> bool:
+        """The planner's chosen bag (arm_base_link, as the robot stands now), or None (a
+        non-finite point) for the best-scoring detection again. True when the target changed:
+        a point farther than ``selection_radius`` from the previous one is another bag, and the
+        last grasp is forgotten (it would steer the grasp back to the old bag)."""
+        new = None if point is None else np.asarray(point, dtype=float)
+        if new is not None and not np.all(np.isfinite(new)):
+            new = None
+        old, self.selection = self.selection, new
+        if new is None or old is None:
+            changed = (new is None) != (old is None)
+        else:
+            changed = bool(
+                np.linalg.norm(new[:2] - old[:2]) > self.params.pipeline.selection_radius
+            )
+        if changed:
+            self._count("selections")
+            self.forget_target()
+        return changed
 
     def forget_target(self) -> None:
         self.pipeline.forget_target()
@@ -285,9 +313,18 @@ class GraspDetectionController:
             return self._rejected(FrameRejection.BAD_IMAGE, str(exc), change)
         recent = 0.0 <= stamp - self._last_grasp_stamp <= self.params.track_max_age
         try:
-            seen = self.pipeline.find(rgb, depth_m, intrinsics, joints, self.target_type, optical)
+            seen = self.pipeline.find(
+                rgb,
+                depth_m,
+                intrinsics,
+                joints,
+                self.target_type,
+                optical,
+                selection=self.selection,
+            )
         except GdcRejected as exc:
-            return self._rejected(exc.reason, str(exc), change)
+            return self._rejected(exc.reason, str(exc), change, self.pipeline.last_seen)
+        every = self.pipeline.last_seen
         try:
             result = self.pipeline.grasp(
                 seen, previous_point=self.last_grasp_point if recent else None
@@ -295,22 +332,33 @@ class GraspDetectionController:
         except GdcRejected as exc:
             point = seen.target_point
             if point is None or not np.all(np.isfinite(point)):
-                return self._rejected(exc.reason, str(exc), change)
+                return self._rejected(exc.reason, str(exc), change, every)
             self._count(exc.reason)
             self.counters["target_points"] += 1
             return FrameResult(
-                Outcome.TARGET_POINT, exc.reason, str(exc), target_point=point, gate_change=change
+                Outcome.TARGET_POINT,
+                exc.reason,
+                str(exc),
+                target_point=point,
+                gate_change=change,
+                seen=every,
             )
         self.counters["grasps"] += 1
         self.last_grasp_point = result.point_arm_base
         self._last_grasp_feet = self.gate.feet(joints)  # the torso then
         self._last_grasp_stamp = stamp
         self.last_stage_ms = result.stage_ms
-        return FrameResult(Outcome.GRASP, grasp=result, rgb=rgb, gate_change=change)
+        return FrameResult(Outcome.GRASP, grasp=result, rgb=rgb, gate_change=change, seen=every)
 
-    def _rejected(self, reason: str, message: str, change: GateChange | None = None) -> FrameResult:
+    def _rejected(
+        self,
+        reason: str,
+        message: str,
+        change: GateChange | None = None,
+        seen: tuple[SeenObject, ...] | None = None,
+    ) -> FrameResult:
         self._count(reason)
-        return FrameResult(Outcome.REJECTED, reason, message, gate_change=change)
+        return FrameResult(Outcome.REJECTED, reason, message, gate_change=change, seen=seen)
 
     # --- diagnostics ----------------------------------------------------------------------
     @property

@@ -8,7 +8,9 @@ pitch = a parameter] and the grasp rectangle's corners in arm_base_link.
 
 Two stages: :meth:`GdcPipeline.find` checks the frame and finds the target (a
 :class:`Sighting`, with where the target is), :meth:`GdcPipeline.grasp` computes the grasp on
-it; :meth:`GdcPipeline.process` runs both. Every way a stage can fail raises
+it; :meth:`GdcPipeline.process` runs both. A frame searched whole also leaves every object of
+the target type it showed, located from the depth (:attr:`GdcPipeline.last_seen`, issue 33),
+and a selected point (a bag the planner chose) makes the detection nearest it the target. Every way a stage can fail raises
 :class:`GdcRejected` with a ``reason`` code (counted on /diagnostics) and a message; nothing
 here returns a silently wrong grasp.
 """
@@ -17,8 +19,8 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field, replace
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
 
 import numpy as np
 import pinocchio as pin
@@ -27,7 +29,7 @@ from des_lgcnn_grasp.grasp import Grasp
 from des_lgcnn_grasp.runtime.config import GdcConfig
 from des_lgcnn_grasp.runtime.detector import Detection, Detector
 from des_lgcnn_grasp.runtime.inference import Crop, GraspPredictor, crop_for_network
-from des_lgcnn_grasp.runtime.region_tracker import RegionTracker
+from des_lgcnn_grasp.runtime.region_tracker import RegionTracker, shift_box
 from des_lgcnn_grasp.runtime.wrist_roll import roll_from_image_angle
 from quadruped_grasp import names
 from quadruped_grasp.camera import PinholeIntrinsics
@@ -62,6 +64,20 @@ class GdcResult:
     rect_arm_base: np.ndarray  # (4, 3) grasp rectangle corners in arm_base_link
     stage_ms: dict[str, float] = field(default_factory=dict)
     target_point_arm: np.ndarray | None = None  # GdcPipeline.target_point
+
+
+@dataclass(frozen=True)
+class SeenObject:
+    """One detection of a whole-frame search and where it is: the box centre's ray at the
+    median depth of the box's central half (:meth:`GdcPipeline.seen_point`), in the image's
+    optical frame, with the box's width and height at that depth (m)."""
+
+    detection: Detection
+    point_optical: np.ndarray
+    size_m: tuple[float, float]
+
+
+Chooser = Callable[[Sequence[Detection], str], Detection | None]
 
 
 @dataclass(frozen=True)
@@ -109,6 +125,10 @@ class GdcPipeline:
         self.max_grasp_distance = (
             self.robot.reach_bound(names.ARM_BASE_FRAME, names.EE_FRAME) + self.config.reach_margin
         )
+        # The last find's whole-frame detections (None: it searched only the window around the
+        # last box, or stopped before detecting) and the target-type objects among them located
+        self._whole_frame: tuple[Detection, ...] | None = None
+        self.last_seen: tuple[SeenObject, ...] | None = None
 
     def forget_target(self) -> None:
         """The next frame is searched whole (a new target, a reset)."""
@@ -162,43 +182,78 @@ class GdcPipeline:
         pose = self.robot.relative_pose(q, names.ARM_BASE_FRAME, mount.parent)
         return pose * mount.parent_T_frame
 
-    def best(self, detections: Sequence[Detection], target_type: str) -> Detection | None:
-        """The highest-scoring box of ``target_type`` above the score threshold, or None."""
-        boxes = [
+    def candidates(self, detections: Sequence[Detection], target_type: str) -> list[Detection]:
+        """The boxes of ``target_type`` above the score threshold."""
+        return [
             d
             for d in detections
             if d.class_name == target_type and d.score >= self.config.min_detection_score
         ]
+
+    def best(self, detections: Sequence[Detection], target_type: str) -> Detection | None:
+        """The highest-scoring box of ``target_type`` above the score threshold, or None."""
+        boxes = self.candidates(detections, target_type)
         return max(boxes, key=lambda d: d.score) if boxes else None
 
-    def select(self, detections: Sequence[Detection], target_type: str) -> Detection:
-        """:meth:`best`, raising GdcRejected(no_target) when there is none."""
-        det = self.best(detections, target_type)
+    def nearest_to(self, selection: np.ndarray, depth, intrinsics, arm_T_opt) -> Chooser:
+        """A chooser: the box of the target type whose seen point (arm_base_link) lies
+        horizontally nearest ``selection``, within ``selection_radius``; None when no box does
+        (the selected bag is not in view: another bag is not taken for it)."""
+        radius, target = self.config.selection_radius, np.asarray(selection, dtype=float)[:2]
+
+        def choose(detections: Sequence[Detection], target_type: str) -> Detection | None:
+            chosen, nearest = None, radius
+            for det in self.candidates(detections, target_type):
+                try:
+                    point = arm_T_opt.act(self.seen_point(depth, det, intrinsics))
+                except GdcRejected:  # no depth in the box: cannot say which bag it is
+                    continue
+                distance = float(np.linalg.norm(np.asarray(point)[:2] - target))
+                if distance <= nearest:
+                    chosen, nearest = det, distance
+            return chosen
+
+        return choose
+
+    def select(
+        self, detections: Sequence[Detection], target_type: str, choose: Chooser | None = None
+    ) -> Detection:
+        """``choose`` (default :meth:`best`), raising GdcRejected(no_target) when it finds
+        none."""
+        det = (choose or self.best)(detections, target_type)
         if det is None:
-            raise GdcRejected(FrameRejection.NO_TARGET, f"no '{target_type}' in view")
+            which = "the selected" if choose not in (None, self.best) else "no"
+            raise GdcRejected(FrameRejection.NO_TARGET, f"{which} '{target_type}' not in view")
         return det
 
-    def find_target(self, rgb: np.ndarray, target_type: str) -> Detection:
+    def find_target(
+        self, rgb: np.ndarray, target_type: str, choose: Chooser | None = None
+    ) -> Detection:
         """The target's box in full-image pixels: from the window around the last box when the
         region tracker has one (:mod:`.region_tracker`), else :meth:`search_frame`."""
+        choose = choose or self.best
         if self.region is None:
-            return self.search_frame(rgb, target_type)
-        det = self.region.detect(rgb, target_type, self.best)
+            return self.search_frame(rgb, target_type, choose)
+        det = self.region.detect(rgb, target_type, choose)
         if det is not None:
             return det
         try:
-            det = self.search_frame(rgb, target_type)
+            det = self.search_frame(rgb, target_type, choose)
         except GdcRejected:
             self.region.lost()
             raise
         self.region.found(det, target_type)
         return det
 
-    def search_frame(self, rgb: np.ndarray, target_type: str) -> Detection:
-        """``select`` on the whole frame, then (``far_zoom`` > 1) on its enlarged centre; boxes
-        in full-image pixels."""
+    def search_frame(
+        self, rgb: np.ndarray, target_type: str, choose: Chooser | None = None
+    ) -> Detection:
+        """``select`` on the whole frame (its detections kept for :attr:`last_seen`), then
+        (``far_zoom`` > 1) on its enlarged centre; boxes in full-image pixels."""
+        whole = tuple(self.detector.detect(rgb))
+        self._whole_frame = whole
         try:
-            return self.select(self.detector.detect(rgb), target_type)
+            return self.select(whole, target_type, choose)
         except GdcRejected:
             zoom = self.config.far_zoom
             if zoom <= 1.0:
@@ -207,15 +262,14 @@ class GdcPipeline:
         cw, ch = int(round(w / zoom)), int(round(h / zoom))
         x0, y0 = (w - cw) // 2, (h - ch) // 2
         centre = np.ascontiguousarray(rgb[y0 : y0 + ch, x0 : x0 + cw])
-        det = self.select(self.detector.detect(centre), target_type)
-        bx0, by0, bx1, by1 = det.box_xyxy
-        return replace(det, box_xyxy=(bx0 + x0, by0 + y0, bx1 + x0, by1 + y0))
+        shifted = [shift_box(d, x0, y0) for d in self.detector.detect(centre)]
+        return self.select(shifted, target_type, choose)
 
     @staticmethod
-    def target_point(depth: np.ndarray, det: Detection, intrinsics, arm_T_opt) -> np.ndarray:
-        """Where the detected object is (arm_base_link): the box centre's ray at the median
-        valid depth of the box's central half (the seen surface; for walking to it, not for
-        grasping)."""
+    def seen_point(depth: np.ndarray, det: Detection, intrinsics) -> np.ndarray:
+        """Where the detected object is in the optical frame: the box centre's ray at the
+        median valid depth of the box's central half (the seen surface; for walking to it and
+        telling bags apart, not for grasping)."""
         x0, y0, x1, y1 = det.box_xyxy
         cx, cy, hw, hh = (x0 + x1) / 2, (y0 + y1) / 2, (x1 - x0) / 4, (y1 - y0) / 4
         patch = depth[
@@ -225,7 +279,30 @@ class GdcPipeline:
         z = float(np.nanmedian(patch)) if np.isfinite(patch).any() else math.nan
         if not math.isfinite(z):
             raise GdcRejected(FrameRejection.NO_DEPTH, "no valid depth inside the detection")
-        return np.asarray(arm_T_opt.act(intrinsics.backproject(cx, cy, z)), dtype=float)
+        return np.asarray(intrinsics.backproject(cx, cy, z), dtype=float)
+
+    @classmethod
+    def target_point(cls, depth: np.ndarray, det: Detection, intrinsics, arm_T_opt) -> np.ndarray:
+        """:meth:`seen_point` in arm_base_link (eq. 12)."""
+        return np.asarray(arm_T_opt.act(cls.seen_point(depth, det, intrinsics)), dtype=float)
+
+    def every_target(
+        self, depth: np.ndarray, intrinsics: PinholeIntrinsics, target_type: str
+    ) -> tuple[SeenObject, ...] | None:
+        """Every box of ``target_type`` of the last whole-frame search, located (those without
+        depth left out); None when the frame was not searched whole."""
+        if self._whole_frame is None:
+            return None
+        seen = []
+        for det in self.candidates(self._whole_frame, target_type):
+            try:
+                point = self.seen_point(depth, det, intrinsics)
+            except GdcRejected:
+                continue
+            x0, y0, x1, y1 = det.box_xyxy
+            size = ((x1 - x0) * point[2] / intrinsics.fx, (y1 - y0) * point[2] / intrinsics.fy)
+            seen.append(SeenObject(det, point, (float(size[0]), float(size[1]))))
+        return tuple(seen)
 
     def _inside_box(self, crop: Crop, det: Detection) -> np.ndarray:
         """The crop's depth with NaN outside the detection box grown by ``box_margin``."""
@@ -295,9 +372,13 @@ class GdcPipeline:
         joint_positions: Mapping[str, float],
         target_type: str | None = None,
         frame_id: str = names.CAMERA_OPTICAL_FRAME,
+        selection: np.ndarray | None = None,
     ) -> Sighting:
         """The frame checked, the camera placed (eq. 12, the images in ``frame_id``), the
-        target detected and located."""
+        target detected and located: the best-scoring box, or with ``selection`` (a point in
+        arm_base_link) the one nearest it (:meth:`nearest_to`). A whole-frame search leaves
+        every object of the type in :attr:`last_seen`, whether the target was found or not."""
+        self._whole_frame, self.last_seen = None, None
         cfg = self.config
         target_type = target_type or cfg.target_type
         h, w = intrinsics.height, intrinsics.width
@@ -319,7 +400,13 @@ class GdcPipeline:
         arm_T_opt = self.arm_T_optical(joint_positions, frame_id)  # fail early: no inference
 
         t0 = time.perf_counter()
-        det = self.find_target(rgb, target_type)
+        choose = None
+        if selection is not None:
+            choose = self.nearest_to(selection, depth, intrinsics, arm_T_opt)
+        try:
+            det = self.find_target(rgb, target_type, choose)
+        finally:
+            self.last_seen = self.every_target(depth, intrinsics, target_type)
         try:
             target_point = self.target_point(depth, det, intrinsics, arm_T_opt)
         except GdcRejected:

@@ -21,6 +21,12 @@ from des_lgcnn_grasp.runtime.detector import Detection, Detector
 EDGE_PX = 2.0  # a box this close to a window edge inside the image may be cut by it
 
 
+def shift_box(det: Detection, dx: float, dy: float) -> Detection:
+    """``det`` with its box moved by (dx, dy) pixels: from a crop's pixels to the frame's."""
+    x0, y0, x1, y1 = det.box_xyxy
+    return replace(det, box_xyxy=(x0 + dx, y0 + dy, x1 + dx, y1 + dy))
+
+
 @dataclass(frozen=True)
 class Window:
     """A square of the frame: its top-left corner and side, in frame pixels."""
@@ -34,8 +40,10 @@ class Window:
         return rgb[self.y0 : self.y0 + self.side, self.x0 : self.x0 + self.side]
 
     def to_frame(self, det: Detection) -> Detection:
-        x0, y0, x1, y1 = det.box_xyxy
-        return replace(det, box_xyxy=(x0 + self.x0, y0 + self.y0, x1 + self.x0, y1 + self.y0))
+        return shift_box(det, self.x0, self.y0)
+
+    def from_frame(self, det: Detection) -> Detection:
+        return shift_box(det, -self.x0, -self.y0)
 
     def cuts(self, det: Detection, width: int, height: int) -> bool:
         """Whether ``det`` (window pixels) touches a window edge that is not the frame's."""
@@ -107,7 +115,7 @@ class RegionTracker:
     ) -> Detection | None:
         """The target's box (frame pixels) found in the window around the last box, or None
         when the whole frame must be searched. ``select`` picks the target among the window's
-        detections (None: there is none)."""
+        detections, given in frame pixels (None: there is none)."""
         if self.box is None or target_type != self.target_type:
             return None
         if self.since_full + 1 >= self.redetect_every:
@@ -116,11 +124,11 @@ class RegionTracker:
         window = window_around(self.box, self.side(w, h), w, h, self.margin)
         if window is None:
             return None
-        det = select(self.detector.detect(window.crop(rgb)), target_type)
-        if det is None or window.cuts(det, w, h):
+        seen = [window.to_frame(d) for d in self.detector.detect(window.crop(rgb))]
+        det = select(seen, target_type)
+        if det is None or window.cuts(window.from_frame(det), w, h):
             return None
         self.since_full += 1
-        det = window.to_frame(det)
         self.box = det.box_xyxy
         return det
 
