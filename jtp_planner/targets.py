@@ -1,0 +1,199 @@
+"""Which bag next (issue 33, "Target choice"): the bags seen, remembered in the odometry frame,
+and the choice of the next one to pick. ROS-free; ``jtp_node`` feeds it gdc's detections
+placed in ``odom`` (:class:`CameraInOdom`) and asks it for the next target.
+
+- **Association.** Each detection of a frame goes to the nearest remembered bag within
+  ``association_radius`` (pairs taken nearest first, one detection per bag); the bag's position
+  becomes the mean of its sightings. A detection near none is a new bag.
+- **States.** ``seen`` (a candidate), ``picked`` (grasped and lifted), ``skipped`` (after
+  ``max_failed_attempts`` failed attempts: another bag is tried), ``lost`` (dropped: not
+  re-detected near its place in ``drop_after_misses`` frames in a row that should have shown
+  it). Only ``seen`` bags are candidates and count as bags left.
+- **Re-observation.** A bag is chosen again only from a frame that saw it: ``next_target``
+  skips bags not seen within ``confirm_within`` s, and a frame that should show a bag but does
+  not counts a miss (:meth:`BagMemory.observe` with the frame's view test).
+- **Cost.** ``cost`` policy: the walk distance (m, from the base to the bag), plus
+  ``step_cost`` when the bag is not reachable without stepping (``walk_to.should_walk``: the
+  same test that starts a walk), plus ``visibility_cost`` x (1 - visibility), visibility the
+  share of the frames that should have shown the bag that did (seen / (seen + missed)) decayed
+  by the age of the last sighting over ``recent_s``. ``nearest`` policy (the baseline): the
+  walk distance alone.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from enum import Enum
+
+import numpy as np
+
+from jtp_planner.walk_to import WalkToConfig, should_walk
+
+
+class BagState(Enum):
+    SEEN = "seen"
+    PICKED = "picked"
+    SKIPPED = "skipped"  # too many failed attempts
+    LOST = "lost"  # not re-detected where it should have been seen
+
+
+class ChoicePolicy(Enum):
+    COST = "cost"
+    NEAREST = "nearest"  # the baseline: nearest bag first
+
+
+@dataclass(frozen=True)
+class TargetsConfig:
+    association_radius: float = 0.25  # m: a detection this near a remembered bag is that bag
+    max_failed_attempts: int = 2  # then the bag is skipped for another
+    drop_after_misses: int = 3  # frames in a row that should have shown the bag and did not
+    confirm_within: float = 5.0  # s: only bags seen this recently are chosen
+    step_cost: float = 1.0  # m-equivalent: the bag needs a walk (not reachable standing)
+    visibility_cost: float = 0.5  # m-equivalent for a bag never consistently seen
+    recent_s: float = 5.0  # s: the age over which a sighting's weight decays
+    policy: ChoicePolicy = ChoicePolicy.COST
+
+    def __post_init__(self) -> None:
+        if self.association_radius <= 0.0 or self.drop_after_misses < 1:
+            raise ValueError("association_radius must be > 0 and drop_after_misses >= 1")
+        if self.max_failed_attempts < 1 or self.recent_s <= 0.0:
+            raise ValueError("max_failed_attempts must be >= 1 and recent_s > 0")
+
+
+@dataclass
+class Bag:
+    """One remembered bag (positions in odom, m)."""
+
+    id: int
+    position: np.ndarray
+    first_seen: float
+    last_seen: float
+    sightings: int = 1
+    misses: int = 0  # in a row
+    missed_total: int = 0
+    failed_attempts: int = 0
+    state: BagState = BagState.SEEN
+
+    def visibility(self, now: float, recent_s: float) -> float:
+        """How recently and consistently the bag was seen, in [0, 1]."""
+        share = self.sightings / (self.sightings + self.missed_total)
+        return share * math.exp(-max(0.0, now - self.last_seen) / recent_s)
+
+
+@dataclass(frozen=True)
+class RobotPose:
+    """The base in odom: position (m) and heading (rad)."""
+
+    x: float
+    y: float
+    yaw: float
+
+    def to_base(self, point_odom) -> np.ndarray:
+        """A point of odom (x, y) in base_link's horizontal axes."""
+        dx, dy = float(point_odom[0]) - self.x, float(point_odom[1]) - self.y
+        c, s = math.cos(self.yaw), math.sin(self.yaw)
+        return np.array([c * dx + s * dy, -s * dx + c * dy])
+
+
+@dataclass
+class BagMemory:
+    config: TargetsConfig = field(default_factory=TargetsConfig)
+    walk: WalkToConfig = field(default_factory=WalkToConfig)
+    bags: list[Bag] = field(default_factory=list)
+    _next_id: int = 0
+
+    # --- what the camera saw --------------------------------------------------------------
+    def observe(
+        self,
+        stamp: float,
+        points_odom: Sequence[Sequence[float]],
+        in_view: Callable[[np.ndarray], bool] | None = None,
+    ) -> list[int]:
+        """One frame's bags (odom): each associated to a remembered bag or a new one; the ids,
+        in the order of ``points_odom``. ``in_view(position)`` says whether a remembered bag
+        should be in this frame's view: a candidate it shows that nothing was associated to
+        counts a miss; ``drop_after_misses`` in a row drop it (``lost``)."""
+        points = [np.asarray(p, dtype=float) for p in points_odom]
+        points = [p for p in points if p.shape == (3,) and np.all(np.isfinite(p))]
+        active = [b for b in self.bags if b.state is not BagState.LOST]
+        pairs = sorted(
+            (float(np.linalg.norm(p[:2] - b.position[:2])), i, b.id)
+            for i, p in enumerate(points)
+            for b in active
+        )
+        by_id = {b.id: b for b in active}
+        matched: dict[int, int] = {}  # detection -> bag id
+        taken: set[int] = set()
+        for distance, i, bag_id in pairs:
+            if distance > self.config.association_radius:
+                break
+            if i in matched or bag_id in taken:
+                continue
+            matched[i], taken = bag_id, taken | {bag_id}
+        ids = []
+        for i, p in enumerate(points):
+            if i in matched:
+                bag = by_id[matched[i]]
+                bag.sightings += 1
+                bag.position = bag.position + (p - bag.position) / bag.sightings
+                bag.last_seen, bag.misses = stamp, 0
+            else:
+                bag = Bag(self._next_id, p.copy(), stamp, stamp)
+                self._next_id += 1
+                self.bags.append(bag)
+            ids.append(bag.id)
+        if in_view is not None:
+            for bag in active:
+                if bag.state is BagState.SEEN and bag.id not in taken and in_view(bag.position):
+                    bag.misses += 1
+                    bag.missed_total += 1
+                    if bag.misses >= self.config.drop_after_misses:
+                        bag.state = BagState.LOST
+        return ids
+
+    # --- outcomes -------------------------------------------------------------------------
+    def get(self, bag_id: int) -> Bag | None:
+        return next((b for b in self.bags if b.id == bag_id), None)
+
+    def picked(self, bag_id: int) -> None:
+        bag = self.get(bag_id)
+        if bag is not None:
+            bag.state = BagState.PICKED
+
+    def failed(self, bag_id: int) -> None:
+        """A failed attempt on the bag; the ``max_failed_attempts``-th skips it."""
+        bag = self.get(bag_id)
+        if bag is not None and bag.state is BagState.SEEN:
+            bag.failed_attempts += 1
+            if bag.failed_attempts >= self.config.max_failed_attempts:
+                bag.state = BagState.SKIPPED
+
+    @property
+    def candidates(self) -> list[Bag]:
+        return [b for b in self.bags if b.state is BagState.SEEN]
+
+    @property
+    def bags_left(self) -> int:
+        return len(self.candidates)
+
+    # --- the choice -----------------------------------------------------------------------
+    def reachable_standing(self, bag: Bag, robot: RobotPose) -> bool:
+        """Whether the arm (with the squat and the lean) can take the bag without a walk."""
+        return not should_walk(self.walk, robot.to_base(bag.position))
+
+    def cost(self, bag: Bag, robot: RobotPose, now: float) -> float:
+        distance = float(np.hypot(*robot.to_base(bag.position)))
+        if self.config.policy is ChoicePolicy.NEAREST:
+            return distance
+        step = 0.0 if self.reachable_standing(bag, robot) else self.config.step_cost
+        seen = bag.visibility(now, self.config.recent_s)
+        return distance + step + self.config.visibility_cost * (1.0 - seen)
+
+    def next_target(self, robot: RobotPose, now: float) -> Bag | None:
+        """The cheapest candidate seen within ``confirm_within`` s (ties: the lower id)."""
+        fresh = [b for b in self.candidates if now - b.last_seen <= self.config.confirm_within]
+        if not fresh:
+            return None
+        return min(fresh, key=lambda b: (self.cost(b, robot, now), b.id))
