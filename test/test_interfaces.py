@@ -124,7 +124,10 @@ FIELDS = {
         "pose": "geometry_msgs/PoseWithCovariance",
     },
     "vision_msgs/msg/ObjectHypothesis": {"class_id": "string", "score": "double"},
-    "vision_msgs/msg/BoundingBox3D": {"center": "geometry_msgs/Pose", "size": "geometry_msgs/Vector3"},
+    "vision_msgs/msg/BoundingBox3D": {
+        "center": "geometry_msgs/Pose",
+        "size": "geometry_msgs/Vector3",
+    },
 }
 CONSTANTS = {
     "tf2_msgs/msg/TF2Error": {"NO_ERROR": 0, "LOOKUP_ERROR": 1, "CONNECTIVITY_ERROR": 2,
@@ -278,11 +281,7 @@ def test_regenerating_the_hashes_from_the_upstream_sources_gives_the_installed_o
         for path in generate_type_hash(str(args)):
             for entry in json.loads(Path(path).read_text())["type_hashes"]:
                 regenerated[entry["type_name"]] = entry["hash_string"]
-    ours = {
-        k: v
-        for k, v in _installed_hashes().items()
-        if k.split("/")[0] in INTERFACE_PACKAGES
-    }
+    ours = {k: v for k, v in _installed_hashes().items() if k.split("/")[0] in INTERFACE_PACKAGES}
     assert {k: regenerated.get(k) for k in HASHES} == HASHES
     assert {k: regenerated.get(k) for k in ours} == ours
 
