@@ -7,6 +7,10 @@ leg trajectories, the
 gripper command, /jtp/visibility (eq. 16 angle, rad) and /jtp/phase (on change; transient local
 so late subscribers get the current phase). A managed node: it plans only while active
 (``ManagedNode``; grasp_launch or the launch file configures and activates it).
+
+Clearing bags (issue 33, ``jtp_planner.clearing``): gdc/detections and odom feed the bag
+memory; jtp/clear/start picks the next bag by its choice and tells gdc which one
+(gdc/selection), jtp/clear/abort holds the robot, jtp/clear/status says where it stands.
 """
 
 from __future__ import annotations
@@ -14,17 +18,19 @@ from __future__ import annotations
 import time
 
 import numpy as np
-from diagnostic_msgs.msg import DiagnosticStatus
+from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Point, PointStamped, PoseStamped, Twist
-from nav_msgs.msg import Path
+from nav_msgs.msg import Odometry, Path
 from rclpy.clock import Clock as RosClock
 from rclpy.clock import ClockType
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Header, String
 from std_srvs.srv import SetBool, Trigger
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+from vision_msgs.msg import Detection3DArray
 from visualization_msgs.msg import Marker, MarkerArray
 
+from jtp_planner.clearing import Clearing, ClearingState, Decision
 from jtp_planner.phases.walking import WALKING_PHASES
 from jtp_planner.planner import JointTrajectoryPlanner
 from jtp_planner.planner_config import JtpNodeConfig
@@ -121,6 +127,15 @@ class JtpNode(ManagedNode):
         self._handling = time_msg(0.0)  # the stamp of the message being handled
         self.cmd_vel_pub = pub(Twist, names.CMD_VEL, RELIABLE)
         self._walk_commanded = False
+        # clearing bags: the memory, the choice sent to gdc, start / abort / status
+        self.clearing = Clearing(self.node_config.targets, config.walk)
+        self.selection_pub = pub(PointStamped, names.GDC_SELECTION, RELIABLE)
+        self.clear_status_pub = pub(DiagnosticStatus, names.JTP_CLEAR_STATUS, LATCHED)
+        self.create_configured_service(Trigger, names.JTP_CLEAR_START, self._on_clear_start)
+        self.create_configured_service(Trigger, names.JTP_CLEAR_ABORT, self._on_clear_abort)
+        self._selection_sent = -float("inf")  # joint-state time of the last gdc/selection
+        self._selected = False  # gdc was sent a bag (a clear is sent when there is none)
+        self._last_status: dict[str, str] | None = None
         # Algorithm 1's ticks follow the joint-state stamps (sim time in simulation, the
         # robot's clock on hardware): no timer, so the plan depends on the states it saw, not on
         # when a timer happened to fire.
@@ -152,6 +167,9 @@ class JtpNode(ManagedNode):
         )
         # walking to a far target (issue 18): gdc's target points in, base velocity out
         self.subscribe(PointStamped, names.GDC_TARGET_POINT, self._on_target_point, RELIABLE)
+        # the bag memory (issue 33): every bag gdc saw, placed in odom
+        self.subscribe(Detection3DArray, names.GDC_DETECTIONS, self._on_detections, RELIABLE)
+        self.subscribe(Odometry, names.ODOM, self._on_odom, RELIABLE)
         self._last_phase = None  # the phase once more, for who joined while jtp was inactive
         self._publish_phase(self.planner.phase)
         self.get_logger().info("jtp active: planning on grasp poses")
@@ -206,8 +224,10 @@ class JtpNode(ManagedNode):
                 return
             if out.event is PlannerEvent.RESET:
                 self.ticks = TickClock(self.ticks.period)
+        self.clearing.camera.add_joints(stamp, msg.name, msg.position)  # validated above
         if self.ticks.due(stamp) and not self.estop_engaged:
             self._emit(self.planner.update(stamp))
+            self._send_selection(stamp)
             theta = self.planner.joints.arm  # this state's, validated by the planner
             if self.markers_pub.get_subscription_count() > 0 and theta is not None:
                 self.markers_pub.publish(self._markers(theta, msg.header.stamp))
@@ -238,6 +258,100 @@ class JtpNode(ManagedNode):
             if out is not None:
                 self._emit(out)
         self._ack(msg.header.stamp, names.TARGET_ACK_SUFFIX)  # what it led to is out
+
+    def _on_odom(self, msg: Odometry) -> None:
+        p, o = msg.pose.pose.position, msg.pose.pose.orientation
+        self.clearing.camera.add_odom(
+            stamp_seconds(msg.header.stamp), (p.x, p.y, p.z), (o.x, o.y, o.z, o.w)
+        )
+
+    def _on_detections(self, msg: Detection3DArray) -> None:
+        points = []
+        for det in msg.detections:
+            if det.results:
+                q = det.results[0].pose.pose.position
+                points.append((q.x, q.y, q.z))
+        stamp = stamp_seconds(msg.header.stamp)
+        self._apply(self.clearing.on_detections(stamp, msg.header.frame_id, points))
+
+    def _on_clear_start(self, request: Trigger.Request, response: Trigger.Response):
+        """The next pick by the bag memory's choice (``jtp_planner.clearing``)."""
+        if self._refused_inactive(response):
+            return response
+        if self.estop_engaged:
+            response.success, response.message = False, "e-stop engaged"
+            return response
+        if self.clearing.state is not ClearingState.PICKING and self._grasp_running():
+            response.success = False
+            response.message = f"a grasp is running ({self.planner.phase.value}): abort it"
+            return response
+        decision = self.clearing.start(self.planner.joints.stamp)
+        self._apply(decision)
+        response.success, response.message = decision.grasp, decision.message
+        return response
+
+    def _on_clear_abort(self, request: Trigger.Request, response: Trigger.Response):
+        """The pick under way stopped where the robot is (the cancel path: the arm held, no
+        walking, the planner idle) and no new grasp until the next start."""
+        if self._refused_inactive(response):
+            return response
+        decision = self.clearing.abort()
+        self._apply(decision)
+        response.success, response.message = decision.stop, decision.message
+        return response
+
+    def _apply(self, decision: Decision) -> None:
+        """Carry out what the clearing task decided: a (new) grasp armed on the chosen bag, or
+        the robot stopped and held, the planner not armed until the next start."""
+        if decision.message:
+            self.get_logger().info(f"clearing: {decision.message}")
+        if decision.stop:
+            if self._grasp_running():
+                self._stop_motion()
+                self._publish_result("canceled")
+            self.armed = False
+        if decision.grasp:
+            if self.planner.phase is not Phase.IDLE:
+                self._to_idle()
+            self.armed, self._result_sent = True, False
+        if decision.stop or decision.grasp:
+            self._send_selection(self.planner.joints.stamp, now=True)
+        self._publish_clear_status()
+
+    def _send_selection(self, stamp: float, now: bool = False) -> None:
+        """gdc/selection: the chosen bag in arm_base_link as the robot stands now, every
+        ``selection_period`` of joint-state time (the robot moves under it); once a non-finite
+        point when none is chosen any more."""
+        point = self.clearing.selection()
+        if point is None and not self._selected:
+            return
+        if not now and stamp - self._selection_sent < self.node_config.targets.selection_period:
+            return
+        msg = PointStamped()
+        msg.header.stamp = time_msg(stamp if np.isfinite(stamp) else 0.0)
+        msg.header.frame_id = names.ARM_BASE_FRAME
+        msg.point.x, msg.point.y, msg.point.z = (
+            (float("nan"),) * 3 if point is None else (float(v) for v in point)
+        )
+        self.selection_pub.publish(msg)
+        self._selection_sent, self._selected = stamp, point is not None
+        self._publish_clear_status()
+
+    def _publish_clear_status(self) -> None:
+        values = self.clearing.status(self.planner.phase)
+        if values == self._last_status:
+            return
+        self._last_status = values
+        level = DiagnosticStatus.WARN if values["state"] == "aborted" else DiagnosticStatus.OK
+        self.clear_status_pub.publish(
+            DiagnosticStatus(
+                level=level,
+                name=f"{names.JTP_NODE}: clearing",
+                message=f"{values['state']}: {values['bags_left']} bags left ({values['mode']})",
+                hardware_id=names.ROBOT_HARDWARE_ID,
+                values=[KeyValue(key=k, value=v) for k, v in values.items()],
+            )
+        )
 
     def _not_planning(self) -> str:
         return "e-stop engaged" if self.estop_engaged else "no grasp requested (jtp/start)"
@@ -536,6 +650,7 @@ class JtpNode(ManagedNode):
                 self._publish_result(f"failed: {self.last_rejection or 'see the log'}")
             elif phase is Phase.APPROACH:
                 self._result_sent = False  # a new grasp (auto_start: a new detection)
+            self._apply(self.clearing.on_phase(phase, self.planner.joints.stamp))
 
     def _publish_diagnostics(self) -> None:
         estop = {

@@ -11,6 +11,7 @@ from dataclasses import dataclass, field
 
 from jtp_planner.algorithm1 import PlanConfig
 from jtp_planner.target_estimator import TargetConfig
+from jtp_planner.targets import TargetsConfig
 from jtp_planner.walk_to import WalkToConfig
 from quadruped_grasp import names
 from quadruped_grasp.approach import D_MIN_MARGIN_M, RESUME_HYSTERESIS_M, ApproachDistances
@@ -132,9 +133,11 @@ class PlannerConfig:
 
 @dataclass(frozen=True)
 class JtpNodeConfig:
-    """jtp_node's parameters: the planner's, and the rate of the Algorithm-1 timer."""
+    """jtp_node's parameters: the planner's, the bag memory's, and the rate of the
+    Algorithm-1 timer."""
 
     planner: PlannerConfig = PlannerConfig()
+    targets: TargetsConfig = TargetsConfig()  # the bag memory and the choice (issue 33)
     update_rate_hz: float = field(
         default=50.0, metadata=param("Algorithm 1 timer (node clock)", min=1e-3)
     )

@@ -30,6 +30,7 @@ from enum import Enum
 import numpy as np
 
 from jtp_planner.walk_to import WalkToConfig, should_walk
+from quadruped_grasp.params import param
 
 
 class BagState(Enum):
@@ -46,20 +47,49 @@ class ChoicePolicy(Enum):
 
 @dataclass(frozen=True)
 class TargetsConfig:
-    association_radius: float = 0.25  # m: a detection this near a remembered bag is that bag
-    max_failed_attempts: int = 2  # then the bag is skipped for another
-    drop_after_misses: int = 3  # frames in a row that should have shown the bag and did not
-    confirm_within: float = 5.0  # s: only bags seen this recently are chosen
-    step_cost: float = 1.0  # m-equivalent: the bag needs a walk (not reachable standing)
-    visibility_cost: float = 0.5  # m-equivalent for a bag never consistently seen
-    recent_s: float = 5.0  # s: the age over which a sighting's weight decays
-    policy: ChoicePolicy = ChoicePolicy.COST
-
-    def __post_init__(self) -> None:
-        if self.association_radius <= 0.0 or self.drop_after_misses < 1:
-            raise ValueError("association_radius must be > 0 and drop_after_misses >= 1")
-        if self.max_failed_attempts < 1 or self.recent_s <= 0.0:
-            raise ValueError("max_failed_attempts must be >= 1 and recent_s > 0")
+    association_radius: float = field(
+        default=0.25,
+        metadata=param("m (odom): a detection this near a remembered bag is that bag", min=1e-3),
+    )
+    max_failed_attempts: int = field(
+        default=2, metadata=param("failed picks of one bag before another is tried", min=1)
+    )
+    drop_after_misses: int = field(
+        default=3,
+        metadata=param(
+            "frames in a row that should have shown a remembered bag and did not: dropped", min=1
+        ),
+    )
+    confirm_within: float = field(
+        default=5.0,
+        metadata=param("s: only a bag seen this recently is chosen (re-observed)", min=0.0),
+    )
+    step_cost: float = field(
+        default=1.0,
+        metadata=param("m-equivalent cost of a bag not reachable without a walk", min=0.0),
+    )
+    visibility_cost: float = field(
+        default=0.5,
+        metadata=param(
+            "m-equivalent cost of a bag seen in none of the frames that showed it", min=0.0
+        ),
+    )
+    recent_s: float = field(
+        default=5.0, metadata=param("s over which a sighting's weight in the cost decays", min=1e-3)
+    )
+    choice_policy: ChoicePolicy = field(
+        default=ChoicePolicy.COST,
+        metadata=param(
+            "cost (walk, stepping, visibility) | nearest (nearest bag first, the baseline)",
+            choices=("cost", "nearest"),
+        ),
+    )
+    selection_period: float = field(
+        default=0.2,
+        metadata=param(
+            "s of joint-state time between gdc/selection updates while a bag is chosen", min=0.01
+        ),
+    )
 
 
 @dataclass
@@ -185,7 +215,7 @@ class BagMemory:
 
     def cost(self, bag: Bag, robot: RobotPose, now: float) -> float:
         distance = float(np.hypot(*robot.to_base(bag.position)))
-        if self.config.policy is ChoicePolicy.NEAREST:
+        if self.config.choice_policy is ChoicePolicy.NEAREST:
             return distance
         step = 0.0 if self.reachable_standing(bag, robot) else self.config.step_cost
         seen = bag.visibility(now, self.config.recent_s)

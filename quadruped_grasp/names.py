@@ -95,6 +95,13 @@ JTP_START = "jtp/start"
 JTP_CANCEL = "jtp/cancel"
 JTP_RESET = "jtp/reset"
 JTP_RESULT = "jtp/result"  # MarkerArray: grasp target, d_min sphere, camera frustum
+# Clearing bags (issue 33; docs/running.md "Clearing bags"): std_srvs/Trigger to start (the next
+# pick by the bag memory's choice) and to abort (the arm held where it is, no walking), and the
+# status, diagnostic_msgs/DiagnosticStatus (latched, on change): message = the state, values =
+# state, phase, bags_left, bags_seen, picked, skipped, target, target_odom, policy, mode
+JTP_CLEAR_START = "jtp/clear/start"
+JTP_CLEAR_ABORT = "jtp/clear/abort"
+JTP_CLEAR_STATUS = "jtp/clear/status"
 # std_srvs/SetBool e-stops: one per controller, and the graph's (served by jtp), which stops
 # the planner and calls both controllers' own.
 ESTOP = "estop"

@@ -62,7 +62,7 @@ def test_repeated_noisy_sightings_of_separated_bags_stay_one_bag_each(layout, no
 @settings(max_examples=60, deadline=None)
 @given(layout=separated_layouts())
 def test_nearest_first_takes_the_nearest_bag_and_failures_move_on_to_the_next(layout):
-    config = TargetsConfig(policy=ChoicePolicy.NEAREST, max_failed_attempts=2)
+    config = TargetsConfig(choice_policy=ChoicePolicy.NEAREST, max_failed_attempts=2)
     memory = BagMemory(config)
     memory.observe(0.0, [(x, y, 0.1) for x, y in layout])
     by_distance = sorted(memory.bags, key=lambda b: (math.hypot(*b.position[:2]), b.id))
@@ -88,7 +88,7 @@ def test_the_cost_prefers_a_bag_reachable_standing_and_one_seen_consistently():
     assert not memory.reachable_standing(memory.get(side_id), ORIGIN)
     assert memory.reachable_standing(memory.get(ahead_id), ORIGIN)
     assert memory.next_target(ORIGIN, 0.0).id == ahead_id
-    memory.config = TargetsConfig(policy=ChoicePolicy.NEAREST)
+    memory.config = TargetsConfig(choice_policy=ChoicePolicy.NEAREST)
     assert memory.next_target(ORIGIN, 0.0).id == side_id  # the baseline takes the nearer one
     # visibility: of two bags at the same distance, the one seen in every frame
     memory = BagMemory()

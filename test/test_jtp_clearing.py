@@ -1,0 +1,326 @@
+"""Clearing bags as a task a user drives (issue 33): the ROS-free task (jtp_planner.clearing)
+and, through live nodes, jtp/clear/start, jtp/clear/abort and jtp/clear/status, and jtp's
+choice steering gdc's target (gdc/selection) with several bags in view."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+import rclpy
+from diagnostic_msgs.msg import DiagnosticStatus
+from geometry_msgs.msg import PointStamped, PoseStamped
+from nav_msgs.msg import Odometry
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import qos_profile_sensor_data
+from ros_helpers import active, spin_until
+from sensor_msgs.msg import CameraInfo, Image, JointState
+from std_msgs.msg import String
+from std_srvs.srv import Trigger
+from test_gdc_detections import K, SquareDetector, expected_points, scene
+from trajectory_msgs.msg import JointTrajectory
+from vision_msgs.msg import Detection3D, Detection3DArray, ObjectHypothesisWithPose
+
+from des_lgcnn_grasp.gdc_node import GdcNode
+from jtp_planner.clearing import Clearing, ClearingState
+from jtp_planner.jtp_node import JtpNode
+from jtp_planner.targets import BagState, ChoicePolicy, TargetsConfig
+from quadruped_grasp import names
+from quadruped_grasp.ros.camera_info import camera_info_msg
+from quadruped_grasp.ros.image_conversion import numpy_to_image
+from quadruped_grasp.ros.qos import LATCHED
+from quadruped_grasp.standing import standing_joint_positions
+from quadruped_grasp.wire import Phase
+
+OPTICAL = names.CAMERA_OPTICAL_FRAME
+# gdc's frame: the bigger bag (gdc's best score) is the farther one, a distractor beside them
+TWO_BAGS = ((6, 28, 12, 0.9, "supply_bag"), (40, 4, 14, 1.3, "supply_bag"), (24, 30, 8, 1.0, "box"))
+
+
+def standing_task(config: TargetsConfig | None = None) -> Clearing:
+    """A task whose robot stands at the odom origin, facing +x (the joint and odometry
+    history: the 2 s up to 3 s)."""
+    task = Clearing(config or TargetsConfig())
+    pose = standing_joint_positions()
+    for t in np.arange(0.0, 3.01, 0.1):
+        task.camera.add_joints(float(t), list(pose), list(pose.values()))
+        task.camera.add_odom(float(t), (0.0, 0.0, 0.6), (0.0, 0.0, 0.0, 1.0))
+    return task
+
+
+def seen_from_camera(task: Clearing, stamp: float, bags_odom) -> list[np.ndarray]:
+    """Where gdc's optical frame sees points of odom."""
+    inverse = task.camera.odom_T_optical(stamp, OPTICAL).inverse()
+    return [np.asarray(inverse.act(np.asarray(p, dtype=float))) for p in bags_odom]
+
+
+# in view of the standing camera (the test below checks it), 0.3 m apart and more
+NEAR, FAR = (1.05, 0.12, 0.05), (1.35, -0.2, 0.05)
+
+
+def test_start_picks_by_the_choice_counts_the_outcome_and_moves_on_after_two_failures():
+    task = standing_task(TargetsConfig(choice_policy=ChoicePolicy.NEAREST))
+    assert task.start(0.0).stop and task.state is ClearingState.NO_BAG  # nothing seen yet
+    visible = task.camera.in_view(task.camera.odom_T_optical(1.5, OPTICAL))
+    assert visible(np.array(NEAR)) and visible(np.array(FAR))
+    task.on_detections(1.5, OPTICAL, seen_from_camera(task, 1.5, [FAR, NEAR]))
+    near, far = sorted(task.memory.bags, key=lambda b: b.position[0])
+    np.testing.assert_allclose(near.position, NEAR, atol=1e-9)
+    first = task.start(1.0)
+    assert first.grasp and task.target is near and task.state is ClearingState.PICKING
+    np.testing.assert_allclose(task.selection(), task.camera.to_arm_base(NEAR))
+    assert not task.start(1.0).grasp  # one pick at a time
+    # the first failure tries the same bag again, the second another
+    assert task.on_phase(Phase.FAILED, 2.0).grasp and task.target is near
+    assert task.on_phase(Phase.FAILED, 3.0).grasp and task.target is far
+    assert near.state is BagState.SKIPPED
+    status = task.status(Phase.APPROACH)
+    assert status["target"] == str(far.id) and status["bags_left"] == "1"
+    assert status["skipped"] == "1" and status["mode"] == "one pick per start"
+    assert task.on_phase(Phase.DONE, 4.0).message.startswith(f"bag {far.id} picked")
+    assert far.state is BagState.PICKED and task.state is ClearingState.IDLE
+    assert task.selection() is None and task.status(Phase.DONE)["bags_left"] == "0"
+    assert task.start(4.0).stop and task.state is ClearingState.NO_BAG
+
+
+def test_a_chosen_bag_not_re_detected_where_it_should_be_is_dropped_for_another():
+    task = standing_task()
+    task.on_detections(1.5, OPTICAL, seen_from_camera(task, 1.5, [NEAR, FAR]))
+    task.start(1.5)
+    chosen = task.target
+    other = FAR if chosen.position[0] < 1.2 else NEAR
+    decisions = [
+        task.on_detections(t, OPTICAL, seen_from_camera(task, t, [other])) for t in (2.0, 2.5, 3.0)
+    ]
+    assert chosen.state is BagState.LOST
+    assert decisions[-1].grasp and task.target is not chosen
+    np.testing.assert_allclose(task.target.position, other, atol=1e-9)
+    assert task.abort().stop and task.state is ClearingState.ABORTED
+    assert task.status(Phase.IDLE)["state"] == "aborted" and task.selection() is None
+    assert not task.abort().stop  # nothing left to abort
+
+
+# --- through live nodes --------------------------------------------------------------------
+def _state_msg(t: float) -> JointState:
+    pose = standing_joint_positions()
+    msg = JointState()
+    msg.header.stamp = rclpy.time.Time(seconds=t).to_msg()
+    msg.name = list(names.ALL_JOINTS)
+    msg.position = [pose[j] for j in names.ALL_JOINTS]
+    return msg
+
+
+def _odom_msg(t: float) -> Odometry:
+    msg = Odometry()
+    msg.header.stamp = rclpy.time.Time(seconds=t).to_msg()
+    msg.header.frame_id, msg.child_frame_id = names.ODOM_FRAME, names.BASE_FRAME
+    msg.pose.pose.position.z = 0.6
+    msg.pose.pose.orientation.w = 1.0
+    return msg
+
+
+def _detections_msg(t: float, points) -> Detection3DArray:
+    msg = Detection3DArray()
+    msg.header.stamp = rclpy.time.Time(seconds=t).to_msg()
+    msg.header.frame_id = OPTICAL
+    for p in points:
+        det = Detection3D()
+        hyp = ObjectHypothesisWithPose()
+        hyp.hypothesis.class_id, hyp.hypothesis.score = "supply_bag", 0.9
+        hyp.pose.pose.position.x, hyp.pose.pose.position.y, hyp.pose.pose.position.z = map(float, p)
+        det.results.append(hyp)
+        msg.detections.append(det)
+    return msg
+
+
+def _status(msg: DiagnosticStatus) -> dict[str, str]:
+    return {kv.key: kv.value for kv in msg.values}
+
+
+@pytest.mark.ros
+def test_start_abort_and_status_through_the_live_node(rclpy_context):
+    """auto_start false: jtp/clear/start chooses a remembered bag, sends it to gdc and arms the
+    planner (a grasp pose is planned on); jtp/clear/abort holds the arm where it is and no
+    pose is planned on until the next start; the status says each step."""
+    jtp = active(
+        JtpNode(
+            context=rclpy_context,
+            parameter_overrides=[
+                Parameter("auto_start", value=False),
+                Parameter("choice_policy", value="nearest"),
+            ],
+        )
+    )
+    probe = Node("probe", context=rclpy_context)
+    executor = SingleThreadedExecutor(context=rclpy_context)
+    for n in (jtp, probe):
+        executor.add_node(n)
+    got: dict[str, list] = {"arm": [], "status": [], "selection": [], "phase": []}
+    probe.create_subscription(JointTrajectory, names.ARM_TRAJECTORY, got["arm"].append, 10)
+    probe.create_subscription(
+        DiagnosticStatus, names.JTP_CLEAR_STATUS, got["status"].append, LATCHED
+    )
+    probe.create_subscription(PointStamped, names.GDC_SELECTION, got["selection"].append, 10)
+    probe.create_subscription(String, names.JTP_PHASE, got["phase"].append, LATCHED)
+    pubs = {
+        "state": probe.create_publisher(JointState, names.JOINT_STATES, 10),
+        "odom": probe.create_publisher(Odometry, names.ODOM, 10),
+        "detections": probe.create_publisher(Detection3DArray, names.GDC_DETECTIONS, 10),
+        "pose": probe.create_publisher(PoseStamped, names.GDC_GRASP_POSE, 10),
+    }
+    clients = {
+        k: probe.create_client(Trigger, name)
+        for k, name in (("start", names.JTP_CLEAR_START), ("abort", names.JTP_CLEAR_ABORT))
+    }
+
+    def call(kind: str) -> Trigger.Response:
+        assert spin_until(probe, executor, clients[kind].service_is_ready, 10)
+        future = clients[kind].call_async(Trigger.Request())
+        assert spin_until(probe, executor, future.done, 10)
+        return future.result()
+
+    def step(t: float) -> None:
+        pubs["odom"].publish(_odom_msg(t))
+        pubs["state"].publish(_state_msg(t))
+        spin_until(probe, executor, lambda: False, 0.05)
+
+    from test_jtp_node import grasp_msg
+
+    try:
+        assert spin_until(
+            probe,
+            executor,
+            lambda: all(p.get_subscription_count() > 0 for p in pubs.values()),
+            10,
+        )
+        for k in range(5):
+            step(1.0 + 0.02 * k)
+        r = call("start")
+        assert not r.success and "nothing to pick" in r.message  # no bag seen yet
+        assert spin_until(probe, executor, lambda: got["status"], 5)
+        assert _status(got["status"][-1])["state"] == "no_bag"
+        seen = seen_from_camera(standing_task(), 1.5, [NEAR, FAR])
+        pubs["detections"].publish(_detections_msg(1.08, seen))
+        assert spin_until(probe, executor, lambda: len(jtp.clearing.memory.bags) == 2, 5)
+        r = call("start")
+        assert r.success, r.message
+        assert spin_until(
+            probe, executor, lambda: _status(got["status"][-1])["state"] == "picking", 5
+        )
+        status = _status(got["status"][-1])
+        assert status["bags_left"] == "2" and status["policy"] == "nearest"
+        target = np.array([float(v) for v in status["target_odom"].split()])
+        np.testing.assert_allclose(target, NEAR, atol=1e-3)  # nearest first
+        assert spin_until(probe, executor, lambda: got["selection"], 5)
+        sel = got["selection"][-1]
+        assert sel.header.frame_id == names.ARM_BASE_FRAME
+        expected = jtp.clearing.camera.to_arm_base(NEAR)
+        np.testing.assert_allclose([sel.point.x, sel.point.y, sel.point.z], expected, atol=1e-3)
+        # armed: a grasp pose is planned on
+        step(1.1)
+        pubs["pose"].publish(grasp_msg(0.75, 0.05, -0.35, stamp=1.1))
+        assert spin_until(probe, executor, lambda: len(got["arm"]) == 1, 10)
+        assert spin_until(probe, executor, lambda: got["phase"][-1].data == "approach", 5)
+        r = call("abort")
+        assert r.success, r.message
+        assert spin_until(probe, executor, lambda: len(got["arm"]) == 2, 10)
+        assert len(got["arm"][-1].points) == 1  # held at the measured joints
+        assert spin_until(
+            probe, executor, lambda: _status(got["status"][-1])["state"] == "aborted", 5
+        )
+        assert got["status"][-1].level == DiagnosticStatus.WARN
+        assert spin_until(probe, executor, lambda: math.isnan(got["selection"][-1].point.x), 5)
+        pubs["pose"].publish(grasp_msg(0.75, 0.05, -0.35, stamp=1.2))
+        step(1.2)
+        spin_until(probe, executor, lambda: False, 0.5)
+        assert len(got["arm"]) == 2 and got["phase"][-1].data == "idle"  # held: no new grasp
+        assert not call("abort").success
+    finally:
+        executor.shutdown()
+        jtp.destroy_node()
+        probe.destroy_node()
+
+
+@pytest.mark.ros
+def test_jtp_s_choice_changes_gdc_s_target_with_several_bags_in_view(rclpy_context):
+    """gdc (a square detector on a frame with two bags and a distractor) reports both bags;
+    jtp remembers them in odom, and on jtp/clear/start chooses the nearest (the baseline
+    policy), not gdc's best-scoring one: gdc's target becomes jtp's bag."""
+    gdc = active(GdcNode(context=rclpy_context))
+    gdc.controller.pipeline.detector = SquareDetector()
+    gdc.controller.pipeline.region = None
+    gdc.controller.classes = SquareDetector.names
+    jtp = active(
+        JtpNode(
+            context=rclpy_context,
+            parameter_overrides=[
+                Parameter("auto_start", value=False),
+                Parameter("choice_policy", value="nearest"),
+            ],
+        )
+    )
+    probe = Node("probe", context=rclpy_context)
+    executor = SingleThreadedExecutor(context=rclpy_context)
+    for n in (gdc, jtp, probe):
+        executor.add_node(n)
+    targets: list = []
+    probe.create_subscription(PoseStamped, names.GDC_GRASP_POSE, targets.append, 10)
+    probe.create_subscription(PointStamped, names.GDC_TARGET_POINT, targets.append, 10)
+    pubs = {
+        "state": probe.create_publisher(JointState, names.JOINT_STATES, 10),
+        "odom": probe.create_publisher(Odometry, names.ODOM, 10),
+        "color": probe.create_publisher(Image, names.COLOR_IMAGE, qos_profile_sensor_data),
+        "depth": probe.create_publisher(Image, names.DEPTH_IMAGE, qos_profile_sensor_data),
+        "info": probe.create_publisher(
+            CameraInfo, names.COLOR_CAMERA_INFO, qos_profile_sensor_data
+        ),
+    }
+    start = probe.create_client(Trigger, names.JTP_CLEAR_START)
+    rgb, depth = scene(TWO_BAGS)
+    arm_T_opt = gdc.controller.pipeline.arm_T_optical(standing_joint_positions())
+    bags = [np.asarray(arm_T_opt.act(p)) for p in expected_points(TWO_BAGS)]
+
+    def frame(t: float) -> None:
+        stamp = rclpy.time.Time(seconds=t).to_msg()
+        pubs["odom"].publish(_odom_msg(t))
+        pubs["state"].publish(_state_msg(t))
+        pubs["depth"].publish(numpy_to_image(depth, "32FC1", frame_id=OPTICAL, stamp=stamp))
+        info = camera_info_msg(K)
+        info.header.stamp, info.header.frame_id = stamp, OPTICAL
+        pubs["info"].publish(info)
+        pubs["color"].publish(numpy_to_image(rgb, "rgb8", frame_id=OPTICAL, stamp=stamp))
+        spin_until(probe, executor, lambda: False, 0.1)
+
+    def target_bag() -> int:
+        m = targets[-1]
+        p = m.pose.position if isinstance(m, PoseStamped) else m.point
+        return int(np.argmin([math.hypot(p.x - b[0], p.y - b[1]) for b in bags]))
+
+    try:
+        assert spin_until(
+            probe, executor, lambda: all(p.get_subscription_count() > 0 for p in pubs.values()), 10
+        )
+        t = 1.0
+        while not (targets and len(jtp.clearing.memory.bags) == 2) and t < 5.0:
+            frame(t)
+            t += 0.05
+        assert targets and len(jtp.clearing.memory.bags) == 2, gdc.controller.counters
+        best = target_bag()  # no selection: gdc's best-scoring bag
+        nearest = int(np.argmin([math.hypot(b[0], b[1]) for b in bags]))
+        assert best != nearest, "the scene must make the two policies differ"
+        assert spin_until(probe, executor, start.service_is_ready, 10)
+        future = start.call_async(Trigger.Request())
+        assert spin_until(probe, executor, future.done, 10) and future.result().success
+        assert spin_until(probe, executor, lambda: gdc.controller.selection is not None, 5)
+        targets.clear()
+        while not targets and t < 10.0:
+            frame(t)
+            t += 0.05
+        assert targets and target_bag() == nearest
+    finally:
+        executor.shutdown()
+        for n in (gdc, jtp, probe):
+            n.destroy_node()
