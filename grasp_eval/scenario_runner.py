@@ -47,7 +47,8 @@ from quadruped_grasp.nodes import NODES_BY_NAME
 from quadruped_grasp.results import write_results
 from sim_bridge.scenarios import MAX_DISTRACTORS, SCENARIOS
 
-EPISODE_SCENARIOS = tuple(s for s in SCENARIOS if s != "idle")
+# clear (issue 33) is a world of several bags: a one-bag episode has no score for it yet
+EPISODE_SCENARIOS = tuple(s for s in SCENARIOS if s not in ("idle", "clear"))
 PARAM_HELP = "override a node parameter for the episodes (repeatable), e.g. gdc:d_min:=0.25"
 
 

@@ -15,7 +15,22 @@ from quadruped_grasp.robot_model import mjcf_geom, mjcf_vector, world_mjcf_path
 TARGET_BODY = "target_bag"
 SORTING_BOX_BODY = "sorting_box"
 DISTRACTOR_PREFIX = "distractor_"
+# The clear world (models/robot/world_clear.xml, issue 33): world.xml with more supply bags,
+# ``supply_bag_1`` .. ``supply_bag_<MAX_CLEAR_BAGS - 1>`` (copies of target_bag, parked until a
+# layout places them), and a drop box standing at a known pose: an open box, its outer half
+# extents DROP_BOX_HALF_SIZE, on a CLEAR_FLOOR_HALF_M x 2 square floor round the robot's start.
+SUPPLY_BAG_PREFIX = "supply_bag_"
+MAX_CLEAR_BAGS = 5
+DROP_BOX_BODY = "drop_box"
+DROP_BOX_XY_YAW = (-1.4, 1.4, 0.0)
+DROP_BOX_HALF_SIZE = (0.3, 0.22, 0.12)
+CLEAR_FLOOR_HALF_M = 2.0
 _SORTING_BOX_WHEELS = 4
+
+
+def supply_bag_body(k: int) -> str:
+    """The clear world's k-th bag body: target_bag for 0, then supply_bag_<k>."""
+    return TARGET_BODY if k == 0 else f"{SUPPLY_BAG_PREFIX}{k}"
 
 
 @lru_cache(maxsize=1)

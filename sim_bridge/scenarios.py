@@ -16,6 +16,11 @@
   a bag 1.43 m away): the torso leans over its planted feet to grasp it
   (``jtp_planner.whole_body``).
 - ``idle``: nothing in reach (the bag is parked far away); used by controller tests.
+- ``clear``: (issue 33) the clear world (``models/robot/world_clear.xml``,
+  :mod:`sim_bridge.clear_world`): 3-5 supply bags and 2-4 distractors of the other classes at
+  random poses on a 4 x 4 m floor round the robot (more than ``CLEAR_ROBOT_CLEARANCE_M`` from
+  its start, so some lie outside the first view, behind or beside it), each clear of the others
+  and of the drop box, which stands at its known pose (``world_model.DROP_BOX_XY_YAW``).
 
 Per seed: target start, drag direction, speed and start time. ``distractors`` (0-4) puts that
 many objects of the detector's other classes (toolbox, bottle, ball, crate; which ones and where
@@ -32,6 +37,10 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from quadruped_grasp.world_model import (
+    CLEAR_FLOOR_HALF_M,
+    DROP_BOX_HALF_SIZE,
+    DROP_BOX_XY_YAW,
+    MAX_CLEAR_BAGS,
     SORTING_BOX_BODY,
     TARGET_BODY,
     distractor_geometry,
@@ -39,9 +48,10 @@ from quadruped_grasp.world_model import (
     target_half_height,
     target_half_size,
 )
+from sim_bridge.clear_world import clear_world_path
 from sim_bridge.simulation import Simulation, WorldLayout
 
-SCENARIOS = ("static", "dts", "dbs", "dtbs", "far", "far-dtbs", "reach", "idle")
+SCENARIOS = ("static", "dts", "dbs", "dtbs", "far", "far-dtbs", "reach", "idle", "clear")
 FAR_SCENARIOS = ("far", "far-dtbs")  # the robot walks: jtp scans when it sees nothing
 BAG_HALF_HEIGHT = target_half_height()
 # the arm with the squat reaches a bag on the ground 1.43 m ahead of the base origin
@@ -76,6 +86,7 @@ class Scenario:
     seed: int
     layout: WorldLayout
     drag: DragScript | None = None
+    world: str | None = None  # the MJCF the layout needs (None: world.xml)
 
     def apply(self, sim: Simulation) -> None:
         """Per-control-step hook: the scripted drag force (and nothing else)."""
@@ -103,9 +114,11 @@ SORTING_BOX_HALF_XY = (0.3, 0.22)
 def make_scenario(name: str, seed: int = 0, distractors: int = 0) -> Scenario:
     """The layout (and drag script) of scenario ``name`` for ``seed``, with ``distractors``
     objects of other classes behind the target."""
-    scenario = _make_scenario(name, seed)
     if not 0 <= distractors <= MAX_DISTRACTORS:
         raise ValueError(f"distractors must be 0..{MAX_DISTRACTORS}, got {distractors}")
+    if name == "clear":
+        return _clear_scenario(seed, distractors)
+    scenario = _make_scenario(name, seed)
     if distractors == 0 or name == "idle":
         return scenario
     layout = scenario.layout
@@ -148,6 +161,55 @@ def _place_distractors(
         else:
             raise RuntimeError(f"no free spot for {body} behind the target")
     return placed
+
+
+CLEAR_BAGS = (3, MAX_CLEAR_BAGS)
+CLEAR_DISTRACTORS = (2, 4)
+CLEAR_ROBOT_CLEARANCE_M = 0.9  # from the base origin: the legs and the arm's first swing
+
+
+def _clear_scenario(seed: int, distractors: int = 0) -> Scenario:
+    """The ``clear`` layout: bags and distractors (``distractors`` of them, 0: 2-4 by the seed)
+    at random poses on the floor, each clear of the others, of the robot's start and of the
+    drop box by DISTRACTOR_GAP_M; the largest placed first."""
+    rng = np.random.default_rng((seed, 33))
+    n_bags = int(rng.integers(CLEAR_BAGS[0], CLEAR_BAGS[1] + 1))
+    n_other = distractors or int(rng.integers(CLEAR_DISTRACTORS[0], CLEAR_DISTRACTORS[1] + 1))
+    geometry = distractor_geometry()
+    others = [list(geometry)[i] for i in rng.permutation(len(geometry))[:n_other]]
+    bag_radius = float(np.hypot(*target_half_size()[:2]))
+    items = sorted(
+        [(body, geometry[body][1]) for body in others] + [("bag", bag_radius)] * n_bags,
+        key=lambda item: -item[1],
+    )
+    bx, by, _ = DROP_BOX_XY_YAW
+    placed: list[tuple[str, float, float, float, float]] = []  # body, x, y, yaw, radius
+    reach = CLEAR_FLOOR_HALF_M
+    for body, r in items:
+        for _ in range(1000):
+            x, y = (float(v) for v in rng.uniform(-reach + r, reach - r, size=2))
+            clear = (
+                math.hypot(x, y) >= CLEAR_ROBOT_CLEARANCE_M + r
+                and math.hypot(x - bx, y - by)
+                >= float(np.hypot(*DROP_BOX_HALF_SIZE[:2])) + r + DISTRACTOR_GAP_M
+                and all(
+                    math.hypot(x - qx, y - qy) >= r + qr + DISTRACTOR_GAP_M
+                    for _, qx, qy, _, qr in placed
+                )
+            )
+            if clear:
+                placed.append((body, x, y, float(rng.uniform(-math.pi, math.pi)), r))
+                break
+        else:
+            raise RuntimeError(f"no free spot on the clear floor for {body} (seed {seed})")
+    bags = [(x, y, yaw) for body, x, y, yaw, _ in placed if body == "bag"]
+    (tx, ty, tyaw), *more = bags
+    layout = WorldLayout(
+        target_xyz_yaw=(tx, ty, BAG_HALF_HEIGHT, tyaw),
+        distractors=tuple((b, x, y, yaw) for b, x, y, yaw, _ in placed if b != "bag"),
+        bags=tuple(more),
+    )
+    return Scenario("clear", seed, layout, world=str(clear_world_path()))
 
 
 def _make_scenario(name: str, seed: int) -> Scenario:

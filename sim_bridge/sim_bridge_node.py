@@ -79,12 +79,12 @@ class SimBridgeNode(GuardedNode):
         self.scenario = make_scenario(cfg.scenario, cfg.seed, cfg.distractors)
         self._drop_rng = np.random.default_rng((cfg.seed, 17))
 
-        self.sim = Simulation(config, seed=cfg.seed)
+        self.sim = Simulation(config, self.scenario.world, seed=cfg.seed)
         self.sim.reset(self.scenario.layout)
         # the camera renders and runs its depth model in a process of its own: never on the
         # physics' core time or GIL (sim_bridge.camera_process)
         self.camera = (
-            CameraProcess(CameraSpec(config, cfg.seed), self._deliver_frame)
+            CameraProcess(CameraSpec(config, cfg.seed, self.scenario.world), self._deliver_frame)
             if self.camera_enabled
             else None
         )

@@ -36,6 +36,8 @@ from quadruped_grasp.world_model import (
     TARGET_BODY,
     distractor_geometry,
     sorting_box_rest_height,
+    supply_bag_body,
+    target_half_height,
 )
 from sim_bridge import select_pyopengl_platform
 from sim_bridge.drives import (  # noqa: F401 (COMMAND_GROUPS, CommandRejected: the bridge's API)
@@ -193,12 +195,15 @@ class CameraFrame:
 
 @dataclass
 class WorldLayout:
-    """Where the free bodies start: the target bag, the sorting box (None = parked) and the
-    distractors placed on the ground as (body, x, y, yaw) (the others stay parked)."""
+    """Where the free bodies start: the target bag, the sorting box (None = parked), the
+    distractors placed on the ground as (body, x, y, yaw) (the others stay parked) and, in the
+    clear world only, more supply bags on the ground as (x, y, yaw): ``supply_bag_1``, ...
+    (``quadruped_grasp.world_model.supply_bag_body``)."""
 
     target_xyz_yaw: tuple[float, float, float, float] = (1.55, 0.0, 0.06, 0.0)
     sorting_box_xy_yaw: tuple[float, float, float] | None = None
     distractors: tuple[tuple[str, float, float, float], ...] = ()
+    bags: tuple[tuple[float, float, float], ...] = ()
     torso_height: float = NOMINAL_TORSO_HEIGHT
     joint_positions: dict[str, float] = field(default_factory=standing_joint_positions)
 
@@ -317,6 +322,12 @@ class Simulation:
             self._place_free(
                 self._id(mujoco.mjtObj.mjOBJ_BODY, body), (dx, dy, rest[body][0]), dyaw
             )
+        for k, (bx, by, byaw) in enumerate(lay.bags, start=1):  # the clear world's
+            body = supply_bag_body(k)
+            if mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_BODY, body) < 0:
+                raise ValueError(f"{len(lay.bags) + 1} bags need the clear world (no '{body}')")
+            on_ground = (bx, by, target_half_height())
+            self._place_free(self._id(mujoco.mjtObj.mjOBJ_BODY, body), on_ground, byaw)
         self.data.xfrc_applied[:] = 0.0
         self.actuation.reset()
         mujoco.mj_forward(self.model, self.data)

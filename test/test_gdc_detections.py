@@ -119,6 +119,22 @@ def test_every_bag_of_a_frame_is_reported_with_its_position_and_no_distractor(pr
     assert empty.outcome is Outcome.REJECTED and empty.seen == ()
 
 
+def test_a_box_spanning_two_bags_is_not_reported_as_a_third(predictor):
+    """The detector's NMS can keep a low-scored box round two bags side by side (seen on the
+    clear world's frames): its centre is neither bag, so it is not reported."""
+    c = square_controller(predictor)
+    merged = Detection((4.0, 6.0, 56.0, 42.0), 0.3, 0, "supply_bag")
+    detect = c.pipeline.detector.detect
+    c.pipeline.detector.detect = lambda rgb: [*detect(rgb), merged]
+    stand(c, 1.0)
+    result = c.process(camera_frame(*scene(), 1.0))
+    np.testing.assert_allclose(sorted_points(result.seen), sorted(map(tuple, expected_points())))
+    # alone (one bag inside it), such a box is a bag of its own
+    c.pipeline.detector.detect = lambda rgb: [*detect(rgb)[:1], merged]
+    stand(c, 1.1)
+    assert len(c.process(camera_frame(*scene(), 1.1)).seen) == 2
+
+
 def test_the_selection_makes_the_nearest_bag_the_target_and_another_bag_is_not_taken(predictor):
     c = square_controller(predictor)
     pipeline = c.pipeline

@@ -96,6 +96,23 @@ class Sighting:
     started: float  # time.perf_counter() when find began (the detect stage's start)
 
 
+SPAN_INSIDE = 0.5  # share of a box's area inside another that counts it as held by it
+
+
+def spans_several(det: Detection, better: Sequence[Detection]) -> bool:
+    """Whether ``det``'s box holds two or more of the ``better`` boxes (each at least
+    SPAN_INSIDE of its area inside it)."""
+    x0, y0, x1, y1 = det.box_xyxy
+    held = 0
+    for other in better:
+        a0, b0, a1, b1 = other.box_xyxy
+        area = max(a1 - a0, 0.0) * max(b1 - b0, 0.0)
+        w = max(min(x1, a1) - max(x0, a0), 0.0)
+        h = max(min(y1, b1) - max(y0, b0), 0.0)
+        held += area > 0.0 and w * h >= SPAN_INSIDE * area
+    return held >= 2
+
+
 class GdcPipeline:
     """Detector + grasp network + camera geometry; one call per RGB-D frame."""
 
@@ -290,11 +307,16 @@ class GdcPipeline:
         self, depth: np.ndarray, intrinsics: PinholeIntrinsics, target_type: str
     ) -> tuple[SeenObject, ...] | None:
         """Every box of ``target_type`` of the last whole-frame search, located (those without
-        depth left out); None when the frame was not searched whole."""
+        depth left out, and a box spanning several better-scored ones: the detector's NMS
+        keeps such a box round two bags side by side, and its centre is neither); None when
+        the frame was not searched whole."""
         if self._whole_frame is None:
             return None
-        seen = []
-        for det in self.candidates(self._whole_frame, target_type):
+        seen: list[SeenObject] = []
+        boxes = sorted(self.candidates(self._whole_frame, target_type), key=lambda d: -d.score)
+        for i, det in enumerate(boxes):
+            if spans_several(det, boxes[:i]):
+                continue
             try:
                 point = self.seen_point(depth, det, intrinsics)
             except GdcRejected:
