@@ -9,17 +9,12 @@ import dataclasses
 
 import numpy as np
 import pytest
-import rclpy
 from geometry_msgs.msg import PointStamped, PoseStamped
-from rclpy.executors import SingleThreadedExecutor
-from rclpy.node import Node
-from rclpy.qos import qos_profile_sensor_data
-from ros_helpers import active, spin_until
+from ros_helpers import spin_until
 from scipy import ndimage
-from sensor_msgs.msg import CameraInfo, Image, JointState
+from test_gdc_node import _frame, gdc  # noqa: F401 (gdc: the live node's fixture)
 from vision_msgs.msg import Detection3DArray
 
-from des_lgcnn_grasp.gdc_node import GdcNode
 from des_lgcnn_grasp.runtime.config import GdcNodeConfig
 from des_lgcnn_grasp.runtime.controller import CameraFrame, GraspDetectionController, Outcome
 from des_lgcnn_grasp.runtime.detector import Detection
@@ -28,8 +23,6 @@ from des_lgcnn_grasp.runtime.pipeline import GdcPipeline
 from quadruped_grasp import names
 from quadruped_grasp.camera import PinholeIntrinsics
 from quadruped_grasp.robot_model import RobotModel, resolve_model_path
-from quadruped_grasp.ros.camera_info import camera_info_msg
-from quadruped_grasp.ros.image_conversion import numpy_to_image
 from quadruped_grasp.standing import standing_joint_positions
 
 K = PinholeIntrinsics(50.0, 50.0, 31.5, 23.5, 64, 48)
@@ -182,91 +175,55 @@ def test_frames_searched_only_around_the_tracked_bag_report_nothing(predictor):
 
 
 @pytest.mark.ros
-def test_the_live_node_publishes_every_bag_and_follows_the_selection(rclpy_context):
-    node = active(GdcNode(context=rclpy_context))
+def test_the_live_node_publishes_every_bag_and_follows_the_selection(gdc):  # noqa: F811
+    node, probe, executor, pubs, poses = gdc  # test_gdc_node's: K's 64 x 48 frames
     node.controller.pipeline.detector = SquareDetector()
     node.controller.pipeline.region = None  # every frame searched whole
     node.controller.classes = SquareDetector.names
-    probe = Node("probe", context=rclpy_context)
-    executor = SingleThreadedExecutor(context=rclpy_context)
-    executor.add_node(node)
-    executor.add_node(probe)
-    pubs = {
-        "color": probe.create_publisher(Image, names.COLOR_IMAGE, qos_profile_sensor_data),
-        "depth": probe.create_publisher(Image, names.DEPTH_IMAGE, qos_profile_sensor_data),
-        "info": probe.create_publisher(
-            CameraInfo, names.COLOR_CAMERA_INFO, qos_profile_sensor_data
-        ),
-        "js": probe.create_publisher(JointState, names.JOINT_STATES, 10),
-        "selection": probe.create_publisher(PointStamped, names.GDC_SELECTION, 10),
-    }
-    got: dict[str, list] = {"detections": [], "target": []}
+    selection_pub = probe.create_publisher(PointStamped, names.GDC_SELECTION, 10)
+    got: dict[str, list] = {"detections": [], "target": poses}
     probe.create_subscription(Detection3DArray, names.GDC_DETECTIONS, got["detections"].append, 10)
-    probe.create_subscription(PoseStamped, names.GDC_GRASP_POSE, got["target"].append, 10)
     probe.create_subscription(PointStamped, names.GDC_TARGET_POINT, got["target"].append, 10)
     arm_T_opt = node.controller.pipeline.arm_T_optical(standing_joint_positions())
     bags = [np.asarray(arm_T_opt.act(p)) for p in expected_points()]
     rgb, depth = scene()
 
-    def send_frame(t: float) -> None:
-        stamp = rclpy.time.Time(seconds=t).to_msg()
-        js = JointState()
-        js.header.stamp = stamp
-        pose = standing_joint_positions()
-        js.name, js.position = list(pose), list(pose.values())
-        pubs["js"].publish(js)
-        frame_id = names.CAMERA_OPTICAL_FRAME
-        pubs["depth"].publish(numpy_to_image(depth, "32FC1", frame_id=frame_id, stamp=stamp))
-        info = camera_info_msg(K)
-        info.header.stamp, info.header.frame_id = stamp, frame_id
-        pubs["info"].publish(info)
-        pubs["color"].publish(numpy_to_image(rgb, "rgb8", frame_id=frame_id, stamp=stamp))
-
     def target_of(msg) -> np.ndarray:
         p = msg.pose.position if isinstance(msg, PoseStamped) else msg.point
         return np.array([p.x, p.y])
 
-    try:
-        assert spin_until(probe, executor, lambda: pubs["color"].get_subscription_count() > 0, 10)
+    assert spin_until(probe, executor, lambda: selection_pub.get_subscription_count() > 0, 10)
+    chosen_by_frame = []
+    for k, chosen in enumerate((1, 0)):
+        sel = PointStamped()
+        sel.header.frame_id = names.ARM_BASE_FRAME
+        sel.point.x, sel.point.y, sel.point.z = (float(v) for v in bags[chosen])
+        selection_pub.publish(sel)
         assert spin_until(
-            probe, executor, lambda: pubs["selection"].get_subscription_count() > 0, 10
+            probe,
+            executor,
+            lambda c=chosen: (
+                node.controller.selection is not None
+                and np.allclose(node.controller.selection, bags[c])
+            ),
+            10,
         )
-        chosen_by_frame = []
-        for k, chosen in enumerate((1, 0)):
-            sel = PointStamped()
-            sel.header.frame_id = names.ARM_BASE_FRAME
-            sel.point.x, sel.point.y, sel.point.z = (float(v) for v in bags[chosen])
-            pubs["selection"].publish(sel)
-            assert spin_until(
-                probe,
-                executor,
-                lambda c=chosen: (
-                    node.controller.selection is not None
-                    and np.allclose(node.controller.selection, bags[c])
-                ),
-                10,
-            )
-            got["target"].clear()
-            t = 1.0 + k
-            for attempt in range(20):  # best effort: a lost image is sent again
-                if got["target"]:
-                    break
-                send_frame(t + 0.01 * attempt)
-                spin_until(probe, executor, lambda: bool(got["target"]), 1.0)
-            assert got["target"], "no grasp pose or target point for the selected bag"
-            where = target_of(got["target"][-1])
-            chosen_by_frame.append(int(np.argmin([np.linalg.norm(where - b[:2]) for b in bags])))
-        assert chosen_by_frame == [1, 0]
-        assert got["detections"], "no gdc/detections"
-        msg = got["detections"][-1]
-        assert msg.header.frame_id == names.CAMERA_OPTICAL_FRAME
-        assert len(msg.detections) == 2
-        positions = [d.results[0].pose.pose.position for d in msg.detections]
-        points = sorted((p.x, p.y, p.z) for p in positions)
-        np.testing.assert_allclose(points, sorted(map(tuple, expected_points())), atol=1e-6)
-        assert {d.results[0].hypothesis.class_id for d in msg.detections} == {"supply_bag"}
-        assert all(0.5 < d.results[0].hypothesis.score <= 1.0 for d in msg.detections)
-    finally:
-        executor.shutdown()
-        node.destroy_node()
-        probe.destroy_node()
+        got["target"].clear()
+        for attempt in range(20):  # best effort: a lost image is sent again
+            if got["target"]:
+                break
+            _frame(gdc, rgb, depth, t=1.0 + k + 0.01 * attempt)
+            spin_until(probe, executor, lambda: bool(got["target"]), 1.0)
+        assert got["target"], "no grasp pose or target point for the selected bag"
+        where = target_of(got["target"][-1])
+        chosen_by_frame.append(int(np.argmin([np.linalg.norm(where - b[:2]) for b in bags])))
+    assert chosen_by_frame == [1, 0]
+    assert got["detections"], "no gdc/detections"
+    msg = got["detections"][-1]
+    assert msg.header.frame_id == names.CAMERA_OPTICAL_FRAME
+    assert len(msg.detections) == 2
+    positions = [d.results[0].pose.pose.position for d in msg.detections]
+    points = sorted((p.x, p.y, p.z) for p in positions)
+    np.testing.assert_allclose(points, sorted(map(tuple, expected_points())), atol=1e-6)
+    assert {d.results[0].hypothesis.class_id for d in msg.detections} == {"supply_bag"}
+    assert all(0.5 < d.results[0].hypothesis.score <= 1.0 for d in msg.detections)

@@ -140,24 +140,28 @@ def _status(msg: DiagnosticStatus) -> dict[str, str]:
     return {kv.key: kv.value for kv in msg.values}
 
 
+def requested_jtp(context) -> JtpNode:
+    """An active jtp that grasps only on request, choosing the nearest bag (the baseline)."""
+    overrides = [Parameter("auto_start", value=False), Parameter("choice_policy", value="nearest")]
+    return active(JtpNode(context=context, parameter_overrides=overrides))
+
+
+def probe_beside(context, *nodes) -> tuple[Node, SingleThreadedExecutor]:
+    """A probe node and one executor spinning it with ``nodes``."""
+    probe = Node("probe", context=context)
+    executor = SingleThreadedExecutor(context=context)
+    for n in (*nodes, probe):
+        executor.add_node(n)
+    return probe, executor
+
+
 @pytest.mark.ros
 def test_start_abort_and_status_through_the_live_node(rclpy_context):
     """auto_start false: jtp/clear/start chooses a remembered bag, sends it to gdc and arms the
     planner (a grasp pose is planned on); jtp/clear/abort holds the arm where it is and no
     pose is planned on until the next start; the status says each step."""
-    jtp = active(
-        JtpNode(
-            context=rclpy_context,
-            parameter_overrides=[
-                Parameter("auto_start", value=False),
-                Parameter("choice_policy", value="nearest"),
-            ],
-        )
-    )
-    probe = Node("probe", context=rclpy_context)
-    executor = SingleThreadedExecutor(context=rclpy_context)
-    for n in (jtp, probe):
-        executor.add_node(n)
+    jtp = requested_jtp(rclpy_context)
+    probe, executor = probe_beside(rclpy_context, jtp)
     got: dict[str, list] = {"arm": [], "status": [], "selection": [], "phase": []}
     probe.create_subscription(JointTrajectory, names.ARM_TRAJECTORY, got["arm"].append, 10)
     probe.create_subscription(
@@ -253,19 +257,8 @@ def test_jtp_s_choice_changes_gdc_s_target_with_several_bags_in_view(rclpy_conte
     gdc.controller.pipeline.detector = SquareDetector()
     gdc.controller.pipeline.region = None
     gdc.controller.classes = SquareDetector.names
-    jtp = active(
-        JtpNode(
-            context=rclpy_context,
-            parameter_overrides=[
-                Parameter("auto_start", value=False),
-                Parameter("choice_policy", value="nearest"),
-            ],
-        )
-    )
-    probe = Node("probe", context=rclpy_context)
-    executor = SingleThreadedExecutor(context=rclpy_context)
-    for n in (gdc, jtp, probe):
-        executor.add_node(n)
+    jtp = requested_jtp(rclpy_context)
+    probe, executor = probe_beside(rclpy_context, gdc, jtp)
     targets: list = []
     probe.create_subscription(PoseStamped, names.GDC_GRASP_POSE, targets.append, 10)
     probe.create_subscription(PointStamped, names.GDC_TARGET_POINT, targets.append, 10)
