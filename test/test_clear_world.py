@@ -124,12 +124,12 @@ def test_gdc_reports_every_bag_of_a_rendered_clear_world_frame():
     from quadruped_grasp.robot_model import RobotModel, resolve_model_path
 
     scenario = make_scenario("clear", 0)
-    bags = ((1.25, -0.35, 0.3), (1.55, 0.3, -0.5))
+    bags = ((1.25, -0.4, 0.3), (1.65, 0.0, -0.5))
     layout = replace(
         scenario.layout,
-        target_xyz_yaw=(1.2, 0.2, target_half_height(), 1.2),
+        target_xyz_yaw=(1.2, 0.35, target_half_height(), 1.2),
         bags=bags,
-        distractors=(("distractor_bottle", 1.5, -0.05, 0.0),),
+        distractors=(("distractor_bottle", 1.3, 0.0, 0.0),),
     )
     sim = Simulation(SimConfig(), scenario.world)
     try:
