@@ -156,15 +156,17 @@ class GdcNode(ManagedNode):
             self.get_logger().info(f"target type: '{msg.data}'")
 
     def _on_selection(self, msg: PointStamped) -> None:
-        p = msg.point
-        if msg.header.frame_id not in ("", names.ARM_BASE_FRAME):
+        """A point in arm_base_link selects the bag nearest it; an empty frame_id clears the
+        selection (the best-scoring detection again)."""
+        p, frame = msg.point, msg.header.frame_id
+        if frame not in ("", names.ARM_BASE_FRAME):
             self.get_logger().warning(
-                f"selection in frame {msg.header.frame_id[:64]!r} ignored: expected "
-                f"{names.ARM_BASE_FRAME}",
+                f"selection in frame {frame[:64]!r} ignored: expected {names.ARM_BASE_FRAME} "
+                "(or '' to clear it)",
                 throttle_duration_sec=2.0,
             )
             return
-        if self.controller.on_selection((p.x, p.y, p.z)):
+        if self.controller.on_selection(None if frame == "" else (p.x, p.y, p.z)):
             chosen = self.controller.selection
             self.get_logger().info(
                 "target: the best-scoring detection"

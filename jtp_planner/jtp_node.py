@@ -320,8 +320,8 @@ class JtpNode(ManagedNode):
 
     def _send_selection(self, stamp: float, now: bool = False) -> None:
         """gdc/selection: the chosen bag in arm_base_link as the robot stands now, every
-        ``selection_period`` of joint-state time (the robot moves under it); once a non-finite
-        point when none is chosen any more."""
+        ``selection_period`` of joint-state time (the robot moves under it); once an empty
+        frame_id (the selection cleared) when none is chosen any more."""
         point = self.clearing.selection()
         if point is None and not self._selected:
             return
@@ -329,10 +329,9 @@ class JtpNode(ManagedNode):
             return
         msg = PointStamped()
         msg.header.stamp = time_msg(stamp if np.isfinite(stamp) else 0.0)
-        msg.header.frame_id = names.ARM_BASE_FRAME
-        msg.point.x, msg.point.y, msg.point.z = (
-            (float("nan"),) * 3 if point is None else (float(v) for v in point)
-        )
+        if point is not None:
+            msg.header.frame_id = names.ARM_BASE_FRAME
+            msg.point.x, msg.point.y, msg.point.z = (float(v) for v in point)
         self.selection_pub.publish(msg)
         self._selection_sent, self._selected = stamp, point is not None
         self._publish_clear_status()

@@ -38,8 +38,8 @@ GDC_TARGET_POINT = "gdc/target_point"
 # (issue 33); not sent for frames where gdc searched only the window around the tracked target
 GDC_DETECTIONS = "gdc/detections"
 # geometry_msgs/PointStamped (arm_base_link, as the robot stands at its stamp): the bag the
-# planner chose; gdc takes the detection nearest it as the target (a non-finite point: the
-# best-scoring detection again). jtp sends it while it follows its bag memory's choice.
+# planner chose; gdc takes the detection nearest it as the target (an empty frame_id clears it:
+# the best-scoring detection again). jtp sends it while it follows its bag memory's choice.
 GDC_SELECTION = "gdc/selection"
 GDC_GRASP_RECT = "gdc/grasp_rect"
 GDC_DEBUG_IMAGE = "gdc/debug_image"

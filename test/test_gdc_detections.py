@@ -148,7 +148,8 @@ def test_the_selection_makes_the_nearest_bag_the_target_and_another_bag_is_not_t
     missing = c.process(camera_frame(*scene(), 1.5))
     assert missing.outcome is Outcome.REJECTED and missing.reason == "no_target"
     assert len(missing.seen) == 2  # the bags are still reported
-    # a small move of the selection is the same bag (the last grasp kept); NaN clears it
+    # a small move of the selection is the same bag (the last grasp kept); a non-finite point
+    # (bad input) clears it
     assert not c.on_selection(bags[0] + [0.0, 1.0, 0.0] + 0.05)
     assert c.on_selection((np.nan, 0.0, 0.0)) and c.selection is None
 
@@ -227,3 +228,5 @@ def test_the_live_node_publishes_every_bag_and_follows_the_selection(gdc):  # no
     np.testing.assert_allclose(points, sorted(map(tuple, expected_points())), atol=1e-6)
     assert {d.results[0].hypothesis.class_id for d in msg.detections} == {"supply_bag"}
     assert all(0.5 < d.results[0].hypothesis.score <= 1.0 for d in msg.detections)
+    selection_pub.publish(PointStamped())  # an empty frame_id: the selection cleared
+    assert spin_until(probe, executor, lambda: node.controller.selection is None, 10)

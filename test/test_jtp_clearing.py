@@ -236,7 +236,7 @@ def test_start_abort_and_status_through_the_live_node(rclpy_context):
             probe, executor, lambda: _status(got["status"][-1])["state"] == "aborted", 5
         )
         assert got["status"][-1].level == DiagnosticStatus.WARN
-        assert spin_until(probe, executor, lambda: math.isnan(got["selection"][-1].point.x), 5)
+        assert spin_until(probe, executor, lambda: got["selection"][-1].header.frame_id == "", 5)
         pubs["pose"].publish(grasp_msg(0.75, 0.05, -0.35, stamp=1.2))
         step(1.2)
         spin_until(probe, executor, lambda: False, 0.5)
