@@ -35,12 +35,14 @@ class CameraInOdom:
         self,
         robot: RobotModel | None = None,
         intrinsics: PinholeIntrinsics | None = None,
-        depth_range: tuple[float, float] = (0.3, 3.0),
+        depth_range: tuple[float, float] = (0.4, 3.0),
         border_px: float = 20.0,
     ):
         """``intrinsics``: the image the detections come from (default: the description's
         wrist camera at 640 x 480); ``depth_range`` and ``border_px``: where a bag counts as
-        in view (a bag at the image's edge or beyond the depth range may go undetected)."""
+        in view (a bag at the image's edge or beyond the depth range may go undetected), and
+        the depths a detection is remembered from (nearer than 0.4 m: the bag in the jaw, 0.2
+        to 0.3 m from the camera, which would read as one more bag on the floor)."""
         self.robot = robot or RobotModel()
         self.frames = ImageFrames.for_robot(self.robot)
         self.intrinsics = intrinsics or PinholeIntrinsics.from_vertical_fov(
@@ -120,7 +122,10 @@ class CameraInOdom:
         )
 
     def place(self, odom_T_opt: pin.SE3, points_optical) -> list[np.ndarray]:
-        return [np.asarray(odom_T_opt.act(np.asarray(p, dtype=float))) for p in points_optical]
+        """The points of the optical frame within ``depth_range``, in odom."""
+        near, far = self.depth_range
+        points = [np.asarray(p, dtype=float) for p in points_optical]
+        return [np.asarray(odom_T_opt.act(p)) for p in points if near <= p[2] <= far]
 
     def in_view(self, odom_T_opt: pin.SE3) -> Callable[[np.ndarray], bool]:
         """Whether a point of odom lies where the frame taken from ``odom_T_opt`` shows it."""

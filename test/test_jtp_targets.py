@@ -144,6 +144,8 @@ def test_detections_are_placed_in_odom_and_back_and_the_view_test_agrees():
     behind = np.asarray(odom_T_opt.act(np.array([0.0, 0.0, -1.0])))
     aside = np.asarray(odom_T_opt.act(np.array([2.0, 0.0, 1.0])))  # far outside the image
     assert not visible(behind) and not visible(aside)
+    # a bag held in the jaw, 0.25 m from the camera, is not one more bag on the floor
+    assert camera.place(odom_T_opt, [(0.0, 0.05, 0.25)]) == []
     # back in arm_base_link: the same point as eq. 12's FK gives from the optical frame
     from quadruped_grasp.robot_model import RobotModel
 
