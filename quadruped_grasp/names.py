@@ -33,6 +33,14 @@ GDC_GRASP_POSE = "gdc/grasp_pose"
 # geometry_msgs/PointStamped (arm_base_link): where the target is, for every frame it was seen
 # in with depth, also beyond the arm's reach (what jtp walks to; issue 18)
 GDC_TARGET_POINT = "gdc/target_point"
+# vision_msgs/Detection3DArray (the image's optical frame and stamp): every object of the target
+# type a whole-frame search showed, each with its class, score and 3-D position from the depth
+# (issue 33); not sent for frames where gdc searched only the window around the tracked target
+GDC_DETECTIONS = "gdc/detections"
+# geometry_msgs/PointStamped (arm_base_link, as the robot stands at its stamp): the bag the
+# planner chose; gdc takes the detection nearest it as the target (an empty frame_id clears it:
+# the best-scoring detection again). jtp sends it while it follows its bag memory's choice.
+GDC_SELECTION = "gdc/selection"
 GDC_GRASP_RECT = "gdc/grasp_rect"
 GDC_DEBUG_IMAGE = "gdc/debug_image"
 LOCKSTEP_ACK = "lockstep/ack"  # std_msgs/Header: stamp = the state handled, frame_id = the node
@@ -87,6 +95,13 @@ JTP_START = "jtp/start"
 JTP_CANCEL = "jtp/cancel"
 JTP_RESET = "jtp/reset"
 JTP_RESULT = "jtp/result"  # MarkerArray: grasp target, d_min sphere, camera frustum
+# Clearing bags (issue 33; docs/running.md "Clearing bags"): std_srvs/Trigger to start (the next
+# pick by the bag memory's choice) and to abort (the arm held where it is, no walking), and the
+# status, diagnostic_msgs/DiagnosticStatus (latched, on change): message = the state, values =
+# state, phase, bags_left, bags_seen, picked, skipped, target, target_odom, policy, mode
+JTP_CLEAR_START = "jtp/clear/start"
+JTP_CLEAR_ABORT = "jtp/clear/abort"
+JTP_CLEAR_STATUS = "jtp/clear/status"
 # std_srvs/SetBool e-stops: one per controller, and the graph's (served by jtp), which stops
 # the planner and calls both controllers' own.
 ESTOP = "estop"
