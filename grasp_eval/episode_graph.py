@@ -100,6 +100,10 @@ def episode_params(
         # reliable in both modes: the simulator's frames arrive whole (a best-effort 1 MB image
         # is lost with any one of its fragments, and under load most frames would go unmatched)
         "gdc:image_reliability:=reliable",
+        # cmd_vel stamped with the state it answers: the gait starts at the state after it in
+        # both modes (and in lockstep the bridge waits until the leg controller has it)
+        "jtp:cmd_vel_stamped:=true",
+        "leg_controller:cmd_vel_stamped:=true",
         # lockstep: jtp and the recorder acknowledge each state; the bridge waits for them; the
         # legs' odometry reads the IMU reliably (a sample lost under load would change the record)
         *(

@@ -19,7 +19,7 @@ import time
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
-from geometry_msgs.msg import Point, PointStamped, PoseStamped, Twist
+from geometry_msgs.msg import Point, PointStamped, PoseStamped, Twist, TwistStamped
 from nav_msgs.msg import Odometry, Path
 from rclpy.clock import Clock as RosClock
 from rclpy.clock import ClockType
@@ -125,7 +125,8 @@ class JtpNode(ManagedNode):
         self.create_configured_service(Trigger, names.JTP_CANCEL, self._on_cancel)
         self.create_configured_service(Trigger, names.JTP_RESET, self._on_reset)
         self._handling = time_msg(0.0)  # the stamp of the message being handled
-        self.cmd_vel_pub = pub(Twist, names.CMD_VEL, RELIABLE)
+        stamped = self.node_config.cmd_vel_stamped
+        self.cmd_vel_pub = pub(TwistStamped if stamped else Twist, names.CMD_VEL, RELIABLE)
         self._walk_commanded = False
         # clearing bags: the memory, the choice sent to gdc, start / abort / status
         self.clearing = Clearing(self.node_config.targets, config.walk)
@@ -540,9 +541,18 @@ class JtpNode(ManagedNode):
         self._publish_phase(out.phase)
 
     def _publish_cmd_vel(self, v) -> None:
-        msg = Twist()
-        msg.linear.x, msg.linear.y, msg.angular.z = (float(c) for c in v)
-        self.cmd_vel_pub.publish(msg)
+        twist = Twist()
+        twist.linear.x, twist.linear.y, twist.angular.z = (float(c) for c in v)
+        if not self.node_config.cmd_vel_stamped:
+            self.cmd_vel_pub.publish(twist)
+        else:
+            # Stamped with the message this answers; in lockstep the bridge then waits until
+            # the leg controller has it (names.CMD_VEL_SENT / CMD_VEL_RECEIVED).
+            msg = TwistStamped(twist=twist)
+            msg.header.stamp, msg.header.frame_id = self._handling, names.BASE_FRAME
+            self.cmd_vel_pub.publish(msg)
+            if self.ack_pub is not None:
+                self.ack_pub.publish(Header(stamp=self._handling, frame_id=names.CMD_VEL_SENT))
         self._walk_commanded = bool(np.any(np.asarray(v) != 0.0))
 
     def _path(self, traj: PlannedTrajectory) -> Path:

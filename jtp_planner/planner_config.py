@@ -149,6 +149,15 @@ class JtpNodeConfig:
             read_only=True,
         ),
     )
+    cmd_vel_stamped: bool = field(
+        default=False,
+        metadata=param(
+            "publish cmd_vel as geometry_msgs/TwistStamped, stamped with the joint state it "
+            "answers (nav2's enable_stamped_cmd_vel; the leg controller's cmd_vel_stamped must "
+            "match); false: geometry_msgs/Twist",
+            read_only=True,
+        ),
+    )
     auto_start: bool = field(
         default=True,
         metadata=param(

@@ -1,6 +1,8 @@
 """Leg Joint Controller node: PID + stance feed-forward for the 12 leg joints; walking from
-``cmd_vel`` (geometry_msgs/Twist: the crawl, ``leg_joint_controller.walking``; a command older
-than ``cmd_vel_timeout`` of joint-state time stops it); and the legs' odometry on ``odom``
+``cmd_vel`` (geometry_msgs/Twist, or TwistStamped with ``cmd_vel_stamped``: the crawl,
+``leg_joint_controller.walking``; a command older than ``cmd_vel_timeout`` of joint-state time
+stops it; a stamped one takes effect at the first state after its stamp, see
+``leg_joint_controller.stamped_command``); and the legs' odometry on ``odom``
 (nav_msgs/Odometry, odom -> base_link) from the joint states, the IMU and the gait's stance
 set (``quadruped_grasp.leg_odometry``: never ground truth), as a legged robot's state
 estimator publishes it: with the IMU's angular velocity, covariances from ``OdometryNoise``, and
@@ -13,16 +15,18 @@ from __future__ import annotations
 
 import numpy as np
 import pinocchio as pin
-from geometry_msgs.msg import Twist
+from geometry_msgs.msg import Twist, TwistStamped
 from nav_msgs.msg import Odometry
 from rclpy.qos import qos_profile_sensor_data
 from sensor_msgs.msg import Imu
+from std_msgs.msg import Header
 from tf2_msgs.msg import TFMessage
 
 from joint_control.node import JointControllerNode
 from joint_control.params import joint_type_group
 from leg_joint_controller.feedforward import StanceFeedForward
 from leg_joint_controller.params import LegControllerParams
+from leg_joint_controller.stamped_command import StampedCommands
 from leg_joint_controller.walking import WalkConfig, Walker, drive
 from quadruped_grasp import names
 from quadruped_grasp.frames import matrix_from_quaternion_xyzw, unit_quaternion_xyzw
@@ -56,7 +60,15 @@ class LegControllerNode(JointControllerNode):
             WalkConfig(cmd_timeout=self.params.cmd_vel_timeout),
         )
         self._last_state_time: float | None = None
-        self.create_subscription(Twist, names.CMD_VEL, self._on_cmd_vel, RELIABLE)
+        self.stamped = None
+        if self.params.cmd_vel_stamped:
+            self.stamped = StampedCommands(horizon=self.params.cmd_vel_timeout)
+            self.ack_pub = self.create_publisher(Header, names.LOCKSTEP_ACK, RELIABLE)
+            self.create_subscription(
+                TwistStamped, names.CMD_VEL, self._on_cmd_vel_stamped, RELIABLE
+            )
+        else:
+            self.create_subscription(Twist, names.CMD_VEL, self._on_cmd_vel, RELIABLE)
         self.odometry = LegOdometry(default_leg_geometry())
         self.odometry_noise = OdometryNoise()
         self.rejected_imu = 0
@@ -75,7 +87,21 @@ class LegControllerNode(JointControllerNode):
 
     # --- walking ----------------------------------------------------------------------------
     def _on_cmd_vel(self, msg: Twist) -> None:
-        values = (msg.linear.x, msg.linear.y, msg.angular.z)
+        self._command((msg.linear.x, msg.linear.y, msg.angular.z), self._last_state_time)
+
+    def _on_cmd_vel_stamped(self, msg: TwistStamped) -> None:
+        # Every one received is acknowledged (a refused one too: the bridge counts arrivals).
+        self.ack_pub.publish(Header(stamp=msg.header.stamp, frame_id=names.CMD_VEL_RECEIVED))
+        t = msg.twist
+        values = (t.linear.x, t.linear.y, t.angular.z)
+        reason = self.stamped.receive(
+            stamp_seconds(msg.header.stamp), values, self._last_state_time
+        )
+        if reason is not None:
+            self.walker.counters.rejected_commands += 1
+            self.get_logger().warning(reason, throttle_duration_sec=1.0)
+
+    def _command(self, values: tuple[float, float, float], now: float | None) -> None:
         ctl = self.controller
         reason = None
         if ctl.estop_engaged:
@@ -89,7 +115,7 @@ class LegControllerNode(JointControllerNode):
         if reason is not None:
             self.walker.counters.rejected_commands += 1
         else:
-            reason = self.walker.command(*values, now=self._last_state_time)
+            reason = self.walker.command(*values, now=now)
         if reason is not None:
             self.get_logger().warning(
                 f"cmd_vel rejected ({self.walker.counters.rejected_commands} so far): {reason}",
@@ -97,6 +123,12 @@ class LegControllerNode(JointControllerNode):
             )
 
     def before_update(self, t: float, state) -> None:
+        if self.stamped is not None:
+            if self._last_state_time is not None and t < self._last_state_time:
+                self.stamped.clear()  # time went back (a reset): held commands are void
+            self._last_state_time = t
+            for stamp, values in self.stamped.due(t):
+                self._command(values, stamp)
         self._last_state_time = t
         step = drive(self.walker, self.controller, t)
         log = self.get_logger()

@@ -49,6 +49,15 @@ class LegControllerParams(ControllerParams):
             read_only=True,
         ),
     )
+    cmd_vel_stamped: bool = field(
+        default=False,
+        metadata=param(
+            "cmd_vel is geometry_msgs/TwistStamped (nav2's enable_stamped_cmd_vel): a command "
+            "takes effect at the first joint state after its stamp, and each one received is "
+            "acknowledged on /lockstep/ack; false: geometry_msgs/Twist, at once",
+            read_only=True,
+        ),
+    )
     imu_reliability: str = field(
         default="best_effort",
         metadata=param(

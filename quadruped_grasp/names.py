@@ -48,6 +48,11 @@ POSE_ACK_SUFFIX = ":pose"  # frame_id "<node>:pose": the grasp pose of that stam
 FRAME_DONE_WITH_POSE = "grasp_pose"  # /gdc/frame_done frame_id when a pose was published
 # ... when a target point was (gdc sends one or the other per frame): its "<node>:target" ack
 FRAME_DONE_WITH_TARGET = "target_point"
+# A stamped cmd_vel in lockstep: "jtp:cmd_vel" (one sent, stamped with the state it answers)
+# and "leg_controller:cmd_vel" (one received, the same stamp); the bridge steps on only when
+# every command sent was received, so the gait starts at the same state whatever DDS's order.
+CMD_VEL_SENT = "jtp:cmd_vel"
+CMD_VEL_RECEIVED = "leg_controller:cmd_vel"
 TARGET_ACK_SUFFIX = ":target"  # frame_id "<node>:target": the target point of that stamp
 GDC_FRAME_DONE = "gdc/frame_done"  # std_msgs/Header: stamp of each colour frame gdc finished
 ARM_TRAJECTORY = "arm_controller/joint_trajectory"

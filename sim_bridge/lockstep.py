@@ -4,7 +4,10 @@ Lockstep: after publishing the state of step k the bridge waits until every cont
 ``controllers`` has answered with one command (``answered``), and, with perception in the loop,
 until gdc has handled the last camera frame (``frame_done`` with its stamp); then it advances
 one control period. A controller that does not answer within ``resend_after`` gets the state
-again (``due_for_resend``). A perception node that stays silent for ``perception_timeout`` is
+again (``due_for_resend``). A command one node sends another outside the state (jtp's stamped
+cmd_vel to the leg controller) is counted when sent and when received (``command_sent``,
+``command_received``, per stamp: the two reports may come in either order); time waits until
+every one sent was received, so the command takes effect at the same state in every run. A perception node that stays silent for ``perception_timeout`` is
 not waited for until it answers again (``ready`` reports that once as a ``PerceptionLost``).
 Wall time is read through ``clock`` (``time.monotonic``; a test passes a fake one).
 
@@ -56,6 +59,8 @@ class LockstepBarrier:
         # after a frame that gave a grasp pose: the nodes still to handle it (stamp, names)
         self._pose_owed: tuple[float, set[str]] | None = None
         self._pose_acked: dict[str, float] = {}
+        self._commands: dict[float, int] = {}  # per stamp: commands sent - commands received
+        self._commands_since = 0.0
         self._awaiting_frame: float | None = None  # stamp of the frame perception still owes
         self._awaiting_since = 0.0
         self._perception_present = True
@@ -107,6 +112,26 @@ class LockstepBarrier:
             if not self._pose_owed[1]:
                 self._pose_owed = None
 
+    def command_sent(self, stamp: float) -> None:
+        self._count_command(stamp, +1)
+
+    def command_received(self, stamp: float) -> None:
+        self._count_command(stamp, -1)
+
+    def _count_command(self, stamp: float, step: int) -> None:
+        if not self._commands:
+            self._commands_since = self.clock()
+        n = self._commands.get(float(stamp), 0) + step
+        if n:
+            self._commands[float(stamp)] = n
+        else:
+            self._commands.pop(float(stamp), None)
+
+    @property
+    def commands_in_flight(self) -> int:
+        """Commands sent and not yet received (a receipt reported first counts as -1)."""
+        return sum(n for n in self._commands.values() if n > 0)
+
     # --- decisions -------------------------------------------------------------------------
     @property
     def missing(self) -> list[str]:
@@ -115,6 +140,10 @@ class LockstepBarrier:
     def ready(self) -> tuple[bool, PerceptionLost | None]:
         """(may advance, the perception loss to report when it just happened)."""
         lost = None
+        if self.commands_in_flight:
+            if self.clock() - self._commands_since <= self.perception_timeout:
+                return False, None
+            self._commands.clear()  # the receiver is gone: perception_timeout, as for gdc
         if self._pose_owed is not None:
             if self.clock() - self._awaiting_since <= self.perception_timeout:
                 return False, None

@@ -231,6 +231,12 @@ class SimBridgeNode(GuardedNode):
             self._on_command(group, waiting, drive=True)
 
     def _on_ack(self, msg: Header) -> None:
+        if msg.frame_id == names.CMD_VEL_SENT:
+            self.barrier.command_sent(stamp_seconds(msg.stamp))
+            return
+        if msg.frame_id == names.CMD_VEL_RECEIVED:
+            self.barrier.command_received(stamp_seconds(msg.stamp))
+            return
         if msg.frame_id.endswith(names.POSE_ACK_SUFFIX):
             self.barrier.pose_acked(
                 msg.frame_id.removesuffix(names.POSE_ACK_SUFFIX), stamp_seconds(msg.stamp)

@@ -542,6 +542,55 @@ def test_cmd_vel_walks_the_legs_rejects_squats_meanwhile_and_times_out(leg):
     assert not node.walker.walking
 
 
+def test_a_stamped_cmd_vel_is_acknowledged_and_starts_the_gait_at_the_state_after_it(
+    rclpy_context,
+):
+    """cmd_vel_stamped: TwistStamped, each one acknowledged on /lockstep/ack with its stamp
+    (the bridge counts them); it walks from the first state after its stamp, even when it came
+    before the state it answers; another clock's stamp is refused and counted."""
+    from geometry_msgs.msg import TwistStamped
+    from std_msgs.msg import Header
+
+    from quadruped_grasp.ros.stamps import time_msg
+
+    node = LegControllerNode(
+        context=rclpy_context,
+        parameter_overrides=overrides(names.LEG_CONTROLLER_NODE, cmd_vel_stamped=True),
+    )
+    rig = Rig(rclpy_context, node)
+    try:
+        assert rig.until(rig.connected)
+        acks = []
+        rig.node.create_subscription(Header, names.LOCKSTEP_ACK, acks.append, RELIABLE)
+        cmd = rig.node.create_publisher(TwistStamped, names.CMD_VEL, RELIABLE)
+        assert rig.until(lambda: cmd.get_subscription_count() > 0)
+
+        def state(t):
+            count = len(rig.commands[names.LEG_COMMANDS])
+            rig.states.publish(rig.state(t))
+            assert rig.until(lambda: len(rig.commands[names.LEG_COMMANDS]) == count + 1)
+
+        state(1.000)
+        forward = TwistStamped()
+        forward.twist.linear.x = 0.05
+        forward.header.stamp = time_msg(1.005)  # answers a state the controller has not had
+        cmd.publish(forward)
+        assert rig.until(lambda: len(acks) == 1)
+        assert acks[0].frame_id == names.CMD_VEL_RECEIVED
+        assert abs(acks[0].stamp.nanosec * 1e-9 + acks[0].stamp.sec - 1.005) < 1e-9
+        state(1.005)
+        assert node.walker.counters.commands == 0  # not at its own state ...
+        state(1.010)
+        assert node.walker.counters.commands == 1 and node.walker.walking  # ... at the next
+        other = TwistStamped()
+        other.header.stamp = time_msg(1.7e9)
+        cmd.publish(other)
+        assert rig.until(lambda: node.walker.counters.rejected_commands == 1)
+        assert rig.until(lambda: len(acks) == 2)
+    finally:
+        rig.close()
+
+
 def test_the_drive_interface_sends_set_points_and_its_gains_latched(rclpy_context):
     """command_interface drive (the default): each state gives one drive command (position and
     velocity set-points, feed-forward effort, the state's stamp) and the drive's loop (stiffness

@@ -296,6 +296,85 @@ def test_a_far_target_point_walks_the_base_with_the_camera_on_it(graph):
     assert spin_until(probe, executor, lambda: cmds[-1].linear.x == 0.0, 5)
 
 
+def test_a_stamped_cmd_vel_carries_the_state_it_answers_and_is_announced_in_lockstep(
+    rclpy_context,
+):
+    """cmd_vel_stamped with lockstep_ack: each walking command is a TwistStamped stamped with
+    the joint state it answers, announced on /lockstep/ack (names.CMD_VEL_SENT, same stamp)
+    before jtp acknowledges that state, so the bridge knows to wait for its receipt."""
+    from geometry_msgs.msg import PointStamped, TwistStamped
+    from rclpy.parameter import Parameter
+    from std_msgs.msg import Header
+
+    jtp = active(
+        JtpNode(
+            context=rclpy_context,
+            parameter_overrides=[
+                Parameter("cmd_vel_stamped", value=True),
+                Parameter("lockstep_ack", value=True),
+            ],
+        )
+    )
+    probe = Node("probe", context=rclpy_context)
+    executor = SingleThreadedExecutor(context=rclpy_context)
+    for n in (jtp, probe):
+        executor.add_node(n)
+    cmds, acks, phase = [], [], []
+    probe.create_subscription(TwistStamped, names.CMD_VEL, cmds.append, 10)
+    probe.create_subscription(Header, names.LOCKSTEP_ACK, acks.append, 50)
+    probe.create_subscription(String, names.JTP_PHASE, phase.append, LATCHED)
+    state_pub = probe.create_publisher(JointState, names.JOINT_STATES, 10)
+    point_pub = probe.create_publisher(PointStamped, names.GDC_TARGET_POINT, 10)
+    # what jtp waits for before its first ack: gdc's poses and both controllers' trajectories
+    probe.create_publisher(PoseStamped, names.GDC_GRASP_POSE, 10)
+    for topic in (names.ARM_TRAJECTORY, names.LEG_TRAJECTORY, names.GRIPPER_TRAJECTORY):
+        probe.create_subscription(JointTrajectory, topic, lambda m: None, 10)
+    try:
+        assert spin_until(probe, executor, lambda: point_pub.get_subscription_count() > 0, 10)
+        assert spin_until(probe, executor, lambda: state_pub.get_subscription_count() > 0, 10)
+        publish_state(state_pub)
+        spin_until(probe, executor, lambda: False, 0.3)
+        msg = PointStamped()
+        msg.header.frame_id = names.ARM_BASE_FRAME
+        msg.header.stamp.sec = 1
+        msg.point.x, msg.point.y, msg.point.z = 2.0, 0.0, -0.66
+        point_pub.publish(msg)
+        assert spin_until(probe, executor, lambda: phase and phase[-1].data == "walk", 10)
+        for k in range(1, 6):
+            publish_state(state_pub, 1, nanosec=k * 20_000_000)
+            spin_until(probe, executor, lambda k=k: len(cmds) >= k, 5)
+        assert len(cmds) >= 5 and all(c.twist.linear.x > 0.0 for c in cmds)
+        assert all(c.header.frame_id == names.BASE_FRAME for c in cmds)
+
+        def sent_acks():
+            return [a for a in acks if a.frame_id == names.CMD_VEL_SENT]
+
+        last = (cmds[-1].header.stamp.sec, cmds[-1].header.stamp.nanosec)
+        assert spin_until(
+            probe,
+            executor,
+            lambda: any(
+                a.frame_id == names.JTP_NODE and (a.stamp.sec, a.stamp.nanosec) == last
+                for a in acks
+            ),
+            5,
+        )
+        sent = sent_acks()
+        assert [(a.stamp.sec, a.stamp.nanosec) for a in sent] == [
+            (c.header.stamp.sec, c.header.stamp.nanosec) for c in cmds
+        ]
+        for c in cmds[-4:]:  # announced before that state's own ack
+            key = (c.header.stamp.sec, c.header.stamp.nanosec)
+            order = [a.frame_id for a in acks if (a.stamp.sec, a.stamp.nanosec) == key]
+            assert order[:2] == [names.CMD_VEL_SENT, names.JTP_NODE], [
+                (a.frame_id, a.stamp.sec, a.stamp.nanosec) for a in acks
+            ]
+    finally:
+        executor.shutdown()
+        jtp.destroy_node()
+        probe.destroy_node()
+
+
 def test_no_scan_while_no_grasp_is_requested(rclpy_context):
     """auto_start false and scan_after set: with nothing in view jtp stays idle (it scanned,
     moving the arm, before: the scan's guard was only refreshed by target points)."""

@@ -1,7 +1,7 @@
 """Lockstep records of a fixed set of episodes, and a field-by-field comparison of two sets: how
 a refactor shows that it changed no episode (issue 30).
 
-    python scripts/dev/lockstep_records.py record DIR [--domain 95]   # one JSON per episode
+    python scripts/dev/lockstep_records.py record DIR [--domain 95] [--cases far_2,dts_101]
     python scripts/dev/lockstep_records.py compare DIR_A DIR_B        # exit 1 when one differs
 
 Run ``record`` from each checkout to compare (with PYTHONPATH set to it, so the nodes run its
@@ -52,11 +52,11 @@ def compare(dir_a: Path, dir_b: Path) -> list[str]:
     return lines
 
 
-def record(out: Path, domain: int) -> None:
+def record(out: Path, domain: int, cases: list[tuple[str, int]] = CASES) -> None:
     from grasp_eval.episode_runner import run_episode
 
     out.mkdir(parents=True, exist_ok=True)
-    for scenario, seed in CASES:
+    for scenario, seed in cases:
         f = out / f"{scenario}_{seed}.json"
         if not f.exists():
             r = run_episode(scenario, seed, 180.0 if scenario == "far" else 45.0, domain=domain)
@@ -70,12 +70,20 @@ def main(argv: list[str] | None = None) -> int:
     rec = sub.add_parser("record")
     rec.add_argument("dir", type=Path)
     rec.add_argument("--domain", type=int, default=95)
+    rec.add_argument(
+        "--cases", default="", help="SCENARIO_SEED,... of the set (default: all of them)"
+    )
     cmp_ = sub.add_parser("compare")
     cmp_.add_argument("dir_a", type=Path)
     cmp_.add_argument("dir_b", type=Path)
     args = parser.parse_args(argv)
     if args.command == "record":
-        record(args.dir, args.domain)
+        chosen = {c for c in args.cases.split(",") if c}
+        known = {f"{s}_{n}" for s, n in CASES}
+        if chosen - known:
+            parser.error(f"--cases: not in the set: {sorted(chosen - known)}")
+        cases = [c for c in CASES if f"{c[0]}_{c[1]}" in chosen] if chosen else CASES
+        record(args.dir, args.domain, cases)
         return 0
     lines = compare(args.dir_a, args.dir_b)
     print("\n".join(lines))
