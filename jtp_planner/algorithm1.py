@@ -21,6 +21,13 @@ import numpy as np
 
 from jtp_planner.interpolation import ReplanPolicy, TimingConfig, interpolate_joints, segment_times
 from jtp_planner.kinematics import ArmKinematics, IKResult
+from jtp_planner.pregrasp import (
+    Descent,
+    PregraspConfig,
+    approach_axis,
+    descent_times,
+    plan_descent,
+)
 from jtp_planner.squat import SquatConfig, SquatPlan, plan_squat, required_drop
 from jtp_planner.visibility import (
     OptStatus,
@@ -54,6 +61,7 @@ class PlanConfig:
     visibility: VisibilityConfig = VisibilityConfig()
     squat: SquatConfig = SquatConfig()
     whole_body: WholeBodyConfig = WholeBodyConfig()
+    pregrasp: PregraspConfig = PregraspConfig()
     optimise_visibility: bool = field(
         default=True, metadata=param("eq. 22 on waypoints that lose the target (false: eq. 15)")
     )
@@ -79,6 +87,7 @@ class Plan:
     statuses: tuple[OptStatus | None, ...]  # None: not checked (d < d_min)
     optimised: tuple[WaypointResult, ...] = ()  # eq. 22's result at every checked waypoint
     torso: TorsoPlan | None = None  # a whole-body plan's lean (then ``squat`` is None)
+    descent_start: int | None = None  # index of the descent's first waypoint (None: no descent)
 
     @property
     def end_time(self) -> float:
@@ -213,19 +222,36 @@ def make_plan(
             raise
         return _lean_plan(ctx, theta_real, grasp, leg_joints, now, None, exc)
     goal = ik.theta
-    wps = interpolate_joints(theta_real, goal, cfg.policy.alpha)  # step 2, eq. 15
-    # During a squat the target rises in {O_0} as the hips go down at v_h = h / t, i.e. in
-    # proportion to time: estimate the waypoint times first, then place the targets.
     drop = 0.0 if squat is None else squat.delta_z
+    final = grasp.translated(dz=drop)  # the grasp in {O_0} once the squat is done
+    tool_now = ctx.kin.tool_point(theta_real)
+    descent = plan_descent(ctx.kin, cfg.pregrasp, final, goal, final.position - tool_now)
+    if descent is None:
+        wps = interpolate_joints(theta_real, goal, cfg.policy.alpha)  # step 2, eq. 15
+        n_approach = len(wps)
+    else:  # eq. 15 to the pre-grasp pose (none when already descending), then the descent
+        wps = descent.waypoints
+        if descent.pregrasp is not None:
+            wps = np.vstack(
+                [interpolate_joints(theta_real, descent.pregrasp, cfg.policy.alpha), wps]
+            )
+        n_approach = len(wps) - len(descent.waypoints)
+    # During a squat the target rises in {O_0} as the hips go down at v_h = h / t, i.e. in
+    # proportion to time (to the pre-grasp pose's time when there is one): estimate the
+    # waypoint times first, then place the targets.
     frac = np.arange(1, len(wps) + 1) / len(wps)
     for _ in range(2):
         targets = grasp.position[None, :] + np.outer(frac, [0.0, 0.0, drop])
         distances = np.linalg.norm(ctx.kin.tool_point(wps) - targets, axis=1)  # step 3
-        times = segment_times(theta_real, wps, distances, cfg.timing)
-        frac = times / times[-1]
+        times = _plan_times(ctx, theta_real, wps, distances, descent, tool_now, final)
+        frac = _squat_fractions(times, n_approach)
     targets = grasp.position[None, :] + np.outer(frac, [0.0, 0.0, drop])
-    statuses, optimised, distances = _optimise_waypoints(ctx, wps, targets, distances)
-    times = segment_times(theta_real, wps, distances, cfg.timing)
+    statuses, optimised, near = _optimise_waypoints(
+        ctx, wps[:n_approach], targets[:n_approach], distances[:n_approach]
+    )
+    statuses += [None] * (len(wps) - n_approach)  # the descent stays on the axis
+    distances = np.concatenate([near, distances[n_approach:]])
+    times = _plan_times(ctx, theta_real, wps, distances, descent, tool_now, final)
     if squat is not None:
         # The legs follow eq. 15 at the fractions the targets were placed with, on the
         # arm's time stamps: base and arm arrive together, v_h = h / t on average.
@@ -235,7 +261,7 @@ def make_plan(
             squat.hip_height_ref,
             squat.leg_goal,
             float(times[-1]),
-            squat.delta_z / float(times[-1]),
+            squat.delta_z / float(times[max(n_approach, 1) - 1]),
             frac.copy(),
         )
     return Plan(
@@ -250,7 +276,50 @@ def make_plan(
         squat,
         tuple(statuses),
         tuple(optimised),
+        descent_start=None if descent is None else n_approach,
     )
+
+
+def _plan_times(
+    ctx: PlanContext,
+    theta_real: np.ndarray,
+    wps: np.ndarray,
+    distances: np.ndarray,
+    descent: Descent | None,
+    tool_now: np.ndarray,
+    grasp: GraspPose,
+) -> np.ndarray:
+    """The time law (``segment_times``) on eq. 15's waypoints; the descent's after them, at
+    most ``descent_speed`` along the axis."""
+    cfg = ctx.config
+    if descent is None:
+        return segment_times(theta_real, wps, distances, cfg.timing)
+    n_approach = len(wps) - len(descent.waypoints)
+    if n_approach:
+        head = segment_times(theta_real, wps[:n_approach], distances[:n_approach], cfg.timing)
+        start, t0 = wps[n_approach - 1], float(head[-1])
+        start_depth = cfg.pregrasp.pregrasp_distance
+    else:
+        head, start, t0 = np.zeros(0), theta_real, 0.0
+        start_depth = float(
+            (grasp.position - tool_now) @ approach_axis(ctx.kin, descent.waypoints[-1])
+        )
+    tail = descent_times(
+        start,
+        descent.waypoints,
+        descent.depths,
+        start_depth,
+        cfg.timing,
+        cfg.pregrasp.descent_speed,
+    )
+    return np.concatenate([head, t0 + tail])
+
+
+def _squat_fractions(times: np.ndarray, n_approach: int) -> np.ndarray:
+    """How far the squat has gone at each waypoint: in proportion to time, done when eq. 15
+    reaches the pre-grasp pose (with no eq. 15 part: at the descent's end)."""
+    end = float(times[n_approach - 1]) if n_approach else float(times[-1])
+    return np.minimum(times / end, 1.0)
 
 
 def _optimise_waypoints(

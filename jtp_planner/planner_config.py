@@ -31,6 +31,13 @@ class GraspConfig:
         default=1.0,
         metadata=param("s after the plan before closing anyway (the arm is blocked)", min=0.0),
     )
+    blind_replan: bool = field(
+        default=True,
+        metadata=param(
+            "within d_min, a target the last detections show moving is propagated by its fit "
+            "and the plan made again (no eq. 22); false: the last plan followed (the paper)"
+        ),
+    )
     # After the plan's end, an arm whose joints moved less than stall_tolerance (rad) over the
     # last stall_window (s) has stopped short of the goal (a finger on the target): close now
     # rather than wait for arrival_timeout, blind. 0 tolerance: wait.

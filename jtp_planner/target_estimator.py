@@ -74,6 +74,16 @@ class TargetConfig:
     max_lead_horizon: float = field(
         default=1.0, metadata=param("s the lead looks ahead at most", min=0.0)
     )
+    # Within d_min gdc sends no poses: the blind approach's plans propagate the last fit for
+    # as long as the descent takes, so their lead may look further ahead.
+    blind_lead_horizon: float = field(
+        default=2.5,
+        metadata=param("s the lead looks ahead at most within d_min (blind_replan)", min=0.0),
+    )
+    blind_max_lead: float = field(
+        default=0.15,
+        metadata=param("m: most a plan within d_min leads a moving target by", min=0.0),
+    )
 
 
 class TargetEstimator:
@@ -158,12 +168,17 @@ class TargetEstimator:
             grasp = grasp.translated(dx=fitted[0] - grasp.x, dy=fitted[1] - grasp.y)
         return grasp, v
 
-    def lead(self, v: np.ndarray, pose_age: float, plan_duration: float) -> np.ndarray | None:
+    def lead(
+        self, v: np.ndarray, pose_age: float, plan_duration: float, blind: bool = False
+    ) -> np.ndarray | None:
         """The horizontal offset that leads a target moving at ``v`` to where it will be when a
-        plan of ``plan_duration`` ends, for a pose ``pose_age`` old (capped); None when the
-        target is still (``v`` zero)."""
+        plan of ``plan_duration`` ends, for a pose ``pose_age`` old (capped; ``blind``: by the
+        caps within d_min); None when the target is still (``v`` zero)."""
         speed = float(np.linalg.norm(v))
         if speed == 0.0:
             return None
-        horizon = min(max(0.0, pose_age) + plan_duration, self.config.max_lead_horizon)
-        return min(speed * horizon, self.config.max_lead) * v / speed
+        cfg = self.config
+        most = cfg.blind_max_lead if blind else cfg.max_lead
+        ahead = cfg.blind_lead_horizon if blind else cfg.max_lead_horizon
+        horizon = min(max(0.0, pose_age) + plan_duration, ahead)
+        return min(speed * horizon, most) * v / speed

@@ -199,7 +199,9 @@ def test_phases_from_idle_to_done_and_the_jaw(kin):
 
 
 def test_replanning_cadence_and_fixed_waypoint_count(kin):
-    cfg = PlannerConfig.flat(lift_height=0.0)  # only the approach plans (the lift has its own test)
+    # only the approach plans (the lift has its own test); the paper's plan: eq. 15 to the
+    # grasp, no pre-grasp pose (test_jtp_pregrasp.py has the descent)
+    cfg = PlannerConfig.flat(lift_height=0.0, pregrasp_distance=0.0)
     planner = JointTrajectoryPlanner(cfg, kinematics=kin)
     log = run(planner, GraspPose.top_down(0.8, -0.2, -0.35))
     plans = log["arm_plans"]
@@ -415,7 +417,10 @@ def test_squat_for_a_target_on_the_ground(kin):
     assert current_hip_height(planner.legs, final_legs) == pytest.approx(
         squat.hip_height_ref, abs=1e-9
     )
-    assert squat.hip_speed == pytest.approx(squat.delta_z / arm.duration)
+    # the squat is done when eq. 15 reaches the pre-grasp pose, before the descent
+    squat_time = arm.times_from_start[planner.plan.descent_start - 1]
+    assert squat.hip_speed == pytest.approx(squat.delta_z / squat_time)
+    assert legs.positions[planner.plan.descent_start - 1] == pytest.approx(legs.positions[-1])
     # the arm's goal is the grasp as seen from the lowered base
     lifted = ground.translated(dz=squat.delta_z)
     assert kin.tool_point(arm.positions[-1]) == pytest.approx(lifted.position, abs=1e-9)
@@ -453,7 +458,8 @@ def test_plan_from_reports_unreachable_grasps(kin):
     with pytest.raises(PlanningError, match="unreachable"):
         planner.plan_from(home(), GraspPose.top_down(0.2, 0.0, 0.9))
     plan = planner.plan_from(home(), GraspPose.top_down(0.7, 0.1, -0.35))
-    assert plan.waypoints.shape == (planner.config.plan.policy.alpha, 5)
+    assert plan.descent_start == planner.config.plan.policy.alpha  # eq. 15, then the descent
+    assert plan.waypoints.shape[1] == 5 and len(plan.waypoints) > plan.descent_start
     assert np.all(np.diff(plan.times) > 0)
     assert math.isfinite(plan.end_time)
 
@@ -500,7 +506,8 @@ def test_approach_holds_without_fresh_poses_and_resumes_on_the_next():
     planner.on_joint_state(jn, jp, 2.0)
     out = planner.on_grasp(grasp, 2.0)
     assert not planner.holding and out.reason == "fresh grasp pose: approach resumed"
-    assert out.arm_trajectory is not None and len(out.arm_trajectory.positions) == 30
+    assert out.arm_trajectory is not None
+    assert len(out.arm_trajectory.positions) == len(planner.plan.waypoints) > 30
 
 
 def test_plans_lead_a_moving_target_and_not_a_still_one():

@@ -162,6 +162,10 @@ class PhaseContext:
         p = self.whole_body.point_in_arm(stance.pose, aimed.position)
         return GraspPose(*(float(v) for v in p), grasp.roll, grasp.yaw, grasp.pitch)
 
+    def target_moving(self) -> bool:
+        """The estimator's fit of the last detections reads a significant motion (a lead)."""
+        return bool(np.any(self.estimator.velocity() != 0.0))
+
     # --- Algorithm 1 ------------------------------------------------------------------------
     def _plan_for(self, theta_real: np.ndarray, grasp: GraspPose, now: float) -> Plan:
         plan = make_plan(
@@ -172,18 +176,25 @@ class PhaseContext:
         self.stats.plans += 1
         return plan
 
-    def make_plan(self, theta_real: np.ndarray, grasp: GraspPose, now: float) -> Plan:
+    def make_plan(
+        self, theta_real: np.ndarray, grasp: GraspPose, now: float, blind: bool = False
+    ) -> Plan:
         """Algorithm 1's plan for ``grasp`` as the estimator aims it: at the robust fit's
         position when ``smooth_target`` (orientation and height from the newest pose), led by
-        the target's motion when it moves."""
+        the target's motion when it moves (``blind``: within d_min, by the blind caps)."""
         stance = self.stance()
         aimed, v = self.estimator.aim(self.in_stance(grasp, stance))
         aimed = self.from_stance(aimed, grasp, stance)
         plan = self._plan_for(theta_real, aimed, now)
-        lead = self.estimator.lead(v, now - self.episode.grasp_stamp, plan.duration)
-        if lead is None:  # not moving
-            return plan
-        offset = np.array([lead[0], lead[1], 0.0])
-        if stance is not None:  # the lead is in the stance frame: turn it into {O_0}
-            offset = self.whole_body.arm_frame(stance.pose)[0].T @ offset
-        return self._plan_for(theta_real, aimed.translated(*offset), now)
+        age = now - self.episode.grasp_stamp
+        # Within d_min the lead is made again for the led plan's own duration (its descent
+        # from where the tool is can be much shorter than the unled plan's way round).
+        for _ in range(2 if blind else 1):
+            lead = self.estimator.lead(v, age, plan.duration, blind)
+            if lead is None:  # not moving
+                return plan
+            offset = np.array([lead[0], lead[1], 0.0])
+            if stance is not None:  # the lead is in the stance frame: turn it into {O_0}
+                offset = self.whole_body.arm_frame(stance.pose)[0].T @ offset
+            plan = self._plan_for(theta_real, aimed.translated(*offset), now)
+        return plan

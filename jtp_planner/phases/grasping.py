@@ -100,34 +100,47 @@ class Approach:
         event: PlannerEvent = PlannerEvent.NONE,
         reason: str = "",
     ) -> PlannerOutput:
-        """``plan`` becomes the one followed: the arm's trajectory, and the legs' for a lean
-        (per-leg IK at every waypoint's torso pose) or a squat."""
-        ctx = self.ctx
-        ep = ctx.episode
-        ep.plan = plan
-        arm = JointTrajectory(ARM_JOINTS, plan.start_time, plan.times.copy(), plan.waypoints)
-        legs = None
-        if plan.torso is not None:
-            if ep.lean is None:
-                ctx.stats.leans += 1
-            ep.lean = plan.torso.goal.pose
-            ctx.stats.torso_gazes += plan.torso.gazed
-            legs = JointTrajectory(LEG_JOINTS, plan.start_time, plan.times.copy(), plan.torso.legs)
-        elif plan.squat is not None and ctx.leg_joints is not None:
-            legs = JointTrajectory(
-                LEG_JOINTS,
-                plan.start_time,
-                plan.times.copy(),
-                plan.squat.leg_waypoints(ctx.leg_joints),
-            )
-        return ctx.out(
-            event, arm_trajectory=arm, leg_trajectory=legs, gripper_command=gripper, reason=reason
+        return publish_plan(self.ctx, plan, gripper, event, reason)
+
+
+def publish_plan(
+    ctx: PhaseContext,
+    plan: Plan,
+    gripper: float | None = None,
+    event: PlannerEvent = PlannerEvent.NONE,
+    reason: str = "",
+) -> PlannerOutput:
+    """``plan`` becomes the one followed: the arm's trajectory, and the legs' for a lean
+    (per-leg IK at every waypoint's torso pose) or a squat."""
+    ep = ctx.episode
+    ep.plan = plan
+    arm = JointTrajectory(ARM_JOINTS, plan.start_time, plan.times.copy(), plan.waypoints)
+    legs = None
+    if plan.torso is not None:
+        if ep.lean is None:
+            ctx.stats.leans += 1
+        ep.lean = plan.torso.goal.pose
+        ctx.stats.torso_gazes += plan.torso.gazed
+        legs = JointTrajectory(LEG_JOINTS, plan.start_time, plan.times.copy(), plan.torso.legs)
+    elif plan.squat is not None and ctx.leg_joints is not None:
+        legs = JointTrajectory(
+            LEG_JOINTS,
+            plan.start_time,
+            plan.times.copy(),
+            plan.squat.leg_waypoints(ctx.leg_joints),
         )
+    return ctx.out(
+        event, arm_trajectory=arm, leg_trajectory=legs, gripper_command=gripper, reason=reason
+    )
 
 
 class BlindApproach:
     """Steps 13-19: within d_min the camera sees no more; the last plan is followed to its end
-    (arrived, stalled or timed out), then the jaw closes."""
+    (arrived, stalled or timed out), then the jaw closes. A target the last detections show
+    moving (the estimator's fit, in the stance frame: the torso's own motion taken out) is
+    propagated instead of frozen: after every ``waypoints_before_replan`` waypoints the plan is
+    made again for where the fit puts it now plus its lead (``blind_replan``; no eq. 22 within
+    d_min), its descent along the jaw's axis from where the tool is."""
 
     def __init__(self, ctx: PhaseContext):
         self.ctx = ctx
@@ -143,12 +156,38 @@ class BlindApproach:
         plan, theta, g = ctx.episode.plan, ctx.theta, ctx.config.grasp
         if plan is None or theta is None:
             return ctx.out()
+        if g.blind_replan and now < plan.end_time:
+            propagated = self._propagate(now, theta, plan)
+            if propagated is not None:
+                return propagated
         at_goal = np.abs(theta - plan.goal).max() <= g.arrival_tolerance
         if now >= plan.end_time and (
             at_goal or ctx.arm_stalled() or now >= plan.end_time + g.arrival_timeout
         ):
             return ctx.enter(Phase.CLOSING, now)  # step 15: close jaw
         return ctx.out()
+
+    def _propagate(self, now: float, theta: np.ndarray, plan: Plan) -> PlannerOutput | None:
+        """A new plan for the moving target's propagated position, when one is due."""
+        ctx = self.ctx
+        ep = ctx.episode
+        passed = int(np.searchsorted(plan.times, now - plan.start_time, side="right"))
+        due = passed >= ctx.config.plan.policy.waypoints_before_replan
+        if not due or now < ep.replan_retry_at or not ctx.target_moving():
+            return None
+        try:
+            new = ctx.make_plan(theta, ctx.current_grasp(), now, blind=True)
+        except PlanningError:
+            ctx.stats.replan_failures += 1  # the plan under way goes on
+            ep.replan_retry_at = now + REPLAN_RETRY_S
+            return None
+        ep.replan_retry_at = -math.inf
+        return publish_plan(
+            ctx,
+            new,
+            event=PlannerEvent.REPLANNED,
+            reason="within d_min: replanned for the target's fitted motion",
+        )
 
 
 class Closing:
