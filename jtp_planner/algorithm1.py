@@ -24,8 +24,8 @@ from jtp_planner.kinematics import ArmKinematics, IKResult
 from jtp_planner.pregrasp import (
     Descent,
     PregraspConfig,
+    along_axis_times,
     approach_axis,
-    descent_times,
     plan_descent,
 )
 from jtp_planner.squat import SquatConfig, SquatPlan, plan_squat, required_drop
@@ -186,17 +186,30 @@ def _lean_waypoints(
     goal: TorsoGoal,
     theta_real: np.ndarray,
     grasp: GraspPose,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Eq. 15 for arm and torso together: (arm waypoints, torso poses, targets in each
-    waypoint's {O_0}, the target in the stance frame). The torso reaches its k-th pose with
-    the arm's k-th waypoint."""
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, Descent | None, float]:
+    """Eq. 15 for arm and torso together, then the descent with the torso at its goal: (arm
+    waypoints, torso poses, targets in each waypoint's {O_0}, the target in the stance frame,
+    the descent, its start depth). The torso reaches its k-th pose with the arm's k-th
+    waypoint; with no eq. 15 part (the tool already descending) it moves on with the descent."""
     wb = ctx.whole_body
-    wps = interpolate_joints(theta_real, goal.ik.theta, ctx.config.policy.alpha)
-    frac = np.arange(1, len(wps) + 1) / len(wps)
-    poses = wb.waypoint_poses(stance.pose, goal.pose, frac)
     target_n = wb.to_stance(stance, grasp.position)
+    # the tool now, seen from {O_0} at the goal's torso pose, where the descent is planned
+    tool_n = wb.to_stance(stance, ctx.kin.tool_point(theta_real))
+    to_grasp = goal.grasp.position - wb.point_in_arm(goal.pose, tool_n)
+    descent = plan_descent(ctx.kin, ctx.config.pregrasp, goal.grasp, goal.ik.theta, to_grasp)
+    if descent is None:
+        wps = interpolate_joints(theta_real, goal.ik.theta, ctx.config.policy.alpha)
+        frac = np.arange(1, len(wps) + 1) / len(wps)
+    elif descent.pregrasp is None:
+        wps = descent.waypoints
+        frac = np.arange(1, len(wps) + 1) / len(wps)
+    else:
+        head = interpolate_joints(theta_real, descent.pregrasp, ctx.config.policy.alpha)
+        wps = np.vstack([head, descent.waypoints])
+        frac = np.minimum(np.arange(1, len(wps) + 1) / len(head), 1.0)
+    poses = wb.waypoint_poses(stance.pose, goal.pose, frac)
     targets = np.array([wb.point_in_arm(p, target_n) for p in poses])
-    return wps, poses, targets, target_n
+    return wps, poses, targets, target_n, descent, _start_depth(ctx, descent, to_grasp)
 
 
 def make_plan(
@@ -224,8 +237,9 @@ def make_plan(
     goal = ik.theta
     drop = 0.0 if squat is None else squat.delta_z
     final = grasp.translated(dz=drop)  # the grasp in {O_0} once the squat is done
-    tool_now = ctx.kin.tool_point(theta_real)
-    descent = plan_descent(ctx.kin, cfg.pregrasp, final, goal, final.position - tool_now)
+    to_grasp = final.position - ctx.kin.tool_point(theta_real)
+    descent = plan_descent(ctx.kin, cfg.pregrasp, final, goal, to_grasp)
+    start_depth = _start_depth(ctx, descent, to_grasp)
     if descent is None:
         wps = interpolate_joints(theta_real, goal, cfg.policy.alpha)  # step 2, eq. 15
         n_approach = len(wps)
@@ -243,7 +257,7 @@ def make_plan(
     for _ in range(2):
         targets = grasp.position[None, :] + np.outer(frac, [0.0, 0.0, drop])
         distances = np.linalg.norm(ctx.kin.tool_point(wps) - targets, axis=1)  # step 3
-        times = _plan_times(ctx, theta_real, wps, distances, descent, tool_now, final)
+        times = _plan_times(ctx, theta_real, wps, distances, descent, start_depth)
         frac = _squat_fractions(times, n_approach)
     targets = grasp.position[None, :] + np.outer(frac, [0.0, 0.0, drop])
     statuses, optimised, near = _optimise_waypoints(
@@ -251,7 +265,7 @@ def make_plan(
     )
     statuses += [None] * (len(wps) - n_approach)  # the descent stays on the axis
     distances = np.concatenate([near, distances[n_approach:]])
-    times = _plan_times(ctx, theta_real, wps, distances, descent, tool_now, final)
+    times = _plan_times(ctx, theta_real, wps, distances, descent, start_depth)
     if squat is not None:
         # The legs follow eq. 15 at the fractions the targets were placed with, on the
         # arm's time stamps: base and arm arrive together, v_h = h / t on average.
@@ -286,33 +300,32 @@ def _plan_times(
     wps: np.ndarray,
     distances: np.ndarray,
     descent: Descent | None,
-    tool_now: np.ndarray,
-    grasp: GraspPose,
+    start_depth: float,
+    legs: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> np.ndarray:
-    """The time law (``segment_times``) on eq. 15's waypoints; the descent's after them, at
-    most ``descent_speed`` along the axis."""
+    """The time law (``segment_times``) on every waypoint, the legs' joints too when ``legs``
+    = (now, per waypoint) are given (base and arm arrive together); the descent's at most
+    ``descent_speed`` along the axis (from ``start_depth``, where it starts)."""
     cfg = ctx.config
+    start, path = theta_real, wps
+    if legs is not None:
+        start, path = np.concatenate([theta_real, legs[0]]), np.hstack([wps, legs[1]])
+    times = segment_times(start, path, distances, cfg.timing)
     if descent is None:
-        return segment_times(theta_real, wps, distances, cfg.timing)
-    n_approach = len(wps) - len(descent.waypoints)
-    if n_approach:
-        head = segment_times(theta_real, wps[:n_approach], distances[:n_approach], cfg.timing)
-        start, t0 = wps[n_approach - 1], float(head[-1])
-        start_depth = cfg.pregrasp.pregrasp_distance
-    else:
-        head, start, t0 = np.zeros(0), theta_real, 0.0
-        start_depth = float(
-            (grasp.position - tool_now) @ approach_axis(ctx.kin, descent.waypoints[-1])
-        )
-    tail = descent_times(
-        start,
-        descent.waypoints,
-        descent.depths,
-        start_depth,
-        cfg.timing,
-        cfg.pregrasp.descent_speed,
+        return times
+    dt = np.diff(np.concatenate([[0.0], times]))
+    m = len(descent.waypoints)
+    dt[-m:] = np.maximum(
+        dt[-m:], along_axis_times(descent, start_depth, cfg.pregrasp.descent_speed)
     )
-    return np.concatenate([head, t0 + tail])
+    return np.cumsum(dt)
+
+
+def _start_depth(ctx: PlanContext, descent: Descent | None, tool_to_grasp: np.ndarray) -> float:
+    """How far along the axis the descent starts: the pre-grasp pose, or where the tool is."""
+    if descent is None or descent.pregrasp is not None:
+        return ctx.config.pregrasp.pregrasp_distance
+    return float(tool_to_grasp @ approach_axis(ctx.kin, descent.waypoints[-1]))
 
 
 def _squat_fractions(times: np.ndarray, n_approach: int) -> np.ndarray:
@@ -370,7 +383,10 @@ def _lean_plan(
     cfg, wb = ctx.config, ctx.whole_body
     margin_needed = cfg.whole_body.stability_margin - MARGIN_TOL
     stance, goal = solve_lean(ctx, grasp, theta_real, leg_joints, warm, why)
-    wps, poses, targets, target_n = _lean_waypoints(ctx, stance, goal, theta_real, grasp)
+    wps, poses, targets, target_n, descent, start_depth = _lean_waypoints(
+        ctx, stance, goal, theta_real, grasp
+    )
+    n_approach = len(wps) if descent is None else len(wps) - len(descent.waypoints)
     distances = np.linalg.norm(ctx.kin.tool_point(wps) - targets, axis=1)
     gazed = 0
 
@@ -392,7 +408,11 @@ def _lean_plan(
         gazed += 1
         return leaned
 
-    statuses, optimised, distances = _optimise_waypoints(ctx, wps, targets, distances, torso)
+    statuses, optimised, near = _optimise_waypoints(
+        ctx, wps[:n_approach], targets[:n_approach], distances[:n_approach], torso
+    )
+    statuses += [None] * (len(wps) - n_approach)  # the descent stays on the axis
+    distances = np.concatenate([near, distances[n_approach:]])
     legs, margins = [], []
     for k, pose in enumerate(poses):
         try:
@@ -412,9 +432,7 @@ def _lean_plan(
     legs = np.array(legs)
     legs_now = np.array([leg_joints[j] for j in names.LEG_JOINTS])
     # the legs under the same joint speed law as the arm: base and arm arrive together
-    times = segment_times(
-        np.concatenate([theta_real, legs_now]), np.hstack([wps, legs]), distances, cfg.timing
-    )
+    times = _plan_times(ctx, theta_real, wps, distances, descent, start_depth, (legs_now, legs))
     torso_plan = TorsoPlan(goal, stance.pose, poses, legs, np.array(margins), gazed)
     return Plan(
         now,
@@ -429,4 +447,5 @@ def _lean_plan(
         tuple(statuses),
         tuple(optimised),
         torso_plan,
+        descent_start=None if descent is None else n_approach,
     )

@@ -33,7 +33,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from jtp_planner.interpolation import TimingConfig, segment_times
 from jtp_planner.kinematics import ArmKinematics, GraspPose
 from quadruped_grasp.params import param
 
@@ -149,16 +148,8 @@ def plan_descent(
     return Descent(joints[0], joints[1:], depths[1:])
 
 
-def descent_times(
-    start: np.ndarray,
-    waypoints: np.ndarray,
-    depths: np.ndarray,
-    start_depth: float,
-    timing: TimingConfig,
-    speed: float,
-) -> np.ndarray:
-    """Times (s, from the descent's start) of the descent's waypoints: the joint speed law
-    (``segment_times``, its slow-down by the depth) and at most ``speed`` along the axis."""
-    joint = np.diff(np.concatenate([[0.0], segment_times(start, waypoints, depths, timing)]))
-    along = np.abs(np.diff(np.concatenate([[start_depth], depths]))) / speed
-    return np.cumsum(np.maximum(joint, along))
+def along_axis_times(descent: Descent, start_depth: float, speed: float) -> np.ndarray:
+    """The least time (s) of each of the descent's segments: at most ``speed`` along the axis,
+    from ``start_depth`` (where the descent starts) down its waypoints' depths."""
+    steps = np.abs(np.diff(np.concatenate([[start_depth], descent.depths])))
+    return steps / speed

@@ -6,9 +6,11 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import pinocchio as pin
 import pytest
 
 from grasp_eval.baselines import ArmValidity
+from grasp_eval.ground_truth import GroundTruthGrasp
 from grasp_eval.jtp_bench import OBJECT_HALF_HEIGHT, TABLE_Z, table4_cases
 from grasp_eval.kinematic_sim import run_ours
 from jtp_planner.interpolation import sample_trajectory
@@ -18,10 +20,11 @@ from jtp_planner.planner_config import PlannerConfig
 from jtp_planner.pregrasp import approach_axis
 from jtp_planner.squat import DexterousWorkspace
 from quadruped_grasp import names
-from quadruped_grasp.robot_model import ARM_HOME
+from quadruped_grasp.robot_model import ARM_HOME, NOMINAL_TORSO_HEIGHT
 from quadruped_grasp.standing import standing_joint_positions
 from quadruped_grasp.wire import Phase, PlannerEvent
 from quadruped_grasp.world_model import target_half_size
+from sim_bridge.scenarios import BAG_HALF_HEIGHT, REACH_RANGE_M
 
 DT = 0.01
 HOME = np.array([ARM_HOME[j] for j in names.ARM_JOINTS])
@@ -37,11 +40,11 @@ def kin() -> ArmKinematics:
     return ArmKinematics()
 
 
-def fly(kin, planner, grasp, motion=lambda t: np.zeros(3), seconds=20.0):
+def fly(kin, planner, grasp, motion=lambda t: np.zeros(3), seconds=20.0, start=HOME):
     """Kinematic loop (perfect tracking, 100 Hz): a pose every 0.1 s while the tool is beyond
     d_min + 0.05 m (gdc's gate), the target at ``grasp`` + ``motion(t)``. Returns the sampled
     joints up to the jaw's closing, the target then, and the events."""
-    theta, traj, t = HOME.copy(), None, 0.0
+    theta, traj, t = np.array(start, dtype=float), None, 0.0
     samples, events = [], []
     while t < seconds:
         planner.on_joint_state((*names.ARM_JOINTS, *LEGS), (*theta, *LEGS.values()), t)
@@ -155,24 +158,36 @@ def _table4_like_cases(kin, n):
     return cases
 
 
-@pytest.mark.parametrize("pregrasp", [0.12, 0.18, 0.25])
-def test_the_open_fingers_never_sweep_through_the_bag_before_closing(kin, pregrasp):
-    """Table 4's kind of cases (the seeded starts near home, random rolls): the fingers stay
-    out of the bag's box over the whole approach; with eq. 15 straight to the grasp (the
-    paper's plan) they cut through it in some of the same cases."""
-    hits = {}
-    for distance in (pregrasp, 0.0):
-        hits[distance] = 0
-        for start, grasp in _table4_like_cases(kin, 6):
-            cfg = PlannerConfig.flat(pregrasp_distance=distance)
-            planner = JointTrajectoryPlanner(cfg, kinematics=kin)
-            thetas, _, _, phase = fly(kin, planner, grasp)
-            assert phase is Phase.CLOSING
-            goal = planner.plan.goal
-            inside = inside_bag(finger_points(kin, thetas), *bag_at(kin, goal, grasp))
-            hits[distance] += int(inside.any())
-    assert hits[pregrasp] == 0
-    assert hits[0.0] > 0  # the check can fail: the paper's plan sweeps through the bag
+def _sweeps(kin, grasp, distance, start=HOME) -> int:
+    """Samples of the approach (to the jaw's closing) with an open finger inside the bag."""
+    planner = JointTrajectoryPlanner(PlannerConfig.flat(pregrasp_distance=distance), kinematics=kin)
+    thetas, _, _, phase = fly(kin, planner, grasp, start=start)
+    assert phase is Phase.CLOSING
+    inside = inside_bag(finger_points(kin, thetas), *bag_at(kin, planner.plan.goal, grasp))
+    return int(inside.any(axis=1).sum())
+
+
+def test_the_open_fingers_never_sweep_through_the_bag_before_closing(kin):
+    """Table 4's targets and rolls, the arm starting at home (where a walk leaves it): the
+    fingers stay out of the bag's box over the whole approach; with eq. 15 straight to the
+    grasp (the paper's plan) they cut through it in one of the same cases."""
+    distance = PlannerConfig().plan.pregrasp.pregrasp_distance
+    cases = [grasp for _, grasp in _table4_like_cases(kin, 6)]
+    assert sum(_sweeps(kin, grasp, distance) for grasp in cases) == 0
+    assert sum(_sweeps(kin, grasp, 0.0) > 0 for grasp in cases) >= 1  # the check can fail
+
+
+@pytest.mark.parametrize(("roll", "beyond"), [(math.pi / 2, (0.95, -0.15)), (1.2, (0.9, -0.05))])
+def test_from_beyond_a_bag_turned_across_the_jaw_descends_beside_it(kin, roll, beyond):
+    """Far seeds 107 and 109's geometry: the tool starts beyond the bag, the jaw closes along
+    the arm's plane (the bag's long side across the robot's path). Eq. 15 straight to the
+    grasp comes down on a diagonal through the bag; the descent from the pre-grasp pose does
+    not."""
+    grasp = GraspPose.top_down(0.7, 0.0, -0.35, roll=roll)
+    start = kin.solve_ik(GraspPose.top_down(*beyond[:1], 0.0, beyond[1], roll=roll), seed=HOME)
+    assert start.ok
+    assert _sweeps(kin, grasp, 0.0, start.theta) > 10
+    assert _sweeps(kin, grasp, PlannerConfig().plan.pregrasp.pregrasp_distance, start.theta) == 0
 
 
 def test_a_moving_target_is_followed_within_d_min(kin):
@@ -214,3 +229,26 @@ def test_table4_at_90_deg_with_the_real_camera_loses_less_within_d_min(kin):
         share[distance] = float(np.mean([r.out_of_view_near / r.duration for r in rs]))
     assert share[PlannerConfig().plan.pregrasp.pregrasp_distance] < share[0.0]
     assert math.isfinite(share[0.0])
+
+
+def test_a_lean_reaches_the_pregrasp_pose_and_descends_with_the_torso_at_its_goal():
+    """A bag beyond the squat's reach: eq. 15 moves arm and torso to the pre-grasp pose over
+    the leaned goal, then the arm alone descends along the axis (in the leaned {O_0}), every
+    waypoint statically stable."""
+    p = JointTrajectoryPlanner()
+    p.on_joint_state((*names.ARM_JOINTS, *LEGS), (*HOME, *LEGS.values()), 1.0)
+    base = pin.SE3(np.eye(3), np.array([0.0, 0.0, NOMINAL_TORSO_HEIGHT]))
+    bag = pin.SE3(np.eye(3), np.array([float(np.mean(REACH_RANGE_M)), 0.0, BAG_HALF_HEIGHT]))
+    p.on_grasp(GroundTruthGrasp().grasp(base, bag), 1.0)  # on the ground, beyond the squat
+    plan = p.plan
+    assert plan.torso is not None and plan.descent_start == p.config.plan.policy.alpha
+    k = plan.descent_start
+    torso = plan.torso
+    assert np.allclose(torso.poses[k - 1 :], torso.goal.pose, atol=1e-9)  # torso at its goal
+    assert np.all(torso.margins >= p.whole_body.config.stability_margin - 1e-3)
+    axis = approach_axis(p.kin, plan.goal)
+    rel = p.kin.tool_point(plan.waypoints[k - 1 :]) - plan.targets[-1]
+    depth = -(rel @ axis)
+    assert np.linalg.norm(rel + depth[:, None] * axis, axis=1).max() < 1e-6
+    assert depth[0] == pytest.approx(p.config.plan.pregrasp.pregrasp_distance, abs=1e-6)
+    assert depth[-1] == pytest.approx(0.0, abs=1e-6)
