@@ -8,7 +8,9 @@ whole body's lean over planted feet (``whole_body``; the lean moves on the arm's
 its waypoints that lose the target get eq. 22 with the torso's yaw and pitch too); step 2
 eq. 15 (``interpolation``); step 3 the
 tool-to-target distance d; steps 5-12 per waypoint while d >= d_min (``visibility``, eq. 16-23);
-within d_min (steps 13-19) the waypoints stay as eq. 15 made them. Nothing here has state: the
+within d_min (steps 13-19) the waypoints stay as eq. 15 made them. Not in the paper: eq. 15 ends
+at a pre-grasp pose back along the grasp's approach axis and the jaw descends along the axis
+from there (``pregrasp``; eq. 22 leaves the descent alone). Nothing here has state: the
 phase machine (``planner``) decides when to plan and what to aim at (``target_estimator``).
 """
 
@@ -180,6 +182,20 @@ def solve_lean(
         raise PlanningError(kind, f"{prefix}leaning: {exc}; torso now at ({now})") from None
 
 
+def _waypoints(
+    ctx: PlanContext, theta_real: np.ndarray, goal: np.ndarray, descent: Descent | None
+) -> tuple[np.ndarray, int]:
+    """Step 2: eq. 15 to ``goal``, or to the pre-grasp pose and then the descent (no eq. 15
+    part when the tool is already descending); and how many of them are eq. 15's."""
+    alpha = ctx.config.policy.alpha
+    if descent is None:
+        return interpolate_joints(theta_real, goal, alpha), alpha
+    if descent.pregrasp is None:
+        return descent.waypoints, 0
+    head = interpolate_joints(theta_real, descent.pregrasp, alpha)
+    return np.vstack([head, descent.waypoints]), alpha
+
+
 def _lean_waypoints(
     ctx: PlanContext,
     stance: Stance,
@@ -197,16 +213,8 @@ def _lean_waypoints(
     tool_n = wb.to_stance(stance, ctx.kin.tool_point(theta_real))
     to_grasp = goal.grasp.position - wb.point_in_arm(goal.pose, tool_n)
     descent = plan_descent(ctx.kin, ctx.config.pregrasp, goal.grasp, goal.ik.theta, to_grasp)
-    if descent is None:
-        wps = interpolate_joints(theta_real, goal.ik.theta, ctx.config.policy.alpha)
-        frac = np.arange(1, len(wps) + 1) / len(wps)
-    elif descent.pregrasp is None:
-        wps = descent.waypoints
-        frac = np.arange(1, len(wps) + 1) / len(wps)
-    else:
-        head = interpolate_joints(theta_real, descent.pregrasp, ctx.config.policy.alpha)
-        wps = np.vstack([head, descent.waypoints])
-        frac = np.minimum(np.arange(1, len(wps) + 1) / len(head), 1.0)
+    wps, n_approach = _waypoints(ctx, theta_real, goal.ik.theta, descent)
+    frac = np.minimum(np.arange(1, len(wps) + 1) / (n_approach or len(wps)), 1.0)
     poses = wb.waypoint_poses(stance.pose, goal.pose, frac)
     targets = np.array([wb.point_in_arm(p, target_n) for p in poses])
     return wps, poses, targets, target_n, descent, _start_depth(ctx, descent, to_grasp)
@@ -240,16 +248,7 @@ def make_plan(
     to_grasp = final.position - ctx.kin.tool_point(theta_real)
     descent = plan_descent(ctx.kin, cfg.pregrasp, final, goal, to_grasp)
     start_depth = _start_depth(ctx, descent, to_grasp)
-    if descent is None:
-        wps = interpolate_joints(theta_real, goal, cfg.policy.alpha)  # step 2, eq. 15
-        n_approach = len(wps)
-    else:  # eq. 15 to the pre-grasp pose (none when already descending), then the descent
-        wps = descent.waypoints
-        if descent.pregrasp is not None:
-            wps = np.vstack(
-                [interpolate_joints(theta_real, descent.pregrasp, cfg.policy.alpha), wps]
-            )
-        n_approach = len(wps) - len(descent.waypoints)
+    wps, n_approach = _waypoints(ctx, theta_real, goal, descent)  # step 2, eq. 15
     # During a squat the target rises in {O_0} as the hips go down at v_h = h / t, i.e. in
     # proportion to time (to the pre-grasp pose's time when there is one): estimate the
     # waypoint times first, then place the targets.
