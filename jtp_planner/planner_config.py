@@ -31,8 +31,10 @@ class GraspConfig:
         default=1.0,
         metadata=param("s after the plan before closing anyway (the arm is blocked)", min=0.0),
     )
+    # Off by default: in the closed loop gdc's grasp spot on a still bag slides along it as
+    # the camera closes in, which the fit reads as a drag (README "far seeds 107 and 109").
     blind_replan: bool = field(
-        default=True,
+        default=False,
         metadata=param(
             "within d_min, a target the last detections show moving is propagated by its fit "
             "and the plan made again (no eq. 22); false: the last plan followed (the paper)"

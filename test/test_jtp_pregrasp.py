@@ -209,7 +209,7 @@ def test_a_moving_target_is_followed_within_d_min(kin):
 
 
 def test_a_still_target_within_d_min_keeps_the_last_plan(kin):
-    planner = JointTrajectoryPlanner(PlannerConfig(), kinematics=kin)
+    planner = JointTrajectoryPlanner(PlannerConfig.flat(blind_replan=True), kinematics=kin)
     grasp = GraspPose.top_down(0.72, -0.05, -0.35, roll=0.3)
     _, _, events, phase = fly(kin, planner, grasp)
     assert phase is Phase.CLOSING

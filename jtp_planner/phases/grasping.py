@@ -136,11 +136,11 @@ def publish_plan(
 
 class BlindApproach:
     """Steps 13-19: within d_min the camera sees no more; the last plan is followed to its end
-    (arrived, stalled or timed out), then the jaw closes. A target the last detections show
-    moving (the estimator's fit, in the stance frame: the torso's own motion taken out) is
-    propagated instead of frozen: after every ``waypoints_before_replan`` waypoints the plan is
-    made again for where the fit puts it now plus its lead (``blind_replan``; no eq. 22 within
-    d_min), its descent along the jaw's axis from where the tool is."""
+    (arrived, stalled or timed out), then the jaw closes. With ``blind_replan`` a target the
+    last detections show moving (the estimator's fit, in the stance frame: the torso's own
+    motion taken out) is propagated instead of frozen: after every ``waypoints_before_replan``
+    waypoints the plan is made again for where the fit puts it now plus its lead (no eq. 22
+    within d_min), its descent along the jaw's axis from where the tool is."""
 
     def __init__(self, ctx: PhaseContext):
         self.ctx = ctx
