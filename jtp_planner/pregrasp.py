@@ -42,7 +42,7 @@ class PregraspConfig:
     """The pre-grasp pose and the descent along the jaw's axis."""
 
     pregrasp_distance: float = field(
-        default=0.18,
+        default=0.14,
         metadata=param(
             "m: the pre-grasp pose lies this far back along the grasp's approach axis; the jaw "
             "descends from it along the axis (0: eq. 15 straight to the grasp, the paper's plan)",
