@@ -8,7 +8,9 @@ whole body's lean over planted feet (``whole_body``; the lean moves on the arm's
 its waypoints that lose the target get eq. 22 with the torso's yaw and pitch too); step 2
 eq. 15 (``interpolation``); step 3 the
 tool-to-target distance d; steps 5-12 per waypoint while d >= d_min (``visibility``, eq. 16-23);
-within d_min (steps 13-19) the waypoints stay as eq. 15 made them. Nothing here has state: the
+within d_min (steps 13-19) the waypoints stay as eq. 15 made them. Not in the paper: eq. 15 ends
+at a pre-grasp pose back along the grasp's approach axis and the jaw descends along the axis
+from there (``pregrasp``; eq. 22 leaves the descent alone). Nothing here has state: the
 phase machine (``planner``) decides when to plan and what to aim at (``target_estimator``).
 """
 
@@ -21,6 +23,13 @@ import numpy as np
 
 from jtp_planner.interpolation import ReplanPolicy, TimingConfig, interpolate_joints, segment_times
 from jtp_planner.kinematics import ArmKinematics, IKResult
+from jtp_planner.pregrasp import (
+    Descent,
+    PregraspConfig,
+    along_axis_times,
+    approach_axis,
+    plan_descent,
+)
 from jtp_planner.squat import SquatConfig, SquatPlan, plan_squat, required_drop
 from jtp_planner.visibility import (
     OptStatus,
@@ -54,6 +63,7 @@ class PlanConfig:
     visibility: VisibilityConfig = VisibilityConfig()
     squat: SquatConfig = SquatConfig()
     whole_body: WholeBodyConfig = WholeBodyConfig()
+    pregrasp: PregraspConfig = PregraspConfig()
     optimise_visibility: bool = field(
         default=True, metadata=param("eq. 22 on waypoints that lose the target (false: eq. 15)")
     )
@@ -79,6 +89,7 @@ class Plan:
     statuses: tuple[OptStatus | None, ...]  # None: not checked (d < d_min)
     optimised: tuple[WaypointResult, ...] = ()  # eq. 22's result at every checked waypoint
     torso: TorsoPlan | None = None  # a whole-body plan's lean (then ``squat`` is None)
+    descent_start: int | None = None  # index of the descent's first waypoint (None: no descent)
 
     @property
     def end_time(self) -> float:
@@ -171,23 +182,42 @@ def solve_lean(
         raise PlanningError(kind, f"{prefix}leaning: {exc}; torso now at ({now})") from None
 
 
+def _waypoints(
+    ctx: PlanContext, theta_real: np.ndarray, goal: np.ndarray, descent: Descent | None
+) -> tuple[np.ndarray, int]:
+    """Step 2: eq. 15 to ``goal``, or to the pre-grasp pose and then the descent (no eq. 15
+    part when the tool is already descending); and how many of them are eq. 15's."""
+    alpha = ctx.config.policy.alpha
+    if descent is None:
+        return interpolate_joints(theta_real, goal, alpha), alpha
+    if descent.pregrasp is None:
+        return descent.waypoints, 0
+    head = interpolate_joints(theta_real, descent.pregrasp, alpha)
+    return np.vstack([head, descent.waypoints]), alpha
+
+
 def _lean_waypoints(
     ctx: PlanContext,
     stance: Stance,
     goal: TorsoGoal,
     theta_real: np.ndarray,
     grasp: GraspPose,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Eq. 15 for arm and torso together: (arm waypoints, torso poses, targets in each
-    waypoint's {O_0}, the target in the stance frame). The torso reaches its k-th pose with
-    the arm's k-th waypoint."""
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, Descent | None, float]:
+    """Eq. 15 for arm and torso together, then the descent with the torso at its goal: (arm
+    waypoints, torso poses, targets in each waypoint's {O_0}, the target in the stance frame,
+    the descent, its start depth). The torso reaches its k-th pose with the arm's k-th
+    waypoint; with no eq. 15 part (the tool already descending) it moves on with the descent."""
     wb = ctx.whole_body
-    wps = interpolate_joints(theta_real, goal.ik.theta, ctx.config.policy.alpha)
-    frac = np.arange(1, len(wps) + 1) / len(wps)
-    poses = wb.waypoint_poses(stance.pose, goal.pose, frac)
     target_n = wb.to_stance(stance, grasp.position)
+    # the tool now, seen from {O_0} at the goal's torso pose, where the descent is planned
+    tool_n = wb.to_stance(stance, ctx.kin.tool_point(theta_real))
+    to_grasp = goal.grasp.position - wb.point_in_arm(goal.pose, tool_n)
+    descent = plan_descent(ctx.kin, ctx.config.pregrasp, goal.grasp, goal.ik.theta, to_grasp)
+    wps, n_approach = _waypoints(ctx, theta_real, goal.ik.theta, descent)
+    frac = np.minimum(np.arange(1, len(wps) + 1) / (n_approach or len(wps)), 1.0)
+    poses = wb.waypoint_poses(stance.pose, goal.pose, frac)
     targets = np.array([wb.point_in_arm(p, target_n) for p in poses])
-    return wps, poses, targets, target_n
+    return wps, poses, targets, target_n, descent, _start_depth(ctx, descent, to_grasp)
 
 
 def make_plan(
@@ -213,19 +243,28 @@ def make_plan(
             raise
         return _lean_plan(ctx, theta_real, grasp, leg_joints, now, None, exc)
     goal = ik.theta
-    wps = interpolate_joints(theta_real, goal, cfg.policy.alpha)  # step 2, eq. 15
-    # During a squat the target rises in {O_0} as the hips go down at v_h = h / t, i.e. in
-    # proportion to time: estimate the waypoint times first, then place the targets.
     drop = 0.0 if squat is None else squat.delta_z
+    final = grasp.translated(dz=drop)  # the grasp in {O_0} once the squat is done
+    to_grasp = final.position - ctx.kin.tool_point(theta_real)
+    descent = plan_descent(ctx.kin, cfg.pregrasp, final, goal, to_grasp)
+    start_depth = _start_depth(ctx, descent, to_grasp)
+    wps, n_approach = _waypoints(ctx, theta_real, goal, descent)  # step 2, eq. 15
+    # During a squat the target rises in {O_0} as the hips go down at v_h = h / t, i.e. in
+    # proportion to time (to the pre-grasp pose's time when there is one): estimate the
+    # waypoint times first, then place the targets.
     frac = np.arange(1, len(wps) + 1) / len(wps)
     for _ in range(2):
         targets = grasp.position[None, :] + np.outer(frac, [0.0, 0.0, drop])
         distances = np.linalg.norm(ctx.kin.tool_point(wps) - targets, axis=1)  # step 3
-        times = segment_times(theta_real, wps, distances, cfg.timing)
-        frac = times / times[-1]
+        times = _plan_times(ctx, theta_real, wps, distances, descent, start_depth)
+        frac = _squat_fractions(times, n_approach)
     targets = grasp.position[None, :] + np.outer(frac, [0.0, 0.0, drop])
-    statuses, optimised, distances = _optimise_waypoints(ctx, wps, targets, distances)
-    times = segment_times(theta_real, wps, distances, cfg.timing)
+    statuses, optimised, near = _optimise_waypoints(
+        ctx, wps[:n_approach], targets[:n_approach], distances[:n_approach]
+    )
+    statuses += [None] * (len(wps) - n_approach)  # the descent stays on the axis
+    distances = np.concatenate([near, distances[n_approach:]])
+    times = _plan_times(ctx, theta_real, wps, distances, descent, start_depth)
     if squat is not None:
         # The legs follow eq. 15 at the fractions the targets were placed with, on the
         # arm's time stamps: base and arm arrive together, v_h = h / t on average.
@@ -235,7 +274,7 @@ def make_plan(
             squat.hip_height_ref,
             squat.leg_goal,
             float(times[-1]),
-            squat.delta_z / float(times[-1]),
+            squat.delta_z / float(times[max(n_approach, 1) - 1]),
             frac.copy(),
         )
     return Plan(
@@ -250,7 +289,49 @@ def make_plan(
         squat,
         tuple(statuses),
         tuple(optimised),
+        descent_start=None if descent is None else n_approach,
     )
+
+
+def _plan_times(
+    ctx: PlanContext,
+    theta_real: np.ndarray,
+    wps: np.ndarray,
+    distances: np.ndarray,
+    descent: Descent | None,
+    start_depth: float,
+    legs: tuple[np.ndarray, np.ndarray] | None = None,
+) -> np.ndarray:
+    """The time law (``segment_times``) on every waypoint, the legs' joints too when ``legs``
+    = (now, per waypoint) are given (base and arm arrive together); the descent's at most
+    ``descent_speed`` along the axis (from ``start_depth``, where it starts)."""
+    cfg = ctx.config
+    start, path = theta_real, wps
+    if legs is not None:
+        start, path = np.concatenate([theta_real, legs[0]]), np.hstack([wps, legs[1]])
+    times = segment_times(start, path, distances, cfg.timing)
+    if descent is None:
+        return times
+    dt = np.diff(np.concatenate([[0.0], times]))
+    m = len(descent.waypoints)
+    dt[-m:] = np.maximum(
+        dt[-m:], along_axis_times(descent, start_depth, cfg.pregrasp.descent_speed)
+    )
+    return np.cumsum(dt)
+
+
+def _start_depth(ctx: PlanContext, descent: Descent | None, tool_to_grasp: np.ndarray) -> float:
+    """How far along the axis the descent starts: the pre-grasp pose, or where the tool is."""
+    if descent is None or descent.pregrasp is not None:
+        return ctx.config.pregrasp.pregrasp_distance
+    return float(tool_to_grasp @ approach_axis(ctx.kin, descent.waypoints[-1]))
+
+
+def _squat_fractions(times: np.ndarray, n_approach: int) -> np.ndarray:
+    """How far the squat has gone at each waypoint: in proportion to time, done when eq. 15
+    reaches the pre-grasp pose (with no eq. 15 part: at the descent's end)."""
+    end = float(times[n_approach - 1]) if n_approach else float(times[-1])
+    return np.minimum(times / end, 1.0)
 
 
 def _optimise_waypoints(
@@ -301,7 +382,10 @@ def _lean_plan(
     cfg, wb = ctx.config, ctx.whole_body
     margin_needed = cfg.whole_body.stability_margin - MARGIN_TOL
     stance, goal = solve_lean(ctx, grasp, theta_real, leg_joints, warm, why)
-    wps, poses, targets, target_n = _lean_waypoints(ctx, stance, goal, theta_real, grasp)
+    wps, poses, targets, target_n, descent, start_depth = _lean_waypoints(
+        ctx, stance, goal, theta_real, grasp
+    )
+    n_approach = len(wps) if descent is None else len(wps) - len(descent.waypoints)
     distances = np.linalg.norm(ctx.kin.tool_point(wps) - targets, axis=1)
     gazed = 0
 
@@ -323,7 +407,11 @@ def _lean_plan(
         gazed += 1
         return leaned
 
-    statuses, optimised, distances = _optimise_waypoints(ctx, wps, targets, distances, torso)
+    statuses, optimised, near = _optimise_waypoints(
+        ctx, wps[:n_approach], targets[:n_approach], distances[:n_approach], torso
+    )
+    statuses += [None] * (len(wps) - n_approach)  # the descent stays on the axis
+    distances = np.concatenate([near, distances[n_approach:]])
     legs, margins = [], []
     for k, pose in enumerate(poses):
         try:
@@ -343,9 +431,7 @@ def _lean_plan(
     legs = np.array(legs)
     legs_now = np.array([leg_joints[j] for j in names.LEG_JOINTS])
     # the legs under the same joint speed law as the arm: base and arm arrive together
-    times = segment_times(
-        np.concatenate([theta_real, legs_now]), np.hstack([wps, legs]), distances, cfg.timing
-    )
+    times = _plan_times(ctx, theta_real, wps, distances, descent, start_depth, (legs_now, legs))
     torso_plan = TorsoPlan(goal, stance.pose, poses, legs, np.array(margins), gazed)
     return Plan(
         now,
@@ -360,4 +446,5 @@ def _lean_plan(
         tuple(statuses),
         tuple(optimised),
         torso_plan,
+        descent_start=None if descent is None else n_approach,
     )
