@@ -87,7 +87,8 @@ def test_reachable_grasp_pose_gives_an_arm_trajectory_and_opens_the_gripper(grap
     traj = got["arm"][0]
     assert tuple(traj.joint_names) == names.ARM_JOINTS
     times = [p.time_from_start.sec + p.time_from_start.nanosec * 1e-9 for p in traj.points]
-    assert len(times) == 30 and all(b > a for a, b in zip(times, times[1:], strict=False))
+    # eq. 15's 30 waypoints to the pre-grasp pose, then the descent along the jaw's axis
+    assert len(times) > 30 and all(b > a for a, b in zip(times, times[1:], strict=False))
     assert all(len(p.positions) == 5 and all(map(math.isfinite, p.positions)) for p in traj.points)
     assert spin_until(probe, executor, lambda: got["phase"][-1].data == "approach", 5)
     grip = got["gripper"]  # the jaw opened: one finger's travel, half the opening, stamped
@@ -186,7 +187,9 @@ def test_rviz_gets_the_planned_path_target_d_min_and_frustum_in_base_link(graph)
         if spin_until(probe, executor, lambda: any(len(m.markers) == 3 for m in markers), 0.05):
             break
     path = paths[0]
-    assert path.header.frame_id == names.BASE_FRAME and len(path.poses) == 30
+    # one pose per waypoint of the arm's plan (eq. 15's, then the descent along the axis)
+    assert path.header.frame_id == names.BASE_FRAME
+    assert len(path.poses) == len(got["arm"][0].points)
     q_last = np.array(got["arm"][0].points[-1].positions)
     expected = jtp.visuals.to_base(jtp.planner.kin.frame_pose(q_last).translation)
     p = path.poses[-1].pose.position
