@@ -85,8 +85,11 @@ def test_no_target_no_depth_and_bad_images_are_rejected_with_reasons(pipeline, f
 
 def test_gdc_poses_are_good_wherever_gdc_publishes(pipeline):
     """Along the JTP's approach, with the D435 depth model the closed loop sees, the poses GDC
-    publishes (beyond its configured d_min) have a median error < 4.5 cm in every distance bin,
-    < 3 cm across the bag (the jaw's closing direction; 300 mm of stroke); closer than d_min the
+    publishes (beyond its configured d_min) have a median error < 5 cm in every distance bin,
+    < 3 cm across the bag (the jaw's closing direction; 300 mm of stroke). Since the approach
+    ends at a pre-grasp pose above the bag (issue 33) the camera looks down on it from 0.25-0.30
+    m, where gdc's spot slides along the bag: 4.7 cm there (3.7 along, 1.1 across; it was < 4.5
+    cm on the paper's diagonal approach). Closer than d_min the
     grasp slides > 5 cm along the bag (the reason for the value). With perfect depth the same
     frames gave < 4 cm and < 2 cm (results/gdc_approach_perfect_depth.json): the stereo shadow
     beside the bag moves the net's grasp across it by up to 0.7 cm at 0.3-0.4 m."""
@@ -99,7 +102,7 @@ def test_gdc_poses_are_good_wherever_gdc_publishes(pipeline):
     published = [b for b in bins if b["d_m"][0] >= d_min and b["detected"]]
     assert published and sum(b["detected"] for b in published) >= 40
     for b in published:
-        assert b["error_median_m"] < 0.045, b
+        assert b["error_median_m"] < 0.05, b
         assert b["axis_error_median_m"][1] < 0.03, b
     inside = [b for b in bins if b["d_m"][1] <= d_min and b["detected"]]
     assert inside and max(b["axis_error_median_m"][0] for b in inside) > 0.05
