@@ -1,15 +1,21 @@
-"""Clearing bags as a task a user drives (issue 33, "Interfaces a user drives"): start, abort,
-and what the status says. ROS-free; ``jtp_node`` wires it to its services
-(``jtp/clear/start``, ``jtp/clear/abort``), gdc's detections, the odometry, gdc's selection and
-the status topic.
+"""Clearing bags as a task a user drives (issue 33): start, abort, the loop over the bags, and
+what the status says. ROS-free; ``jtp_node`` wires it to its services (``jtp/clear/start``,
+``jtp/clear/abort``), gdc's detections, the odometry, gdc's selection, the planner's drop box
+and the status topic.
 
-What "start" does today: the next pick by the memory's choice (:mod:`jtp_planner.targets`).
-The bag chosen is sent to gdc (``gdc/selection``), the planner grasps it and lifts it
-(``done``: the bag is ``picked``); a failed attempt (``failed``) counts against the bag and the
-next choice is tried at once (the same bag until its second failure, then another). A chosen
-bag the camera should see and does not is dropped by the memory, and another is chosen. There
-is no place phase and no carry yet: after a pick the robot holds the bag, and clearing waits
-for the next start (the status says ``mode: one pick per start``).
+One start clears the floor: the next bag by the memory's choice (:mod:`jtp_planner.targets`)
+is sent to gdc (``gdc/selection``), the planner grasps and lifts it (``done``: the bag is
+``picked``), carries it to the drop box and puts it in (``carry``, ``place``, ``placed``:
+``jtp_planner/phases/placing.py``), and the next bag is chosen, until none is left or
+``clear_time_limit`` is reached. A failed attempt (``failed``) counts against the bag and the
+next choice is tried at once (the same bag until its second failure, then another); a bag that
+falls from the jaw while carried is a drop (the memory forgets it; seen again, it is a new
+bag). A chosen bag the camera should see and does not is dropped by the memory, and another is
+chosen. After a place the robot stands at the box, facing away from most bags: the choice then
+takes the remembered bags too (not only those seen within ``confirm_within``), and while the
+chosen one is not in view its remembered place is the walk's target (``look_at``), until gdc
+sees it again (re-observed before the approach: the approach needs gdc's grasp poses). Bags
+seen inside the drop box (within ``drop_box_radius`` of its centre) are not remembered.
 """
 
 from __future__ import annotations
@@ -23,16 +29,47 @@ import numpy as np
 from jtp_planner.camera_in_odom import CameraInOdom
 from jtp_planner.targets import Bag, BagMemory, BagState, TargetsConfig
 from jtp_planner.walk_to import WalkToConfig
+from quadruped_grasp.params import param
 from quadruped_grasp.wire import Phase
+from quadruped_grasp.world_model import DROP_BOX_HALF_SIZE, DROP_BOX_XY_YAW
 
-MODE = "one pick per start"  # no place phase yet: the status says so
+MODE = "clearing"  # every bag picked, carried and placed in the drop box
+
+
+@dataclass(frozen=True)
+class ClearingConfig:
+    drop_box_x: float = field(
+        default=DROP_BOX_XY_YAW[0],
+        metadata=param("m (odom): the drop box's centre, x (default: the clear world's box)"),
+    )
+    drop_box_y: float = field(
+        default=DROP_BOX_XY_YAW[1],
+        metadata=param("m (odom): the drop box's centre, y (default: the clear world's box)"),
+    )
+    drop_box_radius: float = field(
+        default=float(np.hypot(*DROP_BOX_HALF_SIZE[:2])) + 0.1,
+        metadata=param(
+            "m (odom): bags seen this near the drop box's centre are in it: not remembered",
+            min=0.0,
+        ),
+    )
+    clear_time_limit: float = field(
+        default=0.0,
+        metadata=param(
+            "s of joint-state time after jtp/clear/start: no new pick is started later "
+            "(0: no limit)",
+            min=0.0,
+        ),
+    )
 
 
 class ClearingState(Enum):
-    IDLE = "idle"  # nothing requested (or the last pick's outcome is in)
+    IDLE = "idle"  # nothing requested
     PICKING = "picking"  # a chosen bag is being picked
+    CARRYING = "carrying"  # a picked bag is carried to the drop box and placed
     ABORTED = "aborted"
     NO_BAG = "no_bag"  # started, and no bag left to choose
+    TIME_UP = "time_up"  # clear_time_limit reached: no new pick
 
 
 @dataclass(frozen=True)
@@ -52,9 +89,13 @@ class Clearing:
     walk: WalkToConfig = field(default_factory=WalkToConfig)
     camera: CameraInOdom = field(default_factory=CameraInOdom)
     memory: BagMemory | None = None
+    clearing: ClearingConfig = field(default_factory=ClearingConfig)
     state: ClearingState = ClearingState.IDLE
     target: Bag | None = None
-    picks: int = 0
+    picks: int = 0  # bags lifted
+    placed: int = 0  # bags put in the drop box
+    drops: int = 0  # bags that fell from the jaw while carried
+    started: float | None = None  # joint-state time of the start
 
     def __post_init__(self) -> None:
         if self.memory is None:
@@ -69,7 +110,7 @@ class Clearing:
         odom_T_opt = self.camera.odom_T_optical(stamp, frame_id)
         if odom_T_opt is None:
             return Decision()
-        points = self.camera.place(odom_T_opt, points_optical)
+        points = [p for p in self.camera.place(odom_T_opt, points_optical) if not self.in_box(p)]
         self.memory.observe(stamp, points, self.camera.in_view(odom_T_opt))
         if self.state is ClearingState.PICKING and self.target.state is BagState.LOST:
             lost = self.target.id
@@ -77,37 +118,70 @@ class Clearing:
         return Decision()
 
     # --- a user's requests ----------------------------------------------------------------
+    def in_box(self, point_odom) -> bool:
+        """A point of odom within ``drop_box_radius`` of the drop box's centre (horizontally)."""
+        c = self.clearing
+        p = np.asarray(point_odom, dtype=float)
+        return float(np.hypot(p[0] - c.drop_box_x, p[1] - c.drop_box_y)) <= c.drop_box_radius
+
     def start(self, now: float) -> Decision:
-        if self.state is ClearingState.PICKING:
-            return Decision(message=f"already picking bag {self.target.id}")
+        if self.state in (ClearingState.PICKING, ClearingState.CARRYING):
+            return Decision(message=f"already {self.state.value} bag {self.target.id}")
+        self.started = now
         return self._choose(now, "start")
 
     def abort(self) -> Decision:
-        if self.state is not ClearingState.PICKING:
+        if self.state not in (ClearingState.PICKING, ClearingState.CARRYING):
             return Decision(message=f"nothing to abort ({self.state.value})")
+        what = "pick" if self.state is ClearingState.PICKING else "carry"
         bag, self.target, self.state = self.target.id, None, ClearingState.ABORTED
-        return Decision(stop=True, message=f"aborted the pick of bag {bag}: holding")
+        return Decision(stop=True, message=f"aborted the {what} of bag {bag}: holding")
 
     # --- the planner's outcome ------------------------------------------------------------
     def on_phase(self, phase: Phase, now: float) -> Decision:
+        if self.state is ClearingState.CARRYING:
+            bag = self.target.id
+            if phase is Phase.PLACED:
+                self.placed += 1
+                return self._choose(now, f"bag {bag} placed in the drop box", remembered=True)
+            if phase is Phase.FAILED:  # the bag fell (or the box was out of reach)
+                self.drops += 1
+                self.memory.get(bag).state = BagState.LOST  # seen again, it is a new bag
+                return self._choose(now, f"bag {bag} dropped while carried", remembered=True)
+            return Decision()
         if self.state is not ClearingState.PICKING:
             return Decision()
         if phase is Phase.DONE:
             self.memory.picked(self.target.id)
             self.picks += 1
-            bag, self.target, self.state = self.target.id, None, ClearingState.IDLE
-            return Decision(message=f"bag {bag} picked ({self.memory.bags_left} left)")
+            self.state = ClearingState.CARRYING
+            return Decision(
+                message=f"bag {self.target.id} picked: carrying it to the drop box "
+                f"({self.memory.bags_left} left)"
+            )
         if phase is Phase.FAILED:
             self.memory.failed(self.target.id)
             return self._choose(now, f"the pick of bag {self.target.id} failed")
         return Decision()
 
-    def _choose(self, now: float, why: str) -> Decision:
+    def _choose(self, now: float, why: str, remembered: bool = False) -> Decision:
+        """The next bag: among those seen within ``confirm_within``, or (``remembered``, after a
+        place or a drop) any candidate when none was seen that recently."""
+        limit = self.clearing.clear_time_limit
+        if limit > 0.0 and self.started is not None and now - self.started >= limit:
+            self.target, self.state = None, ClearingState.TIME_UP
+            return Decision(stop=True, message=f"{why}; the time limit ({limit:g} s) is up")
         robot = self.camera.robot_pose()
         chosen = None if robot is None else self.memory.next_target(robot, now)
+        if chosen is None and remembered and robot is not None and self.memory.candidates:
+            chosen = min(
+                self.memory.candidates, key=lambda b: (self.memory.cost(b, robot, now), b.id)
+            )
         if chosen is None:
             self.target, self.state = None, ClearingState.NO_BAG
             seen = "no odometry yet" if robot is None else "no bag seen recently"
+            if remembered and robot is not None:
+                seen = "no bag left"
             return Decision(stop=True, message=f"{why}; {seen}: nothing to pick")
         self.target, self.state = chosen, ClearingState.PICKING
         x, y = chosen.position[:2]
@@ -120,8 +194,28 @@ class Clearing:
             return None
         return self.camera.to_arm_base(self.target.position)
 
-    def status(self, phase: Phase) -> dict[str, str]:
-        """The status topic's key-value pairs (docs/running.md "Clearing bags")."""
+    def look_at(self, now: float) -> np.ndarray | None:
+        """The chosen bag's remembered place (arm_base_link) while it has not been seen for
+        the walk's ``target_timeout``: where the robot turns and walks to see it again."""
+        if self.state is not ClearingState.PICKING:
+            return None
+        if now - self.target.last_seen <= self.walk.target_timeout:
+            return None
+        return self.camera.to_arm_base(self.target.position)
+
+    def drop_box(self) -> np.ndarray | None:
+        """The drop box's centre in base_link (x, y) as the robot stands now, while a bag is
+        picked or carried (the planner's place); None otherwise or without odometry."""
+        if self.state not in (ClearingState.PICKING, ClearingState.CARRYING):
+            return None
+        robot = self.camera.robot_pose()
+        if robot is None:
+            return None
+        return robot.to_base((self.clearing.drop_box_x, self.clearing.drop_box_y))
+
+    def status(self, phase: Phase, bag_mass: float | None = None) -> dict[str, str]:
+        """The status topic's key-value pairs (docs/running.md "Clearing bags"); ``bag_mass``:
+        the carried bag's mass estimated from the arm's effort (kg)."""
         target = self.target
         return {
             "state": self.state.value,
@@ -129,6 +223,9 @@ class Clearing:
             "bags_left": str(self.memory.bags_left),
             "bags_seen": str(len(self.memory.bags)),
             "picked": str(self.picks),
+            "placed": str(self.placed),
+            "drops": str(self.drops),
+            "bag_mass_kg": "" if bag_mass is None else f"{bag_mass:.2f}",
             "skipped": str(sum(b.state is BagState.SKIPPED for b in self.memory.bags)),
             "target": "" if target is None else str(target.id),
             "target_odom": "" if target is None else " ".join(f"{v:.3f}" for v in target.position),

@@ -9,8 +9,9 @@ so late subscribers get the current phase). A managed node: it plans only while 
 (``ManagedNode``; grasp_launch or the launch file configures and activates it).
 
 Clearing bags (issue 33, ``jtp_planner.clearing``): gdc/detections and odom feed the bag
-memory; jtp/clear/start picks the next bag by its choice and tells gdc which one
-(gdc/selection), jtp/clear/abort holds the robot, jtp/clear/status says where it stands.
+memory; jtp/clear/start picks the bags one by one by its choice and tells gdc which one
+(gdc/selection), each lifted bag carried to the drop box and placed; jtp/clear/abort holds the
+robot, jtp/clear/status says where it stands.
 """
 
 from __future__ import annotations
@@ -31,7 +32,7 @@ from vision_msgs.msg import Detection3DArray
 from visualization_msgs.msg import Marker, MarkerArray
 
 from jtp_planner.clearing import Clearing, ClearingState, Decision
-from jtp_planner.phases.walking import WALKING_PHASES
+from jtp_planner.phases.placing import BASE_MOVING_PHASES
 from jtp_planner.planner import JointTrajectoryPlanner
 from jtp_planner.planner_config import JtpNodeConfig
 from jtp_planner.planner_output import JointTrajectory as PlannedTrajectory
@@ -128,7 +129,9 @@ class JtpNode(ManagedNode):
         self.cmd_vel_pub = pub(Twist, names.CMD_VEL, RELIABLE)
         self._walk_commanded = False
         # clearing bags: the memory, the choice sent to gdc, start / abort / status
-        self.clearing = Clearing(self.node_config.targets, config.walk)
+        self.clearing = Clearing(
+            self.node_config.targets, config.walk, clearing=self.node_config.clearing
+        )
         self.selection_pub = pub(PointStamped, names.GDC_SELECTION, RELIABLE)
         self.clear_status_pub = pub(DiagnosticStatus, names.JTP_CLEAR_STATUS, LATCHED)
         self.create_configured_service(Trigger, names.JTP_CLEAR_START, self._on_clear_start)
@@ -225,7 +228,9 @@ class JtpNode(ManagedNode):
             if out.event is PlannerEvent.RESET:
                 self.ticks = TickClock(self.ticks.period)
         self.clearing.camera.add_joints(stamp, msg.name, msg.position)  # validated above
+        self.planner.on_joint_efforts(msg.name, msg.position, msg.effort, stamp)
         if self.ticks.due(stamp) and not self.estop_engaged:
+            self.planner.place_in(self.clearing.drop_box())
             self._emit(self.planner.update(stamp))
             self._send_selection(stamp)
             theta = self.planner.joints.arm  # this state's, validated by the planner
@@ -281,7 +286,8 @@ class JtpNode(ManagedNode):
         if self.estop_engaged:
             response.success, response.message = False, "e-stop engaged"
             return response
-        if self.clearing.state is not ClearingState.PICKING and self._grasp_running():
+        clearing = (ClearingState.PICKING, ClearingState.CARRYING)
+        if self.clearing.state not in clearing and self._grasp_running():
             response.success = False
             response.message = f"a grasp is running ({self.planner.phase.value}): abort it"
             return response
@@ -327,6 +333,7 @@ class JtpNode(ManagedNode):
             return
         if not now and stamp - self._selection_sent < self.node_config.targets.selection_period:
             return
+        self._look(stamp)
         msg = PointStamped()
         msg.header.stamp = time_msg(stamp if np.isfinite(stamp) else 0.0)
         if point is not None:
@@ -336,8 +343,17 @@ class JtpNode(ManagedNode):
         self._selection_sent, self._selected = stamp, point is not None
         self._publish_clear_status()
 
+    def _look(self, stamp: float) -> None:
+        """The chosen bag unseen for a while (after a place, behind the robot): its remembered
+        place is the walk's target, so the robot turns and walks to see it again."""
+        point = self.clearing.look_at(stamp)
+        if point is not None and self.armed and self.planner.phase in (Phase.IDLE, Phase.WALK):
+            out = self.planner.on_target_point(point, stamp)
+            if out is not None:
+                self._emit(out)
+
     def _publish_clear_status(self) -> None:
-        values = self.clearing.status(self.planner.phase)
+        values = self.clearing.status(self.planner.phase, self.planner.carry.mass)
         if values == self._last_status:
             return
         self._last_status = values
@@ -473,7 +489,7 @@ class JtpNode(ManagedNode):
         self._to_idle()
 
     def _grasp_running(self) -> bool:
-        return self.planner.phase not in (Phase.IDLE, Phase.DONE, Phase.FAILED)
+        return self.planner.phase not in (Phase.IDLE, Phase.DONE, Phase.FAILED, Phase.PLACED)
 
     def _to_idle(self) -> None:
         """The planner back to idle (its plan and episode dropped), the phase published."""
@@ -533,7 +549,7 @@ class JtpNode(ManagedNode):
             self.visibility_pub.publish(Float64(data=float(out.visibility)))
         if out.base_velocity is not None:
             self._publish_cmd_vel(out.base_velocity)
-        elif self._walk_commanded and out.phase not in WALKING_PHASES:
+        elif self._walk_commanded and out.phase not in BASE_MOVING_PHASES:
             self._publish_cmd_vel(np.zeros(3))  # walking ended (a reset, a cancel): stop
         if out.reason:
             self._log(out)

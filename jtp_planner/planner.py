@@ -18,6 +18,7 @@ from jtp_planner.kinematics import ArmKinematics, GraspPose
 from jtp_planner.measured_joints import MeasuredJoints
 from jtp_planner.phases.context import PhaseContext, PhaseUnit
 from jtp_planner.phases.grasping import Approach, BlindApproach, Closing, Done, Lifting
+from jtp_planner.phases.placing import Carry, CarryMemory, DoneOrCarry, Place, Placed
 from jtp_planner.phases.recovery import Failed, Hold, Retreat, Search
 from jtp_planner.phases.walking import (
     WALKING_PHASES,
@@ -39,11 +40,21 @@ from quadruped_grasp.timeline import Stamp, Timeline
 from quadruped_grasp.wire import Phase, PlannerEvent, RejectionKind
 
 # Phases in which grasp poses are not used: they are not even validated.
-_POSES_UNUSED = (Phase.BLIND_APPROACH, Phase.CLOSING, Phase.LIFTING, Phase.RETREAT, Phase.DONE)
+_POSES_UNUSED = (
+    Phase.BLIND_APPROACH,
+    Phase.CLOSING,
+    Phase.LIFTING,
+    Phase.RETREAT,
+    Phase.DONE,
+    Phase.CARRY,
+    Phase.PLACE,
+    Phase.PLACED,
+)
 
 
-def phase_table(ctx: PhaseContext) -> dict[Phase, PhaseUnit]:
-    """Phase -> the unit that enters it and runs its timer ticks."""
+def phase_table(ctx: PhaseContext, carry: CarryMemory) -> dict[Phase, PhaseUnit]:
+    """Phase -> the unit that enters it and runs its timer ticks (``carry``: what carry and
+    place share)."""
     hold, search = Hold(ctx), Search(ctx)
     return {
         Phase.IDLE: Idle(ctx),
@@ -55,8 +66,11 @@ def phase_table(ctx: PhaseContext) -> dict[Phase, PhaseUnit]:
         Phase.CLOSING: Closing(ctx),
         Phase.LIFTING: Lifting(ctx),
         Phase.RETREAT: Retreat(ctx, search),
-        Phase.DONE: Done(ctx),
+        Phase.DONE: DoneOrCarry(ctx, Done(ctx), carry),
         Phase.FAILED: Failed(ctx),
+        Phase.CARRY: Carry(ctx, carry),
+        Phase.PLACE: Place(ctx, carry),
+        Phase.PLACED: Placed(ctx),
     }
 
 
@@ -77,7 +91,8 @@ class JointTrajectoryPlanner:
         self.kin = kinematics or ArmKinematics()
         self.legs = legs or LegGeometry.from_robot_model(self.kin.robot)
         self.context = PhaseContext(self.config, self.kin, self.legs)
-        self.phases = self.context.phases = phase_table(self.context)
+        self.carry = CarryMemory()  # the drop box (a clearing run), the bag's mass
+        self.phases = self.context.phases = phase_table(self.context, self.carry)
         self.optimizer, self.whole_body = self.context.optimizer, self.context.whole_body
         self.stats, self.estimator = self.context.stats, self.context.estimator
         self.timeline = Timeline()
@@ -89,6 +104,7 @@ class JointTrajectoryPlanner:
         """Back to idle, everything about the target and the joints forgotten."""
         self._pending: tuple[GraspPose, float] | None = None  # a pose that came before the arm
         self.context.reset()
+        self.carry.reset()
 
     @property
     def phase(self) -> Phase:
@@ -206,6 +222,22 @@ class JointTrajectoryPlanner:
             )
         self.joints.add(list(state.all_positions), list(state.all_positions.values()), stamp)
         return out
+
+    def on_joint_efforts(
+        self,
+        joint_names: Sequence[str],
+        positions: Sequence[float],
+        efforts: Sequence[float],
+        stamp: float,
+    ) -> None:
+        """The efforts of a joint state the planner accepted: the arm's, for the carried bag's
+        mass (``jtp_planner.payload``)."""
+        self.carry.efforts.add(stamp, joint_names, positions, efforts)
+
+    def place_in(self, box_base_xy: Sequence[float] | None) -> None:
+        """Where a lifted bag goes (clearing, every tick): the drop box's centre in base_link
+        (x, y) as the robot stands now; None: no place, a lift ends in ``done``."""
+        self.carry.box = None if box_base_xy is None else np.asarray(box_base_xy, dtype=float)[:2]
 
     # --- grasp poses ------------------------------------------------------------------------
     def on_grasp_pose(

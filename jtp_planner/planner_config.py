@@ -10,6 +10,8 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 from jtp_planner.algorithm1 import PlanConfig
+from jtp_planner.clearing import ClearingConfig
+from jtp_planner.place import PlaceConfig
 from jtp_planner.target_estimator import TargetConfig
 from jtp_planner.targets import TargetsConfig
 from jtp_planner.walk_to import WalkToConfig
@@ -116,6 +118,7 @@ class PlannerConfig:
     grasp: GraspConfig = GraspConfig()
     hold: HoldConfig = HoldConfig()
     walk: WalkToConfig = WalkToConfig()
+    place: PlaceConfig = PlaceConfig()  # carry and place in a clearing run (issue 33)
 
     @classmethod
     def flat(cls, **values) -> PlannerConfig:
@@ -138,6 +141,7 @@ class JtpNodeConfig:
 
     planner: PlannerConfig = PlannerConfig()
     targets: TargetsConfig = TargetsConfig()  # the bag memory and the choice (issue 33)
+    clearing: ClearingConfig = ClearingConfig()  # the drop box, the time limit (issue 33)
     update_rate_hz: float = field(
         default=50.0, metadata=param("Algorithm 1 timer (node clock)", min=1e-3)
     )

@@ -24,6 +24,10 @@ class Phase(StrEnum):
     RETREAT = "retreat"  # an empty jaw: up and open, then approach again
     DONE = "done"
     FAILED = "failed"  # a planner-level failure (unreachable grasp, target lost)
+    # clearing (issue 33): after the lift, the bag carried to the drop box and put in it
+    CARRY = "carry"  # the arm tucked with the bag, the base walking to the drop box
+    PLACE = "place"  # the bag lowered into the box, the jaw opened, the arm home
+    PLACED = "placed"  # the bag is in the box: clearing chooses the next one
 
 
 class PlannerEvent(StrEnum):
@@ -53,6 +57,9 @@ class PlannerEvent(StrEnum):
     WAITING = "waiting"  # after a retreat, for a grasp pose
     SEARCHING = "searching"  # back to where the first approach started
     FAILED = "failed"  # the planner cannot go on (see RejectionKind)
+    CARRYING = "carrying"  # the arm tucks with the bag, the base walks to the drop box
+    PLACING = "placing"  # at the box: the bag lowered, the jaw opened
+    PLACED = "placed"  # the bag released in the box, the arm home
 
 
 class RejectionKind(StrEnum):

@@ -44,11 +44,16 @@ def standing_task(config: TargetsConfig | None = None) -> Clearing:
     """A task whose robot stands at the odom origin, facing +x (the joint and odometry
     history: the 2 s up to 3 s)."""
     task = Clearing(config or TargetsConfig())
+    stand_until(task, 0.0, 3.0)
+    return task
+
+
+def stand_until(task: Clearing, start: float, until: float) -> None:
+    """The robot stood on from ``start`` to ``until`` (joint states and odometry)."""
     pose = standing_joint_positions()
-    for t in np.arange(0.0, 3.01, 0.1):
+    for t in np.arange(start, until + 0.01, 0.1):
         task.camera.add_joints(float(t), list(pose), list(pose.values()))
         task.camera.add_odom(float(t), (0.0, 0.0, 0.6), (0.0, 0.0, 0.0, 1.0))
-    return task
 
 
 def seen_from_camera(task: Clearing, stamp: float, bags_odom) -> list[np.ndarray]:
@@ -79,11 +84,15 @@ def test_start_picks_by_the_choice_counts_the_outcome_and_moves_on_after_two_fai
     assert near.state is BagState.SKIPPED
     status = task.status(Phase.APPROACH)
     assert status["target"] == str(far.id) and status["bags_left"] == "1"
-    assert status["skipped"] == "1" and status["mode"] == "one pick per start"
+    assert status["skipped"] == "1" and status["mode"] == "clearing"
     assert task.on_phase(Phase.DONE, 4.0).message.startswith(f"bag {far.id} picked")
-    assert far.state is BagState.PICKED and task.state is ClearingState.IDLE
+    assert far.state is BagState.PICKED and task.state is ClearingState.CARRYING
     assert task.selection() is None and task.status(Phase.DONE)["bags_left"] == "0"
-    assert task.start(4.0).stop and task.state is ClearingState.NO_BAG
+    np.testing.assert_allclose(task.drop_box(), (-1.4, 1.4))  # the robot at the odom origin
+    assert not task.start(4.0).grasp  # carrying: one bag at a time
+    done = task.on_phase(Phase.PLACED, 5.0)  # in the box: the next, and none is left
+    assert done.stop and "no bag left" in done.message and task.state is ClearingState.NO_BAG
+    assert task.status(Phase.PLACED)["placed"] == "1" and task.drop_box() is None
 
 
 def test_a_chosen_bag_not_re_detected_where_it_should_be_is_dropped_for_another():
@@ -101,6 +110,45 @@ def test_a_chosen_bag_not_re_detected_where_it_should_be_is_dropped_for_another(
     assert task.abort().stop and task.state is ClearingState.ABORTED
     assert task.status(Phase.IDLE)["state"] == "aborted" and task.selection() is None
     assert not task.abort().stop  # nothing left to abort
+
+
+def test_one_start_clears_every_bag_carrying_each_to_the_box_with_a_drop_and_a_time_limit():
+    """After a place the next bag is chosen from the memory even when not seen recently (the
+    robot at the box faces away), and its remembered place is where to look; a bag dropped
+    while carried is forgotten (a drop), bags seen in the box are not remembered, and no pick
+    starts after clear_time_limit."""
+    from jtp_planner.clearing import ClearingConfig
+
+    task = standing_task()
+    task.clearing = ClearingConfig(drop_box_x=1.3, drop_box_y=0.75, clear_time_limit=100.0)
+    in_box = (1.35, 0.7, 0.05)
+    task.on_detections(1.5, OPTICAL, seen_from_camera(task, 1.5, [NEAR, FAR, in_box]))
+    assert len(task.memory.bags) == 2  # the one in the box is not remembered
+    first = task.start(1.5)
+    assert first.grasp and task.started == 1.5
+    a = task.target
+    assert task.look_at(1.5) is None  # just seen
+    task.on_phase(Phase.DONE, 20.0)
+    assert task.state is ClearingState.CARRYING and task.picks == 1
+    np.testing.assert_allclose(task.drop_box(), (1.3, 0.75))
+    nxt = task.on_phase(Phase.PLACED, 40.0)  # 38 s after the last sighting: remembered
+    assert nxt.grasp and task.target is not a and task.placed == 1
+    b = task.target
+    np.testing.assert_allclose(task.look_at(40.0), task.camera.to_arm_base(b.position))
+    status = task.status(Phase.APPROACH, bag_mass=0.98)
+    assert status["placed"] == "1" and status["bag_mass_kg"] == "0.98"
+    task.on_phase(Phase.DONE, 60.0)
+    dropped = task.on_phase(Phase.FAILED, 70.0)  # while carrying: the bag fell
+    assert task.drops == 1 and b.state is BagState.LOST
+    assert dropped.stop and task.state is ClearingState.NO_BAG  # nothing left to choose
+    # seen again where it fell: a new bag, picked; after the time limit no new pick
+    stand_until(task, 3.1, 89.0)
+    task.on_detections(89.0, OPTICAL, seen_from_camera(task, 89.0, [FAR]))
+    assert task.start(90.0).grasp and task.target.id not in (a.id, b.id)
+    task.on_phase(Phase.DONE, 150.0)
+    up = task.on_phase(Phase.PLACED, 200.0)
+    assert up.stop and task.state is ClearingState.TIME_UP and task.placed == 2
+    assert task.drop_box() is None and task.look_at(200.0) is None
 
 
 # --- through live nodes --------------------------------------------------------------------
