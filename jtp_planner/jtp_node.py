@@ -233,6 +233,7 @@ class JtpNode(ManagedNode):
             self.planner.place_in(self.clearing.drop_box())
             self._emit(self.planner.update(stamp))
             self._send_selection(stamp)
+            self._publish_clear_status()  # sent when it changed (the phase, the bag's mass)
             theta = self.planner.joints.arm  # this state's, validated by the planner
             if self.markers_pub.get_subscription_count() > 0 and theta is not None:
                 self.markers_pub.publish(self._markers(theta, msg.header.stamp))

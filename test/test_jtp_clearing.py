@@ -365,3 +365,90 @@ def test_jtp_s_choice_changes_gdc_s_target_with_several_bags_in_view(rclpy_conte
         executor.shutdown()
         for n in (gdc, jtp, probe):
             n.destroy_node()
+
+
+@pytest.mark.ros
+def test_the_live_node_carries_a_lifted_bag_weighed_from_the_efforts_towards_the_box(
+    rclpy_context,
+):
+    """Through the node: a clearing pick that reached ``done`` goes on to ``carry`` (no new
+    start): the arm tucks, the bag's mass comes from the joint states' efforts (1 kg more at the
+    tool than the description) into the status, and cmd_vel turns the robot towards the drop
+    box (behind it, to the left); abort stops the base."""
+    from geometry_msgs.msg import Twist
+    from test_jtp_phases_placing import efforts_of, loaded_model
+
+    from quadruped_grasp.robot_model import ARM_HOME
+    from quadruped_grasp.wire import PlannerEvent
+
+    jtp = requested_jtp(rclpy_context)
+    probe, executor = probe_beside(rclpy_context, jtp)
+    got: dict[str, list] = {"arm": [], "status": [], "cmd": [], "phase": []}
+    probe.create_subscription(JointTrajectory, names.ARM_TRAJECTORY, got["arm"].append, 10)
+    probe.create_subscription(
+        DiagnosticStatus, names.JTP_CLEAR_STATUS, got["status"].append, LATCHED
+    )
+    probe.create_subscription(Twist, names.CMD_VEL, got["cmd"].append, 10)
+    probe.create_subscription(String, names.JTP_PHASE, got["phase"].append, LATCHED)
+    pubs = {
+        "state": probe.create_publisher(JointState, names.JOINT_STATES, 10),
+        "odom": probe.create_publisher(Odometry, names.ODOM, 10),
+        "detections": probe.create_publisher(Detection3DArray, names.GDC_DETECTIONS, 10),
+    }
+    clients = {
+        k: probe.create_client(Trigger, name)
+        for k, name in (("start", names.JTP_CLEAR_START), ("abort", names.JTP_CLEAR_ABORT))
+    }
+    joints = {**standing_joint_positions(), **ARM_HOME}
+    tau = efforts_of(loaded_model(1.0), joints)
+
+    def call(kind: str) -> Trigger.Response:
+        assert spin_until(probe, executor, clients[kind].service_is_ready, 10)
+        future = clients[kind].call_async(Trigger.Request())
+        assert spin_until(probe, executor, future.done, 10)
+        return future.result()
+
+    def step(t: float) -> None:
+        pubs["odom"].publish(_odom_msg(t))
+        msg = _state_msg(t)
+        msg.position = [joints.get(j, p) for j, p in zip(msg.name, msg.position, strict=True)]
+        msg.effort = [tau.get(j, 0.0) for j in msg.name]
+        pubs["state"].publish(msg)
+        spin_until(probe, executor, lambda: False, 0.03)
+
+    def status() -> dict[str, str]:
+        return _status(got["status"][-1]) if got["status"] else {}
+
+    try:
+        assert spin_until(
+            probe, executor, lambda: all(p.get_subscription_count() > 0 for p in pubs.values()), 10
+        )
+        for k in range(5):
+            step(1.0 + 0.02 * k)
+        seen = seen_from_camera(standing_task(), 1.5, [NEAR, FAR])
+        pubs["detections"].publish(_detections_msg(1.08, seen))
+        assert spin_until(probe, executor, lambda: len(jtp.clearing.memory.bags) == 2, 5)
+        assert call("start").success
+        # the pick itself is the planner's (tested elsewhere): here it has just lifted the bag
+        jtp._emit(jtp.planner.phases[Phase.DONE].enter(1.1, PlannerEvent.LIFTED, "lifted"))
+        assert spin_until(probe, executor, lambda: status().get("state") == "carrying", 5)
+        t = 1.1
+        while not any(c.angular.z > 0.0 for c in got["cmd"]) and t < 12.0:
+            t += 0.1
+            step(t)
+        assert got["phase"][-1].data == "carry" and len(got["arm"]) >= 1  # the tuck
+        assert any(c.angular.z > 0.0 for c in got["cmd"]), "no turn towards the box"
+        assert spin_until(probe, executor, lambda: status().get("bag_mass_kg"), 5)
+        assert float(status()["bag_mass_kg"]) == pytest.approx(1.0, abs=0.05)
+        assert status()["mode"] == "clearing" and status()["phase"] == "carry"
+        assert call("abort").success
+        assert spin_until(probe, executor, lambda: not any(_twist(got["cmd"][-1])), 5)
+        assert status()["state"] == "aborted"
+    finally:
+        executor.shutdown()
+        jtp.destroy_node()
+        probe.destroy_node()
+
+
+def _twist(msg) -> tuple[float, float, float]:
+    return msg.linear.x, msg.linear.y, msg.angular.z
