@@ -200,19 +200,22 @@ class GdcNode(ManagedNode):
             self._handle(frame)
 
     def _handle(self, frame: MatchedFrame) -> None:
-        sent = ""
+        sent = detections = ""
         try:
             result = self.controller.process(camera_frame(frame))
             if result.seen is not None:
                 self.detections_pub.publish(detections_msg(result.seen, frame.color.header))
+                detections = names.FRAME_DONE_DETECTIONS
             sent = self._publish(result, frame.color.header)
             if result.outcome is Outcome.GRASP:
                 self._publish_debug_image(result, frame.color.header)
         finally:
             # frame_id says whether a grasp pose or a target point went out for it (one or the
-            # other, never both; a lockstep bridge then also waits for the planner to have
-            # handled it)
-            self.frame_done_pub.publish(Header(stamp=frame.color.header.stamp, frame_id=sent))
+            # other, never both) and whether the detections did (a lockstep bridge then also
+            # waits for the planner to have handled them)
+            self.frame_done_pub.publish(
+                Header(stamp=frame.color.header.stamp, frame_id=sent + detections)
+            )
 
     # --- outputs --------------------------------------------------------------------------
     def _publish(self, r: FrameResult, header) -> str:

@@ -76,6 +76,10 @@ class CameraInOdom:
         if cut:
             del self._odom_stamps[:cut], self._odom[:cut]
 
+    @property
+    def newest_odom_stamp(self) -> float | None:
+        return self._odom_stamps[-1] if self._odom_stamps else None
+
     # --- poses ----------------------------------------------------------------------------
     def odom_T_base(self, stamp: float | None = None) -> pin.SE3 | None:
         """The odometry sample nearest ``stamp`` (None: the newest), or None beyond MAX_GAP_S."""

@@ -20,6 +20,7 @@ seen inside the drop box (within ``drop_box_radius`` of its centre) are not reme
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from enum import Enum
@@ -34,6 +35,7 @@ from quadruped_grasp.wire import Phase
 from quadruped_grasp.world_model import DROP_BOX_HALF_SIZE, DROP_BOX_XY_YAW
 
 MODE = "clearing"  # every bag picked, carried and placed in the drop box
+QUEUE_WAIT_S = 1.0  # s of joint-state time a detection waits for its odometry at most
 
 
 @dataclass(frozen=True)
@@ -96,12 +98,37 @@ class Clearing:
     placed: int = 0  # bags put in the drop box
     drops: int = 0  # bags that fell from the jaw while carried
     started: float | None = None  # joint-state time of the start
+    # detections received and not yet placed: (stamp, frame_id, points), in arrival order
+    queued: list[tuple[float, str, list]] = field(default_factory=list)
 
     def __post_init__(self) -> None:
         if self.memory is None:
             self.memory = BagMemory(self.config, self.walk)
 
     # --- what the camera saw --------------------------------------------------------------
+    def queue_detections(
+        self, stamp: float, frame_id: str, points_optical: Sequence[Sequence[float]]
+    ) -> None:
+        """A gdc/detections message, placed later by ``apply_due`` (at the joint state after
+        it): the memory then changes at a joint state's tick, whenever the message came."""
+        self.queued.append((float(stamp), frame_id, [tuple(p) for p in points_optical]))
+
+    def apply_due(self, state_stamp: float) -> list[Decision]:
+        """The queued detections stamped before ``state_stamp`` whose odometry has come (a
+        sample at or after their stamp), in stamp order; the others wait for a later state,
+        at most ``QUEUE_WAIT_S`` (then they are placed with the odometry there is). Those
+        stamped beyond that after the state are from before a reset: dropped."""
+        odom = self.camera.newest_odom_stamp
+        odom = -math.inf if odom is None else odom
+        kept, due = [], []
+        for q in self.queued:
+            if q[0] > state_stamp + QUEUE_WAIT_S:
+                continue
+            ready = q[0] < state_stamp and (odom >= q[0] or state_stamp - q[0] > QUEUE_WAIT_S)
+            (due if ready else kept).append(q)
+        self.queued = kept
+        return [self.on_detections(*q) for q in sorted(due, key=lambda q: q[0])]
+
     def on_detections(
         self, stamp: float, frame_id: str, points_optical: Sequence[Sequence[float]]
     ) -> Decision:

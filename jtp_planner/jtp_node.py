@@ -229,6 +229,8 @@ class JtpNode(ManagedNode):
                 self.ticks = TickClock(self.ticks.period)
         self.clearing.camera.add_joints(stamp, msg.name, msg.position)  # validated above
         self.planner.on_joint_efforts(msg.name, msg.position, msg.effort, stamp)
+        for decision in self.clearing.apply_due(stamp):  # the detections before this state
+            self._apply(decision)
         if self.ticks.due(stamp) and not self.estop_engaged:
             self.planner.place_in(self.clearing.drop_box())
             self._emit(self.planner.update(stamp))
@@ -277,8 +279,8 @@ class JtpNode(ManagedNode):
             if det.results:
                 q = det.results[0].pose.pose.position
                 points.append((q.x, q.y, q.z))
-        stamp = stamp_seconds(msg.header.stamp)
-        self._apply(self.clearing.on_detections(stamp, msg.header.frame_id, points))
+        self.clearing.queue_detections(stamp_seconds(msg.header.stamp), msg.header.frame_id, points)
+        self._ack(msg.header.stamp, names.DETECTIONS_ACK_SUFFIX)  # received: placed at a state
 
     def _on_clear_start(self, request: Trigger.Request, response: Trigger.Response):
         """The next pick by the bag memory's choice (``jtp_planner.clearing``)."""

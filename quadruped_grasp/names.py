@@ -49,6 +49,10 @@ FRAME_DONE_WITH_POSE = "grasp_pose"  # /gdc/frame_done frame_id when a pose was 
 # ... when a target point was (gdc sends one or the other per frame): its "<node>:target" ack
 FRAME_DONE_WITH_TARGET = "target_point"
 TARGET_ACK_SUFFIX = ":target"  # frame_id "<node>:target": the target point of that stamp
+# appended to the /gdc/frame_done frame_id when gdc/detections went out for the frame too: a
+# lockstep bridge then waits for the planner's "<node>:detections" ack of that stamp as well
+FRAME_DONE_DETECTIONS = "+detections"
+DETECTIONS_ACK_SUFFIX = ":detections"
 GDC_FRAME_DONE = "gdc/frame_done"  # std_msgs/Header: stamp of each colour frame gdc finished
 ARM_TRAJECTORY = "arm_controller/joint_trajectory"
 LEG_TRAJECTORY = "leg_controller/joint_trajectory"

@@ -21,9 +21,26 @@ import time
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 
+from quadruped_grasp import names
 from quadruped_grasp.rolling_stats import RollingStats
 
 FRAME_STAMP_TOLERANCE = 1e-6  # s: /gdc/frame_done names the frame by its stamp
+
+
+def acks_owed(frame_done_id: str, planner: str | None) -> list[str]:
+    """The acks ``planner`` owes for a frame by its /gdc/frame_done frame_id (None: the
+    planner is not acked in lockstep): its pose ack ("<planner>") for a grasp pose, "<planner>:
+    target" for a target point, and "<planner>:detections" when the detections went out too."""
+    if planner is None:
+        return []
+    base = frame_done_id.removesuffix(names.FRAME_DONE_DETECTIONS)
+    owed = {
+        names.FRAME_DONE_WITH_POSE: [planner],
+        names.FRAME_DONE_WITH_TARGET: [planner + names.TARGET_ACK_SUFFIX],
+    }.get(base, [])
+    if base != frame_done_id:
+        owed.append(planner + names.DETECTIONS_ACK_SUFFIX)
+    return owed
 
 
 @dataclass(frozen=True)

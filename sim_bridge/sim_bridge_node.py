@@ -48,7 +48,7 @@ from sim_bridge.accounting import DriveAccounting
 from sim_bridge.bridge_config import SimBridgeConfig
 from sim_bridge.camera_process import CameraProcess, CameraSpec
 from sim_bridge.health import ERROR, OK, WARN, Fall, HealthInputs, health
-from sim_bridge.lockstep import LockstepBarrier, RealtimePacer
+from sim_bridge.lockstep import LockstepBarrier, RealtimePacer, acks_owed
 from sim_bridge.markers import SceneMarkers, marker_array
 from sim_bridge.rgbd_camera import RenderJob
 from sim_bridge.scenarios import make_scenario
@@ -236,8 +236,8 @@ class SimBridgeNode(GuardedNode):
                 msg.frame_id.removesuffix(names.POSE_ACK_SUFFIX), stamp_seconds(msg.stamp)
             )
             return
-        if msg.frame_id.endswith(names.TARGET_ACK_SUFFIX):  # keyed "<node>:target"
-            self.barrier.pose_acked(msg.frame_id, stamp_seconds(msg.stamp))
+        if msg.frame_id.endswith((names.TARGET_ACK_SUFFIX, names.DETECTIONS_ACK_SUFFIX)):
+            self.barrier.pose_acked(msg.frame_id, stamp_seconds(msg.stamp))  # "<node>:<what>"
             return
         self._acks_seen.add(msg.frame_id)
         if msg.frame_id in self.lockstep_acks and self.accounting.answers_latest(
@@ -246,12 +246,8 @@ class SimBridgeNode(GuardedNode):
             self.barrier.answered(msg.frame_id)
 
     def _on_frame_done(self, msg: Header) -> None:
-        owed = {  # what gdc sent for the frame -> the ack jtp owes for it
-            names.FRAME_DONE_WITH_POSE: names.JTP_NODE,
-            names.FRAME_DONE_WITH_TARGET: names.JTP_NODE + names.TARGET_ACK_SUFFIX,
-        }.get(msg.frame_id)
-        jtp = names.JTP_NODE in self.lockstep_acks
-        pose_acks = [owed] if jtp and owed is not None else []
+        jtp = names.JTP_NODE if names.JTP_NODE in self.lockstep_acks else None
+        pose_acks = acks_owed(msg.frame_id, jtp)  # what gdc sent for the frame: jtp's acks
         if self.barrier.frame_done(stamp_seconds(msg.stamp), pose_acks):
             self.get_logger().info("lockstep: perception answers again; waiting for it per frame")
 

@@ -12,6 +12,7 @@ import pytest
 from geometry_msgs.msg import PointStamped, PoseStamped
 from ros_helpers import spin_until
 from scipy import ndimage
+from std_msgs.msg import Header
 from test_gdc_node import _frame, gdc  # noqa: F401 (gdc: the live node's fixture)
 from vision_msgs.msg import Detection3DArray
 
@@ -185,6 +186,8 @@ def test_the_live_node_publishes_every_bag_and_follows_the_selection(gdc):  # no
     got: dict[str, list] = {"detections": [], "target": poses}
     probe.create_subscription(Detection3DArray, names.GDC_DETECTIONS, got["detections"].append, 10)
     probe.create_subscription(PointStamped, names.GDC_TARGET_POINT, got["target"].append, 10)
+    done: list = []
+    probe.create_subscription(Header, names.GDC_FRAME_DONE, done.append, 10)
     arm_T_opt = node.controller.pipeline.arm_T_optical(standing_joint_positions())
     bags = [np.asarray(arm_T_opt.act(p)) for p in expected_points()]
     rgb, depth = scene()
@@ -228,5 +231,14 @@ def test_the_live_node_publishes_every_bag_and_follows_the_selection(gdc):  # no
     np.testing.assert_allclose(points, sorted(map(tuple, expected_points())), atol=1e-6)
     assert {d.results[0].hypothesis.class_id for d in msg.detections} == {"supply_bag"}
     assert all(0.5 < d.results[0].hypothesis.score <= 1.0 for d in msg.detections)
+    # the frame's frame_done says the detections went out (a lockstep bridge waits for jtp)
+    stamps = {(m.header.stamp.sec, m.header.stamp.nanosec) for m in got["detections"]}
+    assert spin_until(probe, executor, lambda: len(done) >= len(stamps), 5)
+    flagged = {
+        (m.stamp.sec, m.stamp.nanosec)
+        for m in done
+        if m.frame_id.endswith(names.FRAME_DONE_DETECTIONS)
+    }
+    assert stamps <= flagged
     selection_pub.publish(PointStamped())  # an empty frame_id: the selection cleared
     assert spin_until(probe, executor, lambda: node.controller.selection is None, 10)

@@ -151,6 +151,31 @@ def test_one_start_clears_every_bag_carrying_each_to_the_box_with_a_drop_and_a_t
     assert task.drop_box() is None and task.look_at(200.0) is None
 
 
+def test_detections_are_placed_at_the_joint_state_after_them_in_stamp_order():
+    """The memory changes only at a joint state's tick: queued detections are placed at the
+    first state stamped after them once the odometry of their stamp has come, in stamp order,
+    so two arrival orders give the same memory (lockstep's determinism)."""
+    frames = [(1.5, [NEAR]), (1.6, [FAR]), (1.7, [NEAR, FAR])]
+    memories = []
+    for order in (frames, frames[::-1]):
+        task = Clearing(TargetsConfig())
+        stand_until(task, 0.0, 1.55)
+        for stamp, bags in order:
+            task.queue_detections(stamp, OPTICAL, seen_from_camera(standing_task(), stamp, bags))
+        assert task.apply_due(1.5) == [] and not task.memory.bags  # none stamped before
+        task.apply_due(1.58)  # 1.5 (its odometry came); 1.6: no odometry yet, it waits
+        assert [b.sightings for b in task.memory.bags] == [1] and len(task.queued) == 2
+        stand_until(task, 1.6, 3.0)
+        task.apply_due(1.72)
+        assert not task.queued
+        memories.append([(b.id, tuple(b.position), b.sightings) for b in task.memory.bags])
+    assert memories[0] == memories[1] and len(memories[0]) == 2
+    late = Clearing(TargetsConfig())
+    late.queue_detections(9.0, OPTICAL, [])  # from before a reset (time went back)
+    late.apply_due(1.0)
+    assert not late.queued
+
+
 # --- through live nodes --------------------------------------------------------------------
 def _state_msg(t: float) -> JointState:
     pose = standing_joint_positions()
@@ -256,6 +281,9 @@ def test_start_abort_and_status_through_the_live_node(rclpy_context):
         assert _status(got["status"][-1])["state"] == "no_bag"
         seen = seen_from_camera(standing_task(), 1.5, [NEAR, FAR])
         pubs["detections"].publish(_detections_msg(1.08, seen))
+        assert spin_until(probe, executor, lambda: jtp.clearing.queued, 5)
+        assert not jtp.clearing.memory.bags  # placed at the next joint state, not before
+        step(1.09)
         assert spin_until(probe, executor, lambda: len(jtp.clearing.memory.bags) == 2, 5)
         r = call("start")
         assert r.success, r.message
@@ -427,6 +455,9 @@ def test_the_live_node_carries_a_lifted_bag_weighed_from_the_efforts_towards_the
             step(1.0 + 0.02 * k)
         seen = seen_from_camera(standing_task(), 1.5, [NEAR, FAR])
         pubs["detections"].publish(_detections_msg(1.08, seen))
+        assert spin_until(probe, executor, lambda: jtp.clearing.queued, 5)
+        assert not jtp.clearing.memory.bags  # placed at the next joint state, not before
+        step(1.09)
         assert spin_until(probe, executor, lambda: len(jtp.clearing.memory.bags) == 2, 5)
         assert call("start").success
         # the pick itself is the planner's (tested elsewhere): here it has just lifted the bag
@@ -452,3 +483,33 @@ def test_the_live_node_carries_a_lifted_bag_weighed_from_the_efforts_towards_the
 
 def _twist(msg) -> tuple[float, float, float]:
     return msg.linear.x, msg.linear.y, msg.angular.z
+
+
+@pytest.mark.ros
+def test_jtp_acks_the_detections_it_received_for_the_lockstep_barrier(rclpy_context):
+    """With lockstep_ack, every gdc/detections gets a ``jtp:detections`` ack of its stamp
+    (the bridge waits for it before time goes on), though the bags are placed only at the
+    joint state after it."""
+    from std_msgs.msg import Header
+
+    overrides = [Parameter("auto_start", value=False), Parameter("lockstep_ack", value=True)]
+    jtp = active(JtpNode(context=rclpy_context, parameter_overrides=overrides))
+    probe, executor = probe_beside(rclpy_context, jtp)
+    acks: list = []
+    probe.create_subscription(Header, names.LOCKSTEP_ACK, acks.append, 10)
+    pub = probe.create_publisher(Detection3DArray, names.GDC_DETECTIONS, 10)
+    try:
+        assert spin_until(probe, executor, lambda: pub.get_subscription_count() > 0, 10)
+        pub.publish(_detections_msg(1.08, [(0.1, 0.0, 1.0)]))
+        wanted = names.JTP_NODE + names.DETECTIONS_ACK_SUFFIX
+        assert spin_until(probe, executor, lambda: any(a.frame_id == wanted for a in acks), 5)
+        ack = next(a for a in acks if a.frame_id == wanted)
+        assert stamp_of(ack) == pytest.approx(1.08) and len(jtp.clearing.queued) == 1
+    finally:
+        executor.shutdown()
+        jtp.destroy_node()
+        probe.destroy_node()
+
+
+def stamp_of(header) -> float:
+    return header.stamp.sec + header.stamp.nanosec * 1e-9

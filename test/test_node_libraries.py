@@ -157,6 +157,34 @@ def test_lockstep_with_perception_waits_for_the_frame_then_gives_up_and_resumes(
     assert b.ready() == (False, None)
 
 
+def test_a_frame_with_detections_waits_for_the_planner_s_detections_ack_too():
+    """gdc's frame_done names what went out; with the detections (``+detections``) the
+    barrier waits for jtp's ``jtp:detections`` ack of that stamp as well as its pose ack."""
+    from quadruped_grasp import names
+    from sim_bridge.lockstep import acks_owed
+
+    jtp = names.JTP_NODE
+    assert acks_owed(names.FRAME_DONE_WITH_POSE, jtp) == [jtp]
+    assert acks_owed(names.FRAME_DONE_WITH_TARGET + names.FRAME_DONE_DETECTIONS, jtp) == [
+        jtp + names.TARGET_ACK_SUFFIX,
+        jtp + names.DETECTIONS_ACK_SUFFIX,
+    ]
+    assert acks_owed(names.FRAME_DONE_DETECTIONS, jtp) == [jtp + names.DETECTIONS_ACK_SUFFIX]
+    assert acks_owed("", jtp) == [] and acks_owed(names.FRAME_DONE_DETECTIONS, None) == []
+    clock = FakeClock()
+    b = LockstepBarrier(
+        ("leg",), perception=True, perception_timeout=3.0, resend_after=2.0, clock=clock
+    )
+    b.state_published()
+    b.answered("leg")
+    b.frame_published(0.1)
+    b.frame_done(0.1, acks_owed(names.FRAME_DONE_WITH_POSE + names.FRAME_DONE_DETECTIONS, jtp))
+    b.pose_acked(jtp, 0.1)
+    assert not b.ready()[0]  # the detections are still owed
+    b.pose_acked(jtp + names.DETECTIONS_ACK_SUFFIX, 0.1)
+    assert b.ready() == (True, None)
+
+
 def test_the_realtime_pacer_steps_every_dt_and_does_not_burst_when_far_behind():
     p = RealtimePacer(0.005, start=10.0)
     assert p.wait_time(10.0) == pytest.approx(0.005)
