@@ -15,6 +15,7 @@ from sim_bridge.scenarios import FAR_SCENARIOS
 ALL_NODES = ("sim_bridge", "leg_controller", "arm_controller", "gdc", "jtp")
 DEFAULT_TIMEOUT_S = 45.0
 FAR_TIMEOUT_S = 180.0  # 3 m at the crawl's 0.055 m/s, turning, stopping, looking, grasping
+CLEAR_TIMEOUT_S = 900.0  # 3-5 bags, each walked to, picked, carried to the box and placed
 
 
 @dataclass(frozen=True)
@@ -74,6 +75,8 @@ def episode_timeout(scenario: str, timeout: float | None) -> float:
     """``timeout`` (sim s) when given, else the scenario's default (a far one walks first)."""
     if timeout is not None:
         return timeout
+    if scenario == "clear":
+        return CLEAR_TIMEOUT_S
     return FAR_TIMEOUT_S if scenario in FAR_SCENARIOS else DEFAULT_TIMEOUT_S
 
 

@@ -15,16 +15,17 @@ import time
 from pathlib import Path
 
 import numpy as np
-from diagnostic_msgs.msg import DiagnosticArray
-from geometry_msgs.msg import PoseStamped
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from geometry_msgs.msg import PoseArray, PoseStamped
 from nav_msgs.msg import Odometry
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from sensor_msgs.msg import Image, JointState
-from std_msgs.msg import Header, String
+from std_msgs.msg import Float64, Header, String
 from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory
 
+from grasp_eval.clearing_record import ClearingLog
 from grasp_eval.episode_record import FrameSink
 from grasp_eval.episode_result import base_fell
 from grasp_eval.ground_truth import GroundTruthGrasp, pose_se3
@@ -81,8 +82,11 @@ class EpisodeRecorder(Node):
         record_dir: Path | None = None,
         lockstep_ack: bool = False,
         ground_truth_period: float = GROUND_TRUTH_PERIOD,
+        clear_bodies: tuple[tuple[str, str], ...] = (),
         **kwargs,
     ) -> None:
+        """``clear_bodies``: the clear world's (body, kind), sim/object_poses' order (a clear
+        episode: its clearing figures are logged)."""
         super().__init__(RECORDER_NODE, **kwargs)
         self._gt_period = float(ground_truth_period)
         self.first_state_wall: float | None = None
@@ -165,6 +169,13 @@ class EpisodeRecorder(Node):
         self.diagnostics: dict[str, dict[str, str]] = {}  # last /diagnostics values per status
         self.create_subscription(DiagnosticArray, names.DIAGNOSTICS, self._on_diagnostics, RELIABLE)
         self.target_pub = self.create_publisher(String, names.GDC_TARGET_TYPE, LATCHED)
+        self.clearing = ClearingLog(tuple(clear_bodies)) if clear_bodies else None
+        if self.clearing is not None:
+            self.create_subscription(PoseArray, names.SIM_OBJECT_POSES, self._on_objects, RELIABLE)
+            self.create_subscription(
+                DiagnosticStatus, names.JTP_CLEAR_STATUS, self._on_clear_status, LATCHED
+            )
+            self.create_subscription(Float64, names.JTP_VISIBILITY, self._on_visibility, RELIABLE)
 
     def _time(self, stamp) -> float:
         """Episode time of a stamp: the simulator's time (its stamps, in both modes)."""
@@ -285,6 +296,16 @@ class EpisodeRecorder(Node):
         self.pose_log.append([received, t, p.x, p.y, p.z])
         self._pending_poses.append((stamp_seconds(msg.header.stamp), t, np.array([p.x, p.y, p.z])))
         self._flush()
+
+    # --- a clear episode -----------------------------------------------------------------
+    def _on_objects(self, msg: PoseArray) -> None:
+        self.clearing.add_objects([(p.position.x, p.position.y, p.position.z) for p in msg.poses])
+
+    def _on_clear_status(self, msg: DiagnosticStatus) -> None:
+        self.clearing.add_status(self.now, {kv.key: kv.value for kv in msg.values})
+
+    def _on_visibility(self, msg: Float64) -> None:
+        self.clearing.add_visibility(float(msg.data), self.phase, self.half_fov)
 
     def _on_diagnostics(self, msg: DiagnosticArray) -> None:
         for status in msg.status:

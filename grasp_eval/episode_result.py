@@ -16,6 +16,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from grasp_eval.clearing_record import clearing_figures
 from quadruped_grasp.robot_model import FALL_HEIGHT_M, FALL_TILT_RAD
 from quadruped_grasp.wire import EpisodeOutcome, Phase
 
@@ -62,6 +63,8 @@ class EpisodeResult:
     faults: list[str] = field(default_factory=list)  # what was injected, when (sim s)
     diagnostics: dict = field(default_factory=dict)  # each node's last /diagnostics values
     trace: dict = field(default_factory=dict)  # t, ee actual, ee reference, hip heights
+    # a clear episode (issue 33): grasp_eval.clearing_record's figures (None: another scenario)
+    clearing: dict | None = None
 
     @property
     def real_time_factor(self) -> float:
@@ -108,6 +111,9 @@ def result_from_dict(data: dict) -> EpisodeResult:
 def failed_result(scenario: str, seed: int, why: str) -> EpisodeResult:
     """The result of an episode that gave none (its worker died, its task was lost)."""
     nan = math.nan
+    clearing = (
+        None if rec.clearing is None else clearing_figures(rec.clearing, rec.now, base_fell(base))
+    )
     return EpisodeResult(
         scenario=scenario,
         seed=seed,
@@ -172,10 +178,14 @@ def score_episode(
         ),
         None,
     )
+    clearing = (
+        None if rec.clearing is None else clearing_figures(rec.clearing, rec.now, base_fell(base))
+    )
     return EpisodeResult(
         scenario=scenario,
         seed=seed,
-        success=outcome == EpisodeOutcome.LIFTED.text(),
+        success=outcome == EpisodeOutcome.LIFTED.text()
+        or (clearing is not None and clearing["clearance_rate"] == 1.0),
         outcome=outcome,
         time_to_grasp_s=(closing_t - start)
         if closing_t is not None and start is not None
@@ -203,6 +213,7 @@ def score_episode(
         fell=base_fell(base),
         odometry_error_m=rec.odometry_error(),
         respawns=respawns,
+        clearing=clearing,
         phases=[p for _, p in rec.phases],
         faults=faults,
         diagnostics=rec.diagnostics,

@@ -11,6 +11,7 @@ node sees it. ``run_share`` runs the other share of a graph split over two hosts
 from __future__ import annotations
 
 import contextlib
+import math
 import os
 import signal
 import time
@@ -21,6 +22,7 @@ import numpy as np
 import rclpy
 from rclpy.context import Context
 from std_msgs.msg import String
+from std_srvs.srv import Trigger
 
 from grasp_eval.episode_graph import (
     ALL_NODES,
@@ -41,13 +43,14 @@ from quadruped_grasp.camera import camera_fovy_deg
 from quadruped_grasp.machine import machine_info
 from quadruped_grasp.ros.entry import make_executor
 from quadruped_grasp.wire import EpisodeOutcome, Phase
-from sim_bridge.scenarios import SCENARIOS
+from sim_bridge.scenarios import SCENARIOS, clear_bodies, make_scenario
 
 LIFT_SUCCESS_M = 0.10
 HOLD_S = 2.0
 # jtp's `failed` is not final: it rejected a pose and holds, and a valid pose starts over
 # (docs/jtp.md). The episode fails when jtp stays `failed` this long (sim s).
 FAILED_FOR_S = 3.0
+CLEAR_SETTLE_S = 1.0  # sim s after clearing stopped before a clear episode is scored
 
 
 def stayed_in(
@@ -82,6 +85,53 @@ def hold_judged(
     held = np.asarray(target_z[-int(HOLD_S * 50) :]) - (z0 or 0.0)
     lifted = held.size and held.min() >= LIFT_SUCCESS_M
     return (EpisodeOutcome.LIFTED if lifted else EpisodeOutcome.DROPPED).text()
+
+
+def clearing_ended(rec: EpisodeRecorder) -> str | None:
+    """A clear episode's outcome once clearing stopped choosing after a start (no bag left,
+    its time limit) ``CLEAR_SETTLE_S`` ago (the last bag comes to rest in the box)."""
+    ended = rec.clearing.ended_at
+    if ended is None or rec.now < ended + CLEAR_SETTLE_S:
+        return None
+    return EpisodeOutcome.CLEARED.text(rec.clearing.status.get("state", ""))
+
+
+def distractors(params: list[str]) -> int:
+    """The distractor count a graph's parameters give sim_bridge (0: the scenario's own)."""
+    key = "sim_bridge:distractors:="
+    return next((int(p.removeprefix(key)) for p in params if p.startswith(key)), 0)
+
+
+class ClearRequest:
+    """A clear episode: jtp/clear/start asked every ``RETRY_S`` sim s once the recorder is
+    wired, until jtp accepts (it refuses until it has seen a bag)."""
+
+    RETRY_S = 1.0  # sim
+
+    def __init__(self, rec: EpisodeRecorder):
+        self.rec = rec
+        self.client = rec.create_client(Trigger, names.JTP_CLEAR_START)
+        self.future = None
+        self.accepted = False
+        self.last_try = -math.inf
+
+    def poll(self) -> None:
+        rec = self.rec
+        if self.accepted:
+            return
+        if self.future is not None:
+            if not self.future.done():
+                return
+            response, self.future = self.future.result(), None
+            if response is not None and response.success:
+                self.accepted = True
+                rec.get_logger().info(f"clearing started at {rec.now:.2f} s: {response.message}")
+                return
+        if rec.now - self.last_try < self.RETRY_S or not rec.wired():
+            return
+        if self.client.service_is_ready():
+            self.last_try = rec.now
+            self.future = self.client.call_async(Trigger.Request())
 
 
 def kill_node(launcher_pid: int, node: str, now: float) -> str:
@@ -262,6 +312,9 @@ def _run_episode(
             prefix=prefix,
         )
 
+    clear = scenario == "clear"
+    if clear:  # the runner starts clearing (jtp/clear/start): no grasp before it
+        params = [*params, "jtp:auto_start:=false"]
     wall0 = time.monotonic()
     graph = launch_graph(
         mode, params, log_dir=log_dir, env=env, nodes=nodes, namespace=namespace, prefix=prefix
@@ -276,11 +329,14 @@ def _run_episode(
         ground_truth_period=ground_truth_period(extra_params),
         context=context,
         namespace=namespace or "",
+        clear_bodies=clear_bodies(make_scenario(scenario, seed, distractors(params)).layout)
+        if clear
+        else (),
     )
     executor = make_executor(context)
     executor.add_node(rec)
     rec.target_pub.publish(String(data="supply_bag"))
-    request = GraspRequest(rec) if mode == "realtime" else None
+    request = ClearRequest(rec) if clear else GraspRequest(rec) if mode == "realtime" else None
     outcome = EpisodeOutcome.TIMEOUT.text()
     z0 = None
     try:
@@ -293,13 +349,17 @@ def _run_episode(
                 break
             if z0 is None and rec.target_z:
                 z0 = rec.target_z[0]
-            if (failed := jtp_failed(rec.phases, rec.now, rec.diagnostics)) is not None:
-                outcome = failed
-                break
             if rec.fallen():
                 outcome = EpisodeOutcome.FAILED.text("the robot fell")
                 break
-            if (held := hold_judged(rec.phases, rec.now, rec.target_z, z0)) is not None:
+            if clear:  # failed picks are part of clearing: it ends when it stops choosing
+                if (cleared := clearing_ended(rec)) is not None:
+                    outcome = cleared
+                    break
+            elif (failed := jtp_failed(rec.phases, rec.now, rec.diagnostics)) is not None:
+                outcome = failed
+                break
+            elif (held := hold_judged(rec.phases, rec.now, rec.target_z, z0)) is not None:
                 outcome = held
                 break
             if rec.now > timeout_sim_s:

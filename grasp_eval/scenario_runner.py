@@ -47,8 +47,9 @@ from quadruped_grasp.nodes import NODES_BY_NAME
 from quadruped_grasp.results import write_results
 from sim_bridge.scenarios import MAX_DISTRACTORS, SCENARIOS
 
-# clear (issue 33) is a world of several bags: a one-bag episode has no score for it yet
-EPISODE_SCENARIOS = tuple(s for s in SCENARIOS if s not in ("idle", "clear"))
+# clear (issue 33): a world of several bags, scored by its clearing figures (one start of
+# jtp/clear/start, until no bag is left: grasp_eval.clearing_record)
+EPISODE_SCENARIOS = tuple(s for s in SCENARIOS if s != "idle")
 PARAM_HELP = "override a node parameter for the episodes (repeatable), e.g. gdc:d_min:=0.25"
 
 

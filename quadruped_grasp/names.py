@@ -77,6 +77,9 @@ JTP_PHASE = "jtp/phase"
 JTP_PHASE_EVENT = "jtp/phase_event"
 SIM_TARGET_POSE = "sim/target_pose"
 SIM_BASE_POSE = "sim/base_pose"
+# geometry_msgs/PoseArray (world): the clear world's bags and distractors, in the order of
+# sim_bridge.scenarios.clear_bodies (ground truth for the episode recorder; clear only)
+SIM_OBJECT_POSES = "sim/object_poses"
 SIM_RESET = "sim/reset"
 CMD_VEL = "cmd_vel"  # geometry_msgs/Twist, base_link: the walking command (leg_controller)
 ODOM = "odom"  # nav_msgs/Odometry, odom -> base_link: the legs' odometry (leg_controller)

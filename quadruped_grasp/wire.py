@@ -101,6 +101,7 @@ class EpisodeOutcome(StrEnum):
     DROPPED = "dropped"
     TIMEOUT = "timeout"
     FAILED = "failed"
+    CLEARED = "cleared"  # a clear episode: clearing stopped (no bag left, or its time limit)
 
     def text(self, detail: str = "") -> str:
         """The outcome string of the JSON: ``failed: jtp phase failed (...)``."""

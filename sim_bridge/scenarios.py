@@ -45,6 +45,7 @@ from quadruped_grasp.world_model import (
     TARGET_BODY,
     distractor_geometry,
     sorting_box_top,
+    supply_bag_body,
     target_half_height,
     target_half_size,
 )
@@ -210,6 +211,14 @@ def _clear_scenario(seed: int, distractors: int = 0) -> Scenario:
         bags=tuple(more),
     )
     return Scenario("clear", seed, layout, world=str(clear_world_path()))
+
+
+def clear_bodies(layout: WorldLayout) -> tuple[tuple[str, str], ...]:
+    """(body, kind) of what a clear layout put on the floor, in the order of
+    ``sim/object_poses``: the bags (``bag``: the target bag, then ``supply_bag_1``, ...), then
+    the distractors (``distractor``)."""
+    bags = [TARGET_BODY, *(supply_bag_body(k) for k in range(1, len(layout.bags) + 1))]
+    return tuple((b, "bag") for b in bags) + tuple((d[0], "distractor") for d in layout.distractors)
 
 
 def _make_scenario(name: str, seed: int) -> Scenario:

@@ -24,7 +24,7 @@ import time
 import numpy as np
 from builtin_interfaces.msg import Time as TimeMsg
 from diagnostic_msgs.msg import DiagnosticStatus
-from geometry_msgs.msg import PoseStamped
+from geometry_msgs.msg import PoseArray, PoseStamped
 from rclpy.clock import Clock as RosClock
 from rclpy.clock import ClockType
 from rosgraph_msgs.msg import Clock
@@ -51,7 +51,7 @@ from sim_bridge.health import ERROR, OK, WARN, Fall, HealthInputs, health
 from sim_bridge.lockstep import LockstepBarrier, RealtimePacer, acks_owed
 from sim_bridge.markers import SceneMarkers, marker_array
 from sim_bridge.rgbd_camera import RenderJob
-from sim_bridge.scenarios import make_scenario
+from sim_bridge.scenarios import clear_bodies, make_scenario
 from sim_bridge.simulation import COMMAND_GROUPS, CommandRejected, Simulation
 from sim_bridge.urdf_export import DEFAULT_URDF
 
@@ -118,6 +118,17 @@ class SimBridgeNode(GuardedNode):
         self.color_info_pub = self.create_publisher(CameraInfo, names.COLOR_CAMERA_INFO, camera_qos)
         self.depth_info_pub = self.create_publisher(CameraInfo, names.DEPTH_CAMERA_INFO, camera_qos)
         self.target_pub = self.create_publisher(PoseStamped, names.SIM_TARGET_POSE, RELIABLE)
+        # the clear world: every bag and distractor, for the recorder's clearing figures
+        self.object_bodies = (
+            [b for b, _ in clear_bodies(self.scenario.layout)]
+            if self.scenario.name == "clear"
+            else []
+        )
+        self.objects_pub = (
+            self.create_publisher(PoseArray, names.SIM_OBJECT_POSES, RELIABLE)
+            if self.object_bodies
+            else None
+        )
         self.base_pub = self.create_publisher(PoseStamped, names.SIM_BASE_POSE, RELIABLE)
         self.markers_pub = self.create_publisher(MarkerArray, names.SIM_MARKERS, MARKERS)
         # the IMU a real robot's driver publishes, with every joint state; reliable (a driver's
@@ -303,6 +314,8 @@ class SimBridgeNode(GuardedNode):
         if t + 1e-9 >= self._next_ground_truth:
             self._next_ground_truth = t + self.ground_truth_period
             self.target_pub.publish(_pose_msg(stamp, *self.sim.target_pose()))
+            if self.objects_pub is not None:
+                self.objects_pub.publish(self._object_poses(stamp))
             base = self.sim.base_pose()
             self.base_pub.publish(_pose_msg(stamp, *base))
             self._check_fall(t, base)
@@ -311,6 +324,12 @@ class SimBridgeNode(GuardedNode):
             if self.markers_pub.get_subscription_count() > 0:  # RViz or a recorder listens
                 shapes = self.scene_markers.shapes(self.sim.data)
                 self.markers_pub.publish(marker_array(shapes, stamp))
+
+    def _object_poses(self, stamp: TimeMsg) -> PoseArray:
+        msg = PoseArray()
+        msg.header.stamp, msg.header.frame_id = stamp, names.WORLD_FRAME
+        msg.poses = [_pose_msg(stamp, *self.sim.body_pose(b)).pose for b in self.object_bodies]
+        return msg
 
     def _check_fall(self, t: float, base) -> None:
         """The robot has fallen (quadruped_grasp.robot_model.has_fallen): an ERROR on

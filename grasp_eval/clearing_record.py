@@ -1,0 +1,111 @@
+"""A clear episode's figures (issue 33): what the recorder logs of the clear world and of jtp's
+clearing, and the figures scored from it. ROS-free: the recorder feeds a ``ClearingLog``.
+
+- **clearance_rate**: bags in the drop box at the end (ground truth: the bag's centre inside
+  the box's walls, below their top) over the bags of the layout.
+- **picks_per_hour**: bags in the box per hour of sim time (the whole episode).
+- **wrong_picks**: distractors lifted more than ``LIFTED_M`` above where they lay.
+- **drops**: jtp's count (a jaw that emptied while carrying); **bags_lifted** the ground
+  truth's (a bag risen more than ``LIFTED_M``).
+- **falls**: the robot fell (the recorder's ground truth).
+- **time_per_pick_s**: sim s from the start of clearing (the first ``picking``) to the last
+  place, over the bags placed.
+- **visibility_approaching**: the share of jtp's view-angle reports (eq. 16 at the measured
+  joints, to jtp's estimate of its target: jtp's view, not the ground truth's) within the half
+  FOV while jtp was in ``approach``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from quadruped_grasp.world_model import DROP_BOX_HALF_SIZE, DROP_BOX_XY_YAW
+from quadruped_grasp.wire import Phase
+
+LIFTED_M = 0.10  # m above the first height: lifted (as a grasp episode's success)
+DONE_STATES = ("no_bag", "time_up")  # clearing's states once it has stopped choosing
+
+
+@dataclass
+class ClearingLog:
+    bodies: tuple[tuple[str, str], ...]  # (body, "bag" | "distractor"), sim/object_poses order
+    first: np.ndarray | None = None  # (N, 3) world positions of the first sample
+    last: np.ndarray | None = None
+    max_z: np.ndarray | None = None
+    status: dict[str, str] = field(default_factory=dict)  # jtp's last clearing status
+    started_at: float | None = None  # sim s of the first "picking"
+    placed_at: list[float] = field(default_factory=list)  # sim s of each place
+    ended_at: float | None = None  # sim s when clearing stopped choosing after a start
+    view_in: int = 0
+    view_all: int = 0
+
+    def add_objects(self, positions: np.ndarray) -> None:
+        p = np.asarray(positions, dtype=float).reshape(-1, 3)
+        if p.shape[0] != len(self.bodies):
+            return
+        if self.first is None:
+            self.first, self.max_z = p.copy(), p[:, 2].copy()
+        self.last = p
+        self.max_z = np.maximum(self.max_z, p[:, 2])
+
+    def add_status(self, t: float, values: dict[str, str]) -> None:
+        placed = int(values.get("placed", "0") or 0)
+        if values.get("state") == "picking" and self.started_at is None:
+            self.started_at = t
+        while len(self.placed_at) < placed:
+            self.placed_at.append(t)
+        if self.started_at is not None and values.get("state") in DONE_STATES:
+            self.ended_at = self.ended_at if self.ended_at is not None else t
+        self.status = dict(values)
+
+    def add_visibility(self, angle: float, phase: Phase, half_fov: float) -> None:
+        if phase is Phase.APPROACH and math.isfinite(angle):
+            self.view_all += 1
+            self.view_in += int(angle <= half_fov)
+
+
+def in_drop_box(position, box_xy_yaw=DROP_BOX_XY_YAW, half_size=DROP_BOX_HALF_SIZE) -> bool:
+    """Whether a point (world) lies inside the drop box's walls, below their top."""
+    x, y, yaw = box_xy_yaw
+    c, s = math.cos(yaw), math.sin(yaw)
+    dx, dy = float(position[0]) - x, float(position[1]) - y
+    u, v = c * dx + s * dy, -s * dx + c * dy
+    return abs(u) < half_size[0] and abs(v) < half_size[1] and float(position[2]) < 2 * half_size[2]
+
+
+def clearing_figures(log: ClearingLog, sim_time_s: float, fell: bool) -> dict:
+    """The episode's clearing figures (the module's docstring)."""
+    kinds = [k for _, k in log.bodies]
+    bags = [i for i, k in enumerate(kinds) if k == "bag"]
+    others = [i for i, k in enumerate(kinds) if k == "distractor"]
+    risen = (
+        np.zeros(len(kinds), dtype=bool) if log.first is None else log.max_z - log.first[:, 2]
+    ) > LIFTED_M
+    in_box = 0 if log.last is None else sum(in_drop_box(log.last[i]) for i in bags)
+    placed = log.placed_at
+    per_pick = (
+        (placed[-1] - log.started_at) / len(placed)
+        if placed and log.started_at is not None
+        else math.nan
+    )
+    hours = sim_time_s / 3600.0
+    return {
+        "bags": len(bags),
+        "distractors": len(others),
+        "bags_in_box": int(in_box),
+        "clearance_rate": in_box / len(bags) if bags else math.nan,
+        "picks_per_hour": in_box / hours if hours > 0 else math.nan,
+        "wrong_picks": int(sum(risen[i] for i in others)),
+        "bags_lifted": int(sum(risen[i] for i in bags)),
+        "drops": int(log.status.get("drops", "0") or 0),
+        "placed": len(placed),
+        "falls": int(bool(fell)),
+        "time_per_pick_s": per_pick,
+        "visibility_approaching": log.view_in / log.view_all if log.view_all else math.nan,
+        "started_at_s": log.started_at if log.started_at is not None else math.nan,
+        "ended_at_s": log.ended_at if log.ended_at is not None else math.nan,
+        "status": dict(log.status),
+    }

@@ -1,0 +1,61 @@
+"""A clear episode's figures (grasp_eval/clearing_record.py, issue 33) from a synthetic log:
+the bags in the drop box, a distractor lifted, the picks per hour and the time per pick, the
+view while approaching."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from grasp_eval.clearing_record import ClearingLog, clearing_figures, in_drop_box
+from quadruped_grasp.world_model import DROP_BOX_HALF_SIZE, DROP_BOX_XY_YAW
+from quadruped_grasp.wire import Phase
+from sim_bridge.scenarios import clear_bodies, make_scenario
+
+
+def test_the_drop_box_test_is_its_walls():
+    x, y, _ = DROP_BOX_XY_YAW
+    hx, hy, hz = DROP_BOX_HALF_SIZE
+    assert in_drop_box((x, y, 0.08)) and in_drop_box((x + hx - 0.01, y - hy + 0.01, 0.1))
+    assert not in_drop_box((x + hx + 0.01, y, 0.08))  # beside it
+    assert not in_drop_box((x, y, 2 * hz + 0.01))  # above its walls (still held)
+    assert in_drop_box((0.25, 0.05, 0.05), (0.0, 0.0, math.pi / 2), (0.1, 0.3, 0.1))  # turned
+    assert not in_drop_box((0.25, 0.05, 0.05), (0.0, 0.0, 0.0), (0.1, 0.3, 0.1))
+
+
+def test_the_figures_of_a_clear_episode():
+    bodies = clear_bodies(make_scenario("clear", 7).layout)
+    kinds = [k for _, k in bodies]
+    assert kinds.count("bag") == 5 and kinds[:5] == ["bag"] * 5 and "distractor" in kinds
+    log = ClearingLog(bodies)
+    start = np.array([[1.0 + i, 0.5, 0.06] for i in range(len(bodies))])
+    log.add_objects(start)
+    log.add_status(2.0, {"state": "no_bag", "placed": "0"})  # refused before a start
+    assert log.ended_at is None
+    log.add_status(3.0, {"state": "picking", "placed": "0", "drops": "0"})
+    lifted = start.copy()
+    lifted[5, 2] += 0.3  # the first distractor lifted (a wrong pick) and put back
+    log.add_objects(lifted)
+    end = start.copy()
+    box = (*DROP_BOX_XY_YAW[:2], 0.08)
+    end[0], end[1] = box, box  # two bags in the box
+    end[2, 2] = 0.4  # one still held above the floor
+    log.add_objects(end)
+    log.add_status(63.0, {"state": "picking", "placed": "1", "drops": "0"})
+    log.add_status(123.0, {"state": "carrying", "placed": "2", "drops": "1"})
+    log.add_status(130.0, {"state": "no_bag", "placed": "2", "drops": "1"})
+    for angle, phase in ((0.1, Phase.APPROACH), (0.9, Phase.APPROACH), (0.1, Phase.WALK)):
+        log.add_visibility(angle, phase, half_fov=0.5)
+    fig = clearing_figures(log, sim_time_s=180.0, fell=False)
+    assert fig["bags"] == 5 and fig["bags_in_box"] == 2
+    assert fig["clearance_rate"] == pytest.approx(0.4)
+    assert fig["picks_per_hour"] == pytest.approx(2 / (180.0 / 3600.0))
+    assert fig["wrong_picks"] == 1 and fig["bags_lifted"] == 1  # the held one rose 0.34 m
+    assert fig["drops"] == 1 and fig["placed"] == 2 and fig["falls"] == 0
+    assert fig["time_per_pick_s"] == pytest.approx((123.0 - 3.0) / 2)
+    assert fig["visibility_approaching"] == pytest.approx(0.5)
+    assert fig["started_at_s"] == 3.0 and fig["ended_at_s"] == 130.0
+    log.add_objects(np.zeros((2, 3)))  # not this layout's count: ignored
+    assert clearing_figures(log, 180.0, True)["falls"] == 1
