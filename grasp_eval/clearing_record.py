@@ -22,8 +22,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from quadruped_grasp.world_model import DROP_BOX_HALF_SIZE, DROP_BOX_XY_YAW
 from quadruped_grasp.wire import Phase
+from quadruped_grasp.world_model import DROP_BOX_HALF_SIZE, DROP_BOX_XY_YAW
 
 LIFTED_M = 0.10  # m above the first height: lifted (as a grasp episode's success)
 DONE_STATES = ("no_bag", "time_up")  # clearing's states once it has stopped choosing

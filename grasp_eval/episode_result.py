@@ -111,9 +111,6 @@ def result_from_dict(data: dict) -> EpisodeResult:
 def failed_result(scenario: str, seed: int, why: str) -> EpisodeResult:
     """The result of an episode that gave none (its worker died, its task was lost)."""
     nan = math.nan
-    clearing = (
-        None if rec.clearing is None else clearing_figures(rec.clearing, rec.now, base_fell(base))
-    )
     return EpisodeResult(
         scenario=scenario,
         seed=seed,
@@ -177,6 +174,9 @@ def score_episode(
             if p is Phase.APPROACH and walk_start is not None and ts > walk_start
         ),
         None,
+    )
+    clearing = (
+        None if rec.clearing is None else clearing_figures(rec.clearing, rec.now, base_fell(base))
     )
     clearing = (
         None if rec.clearing is None else clearing_figures(rec.clearing, rec.now, base_fell(base))

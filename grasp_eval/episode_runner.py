@@ -51,6 +51,7 @@ HOLD_S = 2.0
 # (docs/jtp.md). The episode fails when jtp stays `failed` this long (sim s).
 FAILED_FOR_S = 3.0
 CLEAR_SETTLE_S = 1.0  # sim s after clearing stopped before a clear episode is scored
+CLEAR_WALL_PER_SIM_S = 3.0  # a clear episode's wall timeout per sim s of its timeout (at least)
 
 
 def stayed_in(
@@ -315,6 +316,7 @@ def _run_episode(
     clear = scenario == "clear"
     if clear:  # the runner starts clearing (jtp/clear/start): no grasp before it
         params = [*params, "jtp:auto_start:=false"]
+        wall_timeout_s = max(wall_timeout_s, CLEAR_WALL_PER_SIM_S * timeout_sim_s)
     wall0 = time.monotonic()
     graph = launch_graph(
         mode, params, log_dir=log_dir, env=env, nodes=nodes, namespace=namespace, prefix=prefix

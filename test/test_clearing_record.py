@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 
 from grasp_eval.clearing_record import ClearingLog, clearing_figures, in_drop_box
-from quadruped_grasp.world_model import DROP_BOX_HALF_SIZE, DROP_BOX_XY_YAW
 from quadruped_grasp.wire import Phase
+from quadruped_grasp.world_model import DROP_BOX_HALF_SIZE, DROP_BOX_XY_YAW
 from sim_bridge.scenarios import clear_bodies, make_scenario
 
 
