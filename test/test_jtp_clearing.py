@@ -228,51 +228,79 @@ def probe_beside(context, *nodes) -> tuple[Node, SingleThreadedExecutor]:
     return probe, executor
 
 
+class LiveClearing:
+    """A probe beside a live jtp: what it publishes (arm trajectories, the clearing status,
+    gdc/selection, the phase, cmd_vel), publishers of its inputs and the clearing services."""
+
+    def __init__(self, context, jtp: JtpNode):
+        from geometry_msgs.msg import Twist
+
+        self.jtp = jtp
+        self.probe, self.executor = probe_beside(context, jtp)
+        self.got: dict[str, list] = {k: [] for k in ("arm", "status", "selection", "phase", "cmd")}
+        for msg_type, topic, key, qos in (
+            (JointTrajectory, names.ARM_TRAJECTORY, "arm", 10),
+            (DiagnosticStatus, names.JTP_CLEAR_STATUS, "status", LATCHED),
+            (PointStamped, names.GDC_SELECTION, "selection", 10),
+            (String, names.JTP_PHASE, "phase", LATCHED),
+            (Twist, names.CMD_VEL, "cmd", 10),
+        ):
+            self.probe.create_subscription(msg_type, topic, self.got[key].append, qos)
+        self.pubs = {
+            k: self.probe.create_publisher(msg_type, topic, 10)
+            for k, msg_type, topic in (
+                ("state", JointState, names.JOINT_STATES),
+                ("odom", Odometry, names.ODOM),
+                ("detections", Detection3DArray, names.GDC_DETECTIONS),
+                ("pose", PoseStamped, names.GDC_GRASP_POSE),
+            )
+        }
+        self.clients = {
+            k: self.probe.create_client(Trigger, name)
+            for k, name in (("start", names.JTP_CLEAR_START), ("abort", names.JTP_CLEAR_ABORT))
+        }
+
+    def until(self, condition, timeout: float = 5.0) -> bool:
+        return spin_until(self.probe, self.executor, condition, timeout)
+
+    def connected(self) -> bool:
+        return self.until(lambda: all(p.get_subscription_count() > 0 for p in self.pubs.values()))
+
+    def call(self, kind: str) -> Trigger.Response:
+        assert self.until(self.clients[kind].service_is_ready, 10)
+        future = self.clients[kind].call_async(Trigger.Request())
+        assert self.until(future.done, 10)
+        return future.result()
+
+    def step(self, t: float, state: JointState | None = None) -> None:
+        """Odometry and a joint state at ``t`` (standing, unless ``state``), then a spin."""
+        self.pubs["odom"].publish(_odom_msg(t))
+        self.pubs["state"].publish(state or _state_msg(t))
+        self.until(lambda: False, 0.05)
+
+    def status(self) -> dict[str, str]:
+        return _status(self.got["status"][-1]) if self.got["status"] else {}
+
+    def close(self) -> None:
+        self.executor.shutdown()
+        self.jtp.destroy_node()
+        self.probe.destroy_node()
+
+
 @pytest.mark.ros
 def test_start_abort_and_status_through_the_live_node(rclpy_context):
     """auto_start false: jtp/clear/start chooses a remembered bag, sends it to gdc and arms the
     planner (a grasp pose is planned on); jtp/clear/abort holds the arm where it is and no
     pose is planned on until the next start; the status says each step."""
     jtp = requested_jtp(rclpy_context)
-    probe, executor = probe_beside(rclpy_context, jtp)
-    got: dict[str, list] = {"arm": [], "status": [], "selection": [], "phase": []}
-    probe.create_subscription(JointTrajectory, names.ARM_TRAJECTORY, got["arm"].append, 10)
-    probe.create_subscription(
-        DiagnosticStatus, names.JTP_CLEAR_STATUS, got["status"].append, LATCHED
-    )
-    probe.create_subscription(PointStamped, names.GDC_SELECTION, got["selection"].append, 10)
-    probe.create_subscription(String, names.JTP_PHASE, got["phase"].append, LATCHED)
-    pubs = {
-        "state": probe.create_publisher(JointState, names.JOINT_STATES, 10),
-        "odom": probe.create_publisher(Odometry, names.ODOM, 10),
-        "detections": probe.create_publisher(Detection3DArray, names.GDC_DETECTIONS, 10),
-        "pose": probe.create_publisher(PoseStamped, names.GDC_GRASP_POSE, 10),
-    }
-    clients = {
-        k: probe.create_client(Trigger, name)
-        for k, name in (("start", names.JTP_CLEAR_START), ("abort", names.JTP_CLEAR_ABORT))
-    }
-
-    def call(kind: str) -> Trigger.Response:
-        assert spin_until(probe, executor, clients[kind].service_is_ready, 10)
-        future = clients[kind].call_async(Trigger.Request())
-        assert spin_until(probe, executor, future.done, 10)
-        return future.result()
-
-    def step(t: float) -> None:
-        pubs["odom"].publish(_odom_msg(t))
-        pubs["state"].publish(_state_msg(t))
-        spin_until(probe, executor, lambda: False, 0.05)
+    live = LiveClearing(rclpy_context, jtp)
+    probe, executor, got, pubs = live.probe, live.executor, live.got, live.pubs
+    call, step = live.call, live.step
 
     from test_jtp_node import grasp_msg
 
     try:
-        assert spin_until(
-            probe,
-            executor,
-            lambda: all(p.get_subscription_count() > 0 for p in pubs.values()),
-            10,
-        )
+        assert live.connected()
         for k in range(5):
             step(1.0 + 0.02 * k)
         r = call("start")
@@ -319,9 +347,7 @@ def test_start_abort_and_status_through_the_live_node(rclpy_context):
         assert len(got["arm"]) == 2 and got["phase"][-1].data == "idle"  # held: no new grasp
         assert not call("abort").success
     finally:
-        executor.shutdown()
-        jtp.destroy_node()
-        probe.destroy_node()
+        live.close()
 
 
 @pytest.mark.ros
@@ -403,54 +429,26 @@ def test_the_live_node_carries_a_lifted_bag_weighed_from_the_efforts_towards_the
     start): the arm tucks, the bag's mass comes from the joint states' efforts (1 kg more at the
     tool than the description) into the status, and cmd_vel turns the robot towards the drop
     box (behind it, to the left); abort stops the base."""
-    from geometry_msgs.msg import Twist
     from test_jtp_phases_placing import efforts_of, loaded_model
 
     from quadruped_grasp.robot_model import ARM_HOME
     from quadruped_grasp.wire import PlannerEvent
 
     jtp = requested_jtp(rclpy_context)
-    probe, executor = probe_beside(rclpy_context, jtp)
-    got: dict[str, list] = {"arm": [], "status": [], "cmd": [], "phase": []}
-    probe.create_subscription(JointTrajectory, names.ARM_TRAJECTORY, got["arm"].append, 10)
-    probe.create_subscription(
-        DiagnosticStatus, names.JTP_CLEAR_STATUS, got["status"].append, LATCHED
-    )
-    probe.create_subscription(Twist, names.CMD_VEL, got["cmd"].append, 10)
-    probe.create_subscription(String, names.JTP_PHASE, got["phase"].append, LATCHED)
-    pubs = {
-        "state": probe.create_publisher(JointState, names.JOINT_STATES, 10),
-        "odom": probe.create_publisher(Odometry, names.ODOM, 10),
-        "detections": probe.create_publisher(Detection3DArray, names.GDC_DETECTIONS, 10),
-    }
-    clients = {
-        k: probe.create_client(Trigger, name)
-        for k, name in (("start", names.JTP_CLEAR_START), ("abort", names.JTP_CLEAR_ABORT))
-    }
+    live = LiveClearing(rclpy_context, jtp)
+    probe, executor, got, pubs, call = live.probe, live.executor, live.got, live.pubs, live.call
     joints = {**standing_joint_positions(), **ARM_HOME}
     tau = efforts_of(loaded_model(1.0), joints)
 
-    def call(kind: str) -> Trigger.Response:
-        assert spin_until(probe, executor, clients[kind].service_is_ready, 10)
-        future = clients[kind].call_async(Trigger.Request())
-        assert spin_until(probe, executor, future.done, 10)
-        return future.result()
-
     def step(t: float) -> None:
-        pubs["odom"].publish(_odom_msg(t))
         msg = _state_msg(t)
         msg.position = [joints.get(j, p) for j, p in zip(msg.name, msg.position, strict=True)]
         msg.effort = [tau.get(j, 0.0) for j in msg.name]
-        pubs["state"].publish(msg)
-        spin_until(probe, executor, lambda: False, 0.03)
+        live.step(t, msg)
 
-    def status() -> dict[str, str]:
-        return _status(got["status"][-1]) if got["status"] else {}
-
+    status = live.status
     try:
-        assert spin_until(
-            probe, executor, lambda: all(p.get_subscription_count() > 0 for p in pubs.values()), 10
-        )
+        assert live.connected()
         for k in range(5):
             step(1.0 + 0.02 * k)
         seen = seen_from_camera(standing_task(), 1.5, [NEAR, FAR])
@@ -476,9 +474,7 @@ def test_the_live_node_carries_a_lifted_bag_weighed_from_the_efforts_towards_the
         assert spin_until(probe, executor, lambda: not any(_twist(got["cmd"][-1])), 5)
         assert status()["state"] == "aborted"
     finally:
-        executor.shutdown()
-        jtp.destroy_node()
-        probe.destroy_node()
+        live.close()
 
 
 def _twist(msg) -> tuple[float, float, float]:
