@@ -11,7 +11,7 @@ from quadruped_grasp.params import param
 @dataclass(frozen=True)
 class PlaceConfig:
     carry_x: float = field(
-        default=0.25,
+        default=0.3,
         metadata=param(
             "m (arm_base_link): the tool point's reach forward in the carry pose, the tool "
             "pointing down (near the body: the bag's weight moves the centre of mass little)",
@@ -19,8 +19,11 @@ class PlaceConfig:
         ),
     )
     carry_z: float = field(
-        default=0.05,
-        metadata=param("m (arm_base_link): the tool point's height in the carry pose"),
+        default=0.25,
+        metadata=param(
+            "m (arm_base_link): the tool point's height in the carry pose (the bag hangs about "
+            "0.13 m below it: clear of the torso's top, 0.2 m under the arm base)"
+        ),
     )
     place_standoff: float = field(
         default=1.1,

@@ -21,6 +21,9 @@ from quadruped_grasp.standing import standing_com_xy
 from quadruped_grasp.wire import Phase, PlannerEvent, RejectionKind
 
 BAG_KG = 1.0  # the clear world's supply bag (world.xml's target_bag)
+# the held bag below the tool point: its height (0.12 m) from a grasp at its top surface, and
+# its half length (0.125 m), whichever way it hangs
+BAG_HANG, BAG_HALF_LENGTH = 0.13, 0.125
 BOX_ODOM = np.array([-1.4, 1.4])  # the clear world's drop box
 HOLDING = 0.10  # m: the jaw's opening round a bag
 DT = 0.02
@@ -89,6 +92,24 @@ class World:
         return out
 
 
+def torso_box() -> tuple[np.ndarray, np.ndarray]:
+    """The torso geom's half sizes and centre (base_link) from the description."""
+    from quadruped_grasp.robot_model import mjcf_geom, robot_mjcf_path
+
+    geom = mjcf_geom(str(robot_mjcf_path()), "torso")
+    centre = np.array([float(v) for v in geom.get("pos", "0 0 0").split()])
+    return np.array([float(v) for v in geom["size"].split()]), centre
+
+
+def bag_clear_of_torso(tool_base: np.ndarray, margin: float = 0.03) -> bool:
+    """The bag hanging from the tool point is outside the torso box by ``margin`` (beyond its
+    front, or above its top)."""
+    half, centre = torso_box()
+    front = centre[0] + half[0] + margin
+    top = centre[2] + half[2] + margin
+    return tool_base[0] - BAG_HALF_LENGTH > front or tool_base[2] - BAG_HANG > top
+
+
 def lifted(t: float = 1.0):
     """A planner that has just lifted the bag of ``GRASP`` (phase done), arm at the lift."""
     p = planner()
@@ -117,6 +138,9 @@ def test_carry_weighs_the_bag_walks_to_the_box_lowers_it_in_and_goes_home():
         if out.gripper_command is not None and p.phase is Phase.PLACE:
             release = (world.pose, kinematics().tool_point(world.arm), world.t)
         assert p.phase is not Phase.FAILED, out.reason
+        if p.phase is Phase.CARRY or (p.phase is Phase.PLACE and release is None):
+            tool = np.asarray(p.context.base_T_arm.act(kinematics().tool_point(world.arm)))
+            assert bag_clear_of_torso(tool), (p.phase, p.carry.stage, tool)
     assert world.phases == [Phase.CARRY, Phase.PLACE, Phase.PLACED], world.phases
     # the mass from the efforts (the carry pose, standing still)
     assert p.carry.mass == pytest.approx(BAG_KG, abs=0.02)

@@ -105,7 +105,8 @@ class DoneOrCarry:
 
 
 class Carry:
-    """The arm tucks the bag into the carry pose (a leaning torso stands up); once it stands
+    """The arm tucks the bag into the carry pose (up to ``carry_z``, then in to ``carry_x``,
+    the tool down; a leaning torso stands up); once it stands
     still the bag's mass is estimated; then the base walks to ``place_standoff`` from the drop
     box and stands; then ``place``. A jaw that empties on the way dropped the bag: failed."""
 
@@ -115,7 +116,10 @@ class Carry:
     def enter(self, now: float) -> PlannerOutput:
         ctx, c, cfg = self.ctx, self.carry, self.ctx.config.place
         theta = ctx.theta
-        goal = tool_down(ctx, (cfg.carry_x, 0.0, cfg.carry_z), theta)
+        # straight up first, then in: the bag never swings into the torso's front
+        x, y, _ = ctx.kin.tool_point(theta)
+        up = tool_down(ctx, (x, y, cfg.carry_z), theta)
+        goal = tool_down(ctx, (cfg.carry_x, 0.0, cfg.carry_z), theta if up is None else up)
         if goal is None:
             return ctx.enter(
                 Phase.FAILED,
@@ -125,7 +129,7 @@ class Carry:
             )
         ctx.phase = Phase.CARRY
         c.reset()
-        arm = arm_move(ctx, now, theta, [goal])
+        arm = arm_move(ctx, now, theta, [goal] if up is None else [up, goal])
         c.stage, c.stage_end = "tuck", now + float(arm.times_from_start[-1])
         return ctx.out(
             PlannerEvent.CARRYING,
