@@ -133,7 +133,12 @@ class Clearing:
         self, stamp: float, frame_id: str, points_optical: Sequence[Sequence[float]]
     ) -> Decision:
         """One gdc/detections message: placed in odom and remembered. A chosen bag that the
-        memory dropped (not re-detected where it should be) is replaced by the next choice."""
+        memory dropped (not re-detected where it should be) is replaced by the next choice.
+        While a bag is carried nothing is remembered: the camera sees the bag in the jaw (in
+        the carry pose 0.4 m and more from it, so camera_in_odom's near filter lets it through:
+        bags on the floor that are not there, dozens in one MuJoCo carry)."""
+        if self.state is ClearingState.CARRYING:
+            return Decision()
         odom_T_opt = self.camera.odom_T_optical(stamp, frame_id)
         if odom_T_opt is None:
             return Decision()

@@ -130,6 +130,8 @@ def test_one_start_clears_every_bag_carrying_each_to_the_box_with_a_drop_and_a_t
     assert task.look_at(1.5) is None  # just seen
     task.on_phase(Phase.DONE, 20.0)
     assert task.state is ClearingState.CARRYING and task.picks == 1
+    task.on_detections(2.0, OPTICAL, seen_from_camera(task, 2.0, [(0.9, -0.4, 0.05)]))
+    assert len(task.memory.bags) == 2  # carrying: the camera sees the held bag, not the floor
     np.testing.assert_allclose(task.drop_box(), (1.3, 0.75))
     nxt = task.on_phase(Phase.PLACED, 40.0)  # 38 s after the last sighting: remembered
     assert nxt.grasp and task.target is not a and task.placed == 1
