@@ -283,6 +283,17 @@ class LiveClearing:
     def status(self) -> dict[str, str]:
         return _status(self.got["status"][-1]) if self.got["status"] else {}
 
+    def see_two_bags(self, step) -> None:
+        """gdc reports NEAR and FAR (stamped 1.08 s); jtp places them at the joint state after
+        (``step``: publishes one at a time), not before."""
+        jtp = self.jtp
+        seen = seen_from_camera(standing_task(), 1.5, [NEAR, FAR])
+        self.pubs["detections"].publish(_detections_msg(1.08, seen))
+        assert self.until(lambda: jtp.clearing.queued)
+        assert not jtp.clearing.memory.bags  # placed at the next joint state, not before
+        step(1.09)
+        assert self.until(lambda: len(jtp.clearing.memory.bags) == 2)
+
     def close(self) -> None:
         self.executor.shutdown()
         self.jtp.destroy_node()
@@ -309,12 +320,7 @@ def test_start_abort_and_status_through_the_live_node(rclpy_context):
         assert not r.success and "nothing to pick" in r.message  # no bag seen yet
         assert spin_until(probe, executor, lambda: got["status"], 5)
         assert _status(got["status"][-1])["state"] == "no_bag"
-        seen = seen_from_camera(standing_task(), 1.5, [NEAR, FAR])
-        pubs["detections"].publish(_detections_msg(1.08, seen))
-        assert spin_until(probe, executor, lambda: jtp.clearing.queued, 5)
-        assert not jtp.clearing.memory.bags  # placed at the next joint state, not before
-        step(1.09)
-        assert spin_until(probe, executor, lambda: len(jtp.clearing.memory.bags) == 2, 5)
+        live.see_two_bags(step)
         r = call("start")
         assert r.success, r.message
         assert spin_until(
@@ -438,7 +444,7 @@ def test_the_live_node_carries_a_lifted_bag_weighed_from_the_efforts_towards_the
 
     jtp = requested_jtp(rclpy_context)
     live = LiveClearing(rclpy_context, jtp)
-    probe, executor, got, pubs, call = live.probe, live.executor, live.got, live.pubs, live.call
+    probe, executor, got, call = live.probe, live.executor, live.got, live.call
     joints = {**standing_joint_positions(), **ARM_HOME}
     tau = efforts_of(loaded_model(1.0), joints)
 
@@ -453,12 +459,7 @@ def test_the_live_node_carries_a_lifted_bag_weighed_from_the_efforts_towards_the
         assert live.connected()
         for k in range(5):
             step(1.0 + 0.02 * k)
-        seen = seen_from_camera(standing_task(), 1.5, [NEAR, FAR])
-        pubs["detections"].publish(_detections_msg(1.08, seen))
-        assert spin_until(probe, executor, lambda: jtp.clearing.queued, 5)
-        assert not jtp.clearing.memory.bags  # placed at the next joint state, not before
-        step(1.09)
-        assert spin_until(probe, executor, lambda: len(jtp.clearing.memory.bags) == 2, 5)
+        live.see_two_bags(step)
         assert call("start").success
         # the pick itself is the planner's (tested elsewhere): here it has just lifted the bag
         jtp._emit(jtp.planner.phases[Phase.DONE].enter(1.1, PlannerEvent.LIFTED, "lifted"))
