@@ -10,9 +10,12 @@ clearing, and the figures scored from it. ROS-free: the recorder feeds a ``Clear
 - **falls**: the robot fell (the recorder's ground truth).
 - **time_per_pick_s**: sim s from the start of clearing (the first ``picking``) to the last
   place, over the bags placed.
-- **visibility_approaching**: the share of jtp's view-angle reports (eq. 16 at the measured
-  joints, to jtp's estimate of its target: jtp's view, not the ground truth's) within the half
-  FOV while jtp was in ``approach``.
+- **visibility_approaching**: the share of jtp's ticks in ``approach`` while clearing with the
+  target within half the FOV (eq. 16 at the measured joints, to jtp's estimate of its target:
+  jtp's view, not the ground truth's; its status's ``approach_in_view / approach_ticks``).
+
+Times are the status's ``stamp`` (jtp's joint-state time), so a lockstep episode gives the
+same figures every run.
 """
 
 from __future__ import annotations
@@ -22,7 +25,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from quadruped_grasp.wire import Phase
 from quadruped_grasp.world_model import DROP_BOX_HALF_SIZE, DROP_BOX_XY_YAW
 
 LIFTED_M = 0.10  # m above the first height: lifted (as a grasp episode's success)
@@ -39,8 +41,6 @@ class ClearingLog:
     started_at: float | None = None  # sim s of the first "picking"
     placed_at: list[float] = field(default_factory=list)  # sim s of each place
     ended_at: float | None = None  # sim s when clearing stopped choosing after a start
-    view_in: int = 0
-    view_all: int = 0
 
     def add_objects(self, positions: np.ndarray) -> None:
         p = np.asarray(positions, dtype=float).reshape(-1, 3)
@@ -51,7 +51,9 @@ class ClearingLog:
         self.last = p
         self.max_z = np.maximum(self.max_z, p[:, 2])
 
-    def add_status(self, t: float, values: dict[str, str]) -> None:
+    def add_status(self, values: dict[str, str]) -> None:
+        """One clearing status, timed by its ``stamp``."""
+        t = float(values.get("stamp", "nan"))
         placed = int(values.get("placed", "0") or 0)
         if values.get("state") == "picking" and self.started_at is None:
             self.started_at = t
@@ -61,11 +63,6 @@ class ClearingLog:
             self.ended_at = self.ended_at if self.ended_at is not None else t
         self.status = dict(values)
 
-    def add_visibility(self, angle: float, phase: Phase, half_fov: float) -> None:
-        if phase is Phase.APPROACH and math.isfinite(angle):
-            self.view_all += 1
-            self.view_in += int(angle <= half_fov)
-
 
 def in_drop_box(position, box_xy_yaw=DROP_BOX_XY_YAW, half_size=DROP_BOX_HALF_SIZE) -> bool:
     """Whether a point (world) lies inside the drop box's walls, below their top."""
@@ -74,6 +71,11 @@ def in_drop_box(position, box_xy_yaw=DROP_BOX_XY_YAW, half_size=DROP_BOX_HALF_SI
     dx, dy = float(position[0]) - x, float(position[1]) - y
     u, v = c * dx + s * dy, -s * dx + c * dy
     return abs(u) < half_size[0] and abs(v) < half_size[1] and float(position[2]) < 2 * half_size[2]
+
+
+def ratio(values: dict[str, str], part: str, whole: str) -> float:
+    n = int(values.get(whole, "0") or 0)
+    return int(values.get(part, "0") or 0) / n if n else math.nan
 
 
 def clearing_figures(log: ClearingLog, sim_time_s: float, fell: bool) -> dict:
@@ -104,7 +106,7 @@ def clearing_figures(log: ClearingLog, sim_time_s: float, fell: bool) -> dict:
         "placed": len(placed),
         "falls": int(bool(fell)),
         "time_per_pick_s": per_pick,
-        "visibility_approaching": log.view_in / log.view_all if log.view_all else math.nan,
+        "visibility_approaching": ratio(log.status, "approach_in_view", "approach_ticks"),
         "started_at_s": log.started_at if log.started_at is not None else math.nan,
         "ended_at_s": log.ended_at if log.ended_at is not None else math.nan,
         "status": dict(log.status),

@@ -21,7 +21,7 @@ from nav_msgs.msg import Odometry
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from sensor_msgs.msg import Image, JointState
-from std_msgs.msg import Float64, Header, String
+from std_msgs.msg import Header, String
 from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory
 
@@ -175,7 +175,6 @@ class EpisodeRecorder(Node):
             self.create_subscription(
                 DiagnosticStatus, names.JTP_CLEAR_STATUS, self._on_clear_status, LATCHED
             )
-            self.create_subscription(Float64, names.JTP_VISIBILITY, self._on_visibility, RELIABLE)
 
     def _time(self, stamp) -> float:
         """Episode time of a stamp: the simulator's time (its stamps, in both modes)."""
@@ -302,10 +301,7 @@ class EpisodeRecorder(Node):
         self.clearing.add_objects([(p.position.x, p.position.y, p.position.z) for p in msg.poses])
 
     def _on_clear_status(self, msg: DiagnosticStatus) -> None:
-        self.clearing.add_status(self.now, {kv.key: kv.value for kv in msg.values})
-
-    def _on_visibility(self, msg: Float64) -> None:
-        self.clearing.add_visibility(float(msg.data), self.phase, self.half_fov)
+        self.clearing.add_status({kv.key: kv.value for kv in msg.values})
 
     def _on_diagnostics(self, msg: DiagnosticArray) -> None:
         for status in msg.status:

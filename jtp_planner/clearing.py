@@ -98,6 +98,8 @@ class Clearing:
     placed: int = 0  # bags put in the drop box
     drops: int = 0  # bags that fell from the jaw while carried
     started: float | None = None  # joint-state time of the start
+    view_ticks: int = 0  # planner ticks in approach while clearing
+    view_in: int = 0  # ... of them with the target within half the FOV (jtp's estimate)
     # detections received and not yet placed: (stamp, frame_id, points), in arrival order
     queued: list[tuple[float, str, list]] = field(default_factory=list)
 
@@ -150,6 +152,13 @@ class Clearing:
         return Decision()
 
     # --- a user's requests ----------------------------------------------------------------
+    def count_view(self, phase: Phase, angle: float | None, half_fov: float) -> None:
+        """One planner tick: in ``approach`` while clearing, whether the view angle (eq. 16 at
+        the measured joints, to the planner's target) is within ``half_fov``."""
+        if phase is Phase.APPROACH and self.state is ClearingState.PICKING and angle is not None:
+            self.view_ticks += 1
+            self.view_in += int(angle <= half_fov)
+
     def in_box(self, point_odom) -> bool:
         """A point of odom within ``drop_box_radius`` of the drop box's centre (horizontally)."""
         c = self.clearing
@@ -264,4 +273,6 @@ class Clearing:
             "target_failed_attempts": "" if target is None else str(target.failed_attempts),
             "policy": self.config.choice_policy.value,
             "mode": MODE,
+            "approach_ticks": str(self.view_ticks),
+            "approach_in_view": str(self.view_in),
         }

@@ -50,6 +50,8 @@ from quadruped_grasp.timeline import TickClock
 from quadruped_grasp.wire import Phase, PlannerEvent, RejectionKind
 
 ESTOP_ANSWER_TIMEOUT_S = 1.0  # steady s: a controller's e-stop answer this late is asked again
+# clearing status values that change every tick: sent with the others, never a reason to send
+VOLATILE_STATUS = ("approach_ticks", "approach_in_view")
 
 
 def trajectory_msg(traj: PlannedTrajectory) -> JointTrajectory:
@@ -234,6 +236,10 @@ class JtpNode(ManagedNode):
         if self.ticks.due(stamp) and not self.estop_engaged:
             self.planner.place_in(self.clearing.drop_box())
             self._emit(self.planner.update(stamp))
+            fov = self.node_config.planner.plan.visibility.resolved_fov_deg
+            self.clearing.count_view(
+                self.planner.phase, self.planner.visibility_angle(), np.radians(fov) / 2
+            )
             self._send_selection(stamp)
             self._publish_clear_status()  # sent when it changed (the phase, the bag's mass)
             theta = self.planner.joints.arm  # this state's, validated by the planner
@@ -356,10 +362,14 @@ class JtpNode(ManagedNode):
                 self._emit(out)
 
     def _publish_clear_status(self) -> None:
+        """On a change (not of the view counts alone), stamped with the joint-state time."""
         values = self.clearing.status(self.planner.phase, self.planner.carry.mass)
-        if values == self._last_status:
+        changed = {k: v for k, v in values.items() if k not in VOLATILE_STATUS}
+        if changed == self._last_status:
             return
-        self._last_status = values
+        self._last_status = changed
+        stamp = self.planner.joints.stamp
+        values["stamp"] = f"{stamp if np.isfinite(stamp) else 0.0:.6f}"
         level = DiagnosticStatus.WARN if values["state"] == "aborted" else DiagnosticStatus.OK
         self.clear_status_pub.publish(
             DiagnosticStatus(

@@ -10,7 +10,6 @@ import numpy as np
 import pytest
 
 from grasp_eval.clearing_record import ClearingLog, clearing_figures, in_drop_box
-from quadruped_grasp.wire import Phase
 from quadruped_grasp.world_model import DROP_BOX_HALF_SIZE, DROP_BOX_XY_YAW
 from sim_bridge.scenarios import clear_bodies, make_scenario
 
@@ -32,9 +31,9 @@ def test_the_figures_of_a_clear_episode():
     log = ClearingLog(bodies)
     start = np.array([[1.0 + i, 0.5, 0.06] for i in range(len(bodies))])
     log.add_objects(start)
-    log.add_status(2.0, {"state": "no_bag", "placed": "0"})  # refused before a start
+    log.add_status({"stamp": "2.0", "state": "no_bag", "placed": "0"})  # refused before a start
     assert log.ended_at is None
-    log.add_status(3.0, {"state": "picking", "placed": "0", "drops": "0"})
+    log.add_status({"stamp": "3.0", "state": "picking", "placed": "0", "drops": "0"})
     lifted = start.copy()
     lifted[5, 2] += 0.3  # the first distractor lifted (a wrong pick) and put back
     log.add_objects(lifted)
@@ -43,11 +42,12 @@ def test_the_figures_of_a_clear_episode():
     end[0], end[1] = box, box  # two bags in the box
     end[2, 2] = 0.4  # one still held above the floor
     log.add_objects(end)
-    log.add_status(63.0, {"state": "picking", "placed": "1", "drops": "0"})
-    log.add_status(123.0, {"state": "carrying", "placed": "2", "drops": "1"})
-    log.add_status(130.0, {"state": "no_bag", "placed": "2", "drops": "1"})
-    for angle, phase in ((0.1, Phase.APPROACH), (0.9, Phase.APPROACH), (0.1, Phase.WALK)):
-        log.add_visibility(angle, phase, half_fov=0.5)
+    log.add_status({"stamp": "63.0", "state": "picking", "placed": "1", "drops": "0"})
+    log.add_status({"stamp": "123.0", "state": "carrying", "placed": "2", "drops": "1"})
+    log.add_status(
+        {"stamp": "130.0", "state": "no_bag", "placed": "2", "drops": "1"}
+        | {"approach_ticks": "40", "approach_in_view": "20"}
+    )
     fig = clearing_figures(log, sim_time_s=180.0, fell=False)
     assert fig["bags"] == 5 and fig["bags_in_box"] == 2
     assert fig["clearance_rate"] == pytest.approx(0.4)

@@ -128,6 +128,10 @@ def test_one_start_clears_every_bag_carrying_each_to_the_box_with_a_drop_and_a_t
     assert first.grasp and task.started == 1.5
     a = task.target
     assert task.look_at(1.5) is None  # just seen
+    for angle, phase in ((0.1, Phase.APPROACH), (0.9, Phase.APPROACH), (0.1, Phase.WALK)):
+        task.count_view(phase, angle, half_fov=0.5)  # jtp's ticks: approach ones only
+    assert task.status(Phase.APPROACH)["approach_ticks"] == "2"
+    assert task.status(Phase.APPROACH)["approach_in_view"] == "1"
     task.on_phase(Phase.DONE, 20.0)
     assert task.state is ClearingState.CARRYING and task.picks == 1
     task.on_detections(2.0, OPTICAL, seen_from_camera(task, 2.0, [(0.9, -0.4, 0.05)]))
@@ -473,6 +477,7 @@ def test_the_live_node_carries_a_lifted_bag_weighed_from_the_efforts_towards_the
         assert spin_until(probe, executor, lambda: status().get("bag_mass_kg"), 5)
         assert float(status()["bag_mass_kg"]) == pytest.approx(1.0, abs=0.05)
         assert status()["mode"] == "clearing" and status()["phase"] == "carry"
+        assert 1.1 < float(status()["stamp"]) <= t  # jtp's joint-state time
         assert call("abort").success
         assert spin_until(probe, executor, lambda: not any(_twist(got["cmd"][-1])), 5)
         assert status()["state"] == "aborted"
