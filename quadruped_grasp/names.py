@@ -54,6 +54,10 @@ FRAME_DONE_WITH_TARGET = "target_point"
 CMD_VEL_SENT = "jtp:cmd_vel"
 CMD_VEL_RECEIVED = "leg_controller:cmd_vel"
 TARGET_ACK_SUFFIX = ":target"  # frame_id "<node>:target": the target point of that stamp
+# appended to the /gdc/frame_done frame_id when gdc/detections went out for the frame too: a
+# lockstep bridge then waits for the planner's "<node>:detections" ack of that stamp as well
+FRAME_DONE_DETECTIONS = "+detections"
+DETECTIONS_ACK_SUFFIX = ":detections"
 GDC_FRAME_DONE = "gdc/frame_done"  # std_msgs/Header: stamp of each colour frame gdc finished
 ARM_TRAJECTORY = "arm_controller/joint_trajectory"
 LEG_TRAJECTORY = "leg_controller/joint_trajectory"
@@ -78,6 +82,9 @@ JTP_PHASE = "jtp/phase"
 JTP_PHASE_EVENT = "jtp/phase_event"
 SIM_TARGET_POSE = "sim/target_pose"
 SIM_BASE_POSE = "sim/base_pose"
+# geometry_msgs/PoseArray (world): the clear world's bags and distractors, in the order of
+# sim_bridge.scenarios.clear_bodies (ground truth for the episode recorder; clear only)
+SIM_OBJECT_POSES = "sim/object_poses"
 SIM_RESET = "sim/reset"
 CMD_VEL = "cmd_vel"  # geometry_msgs/Twist, base_link: the walking command (leg_controller)
 ODOM = "odom"  # nav_msgs/Odometry, odom -> base_link: the legs' odometry (leg_controller)

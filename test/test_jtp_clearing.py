@@ -44,11 +44,16 @@ def standing_task(config: TargetsConfig | None = None) -> Clearing:
     """A task whose robot stands at the odom origin, facing +x (the joint and odometry
     history: the 2 s up to 3 s)."""
     task = Clearing(config or TargetsConfig())
+    stand_until(task, 0.0, 3.0)
+    return task
+
+
+def stand_until(task: Clearing, start: float, until: float) -> None:
+    """The robot stood on from ``start`` to ``until`` (joint states and odometry)."""
     pose = standing_joint_positions()
-    for t in np.arange(0.0, 3.01, 0.1):
+    for t in np.arange(start, until + 0.01, 0.1):
         task.camera.add_joints(float(t), list(pose), list(pose.values()))
         task.camera.add_odom(float(t), (0.0, 0.0, 0.6), (0.0, 0.0, 0.0, 1.0))
-    return task
 
 
 def seen_from_camera(task: Clearing, stamp: float, bags_odom) -> list[np.ndarray]:
@@ -79,11 +84,15 @@ def test_start_picks_by_the_choice_counts_the_outcome_and_moves_on_after_two_fai
     assert near.state is BagState.SKIPPED
     status = task.status(Phase.APPROACH)
     assert status["target"] == str(far.id) and status["bags_left"] == "1"
-    assert status["skipped"] == "1" and status["mode"] == "one pick per start"
+    assert status["skipped"] == "1" and status["mode"] == "clearing"
     assert task.on_phase(Phase.DONE, 4.0).message.startswith(f"bag {far.id} picked")
-    assert far.state is BagState.PICKED and task.state is ClearingState.IDLE
+    assert far.state is BagState.PICKED and task.state is ClearingState.CARRYING
     assert task.selection() is None and task.status(Phase.DONE)["bags_left"] == "0"
-    assert task.start(4.0).stop and task.state is ClearingState.NO_BAG
+    np.testing.assert_allclose(task.drop_box(), (-1.4, 1.4))  # the robot at the odom origin
+    assert not task.start(4.0).grasp  # carrying: one bag at a time
+    done = task.on_phase(Phase.PLACED, 5.0)  # in the box: the next, and none is left
+    assert done.stop and "no bag left" in done.message and task.state is ClearingState.NO_BAG
+    assert task.status(Phase.PLACED)["placed"] == "1" and task.drop_box() is None
 
 
 def test_a_chosen_bag_not_re_detected_where_it_should_be_is_dropped_for_another():
@@ -101,6 +110,76 @@ def test_a_chosen_bag_not_re_detected_where_it_should_be_is_dropped_for_another(
     assert task.abort().stop and task.state is ClearingState.ABORTED
     assert task.status(Phase.IDLE)["state"] == "aborted" and task.selection() is None
     assert not task.abort().stop  # nothing left to abort
+
+
+def test_one_start_clears_every_bag_carrying_each_to_the_box_with_a_drop_and_a_time_limit():
+    """After a place the next bag is chosen from the memory even when not seen recently (the
+    robot at the box faces away), and its remembered place is where to look; a bag dropped
+    while carried is forgotten (a drop), bags seen in the box are not remembered, and no pick
+    starts after clear_time_limit."""
+    from jtp_planner.clearing import ClearingConfig
+
+    task = standing_task()
+    task.clearing = ClearingConfig(drop_box_x=1.3, drop_box_y=0.75, clear_time_limit=100.0)
+    in_box = (1.35, 0.7, 0.05)
+    task.on_detections(1.5, OPTICAL, seen_from_camera(task, 1.5, [NEAR, FAR, in_box]))
+    assert len(task.memory.bags) == 2  # the one in the box is not remembered
+    first = task.start(1.5)
+    assert first.grasp and task.started == 1.5
+    a = task.target
+    assert task.look_at(1.5) is None  # just seen
+    for angle, phase in ((0.1, Phase.APPROACH), (0.9, Phase.APPROACH), (0.1, Phase.WALK)):
+        task.count_view(phase, angle, half_fov=0.5)  # jtp's ticks: approach ones only
+    assert task.status(Phase.APPROACH)["approach_ticks"] == "2"
+    assert task.status(Phase.APPROACH)["approach_in_view"] == "1"
+    task.on_phase(Phase.DONE, 20.0)
+    assert task.state is ClearingState.CARRYING and task.picks == 1
+    task.on_detections(2.0, OPTICAL, seen_from_camera(task, 2.0, [(0.9, -0.4, 0.05)]))
+    assert len(task.memory.bags) == 2  # carrying: the camera sees the held bag, not the floor
+    np.testing.assert_allclose(task.drop_box(), (1.3, 0.75))
+    nxt = task.on_phase(Phase.PLACED, 40.0)  # 38 s after the last sighting: remembered
+    assert nxt.grasp and task.target is not a and task.placed == 1
+    b = task.target
+    np.testing.assert_allclose(task.look_at(40.0), task.camera.to_arm_base(b.position))
+    status = task.status(Phase.APPROACH, bag_mass=0.98)
+    assert status["placed"] == "1" and status["bag_mass_kg"] == "0.98"
+    task.on_phase(Phase.DONE, 60.0)
+    dropped = task.on_phase(Phase.FAILED, 70.0)  # while carrying: the bag fell
+    assert task.drops == 1 and b.state is BagState.LOST
+    assert dropped.stop and task.state is ClearingState.NO_BAG  # nothing left to choose
+    # seen again where it fell: a new bag, picked; after the time limit no new pick
+    stand_until(task, 3.1, 89.0)
+    task.on_detections(89.0, OPTICAL, seen_from_camera(task, 89.0, [FAR]))
+    assert task.start(90.0).grasp and task.target.id not in (a.id, b.id)
+    task.on_phase(Phase.DONE, 150.0)
+    up = task.on_phase(Phase.PLACED, 200.0)
+    assert up.stop and task.state is ClearingState.TIME_UP and task.placed == 2
+    assert task.drop_box() is None and task.look_at(200.0) is None
+
+
+def test_detections_are_placed_at_the_joint_state_after_them_in_stamp_order():
+    """The memory changes only at a joint state's tick: queued detections are placed at the
+    first state stamped after them once the odometry of their stamp has come, in stamp order,
+    so two arrival orders give the same memory (lockstep's determinism)."""
+    frames = [(1.5, [NEAR]), (1.6, [FAR]), (1.7, [NEAR, FAR])]
+    memories = []
+    for order in (frames, frames[::-1]):
+        task = Clearing(TargetsConfig())
+        stand_until(task, 0.0, 1.55)
+        for stamp, bags in order:
+            task.queue_detections(stamp, OPTICAL, seen_from_camera(standing_task(), stamp, bags))
+        assert task.apply_due(1.5) == [] and not task.memory.bags  # none stamped before
+        task.apply_due(1.58)  # 1.5 (its odometry came); 1.6: no odometry yet, it waits
+        assert [b.sightings for b in task.memory.bags] == [1] and len(task.queued) == 2
+        stand_until(task, 1.6, 3.0)
+        task.apply_due(1.72)
+        assert not task.queued
+        memories.append([(b.id, tuple(b.position), b.sightings) for b in task.memory.bags])
+    assert memories[0] == memories[1] and len(memories[0]) == 2
+    late = Clearing(TargetsConfig())
+    late.queue_detections(9.0, OPTICAL, [])  # from before a reset (time went back)
+    late.apply_due(1.0)
+    assert not late.queued
 
 
 # --- through live nodes --------------------------------------------------------------------
@@ -155,60 +234,97 @@ def probe_beside(context, *nodes) -> tuple[Node, SingleThreadedExecutor]:
     return probe, executor
 
 
+class LiveClearing:
+    """A probe beside a live jtp: what it publishes (arm trajectories, the clearing status,
+    gdc/selection, the phase, cmd_vel), publishers of its inputs and the clearing services."""
+
+    def __init__(self, context, jtp: JtpNode):
+        from geometry_msgs.msg import Twist
+
+        self.jtp = jtp
+        self.probe, self.executor = probe_beside(context, jtp)
+        self.got: dict[str, list] = {k: [] for k in ("arm", "status", "selection", "phase", "cmd")}
+        for msg_type, topic, key, qos in (
+            (JointTrajectory, names.ARM_TRAJECTORY, "arm", 10),
+            (DiagnosticStatus, names.JTP_CLEAR_STATUS, "status", LATCHED),
+            (PointStamped, names.GDC_SELECTION, "selection", 10),
+            (String, names.JTP_PHASE, "phase", LATCHED),
+            (Twist, names.CMD_VEL, "cmd", 10),
+        ):
+            self.probe.create_subscription(msg_type, topic, self.got[key].append, qos)
+        self.pubs = {
+            k: self.probe.create_publisher(msg_type, topic, 10)
+            for k, msg_type, topic in (
+                ("state", JointState, names.JOINT_STATES),
+                ("odom", Odometry, names.ODOM),
+                ("detections", Detection3DArray, names.GDC_DETECTIONS),
+                ("pose", PoseStamped, names.GDC_GRASP_POSE),
+            )
+        }
+        self.clients = {
+            k: self.probe.create_client(Trigger, name)
+            for k, name in (("start", names.JTP_CLEAR_START), ("abort", names.JTP_CLEAR_ABORT))
+        }
+
+    def until(self, condition, timeout: float = 5.0) -> bool:
+        return spin_until(self.probe, self.executor, condition, timeout)
+
+    def connected(self) -> bool:
+        return self.until(lambda: all(p.get_subscription_count() > 0 for p in self.pubs.values()))
+
+    def call(self, kind: str) -> Trigger.Response:
+        assert self.until(self.clients[kind].service_is_ready, 10)
+        future = self.clients[kind].call_async(Trigger.Request())
+        assert self.until(future.done, 10)
+        return future.result()
+
+    def step(self, t: float, state: JointState | None = None) -> None:
+        """Odometry and a joint state at ``t`` (standing, unless ``state``), then a spin."""
+        self.pubs["odom"].publish(_odom_msg(t))
+        self.pubs["state"].publish(state or _state_msg(t))
+        self.until(lambda: False, 0.05)
+
+    def status(self) -> dict[str, str]:
+        return _status(self.got["status"][-1]) if self.got["status"] else {}
+
+    def see_two_bags(self, step) -> None:
+        """gdc reports NEAR and FAR (stamped 1.08 s); jtp places them at the joint state after
+        (``step``: publishes one at a time), not before."""
+        jtp = self.jtp
+        seen = seen_from_camera(standing_task(), 1.5, [NEAR, FAR])
+        self.pubs["detections"].publish(_detections_msg(1.08, seen))
+        assert self.until(lambda: jtp.clearing.queued)
+        assert not jtp.clearing.memory.bags  # placed at the next joint state, not before
+        step(1.09)
+        assert self.until(lambda: len(jtp.clearing.memory.bags) == 2)
+
+    def close(self) -> None:
+        self.executor.shutdown()
+        self.jtp.destroy_node()
+        self.probe.destroy_node()
+
+
 @pytest.mark.ros
 def test_start_abort_and_status_through_the_live_node(rclpy_context):
     """auto_start false: jtp/clear/start chooses a remembered bag, sends it to gdc and arms the
     planner (a grasp pose is planned on); jtp/clear/abort holds the arm where it is and no
     pose is planned on until the next start; the status says each step."""
     jtp = requested_jtp(rclpy_context)
-    probe, executor = probe_beside(rclpy_context, jtp)
-    got: dict[str, list] = {"arm": [], "status": [], "selection": [], "phase": []}
-    probe.create_subscription(JointTrajectory, names.ARM_TRAJECTORY, got["arm"].append, 10)
-    probe.create_subscription(
-        DiagnosticStatus, names.JTP_CLEAR_STATUS, got["status"].append, LATCHED
-    )
-    probe.create_subscription(PointStamped, names.GDC_SELECTION, got["selection"].append, 10)
-    probe.create_subscription(String, names.JTP_PHASE, got["phase"].append, LATCHED)
-    pubs = {
-        "state": probe.create_publisher(JointState, names.JOINT_STATES, 10),
-        "odom": probe.create_publisher(Odometry, names.ODOM, 10),
-        "detections": probe.create_publisher(Detection3DArray, names.GDC_DETECTIONS, 10),
-        "pose": probe.create_publisher(PoseStamped, names.GDC_GRASP_POSE, 10),
-    }
-    clients = {
-        k: probe.create_client(Trigger, name)
-        for k, name in (("start", names.JTP_CLEAR_START), ("abort", names.JTP_CLEAR_ABORT))
-    }
-
-    def call(kind: str) -> Trigger.Response:
-        assert spin_until(probe, executor, clients[kind].service_is_ready, 10)
-        future = clients[kind].call_async(Trigger.Request())
-        assert spin_until(probe, executor, future.done, 10)
-        return future.result()
-
-    def step(t: float) -> None:
-        pubs["odom"].publish(_odom_msg(t))
-        pubs["state"].publish(_state_msg(t))
-        spin_until(probe, executor, lambda: False, 0.05)
+    live = LiveClearing(rclpy_context, jtp)
+    probe, executor, got, pubs = live.probe, live.executor, live.got, live.pubs
+    call, step = live.call, live.step
 
     from test_jtp_node import grasp_msg
 
     try:
-        assert spin_until(
-            probe,
-            executor,
-            lambda: all(p.get_subscription_count() > 0 for p in pubs.values()),
-            10,
-        )
+        assert live.connected()
         for k in range(5):
             step(1.0 + 0.02 * k)
         r = call("start")
         assert not r.success and "nothing to pick" in r.message  # no bag seen yet
         assert spin_until(probe, executor, lambda: got["status"], 5)
         assert _status(got["status"][-1])["state"] == "no_bag"
-        seen = seen_from_camera(standing_task(), 1.5, [NEAR, FAR])
-        pubs["detections"].publish(_detections_msg(1.08, seen))
-        assert spin_until(probe, executor, lambda: len(jtp.clearing.memory.bags) == 2, 5)
+        live.see_two_bags(step)
         r = call("start")
         assert r.success, r.message
         assert spin_until(
@@ -243,9 +359,7 @@ def test_start_abort_and_status_through_the_live_node(rclpy_context):
         assert len(got["arm"]) == 2 and got["phase"][-1].data == "idle"  # held: no new grasp
         assert not call("abort").success
     finally:
-        executor.shutdown()
-        jtp.destroy_node()
-        probe.destroy_node()
+        live.close()
 
 
 @pytest.mark.ros
@@ -317,3 +431,89 @@ def test_jtp_s_choice_changes_gdc_s_target_with_several_bags_in_view(rclpy_conte
         executor.shutdown()
         for n in (gdc, jtp, probe):
             n.destroy_node()
+
+
+@pytest.mark.ros
+def test_the_live_node_carries_a_lifted_bag_weighed_from_the_efforts_towards_the_box(
+    rclpy_context,
+):
+    """Through the node: a clearing pick that reached ``done`` goes on to ``carry`` (no new
+    start): the arm tucks, the bag's mass comes from the joint states' efforts (1 kg more at the
+    tool than the description) into the status, and cmd_vel turns the robot towards the drop
+    box (behind it, to the left); abort stops the base."""
+    from test_jtp_phases_placing import efforts_of, loaded_model
+
+    from quadruped_grasp.robot_model import ARM_HOME
+    from quadruped_grasp.wire import PlannerEvent
+
+    jtp = requested_jtp(rclpy_context)
+    live = LiveClearing(rclpy_context, jtp)
+    probe, executor, got, call = live.probe, live.executor, live.got, live.call
+    joints = {**standing_joint_positions(), **ARM_HOME}
+    tau = efforts_of(loaded_model(1.0), joints)
+
+    def step(t: float) -> None:
+        msg = _state_msg(t)
+        msg.position = [joints.get(j, p) for j, p in zip(msg.name, msg.position, strict=True)]
+        msg.effort = [tau.get(j, 0.0) for j in msg.name]
+        live.step(t, msg)
+
+    status = live.status
+    try:
+        assert live.connected()
+        for k in range(5):
+            step(1.0 + 0.02 * k)
+        live.see_two_bags(step)
+        assert call("start").success
+        # the pick itself is the planner's (tested elsewhere): here it has just lifted the bag
+        jtp._emit(jtp.planner.phases[Phase.DONE].enter(1.1, PlannerEvent.LIFTED, "lifted"))
+        assert spin_until(probe, executor, lambda: status().get("state") == "carrying", 5)
+        t = 1.1
+        while not any(c.angular.z > 0.0 for c in got["cmd"]) and t < 12.0:
+            t += 0.1
+            step(t)
+        assert got["phase"][-1].data == "carry" and len(got["arm"]) >= 1  # the tuck
+        assert any(c.angular.z > 0.0 for c in got["cmd"]), "no turn towards the box"
+        assert spin_until(probe, executor, lambda: status().get("bag_mass_kg"), 5)
+        assert float(status()["bag_mass_kg"]) == pytest.approx(1.0, abs=0.05)
+        assert status()["mode"] == "clearing" and status()["phase"] == "carry"
+        assert 1.1 < float(status()["stamp"]) <= t  # jtp's joint-state time
+        assert call("abort").success
+        assert spin_until(probe, executor, lambda: not any(_twist(got["cmd"][-1])), 5)
+        assert status()["state"] == "aborted"
+    finally:
+        live.close()
+
+
+def _twist(msg) -> tuple[float, float, float]:
+    return msg.linear.x, msg.linear.y, msg.angular.z
+
+
+@pytest.mark.ros
+def test_jtp_acks_the_detections_it_received_for_the_lockstep_barrier(rclpy_context):
+    """With lockstep_ack, every gdc/detections gets a ``jtp:detections`` ack of its stamp
+    (the bridge waits for it before time goes on), though the bags are placed only at the
+    joint state after it."""
+    from std_msgs.msg import Header
+
+    overrides = [Parameter("auto_start", value=False), Parameter("lockstep_ack", value=True)]
+    jtp = active(JtpNode(context=rclpy_context, parameter_overrides=overrides))
+    probe, executor = probe_beside(rclpy_context, jtp)
+    acks: list = []
+    probe.create_subscription(Header, names.LOCKSTEP_ACK, acks.append, 10)
+    pub = probe.create_publisher(Detection3DArray, names.GDC_DETECTIONS, 10)
+    try:
+        assert spin_until(probe, executor, lambda: pub.get_subscription_count() > 0, 10)
+        pub.publish(_detections_msg(1.08, [(0.1, 0.0, 1.0)]))
+        wanted = names.JTP_NODE + names.DETECTIONS_ACK_SUFFIX
+        assert spin_until(probe, executor, lambda: any(a.frame_id == wanted for a in acks), 5)
+        ack = next(a for a in acks if a.frame_id == wanted)
+        assert stamp_of(ack) == pytest.approx(1.08) and len(jtp.clearing.queued) == 1
+    finally:
+        executor.shutdown()
+        jtp.destroy_node()
+        probe.destroy_node()
+
+
+def stamp_of(header) -> float:
+    return header.stamp.sec + header.stamp.nanosec * 1e-9
