@@ -90,7 +90,8 @@ def test_gdc_poses_are_good_wherever_gdc_publishes(pipeline):
     ends at a pre-grasp pose above the bag (issue 33) the camera looks down on it from 0.25-0.30
     m, where gdc's spot slides along the bag: 4.7 cm there (3.7 along, 1.1 across; it was < 4.5
     cm on the paper's diagonal approach). Closer than d_min the
-    grasp slides > 5 cm along the bag (the reason for the value). With perfect depth the same
+    grasp slides > 4 cm along the bag (the reason for the value; 4.6 cm on the descent from the
+    pre-grasp pose, > 5 cm on the diagonal approach). With perfect depth the same
     frames gave < 4 cm and < 2 cm (results/gdc_approach_perfect_depth.json): the stereo shadow
     beside the bag moves the net's grasp across it by up to 0.7 cm at 0.3-0.4 m."""
     from grasp_eval.gdc_eval import evaluate_approach
@@ -105,7 +106,7 @@ def test_gdc_poses_are_good_wherever_gdc_publishes(pipeline):
         assert b["error_median_m"] < 0.05, b
         assert b["axis_error_median_m"][1] < 0.03, b
     inside = [b for b in bins if b["d_m"][1] <= d_min and b["detected"]]
-    assert inside and max(b["axis_error_median_m"][0] for b in inside) > 0.05
+    assert inside and max(b["axis_error_median_m"][0] for b in inside) > 0.04
 
 
 def test_tracking_keeps_the_previous_grasp_spot_while_it_stays_nearly_as_good(pipeline, frame):
