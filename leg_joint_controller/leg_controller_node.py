@@ -126,7 +126,6 @@ class LegControllerNode(JointControllerNode):
         if self.stamped is not None:
             if self._last_state_time is not None and t < self._last_state_time:
                 self.stamped.clear()  # time went back (a reset): held commands are void
-            self._last_state_time = t
             for stamp, values in self.stamped.due(t):
                 self._command(values, stamp)
         self._last_state_time = t
