@@ -67,13 +67,18 @@ def _cmd_eval(args) -> dict:
     import torch
 
     from .datasets import open_dataset
-    from .evaluate import evaluate
+    from .evaluate import ExportedGraspNet, evaluate
     from .networks import load_checkpoint
 
     torch.set_num_threads(args.threads)
     if (args.weights is None) == (args.baseline is None):
         raise SystemExit("des_lgcnn eval: give --weights or --baseline depth-rule (one)")
-    model = None if args.weights is None else load_checkpoint(args.weights)[0]
+    if args.weights is None:
+        model = None
+    elif str(args.weights).endswith(".onnx"):  # an export (gdc's int8 net): ONNX Runtime
+        model = ExportedGraspNet(args.weights, threads=args.threads)
+    else:
+        model = load_checkpoint(args.weights)[0]
     dataset = open_dataset(
         args.data, model.config.input_size if model else args.input_size, depth=args.depth
     )
@@ -242,7 +247,11 @@ def build_parser() -> argparse.ArgumentParser:
     t.set_defaults(func=_cmd_train)
 
     e = common(sub.add_parser("eval", help="top-1 rectangle-metric accuracy on a split"))
-    e.add_argument("--weights", type=Path, help="a trained checkpoint (or --baseline)")
+    e.add_argument(
+        "--weights",
+        type=Path,
+        help="a trained checkpoint or an ONNX export, e.g. an int8 one (or --baseline)",
+    )
     e.add_argument(
         "--baseline",
         choices=["depth-rule"],

@@ -205,6 +205,29 @@ def evaluate(
     return EvalResult.scored(cfg.name, cfg.modality, split, protocol, indices, outcomes, strict)
 
 
+class ExportedGraspNet:
+    """An exported grasp network (an ONNX file, e.g. gdc's int8 one) where :func:`evaluate`
+    takes a trained ``GraspNet``: the same outputs from ONNX Runtime, so an export's accuracy
+    cost is measured by the same evaluator."""
+
+    training = False
+
+    def __init__(self, path, threads: int = 1) -> None:
+        from .runtime.inference import GraspPredictor
+
+        self.predictor = GraspPredictor(path, backend="onnx", threads=threads)
+        self.config = self.predictor.config
+
+    def eval(self) -> ExportedGraspNet:
+        return self
+
+    def train(self, mode: bool = True) -> ExportedGraspNet:
+        return self
+
+    def __call__(self, x: torch.Tensor) -> list[torch.Tensor]:
+        return [torch.from_numpy(o) for o in self.predictor.batch_maps(x.numpy())]
+
+
 def _depth_or_none(dataset: GraspDataset, sample) -> np.ndarray | None:
     """Depth at network size for RGB-only models (used only to size the jaw, never as input)."""
     if sample.fx is None:

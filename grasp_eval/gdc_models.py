@@ -11,7 +11,8 @@ frames of placements that gdc_eval does not score (seed 7000 on; gdc_eval uses 1
   in float (box pixels and scores share one tensor, which a single int8 scale cannot hold);
 - ``des_lgcnn_rgbd_int8.onnx``: the grasp network in int8 (QDQ, per-channel weights);
 
-with the source models' metadata. Calibration: min-max over the network inputs the float
+with the source models' metadata. ``--grasp-net nets/v4/des_lgcnn_rgbd.onnx`` quantises only that
+grasp network, beside it (``nets/v4/des_lgcnn_rgbd_int8.onnx``), on the same calibration crops. Calibration: min-max over the network inputs the float
 pipeline builds on the calibration frames (whole frames, windows around the found box, crops).
 Everything is deterministic: the same files on the same machine and library versions.
 """
@@ -171,13 +172,51 @@ def build(out_dir: Path, n: int = 24, seed: int = CALIBRATION_SEED) -> dict:
     }
 
 
+def build_grasp_net(src: Path, n: int = 24, seed: int = CALIBRATION_SEED) -> dict:
+    """``src`` (a grasp network's ONNX) in int8 beside it as ``<stem>_int8.onnx``, calibrated on
+    the crops of the shipped float pipeline (the crops do not depend on the grasp network)."""
+    from des_lgcnn_grasp.runtime.detector import Detector, DetectorConfig
+    from des_lgcnn_grasp.runtime.inference import GraspPredictor
+    from quadruped_grasp.robot_model import resolve_model_path
+
+    nets = resolve_model_path("nets")
+    full = Detector.from_files(
+        nets / "yolo_supply.onnx", nets / "yolo_classes.txt", DetectorConfig(num_threads=1)
+    )
+    pipeline = GdcPipeline(full, GraspPredictor(src, threads=1))
+    region = RegionTracker(full, full.input_shape)
+    data = calibration_inputs(pipeline, region.side(640, 480), n, seed)
+    out = quantize(src, src.with_name(f"{src.stem}_int8.onnx"), "input", data["crops"], False)
+    return {
+        "calibration": {"seed": seed, "placements": n, "crops": len(data["crops"])},
+        "models": {
+            out.name: {
+                "bytes": out.stat().st_size,
+                "sha256": hashlib.sha256(out.read_bytes()).hexdigest(),
+                "quantized_from": str(src),
+            }
+        },
+    }
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--out", type=Path, default=None, help="default: models/nets")
     parser.add_argument("--n", type=int, default=24, help="calibration placements")
     parser.add_argument("--seed", type=int, default=CALIBRATION_SEED)
+    parser.add_argument(
+        "--grasp-net",
+        metavar="PATH",
+        help="quantise only this grasp network's ONNX (under models/ or a path), beside it",
+    )
     args = parser.parse_args(argv)
     from quadruped_grasp.robot_model import resolve_model_path
+
+    if args.grasp_net:
+        src = Path(args.grasp_net)
+        src = src if src.is_file() else resolve_model_path(args.grasp_net)
+        print(json.dumps(build_grasp_net(src, args.n, args.seed), indent=2))
+        return 0
 
     print(json.dumps(build(args.out or resolve_model_path("nets"), args.n, args.seed), indent=2))
     return 0

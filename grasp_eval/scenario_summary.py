@@ -10,6 +10,7 @@ import numpy as np
 
 from grasp_eval.episode_result import EpisodeResult
 from grasp_eval.stats import bootstrap_interval, wilson_interval
+from quadruped_grasp import names
 from quadruped_grasp.machine import machine_line
 
 
@@ -110,10 +111,17 @@ def summarise(results: list[EpisodeResult]) -> dict:
                 "odometry_error_m": _finite(r.odometry_error_m),
                 "leans": _leans(r),
                 "real_time_factor": _finite(r.real_time_factor),
+                "gdc_grasp_model": gdc_grasp_model(r),
             }
             for r in results
         ],
     }
+
+
+def gdc_grasp_model(r: EpisodeResult) -> str | None:
+    """The grasp network gdc reported loading in ``/diagnostics`` (path and SHA-256 prefix)."""
+    values = r.diagnostics.get(f"{names.GDC_NODE}: grasp detection", {})
+    return values.get("grasp_model") if isinstance(values, dict) else None
 
 
 def compare_batches(method: dict, baseline: dict) -> dict:

@@ -34,7 +34,7 @@ for protocol in project ggcnn; do
   for split in iw ow; do
     fresh=(); [[ $split == iw ]] && fresh=(--fresh)
     for pair in "${runs[@]}"; do
-      weights=${pair%%:*}; label=${pair##*:}; stem=$(basename "$weights" .pt)
+      weights=${pair%%:*}; label=${pair##*:}; stem=$(basename "${weights%.onnx}" .pt)
       [[ $stem == model ]] && stem=$(basename "$(dirname "$weights")")
       json="$OUT/eval_${stem}_${label}_${protocol}_${split}.json"
       [[ -f $json ]] || "${DL[@]}" eval --weights "$weights" --data "$EVAL_DATA" --split "$split" \

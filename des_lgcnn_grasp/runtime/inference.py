@@ -120,6 +120,15 @@ class GraspPredictor:
     def modality(self) -> str:
         return self.config.modality
 
+    def batch_maps(self, x: np.ndarray) -> list[np.ndarray]:
+        """The four (N, 1, S, S) network outputs for a batch of network inputs (N, C, S, S)."""
+        if self._session is not None:
+            return self._session.run(list(MAP_NAMES), {"input": np.ascontiguousarray(x)})
+        import torch
+
+        with torch.inference_mode():
+            return [t.numpy() for t in self.model(torch.from_numpy(x))]
+
     def raw_maps(self, rgb: np.ndarray | None, depth: np.ndarray | None) -> tuple[np.ndarray, ...]:
         """The four (S, S) network outputs for one crop."""
         s = self.input_size
