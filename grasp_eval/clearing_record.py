@@ -5,6 +5,8 @@ clearing, and the figures scored from it. ROS-free: the recorder feeds a ``Clear
   the box's walls, below their top) over the bags of the layout.
 - **picks_per_hour**: bags in the box per hour of sim time (the whole episode).
 - **wrong_picks**: distractors lifted more than ``LIFTED_M`` above where they lay.
+- **distractors_pushed**: distractors not lifted but moved more than ``PUSHED_M`` over the
+  floor from where they lay (the robot, the arm or a carried bag ran into them).
 - **drops**: jtp's count (a jaw that emptied while carrying); **bags_lifted** the ground
   truth's (a bag risen more than ``LIFTED_M``).
 - **falls**: the robot fell (the recorder's ground truth).
@@ -28,6 +30,7 @@ import numpy as np
 from quadruped_grasp.world_model import DROP_BOX_HALF_SIZE, DROP_BOX_XY_YAW
 
 LIFTED_M = 0.10  # m above the first height: lifted (as a grasp episode's success)
+PUSHED_M = 0.05  # m over the floor from where it lay: a distractor pushed (a collision)
 DONE_STATES = ("no_bag", "time_up")  # clearing's states once it has stopped choosing
 
 
@@ -86,6 +89,11 @@ def clearing_figures(log: ClearingLog, sim_time_s: float, fell: bool) -> dict:
     risen = (
         np.zeros(len(kinds), dtype=bool) if log.first is None else log.max_z - log.first[:, 2]
     ) > LIFTED_M
+    pushed = (
+        np.zeros(len(kinds), dtype=bool)
+        if log.first is None
+        else np.hypot(*(log.last[:, :2] - log.first[:, :2]).T) > PUSHED_M
+    )
     in_box = 0 if log.last is None else sum(in_drop_box(log.last[i]) for i in bags)
     placed = log.placed_at
     per_pick = (
@@ -101,6 +109,7 @@ def clearing_figures(log: ClearingLog, sim_time_s: float, fell: bool) -> dict:
         "clearance_rate": in_box / len(bags) if bags else math.nan,
         "picks_per_hour": in_box / hours if hours > 0 else math.nan,
         "wrong_picks": int(sum(risen[i] for i in others)),
+        "distractors_pushed": int(sum(pushed[i] and not risen[i] for i in others)),
         "bags_lifted": int(sum(risen[i] for i in bags)),
         "drops": int(log.status.get("drops", "0") or 0),
         "placed": len(placed),
@@ -110,4 +119,45 @@ def clearing_figures(log: ClearingLog, sim_time_s: float, fell: bool) -> dict:
         "started_at_s": log.started_at if log.started_at is not None else math.nan,
         "ended_at_s": log.ended_at if log.ended_at is not None else math.nan,
         "status": dict(log.status),
+    }
+
+
+def clearing_summary(figures: list[dict]) -> dict:
+    """A batch of clear episodes' figures (``clearing_figures`` each): the bags of all the
+    layouts pooled for the clearance (Wilson interval), the counts summed, picks per hour and
+    time per pick as medians over the episodes (bootstrap intervals)."""
+    from quadruped_grasp.stats import bootstrap_interval, wilson_interval
+
+    bags = sum(f["bags"] for f in figures)
+    in_box = sum(f["bags_in_box"] for f in figures)
+
+    def median(key: str) -> tuple[float | None, list]:
+        vals = [f[key] for f in figures if f[key] is not None and math.isfinite(f[key])]
+        if not vals:
+            return None, [None, None]
+        lo_hi = [
+            round(v, 4) if math.isfinite(v) else None for v in bootstrap_interval(vals, np.median)
+        ]
+        return round(float(np.median(vals)), 4), lo_hi
+
+    pph, pph_ci = median("picks_per_hour")
+    tpp, tpp_ci = median("time_per_pick_s")
+    vis, vis_ci = median("visibility_approaching")
+    return {
+        "episodes": len(figures),
+        "bags": bags,
+        "bags_in_box": in_box,
+        "clearance_rate": in_box / bags if bags else None,
+        "clearance_rate_ci95": [round(v, 4) for v in wilson_interval(in_box, bags)],
+        "episodes_cleared": sum(f["bags_in_box"] == f["bags"] for f in figures),
+        "picks_per_hour_median": pph,
+        "picks_per_hour_median_ci95": pph_ci,
+        "time_per_pick_median_s": tpp,
+        "time_per_pick_median_ci95_s": tpp_ci,
+        "visibility_approaching_median": vis,
+        "visibility_approaching_median_ci95": vis_ci,
+        **{
+            key: sum(int(f[key]) for f in figures)
+            for key in ("wrong_picks", "distractors_pushed", "drops", "falls", "placed")
+        },
     }

@@ -178,9 +178,6 @@ def score_episode(
     clearing = (
         None if rec.clearing is None else clearing_figures(rec.clearing, rec.now, base_fell(base))
     )
-    clearing = (
-        None if rec.clearing is None else clearing_figures(rec.clearing, rec.now, base_fell(base))
-    )
     return EpisodeResult(
         scenario=scenario,
         seed=seed,

@@ -8,6 +8,7 @@ import math
 
 import numpy as np
 
+from grasp_eval.clearing_record import clearing_summary
 from grasp_eval.episode_result import EpisodeResult
 from grasp_eval.stats import bootstrap_interval, wilson_interval
 from quadruped_grasp import names
@@ -89,6 +90,11 @@ def summarise(results: list[EpisodeResult]) -> dict:
         )
         if any(math.isfinite(r.odometry_error_m) for r in results)
         else None,
+        **(
+            {"clearing": clearing_summary([r.clearing for r in results if r.clearing])}
+            if any(r.clearing for r in results)
+            else {}
+        ),
         "squeezed": any(r.squeeze for r in results),
         "squeeze_speed_index_median": _finite(float(np.median(indices))) if indices else None,
         "outcomes": [r.outcome for r in results],
@@ -112,9 +118,19 @@ def summarise(results: list[EpisodeResult]) -> dict:
                 "leans": _leans(r),
                 "real_time_factor": _finite(r.real_time_factor),
                 "gdc_grasp_model": gdc_grasp_model(r),
+                **({"clearing": _clearing_row(r.clearing)} if r.clearing else {}),
             }
             for r in results
         ],
+    }
+
+
+def _clearing_row(figures: dict) -> dict:
+    """A clear episode's figures for its row (the status aside; NaN as null)."""
+    return {
+        k: (_finite(v) if isinstance(v, float) else v)
+        for k, v in figures.items()
+        if k != "status"
     }
 
 

@@ -134,7 +134,7 @@ class LegControllerNode(JointControllerNode):
         if step.started:
             log.info(f"walking: cmd_vel {self.walker.cmd.round(3).tolist()}")
         if step.ended == "aborted":
-            log.warning("walking aborted: holding")
+            log.warning(f"walking aborted ({step.reason or 'a hold'}): holding")
         elif step.ended == "refused":
             log.error(f"walking stopped: the gait's reference was refused: {step.reason}")
         elif step.ended == "done":

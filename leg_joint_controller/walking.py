@@ -74,6 +74,7 @@ class Walker:
         self.config = config or WalkConfig()
         self.gait: CrawlGait | None = None
         self.counters = WalkCounters()
+        self.abort_reason = ""  # why the last gait was aborted (for the log)
         self.cmd = np.zeros(3)
         self._cmd_time: float | None = None  # joint-state time the command arrived at
         self._last_t: float | None = None
@@ -128,6 +129,7 @@ class Walker:
         last, self._last_t = self._last_t, t
         if last is not None and t < last:  # time went back (a reset): stand where we are
             self.abort()
+            self.abort_reason = "time went back (a reset)"
             self._cmd_time = None
             self.cmd = np.zeros(3)
             return None
@@ -147,8 +149,9 @@ class Walker:
         self.counters.steps += self.gait.state.steps - steps_before
         try:
             joints = self.gait.joints(feet)
-        except LegIKError:
+        except LegIKError as exc:
             self.abort()
+            self.abort_reason = f"a foot out of the leg's reach: {exc}"
             return None
         self.stance = frozenset(stance)
         if self.gait.stopped:
@@ -160,6 +163,7 @@ class Walker:
         """Stop driving the legs now (the controller holds): a hold, an e-stop or a reset."""
         if self.gait is not None:
             self.counters.aborted += 1
+        self.abort_reason = ""
         self.gait = None
         self.stance = frozenset(names.LEGS)
         self.cmd = np.zeros(3)
@@ -198,7 +202,7 @@ def drive(walker: Walker, controller, t: float) -> DriveStep:
     out = walker.update(t)
     if out is None:
         if was_walking:  # aborted with a foot maybe in the air: all four carry the weight again
-            step.ended = "aborted"
+            step.ended, step.reason = "aborted", walker.abort_reason
             if controller.feedforward is not None:
                 controller.feedforward.stance = walker.stance
         return step

@@ -9,7 +9,12 @@ import math
 import numpy as np
 import pytest
 
-from grasp_eval.clearing_record import ClearingLog, clearing_figures, in_drop_box
+from grasp_eval.clearing_record import (
+    ClearingLog,
+    clearing_figures,
+    clearing_summary,
+    in_drop_box,
+)
 from quadruped_grasp.world_model import DROP_BOX_HALF_SIZE, DROP_BOX_XY_YAW
 from sim_bridge.scenarios import clear_bodies, make_scenario
 
@@ -38,6 +43,8 @@ def test_the_figures_of_a_clear_episode():
     lifted[5, 2] += 0.3  # the first distractor lifted (a wrong pick) and put back
     log.add_objects(lifted)
     end = start.copy()
+    end[6, 0] += 0.2  # the second distractor pushed 20 cm over the floor (a collision)
+    end[5, 0] += 0.3  # the lifted one put down elsewhere: a wrong pick, not a push
     box = (*DROP_BOX_XY_YAW[:2], 0.08)
     end[0], end[1] = box, box  # two bags in the box
     end[2, 2] = 0.4  # one still held above the floor
@@ -53,9 +60,35 @@ def test_the_figures_of_a_clear_episode():
     assert fig["clearance_rate"] == pytest.approx(0.4)
     assert fig["picks_per_hour"] == pytest.approx(2 / (180.0 / 3600.0))
     assert fig["wrong_picks"] == 1 and fig["bags_lifted"] == 1  # the held one rose 0.34 m
+    assert fig["distractors_pushed"] == 1
     assert fig["drops"] == 1 and fig["placed"] == 2 and fig["falls"] == 0
     assert fig["time_per_pick_s"] == pytest.approx((123.0 - 3.0) / 2)
     assert fig["visibility_approaching"] == pytest.approx(0.5)
     assert fig["started_at_s"] == 3.0 and fig["ended_at_s"] == 130.0
     log.add_objects(np.zeros((2, 3)))  # not this layout's count: ignored
     assert clearing_figures(log, 180.0, True)["falls"] == 1
+
+
+def test_a_batch_of_clear_episodes_pools_the_bags():
+    def fig(bags, in_box, drops, pph, tpp):
+        return {
+            "bags": bags,
+            "bags_in_box": in_box,
+            "picks_per_hour": pph,
+            "time_per_pick_s": tpp,
+            "visibility_approaching": 0.9,
+            "wrong_picks": 0,
+            "distractors_pushed": 1,
+            "drops": drops,
+            "falls": 0,
+            "placed": in_box,
+        }
+
+    out = clearing_summary([fig(4, 4, 0, 60.0, 50.0), fig(5, 3, 2, 40.0, math.nan)])
+    assert out["bags"] == 9 and out["bags_in_box"] == 7
+    assert out["clearance_rate"] == pytest.approx(7 / 9)
+    lo, hi = out["clearance_rate_ci95"]
+    assert lo < 7 / 9 < hi and hi < 1.0
+    assert out["episodes_cleared"] == 1 and out["drops"] == 2 and out["distractors_pushed"] == 2
+    assert out["picks_per_hour_median"] == pytest.approx(50.0)
+    assert out["time_per_pick_median_s"] == pytest.approx(50.0)  # the NaN one left out

@@ -16,7 +16,12 @@ import pytest
 from grasp_eval.closed_loop import Delays, WalkLoop
 from leg_joint_controller.walking import WalkConfig, Walker, drive
 from quadruped_grasp import names
-from quadruped_grasp.leg_kinematics import default_leg_geometry, feet_in_base, legs_for_feet
+from quadruped_grasp.leg_kinematics import (
+    LegIKError,
+    default_leg_geometry,
+    feet_in_base,
+    legs_for_feet,
+)
 from quadruped_grasp.standing import standing_com_xy, standing_joint_positions
 
 HEIGHT_BOUNDS = (0.55, 0.68)  # m, the torso (nominal 0.62)
@@ -221,3 +226,18 @@ def test_an_aborted_walk_gives_the_weight_back_to_all_four_feet():
     assert len(w.loop.leg.feedforward.stance) == 3
     step = drive(w.walker, w.loop.leg, 0.0)  # a reset
     assert step.ended == "aborted" and w.loop.leg.feedforward.stance == frozenset(names.LEGS)
+    assert step.reason == "time went back (a reset)"  # the node logs it
+
+
+def test_a_foot_out_of_reach_aborts_the_walk_and_says_why(walker, monkeypatch):
+    walker.command(0.05, 0.0, 0.0, now=1.0)
+    _start(walker, 1.0)
+
+    def unreachable(feet):
+        raise LegIKError("lf: 0.71 m from the hip, the leg reaches 0.70")
+
+    monkeypatch.setattr(walker.gait, "joints", unreachable)
+    assert walker.update(1.1) is None and not walker.walking
+    assert walker.abort_reason == (
+        "a foot out of the leg's reach: lf: 0.71 m from the hip, the leg reaches 0.70"
+    )
