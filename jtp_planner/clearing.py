@@ -11,8 +11,10 @@ is sent to gdc (``gdc/selection``), the planner grasps and lifts it (``done``: t
 next choice is tried at once (the same bag until its second failure, then another); a bag that
 falls from the jaw while carried is a drop (the memory forgets it; seen again, it is a new
 bag). A chosen bag the camera should see and does not is dropped by the memory, and another is
-chosen. After a place the robot stands at the box, facing away from most bags: the choice then
-takes the remembered bags too (not only those seen within ``confirm_within``), and while the
+chosen; while the planner grasps it (``GRASPING_PHASES``) it counts no misses, as close up a
+whole-frame search may not find it. After a place, a drop, a failed pick or a lost target the
+robot may face away from the other bags: the choice then takes the remembered bags too (not
+only those seen within ``confirm_within``), and while the
 chosen one is not in view its remembered place is the walk's target (``look_at``), until gdc
 sees it again (re-observed before the approach: the approach needs gdc's grasp poses). Bags
 seen inside the drop box (within ``drop_box_radius`` of its centre) are not remembered.
@@ -36,6 +38,16 @@ from quadruped_grasp.world_model import DROP_BOX_HALF_SIZE, DROP_BOX_XY_YAW
 
 MODE = "clearing"  # every bag picked, carried and placed in the drop box
 QUEUE_WAIT_S = 1.0  # s of joint-state time a detection waits for its odometry at most
+# The planner's phases in which the chosen bag is being grasped: gdc tracks it close up, where a
+# whole-frame search may miss it (the bag fills the view, the jaw hides it); the planner's own
+# timeouts handle a target lost then, so the memory does not count it as missed.
+GRASPING_PHASES = (
+    Phase.APPROACH,
+    Phase.BLIND_APPROACH,
+    Phase.CLOSING,
+    Phase.LIFTING,
+    Phase.RETREAT,
+)
 
 
 @dataclass(frozen=True)
@@ -98,6 +110,7 @@ class Clearing:
     placed: int = 0  # bags put in the drop box
     drops: int = 0  # bags that fell from the jaw while carried
     started: float | None = None  # joint-state time of the start
+    grasping: bool = False  # the planner is grasping the chosen bag (GRASPING_PHASES)
     view_ticks: int = 0  # planner ticks in approach while clearing
     view_in: int = 0  # ... of them with the target within half the FOV (jtp's estimate)
     # detections received and not yet placed: (stamp, frame_id, points), in arrival order
@@ -145,10 +158,13 @@ class Clearing:
         if odom_T_opt is None:
             return Decision()
         points = [p for p in self.camera.place(odom_T_opt, points_optical) if not self.in_box(p)]
-        self.memory.observe(stamp, points, self.camera.in_view(odom_T_opt))
+        grasped = (self.target.id,) if self.grasping and self.target is not None else ()
+        self.memory.observe(stamp, points, self.camera.in_view(odom_T_opt), exempt=grasped)
         if self.state is ClearingState.PICKING and self.target.state is BagState.LOST:
             lost = self.target.id
-            return self._choose(stamp, f"bag {lost} not re-detected where it was: dropped")
+            return self._choose(
+                stamp, f"bag {lost} not re-detected where it was: dropped", remembered=True
+            )
         return Decision()
 
     # --- a user's requests ----------------------------------------------------------------
@@ -180,6 +196,7 @@ class Clearing:
 
     # --- the planner's outcome ------------------------------------------------------------
     def on_phase(self, phase: Phase, now: float) -> Decision:
+        self.grasping = self.state is ClearingState.PICKING and phase in GRASPING_PHASES
         if self.state is ClearingState.CARRYING:
             bag = self.target.id
             if phase is Phase.PLACED:
@@ -202,12 +219,14 @@ class Clearing:
             )
         if phase is Phase.FAILED:
             self.memory.failed(self.target.id)
-            return self._choose(now, f"the pick of bag {self.target.id} failed")
+            return self._choose(now, f"the pick of bag {self.target.id} failed", remembered=True)
         return Decision()
 
     def _choose(self, now: float, why: str, remembered: bool = False) -> Decision:
-        """The next bag: among those seen within ``confirm_within``, or (``remembered``, after a
-        place or a drop) any candidate when none was seen that recently."""
+        """The next bag: among those seen within ``confirm_within``, or (``remembered``: after a
+        place, a drop, a failed pick or a lost target) any candidate when none was seen that
+        recently: the robot walks to its remembered place to see it again (``look_at``)."""
+        self.grasping = False
         limit = self.clearing.clear_time_limit
         if limit > 0.0 and self.started is not None and now - self.started >= limit:
             self.target, self.state = None, ClearingState.TIME_UP

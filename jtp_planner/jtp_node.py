@@ -140,6 +140,7 @@ class JtpNode(ManagedNode):
         self.create_configured_service(Trigger, names.JTP_CLEAR_START, self._on_clear_start)
         self.create_configured_service(Trigger, names.JTP_CLEAR_ABORT, self._on_clear_abort)
         self._selection_sent = -float("inf")  # joint-state time of the last gdc/selection
+        self._state_stamp = float("nan")  # the newest valid joint state's time
         self._selected = False  # gdc was sent a bag (a clear is sent when there is none)
         self._last_status: dict[str, str] | None = None
         # Algorithm 1's ticks follow the joint-state stamps (sim time in simulation, the
@@ -231,6 +232,7 @@ class JtpNode(ManagedNode):
             if out.event is PlannerEvent.RESET:
                 self.ticks = TickClock(self.ticks.period)
         self.clearing.camera.add_joints(stamp, msg.name, msg.position)  # validated above
+        self._state_stamp = stamp  # the status's time (the planner forgets its joints on a reset)
         self.planner.on_joint_efforts(msg.name, msg.position, msg.effort, stamp)
         for decision in self.clearing.apply_due(stamp):  # the detections before this state
             self._apply(decision)
@@ -370,6 +372,7 @@ class JtpNode(ManagedNode):
             return
         self._last_status = changed
         stamp = self.planner.joints.stamp
+        stamp = stamp if np.isfinite(stamp) else self._state_stamp
         values["stamp"] = f"{stamp if np.isfinite(stamp) else 0.0:.6f}"
         level = DiagnosticStatus.WARN if values["state"] == "aborted" else DiagnosticStatus.OK
         self.clear_status_pub.publish(

@@ -23,7 +23,7 @@ placed in ``odom`` (:class:`CameraInOdom`) and asks it for the next target.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Collection, Sequence
 from dataclasses import dataclass, field
 from enum import Enum
 
@@ -140,11 +140,13 @@ class BagMemory:
         stamp: float,
         points_odom: Sequence[Sequence[float]],
         in_view: Callable[[np.ndarray], bool] | None = None,
+        exempt: Collection[int] = (),
     ) -> list[int]:
         """One frame's bags (odom): each associated to a remembered bag or a new one; the ids,
         in the order of ``points_odom``. ``in_view(position)`` says whether a remembered bag
         should be in this frame's view: a candidate it shows that nothing was associated to
-        counts a miss; ``drop_after_misses`` in a row drop it (``lost``)."""
+        counts a miss; ``drop_after_misses`` in a row drop it (``lost``). Bags in ``exempt`` (the
+        one being grasped: close up the detector may lose it) count no misses."""
         points = [np.asarray(p, dtype=float) for p in points_odom]
         points = [p for p in points if p.shape == (3,) and np.all(np.isfinite(p))]
         active = [b for b in self.bags if b.state is not BagState.LOST]
@@ -176,7 +178,9 @@ class BagMemory:
             ids.append(bag.id)
         if in_view is not None:
             for bag in active:
-                if bag.state is BagState.SEEN and bag.id not in taken and in_view(bag.position):
+                if bag.id in exempt or bag.id in taken:
+                    continue
+                if bag.state is BagState.SEEN and in_view(bag.position):
                     bag.misses += 1
                     bag.missed_total += 1
                     if bag.misses >= self.config.drop_after_misses:

@@ -112,6 +112,43 @@ def test_a_chosen_bag_not_re_detected_where_it_should_be_is_dropped_for_another(
     assert not task.abort().stop  # nothing left to abort
 
 
+def test_the_bag_being_grasped_is_not_dropped_for_a_missed_detection():
+    """Close up gdc's whole-frame search may miss the bag the jaw is closing on: while the
+    planner grasps it the memory counts no misses (in MuJoCo clear seed 7 two bags were dropped
+    mid-approach that way); walking to it, the misses count."""
+    task = standing_task()
+    task.on_detections(1.5, OPTICAL, seen_from_camera(task, 1.5, [NEAR, FAR]))
+    task.start(1.5)
+    chosen = task.target
+    other = FAR if chosen.position[0] < 1.2 else NEAR
+    task.on_phase(Phase.APPROACH, 1.6)
+    for t in (2.0, 2.5, 3.0):
+        task.on_detections(t, OPTICAL, seen_from_camera(task, t, [other]))
+    assert chosen.state is BagState.SEEN and chosen.misses == 0 and task.target is chosen
+    task.on_phase(Phase.WALK, 3.0)  # a walk again (a retreat that walks): misses count
+    stand_until(task, 3.0, 4.5)
+    for t in (3.5, 4.0, 4.5):
+        task.on_detections(t, OPTICAL, seen_from_camera(task, t, [other]))
+    assert chosen.state is BagState.LOST and task.target is not chosen
+
+
+def test_a_lost_target_falls_back_on_the_remembered_bags():
+    """The chosen bag lost while no other was seen within confirm_within: the choice takes a
+    remembered one (its place is where the robot walks to see it again), not 'nothing left'."""
+    task = standing_task(TargetsConfig(confirm_within=0.4))
+    behind = (-1.2, 0.4, 0.05)  # seen earlier, out of the standing camera's view
+    assert not task.camera.in_view(task.camera.odom_T_optical(1.5, OPTICAL))(np.array(behind))
+    task.memory.observe(0.5, [behind])
+    task.on_detections(1.5, OPTICAL, seen_from_camera(task, 1.5, [NEAR]))
+    task.start(1.5)
+    np.testing.assert_allclose(task.target.position, NEAR, atol=1e-9)
+    decisions = [task.on_detections(t, OPTICAL, []) for t in (2.0, 2.5, 3.0)]
+    chosen = next(d for d in decisions if d.grasp or d.stop)
+    assert chosen.grasp and task.state is ClearingState.PICKING, chosen.message
+    np.testing.assert_allclose(task.target.position, behind, atol=1e-9)
+    assert task.look_at(3.0 + task.walk.target_timeout + 0.1) is not None  # walk to see it
+
+
 def test_one_start_clears_every_bag_carrying_each_to_the_box_with_a_drop_and_a_time_limit():
     """After a place the next bag is chosen from the memory even when not seen recently (the
     robot at the box faces away), and its remembered place is where to look; a bag dropped
