@@ -28,6 +28,9 @@ from quadruped_grasp.robot_model import RobotModel
 
 HISTORY_S = 2.0  # s of joint states and odometry kept to place a frame at its own stamp
 MAX_GAP_S = 0.2  # s: a frame farther than this from every sample is not placed
+# m of depth: beyond it a bag in view may go undetected (a 0.25 m bag spans about 25 px of the
+# detector's 320 px input at 2.2 m); MuJoCo clear seed 7 lost bags seen 2.2 m away this way
+DETECT_RANGE_M = 1.8
 
 
 class CameraInOdom:
@@ -37,18 +40,23 @@ class CameraInOdom:
         intrinsics: PinholeIntrinsics | None = None,
         depth_range: tuple[float, float] = (0.4, 3.0),
         border_px: float = 20.0,
+        detect_range: float = DETECT_RANGE_M,
     ):
         """``intrinsics``: the image the detections come from (default: the description's
         wrist camera at 640 x 480); ``depth_range`` and ``border_px``: where a bag counts as
         in view (a bag at the image's edge or beyond the depth range may go undetected), and
         the depths a detection is remembered from (nearer than 0.4 m: the bag in the jaw, 0.2
-        to 0.3 m from the camera, which would read as one more bag on the floor)."""
+        to 0.3 m from the camera, which would read as one more bag on the floor).
+        ``detect_range``: the farthest depth at which a bag in view counts as one the frame
+        should show (a miss when it does not): farther, a bag is remembered when it is found
+        but the detector may not find it (25 px or less in its 320 px input)."""
         self.robot = robot or RobotModel()
         self.frames = ImageFrames.for_robot(self.robot)
         self.intrinsics = intrinsics or PinholeIntrinsics.from_vertical_fov(
             camera_fovy_deg(), 640, 480
         )
         self.depth_range, self.border_px = depth_range, border_px
+        self.detect_range = detect_range
         self.joints = JointHistory(horizon_s=HISTORY_S)
         self._odom_stamps: list[float] = []
         self._odom: list[pin.SE3] = []
@@ -132,9 +140,10 @@ class CameraInOdom:
         return [np.asarray(odom_T_opt.act(p)) for p in points if near <= p[2] <= far]
 
     def in_view(self, odom_T_opt: pin.SE3) -> Callable[[np.ndarray], bool]:
-        """Whether a point of odom lies where the frame taken from ``odom_T_opt`` shows it."""
+        """Whether a point of odom lies where the frame taken from ``odom_T_opt`` shows it,
+        near enough (``detect_range``) for the detector to find a bag there."""
         inverse, k = odom_T_opt.inverse(), self.intrinsics
-        near, far = self.depth_range
+        near, far = self.depth_range[0], min(self.depth_range[1], self.detect_range)
 
         def visible(point_odom: np.ndarray) -> bool:
             p = inverse.act(np.asarray(point_odom, dtype=float))

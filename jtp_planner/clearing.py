@@ -67,6 +67,18 @@ class ClearingConfig:
             min=0.0,
         ),
     )
+    search_time: float = field(
+        default=25.0,
+        metadata=param(
+            "s of joint-state time the base turns in place looking for bags when none is left "
+            "to choose, before clearing ends (0: it ends at once)",
+            min=0.0,
+        ),
+    )
+    search_rate: float = field(
+        default=0.3,
+        metadata=param("rad/s: the turn of the search (positive: to the left)", min=-1.0, max=1.0),
+    )
     clear_time_limit: float = field(
         default=0.0,
         metadata=param(
@@ -79,6 +91,7 @@ class ClearingConfig:
 
 class ClearingState(Enum):
     IDLE = "idle"  # nothing requested
+    SEARCHING = "searching"  # no bag to choose: the base turns in place, the camera looking
     PICKING = "picking"  # a chosen bag is being picked
     CARRYING = "carrying"  # a picked bag is carried to the drop box and placed
     ABORTED = "aborted"
@@ -110,6 +123,7 @@ class Clearing:
     placed: int = 0  # bags put in the drop box
     drops: int = 0  # bags that fell from the jaw while carried
     started: float | None = None  # joint-state time of the start
+    search_since: float | None = None  # joint-state time the search began (SEARCHING)
     grasping: bool = False  # the planner is grasping the chosen bag (GRASPING_PHASES)
     view_ticks: int = 0  # planner ticks in approach while clearing
     view_in: int = 0  # ... of them with the target within half the FOV (jtp's estimate)
@@ -160,6 +174,11 @@ class Clearing:
         points = [p for p in self.camera.place(odom_T_opt, points_optical) if not self.in_box(p)]
         grasped = (self.target.id,) if self.grasping and self.target is not None else ()
         self.memory.observe(stamp, points, self.camera.in_view(odom_T_opt), exempt=grasped)
+        if self.state is ClearingState.SEARCHING:
+            robot = self.camera.robot_pose()
+            if robot is not None and self.memory.next_target(robot, stamp) is not None:
+                return self._choose(stamp, "a bag seen while searching")
+            return Decision()
         if self.state is ClearingState.PICKING and self.target.state is BagState.LOST:
             lost = self.target.id
             return self._choose(
@@ -184,10 +203,15 @@ class Clearing:
     def start(self, now: float) -> Decision:
         if self.state in (ClearingState.PICKING, ClearingState.CARRYING):
             return Decision(message=f"already {self.state.value} bag {self.target.id}")
+        if self.state is ClearingState.SEARCHING:
+            return Decision(message="already searching for bags")
         self.started = now
         return self._choose(now, "start")
 
     def abort(self) -> Decision:
+        if self.state is ClearingState.SEARCHING:
+            self.state, self.search_since = ClearingState.ABORTED, None
+            return Decision(stop=True, message="aborted the search: holding")
         if self.state not in (ClearingState.PICKING, ClearingState.CARRYING):
             return Decision(message=f"nothing to abort ({self.state.value})")
         what = "pick" if self.state is ClearingState.PICKING else "carry"
@@ -238,14 +262,43 @@ class Clearing:
                 self.memory.candidates, key=lambda b: (self.memory.cost(b, robot, now), b.id)
             )
         if chosen is None:
-            self.target, self.state = None, ClearingState.NO_BAG
             seen = "no odometry yet" if robot is None else "no bag seen recently"
             if remembered and robot is not None:
                 seen = "no bag left"
+            self.target = None
+            if robot is not None and self.clearing.search_time > 0.0:
+                if self.state is not ClearingState.SEARCHING:
+                    self.state, self.search_since = ClearingState.SEARCHING, now
+                return Decision(
+                    stop=True,
+                    message=f"{why}; {seen}: turning in place to look for bags "
+                    f"(for {self.clearing.search_time:g} s)",
+                )
+            self.state = ClearingState.NO_BAG
             return Decision(stop=True, message=f"{why}; {seen}: nothing to pick")
-        self.target, self.state = chosen, ClearingState.PICKING
+        self.target, self.state, self.search_since = chosen, ClearingState.PICKING, None
         x, y = chosen.position[:2]
         return Decision(grasp=True, message=f"{why}; picking bag {chosen.id} at ({x:.2f}, {y:.2f})")
+
+    def tick(self, now: float) -> Decision:
+        """One planner tick: a search that found nothing in ``search_time`` ends clearing."""
+        if self.state is not ClearingState.SEARCHING or self.search_since is None:
+            return Decision()
+        if now < self.search_since:  # time went back (a reset): the search starts again
+            self.search_since = now
+        if now - self.search_since < self.clearing.search_time:
+            return Decision()
+        self.state, self.search_since = ClearingState.NO_BAG, None
+        return Decision(
+            stop=True,
+            message=f"searched {self.clearing.search_time:g} s turning in place: no bag left",
+        )
+
+    def search_velocity(self) -> np.ndarray | None:
+        """The base's (vx, vy, yaw rate) while searching; None otherwise."""
+        if self.state is not ClearingState.SEARCHING:
+            return None
+        return np.array([0.0, 0.0, self.clearing.search_rate])
 
     # --- what gdc and the user are told ---------------------------------------------------
     def selection(self) -> np.ndarray | None:

@@ -238,7 +238,13 @@ class JtpNode(ManagedNode):
             self._apply(decision)
         if self.ticks.due(stamp) and not self.estop_engaged:
             self.planner.place_in(self.clearing.drop_box())
+            decision = self.clearing.tick(stamp)  # a search that found nothing ends
+            if decision.stop:
+                self._apply(decision)
             self._emit(self.planner.update(stamp))
+            search = self.clearing.search_velocity()
+            if search is not None and self.planner.phase is Phase.IDLE:
+                self._publish_cmd_vel(search)  # turning in place, the camera looking
             fov = self.node_config.planner.plan.visibility.resolved_fov_deg
             self.clearing.count_view(
                 self.planner.phase, self.planner.visibility_angle(), np.radians(fov) / 2
@@ -305,7 +311,8 @@ class JtpNode(ManagedNode):
             return response
         decision = self.clearing.start(self.planner.joints.stamp)
         self._apply(decision)
-        response.success, response.message = decision.grasp, decision.message
+        searching = self.clearing.state is ClearingState.SEARCHING
+        response.success, response.message = decision.grasp or searching, decision.message
         return response
 
     def _on_clear_abort(self, request: Trigger.Request, response: Trigger.Response):

@@ -25,7 +25,7 @@ from trajectory_msgs.msg import JointTrajectory
 from vision_msgs.msg import Detection3D, Detection3DArray, ObjectHypothesisWithPose
 
 from des_lgcnn_grasp.gdc_node import GdcNode
-from jtp_planner.clearing import Clearing, ClearingState
+from jtp_planner.clearing import Clearing, ClearingConfig, ClearingState, Decision
 from jtp_planner.jtp_node import JtpNode
 from jtp_planner.targets import BagState, ChoicePolicy, TargetsConfig
 from quadruped_grasp import names
@@ -40,10 +40,10 @@ OPTICAL = names.CAMERA_OPTICAL_FRAME
 TWO_BAGS = ((6, 28, 12, 0.9, "supply_bag"), (40, 4, 14, 1.3, "supply_bag"), (24, 30, 8, 1.0, "box"))
 
 
-def standing_task(config: TargetsConfig | None = None) -> Clearing:
+def standing_task(config: TargetsConfig | None = None, search_time: float = 0.0) -> Clearing:
     """A task whose robot stands at the odom origin, facing +x (the joint and odometry
-    history: the 2 s up to 3 s)."""
-    task = Clearing(config or TargetsConfig())
+    history: the 2 s up to 3 s); no search unless ``search_time``."""
+    task = Clearing(config or TargetsConfig(), clearing=ClearingConfig(search_time=search_time))
     stand_until(task, 0.0, 3.0)
     return task
 
@@ -112,6 +112,32 @@ def test_a_chosen_bag_not_re_detected_where_it_should_be_is_dropped_for_another(
     assert not task.abort().stop  # nothing left to abort
 
 
+def test_with_no_bag_to_choose_the_robot_turns_in_place_to_search_then_gives_up():
+    task = standing_task(search_time=20.0)
+    first = task.start(1.0)  # nothing seen yet: a search, the planner not armed
+    assert first.stop and not first.grasp and task.state is ClearingState.SEARCHING
+    np.testing.assert_allclose(task.search_velocity(), (0.0, 0.0, task.clearing.search_rate))
+    assert task.status(Phase.IDLE)["state"] == "searching"
+    assert task.start(2.0).message == "already searching for bags"
+    assert task.tick(20.9) == Decision()  # still searching
+    found = task.on_detections(2.5, OPTICAL, seen_from_camera(task, 2.5, [FAR]))
+    assert found.grasp and task.state is ClearingState.PICKING, found.message
+    assert task.search_velocity() is None
+    np.testing.assert_allclose(task.target.position, FAR, atol=1e-9)
+    # the bag picked and placed, none left: a new search of its own length, then the end
+    task.on_phase(Phase.DONE, 10.0)
+    again = task.on_phase(Phase.PLACED, 30.0)
+    assert again.stop and task.state is ClearingState.SEARCHING and task.search_since == 30.0
+    assert task.tick(49.0) == Decision()
+    end = task.tick(50.0)
+    assert end.stop and task.state is ClearingState.NO_BAG and task.search_velocity() is None
+    assert "no bag left" in end.message
+    # and an operator's abort stops a search
+    task.start(60.0)
+    assert task.state is ClearingState.SEARCHING
+    assert task.abort().stop and task.state is ClearingState.ABORTED
+
+
 def test_the_bag_being_grasped_is_not_dropped_for_a_missed_detection():
     """Close up gdc's whole-frame search may miss the bag the jaw is closing on: while the
     planner grasps it the memory counts no misses (in MuJoCo clear seed 7 two bags were dropped
@@ -157,7 +183,9 @@ def test_one_start_clears_every_bag_carrying_each_to_the_box_with_a_drop_and_a_t
     from jtp_planner.clearing import ClearingConfig
 
     task = standing_task()
-    task.clearing = ClearingConfig(drop_box_x=1.3, drop_box_y=0.75, clear_time_limit=100.0)
+    task.clearing = ClearingConfig(
+        drop_box_x=1.3, drop_box_y=0.75, clear_time_limit=100.0, search_time=0.0
+    )
     in_box = (1.35, 0.7, 0.05)
     task.on_detections(1.5, OPTICAL, seen_from_camera(task, 1.5, [NEAR, FAR, in_box]))
     assert len(task.memory.bags) == 2  # the one in the box is not remembered
@@ -357,10 +385,20 @@ def test_start_abort_and_status_through_the_live_node(rclpy_context):
         assert live.connected()
         for k in range(5):
             step(1.0 + 0.02 * k)
-        r = call("start")
-        assert not r.success and "nothing to pick" in r.message  # no bag seen yet
+        r = call("start")  # no bag seen yet: the base turns in place to look for some
+        assert r.success and "turning in place" in r.message, r.message
         assert spin_until(probe, executor, lambda: got["status"], 5)
-        assert _status(got["status"][-1])["state"] == "no_bag"
+        assert _status(got["status"][-1])["state"] == "searching"
+        for k in range(5):
+            step(1.1 + 0.02 * k)
+        turn = jtp.node_config.clearing.search_rate
+        assert spin_until(probe, executor, lambda: got["cmd"] and _twist(got["cmd"][-1])[2], 5)
+        assert _twist(got["cmd"][-1]) == pytest.approx((0.0, 0.0, turn))
+        r = call("abort")  # the operator stops the search: the base stops, the robot holds
+        assert r.success and "search" in r.message, r.message
+        step(1.3)
+        assert spin_until(probe, executor, lambda: not any(_twist(got["cmd"][-1])), 5)
+        assert _status(got["status"][-1])["state"] == "aborted"
         live.see_two_bags(step)
         r = call("start")
         assert r.success, r.message
@@ -554,3 +592,15 @@ def test_jtp_acks_the_detections_it_received_for_the_lockstep_barrier(rclpy_cont
 
 def stamp_of(header) -> float:
     return header.stamp.sec + header.stamp.nanosec * 1e-9
+
+
+def test_a_bag_beyond_the_detect_range_counts_no_miss():
+    """A bag 2.5 m down the optical axis is in the image but small for the detector (MuJoCo
+    clear seed 7 lost bags 2.2 m away): not 'should have been seen'; at 1.5 m it is."""
+    task = standing_task()
+    odom_T_opt = task.camera.odom_T_optical(1.5, OPTICAL)
+    near, far = (np.asarray(odom_T_opt.act(np.array([0.0, 0.0, d]))) for d in (1.5, 2.5))
+    visible = task.camera.in_view(odom_T_opt)
+    assert visible(near) and not visible(far)
+    task.camera.detect_range = 3.0
+    assert task.camera.in_view(odom_T_opt)(far)
