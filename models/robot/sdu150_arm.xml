@@ -41,7 +41,7 @@
     </default>
     <default class="finger">
       <joint type="slide" axis="0 1 0" range="0 0.15" damping="30" armature="0.2" actuatorfrcrange="-400 400"/>
-      <geom type="box" size="0.06 0.01 0.035" friction="1.5 0.05 0.002" condim="4" solref="0.002 1" solimp="0.995 0.9995 0.002" rgba="0.15 0.15 0.15 1"/>
+      <geom type="box" size="0.06 0.01 0.035" friction="1.5 0.05 0.002" condim="4" solref="0.004 1" rgba="0.15 0.15 0.15 1"/>
     </default>
   </default>
 

@@ -34,12 +34,9 @@
     <body name="target_bag" pos="1.45 0 0.06">
       <freejoint name="target_bag_free"/>
       <inertial pos="0 0 0" mass="1.0" diaginertia="0.0031 0.0064 0.0071"/>
-      <!-- a soft-looking box with rounded edges from capsules. Its contact (and the finger pads')
-           is stiff (solref 0.002, solimp up to 0.9995): with MuJoCo's softer defaults a 1 kg bag
-           crept out of a 200 N grip at ~2.4 mm/s under its own weight and fell during a carry
-           walk (issue 33; test_carry_grip) -->
+      <!-- a soft-looking box: compliant contact, rounded edges from capsules -->
       <geom name="target_bag" type="box" size="0.125 0.075 0.06" material="camo" friction="1.2 0.02 0.002"
-            condim="4" solref="0.002 1" solimp="0.995 0.9995 0.002"/>
+            condim="4" solref="0.01 1" solimp="0.9 0.95 0.002"/>
       <geom type="capsule" size="0.012" fromto="-0.115 0 0.062 0.115 0 0.062" material="camo" contype="0" conaffinity="0"/>
     </body>
 

@@ -24,7 +24,7 @@
     <body name="target_bag" pos="1.45 0 0.06">
       <freejoint name="target_bag_free" />
       <inertial pos="0 0 0" mass="1.0" diaginertia="0.0031 0.0064 0.0071" />
-      <geom name="target_bag" type="box" size="0.125 0.075 0.06" material="camo" friction="1.2 0.02 0.002" condim="4" solref="0.002 1" solimp="0.995 0.9995 0.002" />
+      <geom name="target_bag" type="box" size="0.125 0.075 0.06" material="camo" friction="1.2 0.02 0.002" condim="4" solref="0.01 1" solimp="0.9 0.95 0.002" />
       <geom type="capsule" size="0.012" fromto="-0.115 0 0.062 0.115 0 0.062" material="camo" contype="0" conaffinity="0" />
     </body>
     <body name="sorting_box" pos="0 4 0.16">
@@ -71,25 +71,25 @@
     <body name="supply_bag_1" pos="-5 1 0.06">
       <freejoint name="supply_bag_1_free" />
       <inertial pos="0 0 0" mass="1.0" diaginertia="0.0031 0.0064 0.0071" />
-      <geom name="supply_bag_1" type="box" size="0.125 0.075 0.06" material="camo" friction="1.2 0.02 0.002" condim="4" solref="0.002 1" solimp="0.995 0.9995 0.002" />
+      <geom name="supply_bag_1" type="box" size="0.125 0.075 0.06" material="camo" friction="1.2 0.02 0.002" condim="4" solref="0.01 1" solimp="0.9 0.95 0.002" />
       <geom type="capsule" size="0.012" fromto="-0.115 0 0.062 0.115 0 0.062" material="camo" contype="0" conaffinity="0" />
     </body>
     <body name="supply_bag_2" pos="-5 2 0.06">
       <freejoint name="supply_bag_2_free" />
       <inertial pos="0 0 0" mass="1.0" diaginertia="0.0031 0.0064 0.0071" />
-      <geom name="supply_bag_2" type="box" size="0.125 0.075 0.06" material="camo" friction="1.2 0.02 0.002" condim="4" solref="0.002 1" solimp="0.995 0.9995 0.002" />
+      <geom name="supply_bag_2" type="box" size="0.125 0.075 0.06" material="camo" friction="1.2 0.02 0.002" condim="4" solref="0.01 1" solimp="0.9 0.95 0.002" />
       <geom type="capsule" size="0.012" fromto="-0.115 0 0.062 0.115 0 0.062" material="camo" contype="0" conaffinity="0" />
     </body>
     <body name="supply_bag_3" pos="-5 3 0.06">
       <freejoint name="supply_bag_3_free" />
       <inertial pos="0 0 0" mass="1.0" diaginertia="0.0031 0.0064 0.0071" />
-      <geom name="supply_bag_3" type="box" size="0.125 0.075 0.06" material="camo" friction="1.2 0.02 0.002" condim="4" solref="0.002 1" solimp="0.995 0.9995 0.002" />
+      <geom name="supply_bag_3" type="box" size="0.125 0.075 0.06" material="camo" friction="1.2 0.02 0.002" condim="4" solref="0.01 1" solimp="0.9 0.95 0.002" />
       <geom type="capsule" size="0.012" fromto="-0.115 0 0.062 0.115 0 0.062" material="camo" contype="0" conaffinity="0" />
     </body>
     <body name="supply_bag_4" pos="-5 4 0.06">
       <freejoint name="supply_bag_4_free" />
       <inertial pos="0 0 0" mass="1.0" diaginertia="0.0031 0.0064 0.0071" />
-      <geom name="supply_bag_4" type="box" size="0.125 0.075 0.06" material="camo" friction="1.2 0.02 0.002" condim="4" solref="0.002 1" solimp="0.995 0.9995 0.002" />
+      <geom name="supply_bag_4" type="box" size="0.125 0.075 0.06" material="camo" friction="1.2 0.02 0.002" condim="4" solref="0.01 1" solimp="0.9 0.95 0.002" />
       <geom type="capsule" size="0.012" fromto="-0.115 0 0.062 0.115 0 0.062" material="camo" contype="0" conaffinity="0" />
     </body>
     <body name="drop_box" pos="-1.4 1.4 0" quat="1 0 0 0">
