@@ -11,18 +11,19 @@ from quadruped_grasp.params import param
 @dataclass(frozen=True)
 class PlaceConfig:
     carry_x: float = field(
-        default=0.3,
+        default=0.5,
         metadata=param(
             "m (arm_base_link): the tool point's reach forward in the carry pose, the tool "
-            "pointing down (near the body: the bag's weight moves the centre of mass little)",
+            "level and the jaw closing vertically (the bag lies on the lower finger; with "
+            "carry_z the arm folded up: the bag moves the centre of mass 4 mm)",
             min=0.05,
         ),
     )
     carry_z: float = field(
-        default=0.25,
+        default=0.4,
         metadata=param(
-            "m (arm_base_link): the tool point's height in the carry pose (the bag hangs about "
-            "0.13 m below it: clear of the torso's top, 0.2 m under the arm base)"
+            "m (arm_base_link): the tool point's height in the carry pose (the bag spans "
+            "about 0.08 m around it, well above the torso's top)"
         ),
     )
     place_standoff: float = field(

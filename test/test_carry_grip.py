@@ -1,25 +1,27 @@
 """The bag stays in the closed jaw while the robot crawls with it in the carry pose (issue 33).
 
 MuJoCo and both controllers in one process (``grasp_eval.closed_loop.WalkLoop``, no ROS): the
-arm goes to the carry pose of ``jtp_planner.phases.placing`` (tool down at ``carry_x``,
-``carry_z``), the bag is put between the open fingers, held still while they close at the
-controller's ``gripper_max_effort``, and the robot then crawls forward. With MuJoCo's softer
-default contact the bag crept out of the jaw under its own weight (about 2.4 mm per second, out
-of the pads within a minute's carry); models/robot/world.xml's bag and the finger pads have stiff
-contacts for that. The bound (1 cm in 10 s of crawl, 8 cm off the bag's centre, so the bag's
-weight also twists it in the jaw) fails with the old contacts: 5.5 cm.
+arm goes to the carry pose of ``jtp_planner.phases.placing`` (``jaw_level`` at ``carry_x``,
+``carry_z``: the tool level, the jaw closing vertically), the bag is put between the open
+fingers, held still while they close at the controller's ``gripper_max_effort``, and the robot
+then crawls forward. The bag lies on the lower finger. In the first carry pose (the tool pointing
+down, the bag hanging between the pads) MuJoCo's soft contact let it creep out of the jaw under
+its own weight, about 2.4 mm per second: 5.5 cm in this test's 10 s, and out of the pads within
+a minute's carry. The bound: 1 cm in 10 s of crawl, the grasp 8 cm off the bag's centre (its
+weight also twists it in the jaw).
 """
 
 from __future__ import annotations
 
-import math
+from types import SimpleNamespace
 
 import mujoco
 import numpy as np
 import pytest
 
 from grasp_eval.closed_loop import WalkLoop
-from jtp_planner.kinematics import ArmKinematics, GraspPose
+from jtp_planner.kinematics import ArmKinematics
+from jtp_planner.phases.placing import jaw_level
 from jtp_planner.place import PlaceConfig
 from manipulator_joint_controller.gripper import DEFAULT_GRIPPER_MAX_EFFORT, Gripper
 from quadruped_grasp import names
@@ -29,7 +31,7 @@ from quadruped_grasp.world_model import TARGET_BODY
 CLOSE_STEPS = 100  # control periods (0.5 s) the bag is held while the fingers close
 
 
-def bag_in_jaw(roll: float, along_bag: float) -> tuple[WalkLoop, callable]:
+def bag_in_jaw(along_bag: float) -> tuple[WalkLoop, callable]:
     """The robot standing with the arm in the carry pose and the bag in its closed jaw, the
     grasp ``along_bag`` m from the bag's centre; and the bag's centre in the tool frame."""
     walk = WalkLoop(settle_s=1.0)
@@ -37,13 +39,13 @@ def bag_in_jaw(roll: float, along_bag: float) -> tuple[WalkLoop, callable]:
     m, d = loop.model, loop.data
     place = PlaceConfig()
     home = np.array([ARM_HOME[j] for j in names.ARM_JOINTS])
-    ik = ArmKinematics().solve_ik(
-        GraspPose(place.carry_x, 0.0, place.carry_z, roll, 0.0, -math.pi / 2), home
+    carry = jaw_level(
+        SimpleNamespace(kin=ArmKinematics()), (place.carry_x, 0.0, place.carry_z), home
     )
-    assert ik.ok
+    assert carry is not None
     gripper = Gripper(loop.arm, DEFAULT_GRIPPER_MAX_EFFORT)
     gripper.command(0.14)  # wide open
-    assert loop.arm.set_trajectory(names.ARM_JOINTS, [2.0], [ik.theta]) is None
+    assert loop.arm.set_trajectory(names.ARM_JOINTS, [2.0], [carry]) is None
     loop.run(3.0)
     site, body = m.site("ee_link").id, m.body(TARGET_BODY)
     tool, rot = d.site_xpos[site].copy(), d.site_xmat[site].reshape(3, 3).copy()
@@ -70,13 +72,13 @@ def bag_in_jaw(roll: float, along_bag: float) -> tuple[WalkLoop, callable]:
     return walk, in_tool
 
 
-@pytest.mark.parametrize("roll", [0.0, math.pi / 2])
-def test_the_bag_stays_in_the_jaw_while_the_robot_crawls_with_it(roll):
-    walk, in_tool = bag_in_jaw(roll, along_bag=0.08)
+@pytest.mark.parametrize("along_bag", [0.0, 0.08])
+def test_the_bag_stays_in_the_jaw_while_the_robot_crawls_with_it(along_bag):
+    walk, in_tool = bag_in_jaw(along_bag)
     start = in_tool()
     opening = 2.0 * walk.loop.positions([names.GRIPPER_JOINT])[0]
     assert 0.14 < opening < 0.16  # closed on the bag's 0.15 m width
-    assert abs(start[2] - 0.08) < 0.01 and abs(start[0] - 0.03) < 0.01
+    assert abs(start[2] - along_bag) < 0.01 and abs(start[0] - 0.03) < 0.01
     record = walk.run([(10.0, (0.1, 0.0, 0.0))], settle_s=0.0)
     assert record.moved[0] > 0.4  # it walked
     slip = float(np.linalg.norm(in_tool() - start))

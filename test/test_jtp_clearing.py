@@ -552,7 +552,7 @@ def test_the_live_node_carries_a_lifted_bag_weighed_from_the_efforts_towards_the
         assert spin_until(probe, executor, lambda: status().get("bag_mass_kg"), 5)
         assert float(status()["bag_mass_kg"]) == pytest.approx(1.0, abs=0.05)
         assert status()["mode"] == "clearing" and status()["phase"] == "carry"
-        assert 1.1 < float(status()["stamp"]) <= t  # jtp's joint-state time
+        assert 1.1 < float(status()["stamp"]) <= t + 1e-6  # jtp's joint-state time (6 digits)
         assert call("abort").success
         assert spin_until(probe, executor, lambda: not any(_twist(got["cmd"][-1])), 5)
         assert status()["state"] == "aborted"

@@ -12,6 +12,7 @@ import pinocchio as pin
 import pytest
 from jtp_phase_helpers import GRASP, HOME, STAND, kinematics, planner, state
 
+from jtp_planner.phases.placing import jaw_level
 from jtp_planner.payload import EffortWindow, com_with_payload, estimate_payload_mass
 from jtp_planner.targets import RobotPose
 from leg_joint_controller.crawl import CrawlGait
@@ -221,15 +222,13 @@ def test_the_crawl_stays_statically_stable_carrying_the_bag_tucked(cmd):
     robot = kinematics().robot
     p, arm = lifted()
     cfg = p.config.place
-    tuck = kinematics().solve_ik(
-        type(GRASP)(cfg.carry_x, 0.0, cfg.carry_z, float(arm[4]), 0.0, -math.pi / 2), seed=arm
-    )
-    assert tuck.ok
-    joints = {**STAND, **dict(zip(names.ARM_JOINTS, tuck.theta, strict=True))}
+    tuck = jaw_level(p.context, (cfg.carry_x, 0.0, cfg.carry_z), arm)
+    assert tuck is not None
+    joints = {**STAND, **dict(zip(names.ARM_JOINTS, tuck, strict=True))}
     carried = com_with_payload(robot, joints, BAG_KG)[:2]
     nominal = standing_com_xy(robot)
-    assert np.linalg.norm(carried - nominal) < 0.01
     worst = _crawl_worst_margin(nominal, carried, cmd)
     unloaded = _crawl_worst_margin(nominal, nominal, cmd)
+    assert np.linalg.norm(carried - nominal) < 0.006  # the arm folded up, the bag 4 mm
     assert worst >= 0.025, f"COM {worst * 100:.1f} cm from the support polygon's edge"
     assert unloaded - worst <= 0.003

@@ -83,6 +83,21 @@ def tool_down(ctx: PhaseContext, point_arm, theta: np.ndarray) -> np.ndarray | N
     return ik.theta if ik.ok else None
 
 
+def jaw_level(ctx: PhaseContext, point_arm, theta: np.ndarray) -> np.ndarray | None:
+    """The joints with the tool point at ``point_arm`` ({O_0}), the tool level and the jaw
+    closing vertically, so that the bag lies on the lower finger: its weight presses into a
+    pad instead of pulling along both (hanging from a tool pointing down, a 1 kg bag crept out
+    of the 200 N grip in MuJoCo at about 2.4 mm/s and fell on the carry walk). Of the two
+    rolls (±π/2) the one nearer the wrist's; None when out of reach."""
+    x, y, z = (float(v) for v in point_arm)
+    best = None
+    for roll in (math.pi / 2, -math.pi / 2):
+        ik = ctx.kin.solve_ik(GraspPose(x, y, z, roll, math.atan2(y, x), 0.0), theta)
+        if ik.ok and (best is None or abs(ik.theta[4] - theta[4]) < abs(best[4] - theta[4])):
+            best = ik.theta
+    return best
+
+
 def bag_dropped(ctx: PhaseContext) -> bool:
     """The jaw closed further than ``empty_opening``: it holds nothing any more."""
     opening = ctx.gripper_opening()
@@ -105,8 +120,9 @@ class DoneOrCarry:
 
 
 class Carry:
-    """The arm tucks the bag into the carry pose (up to ``carry_z``, then in to ``carry_x``,
-    the tool down; a leaning torso stands up); once it stands
+    """The arm brings the bag into the carry pose (straight up to ``carry_z``, then to
+    ``carry_x`` with the tool level and the bag lying on the lower finger: ``jaw_level``; a
+    leaning torso stands up); once it stands
     still the bag's mass is estimated; then the base walks to ``place_standoff`` from the drop
     box and stands; then ``place``. A jaw that empties on the way dropped the bag: failed."""
 
@@ -116,10 +132,10 @@ class Carry:
     def enter(self, now: float) -> PlannerOutput:
         ctx, c, cfg = self.ctx, self.carry, self.ctx.config.place
         theta = ctx.theta
-        # straight up first, then in: the bag never swings into the torso's front
+        # straight up first, then to the carry pose: the bag never swings into the torso
         x, y, _ = ctx.kin.tool_point(theta)
         up = tool_down(ctx, (x, y, cfg.carry_z), theta)
-        goal = tool_down(ctx, (cfg.carry_x, 0.0, cfg.carry_z), theta if up is None else up)
+        goal = jaw_level(ctx, (cfg.carry_x, 0.0, cfg.carry_z), theta if up is None else up)
         if goal is None:
             return ctx.enter(
                 Phase.FAILED,
