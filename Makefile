@@ -12,7 +12,7 @@ export PYOPENGL_PLATFORM ?= egl
 export PYTHONPATH := $(CURDIR)$(if $(PYTHONPATH),:$(PYTHONPATH))
 PYTEST_ARGS ?=
 
-.PHONY: all install sysdeps demo demo-far demo-reach demo-controllers test test-squeezed test-all fuzz flake-check bench bench-gdc-nets lint format clean
+.PHONY: all install sysdeps demo demo-far demo-reach demo-clear demo-controllers test test-squeezed test-all fuzz flake-check bench bench-gdc-nets bench-clear lint format clean
 
 all: test
 
@@ -61,6 +61,13 @@ DEMO_FAR_DIR ?= results/demo_far
 DEMO_FAR_SEED ?= 2
 demo-far: install
 	$(PY) -m grasp_eval.scenario_runner run --scenario far --seed $(DEMO_FAR_SEED) --record $(DEMO_FAR_DIR)
+
+# One clear episode (issue 33): five bags and distractors on the floor, each bag picked, carried
+# on a finger to the drop box and placed, then a search turn (lockstep; the wrist camera's video).
+DEMO_CLEAR_DIR ?= results/demo_clear
+DEMO_CLEAR_SEED ?= 7
+demo-clear: install
+	$(PY) -m grasp_eval.scenario_runner run --scenario clear --seed $(DEMO_CLEAR_SEED) --mode lockstep --record $(DEMO_CLEAR_DIR)
 
 # One whole-body reach (issue 18, item 1): the bag 20 cm beyond the squat's reach, the torso leans.
 demo-reach: install
@@ -113,13 +120,21 @@ bench: install
 	$(PY) -m grasp_eval.scenario_runner bench --mode realtime --squeeze --scenarios $(RT_SCENARIOS) --episodes $(SCENARIO_EPISODES) --seed 300 --keep-failed results/failed_realtime_squeezed --json results/scenarios_realtime_squeezed.json
 	$(PY) -m grasp_eval.scenario_runner bench --mode realtime --scenarios far,far-dtbs --episodes $(SCENARIO_EPISODES) --seed 100 --keep-failed results/failed_far_realtime --json results/scenarios_far_realtime.json
 
-# Issue 31, item 2: the grasp nets compared in gdc, in the loop (lockstep, paired seeds): the v3
-# net against the shipped one. NETS_EPISODES per scenario (20 for the issue's table).
-NETS_EPISODES ?= 10
+# Issue 31, item 2: the grasp nets compared in gdc, in the loop (lockstep, the same seeds): the v2
+# net (gdc's until issue 31) against the v4 one, both int8. NETS_EPISODES per scenario.
+NETS_EPISODES ?= 20
+NETS ?= v2-int8=nets/des_lgcnn_rgbd_int8.onnx,v4-int8=nets/v4/des_lgcnn_rgbd_int8.onnx
 bench-gdc-nets: install
 	@mkdir -p results
-	$(PY) -m grasp_eval.scenario_runner bench --scenarios static,dts,dbs,dtbs --episodes $(NETS_EPISODES) --seed 100 --distractors 2 --domain 95 \
-	  --param gdc:grasp_model:=nets/v3/des_lgcnn_rgbd.onnx --baseline-param gdc:grasp_model:=nets/des_lgcnn_rgbd_int8.onnx --json results/gdc_nets_in_loop.json
+	$(PY) -m grasp_eval.gdc_nets_bench --nets $(NETS) --episodes $(NETS_EPISODES) --workers 2 --domain 95 --json results/gdc_nets_in_loop.json
+
+# Issue 33: the clear bench (lockstep), the bag memory's cost choice against nearest-first on the
+# same seeds. CLEAR_EPISODES seeds (20 for the issue's table: hours on 2 cores).
+CLEAR_EPISODES ?= 3
+bench-clear: install
+	@mkdir -p results
+	$(PY) -m grasp_eval.scenario_runner bench --scenarios clear --episodes $(CLEAR_EPISODES) --seed 1 --mode lockstep --workers 2 --domain 97 \
+	  --baseline-param jtp:choice_policy:=nearest --keep-failed results/failed_clear --json results/clear_bench.json
 
 lint: install
 	$(VENV)/bin/ruff check .

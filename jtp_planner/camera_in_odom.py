@@ -24,7 +24,7 @@ from quadruped_grasp import names
 from quadruped_grasp.camera import PinholeIntrinsics, camera_fovy_deg
 from quadruped_grasp.camera_frames import ImageFrames, UnknownFrame
 from quadruped_grasp.joint_history import JointHistory
-from quadruped_grasp.robot_model import RobotModel
+from quadruped_grasp.robot_model import NOMINAL_TORSO_HEIGHT, RobotModel
 
 HISTORY_S = 2.0  # s of joint states and odometry kept to place a frame at its own stamp
 MAX_GAP_S = 0.2  # s: a frame farther than this from every sample is not placed
@@ -155,9 +155,15 @@ class CameraInOdom:
 
         return visible
 
-    def to_arm_base(self, point_odom) -> np.ndarray | None:
-        """A point of odom in arm_base_link as the robot stands now (None: no odometry yet)."""
+    def to_arm_base(self, point_odom, above_floor: float | None = None) -> np.ndarray | None:
+        """A point of odom in arm_base_link as the robot stands now (None: no odometry yet).
+        ``above_floor``: the point's height is that much above the floor under the standing
+        robot instead of its odom z: the legs' odometry drifts in height (0.4 m over a
+        10-minute MuJoCo clear episode), and a bag on the floor stays on the floor."""
         odom = self.odom_T_base()
         if odom is None:
             return None
-        return np.asarray((odom * self.base_T_arm_base).inverse().act(np.asarray(point_odom)))
+        base = np.asarray(odom.inverse().act(np.asarray(point_odom, dtype=float)))
+        if above_floor is not None:
+            base[2] = -NOMINAL_TORSO_HEIGHT + above_floor
+        return np.asarray(self.base_T_arm_base.inverse().act(base))

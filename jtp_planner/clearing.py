@@ -38,6 +38,9 @@ from quadruped_grasp.world_model import DROP_BOX_HALF_SIZE, DROP_BOX_XY_YAW
 
 MODE = "clearing"  # every bag picked, carried and placed in the drop box
 QUEUE_WAIT_S = 1.0  # s of joint-state time a detection waits for its odometry at most
+# m above the floor: where gdc's detection of a bag lying on it is (the seen surface of a 0.12 m
+# bag); the chosen bag is sent at this height, not at its odom z (the odometry drifts in height)
+SEEN_BAG_HEIGHT = 0.1
 # The planner's phases in which the chosen bag is being grasped: gdc tracks it close up, where a
 # whole-frame search may miss it (the bag fills the view, the jaw hides it); the planner's own
 # timeouts handle a target lost then, so the memory does not count it as missed.
@@ -305,7 +308,7 @@ class Clearing:
         """The chosen bag in arm_base_link as the robot stands now (None: none chosen)."""
         if self.state is not ClearingState.PICKING:
             return None
-        return self.camera.to_arm_base(self.target.position)
+        return self.camera.to_arm_base(self.target.position, SEEN_BAG_HEIGHT)
 
     def look_at(self, now: float) -> np.ndarray | None:
         """The chosen bag's remembered place (arm_base_link) while it has not been seen for
@@ -314,7 +317,7 @@ class Clearing:
             return None
         if now - self.target.last_seen <= self.walk.target_timeout:
             return None
-        return self.camera.to_arm_base(self.target.position)
+        return self.camera.to_arm_base(self.target.position, SEEN_BAG_HEIGHT)
 
     def drop_box(self) -> np.ndarray | None:
         """The drop box's centre in base_link (x, y) as the robot stands now, while a bag is

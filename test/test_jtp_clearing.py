@@ -25,7 +25,13 @@ from trajectory_msgs.msg import JointTrajectory
 from vision_msgs.msg import Detection3D, Detection3DArray, ObjectHypothesisWithPose
 
 from des_lgcnn_grasp.gdc_node import GdcNode
-from jtp_planner.clearing import Clearing, ClearingConfig, ClearingState, Decision
+from jtp_planner.clearing import (
+    SEEN_BAG_HEIGHT,
+    Clearing,
+    ClearingConfig,
+    ClearingState,
+    Decision,
+)
 from jtp_planner.jtp_node import JtpNode
 from jtp_planner.targets import BagState, ChoicePolicy, TargetsConfig
 from quadruped_grasp import names
@@ -76,7 +82,7 @@ def test_start_picks_by_the_choice_counts_the_outcome_and_moves_on_after_two_fai
     np.testing.assert_allclose(near.position, NEAR, atol=1e-9)
     first = task.start(1.0)
     assert first.grasp and task.target is near and task.state is ClearingState.PICKING
-    np.testing.assert_allclose(task.selection(), task.camera.to_arm_base(NEAR))
+    np.testing.assert_allclose(task.selection(), task.camera.to_arm_base(NEAR, SEEN_BAG_HEIGHT))
     assert not task.start(1.0).grasp  # one pick at a time
     # the first failure tries the same bag again, the second another
     assert task.on_phase(Phase.FAILED, 2.0).grasp and task.target is near
@@ -205,7 +211,9 @@ def test_one_start_clears_every_bag_carrying_each_to_the_box_with_a_drop_and_a_t
     nxt = task.on_phase(Phase.PLACED, 40.0)  # 38 s after the last sighting: remembered
     assert nxt.grasp and task.target is not a and task.placed == 1
     b = task.target
-    np.testing.assert_allclose(task.look_at(40.0), task.camera.to_arm_base(b.position))
+    np.testing.assert_allclose(
+        task.look_at(40.0), task.camera.to_arm_base(b.position, SEEN_BAG_HEIGHT)
+    )
     status = task.status(Phase.APPROACH, bag_mass=0.98)
     assert status["placed"] == "1" and status["bag_mass_kg"] == "0.98"
     task.on_phase(Phase.DONE, 60.0)
@@ -412,7 +420,7 @@ def test_start_abort_and_status_through_the_live_node(rclpy_context):
         assert spin_until(probe, executor, lambda: got["selection"], 5)
         sel = got["selection"][-1]
         assert sel.header.frame_id == names.ARM_BASE_FRAME
-        expected = jtp.clearing.camera.to_arm_base(NEAR)
+        expected = jtp.clearing.camera.to_arm_base(NEAR, SEEN_BAG_HEIGHT)
         np.testing.assert_allclose([sel.point.x, sel.point.y, sel.point.z], expected, atol=1e-3)
         # armed: a grasp pose is planned on
         step(1.1)
@@ -604,3 +612,18 @@ def test_a_bag_beyond_the_detect_range_counts_no_miss():
     assert visible(near) and not visible(far)
     task.camera.detect_range = 3.0
     assert task.camera.in_view(odom_T_opt)(far)
+
+
+def test_the_chosen_bag_is_sent_on_the_floor_whatever_the_odometry_height():
+    """The legs' odometry drifts in height (0.4 m in a 10-minute MuJoCo clear episode): the
+    chosen bag goes to gdc and the walk at the floor's height under the robot, not at its
+    odom z (jtp's target gate refused it 0.42 m under the floor, and the robot stood still)."""
+    task = standing_task()
+    task.on_detections(1.5, OPTICAL, seen_from_camera(task, 1.5, [NEAR]))
+    task.start(1.5)
+    before = task.selection()
+    for t in np.arange(3.1, 4.0, 0.1):  # the odometry now reads the base 0.4 m higher
+        task.camera.add_odom(float(t), (0.0, 0.0, 1.0), (0.0, 0.0, 0.0, 1.0))
+    np.testing.assert_allclose(task.selection(), before, atol=1e-9)
+    floor = task.camera.base_T_arm_base.act(before)[2]
+    assert floor == pytest.approx(-0.62 + SEEN_BAG_HEIGHT)
