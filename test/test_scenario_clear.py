@@ -1,10 +1,9 @@
 """Issue 33, clearing: a `clear` episode with the whole graph in lockstep (clear seed 7: five
 bags, three of them ahead of the robot). The runner starts clearing (jtp/clear/start); jtp picks
-the memory's choice and carries it towards the drop box; the record has the clearing figures.
-The place is expected to fail for now (strict xfail): in the MuJoCo runs so far the bag falls
-from the jaw during the carry walk. And the episode is deterministic in lockstep: two runs of
-its first 40 s give the same record. Slow (make test-all): 10-20 min of wall time on 2 loaded
-cores."""
+the memory's choice, carries it on a finger to the drop box and puts it in; the record has the
+clearing figures (before the carry pose held the bag on a finger, it crept out of the jaw on the
+walk). And the episode is deterministic in lockstep: two runs of its first 40 s give the same
+record. Slow (make test-all): 10-20 min of wall time on 2 loaded cores."""
 
 from __future__ import annotations
 
@@ -44,7 +43,6 @@ def test_the_first_bag_is_picked_and_carried_without_a_wrong_pick_or_a_fall(firs
     assert fig["wrong_picks"] == 0 and fig["falls"] == 0 and not result.fell
 
 
-@pytest.mark.xfail(strict=True, reason="the bag falls from the jaw on the carry walk (open)")
 def test_the_first_bag_is_placed_in_the_drop_box(first_place):
     result, logs = first_place
     fig = result.clearing
