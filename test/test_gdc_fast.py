@@ -150,9 +150,11 @@ def test_the_int8_detectors_find_the_float_detectors_box(frames, fast, least, me
     assert min(ious) > least and np.median(ious) > median, np.round(ious, 2)
 
 
-def test_the_int8_grasp_network_agrees_with_the_float_one(frames):
-    ref = GraspPredictor(NETS / "des_lgcnn_rgbd.onnx", threads=1)
-    int8 = GraspPredictor(NETS / "des_lgcnn_rgbd_int8.onnx", threads=1)
+@pytest.mark.parametrize("net", ["des_lgcnn_rgbd", "v4/des_lgcnn_rgbd"])
+def test_the_int8_grasp_network_agrees_with_the_float_one(frames, net):
+    """Each int8 export (gdc's default is the v4 one since issue 31) against its float net."""
+    ref = GraspPredictor(NETS / f"{net}.onnx", threads=1)
+    int8 = GraspPredictor(NETS / f"{net}_int8.onnx", threads=1)
     assert int8.config == ref.config  # the export's metadata came along
     pipeline = GdcPipeline(detector("yolo_supply.onnx"), ref, RobotModel())
     moved = []

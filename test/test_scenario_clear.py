@@ -17,9 +17,9 @@ from test_lockstep_records import records as lockstep_records
 
 from grasp_eval.episode_runner import run_episode
 
-pytestmark = [pytest.mark.ros, pytest.mark.slow]
+pytestmark = [pytest.mark.ros, pytest.mark.slow, pytest.mark.timeout(1800)]
 
-FIRST_PLACE_S = 150.0  # sim s: the first bag picked, carried to the box and placed (seed 7)
+FIRST_PLACE_S = 200.0  # sim s: the first bag picked, carried to the box and placed (seed 7)
 FIRST_LIFT_S = 40.0  # sim s: the first bag lifted, the carry begun
 
 

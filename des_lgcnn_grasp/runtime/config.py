@@ -144,7 +144,7 @@ class GdcNodeConfig:
         default="nets/yolo_classes.txt", metadata=param("class names, one per line (under models/)")
     )
     grasp_model: str = field(
-        default="nets/des_lgcnn_rgbd_int8.onnx",
+        default="nets/v4/des_lgcnn_rgbd_int8.onnx",
         metadata=param(
             "grasp network: an ONNX export (ONNX Runtime, no torch) or a .pt checkpoint "
             "(its matching .onnx beside it is used, else torch)"
