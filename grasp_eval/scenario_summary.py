@@ -128,9 +128,7 @@ def summarise(results: list[EpisodeResult]) -> dict:
 def _clearing_row(figures: dict) -> dict:
     """A clear episode's figures for its row (the status aside; NaN as null)."""
     return {
-        k: (_finite(v) if isinstance(v, float) else v)
-        for k, v in figures.items()
-        if k != "status"
+        k: (_finite(v) if isinstance(v, float) else v) for k, v in figures.items() if k != "status"
     }
 
 

@@ -12,8 +12,8 @@ import pinocchio as pin
 import pytest
 from jtp_phase_helpers import GRASP, HOME, STAND, kinematics, planner, state
 
-from jtp_planner.phases.placing import jaw_level
 from jtp_planner.payload import EffortWindow, com_with_payload, estimate_payload_mass
+from jtp_planner.phases.placing import jaw_level
 from jtp_planner.targets import RobotPose
 from leg_joint_controller.crawl import CrawlGait
 from quadruped_grasp import names
