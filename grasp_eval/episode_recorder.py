@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -150,6 +151,9 @@ class EpisodeRecorder(Node):
         )
         self._wired_since: float | None = None
         self._ack_owed: Header | None = None  # the state acknowledged once its ground truth is in
+        # Lockstep: a state's ack may wait for the runner (ack_gate(stamp) False: held, until
+        # release_ack): a service call the runner makes there is then handled at that state
+        self.ack_gate: Callable[[float], bool] | None = None
         self._gt: list = []  # (stamp, base, target), oldest first
         self._gt_pending: dict[float, dict] = {}
         self._pending_samples: list = []  # (stamp, episode time, joints) awaiting ground truth
@@ -388,12 +392,18 @@ class EpisodeRecorder(Node):
         if owed is None:
             return
         stamp = stamp_seconds(owed.stamp)
+        if self.ack_gate is not None and not self.ack_gate(stamp):
+            return  # held for the runner (release_ack)
         due = stamp - self._gt_period + CONTROL_DT / 2  # no ground truth is due before 0
         newest = self._gt[-1][0] if self._gt else -math.inf
         if due > 0.0 and newest < due and not (self._gt and newest > stamp):
             return  # its ground truth is still to come (newest > stamp: time was reset)
         self._ack_owed = None
         self.ack_pub.publish(owed)
+
+    def release_ack(self) -> None:
+        """The runner is done with the state it held (``ack_gate``): acknowledge it now."""
+        self._try_ack()
 
     def wired(self) -> bool:
         """Every endpoint of the graph's loop is seen and has been for WIRED_SETTLE_S

@@ -105,7 +105,10 @@ def distractors(params: list[str]) -> int:
 
 class ClearRequest:
     """A clear episode: jtp/clear/start asked every ``RETRY_S`` sim s once the recorder is
-    wired, until jtp accepts (it refuses until it has seen a bag)."""
+    wired, until jtp accepts (it refuses until it has odometry). In lockstep the request is
+    tied to a state: the recorder holds that state's ack until jtp has answered, so jtp handles
+    the request between the same two states in every run (a service call handled whenever it
+    came made two runs of one seed differ)."""
 
     RETRY_S = 1.0  # sim
 
@@ -115,6 +118,21 @@ class ClearRequest:
         self.future = None
         self.accepted = False
         self.last_try = -math.inf
+        self.held: float | None = None  # lockstep: the state whose ack waits for the answer
+        if rec.ack_pub is not None:
+            rec.ack_gate = self._gate
+
+    def _gate(self, stamp: float) -> bool:
+        """Lockstep: whether the state at ``stamp`` may be acknowledged now. A request due at
+        it (and jtp's service there to take it) holds it until the answer."""
+        if self.held is not None:
+            return False
+        if self.accepted or stamp - self.last_try < self.RETRY_S:
+            return True
+        if not self.client.service_is_ready():
+            return True
+        self.held = self.last_try = stamp
+        return False
 
     def poll(self) -> None:
         rec = self.rec
@@ -127,7 +145,14 @@ class ClearRequest:
             if response is not None and response.success:
                 self.accepted = True
                 rec.get_logger().info(f"clearing started at {rec.now:.2f} s: {response.message}")
-                return
+            if self.held is not None:
+                self.held = None
+                rec.release_ack()
+            return
+        if rec.ack_pub is not None:  # lockstep: sent at the state the gate held
+            if self.held is not None:
+                self.future = self.client.call_async(Trigger.Request())
+            return
         if rec.now - self.last_try < self.RETRY_S or not rec.wired():
             return
         if self.client.service_is_ready():
