@@ -406,6 +406,8 @@ class JtpNode(ManagedNode):
         self.estop_engaged = engage
         if self.planner is not None:
             self._to_idle()
+        if engage and self.clearing.state is ClearingState.SEARCHING:
+            self._apply(self.clearing.abort())  # a release must not start the base turning
         missing = [c for c, cl in self._estop_clients.items() if not cl.service_is_ready()]
         self.estop_confirmed = {}
         for controller in self._estop_clients:

@@ -19,7 +19,7 @@ from rclpy.qos import qos_profile_sensor_data
 from ros_helpers import active, spin_until
 from sensor_msgs.msg import CameraInfo, Image, JointState
 from std_msgs.msg import String
-from std_srvs.srv import Trigger
+from std_srvs.srv import SetBool, Trigger
 from test_gdc_detections import K, SquareDetector, expected_points, scene
 from trajectory_msgs.msg import JointTrajectory
 from vision_msgs.msg import Detection3D, Detection3DArray, ObjectHypothesisWithPose
@@ -407,6 +407,18 @@ def test_start_abort_and_status_through_the_live_node(rclpy_context):
         step(1.3)
         assert spin_until(probe, executor, lambda: not any(_twist(got["cmd"][-1])), 5)
         assert _status(got["status"][-1])["state"] == "aborted"
+        # an e-stop ends a search: its release does not start the base turning again
+        assert call("start").success
+        step(1.32)
+        assert spin_until(probe, executor, lambda: _twist(got["cmd"][-1])[2] == turn, 5)
+        jtp._on_estop(SetBool.Request(data=True), SetBool.Response())
+        assert jtp.clearing.state is ClearingState.ABORTED
+        jtp._on_estop(SetBool.Request(data=False), SetBool.Response())
+        for k in range(3):
+            step(1.34 + 0.02 * k)
+        assert spin_until(probe, executor, lambda: not any(_twist(got["cmd"][-1])), 5)
+        spin_until(probe, executor, lambda: False, 0.3)
+        assert not any(_twist(got["cmd"][-1]))  # held still after the release
         live.see_two_bags(step)
         r = call("start")
         assert r.success, r.message
