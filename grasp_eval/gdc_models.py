@@ -11,16 +11,16 @@ frames of placements that gdc_eval does not score (seed 7000 on; gdc_eval uses 1
   in float (box pixels and scores share one tensor, which a single int8 scale cannot hold);
 - ``des_lgcnn_rgbd_int8.onnx``: the grasp network in int8 (QDQ, per-channel weights);
 
-with the source models' metadata. ``--grasp-net nets/v4/des_lgcnn_rgbd.onnx`` quantises only that
-grasp network, beside it (``nets/v4/des_lgcnn_rgbd_int8.onnx``), on the same calibration crops. Calibration: min-max over the network inputs the float
-pipeline builds on the calibration frames (whole frames, windows around the found box, crops).
+with the source models' metadata. ``--grasp-net nets/v4/des_lgcnn_rgbd.onnx`` quantises only
+that grasp network, beside it (``nets/v4/des_lgcnn_rgbd_int8.onnx``), on the same calibration
+crops. Calibration: min-max over the network inputs the float pipeline builds on the
+calibration frames (whole frames, windows around the found box, crops).
 Everything is deterministic: the same files on the same machine and library versions.
 """
 
 from __future__ import annotations
 
 import argparse
-import hashlib
 import json
 import sys
 import tempfile
@@ -31,6 +31,7 @@ from pathlib import Path
 import numpy as np
 
 from des_lgcnn_grasp.encoding import network_input
+from des_lgcnn_grasp.runtime.models import file_sha256
 from des_lgcnn_grasp.runtime.pipeline import GdcPipeline, GdcRejected
 from des_lgcnn_grasp.runtime.region_tracker import RegionTracker, window_around
 from grasp_eval.gdc_eval import placements, process_frame
@@ -135,6 +136,11 @@ def quantize(src: Path, out: Path, input_name: str, batches: Iterable[np.ndarray
     return out
 
 
+def model_entry(path: Path) -> dict:
+    """A written model's size and SHA-256 (as gdc reports the files it loaded)."""
+    return {"bytes": path.stat().st_size, "sha256": file_sha256(path)}
+
+
 def build(out_dir: Path, n: int = 24, seed: int = CALIBRATION_SEED) -> dict:
     """Write the four models into ``out_dir``; their sizes and SHA-256."""
     from des_lgcnn_grasp.runtime.detector import Detector, DetectorConfig
@@ -162,13 +168,7 @@ def build(out_dir: Path, n: int = 24, seed: int = CALIBRATION_SEED) -> dict:
     ]  # fmt: skip
     return {
         "calibration": {"seed": seed, "placements": n, **{k: len(v) for k, v in data.items()}},
-        "models": {
-            p.name: {
-                "bytes": p.stat().st_size,
-                "sha256": hashlib.sha256(p.read_bytes()).hexdigest(),
-            }
-            for p in (region_model, *made)
-        },
+        "models": {p.name: model_entry(p) for p in (region_model, *made)},
     }
 
 
@@ -184,18 +184,14 @@ def build_grasp_net(src: Path, n: int = 24, seed: int = CALIBRATION_SEED) -> dic
         nets / "yolo_supply.onnx", nets / "yolo_classes.txt", DetectorConfig(num_threads=1)
     )
     pipeline = GdcPipeline(full, GraspPredictor(src, threads=1))
-    region = RegionTracker(full, full.input_shape)
-    data = calibration_inputs(pipeline, region.side(640, 480), n, seed)
+    # the windows calibration_inputs also cuts are not used here: any side does
+    data = calibration_inputs(
+        pipeline, RegionTracker(full, full.input_shape).side(640, 480), n, seed
+    )
     out = quantize(src, src.with_name(f"{src.stem}_int8.onnx"), "input", data["crops"], False)
     return {
         "calibration": {"seed": seed, "placements": n, "crops": len(data["crops"])},
-        "models": {
-            out.name: {
-                "bytes": out.stat().st_size,
-                "sha256": hashlib.sha256(out.read_bytes()).hexdigest(),
-                "quantized_from": str(src),
-            }
-        },
+        "models": {out.name: {**model_entry(out), "quantized_from": str(src)}},
     }
 
 

@@ -24,7 +24,7 @@ import numpy as np
 from grasp_eval.episode_graph import Faults
 from grasp_eval.scenario_batch import run_seeds
 from grasp_eval.scenario_runner import _episode_params, build_parser
-from grasp_eval.scenario_summary import compare_batches
+from grasp_eval.scenario_summary import compare_batches, json_number, rounded_interval
 from quadruped_grasp.results import write_results
 from quadruped_grasp.stats import bootstrap_interval, mcnemar_p, wilson_interval
 
@@ -53,10 +53,6 @@ def _lifted(batch: dict) -> dict[int, bool]:
     return {e["seed"]: e["outcome"] == "lifted" for e in batch["per_episode"]}
 
 
-def _round(v: float) -> float | None:
-    return round(float(v), 4) if math.isfinite(v) else None
-
-
 def pooled(batches: dict[str, dict]) -> dict:
     """One network's episodes over all scenarios: success, ϑ, grasp error."""
     rows = [e for b in batches.values() for e in b["per_episode"]]
@@ -71,11 +67,11 @@ def pooled(batches: dict[str, dict]) -> dict:
         "episodes": len(rows),
         "lifted": ok,
         "success_rate": ok / max(len(rows), 1),
-        "success_rate_ci95": [round(v, 4) for v in wilson_interval(ok, len(rows))],
-        "visibility_mean": _round(np.mean(vis)) if vis else None,
-        "visibility_mean_ci95": [_round(v) for v in bootstrap_interval(vis)],
-        "grasp_error_median_m": _round(np.median(err)) if err else None,
-        "grasp_error_median_ci95_m": [_round(v) for v in bootstrap_interval(err, np.median)],
+        "success_rate_ci95": rounded_interval(wilson_interval(ok, len(rows))),
+        "visibility_mean": json_number(np.mean(vis)) if vis else None,
+        "visibility_mean_ci95": rounded_interval(bootstrap_interval(vis)),
+        "grasp_error_median_m": json_number(np.median(err)) if err else None,
+        "grasp_error_median_ci95_m": rounded_interval(bootstrap_interval(err, np.median)),
         "falls": sum(bool(e["fell"]) for e in rows),
     }
 
@@ -131,7 +127,7 @@ def choose(arms: dict[str, dict[str, dict]]) -> dict:
         "rule": "most episodes lifted over all scenarios; ties: lower median grasp error over "
         "the episodes every network lifted",
         "lifted": lifted,
-        "grasp_error_median_common_m": {k: _round(v) for k, v in errors.items()},
+        "grasp_error_median_common_m": {k: json_number(v) for k, v in errors.items()},
         "common_episodes": len(common),
     }
 
@@ -208,8 +204,8 @@ def main(argv=None) -> int:
     for label, arm in out["nets"].items():
         p = arm["pooled"]
         print(
-            f"{label}: lifted {p['lifted']}/{p['episodes']}, mean visibility {p['visibility_mean']}, "
-            f"median grasp error {p['grasp_error_median_m']} m"
+            f"{label}: lifted {p['lifted']}/{p['episodes']}, mean visibility "
+            f"{p['visibility_mean']}, median grasp error {p['grasp_error_median_m']} m"
         )
     print(f"choice: {out['choice']['winner']}")
     write_results(out, args.json, show=None, summary_line=True)

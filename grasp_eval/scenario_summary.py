@@ -8,7 +8,6 @@ import math
 
 import numpy as np
 
-from grasp_eval.clearing_record import clearing_summary
 from grasp_eval.episode_result import EpisodeResult
 from grasp_eval.stats import bootstrap_interval, wilson_interval
 from quadruped_grasp import names
@@ -29,9 +28,9 @@ def _walking_visibility(results: list[EpisodeResult]) -> dict:
     return {
         "walked": len(pairs),
         "visibility_walking_mean": float(np.mean(gaze)),
-        "visibility_walking_mean_ci95": _rounded(bootstrap_interval(gaze)),
+        "visibility_walking_mean_ci95": rounded_interval(bootstrap_interval(gaze)),
         "visibility_walking_home_arm_mean": float(np.mean(home)),
-        "visibility_walking_home_arm_mean_ci95": _rounded(bootstrap_interval(home)),
+        "visibility_walking_home_arm_mean_ci95": rounded_interval(bootstrap_interval(home)),
     }
 
 
@@ -66,12 +65,12 @@ def summarise(results: list[EpisodeResult]) -> dict:
         "scenario": results[0].scenario if results else None,
         "episodes": len(results),
         "success_rate": len(ok) / max(len(results), 1),
-        "success_rate_ci95": _rounded(wilson_interval(len(ok), len(results))),
+        "success_rate_ci95": rounded_interval(wilson_interval(len(ok), len(results))),
         "visibility_mean": float(np.mean(vis)) if vis else math.nan,
-        "visibility_mean_ci95": _rounded(bootstrap_interval(vis)),
+        "visibility_mean_ci95": rounded_interval(bootstrap_interval(vis)),
         "visibility_tracking_mean": float(np.mean(vis_tr)) if vis_tr else math.nan,
         "time_to_grasp_median_s": float(np.median(ttg)) if ttg else math.nan,
-        "time_to_grasp_median_ci95_s": _rounded(bootstrap_interval(ttg, np.median)),
+        "time_to_grasp_median_ci95_s": rounded_interval(bootstrap_interval(ttg, np.median)),
         "retried": sum(r.attempts > 1 for r in results),  # episodes with a second grasp
         # median |TCP - grasp point| at the closing: along the bag, across it (the jaw), height
         "final_grasp_offset_median_m": np.median(offsets, axis=0).round(4).tolist()
@@ -80,12 +79,12 @@ def summarise(results: list[EpisodeResult]) -> dict:
         **_walking_visibility(results),
         "leaned": sum(_leans(r) > 0 for r in results),  # episodes whose grasp leaned the torso
         "falls": sum(r.fell for r in results),
-        "real_time_factor_median": _finite(float(np.median(rtfs))) if rtfs else None,
-        "real_time_factor_min": _finite(float(np.min(rtfs))) if rtfs else None,
-        "base_path_median_m": _finite(float(np.median([r.base_path_m for r in results])))
+        "real_time_factor_median": json_number(float(np.median(rtfs))) if rtfs else None,
+        "real_time_factor_min": json_number(float(np.min(rtfs))) if rtfs else None,
+        "base_path_median_m": json_number(float(np.median([r.base_path_m for r in results])))
         if results
         else None,
-        "odometry_error_median_m": _finite(
+        "odometry_error_median_m": json_number(
             float(np.nanmedian([r.odometry_error_m for r in results]))
         )
         if any(math.isfinite(r.odometry_error_m) for r in results)
@@ -96,27 +95,27 @@ def summarise(results: list[EpisodeResult]) -> dict:
             else {}
         ),
         "squeezed": any(r.squeeze for r in results),
-        "squeeze_speed_index_median": _finite(float(np.median(indices))) if indices else None,
+        "squeeze_speed_index_median": json_number(float(np.median(indices))) if indices else None,
         "outcomes": [r.outcome for r in results],
         # one row per episode, to tell a drop from a miss (grasp error) or a slow detector
         "per_episode": [
             {
                 "seed": r.seed,
                 "outcome": r.outcome,
-                "time_to_grasp_s": _finite(r.time_to_grasp_s),
-                "visibility": _finite(r.visibility),
+                "time_to_grasp_s": json_number(r.time_to_grasp_s),
+                "visibility": json_number(r.visibility),
                 "attempts": r.attempts,
-                "final_grasp_error_m": _finite(r.final_grasp_error_m),
-                "final_grasp_offset_m": [_finite(v) for v in r.final_grasp_offset_m],
-                "detection_error_median_m": _finite(r.detection_error_median_m),
-                "lift_m": _finite(r.lift_m),
-                "visibility_walking": _finite(r.visibility_walking),
-                "visibility_walking_home_arm": _finite(r.visibility_walking_home_arm),
-                "base_path_m": _finite(r.base_path_m),
+                "final_grasp_error_m": json_number(r.final_grasp_error_m),
+                "final_grasp_offset_m": [json_number(v) for v in r.final_grasp_offset_m],
+                "detection_error_median_m": json_number(r.detection_error_median_m),
+                "lift_m": json_number(r.lift_m),
+                "visibility_walking": json_number(r.visibility_walking),
+                "visibility_walking_home_arm": json_number(r.visibility_walking_home_arm),
+                "base_path_m": json_number(r.base_path_m),
                 "fell": r.fell,
-                "odometry_error_m": _finite(r.odometry_error_m),
+                "odometry_error_m": json_number(r.odometry_error_m),
                 "leans": _leans(r),
-                "real_time_factor": _finite(r.real_time_factor),
+                "real_time_factor": json_number(r.real_time_factor),
                 "gdc_grasp_model": gdc_grasp_model(r),
                 **({"clearing": _clearing_row(r.clearing)} if r.clearing else {}),
             }
@@ -125,10 +124,51 @@ def summarise(results: list[EpisodeResult]) -> dict:
     }
 
 
+def clearing_summary(figures: list[dict]) -> dict:
+    """A batch of clear episodes' figures (``grasp_eval.clearing_record.clearing_figures``
+    each): the bags of all the layouts pooled for the clearance (Wilson interval), the counts
+    summed, picks per hour and time per pick as medians over the episodes (bootstrap
+    intervals)."""
+    bags = sum(f["bags"] for f in figures)
+    in_box = sum(f["bags_in_box"] for f in figures)
+
+    def median(key: str) -> tuple[float | None, list]:
+        vals = [f[key] for f in figures if f[key] is not None and math.isfinite(f[key])]
+        if not vals:
+            return None, [None, None]
+        return json_number(float(np.median(vals))), rounded_interval(
+            bootstrap_interval(vals, np.median)
+        )
+
+    pph, pph_ci = median("picks_per_hour")
+    tpp, tpp_ci = median("time_per_pick_s")
+    vis, vis_ci = median("visibility_approaching")
+    return {
+        "episodes": len(figures),
+        "bags": bags,
+        "bags_in_box": in_box,
+        "clearance_rate": in_box / bags if bags else None,
+        "clearance_rate_ci95": rounded_interval(wilson_interval(in_box, bags)),
+        "episodes_cleared": sum(f["bags_in_box"] == f["bags"] for f in figures),
+        "picks_per_hour_median": pph,
+        "picks_per_hour_median_ci95": pph_ci,
+        "time_per_pick_median_s": tpp,
+        "time_per_pick_median_ci95_s": tpp_ci,
+        "visibility_approaching_median": vis,
+        "visibility_approaching_median_ci95": vis_ci,
+        **{
+            key: sum(int(f[key]) for f in figures)
+            for key in ("wrong_picks", "distractors_pushed", "drops", "falls", "placed")
+        },
+    }
+
+
 def _clearing_row(figures: dict) -> dict:
     """A clear episode's figures for its row (the status aside; NaN as null)."""
     return {
-        k: (_finite(v) if isinstance(v, float) else v) for k, v in figures.items() if k != "status"
+        k: (json_number(v) if isinstance(v, float) else v)
+        for k, v in figures.items()
+        if k != "status"
     }
 
 
@@ -159,23 +199,24 @@ def compare_batches(method: dict, baseline: dict) -> dict:
     out = {
         "seeds": len(seeds),
         "success_diff": float(np.mean(ok)) if ok else math.nan,
-        "success_diff_ci95": _rounded(bootstrap_interval(ok)),
+        "success_diff_ci95": rounded_interval(bootstrap_interval(ok)),
         "both_lifted": len(dt),
         "time_to_grasp_diff_median_s": float(np.median(dt)) if dt else math.nan,
-        "time_to_grasp_diff_median_ci95_s": _rounded(bootstrap_interval(dt, np.median)),
+        "time_to_grasp_diff_median_ci95_s": rounded_interval(bootstrap_interval(dt, np.median)),
     }
     for key, name in (("visibility", "visibility"), ("final_grasp_error_m", "grasp_error_m")):
         d = paired(key)
         out[f"{name}_diff_median"] = float(np.median(d)) if d else math.nan
-        out[f"{name}_diff_median_ci95"] = _rounded(bootstrap_interval(d, np.median))
+        out[f"{name}_diff_median_ci95"] = rounded_interval(bootstrap_interval(d, np.median))
     return out
 
 
-def _rounded(interval: tuple[float, float]) -> list[float | None]:
+def rounded_interval(interval: tuple[float, float]) -> list[float | None]:
+    """An interval for JSON: 4 decimals, null where an end is not finite."""
     return [None if not math.isfinite(v) else round(v, 4) for v in interval]
 
 
-def _finite(x: float) -> float | None:
+def json_number(x: float) -> float | None:
     """JSON has no NaN: a missing figure is null."""
     return round(float(x), 4) if math.isfinite(x) else None
 

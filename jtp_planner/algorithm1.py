@@ -202,11 +202,12 @@ def _lean_waypoints(
     goal: TorsoGoal,
     theta_real: np.ndarray,
     grasp: GraspPose,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, Descent | None, float]:
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, Descent | None, float, int]:
     """Eq. 15 for arm and torso together, then the descent with the torso at its goal: (arm
     waypoints, torso poses, targets in each waypoint's {O_0}, the target in the stance frame,
-    the descent, its start depth). The torso reaches its k-th pose with the arm's k-th
-    waypoint; with no eq. 15 part (the tool already descending) it moves on with the descent."""
+    the descent, its start depth, how many waypoints are eq. 15's). The torso reaches its k-th
+    pose with the arm's k-th waypoint; with no eq. 15 part (the tool already descending) it
+    moves on with the descent."""
     wb = ctx.whole_body
     target_n = wb.to_stance(stance, grasp.position)
     # the tool now, seen from {O_0} at the goal's torso pose, where the descent is planned
@@ -217,7 +218,7 @@ def _lean_waypoints(
     frac = np.minimum(np.arange(1, len(wps) + 1) / (n_approach or len(wps)), 1.0)
     poses = wb.waypoint_poses(stance.pose, goal.pose, frac)
     targets = np.array([wb.point_in_arm(p, target_n) for p in poses])
-    return wps, poses, targets, target_n, descent, _start_depth(ctx, descent, to_grasp)
+    return wps, poses, targets, target_n, descent, _start_depth(ctx, descent, to_grasp), n_approach
 
 
 def make_plan(
@@ -259,11 +260,7 @@ def make_plan(
         times = _plan_times(ctx, theta_real, wps, distances, descent, start_depth)
         frac = _squat_fractions(times, n_approach)
     targets = grasp.position[None, :] + np.outer(frac, [0.0, 0.0, drop])
-    statuses, optimised, near = _optimise_waypoints(
-        ctx, wps[:n_approach], targets[:n_approach], distances[:n_approach]
-    )
-    statuses += [None] * (len(wps) - n_approach)  # the descent stays on the axis
-    distances = np.concatenate([near, distances[n_approach:]])
+    statuses, optimised, distances = _optimise_waypoints(ctx, wps, targets, distances, n_approach)
     times = _plan_times(ctx, theta_real, wps, distances, descent, start_depth)
     if squat is not None:
         # The legs follow eq. 15 at the fractions the targets were placed with, on the
@@ -339,9 +336,11 @@ def _optimise_waypoints(
     wps: np.ndarray,
     targets: np.ndarray,
     distances: np.ndarray,
+    n_approach: int,
     torso: Callable[[int, WaypointResult], WaypointResult] | None = None,
 ) -> tuple[list[OptStatus | None], list[WaypointResult], np.ndarray]:
-    """Steps 5-12 on every waypoint with d >= d_min (``wps`` and, through ``torso``, the
+    """Steps 5-12 on every waypoint of eq. 15's part (the first ``n_approach``; the descent
+    after them stays on the axis) with d >= d_min (``wps`` and, through ``torso``, the
     targets change in place): eq. 16, eq. 22 when out of view, warm-started by the previous
     waypoint's correction. ``torso(k, result)``: a whole-body plan's second try with the
     torso's variables. Returns (statuses, results, distances after)."""
@@ -351,7 +350,7 @@ def _optimise_waypoints(
     if not cfg.optimise_visibility:
         return statuses, optimised, distances
     correction = np.zeros(5)
-    for k in range(len(wps)):
+    for k in range(n_approach):
         if distances[k] < cfg.d_min:  # steps 14-19: no optimisation near the target
             continue
         res = ctx.optimizer.process(wps[k], targets[k], x0=wps[k] + correction)
@@ -364,7 +363,11 @@ def _optimise_waypoints(
             wps[k] = res.theta
         else:
             correction = np.zeros(5)
-    return statuses, optimised, np.linalg.norm(ctx.kin.tool_point(wps) - targets, axis=1)
+    after = distances.copy()
+    if n_approach:
+        head = slice(0, n_approach)
+        after[head] = np.linalg.norm(ctx.kin.tool_point(wps[head]) - targets[head], axis=1)
+    return statuses, optimised, after
 
 
 def _lean_plan(
@@ -382,10 +385,9 @@ def _lean_plan(
     cfg, wb = ctx.config, ctx.whole_body
     margin_needed = cfg.whole_body.stability_margin - MARGIN_TOL
     stance, goal = solve_lean(ctx, grasp, theta_real, leg_joints, warm, why)
-    wps, poses, targets, target_n, descent, start_depth = _lean_waypoints(
+    wps, poses, targets, target_n, descent, start_depth, n_approach = _lean_waypoints(
         ctx, stance, goal, theta_real, grasp
     )
-    n_approach = len(wps) if descent is None else len(wps) - len(descent.waypoints)
     distances = np.linalg.norm(ctx.kin.tool_point(wps) - targets, axis=1)
     gazed = 0
 
@@ -407,11 +409,9 @@ def _lean_plan(
         gazed += 1
         return leaned
 
-    statuses, optimised, near = _optimise_waypoints(
-        ctx, wps[:n_approach], targets[:n_approach], distances[:n_approach], torso
+    statuses, optimised, distances = _optimise_waypoints(
+        ctx, wps, targets, distances, n_approach, torso
     )
-    statuses += [None] * (len(wps) - n_approach)  # the descent stays on the axis
-    distances = np.concatenate([near, distances[n_approach:]])
     legs, margins = [], []
     for k, pose in enumerate(poses):
         try:

@@ -232,7 +232,7 @@ class JtpNode(ManagedNode):
             if out.event is PlannerEvent.RESET:
                 self.ticks = TickClock(self.ticks.period)
         self.clearing.camera.add_joints(stamp, msg.name, msg.position)  # validated above
-        self._state_stamp = stamp  # the status's time (the planner forgets its joints on a reset)
+        self._state_stamp = stamp  # the clearing status's time
         self.planner.on_joint_efforts(msg.name, msg.position, msg.effort, stamp)
         for decision in self.clearing.apply_due(stamp):  # the detections before this state
             self._apply(decision)
@@ -378,8 +378,7 @@ class JtpNode(ManagedNode):
         if changed == self._last_status:
             return
         self._last_status = changed
-        stamp = self.planner.joints.stamp
-        stamp = stamp if np.isfinite(stamp) else self._state_stamp
+        stamp = self._state_stamp  # the planner's own forgets its joints on a reset
         values["stamp"] = f"{stamp if np.isfinite(stamp) else 0.0:.6f}"
         level = DiagnosticStatus.WARN if values["state"] == "aborted" else DiagnosticStatus.OK
         self.clear_status_pub.publish(

@@ -128,10 +128,7 @@ class Walker:
         None when not walking (the controller keeps its own references)."""
         last, self._last_t = self._last_t, t
         if last is not None and t < last:  # time went back (a reset): stand where we are
-            self.abort()
-            self.abort_reason = "time went back (a reset)"
-            self._cmd_time = None
-            self.cmd = np.zeros(3)
+            self.abort("time went back (a reset)")
             return None
         if self._cmd_time is not None and t - self._cmd_time > self.config.cmd_timeout:
             if np.any(self.cmd != 0.0):
@@ -150,8 +147,7 @@ class Walker:
         try:
             joints = self.gait.joints(feet)
         except LegIKError as exc:
-            self.abort()
-            self.abort_reason = f"a foot out of the leg's reach: {exc}"
+            self.abort(f"a foot out of the leg's reach: {exc}")
             return None
         self.stance = frozenset(stance)
         if self.gait.stopped:
@@ -159,11 +155,12 @@ class Walker:
             self.stance = frozenset(names.LEGS)
         return joints, self.stance
 
-    def abort(self) -> None:
-        """Stop driving the legs now (the controller holds): a hold, an e-stop or a reset."""
+    def abort(self, reason: str = "") -> None:
+        """Stop driving the legs now (the controller holds): a hold, an e-stop or a reset;
+        ``reason`` for the log (``abort_reason``)."""
         if self.gait is not None:
             self.counters.aborted += 1
-        self.abort_reason = ""
+        self.abort_reason = reason
         self.gait = None
         self.stance = frozenset(names.LEGS)
         self.cmd = np.zeros(3)

@@ -8,7 +8,8 @@ again (``due_for_resend``). A command one node sends another outside the state (
 cmd_vel to the leg controller) is counted when sent and when received (``command_sent``,
 ``command_received``, per stamp: the two reports may come in either order); time waits until
 every one sent was received, so the command takes effect at the same state in every run. A
-perception node that stays silent for ``perception_timeout`` is not waited for until it answers again (``ready`` reports that once as a ``PerceptionLost``).
+perception node that stays silent for ``perception_timeout`` is not waited for until it
+answers again (``ready`` reports that once as a ``PerceptionLost``).
 Wall time is read through ``clock`` (``time.monotonic``; a test passes a fake one).
 
 Real time (``RealtimePacer``), Gazebo's rule: one control period of physics per period of wall

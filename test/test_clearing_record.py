@@ -9,12 +9,8 @@ import math
 import numpy as np
 import pytest
 
-from grasp_eval.clearing_record import (
-    ClearingLog,
-    clearing_figures,
-    clearing_summary,
-    in_drop_box,
-)
+from grasp_eval.clearing_record import ClearingLog, clearing_figures, in_drop_box
+from grasp_eval.scenario_summary import clearing_summary
 from quadruped_grasp.world_model import DROP_BOX_HALF_SIZE, DROP_BOX_XY_YAW
 from sim_bridge.scenarios import clear_bodies, make_scenario
 
