@@ -12,6 +12,9 @@ clearing, and the figures scored from it. ROS-free: the recorder feeds a ``Clear
 - **falls**: the robot fell (the recorder's ground truth).
 - **time_per_pick_s**: sim s from the start of clearing (the first ``picking``) to the last
   place, over the bags placed.
+- **objects**: per body of the layout, its kind, where it lay first and at the end (world, m),
+  whether it was lifted, pushed, and (bags) whether it ended in the box: where a placed bag
+  that is not counted came to rest (on the walls, stacked above them, beside the box).
 - **visibility_approaching**: the share of jtp's ticks in ``approach`` while clearing with the
   target within half the FOV (eq. 16 at the measured joints, to jtp's estimate of its target:
   jtp's view, not the ground truth's; its status's ``approach_in_view / approach_ticks``).
@@ -118,5 +121,26 @@ def clearing_figures(log: ClearingLog, sim_time_s: float, fell: bool) -> dict:
         "visibility_approaching": ratio(log.status, "approach_in_view", "approach_ticks"),
         "started_at_s": log.started_at if log.started_at is not None else math.nan,
         "ended_at_s": log.ended_at if log.ended_at is not None else math.nan,
+        "objects": objects(log, risen, pushed),
         "status": dict(log.status),
     }
+
+
+def objects(log: ClearingLog, risen: np.ndarray, pushed: np.ndarray) -> list[dict]:
+    """Per body, what :func:`clearing_figures` says of it (its docstring's ``objects``)."""
+    if log.first is None or log.last is None:
+        return []
+    rows = []
+    for i, (body, kind) in enumerate(log.bodies):
+        row = {
+            "body": body,
+            "kind": kind,
+            "first_m": [round(float(v), 3) for v in log.first[i]],
+            "last_m": [round(float(v), 3) for v in log.last[i]],
+            "lifted": bool(risen[i]),
+            "pushed": bool(pushed[i] and not risen[i]),
+        }
+        if kind == "bag":
+            row["in_box"] = bool(in_drop_box(log.last[i]))
+        rows.append(row)
+    return rows

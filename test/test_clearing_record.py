@@ -61,6 +61,15 @@ def test_the_figures_of_a_clear_episode():
     assert fig["time_per_pick_s"] == pytest.approx((123.0 - 3.0) / 2)
     assert fig["visibility_approaching"] == pytest.approx(0.5)
     assert fig["started_at_s"] == 3.0 and fig["ended_at_s"] == 130.0
+    rows = fig["objects"]
+    assert [r["kind"] for r in rows] == kinds and [r["body"] for r in rows] == [
+        b for b, _ in bodies
+    ]
+    assert [r["in_box"] for r in rows[:5]] == [True, True, False, False, False]
+    assert "in_box" not in rows[5] and rows[5]["lifted"] and not rows[5]["pushed"]
+    assert rows[6]["pushed"] and not rows[6]["lifted"]
+    assert rows[2]["lifted"] and rows[2]["last_m"] == [3.0, 0.5, 0.4]
+    assert rows[0]["first_m"] == [1.0, 0.5, 0.06]
     log.add_objects(np.zeros((2, 3)))  # not this layout's count: ignored
     assert clearing_figures(log, 180.0, True)["falls"] == 1
 
