@@ -128,13 +128,15 @@ bench-gdc-nets: install
 	@mkdir -p results
 	$(PY) -m grasp_eval.gdc_nets_bench --nets $(NETS) --episodes $(NETS_EPISODES) --workers 2 --domain 95 --json results/gdc_nets_in_loop.json
 
-# Issue 33: the clear bench (lockstep), the bag memory's cost choice against nearest-first on the
-# same seeds. CLEAR_EPISODES seeds (20 for the issue's table: hours on 2 cores).
+# Issue 33: the clear bench (lockstep), the bag memory's cost choice and the gaze while walking
+# against two baselines on the same seeds: nearest-first, and the arm held at home while walking.
+# CLEAR_EPISODES seeds (20 for the issue's table: hours on 2 cores).
 CLEAR_EPISODES ?= 3
 bench-clear: install
 	@mkdir -p results
 	$(PY) -m grasp_eval.scenario_runner bench --scenarios clear --episodes $(CLEAR_EPISODES) --seed 1 --mode lockstep --workers 2 --domain 97 \
-	  --baseline-param jtp:choice_policy:=nearest --keep-failed results/failed_clear --json results/clear_bench.json
+	  --baseline-param nearest=jtp:choice_policy:=nearest --baseline-param home_arm=jtp:gaze:=false \
+	  --keep-failed results/failed_clear --json results/clear_bench.json
 
 lint: install
 	$(VENV)/bin/ruff check .

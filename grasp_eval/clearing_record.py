@@ -7,7 +7,8 @@ clearing, and the figures scored from it. ROS-free: the recorder feeds a ``Clear
 - **wrong_picks**: distractors lifted more than ``LIFTED_M`` above where they lay.
 - **distractors_pushed**: distractors not lifted but moved more than ``PUSHED_M`` over the
   floor from where they lay (the robot, the arm or a carried bag ran into them).
-- **drops**: jtp's count (a jaw that emptied while carrying); **bags_lifted** the ground
+- **drops**: jtp's count (a jaw that emptied while carrying); **place_failures** jtp's count
+  of carries that failed with the bag held (the box out of reach); **bags_lifted** the ground
   truth's (a bag risen more than ``LIFTED_M``).
 - **falls**: the robot fell (the recorder's ground truth).
 - **time_per_pick_s**: sim s from the start of clearing (the first ``picking``) to the last
@@ -115,6 +116,7 @@ def clearing_figures(log: ClearingLog, sim_time_s: float, fell: bool) -> dict:
         "distractors_pushed": int(sum(pushed[i] and not risen[i] for i in others)),
         "bags_lifted": int(sum(risen[i] for i in bags)),
         "drops": int(log.status.get("drops", "0") or 0),
+        "place_failures": int(log.status.get("place_failures", "0") or 0),
         "placed": len(placed),
         "falls": int(bool(fell)),
         "time_per_pick_s": per_pick,

@@ -15,7 +15,7 @@ from sim_bridge.scenarios import FAR_SCENARIOS
 ALL_NODES = ("sim_bridge", "leg_controller", "arm_controller", "gdc", "jtp")
 DEFAULT_TIMEOUT_S = 45.0
 FAR_TIMEOUT_S = 180.0  # 3 m at the crawl's 0.055 m/s, turning, stopping, looking, grasping
-CLEAR_TIMEOUT_S = 900.0  # 3-5 bags, each walked to, picked, carried to the box and placed
+CLEAR_TIMEOUT_S = 1200.0  # 3-5 bags, each walked to, picked, carried and placed: ~155 s each
 
 
 @dataclass(frozen=True)

@@ -166,6 +166,28 @@ def run_seeds(
     return summarise(results)
 
 
+UNLABELLED = "baseline"  # the label of --baseline-param items that name none
+
+
+def split_baseline_label(item: str) -> tuple[str, str]:
+    """``LABEL=NODE:NAME:=VALUE`` -> (label, override); without a label (no ``=`` before the
+    first ``:``) the label is :data:`UNLABELLED`."""
+    eq, colon = item.find("="), item.find(":")
+    if 0 < eq and (colon < 0 or eq < colon):
+        return item[:eq], item[eq + 1 :]
+    return UNLABELLED, item
+
+
+def baseline_sets(items) -> dict[str, tuple[str, ...]]:
+    """``--baseline-param`` items grouped by label, in the order given: each label one baseline
+    (its overrides together) run beside the batch."""
+    sets: dict[str, list[str]] = {}
+    for item in items:
+        label, override = split_baseline_label(item)
+        sets.setdefault(label, []).append(override)
+    return {k: tuple(v) for k, v in sets.items()}
+
+
 def run_batch(
     scenario: str,
     args: argparse.Namespace,
@@ -173,13 +195,19 @@ def run_batch(
     params: tuple[str, ...],
     baseline: tuple[str, ...] = (),
 ) -> dict:
-    """The batch, and with ``baseline`` parameters the same seeds under them beside it
-    (``baseline``: its summary; ``versus_baseline``: the differences with their CIs)."""
+    """The batch, and the same seeds under each baseline of ``baseline`` (``--baseline-param``
+    items, grouped by :func:`baseline_sets`) beside it: the unlabelled one as ``baseline`` and
+    ``versus_baseline`` (the differences with their CIs), labelled ones under ``baselines`` and
+    ``versus_baselines`` by label."""
     out = run_seeds(scenario, args, faults, params)
-    if baseline:
-        base = run_seeds(scenario, args, faults, params, baseline, label="baseline")
-        out["baseline"] = {"params": list(baseline), **base}
-        out["versus_baseline"] = compare_batches(out, base)
+    for label, overrides in baseline_sets(baseline).items():
+        base = run_seeds(scenario, args, faults, params, overrides, label=label)
+        row, versus = {"params": list(overrides), **base}, compare_batches(out, base)
+        if label == UNLABELLED:
+            out["baseline"], out["versus_baseline"] = row, versus
+        else:
+            out.setdefault("baselines", {})[label] = row
+            out.setdefault("versus_baselines", {})[label] = versus
     return out
 
 

@@ -38,6 +38,7 @@ from grasp_eval.scenario_batch import (
     realtime_workers_crowd,
     run_batch,
     run_bench,
+    split_baseline_label,
 )
 from grasp_eval.scenario_summary import episode_line
 from grasp_launch.launch import LaunchError, ParamOverride, parse_node_list
@@ -211,7 +212,9 @@ def build_parser() -> argparse.ArgumentParser:
         default=[],
         metavar="NODE:NAME:=VALUE",
         help="run each scenario's seeds again with these overrides too (the baseline, "
-        "repeatable), e.g. jtp:whole_body:=false",
+        "repeatable), e.g. jtp:whole_body:=false; LABEL=NODE:NAME:=VALUE groups overrides into "
+        "baselines by label, each run beside the batch (e.g. nearest=jtp:choice_policy:=nearest "
+        "home_arm=jtp:gaze:=false)",
     )
     add_options(share, mode="lockstep", log_dir=None, domain=REQUIRED)
     share.add_argument("--duration", type=float, metavar="S", help="stop after S wall seconds")
@@ -254,7 +257,8 @@ def _episode_params(args: argparse.Namespace, parser: argparse.ArgumentParser) -
         params += (f"sim_bridge:distractors:={args.distractors}",)
     if args.domain is not None and not 0 <= args.domain <= 232:
         parser.error(f"--domain {args.domain}: a ROS domain id is 0..232")
-    for item in params + tuple(getattr(args, "baseline_param", ())):
+    baseline = tuple(split_baseline_label(i)[1] for i in getattr(args, "baseline_param", ()))
+    for item in params + baseline:
         try:
             node = ParamOverride.parse(item).node
         except LaunchError as exc:

@@ -157,8 +157,15 @@ def clearing_summary(figures: list[dict]) -> dict:
         "visibility_approaching_median": vis,
         "visibility_approaching_median_ci95": vis_ci,
         **{
-            key: sum(int(f[key]) for f in figures)
-            for key in ("wrong_picks", "distractors_pushed", "drops", "falls", "placed")
+            key: sum(int(f.get(key, 0)) for f in figures)
+            for key in (
+                "wrong_picks",
+                "distractors_pushed",
+                "drops",
+                "place_failures",
+                "falls",
+                "placed",
+            )
         },
     }
 

@@ -10,7 +10,8 @@ is sent to gdc (``gdc/selection``), the planner grasps and lifts it (``done``: t
 ``clear_time_limit`` is reached. A failed attempt (``failed``) counts against the bag and the
 next choice is tried at once (the same bag until its second failure, then another); a bag that
 falls from the jaw while carried is a drop (the memory forgets it; seen again, it is a new
-bag). A chosen bag the camera should see and does not is dropped by the memory, and another is
+bag); a carry that fails with the bag still held (the box out of the arm's reach) is a place
+failure, not a drop (forgotten the same way). A chosen bag the camera should see and does not is dropped by the memory, and another is
 chosen; while the planner grasps it (``GRASPING_PHASES``) it counts no misses, as close up a
 whole-frame search may not find it. After a place, a drop, a failed pick or a lost target the
 robot may face away from the other bags: the choice then takes the remembered bags too (not
@@ -33,7 +34,7 @@ from jtp_planner.camera_in_odom import CameraInOdom
 from jtp_planner.targets import Bag, BagMemory, BagState, TargetsConfig
 from jtp_planner.walk_to import WalkToConfig
 from quadruped_grasp.params import param
-from quadruped_grasp.wire import Phase
+from quadruped_grasp.wire import Phase, RejectionKind
 from quadruped_grasp.world_model import DROP_BOX_HALF_SIZE, DROP_BOX_XY_YAW
 
 MODE = "clearing"  # every bag picked, carried and placed in the drop box
@@ -44,6 +45,15 @@ SEEN_BAG_HEIGHT = 0.1
 # The planner's phases in which the chosen bag is being grasped: gdc tracks it close up, where a
 # whole-frame search may miss it (the bag fills the view, the jaw hides it); the planner's own
 # timeouts handle a target lost then, so the memory does not count it as missed.
+# Where the k-th bag placed is released in the drop box: (along the box's x, along its y, m, box
+# frame; the layer: 0 on the box's floor, 1 on the bags below). Three side by side along the
+# box's long side, then two on top, each over the gap between two below. A supply bag is 0.15 m
+# across the jaw and 0.25 m long (it lies across the box's x when carried from the floor in
+# front of the start) and 0.12 m high (``BAG_LAYER_M``); the box is 0.56 x 0.40 m inside with
+# 0.24 m walls. All released at its centre, the third bag landed on the first two and slid over
+# the near wall (clear seed 7).
+DROP_SLOTS = ((-0.18, 0.0, 0), (0.18, 0.0, 0), (0.0, 0.0, 0), (-0.09, 0.0, 1), (0.09, 0.0, 1))
+BAG_LAYER_M = 0.12  # m: the release of a slot one layer up is this much higher
 GRASPING_PHASES = (
     Phase.APPROACH,
     Phase.BLIND_APPROACH,
@@ -62,6 +72,10 @@ class ClearingConfig:
     drop_box_y: float = field(
         default=DROP_BOX_XY_YAW[1],
         metadata=param("m (odom): the drop box's centre, y (default: the clear world's box)"),
+    )
+    drop_box_yaw: float = field(
+        default=DROP_BOX_XY_YAW[2],
+        metadata=param("rad (odom): the drop box's heading (its x axis: the slots' row)"),
     )
     drop_box_radius: float = field(
         default=float(np.hypot(*DROP_BOX_HALF_SIZE[:2])) + 0.1,
@@ -125,6 +139,7 @@ class Clearing:
     picks: int = 0  # bags lifted
     placed: int = 0  # bags put in the drop box
     drops: int = 0  # bags that fell from the jaw while carried
+    place_failures: int = 0  # carries that failed with the bag still held (box out of reach)
     started: float | None = None  # joint-state time of the start
     search_since: float | None = None  # joint-state time the search began (SEARCHING)
     grasping: bool = False  # the planner is grasping the chosen bag (GRASPING_PHASES)
@@ -222,17 +237,27 @@ class Clearing:
         return Decision(stop=True, message=f"aborted the {what} of bag {bag}: holding")
 
     # --- the planner's outcome ------------------------------------------------------------
-    def on_phase(self, phase: Phase, now: float) -> Decision:
+    def on_phase(
+        self, phase: Phase, now: float, rejection: RejectionKind | None = None
+    ) -> Decision:
+        """The planner entered ``phase``; ``rejection``: why, when it failed (a carry that
+        failed with ``target_lost`` dropped the bag; any other kind failed with it held)."""
         self.grasping = self.state is ClearingState.PICKING and phase in GRASPING_PHASES
         if self.state is ClearingState.CARRYING:
             bag = self.target.id
             if phase is Phase.PLACED:
                 self.placed += 1
                 return self._choose(now, f"bag {bag} placed in the drop box", remembered=True)
-            if phase is Phase.FAILED:  # the bag fell (or the box was out of reach)
-                self.drops += 1
+            if phase is Phase.FAILED:
                 self.memory.get(bag).state = BagState.LOST  # seen again, it is a new bag
-                return self._choose(now, f"bag {bag} dropped while carried", remembered=True)
+                if rejection is RejectionKind.TARGET_LOST:  # the jaw emptied: it fell
+                    self.drops += 1
+                    return self._choose(now, f"bag {bag} dropped while carried", remembered=True)
+                self.place_failures += 1
+                why = rejection.value if rejection is not None else "unknown"
+                return self._choose(
+                    now, f"the carry of bag {bag} failed with it held ({why})", remembered=True
+                )
             return Decision()
         if self.state is not ClearingState.PICKING:
             return Decision()
@@ -319,15 +344,29 @@ class Clearing:
             return None
         return self.camera.to_arm_base(self.target.position, SEEN_BAG_HEIGHT)
 
+    def drop_slot(self) -> tuple[np.ndarray, float]:
+        """Where the next bag goes (:data:`DROP_SLOTS`, by the bags placed so far; past the
+        last, the row again two layers up): the point in odom (x, y) and how much higher than
+        on the box's floor it is released (m)."""
+        k = self.placed
+        u, v, layer = DROP_SLOTS[k % len(DROP_SLOTS)]
+        layer += 2 * (k // len(DROP_SLOTS))
+        c = self.clearing
+        cy, sy = math.cos(c.drop_box_yaw), math.sin(c.drop_box_yaw)
+        point = np.array([c.drop_box_x + cy * u - sy * v, c.drop_box_y + sy * u + cy * v])
+        return point, layer * BAG_LAYER_M
+
     def drop_box(self) -> np.ndarray | None:
-        """The drop box's centre in base_link (x, y) as the robot stands now, while a bag is
-        picked or carried (the planner's place); None otherwise or without odometry."""
+        """The next bag's slot in the drop box (:meth:`drop_slot`) in base_link as the robot
+        stands now, and its release's raise: (x, y, raise), while a bag is picked or carried
+        (the planner's place); None otherwise or without odometry."""
         if self.state not in (ClearingState.PICKING, ClearingState.CARRYING):
             return None
         robot = self.camera.robot_pose()
         if robot is None:
             return None
-        return robot.to_base((self.clearing.drop_box_x, self.clearing.drop_box_y))
+        point, lift = self.drop_slot()
+        return np.array([*robot.to_base(point), lift])
 
     def status(self, phase: Phase, bag_mass: float | None = None) -> dict[str, str]:
         """The status topic's key-value pairs (docs/running.md "Clearing bags"); ``bag_mass``:
@@ -341,6 +380,7 @@ class Clearing:
             "picked": str(self.picks),
             "placed": str(self.placed),
             "drops": str(self.drops),
+            "place_failures": str(self.place_failures),
             "bag_mass_kg": "" if bag_mass is None else f"{bag_mass:.2f}",
             "skipped": str(sum(b.state is BagState.SKIPPED for b in self.memory.bags)),
             "target": "" if target is None else str(target.id),

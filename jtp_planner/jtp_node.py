@@ -578,7 +578,7 @@ class JtpNode(ManagedNode):
             self._publish_cmd_vel(np.zeros(3))  # walking ended (a reset, a cancel): stop
         if out.reason:
             self._log(out)
-        self._publish_phase(out.phase)
+        self._publish_phase(out.phase, out.rejection)
 
     def _publish_cmd_vel(self, v) -> None:
         twist = Twist()
@@ -687,7 +687,7 @@ class JtpNode(ManagedNode):
         else:  # the same again (pose updates, replans): throttled
             log.info(out.reason, throttle_duration_sec=2.0)
 
-    def _publish_phase(self, phase: Phase) -> None:
+    def _publish_phase(self, phase: Phase, rejection: RejectionKind | None = None) -> None:
         if phase.value != self._last_phase:
             self._last_phase = phase.value
             self.phase_pub.publish(String(data=phase.value))
@@ -699,7 +699,7 @@ class JtpNode(ManagedNode):
                 self._publish_result(f"failed: {self.last_rejection or 'see the log'}")
             elif phase is Phase.APPROACH:
                 self._result_sent = False  # a new grasp (auto_start: a new detection)
-            self._apply(self.clearing.on_phase(phase, self.planner.joints.stamp))
+            self._apply(self.clearing.on_phase(phase, self.planner.joints.stamp, rejection))
 
     def _publish_diagnostics(self) -> None:
         estop = {

@@ -234,10 +234,16 @@ class JointTrajectoryPlanner:
         mass (``jtp_planner.payload``)."""
         self.carry.efforts.add(stamp, joint_names, positions, efforts)
 
-    def place_in(self, box_base_xy: Sequence[float] | None) -> None:
-        """Where a lifted bag goes (clearing, every tick): the drop box's centre in base_link
-        (x, y) as the robot stands now; None: no place, a lift ends in ``done``."""
-        self.carry.box = None if box_base_xy is None else np.asarray(box_base_xy, dtype=float)[:2]
+    def place_in(self, box_base: Sequence[float] | None) -> None:
+        """Where a lifted bag goes (clearing, every tick): its place in the drop box, in
+        base_link (x, y) as the robot stands now, and optionally how much higher than
+        ``place_height`` it is released (m: a bag on bags); None: no place, a lift ends in
+        ``done``."""
+        if box_base is None:
+            self.carry.box = None
+            return
+        box = np.asarray(box_base, dtype=float)
+        self.carry.box, self.carry.raise_m = box[:2], float(box[2]) if box.size > 2 else 0.0
 
     # --- grasp poses ------------------------------------------------------------------------
     def on_grasp_pose(

@@ -63,6 +63,13 @@ class WalkToConfig:
         default=10.0,
         metadata=param("s without a target point while walking: lost (scan or fail)", min=0.5),
     )
+    gaze: bool = field(
+        default=True,
+        metadata=param(
+            "aim the camera at the target while walking and scanning (false: the arm stays at "
+            "home, the baseline the gaze is measured against)"
+        ),
+    )
     gaze_period: float = field(
         default=0.2, metadata=param("s between gaze updates of the arm while walking", min=0.02)
     )
@@ -119,20 +126,25 @@ def walk_command(config: WalkToConfig, target_base_xy) -> tuple[np.ndarray, bool
 @dataclass
 class StandWatch:
     """The legs stand still where the walk began: feet within ``tolerance`` of the start stance
-    and no leg joint moved more than 2 mrad over the last 0.3 s of states."""
+    and no leg joint moved more than 2 mrad over the last 0.3 s of states. :attr:`still` and
+    :attr:`feet_offset` say which of the two held at the last state."""
 
     nominal_feet: dict[str, np.ndarray]
     tolerance: float
     history: deque = field(default_factory=lambda: deque(maxlen=200))
+    still: bool = False  # the legs still over the window at the last state
+    feet_offset: float = math.inf  # m: the farthest foot from its start stance then
 
     def add(self, stamp: float, leg_vector: np.ndarray, feet: dict[str, np.ndarray]) -> bool:
         self.history.append((stamp, np.asarray(leg_vector, dtype=float)))
         while self.history and stamp - self.history[0][0] > 0.3:
             self.history.popleft()
+        self.feet_offset = max(
+            float(np.linalg.norm(feet[leg] - p)) for leg, p in self.nominal_feet.items()
+        )
         if not self.history or stamp - self.history[0][0] < 0.25:
+            self.still = False
             return False
         span = np.max([np.abs(v - self.history[0][1]).max() for _, v in self.history])
-        placed = all(
-            np.linalg.norm(feet[leg] - p) <= self.tolerance for leg, p in self.nominal_feet.items()
-        )
-        return bool(span < 0.002 and placed)
+        self.still = bool(span < 0.002)
+        return bool(self.still and self.feet_offset <= self.tolerance)

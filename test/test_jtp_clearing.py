@@ -26,6 +26,7 @@ from vision_msgs.msg import Detection3D, Detection3DArray, ObjectHypothesisWithP
 
 from des_lgcnn_grasp.gdc_node import GdcNode
 from jtp_planner.clearing import (
+    DROP_SLOTS,
     SEEN_BAG_HEIGHT,
     Clearing,
     ClearingConfig,
@@ -39,7 +40,8 @@ from quadruped_grasp.ros.camera_info import camera_info_msg
 from quadruped_grasp.ros.image_conversion import numpy_to_image
 from quadruped_grasp.ros.qos import LATCHED
 from quadruped_grasp.standing import standing_joint_positions
-from quadruped_grasp.wire import Phase
+from quadruped_grasp.wire import Phase, RejectionKind
+from quadruped_grasp.world_model import DROP_BOX_HALF_SIZE
 
 OPTICAL = names.CAMERA_OPTICAL_FRAME
 # gdc's frame: the bigger bag (gdc's best score) is the farther one, a distractor beside them
@@ -94,7 +96,8 @@ def test_start_picks_by_the_choice_counts_the_outcome_and_moves_on_after_two_fai
     assert task.on_phase(Phase.DONE, 4.0).message.startswith(f"bag {far.id} picked")
     assert far.state is BagState.PICKED and task.state is ClearingState.CARRYING
     assert task.selection() is None and task.status(Phase.DONE)["bags_left"] == "0"
-    np.testing.assert_allclose(task.drop_box(), (-1.4, 1.4))  # the robot at the odom origin
+    # the first slot, the robot at the odom origin
+    np.testing.assert_allclose(task.drop_box(), (-1.4 + DROP_SLOTS[0][0], 1.4, 0.0))
     assert not task.start(4.0).grasp  # carrying: one bag at a time
     done = task.on_phase(Phase.PLACED, 5.0)  # in the box: the next, and none is left
     assert done.stop and "no bag left" in done.message and task.state is ClearingState.NO_BAG
@@ -207,7 +210,7 @@ def test_one_start_clears_every_bag_carrying_each_to_the_box_with_a_drop_and_a_t
     assert task.state is ClearingState.CARRYING and task.picks == 1
     task.on_detections(2.0, OPTICAL, seen_from_camera(task, 2.0, [(0.9, -0.4, 0.05)]))
     assert len(task.memory.bags) == 2  # carrying: the camera sees the held bag, not the floor
-    np.testing.assert_allclose(task.drop_box(), (1.3, 0.75))
+    np.testing.assert_allclose(task.drop_box(), (1.3 + DROP_SLOTS[0][0], 0.75, 0.0))
     nxt = task.on_phase(Phase.PLACED, 40.0)  # 38 s after the last sighting: remembered
     assert nxt.grasp and task.target is not a and task.placed == 1
     b = task.target
@@ -217,8 +220,8 @@ def test_one_start_clears_every_bag_carrying_each_to_the_box_with_a_drop_and_a_t
     status = task.status(Phase.APPROACH, bag_mass=0.98)
     assert status["placed"] == "1" and status["bag_mass_kg"] == "0.98"
     task.on_phase(Phase.DONE, 60.0)
-    dropped = task.on_phase(Phase.FAILED, 70.0)  # while carrying: the bag fell
-    assert task.drops == 1 and b.state is BagState.LOST
+    dropped = task.on_phase(Phase.FAILED, 70.0, RejectionKind.TARGET_LOST)  # the bag fell
+    assert task.drops == 1 and task.place_failures == 0 and b.state is BagState.LOST
     assert dropped.stop and task.state is ClearingState.NO_BAG  # nothing left to choose
     # seen again where it fell: a new bag, picked; after the time limit no new pick
     stand_until(task, 3.1, 89.0)
@@ -227,7 +230,54 @@ def test_one_start_clears_every_bag_carrying_each_to_the_box_with_a_drop_and_a_t
     task.on_phase(Phase.DONE, 150.0)
     up = task.on_phase(Phase.PLACED, 200.0)
     assert up.stop and task.state is ClearingState.TIME_UP and task.placed == 2
+    assert task.status(Phase.PLACED)["drops"] == "1"
+    assert task.status(Phase.PLACED)["place_failures"] == "0"
     assert task.drop_box() is None and task.look_at(200.0) is None
+
+
+def test_each_bag_goes_to_the_next_slot_of_the_drop_box():
+    """Three side by side along the box's x, two on top over the gaps (released one layer
+    higher), then the row again two layers up; the slots turn with the box's heading and are
+    given in base_link as the robot stands."""
+    task = standing_task()
+    task.state = ClearingState.CARRYING
+    rows = []
+    for k in range(len(DROP_SLOTS) + 1):
+        task.placed = k
+        rows.append(task.drop_slot())
+    xs = [round(p[0] + 1.4, 3) for p, _ in rows]
+    assert xs == [-0.18, 0.18, 0.0, -0.09, 0.09, -0.18]
+    assert [lift for _, lift in rows] == pytest.approx([0, 0, 0, 0.12, 0.12, 0.24])
+    assert all(p[1] == pytest.approx(1.4) for p, _ in rows)
+    # every slot's bag (0.15 m along the row) inside the walls, the floor's not overlapping
+    half_inside = DROP_BOX_HALF_SIZE[0] - 0.02
+    assert all(abs(x) + 0.075 <= half_inside for x in xs)
+    floor = sorted(x for x, (_, lift) in zip(xs, rows, strict=True) if lift == 0)
+    assert all(b - a >= 0.15 for a, b in zip(floor, floor[1:], strict=False))
+    task.placed = 1
+    turned = Clearing(clearing=ClearingConfig(drop_box_yaw=math.pi / 2))
+    turned.placed = 1
+    point, _ = turned.drop_slot()
+    np.testing.assert_allclose(point, (-1.4, 1.4 + DROP_SLOTS[1][0]), atol=1e-9)
+    # in base_link: the robot at the odom origin facing +x
+    np.testing.assert_allclose(task.drop_box(), (-1.4 + DROP_SLOTS[1][0], 1.4, 0.0))
+
+
+def test_a_carry_that_fails_with_the_bag_held_is_a_place_failure_not_a_drop():
+    """The box out of the arm's reach fails the carry (``unreachable``) with the bag still in
+    the jaw: counted as a place failure, the bag forgotten as after a drop (seen again, a new
+    one), and the next bag chosen."""
+    task = standing_task()
+    task.on_detections(1.5, OPTICAL, seen_from_camera(task, 1.5, [NEAR, FAR]))
+    assert task.start(1.5).grasp
+    a = task.target
+    task.on_phase(Phase.DONE, 20.0)
+    assert task.state is ClearingState.CARRYING
+    nxt = task.on_phase(Phase.FAILED, 40.0, RejectionKind.UNREACHABLE)
+    assert task.place_failures == 1 and task.drops == 0 and a.state is BagState.LOST
+    assert nxt.grasp and task.target is not a and "held" in nxt.message
+    status = task.status(Phase.APPROACH)
+    assert status["place_failures"] == "1" and status["drops"] == "0"
 
 
 def test_detections_are_placed_at_the_joint_state_after_them_in_stamp_order():

@@ -53,11 +53,12 @@ class World:
     cmd_vel, the legs stand, the jaw is where it was last told (``HOLDING`` while closed on the
     bag); each step feeds the planner the joint state, the efforts of ``model`` and the box."""
 
-    def __init__(self, p, model: pin.Model, arm: np.ndarray, t: float):
-        self.p, self.model, self.t = p, model, t
+    def __init__(self, p, model: pin.Model, arm: np.ndarray, t: float, raise_m: float = 0.0):
+        self.p, self.model, self.t, self.raise_m = p, model, t, raise_m
         self.pose = RobotPose(0.0, 0.0, 0.0)
         self.arm, self.traj, self.cmd = np.asarray(arm, dtype=float), None, np.zeros(3)
         self.jaw = HOLDING
+        self.legs = None  # the legs' joints (None: the standing pose)
         self.phases, self.outs = [], []
 
     def arm_at(self, t: float) -> np.ndarray:
@@ -76,10 +77,10 @@ class World:
         c, s = math.cos(yaw), math.sin(yaw)
         self.pose = RobotPose(x + (c * vx - s * vy) * DT, y + (s * vx + c * vy) * DT, yaw + wz * DT)
         self.arm = self.arm_at(self.t)
-        joints = state(self.p, self.t, arm=self.arm, gripper=self.jaw)
+        joints = state(self.p, self.t, arm=self.arm, gripper=self.jaw, legs=self.legs)
         tau = efforts_of(self.model, joints)
         self.p.on_joint_efforts(list(tau), [joints[j] for j in tau], list(tau.values()), self.t)
-        self.p.place_in(self.pose.to_base(BOX_ODOM))
+        self.p.place_in((*self.pose.to_base(BOX_ODOM), self.raise_m))
         out = self.p.update(self.t)
         self.outs.append(out)
         if out.arm_trajectory is not None:
@@ -129,9 +130,11 @@ def test_a_lift_without_a_drop_box_stays_done():
         assert p.update(1.0 + k * DT).phase is Phase.DONE
 
 
-def test_carry_weighs_the_bag_walks_to_the_box_lowers_it_in_and_goes_home():
+@pytest.mark.parametrize("raise_m", [0.0, 0.12])
+def test_carry_weighs_the_bag_walks_to_the_box_lowers_it_in_and_goes_home(raise_m):
+    """``raise_m``: the slot's raise (a bag released on the bags below)."""
     p, arm = lifted()
-    world = World(p, loaded_model(BAG_KG), arm, 1.0)
+    world = World(p, loaded_model(BAG_KG), arm, 1.0, raise_m)
     cfg = p.config.place
     release = None
     while world.t < 400.0 and p.phase is not Phase.PLACED:
@@ -154,13 +157,34 @@ def test_carry_weighs_the_bag_walks_to_the_box_lowers_it_in_and_goes_home():
     tool_base = np.asarray(p.context.base_T_arm.act(tool_arm))
     np.testing.assert_allclose(tool_base[:2], pose.to_base(BOX_ODOM), atol=0.01)
     ground = -p.context.hip_height()
-    assert tool_base[2] - ground == pytest.approx(cfg.place_height, abs=0.01)
+    assert tool_base[2] - ground == pytest.approx(cfg.place_height + raise_m, abs=0.01)
     assert world.jaw == pytest.approx(p.config.grasp.gripper_open)
     # then home, the base still
     for _ in range(5):
         world.step()
     np.testing.assert_allclose(world.arm, HOME, atol=1e-6)
     assert not np.any(world.cmd) and p.phase is Phase.PLACED
+
+
+def test_at_the_box_with_a_foot_off_the_stance_the_place_goes_on_after_stand_timeout():
+    """The gait may end with a foot off the stance the walk began from; with the legs still,
+    the place starts ``stand_timeout`` after the robot stopped, from where it stands (it used
+    to wait for the stance for ever)."""
+    p, arm = lifted()
+    world = World(p, loaded_model(BAG_KG), arm, 1.0)
+    knee = names.LEG_JOINTS[2]
+    while world.t < 400.0 and p.carry.stage != "stand":
+        world.step()
+    assert p.carry.stage == "stand"
+    world.legs = {knee: STAND[knee] + 0.1}  # a foot some cm off, and still
+    stopped = world.t
+    while world.t < stopped + 30.0 and p.phase is Phase.CARRY:
+        out = world.step()
+    assert p.phase is Phase.PLACE, p.carry.stage
+    waited = world.t - stopped
+    assert p.config.place.stand_timeout <= waited < p.config.place.stand_timeout + 0.5
+    assert p.carry.stand.feet_offset > p.config.walk.stand_tolerance
+    assert "off the stance" in out.reason and "lowering" in out.reason
 
 
 def test_a_bag_that_drops_while_carrying_fails_the_carry_and_stops_the_base():

@@ -81,6 +81,23 @@ def test_walk_enter_starts_a_new_episode_and_the_walk_steers_towards_the_standof
     assert p.phase is Phase.WALK
 
 
+def test_without_the_gaze_the_walk_keeps_the_arm_at_home():
+    """``gaze:=false`` (the baseline): the walk steers the same, the arm goes home once and is
+    then left there."""
+    p = planner(gaze=False)
+    away = HOME + np.array([0.3, -0.2, 0.1, 0.0, 0.0])
+    state(p, 1.0, arm=away)
+    walk_target(p.context, _arm_point(p, (2.5, 0.0)), 1.0)
+    state(p, 1.02, arm=away)
+    out = p.update(1.02)
+    assert out.base_velocity[0] > 0.0
+    np.testing.assert_allclose(out.arm_trajectory.positions[-1], WALK_HOME)
+    t = 1.02 + p.config.walk.gaze_period
+    state(p, t)  # at home now
+    out = p.update(t)
+    assert out.arm_trajectory is None and out.base_velocity[0] > 0.0
+
+
 def test_a_walk_whose_target_is_lost_fails_or_scans():
     for scan_after, phase in ((0.0, Phase.FAILED), (2.0, Phase.SCAN)):
         p = planner(scan_after=scan_after)

@@ -218,6 +218,42 @@ def test_a_batch_runs_its_seeds_and_its_baseline_beside_it(monkeypatch, tmp_path
     assert kept["seed"] == 11 and kept["outcome"] == "dropped"
 
 
+def test_labelled_baselines_each_run_beside_the_batch(monkeypatch):
+    """``LABEL=NODE:NAME:=VALUE`` items group into one baseline per label, each its own run
+    of the seeds with its own comparison; unlabelled items stay ``baseline``."""
+    from grasp_eval import scenario_batch
+    from grasp_eval.episode_graph import Faults
+
+    assert scenario_batch.split_baseline_label("jtp:choice_policy:=nearest") == (
+        "baseline",
+        "jtp:choice_policy:=nearest",
+    )
+    assert scenario_batch.split_baseline_label("home_arm=jtp:gaze:=false") == (
+        "home_arm",
+        "jtp:gaze:=false",
+    )
+    items = ("nearest=jtp:choice_policy:=nearest", "home_arm=jtp:gaze:=false", "home_arm=a:b:=1")
+    assert scenario_batch.baseline_sets(items) == {
+        "nearest": ("jtp:choice_policy:=nearest",),
+        "home_arm": ("jtp:gaze:=false", "a:b:=1"),
+    }
+    ran = []
+
+    def fake_episode(scenario, seed, timeout, **kw):
+        ran.append(kw["extra_params"])
+        return _result(seed, "jtp:gaze:=false" not in kw["extra_params"], 3.0, 0.8, 0.02)
+
+    monkeypatch.setattr(scenario_batch, "run_episode", fake_episode)
+    out = scenario_batch.run_batch("clear", _batch_args(), Faults(), (), items[:2])
+    nearest, home = ("jtp:choice_policy:=nearest",), ("jtp:gaze:=false",)
+    assert ran == [(), (), nearest, nearest, home, home]
+    assert "baseline" not in out and set(out["baselines"]) == {"nearest", "home_arm"}
+    assert out["baselines"]["home_arm"]["params"] == ["jtp:gaze:=false"]
+    assert out["baselines"]["home_arm"]["success_rate"] == 0.0
+    assert out["versus_baselines"]["home_arm"]["success_diff"] == 1.0
+    assert out["versus_baselines"]["nearest"]["success_diff"] == 0.0
+
+
 def test_the_bench_records_its_command_line_and_each_scenario(monkeypatch):
     from grasp_eval import scenario_batch
     from grasp_eval.episode_graph import Faults

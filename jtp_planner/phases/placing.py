@@ -43,7 +43,8 @@ class CarryMemory:
     """What carry and place share: the drop box (set by the node every tick), the stage, the
     arm's efforts and the bag's estimated mass."""
 
-    box: np.ndarray | None = None  # the drop box's centre, base_link (x, y), None: no place
+    box: np.ndarray | None = None  # the bag's place in the drop box, base_link (x, y); None: none
+    raise_m: float = 0.0  # m: its release this much above place_height (a bag on bags)
     efforts: EffortWindow = field(default_factory=EffortWindow)
     stage: str = ""
     stage_end: float = math.inf
@@ -177,7 +178,7 @@ class Carry:
             cmd, arrived = walk_command(walk, c.box)
             if not arrived:
                 return ctx.out(base_velocity=cmd)
-            c.stage = "stand"
+            c.stage, c.stage_end = "stand", now  # stage_end: when the standing began
             c.stand = StandWatch(ctx.stand_feet, ctx.config.walk.stand_tolerance)
             return ctx.out(
                 PlannerEvent.WALK_ARRIVED,
@@ -188,9 +189,18 @@ class Carry:
         if legs is None:
             return ctx.out(base_velocity=stop)
         vector = np.array([legs[j] for j in LEG_JOINTS])
-        if not c.stand.add(ctx.joints.stamp, vector, feet_in_base(ctx.legs, legs)):
-            return ctx.out(base_velocity=stop)
-        return ctx.enter(Phase.PLACE, now)
+        if c.stand.add(ctx.joints.stamp, vector, feet_in_base(ctx.legs, legs)):
+            return ctx.enter(Phase.PLACE, now)
+        # the gait may end a foot off the stance it began from (the stance check then never
+        # passes: clear seed 7's last bag stood at the box until the episode's end)
+        if c.stand.still and now - c.stage_end >= ctx.config.place.stand_timeout:
+            return ctx.enter(
+                Phase.PLACE,
+                now,
+                note=f"a foot {100 * c.stand.feet_offset:.1f} cm off the stance after "
+                f"{now - c.stage_end:.1f} s standing: placing from here",
+            )
+        return ctx.out(base_velocity=stop)
 
     def _weighed(self, now: float) -> bool:
         """The arm still in the carry pose: the mass from its efforts; without efforts (or
@@ -210,18 +220,20 @@ class Carry:
 
 
 class Place:
-    """At the box: the bag over its centre, ``above_height`` up, then lowered to
-    ``place_height``; the jaw opens for ``release_duration``; the arm rises and goes home;
+    """At the box: the bag over its place (the node's: its slot in the box), ``above_height``
+    up, then lowered to ``place_height`` (plus the slot's raise); the jaw opens for ``release_duration``; the arm rises and goes home;
     then ``placed``."""
 
     def __init__(self, ctx: PhaseContext, carry: CarryMemory):
         self.ctx, self.carry = ctx, carry
 
-    def enter(self, now: float) -> PlannerOutput:
+    def enter(self, now: float, note: str = "") -> PlannerOutput:
+        """``note``: why the place starts from where the robot stands (for the log)."""
         ctx, c, cfg = self.ctx, self.carry, self.ctx.config.place
         theta, hip = ctx.theta, ctx.hip_height()
         ground = -(hip if hip is not None else 0.0)  # base_link z of the ground
-        release = np.asarray(ctx.base_T_arm.actInv(np.array([*c.box, ground + cfg.place_height])))
+        height = ground + cfg.place_height + c.raise_m
+        release = np.asarray(ctx.base_T_arm.actInv(np.array([*c.box, height])))
         over = release + np.array([0.0, 0.0, cfg.above_height])
         goals = [tool_down(ctx, p, theta) for p in (over, release)]
         if any(g is None for g in goals):
@@ -239,7 +251,7 @@ class Place:
             PlannerEvent.PLACING,
             arm_trajectory=arm,
             base_velocity=np.zeros(3),
-            reason="at the drop box: lowering the bag into it",
+            reason="at the drop box: lowering the bag into it" + (f" ({note})" if note else ""),
         )
 
     def update(self, now: float) -> PlannerOutput:

@@ -31,17 +31,24 @@ from quadruped_grasp.wire import Phase, PlannerEvent, RejectionKind
 
 WALKING_PHASES = (Phase.SCAN, Phase.WALK, Phase.WALK_STOP)
 HOME = np.array([ARM_HOME[j] for j in ARM_JOINTS])
+HOME_TOLERANCE_RAD = 0.01  # without the gaze: an arm this near home is left alone
 
 
 def gaze_trajectory(
     ctx: PhaseContext, now: float, target_arm: np.ndarray
 ) -> JointTrajectory | None:
-    """The arm aiming the camera at ``target_arm`` ({O_0}), at most every ``gaze_period``."""
+    """The arm aiming the camera at ``target_arm`` ({O_0}), at most every ``gaze_period``;
+    without ``gaze`` the arm goes home (and then nothing)."""
     w, theta = ctx.walk, ctx.theta
     if theta is None or now - w.last_gaze < ctx.config.walk.gaze_period:
         return None
+    if not ctx.config.walk.gaze:
+        if float(np.abs(theta - HOME).max()) < HOME_TOLERANCE_RAD:
+            return None
+        goal = HOME
+    else:
+        goal, _ = gaze_joints(ctx.kin, target_arm, start=theta)
     w.last_gaze = now
-    goal, _ = gaze_joints(ctx.kin, target_arm, start=theta)
     duration = max(0.3, float(np.abs(goal - theta).max()) / ARM_MOVE_SPEED)
     return JointTrajectory(ARM_JOINTS, now, np.array([duration]), goal[None, :])
 
