@@ -4,7 +4,11 @@ placed in ``odom`` (:class:`CameraInOdom`) and asks it for the next target.
 
 - **Association.** Each detection of a frame goes to the nearest remembered bag within
   ``association_radius`` (pairs taken nearest first, one detection per bag); the bag's position
-  becomes the mean of its sightings. A detection near none is a new bag.
+  becomes the mean of its sightings, the newest weighted at least ``position_gain``: the legs'
+  odometry drifts over an episode, and with the plain mean a bag seen again after a carry
+  could lie beyond the radius from its lagging mean and be remembered twice (clear seed 7:
+  16 bags remembered for 5; the stale copy is walked to and dropped when not found). A
+  detection near none is a new bag.
 - **States.** ``seen`` (a candidate), ``picked`` (grasped and lifted), ``skipped`` (after
   ``max_failed_attempts`` failed attempts: another bag is tried), ``lost`` (dropped: not
   re-detected near its place in ``drop_after_misses`` frames in a row that should have shown
@@ -50,6 +54,15 @@ class TargetsConfig:
     association_radius: float = field(
         default=0.25,
         metadata=param("m (odom): a detection this near a remembered bag is that bag", min=1e-3),
+    )
+    position_gain: float = field(
+        default=0.3,
+        metadata=param(
+            "the least weight of a sighting in its bag's remembered position (1: the newest "
+            "sighting alone; the mean of the sightings while they are fewer than 1 / this)",
+            min=0.01,
+            max=1.0,
+        ),
     )
     max_failed_attempts: int = field(
         default=2, metadata=param("failed picks of one bag before another is tried", min=1)
@@ -169,7 +182,8 @@ class BagMemory:
             if i in matched:
                 bag = by_id[matched[i]]
                 bag.sightings += 1
-                bag.position = bag.position + (p - bag.position) / bag.sightings
+                gain = max(1.0 / bag.sightings, self.config.position_gain)
+                bag.position = bag.position + gain * (p - bag.position)
                 bag.last_seen, bag.misses = stamp, 0
             else:
                 bag = Bag(self._next_id, p.copy(), stamp, stamp)

@@ -59,6 +59,28 @@ def test_repeated_noisy_sightings_of_separated_bags_stay_one_bag_each(layout, no
         assert np.linalg.norm(bag.position[:2] - truth[i][:2]) <= 0.05 * math.sqrt(2) + 1e-9
 
 
+@settings(max_examples=40, deadline=None)
+@given(
+    heading=st.floats(-math.pi, math.pi),
+    step=st.floats(0.005, 0.03),
+    sightings=st.integers(10, 60),
+)
+def test_a_bag_seen_while_the_odometry_drifts_stays_one_bag(heading, step, sightings):
+    """The odometry drifts ``step`` m per sighting in one direction (up to 1.8 m in all): the
+    bag stays one, and its remembered place keeps within the radius of the newest sighting
+    (with the plain mean of the sightings it lagged and the bag was remembered twice)."""
+    memory = BagMemory()
+    drift = step * np.array([math.cos(heading), math.sin(heading), 0.0])
+    start = np.array([1.2, 0.3, 0.1])
+    ids = {memory.observe(float(k), [start + k * drift])[0] for k in range(sightings)}
+    assert len(ids) == 1 and len(memory.bags) == 1
+    newest = start + (sightings - 1) * drift
+    lag = np.linalg.norm(memory.bags[0].position[:2] - newest[:2])
+    gain = memory.config.position_gain
+    assert lag <= step * (1 - gain) / gain + 1e-9  # the steady lag of the weighted mean
+    assert lag < memory.config.association_radius
+
+
 @settings(max_examples=60, deadline=None)
 @given(layout=separated_layouts())
 def test_nearest_first_takes_the_nearest_bag_and_failures_move_on_to_the_next(layout):
