@@ -3,7 +3,7 @@
 Frames: ``--placements`` randomised target placements (gdc_eval's, seed 1000 on), each seen in
 ``--frames`` consecutive frames while the arm sweeps (the first two joints ``SWEEP_RAD`` along
 a sine): the box moves in the image as it does while gdc tracks a target. Every variant of the
-pipeline (:data:`VARIANTS`, one lever added at a time from today's to the shipped one) processes
+pipeline (:data:`VARIANTS`, one lever added at a time from today's to gdc's defaults) processes
 the same frames, interleaved frame by frame, in ``--rounds`` rounds; each placement starts a
 new target (``forget_target``). Per variant: the median per-frame latency (the time of
 ``GdcPipeline.process``) with a bootstrap interval, the median per-frame ratio to today's, the
@@ -65,6 +65,11 @@ VARIANTS = (
             grasp_model="nets/des_lgcnn_rgbd_int8.onnx",
             detector_region_model="nets/yolo_supply_160_int8.onnx",
             detector_model="nets/yolo_supply_int8.onnx"),
+    # gdc's defaults: since issue 31's in-loop A/B the v4 grasp net (int8), the same
+    # architecture as v2's, so the same time and other grasps
+    Variant("shipped", "gdc's defaults (the v4 grasp net, int8)",
+            GdcNodeConfig().detector_model, GdcNodeConfig().detector_region_model,
+            GdcNodeConfig().grasp_model),
 )  # fmt: skip
 
 
@@ -120,6 +125,7 @@ def measure(n_placements: int, frames: int, rounds: int, seed: int, threads: int
     n_frames = sum(len(s) for s in sequences)
     ms = np.full((len(VARIANTS), rounds, n_frames), np.nan)
     outputs: list[list[list]] = [[[] for _ in range(rounds)] for _ in VARIANTS]
+    stages: list[dict[str, list[float]]] = [{} for _ in VARIANTS]  # each stage's ms per frame
     depth_offset = base.pipeline.grasp_depth_offset
     for r in range(rounds):
         i = 0
@@ -138,6 +144,8 @@ def measure(n_placements: int, frames: int, rounds: int, seed: int, threads: int
                         outputs[vi][r].append(("rejected", res.reason))
                     else:
                         outputs[vi][r].append(score(res, fr["arm_T_target"], depth_offset))
+                        for stage, t_ms in res.stage_ms.items():
+                            stages[vi].setdefault(stage, []).append(t_ms)
                 i += 1
     rows = {}
     per_frame = np.median(ms, axis=1)  # per variant and frame: the median over the rounds
@@ -168,6 +176,9 @@ def measure(n_placements: int, frames: int, rounds: int, seed: int, threads: int
             "roll_error_median_deg": float(np.median(roll)) if roll else math.nan,
             "roll_error_median_ci95_deg": _interval(roll),
             "rejections": _count([o[1] for o in outputs[vi][0] if o[0] == "rejected"]),
+            # where the time goes: each stage's median over the frames with a grasp (the rest
+            # of a frame's time is the checks before detection: the depth mask, the camera pose)
+            "stage_ms_median": {k: float(np.median(v)) for k, v in stages[vi].items()},
         }
     names_ = [v.name for v in VARIANTS]
     for a, b in zip(names_, names_[1:], strict=False):  # each lever's share of the saving

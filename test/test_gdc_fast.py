@@ -236,3 +236,25 @@ def test_the_committed_fast_models_are_what_gdc_models_builds(tmp_path: Path):
     made = build(tmp_path)["models"]
     for name, entry in made.items():
         assert entry["sha256"] == hashlib.sha256((NETS / name).read_bytes()).hexdigest(), name
+
+
+def test_the_speed_bench_ends_on_gdc_s_defaults_and_reports_its_stages():
+    """gdc_speed's last variant is what gdc loads by default; every variant gives its stage
+    times, its accuracy and a ratio to today's from the same frames (speed itself is not
+    checked here)."""
+    from grasp_eval import gdc_speed
+
+    shipped = gdc_speed.VARIANTS[-1]
+    cfg = GdcNodeConfig()
+    assert (shipped.detector_model, shipped.detector_region_model, shipped.grasp_model) == (
+        cfg.detector_model,
+        cfg.detector_region_model,
+        cfg.grasp_model,
+    )
+    out = gdc_speed.measure(n_placements=1, frames=3, rounds=2, seed=1000, threads=1)
+    assert out["frames"] == 3 and list(out["variants"]) == [v.name for v in gdc_speed.VARIANTS]
+    for name, row in out["variants"].items():
+        assert row["recall"] > 0, name
+        assert {"detect", "crop", "cnn", "decode", "transform"} <= set(row["stage_ms_median"])
+        assert sum(row["stage_ms_median"].values()) > 0 and row["ratio_to_today_median"] > 0
+    assert out["variants"]["today"]["ratio_to_today_median"] == 1.0
