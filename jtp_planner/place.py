@@ -60,14 +60,6 @@ class PlaceConfig:
             min=0.0,
         ),
     )
-    stand_timeout: float = field(
-        default=8.0,
-        metadata=param(
-            "s at the box with the legs still but a foot off the walk's start stance (beyond "
-            "stand_tolerance): then the place goes on from where the robot stands",
-            min=0.0,
-        ),
-    )
     min_move_duration: float = field(
         default=1.0, metadata=param("s: the shortest arm move of carry and place", min=0.1)
     )

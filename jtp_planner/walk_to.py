@@ -63,6 +63,15 @@ class WalkToConfig:
         default=10.0,
         metadata=param("s without a target point while walking: lost (scan or fail)", min=0.5),
     )
+    stand_timeout: float = field(
+        default=8.0,
+        metadata=param(
+            "s stopped with the legs still but a foot off the walk's start stance (beyond "
+            "stand_tolerance): then the robot goes on from where it stands (the grasp after a "
+            "walk, the place after a carry)",
+            min=0.0,
+        ),
+    )
     gaze: bool = field(
         default=True,
         metadata=param(
@@ -127,15 +136,20 @@ def walk_command(config: WalkToConfig, target_base_xy) -> tuple[np.ndarray, bool
 class StandWatch:
     """The legs stand still where the walk began: feet within ``tolerance`` of the start stance
     and no leg joint moved more than 2 mrad over the last 0.3 s of states. :attr:`still` and
-    :attr:`feet_offset` say which of the two held at the last state."""
+    :attr:`feet_offset` say which of the two held at the last state; :meth:`settled` also
+    accepts still legs off the stance after a while (the gait may end a foot off it)."""
 
     nominal_feet: dict[str, np.ndarray]
     tolerance: float
     history: deque = field(default_factory=lambda: deque(maxlen=200))
     still: bool = False  # the legs still over the window at the last state
     feet_offset: float = math.inf  # m: the farthest foot from its start stance then
+    since: float | None = None  # the first state's stamp (when the watch began)
+    last: float | None = None  # the last state's stamp
 
     def add(self, stamp: float, leg_vector: np.ndarray, feet: dict[str, np.ndarray]) -> bool:
+        self.since = stamp if self.since is None else self.since
+        self.last = stamp
         self.history.append((stamp, np.asarray(leg_vector, dtype=float)))
         while self.history and stamp - self.history[0][0] > 0.3:
             self.history.popleft()
@@ -148,3 +162,21 @@ class StandWatch:
         span = np.max([np.abs(v - self.history[0][1]).max() for _, v in self.history])
         self.still = bool(span < 0.002)
         return bool(self.still and self.feet_offset <= self.tolerance)
+
+    def settled(self, timeout: float) -> bool:
+        """After :meth:`add` said no: the legs still, off the stance, ``timeout`` s or more
+        since the watch began (then the robot goes on from where it stands)."""
+        return (
+            self.still
+            and self.since is not None
+            and self.last is not None
+            and self.last - self.since >= timeout
+        )
+
+    def off_stance_note(self) -> str:
+        """For the log: how far off the stance, after how long."""
+        waited = 0.0 if self.since is None or self.last is None else self.last - self.since
+        return (
+            f"a foot {100 * self.feet_offset:.1f} cm off the stance after {waited:.1f} s "
+            "standing: going on from here"
+        )

@@ -182,9 +182,9 @@ def test_at_the_box_with_a_foot_off_the_stance_the_place_goes_on_after_stand_tim
         out = world.step()
     assert p.phase is Phase.PLACE, p.carry.stage
     waited = world.t - stopped
-    assert p.config.place.stand_timeout <= waited < p.config.place.stand_timeout + 0.5
+    assert p.config.walk.stand_timeout <= waited < p.config.walk.stand_timeout + 0.5
     assert p.carry.stand.feet_offset > p.config.walk.stand_tolerance
-    assert "off the stance" in out.reason and "lowering" in out.reason
+    assert "off the stance" in out.reason and "lowering" in out.reason, out.reason
 
 
 def test_a_bag_that_drops_while_carrying_fails_the_carry_and_stops_the_base():

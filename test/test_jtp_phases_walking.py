@@ -14,6 +14,7 @@ from jtp_planner.gaze import gaze_angle
 from jtp_planner.kinematics import GraspPose
 from jtp_planner.phases.walking import HOME as WALK_HOME
 from jtp_planner.phases.walking import walk_target, walks_closer, walks_to
+from quadruped_grasp import names
 from quadruped_grasp.robot_model import NOMINAL_TORSO_HEIGHT
 from quadruped_grasp.wire import Phase, PlannerEvent, RejectionKind
 
@@ -136,6 +137,35 @@ def test_at_the_standoff_the_walk_stops_sends_the_arm_home_and_idles():
     out = p.update(end)
     assert p.phase is Phase.IDLE and out.event is PlannerEvent.WALK_ARRIVED
     assert p.stats.walks_arrived == 1 and p.context.walk.idle_since == end
+
+
+def test_at_the_standoff_with_a_foot_off_the_stance_the_arm_goes_home_after_stand_timeout():
+    """The gait may end with a foot off the walk's start stance: the legs still, the stop goes
+    on ``stand_timeout`` after it began, from where the robot stands (it waited for ever)."""
+    from jtp_phase_helpers import STAND
+
+    p = planner()
+    knee = names.LEG_JOINTS[2]
+    off = {knee: STAND[knee] + 0.1}
+    state(p, 0.0, legs=off)
+    standoff = p.config.walk.standoff
+    walk_target(p.context, _arm_point(p, (standoff, 0.0)), 0.0, force=True)
+    state(p, 0.02, legs=off)
+    p.update(0.02)
+    assert p.phase is Phase.WALK_STOP
+    t, out = 0.02, None
+    while t < 30.0:
+        t += 0.02
+        state(p, t, legs=off)
+        walk_target(p.context, _arm_point(p, (standoff, 0.0)), t)
+        out = p.update(t)
+        if out.arm_trajectory is not None:
+            break
+    timeout = p.config.walk.stand_timeout
+    assert timeout <= t < timeout + 0.5 and p.phase is Phase.WALK_STOP
+    assert out.arm_trajectory.positions[-1] == pytest.approx(WALK_HOME)
+    assert "off the stance" in out.reason
+    assert p.context.walk.stand.feet_offset > p.config.walk.stand_tolerance
 
 
 def test_walk_stop_walks_again_when_the_target_moved_away():

@@ -178,7 +178,7 @@ class Carry:
             cmd, arrived = walk_command(walk, c.box)
             if not arrived:
                 return ctx.out(base_velocity=cmd)
-            c.stage, c.stage_end = "stand", now  # stage_end: when the standing began
+            c.stage = "stand"
             c.stand = StandWatch(ctx.stand_feet, ctx.config.walk.stand_tolerance)
             return ctx.out(
                 PlannerEvent.WALK_ARRIVED,
@@ -193,13 +193,8 @@ class Carry:
             return ctx.enter(Phase.PLACE, now)
         # the gait may end a foot off the stance it began from (the stance check then never
         # passes: clear seed 7's last bag stood at the box until the episode's end)
-        if c.stand.still and now - c.stage_end >= ctx.config.place.stand_timeout:
-            return ctx.enter(
-                Phase.PLACE,
-                now,
-                note=f"a foot {100 * c.stand.feet_offset:.1f} cm off the stance after "
-                f"{now - c.stage_end:.1f} s standing: placing from here",
-            )
+        if c.stand.settled(ctx.config.walk.stand_timeout):
+            return ctx.enter(Phase.PLACE, now, note=c.stand.off_stance_note())
         return ctx.out(base_velocity=stop)
 
     def _weighed(self, now: float) -> bool:

@@ -204,12 +204,19 @@ class WalkStop:
                     reason="the target moved away: walking again",
                 )
         if w.home_end is None:
-            if not self._standing() or theta is None:
+            note = ""
+            if not self._standing():
+                # the gait may end a foot off the stance (the check then never passes: clear
+                # seed 7 stood at a bag's standoff for 850 s)
+                if not w.stand.settled(cfg.stand_timeout):
+                    return ctx.out(base_velocity=np.zeros(3))
+                note = w.stand.off_stance_note()
+            if theta is None:
                 return ctx.out(base_velocity=np.zeros(3))
             duration = max(1.0, float(np.abs(HOME - theta).max()) / ARM_MOVE_SPEED)
             w.home_end = now + duration
             home = JointTrajectory(ARM_JOINTS, now, np.array([duration]), HOME[None, :])
-            return ctx.out(arm_trajectory=home, base_velocity=np.zeros(3))
+            return ctx.out(arm_trajectory=home, base_velocity=np.zeros(3), reason=note)
         if now < w.home_end:
             return ctx.out(base_velocity=np.zeros(3))
         ctx.phase = Phase.IDLE
