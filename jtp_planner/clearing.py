@@ -46,13 +46,15 @@ SEEN_BAG_HEIGHT = 0.1
 # whole-frame search may miss it (the bag fills the view, the jaw hides it); the planner's own
 # timeouts handle a target lost then, so the memory does not count it as missed.
 # Where the k-th bag placed is released in the drop box: (along the box's x, along its y, m, box
-# frame; the layer: 0 on the box's floor, 1 on the bags below). Three side by side along the
-# box's long side, then two on top, each over the gap between two below. A supply bag is 0.15 m
-# across the jaw and 0.25 m long (it lies across the box's x when carried from the floor in
-# front of the start) and 0.12 m high (``BAG_LAYER_M``); the box is 0.56 x 0.40 m inside with
-# 0.24 m walls. All released at its centre, the third bag landed on the first two and slid over
-# the near wall (clear seed 7).
-DROP_SLOTS = ((-0.18, 0.0, 0), (0.18, 0.0, 0), (0.0, 0.0, 0), (-0.09, 0.0, 1), (0.09, 0.0, 1))
+# frame; the layer: 0 on the box's floor, 1 on the bags below). Two side by side near the
+# centre, two on top of them, the fifth on top of those. A supply bag is 0.15 m across the jaw
+# and 0.25 m long (it lay across the box's x when carried from the floor in front of the start)
+# and 0.12 m high (``BAG_LAYER_M``); the box is 0.56 x 0.40 m inside with 0.24 m walls. The
+# release is where the legs' odometry puts the box, 0.1-0.2 m off by the end of an episode
+# (clear seed 7), so the slots stay near the centre: a row of three (+-0.18 m) put the second
+# bag on a wall; all released at the centre at the floor's height, the third bag was pressed
+# onto the first two and slid over the near wall.
+DROP_SLOTS = ((-0.08, 0.0, 0), (0.08, 0.0, 0), (-0.08, 0.0, 1), (0.08, 0.0, 1), (0.0, 0.0, 2))
 BAG_LAYER_M = 0.12  # m: the release of a slot one layer up is this much higher
 GRASPING_PHASES = (
     Phase.APPROACH,
@@ -346,11 +348,11 @@ class Clearing:
 
     def drop_slot(self) -> tuple[np.ndarray, float]:
         """Where the next bag goes (:data:`DROP_SLOTS`, by the bags placed so far; past the
-        last, the row again two layers up): the point in odom (x, y) and how much higher than
+        last, the slots again on top of them): the point in odom (x, y) and how much higher than
         on the box's floor it is released (m)."""
         k = self.placed
         u, v, layer = DROP_SLOTS[k % len(DROP_SLOTS)]
-        layer += 2 * (k // len(DROP_SLOTS))
+        layer += (1 + max(slot[2] for slot in DROP_SLOTS)) * (k // len(DROP_SLOTS))
         c = self.clearing
         cy, sy = math.cos(c.drop_box_yaw), math.sin(c.drop_box_yaw)
         point = np.array([c.drop_box_x + cy * u - sy * v, c.drop_box_y + sy * u + cy * v])

@@ -236,8 +236,8 @@ def test_one_start_clears_every_bag_carrying_each_to_the_box_with_a_drop_and_a_t
 
 
 def test_each_bag_goes_to_the_next_slot_of_the_drop_box():
-    """Three side by side along the box's x, two on top over the gaps (released one layer
-    higher), then the row again two layers up; the slots turn with the box's heading and are
+    """Two side by side near the centre, two on top of them (released one layer higher), the
+    fifth on top, then the slots again higher; the slots turn with the box's heading and are
     given in base_link as the robot stands."""
     task = standing_task()
     task.state = ClearingState.CARRYING
@@ -246,20 +246,22 @@ def test_each_bag_goes_to_the_next_slot_of_the_drop_box():
         task.placed = k
         rows.append(task.drop_slot())
     xs = [round(p[0] + 1.4, 3) for p, _ in rows]
-    assert xs == [-0.18, 0.18, 0.0, -0.09, 0.09, -0.18]
-    assert [lift for _, lift in rows] == pytest.approx([0, 0, 0, 0.12, 0.12, 0.24])
+    assert xs == [-0.08, 0.08, -0.08, 0.08, 0.0, -0.08]
+    assert [lift for _, lift in rows] == pytest.approx([0, 0, 0.12, 0.12, 0.24, 0.36])
     assert all(p[1] == pytest.approx(1.4) for p, _ in rows)
-    # every slot's bag (0.15 m along the row) inside the walls, the floor's not overlapping
+    # the bags of a layer (0.15 m along the row) inside the walls and not overlapping
     half_inside = DROP_BOX_HALF_SIZE[0] - 0.02
     assert all(abs(x) + 0.075 <= half_inside for x in xs)
-    floor = sorted(x for x, (_, lift) in zip(xs, rows, strict=True) if lift == 0)
-    assert all(b - a >= 0.15 for a, b in zip(floor, floor[1:], strict=False))
-    task.placed = 1
+    for layer in (0.0, 0.12):
+        row = sorted(
+            x for x, (_, lift) in zip(xs, rows, strict=True) if lift == pytest.approx(layer)
+        )
+        assert len(row) == 2 and row[1] - row[0] >= 0.15
     turned = Clearing(clearing=ClearingConfig(drop_box_yaw=math.pi / 2))
     turned.placed = 1
     point, _ = turned.drop_slot()
     np.testing.assert_allclose(point, (-1.4, 1.4 + DROP_SLOTS[1][0]), atol=1e-9)
-    # in base_link: the robot at the odom origin facing +x
+    task.placed = 1  # in base_link: the robot at the odom origin facing +x
     np.testing.assert_allclose(task.drop_box(), (-1.4 + DROP_SLOTS[1][0], 1.4, 0.0))
 
 
