@@ -251,7 +251,7 @@ class Clearing:
                 self.placed += 1
                 return self._choose(now, f"bag {bag} placed in the drop box", remembered=True)
             if phase is Phase.FAILED:
-                self.memory.get(bag).state = BagState.LOST  # seen again, it is a new bag
+                self.memory.get(bag).state = BagState.GONE  # seen again, it is a new bag
                 if rejection is RejectionKind.TARGET_LOST:  # the jaw emptied: it fell
                     self.drops += 1
                     return self._choose(now, f"bag {bag} dropped while carried", remembered=True)

@@ -12,7 +12,11 @@ placed in ``odom`` (:class:`CameraInOdom`) and asks it for the next target.
 - **States.** ``seen`` (a candidate), ``picked`` (grasped and lifted), ``skipped`` (after
   ``max_failed_attempts`` failed attempts: another bag is tried), ``lost`` (dropped: not
   re-detected near its place in ``drop_after_misses`` frames in a row that should have shown
-  it). Only ``seen`` bags are candidates and count as bags left.
+  it; seen there again, it is ``seen`` again with its history, so a bag the detector finds only
+  now and then keeps its misses in its cost instead of coming back as a new bag each time:
+  clear seed 7 in real time chose and dropped 17 such copies of two bags in 55 s), ``gone``
+  (carried off and not placed: seen again, a new bag). Only ``seen`` bags are candidates and
+  count as bags left.
 - **Re-observation.** A bag is chosen again only from a frame that saw it: ``next_target``
   skips bags not seen within ``confirm_within`` s, and a frame that should show a bag but does
   not counts a miss (:meth:`BagMemory.observe` with the frame's view test).
@@ -41,7 +45,8 @@ class BagState(Enum):
     SEEN = "seen"
     PICKED = "picked"
     SKIPPED = "skipped"  # too many failed attempts
-    LOST = "lost"  # not re-detected where it should have been seen
+    LOST = "lost"  # not re-detected where it should have been seen (seen there again: seen)
+    GONE = "gone"  # carried off and not placed (dropped, a failed place): seen again, a new bag
 
 
 class ChoicePolicy(Enum):
@@ -162,7 +167,7 @@ class BagMemory:
         one being grasped: close up the detector may lose it) count no misses."""
         points = [np.asarray(p, dtype=float) for p in points_odom]
         points = [p for p in points if p.shape == (3,) and np.all(np.isfinite(p))]
-        active = [b for b in self.bags if b.state is not BagState.LOST]
+        active = [b for b in self.bags if b.state is not BagState.GONE]
         pairs = sorted(
             (float(np.linalg.norm(p[:2] - b.position[:2])), i, b.id)
             for i, p in enumerate(points)
@@ -181,6 +186,8 @@ class BagMemory:
         for i, p in enumerate(points):
             if i in matched:
                 bag = by_id[matched[i]]
+                if bag.state is BagState.LOST:  # seen again where it was: the same bag
+                    bag.state = BagState.SEEN
                 bag.sightings += 1
                 gain = max(1.0 / bag.sightings, self.config.position_gain)
                 bag.position = bag.position + gain * (p - bag.position)

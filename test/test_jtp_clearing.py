@@ -221,7 +221,7 @@ def test_one_start_clears_every_bag_carrying_each_to_the_box_with_a_drop_and_a_t
     assert status["placed"] == "1" and status["bag_mass_kg"] == "0.98"
     task.on_phase(Phase.DONE, 60.0)
     dropped = task.on_phase(Phase.FAILED, 70.0, RejectionKind.TARGET_LOST)  # the bag fell
-    assert task.drops == 1 and task.place_failures == 0 and b.state is BagState.LOST
+    assert task.drops == 1 and task.place_failures == 0 and b.state is BagState.GONE
     assert dropped.stop and task.state is ClearingState.NO_BAG  # nothing left to choose
     # seen again where it fell: a new bag, picked; after the time limit no new pick
     stand_until(task, 3.1, 89.0)
@@ -276,7 +276,7 @@ def test_a_carry_that_fails_with_the_bag_held_is_a_place_failure_not_a_drop():
     task.on_phase(Phase.DONE, 20.0)
     assert task.state is ClearingState.CARRYING
     nxt = task.on_phase(Phase.FAILED, 40.0, RejectionKind.UNREACHABLE)
-    assert task.place_failures == 1 and task.drops == 0 and a.state is BagState.LOST
+    assert task.place_failures == 1 and task.drops == 0 and a.state is BagState.GONE
     assert nxt.grasp and task.target is not a and "held" in nxt.message
     status = task.status(Phase.APPROACH)
     assert status["place_failures"] == "1" and status["drops"] == "0"

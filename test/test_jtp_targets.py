@@ -4,6 +4,7 @@ claim is about any layout."""
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -125,6 +126,32 @@ def test_the_cost_prefers_a_bag_reachable_standing_and_one_seen_consistently():
     memory.observe(1.0, [right], in_view=lambda p: True)  # one miss: still a candidate
     assert memory.bags[0].state is BagState.SEEN
     assert memory.next_target(ORIGIN, 1.0).id == memory.bags[1].id
+
+
+def test_a_lost_bag_seen_again_where_it_was_is_the_same_bag_with_its_misses_and_a_gone_one_is_not():
+    """A bag the detector finds only now and then: dropped after its misses, and seen again
+    near its place it is the same bag (its id, its misses in its cost), not a new one each
+    time; a bag carried off and not placed (``gone``) seen there again is a new bag."""
+    memory = BagMemory(TargetsConfig(drop_after_misses=3))
+    flicker, steady = (1.0, 0.3, 0.1), (1.6, -0.3, 0.1)
+    ids = set()
+    for cycle in range(4):
+        t = 10.0 * cycle
+        ids.add(memory.observe(t, [flicker, steady])[0])
+        for k in range(3):  # three frames that should show it and do not
+            memory.observe(t + 1 + k, [steady], in_view=lambda p: True)
+        assert memory.get(next(iter(ids))).state is BagState.LOST
+    assert len(ids) == 1 and len(memory.bags) == 2
+    bag = memory.get(next(iter(ids)))
+    assert bag.missed_total == 12 and bag.sightings == 4
+    memory.observe(50.0, [flicker, steady])
+    assert bag.state is BagState.SEEN
+    # its misses stay in its cost: more than the same bag never missed
+    unmissed = dataclasses.replace(bag, missed_total=0)
+    assert memory.cost(bag, ORIGIN, 50.0) > memory.cost(unmissed, ORIGIN, 50.0)
+    bag.state = BagState.GONE
+    (new_id,) = memory.observe(51.0, [flicker])
+    assert new_id != bag.id and memory.get(new_id).state is BagState.SEEN
 
 
 @settings(max_examples=40, deadline=None)
