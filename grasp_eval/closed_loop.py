@@ -30,11 +30,11 @@ from manipulator_joint_controller.gripper import with_gripper_effort
 from manipulator_joint_controller.params import ArmControllerParams
 from quadruped_grasp import names
 from quadruped_grasp.joint_states import select_joint_state
-from quadruped_grasp.leg_kinematics import default_leg_geometry, feet_in_base, rpy_from_rotation
+from quadruped_grasp.leg_kinematics import default_leg_geometry, rpy_from_rotation
 from quadruped_grasp.leg_odometry import LegOdometry
 from quadruped_grasp.params import build_config, load_parameters_file
 from quadruped_grasp.robot_model import RobotModel
-from quadruped_grasp.standing import standing_com_xy, standing_joint_positions
+from quadruped_grasp.standing import standing_com_xy
 from sim_bridge.scenarios import make_scenario
 from sim_bridge.simulation import Simulation
 
@@ -202,12 +202,7 @@ class WalkLoop:
         self.loop = ClosedLoop(delays=delays, interface=interface)
         self.loop.run(settle_s)
         self.geom = default_leg_geometry()
-        self.walker = Walker(
-            self.geom,
-            standing_com_xy(self.loop.robot),
-            config,
-            stance=feet_in_base(self.geom, standing_joint_positions()),
-        )
+        self.walker = Walker(self.geom, standing_com_xy(self.loop.robot), config)
         self.odometry = LegOdometry(self.geom)
         self.base = self.loop.model.body("base_link").id
         self._odometry_update()
@@ -304,6 +299,7 @@ def stand_error(loop: ClosedLoop, seconds: float = 10.0) -> float:
 def squat_error(loop: ClosedLoop, drop: float = 0.15) -> float:
     """|torso - target| (m) 1 s after a 2 s leg trajectory lowering the torso by ``drop``."""
     from quadruped_grasp.robot_model import NOMINAL_TORSO_HEIGHT
+    from quadruped_grasp.standing import standing_joint_positions
 
     loop.run(0.5)
     target = NOMINAL_TORSO_HEIGHT - drop

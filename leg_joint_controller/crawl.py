@@ -69,21 +69,15 @@ class CrawlGait:
         nominal_feet: dict[str, np.ndarray],
         config: CrawlConfig | None = None,
         com_xy=(0.0, 0.0),
-        start_feet: dict[str, np.ndarray] | None = None,
     ):
         """``com_xy``: the robot's centre of mass in base_link (the sway moves it, not the
-        base's origin, away from the lifting leg); ``start_feet``: where the feet are when the
-        gait starts, if not on ``nominal_feet`` (each steps to its nominal place, and a stop
-        squares up there)."""
+        base's origin, away from the lifting leg)."""
         self.geom = geom
         self.com_xy = np.asarray(com_xy, dtype=float)
         self.config = config or CrawlConfig()
         self.nominal = {leg: np.asarray(p, dtype=float) for leg, p in nominal_feet.items()}
         self.centre = np.mean([p for p in self.nominal.values()], axis=0)
-        start = self.nominal if start_feet is None else start_feet
-        self.state = CrawlState(
-            feet={leg: np.asarray(start[leg], dtype=float).copy() for leg in self.nominal}
-        )
+        self.state = CrawlState(feet={leg: p.copy() for leg, p in self.nominal.items()})
         self.cmd = np.zeros(3)
 
     # --- the command ---------------------------------------------------------------------------

@@ -30,13 +30,13 @@ from leg_joint_controller.stamped_command import StampedCommands
 from leg_joint_controller.walking import WalkConfig, Walker, drive
 from quadruped_grasp import names
 from quadruped_grasp.frames import matrix_from_quaternion_xyzw, unit_quaternion_xyzw
-from quadruped_grasp.leg_kinematics import default_leg_geometry, feet_in_base
+from quadruped_grasp.leg_kinematics import default_leg_geometry
 from quadruped_grasp.leg_odometry import LegOdometry, OdometryNoise
 from quadruped_grasp.ros.entry import spin_node
 from quadruped_grasp.ros.qos import IMU_RELIABLE, RELIABLE, STREAM, TF_QOS
 from quadruped_grasp.ros.stamps import stamp_seconds
 from quadruped_grasp.ros.tf import transform_stamped
-from quadruped_grasp.standing import standing_com_xy, standing_joint_positions
+from quadruped_grasp.standing import standing_com_xy
 from quadruped_grasp.timeline import StampPairs, TickClock
 
 
@@ -54,12 +54,10 @@ class LegControllerNode(JointControllerNode):
         )
         rate = self.params.odom_rate_hz
         self.odom_ticks = TickClock(1.0 / rate) if rate > 0 else None
-        geom = default_leg_geometry()
         self.walker = Walker(
-            geom,
+            default_leg_geometry(),
             standing_com_xy(self.robot),
             WalkConfig(cmd_timeout=self.params.cmd_vel_timeout),
-            stance=feet_in_base(geom, standing_joint_positions()),
         )
         self._last_state_time: float | None = None
         self.stamped = None

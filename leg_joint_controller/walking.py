@@ -68,21 +68,8 @@ class WalkCounters:
 
 
 class Walker:
-    def __init__(
-        self,
-        geom: LegGeometry,
-        com_xy=(0.0, 0.0),
-        config: WalkConfig | None = None,
-        stance: Mapping[str, np.ndarray] | None = None,
-    ):
-        """``stance``: the feet standing (base_link), where every gait squares up to (None:
-        where each gait started). A gait that squared up to where it started carried any
-        offset on: the feet drifted walk after walk (2-3 cm off after a few walks in clear
-        seed 7) until a foot needed a hip beyond its limit and every walk aborted."""
+    def __init__(self, geom: LegGeometry, com_xy=(0.0, 0.0), config: WalkConfig | None = None):
         self.geom = geom
-        self.home_stance = (
-            None if stance is None else {k: np.asarray(v, dtype=float) for k, v in stance.items()}
-        )
         self.com_xy = np.asarray(com_xy, dtype=float)
         self.config = config or WalkConfig()
         self.gait: CrawlGait | None = None
@@ -132,13 +119,7 @@ class Walker:
     def start(self, leg_references: Mapping[str, float]) -> None:
         """Start from the legs' present references (a standing controller)."""
         feet = feet_in_base(self.geom, leg_references)
-        if self.home_stance is None:
-            self.gait = CrawlGait(self.geom, feet, self.config.crawl, com_xy=self.com_xy)
-        else:  # the standing stance's places at the present feet's height
-            home = {leg: np.array([*p[:2], feet[leg][2]]) for leg, p in self.home_stance.items()}
-            self.gait = CrawlGait(
-                self.geom, home, self.config.crawl, com_xy=self.com_xy, start_feet=feet
-            )
+        self.gait = CrawlGait(self.geom, feet, self.config.crawl, com_xy=self.com_xy)
         self._command_gait()
         self.counters.walks += 1
 

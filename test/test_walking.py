@@ -215,39 +215,6 @@ def test_the_gait_ends_in_the_stance_it_started_from(walker):
     legs_for_feet(geom, end)  # reachable
 
 
-@pytest.mark.parametrize("home", [True, False])
-def test_a_walk_from_a_stance_off_the_standing_one_squares_up_to_the_standing_one(home):
-    """With the standing stance given, a gait started from feet some cm off it (where an earlier
-    walk or an abort left them) ends on the standing stance; without it, on where it started:
-    the offset carried on walk after walk (clear seed 7: a hip at its limit, every walk
-    aborted)."""
-    geom = default_leg_geometry()
-    pose = standing_joint_positions()
-    standing = feet_in_base(geom, pose)
-    w = Walker(
-        geom, standing_com_xy(), WalkConfig(cmd_timeout=0.5), stance=standing if home else None
-    )
-    off = {leg: p + np.array([0.03, -0.025, 0.0]) for leg, p in standing.items()}
-    w.command(0.04, 0.0, 0.02, now=0.0)
-    w.start(legs_for_feet(geom, off))
-    t, out = 0.0, None
-    for _ in range(round(8.0 / 0.005)):
-        t += 0.005
-        w.command(0.04, 0.0, 0.02, now=t)
-        out = w.update(t) or out
-    for _ in range(4000):
-        t += 0.005
-        w.command(0.0, 0.0, 0.0, now=t)
-        step = w.update(t)
-        if step is None:
-            break
-        out = step
-    assert not w.walking
-    end = feet_in_base(geom, out[0])
-    target = standing if home else off
-    assert all(np.linalg.norm(end[leg][:2] - target[leg][:2]) < 0.012 for leg in names.LEGS)
-
-
 def test_an_aborted_walk_gives_the_weight_back_to_all_four_feet():
     """Time going back mid-swing aborts the gait: the stance feed-forward must not stay on the
     three feet of that moment until the next walk."""
