@@ -97,7 +97,7 @@ def clearing_figures(log: ClearingLog, sim_time_s: float, fell: bool) -> dict:
         np.zeros(len(kinds), dtype=bool)
         if log.first is None
         else np.hypot(*(log.last[:, :2] - log.first[:, :2]).T) > PUSHED_M
-    )
+    ) & ~risen  # moved over the floor, not lifted (a lifted one counts as lifted)
     in_box = 0 if log.last is None else sum(in_drop_box(log.last[i]) for i in bags)
     placed = log.placed_at
     per_pick = (
@@ -113,7 +113,7 @@ def clearing_figures(log: ClearingLog, sim_time_s: float, fell: bool) -> dict:
         "clearance_rate": in_box / len(bags) if bags else math.nan,
         "picks_per_hour": in_box / hours if hours > 0 else math.nan,
         "wrong_picks": int(sum(risen[i] for i in others)),
-        "distractors_pushed": int(sum(pushed[i] and not risen[i] for i in others)),
+        "distractors_pushed": int(sum(pushed[i] for i in others)),
         "bags_lifted": int(sum(risen[i] for i in bags)),
         "drops": int(log.status.get("drops", "0") or 0),
         "place_failures": int(log.status.get("place_failures", "0") or 0),
@@ -140,7 +140,7 @@ def objects(log: ClearingLog, risen: np.ndarray, pushed: np.ndarray) -> list[dic
             "first_m": [round(float(v), 3) for v in log.first[i]],
             "last_m": [round(float(v), 3) for v in log.last[i]],
             "lifted": bool(risen[i]),
-            "pushed": bool(pushed[i] and not risen[i]),
+            "pushed": bool(pushed[i]),
         }
         if kind == "bag":
             row["in_box"] = bool(in_drop_box(log.last[i]))

@@ -50,6 +50,7 @@ class Variant:
     grasp_model: str
 
 
+_GDC = GdcNodeConfig()  # gdc's defaults: the last variant
 OLD = Variant("today", "-", "nets/yolo_supply.onnx", "", "nets/des_lgcnn_rgbd.onnx")
 VARIANTS = (
     OLD,
@@ -67,9 +68,8 @@ VARIANTS = (
             detector_model="nets/yolo_supply_int8.onnx"),
     # gdc's defaults: since issue 31's in-loop A/B the v4 grasp net (int8), the same
     # architecture as v2's, so the same time and other grasps
-    Variant("shipped", "gdc's defaults (the v4 grasp net, int8)",
-            GdcNodeConfig().detector_model, GdcNodeConfig().detector_region_model,
-            GdcNodeConfig().grasp_model),
+    Variant("shipped", "gdc's defaults (the v4 grasp net, int8)", _GDC.detector_model,
+            _GDC.detector_region_model, _GDC.grasp_model),
 )  # fmt: skip
 
 

@@ -11,14 +11,15 @@ is sent to gdc (``gdc/selection``), the planner grasps and lifts it (``done``: t
 next choice is tried at once (the same bag until its second failure, then another); a bag that
 falls from the jaw while carried is a drop (the memory forgets it; seen again, it is a new
 bag); a carry that fails with the bag still held (the box out of the arm's reach) is a place
-failure, not a drop (forgotten the same way). A chosen bag the camera should see and does not is dropped by the memory, and another is
-chosen; while the planner grasps it (``GRASPING_PHASES``) it counts no misses, as close up a
-whole-frame search may not find it. After a place, a drop, a failed pick or a lost target the
-robot may face away from the other bags: the choice then takes the remembered bags too (not
-only those seen within ``confirm_within``), and while the
-chosen one is not in view its remembered place is the walk's target (``look_at``), until gdc
-sees it again (re-observed before the approach: the approach needs gdc's grasp poses). Bags
-seen inside the drop box (within ``drop_box_radius`` of its centre) are not remembered.
+failure, not a drop (forgotten the same way). A chosen bag the camera should see and does not
+is dropped by the memory, and another is chosen; while the planner grasps it
+(``GRASPING_PHASES``) it counts no misses, as close up a whole-frame search may not find it.
+After a place, a drop, a failed pick or a lost target the robot may face away from the other
+bags: the choice then takes the remembered bags too (not only those seen within
+``confirm_within``), and while the chosen one is not in view its remembered place is the
+walk's target (``look_at``), until gdc sees it again (re-observed before the approach: the
+approach needs gdc's grasp poses). Bags seen inside the drop box (within ``drop_box_radius``
+of its centre) are not remembered.
 """
 
 from __future__ import annotations
@@ -42,9 +43,6 @@ QUEUE_WAIT_S = 1.0  # s of joint-state time a detection waits for its odometry a
 # m above the floor: where gdc's detection of a bag lying on it is (the seen surface of a 0.12 m
 # bag); the chosen bag is sent at this height, not at its odom z (the odometry drifts in height)
 SEEN_BAG_HEIGHT = 0.1
-# The planner's phases in which the chosen bag is being grasped: gdc tracks it close up, where a
-# whole-frame search may miss it (the bag fills the view, the jaw hides it); the planner's own
-# timeouts handle a target lost then, so the memory does not count it as missed.
 # Where the k-th bag placed is released in the drop box: (along the box's x, along its y, m, box
 # frame; the layer: 0 on the box's floor, 1 on the bags below). Two side by side near the
 # centre, two on top of them, the fifth on top of those. A supply bag is 0.15 m across the jaw
@@ -56,6 +54,10 @@ SEEN_BAG_HEIGHT = 0.1
 # onto the first two and slid over the near wall.
 DROP_SLOTS = ((-0.08, 0.0, 0), (0.08, 0.0, 0), (-0.08, 0.0, 1), (0.08, 0.0, 1), (0.0, 0.0, 2))
 BAG_LAYER_M = 0.12  # m: the release of a slot one layer up is this much higher
+SLOT_LAYERS = 1 + max(layer for _, _, layer in DROP_SLOTS)  # layers one round of slots fills
+# The planner's phases in which the chosen bag is being grasped: gdc tracks it close up, where a
+# whole-frame search may miss it (the bag fills the view, the jaw hides it); the planner's own
+# timeouts handle a target lost then, so the memory does not count it as missed.
 GRASPING_PHASES = (
     Phase.APPROACH,
     Phase.BLIND_APPROACH,
@@ -352,7 +354,7 @@ class Clearing:
         on the box's floor it is released (m)."""
         k = self.placed
         u, v, layer = DROP_SLOTS[k % len(DROP_SLOTS)]
-        layer += (1 + max(slot[2] for slot in DROP_SLOTS)) * (k // len(DROP_SLOTS))
+        layer += SLOT_LAYERS * (k // len(DROP_SLOTS))
         c = self.clearing
         cy, sy = math.cos(c.drop_box_yaw), math.sin(c.drop_box_yaw)
         point = np.array([c.drop_box_x + cy * u - sy * v, c.drop_box_y + sy * u + cy * v])

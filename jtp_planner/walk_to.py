@@ -135,47 +135,40 @@ def walk_command(config: WalkToConfig, target_base_xy) -> tuple[np.ndarray, bool
 @dataclass
 class StandWatch:
     """The legs stand still where the walk began: feet within ``tolerance`` of the start stance
-    and no leg joint moved more than 2 mrad over the last 0.3 s of states. :attr:`still` and
-    :attr:`feet_offset` say which of the two held at the last state; :meth:`settled` also
-    accepts still legs off the stance after a while (the gait may end a foot off it)."""
+    and no leg joint moved more than 2 mrad over the last 0.3 s of states; or, still but a foot
+    off the stance, ``timeout`` s after the watch began (the gait may end a foot off it, and the
+    stance would never come: :attr:`off_stance` says so, :meth:`off_stance_note` for the log)."""
 
     nominal_feet: dict[str, np.ndarray]
     tolerance: float
+    timeout: float = math.inf  # s: still legs off the stance are accepted after this
     history: deque = field(default_factory=lambda: deque(maxlen=200))
-    still: bool = False  # the legs still over the window at the last state
-    feet_offset: float = math.inf  # m: the farthest foot from its start stance then
+    feet_offset: float = math.inf  # m: the farthest foot from its start stance at the last state
     since: float | None = None  # the first state's stamp (when the watch began)
-    last: float | None = None  # the last state's stamp
+    off_stance: bool = False  # the last True of add came from the timeout, a foot off
 
     def add(self, stamp: float, leg_vector: np.ndarray, feet: dict[str, np.ndarray]) -> bool:
         self.since = stamp if self.since is None else self.since
-        self.last = stamp
         self.history.append((stamp, np.asarray(leg_vector, dtype=float)))
         while self.history and stamp - self.history[0][0] > 0.3:
             self.history.popleft()
         self.feet_offset = max(
             float(np.linalg.norm(feet[leg] - p)) for leg, p in self.nominal_feet.items()
         )
-        if not self.history or stamp - self.history[0][0] < 0.25:
-            self.still = False
+        self.off_stance = False
+        if stamp - self.history[0][0] < 0.25:
             return False
         span = np.max([np.abs(v - self.history[0][1]).max() for _, v in self.history])
-        self.still = bool(span < 0.002)
-        return bool(self.still and self.feet_offset <= self.tolerance)
-
-    def settled(self, timeout: float) -> bool:
-        """After :meth:`add` said no: the legs still, off the stance, ``timeout`` s or more
-        since the watch began (then the robot goes on from where it stands)."""
-        return (
-            self.still
-            and self.since is not None
-            and self.last is not None
-            and self.last - self.since >= timeout
-        )
+        if span >= 0.002:
+            return False
+        if self.feet_offset <= self.tolerance:
+            return True
+        self.off_stance = stamp - self.since >= self.timeout
+        return self.off_stance
 
     def off_stance_note(self) -> str:
         """For the log: how far off the stance, after how long."""
-        waited = 0.0 if self.since is None or self.last is None else self.last - self.since
+        waited = self.history[-1][0] - self.since if self.history else 0.0
         return (
             f"a foot {100 * self.feet_offset:.1f} cm off the stance after {waited:.1f} s "
             "standing: going on from here"

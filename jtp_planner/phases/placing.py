@@ -179,7 +179,7 @@ class Carry:
             if not arrived:
                 return ctx.out(base_velocity=cmd)
             c.stage = "stand"
-            c.stand = StandWatch(ctx.stand_feet, ctx.config.walk.stand_tolerance)
+            c.stand = StandWatch(ctx.stand_feet, walk.stand_tolerance, walk.stand_timeout)
             return ctx.out(
                 PlannerEvent.WALK_ARRIVED,
                 base_velocity=stop,
@@ -189,13 +189,11 @@ class Carry:
         if legs is None:
             return ctx.out(base_velocity=stop)
         vector = np.array([legs[j] for j in LEG_JOINTS])
-        if c.stand.add(ctx.joints.stamp, vector, feet_in_base(ctx.legs, legs)):
-            return ctx.enter(Phase.PLACE, now)
-        # the gait may end a foot off the stance it began from (the stance check then never
-        # passes: clear seed 7's last bag stood at the box until the episode's end)
-        if c.stand.settled(ctx.config.walk.stand_timeout):
-            return ctx.enter(Phase.PLACE, now, note=c.stand.off_stance_note())
-        return ctx.out(base_velocity=stop)
+        if not c.stand.add(ctx.joints.stamp, vector, feet_in_base(ctx.legs, legs)):
+            return ctx.out(base_velocity=stop)
+        return ctx.enter(
+            Phase.PLACE, now, note=c.stand.off_stance_note() if c.stand.off_stance else ""
+        )
 
     def _weighed(self, now: float) -> bool:
         """The arm still in the carry pose: the mass from its efforts; without efforts (or
@@ -216,8 +214,8 @@ class Carry:
 
 class Place:
     """At the box: the bag over its place (the node's: its slot in the box), ``above_height``
-    up, then lowered to ``place_height`` (plus the slot's raise); the jaw opens for ``release_duration``; the arm rises and goes home;
-    then ``placed``."""
+    up, then lowered to ``place_height`` (plus the slot's raise); the jaw opens for
+    ``release_duration``; the arm rises and goes home; then ``placed``."""
 
     def __init__(self, ctx: PhaseContext, carry: CarryMemory):
         self.ctx, self.carry = ctx, carry

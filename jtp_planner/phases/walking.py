@@ -173,7 +173,8 @@ class WalkStop:
         """``arm``: the gaze trajectory of this tick."""
         ctx = self.ctx
         ctx.phase = Phase.WALK_STOP
-        ctx.walk.stand = StandWatch(ctx.stand_feet, ctx.config.walk.stand_tolerance)
+        walk = ctx.config.walk
+        ctx.walk.stand = StandWatch(ctx.stand_feet, walk.stand_tolerance, walk.stand_timeout)
         ctx.walk.home_end = None
         self._standing()
         return ctx.out(
@@ -204,15 +205,9 @@ class WalkStop:
                     reason="the target moved away: walking again",
                 )
         if w.home_end is None:
-            note = ""
-            if not self._standing():
-                # the gait may end a foot off the stance (the check then never passes: clear
-                # seed 7 stood at a bag's standoff for 850 s)
-                if not w.stand.settled(cfg.stand_timeout):
-                    return ctx.out(base_velocity=np.zeros(3))
-                note = w.stand.off_stance_note()
-            if theta is None:
+            if not self._standing() or theta is None:
                 return ctx.out(base_velocity=np.zeros(3))
+            note = w.stand.off_stance_note() if w.stand.off_stance else ""
             duration = max(1.0, float(np.abs(HOME - theta).max()) / ARM_MOVE_SPEED)
             w.home_end = now + duration
             home = JointTrajectory(ARM_JOINTS, now, np.array([duration]), HOME[None, :])
