@@ -203,6 +203,7 @@ class Clearing:
             return Decision()
         if self.state is ClearingState.PICKING and self.target.state is BagState.LOST:
             lost = self.target.id
+            self.memory.failed(lost)  # a failed attempt: the second skips it
             return self._choose(
                 stamp, f"bag {lost} not re-detected where it was: dropped", remembered=True
             )

@@ -14,7 +14,11 @@ placed in ``odom`` (:class:`CameraInOdom`) and asks it for the next target.
   re-detected near its place in ``drop_after_misses`` frames in a row that should have shown
   it; seen there again, it is ``seen`` again with its history, so a bag the detector finds only
   now and then keeps its misses in its cost instead of coming back as a new bag each time:
-  clear seed 7 in real time chose and dropped 17 such copies of two bags in 55 s), ``gone``
+  clear seed 7 in real time chose and dropped 17 such copies of two bags in 55 s; it is a
+  candidate again only once seen ``confirm_sightings`` frames in a row, and a chosen bag
+  dropped so counts a failed attempt: in clear seed 7 in lockstep a far bag the detector
+  found one frame in three was chosen and dropped every second, the search turn and the walk
+  to it taking turns, until the robot fell), ``gone``
   (carried off and not placed: seen again, a new bag). Only ``seen`` bags are candidates and
   count as bags left.
 - **Re-observation.** A bag is chosen again only from a frame that saw it: ``next_target``
@@ -78,6 +82,13 @@ class TargetsConfig:
             "frames in a row that should have shown a remembered bag and did not: dropped", min=1
         ),
     )
+    confirm_sightings: int = field(
+        default=2,
+        metadata=param(
+            "frames in a row that must show a dropped (lost) bag again before it is chosen",
+            min=1,
+        ),
+    )
     confirm_within: float = field(
         default=5.0,
         metadata=param("s: only a bag seen this recently is chosen (re-observed)", min=0.0),
@@ -120,6 +131,8 @@ class Bag:
     last_seen: float
     sightings: int = 1
     misses: int = 0  # in a row
+    streak: int = 1  # sightings in a row (since the last miss)
+    was_lost: bool = False  # dropped once: chosen again only after confirm_sightings in a row
     missed_total: int = 0
     failed_attempts: int = 0
     state: BagState = BagState.SEEN
@@ -187,8 +200,9 @@ class BagMemory:
             if i in matched:
                 bag = by_id[matched[i]]
                 if bag.state is BagState.LOST:  # seen again where it was: the same bag
-                    bag.state = BagState.SEEN
+                    bag.state, bag.streak = BagState.SEEN, 0
                 bag.sightings += 1
+                bag.streak += 1
                 gain = max(1.0 / bag.sightings, self.config.position_gain)
                 bag.position = bag.position + gain * (p - bag.position)
                 bag.last_seen, bag.misses = stamp, 0
@@ -204,8 +218,9 @@ class BagMemory:
                 if bag.state is BagState.SEEN and in_view(bag.position):
                     bag.misses += 1
                     bag.missed_total += 1
+                    bag.streak = 0
                     if bag.misses >= self.config.drop_after_misses:
-                        bag.state = BagState.LOST
+                        bag.state, bag.was_lost = BagState.LOST, True
         return ids
 
     # --- outcomes -------------------------------------------------------------------------
@@ -218,9 +233,10 @@ class BagMemory:
             bag.state = BagState.PICKED
 
     def failed(self, bag_id: int) -> None:
-        """A failed attempt on the bag; the ``max_failed_attempts``-th skips it."""
+        """A failed attempt on the bag (a failed pick, or dropped while chosen: ``lost``); the
+        ``max_failed_attempts``-th skips it."""
         bag = self.get(bag_id)
-        if bag is not None and bag.state is BagState.SEEN:
+        if bag is not None and bag.state in (BagState.SEEN, BagState.LOST):
             bag.failed_attempts += 1
             if bag.failed_attempts >= self.config.max_failed_attempts:
                 bag.state = BagState.SKIPPED
@@ -246,9 +262,16 @@ class BagMemory:
         seen = bag.visibility(now, self.config.recent_s)
         return distance + step + self.config.visibility_cost * (1.0 - seen)
 
+    def confirmed(self, bag: Bag, now: float) -> bool:
+        """Seen within ``confirm_within`` s, and a bag once dropped ``confirm_sightings`` times
+        in a row since."""
+        c = self.config
+        recent = now - bag.last_seen <= c.confirm_within
+        return recent and (not bag.was_lost or bag.streak >= c.confirm_sightings)
+
     def next_target(self, robot: RobotPose, now: float) -> Bag | None:
-        """The cheapest candidate seen within ``confirm_within`` s (ties: the lower id)."""
-        fresh = [b for b in self.candidates if now - b.last_seen <= self.config.confirm_within]
+        """The cheapest confirmed candidate (ties: the lower id)."""
+        fresh = [b for b in self.candidates if self.confirmed(b, now)]
         if not fresh:
             return None
         return min(fresh, key=lambda b: (self.cost(b, robot, now), b.id))

@@ -35,6 +35,7 @@ SCHEDULE=${SCHEDULE:-step}  # step: the paper's lr / 10 steps; cosine: lr -> lr 
 KEEP=${KEEP:-last}          # best: ship the epoch best on the never-augmented IW validation split
 PATIENCE=${PATIENCE:-0}     # stop after this many epochs without a better validation score
 VAL_IMAGES=${VAL_IMAGES:-200}
+MAX_TRAIN_IMAGES=${MAX_TRAIN_IMAGES:-0}  # 0: the whole training split; N: its first N images (the data ablation)
 WORKERS=${WORKERS:-2}
 STAGES=${STAGES:-"data train eval bench table"}
 PRESET=${PRESET:-v2}        # the shipped nets were trained on v2; hard = the v3 clutter set
@@ -68,6 +69,7 @@ for spec in $MODELS; do
     "${DL[@]}" train --data "$DATA" --out "$run" --model "$name" --modality "$modality" \
       --input-size "$SIZE" --schedule-scale "$SCALE" --seed 0 --split-seed 0 --threads "$THREADS" --depth "$DEPTH" \
       --epochs "$EPOCHS" --schedule "$SCHEDULE" --keep "$KEEP" --patience "$PATIENCE" --val-images "$VAL_IMAGES" \
+      --max-train-images "$MAX_TRAIN_IMAGES" \
       "${recipe[@]}" "${resume[@]}" --json "$run/train.json"
     cp "$run/model.pt" "$NETS/${name}_${modality}.pt"
     "${DL[@]}" export --weights "$NETS/${name}_${modality}.pt" --json "$run/export.json"

@@ -121,6 +121,39 @@ def test_a_chosen_bag_not_re_detected_where_it_should_be_is_dropped_for_another(
     assert not task.abort().stop  # nothing left to abort
 
 
+def test_a_bag_the_detector_finds_now_and_then_is_not_chosen_and_dropped_again_and_again():
+    """The only bag left, found one frame in four (clear seed 7: chosen and dropped every
+    second, the search turn and the walk to it taking turns, until the robot fell). Dropped
+    once, one sighting no longer makes it the target: two in a row do, and dropped again
+    while chosen (its second failed attempt) it is skipped."""
+    task = standing_task(search_time=100.0)
+    assert task.start(1.0).stop and task.state is ClearingState.SEARCHING
+    choices, t = 0, 1.5
+
+    def frame(shown: bool) -> None:
+        nonlocal choices, t
+        t += 0.5
+        stand_until(task, t - 0.4, t + 0.1)
+        d = task.on_detections(t, OPTICAL, seen_from_camera(task, t, [NEAR] if shown else []))
+        choices += int(d.grasp)
+
+    for _ in range(6):  # seen once, then three frames that should show it do not
+        for shown in (True, False, False, False):
+            frame(shown)
+    (bag,) = task.memory.bags
+    assert choices == 1 and bag.failed_attempts == 1 and task.state is ClearingState.SEARCHING
+    for shown in (True, True):  # two in a row: chosen again
+        frame(shown)
+    assert choices == 2 and task.target is bag
+    for shown in (False, False, False):  # and dropped again: skipped
+        frame(shown)
+    assert bag.state is BagState.SKIPPED and task.state is ClearingState.SEARCHING
+    for _ in range(4):
+        for shown in (True, True, False):
+            frame(shown)
+    assert choices == 2 and task.status(Phase.IDLE)["skipped"] == "1"
+
+
 def test_with_no_bag_to_choose_the_robot_turns_in_place_to_search_then_gives_up():
     task = standing_task(search_time=20.0)
     first = task.start(1.0)  # nothing seen yet: a search, the planner not armed

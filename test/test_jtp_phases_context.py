@@ -12,7 +12,7 @@ from jtp_phase_helpers import GRASP, HOME, STAND, planner, state
 from jtp_planner.measured_joints import MeasuredJoints
 from jtp_planner.phases.motions import hold_trajectories, rise, stand_up
 from quadruped_grasp import names
-from quadruped_grasp.leg_kinematics import current_hip_height
+from quadruped_grasp.leg_kinematics import current_hip_height, feet_in_base, legs_for_feet
 from quadruped_grasp.wire import Phase, PlannerEvent
 
 
@@ -106,3 +106,47 @@ def test_the_shared_motions_hold_rise_and_stand():
     gained = p.kin.tool_point(up.positions[-1]) - p.kin.tool_point(HOME)
     assert gained == pytest.approx([0.0, 0.0, 0.1], abs=1e-3)
     assert stand_up(ctx, 2.0) is None  # standing already
+
+
+# the legs' tracking error under a load: the front knees bend more, a hind hip less
+SAG = {"lf_kfe": 0.02, "rf_kfe": 0.025, "lh_hfe": -0.015, "rh_haa": 0.01}
+
+
+def test_stand_ups_onto_sagging_legs_go_to_the_standing_pose_and_do_not_drift():
+    """Each stand-up measured legs that sag off its last goal. Onto the measured feet, the sag
+    became the next reference and the next stand-up took it in again: the feet drifted pick
+    after pick (clear seed 7: a hip at its limit in a turn, every walk aborted). Feet near
+    their standing places now stand up onto the standing pose itself, every time."""
+    p = planner()
+    ctx = p.context
+    stand_feet = feet_in_base(p.legs, STAND)
+    lean = ctx.whole_body.legs_at(ctx.whole_body.stance(STAND), [0.04, 0.0, -0.05, 0.0, 0.06, 0.0])
+    measured = {j: lean[j] + SAG.get(j, 0.0) for j in names.LEG_JOINTS}
+    for i in range(8):
+        state(p, 2.0 + i, legs=measured)
+        legs = stand_up(ctx, 2.0 + i)
+        assert legs is not None and tuple(legs.joint_names) == names.LEG_JOINTS
+        goal = dict(zip(names.LEG_JOINTS, legs.positions[-1], strict=True))
+        assert goal == pytest.approx({j: STAND[j] for j in names.LEG_JOINTS}, abs=1e-9)
+        measured = {j: goal[j] + SAG.get(j, 0.0) for j in names.LEG_JOINTS}
+    feet = feet_in_base(p.legs, goal)
+    assert max(np.linalg.norm(feet[k] - stand_feet[k]) for k in stand_feet) < 1e-6
+
+
+def test_a_foot_planted_far_from_its_standing_place_stands_up_over_where_it_is():
+    """A foot 8 cm off its standing place (an aborted step) is where it is: the stand-up keeps
+    it there (no trajectory drags it over the floor)."""
+    p = planner()
+    ctx = p.context
+    feet = feet_in_base(p.legs, STAND)
+    feet["lf"] = feet["lf"] + np.array([0.08, 0.0, 0.0])
+    off = legs_for_feet(p.legs, feet)
+    lean = ctx.whole_body.legs_at(ctx.whole_body.stance(off), [0.03, 0.0, -0.04, 0.0, 0.0, 0.0])
+    state(p, 2.0, legs=lean)
+    legs = stand_up(ctx, 2.0)
+    goal = feet_in_base(p.legs, dict(zip(names.LEG_JOINTS, legs.positions[-1], strict=True)))
+    for a in feet:  # the same feet (their distances), under a torso at the stand over them
+        for b in feet:
+            assert np.linalg.norm(goal[a] - goal[b]) == pytest.approx(
+                np.linalg.norm(feet[a] - feet[b]), abs=2e-3
+            )

@@ -1,5 +1,6 @@
 """The motions more than one phase sends: hold where the joints are, stand the torso up over its
-planted feet, raise the tool keeping its orientation."""
+planted feet (onto the standing pose when the feet are near their standing places), raise the
+tool keeping its orientation."""
 
 from __future__ import annotations
 
@@ -9,12 +10,17 @@ from jtp_planner.interpolation import interpolate_joints
 from jtp_planner.kinematics import GraspPose
 from jtp_planner.phases.context import PhaseContext
 from jtp_planner.planner_output import JointTrajectory
-from quadruped_grasp.leg_kinematics import LegIKError
+from quadruped_grasp.leg_kinematics import LegIKError, feet_in_base
 from quadruped_grasp.names import ARM_JOINTS, LEG_JOINTS
+from quadruped_grasp.standing import standing_joint_positions
 
 # arm moves of the walk (gaze, home) and the torso's stand-up: slow enough for every joint's
 # speed limit
 ARM_MOVE_SPEED = 0.6  # rad/s on the joint that moves most
+# Planted feet this close to their standing places (after the torso's own motion is taken out)
+# stand up onto the standing pose itself; farther off, over where they are.
+STAND_CAPTURE_M = 0.05
+STANDS_ALREADY_RAD = 0.01  # every leg joint this close to the goal: no trajectory
 
 
 def hold_trajectories(
@@ -39,18 +45,30 @@ def hold_trajectories(
 
 
 def stand_up(ctx: PhaseContext, now: float, min_duration: float = 0.5) -> JointTrajectory | None:
-    """A leaning torso back to the stand over its planted feet: before a walk (the leg
-    controller refuses cmd_vel until it is done), or to lift when the arm cannot; None when
-    it stands already."""
+    """The torso back to the stand over its planted feet: before a walk (the leg controller
+    refuses cmd_vel until it is done), to carry, or to lift when the arm cannot; None when it
+    stands already.
+
+    Feet within ``STAND_CAPTURE_M`` of their standing places go to the standing pose itself,
+    not to the measured feet: the measured joints carry the legs' tracking error (their sag
+    under the arm and the bag), and a stand-up onto them made it the next reference, whose
+    sag the next stand-up took in again. In clear seed 7 the references drifted pick after
+    pick until a hip needed its limit in a turn and every walk aborted."""
     stance = ctx.stance()
-    if stance is None or np.abs(stance.pose).max() < 0.01:
+    if stance is None:
         return None
     try:
         legs = ctx.whole_body.legs_at(stance, np.zeros(6))
     except LegIKError:
         return None
+    planted = feet_in_base(ctx.legs, legs)  # the torso at the stand over the planted feet
+    off = max(float(np.linalg.norm(planted[k] - ctx.stand_feet[k])) for k in ctx.stand_feet)
+    if off <= STAND_CAPTURE_M:
+        legs = standing_joint_positions()
     start = np.array([ctx.leg_joints[j] for j in LEG_JOINTS])
     goal = np.array([legs[j] for j in LEG_JOINTS])
+    if float(np.abs(goal - start).max()) < STANDS_ALREADY_RAD:
+        return None
     duration = max(min_duration, float(np.abs(goal - start).max()) / ARM_MOVE_SPEED)
     return JointTrajectory(LEG_JOINTS, now, np.array([duration]), goal[None, :])
 
