@@ -6,8 +6,11 @@ The cycle has four slots, one per leg in the crawl order (LH, LF, RH, RF). Each 
 with all four feet down while the body moves to that leg's sway offset (``shift_fraction`` of
 the slot), then the leg swings: lifted ``step_height`` on a sine arc to its touch-down point,
 the neutral point of the coming stance ahead by half a stride (Raibert's rule, v * T_stance / 2).
-The body moves at the commanded (vx, vy, yaw rate) all the time; feet on the ground stay where
-they are in the world. ``step`` returns the feet in base_link (the leg IK turns them into joint
+The body moves at its velocity all the time, feet on the ground stay where they are in the
+world. The velocity is the commanded (vx, vy, yaw rate), reached at once from rest and when
+slowing down, and at ``ramp_time``'s rate when speeding up or reversing while walking: a foot
+is placed for the velocity at its lift-off, and a turn reversed at once carried one a whole
+stride the other way before its next step. ``step`` returns the feet in base_link (the leg IK turns them into joint
 references for the leg PID controller), the stance set (for the odometry) and the planned
 body pose. A zero command does not step: the robot stands still. When the command goes to zero
 the gait finishes the swing in progress, then steps every foot that is off its nominal place
@@ -41,6 +44,11 @@ class CrawlConfig:
     max_speed: float = 0.055  # m/s, forward and back
     max_lateral_speed: float = 0.025  # m/s
     max_yaw_rate: float = 0.045  # rad/s
+    # s for the gait's velocity to change by one axis's whole limit while walking: the feet
+    # are placed for the velocity at their lift-off, and a turn reversed at once carried a
+    # foot placed half a stride ahead a whole stride the other way before its next step
+    # (clear seed 7: a hip at its limit, or a knee straight and a fall)
+    ramp_time: float = 9.0
 
 
 @dataclass
@@ -78,7 +86,8 @@ class CrawlGait:
         self.nominal = {leg: np.asarray(p, dtype=float) for leg, p in nominal_feet.items()}
         self.centre = np.mean([p for p in self.nominal.values()], axis=0)
         self.state = CrawlState(feet={leg: p.copy() for leg, p in self.nominal.items()})
-        self.cmd = np.zeros(3)
+        self.cmd = np.zeros(3)  # the command, within the limits
+        self.velocity = np.zeros(3)  # the body's, towards cmd at the ramp's rate
 
     # --- the command ---------------------------------------------------------------------------
     def command(self, vx: float, vy: float, yaw_rate: float) -> None:
@@ -109,6 +118,27 @@ class CrawlGait:
         s = self.state
         home = np.array([s.body[0], s.body[1], 0.0]) + _rot(s.body[2]) @ self.nominal[leg]
         return bool(np.linalg.norm((s.feet[leg] - home)[:2]) > self.SQUARE_TOLERANCE_M)
+
+    def _ramp(self, dt: float) -> None:
+        """The body's velocity towards the command. A zero command stops it at once (the stop
+        finishes the swing and squares up), and so does each axis slowing down or reversing
+        (to zero first): the feet were placed for more of that velocity, not less. From rest
+        with every foot home it starts at the command; otherwise an axis speeds up by at most
+        its limit per ``ramp_time``: the feet placed for the old velocity go on carrying the
+        body until each steps again."""
+        c, s = self.config, self.state
+        if not self.moving:
+            self.velocity = np.zeros(3)
+            return
+        at_rest = not np.any(self.velocity) and s.swing is None
+        if at_rest and not any(self.off_nominal(leg) for leg in names.LEGS):
+            self.velocity = self.cmd.copy()
+            return
+        limits = np.array([c.max_speed, c.max_lateral_speed, c.max_yaw_rate])
+        step = limits * dt / c.ramp_time if c.ramp_time > 0.0 else np.full(3, np.inf)
+        v = np.where(np.sign(self.velocity) == np.sign(self.cmd), self.velocity, 0.0)
+        slower = np.abs(self.cmd) <= np.abs(v)
+        self.velocity = np.where(slower, self.cmd, v + np.clip(self.cmd - v, -step, step))
 
     @property
     def stopped(self) -> bool:
@@ -153,10 +183,12 @@ class CrawlGait:
         if s.centring is not None:  # moving again while centring: a new cycle from here
             s.centring, s.t, s.slot = None, 0.0, -1
         s.t += dt
-        # the body moves at the command (in its own frame), feet on the ground stay
+        self._ramp(dt)
+        v = self.velocity
+        # the body moves at its velocity (in its own frame), feet on the ground stay
         yaw = s.body[2]
-        s.body[:2] += (_rot(yaw)[:2, :2] @ self.cmd[:2]) * dt
-        s.body[2] += self.cmd[2] * dt
+        s.body[:2] += (_rot(yaw)[:2, :2] @ v[:2]) * dt
+        s.body[2] += v[2] * dt
         k, phase = self._slot(s.t)
         leg = CRAWL_ORDER[k]
         if k != s.slot and s.swing is None and not self.moving and not self.off_nominal(leg):
@@ -179,8 +211,8 @@ class CrawlGait:
                 swing_time = (1 - c.shift_fraction) * c.period / 4.0
                 stance_time = c.period - swing_time
                 ahead = swing_time + stance_time / 2.0  # body travel until mid-stance
-                future_yaw = s.body[2] + self.cmd[2] * ahead
-                future_xy = s.body[:2] + (_rot(s.body[2])[:2, :2] @ self.cmd[:2]) * ahead
+                future_yaw = s.body[2] + v[2] * ahead
+                future_xy = s.body[:2] + (_rot(s.body[2])[:2, :2] @ v[:2]) * ahead
                 nominal = _rot(future_yaw) @ self.nominal[leg]
                 s.touch_down = np.array([future_xy[0], future_xy[1], 0.0]) + nominal
                 s.touch_down[2] = self.nominal[leg][2]

@@ -6,6 +6,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from leg_joint_controller.crawl import CrawlGait
 from quadruped_grasp import names
@@ -111,3 +113,49 @@ def test_stop_and_go_keeps_the_feet_and_body_continuous(gait):
             worst = max(worst, max(np.linalg.norm(feet[leg] - prev[leg]) for leg in names.LEGS))
         prev = feet
     assert worst < 0.006, f"a foot jumped {worst * 1000:.1f} mm in one step"
+
+
+LIMITS = np.array([0.055, 0.025, 0.045])  # CrawlConfig's max speeds (the defaults)
+# the leg controller refuses a reference faster than a joint's velocity limit (8 rad/s)
+JOINT_STEP_MAX = 0.9 * 8.0 * DT
+
+
+STEP_DT = 0.01  # coarser than the controller's 5 ms: the same plan, half the IK calls
+
+
+def _axis_command(axis: int, size: float) -> tuple[float, float, float]:
+    unit = [0.0, 0.0, 0.0]
+    unit[axis] = size
+    return tuple(unit)
+
+
+# one axis at a time (forward, sideways or turning, either way, half or full, or a stop), as
+# the walk law and the search send them
+ONE_AXIS = st.builds(_axis_command, st.integers(0, 2), st.sampled_from((-1.0, -0.5, 0.0, 0.5, 1.0)))
+
+
+@settings(max_examples=15, deadline=None)
+@given(legs=st.lists(st.tuples(st.floats(0.1, 5.0), ONE_AXIS), min_size=2, max_size=5))
+def test_any_sequence_of_commands_keeps_every_foot_in_reach_and_the_body_stable(legs):
+    """Commands that turn one way and then the other, stop for a moment, walk back: a turn
+    reversed at once carried a foot placed half a stride ahead a whole stride the other way
+    before its next step (clear seed 7: a hip at its limit, or a straight knee and a fall in
+    MuJoCo). The gait's velocity speeds up at most at ``ramp_time``'s rate, so every foot
+    stays in the leg's reach, no joint outruns its velocity limit and the centre of mass
+    stays inside the feet on the ground."""
+    geom = default_leg_geometry()
+    gait = CrawlGait(geom, feet_in_base(geom, standing_joint_positions()), com_xy=COM_XY)
+    prev, worst_margin, worst_step = None, np.inf, 0.0
+    for seconds, unit in [*legs, (12.0, (0.0, 0.0, 0.0))]:
+        gait.command(*(np.array(unit) * LIMITS))
+        for _ in range(round(seconds / STEP_DT)):
+            feet, stance, _ = gait.step(STEP_DT)
+            q = gait.joints(feet)  # raises for a foot out of reach
+            if prev is not None:
+                worst_step = max(worst_step, max(abs(q[j] - prev[j]) for j in q))
+            prev = q
+            pts = np.array([feet[leg][:2] for leg in names.LEGS if leg in stance])
+            worst_margin = min(worst_margin, support_margin(pts, COM_XY))
+    assert worst_step <= JOINT_STEP_MAX * STEP_DT / DT, f"a joint moved {worst_step:.4f} rad"
+    assert worst_margin >= 0.02, f"COM {worst_margin * 100:.1f} cm inside the support polygon"
+    assert gait.stopped

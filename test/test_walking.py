@@ -70,6 +70,19 @@ def test_a_zero_command_stands_still():
     assert rec.steps == 0 and np.linalg.norm(rec.moved) < 1e-3 and abs(rec.yaw) < 1e-3
 
 
+@pytest.mark.parametrize("first_s", [2.0, 4.0])
+def test_a_turn_reversed_at_once_does_not_outrun_a_joint_or_tip_the_body(first_s):
+    """Clear seed 7, after a place: the walk to the next bag turned one way, the bag was
+    dropped and the next one lay behind, and the turn reversed at once. Without the gait's
+    ramp, in MuJoCo: a knee's reference outran its velocity limit (refused, the walk aborted)
+    after 4 s, 5 deg of roll after 2 s, and in the episode a fall (roll 30 deg)."""
+    w = WalkLoop()
+    rec = w.run([(first_s, (0.0, 0.0, 0.045)), (12.0, (0.0, 0.0, -0.045))])
+    _never_fell(rec)
+    assert rec.refused == "" and w.walker.counters.aborted == 0
+    assert rec.worst_roll < math.radians(3.0), math.degrees(rec.worst_roll)
+
+
 @pytest.mark.parametrize(
     "cmd, seconds",
     [((0.0, 0.0, 0.045), 25.0), ((0.055, 0.0, 0.0), 20.0)],
