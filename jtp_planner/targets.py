@@ -17,7 +17,7 @@ placed in ``odom`` (:class:`CameraInOdom`) and asks it for the next target.
   clear seed 7 in real time chose and dropped 17 such copies of two bags in 55 s; it is a
   candidate again only once seen ``confirm_sightings`` frames in a row, and a chosen bag
   dropped so counts a failed attempt: in clear seed 7 in lockstep a far bag the detector
-  found one frame in three was chosen and dropped every second, the search turn and the walk
+  found only now and then was chosen and dropped every second, the search turn and the walk
   to it taking turns, until the robot fell), ``gone``
   (carried off and not placed: seen again, a new bag). Only ``seen`` bags are candidates and
   count as bags left.

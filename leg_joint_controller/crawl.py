@@ -10,9 +10,9 @@ The body moves at its velocity all the time, feet on the ground stay where they 
 world. The velocity is the commanded (vx, vy, yaw rate), reached at once from rest and when
 slowing down, and at ``ramp_time``'s rate when speeding up or reversing while walking: a foot
 is placed for the velocity at its lift-off, and a turn reversed at once carried one a whole
-stride the other way before its next step. ``step`` returns the feet in base_link (the leg IK turns them into joint
-references for the leg PID controller), the stance set (for the odometry) and the planned
-body pose. A zero command does not step: the robot stands still. When the command goes to zero
+stride the other way before its next step. ``step`` returns the feet in base_link (the leg IK
+turns them into joint references for the leg PID controller), the stance set (for the
+odometry) and the planned body pose. A zero command does not step: the robot stands still. When the command goes to zero
 the gait finishes the swing in progress, then steps every foot that is off its nominal place
 under the body (a zero-speed step lands on it), then moves the body back from its sway, so a
 stop leaves the nominal stance a squat or the arm's planner expects (``stopped``).
