@@ -200,7 +200,7 @@ class BagMemory:
             if i in matched:
                 bag = by_id[matched[i]]
                 if bag.state is BagState.LOST:  # seen again where it was: the same bag
-                    bag.state, bag.streak = BagState.SEEN, 0
+                    bag.state = BagState.SEEN  # (its streak: 0, from the miss that lost it)
                 bag.sightings += 1
                 bag.streak += 1
                 gain = max(1.0 / bag.sightings, self.config.position_gain)

@@ -12,10 +12,11 @@ slowing down, and at ``ramp_time``'s rate when speeding up or reversing while wa
 is placed for the velocity at its lift-off, and a turn reversed at once carried one a whole
 stride the other way before its next step. ``step`` returns the feet in base_link (the leg IK
 turns them into joint references for the leg PID controller), the stance set (for the
-odometry) and the planned body pose. A zero command does not step: the robot stands still. When the command goes to zero
-the gait finishes the swing in progress, then steps every foot that is off its nominal place
-under the body (a zero-speed step lands on it), then moves the body back from its sway, so a
-stop leaves the nominal stance a squat or the arm's planner expects (``stopped``).
+odometry) and the planned body pose. A zero command does not step: the robot stands still.
+When the command goes to zero the gait finishes the swing in progress, then steps every foot
+that is off its nominal place under the body (a zero-speed step lands on it), then moves the
+body back from its sway, so a stop leaves the nominal stance a squat or the arm's planner
+expects (``stopped``).
 """
 
 from __future__ import annotations
@@ -49,6 +50,11 @@ class CrawlConfig:
     # foot placed half a stride ahead a whole stride the other way before its next step
     # (clear seed 7: a hip at its limit, or a knee straight and a fall)
     ramp_time: float = 9.0
+
+    @property
+    def limits(self) -> np.ndarray:
+        """The speed limits (vx, vy, yaw rate) as one vector."""
+        return np.array([self.max_speed, self.max_lateral_speed, self.max_yaw_rate])
 
 
 @dataclass
@@ -98,7 +104,7 @@ class CrawlGait:
         if not all(math.isfinite(v) for v in (vx, vy, yaw_rate)):
             raise ValueError("a velocity command must be finite")
         cmd = np.array([vx, vy, yaw_rate], dtype=float)
-        limits = np.array([c.max_speed, c.max_lateral_speed, c.max_yaw_rate])
+        limits = c.limits
         with np.errstate(over="ignore"):
             size = float(np.linalg.norm(cmd / limits))
         if not math.isfinite(
@@ -134,8 +140,7 @@ class CrawlGait:
         if at_rest and not any(self.off_nominal(leg) for leg in names.LEGS):
             self.velocity = self.cmd.copy()
             return
-        limits = np.array([c.max_speed, c.max_lateral_speed, c.max_yaw_rate])
-        step = limits * dt / c.ramp_time if c.ramp_time > 0.0 else np.full(3, np.inf)
+        step = c.limits * dt / c.ramp_time if c.ramp_time > 0.0 else np.full(3, np.inf)
         v = np.where(np.sign(self.velocity) == np.sign(self.cmd), self.velocity, 0.0)
         slower = np.abs(self.cmd) <= np.abs(v)
         self.velocity = np.where(slower, self.cmd, v + np.clip(self.cmd - v, -step, step))

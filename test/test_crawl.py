@@ -115,7 +115,6 @@ def test_stop_and_go_keeps_the_feet_and_body_continuous(gait):
     assert worst < 0.006, f"a foot jumped {worst * 1000:.1f} mm in one step"
 
 
-LIMITS = np.array([0.055, 0.025, 0.045])  # CrawlConfig's max speeds (the defaults)
 # the leg controller refuses a reference faster than a joint's velocity limit (8 rad/s)
 JOINT_STEP_MAX = 0.9 * 8.0 * DT
 
@@ -147,7 +146,7 @@ def test_any_sequence_of_commands_keeps_every_foot_in_reach_and_the_body_stable(
     gait = CrawlGait(geom, feet_in_base(geom, standing_joint_positions()), com_xy=COM_XY)
     prev, worst_margin, worst_step = None, np.inf, 0.0
     for seconds, unit in [*legs, (12.0, (0.0, 0.0, 0.0))]:
-        gait.command(*(np.array(unit) * LIMITS))
+        gait.command(*(np.array(unit) * gait.config.limits))
         for _ in range(round(seconds / STEP_DT)):
             feet, stance, _ = gait.step(STEP_DT)
             q = gait.joints(feet)  # raises for a foot out of reach

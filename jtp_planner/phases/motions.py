@@ -67,9 +67,10 @@ def stand_up(ctx: PhaseContext, now: float, min_duration: float = 0.5) -> JointT
         legs = standing_joint_positions()
     start = np.array([ctx.leg_joints[j] for j in LEG_JOINTS])
     goal = np.array([legs[j] for j in LEG_JOINTS])
-    if float(np.abs(goal - start).max()) < STANDS_ALREADY_RAD:
+    largest = float(np.abs(goal - start).max())
+    if largest < STANDS_ALREADY_RAD:
         return None
-    duration = max(min_duration, float(np.abs(goal - start).max()) / ARM_MOVE_SPEED)
+    duration = max(min_duration, largest / ARM_MOVE_SPEED)
     return JointTrajectory(LEG_JOINTS, now, np.array([duration]), goal[None, :])
 
 
