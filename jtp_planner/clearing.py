@@ -340,6 +340,19 @@ class Clearing:
             return None
         return self.camera.to_arm_base(self.target.position, SEEN_BAG_HEIGHT)
 
+    def off_target(self, point_arm: np.ndarray) -> str | None:
+        """Why a grasp pose or target point at ``point_arm`` (arm_base_link) is not the chosen
+        bag's: farther than ``pose_gate_radius`` from it, horizontally (another bag: gdc's
+        pose for the bag just placed in the box, from before the new selection reached it);
+        None: it is, or no bag is chosen."""
+        radius, chosen = self.memory.config.pose_gate_radius, self.selection()
+        if radius <= 0.0 or chosen is None or not np.all(np.isfinite(point_arm)):
+            return None
+        off = float(np.hypot(*(np.asarray(point_arm, dtype=float)[:2] - chosen[:2])))
+        if off <= radius:
+            return None
+        return f"{off:.2f} m from the chosen bag {self.target.id} (pose_gate_radius {radius:g} m)"
+
     def look_at(self, now: float) -> np.ndarray | None:
         """The chosen bag's remembered place (arm_base_link) while it has not been seen for
         the walk's ``target_timeout``: where the robot turns and walks to see it again."""

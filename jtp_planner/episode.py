@@ -31,6 +31,7 @@ class Episode:
     waiting_since: float | None = None  # after a retreat, no plan yet since then
     searched: bool = False  # went back to `observe` already
     holding: bool = False  # approach paused for want of fresh grasp poses
+    hold_since: float = -math.inf  # when the hold under way began
     # the last pose gdc sent (accepted or not: gdc's d_min gate measures to it) and the feet
     seen: np.ndarray | None = None
     seen_feet: dict[str, np.ndarray] | None = None

@@ -259,8 +259,11 @@ class JtpNode(ManagedNode):
         p, o = msg.pose.position, msg.pose.orientation
         self._handling = msg.header.stamp
         stamp = stamp_seconds(msg.header.stamp) or self._now()
+        off = self._off_target(msg.header.frame_id, (p.x, p.y, p.z))
         if self.estop_engaged or not self.armed:  # the pose is not planned on: counted, said
             self._log(self.planner.ignore_input("grasp pose", self._not_planning()))
+        elif off is not None:
+            self._log(self.planner.ignore_input("grasp pose", off))
         else:
             out = self.planner.on_grasp_pose(
                 (p.x, p.y, p.z), (o.x, o.y, o.z, o.w), stamp, msg.header.frame_id
@@ -273,14 +276,24 @@ class JtpNode(ManagedNode):
     def _on_target_point(self, msg: PointStamped) -> None:
         self._handling = msg.header.stamp
         stamp = stamp_seconds(msg.header.stamp) or self._now()
+        p = msg.point
+        off = self._off_target(msg.header.frame_id, (p.x, p.y, p.z))
         if self.estop_engaged or not self.armed:
             self._log(self.planner.ignore_input("target point", self._not_planning()))
+        elif off is not None:
+            self._log(self.planner.ignore_input("target point", off))
         else:
-            p = msg.point
             out = self.planner.on_target_point((p.x, p.y, p.z), stamp, msg.header.frame_id)
             if out is not None:
                 self._emit(out)
         self._ack(msg.header.stamp, names.TARGET_ACK_SUFFIX)  # what it led to is out
+
+    def _off_target(self, frame_id: str, point) -> str | None:
+        """Why a pose or point from gdc is not the chosen bag's (clearing), or None; one in
+        another frame is left to the planner's frame check."""
+        if frame_id != names.ARM_BASE_FRAME:
+            return None
+        return self.clearing.off_target(np.asarray(point, dtype=float))
 
     def _on_odom(self, msg: Odometry) -> None:
         p, o = msg.pose.pose.position, msg.pose.pose.orientation

@@ -96,12 +96,21 @@ class GraspConfig:
 @dataclass(frozen=True)
 class HoldConfig:
     """No fresh G_r for ``pose_timeout`` during the approach (GDC down, target out of view): hold
-    the measured joints and replan as soon as a pose arrives. 0: keep following the last plan."""
+    the measured joints and replan as soon as a pose arrives (0: keep following the last plan);
+    none for ``max_hold``: the target is lost."""
 
     pose_timeout: float = field(
         default=1.0,
         metadata=param(
             "s without a grasp pose during the approach: hold, resume on the next", min=0.0
+        ),
+    )
+    max_hold: float = field(
+        default=15.0,
+        metadata=param(
+            "s a hold waits for a grasp pose before the target counts as lost (failed; a new "
+            "pose starts over); 0: hold until one comes",
+            min=0.0,
         ),
     )
     # Where gdc stops and starts detecting (shared with gdc: quadruped_grasp.approach). The

@@ -119,6 +119,14 @@ class TargetsConfig:
             "s of joint-state time between gdc/selection updates while a bag is chosen", min=0.01
         ),
     )
+    pose_gate_radius: float = field(
+        default=0.4,
+        metadata=param(
+            "m: while a bag is chosen, a grasp pose or target point farther than this from it "
+            "(horizontally) is another bag's and is ignored (0: no gate)",
+            min=0.0,
+        ),
+    )
 
 
 @dataclass

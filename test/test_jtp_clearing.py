@@ -315,6 +315,22 @@ def test_a_carry_that_fails_with_the_bag_held_is_a_place_failure_not_a_drop():
     assert status["place_failures"] == "1" and status["drops"] == "0"
 
 
+def test_poses_farther_than_the_gate_from_the_chosen_bag_are_another_bag_s():
+    task = standing_task()
+    task.on_detections(1.5, OPTICAL, seen_from_camera(task, 1.5, [NEAR, FAR]))
+    assert task.off_target(np.array([0.7, 0.0, -0.3])) is None  # nothing chosen: no gate
+    assert task.start(1.5).grasp and task.target is not None
+    chosen = task.selection()
+    radius = task.memory.config.pose_gate_radius
+    assert task.off_target(chosen + [0.8 * radius, 0.0, 0.2]) is None
+    why = task.off_target(chosen + [0.0, 1.2 * radius, 0.0])
+    assert why is not None and f"bag {task.target.id}" in why
+    assert task.off_target(np.array([np.nan, 0.0, 0.0])) is None  # the planner rejects it
+    off = standing_task(TargetsConfig(pose_gate_radius=0.0))
+    off.on_detections(1.5, OPTICAL, seen_from_camera(off, 1.5, [NEAR]))
+    assert off.start(1.5).grasp and off.off_target(off.selection() + [5.0, 0, 0]) is None
+
+
 def test_detections_are_placed_at_the_joint_state_after_them_in_stamp_order():
     """The memory changes only at a joint state's tick: queued detections are placed at the
     first state stamped after them once the odometry of their stamp has come, in stamp order,
@@ -519,8 +535,13 @@ def test_start_abort_and_status_through_the_live_node(rclpy_context):
         assert sel.header.frame_id == names.ARM_BASE_FRAME
         expected = jtp.clearing.camera.to_arm_base(NEAR, SEEN_BAG_HEIGHT)
         np.testing.assert_allclose([sel.point.x, sel.point.y, sel.point.z], expected, atol=1e-3)
-        # armed: a grasp pose is planned on
+        # armed: a pose for another bag (1 m to the side of the chosen one: gdc's pose from
+        # before the selection reached it) is ignored, the chosen bag's is planned on
         step(1.1)
+        ignored = jtp.planner.stats.ignored_poses
+        pubs["pose"].publish(grasp_msg(0.75, 1.05, -0.35, stamp=1.1))
+        assert spin_until(probe, executor, lambda: jtp.planner.stats.ignored_poses > ignored, 5)
+        assert not got["arm"] and jtp.planner.phase is Phase.IDLE
         pubs["pose"].publish(grasp_msg(0.75, 0.05, -0.35, stamp=1.1))
         assert spin_until(probe, executor, lambda: len(got["arm"]) == 1, 10)
         assert spin_until(probe, executor, lambda: got["phase"][-1].data == "approach", 5)

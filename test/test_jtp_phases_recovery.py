@@ -41,6 +41,33 @@ def test_hold_enter_holds_the_measured_arm_and_the_next_pose_resumes():
     assert out.event is PlannerEvent.RESUMED and not p.holding
 
 
+def test_a_hold_with_no_pose_for_max_hold_loses_the_target_and_a_new_pose_starts_over():
+    """A hold waits ``max_hold`` for a pose (a real-time clearing run held 740 s after a pose
+    for another bag); then the target is lost, the arm still held; 0: it waits for ever."""
+    p = planner()
+    approaching(p)
+    t = 1.0 + 1.5 * p.config.hold.pose_timeout
+    arm = HOME + 0.05
+    state(p, t, arm=arm)
+    assert p.update(t).event is PlannerEvent.HOLDING
+    limit = p.config.hold.max_hold
+    assert limit > 0.0
+    state(p, t + limit - 0.05, arm=arm)
+    assert p.update(t + limit - 0.05).event is PlannerEvent.NONE and p.holding
+    state(p, t + limit, arm=arm)
+    out = p.update(t + limit)
+    assert out.event is PlannerEvent.FAILED and p.phase is Phase.FAILED and not p.holding
+    assert out.rejection is RejectionKind.TARGET_LOST and "target lost" in out.reason
+    assert out.arm_trajectory.positions == pytest.approx(arm[None, :])  # still held
+    assert p.on_grasp(GRASP, t + limit + 0.02).phase is Phase.APPROACH  # a new pose: over
+    forever = planner(max_hold=0.0)
+    approaching(forever)
+    state(forever, t, arm=arm)
+    assert forever.update(t).event is PlannerEvent.HOLDING
+    state(forever, t + 1000.0, arm=arm)
+    assert forever.update(t + 1000.0).event is PlannerEvent.NONE and forever.holding
+
+
 def test_retreat_opens_the_jaw_rises_and_then_waits_for_a_pose():
     p = planner()
     approaching(p)

@@ -18,7 +18,8 @@ from quadruped_grasp.wire import Phase, PlannerEvent, RejectionKind
 class Hold:
     """Within the approach: no fresh G_r for ``pose_timeout`` where gdc would send them (GDC
     down, target out of view): the measured joints are held until a pose arrives (then
-    ``Approach.enter`` resumes)."""
+    ``Approach.enter`` resumes); none for ``max_hold``: the target is lost (``Failed``, still
+    held; a clearing run goes on to another bag)."""
 
     def __init__(self, ctx: PhaseContext):
         self.ctx = ctx
@@ -43,7 +44,7 @@ class Hold:
     def enter(self, now: float) -> PlannerOutput:
         ctx = self.ctx
         ep = ctx.episode
-        ep.holding = True
+        ep.holding, ep.hold_since = True, now
         arm, legs = hold_trajectories(ctx)
         return ctx.out(
             PlannerEvent.HOLDING,
@@ -53,7 +54,18 @@ class Hold:
         )
 
     def update(self, now: float) -> PlannerOutput:
-        return self.ctx.out()
+        ctx = self.ctx
+        ep, limit = ctx.episode, ctx.config.hold.max_hold
+        if limit <= 0.0 or now - ep.hold_since < limit:
+            return ctx.out()
+        ep.holding = False
+        return ctx.enter(
+            Phase.FAILED,
+            now,
+            kind=RejectionKind.TARGET_LOST,
+            reason=f"target lost: no grasp pose for {now - ep.grasp_stamp:.1f} s "
+            f"({now - ep.hold_since:.1f} s held, max_hold {limit:g} s)",
+        )
 
 
 class Retreat:
