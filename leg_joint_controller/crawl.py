@@ -30,6 +30,20 @@ from quadruped_grasp import names
 from quadruped_grasp.leg_kinematics import LegGeometry, legs_for_feet, rotation_rpy
 
 CRAWL_ORDER = ("lh", "lf", "rh", "rf")
+# How the axes share the legs' reach (``command_size``): forward and turning together inside
+# (|vx|^p + |yaw rate|^p)^(1/p) <= 1 of their limits, and sideways on top of both linearly.
+# Swept over 66 directions on that boundary, every command keeps the centre of mass >= 3.2 cm
+# inside the feet down and every foot in reach; the ellipsoid of the three limits left 0.9 cm
+# backwards, right and clockwise at once and put a foot out of reach backwards, left and
+# anticlockwise (test_crawl.py). p = 2 for forward and turning left 2.6 cm backing clockwise.
+TURN_EXPONENT = 1.5
+
+
+def command_size(unit: np.ndarray) -> float:
+    """A command in units of the three limits (vx, vy, yaw rate): its size in the shape the
+    crawl accepts (1 on its boundary; each axis alone, 1 at its own limit)."""
+    x, y, w = (abs(float(v)) for v in unit)
+    return (x**TURN_EXPONENT + w**TURN_EXPONENT) ** (1.0 / TURN_EXPONENT) + y
 
 
 @dataclass(frozen=True)
@@ -98,21 +112,18 @@ class CrawlGait:
     # --- the command ---------------------------------------------------------------------------
     def command(self, vx: float, vy: float, yaw_rate: float) -> None:
         """/cmd_vel's linear.x, linear.y, angular.z, scaled into the crawl's limits: each axis
-        alone up to its own, together inside the ellipsoid they span (its direction kept), so
-        a combined command's strides stay within the legs' reach."""
-        c = self.config
+        alone up to its own, together onto the boundary of ``command_size`` (the direction
+        kept), so a combined command's strides stay within the legs' reach and margin."""
         if not all(math.isfinite(v) for v in (vx, vy, yaw_rate)):
             raise ValueError("a velocity command must be finite")
         cmd = np.array([vx, vy, yaw_rate], dtype=float)
-        limits = c.limits
-        with np.errstate(over="ignore"):
-            size = float(np.linalg.norm(cmd / limits))
-        if not math.isfinite(
-            size
-        ):  # finite but huge (1e308): the size overflows, not the direction
-            unit = cmd / np.max(np.abs(cmd))
-            cmd, size = unit / float(np.linalg.norm(unit / limits)), 1.0  # onto the ellipsoid
-        self.cmd = cmd / size if size > 1.0 else cmd
+        scale = float(np.max(np.abs(cmd)))
+        if scale == 0.0:
+            self.cmd = cmd
+            return
+        unit = cmd / scale  # no overflow for a finite but huge command (1e308)
+        size = command_size(unit / self.config.limits)
+        self.cmd = unit / size if scale * size > 1.0 else cmd
 
     SQUARE_TOLERANCE_M = 0.01  # a foot this close to its nominal place needs no step
 

@@ -6,10 +6,10 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
-from leg_joint_controller.crawl import CrawlGait
+from leg_joint_controller.crawl import CrawlGait, command_size
 from quadruped_grasp import names
 from quadruped_grasp.leg_kinematics import default_leg_geometry, feet_in_base, support_margin
 from quadruped_grasp.standing import standing_joint_positions
@@ -79,9 +79,9 @@ def test_commands_are_clamped_and_checked(gait):
     assert gait.cmd == pytest.approx([c.max_speed, 0.0, 0.0])
     gait.command(0.0, 0.0, -9.0)
     assert gait.cmd == pytest.approx([0.0, 0.0, -c.max_yaw_rate])
-    gait.command(5.0, 1.0, 9.0)  # together: on the limits' ellipsoid, direction kept
+    gait.command(5.0, 1.0, 9.0)  # together: onto the accepted shape's boundary, direction kept
     scaled = gait.cmd / [c.max_speed, c.max_lateral_speed, c.max_yaw_rate]
-    assert np.linalg.norm(scaled) == pytest.approx(1.0)
+    assert command_size(scaled) == pytest.approx(1.0)
     assert np.cross(gait.cmd, [5.0, 1.0, 9.0]) == pytest.approx(np.zeros(3), abs=1e-12)
     gait.command(0.01, 0.0, 0.01)  # inside: unchanged
     assert gait.cmd == pytest.approx([0.01, 0.0, 0.01])
@@ -94,8 +94,37 @@ def test_a_huge_finite_command_keeps_its_direction_at_the_limit(gait):
     c = gait.config
     gait.command(1e308, 0.0, 1e308)
     scaled = gait.cmd / [c.max_speed, c.max_lateral_speed, c.max_yaw_rate]
-    assert np.linalg.norm(scaled) == pytest.approx(1.0)
+    assert command_size(scaled) == pytest.approx(1.0)
     assert gait.cmd[0] > 0.0 and gait.cmd[0] == pytest.approx(gait.cmd[2]) and gait.cmd[1] == 0.0
+
+
+@settings(max_examples=12, deadline=None)
+@given(
+    unit=st.tuples(*(st.floats(-1.0, 1.0) for _ in range(3))).filter(
+        lambda u: max(map(abs, u)) > 0.05
+    ),
+    size=st.floats(0.3, 3.0),
+)
+@example(unit=(-1.0, -1.0, -1.0), size=10.0)  # 0.9 cm with the limits' ellipsoid
+@example(unit=(-1.0, 1.0, 1.0), size=10.0)  # a foot out of reach with it
+@example(unit=(-1.0, 0.0, -1.0), size=10.0)  # 2.6 cm with p = 2 for forward and turning
+def test_any_steady_command_keeps_the_margin_and_every_foot_in_reach(unit, size):
+    """Any /cmd_vel a user may send (teleop: sideways and turning at once, at the limits or
+    beyond them) is scaled into a shape whose strides keep the stated margin: every foot in
+    reach and the centre of mass >= 3 cm inside the feet on the ground, over three cycles."""
+    geom = default_leg_geometry()
+    gait = CrawlGait(geom, feet_in_base(geom, standing_joint_positions()), com_xy=COM_XY)
+    limits = gait.config.limits
+    u = np.array(unit) / command_size(np.array(unit))  # on the boundary, then sized
+    gait.command(*(size * u * limits))
+    assert command_size(gait.cmd / limits) <= 1.0 + 1e-9
+    worst = np.inf
+    for _ in range(round(3 * gait.config.period / STEP_DT)):
+        feet, stance, _ = gait.step(STEP_DT)
+        gait.joints(feet)  # raises for a foot out of reach
+        pts = np.array([feet[leg][:2] for leg in names.LEGS if leg in stance])
+        worst = min(worst, support_margin(pts, COM_XY))
+    assert worst >= MARGIN_M, f"COM {worst * 100:.1f} cm from the support polygon's edge"
 
 
 def test_stop_and_go_keeps_the_feet_and_body_continuous(gait):
