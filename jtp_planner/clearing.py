@@ -228,6 +228,8 @@ class Clearing:
             return Decision(message=f"already {self.state.value} bag {self.target.id}")
         if self.state is ClearingState.SEARCHING:
             return Decision(message="already searching for bags")
+        if not math.isfinite(now):  # a search from -inf would end at its first tick
+            return Decision(stop=True, message="no joint state yet: nothing to pick")
         self.started = now
         return self._choose(now, "start")
 
@@ -317,8 +319,8 @@ class Clearing:
         """One planner tick: a search that found nothing in ``search_time`` ends clearing."""
         if self.state is not ClearingState.SEARCHING or self.search_since is None:
             return Decision()
-        if now < self.search_since:  # time went back (a reset): the search starts again
-            self.search_since = now
+        if now < self.search_since or not math.isfinite(self.search_since):
+            self.search_since = now  # time went back (a reset), or no time yet: from now
         if now - self.search_since < self.clearing.search_time:
             return Decision()
         self.state, self.search_since = ClearingState.NO_BAG, None

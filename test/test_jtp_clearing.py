@@ -180,6 +180,21 @@ def test_with_no_bag_to_choose_the_robot_turns_in_place_to_search_then_gives_up(
     assert task.abort().stop and task.state is ClearingState.ABORTED
 
 
+def test_a_start_before_the_first_joint_state_is_refused_not_a_search_ended_at_once():
+    """In real time jtp/clear/start came with odometry but before jtp's first joint state: the
+    search began at -inf and its first tick ended clearing ("searched 25 s ... no bag left"
+    0.7 s after the start)."""
+    task = standing_task(search_time=25.0)
+    refused = task.start(-math.inf)
+    assert refused.stop and not refused.grasp and "no joint state yet" in refused.message
+    assert task.state is not ClearingState.SEARCHING and task.started is None
+    assert task.start(3.0).stop and task.state is ClearingState.SEARCHING
+    assert task.tick(3.1) == Decision() and task.state is ClearingState.SEARCHING
+    task.search_since = -math.inf  # however it got there, a search lasts search_time from now
+    assert task.tick(4.0) == Decision() and task.tick(28.9) == Decision()
+    assert task.tick(29.0).stop and task.state is ClearingState.NO_BAG
+
+
 def test_the_bag_being_grasped_is_not_dropped_for_a_missed_detection():
     """Close up gdc's whole-frame search may miss the bag the jaw is closing on: while the
     planner grasps it the memory counts no misses (in MuJoCo clear seed 7 two bags were dropped
@@ -691,6 +706,32 @@ def _twist(msg) -> tuple[float, float, float]:
 
 
 @pytest.mark.ros
+@pytest.mark.ros
+def test_a_start_with_odometry_before_any_joint_state_is_refused_through_the_live_node(
+    rclpy_context,
+):
+    """Odometry but no joint state yet (a real-time start): jtp/clear/start says so and starts
+    nothing; once joint states come the next start searches for the whole search_time."""
+    jtp = requested_jtp(rclpy_context)
+    live = LiveClearing(rclpy_context, jtp)
+    try:
+        assert live.connected()
+        live.pubs["odom"].publish(_odom_msg(1.0))
+        assert live.until(lambda: jtp.clearing.camera.robot_pose() is not None)
+        r = live.call("start")
+        assert not r.success and "no joint state yet" in r.message, r.message
+        assert jtp.clearing.state is not ClearingState.SEARCHING
+        for k in range(5):
+            live.step(1.0 + 0.02 * k)
+        r = live.call("start")
+        assert r.success and "turning in place" in r.message, r.message
+        for k in range(5):
+            live.step(1.1 + 0.02 * k)
+        assert jtp.clearing.state is ClearingState.SEARCHING  # not ended by its first tick
+    finally:
+        live.close()
+
+
 def test_jtp_acks_the_detections_it_received_for_the_lockstep_barrier(rclpy_context):
     """With lockstep_ack, every gdc/detections gets a ``jtp:detections`` ack of its stamp
     (the bridge waits for it before time goes on), though the bags are placed only at the
