@@ -15,6 +15,10 @@ launch file configures and activates it).
 
 from __future__ import annotations
 
+import math
+
+import numpy as np
+import pinocchio as pin
 from diagnostic_msgs.msg import DiagnosticStatus
 from geometry_msgs.msg import Point32, PointStamped, PolygonStamped, PoseStamped
 from rclpy.clock import Clock as RosClock
@@ -46,6 +50,7 @@ from quadruped_grasp.ros.params import declare_config
 from quadruped_grasp.ros.qos import CAMERA_NEWEST, CAMERA_NEWEST_BEST_EFFORT, LATCHED, RELIABLE
 from quadruped_grasp.ros.stamps import stamp_seconds
 from quadruped_grasp.wire import FrameRejection
+from quadruped_grasp.world_model import DROP_BOX_HALF_SIZE
 
 
 def camera_frame(frame: MatchedFrame) -> CameraFrame:
@@ -122,6 +127,7 @@ class GdcNode(ManagedNode):
         self.subscribe(JointState, names.JOINT_STATES, self._on_joint_state, RELIABLE)
         self.subscribe(String, names.GDC_TARGET_TYPE, self._on_target_type, RELIABLE)
         self.subscribe(PointStamped, names.GDC_SELECTION, self._on_selection, RELIABLE)
+        self.subscribe(PoseStamped, names.GDC_DROP_BOX_HINT, self._on_drop_box_hint, RELIABLE)
         # the planner idle again (a reset, an e-stop released, a respawned jtp) needs poses: the
         # d_min gate of the grasp it left opens
         self.subscribe(String, names.JTP_PHASE, self._on_planner_phase, LATCHED)
@@ -174,6 +180,31 @@ class GdcNode(ManagedNode):
                 else f"target: the detection nearest ({chosen[0]:.2f}, {chosen[1]:.2f}) m"
             )
 
+    def _on_drop_box_hint(self, msg: PoseStamped) -> None:
+        """Where the planner expects the drop box (arm_base_link, on the floor); an empty
+        frame_id clears it (no box is fitted)."""
+        frame = msg.header.frame_id
+        if frame not in ("", names.ARM_BASE_FRAME):
+            self.get_logger().warning(
+                f"drop box hint in frame {frame[:64]!r} ignored: expected "
+                f"{names.ARM_BASE_FRAME} (or '' to clear it)",
+                throttle_duration_sec=2.0,
+            )
+            return
+        had = self.controller.drop_box_hint is not None
+        if frame == "":
+            self.controller.on_drop_box_hint(None)
+        else:
+            p, o = msg.pose.position, msg.pose.orientation
+            yaw = math.atan2(2.0 * (o.w * o.z + o.x * o.y), 1.0 - 2.0 * (o.y * o.y + o.z * o.z))
+            self.controller.on_drop_box_hint((p.x, p.y, p.z), yaw)
+        if had != (self.controller.drop_box_hint is not None):
+            self.get_logger().info(
+                "drop box hint: fitting the box's walls to the depth"
+                if not had
+                else "drop box hint cleared"
+            )
+
     def _on_planner_phase(self, msg: String) -> None:
         if self.controller.on_planner_phase(msg.data):
             self.get_logger().info("the planner is idle: the d_min gate opens, detecting again")
@@ -203,8 +234,11 @@ class GdcNode(ManagedNode):
         sent = detections = ""
         try:
             result = self.controller.process(camera_frame(frame))
-            if result.seen is not None:
-                self.detections_pub.publish(detections_msg(result.seen, frame.color.header))
+            if result.seen is not None or result.drop_box is not None:
+                msg = detections_msg(result.seen or (), frame.color.header)
+                if result.drop_box is not None:
+                    msg.detections.append(drop_box_detection(result, msg.header))
+                self.detections_pub.publish(msg)
                 detections = names.FRAME_DONE_DETECTIONS
             sent = self._publish(result, frame.color.header)
             if result.outcome is Outcome.GRASP:
@@ -345,6 +379,30 @@ def detections_msg(seen: tuple[SeenObject, ...], header) -> Detection3DArray:
         det.bbox.size.x, det.bbox.size.y = obj.size_m
         msg.detections.append(det)
     return msg
+
+
+def drop_box_detection(result, header) -> Detection3D:
+    """The fitted drop box as a detection (class ``drop_box``) in the image's frame: its pose
+    the box's centre on the floor and its axes, its size the box's outer extents."""
+    fit, arm_T_opt = result.drop_box, result.arm_T_optical
+    det = Detection3D()
+    det.header = header
+    hypothesis = ObjectHypothesisWithPose()
+    hypothesis.hypothesis.class_id = names.DROP_BOX_CLASS
+    hypothesis.hypothesis.score = 1.0
+    centre = arm_T_opt.actInv(np.asarray(fit.centre, dtype=float))
+    c, s = math.cos(fit.yaw), math.sin(fit.yaw)
+    box_in_arm = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    x, y, z, w = pin.Quaternion(np.asarray(arm_T_opt.rotation).T @ box_in_arm).coeffs()
+    pose = hypothesis.pose.pose
+    pose.position.x, pose.position.y, pose.position.z = (float(v) for v in centre)
+    pose.orientation.x, pose.orientation.y = float(x), float(y)
+    pose.orientation.z, pose.orientation.w = float(z), float(w)
+    det.results.append(hypothesis)
+    det.bbox.center = pose
+    hx, hy, hz = DROP_BOX_HALF_SIZE
+    det.bbox.size.x, det.bbox.size.y, det.bbox.size.z = 2 * hx, 2 * hy, 2 * hz
+    return det
 
 
 def gdc_health(

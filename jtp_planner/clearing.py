@@ -30,8 +30,10 @@ from dataclasses import dataclass, field
 from enum import Enum
 
 import numpy as np
+import pinocchio as pin
 
 from jtp_planner.camera_in_odom import CameraInOdom
+from jtp_planner.drop_box_estimate import DropBoxEstimate
 from jtp_planner.targets import Bag, BagMemory, BagState, TargetsConfig
 from jtp_planner.walk_to import WalkToConfig
 from quadruped_grasp.params import param
@@ -149,20 +151,36 @@ class Clearing:
     grasping: bool = False  # the planner is grasping the chosen bag (GRASPING_PHASES)
     view_ticks: int = 0  # planner ticks in approach while clearing
     view_in: int = 0  # ... of them with the target within half the FOV (jtp's estimate)
-    # detections received and not yet placed: (stamp, frame_id, points), in arrival order
-    queued: list[tuple[float, str, list]] = field(default_factory=list)
+    # detections received and not yet placed: (stamp, frame_id, points, boxes), in arrival order
+    queued: list[tuple[float, str, list, list]] = field(default_factory=list)
+    box: DropBoxEstimate | None = None  # the drop box as the camera measured it (odom)
 
     def __post_init__(self) -> None:
         if self.memory is None:
             self.memory = BagMemory(self.config, self.walk)
+        if self.box is None:
+            c = self.clearing
+            self.box = DropBoxEstimate(np.array([c.drop_box_x, c.drop_box_y]), c.drop_box_yaw)
 
     # --- what the camera saw --------------------------------------------------------------
     def queue_detections(
-        self, stamp: float, frame_id: str, points_optical: Sequence[Sequence[float]]
+        self,
+        stamp: float,
+        frame_id: str,
+        points_optical: Sequence[Sequence[float]],
+        boxes_optical: Sequence[tuple[Sequence[float], Sequence[float]]] = (),
     ) -> None:
         """A gdc/detections message, placed later by ``apply_due`` (at the joint state after
-        it): the memory then changes at a joint state's tick, whenever the message came."""
-        self.queued.append((float(stamp), frame_id, [tuple(p) for p in points_optical]))
+        it): the memory then changes at a joint state's tick, whenever the message came.
+        ``boxes_optical``: the drop box's fits in it, (centre, quaternion xyzw)."""
+        self.queued.append(
+            (
+                float(stamp),
+                frame_id,
+                [tuple(p) for p in points_optical],
+                [(tuple(c), tuple(q)) for c, q in boxes_optical],
+            )
+        )
 
     def apply_due(self, state_stamp: float) -> list[Decision]:
         """The queued detections stamped before ``state_stamp`` whose odometry has come (a
@@ -181,17 +199,34 @@ class Clearing:
         return [self.on_detections(*q) for q in sorted(due, key=lambda q: q[0])]
 
     def on_detections(
-        self, stamp: float, frame_id: str, points_optical: Sequence[Sequence[float]]
+        self,
+        stamp: float,
+        frame_id: str,
+        points_optical: Sequence[Sequence[float]],
+        boxes_optical: Sequence[tuple[Sequence[float], Sequence[float]]] = (),
     ) -> Decision:
         """One gdc/detections message: placed in odom and remembered. A chosen bag that the
         memory dropped (not re-detected where it should be) is replaced by the next choice.
         While a bag is carried nothing is remembered: the camera sees the bag in the jaw (in
         the carry pose 0.4 m and more from it, so camera_in_odom's near filter lets it through:
-        bags on the floor that are not there, dozens in one MuJoCo carry)."""
-        if self.state is ClearingState.CARRYING:
-            return Decision()
+        bags on the floor that are not there, dozens in one MuJoCo carry). The drop box's
+        fits move the box's estimate (:class:`DropBoxEstimate`), carrying or not."""
         odom_T_opt = self.camera.odom_T_optical(stamp, frame_id)
         if odom_T_opt is None:
+            return Decision()
+        for centre, quat in boxes_optical:
+            x, y, z, w = (float(v) for v in quat)
+            norm = math.sqrt(x * x + y * y + z * z + w * w)
+            if not 0.5 < norm < 2.0:  # not a rotation (NaN fails too)
+                self.box.refused += 1
+                continue
+            unit = pin.Quaternion(w / norm, x / norm, y / norm, z / norm)
+            rotation = odom_T_opt.rotation @ unit.matrix()
+            self.box.observe(
+                odom_T_opt.act(np.asarray(centre, dtype=float)),
+                math.atan2(rotation[1, 0], rotation[0, 0]),
+            )
+        if self.state is ClearingState.CARRYING:
             return Decision()
         points = [p for p in self.camera.place(odom_T_opt, points_optical) if not self.in_box(p)]
         grasped = (self.target.id,) if self.grasping and self.target is not None else ()
@@ -219,9 +254,8 @@ class Clearing:
 
     def in_box(self, point_odom) -> bool:
         """A point of odom within ``drop_box_radius`` of the drop box's centre (horizontally)."""
-        c = self.clearing
-        p = np.asarray(point_odom, dtype=float)
-        return float(np.hypot(p[0] - c.drop_box_x, p[1] - c.drop_box_y)) <= c.drop_box_radius
+        p, centre = np.asarray(point_odom, dtype=float), self.box.centre()
+        return float(np.hypot(*(p[:2] - centre))) <= self.clearing.drop_box_radius
 
     def start(self, now: float) -> Decision:
         if self.state in (ClearingState.PICKING, ClearingState.CARRYING):
@@ -371,10 +405,24 @@ class Clearing:
         k = self.placed
         u, v, layer = DROP_SLOTS[k % len(DROP_SLOTS)]
         layer += SLOT_LAYERS * (k // len(DROP_SLOTS))
-        c = self.clearing
-        cy, sy = math.cos(c.drop_box_yaw), math.sin(c.drop_box_yaw)
-        point = np.array([c.drop_box_x + cy * u - sy * v, c.drop_box_y + sy * u + cy * v])
+        (x, y), yaw = self.box.centre(), self.box.yaw
+        cy, sy = math.cos(yaw), math.sin(yaw)
+        point = np.array([x + cy * u - sy * v, y + sy * u + cy * v])
         return point, layer * BAG_LAYER_M
+
+    def drop_box_hint(self) -> tuple[np.ndarray, float] | None:
+        """Where the camera should find the drop box while a bag is carried (placed): its
+        centre on the floor in arm_base_link as the robot stands now and its x axis's yaw
+        there (gdc/drop_box_hint); None otherwise or without odometry."""
+        robot = self.camera.robot_pose()
+        if self.state is not ClearingState.CARRYING or robot is None:
+            return None
+        centre = self.camera.to_arm_base((*self.box.centre(), 0.0), above_floor=0.0)
+        if centre is None:
+            return None
+        mount = np.asarray(self.camera.base_T_arm_base.rotation)
+        yaw = self.box.yaw - robot.yaw - math.atan2(mount[1, 0], mount[0, 0])
+        return centre, math.remainder(yaw, 2 * math.pi)
 
     def drop_box(self) -> np.ndarray | None:
         """The next bag's slot in the drop box (:meth:`drop_slot`) in base_link as the robot
@@ -401,6 +449,8 @@ class Clearing:
             "placed": str(self.placed),
             "drops": str(self.drops),
             "place_failures": str(self.place_failures),
+            "drop_box_sightings": str(self.box.sightings),
+            "drop_box_offset": " ".join(f"{v:.3f}" for v in self.box.offset),
             "bag_mass_kg": "" if bag_mass is None else f"{bag_mass:.2f}",
             "skipped": str(sum(b.state is BagState.SKIPPED for b in self.memory.bags)),
             "target": "" if target is None else str(target.id),

@@ -16,6 +16,7 @@ robot, jtp/clear/status says where it stands.
 
 from __future__ import annotations
 
+import math
 import time
 
 import numpy as np
@@ -136,6 +137,8 @@ class JtpNode(ManagedNode):
             self.node_config.targets, config.walk, clearing=self.node_config.clearing
         )
         self.selection_pub = pub(PointStamped, names.GDC_SELECTION, RELIABLE)
+        self.drop_box_hint_pub = pub(PoseStamped, names.GDC_DROP_BOX_HINT, RELIABLE)
+        self._hint_sent: float | None = None  # joint-state time of the last hint (None: clear)
         self.clear_status_pub = pub(DiagnosticStatus, names.JTP_CLEAR_STATUS, LATCHED)
         self.create_configured_service(Trigger, names.JTP_CLEAR_START, self._on_clear_start)
         self.create_configured_service(Trigger, names.JTP_CLEAR_ABORT, self._on_clear_abort)
@@ -250,6 +253,7 @@ class JtpNode(ManagedNode):
                 self.planner.phase, self.planner.visibility_angle(), np.radians(fov) / 2
             )
             self._send_selection(stamp)
+            self._send_drop_box_hint(stamp)
             self._publish_clear_status()  # sent when it changed (the phase, the bag's mass)
             theta = self.planner.joints.arm  # this state's, validated by the planner
             if self.markers_pub.get_subscription_count() > 0 and theta is not None:
@@ -302,12 +306,17 @@ class JtpNode(ManagedNode):
         )
 
     def _on_detections(self, msg: Detection3DArray) -> None:
-        points = []
+        points, boxes = [], []
         for det in msg.detections:
             if det.results:
-                q = det.results[0].pose.pose.position
-                points.append((q.x, q.y, q.z))
-        self.clearing.queue_detections(stamp_seconds(msg.header.stamp), msg.header.frame_id, points)
+                pose = det.results[0].pose.pose
+                q, o = pose.position, pose.orientation
+                if det.results[0].hypothesis.class_id == names.DROP_BOX_CLASS:
+                    boxes.append(((q.x, q.y, q.z), (o.x, o.y, o.z, o.w)))
+                else:
+                    points.append((q.x, q.y, q.z))
+        stamp = stamp_seconds(msg.header.stamp)
+        self.clearing.queue_detections(stamp, msg.header.frame_id, points, boxes)
         self._ack(msg.header.stamp, names.DETECTIONS_ACK_SUFFIX)  # received: placed at a state
 
     def _on_clear_start(self, request: Trigger.Request, response: Trigger.Response):
@@ -374,6 +383,29 @@ class JtpNode(ManagedNode):
         self.selection_pub.publish(msg)
         self._selection_sent, self._selected = stamp, point is not None
         self._publish_clear_status()
+
+    def _send_drop_box_hint(self, stamp: float) -> None:
+        """gdc/drop_box_hint while a bag is placed (the box in the wrist camera's view): the
+        box where jtp expects it, every ``selection_period``; once cleared after."""
+        hint = self.clearing.drop_box_hint() if self.planner.phase is Phase.PLACE else None
+        if hint is None and self._hint_sent is None:
+            return
+        period = self.node_config.targets.selection_period
+        if hint is not None and self._hint_sent is not None and stamp - self._hint_sent < period:
+            return
+        msg = PoseStamped()
+        msg.header.stamp = time_msg(stamp if np.isfinite(stamp) else 0.0)
+        if hint is not None:
+            (x, y, z), yaw = hint
+            msg.header.frame_id = names.ARM_BASE_FRAME
+            msg.pose.position.x, msg.pose.position.y, msg.pose.position.z = (
+                float(x),
+                float(y),
+                float(z),
+            )
+            msg.pose.orientation.z, msg.pose.orientation.w = math.sin(yaw / 2), math.cos(yaw / 2)
+        self.drop_box_hint_pub.publish(msg)
+        self._hint_sent = stamp if hint is not None else None
 
     def _look(self, stamp: float) -> None:
         """The chosen bag unseen for a while (after a place, behind the robot): its remembered

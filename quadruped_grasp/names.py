@@ -41,6 +41,11 @@ GDC_DETECTIONS = "gdc/detections"
 # planner chose; gdc takes the detection nearest it as the target (an empty frame_id clears it:
 # the best-scoring detection again). jtp sends it while it follows its bag memory's choice.
 GDC_SELECTION = "gdc/selection"
+# jtp -> gdc while it places a bag (geometry_msgs/PoseStamped in arm_base_link: the drop box's
+# expected centre on the floor, its x axis; an empty frame_id clears it): gdc fits the box's
+# walls to the depth there and reports the box in gdc/detections (class DROP_BOX_CLASS)
+GDC_DROP_BOX_HINT = "gdc/drop_box_hint"
+DROP_BOX_CLASS = "drop_box"
 GDC_GRASP_RECT = "gdc/grasp_rect"
 GDC_DEBUG_IMAGE = "gdc/debug_image"
 LOCKSTEP_ACK = "lockstep/ack"  # std_msgs/Header: stamp = the state handled, frame_id = the node

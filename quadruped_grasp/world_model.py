@@ -24,6 +24,7 @@ MAX_CLEAR_BAGS = 5
 DROP_BOX_BODY = "drop_box"
 DROP_BOX_XY_YAW = (-1.4, 1.4, 0.0)
 DROP_BOX_HALF_SIZE = (0.3, 0.22, 0.12)
+DROP_BOX_WALL_M = 0.01  # half the thickness of the drop box's floor and walls
 CLEAR_FLOOR_HALF_M = 2.0
 _SORTING_BOX_WHEELS = 4
 

@@ -24,13 +24,14 @@ from quadruped_grasp.robot_model import world_mjcf_path
 from quadruped_grasp.world_model import (
     DROP_BOX_BODY,
     DROP_BOX_HALF_SIZE,
+    DROP_BOX_WALL_M,
     DROP_BOX_XY_YAW,
     MAX_CLEAR_BAGS,
     TARGET_BODY,
     supply_bag_body,
 )
 
-WALL_M = 0.01  # half thickness of the drop box's floor and walls
+WALL_M = DROP_BOX_WALL_M
 PARKED_BAG_X = -5.0  # the extra bags wait here, one every metre in y
 
 

@@ -239,10 +239,13 @@ def test_one_start_clears_every_bag_carrying_each_to_the_box_with_a_drop_and_a_t
     starts after clear_time_limit."""
     from jtp_planner.clearing import ClearingConfig
 
-    task = standing_task()
-    task.clearing = ClearingConfig(
-        drop_box_x=1.3, drop_box_y=0.75, clear_time_limit=100.0, search_time=0.0
+    task = Clearing(
+        TargetsConfig(),
+        clearing=ClearingConfig(
+            drop_box_x=1.3, drop_box_y=0.75, clear_time_limit=100.0, search_time=0.0
+        ),
     )
+    stand_until(task, 0.0, 3.0)
     in_box = (1.35, 0.7, 0.05)
     task.on_detections(1.5, OPTICAL, seen_from_camera(task, 1.5, [NEAR, FAR, in_box]))
     assert len(task.memory.bags) == 2  # the one in the box is not remembered

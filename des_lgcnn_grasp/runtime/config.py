@@ -6,6 +6,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
+from des_lgcnn_grasp.runtime.drop_box import DropBoxFitConfig
 from quadruped_grasp.approach import D_MIN_M, D_MIN_MARGIN_M, RESUME_HYSTERESIS_M, ApproachDistances
 from quadruped_grasp.params import param
 
@@ -128,6 +129,7 @@ class GdcNodeConfig:
     """gdc_node's parameters: the pipeline's, the models, stamps and the d_min stop."""
 
     pipeline: GdcConfig = GdcConfig()
+    drop_box: DropBoxFitConfig = DropBoxFitConfig()  # the box's walls fitted to the depth
     # The shipped models are int8 (grasp_eval.gdc_models makes them; grasp_eval.gdc_speed
     # measures them against the float ones: nets/yolo_supply.onnx, nets/des_lgcnn_rgbd.onnx).
     detector_model: str = field(

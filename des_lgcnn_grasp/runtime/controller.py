@@ -9,7 +9,9 @@ the frame checks and the pipeline (YOLOv5 crop + DES-LGCNN, eq. 8-13) and return
 :class:`FrameResult`: a grasp, only the target point (the target seen, no grasp), a rejection
 with its reason, or gated; a frame searched whole also gives every bag it showed
 (``FrameResult.seen``). A selected point (``on_selection``: the bag the planner chose, issue 33)
-makes the detection nearest it the target. The controller keeps the last grasp (it steers the next one:
+makes the detection nearest it the target; a drop box hint (``on_drop_box_hint``: where the
+planner expects the box while it places a bag) has each frame fit the box's walls to the depth
+(``FrameResult.drop_box``, ``drop_box.py``). The controller keeps the last grasp (it steers the next one:
 tracking), the counters /diagnostics reports, and forgets the target on a new target type, a
 planner back to idle or time going back for good (``/sim/reset``).
 """
@@ -18,7 +20,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from enum import Enum
 from typing import Any
 
@@ -26,6 +28,7 @@ import numpy as np
 
 from des_lgcnn_grasp.runtime.config import GdcNodeConfig
 from des_lgcnn_grasp.runtime.detection_gate import DetectionGate, GateChange
+from des_lgcnn_grasp.runtime.drop_box import DropBoxFit, depth_points, fit_drop_box
 from des_lgcnn_grasp.runtime.frame_sync import FrameMatcher, MatchedFrame, Stream
 from des_lgcnn_grasp.runtime.pipeline import GdcPipeline, GdcRejected, GdcResult, SeenObject
 from quadruped_grasp import names
@@ -60,6 +63,10 @@ class FrameResult:
     # the frame was gated, rejected before detection, or only the window around the target
     # was searched)
     seen: tuple[SeenObject, ...] | None = None
+    # the drop box fitted to the frame's depth near the planner's hint (arm_base_link), and the
+    # optical frame's pose then (to report it in the image's frame)
+    drop_box: DropBoxFit | None = None
+    arm_T_optical: Any = None
 
 
 @dataclass(frozen=True)
@@ -131,6 +138,8 @@ class GraspDetectionController:
             "rejected_target_types": 0,
             "planner_idle_resets": 0,
             "selections": 0,
+            "drop_box_fits": 0,
+            "drop_box_misses": 0,
         }
         self.last_stage_ms: dict[str, float] = {}
         self.frames = FrameMatcher(params.stamp_tolerance)
@@ -148,6 +157,9 @@ class GraspDetectionController:
         self._newest_frame: float | None = None  # the newest processed frame's stamp
         self._reported: tuple[dict[str, int], float | None] = (dict(self.counters), None)
         self.selection: np.ndarray | None = None  # arm_base_link: the bag the planner chose
+        # arm_base_link: where the planner expects the drop box (its centre on the floor, yaw)
+        self.drop_box_hint: tuple[np.ndarray, float] | None = None
+        self.drop_box_why = ""  # why the last frame with a hint fitted no box
 
     @property
     def has_joint_state(self) -> bool:
@@ -205,6 +217,34 @@ class GraspDetectionController:
             self._count("selections")
             self.forget_target()
         return changed
+
+    def on_drop_box_hint(self, centre: Sequence[float] | None, yaw: float = 0.0) -> None:
+        """The planner's expected drop box (arm_base_link: its centre on the floor, its x
+        axis's yaw), or None (a non-finite one too): no box is fitted."""
+        c = None if centre is None else np.asarray(centre, dtype=float)
+        ok = c is not None and c.shape == (3,) and np.all(np.isfinite(c)) and math.isfinite(yaw)
+        self.drop_box_hint = (c, float(yaw)) if ok else None
+
+    def _fit_drop_box(
+        self, depth_m: np.ndarray, intrinsics: PinholeIntrinsics, joints, optical: str
+    ) -> tuple[DropBoxFit | None, Any]:
+        """The drop box in this frame's depth, with a hint; (None, None) without one."""
+        if self.drop_box_hint is None:
+            return None, None
+        try:
+            arm_T_opt = self.pipeline.arm_T_optical(joints, optical)
+        except GdcRejected as exc:
+            self.drop_box_why = str(exc)
+            return None, None
+        config = self.params.drop_box
+        points = depth_points(depth_m, intrinsics, arm_T_opt, config.stride)
+        fit = fit_drop_box(points, *self.drop_box_hint, config)
+        if isinstance(fit, str):
+            self.drop_box_why = fit
+            self._count("drop_box_misses")
+            return None, None
+        self._count("drop_box_fits")
+        return fit, arm_T_opt
 
     def forget_target(self) -> None:
         self.pipeline.forget_target()
@@ -311,6 +351,14 @@ class GraspDetectionController:
             rgb, depth_m, intrinsics = frame.read()
         except (ImageConversionError, ValueError) as exc:
             return self._rejected(FrameRejection.BAD_IMAGE, str(exc), change)
+        box, arm_T_opt = self._fit_drop_box(depth_m, intrinsics, joints, optical)
+        result = self._find(rgb, depth_m, intrinsics, joints, optical, stamp, change)
+        if box is None:
+            return result
+        return replace(result, drop_box=box, arm_T_optical=arm_T_opt)
+
+    def _find(self, rgb, depth_m, intrinsics, joints, optical, stamp, change) -> FrameResult:
+        """The pipeline on a frame that passed the checks: the target, its grasp or point."""
         recent = 0.0 <= stamp - self._last_grasp_stamp <= self.params.track_max_age
         try:
             seen = self.pipeline.find(

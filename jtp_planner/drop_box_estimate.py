@@ -1,0 +1,54 @@
+"""The drop box as the camera measured it, in odom (issue 33, "Place and carry").
+
+The box stands at a documented pose (``ClearingConfig.drop_box_x`` ...), but the legs' odometry
+drifts, so late in a clearing run its odom pose is 0.1-0.2 m from where the robot finds it (a
+bag released over the documented pose landed beside the box in MuJoCo). While a bag is placed
+jtp sends gdc the box's expected pose (:meth:`DropBoxEstimate.centre`, ``gdc/drop_box_hint``);
+gdc fits the box's walls to the depth and reports the box it measured with its detections;
+:meth:`DropBoxEstimate.observe` moves the estimate towards it. The next release goes over the
+box as measured. A measurement far from the documented pose (``max_offset``) or turned from
+it (``max_yaw_error``) is refused: a fit on something else.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+
+@dataclass
+class DropBoxEstimate:
+    documented: np.ndarray  # (x, y) in odom: the box's documented centre
+    yaw: float  # rad in odom: its x axis
+    gain: float = 0.5  # of each measurement's offset taken
+    max_offset: float = 0.5  # m: a measurement farther from the documented pose is refused
+    max_yaw_error: float = 0.3  # rad: ... or turned more than this from it
+    offset: np.ndarray = field(default_factory=lambda: np.zeros(2))  # measured - documented
+    sightings: int = 0
+    refused: int = 0
+
+    def centre(self) -> np.ndarray:
+        """The box's centre (x, y) in odom as measured so far (the documented one before)."""
+        return np.asarray(self.documented, dtype=float) + self.offset
+
+    def observe(self, centre_odom, yaw_odom: float) -> str | None:
+        """One measurement (centre on the floor in odom, the box's yaw there); why it was
+        refused, or None."""
+        c = np.asarray(centre_odom, dtype=float)[:2]
+        if c.shape != (2,) or not np.all(np.isfinite(c)) or not math.isfinite(yaw_odom):
+            self.refused += 1
+            return "not finite"
+        turned = abs(math.remainder(yaw_odom - self.yaw, math.pi))  # a box is symmetric
+        off = c - np.asarray(self.documented, dtype=float)
+        if float(np.hypot(*off)) > self.max_offset or turned > self.max_yaw_error:
+            self.refused += 1
+            return (
+                f"{float(np.hypot(*off)):.2f} m and {math.degrees(turned):.0f} deg from the "
+                f"documented box (max_offset {self.max_offset:g} m, "
+                f"max_yaw_error {self.max_yaw_error:g} rad)"
+            )
+        self.offset = self.offset + self.gain * (off - self.offset)
+        self.sightings += 1
+        return None
