@@ -106,9 +106,7 @@ ANY_FLOAT = st.floats(allow_nan=True, allow_infinity=True, width=64)
     centre=st.tuples(ANY_FLOAT, ANY_FLOAT, ANY_FLOAT),
     quat=st.tuples(ANY_FLOAT, ANY_FLOAT, ANY_FLOAT, ANY_FLOAT),
 )
-def test_any_box_pose_in_a_detection_leaves_a_finite_estimate_near_the_documented_box(
-    centre, quat
-):
+def test_any_box_pose_in_a_detection_leaves_a_finite_estimate_near_the_documented_box(centre, quat):
     """Whatever a drop_box detection carries (a legal Pose: NaN, inf, 1e308, a zero or a
     non-unit quaternion), the estimate stays finite and within max_offset of the box."""
     task = carrying_task()
