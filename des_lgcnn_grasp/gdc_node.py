@@ -205,6 +205,19 @@ class GdcNode(ManagedNode):
                 else "drop box hint cleared"
             )
 
+    def _log_drop_box(self, r: FrameResult) -> None:
+        if r.drop_box is not None:
+            fit = r.drop_box
+            self.get_logger().info(
+                f"drop box fitted {fit.moved_m:.3f} m from the hint ({fit.inliers} depth points "
+                f"on its walls, rms {100 * fit.rms_m:.1f} cm)",
+                throttle_duration_sec=2.0,
+            )
+        elif r.drop_box_miss:
+            self.get_logger().warning(
+                f"no drop box near the hint: {r.drop_box_miss}", throttle_duration_sec=2.0
+            )
+
     def _on_planner_phase(self, msg: String) -> None:
         if self.controller.on_planner_phase(msg.data):
             self.get_logger().info("the planner is idle: the d_min gate opens, detecting again")
@@ -240,6 +253,7 @@ class GdcNode(ManagedNode):
                     msg.detections.append(drop_box_detection(result, msg.header))
                 self.detections_pub.publish(msg)
                 detections = names.FRAME_DONE_DETECTIONS
+            self._log_drop_box(result)
             sent = self._publish(result, frame.color.header)
             if result.outcome is Outcome.GRASP:
                 self._publish_debug_image(result, frame.color.header)

@@ -110,6 +110,15 @@ class ClearingConfig:
             min=0.0,
         ),
     )
+    # Off by default: in real time (clear seed 7 at 2c0eb24) the estimate ended 0.46 m from the
+    # documented box and 4 of 5 bags still landed beside it (docs/running.md "Clearing bags").
+    measure_drop_box: bool = field(
+        default=False,
+        metadata=param(
+            "while placing, ask gdc to fit the drop box to the depth (gdc/drop_box_hint) and "
+            "correct the box by its fits"
+        ),
+    )
 
 
 class ClearingState(Enum):
@@ -214,7 +223,7 @@ class Clearing:
         odom_T_opt = self.camera.odom_T_optical(stamp, frame_id)
         if odom_T_opt is None:
             return Decision()
-        for centre, quat in boxes_optical:
+        for centre, quat in boxes_optical if self.clearing.measure_drop_box else ():
             x, y, z, w = (float(v) for v in quat)
             norm = math.sqrt(x * x + y * y + z * z + w * w)
             if not 0.5 < norm < 2.0:  # not a rotation (NaN fails too)
@@ -415,7 +424,8 @@ class Clearing:
         centre on the floor in arm_base_link as the robot stands now and its x axis's yaw
         there (gdc/drop_box_hint); None otherwise or without odometry."""
         robot = self.camera.robot_pose()
-        if self.state is not ClearingState.CARRYING or robot is None:
+        measure = self.clearing.measure_drop_box
+        if not measure or self.state is not ClearingState.CARRYING or robot is None:
             return None
         centre = self.camera.to_arm_base((*self.box.centre(), 0.0), above_floor=0.0)
         if centre is None:

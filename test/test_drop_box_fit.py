@@ -75,6 +75,35 @@ def test_bags_in_the_box_and_the_floor_do_not_pull_the_fit():
     assert np.linalg.norm(fit.centre[:2] - truth) < 0.015
 
 
+def held_bag_points(tool, n=3000, seed=2) -> np.ndarray:
+    """The bag in the jaw seen from the wrist camera above it: a dense 0.25 x 0.15 m block
+    hanging under the tool point, its faces at the walls' height."""
+    rng = np.random.default_rng(seed)
+    return np.column_stack(
+        [
+            tool[0] + rng.uniform(-0.125, 0.125, n),
+            tool[1] + rng.uniform(-0.075, 0.075, n),
+            tool[2] - rng.uniform(0.0, 0.12, n),
+        ]
+    )
+
+
+def test_the_bag_held_over_the_box_is_left_out_with_the_tool_point():
+    """While the bag is placed, the jaw and the bag it holds hang above the box in the wrist
+    camera's view, at the walls' height: given the tool point they are left out and the fit
+    finds the box (in real time it crept 0.46 m towards the robot without that)."""
+    truth, yaw = np.array([0.95, 0.0]), 0.0
+    tool = np.array([truth[0] - 0.08, truth[1] + 0.02, FLOOR_Z + 0.3])
+    walls = wall_points(truth, yaw, walls=("nx", "py", "ny"), n=150)
+    pts = np.vstack([walls, held_bag_points(tool)])
+    hint = np.array([truth[0] - 0.1, truth[1] + 0.05, FLOOR_Z])
+    fit = fit_drop_box(pts, hint, yaw, tool=tool)
+    assert isinstance(fit, DropBoxFit), fit
+    assert np.linalg.norm(fit.centre[:2] - truth) < 0.015
+    blind = fit_drop_box(pts, hint, yaw)  # the bag's faces taken for walls
+    assert isinstance(blind, str) or np.linalg.norm(blind.centre[:2] - truth) > 0.05
+
+
 def test_one_wall_alone_or_no_walls_give_no_box():
     truth = np.array([1.0, 0.0])
     one = wall_points(truth, 0.0, walls=("nx",))
@@ -155,5 +184,9 @@ def test_gdc_fits_the_box_in_a_frame_only_with_the_planner_s_hint():
     assert result.drop_box is not None, c.drop_box_why
     assert np.linalg.norm(result.drop_box.centre[:2] - truth) < 0.02
     assert result.arm_T_optical is not None and c.counters["drop_box_fits"] == 1
+    c.on_drop_box_hint((truth[0] + 1.5, truth[1], floor), 0.3)  # nothing there: why, said
+    missed = c.process(camera)
+    assert missed.drop_box is None and "depth points" in missed.drop_box_miss
+    assert c.counters["drop_box_misses"] == 1
     c.on_drop_box_hint((np.nan, 0.0, floor), 0.3)  # not finite: cleared
     assert c.drop_box_hint is None and c.process(camera).drop_box is None

@@ -14,23 +14,25 @@ import pytest
 from geometry_msgs.msg import PoseStamped
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from ros_helpers import spin_until
+from rclpy.parameter import Parameter
+from ros_helpers import active, spin_until
 from std_msgs.msg import Header
 from test_jtp_clearing import (
     NEAR,
     OPTICAL,
     LiveClearing,
     _detections_msg,
-    requested_jtp,
     seen_from_camera,
-    standing_task,
+    stand_until,
 )
 
 from des_lgcnn_grasp.gdc_node import drop_box_detection
 from des_lgcnn_grasp.runtime.controller import FrameResult, Outcome
 from des_lgcnn_grasp.runtime.drop_box import DropBoxFit
-from jtp_planner.clearing import DROP_SLOTS, ClearingState
+from jtp_planner.clearing import DROP_SLOTS, Clearing, ClearingConfig, ClearingState
 from jtp_planner.drop_box_estimate import DropBoxEstimate
+from jtp_planner.jtp_node import JtpNode
+from jtp_planner.targets import TargetsConfig
 from quadruped_grasp import names
 from quadruped_grasp.wire import Phase
 
@@ -61,8 +63,17 @@ def box_in_optical(task, stamp: float, centre_xy, yaw: float):
     return tuple(centre), tuple(quat)
 
 
-def carrying_task():
-    task = standing_task()
+def measuring_task(measure: bool = True) -> Clearing:
+    """A standing robot's clearing task that measures the drop box (``measure_drop_box``)."""
+    task = Clearing(
+        TargetsConfig(), clearing=ClearingConfig(search_time=0.0, measure_drop_box=measure)
+    )
+    stand_until(task, 0.0, 3.0)
+    return task
+
+
+def carrying_task(measure: bool = True):
+    task = measuring_task(measure)
     task.on_detections(1.5, OPTICAL, seen_from_camera(task, 1.5, [NEAR]))
     assert task.start(1.5).grasp
     task.on_phase(Phase.DONE, 2.0)
@@ -94,8 +105,13 @@ def test_the_box_the_camera_measures_moves_the_release_and_the_hint():
     # not a rotation: refused, nothing moves
     task.on_detections(3.0, OPTICAL, [], [((0.0, 0.0, 1.0), (0.0, 0.0, 0.0, 0.0))])
     assert task.box.refused == 1 and task.box.sightings == 6
-    picking = standing_task()
+    picking = measuring_task()
     assert picking.drop_box_hint() is None  # no bag carried: no hint
+    off = carrying_task(measure=False)  # the default: no hint, the fits ignored
+    assert off.drop_box_hint() is None
+    off.on_detections(2.0, OPTICAL, [], [box_in_optical(off, 2.0, TRUE_BOX, 0.0)])
+    assert off.box.sightings == 0
+    np.testing.assert_allclose(off.drop_slot()[0], slot_before)
 
 
 ANY_FLOAT = st.floats(allow_nan=True, allow_infinity=True, width=64)
@@ -146,7 +162,12 @@ def test_through_the_live_node_a_box_is_no_bag_and_the_hint_goes_out_while_placi
 ):
     from vision_msgs.msg import Detection3D, ObjectHypothesisWithPose
 
-    jtp = requested_jtp(rclpy_context)
+    overrides = [
+        Parameter("auto_start", value=False),
+        Parameter("choice_policy", value="nearest"),
+        Parameter("measure_drop_box", value=True),
+    ]
+    jtp = active(JtpNode(context=rclpy_context, parameter_overrides=overrides))
     live = LiveClearing(rclpy_context, jtp)
     hints: list[PoseStamped] = []
     live.probe.create_subscription(PoseStamped, names.GDC_DROP_BOX_HINT, hints.append, 10)

@@ -67,6 +67,7 @@ class FrameResult:
     # optical frame's pose then (to report it in the image's frame)
     drop_box: DropBoxFit | None = None
     arm_T_optical: Any = None
+    drop_box_miss: str = ""  # with a hint and no fit: why
 
 
 @dataclass(frozen=True)
@@ -238,7 +239,10 @@ class GraspDetectionController:
             return None, None
         config = self.params.drop_box
         points = depth_points(depth_m, intrinsics, arm_T_opt, config.stride)
-        fit = fit_drop_box(points, *self.drop_box_hint, config)
+        robot = self.pipeline.robot
+        q = robot.q_from_joints(joints)
+        tool = np.asarray(robot.relative_pose(q, names.ARM_BASE_FRAME, names.EE_FRAME).translation)
+        fit = fit_drop_box(points, *self.drop_box_hint, config, tool=tool)
         if isinstance(fit, str):
             self.drop_box_why = fit
             self._count("drop_box_misses")
@@ -353,9 +357,11 @@ class GraspDetectionController:
             return self._rejected(FrameRejection.BAD_IMAGE, str(exc), change)
         box, arm_T_opt = self._fit_drop_box(depth_m, intrinsics, joints, optical)
         result = self._find(rgb, depth_m, intrinsics, joints, optical, stamp, change)
-        if box is None:
-            return result
-        return replace(result, drop_box=box, arm_T_optical=arm_T_opt)
+        if box is not None:
+            return replace(result, drop_box=box, arm_T_optical=arm_T_opt)
+        if self.drop_box_hint is not None:
+            return replace(result, drop_box_miss=self.drop_box_why)
+        return result
 
     def _find(self, rgb, depth_m, intrinsics, joints, optical, stamp, change) -> FrameResult:
         """The pipeline on a frame that passed the checks: the target, its grasp or point."""

@@ -12,7 +12,9 @@ near the expected place and moves a rectangle of the box's size, its yaw held, s
 points lie on its walls: first the offset of a grid around the hint with the most points on a
 wall, then least squares of each point's distance to the nearest wall's middle (a few
 Gauss-Newton steps), the points farther than ``inlier_m`` from every wall dropped (bags in the
-box, the jaw, the floor's noise). It needs points on two perpendicular walls, else the box
+box, the floor's noise). The points round the tool (the jaw and the bag it holds over the box)
+are left out first: in real time (clear seed 7) without that the estimate crept 0.46 m
+towards the robot. It needs points on two perpendicular walls, else the box
 could slide along the one wall it sees, and it is refused.
 """
 
@@ -36,6 +38,10 @@ class DropBoxFitConfig:
     stride: int = 4  # every stride-th pixel along both image axes
     min_wall_points: int = 25  # inliers on each of two perpendicular walls, at least
     search_m: float = 0.25  # m: the coarse search's reach from the hint, each way
+    # the jaw and the bag it holds (0.25 x 0.15 m): the points this near the tool point
+    # horizontally, from this far below it to a little above, are the robot's, not the box's
+    tool_radius_m: float = 0.16
+    tool_below_m: float = 0.25
     grid_m: float = 0.025  # m: its step
     iterations: int = 8
 
@@ -102,9 +108,11 @@ def fit_drop_box(
     hint_centre: np.ndarray,
     hint_yaw: float,
     config: DropBoxFitConfig | None = None,
+    tool: np.ndarray | None = None,
 ) -> DropBoxFit | str:
     """The box fitted to ``points_arm`` (arm_base_link) from the expected ``hint_centre`` (on
-    the floor) and ``hint_yaw``; a string says why there is none."""
+    the floor) and ``hint_yaw``; ``tool``: the tool point then (arm_base_link), whose jaw and
+    bag are left out; a string says why there is none."""
     cfg = config or DropBoxFitConfig()
     hx, hy, hz = cfg.half_size
     hint = np.asarray(hint_centre, dtype=float)
@@ -113,6 +121,12 @@ def fit_drop_box(
     c, s = math.cos(hint_yaw), math.sin(hint_yaw)
     rot = np.array([[c, -s], [s, c]])  # box frame -> arm_base_link (horizontal)
     pts = np.asarray(points_arm, dtype=float).reshape(-1, 3)
+    if tool is not None and np.all(np.isfinite(tool)):
+        t = np.asarray(tool, dtype=float)
+        held = (np.hypot(*(pts[:, :2] - t[:2]).T) < cfg.tool_radius_m) & (
+            pts[:, 2] > t[2] - cfg.tool_below_m
+        )
+        pts = pts[~held]
     height = pts[:, 2] - hint[2]
     band = (height > hz) & (height < 2.0 * hz + cfg.inlier_m)  # the walls' upper half
     q = (pts[band, :2] - hint[:2]) @ rot  # box frame, about the hinted centre
