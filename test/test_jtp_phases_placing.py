@@ -59,6 +59,7 @@ class World:
         self.arm, self.traj, self.cmd = np.asarray(arm, dtype=float), None, np.zeros(3)
         self.jaw = HOLDING
         self.legs = None  # the legs' joints (None: the standing pose)
+        self.box_odom = np.asarray(BOX_ODOM, dtype=float)  # where the node says the box is
         self.phases, self.outs = [], []
 
     def arm_at(self, t: float) -> np.ndarray:
@@ -80,7 +81,7 @@ class World:
         joints = state(self.p, self.t, arm=self.arm, gripper=self.jaw, legs=self.legs)
         tau = efforts_of(self.model, joints)
         self.p.on_joint_efforts(list(tau), [joints[j] for j in tau], list(tau.values()), self.t)
-        self.p.place_in((*self.pose.to_base(BOX_ODOM), self.raise_m))
+        self.p.place_in((*self.pose.to_base(self.box_odom), self.raise_m))
         out = self.p.update(self.t)
         self.outs.append(out)
         if out.arm_trajectory is not None:
@@ -164,6 +165,28 @@ def test_carry_weighs_the_bag_walks_to_the_box_lowers_it_in_and_goes_home(raise_
         world.step()
     np.testing.assert_allclose(world.arm, HOME, atol=1e-6)
     assert not np.any(world.cmd) and p.phase is Phase.PLACED
+
+
+def test_a_box_measured_elsewhere_while_the_arm_comes_over_it_is_where_the_bag_goes():
+    """The camera measures the box while the arm brings the bag over it (measure_drop_box):
+    the place is aimed again from there, and the jaw opens over the box as measured; a shift
+    the arm cannot reach is taken as far as it can."""
+    p, arm = lifted()
+    world = World(p, loaded_model(BAG_KG), arm, 1.0)
+    while world.t < 400.0 and p.phase is not Phase.PLACE:
+        world.step()
+    assert p.phase is Phase.PLACE and p.carry.stage == "over"
+    moved = world.box_odom + (0.06, -0.05)
+    world.box_odom = moved  # measured 8 cm from where the place was aimed
+    release, reasons = None, []
+    while world.t < 400.0 and p.phase is not Phase.PLACED:
+        out = world.step()
+        reasons.append(out.reason)
+        if out.gripper_command is not None and release is None:
+            release = kinematics().tool_point(world.arm)
+    assert any("from where the place was aimed" in r and "100 %" in r for r in reasons)
+    tool_base = np.asarray(p.context.base_T_arm.act(release))
+    np.testing.assert_allclose(tool_base[:2], world.pose.to_base(moved), atol=0.01)
 
 
 def test_at_the_box_with_a_foot_off_the_stance_the_place_goes_on_after_stand_timeout():

@@ -50,12 +50,14 @@ class CarryMemory:
     stage_end: float = math.inf
     stand: StandWatch | None = None
     over: np.ndarray | None = None  # the arm's joints with the bag over the box
+    aimed: np.ndarray | None = None  # the box (base_link x, y) the place was aimed at
     mass: float | None = None  # kg, from the effort (None: not estimated)
     com: np.ndarray | None = None  # the robot's centre of mass with the bag (base_link)
 
     def reset(self) -> None:
         """A new pick: the stage and the estimate forgotten (the box stays: the node's)."""
         self.stage, self.stage_end, self.stand, self.over = "", math.inf, None, None
+        self.aimed = None
         self.mass = self.com = None
 
 
@@ -214,21 +216,31 @@ class Carry:
 
 class Place:
     """At the box: the bag over its place (the node's: its slot in the box), ``above_height``
-    up, then lowered to ``place_height`` (plus the slot's raise); the jaw opens for
+    up; there the place is aimed again at the box as it is then (the camera measures it while
+    the arm moves: ``measure_drop_box``; a shift beyond ``REAIM_M``, as much of it as the arm
+    reaches); then lowered to ``place_height`` (plus the slot's raise); the jaw opens for
     ``release_duration``; the arm rises and goes home; then ``placed``."""
+
+    REAIM_M = 0.02  # m: a box that moved less than this while the arm came over it is kept
 
     def __init__(self, ctx: PhaseContext, carry: CarryMemory):
         self.ctx, self.carry = ctx, carry
 
-    def enter(self, now: float, note: str = "") -> PlannerOutput:
-        """``note``: why the place starts from where the robot stands (for the log)."""
+    def _goals(self, box: np.ndarray, theta: np.ndarray) -> list[np.ndarray | None]:
+        """The joints over ``box`` (base_link x, y) and at its release, tool down."""
         ctx, c, cfg = self.ctx, self.carry, self.ctx.config.place
-        theta, hip = ctx.theta, ctx.hip_height()
+        hip = ctx.hip_height()
         ground = -(hip if hip is not None else 0.0)  # base_link z of the ground
         height = ground + cfg.place_height + c.raise_m
-        release = np.asarray(ctx.base_T_arm.actInv(np.array([*c.box, height])))
+        release = np.asarray(ctx.base_T_arm.actInv(np.array([*box, height])))
         over = release + np.array([0.0, 0.0, cfg.above_height])
-        goals = [tool_down(ctx, p, theta) for p in (over, release)]
+        return [tool_down(ctx, p, theta) for p in (over, release)]
+
+    def enter(self, now: float, note: str = "") -> PlannerOutput:
+        """``note``: why the place starts from where the robot stands (for the log)."""
+        ctx, c = self.ctx, self.carry
+        theta = ctx.theta
+        goals = self._goals(c.box, theta)
         if any(g is None for g in goals):
             return ctx.enter(
                 Phase.FAILED,
@@ -237,9 +249,9 @@ class Place:
                 reason=f"the drop box at {np.round(c.box, 2).tolist()} (base_link) is out of reach",
             )
         ctx.phase = Phase.PLACE
-        arm = arm_move(ctx, now, theta, goals)
-        c.stage, c.stage_end = "lower", now + float(arm.times_from_start[-1])
-        c.over = goals[0]
+        arm = arm_move(ctx, now, theta, goals[:1])
+        c.stage, c.stage_end = "over", now + float(arm.times_from_start[-1])
+        c.over, c.aimed = goals[0], np.array(c.box, dtype=float)
         return ctx.out(
             PlannerEvent.PLACING,
             arm_trajectory=arm,
@@ -247,10 +259,39 @@ class Place:
             reason="at the drop box: lowering the bag into it" + (f" ({note})" if note else ""),
         )
 
+    def _lower(self, now: float) -> PlannerOutput:
+        """From over the box, aimed again at the box as it is now, down to the release."""
+        ctx, c = self.ctx, self.carry
+        theta, shift = ctx.theta, np.asarray(c.box, dtype=float) - c.aimed
+        moved = float(np.hypot(*shift))
+        goals, taken = None, 0.0
+        if moved >= self.REAIM_M:
+            for share in (1.0, 0.75, 0.5, 0.25):  # as much of the shift as the arm reaches
+                aimed = self._goals(c.aimed + share * shift, theta)
+                if all(g is not None for g in aimed):
+                    goals, taken = aimed, share
+                    break
+        if goals is None:  # straight down from where the arm is, as aimed at the start
+            release = self._goals(c.aimed, theta)[1]
+            goals = [c.over if release is None else release]
+        c.over = goals[0] if len(goals) == 2 else c.over
+        arm = arm_move(ctx, now, theta, goals)
+        c.stage, c.stage_end = "lower", now + float(arm.times_from_start[-1])
+        if moved < self.REAIM_M:
+            return ctx.out(arm_trajectory=arm)
+        return ctx.out(
+            PlannerEvent.PLACING,
+            arm_trajectory=arm,
+            reason=f"over the drop box, {moved:.2f} m from where the place was aimed (the box as "
+            f"measured): {100 * taken:.0f} % of that taken",
+        )
+
     def update(self, now: float) -> PlannerOutput:
         ctx, c, cfg = self.ctx, self.carry, self.ctx.config
         if now < c.stage_end:
             return ctx.out()
+        if c.stage == "over":
+            return self._lower(now)
         if c.stage == "lower":
             c.stage, c.stage_end = "release", now + cfg.place.release_duration
             return ctx.out(
