@@ -110,10 +110,10 @@ class ClearingConfig:
             min=0.0,
         ),
     )
-    # Off by default: in real time (clear seed 7 at 2c0eb24) the estimate ended 0.46 m from the
-    # documented box and 4 of 5 bags still landed beside it (docs/running.md "Clearing bags").
+    # In real time (clear seed 7, README "Clearing bags"): off, 1 of 5 bags in the box, four
+    # beside it; on, the place aimed again over the box as measured, all five over it, three in
     measure_drop_box: bool = field(
-        default=False,
+        default=True,
         metadata=param(
             "while placing, ask gdc to fit the drop box to the depth (gdc/drop_box_hint) and "
             "correct the box by its fits"

@@ -107,7 +107,7 @@ def test_the_box_the_camera_measures_moves_the_release_and_the_hint():
     assert task.box.refused == 1 and task.box.sightings == 6
     picking = measuring_task()
     assert picking.drop_box_hint() is None  # no bag carried: no hint
-    off = carrying_task(measure=False)  # the default: no hint, the fits ignored
+    off = carrying_task(measure=False)  # measure_drop_box off: no hint, the fits ignored
     assert off.drop_box_hint() is None
     off.on_detections(2.0, OPTICAL, [], [box_in_optical(off, 2.0, TRUE_BOX, 0.0)])
     assert off.box.sightings == 0
