@@ -31,7 +31,6 @@ from quadruped_grasp.world_model import (
     supply_bag_body,
 )
 
-WALL_M = DROP_BOX_WALL_M
 PARKED_BAG_X = -5.0  # the extra bags wait here, one every metre in y
 
 
@@ -69,11 +68,11 @@ def clear_world_xml() -> str:
         quat=_fmt(math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2)),
     )
     parts = (
-        ("floor", (0.0, 0.0, WALL_M), (hx, hy, WALL_M)),
-        ("wall_px", (hx - WALL_M, 0.0, hz), (WALL_M, hy, hz)),
-        ("wall_nx", (-hx + WALL_M, 0.0, hz), (WALL_M, hy, hz)),
-        ("wall_py", (0.0, hy - WALL_M, hz), (hx, WALL_M, hz)),
-        ("wall_ny", (0.0, -hy + WALL_M, hz), (hx, WALL_M, hz)),
+        ("floor", (0.0, 0.0, DROP_BOX_WALL_M), (hx, hy, DROP_BOX_WALL_M)),
+        ("wall_px", (hx - DROP_BOX_WALL_M, 0.0, hz), (DROP_BOX_WALL_M, hy, hz)),
+        ("wall_nx", (-hx + DROP_BOX_WALL_M, 0.0, hz), (DROP_BOX_WALL_M, hy, hz)),
+        ("wall_py", (0.0, hy - DROP_BOX_WALL_M, hz), (hx, DROP_BOX_WALL_M, hz)),
+        ("wall_ny", (0.0, -hy + DROP_BOX_WALL_M, hz), (hx, DROP_BOX_WALL_M, hz)),
     )
     for part, pos, size in parts:
         ET.SubElement(

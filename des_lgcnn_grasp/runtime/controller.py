@@ -239,10 +239,7 @@ class GraspDetectionController:
             return None, None
         config = self.params.drop_box
         points = depth_points(depth_m, intrinsics, arm_T_opt, config.stride)
-        robot = self.pipeline.robot
-        q = robot.q_from_joints(joints)
-        tool = np.asarray(robot.relative_pose(q, names.ARM_BASE_FRAME, names.EE_FRAME).translation)
-        fit = fit_drop_box(points, *self.drop_box_hint, config, tool=tool)
+        fit = fit_drop_box(points, *self.drop_box_hint, config, tool=self.gate.tool_point(joints))
         if isinstance(fit, str):
             self.drop_box_why = fit
             self._count("drop_box_misses")

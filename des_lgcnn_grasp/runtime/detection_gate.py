@@ -62,10 +62,16 @@ class DetectionGate:
         feet_then: Mapping[str, np.ndarray] | None = None,
     ) -> float:
         """Tool point to ``point`` (measured when the feet were ``feet_then``), now."""
-        q = self.robot.q_from_joints(joints)
-        tool = self.robot.relative_pose(q, names.ARM_BASE_FRAME, names.EE_FRAME).translation
         return approach_distance(
-            tool, point_now(point, feet_then, self.feet(joints), self._base_T_arm)
+            self.tool_point(joints),
+            point_now(point, feet_then, self.feet(joints), self._base_T_arm),
+        )
+
+    def tool_point(self, joints: Mapping[str, float]) -> np.ndarray:
+        """The tool point (ee_link) in arm_base_link for these joints."""
+        q = self.robot.q_from_joints(joints)
+        return np.asarray(
+            self.robot.relative_pose(q, names.ARM_BASE_FRAME, names.EE_FRAME).translation
         )
 
     def update(
