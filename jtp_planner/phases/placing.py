@@ -51,13 +51,14 @@ class CarryMemory:
     stand: StandWatch | None = None
     over: np.ndarray | None = None  # the arm's joints with the bag over the box
     aimed: np.ndarray | None = None  # the box (base_link x, y) the place was aimed at
+    release: np.ndarray | None = None  # the arm's joints at the release aimed there
     mass: float | None = None  # kg, from the effort (None: not estimated)
     com: np.ndarray | None = None  # the robot's centre of mass with the bag (base_link)
 
     def reset(self) -> None:
         """A new pick: the stage and the estimate forgotten (the box stays: the node's)."""
         self.stage, self.stage_end, self.stand, self.over = "", math.inf, None, None
-        self.aimed = None
+        self.aimed = self.release = None
         self.mass = self.com = None
 
 
@@ -251,7 +252,7 @@ class Place:
         ctx.phase = Phase.PLACE
         arm = arm_move(ctx, now, theta, goals[:1])
         c.stage, c.stage_end = "over", now + float(arm.times_from_start[-1])
-        c.over, c.aimed = goals[0], np.array(c.box, dtype=float)
+        c.over, c.release, c.aimed = goals[0], goals[1], np.array(c.box, dtype=float)
         return ctx.out(
             PlannerEvent.PLACING,
             arm_trajectory=arm,
@@ -264,17 +265,13 @@ class Place:
         ctx, c = self.ctx, self.carry
         theta, shift = ctx.theta, np.asarray(c.box, dtype=float) - c.aimed
         moved = float(np.hypot(*shift))
-        goals, taken = None, 0.0
+        goals, taken = [c.release], 0.0  # straight down, as aimed at the start
         if moved >= self.REAIM_M:
             for share in (1.0, 0.75, 0.5, 0.25):  # as much of the shift as the arm reaches
                 aimed = self._goals(c.aimed + share * shift, theta)
                 if all(g is not None for g in aimed):
-                    goals, taken = aimed, share
+                    goals, taken, c.over = aimed, share, aimed[0]
                     break
-        if goals is None:  # straight down from where the arm is, as aimed at the start
-            release = self._goals(c.aimed, theta)[1]
-            goals = [c.over if release is None else release]
-        c.over = goals[0] if len(goals) == 2 else c.over
         arm = arm_move(ctx, now, theta, goals)
         c.stage, c.stage_end = "lower", now + float(arm.times_from_start[-1])
         if moved < self.REAIM_M:
