@@ -46,17 +46,24 @@ QUEUE_WAIT_S = 1.0  # s of joint-state time a detection waits for its odometry a
 # bag); the chosen bag is sent at this height, not at its odom z (the odometry drifts in height)
 SEEN_BAG_HEIGHT = 0.1
 # Where the k-th bag placed is released in the drop box: (along the box's x, along its y, m, box
-# frame; the layer: 0 on the box's floor, 1 on the bags below). Two side by side near the
-# centre, two on top of them, the fifth on top of those. A supply bag is 0.15 m across the jaw
-# and 0.25 m long (it lay across the box's x when carried from the floor in front of the start)
-# and 0.12 m high (``BAG_LAYER_M``); the box is 0.56 x 0.40 m inside with 0.24 m walls. The
-# release is where the legs' odometry puts the box, 0.1-0.2 m off by the end of an episode
-# (clear seed 7), so the slots stay near the centre: a row of three (+-0.18 m) put the second
-# bag on a wall; all released at the centre at the floor's height, the third bag was pressed
-# onto the first two and slid over the near wall.
-DROP_SLOTS = ((-0.08, 0.0, 0), (0.08, 0.0, 0), (-0.08, 0.0, 1), (0.08, 0.0, 1), (0.0, 0.0, 2))
+# frame; the layer: 0 on the box's floor, 1 on the bags below; the bag's long axis, rad from the
+# box's x). A supply bag is 0.25 x 0.15 x 0.12 m (``BAG_LAYER_M`` high); the box is 0.56 x 0.40 m
+# inside with 0.24 m walls, and a bag counts as in it only with its centre below their top: two
+# layers (centres 0.08 and 0.20 m up), so five bags need three on the floor. Two lie along the
+# box's x side by side, the third across it at the other end; the fourth on the pair, the fifth
+# on the third. Every footprint keeps 3.5 cm from the walls and the floor's bags 3-8 cm apart,
+# for the release's error once the camera has measured the box (``measure_drop_box``). Before,
+# the slots stayed near the centre in any heading (the legs' odometry put the box 0.1-0.2 m off),
+# and the fifth went on a third layer, above the rim by construction.
+DROP_SLOTS = (
+    (-0.12, 0.09, 0, 0.0),
+    (-0.12, -0.09, 0, 0.0),
+    (0.16, 0.0, 0, math.pi / 2),
+    (-0.12, 0.0, 1, 0.0),
+    (0.16, 0.0, 1, math.pi / 2),
+)
 BAG_LAYER_M = 0.12  # m: the release of a slot one layer up is this much higher
-SLOT_LAYERS = 1 + max(layer for _, _, layer in DROP_SLOTS)  # layers one round of slots fills
+SLOT_LAYERS = 1 + max(slot[2] for slot in DROP_SLOTS)  # layers one round of slots fills
 # The planner's phases in which the chosen bag is being grasped: gdc tracks it close up, where a
 # whole-frame search may miss it (the bag fills the view, the jaw hides it); the planner's own
 # timeouts handle a target lost then, so the memory does not count it as missed.
@@ -81,7 +88,7 @@ class ClearingConfig:
     )
     drop_box_yaw: float = field(
         default=DROP_BOX_XY_YAW[2],
-        metadata=param("rad (odom): the drop box's heading (its x axis: the slots' row)"),
+        metadata=param("rad (odom): the drop box's heading (its x axis: the slots' frame, DROP_SLOTS)"),
     )
     drop_box_radius: float = field(
         default=float(np.hypot(*DROP_BOX_HALF_SIZE[:2])) + 0.1,
@@ -407,17 +414,18 @@ class Clearing:
             return None
         return self.camera.to_arm_base(self.target.position, SEEN_BAG_HEIGHT)
 
-    def drop_slot(self) -> tuple[np.ndarray, float]:
+    def drop_slot(self) -> tuple[np.ndarray, float, float]:
         """Where the next bag goes (:data:`DROP_SLOTS`, by the bags placed so far; past the
-        last, the slots again on top of them): the point in odom (x, y) and how much higher than
-        on the box's floor it is released (m)."""
+        last, the slots again on top of them): the point in odom (x, y), how much higher than
+        on the box's floor it is released (m) and the heading of the bag's long axis in odom
+        (rad, modulo pi)."""
         k = self.placed
-        u, v, layer = DROP_SLOTS[k % len(DROP_SLOTS)]
+        u, v, layer, axis = DROP_SLOTS[k % len(DROP_SLOTS)]
         layer += SLOT_LAYERS * (k // len(DROP_SLOTS))
         (x, y), yaw = self.box.centre(), self.box.yaw
         cy, sy = math.cos(yaw), math.sin(yaw)
         point = np.array([x + cy * u - sy * v, y + sy * u + cy * v])
-        return point, layer * BAG_LAYER_M
+        return point, layer * BAG_LAYER_M, yaw + axis
 
     def drop_box_hint(self) -> tuple[np.ndarray, float] | None:
         """Where the camera should find the drop box while a bag is carried (placed): its
@@ -436,15 +444,17 @@ class Clearing:
 
     def drop_box(self) -> np.ndarray | None:
         """The next bag's slot in the drop box (:meth:`drop_slot`) in base_link as the robot
-        stands now, and its release's raise: (x, y, raise), while a bag is picked or carried
-        (the planner's place); None otherwise or without odometry."""
+        stands now, its release's raise and its long axis's heading there: (x, y, raise, yaw in
+        [-pi/2, pi/2)), while a bag is picked or carried (the planner's place); None otherwise
+        or without odometry."""
         if self.state not in (ClearingState.PICKING, ClearingState.CARRYING):
             return None
         robot = self.camera.robot_pose()
         if robot is None:
             return None
-        point, lift = self.drop_slot()
-        return np.array([*robot.to_base(point), lift])
+        point, lift, axis = self.drop_slot()
+        heading = (axis - robot.yaw + math.pi / 2) % math.pi - math.pi / 2
+        return np.array([*robot.to_base(point), lift, heading])
 
     def status(self, phase: Phase, bag_mass: float | None = None) -> dict[str, str]:
         """The status topic's key-value pairs (docs/running.md "Clearing bags"); ``bag_mass``:

@@ -237,13 +237,15 @@ class JointTrajectoryPlanner:
     def place_in(self, box_base: Sequence[float] | None) -> None:
         """Where a lifted bag goes (clearing, every tick): its place in the drop box, in
         base_link (x, y) as the robot stands now, and optionally how much higher than
-        ``place_height`` it is released (m: a bag on bags); None: no place, a lift ends in
-        ``done``."""
+        ``place_height`` it is released (m: a bag on bags) and the heading its long axis is
+        given there (rad, base_link; without it the bag goes down as it hangs); None: no
+        place, a lift ends in ``done``."""
         if box_base is None:
             self.carry.box = None
             return
         box = np.asarray(box_base, dtype=float)
         self.carry.box, self.carry.raise_m = box[:2], float(box[2]) if box.size > 2 else 0.0
+        self.carry.axis = float(box[3]) if box.size > 3 else None
 
     # --- grasp poses ------------------------------------------------------------------------
     def on_grasp_pose(

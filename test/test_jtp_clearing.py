@@ -26,8 +26,10 @@ from vision_msgs.msg import Detection3D, Detection3DArray, ObjectHypothesisWithP
 
 from des_lgcnn_grasp.gdc_node import GdcNode
 from jtp_planner.clearing import (
+    BAG_LAYER_M,
     DROP_SLOTS,
     SEEN_BAG_HEIGHT,
+    SLOT_LAYERS,
     Clearing,
     ClearingConfig,
     ClearingState,
@@ -41,7 +43,12 @@ from quadruped_grasp.ros.image_conversion import numpy_to_image
 from quadruped_grasp.ros.qos import LATCHED
 from quadruped_grasp.standing import standing_joint_positions
 from quadruped_grasp.wire import Phase, RejectionKind
-from quadruped_grasp.world_model import DROP_BOX_HALF_SIZE
+from quadruped_grasp.world_model import (
+    DROP_BOX_HALF_SIZE,
+    DROP_BOX_WALL_M,
+    MAX_CLEAR_BAGS,
+    target_half_size,
+)
 
 OPTICAL = names.CAMERA_OPTICAL_FRAME
 # gdc's frame: the bigger bag (gdc's best score) is the farther one, a distractor beside them
@@ -97,7 +104,8 @@ def test_start_picks_by_the_choice_counts_the_outcome_and_moves_on_after_two_fai
     assert far.state is BagState.PICKED and task.state is ClearingState.CARRYING
     assert task.selection() is None and task.status(Phase.DONE)["bags_left"] == "0"
     # the first slot, the robot at the odom origin
-    np.testing.assert_allclose(task.drop_box(), (-1.4 + DROP_SLOTS[0][0], 1.4, 0.0))
+    first = (-1.4 + DROP_SLOTS[0][0], 1.4 + DROP_SLOTS[0][1], 0.0, DROP_SLOTS[0][3])
+    np.testing.assert_allclose(task.drop_box(), first, atol=1e-12)
     assert not task.start(4.0).grasp  # carrying: one bag at a time
     done = task.on_phase(Phase.PLACED, 5.0)  # in the box: the next, and none is left
     assert done.stop and "no bag left" in done.message and task.state is ClearingState.NO_BAG
@@ -261,7 +269,8 @@ def test_one_start_clears_every_bag_carrying_each_to_the_box_with_a_drop_and_a_t
     assert task.state is ClearingState.CARRYING and task.picks == 1
     task.on_detections(2.0, OPTICAL, seen_from_camera(task, 2.0, [(0.9, -0.4, 0.05)]))
     assert len(task.memory.bags) == 2  # carrying: the camera sees the held bag, not the floor
-    np.testing.assert_allclose(task.drop_box(), (1.3 + DROP_SLOTS[0][0], 0.75, 0.0))
+    slot = (1.3 + DROP_SLOTS[0][0], 0.75 + DROP_SLOTS[0][1], 0.0, DROP_SLOTS[0][3])
+    np.testing.assert_allclose(task.drop_box(), slot, atol=1e-12)
     nxt = task.on_phase(Phase.PLACED, 40.0)  # 38 s after the last sighting: remembered
     assert nxt.grasp and task.target is not a and task.placed == 1
     b = task.target
@@ -286,34 +295,68 @@ def test_one_start_clears_every_bag_carrying_each_to_the_box_with_a_drop_and_a_t
     assert task.drop_box() is None and task.look_at(200.0) is None
 
 
+def footprint(u: float, v: float, axis: float) -> np.ndarray:
+    """The corners of a supply bag's footprint (0.25 x 0.15 m) centred at (u, v), its long
+    axis along ``axis``."""
+    half = np.array(target_half_size()[:2])
+    c, s = math.cos(axis), math.sin(axis)
+    corners = np.array([(1, 1), (1, -1), (-1, -1), (-1, 1)]) * half
+    return corners @ np.array([[c, s], [-s, c]]) + (u, v)
+
+
+def test_the_drop_slots_fit_every_bag_of_a_clear_world_below_the_rim():
+    """The slots as the bags lie in the box: every footprint inside the walls by 3 cm, the
+    bags of one layer apart, each bag of the upper layer over bags of the floor, and each of
+    the clear world's bags with its centre below the walls' top (the record's in-the-box
+    test, ``grasp_eval.clearing_record.in_drop_box``); the fifth slot on a third layer failed
+    this by construction."""
+    inner = np.array(DROP_BOX_HALF_SIZE[:2]) - 2 * DROP_BOX_WALL_M
+    half_height = target_half_size()[2]
+    shapes = [(footprint(u, v, axis), layer) for u, v, layer, axis in DROP_SLOTS]
+    for corners, _ in shapes:
+        assert np.all(np.abs(corners) <= inner - 0.03), corners
+    for k in range(MAX_CLEAR_BAGS):
+        layer = DROP_SLOTS[k % len(DROP_SLOTS)][2]
+        centre_z = 2 * DROP_BOX_WALL_M + half_height + layer * BAG_LAYER_M
+        assert centre_z < 2 * DROP_BOX_HALF_SIZE[2], (k, centre_z)
+    for i, (a, la) in enumerate(shapes):
+        for b, lb in shapes[i + 1 :]:
+            if la == lb:  # separated along one of the two rectangles' axes
+                axes = [a[1] - a[0], a[3] - a[0], b[1] - b[0], b[3] - b[0]]
+                assert any(
+                    (a @ n).max() < (b @ n).min() or (b @ n).max() < (a @ n).min() for n in axes
+                ), (a, b)
+    floor = [corners for corners, layer in shapes if layer == 0]
+    for u, v, layer, _ in DROP_SLOTS:
+        if layer == 1:  # its centre over a bag of the floor (or between two side by side)
+            lo = np.min([c.min(axis=0) for c in floor if c[:, 0].min() <= u <= c[:, 0].max()], 0)
+            hi = np.max([c.max(axis=0) for c in floor if c[:, 0].min() <= u <= c[:, 0].max()], 0)
+            assert np.all(lo <= (u, v)) and np.all((u, v) <= hi), (u, v)
+
+
 def test_each_bag_goes_to_the_next_slot_of_the_drop_box():
-    """Two side by side near the centre, two on top of them (released one layer higher), the
-    fifth on top, then the slots again higher; the slots turn with the box's heading and are
-    given in base_link as the robot stands."""
+    """The slots in turn, the upper layer released one layer higher, then the slots again
+    higher; they turn with the box's heading and are given in base_link as the robot stands,
+    the bag's long axis too (modulo pi)."""
     task = standing_task()
     task.state = ClearingState.CARRYING
     rows = []
     for k in range(len(DROP_SLOTS) + 1):
         task.placed = k
         rows.append(task.drop_slot())
-    xs = [round(p[0] + 1.4, 3) for p, _ in rows]
-    assert xs == [-0.08, 0.08, -0.08, 0.08, 0.0, -0.08]
-    assert [lift for _, lift in rows] == pytest.approx([0, 0, 0.12, 0.12, 0.24, 0.36])
-    assert all(p[1] == pytest.approx(1.4) for p, _ in rows)
-    # the bags of a layer (0.15 m along the row) inside the walls and not overlapping
-    half_inside = DROP_BOX_HALF_SIZE[0] - 0.02
-    assert all(abs(x) + 0.075 <= half_inside for x in xs)
-    for layer in (0.0, 0.12):
-        row = sorted(
-            x for x, (_, lift) in zip(xs, rows, strict=True) if lift == pytest.approx(layer)
-        )
-        assert len(row) == 2 and row[1] - row[0] >= 0.15
+    offsets = [(round(p[0] + 1.4, 3), round(p[1] - 1.4, 3)) for p, _, _ in rows]
+    assert offsets == [(u, v) for u, v, _, _ in DROP_SLOTS] + [DROP_SLOTS[0][:2]]
+    lifts = [layer * BAG_LAYER_M for _, _, layer, _ in DROP_SLOTS] + [SLOT_LAYERS * BAG_LAYER_M]
+    assert [lift for _, lift, _ in rows] == pytest.approx(lifts)
+    assert [axis for _, _, axis in rows] == pytest.approx([s[3] for s in DROP_SLOTS] + [0.0])
     turned = Clearing(clearing=ClearingConfig(drop_box_yaw=math.pi / 2))
-    turned.placed = 1
-    point, _ = turned.drop_slot()
-    np.testing.assert_allclose(point, (-1.4, 1.4 + DROP_SLOTS[1][0]), atol=1e-9)
-    task.placed = 1  # in base_link: the robot at the odom origin facing +x
-    np.testing.assert_allclose(task.drop_box(), (-1.4 + DROP_SLOTS[1][0], 1.4, 0.0))
+    turned.placed = 2
+    point, _, axis = turned.drop_slot()
+    np.testing.assert_allclose(point, (-1.4 - DROP_SLOTS[2][1], 1.4 + DROP_SLOTS[2][0]), atol=1e-9)
+    assert axis == pytest.approx(math.pi / 2 + DROP_SLOTS[2][3])
+    task.placed = 2  # in base_link: the robot at the odom origin facing +x
+    slot = (-1.4 + DROP_SLOTS[2][0], 1.4 + DROP_SLOTS[2][1], 0.0, -math.pi / 2)
+    np.testing.assert_allclose(task.drop_box(), slot, atol=1e-12)
 
 
 def test_a_carry_that_fails_with_the_bag_held_is_a_place_failure_not_a_drop():

@@ -83,16 +83,16 @@ def carrying_task(measure: bool = True):
 
 def test_the_box_the_camera_measures_moves_the_release_and_the_hint():
     task = carrying_task()
-    slot_before, _ = task.drop_slot()
-    np.testing.assert_allclose(slot_before, (-1.4 + DROP_SLOTS[0][0], 1.4))
+    slot_before = task.drop_slot()[0]
+    np.testing.assert_allclose(slot_before, (-1.4 + DROP_SLOTS[0][0], 1.4 + DROP_SLOTS[0][1]))
     hint, yaw = task.drop_box_hint()
     np.testing.assert_allclose(hint, task.camera.to_arm_base((-1.4, 1.4, 0.0), above_floor=0.0))
     assert yaw == pytest.approx(0.0, abs=1e-9)  # the robot faces +x, as the box does
     for k in range(6):  # while the bag is carried (placed): the bag memory is not touched
         task.on_detections(2.0 + 0.1 * k, OPTICAL, [], [box_in_optical(task, 2.0, TRUE_BOX, 0.0)])
     assert task.box.sightings == 6 and len(task.memory.bags) == 1
-    slot, _ = task.drop_slot()
-    np.testing.assert_allclose(slot, TRUE_BOX + (DROP_SLOTS[0][0], 0.0), atol=0.01)
+    slot = task.drop_slot()[0]
+    np.testing.assert_allclose(slot, TRUE_BOX + DROP_SLOTS[0][:2], atol=0.01)
     np.testing.assert_allclose(
         task.drop_box_hint()[0],
         task.camera.to_arm_base((*task.box.centre(), 0.0), above_floor=0.0),

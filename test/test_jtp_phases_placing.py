@@ -53,11 +53,23 @@ class World:
     cmd_vel, the legs stand, the jaw is where it was last told (``HOLDING`` while closed on the
     bag); each step feeds the planner the joint state, the efforts of ``model`` and the box."""
 
-    def __init__(self, p, model: pin.Model, arm: np.ndarray, t: float, raise_m: float = 0.0):
+    def __init__(
+        self,
+        p,
+        model: pin.Model,
+        arm: np.ndarray,
+        t: float,
+        raise_m: float = 0.0,
+        axis: float | None = None,
+        holding: float = HOLDING,
+    ):
+        """``axis``: the slot's long axis (odom; None: none given); ``holding``: the jaw's
+        opening round the bag."""
         self.p, self.model, self.t, self.raise_m = p, model, t, raise_m
+        self.axis, self.holding = axis, holding
         self.pose = RobotPose(0.0, 0.0, 0.0)
         self.arm, self.traj, self.cmd = np.asarray(arm, dtype=float), None, np.zeros(3)
-        self.jaw = HOLDING
+        self.jaw = holding
         self.legs = None  # the legs' joints (None: the standing pose)
         self.box_odom = np.asarray(BOX_ODOM, dtype=float)  # where the node says the box is
         self.phases, self.outs = [], []
@@ -81,7 +93,8 @@ class World:
         joints = state(self.p, self.t, arm=self.arm, gripper=self.jaw, legs=self.legs)
         tau = efforts_of(self.model, joints)
         self.p.on_joint_efforts(list(tau), [joints[j] for j in tau], list(tau.values()), self.t)
-        self.p.place_in((*self.pose.to_base(self.box_odom), self.raise_m))
+        slot = [*self.pose.to_base(self.box_odom), self.raise_m]
+        self.p.place_in(slot if self.axis is None else [*slot, self.axis - self.pose.yaw])
         out = self.p.update(self.t)
         self.outs.append(out)
         if out.arm_trajectory is not None:
@@ -89,7 +102,8 @@ class World:
         if out.base_velocity is not None:
             self.cmd = np.asarray(out.base_velocity, dtype=float)
         if out.gripper_command is not None:
-            self.jaw = HOLDING if out.gripper_command < HOLDING else out.gripper_command
+            closed = out.gripper_command < self.holding
+            self.jaw = self.holding if closed else out.gripper_command
         if not self.phases or self.phases[-1] is not out.phase:
             self.phases.append(out.phase)
         return out
@@ -165,6 +179,29 @@ def test_carry_weighs_the_bag_walks_to_the_box_lowers_it_in_and_goes_home(raise_
         world.step()
     np.testing.assert_allclose(world.arm, HOME, atol=1e-6)
     assert not np.any(world.cmd) and p.phase is Phase.PLACED
+
+
+@pytest.mark.parametrize(
+    ("axis", "holding"), [(0.0, 0.15), (math.pi / 2, 0.15), (0.6, 0.15), (0.6, 0.25)]
+)
+def test_the_bag_is_released_with_its_long_axis_along_the_slots(axis, holding):
+    """The slot's long axis (odom) given with the box: the wrist turns the bag to it over the
+    box. A bag held across its width (the jaw 0.15 m open) lies along the tool's z axis, one
+    held across its length (0.25 m) along the jaw's closing, the tool's y axis."""
+    p, arm = lifted()
+    world = World(p, loaded_model(BAG_KG), arm, 1.0, axis=axis, holding=holding)
+    release = None
+    while world.t < 400.0 and p.phase is not Phase.PLACED:
+        out = world.step()
+        assert p.phase is not Phase.FAILED, out.reason
+        if out.gripper_command is not None and p.phase is Phase.PLACE and release is None:
+            release = (world.pose, world.arm.copy())
+    pose, theta = release
+    rotation = np.asarray(p.context.base_T_arm.rotation) @ kinematics().tool_rotation(theta)
+    assert rotation[2, 0] == pytest.approx(-1.0, abs=1e-6)  # the tool points down
+    along = rotation[:, 1 if holding > 0.2 else 2]
+    heading = pose.yaw + math.atan2(along[1], along[0])
+    assert math.remainder(heading - axis, math.pi) == pytest.approx(0.0, abs=1e-3)
 
 
 def test_a_box_measured_elsewhere_while_the_arm_comes_over_it_is_where_the_bag_goes():

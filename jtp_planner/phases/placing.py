@@ -32,6 +32,7 @@ from jtp_planner.walk_to import StandWatch, walk_command
 from quadruped_grasp.leg_kinematics import feet_in_base
 from quadruped_grasp.names import ARM_JOINTS, LEG_JOINTS
 from quadruped_grasp.wire import Phase, PlannerEvent, RejectionKind
+from quadruped_grasp.world_model import target_half_size
 
 # the phases in which the base may be commanded to walk (a zero cmd_vel is sent on leaving them)
 BASE_MOVING_PHASES = (*WALKING_PHASES, Phase.CARRY)
@@ -45,6 +46,7 @@ class CarryMemory:
 
     box: np.ndarray | None = None  # the bag's place in the drop box, base_link (x, y); None: none
     raise_m: float = 0.0  # m: its release this much above place_height (a bag on bags)
+    axis: float | None = None  # rad, base_link: the bag's long axis there (None: as it hangs)
     efforts: EffortWindow = field(default_factory=EffortWindow)
     stage: str = ""
     stage_end: float = math.inf
@@ -77,14 +79,34 @@ def arm_move(
     return JointTrajectory(ARM_JOINTS, now, np.concatenate(times), np.vstack(points))
 
 
-def tool_down(ctx: PhaseContext, point_arm, theta: np.ndarray) -> np.ndarray | None:
+def tool_down(
+    ctx: PhaseContext, point_arm, theta: np.ndarray, roll: float | None = None
+) -> np.ndarray | None:
     """The joints with the tool point at ``point_arm`` ({O_0}) pointing down, the wrist's roll
-    kept; None when out of reach."""
+    ``roll`` (None: kept); None when out of reach."""
     x, y, z = (float(v) for v in point_arm)
-    ik = ctx.kin.solve_ik(
-        GraspPose(x, y, z, float(theta[4]), math.atan2(y, x), -math.pi / 2), theta
-    )
+    roll = float(theta[4]) if roll is None else roll
+    ik = ctx.kin.solve_ik(GraspPose(x, y, z, roll, math.atan2(y, x), -math.pi / 2), theta)
     return ik.theta if ik.ok else None
+
+
+def held_lengthwise(opening: float | None) -> bool:
+    """The jaw closed on a supply bag across its length, not its width (the measured opening
+    nearer the bag's length, ``world_model.target_half_size``)."""
+    length, width, _ = target_half_size()
+    return opening is not None and opening > length + width
+
+
+def release_rolls(point_arm, axis_arm: float, lengthwise: bool, theta: np.ndarray) -> list[float]:
+    """The two wrist rolls (the nearer to ``theta``'s first) that put a bag held by a tool
+    pointing down at ``point_arm`` with its long axis along ``axis_arm`` (rad, {O_0}, modulo
+    pi). The tool is R = Rz(yaw) Ry(pi/2) Rx(roll) (``jtp_planner.kinematics``): its z axis
+    (a bag held across its width lies along it) points at yaw - roll, its y axis (the jaw's
+    closing) at yaw + pi/2 - roll."""
+    yaw = math.atan2(float(point_arm[1]), float(point_arm[0]))
+    roll = yaw - axis_arm + (math.pi / 2 if lengthwise else 0.0)
+    near = float(theta[4]) + math.remainder(roll - float(theta[4]), math.pi)
+    return [near, near - math.copysign(math.pi, near - float(theta[4]) or 1.0)]
 
 
 def jaw_level(ctx: PhaseContext, point_arm, theta: np.ndarray) -> np.ndarray | None:
@@ -228,14 +250,26 @@ class Place:
         self.ctx, self.carry = ctx, carry
 
     def _goals(self, box: np.ndarray, theta: np.ndarray) -> list[np.ndarray | None]:
-        """The joints over ``box`` (base_link x, y) and at its release, tool down."""
+        """The joints over ``box`` (base_link x, y) and at its release, tool down, the bag's
+        long axis along the slot's (``CarryMemory.axis``) where the wrist reaches it, else as
+        it hangs."""
         ctx, c, cfg = self.ctx, self.carry, self.ctx.config.place
         hip = ctx.hip_height()
         ground = -(hip if hip is not None else 0.0)  # base_link z of the ground
         height = ground + cfg.place_height + c.raise_m
         release = np.asarray(ctx.base_T_arm.actInv(np.array([*box, height])))
         over = release + np.array([0.0, 0.0, cfg.above_height])
-        return [tool_down(ctx, p, theta) for p in (over, release)]
+        rolls: list[float | None] = [None]
+        if c.axis is not None:
+            mount = np.asarray(ctx.base_T_arm.rotation)
+            axis_arm = c.axis - math.atan2(mount[1, 0], mount[0, 0])
+            lengthwise = held_lengthwise(ctx.gripper_opening())
+            rolls = [*release_rolls(release, axis_arm, lengthwise, theta), None]
+        for roll in rolls:
+            goals = [tool_down(ctx, p, theta, roll) for p in (over, release)]
+            if all(g is not None for g in goals):
+                return goals
+        return goals
 
     def enter(self, now: float, note: str = "") -> PlannerOutput:
         """``note``: why the place starts from where the robot stands (for the log)."""
