@@ -6,7 +6,8 @@ matching, the arm pose at the frame's stamp, the d_min gate, the pipeline). Each
 gives at most one /gdc/detection (RegionOfInterest), /gdc/grasp_pose (G_r in arm_base_link,
 stamp = the image's), /gdc/grasp_rect (corners in arm_base_link) and /gdc/debug_image, or a
 /gdc/target_point when the target is seen but gives no grasp, and always a /gdc/frame_done; a
-frame searched whole gives /gdc/detections too (every bag in it, vision_msgs/Detection3DArray).
+frame searched whole gives /gdc/detections too (every object in it, bags first, with its class:
+vision_msgs/Detection3DArray).
 /gdc/selection (the planner's chosen bag) picks which detection is the target.
 Rejected frames are logged (throttled) and counted per reason on /diagnostics; nothing crashes
 the node. A managed node: it detects only while active (``ManagedNode``; grasp_launch or the

@@ -34,6 +34,7 @@ import pinocchio as pin
 
 from jtp_planner.camera_in_odom import CameraInOdom
 from jtp_planner.drop_box_estimate import DropBoxEstimate
+from jtp_planner.obstacles import Obstacle, ObstacleMemory
 from jtp_planner.targets import Bag, BagMemory, BagState, TargetsConfig
 from jtp_planner.walk_to import WalkToConfig
 from quadruped_grasp.params import param
@@ -88,7 +89,9 @@ class ClearingConfig:
     )
     drop_box_yaw: float = field(
         default=DROP_BOX_XY_YAW[2],
-        metadata=param("rad (odom): the drop box's heading (its x axis: the slots' frame, DROP_SLOTS)"),
+        metadata=param(
+            "rad (odom): the drop box's heading (its x axis: the slots' frame, DROP_SLOTS)"
+        ),
     )
     drop_box_radius: float = field(
         default=float(np.hypot(*DROP_BOX_HALF_SIZE[:2])) + 0.1,
@@ -167,9 +170,11 @@ class Clearing:
     grasping: bool = False  # the planner is grasping the chosen bag (GRASPING_PHASES)
     view_ticks: int = 0  # planner ticks in approach while clearing
     view_in: int = 0  # ... of them with the target within half the FOV (jtp's estimate)
-    # detections received and not yet placed: (stamp, frame_id, points, boxes), in arrival order
-    queued: list[tuple[float, str, list, list]] = field(default_factory=list)
+    # detections received and not yet placed: (stamp, frame_id, points, boxes, others), in
+    # arrival order
+    queued: list[tuple[float, str, list, list, list]] = field(default_factory=list)
     box: DropBoxEstimate | None = None  # the drop box as the camera measured it (odom)
+    obstacles: ObstacleMemory | None = None  # what the camera saw that is not a bag (odom)
 
     def __post_init__(self) -> None:
         if self.memory is None:
@@ -177,6 +182,8 @@ class Clearing:
         if self.box is None:
             c = self.clearing
             self.box = DropBoxEstimate(np.array([c.drop_box_x, c.drop_box_y]), c.drop_box_yaw)
+        if self.obstacles is None:
+            self.obstacles = ObstacleMemory(targets=self.config)
 
     # --- what the camera saw --------------------------------------------------------------
     def queue_detections(
@@ -185,16 +192,19 @@ class Clearing:
         frame_id: str,
         points_optical: Sequence[Sequence[float]],
         boxes_optical: Sequence[tuple[Sequence[float], Sequence[float]]] = (),
+        others_optical: Sequence[tuple[Sequence[float], Sequence[float]]] = (),
     ) -> None:
         """A gdc/detections message, placed later by ``apply_due`` (at the joint state after
         it): the memory then changes at a joint state's tick, whenever the message came.
-        ``boxes_optical``: the drop box's fits in it, (centre, quaternion xyzw)."""
+        ``boxes_optical``: the drop box's fits in it, (centre, quaternion xyzw);
+        ``others_optical``: the objects of other classes than the bags', (point, extents m)."""
         self.queued.append(
             (
                 float(stamp),
                 frame_id,
                 [tuple(p) for p in points_optical],
                 [(tuple(c), tuple(q)) for c, q in boxes_optical],
+                [(tuple(p), tuple(e)) for p, e in others_optical],
             )
         )
 
@@ -220,13 +230,16 @@ class Clearing:
         frame_id: str,
         points_optical: Sequence[Sequence[float]],
         boxes_optical: Sequence[tuple[Sequence[float], Sequence[float]]] = (),
+        others_optical: Sequence[tuple[Sequence[float], Sequence[float]]] = (),
     ) -> Decision:
-        """One gdc/detections message: placed in odom and remembered. A chosen bag that the
-        memory dropped (not re-detected where it should be) is replaced by the next choice.
-        While a bag is carried nothing is remembered: the camera sees the bag in the jaw (in
-        the carry pose 0.4 m and more from it, so camera_in_odom's near filter lets it through:
-        bags on the floor that are not there, dozens in one MuJoCo carry). The drop box's
-        fits move the box's estimate (:class:`DropBoxEstimate`), carrying or not."""
+        """One gdc/detections message: placed in odom and remembered, the bags and the other
+        objects (obstacles: ``jtp_planner.obstacles``). A chosen bag that the memory dropped
+        (not re-detected where it should be) is replaced by the next choice. While a bag is
+        carried nothing is remembered: the camera sees the bag in the jaw (in the carry pose
+        0.4 m and more from it, so camera_in_odom's near filter lets it through: bags on the
+        floor that are not there, dozens in one MuJoCo carry; as an obstacle it would walk
+        in front of the robot). The drop box's fits move the box's estimate
+        (:class:`DropBoxEstimate`), carrying or not."""
         odom_T_opt = self.camera.odom_T_optical(stamp, frame_id)
         if odom_T_opt is None:
             return Decision()
@@ -244,9 +257,17 @@ class Clearing:
             )
         if self.state is ClearingState.CARRYING:
             return Decision()
+        in_view = self.camera.in_view(odom_T_opt)
         points = [p for p in self.camera.place(odom_T_opt, points_optical) if not self.in_box(p)]
         grasped = (self.target.id,) if self.grasping and self.target is not None else ()
-        self.memory.observe(stamp, points, self.camera.in_view(odom_T_opt), exempt=grasped)
+        self.memory.observe(stamp, points, in_view, exempt=grasped)
+        others = [
+            (placed[0], extents)
+            for point, extents in others_optical
+            for placed in [self.camera.place(odom_T_opt, [point])]
+            if placed
+        ]
+        self.obstacles.observe(stamp, [p for p, _ in others], [e for _, e in others], in_view)
         if self.state is ClearingState.SEARCHING:
             robot = self.camera.robot_pose()
             if robot is not None and self.memory.next_target(robot, stamp) is not None:
@@ -267,6 +288,12 @@ class Clearing:
         if phase is Phase.APPROACH and self.state is ClearingState.PICKING and angle is not None:
             self.view_ticks += 1
             self.view_in += int(angle <= half_fov)
+
+    def obstacles_now(self) -> list[Obstacle]:
+        """The confirmed obstacles (odom), none at a remembered bag or at the drop box (its
+        neighbourhood, ``drop_box_radius``, is the place's)."""
+        keep_off = [(self.box.centre(), self.clearing.drop_box_radius)]
+        return self.obstacles.obstacles(self.memory, keep_off)
 
     def in_box(self, point_odom) -> bool:
         """A point of odom within ``drop_box_radius`` of the drop box's centre (horizontally)."""
@@ -472,6 +499,7 @@ class Clearing:
             "drop_box_sightings": str(self.box.sightings),
             "drop_box_offset": " ".join(f"{v:.3f}" for v in self.box.offset),
             "bag_mass_kg": "" if bag_mass is None else f"{bag_mass:.2f}",
+            "obstacles": str(len(self.obstacles_now())),
             "skipped": str(sum(b.state is BagState.SKIPPED for b in self.memory.bags)),
             "target": "" if target is None else str(target.id),
             "target_odom": "" if target is None else " ".join(f"{v:.3f}" for v in target.position),

@@ -33,6 +33,7 @@ from vision_msgs.msg import Detection3DArray
 from visualization_msgs.msg import Marker, MarkerArray
 
 from jtp_planner.clearing import Clearing, ClearingState, Decision
+from jtp_planner.obstacles import ObstacleAvoidance, ObstacleMemory
 from jtp_planner.phases.placing import BASE_MOVING_PHASES
 from jtp_planner.planner import JointTrajectoryPlanner
 from jtp_planner.planner_config import JtpNodeConfig
@@ -41,6 +42,7 @@ from jtp_planner.planner_output import PlannerOutput
 from jtp_planner.visuals import PlanVisuals
 from quadruped_grasp import names
 from quadruped_grasp.camera import camera_fovy_deg
+from quadruped_grasp.names import DEFAULT_TARGET_TYPE
 from quadruped_grasp.robot_model import gripper_travel_for_opening
 from quadruped_grasp.ros.entry import spin_node
 from quadruped_grasp.ros.managed_node import ManagedNode
@@ -133,9 +135,17 @@ class JtpNode(ManagedNode):
         self.cmd_vel_pub = pub(TwistStamped if stamped else Twist, names.CMD_VEL, RELIABLE)
         self._walk_commanded = False
         # clearing bags: the memory, the choice sent to gdc, start / abort / status
+        targets = self.node_config.targets
         self.clearing = Clearing(
-            self.node_config.targets, config.walk, clearing=self.node_config.clearing
+            targets,
+            config.walk,
+            clearing=self.node_config.clearing,
+            obstacles=ObstacleMemory(self.node_config.obstacles, targets),
         )
+        # the walks kept off what is not a bag (jtp_planner.obstacles); gdc's target type is
+        # the bags' class, every other class an obstacle
+        self.avoidance = ObstacleAvoidance(self.node_config.obstacles)
+        self.bag_class = DEFAULT_TARGET_TYPE
         self.selection_pub = pub(PointStamped, names.GDC_SELECTION, RELIABLE)
         self.drop_box_hint_pub = pub(PoseStamped, names.GDC_DROP_BOX_HINT, RELIABLE)
         self._hint_sent: float | None = None  # joint-state time of the last hint (None: clear)
@@ -179,6 +189,7 @@ class JtpNode(ManagedNode):
         self.subscribe(PointStamped, names.GDC_TARGET_POINT, self._on_target_point, RELIABLE)
         # the bag memory (issue 33): every bag gdc saw, placed in odom
         self.subscribe(Detection3DArray, names.GDC_DETECTIONS, self._on_detections, RELIABLE)
+        self.subscribe(String, names.GDC_TARGET_TYPE, self._on_target_type, RELIABLE)
         self.subscribe(Odometry, names.ODOM, self._on_odom, RELIABLE)
         self._last_phase = None  # the phase once more, for who joined while jtp was inactive
         self._publish_phase(self.planner.phase)
@@ -306,18 +317,30 @@ class JtpNode(ManagedNode):
         )
 
     def _on_detections(self, msg: Detection3DArray) -> None:
-        points, boxes = [], []
+        """gdc's objects of a frame: of its target type the bags, the drop box's fit, and
+        every other class an obstacle (point and extents)."""
+        points, boxes, others = [], [], []
         for det in msg.detections:
             if det.results:
                 pose = det.results[0].pose.pose
                 q, o = pose.position, pose.orientation
-                if det.results[0].hypothesis.class_id == names.DROP_BOX_CLASS:
+                kind = det.results[0].hypothesis.class_id
+                if kind == names.DROP_BOX_CLASS:
                     boxes.append(((q.x, q.y, q.z), (o.x, o.y, o.z, o.w)))
-                else:
+                elif kind == self.bag_class:
                     points.append((q.x, q.y, q.z))
+                else:
+                    others.append(((q.x, q.y, q.z), (det.bbox.size.x, det.bbox.size.y)))
         stamp = stamp_seconds(msg.header.stamp)
-        self.clearing.queue_detections(stamp, msg.header.frame_id, points, boxes)
+        self.clearing.queue_detections(stamp, msg.header.frame_id, points, boxes, others)
         self._ack(msg.header.stamp, names.DETECTIONS_ACK_SUFFIX)  # received: placed at a state
+
+    def _on_target_type(self, msg: String) -> None:
+        """gdc's target type (gdc/target_type, as gdc takes it): the class of the bags."""
+        kind = msg.data.strip()
+        if kind and kind != self.bag_class:
+            self.get_logger().info(f"bags are now gdc's '{kind}' (were '{self.bag_class}')")
+            self.bag_class = kind
 
     def _on_clear_start(self, request: Trigger.Request, response: Trigger.Response):
         """The next pick by the bag memory's choice (``jtp_planner.clearing``)."""
@@ -419,6 +442,9 @@ class JtpNode(ManagedNode):
     def _publish_clear_status(self) -> None:
         """On a change (not of the view counts alone), stamped with the joint-state time."""
         values = self.clearing.status(self.planner.phase, self.planner.carry.mass)
+        values["walks_steered"] = str(self.avoidance.steered)
+        values["walks_held"] = str(self.avoidance.stopped)
+        values["walks_let_through"] = str(self.avoidance.let_through)
         changed = {k: v for k, v in values.items() if k not in VOLATILE_STATUS}
         if changed == self._last_status:
             return
@@ -626,6 +652,16 @@ class JtpNode(ManagedNode):
         self._publish_phase(out.phase, out.rejection)
 
     def _publish_cmd_vel(self, v) -> None:
+        """A walking command, kept off the obstacles (``jtp_planner.obstacles``), or a stop."""
+        if np.any(np.asarray(v) != 0.0):
+            v = self.avoidance.command(
+                v,
+                self.clearing.camera.robot_pose(),
+                self.clearing.obstacles_now(),
+                self._state_stamp,
+            )
+            if self.avoidance.note:  # the first of a run at once, then every 5 s
+                self.get_logger().info(self.avoidance.note, throttle_duration_sec=5.0)
         twist = Twist()
         twist.linear.x, twist.linear.y, twist.angular.z = (float(c) for c in v)
         if not self.node_config.cmd_vel_stamped:

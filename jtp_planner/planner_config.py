@@ -11,6 +11,7 @@ from dataclasses import dataclass, field
 
 from jtp_planner.algorithm1 import PlanConfig
 from jtp_planner.clearing import ClearingConfig
+from jtp_planner.obstacles import ObstacleConfig
 from jtp_planner.place import PlaceConfig
 from jtp_planner.target_estimator import TargetConfig
 from jtp_planner.targets import TargetsConfig
@@ -160,6 +161,7 @@ class JtpNodeConfig:
     planner: PlannerConfig = PlannerConfig()
     targets: TargetsConfig = TargetsConfig()  # the bag memory and the choice (issue 33)
     clearing: ClearingConfig = ClearingConfig()  # the drop box, the time limit (issue 33)
+    obstacles: ObstacleConfig = ObstacleConfig()  # what the walks keep off (issue 33)
     update_rate_hz: float = field(
         default=50.0, metadata=param("Algorithm 1 timer (node clock)", min=1e-3)
     )

@@ -28,6 +28,8 @@ LEGACY_CAMERA_PREFIX = "camera"
 JOINT_STATES = "joint_states"
 CLOCK = "/clock"
 GDC_TARGET_TYPE = "gdc/target_type"
+# the class gdc grasps until gdc/target_type changes it (jtp: the bags' class)
+DEFAULT_TARGET_TYPE = "supply_bag"
 GDC_DETECTION = "gdc/detection"
 GDC_GRASP_POSE = "gdc/grasp_pose"
 # geometry_msgs/PointStamped (arm_base_link): where the target is, for every frame it was seen

@@ -1,5 +1,5 @@
-"""gdc reports every bag of a frame (issue 33): the whole frame's detections of the target type,
-located from the depth in the optical frame, on gdc/detections (vision_msgs/Detection3DArray);
+"""gdc reports every object of a frame (issue 33): the whole frame's detections, the target
+type's first, each with its class, located from the depth in the optical frame, on gdc/detections (vision_msgs/Detection3DArray);
 a selected point (gdc/selection, the planner's chosen bag) makes the detection nearest it the
 target. Frames with several bags and a distractor, through the controller and the live node."""
 
@@ -98,19 +98,45 @@ def sorted_points(seen) -> np.ndarray:
     return np.array(sorted(tuple(o.point_optical) for o in seen))
 
 
-def test_every_bag_of_a_frame_is_reported_with_its_position_and_no_distractor(predictor):
+def bags_of(seen) -> list:
+    return [o for o in seen if o.detection.class_name == "supply_bag"]
+
+
+def test_every_object_of_a_frame_is_reported_with_its_position_and_class_bags_first(predictor):
+    """The bags first, then the distractor with its class (the planner walks round it);
+    with ``report_other_classes`` off, the bags alone."""
     c = square_controller(predictor)
     stand(c, 1.0)
     result = c.process(camera_frame(*scene(), 1.0))
     assert result.outcome is not Outcome.GATED and result.seen is not None
-    assert {o.detection.class_name for o in result.seen} == {"supply_bag"}
-    np.testing.assert_allclose(sorted_points(result.seen), sorted(map(tuple, expected_points())))
-    big = max(result.seen, key=lambda o: o.point_optical[2])  # the 14 px bag at 1.3 m
+    kinds = [o.detection.class_name for o in result.seen]
+    assert kinds == ["supply_bag", "supply_bag", "box"]
+    np.testing.assert_allclose(
+        sorted_points(bags_of(result.seen)), sorted(map(tuple, expected_points()))
+    )
+    big = max(bags_of(result.seen), key=lambda o: o.point_optical[2])  # the 14 px bag at 1.3 m
     np.testing.assert_allclose(big.size_m, (14 * 1.3 / 50.0, 14 * 1.3 / 50.0))
-    # a frame with no bag says so: an empty report, not none
+    x, y, side, z, _ = SCENE[2]
+    np.testing.assert_allclose(
+        result.seen[2].point_optical, K.backproject(x + side / 2, y + side / 2, z)
+    )
+    np.testing.assert_allclose(result.seen[2].size_m, (side * z / 50.0, side * z / 50.0))
+    # a frame with no bag says so: no bag in the report, not none; the distractor still there
     stand(c, 1.1)
     empty = c.process(camera_frame(*scene(SCENE[2:]), 1.1))
-    assert empty.outcome is Outcome.REJECTED and empty.seen == ()
+    assert empty.outcome is Outcome.REJECTED and bags_of(empty.seen) == []
+    assert [o.detection.class_name for o in empty.seen] == ["box"]
+    cfg = GdcNodeConfig()
+    only = dataclasses.replace(cfg.pipeline, report_other_classes=False)
+    c = GraspDetectionController(
+        GdcPipeline(SquareDetector(), c.pipeline.predictor, RobotModel(), only),
+        cfg,
+        SquareDetector.names,
+    )
+    stand(c, 1.0)
+    assert {o.detection.class_name for o in c.process(camera_frame(*scene(), 1.0)).seen} == {
+        "supply_bag"
+    }
 
 
 def test_a_box_spanning_two_bags_is_not_reported_as_a_third(predictor):
@@ -122,11 +148,13 @@ def test_a_box_spanning_two_bags_is_not_reported_as_a_third(predictor):
     c.pipeline.detector.detect = lambda rgb: [*detect(rgb), merged]
     stand(c, 1.0)
     result = c.process(camera_frame(*scene(), 1.0))
-    np.testing.assert_allclose(sorted_points(result.seen), sorted(map(tuple, expected_points())))
+    np.testing.assert_allclose(
+        sorted_points(bags_of(result.seen)), sorted(map(tuple, expected_points()))
+    )
     # alone (one bag inside it), such a box is a bag of its own
     c.pipeline.detector.detect = lambda rgb: [*detect(rgb)[:1], merged]
     stand(c, 1.1)
-    assert len(c.process(camera_frame(*scene(), 1.1)).seen) == 2
+    assert len(bags_of(c.process(camera_frame(*scene(), 1.1)).seen)) == 2
 
 
 def test_the_selection_makes_the_nearest_bag_the_target_and_another_bag_is_not_taken(predictor):
@@ -148,7 +176,7 @@ def test_the_selection_makes_the_nearest_bag_the_target_and_another_bag_is_not_t
     stand(c, 1.5)
     missing = c.process(camera_frame(*scene(), 1.5))
     assert missing.outcome is Outcome.REJECTED and missing.reason == "no_target"
-    assert len(missing.seen) == 2  # the bags are still reported
+    assert len(bags_of(missing.seen)) == 2  # the bags are still reported
     # a small move of the selection is the same bag (the last grasp kept); a non-finite point
     # (bad input) clears it
     assert not c.on_selection(bags[0] + [0.0, 1.0, 0.0] + 0.05)
@@ -177,7 +205,7 @@ def test_frames_searched_only_around_the_tracked_bag_report_nothing(predictor):
 
 
 @pytest.mark.ros
-def test_the_live_node_publishes_every_bag_and_follows_the_selection(gdc):  # noqa: F811
+def test_the_live_node_publishes_every_object_and_follows_the_selection(gdc):  # noqa: F811
     node, probe, executor, pubs, poses = gdc  # test_gdc_node's: K's 64 x 48 frames
     node.controller.pipeline.detector = SquareDetector()
     node.controller.pipeline.region = None  # every frame searched whole
@@ -225,11 +253,11 @@ def test_the_live_node_publishes_every_bag_and_follows_the_selection(gdc):  # no
     assert got["detections"], "no gdc/detections"
     msg = got["detections"][-1]
     assert msg.header.frame_id == names.CAMERA_OPTICAL_FRAME
-    assert len(msg.detections) == 2
-    positions = [d.results[0].pose.pose.position for d in msg.detections]
+    kinds = [d.results[0].hypothesis.class_id for d in msg.detections]
+    assert kinds == ["supply_bag", "supply_bag", "box"]  # the distractor too, with its class
+    positions = [d.results[0].pose.pose.position for d in msg.detections[:2]]
     points = sorted((p.x, p.y, p.z) for p in positions)
     np.testing.assert_allclose(points, sorted(map(tuple, expected_points())), atol=1e-6)
-    assert {d.results[0].hypothesis.class_id for d in msg.detections} == {"supply_bag"}
     assert all(0.5 < d.results[0].hypothesis.score <= 1.0 for d in msg.detections)
     # the frame's frame_done says the detections went out (a lockstep bridge waits for jtp)
     stamps = {(m.header.stamp.sec, m.header.stamp.nanosec) for m in got["detections"]}

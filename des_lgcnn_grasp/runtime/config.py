@@ -7,6 +7,7 @@ import math
 from dataclasses import dataclass, field
 
 from des_lgcnn_grasp.runtime.drop_box import DropBoxFitConfig
+from quadruped_grasp import names
 from quadruped_grasp.approach import D_MIN_M, D_MIN_MARGIN_M, RESUME_HYSTERESIS_M, ApproachDistances
 from quadruped_grasp.params import param
 
@@ -14,7 +15,15 @@ from quadruped_grasp.params import param
 @dataclass(frozen=True)
 class GdcConfig:
     target_type: str = field(
-        default="supply_bag", metadata=param("class to grasp; /gdc/target_type changes it")
+        default=names.DEFAULT_TARGET_TYPE,
+        metadata=param("class to grasp; /gdc/target_type changes it"),
+    )
+    report_other_classes: bool = field(
+        default=True,
+        metadata=param(
+            "gdc/detections gives every class the detector found, not only target_type's "
+            "(the planner walks round the others: jtp_planner.obstacles)"
+        ),
     )
     min_detection_score: float = field(
         default=0.25,

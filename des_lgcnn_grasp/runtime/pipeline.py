@@ -8,8 +8,9 @@ pitch = a parameter] and the grasp rectangle's corners in arm_base_link.
 
 Two stages: :meth:`GdcPipeline.find` checks the frame and finds the target (a
 :class:`Sighting`, with where the target is), :meth:`GdcPipeline.grasp` computes the grasp on
-it; :meth:`GdcPipeline.process` runs both. A frame searched whole also leaves every object of
-the target type it showed, located from the depth (:attr:`GdcPipeline.last_seen`, issue 33),
+it; :meth:`GdcPipeline.process` runs both. A frame searched whole also leaves every object it
+showed, located from the depth (:attr:`GdcPipeline.last_seen`, issue 33: the target type's,
+then with ``report_other_classes`` the others, which the planner walks round),
 and a selected point (a bag the planner chose) makes the detection nearest it the target. Every way a stage can fail raises
 :class:`GdcRejected` with a ``reason`` code (counted on /diagnostics) and a message; nothing
 here returns a silently wrong grasp.
@@ -143,7 +144,7 @@ class GdcPipeline:
             self.robot.reach_bound(names.ARM_BASE_FRAME, names.EE_FRAME) + self.config.reach_margin
         )
         # The last find's whole-frame detections (None: it searched only the window around the
-        # last box, or stopped before detecting) and the target-type objects among them located
+        # last box, or stopped before detecting) and the objects among them located
         self._whole_frame: tuple[Detection, ...] | None = None
         self.last_seen: tuple[SeenObject, ...] | None = None
 
@@ -307,23 +308,29 @@ class GdcPipeline:
         self, depth: np.ndarray, intrinsics: PinholeIntrinsics, target_type: str
     ) -> tuple[SeenObject, ...] | None:
         """Every box of ``target_type`` of the last whole-frame search, located (those without
-        depth left out, and a box spanning several better-scored ones: the detector's NMS
-        keeps such a box round two bags side by side, and its centre is neither); None when
-        the frame was not searched whole."""
+        depth left out, and a box spanning several better-scored ones of its class: the
+        detector's NMS keeps such a box round two bags side by side, and its centre is
+        neither), then with ``report_other_classes`` every box of the other classes so; None
+        when the frame was not searched whole."""
         if self._whole_frame is None:
             return None
+        classes = [target_type]
+        if self.config.report_other_classes:
+            others = {d.class_name for d in self._whole_frame} - {target_type}
+            classes += sorted(others)
         seen: list[SeenObject] = []
-        boxes = sorted(self.candidates(self._whole_frame, target_type), key=lambda d: -d.score)
-        for i, det in enumerate(boxes):
-            if spans_several(det, boxes[:i]):
-                continue
-            try:
-                point = self.seen_point(depth, det, intrinsics)
-            except GdcRejected:
-                continue
-            x0, y0, x1, y1 = det.box_xyxy
-            size = ((x1 - x0) * point[2] / intrinsics.fx, (y1 - y0) * point[2] / intrinsics.fy)
-            seen.append(SeenObject(det, point, (float(size[0]), float(size[1]))))
+        for name in classes:
+            boxes = sorted(self.candidates(self._whole_frame, name), key=lambda d: -d.score)
+            for i, det in enumerate(boxes):
+                if spans_several(det, boxes[:i]):
+                    continue
+                try:
+                    point = self.seen_point(depth, det, intrinsics)
+                except GdcRejected:
+                    continue
+                x0, y0, x1, y1 = det.box_xyxy
+                size = ((x1 - x0) * point[2] / intrinsics.fx, (y1 - y0) * point[2] / intrinsics.fy)
+                seen.append(SeenObject(det, point, (float(size[0]), float(size[1]))))
         return tuple(seen)
 
     def _inside_box(self, crop: Crop, det: Detection) -> np.ndarray:

@@ -1,0 +1,290 @@
+"""Objects to walk round (issue 33: "leave everything else alone"): what the camera saw that is
+not a bag, remembered in ``odom``, and a collision monitor that keeps the walking robot's
+footprint off them.
+
+In clear seed 7 the walks pushed the toolbox 7-17 cm in three of four real-time runs: each time
+the robot turned in place next to it after a place, and the 1.42 m torso swept over it. Nothing
+in the walk law knew the toolbox was there; the detector did (it knows six classes), but gdc
+reported bags only.
+
+- **Memory.** gdc reports every class it detects in ``gdc/detections``; jtp keeps the target
+  type's as bags (``jtp_planner.targets``) and every other class's here, placed in ``odom`` by
+  the same :class:`CameraInOdom`, associated by the same rule as the bags
+  (:class:`BagMemory`: the nearest within ``association_radius``, a running mean, dropped after
+  ``drop_after_misses`` frames that should have shown it and did not). An object is an obstacle
+  once seen ``obstacle_confirm`` times (one frame's false detection is not); one within
+  ``association_radius`` of a remembered bag is the bag (the detector may call a bag a crate
+  too), and the drop box's neighbourhood is left to the place (the robot stands 0.1 m from it).
+  Each obstacle is a disc: the largest half extent the camera measured of it, at least
+  ``MIN_RADIUS_M``.
+- **Monitor.** Before a walking command goes to ``cmd_vel`` (:meth:`ObstacleAvoidance.command`)
+  its motion over ``obstacle_horizon`` s, the command held (the crawl's own scaling of combined
+  commands, ``leg_joint_controller.crawl.command_size``), is swept with the robot's footprint
+  (the torso and the feet, from the description, grown by ``obstacle_margin``). A clear sweep is
+  sent as it is. Otherwise the clear command nearest it (in units of the crawl's limits) among
+  a grid of forward, sideways and turning commands is sent: next to the toolbox the turn in
+  place becomes a turn while stepping forward or aside. A robot already nearer an obstacle
+  than the margin may take any command that does not bring it nearer. With no clear command
+  the robot stands; after ``blocked_timeout`` s standing so the walk's own command goes
+  through (the walk never deadlocks; the log says so), as before the monitor.
+
+Like nav2's collision monitor it sits between the planner and the base and changes nothing
+else; unlike it, it steers round instead of only slowing. It needs the obstacles in the
+camera's history: a robot that never looked at the toolbox cannot avoid it.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from functools import lru_cache
+
+import numpy as np
+
+from jtp_planner.targets import BagMemory, BagState, RobotPose, TargetsConfig
+from leg_joint_controller.crawl import CrawlConfig, command_size
+from quadruped_grasp.params import param
+
+MIN_RADIUS_M = 0.05  # m: the least radius of an obstacle's disc
+MAX_RADIUS_M = 0.5  # m: a larger measured extent is a detection spanning several objects
+SWEEP_STEPS = 20  # poses along a command's motion over the horizon
+# candidate commands, in units of the crawl's limits (vx, vy, yaw rate), before its scaling
+_AXIS = (-1.0, -0.5, 0.0, 0.5, 1.0)
+CANDIDATES = np.array([(x, y, w) for x in _AXIS for y in (-1.0, 0.0, 1.0) for w in _AXIS])
+
+
+@dataclass(frozen=True)
+class ObstacleConfig:
+    avoid_obstacles: bool = field(
+        default=True,
+        metadata=param(
+            "keep the walking robot's footprint off the objects the camera saw that are not "
+            "bags (false: every walk command sent as the walk law gives it, the baseline)"
+        ),
+    )
+    obstacle_margin: float = field(
+        default=0.08,
+        metadata=param("m added round the robot's footprint (torso and feet)", min=0.0),
+    )
+    obstacle_horizon: float = field(
+        default=10.0,
+        metadata=param("s of a walk command's motion checked against the obstacles", min=0.5),
+    )
+    obstacle_confirm: int = field(
+        default=2, metadata=param("sightings before an object is an obstacle", min=1)
+    )
+    blocked_timeout: float = field(
+        default=30.0,
+        metadata=param(
+            "s the robot stands with no clear command before the walk's own goes through",
+            min=0.0,
+        ),
+    )
+
+
+@lru_cache(maxsize=1)
+def robot_footprint() -> tuple[float, float]:
+    """Half extents (m, base_link x and y) of the box round the torso and the standing feet,
+    from the description."""
+    from quadruped_grasp.leg_kinematics import default_leg_geometry, feet_in_base
+    from quadruped_grasp.robot_model import mjcf_geom, robot_mjcf_path
+    from quadruped_grasp.standing import standing_joint_positions
+
+    path = str(robot_mjcf_path())
+    torso = [float(v) for v in mjcf_geom(path, "torso")["size"].split()]
+    foot = float(mjcf_geom(path, "lf_foot")["size"].split()[0])
+    feet = np.array(list(feet_in_base(default_leg_geometry(), standing_joint_positions()).values()))
+    half_x = max(torso[0], float(np.abs(feet[:, 0]).max()) + foot)
+    half_y = max(torso[1], float(np.abs(feet[:, 1]).max()) + foot)
+    return half_x, half_y
+
+
+@dataclass(frozen=True)
+class Obstacle:
+    id: int
+    xy: np.ndarray  # odom
+    radius: float  # m
+
+
+@dataclass
+class ObstacleMemory:
+    """The objects that are not bags, in odom (the module's docstring)."""
+
+    config: ObstacleConfig = field(default_factory=ObstacleConfig)
+    targets: TargetsConfig = field(default_factory=TargetsConfig)
+    seen: BagMemory = field(init=False)
+    radius: dict[int, float] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        self.seen = BagMemory(self.targets)
+
+    def observe(
+        self,
+        stamp: float,
+        points_odom: Sequence[Sequence[float]],
+        sizes_m: Sequence[tuple[float, float]],
+        in_view: Callable[[np.ndarray], bool] | None = None,
+    ) -> None:
+        """One frame's objects that are not bags (odom) and their measured extents (m)."""
+        ids = self.seen.observe(stamp, points_odom, in_view)
+        finite = [s for p, s in zip(points_odom, sizes_m, strict=True) if np.all(np.isfinite(p))]
+        for obj_id, size in zip(ids, finite, strict=True):
+            half = 0.5 * max((float(v) for v in size if math.isfinite(float(v))), default=0.0)
+            if half <= MAX_RADIUS_M:
+                self.radius[obj_id] = max(self.radius.get(obj_id, MIN_RADIUS_M), half)
+
+    def obstacles(self, bags: BagMemory, keep_off: Sequence[tuple[np.ndarray, float]] = ()):
+        """The confirmed obstacles: none within ``association_radius`` of a remembered bag, none
+        within a ``keep_off`` disc (odom centre, radius: the drop box's)."""
+        out = []
+        near = self.targets.association_radius
+        for o in self.seen.bags:
+            if o.state is not BagState.SEEN or o.sightings < self.config.obstacle_confirm:
+                continue
+            xy = o.position[:2]
+            if any(
+                np.hypot(*(xy - b.position[:2])) <= near
+                for b in bags.bags
+                if b.state is not BagState.GONE
+            ):
+                continue
+            if any(np.hypot(*(xy - np.asarray(c)[:2])) <= r for c, r in keep_off):
+                continue
+            out.append(Obstacle(o.id, xy.copy(), self.radius.get(o.id, MIN_RADIUS_M)))
+        return out
+
+
+def sweep_clearance(
+    commands: np.ndarray,
+    robot: RobotPose,
+    obstacles: Sequence[Obstacle],
+    horizon: float,
+    half: tuple[float, float],
+) -> np.ndarray:
+    """For each (vx, vy, yaw rate) held ``horizon`` s from ``robot``: the least distance (m)
+    between the footprint (half extents ``half``, base_link) and an obstacle's disc over the
+    motion, now excluded, and the same now (shape (n, 2); inf without obstacles)."""
+    cmds = np.atleast_2d(np.asarray(commands, dtype=float))
+    n = cmds.shape[0]
+    if not obstacles:
+        return np.full((n, 2), np.inf)
+    centres = np.array([o.xy for o in obstacles])  # (m, 2)
+    radii = np.array([o.radius for o in obstacles])
+    dt = horizon / SWEEP_STEPS
+    x = np.full(n, robot.x)
+    y = np.full(n, robot.y)
+    yaw = np.full(n, robot.yaw)
+    least = np.full(n, np.inf)
+    now = None
+    for k in range(SWEEP_STEPS + 1):
+        c, s = np.cos(yaw), np.sin(yaw)
+        dx = centres[None, :, 0] - x[:, None]
+        dy = centres[None, :, 1] - y[:, None]
+        bx = np.abs(c[:, None] * dx + s[:, None] * dy) - half[0]
+        by = np.abs(-s[:, None] * dx + c[:, None] * dy) - half[1]
+        outside = np.hypot(np.maximum(bx, 0.0), np.maximum(by, 0.0))
+        inside = np.minimum(np.maximum(bx, by), 0.0)  # negative inside the box
+        gap = (outside + inside - radii[None, :]).min(axis=1)
+        if k == 0:
+            now = gap
+        else:
+            least = np.minimum(least, gap)
+        # the command held: the body's velocity turns with it (exact for a constant twist
+        # to first order over dt)
+        mid = yaw + 0.5 * cmds[:, 2] * dt
+        cm, sm = np.cos(mid), np.sin(mid)
+        x = x + (cm * cmds[:, 0] - sm * cmds[:, 1]) * dt
+        y = y + (sm * cmds[:, 0] + cm * cmds[:, 1]) * dt
+        yaw = yaw + cmds[:, 2] * dt
+    return np.stack([least, now], axis=1)
+
+
+def crawl_scaled(unit_commands: np.ndarray, limits: np.ndarray) -> np.ndarray:
+    """Commands in units of the limits, as the crawl executes them: each onto the boundary of
+    ``command_size`` when beyond it (``CrawlGait.command``)."""
+    out = []
+    for u in np.atleast_2d(unit_commands):
+        size = command_size(u) if np.any(u) else 0.0
+        out.append((u / size if size > 1.0 else u) * limits)
+    return np.array(out)
+
+
+@dataclass
+class ObstacleAvoidance:
+    """The collision monitor (the module's docstring). ``memory`` is fed by the node."""
+
+    config: ObstacleConfig = field(default_factory=ObstacleConfig)
+    crawl: CrawlConfig = field(default_factory=CrawlConfig)
+    memory: ObstacleMemory | None = None
+    blocked_since: float | None = None
+    # how often the monitor began to steer, to hold the robot (no clear command), to let the
+    # walk through after blocked_timeout: a run of such commands counts once
+    steered: int = 0
+    stopped: int = 0
+    let_through: int = 0
+    mode: str = ""  # the last command's: "" (sent as it was), "steer", "hold", "through"
+    note: str = ""  # why the last command was changed ("" when it was not)
+
+    def _enter(self, mode: str) -> None:
+        if mode != self.mode:
+            if mode == "steer":
+                self.steered += 1
+            elif mode == "hold":
+                self.stopped += 1
+            elif mode == "through":
+                self.let_through += 1
+        self.mode = mode
+
+    def __post_init__(self) -> None:
+        if self.memory is None:
+            self.memory = ObstacleMemory(self.config)
+
+    def command(
+        self,
+        cmd: Sequence[float],
+        robot: RobotPose | None,
+        obstacles: Sequence[Obstacle],
+        now: float,
+    ) -> np.ndarray:
+        """The command to send for the walk's ``cmd`` (vx, vy, yaw rate) with the robot at
+        ``robot`` (odom; None: unknown, sent as it is)."""
+        cmd = np.asarray(cmd, dtype=float)
+        self.note = ""
+        if not self.config.avoid_obstacles or robot is None or not np.any(cmd) or not obstacles:
+            self.blocked_since = None
+            self._enter("")
+            return cmd
+        limits = self.crawl.limits
+        nominal = crawl_scaled(cmd / limits, limits)[0]
+        half = tuple(h + self.config.obstacle_margin for h in robot_footprint())
+        horizon = self.config.obstacle_horizon
+        least, gap_now = sweep_clearance(nominal, robot, obstacles, horizon, half)[0]
+        if least >= min(gap_now, 0.0):
+            self.blocked_since = None
+            self._enter("")
+            return cmd
+        options = crawl_scaled(CANDIDATES, limits)
+        sweep = sweep_clearance(options, robot, obstacles, horizon, half)
+        clear = (sweep[:, 0] >= np.minimum(sweep[:, 1], 0.0)) & np.any(options != 0.0, axis=1)
+        if np.any(clear):
+            distance = np.linalg.norm((options - nominal) / limits, axis=1)
+            best = options[np.flatnonzero(clear)[np.argmin(distance[clear])]]
+            self.blocked_since = None
+            self._enter("steer")
+            self.note = (
+                f"steered round an obstacle {least:.2f} m off the walk's sweep: "
+                f"{np.round(best, 3).tolist()} for {np.round(nominal, 3).tolist()}"
+            )
+            return best
+        self.blocked_since = now if self.blocked_since is None else self.blocked_since
+        if now - self.blocked_since >= self.config.blocked_timeout:
+            self._enter("through")
+            self.note = (
+                f"no clear command for {now - self.blocked_since:.0f} s (blocked_timeout): "
+                "the walk's own goes through"
+            )
+            return cmd
+        self._enter("hold")
+        self.note = "no clear command round the obstacles: standing"
+        return np.zeros(3)
