@@ -10,11 +10,14 @@ reported bags only.
 - **Memory.** gdc reports every class it detects in ``gdc/detections``; jtp keeps the target
   type's as bags (``jtp_planner.targets``) and every other class's here, placed in ``odom`` by
   the same :class:`CameraInOdom`, associated by the same rule as the bags
-  (:class:`BagMemory`: the nearest within ``association_radius``, a running mean, dropped after
-  ``drop_after_misses`` frames that should have shown it and did not). An object is an obstacle
-  once seen ``obstacle_confirm`` times (one frame's false detection is not); one within
-  ``association_radius`` of a remembered bag is the bag (the detector may call a bag a crate
-  too), and the drop box's neighbourhood is left to the place (the robot stands 0.1 m from it).
+  (:class:`BagMemory`: the nearest within ``association_radius``, a running mean), forgotten
+  only after ``obstacle_forget_misses`` frames in a row that should have shown it and did not
+  (the shipped detector finds the clear world's distractors in about one frame of three, at
+  scores 0.29-0.39). An object is an obstacle once seen ``obstacle_confirm`` times (one frame's
+  false detection is not); one within ``association_radius`` of a remembered bag seen as often
+  or more is the bag (the detector calls a bag a crate now and then, and the toolbox a bag:
+  the majority holds), and the drop box's neighbourhood is left to the place (the robot
+  stands 0.1 m from it).
   Each obstacle is a disc: the largest half extent the camera measured of it, at least
   ``MIN_RADIUS_M``.
 - **Monitor.** Before a walking command goes to ``cmd_vel`` (:meth:`ObstacleAvoidance.command`)
@@ -37,7 +40,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from functools import lru_cache
 
 import numpy as np
@@ -73,6 +76,15 @@ class ObstacleConfig:
     )
     obstacle_confirm: int = field(
         default=2, metadata=param("sightings before an object is an obstacle", min=1)
+    )
+    obstacle_forget_misses: int = field(
+        default=20,
+        metadata=param(
+            "frames in a row that should have shown an obstacle and did not before it is "
+            "forgotten (the detector finds the clear world's distractors in a frame or two of "
+            "three: a bag's drop_after_misses would forget them between sightings)",
+            min=1,
+        ),
     )
     blocked_timeout: float = field(
         default=30.0,
@@ -117,7 +129,8 @@ class ObstacleMemory:
     radius: dict[int, float] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
-        self.seen = BagMemory(self.targets)
+        forget = self.config.obstacle_forget_misses
+        self.seen = BagMemory(replace(self.targets, drop_after_misses=forget))
 
     def observe(
         self,
@@ -135,8 +148,9 @@ class ObstacleMemory:
                 self.radius[obj_id] = max(self.radius.get(obj_id, MIN_RADIUS_M), half)
 
     def obstacles(self, bags: BagMemory, keep_off: Sequence[tuple[np.ndarray, float]] = ()):
-        """The confirmed obstacles: none within ``association_radius`` of a remembered bag, none
-        within a ``keep_off`` disc (odom centre, radius: the drop box's)."""
+        """The confirmed obstacles: none within ``association_radius`` of a remembered bag seen
+        at least as often (the detector's class changes from frame to frame: the majority
+        holds), none within a ``keep_off`` disc (odom centre, radius: the drop box's)."""
         out = []
         near = self.targets.association_radius
         for o in self.seen.bags:
@@ -144,7 +158,7 @@ class ObstacleMemory:
                 continue
             xy = o.position[:2]
             if any(
-                np.hypot(*(xy - b.position[:2])) <= near
+                np.hypot(*(xy - b.position[:2])) <= near and b.sightings >= o.sightings
                 for b in bags.bags
                 if b.state is not BagState.GONE
             ):

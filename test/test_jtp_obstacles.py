@@ -164,7 +164,8 @@ def test_a_robot_boxed_in_stands_then_lets_the_walk_through_after_blocked_timeou
 def test_the_memory_confirms_an_obstacle_and_leaves_out_bags_and_the_drop_box():
     memory = ObstacleMemory(ObstacleConfig(obstacle_confirm=2))
     bags = BagMemory()
-    bags.observe(0.0, [(1.0, 1.0, 0.1)])
+    for t in (0.0, 0.1, 0.2):
+        bags.observe(t, [(1.0, 1.0, 0.1)])
     toolbox, crate_at_bag, at_box = (0.5, -1.0, 0.1), (1.05, 1.0, 0.1), (-1.4, 1.3, 0.1)
     memory.observe(1.0, [toolbox, crate_at_bag, at_box], [(0.4, 0.2)] * 3)
     keep_off = [(np.array([-1.4, 1.4]), 0.47)]
@@ -173,9 +174,19 @@ def test_the_memory_confirms_an_obstacle_and_leaves_out_bags_and_the_drop_box():
     (only,) = memory.obstacles(bags, keep_off)
     np.testing.assert_allclose(only.xy, toolbox[:2])
     assert only.radius == 0.2  # the largest half extent measured
-    # a frame that should show it and does not, drop_after_misses times: gone
-    for k in range(3):
+    # seen more often than the bag beside it (a toolbox the detector also called a bag): an
+    # obstacle
+    for t in (2.5, 2.6):
+        memory.observe(t, [crate_at_bag], [(0.3, 0.1)])
+    assert len(memory.obstacles(bags, keep_off)) == 2
+    # frames that should show them and do not, obstacle_forget_misses in a row: forgotten (a
+    # bag's drop_after_misses would forget a distractor found one frame in three)
+    forget = ObstacleConfig().obstacle_forget_misses
+    assert forget > BagMemory().config.drop_after_misses
+    for k in range(forget - 1):
         memory.observe(3.0 + k, [], [], in_view=lambda p: True)
+    assert len(memory.obstacles(bags, keep_off)) == 2
+    memory.observe(3.0 + forget, [], [], in_view=lambda p: True)
     assert memory.obstacles(bags, keep_off) == []
     # a detection spanning several objects (over 1 m) keeps the least radius
     wide = ObstacleMemory()
