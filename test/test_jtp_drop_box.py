@@ -105,6 +105,7 @@ def test_the_box_the_camera_measures_moves_the_release_and_the_hint():
     # not a rotation: refused, nothing moves
     task.on_detections(3.0, OPTICAL, [], [((0.0, 0.0, 1.0), (0.0, 0.0, 0.0, 0.0))])
     assert task.box.refused == 1 and task.box.sightings == 6
+    assert task.status(Phase.PLACE)["drop_box_refused"] == "1"
     picking = measuring_task()
     assert picking.drop_box_hint() is None  # no bag carried: no hint
     off = carrying_task(measure=False)  # measure_drop_box off: no hint, the fits ignored
