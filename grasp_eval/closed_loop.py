@@ -29,6 +29,7 @@ from manipulator_joint_controller.feedforward import ArmGravityFeedForward
 from manipulator_joint_controller.gripper import with_gripper_effort
 from manipulator_joint_controller.params import ArmControllerParams
 from quadruped_grasp import names
+from quadruped_grasp.grasp_pose import heading
 from quadruped_grasp.joint_states import select_joint_state
 from quadruped_grasp.leg_kinematics import default_leg_geometry, rpy_from_rotation
 from quadruped_grasp.leg_odometry import LegOdometry
@@ -232,7 +233,7 @@ class WalkLoop:
         """``schedule``: (seconds, (vx, vy, yaw rate)) in turn, the command re-sent every
         control period; then a zero command for up to ``settle_s`` until the gait stands."""
         p0, r0 = self._base()
-        rec = WalkRecord(start=p0, start_yaw=math.atan2(r0[1, 0], r0[0, 0]))
+        rec = WalkRecord(start=p0, start_yaw=heading(r0))
         odo0 = self.odometry.state.position[:2].copy()
         odo_yaw0 = self.odometry.state.yaw
 
@@ -255,7 +256,7 @@ class WalkLoop:
                 if settling and not self.walker.walking:
                     break
         p, r = self._base()
-        yaw = math.atan2(r[1, 0], r[0, 0])
+        yaw = heading(r)
         c, s = math.cos(rec.start_yaw), math.sin(rec.start_yaw)
         to_start = np.array([[c, s], [-s, c]])
         rec.moved = to_start @ (p - p0)[:2]

@@ -14,7 +14,7 @@ import pinocchio as pin
 
 from quadruped_grasp import names
 from quadruped_grasp.frames import matrix_from_quaternion_xyzw
-from quadruped_grasp.grasp_pose import GraspPose, approach_yaw, wrap_jaw_angle
+from quadruped_grasp.grasp_pose import GraspPose, approach_yaw, heading, wrap_jaw_angle
 from quadruped_grasp.robot_model import RobotModel
 from quadruped_grasp.world_model import target_half_height
 
@@ -42,7 +42,7 @@ class GroundTruthGrasp:
         t = self.arm_T_target(base_pose, target_pose)
         p = t.translation + t.rotation @ np.array([0.0, 0.0, BAG_HALF_HEIGHT - self.grasp_depth])
         yaw = float(approach_yaw(p[0], p[1]))  # eq. 13
-        bag_yaw = math.atan2(t.rotation[1, 0], t.rotation[0, 0])
+        bag_yaw = heading(t.rotation)
         # top-down: the jaw axis (ee +Y) points at yaw + pi/2 - roll; it must be the bag's Y
         roll = float(wrap_jaw_angle(yaw - bag_yaw))
         return GraspPose(float(p[0]), float(p[1]), float(p[2]), roll, yaw, -math.pi / 2)

@@ -23,6 +23,7 @@ from jtp_planner.targets import RobotPose
 from quadruped_grasp import names
 from quadruped_grasp.camera import PinholeIntrinsics, camera_fovy_deg
 from quadruped_grasp.camera_frames import ImageFrames, UnknownFrame
+from quadruped_grasp.grasp_pose import heading
 from quadruped_grasp.joint_history import JointHistory
 from quadruped_grasp.robot_model import NOMINAL_TORSO_HEIGHT, RobotModel
 
@@ -105,11 +106,8 @@ class CameraInOdom:
         pose = self.odom_T_base()
         if pose is None:
             return None
-        heading = pose.rotation[:, 0]
         return RobotPose(
-            float(pose.translation[0]),
-            float(pose.translation[1]),
-            math.atan2(heading[1], heading[0]),
+            float(pose.translation[0]), float(pose.translation[1]), heading(pose.rotation)
         )
 
     def odom_T_optical(self, stamp: float, frame_id: str) -> pin.SE3 | None:

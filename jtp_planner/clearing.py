@@ -37,6 +37,7 @@ from jtp_planner.drop_box_estimate import DropBoxEstimate
 from jtp_planner.obstacles import Obstacle, ObstacleMemory
 from jtp_planner.targets import Bag, BagMemory, BagState, TargetsConfig
 from jtp_planner.walk_to import WalkToConfig
+from quadruped_grasp.grasp_pose import heading
 from quadruped_grasp.params import param
 from quadruped_grasp.wire import Phase, RejectionKind
 from quadruped_grasp.world_model import DROP_BOX_HALF_SIZE, DROP_BOX_XY_YAW
@@ -253,7 +254,7 @@ class Clearing:
             rotation = odom_T_opt.rotation @ unit.matrix()
             self.box.observe(
                 odom_T_opt.act(np.asarray(centre, dtype=float)),
-                math.atan2(rotation[1, 0], rotation[0, 0]),
+                heading(rotation),
             )
         if self.state is ClearingState.CARRYING:
             return Decision()
@@ -466,7 +467,7 @@ class Clearing:
         if centre is None:
             return None
         mount = np.asarray(self.camera.base_T_arm_base.rotation)
-        yaw = self.box.yaw - robot.yaw - math.atan2(mount[1, 0], mount[0, 0])
+        yaw = self.box.yaw - robot.yaw - heading(mount)
         return centre, math.remainder(yaw, 2 * math.pi)
 
     def drop_box(self) -> np.ndarray | None:

@@ -31,6 +31,13 @@ def approach_yaw(x, y):
     return np.arctan2(y, x)
 
 
+def heading(rotation) -> float:
+    """The yaw (rad) of a rotation's x axis in the horizontal plane of its parent frame:
+    atan2(R[1, 0], R[0, 0])."""
+    r = np.asarray(rotation, dtype=float)
+    return math.atan2(float(r[1, 0]), float(r[0, 0]))
+
+
 def rot_x(a: float) -> np.ndarray:
     c, s = math.cos(a), math.sin(a)
     return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])

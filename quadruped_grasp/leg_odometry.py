@@ -14,7 +14,6 @@ its constants from the measured drift (``OdometryNoise``'s docstring).
 
 from __future__ import annotations
 
-import math
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 
@@ -23,6 +22,7 @@ import pinocchio as pin
 
 from quadruped_grasp import names
 from quadruped_grasp.frames import matrix_from_quaternion_xyzw
+from quadruped_grasp.grasp_pose import heading
 from quadruped_grasp.leg_kinematics import LegGeometry, feet_in_base
 from quadruped_grasp.timeline import Stamp, Timeline
 
@@ -121,6 +121,6 @@ class LegOdometry:
         elif self._rotation is not None and s.stamp is not None:
             s.angular_velocity = pin.log3(self._rotation.T @ rotation) / (stamp - s.stamp)
         s.stamp = stamp
-        s.yaw = math.atan2(rotation[1, 0], rotation[0, 0])
+        s.yaw = heading(rotation)
         self._feet, self._rotation = feet, rotation
         return s

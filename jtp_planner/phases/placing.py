@@ -29,6 +29,7 @@ from jtp_planner.phases.motions import ARM_MOVE_SPEED, stand_up
 from jtp_planner.phases.walking import HOME, WALKING_PHASES
 from jtp_planner.planner_output import JointTrajectory, PlannerOutput
 from jtp_planner.walk_to import StandWatch, walk_command
+from quadruped_grasp.grasp_pose import heading
 from quadruped_grasp.leg_kinematics import feet_in_base
 from quadruped_grasp.names import ARM_JOINTS, LEG_JOINTS
 from quadruped_grasp.wire import Phase, PlannerEvent, RejectionKind
@@ -262,7 +263,7 @@ class Place:
         rolls: list[float | None] = [None]
         if c.axis is not None:
             mount = np.asarray(ctx.base_T_arm.rotation)
-            axis_arm = c.axis - math.atan2(mount[1, 0], mount[0, 0])
+            axis_arm = c.axis - heading(mount)
             lengthwise = held_lengthwise(ctx.gripper_opening())
             rolls = [*release_rolls(release, axis_arm, lengthwise, theta), None]
         for roll in rolls:
