@@ -22,7 +22,7 @@ reported bags only.
   ``MIN_RADIUS_M``.
 - **Monitor.** Before a walking command goes to ``cmd_vel`` (:meth:`ObstacleAvoidance.command`)
   its motion over ``obstacle_horizon`` s, the command held (the crawl's own scaling of combined
-  commands, ``leg_joint_controller.crawl.command_size``), is swept with the robot's footprint
+  commands, ``quadruped_grasp.crawl_command``), is swept with the robot's footprint
   (the torso and the feet, from the description, grown by ``obstacle_margin``). A clear sweep is
   sent as it is. Otherwise the clear command nearest it (in units of the crawl's limits) among
   a grid of forward, sideways and turning commands is sent: next to the toolbox the turn in
@@ -46,7 +46,7 @@ from functools import lru_cache
 import numpy as np
 
 from jtp_planner.targets import BagMemory, BagState, RobotPose, TargetsConfig
-from leg_joint_controller.crawl import CrawlConfig, command_size
+from quadruped_grasp.crawl_command import LIMITS, scaled_command
 from quadruped_grasp.params import param
 
 MIN_RADIUS_M = 0.05  # m: the least radius of an obstacle's disc
@@ -214,14 +214,10 @@ def sweep_clearance(
     return np.stack([least, now], axis=1)
 
 
-def crawl_scaled(unit_commands: np.ndarray, limits: np.ndarray) -> np.ndarray:
-    """Commands in units of the limits, as the crawl executes them: each onto the boundary of
-    ``command_size`` when beyond it (``CrawlGait.command``)."""
-    out = []
-    for u in np.atleast_2d(unit_commands):
-        size = command_size(u) if np.any(u) else 0.0
-        out.append((u / size if size > 1.0 else u) * limits)
-    return np.array(out)
+def crawl_scaled(unit_commands: np.ndarray, limits: np.ndarray = LIMITS) -> np.ndarray:
+    """Commands in units of the limits, as the crawl executes them
+    (``quadruped_grasp.crawl_command.scaled_command``)."""
+    return np.array([scaled_command(u * limits, limits) for u in np.atleast_2d(unit_commands)])
 
 
 @dataclass
@@ -229,7 +225,7 @@ class ObstacleAvoidance:
     """The collision monitor (the module's docstring). ``memory`` is fed by the node."""
 
     config: ObstacleConfig = field(default_factory=ObstacleConfig)
-    crawl: CrawlConfig = field(default_factory=CrawlConfig)
+    limits: np.ndarray = field(default_factory=LIMITS.copy)  # the crawl's (vx, vy, yaw rate)
     memory: ObstacleMemory | None = None
     blocked_since: float | None = None
     # how often the monitor began to steer, to hold the robot (no clear command), to let the
@@ -269,7 +265,7 @@ class ObstacleAvoidance:
             self.blocked_since = None
             self._enter("")
             return cmd
-        limits = self.crawl.limits
+        limits = self.limits
         nominal = crawl_scaled(cmd / limits, limits)[0]
         half = tuple(h + self.config.obstacle_margin for h in robot_footprint())
         horizon = self.config.obstacle_horizon

@@ -27,23 +27,16 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from quadruped_grasp import names
+from quadruped_grasp.crawl_command import (  # noqa: F401  (command_size: re-exported)
+    MAX_LATERAL_SPEED,
+    MAX_SPEED,
+    MAX_YAW_RATE,
+    command_size,
+    scaled_command,
+)
 from quadruped_grasp.leg_kinematics import LegGeometry, legs_for_feet, rotation_rpy
 
 CRAWL_ORDER = ("lh", "lf", "rh", "rf")
-# How the axes share the legs' reach (``command_size``): forward and turning together inside
-# (|vx|^p + |yaw rate|^p)^(1/p) <= 1 of their limits, and sideways on top of both linearly.
-# Swept over 66 directions on that boundary, every command keeps the centre of mass >= 3.2 cm
-# inside the feet down and every foot in reach; the ellipsoid of the three limits left 0.9 cm
-# backwards, right and clockwise at once and put a foot out of reach backwards, left and
-# anticlockwise (test_crawl.py). p = 2 for forward and turning left 2.6 cm backing clockwise.
-TURN_EXPONENT = 1.5
-
-
-def command_size(unit: np.ndarray) -> float:
-    """A command in units of the three limits (vx, vy, yaw rate): its size in the shape the
-    crawl accepts (1 on its boundary; each axis alone, 1 at its own limit)."""
-    x, y, w = (abs(float(v)) for v in unit)
-    return (x**TURN_EXPONENT + w**TURN_EXPONENT) ** (1.0 / TURN_EXPONENT) + y
 
 
 @dataclass(frozen=True)
@@ -56,9 +49,9 @@ class CrawlConfig:
     # 0.33 m along, 0.15 m across (the HAA range), 0.27 rad of turn a cycle. A 4.8 s cycle
     # swayed the body at 3 m/s^2: the feet slipped (0.12 m short on 1 m, 6.7 deg of roll in
     # MuJoCo); at 6 s, 0.2 cm short, 1.9 deg (scripts/crawl_mujoco_try.py).
-    max_speed: float = 0.055  # m/s, forward and back
-    max_lateral_speed: float = 0.025  # m/s
-    max_yaw_rate: float = 0.045  # rad/s
+    max_speed: float = MAX_SPEED  # m/s, forward and back
+    max_lateral_speed: float = MAX_LATERAL_SPEED  # m/s
+    max_yaw_rate: float = MAX_YAW_RATE  # rad/s
     # s for the gait's velocity to change by one axis's whole limit while walking: the feet
     # are placed for the velocity at their lift-off, and a turn reversed at once carried a
     # foot placed half a stride ahead a whole stride the other way before its next step
@@ -116,14 +109,7 @@ class CrawlGait:
         kept), so a combined command's strides stay within the legs' reach and margin."""
         if not all(math.isfinite(v) for v in (vx, vy, yaw_rate)):
             raise ValueError("a velocity command must be finite")
-        cmd = np.array([vx, vy, yaw_rate], dtype=float)
-        scale = float(np.max(np.abs(cmd)))
-        if scale == 0.0:
-            self.cmd = cmd
-            return
-        unit = cmd / scale  # no overflow for a finite but huge command (1e308)
-        size = command_size(unit / self.config.limits)
-        self.cmd = unit / size if scale * size > 1.0 else cmd
+        self.cmd = scaled_command((vx, vy, yaw_rate), self.config.limits)
 
     SQUARE_TOLERANCE_M = 0.01  # a foot this close to its nominal place needs no step
 

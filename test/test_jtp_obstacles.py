@@ -27,11 +27,10 @@ from jtp_planner.obstacles import (
 )
 from jtp_planner.targets import BagMemory, RobotPose
 from jtp_planner.walk_to import WalkToConfig, walk_command
-from leg_joint_controller.crawl import CrawlConfig
 from quadruped_grasp import names
+from quadruped_grasp.crawl_command import LIMITS
 from quadruped_grasp.robot_model import mjcf_geom, robot_mjcf_path
 
-LIMITS = CrawlConfig().limits
 # clear seed 7 in real time at 5d785ea, t = 110 s: the robot at the drop box after the first
 # place, the toolbox (0.4 x 0.2 m) 0.9 m to its left; it then turned clockwise in place to the
 # next bag, to the east, and pushed the toolbox 17 cm
