@@ -108,6 +108,7 @@ bench: install
 	$(PY) -m grasp_eval.gdc_eval --n 60 --threads 1 --depth-noise off --json results/gdc_latency_perfect_depth.json
 	$(PY) -m grasp_eval.gdc_speed --squeeze --json results/gdc_speed.json
 	$(PY) -m grasp_eval.camera_bench --json results/camera_depth_model.json
+	$(PY) -m grasp_eval.clearing_bench --squeeze --json results/clearing_timing.json
 	$(PY) -m grasp_eval.gdc_eval --approach --n 12 --seed 500 --threads 1 --json results/gdc_approach.json
 	$(PY) -m grasp_eval.gdc_eval --approach --n 12 --seed 500 --threads 1 --depth-noise off --json results/gdc_approach_perfect_depth.json
 	$(PY) -m grasp_eval.scenario_runner bench --episodes $(SCENARIO_EPISODES) --seed 100 --json results/scenarios.json

@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import math
 
-import mujoco
 import numpy as np
 import pytest
 
@@ -16,6 +15,7 @@ from des_lgcnn_grasp.runtime.drop_box import (
     depth_points,
     fit_drop_box,
 )
+from grasp_eval.clearing_bench import render_box_in_front
 from quadruped_grasp.world_model import DROP_BOX_HALF_SIZE, DROP_BOX_WALL_M
 
 HX, HY, HZ = DROP_BOX_HALF_SIZE
@@ -115,41 +115,6 @@ def test_one_wall_alone_or_no_walls_give_no_box():
     assert fit_drop_box(one, np.array([np.nan, 0.0, FLOOR_Z]), 0.0) == (
         "the hint is not a finite pose"
     )
-
-
-def render_box_in_front(truth_world=(1.3, 0.05), yaw=0.3):
-    """The clear world's drop box moved in front of the standing robot and rendered by the
-    wrist camera: the frame, the joint state, the box's centre and the floor in arm_base_link
-    and the arm_base_link pose of the optical frame."""
-    from quadruped_grasp import names
-    from quadruped_grasp.camera_frames import ImageFrames
-    from quadruped_grasp.robot_model import RobotModel
-    from quadruped_grasp.world_model import DROP_BOX_BODY
-    from sim_bridge.scenarios import make_scenario
-    from sim_bridge.simulation import SimConfig, Simulation
-
-    scenario = make_scenario("clear", 0)
-    sim = Simulation(SimConfig(), scenario.world)
-    try:
-        sim.reset(scenario.layout)
-        box = mujoco.mj_name2id(sim.model, mujoco.mjtObj.mjOBJ_BODY, DROP_BOX_BODY)
-        sim.model.body_pos[box] = (*truth_world, 0.0)
-        sim.model.body_quat[box] = (math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2))
-        mujoco.mj_forward(sim.model, sim.data)
-        frame = sim.render_camera()
-        state = sim.joint_state()
-        (bx, by, bz), _ = sim.base_pose()
-    finally:
-        sim.close()
-    joints = dict(zip(state.names, state.position, strict=True))
-    robot = RobotModel()
-    mount = ImageFrames.for_robot(robot).mount(names.CAMERA_OPTICAL_FRAME)
-    q = robot.q_from_joints(joints)
-    arm_T_opt = robot.relative_pose(q, names.ARM_BASE_FRAME, mount.parent) * mount.parent_T_frame
-    base_T_arm = np.asarray(robot.relative_pose(q, "base_link", names.ARM_BASE_FRAME).translation)
-    # the robot stands at the layout's start facing +x: the box and the floor in arm_base_link
-    truth = np.asarray(truth_world) - np.array([bx, by]) - base_T_arm[:2]
-    return frame, state, truth, -bz - base_T_arm[2], arm_T_opt
 
 
 def test_a_mujoco_frame_of_the_box_where_the_odometry_does_not_expect_it():
