@@ -499,6 +499,7 @@ class Clearing:
             "place_failures": str(self.place_failures),
             "drop_box_sightings": str(self.box.sightings),
             "drop_box_refused": str(self.box.refused),
+            "drop_box_held": str(self.box.held),
             "drop_box_offset": " ".join(f"{v:.3f}" for v in self.box.offset),
             "bag_mass_kg": "" if bag_mass is None else f"{bag_mass:.2f}",
             "obstacles": str(len(self.obstacles_now())),

@@ -42,7 +42,8 @@ TRUE_BOX = np.array([-1.25, 1.3])  # where the box is: 0.18 m from its documente
 def test_the_estimate_moves_towards_measurements_and_refuses_others():
     est = DropBoxEstimate(np.array([-1.4, 1.4]), 0.0)
     np.testing.assert_allclose(est.centre(), (-1.4, 1.4))
-    for _ in range(8):
+    assert est.observe((*TRUE_BOX, 0.0), 0.02).startswith("held")  # 0.18 m off: one fit
+    for _ in range(7):
         assert est.observe((*TRUE_BOX, 0.0), 0.02) is None
     np.testing.assert_allclose(est.centre(), TRUE_BOX, atol=0.002)
     assert est.sightings == 8
@@ -52,6 +53,27 @@ def test_the_estimate_moves_towards_measurements_and_refuses_others():
     assert est.observe((*TRUE_BOX, 0.0), math.pi) is None  # a box turned half round is itself
     assert est.refused == 3
     np.testing.assert_allclose(est.centre(), TRUE_BOX, atol=0.002)
+
+
+def test_one_wrong_fit_never_moves_the_estimate_two_that_agree_do():
+    """The fits of one place ranged over 0.36 m in lockstep (clear seed 7): a fit far from the
+    estimate waits for a second that agrees with it (the odometry drifted) and is dropped
+    otherwise."""
+    est = DropBoxEstimate(np.array([-1.4, 1.4]), 0.0)
+    est.observe((-1.4, 1.4, 0.0), 0.0)
+    wrong = (-1.04, 1.42, 0.0)  # 0.36 m off, between good fits
+    assert est.observe(wrong, 0.0).startswith("held: 0.36 m")
+    assert est.observe((-1.41, 1.40, 0.0), 0.0) is None  # agrees with the estimate
+    np.testing.assert_allclose(est.centre(), (-1.4, 1.4), atol=0.01)
+    assert est.pending is None and est.held == 1
+    for k in range(4):  # wrong fits that disagree with one another: none taken
+        est.observe((-1.4 + 0.12 * (-1) ** k, 1.4 + 0.1 * k, 0.0), 0.0)
+    np.testing.assert_allclose(est.centre(), (-1.4, 1.4), atol=0.01)
+    drifted = np.array([-1.2, 1.5])  # the odometry drifted 0.22 m since the last place
+    assert est.observe((*drifted, 0.0), 0.0) is not None  # held
+    assert est.observe((*(drifted + 0.02), 0.0), 0.0) is None  # agrees: the box is there
+    np.testing.assert_allclose(est.centre(), drifted + 0.01, atol=1e-9)
+    assert est.held == 6 and est.sightings == 4
 
 
 def box_in_optical(task, stamp: float, centre_xy, yaw: float):
@@ -106,6 +128,7 @@ def test_the_box_the_camera_measures_moves_the_release_and_the_hint():
     task.on_detections(3.0, OPTICAL, [], [((0.0, 0.0, 1.0), (0.0, 0.0, 0.0, 0.0))])
     assert task.box.refused == 1 and task.box.sightings == 6
     assert task.status(Phase.PLACE)["drop_box_refused"] == "1"
+    assert task.status(Phase.PLACE)["drop_box_held"] == "1"  # the first, 0.18 m off
     picking = measuring_task()
     assert picking.drop_box_hint() is None  # no bag carried: no hint
     off = carrying_task(measure=False)  # measure_drop_box off: no hint, the fits ignored
@@ -190,7 +213,7 @@ def test_through_the_live_node_a_box_is_no_bag_and_the_hint_goes_out_while_placi
         live.pubs["detections"].publish(msg)
         assert live.until(lambda: task.queued)
         live.step(1.1)
-        assert live.until(lambda: task.box.sightings == 1)
+        assert live.until(lambda: task.box.held == 1)  # one fit 0.18 m off: held for a second
         assert len(task.memory.bags) == 1  # the box is not a bag
         assert live.call("start").success
         task.on_phase(Phase.DONE, 1.2)  # the bag lifted: carried to the box, then placed
