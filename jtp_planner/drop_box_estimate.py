@@ -30,7 +30,10 @@ class DropBoxEstimate:
     documented: np.ndarray  # (x, y) in odom: the box's documented centre
     yaw: float  # rad in odom: its x axis
     gain: float = 0.5  # of each measurement's offset taken
-    max_offset: float = 0.5  # m: a measurement farther from the documented pose is refused
+    # m: a measurement farther from the documented pose is refused (in real time the legs'
+    # odometry put the box 0.45 m off by the fourth place of clear seed 7, and 0.5 m refused
+    # every fit after: the releases went where the odometry put the box)
+    max_offset: float = 1.0
     max_yaw_error: float = 0.3  # rad: ... or turned more than this from it
     agree_m: float = 0.05  # m: fits this near the estimate, or one another, agree
     offset: np.ndarray = field(default_factory=lambda: np.zeros(2))  # measured - documented

@@ -26,8 +26,12 @@ reported bags only.
   (the torso and the feet, from the description, grown by ``obstacle_margin``). A clear sweep is
   sent as it is. Otherwise the clear command nearest it (in units of the crawl's limits) among
   a grid of forward, sideways and turning commands is sent: next to the toolbox the turn in
-  place becomes a turn while stepping forward or aside. A robot already nearer an obstacle
-  than the margin may take any command that does not bring it nearer. With no clear command
+  place becomes a turn while stepping forward or aside; a steered command is kept while it
+  stays clear and nearly as near (``STEER_HYSTERESIS``). A robot already nearer an obstacle
+  than the margin may take any command that does not bring it nearer; an obstacle the bare
+  footprint already overlaps is left out (steering cannot help, and in real time such ones
+  were misplaced: one 0.6 m inside the footprint held the turns at half speed). With no clear
+  command
   the robot stands; after ``blocked_timeout`` s standing so the walk's own command goes
   through (the walk never deadlocks; the log says so), as before the monitor.
 
@@ -52,6 +56,9 @@ from quadruped_grasp.params import param
 MIN_RADIUS_M = 0.05  # m: the least radius of an obstacle's disc
 MAX_RADIUS_M = 0.5  # m: a larger measured extent is a detection spanning several objects
 SWEEP_STEPS = 20  # poses along a command's motion over the horizon
+# a steered command is kept while clear and at most this much farther from the walk's (in
+# units of the limits) than the nearest: in real time two mirror-image side steps took turns
+STEER_HYSTERESIS = 0.3
 # candidate commands, in units of the crawl's limits (vx, vy, yaw rate), before its scaling
 _AXIS = (-1.0, -0.5, 0.0, 0.5, 1.0)
 CANDIDATES = np.array([(x, y, w) for x in _AXIS for y in (-1.0, 0.0, 1.0) for w in _AXIS])
@@ -214,6 +221,22 @@ def sweep_clearance(
     return np.stack([least, now], axis=1)
 
 
+def footprint_gaps(
+    robot: RobotPose, obstacles: Sequence[Obstacle], half: tuple[float, float]
+) -> np.ndarray:
+    """Each obstacle's disc's distance (m) to the footprint (half extents ``half``) now,
+    negative where they overlap."""
+    if not obstacles:
+        return np.zeros(0)
+    c, s = math.cos(robot.yaw), math.sin(robot.yaw)
+    d = np.array([o.xy for o in obstacles]) - (robot.x, robot.y)
+    bx = np.abs(c * d[:, 0] + s * d[:, 1]) - half[0]
+    by = np.abs(-s * d[:, 0] + c * d[:, 1]) - half[1]
+    outside = np.hypot(np.maximum(bx, 0.0), np.maximum(by, 0.0))
+    inside = np.minimum(np.maximum(bx, by), 0.0)
+    return outside + inside - np.array([o.radius for o in obstacles])
+
+
 def crawl_scaled(unit_commands: np.ndarray, limits: np.ndarray = LIMITS) -> np.ndarray:
     """Commands in units of the limits, as the crawl executes them
     (``quadruped_grasp.crawl_command.scaled_command``)."""
@@ -234,6 +257,8 @@ class ObstacleAvoidance:
     stopped: int = 0
     let_through: int = 0
     mode: str = ""  # the last command's: "" (sent as it was), "steer", "hold", "through"
+    last_steer: np.ndarray | None = None  # the last steered command
+    under: int = 0  # obstacles the footprint overlapped at the last command (left out)
     note: str = ""  # why the last command was changed ("" when it was not)
 
     def _enter(self, mode: str) -> None:
@@ -267,7 +292,17 @@ class ObstacleAvoidance:
             return cmd
         limits = self.limits
         nominal = crawl_scaled(cmd / limits, limits)[0]
-        half = tuple(h + self.config.obstacle_margin for h in robot_footprint())
+        bare = robot_footprint()
+        # one the bare footprint overlaps already cannot be steered round (most likely it is
+        # misplaced, or low under the torso, 0.48 m up): left out, counted
+        gaps = footprint_gaps(robot, obstacles, bare)
+        self.under = int(np.sum(gaps < 0.0))
+        obstacles = [o for o, gap in zip(obstacles, gaps, strict=True) if gap >= 0.0]
+        if not obstacles:
+            self.blocked_since = None
+            self._enter("")
+            return cmd
+        half = tuple(h + self.config.obstacle_margin for h in bare)
         horizon = self.config.obstacle_horizon
         least, gap_now = sweep_clearance(nominal, robot, obstacles, horizon, half)[0]
         if least >= min(gap_now, 0.0):
@@ -279,7 +314,14 @@ class ObstacleAvoidance:
         clear = (sweep[:, 0] >= np.minimum(sweep[:, 1], 0.0)) & np.any(options != 0.0, axis=1)
         if np.any(clear):
             distance = np.linalg.norm((options - nominal) / limits, axis=1)
-            best = options[np.flatnonzero(clear)[np.argmin(distance[clear])]]
+            pick = np.flatnonzero(clear)[np.argmin(distance[clear])]
+            last = self.last_steer
+            if last is not None and self.mode == "steer":  # no flipping between near ties
+                same = np.flatnonzero(clear & np.all(np.isclose(options, last), axis=1))
+                if same.size and distance[same[0]] <= distance[pick] + STEER_HYSTERESIS:
+                    pick = same[0]
+            best = options[pick]
+            self.last_steer = best
             self.blocked_since = None
             self._enter("steer")
             self.note = (

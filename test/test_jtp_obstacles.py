@@ -16,7 +16,9 @@ from std_msgs.msg import String
 from vision_msgs.msg import Detection3D, Detection3DArray, ObjectHypothesisWithPose
 
 from jtp_planner.obstacles import (
+    CANDIDATES,
     MIN_RADIUS_M,
+    STEER_HYSTERESIS,
     Obstacle,
     ObstacleAvoidance,
     ObstacleConfig,
@@ -266,3 +268,37 @@ def test_the_live_node_remembers_other_classes_as_obstacles_and_steers_its_searc
         assert live.until(lambda: jtp.bag_class == "bottle")
     finally:
         live.close()
+
+
+def test_an_obstacle_the_footprint_already_overlaps_is_left_out_and_the_steer_is_kept():
+    """In real time a misplaced obstacle 0.6 m inside the footprint held every turn at half
+    speed, the side step flipping left and right: one the bare footprint overlaps is left out
+    (counted), and a steered command is kept while it stays clear and within
+    STEER_HYSTERESIS of the nearest (a farther one gives way to the nearest)."""
+    monitor = ObstacleAvoidance()
+    inside = Obstacle(5, np.array([AFTER_PLACE.x, AFTER_PLACE.y]), 0.1)  # under the torso
+    turn = np.array([0.0, 0.0, -0.045])
+    np.testing.assert_array_equal(monitor.command(turn, AFTER_PLACE, [inside], 0.0), turn)
+    assert monitor.under == 1 and monitor.mode == ""
+    # the toolbox case with it: steered round the toolbox alone
+    robot = RobotPose(AFTER_PLACE.x, AFTER_PLACE.y, 1.6)  # turning after the place
+    sent = monitor.command(turn, robot, [TOOLBOX, inside], 1.0)
+    assert monitor.mode == "steer" and monitor.under == 1
+    # a steer kept while clear and within STEER_HYSTERESIS of the nearest: the runner-up
+    limits = LIMITS
+    nominal = crawl_scaled(turn / limits)[0]
+    half = tuple(h + ObstacleConfig().obstacle_margin for h in robot_footprint())
+    options = crawl_scaled(CANDIDATES)
+    sweep = sweep_clearance(options, robot, [TOOLBOX], ObstacleConfig().obstacle_horizon, half)
+    clear = (sweep[:, 0] >= np.minimum(sweep[:, 1], 0.0)) & np.any(options != 0.0, axis=1)
+    distance = np.linalg.norm((options - nominal) / limits, axis=1)
+    order = np.flatnonzero(clear)[np.argsort(distance[clear])]
+    np.testing.assert_allclose(sent, options[order[0]])
+    near = [i for i in order[1:] if distance[i] <= distance[order[0]] + STEER_HYSTERESIS]
+    far = [i for i in order[1:] if distance[i] > distance[order[0]] + STEER_HYSTERESIS]
+    assert near and far
+    for runner_up, kept in ((near[0], True), (far[0], False)):
+        monitor.mode, monitor.last_steer = "steer", options[runner_up].copy()
+        again = monitor.command(turn, robot, [TOOLBOX], 2.0)
+        expected = options[runner_up] if kept else options[order[0]]
+        np.testing.assert_allclose(again, expected)
