@@ -7,9 +7,9 @@
   depth points and the fit, against the baseline in the same run, gdc's depth-only work of a
   frame that the fit adds to (the points' back-projection alone), and the fit's error.
 - **The collision monitor** (jtp, every walking command: ``jtp_planner.obstacles``) with 3 and
-  8 obstacles, a command it sends as it is and one it steers, against the baseline in the same
-  run, the walk law's own command (``walk_to.walk_command``), and as a share of jtp's 20 ms
-  tick.
+  8 obstacles, a command it sends as it is and one it steers, each call a new check (jtp
+  reuses an answer for ``RECHECK_S``, 10 ticks), against the baseline in the same run, the
+  walk law's own command (``walk_to.walk_command``), and as a share of jtp's 20 ms tick.
 
 Medians and 90th percentiles over ``--runs`` calls each (a tenth of them for the fit); with
 ``--squeeze`` the same again in a child pinned to one core beside a busy process
@@ -19,6 +19,7 @@ Medians and 90th percentiles over ``--runs`` calls each (a tenth of them for the
 from __future__ import annotations
 
 import argparse
+import itertools
 import json
 import math
 import os
@@ -132,7 +133,8 @@ def monitor_timing(runs: int) -> dict:
         obstacles = [toolbox, *far[: count - 1]]
         for case, obs in (("clear", far[:count]), ("steered", obstacles)):
             monitor = ObstacleAvoidance()
-            ms, _ = timed(lambda m=monitor, o=obs: m.command(cmd, robot, o, 0.0), runs)
+            clock = itertools.count(0.0, 1.0)  # each call a new check (no RECHECK_S reuse)
+            ms, _ = timed(lambda m=monitor, o=obs, c=clock: m.command(cmd, robot, o, next(c)), runs)
             key = f"monitor_{case}_{count}_obstacles"
             out[key] = {
                 **summary(ms),

@@ -59,6 +59,9 @@ SWEEP_STEPS = 20  # poses along a command's motion over the horizon
 # a steered command is kept while clear and at most this much farther from the walk's (in
 # units of the limits) than the nearest: in real time two mirror-image side steps took turns
 STEER_HYSTERESIS = 0.3
+# s: the monitor's answer to an unchanged walk command is reused this long (jtp sends one every
+# 20 ms tick; the body moves 1 cm in 0.2 s, the margin is 8 cm, and a steer took 7 ms squeezed)
+RECHECK_S = 0.2
 # candidate commands, in units of the crawl's limits (vx, vy, yaw rate), before its scaling
 _AXIS = (-1.0, -0.5, 0.0, 0.5, 1.0)
 CANDIDATES = np.array([(x, y, w) for x in _AXIS for y in (-1.0, 0.0, 1.0) for w in _AXIS])
@@ -259,6 +262,8 @@ class ObstacleAvoidance:
     mode: str = ""  # the last command's: "" (sent as it was), "steer", "hold", "through"
     last_steer: np.ndarray | None = None  # the last steered command
     under: int = 0  # obstacles the footprint overlapped at the last command (left out)
+    # the last answer: (time, the walk's command, the obstacles' ids, what was sent)
+    _last: tuple[float, np.ndarray, tuple[int, ...], np.ndarray] | None = None
     note: str = ""  # why the last command was changed ("" when it was not)
 
     def _enter(self, mode: str) -> None:
@@ -283,8 +288,25 @@ class ObstacleAvoidance:
         now: float,
     ) -> np.ndarray:
         """The command to send for the walk's ``cmd`` (vx, vy, yaw rate) with the robot at
-        ``robot`` (odom; None: unknown, sent as it is)."""
+        ``robot`` (odom; None: unknown, sent as it is); the same command with the same
+        obstacles within ``RECHECK_S`` of the last check gets the same answer."""
         cmd = np.asarray(cmd, dtype=float)
+        ids = tuple(o.id for o in obstacles)
+        last = self._last
+        if last is not None and 0.0 <= now - last[0] < RECHECK_S and last[2] == ids:
+            if np.allclose(cmd, last[1], rtol=0.0, atol=1e-6):
+                return last[3].copy()
+        sent = self._check(cmd, robot, obstacles, now)
+        self._last = (now, cmd.copy(), ids, np.asarray(sent, dtype=float).copy())
+        return sent
+
+    def _check(
+        self,
+        cmd: np.ndarray,
+        robot: RobotPose | None,
+        obstacles: Sequence[Obstacle],
+        now: float,
+    ) -> np.ndarray:
         self.note = ""
         if not self.config.avoid_obstacles or robot is None or not np.any(cmd) or not obstacles:
             self.blocked_since = None

@@ -18,6 +18,7 @@ from vision_msgs.msg import Detection3D, Detection3DArray, ObjectHypothesisWithP
 from jtp_planner.obstacles import (
     CANDIDATES,
     MIN_RADIUS_M,
+    RECHECK_S,
     STEER_HYSTERESIS,
     Obstacle,
     ObstacleAvoidance,
@@ -297,8 +298,24 @@ def test_an_obstacle_the_footprint_already_overlaps_is_left_out_and_the_steer_is
     near = [i for i in order[1:] if distance[i] <= distance[order[0]] + STEER_HYSTERESIS]
     far = [i for i in order[1:] if distance[i] > distance[order[0]] + STEER_HYSTERESIS]
     assert near and far
-    for runner_up, kept in ((near[0], True), (far[0], False)):
+    for t, (runner_up, kept) in ((2.0, (near[0], True)), (3.0, (far[0], False))):
         monitor.mode, monitor.last_steer = "steer", options[runner_up].copy()
-        again = monitor.command(turn, robot, [TOOLBOX], 2.0)
+        again = monitor.command(turn, robot, [TOOLBOX], t)
         expected = options[runner_up] if kept else options[order[0]]
         np.testing.assert_allclose(again, expected)
+
+
+def test_an_unchanged_command_is_answered_again_within_recheck_s():
+    """jtp sends the walk's command every 20 ms tick and a steer took 7 ms squeezed
+    (clearing_bench): the same command with the same obstacles gets the last answer for
+    RECHECK_S, then it is checked again."""
+    monitor = ObstacleAvoidance()
+    robot = RobotPose(AFTER_PLACE.x, AFTER_PLACE.y, 1.6)
+    turn = np.array([0.0, 0.0, -0.045])
+    first = monitor.command(turn, robot, [TOOLBOX], 10.0)
+    assert monitor.mode == "steer"
+    moved = RobotPose(robot.x + 1.0, robot.y, robot.yaw)  # far from the toolbox now
+    np.testing.assert_array_equal(monitor.command(turn, moved, [TOOLBOX], 10.1), first)
+    np.testing.assert_array_equal(monitor.command(turn, moved, [TOOLBOX], 10.01 + RECHECK_S), turn)
+    other = np.array([0.0, 0.0, -0.04])  # another command: checked at once (steered)
+    assert monitor.command(other, robot, [TOOLBOX], 10.3)[2] != other[2]
