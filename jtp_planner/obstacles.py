@@ -179,6 +179,14 @@ class ObstacleMemory:
         return out
 
 
+def box_distance(u: np.ndarray, v: np.ndarray, half: tuple[float, float]) -> np.ndarray:
+    """The signed distance (m) of points (u, v), base_link, to the footprint box of half
+    extents ``half``: positive outside, negative inside."""
+    bx, by = np.abs(u) - half[0], np.abs(v) - half[1]
+    outside = np.hypot(np.maximum(bx, 0.0), np.maximum(by, 0.0))
+    return outside + np.minimum(np.maximum(bx, by), 0.0)
+
+
 def sweep_clearance(
     commands: np.ndarray,
     robot: RobotPose,
@@ -205,11 +213,9 @@ def sweep_clearance(
         c, s = np.cos(yaw), np.sin(yaw)
         dx = centres[None, :, 0] - x[:, None]
         dy = centres[None, :, 1] - y[:, None]
-        bx = np.abs(c[:, None] * dx + s[:, None] * dy) - half[0]
-        by = np.abs(-s[:, None] * dx + c[:, None] * dy) - half[1]
-        outside = np.hypot(np.maximum(bx, 0.0), np.maximum(by, 0.0))
-        inside = np.minimum(np.maximum(bx, by), 0.0)  # negative inside the box
-        gap = (outside + inside - radii[None, :]).min(axis=1)
+        u = c[:, None] * dx + s[:, None] * dy  # the obstacles in each pose's base frame
+        v = -s[:, None] * dx + c[:, None] * dy
+        gap = (box_distance(u, v, half) - radii[None, :]).min(axis=1)
         if k == 0:
             now = gap
         else:
@@ -233,11 +239,8 @@ def footprint_gaps(
         return np.zeros(0)
     c, s = math.cos(robot.yaw), math.sin(robot.yaw)
     d = np.array([o.xy for o in obstacles]) - (robot.x, robot.y)
-    bx = np.abs(c * d[:, 0] + s * d[:, 1]) - half[0]
-    by = np.abs(-s * d[:, 0] + c * d[:, 1]) - half[1]
-    outside = np.hypot(np.maximum(bx, 0.0), np.maximum(by, 0.0))
-    inside = np.minimum(np.maximum(bx, by), 0.0)
-    return outside + inside - np.array([o.radius for o in obstacles])
+    u, v = c * d[:, 0] + s * d[:, 1], -s * d[:, 0] + c * d[:, 1]
+    return box_distance(u, v, half) - np.array([o.radius for o in obstacles])
 
 
 def crawl_scaled(unit_commands: np.ndarray, limits: np.ndarray = LIMITS) -> np.ndarray:
