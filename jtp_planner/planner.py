@@ -296,7 +296,10 @@ class JointTrajectoryPlanner:
         if stamp < ep.grasp_stamp:
             return self._out(ignored, reason="grasp pose older than the last one ignored")
         if walks_to(ctx, grasp):  # a far target, or walking: the pose is where to walk to
-            return walk_target(ctx, np.asarray(grasp.position, dtype=float), float(stamp))
+            out = walk_target(ctx, np.asarray(grasp.position, dtype=float), float(stamp))
+            if out is None:  # older than the walk's target (a target point of a later state)
+                return self._out(ignored, reason="grasp pose older than the walk's target ignored")
+            return out
         theta = self.theta_real
         if theta is None:  # planned by the first tick with the arm's state, if still fresh
             self._pending = (grasp, float(stamp))

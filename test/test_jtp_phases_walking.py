@@ -207,3 +207,17 @@ def test_which_grasp_poses_walk():
     assert walks_closer(q.context, unreachable, out_of_reach)
     assert not walks_closer(q.context, PlanningError(RejectionKind.NON_FINITE, "x"), out_of_reach)
     assert not walks_closer(planner(walk_trigger_distance=0.0).context, unreachable, out_of_reach)
+
+
+def test_a_grasp_pose_older_than_the_walk_s_target_is_ignored_with_a_reason():
+    """While walking, a grasp pose stamped before the walk's newest target (a target point of
+    a later joint state: the look at a remembered bag) used to give no output at all, and
+    jtp_node raised on it (28 times in one real-time clear run): now it is ignored, said."""
+    p = planner()
+    state(p, 1.0)
+    walk_target(p.context, _arm_point(p, (2.5, 0.0)), 2.0)  # the walk's target at t = 2
+    assert p.phase is Phase.WALK
+    far = _arm_point(p, (2.4, 0.1))
+    out = p.on_grasp_pose(far, (0.0, 0.0, 0.0, 1.0), 1.5)  # an image of t = 1.5
+    assert out is not None and out.event is PlannerEvent.POSE_IGNORED
+    assert "older than the walk's target" in out.reason
