@@ -251,11 +251,11 @@ def crawl_scaled(unit_commands: np.ndarray, limits: np.ndarray = LIMITS) -> np.n
 
 @dataclass
 class ObstacleAvoidance:
-    """The collision monitor (the module's docstring). ``memory`` is fed by the node."""
+    """The collision monitor (the module's docstring); the obstacles come with each command
+    (the node's :class:`ObstacleMemory`, ``Clearing.obstacles_now``)."""
 
     config: ObstacleConfig = field(default_factory=ObstacleConfig)
     limits: np.ndarray = field(default_factory=LIMITS.copy)  # the crawl's (vx, vy, yaw rate)
-    memory: ObstacleMemory | None = None
     blocked_since: float | None = None
     # how often the monitor began to steer, to hold the robot (no clear command), to let the
     # walk through after blocked_timeout: a run of such commands counts once
@@ -278,10 +278,6 @@ class ObstacleAvoidance:
             elif mode == "through":
                 self.let_through += 1
         self.mode = mode
-
-    def __post_init__(self) -> None:
-        if self.memory is None:
-            self.memory = ObstacleMemory(self.config)
 
     def command(
         self,
@@ -316,7 +312,7 @@ class ObstacleAvoidance:
             self._enter("")
             return cmd
         limits = self.limits
-        nominal = crawl_scaled(cmd / limits, limits)[0]
+        nominal = scaled_command(cmd, limits)
         bare = robot_footprint()
         # one the bare footprint overlaps already cannot be steered round (most likely it is
         # misplaced, or low under the torso, 0.48 m up): left out, counted
