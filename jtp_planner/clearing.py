@@ -176,6 +176,9 @@ class Clearing:
     queued: list[tuple[float, str, list, list, list]] = field(default_factory=list)
     box: DropBoxEstimate | None = None  # the drop box as the camera measured it (odom)
     obstacles: ObstacleMemory | None = None  # what the camera saw that is not a bag (odom)
+    # the newest image stamp of a gdc grasp pose or target point of the chosen bag (gated:
+    # within pose_gate_radius of it); -inf until one after the choice
+    reported: float = -math.inf
 
     def __post_init__(self) -> None:
         if self.memory is None:
@@ -390,6 +393,7 @@ class Clearing:
             self.state = ClearingState.NO_BAG
             return Decision(stop=True, message=f"{why}; {seen}: nothing to pick")
         self.target, self.state, self.search_since = chosen, ClearingState.PICKING, None
+        self.reported = -math.inf
         x, y = chosen.position[:2]
         return Decision(grasp=True, message=f"{why}; picking bag {chosen.id} at ({x:.2f}, {y:.2f})")
 
@@ -433,12 +437,24 @@ class Clearing:
             return None
         return f"{off:.2f} m from the chosen bag {self.target.id} (pose_gate_radius {radius:g} m)"
 
+    def report(self, stamp: float) -> None:
+        """gdc sent a grasp pose or target point of the chosen bag (it passed ``off_target``),
+        image-stamped ``stamp``: gdc sees it, whether or not the memory matched its detection
+        to the bag (odometry drift)."""
+        if self.state is ClearingState.PICKING and math.isfinite(stamp):
+            self.reported = max(self.reported, float(stamp))
+
     def look_at(self, now: float) -> np.ndarray | None:
-        """The chosen bag's remembered place (arm_base_link) while it has not been seen for
-        the walk's ``target_timeout``: where the robot turns and walks to see it again."""
+        """The chosen bag's remembered place (arm_base_link) while neither the memory nor gdc's
+        poses (``report``) have seen it for the walk's ``target_timeout``: where the robot
+        turns and walks to see it again. While gdc reports the bag, its poses steer: a look
+        stamped after them would make the planner drop them as older than the walk's target
+        (a livelock in a real-time clear run: the look's point near, gdc's beyond the walk
+        trigger, neither plan nor walk for 900 s)."""
         if self.state is not ClearingState.PICKING:
             return None
-        if now - self.target.last_seen <= self.walk.target_timeout:
+        seen = max(self.target.last_seen, self.reported)
+        if now - seen <= self.walk.target_timeout:
             return None
         return self.camera.to_arm_base(self.target.position, SEEN_BAG_HEIGHT)
 

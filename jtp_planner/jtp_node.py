@@ -210,7 +210,6 @@ class JtpNode(ManagedNode):
         self.planner = None
 
     # --- callbacks -----------------------------------------------------------------------
-    # --- callbacks -----------------------------------------------------------------------
     def _on_joint_state(self, msg: JointState) -> None:
         self._handle_state(msg)
         if self._wired():  # after all this state led to is out
@@ -280,6 +279,7 @@ class JtpNode(ManagedNode):
         elif off is not None:
             self._log(self.planner.ignore_input("grasp pose", off))
         else:
+            self._report(msg.header.frame_id, (p.x, p.y, p.z), stamp)
             out = self.planner.on_grasp_pose(
                 (p.x, p.y, p.z), (o.x, o.y, o.z, o.w), stamp, msg.header.frame_id
             )
@@ -298,10 +298,20 @@ class JtpNode(ManagedNode):
         elif off is not None:
             self._log(self.planner.ignore_input("target point", off))
         else:
+            self._report(msg.header.frame_id, (p.x, p.y, p.z), stamp)
             out = self.planner.on_target_point((p.x, p.y, p.z), stamp, msg.header.frame_id)
             if out is not None:
                 self._emit(out)
         self._ack(msg.header.stamp, names.TARGET_ACK_SUFFIX)  # what it led to is out
+
+    def _report(self, frame_id: str, point, stamp: float) -> None:
+        """A gated pose or point of the chosen bag in arm_base_link, not stamped after the joint
+        state (another clock's stamp would hold the look off): gdc sees the bag."""
+        known = self.planner.joints.stamp + self.planner.config.target.stamp_tolerance
+        if frame_id != names.ARM_BASE_FRAME or not all(np.isfinite(v) for v in point):
+            return
+        if np.isfinite(known) and stamp <= known:
+            self.clearing.report(stamp)
 
     def _off_target(self, frame_id: str, point) -> str | None:
         """Why a pose or point from gdc is not the chosen bag's (clearing), or None; one in

@@ -296,10 +296,7 @@ class JointTrajectoryPlanner:
         if stamp < ep.grasp_stamp:
             return self._out(ignored, reason="grasp pose older than the last one ignored")
         if walks_to(ctx, grasp):  # a far target, or walking: the pose is where to walk to
-            out = walk_target(ctx, np.asarray(grasp.position, dtype=float), float(stamp))
-            if out is None:  # older than the walk's target (a target point of a later state)
-                return self._out(ignored, reason="grasp pose older than the walk's target ignored")
-            return out
+            return self._walk_to_pose(grasp, stamp)
         theta = self.theta_real
         if theta is None:  # planned by the first tick with the arm's state, if still fresh
             self._pending = (grasp, float(stamp))
@@ -325,11 +322,21 @@ class JointTrajectoryPlanner:
         except PlanningError as exc:
             ep.grasp, ep.grasp_stamp, ep.grasp_feet = previous
             if walks_closer(ctx, exc, grasp):  # out of reach before a grasp: walk up to it
-                return walk_target(
-                    ctx, np.asarray(grasp.position, dtype=float), float(stamp), force=True
-                )
+                return self._walk_to_pose(grasp, stamp, force=True)
             return ctx.enter(Phase.FAILED, now, kind=exc.kind, reason=str(exc))
         return ctx.enter(Phase.APPROACH, now, plan=plan, theta=theta)
+
+    def _walk_to_pose(self, grasp: GraspPose, stamp: float, force: bool = False) -> PlannerOutput:
+        """The grasp pose as the walk's target (``walk_target``); one older than the walk's
+        target (a target point of a later state) is ignored with a reason."""
+        out = walk_target(
+            self.context, np.asarray(grasp.position, dtype=float), float(stamp), force=force
+        )
+        if out is None:
+            return self._out(
+                PlannerEvent.POSE_IGNORED, reason="grasp pose older than the walk's target ignored"
+            )
+        return out
 
     # --- target points ----------------------------------------------------------------------
     def on_target_point(

@@ -240,6 +240,30 @@ def test_a_lost_target_falls_back_on_the_remembered_bags():
     assert task.look_at(3.0 + task.walk.target_timeout + 0.1) is not None  # walk to see it
 
 
+def test_gdc_s_poses_of_the_chosen_bag_hold_off_the_look_until_they_stop():
+    """The chosen bag unseen by the memory (its detection not matched to it) while gdc sends
+    gated poses of it: no look (its point would shadow gdc's poses); the poses stopped for
+    target_timeout: the look again. A new choice forgets the reports."""
+    task = standing_task(TargetsConfig(confirm_within=0.4))
+    task.on_detections(1.0, OPTICAL, seen_from_camera(task, 1.0, [FAR]))
+    assert task.start(1.0).grasp
+    timeout = task.walk.target_timeout
+    assert task.look_at(1.0 + timeout + 0.1) is not None
+    task.report(1.0 + timeout)  # gdc's pose, stamped before the tick that handles it
+    assert task.look_at(1.0 + timeout + 0.1) is None
+    assert task.look_at(1.0 + 2 * timeout - 0.01) is None
+    assert task.look_at(1.0 + 2 * timeout + 0.01) is not None
+    task.report(math.nan)  # not a stamp: nothing
+    assert task.look_at(1.0 + 2 * timeout + 0.01) is not None
+    task.report(5.0)
+    task.abort()
+    task.report(9.0)  # not picking: not kept
+    assert task.reported == 5.0
+    stand_until(task, 3.1, 10.0)
+    task.on_detections(10.0, OPTICAL, seen_from_camera(task, 10.0, [FAR]))
+    assert task.start(10.0).grasp and task.reported == -math.inf
+
+
 def test_one_start_clears_every_bag_carrying_each_to_the_box_with_a_drop_and_a_time_limit():
     """After a place the next bag is chosen from the memory even when not seen recently (the
     robot at the box faces away), and its remembered place is where to look; a bag dropped
@@ -832,3 +856,42 @@ def test_the_chosen_bag_is_sent_on_the_floor_whatever_the_odometry_height():
     np.testing.assert_allclose(task.selection(), before, atol=1e-9)
     floor = task.camera.base_T_arm_base.act(before)[2]
     assert floor == pytest.approx(-0.62 + SEEN_BAG_HEIGHT)
+
+
+@pytest.mark.ros
+def test_gdc_s_poses_beyond_the_walk_trigger_start_the_walk_after_a_look(rclpy_context):
+    """The livelock of a real-time clear run: the chosen bag unseen for target_timeout, jtp
+    looks at its remembered place (near: no walk), stamping the walk's target with the joint
+    state's time; gdc's poses of the bag (0.35 m farther, odometry drift: beyond the walk
+    trigger) come stamped before it. They must start the walk, not be dropped as older than
+    the look's point for ever."""
+    from test_jtp_node import grasp_msg
+
+    jtp = requested_jtp(rclpy_context)
+    live = LiveClearing(rclpy_context, jtp)
+    try:
+        assert live.connected()
+        for k in range(5):
+            live.step(1.0 + 0.02 * k)
+        seen = seen_from_camera(standing_task(), 1.5, [FAR])
+        live.pubs["detections"].publish(_detections_msg(1.08, seen))
+        assert live.until(lambda: jtp.clearing.queued)
+        live.step(1.09)
+        assert live.until(lambda: len(jtp.clearing.memory.bags) == 1)
+        assert live.call("start").success
+        t = 1.1
+        timeout = jtp.clearing.walk.target_timeout
+        while t < 1.09 + timeout + 0.5:  # nothing seen: the look's points from here on
+            live.step(t)
+            t += 0.1
+        assert jtp.planner.context.walk.target_stamp > 1.09 + timeout
+        assert jtp.planner.phase is Phase.IDLE  # the remembered place is near: no walk
+        drifted = np.array(FAR) + (0.35, 0.0, 0.0)
+        x, y, z = jtp.clearing.camera.to_arm_base(drifted, SEEN_BAG_HEIGHT)
+        for _ in range(6):  # gdc's poses, 0.35 s old when they come (older than each look)
+            live.pubs["pose"].publish(grasp_msg(x, y, z, stamp=t - 0.35))
+            live.step(t)
+            t += 0.1
+        assert live.until(lambda: jtp.planner.phase is Phase.WALK), jtp.planner.phase
+    finally:
+        live.close()

@@ -221,3 +221,21 @@ def test_a_grasp_pose_older_than_the_walk_s_target_is_ignored_with_a_reason():
     out = p.on_grasp_pose(far, (0.0, 0.0, 0.0, 1.0), 1.5)  # an image of t = 1.5
     assert out is not None and out.event is PlannerEvent.POSE_IGNORED
     assert "older than the walk's target" in out.reason
+
+
+def test_an_out_of_reach_grasp_pose_older_than_the_look_is_ignored_with_a_reason():
+    """Idle after a look at a near remembered bag (the walk's target stamped t = 2): a pose of
+    the bag out of the arm's reach, from an image of t = 1.5, would walk up to it
+    (``walks_closer``) but is older than the look: ignored, said. It gave no output, and
+    jtp_node's guard reset the planner on the error it raised."""
+    p = planner(whole_body=False)
+    state(p, 1.0)
+    walk_target(p.context, _arm_point(p, (1.0, 0.0)), 2.0)  # near: no walk
+    assert p.phase is Phase.IDLE
+    out_of_reach = GraspPose.top_down(0.933, -0.13, -0.52)
+    out = p.on_grasp(out_of_reach, 1.5)
+    assert out is not None and out.event is PlannerEvent.POSE_IGNORED, out
+    assert "older than the walk's target" in out.reason and p.phase is Phase.IDLE
+    state(p, 2.6)
+    walked = p.on_grasp(out_of_reach, 2.5)  # a newer image: the walk up to it
+    assert walked.event is PlannerEvent.WALKING and p.phase is Phase.WALK
