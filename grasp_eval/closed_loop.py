@@ -15,7 +15,7 @@ scripts/crawl_mujoco_try.py.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -203,6 +203,7 @@ class WalkLoop:
         self.loop = ClosedLoop(delays=delays, interface=interface)
         self.loop.run(settle_s)
         self.geom = default_leg_geometry()
+        config = replace(config or WalkConfig(), drives_close_loop=interface == "drive")
         self.walker = Walker(self.geom, standing_com_xy(self.loop.robot), config)
         self.odometry = LegOdometry(self.geom)
         self.base = self.loop.model.body("base_link").id

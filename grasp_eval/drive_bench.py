@@ -36,7 +36,8 @@ def _loop(interface: str, delay) -> ClosedLoop:
 
 def _walk(interface: str, delay, cmd, goal: float) -> dict:
     w = WalkLoop(delays=None if delay is None else Delays(*delay, seed=1), interface=interface)
-    speed = max(cmd) * (w.walker.config.slow_scale if delay is not None else 1.0)
+    slowed = delay is not None and not w.walker.config.drives_close_loop  # effort: halved
+    speed = max(cmd) * (w.walker.config.slow_scale if slowed else 1.0)
     rec = w.run([(goal / speed, cmd)])
     fell = rec.min_height < FALL_HEIGHT_M or max(rec.worst_roll, rec.worst_pitch) > FALL_TILT_RAD
     return {

@@ -57,7 +57,9 @@ class LegControllerNode(JointControllerNode):
         self.walker = Walker(
             default_leg_geometry(),
             standing_com_xy(self.robot),
-            WalkConfig(cmd_timeout=self.params.cmd_vel_timeout),
+            WalkConfig(
+                cmd_timeout=self.params.cmd_vel_timeout, drives_close_loop=self.drive_interface
+            ),
         )
         self._last_state_time: float | None = None
         self.stamped = None

@@ -13,12 +13,16 @@ times and streams what it returns into its ``JointController``; tests drive it i
 Walking starts only from a standing controller: not while a leg trajectory (a squat) runs,
 not under e-stop or a hold; the squat and the arm's planner see the legs again once it stopped.
 
-A delayed loop slows the gait down (``WalkConfig.slow_*``), as ``DelaySchedule`` lowers the
+With the effort interface (the controller closes the joint loop over the middleware) a
+delayed loop slows the gait down (``WalkConfig.slow_*``), as ``DelaySchedule`` lowers the
 gains: the crawl's three-leg phases have a few centimetres of static margin, and a real-time
 loop's delay (the leg controller's estimate from the state stamps) lets the body roll towards
 the lifted leg: turning in place at the full rate in MuJoCo, 1.5 deg of roll in lockstep, 7.8
 deg with a 2-25 ms jittered delay, a fall with 5-50 ms; slowed to half, 3.8 deg with 5-50 ms
-(test/test_walking.py). With no delay (lockstep) the speeds are the commanded ones.
+(test/test_walking.py). With the drive interface (the default, as on a real legged robot) the
+drives close the loop at their own rate and a delay only makes the set-points late: the gait
+walks at the commanded speed, upright at 50-250 ms of jittered delay (roll under 5 deg). With
+no delay (lockstep) the speeds are the commanded ones.
 """
 
 from __future__ import annotations
@@ -43,6 +47,11 @@ class WalkConfig:
     slow_delay_start: float = 0.005  # s
     slow_delay_full: float = 0.02  # s
     slow_scale: float = 0.5
+    # the drives close the joint loop (the drive interface): a delay only makes the set-points
+    # late, and the gait walks at the commanded speed (upright with 50-250 ms of jittered
+    # delay in MuJoCo: test_walking.py); False (the effort interface: the controller closes
+    # the loop over the middleware) slows it for the delay as above
+    drives_close_loop: bool = True
 
     def __post_init__(self):
         if not 0.0 <= self.slow_delay_start < self.slow_delay_full:
@@ -51,7 +60,12 @@ class WalkConfig:
             raise ValueError(f"slow_scale must be in (0, 1], got {self.slow_scale}")
 
     def speed_scale(self, delay: float) -> float:
-        """The factor on the commanded speeds at an estimated loop delay ``delay`` (s)."""
+        """The factor on the commanded speeds at an estimated loop delay ``delay`` (s): 1 while
+        the drives close the loop; none to trust (not finite): ``slow_scale``."""
+        if self.drives_close_loop:
+            return 1.0
+        if not math.isfinite(delay):
+            return self.slow_scale
         u = (delay - self.slow_delay_start) / (self.slow_delay_full - self.slow_delay_start)
         return 1.0 - (1.0 - self.slow_scale) * min(max(u, 0.0), 1.0)
 
@@ -107,7 +121,7 @@ class Walker:
     def set_loop_delay(self, delay: float) -> None:
         """The control loop's estimated delay (s, the controller's ``delay.estimate``): the
         gait walks at ``config.speed_scale(delay)`` of the command (issue: a real-time fall)."""
-        scale = self.config.speed_scale(delay) if math.isfinite(delay) else self.config.slow_scale
+        scale = self.config.speed_scale(delay)
         if scale != self.speed_scale:
             self.speed_scale = scale
             self._command_gait()

@@ -477,6 +477,7 @@ def test_the_controllers_declare_every_parameter_from_their_config(rclpy_context
     )
     try:
         assert leg.walker.config.cmd_timeout == 2.0
+        assert not leg.walker.config.drives_close_loop  # effort: a delayed loop slows the gait
         (described,) = leg.describe_parameters(["gains.kfe.p"])
         assert "PID gains per joint group" in described.description
         refused = leg.set_parameters([Parameter("odom_rate_hz", value=10.0)])[0]
@@ -613,6 +614,7 @@ def test_the_drive_interface_sends_set_points_and_its_gains_latched(rclpy_contex
         JointState, names.drive_gains(names.LEG_CONTROLLER_NODE), gains.append, LATCHED
     )
     states = probe.create_publisher(JointState, names.JOINT_STATES, RELIABLE)
+    assert node.walker.config.drives_close_loop  # the gait keeps its speed in a delayed loop
     try:
         assert spin_until(probe, executor, lambda: bool(gains), WAIT_S)  # latched: late is fine
         g = gains[-1]

@@ -88,23 +88,25 @@ def test_a_turn_reversed_at_once_does_not_outrun_a_joint_or_tip_the_body(first_s
     [((0.0, 0.0, 0.045), 25.0), ((0.055, 0.0, 0.0), 20.0)],
     ids=["turn-in-place", "straight"],
 )
-def test_a_real_time_loop_delay_slows_the_gait_and_it_does_not_fall(cmd, seconds):
+def test_a_real_time_loop_delay_keeps_the_commanded_speed_upright_on_the_drives(cmd, seconds):
     """Each command applied 5-50 ms (jittered) after its state, as in a real-time loop on a
-    loaded machine (test_controller_closed_loop's Delays): at the commanded speed the crawl
-    rolled over towards the lifted leg (roll 150 deg in both, before the delay slowed the gait;
-    a real-time far episode fell turning); slowed to half, it walks on upright."""
+    loaded machine (test_controller_closed_loop's Delays). The drives close the joint loop (the
+    drive interface), so the gait keeps the commanded speed (it was halved for the effort
+    interface, where the controller closes the loop over the delay and the crawl rolled over
+    towards the lifted leg) and walks on upright, nearly as far as planned."""
     w = WalkLoop(delays=Delays(0.005, 0.05, seed=1))
     rec = w.run([(seconds, cmd)])
     _never_fell(rec)
-    assert w.walker.counters.slowed > 0 and w.walker.speed_scale < 1.0
+    assert w.walker.counters.slowed == 0 and w.walker.speed_scale == 1.0
     print(
         f"delayed {cmd}: moved {rec.moved.round(3)} m, yaw {math.degrees(rec.yaw):.1f} deg, "
         f"roll <= {math.degrees(rec.worst_roll):.1f} deg"
     )
+    planned = max(cmd) * seconds
     if cmd[2]:
-        assert math.radians(5.0) < rec.yaw  # it turned (slipping: 12 deg of the 32 planned)
+        assert rec.yaw > 0.7 * planned  # 65 of the 64 deg planned
     else:
-        assert 0.3 < rec.moved[0]  # it walked (0.45 m of the 0.55 planned at half speed)
+        assert rec.moved[0] > 0.8 * planned  # 1.08 m of the 1.1 m planned
 
 
 @pytest.mark.parametrize(
@@ -119,14 +121,13 @@ def test_a_real_time_loop_delay_slows_the_gait_and_it_does_not_fall(cmd, seconds
 def test_the_drive_interface_walks_upright_with_50_to_250_ms_of_loop_delay(cmd, goal):
     """Issue 29: every command applied 50-250 ms (jittered) after its state, what a machine 3x
     slower per core measured in real time. The drives close the joint loop themselves (the
-    drive interface), the gait slows to half for the delay: it walks the metre (and turns the
-    quarter turn) upright. (The effort interface rolls over at this delay: the drive bench,
+    drive interface): at the commanded speed it walks the metre (and turns the quarter turn)
+    upright. (The effort interface rolls over at this delay: the drive bench,
     grasp_eval.drive_bench, measures both.)"""
     w = WalkLoop(delays=Delays(0.05, 0.25, seed=1))
-    speed = max(cmd) * w.walker.config.slow_scale  # the delay halves the gait
-    rec = w.run([(goal / speed, cmd)])
+    rec = w.run([(goal / max(cmd), cmd)])
     _never_fell(rec)
-    assert w.walker.speed_scale == w.walker.config.slow_scale
+    assert w.walker.speed_scale == 1.0
     print(
         f"drive, 50-250 ms, {cmd}: moved {rec.moved.round(3)} m, yaw "
         f"{math.degrees(rec.yaw):.1f} deg, roll <= {math.degrees(rec.worst_roll):.1f} deg"
@@ -137,15 +138,17 @@ def test_the_drive_interface_walks_upright_with_50_to_250_ms_of_loop_delay(cmd, 
         assert rec.moved[0] > 0.8 * goal and abs(rec.moved[1]) < 0.1
 
 
-def test_the_gait_speed_follows_the_loop_delay():
-    c = WalkConfig()
+def test_the_gait_speed_follows_the_loop_delay_with_the_effort_interface_only():
+    assert WalkConfig().speed_scale(0.2) == 1.0  # the drives close the loop: as commanded
+    assert WalkConfig().speed_scale(float("nan")) == 1.0
+    c = WalkConfig(drives_close_loop=False)
     assert c.speed_scale(0.0) == 1.0 and c.speed_scale(c.slow_delay_start) == 1.0
     assert c.speed_scale(0.0125) == pytest.approx(0.75) and c.speed_scale(0.2) == c.slow_scale
     with pytest.raises(ValueError):
         WalkConfig(slow_delay_start=0.03)
     with pytest.raises(ValueError):
         WalkConfig(slow_scale=0.0)
-    w = Walker(default_leg_geometry(), (0.0, 0.0))
+    w = Walker(default_leg_geometry(), (0.0, 0.0), c)
     w.command(0.05, 0.0, 0.04, now=0.0)
     w.start(standing_joint_positions())
     w.set_loop_delay(0.05)  # a delayed loop: the gait gets half the command
