@@ -25,7 +25,7 @@ of its centre) are not remembered.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from enum import Enum
 
@@ -37,8 +37,10 @@ from jtp_planner.drop_box_estimate import DropBoxEstimate
 from jtp_planner.obstacles import Obstacle, ObstacleMemory
 from jtp_planner.targets import Bag, BagMemory, BagState, TargetsConfig
 from jtp_planner.walk_to import WalkToConfig
+from quadruped_grasp import names
 from quadruped_grasp.grasp_pose import heading
 from quadruped_grasp.params import param
+from quadruped_grasp.robot_model import NOMINAL_TORSO_HEIGHT
 from quadruped_grasp.wire import Phase, RejectionKind
 from quadruped_grasp.world_model import DROP_BOX_HALF_SIZE, DROP_BOX_XY_YAW
 
@@ -121,6 +123,15 @@ class ClearingConfig:
             min=0.0,
         ),
     )
+    unseen_limit: float = field(
+        default=180.0,
+        metadata=param(
+            "s of joint-state time the chosen bag may stay unseen (by the memory and by gdc's "
+            "poses of it) while it is not being grasped: then a failed attempt, and the next "
+            "choice (a livelock's bound; 0: no limit)",
+            min=0.0,
+        ),
+    )
     # In real time (clear seed 7, README "Clearing bags"): off, 1 of 5 bags in the box, four
     # beside it; on, the place aimed again over the box as measured, all five over it, three in
     measure_drop_box: bool = field(
@@ -179,6 +190,7 @@ class Clearing:
     # the newest image stamp of a gdc grasp pose or target point of the chosen bag (gated:
     # within pose_gate_radius of it); -inf until one after the choice
     reported: float = -math.inf
+    chosen_at: float = -math.inf  # joint-state time the chosen bag was chosen
 
     def __post_init__(self) -> None:
         if self.memory is None:
@@ -264,7 +276,7 @@ class Clearing:
         in_view = self.camera.in_view(odom_T_opt)
         points = [p for p in self.camera.place(odom_T_opt, points_optical) if not self.in_box(p)]
         grasped = (self.target.id,) if self.grasping and self.target is not None else ()
-        self.memory.observe(stamp, points, in_view, exempt=grasped)
+        self.memory.observe(stamp, points, self._on_floor(in_view, stamp), exempt=grasped)
         others = [
             (placed[0], extents)
             for point, extents in others_optical
@@ -393,12 +405,15 @@ class Clearing:
             self.state = ClearingState.NO_BAG
             return Decision(stop=True, message=f"{why}; {seen}: nothing to pick")
         self.target, self.state, self.search_since = chosen, ClearingState.PICKING, None
-        self.reported = -math.inf
+        self.reported, self.chosen_at = -math.inf, now
         x, y = chosen.position[:2]
         return Decision(grasp=True, message=f"{why}; picking bag {chosen.id} at ({x:.2f}, {y:.2f})")
 
     def tick(self, now: float) -> Decision:
-        """One planner tick: a search that found nothing in ``search_time`` ends clearing."""
+        """One planner tick: a search that found nothing in ``search_time`` ends clearing; a
+        chosen bag unseen for ``unseen_limit`` while not grasped is a failed attempt."""
+        if self.state is ClearingState.PICKING:
+            return self._unseen_too_long(now)
         if self.state is not ClearingState.SEARCHING or self.search_since is None:
             return Decision()
         if now < self.search_since or not math.isfinite(self.search_since):
@@ -410,6 +425,51 @@ class Clearing:
             stop=True,
             message=f"searched {self.clearing.search_time:g} s turning in place: no bag left",
         )
+
+    def _unseen_too_long(self, now: float) -> Decision:
+        """The chosen bag seen neither by the memory nor by gdc's poses since it was chosen, for
+        ``unseen_limit``, while the planner is not grasping it (a walk to its remembered place
+        takes a fraction of that: 110 s for 3 m and a half turn): whatever keeps it from view,
+        the robot moves on (a failed attempt; the second skips it)."""
+        limit = self.clearing.unseen_limit
+        if limit <= 0.0 or self.grasping or not math.isfinite(now):
+            return Decision()
+        if now < self.chosen_at:  # time went back (a reset): from now
+            self.chosen_at = now
+        seen = max(self.target.last_seen, self.reported, self.chosen_at)
+        if now - seen <= limit:
+            return Decision()
+        bag = self.target.id
+        self.memory.failed(bag)
+        return self._choose(now, f"bag {bag} unseen for {limit:g} s", remembered=True)
+
+    def out_of_view(self, now: float, frame_id: str = names.CAMERA_OPTICAL_FRAME) -> bool:
+        """Whether the chosen bag's remembered place, on the floor under the robot (the legs'
+        odometry drifts in height), lies outside the camera's view at ``now``: a look at it
+        must move the camera (a walk that turns to it, gazing), not wait. False without the
+        pose to tell."""
+        odom_T_opt = self.camera.odom_T_optical(now, frame_id)
+        if self.state is not ClearingState.PICKING or odom_T_opt is None:
+            return False
+        return not self._on_floor(self.camera.in_view(odom_T_opt), now)(self.target.position)
+
+    def _on_floor(
+        self, in_view: Callable[[np.ndarray], bool], stamp: float
+    ) -> Callable[[np.ndarray], bool]:
+        """``in_view`` of a remembered bag's place at ``SEEN_BAG_HEIGHT`` above the floor under
+        the robot at ``stamp``, not at its odom height: the legs' odometry drifts in height
+        (0.6 m in 270 s of a real-time clear run), and a bag seen long ago, remembered that far
+        below the floor, would never count a miss or be looked at."""
+        odom = self.camera.odom_T_base(stamp)
+        if odom is None:
+            return in_view
+
+        def on_floor(position: np.ndarray) -> bool:
+            base = np.asarray(odom.inverse().act(np.asarray(position, dtype=float)))
+            base[2] = -NOMINAL_TORSO_HEIGHT + SEEN_BAG_HEIGHT
+            return in_view(np.asarray(odom.act(base)))
+
+        return on_floor
 
     def search_velocity(self) -> np.ndarray | None:
         """The base's (vx, vy, yaw rate) while searching; None otherwise."""

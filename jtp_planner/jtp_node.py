@@ -251,8 +251,8 @@ class JtpNode(ManagedNode):
             self._apply(decision)
         if self.ticks.due(stamp) and not self.estop_engaged:
             self.planner.place_in(self.clearing.drop_box())
-            decision = self.clearing.tick(stamp)  # a search that found nothing ends
-            if decision.stop:
+            decision = self.clearing.tick(stamp)  # a search that found nothing ends, ...
+            if decision.stop or decision.grasp:
                 self._apply(decision)
             self._emit(self.planner.update(stamp))
             search = self.clearing.search_velocity()
@@ -445,7 +445,10 @@ class JtpNode(ManagedNode):
         place is the walk's target, so the robot turns and walks to see it again."""
         point = self.clearing.look_at(stamp)
         if point is not None and self.armed and self.planner.phase in (Phase.IDLE, Phase.WALK):
-            out = self.planner.on_target_point(point, stamp)
+            # near but outside the view: walk (turn to it, gazing), or nothing would move the
+            # camera (a real-time clear run stood 900 s so)
+            force = self.planner.phase is Phase.IDLE and self.clearing.out_of_view(stamp)
+            out = self.planner.on_target_point(point, stamp, force=force)
             if out is not None:
                 self._emit(out)
 

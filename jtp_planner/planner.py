@@ -340,12 +340,17 @@ class JointTrajectoryPlanner:
 
     # --- target points ----------------------------------------------------------------------
     def on_target_point(
-        self, position: Sequence[float], stamp: float, frame_id: str = names.ARM_BASE_FRAME
+        self,
+        position: Sequence[float],
+        stamp: float,
+        frame_id: str = names.ARM_BASE_FRAME,
+        force: bool = False,
     ) -> PlannerOutput | None:
         """A gdc target point: where the target is (arm_base_link, any distance) in a frame
         that gave no grasp pose (gdc sends one or the other per frame, so their order never
         matters). Before a grasp (idle, scan, failed) a far one starts the walk; while walking
-        it steers, as grasp poses do."""
+        it steers, as grasp poses do. ``force``: a near one walks too (jtp's look at a
+        remembered bag outside the camera's view: the walk turns to it, gazing)."""
         p = np.asarray(position, dtype=float)
         reason = None
         if frame_id != names.ARM_BASE_FRAME:
@@ -364,7 +369,7 @@ class JointTrajectoryPlanner:
             self.stats.rejected_target_points += 1
             return self._out(PlannerEvent.POSE_REJECTED, reason=reason)
         if self.phase in WALKING_PHASES or self.phase in (Phase.IDLE, Phase.FAILED):
-            return walk_target(self.context, p, float(stamp))
+            return walk_target(self.context, p, float(stamp), force=force)
         return None
 
     # --- the timer --------------------------------------------------------------------------

@@ -264,6 +264,60 @@ def test_gdc_s_poses_of_the_chosen_bag_hold_off_the_look_until_they_stop():
     assert task.start(10.0).grasp and task.reported == -math.inf
 
 
+def test_a_chosen_bag_unseen_for_unseen_limit_is_a_failed_attempt_and_the_next_is_chosen():
+    """Whatever keeps the chosen bag from view (a look that cannot see it), after unseen_limit
+    of joint-state time with neither a sighting nor a gdc pose of it the robot moves on: a
+    failed attempt (the second skips the bag). Not while the planner grasps it."""
+    task = Clearing(
+        TargetsConfig(confirm_within=0.4),
+        clearing=ClearingConfig(search_time=0.0, unseen_limit=20.0),
+    )
+    stand_until(task, 0.0, 3.0)
+    task.on_detections(1.0, OPTICAL, seen_from_camera(task, 1.0, [NEAR, FAR]))
+    assert task.start(1.0).grasp
+    first = task.target
+    assert task.tick(20.9) == Decision()  # within the limit
+    task.report(15.0)  # gdc's pose of it: seen then
+    assert task.tick(34.0) == Decision()
+    task.on_phase(Phase.APPROACH, 34.0)  # grasping: no limit
+    assert task.grasping and task.tick(80.0) == Decision()
+    task.on_phase(Phase.FAILED, 80.0, RejectionKind.UNREACHABLE)  # a failed pick: chosen again
+    assert first.failed_attempts == 1
+    again = task.target
+    moved_on = task.tick(80.0 + 20.1)
+    assert moved_on.grasp and "unseen for 20 s" in moved_on.message, moved_on
+    assert again.failed_attempts >= 1 and task.state is ClearingState.PICKING
+    assert task.chosen_at == 100.1
+    task.tick(5.0)  # time went back (a reset): counted from then
+    assert task.chosen_at == 5.0 and task.tick(24.0) == Decision()
+
+
+def test_a_bag_remembered_below_the_floor_by_the_odometry_s_drift_still_counts_its_misses():
+    """The legs' odometry drifts in height (2 m in a real-time clear run): a bag seen long ago
+    is remembered 0.95 m below the floor the robot stands on now. Where the camera shows its place on the floor and finds
+    nothing, that is a miss: drop_after_misses of them drop it (at its odom height it was
+    never in view, never dropped, and a look at it waited for ever)."""
+    task = standing_task()
+    (bag,) = [task.memory.bags[i] for i in task.memory.observe(1.0, [(1.05, 0.12, -0.9)])]
+    for t in (1.5, 2.0, 2.5):
+        task.on_detections(t, OPTICAL, [])
+    assert bag.misses == 3 and bag.state is BagState.LOST
+
+
+def test_out_of_view_says_when_a_look_must_move_the_camera():
+    """The remembered place on the floor under the robot: in the standing camera's view (a
+    bag 1 m ahead) or not (0.7 m ahead, below the image; behind the robot)."""
+    for place, hidden in (((1.05, 0.12, 0.05), False), ((0.7, 0.2, 0.05), True)):
+        task = standing_task(TargetsConfig(confirm_within=5.0))
+        task.memory.observe(1.0, [place])
+        assert task.start(1.0).grasp
+        assert task.out_of_view(2.0) is hidden, place
+        task.target.position = np.array([*place[:2], -0.9])  # the odometry drifted in height
+        assert task.out_of_view(2.0) is hidden, place
+    task.abort()
+    assert not task.out_of_view(2.0)  # nothing chosen
+
+
 def test_one_start_clears_every_bag_carrying_each_to_the_box_with_a_drop_and_a_time_limit():
     """After a place the next bag is chosen from the memory even when not seen recently (the
     robot at the box faces away), and its remembered place is where to look; a bag dropped
@@ -892,6 +946,36 @@ def test_gdc_s_poses_beyond_the_walk_trigger_start_the_walk_after_a_look(rclpy_c
             live.pubs["pose"].publish(grasp_msg(x, y, z, stamp=t - 0.35))
             live.step(t)
             t += 0.1
+        assert live.until(lambda: jtp.planner.phase is Phase.WALK), jtp.planner.phase
+    finally:
+        live.close()
+
+
+@pytest.mark.ros
+def test_a_look_at_a_near_bag_outside_the_view_walks_to_it_gazing(rclpy_context):
+    """The chosen bag remembered 0.7 m ahead (near: no walk trigger), below the standing
+    camera's image, unseen for target_timeout: the look must move the camera (a forced walk,
+    which turns to it and gazes). A real-time clear run stood 900 s in idle so, gdc saying
+    "the selected bag not in view" and nothing moving."""
+    jtp = requested_jtp(rclpy_context)
+    live = LiveClearing(rclpy_context, jtp)
+    try:
+        assert live.connected()
+        for k in range(5):
+            live.step(1.0 + 0.02 * k)
+        hidden = (0.7, 0.2, 0.05)
+        seen = seen_from_camera(standing_task(), 1.5, [hidden])
+        live.pubs["detections"].publish(_detections_msg(1.08, seen))
+        assert live.until(lambda: jtp.clearing.queued)
+        live.step(1.09)
+        assert live.until(lambda: len(jtp.clearing.memory.bags) == 1)
+        assert live.call("start").success
+        t = 1.1
+        timeout = jtp.clearing.walk.target_timeout
+        while t < 1.09 + timeout + 0.6 and jtp.planner.phase is Phase.IDLE:
+            live.step(t)
+            t += 0.1
+        assert jtp.clearing.out_of_view(t - 0.1)
         assert live.until(lambda: jtp.planner.phase is Phase.WALK), jtp.planner.phase
     finally:
         live.close()
