@@ -33,7 +33,11 @@ reported bags only.
   were misplaced: one 0.6 m inside the footprint held the turns at half speed). With no clear
   command
   the robot stands; after ``blocked_timeout`` s standing so the walk's own command goes
-  through (the walk never deadlocks; the log says so), as before the monitor.
+  through (the walk never deadlocks; the log says so), as before the monitor. Steering that
+  gets nowhere is bounded the same way: steered for ``blocked_timeout`` s with the base moved
+  less than ``STEER_PROGRESS_M`` (a real-time carry turned left and right in place round an
+  obstacle beside it for 10 min), the walk's own command goes through for ``blocked_timeout``
+  s, then the monitor steers again.
 
 Like nav2's collision monitor it sits between the planner and the base and changes nothing
 else; unlike it, it steers round instead of only slowing. It needs the obstacles in the
@@ -249,6 +253,9 @@ def crawl_scaled(unit_commands: np.ndarray, limits: np.ndarray = LIMITS) -> np.n
     return np.array([scaled_command(u * limits, limits) for u in np.atleast_2d(unit_commands)])
 
 
+STEER_PROGRESS_M = 0.15  # m the base must move while steering for blocked_timeout
+
+
 @dataclass
 class ObstacleAvoidance:
     """The collision monitor (the module's docstring); the obstacles come with each command
@@ -268,6 +275,30 @@ class ObstacleAvoidance:
     # the last answer: (time, the walk's command, the obstacles' ids, what was sent)
     _last: tuple[float, np.ndarray, tuple[int, ...], np.ndarray] | None = None
     note: str = ""  # why the last command was changed ("" when it was not)
+    # the steering under way: (since when, the base's x, y then); the walk's own command let
+    # through until this time after steering that got nowhere
+    steer_from: tuple[float, float, float] | None = None
+    through_until: float = -math.inf
+
+    def _no_progress(self, robot: RobotPose, now: float) -> bool:
+        """Steering (or about to) since ``steer_from``: whether it has gone on for
+        ``blocked_timeout`` with the base within ``STEER_PROGRESS_M`` of where it began (then
+        the walk's own command is let through for ``blocked_timeout``); progress restarts the
+        count."""
+        timeout = self.config.blocked_timeout
+        if now < self.through_until:
+            return True
+        start = self.steer_from
+        if start is None or now < start[0] or self.mode not in ("steer", "through"):
+            self.steer_from = (now, robot.x, robot.y)
+            return False
+        if now - start[0] < timeout:
+            return False
+        self.steer_from = (now, robot.x, robot.y)
+        if math.hypot(robot.x - start[1], robot.y - start[2]) >= STEER_PROGRESS_M:
+            return False
+        self.through_until = now + timeout
+        return True
 
     def _enter(self, mode: str) -> None:
         if mode != self.mode:
@@ -333,6 +364,13 @@ class ObstacleAvoidance:
         options = crawl_scaled(CANDIDATES, limits)
         sweep = sweep_clearance(options, robot, obstacles, horizon, half)
         clear = (sweep[:, 0] >= np.minimum(sweep[:, 1], 0.0)) & np.any(options != 0.0, axis=1)
+        if np.any(clear) and self._no_progress(robot, now):
+            self._enter("through")
+            self.note = (
+                f"steered {self.config.blocked_timeout:g} s (blocked_timeout) with the base moved "
+                f"under {STEER_PROGRESS_M:g} m: the walk's own goes through"
+            )
+            return cmd
         if np.any(clear):
             distance = np.linalg.norm((options - nominal) / limits, axis=1)
             pick = np.flatnonzero(clear)[np.argmin(distance[clear])]
@@ -350,6 +388,7 @@ class ObstacleAvoidance:
                 f"{np.round(best, 3).tolist()} for {np.round(nominal, 3).tolist()}"
             )
             return best
+        self.steer_from = None
         self.blocked_since = now if self.blocked_since is None else self.blocked_since
         if now - self.blocked_since >= self.config.blocked_timeout:
             self._enter("through")

@@ -319,3 +319,32 @@ def test_an_unchanged_command_is_answered_again_within_recheck_s():
     np.testing.assert_array_equal(monitor.command(turn, moved, [TOOLBOX], 10.01 + RECHECK_S), turn)
     other = np.array([0.0, 0.0, -0.04])  # another command: checked at once (steered)
     assert monitor.command(other, robot, [TOOLBOX], 10.3)[2] != other[2]
+
+
+def test_steering_that_gets_nowhere_lets_the_walk_through_after_blocked_timeout():
+    """A real-time carry turned left and right in place round an obstacle for 10 min, every
+    steered command clear and none getting anywhere. Steered for blocked_timeout with the base
+    within STEER_PROGRESS_M of where it began: the walk's own command goes through for
+    blocked_timeout; then, the base having moved, the monitor steers again."""
+    from jtp_planner.obstacles import STEER_PROGRESS_M
+
+    robot = RobotPose(0.0, 0.0, 0.0)
+    ahead = [Obstacle(0, np.array([1.0, 0.0]), 0.15)]
+    monitor = ObstacleAvoidance(ObstacleConfig(blocked_timeout=30.0))
+    cmd = np.array([0.05, 0.0, 0.0])
+    steered = monitor.command(cmd, robot, ahead, 10.0)
+    assert monitor.mode == "steer" and not np.array_equal(steered, cmd)
+    for t in np.arange(10.5, 40.0, 0.5):  # standing where it was, steering
+        monitor.command(cmd, robot, ahead, float(t))
+        assert monitor.mode == "steer", t
+    np.testing.assert_array_equal(monitor.command(cmd, robot, ahead, 40.1), cmd)
+    assert monitor.mode == "through" and monitor.let_through == 1
+    assert "blocked_timeout" in monitor.note
+    np.testing.assert_array_equal(monitor.command(cmd, robot, ahead, 69.0), cmd)  # still
+    moved = RobotPose(0.0, STEER_PROGRESS_M + 0.05, 0.0)  # it got somewhere meanwhile
+    monitor.command(cmd, moved, ahead, 70.2)
+    assert monitor.mode == "steer" and monitor.let_through == 1
+    for t in np.arange(70.5, 100.0, 0.5):  # steering, and the base moving on: no let-through
+        monitor.command(cmd, RobotPose(0.0, moved.y - 0.006 * (t - 70.0), 0.0), ahead, float(t))
+    monitor.command(cmd, RobotPose(0.0, 0.0, 0.0), ahead, 100.5)
+    assert monitor.mode == "steer" and monitor.let_through == 1
