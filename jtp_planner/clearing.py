@@ -276,7 +276,7 @@ class Clearing:
         in_view = self.camera.in_view(odom_T_opt)
         points = [p for p in self.camera.place(odom_T_opt, points_optical) if not self.in_box(p)]
         grasped = (self.target.id,) if self.grasping and self.target is not None else ()
-        self.memory.observe(stamp, points, self._on_floor(in_view, stamp), exempt=grasped)
+        self.memory.observe(stamp, points, in_view, exempt=grasped)
         others = [
             (placed[0], extents)
             for point, extents in others_optical
@@ -457,9 +457,12 @@ class Clearing:
         self, in_view: Callable[[np.ndarray], bool], stamp: float
     ) -> Callable[[np.ndarray], bool]:
         """``in_view`` of a remembered bag's place at ``SEEN_BAG_HEIGHT`` above the floor under
-        the robot at ``stamp``, not at its odom height: the legs' odometry drifts in height
-        (0.6 m in 270 s of a real-time clear run), and a bag seen long ago, remembered that far
-        below the floor, would never count a miss or be looked at."""
+        the robot at ``stamp`` standing (the torso at its nominal height), not at its odom
+        height: the legs' odometry drifts in height (0.6 m in 270 s of a real-time clear run),
+        and a look at a bag seen long ago would judge the view at a place far off the floor.
+        Only for the look (the robot stands then): the memory's misses keep the odom height,
+        as judging them so while the torso squats counted misses for bags in no view (a
+        real-time clear run dropped every bag but the one grasped, then ended)."""
         odom = self.camera.odom_T_base(stamp)
         if odom is None:
             return in_view

@@ -292,18 +292,6 @@ def test_a_chosen_bag_unseen_for_unseen_limit_is_a_failed_attempt_and_the_next_i
     assert task.chosen_at == 5.0 and task.tick(24.0) == Decision()
 
 
-def test_a_bag_remembered_below_the_floor_by_the_odometry_s_drift_still_counts_its_misses():
-    """The legs' odometry drifts in height (2 m in a real-time clear run): a bag seen long ago
-    is remembered 0.95 m below the floor the robot stands on now. Where the camera shows its place on the floor and finds
-    nothing, that is a miss: drop_after_misses of them drop it (at its odom height it was
-    never in view, never dropped, and a look at it waited for ever)."""
-    task = standing_task()
-    (bag,) = [task.memory.bags[i] for i in task.memory.observe(1.0, [(1.05, 0.12, -0.9)])]
-    for t in (1.5, 2.0, 2.5):
-        task.on_detections(t, OPTICAL, [])
-    assert bag.misses == 3 and bag.state is BagState.LOST
-
-
 def test_out_of_view_says_when_a_look_must_move_the_camera():
     """The remembered place on the floor under the robot: in the standing camera's view (a
     bag 1 m ahead) or not (0.7 m ahead, below the image; behind the robot)."""
@@ -610,6 +598,20 @@ class LiveClearing:
         assert not jtp.clearing.memory.bags  # placed at the next joint state, not before
         step(1.09)
         assert self.until(lambda: len(jtp.clearing.memory.bags) == 2)
+
+    def start_on_one_bag(self, place) -> float:
+        """Connected, standing, gdc reports one bag at ``place`` (odom, stamped 1.08 s), then
+        jtp/clear/start chooses it; the joint-state time to go on from."""
+        assert self.connected()
+        for k in range(5):
+            self.step(1.0 + 0.02 * k)
+        seen = seen_from_camera(standing_task(), 1.5, [place])
+        self.pubs["detections"].publish(_detections_msg(1.08, seen))
+        assert self.until(lambda: self.jtp.clearing.queued)
+        self.step(1.09)
+        assert self.until(lambda: len(self.jtp.clearing.memory.bags) == 1)
+        assert self.call("start").success
+        return 1.1
 
     def close(self) -> None:
         self.executor.shutdown()
@@ -924,16 +926,7 @@ def test_gdc_s_poses_beyond_the_walk_trigger_start_the_walk_after_a_look(rclpy_c
     jtp = requested_jtp(rclpy_context)
     live = LiveClearing(rclpy_context, jtp)
     try:
-        assert live.connected()
-        for k in range(5):
-            live.step(1.0 + 0.02 * k)
-        seen = seen_from_camera(standing_task(), 1.5, [FAR])
-        live.pubs["detections"].publish(_detections_msg(1.08, seen))
-        assert live.until(lambda: jtp.clearing.queued)
-        live.step(1.09)
-        assert live.until(lambda: len(jtp.clearing.memory.bags) == 1)
-        assert live.call("start").success
-        t = 1.1
+        t = live.start_on_one_bag(FAR)
         timeout = jtp.clearing.walk.target_timeout
         while t < 1.09 + timeout + 0.5:  # nothing seen: the look's points from here on
             live.step(t)
@@ -960,17 +953,7 @@ def test_a_look_at_a_near_bag_outside_the_view_walks_to_it_gazing(rclpy_context)
     jtp = requested_jtp(rclpy_context)
     live = LiveClearing(rclpy_context, jtp)
     try:
-        assert live.connected()
-        for k in range(5):
-            live.step(1.0 + 0.02 * k)
-        hidden = (0.7, 0.2, 0.05)
-        seen = seen_from_camera(standing_task(), 1.5, [hidden])
-        live.pubs["detections"].publish(_detections_msg(1.08, seen))
-        assert live.until(lambda: jtp.clearing.queued)
-        live.step(1.09)
-        assert live.until(lambda: len(jtp.clearing.memory.bags) == 1)
-        assert live.call("start").success
-        t = 1.1
+        t = live.start_on_one_bag((0.7, 0.2, 0.05))  # hidden below the image
         timeout = jtp.clearing.walk.target_timeout
         while t < 1.09 + timeout + 0.6 and jtp.planner.phase is Phase.IDLE:
             live.step(t)
