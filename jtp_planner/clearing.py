@@ -25,7 +25,7 @@ of its centre) are not remembered.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from enum import Enum
 
@@ -448,31 +448,18 @@ class Clearing:
         odometry drifts in height), lies outside the camera's view at ``now``: a look at it
         must move the camera (a walk that turns to it, gazing), not wait. False without the
         pose to tell."""
+        odom = self.camera.odom_T_base(now)
         odom_T_opt = self.camera.odom_T_optical(now, frame_id)
-        if self.state is not ClearingState.PICKING or odom_T_opt is None:
+        if self.state is not ClearingState.PICKING or odom is None or odom_T_opt is None:
             return False
-        return not self._on_floor(self.camera.in_view(odom_T_opt), now)(self.target.position)
-
-    def _on_floor(
-        self, in_view: Callable[[np.ndarray], bool], stamp: float
-    ) -> Callable[[np.ndarray], bool]:
-        """``in_view`` of a remembered bag's place at ``SEEN_BAG_HEIGHT`` above the floor under
-        the robot at ``stamp`` standing (the torso at its nominal height), not at its odom
-        height: the legs' odometry drifts in height (0.6 m in 270 s of a real-time clear run),
-        and a look at a bag seen long ago would judge the view at a place far off the floor.
-        Only for the look (the robot stands then): the memory's misses keep the odom height,
-        as judging them so while the torso squats counted misses for bags in no view (a
-        real-time clear run dropped every bag but the one grasped, then ended)."""
-        odom = self.camera.odom_T_base(stamp)
-        if odom is None:
-            return in_view
-
-        def on_floor(position: np.ndarray) -> bool:
-            base = np.asarray(odom.inverse().act(np.asarray(position, dtype=float)))
-            base[2] = -NOMINAL_TORSO_HEIGHT + SEEN_BAG_HEIGHT
-            return in_view(np.asarray(odom.act(base)))
-
-        return on_floor
+        # at SEEN_BAG_HEIGHT above the floor under the standing robot, not at its odom height:
+        # the legs' odometry drifts in height (0.6 m in 270 s of a real-time clear run). Only
+        # for the look (the robot stands then): the memory's misses keep the odom height, as
+        # judging them so while the torso squats counted misses for bags in no view (a
+        # real-time clear run dropped every bag but the one grasped, then ended)
+        base = np.asarray(odom.inverse().act(np.asarray(self.target.position, dtype=float)))
+        base[2] = -NOMINAL_TORSO_HEIGHT + SEEN_BAG_HEIGHT
+        return not self.camera.in_view(odom_T_opt)(np.asarray(odom.act(base)))
 
     def search_velocity(self) -> np.ndarray | None:
         """The base's (vx, vy, yaw rate) while searching; None otherwise."""
