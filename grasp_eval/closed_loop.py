@@ -180,6 +180,8 @@ class WalkRecord:
     yaw: float = 0.0  # rad turned
     odometry: np.ndarray = field(default_factory=lambda: np.zeros(2))  # in the start frame
     odometry_yaw: float = 0.0
+    # m, the worst |odometry's height change - the base's| along the way
+    odometry_height_error: float = 0.0
     min_height: float = math.inf
     max_height: float = 0.0
     worst_roll: float = 0.0  # rad
@@ -237,9 +239,12 @@ class WalkLoop:
         rec = WalkRecord(start=p0, start_yaw=heading(r0))
         odo0 = self.odometry.state.position[:2].copy()
         odo_yaw0 = self.odometry.state.yaw
+        odo_z0 = float(self.odometry.state.position[2])
 
         def watch():
             p, r = self._base()
+            height_error = abs(float(self.odometry.state.position[2]) - odo_z0 - (p[2] - p0[2]))
+            rec.odometry_height_error = max(rec.odometry_height_error, height_error)
             rec.min_height = min(rec.min_height, float(p[2]))
             rec.max_height = max(rec.max_height, float(p[2]))
             roll, pitch, _ = rpy_from_rotation(r)

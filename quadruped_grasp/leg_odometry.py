@@ -3,8 +3,17 @@ never from ground truth, as a legged robot's state estimator does before any map
 
 A foot in stance stays where it is in the world, so between two joint states the base moved by
 minus the mean displacement of the stance feet seen from the base (``feet_in_base``, the one
-leg FK), turned into the world by the IMU's orientation; the yaw is the IMU's. Flat ground is
-assumed for the height. ``update`` takes the stance set: all four standing, three in a crawl.
+leg FK), turned into the world by the IMU's orientation; the yaw is the IMU's. ``update`` takes the
+gait's stance set: all four standing, three in a crawl.
+
+The height is not integrated. On flat ground it is the base's height over the feet down (the
+same FK and orientation), less that at the first state, so it cannot drift. Integrated, it
+drifted 0.12 m in 80 s of walking in lockstep and 0.5 m with 50-250 ms of loop delay (MuJoCo,
+``grasp_eval.closed_loop.WalkLoop``): in a delayed loop the gait's plan runs ahead of the legs,
+and a foot it has set down is still descending, its descent read as the base rising. "Down" is
+within ``CONTACT_TOLERANCE_M`` of the lowest stance foot (the height's error in that run: 0.5 cm
+at most, 1.2 cm counting every stance foot). The horizontal motion keeps every stance foot:
+leaving out the descending ones made it worse (22 against 18 cm over 1.6 m with the delay).
 The angular velocity is the IMU's gyro (base_link), or, without one, the turn between two IMU
 orientations over their time.
 
@@ -71,17 +80,33 @@ class OdometryNoise:
         return np.diag(np.square([v, v, v, *[self.angular_velocity] * 3]))
 
 
+# m: a stance foot this far above the lowest one is not down yet (a touch-down still descending
+# in a delayed loop) or already lifting, and is left out of the height
+CONTACT_TOLERANCE_M = 0.015
+
+
+def feet_down(feet_world: Mapping[str, np.ndarray], stance: Iterable[str]) -> list[str]:
+    """The stance legs whose feet (in the world's orientation, base-relative) are down: within
+    ``CONTACT_TOLERANCE_M`` of the lowest of them (flat ground)."""
+    legs = [leg for leg in stance if leg in feet_world]
+    if not legs:
+        return []
+    lowest = min(float(feet_world[leg][2]) for leg in legs)
+    return [leg for leg in legs if float(feet_world[leg][2]) <= lowest + CONTACT_TOLERANCE_M]
+
+
 class LegOdometry:
     def __init__(self, geom: LegGeometry):
         self.geom = geom
         self.state = OdometryState()
         self._feet: dict[str, np.ndarray] | None = None  # the last feet in base_link
         self._rotation: np.ndarray | None = None  # the last base orientation (odom)
+        self._height0: float | None = None  # the base's height over the feet at the first state
         self.timeline = Timeline()  # a late state, or one of another clock, is ignored
 
     def reset(self) -> None:
         self.state = OdometryState()
-        self._feet = self._rotation = None
+        self._feet = self._rotation = self._height0 = None
         self.timeline.clear()
 
     def update(
@@ -105,16 +130,26 @@ class LegOdometry:
             return self.state  # reordered (or repeated): the newest stays the reference
         rotation = matrix_from_quaternion_xyzw(imu_orientation_xyzw)
         feet = feet_in_base(self.geom, joint_positions)
+        world = {leg: rotation @ p for leg, p in feet.items()}  # base-relative, odom's axes
+        legs = [leg for leg in stance if leg in feet]
         s = self.state
         if self._feet is not None and s.stamp is not None:
-            legs = [leg for leg in stance if leg in feet]
             if legs:
                 # world displacement of the base = R_prev p_prev - R_now p_now for a planted foot
-                moves = [self._rotation @ self._feet[leg] - rotation @ feet[leg] for leg in legs]
+                moves = [self._rotation @ self._feet[leg] - world[leg] for leg in legs]
                 step = np.mean(moves, axis=0)
+                step[2] = 0.0  # the height: from the feet down, below
                 s.position = s.position + step
                 s.velocity = step / (stamp - s.stamp)
                 s.path_length += float(np.hypot(step[0], step[1]))
+        if down := feet_down(world, legs):
+            height = -float(np.mean([world[leg][2] for leg in down]))
+            if self._height0 is None:
+                self._height0 = height
+            z = height - self._height0
+            if s.stamp is not None and self._feet is not None:
+                s.velocity[2] = (z - s.position[2]) / (stamp - s.stamp)
+            s.position[2] = z
         gyro = None if imu_angular_velocity is None else np.asarray(imu_angular_velocity, float)
         if gyro is not None and gyro.shape == (3,) and np.all(np.isfinite(gyro)):
             s.angular_velocity = gyro.copy()

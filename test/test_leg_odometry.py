@@ -14,7 +14,7 @@ from quadruped_grasp.leg_kinematics import (
     legs_for_torso_pose,
     rotation_rpy,
 )
-from quadruped_grasp.leg_odometry import LegOdometry, OdometryNoise
+from quadruped_grasp.leg_odometry import CONTACT_TOLERANCE_M, LegOdometry, OdometryNoise
 from quadruped_grasp.standing import standing_joint_positions
 
 
@@ -60,3 +60,35 @@ def test_the_position_covariance_grows_with_the_path_and_the_twist_with_the_spee
     v = noise.velocity_floor + noise.drift_per_metre * 0.25
     assert np.diag(twist) == pytest.approx([v**2] * 3 + [noise.angular_velocity**2] * 3)
     assert all(np.all(np.linalg.eigvalsh(c) > 0) for c in (first, last, twist))
+
+
+def test_the_height_does_not_drift_when_a_foot_set_down_is_still_descending():
+    """In a delayed loop the gait's plan sets a foot down (stance) while the leg is still
+    lowering it. Integrated, each such descent read as the base rising (the height drifted
+    0.5 m in 80 s of walking with 50-250 ms of loop delay in MuJoCo: the module's docstring);
+    the height over the feet down does not drift, nor does the position over planted feet."""
+    from quadruped_grasp.leg_kinematics import feet_in_base, legs_for_feet
+    from quadruped_grasp.standing import standing_joint_positions
+
+    geom = default_leg_geometry()
+    nominal = feet_in_base(geom, standing_joint_positions())
+    odom = LegOdometry(geom)
+    t, level = 0.0, (0.0, 0.0, 0.0, 1.0)
+    legs = ("lh", "lf", "rh", "rf")
+    for _ in range(3):  # three crawl cycles, the base still
+        for leg in legs:
+            for k in range(10):  # set down 3 cm up, lowered over 10 states
+                feet = dict(nominal)
+                feet[leg] = nominal[leg] + np.array([0.0, 0.0, 0.03 * (1 - k / 9)])
+                t += 0.02
+                s = odom.update(t, legs_for_feet(geom, feet), level, stance=legs)
+                # at most a quarter of the contact tolerance while it is nearly down
+                assert abs(s.position[2]) <= CONTACT_TOLERANCE_M / 4 + 1e-9
+    np.testing.assert_allclose(s.position, 0.0, atol=1e-9)  # integrated: 9 cm up
+    # a squat over the planted feet: the height follows the legs at once
+    stand = standing_joint_positions()
+    for k in range(1, 6):
+        t += 0.02
+        joints = {**stand, **legs_for_torso_pose(geom, stand, TorsoPose(z=-0.01 * k))}
+        s = odom.update(t, joints, level, stance=legs)
+    assert s.position[2] == pytest.approx(-0.05, abs=1e-9)

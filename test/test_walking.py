@@ -123,15 +123,19 @@ def test_the_drive_interface_walks_upright_with_50_to_250_ms_of_loop_delay(cmd, 
     slower per core measured in real time. The drives close the joint loop themselves (the
     drive interface): at the commanded speed it walks the metre (and turns the quarter turn)
     upright. (The effort interface rolls over at this delay: the drive bench,
-    grasp_eval.drive_bench, measures both.)"""
+    grasp_eval.drive_bench, measures both.) The odometry's height stays within 1 cm of the
+    base's: integrated, the feet set down while still descending raised it 14 cm over the
+    metre (quadruped_grasp.leg_odometry)."""
     w = WalkLoop(delays=Delays(0.05, 0.25, seed=1))
     rec = w.run([(goal / max(cmd), cmd)])
     _never_fell(rec)
     assert w.walker.speed_scale == 1.0
     print(
         f"drive, 50-250 ms, {cmd}: moved {rec.moved.round(3)} m, yaw "
-        f"{math.degrees(rec.yaw):.1f} deg, roll <= {math.degrees(rec.worst_roll):.1f} deg"
+        f"{math.degrees(rec.yaw):.1f} deg, roll <= {math.degrees(rec.worst_roll):.1f} deg, "
+        f"odometry height off by <= {rec.odometry_height_error * 100:.1f} cm"
     )
+    assert rec.odometry_height_error < 0.01
     if cmd[2]:
         assert rec.yaw > 0.8 * goal and np.linalg.norm(rec.moved) < 0.4
     else:
