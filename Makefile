@@ -77,8 +77,13 @@ demo-reach: install
 demo-controllers: install
 	$(PY) -m grasp_eval.controllers_demo
 
+# Two phases: the suite on TEST_WORKERS pytest-xdist workers (each test its own DDS domain,
+# test/ros_helpers.py), then the wall-clock real-time checks (marked `serial`) alone, since a
+# worker beside them is a load they would measure. Exit code 5 of the second: none selected.
+TEST_WORKERS ?= 2
 test: install
-	$(PY) -m pytest -m "not slow" $(PYTEST_ARGS)
+	$(PY) -m pytest -m "not slow and not serial" -n $(TEST_WORKERS) $(PYTEST_ARGS)
+	$(PY) -m pytest -m "not slow and serial" $(PYTEST_ARGS); rc=$$?; [ $$rc -eq 0 ] || [ $$rc -eq 5 ]
 
 # The fast suite as a machine ~3x slower per core runs it (issue 28): one core, shared with a
 # busy process (grasp_eval.squeeze; ../shared/tools/squeeze -n 1 make test does the same).
