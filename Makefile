@@ -82,7 +82,7 @@ demo-controllers: install
 # worker beside them is a load they would measure. Exit code 5 of the second: none selected.
 TEST_WORKERS ?= 2
 test: install
-	$(PY) -m pytest -m "not slow and not serial" -n $(TEST_WORKERS) $(PYTEST_ARGS)
+	$(PY) -m pytest -m "not slow and not serial" -n $(TEST_WORKERS) --dist worksteal $(PYTEST_ARGS)
 	$(PY) -m pytest -m "not slow and serial" $(PYTEST_ARGS); rc=$$?; [ $$rc -eq 0 ] || [ $$rc -eq 5 ]
 
 # The fast suite as a machine ~3x slower per core runs it (issue 28): one core, shared with a

@@ -123,7 +123,7 @@ class EpisodeRecorder(Node):
         self.target_arm: list[np.ndarray] = []  # the true grasp point in arm_base_link
         self.base: list[np.ndarray] = []  # ground truth: x, y, z, roll, pitch, yaw (world)
         self.target_world: list[np.ndarray] = []  # ground truth: the bag's centre (world)
-        self.odometry: list[tuple[float, float, float]] = []  # /odom (stamp, x, y), 50 Hz
+        self.odometry: list[tuple[float, float, float, float]] = []  # /odom (stamp, x, y, z), 50 Hz
         self.sinks: dict[str, FrameSink] = {}
         if record_dir is not None:
             record_dir.mkdir(parents=True, exist_ok=True)
@@ -248,28 +248,44 @@ class EpisodeRecorder(Node):
 
     def _on_odometry(self, msg: Odometry) -> None:
         p, t = msg.pose.pose.position, self._time(msg.header.stamp)
-        if not all(math.isfinite(v) for v in (p.x, p.y)):
+        if not all(math.isfinite(v) for v in (p.x, p.y, p.z)):
             return
         if self.odometry and t < self.odometry[-1][0]:  # a reset
             self.odometry.clear()
         # every sample (50 Hz), so the one odometry_error reads does not depend on when this
         # subscription matched the publisher (a thinning would keep the phase of the first)
-        self.odometry.append((t, float(p.x), float(p.y)))
+        self.odometry.append((t, float(p.x), float(p.y), float(p.z)))
 
-    def odometry_error(self) -> float:
-        """|leg odometry - ground truth| of the base's displacement since the start, at the
-        newest odometry sample at least ODOMETRY_MARGIN_S old (one that has surely arrived,
-        so the figure does not depend on delivery times)."""
+    def _odometry_and_truth(self) -> tuple[tuple[float, ...], np.ndarray] | None:
+        """The newest odometry sample at least ODOMETRY_MARGIN_S old (one that has surely
+        arrived, so the figures do not depend on delivery times) and the ground truth's base
+        displacement (x, y, z) since the start at its stamp."""
         t = np.asarray(self.t)
         odo = [o for o in self.odometry if o[0] <= self.now - ODOMETRY_MARGIN_S]
         if not odo or not len(t):
-            return math.nan
-        stamp, x, y = odo[-1]
-        k = int(np.searchsorted(t, stamp + 1e-9, side="right")) - 1
+            return None
+        k = int(np.searchsorted(t, odo[-1][0] + 1e-9, side="right")) - 1
         if k < 0:
+            return None
+        return odo[-1], self.base[k][:3] - self.base[0][:3]
+
+    def odometry_error(self) -> float:
+        """|leg odometry - ground truth| of the base's horizontal displacement since the start
+        (``_odometry_and_truth``)."""
+        pair = self._odometry_and_truth()
+        if pair is None:
             return math.nan
-        moved = self.base[k][:2] - self.base[0][:2]
+        (_, x, y, _), moved = pair
         return float(np.hypot(x - moved[0], y - moved[1]))
+
+    def odometry_height_error(self) -> float:
+        """|leg odometry - ground truth| of the base's height change since the start (the
+        odometry starts at 0)."""
+        pair = self._odometry_and_truth()
+        if pair is None:
+            return math.nan
+        (_, _, _, z), moved = pair
+        return float(abs(z - moved[2]))
 
     def fallen(self) -> bool:
         """The newest base sample is a fall."""

@@ -52,10 +52,12 @@ class EpisodeResult:
     visibility_walking: float = math.nan
     visibility_walking_home_arm: float = math.nan
     # walking (issue 18): the base's horizontal path (ground truth), whether the torso fell
-    # (below FALL_HEIGHT_M or tilted past FALL_TILT_RAD), the leg odometry's end error
+    # (below FALL_HEIGHT_M or tilted past FALL_TILT_RAD), the leg odometry's end error,
+    # horizontal and in height
     base_path_m: float = math.nan
     fell: bool = False
     odometry_error_m: float = math.nan
+    odometry_height_error_m: float = math.nan
     respawns: dict[str, int] = field(default_factory=dict)  # node -> its launcher's restarts
     machine: dict = field(default_factory=dict)  # quadruped_grasp.machine: where it ran
     squeeze: dict | None = None  # the graph on one core beside a busy process (grasp_eval.squeeze)
@@ -209,6 +211,7 @@ def score_episode(
         base_path_m=base_path_length(base[:, :2], rec.sample_rate_hz),
         fell=base_fell(base),
         odometry_error_m=rec.odometry_error(),
+        odometry_height_error_m=rec.odometry_height_error(),
         respawns=respawns,
         clearing=clearing,
         phases=[p for _, p in rec.phases],

@@ -114,6 +114,7 @@ def summarise(results: list[EpisodeResult]) -> dict:
                 "base_path_m": json_number(r.base_path_m),
                 "fell": r.fell,
                 "odometry_error_m": json_number(r.odometry_error_m),
+                "odometry_height_error_m": json_number(r.odometry_height_error_m),
                 "leans": _leans(r),
                 "real_time_factor": json_number(r.real_time_factor),
                 "gdc_grasp_model": gdc_grasp_model(r),
@@ -242,7 +243,8 @@ def episode_line(r: EpisodeResult) -> str:
         f"(real-time factor {r.real_time_factor:.2f}: sim time over wall time from the first "
         "state, as the bridge's real_time_factor_total)"
         + (
-            f"; walked {r.base_path_m:.2f} m, odometry off by {100 * r.odometry_error_m:.1f} cm, "
+            f"; walked {r.base_path_m:.2f} m, odometry off by {100 * r.odometry_error_m:.1f} cm "
+            f"(height {100 * r.odometry_height_error_m:.1f} cm), "
             f"visibility while walking {r.visibility_walking:.3f} (arm held at home: "
             f"{r.visibility_walking_home_arm:.3f})"
             if r.base_path_m > 0.05

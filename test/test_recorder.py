@@ -129,3 +129,24 @@ def test_the_odometry_error_does_not_depend_on_when_odom_was_first_heard(rclpy_c
             rec.destroy_node()
     assert errors[0] == errors[1]
     assert errors[0] == pytest.approx(0.1 * 0.0002 * 174, rel=1e-6)  # at 3.48 s = 3.98 - 0.5
+
+
+def test_the_odometry_height_error_is_against_the_base_s_height_change(rclpy_context):
+    """The record's odometry_height_error_m: |odometry z - the base's height change since the
+    start| (the odometry starts at 0, the base at its standing height)."""
+    import numpy as np
+
+    rec = EpisodeRecorder(camera_fovy_deg(), context=rclpy_context)
+    try:
+        rec.t = [0.02 * k for k in range(100)]
+        rec.base = [np.array([0.0, 0.0, 0.6 - 0.0001 * k, 0, 0, 0]) for k in range(100)]
+        rec.now = rec.t[-1]
+        for k in range(100):  # the odometry's height 1 cm above the truth's change at the end
+            msg = _odom(0.02 * k, 0.0)
+            msg.pose.pose.position.z = -0.0001 * k + 0.01 * k / 99
+            rec._on_odometry(msg)
+        # scored at 1.48 s (the newest sample 0.5 s old): index 74
+        assert rec.odometry_height_error() == pytest.approx(0.01 * 74 / 99, rel=1e-6)
+        assert rec.odometry_error() == pytest.approx(0.0)
+    finally:
+        rec.destroy_node()
