@@ -14,8 +14,10 @@ clearing, and the figures scored from it. ROS-free: the recorder feeds a ``Clear
 - **time_per_pick_s**: sim s from the start of clearing (the first ``picking``) to the last
   place, over the bags placed.
 - **objects**: per body of the layout, its kind, where it lay first and at the end (world, m),
-  whether it was lifted, pushed, and (bags) whether it ended in the box: where a placed bag
-  that is not counted came to rest (on the walls, stacked above them, beside the box).
+  its tilt at the end (deg, its z axis from the vertical), whether it was lifted, pushed, and
+  (bags) whether it ended in the box and where it lay at each place (``at_places_m``: at the
+  status that counted that place, so which release disturbed which bag shows): where a placed
+  bag that is not counted came to rest (on the walls, stacked above them, beside the box).
 - **visibility_approaching**: the share of jtp's ticks in ``approach`` while clearing with the
   target within half the FOV (eq. 16 at the measured joints, to jtp's estimate of its target:
   jtp's view, not the ground truth's; its status's ``approach_in_view / approach_ticks``).
@@ -44,12 +46,15 @@ class ClearingLog:
     first: np.ndarray | None = None  # (N, 3) world positions of the first sample
     last: np.ndarray | None = None
     max_z: np.ndarray | None = None
+    tilt_deg: np.ndarray | None = None  # (N,) the last sample's tilts, when it had orientations
+    at_places: list[np.ndarray] = field(default_factory=list)  # ``last`` at each place
     status: dict[str, str] = field(default_factory=dict)  # jtp's last clearing status
     started_at: float | None = None  # sim s of the first "picking"
     placed_at: list[float] = field(default_factory=list)  # sim s of each place
     ended_at: float | None = None  # sim s when clearing stopped choosing after a start
 
-    def add_objects(self, positions: np.ndarray) -> None:
+    def add_objects(self, positions: np.ndarray, quaternions_xyzw=None) -> None:
+        """One sample of every body's position (world) and, optionally, orientation."""
         p = np.asarray(positions, dtype=float).reshape(-1, 3)
         if p.shape[0] != len(self.bodies):
             return
@@ -57,6 +62,8 @@ class ClearingLog:
             self.first, self.max_z = p.copy(), p[:, 2].copy()
         self.last = p
         self.max_z = np.maximum(self.max_z, p[:, 2])
+        if quaternions_xyzw is not None:
+            self.tilt_deg = tilts_deg(quaternions_xyzw)
 
     def add_status(self, values: dict[str, str]) -> None:
         """One clearing status, timed by its ``stamp``."""
@@ -66,9 +73,21 @@ class ClearingLog:
             self.started_at = t
         while len(self.placed_at) < placed:
             self.placed_at.append(t)
+            if self.last is not None:
+                self.at_places.append(self.last.copy())
         if self.started_at is not None and values.get("state") in DONE_STATES:
             self.ended_at = self.ended_at if self.ended_at is not None else t
         self.status = dict(values)
+
+
+def tilts_deg(quaternions_xyzw) -> np.ndarray:
+    """Each orientation's tilt: the angle of its z axis from the world's vertical (deg). A
+    quaternion of another norm is normalised; a zero one gives NaN."""
+    q = np.asarray(quaternions_xyzw, dtype=float).reshape(-1, 4)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        q = q / np.linalg.norm(q, axis=1, keepdims=True)
+    x, y = q[:, 0], q[:, 1]
+    return np.degrees(np.arccos(np.clip(1.0 - 2.0 * (x * x + y * y), -1.0, 1.0)))
 
 
 def in_drop_box(position, box_xy_yaw=DROP_BOX_XY_YAW, half_size=DROP_BOX_HALF_SIZE) -> bool:
@@ -142,7 +161,10 @@ def objects(log: ClearingLog, risen: np.ndarray, pushed: np.ndarray) -> list[dic
             "lifted": bool(risen[i]),
             "pushed": bool(pushed[i]),
         }
+        if log.tilt_deg is not None and math.isfinite(log.tilt_deg[i]):
+            row["tilt_deg"] = round(float(log.tilt_deg[i]), 1)
         if kind == "bag":
             row["in_box"] = bool(in_drop_box(log.last[i]))
+            row["at_places_m"] = [[round(float(v), 3) for v in at[i]] for at in log.at_places]
         rows.append(row)
     return rows

@@ -318,7 +318,13 @@ class EpisodeRecorder(Node):
 
     # --- a clear episode -----------------------------------------------------------------
     def _on_objects(self, msg: PoseArray) -> None:
-        self.clearing.add_objects([(p.position.x, p.position.y, p.position.z) for p in msg.poses])
+        self.clearing.add_objects(
+            [(p.position.x, p.position.y, p.position.z) for p in msg.poses],
+            [
+                (p.orientation.x, p.orientation.y, p.orientation.z, p.orientation.w)
+                for p in msg.poses
+            ],
+        )
 
     def _on_clear_status(self, msg: DiagnosticStatus) -> None:
         self.clearing.add_status({kv.key: kv.value for kv in msg.values})

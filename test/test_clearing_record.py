@@ -97,3 +97,41 @@ def test_a_batch_of_clear_episodes_pools_the_bags():
     assert out["episodes_cleared"] == 1 and out["drops"] == 2 and out["distractors_pushed"] == 2
     assert out["picks_per_hour_median"] == pytest.approx(50.0)
     assert out["time_per_pick_median_s"] == pytest.approx(50.0)  # the NaN one left out
+
+
+def test_the_record_says_how_each_bag_lay_at_each_place_and_its_tilt_at_the_end():
+    """Where a placed bag that did not count came to rest, and which release moved it: each
+    bag's position at every place's status (``at_places_m``) and each body's tilt at the end
+    (its z axis from the vertical; 0 flat, 90 on its side)."""
+    from grasp_eval.clearing_record import tilts_deg
+
+    s = math.sin(math.radians(15.0))  # 30 deg about x
+    c = math.cos(math.radians(15.0))
+    assert tilts_deg([(0, 0, 0, 1), (s, 0, 0, c), (0, 0, 1, 0), (0, 0, 0, 2)]) == pytest.approx(
+        [0.0, 30.0, 0.0, 0.0]
+    )
+    assert math.isnan(tilts_deg([(0, 0, 0, 0)])[0])
+    bodies = clear_bodies(make_scenario("clear", 7).layout)
+    n = len(bodies)
+    log = ClearingLog(bodies)
+    p = np.array([[1.0 + i, 0.5, 0.06] for i in range(n)])
+    log.add_objects(p)
+    log.add_status({"stamp": "3.0", "state": "picking", "placed": "0"})
+    box = np.array([*DROP_BOX_XY_YAW[:2], 0.08])
+    p[0] = box
+    log.add_objects(p, [(0, 0, 0, 1)] * n)
+    log.add_status({"stamp": "60.0", "state": "picking", "placed": "1"})
+    p[1], p[0] = box + [0.0, 0.0, 0.12], box + [0.0, -0.03, 0.065]  # the second tilts the first
+    q = [(0, 0, 0, 1)] * n
+    q[0] = (s, 0, 0, c)
+    log.add_objects(p, q)
+    log.add_status({"stamp": "120.0", "state": "picking", "placed": "2"})
+    rows = clearing_figures(log, sim_time_s=180.0, fell=False)["objects"]
+    first, second = rows[0], rows[1]
+    assert first["at_places_m"] == [
+        [round(float(v), 3) for v in box],
+        [round(float(v), 3) for v in box + [0.0, -0.03, 0.065]],
+    ]
+    assert second["at_places_m"][1] == [round(float(v), 3) for v in box + [0.0, 0.0, 0.12]]
+    assert first["tilt_deg"] == pytest.approx(30.0) and second["tilt_deg"] == 0.0
+    assert "at_places_m" not in rows[5] and rows[5]["tilt_deg"] == 0.0  # a distractor
