@@ -201,13 +201,14 @@ class WalkLoop:
         settle_s: float = 1.0,
         delays: Delays | None = None,
         interface: str = "drive",
+        odometry_height_from_feet: bool = False,
     ):
         self.loop = ClosedLoop(delays=delays, interface=interface)
         self.loop.run(settle_s)
         self.geom = default_leg_geometry()
         config = replace(config or WalkConfig(), drives_close_loop=interface == "drive")
         self.walker = Walker(self.geom, standing_com_xy(self.loop.robot), config)
-        self.odometry = LegOdometry(self.geom)
+        self.odometry = LegOdometry(self.geom, height_from_feet=odometry_height_from_feet)
         self.base = self.loop.model.body("base_link").id
         self._odometry_update()
 

@@ -156,9 +156,8 @@ class CameraInOdom:
     def to_arm_base(self, point_odom, above_floor: float | None = None) -> np.ndarray | None:
         """A point of odom in arm_base_link as the robot stands now (None: no odometry yet).
         ``above_floor``: the point's height is that much above the floor under the standing
-        robot instead of its odom z: a bag on the floor stays on the floor (the legs'
-        odometry drifted 0.4 m in height over a 10-minute MuJoCo clear episode until it took
-        the height from the feet down)."""
+        robot instead of its odom z: the legs' odometry drifts in height (0.4 m over a
+        10-minute MuJoCo clear episode), and a bag on the floor stays on the floor."""
         odom = self.odom_T_base()
         if odom is None:
             return None

@@ -47,8 +47,7 @@ from quadruped_grasp.world_model import DROP_BOX_HALF_SIZE, DROP_BOX_XY_YAW
 MODE = "clearing"  # every bag picked, carried and placed in the drop box
 QUEUE_WAIT_S = 1.0  # s of joint-state time a detection waits for its odometry at most
 # m above the floor: where gdc's detection of a bag lying on it is (the seen surface of a 0.12 m
-# bag); the chosen bag is sent at this height, not at its odom z (the floor is surer than
-# a remembered z: the legs' odometry drifted in height until it took the height from the feet)
+# bag); the chosen bag is sent at this height, not at its odom z (the odometry drifts in height)
 SEEN_BAG_HEIGHT = 0.1
 # Where the k-th bag placed is released in the drop box: (along the box's x, along its y, m, box
 # frame; the layer: 0 on the box's floor, 1 on the bags below; the bag's long axis, rad from the
@@ -446,7 +445,7 @@ class Clearing:
 
     def out_of_view(self, now: float, frame_id: str = names.CAMERA_OPTICAL_FRAME) -> bool:
         """Whether the chosen bag's remembered place, on the floor under the robot (the legs'
-        odometry drifted in height before it took it from the feet down), lies outside the camera's view at ``now``: a look at it
+        odometry drifts in height), lies outside the camera's view at ``now``: a look at it
         must move the camera (a walk that turns to it, gazing), not wait. False without the
         pose to tell."""
         odom = self.camera.odom_T_base(now)
@@ -454,8 +453,7 @@ class Clearing:
         if self.state is not ClearingState.PICKING or odom is None or odom_T_opt is None:
             return False
         # at SEEN_BAG_HEIGHT above the floor under the standing robot, not at its odom height:
-        # the legs' odometry drifted in height (0.6 m in 270 s of a real-time clear run) until
-        # it took the height from the feet down (quadruped_grasp.leg_odometry). Only
+        # the legs' odometry drifts in height (0.6 m in 270 s of a real-time clear run). Only
         # for the look (the robot stands then): the memory's misses keep the odom height, as
         # judging them so while the torso squats counted misses for bags in no view (a
         # real-time clear run dropped every bag but the one grasped, then ended)

@@ -6,9 +6,12 @@ minus the mean displacement of the stance feet seen from the base (``feet_in_bas
 leg FK), turned into the world by the IMU's orientation; the yaw is the IMU's. ``update`` takes the
 gait's stance set: all four standing, three in a crawl.
 
-The height is not integrated. On flat ground it is the base's height over the feet down (the
-same FK and orientation), less that at the first state, so it cannot drift. Integrated, it
-drifted 0.12 m in 80 s of walking in lockstep and 0.5 m with 50-250 ms of loop delay (MuJoCo,
+The height is integrated like the rest, and drifts. With ``height_from_feet`` it is not: on
+flat ground it is the base's height over the feet down (the same FK and orientation), less that
+at the first state, so it cannot drift. That option is off by default (and in the leg
+controller): with it on, the slow lockstep clear determinism test (test_scenario_clear.py) found
+two runs of one seed differing in 11 fields in 2 of 3 tries (0 of 1 with it off); the cause is
+not found. Integrated, the height drifted 0.12 m in 80 s of walking in lockstep and 0.5 m with 50-250 ms of loop delay (MuJoCo,
 ``grasp_eval.closed_loop.WalkLoop``): in a delayed loop the gait's plan runs ahead of the legs,
 and a foot it has set down is still descending, its descent read as the base rising. "Down" is
 within ``CONTACT_TOLERANCE_M`` of the lowest stance foot (the height's error in that run: 0.5 cm
@@ -96,8 +99,13 @@ def feet_down(feet_world: Mapping[str, np.ndarray], stance: Iterable[str]) -> li
 
 
 class LegOdometry:
-    def __init__(self, geom: LegGeometry):
+    def __init__(self, geom: LegGeometry, height_from_feet: bool = False):
+        """``height_from_feet``: the height over the feet down (the module's docstring), not
+        integrated. Off by default: with it the lockstep clear episode's determinism test
+        (test_scenario_clear.py, slow) found two runs of one seed differing in 11 fields;
+        the cause is not found yet."""
         self.geom = geom
+        self.height_from_feet = height_from_feet
         self.state = OdometryState()
         self._feet: dict[str, np.ndarray] | None = None  # the last feet in base_link
         self._rotation: np.ndarray | None = None  # the last base orientation (odom)
@@ -138,11 +146,12 @@ class LegOdometry:
                 # world displacement of the base = R_prev p_prev - R_now p_now for a planted foot
                 moves = [self._rotation @ self._feet[leg] - world[leg] for leg in legs]
                 step = np.mean(moves, axis=0)
-                step[2] = 0.0  # the height: from the feet down, below
+                if self.height_from_feet:
+                    step[2] = 0.0  # the height: from the feet down, below
                 s.position = s.position + step
                 s.velocity = step / (stamp - s.stamp)
                 s.path_length += float(np.hypot(step[0], step[1]))
-        if down := feet_down(world, legs):
+        if self.height_from_feet and (down := feet_down(world, legs)):
             height = -float(np.mean([world[leg][2] for leg in down]))
             if self._height0 is None:
                 self._height0 = height

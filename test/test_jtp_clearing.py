@@ -900,7 +900,7 @@ def test_a_bag_beyond_the_detect_range_counts_no_miss():
 
 
 def test_the_chosen_bag_is_sent_on_the_floor_whatever_the_odometry_height():
-    """The legs' odometry drifted in height (0.4 m in a 10-minute MuJoCo clear episode): the
+    """The legs' odometry drifts in height (0.4 m in a 10-minute MuJoCo clear episode): the
     chosen bag goes to gdc and the walk at the floor's height under the robot, not at its
     odom z (jtp's target gate refused it 0.42 m under the floor, and the robot stood still)."""
     task = standing_task()

@@ -72,19 +72,31 @@ def test_the_height_does_not_drift_when_a_foot_set_down_is_still_descending():
 
     geom = default_leg_geometry()
     nominal = feet_in_base(geom, standing_joint_positions())
-    odom = LegOdometry(geom)
+    odom = LegOdometry(geom, height_from_feet=True)
     t, level = 0.0, (0.0, 0.0, 0.0, 1.0)
     legs = ("lh", "lf", "rh", "rf")
     for _ in range(3):  # three crawl cycles, the base still
         for leg in legs:
-            for k in range(10):  # set down 3 cm up, lowered over 10 states
+            for k in range(10):  # lifted 3 cm (swing), set down, lowered over 9 states
                 feet = dict(nominal)
                 feet[leg] = nominal[leg] + np.array([0.0, 0.0, 0.03 * (1 - k / 9)])
                 t += 0.02
-                s = odom.update(t, legs_for_feet(geom, feet), level, stance=legs)
+                stance = legs if k else [other for other in legs if other != leg]  # lifted
+                s = odom.update(t, legs_for_feet(geom, feet), level, stance=stance)
                 # at most a quarter of the contact tolerance while it is nearly down
                 assert abs(s.position[2]) <= CONTACT_TOLERANCE_M / 4 + 1e-9
-    np.testing.assert_allclose(s.position, 0.0, atol=1e-9)  # integrated: 9 cm up
+    np.testing.assert_allclose(s.position, 0.0, atol=1e-9)
+    integrated = LegOdometry(geom)  # the default, integrated: 9 cm up after the same cycles
+    t2 = 0.0
+    for _ in range(3):
+        for leg in legs:
+            for k in range(10):
+                feet = dict(nominal)
+                feet[leg] = nominal[leg] + np.array([0.0, 0.0, 0.03 * (1 - k / 9)])
+                t2 += 0.02
+                stance = legs if k else [other for other in legs if other != leg]
+                z = integrated.update(t2, legs_for_feet(geom, feet), level, stance=stance)
+    assert z.position[2] == pytest.approx(12 * 0.03 / 4, abs=1e-6)  # each descent counted
     # a squat over the planted feet: the height follows the legs at once
     stand = standing_joint_positions()
     for k in range(1, 6):

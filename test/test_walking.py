@@ -123,10 +123,10 @@ def test_the_drive_interface_walks_upright_with_50_to_250_ms_of_loop_delay(cmd, 
     slower per core measured in real time. The drives close the joint loop themselves (the
     drive interface): at the commanded speed it walks the metre (and turns the quarter turn)
     upright. (The effort interface rolls over at this delay: the drive bench,
-    grasp_eval.drive_bench, measures both.) The odometry's height stays within 1 cm of the
-    base's: integrated, the feet set down while still descending raised it 14 cm over the
-    metre (quadruped_grasp.leg_odometry)."""
-    w = WalkLoop(delays=Delays(0.05, 0.25, seed=1))
+    grasp_eval.drive_bench, measures both.) With the height from the feet down
+    (LegOdometry's height_from_feet) the odometry's height stays within 1 cm of the base's:
+    integrated, the feet set down while still descending raised it 14 cm over the metre."""
+    w = WalkLoop(delays=Delays(0.05, 0.25, seed=1), odometry_height_from_feet=True)
     rec = w.run([(goal / max(cmd), cmd)])
     _never_fell(rec)
     assert w.walker.speed_scale == 1.0
