@@ -77,10 +77,12 @@ demo-reach: install
 demo-controllers: install
 	$(PY) -m grasp_eval.controllers_demo
 
-# Two phases: the suite on TEST_WORKERS pytest-xdist workers (each test its own DDS domain,
-# test/ros_helpers.py), then the wall-clock real-time checks (marked `serial`) alone, since a
-# worker beside them is a load they would measure. Exit code 5 of the second: none selected.
-TEST_WORKERS ?= 2
+# Two phases: the suite, then the wall-clock real-time checks (marked `serial`) alone, since a
+# test beside them is a load they would measure. TEST_WORKERS=2 runs the first phase on two
+# pytest-xdist workers (each test its own DDS domain, test/ros_helpers.py): about half the time,
+# but two DDS tests timed out in 1 of 3 such runs here, so the default is one process (0).
+# Exit code 5 of the second phase: none selected.
+TEST_WORKERS ?= 0
 test: install
 	$(PY) -m pytest -m "not slow and not serial" -n $(TEST_WORKERS) --dist worksteal $(PYTEST_ARGS)
 	$(PY) -m pytest -m "not slow and serial" $(PYTEST_ARGS); rc=$$?; [ $$rc -eq 0 ] || [ $$rc -eq 5 ]
