@@ -79,8 +79,9 @@ demo-controllers: install
 
 # Two phases: the suite, then the wall-clock real-time checks (marked `serial`) alone, since a
 # test beside them is a load they would measure. TEST_WORKERS=2 runs the first phase on two
-# pytest-xdist workers (each test its own DDS domain, test/ros_helpers.py): about half the time,
-# but two DDS tests timed out in 1 of 3 such runs here, so the default is one process (0).
+# pytest-xdist workers (each test its own DDS domain, test/ros_helpers.py): about half the time;
+# two DDS tests timed out in 1 of 3 such runs here (a stray graph ran beside that one, so the
+# cause is open), so the default is one process (0).
 # Exit code 5 of the second phase: none selected.
 TEST_WORKERS ?= 0
 test: install

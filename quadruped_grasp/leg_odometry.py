@@ -6,17 +6,18 @@ minus the mean displacement of the stance feet seen from the base (``feet_in_bas
 leg FK), turned into the world by the IMU's orientation; the yaw is the IMU's. ``update`` takes the
 gait's stance set: all four standing, three in a crawl.
 
-The height is integrated like the rest, and drifts. With ``height_from_feet`` it is not: on
+The height is integrated like the rest, and drifts: 0.12 m in 80 s of walking in lockstep and
+0.5 m with 50-250 ms of loop delay (MuJoCo, ``grasp_eval.closed_loop.WalkLoop``). In a delayed
+loop the gait's plan runs ahead of the legs, and a foot it has set down is still descending: its
+descent reads as the base rising. With ``height_from_feet`` the height is not integrated: on
 flat ground it is the base's height over the feet down (the same FK and orientation), less that
-at the first state, so it cannot drift. That option is off by default (and in the leg
-controller): with it on, the slow lockstep clear determinism test (test_scenario_clear.py) found
-two runs of one seed differing in 11 fields in 2 of 3 tries (0 of 1 with it off); the cause is
-not found. Integrated, the height drifted 0.12 m in 80 s of walking in lockstep and 0.5 m with 50-250 ms of loop delay (MuJoCo,
-``grasp_eval.closed_loop.WalkLoop``): in a delayed loop the gait's plan runs ahead of the legs,
-and a foot it has set down is still descending, its descent read as the base rising. "Down" is
-within ``CONTACT_TOLERANCE_M`` of the lowest stance foot (the height's error in that run: 0.5 cm
-at most, 1.2 cm counting every stance foot). The horizontal motion keeps every stance foot:
-leaving out the descending ones made it worse (22 against 18 cm over 1.6 m with the delay).
+at the first state, so it cannot drift. "Down" is within ``CONTACT_TOLERANCE_M`` of the lowest
+stance foot (the height's error in that run: 0.5 cm at most, 1.2 cm counting every stance
+foot). The horizontal motion keeps every stance foot: leaving out the descending ones made it
+worse (22 against 18 cm over 1.6 m with the delay). The option is off by default (and in the
+leg controller): with it on, the slow lockstep clear determinism test (test_scenario_clear.py)
+found two runs of one seed differing in 11 fields in 2 of 3 tries (0 of 1 with it off); the
+cause is not found.
 The angular velocity is the IMU's gyro (base_link), or, without one, the turn between two IMU
 orientations over their time.
 
@@ -100,10 +101,8 @@ def feet_down(feet_world: Mapping[str, np.ndarray], stance: Iterable[str]) -> li
 
 class LegOdometry:
     def __init__(self, geom: LegGeometry, height_from_feet: bool = False):
-        """``height_from_feet``: the height over the feet down (the module's docstring), not
-        integrated. Off by default: with it the lockstep clear episode's determinism test
-        (test_scenario_clear.py, slow) found two runs of one seed differing in 11 fields;
-        the cause is not found yet."""
+        """``height_from_feet``: the height over the feet down, not integrated (off by default:
+        the module's docstring says why)."""
         self.geom = geom
         self.height_from_feet = height_from_feet
         self.state = OdometryState()

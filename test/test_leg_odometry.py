@@ -62,45 +62,45 @@ def test_the_position_covariance_grows_with_the_path_and_the_twist_with_the_spee
     assert all(np.all(np.linalg.eigvalsh(c) > 0) for c in (first, last, twist))
 
 
-def test_the_height_does_not_drift_when_a_foot_set_down_is_still_descending():
-    """In a delayed loop the gait's plan sets a foot down (stance) while the leg is still
-    lowering it. Integrated, each such descent read as the base rising (the height drifted
-    0.5 m in 80 s of walking with 50-250 ms of loop delay in MuJoCo: the module's docstring);
-    the height over the feet down does not drift, nor does the position over planted feet."""
+def descending_touch_downs(odom: LegOdometry, cycles: int = 3):
+    """Crawl cycles with the base still: each leg in turn lifted 3 cm (swing, out of the stance
+    set), then set down by the gait's plan (stance) while the leg is still lowering it, over 9
+    states of 20 ms. Yields each state's estimate."""
     from quadruped_grasp.leg_kinematics import feet_in_base, legs_for_feet
-    from quadruped_grasp.standing import standing_joint_positions
 
-    geom = default_leg_geometry()
+    geom = odom.geom
     nominal = feet_in_base(geom, standing_joint_positions())
-    odom = LegOdometry(geom, height_from_feet=True)
-    t, level = 0.0, (0.0, 0.0, 0.0, 1.0)
     legs = ("lh", "lf", "rh", "rf")
-    for _ in range(3):  # three crawl cycles, the base still
-        for leg in legs:
-            for k in range(10):  # lifted 3 cm (swing), set down, lowered over 9 states
-                feet = dict(nominal)
-                feet[leg] = nominal[leg] + np.array([0.0, 0.0, 0.03 * (1 - k / 9)])
-                t += 0.02
-                stance = legs if k else [other for other in legs if other != leg]  # lifted
-                s = odom.update(t, legs_for_feet(geom, feet), level, stance=stance)
-                # at most a quarter of the contact tolerance while it is nearly down
-                assert abs(s.position[2]) <= CONTACT_TOLERANCE_M / 4 + 1e-9
-    np.testing.assert_allclose(s.position, 0.0, atol=1e-9)
-    integrated = LegOdometry(geom)  # the default, integrated: 9 cm up after the same cycles
-    t2 = 0.0
-    for _ in range(3):
+    t = 0.0
+    for _ in range(cycles):
         for leg in legs:
             for k in range(10):
                 feet = dict(nominal)
                 feet[leg] = nominal[leg] + np.array([0.0, 0.0, 0.03 * (1 - k / 9)])
-                t2 += 0.02
+                t += 0.02
                 stance = legs if k else [other for other in legs if other != leg]
-                z = integrated.update(t2, legs_for_feet(geom, feet), level, stance=stance)
+                yield odom.update(t, legs_for_feet(geom, feet), (0.0, 0.0, 0.0, 1.0), stance)
+
+
+def test_the_height_does_not_drift_when_a_foot_set_down_is_still_descending():
+    """In a delayed loop the gait's plan sets a foot down (stance) while the leg is still
+    lowering it. Integrated, each such descent reads as the base rising (the height drifted
+    0.5 m in 80 s of walking with 50-250 ms of loop delay in MuJoCo: the module's docstring);
+    the height over the feet down does not drift, nor does the position over planted feet."""
+    geom = default_leg_geometry()
+    odom = LegOdometry(geom, height_from_feet=True)
+    for s in descending_touch_downs(odom):
+        # at most a quarter of the contact tolerance while a foot is nearly down
+        assert abs(s.position[2]) <= CONTACT_TOLERANCE_M / 4 + 1e-9
+    np.testing.assert_allclose(s.position, 0.0, atol=1e-9)
+    integrated = LegOdometry(geom)  # the default, integrated: 9 cm up after the same cycles
+    *_, z = descending_touch_downs(integrated)
     assert z.position[2] == pytest.approx(12 * 0.03 / 4, abs=1e-6)  # each descent counted
     # a squat over the planted feet: the height follows the legs at once
     stand = standing_joint_positions()
+    t = odom.state.stamp
     for k in range(1, 6):
         t += 0.02
         joints = {**stand, **legs_for_torso_pose(geom, stand, TorsoPose(z=-0.01 * k))}
-        s = odom.update(t, joints, level, stance=legs)
+        s = odom.update(t, joints, (0.0, 0.0, 0.0, 1.0), stance=("lh", "lf", "rh", "rf"))
     assert s.position[2] == pytest.approx(-0.05, abs=1e-9)

@@ -24,7 +24,7 @@ from quadruped_grasp.robot_model import NOMINAL_TORSO_HEIGHT
 from quadruped_grasp.ros.entry import make_executor
 from quadruped_grasp.ros.qos import RELIABLE
 
-# real time against the wall clock: alone on the machine (make test runs the rest in parallel)
+# real time against the wall clock: make test runs these alone, after the rest
 pytestmark = [pytest.mark.ros, pytest.mark.serial]
 
 STAND_PARAMS = ["sim_bridge:scenario:=idle"]  # the camera on at 15 Hz, as in an episode
