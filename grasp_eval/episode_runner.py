@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 import rclpy
 from rclpy.context import Context
-from std_msgs.msg import String
+from std_msgs.msg import Header, String
 from std_srvs.srv import Trigger
 
 from grasp_eval.episode_graph import (
@@ -33,7 +33,7 @@ from grasp_eval.episode_graph import (
     graph_env,
     ground_truth_period,
 )
-from grasp_eval.episode_recorder import EpisodeRecorder, GraspRequest
+from grasp_eval.episode_recorder import RELIABLE, EpisodeRecorder, GraspRequest
 from grasp_eval.episode_result import EpisodeResult, score_episode
 from grasp_eval.graph import graph_processes, launch_graph, stop_graph
 from grasp_eval.squeeze import Squeeze
@@ -42,6 +42,7 @@ from quadruped_grasp import names
 from quadruped_grasp.camera import camera_fovy_deg
 from quadruped_grasp.machine import machine_info
 from quadruped_grasp.ros.entry import make_executor
+from quadruped_grasp.ros.stamps import stamp_seconds
 from quadruped_grasp.wire import EpisodeOutcome, Phase
 from sim_bridge.scenarios import SCENARIOS, clear_bodies, make_scenario
 
@@ -105,12 +106,18 @@ def distractors(params: list[str]) -> int:
 
 class ClearRequest:
     """A clear episode: jtp/clear/start asked every ``RETRY_S`` sim s once the recorder is
-    wired, until jtp accepts (it refuses until it has odometry). In lockstep the request is
-    tied to a state: the recorder holds that state's ack until jtp has answered, so jtp handles
-    the request between the same two states in every run (a service call handled whenever it
-    came made two runs of one seed differ)."""
+    wired, until jtp accepts (it refuses until it has odometry and a joint state).
+
+    In lockstep the request is tied to a state: the recorder holds that state's ack until jtp
+    has answered, so the bridge publishes no later state meanwhile. It is sent only once jtp
+    has acknowledged that very state on /lockstep/ack (jtp has handled it), and the first one
+    is due ``FIRST_AFTER_S`` sim after the first state, when the odometry of earlier states
+    has long reached jtp. So jtp handles it between the same two states, with the same inputs,
+    in every run (a request sent at the first state the recorder saw was refused in some runs,
+    "no joint state yet", and accepted in others: two runs of one seed differed)."""
 
     RETRY_S = 1.0  # sim
+    FIRST_AFTER_S = 0.2  # sim: 40 states after the first
 
     def __init__(self, rec: EpisodeRecorder):
         self.rec = rec
@@ -119,17 +126,26 @@ class ClearRequest:
         self.accepted = False
         self.last_try = -math.inf
         self.held: float | None = None  # lockstep: the state whose ack waits for the answer
+        self.first_state: float | None = None  # lockstep: the first state the gate saw
+        self.jtp_handled = -math.inf  # lockstep: the newest state jtp acknowledged
         if rec.ack_pub is not None:
             rec.ack_gate = self._gate
+            rec.create_subscription(Header, names.LOCKSTEP_ACK, self._on_ack, RELIABLE)
+
+    def _on_ack(self, msg: Header) -> None:
+        if msg.frame_id == names.JTP_NODE:  # its joint-state acks, not its suffixed ones
+            self.jtp_handled = max(self.jtp_handled, stamp_seconds(msg.stamp))
 
     def _gate(self, stamp: float) -> bool:
         """Lockstep: whether the state at ``stamp`` may be acknowledged now. A request due at
-        it (and jtp's service there to take it) holds it until the answer."""
+        it holds it until the answer."""
         if self.held is not None:
             return False
-        if self.accepted or stamp - self.last_try < self.RETRY_S:
+        if self.first_state is None:
+            self.first_state = stamp
+        if self.accepted or stamp < self.first_state + self.FIRST_AFTER_S - 1e-9:
             return True
-        if not self.client.service_is_ready():
+        if stamp - self.last_try < self.RETRY_S:
             return True
         self.held = self.last_try = stamp
         return False
@@ -149,8 +165,12 @@ class ClearRequest:
                 self.held = None
                 rec.release_ack()
             return
-        if rec.ack_pub is not None:  # lockstep: sent at the state the gate held
-            if self.held is not None:
+        if rec.ack_pub is not None:  # lockstep: sent at the state the gate held, once jtp
+            if (  # has handled that state (and its service is there)
+                self.held is not None
+                and self.jtp_handled >= self.held - 1e-9
+                and self.client.service_is_ready()
+            ):
                 self.future = self.client.call_async(Trigger.Request())
             return
         if rec.now - self.last_try < self.RETRY_S or not rec.wired():

@@ -15,9 +15,11 @@ at the first state, so it cannot drift. "Down" is within ``CONTACT_TOLERANCE_M``
 stance foot (the height's error in that run: 0.5 cm at most, 1.2 cm counting every stance
 foot). The horizontal motion keeps every stance foot: leaving out the descending ones made it
 worse (22 against 18 cm over 1.6 m with the delay). The option is off by default (and in the
-leg controller): with it on, the slow lockstep clear determinism test (test_scenario_clear.py)
-found two runs of one seed differing in 11 fields in 2 of 3 tries (0 of 1 with it off); the
-cause is not found.
+leg controller): with it on, two lockstep runs of clear seed 7 (test_scenario_clear.py, slow)
+gave different ``odometry_height_error_m`` in 2 of 3 tries, every other field equal: at the
+same stamp the height differed and x and y did not. The cause is not found. (The 11 fields
+that differed before were the harness's clearing request racing jtp's first joint state,
+``grasp_eval.episode_runner.ClearRequest``, with the option on or off.)
 The angular velocity is the IMU's gyro (base_link), or, without one, the turn between two IMU
 orientations over their time.
 
