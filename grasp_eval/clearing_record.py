@@ -14,7 +14,9 @@ clearing, and the figures scored from it. ROS-free: the recorder feeds a ``Clear
 - **time_per_pick_s**: sim s from the start of clearing (the first ``picking``) to the last
   place, over the bags placed.
 - **objects**: per body of the layout, its kind, where it lay first and at the end (world, m),
-  its tilt at the end (deg, its z axis from the vertical), whether it was lifted, pushed, and
+  its tilt at the end (deg, its z axis from the vertical), while it was carried (``LIFTED_M``
+  above where it lay, not within the box's walls) its largest tilt and its last (over the box,
+  just before it went in: how it hung when the jaw let it go), whether it was lifted, pushed, and
   (bags) whether it ended in the box and where it lay at each place (``at_places_m``: at the
   status that counted that place, so which release disturbed which bag shows): where a placed
   bag that is not counted came to rest (on the walls, stacked above them, beside the box).
@@ -47,6 +49,10 @@ class ClearingLog:
     last: np.ndarray | None = None
     max_z: np.ndarray | None = None
     tilt_deg: np.ndarray | None = None  # (N,) the last sample's tilts, when it had orientations
+    # (N,) while carried (LIFTED_M above its first height, not within the box's walls): the
+    # largest tilt and the last (over the box, just before it was lowered in); NaN: never
+    carried_tilt_max: np.ndarray | None = None
+    carried_tilt_last: np.ndarray | None = None
     at_places: list[np.ndarray] = field(default_factory=list)  # ``last`` at each place
     status: dict[str, str] = field(default_factory=dict)  # jtp's last clearing status
     started_at: float | None = None  # sim s of the first "picking"
@@ -63,7 +69,17 @@ class ClearingLog:
         self.last = p
         self.max_z = np.maximum(self.max_z, p[:, 2])
         if quaternions_xyzw is not None:
-            self.tilt_deg = tilts_deg(quaternions_xyzw)
+            self.tilt_deg = tilt = tilts_deg(quaternions_xyzw)
+            if tilt.shape[0] != p.shape[0]:
+                self.tilt_deg = None
+                return
+            if self.carried_tilt_max is None:
+                self.carried_tilt_max = np.full(p.shape[0], np.nan)
+                self.carried_tilt_last = np.full(p.shape[0], np.nan)
+            for i in range(p.shape[0]):
+                if p[i, 2] >= self.first[i, 2] + LIFTED_M and not in_drop_box(p[i]):
+                    self.carried_tilt_max[i] = np.fmax(self.carried_tilt_max[i], tilt[i])
+                    self.carried_tilt_last[i] = tilt[i]
 
     def add_status(self, values: dict[str, str]) -> None:
         """One clearing status, timed by its ``stamp``."""
@@ -163,6 +179,9 @@ def objects(log: ClearingLog, risen: np.ndarray, pushed: np.ndarray) -> list[dic
         }
         if log.tilt_deg is not None and math.isfinite(log.tilt_deg[i]):
             row["tilt_deg"] = round(float(log.tilt_deg[i]), 1)
+        if log.carried_tilt_max is not None and math.isfinite(log.carried_tilt_max[i]):
+            row["carried_tilt_max_deg"] = round(float(log.carried_tilt_max[i]), 1)
+            row["carried_tilt_last_deg"] = round(float(log.carried_tilt_last[i]), 1)
         if kind == "bag":
             row["in_box"] = bool(in_drop_box(log.last[i]))
             row["at_places_m"] = [[round(float(v), 3) for v in at[i]] for at in log.at_places]

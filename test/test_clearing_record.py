@@ -135,3 +135,33 @@ def test_the_record_says_how_each_bag_lay_at_each_place_and_its_tilt_at_the_end(
     assert second["at_places_m"][1] == [round(float(v), 3) for v in box + [0.0, 0.0, 0.12]]
     assert first["tilt_deg"] == pytest.approx(30.0) and second["tilt_deg"] == 0.0
     assert "at_places_m" not in rows[5] and rows[5]["tilt_deg"] == 0.0  # a distractor
+
+
+def test_the_record_says_how_a_bag_hung_while_it_was_carried():
+    """A bag that turns in the jaw during the carry lands on its end: the record gives each
+    bag's largest tilt while carried and its last, over the box before it went in; samples on
+    the floor, and inside the box's walls, do not count."""
+    from grasp_eval.clearing_record import LIFTED_M
+
+    bodies = clear_bodies(make_scenario("clear", 7).layout)
+    n = len(bodies)
+    log = ClearingLog(bodies)
+    flat, p = [(0, 0, 0, 1)] * n, np.array([[1.0 + i, 0.5, 0.06] for i in range(n)])
+
+    def about_x(deg: float) -> tuple[float, float, float, float]:
+        return (math.sin(math.radians(deg / 2)), 0.0, 0.0, math.cos(math.radians(deg / 2)))
+
+    q = list(flat)
+    q[1] = about_x(80.0)  # tipped over on the floor: not carried
+    log.add_objects(p, q)
+    for z, deg in ((0.06 + LIFTED_M / 2, 50.0), (0.5, 10.0), (0.6, 70.0), (0.55, 40.0)):
+        p[0, 2], q[0] = z, about_x(deg)  # the first below LIFTED_M: not yet carried
+        log.add_objects(p, q)
+    p[0] = [*DROP_BOX_XY_YAW[:2], 0.15]  # lowered inside the walls: not carried
+    q[0] = about_x(85.0)
+    log.add_objects(p, q)
+    rows = clearing_figures(log, sim_time_s=60.0, fell=False)["objects"]
+    assert rows[0]["carried_tilt_max_deg"] == pytest.approx(70.0)
+    assert rows[0]["carried_tilt_last_deg"] == pytest.approx(40.0)
+    assert rows[0]["tilt_deg"] == pytest.approx(85.0)
+    assert "carried_tilt_max_deg" not in rows[1] and rows[1]["tilt_deg"] == pytest.approx(80.0)
