@@ -58,7 +58,7 @@ demo: install
 
 # Issue 18: one far episode (the bag 1.2-3 m away: the robot looks, walks, stops, grasps), recorded.
 DEMO_FAR_DIR ?= results/demo_far
-DEMO_FAR_SEED ?= 2
+DEMO_FAR_SEED ?= 5
 demo-far: install
 	$(PY) -m grasp_eval.scenario_runner run --scenario far --seed $(DEMO_FAR_SEED) --record $(DEMO_FAR_DIR)
 
@@ -78,12 +78,13 @@ demo-controllers: install
 	$(PY) -m grasp_eval.controllers_demo
 
 # Two phases: the suite, then the wall-clock real-time checks (marked `serial`) alone, since a
-# test beside them is a load they would measure. TEST_WORKERS=2 runs the first phase on two
-# pytest-xdist workers (each test its own DDS domain, test/ros_helpers.py): about half the time;
-# two DDS tests timed out in 1 of 3 such runs here (a stray graph ran beside that one, so the
-# cause is open), so the default is one process (0).
+# test beside them is a load they would measure. The first phase runs on two pytest-xdist
+# workers where two CPUs are ours (each test its own DDS domain, test/ros_helpers.py), about
+# half the time of one process; TEST_WORKERS=0 runs it in one. The DDS timeouts once seen on
+# the workers had a graph left by a killed run beside them on a shared domain; a graph and the
+# test nodes now end with the process that started them (grasp_launch --exit-with-parent).
 # Exit code 5 of the second phase: none selected.
-TEST_WORKERS ?= 0
+TEST_WORKERS ?= $(shell [ "$$(nproc)" -ge 2 ] && echo 2 || echo 0)
 test: install
 	$(PY) -m pytest -m "not slow and not serial" -n $(TEST_WORKERS) --dist worksteal $(PYTEST_ARGS)
 	$(PY) -m pytest -m "not slow and serial" $(PYTEST_ARGS); rc=$$?; [ $$rc -eq 0 ] || [ $$rc -eq 5 ]

@@ -128,6 +128,8 @@ def launch_graph(
     started are left out; ``namespace``: every node in it; ``prefix``: a command the launcher
     runs under (``taskset -c 0``: the squeeze; the nodes inherit it)."""
     cmd = [*prefix, sys.executable, "-m", "grasp_launch.launch", "--nodes", ",".join(nodes)]
+    cmd.append("--exit-with-parent")  # a killed caller leaves no graph on its DDS domain
+    # (a prefix that execs, as taskset does, keeps the caller the launcher's parent)
     if mode is not None:
         cmd += ["--param", f"sim_bridge:mode:={mode}"]
     if sim_time is None and mode is not None:

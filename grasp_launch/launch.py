@@ -152,7 +152,11 @@ class Launcher:
         stdout: IO[str] | None = None,
         stderr: IO[str] | None = None,
         poll_s: float = 0.05,
+        parent_pid: int | None = None,
     ):
+        """``parent_pid``: shut the graph down once this process is no longer the launcher's
+        parent (it exited, even by SIGKILL, and the launcher was adopted), so a tool or test
+        run that is killed leaves no graph behind on its DDS domain."""
         names = [c.name for c in children]
         if not children:
             raise LaunchError("nothing to launch")
@@ -171,6 +175,7 @@ class Launcher:
         self._stop_reason: str | None = None
         self._stop_code = 0
         self._stop_requests = 0
+        self.parent_pid = parent_pid
 
     # -- stop requests (signal handlers call this) --
     def request_stop(self, reason: str = "stop requested", exit_code: int = 0) -> None:
@@ -380,6 +385,8 @@ class Launcher:
         deadline = None if duration_s is None else time.monotonic() + duration_s
         exit_code, reason = 0, ""
         while not reason:
+            if self.parent_pid is not None and os.getppid() != self.parent_pid:
+                self.request_stop(f"its parent process {self.parent_pid} exited")
             if self._stop_reason is not None:
                 exit_code, reason = self._stop_code, self._stop_reason
                 break
@@ -787,6 +794,12 @@ def build_parser() -> argparse.ArgumentParser:
         "--no-autostart: they wait unconfigured (ros2 lifecycle set NODE configure)",
     )
     parser.add_argument(
+        "--exit-with-parent",
+        action="store_true",
+        help="shut the graph down when the process that started the launcher exits, even "
+        "when it is killed (for tools and tests that start a graph)",
+    )
+    parser.add_argument(
         "--list",
         action="store_true",
         help="print each node's executable and config file, then exit",
@@ -860,7 +873,12 @@ def main(argv: Sequence[str] | None = None) -> int:
             respawn=args.respawn,
             respawn_delay_s=args.respawn_delay,
         )
-        launcher = Launcher(children, grace_s=args.grace, log_dir=args.log_dir)
+        launcher = Launcher(
+            children,
+            grace_s=args.grace,
+            log_dir=args.log_dir,
+            parent_pid=os.getppid() if args.exit_with_parent else None,
+        )
         with (
             launcher.signal_handlers(),
             _monitor(launcher, args.monitor),

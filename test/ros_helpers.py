@@ -35,8 +35,17 @@ def next_domain_id() -> int:
     return _DOMAIN_BASE + next(_domain_counter) % 10
 
 
+def _die_with_the_test_run() -> None:
+    """In the child before exec: SIGTERM when the process that started it dies (Linux's
+    PR_SET_PDEATHSIG), so a killed test run leaves no node on its DDS domain."""
+    import ctypes
+
+    ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGTERM)  # 1: PR_SET_PDEATHSIG
+
+
 class NodeProcess:
-    """A node started as ``python -m module --ros-args ...`` with its output captured to a file."""
+    """A node started as ``python -m module --ros-args ...`` with its output captured to a file
+    (ended with the test run if that is killed)."""
 
     def __init__(self, module: str, ros_args: list[str], env: dict[str, str], log: Path):
         self.log_path = log
@@ -47,6 +56,7 @@ class NodeProcess:
             stderr=subprocess.STDOUT,
             env=env,
             cwd=REPO,
+            preexec_fn=_die_with_the_test_run if sys.platform == "linux" else None,
         )
 
     def output(self) -> str:

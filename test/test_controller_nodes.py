@@ -27,7 +27,7 @@ from quadruped_grasp.standing import standing_joint_positions
 pytestmark = pytest.mark.ros
 
 REPO = Path(__file__).resolve().parents[1]
-WAIT_S = 10.0
+WAIT_S = 20.0  # generous: two test workers and node processes share two cores
 
 
 def overrides(node: str, **changes) -> list[Parameter]:

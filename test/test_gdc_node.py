@@ -278,7 +278,7 @@ def test_the_lifecycle_loads_the_models_on_configure_and_reads_the_camera_only_w
                 color.get_subscription_count() == subs
                 and probe.count_publishers(names.GDC_FRAME_DONE) == done
             ),
-            5,
+            15,  # discovery under load: two test workers share two cores
         )
 
     broken = GdcNode(

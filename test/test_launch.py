@@ -381,6 +381,45 @@ def test_cli_starts_selected_nodes_with_config_and_overrides(fake_install, tmp_p
     assert (tmp_path / "logs" / "gdc.log").read_text().startswith("ARGV ")
 
 
+def test_cli_exit_with_parent_stops_the_graph_when_its_starter_is_killed(fake_install):
+    """A test or tool that starts a graph and is killed (SIGKILL: no cleanup runs) must not
+    leave the graph running on its DDS domain, where the next run would meet it."""
+    _, config_dir, env = fake_install
+    starter = textwrap.dedent(
+        f"""
+        import subprocess, sys, time
+        subprocess.Popen([sys.executable, "-m", "grasp_launch.launch", "--nodes", "gdc,jtp",
+                          "--config-dir", {str(config_dir)!r}, "--no-monitor",
+                          "--exit-with-parent"], stderr=subprocess.STDOUT)
+        time.sleep(60)
+        """
+    )
+    proc = subprocess.Popen(
+        [sys.executable, "-c", starter], stdout=subprocess.PIPE, text=True, env=env
+    )
+    try:
+        reader = LineReader(proc.stdout)
+        up = ("[gdc] ARGV ", "[jtp] ARGV ")  # both up, so the SIGINT does not land in a start
+        reader.wait_for(lambda _: all(any(s.startswith(u) for s in reader.lines) for u in up))
+        pids = [
+            int(s.split("(pid ", 1)[1].split(")", 1)[0])
+            for s in reader.lines
+            if s.startswith("[grasp_launch] started ")
+        ]
+        assert len(pids) == 2, reader.lines
+        proc.kill()  # the starter dies without a word to the launcher
+        reader.wait_for(lambda s: f"its parent process {proc.pid} exited" in s)
+        reader.wait_for(lambda s: "jtp ended with code 0 (after SIGINT)" in s)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    deadline = time.monotonic() + 10.0
+    while time.monotonic() < deadline and any(os.path.exists(f"/proc/{p}") for p in pids):
+        time.sleep(0.1)
+    for pid in pids:
+        assert_gone(pid)
+
+
 def test_cli_default_starts_every_node_found(fake_install):
     _, config_dir, env = fake_install
     proc = grasp_launch(["--config-dir", str(config_dir), "--duration", "3", "--no-monitor"], env)
