@@ -71,7 +71,9 @@ class LegControllerNode(JointControllerNode):
             )
         else:
             self.create_subscription(Twist, names.CMD_VEL, self._on_cmd_vel, RELIABLE)
-        self.odometry = LegOdometry(default_leg_geometry())
+        self.odometry = LegOdometry(
+            default_leg_geometry(), height_from_feet=self.params.odom_height_from_feet
+        )
         self.odometry_noise = OdometryNoise()
         self.rejected_imu = 0
         # Each odometry state (50 Hz of stamps, from the controller's own subscription: none is

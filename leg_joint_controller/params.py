@@ -32,6 +32,14 @@ class LegControllerParams(ControllerParams):
             read_only=True,
         ),
     )
+    odom_height_from_feet: bool = field(
+        default=True,
+        metadata=param(
+            "the odometry's height over the feet down (flat ground), not integrated: integrated "
+            "it drifts, 2 m in a real-time clear run (quadruped_grasp.leg_odometry)",
+            read_only=True,
+        ),
+    )
     enable_odom_tf: bool = field(
         default=True,
         metadata=param(

@@ -14,12 +14,11 @@ flat ground it is the base's height over the feet down (the same FK and orientat
 at the first state, so it cannot drift. "Down" is within ``CONTACT_TOLERANCE_M`` of the lowest
 stance foot (the height's error in that run: 0.5 cm at most, 1.2 cm counting every stance
 foot). The horizontal motion keeps every stance foot: leaving out the descending ones made it
-worse (22 against 18 cm over 1.6 m with the delay). The option is off by default (and in the
-leg controller): with it on, two lockstep runs of clear seed 7 (test_scenario_clear.py, slow)
-gave different ``odometry_height_error_m`` in 2 of 3 tries, every other field equal: at the
-same stamp the height differed and x and y did not. The cause is not found. (The 11 fields
-that differed before were the harness's clearing request racing jtp's first joint state,
-``grasp_eval.episode_runner.ClearRequest``, with the option on or off.)
+worse (22 against 18 cm over 1.6 m with the delay). The class integrates by default; the leg
+controller takes the height from the feet (its ``odom_height_from_feet``, true by default).
+Every mean runs over the legs in their fixed order (``names.LEGS``), not the stance set's: a
+set's order of strings changes from process to process, and two lockstep runs of one seed
+differed in the odometry's last bits (0.24 s in), then in ``odometry_height_error_m``.
 The angular velocity is the IMU's gyro (base_link), or, without one, the turn between two IMU
 orientations over their time.
 
@@ -103,8 +102,8 @@ def feet_down(feet_world: Mapping[str, np.ndarray], stance: Iterable[str]) -> li
 
 class LegOdometry:
     def __init__(self, geom: LegGeometry, height_from_feet: bool = False):
-        """``height_from_feet``: the height over the feet down, not integrated (off by default:
-        the module's docstring says why)."""
+        """``height_from_feet``: the height over the feet down, not integrated (flat ground;
+        the leg controller's default, the module's docstring)."""
         self.geom = geom
         self.height_from_feet = height_from_feet
         self.state = OdometryState()
@@ -140,7 +139,10 @@ class LegOdometry:
         rotation = matrix_from_quaternion_xyzw(imu_orientation_xyzw)
         feet = feet_in_base(self.geom, joint_positions)
         world = {leg: rotation @ p for leg, p in feet.items()}  # base-relative, odom's axes
-        legs = [leg for leg in stance if leg in feet]
+        # in the legs' fixed order, not the stance set's: a set's order of strings changes from
+        # process to process (hash randomisation), and with it the last bits of each mean
+        stance = set(stance)
+        legs = [leg for leg in names.LEGS if leg in stance and leg in feet]
         s = self.state
         if self._feet is not None and s.stamp is not None:
             if legs:

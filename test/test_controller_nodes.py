@@ -482,6 +482,13 @@ def test_the_controllers_declare_every_parameter_from_their_config(rclpy_context
         assert "PID gains per joint group" in described.description
         refused = leg.set_parameters([Parameter("odom_rate_hz", value=10.0)])[0]
         assert not refused.successful and "read-only" in refused.reason
+        assert leg.odometry.height_from_feet  # the default: the height over the feet down
+        integrated = LegControllerNode(
+            context=rclpy_context,
+            parameter_overrides=overrides(names.LEG_CONTROLLER_NODE, odom_height_from_feet=False),
+        )
+        assert not integrated.odometry.height_from_feet
+        integrated.destroy_node()
         g = names.ARM_CONTROLLER_JOINTS.index(names.GRIPPER_JOINT)
         assert arm.controller.pid.config.effort_limit[g] == 150.0
         fixed = arm.set_parameters([Parameter("gripper_max_effort", value=100.0)])[0]

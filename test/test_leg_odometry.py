@@ -7,6 +7,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from quadruped_grasp import names
 from quadruped_grasp.frames import quaternion_xyzw_from_matrix
 from quadruped_grasp.leg_kinematics import (
     TorsoPose,
@@ -104,3 +105,30 @@ def test_the_height_does_not_drift_when_a_foot_set_down_is_still_descending():
         joints = {**stand, **legs_for_torso_pose(geom, stand, TorsoPose(z=-0.01 * k))}
         s = odom.update(t, joints, (0.0, 0.0, 0.0, 1.0), stance=("lh", "lf", "rh", "rf"))
     assert s.position[2] == pytest.approx(-0.05, abs=1e-9)
+
+
+@pytest.mark.parametrize("height_from_feet", [False, True])
+def test_the_estimate_does_not_depend_on_the_stance_sets_order(height_from_feet):
+    """The leg controller passes the stance as a set, whose order of strings changes from
+    process to process (hash randomisation): two lockstep runs of one seed differed in the
+    odometry's last bits (with the height from the feet, at 0.24 s). The estimate is the same
+    to the bit for the stance in any order."""
+    import itertools
+
+    from quadruped_grasp.leg_kinematics import feet_in_base, legs_for_feet
+
+    geom = default_leg_geometry()
+    rng = np.random.default_rng(1)
+    nominal = feet_in_base(geom, standing_joint_positions())
+    states = []
+    for k in range(60):
+        feet = {leg: nominal[leg] + rng.normal(0.0, 0.003, 3) for leg in names.LEGS}
+        q = np.array([*rng.normal(0.0, 0.02, 3), 1.0])
+        states.append((0.02 * (k + 1), legs_for_feet(geom, feet), tuple(q / np.linalg.norm(q))))
+    runs = []
+    for order in itertools.permutations(names.LEGS):
+        odom = LegOdometry(geom, height_from_feet=height_from_feet)
+        runs.append([odom.update(t, j, q, list(order)).position.copy() for t, j, q in states])
+    for run in runs[1:]:
+        for a, b in zip(run, runs[0], strict=True):
+            assert np.array_equal(a, b)
