@@ -69,9 +69,9 @@ class ClearingLog:
         self.last = p
         self.max_z = np.maximum(self.max_z, p[:, 2])
         if quaternions_xyzw is not None:
-            self.tilt_deg = tilt = tilts_deg(quaternions_xyzw)
-            if tilt.shape[0] != p.shape[0]:
-                self.tilt_deg = None
+            tilt = tilts_deg(quaternions_xyzw)
+            self.tilt_deg = tilt if tilt.shape[0] == p.shape[0] else None
+            if self.tilt_deg is None:
                 return
             if self.carried_tilt_max is None:
                 self.carried_tilt_max = np.full(p.shape[0], np.nan)

@@ -2,7 +2,8 @@
 ground 2.65 m ahead (far seed 5); jtp walks the base to the standoff (cmd_vel -> the leg
 controller's crawl), keeps the camera on the bag, stops, squares up and grasps it. Success:
 lifted and held; the robot never fell; the walking phases were entered; the legs' odometry
-stayed within 10 cm of the ground truth. ~110 s of wall time on 2 cores: slow (make test-all; the bench runs 20 seeds, results/scenarios_far.json)."""
+stayed within 10 cm of the ground truth. ~110 s of wall time on 2 cores: slow (make test-all;
+the bench runs 20 seeds, results/scenarios_far.json)."""
 
 from __future__ import annotations
 
